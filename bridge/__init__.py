@@ -1,0 +1,1 @@
+"""The only non-UI code that touches bpy: core objects <-> Blender data."""

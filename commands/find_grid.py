@@ -1,0 +1,17 @@
+"""`find-grid`: not implemented yet (see the issue tracker); exits 2 with a message until it lands."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "find-grid"
+HELP = "find-grid (not implemented yet)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+
+def run(args: argparse.Namespace) -> int:
+    sys.stderr.write("domino find-grid: not implemented yet in this version of Domino Grid\n")
+    return 2

@@ -1,0 +1,16 @@
+"""The one generator of synthetic ground truth (tests and benchmarks use nothing else).
+
+Submodules, each owning one kind of data; every function takes an explicit
+``numpy.random.Generator`` (or a seed) so runs are reproducible:
+
+- :mod:`core.synthetic.views`: cameras looking at dot grids, exact projections, pixel noise.
+- :mod:`core.synthetic.images`: rendered dot-grid photos with exact dot centres (grid finder).
+- :mod:`core.synthetic.network`: whole sites (placements laid with errors, cameras, observations).
+"""
+from .views import (  # noqa: F401
+    SyntheticView,
+    add_pixel_noise,
+    oblique_camera_looking_at,
+    random_oblique_view,
+    rng_from,
+)

@@ -1,0 +1,1 @@
+"""UI only: draw properties and buttons. One ``classes`` tuple per module."""

@@ -1,0 +1,129 @@
+"""The "Domino" tab in the 3D View sidebar: Site, Tiles, Cameras, Calibrate, Inspect."""
+from __future__ import annotations
+
+import bpy
+
+
+class _DominoPanel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Domino"
+
+
+class DOMINO_PT_main(_DominoPanel, bpy.types.Panel):
+    """Domino Grid: plan and calibrate camera networks."""
+
+    bl_label = "Domino Grid"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.label(text="Plan, photograph, calibrate", icon="OUTLINER_OB_CAMERA")
+
+
+class _SubPanel(_DominoPanel):
+    bl_parent_id = "DOMINO_PT_main"
+
+
+class DOMINO_PT_site(_SubPanel, bpy.types.Panel):
+    bl_label = "Site"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.domino
+        layout.prop(props, "site_path")
+        _draw_ops(layout, ("domino.import_site", "domino.import_floorplan", "domino.scale_floorplan"))
+
+
+class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
+    bl_label = "Tiles"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.domino
+        col = layout.column(align=True)
+        col.prop(props, "tile_length_m")
+        col.prop(props, "tile_width_m")
+        col.prop(props, "dot_size_m")
+        col = layout.column(heading="Inventory", align=True)
+        col.prop(props, "inventory_dotted")
+        col.prop(props, "inventory_blank")
+        col.prop(props, "inventory_half_length")
+        col.prop(props, "inventory_half_width")
+        layout.prop(props, "active_step")
+        _draw_ops(layout, ("domino.add_tile", "domino.plan_leapfrog", "domino.show_step",
+                           "domino.export_dot_template"))
+
+
+class DOMINO_PT_cameras(_SubPanel, bpy.types.Panel):
+    bl_label = "Cameras"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        obj = context.active_object
+        _draw_ops(layout, ("domino.add_planned_camera", "domino.update_coverage"))
+        if obj is not None and obj.type == "CAMERA":
+            d = obj.domino
+            layout.label(text=obj.name, icon="CAMERA_DATA")
+            col = layout.column(align=True)
+            col.prop(d, "image_width_px")
+            col.prop(d, "image_height_px")
+            col.prop(d, "pixel_size_mm")
+            col.prop(d, "focal_length_mm")
+
+
+class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
+    bl_label = "Calibrate"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.domino
+        layout.prop(props, "dot_polarity")
+        obj = context.active_object
+        if obj is not None and obj.type == "CAMERA":
+            d = obj.domino
+            layout.prop(d, "photo_path")
+            row = layout.row(align=True)
+            row.prop(d, "grid_rows")
+            row.prop(d, "grid_cols")
+            layout.prop(d, "grid_origin_m")
+            layout.prop(d, "grid_row_step_m")
+            layout.prop(d, "grid_col_step_m")
+            if d.calib_status:
+                box = layout.box()
+                box.label(text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "
+                               f"centre ± {d.calib_centre_std_mm:.1f} mm")
+        _draw_ops(layout, ("domino.find_grid", "domino.calibrate_cameras", "domino.calibrate_survey"))
+
+
+class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
+    bl_label = "Inspect"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.domino
+        layout.prop(props, "show_planned")
+        layout.prop(props, "show_calibrated")
+        _draw_ops(layout, ("domino.view_through_camera", "domino.import_result", "domino.export_result"))
+
+
+def _draw_ops(layout, idnames) -> None:
+    """Draw the buttons of the operators that are registered (later issues add more)."""
+    col = layout.column(align=True)
+    for idname in idnames:
+        mod, name = idname.split(".")
+        if hasattr(getattr(bpy.types, f"{mod.upper()}_OT_{name}", None), "bl_idname"):
+            col.operator(idname)
+
+
+classes = (DOMINO_PT_main, DOMINO_PT_site, DOMINO_PT_tiles, DOMINO_PT_cameras, DOMINO_PT_calibrate,
+           DOMINO_PT_inspect)

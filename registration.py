@@ -1,0 +1,37 @@
+"""Register / unregister every class, the Scene/Object properties and the ``domino`` CLI command.
+
+Classes register in dependency order (pointed-to PropertyGroups first, parent panels before
+children) and unregister in mirror order; side effects (properties, CLI command) are added after
+the classes and removed first. Registration errors are never swallowed.
+"""
+from __future__ import annotations
+
+import bpy
+
+from . import cli, properties
+from .operators import OPERATOR_MODULES
+from .panels import main as panels_main
+
+_all_classes = (*properties.classes, *(c for m in OPERATOR_MODULES for c in m.classes), *panels_main.classes)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(_all_classes)
+_cli_handle = None
+
+
+def _cli_command(argv) -> int:
+    return cli.main(list(argv))
+
+
+def register() -> None:
+    global _cli_handle
+    _register_classes()
+    properties.register_properties()
+    _cli_handle = bpy.utils.register_cli_command("domino", _cli_command)
+
+
+def unregister() -> None:
+    global _cli_handle
+    if _cli_handle is not None:
+        bpy.utils.unregister_cli_command(_cli_handle)
+        _cli_handle = None
+    properties.unregister_properties()
+    _unregister_classes()
