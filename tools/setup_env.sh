@@ -60,6 +60,32 @@ make_venv() {  # $1 = dir, $2 = python version
   ln -sfn "$ROOT" "$purelib/domino_grid"
 }
 
+make_bare_venv() {  # $1 = bare dir, $2 = full venv: bpy + numpy + pytest WITHOUT cv2/scipy, to prove
+  # that an installed extension zip brings its own wheels (tests/blender/test_extension_install.py).
+  # Its site-packages links the full venv's packages except opencv and scipy: no second download.
+  local dir="$1" full="$2" src dst name
+  if [ -x "$dir/bin/python" ] && [ "$(cat "$dir/.domino_stamp" 2>/dev/null)" = "$STAMP_SRC" ]; then
+    return 0
+  fi
+  rm -rf "$dir"
+  "$(readlink -f "$full/bin/python")" -m venv --without-pip "$dir"
+  src="$("$full/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  dst="$("$dir/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  for entry in "$src"/*; do
+    name="$(basename "$entry")"
+    case "$name" in
+      cv2|opencv*|scipy|scipy-*|scipy.libs|domino_grid|_distutils_hack|distutils-precedence.pth|pip|pip-*) continue ;;
+    esac
+    ln -sfn "$entry" "$dst/$name"
+  done
+  echo "$STAMP_SRC" > "$dir/.domino_stamp"
+  log "created $dir (no cv2 / scipy of its own)"
+}
+
 make_venv .venv 3.13
-[ "$ONLY_MAIN" = 1 ] || make_venv .venv-4.2 3.11
+make_bare_venv .venv-bare .venv
+if [ "$ONLY_MAIN" != 1 ]; then
+  make_venv .venv-4.2 3.11
+  make_bare_venv .venv-bare-4.2 .venv-4.2
+fi
 log "environments ready"
