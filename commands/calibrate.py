@@ -1,17 +1,80 @@
-"""`calibrate`: not implemented yet (see the issue tracker); exits 2 with a message until it lands."""
+"""`calibrate SURVEY.json... --out DIR`: find the grids, solve every camera, write the results.
+
+Writes ``DIR/result.json`` (CONTRACT.md domino-result/1), ``DIR/undistorted/<camera>.png`` (photos
+with kappa1 removed) and, when bpy is importable, ``DIR/calibrated.blend`` with one calibrated
+camera per solved survey camera, its undistorted photo as background. Several surveys in one
+call go to ``DIR/<survey file stem>/`` each, with a summary line per survey.
+Exit 0 when every camera of every survey is solved, 1 when any failed, 2 for bad input.
+"""
 from __future__ import annotations
 
 import argparse
-import sys
+from pathlib import Path
+
+from ..core import progress as progress_mod
+from ..core.pipeline import PipelineOptions, calibrate_survey
+from ..core.survey_io import load_survey, write_json
+from ._common import have_bpy, output_dir, stderr
 
 NAME = "calibrate"
-HELP = "calibrate (not implemented yet)"
+HELP = "find the dot grid in every photo of a survey and calibrate every camera (jointly with placements)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("surveys", nargs="+", metavar="SURVEY.json", help="survey file(s) (domino-survey/1)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--polarity", choices=("light", "dark", "auto"), help="dot polarity (default: the survey's)")
+    parser.add_argument("--sigma-px", type=float, help="dot localisation std in px (default: from the residuals)")
+    parser.add_argument("--per-camera", action="store_true", help="solve each camera alone (no joint solve)")
+    parser.add_argument("--no-blend", action="store_true", help="do not write calibrated.blend")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
-    sys.stderr.write("domino calibrate: not implemented yet in this version of Domino Grid\n")
-    return 2
+    out_root = output_dir(args.out)
+    surveys = [load_survey(p) for p in args.surveys]          # all inputs validated before any work
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
+    failed_any = False
+    for path, survey in zip(args.surveys, surveys):
+        out = out_root if len(surveys) == 1 else output_dir(str(out_root / Path(path).stem))
+        prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
+        run_ = calibrate_survey(survey, opts, progress=prog)
+        write_outputs(run_, out, blend=not args.no_blend and have_bpy())
+        s = run_.result["summary"]
+        failed_any |= s["cameras_failed"] > 0
+        rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
+        print(f"{path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
+              f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}")
+        for c in run_.result["cameras"]:
+            if c["status"] != "ok":
+                stderr(f"  {c['name']}: failed: {c['error']}")
+    return 1 if failed_any else 0
+
+
+def write_outputs(run_, out: Path, *, blend: bool) -> None:
+    """result.json, undistorted photos and (with bpy) calibrated.blend."""
+    photos = write_undistorted_photos(run_, out)
+    if blend:
+        from ..bridge import result_scene
+
+        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos)
+    write_json(out / "result.json", run_.result)
+
+
+def write_undistorted_photos(run_, out: Path) -> dict:
+    """{camera name: path} of the undistorted photos of the solved cameras that have a photo."""
+    photos = {}
+    for o in run_.cameras:
+        if o.status != "ok" or not o.survey_camera.image_path:
+            continue
+        import cv2
+
+        from ..core.grid_finder import load_image
+        from ..core.survey_io import atomic_write_bytes
+        from ..core.undistort import undistort_image
+
+        img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
+        ok, buf = cv2.imencode(".png", img)
+        if ok:
+            photos[o.name] = atomic_write_bytes(out / "undistorted" / f"{o.name}.png", buf.tobytes())
+    return photos

@@ -2,6 +2,6 @@
 
 Each module has a ``classes`` tuple; ``OPERATOR_MODULES`` lists them in registration order.
 """
-from . import cameras
+from . import calibrate, cameras
 
-OPERATOR_MODULES = (cameras,)
+OPERATOR_MODULES = (cameras, calibrate)

@@ -86,6 +86,8 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
         layout.use_property_decorate = False
         props = context.scene.domino
         layout.prop(props, "dot_polarity")
+        layout.prop(props, "survey_path")
+        layout.prop(props, "output_dir")
         obj = context.active_object
         if obj is not None and obj.type == "CAMERA":
             d = obj.domino
