@@ -22,6 +22,7 @@ OBJECT_ROLES = (
     ("CALIBRATED_CAMERA", "Calibrated camera", "A camera created by calibration"),
     ("TILE", "Tile", "A domino tile placement"),
     ("FLOORPLAN", "Floorplan", "The floorplan reference"),
+    ("FLOOR", "Floor", "The floor region where tiles may lie"),
     ("WALL", "Wall", "A wall that blocks views"),
 )
 
@@ -82,6 +83,8 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
     sigma_px: FloatProperty(name="Dot sigma (px)", default=0.1, min=0.001, precision=3,
                             description="Assumed dot localisation std for predictions")
     active_step: IntProperty(name="Step", default=0, min=0)
+    measure_distance_m: FloatProperty(name="Real distance", default=1.0, min=0.001, unit="LENGTH",
+                                      description="True distance between the two measure points")
     show_planned: BoolProperty(name="Planned cameras", default=True)
     show_calibrated: BoolProperty(name="Calibrated cameras", default=True)
 

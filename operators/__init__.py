@@ -2,6 +2,6 @@
 
 Each module has a ``classes`` tuple; ``OPERATOR_MODULES`` lists them in registration order.
 """
-from . import calibrate, cameras
+from . import calibrate, cameras, site
 
-OPERATOR_MODULES = (cameras, calibrate)
+OPERATOR_MODULES = (site, cameras, calibrate)

@@ -33,7 +33,9 @@ class DOMINO_PT_site(_SubPanel, bpy.types.Panel):
         layout.use_property_decorate = False
         props = context.scene.domino
         layout.prop(props, "site_path")
-        _draw_ops(layout, ("domino.import_site", "domino.import_floorplan", "domino.scale_floorplan"))
+        _draw_ops(layout, ("domino.import_site", "domino.import_floorplan", "domino.add_measure_points"))
+        layout.prop(props, "measure_distance_m")
+        _draw_ops(layout, ("domino.scale_floorplan",))
 
 
 class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
