@@ -13,11 +13,11 @@ import numpy as np
 
 from . import progress as progress_mod
 from .camera_model import TsaiCamera
-from .conventions import blender_matrix_world_from_cv, image_centre_px
+from .conventions import blender_matrix_world_from_cv
 from .correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
 from .errors import DominoError, InputError
 from .survey_io import RESULT_FORMAT, Survey, SurveyCamera
-from .tsai import TsaiOptions, TsaiResult, calibrate_coplanar
+from .tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
 
 
 @dataclass(frozen=True)
@@ -84,13 +84,15 @@ def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
     return (det.points_px if det.found else None), det, False
 
 
-def _tsai_options(cam: SurveyCamera, opts: PipelineOptions, sigma_px: float | None) -> TsaiOptions:
+def _tsai_options(cam: SurveyCamera, opts: PipelineOptions, sigma_px: float | None, *,
+                  require_above_plane: bool) -> TsaiOptions:
     prior = None
     if opts.f_prior_rel_std and cam.focal_length_mm:
         prior = opts.f_prior_rel_std * cam.focal_length_mm
     return TsaiOptions(f_guess_mm=cam.focal_length_mm, f_prior_std_mm=prior,
                        principal_point_px=cam.principal_point_px, fit_principal_point=cam.fit_principal_point,
-                       kappa1_guess_per_mm2=cam.kappa1_per_mm2 or 0.0, sigma_px=sigma_px)
+                       kappa1_guess_per_mm2=cam.kappa1_per_mm2 or 0.0, sigma_px=sigma_px,
+                       require_above_plane=require_above_plane)
 
 
 def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
@@ -111,8 +113,12 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
                 cam.grid, pts, image_size_wh=cam.image_size_wh, pixel_size_mm=cam.pixel_size_mm,
                 f_guess_mm=cam.focal_length_mm, principal_point_px=cam.principal_point_px,
                 position_hint_m=cam.position_hint_m, leftmost_dot_rc=cam.leftmost_dot_rc)
-        res = calibrate_coplanar(corr.points_world_m, corr.points_px, image_size_wh=cam.image_size_wh,
-                                 pixel_size_mm=cam.pixel_size_mm, options=_tsai_options(cam, opts, sigma))
+        # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
+        topts = _tsai_options(cam, opts, sigma, require_above_plane=given_order and cam.grid is not None)
+        z = corr.points_world_m[:, 2]
+        solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
+        res = solve(corr.points_world_m, corr.points_px, image_size_wh=cam.image_size_wh,
+                    pixel_size_mm=cam.pixel_size_mm, options=topts)
     except InputError:
         raise
     except DominoError as exc:
