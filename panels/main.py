@@ -100,6 +100,8 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
             layout.prop(d, "grid_origin_m")
             layout.prop(d, "grid_row_step_m")
             layout.prop(d, "grid_col_step_m")
+            if d.grid_status:
+                layout.label(text=d.grid_status, icon="CHECKMARK" if d.grid_status.startswith("found") else "ERROR")
             if d.calib_status:
                 box = layout.box()
                 box.label(text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "

@@ -1,0 +1,63 @@
+"""Find Grid and Calibrate Selected Cameras on a camera object with a real (synthetic) photo."""
+import importlib
+
+import bpy
+import numpy as np
+import pytest
+
+
+def _mod(addon, name):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+@pytest.fixture()
+def photo_camera(addon, tmp_path):
+    """A camera object placed roughly where a synthetic photo was taken, with photo and grid set."""
+    cv2 = importlib.import_module("cv2")
+    images = _mod(addon, "core.synthetic.images")
+    shot = images.grid_photo(4, 5, images.CONDITIONS["clean"], rng=11)
+    path = tmp_path / "cam07.png"
+    cv2.imwrite(str(path), shot.image)
+    bc = _mod(addon, "bridge.cameras")
+    planned = shot.camera.replace(kappa1_per_mm2=0.0, t_cam_world_m=shot.camera.t_cam_world_m + [0.05, -0.03, 0.1])
+    obj = bc.create_camera(planned, "cam07", bpy.context.scene)
+    d = obj.domino
+    d.photo_path = str(path)
+    d.grid_rows, d.grid_cols = shot.grid.rows, shot.grid.cols
+    d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = shot.grid.origin_m, shot.grid.row_step_m, shot.grid.col_step_m
+    d.focal_length_mm = shot.camera.f_mm
+    bpy.context.scene.domino.output_dir = str(tmp_path / "out")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    return obj, shot
+
+
+def test_find_grid_operator_shows_numbered_preview(addon, photo_camera, tmp_path, capsys):
+    obj, shot = photo_camera
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    assert obj.domino.grid_status.startswith("found 4x5")
+    bg = obj.data.background_images[0]
+    assert bg.image is not None and "grid_previews" in bg.image.filepath
+    assert (tmp_path / "out" / "grid_previews" / "cam07.png").is_file()
+    assert "grid found in 1/1 photos" in capsys.readouterr().out
+
+
+def test_find_grid_operator_reports_failure(addon, photo_camera, capsys):
+    obj, _ = photo_camera
+    obj.domino.grid_rows = 7                       # the photo shows 4 rows
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    assert obj.domino.grid_status.startswith("not found:")
+    assert "grid found in 0/1 photos" in capsys.readouterr().out
+
+
+def test_calibrate_selected_camera_from_photo(addon, photo_camera, capsys):
+    obj, shot = photo_camera
+    assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
+    made = bpy.data.objects["cam07.calibrated"]          # the user's camera is kept as it was
+    assert made.domino.role == "CALIBRATED_CAMERA" and obj.domino.role == "NONE"
+    cam = _mod(addon, "bridge.cameras").read_camera(made, bpy.context.scene)
+    # clean 640x480 render, 20 dots: centre within a few cm, f within 1%
+    assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05
+    assert abs(cam.f_mm / shot.camera.f_mm - 1) < 0.01
+    assert made.data.background_images[0].image is not None       # undistorted photo behind it
+    assert "px RMS" in capsys.readouterr().out
