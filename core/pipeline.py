@@ -157,12 +157,14 @@ def calibrate_survey(survey: Survey, options: PipelineOptions = PipelineOptions(
         progress_mod.call(progress, i, n, f"{cam.name}: finding grid and solving")
         outcomes.append(calibrate_camera(cam, survey, options))
     progress_mod.call(progress, n, n, "per-camera solves done")
-    network = None
+    network, joint_error = None, None
     if survey.placements and options.joint:
         from .joint import solve_joint
 
-        outcomes, network = solve_joint(survey, outcomes, options, progress=progress)
+        outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
     result = build_result(outcomes, network, time.perf_counter() - t0)
+    if joint_error:
+        result["summary"]["joint_error"] = joint_error
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0)
 
 
