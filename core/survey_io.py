@@ -280,6 +280,21 @@ class SurveyCamera:
     leftmost_dot_rc: tuple[int, int] | None = None
     camera_id: str | None = None
     dot_polarity: str | None = None
+    look_at_m: tuple[float, float, float] | None = None
+    roll_deg: float = 0.0
+
+    def planned_camera(self):
+        """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
+        if self.position_hint_m is None or self.look_at_m is None:
+            return None
+        from .camera_model import TsaiCamera
+        from .transforms import look_at_cv
+
+        R, t = look_at_cv(np.array(self.position_hint_m), np.array(self.look_at_m), self.roll_deg)
+        return TsaiCamera.from_pinhole(f_mm=self.focal_length_mm or 6.0, pixel_size_mm=self.pixel_size_mm,
+                                       image_size_wh=self.image_size_wh, R_cam_world=R, t_cam_world_m=t,
+                                       principal_point_px=self.principal_point_px,
+                                       kappa1_per_mm2=self.kappa1_per_mm2 or 0.0)
 
     @property
     def physical_camera_id(self) -> str:
@@ -357,7 +372,8 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool) -> SurveyCamera:
         image_rel=image_rel, points_px=points_px, points_world_m=points_world, grid=grid, focal_length_mm=focal,
         principal_point_px=pp, fit_principal_point=f.boolean("fit_principal_point"),
         kappa1_per_mm2=f.number("kappa1_per_mm2"), step=step, position_hint_m=hint, leftmost_dot_rc=left,
-        camera_id=f.string("camera_id"), dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")))
+        camera_id=f.string("camera_id"), dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
+        look_at_m=f.vector("look_at_m", 3), roll_deg=f.number("roll_deg", default=0.0))
 
 
 def _read_placement(f: _Fields) -> Placement:
@@ -447,11 +463,14 @@ def survey_to_dict(survey: Survey) -> dict:
         for key, val in (("focal_length_mm", c.focal_length_mm), ("principal_point_px", c.principal_point_px),
                          ("kappa1_per_mm2", c.kappa1_per_mm2), ("step", c.step),
                          ("position_hint_m", c.position_hint_m), ("leftmost_dot", c.leftmost_dot_rc),
-                         ("camera_id", c.camera_id), ("dot_polarity", c.dot_polarity)):
+                         ("camera_id", c.camera_id), ("dot_polarity", c.dot_polarity),
+                         ("look_at_m", c.look_at_m)):
             if val is not None:
                 d[key] = list(val) if isinstance(val, tuple) else val
         if c.fit_principal_point:
             d["fit_principal_point"] = True
+        if c.roll_deg:
+            d["roll_deg"] = c.roll_deg
         if c.grid is not None:
             d["grid"] = c.grid.to_dict()
         if c.points_world_m is not None:

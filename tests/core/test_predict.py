@@ -1,0 +1,66 @@
+"""predict: the plan-only covariance matches Monte-Carlo calibration, and the command's outputs."""
+import json
+
+import numpy as np
+import pytest
+
+from domino_grid import cli
+from domino_grid.core.prediction import predict_survey
+from domino_grid.core.survey_io import parse_survey
+from domino_grid.core.synthetic import add_pixel_noise, random_oblique_view
+from domino_grid.core.tsai import TsaiOptions, calibrate_coplanar
+
+SIGMA_PX = 0.2
+
+
+def _planned_survey(view, name="cam00"):
+    c = view.camera
+    return {"format": "domino-survey/1", "cameras": [{
+        "name": name, "points_px": view.points_px.tolist(), "image_size_px": list(c.image_size_wh),
+        "pixel_size_mm": list(c.pixel_size_mm), "focal_length_mm": c.f_mm, "grid": view.grid.to_dict(),
+        "position_hint_m": c.position_m.tolist(), "look_at_m": (c.position_m + 4 * c.R_cam_world[2]).tolist(),
+        "roll_deg": 0.0}]}
+
+
+def test_predicted_centre_std_matches_monte_carlo():
+    view = random_oblique_view(5, rows=4, cols=5, kappa1_range_per_mm2=(0.0, 0.0))
+    d = _planned_survey(view)
+    # the look-at pose reproduces the view's camera up to roll: use the camera itself for the truth
+    pred = predict_survey(parse_survey(d), SIGMA_PX)
+    cam = pred.cameras[0].camera
+    truth_px = cam.project(view.points_world_m)
+    errs = []
+    for seed in range(150):
+        uv = add_pixel_noise(truth_px, SIGMA_PX, 1000 + seed)
+        r = calibrate_coplanar(view.points_world_m, uv, image_size_wh=cam.image_size_wh, pixel_size_mm=cam.pixel_size_mm,
+                               options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False))
+        errs.append(r.camera.position_m - cam.position_m)
+    emp = np.std(np.array(errs), axis=0)
+    # 150 trials: the std of a std estimate is ~6%; allow 20%
+    np.testing.assert_allclose(emp, pred.cameras[0].centre_std_m, rtol=0.2)
+    assert pred.cameras[0].floor_std_mm.size > 100 and np.all(pred.cameras[0].floor_std_mm > 0)
+
+
+def test_predict_command(tmp_path, capsys):
+    view = random_oblique_view(6, rows=4, cols=4)
+    d = _planned_survey(view)
+    del d["cameras"][0]["points_px"]
+    d["cameras"][0]["image"] = "photos/not_taken_yet.png"          # photos need not exist
+    p = tmp_path / "survey.json"
+    p.write_text(json.dumps(d))
+    assert cli.main(["predict", str(p), "--out", str(tmp_path / "o"), "--sigma-px", "0.1"]) == 0
+    out = json.loads((tmp_path / "o" / "prediction.json").read_text())
+    assert out["format"] == "domino-prediction/1" and out["cameras"][0]["centre_std_mm"] > 0
+    assert (tmp_path / "o" / "predicted_error_map.png").stat().st_size > 1000
+    assert "centre +/-" in capsys.readouterr().out
+
+
+def test_predict_needs_planned_aim(tmp_path, capsys):
+    view = random_oblique_view(7, rows=3, cols=3)
+    d = _planned_survey(view)
+    del d["cameras"][0]["look_at_m"]
+    p = tmp_path / "survey.json"
+    p.write_text(json.dumps(d))
+    assert cli.main(["predict", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "cameras[0].look_at_m" in err and "Traceback" not in err
