@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sigma-px", type=float, help="dot localisation std in px (default: from the residuals)")
     parser.add_argument("--per-camera", action="store_true", help="solve each camera alone (no joint solve)")
     parser.add_argument("--no-blend", action="store_true", help="do not write calibrated.blend")
+    parser.add_argument("--no-report", action="store_true", help="do not write report.html")
+    parser.add_argument("--export-opencv", metavar="FILE.yaml", help="also write the cameras as OpenCV YAML")
+    parser.add_argument("--export-colmap", metavar="DIR", help="also write COLMAP text (cameras.txt, images.txt)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -39,7 +42,14 @@ def run(args: argparse.Namespace) -> int:
         out = out_root if len(surveys) == 1 else output_dir(str(out_root / Path(path).stem))
         prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
         run_ = calibrate_survey(survey, opts, progress=prog)
-        write_outputs(run_, out, blend=not args.no_blend and have_bpy())
+        write_outputs(run_, out, blend=not args.no_blend and have_bpy(), report=not args.no_report)
+        if run_.result["summary"]["cameras_ok"]:
+            from ..core import exports
+
+            if args.export_opencv:
+                exports.export_opencv_yaml(run_.result, args.export_opencv)
+            if args.export_colmap:
+                exports.export_colmap_text(run_.result, args.export_colmap)
         s = run_.result["summary"]
         failed_any |= s["cameras_failed"] > 0
         rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
@@ -51,14 +61,21 @@ def run(args: argparse.Namespace) -> int:
     return 1 if failed_any else 0
 
 
-def write_outputs(run_, out: Path, *, blend: bool) -> None:
-    """result.json, undistorted photos and (with bpy) calibrated.blend."""
+def write_outputs(run_, out: Path, *, blend: bool, report: bool = True, truth=None, predicted=None,
+                  site=None, planned=None) -> None:
+    """result.json, undistorted photos, report.html and (with bpy) calibrated.blend."""
     photos = write_undistorted_photos(run_, out)
     if blend:
         from ..bridge import result_scene
 
-        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos)
+        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos, planned=planned)
     write_json(out / "result.json", run_.result)
+    if report:
+        from ..core.joint import network_report_inputs
+        from ..core.report import write_report
+
+        write_report(out, run_.result, run=run_, network=network_report_inputs(run_), truth=truth,
+                     predicted=predicted, site=site)
 
 
 def write_undistorted_photos(run_, out: Path) -> dict:

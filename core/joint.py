@@ -113,3 +113,28 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
         "anchors": list(net.anchor_ids), "warnings": list(net.warnings), "joint_iterations": net.iterations,
     }
     return out, extra
+
+
+def network_report_inputs(run_) -> dict | None:
+    """The ``network`` input of core.report.write_report for a pipeline run solved jointly."""
+    net = run_.network
+    if net is None:
+        return None
+    d: dict = {"placements": run_.result.get("placements", []), "residuals_px": {}, "points_px": {}}
+    for j, name in enumerate(net.photo_names):
+        res = np.asarray(net.residuals_px[j])
+        used = np.asarray(net.used[j], bool)
+        o = next(o for o in run_.cameras if o.name == name)
+        if o.survey_camera.grid is not None and o.correspondences is not None:
+            pts = grid_order_points(o)
+        else:
+            pts = o.correspondences.points_px if o.correspondences is not None else None
+        if pts is None or len(pts) != len(res):
+            continue
+        keep = used & np.all(np.isfinite(pts), axis=1)
+        d["residuals_px"][name], d["points_px"][name] = res[keep], pts[keep]
+    if net.loop_closures:
+        lc = max(net.loop_closures, key=lambda c: float(np.hypot(*c.gap_mm)))
+        d["loop_closure"] = {"gap_mm": list(lc.gap_mm), "gap_std_mm": list(lc.gap_std_mm),
+                             "n_adjoinments": lc.n_adjoinments, "per_adjoinment_mm": lc.per_adjoinment_mm}
+    return d

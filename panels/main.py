@@ -119,7 +119,8 @@ class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
         props = context.scene.domino
         layout.prop(props, "show_planned")
         layout.prop(props, "show_calibrated")
-        _draw_ops(layout, ("domino.view_through_camera", "domino.import_result", "domino.export_result"))
+        _draw_ops(layout, ("domino.update_visibility", "domino.view_through_camera", "domino.import_result",
+                           "domino.export_result"))
 
 
 def _draw_ops(layout, idnames) -> None:

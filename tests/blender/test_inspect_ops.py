@@ -1,0 +1,71 @@
+"""Inspect operators: import a result (JSON, OpenCV YAML, COLMAP) into cameras, export it again."""
+import importlib
+import json
+
+import bpy
+import numpy as np
+
+
+def _mod(addon, name):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+def _result(addon, tmp_path):
+    syn = _mod(addon, "core.synthetic")
+    cams = []
+    for i in range(2):
+        v = syn.random_oblique_view(60 + i, rows=4, cols=5, kappa1_range_per_mm2=(0.002, 0.004))
+        cams.append({"name": f"cam{i:02d}", "points_px": syn.add_pixel_noise(v.points_px, 0.05, i).tolist(),
+                     "image_size_px": [640, 480], "pixel_size_mm": [0.0074, 0.0074], "focal_length_mm": 6.0,
+                     "grid": v.grid.to_dict()})
+    s = tmp_path / "s.json"
+    s.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
+    assert addon.cli.main(["calibrate", str(s), "--out", str(tmp_path / "o"), "--no-blend", "--no-report",
+                           "--quiet", "--export-opencv", str(tmp_path / "cams.yaml"),
+                           "--export-colmap", str(tmp_path / "colmap")]) == 0
+    return json.loads((tmp_path / "o" / "result.json").read_text())
+
+
+def _projection_check(addon, result, tol_px):
+    Tsai = _mod(addon, "core.camera_model").TsaiCamera
+    bc = _mod(addon, "bridge.cameras")
+    pts = np.column_stack([np.random.default_rng(1).uniform(-1, 1, (20, 2)), np.zeros(20)])
+    for entry in result["cameras"]:
+        made = next(o for o in bpy.data.objects if o.get("domino_source") == entry["name"])
+        cam = bc.read_camera(made, bpy.context.scene)
+        assert np.abs(cam.project(pts) - Tsai.from_dict(entry).project(pts)).max() < tol_px
+
+
+def test_import_result_json_yaml_colmap(addon, tmp_path, capsys):
+    result = _result(addon, tmp_path)
+    assert bpy.ops.domino.import_result(filepath=str(tmp_path / "o" / "result.json")) == {"FINISHED"}
+    _projection_check(addon, result, 1e-6)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.domino.import_result(filepath=str(tmp_path / "cams.yaml")) == {"FINISHED"}
+    _projection_check(addon, result, 1e-6)          # the YAML carries the exact Tsai parameters
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.domino.import_result(filepath=str(tmp_path / "colmap" / "cameras.txt")) == {"FINISHED"}
+    _projection_check(addon, result, 1e-6)
+    assert "2 calibrated cameras" in capsys.readouterr().out
+
+
+def test_export_result_round_trip(addon, tmp_path):
+    result = _result(addon, tmp_path)
+    bpy.ops.domino.import_result(filepath=str(tmp_path / "o" / "result.json"))
+    out = tmp_path / "again.json"
+    assert bpy.ops.domino.export_result(filepath=str(out), kind="JSON") == {"FINISHED"}
+    assert json.loads(out.read_text())["cameras"][0]["f_mm"] == result["cameras"][0]["f_mm"]
+    assert bpy.ops.domino.export_result(filepath=str(tmp_path / "x" / "cams.json"), kind="OPENCV") == {"FINISHED"}
+    assert (tmp_path / "x" / "cams.yaml").is_file()
+    bpy.ops.domino.update_visibility()
+
+
+def test_import_result_bad_file(addon, tmp_path):
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps({"format": "domino-result/1", "cameras": [{"name": "a", "status": "ok"}]}))
+    try:
+        bpy.ops.domino.import_result(filepath=str(p))
+    except RuntimeError as exc:
+        assert "r.json" in str(exc) and "f_mm" in str(exc)
+    else:
+        raise AssertionError("expected an error")
