@@ -67,6 +67,7 @@ import numpy as np
 from .camera_model import TsaiCamera
 from .errors import InputError
 from .survey_io import RESULT_FORMAT, atomic_write_bytes, atomic_write_text, load_result
+from .scoring import world_errors_mm as _world_errors_mm
 from .target import DominoTarget, yaw_matrix
 
 #: Folder (inside the output folder) holding the report's figures.
@@ -665,24 +666,6 @@ def _placement_figure(placements: Sequence[dict], target: DominoTarget) -> np.nd
 
 
 # ----------------------------------------------------------------------------- numbers
-def _world_errors_mm(est: TsaiCamera, true: TsaiCamera, W: np.ndarray) -> np.ndarray:
-    """|back-projected - true| (mm) of true dots, projected through ``true`` and back through ``est``."""
-    uv = true.project(W)
-    w, h = true.image_size_wh
-    keep = (np.all(np.isfinite(uv), axis=1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5)
-            & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5))
-    uv, W = uv[keep], W[keep]
-    if not len(W):
-        return np.zeros(0)
-    c = est.position_m
-    d = est.pixel_rays_world(uv)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (W[:, 2] - c[2]) / d[:, 2]
-    X = c + d * np.where(s > 0, s, np.nan)[:, None]
-    e = np.linalg.norm(X - W, axis=1) * 1000.0
-    return e[np.isfinite(e)]
-
-
 def _truth_points(c: _Cam, truth: _Truth, run) -> tuple[np.ndarray | None, str]:
     if c.name in truth.points_world_m and truth.points_world_m[c.name] is not None:
         return truth.points_world_m[c.name], "true dot positions"

@@ -14,3 +14,12 @@ from .views import (  # noqa: F401
     random_oblique_view,
     rng_from,
 )
+from .network import (  # noqa: F401,E402
+    SyntheticNetwork,
+    SyntheticPhoto,
+    corridor_blocks,
+    inject_knocked_tile,
+    inject_relaid_photo,
+    loop_blocks,
+    simulated_site,
+)
