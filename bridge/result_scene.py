@@ -110,7 +110,7 @@ def save_blend_atomic(path) -> Path:
 
 
 def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: dict | None = None,
-                           reset: bool = True) -> Path:
+                           reset: bool = True, decorate=None) -> Path:
     """Build the calibrated scene from a pipeline run and save it to ``path`` (atomically).
 
     Args:
@@ -119,6 +119,7 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
         photos: {camera name: undistorted photo path}; paths are stored relative to the .blend.
         planned: {name: TsaiCamera} planned cameras, added as ``<name>.planned`` (grey).
         reset: start from an empty file (headless use); False adds to the current scene.
+        decorate: optional ``decorate(scene)`` adding more objects (site, tiles, overlays) before saving.
     """
     path = Path(path).resolve()
     if reset:
@@ -141,6 +142,8 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
         scene.camera = bpy.data.objects.get(ok[0].name) or scene.camera
         bridge_cameras.apply_render_settings(scene, scene.camera)
     store_result_text(run_.result)
+    if decorate is not None:
+        decorate(scene)
     for img in bpy.data.images:
         if img.filepath and not img.filepath.startswith("//"):
             try:

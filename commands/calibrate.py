@@ -62,13 +62,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def write_outputs(run_, out: Path, *, blend: bool, report: bool = True, truth=None, predicted=None,
-                  site=None, planned=None) -> None:
+                  site=None, planned=None, decorate=None) -> None:
     """result.json, undistorted photos, report.html and (with bpy) calibrated.blend."""
     photos = write_undistorted_photos(run_, out)
     if blend:
         from ..bridge import result_scene
 
-        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos, planned=planned)
+        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos, planned=planned,
+                                            decorate=decorate)
     write_json(out / "result.json", run_.result)
     if report:
         from ..core.joint import network_report_inputs

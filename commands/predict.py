@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
         from ..core.errors import InputError
 
         raise InputError(f"--sigma-px must be positive, got {args.sigma_px}")
-    survey = load_survey(args.survey, check_files=False)
+    survey = load_survey(args.survey, check_files=False, require_photos=False)
     pred = predict_survey(survey, args.sigma_px)
     write_json(out / "prediction.json", pred.to_dict())
     ok, buf = cv2.imencode(".png", error_map_image(pred))

@@ -324,7 +324,7 @@ class Survey:
         raise KeyError(name)
 
 
-def _read_camera(f: _Fields, base_dir: Path, check_files: bool) -> SurveyCamera:
+def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
     name = f.string("name", required=True)
     size = f.vector("image_size_px", 2, required=True, positive=True)
     if any(not float(x).is_integer() for x in size):
@@ -334,7 +334,9 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool) -> SurveyCamera:
         raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
     image_rel = f.string("image")
     points_px = f.points("points_px", 2, allow_null=True)
-    if (image_rel is None) == (points_px is None):
+    if image_rel is not None and points_px is not None:
+        raise f.err(None, "give exactly one of 'image' (a photo) or 'points_px' (measured dots), not both")
+    if require_photos and image_rel is None and points_px is None:
         raise f.err(None, "give exactly one of 'image' (a photo) or 'points_px' (measured dots)")
     image_path = None
     if image_rel is not None:
@@ -395,15 +397,21 @@ def _read_placement(f: _Fields) -> Placement:
                      sigma_yaw_deg=sigma_yaw)
 
 
-def parse_survey(data: dict, *, path: str | None = None, check_files: bool = True) -> Survey:
-    """Validate a survey dict (CONTRACT.md) into a :class:`Survey`."""
+def parse_survey(data: dict, *, path: str | None = None, check_files: bool = True,
+                 require_photos: bool = True) -> Survey:
+    """Validate a survey dict (CONTRACT.md) into a :class:`Survey`.
+
+    ``require_photos=False`` accepts planned cameras with neither ``image`` nor ``points_px``
+    (the plan's survey skeleton, for ``predict``).
+    """
     shown = str(path) if path else "<survey>"
     root = _Fields(data, shown)
     if data.get("format") != SURVEY_FORMAT:
         raise root.err("format", f"is {data.get('format')!r}, expected {SURVEY_FORMAT!r}")
     base_dir = Path(path).resolve().parent if path else Path.cwd()
     target = read_target(root.obj("target"))
-    cams = [_read_camera(c, base_dir, check_files) for c in root.list_of_objects("cameras", required=True)]
+    cams = [_read_camera(c, base_dir, check_files, require_photos)
+            for c in root.list_of_objects("cameras", required=True)]
     if not cams:
         raise root.err("cameras", "is empty: list at least one camera")
     seen: set[str] = set()
@@ -440,9 +448,9 @@ def parse_survey(data: dict, *, path: str | None = None, check_files: bool = Tru
                   extra={k: v for k, v in data.items() if k not in known})
 
 
-def load_survey(path, *, check_files: bool = True) -> Survey:
+def load_survey(path, *, check_files: bool = True, require_photos: bool = True) -> Survey:
     """Read and validate a survey file (InputError naming file and field on any problem)."""
-    return parse_survey(read_json(path), path=str(path), check_files=check_files)
+    return parse_survey(read_json(path), path=str(path), check_files=check_files, require_photos=require_photos)
 
 
 def survey_to_dict(survey: Survey) -> dict:

@@ -7,8 +7,4 @@ cd "$ROOT"
 OUT="${1:-out/demo}"
 bash tools/setup_env.sh --only-main
 .venv/bin/python tools/build_extension.py
-if .venv/bin/python -m domino_grid demo --help >/dev/null 2>&1 && ! grep -q "not implemented" commands/demo.py; then
-  exec .venv/bin/python -m domino_grid demo --out "$OUT"
-else
-  exec .venv/bin/python tools/smoke.py "$OUT"
-fi
+exec .venv/bin/python -m domino_grid demo --out "$OUT"
