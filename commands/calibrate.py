@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from ..core import progress as progress_mod
+from ..core.errors import InputError
 from ..core.pipeline import PipelineOptions, calibrate_survey
 from ..core.survey_io import load_survey, write_json
 from ._common import have_bpy, output_dir, stderr
@@ -21,7 +22,10 @@ HELP = "find the dot grid in every photo of a survey and calibrate every camera 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("surveys", nargs="+", metavar="SURVEY.json", help="survey file(s) (domino-survey/1)")
+    parser.add_argument("surveys", nargs="*", metavar="SURVEY.json", help="survey file(s) (domino-survey/1)")
+    parser.add_argument("--from-blend", nargs="?", const="", metavar="FILE.blend",
+                        help="calibrate the cameras of a .blend (photo and grid set in the Calibrate panel); "
+                             "without FILE: the file Blender has open")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--polarity", choices=("light", "dark", "auto"), help="dot polarity (default: the survey's)")
     parser.add_argument("--sigma-px", type=float, help="dot localisation std in px (default: from the residuals)")
@@ -34,6 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.from_blend is not None:
+        if args.surveys:
+            raise InputError("give survey files or --from-blend, not both")
+        return _run_from_blend(args)
+    if not args.surveys:
+        raise InputError("give at least one SURVEY.json (or --from-blend FILE.blend)")
     out_root = output_dir(args.out)
     surveys = [load_survey(p) for p in args.surveys]          # all inputs validated before any work
     opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
@@ -96,3 +106,49 @@ def write_undistorted_photos(run_, out: Path) -> dict:
         if ok:
             photos[o.name] = atomic_write_bytes(out / "undistorted" / f"{o.name}.png", buf.tobytes())
     return photos
+
+
+def _run_from_blend(args: argparse.Namespace) -> int:
+    """Calibrate the camera objects of a .blend that have a photo, saving DIR/calibrated.blend beside
+    result.json (the opened file with calibrated cameras added; the original file is not touched)."""
+    if not have_bpy():
+        raise InputError("--from-blend needs Blender (run it with `blender -b -c domino` or the bpy venv)")
+    import bpy
+
+    from ..bridge import result_scene, scene_survey
+
+    if args.from_blend:
+        path = Path(args.from_blend)
+        if not path.is_file():
+            raise InputError(f"{args.from_blend}: file not found (check the path)")
+        try:
+            bpy.ops.wm.open_mainfile(filepath=str(path.resolve()))
+        except RuntimeError as exc:
+            raise InputError(f"{args.from_blend}: Blender cannot open it ({exc}); is it a .blend file?") from None
+    elif not bpy.data.filepath:
+        raise InputError("--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)")
+    out = output_dir(args.out)
+    scene = bpy.context.scene
+    objs = [o for o in scene.objects if o.type == "CAMERA" and getattr(o, "domino", None) is not None
+            and o.domino.photo_path and o.domino.role != "CALIBRATED_CAMERA"]
+    if not objs:
+        raise InputError(f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "
+                         "(set Photo and the grid in the Calibrate panel)")
+    survey = scene_survey.survey_from_objects(objs, scene)
+    prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
+    run_ = calibrate_survey(survey, opts, progress=prog)
+    photos = write_undistorted_photos(run_, out)
+    entries = {c["name"]: c for c in run_.result["cameras"]}
+    for o in run_.cameras:
+        if o.status == "ok":
+            result_scene.add_calibrated_camera(scene, o.name, o.camera, entries[o.name],
+                                               photo_path=str(photos[o.name]) if o.name in photos else None)
+    result_scene.store_result_text(run_.result)
+    if not args.no_blend:
+        result_scene.save_blend_atomic(out / "calibrated.blend")
+    write_json(out / "result.json", run_.result)
+    s = run_.result["summary"]
+    print(f"{bpy.data.filepath or 'open file'}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras "
+          f"calibrated -> {out / 'result.json'}")
+    return 1 if s["cameras_failed"] else 0

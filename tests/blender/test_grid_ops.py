@@ -61,3 +61,17 @@ def test_calibrate_selected_camera_from_photo(addon, photo_camera, capsys):
     assert abs(cam.f_mm / shot.camera.f_mm - 1) < 0.01
     assert made.data.background_images[0].image is not None       # undistorted photo behind it
     assert "px RMS" in capsys.readouterr().out
+
+
+def test_calibrate_from_blend_headless(addon, photo_camera, tmp_path, capsys):
+    obj, shot = photo_camera
+    src = tmp_path / "site.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(src))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    out = tmp_path / "batch"
+    assert addon.cli.main(["calibrate", "--from-blend", str(src), "--out", str(out), "--quiet"]) == 0
+    result = __import__("json").loads((out / "result.json").read_text())
+    assert result["cameras"][0]["name"] == "cam07" and result["cameras"][0]["status"] == "ok"
+    assert (out / "calibrated.blend").is_file()
+    assert addon.cli.main(["calibrate", "--from-blend", str(tmp_path / "missing.blend"), "--out", str(out)]) == 2
+    assert "missing.blend" in capsys.readouterr().err
