@@ -1,17 +1,90 @@
-"""`plan`: not implemented yet (see the issue tracker); exits 2 with a message until it lands."""
+"""`plan SITE.json --out DIR`: tile layout and leapfrog steps for the planned cameras (CONTRACT.md).
+
+Writes ``DIR/plan.json`` (``domino-plan/1``), ``DIR/survey.json`` (``domino-survey/1`` skeleton,
+planned cameras only, no images), one crew sheet per step in ``DIR/crew_sheets/`` and the
+coverage maps ``DIR/coverage_density.png`` / ``DIR/coverage_overlap.png``. Exit 0 when every
+camera is planned, 1 when any is not (reasons in plan.json and on stderr), 2 for a bad site file.
+"""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 NAME = "plan"
-HELP = "plan (not implemented yet)"
+HELP = "tile layout and leapfrog steps for the planned cameras; writes a survey skeleton"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("site", metavar="SITE.json", help="site file (format domino-site/1)")
+    parser.add_argument("--out", metavar="DIR", required=True, help="output folder (created if missing)")
+    parser.add_argument("--order", choices=("auto", "tsp", "site"), default="auto",
+                        help="camera order: shortest walking path (tsp), the site file's order, or the better "
+                             "of both (auto, default)")
+    parser.add_argument("--min-quality", type=float, default=None, metavar="R",
+                        help="accept grids spanning at least R times the image area of a camera's best grid "
+                             "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves")
+    parser.add_argument("--margin-px", type=float, default=None, metavar="PX",
+                        help="keep grid dots this many pixels inside the image border (default 8)")
+    parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
+    parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
+    parser.add_argument("--resolution", type=float, default=0.05, metavar="M",
+                        help="coverage raster cell size in metres (default 0.05)")
+    parser.add_argument("--progress", action="store_true", help="report progress on stderr")
+
+
+def _throttled_progress():
+    from ..core.progress import stderr_progress
+
+    inner = stderr_progress("domino plan")
+    last = {"frac": -1.0}
+
+    def _p(done: int, total: int, message: str) -> None:
+        frac = done / total if total else 1.0
+        if frac >= 1.0 or frac - last["frac"] >= 0.1:
+            last["frac"] = frac
+            inner(done, total, message)
+
+    return _p
 
 
 def run(args: argparse.Namespace) -> int:
-    sys.stderr.write("domino plan: not implemented yet in this version of Domino Grid\n")
-    return 2
+    from ..core.errors import InputError
+    from ..core.leapfrog import PlanOptions, plan_site
+    from ..core.plan_io import write_plan_outputs
+    from ..core.site import load_site
+
+    site = load_site(args.site)
+    kw = {"order": args.order}
+    if args.min_quality is not None:
+        if not 0.0 < args.min_quality <= 1.0:
+            raise InputError("must be in (0, 1], e.g. 0.5", field="--min-quality")
+        kw["min_quality_ratio"] = args.min_quality
+    if args.margin_px is not None:
+        if not 0.0 <= args.margin_px < 100:
+            raise InputError("must be between 0 and 100 pixels, e.g. 8", field="--margin-px")
+        kw["margin_px"] = args.margin_px
+    if not args.resolution > 0:
+        raise InputError("must be a positive cell size in metres, e.g. 0.05", field="--resolution")
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise InputError("exists and is not a folder; give a folder for the outputs", path=args.out)
+    progress = _throttled_progress() if args.progress else None
+    plan = plan_site(site, PlanOptions(**kw), progress=progress)
+    coverage = None
+    if not args.no_coverage:
+        from ..core.coverage import coverage_for_site
+
+        coverage = coverage_for_site(site, resolution_m=args.resolution)
+    written = write_plan_outputs(site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage,
+                                 coverage_maps=not args.no_coverage)
+    n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
+    n_planned, n_all = len(plan.cameras), len(site.cameras)
+    sys.stdout.write(f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
+                     f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
+                     + (f", {n_sheets} crew sheets" if n_sheets else "")
+                     + (", coverage maps" if "coverage_density" in written else "") + "\n")
+    for w in plan.warnings:
+        sys.stderr.write(f"domino plan: warning: {w}\n")
+    for name, reason in plan.unplanned:
+        sys.stderr.write(f"domino plan: {name} not planned: {reason}\n")
+    return 0 if not plan.unplanned else 1
