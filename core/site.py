@@ -35,7 +35,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -441,21 +440,10 @@ def site_to_dict(site: Site) -> dict:
 
 
 def write_json_atomic(path, obj) -> str:
-    """Write JSON through a temporary file in the same folder and ``os.replace`` (atomic)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, indent=1)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write JSON atomically (core.survey_io.write_json); returns the path as a string."""
+    from .survey_io import write_json
+
+    return str(write_json(path, obj))
 
 
 def save_site(site: Site, path) -> str:
