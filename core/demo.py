@@ -52,10 +52,6 @@ def plan_demo(site: Site, seed: int = DEMO_SEED) -> DemoPlan:
         names = ", ".join(f"{n} ({why})" for n, why in plan.unplanned)
         raise PlanningError(f"the sample site could not be fully planned: {names}")
     skeleton = survey_skeleton(site, plan)
-    for cam in skeleton["cameras"]:                       # the planned aim, for predict
-        sc = site.camera(cam["name"])
-        cam["look_at_m"] = list(sc.look_at_m)
-        cam["roll_deg"] = sc.roll_deg
     survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
     planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
     truth = survey_truth(survey0, planned, np.random.default_rng(seed))

@@ -6,7 +6,8 @@ dot (0, 0), ``yaw_deg``, pitches), per-step ``lifted`` (placements taken up for 
 ``cameras`` (a summary per planned photo: step, rows, cols, dots, image spread) and ``stats``.
 
 The survey skeleton lists the planned cameras (sensor fields from the site, ``step``, ``grid``,
-``position_hint_m``; no ``image`` yet) and every placement (``kind``, ``corner_m``, ``yaw_deg``,
+``position_hint_m``, and the planned aim ``look_at_m`` / ``roll_deg`` that ``predict`` uses; no
+``image`` yet) and every placement (``kind``, ``corner_m``, ``yaw_deg``,
 ``steps``, ``adjoins``, ``surveyed`` false, ``sigma_m`` 0.0012, ``sigma_yaw_deg`` 0.05).
 :func:`survey_skeleton_from_dict` reads it back (round trip used by the tests).
 
@@ -70,7 +71,8 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
              "step": c.step, "grid": {"rows": c.grid.rows, "cols": c.grid.cols, "origin_m": _r(c.grid.origin_m, 6),
                                       "row_step_m": _r(c.grid.row_step_m, 6),
                                       "col_step_m": _r(c.grid.col_step_m, 6)},
-             "position_hint_m": _r(c.position_hint_m, 4)}
+             "position_hint_m": _r(c.position_hint_m, 4),
+             "look_at_m": _r(sc.look_at_m, 4), "roll_deg": sc.roll_deg}   # the planned aim, for `predict`
         cams.append(d)
     pls = [{"id": p.id, "kind": p.kind, "corner_m": _r(p.corner_m, 6), "yaw_deg": p.yaw_deg, "steps": list(p.steps),
             "adjoins": list(p.adjoins), "surveyed": bool(p.surveyed),
