@@ -31,10 +31,6 @@ def import_site_into_scene(scene, site) -> dict:
     coll = _collection(scene, "Site")
     built = scene_plan.build_site(scene, floor_polygon_m=np.asarray(site.floor_m), walls_m=site.walls_m.tolist(),
                                   wall_height_m=site.wall_height_m, target=site.target, collection=coll)
-    if built["floor"] is not None and getattr(built["floor"], "domino", None) is not None:
-        built["floor"].domino.role = "FLOOR"
-    if built["walls"] is not None and getattr(built["walls"], "domino", None) is not None:
-        built["walls"].domino.role = "WALL"
     plan_path = site.floorplan_path()
     if plan_path and Path(plan_path).is_file():
         built["floorplan"] = bridge_floorplan.import_floorplan(scene, plan_path,
