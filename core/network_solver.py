@@ -178,6 +178,11 @@ class NetworkOptions:
             converges to the exact optimum).
         polish_iterations: Gauss-Newton iterations (sparse direct solve) after the final stage.
         compute_covariance: compute the a-posteriori covariance.
+        per_photo_noise: with an estimated sigma, also estimate each photo's own dot noise
+            (heteroscedastic weights: the photos' residual variances, shrunk towards the global
+            sigma with ``noise_prior_dof`` pseudo-degrees of freedom); weights and covariance
+            then follow each photo's localisation quality.
+        noise_prior_dof: strength of that shrinkage.
     """
 
     sigma_px: Optional[float] = None
@@ -207,6 +212,8 @@ class NetworkOptions:
     ftol: float = 1e-6
     polish_iterations: int = 10
     compute_covariance: bool = True
+    per_photo_noise: bool = True
+    noise_prior_dof: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -423,6 +430,8 @@ class _Model:
         self.placements = tuple(placements)
         self.options = options
         self.sigma = float(sigma_px)
+        #: per-observation noise scale (1 = the global sigma); set by the per-photo noise stage
+        self.noise_scale = np.ones(len(obs.photo_idx))
         photos = problem.photos
         M, P = len(photos), len(self.placements)
         self.M, self.P = M, P
@@ -603,7 +612,7 @@ class _Model:
         pred = np.column_stack([u, v])
         if not want_jac:
             return pred, None
-        sig = self.sigma
+        sig = self.sigma * self.noise_scale
         K = self.K
         # d(xd, yd)/d(xu, yu) = A^-1, A = a I + 2 k xd xd^T
         a = 1.0 + k * rd2
@@ -612,7 +621,7 @@ class _Model:
         Ai[:, 0, 0] = (1.0 - 2.0 * k * xd * xd / den) / a
         Ai[:, 1, 1] = (1.0 - 2.0 * k * yd * yd / den) / a
         Ai[:, 0, 1] = Ai[:, 1, 0] = (-2.0 * k * xd * yd / den) / a
-        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig       # d(u,v)/d(xu,yu) / sigma
+        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig[:, None, None]   # d(u,v)/d(xu,yu) / sigma
         # intrinsics
         d_f = np.einsum("kab,kb->ka", D, np.column_stack([X, Y]))
         xdv = np.column_stack([xd, yd]) * rd2[:, None]
@@ -681,7 +690,7 @@ class _Model:
 
     def residuals(self, x) -> np.ndarray:
         pred = self._eval(x, False)[0]
-        rep = ((pred - self.uv) / self.sigma).ravel()
+        rep = ((pred - self.uv) / (self.sigma * self.noise_scale)[:, None]).ravel()
         return np.concatenate([rep, self._prior_res(x)])
 
     def jacobian(self, x, colmap=None) -> sp.csr_matrix:
@@ -1359,10 +1368,37 @@ def _apply_splits(obs: Observations, placements: list[Placement], splits, x_pl: 
 
 
 # ============================================================================ sigma
+def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float:
+    """Per-photo dot noise (heteroscedastic weighting); returns the largest relative change.
+
+    Photos differ in how well their dots are located (size of the dots in the image, focus,
+    lighting), and one global sigma over- or under-weights them and mis-states their covariance.
+    Each photo's scale is its residual variance over its degrees of freedom (2 n_j - 8: pose,
+    f, kappa1), shrunk towards the global sigma with ``prior_dof`` pseudo-degrees of freedom
+    (a conjugate prior: a photo with few dots keeps close to the global value).
+    """
+    e2 = np.sum((model.predict_px(x) - model.uv) ** 2, axis=1)
+    pj = model.obs.photo_idx
+    new = model.noise_scale.copy()
+    glob2 = model.sigma ** 2
+    for j in np.unique(pj):
+        m = (pj == j) & np.isfinite(e2)
+        if not m.any():
+            continue
+        dof = max(2.0 * m.sum() - 8.0, 1.0)
+        v = float(np.sum(e2[m]) / glob2)                       # residual SS in units of the global sigma^2
+        s2 = (v + prior_dof) / (dof + prior_dof)
+        new[pj == j] = np.sqrt(s2)
+    new /= np.exp(np.mean(np.log(new)))                        # keep the global sigma meaningful
+    change = float(np.max(np.abs(new / model.noise_scale - 1.0)))
+    model.noise_scale = new
+    return change
+
+
 def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray) -> float:
     """Localisation sigma from the residuals: RSS_px / (rows - params - chi2_priors)."""
     r = model.residuals(x)
-    rep = r[:2 * model.K] * model.sigma
+    rep = r[:2 * model.K] * model.sigma          # residuals / noise_scale: unit-weight px
     pri = r[2 * model.K:]
     dof = r.size - int(free.sum()) - float(pri @ pri)
     dof = max(dof, 1.0)
@@ -1484,7 +1520,7 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
         warnings += [w for w in _gauge_anchors(problem, obs, placements)[1] if w not in warnings]
     call(progress, 3, total_steps, "final least squares on inliers")
     sigma_est = False
-    for _it in range(4):
+    for _it in range(6):
         x, n = _solve_stage(model, x, model.free_self, "linear", o)
         nfev += n
         if o.sigma_px is not None:
@@ -1494,6 +1530,8 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
         change = abs(s_new - model.sigma) / model.sigma
         model.sigma = s_new
         sigma = s_new
+        if o.per_photo_noise:
+            change = max(change, _update_noise_scale(model, x, o.noise_prior_dof))
         if change < 0.02:
             break
     call(progress, 4, total_steps, "covariance")

@@ -1,7 +1,7 @@
 """Ground truth for a planned survey: how the site really is when the crew lays the plan.
 
 Used by the demo and the end-to-end tests: from a survey skeleton (``plan`` output) make
-- the TRUE placements: each tile laid against the one it adjoins, its error relative to it
+- the TRUE placements: each tile laid against the one(s) it adjoins, its error relative to each
   N(0, sigma_m) in x and y and N(0, sigma_yaw_deg) in yaw, accumulating along the deployment
   (Olsen & Hoover 2001 Sec. 5); the first placement (the anchor) lies at its nominal pose;
 - the TRUE cameras: the planned ones as really mounted (position and aim off by a few cm and
@@ -20,49 +20,77 @@ from ..transforms import rotvec_to_matrix
 from .views import rng_from
 
 
-def _relative_pose(child: Placement, parent: Placement) -> tuple[np.ndarray, float]:
-    """Nominal pose of ``child`` in ``parent``'s tile frame: (xy (2,), yaw_deg)."""
-    d = np.asarray(child.corner_m) - np.asarray(parent.corner_m)
-    return d @ yaw_matrix(parent.yaw_deg), child.yaw_deg - parent.yaw_deg
-
-
 def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *, sigma_m: float | None = None,
                     sigma_yaw_deg: float | None = None) -> tuple[Placement, ...]:
-    """The placements as laid on site (same ids, true ``corner_m`` / ``yaw_deg``).
+    """The placements as laid on site (same ids, true ``corner_m`` / ``yaw_deg``), drawn from the
+    very prior the joint solver assumes.
 
-    Each placement's parent is the first placement it ``adjoins`` that was laid before it; a
-    placement with no parent lies at its nominal pose. ``sigma_m`` / ``sigma_yaw_deg`` default to
-    each placement's own prior (``sigma_m``, ``sigma_yaw_deg``), else 1.2 mm / 0.05 deg.
+    Every ``adjoins`` edge says: the placement's pose relative to the adjoined one is the nominal
+    relative pose, off by N(0, sigma_m) in world x and y and N(0, sigma_yaw_deg) in yaw; a surveyed
+    placement is off its nominal pose by its own sigmas. A tile laid against two tiles is tied to
+    both, so the errors of all edges are drawn independently and the poses are their least-squares
+    consensus (a sample of the Gaussian Markov field of the priors, linearised in yaw). Each group
+    of placements tied to no surveyed one keeps its first placement at the nominal pose (the gauge
+    the solver uses). ``sigma_m`` / ``sigma_yaw_deg`` override the placements' own (default 1.2 mm,
+    0.05 deg).
     """
     rng = rng_from(rng)
-    by_id = {p.id: p for p in placements}
-    true: dict[str, Placement] = {}
-    pending = list(placements)
-    while pending:
-        progressed = False
-        for p in list(pending):
-            parents = [a for a in p.adjoins if a in by_id]
-            laid = [a for a in parents if a in true]
-            if parents and not laid:
+    pl = list(placements)
+    idx = {p.id: i for i, p in enumerate(pl)}
+    n = len(pl)
+    rows, rhs = [], []
+
+    def add(coeffs: dict, sigma: float) -> None:
+        row = np.zeros(3 * n)
+        for k, v in coeffs.items():
+            row[k] = v
+        rows.append(row / sigma)
+        rhs.append(rng.normal(0.0, 1.0))
+
+    for p in pl:
+        c = idx[p.id]
+        s = sigma_m if sigma_m is not None else (p.sigma_m or 0.0012)
+        sy = np.radians(sigma_yaw_deg if sigma_yaw_deg is not None else (p.sigma_yaw_deg or 0.05))
+        for a in p.adjoins:
+            if a not in idx:
                 continue
-            if not laid:
-                true[p.id] = p
-            else:
-                parent_nom, parent_true = by_id[laid[0]], true[laid[0]]
-                rel_xy, rel_yaw = _relative_pose(p, parent_nom)
-                s = sigma_m if sigma_m is not None else (p.sigma_m or 0.0012)
-                sy = sigma_yaw_deg if sigma_yaw_deg is not None else (p.sigma_yaw_deg or 0.05)
-                corner = (np.asarray(parent_true.corner_m) + yaw_matrix(parent_true.yaw_deg) @ rel_xy
-                          + rng.normal(0.0, s, 2))
-                yaw = parent_true.yaw_deg + rel_yaw + rng.normal(0.0, sy)
-                true[p.id] = Placement(p.id, p.kind, tuple(corner), float(yaw), p.steps, p.adjoins, p.surveyed,
-                                       p.sigma_m, p.sigma_yaw_deg)
-            pending.remove(p)
-            progressed = True
-        if not progressed:      # a cycle of adjoins with nothing laid first: lay one at nominal
-            true[pending[0].id] = pending[0]
-            pending.pop(0)
-    return tuple(true[p.id] for p in placements)
+            q = pl[idx[a]]
+            j = idx[a]
+            # d(corner_c) - d(corner_q) - dR(yaw_q)/dyaw (corner_c - corner_q)_nominal d(yaw_q) = e_xy
+            rel = np.asarray(p.corner_m) - np.asarray(q.corner_m)
+            perp = np.array([-rel[1], rel[0]])
+            for axis in (0, 1):
+                add({3 * c + axis: 1.0, 3 * j + axis: -1.0, 3 * j + 2: -perp[axis]}, s)
+            add({3 * c + 2: 1.0, 3 * j + 2: -1.0}, sy)
+        if p.surveyed:
+            for axis in (0, 1):
+                add({3 * c + axis: 1.0}, s)
+            add({3 * c + 2: 1.0}, sy)
+    # gauge: the first placement of every group not tied to a surveyed one stays at nominal
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for p in pl:
+        for a in p.adjoins:
+            if a in idx:
+                parent[find(idx[p.id])] = find(idx[a])
+    anchored = {find(idx[p.id]) for p in pl if p.surveyed}
+    for p in pl:
+        r = find(idx[p.id])
+        if r not in anchored:
+            anchored.add(r)
+            for k in range(3):
+                add({3 * idx[p.id] + k: 1.0}, 1e-12)
+    A, b = np.array(rows), np.array(rhs)
+    b[np.abs(A).max(axis=1) > 1e11] = 0.0                 # the gauge rows are exact zeros
+    d = np.linalg.lstsq(A, b, rcond=None)[0].reshape(n, 3)
+    return tuple(Placement(p.id, p.kind, tuple(np.asarray(p.corner_m) + d[i, :2]), float(p.yaw_deg + np.degrees(d[i, 2])),
+                           p.steps, p.adjoins, p.surveyed, p.sigma_m, p.sigma_yaw_deg) for i, p in enumerate(pl))
 
 
 def true_camera(planned: TsaiCamera, rng, *, position_sigma_m: float = 0.03, aim_sigma_deg: float = 1.0,
