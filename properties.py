@@ -8,6 +8,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import (
     BoolProperty,
+    CollectionProperty,
     EnumProperty,
     FloatProperty,
     FloatVectorProperty,
@@ -31,6 +32,16 @@ POLARITIES = (
     ("light", "Light", "Light dots on a dark board"),
     ("dark", "Dark", "Dark dots on a light board"),
 )
+
+
+class DOMINO_PG_coverage_note(bpy.types.PropertyGroup):
+    """A coverage warning or blind spot (Update Coverage); ``name`` is the camera ("" for a blind spot)."""
+
+    kind: StringProperty(name="Kind", default="", description="near_nadir, grazing, no_floor, tiny_dots, "
+                                                              "axis_misses_floor or blind_spot")
+    message: StringProperty(name="Message", default="")
+    area_m2: FloatProperty(name="Area (m²)", default=0.0, precision=2)
+    location_m: FloatVectorProperty(name="Centre (m)", size=2, default=(0.0, 0.0), description="World XY")
 
 
 class DOMINO_PG_object(bpy.types.PropertyGroup):
@@ -67,6 +78,14 @@ class DOMINO_PG_object(bpy.types.PropertyGroup):
                                                 ("half_length", "Half length", ""),
                                                 ("half_width", "Half width", "")), default="dotted")
     placement_id: StringProperty(name="Placement", default="")
+    # planned camera: predicted accuracy (Predict Accuracy; read-only in the UI)
+    predicted_centre_std_mm: FloatProperty(name="Predicted centre std (mm)", default=0.0, precision=1,
+                                           description="Predicted std of the camera centre (network solve when "
+                                                       "the plan has placements), norm over x, y, z")
+    predicted_single_std_mm: FloatProperty(name="Single-view centre std (mm)", default=0.0, precision=1,
+                                           description="Predicted std of the camera centre from its own photo only")
+    predicted_floor_error_mm: FloatProperty(name="Floor error (mm)", default=0.0, precision=1,
+                                            description="Median predicted back-projection error std on the floor")
 
 
 class DOMINO_PG_scene(bpy.types.PropertyGroup):
@@ -90,9 +109,25 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
                                       description="True distance between the two measure points")
     show_planned: BoolProperty(name="Planned cameras", default=True)
     show_calibrated: BoolProperty(name="Calibrated cameras", default=True)
+    # planning (bridge/scene_site.py, operators/plan.py)
+    lattice_custom: BoolProperty(name="Custom lattice", default=False,
+                                 description="Use the lattice origin and yaw below instead of the site's "
+                                             "(tile corners on the floor's corner)")
+    lattice_origin_m: FloatVectorProperty(name="Dot (0, 0)", size=2, default=(0.255, 0.191), unit="LENGTH",
+                                          description="World XY of lattice dot (0, 0)")
+    lattice_yaw_deg: FloatProperty(name="Lattice yaw (deg)", default=0.0,
+                                   description="Direction of the tiles' length, counter-clockwise from +X")
+    step_timeline: BoolProperty(name="Steps on timeline", default=True,
+                                description="Frame N (from the scene's start frame) shows leapfrog step N")
+    plan_summary: StringProperty(name="Plan", default="", description="Summary of the last plan")
+    coverage_resolution_m: FloatProperty(name="Coverage cell", default=0.05, min=0.005, max=1.0, unit="LENGTH",
+                                         description="Raster cell size of the coverage and error maps")
+    coverage_summary: StringProperty(name="Coverage", default="", description="Summary of the last coverage update")
+    coverage_notes: CollectionProperty(type=DOMINO_PG_coverage_note, name="Coverage notes")
+    prediction_summary: StringProperty(name="Prediction", default="", description="Summary of the last prediction")
 
 
-classes = (DOMINO_PG_object, DOMINO_PG_scene)
+classes = (DOMINO_PG_coverage_note, DOMINO_PG_object, DOMINO_PG_scene)
 
 
 def register_properties() -> None:

@@ -2,7 +2,9 @@
 
 Classes register in dependency order (pointed-to PropertyGroups first, parent panels before
 children) and unregister in mirror order; side effects (properties, CLI command) are added after
-the classes and removed first. Registration errors are never swallowed.
+the classes and removed first. Operator modules may define ``register()`` / ``unregister()``
+hooks (e.g. app handlers): called after the properties in OPERATOR_MODULES order, and before
+them in reverse order on unregister. Registration errors are never swallowed.
 """
 from __future__ import annotations
 
@@ -25,6 +27,10 @@ def register() -> None:
     global _cli_handle
     _register_classes()
     properties.register_properties()
+    for module in OPERATOR_MODULES:          # optional per-module hooks (handlers), after the properties
+        hook = getattr(module, "register", None)
+        if hook is not None:
+            hook()
     _cli_handle = bpy.utils.register_cli_command("domino", _cli_command)
 
 
@@ -33,5 +39,9 @@ def unregister() -> None:
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
+    for module in reversed(OPERATOR_MODULES):
+        hook = getattr(module, "unregister", None)
+        if hook is not None:
+            hook()
     properties.unregister_properties()
     _unregister_classes()

@@ -14,6 +14,7 @@ from . import scene_plan, units
 INSPECT_COLLECTION = "Inspection"
 DOT_MARK_M = 0.04          # side of the square marking a back-projected dot
 OVERLAY_Z_M = 0.002        # overlays float 2 mm above the floor (tiles' dots are at z = 0)
+OVERLAY_KEY = "domino_overlay"   # tag of overlay objects that remove_overlays() replaces
 
 
 def camera_colour(i: int, n: int) -> tuple[float, float, float, float]:
@@ -92,6 +93,18 @@ def add_footprints(scene, cameras: dict, site: Site | None = None) -> list:
     if floor is None:
         return []
     cov = compute_coverage(list(cameras.items()), floor, walls, height)
+    objs = add_footprint_outlines(scene, cov, coll)
+    objs.append(add_overlap_heatmap(scene, cov))
+    return objs
+
+
+def add_footprint_outlines(scene, cov, collection, *, tag: str | None = None) -> list:
+    """One edge-loop object per camera of a :class:`core.coverage.CoverageResult`: the outline(s) of
+    the floor it sees, ``OVERLAY_Z_M`` above the floor, in the camera's colour (``obj.color``).
+
+    Objects are named ``"<camera> footprint"``, linked to ``collection``, never rendered, and carry
+    ``obj[OVERLAY_KEY] = tag`` when ``tag`` is given (:func:`remove_overlays` removes them).
+    """
     objs = []
     for i, c in enumerate(cov.cameras):
         verts, edges = [], []
@@ -103,33 +116,48 @@ def add_footprints(scene, cameras: dict, site: Site | None = None) -> list:
         mesh.from_pydata(verts, edges, [])
         obj = bpy.data.objects.new(f"{c.name} footprint", mesh)
         obj.color = camera_colour(i, len(cov.cameras))
-        coll.objects.link(obj)
+        obj.hide_render = True
+        if tag is not None:
+            obj[OVERLAY_KEY] = tag
+        collection.objects.link(obj)
         objs.append(obj)
-    objs.append(add_overlap_heatmap(scene, cov))
     return objs
 
 
-def add_overlap_heatmap(scene, cov):
-    """A plane over the floor's bounding box textured with the overlap count (cameras per point)."""
-    rgb = overlap_rgb(cov)                       # (rows, cols, 3) uint8, row 0 = north (top)
+def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, z_m: float = OVERLAY_Z_M / 2,
+                    alpha=0.6, tag: str | None = None, image_name: str | None = None):
+    """A horizontal plane over ``extent_m`` showing an RGB raster (emission, nearest-pixel lookup).
+
+    Args:
+        rgb: (rows, cols, 3) uint8, row 0 = north (largest y), as core.coverage renders rasters.
+        extent_m: (x0, x1, y0, y1) world metres covered by the raster's outer cell edges.
+        name: object and mesh name.
+        collection: collection to link the object to.
+        z_m: plane height, metres.
+        alpha: image alpha, a number or a (rows, cols) array (e.g. 0 outside the floor).
+        tag: stored as ``obj[OVERLAY_KEY]`` (:func:`remove_overlays`).
+        image_name: image and material name (default ``name``; existing ones are reused).
+
+    Returns:
+        The plane object (never rendered: ``hide_render``).
+    """
+    image_name = image_name or name
     rows, cols = rgb.shape[:2]
-    img = bpy.data.images.get("Domino overlap") or bpy.data.images.new("Domino overlap", cols, rows, alpha=True)
+    img = bpy.data.images.get(image_name) or bpy.data.images.new(image_name, cols, rows, alpha=True)
     if tuple(img.size) != (cols, rows):
         img.scale(cols, rows)
-    rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0,            # Blender rows start at the bottom
-                           np.full((rows, cols, 1), 0.6, np.float32)], axis=2)
+    a = np.broadcast_to(np.asarray(alpha, np.float32), (rows, cols))[::-1, :, None]
+    rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, a], axis=2)   # Blender rows start at the bottom
     img.pixels.foreach_set(rgba.ravel())
     img.pack()
-    r = cov.raster
-    x0, x1 = r.x0_m, r.x0_m + cols * r.resolution_m
-    y1, y0 = r.y1_m, r.y1_m - rows * r.resolution_m
-    verts = [tuple(units.m_to_bu(scene, [x, y, OVERLAY_Z_M / 2])) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))]
-    mesh = bpy.data.meshes.new("Overlap heatmap")
+    x0, x1, y0, y1 = (float(v) for v in extent_m)
+    verts = [tuple(units.m_to_bu(scene, [x, y, z_m])) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))]
+    mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(verts, [], [(0, 1, 2, 3)])
     uv = mesh.uv_layers.new(name="UVMap")
     for loop, st in zip(uv.data, ((0, 0), (1, 0), (1, 1), (0, 1))):
         loop.uv = st
-    mat = bpy.data.materials.get("Domino overlap") or bpy.data.materials.new("Domino overlap")
+    mat = bpy.data.materials.get(image_name) or bpy.data.materials.new(image_name)
     if bpy.app.version < (5, 0, 0):
         mat.use_nodes = True
     nt = mat.node_tree
@@ -142,7 +170,33 @@ def add_overlap_heatmap(scene, cov):
     nt.links.new(tex.outputs["Color"], em.inputs["Color"])
     nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
     mesh.materials.append(mat)
-    obj = bpy.data.objects.new("Overlap heatmap", mesh)
-    _collection(scene, INSPECT_COLLECTION).objects.link(obj)
+    obj = bpy.data.objects.new(name, mesh)
+    collection.objects.link(obj)
     obj.hide_render = True
+    if tag is not None:
+        obj[OVERLAY_KEY] = tag
     return obj
+
+
+def raster_extent_m(raster) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) world metres of a :class:`core.coverage.FloorRaster`'s outer cell edges."""
+    rows, cols = raster.shape
+    return (raster.x0_m, raster.x0_m + cols * raster.resolution_m, raster.y1_m - rows * raster.resolution_m,
+            raster.y1_m)
+
+
+def add_overlap_heatmap(scene, cov):
+    """A plane over the floor's bounding box textured with the overlap count (cameras per point)."""
+    return add_image_plane(scene, overlap_rgb(cov), raster_extent_m(cov.raster), "Overlap heatmap",
+                           collection=_collection(scene, INSPECT_COLLECTION), image_name="Domino overlap")
+
+
+def remove_overlays(scene, tag: str) -> int:
+    """Delete the objects carrying ``obj[OVERLAY_KEY] == tag`` (and their meshes); returns how many."""
+    objs = [o for o in scene.objects if o.get(OVERLAY_KEY) == tag]
+    for o in objs:
+        me = o.data if o.type == "MESH" else None
+        bpy.data.objects.remove(o, do_unlink=True)
+        if me is not None and me.users == 0:
+            bpy.data.meshes.remove(me)
+    return len(objs)

@@ -30,6 +30,7 @@ albedo map made in numpy (:func:`concrete_albedo`) and packed into the .blend.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import math
 
@@ -52,6 +53,10 @@ PLACEMENT_KEY = "domino_placement"
 ROLE_KEY = "domino_role"
 STEP_KEY = "domino_step"
 TILE_GEOMETRY_KEY = "domino_tile_geometry"
+#: JSON {"floor_m" (metres, as given), "mesh": mesh_fingerprint} on the floor object (bridge/scene_site.py).
+FLOOR_KEY = "domino_floor_m"
+#: JSON {"walls_m", "height_m", "thickness_m", "mesh"} on the walls object (bridge/scene_site.py).
+WALLS_KEY = "domino_walls_m"
 
 MATERIAL_BOARD = "Domino Board"
 MATERIAL_DOT = "Domino Dot"
@@ -233,6 +238,13 @@ def _mesh_from(name: str, verts_bu, faces, material_idx=None, uvs=None):
     return me
 
 
+def mesh_fingerprint(me) -> str:
+    """A digest of a mesh's vertex coordinates and face count: unchanged digest = untouched mesh."""
+    co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    return hashlib.sha1(co.tobytes() + str(len(me.polygons)).encode()).hexdigest()
+
+
 def _polygon_m(floor_polygon_m, what: str) -> np.ndarray:
     p = np.asarray(floor_polygon_m, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3 or not np.all(np.isfinite(p)):
@@ -258,8 +270,9 @@ def build_floor(scene, floor_polygon_m, *, collection=None, texture: bool = True
         name: object name.
 
     Returns:
-        The floor object (custom property ``domino_role = "floor"``). Its UV map holds world XY in
-        metres, so the texture scale does not depend on the scene's unit scale.
+        The floor object (custom property ``domino_role = "floor"``; ``domino_floor_m`` keeps the
+        polygon as given, JSON). Its UV map holds world XY in metres, so the texture scale does
+        not depend on the scene's unit scale.
 
     Raises:
         ValueError: fewer than 3 points, non-finite values or zero area.
@@ -274,9 +287,11 @@ def build_floor(scene, floor_polygon_m, *, collection=None, texture: bool = True
         p = p[::-1]                                       # counter-clockwise: normal +Z
     s = units.metres_per_bu(scene)
     verts = np.column_stack([p, np.full(len(p), FLOOR_Z_M)]) / s
+    given = _polygon_m(floor_polygon_m, "floor polygon")
     me = _mesh_from(name, verts, [list(range(len(p)))], uvs=p)
     me.materials.append(_floor_material(texture))
     obj = bpy.data.objects.new(name, me)
+    obj[FLOOR_KEY] = json.dumps({"floor_m": given.tolist(), "mesh": mesh_fingerprint(me)})
     _set_role(obj, "floor")
     _link(obj, collection, scene)
     return obj
@@ -292,7 +307,8 @@ def build_walls(scene, walls_m, height_m: float = 2.5, *, collection=None,
         thickness_m: wall thickness, centred on the segment.
 
     Returns:
-        The walls object (``domino_role = "walls"``), or None when ``walls_m`` is empty.
+        The walls object (``domino_role = "walls"``; ``domino_walls_m`` keeps the segments, height
+        and thickness, JSON), or None when ``walls_m`` is empty.
 
     Raises:
         ValueError: a segment that is not two finite points, has zero length, or a non-positive
@@ -326,6 +342,8 @@ def build_walls(scene, walls_m, height_m: float = 2.5, *, collection=None,
     me = _mesh_from(name, np.asarray(verts) / s, faces)
     me.materials.append(_plain_material(MATERIAL_WALL, (0.62, 0.60, 0.56), 0.9))
     obj = bpy.data.objects.new(name, me)
+    obj[WALLS_KEY] = json.dumps({"walls_m": [seg.tolist() for seg in segs], "height_m": float(height_m),
+                                 "thickness_m": float(thickness_m), "mesh": mesh_fingerprint(me)})
     _set_role(obj, "walls")
     _link(obj, collection, scene)
     return obj

@@ -11,11 +11,10 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..bridge import cameras as bridge_cameras
 from ..bridge import floorplan as bridge_floorplan
-from ..bridge import scene_plan, units
+from ..bridge import scene_plan, scene_site, units
 from ..core.errors import DominoError
 from ..core.site import load_site
 
-SITE_TEXT = "domino_site.json"
 MEASURE_A, MEASURE_B = "Measure A", "Measure B"
 
 
@@ -29,6 +28,7 @@ def _collection(scene, name: str):
 def import_site_into_scene(scene, site) -> dict:
     """Floor, walls, floorplan and planned cameras of ``site`` as Blender objects (returns them)."""
     coll = _collection(scene, "Site")
+    scene_site.remember_site(scene, site)
     built = scene_plan.build_site(scene, floor_polygon_m=np.asarray(site.floor_m), walls_m=site.walls_m.tolist(),
                                   wall_height_m=site.wall_height_m, target=site.target, collection=coll)
     plan_path = site.floorplan_path()
@@ -79,9 +79,6 @@ class DOMINO_OT_import_site(bpy.types.Operator):
             return {"CANCELLED"}
         built = import_site_into_scene(context.scene, site)
         context.scene.domino.site_path = path
-        txt = bpy.data.texts.get(SITE_TEXT) or bpy.data.texts.new(SITE_TEXT)
-        txt.clear()
-        txt.write(Path(path).read_text())
         self.report({"INFO"}, f"{Path(path).name}: {len(built['cameras'])} planned cameras, "
                               f"{len(site.walls_m)} walls, floor {len(site.floor_m)} corners")
         return {"FINISHED"}

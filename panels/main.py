@@ -35,7 +35,10 @@ class DOMINO_PT_site(_SubPanel, bpy.types.Panel):
         layout.prop(props, "site_path")
         _draw_ops(layout, ("domino.import_site", "domino.import_floorplan", "domino.add_measure_points"))
         layout.prop(props, "measure_distance_m")
-        _draw_ops(layout, ("domino.scale_floorplan",))
+        _draw_ops(layout, ("domino.scale_floorplan", "domino.export_site"))
+        obj = context.active_object
+        if obj is not None:
+            layout.prop(obj.domino, "role", text=f"{obj.name} role")
 
 
 class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
@@ -55,9 +58,32 @@ class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
         col.prop(props, "inventory_blank")
         col.prop(props, "inventory_half_length")
         col.prop(props, "inventory_half_width")
-        layout.prop(props, "active_step")
-        _draw_ops(layout, ("domino.add_tile", "domino.plan_leapfrog", "domino.show_step",
-                           "domino.export_dot_template"))
+        col = layout.column(heading="Lattice", align=True)
+        col.prop(props, "lattice_custom")
+        if props.lattice_custom:
+            col.prop(props, "lattice_origin_m")
+            col.prop(props, "lattice_yaw_deg")
+        if _registered("domino.add_tile"):
+            row = layout.row(align=True)
+            row.label(text="Add tile")
+            for kind, label in (("dotted", "Dotted"), ("blank", "Blank"), ("half_length", "Half L"),
+                                ("half_width", "Half W")):
+                row.operator("domino.add_tile", text=label).kind = kind
+        _draw_ops(layout, ("domino.snap_tiles", "domino.fill_region", "domino.plan_leapfrog"))
+        if props.plan_summary:
+            layout.label(text=props.plan_summary, icon="INFO")
+        row = layout.row(align=True)
+        if _registered("domino.show_step"):
+            row.operator("domino.show_step", text="", icon="TRIA_LEFT").delta = -1
+            row.prop(props, "active_step")
+            row.operator("domino.show_step", text="", icon="TRIA_RIGHT").delta = 1
+            row = layout.row(align=True)
+            row.operator("domino.show_step", text="Show Step")
+            row.operator("domino.show_step", text="Show All").show_all = True
+        else:
+            row.prop(props, "active_step")
+        layout.prop(props, "step_timeline")
+        _draw_ops(layout, ("domino.export_dot_template",))
 
 
 class DOMINO_PT_cameras(_SubPanel, bpy.types.Panel):
@@ -67,8 +93,33 @@ class DOMINO_PT_cameras(_SubPanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.use_property_decorate = False
+        props = context.scene.domino
         obj = context.active_object
-        _draw_ops(layout, ("domino.add_planned_camera", "domino.update_coverage"))
+        _draw_ops(layout, ("domino.add_planned_camera", "domino.update_coverage", "domino.predict_accuracy"))
+        col = layout.column(align=True)
+        col.prop(props, "sigma_px")
+        col.prop(props, "coverage_resolution_m")
+        planned = [o for o in context.scene.objects if o.type == "CAMERA" and o.domino.role == "PLANNED_CAMERA"]
+        if planned:
+            box = layout.box()
+            box.label(text=f"Planned cameras ({len(planned)})", icon="OUTLINER_OB_CAMERA")
+            for o in sorted(planned, key=lambda o: o.name)[:40]:
+                d = o.domino
+                step = f"step {d.step}, {d.grid_rows}x{d.grid_cols}" if d.step >= 0 else "not planned"
+                std = f", ± {d.predicted_centre_std_mm:.1f} mm" if d.predicted_centre_std_mm > 0 else ""
+                box.label(text=f"{o.name}: {step}{std}", icon="RADIOBUT_ON" if o == obj else "RADIOBUT_OFF")
+        if props.coverage_summary:
+            layout.label(text=props.coverage_summary, icon="INFO")
+        if props.prediction_summary:
+            layout.label(text=props.prediction_summary, icon="INFO")
+        if len(props.coverage_notes):
+            box = layout.box()
+            box.label(text="Coverage warnings and blind spots", icon="ERROR")
+            for n in list(props.coverage_notes)[:20]:
+                who = f"{n.name}: " if n.name else ""
+                box.label(text=f"{who}{n.message}")
+            if len(props.coverage_notes) > 20:
+                box.label(text=f"... {len(props.coverage_notes) - 20} more in the domino_coverage.json text")
         if obj is not None and obj.type == "CAMERA":
             d = obj.domino
             layout.label(text=obj.name, icon="CAMERA_DATA")
@@ -77,6 +128,11 @@ class DOMINO_PT_cameras(_SubPanel, bpy.types.Panel):
             col.prop(d, "image_height_px")
             col.prop(d, "pixel_size_mm")
             col.prop(d, "focal_length_mm")
+            if d.predicted_centre_std_mm > 0:
+                col = layout.column(align=True)
+                col.label(text=f"Predicted centre ± {d.predicted_centre_std_mm:.1f} mm "
+                               f"(single view {d.predicted_single_std_mm:.1f} mm)")
+                col.label(text=f"Predicted floor error {d.predicted_floor_error_mm:.1f} mm (median)")
 
 
 class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
@@ -121,6 +177,11 @@ class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
         layout.prop(props, "show_calibrated")
         _draw_ops(layout, ("domino.update_visibility", "domino.view_through_camera", "domino.import_result",
                            "domino.export_result"))
+
+
+def _registered(idname: str) -> bool:
+    mod, name = idname.split(".")
+    return hasattr(getattr(bpy.types, f"{mod.upper()}_OT_{name}", None), "bl_idname")
 
 
 def _draw_ops(layout, idnames) -> None:
