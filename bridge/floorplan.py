@@ -9,25 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import units
+from .materials import emission_image_material
 
 FLOORPLAN_Z_M = -0.001
-
-
-def _image_material(name: str, img):
-    import bpy
-
-    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    if bpy.app.version < (5, 0, 0):
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    tex = nt.nodes.new("ShaderNodeTexImage")
-    tex.image = img
-    emit = nt.nodes.new("ShaderNodeEmission")
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(tex.outputs["Color"], emit.inputs["Color"])
-    nt.links.new(emit.outputs["Emission"], out.inputs["Surface"])
-    return mat
 
 
 def import_floorplan(scene, image_path: str, *, pixels_per_m: float, origin_px=(0.0, 0.0), collection=None,
@@ -48,7 +32,7 @@ def import_floorplan(scene, image_path: str, *, pixels_per_m: float, origin_px=(
     uv = mesh.uv_layers.new(name="UVMap")
     for loop, (s, t) in zip(uv.data, [(0, 0), (1, 0), (1, 1), (0, 1)]):
         loop.uv = (s, t)
-    mesh.materials.append(_image_material(f"{name} Image", img))
+    mesh.materials.append(emission_image_material(f"{name} Image", img))
     obj = bpy.data.objects.get(name)
     if obj is not None and obj.get("domino_floorplan") is not None:
         obj.data = mesh

@@ -10,6 +10,7 @@ import numpy as np
 from ..core.coverage import compute_coverage, overlap_rgb
 from ..core.site import Site
 from . import scene_plan, units
+from .materials import emission_colour_material, emission_image_material
 
 INSPECT_COLLECTION = "Inspection"
 DOT_MARK_M = 0.04          # side of the square marking a back-projected dot
@@ -28,20 +29,6 @@ def _collection(scene, name: str, parent=None):
     if coll.name not in parent.children:
         parent.children.link(coll)
     return coll
-
-
-def _flat_material(name: str, rgba):
-    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.diffuse_color = rgba
-    if bpy.app.version < (5, 0, 0):
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    em = nt.nodes.new("ShaderNodeEmission")
-    em.inputs["Color"].default_value = rgba
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
-    return mat
 
 
 def add_site(scene, site: Site, *, collection=None) -> dict:
@@ -76,7 +63,7 @@ def add_backprojected_dots(scene, run_) -> list:
         mesh = bpy.data.meshes.new(f"{o.name} dots")
         mesh.from_pydata(verts, [], faces)
         rgba = camera_colour(i, len(ok))
-        mesh.materials.append(_flat_material(f"Domino {o.name}", rgba))
+        mesh.materials.append(emission_colour_material(f"Domino {o.name}", rgba))
         obj = bpy.data.objects.new(f"{o.name} dots", mesh)
         obj.color = rgba
         coll.objects.link(obj)
@@ -157,18 +144,7 @@ def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, 
     uv = mesh.uv_layers.new(name="UVMap")
     for loop, st in zip(uv.data, ((0, 0), (1, 0), (1, 1), (0, 1))):
         loop.uv = st
-    mat = bpy.data.materials.get(image_name) or bpy.data.materials.new(image_name)
-    if bpy.app.version < (5, 0, 0):
-        mat.use_nodes = True
-    nt = mat.node_tree
-    nt.nodes.clear()
-    tex = nt.nodes.new("ShaderNodeTexImage")
-    tex.image = img
-    tex.interpolation = "Closest"
-    em = nt.nodes.new("ShaderNodeEmission")
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    nt.links.new(tex.outputs["Color"], em.inputs["Color"])
-    nt.links.new(em.outputs["Emission"], out.inputs["Surface"])
+    mat = emission_image_material(image_name, img, interpolation="Closest")
     mesh.materials.append(mat)
     obj = bpy.data.objects.new(name, mesh)
     collection.objects.link(obj)
