@@ -86,6 +86,18 @@ def add_calibrated_camera(scene, name: str, cam, entry: dict, *, photo_path: str
     return obj
 
 
+def add_run_cameras(scene, run_, photos: dict | None = None) -> list:
+    """A calibrated camera for every solved camera of a pipeline run (photos: {name: undistorted
+    photo path}); the result JSON is kept in the file. Returns the camera objects."""
+    photos = photos or {}
+    entries = {c["name"]: c for c in run_.result["cameras"]}
+    objs = [add_calibrated_camera(scene, o.name, o.camera, entries[o.name],
+                                  photo_path=str(photos[o.name]) if o.name in photos else None)
+            for o in run_.cameras if o.status == "ok"]
+    store_result_text(run_.result)
+    return objs
+
+
 def store_result_text(result: dict) -> None:
     """Keep the result JSON in the .blend (Text datablock ``domino_result.json``)."""
     txt = bpy.data.texts.get(RESULT_TEXT) or bpy.data.texts.new(RESULT_TEXT)
@@ -125,11 +137,7 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
     if reset:
         bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    photos = photos or {}
-    entries = {c["name"]: c for c in run_.result["cameras"]}
-    for o in run_.cameras:
-        if o.status == "ok":
-            add_calibrated_camera(scene, o.name, o.camera, entries[o.name], photo_path=photos.get(o.name))
+    add_run_cameras(scene, run_, photos)
     if planned:
         coll = _collection(scene, "Planned cameras")
         for name, cam in planned.items():
@@ -141,7 +149,6 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
     if ok:
         scene.camera = bpy.data.objects.get(ok[0].name) or scene.camera
         bridge_cameras.apply_render_settings(scene, scene.camera)
-    store_result_text(run_.result)
     if decorate is not None:
         decorate(scene)
     for img in bpy.data.images:

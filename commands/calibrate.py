@@ -138,13 +138,7 @@ def _run_from_blend(args: argparse.Namespace) -> int:
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
     opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
     run_ = calibrate_survey(survey, opts, progress=prog)
-    photos = write_undistorted_photos(run_, out)
-    entries = {c["name"]: c for c in run_.result["cameras"]}
-    for o in run_.cameras:
-        if o.status == "ok":
-            result_scene.add_calibrated_camera(scene, o.name, o.camera, entries[o.name],
-                                               photo_path=str(photos[o.name]) if o.name in photos else None)
-    result_scene.store_result_text(run_.result)
+    result_scene.add_run_cameras(scene, run_, write_undistorted_photos(run_, out))
     if not args.no_blend:
         result_scene.save_blend_atomic(out / "calibrated.blend")
     write_json(out / "result.json", run_.result)

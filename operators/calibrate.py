@@ -11,7 +11,8 @@ from ..core.pipeline import PipelineOptions, calibrate_survey
 from ..core.survey_io import load_survey
 
 
-def _progress(context, total_hint: int = 100):
+def _progress(context):
+    """(callback, end) mapping core progress to the window manager progress bar."""
     wm = context.window_manager
     state = {"begun": False}
 
@@ -43,17 +44,23 @@ def _summary_line(entry: dict) -> str:
     return f"{entry['name']}: {entry['rms_px']:.2f} px RMS, centre +/- {std_mm:.0f} mm"
 
 
+def _calibrate(self, context, make_survey, options: PipelineOptions) -> set:
+    """Run the pipeline on ``make_survey()`` with progress, then add the calibrated cameras."""
+    cb, end = _progress(context)
+    try:
+        run_ = calibrate_survey(make_survey(), options, progress=cb)
+    except DominoError as exc:
+        self.report({"ERROR"}, str(exc))
+        return {"CANCELLED"}
+    finally:
+        end()
+    return _apply_run(self, context, run_)
+
+
 def _apply_run(self, context, run_) -> set:
     from ..commands.calibrate import write_undistorted_photos
 
-    out = _output_dir(context)
-    photos = write_undistorted_photos(run_, out)
-    entries = {c["name"]: c for c in run_.result["cameras"]}
-    for o in run_.cameras:
-        if o.status == "ok":
-            result_scene.add_calibrated_camera(context.scene, o.name, o.camera, entries[o.name],
-                                               photo_path=str(photos[o.name]) if o.name in photos else None)
-    result_scene.store_result_text(run_.result)
+    result_scene.add_run_cameras(context.scene, run_, write_undistorted_photos(run_, _output_dir(context)))
     lines = [_summary_line(c) for c in run_.result["cameras"]]
     for line in lines[:-1]:
         self.report({"INFO"}, line)
@@ -75,17 +82,9 @@ class DOMINO_OT_calibrate_cameras(bpy.types.Operator):
         return any(o.type == "CAMERA" for o in context.selected_objects)
 
     def execute(self, context):
-        cb, end = _progress(context)
-        try:
-            survey = scene_survey.survey_from_objects(_selected_cameras(context), context.scene)
-            run_ = calibrate_survey(survey, PipelineOptions(polarity=context.scene.domino.dot_polarity),
-                                    progress=cb)
-        except DominoError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        finally:
-            end()
-        return _apply_run(self, context, run_)
+        return _calibrate(self, context,
+                          lambda: scene_survey.survey_from_objects(_selected_cameras(context), context.scene),
+                          PipelineOptions(polarity=context.scene.domino.dot_polarity))
 
 
 class DOMINO_OT_calibrate_survey(bpy.types.Operator):
@@ -100,16 +99,8 @@ class DOMINO_OT_calibrate_survey(bpy.types.Operator):
         return bool(context.scene.domino.survey_path)
 
     def execute(self, context):
-        cb, end = _progress(context)
-        try:
-            survey = load_survey(bpy.path.abspath(context.scene.domino.survey_path))
-            run_ = calibrate_survey(survey, PipelineOptions(), progress=cb)
-        except DominoError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        finally:
-            end()
-        return _apply_run(self, context, run_)
+        return _calibrate(self, context, lambda: load_survey(bpy.path.abspath(context.scene.domino.survey_path)),
+                          PipelineOptions())
 
 
 classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey)
