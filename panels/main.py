@@ -162,6 +162,8 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
                 box = layout.box()
                 box.label(text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "
                                f"centre ± {d.calib_centre_std_mm:.1f} mm")
+                for line in calibration_lines(obj):
+                    box.label(text=line)
         _draw_ops(layout, ("domino.find_grid", "domino.calibrate_cameras", "domino.calibrate_survey"))
 
 
@@ -182,6 +184,30 @@ class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
 def _registered(idname: str) -> bool:
     mod, name = idname.split(".")
     return hasattr(getattr(bpy.types, f"{mod.upper()}_OT_{name}", None), "bl_idname")
+
+
+def calibration_lines(obj) -> list[str]:
+    """The calibrated parameters with their std, from the result entry kept on the camera."""
+    import json
+
+    raw = obj.get("domino_result")
+    if not raw:
+        return []
+    try:
+        e = json.loads(raw)
+    except ValueError:
+        return []
+    if e.get("status") != "ok":
+        return [f"failed: {e.get('error')}"]
+    std = e.get("std") or {}
+    pos, spos = e["position_m"], std.get("position_m") or [0.0, 0.0, 0.0]
+    cx, cy = e["principal_point_px"]
+    return [f"f {e['f_mm']:.3f} ± {std.get('f_mm', 0.0):.3f} mm",
+            f"kappa1 {e['kappa1_per_mm2']:.2e} ± {std.get('kappa1_per_mm2', 0.0):.1e} /mm²",
+            f"principal point ({cx:.1f}, {cy:.1f}) px",
+            "centre (" + ", ".join(f"{p:.3f}" for p in pos) + ") m",
+            "  ± (" + ", ".join(f"{1000 * s:.1f}" for s in spos) + ") mm",
+            f"{e.get('n_points', 0)} dots, max {e.get('max_px', 0.0):.2f} px"]
 
 
 def _draw_ops(layout, idnames) -> None:

@@ -85,3 +85,13 @@ def test_calibrate_survey_operator_bad_file_reports_error(addon, tmp_path):
         assert "bad.json" in str(exc) and "invalid JSON" in str(exc) and "Traceback" not in str(exc)
     else:
         raise AssertionError("expected an error report")
+
+
+def test_calibrate_panel_lines_show_parameters_with_std(addon, tmp_path):
+    survey = _survey(addon, tmp_path)
+    bpy.context.scene.domino.survey_path = str(survey)
+    bpy.context.scene.domino.output_dir = str(tmp_path / "o")
+    bpy.ops.domino.calibrate_survey()
+    lines = _mod(addon, "panels.main").calibration_lines(bpy.data.objects["cam00"])
+    assert lines[0].startswith("f ") and "±" in lines[0] and "mm" in lines[0]
+    assert any(ln.startswith("kappa1") for ln in lines) and any("± (" in ln for ln in lines)
