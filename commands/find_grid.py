@@ -1,17 +1,68 @@
-"""`find-grid`: not implemented yet (see the issue tracker); exits 2 with a message until it lands."""
+"""`find-grid`: find an R x C dot grid in each photo and print or write its grid JSON.
+
+    domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
+
+Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
+images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
+same folder, then ``os.replace``). Exit codes: 0 every grid found, 1 some grid not found
+(its ``reason`` says why), 2 bad usage or an unreadable image (one line naming the file).
+"""
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 
+from ..core.errors import InputError
+from ..core.survey_io import atomic_write_text
+from ..core.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
+
 NAME = "find-grid"
-HELP = "find-grid (not implemented yet)"
+HELP = "find an R x C dot grid in each photo; print or write its grid JSON (domino-grid/1)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("images", nargs="+", metavar="IMAGE", help="photo(s): PNG, JPEG, TIFF (8 or 16 bit)")
+    parser.add_argument("--rows", type=int, required=True, help="dots along the grid's rows direction (>= 2)")
+    parser.add_argument("--cols", type=int, required=True, help="dots along the grid's columns direction (>= 2)")
+    parser.add_argument("--polarity", choices=POLARITIES, default="auto",
+                        help="light dots on dark boards, dark dots on light boards, or try both (default)")
+    parser.add_argument("--json", dest="json_out", metavar="OUT",
+                        help="write the JSON to OUT (atomically) instead of stdout")
+    parser.add_argument("--method", choices=METHODS, default="production",
+                        help="'production' (default) or 'paper' (Olsen & Hoover 2001, the reference)")
+
+
+def _write_atomic(path: str, text: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"the output folder {folder} does not exist; create it or choose another --json path",
+                         path=path)
+    atomic_write_text(path, text)
 
 
 def run(args: argparse.Namespace) -> int:
-    sys.stderr.write("domino find-grid: not implemented yet in this version of Domino Grid\n")
-    return 2
+    if args.rows < 2 or args.cols < 2:
+        raise InputError(f"--rows and --cols must be >= 2, got {args.rows} x {args.cols}")
+    if args.method == "paper" and (args.rows < 3 or args.cols < 3):
+        raise InputError("the paper's method needs at least 3 rows and 3 columns (Olsen & Hoover 2001, Sec. 4.2)")
+    # fail fast on a missing file before spending time on the others
+    for path in args.images:
+        if not os.path.isfile(path):
+            raise InputError("image file not found; check the path" if not os.path.isdir(path)
+                             else "is a folder, not an image file", path=path)
+    options = GridFinderOptions(polarity=args.polarity, method=args.method)
+    results = []
+    for path in args.images:
+        image = load_image(path)
+        detection = find_grid(image, args.rows, args.cols, options=options)
+        results.append(detection.to_dict(image=path))
+    payload = results[0] if len(results) == 1 else results
+    text = json.dumps(payload, indent=1) + "\n"
+    if args.json_out:
+        _write_atomic(args.json_out, text)
+    else:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    return 0 if all(r["found"] for r in results) else 1

@@ -80,7 +80,8 @@ def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
                          f"{cam.image_size_wh[1]}: fix image_size_px (or use the full-size photo)",
                          path=survey.path, field=f"cameras[{survey.cameras.index(cam)}].image_size_px")
     polarity = opts.polarity or cam.dot_polarity or survey.target.dot_polarity or "auto"
-    det = find_grid(image, cam.grid.rows, cam.grid.cols, options=GridFinderOptions(polarity=polarity))
+    det = find_grid(image, cam.grid.rows, cam.grid.cols,
+                    options=GridFinderOptions(polarity=polarity, target=survey.target))
     return (det.points_px if det.found else None), det, False
 
 

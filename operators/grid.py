@@ -5,7 +5,7 @@ from pathlib import Path
 
 import bpy
 
-from ..bridge import result_scene
+from ..bridge import result_scene, scene_survey
 from ..core.errors import DominoError
 from ..core.grid_finder import GridFinderOptions, find_grid, load_image
 from ..core.grid_preview import draw_detection
@@ -20,7 +20,9 @@ def grid_preview_for_object(obj, scene, out_dir: Path):
     if not d.photo_path:
         raise DominoError(f"{obj.name} has no photo: set Photo in the Calibrate panel")
     image = load_image(bpy.path.abspath(d.photo_path))
-    det = find_grid(image, d.grid_rows, d.grid_cols, options=GridFinderOptions(polarity=scene.domino.dot_polarity))
+    det = find_grid(image, d.grid_rows, d.grid_cols,
+                    options=GridFinderOptions(polarity=scene.domino.dot_polarity,
+                                              target=scene_survey.target_from_scene(scene)))
     ok, buf = cv2.imencode(".png", draw_detection(image, det))
     path = atomic_write_bytes(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", buf.tobytes())
     return det, path

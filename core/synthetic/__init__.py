@@ -23,3 +23,14 @@ from .network import (  # noqa: F401,E402
     loop_blocks,
     simulated_site,
 )
+from .images import (  # noqa: F401,E402
+    CONDITIONS as PHOTO_CONDITIONS,
+    FloorScene,
+    GridPhoto,
+    PhotoConditions,
+    degrade_image,
+    dotted_grid_scene,
+    grid_photo,
+    pixels_to_floor_m,
+    render_floor,
+)

@@ -1,0 +1,86 @@
+"""`find-grid` command (commands/find_grid.py): JSON per CONTRACT.md, exit codes, atomic writes."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from domino_grid.cli import main
+from domino_grid.core.synthetic import PHOTO_CONDITIONS, grid_photo
+
+KEYS = {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
+
+
+@pytest.fixture(scope="module")
+def photos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("photos")
+    out = {}
+    for name, (r, c, seed) in {"a": (4, 5, 201), "b": (3, 4, 202)}.items():
+        p = grid_photo(r, c, PHOTO_CONDITIONS["clean"], rng=seed)
+        path = str(d / f"{name}.png")
+        cv2.imwrite(path, p.image)
+        out[name] = (path, p)
+    corrupt = d / "corrupt.jpg"
+    corrupt.write_bytes(b"\xff\xd8\xff\xe0 truncated")
+    out["corrupt"] = (str(corrupt), None)
+    return out
+
+
+def test_one_image_prints_one_object(photos, capsys):
+    path, p = photos["a"]
+    assert main(["find-grid", path, "--rows", "4", "--cols", "5"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == KEYS and d["format"] == "domino-grid/1" and d["image"] == path
+    assert d["found"] is True and d["reason"] is None and len(d["points_px"]) == 20
+    # the points are the truth up to the grid's symmetries (the finder's order)
+    pts = np.array(d["points_px"])
+    assert np.max(np.min(np.linalg.norm(pts[:, None] - p.points_px[None], axis=2), axis=1)) < 0.1
+
+
+def test_several_images_give_a_list_and_exit_1_when_one_fails(photos, capsys):
+    a, b = photos["a"][0], photos["b"][0]
+    rc = main(["find-grid", a, b, "--rows", "4", "--cols", "5", "--polarity", "light"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 1 and isinstance(out, list) and [o["image"] for o in out] == [a, b]
+    assert out[0]["found"] and not out[1]["found"]
+    assert out[1]["points_px"] == [] and isinstance(out[1]["reason"], str) and out[1]["reason"]
+
+
+def test_json_file_is_written_atomically(photos, tmp_path, capsys):
+    path = photos["b"][0]
+    target = tmp_path / "grid.json"
+    target.write_text("old")
+    assert main(["find-grid", path, "--rows", "3", "--cols", "4", "--json", str(target)]) == 0
+    assert capsys.readouterr().out == ""
+    d = json.loads(target.read_text())
+    assert d["found"] and len(d["points_px"]) == 12
+    assert sorted(os.listdir(tmp_path)) == ["grid.json"]          # no temporary file left behind
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["missing.png", "--rows", "4", "--cols", "5"], "missing.png: image file not found"),
+    (["{corrupt}", "--rows", "4", "--cols", "5"], "cannot decode the image"),
+    (["{a}", "--rows", "1", "--cols", "5"], "--rows and --cols must be >= 2"),
+    (["{a}", "--rows", "x", "--cols", "5"], "invalid int value"),
+    (["{a}", "--rows", "4"], "required: --cols"),
+    (["{a}", "--rows", "4", "--cols", "5", "--json", "/nonexistent-dir/x.json"], "does not exist"),
+])
+def test_bad_usage_and_unreadable_images_exit_2_with_one_line(photos, capsys, args, fragment):
+    args = [a.format(corrupt=photos["corrupt"][0], a=photos["a"][0]) for a in args]
+    assert main(["find-grid", *args]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_module_entry_point_runs_in_a_subprocess(photos, tmp_path):
+    path = photos["a"][0]
+    out = tmp_path / "o.json"
+    proc = subprocess.run([sys.executable, "-m", "domino_grid", "find-grid", path, "--rows", "4", "--cols", "5",
+                           "--json", str(out)], capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["found"] is True

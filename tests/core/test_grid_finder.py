@@ -1,0 +1,359 @@
+"""Grid finder (core/grid_finder.py) and its synthetic photos (core/synthetic/images.py).
+
+All images come from core.synthetic; seeds are explicit. Tolerances are derived in comments
+from the injected noise and the renderer's own accuracy.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import cv2
+
+from domino_grid.core.errors import InputError
+from domino_grid.core.grid_finder import (
+    GridDetection,
+    GridFinderOptions,
+    canonical_grid_order,
+    find_grid,
+    load_image,
+)
+from domino_grid.core.synthetic import PHOTO_CONDITIONS as CONDITIONS
+from domino_grid.core.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
+from domino_grid.core.synthetic.views import oblique_camera_looking_at
+from domino_grid.core.target import GridSpec
+
+# ----------------------------------------------------------------------------------- helpers
+
+
+def _symmetries(T: np.ndarray):
+    """The orderings of an R x C grid the finder may legitimately return (calibration resolves them)."""
+    out = [T, T[::-1], T[:, ::-1], T[::-1, ::-1]]
+    if T.shape[0] == T.shape[1]:
+        out += [np.transpose(t, (1, 0, 2)) for t in out]
+    return out
+
+
+def _errors(det: GridDetection, photo) -> np.ndarray:
+    """(R, C) distances px between the finder's dots and the truth, best symmetry."""
+    T = photo.points_px.reshape(photo.rows, photo.cols, 2)
+    P = det.points_px.reshape(det.rows, det.cols, 2)
+    best = None
+    for t in _symmetries(T):
+        if t.shape != P.shape:
+            continue
+        e = np.linalg.norm(t - P, axis=2)
+        if best is None or e.max() < best.max():
+            best = e
+    return best
+
+
+_PHOTOS: dict = {}
+
+
+def photo(name: str, rows: int, cols: int, seed: int):
+    key = (name, rows, cols, seed)
+    if key not in _PHOTOS:
+        _PHOTOS[key] = grid_photo(rows, cols, CONDITIONS[name], rng=seed)
+    return _PHOTOS[key]
+
+
+# ----------------------------------------------------------------------------------- renderer
+
+
+def test_renderer_area_centroid_matches_projected_centre_frontal():
+    """Straight down (no perspective), a dot's intensity centroid is its projected world centre.
+
+    Interior pixels are exact and outline pixels take 64 jittered samples: coverage error per
+    edge pixel <= 0.5 * 8**-1.5 ~ 0.02, averaged over ~100 edge pixels of a ~40 px dot, moves
+    the centroid by < 0.005 px; 0.01 px leaves margin.
+    """
+    grid = GridSpec(2, 2, (-0.255, -0.191), (0.0, 0.382), (0.510, 0.0))
+    boards, dots, _ = dotted_grid_scene(grid)
+    cam = oblique_camera_looking_at((0.013, 0.007, 0.0), distance_m=4.0, elevation_deg=90.0, azimuth_deg=17.0)
+    scene = FloorScene(dots_m=dots, boards_m=boards, dot_level=1.0, board_level=0.0, floor_contrast=0.0)
+    img = render_floor(cam, scene, rng=1, supersample=8).astype(float)
+    truth = cam.project(np.column_stack([dots.mean(axis=1), np.zeros(len(dots))]))
+    n, lab = cv2.connectedComponents((img > 0.5).astype(np.uint8))
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    for u, v in truth:
+        region = cv2.dilate((lab == lab[int(round(v)), int(round(u))]).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        w = img * region
+        c = np.array([(w * xx).sum(), (w * yy).sum()]) / w.sum()
+        assert np.allclose(c, (u, v), atol=0.01)
+
+
+def test_grid_photo_truth_is_projection_of_world_centres():
+    p = photo("clean", 3, 4, 11)
+    world = p.grid.points_world_m()
+    assert np.allclose(p.points_px, p.camera.project(world), atol=1e-9)
+    assert p.image.shape == (480, 640) and p.image.dtype == np.uint8
+    # reproducible
+    q = grid_photo(3, 4, CONDITIONS["clean"], rng=11)
+    assert np.array_equal(p.image, q.image)
+
+
+# ----------------------------------------------------------------------------------- detection
+
+
+@pytest.mark.parametrize("rows,cols,seed", [(4, 6, 1), (3, 3, 2), (6, 8, 3), (5, 5, 4)])
+def test_finds_clean_grids_sub_pixel(rows, cols, seed):
+    """Clean 640 x 480 renders (noise sigma 0.002-0.004 of full scale, box-filtered pixels).
+
+    Noise-limited precision of a rectified centroid: sigma_noise * sqrt(sum o^2) / sum m ~
+    0.004 * sqrt(1200 * 100) / (0.8 * 400) ~ 0.005 px for a 20 px dot; renderer bias < 0.005 px
+    (test above). Observed RMS ~0.008 px; the bounds (0.03 px RMS, the brief's target, and
+    0.08 px max) leave 3-4x margin.
+    """
+    p = photo("clean", rows, cols, seed)
+    det = find_grid(p.image, rows, cols)
+    assert det.found, det.reason
+    assert det.points_px.shape == (rows * cols, 2) and det.quality.shape == (rows * cols,)
+    e = _errors(det, p)
+    assert np.sqrt(np.mean(e ** 2)) < 0.03
+    assert e.max() < 0.08
+    assert np.all((det.quality > 0) & (det.quality <= 1))
+    assert det.reason is None and det.diagnostics.time_s > 0
+
+
+def test_refinement_beats_region_centroids_under_perspective():
+    """The paper's region centroids are biased (< 1 px per the paper); refinement removes it."""
+    p = photo("clean", 4, 4, 7)
+    coarse = find_grid(p.image, 4, 4, options=GridFinderOptions(refine=False))
+    fine = find_grid(p.image, 4, 4)
+    assert coarse.found and fine.found
+    rms_c = np.sqrt(np.mean(_errors(coarse, p) ** 2))
+    rms_f = np.sqrt(np.mean(_errors(fine, p) ** 2))
+    assert rms_f < 0.25 * rms_c
+
+
+def test_dark_dots_both_auto_and_forced():
+    p = photo("dark_dots", 4, 5, 21)
+    for pol in ("auto", "dark"):
+        det = find_grid(p.image, 4, 5, options=GridFinderOptions(polarity=pol))
+        assert det.found, det.reason
+        assert det.diagnostics.polarity == "dark"
+        assert _errors(det, p).max() < 0.1
+    wrong = find_grid(p.image, 4, 5, options=GridFinderOptions(polarity="light"))
+    assert not wrong.found and wrong.reason
+
+
+@pytest.mark.parametrize("name,rows,cols,seed", [("clutter30", 4, 6, 31), ("blur", 5, 6, 32), ("grazing", 4, 5, 33),
+                                                 ("distortion", 6, 7, 34), ("jpeg", 4, 6, 35)])
+def test_hard_conditions_found_and_never_wrong(name, rows, cols, seed):
+    """Found, and every dot within 1 px of the truth (a wrong grid would be off by a pitch)."""
+    p = photo(name, rows, cols, seed)
+    det = find_grid(p.image, rows, cols)
+    assert det.found, det.reason
+    assert _errors(det, p).max() < 1.0
+
+
+def test_sixteen_bit_and_colour_inputs_give_the_same_grid(tmp_path):
+    p = photo("clean", 4, 5, 41)
+    base = find_grid(p.image, 4, 5)
+    img16 = (p.image.astype(np.uint16) * 257)
+    path = str(tmp_path / "g16.png")
+    assert cv2.imwrite(path, img16)
+    loaded = load_image(path)
+    assert loaded.dtype == np.uint16
+    det16 = find_grid(loaded, 4, 5)
+    bgr = np.repeat(p.image[:, :, None], 3, axis=2)
+    bgra = np.concatenate([bgr, np.full_like(p.image[:, :, None], 255)], axis=2)
+    for det in (det16, find_grid(bgr, 4, 5), find_grid(bgra, 4, 5), find_grid(p.image.astype(np.float64), 4, 5)):
+        assert det.found
+        assert np.allclose(det.points_px, base.points_px, atol=1e-3)
+
+
+def test_large_image_is_detected_downscaled_and_refined_at_full_resolution():
+    cond = CONDITIONS["size_4000x3000"].replace(image_size_wh=(2400, 1800), supersample=4)
+    p = grid_photo(4, 5, cond, rng=51)
+    det = find_grid(p.image, 4, 5)
+    assert det.found, det.reason
+    assert det.diagnostics.work_scale > 2.0
+    # blur 0.8-2 px at this size: rectified centroids stay well below 0.2 px
+    assert np.sqrt(np.mean(_errors(det, p) ** 2)) < 0.2
+
+
+# ----------------------------------------------------------------------------------- order
+
+
+def test_order_is_leftmost_corner_then_the_edge_with_cols_dots():
+    p = photo("clean", 3, 5, 61)
+    det = find_grid(p.image, 3, 5)
+    G = det.points_rc_px()
+    corners = np.array([G[0, 0], G[0, -1], G[-1, 0], G[-1, -1]])
+    assert np.argmin(corners[:, 0]) == 0          # (0, 0) is the left-most corner
+    # row 0 is the edge of 5 dots: consecutive row-0 dots are one column step apart
+    T = p.points_px.reshape(3, 5, 2)
+    assert any(np.allclose(G, t, atol=0.5) for t in _symmetries(T))
+
+
+def test_canonical_order_square_grid_rule_and_idempotence():
+    rng = np.random.default_rng(5)
+    G = np.stack(np.meshgrid(np.arange(4) * 30.0 + 100, np.arange(4) * 20.0 + 50), axis=-1)
+    # rotate by 30 degrees so that the rule is not tied
+    a = np.radians(30)
+    Rm = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    G = G @ Rm.T
+    outs = [canonical_grid_order(t) for t in _symmetries(G)]
+    for o in outs:
+        assert np.allclose(o, outs[0])
+    o = outs[0]
+    corners = [o[0, 0], o[0, -1], o[-1, 0], o[-1, -1]]
+    assert np.argmin([c[0] for c in corners]) == 0
+    d_row, d_col = o[0, -1] - o[0, 0], o[-1, 0] - o[0, 0]
+    assert abs(np.arctan2(d_row[1], d_row[0])) <= abs(np.arctan2(d_col[1], d_col[0]))
+    assert np.allclose(canonical_grid_order(o), o)
+    del rng
+
+
+# ----------------------------------------------------------------------------------- failures
+
+
+def test_partial_grid_reports_dots_outside_the_photo():
+    p = photo("clean", 4, 5, 71)
+    # cut the photo just past the right-most column of dots' centres
+    u_cut = int(np.sort(p.points_px[:, 0])[-4]) - 2
+    cropped = np.ascontiguousarray(p.image[:, :u_cut])
+    det = find_grid(cropped, 4, 5)
+    assert not det.found
+    assert det.reason.startswith("found ") and " of 20 dots" in det.reason
+    assert "outside the photo" in det.reason
+    assert det.diagnostics.partial_points_px.shape[1] == 2 and len(det.diagnostics.partial_points_px) >= 4
+
+
+def test_larger_lattice_is_ambiguous_not_a_guess():
+    p = grid_photo(3, 4, CONDITIONS["extra_tiles"], rng=81)     # 5 x 4 dots visible, 3 x 4 asked
+    det = find_grid(p.image, 3, 4)
+    assert not det.found
+    assert det.reason.startswith("several 3x4 grids fit: crop or cover the extra tiles")
+    # asking for a smaller grid than shown is ambiguous too
+    q = photo("clean", 4, 5, 82)
+    det2 = find_grid(q.image, 3, 3)
+    assert not det2.found and det2.reason.startswith("several 3x3 grids fit")
+
+
+def test_dots_of_another_size_are_not_the_target():
+    """The found dots must be the target's squares (half-extents 0.21 x 0.28 of a cell here)."""
+    from domino_grid.core.target import DominoTarget
+    p = photo("clean", 4, 5, 84)
+    det = find_grid(p.image, 4, 5, options=GridFinderOptions(target=DominoTarget(dot_size_m=0.12)))
+    assert not det.found and det.reason.startswith("the regions found are not the target's dots")
+    assert find_grid(p.image, 4, 5).found
+
+
+def test_asking_for_more_dots_than_shown():
+    p = photo("clean", 4, 5, 83)
+    det = find_grid(p.image, 5, 6)
+    assert not det.found
+    assert det.reason.startswith("found 20 of 30 dots")
+
+
+@pytest.mark.parametrize("image,fragment", [
+    (np.zeros((0, 0), np.uint8), "empty"),
+    (np.zeros((480, 640), np.uint8), "constant"),
+    (np.full((480, 640), 7.5, np.float32), "constant"),
+    (np.full((480, 640), np.nan), "no finite pixel"),
+    (np.zeros((5, 4), np.uint8), "too small"),
+    (np.zeros((10, 10, 10, 3), np.uint8), "shape"),
+    (np.array([["a", "b"]]), "data type"),
+    (None, "data type"),
+])
+def test_degenerate_inputs_answer_with_a_reason(image, fragment):
+    det = find_grid(image, 3, 3)
+    assert not det.found and fragment in det.reason
+    assert det.points_px.shape == (0, 2)
+
+
+def test_no_dot_sized_region():
+    yy, xx = np.mgrid[0:480, 0:640]
+    ramp = ((xx + yy) / (480 + 640) * 255).astype(np.uint8)      # smooth: nothing dot-like
+    det = find_grid(ramp, 4, 4)
+    assert not det.found and det.reason.startswith("no region of dot size: check polarity")
+
+
+def test_nan_pixels_are_tolerated():
+    p = photo("clean", 4, 5, 91)
+    img = p.image.astype(np.float32)
+    img[:20, :20] = np.nan            # a corner far from the grid
+    det = find_grid(img, 4, 5)
+    assert det.found and _errors(det, p).max() < 0.1
+
+
+def test_random_inputs_never_crash():
+    rng = np.random.default_rng(123)
+    for shape, dtype in [((480, 640), np.uint8), ((200, 300, 3), np.uint8), ((64, 64), np.uint16),
+                         ((100, 120), np.float64), ((13, 700), np.uint8)]:
+        if np.issubdtype(dtype, np.integer):
+            a = rng.integers(0, np.iinfo(dtype).max, size=shape, dtype=dtype)
+        else:
+            a = rng.normal(size=shape)
+        det = find_grid(a, 3, 4)
+        assert isinstance(det, GridDetection)
+        assert not det.found and det.reason
+
+
+def test_bad_usage_raises_input_error():
+    img = np.zeros((64, 64), np.uint8)
+    with pytest.raises(InputError, match="at least 2 rows"):
+        find_grid(img, 1, 5)
+    with pytest.raises(InputError, match="integers"):
+        find_grid(img, 2.5, 5)
+    with pytest.raises(InputError, match="polarity"):
+        GridFinderOptions(polarity="grey")
+    with pytest.raises(InputError, match="threshold"):
+        GridFinderOptions(threshold_method="fixed")
+    with pytest.raises(InputError, match="dot_size_range_px"):
+        GridFinderOptions(dot_size_range_px=(10, 5))
+
+
+# ----------------------------------------------------------------------------------- files
+
+
+def test_load_image_errors_name_the_file(tmp_path):
+    missing = tmp_path / "nope.png"
+    with pytest.raises(InputError, match="nope.png: image file not found"):
+        load_image(missing)
+    corrupt = tmp_path / "corrupt.png"
+    corrupt.write_bytes(b"\x89PNG\r\n\x1a\n this is not a PNG")
+    with pytest.raises(InputError, match=r"corrupt.png: cannot decode the image \(cv2.imread returns None\)"):
+        load_image(corrupt)
+    empty = tmp_path / "empty.jpg"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="empty"):
+        load_image(empty)
+    with pytest.raises(InputError, match="folder"):
+        load_image(tmp_path)
+
+
+def test_load_image_keeps_jpeg_colour(tmp_path):
+    p = photo("jpeg", 4, 6, 35)
+    path = str(tmp_path / "c.png")
+    cv2.imwrite(path, p.image)
+    img = load_image(path)
+    assert img.shape == p.image.shape and img.dtype == np.uint8
+
+
+# ----------------------------------------------------------------------------------- paper
+
+
+def test_paper_method_on_a_simple_case():
+    """Olsen & Hoover's finder: region centroids, so within 1 px (the paper's bound), not 0.03."""
+    p = photo("clean", 4, 5, 101)
+    cor = p.dot_corners_px
+    area = 0.5 * np.abs(np.sum(cor[:, :, 0] * np.roll(cor[:, :, 1], -1, 1)
+                               - np.roll(cor[:, :, 0], -1, 1) * cor[:, :, 1], axis=1))
+    opts = GridFinderOptions(method="paper", polarity="light",
+                             dot_size_range_px=(np.sqrt(0.5 * area.min()), np.sqrt(2.0 * area.max())))
+    det = find_grid(p.image, 4, 5, options=opts)
+    assert det.found, det.reason
+    assert det.diagnostics.method == "paper" and len(det.diagnostics.thresholds) == 1
+    assert _errors(det, p).max() < 1.0
+    assert not find_grid(np.zeros((480, 640), np.uint8), 4, 5, options=opts).found
+
+
+def test_to_dict_follows_the_contract():
+    p = photo("clean", 3, 4, 111)
+    d = find_grid(p.image, 3, 4).to_dict(image="photos/x.png")
+    assert set(d) == {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
+    assert d["format"] == "domino-grid/1" and d["found"] is True and len(d["points_px"]) == 12
+    assert d["reason"] is None
