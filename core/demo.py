@@ -54,7 +54,9 @@ def plan_demo(site: Site, seed: int = DEMO_SEED) -> DemoPlan:
     skeleton = survey_skeleton(site, plan)
     survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
     planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
-    truth = survey_truth(survey0, planned, np.random.default_rng(seed))
+    # mounted within 2 cm and 0.3 deg of the plan (the planner keeps dots 8 px inside the frame; a
+    # crew aims by the live view), with the real lens: f, kappa1 and principal point off nominal
+    truth = survey_truth(survey0, planned, np.random.default_rng(seed), position_sigma_m=0.02, aim_sigma_deg=0.3)
     return DemoPlan(site, plan, skeleton, truth, planned)
 
 
