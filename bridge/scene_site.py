@@ -221,20 +221,29 @@ def floor_object(scene):
     return floors[0] if floors else None
 
 
+def _stored_geometry(obj, key: str) -> dict | None:
+    """The exact geometry the add-on stored on ``obj`` when it built it, while its mesh is untouched."""
+    raw = obj.get(key)
+    if not raw:
+        return None
+    try:
+        stored = json.loads(raw)
+    except ValueError:
+        return None
+    if isinstance(stored, dict) and stored.get("mesh") == scene_plan.mesh_fingerprint(obj.data):
+        return stored
+    return None
+
+
 def floor_polygon_m(scene, obj) -> np.ndarray:
     """(N, 2) world XY floor polygon of a floor object (see the module docstring)."""
-    raw = obj.get(scene_plan.FLOOR_KEY)
-    if raw:
-        try:
-            stored = json.loads(raw)
-        except ValueError:
-            stored = None
-        if isinstance(stored, dict) and stored.get("mesh") == scene_plan.mesh_fingerprint(obj.data):
-            p = np.asarray(stored["floor_m"], dtype=float)
-            M = _matrix_m(scene, obj)
-            if _is_identity(M):
-                return p
-            return (np.column_stack([p, np.zeros(len(p))]) @ M[:3, :3].T + M[:3, 3])[:, :2]
+    stored = _stored_geometry(obj, scene_plan.FLOOR_KEY)
+    if stored is not None:
+        p = np.asarray(stored["floor_m"], dtype=float)
+        M = _matrix_m(scene, obj)
+        if _is_identity(M):
+            return p
+        return (np.column_stack([p, np.zeros(len(p))]) @ M[:3, :3].T + M[:3, 3])[:, :2]
     loops = mesh_outline_loops_m(scene, obj)
     if not loops:
         raise InputError(f"the floor object '{obj.name}' has no outline: give it a face (or a closed loop of "
@@ -248,14 +257,8 @@ def walls_from_scene(scene) -> tuple[np.ndarray, float | None]:
     for obj in scene.objects:
         if obj.type != "MESH" or role(obj) != "WALL":
             continue
-        raw = obj.get(scene_plan.WALLS_KEY)
-        stored = None
-        if raw:
-            try:
-                stored = json.loads(raw)
-            except ValueError:
-                stored = None
-        if isinstance(stored, dict) and stored.get("mesh") == scene_plan.mesh_fingerprint(obj.data):
+        stored = _stored_geometry(obj, scene_plan.WALLS_KEY)
+        if stored is not None:
             w = np.asarray(stored["walls_m"], dtype=float).reshape(-1, 2, 2)
             h = float(stored["height_m"])
             M = _matrix_m(scene, obj)
