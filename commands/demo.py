@@ -106,9 +106,11 @@ def run(args: argparse.Namespace) -> int:
     line = (f"demo: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated ({s['solver']}), "
             f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "demo: no camera calibrated")
     if scores.get("n_ok"):
-        line += (f"; world error {scores['world_error_mean_mm']:.1f} mm mean, {scores['world_error_max_mm']:.1f} mm max; "
-                 f"camera centres {scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std "
-                 f"{scores['centre_std_rms_mm']:.1f} mm (ratio {scores['achieved_over_predicted']:.2f})")
+        line += (f"; world error {scores['world_error_mean_mm']:.1f} mm mean, {scores['world_error_max_mm']:.1f} mm max, "
+                 f"{scores['world_error_rms_mm']:.1f} mm RMS vs predicted std {scores['world_std_rms_mm']:.1f} mm "
+                 f"(ratio {scores['world_achieved_over_predicted']:.2f}); camera centres "
+                 f"{scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std {scores['centre_std_rms_mm']:.1f} mm "
+                 f"(ratio {scores['achieved_over_predicted']:.2f})")
     print(f"{line}; {time.perf_counter() - t0:.0f} s -> {out}")
     for c in run_.result["cameras"]:
         if c["status"] != "ok":

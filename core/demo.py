@@ -71,13 +71,19 @@ def demo_scores(run_, truth: SurveyTruth) -> dict:
     """World error against the truth beside the solver's predicted std (for the summary and the report)."""
     est = {o.name: o.camera for o in run_.cameras if o.status == "ok"}
     std = {o.name: o.std for o in run_.cameras if o.status == "ok"}
-    scores = score_cameras(est, std, truth.cameras, truth.dots_world_m)
+    cov = {o.name: o.camera_cov for o in run_.cameras if o.status == "ok" and o.camera_cov is not None}
+    scores = score_cameras(est, std, truth.cameras, truth.dots_world_m, cov)
     if not scores:
         return {"cameras": [], "n_ok": 0}
     err = np.array([s.centre_error_mm for s in scores])
     pred = np.array([s.centre_std_mm for s in scores], dtype=float)
     world = np.array([s.world_error_mean_mm for s in scores])
+    w_rms = np.array([s.world_error_rms_mm for s in scores])
+    w_std = np.array([np.nan if s.world_std_rms_mm is None else s.world_std_rms_mm for s in scores])
     return {
+        "world_error_rms_mm": float(np.sqrt(np.nanmean(w_rms**2))),
+        "world_std_rms_mm": float(np.sqrt(np.nanmean(w_std**2))),
+        "world_achieved_over_predicted": float(np.sqrt(np.nanmean(w_rms**2)) / np.sqrt(np.nanmean(w_std**2))),
         "n_ok": len(scores),
         "centre_error_rms_mm": float(np.sqrt(np.mean(err**2))),
         "centre_std_rms_mm": float(np.sqrt(np.nanmean(pred**2))),

@@ -81,7 +81,9 @@ def solve_joint(survey, outcomes, options, *, progress=None):
         if cov is not None:
             std.update({"position_m": cov.camera_centre_std_m[j].tolist(), "f_mm": float(cov.f_std_mm[j]),
                         "kappa1_per_mm2": float(cov.kappa1_std_per_mm2[j])})
-        outcomes[i] = dataclasses.replace(o, camera=net.cameras[j], std=std, rms_px=float(net.rms_px[j]),
+        cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
+        outcomes[i] = dataclasses.replace(o, camera=net.cameras[j], std=std, camera_cov=cam_cov,
+                                          rms_px=float(net.rms_px[j]),
                                           max_px=float(net.max_px[j]), n_points=int(net.n_points[j]))
     return outcomes, net, None
 

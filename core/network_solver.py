@@ -279,6 +279,10 @@ class NetworkCovariance:
         placement_cov: (P, 3, 3) covariance of (x m, y m, yaw rad) of each placement's pose
             (zeros for an anchor).
         placement_std_m: (P, 2) std of x, y, m.  placement_std_yaw_deg: (P,) std of yaw, deg.
+        camera_cov: (M, 10, 10) full covariance of each photo's camera in core.tsai's parameter
+            order (rot_x, rot_y, rot_z as a small rotation R' = exp([d]x) R, t (m), f (mm), kappa1,
+            cx, cy (px); zeros for parameters held fixed), cross terms included: what propagating
+            a camera's uncertainty to floor points needs (f and distance are strongly correlated).
     """
 
     photo_names: tuple[str, ...]
@@ -293,6 +297,7 @@ class NetworkCovariance:
     placement_cov: np.ndarray
     placement_std_m: np.ndarray
     placement_std_yaw_deg: np.ndarray
+    camera_cov: Optional[np.ndarray] = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -1111,6 +1116,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     M, P = model.M, model.P
     pose_cov = np.zeros((M, 6, 6))
     intr_cov = np.zeros((M, 4, 4))
+    cam_cov = np.zeros((M, 10, 10))
     cen_cov = np.zeros((M, 3, 3))
     grp, pose, _ = model._unpack(x)
     R = model.rotations(x)
@@ -1136,6 +1142,14 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
             pc6 = Ca[s0:s0 + 6, s0:s0 + 6]
             pose_cov[j] = pc6
             intr_cov[j] = ci
+            # full camera block [w, t | f, k1, cx, cy] with cross terms, w -> left perturbation
+            sel = np.r_[s0:s0 + 6, 0:ng]
+            full = np.zeros((10, 10))
+            where = np.r_[0:6, [6 + k for k in gi]]
+            full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
+            T = np.eye(10)
+            T[:3, :3] = _left_jacobian(pose[j, :3][None])[0]
+            cam_cov[j] = T @ full @ T.T
             A3 = _centre_jacobian(R[j], pose[j, 3:], pose[j, :3], model.R0[j])
             cen_cov[j] = A3 @ pc6 @ A3.T
     pl_cov = np.zeros((P, 3, 3))
@@ -1168,7 +1182,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
         pose_cov=pose_cov, intrinsics_cov=intr_cov, f_std_mm=np.sqrt(np.maximum(intr_cov[:, 0, 0], 0.0)),
         kappa1_std_per_mm2=np.sqrt(np.maximum(intr_cov[:, 1, 1], 0.0)), placement_cov=pl_cov,
         placement_std_m=np.sqrt(np.maximum(np.diagonal(pl_cov, axis1=1, axis2=2)[:, :2], 0.0)),
-        placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))))
+        placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))), camera_cov=cam_cov)
     return cov, cross
 
 

@@ -51,6 +51,7 @@ class CameraOutcome:
     tsai: TsaiResult | None = None              # per-camera solve
     camera: TsaiCamera | None = None            # final camera (joint when solved jointly)
     std: dict = field(default_factory=dict)
+    camera_cov: np.ndarray | None = None        # (10, 10) in core.tsai order (see tsai_camera_cov)
     rms_px: float | None = None
     max_px: float | None = None
     n_points: int = 0
@@ -125,8 +126,21 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
     except DominoError as exc:
         return CameraOutcome(cam.name, cam, "failed", error=str(exc))
     return CameraOutcome(cam.name, cam, "ok", points_px=pts, detection=det, correspondences=corr, tsai=res,
-                         camera=res.camera, std=res.std_dict(), rms_px=res.rms_px, max_px=res.max_px,
-                         n_points=res.n_points)
+                         camera=res.camera, std=res.std_dict(), camera_cov=tsai_camera_cov(res),
+                         rms_px=res.rms_px, max_px=res.max_px, n_points=res.n_points)
+
+
+#: core.tsai's full parameter order, the layout of every (10, 10) camera covariance.
+CAMERA_COV_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m", "f_mm", "kappa1_per_mm2",
+                    "cx_px", "cy_px")
+
+
+def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
+    """A single-view solve's covariance as (10, 10) in CAMERA_COV_NAMES order (zeros where held fixed)."""
+    idx = [CAMERA_COV_NAMES.index(n) for n in res.param_names]
+    C = np.zeros((10, 10))
+    C[np.ix_(idx, idx)] = res.covariance
+    return C
 
 
 def camera_result_dict(o: CameraOutcome) -> dict:

@@ -41,12 +41,27 @@ class CameraScore:
     world_error_mean_mm: float
     world_error_max_mm: float
     f_error_rel: float
+    world_error_rms_mm: float = float("nan")
+    world_std_rms_mm: float | None = None      # predicted (a-posteriori) floor error std, RMS over the dots
 
 
-def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth_points: dict) -> list[CameraScore]:
+def predicted_world_std_mm(est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCamera,
+                           points_world_m: np.ndarray) -> np.ndarray:
+    """Predicted std (mm, RMS over x and y) of the floor error at the true dots' image positions,
+    propagated from the camera's (10, 10) covariance (core.pipeline.CAMERA_COV_NAMES order)."""
+    from .prediction import floor_error_std_mm
+
+    uv = true.project(np.asarray(points_world_m, dtype=float).reshape(-1, 3))
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    return floor_error_std_mm(est, camera_cov, 10, uv)[1] if len(uv) else np.zeros(0)
+
+
+def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth_points: dict,
+                  camera_cov_by_name: dict | None = None) -> list[CameraScore]:
     """Per-camera scores for the cameras present in both ``estimated`` and ``truth_cameras``.
 
-    ``std_by_name``: {name: result ``std`` block} (position_m std in m).
+    ``std_by_name``: {name: result ``std`` block} (position_m std in m); ``camera_cov_by_name``:
+    {name: (10, 10) camera covariance} for the predicted world error.
     """
     out = []
     for name, est in estimated.items():
@@ -55,8 +70,14 @@ def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth
             continue
         e = world_errors_mm(est, true, truth_points.get(name, np.zeros((0, 3))))
         std = std_by_name.get(name, {}).get("position_m")
+        C = (camera_cov_by_name or {}).get(name)
+        wstd = None
+        if C is not None:
+            ps = predicted_world_std_mm(est, C, true, truth_points.get(name, np.zeros((0, 3))))
+            wstd = float(np.sqrt(np.mean(ps**2))) if len(ps) else None
         out.append(CameraScore(name, float(np.linalg.norm(est.position_m - true.position_m) * 1000.0),
                                float(np.linalg.norm(std) * 1000.0) if std is not None else None,
                                float(e.mean()) if len(e) else float("nan"), float(e.max()) if len(e) else float("nan"),
-                               est.f_mm / true.f_mm - 1.0))
+                               est.f_mm / true.f_mm - 1.0,
+                               float(np.sqrt(np.mean(e**2))) if len(e) else float("nan"), wstd))
     return out

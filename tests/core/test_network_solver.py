@@ -335,3 +335,27 @@ def test_loop_closure_gap_is_reported():
     # the closure is consistent with the priors in this site: the gap is within its std
     assert np.hypot(*lc.gap_mm) < 4 * np.hypot(*lc.gap_std_mm)
     assert not any("loop closure" in w for w in res.warnings)
+
+
+def test_full_camera_covariance_matches_centre_covariance():
+    """camera_cov (tsai order, left rotation perturbation) propagates to the reported centre covariance."""
+    from domino_grid.core.synthetic.network import simulated_site
+    from domino_grid.core.network_solver import NetworkOptions, pnp_initial_camera, solve_network
+    from domino_grid.core.transforms import rotvec_to_matrix
+
+    net = simulated_site(6, seed=5)
+    init = [pnp_initial_camera(net.nominal_world_points(j), ph.points_px, f_mm=ph.focal_length_mm,
+                               pixel_size_mm=ph.camera_true.pixel_size_mm, image_size_wh=ph.camera_true.image_size_wh)
+            for j, ph in enumerate(net.photos)]
+    res = solve_network(net.problem(init), NetworkOptions(sigma_px=net.sigma_px))
+    cov = res.covariance
+    for j, cam in enumerate(res.cameras):
+        R, t = cam.R_cam_world, cam.t_cam_world_m
+        eps = 1e-7
+        A = np.zeros((3, 10))
+        for k in range(6):
+            d = np.zeros(6)
+            d[k] = eps
+            R2 = rotvec_to_matrix(d[:3]) @ R
+            A[:, k] = (-R2.T @ (t + d[3:]) - (-R.T @ t)) / eps
+        np.testing.assert_allclose(A @ cov.camera_cov[j] @ A.T, cov.camera_centre_cov_m2[j], rtol=1e-4, atol=1e-12)
