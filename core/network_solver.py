@@ -79,6 +79,7 @@ from scipy.sparse.linalg import splu
 
 from .camera_model import TsaiCamera
 from .conventions import image_centre_px
+from .graph import DisjointSets
 from .errors import CalibrationError, InputError
 from .observations import Observations, build_observations, validate_placements
 from .progress import ProgressFn, call
@@ -1246,14 +1247,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
     """
     idx = {p.id: i for i, p in enumerate(placements)}
     n = len(placements)
-    root = list(range(n))
-
-    def find(a):
-        while root[a] != a:
-            root[a] = root[root[a]]
-            a = root[a]
-        return a
-
+    sets = DisjointSets(n)
     adj: dict[int, list[int]] = {i: [] for i in range(n)}
     out = []
     k = 0
@@ -1262,9 +1256,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
             if a not in idx:
                 continue
             j = idx[a]
-            ri, rj = find(i), find(j)
-            if ri != rj:
-                root[ri] = rj
+            if sets.union(i, j):
                 adj[i].append(j), adj[j].append(i)
             else:
                 # loop length: tree path i -> j (BFS) + this edge

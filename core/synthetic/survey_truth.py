@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera_model import TsaiCamera
+from ..graph import DisjointSets
 from ..target import DominoTarget, GridSpec, Placement, yaw_matrix
 from ..transforms import rotvec_to_matrix
 from .views import rng_from
@@ -67,21 +68,14 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
                 add({3 * c + axis: 1.0}, s)
             add({3 * c + 2: 1.0}, sy)
     # gauge: the first placement of every group not tied to a surveyed one stays at nominal
-    parent = list(range(n))
-
-    def find(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
+    sets = DisjointSets(n)
     for p in pl:
         for a in p.adjoins:
             if a in idx:
-                parent[find(idx[p.id])] = find(idx[a])
-    anchored = {find(idx[p.id]) for p in pl if p.surveyed}
+                sets.union(idx[p.id], idx[a])
+    anchored = {sets.find(idx[p.id]) for p in pl if p.surveyed}
     for p in pl:
-        r = find(idx[p.id])
+        r = sets.find(idx[p.id])
         if r not in anchored:
             anchored.add(r)
             for k in range(3):
