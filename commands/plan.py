@@ -26,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves")
     parser.add_argument("--margin-px", type=float, default=None, metavar="PX",
                         help="keep grid dots this many pixels inside the image border (default 8)")
+    parser.add_argument("--survey-tiles", type=int, default=0, metavar="N",
+                        help="recommend N tiles whose corner the crew measures from the walls (marked surveyed in "
+                             "survey.json and on the crew sheets): they pin the tile chain's drift down; 3-4 "
+                             "typically cut the predicted world error several times (default 0)")
+    parser.add_argument("--survey-sigma-mm", type=float, default=2.0, metavar="MM",
+                        help="how well the crew measures a surveyed tile's corner (default 2 mm)")
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
     parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
     parser.add_argument("--resolution", type=float, default=0.05, metavar="M",
@@ -70,6 +76,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("exists and is not a folder; give a folder for the outputs", path=args.out)
     progress = _throttled_progress() if args.progress else None
     plan = plan_site(site, PlanOptions(**kw), progress=progress)
+    if args.survey_tiles:
+        from ..core.survey_points import plan_with_survey_points
+
+        if args.survey_tiles < 0:
+            raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
+        if not 0.0 < args.survey_sigma_mm < 100.0:
+            raise InputError("must be a positive measuring error in mm, e.g. 2", field="--survey-sigma-mm")
+        plan, rec = plan_with_survey_points(site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0)
+        print(f"survey tiles {', '.join(rec.ids)}: predicted world error {rec.world_std_mm[0]:.1f} mm -> "
+              f"{rec.world_std_mm[-1]:.1f} mm RMS", file=sys.stderr)
     coverage = None
     if not args.no_coverage:
         from ..core.coverage import coverage_for_site

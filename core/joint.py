@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 
 from .errors import DominoError, InputError
+from .conventions import image_centre_px
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
 
 
@@ -25,6 +26,11 @@ def grid_order_points(outcome) -> np.ndarray:
     return out
 
 
+def _nominal_pp(c) -> tuple[float, float]:
+    """The survey camera's nominal principal point (its ``principal_point_px``, else the image centre)."""
+    return tuple(c.principal_point_px) if c.principal_point_px is not None else image_centre_px(c.image_size_wh)
+
+
 def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
     """The network problem of the solved photos; returns it and their outcome indices."""
     photos, used = [], []
@@ -35,11 +41,13 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
         if c.grid is not None:
             ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=grid_order_points(o), grid=c.grid,
                               step=c.step, camera_id=c.physical_camera_id, focal_length_mm=c.focal_length_mm,
-                              fit_principal_point=c.fit_principal_point)
+                              fit_principal_point=c.fit_principal_point,
+                              principal_point_prior_px=_nominal_pp(c))
         else:
             ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=o.correspondences.points_px,
                               points_world_m=o.correspondences.points_world_m, camera_id=c.physical_camera_id,
-                              focal_length_mm=c.focal_length_mm, fit_principal_point=c.fit_principal_point)
+                              focal_length_mm=c.focal_length_mm, fit_principal_point=c.fit_principal_point,
+                              principal_point_prior_px=_nominal_pp(c))
         photos.append(ph)
         used.append(i)
     return NetworkProblem(photos=tuple(photos), placements=tuple(survey.placements), target=survey.target), used

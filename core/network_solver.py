@@ -110,6 +110,8 @@ class NetworkPhoto:
         camera_id: physical camera; photos with the same id share intrinsics. None: ``name``.
         focal_length_mm: nominal lens (weak prior), or None.
         fit_principal_point: also estimate (Cx, Cy) for this physical camera.
+        principal_point_prior_px: centre of the principal point's prior when it is fitted (the
+            survey's nominal value, e.g. the image centre); None: the initial camera's.
     """
 
     name: str
@@ -121,6 +123,7 @@ class NetworkPhoto:
     camera_id: Optional[str] = None
     focal_length_mm: Optional[float] = None
     fit_principal_point: bool = False
+    principal_point_prior_px: Optional[tuple[float, float]] = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -460,6 +463,14 @@ class _Model:
         for g in range(self.G):
             self.pp0[g] = np.mean([photos[j].initial_camera.principal_point_px
                                    for j in np.flatnonzero(self.photo_group == g)], axis=0)
+        # the prior is about the nominal principal point, not a per-view estimate of it (a single
+        # planar view determines it poorly: centring the prior there would make it no prior)
+        self.pp_prior = self.pp0.copy()
+        for g in range(self.G):
+            nominal = [photos[j].principal_point_prior_px for j in np.flatnonzero(self.photo_group == g)
+                       if photos[j].principal_point_prior_px is not None]
+            if nominal:
+                self.pp_prior[g] = np.mean(np.asarray(nominal, dtype=float), axis=0)
         self.n_full = self.G * _GROUP_SIZE + M * _POSE_SIZE + P * _PL_SIZE
         self.off_p = self.G * _GROUP_SIZE
         self.off_l = self.off_p + M * _POSE_SIZE
@@ -720,7 +731,7 @@ class _Model:
         if len(self.lens_g):
             out.append((grp[self.lens_g, 0] - self.f_nom[self.lens_g]) / self.lens_sig)
         if len(self.pp_g):
-            out.append(((grp[self.pp_g, 2:4] - self.pp0[self.pp_g]) / self.options.sigma_principal_point_px).ravel())
+            out.append(((grp[self.pp_g, 2:4] - self.pp_prior[self.pp_g]) / self.options.sigma_principal_point_px).ravel())
         if len(self.h_i):
             o = self.options
             sig = np.array([o.sigma_height_m, np.radians(o.sigma_tilt_deg), np.radians(o.sigma_tilt_deg)])

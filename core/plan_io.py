@@ -236,6 +236,8 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
         p = by_id[pid]
         is_new = pid in new_order
         _draw_tile(img, cv, p, target, outline=_NEW_BGR if is_new else None, thick=3 if is_new else 1)
+        if p.surveyed:
+            _dashed_poly(img, cv.ipx(p.outline_world_m(target)), (160, 0, 120), 2)
     for pid in lifted:
         c = cv.px(by_id[pid].outline_world_m(target)).mean(axis=0)
         cv2.drawMarker(img, (int(c[0]), int(c[1])), _LIFT_BGR, cv2.MARKER_TILTED_CROSS, 14, 2)
@@ -270,7 +272,7 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
         cv2.circle(img, (int(p[0]), int(p[1])), 3, (150, 150, 150), -1, cv2.LINE_AA)
     # title and panel
     n = len(plan.steps)
-    title = f"Step {step} of {n - 1}: " + (f"photograph {', '.join(st.cameras)}" if st.cameras else
+    title = f"Step {step} ({step + 1} of {n}): " + (f"photograph {', '.join(st.cameras)}" if st.cameras else
                                            "transit (no photo): leapfrog the tiles")
     _text(img, title, (10, 32), 0.75, (0, 0, 0), 2)
     x0, y = cv.w_plan + 15, 70
@@ -287,6 +289,9 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
             frm = f"from {src}" if src else "from stock"
             adj = f", against {','.join(p.adjoins[:2])}" if p.adjoins else ""
             lines.append((f"   {k + 1}. {pid} {p.kind} corner ({c[0]:.3f}, {c[1]:.3f}) m, {frm}{adj}", (0, 0, 0)))
+            if p.surveyed:
+                lines.append((f"      SURVEY {pid}: measure its corner from the walls (+-{p.sigma_m * 1000:.0f} mm) "
+                              "into survey.json", (160, 0, 120)))
     if st.cameras:
         lines.append(("Photograph:", _CAM_BGR))
         for name in st.cameras:

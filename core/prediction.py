@@ -85,8 +85,12 @@ def _perturbed(cam: TsaiCamera, k: int, eps: float) -> TsaiCamera:
 _EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3)
 
 
-def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Back-projection error std (mm, RMS over x and y) of pixels ``uv_px`` given covariance C.
+def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.ndarray, *,
+                       per_axis: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Back-projection error std (mm) of pixels ``uv_px`` given the camera covariance C.
+
+    ``per_axis``: the std along x and y (RMS of the two, sqrt(trace / 2): the error maps); False:
+    the RMS of the error's length, sqrt(trace), what a measured |error| on the floor is compared with.
 
     Returns (floor XY (K, 2) m, std (K,) mm) for the pixels that reach the floor.
     """
@@ -97,7 +101,7 @@ def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.
     for k in range(n_params):
         J[:, :, k] = (_perturbed(cam, k, _EPS[k]).backproject_to_plane(uv)[:, :2] - base) / _EPS[k]
     cov = np.einsum("nik,kl,njl->nij", J, C, J)
-    return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / 2.0, 0.0)) * 1000.0
+    return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
 
 
 def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32,

@@ -42,18 +42,19 @@ class CameraScore:
     world_error_max_mm: float
     f_error_rel: float
     world_error_rms_mm: float = float("nan")
-    world_std_rms_mm: float | None = None      # predicted (a-posteriori) floor error std, RMS over the dots
+    world_std_rms_mm: float | None = None      # predicted (a-posteriori) RMS floor error length, over the dots
 
 
 def predicted_world_std_mm(est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCamera,
                            points_world_m: np.ndarray) -> np.ndarray:
-    """Predicted std (mm, RMS over x and y) of the floor error at the true dots' image positions,
-    propagated from the camera's (10, 10) covariance (core.pipeline.CAMERA_COV_NAMES order)."""
+    """Predicted RMS length (mm) of the floor error at the true dots' image positions (the figure
+    :func:`world_errors_mm` measures), propagated from the camera's (10, 10) covariance
+    (core.pipeline.CAMERA_COV_NAMES order)."""
     from .prediction import floor_error_std_mm
 
     uv = true.project(np.asarray(points_world_m, dtype=float).reshape(-1, 3))
     uv = uv[np.all(np.isfinite(uv), axis=1)]
-    return floor_error_std_mm(est, camera_cov, 10, uv)[1] if len(uv) else np.zeros(0)
+    return floor_error_std_mm(est, camera_cov, 10, uv, per_axis=False)[1] if len(uv) else np.zeros(0)
 
 
 def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth_points: dict,

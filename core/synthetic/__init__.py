@@ -6,6 +6,8 @@ Submodules, each owning one kind of data; every function takes an explicit
 - :mod:`core.synthetic.views`: cameras looking at dot grids, exact projections, pixel noise.
 - :mod:`core.synthetic.images`: rendered dot-grid photos with exact dot centres (grid finder).
 - :mod:`core.synthetic.network`: whole sites (placements laid with errors, cameras, observations).
+- :mod:`core.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
+  mounted) and its photos.
 """
 from .views import (  # noqa: F401
     SyntheticView,
@@ -33,4 +35,10 @@ from .images import (  # noqa: F401,E402
     grid_photo,
     pixels_to_floor_m,
     render_floor,
+)
+from .survey_truth import (  # noqa: F401,E402
+    SurveyTruth,
+    render_step_photo,
+    survey_truth,
+    true_placements,
 )

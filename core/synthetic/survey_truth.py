@@ -50,8 +50,12 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
 
     for p in pl:
         c = idx[p.id]
-        s = sigma_m if sigma_m is not None else (p.sigma_m or 0.0012)
-        sy = np.radians(sigma_yaw_deg if sigma_yaw_deg is not None else (p.sigma_yaw_deg or 0.05))
+        # CONTRACT.md: a surveyed placement's sigmas are its absolute survey error; its adjoinments
+        # keep the default laying error (as the solver assumes)
+        own_m = None if p.surveyed else p.sigma_m
+        own_yaw = None if p.surveyed else p.sigma_yaw_deg
+        s = sigma_m if sigma_m is not None else (own_m or 0.0012)
+        sy = np.radians(sigma_yaw_deg if sigma_yaw_deg is not None else (own_yaw or 0.05))
         for a in p.adjoins:
             if a not in idx:
                 continue
@@ -65,8 +69,8 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
             add({3 * c + 2: 1.0, 3 * j + 2: -1.0}, sy)
         if p.surveyed:
             for axis in (0, 1):
-                add({3 * c + axis: 1.0}, s)
-            add({3 * c + 2: 1.0}, sy)
+                add({3 * c + axis: 1.0}, p.sigma_m or 0.002)
+            add({3 * c + 2: 1.0}, np.radians(p.sigma_yaw_deg or 0.1))
     # gauge: the first placement of every group not tied to a surveyed one stays at nominal
     sets = DisjointSets(n)
     for p in pl:
@@ -136,3 +140,31 @@ def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth
     dots = {c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
             for c in survey.cameras if c.grid is not None}
     return SurveyTruth(placements, cams, dots)
+
+
+def render_step_photo(camera: TsaiCamera, placements_true, target: DominoTarget, *, rng,
+                      noise_sigma: float = 0.008, blur_sigma_px: float = 0.7, floor_seed: int = 0,
+                      supersample: int = 6) -> np.ndarray:
+    """A uint8 grey photo of the tiles on the floor during one step, through ``camera``
+    (the numpy renderer of :mod:`core.synthetic.images`, a fast stand-in for the Cycles photos
+    of the demo: textured floor, dark boards, white square dots, blur, sensor noise and the
+    camera's kappa1 distortion).
+
+    Args:
+        camera: the TRUE camera (its image size sets the photo size).
+        placements_true: the placements lying on the floor in that step, at their TRUE poses.
+        target: tile geometry (dot size, tile sizes).
+        rng: seed or Generator (render jitter and noise).
+        noise_sigma, blur_sigma_px: sensor noise (intensity units) and optical blur (px).
+        floor_seed: seed of the floor texture (one floor for every photo of a site).
+    """
+    from .images import FloorScene, degrade_image, render_floor
+
+    rng = rng_from(rng)
+    pl = list(placements_true)
+    boards = np.array([p.outline_world_m(target) for p in pl], dtype=float).reshape(-1, 4, 2)
+    dots = [p.local_to_world_m(c) for p in pl for c in target.dot_corners_local_m(p.kind)]
+    dots = np.array(dots, dtype=float).reshape(-1, 4, 2)
+    scene = FloorScene(dots_m=dots, boards_m=boards, floor_seed=int(floor_seed))
+    radiance = render_floor(camera, scene, rng=rng, supersample=supersample)
+    return degrade_image(radiance, rng=rng, blur_sigma_px=blur_sigma_px, noise_sigma=noise_sigma)

@@ -359,3 +359,23 @@ def test_full_camera_covariance_matches_centre_covariance():
             R2 = rotvec_to_matrix(d[:3]) @ R
             A[:, k] = (-R2.T @ (t + d[3:]) - (-R.T @ t)) / eps
         np.testing.assert_allclose(A @ cov.camera_cov[j] @ A.T, cov.camera_centre_cov_m2[j], rtol=1e-4, atol=1e-12)
+
+
+def test_fitted_principal_point_prior_is_about_the_nominal_not_the_initial_estimate():
+    """A single planar view fixes the principal point poorly: its prior must be centred on the
+    survey's nominal value (image centre), not on the per-view Tsai estimate the solve starts from."""
+    net = simulated_site(4, seed=8, shape="corridor")
+    init = [c.replace(principal_point_px=(c.principal_point_px[0] + 25.0, c.principal_point_px[1] - 25.0))
+            for c in tsai_init(net)]
+    prob = net.problem(init, fit_principal_point=True)
+    nominal = [ph.camera_true.principal_point_px for ph in net.photos]
+    photos = tuple(dataclasses.replace(ph, principal_point_prior_px=pp) for ph, pp in zip(prob.photos, nominal))
+    tight = NetworkOptions(sigma_px=SIGMA_PX, sigma_principal_point_px=1e-3)
+    res = solve_network(dataclasses.replace(prob, photos=photos), tight)
+    for cam, pp in zip(res.cameras, nominal):
+        np.testing.assert_allclose(cam.principal_point_px, pp, atol=0.01)
+    # without a nominal the prior sits on the initial estimate (the old behaviour, kept for callers
+    # that have no nominal value)
+    res0 = solve_network(prob, tight)
+    for cam, c0 in zip(res0.cameras, init):
+        np.testing.assert_allclose(cam.principal_point_px, c0.principal_point_px, atol=0.01)

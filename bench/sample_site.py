@@ -1,0 +1,164 @@
+"""Benchmark: the demo's sample site over many truth draws (joint vs per-camera Tsai, predicted vs achieved).
+
+Run: ``.venv/bin/python bench/sample_site.py [--seeds N] [--first-seed S] [--md FILE]``
+
+The site is the embedded sample site (``assets/sample_site``: two rooms and a hallway, about
+11.5 x 14.5 m, 12 cameras, 8-10 dotted tiles plus blanks leapfrogged through the doorways), planned
+once by ``core.leapfrog``, in two variants: the plan as is (an open chain: the world frame is the
+first tile) and with the 4 survey tiles ``plan --survey-tiles 4`` recommends (the demo's plan:
+their corners measured from the walls to 2 mm / 0.1 deg). For every seed a new truth is drawn exactly as the demo draws it
+(``core.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per adjoinment, cameras mounted off
+the plan, real lenses with f, kappa1 and principal point off nominal); one photo per camera is
+rendered with the numpy renderer (``core.synthetic.render_step_photo``: textured floor, blur,
+noise, the true kappa1); the photos go through the whole pipeline (grid finder, correspondences,
+Tsai, joint solve) as ``calibrate`` runs it, side by side in one run:
+
+- ``joint``: ``calibrate_survey`` (per-camera Tsai as the initial guess, then the joint solve),
+  principal point fixed at the image centre as the survey says;
+- ``joint+pp``: the same with ``fit_principal_point`` on every camera (the solver's 20 px prior; what
+  the demo does);
+- ``tsai``: per-camera Tsai on the NOMINAL placements (Olsen & Hoover's method; ``joint=False``).
+
+Figures per method, over the seeds: world error (the TRUE dots projected through the TRUE camera,
+back-projected through the estimated one, against the true positions; RMS over all dots of all
+cameras), the solver's predicted std of that error (propagated from each camera's covariance),
+their ratio per seed, the camera-centre error and the RMS of the per-axis normalised centre errors
+(error / predicted std; 1 when the covariance is right).
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import tempfile
+import time
+
+import cv2
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+if str(ROOT.parent) not in sys.path:
+    sys.path.insert(0, str(ROOT.parent))
+
+from domino_grid.core.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
+from domino_grid.core.leapfrog import plan_site  # noqa: E402
+from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
+from domino_grid.core.plan_io import survey_skeleton  # noqa: E402
+from domino_grid.core.survey_io import parse_survey, write_json  # noqa: E402
+from domino_grid.core.survey_points import plan_with_survey_points  # noqa: E402
+from domino_grid.core.synthetic import render_step_photo  # noqa: E402
+
+METHODS = ("joint", "joint+pp", "tsai")
+
+
+def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> dict:
+    true_by_id = {p.id: p for p in truth.placements}
+    rel = {}
+    for k, st in enumerate(plan.steps):
+        on_floor = [true_by_id[pid] for pid in st.placements]
+        for name in st.cameras:
+            img = render_step_photo(truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed)
+            rel[name] = f"photos/{name}.png"
+            (folder / "photos").mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(folder / rel[name]), img)
+    return rel
+
+
+def _normalised_centre_rms(run_, truth) -> float:
+    z = []
+    for o in run_.cameras:
+        if o.status != "ok" or "position_m" not in o.std:
+            continue
+        e = o.camera.position_m - truth.cameras[o.name].position_m
+        z.extend(e / np.asarray(o.std["position_m"], float))
+    return float(np.sqrt(np.mean(np.square(z)))) if z else float("nan")
+
+
+def run_seed(site, plan, skeleton, survey0, planned, seed: int) -> dict:
+    """Draw the truth, render, calibrate with every method; figures per method."""
+    truth = demo_truth(survey0, planned, seed)
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="domino_bench_") as tmp:
+        folder = pathlib.Path(tmp)
+        t0 = time.perf_counter()
+        rel = _photos(plan, survey0, truth, site.target, folder, seed)
+        t_render = time.perf_counter() - t0
+        base = survey_with_photos(skeleton, rel, fit_principal_point=False)
+        with_pp = survey_with_photos(skeleton, rel, fit_principal_point=True)
+        for method, data, opts in (("joint", base, PipelineOptions()), ("joint+pp", with_pp, PipelineOptions()),
+                                   ("tsai", base, PipelineOptions(joint=False))):
+            write_json(folder / "survey.json", data)
+            survey = parse_survey(data, path=str(folder / "survey.json"))
+            t0 = time.perf_counter()
+            run_ = calibrate_survey(survey, opts)
+            sc = demo_scores(run_, truth)
+            out[method] = {"n_ok": sc["n_ok"], "world_rms_mm": sc.get("world_error_rms_mm", np.nan),
+                           "world_std_mm": sc.get("world_std_rms_mm", np.nan),
+                           "world_ratio": sc.get("world_achieved_over_predicted", np.nan),
+                           "centre_rms_mm": sc.get("centre_error_rms_mm", np.nan),
+                           "centre_std_mm": sc.get("centre_std_rms_mm", np.nan),
+                           "centre_z_rms": _normalised_centre_rms(run_, truth),
+                           "rms_px": run_.result["summary"]["rms_px"], "time_s": time.perf_counter() - t0}
+    out["render_s"] = t_render
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=12, help="number of truth draws (default 12)")
+    ap.add_argument("--first-seed", type=int, default=1)
+    ap.add_argument("--md", default=None, help="write the tables as Markdown to this file")
+    args = ap.parse_args(argv)
+
+    t_all = time.perf_counter()
+    site = demo_site()
+    plan0 = plan_site(site)
+    plan4, rec = plan_with_survey_points(site, plan0, 4)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    lines = [f"Sample site: 12 cameras, {len(plan0.placements)} placements, "
+             f"{sum(len(p.adjoins) for p in plan0.placements)} adjoinments, {len(plan0.steps)} steps; "
+             f"{len(seeds)} truth draws (seeds {seeds[0]}-{seeds[-1]}); photos rendered with the numpy renderer. "
+             f"Survey tiles recommended: {', '.join(rec.ids)} (predicted world error "
+             f"{' -> '.join(f'{v:.1f}' for v in rec.world_std_mm)} mm at sigma 0.1 px).", "",
+             "| plan | method | cameras ok | world RMS mm | predicted std mm | achieved / predicted: mean | min | max "
+             "| within 25 % | centre RMS mm | centre z RMS | RMS px | solve s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for label, plan in (("open chain", plan0), ("4 surveyed", plan4)):
+        skeleton = survey_skeleton(site, plan)
+        survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
+        planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
+        rows = []
+        for s in seeds:
+            r = run_seed(site, plan, skeleton, survey0, planned, s)
+            rows.append(r)
+            print(f"{label} seed {s}: " + "; ".join(
+                f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, ratio {r[m]['world_ratio']:.2f}), "
+                f"z {r[m]['centre_z_rms']:.2f}" for m in METHODS) + f"; render {r['render_s']:.1f} s", flush=True)
+        for m in METHODS:
+            get = lambda k: np.array([r[m][k] for r in rows], float)  # noqa: E731
+            ratio = get("world_ratio")
+            lines.append(
+                f"| {label} | {m} | {int(get('n_ok').sum())}/{len(planned) * len(rows)} "
+                f"| {np.sqrt(np.mean(get('world_rms_mm')**2)):.2f} "
+                f"| {np.sqrt(np.mean(get('world_std_mm')**2)):.2f} | {np.mean(ratio):.2f} | {ratio.min():.2f} "
+                f"| {ratio.max():.2f} | {np.mean(np.abs(ratio - 1) <= 0.25) * 100:.0f} % "
+                f"| {np.sqrt(np.mean(get('centre_rms_mm')**2)):.1f} | {np.sqrt(np.mean(get('centre_z_rms')**2)):.2f} "
+                f"| {np.mean(get('rms_px')):.3f} | {np.median(get('time_s')):.2f} |")
+        rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"]**2 for r in rows])) for m in METHODS}
+        jt = np.array([r["joint"]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
+        notes.append(f"- {label}: joint / per-camera Tsai world error {rms['joint'] / rms['tsai']:.2f} (RMS over the "
+                     f"draws; per draw median {np.median(jt):.2f}, range {jt.min():.2f}-{jt.max():.2f}); pooled "
+                     "achieved / predicted " + ", ".join(
+                         f"{m} {rms[m] / np.sqrt(np.mean([r[m]['world_std_mm']**2 for r in rows])):.2f}"
+                         for m in METHODS if m != "tsai"))
+    lines += [""] + notes + [f"- run time {time.perf_counter() - t_all:.0f} s"]
+    text = "\n".join(lines)
+    print(text)
+    if args.md:
+        pathlib.Path(args.md).write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Survey tiles: the predicted world error (length) matches Monte-Carlo, the recommender picks tiles
+that cut it, the plan command marks them, and the step photos the benchmarks render are found."""
+import json
+
+import numpy as np
+import pytest
+
+from domino_grid.cli import main
+from domino_grid.core.errors import PlanningError
+from domino_grid.core.grid_finder import find_grid
+from domino_grid.core.prediction import floor_error_std_mm
+from domino_grid.core.sample_site import write_sample_site
+from domino_grid.core.scoring import world_errors_mm
+from domino_grid.core.survey_points import predicted_world_std_mm, recommend_survey_points
+from domino_grid.core.synthetic import add_pixel_noise, random_oblique_view, render_step_photo, simulated_site
+from domino_grid.core.target import DominoTarget, Placement
+from domino_grid.core.tsai import TsaiOptions, calibrate_coplanar, coplanar_cramer_rao
+
+SIGMA_PX = 0.2
+
+
+def test_predicted_floor_error_length_matches_monte_carlo():
+    """per_axis=False is the RMS of |error| on the floor, what world_errors_mm measures (per_axis is
+    that over sqrt(2))."""
+    view = random_oblique_view(11, rows=4, cols=5, kappa1_range_per_mm2=(0.0, 0.0))
+    cam, P = view.camera, view.points_world_m
+    C, names, _ = coplanar_cramer_rao(cam, P, SIGMA_PX)
+    uv = cam.project(P)
+    _, length = floor_error_std_mm(cam, C, len(names), uv, per_axis=False)
+    _, axis = floor_error_std_mm(cam, C, len(names), uv)
+    np.testing.assert_allclose(length, np.sqrt(2.0) * axis, rtol=1e-12)
+    sq = []
+    for seed in range(150):
+        r = calibrate_coplanar(P, add_pixel_noise(uv, SIGMA_PX, 500 + seed), image_size_wh=cam.image_size_wh,
+                               pixel_size_mm=cam.pixel_size_mm,
+                               options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False))
+        sq.append(np.mean(world_errors_mm(r.camera, cam, P) ** 2))
+    # 150 trials of a mean square over 20 correlated dots: ~10 % on the RMS; allow 20 %
+    assert np.sqrt(np.mean(sq)) == pytest.approx(np.sqrt(np.mean(length**2)), rel=0.2)
+
+
+def _planned_photos(net):
+    from domino_grid.core.network_solver import NetworkPhoto
+
+    return [NetworkPhoto(name=ph.name, initial_camera=ph.camera_true, grid=ph.grid, step=ph.step,
+                         focal_length_mm=ph.focal_length_mm) for ph in net.photos]
+
+
+def test_recommended_survey_tiles_cut_the_predicted_world_error():
+    net = simulated_site(12, seed=3, shape="corridor")
+    photos = _planned_photos(net)
+    rec = recommend_survey_points(photos, net.placements_nominal, net.target, 3)
+    assert len(rec.ids) == 3 == len(set(rec.ids)) and len(rec.world_std_mm) == 4
+    kinds = {p.id: p.kind for p in net.placements_nominal}
+    assert all(kinds[i] == "dotted" for i in rec.ids)
+    # an open corridor drifts; three measured tiles cut the far cameras' error several times
+    assert rec.world_std_mm[-1] < 0.5 * rec.world_std_mm[0]
+    assert rec.world_std_mm[-1] < rec.world_std_mm[-2]
+    # the figure it reports is the one it would get
+    from domino_grid.core.survey_points import _mark
+
+    marked = _mark(net.placements_nominal, rec.ids, rec.sigma_m, rec.sigma_yaw_deg)
+    assert predicted_world_std_mm(photos, marked, net.target, 0.1) == pytest.approx(rec.world_std_mm[-1], rel=1e-9)
+    assert recommend_survey_points(photos, net.placements_nominal, net.target, 0).ids == ()
+    with pytest.raises(PlanningError, match="0 or more"):
+        recommend_survey_points(photos, net.placements_nominal, net.target, -1)
+
+
+def test_plan_survey_tiles_marks_them_in_the_survey(tmp_path, capsys):
+    site = write_sample_site(tmp_path / "site")
+    out = tmp_path / "out"
+    assert main(["plan", site, "--out", str(out), "--survey-tiles", "3", "--no-coverage"]) == 0
+    survey = json.loads((out / "survey.json").read_text())
+    surveyed = [p for p in survey["placements"] if p["surveyed"]]
+    assert len(surveyed) == 3 and all(p["sigma_m"] == 0.002 and p["kind"] == "dotted" for p in surveyed)
+    err = capsys.readouterr().err
+    assert "survey tiles" in err and "predicted world error" in err
+    assert main(["plan", site, "--out", str(out), "--survey-tiles", "-2", "--no-coverage"]) == 2
+    assert "--survey-tiles" in capsys.readouterr().err
+
+
+def test_rendered_step_photo_is_found_at_the_projected_dots():
+    """The numpy step renderer the benchmarks use: exact dots (the finder lands within noise)."""
+    view = random_oblique_view(4, rows=4, cols=4, kappa1_range_per_mm2=(0.002, 0.004))
+    target = DominoTarget()
+    o = view.grid.points_world_m()[0, :2] - [target.tile_length_m / 4, target.tile_width_m / 4]
+    L, W = target.tile_length_m, target.tile_width_m
+    tiles = [Placement(f"t{k}", "dotted", (o[0] + i * L, o[1] + j * W)) for k, (i, j) in
+             enumerate([(0, 0), (1, 0), (0, 1), (1, 1)])]
+    tiles.append(Placement("b", "blank", (o[0] + 2 * L, o[1])))
+    img = render_step_photo(view.camera, tiles, target, rng=7)
+    assert img.dtype == np.uint8 and img.shape == (view.camera.image_size_wh[1], view.camera.image_size_wh[0])
+    truth = view.camera.project(np.vstack([np.column_stack([p.dot_centres_world_m(target), np.zeros(4)])
+                                           for p in tiles[:4]]))
+    det = find_grid(img, 4, 4)
+    assert det.found, det.reason
+    d = np.linalg.norm(det.points_px[:, None, :] - truth[None], axis=2).min(axis=1)
+    assert d.max() < 0.15     # blur 0.7 px and noise 0.8 %: a few hundredths of a pixel
