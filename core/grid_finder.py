@@ -38,6 +38,11 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        kurtosis in the rectified frame) make the answer ambiguous (reported, never guessed);
        others are clutter and dropped. Dot-like regions one step beyond a side of the grid (in
        the rectified frame, at full resolution after refinement) also make it ambiguous.
+       A lattice short of the grid (>= 80 % of its dots at an early level, >= 50 % once the
+       levels run out: faint far dots next to a bright floor) is completed by reading the photo
+       at full resolution at the missing positions predicted by its homography: each must hold
+       a region with the lattice dots' extents and >= half their contrast, centred on the
+       prediction; exactly one placement of the grid window must complete (two: ambiguous).
     4. Sub-pixel refinement, coarse to fine on a pyramid of 2x box averages: each dot's window is
        resampled (``cv2.remap``) on a regular grid of its RECTIFIED frame, the homography of its
        3 x 3 block of dots, so the samples are uniform over the floor; the centre is the
@@ -49,8 +54,8 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        of the 50 % crossings of the rectified marginal profiles replace the centroid.
     5. Verification: every dot must fit the grid's camera model (a homography plus Tsai's
        radial term about the image centre) to the larger of ``max_residual_px`` and
-       ``max_residual_frac`` of the spacing, after one retry of the misfits from the model's
-       prediction, and all cells must keep one orientation; the dots' half-extents in the
+       ``max_residual_frac`` of the spacing, after one retry of the misfits (found worst first,
+       each left out of the model's fit in turn) from the model's prediction, and all cells must keep one orientation; the dots' half-extents in the
        rectified frame must be the target's (dot / 2 over each pitch: 0.21 x 0.28 of a cell for
        the paper's tiles, +-25 %), which rules out the board between dots, a lattice of every
        other dot and clutter; and the lattice must not go on past a side (step 3). Otherwise no
@@ -128,6 +133,11 @@ _REFINE_ITERATIONS = 3
 #: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
 _REFINE_SIDE_PX = (16.0, 64.0)
 _REFINE_PIXEL_BUDGET = 400_000
+#: Lattice completion (:func:`_complete_partial`): a partial lattice holding at least this
+#: fraction of the grid's dots is completed by reading the photo at its missing positions.
+_COMPLETE_MIN_FRAC = 0.5
+#: ... and, before the threshold levels run out, one holding at least this fraction.
+_COMPLETE_EARLY_FRAC = 0.8
 
 
 # ============================================================================================
@@ -368,7 +378,10 @@ def _to_gray(image) -> tuple["_Gray | None", str | None]:
         # robust range from the histogram of (a subsample of) the pixels
         step = max(1, int(np.sqrt(a.size / 400000.0)))
         sub = a[::step, ::step]
-        hist = np.bincount(sub.ravel(), minlength=256 if a.dtype == np.uint8 else 65536)
+        if a.dtype == np.uint8:
+            hist = cv2.calcHist([np.ascontiguousarray(sub)], [0], None, [256], [0, 256]).ravel()
+        else:
+            hist = np.bincount(sub.ravel(), minlength=65536)
         cdf = np.cumsum(hist)
         n = cdf[-1]
         lo = float(np.searchsorted(cdf, 0.001 * n))
@@ -404,6 +417,9 @@ def _noise_sigma(x: np.ndarray) -> float:
         lap = lap[1::3] if len(rows) else lap
     else:
         lap = cv2.Laplacian(x, cv2.CV_32F, ksize=1)
+    lap = lap.ravel()
+    if lap.size > 30000:
+        lap = lap[::lap.size // 20000]      # the median of >= 20000 samples: within ~1 %
     med = float(np.median(np.abs(lap)))
     return max(med * 1.4826 / np.sqrt(20.0), 1e-4)
 
@@ -435,21 +451,43 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     Each solves min sum_i w_fi |A_i h|^2 on Hartley-normalised points (Hartley & Zisserman
     Alg. 4.2) with h33 = 1, all in one batched linear solve.
     """
-    Tl = _normaliser(lat)
-    Ti = _normaliser(img)
-    ln = lat @ Tl[:2, :2].T + Tl[:2, 2]
-    im = img @ Ti[:2, :2].T + Ti[:2, 2]
-    A = _ata(ln, im).reshape(len(lat), 81)
-    M = (weights @ A).reshape(-1, 9, 9)
+    lat = np.asarray(lat, np.float64)
+    img = np.asarray(img, np.float64)
+    N = len(lat)
+    # Hartley normalisation (as _normaliser), inlined: this runs thousands of times per photo
+    cl, ci = lat.mean(axis=0), img.mean(axis=0)
+    dl, di = lat - cl, img - ci
+    ml = np.sqrt(dl[:, 0] ** 2 + dl[:, 1] ** 2).mean()
+    mi = np.sqrt(di[:, 0] ** 2 + di[:, 1] ** 2).mean()
+    sl = np.sqrt(2.0) / ml if ml > 1e-12 else 1.0
+    si = np.sqrt(2.0) / mi if mi > 1e-12 else 1.0
+    ln, im = dl * sl, di * si
+    # rows of the DLT (two per point), then the 8 x 9 block of their products that the
+    # h33 = 1 normal equations need: M = sum_i w_i (r1 r1^T + r2 r2^T)
+    x, y, u, v = ln[:, 0], ln[:, 1], im[:, 0], im[:, 1]
+    Rw = np.zeros((2, N, 9))
+    Rw[0, :, 0], Rw[0, :, 1], Rw[0, :, 2] = x, y, 1.0
+    Rw[1, :, 3], Rw[1, :, 4], Rw[1, :, 5] = x, y, 1.0
+    Rw[0, :, 6], Rw[0, :, 7], Rw[0, :, 8] = -u * x, -u * y, -u
+    Rw[1, :, 6], Rw[1, :, 7], Rw[1, :, 8] = -v * x, -v * y, -v
+    A = (Rw[:, :, :8, None] * Rw[:, :, None, :]).sum(axis=0).reshape(N, 72)
+    M = (np.asarray(weights, np.float64) @ A).reshape(-1, 8, 9)
     # h33 = 1 after normalisation (the points' centroid maps to a finite point): the 8 x 8
     # normal equations, batched (much faster than an eigen-decomposition per homography)
-    M8 = M[:, :8, :8] + 1e-12 * np.eye(8)[None]
+    M8 = M[:, :, :8] + 1e-12 * np.eye(8)[None]
     try:
-        h8 = np.linalg.solve(M8, -M[:, :8, 8:9])[..., 0]
+        h8 = np.linalg.solve(M8, -M[:, :, 8:9])[..., 0]
     except np.linalg.LinAlgError:
-        h8 = np.stack([np.linalg.lstsq(m, -v[:, 0], rcond=None)[0] for m, v in zip(M8, M[:, :8, 8:9])])
-    Hn = np.concatenate([h8, np.ones((len(h8), 1))], axis=1).reshape(-1, 3, 3)
-    H = np.linalg.inv(Ti)[None] @ Hn @ Tl[None]
+        h8 = np.stack([np.linalg.lstsq(m, -v[:, 0], rcond=None)[0] for m, v in zip(M8, M[:, :, 8:9])])
+    F = len(h8)
+    Hn = np.empty((F, 3, 3))
+    Hn.reshape(F, 9)[:, :8] = h8
+    Hn[:, 2, 2] = 1.0
+    # H = Ti^-1 Hn Tl with Tl = [[sl, 0, -sl cl], [0, sl, -sl cl], [0, 0, 1]], Ti likewise
+    H = np.empty_like(Hn)
+    H[:, :, :2] = Hn[:, :, :2] * sl
+    H[:, :, 2] = Hn[:, :, 2] - sl * (Hn[:, :, 0] * cl[0] + Hn[:, :, 1] * cl[1])
+    H[:, :2, :] = H[:, :2, :] / si + ci[None, :, None] * H[:, 2:3, :]
     return H / np.where(np.abs(H[:, 2:3, 2:3]) > 1e-300, H[:, 2:3, 2:3], 1.0)
 
 
@@ -680,8 +718,11 @@ class _LatticeSearch:
         self.h, self.w = image_shape
         self.tree = cKDTree(self.P) if self.n else None
 
-    def seeds(self) -> np.ndarray:
-        """Parallelogram seeds (S, 4) of candidate indices (i, j1, j2, q), best first."""
+    def seeds(self, check_cells: bool = True) -> np.ndarray:
+        """Parallelogram seeds (S, 4) of candidate indices (i, j1, j2, q), best first.
+
+        With ``check_cells=False`` the test for a dot inside the cell (:meth:`true_cells`)
+        is left to the caller, who applies it to the seeds it actually uses."""
         n = self.n
         if n < 4:
             return np.zeros((0, 4), np.int64)
@@ -720,23 +761,28 @@ class _LatticeSearch:
         sel = np.nonzero(ok2)[0]
         if len(sel) == 0:
             return np.zeros((0, 4), np.int64)
-        # a true cell holds no other dot: a candidate at its centre or at an edge's midpoint
-        # means the seed spans two cells (a sublattice of index 2, e.g. a diagonal basis)
-        pi, p1, p2, pq = P[ii[sel]], P[j1[sel]], P[j2[sel]], P[q[sel]]
-        probes = np.stack([(pi + pq) / 2, (pi + p1) / 2, (pi + p2) / 2, (p1 + pq) / 2, (p2 + pq) / 2], axis=1)
-        dpr, ipr = self.tree.query(probes.reshape(-1, 2))
-        dpr, ipr = dpr.reshape(-1, 5), ipr.reshape(-1, 5)
-        amean = areas[sel].mean(axis=1)
-        similar = (A[ipr] > 0.4 * amean[:, None]) & (A[ipr] < 2.5 * amean[:, None])
-        intruder = ((dpr < 0.15 * lmin[sel][:, None]) & similar).any(axis=1)
-        sel = sel[~intruder]
-        if len(sel) == 0:
-            return np.zeros((0, 4), np.int64)
         # prefer well-closed cells of similar, high-contrast regions (the real dots over floor blobs)
         zmin = np.minimum(np.minimum(self.Z[ii[sel]], self.Z[j1[sel]]), np.minimum(self.Z[j2[sel]], self.Z[q[sel]]))
         score = closure[sel] + 0.1 * np.log(spread[sel]) - 0.1 * np.log(np.maximum(zmin, 1.0))
         order = sel[np.argsort(score)]
-        return np.column_stack([ii[order], j1[order], j2[order], q[order]])
+        out = np.column_stack([ii[order], j1[order], j2[order], q[order]])
+        return out[self.true_cells(out)] if check_cells else out
+
+    def true_cells(self, seeds: np.ndarray) -> np.ndarray:
+        """(S,) bool: the seed's cell holds no other dot. A candidate of similar area at its
+        centre or at an edge's midpoint means the seed spans two cells (a sublattice of index
+        2, e.g. a diagonal basis)."""
+        if len(seeds) == 0:
+            return np.zeros(0, bool)
+        P, A = self.P, self.A
+        pi, p1, p2, pq = P[seeds[:, 0]], P[seeds[:, 1]], P[seeds[:, 2]], P[seeds[:, 3]]
+        lmin = np.minimum(np.linalg.norm(p1 - pi, axis=1), np.linalg.norm(p2 - pi, axis=1))
+        probes = np.stack([(pi + pq) / 2, (pi + p1) / 2, (pi + p2) / 2, (p1 + pq) / 2, (p2 + pq) / 2], axis=1)
+        dpr, ipr = self.tree.query(probes.reshape(-1, 2))
+        dpr, ipr = dpr.reshape(-1, 5), ipr.reshape(-1, 5)
+        amean = A[seeds].mean(axis=1)
+        similar = (A[ipr] > 0.4 * amean[:, None]) & (A[ipr] < 2.5 * amean[:, None])
+        return ~((dpr < 0.15 * lmin[:, None]) & similar).any(axis=1)
 
     def grow(self, seed, used: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
         """Grow a lattice from a seed (i, j1, j2, q) at lattice (0,0), (1,0), (0,1), (1,1).
@@ -797,14 +843,14 @@ class _LatticeSearch:
                 kq = min(3, self.n)
                 _, nn = self.tree.query(pred[ii], k=kq)
                 nn = nn.reshape(len(ii), kq)
-                J = np.stack([e1[ii], e2[ii]], axis=2)                        # (m, 2, 2)
-                det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-                det = np.where(np.abs(det) > 1e-12, det, np.nan)
-                Jinv = np.stack([np.stack([J[:, 1, 1], -J[:, 0, 1]], -1), np.stack([-J[:, 1, 0], J[:, 0, 0]], -1)],
-                                axis=1) / det[:, None, None]
+                a1, a2 = e1[ii], e2[ii]                                       # J = [e1 e2]
+                det = a1[:, 0] * a2[:, 1] - a2[:, 0] * a1[:, 1]
+                det = np.where(np.abs(det) > 1e-12, det, np.nan)[:, None]
                 r = P[nn] - pred[ii][:, None, :]                              # (m, k, 2)
-                lr = np.einsum("mij,mkj->mki", Jinv, r)
-                cheb = np.abs(lr).max(axis=2)
+                # J^-1 r, by components
+                l0 = (a2[:, 1:2] * r[..., 0] - a2[:, 0:1] * r[..., 1]) / det
+                l1 = (a1[:, 0:1] * r[..., 1] - a1[:, 1:2] * r[..., 0]) / det
+                cheb = np.maximum(np.abs(l0), np.abs(l1))
                 cheb = np.where(np.isfinite(cheb), cheb, np.inf)
                 best = np.argmin(cheb, axis=1)
                 dq[ii] = cheb[np.arange(len(ii)), best]
@@ -940,24 +986,37 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     and fits them by least squares.
     Returns (D, 3) coefficients.
     """
-    I = I.astype(np.float64)
+    I = np.ascontiguousarray(I, dtype=np.float32)
     n = I.shape[1]
-    sgn = 1.0 if polarity == "light" else -1.0
-    X = np.stack([np.ones_like(ox), ox, oy], axis=0).astype(np.float64)      # (3, n)
+    sgn = np.float32(1.0 if polarity == "light" else -1.0)
+    X = np.stack([np.ones_like(ox), ox, oy], axis=0).astype(np.float32)      # (3, n)
     XX = (X[:, None, :] * X[None, :, :]).reshape(9, n)                     # products for A
-    k16, k50 = int(0.16 * (n - 1)), int(0.5 * (n - 1))
-    coef = np.zeros((len(I), 3))
-    coef[:, 0] = np.partition(I, k50, axis=1)[:, k50]
+    # the order statistics come from an even subsample of the ring (>= 160 samples: the
+    # scale estimate's own error is then < 8 %, far below what moves the 2.5 / 3.5 sigma
+    # cuts); the least-squares fit uses every sample
+    step = max(1, n // 160)
+    m_s = len(range(0, n, step))
+    k16, k50 = int(0.16 * (m_s - 1)), int(0.5 * (m_s - 1))
+    coef = np.zeros((len(I), 3), np.float32)
+    coef[:, 0] = np.partition(I[:, ::step], k50, axis=1)[:, k50]
+    lo_s = np.float32(2.5)
+    hi_s = np.float32(3.5)
+    sig = np.float32(sigma)
+    eye = 1e-9 * np.eye(3)[None]
     for _ in range(rounds):
-        r = sgn * (I - coef @ X)                                               # > 0: the dot's side
-        part = np.partition(r, (k16, k50), axis=1)
+        r = I - coef @ X
+        if sgn < 0:
+            r = -r                                                             # > 0: the dot's side
+        rs = r[:, ::step]
+        part = np.partition(rs, (k16, k50), axis=1)
         med = part[:, k50:k50 + 1]
-        mad = np.partition(np.abs(r - med), k50, axis=1)[:, k50]
-        s = np.maximum(np.minimum(1.4826 * mad, -part[:, k16]), sigma)[:, None]
-        w = ((r <= 2.5 * s) & (r >= -3.5 * s)).astype(np.float64)
-        A = (w @ XX.T).reshape(-1, 3, 3) + 1e-9 * np.eye(3)[None]
-        bvec = (w * I) @ X.T
-        coef = np.linalg.solve(A, bvec[..., None])[..., 0]
+        mad = np.partition(np.abs(rs - med), k50, axis=1)[:, k50]
+        sc = np.maximum(np.minimum(np.float32(1.4826) * mad, -part[:, k16]), sig)[:, None]
+        w = ((r <= lo_s * sc) & (r >= -hi_s * sc)).astype(np.float32)
+        A = (w @ XX.T).astype(np.float64).reshape(-1, 3, 3) + eye
+        bvec = ((w * I) @ X.T).astype(np.float64)
+        coef = np.linalg.solve(A, bvec[..., None])[..., 0].astype(np.float32)
+    coef = coef.astype(np.float64)
     return coef
 
 
@@ -1052,7 +1111,11 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         den = comp(2)
         mapx = comp(0) / den
         mapy = comp(1) / den
-        inside = (mapx >= -0.5) & (mapx <= w - 0.5) & (mapy >= -0.5) & (mapy <= h - 0.5)
+        # every sample inside the image: the window maps to a convex quadrilateral when the
+        # denominator (affine in tx, ty) keeps its sign, so its four corner samples decide
+        cx_, cy_, cd_ = mapx[:, ::ny - 1, ::nx - 1], mapy[:, ::ny - 1, ::nx - 1], den[:, ::ny - 1, ::nx - 1]
+        inside_d = (np.all((cx_ >= -0.5) & (cx_ <= w - 0.5) & (cy_ >= -0.5) & (cy_ <= h - 0.5), axis=(1, 2))
+                    & (np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))))
         I = cv2.remap(src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(D, ny * nx)
         coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
@@ -1068,21 +1131,23 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.column_stack([m @ ox.astype(np.float32), m @ oy.astype(np.float32)]) / mass[:, None]
             var = np.column_stack([m @ (ox ** 2).astype(np.float32), m @ (oy ** 2).astype(np.float32)]) / mass[:, None]
-        good = (mass > 0) & np.all(np.isfinite(off), axis=1) & inside.reshape(D, -1).all(axis=1)
+        good = (mass > 0) & np.all(np.isfinite(off), axis=1) & inside_d
         off = np.where(np.isfinite(off), off, 0.0)
         # blurred dots: the window truncates their tails, so take the midpoints of the 50 %
         # crossings of the marginal profiles instead (unbiased under symmetric blur)
-        b_all = coef @ np.stack([np.ones(OX.size), OX.ravel(), OY.ravel()])
-        bb_all = np.maximum(b_all, max(3.0 * sigma, 0.02))
-        m_all = ((I - b_all) / bb_all if polarity == "light" else (b_all - I) / bb_all).reshape(D, ny, nx)
-        rows_c = np.abs(ty) <= 0.5 * hxy[1]
-        cols_c = np.abs(tx) <= 0.5 * hxy[0]
         last = it == iterations - 1
         off_edge = np.full_like(off, np.nan)
-        for axis, prof, t, h_in in ((0, m_all[:, rows_c, :].mean(axis=1), tx, hxy[0]),
-                                    (1, m_all[:, :, cols_c].mean(axis=2), ty, hxy[1])):
-            if not (check_blur or (last and final_edges)):
-                break
+        if check_blur or (last and final_edges):
+            b_all = coef.astype(np.float32) @ np.stack([np.ones(OX.size), OX.ravel(), OY.ravel()]).astype(np.float32)
+            bb_all = np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
+            m_all = ((I - b_all) / bb_all if polarity == "light" else (b_all - I) / bb_all).reshape(D, ny, nx)
+            rows_c = np.abs(ty) <= 0.5 * hxy[1]
+            cols_c = np.abs(tx) <= 0.5 * hxy[0]
+            profiles = ((0, m_all[:, rows_c, :].mean(axis=1, dtype=np.float64), tx, hxy[0]),
+                        (1, m_all[:, :, cols_c].mean(axis=2, dtype=np.float64), ty, hxy[1]))
+        else:
+            profiles = ()
+        for axis, prof, t, h_in in profiles:
             c50, half50, width = _profile_edges(prof, t)
             off_edge[:, axis] = c50
             blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > h_in)
@@ -1270,17 +1335,40 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
     return res, lam, c + du * scale[:, None]
 
 
+def _model_misfits(G: np.ndarray, centre_px, radius_px: float, limit_px: np.ndarray, max_bad: int):
+    """The dots (bool (R*C,)) off the grid's camera model: worst first, each misfit is left out
+    of the fit of :func:`_radial_homography_residuals` (one lost dot bends a fit over all of
+    them past the limit of several good ones) until the others fit to ``limit_px`` (R*C,).
+    Returns None when more than ``max_bad`` dots would have to be left out, else (misfits,
+    the residuals (R*C,) px of the fit over all dots when none was left out, else None)."""
+    n = G.shape[0] * G.shape[1]
+    wts = np.ones(n)
+    for _ in range(max_bad + 1):
+        res, _ = _radial_homography_residuals(G, centre_px, radius_px, weights=None if wts.all() else wts)
+        ratio = np.where(wts > 0, res / limit_px, 0.0)
+        k = int(np.argmax(ratio))
+        if not ratio[k] > 1.0:
+            if (wts == 0).any():
+                return (res > limit_px) & (wts == 0), None
+            return np.zeros(n, bool), res
+        if np.count_nonzero(wts == 0) >= max_bad:
+            return None
+        wts[k] = 0.0
+    return None
+
+
 def _spacing(G: np.ndarray) -> np.ndarray:
     """Local dot spacing (R*C,) px: the shorter of the distances to the next dot along rows and
     along columns (one-sided at the grid's edges)."""
-    dc = np.linalg.norm(np.diff(G, axis=1), axis=2)            # (R, C-1)
-    dr = np.linalg.norm(np.diff(G, axis=0), axis=2)            # (R-1, C)
-    big = np.inf
-    along_c = np.minimum(np.pad(dc, ((0, 0), (0, 1)), constant_values=big),
-                         np.pad(dc, ((0, 0), (1, 0)), constant_values=big))
-    along_r = np.minimum(np.pad(dr, ((0, 1), (0, 0)), constant_values=big),
-                         np.pad(dr, ((1, 0), (0, 0)), constant_values=big))
-    return np.minimum(along_c, along_r).ravel()
+    R, C = G.shape[:2]
+    dc = np.sqrt(((G[:, 1:] - G[:, :-1]) ** 2).sum(axis=2))    # (R, C-1)
+    dr = np.sqrt(((G[1:] - G[:-1]) ** 2).sum(axis=2))          # (R-1, C)
+    out = np.full((R, C), np.inf)
+    out[:, :-1] = dc
+    out[:, 1:] = np.minimum(out[:, 1:], dc)
+    out[:-1] = np.minimum(out[:-1], dr)
+    out[1:] = np.minimum(out[1:], dr)
+    return out.ravel()
 
 
 def _cells_consistent(G: np.ndarray) -> bool:
@@ -1472,6 +1560,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         cands, schedule = state[pol] if pol in state else start(pol)
         outcome = outcomes.get(pol)
         best_partial = None
+        early_tries = 0
         while True:
             if outcome is None:
                 outcome = _lattice_decision(cands, rows, cols, ratio_range, work)
@@ -1480,8 +1569,22 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
             if outcome["status"] == "partial" and (best_partial is None or (outcome.get("fits", False), outcome["n"])
                                                    > (best_partial.get("fits", False), best_partial["n"])):
                 best_partial = outcome
+            if (schedule and early_tries < 2 and outcome["status"] == "partial" and outcome.get("fits", False)
+                    and outcome["n"] >= _COMPLETE_EARLY_FRAC * rows * cols):
+                # a few dots short of the grid: reading the photo at their positions is cheaper
+                # than the next level, and a completion that fails verification costs nothing
+                # but time (the schedule goes on)
+                early_tries += 1
+                comp = _complete_partial(gray, cands, outcome, rows, cols, sx, sy)
+                if comp is not None and comp["status"] == "found":
+                    G = comp["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+                    res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
+                    if res.found or res.reason.startswith("several"):
+                        return res
             if not schedule:
                 outcome = best_partial or outcome
+                if outcome["status"] == "partial" and outcome.get("fits", False):
+                    outcome = _complete_partial(gray, cands, outcome, rows, cols, sx, sy) or outcome
                 break
             cands.add_level(schedule.pop(0))
             outcome = None
@@ -1546,11 +1649,18 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         return {"status": "none", "n": 0, "reason": f"no region of dot size: check polarity ({pol} dots looked for) "
                                                     "or exposure"}
     search = _LatticeSearch(cands, ratio_range, work.shape)
-    seeds = search.seeds()
+    pending = search.seeds(check_cells=False)       # best first; the cell test on use, in chunks
     used = np.zeros(len(cands), bool)
     lattices: list[_Lattice] = []
     max_points = 4 * n_want + 16
-    while len(seeds):
+    seeds = pending[:0]
+    while len(lattices) < 12:
+        if not len(seeds):
+            if not len(pending):
+                break
+            seeds, pending = pending[:32], pending[32:]
+            seeds = seeds[search.true_cells(seeds)]
+            continue
         seed = seeds[0]
         seeds = seeds[1:]
         idx, lat = search.grow(tuple(int(x) for x in seed), used, max_points)
@@ -1558,11 +1668,10 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             continue
         used[idx] = True
         seeds = seeds[~used[seeds].any(axis=1)]
+        pending = pending[~used[pending].any(axis=1)]
         rc = _canonical_rc(lat)
         lattices.append(_Lattice(idx=idx, rc=rc, shape=tuple(int(x) for x in rc.max(axis=0) + 1),
                                  ratio=float(np.median(cands.area[idx]))))
-        if len(lattices) >= 12:
-            break
     if not lattices:
         return {"status": "none", "n": 0,
                 "reason": f"found {len(cands)} {pol} dot-like regions but no grid structure among them: check "
@@ -1639,7 +1748,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             reason = (f"found {n} of {n_want} dots: a complete {h}x{w} grid ({why}?); check rows/cols "
                       "or make the whole grid visible")
         return {"status": "partial", "n": n, "reason": reason, "partial": partial, "lattice_xy": partial.copy(),
-                "lattice_area": cands.area[L.idx].copy(), "fits": True}
+                "lattice_area": cands.area[L.idx].copy(), "fits": True, "lattice_rc": L.rc.copy()}
     return {"status": "partial", "n": n, "partial": partial, "lattice_xy": partial.copy(),
             "lattice_area": cands.area[L.idx].copy(),
             "reason": f"found a {h}x{w} lattice of {n} dots that does not contain a complete {rows}x{cols} grid: "
@@ -1696,7 +1805,7 @@ def _strong_extra_mask(cands: _Candidates, L: "_Lattice", inwin: np.ndarray) -> 
         Hg_all = _fit_homographies(glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2)
                                                        / (2 * 1.5 ** 2)))
         g_ext, _, g_kurt, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
-        ref_ext, ref_kurt = np.nanmedian(g_ext, axis=0), np.nanmedian(g_kurt, axis=0)
+        ref_ext, ref_kurt = _nanmedian(g_ext), _nanmedian(g_kurt)
         cand = np.nonzero(strong)[0]
         e_ext, e_off, e_kurt, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity,
                                                      cands.sigma)
@@ -1706,6 +1815,18 @@ def _strong_extra_mask(cands: _Candidates, L: "_Lattice", inwin: np.ndarray) -> 
                     & np.all(np.abs(e_kurt - ref_kurt) <= 0.12, axis=1))
         strong[cand] = same
     return strong
+
+
+def _nanmedian(a: np.ndarray):
+    """np.nanmedian over axis 0 (NaN where a column has no finite value), without its overhead
+    in the common case of no NaN."""
+    a = np.asarray(a, float)
+    if not np.isnan(a).any():
+        return np.median(a, axis=0)
+    if a.ndim == 1:
+        f = a[~np.isnan(a)]
+        return float(np.median(f)) if len(f) else float("nan")
+    return np.array([_nanmedian(a[:, j]) for j in range(a.shape[1])])
 
 
 def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: str, sigma: float,
@@ -1844,8 +1965,8 @@ def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float)
         corners[..., 1].min(axis=1) >= 0) & (corners[..., 0].max(axis=1) <= w - 1) & (corners[..., 1].max(axis=1) <= h - 1)
     ext, off, kurt, con = _rectified_extents(img, H, allat, polarity, sigma)
     nref = len(ref_lat)
-    g_ext, g_con = np.nanmedian(ext[:nref], axis=0), np.nanmedian(con[:nref])
-    g_kurt = np.nanmedian(kurt[:nref], axis=0)
+    g_ext, g_con = _nanmedian(ext[:nref]), _nanmedian(con[:nref])
+    g_kurt = _nanmedian(kurt[:nref])
     if not (g_con > 0) or not np.all(np.isfinite(g_ext)):
         return None
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -1890,6 +2011,122 @@ def _count_outside(L: _Lattice, cands: _Candidates, rows: int, cols: int, shape)
     return best
 
 
+def _complete_partial(gray: "_Gray", cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float,
+                      sy: float) -> dict | None:
+    """Complete a partial lattice by reading the photo where its missing dots should be.
+
+    Faint far dots next to a bright floor may pass no threshold level. For every placement of a
+    rows x cols (or cols x rows) window covering the partial lattice, the missing positions are
+    predicted by the homography of the nearby lattice dots (Gaussian weights, sigma 1.5
+    lattice units, as in growth) and read at full resolution in their rectified frame
+    (:func:`_rectified_extents`, the test of :func:`_grid_continues`): a position holds a dot
+    when its contrast is >= 50 % of the lattice dots' median, its half-extents within x0.75 ..
+    x1.33 of theirs and its centroid within 0.12 of a cell of the prediction (not the marginal
+    kurtosis: the board's corner lets floor light into the windows of corner dots). Only a
+    placement whose missing positions all hold dots (and lie in the photo) completes the grid;
+    two such placements are ambiguous. The completed grid then goes through the same
+    refinement and verification as any other (:func:`_finish`), so a wrong completion is
+    refused there, never returned.
+
+    Returns:
+        None (no completion), {"status": "found", "grid": (R, C, 2) working px, ...} or
+        {"status": "ambiguous", ...}.
+    """
+    rc, xy = outcome.get("lattice_rc"), outcome.get("lattice_xy")
+    n_want = rows * cols
+    if rc is None or xy is None or len(rc) < max(6, _COMPLETE_MIN_FRAC * n_want) or len(rc) >= n_want:
+        return None
+    h, w = (int(x) for x in rc.max(axis=0) + 1)
+    have = np.zeros((h, w), bool)
+    have[rc[:, 0], rc[:, 1]] = True
+    placements = []     # (wr, wc, transposed, r0, c0, missing (K, 2) rc)
+    for wr, wc, tr in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
+        if h > wr or w > wc:
+            continue
+        for r0 in range(h - wr, 1):
+            for c0 in range(w - wc, 1):
+                rr, cc = np.meshgrid(np.arange(r0, r0 + wr), np.arange(c0, c0 + wc), indexing="ij")
+                rr, cc = rr.ravel(), cc.ravel()
+                inl = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+                known = np.zeros(len(rr), bool)
+                known[inl] = have[rr[inl], cc[inl]]
+                placements.append((wr, wc, tr, r0, c0, np.column_stack([rr[~known], cc[~known]])))
+    if not placements:
+        return None
+    allmiss, inv = np.unique(np.concatenate([p[5] for p in placements]), axis=0, return_inverse=True)
+    inv = np.asarray(inv).ravel()
+    if len(allmiss) > 4 * n_want:
+        return None
+    lat = rc[:, ::-1].astype(float)                                   # (c, r)
+    qlat = allmiss[:, ::-1].astype(float)
+    allat = np.concatenate([lat, qlat])
+    d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
+    Wt = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * 1.5 ** 2))
+    Hw = _fit_homographies(lat, np.asarray(xy, float), Wt)           # lattice -> working px
+    S = np.array([[sx, 0.0, 0.5 * (sx - 1.0)], [0.0, sy, 0.5 * (sy - 1.0)], [0.0, 0.0, 1.0]])
+    Hf = S[None] @ Hw                                                 # lattice -> full-resolution px
+    Himg, Wimg = gray.shape
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        corners = _apply(Hf, allat[:, None, :] + 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)[None])
+    fin = np.all(np.isfinite(corners), axis=(1, 2))
+    if not fin[:len(lat)].all():
+        return None
+    cf = np.where(np.isfinite(corners), corners, -1.0)
+    inside = fin & (cf[..., 0].min(axis=1) >= 0) & (cf[..., 1].min(axis=1) >= 0) & (
+        cf[..., 0].max(axis=1) <= Wimg - 1) & (cf[..., 1].max(axis=1) <= Himg - 1)
+    if not inside[len(lat):].any():
+        return None
+    use = cf[inside]
+    x0, y0 = (int(max(0, np.floor(use[..., k].min()) - 2)) for k in (0, 1))
+    x1 = int(min(Wimg, np.ceil(use[..., 0].max()) + 3))
+    y1 = int(min(Himg, np.ceil(use[..., 1].max()) + 3))
+    T = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+    sel = np.nonzero(inside)[0]
+    ext, off, _, con = _rectified_extents(gray.crop(x0, y0, x1, y1), T[None] @ Hf[sel], allat[sel],
+                                             cands.polarity, cands.sigma * 0.5 * (sx + sy))
+    nref = int(np.count_nonzero(sel < len(lat)))
+    if nref < 4:
+        return None
+    if not np.all(np.isfinite(ext[:nref])) or not np.all(np.isfinite(con[:nref])):
+        return None       # a lattice dot without a measurable extent: not a grid to complete
+    g_ext, g_con = np.median(ext[:nref], axis=0), np.median(con[:nref])
+    if not (g_con > 0):
+        return None
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dot = ((con >= 0.5 * g_con) & np.all((ext >= 0.75 * g_ext) & (ext <= 1.33 * g_ext), axis=1)
+               & np.all(np.abs(off) <= 0.12, axis=1))
+    is_dot = np.zeros(len(allat), bool)
+    is_dot[sel] = dot
+    offs = np.zeros((len(allat), 2))
+    offs[sel] = np.where(np.isfinite(off), off, 0.0)
+    miss_dot, miss_off = is_dot[len(lat):], offs[len(lat):]
+    done, start = [], 0
+    for k, pl in enumerate(placements):
+        ids = inv[start:start + len(pl[5])]
+        start += len(pl[5])
+        if len(ids) and miss_dot[ids].all():
+            done.append((pl, ids))
+    if not done:
+        return None
+    if len(done) > 1:
+        return {"status": "ambiguous", "n": n_want,
+                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles ({len(done)} placements "
+                          "of the grid complete the lattice found)"}
+    (wr, wc, tr, r0, c0, miss), ids = done[0]
+    G = np.zeros((wr, wc, 2))
+    G[rc[:, 0] - r0, rc[:, 1] - c0] = xy
+    q = qlat[ids] + miss_off[ids]
+    G[miss[:, 0] - r0, miss[:, 1] - c0] = _apply(Hw[len(lat) + ids], q)
+    if tr:
+        G = np.transpose(G, (1, 0, 2))
+    beyond = _dot_beyond_edges(cands, cands.prep.g, G, G.reshape(-1, 2))
+    if beyond:
+        return {"status": "ambiguous", "n": n_want,
+                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
+                          f"board continues the grid beyond its {beyond} edge)"}
+    return {"status": "found", "n": n_want, "grid": G, "reason": None}
+
+
 def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDetection:
     """Refine, verify and order a found grid (full-resolution px)."""
     R, C = G.shape[:2]
@@ -1913,19 +2150,26 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         # from the model fitted to the others and refine again
         Himg, Wimg = gray.shape
         centre, radius = ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg)
-        res0, _ = _radial_homography_residuals(G, centre, radius)
-        spacing0 = _spacing(G)
-        bad0 = res0 > np.maximum(options.max_residual_px, options.max_residual_frac * spacing0)
-        if bad0.any() and bad0.sum() <= max(1, R * C // 5):
+        limit0 = np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
+        bad0 = _model_misfits(G, centre, radius, limit0, max(1, R * C // 5))
+        bad0, res_all = bad0 if bad0 is not None else (None, None)
+        if bad0 is not None and bad0.any():
             _, _, pred = _radial_homography_residuals(G, centre, radius, weights=~bad0, return_pred=True)
             G2 = G.reshape(-1, 2).copy()
             G2[bad0] = pred[bad0]
             G2, snr2, ok2, extents = _refine_pyramid(gray.crop(x0, y0, x1, y1), G2.reshape(R, C, 2) - off, pol,
                                                      sigma=sigma_full)
             G, snr, ok = G2 + off, snr2, ok2
-    # verification: a homography plus the radial distortion term, over the whole grid
+            res_all = None                # G changed: fit again below
+    else:
+        res_all = None
+    # verification: a homography plus the radial distortion term, over the whole grid (the
+    # misfit search already fitted it when it left no dot out)
     Himg, Wimg = gray.shape
-    res, _ = _radial_homography_residuals(G, ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg))
+    if res_all is not None:
+        res = res_all
+    else:
+        res, _ = _radial_homography_residuals(G, ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg))
     spacing = _spacing(G)
     frac = res / np.maximum(spacing, 1e-9)
     limit = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)

@@ -147,6 +147,57 @@ def test_hard_conditions_found_and_never_wrong(name, rows, cols, seed):
     assert _errors(det, p).max() < 1.0
 
 
+def test_low_contrast_far_dots_are_completed_from_the_lattice(monkeypatch):
+    """Low contrast (board 0.25-0.40, dots 1.25-1.45 x brighter, noise 0.6-1.2 %), a 7 x 8 grid
+    whose far row and column (dots of a few px next to the bright floor) pass no threshold
+    level: 44 of 56 dots form the lattice, the other 12 are read at their predicted positions.
+
+    Tolerance: the centroid noise of a ~6 px dot at 1.2 % noise and ~10 % contrast is
+    ~0.012 * sqrt(36 * 9) / (0.3 * 36) ~ 0.02 px per axis; the low-contrast benchmark RMS is
+    0.06 px; 0.5 px max leaves margin and is far below the pitch a wrong grid would show.
+    Without completion, the same photo gives no grid (the step is what finds them).
+    """
+    p = photo("low_contrast", 7, 8, 10018)
+    det = find_grid(p.image, 7, 8)
+    assert det.found, det.reason
+    assert _errors(det, p).max() < 0.5
+    import domino_grid.core.grid_finder as gf
+    monkeypatch.setattr(gf, "_complete_partial", lambda *a, **k: None)
+    assert not find_grid(p.image, 7, 8).found
+
+
+def test_completion_does_not_invent_a_hidden_dot():
+    """The same photo with one far dot painted over with the board's level (the median of a
+    ring around it): the lattice cannot be completed and no grid is returned."""
+    p = photo("low_contrast", 7, 8, 10018)
+    img = p.image.copy()
+    T = p.points_px.reshape(7, 8, 2)
+    corner = min(((0, 0), (0, 7), (6, 0), (6, 7)), key=lambda rc: T[rc][1])   # the farthest corner (top)
+    k = corner[0] * 8 + corner[1]
+    quad = p.dot_corners_px[k]
+    c = quad.mean(axis=0)
+    big = np.rint(c + 1.8 * (quad - c)).astype(np.int32)           # the dot and its blurred edge
+    ring = np.rint(c + 2.6 * (quad - c)).astype(np.int32)
+    m_dot = np.zeros(img.shape[:2], np.uint8)
+    cv2.fillConvexPoly(m_dot, big, 1)
+    m_ring = np.zeros_like(m_dot)
+    cv2.fillConvexPoly(m_ring, ring, 1)
+    m_ring &= ~m_dot.astype(bool)
+    img[m_dot > 0] = np.median(img[m_ring > 0])
+    det = find_grid(img, 7, 8)
+    assert not det.found and det.reason
+
+
+def test_one_lost_dot_does_not_hide_the_others_fit():
+    """A 3 x 8 low-contrast grid whose corner dot the first refinement loses to the board's
+    corner (7.5 px off): the misfit search leaves it out of the model (a fit over all dots put
+    six good dots past 1 px), restarts it from the model and refines again."""
+    p = photo("low_contrast", 3, 8, 10045)
+    det = find_grid(p.image, 3, 8)
+    assert det.found, det.reason
+    assert _errors(det, p).max() < 0.5
+
+
 def test_sixteen_bit_and_colour_inputs_give_the_same_grid(tmp_path):
     p = photo("clean", 4, 5, 41)
     base = find_grid(p.image, 4, 5)
