@@ -4,9 +4,9 @@ Run: ``.venv/bin/python bench/sample_site.py [--seeds N] [--first-seed S] [--md 
 
 The site is the embedded sample site (``assets/sample_site``: two rooms and a hallway, about
 11.5 x 14.5 m, 12 cameras, 8-10 dotted tiles plus blanks leapfrogged through the doorways), planned
-once by ``core.leapfrog``, in two variants: the plan as is (an open chain: the world frame is the
-first tile) and with the 4 survey tiles ``plan --survey-tiles 4`` recommends (the demo's plan:
-their corners measured from the walls to 2 mm / 0.1 deg). For every seed a new truth is drawn exactly as the demo draws it
+once by ``core.leapfrog``, in three variants: the plan as is (an open chain: the world frame is the
+first tile) and with the 4 or 6 survey tiles ``plan --survey-tiles N`` recommends (6: the demo's
+plan), their poses measured by the crew to 2 mm / 0.1 deg. For every seed a new truth is drawn exactly as the demo draws it
 (``core.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per adjoinment, cameras mounted off
 the plan, real lenses with f, kappa1 and principal point off nominal); one photo per camera is
 rendered with the numpy renderer (``core.synthetic.render_step_photo``: textured floor, blur,
@@ -83,8 +83,8 @@ def run_seed(site, plan, skeleton, survey0, planned, seed: int) -> dict:
         t0 = time.perf_counter()
         rel = _photos(plan, survey0, truth, site.target, folder, seed)
         t_render = time.perf_counter() - t0
-        base = survey_with_photos(skeleton, rel, fit_principal_point=False)
-        with_pp = survey_with_photos(skeleton, rel, fit_principal_point=True)
+        base = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)
+        with_pp = survey_with_photos(skeleton, rel, truth, fit_principal_point=True)
         for method, data, opts in (("joint", base, PipelineOptions()), ("joint+pp", with_pp, PipelineOptions()),
                                    ("tsai", base, PipelineOptions(joint=False))):
             write_json(folder / "survey.json", data)
@@ -113,7 +113,8 @@ def main(argv=None) -> int:
     t_all = time.perf_counter()
     site = demo_site()
     plan0 = plan_site(site)
-    plan4, rec = plan_with_survey_points(site, plan0, 4)
+    plan6, rec = plan_with_survey_points(site, plan0, 6)
+    plan4, _ = plan_with_survey_points(site, plan0, 4)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     lines = [f"Sample site: 12 cameras, {len(plan0.placements)} placements, "
              f"{sum(len(p.adjoins) for p in plan0.placements)} adjoinments, {len(plan0.steps)} steps; "
@@ -124,7 +125,7 @@ def main(argv=None) -> int:
              "| within 25 % | centre RMS mm | centre z RMS | RMS px | solve s |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     notes = []
-    for label, plan in (("open chain", plan0), ("4 surveyed", plan4)):
+    for label, plan in (("open chain", plan0), ("4 surveyed", plan4), ("6 surveyed", plan6)):
         skeleton = survey_skeleton(site, plan)
         survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
         planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             bpy.data.objects.remove(obj, do_unlink=True)
 
     prog(2, stages, "finding grids and calibrating (per-camera Tsai, then joint)")
-    write_json(out / "survey.json", survey_with_photos(dp.skeleton, photos_rel))
+    write_json(out / "survey.json", survey_with_photos(dp.skeleton, photos_rel, dp.truth))
     write_json(out / "truth.json", {"format": "domino-truth/1",
                                     "cameras": {n: c.to_dict() for n, c in dp.truth.cameras.items()},
                                     "placements": [placement_to_dict(p) for p in dp.truth.placements]})

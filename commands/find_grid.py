@@ -1,6 +1,7 @@
 """`find-grid`: find an R x C dot grid in each photo and print or write its grid JSON.
 
     domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
+                     [--tile-length-m M --tile-width-m M --dot-size-m M]
 
 Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
@@ -17,6 +18,7 @@ import sys
 from ..core.errors import InputError
 from ..core.survey_io import atomic_write_text
 from ..core.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
+from ..core.target import DominoTarget
 
 NAME = "find-grid"
 HELP = "find an R x C dot grid in each photo; print or write its grid JSON (domino-grid/1)"
@@ -30,6 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="light dots on dark boards, dark dots on light boards, or try both (default)")
     parser.add_argument("--json", dest="json_out", metavar="OUT",
                         help="write the JSON to OUT (atomically) instead of stdout")
+    d = DominoTarget()
+    parser.add_argument("--tile-length-m", type=float, default=d.tile_length_m, metavar="M",
+                        help=f"tile length, metres (default {d.tile_length_m}; the survey's target when calibrating)")
+    parser.add_argument("--tile-width-m", type=float, default=d.tile_width_m, metavar="M",
+                        help=f"tile width, metres (default {d.tile_width_m})")
+    parser.add_argument("--dot-size-m", type=float, default=d.dot_size_m, metavar="M",
+                        help=f"side of a square dot, metres (default {d.dot_size_m})")
     parser.add_argument("--method", choices=METHODS, default="production",
                         help="'production' (default) or 'paper' (Olsen & Hoover 2001, the reference)")
 
@@ -52,7 +61,16 @@ def run(args: argparse.Namespace) -> int:
         if not os.path.isfile(path):
             raise InputError("image file not found; check the path" if not os.path.isdir(path)
                              else "is a folder, not an image file", path=path)
-    options = GridFinderOptions(polarity=args.polarity, method=args.method)
+    for flag, v in (("--tile-length-m", args.tile_length_m), ("--tile-width-m", args.tile_width_m),
+                    ("--dot-size-m", args.dot_size_m)):
+        if not v > 0:
+            raise InputError(f"must be a positive length in metres, got {v}", field=flag)
+    target = DominoTarget(tile_length_m=args.tile_length_m, tile_width_m=args.tile_width_m, dot_size_m=args.dot_size_m)
+    if target.dot_size_m >= min(target.pitch_length_m, target.pitch_width_m):
+        raise InputError(f"a {target.dot_size_m} m dot is not smaller than the dot pitch "
+                         f"({min(target.pitch_length_m, target.pitch_width_m):.3f} m, half a tile): check the units",
+                         field="--dot-size-m")
+    options = GridFinderOptions(polarity=args.polarity, method=args.method, target=target)
     results = []
     for path in args.images:
         image = load_image(path)

@@ -28,8 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keep grid dots this many pixels inside the image border (default 8)")
     parser.add_argument("--survey-tiles", type=int, default=0, metavar="N",
                         help="recommend N tiles whose corner the crew measures from the walls (marked surveyed in "
-                             "survey.json and on the crew sheets): they pin the tile chain's drift down; 3-4 "
-                             "typically cut the predicted world error several times (default 0)")
+                             "survey.json and on the crew sheets): they pin the tile chain's drift down; 4-6 "
+                             "typically cut the predicted world error several times, and the command prints "
+                             "the predicted error after each one (default 0)")
     parser.add_argument("--survey-sigma-mm", type=float, default=2.0, metavar="MM",
                         help="how well the crew measures a surveyed tile's corner (default 2 mm)")
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
@@ -84,8 +85,9 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 < args.survey_sigma_mm < 100.0:
             raise InputError("must be a positive measuring error in mm, e.g. 2", field="--survey-sigma-mm")
         plan, rec = plan_with_survey_points(site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0)
-        print(f"survey tiles {', '.join(rec.ids)}: predicted world error {rec.world_std_mm[0]:.1f} mm -> "
-              f"{rec.world_std_mm[-1]:.1f} mm RMS", file=sys.stderr)
+        curve = " -> ".join(f"{v:.1f}" for v in rec.world_std_mm)
+        print(f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
+              "tile at a time)", file=sys.stderr)
     coverage = None
     if not args.no_coverage:
         from ..core.coverage import coverage_for_site

@@ -25,6 +25,10 @@ from .target import TILE_KINDS, DominoTarget, GridSpec, Placement, yaw_matrix
 #: A grid dot must lie within this fraction of the smaller lattice pitch of one of its tile's
 #: dot centres; farther means the grid spec (origin, steps) and the placements disagree.
 DOT_MATCH_FRACTION = 0.25
+#: The same for a surveyed placement: its pose is where the crew measured it, off its planned pose
+#: (which the grid spec is drawn in) by the tile chain's drift, several cm after a long chain; up
+#: to just under half a pitch the nearest dot is still unambiguous.
+SURVEYED_DOT_MATCH_FRACTION = 0.45
 
 
 class PhotoPointsLike(Protocol):
@@ -238,7 +242,12 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
                 dots = local_dots[pl.kind]
                 dist = np.linalg.norm(dots - q, axis=1)
                 m = int(np.argmin(dist))
-                if dist[m] > DOT_MATCH_FRACTION * pitch:
+                if dist[m] > (SURVEYED_DOT_MATCH_FRACTION if pl.surveyed else DOT_MATCH_FRACTION) * pitch:
+                    if pl.surveyed:
+                        raise InputError(f"{where} lies on surveyed placement {pl.id!r} of step {step} but "
+                                         f"{dist[m]:.3f} m from its nearest dot as measured: check the tile's "
+                                         "measured corner_m / yaw_deg (a drift of the tile chain this large "
+                                         "means the tiles were not laid as planned)", field="placements")
                     raise InputError(f"{where} lies on placement {pl.id!r} of step {step} but "
                                      f"{dist[m]:.3f} m from its nearest dot: the grid's origin_m / steps "
                                      "do not match the tile lattice", field=f"cameras[{j}].grid")

@@ -100,6 +100,7 @@ _KIND_BGR = {"dotted": (40, 40, 40), "blank": (150, 150, 150), "half_length": (1
              "half_width": (120, 170, 200)}
 _NEW_BGR = (0, 140, 255)
 _LIFT_BGR = (40, 40, 230)
+_SURVEY_BGR = (160, 0, 120)
 _CAM_BGR = (200, 80, 20)
 _GRID_BGR = (40, 180, 40)
 
@@ -237,7 +238,7 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
         is_new = pid in new_order
         _draw_tile(img, cv, p, target, outline=_NEW_BGR if is_new else None, thick=3 if is_new else 1)
         if p.surveyed:
-            _dashed_poly(img, cv.ipx(p.outline_world_m(target)), (160, 0, 120), 2)
+            _dashed_poly(img, cv.ipx(p.outline_world_m(target)), _SURVEY_BGR, 3)
     for pid in lifted:
         c = cv.px(by_id[pid].outline_world_m(target)).mean(axis=0)
         cv2.drawMarker(img, (int(c[0]), int(c[1])), _LIFT_BGR, cv2.MARKER_TILTED_CROSS, 14, 2)
@@ -291,7 +292,7 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
             lines.append((f"   {k + 1}. {pid} {p.kind} corner ({c[0]:.3f}, {c[1]:.3f}) m, {frm}{adj}", (0, 0, 0)))
             if p.surveyed:
                 lines.append((f"      SURVEY {pid}: measure its corner from the walls (+-{p.sigma_m * 1000:.0f} mm) "
-                              "into survey.json", (160, 0, 120)))
+                              "into survey.json", _SURVEY_BGR))
     if st.cameras:
         lines.append(("Photograph:", _CAM_BGR))
         for name in st.cameras:
@@ -307,13 +308,15 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
     if window is not None:
         _overview(img, site, plan, step, window, (x0, cv.H - 250 - 200), (cv.panel - 30, 190))
     # legend
-    y = cv.H - 230
-    _text(img, "Legend", (x0, y), 0.55, (0, 0, 0), 2)
-    y += 12
     demo = [("dotted tile", _KIND_BGR["dotted"], None), ("blank tile", _KIND_BGR["blank"], None),
             ("half tile", _KIND_BGR["half_length"], None), ("newly laid (number = order)", (238, 238, 238), _NEW_BGR),
             ("lifted for this step", (255, 255, 255), _LIFT_BGR), ("camera footprint", (250, 215, 170), None),
             ("camera grid", (255, 255, 255), _GRID_BGR)]
+    if any(p.surveyed for p in plan.placements):
+        demo.append(("surveyed: measure its corner", (255, 255, 255), _SURVEY_BGR))
+    y = cv.H - 230 - 24 * (len(demo) - 7)
+    _text(img, "Legend", (x0, y), 0.55, (0, 0, 0), 2)
+    y += 12
     for label, fill, edge in demo:
         cv2.rectangle(img, (x0, y + 6), (x0 + 30, y + 22), fill, -1)
         cv2.rectangle(img, (x0, y + 6), (x0 + 30, y + 22), edge or (90, 90, 90), 2 if edge else 1)

@@ -39,6 +39,7 @@ from .images import (  # noqa: F401,E402
 from .survey_truth import (  # noqa: F401,E402
     SurveyTruth,
     render_step_photo,
+    survey_as_measured,
     survey_truth,
     true_placements,
 )

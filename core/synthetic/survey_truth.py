@@ -3,7 +3,8 @@
 Used by the demo and the end-to-end tests: from a survey skeleton (``plan`` output) make
 - the TRUE placements: each tile laid against the one(s) it adjoins, its error relative to each
   N(0, sigma_m) in x and y and N(0, sigma_yaw_deg) in yaw, accumulating along the deployment
-  (Olsen & Hoover 2001 Sec. 5); the first placement (the anchor) lies at its nominal pose;
+  (Olsen & Hoover 2001 Sec. 5); the first placement lies at its nominal pose;
+- the survey as measured: surveyed tiles carry their true pose plus the survey error;
 - the TRUE cameras: the planned ones as really mounted (position and aim off by a few cm and
   degrees, the real lens: focal length, kappa1, principal point off nominal);
 - the TRUE world position of every grid dot of every photo.
@@ -23,17 +24,17 @@ from .views import rng_from
 
 def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *, sigma_m: float | None = None,
                     sigma_yaw_deg: float | None = None) -> tuple[Placement, ...]:
-    """The placements as laid on site (same ids, true ``corner_m`` / ``yaw_deg``), drawn from the
-    very prior the joint solver assumes.
+    """The placements as laid on site (same ids, true ``corner_m`` / ``yaw_deg``).
 
     Every ``adjoins`` edge says: the placement's pose relative to the adjoined one is the nominal
-    relative pose, off by N(0, sigma_m) in world x and y and N(0, sigma_yaw_deg) in yaw; a surveyed
-    placement is off its nominal pose by its own sigmas. A tile laid against two tiles is tied to
-    both, so the errors of all edges are drawn independently and the poses are their least-squares
-    consensus (a sample of the Gaussian Markov field of the priors, linearised in yaw). Each group
-    of placements tied to no surveyed one keeps its first placement at the nominal pose (the gauge
-    the solver uses). ``sigma_m`` / ``sigma_yaw_deg`` override the placements' own (default 1.2 mm,
-    0.05 deg).
+    relative pose, off by N(0, sigma) in world x and y and N(0, sigma_yaw) in yaw (the laying
+    error the joint solver assumes; a surveyed placement is laid like any other, its own sigmas
+    being its survey error: see :func:`survey_as_measured`). A tile laid against two tiles is
+    tied to both, so the errors of all edges are drawn independently and the poses are their
+    least-squares consensus (a sample of the Gaussian Markov field of the laying priors,
+    linearised in yaw). The first placement of every group of connected placements is laid at
+    its nominal pose: the plan's frame is the world frame. ``sigma_m`` / ``sigma_yaw_deg``
+    override the placements' own (default 1.2 mm, 0.05 deg).
     """
     rng = rng_from(rng)
     pl = list(placements)
@@ -41,17 +42,16 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
     n = len(pl)
     rows, rhs = [], []
 
-    def add(coeffs: dict, sigma: float) -> None:
+    def add(coeffs: dict, sigma: float, noise: bool = True) -> None:
         row = np.zeros(3 * n)
         for k, v in coeffs.items():
             row[k] = v
         rows.append(row / sigma)
-        rhs.append(rng.normal(0.0, 1.0))
+        rhs.append(rng.normal(0.0, 1.0) if noise else 0.0)
 
     for p in pl:
         c = idx[p.id]
-        # CONTRACT.md: a surveyed placement's sigmas are its absolute survey error; its adjoinments
-        # keep the default laying error (as the solver assumes)
+        # CONTRACT.md: a surveyed placement's sigmas are its survey error; it is laid with the default
         own_m = None if p.surveyed else p.sigma_m
         own_yaw = None if p.surveyed else p.sigma_yaw_deg
         s = sigma_m if sigma_m is not None else (own_m or 0.0012)
@@ -67,28 +67,41 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
             for axis in (0, 1):
                 add({3 * c + axis: 1.0, 3 * j + axis: -1.0, 3 * j + 2: -perp[axis]}, s)
             add({3 * c + 2: 1.0, 3 * j + 2: -1.0}, sy)
-        if p.surveyed:
-            for axis in (0, 1):
-                add({3 * c + axis: 1.0}, p.sigma_m or 0.002)
-            add({3 * c + 2: 1.0}, np.radians(p.sigma_yaw_deg or 0.1))
-    # gauge: the first placement of every group not tied to a surveyed one stays at nominal
+    # the first placement of every connected group lies at its nominal pose
     sets = DisjointSets(n)
     for p in pl:
         for a in p.adjoins:
             if a in idx:
                 sets.union(idx[p.id], idx[a])
-    anchored = {sets.find(idx[p.id]) for p in pl if p.surveyed}
+    anchored = set()
     for p in pl:
         r = sets.find(idx[p.id])
         if r not in anchored:
             anchored.add(r)
             for k in range(3):
-                add({3 * idx[p.id] + k: 1.0}, 1e-12)
-    A, b = np.array(rows), np.array(rhs)
-    b[np.abs(A).max(axis=1) > 1e11] = 0.0                 # the gauge rows are exact zeros
-    d = np.linalg.lstsq(A, b, rcond=None)[0].reshape(n, 3)
+                add({3 * idx[p.id] + k: 1.0}, 1e-9, noise=False)
+    d = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0].reshape(n, 3)
     return tuple(Placement(p.id, p.kind, tuple(np.asarray(p.corner_m) + d[i, :2]), float(p.yaw_deg + np.degrees(d[i, 2])),
                            p.steps, p.adjoins, p.surveyed, p.sigma_m, p.sigma_yaw_deg) for i, p in enumerate(pl))
+
+
+def survey_as_measured(planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng
+                       ) -> tuple[Placement, ...]:
+    """The placements as the crew writes them into survey.json: the plan's pose for every tile,
+    except that a ``surveyed`` one carries its measured pose, the true one off by N(0, sigma_m) in
+    x and y and N(0, sigma_yaw_deg) in yaw (its own sigmas; default 2 mm, 0.1 deg)."""
+    rng = rng_from(rng)
+    true_by_id = {p.id: p for p in true}
+    out = []
+    for p in planned:
+        if p.surveyed:
+            t = true_by_id[p.id]
+            corner = np.asarray(t.corner_m) + rng.normal(0.0, p.sigma_m or 0.002, 2)
+            yaw = t.yaw_deg + rng.normal(0.0, p.sigma_yaw_deg or 0.1)
+            p = Placement(p.id, p.kind, tuple(corner), float(yaw), p.steps, p.adjoins, True, p.sigma_m,
+                          p.sigma_yaw_deg)
+        out.append(p)
+    return tuple(out)
 
 
 def true_camera(planned: TsaiCamera, rng, *, position_sigma_m: float = 0.03, aim_sigma_deg: float = 1.0,
@@ -130,16 +143,18 @@ class SurveyTruth:
     placements: tuple[Placement, ...]
     cameras: dict                  # name -> TsaiCamera
     dots_world_m: dict             # name -> (rows*cols, 3)
+    surveyed_placements: tuple[Placement, ...] = ()   # survey.json's placements: measured poses of surveyed tiles
 
 
 def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth:
     """Truth for ``survey`` (core.survey_io.Survey) whose planned cameras are ``planned_cameras``."""
     rng = rng_from(rng)
     placements = true_placements(survey.placements, rng)
+    measured = survey_as_measured(survey.placements, placements, rng)
     cams = {c.name: true_camera(planned_cameras[c.name], rng, **camera_kw) for c in survey.cameras}
     dots = {c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
             for c in survey.cameras if c.grid is not None}
-    return SurveyTruth(placements, cams, dots)
+    return SurveyTruth(placements, cams, dots, measured)
 
 
 def render_step_photo(camera: TsaiCamera, placements_true, target: DominoTarget, *, rng,

@@ -84,3 +84,22 @@ def test_module_entry_point_runs_in_a_subprocess(photos, tmp_path):
                            "--json", str(out)], capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     assert json.loads(out.read_text())["found"] is True
+
+
+def test_tile_size_flags_find_a_grid_of_other_boards(tmp_path, capsys):
+    from domino_grid.core.target import DominoTarget
+
+    target = DominoTarget(tile_length_m=0.60, tile_width_m=0.60, dot_size_m=0.09)
+    p = grid_photo(4, 4, PHOTO_CONDITIONS["clean"], rng=303, target=target)
+    path = str(tmp_path / "square.png")
+    cv2.imwrite(path, p.image)
+    args = ["find-grid", path, "--rows", "4", "--cols", "4", "--tile-length-m", "0.6", "--tile-width-m", "0.6",
+            "--dot-size-m", "0.09"]
+    assert main(args) == 0
+    pts = np.array(json.loads(capsys.readouterr().out)["points_px"])
+    assert np.max(np.min(np.linalg.norm(pts[:, None] - p.points_px[None], axis=2), axis=1)) < 0.1
+    assert main(args[:-1] + ["0.35"]) == 2
+    err = capsys.readouterr().err
+    assert "--dot-size-m" in err and "pitch" in err and err.count("\n") == 1
+    assert main(args[:6] + ["--tile-width-m", "-1"]) == 2
+    assert "--tile-width-m" in capsys.readouterr().err

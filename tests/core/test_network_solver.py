@@ -85,6 +85,32 @@ def test_observations_dot_on_no_placement_names_camera_dot_and_step():
                            pls, net.target)
 
 
+def test_observations_accept_a_surveyed_tile_measured_off_its_plan_by_the_chain_drift():
+    """A surveyed tile's pose is where the crew measured it, cm off the plan the grid is drawn in
+    after a long chain; its dots still get their local coordinates, and only an implausible offset
+    is refused (naming the tile's measurement, not the grid)."""
+    net = simulated_site(4, seed=1, sigma_px=0.0)
+    photos = [PhotoPoints(ph.name, ph.points_px, ph.grid, None, ph.step) for ph in net.photos]
+    pls = list(net.placements_nominal)
+    i = next(k for k, p in enumerate(pls) if p.steps == (1,))
+
+    def moved(dx_m, surveyed):
+        out = list(pls)
+        out[i] = dataclasses.replace(pls[i], corner_m=(pls[i].corner_m[0] + dx_m, pls[i].corner_m[1]),
+                                     yaw_deg=pls[i].yaw_deg + 0.3, surveyed=surveyed)
+        return out
+
+    obs = build_observations(photos, moved(0.11, True), net.target)
+    ref = build_observations(photos, pls, net.target)
+    assert obs.n == ref.n
+    np.testing.assert_array_equal(obs.placement_idx, ref.placement_idx)
+    np.testing.assert_allclose(obs.local_xyz_m, ref.local_xyz_m, atol=1e-12)
+    with pytest.raises(InputError, match="do not match the tile lattice"):
+        build_observations(photos, moved(0.11, False), net.target)
+    with pytest.raises(InputError, match="measured corner_m"):
+        build_observations(photos, moved(0.18, True), net.target)
+
+
 # --------------------------------------------------------------------------- Jacobian
 def test_analytic_jacobian_matches_finite_differences():
     net = simulated_site(4, seed=2, photos_per_camera=2, pp_std_px=3.0)
