@@ -106,7 +106,7 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
         d = {"id": p.id, "kind": p.kind, "corner_m": list(p.corner_m), "yaw_deg": p.yaw_deg,
              "nominal_corner_m": list(nom.corner_m), "nominal_yaw_deg": nom.yaw_deg,
              "correction_mm": net.corrections_mm[k].tolist(), "correction_yaw_deg": float(net.corrections_yaw_deg[k]),
-             "anchor": p.id in net.anchor_ids}
+             "anchor": p.id in net.anchor_ids, "surveyed": bool(p.surveyed)}
         if cov is not None and p.id in ids:
             q = ids.index(p.id)
             sx, sy = cov.placement_std_m[q]

@@ -786,6 +786,71 @@ def _value_text(v) -> str:
     return _e(v)
 
 
+def _loop_text(lc: Mapping) -> str:
+    gap = _vec(lc.get("gap_mm"), 2)
+    std = _vec(lc.get("gap_std_mm"), 2)
+    out = f"{np.hypot(*gap):.1f} mm" if gap is not None else "&mdash;"
+    if std is not None:
+        out += f" (std {np.hypot(*std):.1f} mm)"
+    if lc.get("n_adjoinments"):
+        out += f" over {int(lc['n_adjoinments'])} adjoinments"
+    if _finite(lc.get("per_adjoinment_mm")):
+        out += f", {float(lc['per_adjoinment_mm']):.2f} mm per adjoinment"
+    return out
+
+
+def _summary_extras(extra: dict, placements) -> list[tuple[str, str]]:
+    """Summary rows for the joint solve's and the demo's fields, in words; unknown fields as they are."""
+    rows = []
+    extra = dict(extra)
+    sig = extra.pop("sigma_px", None)
+    est = extra.pop("sigma_estimated", None)
+    if _finite(sig):
+        rows.append(("Dot localisation sigma", f"{float(sig):.3f} px"
+                     + (" (estimated from the residuals)" if est else " (given)" if est is not None else "")))
+    faults = extra.pop("faults", None)
+    if faults is not None:
+        rows.append(("Faults excluded", "none" if not faults else
+                     "<br>".join(_e(f.get("message", f)) if isinstance(f, Mapping) else _e(f) for f in faults)))
+    loops = extra.pop("loop_closures", None)
+    if loops:
+        worst = max(loops, key=lambda c: np.hypot(*(_vec(c.get("gap_mm"), 2) if _vec(c.get("gap_mm"), 2) is not None
+                                                    else (0.0, 0.0))))
+        rows.append(("Loops of adjoinments", f"{len(loops)}; worst: {_e(worst.get('placement'))} against "
+                     f"{_e(worst.get('adjoins'))}, {_loop_text(worst)}"))
+    anchors = extra.pop("anchors", None)
+    surveyed = [p.get("id") for p in placements if p.get("surveyed")]
+    if surveyed:
+        rows.append(("World frame", f"the floor plan, through {len(surveyed)} surveyed tile(s): "
+                                    f"{_e(', '.join(map(str, surveyed)))}"))
+    elif anchors:
+        rows.append(("World frame", f"anchor tile {_e(', '.join(map(str, anchors)))} at its nominal pose "
+                                    "(no surveyed tile)"))
+    warnings = extra.pop("warnings", None)
+    if warnings:
+        rows.append(("Warnings", "<br>".join(_e(w) for w in warnings)))
+    it = extra.pop("joint_iterations", None)
+    if it is not None:
+        rows.append(("Joint solve iterations", _value_text(it)))
+    if extra.get("joint_error"):
+        rows.append(("Joint solve", f'<span class="failed">{_e(extra.pop("joint_error"))}</span>'))
+    truth = extra.pop("truth", None)
+    if isinstance(truth, Mapping) and truth.get("n_ok"):
+        line = []
+        if _finite(truth.get("world_error_rms_mm")):
+            line.append(f"world error {float(truth['world_error_rms_mm']):.1f} mm RMS against a predicted "
+                        f"{float(truth.get('world_std_rms_mm', np.nan)):.1f} mm "
+                        f"(ratio {float(truth.get('world_achieved_over_predicted', np.nan)):.2f})")
+        if _finite(truth.get("centre_error_rms_mm")):
+            line.append(f"camera centres {float(truth['centre_error_rms_mm']):.1f} mm RMS against a predicted "
+                        f"{float(truth.get('centre_std_rms_mm', np.nan)):.1f} mm "
+                        f"(ratio {float(truth.get('achieved_over_predicted', np.nan)):.2f})")
+        rows.append(("Against the truth", "; ".join(line) + ' (<a href="#accuracy">details</a>)'))
+    for k, v in extra.items():
+        rows.append((_e(k), _value_text(v)))
+    return rows
+
+
 # ----------------------------------------------------------------------------- sections
 def _section_summary(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy], placements, network) -> str:
     s = result.get("summary") or {}
@@ -817,12 +882,12 @@ def _section_summary(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy
                      + (f", largest correction {max(corr):.1f} mm" if corr else "")))
     lc = (network or {}).get("loop_closure")
     if lc is not None:
-        rows.append(("Loop closure", _value_text(lc) + (" mm" if _finite(lc) else "")))
+        rows.append(("Loop closure (worst loop)", _loop_text(lc) if isinstance(lc, Mapping) and "gap_mm" in lc
+                     else _value_text(lc) + (" mm" if _finite(lc) else "")))
     known = {"cameras_ok", "cameras_failed", "rms_px", "time_s", "solver"}
     extra = {k: v for k, v in s.items() if k not in known}
     extra.update(dict((network or {}).get("summary") or {}))
-    for k, v in extra.items():
-        rows.append((_e(k), _value_text(v)))
+    rows += _summary_extras(extra, placements)
     body = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows)
     verdict = ("Every camera was calibrated." if cams and not n_fail else
                "No camera was calibrated: see <a href=\"#failures\">what failed and why</a>." if not n_ok else
@@ -926,17 +991,21 @@ def _section_placements(placements: Sequence[dict], fig: str | None, network) ->
             std_mm = np.asarray(p["std_m"], dtype=float) * 1000.0
         sv = np.asarray(std_mm, dtype=float).ravel() if std_mm is not None else np.zeros(0)
         std_s = ", ".join(f"{v:.2f}" for v in sv) if sv.size and np.all(np.isfinite(sv)) else "&mdash;"
-        rows.append([_e(p.get("id")), _e(p.get("kind", "")),
+        role = " (surveyed)" if p.get("surveyed") else " (anchor)" if p.get("anchor") else ""
+        rows.append([_e(p.get("id")), _e(p.get("kind", "") + role),
                      f"{corner[0]:.4f}, {corner[1]:.4f}" if corner is not None else "&mdash;",
                      _pm(p.get("yaw_deg"), p.get("std_yaw_deg"), "{:.3f}"), corr_s,
                      _n(p.get("correction_yaw_deg"), "{:+.3f}"), std_s])
     table = _table(["Placement", "Kind", "Corner x, y (m)", "Yaw (deg)", "Correction dx, dy (|d|) (mm)",
                     "Yaw correction (deg)", "Std (mm)"], rows, [False, False, True, True, True, True, True])
     text = ('<p class="note">The joint solve moves every tile placement from where the survey says it lies '
-            "(nominal) to where the photos say it lies; the correction is solved minus nominal, in world axes.</p>")
+            "(nominal) to where the photos say it lies; the correction is solved minus nominal, in world axes. "
+            "A <b>surveyed</b> tile's nominal pose was measured on site and ties the network to the floor plan; "
+            "without any, the <b>anchor</b> tile defines the world frame.</p>")
     lc = (network or {}).get("loop_closure")
     if lc is not None:
-        text += (f"<p><b>Loop closure</b>: {_value_text(lc)}{' mm' if _finite(lc) else ''}. The placements are laid "
+        lc_s = _loop_text(lc) if isinstance(lc, Mapping) and "gap_mm" in lc else _value_text(lc) + (" mm" if _finite(lc) else "")
+        text += (f"<p><b>Loop closure</b>: {lc_s}. The placements are laid "
                  "one against the other around the loop; this is how far the chain is off when it comes back to "
                  "its start.</p>")
     figure = (f'<figure><a href="{_e(fig)}"><img src="{_e(fig)}" alt="placement corrections"></a></figure>'

@@ -196,3 +196,25 @@ def test_residual_vectors_point_along_the_residual_and_are_magnified(tmp_path, s
     d = centroids[0] - centroids[1]
     assert mag / 2 <= d[0] <= 0.7 * mag and mag / 2 <= -d[1] <= 0.7 * mag
     assert abs(d[0] + d[1]) < 0.05 * mag
+
+
+def test_summary_says_the_joint_solve_fields_in_words(tmp_path, solved):
+    run_, _, _ = solved
+    result = dict(run_.result)
+    result["summary"] = dict(result["summary"], sigma_px=0.043, sigma_estimated=True, faults=[],
+                             loop_closures=[{"placement": "t25", "adjoins": "t22", "n_adjoinments": 4,
+                                             "gap_mm": [2.0, -2.0], "per_adjoinment_mm": 0.7}],
+                             anchors=["t00"], warnings=["t40 is tied to nothing"], joint_iterations=99,
+                             truth={"n_ok": 3, "world_error_rms_mm": 3.0, "world_std_rms_mm": 2.6,
+                                    "world_achieved_over_predicted": 1.15, "centre_error_rms_mm": 20.0,
+                                    "centre_std_rms_mm": 25.0, "achieved_over_predicted": 0.8})
+    placements = [{"id": "t00", "kind": "dotted", "corner_m": [0, 0], "yaw_deg": 0.0, "correction_mm": [0, 0],
+                   "anchor": False, "surveyed": True}]
+    html = _html(write_report(tmp_path, result, run=run_, network={"placements": placements}))
+    summary = html[html.index('id="summary"'):html.index('id="cameras"')]
+    assert "0.043 px (estimated from the residuals)" in summary and "Faults excluded</td><td>none" in summary
+    assert "worst: t25 against t22, 2.8 mm over 4 adjoinments" in summary
+    assert "the floor plan, through 1 surveyed tile(s): t00" in summary and "t40 is tied to nothing" in summary
+    assert "world error 3.0 mm RMS against a predicted 2.6 mm (ratio 1.15)" in summary
+    assert "{" not in summary.split("<table")[1].split("</table>")[0]          # no raw dicts left
+    assert "dotted (surveyed)" in html
