@@ -119,6 +119,10 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
                                    description="Direction of the tiles' length, counter-clockwise from +X")
     step_timeline: BoolProperty(name="Steps on timeline", default=True,
                                 description="Frame N (from the scene's start frame) shows leapfrog step N")
+    survey_tiles: IntProperty(name="Survey tiles", default=0, min=0, max=40,
+                              description="Tiles Plan Leapfrog picks for the crew to measure from the walls "
+                                          "(purple; surveyed in survey.json): they pin the tile chain's drift down. "
+                                          "4-6 typically cut the predicted world error several times")
     plan_summary: StringProperty(name="Plan", default="", description="Summary of the last plan")
     coverage_resolution_m: FloatProperty(name="Coverage cell", default=0.05, min=0.005, max=1.0, unit="LENGTH",
                                          description="Raster cell size of the coverage and error maps")

@@ -67,6 +67,7 @@ PREDICTION_TAG = "prediction"
 #: Object colour of the tiles laid for the shown step (orange, as on the crew sheets) and of the others.
 MOVED_RGBA = (1.0, 0.55, 0.0, 1.0)
 PLAIN_RGBA = (1.0, 1.0, 1.0, 1.0)
+SURVEYED_RGBA = (0.63, 0.0, 0.75, 1.0)     # the crew sheets' purple: measure this tile
 
 _ROLE_FROM_KEY = {"floor": "FLOOR", "walls": "WALL", "wall": "WALL", "tile": "TILE"}
 _WALL_BOTTOM_TOL_M = 1e-4
@@ -605,7 +606,7 @@ def build_plan_tiles(scene, plan) -> list:
         for s in p.steps[1:]:
             scene_plan._link(obj, scene_plan._step_collection(coll, s), scene)
         obj[PLAN_TILE_KEY] = True
-        obj.color = PLAIN_RGBA
+        obj.color = SURVEYED_RGBA if p.surveyed else PLAIN_RGBA
         objs.append(obj)
     return objs
 
@@ -664,8 +665,9 @@ def show_plan_step(scene, step: int | None, plan_dict: dict, *, view_layer=None)
     st = plan_dict["steps"][step] if step is not None else {"moves": [], "placements": [], "cameras": []}
     moved = {m["placement"] for m in st["moves"]}
     for o in tiles:
-        new = _tile_json(o)["id"] in moved
-        o.color = MOVED_RGBA if new else PLAIN_RGBA
+        d = _tile_json(o)
+        new = d["id"] in moved
+        o.color = SURVEYED_RGBA if d.get("surveyed") else MOVED_RGBA if new else PLAIN_RGBA   # new: wire + name
         o.show_wire = o.show_name = new
     if step is None:
         return {"cameras": [], "moved": [], "lifted": [], "tiles": len(tiles)}

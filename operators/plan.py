@@ -209,6 +209,13 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
         try:
             site = scene_site.site_from_scene(scene)
             plan = plan_site(site, PlanOptions(order=self.order))
+            survey_line = ""
+            if scene.domino.survey_tiles:
+                from ..core.survey_points import plan_with_survey_points
+
+                plan, rec = plan_with_survey_points(site, plan, scene.domino.survey_tiles)
+                survey_line = (f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
+                               f"{rec.world_std_mm[-1]:.1f} mm)")
         except DominoError as exc:
             return _fail(self, exc)
         scene_site.build_plan_tiles(scene, plan)
@@ -239,7 +246,7 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
         for name, reason in plan.unplanned:
             self.report({"WARNING"}, f"{name} not planned: {reason}")
         line = (f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
-                f"{plan.carry_m_total:.1f} m carried")
+                f"{plan.carry_m_total:.1f} m carried{survey_line}")
         p.plan_summary = line
         self.report({"INFO"}, line + wrote)
         return {"FINISHED"}

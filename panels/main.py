@@ -69,6 +69,7 @@ class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
             for kind, label in (("dotted", "Dotted"), ("blank", "Blank"), ("half_length", "Half L"),
                                 ("half_width", "Half W")):
                 row.operator("domino.add_tile", text=label).kind = kind
+        layout.prop(props, "survey_tiles")
         _draw_ops(layout, ("domino.snap_tiles", "domino.fill_region", "domino.plan_leapfrog"))
         if props.plan_summary:
             layout.label(text=props.plan_summary, icon="INFO")

@@ -381,3 +381,22 @@ def test_panels_draw(addon, sample_path, tmp_path):
     labels = [v for k, v in log if k == "label"]
     assert any(t.startswith("cam00: step") and "mm" in t for t in labels)
     assert any("cameras planned" in t for t in labels)
+
+
+def test_plan_leapfrog_with_survey_tiles_marks_and_colours_them(addon, sample_path, tmp_path, capsys):
+    ss, sp = _mod(addon, "bridge.scene_site"), _mod(addon, "bridge.scene_plan")
+    sv = _mod(addon, "core.survey_points")
+    _import(sample_path, tmp_path)
+    scene = bpy.context.scene
+    scene.domino.survey_tiles = 3
+    assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
+    assert "survey t" in capsys.readouterr().out
+    _, rec = sv.plan_with_survey_points(ss.site_from_scene(scene), _mod(addon, "core.leapfrog").plan_site(
+        ss.site_from_scene(scene)), 3)
+    surveyed = {p.id for p in sp.read_tiles(scene) if p.surveyed}
+    assert surveyed == set(rec.ids) and len(surveyed) == 3
+    survey = json.loads((tmp_path / "out" / "survey.json").read_text())
+    assert {p["id"] for p in survey["placements"] if p["surveyed"]} == surveyed
+    for o in ss.plan_tile_objects(scene):
+        pid = json.loads(o[sp.PLACEMENT_KEY])["id"]
+        assert np.allclose(o.color, ss.SURVEYED_RGBA) == (pid in surveyed), pid
