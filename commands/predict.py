@@ -40,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
     for c in pred.cameras:
         std = c.network_centre_std_m if c.network_centre_std_m is not None else c.centre_std_m
         print(f"{c.name}: centre +/- {1000 * max(std):.1f} mm ({c.n_dots} dots)")
-    print(f"{args.survey}: predicted for {len(pred.cameras)} cameras at sigma {args.sigma_px} px; "
+    world = (f"; world error {pred.world_std_rms_mm:.1f} mm RMS over the grids' dots (joint network)"
+             if pred.world_std_rms_mm is not None else "")
+    print(f"{args.survey}: predicted for {len(pred.cameras)} cameras at sigma {args.sigma_px} px{world}; "
           f"least accurate {worst.name} -> {out / 'prediction.json'}")
     return 0

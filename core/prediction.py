@@ -38,6 +38,8 @@ class CameraPrediction:
     network_centre_std_m: np.ndarray | None = None
     floor_points_m: np.ndarray | None = None     # (K, 2) sampled floor points it sees
     floor_std_mm: np.ndarray | None = None       # (K,) back-projection error std there
+    network_world_std_mm: float | None = None    # RMS length of the floor error at its grid dots (network)
+    n_world_dots: int = 0                        # dots behind network_world_std_mm
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +47,16 @@ class Prediction:
     sigma_px: float
     cameras: tuple[CameraPrediction, ...]
     placements: tuple[dict, ...] = ()
+
+    @property
+    def world_std_rms_mm(self) -> float | None:
+        """Predicted RMS length of the world error over every grid dot of every camera (the joint
+        network's covariance; the figure ``calibrate`` / the demo measure against the truth)."""
+        have = [c for c in self.cameras if c.network_world_std_mm is not None and c.n_world_dots]
+        if not have:
+            return None
+        return float(np.sqrt(sum(c.network_world_std_mm ** 2 * c.n_world_dots for c in have)
+                             / sum(c.n_world_dots for c in have)))
 
     def to_dict(self) -> dict:
         cams = []
@@ -55,12 +67,17 @@ class Prediction:
             if c.network_centre_std_m is not None:
                 d["network_std"] = {"position_m": c.network_centre_std_m.tolist()}
                 d["network_centre_std_mm"] = float(np.linalg.norm(c.network_centre_std_m) * 1000.0)
+            if c.network_world_std_mm is not None:
+                d["network_world_std_mm"] = c.network_world_std_mm
             if c.floor_std_mm is not None and len(c.floor_std_mm):
                 d["floor_error_std_mm"] = {"median": float(np.median(c.floor_std_mm)),
                                            "p90": float(np.percentile(c.floor_std_mm, 90))}
             cams.append(d)
-        return {"format": "domino-prediction/1", "sigma_px": self.sigma_px, "cameras": cams,
-                "placements": list(self.placements)}
+        out = {"format": "domino-prediction/1", "sigma_px": self.sigma_px, "cameras": cams,
+               "placements": list(self.placements)}
+        if self.world_std_rms_mm is not None:
+            out["world_std_rms_mm"] = self.world_std_rms_mm
+        return out
 
 
 def _perturbed(cam: TsaiCamera, k: int, eps: float) -> TsaiCamera:
@@ -104,6 +121,20 @@ def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.
     return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
 
 
+def network_world_std_mm(photos, cov) -> list[tuple[float, int]]:
+    """Per photo: (predicted RMS length of the floor error over its grid dots, mm; number of dots),
+    from the network covariance ``cov`` (``network_solver.NetworkCovariance``, photos in its order),
+    at the dots' planned image positions through each photo's ``initial_camera``."""
+    out = []
+    for j, ph in enumerate(photos):
+        cam = ph.initial_camera
+        uv = cam.project(ph.grid.points_world_m())
+        uv = uv[np.all(np.isfinite(uv), axis=1)]
+        _, std = floor_error_std_mm(cam, cov.camera_cov[j], 10, uv, per_axis=False)
+        out.append((float(np.sqrt(np.mean(std**2))) if len(std) else float("nan"), len(std)))
+    return out
+
+
 def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32,
                    progress=None) -> Prediction:
     """Predicted accuracy of every camera of a planned survey (see the module docstring)."""
@@ -119,7 +150,7 @@ def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_
             raise InputError("predict needs the grid the camera will see", path=survey.path,
                              field=f"cameras[{i}].grid")
         planned[c.name] = cam
-    net_std = {}
+    net_std, net_world = {}, {}
     placements_out: list[dict] = []
     if survey.placements:
         from .network_solver import NetworkPhoto, NetworkProblem, predict_network
@@ -130,6 +161,7 @@ def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_
         cov = predict_network(NetworkProblem(photos=photos, placements=tuple(survey.placements),
                                              target=survey.target), sigma_px)
         net_std = {n: cov.camera_centre_std_m[j] for j, n in enumerate(cov.photo_names)}
+        net_world = dict(zip(cov.photo_names, network_world_std_mm(photos, cov)))
         placements_out = [{"id": pid, "std_xy_m": cov.placement_std_m[q].tolist(),
                            "std_yaw_deg": float(cov.placement_std_yaw_deg[q])}
                           for q, pid in enumerate(cov.placement_ids)]
@@ -142,8 +174,9 @@ def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_
         w, h = cam.image_size_wh
         uu, vv = np.meshgrid(np.linspace(0, w - 1, floor_samples), np.linspace(0, h - 1, floor_samples))
         floor_xy, floor_std = floor_error_std_mm(cam, C, len(names), np.column_stack([uu.ravel(), vv.ravel()]))
+        world, n_world = net_world.get(c.name, (None, 0))
         out.append(CameraPrediction(c.name, cam, len(P), np.sqrt(np.diag(C_centre)), float(np.sqrt(C[6, 6])),
-                                    net_std.get(c.name), floor_xy, floor_std))
+                                    net_std.get(c.name), floor_xy, floor_std, world, n_world))
     return Prediction(float(sigma_px), tuple(out), tuple(placements_out))
 
 

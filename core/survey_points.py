@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import PlanningError
 from .network_solver import NetworkPhoto, NetworkProblem, predict_network
-from .prediction import DEFAULT_SIGMA_PX, floor_error_std_mm
+from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm
 from .target import DominoTarget, Placement
 
 #: Survey error assumed for a recommended tile: a corner measured from two walls with a tape or a
@@ -59,15 +59,9 @@ def predicted_world_std_mm(photos, placements, target: DominoTarget, sigma_px: f
     """Predicted RMS length of the world error (mm) over every planned dot of every photo."""
     cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target),
                           sigma_px)
-    var, n = 0.0, 0
-    for j, ph in enumerate(photos):
-        cam = ph.initial_camera
-        uv = cam.project(ph.grid.points_world_m())
-        uv = uv[np.all(np.isfinite(uv), axis=1)]
-        _, std = floor_error_std_mm(cam, cov.camera_cov[j], 10, uv, per_axis=False)
-        var += float(np.sum(std**2))
-        n += len(std)
-    return float(np.sqrt(var / n)) if n else float("nan")
+    per = network_world_std_mm(photos, cov)
+    n = sum(k for _, k in per)
+    return float(np.sqrt(sum(v**2 * k for v, k in per if k) / n)) if n else float("nan")
 
 
 def _candidates(photos, placements, target: DominoTarget, max_candidates: int) -> list[str]:

@@ -75,6 +75,13 @@ def test_plan_survey_tiles_marks_them_in_the_survey(tmp_path, capsys):
     assert len(surveyed) == 3 and all(p["sigma_m"] == 0.002 and p["kind"] == "dotted" for p in surveyed)
     err = capsys.readouterr().err
     assert "survey tiles" in err and "predicted world error" in err
+    # predict on the written survey reports the same figure the recommender printed last
+    last = float(err.split("predicted world error")[1].split(" mm")[0].split("->")[-1])
+    assert main(["predict", str(out / "survey.json"), "--out", str(tmp_path / "pred")]) == 0
+    pred = json.loads((tmp_path / "pred" / "prediction.json").read_text())
+    assert pred["world_std_rms_mm"] == pytest.approx(last, abs=0.051)
+    assert all(c["network_world_std_mm"] > 0 for c in pred["cameras"])
+    assert "world error" in capsys.readouterr().out
     assert main(["plan", site, "--out", str(out), "--survey-tiles", "-2", "--no-coverage"]) == 2
     assert "--survey-tiles" in capsys.readouterr().err
 
