@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         s = run_.result["summary"]
         failed_any |= s["cameras_failed"] > 0
         rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
+        if s.get("world_std_rms_mm") is not None:
+            rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
         print(f"{path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
               f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}")
         for c in run_.result["cameras"]:

@@ -197,4 +197,28 @@ def build_result(outcomes, network, time_s: float) -> dict:
 
         result["placements"], extra = network_result_parts(network)
         result["summary"].update(extra)
+        # the accuracy on the floor the joint covariance promises (no truth needed): what a user of
+        # the cameras gets where the dots were
+        sq, n = 0.0, 0
+        for o, d in zip(outcomes, cams):
+            w = predicted_world_std_at_dots_mm(o)
+            if w is not None:
+                d["world_std_mm"] = w[0]
+                sq, n = sq + w[0] ** 2 * w[1], n + w[1]
+        if n:
+            result["summary"]["world_std_rms_mm"] = float(np.sqrt(sq / n))
     return result
+
+
+def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None:
+    """(predicted RMS length of the floor error at the camera's measured dots, mm; number of dots)
+    from its (10, 10) covariance; None without one (or when the dots are not on a floor plane)."""
+    if o.status != "ok" or o.camera_cov is None or o.correspondences is None:
+        return None
+    if np.ptp(o.correspondences.points_world_m[:, 2]) > 1e-9:
+        return None
+    from .prediction import floor_error_std_mm
+
+    uv = np.asarray(o.correspondences.points_px, dtype=float)
+    _, std = floor_error_std_mm(o.camera, o.camera_cov, 10, uv[np.all(np.isfinite(uv), axis=1)], per_axis=False)
+    return (float(np.sqrt(np.mean(std**2))), len(std)) if len(std) else None

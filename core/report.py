@@ -803,6 +803,9 @@ def _summary_extras(extra: dict, placements) -> list[tuple[str, str]]:
     """Summary rows for the joint solve's and the demo's fields, in words; unknown fields as they are."""
     rows = []
     extra = dict(extra)
+    wstd = extra.pop("world_std_rms_mm", None)
+    if _finite(wstd):
+        rows.append(("Predicted world error (joint covariance, at the dots)", f"{float(wstd):.1f} mm RMS"))
     sig = extra.pop("sigma_px", None)
     est = extra.pop("sigma_estimated", None)
     if _finite(sig):

@@ -103,3 +103,37 @@ def test_rendered_step_photo_is_found_at_the_projected_dots():
     assert det.found, det.reason
     d = np.linalg.norm(det.points_px[:, None, :] - truth[None], axis=2).min(axis=1)
     assert d.max() < 0.15     # blur 0.7 px and noise 0.8 %: a few hundredths of a pixel
+
+
+def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near_it():
+    """calibrate's summary.world_std_rms_mm (no truth needed) is the figure the demo compares with
+    the truth; on the sample site with 6 survey tiles one draw lands within 0.5-2x of it (12 draws
+    of the benchmark: 0.52-1.20)."""
+    from domino_grid.core.demo import demo_scores, demo_site, demo_truth
+    from domino_grid.core.leapfrog import plan_site
+    from domino_grid.core.pipeline import calibrate_survey
+    from domino_grid.core.plan_io import survey_skeleton
+    from domino_grid.core.survey_io import parse_survey
+    from domino_grid.core.survey_points import plan_with_survey_points
+
+    site = demo_site()
+    plan, _ = plan_with_survey_points(site, plan_site(site), 6)
+    skeleton = survey_skeleton(site, plan)
+    s0 = parse_survey(skeleton, check_files=False, require_photos=False)
+    truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.cameras}, 5)
+    rng = np.random.default_rng(55)
+    measured = {p.id: p for p in truth.surveyed_placements}
+    data = dict(skeleton, sigma_px=0.05, placements=[
+        dict(p, corner_m=list(measured[p["id"]].corner_m), yaw_deg=measured[p["id"]].yaw_deg)
+        for p in skeleton["placements"]], cameras=[
+        dict(c, points_px=add_pixel_noise(truth.cameras[c["name"]].project(truth.dots_world_m[c["name"]]), 0.05,
+                                          rng).tolist()) for c in skeleton["cameras"]])
+    run = calibrate_survey(parse_survey(data))
+    s = run.result["summary"]
+    assert s["solver"] == "joint" and s["cameras_ok"] == 12
+    per = [(c["world_std_mm"], c["n_points"]) for c in run.result["cameras"]]
+    assert s["world_std_rms_mm"] == pytest.approx(np.sqrt(sum(w**2 * n for w, n in per) / sum(n for _, n in per)))
+    scores = demo_scores(run, truth)
+    # the same covariance evaluated at the true dots' image positions instead of the measured ones
+    assert scores["world_std_rms_mm"] == pytest.approx(s["world_std_rms_mm"], rel=0.02)
+    assert 0.5 < scores["world_error_rms_mm"] / s["world_std_rms_mm"] < 2.0
