@@ -49,7 +49,8 @@ class SurveyRecommendation:
     sigma_yaw_deg: float
 
 
-def _mark(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tuple[Placement, ...]:
+def mark_surveyed(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tuple[Placement, ...]:
+    """``placements`` with those in ``ids`` marked ``surveyed`` with the given survey sigmas."""
     ids = set(ids)
     return tuple(dataclasses.replace(p, surveyed=True, sigma_m=sigma_m, sigma_yaw_deg=sigma_yaw_deg)
                  if p.id in ids else p for p in placements)
@@ -108,8 +109,8 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
     cands = [c for c in _candidates(photos, placements, target, max_candidates)
              if not next(p for p in placements if p.id == c).surveyed]
     for _ in range(min(n, len(cands))):
-        scores = [(predicted_world_std_mm(photos, _mark(placements, chosen + [c], sigma_m, sigma_yaw_deg), target,
-                                          sigma_px), c) for c in cands if c not in chosen]
+        scores = [(predicted_world_std_mm(photos, mark_surveyed(placements, chosen + [c], sigma_m, sigma_yaw_deg),
+                                          target, sigma_px), c) for c in cands if c not in chosen]
         best_std, best = min(scores)
         chosen.append(best)
         history.append(best_std)
@@ -124,5 +125,5 @@ def plan_with_survey_points(site, plan, n: int, *, sigma_px: float = DEFAULT_SIG
                            focal_length_mm=site.camera(c.name).focal_length_mm) for c in plan.cameras]
     rec = recommend_survey_points(photos, plan.placements, plan.target, n, sigma_px=sigma_px, sigma_m=sigma_m,
                                   sigma_yaw_deg=sigma_yaw_deg)
-    marked = _mark(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
+    marked = mark_surveyed(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
     return dataclasses.replace(plan, placements=marked), rec

@@ -57,9 +57,9 @@ def test_recommended_survey_tiles_cut_the_predicted_world_error():
     assert rec.world_std_mm[-1] < 0.5 * rec.world_std_mm[0]
     assert rec.world_std_mm[-1] < rec.world_std_mm[-2]
     # the figure it reports is the one it would get
-    from domino_grid.core.survey_points import _mark
+    from domino_grid.core.survey_points import mark_surveyed
 
-    marked = _mark(net.placements_nominal, rec.ids, rec.sigma_m, rec.sigma_yaw_deg)
+    marked = mark_surveyed(net.placements_nominal, rec.ids, rec.sigma_m, rec.sigma_yaw_deg)
     assert predicted_world_std_mm(photos, marked, net.target, 0.1) == pytest.approx(rec.world_std_mm[-1], rel=1e-9)
     assert recommend_survey_points(photos, net.placements_nominal, net.target, 0).ids == ()
     with pytest.raises(PlanningError, match="0 or more"):
