@@ -6,9 +6,10 @@ The site is the embedded sample site (``assets/sample_site``: two rooms and a ha
 11.5 x 14.5 m, 12 cameras, 8-10 dotted tiles plus blanks leapfrogged through the doorways), planned
 once by ``core.leapfrog``, in three variants: the plan as is (an open chain: the world frame is the
 first tile) and with the 4 or 6 survey tiles ``plan --survey-tiles N`` recommends (6: the demo's
-plan), their poses measured by the crew to 2 mm / 0.1 deg. For every seed a new truth is drawn exactly as the demo draws it
-(``core.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per adjoinment, cameras mounted off
-the plan, real lenses with f, kappa1 and principal point off nominal); one photo per camera is
+plan), their poses measured by the crew to 2 mm / 0.1 deg. For every seed a new truth is drawn
+exactly as the demo draws it (``core.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per
+adjoinment, cameras mounted off the plan, real lenses with f, kappa1 and principal point off
+nominal); one photo per camera is
 rendered with the numpy renderer (``core.synthetic.render_step_photo``: textured floor, blur,
 noise, the true kappa1); the photos go through the whole pipeline (grid finder, correspondences,
 Tsai, joint solve) as ``calibrate`` runs it, side by side in one run:
@@ -57,7 +58,8 @@ def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> di
     for k, st in enumerate(plan.steps):
         on_floor = [true_by_id[pid] for pid in st.placements]
         for name in st.cameras:
-            img = render_step_photo(truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed)
+            img = render_step_photo(truth.cameras[name], on_floor, target,
+                                    rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed)
             rel[name] = f"photos/{name}.png"
             (folder / "photos").mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(folder / rel[name]), img)
@@ -134,7 +136,8 @@ def main(argv=None) -> int:
             r = run_seed(site, plan, skeleton, survey0, planned, s)
             rows.append(r)
             print(f"{label} seed {s}: " + "; ".join(
-                f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, ratio {r[m]['world_ratio']:.2f}), "
+                f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, "
+                f"ratio {r[m]['world_ratio']:.2f}), "
                 f"z {r[m]['centre_z_rms']:.2f}" for m in METHODS) + f"; render {r['render_s']:.1f} s", flush=True)
         for m in METHODS:
             get = lambda k: np.array([r[m][k] for r in rows], float)  # noqa: E731

@@ -81,8 +81,9 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
             for k in range(3):
                 add({3 * idx[p.id] + k: 1.0}, 1e-9, noise=False)
     d = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0].reshape(n, 3)
-    return tuple(Placement(p.id, p.kind, tuple(np.asarray(p.corner_m) + d[i, :2]), float(p.yaw_deg + np.degrees(d[i, 2])),
-                           p.steps, p.adjoins, p.surveyed, p.sigma_m, p.sigma_yaw_deg) for i, p in enumerate(pl))
+    return tuple(Placement(p.id, p.kind, tuple(np.asarray(p.corner_m) + d[i, :2]),
+                           float(p.yaw_deg + np.degrees(d[i, 2])), p.steps, p.adjoins, p.surveyed, p.sigma_m,
+                           p.sigma_yaw_deg) for i, p in enumerate(pl))
 
 
 def survey_as_measured(planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng
