@@ -51,11 +51,15 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        free of the perspective bias of region centroids (< 1 px per the paper). Iterated,
        refitting the homographies. Where the dots are blurred past the window, and on the last
        iteration wherever the two disagree by > 0.1 px (shadows, lighting steps), the midpoints
-       of the 50 % crossings of the rectified marginal profiles replace the centroid.
-    5. Verification: every dot must fit the grid's camera model (a homography plus Tsai's
-       radial term about the image centre) to the larger of ``max_residual_px`` and
-       ``max_residual_frac`` of the spacing, after one retry of the misfits (found worst first,
-       each left out of the model's fit in turn) from the model's prediction, and all cells must keep one orientation; the dots' half-extents in the
+       of the 50 % crossings of the rectified marginal profiles replace the centroid. The
+       centres must settle (a fixed point: no dot moving > 1.5 px on the last iteration; up to
+       three more fine iterations run while one does).
+    5. Verification: the refinement must have settled (a grid off as a whole by a smooth
+       error fits the camera model as well as the right one); every dot must fit the grid's
+       camera model (a homography plus Tsai's radial term about the image centre) to the
+       larger of ``max_residual_px`` and ``max_residual_frac`` of the spacing, after one retry
+       of the misfits (found worst first, each left out of the model's fit in turn) from the
+       model's prediction, and all cells must keep one orientation; the dots' half-extents in the
        rectified frame must be the target's (dot / 2 over each pitch: 0.21 x 0.28 of a cell for
        the paper's tiles, +-25 %), which rules out the board between dots, a lattice of every
        other dot and clutter; and the lattice must not go on past a side (step 3). Otherwise no
@@ -128,6 +132,17 @@ _REFINE_RING = (0.36, 0.43)
 #: Later windows: the measured half-extent plus this margin (blur), ring as wide again.
 _REFINE_MARGIN = 0.07
 _REFINE_ITERATIONS = 3
+#: Iterations on the coarse pyramid level before the one on the fine level (see
+#: :func:`_refine_pyramid`).
+_REFINE_COARSE_ITERATIONS = 1
+#: The centres have settled when no dot moved by more than this on the last iteration (px at
+#: full resolution); up to ``_REFINE_EXTRA_ITERATIONS`` more fine iterations run until they do,
+#: and a grid that still moves is refused. The error shrinks by a factor <= 0.5 per iteration,
+#: so a settled dot is within about one last step (< 2 px: never a wrong grid) of its fixed
+#: point. Settled grids move <= 0.2 px on sharp dots and up to ~1 px on blurred ones (the
+#: centroid and edge estimates alternate); an unsettled one 5-15 px.
+_REFINE_SETTLE_PX = 1.5
+_REFINE_EXTRA_ITERATIONS = 3
 #: Refinement runs its first iterations on the pyramid level where dots are at most this
 #: side (px), and its last on the finest level where they are at most the second value and
 #: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
@@ -322,8 +337,15 @@ class _Gray:
         self.lo, self.hi = float(lo), float(hi)
         self.shape = raw.shape
         self._full = None
+        self._lut = None
+        if raw.dtype == np.uint8:
+            # 8-bit: the normalisation as a look-up table (one pass, cv2.LUT)
+            v = (np.arange(256, dtype=np.float32) - np.float32(self.lo)) * np.float32(1.0 / (self.hi - self.lo))
+            self._lut = np.clip(v, 0.0, 1.0).astype(np.float32).reshape(1, 256)
 
     def norm(self, a: np.ndarray) -> np.ndarray:
+        if self._lut is not None:
+            return cv2.LUT(a, self._lut)
         g = (a.astype(np.float32) - np.float32(self.lo)) * np.float32(1.0 / (self.hi - self.lo))
         np.clip(g, 0.0, 1.0, out=g)
         return np.ascontiguousarray(g)
@@ -406,6 +428,23 @@ def _to_gray(image) -> tuple["_Gray | None", str | None]:
     return _Gray(np.ascontiguousarray(g), lo, hi), None
 
 
+def _median(a, axis: int | None = None):
+    """np.median (the mean of the two middle values for an even count) of finite values, by
+    sorting (or one single-kth partition for long 1-D arrays): np.median partitions with two
+    kth for even counts, several times slower on the small arrays used here."""
+    a = np.asarray(a)
+    if axis is None:
+        a, axis = a.ravel(), 0
+    n = a.shape[axis]
+    k = n // 2
+    if a.ndim == 1 and n > 4096:
+        p = np.partition(a, k)
+        return p[k] if n % 2 else 0.5 * (p[:k].max() + p[k])
+    srt = np.sort(a, axis=axis)
+    hi = np.take(srt, k, axis=axis)
+    return hi if n % 2 else 0.5 * (np.take(srt, k - 1, axis=axis) + hi)
+
+
 def _noise_sigma(x: np.ndarray) -> float:
     """Robust std of the pixel noise from the median absolute 4-neighbour Laplacian."""
     step = max(1, int(np.sqrt(x.size / 60000.0)))
@@ -420,7 +459,7 @@ def _noise_sigma(x: np.ndarray) -> float:
     lap = lap.ravel()
     if lap.size > 30000:
         lap = lap[::lap.size // 20000]      # the median of >= 20000 samples: within ~1 %
-    med = float(np.median(np.abs(lap)))
+    med = float(_median(np.abs(lap)))
     return max(med * 1.4826 / np.sqrt(20.0), 1e-4)
 
 
@@ -445,50 +484,69 @@ def _ata(lat_n: np.ndarray, img_n: np.ndarray) -> np.ndarray:
     return r1[:, :, None] * r1[:, None, :] + r2[:, :, None] * r2[:, None, :]
 
 
+def _dlt_moment_map() -> tuple[np.ndarray, np.ndarray]:
+    """Where the 8 x 9 block of the DLT normal matrix (h33 = 1) sits in the 36 weighted moments
+    of p_i p_j f_k (p = (x, y, 1) lattice, f = (1, u, v, u^2 + v^2) image, normalised): with
+    r1 = (p, 0, -u p), r2 = (0, p, -v p), r1 r1^T + r2 r2^T = [[pp, 0, -u pp], [0, pp, -v pp],
+    [-u pp, -v pp, (u^2 + v^2) pp]]. Returns (index (8, 9), sign (8, 9))."""
+    idx = np.zeros((8, 9), np.int64)
+    sgn = np.zeros((8, 9))
+    blocks = {(0, 0): (0, 1.0), (1, 1): (0, 1.0), (0, 2): (1, -1.0), (2, 0): (1, -1.0), (1, 2): (2, -1.0),
+              (2, 1): (2, -1.0), (2, 2): (3, 1.0)}
+    for I in range(8):
+        for J in range(9):
+            (bi, i), (bj, j) = divmod(I, 3), divmod(J, 3)
+            if (bi, bj) in blocks:
+                f, sg = blocks[(bi, bj)]
+                idx[I, J] = (i * 3 + j) * 4 + f
+                sgn[I, J] = sg
+    return idx, sgn
+
+
+_DLT_IDX, _DLT_SGN = _dlt_moment_map()
+_EYE8_EPS = 1e-12 * np.eye(8)
+
+
 def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted DLT homographies (F, 3, 3), lattice -> image, one per row of ``weights`` (F, N).
 
     Each solves min sum_i w_fi |A_i h|^2 on Hartley-normalised points (Hartley & Zisserman
-    Alg. 4.2) with h33 = 1, all in one batched linear solve.
+    Alg. 4.2) with h33 = 1 (the points' centroid maps to a finite point), all in one batched
+    linear solve of the 8 x 8 normal equations; the normal matrices are weighted sums of 36
+    per-point moments (:func:`_dlt_moment_map`), one matrix product for all F fits.
     """
-    lat = np.asarray(lat, np.float64)
-    img = np.asarray(img, np.float64)
-    N = len(lat)
-    # Hartley normalisation (as _normaliser), inlined: this runs thousands of times per photo
-    cl, ci = lat.mean(axis=0), img.mean(axis=0)
-    dl, di = lat - cl, img - ci
-    ml = np.sqrt(dl[:, 0] ** 2 + dl[:, 1] ** 2).mean()
-    mi = np.sqrt(di[:, 0] ** 2 + di[:, 1] ** 2).mean()
-    sl = np.sqrt(2.0) / ml if ml > 1e-12 else 1.0
-    si = np.sqrt(2.0) / mi if mi > 1e-12 else 1.0
-    ln, im = dl * sl, di * si
-    # rows of the DLT (two per point), then the 8 x 9 block of their products that the
-    # h33 = 1 normal equations need: M = sum_i w_i (r1 r1^T + r2 r2^T)
-    x, y, u, v = ln[:, 0], ln[:, 1], im[:, 0], im[:, 1]
-    Rw = np.zeros((2, N, 9))
-    Rw[0, :, 0], Rw[0, :, 1], Rw[0, :, 2] = x, y, 1.0
-    Rw[1, :, 3], Rw[1, :, 4], Rw[1, :, 5] = x, y, 1.0
-    Rw[0, :, 6], Rw[0, :, 7], Rw[0, :, 8] = -u * x, -u * y, -u
-    Rw[1, :, 6], Rw[1, :, 7], Rw[1, :, 8] = -v * x, -v * y, -v
-    A = (Rw[:, :, :8, None] * Rw[:, :, None, :]).sum(axis=0).reshape(N, 72)
-    M = (np.asarray(weights, np.float64) @ A).reshape(-1, 8, 9)
-    # h33 = 1 after normalisation (the points' centroid maps to a finite point): the 8 x 8
-    # normal equations, batched (much faster than an eigen-decomposition per homography)
-    M8 = M[:, :, :8] + 1e-12 * np.eye(8)[None]
+    X = np.concatenate([np.asarray(lat, np.float64), np.asarray(img, np.float64)], axis=1)   # (N, 4)
+    c = X.mean(axis=0)
+    Dv = X - c
+    D2 = Dv * Dv
+    d = np.sqrt(D2[:, 0::2] + D2[:, 1::2]).mean(axis=0)            # mean distances: lattice, image
+    s = np.sqrt(2.0) / np.where(d > 1e-12, d, np.sqrt(2.0))
+    Z = Dv * np.repeat(s, 2)
+    N = len(Z)
+    p = np.ones((N, 3))
+    p[:, :2] = Z[:, :2]
+    f = np.empty((N, 4))
+    f[:, 0] = 1.0
+    f[:, 1:3] = Z[:, 2:]
+    f[:, 3] = Z[:, 2] ** 2 + Z[:, 3] ** 2
+    Pm = (p[:, :, None, None] * p[:, None, :, None] * f[:, None, None, :]).reshape(N, 36)
+    M = (np.asarray(weights, np.float64) @ Pm)[:, _DLT_IDX] * _DLT_SGN          # (F, 8, 9)
+    M8 = M[:, :, :8] + _EYE8_EPS
     try:
         h8 = np.linalg.solve(M8, -M[:, :, 8:9])[..., 0]
     except np.linalg.LinAlgError:
         h8 = np.stack([np.linalg.lstsq(m, -v[:, 0], rcond=None)[0] for m, v in zip(M8, M[:, :, 8:9])])
     F = len(h8)
-    Hn = np.empty((F, 3, 3))
-    Hn.reshape(F, 9)[:, :8] = h8
-    Hn[:, 2, 2] = 1.0
-    # H = Ti^-1 Hn Tl with Tl = [[sl, 0, -sl cl], [0, sl, -sl cl], [0, 0, 1]], Ti likewise
-    H = np.empty_like(Hn)
-    H[:, :, :2] = Hn[:, :, :2] * sl
-    H[:, :, 2] = Hn[:, :, 2] - sl * (Hn[:, :, 0] * cl[0] + Hn[:, :, 1] * cl[1])
-    H[:, :2, :] = H[:, :2, :] / si + ci[None, :, None] * H[:, 2:3, :]
-    return H / np.where(np.abs(H[:, 2:3, 2:3]) > 1e-300, H[:, 2:3, 2:3], 1.0)
+    Hn = np.empty((F, 9))
+    Hn[:, :8] = h8
+    Hn[:, 8] = 1.0
+    # H = Ti^-1 Hn Tl (Tl, Ti: the lattice's and the image's normalisations)
+    sl, si = s
+    Tl = np.array([[sl, 0.0, -sl * c[0]], [0.0, sl, -sl * c[1]], [0.0, 0.0, 1.0]])
+    Ti_inv = np.array([[1.0 / si, 0.0, c[2]], [0.0, 1.0 / si, c[3]], [0.0, 0.0, 1.0]])
+    H = Ti_inv @ Hn.reshape(F, 3, 3) @ Tl
+    h33 = H[:, 2:3, 2:3]
+    return H / np.where(np.abs(h33) > 1e-300, h33, 1.0)
 
 
 def _apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -810,24 +868,24 @@ class _LatticeSearch:
         occ[lat[:, 0] + half + 1, lat[:, 1] + half + 1] = True
         ratio_sum, ratio_n = 0.0, 0
         rho = None
+        latf = lat.astype(float)
+        probe = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         for _ in range(4 * max_points):
-            # support: occupied 8-neighbours of every free position
-            o = occ.astype(np.int16)
-            sup = np.zeros_like(o)
-            sup[1:-1, 1:-1] = (o[:-2, :-2] + o[:-2, 1:-1] + o[:-2, 2:] + o[1:-1, :-2] + o[1:-1, 2:]
-                               + o[2:, :-2] + o[2:, 1:-1] + o[2:, 2:])
+            # support: occupied 8-neighbours of every free position (a 3 x 3 box sum; the
+            # position itself is free, the padding ring never a front)
+            sup = cv2.boxFilter(occ.view(np.uint8), cv2.CV_16S, (3, 3), normalize=False,
+                                borderType=cv2.BORDER_CONSTANT)
             front = (sup > dead) & ~occ
             front[0, :] = front[-1, :] = front[:, 0] = front[:, -1] = False
             fa, fb = np.nonzero(front)
             if len(fa) == 0:
                 break
             F = np.column_stack([fa - half - 1, fb - half - 1]).astype(float)
-            latf = lat.astype(float)
             d2 = ((F[:, None, :] - latf[None, :, :]) ** 2).sum(axis=2)
             W = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
             H = _fit_homographies(latf, P[idx], W)
             with np.errstate(invalid="ignore", over="ignore"):
-                pr = _apply(H, np.stack([F, F + [1.0, 0.0], F + [0.0, 1.0]], axis=1))
+                pr = _apply(H, F[:, None, :] + probe[None])
                 pr = np.where(np.isfinite(pr), pr, 1e12)
                 pred = pr[:, 0]
                 e1, e2 = pr[:, 1] - pred, pr[:, 2] - pred
@@ -874,6 +932,7 @@ class _LatticeSearch:
                 break
             occ[fa[acc], fb[acc]] = True
             lat = np.vstack([lat, F[acc].astype(np.int64)])
+            latf = np.vstack([latf, F[acc]])
             idx = np.concatenate([idx, ci[acc]])
             taken[ci[acc]] = True
             r_new = A[ci[acc]] / cell[acc]
@@ -893,8 +952,9 @@ def _canonical_rc(lat: np.ndarray) -> np.ndarray:
     (and determinant +-1 between them) are the grid axes, whatever basis the seed had.
     Returns (M, 2) integer (r, c) with minimum 0.
     """
-    x, y = lat[:, 0], lat[:, 1]
-    counts = np.array([len(np.unique(d[0] * y - d[1] * x)) for d in _DIRS])
+    # lines along direction d: the distinct values of d0 y - d1 x (sorted columns, one per d)
+    vals = np.sort(lat[:, 1:2] * _DIRS[None, :, 0] - lat[:, 0:1] * _DIRS[None, :, 1], axis=0)
+    counts = 1 + np.count_nonzero(np.diff(vals, axis=0), axis=0)
     order = np.argsort(counts, kind="stable")
     v1 = _DIRS[order[0]]
     v2 = None
@@ -941,37 +1001,48 @@ def _local_homographies(G: np.ndarray, half: int = 1, exclude_self: bool = False
     return _fit_homographies(lat, G.reshape(-1, 2), _block_weights(R, C, half, exclude_self))
 
 
-def _profile_edges(p: np.ndarray, t: np.ndarray):
-    """Edges of 1-D dot profiles p (D, n) sampled at offsets t (n,) (increasing, around 0).
+def _profile_edges(profiles) -> list:
+    """Edges of 1-D dot profiles, for several sets of profiles in one pass.
 
-    The level is 0 on the board and the plateau P is the median of p within 0.1 of the centre;
+    Each set is (p (D, n), t (n,)): profiles sampled at offsets t (increasing, around 0). The
+    level is 0 on the board and the plateau P is the median of p within 0.1 of the centre;
     the 50 % crossings nearest the centre on both sides give the edges (linear interpolation).
-    Returns (centre (D,), half-width (D,), edge width (D,): the mean 25 %-75 % distance, 1.349
-    sigma for a Gaussian blur), NaN where not found.
+    Returns, per set, (centre (D,), half-width (D,), edge width (D,): the mean 25 %-75 %
+    distance, 1.349 sigma for a Gaussian blur), NaN where not found.
     """
-    D, n = p.shape
-    i0 = int(np.argmin(np.abs(t)))
-    core = np.abs(t - t[i0]) <= 0.1
-    P = np.median(p[:, core], axis=1)
     levels = np.array([0.25, 0.5, 0.75])
-    rows = np.arange(D)[:, None]
-    out = {}
-    for side in (+1, -1):
-        idx = np.arange(i0, n) if side > 0 else np.arange(i0, -1, -1)
-        q = p[:, idx]                                                   # centre outwards
-        ts = t[idx]
-        below = q[:, None, :] < (levels[None, :] * P[:, None])[:, :, None]   # (D, 3, m)
-        has = below.any(axis=2) & ~below[:, :, 0]
-        k = np.where(has, np.argmax(below, axis=2), 1)                  # (D, 3)
-        q1 = q[rows, k - 1]
-        q2 = q[rows, k]
-        lv = levels[None, :] * P[:, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = ts[k - 1] + (q1 - lv) / (q1 - q2) * (ts[k] - ts[k - 1])
-        out[side] = np.where(has & (P[:, None] > 0) & (q1 > q2), x, np.nan)
-    r, l = out[+1], out[-1]
-    width = 0.5 * ((r[:, 0] - r[:, 2]) + (l[:, 2] - l[:, 0]))
-    return 0.5 * (r[:, 1] + l[:, 1]), 0.5 * (r[:, 1] - l[:, 1]), width
+    qs, ts, Ps = [], [], []
+    for p, t in profiles:
+        i0 = int(np.argmin(np.abs(t)))
+        core = np.abs(t - t[i0]) <= 0.1
+        P = _median(p[:, core], axis=1)
+        qs += [p[:, i0:], p[:, i0::-1]]                 # centre outwards, both sides
+        ts += [t[i0:], t[i0::-1]]
+        Ps += [P, P]
+    nb, D, M = len(qs), qs[0].shape[0], max(len(t) for t in ts)
+    Q = np.full((nb, D, M), np.inf)                     # padding: never below a level
+    T = np.zeros((nb, M))
+    for j, (q, t) in enumerate(zip(qs, ts)):
+        Q[j, :, :len(t)] = q
+        T[j, :len(t)] = t
+    P = np.stack(Ps)                                    # (nb, D)
+    lv = levels[None, None, :] * P[:, :, None]          # (nb, D, 3)
+    below = Q[:, :, None, :] < lv[..., None]            # (nb, D, 3, M)
+    has = below.any(axis=3) & ~below[..., 0]
+    k = np.where(has, np.argmax(below, axis=3), 1)      # (nb, D, 3)
+    q1 = np.take_along_axis(Q, k - 1, axis=2)
+    q2 = np.take_along_axis(Q, k, axis=2)
+    blk = np.arange(nb)[:, None, None]
+    t1, t2 = T[blk, k - 1], T[blk, k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = t1 + (q1 - lv) / (q1 - q2) * (t2 - t1)
+    x = np.where(has & (P[:, :, None] > 0) & (q1 > q2), x, np.nan)
+    out = []
+    for j in range(0, nb, 2):
+        r, l = x[j], x[j + 1]
+        width = 0.5 * ((r[:, 0] - r[:, 2]) + (l[:, 2] - l[:, 0]))
+        out.append((0.5 * (r[:, 1] + l[:, 1]), 0.5 * (r[:, 1] - l[:, 1]), width))
+    return out
 
 
 def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float,
@@ -998,7 +1069,9 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     m_s = len(range(0, n, step))
     k16, k50 = int(0.16 * (m_s - 1)), int(0.5 * (m_s - 1))
     coef = np.zeros((len(I), 3), np.float32)
-    coef[:, 0] = np.partition(I[:, ::step], k50, axis=1)[:, k50]
+    # order statistics by sorting rows: np.partition with several kth (and, in numpy 1.26, any
+    # kth) is several times slower than a sort on rows of a few hundred samples
+    coef[:, 0] = np.sort(I[:, ::step], axis=1)[:, k50]
     lo_s = np.float32(2.5)
     hi_s = np.float32(3.5)
     sig = np.float32(sigma)
@@ -1008,9 +1081,9 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
         if sgn < 0:
             r = -r                                                             # > 0: the dot's side
         rs = r[:, ::step]
-        part = np.partition(rs, (k16, k50), axis=1)
+        part = np.sort(rs, axis=1)
         med = part[:, k50:k50 + 1]
-        mad = np.partition(np.abs(rs - med), k50, axis=1)[:, k50]
+        mad = np.sort(np.abs(rs - med), axis=1)[:, k50]
         sc = np.maximum(np.minimum(np.float32(1.4826) * mad, -part[:, k16]), sig)[:, None]
         w = ((r <= lo_s * sc) & (r >= -hi_s * sc)).astype(np.float32)
         A = (w @ XX.T).astype(np.float64).reshape(-1, 3, 3) + eye
@@ -1071,6 +1144,7 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
     hxy = np.array([_REFINE_WINDOW, _REFINE_WINDOW] if half_extent is None else half_extent, float)
     ring_w = _REFINE_RING[1] - _REFINE_RING[0]
     measured = hxy.copy()
+    step = np.zeros(D)
     edge_used = np.zeros(D, bool)
     check_blur = True
     for it in range(iterations):
@@ -1119,18 +1193,27 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         I = cv2.remap(src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(D, ny * nx)
         coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
-        ini = inner.ravel()
-        ox, oy = OX.ravel()[ini], OY.ravel()[ini]
-        Ii = I[:, ini]
-        b = (coef[:, 0:1] + coef[:, 1:2] * ox[None] + coef[:, 2:3] * oy[None]).astype(np.float32)
         # (I - b) / b: the dot's reflectance ratio, free of the light's gradient; b is floored
-        # (a black board) without adding a pedestal where I = b
-        bb = np.maximum(b, np.float32(max(3.0 * sigma, 0.02)))
-        m = (Ii - b) / bb if polarity == "light" else (b - Ii) / bb
-        mass = m.sum(axis=1, dtype=np.float64)
+        # (a black board) without adding a pedestal where I = b. The window is the rectangle
+        # of samples with |tx| <= hx, |ty| <= hy: a slice of the sample grid
+        c32 = coef.astype(np.float32)
+        b_all = c32[:, 0, None, None] + c32[:, 1, None, None] * tx32[None, None, :] + c32[:, 2, None, None] \
+            * ty32[None, :, None]                                                           # (D, ny, nx)
+        I3 = I.reshape(D, ny, nx)
+        d_all = I3 - b_all if polarity == "light" else b_all - I3
+        m_all = d_all / np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
+        hxy_it = hxy.copy()
+        xs = np.nonzero(np.abs(tx) <= hxy[0])[0]
+        ys = np.nonzero(np.abs(ty) <= hxy[1])[0]
+        xs, ys = slice(xs[0], xs[-1] + 1), slice(ys[0], ys[-1] + 1)
+        m = m_all[:, ys, xs]
+        ox, oy = tx32[xs], ty32[ys]
+        mx = m.sum(axis=1, dtype=np.float64)                                                # (D, nx')
+        my = m.sum(axis=2, dtype=np.float64)                                                # (D, ny')
+        mass = mx.sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            off = np.column_stack([m @ ox.astype(np.float32), m @ oy.astype(np.float32)]) / mass[:, None]
-            var = np.column_stack([m @ (ox ** 2).astype(np.float32), m @ (oy ** 2).astype(np.float32)]) / mass[:, None]
+            off = np.column_stack([mx @ ox, my @ oy]) / mass[:, None]
+            var = np.column_stack([mx @ (ox * ox), my @ (oy * oy)]) / mass[:, None]
         good = (mass > 0) & np.all(np.isfinite(off), axis=1) & inside_d
         off = np.where(np.isfinite(off), off, 0.0)
         # blurred dots: the window truncates their tails, so take the midpoints of the 50 %
@@ -1138,21 +1221,15 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         last = it == iterations - 1
         off_edge = np.full_like(off, np.nan)
         if check_blur or (last and final_edges):
-            b_all = coef.astype(np.float32) @ np.stack([np.ones(OX.size), OX.ravel(), OY.ravel()]).astype(np.float32)
-            bb_all = np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
-            m_all = ((I - b_all) / bb_all if polarity == "light" else (b_all - I) / bb_all).reshape(D, ny, nx)
             rows_c = np.abs(ty) <= 0.5 * hxy[1]
             cols_c = np.abs(tx) <= 0.5 * hxy[0]
-            profiles = ((0, m_all[:, rows_c, :].mean(axis=1, dtype=np.float64), tx, hxy[0]),
-                        (1, m_all[:, :, cols_c].mean(axis=2, dtype=np.float64), ty, hxy[1]))
-        else:
-            profiles = ()
-        for axis, prof, t, h_in in profiles:
-            c50, half50, width = _profile_edges(prof, t)
-            off_edge[:, axis] = c50
-            blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > h_in)
-            off[blurred, axis] = c50[blurred]
-            edge_used[blurred] = True
+            profiles = ((m_all[:, rows_c, :].mean(axis=1, dtype=np.float64), tx),
+                        (m_all[:, :, cols_c].mean(axis=2, dtype=np.float64), ty))
+            for axis, (c50, half50, width) in enumerate(_profile_edges(profiles)):
+                off_edge[:, axis] = c50
+                blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > hxy[axis])
+                off[blurred, axis] = c50[blurred]
+                edge_used[blurred] = True
         check_blur = bool(edge_used.any())      # sharp dots: no need to look again
         if last and final_edges:
             # where the two estimators disagree (a shadow's edge or a lighting step across the
@@ -1169,18 +1246,19 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         good &= np.all(np.isfinite(newc), axis=1)
         # a centre may not move more than a quarter of a cell from the lattice's prediction
         good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
+        step = np.where(good, np.linalg.norm(np.where(good[:, None], newc, G) - G, axis=1), 0.0)
         G[good] = newc[good]
         ok &= good
-        core = (np.abs(ox) <= 0.15) & (np.abs(oy) <= 0.15)
-        if core.any():
-            snr = np.abs((Ii[:, core] - b[:, core]).mean(axis=1)) / sigma
+        cx_s, cy_s = np.abs(tx) <= min(0.15, hxy_it[0]), np.abs(ty) <= min(0.15, hxy_it[1])
+        if cx_s.any() and cy_s.any():
+            snr = np.abs(d_all[:, cy_s][:, :, cx_s].mean(axis=(1, 2))) / sigma
         # the dots' half-extents (uniform square: var = a^2 / 3), the median over good dots
         if good.sum() >= 2:
             v = var[good] - off[good] ** 2
-            a = np.sqrt(np.clip(3.0 * np.median(v, axis=0), 0.0, None))
+            a = np.sqrt(np.clip(3.0 * _median(v, axis=0), 0.0, None))
             measured = a
             hxy = np.clip(a + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
-    return G.reshape(R, C, 2), snr, ok, measured
+    return G.reshape(R, C, 2), snr, ok, measured, step
 
 
 def _downsample2(img: np.ndarray) -> np.ndarray:
@@ -1191,13 +1269,23 @@ def _downsample2(img: np.ndarray) -> np.ndarray:
     return cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
 
 
-def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None):
-    """:func:`_refine` coarse to fine.
+def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None,
+                    coarse_iterations: int | None = None):
+    """:func:`_refine` coarse to fine, until the centres settle.
 
-    Three iterations on a coarse pyramid level (2x box averages) where the median dot is
-    <= 16 px but the thinnest dot extent still >= 3 px, then one on the finest affordable
-    level (largest cell <= 150 px and the batched samples within budget); three iterations
-    when both are the same level. Returns as :func:`_refine` (without the extents).
+    ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
+    the median dot is <= 16 px but the thinnest dot extent still >= 3 px, then one on the
+    finest affordable level (largest cell <= 150 px and the batched samples within budget); two
+    iterations when both are the same level. The refined centre is a fixed point of the
+    estimator: while a dot still moved by more than ``_REFINE_SETTLE_PX`` on the last iteration
+    (a start far inside the window: the error shrinks by a factor per iteration, so a large
+    last step means a large remaining error), up to ``_REFINE_EXTRA_ITERATIONS`` more
+    iterations run on the finest level. The last step is returned for verification
+    (:func:`_finish` refuses a grid that has not settled).
+
+    Returns:
+        (G (R, C, 2) px, snr (R*C,), ok (R*C,) bool, measured half-extents (2,) lattice units,
+        step (R*C,) px at full resolution: how far each dot moved on the last iteration).
     """
     R, C = G.shape[:2]
     e_c = np.linalg.norm(np.diff(G, axis=1), axis=2)          # spacings along rows (c steps)
@@ -1218,20 +1306,28 @@ def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float
         pyramid.append(_downsample2(pyramid[-1]))
     coarse = min(coarse, len(pyramid) - 1)
     fine = min(fine, coarse)
-    plan = [(coarse, 2), (fine, 1)] if coarse > fine else [(fine, 2)]
+    n_coarse = _REFINE_COARSE_ITERATIONS if coarse_iterations is None else int(coarse_iterations)
+    plan = [(coarse, n_coarse), (fine, 1)] if coarse > fine else [(fine, 2)]
+    plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS          # used only while the dots still move
     snr = np.zeros(R * C)
     ok = np.ones(R * C, bool)
     half = None
+    measured = np.array([_REFINE_WINDOW, _REFINE_WINDOW])
+    step = np.zeros(R * C)
     sigma0 = _noise_sigma(gray) if sigma is None else float(sigma)
-    for step, (level, iters) in enumerate(plan):
+    n_main = len(plan) - _REFINE_EXTRA_ITERATIONS
+    for k, (level, iters) in enumerate(plan):
+        if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
+            break
         f = 2.0 ** level
-        Gs, snr, ok_l, measured = _refine(pyramid[level], (G + 0.5) / f - 0.5, polarity, iterations=iters,
-                                          sigma=sigma0 / f, half_extent=half, final_edges=(step == len(plan) - 1),
-                                          edge_switch_px=0.1 / f)
+        Gs, snr, ok_l, measured, step_l = _refine(pyramid[level], (G + 0.5) / f - 0.5, polarity, iterations=iters,
+                                                  sigma=sigma0 / f, half_extent=half, final_edges=(k >= n_main - 1),
+                                                  edge_switch_px=0.1 / f)
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
+        step = step_l * f
         ok &= ok_l
-    return G, snr, ok, measured
+    return G, snr, ok, measured, step
 
 
 def _loo_residuals(G: np.ndarray, return_pred: bool = False):
@@ -1549,9 +1645,12 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
     state = {order[0]: start(order[0])}
     first_outcome = _lattice_decision(state[order[0]][0], rows, cols, ratio_range, work)
     outcomes = {order[0]: first_outcome}
-    if len(order) == 2 and first_outcome["status"] not in ("found", "ambiguous"):
+    evident = (first_outcome["status"] == "partial" and first_outcome.get("fits", False)
+               and first_outcome["n"] >= 0.5 * rows * cols)
+    if len(order) == 2 and first_outcome["status"] not in ("found", "ambiguous") and not evident:
         # the target's polarity gave no grid at its first level: probe the other one and go on
-        # with whichever shows more lattice seeds
+        # with whichever shows more lattice seeds (not when its first level already shows half
+        # the grid's lattice: the other polarity is still searched if this one fails)
         state[order[1]] = start(order[1])
         if _seed_score(state[order[1]][0], ratio_range) > _seed_score(state[order[0]][0], ratio_range):
             order = order[::-1]
@@ -1672,21 +1771,17 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         rc = _canonical_rc(lat)
         lattices.append(_Lattice(idx=idx, rc=rc, shape=tuple(int(x) for x in rc.max(axis=0) + 1),
                                  ratio=float(np.median(cands.area[idx]))))
+        if len(idx) >= n_want and np.count_nonzero(~used) < n_want and _full_windows(lattices[-1], rows, cols):
+            # a lattice holds the grid and the unused candidates are too few for another one:
+            # further lattices cannot change the decision (it only looks at full windows)
+            break
     if not lattices:
         return {"status": "none", "n": 0,
                 "reason": f"found {len(cands)} {pol} dot-like regions but no grid structure among them: check "
                           "rows/cols, the polarity and that the tiles are in view"}
     full = []       # (lattice, r0, c0, transposed)
     for L in lattices:
-        occ = np.zeros(L.shape, bool)
-        occ[L.rc[:, 0], L.rc[:, 1]] = True
-        for (wr, wc, tr) in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
-            if occ.shape[0] < wr or occ.shape[1] < wc:
-                continue
-            S = np.pad(occ.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-            cnt = S[wr:, wc:] - S[:-wr, wc:] - S[wr:, :-wc] + S[:-wr, :-wc]
-            for r0, c0 in zip(*np.nonzero(cnt == wr * wc)):
-                full.append((L, int(r0), int(c0), wr, wc, tr))
+        full += [(L,) + w for w in _full_windows(L, rows, cols)]
     # a window is clean when no dot of its lattice outside it looks like a grid dot
     clean = []
     for (L, r0, c0, wr, wc, tr) in full:
@@ -1753,6 +1848,21 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             "lattice_area": cands.area[L.idx].copy(),
             "reason": f"found a {h}x{w} lattice of {n} dots that does not contain a complete {rows}x{cols} grid: "
                       "check rows/cols, or cover the extra tiles"}
+
+
+def _full_windows(L: "_Lattice", rows: int, cols: int) -> list:
+    """The fully populated rows x cols (or cols x rows) windows of a lattice: (r0, c0, wr, wc,
+    transposed) each."""
+    occ = np.zeros(L.shape, bool)
+    occ[L.rc[:, 0], L.rc[:, 1]] = True
+    out = []
+    for (wr, wc, tr) in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
+        if occ.shape[0] < wr or occ.shape[1] < wc:
+            continue
+        S = np.pad(occ.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+        cnt = S[wr:, wc:] - S[:-wr, wc:] - S[wr:, :-wc] + S[:-wr, :-wc]
+        out += [(int(r0), int(c0), wr, wc, tr) for r0, c0 in zip(*np.nonzero(cnt == wr * wc))]
+    return out
 
 
 def _strong_extra_mask(cands: _Candidates, L: "_Lattice", inwin: np.ndarray) -> np.ndarray:
@@ -1851,23 +1961,29 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
                   borderMode=cv2.BORDER_REPLICATE).reshape(K, n * n)
     ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
     coef = _ring_plane(I[:, ring], OX.ravel()[ring], OY.ravel()[ring], polarity, sigma)
-    b = coef[:, 0:1] + coef[:, 1:2] * OX.ravel()[None] + coef[:, 2:3] * OY.ravel()[None]
-    m = (I - b) / np.maximum(b, 0.02) if polarity == "light" else (b - I) / np.maximum(b, 0.02)
-    m = m * (~ring)[None]
-    mass = m.sum(axis=1)
+    # the region inside the ring is the rectangle |t| <= 0.36 (a slice of the sample grid): its
+    # moments come from the marginal sums of m along each axis
+    win = np.nonzero(np.abs(t) <= 0.36)[0]
+    sl = slice(win[0], win[-1] + 1)
+    tw = t[sl]
+    b = coef[:, 0, None, None] + coef[:, 1, None, None] * tw[None, None, :] + coef[:, 2, None, None] * tw[None, :, None]
+    Iw = I.reshape(K, n, n)[:, sl, sl]
+    m = (Iw - b) / np.maximum(b, 0.02) if polarity == "light" else (b - Iw) / np.maximum(b, 0.02)
+    mx, my = m.sum(axis=1), m.sum(axis=2)                     # (K, n'): along c (x) and r (y)
+    mass = mx.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ox = (m * OX.ravel()[None]).sum(axis=1) / mass
-        oy = (m * OY.ravel()[None]).sum(axis=1) / mass
-        vx = (m * OX.ravel()[None] ** 2).sum(axis=1) / mass - ox ** 2
-        vy = (m * OY.ravel()[None] ** 2).sum(axis=1) / mass - oy ** 2
-        qx = (OX.ravel()[None] - ox[:, None]) ** 2
-        qy = (OY.ravel()[None] - oy[:, None]) ** 2
-        kx = (m * qx * qx).sum(axis=1) / mass / vx ** 2
-        ky = (m * qy * qy).sum(axis=1) / mass / vy ** 2
+        ox = mx @ tw / mass
+        oy = my @ tw / mass
+        vx = mx @ (tw * tw) / mass - ox ** 2
+        vy = my @ (tw * tw) / mass - oy ** 2
+        qx = (tw[None] - ox[:, None]) ** 2
+        qy = (tw[None] - oy[:, None]) ** 2
+        kx = (mx * qx * qx).sum(axis=1) / mass / vx ** 2
+        ky = (my * qy * qy).sum(axis=1) / mass / vy ** 2
     ext = np.sqrt(3.0 * np.clip(np.column_stack([vx, vy]), 0.0, None))
     ext[~(mass > 0)] = np.nan
-    core = ((np.abs(OX) <= 0.12) & (np.abs(OY) <= 0.12)).ravel()
-    contrast = m[:, core].mean(axis=1)
+    cs = np.abs(tw) <= 0.12
+    contrast = m[:, cs][:, :, cs].mean(axis=(1, 2))
     return ext, np.column_stack([ox, oy]), np.column_stack([kx, ky]), contrast
 
 
@@ -2144,7 +2260,8 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         y1 = int(min(H, np.ceil(G[..., 1].max() + 1.6 * cellmax) + 1))
         off = np.array([x0, y0], float)
         sigma_full = cands.sigma * diag_common["work_scale"]     # box-averaged noise scales ~1/scale
-        G, snr, ok, extents = _refine_pyramid(gray.crop(x0, y0, x1, y1), G - off, pol, sigma=sigma_full)
+        crop = gray.crop(x0, y0, x1, y1)
+        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full)
         G = G + off
         # a few dots off the grid's model (refinement lost them: faint, noisy): restart them
         # from the model fitted to the others and refine again
@@ -2157,12 +2274,22 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             _, _, pred = _radial_homography_residuals(G, centre, radius, weights=~bad0, return_pred=True)
             G2 = G.reshape(-1, 2).copy()
             G2[bad0] = pred[bad0]
-            G2, snr2, ok2, extents = _refine_pyramid(gray.crop(x0, y0, x1, y1), G2.reshape(R, C, 2) - off, pol,
-                                                     sigma=sigma_full)
+            G2, snr2, ok2, extents, step = _refine_pyramid(crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full)
             G, snr, ok = G2 + off, snr2, ok2
             res_all = None                # G changed: fit again below
     else:
         res_all = None
+        step = np.zeros(R * C)
+    if step.max() > _REFINE_SETTLE_PX:
+        # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
+        # that fits the camera model) and is refused
+        k = int(np.argmax(step))
+        r, c = divmod(k, C)
+        return _result(False, rows, cols, None, None,
+                       f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
+                       "refinement iteration): dots may be partly hidden, torn or in a hard shadow", t0,
+                       polarity=pol, n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
+                       partial_points_px=G.reshape(-1, 2), **diag_common)
     # verification: a homography plus the radial distortion term, over the whole grid (the
     # misfit search already fitted it when it left no dot out)
     Himg, Wimg = gray.shape
@@ -2195,7 +2322,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
                            "check the polarity and the target's dimensions", t0, polarity=pol,
                            n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
                            partial_points_px=G.reshape(-1, 2), **diag_common)
-        side_name = _grid_continues(gray.crop(x0, y0, x1, y1), G - off, pol, sigma_full)
+        side_name = _grid_continues(crop, G - off, pol, sigma_full)
         if side_name:
             return _result(False, rows, cols, None, None,
                            f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "

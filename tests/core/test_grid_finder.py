@@ -198,6 +198,27 @@ def test_one_lost_dot_does_not_hide_the_others_fit():
     assert _errors(det, p).max() < 0.5
 
 
+def test_refinement_that_has_not_settled_is_iterated_or_refused(monkeypatch):
+    """A grazing 3 x 3 grid whose near dots (~75 x 40 px) start 22 px (0.15 cell) off their
+    centres (region centroids of partial threshold regions): one coarse and one fine iteration
+    leave a dot moving 10 px per iteration and the grid off by up to 2.6 px, yet within 1 px of
+    the camera model (0.49 px RMS), which the model check alone accepted.
+
+    The refinement must settle (no dot moving > 1.5 px on its last iteration): with the extra
+    fine iterations it does and the grid is right (tolerance: grazing benchmark RMS 0.03 px,
+    0.5 px max leaves margin and is 5x below the 2.6 px of the unsettled grid); without them
+    the unsettled grid must be refused, never returned.
+    """
+    import domino_grid.core.grid_finder as gf
+    p = photo("grazing", 3, 3, 10072)
+    det = find_grid(p.image, 3, 3)
+    assert det.found, det.reason
+    assert _errors(det, p).max() < 0.5
+    monkeypatch.setattr(gf, "_REFINE_EXTRA_ITERATIONS", 0)
+    det = find_grid(p.image, 3, 3)
+    assert not det.found and "did not settle" in det.reason
+
+
 def test_sixteen_bit_and_colour_inputs_give_the_same_grid(tmp_path):
     p = photo("clean", 4, 5, 41)
     base = find_grid(p.image, 4, 5)
