@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
         if not 0.0 < args.survey_sigma_mm < 100.0:
             raise InputError("must be a positive measuring error in mm, e.g. 2", field="--survey-sigma-mm")
-        plan, rec = plan_with_survey_points(site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0)
+        plan, rec = plan_with_survey_points(site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0,
+                                            progress=progress)
         curve = " -> ".join(f"{v:.1f}" for v in rec.world_std_mm)
         print(f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
               "tile at a time)", file=sys.stderr)

@@ -86,7 +86,7 @@ def _candidates(photos, placements, target: DominoTarget, max_candidates: int) -
 def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
                             sigma_px: float = DEFAULT_SIGMA_PX, sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
                             sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
-                            max_candidates: int = 40) -> SurveyRecommendation:
+                            max_candidates: int | None = None, progress=None) -> SurveyRecommendation:
     """Greedily choose ``n`` placements to survey (see the module docstring).
 
     Args:
@@ -96,34 +96,43 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
         n: number of tiles to choose (fewer when there are fewer candidates).
         sigma_px: assumed dot localisation std, px.
         sigma_m, sigma_yaw_deg: survey error of a chosen tile.
-        max_candidates: candidate tiles evaluated per round.
+        max_candidates: candidate tiles evaluated per round; None: 40 up to 50 photos, fewer beyond
+            (each evaluation is a network covariance: 0.1 s at 50 cameras, 0.4 s at 200).
+        progress: optional ``progress(done, total, message)`` callback (core.progress).
     """
+    from . import progress as progress_mod
+
     if n < 0:
         raise PlanningError(f"the number of tiles to survey must be 0 or more, got {n}")
     photos = [ph for ph in photos if ph.grid is not None]
     if not photos:
         raise PlanningError("no planned camera with a grid: nothing to choose survey tiles for")
     placements = tuple(placements)
+    if max_candidates is None:
+        max_candidates = 40 if len(photos) <= 50 else max(10, 2000 // len(photos))
     chosen: list[str] = []
     history = [predicted_world_std_mm(photos, placements, target, sigma_px)]
     cands = [c for c in _candidates(photos, placements, target, max_candidates)
              if not next(p for p in placements if p.id == c).surveyed]
-    for _ in range(min(n, len(cands))):
+    rounds = min(n, len(cands))
+    for k in range(rounds):
+        progress_mod.call(progress, k, rounds, f"choosing survey tile {k + 1} of {rounds}")
         scores = [(predicted_world_std_mm(photos, mark_surveyed(placements, chosen + [c], sigma_m, sigma_yaw_deg),
                                           target, sigma_px), c) for c in cands if c not in chosen]
         best_std, best = min(scores)
         chosen.append(best)
         history.append(best_std)
+    progress_mod.call(progress, rounds, rounds, "survey tiles chosen")
     return SurveyRecommendation(tuple(chosen), tuple(history), float(sigma_m), float(sigma_yaw_deg))
 
 
 def plan_with_survey_points(site, plan, n: int, *, sigma_px: float = DEFAULT_SIGMA_PX,
                             sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
-                            sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG):
+                            sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG, progress=None):
     """(plan with the recommended placements marked ``surveyed``, :class:`SurveyRecommendation`)."""
     photos = [NetworkPhoto(name=c.name, initial_camera=site.camera(c.name).to_camera(), grid=c.grid, step=c.step,
                            focal_length_mm=site.camera(c.name).focal_length_mm) for c in plan.cameras]
     rec = recommend_survey_points(photos, plan.placements, plan.target, n, sigma_px=sigma_px, sigma_m=sigma_m,
-                                  sigma_yaw_deg=sigma_yaw_deg)
+                                  sigma_yaw_deg=sigma_yaw_deg, progress=progress)
     marked = mark_surveyed(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
     return dataclasses.replace(plan, placements=marked), rec
