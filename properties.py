@@ -73,6 +73,8 @@ class DOMINO_PG_object(bpy.types.PropertyGroup):
     calib_status: StringProperty(name="Status", default="")
     calib_rms_px: FloatProperty(name="RMS (px)", default=0.0, precision=3)
     calib_centre_std_mm: FloatProperty(name="Centre std (mm)", default=0.0, precision=1)
+    calib_world_std_mm: FloatProperty(name="World std (mm)", default=0.0, precision=1,
+                                      description="Predicted RMS floor error at its dots (joint solve; 0: unknown)")
     # tile
     tile_kind: EnumProperty(name="Kind", items=(("dotted", "Dotted", ""), ("blank", "Blank", ""),
                                                 ("half_length", "Half length", ""),
@@ -109,6 +111,11 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
                                       description="True distance between the two measure points")
     show_planned: BoolProperty(name="Planned cameras", default=True)
     show_calibrated: BoolProperty(name="Calibrated cameras", default=True)
+    colour_by: EnumProperty(name="Colour by", default="RMS",
+                            items=(("RMS", "Reprojection RMS", "Green: the smallest reprojection RMS, red: the largest"),
+                                   ("WORLD", "Predicted world error",
+                                    "Green: the smallest predicted floor error at the dots (joint solve), red: the "
+                                    "largest")))
     # planning (bridge/scene_site.py, operators/plan.py)
     lattice_custom: BoolProperty(name="Custom lattice", default=False,
                                  description="Use the lattice origin and yaw below instead of the site's "

@@ -79,6 +79,7 @@ def add_calibrated_camera(scene, name: str, cam, entry: dict, *, photo_path: str
         d.calib_rms_px = float(entry.get("rms_px") or 0.0)
         std = entry.get("std", {}).get("position_m")
         d.calib_centre_std_mm = float(max(std) * 1000.0) if std else 0.0
+        d.calib_world_std_mm = float(entry.get("world_std_mm") or 0.0)
     obj[SOURCE_KEY] = source_name
     obj["domino_result"] = json.dumps(entry)
     if photo_path:

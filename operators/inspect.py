@@ -133,8 +133,19 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
 
     def execute(self, context):
         p = context.scene.domino
-        worst = max([o.domino.calib_rms_px for o in context.scene.objects
+        by_world = p.colour_by == "WORLD"
+
+        def metric(o) -> float:
+            return o.domino.calib_world_std_mm if by_world else o.domino.calib_rms_px
+
+        worst = max([metric(o) for o in context.scene.objects
                      if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"] or [0.0])
+        if by_world and worst <= 0:
+            self.report({"WARNING"}, "no predicted world error on these cameras (it comes with a joint solve): "
+                                     "colouring by reprojection RMS")
+            by_world = False
+            worst = max([metric(o) for o in context.scene.objects
+                         if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"] or [0.0])
         n = 0
         for o in context.scene.objects:
             if o.type != "CAMERA":
@@ -144,10 +155,12 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
                 o.hide_render = True
             elif o.domino.role == "CALIBRATED_CAMERA":
                 o.hide_set(not p.show_calibrated)
-                t = o.domino.calib_rms_px / worst if worst > 0 else 0.0
+                t = metric(o) / worst if worst > 0 else 0.0
                 o.color = (min(1.0, 2 * t), min(1.0, 2 * (1 - t)), 0.1, 1.0)   # green = best, red = worst
                 n += 1
-        self.report({"INFO"}, f"{n} calibrated cameras coloured by RMS (green best, red {worst:.2f} px)")
+        what = f"predicted world error (green best, red {worst:.1f} mm)" if by_world else \
+            f"RMS (green best, red {worst:.2f} px)"
+        self.report({"INFO"}, f"{n} calibrated cameras coloured by {what}")
         return {"FINISHED"}
 
 

@@ -162,7 +162,8 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
             if d.calib_status:
                 box = layout.box()
                 box.label(text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "
-                               f"centre ± {d.calib_centre_std_mm:.1f} mm")
+                               f"centre ± {d.calib_centre_std_mm:.1f} mm"
+                               + (f", floor ± {d.calib_world_std_mm:.1f} mm" if d.calib_world_std_mm > 0 else ""))
                 for line in calibration_lines(obj):
                     box.label(text=line)
         _draw_ops(layout, ("domino.find_grid", "domino.calibrate_cameras", "domino.calibrate_survey"))
@@ -178,6 +179,7 @@ class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
         props = context.scene.domino
         layout.prop(props, "show_planned")
         layout.prop(props, "show_calibrated")
+        layout.prop(props, "colour_by")
         _draw_ops(layout, ("domino.update_visibility", "domino.view_through_camera", "domino.import_result",
                            "domino.export_result"))
 

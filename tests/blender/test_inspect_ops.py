@@ -69,3 +69,28 @@ def test_import_result_bad_file(addon, tmp_path):
         assert "r.json" in str(exc) and "f_mm" in str(exc)
     else:
         raise AssertionError("expected an error")
+
+
+def test_colour_cameras_by_predicted_world_error(addon, tmp_path, capsys):
+    result = _result(addon, tmp_path)
+    for entry, w in zip(result["cameras"], (1.0, 3.0)):
+        entry["world_std_mm"] = w
+    p = tmp_path / "with_world.json"
+    p.write_text(json.dumps(result))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.domino.import_result(filepath=str(p)) == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.domino.colour_by = "WORLD"
+    assert bpy.ops.domino.update_visibility() == {"FINISHED"}
+    made = {o.get("domino_source"): o for o in bpy.data.objects if o.get("domino_source")}
+    assert made["cam00"].domino.calib_world_std_mm == 1.0 and made["cam01"].domino.calib_world_std_mm == 3.0
+    assert tuple(made["cam01"].color)[:2] == (1.0, 0.0)                      # the worst: red
+    assert made["cam00"].color[1] > made["cam00"].color[0]                    # a third of it: green
+    assert "predicted world error (green best, red 3.0 mm)" in capsys.readouterr().out
+    # a result without it (per-camera solve) falls back to the reprojection RMS, and says so
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.domino.import_result(filepath=str(tmp_path / "o" / "result.json"))
+    bpy.context.scene.domino.colour_by = "WORLD"
+    assert bpy.ops.domino.update_visibility() == {"FINISHED"}
+    out = capsys.readouterr()
+    assert "coloured by RMS" in out.out and "joint solve" in out.out + out.err
