@@ -1024,6 +1024,8 @@ def _section_accuracy(cams: Sequence[_Cam], acc: Sequence[_Accuracy], predicted:
     if acc:
         src = "the plan's prediction" if predicted else "the calibration's own a-posteriori std"
         rows, z = [], []
+        entries = {c.name: c.entry for c in cams}
+        w_sq, w_std_sq, w_n = 0.0, 0.0, 0
         for a in acc:
             e = a.centre_err_m * 1000.0
             s = a.pos_std_m * 1000.0 if a.pos_std_m is not None else None
@@ -1032,15 +1034,27 @@ def _section_accuracy(cams: Sequence[_Cam], acc: Sequence[_Accuracy], predicted:
                 ratio = float(np.linalg.norm(e) / np.linalg.norm(s))
                 z.extend((e / s).tolist())
             we = a.world_err_mm
+            w_pred = (entries.get(a.name) or {}).get("world_std_mm")
+            if we.size and _finite(w_pred):
+                w_sq, w_std_sq, w_n = w_sq + float(np.sum(we**2)), w_std_sq + float(w_pred) ** 2 * we.size, w_n + we.size
             rows.append([_e(a.name), ", ".join(_sg(v, 1) for v in e), f"{np.linalg.norm(e):.1f}",
                          ", ".join(f"{v:.1f}" for v in s) if s is not None else "&mdash;", _n(ratio, "{:.2f}"),
                          _pm(a.f_err_mm, None, "{:+.4f}") + (f" (std {a.f_std_mm:.4f})" if a.f_std_mm else ""),
                          _pm(a.k_err, None, "{:+.2e}") + (f" (std {a.k_std:.1e})" if a.k_std else ""),
                          f"{we.mean():.2f}" if we.size else "&mdash;", f"{we.max():.2f}" if we.size else "&mdash;",
+                         f"{np.sqrt(np.mean(we**2)):.2f}" if we.size else "&mdash;", _n(w_pred, "{:.2f}"),
                          f"{we.size} ({_e(a.world_source)})" if we.size else "&mdash;"])
         table = _table(["Camera", "Centre error dx, dy, dz (mm)", "|error| (mm)", "Predicted std x, y, z (mm)",
                         "|error| / |std|", "f error (mm)", "&kappa;<sub>1</sub> error", "World error mean (mm)",
-                        "World error max (mm)", "Points"], rows, [False] + [True] * 9)
+                        "World error max (mm)", "World error RMS (mm)", "Predicted world error RMS (mm)", "Points"],
+                       rows, [False] + [True] * 11)
+        if w_n:
+            ratio_w = np.sqrt(w_sq / w_n) / np.sqrt(w_std_sq / w_n)
+            table += (f"<p><b>World error over all dots</b>: {np.sqrt(w_sq / w_n):.2f} mm RMS against a predicted "
+                      f"{np.sqrt(w_std_sq / w_n):.2f} mm (ratio {ratio_w:.2f}; the prediction is the joint solve's "
+                      "covariance propagated to the floor at each camera's dots). One survey is one draw: the "
+                      "ratio scatters around 1, the more so the fewer tiles were surveyed (on the sample site it "
+                      "stays within 25 % in 11 of 12 simulated surveys with 6 survey tiles, 7 of 12 with 4).</p>")
         zs = (f"<p><b>RMS of the normalised centre errors</b> (error / predicted std, per axis, over "
               f"{len(z)} values): {float(np.sqrt(np.mean(np.square(z)))):.2f}. It is about 1 when the predicted "
               "uncertainty is right, clearly above 1 (say 2) when the prediction is optimistic and below 1 when it "

@@ -218,3 +218,13 @@ def test_summary_says_the_joint_solve_fields_in_words(tmp_path, solved):
     assert "world error 3.0 mm RMS against a predicted 2.6 mm (ratio 1.15)" in summary
     assert "{" not in summary.split("<table")[1].split("</table>")[0]          # no raw dicts left
     assert "dotted (surveyed)" in html
+
+
+def test_accuracy_section_sets_world_error_beside_its_prediction(tmp_path, solved):
+    run_, truth, points = solved
+    result = dict(run_.result)
+    result["cameras"] = [dict(c, world_std_mm=2.0) if c["status"] == "ok" else c for c in result["cameras"]]
+    html = _html(write_report(tmp_path, result, run=run_, truth={"cameras": truth, "points_world_m": points}))
+    acc = html[html.index('id="accuracy"'):]
+    assert "Predicted world error RMS (mm)" in acc and "World error over all dots" in acc
+    assert "against a predicted 2.00 mm" in acc
