@@ -112,7 +112,8 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
     show_planned: BoolProperty(name="Planned cameras", default=True)
     show_calibrated: BoolProperty(name="Calibrated cameras", default=True)
     colour_by: EnumProperty(name="Colour by", default="RMS",
-                            items=(("RMS", "Reprojection RMS", "Green: the smallest reprojection RMS, red: the largest"),
+                            items=(("RMS", "Reprojection RMS",
+                                    "Green: the smallest reprojection RMS, red: the largest"),
                                    ("WORLD", "Predicted world error",
                                     "Green: the smallest predicted floor error at the dots (joint solve), red: the "
                                     "largest")))

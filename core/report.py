@@ -1007,7 +1007,8 @@ def _section_placements(placements: Sequence[dict], fig: str | None, network) ->
             "without any, the <b>anchor</b> tile defines the world frame.</p>")
     lc = (network or {}).get("loop_closure")
     if lc is not None:
-        lc_s = _loop_text(lc) if isinstance(lc, Mapping) and "gap_mm" in lc else _value_text(lc) + (" mm" if _finite(lc) else "")
+        lc_s = (_loop_text(lc) if isinstance(lc, Mapping) and "gap_mm" in lc
+                else _value_text(lc) + (" mm" if _finite(lc) else ""))
         text += (f"<p><b>Loop closure</b>: {lc_s}. The placements are laid "
                  "one against the other around the loop; this is how far the chain is off when it comes back to "
                  "its start.</p>")
@@ -1036,7 +1037,9 @@ def _section_accuracy(cams: Sequence[_Cam], acc: Sequence[_Accuracy], predicted:
             we = a.world_err_mm
             w_pred = (entries.get(a.name) or {}).get("world_std_mm")
             if we.size and _finite(w_pred):
-                w_sq, w_std_sq, w_n = w_sq + float(np.sum(we**2)), w_std_sq + float(w_pred) ** 2 * we.size, w_n + we.size
+                w_sq += float(np.sum(we**2))
+                w_std_sq += float(w_pred) ** 2 * we.size
+                w_n += we.size
             rows.append([_e(a.name), ", ".join(_sg(v, 1) for v in e), f"{np.linalg.norm(e):.1f}",
                          ", ".join(f"{v:.1f}" for v in s) if s is not None else "&mdash;", _n(ratio, "{:.2f}"),
                          _pm(a.f_err_mm, None, "{:+.4f}") + (f" (std {a.f_std_mm:.4f})" if a.f_std_mm else ""),
