@@ -8,7 +8,9 @@ the crew measures from the walls (tape or laser, about 2 mm) pins the chain down
 picks them greedily: at every round, the candidate whose survey (an absolute prior of
 ``sigma_m`` / ``sigma_yaw_deg``) gives the smallest predicted RMS world error over every planned
 dot of every camera (the joint network covariance from the plan alone, Pedersini Eq. 10 / A.5,
-propagated to the floor) joins the set.
+propagated to the floor) joins the set; then single swaps (a chosen tile for another candidate)
+improve the set until none helps (on the sample site the greedy 3 give 5.0 mm, the swapped 3 the
+exhaustive optimum, 3.7 mm).
 
 Candidates: for every photographed step, the dotted tile under the middle of each camera's grid
 (the crew finds it on the crew sheet, and a tile that is photographed ties its survey to the
@@ -38,8 +40,8 @@ class SurveyRecommendation:
 
     Attributes:
         ids: placement ids to survey (mark ``surveyed`` with the measured ``corner_m`` / ``yaw_deg``).
-        world_std_mm: predicted RMS world error length over all planned dots after 0, 1, ..., n
-            surveyed tiles (len(ids) + 1 values), mm.
+        world_std_mm: predicted RMS world error length over all planned dots with none, then the
+            first 1, 2, ..., n of ``ids`` surveyed (len(ids) + 1 values), mm.
         sigma_m, sigma_yaw_deg: the survey error assumed.
     """
 
@@ -122,6 +124,31 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
         best_std, best = min(scores)
         chosen.append(best)
         history.append(best_std)
+    # greedy picks one tile at a time (the first one is judged in the anchor's frame, the rest in
+    # the survey's): improve the set by single swaps until none helps
+    current = history[-1] if chosen else None
+    improved = bool(chosen)
+    while improved:
+        improved = False
+        for i in range(len(chosen)):
+            for c in cands:
+                if c in chosen:
+                    continue
+                trial = chosen[:i] + [c] + chosen[i + 1:]
+                v = predicted_world_std_mm(photos, mark_surveyed(placements, trial, sigma_m, sigma_yaw_deg),
+                                           target, sigma_px)
+                if v < current * (1 - 1e-6):
+                    chosen, current, improved = trial, v, True
+    if chosen and current < history[-1]:
+        # order the final set greedily, so that the first k are the best k of it to measure
+        order, rest, curve = [], list(chosen), [history[0]]
+        while rest:
+            v, c = min((predicted_world_std_mm(photos, mark_surveyed(placements, order + [c], sigma_m, sigma_yaw_deg),
+                                               target, sigma_px), c) for c in rest)
+            order.append(c)
+            rest.remove(c)
+            curve.append(v)
+        chosen, history = order, curve
     progress_mod.call(progress, rounds, rounds, "survey tiles chosen")
     return SurveyRecommendation(tuple(chosen), tuple(history), float(sigma_m), float(sigma_yaw_deg))
 
