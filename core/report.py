@@ -1057,7 +1057,7 @@ def _section_accuracy(cams: Sequence[_Cam], acc: Sequence[_Accuracy], predicted:
                       f"{np.sqrt(w_std_sq / w_n):.2f} mm (ratio {ratio_w:.2f}; the prediction is the joint solve's "
                       "covariance propagated to the floor at each camera's dots). One survey is one draw: the "
                       "ratio scatters around 1, the more so the fewer tiles were surveyed (on the sample site it "
-                      "stays within 25 % in 11 of 12 simulated surveys with 6 survey tiles, 7 of 12 with 4).</p>")
+                      "stays within 25 % in 11 of 12 simulated surveys with 6 survey tiles, 9 of 12 with 4).</p>")
         zs = (f"<p><b>RMS of the normalised centre errors</b> (error / predicted std, per axis, over "
               f"{len(z)} values): {float(np.sqrt(np.mean(np.square(z)))):.2f}. It is about 1 when the predicted "
               "uncertainty is right, clearly above 1 (say 2) when the prediction is optimistic and below 1 when it "
