@@ -38,10 +38,19 @@ def add_site(scene, site: Site, *, collection=None) -> dict:
                                  wall_height_m=site.wall_height_m, target=site.target, collection=coll)
 
 
-def add_step_tiles(scene, placements, target) -> list:
-    """Every tile placement, in one collection per leapfrog step ("Step 00", ...)."""
-    coll = _collection(scene, "Tiles")
-    return scene_plan.build_tiles(scene, placements, target, collection=coll, step_collections=True)
+#: Surveyed tiles in the viewport: the crew sheets' purple.
+SURVEYED_RGBA = (0.63, 0.0, 0.75, 1.0)
+
+
+def add_step_tiles(scene, placements, target, *, name: str = "Tiles") -> list:
+    """Every tile placement, in one collection per leapfrog step ("Step 00", ...) under ``name``;
+    surveyed tiles purple (object colour)."""
+    coll = _collection(scene, name)
+    objs = scene_plan.build_tiles(scene, placements, target, collection=coll, step_collections=True)
+    for obj, p in zip(objs, placements):
+        if p.surveyed:
+            obj.color = SURVEYED_RGBA
+    return objs
 
 
 def add_backprojected_dots(scene, run_) -> list:

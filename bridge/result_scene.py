@@ -146,6 +146,12 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
             obj.color = PLANNED_COLOUR
             if getattr(obj, "domino", None) is not None:
                 obj.domino.role = "PLANNED_CAMERA"
+    if run_.network is not None:
+        # the tiles where the joint solve says they lie: the calibrated cameras' photos line up with them
+        from . import inspect_scene
+
+        inspect_scene.add_step_tiles(scene, list(run_.network.placements), run_.survey.target,
+                                     name="Tiles (as solved)")
     ok = [o for o in run_.cameras if o.status == "ok"]
     if ok:
         scene.camera = bpy.data.objects.get(ok[0].name) or scene.camera

@@ -67,7 +67,7 @@ PREDICTION_TAG = "prediction"
 #: Object colour of the tiles laid for the shown step (orange, as on the crew sheets) and of the others.
 MOVED_RGBA = (1.0, 0.55, 0.0, 1.0)
 PLAIN_RGBA = (1.0, 1.0, 1.0, 1.0)
-SURVEYED_RGBA = (0.63, 0.0, 0.75, 1.0)     # the crew sheets' purple: measure this tile
+SURVEYED_RGBA = inspect_scene.SURVEYED_RGBA     # the crew sheets' purple: measure this tile
 
 _ROLE_FROM_KEY = {"floor": "FLOOR", "walls": "WALL", "wall": "WALL", "tile": "TILE"}
 _WALL_BOTTOM_TOL_M = 1e-4

@@ -95,7 +95,6 @@ def run(args: argparse.Namespace) -> int:
 
     def decorate(scene_):
         inspect_scene.add_site(scene_, dp.site)
-        inspect_scene.add_step_tiles(scene_, dp.plan.placements, dp.site.target)
         inspect_scene.add_backprojected_dots(scene_, run_)
         inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.cameras if o.status == "ok"}, dp.site)
 

@@ -4,6 +4,7 @@ import json
 
 import bpy
 import numpy as np
+import pytest
 
 
 def test_small_demo_recovers_truth(addon, tmp_path, capsys):
@@ -30,6 +31,13 @@ def test_small_demo_recovers_truth(addon, tmp_path, capsys):
         assert c["name"] in names and f"{c['name']}.planned" in names
         assert bpy.data.objects[c["name"]].data.background_images[0].image is not None
     assert any(col.name.startswith("Step ") for col in bpy.data.collections)
+    # the tiles are where the joint solve put them, the surveyed ones purple
+    solved = bpy.data.collections["Tiles (as solved)"]
+    tiles = {o for c in solved.children_recursive for o in c.objects}
+    assert len(tiles) == len(result["placements"])
+    surveyed = [p["id"] for p in result["placements"] if p["surveyed"]]
+    assert surveyed and all(tuple(bpy.data.objects[pid].color)[:3] == pytest.approx((0.63, 0.0, 0.75))
+                            for pid in surveyed)
     assert {"Back-projected dots", "Footprints"} <= {col.name for col in bpy.data.collections}
     assert "Overlap heatmap" in names
     assert "world error" in capsys.readouterr().out
