@@ -428,6 +428,13 @@ def _to_gray(image) -> tuple["_Gray | None", str | None]:
     return _Gray(np.ascontiguousarray(g), lo, hi), None
 
 
+def _norm(x: np.ndarray, axis: int) -> np.ndarray:
+    """np.linalg.norm(x, axis=axis) of a real array (the same sum of squares), without its
+    wrapper's overhead."""
+    x = np.asarray(x, dtype=float)
+    return np.sqrt(np.add.reduce(x * x, axis=axis))
+
+
 def _median(a, axis: int | None = None):
     """np.median (the mean of the two middle values for an even count) of finite values, by
     sorting (or one single-kth partition for long 1-D arrays): np.median partitions with two
@@ -505,6 +512,32 @@ def _dlt_moment_map() -> tuple[np.ndarray, np.ndarray]:
 
 _DLT_IDX, _DLT_SGN = _dlt_moment_map()
 _EYE8_EPS = 1e-12 * np.eye(8)
+_SQRT2 = float(np.sqrt(2.0))
+_EYE3 = np.eye(3)
+_EYE3_EPS9 = 1e-9 * np.eye(3)[None]
+
+
+try:            # the batched LU solve behind np.linalg.solve, without its ~8 us of checks per call
+    from numpy.linalg import _umath_linalg as _ulinalg
+    _gu_solve = _ulinalg.solve
+except (ImportError, AttributeError):          # pragma: no cover - other numpy builds
+    _gu_solve = None
+
+
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.linalg.solve for float64 stacks (..., n, n) and (..., n, k): the same LAPACK gufunc,
+    called directly; a singular stack (NaN or inf in the result) raises LinAlgError as
+    np.linalg.solve does."""
+    if _gu_solve is None:
+        return np.linalg.solve(A, b)
+    try:
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            x = _gu_solve(A, b)
+    except (TypeError, ValueError):       # a numpy whose private gufunc has another signature
+        return np.linalg.solve(A, b)
+    if not np.isfinite(x).all():
+        return np.linalg.solve(A, b)          # raises LinAlgError for a singular matrix
+    return x
 
 
 def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -513,27 +546,32 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     Each solves min sum_i w_fi |A_i h|^2 on Hartley-normalised points (Hartley & Zisserman
     Alg. 4.2) with h33 = 1 (the points' centroid maps to a finite point), all in one batched
     linear solve of the 8 x 8 normal equations; the normal matrices are weighted sums of 36
-    per-point moments (:func:`_dlt_moment_map`), one matrix product for all F fits.
+    per-point moments (:func:`_dlt_moment_map`), one matrix product for all F fits. (Written
+    for few numpy calls: it runs ~20 times per photo on a few dozen points.)
     """
-    X = np.concatenate([np.asarray(lat, np.float64), np.asarray(img, np.float64)], axis=1)   # (N, 4)
-    c = X.mean(axis=0)
+    lat = np.asarray(lat, np.float64)
+    N = len(lat)
+    X = np.empty((N, 4))
+    X[:, :2] = lat
+    X[:, 2:] = img
+    c = X.sum(axis=0) / N
     Dv = X - c
     D2 = Dv * Dv
-    d = np.sqrt(D2[:, 0::2] + D2[:, 1::2]).mean(axis=0)            # mean distances: lattice, image
-    s = np.sqrt(2.0) / np.where(d > 1e-12, d, np.sqrt(2.0))
-    Z = Dv * np.repeat(s, 2)
-    N = len(Z)
-    p = np.ones((N, 3))
-    p[:, :2] = Z[:, :2]
+    d = np.sqrt(D2[:, 0::2] + D2[:, 1::2]).sum(axis=0) / N           # mean distances: lattice, image
+    sl = _SQRT2 / d[0] if d[0] > 1e-12 else 1.0
+    si = _SQRT2 / d[1] if d[1] > 1e-12 else 1.0
+    p = np.empty((N, 3))
+    p[:, :2] = Dv[:, :2] * sl
+    p[:, 2] = 1.0
     f = np.empty((N, 4))
     f[:, 0] = 1.0
-    f[:, 1:3] = Z[:, 2:]
-    f[:, 3] = Z[:, 2] ** 2 + Z[:, 3] ** 2
-    Pm = (p[:, :, None, None] * p[:, None, :, None] * f[:, None, None, :]).reshape(N, 36)
+    f[:, 1:3] = Dv[:, 2:] * si
+    f[:, 3] = f[:, 1] * f[:, 1] + f[:, 2] * f[:, 2]
+    Pm = ((p[:, :, None] * p[:, None, :]).reshape(N, 9, 1) * f[:, None, :]).reshape(N, 36)
     M = (np.asarray(weights, np.float64) @ Pm)[:, _DLT_IDX] * _DLT_SGN          # (F, 8, 9)
     M8 = M[:, :, :8] + _EYE8_EPS
     try:
-        h8 = np.linalg.solve(M8, -M[:, :, 8:9])[..., 0]
+        h8 = _solve(M8, -M[:, :, 8:9])[..., 0]
     except np.linalg.LinAlgError:
         h8 = np.stack([np.linalg.lstsq(m, -v[:, 0], rcond=None)[0] for m, v in zip(M8, M[:, :, 8:9])])
     F = len(h8)
@@ -541,9 +579,14 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     Hn[:, :8] = h8
     Hn[:, 8] = 1.0
     # H = Ti^-1 Hn Tl (Tl, Ti: the lattice's and the image's normalisations)
-    sl, si = s
-    Tl = np.array([[sl, 0.0, -sl * c[0]], [0.0, sl, -sl * c[1]], [0.0, 0.0, 1.0]])
-    Ti_inv = np.array([[1.0 / si, 0.0, c[2]], [0.0, 1.0 / si, c[3]], [0.0, 0.0, 1.0]])
+    Tl = _EYE3.copy()
+    Tl[0, 0] = Tl[1, 1] = sl
+    Tl[0, 2] = -sl * c[0]
+    Tl[1, 2] = -sl * c[1]
+    Ti_inv = _EYE3.copy()
+    Ti_inv[0, 0] = Ti_inv[1, 1] = 1.0 / si
+    Ti_inv[0, 2] = c[2]
+    Ti_inv[1, 2] = c[3]
     H = Ti_inv @ Hn.reshape(F, 3, 3) @ Tl
     h33 = H[:, 2:3, 2:3]
     return H / np.where(np.abs(h33) > 1e-300, h33, 1.0)
@@ -551,12 +594,18 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
 
 def _apply(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Apply homographies (F, 3, 3) to points (F, 2) or (F, K, 2)."""
-    single = pts.ndim == 2
-    p = pts[:, None, :] if single else pts
-    q = np.einsum("fij,fkj->fki", H[:, :, :2], p) + H[:, None, :, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = q[..., :2] / q[..., 2:3]
-    return out[:, 0, :] if single else out
+    if pts.ndim == 2:
+        q = np.einsum("fij,fj->fi", H[:, :, :2], pts) + H[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return q[:, :2] / q[:, 2:3]
+    p = pts
+    x, y = p[..., 0], p[..., 1]
+    den = H[:, 2, 0, None] * x + H[:, 2, 1, None] * y + H[:, 2, 2, None]
+    out = np.empty(p.shape)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out[..., 0] = (H[:, 0, 0, None] * x + H[:, 0, 1, None] * y + H[:, 0, 2, None]) / den
+        out[..., 1] = (H[:, 1, 0, None] * x + H[:, 1, 1, None] * y + H[:, 1, 2, None]) / den
+    return out
 
 
 # ============================================================================================
@@ -798,7 +847,7 @@ class _LatticeSearch:
         ok = good_nb[:, pairs[:, 0]] & good_nb[:, pairs[:, 1]]
         va = P[J1] - P[:, None, :]
         vb = P[J2] - P[:, None, :]
-        la, lb = np.linalg.norm(va, axis=2), np.linalg.norm(vb, axis=2)
+        la, lb = _norm(va, axis=2), _norm(vb, axis=2)
         cross = va[..., 0] * vb[..., 1] - va[..., 1] * vb[..., 0]
         ok &= np.abs(cross) >= 0.3 * la * lb
         ok &= (np.maximum(la, lb) <= 4.0 * np.minimum(la, lb))
@@ -834,7 +883,7 @@ class _LatticeSearch:
             return np.zeros(0, bool)
         P, A = self.P, self.A
         pi, p1, p2, pq = P[seeds[:, 0]], P[seeds[:, 1]], P[seeds[:, 2]], P[seeds[:, 3]]
-        lmin = np.minimum(np.linalg.norm(p1 - pi, axis=1), np.linalg.norm(p2 - pi, axis=1))
+        lmin = np.minimum(_norm(p1 - pi, axis=1), _norm(p2 - pi, axis=1))
         probes = np.stack([(pi + pq) / 2, (pi + p1) / 2, (pi + p2) / 2, (p1 + pq) / 2, (p2 + pq) / 2], axis=1)
         dpr, ipr = self.tree.query(probes.reshape(-1, 2))
         dpr, ipr = dpr.reshape(-1, 5), ipr.reshape(-1, 5)
@@ -856,92 +905,147 @@ class _LatticeSearch:
             (candidate indices (M,), integer lattice coords (M, 2)) in the seed's basis.
         """
         P, A = self.P, self.A
-        lat = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], np.int64)
-        idx = np.array(seed, np.int64)
-        taken = np.zeros(self.n, bool)
-        taken[idx] = True
-        # dense bookkeeping on a window of the lattice around the seed
+        # dense bookkeeping on a window of the lattice around the seed (SP x SP positions, one
+        # cell of padding on each side), stored with row stride ``stride`` >= 2 SP - 1 so that
+        # the flat index of a position is its key and key differences are unique (the weight
+        # table); ``dead``: the support a free position had when it last failed (occupied
+        # positions, the padding and the columns beyond SP: never a front)
         half = int(np.sqrt(max_points)) + 6
-        S = 2 * half + 1
-        occ = np.zeros((S + 2, S + 2), bool)               # one cell of padding on each side
-        dead = np.zeros((S + 2, S + 2), np.int16)         # support when a position last failed
-        occ[lat[:, 0] + half + 1, lat[:, 1] + half + 1] = True
+        SP = 2 * half + 3
+        wtab, stride, coords = _grow_tables(SP)
+        occ = np.zeros((SP, stride), np.uint8)
+        dead = np.full((SP, stride), _NEVER, np.int16)
+        dead[1:-1, 1:SP - 1] = 0
+        occ_f, dead_f = occ.reshape(-1), dead.reshape(-1)
+        cap = max_points + SP * SP
+        latf = np.empty((cap, 2))                       # accepted lattice positions (x, y) ...
+        img = np.empty((cap, 2))                        # ... their candidates' px ...
+        idx = np.empty(cap, np.int64)                   # ... and indices
+        lkey = np.empty(cap, np.int64)                  # ... and keys
+        m = 4
+        seed_keys = (np.array([0, 1, 0, 1]) + half + 1) * stride + np.array([0, 0, 1, 1]) + half + 1
+        latf[:4] = coords[seed_keys]
+        idx[:4] = seed
+        img[:4] = P[idx[:4]]
+        occ_f[seed_keys] = 1
+        dead_f[seed_keys] = _NEVER
+        lkey[:4] = seed_keys
+        free = ~used                                    # neither in an earlier lattice nor taken
+        free[idx[:4]] = False
         ratio_sum, ratio_n = 0.0, 0
         rho = None
-        latf = lat.astype(float)
-        probe = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-        for _ in range(4 * max_points):
-            # support: occupied 8-neighbours of every free position (a 3 x 3 box sum; the
-            # position itself is free, the padding ring never a front)
-            sup = cv2.boxFilter(occ.view(np.uint8), cv2.CV_16S, (3, 3), normalize=False,
-                                borderType=cv2.BORDER_CONSTANT)
-            front = (sup > dead) & ~occ
-            front[0, :] = front[-1, :] = front[:, 0] = front[:, -1] = False
-            fa, fb = np.nonzero(front)
-            if len(fa) == 0:
-                break
-            F = np.column_stack([fa - half - 1, fb - half - 1]).astype(float)
-            d2 = ((F[:, None, :] - latf[None, :, :]) ** 2).sum(axis=2)
-            W = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
-            H = _fit_homographies(latf, P[idx], W)
-            with np.errstate(invalid="ignore", over="ignore"):
-                pr = _apply(H, F[:, None, :] + probe[None])
+        kq = min(3, self.n)
+        lim_x, lim_y = self.w - 0.5, self.h - 0.5
+        n_free = int(np.count_nonzero(free))
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):   # NaN / inf handled below
+            for _ in range(4 * max_points):
+                if n_free == 0:
+                    break               # every candidate is taken: no position can be accepted
+                # support: occupied 8-neighbours of every free position (a 3 x 3 box sum)
+                sup = cv2.boxFilter(occ, cv2.CV_16S, (3, 3), normalize=False,
+                                    borderType=cv2.BORDER_CONSTANT).reshape(-1)
+                fk = np.flatnonzero(sup > dead_f)
+                nf = len(fk)
+                if nf == 0:
+                    break
+                F = coords[fk]
+                # Gaussian weights in lattice distance (sigma 1.5, cut at 3.5), from the table
+                W = wtab[fk[:, None] - lkey[None, :m]]
+                H = _fit_homographies(latf[:m], img[:m], W)
+                # the front position and one step along each lattice axis: H (x, y, 1) and its
+                # columns added
+                q = np.einsum("fij,fj->fi", H[:, :, :2], F)
+                q += H[:, :, 2]
+                q3 = np.empty((nf, 3, 3))
+                q3[:, 0] = q
+                q3[:, 1] = q + H[:, :, 0]
+                q3[:, 2] = q + H[:, :, 1]
+                pr = q3[:, :, :2] / q3[:, :, 2:3]
                 pr = np.where(np.isfinite(pr), pr, 1e12)
                 pred = pr[:, 0]
-                e1, e2 = pr[:, 1] - pred, pr[:, 2] - pred
-                cell = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-            inside = ((np.abs(pr) < 1e11).all(axis=(1, 2)) & (pred[:, 0] > -0.5) & (pred[:, 1] > -0.5)
-                      & (pred[:, 0] < self.w - 0.5) & (pred[:, 1] < self.h - 0.5))
-            # nearest candidates (3) measured in lattice units through the local Jacobian
-            # [e1 e2]: the tolerance is a fraction of a cell along each lattice axis
-            dq = np.full(len(F), np.inf)
-            ci = np.zeros(len(F), np.int64)
-            if inside.any():
-                ii = np.nonzero(inside)[0]
-                kq = min(3, self.n)
-                _, nn = self.tree.query(pred[ii], k=kq)
-                nn = nn.reshape(len(ii), kq)
-                a1, a2 = e1[ii], e2[ii]                                       # J = [e1 e2]
-                det = a1[:, 0] * a2[:, 1] - a2[:, 0] * a1[:, 1]
-                det = np.where(np.abs(det) > 1e-12, det, np.nan)[:, None]
-                r = P[nn] - pred[ii][:, None, :]                              # (m, k, 2)
+                e12 = pr[:, 1:] - pred[:, None, :]                         # (nf, 2 axes, 2)
+                e1, e2 = e12[:, 0], e12[:, 1]
+                det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+                cell = np.abs(det)
+                inside = ((np.abs(pr).max(axis=(1, 2)) < 1e11) & (pred[:, 0] > -0.5) & (pred[:, 1] > -0.5)
+                          & (pred[:, 0] < lim_x) & (pred[:, 1] < lim_y))
+                # nearest candidates (3) measured in lattice units through the local Jacobian
+                # [e1 e2]: the tolerance is a fraction of a cell along each lattice axis (positions
+                # outside the image are queried too, then ruled out)
+                _, nn = self.tree.query(pred, k=kq)
+                nn = nn.reshape(nf, kq)
+                inv_det = np.where(cell > 1e-12, 1.0 / np.where(cell > 1e-12, det, 1.0), np.nan)[:, None]
+                r = P[nn] - pred[:, None, :]                                  # (nf, k, 2)
                 # J^-1 r, by components
-                l0 = (a2[:, 1:2] * r[..., 0] - a2[:, 0:1] * r[..., 1]) / det
-                l1 = (a1[:, 0:1] * r[..., 1] - a1[:, 1:2] * r[..., 0]) / det
+                l0 = (e2[:, 1:2] * r[..., 0] - e2[:, 0:1] * r[..., 1]) * inv_det
+                l1 = (e1[:, 0:1] * r[..., 1] - e1[:, 1:2] * r[..., 0]) * inv_det
                 cheb = np.maximum(np.abs(l0), np.abs(l1))
-                cheb = np.where(np.isfinite(cheb), cheb, np.inf)
+                cheb[~(cheb < np.inf)] = np.inf                                # NaN: never accepted
                 best = np.argmin(cheb, axis=1)
-                dq[ii] = cheb[np.arange(len(ii)), best]
-                ci[ii] = nn[np.arange(len(ii)), best]
-            if rho is None:
-                ok_cell = cell[inside] if inside.any() else np.ones(1)
-                rho = float(np.median(A[idx]) / max(np.median(ok_cell), 1e-9))
-            with np.errstate(divide="ignore", invalid="ignore"):
+                ar = np.arange(nf)
+                dq = np.where(inside, cheb[ar, best], np.inf)
+                ci = nn[ar, best]
+                if rho is None:
+                    ok_cell = cell[inside] if inside.any() else np.ones(1)
+                    rho = float(_median(A[idx[:m]]) / max(_median(ok_cell), 1e-9))
                 arel = A[ci] / (rho * cell)
-            ok = inside & (dq <= _GROW_TOLERANCE) & (arel > 0.45) & (arel < 2.2) & ~used[ci] & ~taken[ci]
-            acc = np.nonzero(ok)[0]
-            if len(acc) > 1:
-                # one candidate claimed by two positions: keep the closer (in lattice units)
-                acc = acc[np.argsort(dq[acc], kind="stable")]
-                _, first = np.unique(ci[acc], return_index=True)
-                acc = acc[np.sort(first)]
-            failed = np.ones(len(F), bool)
-            failed[acc] = False
-            dead[fa[failed], fb[failed]] = sup[fa[failed], fb[failed]]
-            if len(acc) == 0:
-                break
-            occ[fa[acc], fb[acc]] = True
-            lat = np.vstack([lat, F[acc].astype(np.int64)])
-            latf = np.vstack([latf, F[acc]])
-            idx = np.concatenate([idx, ci[acc]])
-            taken[ci[acc]] = True
-            r_new = A[ci[acc]] / cell[acc]
-            ratio_sum += float(r_new.sum())
-            ratio_n += len(acc)
-            rho = 0.5 * (rho + ratio_sum / ratio_n) if ratio_n < 8 else ratio_sum / ratio_n
-            if len(idx) >= max_points or np.abs(lat).max() >= half - 1:
-                break
-        return idx, lat
+                ok = (dq <= _GROW_TOLERANCE) & (arel > 0.45) & (arel < 2.2) & free[ci]
+                acc = np.flatnonzero(ok)
+                if len(acc) > 1:
+                    # one candidate claimed by two positions: keep the closer (in lattice units)
+                    acc = acc[np.argsort(dq[acc], kind="stable")]
+                    srt = np.argsort(ci[acc], kind="stable")
+                    cs = ci[acc][srt]
+                    dup = cs[1:] == cs[:-1]
+                    if dup.any():
+                        first = np.ones(len(acc), bool)
+                        first[1:] = ~dup
+                        acc = acc[np.sort(srt[first])]
+                dead_f[fk] = sup[fk]                        # failed now: retried on more support
+                k = len(acc)
+                if k == 0:
+                    break
+                ka = fk[acc]
+                occ_f[ka] = 1
+                dead_f[ka] = _NEVER
+                Fa = F[acc]
+                latf[m:m + k] = Fa
+                ca = ci[acc]
+                idx[m:m + k] = ca
+                img[m:m + k] = P[ca]
+                lkey[m:m + k] = ka
+                m += k
+                free[ca] = False
+                n_free -= k
+                ratio_sum += float((A[ca] / cell[acc]).sum())
+                ratio_n += k
+                rho = 0.5 * (rho + ratio_sum / ratio_n) if ratio_n < 8 else ratio_sum / ratio_n
+                if m >= max_points or np.abs(Fa).max() >= half - 1:
+                    break
+        return idx[:m].copy(), latf[:m].astype(np.int64)
+
+
+_NEVER = np.int16(32767)     # a "support when last failed" no position reaches (occupied, padding)
+
+
+@functools.lru_cache(maxsize=64)
+def _grow_tables(SP: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """Tables of :meth:`_LatticeSearch.grow` for a window of SP x SP positions stored with row
+    stride ``2 SP + 1`` (key = a * stride + b for window position (a, b)): the Gaussian lattice
+    weights (sigma 1.5, cut at 3.5 lattice units) by key difference, table[key_front -
+    key_lattice] (a negative difference indexes from the end), and the lattice coordinates
+    (x, y) = (a, b) - (SP // 2) of every key (the window is centred on the seed's origin)."""
+    stride = 2 * SP + 1
+    da, db = np.meshgrid(np.arange(-SP, SP + 1), np.arange(-SP, SP + 1), indexing="ij")
+    d2 = da.astype(float) ** 2 + db.astype(float) ** 2
+    w = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
+    table = np.zeros(2 * (SP * stride + SP) + 1)
+    table[(da * stride + db).ravel()] = w.ravel()          # negative differences: from the end
+    table.setflags(write=False)
+    a, b = np.divmod(np.arange(SP * stride), stride)
+    coords = np.column_stack([a, b]).astype(float) - float(SP // 2)
+    coords.setflags(write=False)
+    return table, stride, coords
 
 
 def _canonical_rc(lat: np.ndarray) -> np.ndarray:
@@ -975,7 +1079,16 @@ def _canonical_rc(lat: np.ndarray) -> np.ndarray:
 # ============================================================================================
 # Refinement, verification, ordering
 # ============================================================================================
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=256)
+def _grid_lattice(R: int, C: int) -> np.ndarray:
+    """(R*C, 2) float lattice coords (x = c, y = r) of an R x C grid, row-major (read-only)."""
+    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
+    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat.setflags(write=False)
+    return lat
+
+
+@functools.lru_cache(maxsize=256)
 def _block_weights(R: int, C: int, half: int, exclude_self: bool) -> np.ndarray:
     """(R*C, R*C) 0/1 weights: for each dot, the dots of its (2 half + 1)^2 block clamped inside
     the grid (shifted, not cut, at the borders so that it keeps its size)."""
@@ -996,9 +1109,29 @@ def _block_weights(R: int, C: int, half: int, exclude_self: bool) -> np.ndarray:
 def _local_homographies(G: np.ndarray, half: int = 1, exclude_self: bool = False) -> np.ndarray:
     """Per-dot homographies (R*C, 3, 3), lattice (c, r) -> px, from each dot's block of dots."""
     R, C = G.shape[:2]
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
-    return _fit_homographies(lat, G.reshape(-1, 2), _block_weights(R, C, half, exclude_self))
+    lat = _grid_lattice(R, C)
+    Wu, inv = _unique_block_weights(R, C, half, exclude_self)
+    return _fit_homographies(lat, G.reshape(-1, 2), Wu)[inv]
+
+
+@functools.lru_cache(maxsize=256)
+def _unique_block_weights(R: int, C: int, half: int, exclude_self: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of :func:`_block_weights` (dots near a border share their block) and,
+    per dot, the index of its row: one fit per distinct block."""
+    W = _block_weights(R, C, half, exclude_self)
+    if exclude_self:
+        first, inv = np.arange(R * C), np.arange(R * C)            # every row differs
+    else:
+        # a dot's block is set by its (clamped) top-left corner
+        rr, cc = np.divmod(np.arange(R * C), C)
+        r0 = np.clip(rr - half, 0, max(R - (2 * half + 1), 0))
+        c0 = np.clip(cc - half, 0, max(C - (2 * half + 1), 0))
+        _, first, inv = np.unique(r0 * C + c0, return_index=True, return_inverse=True)
+    Wu = W[first]
+    Wu.setflags(write=False)
+    inv = np.asarray(inv).reshape(-1)
+    inv.setflags(write=False)
+    return Wu, inv
 
 
 def _profile_edges(profiles) -> list:
@@ -1058,9 +1191,12 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     Returns (D, 3) coefficients.
     """
     I = np.ascontiguousarray(I, dtype=np.float32)
-    n = I.shape[1]
-    sgn = np.float32(1.0 if polarity == "light" else -1.0)
-    X = np.stack([np.ones_like(ox), ox, oy], axis=0).astype(np.float32)      # (3, n)
+    D, n = I.shape
+    light = polarity == "light"
+    X = np.empty((3, n), np.float32)                                         # (3, n): 1, ox, oy
+    X[0] = 1.0
+    X[1] = ox
+    X[2] = oy
     XX = (X[:, None, :] * X[None, :, :]).reshape(9, n)                     # products for A
     # the order statistics come from an even subsample of the ring (>= 160 samples: the
     # scale estimate's own error is then < 8 %, far below what moves the 2.5 / 3.5 sigma
@@ -1068,29 +1204,49 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     step = max(1, n // 160)
     m_s = len(range(0, n, step))
     k16, k50 = int(0.16 * (m_s - 1)), int(0.5 * (m_s - 1))
-    coef = np.zeros((len(I), 3), np.float32)
+    coef = np.zeros((D, 3), np.float32)
     # order statistics by sorting rows: np.partition with several kth (and, in numpy 1.26, any
     # kth) is several times slower than a sort on rows of a few hundred samples
     coef[:, 0] = np.sort(I[:, ::step], axis=1)[:, k50]
     lo_s = np.float32(2.5)
-    hi_s = np.float32(3.5)
+    nhi_s = np.float32(-3.5)
+    c_mad = np.float32(1.4826)
     sig = np.float32(sigma)
-    eye = 1e-9 * np.eye(3)[None]
+    AB = np.empty((D, 12))                  # the normal equations (float64): A (9), b (3)
     for _ in range(rounds):
-        r = I - coef @ X
-        if sgn < 0:
-            r = -r                                                             # > 0: the dot's side
+        r = coef @ X
+        if light:
+            np.subtract(I, r, out=r)                                           # I - b
+        else:
+            np.subtract(r, I, out=r)                                           # b - I: > 0 on the dot's side
         rs = r[:, ::step]
         part = np.sort(rs, axis=1)
-        med = part[:, k50:k50 + 1]
-        mad = np.sort(np.abs(rs - med), axis=1)[:, k50]
-        sc = np.maximum(np.minimum(np.float32(1.4826) * mad, -part[:, k16]), sig)[:, None]
-        w = ((r <= lo_s * sc) & (r >= -hi_s * sc)).astype(np.float32)
-        A = (w @ XX.T).astype(np.float64).reshape(-1, 3, 3) + eye
-        bvec = ((w * I) @ X.T).astype(np.float64)
-        coef = np.linalg.solve(A, bvec[..., None])[..., 0].astype(np.float32)
+        mad = np.sort(np.abs(rs - part[:, k50:k50 + 1]), axis=1)[:, k50]
+        sc = np.maximum(np.minimum(c_mad * mad, -part[:, k16]), sig)[:, None]
+        w = r <= lo_s * sc
+        w &= r >= nhi_s * sc
+        w = w.astype(np.float32)
+        AB[:, :9] = w @ XX.T
+        AB[:, 9:] = (w * I) @ X.T
+        A = AB[:, :9].reshape(D, 3, 3) + _EYE3_EPS9
+        coef = _solve(A, AB[:, 9:, None])[..., 0].astype(np.float32)
     coef = coef.astype(np.float64)
     return coef
+
+
+@functools.lru_cache(maxsize=64)
+def _ones32(n: int) -> np.ndarray:
+    """A read-only float32 vector of n ones (sums along an axis as a BLAS matrix product)."""
+    v = np.ones(n, np.float32)
+    v.setflags(write=False)
+    return v
+
+
+def _true_run(mask: np.ndarray) -> slice:
+    """The slice of a boolean mask (1-D) whose True values form one run (offsets |t| <= a on a
+    symmetric sample grid): a view instead of a copy."""
+    i = np.flatnonzero(mask)
+    return slice(int(i[0]), int(i[-1]) + 1) if len(i) else slice(0, 0)
 
 
 def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _REFINE_ITERATIONS,
@@ -1133,8 +1289,7 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
     R, C = G.shape[:2]
     h, w = gray.shape
     D = R * C
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat_c = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat_c = _grid_lattice(R, C)
     G = G.reshape(D, 2).astype(float).copy()
     if sigma is None:
         sigma = _noise_sigma(gray)
@@ -1153,12 +1308,15 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         if not np.all(np.isfinite(det)) or np.any(np.abs(det) < 1e-300):
             ok[:] = False
             break
-        xc = _apply(np.linalg.inv(H), G)                      # centres in each dot's lattice frame
+        Gh = np.ones((D, 3, 1))
+        Gh[:, :2, 0] = G
+        q = _solve(H, Gh)[:, :, 0]                            # H^-1 (G, 1): centres in each dot's
+        xc = q[:, :2] / q[:, 2:3]                             # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
         # samples per axis from the largest lattice-unit length in px
         probe = _apply(H, np.stack([xc, xc + [1.0, 0.0], xc + [0.0, 1.0]], axis=1))
-        ex = np.linalg.norm(probe[:, 1] - probe[:, 0], axis=1)
-        ey = np.linalg.norm(probe[:, 2] - probe[:, 0], axis=1)
+        ex = _norm(probe[:, 1] - probe[:, 0], axis=1)
+        ey = _norm(probe[:, 2] - probe[:, 0], axis=1)
         if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(ey))):
             ok[:] = False
             break
@@ -1169,18 +1327,19 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
             break
         tx = ((np.arange(nx) + 0.5) / nx * 2.0 - 1.0) * outer[0]
         ty = ((np.arange(ny) + 0.5) / ny * 2.0 - 1.0) * outer[1]
-        OX, OY = np.meshgrid(tx, ty)                           # (ny, nx) lattice offsets
-        inner = (np.abs(OX) <= hxy[0]) & (np.abs(OY) <= hxy[1])
+        OX, OY = np.broadcast_to(tx, (ny, nx)), np.broadcast_to(ty[:, None], (ny, nx))   # lattice offsets
+        inner = (np.abs(ty) <= hxy[1])[:, None] & (np.abs(tx) <= hxy[0])[None, :]
         ring = ~inner
         # sample positions in px: H (x_c + (tx_i, ty_j)) for all dots; the numerators and the
         # denominator are affine in tx and ty, so they are outer sums (float32)
         Hc = H.astype(np.float64)
         base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]        # (D, 3)
         tx32, ty32 = tx.astype(np.float32), ty.astype(np.float32)
+        b32, H32 = base.astype(np.float32), Hc.astype(np.float32)
 
         def comp(k):
-            return (base[:, k, None, None].astype(np.float32) + Hc[:, k, 0, None, None].astype(np.float32)
-                    * tx32[None, None, :] + Hc[:, k, 1, None, None].astype(np.float32) * ty32[None, :, None])
+            return (b32[:, k, None, None] + H32[:, k, 0, None, None] * tx32[None, None, :]
+                    + H32[:, k, 1, None, None] * ty32[None, :, None])
 
         den = comp(2)
         mapx = comp(0) / den
@@ -1208,8 +1367,10 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         xs, ys = slice(xs[0], xs[-1] + 1), slice(ys[0], ys[-1] + 1)
         m = m_all[:, ys, xs]
         ox, oy = tx32[xs], ty32[ys]
-        mx = m.sum(axis=1, dtype=np.float64)                                                # (D, nx')
-        my = m.sum(axis=2, dtype=np.float64)                                                # (D, ny')
+        # marginal sums as matrix products (BLAS: several times faster than numpy's reductions
+        # over these strided windows; float32 sums of <= 400 terms, relative error ~1e-6)
+        mx = (_ones32(m.shape[1]) @ m).astype(np.float64)                                  # (D, nx')
+        my = (m @ _ones32(m.shape[2])).astype(np.float64)                                  # (D, ny')
         mass = mx.sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.column_stack([mx @ ox, my @ oy]) / mass[:, None]
@@ -1221,10 +1382,11 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         last = it == iterations - 1
         off_edge = np.full_like(off, np.nan)
         if check_blur or (last and final_edges):
-            rows_c = np.abs(ty) <= 0.5 * hxy[1]
-            cols_c = np.abs(tx) <= 0.5 * hxy[0]
-            profiles = ((m_all[:, rows_c, :].mean(axis=1, dtype=np.float64), tx),
-                        (m_all[:, :, cols_c].mean(axis=2, dtype=np.float64), ty))
+            rows_c = _true_run(np.abs(ty) <= 0.5 * hxy[1])
+            cols_c = _true_run(np.abs(tx) <= 0.5 * hxy[0])
+            pr_r, pr_c = m_all[:, rows_c, :], m_all[:, :, cols_c]
+            profiles = (((_ones32(pr_r.shape[1]) @ pr_r).astype(np.float64) / pr_r.shape[1], tx),
+                        ((pr_c @ _ones32(pr_c.shape[2])).astype(np.float64) / pr_c.shape[2], ty))
             for axis, (c50, half50, width) in enumerate(_profile_edges(profiles)):
                 off_edge[:, axis] = c50
                 blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > hxy[axis])
@@ -1238,7 +1400,7 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
             if fin.any():
                 pe = _apply(H[fin], xc[fin] + off_edge[fin])
                 pc = _apply(H[fin], xc[fin] + off[fin])
-                dis = np.linalg.norm(pe - pc, axis=1)
+                dis = _norm(pe - pc, axis=1)
                 swap = np.nonzero(fin)[0][dis > edge_switch_px]
                 off[swap] = off_edge[swap]
                 edge_used[swap] = True
@@ -1246,12 +1408,12 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         good &= np.all(np.isfinite(newc), axis=1)
         # a centre may not move more than a quarter of a cell from the lattice's prediction
         good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
-        step = np.where(good, np.linalg.norm(np.where(good[:, None], newc, G) - G, axis=1), 0.0)
+        step = np.where(good, _norm(np.where(good[:, None], newc, G) - G, axis=1), 0.0)
         G[good] = newc[good]
         ok &= good
         cx_s, cy_s = np.abs(tx) <= min(0.15, hxy_it[0]), np.abs(ty) <= min(0.15, hxy_it[1])
         if cx_s.any() and cy_s.any():
-            snr = np.abs(d_all[:, cy_s][:, :, cx_s].mean(axis=(1, 2))) / sigma
+            snr = np.abs(d_all[:, _true_run(cy_s), _true_run(cx_s)].mean(axis=(1, 2))) / sigma
         # the dots' half-extents (uniform square: var = a^2 / 3), the median over good dots
         if good.sum() >= 2:
             v = var[good] - off[good] ** 2
@@ -1288,11 +1450,11 @@ def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float
         step (R*C,) px at full resolution: how far each dot moved on the last iteration).
     """
     R, C = G.shape[:2]
-    e_c = np.linalg.norm(np.diff(G, axis=1), axis=2)          # spacings along rows (c steps)
-    e_r = np.linalg.norm(np.diff(G, axis=0), axis=2)          # along columns (r steps)
+    e_c = _norm(np.diff(G, axis=1), axis=2)          # spacings along rows (c steps)
+    e_r = _norm(np.diff(G, axis=0), axis=2)          # along columns (r steps)
     thin = 0.4 * min(e_c.min(), e_r.min())                    # thinnest dot extent, px
     big = max(e_c.max(), e_r.max())                           # largest spacing, px
-    side = np.sqrt(0.24 * np.median(e_c[:-1, :] * e_r[:, :-1])) if R > 1 and C > 1 else thin
+    side = np.sqrt(0.24 * _median(e_c[:-1, :] * e_r[:, :-1])) if R > 1 and C > 1 else thin
     coarse = 0
     while side / 2 ** coarse > _REFINE_SIDE_PX[0] and thin / 2 ** (coarse + 1) >= 3.0 and coarse < 6:
         coarse += 1
@@ -1337,8 +1499,7 @@ def _loo_residuals(G: np.ndarray, return_pred: bool = False):
     R, C = G.shape[:2]
     half = 2
     W = _block_weights(R, C, half, exclude_self=True)
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat = _grid_lattice(R, C)
     pts = G.reshape(-1, 2)
     if R * C - 1 < 4:
         out = (np.zeros(R * C), np.ones(R * C))
@@ -1346,8 +1507,8 @@ def _loo_residuals(G: np.ndarray, return_pred: bool = False):
     H = _fit_homographies(lat, pts, W)
     probe = np.stack([lat, lat + [1.0, 0.0], lat + [0.0, 1.0]], axis=1)
     pr = _apply(H, probe)
-    res = np.linalg.norm(pr[:, 0] - pts, axis=1)
-    spacing = np.minimum(np.linalg.norm(pr[:, 1] - pr[:, 0], axis=1), np.linalg.norm(pr[:, 2] - pr[:, 0], axis=1))
+    res = _norm(pr[:, 0] - pts, axis=1)
+    spacing = np.minimum(_norm(pr[:, 1] - pr[:, 0], axis=1), _norm(pr[:, 2] - pr[:, 0], axis=1))
     return (res, spacing, pr[:, 0]) if return_pred else (res, spacing)
 
 
@@ -1379,8 +1540,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
     positions (R*C, 2) in distorted px.
     """
     R, C = G.shape[:2]
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat = _grid_lattice(R, C)
     p = G.reshape(-1, 2).astype(float)
     c = np.asarray(centre_px, float)
     d = p - c
@@ -1392,7 +1552,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
         u = c + d * s[:, None]
         H = _fit_homographies(lat, u, wts)
         pred = _apply(np.repeat(H, len(p), axis=0), lat)
-        return np.linalg.norm(pred - u, axis=1) / np.maximum(np.abs(s), 1e-6), pred
+        return _norm(pred - u, axis=1) / np.maximum(np.abs(s), 1e-6), pred
 
     def cost(lam):
         r, _ = model(lam)
@@ -1422,7 +1582,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
         return res, lam
     # undistorted prediction -> distorted px: r_u = r_d (1 + lam r_d^2 / radius^2), Newton
     du = pred_u - c
-    ru = np.linalg.norm(du, axis=1) / radius_px
+    ru = _norm(du, axis=1) / radius_px
     rd = ru.copy()
     for _ in range(8):
         rd = rd - (rd * (1.0 + lam * rd ** 2) - ru) / (1.0 + 3.0 * lam * rd ** 2)
@@ -1528,6 +1688,8 @@ def _expected_ratio_range(target: DominoTarget) -> tuple[float, float]:
 
 
 def _result(found, rows, cols, pts, quality, reason, t0, **diag) -> GridDetection:
+    if callable(reason):
+        reason = reason()        # a failure's reason worded lazily (:func:`_lattice_decision`)
     d = GridDiagnostics(time_s=time.perf_counter() - t0, **diag)
     if not found:
         pts = np.zeros((0, 2))
@@ -1770,7 +1932,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         pending = pending[~used[pending].any(axis=1)]
         rc = _canonical_rc(lat)
         lattices.append(_Lattice(idx=idx, rc=rc, shape=tuple(int(x) for x in rc.max(axis=0) + 1),
-                                 ratio=float(np.median(cands.area[idx]))))
+                                 ratio=float(_median(cands.area[idx]))))
         if len(idx) >= n_want and np.count_nonzero(~used) < n_want and _full_windows(lattices[-1], rows, cols):
             # a lattice holds the grid and the unused candidates are too few for another one:
             # further lattices cannot change the decision (it only looks at full windows)
@@ -1824,24 +1986,30 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         h, w = L.shape
         return (h <= rows and w <= cols) or (h <= cols and w <= rows)
 
-    L = max(lattices, key=lambda L: (fits_in(L), len(L.idx), float(np.median(cands.z[L.idx]))))
+    L = max(lattices, key=lambda L: (fits_in(L), len(L.idx), float(_median(cands.z[L.idx]))))
     n = len(L.idx)
     h, w = L.shape
     fits = fits_in(L)
     partial = cands.xy[L.idx]
     if fits:
-        missing = n_want - n
-        outside = _count_outside(L, cands, rows, cols, work.shape)
-        if outside >= missing and missing > 0:
-            why = f"{missing} outside the photo"
-        elif outside > 0:
-            why = f"{outside} outside the photo, {missing - outside} hidden, too faint or blurred"
-        else:
-            why = f"{missing} hidden, too faint or blurred"
-        reason = f"found {n} of {n_want} dots ({why}); make the whole grid visible or check rows/cols"
-        if n == h * w and (h, w) not in ((rows, cols), (cols, rows)):
-            reason = (f"found {n} of {n_want} dots: a complete {h}x{w} grid ({why}?); check rows/cols "
-                      "or make the whole grid visible")
+        shape = work.shape
+
+        def reason() -> str:
+            # worded only when the search fails (the count of dots outside the photo costs a
+            # fit and a scan of the placements; a completed lattice never needs it)
+            missing = n_want - n
+            outside = _count_outside(L, cands, rows, cols, shape)
+            if outside >= missing and missing > 0:
+                why = f"{missing} outside the photo"
+            elif outside > 0:
+                why = f"{outside} outside the photo, {missing - outside} hidden, too faint or blurred"
+            else:
+                why = f"{missing} hidden, too faint or blurred"
+            if n == h * w and (h, w) not in ((rows, cols), (cols, rows)):
+                return (f"found {n} of {n_want} dots: a complete {h}x{w} grid ({why}?); check rows/cols "
+                        "or make the whole grid visible")
+            return f"found {n} of {n_want} dots ({why}); make the whole grid visible or check rows/cols"
+
         return {"status": "partial", "n": n, "reason": reason, "partial": partial, "lattice_xy": partial.copy(),
                 "lattice_area": cands.area[L.idx].copy(), "fits": True, "lattice_rc": L.rc.copy()}
     return {"status": "partial", "n": n, "partial": partial, "lattice_xy": partial.copy(),
@@ -1888,9 +2056,9 @@ def _strong_extra_mask(cands: _Candidates, L: "_Lattice", inwin: np.ndarray) -> 
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.stack([elat, elat + [1.0, 0.0], elat + [0.0, 1.0]], axis=1))
         e1, e2 = pr[:, 1] - pr[:, 0], pr[:, 2] - pr[:, 0]
-        spacing = np.minimum(np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1))
+        spacing = np.minimum(_norm(e1, axis=1), _norm(e2, axis=1))
         cell_e = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-        on_lattice = np.linalg.norm(pr[:, 0] - cands.xy[eidx], axis=1) <= 0.08 * spacing
+        on_lattice = _norm(pr[:, 0] - cands.xy[eidx], axis=1) <= 0.08 * spacing
     # the grid dots' own area / cell ratio (cells from a homography over the whole window)
     Hg = _fit_homographies(glat, gpts, np.ones((1, len(glat))))[0]
     Hg = np.repeat(Hg[None], len(glat), axis=0)
@@ -1949,14 +2117,15 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
     K = len(lat)
     t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
     OX, OY = np.meshgrid(t, t)
-    # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums)
+    # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
     base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]           # (K, 3)
-    comp = [base[:, k, None, None] + H[:, k, 0, None, None] * t[None, None, :] + H[:, k, 1, None, None]
-            * t[None, :, None] for k in range(3)]
+    H32, b32, t32 = H.astype(np.float32), base.astype(np.float32), t.astype(np.float32)
+    comp = [(b32[:, k, None] + H32[:, k, 0, None] * t32[None, :])[:, None, :]
+            + (H32[:, k, 1, None] * t32[None, :])[:, :, None] for k in range(3)]
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         mx, my = comp[0] / comp[2], comp[1] / comp[2]
-    mx = np.where(np.isfinite(mx), mx, -10.0).astype(np.float32).reshape(K * n, n)
-    my = np.where(np.isfinite(my), my, -10.0).astype(np.float32).reshape(K * n, n)
+    mx = np.where(np.isfinite(mx), mx, np.float32(-10.0)).reshape(K * n, n)
+    my = np.where(np.isfinite(my), my, np.float32(-10.0)).reshape(K * n, n)
     I = cv2.remap(np.ascontiguousarray(g, dtype=np.float32), mx, my, cv2.INTER_LINEAR,
                   borderMode=cv2.BORDER_REPLICATE).reshape(K, n * n)
     ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
@@ -1987,6 +2156,17 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
     return ext, np.column_stack([ox, oy]), np.column_stack([kx, ky]), contrast
 
 
+@functools.lru_cache(maxsize=256)
+def _beyond_layout(R: int, C: int) -> np.ndarray:
+    """(R*C + 2 (R + C), 2) lattice positions (c, r) :func:`_dot_beyond_edges` measures: the
+    grid's dots, then one step beyond its first row, last row, first and last column."""
+    ext = np.array([(c, -1) for c in range(C)] + [(c, R) for c in range(C)]
+                   + [(-1, r) for r in range(R)] + [(C, r) for r in range(R)], float)
+    out = np.concatenate([_grid_lattice(R, C), ext])
+    out.setflags(write=False)
+    return out
+
+
 def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_pts: np.ndarray) -> str | None:
     """Is there a dot-like bright (polarity-wise) spot on board one step beyond a grid edge?
 
@@ -1995,20 +2175,17 @@ def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_
     """
     R, C = G.shape[:2]
     h, w = cands.shape
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat = _grid_lattice(R, C)
     pts = G.reshape(-1, 2)
     Wt = np.ones((1, len(lat)))
     Hg = _fit_homographies(lat, pts, Wt)[0]
-    sides = {"first-row": [(c, -1) for c in range(C)], "last-row": [(c, R) for c in range(C)],
-             "first-column": [(-1, r) for r in range(R)], "last-column": [(C, r) for r in range(R)]}
 
     def measure(latpts):
         latpts = np.asarray(latpts, float)
         Hr = np.repeat(Hg[None], len(latpts), 0)
         pr = _apply(Hr, np.stack([latpts, latpts + [1.0, 0.0], latpts + [0.0, 1.0]], axis=1))
         p, p10, p01 = pr[:, 0], pr[:, 1], pr[:, 2]
-        sp = np.minimum(np.linalg.norm(p10 - p, axis=1), np.linalg.norm(p01 - p, axis=1))
+        sp = np.minimum(_norm(p10 - p, axis=1), _norm(p01 - p, axis=1))
         r_in = np.maximum(1, (0.12 * sp)).astype(np.int64)
         r_out = np.maximum(r_in + 1, (0.3 * sp)).astype(np.int64)
         ok = np.all(np.isfinite(p), axis=1)
@@ -2028,21 +2205,21 @@ def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_
             vout[i] = (a_out - a_in) / n_out
         return vin, vout
 
-    sides = list(sides.items())
-    allpts = np.concatenate([lat] + [np.asarray(v, float) for _, v in sides])
+    sides, _, _, _ = _continuation_layout(R, C)
+    allpts = _beyond_layout(R, C)
     vin_all, vout_all = measure(allpts)
     gin, gout = vin_all[:len(lat)], vout_all[:len(lat)]
     good = np.isfinite(gin)
     if good.sum() < 3:
         return None
-    contrast = np.median(gin[good] - gout[good])
-    board = np.median(gout[good])
+    contrast = _median(gin[good] - gout[good])
+    board = _median(gout[good])
     if not contrast > 0:
         return None
     start = len(lat)
-    for name, latpts in sides:
-        vin, vout = vin_all[start:start + len(latpts)], vout_all[start:start + len(latpts)]
-        start += len(latpts)
+    for name, count in sides:
+        vin, vout = vin_all[start:start + count], vout_all[start:start + count]
+        start += count
         m = np.isfinite(vin)
         if not m.any():
             continue
@@ -2050,6 +2227,25 @@ def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_
         if is_dot.sum() >= max(1, 0.5 * m.sum()):
             return name
     return None
+
+
+@functools.lru_cache(maxsize=256)
+def _continuation_layout(R: int, C: int):
+    """The positions :func:`_grid_continues` reads for an R x C grid (they depend on the size
+    only): the sides' names and their positions one step beyond, (c, r) each; all positions
+    (K, 2), the grid's outer dots (the reference) first; their count; and the Gaussian weights
+    (K, R*C) (sigma 1.5 lattice units) of the homography read at each."""
+    lat = _grid_lattice(R, C)
+    sides = (("first-row", C), ("last-row", C), ("first-column", R), ("last-column", R))
+    ext_lat = np.array([(c, -1) for c in range(C)] + [(c, R) for c in range(C)]
+                       + [(-1, r) for r in range(R)] + [(C, r) for r in range(R)], float)
+    edge = (lat[:, 0] == 0) | (lat[:, 1] == 0) | (lat[:, 0] == C - 1) | (lat[:, 1] == R - 1)
+    allat = np.concatenate([lat[edge], ext_lat])
+    d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
+    Wt = np.exp(-d2 / (2 * 1.5 ** 2))
+    for a in (allat, Wt):
+        a.setflags(write=False)
+    return sides, allat, int(edge.sum()), Wt
 
 
 def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float) -> str | None:
@@ -2064,23 +2260,15 @@ def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float)
     """
     R, C = G.shape[:2]
     h, w = img.shape
-    rr, cc = np.meshgrid(np.arange(R), np.arange(C), indexing="ij")
-    lat = np.column_stack([cc.ravel(), rr.ravel()]).astype(float)
+    lat = _grid_lattice(R, C)
     pts = G.reshape(-1, 2)
-    sides = [("first-row", [(c, -1) for c in range(C)]), ("last-row", [(c, R) for c in range(C)]),
-             ("first-column", [(-1, r) for r in range(R)]), ("last-column", [(C, r) for r in range(R)])]
-    ext_lat = np.array([q for _, qs in sides for q in qs], float)
-    edge = (lat[:, 0] == 0) | (lat[:, 1] == 0) | (lat[:, 0] == C - 1) | (lat[:, 1] == R - 1)
-    ref_lat = lat[edge]                      # the grid's outer dots: the reference
-    allat = np.concatenate([ref_lat, ext_lat])
-    d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
-    H = _fit_homographies(lat, pts, np.exp(-d2 / (2 * 1.5 ** 2)))
+    sides, allat, nref, Wt = _continuation_layout(R, C)
+    H = _fit_homographies(lat, pts, Wt)
     with np.errstate(invalid="ignore", over="ignore"):
         corners = _apply(H, allat[:, None, :] + 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)[None])
     inside = np.all(np.isfinite(corners), axis=(1, 2)) & (corners[..., 0].min(axis=1) >= 0) & (
         corners[..., 1].min(axis=1) >= 0) & (corners[..., 0].max(axis=1) <= w - 1) & (corners[..., 1].max(axis=1) <= h - 1)
     ext, off, kurt, con = _rectified_extents(img, H, allat, polarity, sigma)
-    nref = len(ref_lat)
     g_ext, g_con = _nanmedian(ext[:nref]), _nanmedian(con[:nref])
     g_kurt = _nanmedian(kurt[:nref])
     if not (g_con > 0) or not np.all(np.isfinite(g_ext)):
@@ -2089,9 +2277,9 @@ def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float)
         dotlike = ((con >= 0.4 * g_con) & np.all((ext >= 0.7 * g_ext) & (ext <= 1.4 * g_ext), axis=1)
                    & np.all(np.abs(off) <= 0.15, axis=1) & np.all(np.abs(kurt - g_kurt) <= 0.3, axis=1))
     start = nref
-    for name, qs in sides:
-        sl = slice(start, start + len(qs))
-        start += len(qs)
+    for name, count in sides:
+        sl = slice(start, start + count)
+        start += count
         ins = inside[sl]
         if dotlike[sl][ins].sum() >= max(2, 0.5 * ins.sum()):
             return name
@@ -2252,8 +2440,8 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         G = _replace_outliers(G)
         # refine on the grid's bounding box (1.6 cells of margin) at full resolution
         H, W = gray.shape
-        cellmax = float(max(np.linalg.norm(np.diff(G, axis=0), axis=2).max(),
-                            np.linalg.norm(np.diff(G, axis=1), axis=2).max()))
+        cellmax = float(max(_norm(np.diff(G, axis=0), axis=2).max(),
+                            _norm(np.diff(G, axis=1), axis=2).max()))
         x0 = int(max(0, np.floor(G[..., 0].min() - 1.6 * cellmax)))
         y0 = int(max(0, np.floor(G[..., 1].min() - 1.6 * cellmax)))
         x1 = int(min(W, np.ceil(G[..., 0].max() + 1.6 * cellmax) + 1))

@@ -429,3 +429,41 @@ def test_to_dict_follows_the_contract():
     assert set(d) == {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
     assert d["format"] == "domino-grid/1" and d["found"] is True and len(d["points_px"]) == 12
     assert d["reason"] is None
+
+
+def test_fast_numerics_match_numpy_and_the_block_fits():
+    """The overhead-free helpers behind the 640 x 480 speed (batched LAPACK solve, homography
+    application, unique 3 x 3 blocks, growth weight table) give numpy's answers: to float64
+    round-off (1e-12 relative; 1e-10 for fits whose matrix products have other shapes) where the
+    arithmetic is reordered, exactly where it is not."""
+    from domino_grid.core import grid_finder as gf
+
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(40, 8, 8)) + 8.0 * np.eye(8)
+    b = rng.normal(size=(40, 8, 1))
+    np.testing.assert_allclose(gf._solve(A, b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    S = A.copy()
+    S[3] = 0.0                                             # one singular system: raise as numpy does
+    with pytest.raises(np.linalg.LinAlgError):
+        gf._solve(S, b)
+    H = rng.normal(size=(30, 3, 3))
+    H[:, 2, :2] *= 1e-3
+    H[:, 2, 2] = 1.0
+    pts = rng.normal(size=(30, 3, 2)) * 50.0
+    q = np.einsum("fij,fkj->fki", H, np.concatenate([pts, np.ones((30, 3, 1))], axis=2))
+    np.testing.assert_allclose(gf._apply(H, pts), q[..., :2] / q[..., 2:3], rtol=1e-12)
+    np.testing.assert_allclose(gf._apply(H, pts[:, 0]), q[:, 0, :2] / q[:, 0, 2:3], rtol=1e-12)
+    for R, C in ((3, 3), (4, 7), (8, 10), (2, 5)):
+        W = gf._block_weights(R, C, 1, False)
+        Wu, inv = gf._unique_block_weights(R, C, 1, False)
+        assert np.array_equal(Wu[inv], W) and len(Wu) == max(R - 2, 1) * max(C - 2, 1)
+        G = np.stack(np.meshgrid(np.arange(C) * 40.0, np.arange(R) * 31.0), axis=2) + rng.normal(size=(R, C, 2))
+        lat = gf._grid_lattice(R, C)
+        np.testing.assert_allclose(gf._local_homographies(G), gf._fit_homographies(lat, G.reshape(-1, 2), W),
+                                   rtol=1e-10, atol=1e-12)
+    table, stride, coords = gf._grow_tables(21)
+    a, b2 = rng.integers(0, 21, size=(2, 50)), rng.integers(0, 21, size=(2, 50))
+    d2 = (a[0] - b2[0]) ** 2.0 + (a[1] - b2[1]) ** 2.0
+    want = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
+    assert np.array_equal(table[(a[0] * stride + a[1]) - (b2[0] * stride + b2[1])], want)
+    assert np.array_equal(coords[a[0] * stride + a[1]], np.column_stack([a[0], a[1]]) - 10.0)
