@@ -199,14 +199,16 @@ def build_result(outcomes, network, time_s: float) -> dict:
         result["summary"].update(extra)
         # the accuracy on the floor the joint covariance promises (no truth needed): what a user of
         # the cameras gets where the dots were
-        sq, n = 0.0, 0
+        from .prediction import pooled_rms
+
+        per = []
         for o, d in zip(outcomes, cams):
             w = predicted_world_std_at_dots_mm(o)
             if w is not None:
                 d["world_std_mm"] = w[0]
-                sq, n = sq + w[0] ** 2 * w[1], n + w[1]
-        if n:
-            result["summary"]["world_std_rms_mm"] = float(np.sqrt(sq / n))
+                per.append(w)
+        if pooled_rms(per) is not None:
+            result["summary"]["world_std_rms_mm"] = pooled_rms(per)
     return result
 
 

@@ -52,11 +52,8 @@ class Prediction:
     def world_std_rms_mm(self) -> float | None:
         """Predicted RMS length of the world error over every grid dot of every camera (the joint
         network's covariance; the figure ``calibrate`` / the demo measure against the truth)."""
-        have = [c for c in self.cameras if c.network_world_std_mm is not None and c.n_world_dots]
-        if not have:
-            return None
-        return float(np.sqrt(sum(c.network_world_std_mm ** 2 * c.n_world_dots for c in have)
-                             / sum(c.n_world_dots for c in have)))
+        return pooled_rms([(c.network_world_std_mm, c.n_world_dots) for c in self.cameras
+                           if c.network_world_std_mm is not None])
 
     def to_dict(self) -> dict:
         cams = []
@@ -119,6 +116,13 @@ def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.
         J[:, :, k] = (_perturbed(cam, k, _EPS[k]).backproject_to_plane(uv)[:, :2] - base) / _EPS[k]
     cov = np.einsum("nik,kl,njl->nij", J, C, J)
     return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
+
+
+def pooled_rms(pairs) -> float | None:
+    """RMS over all items of per-group (RMS, count) pairs; None when there are no items."""
+    pairs = [(float(v), int(k)) for v, k in pairs if k]
+    n = sum(k for _, k in pairs)
+    return float(np.sqrt(sum(v**2 * k for v, k in pairs) / n)) if n else None
 
 
 def network_world_std_mm(photos, cov) -> list[tuple[float, int]]:

@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import PlanningError
 from .network_solver import NetworkPhoto, NetworkProblem, predict_network
-from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm
+from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
 from .target import DominoTarget, Placement
 
 #: Survey error assumed for a recommended tile: a corner measured from two walls with a tape or a
@@ -62,9 +62,8 @@ def predicted_world_std_mm(photos, placements, target: DominoTarget, sigma_px: f
     """Predicted RMS length of the world error (mm) over every planned dot of every photo."""
     cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target),
                           sigma_px)
-    per = network_world_std_mm(photos, cov)
-    n = sum(k for _, k in per)
-    return float(np.sqrt(sum(v**2 * k for v, k in per if k) / n)) if n else float("nan")
+    rms = pooled_rms(network_world_std_mm(photos, cov))
+    return float("nan") if rms is None else rms
 
 
 def _candidates(photos, placements, target: DominoTarget, max_candidates: int) -> list[str]:
