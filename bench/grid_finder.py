@@ -4,7 +4,7 @@
     .venv/bin/python bench/grid_finder.py --quick    # smoke run
     .venv/bin/python bench/grid_finder.py --markdown docs/benchmarks/grid_finder.md
 
-Photos come from core.synthetic.images (seeded): for every condition, rows x cols drawn in
+Photos come from core.sim.synthetic.images (seeded): for every condition, rows x cols drawn in
 3..8 x 3..10, a random camera, exact dot centres. Methods:
 
 * ``production``: ``find_grid`` with default options (auto polarity, no size hint).
@@ -36,8 +36,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 if __package__ in (None, ""):
     sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))   # the folder holding domino_grid
 
-from domino_grid.core.grid_finder import GridFinderOptions, find_grid  # noqa: E402
-from domino_grid.core.synthetic import PHOTO_CONDITIONS, grid_photo  # noqa: E402
+from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid  # noqa: E402
+from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo  # noqa: E402
 
 CONDITIONS = ["clean", "clutter10", "clutter30", "blur", "low_contrast", "jpeg", "dark_dots", "grazing",
               "distortion", "uneven_lighting", "noise", "size_4000x3000", "extra_tiles"]

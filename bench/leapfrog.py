@@ -14,8 +14,8 @@ import argparse
 import sys
 import time
 
-from domino_grid.core.leapfrog import PlanOptions, plan_site, validate_plan
-from domino_grid.core.sample_site import compact_site, grid_site, sample_site
+from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
+from domino_grid.core.sim.sample_site import compact_site, grid_site, sample_site
 
 NAIVE = PlanOptions(order="site", reuse=False, merge=False, lookahead=0, future_weight=0.0)
 OURS = PlanOptions()

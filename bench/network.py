@@ -1,11 +1,11 @@
-"""Benchmark: joint network calibration (core.network_solver) on a simulated Olsen-Hoover site.
+"""Benchmark: joint network calibration (core.calib.network_solver) on a simulated Olsen-Hoover site.
 
 Run: ``.venv/bin/python bench/network.py [--quick] [--md docs/benchmarks/network.md]``
 
 Scores against the truth, side by side in one run:
 
 - joint: :func:`solve_network` (cameras + placements + priors), initialised by per-camera Tsai.
-- tsai: per-camera Tsai coplanar (core.tsai) on the NOMINAL placements (Olsen & Hoover's method).
+- tsai: per-camera Tsai coplanar (core.calib.tsai) on the NOMINAL placements (Olsen & Hoover's method).
 - pnp: OpenCV solvePnP with the NOMINAL lens K (f = focal_length_mm, principal point at the image
   centre, no distortion) on the nominal placements.
 - calib1: OpenCV calibrateCamera on the single view (nominal K as guess; principal point, aspect
@@ -36,12 +36,12 @@ if str(ROOT.parent) not in sys.path:
 
 import cv2  # noqa: E402
 
-from domino_grid.core.camera_model import TsaiCamera  # noqa: E402
+from domino_grid.core.geometry.camera_model import TsaiCamera  # noqa: E402
 from domino_grid.core.errors import CalibrationError  # noqa: E402
-from domino_grid.core.network_solver import (NetworkOptions, pnp_initial_camera, predict_network,  # noqa: E402
+from domino_grid.core.calib.network_solver import (NetworkOptions, pnp_initial_camera, predict_network,  # noqa: E402
                                              solve_network)
-from domino_grid.core.synthetic import simulated_site  # noqa: E402
-from domino_grid.core.tsai import TsaiOptions, calibrate_coplanar  # noqa: E402
+from domino_grid.core.sim.synthetic import simulated_site  # noqa: E402
+from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar  # noqa: E402
 
 SIGMA_PX = 0.15
 PAPER_WORLD_MM = 4.3

@@ -4,13 +4,13 @@ Run: ``.venv/bin/python bench/sample_site.py [--seeds N] [--first-seed S] [--md 
 
 The site is the embedded sample site (``assets/sample_site``: two rooms and a hallway, about
 11.5 x 14.5 m, 12 cameras, 8-10 dotted tiles plus blanks leapfrogged through the doorways), planned
-once by ``core.leapfrog``, in three variants: the plan as is (an open chain: the world frame is the
+once by ``core.plan.leapfrog``, in three variants: the plan as is (an open chain: the world frame is the
 first tile) and with the 4 or 6 survey tiles ``plan --survey-tiles N`` recommends (6: the demo's
 plan), their poses measured by the crew to 2 mm / 0.1 deg. For every seed a new truth is drawn
-exactly as the demo draws it (``core.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per
+exactly as the demo draws it (``core.sim.demo.demo_truth``: tiles laid off by 1.2 mm / 0.05 deg per
 adjoinment, cameras mounted off the plan, real lenses with f, kappa1 and principal point off
 nominal); one photo per camera is
-rendered with the numpy renderer (``core.synthetic.render_step_photo``: textured floor, blur,
+rendered with the numpy renderer (``core.sim.synthetic.render_step_photo``: textured floor, blur,
 noise, the true kappa1); the photos go through the whole pipeline (grid finder, correspondences,
 Tsai, joint solve) as ``calibrate`` runs it, side by side in one run:
 
@@ -41,13 +41,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT.parent) not in sys.path:
     sys.path.insert(0, str(ROOT.parent))
 
-from domino_grid.core.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
-from domino_grid.core.leapfrog import plan_site  # noqa: E402
+from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
+from domino_grid.core.plan.leapfrog import plan_site  # noqa: E402
 from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
-from domino_grid.core.plan_io import survey_skeleton  # noqa: E402
-from domino_grid.core.survey_io import parse_survey, write_json  # noqa: E402
-from domino_grid.core.survey_points import plan_with_survey_points  # noqa: E402
-from domino_grid.core.synthetic import render_step_photo  # noqa: E402
+from domino_grid.core.io.plan import survey_skeleton  # noqa: E402
+from domino_grid.core.io.survey import parse_survey, write_json  # noqa: E402
+from domino_grid.core.plan.survey_points import plan_with_survey_points  # noqa: E402
+from domino_grid.core.sim.synthetic import render_step_photo  # noqa: E402
 
 METHODS = ("joint", "joint+pp", "tsai")
 

@@ -1,4 +1,4 @@
-"""Benchmark: Tsai coplanar calibration (core.tsai) vs cv2.calibrateCamera on single views.
+"""Benchmark: Tsai coplanar calibration (core.calib.tsai) vs cv2.calibrateCamera on single views.
 
 Monte-Carlo over random oblique views of a 6 x 8 domino dot grid (48 dots, pitch 0.382 x
 0.510 m), 640 x 480, f = 6 mm, 7.4 um pixels, kappa1 ~ U(0, 0.005) mm^-2, sigma = 0.2 px.
@@ -28,8 +28,8 @@ import cv2
 import numpy as np
 
 from domino_grid.core.errors import DominoError
-from domino_grid.core.synthetic import add_pixel_noise, random_oblique_view
-from domino_grid.core.tsai import (_I_CX, _I_CY, _I_F, _I_K, TsaiOptions, _solve, calibrate_coplanar,
+from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
+from domino_grid.core.calib.tsai import (_I_CX, _I_CY, _I_F, _I_K, TsaiOptions, _solve, calibrate_coplanar,
                                    coplanar_cramer_rao)
 
 IMG = (640, 480)
@@ -120,7 +120,7 @@ def section(views, title):
     single = [run_ours(v.points_world_m, uv, multistart=False) for v, uv in views]
     two = [run_ours(v.points_world_m, uv, full=False) for v, uv in views]
     ocv = [run_opencv(v.points_world_m, uv) for v, uv in views]
-    table([summarise("core.tsai (multistart)", views, ours), summarise("core.tsai (single start)", views, single),
+    table([summarise("core.calib.tsai (multistart)", views, ours), summarise("core.calib.tsai (single start)", views, single),
            summarise("Tsai two-stage only (paper / Willson)", views, two),
            summarise("cv2.calibrateCamera", views, ocv)], title)
     better = np.mean([np.linalg.norm(a["c"] - v.camera.position_m) <= np.linalg.norm(b["c"] - v.camera.position_m)

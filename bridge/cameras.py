@@ -4,7 +4,7 @@ Blender's camera (``BKE_camera_params_compute_viewplane``), with explicit
 ``sensor_fit = 'HORIZONTAL'``: ``fx_px = lens * W / sensor_width``; the pixel aspect
 ``ycor = pixel_aspect_y / pixel_aspect_x`` makes ``fy_px = fx_px / ycor``; the lens shift moves
 the optical axis to ``cx = (0.5 - shift_x) * W - 0.5`` and ``cy = H / 2 + shift_y * W / ycor - 0.5``
-in the contract pixel convention ((0, 0) = centre of the top-left pixel, see core.conventions).
+in the contract pixel convention ((0, 0) = centre of the top-left pixel, see core.geometry.conventions).
 
 Tsai -> Blender: ``lens = f``, ``sensor_width = W dx' / sx``, ``pixel aspect x / y = dx' / (sx dy)``
 (Blender wants both >= 1), shifts from (Cx, Cy). kappa1 has no Blender equivalent: the calibrated
@@ -22,8 +22,8 @@ import json
 
 import numpy as np
 
-from ..core.camera_model import TsaiCamera
-from ..core.conventions import blender_matrix_world_from_cv, cv_from_blender_matrix_world
+from ..core.geometry.camera_model import TsaiCamera
+from ..core.geometry.conventions import blender_matrix_world_from_cv, cv_from_blender_matrix_world
 from . import units
 
 MODEL_KEY = "domino_model"

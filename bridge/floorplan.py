@@ -1,7 +1,7 @@
 """Floorplan reference: an image on a plane on the floor, scaled to metres.
 
 Pixel (u, v) of the floorplan maps to world ``x = (u - u0) / ppm``, ``y = (v0 - v) / ppm``
-(image v runs down, world y up; core.site.Floorplan). The plane sits 1 mm below the floor so
+(image v runs down, world y up; core.plan.site.Floorplan). The plane sits 1 mm below the floor so
 floor, tiles and coverage maps draw over it.
 """
 from __future__ import annotations

@@ -7,8 +7,8 @@ import colorsys
 import bpy
 import numpy as np
 
-from ..core.coverage import compute_coverage, overlap_rgb
-from ..core.site import Site
+from ..core.plan.coverage import compute_coverage, overlap_rgb
+from ..core.plan.site import Site
 from . import scene_plan, units
 from .materials import emission_colour_material, emission_image_material
 
@@ -95,7 +95,7 @@ def add_footprints(scene, cameras: dict, site: Site | None = None) -> list:
 
 
 def add_footprint_outlines(scene, cov, collection, *, tag: str | None = None) -> list:
-    """One edge-loop object per camera of a :class:`core.coverage.CoverageResult`: the outline(s) of
+    """One edge-loop object per camera of a :class:`core.plan.coverage.CoverageResult`: the outline(s) of
     the floor it sees, ``OVERLAY_Z_M`` above the floor, in the camera's colour (``obj.color``).
 
     Objects are named ``"<camera> footprint"``, linked to ``collection``, never rendered, and carry
@@ -125,7 +125,7 @@ def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, 
     """A horizontal plane over ``extent_m`` showing an RGB raster (emission, nearest-pixel lookup).
 
     Args:
-        rgb: (rows, cols, 3) uint8, row 0 = north (largest y), as core.coverage renders rasters.
+        rgb: (rows, cols, 3) uint8, row 0 = north (largest y), as core.plan.coverage renders rasters.
         extent_m: (x0, x1, y0, y1) world metres covered by the raster's outer cell edges.
         name: object and mesh name.
         collection: collection to link the object to.
@@ -164,7 +164,7 @@ def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, 
 
 
 def raster_extent_m(raster) -> tuple[float, float, float, float]:
-    """(x0, x1, y0, y1) world metres of a :class:`core.coverage.FloorRaster`'s outer cell edges."""
+    """(x0, x1, y0, y1) world metres of a :class:`core.plan.coverage.FloorRaster`'s outer cell edges."""
     rows, cols = raster.shape
     return (raster.x0_m, raster.x0_m + cols * raster.resolution_m, raster.y1_m - rows * raster.resolution_m,
             raster.y1_m)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.camera_model import TsaiCamera
+from ..core.geometry.camera_model import TsaiCamera
 from ..core.progress import ProgressFn, call
 from . import cameras, units
 

@@ -1,6 +1,6 @@
 """Blender objects for a domino site: floor, walls and tiles (core placements <-> mesh objects).
 
-Geometry (world frame of core.conventions: metres, floor plane z = 0, +Z up; converted to
+Geometry (world frame of core.geometry.conventions: metres, floor plane z = 0, +Z up; converted to
 Blender units through :mod:`bridge.units`, so ``scene.unit_settings.scale_length`` is honoured):
 
 - **Tiles.** The calibration assumes the dots lie on the plane z = 0 (Olsen & Hoover 2001,

@@ -1,7 +1,7 @@
 """The planning scene <-> core: the site read back from Blender objects, plan tiles, step display,
 coverage and prediction overlays.
 
-Frames and units as in :mod:`core.conventions` (world metres, floor z = 0, +Z up) through
+Frames and units as in :mod:`core.geometry.conventions` (world metres, floor z = 0, +Z up) through
 :mod:`bridge.units`. Values Blender keeps in float32 (scene properties, mesh vertices) are read
 back as the shortest decimal that has the same float32 value (``1.0199999809`` -> ``1.02``), so a
 site exported from the scene reads like the file it came from.
@@ -20,7 +20,7 @@ site exported from the scene reads like the file it came from.
   an import), through :func:`bridge.cameras.read_camera`: ``position_m`` the centre,
   ``look_at_m`` where the optical axis meets the floor (the camera position plus the unit axis
   when it does not point down), ``roll_deg`` the turn of the image x axis about the axis
-  relative to :func:`core.transforms.look_at_cv`'s level x axis.
+  relative to :func:`core.geometry.transforms.look_at_cv`'s level x axis.
 - inventory and target from ``Scene.domino``; the floorplan from the object with
   ``obj['domino_floorplan']`` (image path relative to the site file's folder); name, lattice and
   the dot polarity (when the Calibrate panel says "auto") from the site text the Import Site
@@ -42,10 +42,10 @@ import re
 import bpy
 import numpy as np
 
-from ..core.coverage import FloorRaster, band_rgb, occluded_by_walls, overlap_rgb
+from ..core.plan.coverage import FloorRaster, band_rgb, occluded_by_walls, overlap_rgb
 from ..core.errors import InputError
-from ..core.layout import KIND_SHAPE, Lattice, fill_region, polygon_area_m2, snap_placement, tile_cells
-from ..core.site import Floorplan, Inventory, Site, SiteCamera, site_from_dict, site_to_dict
+from ..core.plan.layout import KIND_SHAPE, Lattice, fill_region, polygon_area_m2, snap_placement, tile_cells
+from ..core.plan.site import Floorplan, Inventory, Site, SiteCamera, site_from_dict, site_to_dict
 from ..core.target import DominoTarget, Placement
 from . import cameras as bridge_cameras
 from . import inspect_scene, scene_plan, units
@@ -297,7 +297,7 @@ def planned_camera_objects(scene) -> list:
 
 
 def roll_deg_of(R_cam_world: np.ndarray) -> float:
-    """Turn of the image x axis about the optical axis, relative to :func:`core.transforms.look_at_cv`
+    """Turn of the image x axis about the optical axis, relative to :func:`core.geometry.transforms.look_at_cv`
     with roll 0 (right-handed about the OpenCV +z), degrees."""
     R = np.asarray(R_cam_world, dtype=float)
     z = R[2]
@@ -312,7 +312,7 @@ def roll_deg_of(R_cam_world: np.ndarray) -> float:
 
 def site_camera_from_object(obj, scene) -> SiteCamera:
     """A planned camera object as a :class:`SiteCamera` (see the module docstring)."""
-    from ..core.conventions import image_centre_px
+    from ..core.geometry.conventions import image_centre_px
 
     cam = bridge_cameras.read_camera(obj, scene)
     c = cam.position_m
@@ -529,7 +529,7 @@ def hand_tile_cells(scene, lattice: Lattice) -> set:
 
 
 def fill_hand_tiles(scene, lattice_map, region_m, kind: str, fill_edges: bool) -> list:
-    """Fill a region with hand-placed tiles (:func:`core.layout.fill_region`), skipping cells that
+    """Fill a region with hand-placed tiles (:func:`core.plan.layout.fill_region`), skipping cells that
     hand-placed tiles already cover; returns the new objects."""
     lat = lattice_map.lattice
     occupied = hand_tile_cells(scene, lat)
@@ -565,7 +565,7 @@ def plan_tile_objects(scene) -> list:
 
 
 def build_plan_tiles(scene, plan) -> list:
-    """Tile objects for every placement of a :class:`core.leapfrog.Plan`, one "Step NN" collection per
+    """Tile objects for every placement of a :class:`core.plan.leapfrog.Plan`, one "Step NN" collection per
     step under "Plan tiles" (a tile lying through several steps is linked to each).
 
     Tiles made for an earlier plan are reused (same id) or deleted, and the old step collections
@@ -739,7 +739,7 @@ def floor_error_raster(prediction, raster: FloorRaster, walls_m=None, wall_heigh
     """(rows, cols) predicted back-projection error std in mm of the best camera at each floor cell
     (NaN where no camera sees it).
 
-    Each camera covers the convex hull of its sampled floor points (core.prediction), minus the cells
+    Each camera covers the convex hull of its sampled floor points (core.plan.prediction), minus the cells
     walls hide from it; a covered cell takes the std of the camera's nearest sample.
     """
     import cv2

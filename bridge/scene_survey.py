@@ -5,7 +5,7 @@ import bpy
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.survey_io import Survey, SurveyCamera
+from ..core.io.survey import Survey, SurveyCamera
 from ..core.target import DominoTarget, GridSpec
 from . import cameras as bridge_cameras
 from . import units

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..core import progress as progress_mod
 from ..core.errors import InputError
 from ..core.pipeline import PipelineOptions, calibrate_survey
-from ..core.survey_io import load_survey, write_json
+from ..core.io.survey import load_survey, write_json
 from ._common import have_bpy, output_dir, stderr
 
 NAME = "calibrate"
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         run_ = calibrate_survey(survey, opts, progress=prog)
         write_outputs(run_, out, blend=not args.no_blend and have_bpy(), report=not args.no_report)
         if run_.result["summary"]["cameras_ok"]:
-            from ..core import exports
+            from ..core.io import exports
 
             if args.export_opencv:
                 exports.export_opencv_yaml(run_.result, args.export_opencv)
@@ -84,7 +84,7 @@ def write_outputs(run_, out: Path, *, blend: bool, report: bool = True, truth=No
                                             decorate=decorate)
     write_json(out / "result.json", run_.result)
     if report:
-        from ..core.joint import network_report_inputs
+        from ..core.calib.joint import network_report_inputs
         from ..core.report import write_report
 
         write_report(out, run_.result, run=run_, network=network_report_inputs(run_), truth=truth,
@@ -99,9 +99,9 @@ def write_undistorted_photos(run_, out: Path) -> dict:
             continue
         import cv2
 
-        from ..core.grid_finder import load_image
-        from ..core.survey_io import atomic_write_bytes
-        from ..core.undistort import undistort_image
+        from ..core.detect.grid_finder import load_image
+        from ..core.io.survey import atomic_write_bytes
+        from ..core.geometry.undistort import undistort_image
 
         img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
         ok, buf = cv2.imencode(".png", img)

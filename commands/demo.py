@@ -38,10 +38,10 @@ def run(args: argparse.Namespace) -> int:
     import bpy
 
     from ..bridge import inspect_scene, render, result_scene, scene_plan
-    from ..core.demo import DEMO_SEED, demo_scores, demo_site, plan_demo, survey_with_photos
+    from ..core.sim.demo import DEMO_SEED, demo_scores, demo_site, plan_demo, survey_with_photos
     from ..core.pipeline import calibrate_survey
-    from ..core.plan_io import write_plan_outputs
-    from ..core.survey_io import load_survey, placement_to_dict, write_json
+    from ..core.io.plan import write_plan_outputs
+    from ..core.io.survey import load_survey, placement_to_dict, write_json
     from .calibrate import write_outputs
 
     t0 = time.perf_counter()

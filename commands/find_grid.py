@@ -16,8 +16,8 @@ import os
 import sys
 
 from ..core.errors import InputError
-from ..core.survey_io import atomic_write_text
-from ..core.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
+from ..core.io.survey import atomic_write_text
+from ..core.detect.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
 from ..core.target import DominoTarget
 
 NAME = "find-grid"

@@ -57,9 +57,9 @@ def _throttled_progress():
 
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import InputError
-    from ..core.leapfrog import PlanOptions, plan_site
-    from ..core.plan_io import write_plan_outputs
-    from ..core.site import load_site
+    from ..core.plan.leapfrog import PlanOptions, plan_site
+    from ..core.io.plan import write_plan_outputs
+    from ..core.plan.site import load_site
 
     site = load_site(args.site)
     kw = {"order": args.order}
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     progress = _throttled_progress() if args.progress else None
     plan = plan_site(site, PlanOptions(**kw), progress=progress)
     if args.survey_tiles:
-        from ..core.survey_points import plan_with_survey_points
+        from ..core.plan.survey_points import plan_with_survey_points
 
         if args.survey_tiles < 0:
             raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
               "tile at a time)", file=sys.stderr)
     coverage = None
     if not args.no_coverage:
-        from ..core.coverage import coverage_for_site
+        from ..core.plan.coverage import coverage_for_site
 
         coverage = coverage_for_site(site, resolution_m=args.resolution)
     written = write_plan_outputs(site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage,

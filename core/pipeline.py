@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import progress as progress_mod
-from .camera_model import TsaiCamera
-from .conventions import blender_matrix_world_from_cv
-from .correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
+from .geometry.camera_model import TsaiCamera
+from .geometry.conventions import blender_matrix_world_from_cv
+from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
 from .errors import DominoError, InputError
-from .survey_io import RESULT_FORMAT, Survey, SurveyCamera
-from .tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
+from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
+from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class CameraOutcome:
     tsai: TsaiResult | None = None              # per-camera solve
     camera: TsaiCamera | None = None            # final camera (joint when solved jointly)
     std: dict = field(default_factory=dict)
-    camera_cov: np.ndarray | None = None        # (10, 10) in core.tsai order (see tsai_camera_cov)
+    camera_cov: np.ndarray | None = None        # (10, 10) in core.calib.tsai order (see tsai_camera_cov)
     rms_px: float | None = None
     max_px: float | None = None
     n_points: int = 0
@@ -72,7 +72,7 @@ def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
     if cam.points_px is not None:
         return cam.points_px, None, True
-    from .grid_finder import GridFinderOptions, find_grid, load_image
+    from .detect.grid_finder import GridFinderOptions, find_grid, load_image
 
     image = load_image(cam.image_path)
     h, w = image.shape[:2]
@@ -130,7 +130,7 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
                          rms_px=res.rms_px, max_px=res.max_px, n_points=res.n_points)
 
 
-#: core.tsai's full parameter order, the layout of every (10, 10) camera covariance.
+#: core.calib.tsai's full parameter order, the layout of every (10, 10) camera covariance.
 CAMERA_COV_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m", "f_mm", "kappa1_per_mm2",
                     "cx_px", "cy_px")
 
@@ -174,7 +174,7 @@ def calibrate_survey(survey: Survey, options: PipelineOptions = PipelineOptions(
     progress_mod.call(progress, n, n, "per-camera solves done")
     network, joint_error = None, None
     if survey.placements and options.joint:
-        from .joint import solve_joint
+        from .calib.joint import solve_joint
 
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
     result = build_result(outcomes, network, time.perf_counter() - t0)
@@ -193,13 +193,13 @@ def build_result(outcomes, network, time_s: float) -> dict:
               "summary": {"cameras_ok": len(ok), "cameras_failed": len(outcomes) - len(ok), "rms_px": rms,
                           "time_s": round(time_s, 3), "solver": "joint" if network is not None else "per-camera"}}
     if network is not None:
-        from .joint import network_result_parts
+        from .calib.joint import network_result_parts
 
         result["placements"], extra = network_result_parts(network)
         result["summary"].update(extra)
         # the accuracy on the floor the joint covariance promises (no truth needed): what a user of
         # the cameras gets where the dots were
-        from .prediction import pooled_rms
+        from .plan.prediction import pooled_rms
 
         per = []
         for o, d in zip(outcomes, cams):
@@ -219,7 +219,7 @@ def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None
         return None
     if np.ptp(o.correspondences.points_world_m[:, 2]) > 1e-9:
         return None
-    from .prediction import floor_error_std_mm
+    from .plan.prediction import floor_error_std_mm
 
     uv = np.asarray(o.correspondences.points_px, dtype=float)
     _, std = floor_error_std_mm(o.camera, o.camera_cov, 10, uv[np.all(np.isfinite(uv), axis=1)], per_axis=False)

@@ -7,9 +7,9 @@ import bpy
 
 from ..bridge import result_scene, scene_survey
 from ..core.errors import DominoError
-from ..core.grid_finder import GridFinderOptions, find_grid, load_image
-from ..core.grid_preview import draw_detection
-from ..core.survey_io import atomic_write_bytes
+from ..core.detect.grid_finder import GridFinderOptions, find_grid, load_image
+from ..core.detect.grid_preview import draw_detection
+from ..core.io.survey import atomic_write_bytes
 
 
 def grid_preview_for_object(obj, scene, out_dir: Path):

@@ -10,10 +10,10 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..bridge import cameras as bridge_cameras
 from ..bridge import result_scene
-from ..core import exports
-from ..core.camera_model import TsaiCamera
+from ..core.io import exports
+from ..core.geometry.camera_model import TsaiCamera
 from ..core.errors import DominoError
-from ..core.survey_io import load_result, write_json
+from ..core.io.survey import load_result, write_json
 
 
 def _stored_result() -> dict | None:

@@ -18,9 +18,9 @@ from bpy_extras.io_utils import ExportHelper
 
 from ..bridge import scene_plan, scene_site, units
 from ..core.errors import DominoError, InputError
-from ..core.layout import (build_lattice_map, snap_placement, tile_crosses_wall, tile_inside_floor,
+from ..core.plan.layout import (build_lattice_map, snap_placement, tile_crosses_wall, tile_inside_floor,
                            write_dot_template)
-from ..core.site import Floorplan, save_site
+from ..core.plan.site import Floorplan, save_site
 from ..core.target import TILE_KINDS, Placement, yaw_matrix
 
 _KIND_ITEMS = tuple((k, k.replace("_", " ").capitalize(), f"{k.replace('_', ' ')} tile") for k in TILE_KINDS)
@@ -201,9 +201,9 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
     crew_sheets: BoolProperty(name="Crew sheets", default=True, description="Write one PNG per step")
 
     def execute(self, context):
-        from ..core.coverage import coverage_for_site
-        from ..core.leapfrog import PlanOptions, plan_site
-        from ..core.plan_io import plan_to_dict, survey_skeleton, write_plan_outputs
+        from ..core.plan.coverage import coverage_for_site
+        from ..core.plan.leapfrog import PlanOptions, plan_site
+        from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
 
         scene = context.scene
         try:
@@ -211,7 +211,7 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
             plan = plan_site(site, PlanOptions(order=self.order))
             survey_line = ""
             if scene.domino.survey_tiles:
-                from ..core.survey_points import plan_with_survey_points
+                from ..core.plan.survey_points import plan_with_survey_points
 
                 plan, rec = plan_with_survey_points(site, plan, scene.domino.survey_tiles)
                 survey_line = (f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
@@ -316,7 +316,7 @@ class DOMINO_OT_update_coverage(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        from ..core.coverage import coverage_for_site
+        from ..core.plan.coverage import coverage_for_site
 
         scene = context.scene
         try:
@@ -341,8 +341,8 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        from ..core.prediction import predict_survey
-        from ..core.survey_io import parse_survey
+        from ..core.plan.prediction import predict_survey
+        from ..core.io.survey import parse_survey
 
         scene = context.scene
         skeleton = scene_site.read_text_json(scene_site.SURVEY_TEXT)

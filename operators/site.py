@@ -13,7 +13,7 @@ from ..bridge import cameras as bridge_cameras
 from ..bridge import floorplan as bridge_floorplan
 from ..bridge import scene_plan, scene_site, units
 from ..core.errors import DominoError
-from ..core.site import load_site
+from ..core.plan.site import load_site
 
 MEASURE_A, MEASURE_B = "Measure A", "Measure B"
 

@@ -25,9 +25,9 @@ def _save(name: str, img, width: int) -> None:
 
 def main(demo_dir: str) -> None:
     d = pathlib.Path(demo_dir)
-    from domino_grid.core.grid_finder import find_grid, load_image
-    from domino_grid.core.grid_preview import draw_detection
-    from domino_grid.core.survey_io import load_survey
+    from domino_grid.core.detect.grid_finder import find_grid, load_image
+    from domino_grid.core.detect.grid_preview import draw_detection
+    from domino_grid.core.io.survey import load_survey
 
     survey = load_survey(d / "survey.json")
     cam = survey.cameras[len(survey.cameras) // 2]

@@ -1,4 +1,4 @@
-"""Test-only measurements on rendered photos (the real grid finder is core/grid_finder.py).
+"""Test-only measurements on rendered photos (the real grid finder is core/detect/grid_finder.py).
 
 - :func:`find_dot_centroids`: threshold (Otsu) + connected components, then for every dot a
   coverage-weighted centroid in LINEAR intensity: w = clip((I - I_board) / (I_dot - I_board), 0, 1).

@@ -16,7 +16,7 @@ def _mod(addon, name):
 
 
 def _survey(addon, tmp_path, n=2, k1=0.0):
-    syn = _mod(addon, "core.synthetic")
+    syn = _mod(addon, "core.sim.synthetic")
     cams = []
     for i in range(n):
         v = syn.random_oblique_view(40 + i, rows=4, cols=5, kappa1_range_per_mm2=(k1, k1))
@@ -41,7 +41,7 @@ def test_calibrated_blend_cameras_match_result(addon, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(out / "calibrated.blend"))
     scene = bpy.context.scene
     assert "domino_result.json" in bpy.data.texts
-    Tsai = _mod(addon, "core.camera_model").TsaiCamera
+    Tsai = _mod(addon, "core.geometry.camera_model").TsaiCamera
     pts = np.column_stack([np.random.default_rng(0).uniform(-1, 1, (30, 2)), np.zeros(30)])
     for entry in result["cameras"]:
         obj = bpy.data.objects[entry["name"]]

@@ -16,7 +16,7 @@ def _random_camera(core, rng, *, portrait=False, square=True, k1=0.0):
         h = {640: 480, 1920: 1080, 4000: 3000}[w]
     pix = (0.0074, 0.0074) if square else (0.0074 * rng.uniform(0.9, 1.1), 0.0074)
     pp = ((w - 1) / 2 + rng.uniform(-0.05, 0.05) * w, (h - 1) / 2 + rng.uniform(-0.05, 0.05) * h)
-    return core.synthetic.oblique_camera_looking_at(
+    return core.sim.synthetic.oblique_camera_looking_at(
         rng.normal(0, 0.3, 3) * [1, 1, 0], distance_m=rng.uniform(3, 6), elevation_deg=rng.uniform(30, 70),
         azimuth_deg=rng.uniform(0, 360), f_mm=rng.uniform(3.5, 12), pixel_size_mm=pix, image_size_wh=(w, h),
         principal_point_px=pp, roll_deg=rng.normal(0, 10), sx=rng.uniform(0.97, 1.03) if not square else 1.0,

@@ -12,9 +12,9 @@ def _mod(addon, name):
 
 def test_cycles_photo_recovers_camera(addon, tmp_path):
     target_mod = _mod(addon, "core.target")
-    syn = _mod(addon, "core.synthetic")
+    syn = _mod(addon, "core.sim.synthetic")
     scene_plan, render = _mod(addon, "bridge.scene_plan"), _mod(addon, "bridge.render")
-    grid_finder, corr_mod, tsai = _mod(addon, "core.grid_finder"), _mod(addon, "core.correspondences"), _mod(addon, "core.tsai")
+    grid_finder, corr_mod, tsai = _mod(addon, "core.detect.grid_finder"), _mod(addon, "core.calib.correspondences"), _mod(addon, "core.calib.tsai")
     target = target_mod.DominoTarget()
     # 3 x 2 dotted tiles: a 4 x 6 dot grid centred near the origin
     placements = [target_mod.Placement(f"t{i}{j}", "dotted", (i * target.tile_length_m - 1.53, j * target.tile_width_m - 0.764))

@@ -14,7 +14,7 @@ def _mod(addon, name):
 def photo_camera(addon, tmp_path):
     """A camera object placed roughly where a synthetic photo was taken, with photo and grid set."""
     cv2 = importlib.import_module("cv2")
-    images = _mod(addon, "core.synthetic.images")
+    images = _mod(addon, "core.sim.synthetic.images")
     shot = images.grid_photo(4, 5, images.CONDITIONS["clean"], rng=11)
     path = tmp_path / "cam07.png"
     cv2.imwrite(str(path), shot.image)

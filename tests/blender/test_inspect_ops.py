@@ -11,7 +11,7 @@ def _mod(addon, name):
 
 
 def _result(addon, tmp_path):
-    syn = _mod(addon, "core.synthetic")
+    syn = _mod(addon, "core.sim.synthetic")
     cams = []
     for i in range(2):
         v = syn.random_oblique_view(60 + i, rows=4, cols=5, kappa1_range_per_mm2=(0.002, 0.004))
@@ -27,7 +27,7 @@ def _result(addon, tmp_path):
 
 
 def _projection_check(addon, result, tol_px):
-    Tsai = _mod(addon, "core.camera_model").TsaiCamera
+    Tsai = _mod(addon, "core.geometry.camera_model").TsaiCamera
     bc = _mod(addon, "bridge.cameras")
     pts = np.column_stack([np.random.default_rng(1).uniform(-1, 1, (20, 2)), np.zeros(20)])
     for entry in result["cameras"]:

@@ -16,7 +16,7 @@ def _mod(addon, name):
 
 @pytest.fixture(scope="module")
 def sample_path(addon, tmp_path_factory):
-    return pathlib.Path(_mod(addon, "core.sample_site").write_sample_site(tmp_path_factory.mktemp("sample")))
+    return pathlib.Path(_mod(addon, "core.sim.sample_site").write_sample_site(tmp_path_factory.mktemp("sample")))
 
 
 def _assert_close(a, b, path="", rtol=1e-6, atol=1e-6):
@@ -51,7 +51,7 @@ def _visible_tile_ids(addon, scene):
 
 # ----------------------------------------------------------------------------- site from the scene
 def test_site_round_trip(addon, sample_path):
-    site_mod, ss = _mod(addon, "core.site"), _mod(addon, "bridge.scene_site")
+    site_mod, ss = _mod(addon, "core.plan.site"), _mod(addon, "bridge.scene_site")
     site = site_mod.load_site(sample_path)
     scene = bpy.context.scene
     _mod(addon, "operators.site").import_site_into_scene(scene, site)
@@ -70,8 +70,8 @@ def test_site_round_trip(addon, sample_path):
 
 
 def test_site_round_trip_unit_scale(addon):
-    site_mod, ss = _mod(addon, "core.site"), _mod(addon, "bridge.scene_site")
-    site = _mod(addon, "core.sample_site").sample_site(with_floorplan=False)
+    site_mod, ss = _mod(addon, "core.plan.site"), _mod(addon, "bridge.scene_site")
+    site = _mod(addon, "core.sim.sample_site").sample_site(with_floorplan=False)
     scene = bpy.context.scene
     scene.unit_settings.scale_length = 0.01                 # 1 Blender unit = 1 cm
     _mod(addon, "operators.site").import_site_into_scene(scene, site)
@@ -81,7 +81,7 @@ def test_site_round_trip_unit_scale(addon):
 
 
 def test_site_from_user_meshes_and_edited_camera(addon):
-    ss, sc_mod = _mod(addon, "bridge.scene_site"), _mod(addon, "core.site")
+    ss, sc_mod = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.site")
     scene = bpy.context.scene
     me = bpy.data.meshes.new("f")
     me.from_pydata([(0, 0, 0), (2, 0, 0), (4, 0, 0), (4, 3.3, 0), (0, 3.3, 0)], [], [(0, 1, 2, 3, 4)])
@@ -115,7 +115,7 @@ def test_site_from_user_meshes_and_edited_camera(addon):
 
 # ----------------------------------------------------------------------------- the plan
 def test_plan_leapfrog_equals_core_and_steps(addon, sample_path, tmp_path, capsys):
-    ss, lf, pio = _mod(addon, "bridge.scene_site"), _mod(addon, "core.leapfrog"), _mod(addon, "core.plan_io")
+    ss, lf, pio = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.leapfrog"), _mod(addon, "core.io.plan")
     sp = _mod(addon, "bridge.scene_plan")
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
@@ -167,8 +167,8 @@ def test_plan_leapfrog_equals_core_and_steps(addon, sample_path, tmp_path, capsy
 
 
 def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
-    ss, site_mod, lf = _mod(addon, "bridge.scene_site"), _mod(addon, "core.site"), _mod(addon, "core.leapfrog")
-    pred_mod, sio = _mod(addon, "core.prediction"), _mod(addon, "core.survey_io")
+    ss, site_mod, lf = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.site"), _mod(addon, "core.plan.leapfrog")
+    pred_mod, sio = _mod(addon, "core.plan.prediction"), _mod(addon, "core.io.survey")
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     with pytest.raises(RuntimeError, match="Plan Leapfrog first"):
@@ -182,7 +182,7 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
     # operator == core: the survey skeleton plus the cameras' look-at, predicted at sigma 0.2 px
     site = ss.site_from_scene(scene)
     plan = lf.plan_site(site)
-    sk = _mod(addon, "core.plan_io").survey_skeleton(site, plan)
+    sk = _mod(addon, "core.io.plan").survey_skeleton(site, plan)
     for c in sk["cameras"]:
         sc = site.camera(c["name"])
         c.update(look_at_m=list(sc.look_at_m), roll_deg=sc.roll_deg)
@@ -200,7 +200,7 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
     assert (path.parent / again.floorplan.image).resolve() == (sample_path.parent / "floorplan.png").resolve()
     from_file = lf.plan_site(again)
     assert from_file.moves_total == plan.moves_total
-    pio = _mod(addon, "core.plan_io")
+    pio = _mod(addon, "core.io.plan")
     want_plan, got_plan = pio.plan_to_dict(from_file), ss.stored_plan()      # the GUI plan
     want_plan.pop("stats"), got_plan.pop("stats")
     _assert_close(want_plan, got_plan, atol=0, rtol=0)
@@ -212,8 +212,8 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- coverage
 def test_update_coverage_nadir_footprint(addon, sample_path, tmp_path, capsys):
-    ss, cov_mod, tr = _mod(addon, "bridge.scene_site"), _mod(addon, "core.coverage"), _mod(addon, "core.transforms")
-    Tsai = _mod(addon, "core.camera_model").TsaiCamera
+    ss, cov_mod, tr = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.coverage"), _mod(addon, "core.geometry.transforms")
+    Tsai = _mod(addon, "core.geometry.camera_model").TsaiCamera
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     h_m, f_mm, pix_mm, (w, h) = 2.5, 6.0, 0.0074, (640, 480)
@@ -302,8 +302,8 @@ def test_add_snap_fill_tiles(addon, sample_path, tmp_path):
     assert bpy.ops.domino.fill_region(kind="dotted", fill_edges=False) == {"FINISHED"}
     new = [o for o in sp.tile_objects(scene) if o.name not in before]
     site = ss.site_from_scene(scene)
-    lmap = _mod(addon, "core.layout").build_lattice_map(site.floor_m, site.walls_m, lattice)
-    core = _mod(addon, "core.layout").fill_region(lmap, np.array([[6.0, 4.0], [9.0, 4.0], [9.0, 6.5], [6.0, 6.5]]),
+    lmap = _mod(addon, "core.plan.layout").build_lattice_map(site.floor_m, site.walls_m, lattice)
+    core = _mod(addon, "core.plan.layout").fill_region(lmap, np.array([[6.0, 4.0], [9.0, 4.0], [9.0, 6.5], [6.0, 6.5]]),
                                                    kind="dotted", fill_edges=False)
     assert len(new) == len(core) == 9                         # 6 x 7 lattice cells in the rectangle: 3 x 3 tiles
     assert sorted(ss.placement_of(scene, o).corner_m for o in new) == sorted(p.corner_m for p in core)
@@ -385,13 +385,13 @@ def test_panels_draw(addon, sample_path, tmp_path):
 
 def test_plan_leapfrog_with_survey_tiles_marks_and_colours_them(addon, sample_path, tmp_path, capsys):
     ss, sp = _mod(addon, "bridge.scene_site"), _mod(addon, "bridge.scene_plan")
-    sv = _mod(addon, "core.survey_points")
+    sv = _mod(addon, "core.plan.survey_points")
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     scene.domino.survey_tiles = 3
     assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
     assert "survey t" in capsys.readouterr().out
-    _, rec = sv.plan_with_survey_points(ss.site_from_scene(scene), _mod(addon, "core.leapfrog").plan_site(
+    _, rec = sv.plan_with_survey_points(ss.site_from_scene(scene), _mod(addon, "core.plan.leapfrog").plan_site(
         ss.site_from_scene(scene)), 3)
     surveyed = {p.id for p in sp.read_tiles(scene) if p.surveyed}
     assert surveyed == set(rec.ids) and len(surveyed) == 3

@@ -44,12 +44,12 @@ def m(addon):
         return importlib.import_module(f"{name}.{sub}")
 
     try:
-        finder = mod("core.grid_finder")
+        finder = mod("core.detect.grid_finder")
     except ImportError:
         finder = None
     return types.SimpleNamespace(scene_plan=mod("bridge.scene_plan"), render=mod("bridge.render"),
-                                 target=mod("core.target"), synthetic=mod("core.synthetic"),
-                                 camera_model=mod("core.camera_model"), grid_finder=finder)
+                                 target=mod("core.target"), synthetic=mod("core.sim.synthetic"),
+                                 camera_model=mod("core.geometry.camera_model"), grid_finder=finder)
 
 
 def _placements(m):
@@ -315,7 +315,7 @@ def test_render_photos_reports_progress_and_sizes(photos):
 
 def test_grid_finder_on_rendered_photos(m, photos):
     if m.grid_finder is None or not hasattr(m.grid_finder, "find_grid"):
-        pytest.skip("core.grid_finder.find_grid is not available")
+        pytest.skip("core.detect.grid_finder.find_grid is not available")
     for name in ("k0", "kpos", "kneg"):
         photo = photos.res[name]
         _, centre = _dot_truth(m, photo.camera, photos.placements, photos.target)

@@ -12,9 +12,9 @@ def _mod(addon, name):
 
 
 def test_import_sample_site(addon, tmp_path, capsys):
-    site_path = _mod(addon, "core.sample_site").write_sample_site(tmp_path / "site")
+    site_path = _mod(addon, "core.sim.sample_site").write_sample_site(tmp_path / "site")
     assert bpy.ops.domino.import_site(filepath=str(site_path)) == {"FINISHED"}
-    site = _mod(addon, "core.site").load_site(site_path)
+    site = _mod(addon, "core.plan.site").load_site(site_path)
     cams = [o for o in bpy.data.objects if o.type == "CAMERA" and o.domino.role == "PLANNED_CAMERA"]
     assert sorted(o.name for o in cams) == sorted(c.name for c in site.cameras)
     bc = _mod(addon, "bridge.cameras")

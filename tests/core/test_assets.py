@@ -1,12 +1,12 @@
-"""The embedded sample site in assets/ is what core/sample_site.py generates (so it can be rebuilt)."""
+"""The embedded sample site in assets/ is what core/sim/sample_site.py generates (so it can be rebuilt)."""
 import json
 import pathlib
 
 import cv2
 import numpy as np
 
-from domino_grid.core.sample_site import write_sample_site
-from domino_grid.core.site import load_site
+from domino_grid.core.sim.sample_site import write_sample_site
+from domino_grid.core.plan.site import load_site
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets" / "sample_site"
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from domino_grid import cli
-from domino_grid.core.synthetic import add_pixel_noise, random_oblique_view
+from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
 
 SIGMA_PX = 0.1
 

@@ -3,10 +3,10 @@ import cv2
 import numpy as np
 import pytest
 
-from domino_grid.core.camera_model import TsaiCamera, distort_radius_mm
-from domino_grid.core.conventions import image_centre_px
-from domino_grid.core.synthetic import oblique_camera_looking_at, random_oblique_view
-from domino_grid.core.transforms import look_at_cv, matrix_to_rotvec, rotvec_to_matrix
+from domino_grid.core.geometry.camera_model import TsaiCamera, distort_radius_mm
+from domino_grid.core.geometry.conventions import image_centre_px
+from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_oblique_view
+from domino_grid.core.geometry.transforms import look_at_cv, matrix_to_rotvec, rotvec_to_matrix
 
 
 def _cam(k1=0.004, pp=None, sx=1.0, size=(640, 480), pix=(0.0074, 0.0074)):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from domino_grid.cli import main
-from domino_grid.core.synthetic import PHOTO_CONDITIONS, grid_photo
+from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo
 
 KEYS = {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
 

@@ -4,10 +4,10 @@ import re
 import numpy as np
 import pytest
 
-from domino_grid.core.correspondences import (direct_correspondences, grid_symmetries,
+from domino_grid.core.calib.correspondences import (direct_correspondences, grid_symmetries,
                                               resolve_grid_correspondences)
 from domino_grid.core.errors import AmbiguityError, DegenerateViewError
-from domino_grid.core.synthetic import add_pixel_noise, random_oblique_view
+from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)
@@ -133,7 +133,7 @@ def test_direct_correspondences_drop_nan():
 
 def test_straight_down_view_needs_leftmost_dot():
     """Looking straight down the 180-degree twins share one position: only leftmost_dot decides."""
-    from domino_grid.core.synthetic import oblique_camera_looking_at
+    from domino_grid.core.sim.synthetic import oblique_camera_looking_at
     from domino_grid.core.target import GridSpec
 
     grid = GridSpec(4, 6, (-1.275, -0.573), (0.0, 0.382), (0.510, 0.0))

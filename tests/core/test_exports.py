@@ -11,17 +11,17 @@ import cv2
 import numpy as np
 import pytest
 
-from domino_grid.core.camera_model import TsaiCamera
+from domino_grid.core.geometry.camera_model import TsaiCamera
 from domino_grid.core.errors import InputError
-from domino_grid.core.exports import (COLMAP_PIXEL_OFFSET_PX, export_colmap_text, export_opencv_yaml,
+from domino_grid.core.io.exports import (COLMAP_PIXEL_OFFSET_PX, export_colmap_text, export_opencv_yaml,
                                       import_colmap_text, import_opencv_yaml, imported_result,
                                       opencv_distort_normalized, opencv_fit_error_px, opencv_radial_fit,
                                       quaternion_to_rotation, result_cameras, rotation_to_quaternion, tsai_from_opencv)
 from domino_grid.core.pipeline import calibrate_survey
-from domino_grid.core.survey_io import parse_survey
-from domino_grid.core.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
+from domino_grid.core.io.survey import parse_survey
+from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
 from domino_grid.core.target import GridSpec
-from domino_grid.core.transforms import rotvec_to_matrix
+from domino_grid.core.geometry.transforms import rotvec_to_matrix
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)

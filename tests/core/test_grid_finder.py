@@ -1,6 +1,6 @@
-"""Grid finder (core/grid_finder.py) and its synthetic photos (core/synthetic/images.py).
+"""Grid finder (core/detect/grid_finder.py) and its synthetic photos (core/sim/synthetic/images.py).
 
-All images come from core.synthetic; seeds are explicit. Tolerances are derived in comments
+All images come from core.sim.synthetic; seeds are explicit. Tolerances are derived in comments
 from the injected noise and the renderer's own accuracy.
 """
 from __future__ import annotations
@@ -10,16 +10,16 @@ import pytest
 import cv2
 
 from domino_grid.core.errors import InputError
-from domino_grid.core.grid_finder import (
+from domino_grid.core.detect.grid_finder import (
     GridDetection,
     GridFinderOptions,
     canonical_grid_order,
     find_grid,
     load_image,
 )
-from domino_grid.core.synthetic import PHOTO_CONDITIONS as CONDITIONS
-from domino_grid.core.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
-from domino_grid.core.synthetic.views import oblique_camera_looking_at
+from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS as CONDITIONS
+from domino_grid.core.sim.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
+from domino_grid.core.sim.synthetic.views import oblique_camera_looking_at
 from domino_grid.core.target import GridSpec
 
 # ----------------------------------------------------------------------------------- helpers
@@ -161,7 +161,7 @@ def test_low_contrast_far_dots_are_completed_from_the_lattice(monkeypatch):
     det = find_grid(p.image, 7, 8)
     assert det.found, det.reason
     assert _errors(det, p).max() < 0.5
-    import domino_grid.core.grid_finder as gf
+    import domino_grid.core.detect.grid_finder as gf
     monkeypatch.setattr(gf, "_complete_partial", lambda *a, **k: None)
     assert not find_grid(p.image, 7, 8).found
 
@@ -209,7 +209,7 @@ def test_refinement_that_has_not_settled_is_iterated_or_refused(monkeypatch):
     0.5 px max leaves margin and is 5x below the 2.6 px of the unsettled grid); without them
     the unsettled grid must be refused, never returned.
     """
-    import domino_grid.core.grid_finder as gf
+    import domino_grid.core.detect.grid_finder as gf
     p = photo("grazing", 3, 3, 10072)
     det = find_grid(p.image, 3, 3)
     assert det.found, det.reason
@@ -436,7 +436,7 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
     application, unique 3 x 3 blocks, growth weight table) give numpy's answers: to float64
     round-off (1e-12 relative; 1e-10 for fits whose matrix products have other shapes) where the
     arithmetic is reordered, exactly where it is not."""
-    from domino_grid.core import grid_finder as gf
+    from domino_grid.core.detect import grid_finder as gf
 
     rng = np.random.default_rng(7)
     A = rng.normal(size=(40, 8, 8)) + 8.0 * np.eye(8)

@@ -36,3 +36,22 @@ def test_no_blender_import_statement_in_core():
             if s.startswith(("import ", "from ")) and s.split()[1].split(".")[0] in BLOCKED:
                 bad.append(f"{p.relative_to(CORE)}:{i}: {s}")
     assert not bad, bad
+
+
+def test_modules_moved_out_of_the_flat_core_keep_their_old_names():
+    """Scripts and docs written against the flat core/ still import: the old name is the same module."""
+    import importlib
+
+    from domino_grid import core
+
+    for old, new in core.MOVED_MODULES.items():
+        assert importlib.import_module(f"domino_grid.core.{old}") is importlib.import_module(f"domino_grid.core.{new}")
+    from domino_grid.core.grid_finder import find_grid
+    from domino_grid.core.layout import write_dot_template
+    from domino_grid.core.leapfrog import plan_site
+    from domino_grid.core.synthetic.images import render_floor
+
+    assert find_grid.__module__ == "domino_grid.core.detect.grid_finder"
+    assert plan_site.__module__ == "domino_grid.core.plan.leapfrog"
+    assert write_dot_template.__module__ == "domino_grid.core.plan.layout"
+    assert render_floor.__module__ == "domino_grid.core.sim.synthetic.images"

@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from domino_grid.core.layout import build_lattice_map, dot_owners
-from domino_grid.core.leapfrog import (PlanOptions, TileGraph, analyse_view, classify_dots, grid_candidates,
+from domino_grid.core.plan.layout import build_lattice_map, dot_owners
+from domino_grid.core.plan.leapfrog import (PlanOptions, TileGraph, analyse_view, classify_dots, grid_candidates,
                                        plan_site, validate_plan)
-from domino_grid.core.plan_io import plan_to_dict, survey_skeleton, survey_skeleton_from_dict
-from domino_grid.core.sample_site import compact_site, sample_site
-from domino_grid.core.site import Inventory, Site, SiteCamera
-from domino_grid.core.synthetic import oblique_camera_looking_at
+from domino_grid.core.io.plan import plan_to_dict, survey_skeleton, survey_skeleton_from_dict
+from domino_grid.core.sim.sample_site import compact_site, sample_site
+from domino_grid.core.plan.site import Inventory, Site, SiteCamera
+from domino_grid.core.sim.synthetic import oblique_camera_looking_at
 
 NAIVE = PlanOptions(order="site", reuse=False, merge=False, lookahead=0)
 
@@ -258,8 +258,8 @@ def test_grid_candidates_are_full_rectangles_with_unseen_overhang():
 
 
 def test_crew_sheets_zoom_on_big_sites_and_mark_new_tiles():
-    from domino_grid.core.plan_io import _NEW_BGR, render_crew_sheet
-    from domino_grid.core.sample_site import grid_site
+    from domino_grid.core.io.plan import _NEW_BGR, render_crew_sheet
+    from domino_grid.core.sim.sample_site import grid_site
 
     site = grid_site(3, 2, seed=4)
     plan = plan_site(site, PlanOptions(order="tsp"))

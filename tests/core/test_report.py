@@ -10,9 +10,9 @@ import pytest
 from domino_grid.core.errors import InputError
 from domino_grid.core.pipeline import calibrate_survey
 from domino_grid.core.report import MAP_WIDTH_PX, REPORT_FILES_DIR, RESIDUAL_ARROW_FRACTION, write_report
-from domino_grid.core.site import site_from_dict
-from domino_grid.core.survey_io import parse_survey, write_json
-from domino_grid.core.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
+from domino_grid.core.plan.site import site_from_dict
+from domino_grid.core.io.survey import parse_survey, write_json
+from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
 from domino_grid.core.target import GridSpec
 
 IMG = (640, 480)
@@ -103,7 +103,7 @@ def test_full_report_has_every_section_and_valid_figures(tmp_path, solved):
 
 def test_world_error_is_zero_against_itself_and_sees_a_shifted_camera(tmp_path, solved):
     run, _, _ = solved
-    from domino_grid.core.exports import result_cameras
+    from domino_grid.core.io.exports import result_cameras
 
     est = result_cameras(run.result)
     html = _html(write_report(tmp_path / "a", run.result, run=run, truth=dict(est)))

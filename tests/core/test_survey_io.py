@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from domino_grid.core import survey_io
+from domino_grid.core.io import survey as survey_io
 from domino_grid.core.errors import InputError
 
 DOC = pathlib.Path(__file__).resolve().parents[2] / "docs" / "file_format.md"

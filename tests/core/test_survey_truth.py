@@ -1,9 +1,9 @@
-"""The truth of a planned survey (core.synthetic.survey_truth): tiles laid with the solver's laying
+"""The truth of a planned survey (core.sim.synthetic.survey_truth): tiles laid with the solver's laying
 error along the chain, surveyed tiles measured with their own error."""
 import numpy as np
 import pytest
 
-from domino_grid.core.synthetic import survey_as_measured, true_placements
+from domino_grid.core.sim.synthetic import survey_as_measured, true_placements
 from domino_grid.core.target import Placement, yaw_matrix
 
 L = 1.02

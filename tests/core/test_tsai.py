@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from domino_grid.core.errors import CalibrationError, DegenerateViewError
-from domino_grid.core.synthetic import add_pixel_noise, oblique_camera_looking_at, random_oblique_view
+from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, random_oblique_view
 from domino_grid.core.target import GridSpec
-from domino_grid.core.transforms import rotvec_to_matrix
-from domino_grid.core.tsai import (PARAM_NAMES, PP_NAMES, TsaiOptions, calibrate_coplanar, calibrate_points,
+from domino_grid.core.geometry.transforms import rotvec_to_matrix
+from domino_grid.core.calib.tsai import (PARAM_NAMES, PP_NAMES, TsaiOptions, calibrate_coplanar, calibrate_points,
                                    coplanar_cramer_rao, tsai_jacobian)
-from domino_grid.core.uncertainty import covariance_from_jacobian, numeric_jacobian, propagate_through
+from domino_grid.core.calib.uncertainty import covariance_from_jacobian, numeric_jacobian, propagate_through
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)
@@ -206,7 +206,7 @@ def test_monte_carlo_std_matches_prediction():
 
 def test_reaches_global_optimum_with_principal_point():
     """The best start's cost is <= every start's and <= the cost of an LM run from the truth."""
-    from domino_grid.core.tsai import _I_CX, _I_F, _I_K, _solve
+    from domino_grid.core.calib.tsai import _I_CX, _I_F, _I_K, _solve
 
     cam = _cam(k1=0.004, pp=(325.0, 236.0), distance=4.5, elevation=40.0)
     P = _grid(6, 8)

@@ -1,0 +1,150 @@
+"""Survey + per-camera Tsai outcomes -> the joint network solve (core.calib.network_solver) -> outcomes.
+
+The per-camera Tsai solutions on nominal placements are the initial guess (Pedersini et al.
+1999: SVSC before MVSC/MVMC). Photos whose per-camera solve failed are left out of the joint
+solve (they keep their failure); the joint solve's exclusions (wrong photo, knocked tile, bad
+dots) come back as faults in the result's summary and as failed cameras.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import DominoError, InputError
+from ..geometry.conventions import image_centre_px
+from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
+
+
+def grid_order_points(outcome) -> np.ndarray:
+    """(rows*cols, 2) measured pixels in the survey grid's (r, c) row-major order, NaN = not seen."""
+    grid = outcome.survey_camera.grid
+    out = np.full((grid.n_points, 2), np.nan)
+    corr = outcome.correspondences
+    idx = corr.grid_rc[:, 0] * grid.cols + corr.grid_rc[:, 1]
+    out[idx] = corr.points_px
+    return out
+
+
+def _nominal_pp(c) -> tuple[float, float]:
+    """The survey camera's nominal principal point (its ``principal_point_px``, else the image centre)."""
+    return tuple(c.principal_point_px) if c.principal_point_px is not None else image_centre_px(c.image_size_wh)
+
+
+def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
+    """The network problem of the solved photos; returns it and their outcome indices."""
+    photos, used = [], []
+    for i, o in enumerate(outcomes):
+        if o.status != "ok":
+            continue
+        c = o.survey_camera
+        if c.grid is not None:
+            ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=grid_order_points(o), grid=c.grid,
+                              step=c.step, camera_id=c.physical_camera_id, focal_length_mm=c.focal_length_mm,
+                              fit_principal_point=c.fit_principal_point,
+                              principal_point_prior_px=_nominal_pp(c))
+        else:
+            ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=o.correspondences.points_px,
+                              points_world_m=o.correspondences.points_world_m, camera_id=c.physical_camera_id,
+                              focal_length_mm=c.focal_length_mm, fit_principal_point=c.fit_principal_point,
+                              principal_point_prior_px=_nominal_pp(c))
+        photos.append(ph)
+        used.append(i)
+    return NetworkProblem(photos=tuple(photos), placements=tuple(survey.placements), target=survey.target), used
+
+
+def solve_joint(survey, outcomes, options, *, progress=None):
+    """Refine the solved cameras and all placements jointly.
+
+    Returns:
+        (outcomes, NetworkResult or None, error sentence or None). A joint solve that cannot run
+        (no photo solved, or the network cannot be determined) leaves the per-camera outcomes as
+        they are and says why; InputError (an inconsistent survey) propagates.
+    """
+    problem, used = build_problem(survey, outcomes)
+    if not problem.photos:
+        return outcomes, None, "no photo could be solved on its own, so there is no network to refine"
+    sigma = options.sigma_px if options.sigma_px is not None else survey.sigma_px
+    net_opts = NetworkOptions(sigma_px=sigma)
+    try:
+        net = solve_network(problem, net_opts, progress=progress)
+    except InputError as exc:
+        raise InputError(str(exc), path=survey.path) from None
+    except DominoError as exc:
+        return outcomes, None, f"joint solve failed, per-camera results kept: {exc}"
+    outcomes = list(outcomes)
+    faults_by_photo: dict[str, list[str]] = {}
+    for f in net.faults:
+        if f.photo:
+            faults_by_photo.setdefault(f.photo, []).append(f.message)
+    cov = net.covariance
+    for j, i in enumerate(used):
+        o = outcomes[i]
+        name = net.photo_names[j]
+        if net.photo_status[j] != "ok":
+            msg = "; ".join(faults_by_photo.get(name, [])) or "excluded by the joint solve"
+            outcomes[i] = dataclasses.replace(o, status="failed", error=f"excluded by the joint solve: {msg}")
+            continue
+        std = dict(o.std)
+        if cov is not None:
+            std.update({"position_m": cov.camera_centre_std_m[j].tolist(), "f_mm": float(cov.f_std_mm[j]),
+                        "kappa1_per_mm2": float(cov.kappa1_std_per_mm2[j])})
+        cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
+        outcomes[i] = dataclasses.replace(o, camera=net.cameras[j], std=std, camera_cov=cam_cov,
+                                          rms_px=float(net.rms_px[j]),
+                                          max_px=float(net.max_px[j]), n_points=int(net.n_points[j]))
+    return outcomes, net, None
+
+
+def network_result_parts(net) -> tuple[list[dict], dict]:
+    """(result ``placements`` list, extra ``summary`` fields) of a NetworkResult."""
+    cov = net.covariance
+    ids = list(cov.placement_ids) if cov is not None else []
+    out = []
+    for k, p in enumerate(net.placements):
+        nom = net.nominal_placements[k]
+        d = {"id": p.id, "kind": p.kind, "corner_m": list(p.corner_m), "yaw_deg": p.yaw_deg,
+             "nominal_corner_m": list(nom.corner_m), "nominal_yaw_deg": nom.yaw_deg,
+             "correction_mm": net.corrections_mm[k].tolist(), "correction_yaw_deg": float(net.corrections_yaw_deg[k]),
+             "anchor": p.id in net.anchor_ids, "surveyed": bool(p.surveyed)}
+        if cov is not None and p.id in ids:
+            q = ids.index(p.id)
+            sx, sy = cov.placement_std_m[q]
+            d.update({"std_m": float(max(sx, sy)), "std_xy_m": [float(sx), float(sy)],
+                      "std_yaw_deg": float(cov.placement_std_yaw_deg[q])})
+        out.append(d)
+    extra = {
+        "sigma_px": net.sigma_px, "sigma_estimated": net.sigma_estimated,
+        "faults": [{"kind": f.kind, "message": f.message, "photo": f.photo, "placement": f.placement,
+                    "rc": list(f.rc) if f.rc is not None else None} for f in net.faults],
+        "loop_closures": [{"placement": lc.placement, "adjoins": lc.adjoins, "n_adjoinments": lc.n_adjoinments,
+                           "gap_mm": np.asarray(lc.gap_mm).tolist(), "gap_yaw_deg": lc.gap_yaw_deg,
+                           "per_adjoinment_mm": lc.per_adjoinment_mm} for lc in net.loop_closures],
+        "anchors": list(net.anchor_ids), "warnings": list(net.warnings), "joint_iterations": net.iterations,
+    }
+    return out, extra
+
+
+def network_report_inputs(run_) -> dict | None:
+    """The ``network`` input of core.report.write_report for a pipeline run solved jointly."""
+    net = run_.network
+    if net is None:
+        return None
+    d: dict = {"placements": run_.result.get("placements", []), "residuals_px": {}, "points_px": {}}
+    for j, name in enumerate(net.photo_names):
+        res = np.asarray(net.residuals_px[j])
+        used = np.asarray(net.used[j], bool)
+        o = next(o for o in run_.cameras if o.name == name)
+        if o.survey_camera.grid is not None and o.correspondences is not None:
+            pts = grid_order_points(o)
+        else:
+            pts = o.correspondences.points_px if o.correspondences is not None else None
+        if pts is None or len(pts) != len(res):
+            continue
+        keep = used & np.all(np.isfinite(pts), axis=1)
+        d["residuals_px"][name], d["points_px"][name] = res[keep], pts[keep]
+    if net.loop_closures:
+        lc = max(net.loop_closures, key=lambda c: float(np.hypot(*c.gap_mm)))
+        d["loop_closure"] = {"gap_mm": list(lc.gap_mm), "gap_std_mm": list(lc.gap_std_mm),
+                             "n_adjoinments": lc.n_adjoinments, "per_adjoinment_mm": lc.per_adjoinment_mm}
+    return d

@@ -1,0 +1,870 @@
+"""Tsai's coplanar camera calibration, solved to the true least-squares optimum, with uncertainty.
+
+Model: Tsai 1987 / Lenz & Tsai 1988 as written in Olsen & Hoover 2001, eqs. A.1-A.17 (see
+:mod:`core.geometry.camera_model`): ``p_c = R p_w + T`` (A.3), ``X_u = f x_c / z_c`` (A.10-A.11),
+``X_u = X_d (1 + kappa1 r_d^2)`` (A.12-A.14), ``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``
+(A.15-A.17) with ``sx = 1`` (coplanar data cannot determine sx; Tsai's recommendation).
+
+Stages (:func:`calibrate_coplanar`):
+
+1. **Tsai linear stage** (Tsai 1987, two-stage technique, coplanar case: the radial alignment
+   constraint).
+   With the principal point fixed, every point gives ``X_d / Y_d = x_c / y_c``, i.e. one
+   linear equation in ``(r1, r2, Tx, r4, r5) / Ty``::
+
+       Y_d x_w r1' + Y_d y_w r2' + Y_d Tx' - X_d x_w r4' - X_d y_w r5' = X_d.
+
+   ``Ty^2`` follows from the 2x2 sub-matrix ``C = [[r1', r2'], [r4', r5']]``
+   (``Ty^2 = (S - sqrt(S^2 - 4 det(C)^2)) / (2 det(C)^2)``, ``S = |C|_F^2``); the sign of Ty is
+   the one for which a point far from the image centre has ``x_c`` with the sign of ``X_d`` and
+   ``y_c`` with that of ``Y_d``. ``r3 = sqrt(1 - r1^2 - r2^2)``, ``r6 = -sign(r1 r4 + r2 r5)
+   sqrt(1 - r4^2 - r5^2)``, row 3 = row 1 x row 2. To keep the division by Ty well posed the
+   plane origin is moved, for this stage only, to the point imaged farthest from the row
+   ``v = Cy``.
+2. **f, Tz linear** (Tsai's second linear step, here with both image axes since sx = 1):
+   ``[y_i, -Y_d] [f, Tz]^T = w_i Y_d`` and ``[x_i, -X_d] [f, Tz]^T = w_i X_d`` with
+   ``x_i = r1 x + r2 y + Tx``, ``y_i = r4 x + r5 y + Ty``, ``w_i = r7 x + r8 y``; if ``f < 0``
+   the rotation is the other root (``r3, r6, r7, r8`` change sign) and the system is solved again.
+3. **f, Tz, kappa1 nonlinear** (Tsai's second stage), R, Tx, Ty held.
+4. **Full optimisation** of every parameter (rotation, T, f, kappa1, and Cx, Cy when
+   ``fit_principal_point``), as Willson's reference implementation does, but minimising the
+   *pixel* reprojection error (the maximum-likelihood cost for Gaussian dot noise) with an
+   analytic Jacobian, Levenberg-Marquardt, Jacobian-based scaling and tight tolerances.
+
+The f-Tz valley of a planar target is flat, and published implementations stop early in it.
+We therefore run stage 4 from several starts and keep the lowest cost: the Tsai chain; a
+homography-based start with f from the orthogonality and equal norm of ``K^-1 h1, K^-1 h2``
+(as OpenCV's initialisation does); the lens guess ``f_guess_mm``; when the principal point is
+fitted, the optimum with it held at its initial value, then released; and, from the best so
+far, f scaled by ``f_start_factors`` with Tz moved along the valley. Near-duplicate starts are
+merged; the exploring runs stop at a relative tolerance of 1e-10 and the best is polished at
+1e-15. ``bench/tsai.py`` checks the kept optimum against LM runs started at the truth and at
+OpenCV's solution.
+
+Uncertainty (Pedersini, Sarti & Tubaro 1999, Eq. 15): ``C = sigma^2 (J^T J)^-1`` with J the
+Jacobian of the pixel residuals at the optimum. Parameter order (:data:`PARAM_NAMES`, then
+:data:`PP_NAMES` when the principal point is fitted)::
+
+    rot_x_rad, rot_y_rad, rot_z_rad   small rotation of the camera frame: R = exp([w]x) R_hat
+                                      (about the camera's own x, y, z axes), rad
+    tx_m, ty_m, tz_m                  t_cam_world_m, m
+    f_mm                              focal length, mm
+    kappa1_per_mm2                    (only when fit_kappa1), mm^-2
+    cx_px, cy_px                      (only when fit_principal_point), px
+
+The camera centre ``c = -R^T t`` has covariance ``A C A^T`` with ``dc/dw = -R^T [t]x``,
+``dc/dt = -R^T``.
+
+:func:`calibrate_points` also takes non-coplanar (3-D) points: the same model, optimisation and
+uncertainty, started from a normalised DLT. :func:`coplanar_cramer_rao` predicts the covariance
+of a planned view (Cramer-Rao bound) from the camera and the dots alone.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..geometry.camera_model import TsaiCamera
+from ..geometry.conventions import image_centre_px
+from ..errors import CalibrationError, DegenerateViewError
+from ..geometry.transforms import orthonormalize, rotvec_to_matrix
+from .uncertainty import covariance_from_jacobian, estimate_sigma, propagate_covariance, std_from_covariance
+
+#: Names of the fitted parameters, in covariance order (kappa1 dropped when not fitted).
+PARAM_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m", "f_mm", "kappa1_per_mm2")
+#: Appended to :data:`PARAM_NAMES` when the principal point is fitted.
+PP_NAMES = ("cx_px", "cy_px")
+
+# internal full parameter vector: [w(3), t(3), f, kappa1, cx, cy]
+_I_T = (3, 4, 5)
+_I_F, _I_K, _I_CX, _I_CY = 6, 7, 8, 9
+_ALL_NAMES = PARAM_NAMES + PP_NAMES
+
+_MIN_POINTS = 5
+#: sigma (px) used to weight the f prior until the residuals give an estimate
+_PRIOR_SIGMA_REF_PX = 0.2
+#: LM tolerance of the exploring starts; the best is then polished at 1e-15
+_EXPLORE_TOL = 1e-10
+_NEWTON_MAX = 30
+
+
+@dataclass(frozen=True)
+class TsaiOptions:
+    """Options of :func:`calibrate_coplanar` / :func:`calibrate_points`.
+
+    Attributes:
+        f_guess_mm: nominal focal length (mm), used as an extra start and as the fallback
+            when f cannot be estimated linearly. None: starts from the data alone.
+        f_prior_std_mm: when set (with ``f_guess_mm``), a Gaussian prior f ~ N(f_guess_mm,
+            f_prior_std_mm^2) enters the cost and the covariance (one more residual
+            ``sigma_px (f - f_guess) / f_prior_std_mm``); this makes near-frontal views solvable.
+        principal_point_px: (Cx, Cy) px: the fixed value, or the initial one when
+            ``fit_principal_point``. None: the image centre ((W - 1) / 2, (H - 1) / 2).
+        fit_principal_point: also estimate (Cx, Cy) in the full optimisation.
+        fit_kappa1: estimate kappa1 (else it stays at ``kappa1_guess_per_mm2``).
+        kappa1_guess_per_mm2: initial (or fixed) kappa1, mm^-2.
+        sigma_px: per-coordinate dot localisation std (px) for the covariance. None: estimated
+            from the residuals, ``sqrt(SSR / (2N - n_params))``.
+        multistart: run the full optimisation from several starts and keep the best.
+        f_start_factors: extra starts with f scaled by these factors (Tz moved with it).
+        max_rel_std_f: frontal-view test: the view is degenerate when the predicted relative std
+            of f, at ``max(sigma, sigma_floor_px)``, exceeds this (f and Tz not separable).
+        sigma_floor_px: lowest sigma used by the frontal-view test (noise-free data has none).
+        check_outliers: raise when some points have wild residuals (names them).
+        outlier_threshold_px: residual norm above which a point is an outlier. None: automatic,
+            ``max(5 px, 10 * robust sigma)``.
+        max_rms_px: raise when the fit's RMS exceeds this (correspondences probably wrong).
+        require_above_plane: raise if the camera lies on the -Z side of the target plane
+            (a floor target seen from below means mirrored correspondences).
+        max_nfev: evaluation limit of each Levenberg-Marquardt run.
+        full_optimization: False stops after stage 3 (Tsai's classical two-stage solution, as
+            Olsen & Hoover used it; single start, R, Tx, Ty from the linear stage): for comparison.
+    """
+
+    f_guess_mm: float | None = None
+    f_prior_std_mm: float | None = None
+    principal_point_px: tuple[float, float] | None = None
+    fit_principal_point: bool = False
+    fit_kappa1: bool = True
+    kappa1_guess_per_mm2: float = 0.0
+    sigma_px: float | None = None
+    multistart: bool = True
+    f_start_factors: tuple[float, ...] = (0.6, 1.6)
+    max_rel_std_f: float = 0.05
+    sigma_floor_px: float = 0.1
+    check_outliers: bool = True
+    outlier_threshold_px: float | None = None
+    max_rms_px: float = 5.0
+    require_above_plane: bool = False
+    max_nfev: int = 400
+    full_optimization: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class TsaiResult:
+    """Result of :func:`calibrate_coplanar`.
+
+    Attributes:
+        camera: the calibrated camera (sx = 1).
+        residuals_px: (N, 2) observed minus predicted pixels.
+        rms_px: sqrt(mean over points of |residual|^2) (OpenCV's RMS convention), px.
+        max_px: largest residual norm, px.
+        n_points: N.
+        sigma_px: per-coordinate noise std used for the covariance (given or estimated), px.
+        sigma_estimated: True when sigma_px was estimated from the residuals.
+        param_names: names of the fitted parameters, in covariance order (module docstring).
+        covariance: (n, n) a-posteriori covariance sigma^2 (J^T J)^-1 (Pedersini Eq. 15).
+        std: (n,) standard deviations of the parameters (units as in ``param_names``).
+        position_covariance_m2: (3, 3) covariance of the camera centre, m^2.
+        position_std_m: (3,) std of the camera centre along world X, Y, Z, m.
+        cost: 0.5 * sum of squared pixel residuals (scipy's cost; plus the f prior's whitened
+            residual when ``f_prior_std_mm`` is set), px^2.
+        tilt_deg: angle between the optical axis and the world Z axis, i.e. the normal of a
+            target plane z = const (0 = frontal).
+        start_labels: the starts of the full optimisation.
+        start_costs: the cost each start converged to (the best is ``cost``).
+    """
+
+    camera: TsaiCamera
+    residuals_px: np.ndarray
+    rms_px: float
+    max_px: float
+    n_points: int
+    sigma_px: float
+    sigma_estimated: bool
+    param_names: tuple[str, ...]
+    covariance: np.ndarray
+    std: np.ndarray
+    position_covariance_m2: np.ndarray
+    position_std_m: np.ndarray
+    cost: float
+    tilt_deg: float
+    start_labels: tuple[str, ...]
+    start_costs: tuple[float, ...]
+
+    def std_of(self, name: str) -> float:
+        """Std of one parameter by name (see ``param_names``); 0.0 for a parameter held fixed."""
+        if name in self.param_names:
+            return float(self.std[self.param_names.index(name)])
+        if name in _ALL_NAMES:
+            return 0.0
+        raise KeyError(f"unknown parameter {name!r}; use one of {', '.join(_ALL_NAMES)}")
+
+    def std_dict(self) -> dict:
+        """The result JSON's ``std`` block (CONTRACT.md), plus the principal point when fitted."""
+        d = {"position_m": self.position_std_m.tolist(), "f_mm": self.std_of("f_mm"),
+             "kappa1_per_mm2": self.std_of("kappa1_per_mm2")}
+        if "cx_px" in self.param_names:
+            d["principal_point_px"] = [self.std_of("cx_px"), self.std_of("cy_px")]
+        return d
+
+
+# ---------------------------------------------------------------------------------- model
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 3) cross-product matrices (or (3,) -> (3, 3))."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """SO(3) left Jacobian J_l(w): d/dw exp([w]) v = -[exp([w]) v]x J_l(w)."""
+    th = float(np.linalg.norm(w))
+    K = _skew(w)
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return np.eye(3) + (1 - np.cos(th)) / th**2 * K + (th - np.sin(th)) / th**3 * (K @ K)
+
+
+def _distort(xu: np.ndarray, yu: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undistorted sensor coords -> distorted (A.12-A.14 inverted) and r_d^2.
+
+    Solves ``k r^3 + r - r_u = 0``. For ``k > 0`` the single real root is Cardano's
+    ``r = 2 / sqrt(3k) sinh(asinh(1.5 r_u sqrt(3k)) / 3)``, polished by one Newton step; for
+    ``k < 0`` Newton from ``r_u / (1 + k r_u^2)``, clamped at the fold of the model
+    (``r = 1 / sqrt(-3k)``, no solution beyond it), which keeps residuals finite (and large) so
+    the optimiser steps back.
+    """
+    ru2 = xu * xu + yu * yu
+    if k == 0.0:
+        return xu, yu, ru2
+    ru = np.sqrt(ru2)
+    if k > 0:
+        s3k = np.sqrt(3.0 * k)
+        r = (2.0 / s3k) * np.sinh(np.arcsinh(1.5 * s3k * ru) / 3.0)
+        r2 = r * r
+        r = r - (k * r2 * r + r - ru) / (3.0 * k * r2 + 1.0)
+    else:
+        # pincushion: r_u <= r_d <= fold; Newton from r_u is monotone on that bracket
+        r_fold = 1.0 / np.sqrt(-3.0 * k)
+        r = np.minimum(ru, r_fold)
+        tol = 1e-15 * (1.0 + float(ru.max(initial=0.0)))
+        for _ in range(_NEWTON_MAX):
+            r2 = r * r
+            step = (k * r2 * r + r - ru) / np.maximum(3.0 * k * r2 + 1.0, 1e-12)
+            r = np.clip(r - step, np.minimum(ru, r_fold), r_fold)
+            if float(np.abs(step).max(initial=0.0)) < tol:
+                break
+    s = np.where(ru > 0, r / np.where(ru > 0, ru, 1.0), 1.0)
+    return s * xu, s * yu, r * r
+
+
+def _predict(p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float],
+             want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Pixels (N, 2) of world points P (N, 3) and optionally d(u, v)/d(full params) (N, 2, 10).
+
+    Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy]`` with ``R = exp([w]x) R0``.
+    Jacobian by the chain rule: ``d(X_d, Y_d)/d(X_u, Y_u) = A^-1`` with
+    ``A = a I + 2 kappa1 d d^T`` (``a = 1 + kappa1 r_d^2``, ``d = (X_d, Y_d)``) from A.12-A.14,
+    ``d(X_d, Y_d)/d kappa1 = -A^-1 r_d^2 d``, ``d p_c / d w = -[R P]x J_l(w)``.
+    """
+    w, t, f, k, cx, cy = p[0:3], p[3:6], p[_I_F], p[_I_K], p[_I_CX], p[_I_CY]
+    R = rotvec_to_matrix(w) @ R0 if np.any(w) else R0
+    q = P @ R.T
+    x, y, z = q[:, 0] + t[0], q[:, 1] + t[1], q[:, 2] + t[2]
+    iz = 1.0 / z
+    xn, yn = x * iz, y * iz
+    xu, yu = f * xn, f * yn
+    xd, yd, rd2 = _distort(xu, yu, k)
+    dx, dy = pix_mm
+    uv = np.empty((len(P), 2))
+    uv[:, 0] = xd / dx + cx
+    uv[:, 1] = yd / dy + cy
+    if not want_jac:
+        return uv, None
+    n = len(P)
+    a = 1.0 + k * rd2
+    ia = 1.0 / a
+    b = 2.0 * k * ia / (a + 2.0 * k * rd2)
+    # A^-1 = I / a - b d d^T, rows scaled by 1/dx, 1/dy
+    bxy = b * xd * yd
+    a00 = (ia - b * xd * xd) / dx
+    a01 = -bxy / dx
+    a10 = -bxy / dy
+    a11 = (ia - b * yd * yd) / dy
+    J = np.empty((n, 2, 10))
+    # d(u, v)/d f and G = d(u, v)/d p_c = A^-1 f [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]
+    fz = f * iz
+    jf0 = a00 * xn + a01 * yn
+    jf1 = a10 * xn + a11 * yn
+    for row, (g0, g1, jf) in enumerate(((a00 * fz, a01 * fz, jf0), (a10 * fz, a11 * fz, jf1))):
+        g2 = -jf * fz
+        J[:, row, 3] = g0
+        J[:, row, 4] = g1
+        J[:, row, 5] = g2
+        J[:, row, _I_F] = jf
+        # d p_c / d w = -[q]x J_l(w); for a row g of G, g (-[q]x) = (q x g)^T
+        J[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
+        J[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
+        J[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
+    if np.any(w):
+        J[:, :, 0:3] = J[:, :, 0:3] @ _left_jacobian(w)
+    c = -rd2 * (ia - b * rd2)
+    J[:, 0, _I_K] = c * xd / dx
+    J[:, 1, _I_K] = c * yd / dy
+    J[:, 0, _I_CX] = 1.0
+    J[:, 0, _I_CY] = 0.0
+    J[:, 1, _I_CX] = 0.0
+    J[:, 1, _I_CY] = 1.0
+    return uv, J
+
+
+class _Problem:
+    """Pixel residuals (pred - obs, flattened) over the free parameter indices.
+
+    With ``prior = (f0, weight)`` one more residual ``weight * (f - f0)`` is appended (a
+    Gaussian prior on f: ``weight = sigma_px / f_prior_std_mm``).
+    """
+
+    def __init__(self, P, obs, pix_mm, R0, p0, free, prior=None):
+        self.P, self.obs, self.pix_mm, self.R0 = P, obs.ravel(), pix_mm, R0
+        self.p0 = np.array(p0, dtype=float)
+        self.free = np.asarray(free, dtype=int)
+        self.prior = prior if (prior is not None and _I_F in free) else None
+        self._f_col = int(np.flatnonzero(self.free == _I_F)[0]) if self.prior is not None else -1
+
+    def full(self, x):
+        p = self.p0.copy()
+        p[self.free] = x
+        return p
+
+    def fun(self, x):
+        p = self.full(x)
+        uv, _ = _predict(p, self.R0, self.P, self.pix_mm, False)
+        r = uv.ravel() - self.obs
+        if self.prior is not None:
+            r = np.append(r, self.prior[1] * (p[_I_F] - self.prior[0]))
+        return np.where(np.isfinite(r), r, 1e6)
+
+    def jac(self, x):
+        _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
+        J = J.reshape(-1, 10)[:, self.free]
+        if self.prior is not None:
+            row = np.zeros((1, len(self.free)))
+            row[0, self._f_col] = self.prior[1]
+            J = np.vstack([J, row])
+        return np.where(np.isfinite(J), J, 0.0)
+
+
+def _solve(P, obs, pix_mm, R0, p0, free, max_nfev, prior=None, tol=1e-15) -> tuple[np.ndarray, np.ndarray, float]:
+    """Levenberg-Marquardt over ``free`` (MINPACK, Jacobian scaling, tolerances at machine
+    precision so it does not stop early in the flat f-Tz valley).
+
+    Returns:
+        (R, full parameter vector with the rotation folded into R (w = 0), cost 0.5 |r|^2).
+    """
+    prob = _Problem(P, obs, pix_mm, R0, p0, free, prior)
+    x0 = prob.p0[prob.free]
+    res = least_squares(prob.fun, x0, jac=prob.jac, method="lm", x_scale="jac",
+                        ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev)
+    p = prob.full(res.x)
+    R = orthonormalize(rotvec_to_matrix(p[0:3]) @ R0)
+    p[0:3] = 0.0
+    return R, p, float(res.cost)
+
+
+# ---------------------------------------------------------------------------------- linear stages
+def _tsai_linear_rt(xy: np.ndarray, Xd: np.ndarray, Yd: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Tsai's radial-alignment stage (coplanar, sx = 1): returns (R (3, 3), Tx, Ty).
+
+    ``xy`` (N, 2) plane coordinates (origin already moved so that Ty is not ~0), ``Xd, Yd`` the
+    distorted sensor coordinates (mm) relative to the principal point.
+    """
+    A = np.column_stack([Yd * xy[:, 0], Yd * xy[:, 1], Yd, -Xd * xy[:, 0], -Xd * xy[:, 1]])
+    sol, *_ = np.linalg.lstsq(A, Xd, rcond=None)
+    r1p, r2p, txp, r4p, r5p = sol
+    S = r1p**2 + r2p**2 + r4p**2 + r5p**2
+    det = r1p * r5p - r4p * r2p
+    if abs(det) > 1e-12 * max(S, 1e-300):
+        Ty2 = (S - np.sqrt(max(S**2 - 4.0 * det**2, 0.0))) / (2.0 * det**2)
+    else:  # a full row or column of C is zero (Tsai 1987, footnote): Ty^2 = 1 / (sum of the rest)
+        nz = [v for v in (r1p, r2p, r4p, r5p) if abs(v) > 1e-12 * np.sqrt(S)]
+        Ty2 = 1.0 / float(np.sum(np.square(nz)))
+    Ty = np.sqrt(Ty2)
+    # sign of Ty: the point farthest from the image centre must image on the same side
+    i = int(np.argmax(Xd**2 + Yd**2))
+    r1, r2, tx, r4, r5 = r1p * Ty, r2p * Ty, txp * Ty, r4p * Ty, r5p * Ty
+    xc = r1 * xy[i, 0] + r2 * xy[i, 1] + tx
+    yc = r4 * xy[i, 0] + r5 * xy[i, 1] + Ty
+    if np.sign(xc) != np.sign(Xd[i]) or np.sign(yc) != np.sign(Yd[i]):
+        Ty = -Ty
+        r1, r2, tx, r4, r5 = -r1, -r2, -tx, -r4, -r5
+    r3 = np.sqrt(max(1.0 - r1**2 - r2**2, 0.0))
+    r6 = -np.sign(r1 * r4 + r2 * r5) * np.sqrt(max(1.0 - r4**2 - r5**2, 0.0))
+    row1 = np.array([r1, r2, r3])
+    row2 = np.array([r4, r5, r6])
+    R = orthonormalize(np.vstack([row1, row2, np.cross(row1, row2)]))
+    return R, float(tx), float(Ty)
+
+
+def _f_tz_linear(R: np.ndarray, tx: float, ty: float, xy: np.ndarray, Xd: np.ndarray,
+                 Yd: np.ndarray) -> tuple[float, float]:
+    """Tsai's linear estimate of (f, Tz), both image axes (sx = 1)."""
+    xi = R[0, 0] * xy[:, 0] + R[0, 1] * xy[:, 1] + tx
+    yi = R[1, 0] * xy[:, 0] + R[1, 1] * xy[:, 1] + ty
+    wi = R[2, 0] * xy[:, 0] + R[2, 1] * xy[:, 1]
+    A = np.vstack([np.column_stack([yi, -Yd]), np.column_stack([xi, -Xd])])
+    b = np.concatenate([wi * Yd, wi * Xd])
+    (f, tz), *_ = np.linalg.lstsq(A, b, rcond=None)
+    return float(f), float(tz)
+
+
+def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Normalised DLT homography (3, 3) mapping src (N, 2) to dst (N, 2)."""
+    def norm(p):
+        c = p.mean(0)
+        s = np.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-300)
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+    Ts, Td = norm(src), norm(dst)
+    s = (np.column_stack([src, np.ones(len(src))]) @ Ts.T)[:, :2]
+    d = (np.column_stack([dst, np.ones(len(dst))]) @ Td.T)[:, :2]
+    n = len(s)
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:2], A[0::2, 2] = s, 1.0
+    A[0::2, 6:8], A[0::2, 8] = -d[:, :1] * s, -d[:, 0]
+    A[1::2, 3:5], A[1::2, 5] = s, 1.0
+    A[1::2, 6:8], A[1::2, 8] = -d[:, 1:] * s, -d[:, 1]
+    H = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
+    return np.linalg.inv(Td) @ H @ Ts
+
+
+def _f_from_homography(H: np.ndarray) -> float | None:
+    """Focal length (H's output units) from the orthogonality and equal norm of K^-1 h1, K^-1 h2."""
+    (a1, b1, c1), (a2, b2, c2) = H[:, 0], H[:, 1]
+    A = np.array([a1 * a2 + b1 * b2, a1**2 + b1**2 - a2**2 - b2**2])
+    y = -np.array([c1 * c2, c1**2 - c2**2])
+    den = float(A @ A)
+    if den <= 0:
+        return None
+    inv_f2 = float(A @ y) / den
+    if not np.isfinite(inv_f2) or inv_f2 <= 0:
+        return None
+    return float(1.0 / np.sqrt(inv_f2))
+
+
+def _pose_from_homography(H: np.ndarray, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of the plane z = 0 from a plane -> sensor (mm) homography and f."""
+    M = np.diag([1.0 / f, 1.0 / f, 1.0]) @ H
+    lam = 2.0 / (np.linalg.norm(M[:, 0]) + np.linalg.norm(M[:, 1]))
+    if lam * M[2, 2] < 0:
+        lam = -lam
+    r1, r2 = lam * M[:, 0], lam * M[:, 1]
+    R = orthonormalize(np.column_stack([r1, r2, np.cross(r1, r2)]))
+    return R, lam * M[:, 2]
+
+
+# ---------------------------------------------------------------------------------- public API
+def _check_inputs(points_world_m, points_px, allow_3d: bool = False):
+    """Validated (P (N, 3), uv (N, 2), z0 or None when the points are not coplanar)."""
+    P = np.asarray(points_world_m, dtype=float)
+    uv = np.asarray(points_px, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"points_world_m must be (N, 3), got shape {P.shape}")
+    uv = uv.reshape(-1, 2) if uv.ndim >= 2 and uv.shape[-1] == 2 else uv
+    if uv.ndim != 2 or uv.shape != (len(P), 2):
+        raise ValueError(f"points_px must be (N, 2) matching points_world_m (N = {len(P)}), got {uv.shape}")
+    bad = np.flatnonzero(~(np.all(np.isfinite(P), axis=1) & np.all(np.isfinite(uv), axis=1)))
+    if bad.size:
+        raise CalibrationError(
+            f"points {', '.join(map(str, bad[:10]))}{'...' if bad.size > 10 else ''} are NaN or infinite "
+            "(dots not found?): drop them before calibrating (resolve_grid_correspondences does)")
+    n = len(P)
+    if n < _MIN_POINTS:
+        raise DegenerateViewError(
+            f"only {n} points: need at least a 3x3 grid (9 dots; 5 is the bare minimum) to calibrate a camera")
+    z0 = float(np.median(P[:, 2]))
+    span = float(np.max(np.ptp(P[:, :2], axis=0)))
+    if np.max(np.abs(P[:, 2] - z0)) > 1e-6 * max(span, 1.0):
+        if not allow_3d:
+            raise CalibrationError(
+                "calibrate_coplanar needs points on one horizontal plane z = const; these have z from "
+                f"{P[:, 2].min():.4g} to {P[:, 2].max():.4g} m (use calibrate_points for 3-D points)")
+        sv3 = np.linalg.svd(P - P.mean(0), compute_uv=False)
+        if sv3[2] < 1e-3 * sv3[0]:
+            raise CalibrationError(
+                "the points lie (nearly) on one tilted plane: calibrate_points handles horizontal planes "
+                "z = const or well-spread 3-D points only")
+        if n < 6:
+            raise DegenerateViewError(f"only {n} non-coplanar points: need at least 6 (better 12 or more)")
+        return P, _check_image_spread(uv), None
+    sv = np.linalg.svd(P[:, :2] - P[:, :2].mean(0), compute_uv=False)
+    if sv[1] < 1e-3 * max(sv[0], 1e-300) or sv[0] == 0:
+        raise DegenerateViewError(
+            f"the {n} points are collinear (or coincide): need at least a 3x3 grid of dots, not a single row")
+    return P, _check_image_spread(uv), z0
+
+
+def _check_image_spread(uv):
+    svi = np.linalg.svd(uv - uv.mean(0), compute_uv=False)
+    if svi[1] < 1e-3 * max(svi[0], 1e-300):
+        raise DegenerateViewError(
+            "the dots' images are collinear: the target plane passes through the camera centre "
+            "(edge-on view); tilt the camera or the grid so the grid is seen as an area")
+    return uv
+
+
+def _position_cov(R, t, C_pose6):
+    A = np.hstack([-R.T @ _skew(t), -R.T])
+    return propagate_covariance(C_pose6, A)
+
+
+def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Starting points (label, R, full params): Tsai's linear chain, homography, lens guess."""
+    dx, dy = pix
+    Xd = (uv[:, 0] - cx0) * dx
+    Yd = (uv[:, 1] - cy0) * dy
+    fac = 1.0 + k0 * (Xd**2 + Yd**2)
+    Xu, Yu = Xd * fac, Yd * fac
+    xy = P[:, :2]
+    starts = []
+
+    def add(label, R, t_plane, f):
+        t = np.asarray(t_plane, dtype=float) - z0 * R[:, 2]   # plane z = z0 -> world frame
+        c = -R.T @ t
+        for _, R2, p2 in starts:   # merge near-duplicates (2% in f and in the camera centre)
+            c2 = -R2.T @ p2[3:6]
+            if abs(f - p2[_I_F]) < 0.02 * f and np.linalg.norm(c - c2) < 0.02 * np.linalg.norm(c2 - P.mean(0)):
+                return
+        starts.append((label, R, np.array([0, 0, 0, *t, f, k0, cx0, cy0], dtype=float)))
+
+    with np.errstate(all="ignore"):
+        # Tsai chain: linear R, Tx, Ty (origin moved off the row v = Cy), then linear f, Tz
+        io = int(np.argmax(np.abs(Yu)))
+        xy_s = xy - xy[io]
+        try:
+            R, tx, ty = _tsai_linear_rt(xy_s, Xu, Yu)
+            f, tz = _f_tz_linear(R, tx, ty, xy_s, Xu, Yu)
+            if f < 0:   # the other root of r3 (Tsai 1987): r3, r6, r7, r8 change sign
+                R = R * np.array([[1, 1, -1], [1, 1, -1], [-1, -1, 1]])
+                f, tz = _f_tz_linear(R, tx, ty, xy_s, Xu, Yu)
+            if np.isfinite(f) and f > 0 and tz > 0:
+                add("tsai", R, np.array([tx, ty, tz]) - R[:, :2] @ xy[io], f)
+        except (np.linalg.LinAlgError, ValueError, ZeroDivisionError):
+            pass
+        # homography: f from the orthogonality of K^-1 h1, K^-1 h2; and the lens guess
+        try:
+            H = _homography(xy, np.column_stack([Xu, Yu]))
+            for label, fv in (("homography", _f_from_homography(H)), ("f_guess", o.f_guess_mm)):
+                if fv is not None and np.isfinite(fv) and fv > 0:
+                    Rh, th = _pose_from_homography(H, float(fv))
+                    if np.all(np.isfinite(th)) and np.all(np.isfinite(Rh)):
+                        add(label, Rh, th, float(fv))
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+    return starts
+
+
+def _dlt_starts(P, uv, pix, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Non-coplanar start: normalised DLT world -> sensor mm (about the principal point), then
+    RQ: ``M[:, :3] = K R`` with K upper triangular; f = mean of K's diagonal (sx = 1, no skew)."""
+    dx, dy = pix
+    Xd = (uv[:, 0] - cx0) * dx
+    Yd = (uv[:, 1] - cy0) * dy
+    fac = 1.0 + k0 * (Xd**2 + Yd**2)
+    x = np.column_stack([Xd * fac, Yd * fac])
+    c3, c2 = P.mean(0), x.mean(0)
+    s3 = np.sqrt(3.0) / np.mean(np.linalg.norm(P - c3, axis=1))
+    s2 = np.sqrt(2.0) / np.mean(np.linalg.norm(x - c2, axis=1))
+    T3 = np.diag([s3, s3, s3, 1.0])
+    T3[:3, 3] = -s3 * c3
+    T2 = np.diag([s2, s2, 1.0])
+    T2[:2, 2] = -s2 * c2
+    Pn = np.column_stack([(P - c3) * s3, np.ones(len(P))])
+    xn = (x - c2) * s2
+    A = np.zeros((2 * len(P), 12))
+    A[0::2, 0:4] = Pn
+    A[0::2, 8:12] = -xn[:, :1] * Pn
+    A[1::2, 4:8] = Pn
+    A[1::2, 8:12] = -xn[:, 1:] * Pn
+    M = np.linalg.inv(T2) @ np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 4) @ T3
+    if np.mean(P @ M[2, :3] + M[2, 3]) < 0:      # points in front: positive depth
+        M = -M
+    # RQ decomposition of M[:, :3] via QR of the flipped transpose
+    F = np.flipud(np.eye(3))
+    Q, Rr = np.linalg.qr((F @ M[:, :3]).T)
+    K = F @ Rr.T @ F
+    R = F @ Q.T
+    D = np.diag(np.sign(np.diag(K)))
+    K, R = K @ D, D @ R
+    scale = K[2, 2]
+    if not np.isfinite(scale) or abs(scale) < 1e-300:
+        return []
+    K = K / scale
+    t = np.linalg.solve(K, M[:, 3] / scale)
+    if np.linalg.det(R) < 0:
+        R, t = -R, -t
+    f = 0.5 * (K[0, 0] + K[1, 1])
+    if not (np.isfinite(f) and f > 0):
+        return []
+    R = orthonormalize(R)
+    out = [("dlt", R, np.array([0, 0, 0, *t, f, k0, cx0, cy0], dtype=float))]
+    if o.f_guess_mm:
+        a = float(o.f_guess_mm) / f
+        depth = float(np.mean((P @ R.T + t)[:, 2]))
+        tg = t + np.array([0.0, 0.0, (a - 1.0) * depth])
+        out.append(("f_guess", R, np.array([0, 0, 0, *tg, o.f_guess_mm, k0, cx0, cy0], dtype=float)))
+    return out
+
+
+def calibrate_points(points_world_m: np.ndarray, points_px: np.ndarray, *, image_size_wh, pixel_size_mm,
+                     options: TsaiOptions = TsaiOptions()) -> TsaiResult:
+    """Calibrate one camera from any correspondences: coplanar (z = const) or 3-D.
+
+    Coplanar points go to :func:`calibrate_coplanar`. Well-spread 3-D points are solved with the
+    same Tsai model (sx = 1) and the same full optimisation, multistart and uncertainty, started
+    from a normalised DLT instead of Tsai's coplanar linear stage (Tsai's non-coplanar variant
+    would also estimate sx; we keep sx = 1, the pixel pitch being known).
+
+    Args / Returns / Raises: as :func:`calibrate_coplanar` (at least 6 points when 3-D).
+    """
+    return _calibrate(points_world_m, points_px, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm,
+                      options=options, allow_3d=True)
+
+
+def calibrate_coplanar(points_world_m: np.ndarray, points_px: np.ndarray, *, image_size_wh,
+                       pixel_size_mm, options: TsaiOptions = TsaiOptions()) -> TsaiResult:
+    """Calibrate one camera from coplanar correspondences (Tsai 1987 / Lenz-Tsai 1988, sx = 1).
+
+    Stages and equations: module docstring. The full optimisation is run from every start
+    (several unless ``options.multistart`` is False) and the lowest cost is kept.
+
+    Args:
+        points_world_m: (N, 3) world points, metres, all on one plane z = const (the floor).
+        points_px: (N, 2) their observed (distorted) pixels, (0, 0) = centre of the top-left pixel.
+        image_size_wh: (W, H) px.
+        pixel_size_mm: (dx', dy) effective pixel size, mm (Tsai's A.17).
+        options: :class:`TsaiOptions`.
+
+    Returns:
+        :class:`TsaiResult` (camera, residuals, covariance in the order of ``param_names``).
+
+    Raises:
+        DegenerateViewError: fewer than 5 points, collinear points, a target nearly parallel to
+            the image plane or too small in the view (f and Tz not separable), an edge-on view.
+        CalibrationError: NaN points, wild outliers (named), a poor fit (wrong correspondences),
+            a principal point that one view cannot determine, or, with ``require_above_plane``,
+            a camera below the target plane.
+    """
+    return _calibrate(points_world_m, points_px, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm,
+                      options=options, allow_3d=False)
+
+
+def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, options: TsaiOptions,
+               allow_3d: bool) -> TsaiResult:
+    o = options
+    P, uv, z0 = _check_inputs(points_world_m, points_px, allow_3d)
+    coplanar = z0 is not None
+    n = len(P)
+    dx, dy = (float(v) for v in np.broadcast_to(np.asarray(pixel_size_mm, dtype=float), (2,)))
+    pix = (dx, dy)
+    image_size_wh = tuple(int(v) for v in image_size_wh)
+    cx0, cy0 = image_centre_px(image_size_wh) if o.principal_point_px is None else o.principal_point_px
+    k0 = float(o.kappa1_guess_per_mm2)
+    free = list(range(6)) + [_I_F] + ([_I_K] if o.fit_kappa1 else []) + \
+        ([_I_CX, _I_CY] if o.fit_principal_point else [])
+    if 2 * n <= len(free):
+        raise DegenerateViewError(
+            f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid")
+    use_prior = o.f_prior_std_mm is not None
+    if use_prior and (o.f_guess_mm is None or not o.f_prior_std_mm > 0):
+        raise ValueError("f_prior_std_mm needs f_guess_mm and must be positive")
+    sigma_w = float(o.sigma_px) if o.sigma_px is not None else _PRIOR_SIGMA_REF_PX
+
+    def prior(sig):
+        return (float(o.f_guess_mm), sig / float(o.f_prior_std_mm)) if use_prior else None
+
+    starts = (_initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar
+              else _dlt_starts(P, uv, pix, cx0, cy0, k0, o))
+    if not starts:
+        raise DegenerateViewError(
+            "f and Tz cannot be separated: the grid is (nearly) parallel to the image plane; tilt the "
+            "camera or the grid at least 30 degrees from frontal, or give focal_length_mm")
+
+    # stage 3 (f, Tz, kappa1; R, Tx, Ty held) for Tsai's chain, then stage 4 (all) per start
+    stage3 = [_I_T[2], _I_F] + ([_I_K] if o.fit_kappa1 else [])
+    runs: list[tuple[str, np.ndarray, np.ndarray, float]] = []
+
+    no_pp = [i for i in free if i not in (_I_CX, _I_CY)]
+
+    def run_from(label, R, p, staged, hold_pp=False):
+        if staged:
+            R3, p3, c3 = _solve(P, uv, pix, R, p, stage3, o.max_nfev, prior(sigma_w),
+                                tol=_EXPLORE_TOL if o.full_optimization else 1e-15)
+            if p3[_I_F] > 0 and np.all(np.isfinite(p3)):
+                R, p = R3, p3
+            if not o.full_optimization:
+                runs.append((label, R, p, c3))
+                return
+        if hold_pp:   # first the optimum with the principal point held at its initial value
+            R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
+        R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
+        if np.isfinite(c4) and p4[_I_F] > 0 and np.all((P @ R4.T + p4[3:6])[:, 2] > 0):
+            runs.append((label, R4, p4, c4))
+
+    single = not (o.multistart and o.full_optimization)
+    for label, R, p in starts:
+        run_from(label, R, p, staged=(label == "tsai"))
+        if single and runs:       # single start: the first one that converges
+            break
+    if o.fit_principal_point and not single and starts:
+        label, R, p = starts[0]
+        run_from("pp held, then free", R, p, staged=(label == "tsai"), hold_pp=True)
+    if o.multistart and o.full_optimization and runs:
+        # move along the f-Tz valley: f scaled, camera moved along its axis to keep the scale
+        _, Rb, pb, _ = min(runs, key=lambda r: r[3])
+        depth = float(np.mean((P @ Rb.T + pb[3:6])[:, 2]))
+        for a in o.f_start_factors:
+            p = pb.copy()
+            p[_I_F] *= a
+            p[_I_T[2]] += (a - 1.0) * depth
+            run_from(f"f x {a:g}", Rb, p, staged=False)
+    if not runs:
+        raise DegenerateViewError(
+            "no start converged to a camera in front of the grid: the grid is (nearly) parallel to the "
+            "image plane or the points are wrong; tilt the camera or the grid at least 30 degrees from frontal")
+    label, R, p, cost = min(runs, key=lambda r: r[3])
+    if o.full_optimization:   # polish the best start at machine precision (flat f-Tz valley)
+        R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w))
+
+    # -- residual checks
+    uv_pred, J = _predict(p, R, P, pix, True)
+    resid = uv - uv_pred
+    norms = np.linalg.norm(resid, axis=1)
+    rms = float(np.sqrt(np.mean(norms**2)))
+    if o.check_outliers:
+        sig_rob = float(np.median(norms)) / 1.1774          # median of a 2-D Rayleigh = 1.1774 sigma
+        thr = o.outlier_threshold_px if o.outlier_threshold_px is not None else max(5.0, 10.0 * sig_rob)
+        bad = np.flatnonzero(norms > thr)
+        if bad.size and bad.size <= max(1, n // 3):
+            worst = bad[np.argsort(-norms[bad])]
+            lst = ", ".join(f"{i} ({norms[i]:.1f} px)" for i in worst[:8])
+            raise CalibrationError(
+                f"{bad.size} of {n} points do not fit (residual > {thr:.1f} px): point {lst}; median residual "
+                f"{np.median(norms):.2f} px. These dots are misdetected or their world coordinates are wrong: "
+                "check the photo, rows/cols and the grid's origin/steps, or drop those points")
+    if rms > o.max_rms_px:
+        raise CalibrationError(
+            f"the fit is poor (RMS {rms:.1f} px over {n} points, max {norms.max():.1f} px): the correspondences "
+            "are probably wrong (grid rows/cols swapped or steps wrong) or the lens is not Tsai-like")
+    cam = TsaiCamera(f_mm=p[_I_F], kappa1_per_mm2=p[_I_K], principal_point_px=(p[_I_CX], p[_I_CY]), sx=1.0,
+                     pixel_size_mm=pix, image_size_wh=image_size_wh, R_cam_world=R, t_cam_world_m=p[3:6])
+    if o.require_above_plane and coplanar and cam.position_m[2] <= z0:
+        raise CalibrationError(
+            f"the camera solves to {z0 - cam.position_m[2]:.2f} m below the target plane: the world points are "
+            "mirrored (rows or columns reversed); check the grid's row_step_m / col_step_m")
+
+    # -- noise level; refit with the prior re-weighted by the estimated sigma
+    n_free = len(free)
+    dof_extra = 1 if use_prior else 0
+    if o.sigma_px is not None:
+        sigma, estimated = float(o.sigma_px), False
+    else:
+        sigma, estimated = estimate_sigma(resid, n_free - dof_extra), True
+        if use_prior and abs(sigma - sigma_w) > 0.05 * sigma_w and sigma > 0:
+            R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma))
+            uv_pred, J = _predict(p, R, P, pix, True)
+            resid = uv - uv_pred
+            norms = np.linalg.norm(resid, axis=1)
+            rms = float(np.sqrt(np.mean(norms**2)))
+            sigma = estimate_sigma(resid, n_free - dof_extra)
+            cam = cam.replace(f_mm=p[_I_F], kappa1_per_mm2=p[_I_K], principal_point_px=(p[_I_CX], p[_I_CY]),
+                              R_cam_world=R, t_cam_world_m=p[3:6])
+    tilt_deg = float(np.degrees(np.arccos(min(1.0, abs(R[2, 2])))))
+
+    # -- covariance (Pedersini Eq. 15), with the f prior as one more (whitened) equation
+    names = tuple(_ALL_NAMES[i] for i in free)
+    Jf = J.reshape(-1, 10)[:, free]
+    i_f = names.index("f_mm")
+    sig_test = max(sigma, o.sigma_floor_px)
+
+    def unit_cov(cols, sig):
+        Jc = Jf[:, cols]
+        if use_prior:
+            row = np.zeros((1, len(cols)))
+            row[0, cols.index(i_f)] = sig / o.f_prior_std_mm
+            Jc = np.vstack([Jc, row])
+        return covariance_from_jacobian(Jc, 1.0, param_names=[names[c] for c in cols])[0]
+
+    # frontal / weak-perspective test on the model with the principal point held (f vs Tz)
+    base = [i for i, nm in enumerate(names) if nm not in PP_NAMES]
+    try:
+        Cb = unit_cov(base, sig_test)
+    except CalibrationError:
+        Cb = None
+    rel_std_f = np.inf if Cb is None else np.sqrt(Cb[base.index(i_f), base.index(i_f)]) * sig_test / p[_I_F]
+    if rel_std_f > o.max_rel_std_f:
+        pct = "unbounded" if not np.isfinite(rel_std_f) else f"{100 * rel_std_f:.0f}% of f"
+        if not coplanar:
+            why = (f"the points show too little perspective for f and the distance to be separated "
+                   f"(predicted std of f {pct}): use points spread more in depth")
+        elif tilt_deg < 30.0:
+            why = (f"the grid is only {tilt_deg:.0f} degrees from frontal: f and Tz are not separable "
+                   f"(predicted std of f {pct}); tilt the camera or the grid at least 30 degrees from frontal")
+        else:
+            why = (f"the grid shows too little perspective for f and Tz to be separated (tilt {tilt_deg:.0f} "
+                   f"degrees, predicted std of f {pct}): use a larger grid or move the camera closer")
+        raise DegenerateViewError(why + ", or give focal_length_mm as a prior (f_prior_std_mm)")
+    try:
+        sig_w = sigma if sigma > 0 else sig_test
+        if Cb is not None and len(base) == n_free and (not use_prior or sig_w == sig_test):
+            C_unit = Cb
+        else:
+            C_unit = unit_cov(list(range(n_free)), sig_w)
+    except CalibrationError as e:
+        if o.fit_principal_point:
+            raise CalibrationError(
+                "one view of a plane cannot determine the principal point (only lens distortion does, and "
+                f"there is too little of it here): keep fit_principal_point false, or solve several views "
+                f"jointly ({e})") from e
+        raise
+    C = sigma**2 * C_unit
+    std = std_from_covariance(C)
+    Cpos = _position_cov(R, p[3:6], C[:6, :6])
+    return TsaiResult(camera=cam, residuals_px=resid, rms_px=rms, max_px=float(norms.max()), n_points=n,
+                      sigma_px=sigma, sigma_estimated=estimated, param_names=names, covariance=C, std=std,
+                      position_covariance_m2=Cpos, position_std_m=std_from_covariance(Cpos), cost=float(cost),
+                      tilt_deg=tilt_deg, start_labels=tuple(r[0] for r in runs),
+                      start_costs=tuple(float(r[3]) for r in runs))
+
+
+def tsai_jacobian(camera: TsaiCamera, points_world_m: np.ndarray, *, fit_principal_point: bool = False,
+                  fit_kappa1: bool = True) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Jacobian (2N, n) of the predicted pixels (u0, v0, u1, ...) w.r.t. the fitted parameters.
+
+    Evaluated at ``camera`` with the rotation perturbation at 0 (parameter order as in the module
+    docstring). With the true camera and sigma, ``uncertainty.cramer_rao_bound(J, sigma)`` is the
+    Cramer-Rao bound of a single-view coplanar calibration.
+    """
+    P = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
+    free = list(range(6)) + [_I_F] + ([_I_K] if fit_kappa1 else []) + \
+        ([_I_CX, _I_CY] if fit_principal_point else [])
+    p = np.array([0, 0, 0, *camera.t_cam_world_m, camera.f_mm, camera.kappa1_per_mm2,
+                  *camera.principal_point_px], dtype=float)
+    pix = tuple(float(v) for v in camera.pixel_size_mm)
+    if camera.sx != 1.0:
+        raise ValueError("tsai_jacobian models sx = 1 (coplanar calibration)")
+    _, J = _predict(p, camera.R_cam_world, P, pix, True)
+    return J.reshape(-1, 10)[:, free], tuple(_ALL_NAMES[i] for i in free)
+
+
+def coplanar_cramer_rao(camera: TsaiCamera, points_world_m: np.ndarray, sigma_px: float, *,
+                        fit_principal_point: bool = False, fit_kappa1: bool = True
+                        ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """Predicted covariance of a single-view calibration (Cramer-Rao bound / Pedersini Eq. 15).
+
+    Args:
+        camera: the (true or planned) camera.
+        points_world_m: (N, 3) the dots it sees.
+        sigma_px: per-coordinate dot localisation std, px.
+
+    Returns:
+        (covariance (n, n), parameter names, camera-centre covariance (3, 3) m^2).
+    """
+    J, names = tsai_jacobian(camera, points_world_m, fit_principal_point=fit_principal_point,
+                             fit_kappa1=fit_kappa1)
+    C, _ = covariance_from_jacobian(J, float(sigma_px), param_names=names)
+    return C, names, _position_cov(camera.R_cam_world, camera.t_cam_world_m, C[:6, :6])

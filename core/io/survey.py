@@ -1,0 +1,526 @@
+"""Read and write the survey and result formats (CONTRACT.md; docs/file_format.md).
+
+Every reader validates the whole structure and raises one :class:`InputError` naming the
+file, the field (a JSON path such as ``cameras[3].grid.rows``) and what to change. Every
+writer is atomic: a temporary file in the destination folder, then ``os.replace``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement
+
+SURVEY_FORMAT = "domino-survey/1"
+RESULT_FORMAT = "domino-result/1"
+GRID_FORMAT = "domino-grid/1"
+
+
+# ----------------------------------------------------------------------------- atomic output
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)          # mkstemp makes 0600; give the usual file mode
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _nan_to_none(o):
+    if isinstance(o, float):
+        return None if not math.isfinite(o) else o
+    if isinstance(o, dict):
+        return {k: _nan_to_none(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_nan_to_none(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _nan_to_none(o.tolist())
+    if isinstance(o, (np.floating,)):
+        return _nan_to_none(float(o))
+    return o
+
+
+def write_json(path, obj: Any, *, indent: int | None = 1) -> Path:
+    """Write ``obj`` as JSON atomically. Non-finite floats become ``null`` (valid JSON)."""
+    text = json.dumps(_nan_to_none(obj), indent=indent, default=_json_default)
+    return atomic_write_text(path, text + "\n")
+
+
+def read_json(path, *, expected_format: str | None = None) -> dict:
+    """Load a JSON object; InputError for a missing/unreadable/invalid file or a wrong ``format``."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("file not found (check the path)", path=str(path))
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file (expected JSON)", path=str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}",
+                         path=str(path)) from None
+    if not isinstance(data, dict):
+        raise InputError("the top level must be a JSON object {...}", path=str(path))
+    if expected_format is not None:
+        fmt = data.get("format")
+        if fmt != expected_format:
+            raise InputError(f"is {fmt!r}, expected {expected_format!r} (is this the right file?)",
+                             path=str(path), field="format")
+    return data
+
+
+# ----------------------------------------------------------------------------- field reader
+class _Fields:
+    """Typed access to a JSON object with error messages naming the file and the field path."""
+
+    def __init__(self, data: dict, path: str, where: str = ""):
+        self.data, self.path, self.where = data, path, where
+
+    def _f(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def err(self, key: str | None, message: str) -> InputError:
+        return InputError(message, path=self.path, field=self._f(key) if key else (self.where or None))
+
+    def has(self, key: str) -> bool:
+        return key in self.data and self.data[key] is not None
+
+    def raw(self, key: str, default=None):
+        return self.data.get(key, default)
+
+    def number(self, key: str, *, default=None, required: bool = False, positive: bool = False,
+               minimum: float | None = None) -> float | None:
+        if not self.has(key):
+            if required:
+                raise self.err(key, "is missing: give a number")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.err(key, f"must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise self.err(key, f"must be positive, got {v!r}")
+        if minimum is not None and v < minimum:
+            raise self.err(key, f"must be at least {minimum}, got {v!r}")
+        return float(v)
+
+    def integer(self, key: str, *, default=None, required: bool = False, minimum: int | None = None) -> int | None:
+        if not self.has(key):
+            if required:
+                raise self.err(key, "is missing: give a whole number")
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
+            raise self.err(key, f"must be a whole number, got {v!r}")
+        if minimum is not None and v < minimum:
+            raise self.err(key, f"must be at least {minimum}, got {v!r}")
+        return int(v)
+
+    def boolean(self, key: str, default: bool = False) -> bool:
+        if not self.has(key):
+            return default
+        v = self.data[key]
+        if not isinstance(v, bool):
+            raise self.err(key, f"must be true or false, got {v!r}")
+        return v
+
+    def string(self, key: str, *, default=None, required: bool = False, choices=None) -> str | None:
+        if not self.has(key):
+            if required:
+                raise self.err(key, "is missing: give a text value")
+            return default
+        v = self.data[key]
+        if not isinstance(v, str) or not v.strip():
+            raise self.err(key, f"must be a non-empty text value, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.err(key, f"is {v!r}; use one of {', '.join(choices)}")
+        return v
+
+    def vector(self, key: str, n: int, *, default=None, required: bool = False, positive: bool = False):
+        if not self.has(key):
+            if required:
+                raise self.err(key, f"is missing: give a list of {n} numbers")
+            return default
+        v = self.data[key]
+        if (not isinstance(v, list) or len(v) != n
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
+            raise self.err(key, f"must be a list of {n} finite numbers, got {v!r}")
+        if positive and any(x <= 0 for x in v):
+            raise self.err(key, f"must be positive numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+
+    def points(self, key: str, dim: int, *, allow_null: bool = False) -> np.ndarray | None:
+        if not self.has(key):
+            return None
+        v = self.data[key]
+        if not isinstance(v, list) or not v:
+            raise self.err(key, f"must be a non-empty list of [{', '.join('xyz'[:dim] if dim == 3 else 'uv')}] points")
+        out = np.full((len(v), dim), np.nan)
+        for i, p in enumerate(v):
+            if p is None and allow_null:
+                continue
+            if (not isinstance(p, list) or len(p) != dim
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in p)):
+                hint = " (use null for a dot that was not seen)" if allow_null else ""
+                raise self.err(f"{key}[{i}]", f"must be a list of {dim} finite numbers, got {p!r}{hint}")
+            out[i] = p
+        return out
+
+    def obj(self, key: str) -> "_Fields | None":
+        if not self.has(key):
+            return None
+        v = self.data[key]
+        if not isinstance(v, dict):
+            raise self.err(key, "must be a JSON object {...}")
+        return _Fields(v, self.path, self._f(key))
+
+    def list_of_objects(self, key: str, *, required: bool = False) -> list["_Fields"]:
+        if not self.has(key):
+            if required:
+                raise self.err(key, "is missing: give a list of objects")
+            return []
+        v = self.data[key]
+        if not isinstance(v, list):
+            raise self.err(key, "must be a list [...]")
+        out = []
+        for i, item in enumerate(v):
+            if not isinstance(item, dict):
+                raise self.err(f"{key}[{i}]", "must be a JSON object {...}")
+            out.append(_Fields(item, self.path, self._f(f"{key}[{i}]")))
+        return out
+
+
+def read_target(f: _Fields | None) -> DominoTarget:
+    """The ``target`` object (paper defaults for what it leaves out)."""
+    d = DominoTarget()
+    if f is None:
+        return d
+    t = DominoTarget(tile_length_m=f.number("tile_length_m", default=d.tile_length_m, positive=True),
+                     tile_width_m=f.number("tile_width_m", default=d.tile_width_m, positive=True),
+                     dot_size_m=f.number("dot_size_m", default=d.dot_size_m, positive=True),
+                     dot_polarity=f.string("dot_polarity", default=d.dot_polarity, choices=("light", "dark", "auto")))
+    if t.dot_size_m >= min(t.pitch_length_m, t.pitch_width_m):
+        raise f.err("dot_size_m", f"{t.dot_size_m} m is not smaller than the dot pitch "
+                                  f"({min(t.pitch_length_m, t.pitch_width_m):.3f} m): dots would touch")
+    return t
+
+
+def read_grid(f: _Fields) -> GridSpec:
+    rows = f.integer("rows", required=True, minimum=2)
+    cols = f.integer("cols", required=True, minimum=2)
+    origin = f.vector("origin_m", 2, required=True)
+    rs = f.vector("row_step_m", 2, required=True)
+    cs = f.vector("col_step_m", 2, required=True)
+    if abs(rs[0] * cs[1] - rs[1] * cs[0]) < 1e-9 * max(1.0, np.hypot(*rs) * np.hypot(*cs)):
+        raise f.err("col_step_m", "is parallel to row_step_m (or zero): the grid steps must span the floor")
+    return GridSpec(rows, cols, origin, rs, cs)
+
+
+# ----------------------------------------------------------------------------- survey
+@dataclass(frozen=True, eq=False)
+class SurveyCamera:
+    """One photo of the survey (CONTRACT.md ``cameras[i]``). Lengths in metres, pixels (0,0)-centred.
+
+    Exactly one source of image points: ``image_path`` (the grid finder runs on it) or
+    ``points_px`` (already measured, row-major over the grid, NaN rows for dots not seen).
+    World points come from ``grid`` or from ``points_world_m`` (arbitrary correspondences).
+    """
+
+    name: str
+    image_size_wh: tuple[int, int]
+    pixel_size_mm: tuple[float, float]
+    image_path: str | None = None
+    image_rel: str | None = None
+    points_px: np.ndarray | None = None
+    points_world_m: np.ndarray | None = None
+    grid: GridSpec | None = None
+    focal_length_mm: float | None = None
+    principal_point_px: tuple[float, float] | None = None
+    fit_principal_point: bool = False
+    kappa1_per_mm2: float | None = None
+    step: int | None = None
+    position_hint_m: tuple[float, float, float] | None = None
+    leftmost_dot_rc: tuple[int, int] | None = None
+    camera_id: str | None = None
+    dot_polarity: str | None = None
+    look_at_m: tuple[float, float, float] | None = None
+    roll_deg: float = 0.0
+
+    def planned_camera(self):
+        """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
+        if self.position_hint_m is None or self.look_at_m is None:
+            return None
+        from ..geometry.camera_model import TsaiCamera
+        from ..geometry.transforms import look_at_cv
+
+        R, t = look_at_cv(np.array(self.position_hint_m), np.array(self.look_at_m), self.roll_deg)
+        return TsaiCamera.from_pinhole(f_mm=self.focal_length_mm or 6.0, pixel_size_mm=self.pixel_size_mm,
+                                       image_size_wh=self.image_size_wh, R_cam_world=R, t_cam_world_m=t,
+                                       principal_point_px=self.principal_point_px,
+                                       kappa1_per_mm2=self.kappa1_per_mm2 or 0.0)
+
+    @property
+    def physical_camera_id(self) -> str:
+        """Photos with the same id share intrinsics in the joint solve (default: the photo name)."""
+        return self.camera_id or self.name
+
+
+@dataclass(frozen=True, eq=False)
+class Survey:
+    """A whole survey file: target, photos and (optionally) the physical tile placements."""
+
+    target: DominoTarget
+    cameras: tuple[SurveyCamera, ...]
+    placements: tuple[Placement, ...] = ()
+    path: str | None = None
+    sigma_px: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path:
+        return Path(self.path).resolve().parent if self.path else Path.cwd()
+
+    def camera(self, name: str) -> SurveyCamera:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+
+def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
+    name = f.string("name", required=True)
+    size = f.vector("image_size_px", 2, required=True, positive=True)
+    if any(not float(x).is_integer() for x in size):
+        raise f.err("image_size_px", f"must be whole pixel counts [width, height], got {list(size)}")
+    pix = f.vector("pixel_size_mm", 2, required=True, positive=True)
+    if max(pix) > 1.0:
+        raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
+    image_rel = f.string("image")
+    points_px = f.points("points_px", 2, allow_null=True)
+    if image_rel is not None and points_px is not None:
+        raise f.err(None, "give exactly one of 'image' (a photo) or 'points_px' (measured dots), not both")
+    if require_photos and image_rel is None and points_px is None:
+        raise f.err(None, "give exactly one of 'image' (a photo) or 'points_px' (measured dots)")
+    image_path = None
+    if image_rel is not None:
+        p = Path(image_rel)
+        image_path = str(p if p.is_absolute() else (base_dir / p))
+        if check_files and not Path(image_path).is_file():
+            raise f.err("image", f"photo {image_rel!r} not found (paths are relative to the survey file)")
+    points_world = f.points("points_world_m", 3)
+    grid_f = f.obj("grid")
+    grid = read_grid(grid_f) if grid_f is not None else None
+    if grid is None and points_world is None:
+        raise f.err("grid", "is missing: give the grid the photo shows (or 'points_world_m')")
+    if grid is not None and points_world is not None:
+        raise f.err("points_world_m", "give either 'grid' or 'points_world_m', not both")
+    if points_px is not None:
+        n_world = grid.n_points if grid is not None else len(points_world)
+        if len(points_px) != n_world:
+            raise f.err("points_px", f"has {len(points_px)} points but the "
+                                     f"{'grid has ' + str(grid.rows) + 'x' + str(grid.cols) if grid else 'world list has'}"
+                                     f" {n_world}: one point per dot, row-major, null for a dot not seen")
+    if points_world is not None and image_rel is not None:
+        raise f.err("points_world_m", "arbitrary world points need measured 'points_px', not an image")
+    focal = f.number("focal_length_mm", positive=True)
+    pp = f.vector("principal_point_px", 2)
+    step = f.integer("step", minimum=0)
+    hint = f.vector("position_hint_m", 3)
+    left = f.vector("leftmost_dot", 2)
+    if left is not None:
+        if grid is None or not all(float(x).is_integer() for x in left) or not (
+                0 <= left[0] < grid.rows and 0 <= left[1] < grid.cols):
+            raise f.err("leftmost_dot", f"must be a grid index [r, c] inside the grid, got {list(left)}")
+        left = (int(left[0]), int(left[1]))
+    return SurveyCamera(
+        name=name, image_size_wh=(int(size[0]), int(size[1])), pixel_size_mm=pix, image_path=image_path,
+        image_rel=image_rel, points_px=points_px, points_world_m=points_world, grid=grid, focal_length_mm=focal,
+        principal_point_px=pp, fit_principal_point=f.boolean("fit_principal_point"),
+        kappa1_per_mm2=f.number("kappa1_per_mm2"), step=step, position_hint_m=hint, leftmost_dot_rc=left,
+        camera_id=f.string("camera_id"), dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
+        look_at_m=f.vector("look_at_m", 3), roll_deg=f.number("roll_deg", default=0.0))
+
+
+def _read_placement(f: _Fields) -> Placement:
+    steps_raw = f.raw("steps", [])
+    if not isinstance(steps_raw, list) or any(isinstance(s, bool) or not isinstance(s, int) or s < 0
+                                              for s in steps_raw):
+        raise f.err("steps", f"must be a list of step numbers (0, 1, 2 ...), got {steps_raw!r}")
+    adj = f.raw("adjoins", [])
+    if isinstance(adj, str):
+        adj = [adj]
+    if not isinstance(adj, list) or any(not isinstance(a, str) for a in adj):
+        raise f.err("adjoins", f"must be a list of placement ids, got {adj!r}")
+    surveyed = f.boolean("surveyed")
+    sigma = f.number("sigma_m", positive=True)
+    sigma_yaw = f.number("sigma_yaw_deg", positive=True)
+    return Placement(id=f.string("id", required=True), kind=f.string("kind", default="dotted", choices=TILE_KINDS),
+                     corner_m=f.vector("corner_m", 2, required=True), yaw_deg=f.number("yaw_deg", default=0.0),
+                     steps=tuple(steps_raw), adjoins=tuple(adj), surveyed=surveyed, sigma_m=sigma,
+                     sigma_yaw_deg=sigma_yaw)
+
+
+def parse_survey(data: dict, *, path: str | None = None, check_files: bool = True,
+                 require_photos: bool = True) -> Survey:
+    """Validate a survey dict (CONTRACT.md) into a :class:`Survey`.
+
+    ``require_photos=False`` accepts planned cameras with neither ``image`` nor ``points_px``
+    (the plan's survey skeleton, for ``predict``).
+    """
+    shown = str(path) if path else "<survey>"
+    root = _Fields(data, shown)
+    if data.get("format") != SURVEY_FORMAT:
+        raise root.err("format", f"is {data.get('format')!r}, expected {SURVEY_FORMAT!r}")
+    base_dir = Path(path).resolve().parent if path else Path.cwd()
+    target = read_target(root.obj("target"))
+    cams = [_read_camera(c, base_dir, check_files, require_photos)
+            for c in root.list_of_objects("cameras", required=True)]
+    if not cams:
+        raise root.err("cameras", "is empty: list at least one camera")
+    seen: set[str] = set()
+    for i, c in enumerate(cams):
+        if c.name in seen:
+            raise root.err(f"cameras[{i}].name", f"{c.name!r} is used twice: camera names must be unique")
+        seen.add(c.name)
+    placements = [_read_placement(p) for p in root.list_of_objects("placements")]
+    ids: dict[str, int] = {}
+    for i, p in enumerate(placements):
+        if p.id in ids:
+            raise root.err(f"placements[{i}].id", f"{p.id!r} is used twice: placement ids must be unique")
+        ids[p.id] = i
+    for i, p in enumerate(placements):
+        for a in p.adjoins:
+            if a not in ids:
+                raise root.err(f"placements[{i}].adjoins", f"names {a!r}, which is not a placement id")
+            if a == p.id:
+                raise root.err(f"placements[{i}].adjoins", "a placement cannot adjoin itself")
+        if (p.adjoins or p.surveyed) and p.sigma_m is None:
+            pass  # defaults are applied by the solver and documented there
+    if placements:
+        steps = {s for p in placements for s in p.steps}
+        for i, c in enumerate(cams):
+            if c.grid is not None and c.step is None:
+                raise root.err(f"cameras[{i}].step", "is missing: with 'placements' every photo of a grid "
+                                                     "needs the leapfrog step it was taken in")
+            if c.step is not None and c.grid is not None and c.step not in steps:
+                raise root.err(f"cameras[{i}].step", f"is {c.step}, but no placement lies on the floor in that "
+                                                     f"step (placements' steps: {sorted(steps)})")
+    sigma_px = root.number("sigma_px", positive=True)
+    known = {"format", "target", "cameras", "placements", "sigma_px"}
+    return Survey(target=target, cameras=tuple(cams), placements=tuple(placements), path=path, sigma_px=sigma_px,
+                  extra={k: v for k, v in data.items() if k not in known})
+
+
+def load_survey(path, *, check_files: bool = True, require_photos: bool = True) -> Survey:
+    """Read and validate a survey file (InputError naming file and field on any problem)."""
+    return parse_survey(read_json(path), path=str(path), check_files=check_files, require_photos=require_photos)
+
+
+def survey_to_dict(survey: Survey) -> dict:
+    """A survey as CONTRACT.md JSON (image paths as given, relative to the survey file)."""
+    t = survey.target
+    out: dict[str, Any] = {"format": SURVEY_FORMAT,
+                           "target": {"tile_length_m": t.tile_length_m, "tile_width_m": t.tile_width_m,
+                                      "dot_size_m": t.dot_size_m, "dot_polarity": t.dot_polarity}}
+    cams = []
+    for c in survey.cameras:
+        d: dict[str, Any] = {"name": c.name}
+        if c.image_rel is not None:
+            d["image"] = c.image_rel
+        if c.points_px is not None:
+            d["points_px"] = [None if not np.all(np.isfinite(p)) else [float(p[0]), float(p[1])] for p in c.points_px]
+        d["image_size_px"] = list(c.image_size_wh)
+        d["pixel_size_mm"] = list(c.pixel_size_mm)
+        for key, val in (("focal_length_mm", c.focal_length_mm), ("principal_point_px", c.principal_point_px),
+                         ("kappa1_per_mm2", c.kappa1_per_mm2), ("step", c.step),
+                         ("position_hint_m", c.position_hint_m), ("leftmost_dot", c.leftmost_dot_rc),
+                         ("camera_id", c.camera_id), ("dot_polarity", c.dot_polarity),
+                         ("look_at_m", c.look_at_m)):
+            if val is not None:
+                d[key] = list(val) if isinstance(val, tuple) else val
+        if c.fit_principal_point:
+            d["fit_principal_point"] = True
+        if c.roll_deg:
+            d["roll_deg"] = c.roll_deg
+        if c.grid is not None:
+            d["grid"] = c.grid.to_dict()
+        if c.points_world_m is not None:
+            d["points_world_m"] = c.points_world_m.tolist()
+        cams.append(d)
+    out["cameras"] = cams
+    if survey.placements:
+        out["placements"] = [placement_to_dict(p) for p in survey.placements]
+    if survey.sigma_px is not None:
+        out["sigma_px"] = survey.sigma_px
+    out.update(survey.extra)
+    return out
+
+
+def placement_to_dict(p: Placement) -> dict:
+    d = {"id": p.id, "kind": p.kind, "corner_m": list(p.corner_m), "yaw_deg": p.yaw_deg, "steps": list(p.steps),
+         "adjoins": list(p.adjoins), "surveyed": p.surveyed}
+    if p.sigma_m is not None:
+        d["sigma_m"] = p.sigma_m
+    if p.sigma_yaw_deg is not None:
+        d["sigma_yaw_deg"] = p.sigma_yaw_deg
+    return d
+
+
+def save_survey(path, survey: Survey) -> Path:
+    return write_json(path, survey_to_dict(survey))
+
+
+# ----------------------------------------------------------------------------- result
+def load_result(path) -> dict:
+    """Read a result file (CONTRACT.md domino-result/1) and check the fields consumers rely on."""
+    data = read_json(path, expected_format=RESULT_FORMAT)
+    root = _Fields(data, str(path))
+    for c in root.list_of_objects("cameras", required=True):
+        c.string("name", required=True)
+        status = c.string("status", required=True, choices=("ok", "failed"))
+        if status == "ok":
+            c.number("f_mm", required=True, positive=True)
+            c.vector("image_size_px", 2, required=True, positive=True)
+            c.vector("principal_point_px", 2, required=True)
+            R = c.raw("R_cam_world")
+            if (not isinstance(R, list) or len(R) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in R)):
+                raise c.err("R_cam_world", "must be a 3x3 list of lists")
+            c.vector("t_cam_world_m", 3, required=True)
+    return data
