@@ -36,12 +36,10 @@ if str(ROOT.parent) not in sys.path:
 
 import cv2  # noqa: E402
 
-from domino_grid.core.geometry.camera_model import TsaiCamera  # noqa: E402
-from domino_grid.core.errors import CalibrationError  # noqa: E402
-from domino_grid.core.calib.network_solver import (NetworkOptions, pnp_initial_camera, predict_network,  # noqa: E402
-                                             solve_network)
-from domino_grid.core.sim.synthetic import simulated_site  # noqa: E402
+from domino_grid.core.calib.network_solver import NetworkOptions, pnp_initial_camera, predict_network, solve_network  # noqa: E402
 from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar  # noqa: E402
+from domino_grid.core.errors import CalibrationError  # noqa: E402
+from domino_grid.core.sim.synthetic import simulated_site  # noqa: E402
 
 SIGMA_PX = 0.15
 PAPER_WORLD_MM = 4.3

@@ -41,12 +41,12 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT.parent) not in sys.path:
     sys.path.insert(0, str(ROOT.parent))
 
-from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
-from domino_grid.core.plan.leapfrog import plan_site  # noqa: E402
-from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
 from domino_grid.core.io.plan import survey_skeleton  # noqa: E402
 from domino_grid.core.io.survey import parse_survey, write_json  # noqa: E402
+from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
+from domino_grid.core.plan.leapfrog import plan_site  # noqa: E402
 from domino_grid.core.plan.survey_points import plan_with_survey_points  # noqa: E402
+from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
 from domino_grid.core.sim.synthetic import render_step_photo  # noqa: E402
 
 METHODS = ("joint", "joint+pp", "tsai")
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
                 f"ratio {r[m]['world_ratio']:.2f}), "
                 f"z {r[m]['centre_z_rms']:.2f}" for m in METHODS) + f"; render {r['render_s']:.1f} s", flush=True)
         for m in METHODS:
-            get = lambda k: np.array([r[m][k] for r in rows], float)  # noqa: E731
+            get = lambda k, m=m, rows=rows: np.array([r[m][k] for r in rows], float)
             ratio = get("world_ratio")
             lines.append(
                 f"| {label} | {m} | {int(get('n_ok').sum())}/{len(planned) * len(rows)} "

@@ -27,10 +27,18 @@ import time
 import cv2
 import numpy as np
 
+from domino_grid.core.calib.tsai import (
+    _I_CX,
+    _I_CY,
+    _I_F,
+    _I_K,
+    TsaiOptions,
+    _solve,
+    calibrate_coplanar,
+    coplanar_cramer_rao,
+)
 from domino_grid.core.errors import DominoError
 from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
-from domino_grid.core.calib.tsai import (_I_CX, _I_CY, _I_F, _I_K, TsaiOptions, _solve, calibrate_coplanar,
-                                   coplanar_cramer_rao)
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)

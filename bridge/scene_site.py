@@ -42,8 +42,8 @@ import re
 import bpy
 import numpy as np
 
-from ..core.plan.coverage import FloorRaster, band_rgb, occluded_by_walls, overlap_rgb
 from ..core.errors import InputError
+from ..core.plan.coverage import FloorRaster, band_rgb, occluded_by_walls, overlap_rgb
 from ..core.plan.layout import KIND_SHAPE, Lattice, fill_region, polygon_area_m2, snap_placement, tile_cells
 from ..core.plan.site import Floorplan, Inventory, Site, SiteCamera, site_from_dict, site_to_dict
 from ..core.target import DominoTarget, Placement

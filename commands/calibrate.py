@@ -13,8 +13,8 @@ from pathlib import Path
 
 from ..core import progress as progress_mod
 from ..core.errors import InputError
-from ..core.pipeline import PipelineOptions, calibrate_survey
 from ..core.io.survey import load_survey, write_json
+from ..core.pipeline import PipelineOptions, calibrate_survey
 from ._common import have_bpy, output_dir, stderr
 
 NAME = "calibrate"
@@ -100,8 +100,8 @@ def write_undistorted_photos(run_, out: Path) -> dict:
         import cv2
 
         from ..core.detect.grid_finder import load_image
-        from ..core.io.survey import atomic_write_bytes
         from ..core.geometry.undistort import undistort_image
+        from ..core.io.survey import atomic_write_bytes
 
         img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
         ok, buf = cv2.imencode(".png", img)

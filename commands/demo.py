@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 from ..core import progress as progress_mod
 from ..core.errors import InputError
@@ -37,11 +36,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--cameras must be at least 1, got {args.cameras}")
     import bpy
 
-    from ..bridge import inspect_scene, render, result_scene, scene_plan
-    from ..core.sim.demo import DEMO_SEED, demo_scores, demo_site, plan_demo, survey_with_photos
-    from ..core.pipeline import calibrate_survey
+    from ..bridge import inspect_scene, render, scene_plan
     from ..core.io.plan import write_plan_outputs
     from ..core.io.survey import load_survey, placement_to_dict, write_json
+    from ..core.pipeline import calibrate_survey
+    from ..core.sim.demo import DEMO_SEED, demo_scores, demo_site, plan_demo, survey_with_photos
     from .calibrate import write_outputs
 
     t0 = time.perf_counter()

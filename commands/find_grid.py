@@ -15,9 +15,9 @@ import json
 import os
 import sys
 
+from ..core.detect.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
 from ..core.errors import InputError
 from ..core.io.survey import atomic_write_text
-from ..core.detect.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
 from ..core.target import DominoTarget
 
 NAME = "find-grid"

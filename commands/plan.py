@@ -57,8 +57,8 @@ def _throttled_progress():
 
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import InputError
-    from ..core.plan.leapfrog import PlanOptions, plan_site
     from ..core.io.plan import write_plan_outputs
+    from ..core.plan.leapfrog import PlanOptions, plan_site
     from ..core.plan.site import load_site
 
     site = load_site(args.site)

@@ -9,8 +9,8 @@ import argparse
 
 import cv2
 
-from ..core.plan.prediction import DEFAULT_SIGMA_PX, error_map_image, predict_survey
 from ..core.io.survey import atomic_write_bytes, load_survey, write_json
+from ..core.plan.prediction import DEFAULT_SIGMA_PX, error_map_image, predict_survey
 from ._common import output_dir
 
 NAME = "predict"

@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import progress as progress_mod
+from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
+from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
+from .errors import DominoError, InputError
 from .geometry.camera_model import TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
-from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
-from .errors import DominoError, InputError
 from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
-from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ they never print. Operators map it to ``window_manager.progress_*``, the CLI to 
 from __future__ import annotations
 
 import sys
-from typing import Callable, Optional
+from collections.abc import Callable
 
 ProgressFn = Callable[[int, int, str], None]
 
@@ -15,7 +15,7 @@ def null_progress(done: int, total: int, message: str) -> None:  # noqa: ARG001
     """A progress callback that does nothing."""
 
 
-def call(progress: Optional[ProgressFn], done: int, total: int, message: str) -> None:
+def call(progress: ProgressFn | None, done: int, total: int, message: str) -> None:
     """Call ``progress`` when given."""
     if progress is not None:
         progress(done, total, message)

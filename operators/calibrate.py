@@ -7,8 +7,8 @@ import bpy
 
 from ..bridge import result_scene, scene_survey
 from ..core.errors import DominoError
-from ..core.pipeline import PipelineOptions, calibrate_survey
 from ..core.io.survey import load_survey
+from ..core.pipeline import PipelineOptions, calibrate_survey
 
 
 def _progress(context):

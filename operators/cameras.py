@@ -6,9 +6,9 @@ import numpy as np
 from bpy.props import EnumProperty, FloatProperty, FloatVectorProperty, StringProperty
 
 from ..bridge import cameras as bridge_cameras
-from ..core.plan import presets
 from ..core.geometry.camera_model import TsaiCamera
 from ..core.geometry.transforms import look_at_cv
+from ..core.plan import presets
 
 _PRESET_ITEMS = tuple((p.id, p.label, f"{p.image_size_wh[0]}x{p.image_size_wh[1]} px, "
                               f"{p.pixel_size_mm[0] * 1000:.1f} um pixels, {p.focal_length_mm} mm lens")

@@ -6,9 +6,9 @@ from pathlib import Path
 import bpy
 
 from ..bridge import result_scene, scene_survey
-from ..core.errors import DominoError
 from ..core.detect.grid_finder import GridFinderOptions, find_grid, load_image
 from ..core.detect.grid_preview import draw_detection
+from ..core.errors import DominoError
 from ..core.io.survey import atomic_write_bytes
 
 

@@ -10,9 +10,9 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..bridge import cameras as bridge_cameras
 from ..bridge import result_scene
-from ..core.io import exports
-from ..core.geometry.camera_model import TsaiCamera
 from ..core.errors import DominoError
+from ..core.geometry.camera_model import TsaiCamera
+from ..core.io import exports
 from ..core.io.survey import load_result, write_json
 
 

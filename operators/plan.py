@@ -18,8 +18,13 @@ from bpy_extras.io_utils import ExportHelper
 
 from ..bridge import scene_plan, scene_site, units
 from ..core.errors import DominoError, InputError
-from ..core.plan.layout import (build_lattice_map, snap_placement, tile_crosses_wall, tile_inside_floor,
-                           write_dot_template)
+from ..core.plan.layout import (
+    build_lattice_map,
+    snap_placement,
+    tile_crosses_wall,
+    tile_inside_floor,
+    write_dot_template,
+)
 from ..core.plan.site import Floorplan, save_site
 from ..core.target import TILE_KINDS, Placement, yaw_matrix
 
@@ -201,9 +206,9 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
     crew_sheets: BoolProperty(name="Crew sheets", default=True, description="Write one PNG per step")
 
     def execute(self, context):
+        from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
         from ..core.plan.coverage import coverage_for_site
         from ..core.plan.leapfrog import PlanOptions, plan_site
-        from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
 
         scene = context.scene
         try:
@@ -341,8 +346,8 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        from ..core.plan.prediction import predict_survey
         from ..core.io.survey import parse_survey
+        from ..core.plan.prediction import predict_survey
 
         scene = context.scene
         skeleton = scene_site.read_text_json(scene_site.SURVEY_TEXT)

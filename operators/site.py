@@ -1,7 +1,6 @@
 """Site operators: import a site file or a floorplan image, and scale the floorplan by a two-point measure."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import bpy

@@ -68,8 +68,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -77,13 +77,13 @@ from scipy.optimize import least_squares
 from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
+from ..errors import CalibrationError, InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
-from .graph import DisjointSets
-from ..errors import CalibrationError, InputError
-from .observations import Observations, build_observations, validate_placements
 from ..progress import ProgressFn, call
 from ..target import DominoTarget, GridSpec, Placement, yaw_matrix
+from .graph import DisjointSets
+from .observations import Observations, build_observations
 
 _GROUP_SIZE = 4          # f_mm, kappa1_per_mm2, cx_px, cy_px
 _POSE_SIZE = 6           # w (3, rad), t (3, m)
@@ -116,14 +116,14 @@ class NetworkPhoto:
 
     name: str
     initial_camera: TsaiCamera
-    points_px: Optional[np.ndarray] = None
-    grid: Optional[GridSpec] = None
-    points_world_m: Optional[np.ndarray] = None
-    step: Optional[int] = None
-    camera_id: Optional[str] = None
-    focal_length_mm: Optional[float] = None
+    points_px: np.ndarray | None = None
+    grid: GridSpec | None = None
+    points_world_m: np.ndarray | None = None
+    step: int | None = None
+    camera_id: str | None = None
+    focal_length_mm: float | None = None
     fit_principal_point: bool = False
-    principal_point_prior_px: Optional[tuple[float, float]] = None
+    principal_point_prior_px: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,8 +137,8 @@ class NetworkProblem:
     photos: tuple[NetworkPhoto, ...]
     placements: tuple[Placement, ...] = ()
     target: DominoTarget = DominoTarget()
-    anchor_id: Optional[str] = None
-    initial_placements: Optional[tuple[Placement, ...]] = None
+    anchor_id: str | None = None
+    initial_placements: tuple[Placement, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,7 @@ class NetworkOptions:
         noise_prior_dof: strength of that shrinkage.
     """
 
-    sigma_px: Optional[float] = None
+    sigma_px: float | None = None
     sigma_px_guess: float = 0.2
     loss: str = "soft_l1"
     loss_scale_sigma: float = 3.0
@@ -204,7 +204,7 @@ class NetworkOptions:
     default_sigma_adjoin_yaw_deg: float = 0.05
     default_sigma_survey_m: float = 0.002
     default_sigma_survey_yaw_deg: float = 0.1
-    sigma_focal_rel: Optional[float] = 0.1
+    sigma_focal_rel: float | None = 0.1
     sigma_principal_point_px: float = 20.0
     fit_height_tilt: bool = False
     sigma_height_m: float = 0.005
@@ -236,9 +236,9 @@ class Fault:
 
     kind: str
     message: str
-    photo: Optional[str] = None
-    rc: Optional[tuple[int, int]] = None
-    placement: Optional[str] = None
+    photo: str | None = None
+    rc: tuple[int, int] | None = None
+    placement: str | None = None
     residual_px: float = float("nan")
 
 
@@ -301,7 +301,7 @@ class NetworkCovariance:
     placement_cov: np.ndarray
     placement_std_m: np.ndarray
     placement_std_yaw_deg: np.ndarray
-    camera_cov: Optional[np.ndarray] = None
+    camera_cov: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,7 +353,7 @@ class NetworkResult:
     sigma_estimated: bool
     faults: tuple[Fault, ...]
     loop_closures: tuple[LoopClosure, ...]
-    covariance: Optional[NetworkCovariance]
+    covariance: NetworkCovariance | None
     anchor_ids: tuple[str, ...]
     warnings: tuple[str, ...]
     cost: float
@@ -1112,7 +1112,9 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
         try:
             Ai = np.linalg.inv(A)
         except np.linalg.LinAlgError:
-            raise CalibrationError("a camera's parameters are not determined by its dots (too few or degenerate)")
+            raise CalibrationError(
+                "a camera's parameters are not determined by its dots (too few or degenerate)"
+            ) from None
         Ainv_blocks.append(Ai)
         ii, jj = np.meshgrid(loc, loc, indexing="ij")
         rr.append(ii.ravel()), cc.append(jj.ravel()), vv.append(Ai.ravel())
@@ -1436,7 +1438,7 @@ def _check_problem(problem: NetworkProblem) -> None:
 
 
 def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOptions(), *,
-                  progress: Optional[ProgressFn] = None) -> NetworkResult:
+                  progress: ProgressFn | None = None) -> NetworkResult:
     """Calibrate every camera and every tile placement jointly (module docstring).
 
     Args:

@@ -14,8 +14,9 @@ holds world coordinates).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -35,10 +36,10 @@ class PhotoPointsLike(Protocol):
     """What :func:`build_observations` reads from a photo (``NetworkPhoto`` has all of it)."""
 
     name: str
-    points_px: Optional[np.ndarray]
-    grid: Optional[GridSpec]
-    points_world_m: Optional[np.ndarray]
-    step: Optional[int]
+    points_px: np.ndarray | None
+    grid: GridSpec | None
+    points_world_m: np.ndarray | None
+    step: int | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,10 +56,10 @@ class PhotoPoints:
     """
 
     name: str
-    points_px: Optional[np.ndarray] = None
-    grid: Optional[GridSpec] = None
-    points_world_m: Optional[np.ndarray] = None
-    step: Optional[int] = None
+    points_px: np.ndarray | None = None
+    grid: GridSpec | None = None
+    points_world_m: np.ndarray | None = None
+    step: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +85,7 @@ class Observations:
     rc: np.ndarray
     photo_names: tuple[str, ...]
     placement_ids: tuple[str, ...]
-    photo_steps: tuple[Optional[int], ...]
+    photo_steps: tuple[int | None, ...]
 
     @property
     def n(self) -> int:
@@ -96,7 +97,7 @@ class Observations:
         r, c = (int(v) for v in self.rc[k])
         return f"#{c}" if r < 0 else f"({r}, {c})"
 
-    def subset(self, keep: np.ndarray) -> "Observations":
+    def subset(self, keep: np.ndarray) -> Observations:
         """The observations selected by a boolean mask or index array."""
         return Observations(self.photo_idx[keep], self.placement_idx[keep], self.local_xyz_m[keep],
                             self.uv_px[keep], self.rc[keep], self.photo_names, self.placement_ids,
@@ -188,7 +189,7 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
 
     cols: dict[str, list] = {k: [] for k in ("photo", "pl", "loc", "uv", "rc")}
     names = []
-    steps: list[Optional[int]] = []
+    steps: list[int | None] = []
     for j, ph in enumerate(photos):
         names.append(str(ph.name))
         steps.append(None if ph.step is None else int(ph.step))

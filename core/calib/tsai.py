@@ -66,9 +66,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import CalibrationError, DegenerateViewError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
-from ..errors import CalibrationError, DegenerateViewError
 from ..geometry.transforms import orthonormalize, rotvec_to_matrix
 from .uncertainty import covariance_from_jacobian, estimate_sigma, propagate_covariance, std_from_covariance
 

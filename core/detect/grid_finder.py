@@ -370,7 +370,7 @@ class _Gray:
         return self.norm(self.raw[y0:y1, x0:x1])
 
 
-def _to_gray(image) -> tuple["_Gray | None", str | None]:
+def _to_gray(image) -> tuple[_Gray | None, str | None]:
     """Any array -> (:class:`_Gray`, None) or (None, reason)."""
     try:
         a = np.asarray(image)
@@ -1337,7 +1337,7 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         tx32, ty32 = tx.astype(np.float32), ty.astype(np.float32)
         b32, H32 = base.astype(np.float32), Hc.astype(np.float32)
 
-        def comp(k):
+        def comp(k, b32=b32, H32=H32, tx32=tx32, ty32=ty32):
             return (b32[:, k, None, None] + H32[:, k, 0, None, None] * tx32[None, None, :]
                     + H32[:, k, 1, None, None] * ty32[None, :, None])
 
@@ -1738,11 +1738,11 @@ def find_grid(image, rows: int, cols: int, *, options: GridFinderOptions = GridF
     return _production_find(gray, rows, cols, options, t0)
 
 
-def _seed_score(c: "_Candidates", ratio_range) -> int:
+def _seed_score(c: _Candidates, ratio_range) -> int:
     return len(_LatticeSearch(c, ratio_range, c.shape).seeds()) if len(c) >= 4 else 0
 
 
-def _production_find(gray: "_Gray", rows: int, cols: int, options: GridFinderOptions, t0: float):
+def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptions, t0: float):
     """Coarse to fine over working scales: the first at most ``max_work_side_px`` wide (photos
     up to 1 MP start at half size: 4x fewer pixels, and box averaging halves the noise), then
     finer ones while the grid is not found (small dots may vanish when downscaled)."""
@@ -1946,7 +1946,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         full += [(L,) + w for w in _full_windows(L, rows, cols)]
     # a window is clean when no dot of its lattice outside it looks like a grid dot
     clean = []
-    for (L, r0, c0, wr, wc, tr) in full:
+    for (L, r0, c0, wr, wc, _tr) in full:
         inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
         extras = np.nonzero(~inwin)[0]
         n_strong = int(_strong_extra_mask(cands, L, inwin).sum()) if len(extras) else 0
@@ -2018,7 +2018,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
                       "check rows/cols, or cover the extra tiles"}
 
 
-def _full_windows(L: "_Lattice", rows: int, cols: int) -> list:
+def _full_windows(L: _Lattice, rows: int, cols: int) -> list:
     """The fully populated rows x cols (or cols x rows) windows of a lattice: (r0, c0, wr, wc,
     transposed) each."""
     occ = np.zeros(L.shape, bool)
@@ -2033,7 +2033,7 @@ def _full_windows(L: "_Lattice", rows: int, cols: int) -> list:
     return out
 
 
-def _strong_extra_mask(cands: _Candidates, L: "_Lattice", inwin: np.ndarray) -> np.ndarray:
+def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np.ndarray:
     """Which lattice members outside the window look like more dots of the grid (bool, one per
     extra, in the order of ``np.nonzero(~inwin)``).
 
@@ -2315,7 +2315,7 @@ def _count_outside(L: _Lattice, cands: _Candidates, rows: int, cols: int, shape)
     return best
 
 
-def _complete_partial(gray: "_Gray", cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float,
+def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float,
                       sy: float) -> dict | None:
     """Complete a partial lattice by reading the photo where its missing dots should be.
 
@@ -2405,7 +2405,7 @@ def _complete_partial(gray: "_Gray", cands: _Candidates, outcome: dict, rows: in
     offs[sel] = np.where(np.isfinite(off), off, 0.0)
     miss_dot, miss_off = is_dot[len(lat):], offs[len(lat):]
     done, start = [], 0
-    for k, pl in enumerate(placements):
+    for pl in placements:
         ids = inv[start:start + len(pl[5])]
         start += len(pl[5])
         if len(ids) and miss_dot[ids].all():

@@ -103,14 +103,14 @@ class TsaiCamera:
     # ----------------------------------------------------------------- construction
     @classmethod
     def from_pinhole(cls, *, f_mm: float, pixel_size_mm, image_size_wh, R_cam_world, t_cam_world_m,
-                     principal_point_px=None, kappa1_per_mm2: float = 0.0, sx: float = 1.0) -> "TsaiCamera":
+                     principal_point_px=None, kappa1_per_mm2: float = 0.0, sx: float = 1.0) -> TsaiCamera:
         """A camera with the principal point at the image centre unless given."""
         pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
         return cls(f_mm=f_mm, kappa1_per_mm2=kappa1_per_mm2, principal_point_px=pp, sx=sx,
                    pixel_size_mm=pixel_size_mm, image_size_wh=image_size_wh,
                    R_cam_world=R_cam_world, t_cam_world_m=t_cam_world_m)
 
-    def replace(self, **changes) -> "TsaiCamera":
+    def replace(self, **changes) -> TsaiCamera:
         """A copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 
@@ -242,7 +242,7 @@ class TsaiCamera:
         return np.concatenate([[self.f_mm, self.kappa1_per_mm2, *self.principal_point_px, self.sx],
                                matrix_to_rotvec(self.R_cam_world), self.t_cam_world_m])
 
-    def from_params(self, params: np.ndarray) -> "TsaiCamera":
+    def from_params(self, params: np.ndarray) -> TsaiCamera:
         """Inverse of :meth:`to_params` (sensor constants and image size kept from self)."""
         p = np.asarray(params, dtype=float)
         return self.replace(f_mm=p[0], kappa1_per_mm2=p[1], principal_point_px=(p[2], p[3]), sx=p[4],
@@ -260,7 +260,7 @@ class TsaiCamera:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TsaiCamera":
+    def from_dict(cls, d: dict) -> TsaiCamera:
         """Inverse of :meth:`to_dict` (extra keys ignored)."""
         return cls(f_mm=d["f_mm"], kappa1_per_mm2=d.get("kappa1_per_mm2", 0.0),
                    principal_point_px=d["principal_point_px"], sx=d.get("sx", 1.0),

@@ -42,16 +42,17 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import blender_matrix_world_from_cv
-from ..errors import InputError
-from .survey import RESULT_FORMAT, atomic_write_text, load_result
 from ..geometry.transforms import matrix_to_rotvec, orthonormalize
+from .survey import RESULT_FORMAT, atomic_write_text, load_result
 
 #: ``format`` node of the OpenCV YAML export.
 OPENCV_YAML_FORMAT = "domino-opencv/1"

@@ -203,7 +203,7 @@ class _Fields:
             out[i] = p
         return out
 
-    def obj(self, key: str) -> "_Fields | None":
+    def obj(self, key: str) -> _Fields | None:
         if not self.has(key):
             return None
         v = self.data[key]
@@ -211,7 +211,7 @@ class _Fields:
             raise self.err(key, "must be a JSON object {...}")
         return _Fields(v, self.path, self._f(key))
 
-    def list_of_objects(self, key: str, *, required: bool = False) -> list["_Fields"]:
+    def list_of_objects(self, key: str, *, required: bool = False) -> list[_Fields]:
         if not self.has(key):
             if required:
                 raise self.err(key, "is missing: give a list of objects")

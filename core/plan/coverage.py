@@ -29,14 +29,14 @@ largest y, "north up"), vectorised with numpy:
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 
 from ..geometry.camera_model import TsaiCamera
-from .layout import points_in_polygon
 from ..progress import ProgressFn, call
+from .layout import points_in_polygon
 
 #: (lower bound px/m, name) of the EN 62676-4 bands, ascending. Band index k >= 1 means
 #: density >= BAND_THRESHOLDS_PX_PER_M[k - 1]; 0 is below monitoring; -1 not seen.
@@ -71,7 +71,7 @@ class FloorRaster:
     inside: np.ndarray
 
     @classmethod
-    def for_floor(cls, floor_m: np.ndarray, resolution_m: float = 0.05, max_cells: int = 2_000_000) -> "FloorRaster":
+    def for_floor(cls, floor_m: np.ndarray, resolution_m: float = 0.05, max_cells: int = 2_000_000) -> FloorRaster:
         """A raster over the floor's bounding box; the resolution is coarsened to stay under ``max_cells``."""
         floor = np.asarray(floor_m, dtype=float).reshape(-1, 2)
         lo, hi = floor.min(axis=0), floor.max(axis=0)

@@ -148,7 +148,7 @@ class Lattice:
         object.__setattr__(self, "yaw_deg", float(self.yaw_deg))
 
     @classmethod
-    def for_floor(cls, floor_m: np.ndarray, target: DominoTarget, yaw_deg: float = 0.0) -> "Lattice":
+    def for_floor(cls, floor_m: np.ndarray, target: DominoTarget, yaw_deg: float = 0.0) -> Lattice:
         """A lattice whose tile corners line up with the floor's (min-u, min-v) bounding-box corner."""
         lat = cls((0.0, 0.0), yaw_deg, target)
         uv = lat.to_lattice(np.asarray(floor_m, dtype=float))

@@ -48,11 +48,21 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from ..geometry.camera_model import TsaiCamera
-from .coverage import in_image, occluded_by_walls
-from .layout import (KIND_SHAPE, SHAPE_NAMES, SHAPES, Lattice, LatticeMap, _adjacency_offsets, build_lattice_map,
-                     tile_crosses_wall, tile_inside_floor, tiles_overlap)
 from ..progress import ProgressFn, call
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement
+from .coverage import in_image, occluded_by_walls
+from .layout import (
+    KIND_SHAPE,
+    SHAPE_NAMES,
+    SHAPES,
+    Lattice,
+    LatticeMap,
+    _adjacency_offsets,
+    build_lattice_map,
+    tile_crosses_wall,
+    tile_inside_floor,
+    tiles_overlap,
+)
 
 _BIG = 1e9
 _EPS_COST = 1e-6
@@ -289,7 +299,7 @@ def _rect_sum(P: np.ndarray, a: np.ndarray, b: np.ndarray, w: int, h: int) -> np
 
 
 def grid_candidates(view: CameraView, lmap: LatticeMap, max_tiles: int, options: PlanOptions = PlanOptions(),
-                    graph: "TileGraph | None" = None) -> list[GridCandidate]:
+                    graph: TileGraph | None = None) -> list[GridCandidate]:
     """Rectilinear grids this camera can be shown, best first (see the module docstring).
 
     For each rectangle of full dots, up to four tilings by full dotted tiles are tried (tile rows

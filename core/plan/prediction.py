@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.camera_model import TsaiCamera
-from ..errors import InputError
-from ..io.survey import Survey
-from ..geometry.transforms import rotvec_to_matrix
 from ..calib.tsai import coplanar_cramer_rao
+from ..errors import InputError
+from ..geometry.camera_model import TsaiCamera
+from ..geometry.transforms import rotvec_to_matrix
+from ..io.survey import Survey
 
 #: Default dot localisation std (px) for predictions: what our grid finder reaches on real-looking
 #: renders (a few hundredths on clean ones) with a margin for focus and motion.

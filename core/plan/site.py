@@ -39,12 +39,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
-from ..errors import InputError
-from .layout import Lattice, polygon_area_m2, polygon_is_simple
-from ..target import TILE_KINDS, DominoTarget
 from ..geometry.transforms import look_at_cv
+from ..target import TILE_KINDS, DominoTarget
+from .layout import Lattice, polygon_area_m2, polygon_is_simple
 
 SITE_FORMAT = "domino-site/1"
 DEFAULT_WALL_HEIGHT_M = 2.5

@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PlanningError
 from ..calib.network_solver import NetworkPhoto, NetworkProblem, predict_network
-from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
+from ..errors import PlanningError
 from ..target import DominoTarget, Placement
+from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
 
 #: Survey error assumed for a recommended tile: a corner measured from two walls with a tape or a
 #: laser distance meter, and the heading from two corners one tile length apart.

@@ -58,14 +58,15 @@ import datetime
 import html
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from ..geometry.camera_model import TsaiCamera
 from ..errors import InputError
+from ..geometry.camera_model import TsaiCamera
 from ..io.survey import RESULT_FORMAT, atomic_write_bytes, atomic_write_text, load_result
 from ..sim.scoring import world_errors_mm as _world_errors_mm
 from ..target import DominoTarget, yaw_matrix
@@ -120,7 +121,7 @@ def _colour(i: int) -> tuple[int, int, int]:
 
 
 def _hex(bgr) -> str:
-    return "#{:02x}{:02x}{:02x}".format(bgr[2], bgr[1], bgr[0])
+    return f"#{bgr[2]:02x}{bgr[1]:02x}{bgr[0]:02x}"
 
 
 def _finite(v) -> bool:

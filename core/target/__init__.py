@@ -12,7 +12,7 @@ length and y along its width; ``yaw_deg`` rotates it counter-clockwise (seen fro
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -6,8 +6,8 @@ Use the ``addon`` fixture's module (``addon.core``, ``addon.bridge``, ``addon.cl
 import os
 import pathlib
 
-import bpy  # noqa: I001  (bpy first: it puts addon_utils on the path)
 import addon_utils
+import bpy  # noqa: I001  (bpy first: it puts addon_utils on the path)
 import pytest
 
 SRC = pathlib.Path(__file__).resolve().parents[2]          # repo root = extension root

@@ -1,9 +1,8 @@
 """Registration cycles, class naming (CONTRACT.md identity), properties and the CLI handler."""
 import re
 
-import bpy  # noqa: I001
 import addon_utils
-
+import bpy  # noqa: I001
 from conftest import MODULE  # tests/blender/conftest.py
 
 

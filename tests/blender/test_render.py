@@ -21,11 +21,10 @@ import json
 import math
 import types
 
+import _render_helpers as H
 import bpy
 import numpy as np
 import pytest
-
-import _render_helpers as H
 
 AREA_TOL_PX = 0.12
 AREA_MEAN_TOL_PX = 0.05

@@ -5,8 +5,8 @@ import pathlib
 import cv2
 import numpy as np
 
-from domino_grid.core.sim.sample_site import write_sample_site
 from domino_grid.core.plan.site import load_site
+from domino_grid.core.sim.sample_site import write_sample_site
 
 ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets" / "sample_site"
 

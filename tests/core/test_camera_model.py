@@ -1,12 +1,14 @@
 """TsaiCamera: projection, distortion both ways, back-projection, OpenCV conversion, packing."""
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 from domino_grid.core.geometry.camera_model import TsaiCamera, distort_radius_mm
 from domino_grid.core.geometry.conventions import image_centre_px
-from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_oblique_view
 from domino_grid.core.geometry.transforms import look_at_cv, matrix_to_rotvec, rotvec_to_matrix
+from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_oblique_view
 
 
 def _cam(k1=0.004, pp=None, sx=1.0, size=(640, 480), pix=(0.0074, 0.0074)):
@@ -93,7 +95,7 @@ def test_params_round_trip():
 
 def test_frozen_and_validated():
     cam = _cam()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         cam.f_mm = 3.0
     with pytest.raises(ValueError):
         cam.R_cam_world[0, 0] = 2.0

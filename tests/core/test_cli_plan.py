@@ -8,8 +8,8 @@ import pytest
 
 from domino_grid.cli import main
 from domino_grid.core.errors import InputError
-from domino_grid.core.sim.sample_site import sample_site, write_sample_site
 from domino_grid.core.plan.site import load_site, save_site, site_from_dict, site_to_dict
+from domino_grid.core.sim.sample_site import sample_site, write_sample_site
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,7 @@ import re
 import numpy as np
 import pytest
 
-from domino_grid.core.calib.correspondences import (direct_correspondences, grid_symmetries,
-                                              resolve_grid_correspondences)
+from domino_grid.core.calib.correspondences import direct_correspondences, grid_symmetries, resolve_grid_correspondences
 from domino_grid.core.errors import AmbiguityError, DegenerateViewError
 from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
 

@@ -3,13 +3,23 @@ import numpy as np
 import pytest
 
 from domino_grid.core.geometry.camera_model import TsaiCamera
-from domino_grid.core.plan.coverage import (BAND_THRESHOLDS_PX_PER_M, FloorRaster, band_rgb, camera_coverage,
-                                       camera_warnings, compute_coverage, coverage_figure, density_band,
-                                       image_border_on_floor_m, nadir_angle_deg, occluded_by_walls,
-                                       pixel_density_px_per_m)
+from domino_grid.core.geometry.transforms import look_at_cv
+from domino_grid.core.plan.coverage import (
+    BAND_THRESHOLDS_PX_PER_M,
+    FloorRaster,
+    band_rgb,
+    camera_coverage,
+    camera_warnings,
+    compute_coverage,
+    coverage_figure,
+    density_band,
+    image_border_on_floor_m,
+    nadir_angle_deg,
+    occluded_by_walls,
+    pixel_density_px_per_m,
+)
 from domino_grid.core.plan.layout import polygon_area_m2
 from domino_grid.core.sim.synthetic import oblique_camera_looking_at
-from domino_grid.core.geometry.transforms import look_at_cv
 
 F_MM, PIX_MM, WH = 6.0, 0.0074, (640, 480)
 

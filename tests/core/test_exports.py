@@ -11,17 +11,28 @@ import cv2
 import numpy as np
 import pytest
 
-from domino_grid.core.geometry.camera_model import TsaiCamera
 from domino_grid.core.errors import InputError
-from domino_grid.core.io.exports import (COLMAP_PIXEL_OFFSET_PX, export_colmap_text, export_opencv_yaml,
-                                      import_colmap_text, import_opencv_yaml, imported_result,
-                                      opencv_distort_normalized, opencv_fit_error_px, opencv_radial_fit,
-                                      quaternion_to_rotation, result_cameras, rotation_to_quaternion, tsai_from_opencv)
-from domino_grid.core.pipeline import calibrate_survey
+from domino_grid.core.geometry.camera_model import TsaiCamera
+from domino_grid.core.geometry.transforms import rotvec_to_matrix
+from domino_grid.core.io.exports import (
+    COLMAP_PIXEL_OFFSET_PX,
+    export_colmap_text,
+    export_opencv_yaml,
+    import_colmap_text,
+    import_opencv_yaml,
+    imported_result,
+    opencv_distort_normalized,
+    opencv_fit_error_px,
+    opencv_radial_fit,
+    quaternion_to_rotation,
+    result_cameras,
+    rotation_to_quaternion,
+    tsai_from_opencv,
+)
 from domino_grid.core.io.survey import parse_survey
+from domino_grid.core.pipeline import calibrate_survey
 from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
 from domino_grid.core.target import GridSpec
-from domino_grid.core.geometry.transforms import rotvec_to_matrix
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)
@@ -227,7 +238,7 @@ def test_opencv_yaml_distorted_camera_within_best_fit(tmp_path, pipeline_result)
     path = export_opencv_yaml(pipeline_result, tmp_path / "cams.yaml")
     cams = result_cameras(pipeline_result)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    for i, (name, cam) in enumerate(cams.items()):
+    for i, cam in enumerate(cams.values()):
         n = fs.getNode("cameras").at(i)
         tol = n.getNode("dist_fit_max_px").real()
         assert 0 < tol < 0.01

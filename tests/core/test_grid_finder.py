@@ -5,11 +5,10 @@ from the injected noise and the renderer's own accuracy.
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
-import cv2
 
-from domino_grid.core.errors import InputError
 from domino_grid.core.detect.grid_finder import (
     GridDetection,
     GridFinderOptions,
@@ -17,6 +16,7 @@ from domino_grid.core.detect.grid_finder import (
     find_grid,
     load_image,
 )
+from domino_grid.core.errors import InputError
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS as CONDITIONS
 from domino_grid.core.sim.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
 from domino_grid.core.sim.synthetic.views import oblique_camera_looking_at

@@ -3,7 +3,6 @@ import pathlib
 import subprocess
 import sys
 
-
 CORE = pathlib.Path(__file__).resolve().parents[2] / "core"
 BLOCKED = ("bpy", "bmesh", "mathutils", "gpu", "bpy_extras", "addon_utils")
 

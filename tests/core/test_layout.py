@@ -4,10 +4,24 @@ import struct
 import numpy as np
 import pytest
 
-from domino_grid.core.plan.layout import (SHAPES, Lattice, build_lattice_map, dot_owners, dot_template_image,
-                                     fill_region, placements_in_step, png_bytes_with_dpi, points_in_polygon,
-                                     polygon_is_simple, segments_hit_boxes, snap_placement, tile_crosses_wall,
-                                     tile_inside_floor, tiles_overlap, tiles_touch)
+from domino_grid.core.plan.layout import (
+    SHAPES,
+    Lattice,
+    build_lattice_map,
+    dot_owners,
+    dot_template_image,
+    fill_region,
+    placements_in_step,
+    png_bytes_with_dpi,
+    points_in_polygon,
+    polygon_is_simple,
+    segments_hit_boxes,
+    snap_placement,
+    tile_crosses_wall,
+    tile_inside_floor,
+    tiles_overlap,
+    tiles_touch,
+)
 from domino_grid.core.sim.sample_site import sample_site
 from domino_grid.core.target import DominoTarget, Placement
 

@@ -5,12 +5,19 @@ import json
 import numpy as np
 import pytest
 
-from domino_grid.core.plan.layout import build_lattice_map, dot_owners
-from domino_grid.core.plan.leapfrog import (PlanOptions, TileGraph, analyse_view, classify_dots, grid_candidates,
-                                       plan_site, validate_plan)
 from domino_grid.core.io.plan import plan_to_dict, survey_skeleton, survey_skeleton_from_dict
-from domino_grid.core.sim.sample_site import compact_site, sample_site
+from domino_grid.core.plan.layout import build_lattice_map, dot_owners
+from domino_grid.core.plan.leapfrog import (
+    PlanOptions,
+    TileGraph,
+    analyse_view,
+    classify_dots,
+    grid_candidates,
+    plan_site,
+    validate_plan,
+)
 from domino_grid.core.plan.site import Inventory, Site, SiteCamera
+from domino_grid.core.sim.sample_site import compact_site, sample_site
 from domino_grid.core.sim.synthetic import oblique_camera_looking_at
 
 NAIVE = PlanOptions(order="site", reuse=False, merge=False, lookahead=0)

@@ -8,15 +8,22 @@ import dataclasses
 import numpy as np
 import pytest
 
-from domino_grid.core.geometry.camera_model import TsaiCamera
-from domino_grid.core.errors import CalibrationError, InputError
-from domino_grid.core.calib.network_solver import (NetworkOptions, NetworkPhoto, NetworkProblem, _Model,
-                                             _gauge_anchors, pnp_initial_camera, predict_network,
-                                             solve_network)
+from domino_grid.core.calib.network_solver import (
+    NetworkOptions,
+    NetworkPhoto,
+    NetworkProblem,
+    _gauge_anchors,
+    _Model,
+    pnp_initial_camera,
+    predict_network,
+    solve_network,
+)
 from domino_grid.core.calib.observations import PhotoPoints, build_observations
-from domino_grid.core.sim.synthetic import (inject_knocked_tile, inject_relaid_photo, simulated_site)
-from domino_grid.core.target import GridSpec, Placement
 from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar
+from domino_grid.core.errors import CalibrationError, InputError
+from domino_grid.core.geometry.camera_model import TsaiCamera
+from domino_grid.core.sim.synthetic import inject_knocked_tile, inject_relaid_photo, simulated_site
+from domino_grid.core.target import GridSpec, Placement
 
 SIGMA_PX = 0.15
 
@@ -365,9 +372,9 @@ def test_loop_closure_gap_is_reported():
 
 def test_full_camera_covariance_matches_centre_covariance():
     """camera_cov (tsai order, left rotation perturbation) propagates to the reported centre covariance."""
-    from domino_grid.core.sim.synthetic.network import simulated_site
     from domino_grid.core.calib.network_solver import NetworkOptions, pnp_initial_camera, solve_network
     from domino_grid.core.geometry.transforms import rotvec_to_matrix
+    from domino_grid.core.sim.synthetic.network import simulated_site
 
     net = simulated_site(6, seed=5)
     init = [pnp_initial_camera(net.nominal_world_points(j), ph.points_px, f_mm=ph.focal_length_mm,

@@ -2,13 +2,12 @@
 import json
 
 import numpy as np
-import pytest
 
 from domino_grid import cli
-from domino_grid.core.plan.prediction import predict_survey
-from domino_grid.core.io.survey import parse_survey
-from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
 from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar
+from domino_grid.core.io.survey import parse_survey
+from domino_grid.core.plan.prediction import predict_survey
+from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
 
 SIGMA_PX = 0.2
 

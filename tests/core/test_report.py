@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from domino_grid.core.errors import InputError
-from domino_grid.core.pipeline import calibrate_survey
-from domino_grid.core.report import MAP_WIDTH_PX, REPORT_FILES_DIR, RESIDUAL_ARROW_FRACTION, write_report
-from domino_grid.core.plan.site import site_from_dict
 from domino_grid.core.io.survey import parse_survey, write_json
+from domino_grid.core.pipeline import calibrate_survey
+from domino_grid.core.plan.site import site_from_dict
+from domino_grid.core.report import MAP_WIDTH_PX, REPORT_FILES_DIR, RESIDUAL_ARROW_FRACTION, write_report
 from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, rng_from
 from domino_grid.core.target import GridSpec
 

@@ -8,8 +8,8 @@ import re
 import numpy as np
 import pytest
 
-from domino_grid.core.io import survey as survey_io
 from domino_grid.core.errors import InputError
+from domino_grid.core.io import survey as survey_io
 
 DOC = pathlib.Path(__file__).resolve().parents[2] / "docs" / "file_format.md"
 

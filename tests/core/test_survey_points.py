@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from domino_grid.cli import main
-from domino_grid.core.errors import PlanningError
+from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar, coplanar_cramer_rao
 from domino_grid.core.detect.grid_finder import find_grid
+from domino_grid.core.errors import PlanningError
 from domino_grid.core.plan.prediction import floor_error_std_mm
+from domino_grid.core.plan.survey_points import predicted_world_std_mm, recommend_survey_points
 from domino_grid.core.sim.sample_site import write_sample_site
 from domino_grid.core.sim.scoring import world_errors_mm
-from domino_grid.core.plan.survey_points import predicted_world_std_mm, recommend_survey_points
 from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view, render_step_photo, simulated_site
 from domino_grid.core.target import DominoTarget, Placement
-from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar, coplanar_cramer_rao
 
 SIGMA_PX = 0.2
 
@@ -109,12 +109,12 @@ def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near
     """calibrate's summary.world_std_rms_mm (no truth needed) is the figure the demo compares with
     the truth; on the sample site with 6 survey tiles one draw lands within 0.5-2x of it (12 draws
     of the benchmark: 0.52-1.20)."""
-    from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth
-    from domino_grid.core.plan.leapfrog import plan_site
-    from domino_grid.core.pipeline import calibrate_survey
     from domino_grid.core.io.plan import survey_skeleton
     from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.pipeline import calibrate_survey
+    from domino_grid.core.plan.leapfrog import plan_site
     from domino_grid.core.plan.survey_points import plan_with_survey_points
+    from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth
 
     site = demo_site()
     plan, _ = plan_with_survey_points(site, plan_site(site), 6)

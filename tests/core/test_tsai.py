@@ -3,13 +3,20 @@ predicted covariance (Pedersini 1999, Table 1 style), global optimum, degenerate
 import numpy as np
 import pytest
 
+from domino_grid.core.calib.tsai import (
+    PARAM_NAMES,
+    PP_NAMES,
+    TsaiOptions,
+    calibrate_coplanar,
+    calibrate_points,
+    coplanar_cramer_rao,
+    tsai_jacobian,
+)
+from domino_grid.core.calib.uncertainty import covariance_from_jacobian, numeric_jacobian, propagate_through
 from domino_grid.core.errors import CalibrationError, DegenerateViewError
+from domino_grid.core.geometry.transforms import rotvec_to_matrix
 from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looking_at, random_oblique_view
 from domino_grid.core.target import GridSpec
-from domino_grid.core.geometry.transforms import rotvec_to_matrix
-from domino_grid.core.calib.tsai import (PARAM_NAMES, PP_NAMES, TsaiOptions, calibrate_coplanar, calibrate_points,
-                                   coplanar_cramer_rao, tsai_jacobian)
-from domino_grid.core.calib.uncertainty import covariance_from_jacobian, numeric_jacobian, propagate_through
 
 IMG = (640, 480)
 PIX = (0.0074, 0.0074)

@@ -9,24 +9,8 @@ Submodules, each owning one kind of data; every function takes an explicit
 - :mod:`core.sim.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
   mounted) and its photos.
 """
-from .views import (  # noqa: F401
-    SyntheticView,
-    add_pixel_noise,
-    oblique_camera_looking_at,
-    random_oblique_view,
-    rng_from,
-)
-from .network import (  # noqa: F401,E402
-    SyntheticNetwork,
-    SyntheticPhoto,
-    corridor_blocks,
-    inject_knocked_tile,
-    inject_relaid_photo,
-    loop_blocks,
-    simulated_site,
-)
-from .images import (  # noqa: F401,E402
-    CONDITIONS as PHOTO_CONDITIONS,
+from .images import CONDITIONS as PHOTO_CONDITIONS
+from .images import (
     FloorScene,
     GridPhoto,
     PhotoConditions,
@@ -36,10 +20,34 @@ from .images import (  # noqa: F401,E402
     pixels_to_floor_m,
     render_floor,
 )
-from .survey_truth import (  # noqa: F401,E402
+from .network import (
+    SyntheticNetwork,
+    SyntheticPhoto,
+    corridor_blocks,
+    inject_knocked_tile,
+    inject_relaid_photo,
+    loop_blocks,
+    simulated_site,
+)
+from .survey_truth import (
     SurveyTruth,
     render_step_photo,
     survey_as_measured,
     survey_truth,
     true_placements,
 )
+from .views import (
+    SyntheticView,
+    add_pixel_noise,
+    oblique_camera_looking_at,
+    random_oblique_view,
+    rng_from,
+)
+
+__all__ = [
+    "PHOTO_CONDITIONS", "FloorScene", "GridPhoto", "PhotoConditions", "degrade_image", "dotted_grid_scene", "grid_photo",
+    "pixels_to_floor_m", "render_floor", "SyntheticNetwork", "SyntheticPhoto", "corridor_blocks", "inject_knocked_tile",
+    "inject_relaid_photo", "loop_blocks", "simulated_site", "SurveyTruth", "render_step_photo", "survey_as_measured",
+    "survey_truth", "true_placements", "SyntheticView", "add_pixel_noise", "oblique_camera_looking_at",
+    "random_oblique_view", "rng_from",
+]

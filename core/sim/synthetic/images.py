@@ -29,7 +29,7 @@ Typical use::
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -143,7 +143,7 @@ class PhotoConditions:
     extra_tile_rows: int = 0
     supersample: int = 8
 
-    def replace(self, **changes) -> "PhotoConditions":
+    def replace(self, **changes) -> PhotoConditions:
         return dataclasses.replace(self, **changes)
 
 
@@ -480,7 +480,7 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
         look = centre_m + rng.normal(0.0, 0.05, 2)
         look3 = np.array([look[0], look[1], 0.0])
 
-        def cam_at(dist):
+        def cam_at(dist, look3=look3, el=el, az=az, f=f, k1=k1, roll=roll):
             return oblique_camera_looking_at(look3, distance_m=dist, elevation_deg=el, azimuth_deg=az, f_mm=f,
                                              pixel_size_mm=(pix, pix), image_size_wh=(w, h),
                                              kappa1_per_mm2=k1, roll_deg=roll)

@@ -30,15 +30,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 import numpy as np
 
 from ...geometry.camera_model import TsaiCamera
 from ...geometry.conventions import image_centre_px
-from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from ...geometry.transforms import look_at_cv
+from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .views import rng_from
 
 _BLOCK = ((0, 0), (1, 0), (0, 1), (1, 1))
@@ -135,7 +135,7 @@ class SyntheticNetwork:
     def true_cameras(self) -> list[TsaiCamera]:
         return [ph.camera_true for ph in self.photos]
 
-    def problem(self, initial_cameras: Sequence[TsaiCamera], *, measured: bool = True, anchor_id: Optional[str] = None,
+    def problem(self, initial_cameras: Sequence[TsaiCamera], *, measured: bool = True, anchor_id: str | None = None,
                 fit_principal_point: bool = False, exact: bool = False):
         """A ``network_solver.NetworkProblem`` for this site.
 
@@ -146,7 +146,7 @@ class SyntheticNetwork:
             fit_principal_point: also estimate (Cx, Cy).
             exact: use the noise-free pixels instead of the noisy ones.
         """
-        from ...calib.network_solver import NetworkPhoto, NetworkProblem   # late: synthetic must not need the solver
+        from ...calib.network_solver import NetworkPhoto, NetworkProblem  # late: synthetic must not need the solver
         photos = []
         for ph, cam in zip(self.photos, initial_cameras):
             pts = (ph.points_px_true if exact else ph.points_px) if measured else None
@@ -266,7 +266,7 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
             if not orders:
                 ok = False
                 break
-            for i, cell in enumerate(orders[0]):
+            for cell in orders[0]:
                 laid.append({"cell": cell, "step": k, "parent": parent, "kind": "dotted"})
                 parent = len(laid) - 1
             prev_last = parent
@@ -479,10 +479,10 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
         outward = outward / max(np.linalg.norm(outward), 1e-9)
         if net_tmp is None:
             net_tmp = SyntheticNetwork(target, tuple(nominal), tuple(true), (ph_tmp,), sigma_px)
+            placement_caches = {"_by_step": net_tmp._by_step, "_index": net_tmp._index}
         else:
             net_tmp = dataclasses.replace(net_tmp, photos=(ph_tmp,))
-            net_tmp.__dict__.update(_by_step=by_step, _index=index)
-        by_step, index = net_tmp._by_step, net_tmp._index
+            net_tmp.__dict__.update(placement_caches)      # same placements: keep their caches
         P_true = net_tmp.true_world_points(0)
         centre = P_true[:, :2].mean(axis=0)          # aimed at where the tiles really lie
         cam = _camera_for_block(centre, outward, P_true, rng, height_range_m=height_range_m,

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...geometry.camera_model import TsaiCamera
 from ...calib.graph import DisjointSets
-from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
+from ...geometry.camera_model import TsaiCamera
 from ...geometry.transforms import rotvec_to_matrix
+from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .views import rng_from
 
 

@@ -7,8 +7,8 @@ import numpy as np
 
 from ...geometry.camera_model import TsaiCamera
 from ...geometry.conventions import image_centre_px
-from ...target import GridSpec
 from ...geometry.transforms import look_at_cv
+from ...target import GridSpec
 
 
 def rng_from(seed_or_rng) -> np.random.Generator:
