@@ -1,4 +1,5 @@
 """``python -m domino_grid <command> ...``: see cli.py."""
+
 import sys
 
 from .cli import main

@@ -3,6 +3,7 @@
 ``main(argv) -> int``: 0 success, 1 the job failed, 2 bad usage or bad input (one line on
 stderr naming the file, the field and what to change; never a traceback for bad input).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,8 +39,9 @@ class _Exit(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Domino Grid: plan and calibrate camera networks with "
-                                            "domino dot-grid targets.")
+    parser = _Parser(
+        prog=PROG, description="Domino Grid: plan and calibrate camera networks with domino dot-grid targets."
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         mod = importlib.import_module(f".commands.{name}", __package__)

@@ -6,6 +6,7 @@ the classes and removed first. Operator modules may define ``register()`` / ``un
 hooks (e.g. app handlers): called after the properties in OPERATOR_MODULES order, and before
 them in reverse order on unregister. Registration errors are never swallowed.
 """
+
 from __future__ import annotations
 
 import bpy
@@ -27,7 +28,7 @@ def register() -> None:
     global _cli_handle
     _register_classes()
     properties.register_properties()
-    for module in OPERATOR_MODULES:          # optional per-module hooks (handlers), after the properties
+    for module in OPERATOR_MODULES:  # optional per-module hooks (handlers), after the properties
         hook = getattr(module, "register", None)
         if hook is not None:
             hook()

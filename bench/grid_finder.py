@@ -21,6 +21,7 @@ returned as found), RMS of the centre errors px over correct detections, median 
 photo. ``extra_tiles`` shows a larger lattice than asked: there the right answer is to refuse,
 so its "wrong" column counts every grid returned.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,16 +35,36 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 if __package__ in (None, ""):
-    sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))   # the folder holding domino_grid
+    sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))  # the folder holding domino_grid
 
 from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid  # noqa: E402
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo  # noqa: E402
 
-CONDITIONS = ["clean", "clutter10", "clutter30", "blur", "low_contrast", "jpeg", "dark_dots", "grazing",
-              "distortion", "uneven_lighting", "noise", "size_4000x3000", "extra_tiles"]
+CONDITIONS = [
+    "clean",
+    "clutter10",
+    "clutter30",
+    "blur",
+    "low_contrast",
+    "jpeg",
+    "dark_dots",
+    "grazing",
+    "distortion",
+    "uneven_lighting",
+    "noise",
+    "size_4000x3000",
+    "extra_tiles",
+]
 METHODS = ["production", "paper", "cv2", "cv2+clustering"]
-TARGETS = {"clean": 0.99, "clutter10": 0.99, "blur": 0.99, "low_contrast": 0.99, "jpeg": 0.99, "dark_dots": 0.99,
-           "clutter30": 0.95}
+TARGETS = {
+    "clean": 0.99,
+    "clutter10": 0.99,
+    "blur": 0.99,
+    "low_contrast": 0.99,
+    "jpeg": 0.99,
+    "dark_dots": 0.99,
+    "clutter30": 0.95,
+}
 
 
 def _symmetries(T):
@@ -67,8 +88,9 @@ def _errors(points, photo):
 
 def _dot_areas(photo):
     c = photo.dot_corners_px
-    return 0.5 * np.abs(np.sum(c[:, :, 0] * np.roll(c[:, :, 1], -1, 1) - np.roll(c[:, :, 0], -1, 1) * c[:, :, 1],
-                               axis=1))
+    return 0.5 * np.abs(
+        np.sum(c[:, :, 0] * np.roll(c[:, :, 1], -1, 1) - np.roll(c[:, :, 0], -1, 1) * c[:, :, 1], axis=1)
+    )
 
 
 def run_cv2(image, rows, cols, polarity, areas, clustering):
@@ -91,7 +113,7 @@ def run_cv2(image, rows, cols, polarity, areas, clustering):
     ok, centres = cv2.findCirclesGrid(gray, (cols, rows), flags=flags, blobDetector=detector)
     if not ok or centres is None:
         return None
-    return np.asarray(centres, float).reshape(-1, 2)      # (N, 1, 2) in OpenCV 4, (N, 2) in 5
+    return np.asarray(centres, float).reshape(-1, 2)  # (N, 1, 2) in OpenCV 4, (N, 2) in 5
 
 
 def run_method(method, photo):
@@ -103,8 +125,9 @@ def run_method(method, photo):
         det = find_grid(photo.image, rows, cols)
         pts = det.points_px if det.found else None
     elif method == "paper":
-        opts = GridFinderOptions(method="paper", polarity=pol,
-                                 dot_size_range_px=(0.7 * np.sqrt(areas.min()), 1.4 * np.sqrt(areas.max())))
+        opts = GridFinderOptions(
+            method="paper", polarity=pol, dot_size_range_px=(0.7 * np.sqrt(areas.min()), 1.4 * np.sqrt(areas.max()))
+        )
         det = find_grid(photo.image, rows, cols, options=opts)
         pts = det.points_px if det.found else None
     else:
@@ -129,7 +152,7 @@ def bench(n_small: int, n_big: int, conditions, methods, progress=True):
                 if pts is None:
                     continue
                 if name == "extra_tiles":
-                    r["wrong"] += 1          # the only right answer is to refuse
+                    r["wrong"] += 1  # the only right answer is to refuse
                     continue
                 e = _errors(pts, photo)
                 if e.max() > 2.0:
@@ -156,8 +179,12 @@ def table(stats, methods) -> str:
             r = rec[m]
             rate = r["found"] / n if name != "extra_tiles" else float("nan")
             rms = np.sqrt(np.mean(np.concatenate(r["err"]) ** 2)) if r["err"] else float("nan")
-            cells += ["—" if name == "extra_tiles" else f"{100 * rate:.0f}%", str(r["wrong"]),
-                      "—" if not r["err"] else f"{rms:.3f}", f"{1e3 * np.median(r['time']):.1f}"]
+            cells += [
+                "—" if name == "extra_tiles" else f"{100 * rate:.0f}%",
+                str(r["wrong"]),
+                "—" if not r["err"] else f"{rms:.3f}",
+                f"{1e3 * np.median(r['time']):.1f}",
+            ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -168,21 +195,27 @@ def verdict(stats) -> str:
         if name in stats:
             n, rec = stats[name]
             rate = rec["production"]["found"] / n
-            out.append(f"- {name}: detection {100 * rate:.1f}% (target >= {100 * target:.0f}%): "
-                       f"{'MET' if rate >= target else 'NOT MET'}")
+            out.append(
+                f"- {name}: detection {100 * rate:.1f}% (target >= {100 * target:.0f}%): "
+                f"{'MET' if rate >= target else 'NOT MET'}"
+            )
     wrong = sum(rec["production"]["wrong"] for n, rec in stats.values())
     out.append(f"- wrong grids returned by production: {wrong} (target 0): {'MET' if wrong == 0 else 'NOT MET'}")
     if "clean" in stats:
         e = stats["clean"][1]["production"]["err"]
         rms = np.sqrt(np.mean(np.concatenate(e) ** 2)) if e else float("nan")
-        out.append(f"- centre RMS on clean 640x480: {rms:.4f} px (target <= 0.03): {'MET' if rms <= 0.03 else 'NOT MET'}")
+        out.append(
+            f"- centre RMS on clean 640x480: {rms:.4f} px (target <= 0.03): {'MET' if rms <= 0.03 else 'NOT MET'}"
+        )
     for name in ("clean", "size_4000x3000"):
         if name in stats and "cv2" in stats[name][1]:
             rec = stats[name][1]
             ours = np.median(rec["production"]["time"])
             theirs = min(np.median(rec[m]["time"]) for m in ("cv2", "cv2+clustering") if m in rec)
-            out.append(f"- time {name}: production {1e3 * ours:.1f} ms vs cv2.findCirclesGrid (faster variant) "
-                       f"{1e3 * theirs:.1f} ms: {'MET' if ours <= theirs else 'NOT MET'}")
+            out.append(
+                f"- time {name}: production {1e3 * ours:.1f} ms vs cv2.findCirclesGrid (faster variant) "
+                f"{1e3 * theirs:.1f} ms: {'MET' if ours <= theirs else 'NOT MET'}"
+            )
     return "\n".join(out)
 
 

@@ -19,6 +19,7 @@ camera-centre error (mm); RMS reprojection (px); and, labelled as such, the pape
 (Olsen & Hoover's 4.3 mm): the MEASURED dots back-projected through the estimated cameras against
 the world coordinates each method used for calibration (nominal, or the refined placements).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,9 +51,13 @@ def tsai_cameras(net):
     out = []
     for j, ph in enumerate(net.photos):
         try:
-            r = calibrate_coplanar(net.nominal_world_points(j), ph.points_px, image_size_wh=ph.camera_true.image_size_wh,
-                                   pixel_size_mm=ph.camera_true.pixel_size_mm,
-                                   options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False))
+            r = calibrate_coplanar(
+                net.nominal_world_points(j),
+                ph.points_px,
+                image_size_wh=ph.camera_true.image_size_wh,
+                pixel_size_mm=ph.camera_true.pixel_size_mm,
+                options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False),
+            )
             out.append(r.camera)
         except CalibrationError:
             out.append(pnp_cameras_one(net, j))
@@ -61,8 +66,13 @@ def tsai_cameras(net):
 
 def pnp_cameras_one(net, j):
     ph = net.photos[j]
-    return pnp_initial_camera(net.nominal_world_points(j), ph.points_px, f_mm=ph.focal_length_mm,
-                              pixel_size_mm=ph.camera_true.pixel_size_mm, image_size_wh=ph.camera_true.image_size_wh)
+    return pnp_initial_camera(
+        net.nominal_world_points(j),
+        ph.points_px,
+        f_mm=ph.focal_length_mm,
+        pixel_size_mm=ph.camera_true.pixel_size_mm,
+        image_size_wh=ph.camera_true.image_size_wh,
+    )
 
 
 class CvCamera:
@@ -78,13 +88,14 @@ class CvCamera:
         return -self.R.T @ self.t
 
     def project(self, P):
-        uv, _ = cv2.projectPoints(np.asarray(P, dtype=np.float64).reshape(-1, 1, 3), cv2.Rodrigues(self.R)[0],
-                                  self.t, self.K, self.dist)
+        uv, _ = cv2.projectPoints(
+            np.asarray(P, dtype=np.float64).reshape(-1, 1, 3), cv2.Rodrigues(self.R)[0], self.t, self.K, self.dist
+        )
         return uv.reshape(-1, 2)
 
     def backproject_to_plane(self, uv, z_m=0.0):
         n = cv2.undistortPoints(np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2)
-        d = np.column_stack([n, np.ones(len(n))]) @ self.R          # world directions
+        d = np.column_stack([n, np.ones(len(n))]) @ self.R  # world directions
         c = self.position_m
         s = (z_m - c[2]) / d[:, 2]
         return c + d * s[:, None]
@@ -92,12 +103,23 @@ class CvCamera:
 
 def calib1_cameras(net):
     out = []
-    flags = (cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
-             | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
+    flags = (
+        cv2.CALIB_USE_INTRINSIC_GUESS
+        | cv2.CALIB_FIX_PRINCIPAL_POINT
+        | cv2.CALIB_FIX_ASPECT_RATIO
+        | cv2.CALIB_ZERO_TANGENT_DIST
+        | cv2.CALIB_FIX_K2
+        | cv2.CALIB_FIX_K3
+    )
     for j, ph in enumerate(net.photos):
         c = ph.camera_true
-        K = np.array([[ph.focal_length_mm / c.pixel_size_mm[0], 0, (c.image_size_wh[0] - 1) / 2],
-                      [0, ph.focal_length_mm / c.pixel_size_mm[1], (c.image_size_wh[1] - 1) / 2], [0, 0, 1.0]])
+        K = np.array(
+            [
+                [ph.focal_length_mm / c.pixel_size_mm[0], 0, (c.image_size_wh[0] - 1) / 2],
+                [0, ph.focal_length_mm / c.pixel_size_mm[1], (c.image_size_wh[1] - 1) / 2],
+                [0, 0, 1.0],
+            ]
+        )
         P = net.nominal_world_points(j).astype(np.float32).reshape(-1, 1, 3)
         uv = ph.points_px.astype(np.float32).reshape(-1, 1, 2)
         _, K2, dist, rv, tv = cv2.calibrateCamera([P], [uv], tuple(c.image_size_wh), K.copy(), np.zeros(5), flags=flags)
@@ -128,9 +150,18 @@ def score(net, cams, calib_world=None):
     w = np.concatenate(w_err) * 1000
     p = np.concatenate(p_err) * 1000
     rp = np.concatenate(rep)
-    cc = np.linalg.norm(np.array([c.position_m for c in cams]) - [c.position_m for c in net.true_cameras()], axis=1) * 1000
-    return dict(world_mean=w.mean(), world_max=w.max(), cam_mean=cc.mean(), cam_max=cc.max(),
-                rms_px=float(np.sqrt(np.mean(rp**2))), paper_mean=p.mean())
+    cc = (
+        np.linalg.norm(np.array([c.position_m for c in cams]) - [c.position_m for c in net.true_cameras()], axis=1)
+        * 1000
+    )
+    return dict(
+        world_mean=w.mean(),
+        world_max=w.max(),
+        cam_mean=cc.mean(),
+        cam_max=cc.max(),
+        rms_px=float(np.sqrt(np.mean(rp**2))),
+        paper_mean=p.mean(),
+    )
 
 
 def refined_world(net, res):
@@ -144,8 +175,11 @@ def refined_world(net, res):
         for d, pid in enumerate(ids):
             nom = net.placement(pid, true=False)
             q = (P[d, :2] - np.asarray(nom.corner_m)) @ np.array(
-                [[np.cos(np.radians(nom.yaw_deg)), -np.sin(np.radians(nom.yaw_deg))],
-                 [np.sin(np.radians(nom.yaw_deg)), np.cos(np.radians(nom.yaw_deg))]])
+                [
+                    [np.cos(np.radians(nom.yaw_deg)), -np.sin(np.radians(nom.yaw_deg))],
+                    [np.sin(np.radians(nom.yaw_deg)), np.cos(np.radians(nom.yaw_deg))],
+                ]
+            )
             dots = net.target.dot_centres_local_m("dotted")
             q = dots[np.argmin(np.linalg.norm(dots - q, axis=1))]
             r = ref.get(f"{pid}@{ph.step}") or ref[pid]
@@ -164,8 +198,20 @@ VARIANTS = {
 
 def run_variant(kw, seeds):
     rows = {k: [] for k in ("joint", "tsai", "pnp", "calib1", "ml")}
-    extra = dict(ratio_ml=[], cost_ml=[], z_cam=[], z_pl=[], e_cam=[], s_cam=[], e_pl=[], s_pl=[], t=[], loops=[],
-                 true_gap=[], pred_ratio=[])
+    extra = dict(
+        ratio_ml=[],
+        cost_ml=[],
+        z_cam=[],
+        z_pl=[],
+        e_cam=[],
+        s_cam=[],
+        e_pl=[],
+        s_pl=[],
+        t=[],
+        loops=[],
+        true_gap=[],
+        pred_ratio=[],
+    )
     opts = NetworkOptions()
     for seed in seeds:
         net = simulated_site(12, seed=seed, sigma_px=SIGMA_PX, **kw)
@@ -179,6 +225,7 @@ def run_variant(kw, seeds):
         rows["calib1"].append(score(net, calib1_cameras(net)))
         prob_ml = net.problem(net.true_cameras())
         import dataclasses
+
         prob_ml = dataclasses.replace(prob_ml, initial_placements=net.placements_true)
         ml = solve_network(prob_ml, opts)
         rows["ml"].append(score(net, ml.cameras, refined_world(net, ml)))
@@ -217,9 +264,19 @@ def scaling(ns, seed=1):
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         n_par = 8 * n + 3 * (len(res.placements) - 1)
-        out.append(dict(n=n, placements=len(res.placements), dots=int(sum(res.n_points)), params=n_par, time_s=dt,
-                        peak_mb=peak / 2**20, rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                        rms=res.rms_px_total, faults=len(res.faults)))
+        out.append(
+            dict(
+                n=n,
+                placements=len(res.placements),
+                dots=int(sum(res.n_points)),
+                params=n_par,
+                time_s=dt,
+                peak_mb=peak / 2**20,
+                rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                rms=res.rms_px_total,
+                faults=len(res.faults),
+            )
+        )
     return out
 
 
@@ -229,22 +286,29 @@ def main(argv=None) -> int:
     ap.add_argument("--md", type=pathlib.Path, default=None, help="also write the tables to this markdown file")
     a = ap.parse_args(argv)
     seeds = [11, 12] if a.quick else [11, 12, 13, 14, 15, 16]
-    lines = [f"Simulated site: 12 cameras (2.5-3 m high, 6 mm lens, 640x480, 7.4 um pixels, kappa1 in [0, 0.004] "
-             f"mm^-2), 48 dotted tiles leapfrogged around a loop (4x4-dot view per camera), placement error "
-             f"1.2 mm / 0.05 deg per adjoinment (accumulating), pixel noise {SIGMA_PX} px; mean over "
-             f"{len(seeds)} seeds. World error: TRUE dot images back-projected through the estimated cameras vs the "
-             f"TRUE dot positions. 'paper-style' = measured dots back-projected vs the coordinates used for "
-             f"calibration (what Olsen & Hoover's {PAPER_WORLD_MM} mm measures).", ""]
-    lines += ["| variant | method | world mean mm | world max mm | cam centre mean mm | RMS px | paper-style mm |",
-              "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Simulated site: 12 cameras (2.5-3 m high, 6 mm lens, 640x480, 7.4 um pixels, kappa1 in [0, 0.004] "
+        f"mm^-2), 48 dotted tiles leapfrogged around a loop (4x4-dot view per camera), placement error "
+        f"1.2 mm / 0.05 deg per adjoinment (accumulating), pixel noise {SIGMA_PX} px; mean over "
+        f"{len(seeds)} seeds. World error: TRUE dot images back-projected through the estimated cameras vs the "
+        f"TRUE dot positions. 'paper-style' = measured dots back-projected vs the coordinates used for "
+        f"calibration (what Olsen & Hoover's {PAPER_WORLD_MM} mm measures).",
+        "",
+    ]
+    lines += [
+        "| variant | method | world mean mm | world max mm | cam centre mean mm | RMS px | paper-style mm |",
+        "|---|---|---|---|---|---|---|",
+    ]
     summary = []
     for name, kw in VARIANTS.items():
         rows, extra = run_variant(kw, seeds)
         m = mean_rows(rows)
         for meth in ("joint", "tsai", "pnp", "calib1", "ml"):
             r = m[meth]
-            lines.append(f"| {name} | {meth} | {r['world_mean']:.2f} | {r['world_max']:.2f} | {r['cam_mean']:.1f} | "
-                         f"{r['rms_px']:.3f} | {r['paper_mean']:.2f} |")
+            lines.append(
+                f"| {name} | {meth} | {r['world_mean']:.2f} | {r['world_max']:.2f} | {r['cam_mean']:.1f} | "
+                f"{r['rms_px']:.3f} | {r['paper_mean']:.2f} |"
+            )
         ec, sc = np.concatenate(extra["e_cam"]), np.concatenate(extra["s_cam"])
         ep, spl = np.concatenate(extra["e_pl"]), np.concatenate(extra["s_pl"])
         ratio_cam = np.sqrt(np.mean(ec**2)) / np.sqrt(np.mean(sc**2))
@@ -253,28 +317,40 @@ def main(argv=None) -> int:
         if extra["loops"]:
             g = np.array([np.hypot(*lc.gap_mm) for lc in extra["loops"]])
             loop = f"; loop-closure gap {g.mean():.1f} mm ({extra['loops'][0].n_adjoinments} adjoinments)"
-        summary.append(f"- {name}: joint/tsai world error {m['joint']['world_mean'] / m['tsai']['world_mean']:.2f}; "
-                       f"joint/ML-optimum world error {np.mean(extra['ratio_ml']):.3f} (cost ratio "
-                       f"{np.mean(extra['cost_ml']):.4f}); achieved/predicted RMS error: camera centres "
-                       f"{ratio_cam:.2f}, placements {ratio_pl:.2f}; predict_network/solve std "
-                       f"{np.mean(extra['pred_ratio']):.2f}; solve time {np.mean(extra['t']):.2f} s{loop}")
+        summary.append(
+            f"- {name}: joint/tsai world error {m['joint']['world_mean'] / m['tsai']['world_mean']:.2f}; "
+            f"joint/ML-optimum world error {np.mean(extra['ratio_ml']):.3f} (cost ratio "
+            f"{np.mean(extra['cost_ml']):.4f}); achieved/predicted RMS error: camera centres "
+            f"{ratio_cam:.2f}, placements {ratio_pl:.2f}; predict_network/solve std "
+            f"{np.mean(extra['pred_ratio']):.2f}; solve time {np.mean(extra['t']):.2f} s{loop}"
+        )
         print(f"done {name}", file=sys.stderr)
     lines += ["", *summary, ""]
     ns = [12, 50, 200] if a.quick else [12, 50, 200, 1000]
     sc = scaling(ns)
-    lines += ["Scaling (closed loop, points given, PnP initialisation, full solve: MVSC, robust MVMC, fault checks, "
-              "final solve, sigma estimate, sparse covariance; tracemalloc peak of the solve; ru_maxrss of the process):",
-              "", "| cameras | placements | dots | parameters | time s | s per camera | peak MB (tracemalloc) | max RSS MB | RMS px |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "Scaling (closed loop, points given, PnP initialisation, full solve: MVSC, robust MVMC, fault checks, "
+        "final solve, sigma estimate, sparse covariance; tracemalloc peak of the solve; ru_maxrss of the process):",
+        "",
+        "| cameras | placements | dots | parameters | time s | s per camera | peak MB (tracemalloc) | max RSS MB | RMS px |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in sc:
-        lines.append(f"| {r['n']} | {r['placements']} | {r['dots']} | {r['params']} | {r['time_s']:.2f} | "
-                     f"{r['time_s'] / r['n'] * 1000:.1f} ms | {r['peak_mb']:.0f} | {r['rss_mb']:.0f} | {r['rms']:.3f} |")
+        lines.append(
+            f"| {r['n']} | {r['placements']} | {r['dots']} | {r['params']} | {r['time_s']:.2f} | "
+            f"{r['time_s'] / r['n'] * 1000:.1f} ms | {r['peak_mb']:.0f} | {r['rss_mb']:.0f} | {r['rms']:.3f} |"
+        )
     text = "\n".join(lines)
     print(text)
     if a.md:
         a.md.parent.mkdir(parents=True, exist_ok=True)
-        a.md.write_text("# Benchmark: joint network calibration\n\n`.venv/bin/python bench/network.py"
-                        + (" --quick" if a.quick else "") + "`\n\n" + text + "\n")
+        a.md.write_text(
+            "# Benchmark: joint network calibration\n\n`.venv/bin/python bench/network.py"
+            + (" --quick" if a.quick else "")
+            + "`\n\n"
+            + text
+            + "\n"
+        )
     return 0
 
 

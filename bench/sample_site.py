@@ -26,6 +26,7 @@ cameras), the solver's predicted std of that error (propagated from each camera'
 their ratio per seed, the camera-centre error and the RMS of the per-axis normalised centre errors
 (error / predicted std; 1 when the covariance is right).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -58,8 +59,9 @@ def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> di
     for k, st in enumerate(plan.steps):
         on_floor = [true_by_id[pid] for pid in st.placements]
         for name in st.cameras:
-            img = render_step_photo(truth.cameras[name], on_floor, target,
-                                    rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed)
+            img = render_step_photo(
+                truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed
+            )
             rel[name] = f"photos/{name}.png"
             (folder / "photos").mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(folder / rel[name]), img)
@@ -87,20 +89,27 @@ def run_seed(site, plan, skeleton, survey0, planned, seed: int) -> dict:
         t_render = time.perf_counter() - t0
         base = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)
         with_pp = survey_with_photos(skeleton, rel, truth, fit_principal_point=True)
-        for method, data, opts in (("joint", base, PipelineOptions()), ("joint+pp", with_pp, PipelineOptions()),
-                                   ("tsai", base, PipelineOptions(joint=False))):
+        for method, data, opts in (
+            ("joint", base, PipelineOptions()),
+            ("joint+pp", with_pp, PipelineOptions()),
+            ("tsai", base, PipelineOptions(joint=False)),
+        ):
             write_json(folder / "survey.json", data)
             survey = parse_survey(data, path=str(folder / "survey.json"))
             t0 = time.perf_counter()
             run_ = calibrate_survey(survey, opts)
             sc = demo_scores(run_, truth)
-            out[method] = {"n_ok": sc["n_ok"], "world_rms_mm": sc.get("world_error_rms_mm", np.nan),
-                           "world_std_mm": sc.get("world_std_rms_mm", np.nan),
-                           "world_ratio": sc.get("world_achieved_over_predicted", np.nan),
-                           "centre_rms_mm": sc.get("centre_error_rms_mm", np.nan),
-                           "centre_std_mm": sc.get("centre_std_rms_mm", np.nan),
-                           "centre_z_rms": _normalised_centre_rms(run_, truth),
-                           "rms_px": run_.result["summary"]["rms_px"], "time_s": time.perf_counter() - t0}
+            out[method] = {
+                "n_ok": sc["n_ok"],
+                "world_rms_mm": sc.get("world_error_rms_mm", np.nan),
+                "world_std_mm": sc.get("world_std_rms_mm", np.nan),
+                "world_ratio": sc.get("world_achieved_over_predicted", np.nan),
+                "centre_rms_mm": sc.get("centre_error_rms_mm", np.nan),
+                "centre_std_mm": sc.get("centre_std_rms_mm", np.nan),
+                "centre_z_rms": _normalised_centre_rms(run_, truth),
+                "rms_px": run_.result["summary"]["rms_px"],
+                "time_s": time.perf_counter() - t0,
+            }
     out["render_s"] = t_render
     return out
 
@@ -118,14 +127,17 @@ def main(argv=None) -> int:
     plan6, rec = plan_with_survey_points(site, plan0, 6)
     plan4, _ = plan_with_survey_points(site, plan0, 4)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    lines = [f"Sample site: 12 cameras, {len(plan0.placements)} placements, "
-             f"{sum(len(p.adjoins) for p in plan0.placements)} adjoinments, {len(plan0.steps)} steps; "
-             f"{len(seeds)} truth draws (seeds {seeds[0]}-{seeds[-1]}); photos rendered with the numpy renderer. "
-             f"Survey tiles recommended: {', '.join(rec.ids)} (predicted world error "
-             f"{' -> '.join(f'{v:.1f}' for v in rec.world_std_mm)} mm at sigma 0.1 px).", "",
-             "| plan | method | cameras ok | world RMS mm | predicted std mm | achieved / predicted: mean | min | max "
-             "| within 25 % | centre RMS mm | centre z RMS | RMS px | solve s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Sample site: 12 cameras, {len(plan0.placements)} placements, "
+        f"{sum(len(p.adjoins) for p in plan0.placements)} adjoinments, {len(plan0.steps)} steps; "
+        f"{len(seeds)} truth draws (seeds {seeds[0]}-{seeds[-1]}); photos rendered with the numpy renderer. "
+        f"Survey tiles recommended: {', '.join(rec.ids)} (predicted world error "
+        f"{' -> '.join(f'{v:.1f}' for v in rec.world_std_mm)} mm at sigma 0.1 px).",
+        "",
+        "| plan | method | cameras ok | world RMS mm | predicted std mm | achieved / predicted: mean | min | max "
+        "| within 25 % | centre RMS mm | centre z RMS | RMS px | solve s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     notes = []
     for label, plan in (("open chain", plan0), ("4 surveyed", plan4), ("6 surveyed", plan6)):
         skeleton = survey_skeleton(site, plan)
@@ -135,27 +147,40 @@ def main(argv=None) -> int:
         for s in seeds:
             r = run_seed(site, plan, skeleton, survey0, planned, s)
             rows.append(r)
-            print(f"{label} seed {s}: " + "; ".join(
-                f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, "
-                f"ratio {r[m]['world_ratio']:.2f}), "
-                f"z {r[m]['centre_z_rms']:.2f}" for m in METHODS) + f"; render {r['render_s']:.1f} s", flush=True)
+            print(
+                f"{label} seed {s}: "
+                + "; ".join(
+                    f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, "
+                    f"ratio {r[m]['world_ratio']:.2f}), "
+                    f"z {r[m]['centre_z_rms']:.2f}"
+                    for m in METHODS
+                )
+                + f"; render {r['render_s']:.1f} s",
+                flush=True,
+            )
         for m in METHODS:
             get = lambda k, m=m, rows=rows: np.array([r[m][k] for r in rows], float)
             ratio = get("world_ratio")
             lines.append(
                 f"| {label} | {m} | {int(get('n_ok').sum())}/{len(planned) * len(rows)} "
-                f"| {np.sqrt(np.mean(get('world_rms_mm')**2)):.2f} "
-                f"| {np.sqrt(np.mean(get('world_std_mm')**2)):.2f} | {np.mean(ratio):.2f} | {ratio.min():.2f} "
+                f"| {np.sqrt(np.mean(get('world_rms_mm') ** 2)):.2f} "
+                f"| {np.sqrt(np.mean(get('world_std_mm') ** 2)):.2f} | {np.mean(ratio):.2f} | {ratio.min():.2f} "
                 f"| {ratio.max():.2f} | {np.mean(np.abs(ratio - 1) <= 0.25) * 100:.0f} % "
-                f"| {np.sqrt(np.mean(get('centre_rms_mm')**2)):.1f} | {np.sqrt(np.mean(get('centre_z_rms')**2)):.2f} "
-                f"| {np.mean(get('rms_px')):.3f} | {np.median(get('time_s')):.2f} |")
-        rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"]**2 for r in rows])) for m in METHODS}
+                f"| {np.sqrt(np.mean(get('centre_rms_mm') ** 2)):.1f} | {np.sqrt(np.mean(get('centre_z_rms') ** 2)):.2f} "
+                f"| {np.mean(get('rms_px')):.3f} | {np.median(get('time_s')):.2f} |"
+            )
+        rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"] ** 2 for r in rows])) for m in METHODS}
         jt = np.array([r["joint"]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
-        notes.append(f"- {label}: joint / per-camera Tsai world error {rms['joint'] / rms['tsai']:.2f} (RMS over the "
-                     f"draws; per draw median {np.median(jt):.2f}, range {jt.min():.2f}-{jt.max():.2f}); pooled "
-                     "achieved / predicted " + ", ".join(
-                         f"{m} {rms[m] / np.sqrt(np.mean([r[m]['world_std_mm']**2 for r in rows])):.2f}"
-                         for m in METHODS if m != "tsai"))
+        notes.append(
+            f"- {label}: joint / per-camera Tsai world error {rms['joint'] / rms['tsai']:.2f} (RMS over the "
+            f"draws; per draw median {np.median(jt):.2f}, range {jt.min():.2f}-{jt.max():.2f}); pooled "
+            "achieved / predicted "
+            + ", ".join(
+                f"{m} {rms[m] / np.sqrt(np.mean([r[m]['world_std_mm'] ** 2 for r in rows])):.2f}"
+                for m in METHODS
+                if m != "tsai"
+            )
+        )
     lines += [""] + notes + [f"- run time {time.perf_counter() - t_all:.0f} s"]
     text = "\n".join(lines)
     print(text)

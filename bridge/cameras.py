@@ -16,6 +16,7 @@ The full-precision model is also kept on the object (custom property ``domino_mo
 so model -> Blender -> model round-trips exactly while the Blender values (float32) still agree
 with it; a camera the user edited afterwards is read back from its Blender values.
 """
+
 from __future__ import annotations
 
 import json
@@ -34,7 +35,7 @@ def blender_camera_values(cam: TsaiCamera) -> dict:
     """The Blender values (lens, sensor, shift, pixel aspect, resolution) that represent ``cam``."""
     w, h = cam.image_size_wh
     dx, dy = cam.pixel_size_mm
-    ratio = dx / (cam.sx * dy)                 # pixel_aspect_x / pixel_aspect_y = fy / fx
+    ratio = dx / (cam.sx * dy)  # pixel_aspect_x / pixel_aspect_y = fy / fx
     asp_x, asp_y = (ratio, 1.0) if ratio >= 1.0 else (1.0, 1.0 / ratio)
     ycor = asp_y / asp_x
     cx, cy = cam.principal_point_px
@@ -45,8 +46,10 @@ def blender_camera_values(cam: TsaiCamera) -> dict:
         "sensor_fit": "HORIZONTAL",
         "shift_x": 0.5 - (cx + 0.5) / w,
         "shift_y": (cy + 0.5 - h / 2.0) * ycor / w,
-        "resolution_x": w, "resolution_y": h,
-        "pixel_aspect_x": asp_x, "pixel_aspect_y": asp_y,
+        "resolution_x": w,
+        "resolution_y": h,
+        "pixel_aspect_x": asp_x,
+        "pixel_aspect_y": asp_y,
     }
 
 
@@ -130,10 +133,14 @@ def read_camera(obj, scene, *, image_size_wh=None, pixel_size_mm=None) -> TsaiCa
     if stored is not None:
         vals = blender_camera_values(stored)
         M_stored = blender_matrix_world_from_cv(stored.R_cam_world, stored.t_cam_world_m)
-        same = (data.sensor_fit == "HORIZONTAL"
-                and _close([data.lens, data.sensor_width, data.shift_x + 1, data.shift_y + 1],
-                           [vals["lens"], vals["sensor_width"], vals["shift_x"] + 1, vals["shift_y"] + 1])
-                and _close(M_m, M_stored, rel=1e-5, abs_=1e-5))
+        same = (
+            data.sensor_fit == "HORIZONTAL"
+            and _close(
+                [data.lens, data.sensor_width, data.shift_x + 1, data.shift_y + 1],
+                [vals["lens"], vals["sensor_width"], vals["shift_x"] + 1, vals["shift_y"] + 1],
+            )
+            and _close(M_m, M_stored, rel=1e-5, abs_=1e-5)
+        )
         if same:
             return stored
     props = getattr(obj, "domino", None)
@@ -175,8 +182,16 @@ def read_camera(obj, scene, *, image_size_wh=None, pixel_size_mm=None) -> TsaiCa
         sx = fx * dx / f_mm
     R, t = cv_from_blender_matrix_world(M_m)
     k1 = stored.kappa1_per_mm2 if stored is not None else (props.kappa1_per_mm2 if props is not None else 0.0)
-    return TsaiCamera(f_mm=f_mm, kappa1_per_mm2=k1, principal_point_px=(cx, cy), sx=sx,
-                      pixel_size_mm=(dx, dy), image_size_wh=(w, h), R_cam_world=R, t_cam_world_m=t)
+    return TsaiCamera(
+        f_mm=f_mm,
+        kappa1_per_mm2=k1,
+        principal_point_px=(cx, cy),
+        sx=sx,
+        pixel_size_mm=(dx, dy),
+        image_size_wh=(w, h),
+        R_cam_world=R,
+        t_cam_world_m=t,
+    )
 
 
 def _to_matrix(M: np.ndarray):

@@ -4,6 +4,7 @@ Pixel (u, v) of the floorplan maps to world ``x = (u - u0) / ppm``, ``y = (v0 - 
 (image v runs down, world y up; core.plan.site.Floorplan). The plane sits 1 mm below the floor so
 floor, tiles and coverage maps draw over it.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,8 +15,9 @@ from .materials import emission_image_material
 FLOORPLAN_Z_M = -0.001
 
 
-def import_floorplan(scene, image_path: str, *, pixels_per_m: float, origin_px=(0.0, 0.0), collection=None,
-                     name: str = "Floorplan"):
+def import_floorplan(
+    scene, image_path: str, *, pixels_per_m: float, origin_px=(0.0, 0.0), collection=None, name: str = "Floorplan"
+):
     """A textured plane showing the floorplan at true scale; returns the object."""
     import bpy
 
@@ -39,8 +41,11 @@ def import_floorplan(scene, image_path: str, *, pixels_per_m: float, origin_px=(
     else:
         obj = bpy.data.objects.new(name, mesh)
         (collection or scene.collection).objects.link(obj)
-    obj["domino_floorplan"] = {"image": str(image_path), "pixels_per_m": float(pixels_per_m),
-                               "origin_px": [float(u0), float(v0)]}
+    obj["domino_floorplan"] = {
+        "image": str(image_path),
+        "pixels_per_m": float(pixels_per_m),
+        "origin_px": [float(u0), float(v0)],
+    }
     obj.hide_select = False
     if getattr(obj, "domino", None) is not None:
         obj.domino.role = "FLOORPLAN"

@@ -1,5 +1,6 @@
 """Objects that make a calibrated scene readable at a glance: the site, the tiles of each step,
 the dots of every camera back-projected onto the floor, camera footprints and the overlap heatmap."""
+
 from __future__ import annotations
 
 import colorsys
@@ -13,9 +14,9 @@ from . import scene_plan, units
 from .materials import emission_colour_material, emission_image_material
 
 INSPECT_COLLECTION = "Inspection"
-DOT_MARK_M = 0.04          # side of the square marking a back-projected dot
-OVERLAY_Z_M = 0.002        # overlays float 2 mm above the floor (tiles' dots are at z = 0)
-OVERLAY_KEY = "domino_overlay"   # tag of overlay objects that remove_overlays() replaces
+DOT_MARK_M = 0.04  # side of the square marking a back-projected dot
+OVERLAY_Z_M = 0.002  # overlays float 2 mm above the floor (tiles' dots are at z = 0)
+OVERLAY_KEY = "domino_overlay"  # tag of overlay objects that remove_overlays() replaces
 
 
 def camera_colour(i: int, n: int) -> tuple[float, float, float, float]:
@@ -34,8 +35,14 @@ def _collection(scene, name: str, parent=None):
 def add_site(scene, site: Site, *, collection=None) -> dict:
     """Floor and walls of the site (its floorplan is drawn only in the planning scene)."""
     coll = collection or _collection(scene, "Site")
-    return scene_plan.build_site(scene, floor_polygon_m=np.asarray(site.floor_m), walls_m=site.walls_m.tolist(),
-                                 wall_height_m=site.wall_height_m, target=site.target, collection=coll)
+    return scene_plan.build_site(
+        scene,
+        floor_polygon_m=np.asarray(site.floor_m),
+        walls_m=site.walls_m.tolist(),
+        wall_height_m=site.wall_height_m,
+        target=site.target,
+        collection=coll,
+    )
 
 
 #: Surveyed tiles in the viewport: the crew sheets' purple.
@@ -66,8 +73,10 @@ def add_backprojected_dots(scene, run_) -> list:
         verts, faces = [], []
         for x, y in xy:
             k = len(verts)
-            verts += [tuple(units.m_to_bu(scene, [x + dx, y + dy, OVERLAY_Z_M])) for dx, dy in
-                      ((-h, -h), (h, -h), (h, h), (-h, h))]
+            verts += [
+                tuple(units.m_to_bu(scene, [x + dx, y + dy, OVERLAY_Z_M]))
+                for dx, dy in ((-h, -h), (h, -h), (h, h), (-h, h))
+            ]
             faces.append((k, k + 1, k + 2, k + 3))
         mesh = bpy.data.meshes.new(f"{o.name} dots")
         mesh.from_pydata(verts, [], faces)
@@ -120,8 +129,18 @@ def add_footprint_outlines(scene, cov, collection, *, tag: str | None = None) ->
     return objs
 
 
-def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, z_m: float = OVERLAY_Z_M / 2,
-                    alpha=0.6, tag: str | None = None, image_name: str | None = None):
+def add_image_plane(
+    scene,
+    rgb: np.ndarray,
+    extent_m,
+    name: str,
+    *,
+    collection,
+    z_m: float = OVERLAY_Z_M / 2,
+    alpha=0.6,
+    tag: str | None = None,
+    image_name: str | None = None,
+):
     """A horizontal plane over ``extent_m`` showing an RGB raster (emission, nearest-pixel lookup).
 
     Args:
@@ -143,7 +162,7 @@ def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, 
     if tuple(img.size) != (cols, rows):
         img.scale(cols, rows)
     a = np.broadcast_to(np.asarray(alpha, np.float32), (rows, cols))[::-1, :, None]
-    rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, a], axis=2)   # Blender rows start at the bottom
+    rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, a], axis=2)  # Blender rows start at the bottom
     img.pixels.foreach_set(rgba.ravel())
     img.pack()
     x0, x1, y0, y1 = (float(v) for v in extent_m)
@@ -166,14 +185,24 @@ def add_image_plane(scene, rgb: np.ndarray, extent_m, name: str, *, collection, 
 def raster_extent_m(raster) -> tuple[float, float, float, float]:
     """(x0, x1, y0, y1) world metres of a :class:`core.plan.coverage.FloorRaster`'s outer cell edges."""
     rows, cols = raster.shape
-    return (raster.x0_m, raster.x0_m + cols * raster.resolution_m, raster.y1_m - rows * raster.resolution_m,
-            raster.y1_m)
+    return (
+        raster.x0_m,
+        raster.x0_m + cols * raster.resolution_m,
+        raster.y1_m - rows * raster.resolution_m,
+        raster.y1_m,
+    )
 
 
 def add_overlap_heatmap(scene, cov):
     """A plane over the floor's bounding box textured with the overlap count (cameras per point)."""
-    return add_image_plane(scene, overlap_rgb(cov), raster_extent_m(cov.raster), "Overlap heatmap",
-                           collection=_collection(scene, INSPECT_COLLECTION), image_name="Domino overlap")
+    return add_image_plane(
+        scene,
+        overlap_rgb(cov),
+        raster_extent_m(cov.raster),
+        "Overlap heatmap",
+        collection=_collection(scene, INSPECT_COLLECTION),
+        image_name="Domino overlap",
+    )
 
 
 def remove_overlays(scene, tag: str) -> int:

@@ -1,4 +1,5 @@
 """Small shared material builders (emission shaders for overlays and reference images)."""
+
 from __future__ import annotations
 
 import bpy

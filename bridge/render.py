@@ -29,6 +29,7 @@ strength, seeded), a dim ambient world and a low sun (uneven, wall shadows); ``"
 and ambient only; ``"sun"`` ambient and a sun; ``"flat"`` a uniform white world only;
 ``"scene"`` the scene's own world and lights, untouched.
 """
+
 from __future__ import annotations
 
 import math
@@ -105,8 +106,9 @@ def _luminance(rgb: np.ndarray) -> np.ndarray:
     return np.asarray(rgb) @ np.array([0.2126, 0.7152, 0.0722])
 
 
-def auto_exposure_scale(linear_rgb: np.ndarray, *, key: float = 0.20, highlight: float = 0.92,
-                        highlight_percentile: float = 99.7) -> float:
+def auto_exposure_scale(
+    linear_rgb: np.ndarray, *, key: float = 0.20, highlight: float = 0.92, highlight_percentile: float = 99.7
+) -> float:
     """Average metering capped against clipping: min(key / mean Y, highlight / P99.7(Y)).
 
     Args:
@@ -124,7 +126,7 @@ def auto_exposure_scale(linear_rgb: np.ndarray, *, key: float = 0.20, highlight:
 @dataclass(frozen=True, eq=False)
 class _RenderPlan:
     render_cam: TsaiCamera
-    map_uv: np.ndarray | None        # (H, W, 2) float64 sample positions in the render, or None
+    map_uv: np.ndarray | None  # (H, W, 2) float64 sample positions in the render, or None
 
 
 def _render_plan(cam: TsaiCamera, supersample: int) -> _RenderPlan:
@@ -148,12 +150,18 @@ def _render_plan(cam: TsaiCamera, supersample: int) -> _RenderPlan:
     pad_b = max(0, math.ceil(vmax - h + 1.5) + _MARGIN_PX)
     w_r, h_r = ss * (w + pad_l + pad_r), ss * (h + pad_t + pad_b)
     if w_r * h_r > _MAX_RENDER_RATIO * ss * ss * w * h:
-        raise ValueError(f"kappa1 = {cam.kappa1_per_mm2} mm^-2 needs a {w_r}x{h_r} render for a {w}x{h} "
-                         "photo; use a smaller |kappa1|")
+        raise ValueError(
+            f"kappa1 = {cam.kappa1_per_mm2} mm^-2 needs a {w_r}x{h_r} render for a {w}x{h} "
+            "photo; use a smaller |kappa1|"
+        )
     cx, cy = cam.principal_point_px
     dx, dy = cam.pixel_size_mm
-    render_cam = cam.replace(kappa1_per_mm2=0.0, image_size_wh=(w_r, h_r), pixel_size_mm=(dx / ss, dy / ss),
-                             principal_point_px=(ss * (cx + 0.5 + pad_l) - 0.5, ss * (cy + 0.5 + pad_t) - 0.5))
+    render_cam = cam.replace(
+        kappa1_per_mm2=0.0,
+        image_size_wh=(w_r, h_r),
+        pixel_size_mm=(dx / ss, dy / ss),
+        principal_point_px=(ss * (cx + 0.5 + pad_l) - 0.5, ss * (cy + 0.5 + pad_t) - 0.5),
+    )
     map_uv = np.column_stack([ss * (uv_u[:, 0] + 0.5 + pad_l) - 0.5, ss * (uv_u[:, 1] + 0.5 + pad_t) - 0.5])
     return _RenderPlan(render_cam, map_uv.reshape(h, w, 2))
 
@@ -244,24 +252,57 @@ def _new_world(name: str, colour, strength: float):
     out = nt.nodes.new("ShaderNodeOutputWorld")
     nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
     world.color = colour
-    world.cycles.sampling_method = "NONE"   # uniform sky: cosine-sampled bounces find it noise-free
+    world.cycles.sampling_method = "NONE"  # uniform sky: cosine-sampled bounces find it noise-free
     return world
 
 
 class _RenderSession:
     """Adds lights, world and the render camera; configures Cycles; restores everything on exit."""
 
-    _CYCLES_KEYS = ("device", "samples", "use_denoising", "use_adaptive_sampling", "seed", "use_animated_seed",
-                    "max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
-                    "transparent_max_bounces", "volume_bounces", "caustics_reflective", "caustics_refractive",
-                    "use_light_tree")
-    _RENDER_KEYS = ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
-                    "pixel_aspect_y", "filepath", "use_compositing", "use_sequencer", "film_transparent",
-                    "use_border", "use_persistent_data")
+    _CYCLES_KEYS = (
+        "device",
+        "samples",
+        "use_denoising",
+        "use_adaptive_sampling",
+        "seed",
+        "use_animated_seed",
+        "max_bounces",
+        "diffuse_bounces",
+        "glossy_bounces",
+        "transmission_bounces",
+        "transparent_max_bounces",
+        "volume_bounces",
+        "caustics_reflective",
+        "caustics_refractive",
+        "use_light_tree",
+    )
+    _RENDER_KEYS = (
+        "engine",
+        "resolution_x",
+        "resolution_y",
+        "resolution_percentage",
+        "pixel_aspect_x",
+        "pixel_aspect_y",
+        "filepath",
+        "use_compositing",
+        "use_sequencer",
+        "film_transparent",
+        "use_border",
+        "use_persistent_data",
+    )
     _IMAGE_KEYS = ("file_format", "color_mode", "color_depth")
 
-    def __init__(self, scene, *, lighting: str = "room", samples: int = 16, seed: int = 0, max_bounces: int = 3,
-                 lighting_seed: int = 0, light_height_m: float | None = None):
+    def __init__(
+        self,
+        scene,
+        *,
+        lighting: str = "room",
+        samples: int = 16,
+        seed: int = 0,
+        max_bounces: int = 3,
+        lighting_seed: int = 0,
+        light_height_m: float | None = None,
+    ):
         if lighting not in LIGHTING_PRESETS:
             raise ValueError(f"unknown lighting {lighting!r}; use one of {', '.join(LIGHTING_PRESETS)}")
         if int(samples) < 1:
@@ -275,7 +316,7 @@ class _RenderSession:
         self.light_height_m = light_height_m
         self._tmpdir = None
         self._saved: dict = {}
-        self._created: list = []          # (collection_of_datablocks, datablock)
+        self._created: list = []  # (collection_of_datablocks, datablock)
         self._hidden: list = []
         self.camera_obj = None
 
@@ -296,9 +337,14 @@ class _RenderSession:
             "render": {k: getattr(r, k) for k in self._RENDER_KEYS},
             "image": {k: getattr(r.image_settings, k) for k in self._IMAGE_KEYS},
             "cycles": {k: getattr(c, k) for k in self._CYCLES_KEYS},
-            "camera": scene.camera, "world": scene.world,
-            "view": (scene.view_settings.view_transform, scene.view_settings.look,
-                     scene.view_settings.exposure, scene.view_settings.gamma),
+            "camera": scene.camera,
+            "world": scene.world,
+            "view": (
+                scene.view_settings.view_transform,
+                scene.view_settings.look,
+                scene.view_settings.exposure,
+                scene.view_settings.gamma,
+            ),
         }
         self._tmpdir = tempfile.mkdtemp(prefix="domino_render_")
         r.engine = "CYCLES"
@@ -327,10 +373,10 @@ class _RenderSession:
         c.transparent_max_bounces = 0
         c.volume_bounces = 0
         c.caustics_reflective = c.caustics_refractive = False
-        c.use_light_tree = False          # a dozen lights: uniform light picking is faster here
+        c.use_light_tree = False  # a dozen lights: uniform light picking is faster here
         self._hidden = [o for o in scene.objects if _role(o) in _HIDDEN_ROLES and not o.hide_render]
         for o in self._hidden:
-            o.hide_render = True          # reference drawings are not part of the physical site
+            o.hide_render = True  # reference drawings are not part of the physical site
         self._add_lighting()
         data = bpy.data.cameras.new(RENDER_CAMERA_NAME)
         self.camera_obj = bpy.data.objects.new(RENDER_CAMERA_NAME, data)
@@ -360,7 +406,7 @@ class _RenderSession:
         for coll, block in reversed(self._created):
             try:
                 coll.remove(block)
-            except ReferenceError:       # already gone (e.g. removed with its object)
+            except ReferenceError:  # already gone (e.g. removed with its object)
                 pass
         self._created.clear()
         self._saved = {}
@@ -405,8 +451,9 @@ class _RenderSession:
                     light.energy = power_w * float(rng.uniform(0.8, 1.2))
                     light.color = (1.0, 0.97, 0.92)
                     obj = bpy.data.objects.new(light.name, light)
-                    obj.location = tuple(units.m_to_bu(scene, [lo[0] + (i + 0.5) * sx_m,
-                                                               lo[1] + (j + 0.5) * sy_m, height]))
+                    obj.location = tuple(
+                        units.m_to_bu(scene, [lo[0] + (i + 0.5) * sx_m, lo[1] + (j + 0.5) * sy_m, height])
+                    )
                     obj.visible_camera = False
                     coll.objects.link(obj)
                     self._created += [(bpy.data.objects, obj), (bpy.data.lights, light)]
@@ -447,7 +494,7 @@ class _RenderSession:
                 raise RuntimeError(f"Cycles wrote a {w}x{h} image for a {render_cam.image_size_wh} camera")
             buf = np.empty(w * h * img.channels, dtype=np.float32)
             img.pixels.foreach_get(buf)
-            rgb = buf.reshape(h, w, img.channels)[::-1, :, :3]          # Blender row 0 = bottom
+            rgb = buf.reshape(h, w, img.channels)[::-1, :, :3]  # Blender row 0 = bottom
         finally:
             bpy.data.images.remove(img)
         os.remove(path)
@@ -455,8 +502,9 @@ class _RenderSession:
 
 
 # ---------------------------------------------------------------------------- photos
-def _finish(linear: np.ndarray, out_png: str, *, exposure_ev, noise_sigma: float, full_well_e, rng,
-            grayscale: bool) -> float:
+def _finish(
+    linear: np.ndarray, out_png: str, *, exposure_ev, noise_sigma: float, full_well_e, rng, grayscale: bool
+) -> float:
     """Exposure, shot noise, sRGB encoding, read noise, 8-bit PNG. Returns the exposure scale."""
     import cv2
 
@@ -481,8 +529,18 @@ def _finish(linear: np.ndarray, out_png: str, *, exposure_ev, noise_sigma: float
     return float(scale)
 
 
-def _photo(session: _RenderSession, cam: TsaiCamera, out_png: str, *, supersample: int, exposure_ev,
-           noise_sigma: float, full_well_e, seed: int, grayscale: bool) -> RenderedPhoto:
+def _photo(
+    session: _RenderSession,
+    cam: TsaiCamera,
+    out_png: str,
+    *,
+    supersample: int,
+    exposure_ev,
+    noise_sigma: float,
+    full_well_e,
+    seed: int,
+    grayscale: bool,
+) -> RenderedPhoto:
     t0 = time.perf_counter()
     out_png = os.path.abspath(out_png)
     plan = _render_plan(cam, supersample)
@@ -490,16 +548,40 @@ def _photo(session: _RenderSession, cam: TsaiCamera, out_png: str, *, supersampl
     if plan.map_uv is not None:
         linear = bilinear_sample(_box_filter(linear, supersample), plan.map_uv)
     rng = np.random.default_rng(seed)
-    scale = _finish(linear, out_png, exposure_ev=exposure_ev, noise_sigma=noise_sigma, full_well_e=full_well_e,
-                    rng=rng, grayscale=grayscale)
-    return RenderedPhoto(path=out_png, camera=cam, render_size_wh=tuple(plan.render_cam.image_size_wh),
-                         exposure_scale=scale, time_s=time.perf_counter() - t0)
+    scale = _finish(
+        linear,
+        out_png,
+        exposure_ev=exposure_ev,
+        noise_sigma=noise_sigma,
+        full_well_e=full_well_e,
+        rng=rng,
+        grayscale=grayscale,
+    )
+    return RenderedPhoto(
+        path=out_png,
+        camera=cam,
+        render_size_wh=tuple(plan.render_cam.image_size_wh),
+        exposure_scale=scale,
+        time_s=time.perf_counter() - t0,
+    )
 
 
-def render_photo(scene, cam: TsaiCamera, out_png: str, *, samples: int = 16, noise_sigma: float = 2.0,
-                 seed: int = 0, lighting: str = "room", exposure_ev: float | None = None,
-                 full_well_e: float | None = None, supersample: int = 1, grayscale: bool = False,
-                 max_bounces: int = 3, lighting_seed: int = 0) -> RenderedPhoto:
+def render_photo(
+    scene,
+    cam: TsaiCamera,
+    out_png: str,
+    *,
+    samples: int = 16,
+    noise_sigma: float = 2.0,
+    seed: int = 0,
+    lighting: str = "room",
+    exposure_ev: float | None = None,
+    full_well_e: float | None = None,
+    supersample: int = 1,
+    grayscale: bool = False,
+    max_bounces: int = 3,
+    lighting_seed: int = 0,
+) -> RenderedPhoto:
     """A realistic 8-bit photo of the scene's current content through ``cam`` (Cycles CPU).
 
     Args:
@@ -525,17 +607,39 @@ def render_photo(scene, cam: TsaiCamera, out_png: str, *, samples: int = 16, noi
     Raises:
         ValueError: bad options, a kappa1 too strong to render, or an empty scene.
     """
-    with _RenderSession(scene, lighting=lighting, samples=samples, seed=seed, max_bounces=max_bounces,
-                        lighting_seed=lighting_seed) as session:
-        return _photo(session, cam, out_png, supersample=supersample, exposure_ev=exposure_ev,
-                      noise_sigma=noise_sigma, full_well_e=full_well_e, seed=seed, grayscale=grayscale)
+    with _RenderSession(
+        scene, lighting=lighting, samples=samples, seed=seed, max_bounces=max_bounces, lighting_seed=lighting_seed
+    ) as session:
+        return _photo(
+            session,
+            cam,
+            out_png,
+            supersample=supersample,
+            exposure_ev=exposure_ev,
+            noise_sigma=noise_sigma,
+            full_well_e=full_well_e,
+            seed=seed,
+            grayscale=grayscale,
+        )
 
 
-def render_photos(scene, cams: dict[str, TsaiCamera], out_dir: str, *, samples: int = 16,
-                  noise_sigma: float = 2.0, seed: int = 0, lighting: str = "room",
-                  exposure_ev: float | None = None, full_well_e: float | None = None, supersample: int = 1,
-                  grayscale: bool = False, max_bounces: int = 3, lighting_seed: int = 0,
-                  progress: ProgressFn | None = None) -> dict[str, RenderedPhoto]:
+def render_photos(
+    scene,
+    cams: dict[str, TsaiCamera],
+    out_dir: str,
+    *,
+    samples: int = 16,
+    noise_sigma: float = 2.0,
+    seed: int = 0,
+    lighting: str = "room",
+    exposure_ev: float | None = None,
+    full_well_e: float | None = None,
+    supersample: int = 1,
+    grayscale: bool = False,
+    max_bounces: int = 3,
+    lighting_seed: int = 0,
+    progress: ProgressFn | None = None,
+) -> dict[str, RenderedPhoto]:
     """:func:`render_photo` for every camera, one lighting rig for all: ``out_dir/<name>.png``.
 
     Camera i (in ``cams`` order) uses seed ``seed + i``. ``progress(done, total, message)`` is
@@ -549,21 +653,39 @@ def render_photos(scene, cams: dict[str, TsaiCamera], out_dir: str, *, samples: 
     total = len(cams)
     out: dict[str, RenderedPhoto] = {}
     call(progress, 0, total, "rendering photos")
-    with _RenderSession(scene, lighting=lighting, samples=samples, seed=seed, max_bounces=max_bounces,
-                        lighting_seed=lighting_seed) as session:
+    with _RenderSession(
+        scene, lighting=lighting, samples=samples, seed=seed, max_bounces=max_bounces, lighting_seed=lighting_seed
+    ) as session:
         for i, (name, cam) in enumerate(cams.items()):
             session.scene.cycles.seed = (seed + i) % (2**31)
-            out[name] = _photo(session, cam, os.path.join(out_dir, f"{name}.png"), supersample=supersample,
-                               exposure_ev=exposure_ev, noise_sigma=noise_sigma, full_well_e=full_well_e,
-                               seed=seed + i, grayscale=grayscale)
+            out[name] = _photo(
+                session,
+                cam,
+                os.path.join(out_dir, f"{name}.png"),
+                supersample=supersample,
+                exposure_ev=exposure_ev,
+                noise_sigma=noise_sigma,
+                full_well_e=full_well_e,
+                seed=seed + i,
+                grayscale=grayscale,
+            )
             call(progress, i + 1, total, f"rendered {name} ({out[name].time_s:.1f} s)")
     return out
 
 
 # ---------------------------------------------------------------------------- overview
-def render_preview_png(scene, out_png: str, *, view: str = "top", resolution_px: int = 1024, samples: int = 8,
-                       margin: float = 0.04, lighting: str = "flat", exposure_ev: float | None = None,
-                       lighting_seed: int = 0) -> PreviewImage:
+def render_preview_png(
+    scene,
+    out_png: str,
+    *,
+    view: str = "top",
+    resolution_px: int = 1024,
+    samples: int = 8,
+    margin: float = 0.04,
+    lighting: str = "flat",
+    exposure_ev: float | None = None,
+    lighting_seed: int = 0,
+) -> PreviewImage:
     """An orthographic overview picture of the site (Cycles, no noise) for READMEs and reports.
 
     Args:
@@ -590,7 +712,7 @@ def render_preview_png(scene, out_png: str, *, view: str = "top", resolution_px:
     lo, hi = site_bounds_m(scene)
     centre = (lo + hi) / 2.0
     if view == "top":
-        R_wc = np.eye(3)                                   # Blender camera axes in world (columns)
+        R_wc = np.eye(3)  # Blender camera axes in world (columns)
     else:
         az, el = math.radians(225.0), math.radians(50.0)
         back = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])  # camera +Z
@@ -598,7 +720,7 @@ def render_preview_png(scene, out_png: str, *, view: str = "top", resolution_px:
         right /= np.linalg.norm(right)
         R_wc = np.column_stack([right, np.cross(back, right), back])
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    local = (corners - centre) @ R_wc                      # coordinates in the camera axes
+    local = (corners - centre) @ R_wc  # coordinates in the camera axes
     ext = local.max(axis=0) - local.min(axis=0)
     mid = (local.max(axis=0) + local.min(axis=0)) / 2.0
     ext_x, ext_y = max(ext[0], 1e-3) * (1 + 2 * margin), max(ext[1], 1e-3) * (1 + 2 * margin)
@@ -622,7 +744,7 @@ def render_preview_png(scene, out_png: str, *, view: str = "top", resolution_px:
         r = scene.render
         r.resolution_x, r.resolution_y = w, h
         r.pixel_aspect_x = r.pixel_aspect_y = 1.0
-        r.film_transparent = True                       # meter the site only; background made white
+        r.film_transparent = True  # meter the site only; background made white
         r.image_settings.color_mode = "RGBA"
         path = os.path.join(session._tmpdir, "preview.exr")
         r.filepath = path
@@ -636,14 +758,24 @@ def render_preview_png(scene, out_png: str, *, view: str = "top", resolution_px:
             bpy.data.images.remove(img)
         alpha = rgba[..., 3:4] if rgba.shape[2] == 4 else np.ones((h, w, 1), np.float32)
         site = alpha[..., 0] > 0.5
-        scale = (auto_exposure_scale(rgba[site, :3] / alpha[site]) if exposure_ev is None and site.any()
-                 else 2.0 ** float(exposure_ev or 0.0))
-        linear = rgba[..., :3] * scale + (1.0 - alpha) * 0.9      # premultiplied over light grey
-        _finish(linear, out_png, exposure_ev=0.0, noise_sigma=0.0, full_well_e=None,
-                rng=np.random.default_rng(0), grayscale=False)
+        scale = (
+            auto_exposure_scale(rgba[site, :3] / alpha[site])
+            if exposure_ev is None and site.any()
+            else 2.0 ** float(exposure_ev or 0.0)
+        )
+        linear = rgba[..., :3] * scale + (1.0 - alpha) * 0.9  # premultiplied over light grey
+        _finish(
+            linear,
+            out_png,
+            exposure_ev=0.0,
+            noise_sigma=0.0,
+            full_well_e=None,
+            rng=np.random.default_rng(0),
+            grayscale=False,
+        )
     A = None
     if view == "top":
-        px_per_m = w / ortho_m                 # the frame spans ortho_m metres across W pixels
+        px_per_m = w / ortho_m  # the frame spans ortho_m metres across W pixels
         u0 = (w - 1) / 2.0 - px_per_m * (centre[0] + mid[0])
         v0 = (h - 1) / 2.0 + px_per_m * (centre[1] + mid[1])
         A = np.array([[px_per_m, 0.0, u0], [0.0, -px_per_m, v0]])

@@ -2,6 +2,7 @@
 as the camera background (so it lines up with the 3D floor and tiles), parameters and std on
 the object, and the result JSON in a Text datablock. Save it atomically as a .blend.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,7 +39,7 @@ def set_background_photo(obj, photo_path: str, *, alpha: float = 0.85) -> None:
     data.show_background_images = True
     bg = data.background_images[0] if len(data.background_images) else data.background_images.new()
     bg.image = img
-    bg.frame_method = "STRETCH"      # undistorted photo has the camera's own size and K
+    bg.frame_method = "STRETCH"  # undistorted photo has the camera's own size and K
     bg.alpha = alpha
     bg.display_depth = "BACK"
 
@@ -46,14 +47,19 @@ def set_background_photo(obj, photo_path: str, *, alpha: float = 0.85) -> None:
 def _own_calibrated_camera(name: str):
     """The calibrated camera this add-on made earlier for survey camera ``name``, if any."""
     for obj in bpy.data.objects:
-        if (obj.type == "CAMERA" and obj.get(SOURCE_KEY) == name and getattr(obj, "domino", None) is not None
-                and obj.domino.role == "CALIBRATED_CAMERA"):
+        if (
+            obj.type == "CAMERA"
+            and obj.get(SOURCE_KEY) == name
+            and getattr(obj, "domino", None) is not None
+            and obj.domino.role == "CALIBRATED_CAMERA"
+        ):
             return obj
     return None
 
 
-def add_calibrated_camera(scene, name: str, cam, entry: dict, *, photo_path: str | None = None,
-                          collection=None, replace_own: bool = True):
+def add_calibrated_camera(
+    scene, name: str, cam, entry: dict, *, photo_path: str | None = None, collection=None, replace_own: bool = True
+):
     """Create (or update one this add-on created) the calibrated camera ``name``.
 
     A same-named object the user made is never overwritten: the new camera gets a free name.
@@ -92,9 +98,13 @@ def add_run_cameras(scene, run_, photos: dict | None = None) -> list:
     photo path}); the result JSON is kept in the file. Returns the camera objects."""
     photos = photos or {}
     entries = {c["name"]: c for c in run_.result["cameras"]}
-    objs = [add_calibrated_camera(scene, o.name, o.camera, entries[o.name],
-                                  photo_path=str(photos[o.name]) if o.name in photos else None)
-            for o in run_.cameras if o.status == "ok"]
+    objs = [
+        add_calibrated_camera(
+            scene, o.name, o.camera, entries[o.name], photo_path=str(photos[o.name]) if o.name in photos else None
+        )
+        for o in run_.cameras
+        if o.status == "ok"
+    ]
     store_result_text(run_.result)
     return objs
 
@@ -122,8 +132,9 @@ def save_blend_atomic(path) -> Path:
     return path
 
 
-def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: dict | None = None,
-                           reset: bool = True, decorate=None) -> Path:
+def write_calibrated_blend(
+    run_, path, *, photos: dict | None = None, planned: dict | None = None, reset: bool = True, decorate=None
+) -> Path:
     """Build the calibrated scene from a pipeline run and save it to ``path`` (atomically).
 
     Args:
@@ -150,8 +161,7 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
         # the tiles where the joint solve says they lie: the calibrated cameras' photos line up with them
         from . import inspect_scene
 
-        inspect_scene.add_step_tiles(scene, list(run_.network.placements), run_.survey.target,
-                                     name="Tiles (as solved)")
+        inspect_scene.add_step_tiles(scene, list(run_.network.placements), run_.survey.target, name="Tiles (as solved)")
     ok = [o for o in run_.cameras if o.status == "ok"]
     if ok:
         scene.camera = bpy.data.objects.get(ok[0].name) or scene.camera
@@ -162,6 +172,6 @@ def write_calibrated_blend(run_, path, *, photos: dict | None = None, planned: d
         if img.filepath and not img.filepath.startswith("//"):
             try:
                 img.filepath = "//" + os.path.relpath(bpy.path.abspath(img.filepath), path.parent)
-            except ValueError:        # another drive (Windows): keep absolute
+            except ValueError:  # another drive (Windows): keep absolute
                 pass
     return save_blend_atomic(path)

@@ -27,6 +27,7 @@ Tiles of one kind share one mesh datablock. Materials ("Domino Board", "Domino D
 board a Principled BSDF with a faint sheen), cheap in Cycles; the floor's concrete is a seamless
 albedo map made in numpy (:func:`concrete_albedo`) and packed into the .blend.
 """
+
 from __future__ import annotations
 
 import functools
@@ -110,7 +111,7 @@ def _plain_material(name: str, base_rgb, roughness: float, specular: float | Non
         return mat
     mat = _new_node_material(name)
     _shader(mat.node_tree, base_rgb, roughness, specular)
-    mat.diffuse_color = (*base_rgb, 1.0)          # Workbench / solid view colour
+    mat.diffuse_color = (*base_rgb, 1.0)  # Workbench / solid view colour
     mat.roughness = roughness
     return mat
 
@@ -124,7 +125,7 @@ def concrete_albedo(size_px: int = 1024, *, period_m: float = FLOOR_TEXTURE_PERI
     nothing in it looks like a dot.
     """
     rng = np.random.default_rng(seed)
-    f = np.fft.fftfreq(size_px, d=period_m / size_px)             # cycles per metre
+    f = np.fft.fftfreq(size_px, d=period_m / size_px)  # cycles per metre
     fr = np.hypot(f[:, None], f[None, :])
     fr[0, 0] = np.inf
 
@@ -134,9 +135,9 @@ def concrete_albedo(size_px: int = 1024, *, period_m: float = FLOOR_TEXTURE_PERI
         x = np.real(np.fft.ifft2(spec * amp))
         return (x - x.mean()) / (x.std() + 1e-12)
 
-    clouds = np.tanh(0.8 * band(3.0, 0.25, 6.0))                 # in (-1, 1), 0.5-4 m
-    mottle = np.tanh(0.6 * band(2.0, 2.0, 12.0))                 # 10-50 cm
-    grain = np.clip(band(0.0, 20.0, 120.0), -3.0, 3.0) / 3.0      # ~1 cm
+    clouds = np.tanh(0.8 * band(3.0, 0.25, 6.0))  # in (-1, 1), 0.5-4 m
+    mottle = np.tanh(0.6 * band(2.0, 2.0, 12.0))  # 10-50 cm
+    grain = np.clip(band(0.0, 20.0, 120.0), -3.0, 3.0) / 3.0  # ~1 cm
     albedo = 0.27 + 0.055 * clouds + 0.025 * mottle
     return np.clip(albedo * (1.0 + 0.08 * grain), 0.05, 0.6)
 
@@ -156,7 +157,7 @@ def _floor_image():
         return img
     n = 1024
     a = _concrete_albedo_cached(n)
-    enc = np.where(a <= 0.0031308, 12.92 * a, 1.055 * a ** (1 / 2.4) - 0.055)   # sRGB byte image
+    enc = np.where(a <= 0.0031308, 12.92 * a, 1.055 * a ** (1 / 2.4) - 0.055)  # sRGB byte image
     rgba = np.empty((n, n, 4), dtype=np.float32)
     rgba[..., 0] = enc * 1.00
     rgba[..., 1] = enc * 0.985
@@ -164,7 +165,7 @@ def _floor_image():
     rgba[..., 3] = 1.0
     img = bpy.data.images.new(FLOOR_IMAGE_NAME, n, n, alpha=False)
     img.pixels.foreach_set(rgba.ravel())
-    img.pack()                                 # saved inside the .blend
+    img.pack()  # saved inside the .blend
     return img
 
 
@@ -184,7 +185,7 @@ def _floor_material(textured: bool):
     nt = mat.node_tree
     colour = _shader(nt, base, 0.85, None)
     coords = nt.nodes.new("ShaderNodeTexCoord")
-    mapping = nt.nodes.new("ShaderNodeMapping")            # UV metres -> texture repeats
+    mapping = nt.nodes.new("ShaderNodeMapping")  # UV metres -> texture repeats
     mapping.inputs["Scale"].default_value = (1.0 / FLOOR_TEXTURE_PERIOD_M,) * 3
     nt.links.new(coords.outputs["UV"], mapping.inputs["Vector"])
     tex = nt.nodes.new("ShaderNodeTexImage")
@@ -200,10 +201,14 @@ def _floor_material(textured: bool):
 def tile_materials(target: DominoTarget):
     """(board, dot) materials for ``target``'s polarity, created once and reused."""
     if target.dot_polarity == "dark":
-        return (_plain_material(MATERIAL_BOARD_LIGHT, (0.78, 0.78, 0.76), 0.8),
-                _plain_material(MATERIAL_DOT_DARK, (0.03, 0.03, 0.035), 0.6, 0.25))
-    return (_plain_material(MATERIAL_BOARD, (0.03, 0.03, 0.035), 0.6, 0.25),   # matte with a faint sheen
-            _plain_material(MATERIAL_DOT, (0.80, 0.80, 0.78), 0.8))
+        return (
+            _plain_material(MATERIAL_BOARD_LIGHT, (0.78, 0.78, 0.76), 0.8),
+            _plain_material(MATERIAL_DOT_DARK, (0.03, 0.03, 0.035), 0.6, 0.25),
+        )
+    return (
+        _plain_material(MATERIAL_BOARD, (0.03, 0.03, 0.035), 0.6, 0.25),  # matte with a faint sheen
+        _plain_material(MATERIAL_DOT, (0.80, 0.80, 0.78), 0.8),
+    )
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -284,7 +289,7 @@ def build_floor(scene, floor_polygon_m, *, collection=None, texture: bool = True
     if abs(area) < 1e-9:
         raise ValueError("floor polygon has zero area: give its outline corners in order")
     if area < 0:
-        p = p[::-1]                                       # counter-clockwise: normal +Z
+        p = p[::-1]  # counter-clockwise: normal +Z
     s = units.metres_per_bu(scene)
     verts = np.column_stack([p, np.full(len(p), FLOOR_Z_M)]) / s
     given = _polygon_m(floor_polygon_m, "floor polygon")
@@ -297,8 +302,15 @@ def build_floor(scene, floor_polygon_m, *, collection=None, texture: bool = True
     return obj
 
 
-def build_walls(scene, walls_m, height_m: float = 2.5, *, collection=None,
-                thickness_m: float = WALL_THICKNESS_M, name: str = "Domino Walls"):
+def build_walls(
+    scene,
+    walls_m,
+    height_m: float = 2.5,
+    *,
+    collection=None,
+    thickness_m: float = WALL_THICKNESS_M,
+    name: str = "Domino Walls",
+):
     """One mesh object holding a box per wall segment (doorways are the gaps between segments).
 
     Args:
@@ -331,7 +343,7 @@ def build_walls(scene, walls_m, height_m: float = 2.5, *, collection=None,
         if length < 1e-6:
             raise ValueError(f"wall {i} has zero length: its two end points are equal")
         n = np.array([-d[1], d[0]]) / length * (thickness_m / 2.0)
-        base = [seg[0] - n, seg[1] - n, seg[1] + n, seg[0] + n]          # counter-clockwise
+        base = [seg[0] - n, seg[1] - n, seg[1] + n, seg[0] + n]  # counter-clockwise
         k = len(verts)
         for z in (FLOOR_Z_M, height_m):
             verts.extend([(q[0], q[1], z) for q in base])
@@ -342,8 +354,14 @@ def build_walls(scene, walls_m, height_m: float = 2.5, *, collection=None,
     me = _mesh_from(name, np.asarray(verts) / s, faces)
     me.materials.append(_plain_material(MATERIAL_WALL, (0.62, 0.60, 0.56), 0.9))
     obj = bpy.data.objects.new(name, me)
-    obj[WALLS_KEY] = json.dumps({"walls_m": [seg.tolist() for seg in segs], "height_m": float(height_m),
-                                 "thickness_m": float(thickness_m), "mesh": mesh_fingerprint(me)})
+    obj[WALLS_KEY] = json.dumps(
+        {
+            "walls_m": [seg.tolist() for seg in segs],
+            "height_m": float(height_m),
+            "thickness_m": float(thickness_m),
+            "mesh": mesh_fingerprint(me),
+        }
+    )
     _set_role(obj, "walls")
     _link(obj, collection, scene)
     return obj
@@ -357,7 +375,7 @@ def tile_mesh_geometry(target: DominoTarget, kind: str, thickness_m: float = BOA
     z = -thickness_m. The partition cells whose centres lie inside a dot are dot faces.
     """
     L, W = target.tile_size_m(kind)
-    corners = target.dot_corners_local_m(kind)                 # (k, 4, 2)
+    corners = target.dot_corners_local_m(kind)  # (k, 4, 2)
     xs = np.unique(np.concatenate([[0.0, L], corners[..., 0].ravel()]))
     ys = np.unique(np.concatenate([[0.0, W], corners[..., 1].ravel()]))
     if xs[0] < -1e-12 or xs[-1] > L + 1e-12 or ys[0] < -1e-12 or ys[-1] > W + 1e-12:
@@ -367,23 +385,24 @@ def tile_mesh_geometry(target: DominoTarget, kind: str, thickness_m: float = BOA
     verts = [np.column_stack([gx.ravel(), gy.ravel(), np.zeros(nx * ny)])]
     vid = np.arange(nx * ny).reshape(nx, ny)
     faces, mats = [], []
-    lo, hi = corners.min(axis=1), corners.max(axis=1)          # (k, 2) dot boxes (axis-aligned)
+    lo, hi = corners.min(axis=1), corners.max(axis=1)  # (k, 2) dot boxes (axis-aligned)
     for i in range(nx - 1):
         for j in range(ny - 1):
             faces.append([vid[i, j], vid[i + 1, j], vid[i + 1, j + 1], vid[i, j + 1]])
             c = np.array([(xs[i] + xs[i + 1]) / 2, (ys[j] + ys[j + 1]) / 2])
             inside = np.any(np.all((c > lo) & (c < hi), axis=1)) if len(lo) else False
             mats.append(1 if inside else 0)
-    b0 = nx * ny                                               # bottom corners
-    verts.append(np.array([[0, 0, -thickness_m], [L, 0, -thickness_m], [L, W, -thickness_m],
-                           [0, W, -thickness_m]]))
+    b0 = nx * ny  # bottom corners
+    verts.append(np.array([[0, 0, -thickness_m], [L, 0, -thickness_m], [L, W, -thickness_m], [0, W, -thickness_m]]))
     faces.append([b0 + 3, b0 + 2, b0 + 1, b0])
     mats.append(0)
     # side n-gons: the top boundary vertices along each edge plus two bottom corners
-    sides = [([vid[i, 0] for i in range(nx)], b0, b0 + 1),                 # y = 0
-             ([vid[nx - 1, j] for j in range(ny)], b0 + 1, b0 + 2),        # x = L
-             ([vid[i, ny - 1] for i in reversed(range(nx))], b0 + 2, b0 + 3),  # y = W
-             ([vid[0, j] for j in reversed(range(ny))], b0 + 3, b0)]       # x = 0
+    sides = [
+        ([vid[i, 0] for i in range(nx)], b0, b0 + 1),  # y = 0
+        ([vid[nx - 1, j] for j in range(ny)], b0 + 1, b0 + 2),  # x = L
+        ([vid[i, ny - 1] for i in reversed(range(nx))], b0 + 2, b0 + 3),  # y = W
+        ([vid[0, j] for j in reversed(range(ny))], b0 + 3, b0),
+    ]  # x = 0
     for top, b_start, b_end in sides:
         faces.append([b_start, b_end, *reversed(top)])
         mats.append(0)
@@ -393,9 +412,18 @@ def tile_mesh_geometry(target: DominoTarget, kind: str, thickness_m: float = BOA
 def _tile_mesh(scene, target: DominoTarget, kind: str):
     import bpy
 
-    key = json.dumps({"kind": kind, "L": target.tile_length_m, "W": target.tile_width_m,
-                      "dot": target.dot_size_m, "polarity": target.dot_polarity,
-                      "thickness_m": BOARD_THICKNESS_M, "m_per_bu": units.metres_per_bu(scene)}, sort_keys=True)
+    key = json.dumps(
+        {
+            "kind": kind,
+            "L": target.tile_length_m,
+            "W": target.tile_width_m,
+            "dot": target.dot_size_m,
+            "polarity": target.dot_polarity,
+            "thickness_m": BOARD_THICKNESS_M,
+            "m_per_bu": units.metres_per_bu(scene),
+        },
+        sort_keys=True,
+    )
     for me in bpy.data.meshes:
         if me.get(TILE_GEOMETRY_KEY) == key:
             return me
@@ -409,13 +437,25 @@ def _tile_mesh(scene, target: DominoTarget, kind: str):
 
 
 def _placement_json(placement: Placement, target: DominoTarget) -> str:
-    return json.dumps({
-        "id": placement.id, "kind": placement.kind, "corner_m": list(placement.corner_m),
-        "yaw_deg": placement.yaw_deg, "steps": list(placement.steps), "adjoins": list(placement.adjoins),
-        "surveyed": placement.surveyed, "sigma_m": placement.sigma_m, "sigma_yaw_deg": placement.sigma_yaw_deg,
-        "target": {"tile_length_m": target.tile_length_m, "tile_width_m": target.tile_width_m,
-                   "dot_size_m": target.dot_size_m, "dot_polarity": target.dot_polarity},
-    })
+    return json.dumps(
+        {
+            "id": placement.id,
+            "kind": placement.kind,
+            "corner_m": list(placement.corner_m),
+            "yaw_deg": placement.yaw_deg,
+            "steps": list(placement.steps),
+            "adjoins": list(placement.adjoins),
+            "surveyed": placement.surveyed,
+            "sigma_m": placement.sigma_m,
+            "sigma_yaw_deg": placement.sigma_yaw_deg,
+            "target": {
+                "tile_length_m": target.tile_length_m,
+                "tile_width_m": target.tile_width_m,
+                "dot_size_m": target.dot_size_m,
+                "dot_polarity": target.dot_polarity,
+            },
+        }
+    )
 
 
 def _set_tile_pose(obj, scene, placement: Placement) -> None:
@@ -424,8 +464,9 @@ def _set_tile_pose(obj, scene, placement: Placement) -> None:
     a = math.radians(placement.yaw_deg)
     x, y = units.m_to_bu(scene, placement.corner_m)
     ca, sa = math.cos(a), math.sin(a)
-    obj.matrix_world = Matrix(((ca, -sa, 0.0, float(x)), (sa, ca, 0.0, float(y)),
-                               (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0)))
+    obj.matrix_world = Matrix(
+        ((ca, -sa, 0.0, float(x)), (sa, ca, 0.0, float(y)), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    )
 
 
 def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=None, name: str | None = None):
@@ -450,8 +491,9 @@ def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=
     import bpy
 
     if placement.kind not in TILE_KINDS:
-        raise ValueError(f"placement {placement.id}: unknown tile kind {placement.kind!r}; "
-                         f"use one of {', '.join(TILE_KINDS)}")
+        raise ValueError(
+            f"placement {placement.id}: unknown tile kind {placement.kind!r}; use one of {', '.join(TILE_KINDS)}"
+        )
     name = name or placement.id
     me = _tile_mesh(scene, target, placement.kind)
     obj = bpy.data.objects.get(name)
@@ -562,7 +604,7 @@ def read_tiles(scene) -> list[Placement]:
     returns its stored values exactly (Blender keeps float32 poses).
     """
     for view_layer in scene.view_layers[:1]:
-        view_layer.update()                     # matrix_world after the user's latest edits
+        view_layer.update()  # matrix_world after the user's latest edits
     out = []
     for obj in tile_objects(scene):
         d = json.loads(obj[PLACEMENT_KEY])
@@ -574,21 +616,45 @@ def read_tiles(scene) -> list[Placement]:
             xy = corner0
         dyaw = (yaw - float(d["yaw_deg"]) + 180.0) % 360.0 - 180.0
         yaw = float(d["yaw_deg"]) if abs(dyaw) <= _YAW_TOL_DEG else yaw
-        out.append(Placement(id=d["id"], kind=d["kind"], corner_m=tuple(map(float, xy)), yaw_deg=yaw,
-                             steps=tuple(d.get("steps", ())), adjoins=tuple(d.get("adjoins", ())),
-                             surveyed=bool(d.get("surveyed", False)), sigma_m=d.get("sigma_m"),
-                             sigma_yaw_deg=d.get("sigma_yaw_deg")))
+        out.append(
+            Placement(
+                id=d["id"],
+                kind=d["kind"],
+                corner_m=tuple(map(float, xy)),
+                yaw_deg=yaw,
+                steps=tuple(d.get("steps", ())),
+                adjoins=tuple(d.get("adjoins", ())),
+                surveyed=bool(d.get("surveyed", False)),
+                sigma_m=d.get("sigma_m"),
+                sigma_yaw_deg=d.get("sigma_yaw_deg"),
+            )
+        )
     return sorted(out, key=lambda p: p.id)
 
 
-def build_site(scene, *, floor_polygon_m=None, walls_m=None, wall_height_m: float = 2.5, placements=(),
-               target: DominoTarget | None = None, collection=None, step_collections: bool = False,
-               texture: bool = True) -> dict:
+def build_site(
+    scene,
+    *,
+    floor_polygon_m=None,
+    walls_m=None,
+    wall_height_m: float = 2.5,
+    placements=(),
+    target: DominoTarget | None = None,
+    collection=None,
+    step_collections: bool = False,
+    texture: bool = True,
+) -> dict:
     """Floor, walls and tiles in one call. Returns {"floor": obj|None, "walls": obj|None, "tiles": [objs]}."""
     target = target or DominoTarget()
-    floor = build_floor(scene, floor_polygon_m, collection=collection, texture=texture) \
-        if floor_polygon_m is not None else None
-    walls = build_walls(scene, walls_m, wall_height_m, collection=collection) \
-        if walls_m is not None and len(walls_m) else None
+    floor = (
+        build_floor(scene, floor_polygon_m, collection=collection, texture=texture)
+        if floor_polygon_m is not None
+        else None
+    )
+    walls = (
+        build_walls(scene, walls_m, wall_height_m, collection=collection)
+        if walls_m is not None and len(walls_m)
+        else None
+    )
     tiles = build_tiles(scene, placements, target, collection=collection, step_collections=step_collections)
     return {"floor": floor, "walls": walls, "tiles": tiles}

@@ -32,6 +32,7 @@ under "Plan tiles"; :func:`show_plan_step` shows one step, colours the tiles lai
 selects its camera(s). Hand-placed tiles (Add Tile, Fill Region) live in "Tiles" with ids
 ``h00``, ``h01`` ...
 """
+
 from __future__ import annotations
 
 import json
@@ -50,7 +51,7 @@ from ..core.target import DominoTarget, Placement
 from . import cameras as bridge_cameras
 from . import inspect_scene, scene_plan, units
 
-SITE_TEXT = "domino_site.json"          # same name as operators/site.py keeps the imported site under
+SITE_TEXT = "domino_site.json"  # same name as operators/site.py keeps the imported site under
 PLAN_TEXT = "domino_plan.json"
 SURVEY_TEXT = "domino_survey.json"
 COVERAGE_TEXT = "domino_coverage.json"
@@ -67,7 +68,7 @@ PREDICTION_TAG = "prediction"
 #: Object colour of the tiles laid for the shown step (orange, as on the crew sheets) and of the others.
 MOVED_RGBA = (1.0, 0.55, 0.0, 1.0)
 PLAIN_RGBA = (1.0, 1.0, 1.0, 1.0)
-SURVEYED_RGBA = inspect_scene.SURVEYED_RGBA     # the crew sheets' purple: measure this tile
+SURVEYED_RGBA = inspect_scene.SURVEYED_RGBA  # the crew sheets' purple: measure this tile
 
 _ROLE_FROM_KEY = {"floor": "FLOOR", "walls": "WALL", "wall": "WALL", "tile": "TILE"}
 _WALL_BOTTOM_TOL_M = 1e-4
@@ -247,8 +248,11 @@ def floor_polygon_m(scene, obj) -> np.ndarray:
         return (np.column_stack([p, np.zeros(len(p))]) @ M[:3, :3].T + M[:3, 3])[:, :2]
     loops = mesh_outline_loops_m(scene, obj)
     if not loops:
-        raise InputError(f"the floor object '{obj.name}' has no outline: give it a face (or a closed loop of "
-                         "edges) covering the floor", path="scene")
+        raise InputError(
+            f"the floor object '{obj.name}' has no outline: give it a face (or a closed loop of "
+            "edges) covering the floor",
+            path="scene",
+        )
     return _f32_array(loops[0])
 
 
@@ -324,11 +328,17 @@ def site_camera_from_object(obj, scene) -> SiteCamera:
     pp = np.asarray(cam.principal_point_px, dtype=float)
     centre = np.asarray(image_centre_px(cam.image_size_wh), dtype=float)
     dx, dy = cam.pixel_size_mm
-    return SiteCamera(name=obj.name, position_m=tuple(c), look_at_m=tuple(look), roll_deg=roll_deg_of(cam.R_cam_world),
-                      image_size_px=tuple(cam.image_size_wh), pixel_size_mm=(dx / cam.sx, dy),
-                      focal_length_mm=float(cam.f_mm),
-                      principal_point_px=None if np.all(np.abs(pp - centre) < 1e-4) else tuple(pp),
-                      kappa1_per_mm2=float(cam.kappa1_per_mm2))
+    return SiteCamera(
+        name=obj.name,
+        position_m=tuple(c),
+        look_at_m=tuple(look),
+        roll_deg=roll_deg_of(cam.R_cam_world),
+        image_size_px=tuple(cam.image_size_wh),
+        pixel_size_mm=(dx / cam.sx, dy),
+        focal_length_mm=float(cam.f_mm),
+        principal_point_px=None if np.all(np.abs(pp - centre) < 1e-4) else tuple(pp),
+        kappa1_per_mm2=float(cam.kappa1_per_mm2),
+    )
 
 
 def floorplan_from_scene(scene) -> tuple[Floorplan | None, str]:
@@ -343,7 +353,7 @@ def floorplan_from_scene(scene) -> tuple[Floorplan | None, str]:
     base = os.path.dirname(os.path.abspath(bpy.path.abspath(site_path))) if site_path else os.path.dirname(image)
     try:
         rel = os.path.relpath(image, base)
-    except ValueError:               # another drive (Windows)
+    except ValueError:  # another drive (Windows)
         rel = image
     return Floorplan(rel, float(fp["pixels_per_m"]), tuple(float(x) for x in fp["origin_px"])), base
 
@@ -385,7 +395,7 @@ def _unprefixed(exc: InputError) -> str:
     msg = str(exc)
     for pre in ((f"{exc.path}: " if exc.path else ""), (f"field '{exc.field}': " if exc.field else "")):
         if pre and msg.startswith(pre):
-            msg = msg[len(pre):]
+            msg = msg[len(pre) :]
     return msg
 
 
@@ -408,14 +418,28 @@ def site_from_scene(scene, *, require_cameras: bool = True) -> Site:
         raise InputError("no planned cameras: import a site or add planned cameras (Cameras panel)", path="scene")
     cams = tuple(site_camera_from_object(o, scene) for o in cam_objs)
     p = scene.domino
-    inventory = Inventory(dotted=p.inventory_dotted, blank=p.inventory_blank, half_length=p.inventory_half_length,
-                          half_width=p.inventory_half_width)
+    inventory = Inventory(
+        dotted=p.inventory_dotted,
+        blank=p.inventory_blank,
+        half_length=p.inventory_half_length,
+        half_width=p.inventory_half_width,
+    )
     floorplan, base_dir = floorplan_from_scene(scene)
     origin, yaw = _lattice_fields(scene)
     name = text.get("name", "") if isinstance(text.get("name", ""), str) else ""
-    site = Site(floor_m=floor, walls_m=walls, cameras=cams, inventory=inventory, target=target_from_scene(scene),
-                wall_height_m=height, floorplan=floorplan, lattice_origin_m=origin, lattice_yaw_deg=yaw, name=name,
-                base_dir=base_dir)
+    site = Site(
+        floor_m=floor,
+        walls_m=walls,
+        cameras=cams,
+        inventory=inventory,
+        target=target_from_scene(scene),
+        wall_height_m=height,
+        floorplan=floorplan,
+        lattice_origin_m=origin,
+        lattice_yaw_deg=yaw,
+        name=name,
+        base_dir=base_dir,
+    )
     if cams:
         try:
             site_from_dict(site_to_dict(site), path="scene")
@@ -446,8 +470,12 @@ def _tile_json(obj) -> dict:
 
 def _tile_target(d: dict) -> DominoTarget:
     t = d.get("target") or {}
-    return DominoTarget(t.get("tile_length_m", 1.020), t.get("tile_width_m", 0.764), t.get("dot_size_m", 0.216),
-                        t.get("dot_polarity", "light"))
+    return DominoTarget(
+        t.get("tile_length_m", 1.020),
+        t.get("tile_width_m", 0.764),
+        t.get("dot_size_m", 0.216),
+        t.get("dot_polarity", "light"),
+    )
 
 
 def placement_of(scene, obj) -> Placement:
@@ -461,10 +489,17 @@ def placement_of(scene, obj) -> Placement:
         xy = corner0
     if abs((yaw - float(d["yaw_deg"]) + 180.0) % 360.0 - 180.0) <= scene_plan._YAW_TOL_DEG:
         yaw = float(d["yaw_deg"])
-    return Placement(id=d["id"], kind=d["kind"], corner_m=tuple(map(float, xy)), yaw_deg=yaw,
-                     steps=tuple(d.get("steps", ())), adjoins=tuple(d.get("adjoins", ())),
-                     surveyed=bool(d.get("surveyed", False)), sigma_m=d.get("sigma_m"),
-                     sigma_yaw_deg=d.get("sigma_yaw_deg"))
+    return Placement(
+        id=d["id"],
+        kind=d["kind"],
+        corner_m=tuple(map(float, xy)),
+        yaw_deg=yaw,
+        steps=tuple(d.get("steps", ())),
+        adjoins=tuple(d.get("adjoins", ())),
+        surveyed=bool(d.get("surveyed", False)),
+        sigma_m=d.get("sigma_m"),
+        sigma_yaw_deg=d.get("sigma_yaw_deg"),
+    )
 
 
 def write_tile(scene, obj, placement: Placement) -> None:
@@ -505,8 +540,17 @@ def snap_tile(scene, obj, lattice: Lattice, new_id: str | None = None) -> tuple[
     p = placement_of(scene, obj)
     s = snap_placement(lattice, p)
     if new_id is not None:
-        s = Placement(id=new_id, kind=s.kind, corner_m=s.corner_m, yaw_deg=s.yaw_deg, steps=s.steps,
-                      adjoins=s.adjoins, surveyed=s.surveyed, sigma_m=s.sigma_m, sigma_yaw_deg=s.sigma_yaw_deg)
+        s = Placement(
+            id=new_id,
+            kind=s.kind,
+            corner_m=s.corner_m,
+            yaw_deg=s.yaw_deg,
+            steps=s.steps,
+            adjoins=s.adjoins,
+            surveyed=s.surveyed,
+            sigma_m=s.sigma_m,
+            sigma_yaw_deg=s.sigma_yaw_deg,
+        )
     t = lattice.target
     moved = float(np.linalg.norm(s.outline_world_m(t).mean(axis=0) - p.outline_world_m(t).mean(axis=0)))
     write_tile(scene, obj, s)
@@ -667,7 +711,7 @@ def show_plan_step(scene, step: int | None, plan_dict: dict, *, view_layer=None)
     for o in tiles:
         d = _tile_json(o)
         new = d["id"] in moved
-        o.color = SURVEYED_RGBA if d.get("surveyed") else MOVED_RGBA if new else PLAIN_RGBA   # new: wire + name
+        o.color = SURVEYED_RGBA if d.get("surveyed") else MOVED_RGBA if new else PLAIN_RGBA  # new: wire + name
         o.show_wire = o.show_name = new
     if step is None:
         return {"cameras": [], "moved": [], "lifted": [], "tiles": len(tiles)}
@@ -675,19 +719,23 @@ def show_plan_step(scene, step: int | None, plan_dict: dict, *, view_layer=None)
     cams = [bpy.data.objects.get(n) for n in st["cameras"]]
     cams = [c for c in cams if c is not None and c.name in scene.objects]
     if view_layer is not None:
-        view_layer.update()                   # collections made since the last update join the view layer
+        view_layer.update()  # collections made since the last update join the view layer
         for o in view_layer.objects:
             if o.select_get(view_layer=view_layer):
                 o.select_set(False, view_layer=view_layer)
         for c in cams:
             try:
                 c.select_set(True, view_layer=view_layer)
-            except RuntimeError:         # hidden or excluded from the view layer
+            except RuntimeError:  # hidden or excluded from the view layer
                 pass
         if cams and cams[0].name in view_layer.objects:
             view_layer.objects.active = cams[0]
-    return {"cameras": [c.name for c in cams], "moved": sorted(moved), "lifted": list(st.get("lifted", [])),
-            "tiles": len(shown)}
+    return {
+        "cameras": [c.name for c in cams],
+        "moved": sorted(moved),
+        "lifted": list(st.get("lifted", [])),
+        "tiles": len(shown),
+    }
 
 
 # ----------------------------------------------------------------------------- coverage and prediction
@@ -701,10 +749,12 @@ def show_coverage(scene, cov, *, view_layer=None) -> dict:
     outlines = inspect_scene.add_footprint_outlines(scene, cov, coll, tag=COVERAGE_TAG)
     alpha = np.where(cov.raster.inside, 0.75, 0.0)
     ext = inspect_scene.raster_extent_m(cov.raster)
-    density = inspect_scene.add_image_plane(scene, band_rgb(cov), ext, "Coverage density", collection=coll,
-                                            alpha=alpha, tag=COVERAGE_TAG)
-    overlap = inspect_scene.add_image_plane(scene, overlap_rgb(cov), ext, "Coverage overlap", collection=coll,
-                                            alpha=alpha, tag=COVERAGE_TAG)
+    density = inspect_scene.add_image_plane(
+        scene, band_rgb(cov), ext, "Coverage density", collection=coll, alpha=alpha, tag=COVERAGE_TAG
+    )
+    overlap = inspect_scene.add_image_plane(
+        scene, overlap_rgb(cov), ext, "Coverage overlap", collection=coll, alpha=alpha, tag=COVERAGE_TAG
+    )
     if view_layer is not None:
         view_layer.update()
     if view_layer is not None and overlap.name in view_layer.objects:
@@ -725,12 +775,14 @@ def store_coverage_notes(scene, cov) -> str:
     for b in cov.blind_spots:
         n = notes.add()
         n.name, n.kind = "", "blind_spot"
-        n.message = (f"blind spot {b.area_m2:.2f} m² around ({b.centroid_m[0]:.2f}, {b.centroid_m[1]:.2f}) m")
+        n.message = f"blind spot {b.area_m2:.2f} m² around ({b.centroid_m[0]:.2f}, {b.centroid_m[1]:.2f}) m"
         n.area_m2 = b.area_m2
         n.location_m = b.centroid_m
     floor, seen = s["floor_area_m2"], s["seen_area_m2"]
-    line = (f"{len(cov.cameras)} cameras see {seen:.1f} of {floor:.1f} m² ({100 * seen / max(floor, 1e-9):.0f}%), "
-            f"{len(cov.blind_spots)} blind spots, {len(cov.warnings)} warnings")
+    line = (
+        f"{len(cov.cameras)} cameras see {seen:.1f} of {floor:.1f} m² ({100 * seen / max(floor, 1e-9):.0f}%), "
+        f"{len(cov.blind_spots)} blind spots, {len(cov.warnings)} warnings"
+    )
     scene.domino.coverage_summary = line
     return line
 
@@ -791,8 +843,14 @@ def show_prediction_map(scene, prediction, site: Site, resolution_m: float = 0.0
     err = floor_error_raster(prediction, raster, site.walls_m, site.wall_height_m)
     rgb, top = error_rgb(err)
     coll = _collection(scene, COVERAGE_COLLECTION)
-    plane = inspect_scene.add_image_plane(scene, rgb, inspect_scene.raster_extent_m(raster), "Predicted error",
-                                          collection=coll, alpha=np.where(raster.inside, 0.75, 0.0),
-                                          tag=PREDICTION_TAG)
+    plane = inspect_scene.add_image_plane(
+        scene,
+        rgb,
+        inspect_scene.raster_extent_m(raster),
+        "Predicted error",
+        collection=coll,
+        alpha=np.where(raster.inside, 0.75, 0.0),
+        tag=PREDICTION_TAG,
+    )
     plane["domino_error_top_mm"] = top
     return plane, err, top

@@ -1,4 +1,5 @@
 """Build a core Survey from Blender camera objects (photo, grid and sensor set in the panels)."""
+
 from __future__ import annotations
 
 import bpy
@@ -14,8 +15,9 @@ from . import units
 def target_from_scene(scene) -> DominoTarget:
     p = scene.domino
     pol = p.dot_polarity if p.dot_polarity != "auto" else "light"
-    return DominoTarget(tile_length_m=p.tile_length_m, tile_width_m=p.tile_width_m, dot_size_m=p.dot_size_m,
-                        dot_polarity=pol)
+    return DominoTarget(
+        tile_length_m=p.tile_length_m, tile_width_m=p.tile_width_m, dot_size_m=p.dot_size_m, dot_polarity=pol
+    )
 
 
 def survey_camera_from_object(obj, scene) -> SurveyCamera:
@@ -27,13 +29,21 @@ def survey_camera_from_object(obj, scene) -> SurveyCamera:
     model = bridge_cameras.read_camera(obj, scene)
     size = (d.image_width_px, d.image_height_px) if d.image_width_px > 0 else model.image_size_wh
     pix = tuple(d.pixel_size_mm) if min(d.pixel_size_mm) > 0 else model.pixel_size_mm
-    grid = GridSpec(d.grid_rows, d.grid_cols, tuple(d.grid_origin_m), tuple(d.grid_row_step_m),
-                    tuple(d.grid_col_step_m))
+    grid = GridSpec(
+        d.grid_rows, d.grid_cols, tuple(d.grid_origin_m), tuple(d.grid_row_step_m), tuple(d.grid_col_step_m)
+    )
     hint = tuple(units.bu_to_m(scene, np.array(obj.matrix_world.translation)))
-    return SurveyCamera(name=obj.name, image_size_wh=tuple(int(x) for x in size), pixel_size_mm=pix,
-                        image_path=path, image_rel=path, grid=grid,
-                        focal_length_mm=d.focal_length_mm or float(obj.data.lens), position_hint_m=hint,
-                        step=d.step if d.step >= 0 else None)
+    return SurveyCamera(
+        name=obj.name,
+        image_size_wh=tuple(int(x) for x in size),
+        pixel_size_mm=pix,
+        image_path=path,
+        image_rel=path,
+        grid=grid,
+        focal_length_mm=d.focal_length_mm or float(obj.data.lens),
+        position_hint_m=hint,
+        step=d.step if d.step >= 0 else None,
+    )
 
 
 def survey_from_objects(objs, scene) -> Survey:

@@ -2,6 +2,7 @@
 
 A Blender unit (BU) equals ``scale_length`` metres, so ``bu = m / scale_length``.
 """
+
 from __future__ import annotations
 
 import numpy as np

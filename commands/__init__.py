@@ -8,4 +8,5 @@
 ``cli.main`` builds the parser from ``COMMAND_MODULES`` and maps DominoError to exit codes.
 Command modules import bpy only inside functions, and only when it is importable.
 """
+
 COMMAND_MODULES = ("find_grid", "calibrate", "predict", "plan", "demo")

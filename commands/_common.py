@@ -1,4 +1,5 @@
 """Helpers shared by the command modules (output folders, bpy detection, progress)."""
+
 from __future__ import annotations
 
 import importlib.util

@@ -6,6 +6,7 @@ camera per solved survey camera, its undistorted photo as background. Several su
 call go to ``DIR/<survey file stem>/`` each, with a summary line per survey.
 Exit 0 when every camera of every survey is solved, 1 when any failed, 2 for bad input.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,9 +24,14 @@ HELP = "find the dot grid in every photo of a survey and calibrate every camera 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("surveys", nargs="*", metavar="SURVEY.json", help="survey file(s) (domino-survey/1)")
-    parser.add_argument("--from-blend", nargs="?", const="", metavar="FILE.blend",
-                        help="calibrate the cameras of a .blend (photo and grid set in the Calibrate panel); "
-                             "without FILE: the file Blender has open")
+    parser.add_argument(
+        "--from-blend",
+        nargs="?",
+        const="",
+        metavar="FILE.blend",
+        help="calibrate the cameras of a .blend (photo and grid set in the Calibrate panel); "
+        "without FILE: the file Blender has open",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--polarity", choices=("light", "dark", "auto"), help="dot polarity (default: the survey's)")
     parser.add_argument("--sigma-px", type=float, help="dot localisation std in px (default: from the residuals)")
@@ -45,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.surveys:
         raise InputError("give at least one SURVEY.json (or --from-blend FILE.blend)")
     out_root = output_dir(args.out)
-    surveys = [load_survey(p) for p in args.surveys]          # all inputs validated before any work
+    surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
     opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
     failed_any = False
     for path, survey in zip(args.surveys, surveys):
@@ -65,30 +71,44 @@ def run(args: argparse.Namespace) -> int:
         rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
         if s.get("world_std_rms_mm") is not None:
             rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
-        print(f"{path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
-              f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}")
+        print(
+            f"{path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
+            f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}"
+        )
         for c in run_.result["cameras"]:
             if c["status"] != "ok":
                 stderr(f"  {c['name']}: failed: {c['error']}")
     return 1 if failed_any else 0
 
 
-def write_outputs(run_, out: Path, *, blend: bool, report: bool = True, truth=None, predicted=None,
-                  site=None, planned=None, decorate=None) -> None:
+def write_outputs(
+    run_,
+    out: Path,
+    *,
+    blend: bool,
+    report: bool = True,
+    truth=None,
+    predicted=None,
+    site=None,
+    planned=None,
+    decorate=None,
+) -> None:
     """result.json, undistorted photos, report.html and (with bpy) calibrated.blend."""
     photos = write_undistorted_photos(run_, out)
     if blend:
         from ..bridge import result_scene
 
-        result_scene.write_calibrated_blend(run_, out / "calibrated.blend", photos=photos, planned=planned,
-                                            decorate=decorate)
+        result_scene.write_calibrated_blend(
+            run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate
+        )
     write_json(out / "result.json", run_.result)
     if report:
         from ..core.calib.joint import network_report_inputs
         from ..core.report import write_report
 
-        write_report(out, run_.result, run=run_, network=network_report_inputs(run_), truth=truth,
-                     predicted=predicted, site=site)
+        write_report(
+            out, run_.result, run=run_, network=network_report_inputs(run_), truth=truth, predicted=predicted, site=site
+        )
 
 
 def write_undistorted_photos(run_, out: Path) -> dict:
@@ -128,14 +148,24 @@ def _run_from_blend(args: argparse.Namespace) -> int:
         except RuntimeError as exc:
             raise InputError(f"{args.from_blend}: Blender cannot open it ({exc}); is it a .blend file?") from None
     elif not bpy.data.filepath:
-        raise InputError("--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)")
+        raise InputError(
+            "--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)"
+        )
     out = output_dir(args.out)
     scene = bpy.context.scene
-    objs = [o for o in scene.objects if o.type == "CAMERA" and getattr(o, "domino", None) is not None
-            and o.domino.photo_path and o.domino.role != "CALIBRATED_CAMERA"]
+    objs = [
+        o
+        for o in scene.objects
+        if o.type == "CAMERA"
+        and getattr(o, "domino", None) is not None
+        and o.domino.photo_path
+        and o.domino.role != "CALIBRATED_CAMERA"
+    ]
     if not objs:
-        raise InputError(f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "
-                         "(set Photo and the grid in the Calibrate panel)")
+        raise InputError(
+            f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "
+            "(set Photo and the grid in the Calibrate panel)"
+        )
     survey = scene_survey.survey_from_objects(objs, scene)
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
     opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
@@ -145,6 +175,8 @@ def _run_from_blend(args: argparse.Namespace) -> int:
         result_scene.save_blend_atomic(out / "calibrated.blend")
     write_json(out / "result.json", run_.result)
     s = run_.result["summary"]
-    print(f"{bpy.data.filepath or 'open file'}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras "
-          f"calibrated -> {out / 'result.json'}")
+    print(
+        f"{bpy.data.filepath or 'open file'}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras "
+        f"calibrated -> {out / 'result.json'}"
+    )
     return 1 if s["cameras_failed"] else 0

@@ -7,6 +7,7 @@ calibration -> compare with the known truth -> ``DIR/result.json``, ``DIR/calibr
 Also ``DIR/plan/`` (plan, crew sheets), ``DIR/photos/``, ``DIR/survey.json``, ``DIR/truth.json``.
 Needs bpy (run it with .venv/bin/python or `blender -b -c domino demo`). Re-runs overwrite.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if not have_bpy():
-        raise InputError("demo renders photos with Blender: run it with the bpy venv (.venv/bin/python -m "
-                         "domino_grid demo) or inside Blender (blender -b -c domino demo)")
+        raise InputError(
+            "demo renders photos with Blender: run it with the bpy venv (.venv/bin/python -m "
+            "domino_grid demo) or inside Blender (blender -b -c domino demo)"
+        )
     if args.cameras is not None and args.cameras < 1:
         raise InputError(f"--cameras must be at least 1, got {args.cameras}")
     import bpy
@@ -57,8 +60,13 @@ def run(args: argparse.Namespace) -> int:
     prog(1, stages, f"rendering {len(dp.plan.cameras)} photos with Cycles ({args.samples} spp)")
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    scene_plan.build_site(scene, floor_polygon_m=dp.site.floor_m, walls_m=dp.site.walls_m.tolist(),
-                          wall_height_m=dp.site.wall_height_m, target=dp.site.target)
+    scene_plan.build_site(
+        scene,
+        floor_polygon_m=dp.site.floor_m,
+        walls_m=dp.site.walls_m.tolist(),
+        wall_height_m=dp.site.wall_height_m,
+        target=dp.site.target,
+    )
     true_by_id = {p.id: p for p in dp.truth.placements}
     photos_rel = {}
     n_done = 0
@@ -68,8 +76,14 @@ def run(args: argparse.Namespace) -> int:
         tiles = scene_plan.build_tiles(scene, [true_by_id[pid] for pid in st.placements], dp.site.target)
         for name in st.cameras:
             rel = f"photos/{name}.png"
-            render.render_photo(scene, dp.truth.cameras[name], str(out / rel), samples=args.samples,
-                                seed=seed + n_done, lighting_seed=seed)
+            render.render_photo(
+                scene,
+                dp.truth.cameras[name],
+                str(out / rel),
+                samples=args.samples,
+                seed=seed + n_done,
+                lighting_seed=seed,
+            )
             photos_rel[name] = rel
             n_done += 1
             prog(1, stages, f"  {name} (step {st.step}) rendered, {n_done}/{len(dp.plan.cameras)}")
@@ -78,9 +92,14 @@ def run(args: argparse.Namespace) -> int:
 
     prog(2, stages, "finding grids and calibrating (per-camera Tsai, then joint)")
     write_json(out / "survey.json", survey_with_photos(dp.skeleton, photos_rel, dp.truth))
-    write_json(out / "truth.json", {"format": "domino-truth/1",
-                                    "cameras": {n: c.to_dict() for n, c in dp.truth.cameras.items()},
-                                    "placements": [placement_to_dict(p) for p in dp.truth.placements]})
+    write_json(
+        out / "truth.json",
+        {
+            "format": "domino-truth/1",
+            "cameras": {n: c.to_dict() for n, c in dp.truth.cameras.items()},
+            "placements": [placement_to_dict(p) for p in dp.truth.placements],
+        },
+    )
     survey = load_survey(out / "survey.json")
     run_ = calibrate_survey(survey, progress=None)
 
@@ -89,26 +108,36 @@ def run(args: argparse.Namespace) -> int:
     run_.result["summary"]["truth"] = {k: v for k, v in scores.items() if k != "cameras"}
 
     prog(4, stages, "writing result.json, report.html and calibrated.blend")
-    truth_in = {"cameras": dp.truth.cameras, "points_world_m": dp.truth.dots_world_m,
-                "placements": list(dp.truth.placements)}
+    truth_in = {
+        "cameras": dp.truth.cameras,
+        "points_world_m": dp.truth.dots_world_m,
+        "placements": list(dp.truth.placements),
+    }
 
     def decorate(scene_):
         inspect_scene.add_site(scene_, dp.site)
         inspect_scene.add_backprojected_dots(scene_, run_)
         inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.cameras if o.status == "ok"}, dp.site)
 
-    write_outputs(run_, out, blend=not args.no_blend, truth=truth_in, site=dp.site, planned=dp.planned_cameras,
-                  decorate=decorate)
+    write_outputs(
+        run_, out, blend=not args.no_blend, truth=truth_in, site=dp.site, planned=dp.planned_cameras, decorate=decorate
+    )
     prog(stages, stages, "done")
     s = run_.result["summary"]
-    line = (f"demo: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated ({s['solver']}), "
-            f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "demo: no camera calibrated")
+    line = (
+        f"demo: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated ({s['solver']}), "
+        f"{s['rms_px']:.3f} px RMS"
+        if s["rms_px"] is not None
+        else "demo: no camera calibrated"
+    )
     if scores.get("n_ok"):
-        line += (f"; world error {scores['world_error_mean_mm']:.1f} mm mean, {scores['world_error_max_mm']:.1f} mm max, "
-                 f"{scores['world_error_rms_mm']:.1f} mm RMS vs predicted std {scores['world_std_rms_mm']:.1f} mm "
-                 f"(ratio {scores['world_achieved_over_predicted']:.2f}); camera centres "
-                 f"{scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std {scores['centre_std_rms_mm']:.1f} mm "
-                 f"(ratio {scores['achieved_over_predicted']:.2f})")
+        line += (
+            f"; world error {scores['world_error_mean_mm']:.1f} mm mean, {scores['world_error_max_mm']:.1f} mm max, "
+            f"{scores['world_error_rms_mm']:.1f} mm RMS vs predicted std {scores['world_std_rms_mm']:.1f} mm "
+            f"(ratio {scores['world_achieved_over_predicted']:.2f}); camera centres "
+            f"{scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std {scores['centre_std_rms_mm']:.1f} mm "
+            f"(ratio {scores['achieved_over_predicted']:.2f})"
+        )
     print(f"{line}; {time.perf_counter() - t0:.0f} s -> {out}")
     for c in run_.result["cameras"]:
         if c["status"] != "ok":

@@ -8,6 +8,7 @@ images are given, on stdout unless ``--json OUT`` (written atomically: a tempora
 same folder, then ``os.replace``). Exit codes: 0 every grid found, 1 some grid not found
 (its ``reason`` says why), 2 bad usage or an unreadable image (one line naming the file).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,26 +29,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("images", nargs="+", metavar="IMAGE", help="photo(s): PNG, JPEG, TIFF (8 or 16 bit)")
     parser.add_argument("--rows", type=int, required=True, help="dots along the grid's rows direction (>= 2)")
     parser.add_argument("--cols", type=int, required=True, help="dots along the grid's columns direction (>= 2)")
-    parser.add_argument("--polarity", choices=POLARITIES, default="auto",
-                        help="light dots on dark boards, dark dots on light boards, or try both (default)")
-    parser.add_argument("--json", dest="json_out", metavar="OUT",
-                        help="write the JSON to OUT (atomically) instead of stdout")
+    parser.add_argument(
+        "--polarity",
+        choices=POLARITIES,
+        default="auto",
+        help="light dots on dark boards, dark dots on light boards, or try both (default)",
+    )
+    parser.add_argument(
+        "--json", dest="json_out", metavar="OUT", help="write the JSON to OUT (atomically) instead of stdout"
+    )
     d = DominoTarget()
-    parser.add_argument("--tile-length-m", type=float, default=d.tile_length_m, metavar="M",
-                        help=f"tile length, metres (default {d.tile_length_m}; the survey's target when calibrating)")
-    parser.add_argument("--tile-width-m", type=float, default=d.tile_width_m, metavar="M",
-                        help=f"tile width, metres (default {d.tile_width_m})")
-    parser.add_argument("--dot-size-m", type=float, default=d.dot_size_m, metavar="M",
-                        help=f"side of a square dot, metres (default {d.dot_size_m})")
-    parser.add_argument("--method", choices=METHODS, default="production",
-                        help="'production' (default) or 'paper' (Olsen & Hoover 2001, the reference)")
+    parser.add_argument(
+        "--tile-length-m",
+        type=float,
+        default=d.tile_length_m,
+        metavar="M",
+        help=f"tile length, metres (default {d.tile_length_m}; the survey's target when calibrating)",
+    )
+    parser.add_argument(
+        "--tile-width-m",
+        type=float,
+        default=d.tile_width_m,
+        metavar="M",
+        help=f"tile width, metres (default {d.tile_width_m})",
+    )
+    parser.add_argument(
+        "--dot-size-m",
+        type=float,
+        default=d.dot_size_m,
+        metavar="M",
+        help=f"side of a square dot, metres (default {d.dot_size_m})",
+    )
+    parser.add_argument(
+        "--method",
+        choices=METHODS,
+        default="production",
+        help="'production' (default) or 'paper' (Olsen & Hoover 2001, the reference)",
+    )
 
 
 def _write_atomic(path: str, text: str) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise InputError(f"the output folder {folder} does not exist; create it or choose another --json path",
-                         path=path)
+        raise InputError(
+            f"the output folder {folder} does not exist; create it or choose another --json path", path=path
+        )
     atomic_write_text(path, text)
 
 
@@ -59,17 +85,24 @@ def run(args: argparse.Namespace) -> int:
     # fail fast on a missing file before spending time on the others
     for path in args.images:
         if not os.path.isfile(path):
-            raise InputError("image file not found; check the path" if not os.path.isdir(path)
-                             else "is a folder, not an image file", path=path)
-    for flag, v in (("--tile-length-m", args.tile_length_m), ("--tile-width-m", args.tile_width_m),
-                    ("--dot-size-m", args.dot_size_m)):
+            raise InputError(
+                "image file not found; check the path" if not os.path.isdir(path) else "is a folder, not an image file",
+                path=path,
+            )
+    for flag, v in (
+        ("--tile-length-m", args.tile_length_m),
+        ("--tile-width-m", args.tile_width_m),
+        ("--dot-size-m", args.dot_size_m),
+    ):
         if not v > 0:
             raise InputError(f"must be a positive length in metres, got {v}", field=flag)
     target = DominoTarget(tile_length_m=args.tile_length_m, tile_width_m=args.tile_width_m, dot_size_m=args.dot_size_m)
     if target.dot_size_m >= min(target.pitch_length_m, target.pitch_width_m):
-        raise InputError(f"a {target.dot_size_m} m dot is not smaller than the dot pitch "
-                         f"({min(target.pitch_length_m, target.pitch_width_m):.3f} m, half a tile): check the units",
-                         field="--dot-size-m")
+        raise InputError(
+            f"a {target.dot_size_m} m dot is not smaller than the dot pitch "
+            f"({min(target.pitch_length_m, target.pitch_width_m):.3f} m, half a tile): check the units",
+            field="--dot-size-m",
+        )
     options = GridFinderOptions(polarity=args.polarity, method=args.method, target=target)
     results = []
     for path in args.images:

@@ -5,6 +5,7 @@ planned cameras only, no images), one crew sheet per step in ``DIR/crew_sheets/`
 coverage maps ``DIR/coverage_density.png`` / ``DIR/coverage_overlap.png``. Exit 0 when every
 camera is planned, 1 when any is not (reasons in plan.json and on stderr), 2 for a bad site file.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,25 +19,49 @@ HELP = "tile layout and leapfrog steps for the planned cameras; writes a survey 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("site", metavar="SITE.json", help="site file (format domino-site/1)")
     parser.add_argument("--out", metavar="DIR", required=True, help="output folder (created if missing)")
-    parser.add_argument("--order", choices=("auto", "tsp", "site"), default="auto",
-                        help="camera order: shortest walking path (tsp), the site file's order, or the better "
-                             "of both (auto, default)")
-    parser.add_argument("--min-quality", type=float, default=None, metavar="R",
-                        help="accept grids spanning at least R times the image area of a camera's best grid "
-                             "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves")
-    parser.add_argument("--margin-px", type=float, default=None, metavar="PX",
-                        help="keep grid dots this many pixels inside the image border (default 8)")
-    parser.add_argument("--survey-tiles", type=int, default=0, metavar="N",
-                        help="recommend N tiles whose corner the crew measures from the walls (marked surveyed in "
-                             "survey.json and on the crew sheets): they pin the tile chain's drift down; 4-6 "
-                             "typically cut the predicted world error several times, and the command prints "
-                             "the predicted error after each one (default 0)")
-    parser.add_argument("--survey-sigma-mm", type=float, default=2.0, metavar="MM",
-                        help="how well the crew measures a surveyed tile's corner (default 2 mm)")
+    parser.add_argument(
+        "--order",
+        choices=("auto", "tsp", "site"),
+        default="auto",
+        help="camera order: shortest walking path (tsp), the site file's order, or the better of both (auto, default)",
+    )
+    parser.add_argument(
+        "--min-quality",
+        type=float,
+        default=None,
+        metavar="R",
+        help="accept grids spanning at least R times the image area of a camera's best grid "
+        "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves",
+    )
+    parser.add_argument(
+        "--margin-px",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="keep grid dots this many pixels inside the image border (default 8)",
+    )
+    parser.add_argument(
+        "--survey-tiles",
+        type=int,
+        default=0,
+        metavar="N",
+        help="recommend N tiles whose corner the crew measures from the walls (marked surveyed in "
+        "survey.json and on the crew sheets): they pin the tile chain's drift down; 4-6 "
+        "typically cut the predicted world error several times, and the command prints "
+        "the predicted error after each one (default 0)",
+    )
+    parser.add_argument(
+        "--survey-sigma-mm",
+        type=float,
+        default=2.0,
+        metavar="MM",
+        help="how well the crew measures a surveyed tile's corner (default 2 mm)",
+    )
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
     parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
-    parser.add_argument("--resolution", type=float, default=0.05, metavar="M",
-                        help="coverage raster cell size in metres (default 0.05)")
+    parser.add_argument(
+        "--resolution", type=float, default=0.05, metavar="M", help="coverage raster cell size in metres (default 0.05)"
+    )
     parser.add_argument("--progress", action="store_true", help="report progress on stderr")
 
 
@@ -84,24 +109,32 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
         if not 0.0 < args.survey_sigma_mm < 100.0:
             raise InputError("must be a positive measuring error in mm, e.g. 2", field="--survey-sigma-mm")
-        plan, rec = plan_with_survey_points(site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0,
-                                            progress=progress)
+        plan, rec = plan_with_survey_points(
+            site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0, progress=progress
+        )
         curve = " -> ".join(f"{v:.1f}" for v in rec.world_std_mm)
-        print(f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
-              "tile at a time)", file=sys.stderr)
+        print(
+            f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
+            "tile at a time)",
+            file=sys.stderr,
+        )
     coverage = None
     if not args.no_coverage:
         from ..core.plan.coverage import coverage_for_site
 
         coverage = coverage_for_site(site, resolution_m=args.resolution)
-    written = write_plan_outputs(site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage,
-                                 coverage_maps=not args.no_coverage)
+    written = write_plan_outputs(
+        site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage, coverage_maps=not args.no_coverage
+    )
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
-    sys.stdout.write(f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
-                     f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
-                     + (f", {n_sheets} crew sheets" if n_sheets else "")
-                     + (", coverage maps" if "coverage_density" in written else "") + "\n")
+    sys.stdout.write(
+        f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
+        f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
+        + (f", {n_sheets} crew sheets" if n_sheets else "")
+        + (", coverage maps" if "coverage_density" in written else "")
+        + "\n"
+    )
     for w in plan.warnings:
         sys.stderr.write(f"domino plan: warning: {w}\n")
     for name, reason in plan.unplanned:

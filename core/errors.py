@@ -3,6 +3,7 @@
 Operators catch only these (report ERROR, return {'CANCELLED'}); the CLI prints them on
 one line and exits with ``exit_code``. Anything else is a bug and keeps its traceback.
 """
+
 from __future__ import annotations
 
 

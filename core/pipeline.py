@@ -4,6 +4,7 @@
 call. It never raises for one camera's failure: that camera gets ``status = "failed"`` and an
 ``error`` sentence, and the rest are solved. It raises :class:`InputError` only for bad input.
 """
+
 from __future__ import annotations
 
 import time
@@ -43,15 +44,15 @@ class CameraOutcome:
 
     name: str
     survey_camera: SurveyCamera
-    status: str                                 # "ok" | "failed"
+    status: str  # "ok" | "failed"
     error: str | None = None
-    points_px: np.ndarray | None = None         # (rows*cols, 2) finder / given order, NaN = not seen
-    detection: object | None = None             # GridDetection when the finder ran
+    points_px: np.ndarray | None = None  # (rows*cols, 2) finder / given order, NaN = not seen
+    detection: object | None = None  # GridDetection when the finder ran
     correspondences: Correspondences | None = None
-    tsai: TsaiResult | None = None              # per-camera solve
-    camera: TsaiCamera | None = None            # final camera (joint when solved jointly)
+    tsai: TsaiResult | None = None  # per-camera solve
+    camera: TsaiCamera | None = None  # final camera (joint when solved jointly)
     std: dict = field(default_factory=dict)
-    camera_cov: np.ndarray | None = None        # (10, 10) in core.calib.tsai order (see tsai_camera_cov)
+    camera_cov: np.ndarray | None = None  # (10, 10) in core.calib.tsai order (see tsai_camera_cov)
     rms_px: float | None = None
     max_px: float | None = None
     n_points: int = 0
@@ -77,24 +78,34 @@ def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
     image = load_image(cam.image_path)
     h, w = image.shape[:2]
     if (w, h) != tuple(cam.image_size_wh):
-        raise InputError(f"the photo is {w}x{h} px but image_size_px says {cam.image_size_wh[0]}x"
-                         f"{cam.image_size_wh[1]}: fix image_size_px (or use the full-size photo)",
-                         path=survey.path, field=f"cameras[{survey.cameras.index(cam)}].image_size_px")
+        raise InputError(
+            f"the photo is {w}x{h} px but image_size_px says {cam.image_size_wh[0]}x"
+            f"{cam.image_size_wh[1]}: fix image_size_px (or use the full-size photo)",
+            path=survey.path,
+            field=f"cameras[{survey.cameras.index(cam)}].image_size_px",
+        )
     polarity = opts.polarity or cam.dot_polarity or survey.target.dot_polarity or "auto"
-    det = find_grid(image, cam.grid.rows, cam.grid.cols,
-                    options=GridFinderOptions(polarity=polarity, target=survey.target))
+    det = find_grid(
+        image, cam.grid.rows, cam.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
+    )
     return (det.points_px if det.found else None), det, False
 
 
-def _tsai_options(cam: SurveyCamera, opts: PipelineOptions, sigma_px: float | None, *,
-                  require_above_plane: bool) -> TsaiOptions:
+def _tsai_options(
+    cam: SurveyCamera, opts: PipelineOptions, sigma_px: float | None, *, require_above_plane: bool
+) -> TsaiOptions:
     prior = None
     if opts.f_prior_rel_std and cam.focal_length_mm:
         prior = opts.f_prior_rel_std * cam.focal_length_mm
-    return TsaiOptions(f_guess_mm=cam.focal_length_mm, f_prior_std_mm=prior,
-                       principal_point_px=cam.principal_point_px, fit_principal_point=cam.fit_principal_point,
-                       kappa1_guess_per_mm2=cam.kappa1_per_mm2 or 0.0, sigma_px=sigma_px,
-                       require_above_plane=require_above_plane)
+    return TsaiOptions(
+        f_guess_mm=cam.focal_length_mm,
+        f_prior_std_mm=prior,
+        principal_point_px=cam.principal_point_px,
+        fit_principal_point=cam.fit_principal_point,
+        kappa1_guess_per_mm2=cam.kappa1_per_mm2 or 0.0,
+        sigma_px=sigma_px,
+        require_above_plane=require_above_plane,
+    )
 
 
 def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
@@ -112,27 +123,60 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
             corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
         else:
             corr = resolve_grid_correspondences(
-                cam.grid, pts, image_size_wh=cam.image_size_wh, pixel_size_mm=cam.pixel_size_mm,
-                f_guess_mm=cam.focal_length_mm, principal_point_px=cam.principal_point_px,
-                position_hint_m=cam.position_hint_m, leftmost_dot_rc=cam.leftmost_dot_rc)
+                cam.grid,
+                pts,
+                image_size_wh=cam.image_size_wh,
+                pixel_size_mm=cam.pixel_size_mm,
+                f_guess_mm=cam.focal_length_mm,
+                principal_point_px=cam.principal_point_px,
+                position_hint_m=cam.position_hint_m,
+                leftmost_dot_rc=cam.leftmost_dot_rc,
+            )
         # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
         topts = _tsai_options(cam, opts, sigma, require_above_plane=given_order and cam.grid is not None)
         z = corr.points_world_m[:, 2]
         solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
-        res = solve(corr.points_world_m, corr.points_px, image_size_wh=cam.image_size_wh,
-                    pixel_size_mm=cam.pixel_size_mm, options=topts)
+        res = solve(
+            corr.points_world_m,
+            corr.points_px,
+            image_size_wh=cam.image_size_wh,
+            pixel_size_mm=cam.pixel_size_mm,
+            options=topts,
+        )
     except InputError:
         raise
     except DominoError as exc:
         return CameraOutcome(cam.name, cam, "failed", error=str(exc))
-    return CameraOutcome(cam.name, cam, "ok", points_px=pts, detection=det, correspondences=corr, tsai=res,
-                         camera=res.camera, std=res.std_dict(), camera_cov=tsai_camera_cov(res),
-                         rms_px=res.rms_px, max_px=res.max_px, n_points=res.n_points)
+    return CameraOutcome(
+        cam.name,
+        cam,
+        "ok",
+        points_px=pts,
+        detection=det,
+        correspondences=corr,
+        tsai=res,
+        camera=res.camera,
+        std=res.std_dict(),
+        camera_cov=tsai_camera_cov(res),
+        rms_px=res.rms_px,
+        max_px=res.max_px,
+        n_points=res.n_points,
+    )
 
 
 #: core.calib.tsai's full parameter order, the layout of every (10, 10) camera covariance.
-CAMERA_COV_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m", "f_mm", "kappa1_per_mm2",
-                    "cx_px", "cy_px")
+CAMERA_COV_NAMES = (
+    "rot_x_rad",
+    "rot_y_rad",
+    "rot_z_rad",
+    "tx_m",
+    "ty_m",
+    "tz_m",
+    "f_mm",
+    "kappa1_per_mm2",
+    "cx_px",
+    "cy_px",
+)
 
 
 def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
@@ -154,16 +198,24 @@ def camera_result_dict(o: CameraOutcome) -> dict:
     d["error"] = None
     K, dist = cam.to_opencv()
     d["opencv_dist"] = dist.tolist()
-    d.update({"rms_px": o.rms_px, "max_px": o.max_px, "n_points": o.n_points, "std": o.std,
-              "blender_matrix_world": blender_matrix_world_from_cv(cam.R_cam_world, cam.t_cam_world_m).tolist()})
+    d.update(
+        {
+            "rms_px": o.rms_px,
+            "max_px": o.max_px,
+            "n_points": o.n_points,
+            "std": o.std,
+            "blender_matrix_world": blender_matrix_world_from_cv(cam.R_cam_world, cam.t_cam_world_m).tolist(),
+        }
+    )
     if o.correspondences is not None:
         d["grid_ordering"] = o.correspondences.ordering
         d["ordering_decided_by"] = o.correspondences.decided_by
     return d
 
 
-def calibrate_survey(survey: Survey, options: PipelineOptions = PipelineOptions(), *,
-                     progress: progress_mod.ProgressFn | None = None) -> PipelineRun:
+def calibrate_survey(
+    survey: Survey, options: PipelineOptions = PipelineOptions(), *, progress: progress_mod.ProgressFn | None = None
+) -> PipelineRun:
     """Calibrate every camera of ``survey`` (jointly when it has placements and ``options.joint``)."""
     t0 = time.perf_counter()
     n = len(survey.cameras)
@@ -189,9 +241,18 @@ def build_result(outcomes, network, time_s: float) -> dict:
     ok = [o for o in outcomes if o.status == "ok"]
     n_pts = sum(o.n_points for o in ok)
     rms = float(np.sqrt(sum(o.rms_px**2 * o.n_points for o in ok) / n_pts)) if n_pts else None
-    result = {"format": RESULT_FORMAT, "cameras": cams, "placements": [],
-              "summary": {"cameras_ok": len(ok), "cameras_failed": len(outcomes) - len(ok), "rms_px": rms,
-                          "time_s": round(time_s, 3), "solver": "joint" if network is not None else "per-camera"}}
+    result = {
+        "format": RESULT_FORMAT,
+        "cameras": cams,
+        "placements": [],
+        "summary": {
+            "cameras_ok": len(ok),
+            "cameras_failed": len(outcomes) - len(ok),
+            "rms_px": rms,
+            "time_s": round(time_s, 3),
+            "solver": "joint" if network is not None else "per-camera",
+        },
+    }
     if network is not None:
         from .calib.joint import network_result_parts
 

@@ -3,6 +3,7 @@
 Core functions take ``progress: ProgressFn | None`` and call ``progress(done, total, message)``;
 they never print. Operators map it to ``window_manager.progress_*``, the CLI to stderr.
 """
+
 from __future__ import annotations
 
 import sys

@@ -1,4 +1,5 @@
 """Calibration operators: find the grid in a camera's photo, calibrate selected cameras or a survey file."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -82,9 +83,12 @@ class DOMINO_OT_calibrate_cameras(bpy.types.Operator):
         return any(o.type == "CAMERA" for o in context.selected_objects)
 
     def execute(self, context):
-        return _calibrate(self, context,
-                          lambda: scene_survey.survey_from_objects(_selected_cameras(context), context.scene),
-                          PipelineOptions(polarity=context.scene.domino.dot_polarity))
+        return _calibrate(
+            self,
+            context,
+            lambda: scene_survey.survey_from_objects(_selected_cameras(context), context.scene),
+            PipelineOptions(polarity=context.scene.domino.dot_polarity),
+        )
 
 
 class DOMINO_OT_calibrate_survey(bpy.types.Operator):
@@ -99,8 +103,9 @@ class DOMINO_OT_calibrate_survey(bpy.types.Operator):
         return bool(context.scene.domino.survey_path)
 
     def execute(self, context):
-        return _calibrate(self, context, lambda: load_survey(bpy.path.abspath(context.scene.domino.survey_path)),
-                          PipelineOptions())
+        return _calibrate(
+            self, context, lambda: load_survey(bpy.path.abspath(context.scene.domino.survey_path)), PipelineOptions()
+        )
 
 
 classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey)

@@ -1,4 +1,5 @@
 """Camera operators: add a planned camera from a preset."""
+
 from __future__ import annotations
 
 import bpy
@@ -10,9 +11,15 @@ from ..core.geometry.camera_model import TsaiCamera
 from ..core.geometry.transforms import look_at_cv
 from ..core.plan import presets
 
-_PRESET_ITEMS = tuple((p.id, p.label, f"{p.image_size_wh[0]}x{p.image_size_wh[1]} px, "
-                              f"{p.pixel_size_mm[0] * 1000:.1f} um pixels, {p.focal_length_mm} mm lens")
-                      for p in presets.PRESETS)
+_PRESET_ITEMS = tuple(
+    (
+        p.id,
+        p.label,
+        f"{p.image_size_wh[0]}x{p.image_size_wh[1]} px, "
+        f"{p.pixel_size_mm[0] * 1000:.1f} um pixels, {p.focal_length_mm} mm lens",
+    )
+    for p in presets.PRESETS
+)
 
 
 class DOMINO_OT_add_planned_camera(bpy.types.Operator):
@@ -26,8 +33,9 @@ class DOMINO_OT_add_planned_camera(bpy.types.Operator):
     preset: EnumProperty(name="Preset", items=_PRESET_ITEMS, default="paper_6mm")
     position_m: FloatVectorProperty(name="Position (m)", size=3, default=(0.0, 0.0, 2.8), subtype="TRANSLATION")
     pan_deg: FloatProperty(name="Pan (deg)", default=0.0, description="Compass direction, CCW from +X")
-    tilt_deg: FloatProperty(name="Tilt (deg)", default=45.0, min=1.0, max=89.0,
-                            description="Angle of the optical axis below the horizontal")
+    tilt_deg: FloatProperty(
+        name="Tilt (deg)", default=45.0, min=1.0, max=89.0, description="Angle of the optical axis below the horizontal"
+    )
 
     def execute(self, context):
         p = presets.preset(self.preset)
@@ -35,8 +43,13 @@ class DOMINO_OT_add_planned_camera(bpy.types.Operator):
         pan, tilt = np.radians(self.pan_deg), np.radians(self.tilt_deg)
         look = pos + np.array([np.cos(tilt) * np.cos(pan), np.cos(tilt) * np.sin(pan), -np.sin(tilt)])
         R, t = look_at_cv(pos, look)
-        cam = TsaiCamera.from_pinhole(f_mm=p.focal_length_mm, pixel_size_mm=p.pixel_size_mm,
-                                      image_size_wh=p.image_size_wh, R_cam_world=R, t_cam_world_m=t)
+        cam = TsaiCamera.from_pinhole(
+            f_mm=p.focal_length_mm,
+            pixel_size_mm=p.pixel_size_mm,
+            image_size_wh=p.image_size_wh,
+            R_cam_world=R,
+            t_cam_world_m=t,
+        )
         name = self.name if self.name not in bpy.data.objects else _unique_name(self.name)
         obj = bridge_cameras.create_camera(cam, name, context.scene)
         obj.domino.role = "PLANNED_CAMERA"

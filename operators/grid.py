@@ -1,4 +1,5 @@
 """Find the dot grid in the photos of the selected cameras and show what was found."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,9 +21,12 @@ def grid_preview_for_object(obj, scene, out_dir: Path):
     if not d.photo_path:
         raise DominoError(f"{obj.name} has no photo: set Photo in the Calibrate panel")
     image = load_image(bpy.path.abspath(d.photo_path))
-    det = find_grid(image, d.grid_rows, d.grid_cols,
-                    options=GridFinderOptions(polarity=scene.domino.dot_polarity,
-                                              target=scene_survey.target_from_scene(scene)))
+    det = find_grid(
+        image,
+        d.grid_rows,
+        d.grid_cols,
+        options=GridFinderOptions(polarity=scene.domino.dot_polarity, target=scene_survey.target_from_scene(scene)),
+    )
     ok, buf = cv2.imencode(".png", draw_detection(image, det))
     path = atomic_write_bytes(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", buf.tobytes())
     return det, path

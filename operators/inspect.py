@@ -1,4 +1,5 @@
 """Inspect operators: import/export results, view through a camera, colour cameras by error."""
+
 from __future__ import annotations
 
 import json
@@ -73,10 +74,15 @@ class DOMINO_OT_export_result(bpy.types.Operator, ExportHelper):
     bl_label = "Export Calibration"
 
     filename_ext = ".json"
-    kind: EnumProperty(name="Format", items=(("JSON", "Result JSON", "domino-result/1"),
-                                             ("OPENCV", "OpenCV YAML", "K, dist, R, t per camera"),
-                                             ("COLMAP", "COLMAP text", "cameras.txt, images.txt next to the file")),
-                       default="JSON")
+    kind: EnumProperty(
+        name="Format",
+        items=(
+            ("JSON", "Result JSON", "domino-result/1"),
+            ("OPENCV", "OpenCV YAML", "K, dist, R, t per camera"),
+            ("COLMAP", "COLMAP text", "cameras.txt, images.txt next to the file"),
+        ),
+        default="JSON",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -138,14 +144,25 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
         def metric(o) -> float:
             return o.domino.calib_world_std_mm if by_world else o.domino.calib_rms_px
 
-        worst = max([metric(o) for o in context.scene.objects
-                     if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"] or [0.0])
+        worst = max(
+            [metric(o) for o in context.scene.objects if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"]
+            or [0.0]
+        )
         if by_world and worst <= 0:
-            self.report({"WARNING"}, "no predicted world error on these cameras (it comes with a joint solve): "
-                                     "colouring by reprojection RMS")
+            self.report(
+                {"WARNING"},
+                "no predicted world error on these cameras (it comes with a joint solve): "
+                "colouring by reprojection RMS",
+            )
             by_world = False
-            worst = max([metric(o) for o in context.scene.objects
-                         if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"] or [0.0])
+            worst = max(
+                [
+                    metric(o)
+                    for o in context.scene.objects
+                    if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"
+                ]
+                or [0.0]
+            )
         n = 0
         for o in context.scene.objects:
             if o.type != "CAMERA":
@@ -156,13 +173,15 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
             elif o.domino.role == "CALIBRATED_CAMERA":
                 o.hide_set(not p.show_calibrated)
                 t = metric(o) / worst if worst > 0 else 0.0
-                o.color = (min(1.0, 2 * t), min(1.0, 2 * (1 - t)), 0.1, 1.0)   # green = best, red = worst
+                o.color = (min(1.0, 2 * t), min(1.0, 2 * (1 - t)), 0.1, 1.0)  # green = best, red = worst
                 n += 1
-        what = f"predicted world error (green best, red {worst:.1f} mm)" if by_world else \
-            f"RMS (green best, red {worst:.2f} px)"
+        what = (
+            f"predicted world error (green best, red {worst:.1f} mm)"
+            if by_world
+            else f"RMS (green best, red {worst:.2f} px)"
+        )
         self.report({"INFO"}, f"{n} calibrated cameras coloured by {what}")
         return {"FINISHED"}
 
 
-classes = (DOMINO_OT_import_result, DOMINO_OT_export_result, DOMINO_OT_view_through_camera,
-           DOMINO_OT_update_visibility)
+classes = (DOMINO_OT_import_result, DOMINO_OT_export_result, DOMINO_OT_view_through_camera, DOMINO_OT_update_visibility)

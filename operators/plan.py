@@ -4,6 +4,7 @@ accuracy, the printable dot template and the site export.
 Each operator reads the scene (bridge/scene_site.site_from_scene), calls core and writes the result
 back through the bridge; core errors (DominoError) become one ERROR report and CANCELLED.
 """
+
 from __future__ import annotations
 
 import os
@@ -76,11 +77,11 @@ class DOMINO_OT_add_tile(bpy.types.Operator):
         p = snap_placement(lattice, Placement(id=pid, kind=self.kind, corner_m=tuple(corner), yaw_deg=lattice.yaw_deg))
         try:
             obj = scene_site.add_hand_tile(scene, p, target)
-        except ValueError as exc:                 # e.g. dots bigger than the tile (Tiles panel sizes)
+        except ValueError as exc:  # e.g. dots bigger than the tile (Tiles panel sizes)
             return _fail(self, exc)
         vl = _view_layer(context)
         if vl is not None:
-            vl.update()                           # a new "Tiles" collection joins the view layer on update
+            vl.update()  # a new "Tiles" collection joins the view layer on update
         if vl is not None and obj.name in vl.objects:
             for o in context.selected_objects:
                 o.select_set(False)
@@ -93,8 +94,10 @@ class DOMINO_OT_add_tile(bpy.types.Operator):
                 self.report({"WARNING"}, f"{pid} lies partly outside the floor")
             elif tile_crosses_wall(p, target, walls):
                 self.report({"WARNING"}, f"{pid} crosses a wall")
-        self.report({"INFO"}, f"{obj.name}: {self.kind} tile, corner ({p.corner_m[0]:.3f}, {p.corner_m[1]:.3f}) m, "
-                              f"on the dot lattice")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {self.kind} tile, corner ({p.corner_m[0]:.3f}, {p.corner_m[1]:.3f}) m, on the dot lattice",
+        )
         return {"FINISHED"}
 
 
@@ -123,7 +126,7 @@ class DOMINO_OT_snap_tiles(bpy.types.Operator):
         for o in tiles:
             pid = scene_site._tile_json(o)["id"]
             new_id = None
-            if ids.get(pid, 0) > 1:                    # a duplicated tile (Shift+D) gets its own id
+            if ids.get(pid, 0) > 1:  # a duplicated tile (Shift+D) gets its own id
                 new_id = scene_site.new_tile_id(scene)
                 ids[pid] -= 1
                 ids[new_id] = 1
@@ -151,8 +154,12 @@ class DOMINO_OT_fill_region(bpy.types.Operator):
     bl_label = "Fill Region"
     bl_options = {"REGISTER", "UNDO"}
 
-    kind: EnumProperty(name="Kind", items=_FULL_KIND_ITEMS, default="dotted",
-                       description="Kind of the full tiles (leftovers get half tiles)")
+    kind: EnumProperty(
+        name="Kind",
+        items=_FULL_KIND_ITEMS,
+        default="dotted",
+        description="Kind of the full tiles (leftovers get half tiles)",
+    )
     fill_edges: BoolProperty(name="Half tiles at the edges", default=True)
 
     def execute(self, context):
@@ -167,8 +174,14 @@ class DOMINO_OT_fill_region(bpy.types.Operator):
             lattice = scene_site.lattice_from_scene(scene)
         except DominoError as exc:
             return _fail(self, exc)
-        regions = [o for o in context.selected_objects if o.type == "MESH" and o != fl
-                   and o.get(scene_plan.PLACEMENT_KEY) is None and scene_site.role(o) not in ("WALL", "FLOORPLAN")]
+        regions = [
+            o
+            for o in context.selected_objects
+            if o.type == "MESH"
+            and o != fl
+            and o.get(scene_plan.PLACEMENT_KEY) is None
+            and scene_site.role(o) not in ("WALL", "FLOORPLAN")
+        ]
         region, where = None, "the floor"
         if regions:
             loops = scene_site.mesh_outline_loops_m(scene, regions[0])
@@ -199,10 +212,15 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
     bl_label = "Plan Leapfrog"
     bl_options = {"REGISTER", "UNDO"}
 
-    order: EnumProperty(name="Camera order", default="auto",
-                        items=(("auto", "Auto", "The better of the site order and the shortest walking paths"),
-                               ("tsp", "Shortest path", "Shortest walking path over the cameras' grids"),
-                               ("site", "Site order", "The cameras in their listed order")))
+    order: EnumProperty(
+        name="Camera order",
+        default="auto",
+        items=(
+            ("auto", "Auto", "The better of the site order and the shortest walking paths"),
+            ("tsp", "Shortest path", "Shortest walking path over the cameras' grids"),
+            ("site", "Site order", "The cameras in their listed order"),
+        ),
+    )
     crew_sheets: BoolProperty(name="Crew sheets", default=True, description="Write one PNG per step")
 
     def execute(self, context):
@@ -219,8 +237,10 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
                 from ..core.plan.survey_points import plan_with_survey_points
 
                 plan, rec = plan_with_survey_points(site, plan, scene.domino.survey_tiles)
-                survey_line = (f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
-                               f"{rec.world_std_mm[-1]:.1f} mm)")
+                survey_line = (
+                    f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
+                    f"{rec.world_std_mm[-1]:.1f} mm)"
+                )
         except DominoError as exc:
             return _fail(self, exc)
         scene_site.build_plan_tiles(scene, plan)
@@ -250,8 +270,10 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
             self.report({"WARNING"}, w)
         for name, reason in plan.unplanned:
             self.report({"WARNING"}, f"{name} not planned: {reason}")
-        line = (f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
-                f"{plan.carry_m_total:.1f} m carried{survey_line}")
+        line = (
+            f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
+            f"{plan.carry_m_total:.1f} m carried{survey_line}"
+        )
         p.plan_summary = line
         self.report({"INFO"}, line + wrote)
         return {"FINISHED"}
@@ -285,7 +307,7 @@ class DOMINO_OT_show_step(bpy.types.Operator):
         k = min(max(k, 0), n - 1)
         p.active_step = k
         if p.step_timeline:
-            scene.frame_current = scene.frame_start + k       # no frame-change handler call: shown below
+            scene.frame_current = scene.frame_start + k  # no frame-change handler call: shown below
         info = scene_site.show_plan_step(scene, k, plan, view_layer=vl)
         todo = f"photograph {', '.join(info['cameras'])}" if info["cameras"] else "transit (no photo)"
         lay = f"lay {len(info['moved'])} ({', '.join(info['moved'])})" if info["moved"] else "lay none"
@@ -363,15 +385,23 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
                 if sc is None:
                     missing.append(c["name"])
                     continue
-                d = dict(c, position_hint_m=list(sc.position_m), look_at_m=list(sc.look_at_m), roll_deg=sc.roll_deg,
-                         image_size_px=list(sc.image_size_px), pixel_size_mm=list(sc.pixel_size_mm),
-                         focal_length_mm=sc.focal_length_mm, principal_point_px=list(sc.principal_point_or_centre_px))
+                d = dict(
+                    c,
+                    position_hint_m=list(sc.position_m),
+                    look_at_m=list(sc.look_at_m),
+                    roll_deg=sc.roll_deg,
+                    image_size_px=list(sc.image_size_px),
+                    pixel_size_mm=list(sc.pixel_size_mm),
+                    focal_length_mm=sc.focal_length_mm,
+                    principal_point_px=list(sc.principal_point_or_centre_px),
+                )
                 if sc.kappa1_per_mm2:
                     d["kappa1_per_mm2"] = sc.kappa1_per_mm2
                 cams.append(d)
             if not cams:
-                raise InputError("none of the plan's cameras is in the scene any more: run Plan Leapfrog again",
-                                 path="scene")
+                raise InputError(
+                    "none of the plan's cameras is in the scene any more: run Plan Leapfrog again", path="scene"
+                )
             survey = parse_survey(dict(skeleton, cameras=cams), check_files=False, require_photos=False)
             pred = predict_survey(survey, scene.domino.sigma_px)
         except DominoError as exc:
@@ -383,23 +413,27 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
         for c in pred.cameras:
             obj = bpy.data.objects.get(c.name)
             single = float(np.linalg.norm(c.centre_std_m) * 1000.0)
-            net = float(np.linalg.norm(c.network_centre_std_m) * 1000.0) if c.network_centre_std_m is not None \
-                else single
+            net = (
+                float(np.linalg.norm(c.network_centre_std_m) * 1000.0) if c.network_centre_std_m is not None else single
+            )
             stds[c.name] = net
             if obj is not None:
                 obj.domino.predicted_centre_std_mm = net
                 obj.domino.predicted_single_std_mm = single
-                obj.domino.predicted_floor_error_mm = float(np.median(c.floor_std_mm)) \
-                    if c.floor_std_mm is not None and len(c.floor_std_mm) else 0.0
+                obj.domino.predicted_floor_error_mm = (
+                    float(np.median(c.floor_std_mm)) if c.floor_std_mm is not None and len(c.floor_std_mm) else 0.0
+                )
         scene_site._text(scene_site.PREDICTION_TEXT, pred.to_dict())
         _, _, top = scene_site.show_prediction_map(scene, pred, site, scene.domino.coverage_resolution_m)
         for name in missing:
             self.report({"WARNING"}, f"{name} is planned but not in the scene: left out")
         worst = max(stds, key=stds.get)
         kind = "network" if pred.placements else "single view"
-        line = (f"predicted centre std {min(stds.values()):.1f}-{stds[worst]:.1f} mm ({kind}, sigma "
-                f"{scene.domino.sigma_px:g} px) for {len(stds)} cameras; least accurate {worst}; "
-                f"floor map 0-{top:.1f} mm")
+        line = (
+            f"predicted centre std {min(stds.values()):.1f}-{stds[worst]:.1f} mm ({kind}, sigma "
+            f"{scene.domino.sigma_px:g} px) for {len(stds)} cameras; least accurate {worst}; "
+            f"floor map 0-{top:.1f} mm"
+        )
         scene.domino.prediction_summary = line
         self.report({"INFO"}, line)
         return {"FINISHED"}
@@ -414,8 +448,12 @@ class DOMINO_OT_export_dot_template(bpy.types.Operator):
 
     kind: EnumProperty(name="Kind", items=_KIND_ITEMS, default="dotted")
     dpi: FloatProperty(name="DPI", default=50.0, min=5.0, max=600.0, description="Print resolution (100% scale)")
-    filepath: StringProperty(name="File", subtype="FILE_PATH", default="",
-                             description="PNG to write (default: dot_template_<kind>.png in the Output folder)")
+    filepath: StringProperty(
+        name="File",
+        subtype="FILE_PATH",
+        default="",
+        description="PNG to write (default: dot_template_<kind>.png in the Output folder)",
+    )
 
     def execute(self, context):
         scene = context.scene
@@ -434,8 +472,11 @@ class DOMINO_OT_export_dot_template(bpy.types.Operator):
         except (DominoError, OSError, ValueError) as exc:
             return _fail(self, exc)
         L, W = (1000 * s for s in target.tile_size_m(self.kind))
-        self.report({"INFO"}, f"{path}: {self.kind} tile {L:.0f} x {W:.0f} mm, {1000 * target.dot_size_m:.0f} mm "
-                              f"dots; print at {self.dpi:g} dpi, 100% scale")
+        self.report(
+            {"INFO"},
+            f"{path}: {self.kind} tile {L:.0f} x {W:.0f} mm, {1000 * target.dot_size_m:.0f} mm "
+            f"dots; print at {self.dpi:g} dpi, 100% scale",
+        )
         return {"FINISHED"}
 
 
@@ -462,20 +503,34 @@ class DOMINO_OT_export_site(bpy.types.Operator, ExportHelper):
                     rel = os.path.relpath(image, folder)
                 except ValueError:
                     rel = image
-                site = replace(site, floorplan=Floorplan(rel, site.floorplan.pixels_per_m, site.floorplan.origin_px),
-                               base_dir=folder)
+                site = replace(
+                    site,
+                    floorplan=Floorplan(rel, site.floorplan.pixels_per_m, site.floorplan.origin_px),
+                    base_dir=folder,
+                )
             os.makedirs(folder, exist_ok=True)
             save_site(site, path)
         except (DominoError, OSError) as exc:
             return _fail(self, exc)
-        self.report({"INFO"}, f"{path}: {len(site.cameras)} planned cameras, {len(site.walls_m)} walls, floor "
-                              f"{len(site.floor_m)} corners")
+        self.report(
+            {"INFO"},
+            f"{path}: {len(site.cameras)} planned cameras, {len(site.walls_m)} walls, floor "
+            f"{len(site.floor_m)} corners",
+        )
         return {"FINISHED"}
 
 
-classes = (DOMINO_OT_add_tile, DOMINO_OT_snap_tiles, DOMINO_OT_fill_region, DOMINO_OT_plan_leapfrog,
-           DOMINO_OT_show_step, DOMINO_OT_update_coverage, DOMINO_OT_predict_accuracy, DOMINO_OT_export_dot_template,
-           DOMINO_OT_export_site)
+classes = (
+    DOMINO_OT_add_tile,
+    DOMINO_OT_snap_tiles,
+    DOMINO_OT_fill_region,
+    DOMINO_OT_plan_leapfrog,
+    DOMINO_OT_show_step,
+    DOMINO_OT_update_coverage,
+    DOMINO_OT_predict_accuracy,
+    DOMINO_OT_export_dot_template,
+    DOMINO_OT_export_site,
+)
 
 
 def register() -> None:

@@ -1,4 +1,5 @@
 """Site operators: import a site file or a floorplan image, and scale the floorplan by a two-point measure."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -28,13 +29,23 @@ def import_site_into_scene(scene, site) -> dict:
     """Floor, walls, floorplan and planned cameras of ``site`` as Blender objects (returns them)."""
     coll = _collection(scene, "Site")
     scene_site.remember_site(scene, site)
-    built = scene_plan.build_site(scene, floor_polygon_m=np.asarray(site.floor_m), walls_m=site.walls_m.tolist(),
-                                  wall_height_m=site.wall_height_m, target=site.target, collection=coll)
+    built = scene_plan.build_site(
+        scene,
+        floor_polygon_m=np.asarray(site.floor_m),
+        walls_m=site.walls_m.tolist(),
+        wall_height_m=site.wall_height_m,
+        target=site.target,
+        collection=coll,
+    )
     plan_path = site.floorplan_path()
     if plan_path and Path(plan_path).is_file():
-        built["floorplan"] = bridge_floorplan.import_floorplan(scene, plan_path,
-                                                               pixels_per_m=site.floorplan.pixels_per_m,
-                                                               origin_px=site.floorplan.origin_px, collection=coll)
+        built["floorplan"] = bridge_floorplan.import_floorplan(
+            scene,
+            plan_path,
+            pixels_per_m=site.floorplan.pixels_per_m,
+            origin_px=site.floorplan.origin_px,
+            collection=coll,
+        )
     cams_coll = _collection(scene, "Planned cameras")
     built["cameras"] = []
     for sc in site.cameras:
@@ -52,8 +63,11 @@ def import_site_into_scene(scene, site) -> dict:
     inv = site.inventory
     p.inventory_dotted, p.inventory_blank = inv.dotted, inv.blank
     p.inventory_half_length, p.inventory_half_width = inv.half_length, inv.half_width
-    p.tile_length_m, p.tile_width_m, p.dot_size_m = (site.target.tile_length_m, site.target.tile_width_m,
-                                                     site.target.dot_size_m)
+    p.tile_length_m, p.tile_width_m, p.dot_size_m = (
+        site.target.tile_length_m,
+        site.target.tile_width_m,
+        site.target.dot_size_m,
+    )
     return built
 
 
@@ -78,8 +92,11 @@ class DOMINO_OT_import_site(bpy.types.Operator):
             return {"CANCELLED"}
         built = import_site_into_scene(context.scene, site)
         context.scene.domino.site_path = path
-        self.report({"INFO"}, f"{Path(path).name}: {len(built['cameras'])} planned cameras, "
-                              f"{len(site.walls_m)} walls, floor {len(site.floor_m)} corners")
+        self.report(
+            {"INFO"},
+            f"{Path(path).name}: {len(built['cameras'])} planned cameras, "
+            f"{len(site.walls_m)} walls, floor {len(site.floor_m)} corners",
+        )
         return {"FINISHED"}
 
     def invoke(self, context, event):
@@ -95,16 +112,25 @@ class DOMINO_OT_import_floorplan(bpy.types.Operator, ImportHelper):
     bl_options = {"REGISTER", "UNDO"}
 
     filter_glob: StringProperty(default="*.png;*.jpg;*.jpeg", options={"HIDDEN"})
-    pixels_per_m: FloatProperty(name="Pixels per metre", default=40.0, min=0.001,
-                                description="Image scale; refine it later with Scale Floorplan")
-    origin_px: FloatVectorProperty(name="Origin (px)", size=2, default=(0.0, 0.0),
-                                   description="The image pixel at world (0, 0)")
+    pixels_per_m: FloatProperty(
+        name="Pixels per metre",
+        default=40.0,
+        min=0.001,
+        description="Image scale; refine it later with Scale Floorplan",
+    )
+    origin_px: FloatVectorProperty(
+        name="Origin (px)", size=2, default=(0.0, 0.0), description="The image pixel at world (0, 0)"
+    )
 
     def execute(self, context):
         try:
-            obj = bridge_floorplan.import_floorplan(context.scene, bpy.path.abspath(self.filepath),
-                                                    pixels_per_m=self.pixels_per_m, origin_px=tuple(self.origin_px))
-        except (RuntimeError, ValueError) as exc:     # bpy.data.images.load raises RuntimeError
+            obj = bridge_floorplan.import_floorplan(
+                context.scene,
+                bpy.path.abspath(self.filepath),
+                pixels_per_m=self.pixels_per_m,
+                origin_px=tuple(self.origin_px),
+            )
+        except (RuntimeError, ValueError) as exc:  # bpy.data.images.load raises RuntimeError
             self.report({"ERROR"}, f"{self.filepath}: cannot read the image ({exc}); use a PNG or JPG")
             return {"CANCELLED"}
         self.report({"INFO"}, f"{obj.name}: {self.pixels_per_m:g} px/m; now Add Measure Points and Scale")
@@ -129,8 +155,11 @@ class DOMINO_OT_add_measure_points(bpy.types.Operator):
                 obj.empty_display_size = 0.1 / units.metres_per_bu(scene)
                 scene.collection.objects.link(obj)
             obj.location = (base[0] + dx, base[1], 0.0)
-        self.report({"INFO"}, f"move '{MEASURE_A}' and '{MEASURE_B}' onto two floorplan points, "
-                              "type their real distance, then Scale Floorplan")
+        self.report(
+            {"INFO"},
+            f"move '{MEASURE_A}' and '{MEASURE_B}' onto two floorplan points, "
+            "type their real distance, then Scale Floorplan",
+        )
         return {"FINISHED"}
 
 
@@ -141,8 +170,9 @@ class DOMINO_OT_scale_floorplan(bpy.types.Operator):
     bl_label = "Scale Floorplan"
     bl_options = {"REGISTER", "UNDO"}
 
-    distance_m: FloatProperty(name="Real distance (m)", default=0.0, min=0.0,
-                              description="0: use the Tiles panel's Real distance")
+    distance_m: FloatProperty(
+        name="Real distance (m)", default=0.0, min=0.0, description="0: use the Tiles panel's Real distance"
+    )
 
     @classmethod
     def poll(cls, context):
@@ -163,8 +193,9 @@ class DOMINO_OT_scale_floorplan(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         bpy.data.objects[MEASURE_B].location = tuple(units.m_to_bu(scene, a + (b - a) * factor))
-        self.report({"INFO"}, f"{plans[0].name} scaled by {factor:.4f}: "
-                              f"{plans[0]['domino_floorplan']['pixels_per_m']:.2f} px/m")
+        self.report(
+            {"INFO"}, f"{plans[0].name} scaled by {factor:.4f}: {plans[0]['domino_floorplan']['pixels_per_m']:.2f} px/m"
+        )
         return {"FINISHED"}
 
 

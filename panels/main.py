@@ -1,4 +1,5 @@
 """The "Domino" tab in the 3D View sidebar: Site, Tiles, Cameras, Calibrate, Inspect."""
+
 from __future__ import annotations
 
 import bpy
@@ -66,8 +67,12 @@ class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
         if _registered("domino.add_tile"):
             row = layout.row(align=True)
             row.label(text="Add tile")
-            for kind, label in (("dotted", "Dotted"), ("blank", "Blank"), ("half_length", "Half L"),
-                                ("half_width", "Half W")):
+            for kind, label in (
+                ("dotted", "Dotted"),
+                ("blank", "Blank"),
+                ("half_length", "Half L"),
+                ("half_width", "Half W"),
+            ):
                 row.operator("domino.add_tile", text=label).kind = kind
         layout.prop(props, "survey_tiles")
         _draw_ops(layout, ("domino.snap_tiles", "domino.fill_region", "domino.plan_leapfrog"))
@@ -131,8 +136,10 @@ class DOMINO_PT_cameras(_SubPanel, bpy.types.Panel):
             col.prop(d, "focal_length_mm")
             if d.predicted_centre_std_mm > 0:
                 col = layout.column(align=True)
-                col.label(text=f"Predicted centre ± {d.predicted_centre_std_mm:.1f} mm "
-                               f"(single view {d.predicted_single_std_mm:.1f} mm)")
+                col.label(
+                    text=f"Predicted centre ± {d.predicted_centre_std_mm:.1f} mm "
+                    f"(single view {d.predicted_single_std_mm:.1f} mm)"
+                )
                 col.label(text=f"Predicted floor error {d.predicted_floor_error_mm:.1f} mm (median)")
 
 
@@ -161,9 +168,11 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
                 layout.label(text=d.grid_status, icon="CHECKMARK" if d.grid_status.startswith("found") else "ERROR")
             if d.calib_status:
                 box = layout.box()
-                box.label(text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "
-                               f"centre ± {d.calib_centre_std_mm:.1f} mm"
-                               + (f", floor ± {d.calib_world_std_mm:.1f} mm" if d.calib_world_std_mm > 0 else ""))
+                box.label(
+                    text=f"{d.calib_status}: {d.calib_rms_px:.3f} px RMS, "
+                    f"centre ± {d.calib_centre_std_mm:.1f} mm"
+                    + (f", floor ± {d.calib_world_std_mm:.1f} mm" if d.calib_world_std_mm > 0 else "")
+                )
                 for line in calibration_lines(obj):
                     box.label(text=line)
         _draw_ops(layout, ("domino.find_grid", "domino.calibrate_cameras", "domino.calibrate_survey"))
@@ -180,8 +189,10 @@ class DOMINO_PT_inspect(_SubPanel, bpy.types.Panel):
         layout.prop(props, "show_planned")
         layout.prop(props, "show_calibrated")
         layout.prop(props, "colour_by")
-        _draw_ops(layout, ("domino.update_visibility", "domino.view_through_camera", "domino.import_result",
-                           "domino.export_result"))
+        _draw_ops(
+            layout,
+            ("domino.update_visibility", "domino.view_through_camera", "domino.import_result", "domino.export_result"),
+        )
 
 
 def _registered(idname: str) -> bool:
@@ -205,12 +216,14 @@ def calibration_lines(obj) -> list[str]:
     std = e.get("std") or {}
     pos, spos = e["position_m"], std.get("position_m") or [0.0, 0.0, 0.0]
     cx, cy = e["principal_point_px"]
-    return [f"f {e['f_mm']:.3f} ± {std.get('f_mm', 0.0):.3f} mm",
-            f"kappa1 {e['kappa1_per_mm2']:.2e} ± {std.get('kappa1_per_mm2', 0.0):.1e} /mm²",
-            f"principal point ({cx:.1f}, {cy:.1f}) px",
-            "centre (" + ", ".join(f"{p:.3f}" for p in pos) + ") m",
-            "  ± (" + ", ".join(f"{1000 * s:.1f}" for s in spos) + ") mm",
-            f"{e.get('n_points', 0)} dots, max {e.get('max_px', 0.0):.2f} px"]
+    return [
+        f"f {e['f_mm']:.3f} ± {std.get('f_mm', 0.0):.3f} mm",
+        f"kappa1 {e['kappa1_per_mm2']:.2e} ± {std.get('kappa1_per_mm2', 0.0):.1e} /mm²",
+        f"principal point ({cx:.1f}, {cy:.1f}) px",
+        "centre (" + ", ".join(f"{p:.3f}" for p in pos) + ") m",
+        "  ± (" + ", ".join(f"{1000 * s:.1f}" for s in spos) + ") mm",
+        f"{e.get('n_points', 0)} dots, max {e.get('max_px', 0.0):.2f} px",
+    ]
 
 
 def _draw_ops(layout, idnames) -> None:
@@ -222,5 +235,4 @@ def _draw_ops(layout, idnames) -> None:
             col.operator(idname)
 
 
-classes = (DOMINO_PT_main, DOMINO_PT_site, DOMINO_PT_tiles, DOMINO_PT_cameras, DOMINO_PT_calibrate,
-           DOMINO_PT_inspect)
+classes = (DOMINO_PT_main, DOMINO_PT_site, DOMINO_PT_tiles, DOMINO_PT_cameras, DOMINO_PT_calibrate, DOMINO_PT_inspect)

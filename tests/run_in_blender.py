@@ -11,6 +11,7 @@ The same script runs under a bpy-module Python (``.venv/bin/python tests/run_in_
 is how CI runs it, since no Blender 4.2+ binary can be installed on our machines.
 Exit code: pytest's, with "no tests collected" (5) turned into a failure (1).
 """
+
 import os
 import pathlib
 import subprocess
@@ -18,12 +19,13 @@ import sys
 import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-_IN_BLENDER_BINARY = "bpy" in sys.modules      # the bpy *module* is not imported before pytest runs
+_IN_BLENDER_BINARY = "bpy" in sys.modules  # the bpy *module* is not imported before pytest runs
 
 
 def _ensure_pytest() -> None:
     try:
         import pytest  # noqa: F401
+
         return
     except ImportError:
         pass
@@ -37,6 +39,7 @@ def _ensure_pytest() -> None:
 def _ensure_addon_importable() -> None:
     try:
         import domino_grid  # noqa: F401
+
         return
     except ImportError:
         pass
@@ -47,8 +50,8 @@ def _ensure_addon_importable() -> None:
 
 def main() -> int:
     if "--" in sys.argv:
-        argv = sys.argv[sys.argv.index("--") + 1:]
-    else:   # inside a Blender binary sys.argv is Blender's own command line
+        argv = sys.argv[sys.argv.index("--") + 1 :]
+    else:  # inside a Blender binary sys.argv is Blender's own command line
         argv = [] if _IN_BLENDER_BINARY else sys.argv[1:]
     _ensure_pytest()
     _ensure_addon_importable()
@@ -62,7 +65,7 @@ def main() -> int:
 if __name__ == "__main__":
     code = main()
     if _IN_BLENDER_BINARY:
-        if code:   # --python-exit-code reacts to an uncaught exception
+        if code:  # --python-exit-code reacts to an uncaught exception
             raise RuntimeError(f"pytest failed with exit code {code}")
     else:
         sys.exit(code)

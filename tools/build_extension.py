@@ -10,6 +10,7 @@
 
 Run with the .venv Python (Python >= 3.11 for tomllib): ``.venv/bin/python tools/build_extension.py``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,8 +54,13 @@ def pinned_version(package: str, python: str) -> str:
             if not m:
                 raise SystemExit(f"{CONSTRAINTS}: cannot read marker {marker!r}")
             op, a, b = m.group(1), int(m.group(2)), int(m.group(3))
-            ok = {">=": (major, minor) >= (a, b), "<": (major, minor) < (a, b), "==": (major, minor) == (a, b),
-                  "<=": (major, minor) <= (a, b), ">": (major, minor) > (a, b)}[op]
+            ok = {
+                ">=": (major, minor) >= (a, b),
+                "<": (major, minor) < (a, b),
+                "==": (major, minor) == (a, b),
+                "<=": (major, minor) <= (a, b),
+                ">": (major, minor) > (a, b),
+            }[op]
             if not ok:
                 continue
         return version.strip()
@@ -70,9 +76,26 @@ def download_wheels(pip: list[str]) -> list[Path]:
             have = all(_find_wheel(spec, py, plat_tag) for spec in specs)
             if have:
                 continue
-            subprocess.run([*pip, "download", "-q", "--disable-pip-version-check", "--no-deps",
-                            "--only-binary=:all:", "--implementation", "cp", "--python-version", py,
-                            "--platform", plat_tag, "-d", str(WHEELS), *specs], check=True)
+            subprocess.run(
+                [
+                    *pip,
+                    "download",
+                    "-q",
+                    "--disable-pip-version-check",
+                    "--no-deps",
+                    "--only-binary=:all:",
+                    "--implementation",
+                    "cp",
+                    "--python-version",
+                    py,
+                    "--platform",
+                    plat_tag,
+                    "-d",
+                    str(WHEELS),
+                    *specs,
+                ],
+                check=True,
+            )
     wanted = set()
     for py in PYTHONS:
         for plat_tag in PLATFORMS.values():
@@ -88,7 +111,7 @@ def _find_wheel(spec: str, py: str, plat_tag: str) -> Path | None:
     name, version = spec.split("==")
     stem = name.replace("-", "_")
     cp = "cp" + py.replace(".", "")
-    plat_key = plat_tag.split("_")[0]     # manylinux / win / macosx
+    plat_key = plat_tag.split("_")[0]  # manylinux / win / macosx
     for w in sorted(WHEELS.glob(f"{stem}-{version}-*.whl")):
         tags = w.name[:-4].split("-")
         pytag, abitag, plat = tags[2], tags[3], tags[4]
@@ -116,8 +139,10 @@ def check_manifest(wheels: list[Path], update: bool) -> None:
     if listed == expected:
         return
     if not update:
-        raise SystemExit(f"{MANIFEST.name}: top-level 'wheels' does not list the pinned wheels; "
-                         f"run tools/build_extension.py --update-manifest\n  listed:   {listed}\n  expected: {expected}")
+        raise SystemExit(
+            f"{MANIFEST.name}: top-level 'wheels' does not list the pinned wheels; "
+            f"run tools/build_extension.py --update-manifest\n  listed:   {listed}\n  expected: {expected}"
+        )
     block = manifest_wheels_block(wheels)
     if re.search(r"(?ms)^wheels = \[.*?^\]", text):
         text = re.sub(r"(?ms)^wheels = \[.*?^\]", block, text)

@@ -2,6 +2,7 @@
 
 Usage: .venv/bin/python tools/make_assets.py   (tests/core/test_assets.py checks the files are current)
 """
+
 import pathlib
 import sys
 

@@ -4,6 +4,7 @@ Usage: .venv/bin/python tools/make_readme_pictures.py out/demo
 It writes: a rendered calibration photo, its grid-finder preview, a crew sheet, the report's
 floor map, and an overview of calibrated.blend rendered from above (Cycles, no GPU).
 """
+
 import pathlib
 import sys
 

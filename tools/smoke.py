@@ -4,6 +4,7 @@ check it against Blender's own projection, and save OUT/smoke.blend.
 
 Usage: .venv/bin/python tools/smoke.py OUT_DIR
 """
+
 import os
 import pathlib
 import sys
@@ -13,9 +14,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 out_dir = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else ROOT / "out" / "smoke").resolve()
 out_dir.mkdir(parents=True, exist_ok=True)
 user = pathlib.Path(tempfile.mkdtemp(prefix="domino_smoke_"))
-for key, sub in [("HOME", "home"), ("BLENDER_USER_RESOURCES", "res"), ("BLENDER_USER_CONFIG", "res/config"),
-                 ("BLENDER_USER_SCRIPTS", "res/scripts"), ("BLENDER_USER_EXTENSIONS", "res/extensions"),
-                 ("BLENDER_USER_DATAFILES", "res/datafiles")]:
+for key, sub in [
+    ("HOME", "home"),
+    ("BLENDER_USER_RESOURCES", "res"),
+    ("BLENDER_USER_CONFIG", "res/config"),
+    ("BLENDER_USER_SCRIPTS", "res/scripts"),
+    ("BLENDER_USER_EXTENSIONS", "res/extensions"),
+    ("BLENDER_USER_DATAFILES", "res/datafiles"),
+]:
     (user / sub).mkdir(parents=True, exist_ok=True)
     os.environ[key] = str(user / sub)
 
@@ -35,8 +41,15 @@ import importlib  # noqa: E402
 cams = importlib.import_module(MODULE + ".bridge.cameras")
 syn = importlib.import_module(MODULE + ".core.synthetic")
 bpy.ops.wm.read_homefile(use_empty=True)
-cam = syn.oblique_camera_looking_at([0, 0, 0], distance_m=4.5, elevation_deg=45, azimuth_deg=-60, f_mm=6.0,
-                                    principal_point_px=(322.4, 236.1), kappa1_per_mm2=0.004)
+cam = syn.oblique_camera_looking_at(
+    [0, 0, 0],
+    distance_m=4.5,
+    elevation_deg=45,
+    azimuth_deg=-60,
+    f_mm=6.0,
+    principal_point_px=(322.4, 236.1),
+    kappa1_per_mm2=0.004,
+)
 obj = cams.create_camera(cam, "cam00", bpy.context.scene)
 bpy.context.view_layer.update()
 pts = np.array([[x, y, 0.0] for x in (-0.5, 0, 0.5) for y in (-0.4, 0, 0.4)])
@@ -45,6 +58,8 @@ bl = np.array([world_to_camera_view(bpy.context.scene, obj, Vector(p))[:2] for p
 uv_bl = np.column_stack([bl[:, 0] * W - 0.5, (1 - bl[:, 1]) * H - 0.5])
 err = np.abs(uv_bl - cam.replace(kappa1_per_mm2=0.0).project(pts)).max()
 bpy.ops.wm.save_as_mainfile(filepath=str(out_dir / "smoke.blend"))
-print(f"smoke: {zip_path.name} installed and enabled (Blender {bpy.app.version_string}); camera 'cam00' "
-      f"created from a known model; Blender vs core projection max {err:.2e} px; saved {out_dir / 'smoke.blend'}")
+print(
+    f"smoke: {zip_path.name} installed and enabled (Blender {bpy.app.version_string}); camera 'cam00' "
+    f"created from a known model; Blender vs core projection max {err:.2e} px; saved {out_dir / 'smoke.blend'}"
+)
 sys.exit(0 if err < 0.01 else 1)

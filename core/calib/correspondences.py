@@ -17,6 +17,7 @@ automatically where geometry can:
    left-most in the image, the paper's convention) picks one. When neither decides,
    :class:`AmbiguityError` names every candidate camera position in metres.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -64,12 +65,14 @@ class Correspondences:
 
 def _as_points(points_px, n_expected: int | None) -> np.ndarray:
     uv = np.asarray(points_px, dtype=float)
-    uv = uv.reshape(-1, 2) if uv.size % 2 == 0 else uv   # (N, 1, 2) from OpenCV 4.x
+    uv = uv.reshape(-1, 2) if uv.size % 2 == 0 else uv  # (N, 1, 2) from OpenCV 4.x
     if uv.ndim != 2 or uv.shape[1] != 2:
         raise ValueError(f"points_px must be (N, 2), got shape {np.shape(points_px)}")
     if n_expected is not None and len(uv) != n_expected:
-        raise ValueError(f"points_px has {len(uv)} points but the grid has {n_expected} (rows * cols); "
-                         "pass the finder's points in its row-major order, NaN for dots not found")
+        raise ValueError(
+            f"points_px has {len(uv)} points but the grid has {n_expected} (rows * cols); "
+            "pass the finder's points in its row-major order, NaN for dots not found"
+        )
     return uv
 
 
@@ -81,9 +84,16 @@ def direct_correspondences(points_world_m: np.ndarray, points_px: np.ndarray) ->
     P = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
     uv = _as_points(points_px, len(P))
     keep = np.flatnonzero(np.all(np.isfinite(P), axis=1) & np.all(np.isfinite(uv), axis=1))
-    return Correspondences(points_world_m=P[keep], points_px=uv[keep], grid_rc=np.full((len(keep), 2), -1),
-                           finder_idx=keep, ordering="given", decided_by="given", candidate_positions_m={},
-                           camera_position_m=None)
+    return Correspondences(
+        points_world_m=P[keep],
+        points_px=uv[keep],
+        grid_rc=np.full((len(keep), 2), -1),
+        finder_idx=keep,
+        ordering="given",
+        decided_by="given",
+        candidate_positions_m={},
+        camera_position_m=None,
+    )
 
 
 def grid_symmetries(rows: int, cols: int) -> list[tuple[str, np.ndarray]]:
@@ -96,15 +106,19 @@ def grid_symmetries(rows: int, cols: int) -> list[tuple[str, np.ndarray]]:
     i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
     i, j = i.ravel(), j.ravel()
     R, C = rows - 1, cols - 1
-    out = [("as surveyed", np.column_stack([i, j])),
-           ("rows reversed", np.column_stack([R - i, j])),
-           ("columns reversed", np.column_stack([i, C - j])),
-           ("rotated 180 degrees", np.column_stack([R - i, C - j]))]
+    out = [
+        ("as surveyed", np.column_stack([i, j])),
+        ("rows reversed", np.column_stack([R - i, j])),
+        ("columns reversed", np.column_stack([i, C - j])),
+        ("rotated 180 degrees", np.column_stack([R - i, C - j])),
+    ]
     if rows == cols:
-        out += [("transposed", np.column_stack([j, i])),
-                ("transposed, rows reversed", np.column_stack([R - j, i])),
-                ("transposed, columns reversed", np.column_stack([j, C - i])),
-                ("transposed, rotated 180 degrees", np.column_stack([R - j, C - i]))]
+        out += [
+            ("transposed", np.column_stack([j, i])),
+            ("transposed, rows reversed", np.column_stack([R - j, i])),
+            ("transposed, columns reversed", np.column_stack([j, C - i])),
+            ("transposed, rotated 180 degrees", np.column_stack([R - j, C - i])),
+        ]
     return out
 
 
@@ -112,10 +126,18 @@ def _fmt(p) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in p) + ") m"
 
 
-def resolve_grid_correspondences(grid: GridSpec, points_px: np.ndarray, *, image_size_wh, pixel_size_mm,
-                                 f_guess_mm: float | None = None, principal_point_px=None,
-                                 position_hint_m=None, leftmost_dot_rc=None,
-                                 floor_z_m: float = 0.0) -> Correspondences:
+def resolve_grid_correspondences(
+    grid: GridSpec,
+    points_px: np.ndarray,
+    *,
+    image_size_wh,
+    pixel_size_mm,
+    f_guess_mm: float | None = None,
+    principal_point_px=None,
+    position_hint_m=None,
+    leftmost_dot_rc=None,
+    floor_z_m: float = 0.0,
+) -> Correspondences:
     """World points for the finder's dots, resolving the grid's symmetric ambiguity.
 
     Args:
@@ -141,15 +163,22 @@ def resolve_grid_correspondences(grid: GridSpec, points_px: np.ndarray, *, image
     uv_all = _as_points(points_px, grid.n_points)
     found = np.flatnonzero(np.all(np.isfinite(uv_all), axis=1))
     if len(found) < 5:
-        raise DegenerateViewError(
-            f"only {len(found)} of {grid.n_points} dots were found: need at least a 3x3 grid")
+        raise DegenerateViewError(f"only {len(found)} of {grid.n_points} dots were found: need at least a 3x3 grid")
     uv = uv_all[found]
     world_rc = grid.points_world_m()
     world_rc[:, 2] = floor_z_m
-    opts = TsaiOptions(f_guess_mm=f_guess_mm, principal_point_px=principal_point_px, multistart=False, max_nfev=60, sigma_px=1.0,
-                       check_outliers=False, max_rms_px=np.inf, max_rel_std_f=np.inf,
-                       f_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm)
-    solved = []      # (name, rc (M, 2), position, rms)
+    opts = TsaiOptions(
+        f_guess_mm=f_guess_mm,
+        principal_point_px=principal_point_px,
+        multistart=False,
+        max_nfev=60,
+        sigma_px=1.0,
+        check_outliers=False,
+        max_rms_px=np.inf,
+        max_rel_std_f=np.inf,
+        f_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
+    )
+    solved = []  # (name, rc (M, 2), position, rms)
     errors = []
     for name, rc_all in grid_symmetries(grid.rows, grid.cols):
         rc = rc_all[found]
@@ -169,15 +198,24 @@ def resolve_grid_correspondences(grid: GridSpec, points_px: np.ndarray, *, image
     if not proper:
         raise DegenerateViewError(
             "every assignment of the grid puts the camera below the floor: the survey's grid is mirrored "
-            "relative to the world (check row_step_m / col_step_m) or the image is flipped")
+            "relative to the world (check row_step_m / col_step_m) or the image is flipped"
+        )
     positions = {s[0]: s[2] for s in proper}
 
     def pick(cands, decided_by):
         name, rc, pos, _ = cands
         keep_idx = found
         P = world_rc[rc[:, 0] * grid.cols + rc[:, 1]]
-        return Correspondences(points_world_m=P, points_px=uv, grid_rc=rc, finder_idx=keep_idx, ordering=name,
-                               decided_by=decided_by, candidate_positions_m=positions, camera_position_m=pos)
+        return Correspondences(
+            points_world_m=P,
+            points_px=uv,
+            grid_rc=rc,
+            finder_idx=keep_idx,
+            ordering=name,
+            decided_by=decided_by,
+            candidate_positions_m=positions,
+            camera_position_m=pos,
+        )
 
     if len(proper) == 1:
         return pick(proper[0], "unique")
@@ -204,7 +242,8 @@ def resolve_grid_correspondences(grid: GridSpec, points_px: np.ndarray, *, image
     if by_hint is not None and by_left is not None and by_hint[0] != by_left[0]:
         raise AmbiguityError(
             f"position_hint_m puts the camera at {_fmt(by_hint[2])} ({by_hint[0]}) but leftmost_dot "
-            f"{list(leftmost_dot_rc)} at {_fmt(by_left[2])} ({by_left[0]}): fix one of them")
+            f"{list(leftmost_dot_rc)} at {_fmt(by_left[2])} ({by_left[0]}): fix one of them"
+        )
     if by_hint is not None:
         return pick(by_hint, "position_hint")
     if by_left is not None:
@@ -217,7 +256,9 @@ def resolve_grid_correspondences(grid: GridSpec, points_px: np.ndarray, *, image
         raise AmbiguityError(
             f"the grid's symmetry leaves {len(proper)} solutions with the camera at nearly the same place, "
             f"turned about the vertical: {listing}; a position hint cannot tell them apart (the camera looks "
-            "almost straight down): give leftmost_dot [r, c] (the dot left-most in the photo)")
+            "almost straight down): give leftmost_dot [r, c] (the dot left-most in the photo)"
+        )
     raise AmbiguityError(
         f"the grid's symmetry leaves {len(proper)} camera positions: {listing}; give position_hint_m "
-        "(a rough camera position, metres off is fine) or leftmost_dot [r, c] (the dot left-most in the photo)")
+        "(a rough camera position, metres off is fine) or leftmost_dot [r, c] (the dot left-most in the photo)"
+    )

@@ -1,4 +1,5 @@
 """Tiny graph helpers shared by the solver and the generators."""
+
 from __future__ import annotations
 
 

@@ -5,6 +5,7 @@ The per-camera Tsai solutions on nominal placements are the initial guess (Peder
 solve (they keep their failure); the joint solve's exclusions (wrong photo, knocked tile, bad
 dots) come back as faults in the result's summary and as failed cameras.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,15 +40,28 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
             continue
         c = o.survey_camera
         if c.grid is not None:
-            ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=grid_order_points(o), grid=c.grid,
-                              step=c.step, camera_id=c.physical_camera_id, focal_length_mm=c.focal_length_mm,
-                              fit_principal_point=c.fit_principal_point,
-                              principal_point_prior_px=_nominal_pp(c))
+            ph = NetworkPhoto(
+                name=c.name,
+                initial_camera=o.camera,
+                points_px=grid_order_points(o),
+                grid=c.grid,
+                step=c.step,
+                camera_id=c.physical_camera_id,
+                focal_length_mm=c.focal_length_mm,
+                fit_principal_point=c.fit_principal_point,
+                principal_point_prior_px=_nominal_pp(c),
+            )
         else:
-            ph = NetworkPhoto(name=c.name, initial_camera=o.camera, points_px=o.correspondences.points_px,
-                              points_world_m=o.correspondences.points_world_m, camera_id=c.physical_camera_id,
-                              focal_length_mm=c.focal_length_mm, fit_principal_point=c.fit_principal_point,
-                              principal_point_prior_px=_nominal_pp(c))
+            ph = NetworkPhoto(
+                name=c.name,
+                initial_camera=o.camera,
+                points_px=o.correspondences.points_px,
+                points_world_m=o.correspondences.points_world_m,
+                camera_id=c.physical_camera_id,
+                focal_length_mm=c.focal_length_mm,
+                fit_principal_point=c.fit_principal_point,
+                principal_point_prior_px=_nominal_pp(c),
+            )
         photos.append(ph)
         used.append(i)
     return NetworkProblem(photos=tuple(photos), placements=tuple(survey.placements), target=survey.target), used
@@ -87,12 +101,23 @@ def solve_joint(survey, outcomes, options, *, progress=None):
             continue
         std = dict(o.std)
         if cov is not None:
-            std.update({"position_m": cov.camera_centre_std_m[j].tolist(), "f_mm": float(cov.f_std_mm[j]),
-                        "kappa1_per_mm2": float(cov.kappa1_std_per_mm2[j])})
+            std.update(
+                {
+                    "position_m": cov.camera_centre_std_m[j].tolist(),
+                    "f_mm": float(cov.f_std_mm[j]),
+                    "kappa1_per_mm2": float(cov.kappa1_std_per_mm2[j]),
+                }
+            )
         cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
-        outcomes[i] = dataclasses.replace(o, camera=net.cameras[j], std=std, camera_cov=cam_cov,
-                                          rms_px=float(net.rms_px[j]),
-                                          max_px=float(net.max_px[j]), n_points=int(net.n_points[j]))
+        outcomes[i] = dataclasses.replace(
+            o,
+            camera=net.cameras[j],
+            std=std,
+            camera_cov=cam_cov,
+            rms_px=float(net.rms_px[j]),
+            max_px=float(net.max_px[j]),
+            n_points=int(net.n_points[j]),
+        )
     return outcomes, net, None
 
 
@@ -103,24 +128,56 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
     out = []
     for k, p in enumerate(net.placements):
         nom = net.nominal_placements[k]
-        d = {"id": p.id, "kind": p.kind, "corner_m": list(p.corner_m), "yaw_deg": p.yaw_deg,
-             "nominal_corner_m": list(nom.corner_m), "nominal_yaw_deg": nom.yaw_deg,
-             "correction_mm": net.corrections_mm[k].tolist(), "correction_yaw_deg": float(net.corrections_yaw_deg[k]),
-             "anchor": p.id in net.anchor_ids, "surveyed": bool(p.surveyed)}
+        d = {
+            "id": p.id,
+            "kind": p.kind,
+            "corner_m": list(p.corner_m),
+            "yaw_deg": p.yaw_deg,
+            "nominal_corner_m": list(nom.corner_m),
+            "nominal_yaw_deg": nom.yaw_deg,
+            "correction_mm": net.corrections_mm[k].tolist(),
+            "correction_yaw_deg": float(net.corrections_yaw_deg[k]),
+            "anchor": p.id in net.anchor_ids,
+            "surveyed": bool(p.surveyed),
+        }
         if cov is not None and p.id in ids:
             q = ids.index(p.id)
             sx, sy = cov.placement_std_m[q]
-            d.update({"std_m": float(max(sx, sy)), "std_xy_m": [float(sx), float(sy)],
-                      "std_yaw_deg": float(cov.placement_std_yaw_deg[q])})
+            d.update(
+                {
+                    "std_m": float(max(sx, sy)),
+                    "std_xy_m": [float(sx), float(sy)],
+                    "std_yaw_deg": float(cov.placement_std_yaw_deg[q]),
+                }
+            )
         out.append(d)
     extra = {
-        "sigma_px": net.sigma_px, "sigma_estimated": net.sigma_estimated,
-        "faults": [{"kind": f.kind, "message": f.message, "photo": f.photo, "placement": f.placement,
-                    "rc": list(f.rc) if f.rc is not None else None} for f in net.faults],
-        "loop_closures": [{"placement": lc.placement, "adjoins": lc.adjoins, "n_adjoinments": lc.n_adjoinments,
-                           "gap_mm": np.asarray(lc.gap_mm).tolist(), "gap_yaw_deg": lc.gap_yaw_deg,
-                           "per_adjoinment_mm": lc.per_adjoinment_mm} for lc in net.loop_closures],
-        "anchors": list(net.anchor_ids), "warnings": list(net.warnings), "joint_iterations": net.iterations,
+        "sigma_px": net.sigma_px,
+        "sigma_estimated": net.sigma_estimated,
+        "faults": [
+            {
+                "kind": f.kind,
+                "message": f.message,
+                "photo": f.photo,
+                "placement": f.placement,
+                "rc": list(f.rc) if f.rc is not None else None,
+            }
+            for f in net.faults
+        ],
+        "loop_closures": [
+            {
+                "placement": lc.placement,
+                "adjoins": lc.adjoins,
+                "n_adjoinments": lc.n_adjoinments,
+                "gap_mm": np.asarray(lc.gap_mm).tolist(),
+                "gap_yaw_deg": lc.gap_yaw_deg,
+                "per_adjoinment_mm": lc.per_adjoinment_mm,
+            }
+            for lc in net.loop_closures
+        ],
+        "anchors": list(net.anchor_ids),
+        "warnings": list(net.warnings),
+        "joint_iterations": net.iterations,
     }
     return out, extra
 
@@ -145,6 +202,10 @@ def network_report_inputs(run_) -> dict | None:
         d["residuals_px"][name], d["points_px"][name] = res[keep], pts[keep]
     if net.loop_closures:
         lc = max(net.loop_closures, key=lambda c: float(np.hypot(*c.gap_mm)))
-        d["loop_closure"] = {"gap_mm": list(lc.gap_mm), "gap_std_mm": list(lc.gap_std_mm),
-                             "n_adjoinments": lc.n_adjoinments, "per_adjoinment_mm": lc.per_adjoinment_mm}
+        d["loop_closure"] = {
+            "gap_mm": list(lc.gap_mm),
+            "gap_std_mm": list(lc.gap_std_mm),
+            "n_adjoinments": lc.n_adjoinments,
+            "per_adjoinment_mm": lc.per_adjoinment_mm,
+        }
     return d

@@ -64,6 +64,7 @@ blocks are eliminated (Schur complement onto the placements), the reduced matrix
 first off-diagonal blocks only), and every camera block's marginal covariance is recovered
 from it. :func:`predict_network` evaluates the same formula from the plan alone.
 """
+
 from __future__ import annotations
 
 import math
@@ -85,11 +86,11 @@ from ..target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .graph import DisjointSets
 from .observations import Observations, build_observations
 
-_GROUP_SIZE = 4          # f_mm, kappa1_per_mm2, cx_px, cy_px
-_POSE_SIZE = 6           # w (3, rad), t (3, m)
-_PL_SIZE = 6             # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
+_GROUP_SIZE = 4  # f_mm, kappa1_per_mm2, cx_px, cy_px
+_POSE_SIZE = 6  # w (3, rad), t (3, m)
+_PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
 _NEWTON_ITERS = 25
-_DENSE_LIMIT = 1500      # reduced systems up to this size are inverted densely
+_DENSE_LIMIT = 1500  # reduced systems up to this size are inverted densely
 
 
 # ============================================================================ public data
@@ -432,8 +433,15 @@ class _Model:
     [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]; ``free`` selects the estimated ones.
     """
 
-    def __init__(self, problem: NetworkProblem, obs: Observations, placements: Sequence[Placement],
-                 options: NetworkOptions, sigma_px: float, anchors: Sequence[int]):
+    def __init__(
+        self,
+        problem: NetworkProblem,
+        obs: Observations,
+        placements: Sequence[Placement],
+        options: NetworkOptions,
+        sigma_px: float,
+        anchors: Sequence[int],
+    ):
         self.problem = problem
         self.obs = obs
         self.placements = tuple(placements)
@@ -461,14 +469,18 @@ class _Model:
                 self.f_nom[g] = float(ph.focal_length_mm)
         self.pp0 = np.zeros((self.G, 2))
         for g in range(self.G):
-            self.pp0[g] = np.mean([photos[j].initial_camera.principal_point_px
-                                   for j in np.flatnonzero(self.photo_group == g)], axis=0)
+            self.pp0[g] = np.mean(
+                [photos[j].initial_camera.principal_point_px for j in np.flatnonzero(self.photo_group == g)], axis=0
+            )
         # the prior is about the nominal principal point, not a per-view estimate of it (a single
         # planar view determines it poorly: centring the prior there would make it no prior)
         self.pp_prior = self.pp0.copy()
         for g in range(self.G):
-            nominal = [photos[j].principal_point_prior_px for j in np.flatnonzero(self.photo_group == g)
-                       if photos[j].principal_point_prior_px is not None]
+            nominal = [
+                photos[j].principal_point_prior_px
+                for j in np.flatnonzero(self.photo_group == g)
+                if photos[j].principal_point_prior_px is not None
+            ]
             if nominal:
                 self.pp_prior[g] = np.mean(np.asarray(nominal, dtype=float), axis=0)
         self.n_full = self.G * _GROUP_SIZE + M * _POSE_SIZE + P * _PL_SIZE
@@ -486,22 +498,22 @@ class _Model:
         # free mask
         free = np.zeros(self.n_full, dtype=bool)
         for g in range(self.G):
-            free[g * _GROUP_SIZE: g * _GROUP_SIZE + 2] = True
+            free[g * _GROUP_SIZE : g * _GROUP_SIZE + 2] = True
             if self.fit_pp[g]:
-                free[g * _GROUP_SIZE + 2: g * _GROUP_SIZE + 4] = True
-        free[self.off_p:self.off_l] = True
+                free[g * _GROUP_SIZE + 2 : g * _GROUP_SIZE + 4] = True
+        free[self.off_p : self.off_l] = True
         seen = np.bincount(self.oj, minlength=M) > 0 if self.K else np.zeros(M, dtype=bool)
-        for j in np.flatnonzero(~seen):                # an excluded photo: nothing to fit
-            free[self.off_p + 6 * j: self.off_p + 6 * j + 6] = False
+        for j in np.flatnonzero(~seen):  # an excluded photo: nothing to fit
+            free[self.off_p + 6 * j : self.off_p + 6 * j + 6] = False
         for g in range(self.G):
             if not seen[self.photo_group == g].any():
-                free[g * _GROUP_SIZE: (g + 1) * _GROUP_SIZE] = False
+                free[g * _GROUP_SIZE : (g + 1) * _GROUP_SIZE] = False
         self.photo_seen = seen
         self.anchors = sorted(set(int(a) for a in anchors))
         nh = 6 if options.fit_height_tilt else 3
         for i in range(P):
             if i not in self.anchors:
-                free[self.off_l + i * _PL_SIZE: self.off_l + i * _PL_SIZE + nh] = True
+                free[self.off_l + i * _PL_SIZE : self.off_l + i * _PL_SIZE + nh] = True
         self.free_self = free
         self._build_priors()
 
@@ -513,15 +525,15 @@ class _Model:
             cams = [self.problem.photos[j].initial_camera for j in js]
             x[g * 4 + 0] = np.mean([c.f_mm for c in cams])
             x[g * 4 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
-            x[g * 4 + 2: g * 4 + 4] = self.pp0[g]
+            x[g * 4 + 2 : g * 4 + 4] = self.pp0[g]
         for j, ph in enumerate(self.problem.photos):
-            x[self.off_p + 6 * j + 3: self.off_p + 6 * j + 6] = ph.initial_camera.t_cam_world_m
+            x[self.off_p + 6 * j + 3 : self.off_p + 6 * j + 6] = ph.initial_camera.t_cam_world_m
         if self.problem.initial_placements:
             start = {p.id: p for p in self.problem.initial_placements}
             for i, p in enumerate(self.placements):
                 q = start.get(p.id)
                 if q is not None and i not in self.anchors:
-                    x[self.off_l + 6 * i: self.off_l + 6 * i + 2] = np.subtract(q.corner_m, self.cnom[i])
+                    x[self.off_l + 6 * i : self.off_l + 6 * i + 2] = np.subtract(q.corner_m, self.cnom[i])
                     x[self.off_l + 6 * i + 2] = np.radians(q.yaw_deg) - self.ynom[i]
         return x
 
@@ -564,23 +576,28 @@ class _Model:
             if p.surveyed:
                 si.append(i)
                 ss.append(p.sigma_m if p.sigma_m is not None else o.default_sigma_survey_m)
-                ssy.append(np.radians(p.sigma_yaw_deg if p.sigma_yaw_deg is not None else o.default_sigma_survey_yaw_deg))
+                ssy.append(
+                    np.radians(p.sigma_yaw_deg if p.sigma_yaw_deg is not None else o.default_sigma_survey_yaw_deg)
+                )
         self.s_i = np.array(si, dtype=int)
         self.s_sxy = np.array(ss, dtype=float)
         self.s_syaw = np.array(ssy, dtype=float)
         self.lens_g = np.flatnonzero(np.isfinite(self.f_nom)) if o.sigma_focal_rel else np.zeros(0, dtype=int)
         self.lens_sig = (o.sigma_focal_rel or 1.0) * self.f_nom[self.lens_g]
         self.pp_g = np.flatnonzero(self.fit_pp)
-        self.h_i = np.array([i for i in range(self.P) if i not in self.anchors], dtype=int) \
-            if o.fit_height_tilt else np.zeros(0, dtype=int)
+        self.h_i = (
+            np.array([i for i in range(self.P) if i not in self.anchors], dtype=int)
+            if o.fit_height_tilt
+            else np.zeros(0, dtype=int)
+        )
         self.n_prior = 3 * len(self.e_p) + 3 * len(self.s_i) + len(self.lens_g) + 2 * len(self.pp_g) + 3 * len(self.h_i)
         self.m = 2 * self.K + self.n_prior
 
     # ----------------------------------------------------------------------------- evaluation
     def _unpack(self, x):
-        grp = x[:self.off_p].reshape(self.G, 4)
-        pose = x[self.off_p:self.off_l].reshape(self.M, 6)
-        pl = x[self.off_l:].reshape(self.P, 6)
+        grp = x[: self.off_p].reshape(self.G, 4)
+        pose = x[self.off_p : self.off_l].reshape(self.M, 6)
+        pl = x[self.off_l :].reshape(self.P, 6)
         return grp, pose, pl
 
     def world_points(self, x) -> np.ndarray:
@@ -638,7 +655,7 @@ class _Model:
         Ai[:, 0, 0] = (1.0 - 2.0 * k * xd * xd / den) / a
         Ai[:, 1, 1] = (1.0 - 2.0 * k * yd * yd / den) / a
         Ai[:, 0, 1] = Ai[:, 1, 0] = (-2.0 * k * xd * yd / den) / a
-        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig[:, None, None]   # d(u,v)/d(xu,yu) / sigma
+        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig[:, None, None]  # d(u,v)/d(xu,yu) / sigma
         # intrinsics
         d_f = np.einsum("kab,kb->ka", D, np.column_stack([X, Y]))
         xdv = np.column_stack([xd, yd]) * rd2[:, None]
@@ -650,7 +667,7 @@ class _Model:
         Dp[:, 1, 1] = fz
         Dp[:, 0, 2] = -fz * X
         Dp[:, 1, 2] = -fz * Y
-        Dpc = D @ Dp                                                  # (K, 2, 3)
+        Dpc = D @ Dp  # (K, 2, 3)
         Jl = _left_jacobian(pose[:, :3])[oj]
         d_w = -Dpc @ _skew(y) @ Jl
         d_t = Dpc
@@ -670,7 +687,7 @@ class _Model:
         dP[:, 2, 3] = 1.0
         dP[:, 2, 4] = rx
         dP[:, 2, 5] = ry
-        d_l = Dpc[has] @ Rk[has] @ dP                                 # (Kp, 2, 6)
+        d_l = Dpc[has] @ Rk[has] @ dP  # (Kp, 2, 6)
 
         rows2 = np.arange(2 * K).reshape(K, 2)
         rr, cc, vv = [], [], []
@@ -731,7 +748,9 @@ class _Model:
         if len(self.lens_g):
             out.append((grp[self.lens_g, 0] - self.f_nom[self.lens_g]) / self.lens_sig)
         if len(self.pp_g):
-            out.append(((grp[self.pp_g, 2:4] - self.pp_prior[self.pp_g]) / self.options.sigma_principal_point_px).ravel())
+            out.append(
+                ((grp[self.pp_g, 2:4] - self.pp_prior[self.pp_g]) / self.options.sigma_principal_point_px).ravel()
+            )
         if len(self.h_i):
             o = self.options
             sig = np.array([o.sigma_height_m, np.radians(o.sigma_tilt_deg), np.radians(o.sigma_tilt_deg)])
@@ -753,10 +772,18 @@ class _Model:
             sx, sy = self.e_sxy, self.e_syaw
             # r_x = (c dx - s dy)/sx ; r_y = (s dx + c dy)/sx ; d/dpl[q,2] = -d/da
             ents = [
-                (0, p, 0, c / sx), (0, p, 1, -s / sx), (1, p, 0, s / sx), (1, p, 1, c / sx),
-                (0, q, 0, -c / sx), (0, q, 1, s / sx), (1, q, 0, -s / sx), (1, q, 1, -c / sx),
-                (0, q, 2, -(-s * dc[:, 0] - c * dc[:, 1]) / sx), (1, q, 2, -(c * dc[:, 0] - s * dc[:, 1]) / sx),
-                (2, p, 2, 1.0 / sy), (2, q, 2, -1.0 / sy),
+                (0, p, 0, c / sx),
+                (0, p, 1, -s / sx),
+                (1, p, 0, s / sx),
+                (1, p, 1, c / sx),
+                (0, q, 0, -c / sx),
+                (0, q, 1, s / sx),
+                (1, q, 0, -s / sx),
+                (1, q, 1, -c / sx),
+                (0, q, 2, -(-s * dc[:, 0] - c * dc[:, 1]) / sx),
+                (1, q, 2, -(c * dc[:, 0] - s * dc[:, 1]) / sx),
+                (2, p, 2, 1.0 / sy),
+                (2, q, 2, -1.0 / sy),
             ]
             for dr, who, k, val in ents:
                 rr.append(base + dr)
@@ -800,19 +827,34 @@ class _Model:
         out = []
         for j, ph in enumerate(self.problem.photos):
             g = self.photo_group[j]
-            out.append(ph.initial_camera.replace(f_mm=grp[g, 0], kappa1_per_mm2=grp[g, 1],
-                                                 principal_point_px=(grp[g, 2], grp[g, 3]),
-                                                 R_cam_world=R[j], t_cam_world_m=pose[j, 3:]))
+            out.append(
+                ph.initial_camera.replace(
+                    f_mm=grp[g, 0],
+                    kappa1_per_mm2=grp[g, 1],
+                    principal_point_px=(grp[g, 2], grp[g, 3]),
+                    R_cam_world=R[j],
+                    t_cam_world_m=pose[j, 3:],
+                )
+            )
         return out
 
     def refined_placements(self, x) -> list[Placement]:
         _, _, pl = self._unpack(x)
         out = []
         for i, p in enumerate(self.placements):
-            out.append(Placement(id=p.id, kind=p.kind, corner_m=tuple(self.cnom[i] + pl[i, :2]),
-                                 yaw_deg=float(np.degrees(self.ynom[i] + pl[i, 2])), steps=p.steps,
-                                 adjoins=p.adjoins, surveyed=p.surveyed, sigma_m=p.sigma_m,
-                                 sigma_yaw_deg=p.sigma_yaw_deg))
+            out.append(
+                Placement(
+                    id=p.id,
+                    kind=p.kind,
+                    corner_m=tuple(self.cnom[i] + pl[i, :2]),
+                    yaw_deg=float(np.degrees(self.ynom[i] + pl[i, 2])),
+                    steps=p.steps,
+                    adjoins=p.adjoins,
+                    surveyed=p.surveyed,
+                    sigma_m=p.sigma_m,
+                    sigma_yaw_deg=p.sigma_yaw_deg,
+                )
+            )
         return out
 
 
@@ -874,19 +916,30 @@ def _least_squares(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, op
 
     r0 = fun(x[idx])
     if not np.all(np.isfinite(r0)):
-        bad = np.flatnonzero(~np.isfinite(r0[:2 * model.K]))
+        bad = np.flatnonzero(~np.isfinite(r0[: 2 * model.K]))
         if bad.size:
             k = bad[0] // 2
             raise CalibrationError(
                 f"photo {model.obs.photo_names[model.oj[k]]!r}: dot {model.obs.dot_label(k)} projects behind "
                 "the initial camera or past its lens model: the initial camera is wrong (check the "
-                "grid's (r, c) order, its position_hint_m or leftmost_dot)")
+                "grid's (r, c) order, its position_hint_m or leftmost_dot)"
+            )
         raise CalibrationError("non-finite prior residuals: check placements' sigma_m / sigma_yaw_deg")
     lossf = _make_loss(loss, 2 * model.K)
-    res = least_squares(fun, x[idx], jac=jac, method="trf", loss=lossf,
-                        f_scale=options.loss_scale_sigma if loss != "linear" else 1.0,
-                        x_scale="jac", tr_solver="lsmr", max_nfev=options.max_nfev,
-                        ftol=options.ftol, xtol=options.ftol, gtol=options.ftol)
+    res = least_squares(
+        fun,
+        x[idx],
+        jac=jac,
+        method="trf",
+        loss=lossf,
+        f_scale=options.loss_scale_sigma if loss != "linear" else 1.0,
+        x_scale="jac",
+        tr_solver="lsmr",
+        max_nfev=options.max_nfev,
+        ftol=options.ftol,
+        xtol=options.ftol,
+        gtol=options.ftol,
+    )
     return full(res.x), int(res.nfev)
 
 
@@ -904,8 +957,7 @@ def _robust_rho(kind: str, z: np.ndarray):
     return z, np.ones_like(z)
 
 
-def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, options: NetworkOptions,
-               max_iterations: int):
+def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, options: NetworkOptions, max_iterations: int):
     """Levenberg-Marquardt with a sparse direct solve of the (Jacobi-scaled) normal equations.
 
     Robust losses by iteratively reweighted least squares: the pixel residuals get the weights
@@ -930,12 +982,13 @@ def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, option
     r = model.residuals(x)
     cost, w = cost_w(r)
     if not np.isfinite(cost):
-        bad = np.flatnonzero(~np.isfinite(r[:2 * model.K]))
+        bad = np.flatnonzero(~np.isfinite(r[: 2 * model.K]))
         k = bad[0] // 2 if bad.size else 0
         raise CalibrationError(
             f"photo {model.obs.photo_names[model.oj[k]]!r}: dot {model.obs.dot_label(k)} projects behind "
             "the initial camera or past its lens model: the initial camera is wrong (check the "
-            "grid's (r, c) order, its position_hint_m or leftmost_dot)")
+            "grid's (r, c) order, its position_hint_m or leftmost_dot)"
+        )
     lam = 1e-4
     n_eval = 1
     for _ in range(max_iterations):
@@ -1031,7 +1084,7 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix):
     np.add.at(Dg, (br[m], r[m] % b, c[m] % b), v[m])
     m = bc == br + 1
     np.add.at(Of, (br[m], r[m] % b, c[m] % b), v[m])
-    for k in range(n, npad):            # padding: decoupled unit diagonal
+    for k in range(n, npad):  # padding: decoupled unit diagonal
         Dg[k // b, k % b, k % b] = 1.0
     Sinv = np.zeros((nb, b, b))
     for k in range(nb):
@@ -1069,7 +1122,7 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix):
 def _centre_jacobian(R: np.ndarray, t: np.ndarray, w: np.ndarray, R0: np.ndarray) -> np.ndarray:
     """d(camera centre)/d(w, t) (3, 6) for R = exp([w]x) R0, c = -R^T t."""
     # c = -R0^T exp(-w) t ;  d exp(-w) t / dw = [exp(-w) t]x J_l(-w)
-    e = (R @ R0.T).T @ t                              # exp(-w) t
+    e = (R @ R0.T).T @ t  # exp(-w) t
     dw = -R0.T @ _skew(e[None])[0] @ _left_jacobian(-w[None])[0]
     return np.hstack([dw, -R.T])
 
@@ -1118,9 +1171,12 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
         Ainv_blocks.append(Ai)
         ii, jj = np.meshgrid(loc, loc, indexing="ij")
         rr.append(ii.ravel()), cc.append(jj.ravel()), vv.append(Ai.ravel())
-    Ainv = sp.csc_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))),
-                         shape=(cam_f.size, cam_f.size)) if rr else sp.csc_matrix((0, 0))
-    X = (Ainv @ Ncl).tocsc()                          # A^-1 B
+    Ainv = (
+        sp.csc_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=(cam_f.size, cam_f.size))
+        if rr
+        else sp.csc_matrix((0, 0))
+    )
+    X = (Ainv @ Ncl).tocsc()  # A^-1 B
     S = (Nll - Ncl.T @ X).tocsc()
     S = 0.5 * (S + S.T)
     getZ = _block_tridiagonal_selected_inverse(S)
@@ -1153,11 +1209,11 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
         ci[np.ix_(gi, gi)] = Ca[:ng, :ng]
         for n_ph, j in enumerate([j for j in np.flatnonzero(model.photo_group == g) if model.photo_seen[j]]):
             s0 = ng + 6 * n_ph
-            pc6 = Ca[s0:s0 + 6, s0:s0 + 6]
+            pc6 = Ca[s0 : s0 + 6, s0 : s0 + 6]
             pose_cov[j] = pc6
             intr_cov[j] = ci
             # full camera block [w, t | f, k1, cx, cy] with cross terms, w -> left perturbation
-            sel = np.r_[s0:s0 + 6, 0:ng]
+            sel = np.r_[s0 : s0 + 6, 0:ng]
             full = np.zeros((10, 10))
             where = np.r_[0:6, [6 + k for k in gi]]
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
@@ -1190,13 +1246,20 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
         return out
 
     cov = NetworkCovariance(
-        photo_names=model.obs.photo_names, placement_ids=tuple(p.id for p in model.placements),
-        sigma_px=model.sigma, camera_centre_cov_m2=cen_cov,
+        photo_names=model.obs.photo_names,
+        placement_ids=tuple(p.id for p in model.placements),
+        sigma_px=model.sigma,
+        camera_centre_cov_m2=cen_cov,
         camera_centre_std_m=np.sqrt(np.maximum(np.diagonal(cen_cov, axis1=1, axis2=2), 0.0)),
-        pose_cov=pose_cov, intrinsics_cov=intr_cov, f_std_mm=np.sqrt(np.maximum(intr_cov[:, 0, 0], 0.0)),
-        kappa1_std_per_mm2=np.sqrt(np.maximum(intr_cov[:, 1, 1], 0.0)), placement_cov=pl_cov,
+        pose_cov=pose_cov,
+        intrinsics_cov=intr_cov,
+        f_std_mm=np.sqrt(np.maximum(intr_cov[:, 0, 0], 0.0)),
+        kappa1_std_per_mm2=np.sqrt(np.maximum(intr_cov[:, 1, 1], 0.0)),
+        placement_cov=pl_cov,
         placement_std_m=np.sqrt(np.maximum(np.diagonal(pl_cov, axis1=1, axis2=2)[:, :2], 0.0)),
-        placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))), camera_cov=cam_cov)
+        placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))),
+        camera_cov=cam_cov,
+    )
     return cov, cross
 
 
@@ -1243,11 +1306,13 @@ def _gauge_anchors(problem: NetworkProblem, obs: Observations, placements: Seque
         a = int(members[0])
         anchors.append(a)
         ph = [problem.photos[j - P].name for j in np.flatnonzero(lab == cidx) if j >= P]
-        warnings.append(f"placements {', '.join(placements[m].id for m in members[:6])}"
-                        f"{' ...' if members.size > 6 else ''} are tied to no anchor, survey or prior chain: "
-                        f"{placements[a].id} is held at its nominal pose"
-                        + (f" and the world poses of {', '.join(ph[:6])} rest on it" if ph else "")
-                        + "; add an adjoins link or survey one of them")
+        warnings.append(
+            f"placements {', '.join(placements[m].id for m in members[:6])}"
+            f"{' ...' if members.size > 6 else ''} are tied to no anchor, survey or prior chain: "
+            f"{placements[a].id} is held at its nominal pose"
+            + (f" and the world poses of {', '.join(ph[:6])} rest on it" if ph else "")
+            + "; add an adjoins link or survey one of them"
+        )
     return anchors, warnings
 
 
@@ -1291,8 +1356,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
 
 
 # ============================================================================ faults
-def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: NetworkOptions, placements,
-                   knock_test=None):
+def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: NetworkOptions, placements, knock_test=None):
     """Outlier dots, wrong photos, knocked placements. Returns (faults, drop_mask, splits)."""
     obs = model.obs
     pred = model.predict_px(x)
@@ -1312,13 +1376,19 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
             bad_photos.add(int(j))
             s = obs.photo_steps[j]
             med = float(np.median(e[mine]))
-            faults.append(Fault("photo", f"photo {obs.photo_names[j]!r}"
-                                + (f" (step {s})" if s is not None else "")
-                                + f": {int(out[mine].sum())} of {int(mine.sum())} dots disagree with "
-                                + (f"the placements of step {s}" if s is not None else "their world points")
-                                + f" (median {med:.2f} px, threshold {thr:.2f} px): was it taken in another "
-                                "step, or is it another camera's photo? Excluded.",
-                                photo=obs.photo_names[j], residual_px=med))
+            faults.append(
+                Fault(
+                    "photo",
+                    f"photo {obs.photo_names[j]!r}"
+                    + (f" (step {s})" if s is not None else "")
+                    + f": {int(out[mine].sum())} of {int(mine.sum())} dots disagree with "
+                    + (f"the placements of step {s}" if s is not None else "their world points")
+                    + f" (median {med:.2f} px, threshold {thr:.2f} px): was it taken in another "
+                    "step, or is it another camera's photo? Excluded.",
+                    photo=obs.photo_names[j],
+                    residual_px=med,
+                )
+            )
             drop |= mine
     # placements seen in several steps with suspicious dots: a likelihood-ratio test of "one
     # pose" against "moved before step s" (knock_test re-solves the network with the split)
@@ -1343,12 +1413,18 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
         ph_a = sorted({obs.photo_names[j] for j in np.unique(model.oj[mine_k[steps_arr[mine_k] >= s_best]])})
         emax = float(np.max(e[mine_k]))
         new_id = f"{ids[i]}@{s_best}"
-        faults.append(Fault("placement", f"placement {ids[i]!r}: its dots in photo(s) {', '.join(ph_a)} "
-                            f"(step(s) {', '.join(map(str, after))}) disagree with photo(s) {', '.join(ph_b)} "
-                            f"(step(s) {', '.join(map(str, before))}) (chi^2 drops by {best:.0f} when it may move, "
-                            f"dots up to {emax:.2f} px off): the tile moved before step {s_best} (knocked?). "
-                            f"Split: {new_id!r} (steps {', '.join(map(str, after))}) is solved free, with no prior.",
-                            placement=ids[i], residual_px=emax))
+        faults.append(
+            Fault(
+                "placement",
+                f"placement {ids[i]!r}: its dots in photo(s) {', '.join(ph_a)} "
+                f"(step(s) {', '.join(map(str, after))}) disagree with photo(s) {', '.join(ph_b)} "
+                f"(step(s) {', '.join(map(str, before))}) (chi^2 drops by {best:.0f} when it may move, "
+                f"dots up to {emax:.2f} px off): the tile moved before step {s_best} (knocked?). "
+                f"Split: {new_id!r} (steps {', '.join(map(str, after))}) is solved free, with no prior.",
+                placement=ids[i],
+                residual_px=emax,
+            )
+        )
         splits.append((int(i), s_best))
         explained[mine_k] = True
     rest = out & ~drop & ~explained
@@ -1357,11 +1433,18 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
         j = model.oj[k]
         i = model.oi[k]
         pl = f" on placement {ids[i]!r}" if i >= 0 else ""
-        faults.append(Fault("dot", f"photo {obs.photo_names[j]!r}: dot {obs.dot_label(k)}{pl} is off by "
-                            f"{e[k]:.2f} px ({e[k] / sigma_px:.1f} sigma): excluded (occluded, mis-detected "
-                            "or a stray blob?)", photo=obs.photo_names[j],
-                            rc=tuple(int(v) for v in obs.rc[k]), placement=ids[i] if i >= 0 else None,
-                            residual_px=float(e[k])))
+        faults.append(
+            Fault(
+                "dot",
+                f"photo {obs.photo_names[j]!r}: dot {obs.dot_label(k)}{pl} is off by "
+                f"{e[k]:.2f} px ({e[k] / sigma_px:.1f} sigma): excluded (occluded, mis-detected "
+                "or a stray blob?)",
+                photo=obs.photo_names[j],
+                rc=tuple(int(v) for v in obs.rc[k]),
+                placement=ids[i] if i >= 0 else None,
+                residual_px=float(e[k]),
+            )
+        )
         drop[k] = True
     return faults, drop, splits
 
@@ -1373,16 +1456,39 @@ def _apply_splits(obs: Observations, placements: list[Placement], splits, x_pl: 
     steps_arr = np.array([obs.photo_steps[j] if obs.photo_steps[j] is not None else -1 for j in obs.photo_idx])
     for i, s in splits:
         p = placements[i]
-        new = Placement(id=f"{p.id}@{s}", kind=p.kind, corner_m=p.corner_m, yaw_deg=p.yaw_deg,
-                        steps=tuple(t for t in p.steps if t >= s), adjoins=(), surveyed=False)
-        placements[i] = Placement(id=p.id, kind=p.kind, corner_m=p.corner_m, yaw_deg=p.yaw_deg,
-                                  steps=tuple(t for t in p.steps if t < s), adjoins=p.adjoins,
-                                  surveyed=p.surveyed, sigma_m=p.sigma_m, sigma_yaw_deg=p.sigma_yaw_deg)
+        new = Placement(
+            id=f"{p.id}@{s}",
+            kind=p.kind,
+            corner_m=p.corner_m,
+            yaw_deg=p.yaw_deg,
+            steps=tuple(t for t in p.steps if t >= s),
+            adjoins=(),
+            surveyed=False,
+        )
+        placements[i] = Placement(
+            id=p.id,
+            kind=p.kind,
+            corner_m=p.corner_m,
+            yaw_deg=p.yaw_deg,
+            steps=tuple(t for t in p.steps if t < s),
+            adjoins=p.adjoins,
+            surveyed=p.surveyed,
+            sigma_m=p.sigma_m,
+            sigma_yaw_deg=p.sigma_yaw_deg,
+        )
         placements.append(new)
         x_pl[len(placements) - 1] = x_pl.get(i)
         pl_idx[(obs.placement_idx == i) & (steps_arr >= s)] = len(placements) - 1
-    obs2 = Observations(obs.photo_idx, pl_idx, obs.local_xyz_m, obs.uv_px, obs.rc, obs.photo_names,
-                        tuple(p.id for p in placements), obs.photo_steps)
+    obs2 = Observations(
+        obs.photo_idx,
+        pl_idx,
+        obs.local_xyz_m,
+        obs.uv_px,
+        obs.rc,
+        obs.photo_names,
+        tuple(p.id for p in placements),
+        obs.photo_steps,
+    )
     return obs2, placements
 
 
@@ -1399,16 +1505,16 @@ def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float
     e2 = np.sum((model.predict_px(x) - model.uv) ** 2, axis=1)
     pj = model.obs.photo_idx
     new = model.noise_scale.copy()
-    glob2 = model.sigma ** 2
+    glob2 = model.sigma**2
     for j in np.unique(pj):
         m = (pj == j) & np.isfinite(e2)
         if not m.any():
             continue
         dof = max(2.0 * m.sum() - 8.0, 1.0)
-        v = float(np.sum(e2[m]) / glob2)                       # residual SS in units of the global sigma^2
+        v = float(np.sum(e2[m]) / glob2)  # residual SS in units of the global sigma^2
         s2 = (v + prior_dof) / (dof + prior_dof)
         new[pj == j] = np.sqrt(s2)
-    new /= np.exp(np.mean(np.log(new)))                        # keep the global sigma meaningful
+    new /= np.exp(np.mean(np.log(new)))  # keep the global sigma meaningful
     change = float(np.max(np.abs(new / model.noise_scale - 1.0)))
     model.noise_scale = new
     return change
@@ -1417,8 +1523,8 @@ def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float
 def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray) -> float:
     """Localisation sigma from the residuals: RSS_px / (rows - params - chi2_priors)."""
     r = model.residuals(x)
-    rep = r[:2 * model.K] * model.sigma          # residuals / noise_scale: unit-weight px
-    pri = r[2 * model.K:]
+    rep = r[: 2 * model.K] * model.sigma  # residuals / noise_scale: unit-weight px
+    pri = r[2 * model.K :]
     dof = r.size - int(free.sum()) - float(pri @ pri)
     dof = max(dof, 1.0)
     return float(np.sqrt(float(rep @ rep) / dof))
@@ -1433,12 +1539,12 @@ def _check_problem(problem: NetworkProblem) -> None:
         raise InputError("photo names must be unique", field="cameras")
     for i, ph in enumerate(problem.photos):
         if not isinstance(ph.initial_camera, TsaiCamera):
-            raise InputError(f"photo {ph.name!r} has no initial camera (a TsaiCamera)",
-                             field=f"cameras[{i}]")
+            raise InputError(f"photo {ph.name!r} has no initial camera (a TsaiCamera)", field=f"cameras[{i}]")
 
 
-def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOptions(), *,
-                  progress: ProgressFn | None = None) -> NetworkResult:
+def solve_network(
+    problem: NetworkProblem, options: NetworkOptions = NetworkOptions(), *, progress: ProgressFn | None = None
+) -> NetworkResult:
     """Calibrate every camera and every tile placement jointly (module docstring).
 
     Args:
@@ -1469,7 +1575,7 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
     nfev = 0
     # MVSC: placements at nominal
     free_cam = model.free_self.copy()
-    free_cam[model.off_l:] = False
+    free_cam[model.off_l :] = False
     call(progress, 1, total_steps, "cameras on nominal placements (MVSC)")
     x, n = _solve_stage(model, x, free_cam, o.loss, o)
     nfev += n
@@ -1477,7 +1583,7 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
     x, n = _solve_stage(model, x, model.free_self, o.loss, o)
     nfev += n
     faults: list[Fault] = []
-    dropped = np.zeros(obs_all.n, dtype=bool)      # in obs_all indexing
+    dropped = np.zeros(obs_all.n, dtype=bool)  # in obs_all indexing
     keep_idx = np.arange(obs_all.n)
     excluded_photos: set[int] = set()
     if o.detect_faults:
@@ -1485,8 +1591,9 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
             sig_det = sigma if o.sigma_px is not None else _robust_sigma(model, x)
             cost_now = _robust_cost(model, x, o.loss, o)
 
-            def knock_test(i, change_steps, usable, model=model, x=x, obs=obs, placements=placements,
-                           cost_now=cost_now):
+            def knock_test(
+                i, change_steps, usable, model=model, x=x, obs=obs, placements=placements, cost_now=cost_now
+            ):
                 """2 x robust-cost drop when placement i may move before each step; best one."""
                 best, s_best = 0.0, None
                 base_obs = obs.subset(usable)
@@ -1495,15 +1602,21 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
                 if not usable.all():
                     anchors0, _ = _gauge_anchors(problem, base_obs, placements)
                     base_model = _Model(problem, base_obs, placements, o, model.sigma, anchors0)
-                    x0 = _transfer_x(model, x, base_model, {k: x[model.off_l + 6 * k: model.off_l + 6 * k + 6]
-                                                            for k in range(model.P)})
+                    x0 = _transfer_x(
+                        model,
+                        x,
+                        base_model,
+                        {k: x[model.off_l + 6 * k : model.off_l + 6 * k + 6] for k in range(model.P)},
+                    )
                     x0, _ = _sparse_lm(base_model, x0, base_model.free_self, o.loss, o, 10)
                     c0 = _robust_cost(base_model, x0, o.loss, o)
                 else:
                     x0 = x
                 for s_change in change_steps:
-                    x_pl = {k: x0[base_model.off_l + 6 * k: base_model.off_l + 6 * k + 6].copy()
-                            for k in range(base_model.P)}
+                    x_pl = {
+                        k: x0[base_model.off_l + 6 * k : base_model.off_l + 6 * k + 6].copy()
+                        for k in range(base_model.P)
+                    }
                     obs2, pl2 = _apply_splits(base_obs, placements, [(i, s_change)], x_pl)
                     anchors2, _ = _gauge_anchors(problem, obs2, pl2)
                     m2 = _Model(problem, obs2, pl2, o, model.sigma, anchors2)
@@ -1521,12 +1634,19 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
             for f in f_new:
                 if f.kind == "photo":
                     excluded_photos.add(obs.photo_names.index(f.photo))
-            x_pl = {i: x[model.off_l + 6 * i: model.off_l + 6 * i + 6].copy() for i in range(model.P)}
+            x_pl = {i: x[model.off_l + 6 * i : model.off_l + 6 * i + 6].copy() for i in range(model.P)}
             if splits:
                 obs, placements = _apply_splits(obs, placements, splits, x_pl)
-                obs_all = Observations(obs_all.photo_idx, _remap_split(obs_all, obs, keep_idx),
-                                       obs_all.local_xyz_m, obs_all.uv_px, obs_all.rc, obs_all.photo_names,
-                                       obs.placement_ids, obs_all.photo_steps)
+                obs_all = Observations(
+                    obs_all.photo_idx,
+                    _remap_split(obs_all, obs, keep_idx),
+                    obs_all.local_xyz_m,
+                    obs_all.uv_px,
+                    obs_all.rc,
+                    obs_all.photo_names,
+                    obs.placement_ids,
+                    obs_all.photo_steps,
+                )
             dropped[keep_idx[drop]] = True
             keep_idx = keep_idx[~drop]
             obs = obs.subset(~drop)
@@ -1562,11 +1682,29 @@ def solve_network(problem: NetworkProblem, options: NetworkOptions = NetworkOpti
         sd = float(np.hypot(*lc.gap_std_mm))
         gap = float(np.hypot(*lc.gap_mm))
         if sd > 0 and gap > 5.0 * sd:
-            warnings.append(f"loop closure {lc.placement} -> {lc.adjoins}: the rest of the network puts them "
-                            f"{gap:.1f} mm (std {sd:.1f} mm) from their nominal relative pose: the loop was not "
-                            "really closed there, or a tile in the loop moved; check that adjoinment")
-    res = _make_result(problem, model, x, obs_all, keep_idx, placements, faults, excluded_photos, loops, cov,
-                       anchors, warnings, sigma, sigma_est, nfev, t0)
+            warnings.append(
+                f"loop closure {lc.placement} -> {lc.adjoins}: the rest of the network puts them "
+                f"{gap:.1f} mm (std {sd:.1f} mm) from their nominal relative pose: the loop was not "
+                "really closed there, or a tile in the loop moved; check that adjoinment"
+            )
+    res = _make_result(
+        problem,
+        model,
+        x,
+        obs_all,
+        keep_idx,
+        placements,
+        faults,
+        excluded_photos,
+        loops,
+        cov,
+        anchors,
+        warnings,
+        sigma,
+        sigma_est,
+        nfev,
+        t0,
+    )
     call(progress, 5, total_steps, "done")
     return res
 
@@ -1594,11 +1732,11 @@ def _robust_sigma(model: _Model, x: np.ndarray) -> float:
 def _transfer_x(old: _Model, x_old: np.ndarray, new: _Model, x_pl: dict) -> np.ndarray:
     """Carry parameters over to a rebuilt model (same photos; placements possibly split)."""
     x = np.zeros(new.n_full)
-    x[:new.off_l] = x_old[:old.off_l]
+    x[: new.off_l] = x_old[: old.off_l]
     for i in range(new.P):
         v = x_pl.get(i)
         if v is not None:
-            x[new.off_l + 6 * i: new.off_l + 6 * i + 6] = v
+            x[new.off_l + 6 * i : new.off_l + 6 * i + 6] = v
     return x
 
 
@@ -1608,11 +1746,11 @@ def _loop_closures(model: _Model, x: np.ndarray, cross) -> tuple[LoopClosure, ..
         return ()
     r_pr = model._prior_res(x)
     cm = np.arange(model.n_full)
-    J = model.jacobian(x, cm).tocsr()[2 * model.K:]
+    J = model.jacobian(x, cm).tocsr()[2 * model.K :]
     out = []
     for e, i, j, length in cyc:
-        r = r_pr[3 * e: 3 * e + 3]
-        Je = J[3 * e: 3 * e + 3].toarray()
+        r = r_pr[3 * e : 3 * e + 3]
+        Je = J[3 * e : 3 * e + 3].toarray()
         ci = model.off_l + 6 * i + np.arange(6)
         cj = model.off_l + 6 * j + np.arange(6)
         Jij = np.hstack([Je[:, ci], Je[:, cj]])
@@ -1626,23 +1764,45 @@ def _loop_closures(model: _Model, x: np.ndarray, cross) -> tuple[LoopClosure, ..
         sd = np.sqrt(np.maximum(np.diag(Minv), 0.0))
         s_xy, s_yaw = model.e_sxy[e], model.e_syaw[e]
         gap = loo[:2] * s_xy * 1000.0
-        out.append(LoopClosure(placement=model.placements[i].id, adjoins=model.placements[j].id,
-                               n_adjoinments=int(length), gap_mm=(float(gap[0]), float(gap[1])),
-                               gap_yaw_deg=float(np.degrees(loo[2] * s_yaw)),
-                               gap_std_mm=(float(sd[0] * s_xy * 1000), float(sd[1] * s_xy * 1000)),
-                               per_adjoinment_mm=float(np.hypot(*gap) / length)))
+        out.append(
+            LoopClosure(
+                placement=model.placements[i].id,
+                adjoins=model.placements[j].id,
+                n_adjoinments=int(length),
+                gap_mm=(float(gap[0]), float(gap[1])),
+                gap_yaw_deg=float(np.degrees(loo[2] * s_yaw)),
+                gap_std_mm=(float(sd[0] * s_xy * 1000), float(sd[1] * s_xy * 1000)),
+                per_adjoinment_mm=float(np.hypot(*gap) / length),
+            )
+        )
     return tuple(out)
 
 
-def _make_result(problem, model: _Model, x, obs_all: Observations, keep_idx, placements, faults,
-                 excluded_photos, loops, cov, anchors, warnings, sigma, sigma_est, nfev, t0) -> NetworkResult:
+def _make_result(
+    problem,
+    model: _Model,
+    x,
+    obs_all: Observations,
+    keep_idx,
+    placements,
+    faults,
+    excluded_photos,
+    loops,
+    cov,
+    anchors,
+    warnings,
+    sigma,
+    sigma_est,
+    nfev,
+    t0,
+) -> NetworkResult:
     M = model.M
     cams = model.cameras(x)
     # residuals for every observation (also excluded ones), through a model on all of them
     full_model = _Model(problem, obs_all, placements, model.options, sigma, anchors)
     xf = np.zeros(full_model.n_full)
-    xf[:full_model.off_l] = x[:model.off_l]
-    xf[full_model.off_l:] = x[model.off_l:model.off_l + 6 * len(placements)]
+    xf[: full_model.off_l] = x[: model.off_l]
+    xf[full_model.off_l :] = x[model.off_l : model.off_l + 6 * len(placements)]
     pred = full_model.predict_px(xf)
     resid = obs_all.uv_px - pred
     used_mask = np.zeros(obs_all.n, dtype=bool)
@@ -1679,19 +1839,36 @@ def _make_result(problem, model: _Model, x, obs_all: Observations, keep_idx, pla
     status = tuple("excluded" if j in excluded_photos else "ok" for j in range(M))
     return NetworkResult(
         photo_names=tuple(ph.name for ph in problem.photos),
-        camera_ids=tuple(ph.camera_id or ph.name for ph in problem.photos), cameras=tuple(cams),
-        photo_status=status, placements=tuple(refined), nominal_placements=tuple(nominal),
-        corrections_mm=corr, corrections_yaw_deg=corr_yaw, residuals_px=tuple(res_list), used=tuple(used_list),
-        rms_px=rms, max_px=mx, n_points=npts,
+        camera_ids=tuple(ph.camera_id or ph.name for ph in problem.photos),
+        cameras=tuple(cams),
+        photo_status=status,
+        placements=tuple(refined),
+        nominal_placements=tuple(nominal),
+        corrections_mm=corr,
+        corrections_yaw_deg=corr_yaw,
+        residuals_px=tuple(res_list),
+        used=tuple(used_list),
+        rms_px=rms,
+        max_px=mx,
+        n_points=npts,
         rms_px_total=float(np.sqrt(np.mean(all_e**2))) if all_e.size else float("nan"),
-        sigma_px=float(sigma), sigma_estimated=bool(sigma_est), faults=tuple(faults), loop_closures=tuple(loops),
-        covariance=cov, anchor_ids=tuple(placements[a].id for a in anchors), warnings=tuple(warnings),
-        cost=0.5 * float(r @ r), iterations=int(nfev), time_s=time.perf_counter() - t0)
+        sigma_px=float(sigma),
+        sigma_estimated=bool(sigma_est),
+        faults=tuple(faults),
+        loop_closures=tuple(loops),
+        covariance=cov,
+        anchor_ids=tuple(placements[a].id for a in anchors),
+        warnings=tuple(warnings),
+        cost=0.5 * float(r @ r),
+        iterations=int(nfev),
+        time_s=time.perf_counter() - t0,
+    )
 
 
 # ============================================================================ prediction
-def predict_network(problem: NetworkProblem, sigma_px: float,
-                    options: NetworkOptions = NetworkOptions()) -> NetworkCovariance:
+def predict_network(
+    problem: NetworkProblem, sigma_px: float, options: NetworkOptions = NetworkOptions()
+) -> NetworkCovariance:
     """Predicted a-posteriori covariance from the plan alone (Pedersini Eq. 10 / A.5).
 
     The planned dots (nominal placements) are projected through the planned cameras
@@ -1723,8 +1900,16 @@ def predict_network(problem: NetworkProblem, sigma_px: float,
         m = model.oj == j
         inside[m] &= (pred[m, 0] >= -0.5) & (pred[m, 0] <= w - 0.5) & (pred[m, 1] >= -0.5) & (pred[m, 1] <= h - 0.5)
     obs2 = obs.subset(inside)
-    obs2 = Observations(obs2.photo_idx, obs2.placement_idx, obs2.local_xyz_m, pred[inside], obs2.rc,
-                        obs2.photo_names, obs2.placement_ids, obs2.photo_steps)
+    obs2 = Observations(
+        obs2.photo_idx,
+        obs2.placement_idx,
+        obs2.local_xyz_m,
+        pred[inside],
+        obs2.rc,
+        obs2.photo_names,
+        obs2.placement_ids,
+        obs2.photo_steps,
+    )
     model = _Model(problem, obs2, placements, options, sigma_px, anchors)
     x = model.initial_x()
     cov, _ = _covariance(model, x, model.free_self)
@@ -1732,8 +1917,15 @@ def predict_network(problem: NetworkProblem, sigma_px: float,
 
 
 # ============================================================================ initialisation helper
-def pnp_initial_camera(points_world_m: np.ndarray, points_px: np.ndarray, *, f_mm: float, pixel_size_mm,
-                       image_size_wh, principal_point_px=None) -> TsaiCamera:
+def pnp_initial_camera(
+    points_world_m: np.ndarray,
+    points_px: np.ndarray,
+    *,
+    f_mm: float,
+    pixel_size_mm,
+    image_size_wh,
+    principal_point_px=None,
+) -> TsaiCamera:
     """An initial camera from OpenCV's solvePnP with the nominal K (no distortion, sx = 1).
 
     A fallback when Tsai's coplanar method is not available; the joint solver refines f and
@@ -1748,10 +1940,19 @@ def pnp_initial_camera(points_world_m: np.ndarray, points_px: np.ndarray, *, f_m
         raise CalibrationError("need at least 4 measured dots for an initial camera")
     pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
     K = np.array([[f_mm / pixel_size_mm[0], 0, pp[0]], [0, f_mm / pixel_size_mm[1], pp[1]], [0, 0, 1.0]])
-    good, rvec, tvec = cv2.solvePnP(P[ok].reshape(-1, 1, 3), uv[ok].reshape(-1, 1, 2), K, np.zeros(5),
-                                    flags=cv2.SOLVEPNP_ITERATIVE)
+    good, rvec, tvec = cv2.solvePnP(
+        P[ok].reshape(-1, 1, 3), uv[ok].reshape(-1, 1, 2), K, np.zeros(5), flags=cv2.SOLVEPNP_ITERATIVE
+    )
     if not good:
         raise CalibrationError("solvePnP failed to find an initial camera")
     R, _ = cv2.Rodrigues(rvec)
-    return TsaiCamera(f_mm=f_mm, kappa1_per_mm2=0.0, principal_point_px=pp, sx=1.0, pixel_size_mm=pixel_size_mm,
-                      image_size_wh=image_size_wh, R_cam_world=R, t_cam_world_m=np.asarray(tvec).reshape(3))
+    return TsaiCamera(
+        f_mm=f_mm,
+        kappa1_per_mm2=0.0,
+        principal_point_px=pp,
+        sx=1.0,
+        pixel_size_mm=pixel_size_mm,
+        image_size_wh=image_size_wh,
+        R_cam_world=R,
+        t_cam_world_m=np.asarray(tvec).reshape(3),
+    )

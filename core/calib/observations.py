@@ -12,6 +12,7 @@ Photos with no ``step`` (or with explicit ``points_world_m`` correspondences), o
 no placements, keep fixed nominal world points (``placement_idx == -1``, ``local_xyz_m`` then
 holds world coordinates).
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -99,9 +100,16 @@ class Observations:
 
     def subset(self, keep: np.ndarray) -> Observations:
         """The observations selected by a boolean mask or index array."""
-        return Observations(self.photo_idx[keep], self.placement_idx[keep], self.local_xyz_m[keep],
-                            self.uv_px[keep], self.rc[keep], self.photo_names, self.placement_ids,
-                            self.photo_steps)
+        return Observations(
+            self.photo_idx[keep],
+            self.placement_idx[keep],
+            self.local_xyz_m[keep],
+            self.uv_px[keep],
+            self.rc[keep],
+            self.photo_names,
+            self.placement_ids,
+            self.photo_steps,
+        )
 
 
 def validate_placements(placements: Sequence[Placement], target: DominoTarget) -> None:
@@ -115,23 +123,28 @@ def validate_placements(placements: Sequence[Placement], target: DominoTarget) -
     for i, p in enumerate(placements):
         field = f"placements[{i}]"
         if p.id in seen:
-            raise InputError(f"placement id {p.id!r} is used twice: give every placement its own id",
-                             field=f"{field}.id")
+            raise InputError(
+                f"placement id {p.id!r} is used twice: give every placement its own id", field=f"{field}.id"
+            )
         seen.add(p.id)
         if p.kind not in TILE_KINDS:
-            raise InputError(f"unknown tile kind {p.kind!r} for placement {p.id!r}; use one of "
-                             f"{', '.join(TILE_KINDS)}", field=f"{field}.kind")
+            raise InputError(
+                f"unknown tile kind {p.kind!r} for placement {p.id!r}; use one of {', '.join(TILE_KINDS)}",
+                field=f"{field}.kind",
+            )
         for a in p.adjoins:
             if a not in ids:
-                raise InputError(f"placement {p.id!r} adjoins {a!r}, which is not a placement id",
-                                 field=f"{field}.adjoins")
+                raise InputError(
+                    f"placement {p.id!r} adjoins {a!r}, which is not a placement id", field=f"{field}.adjoins"
+                )
             if a == p.id:
                 raise InputError(f"placement {p.id!r} adjoins itself", field=f"{field}.adjoins")
         for name in ("sigma_m", "sigma_yaw_deg"):
             v = getattr(p, name)
             if v is not None and not (np.isfinite(v) and v > 0):
-                raise InputError(f"placement {p.id!r}: {name} must be a positive number, got {v}",
-                                 field=f"{field}.{name}")
+                raise InputError(
+                    f"placement {p.id!r}: {name} must be a positive number, got {v}", field=f"{field}.{name}"
+                )
         if not all(np.isfinite(p.corner_m)) or not np.isfinite(p.yaw_deg):
             raise InputError(f"placement {p.id!r}: corner_m / yaw_deg must be finite", field=field)
     del target
@@ -142,18 +155,23 @@ def _photo_world_points(photo: PhotoPointsLike, i: int) -> tuple[np.ndarray, np.
     if photo.grid is not None:
         return photo.grid.points_world_m(), photo.grid.indices_rc()
     if photo.points_world_m is None:
-        raise InputError(f"camera {photo.name!r} has neither a grid nor points_world_m",
-                         field=f"cameras[{i}].grid")
+        raise InputError(f"camera {photo.name!r} has neither a grid nor points_world_m", field=f"cameras[{i}].grid")
     P = np.asarray(photo.points_world_m, dtype=float).reshape(-1, 3)
     if not np.all(np.isfinite(P)):
-        raise InputError(f"camera {photo.name!r}: points_world_m holds non-finite values",
-                         field=f"cameras[{i}].points_world_m")
+        raise InputError(
+            f"camera {photo.name!r}: points_world_m holds non-finite values", field=f"cameras[{i}].points_world_m"
+        )
     rc = np.column_stack([np.full(len(P), -1), np.arange(len(P))])
     return P, rc
 
 
-def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[Placement] = (),
-                       target: DominoTarget = DominoTarget(), *, require_points: bool = True) -> Observations:
+def build_observations(
+    photos: Sequence[PhotoPointsLike],
+    placements: Sequence[Placement] = (),
+    target: DominoTarget = DominoTarget(),
+    *,
+    require_points: bool = True,
+) -> Observations:
     """Assign every measured dot of every photo to its placement (CONTRACT.md ``placements``).
 
     A photo with a ``step`` and a ``grid`` (and a survey with placements) has each of its dots
@@ -203,9 +221,12 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
         else:
             uv = np.asarray(ph.points_px, dtype=float)
             if uv.size != 2 * n:
-                raise InputError(f"camera {ph.name!r}: {uv.size // 2 if uv.ndim else 0} points_px for a grid "
-                                 f"of {n} dots: give rows*cols points in the grid's (r, c) order "
-                                 "(NaN for a missing dot)", field=f"cameras[{j}].points_px")
+                raise InputError(
+                    f"camera {ph.name!r}: {uv.size // 2 if uv.ndim else 0} points_px for a grid "
+                    f"of {n} dots: give rows*cols points in the grid's (r, c) order "
+                    "(NaN for a missing dot)",
+                    field=f"cameras[{j}].points_px",
+                )
             uv = uv.reshape(n, 2)
             keep = np.all(np.isfinite(uv), axis=1)
         use_placements = bool(placements) and ph.step is not None and ph.grid is not None
@@ -215,9 +236,11 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
             step = int(ph.step)
             cand = by_step.get(step, [])
             if not cand:
-                raise InputError(f"camera {ph.name!r} was taken in step {step}, but no placement lists "
-                                 f"step {step}: fix the camera's step or the placements' steps",
-                                 field=f"cameras[{j}].step")
+                raise InputError(
+                    f"camera {ph.name!r} was taken in step {step}, but no placement lists "
+                    f"step {step}: fix the camera's step or the placements' steps",
+                    field=f"cameras[{j}].step",
+                )
             inside = np.zeros((n, len(cand)), dtype=bool)
             for ci, pi in enumerate(cand):
                 inside[:, ci] = placements[pi].contains_xy(target, P[:, :2], tol_m=1e-6)
@@ -227,31 +250,44 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
                 hits = [cand[ci] for ci in np.flatnonzero(inside[d])]
                 where = f"dot ({rc[d, 0]}, {rc[d, 1]}) of camera {ph.name!r} at world ({P[d, 0]:.3f}, {P[d, 1]:.3f}) m"
                 if not hits:
-                    raise InputError(f"{where} lies on no placement of step {step}: add the tile to that "
-                                     "step's placements, or fix the camera's grid or step",
-                                     field=f"cameras[{j}].grid")
+                    raise InputError(
+                        f"{where} lies on no placement of step {step}: add the tile to that "
+                        "step's placements, or fix the camera's grid or step",
+                        field=f"cameras[{j}].grid",
+                    )
                 if len(hits) > 1:
-                    raise InputError(f"{where} lies on several placements of step {step} "
-                                     f"({', '.join(ids[h] for h in hits)}): tiles of one step may not "
-                                     "overlap; fix their corner_m/yaw_deg or steps", field="placements")
+                    raise InputError(
+                        f"{where} lies on several placements of step {step} "
+                        f"({', '.join(ids[h] for h in hits)}): tiles of one step may not "
+                        "overlap; fix their corner_m/yaw_deg or steps",
+                        field="placements",
+                    )
                 pl = placements[hits[0]]
                 if pl.kind != "dotted":
-                    raise InputError(f"{where} lies on placement {pl.id!r} of step {step}, a {pl.kind} tile "
-                                     "with no dots: fix the grid or make that placement dotted",
-                                     field=f"cameras[{j}].grid")
+                    raise InputError(
+                        f"{where} lies on placement {pl.id!r} of step {step}, a {pl.kind} tile "
+                        "with no dots: fix the grid or make that placement dotted",
+                        field=f"cameras[{j}].grid",
+                    )
                 q = (P[d, :2] - np.asarray(pl.corner_m)) @ yaw_matrix(pl.yaw_deg)
                 dots = local_dots[pl.kind]
                 dist = np.linalg.norm(dots - q, axis=1)
                 m = int(np.argmin(dist))
                 if dist[m] > (SURVEYED_DOT_MATCH_FRACTION if pl.surveyed else DOT_MATCH_FRACTION) * pitch:
                     if pl.surveyed:
-                        raise InputError(f"{where} lies on surveyed placement {pl.id!r} of step {step} but "
-                                         f"{dist[m]:.3f} m from its nearest dot as measured: check the tile's "
-                                         "measured corner_m / yaw_deg (a drift of the tile chain this large "
-                                         "means the tiles were not laid as planned)", field="placements")
-                    raise InputError(f"{where} lies on placement {pl.id!r} of step {step} but "
-                                     f"{dist[m]:.3f} m from its nearest dot: the grid's origin_m / steps "
-                                     "do not match the tile lattice", field=f"cameras[{j}].grid")
+                        raise InputError(
+                            f"{where} lies on surveyed placement {pl.id!r} of step {step} but "
+                            f"{dist[m]:.3f} m from its nearest dot as measured: check the tile's "
+                            "measured corner_m / yaw_deg (a drift of the tile chain this large "
+                            "means the tiles were not laid as planned)",
+                            field="placements",
+                        )
+                    raise InputError(
+                        f"{where} lies on placement {pl.id!r} of step {step} but "
+                        f"{dist[m]:.3f} m from its nearest dot: the grid's origin_m / steps "
+                        "do not match the tile lattice",
+                        field=f"cameras[{j}].grid",
+                    )
                 pl_idx[d] = hits[0]
                 loc[d] = (dots[m, 0], dots[m, 1], 0.0)
         sel = np.flatnonzero(keep)
@@ -264,7 +300,13 @@ def build_observations(photos: Sequence[PhotoPointsLike], placements: Sequence[P
     def cat(key, shape):
         return np.concatenate(cols[key]) if cols[key] else np.zeros(shape)
 
-    return Observations(photo_idx=cat("photo", (0,)).astype(int), placement_idx=cat("pl", (0,)).astype(int),
-                        local_xyz_m=cat("loc", (0, 3)).reshape(-1, 3), uv_px=cat("uv", (0, 2)).reshape(-1, 2),
-                        rc=cat("rc", (0, 2)).reshape(-1, 2).astype(int), photo_names=tuple(names),
-                        placement_ids=ids, photo_steps=tuple(steps))
+    return Observations(
+        photo_idx=cat("photo", (0,)).astype(int),
+        placement_idx=cat("pl", (0,)).astype(int),
+        local_xyz_m=cat("loc", (0, 3)).reshape(-1, 3),
+        uv_px=cat("uv", (0, 2)).reshape(-1, 2),
+        rc=cat("rc", (0, 2)).reshape(-1, 2).astype(int),
+        photo_names=tuple(names),
+        placement_ids=ids,
+        photo_steps=tuple(steps),
+    )

@@ -59,6 +59,7 @@ The camera centre ``c = -R^T t`` has covariance ``A C A^T`` with ``dc/dw = -R^T 
 uncertainty, started from a normalised DLT. :func:`coplanar_cramer_rao` predicts the covariance
 of a planned view (Cramer-Rao bound) from the camera and the dots alone.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -194,8 +195,11 @@ class TsaiResult:
 
     def std_dict(self) -> dict:
         """The result JSON's ``std`` block (CONTRACT.md), plus the principal point when fitted."""
-        d = {"position_m": self.position_std_m.tolist(), "f_mm": self.std_of("f_mm"),
-             "kappa1_per_mm2": self.std_of("kappa1_per_mm2")}
+        d = {
+            "position_m": self.position_std_m.tolist(),
+            "f_mm": self.std_of("f_mm"),
+            "kappa1_per_mm2": self.std_of("kappa1_per_mm2"),
+        }
         if "cx_px" in self.param_names:
             d["principal_point_px"] = [self.std_of("cx_px"), self.std_of("cy_px")]
         return d
@@ -206,9 +210,14 @@ def _skew(v: np.ndarray) -> np.ndarray:
     """(N, 3) -> (N, 3, 3) cross-product matrices (or (3,) -> (3, 3))."""
     v = np.asarray(v, dtype=float)
     z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
 
 
 def _left_jacobian(w: np.ndarray) -> np.ndarray:
@@ -253,8 +262,9 @@ def _distort(xu: np.ndarray, yu: np.ndarray, k: float) -> tuple[np.ndarray, np.n
     return s * xu, s * yu, r * r
 
 
-def _predict(p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float],
-             want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+def _predict(
+    p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Pixels (N, 2) of world points P (N, 3) and optionally d(u, v)/d(full params) (N, 2, 10).
 
     Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy]`` with ``R = exp([w]x) R0``.
@@ -359,8 +369,9 @@ def _solve(P, obs, pix_mm, R0, p0, free, max_nfev, prior=None, tol=1e-15) -> tup
     """
     prob = _Problem(P, obs, pix_mm, R0, p0, free, prior)
     x0 = prob.p0[prob.free]
-    res = least_squares(prob.fun, x0, jac=prob.jac, method="lm", x_scale="jac",
-                        ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev)
+    res = least_squares(
+        prob.fun, x0, jac=prob.jac, method="lm", x_scale="jac", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev
+    )
     p = prob.full(res.x)
     R = orthonormalize(rotvec_to_matrix(p[0:3]) @ R0)
     p[0:3] = 0.0
@@ -401,8 +412,9 @@ def _tsai_linear_rt(xy: np.ndarray, Xd: np.ndarray, Yd: np.ndarray) -> tuple[np.
     return R, float(tx), float(Ty)
 
 
-def _f_tz_linear(R: np.ndarray, tx: float, ty: float, xy: np.ndarray, Xd: np.ndarray,
-                 Yd: np.ndarray) -> tuple[float, float]:
+def _f_tz_linear(
+    R: np.ndarray, tx: float, ty: float, xy: np.ndarray, Xd: np.ndarray, Yd: np.ndarray
+) -> tuple[float, float]:
     """Tsai's linear estimate of (f, Tz), both image axes (sx = 1)."""
     xi = R[0, 0] * xy[:, 0] + R[0, 1] * xy[:, 1] + tx
     yi = R[1, 0] * xy[:, 0] + R[1, 1] * xy[:, 1] + ty
@@ -415,10 +427,12 @@ def _f_tz_linear(R: np.ndarray, tx: float, ty: float, xy: np.ndarray, Xd: np.nda
 
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Normalised DLT homography (3, 3) mapping src (N, 2) to dst (N, 2)."""
+
     def norm(p):
         c = p.mean(0)
         s = np.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-300)
         return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+
     Ts, Td = norm(src), norm(dst)
     s = (np.column_stack([src, np.ones(len(src))]) @ Ts.T)[:, :2]
     d = (np.column_stack([dst, np.ones(len(dst))]) @ Td.T)[:, :2]
@@ -471,30 +485,35 @@ def _check_inputs(points_world_m, points_px, allow_3d: bool = False):
     if bad.size:
         raise CalibrationError(
             f"points {', '.join(map(str, bad[:10]))}{'...' if bad.size > 10 else ''} are NaN or infinite "
-            "(dots not found?): drop them before calibrating (resolve_grid_correspondences does)")
+            "(dots not found?): drop them before calibrating (resolve_grid_correspondences does)"
+        )
     n = len(P)
     if n < _MIN_POINTS:
         raise DegenerateViewError(
-            f"only {n} points: need at least a 3x3 grid (9 dots; 5 is the bare minimum) to calibrate a camera")
+            f"only {n} points: need at least a 3x3 grid (9 dots; 5 is the bare minimum) to calibrate a camera"
+        )
     z0 = float(np.median(P[:, 2]))
     span = float(np.max(np.ptp(P[:, :2], axis=0)))
     if np.max(np.abs(P[:, 2] - z0)) > 1e-6 * max(span, 1.0):
         if not allow_3d:
             raise CalibrationError(
                 "calibrate_coplanar needs points on one horizontal plane z = const; these have z from "
-                f"{P[:, 2].min():.4g} to {P[:, 2].max():.4g} m (use calibrate_points for 3-D points)")
+                f"{P[:, 2].min():.4g} to {P[:, 2].max():.4g} m (use calibrate_points for 3-D points)"
+            )
         sv3 = np.linalg.svd(P - P.mean(0), compute_uv=False)
         if sv3[2] < 1e-3 * sv3[0]:
             raise CalibrationError(
                 "the points lie (nearly) on one tilted plane: calibrate_points handles horizontal planes "
-                "z = const or well-spread 3-D points only")
+                "z = const or well-spread 3-D points only"
+            )
         if n < 6:
             raise DegenerateViewError(f"only {n} non-coplanar points: need at least 6 (better 12 or more)")
         return P, _check_image_spread(uv), None
     sv = np.linalg.svd(P[:, :2] - P[:, :2].mean(0), compute_uv=False)
     if sv[1] < 1e-3 * max(sv[0], 1e-300) or sv[0] == 0:
         raise DegenerateViewError(
-            f"the {n} points are collinear (or coincide): need at least a 3x3 grid of dots, not a single row")
+            f"the {n} points are collinear (or coincide): need at least a 3x3 grid of dots, not a single row"
+        )
     return P, _check_image_spread(uv), z0
 
 
@@ -503,7 +522,8 @@ def _check_image_spread(uv):
     if svi[1] < 1e-3 * max(svi[0], 1e-300):
         raise DegenerateViewError(
             "the dots' images are collinear: the target plane passes through the camera centre "
-            "(edge-on view); tilt the camera or the grid so the grid is seen as an area")
+            "(edge-on view); tilt the camera or the grid so the grid is seen as an area"
+        )
     return uv
 
 
@@ -523,9 +543,9 @@ def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[
     starts = []
 
     def add(label, R, t_plane, f):
-        t = np.asarray(t_plane, dtype=float) - z0 * R[:, 2]   # plane z = z0 -> world frame
+        t = np.asarray(t_plane, dtype=float) - z0 * R[:, 2]  # plane z = z0 -> world frame
         c = -R.T @ t
-        for _, R2, p2 in starts:   # merge near-duplicates (2% in f and in the camera centre)
+        for _, R2, p2 in starts:  # merge near-duplicates (2% in f and in the camera centre)
             c2 = -R2.T @ p2[3:6]
             if abs(f - p2[_I_F]) < 0.02 * f and np.linalg.norm(c - c2) < 0.02 * np.linalg.norm(c2 - P.mean(0)):
                 return
@@ -538,7 +558,7 @@ def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[
         try:
             R, tx, ty = _tsai_linear_rt(xy_s, Xu, Yu)
             f, tz = _f_tz_linear(R, tx, ty, xy_s, Xu, Yu)
-            if f < 0:   # the other root of r3 (Tsai 1987): r3, r6, r7, r8 change sign
+            if f < 0:  # the other root of r3 (Tsai 1987): r3, r6, r7, r8 change sign
                 R = R * np.array([[1, 1, -1], [1, 1, -1], [-1, -1, 1]])
                 f, tz = _f_tz_linear(R, tx, ty, xy_s, Xu, Yu)
             if np.isfinite(f) and f > 0 and tz > 0:
@@ -581,7 +601,7 @@ def _dlt_starts(P, uv, pix, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.
     A[1::2, 4:8] = Pn
     A[1::2, 8:12] = -xn[:, 1:] * Pn
     M = np.linalg.inv(T2) @ np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 4) @ T3
-    if np.mean(P @ M[2, :3] + M[2, 3]) < 0:      # points in front: positive depth
+    if np.mean(P @ M[2, :3] + M[2, 3]) < 0:  # points in front: positive depth
         M = -M
     # RQ decomposition of M[:, :3] via QR of the flipped transpose
     F = np.flipud(np.eye(3))
@@ -610,8 +630,14 @@ def _dlt_starts(P, uv, pix, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.
     return out
 
 
-def calibrate_points(points_world_m: np.ndarray, points_px: np.ndarray, *, image_size_wh, pixel_size_mm,
-                     options: TsaiOptions = TsaiOptions()) -> TsaiResult:
+def calibrate_points(
+    points_world_m: np.ndarray,
+    points_px: np.ndarray,
+    *,
+    image_size_wh,
+    pixel_size_mm,
+    options: TsaiOptions = TsaiOptions(),
+) -> TsaiResult:
     """Calibrate one camera from any correspondences: coplanar (z = const) or 3-D.
 
     Coplanar points go to :func:`calibrate_coplanar`. Well-spread 3-D points are solved with the
@@ -621,12 +647,24 @@ def calibrate_points(points_world_m: np.ndarray, points_px: np.ndarray, *, image
 
     Args / Returns / Raises: as :func:`calibrate_coplanar` (at least 6 points when 3-D).
     """
-    return _calibrate(points_world_m, points_px, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm,
-                      options=options, allow_3d=True)
+    return _calibrate(
+        points_world_m,
+        points_px,
+        image_size_wh=image_size_wh,
+        pixel_size_mm=pixel_size_mm,
+        options=options,
+        allow_3d=True,
+    )
 
 
-def calibrate_coplanar(points_world_m: np.ndarray, points_px: np.ndarray, *, image_size_wh,
-                       pixel_size_mm, options: TsaiOptions = TsaiOptions()) -> TsaiResult:
+def calibrate_coplanar(
+    points_world_m: np.ndarray,
+    points_px: np.ndarray,
+    *,
+    image_size_wh,
+    pixel_size_mm,
+    options: TsaiOptions = TsaiOptions(),
+) -> TsaiResult:
     """Calibrate one camera from coplanar correspondences (Tsai 1987 / Lenz-Tsai 1988, sx = 1).
 
     Stages and equations: module docstring. The full optimisation is run from every start
@@ -649,12 +687,19 @@ def calibrate_coplanar(points_world_m: np.ndarray, points_px: np.ndarray, *, ima
             a principal point that one view cannot determine, or, with ``require_above_plane``,
             a camera below the target plane.
     """
-    return _calibrate(points_world_m, points_px, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm,
-                      options=options, allow_3d=False)
+    return _calibrate(
+        points_world_m,
+        points_px,
+        image_size_wh=image_size_wh,
+        pixel_size_mm=pixel_size_mm,
+        options=options,
+        allow_3d=False,
+    )
 
 
-def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, options: TsaiOptions,
-               allow_3d: bool) -> TsaiResult:
+def _calibrate(
+    points_world_m, points_px, *, image_size_wh, pixel_size_mm, options: TsaiOptions, allow_3d: bool
+) -> TsaiResult:
     o = options
     P, uv, z0 = _check_inputs(points_world_m, points_px, allow_3d)
     coplanar = z0 is not None
@@ -664,11 +709,13 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     image_size_wh = tuple(int(v) for v in image_size_wh)
     cx0, cy0 = image_centre_px(image_size_wh) if o.principal_point_px is None else o.principal_point_px
     k0 = float(o.kappa1_guess_per_mm2)
-    free = list(range(6)) + [_I_F] + ([_I_K] if o.fit_kappa1 else []) + \
-        ([_I_CX, _I_CY] if o.fit_principal_point else [])
+    free = (
+        list(range(6)) + [_I_F] + ([_I_K] if o.fit_kappa1 else []) + ([_I_CX, _I_CY] if o.fit_principal_point else [])
+    )
     if 2 * n <= len(free):
         raise DegenerateViewError(
-            f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid")
+            f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid"
+        )
     use_prior = o.f_prior_std_mm is not None
     if use_prior and (o.f_guess_mm is None or not o.f_prior_std_mm > 0):
         raise ValueError("f_prior_std_mm needs f_guess_mm and must be positive")
@@ -677,12 +724,12 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     def prior(sig):
         return (float(o.f_guess_mm), sig / float(o.f_prior_std_mm)) if use_prior else None
 
-    starts = (_initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar
-              else _dlt_starts(P, uv, pix, cx0, cy0, k0, o))
+    starts = _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar else _dlt_starts(P, uv, pix, cx0, cy0, k0, o)
     if not starts:
         raise DegenerateViewError(
             "f and Tz cannot be separated: the grid is (nearly) parallel to the image plane; tilt the "
-            "camera or the grid at least 30 degrees from frontal, or give focal_length_mm")
+            "camera or the grid at least 30 degrees from frontal, or give focal_length_mm"
+        )
 
     # stage 3 (f, Tz, kappa1; R, Tx, Ty held) for Tsai's chain, then stage 4 (all) per start
     stage3 = [_I_T[2], _I_F] + ([_I_K] if o.fit_kappa1 else [])
@@ -692,14 +739,15 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
 
     def run_from(label, R, p, staged, hold_pp=False):
         if staged:
-            R3, p3, c3 = _solve(P, uv, pix, R, p, stage3, o.max_nfev, prior(sigma_w),
-                                tol=_EXPLORE_TOL if o.full_optimization else 1e-15)
+            R3, p3, c3 = _solve(
+                P, uv, pix, R, p, stage3, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL if o.full_optimization else 1e-15
+            )
             if p3[_I_F] > 0 and np.all(np.isfinite(p3)):
                 R, p = R3, p3
             if not o.full_optimization:
                 runs.append((label, R, p, c3))
                 return
-        if hold_pp:   # first the optimum with the principal point held at its initial value
+        if hold_pp:  # first the optimum with the principal point held at its initial value
             R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
         R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
         if np.isfinite(c4) and p4[_I_F] > 0 and np.all((P @ R4.T + p4[3:6])[:, 2] > 0):
@@ -708,7 +756,7 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     single = not (o.multistart and o.full_optimization)
     for label, R, p in starts:
         run_from(label, R, p, staged=(label == "tsai"))
-        if single and runs:       # single start: the first one that converges
+        if single and runs:  # single start: the first one that converges
             break
     if o.fit_principal_point and not single and starts:
         label, R, p = starts[0]
@@ -725,9 +773,10 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     if not runs:
         raise DegenerateViewError(
             "no start converged to a camera in front of the grid: the grid is (nearly) parallel to the "
-            "image plane or the points are wrong; tilt the camera or the grid at least 30 degrees from frontal")
+            "image plane or the points are wrong; tilt the camera or the grid at least 30 degrees from frontal"
+        )
     label, R, p, cost = min(runs, key=lambda r: r[3])
-    if o.full_optimization:   # polish the best start at machine precision (flat f-Tz valley)
+    if o.full_optimization:  # polish the best start at machine precision (flat f-Tz valley)
         R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w))
 
     # -- residual checks
@@ -736,7 +785,7 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     norms = np.linalg.norm(resid, axis=1)
     rms = float(np.sqrt(np.mean(norms**2)))
     if o.check_outliers:
-        sig_rob = float(np.median(norms)) / 1.1774          # median of a 2-D Rayleigh = 1.1774 sigma
+        sig_rob = float(np.median(norms)) / 1.1774  # median of a 2-D Rayleigh = 1.1774 sigma
         thr = o.outlier_threshold_px if o.outlier_threshold_px is not None else max(5.0, 10.0 * sig_rob)
         bad = np.flatnonzero(norms > thr)
         if bad.size and bad.size <= max(1, n // 3):
@@ -745,17 +794,28 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
             raise CalibrationError(
                 f"{bad.size} of {n} points do not fit (residual > {thr:.1f} px): point {lst}; median residual "
                 f"{np.median(norms):.2f} px. These dots are misdetected or their world coordinates are wrong: "
-                "check the photo, rows/cols and the grid's origin/steps, or drop those points")
+                "check the photo, rows/cols and the grid's origin/steps, or drop those points"
+            )
     if rms > o.max_rms_px:
         raise CalibrationError(
             f"the fit is poor (RMS {rms:.1f} px over {n} points, max {norms.max():.1f} px): the correspondences "
-            "are probably wrong (grid rows/cols swapped or steps wrong) or the lens is not Tsai-like")
-    cam = TsaiCamera(f_mm=p[_I_F], kappa1_per_mm2=p[_I_K], principal_point_px=(p[_I_CX], p[_I_CY]), sx=1.0,
-                     pixel_size_mm=pix, image_size_wh=image_size_wh, R_cam_world=R, t_cam_world_m=p[3:6])
+            "are probably wrong (grid rows/cols swapped or steps wrong) or the lens is not Tsai-like"
+        )
+    cam = TsaiCamera(
+        f_mm=p[_I_F],
+        kappa1_per_mm2=p[_I_K],
+        principal_point_px=(p[_I_CX], p[_I_CY]),
+        sx=1.0,
+        pixel_size_mm=pix,
+        image_size_wh=image_size_wh,
+        R_cam_world=R,
+        t_cam_world_m=p[3:6],
+    )
     if o.require_above_plane and coplanar and cam.position_m[2] <= z0:
         raise CalibrationError(
             f"the camera solves to {z0 - cam.position_m[2]:.2f} m below the target plane: the world points are "
-            "mirrored (rows or columns reversed); check the grid's row_step_m / col_step_m")
+            "mirrored (rows or columns reversed); check the grid's row_step_m / col_step_m"
+        )
 
     # -- noise level; refit with the prior re-weighted by the estimated sigma
     n_free = len(free)
@@ -771,8 +831,13 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
             norms = np.linalg.norm(resid, axis=1)
             rms = float(np.sqrt(np.mean(norms**2)))
             sigma = estimate_sigma(resid, n_free - dof_extra)
-            cam = cam.replace(f_mm=p[_I_F], kappa1_per_mm2=p[_I_K], principal_point_px=(p[_I_CX], p[_I_CY]),
-                              R_cam_world=R, t_cam_world_m=p[3:6])
+            cam = cam.replace(
+                f_mm=p[_I_F],
+                kappa1_per_mm2=p[_I_K],
+                principal_point_px=(p[_I_CX], p[_I_CY]),
+                R_cam_world=R,
+                t_cam_world_m=p[3:6],
+            )
     tilt_deg = float(np.degrees(np.arccos(min(1.0, abs(R[2, 2])))))
 
     # -- covariance (Pedersini Eq. 15), with the f prior as one more (whitened) equation
@@ -799,14 +864,20 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
     if rel_std_f > o.max_rel_std_f:
         pct = "unbounded" if not np.isfinite(rel_std_f) else f"{100 * rel_std_f:.0f}% of f"
         if not coplanar:
-            why = (f"the points show too little perspective for f and the distance to be separated "
-                   f"(predicted std of f {pct}): use points spread more in depth")
+            why = (
+                f"the points show too little perspective for f and the distance to be separated "
+                f"(predicted std of f {pct}): use points spread more in depth"
+            )
         elif tilt_deg < 30.0:
-            why = (f"the grid is only {tilt_deg:.0f} degrees from frontal: f and Tz are not separable "
-                   f"(predicted std of f {pct}); tilt the camera or the grid at least 30 degrees from frontal")
+            why = (
+                f"the grid is only {tilt_deg:.0f} degrees from frontal: f and Tz are not separable "
+                f"(predicted std of f {pct}); tilt the camera or the grid at least 30 degrees from frontal"
+            )
         else:
-            why = (f"the grid shows too little perspective for f and Tz to be separated (tilt {tilt_deg:.0f} "
-                   f"degrees, predicted std of f {pct}): use a larger grid or move the camera closer")
+            why = (
+                f"the grid shows too little perspective for f and Tz to be separated (tilt {tilt_deg:.0f} "
+                f"degrees, predicted std of f {pct}): use a larger grid or move the camera closer"
+            )
         raise DegenerateViewError(why + ", or give focal_length_mm as a prior (f_prior_std_mm)")
     try:
         sig_w = sigma if sigma > 0 else sig_test
@@ -819,20 +890,35 @@ def _calibrate(points_world_m, points_px, *, image_size_wh, pixel_size_mm, optio
             raise CalibrationError(
                 "one view of a plane cannot determine the principal point (only lens distortion does, and "
                 f"there is too little of it here): keep fit_principal_point false, or solve several views "
-                f"jointly ({e})") from e
+                f"jointly ({e})"
+            ) from e
         raise
     C = sigma**2 * C_unit
     std = std_from_covariance(C)
     Cpos = _position_cov(R, p[3:6], C[:6, :6])
-    return TsaiResult(camera=cam, residuals_px=resid, rms_px=rms, max_px=float(norms.max()), n_points=n,
-                      sigma_px=sigma, sigma_estimated=estimated, param_names=names, covariance=C, std=std,
-                      position_covariance_m2=Cpos, position_std_m=std_from_covariance(Cpos), cost=float(cost),
-                      tilt_deg=tilt_deg, start_labels=tuple(r[0] for r in runs),
-                      start_costs=tuple(float(r[3]) for r in runs))
+    return TsaiResult(
+        camera=cam,
+        residuals_px=resid,
+        rms_px=rms,
+        max_px=float(norms.max()),
+        n_points=n,
+        sigma_px=sigma,
+        sigma_estimated=estimated,
+        param_names=names,
+        covariance=C,
+        std=std,
+        position_covariance_m2=Cpos,
+        position_std_m=std_from_covariance(Cpos),
+        cost=float(cost),
+        tilt_deg=tilt_deg,
+        start_labels=tuple(r[0] for r in runs),
+        start_costs=tuple(float(r[3]) for r in runs),
+    )
 
 
-def tsai_jacobian(camera: TsaiCamera, points_world_m: np.ndarray, *, fit_principal_point: bool = False,
-                  fit_kappa1: bool = True) -> tuple[np.ndarray, tuple[str, ...]]:
+def tsai_jacobian(
+    camera: TsaiCamera, points_world_m: np.ndarray, *, fit_principal_point: bool = False, fit_kappa1: bool = True
+) -> tuple[np.ndarray, tuple[str, ...]]:
     """Jacobian (2N, n) of the predicted pixels (u0, v0, u1, ...) w.r.t. the fitted parameters.
 
     Evaluated at ``camera`` with the rotation perturbation at 0 (parameter order as in the module
@@ -840,10 +926,10 @@ def tsai_jacobian(camera: TsaiCamera, points_world_m: np.ndarray, *, fit_princip
     Cramer-Rao bound of a single-view coplanar calibration.
     """
     P = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
-    free = list(range(6)) + [_I_F] + ([_I_K] if fit_kappa1 else []) + \
-        ([_I_CX, _I_CY] if fit_principal_point else [])
-    p = np.array([0, 0, 0, *camera.t_cam_world_m, camera.f_mm, camera.kappa1_per_mm2,
-                  *camera.principal_point_px], dtype=float)
+    free = list(range(6)) + [_I_F] + ([_I_K] if fit_kappa1 else []) + ([_I_CX, _I_CY] if fit_principal_point else [])
+    p = np.array(
+        [0, 0, 0, *camera.t_cam_world_m, camera.f_mm, camera.kappa1_per_mm2, *camera.principal_point_px], dtype=float
+    )
     pix = tuple(float(v) for v in camera.pixel_size_mm)
     if camera.sx != 1.0:
         raise ValueError("tsai_jacobian models sx = 1 (coplanar calibration)")
@@ -851,9 +937,14 @@ def tsai_jacobian(camera: TsaiCamera, points_world_m: np.ndarray, *, fit_princip
     return J.reshape(-1, 10)[:, free], tuple(_ALL_NAMES[i] for i in free)
 
 
-def coplanar_cramer_rao(camera: TsaiCamera, points_world_m: np.ndarray, sigma_px: float, *,
-                        fit_principal_point: bool = False, fit_kappa1: bool = True
-                        ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+def coplanar_cramer_rao(
+    camera: TsaiCamera,
+    points_world_m: np.ndarray,
+    sigma_px: float,
+    *,
+    fit_principal_point: bool = False,
+    fit_kappa1: bool = True,
+) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
     """Predicted covariance of a single-view calibration (Cramer-Rao bound / Pedersini Eq. 15).
 
     Args:
@@ -864,7 +955,6 @@ def coplanar_cramer_rao(camera: TsaiCamera, points_world_m: np.ndarray, sigma_px
     Returns:
         (covariance (n, n), parameter names, camera-centre covariance (3, 3) m^2).
     """
-    J, names = tsai_jacobian(camera, points_world_m, fit_principal_point=fit_principal_point,
-                             fit_kappa1=fit_kappa1)
+    J, names = tsai_jacobian(camera, points_world_m, fit_principal_point=fit_principal_point, fit_kappa1=fit_kappa1)
     C, _ = covariance_from_jacobian(J, float(sigma_px), param_names=names)
     return C, names, _position_cov(camera.R_cam_world, camera.t_cam_world_m, C[:6, :6])

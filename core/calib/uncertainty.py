@@ -13,6 +13,7 @@ Cramer-Rao lower bound of any unbiased estimator; an efficient solver's empirica
 approaches it. A function ``y = g(m)`` of the parameters has covariance ``A C A^T`` with
 ``A = d g / d m`` (first-order propagation, as Pedersini Eq. A.5 / Eq. 14 do).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
@@ -43,14 +44,19 @@ def estimate_sigma(residuals: np.ndarray, n_params: int) -> float:
     if dof <= 0:
         raise CalibrationError(
             f"cannot estimate the measurement noise: {r.size} residuals for {n_params} parameters; "
-            "add points (a larger grid) or pass sigma_px explicitly")
+            "add points (a larger grid) or pass sigma_px explicitly"
+        )
     return float(np.sqrt(np.sum(r**2) / dof))
 
 
-def covariance_from_jacobian(jac: np.ndarray, sigma: float | None = None, *,
-                             residuals: np.ndarray | None = None,
-                             param_names: Sequence[str] | None = None,
-                             rcond: float = RANK_RCOND) -> tuple[np.ndarray, float]:
+def covariance_from_jacobian(
+    jac: np.ndarray,
+    sigma: float | None = None,
+    *,
+    residuals: np.ndarray | None = None,
+    param_names: Sequence[str] | None = None,
+    rcond: float = RANK_RCOND,
+) -> tuple[np.ndarray, float]:
     """Covariance ``sigma^2 (J^T J)^-1`` of a least-squares estimate (Pedersini 1999, Eq. 15).
 
     The inverse is computed by SVD of the column-equilibrated Jacobian (each column scaled to
@@ -92,7 +98,8 @@ def covariance_from_jacobian(jac: np.ndarray, sigma: float | None = None, *,
         dead = [names[i] for i in np.flatnonzero(col == 0)] or names
         raise CalibrationError(
             f"the data do not determine the parameters ({', '.join(dead)}): "
-            f"{m} residuals for {n} parameters; add points or fix these parameters")
+            f"{m} residuals for {n} parameters; add points or fix these parameters"
+        )
     Js = J / col
     U, s, Vt = np.linalg.svd(Js, full_matrices=False)
     if s[-1] < rcond * s[0]:
@@ -102,7 +109,8 @@ def covariance_from_jacobian(jac: np.ndarray, sigma: float | None = None, *,
         raise CalibrationError(
             f"the data do not determine every parameter: the combination {combo} is free "
             f"(condition number {s[0] / max(s[-1], 1e-300):.1e}); change the view geometry "
-            "or fix one of these parameters")
+            "or fix one of these parameters"
+        )
     inv_s2 = 1.0 / s**2
     C_scaled = (Vt.T * inv_s2) @ Vt
     C = C_scaled / np.outer(col, col)
@@ -144,8 +152,9 @@ def propagate_covariance(cov: np.ndarray, jac_g: np.ndarray) -> np.ndarray:
     return 0.5 * (out + out.T)
 
 
-def numeric_jacobian(func: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
-                     step: np.ndarray | float | None = None) -> np.ndarray:
+def numeric_jacobian(
+    func: Callable[[np.ndarray], np.ndarray], x: np.ndarray, step: np.ndarray | float | None = None
+) -> np.ndarray:
     """Central-difference Jacobian (k, n) of ``func: (n,) -> (k,)`` at ``x``.
 
     Args:
@@ -154,19 +163,20 @@ def numeric_jacobian(func: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
         step: per-parameter step (n,) or scalar; default ``1e-6 * max(1, |x_i|)``.
     """
     x = np.asarray(x, dtype=float).ravel()
-    h = (1e-6 * np.maximum(1.0, np.abs(x))) if step is None else np.broadcast_to(
-        np.asarray(step, dtype=float), x.shape)
+    h = (1e-6 * np.maximum(1.0, np.abs(x))) if step is None else np.broadcast_to(np.asarray(step, dtype=float), x.shape)
     cols = []
     for i in range(x.size):
         e = np.zeros_like(x)
         e[i] = h[i]
-        cols.append((np.asarray(func(x + e), dtype=float).ravel()
-                     - np.asarray(func(x - e), dtype=float).ravel()) / (2.0 * h[i]))
+        cols.append(
+            (np.asarray(func(x + e), dtype=float).ravel() - np.asarray(func(x - e), dtype=float).ravel()) / (2.0 * h[i])
+        )
     return np.column_stack(cols)
 
 
-def propagate_through(func: Callable[[np.ndarray], np.ndarray], x: np.ndarray, cov: np.ndarray,
-                      step: np.ndarray | float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def propagate_through(
+    func: Callable[[np.ndarray], np.ndarray], x: np.ndarray, cov: np.ndarray, step: np.ndarray | float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Value and first-order covariance of ``func(x)`` (numeric Jacobian).
 
     Returns:
@@ -176,8 +186,7 @@ def propagate_through(func: Callable[[np.ndarray], np.ndarray], x: np.ndarray, c
     return y, propagate_covariance(cov, numeric_jacobian(func, x, step))
 
 
-def cramer_rao_bound(jac_at_truth: np.ndarray, sigma: float,
-                     param_names: Sequence[str] | None = None) -> np.ndarray:
+def cramer_rao_bound(jac_at_truth: np.ndarray, sigma: float, param_names: Sequence[str] | None = None) -> np.ndarray:
     """Cramer-Rao lower bound ``sigma^2 (J^T J)^-1`` for i.i.d. Gaussian noise of std sigma.
 
     Args:
@@ -191,7 +200,6 @@ def cramer_rao_bound(jac_at_truth: np.ndarray, sigma: float,
     return cov
 
 
-def cramer_rao_std(jac_at_truth: np.ndarray, sigma: float,
-                   param_names: Sequence[str] | None = None) -> np.ndarray:
+def cramer_rao_std(jac_at_truth: np.ndarray, sigma: float, param_names: Sequence[str] | None = None) -> np.ndarray:
     """Per-parameter Cramer-Rao std (n,) (square roots of the bound's diagonal)."""
     return std_from_covariance(cramer_rao_bound(jac_at_truth, sigma, param_names))

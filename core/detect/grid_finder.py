@@ -79,6 +79,7 @@ symmetry (e.g. with the survey's ``position_hint_m``).
 
 Pixels follow :mod:`core.geometry.conventions`: (0, 0) is the centre of the top-left pixel.
 """
+
 from __future__ import annotations
 
 import functools
@@ -200,24 +201,27 @@ class GridFinderOptions:
 
     def __post_init__(self) -> None:
         if self.polarity not in POLARITIES:
-            raise InputError(f"polarity must be one of {', '.join(POLARITIES)}, got {self.polarity!r}",
-                             field="polarity")
+            raise InputError(
+                f"polarity must be one of {', '.join(POLARITIES)}, got {self.polarity!r}", field="polarity"
+            )
         if self.method not in METHODS:
             raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}", field="method")
         if self.threshold_method not in THRESHOLD_METHODS:
-            raise InputError(f"threshold_method must be one of {', '.join(THRESHOLD_METHODS)}, "
-                             f"got {self.threshold_method!r}", field="threshold_method")
+            raise InputError(
+                f"threshold_method must be one of {', '.join(THRESHOLD_METHODS)}, got {self.threshold_method!r}",
+                field="threshold_method",
+            )
         if self.threshold_method == "fixed":
             if self.threshold is None or not (0.0 < float(self.threshold) < 1.0):
                 raise InputError("threshold_method 'fixed' needs threshold in (0, 1)", field="threshold")
         if self.threshold_method == "multilevel" and self.method == "paper":
-            raise InputError("the paper's method uses a single threshold: use 'otsu' or 'fixed'",
-                             field="threshold_method")
+            raise InputError(
+                "the paper's method uses a single threshold: use 'otsu' or 'fixed'", field="threshold_method"
+            )
         if self.dot_size_range_px is not None:
             lo, hi = (float(x) for x in self.dot_size_range_px)
             if not (0 < lo < hi):
-                raise InputError("dot_size_range_px must be (min, max) with 0 < min < max",
-                                 field="dot_size_range_px")
+                raise InputError("dot_size_range_px must be (min, max) with 0 < min < max", field="dot_size_range_px")
             object.__setattr__(self, "dot_size_range_px", (lo, hi))
         if int(self.max_work_side_px) < 64:
             raise InputError("max_work_side_px must be >= 64", field="max_work_side_px")
@@ -290,9 +294,16 @@ class GridDetection:
 
     def to_dict(self, image: str | None = None) -> dict:
         """The CONTRACT grid JSON (``domino-grid/1``) as a dict."""
-        return {"format": "domino-grid/1", "image": image, "rows": int(self.rows), "cols": int(self.cols),
-                "found": bool(self.found), "points_px": [[float(u), float(v)] for u, v in self.points_px],
-                "time_s": float(round(self.time_s, 6)), "reason": self.reason}
+        return {
+            "format": "domino-grid/1",
+            "image": image,
+            "rows": int(self.rows),
+            "cols": int(self.cols),
+            "found": bool(self.found),
+            "points_px": [[float(u), float(v)] for u, v in self.points_px],
+            "time_s": float(round(self.time_s, 6)),
+            "reason": self.reason,
+        }
 
 
 # ============================================================================================
@@ -322,8 +333,11 @@ def load_image(path) -> np.ndarray:
         raise InputError("the image file is empty (0 bytes); copy the photo again", path=p)
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
-        raise InputError("cannot decode the image (cv2.imread returns None): the file is corrupt, truncated "
-                         "or not an image format OpenCV reads; re-export it as PNG, TIFF or JPEG", path=p)
+        raise InputError(
+            "cannot decode the image (cv2.imread returns None): the file is corrupt, truncated "
+            "or not an image format OpenCV reads; re-export it as PNG, TIFF or JPEG",
+            path=p,
+        )
     return img
 
 
@@ -458,14 +472,14 @@ def _noise_sigma(x: np.ndarray) -> float:
     if step > 1:
         # Laplacian on a few full-resolution strips (a decimated image would smooth the noise)
         rows = np.arange(1, x.shape[0] - 1, max(3, 3 * step))
-        band = np.concatenate([x[r - 1:r + 2] for r in rows], axis=0) if len(rows) else x
+        band = np.concatenate([x[r - 1 : r + 2] for r in rows], axis=0) if len(rows) else x
         lap = cv2.Laplacian(band, cv2.CV_32F, ksize=1)
         lap = lap[1::3] if len(rows) else lap
     else:
         lap = cv2.Laplacian(x, cv2.CV_32F, ksize=1)
     lap = lap.ravel()
     if lap.size > 30000:
-        lap = lap[::lap.size // 20000]      # the median of >= 20000 samples: within ~1 %
+        lap = lap[:: lap.size // 20000]  # the median of >= 20000 samples: within ~1 %
     med = float(_median(np.abs(lap)))
     return max(med * 1.4826 / np.sqrt(20.0), 1e-4)
 
@@ -498,8 +512,15 @@ def _dlt_moment_map() -> tuple[np.ndarray, np.ndarray]:
     [-u pp, -v pp, (u^2 + v^2) pp]]. Returns (index (8, 9), sign (8, 9))."""
     idx = np.zeros((8, 9), np.int64)
     sgn = np.zeros((8, 9))
-    blocks = {(0, 0): (0, 1.0), (1, 1): (0, 1.0), (0, 2): (1, -1.0), (2, 0): (1, -1.0), (1, 2): (2, -1.0),
-              (2, 1): (2, -1.0), (2, 2): (3, 1.0)}
+    blocks = {
+        (0, 0): (0, 1.0),
+        (1, 1): (0, 1.0),
+        (0, 2): (1, -1.0),
+        (2, 0): (1, -1.0),
+        (1, 2): (2, -1.0),
+        (2, 1): (2, -1.0),
+        (2, 2): (3, 1.0),
+    }
     for I in range(8):
         for J in range(9):
             (bi, i), (bj, j) = divmod(I, 3), divmod(J, 3)
@@ -517,10 +538,11 @@ _EYE3 = np.eye(3)
 _EYE3_EPS9 = 1e-9 * np.eye(3)[None]
 
 
-try:            # the batched LU solve behind np.linalg.solve, without its ~8 us of checks per call
+try:  # the batched LU solve behind np.linalg.solve, without its ~8 us of checks per call
     from numpy.linalg import _umath_linalg as _ulinalg
+
     _gu_solve = _ulinalg.solve
-except (ImportError, AttributeError):          # pragma: no cover - other numpy builds
+except (ImportError, AttributeError):  # pragma: no cover - other numpy builds
     _gu_solve = None
 
 
@@ -533,10 +555,10 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     try:
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             x = _gu_solve(A, b)
-    except (TypeError, ValueError):       # a numpy whose private gufunc has another signature
+    except (TypeError, ValueError):  # a numpy whose private gufunc has another signature
         return np.linalg.solve(A, b)
     if not np.isfinite(x).all():
-        return np.linalg.solve(A, b)          # raises LinAlgError for a singular matrix
+        return np.linalg.solve(A, b)  # raises LinAlgError for a singular matrix
     return x
 
 
@@ -557,7 +579,7 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     c = X.sum(axis=0) / N
     Dv = X - c
     D2 = Dv * Dv
-    d = np.sqrt(D2[:, 0::2] + D2[:, 1::2]).sum(axis=0) / N           # mean distances: lattice, image
+    d = np.sqrt(D2[:, 0::2] + D2[:, 1::2]).sum(axis=0) / N  # mean distances: lattice, image
     sl = _SQRT2 / d[0] if d[0] > 1e-12 else 1.0
     si = _SQRT2 / d[1] if d[1] > 1e-12 else 1.0
     p = np.empty((N, 3))
@@ -568,7 +590,7 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     f[:, 1:3] = Dv[:, 2:] * si
     f[:, 3] = f[:, 1] * f[:, 1] + f[:, 2] * f[:, 2]
     Pm = ((p[:, :, None] * p[:, None, :]).reshape(N, 9, 1) * f[:, None, :]).reshape(N, 36)
-    M = (np.asarray(weights, np.float64) @ Pm)[:, _DLT_IDX] * _DLT_SGN          # (F, 8, 9)
+    M = (np.asarray(weights, np.float64) @ Pm)[:, _DLT_IDX] * _DLT_SGN  # (F, 8, 9)
     M8 = M[:, :, :8] + _EYE8_EPS
     try:
         h8 = _solve(M8, -M[:, :, 8:9])[..., 0]
@@ -623,8 +645,9 @@ class _Prep:
         self.mean = cv2.blur(g, (win, win), borderType=cv2.BORDER_REFLECT)
         self.sigma = _noise_sigma(g)
         # pre-smoothing against noise: 0.8 px, up to 2 px for very noisy images
-        self.smooth_px = float(np.clip(0.8 + 50.0 * (self.sigma - 0.01), 0.8, 2.0)) if smooth_px is None \
-            else float(smooth_px)
+        self.smooth_px = (
+            float(np.clip(0.8 + 50.0 * (self.sigma - 0.01), 0.8, 2.0)) if smooth_px is None else float(smooth_px)
+        )
         self.smooth = cv2.GaussianBlur(g, (0, 0), self.smooth_px)
         self.integral = cv2.integral(g, sdepth=cv2.CV_64F)
         self.win = win
@@ -653,11 +676,11 @@ class _Candidates:
         self.xy = np.zeros((0, 2))
         self.area = np.zeros(0)
         self.z = np.zeros(0)
-        self.inner = np.zeros(0)   # mean level inside the bbox
-        self.outer = np.zeros(0)   # mean level of the ring around it
+        self.inner = np.zeros(0)  # mean level inside the bbox
+        self.outer = np.zeros(0)  # mean level of the ring around it
         self.levels: list[float] = []
         self.n_border = 0
-        self.lattice_xy = None      # the best partial lattice's dots (xy (K, 2), area (K,))
+        self.lattice_xy = None  # the best partial lattice's dots (xy (K, 2), area (K,))
         self.lattice_area = None
 
     def __len__(self) -> int:
@@ -698,7 +721,7 @@ class _Candidates:
         if isinstance(level, tuple):
             f = self.f_small
             level = level[1]
-            self.levels.append(-float(level))     # negative: small-window levels (diagnostics)
+            self.levels.append(-float(level))  # negative: small-window levels (diagnostics)
         else:
             f = self.f
             self.levels.append(float(level))
@@ -735,7 +758,7 @@ class _Candidates:
         if len(self.xy):
             cx = np.clip(np.rint(self.xy[:, 0]).astype(np.int64), 0, w - 1)
             cy = np.clip(np.rint(self.xy[:, 1]).astype(np.int64), 0, h - 1)
-            owner = lab[cy, cx]                          # label containing each old candidate
+            owner = lab[cy, cx]  # label containing each old candidate
             count = np.bincount(owner, minlength=n)[labels]
             # one old candidate inside: the same dot grown at a lower level -> replace it,
             # unless the region leaked into the background (its contrast dropped)
@@ -753,7 +776,7 @@ class _Candidates:
             for m in np.nonzero(count >= 2)[0]:
                 lb = labels[m]
                 sx, sy, sw, sh, sa = st[lb]
-                roi = (lab[sy:sy + sh, sx:sx + sw] == lb).astype(np.uint8)
+                roi = (lab[sy : sy + sh, sx : sx + sw] == lb).astype(np.uint8)
                 cs, _ = cv2.findContours(roi, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
                 if not cs:
                     continue
@@ -807,10 +830,10 @@ _DIRS = _primitive_dirs()
 
 @dataclass
 class _Lattice:
-    idx: np.ndarray      # (M,) candidate indices
-    rc: np.ndarray       # (M, 2) canonical integer (r, c), min 0
-    shape: tuple         # (h, w) of the bounding box in (r, c)
-    ratio: float         # median dot area / cell area
+    idx: np.ndarray  # (M,) candidate indices
+    rc: np.ndarray  # (M, 2) canonical integer (r, c), min 0
+    shape: tuple  # (h, w) of the bounding box in (r, c)
+    ratio: float  # median dot area / cell area
 
 
 class _LatticeSearch:
@@ -850,7 +873,7 @@ class _LatticeSearch:
         la, lb = _norm(va, axis=2), _norm(vb, axis=2)
         cross = va[..., 0] * vb[..., 1] - va[..., 1] * vb[..., 0]
         ok &= np.abs(cross) >= 0.3 * la * lb
-        ok &= (np.maximum(la, lb) <= 4.0 * np.minimum(la, lb))
+        ok &= np.maximum(la, lb) <= 4.0 * np.minimum(la, lb)
         ok &= np.maximum(la, lb) <= 10.0 * side[:, None]
         ii, pp = np.nonzero(ok)
         if len(ii) == 0:
@@ -863,8 +886,15 @@ class _LatticeSearch:
         areas = np.stack([A[ii], A[j1], A[j2], A[q]], axis=1)
         spread = areas.max(axis=1) / areas.min(axis=1)
         ratio = areas.mean(axis=1) / np.abs(cross[ii, pp])
-        ok2 = ((closure <= 0.2) & (q != ii) & (q != j1) & (q != j2) & (spread <= 3.0)
-               & (ratio >= self.ratio_range[0]) & (ratio <= self.ratio_range[1]))
+        ok2 = (
+            (closure <= 0.2)
+            & (q != ii)
+            & (q != j1)
+            & (q != j2)
+            & (spread <= 3.0)
+            & (ratio >= self.ratio_range[0])
+            & (ratio <= self.ratio_range[1])
+        )
         sel = np.nonzero(ok2)[0]
         if len(sel) == 0:
             return np.zeros((0, 4), np.int64)
@@ -915,13 +945,13 @@ class _LatticeSearch:
         wtab, stride, coords = _grow_tables(SP)
         occ = np.zeros((SP, stride), np.uint8)
         dead = np.full((SP, stride), _NEVER, np.int16)
-        dead[1:-1, 1:SP - 1] = 0
+        dead[1:-1, 1 : SP - 1] = 0
         occ_f, dead_f = occ.reshape(-1), dead.reshape(-1)
         cap = max_points + SP * SP
-        latf = np.empty((cap, 2))                       # accepted lattice positions (x, y) ...
-        img = np.empty((cap, 2))                        # ... their candidates' px ...
-        idx = np.empty(cap, np.int64)                   # ... and indices
-        lkey = np.empty(cap, np.int64)                  # ... and keys
+        latf = np.empty((cap, 2))  # accepted lattice positions (x, y) ...
+        img = np.empty((cap, 2))  # ... their candidates' px ...
+        idx = np.empty(cap, np.int64)  # ... and indices
+        lkey = np.empty(cap, np.int64)  # ... and keys
         m = 4
         seed_keys = (np.array([0, 1, 0, 1]) + half + 1) * stride + np.array([0, 0, 1, 1]) + half + 1
         latf[:4] = coords[seed_keys]
@@ -930,20 +960,21 @@ class _LatticeSearch:
         occ_f[seed_keys] = 1
         dead_f[seed_keys] = _NEVER
         lkey[:4] = seed_keys
-        free = ~used                                    # neither in an earlier lattice nor taken
+        free = ~used  # neither in an earlier lattice nor taken
         free[idx[:4]] = False
         ratio_sum, ratio_n = 0.0, 0
         rho = None
         kq = min(3, self.n)
         lim_x, lim_y = self.w - 0.5, self.h - 0.5
         n_free = int(np.count_nonzero(free))
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):   # NaN / inf handled below
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # NaN / inf handled below
             for _ in range(4 * max_points):
                 if n_free == 0:
-                    break               # every candidate is taken: no position can be accepted
+                    break  # every candidate is taken: no position can be accepted
                 # support: occupied 8-neighbours of every free position (a 3 x 3 box sum)
-                sup = cv2.boxFilter(occ, cv2.CV_16S, (3, 3), normalize=False,
-                                    borderType=cv2.BORDER_CONSTANT).reshape(-1)
+                sup = cv2.boxFilter(occ, cv2.CV_16S, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT).reshape(
+                    -1
+                )
                 fk = np.flatnonzero(sup > dead_f)
                 nf = len(fk)
                 if nf == 0:
@@ -963,24 +994,29 @@ class _LatticeSearch:
                 pr = q3[:, :, :2] / q3[:, :, 2:3]
                 pr = np.where(np.isfinite(pr), pr, 1e12)
                 pred = pr[:, 0]
-                e12 = pr[:, 1:] - pred[:, None, :]                         # (nf, 2 axes, 2)
+                e12 = pr[:, 1:] - pred[:, None, :]  # (nf, 2 axes, 2)
                 e1, e2 = e12[:, 0], e12[:, 1]
                 det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
                 cell = np.abs(det)
-                inside = ((np.abs(pr).max(axis=(1, 2)) < 1e11) & (pred[:, 0] > -0.5) & (pred[:, 1] > -0.5)
-                          & (pred[:, 0] < lim_x) & (pred[:, 1] < lim_y))
+                inside = (
+                    (np.abs(pr).max(axis=(1, 2)) < 1e11)
+                    & (pred[:, 0] > -0.5)
+                    & (pred[:, 1] > -0.5)
+                    & (pred[:, 0] < lim_x)
+                    & (pred[:, 1] < lim_y)
+                )
                 # nearest candidates (3) measured in lattice units through the local Jacobian
                 # [e1 e2]: the tolerance is a fraction of a cell along each lattice axis (positions
                 # outside the image are queried too, then ruled out)
                 _, nn = self.tree.query(pred, k=kq)
                 nn = nn.reshape(nf, kq)
                 inv_det = np.where(cell > 1e-12, 1.0 / np.where(cell > 1e-12, det, 1.0), np.nan)[:, None]
-                r = P[nn] - pred[:, None, :]                                  # (nf, k, 2)
+                r = P[nn] - pred[:, None, :]  # (nf, k, 2)
                 # J^-1 r, by components
                 l0 = (e2[:, 1:2] * r[..., 0] - e2[:, 0:1] * r[..., 1]) * inv_det
                 l1 = (e1[:, 0:1] * r[..., 1] - e1[:, 1:2] * r[..., 0]) * inv_det
                 cheb = np.maximum(np.abs(l0), np.abs(l1))
-                cheb[~(cheb < np.inf)] = np.inf                                # NaN: never accepted
+                cheb[~(cheb < np.inf)] = np.inf  # NaN: never accepted
                 best = np.argmin(cheb, axis=1)
                 ar = np.arange(nf)
                 dq = np.where(inside, cheb[ar, best], np.inf)
@@ -1001,7 +1037,7 @@ class _LatticeSearch:
                         first = np.ones(len(acc), bool)
                         first[1:] = ~dup
                         acc = acc[np.sort(srt[first])]
-                dead_f[fk] = sup[fk]                        # failed now: retried on more support
+                dead_f[fk] = sup[fk]  # failed now: retried on more support
                 k = len(acc)
                 if k == 0:
                     break
@@ -1009,11 +1045,11 @@ class _LatticeSearch:
                 occ_f[ka] = 1
                 dead_f[ka] = _NEVER
                 Fa = F[acc]
-                latf[m:m + k] = Fa
+                latf[m : m + k] = Fa
                 ca = ci[acc]
-                idx[m:m + k] = ca
-                img[m:m + k] = P[ca]
-                lkey[m:m + k] = ka
+                idx[m : m + k] = ca
+                img[m : m + k] = P[ca]
+                lkey[m : m + k] = ka
                 m += k
                 free[ca] = False
                 n_free -= k
@@ -1025,7 +1061,7 @@ class _LatticeSearch:
         return idx[:m].copy(), latf[:m].astype(np.int64)
 
 
-_NEVER = np.int16(32767)     # a "support when last failed" no position reaches (occupied, padding)
+_NEVER = np.int16(32767)  # a "support when last failed" no position reaches (occupied, padding)
 
 
 @functools.lru_cache(maxsize=64)
@@ -1038,9 +1074,9 @@ def _grow_tables(SP: int) -> tuple[np.ndarray, int, np.ndarray]:
     stride = 2 * SP + 1
     da, db = np.meshgrid(np.arange(-SP, SP + 1), np.arange(-SP, SP + 1), indexing="ij")
     d2 = da.astype(float) ** 2 + db.astype(float) ** 2
-    w = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
+    w = np.exp(-d2 * (1.0 / (2 * 1.5**2))) * (d2 <= 3.5**2)
     table = np.zeros(2 * (SP * stride + SP) + 1)
-    table[(da * stride + db).ravel()] = w.ravel()          # negative differences: from the end
+    table[(da * stride + db).ravel()] = w.ravel()  # negative differences: from the end
     table.setflags(write=False)
     a, b = np.divmod(np.arange(SP * stride), stride)
     coords = np.column_stack([a, b]).astype(float) - float(SP // 2)
@@ -1069,8 +1105,8 @@ def _canonical_rc(lat: np.ndarray) -> np.ndarray:
             break
     if v2 is None:  # cannot happen for primitive directions; keep the input basis
         v1, v2 = np.array([1, 0]), np.array([0, 1])
-    B = np.array([[v1[0], v2[0]], [v1[1], v2[1]]], dtype=float)   # columns v1, v2
-    k = np.rint(lat @ np.linalg.inv(B).T).astype(np.int64)      # lat = B @ k
+    B = np.array([[v1[0], v2[0]], [v1[1], v2[1]]], dtype=float)  # columns v1, v2
+    k = np.rint(lat @ np.linalg.inv(B).T).astype(np.int64)  # lat = B @ k
     # k[:, 0] steps along v1 (columns of the grid), k[:, 1] along v2 (rows)
     rc = np.column_stack([k[:, 1], k[:, 0]])
     return rc - rc.min(axis=0)
@@ -1120,7 +1156,7 @@ def _unique_block_weights(R: int, C: int, half: int, exclude_self: bool) -> tupl
     per dot, the index of its row: one fit per distinct block."""
     W = _block_weights(R, C, half, exclude_self)
     if exclude_self:
-        first, inv = np.arange(R * C), np.arange(R * C)            # every row differs
+        first, inv = np.arange(R * C), np.arange(R * C)  # every row differs
     else:
         # a dot's block is set by its (clamped) top-left corner
         rr, cc = np.divmod(np.arange(R * C), C)
@@ -1149,20 +1185,20 @@ def _profile_edges(profiles) -> list:
         i0 = int(np.argmin(np.abs(t)))
         core = np.abs(t - t[i0]) <= 0.1
         P = _median(p[:, core], axis=1)
-        qs += [p[:, i0:], p[:, i0::-1]]                 # centre outwards, both sides
+        qs += [p[:, i0:], p[:, i0::-1]]  # centre outwards, both sides
         ts += [t[i0:], t[i0::-1]]
         Ps += [P, P]
     nb, D, M = len(qs), qs[0].shape[0], max(len(t) for t in ts)
-    Q = np.full((nb, D, M), np.inf)                     # padding: never below a level
+    Q = np.full((nb, D, M), np.inf)  # padding: never below a level
     T = np.zeros((nb, M))
     for j, (q, t) in enumerate(zip(qs, ts)):
-        Q[j, :, :len(t)] = q
-        T[j, :len(t)] = t
-    P = np.stack(Ps)                                    # (nb, D)
-    lv = levels[None, None, :] * P[:, :, None]          # (nb, D, 3)
-    below = Q[:, :, None, :] < lv[..., None]            # (nb, D, 3, M)
+        Q[j, :, : len(t)] = q
+        T[j, : len(t)] = t
+    P = np.stack(Ps)  # (nb, D)
+    lv = levels[None, None, :] * P[:, :, None]  # (nb, D, 3)
+    below = Q[:, :, None, :] < lv[..., None]  # (nb, D, 3, M)
     has = below.any(axis=3) & ~below[..., 0]
-    k = np.where(has, np.argmax(below, axis=3), 1)      # (nb, D, 3)
+    k = np.where(has, np.argmax(below, axis=3), 1)  # (nb, D, 3)
     q1 = np.take_along_axis(Q, k - 1, axis=2)
     q2 = np.take_along_axis(Q, k, axis=2)
     blk = np.arange(nb)[:, None, None]
@@ -1178,8 +1214,9 @@ def _profile_edges(profiles) -> list:
     return out
 
 
-def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float,
-                rounds: int = 3) -> np.ndarray:
+def _ring_plane(
+    I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float, rounds: int = 3
+) -> np.ndarray:
     """Plane b = p0 + p1 ox + p2 oy per dot through the BOARD samples of a ring I (D, n).
 
     The ring is contaminated by the dot's own blurred light (on the dot's side of the board
@@ -1193,11 +1230,11 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     I = np.ascontiguousarray(I, dtype=np.float32)
     D, n = I.shape
     light = polarity == "light"
-    X = np.empty((3, n), np.float32)                                         # (3, n): 1, ox, oy
+    X = np.empty((3, n), np.float32)  # (3, n): 1, ox, oy
     X[0] = 1.0
     X[1] = ox
     X[2] = oy
-    XX = (X[:, None, :] * X[None, :, :]).reshape(9, n)                     # products for A
+    XX = (X[:, None, :] * X[None, :, :]).reshape(9, n)  # products for A
     # the order statistics come from an even subsample of the ring (>= 160 samples: the
     # scale estimate's own error is then < 8 %, far below what moves the 2.5 / 3.5 sigma
     # cuts); the least-squares fit uses every sample
@@ -1212,16 +1249,16 @@ def _ring_plane(I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, si
     nhi_s = np.float32(-3.5)
     c_mad = np.float32(1.4826)
     sig = np.float32(sigma)
-    AB = np.empty((D, 12))                  # the normal equations (float64): A (9), b (3)
+    AB = np.empty((D, 12))  # the normal equations (float64): A (9), b (3)
     for _ in range(rounds):
         r = coef @ X
         if light:
-            np.subtract(I, r, out=r)                                           # I - b
+            np.subtract(I, r, out=r)  # I - b
         else:
-            np.subtract(r, I, out=r)                                           # b - I: > 0 on the dot's side
+            np.subtract(r, I, out=r)  # b - I: > 0 on the dot's side
         rs = r[:, ::step]
         part = np.sort(rs, axis=1)
-        mad = np.sort(np.abs(rs - part[:, k50:k50 + 1]), axis=1)[:, k50]
+        mad = np.sort(np.abs(rs - part[:, k50 : k50 + 1]), axis=1)[:, k50]
         sc = np.maximum(np.minimum(c_mad * mad, -part[:, k16]), sig)[:, None]
         w = r <= lo_s * sc
         w &= r >= nhi_s * sc
@@ -1249,9 +1286,17 @@ def _true_run(mask: np.ndarray) -> slice:
     return slice(int(i[0]), int(i[-1]) + 1) if len(i) else slice(0, 0)
 
 
-def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _REFINE_ITERATIONS,
-            sigma: float | None = None, half_extent=None, samples_per_px: float = 1.0,
-            final_edges: bool = False, edge_switch_px: float = 0.1):
+def _refine(
+    gray: np.ndarray,
+    G: np.ndarray,
+    polarity: str,
+    iterations: int = _REFINE_ITERATIONS,
+    sigma: float | None = None,
+    half_extent=None,
+    samples_per_px: float = 1.0,
+    final_edges: bool = False,
+    edge_switch_px: float = 0.1,
+):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
     For each dot, a homography H maps its lattice frame (x = c, y = r) to px; it is fitted to the
@@ -1310,8 +1355,8 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
             break
         Gh = np.ones((D, 3, 1))
         Gh[:, :2, 0] = G
-        q = _solve(H, Gh)[:, :, 0]                            # H^-1 (G, 1): centres in each dot's
-        xc = q[:, :2] / q[:, 2:3]                             # lattice frame
+        q = _solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
+        xc = q[:, :2] / q[:, 2:3]  # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
         # samples per axis from the largest lattice-unit length in px
         probe = _apply(H, np.stack([xc, xc + [1.0, 0.0], xc + [0.0, 1.0]], axis=1))
@@ -1327,37 +1372,45 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
             break
         tx = ((np.arange(nx) + 0.5) / nx * 2.0 - 1.0) * outer[0]
         ty = ((np.arange(ny) + 0.5) / ny * 2.0 - 1.0) * outer[1]
-        OX, OY = np.broadcast_to(tx, (ny, nx)), np.broadcast_to(ty[:, None], (ny, nx))   # lattice offsets
+        OX, OY = np.broadcast_to(tx, (ny, nx)), np.broadcast_to(ty[:, None], (ny, nx))  # lattice offsets
         inner = (np.abs(ty) <= hxy[1])[:, None] & (np.abs(tx) <= hxy[0])[None, :]
         ring = ~inner
         # sample positions in px: H (x_c + (tx_i, ty_j)) for all dots; the numerators and the
         # denominator are affine in tx and ty, so they are outer sums (float32)
         Hc = H.astype(np.float64)
-        base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]        # (D, 3)
+        base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]  # (D, 3)
         tx32, ty32 = tx.astype(np.float32), ty.astype(np.float32)
         b32, H32 = base.astype(np.float32), Hc.astype(np.float32)
 
         def comp(k, b32=b32, H32=H32, tx32=tx32, ty32=ty32):
-            return (b32[:, k, None, None] + H32[:, k, 0, None, None] * tx32[None, None, :]
-                    + H32[:, k, 1, None, None] * ty32[None, :, None])
+            return (
+                b32[:, k, None, None]
+                + H32[:, k, 0, None, None] * tx32[None, None, :]
+                + H32[:, k, 1, None, None] * ty32[None, :, None]
+            )
 
         den = comp(2)
         mapx = comp(0) / den
         mapy = comp(1) / den
         # every sample inside the image: the window maps to a convex quadrilateral when the
         # denominator (affine in tx, ty) keeps its sign, so its four corner samples decide
-        cx_, cy_, cd_ = mapx[:, ::ny - 1, ::nx - 1], mapy[:, ::ny - 1, ::nx - 1], den[:, ::ny - 1, ::nx - 1]
-        inside_d = (np.all((cx_ >= -0.5) & (cx_ <= w - 0.5) & (cy_ >= -0.5) & (cy_ <= h - 0.5), axis=(1, 2))
-                    & (np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))))
-        I = cv2.remap(src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(D, ny * nx)
+        cx_, cy_, cd_ = mapx[:, :: ny - 1, :: nx - 1], mapy[:, :: ny - 1, :: nx - 1], den[:, :: ny - 1, :: nx - 1]
+        inside_d = np.all((cx_ >= -0.5) & (cx_ <= w - 0.5) & (cy_ >= -0.5) & (cy_ <= h - 0.5), axis=(1, 2)) & (
+            np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))
+        )
+        I = cv2.remap(
+            src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).reshape(D, ny * nx)
         coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
         # (I - b) / b: the dot's reflectance ratio, free of the light's gradient; b is floored
         # (a black board) without adding a pedestal where I = b. The window is the rectangle
         # of samples with |tx| <= hx, |ty| <= hy: a slice of the sample grid
         c32 = coef.astype(np.float32)
-        b_all = c32[:, 0, None, None] + c32[:, 1, None, None] * tx32[None, None, :] + c32[:, 2, None, None] \
-            * ty32[None, :, None]                                                           # (D, ny, nx)
+        b_all = (
+            c32[:, 0, None, None]
+            + c32[:, 1, None, None] * tx32[None, None, :]
+            + c32[:, 2, None, None] * ty32[None, :, None]
+        )  # (D, ny, nx)
         I3 = I.reshape(D, ny, nx)
         d_all = I3 - b_all if polarity == "light" else b_all - I3
         m_all = d_all / np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
@@ -1369,8 +1422,8 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
         ox, oy = tx32[xs], ty32[ys]
         # marginal sums as matrix products (BLAS: several times faster than numpy's reductions
         # over these strided windows; float32 sums of <= 400 terms, relative error ~1e-6)
-        mx = (_ones32(m.shape[1]) @ m).astype(np.float64)                                  # (D, nx')
-        my = (m @ _ones32(m.shape[2])).astype(np.float64)                                  # (D, ny')
+        mx = (_ones32(m.shape[1]) @ m).astype(np.float64)  # (D, nx')
+        my = (m @ _ones32(m.shape[2])).astype(np.float64)  # (D, ny')
         mass = mx.sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.column_stack([mx @ ox, my @ oy]) / mass[:, None]
@@ -1385,14 +1438,16 @@ def _refine(gray: np.ndarray, G: np.ndarray, polarity: str, iterations: int = _R
             rows_c = _true_run(np.abs(ty) <= 0.5 * hxy[1])
             cols_c = _true_run(np.abs(tx) <= 0.5 * hxy[0])
             pr_r, pr_c = m_all[:, rows_c, :], m_all[:, :, cols_c]
-            profiles = (((_ones32(pr_r.shape[1]) @ pr_r).astype(np.float64) / pr_r.shape[1], tx),
-                        ((pr_c @ _ones32(pr_c.shape[2])).astype(np.float64) / pr_c.shape[2], ty))
+            profiles = (
+                ((_ones32(pr_r.shape[1]) @ pr_r).astype(np.float64) / pr_r.shape[1], tx),
+                ((pr_c @ _ones32(pr_c.shape[2])).astype(np.float64) / pr_c.shape[2], ty),
+            )
             for axis, (c50, half50, width) in enumerate(_profile_edges(profiles)):
                 off_edge[:, axis] = c50
                 blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > hxy[axis])
                 off[blurred, axis] = c50[blurred]
                 edge_used[blurred] = True
-        check_blur = bool(edge_used.any())      # sharp dots: no need to look again
+        check_blur = bool(edge_used.any())  # sharp dots: no need to look again
         if last and final_edges:
             # where the two estimators disagree (a shadow's edge or a lighting step across the
             # dot bends the centroid), trust the edges: they use only the levels near each edge
@@ -1431,8 +1486,9 @@ def _downsample2(img: np.ndarray) -> np.ndarray:
     return cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
 
 
-def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None,
-                    coarse_iterations: int | None = None):
+def _refine_pyramid(
+    gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None, coarse_iterations: int | None = None
+):
     """:func:`_refine` coarse to fine, until the centres settle.
 
     ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
@@ -1450,16 +1506,16 @@ def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float
         step (R*C,) px at full resolution: how far each dot moved on the last iteration).
     """
     R, C = G.shape[:2]
-    e_c = _norm(np.diff(G, axis=1), axis=2)          # spacings along rows (c steps)
-    e_r = _norm(np.diff(G, axis=0), axis=2)          # along columns (r steps)
-    thin = 0.4 * min(e_c.min(), e_r.min())                    # thinnest dot extent, px
-    big = max(e_c.max(), e_r.max())                           # largest spacing, px
+    e_c = _norm(np.diff(G, axis=1), axis=2)  # spacings along rows (c steps)
+    e_r = _norm(np.diff(G, axis=0), axis=2)  # along columns (r steps)
+    thin = 0.4 * min(e_c.min(), e_r.min())  # thinnest dot extent, px
+    big = max(e_c.max(), e_r.max())  # largest spacing, px
     side = np.sqrt(0.24 * _median(e_c[:-1, :] * e_r[:, :-1])) if R > 1 and C > 1 else thin
     coarse = 0
-    while side / 2 ** coarse > _REFINE_SIDE_PX[0] and thin / 2 ** (coarse + 1) >= 3.0 and coarse < 6:
+    while side / 2**coarse > _REFINE_SIDE_PX[0] and thin / 2 ** (coarse + 1) >= 3.0 and coarse < 6:
         coarse += 1
     fine = 0
-    while fine < coarse and (big / 2 ** fine > 150.0 or R * C * (big / 2 ** fine) ** 2 > _REFINE_PIXEL_BUDGET):
+    while fine < coarse and (big / 2**fine > 150.0 or R * C * (big / 2**fine) ** 2 > _REFINE_PIXEL_BUDGET):
         fine += 1
     pyramid = [gray]
     for _ in range(coarse):
@@ -1470,7 +1526,7 @@ def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float
     fine = min(fine, coarse)
     n_coarse = _REFINE_COARSE_ITERATIONS if coarse_iterations is None else int(coarse_iterations)
     plan = [(coarse, n_coarse), (fine, 1)] if coarse > fine else [(fine, 2)]
-    plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS          # used only while the dots still move
+    plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS  # used only while the dots still move
     snr = np.zeros(R * C)
     ok = np.ones(R * C, bool)
     half = None
@@ -1481,10 +1537,17 @@ def _refine_pyramid(gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float
     for k, (level, iters) in enumerate(plan):
         if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
             break
-        f = 2.0 ** level
-        Gs, snr, ok_l, measured, step_l = _refine(pyramid[level], (G + 0.5) / f - 0.5, polarity, iterations=iters,
-                                                  sigma=sigma0 / f, half_extent=half, final_edges=(k >= n_main - 1),
-                                                  edge_switch_px=0.1 / f)
+        f = 2.0**level
+        Gs, snr, ok_l, measured, step_l = _refine(
+            pyramid[level],
+            (G + 0.5) / f - 0.5,
+            polarity,
+            iterations=iters,
+            sigma=sigma0 / f,
+            half_extent=half,
+            final_edges=(k >= n_main - 1),
+            edge_switch_px=0.1 / f,
+        )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
         step = step_l * f
@@ -1527,8 +1590,13 @@ def _replace_outliers(G: np.ndarray, max_frac: float = 0.1, rounds: int = 4) -> 
     return G
 
 
-def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], radius_px: float,
-                                 weights: np.ndarray | None = None, return_pred: bool = False):
+def _radial_homography_residuals(
+    G: np.ndarray,
+    centre_px: tuple[float, float],
+    radius_px: float,
+    weights: np.ndarray | None = None,
+    return_pred: bool = False,
+):
     """Residuals (R*C,) px of a grid against a homography plus Tsai's radial term.
 
     The model of the camera: undistorted u = c + (p - c)(1 + lam |p - c|^2 / radius^2) (Tsai's
@@ -1544,7 +1612,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
     p = G.reshape(-1, 2).astype(float)
     c = np.asarray(centre_px, float)
     d = p - c
-    r2 = (d ** 2).sum(axis=1) / radius_px ** 2
+    r2 = (d**2).sum(axis=1) / radius_px**2
     wts = (np.ones(len(p)) if weights is None else np.asarray(weights, float))[None]
 
     def model(lam):
@@ -1556,7 +1624,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
 
     def cost(lam):
         r, _ = model(lam)
-        return float(np.sum(wts[0] * r ** 2))
+        return float(np.sum(wts[0] * r**2))
 
     base, base_pred = model(0.0)
     lam = 0.0
@@ -1585,7 +1653,7 @@ def _radial_homography_residuals(G: np.ndarray, centre_px: tuple[float, float], 
     ru = _norm(du, axis=1) / radius_px
     rd = ru.copy()
     for _ in range(8):
-        rd = rd - (rd * (1.0 + lam * rd ** 2) - ru) / (1.0 + 3.0 * lam * rd ** 2)
+        rd = rd - (rd * (1.0 + lam * rd**2) - ru) / (1.0 + 3.0 * lam * rd**2)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(ru > 1e-12, rd / ru, 1.0)
     return res, lam, c + du * scale[:, None]
@@ -1617,8 +1685,8 @@ def _spacing(G: np.ndarray) -> np.ndarray:
     """Local dot spacing (R*C,) px: the shorter of the distances to the next dot along rows and
     along columns (one-sided at the grid's edges)."""
     R, C = G.shape[:2]
-    dc = np.sqrt(((G[:, 1:] - G[:, :-1]) ** 2).sum(axis=2))    # (R, C-1)
-    dr = np.sqrt(((G[1:] - G[:-1]) ** 2).sum(axis=2))          # (R-1, C)
+    dc = np.sqrt(((G[:, 1:] - G[:, :-1]) ** 2).sum(axis=2))  # (R, C-1)
+    dr = np.sqrt(((G[1:] - G[:-1]) ** 2).sum(axis=2))  # (R-1, C)
     out = np.full((R, C), np.inf)
     out[:, :-1] = dc
     out[:, 1:] = np.minimum(out[:, 1:], dc)
@@ -1683,19 +1751,26 @@ def _derive_area_range(shape_hw, rows, cols, scale, options) -> tuple[float, flo
 def _expected_ratio_range(target: DominoTarget) -> tuple[float, float]:
     """Plausible (dot area / cell area) in the image: the world ratio x [0.45, 2.6] (threshold
     level, blur and perspective change the measured region areas)."""
-    rho = target.dot_size_m ** 2 / (target.pitch_length_m * target.pitch_width_m)
+    rho = target.dot_size_m**2 / (target.pitch_length_m * target.pitch_width_m)
     return 0.45 * rho, min(0.95, 2.6 * rho)
 
 
 def _result(found, rows, cols, pts, quality, reason, t0, **diag) -> GridDetection:
     if callable(reason):
-        reason = reason()        # a failure's reason worded lazily (:func:`_lattice_decision`)
+        reason = reason()  # a failure's reason worded lazily (:func:`_lattice_decision`)
     d = GridDiagnostics(time_s=time.perf_counter() - t0, **diag)
     if not found:
         pts = np.zeros((0, 2))
         quality = np.zeros(0)
-    return GridDetection(found=found, rows=rows, cols=cols, points_px=np.asarray(pts, float),
-                         quality=np.asarray(quality, float), reason=reason, diagnostics=d)
+    return GridDetection(
+        found=found,
+        rows=rows,
+        cols=cols,
+        points_px=np.asarray(pts, float),
+        quality=np.asarray(quality, float),
+        reason=reason,
+        diagnostics=d,
+    )
 
 
 def _check_size(rows, cols) -> tuple[int, int]:
@@ -1762,10 +1837,29 @@ def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptio
             return res
         if best_fail is None or res.diagnostics.n_dots_found > best_fail.diagnostics.n_dots_found:
             best_fail = res
-    return _result(False, rows, cols, None, None, best_fail.reason, t0,
-                   **{k: getattr(best_fail.diagnostics, k) for k in
-                      ("method", "polarity", "n_candidates", "thresholds", "work_scale", "dot_area_range_px",
-                       "n_dots_found", "residual_rms_px", "partial_points_px")})
+    return _result(
+        False,
+        rows,
+        cols,
+        None,
+        None,
+        best_fail.reason,
+        t0,
+        **{
+            k: getattr(best_fail.diagnostics, k)
+            for k in (
+                "method",
+                "polarity",
+                "n_candidates",
+                "thresholds",
+                "work_scale",
+                "dot_area_range_px",
+                "n_dots_found",
+                "residual_rms_px",
+                "partial_points_px",
+            )
+        },
+    )
 
 
 def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bool = True):
@@ -1775,11 +1869,17 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         sx, sy = W / work.shape[1], H / work.shape[0]
     else:
         work, sx, sy = gray.full(), 1.0, 1.0
-    area_range = _derive_area_range(work.shape, rows, cols, 1.0, options) if options.dot_size_range_px is None \
+    area_range = (
+        _derive_area_range(work.shape, rows, cols, 1.0, options)
+        if options.dot_size_range_px is None
         else _derive_area_range(work.shape, rows, cols, (sx + sy) / 2, options)
+    )
     ratio_range = _expected_ratio_range(options.target)
-    diag_common = dict(method="production", work_scale=float((sx + sy) / 2),
-                       dot_area_range_px=(float(area_range[0] * sx * sy), float(area_range[1] * sx * sy)))
+    diag_common = dict(
+        method="production",
+        work_scale=float((sx + sy) / 2),
+        dot_area_range_px=(float(area_range[0] * sx * sy), float(area_range[1] * sx * sy)),
+    )
     prep = _Prep(work)
     tm = options.threshold_method
     if options.polarity != "auto":
@@ -1807,8 +1907,11 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
     state = {order[0]: start(order[0])}
     first_outcome = _lattice_decision(state[order[0]][0], rows, cols, ratio_range, work)
     outcomes = {order[0]: first_outcome}
-    evident = (first_outcome["status"] == "partial" and first_outcome.get("fits", False)
-               and first_outcome["n"] >= 0.5 * rows * cols)
+    evident = (
+        first_outcome["status"] == "partial"
+        and first_outcome.get("fits", False)
+        and first_outcome["n"] >= 0.5 * rows * cols
+    )
     if len(order) == 2 and first_outcome["status"] not in ("found", "ambiguous") and not evident:
         # the target's polarity gave no grid at its first level: probe the other one and go on
         # with whichever shows more lattice seeds (not when its first level already shows half
@@ -1816,7 +1919,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         state[order[1]] = start(order[1])
         if _seed_score(state[order[1]][0], ratio_range) > _seed_score(state[order[0]][0], ratio_range):
             order = order[::-1]
-    best = None   # best failure: (n_dots, reason, polarity, n_cand, levels, partial)
+    best = None  # best failure: (n_dots, reason, polarity, n_cand, levels, partial)
     for pol in order:
         cands, schedule = state[pol] if pol in state else start(pol)
         outcome = outcomes.get(pol)
@@ -1827,11 +1930,18 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 outcome = _lattice_decision(cands, rows, cols, ratio_range, work)
             if outcome["status"] in ("found", "ambiguous"):
                 break
-            if outcome["status"] == "partial" and (best_partial is None or (outcome.get("fits", False), outcome["n"])
-                                                   > (best_partial.get("fits", False), best_partial["n"])):
+            if outcome["status"] == "partial" and (
+                best_partial is None
+                or (outcome.get("fits", False), outcome["n"]) > (best_partial.get("fits", False), best_partial["n"])
+            ):
                 best_partial = outcome
-            if (schedule and early_tries < 2 and outcome["status"] == "partial" and outcome.get("fits", False)
-                    and outcome["n"] >= _COMPLETE_EARLY_FRAC * rows * cols):
+            if (
+                schedule
+                and early_tries < 2
+                and outcome["status"] == "partial"
+                and outcome.get("fits", False)
+                and outcome["n"] >= _COMPLETE_EARLY_FRAC * rows * cols
+            ):
                 # a few dots short of the grid: reading the photo at their positions is cheaper
                 # than the next level, and a completion that fails verification costs nothing
                 # but time (the schedule goes on)
@@ -1854,19 +1964,41 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
             res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
             if res.found or res.reason.startswith("several"):
                 return res
-            outcome = {"status": "fail", "n": rows * cols, "reason": res.reason,
-                       "partial": res.diagnostics.partial_points_px}
+            outcome = {
+                "status": "fail",
+                "n": rows * cols,
+                "reason": res.reason,
+                "partial": res.diagnostics.partial_points_px,
+            }
         if outcome["status"] == "ambiguous":
-            return _result(False, rows, cols, None, None, outcome["reason"], t0, polarity=pol,
-                           n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=outcome["n"],
-                           **diag_common)
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                outcome["reason"],
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=outcome["n"],
+                **diag_common,
+            )
         partial = outcome.get("partial")
         if partial is not None and outcome["status"] != "fail":
             partial = partial * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
         cands.lattice_xy = outcome.get("lattice_xy")
         cands.lattice_area = outcome.get("lattice_area")
-        cand = (outcome["n"], outcome["reason"], pol, len(cands), tuple(cands.levels), partial,
-                cands if outcome["status"] == "partial" else None)
+        cand = (
+            outcome["n"],
+            outcome["reason"],
+            pol,
+            len(cands),
+            tuple(cands.levels),
+            partial,
+            cands if outcome["status"] == "partial" else None,
+        )
         if best is None or cand[0] > best[0]:
             best = cand
     n, reason, pol, ncand, levels, partial, _ = best
@@ -1890,12 +2022,35 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 if res.found:
                     return res
             elif outcome["status"] == "ambiguous":
-                return _result(False, rows, cols, None, None, outcome["reason"], t0, polarity=pol,
-                               n_candidates=len(c2), thresholds=tuple(c2.levels), n_dots_found=outcome["n"],
-                               **diag_common)
-    return _result(False, rows, cols, None, None, reason, t0, polarity=pol, n_candidates=ncand, thresholds=levels,
-                   n_dots_found=n, partial_points_px=np.zeros((0, 2)) if partial is None else partial,
-                   **diag_common)
+                return _result(
+                    False,
+                    rows,
+                    cols,
+                    None,
+                    None,
+                    outcome["reason"],
+                    t0,
+                    polarity=pol,
+                    n_candidates=len(c2),
+                    thresholds=tuple(c2.levels),
+                    n_dots_found=outcome["n"],
+                    **diag_common,
+                )
+    return _result(
+        False,
+        rows,
+        cols,
+        None,
+        None,
+        reason,
+        t0,
+        polarity=pol,
+        n_candidates=ncand,
+        thresholds=levels,
+        n_dots_found=n,
+        partial_points_px=np.zeros((0, 2)) if partial is None else partial,
+        **diag_common,
+    )
 
 
 def _equalised_u8(x: np.ndarray) -> np.ndarray:
@@ -1907,10 +2062,13 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
     pol = cands.polarity
     n_want = rows * cols
     if len(cands) == 0:
-        return {"status": "none", "n": 0, "reason": f"no region of dot size: check polarity ({pol} dots looked for) "
-                                                    "or exposure"}
+        return {
+            "status": "none",
+            "n": 0,
+            "reason": f"no region of dot size: check polarity ({pol} dots looked for) or exposure",
+        }
     search = _LatticeSearch(cands, ratio_range, work.shape)
-    pending = search.seeds(check_cells=False)       # best first; the cell test on use, in chunks
+    pending = search.seeds(check_cells=False)  # best first; the cell test on use, in chunks
     used = np.zeros(len(cands), bool)
     lattices: list[_Lattice] = []
     max_points = 4 * n_want + 16
@@ -1931,36 +2089,48 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         seeds = seeds[~used[seeds].any(axis=1)]
         pending = pending[~used[pending].any(axis=1)]
         rc = _canonical_rc(lat)
-        lattices.append(_Lattice(idx=idx, rc=rc, shape=tuple(int(x) for x in rc.max(axis=0) + 1),
-                                 ratio=float(_median(cands.area[idx]))))
+        lattices.append(
+            _Lattice(
+                idx=idx, rc=rc, shape=tuple(int(x) for x in rc.max(axis=0) + 1), ratio=float(_median(cands.area[idx]))
+            )
+        )
         if len(idx) >= n_want and np.count_nonzero(~used) < n_want and _full_windows(lattices[-1], rows, cols):
             # a lattice holds the grid and the unused candidates are too few for another one:
             # further lattices cannot change the decision (it only looks at full windows)
             break
     if not lattices:
-        return {"status": "none", "n": 0,
-                "reason": f"found {len(cands)} {pol} dot-like regions but no grid structure among them: check "
-                          "rows/cols, the polarity and that the tiles are in view"}
-    full = []       # (lattice, r0, c0, transposed)
+        return {
+            "status": "none",
+            "n": 0,
+            "reason": f"found {len(cands)} {pol} dot-like regions but no grid structure among them: check "
+            "rows/cols, the polarity and that the tiles are in view",
+        }
+    full = []  # (lattice, r0, c0, transposed)
     for L in lattices:
         full += [(L,) + w for w in _full_windows(L, rows, cols)]
     # a window is clean when no dot of its lattice outside it looks like a grid dot
     clean = []
-    for (L, r0, c0, wr, wc, _tr) in full:
+    for L, r0, c0, wr, wc, _tr in full:
         inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
         extras = np.nonzero(~inwin)[0]
         n_strong = int(_strong_extra_mask(cands, L, inwin).sum()) if len(extras) else 0
         clean.append(n_strong == 0)
     n_lattices = len({id(f[0]) for f in full})
     if n_lattices > 1:
-        return {"status": "ambiguous", "n": n_want,
-                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (found {n_lattices} "
-                          "separate grids)"}
+        return {
+            "status": "ambiguous",
+            "n": n_want,
+            "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (found {n_lattices} "
+            "separate grids)",
+        }
     if len(full) >= 1 and sum(clean) != 1:
         L = full[0][0]
-        return {"status": "ambiguous", "n": n_want,
-                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (the photo shows "
-                          f"{len(L.idx)} dots of one lattice, {len(L.idx) - n_want} more than the grid)"}
+        return {
+            "status": "ambiguous",
+            "n": n_want,
+            "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (the photo shows "
+            f"{len(L.idx)} dots of one lattice, {len(L.idx) - n_want} more than the grid)",
+        }
     if full:
         full = [f for f, ok in zip(full, clean) if ok]
     if len(full) == 1:
@@ -1975,9 +2145,12 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             G = np.transpose(G, (1, 0, 2))
         beyond = _dot_beyond_edges(cands, work, G, cands.xy[sel])
         if beyond:
-            return {"status": "ambiguous", "n": n_want,
-                    "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
-                              f"board continues the grid beyond its {beyond} edge)"}
+            return {
+                "status": "ambiguous",
+                "n": n_want,
+                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
+                f"board continues the grid beyond its {beyond} edge)",
+            }
         return {"status": "found", "n": n_want, "grid": G, "reason": None}
     # no full window: the best partial lattice, preferring those that fit in the grid's size
     # (a chain of floor blobs may be longer than a half-hidden grid) and then the larger
@@ -2006,16 +2179,31 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             else:
                 why = f"{missing} hidden, too faint or blurred"
             if n == h * w and (h, w) not in ((rows, cols), (cols, rows)):
-                return (f"found {n} of {n_want} dots: a complete {h}x{w} grid ({why}?); check rows/cols "
-                        "or make the whole grid visible")
+                return (
+                    f"found {n} of {n_want} dots: a complete {h}x{w} grid ({why}?); check rows/cols "
+                    "or make the whole grid visible"
+                )
             return f"found {n} of {n_want} dots ({why}); make the whole grid visible or check rows/cols"
 
-        return {"status": "partial", "n": n, "reason": reason, "partial": partial, "lattice_xy": partial.copy(),
-                "lattice_area": cands.area[L.idx].copy(), "fits": True, "lattice_rc": L.rc.copy()}
-    return {"status": "partial", "n": n, "partial": partial, "lattice_xy": partial.copy(),
+        return {
+            "status": "partial",
+            "n": n,
+            "reason": reason,
+            "partial": partial,
+            "lattice_xy": partial.copy(),
             "lattice_area": cands.area[L.idx].copy(),
-            "reason": f"found a {h}x{w} lattice of {n} dots that does not contain a complete {rows}x{cols} grid: "
-                      "check rows/cols, or cover the extra tiles"}
+            "fits": True,
+            "lattice_rc": L.rc.copy(),
+        }
+    return {
+        "status": "partial",
+        "n": n,
+        "partial": partial,
+        "lattice_xy": partial.copy(),
+        "lattice_area": cands.area[L.idx].copy(),
+        "reason": f"found a {h}x{w} lattice of {n} dots that does not contain a complete {rows}x{cols} grid: "
+        "check rows/cols, or cover the extra tiles",
+    }
 
 
 def _full_windows(L: _Lattice, rows: int, cols: int) -> list:
@@ -2024,7 +2212,7 @@ def _full_windows(L: _Lattice, rows: int, cols: int) -> list:
     occ = np.zeros(L.shape, bool)
     occ[L.rc[:, 0], L.rc[:, 1]] = True
     out = []
-    for (wr, wc, tr) in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
+    for wr, wc, tr in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
         if occ.shape[0] < wr or occ.shape[1] < wc:
             continue
         S = np.pad(occ.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
@@ -2047,11 +2235,11 @@ def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np
     if len(esel) == 0:
         return np.zeros(0, bool)
     gidx, eidx = L.idx[gsel], L.idx[esel]
-    glat = L.rc[gsel][:, ::-1].astype(float)             # (c, r)
+    glat = L.rc[gsel][:, ::-1].astype(float)  # (c, r)
     elat = L.rc[esel][:, ::-1].astype(float)
     gpts = cands.xy[gidx]
     d2 = ((elat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2)
-    W = np.exp(-d2 / (2 * 1.5 ** 2))
+    W = np.exp(-d2 / (2 * 1.5**2))
     H = _fit_homographies(glat, gpts, W)
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.stack([elat, elat + [1.0, 0.0], elat + [0.0, 1.0]], axis=1))
@@ -2080,17 +2268,19 @@ def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np
     if strong.any():
         # shape: the extents of the region in the grid's rectified frame must match the dots'
         # (clutter of about the right size and place is rarely a square of the right size)
-        Hg_all = _fit_homographies(glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2)
-                                                       / (2 * 1.5 ** 2)))
+        Hg_all = _fit_homographies(
+            glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2) / (2 * 1.5**2))
+        )
         g_ext, _, g_kurt, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
         ref_ext, ref_kurt = _nanmedian(g_ext), _nanmedian(g_kurt)
         cand = np.nonzero(strong)[0]
-        e_ext, e_off, e_kurt, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity,
-                                                     cands.sigma)
+        e_ext, e_off, e_kurt, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity, cands.sigma)
         with np.errstate(invalid="ignore", divide="ignore"):
-            same = (np.all(np.abs(np.log(e_ext / ref_ext)) <= np.log(1.25), axis=1)
-                    & np.all(np.abs(e_off) <= 0.05, axis=1)
-                    & np.all(np.abs(e_kurt - ref_kurt) <= 0.12, axis=1))
+            same = (
+                np.all(np.abs(np.log(e_ext / ref_ext)) <= np.log(1.25), axis=1)
+                & np.all(np.abs(e_off) <= 0.05, axis=1)
+                & np.all(np.abs(e_kurt - ref_kurt) <= 0.12, axis=1)
+            )
         strong[cand] = same
     return strong
 
@@ -2107,8 +2297,9 @@ def _nanmedian(a: np.ndarray):
     return np.array([_nanmedian(a[:, j]) for j in range(a.shape[1])])
 
 
-def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: str, sigma: float,
-                       half: float = 0.43, n: int = 20):
+def _rectified_extents(
+    g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: str, sigma: float, half: float = 0.43, n: int = 20
+):
     """Half-extents (K, 2), centroid offsets (K, 2) (lattice units) and marginal kurtoses (K, 2)
     of the regions around lattice points ``lat`` (K, 2) (x = c, y = r) seen through homographies
     H (K, 3, 3): the image is resampled on an n x n grid of the rectified frame, the background
@@ -2118,16 +2309,20 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
     t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
     OX, OY = np.meshgrid(t, t)
     # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
-    base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]           # (K, 3)
+    base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]  # (K, 3)
     H32, b32, t32 = H.astype(np.float32), base.astype(np.float32), t.astype(np.float32)
-    comp = [(b32[:, k, None] + H32[:, k, 0, None] * t32[None, :])[:, None, :]
-            + (H32[:, k, 1, None] * t32[None, :])[:, :, None] for k in range(3)]
+    comp = [
+        (b32[:, k, None] + H32[:, k, 0, None] * t32[None, :])[:, None, :]
+        + (H32[:, k, 1, None] * t32[None, :])[:, :, None]
+        for k in range(3)
+    ]
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         mx, my = comp[0] / comp[2], comp[1] / comp[2]
     mx = np.where(np.isfinite(mx), mx, np.float32(-10.0)).reshape(K * n, n)
     my = np.where(np.isfinite(my), my, np.float32(-10.0)).reshape(K * n, n)
-    I = cv2.remap(np.ascontiguousarray(g, dtype=np.float32), mx, my, cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(K, n * n)
+    I = cv2.remap(
+        np.ascontiguousarray(g, dtype=np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    ).reshape(K, n * n)
     ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
     coef = _ring_plane(I[:, ring], OX.ravel()[ring], OY.ravel()[ring], polarity, sigma)
     # the region inside the ring is the rectangle |t| <= 0.36 (a slice of the sample grid): its
@@ -2138,17 +2333,17 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
     b = coef[:, 0, None, None] + coef[:, 1, None, None] * tw[None, None, :] + coef[:, 2, None, None] * tw[None, :, None]
     Iw = I.reshape(K, n, n)[:, sl, sl]
     m = (Iw - b) / np.maximum(b, 0.02) if polarity == "light" else (b - Iw) / np.maximum(b, 0.02)
-    mx, my = m.sum(axis=1), m.sum(axis=2)                     # (K, n'): along c (x) and r (y)
+    mx, my = m.sum(axis=1), m.sum(axis=2)  # (K, n'): along c (x) and r (y)
     mass = mx.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         ox = mx @ tw / mass
         oy = my @ tw / mass
-        vx = mx @ (tw * tw) / mass - ox ** 2
-        vy = my @ (tw * tw) / mass - oy ** 2
+        vx = mx @ (tw * tw) / mass - ox**2
+        vy = my @ (tw * tw) / mass - oy**2
         qx = (tw[None] - ox[:, None]) ** 2
         qy = (tw[None] - oy[:, None]) ** 2
-        kx = (mx * qx * qx).sum(axis=1) / mass / vx ** 2
-        ky = (my * qy * qy).sum(axis=1) / mass / vy ** 2
+        kx = (mx * qx * qx).sum(axis=1) / mass / vx**2
+        ky = (my * qy * qy).sum(axis=1) / mass / vy**2
     ext = np.sqrt(3.0 * np.clip(np.column_stack([vx, vy]), 0.0, None))
     ext[~(mass > 0)] = np.nan
     cs = np.abs(tw) <= 0.12
@@ -2160,8 +2355,13 @@ def _rectified_extents(g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: 
 def _beyond_layout(R: int, C: int) -> np.ndarray:
     """(R*C + 2 (R + C), 2) lattice positions (c, r) :func:`_dot_beyond_edges` measures: the
     grid's dots, then one step beyond its first row, last row, first and last column."""
-    ext = np.array([(c, -1) for c in range(C)] + [(c, R) for c in range(C)]
-                   + [(-1, r) for r in range(R)] + [(C, r) for r in range(R)], float)
+    ext = np.array(
+        [(c, -1) for c in range(C)]
+        + [(c, R) for c in range(C)]
+        + [(-1, r) for r in range(R)]
+        + [(C, r) for r in range(R)],
+        float,
+    )
     out = np.concatenate([_grid_lattice(R, C), ext])
     out.setflags(write=False)
     return out
@@ -2208,7 +2408,7 @@ def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_
     sides, _, _, _ = _continuation_layout(R, C)
     allpts = _beyond_layout(R, C)
     vin_all, vout_all = measure(allpts)
-    gin, gout = vin_all[:len(lat)], vout_all[:len(lat)]
+    gin, gout = vin_all[: len(lat)], vout_all[: len(lat)]
     good = np.isfinite(gin)
     if good.sum() < 3:
         return None
@@ -2218,7 +2418,7 @@ def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_
         return None
     start = len(lat)
     for name, count in sides:
-        vin, vout = vin_all[start:start + count], vout_all[start:start + count]
+        vin, vout = vin_all[start : start + count], vout_all[start : start + count]
         start += count
         m = np.isfinite(vin)
         if not m.any():
@@ -2237,12 +2437,17 @@ def _continuation_layout(R: int, C: int):
     (K, R*C) (sigma 1.5 lattice units) of the homography read at each."""
     lat = _grid_lattice(R, C)
     sides = (("first-row", C), ("last-row", C), ("first-column", R), ("last-column", R))
-    ext_lat = np.array([(c, -1) for c in range(C)] + [(c, R) for c in range(C)]
-                       + [(-1, r) for r in range(R)] + [(C, r) for r in range(R)], float)
+    ext_lat = np.array(
+        [(c, -1) for c in range(C)]
+        + [(c, R) for c in range(C)]
+        + [(-1, r) for r in range(R)]
+        + [(C, r) for r in range(R)],
+        float,
+    )
     edge = (lat[:, 0] == 0) | (lat[:, 1] == 0) | (lat[:, 0] == C - 1) | (lat[:, 1] == R - 1)
     allat = np.concatenate([lat[edge], ext_lat])
     d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
-    Wt = np.exp(-d2 / (2 * 1.5 ** 2))
+    Wt = np.exp(-d2 / (2 * 1.5**2))
     for a in (allat, Wt):
         a.setflags(write=False)
     return sides, allat, int(edge.sum()), Wt
@@ -2266,16 +2471,25 @@ def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float)
     H = _fit_homographies(lat, pts, Wt)
     with np.errstate(invalid="ignore", over="ignore"):
         corners = _apply(H, allat[:, None, :] + 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)[None])
-    inside = np.all(np.isfinite(corners), axis=(1, 2)) & (corners[..., 0].min(axis=1) >= 0) & (
-        corners[..., 1].min(axis=1) >= 0) & (corners[..., 0].max(axis=1) <= w - 1) & (corners[..., 1].max(axis=1) <= h - 1)
+    inside = (
+        np.all(np.isfinite(corners), axis=(1, 2))
+        & (corners[..., 0].min(axis=1) >= 0)
+        & (corners[..., 1].min(axis=1) >= 0)
+        & (corners[..., 0].max(axis=1) <= w - 1)
+        & (corners[..., 1].max(axis=1) <= h - 1)
+    )
     ext, off, kurt, con = _rectified_extents(img, H, allat, polarity, sigma)
     g_ext, g_con = _nanmedian(ext[:nref]), _nanmedian(con[:nref])
     g_kurt = _nanmedian(kurt[:nref])
     if not (g_con > 0) or not np.all(np.isfinite(g_ext)):
         return None
     with np.errstate(invalid="ignore", divide="ignore"):
-        dotlike = ((con >= 0.4 * g_con) & np.all((ext >= 0.7 * g_ext) & (ext <= 1.4 * g_ext), axis=1)
-                   & np.all(np.abs(off) <= 0.15, axis=1) & np.all(np.abs(kurt - g_kurt) <= 0.3, axis=1))
+        dotlike = (
+            (con >= 0.4 * g_con)
+            & np.all((ext >= 0.7 * g_ext) & (ext <= 1.4 * g_ext), axis=1)
+            & np.all(np.abs(off) <= 0.15, axis=1)
+            & np.all(np.abs(kurt - g_kurt) <= 0.3, axis=1)
+        )
     start = nref
     for name, count in sides:
         sl = slice(start, start + count)
@@ -2291,7 +2505,7 @@ def _count_outside(L: _Lattice, cands: _Candidates, rows: int, cols: int, shape)
     n = len(L.idx)
     if n < 4:
         return 0
-    lat = L.rc[:, ::-1].astype(float)   # (c, r)
+    lat = L.rc[:, ::-1].astype(float)  # (c, r)
     pts = cands.xy[L.idx]
     Hg = _fit_homographies(lat, pts, np.ones((1, n)))[0]
     h, w = L.shape
@@ -2309,14 +2523,20 @@ def _count_outside(L: _Lattice, cands: _Candidates, rows: int, cols: int, shape)
                 if len(miss) == 0:
                     continue
                 p = _apply(np.repeat(Hg[None], len(miss), 0), miss[:, ::-1])
-                out = ~np.all(np.isfinite(p), axis=1) | (p[:, 0] < 0) | (p[:, 1] < 0) | (p[:, 0] > shape[1] - 1) | (
-                    p[:, 1] > shape[0] - 1)
+                out = (
+                    ~np.all(np.isfinite(p), axis=1)
+                    | (p[:, 0] < 0)
+                    | (p[:, 1] < 0)
+                    | (p[:, 0] > shape[1] - 1)
+                    | (p[:, 1] > shape[0] - 1)
+                )
                 best = max(best, int(out.sum()))
     return best
 
 
-def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float,
-                      sy: float) -> dict | None:
+def _complete_partial(
+    gray: _Gray, cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float, sy: float
+) -> dict | None:
     """Complete a partial lattice by reading the photo where its missing dots should be.
 
     Faint far dots next to a bright floor may pass no threshold level. For every placement of a
@@ -2343,7 +2563,7 @@ def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int,
     h, w = (int(x) for x in rc.max(axis=0) + 1)
     have = np.zeros((h, w), bool)
     have[rc[:, 0], rc[:, 1]] = True
-    placements = []     # (wr, wc, transposed, r0, c0, missing (K, 2) rc)
+    placements = []  # (wr, wc, transposed, r0, c0, missing (K, 2) rc)
     for wr, wc, tr in ((rows, cols, False), (cols, rows, True)) if rows != cols else ((rows, cols, False),):
         if h > wr or w > wc:
             continue
@@ -2361,24 +2581,29 @@ def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int,
     inv = np.asarray(inv).ravel()
     if len(allmiss) > 4 * n_want:
         return None
-    lat = rc[:, ::-1].astype(float)                                   # (c, r)
+    lat = rc[:, ::-1].astype(float)  # (c, r)
     qlat = allmiss[:, ::-1].astype(float)
     allat = np.concatenate([lat, qlat])
     d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
-    Wt = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * 1.5 ** 2))
-    Hw = _fit_homographies(lat, np.asarray(xy, float), Wt)           # lattice -> working px
+    Wt = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * 1.5**2))
+    Hw = _fit_homographies(lat, np.asarray(xy, float), Wt)  # lattice -> working px
     S = np.array([[sx, 0.0, 0.5 * (sx - 1.0)], [0.0, sy, 0.5 * (sy - 1.0)], [0.0, 0.0, 1.0]])
-    Hf = S[None] @ Hw                                                 # lattice -> full-resolution px
+    Hf = S[None] @ Hw  # lattice -> full-resolution px
     Himg, Wimg = gray.shape
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         corners = _apply(Hf, allat[:, None, :] + 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)[None])
     fin = np.all(np.isfinite(corners), axis=(1, 2))
-    if not fin[:len(lat)].all():
+    if not fin[: len(lat)].all():
         return None
     cf = np.where(np.isfinite(corners), corners, -1.0)
-    inside = fin & (cf[..., 0].min(axis=1) >= 0) & (cf[..., 1].min(axis=1) >= 0) & (
-        cf[..., 0].max(axis=1) <= Wimg - 1) & (cf[..., 1].max(axis=1) <= Himg - 1)
-    if not inside[len(lat):].any():
+    inside = (
+        fin
+        & (cf[..., 0].min(axis=1) >= 0)
+        & (cf[..., 1].min(axis=1) >= 0)
+        & (cf[..., 0].max(axis=1) <= Wimg - 1)
+        & (cf[..., 1].max(axis=1) <= Himg - 1)
+    )
+    if not inside[len(lat) :].any():
         return None
     use = cf[inside]
     x0, y0 = (int(max(0, np.floor(use[..., k].min()) - 2)) for k in (0, 1))
@@ -2386,36 +2611,43 @@ def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int,
     y1 = int(min(Himg, np.ceil(use[..., 1].max()) + 3))
     T = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
     sel = np.nonzero(inside)[0]
-    ext, off, _, con = _rectified_extents(gray.crop(x0, y0, x1, y1), T[None] @ Hf[sel], allat[sel],
-                                             cands.polarity, cands.sigma * 0.5 * (sx + sy))
+    ext, off, _, con = _rectified_extents(
+        gray.crop(x0, y0, x1, y1), T[None] @ Hf[sel], allat[sel], cands.polarity, cands.sigma * 0.5 * (sx + sy)
+    )
     nref = int(np.count_nonzero(sel < len(lat)))
     if nref < 4:
         return None
     if not np.all(np.isfinite(ext[:nref])) or not np.all(np.isfinite(con[:nref])):
-        return None       # a lattice dot without a measurable extent: not a grid to complete
+        return None  # a lattice dot without a measurable extent: not a grid to complete
     g_ext, g_con = np.median(ext[:nref], axis=0), np.median(con[:nref])
     if not (g_con > 0):
         return None
     with np.errstate(invalid="ignore", divide="ignore"):
-        dot = ((con >= 0.5 * g_con) & np.all((ext >= 0.75 * g_ext) & (ext <= 1.33 * g_ext), axis=1)
-               & np.all(np.abs(off) <= 0.12, axis=1))
+        dot = (
+            (con >= 0.5 * g_con)
+            & np.all((ext >= 0.75 * g_ext) & (ext <= 1.33 * g_ext), axis=1)
+            & np.all(np.abs(off) <= 0.12, axis=1)
+        )
     is_dot = np.zeros(len(allat), bool)
     is_dot[sel] = dot
     offs = np.zeros((len(allat), 2))
     offs[sel] = np.where(np.isfinite(off), off, 0.0)
-    miss_dot, miss_off = is_dot[len(lat):], offs[len(lat):]
+    miss_dot, miss_off = is_dot[len(lat) :], offs[len(lat) :]
     done, start = [], 0
     for pl in placements:
-        ids = inv[start:start + len(pl[5])]
+        ids = inv[start : start + len(pl[5])]
         start += len(pl[5])
         if len(ids) and miss_dot[ids].all():
             done.append((pl, ids))
     if not done:
         return None
     if len(done) > 1:
-        return {"status": "ambiguous", "n": n_want,
-                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles ({len(done)} placements "
-                          "of the grid complete the lattice found)"}
+        return {
+            "status": "ambiguous",
+            "n": n_want,
+            "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles ({len(done)} placements "
+            "of the grid complete the lattice found)",
+        }
     (wr, wc, tr, r0, c0, miss), ids = done[0]
     G = np.zeros((wr, wc, 2))
     G[rc[:, 0] - r0, rc[:, 1] - c0] = xy
@@ -2425,9 +2657,12 @@ def _complete_partial(gray: _Gray, cands: _Candidates, outcome: dict, rows: int,
         G = np.transpose(G, (1, 0, 2))
     beyond = _dot_beyond_edges(cands, cands.prep.g, G, G.reshape(-1, 2))
     if beyond:
-        return {"status": "ambiguous", "n": n_want,
-                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
-                          f"board continues the grid beyond its {beyond} edge)"}
+        return {
+            "status": "ambiguous",
+            "n": n_want,
+            "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
+            f"board continues the grid beyond its {beyond} edge)",
+        }
     return {"status": "found", "n": n_want, "grid": G, "reason": None}
 
 
@@ -2440,14 +2675,13 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         G = _replace_outliers(G)
         # refine on the grid's bounding box (1.6 cells of margin) at full resolution
         H, W = gray.shape
-        cellmax = float(max(_norm(np.diff(G, axis=0), axis=2).max(),
-                            _norm(np.diff(G, axis=1), axis=2).max()))
+        cellmax = float(max(_norm(np.diff(G, axis=0), axis=2).max(), _norm(np.diff(G, axis=1), axis=2).max()))
         x0 = int(max(0, np.floor(G[..., 0].min() - 1.6 * cellmax)))
         y0 = int(max(0, np.floor(G[..., 1].min() - 1.6 * cellmax)))
         x1 = int(min(W, np.ceil(G[..., 0].max() + 1.6 * cellmax) + 1))
         y1 = int(min(H, np.ceil(G[..., 1].max() + 1.6 * cellmax) + 1))
         off = np.array([x0, y0], float)
-        sigma_full = cands.sigma * diag_common["work_scale"]     # box-averaged noise scales ~1/scale
+        sigma_full = cands.sigma * diag_common["work_scale"]  # box-averaged noise scales ~1/scale
         crop = gray.crop(x0, y0, x1, y1)
         G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full)
         G = G + off
@@ -2464,7 +2698,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             G2[bad0] = pred[bad0]
             G2, snr2, ok2, extents, step = _refine_pyramid(crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full)
             G, snr, ok = G2 + off, snr2, ok2
-            res_all = None                # G changed: fit again below
+            res_all = None  # G changed: fit again below
     else:
         res_all = None
         step = np.zeros(R * C)
@@ -2473,11 +2707,22 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         # that fits the camera model) and is refused
         k = int(np.argmax(step))
         r, c = divmod(k, C)
-        return _result(False, rows, cols, None, None,
-                       f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
-                       "refinement iteration): dots may be partly hidden, torn or in a hard shadow", t0,
-                       polarity=pol, n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
-                       partial_points_px=G.reshape(-1, 2), **diag_common)
+        return _result(
+            False,
+            rows,
+            cols,
+            None,
+            None,
+            f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
+            "refinement iteration): dots may be partly hidden, torn or in a hard shadow",
+            t0,
+            polarity=pol,
+            n_candidates=len(cands),
+            thresholds=tuple(cands.levels),
+            n_dots_found=R * C,
+            partial_points_px=G.reshape(-1, 2),
+            **diag_common,
+        )
     # verification: a homography plus the radial distortion term, over the whole grid (the
     # misfit search already fitted it when it left no dot out)
     Himg, Wimg = gray.shape
@@ -2492,11 +2737,22 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     if len(bad) or not _cells_consistent(G):
         k = int(bad[np.argmax((res / limit)[bad])]) if len(bad) else 0
         r, c = divmod(k, C)
-        return _result(False, rows, cols, None, None,
-                       f"the dots found do not fit one planar grid (dot {r},{c} is {res[k]:.1f} px off): a dot "
-                       "may be partly hidden, torn or in a hard shadow, or the tiles are not flat", t0,
-                       polarity=pol, n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
-                       partial_points_px=G.reshape(-1, 2), **diag_common)
+        return _result(
+            False,
+            rows,
+            cols,
+            None,
+            None,
+            f"the dots found do not fit one planar grid (dot {r},{c} is {res[k]:.1f} px off): a dot "
+            "may be partly hidden, torn or in a hard shadow, or the tiles are not flat",
+            t0,
+            polarity=pol,
+            n_candidates=len(cands),
+            thresholds=tuple(cands.levels),
+            n_dots_found=R * C,
+            partial_points_px=G.reshape(-1, 2),
+            **diag_common,
+        )
     if options.refine:
         # the dots must be the target's squares: half-extents in the rectified frame (lattice
         # units, along c and r) against dot / 2 over the two pitches (either way round)
@@ -2504,19 +2760,41 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         want = np.sort([t.dot_size_m / 2 / t.pitch_length_m, t.dot_size_m / 2 / t.pitch_width_m])
         got = np.sort(np.asarray(extents, float))
         if not (np.all(np.isfinite(got)) and np.all(got >= 0.75 * want) and np.all(got <= 1.35 * want)):
-            return _result(False, rows, cols, None, None,
-                           f"the regions found are not the target's dots (their half-extents are "
-                           f"{got[0]:.2f} x {got[1]:.2f} of a cell, the target's {want[0]:.2f} x {want[1]:.2f}): "
-                           "check the polarity and the target's dimensions", t0, polarity=pol,
-                           n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
-                           partial_points_px=G.reshape(-1, 2), **diag_common)
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                f"the regions found are not the target's dots (their half-extents are "
+                f"{got[0]:.2f} x {got[1]:.2f} of a cell, the target's {want[0]:.2f} x {want[1]:.2f}): "
+                "check the polarity and the target's dimensions",
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=R * C,
+                partial_points_px=G.reshape(-1, 2),
+                **diag_common,
+            )
         side_name = _grid_continues(crop, G - off, pol, sigma_full)
         if side_name:
-            return _result(False, rows, cols, None, None,
-                           f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "
-                           f"continue the grid beyond its {side_name} edge)", t0, polarity=pol,
-                           n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
-                           partial_points_px=G.reshape(-1, 2), **diag_common)
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "
+                f"continue the grid beyond its {side_name} edge)",
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=R * C,
+                partial_points_px=G.reshape(-1, 2),
+                **diag_common,
+            )
     q_snr = np.clip(snr / 20.0, 0.0, 1.0)
     q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
     quality = q_snr * q_fit * np.where(ok, 1.0, 0.5)
@@ -2524,9 +2802,21 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     if Gc.shape[:2] != (rows, cols):
         Gc = np.transpose(Gc, (1, 0, 2))
         perm = perm.T
-    return _result(True, rows, cols, Gc.reshape(-1, 2), quality[perm.ravel()], None, t0, polarity=pol,
-                   n_candidates=len(cands), thresholds=tuple(cands.levels), n_dots_found=R * C,
-                   residual_rms_px=float(np.sqrt(np.mean(res ** 2))), **diag_common)
+    return _result(
+        True,
+        rows,
+        cols,
+        Gc.reshape(-1, 2),
+        quality[perm.ravel()],
+        None,
+        t0,
+        polarity=pol,
+        n_candidates=len(cands),
+        thresholds=tuple(cands.levels),
+        n_dots_found=R * C,
+        residual_rms_px=float(np.sqrt(np.mean(res**2))),
+        **diag_common,
+    )
 
 
 def _order_with_perm(G: np.ndarray):
@@ -2587,11 +2877,29 @@ def _paper_find(gray: np.ndarray, rows: int, cols: int, options: GridFinderOptio
         a = st[1:, 4].astype(float)
         keep = np.nonzero((a >= amin) & (a <= amax))[0]
         P, A = cen[1:][keep], a[keep]
-        diag = dict(method="paper", polarity=pol, n_candidates=int(len(P)), thresholds=(float(thr),),
-                    dot_area_range_px=(float(amin), float(amax)))
+        diag = dict(
+            method="paper",
+            polarity=pol,
+            n_candidates=int(len(P)),
+            thresholds=(float(thr),),
+            dot_area_range_px=(float(amin), float(amax)),
+        )
         if len(P) == 0:
-            fails.append((0, _result(False, rows, cols, None, None,
-                          f"no region of dot size: check polarity ({pol} dots looked for) or exposure", t0, **diag)))
+            fails.append(
+                (
+                    0,
+                    _result(
+                        False,
+                        rows,
+                        cols,
+                        None,
+                        None,
+                        f"no region of dot size: check polarity ({pol} dots looked for) or exposure",
+                        t0,
+                        **diag,
+                    ),
+                )
+            )
             continue
         cap = max(int(options.paper_max_candidates), rows * cols + 10)
         if len(P) > cap:
@@ -2599,21 +2907,48 @@ def _paper_find(gray: np.ndarray, rows: int, cols: int, options: GridFinderOptio
             sel = np.argsort(np.abs(np.log(A) - med))[:cap]
             P, A = P[sel], A[sel]
         if len(P) < rows * cols:
-            fails.append((len(P), _result(False, rows, cols, None, None,
-                          f"found {len(P)} dot-size regions, fewer than the {rows * cols} dots of the grid "
-                          "(paper method)", t0, **diag)))
+            fails.append(
+                (
+                    len(P),
+                    _result(
+                        False,
+                        rows,
+                        cols,
+                        None,
+                        None,
+                        f"found {len(P)} dot-size regions, fewer than the {rows * cols} dots of the grid "
+                        "(paper method)",
+                        t0,
+                        **diag,
+                    ),
+                )
+            )
             continue
         tol = options.paper_line_tolerance_frac * float(np.median(np.sqrt(A)))
         G = _paper_search(P, rows, cols, tol)
         if G is None:
-            fails.append((len(P), _result(False, rows, cols, None, None,
-                          f"no {rows}x{cols} grid validates among {len(P)} regions (paper method)", t0, **diag)))
+            fails.append(
+                (
+                    len(P),
+                    _result(
+                        False,
+                        rows,
+                        cols,
+                        None,
+                        None,
+                        f"no {rows}x{cols} grid validates among {len(P)} regions (paper method)",
+                        t0,
+                        **diag,
+                    ),
+                )
+            )
             continue
         Gc = canonical_grid_order(G)
         if Gc.shape[:2] != (rows, cols):
             Gc = np.transpose(Gc, (1, 0, 2))
-        return _result(True, rows, cols, Gc.reshape(-1, 2), np.ones(rows * cols), None, t0,
-                       n_dots_found=rows * cols, **diag)
+        return _result(
+            True, rows, cols, Gc.reshape(-1, 2), np.ones(rows * cols), None, t0, n_dots_found=rows * cols, **diag
+        )
     return max(fails, key=lambda f: f[0])[1]
 
 
@@ -2625,7 +2960,7 @@ def _paper_search(P: np.ndarray, rows: int, cols: int, tol: float):
     B = P[None, :, None, :]
     Cp = P[None, None, :, :]
     AB = B - A
-    L2 = (AB ** 2).sum(-1)
+    L2 = (AB**2).sum(-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = ((Cp - A) * AB).sum(-1) / L2
         dist = np.abs(AB[..., 0] * (Cp - A)[..., 1] - AB[..., 1] * (Cp - A)[..., 0]) / np.sqrt(L2)

@@ -1,4 +1,5 @@
 """A picture of what the grid finder found: the photo with every dot circled and numbered."""
+
 from __future__ import annotations
 
 import cv2
@@ -9,7 +10,9 @@ def _to_bgr8(image: np.ndarray) -> np.ndarray:
     img = np.asarray(image)
     if img.dtype != np.uint8:
         hi = float(np.nanmax(img)) if img.size else 1.0
-        img = np.clip(np.nan_to_num(img.astype(np.float64)) * (255.0 / (hi if hi > 0 else 1.0)), 0, 255).astype(np.uint8)
+        img = np.clip(np.nan_to_num(img.astype(np.float64)) * (255.0 / (hi if hi > 0 else 1.0)), 0, 255).astype(
+            np.uint8
+        )
     if img.ndim == 2:
         img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
     elif img.shape[2] == 4:
@@ -50,8 +53,10 @@ def draw_detection(image: np.ndarray, detection, *, max_side_px: int = 1600) -> 
             cv2.putText(img, str(k), (q[0] + 5, q[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, scale_txt, (0, 0, 0), thick + 2)
             cv2.putText(img, str(k), (q[0] + 5, q[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, scale_txt, (0, 255, 255), thick)
         rms = f", fit {d.residual_rms_px:.2f} px" if d.residual_rms_px is not None else ""
-        caption = (f"found {detection.rows}x{detection.cols} ({d.polarity} dots{rms}), "
-                   f"{d.n_candidates} candidates, {d.time_s * 1000:.0f} ms")
+        caption = (
+            f"found {detection.rows}x{detection.cols} ({d.polarity} dots{rms}), "
+            f"{d.n_candidates} candidates, {d.time_s * 1000:.0f} ms"
+        )
         colour = (0, 200, 0)
     else:
         for uv in np.asarray(d.partial_points_px).reshape(-1, 2):

@@ -11,6 +11,7 @@ Pixel convention, frames and units: see :mod:`core.geometry.conventions`. ``(dx'
 effective pixel size ``pixel_size_mm`` (frame-grabber scaling included) and ``(Cx, Cy)`` the
 principal point ``principal_point_px`` with (0, 0) at the centre of the top-left pixel.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,7 +55,7 @@ def distort_radius_mm(r_u_mm: np.ndarray, kappa1_per_mm2: float) -> np.ndarray:
         if np.all(np.abs(step) < 1e-15 * (1.0 + np.abs(r))):
             break
     if k < 0:
-        r_max = 1.0 / np.sqrt(-3.0 * k)          # d r_u / d r_d = 0 here
+        r_max = 1.0 / np.sqrt(-3.0 * k)  # d r_u / d r_d = 0 here
         bad = (r > r_max) | ~np.isfinite(r) | (np.abs(k * r**3 + r - r_u) > 1e-9 * (1 + r_u))
         r = np.where(bad, np.nan, r)
     return r
@@ -102,13 +103,30 @@ class TsaiCamera:
 
     # ----------------------------------------------------------------- construction
     @classmethod
-    def from_pinhole(cls, *, f_mm: float, pixel_size_mm, image_size_wh, R_cam_world, t_cam_world_m,
-                     principal_point_px=None, kappa1_per_mm2: float = 0.0, sx: float = 1.0) -> TsaiCamera:
+    def from_pinhole(
+        cls,
+        *,
+        f_mm: float,
+        pixel_size_mm,
+        image_size_wh,
+        R_cam_world,
+        t_cam_world_m,
+        principal_point_px=None,
+        kappa1_per_mm2: float = 0.0,
+        sx: float = 1.0,
+    ) -> TsaiCamera:
         """A camera with the principal point at the image centre unless given."""
         pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
-        return cls(f_mm=f_mm, kappa1_per_mm2=kappa1_per_mm2, principal_point_px=pp, sx=sx,
-                   pixel_size_mm=pixel_size_mm, image_size_wh=image_size_wh,
-                   R_cam_world=R_cam_world, t_cam_world_m=t_cam_world_m)
+        return cls(
+            f_mm=f_mm,
+            kappa1_per_mm2=kappa1_per_mm2,
+            principal_point_px=pp,
+            sx=sx,
+            pixel_size_mm=pixel_size_mm,
+            image_size_wh=image_size_wh,
+            R_cam_world=R_cam_world,
+            t_cam_world_m=t_cam_world_m,
+        )
 
     def replace(self, **changes) -> TsaiCamera:
         """A copy with some fields changed (``dataclasses.replace``)."""
@@ -146,15 +164,15 @@ class TsaiCamera:
         """Distorted sensor coordinates (N, 2) mm -> pixels (N, 2) (A.15, A.16)."""
         xy = np.asarray(xy_d_mm, dtype=float).reshape(-1, 2)
         cx, cy = self.principal_point_px
-        return np.column_stack([self.sx * xy[:, 0] / self.pixel_size_mm[0] + cx,
-                                xy[:, 1] / self.pixel_size_mm[1] + cy])
+        return np.column_stack([self.sx * xy[:, 0] / self.pixel_size_mm[0] + cx, xy[:, 1] / self.pixel_size_mm[1] + cy])
 
     def pixel_to_sensor_distorted(self, uv_px: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) -> distorted sensor coordinates (N, 2), mm."""
         uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
         cx, cy = self.principal_point_px
-        return np.column_stack([(uv[:, 0] - cx) * self.pixel_size_mm[0] / self.sx,
-                                (uv[:, 1] - cy) * self.pixel_size_mm[1]])
+        return np.column_stack(
+            [(uv[:, 0] - cx) * self.pixel_size_mm[0] / self.sx, (uv[:, 1] - cy) * self.pixel_size_mm[1]]
+        )
 
     def distort_sensor(self, xy_u_mm: np.ndarray) -> np.ndarray:
         """Undistorted sensor coordinates (N, 2) mm -> distorted (N, 2) mm (NaN past a fold)."""
@@ -230,7 +248,7 @@ class TsaiCamera:
         r_u2 = np.sum((xy_u / self.f_mm) ** 2, axis=1)
         r_d2 = np.sum((xy_d / self.f_mm) ** 2, axis=1)
         keep = r_u2 > 1e-12
-        factor = np.sqrt(r_d2[keep] / r_u2[keep]) - 1.0          # x_d / x_u - 1
+        factor = np.sqrt(r_d2[keep] / r_u2[keep]) - 1.0  # x_d / x_u - 1
         A = np.column_stack([r_u2[keep], r_u2[keep] ** 2, r_u2[keep] ** 3])
         k1, k2, k3 = np.linalg.lstsq(A, factor, rcond=None)[0]
         dist[:] = [k1, k2, 0.0, 0.0, k3]
@@ -239,30 +257,52 @@ class TsaiCamera:
     # ----------------------------------------------------------------- optimiser packing
     def to_params(self) -> np.ndarray:
         """(13,) vector: f_mm, kappa1, Cx, Cy, sx, rotvec (3, rad), t (3, m)."""
-        return np.concatenate([[self.f_mm, self.kappa1_per_mm2, *self.principal_point_px, self.sx],
-                               matrix_to_rotvec(self.R_cam_world), self.t_cam_world_m])
+        return np.concatenate(
+            [
+                [self.f_mm, self.kappa1_per_mm2, *self.principal_point_px, self.sx],
+                matrix_to_rotvec(self.R_cam_world),
+                self.t_cam_world_m,
+            ]
+        )
 
     def from_params(self, params: np.ndarray) -> TsaiCamera:
         """Inverse of :meth:`to_params` (sensor constants and image size kept from self)."""
         p = np.asarray(params, dtype=float)
-        return self.replace(f_mm=p[0], kappa1_per_mm2=p[1], principal_point_px=(p[2], p[3]), sx=p[4],
-                            R_cam_world=rotvec_to_matrix(p[5:8]), t_cam_world_m=p[8:11])
+        return self.replace(
+            f_mm=p[0],
+            kappa1_per_mm2=p[1],
+            principal_point_px=(p[2], p[3]),
+            sx=p[4],
+            R_cam_world=rotvec_to_matrix(p[5:8]),
+            t_cam_world_m=p[8:11],
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready dict of the model fields (CONTRACT.md result names)."""
         return {
             "model": "tsai",
-            "f_mm": self.f_mm, "kappa1_per_mm2": self.kappa1_per_mm2,
-            "principal_point_px": list(self.principal_point_px), "sx": self.sx,
-            "pixel_size_mm": list(self.pixel_size_mm), "image_size_px": list(self.image_size_wh),
-            "R_cam_world": self.R_cam_world.tolist(), "t_cam_world_m": self.t_cam_world_m.tolist(),
-            "position_m": self.position_m.tolist(), "K_px": self.K_px.tolist(),
+            "f_mm": self.f_mm,
+            "kappa1_per_mm2": self.kappa1_per_mm2,
+            "principal_point_px": list(self.principal_point_px),
+            "sx": self.sx,
+            "pixel_size_mm": list(self.pixel_size_mm),
+            "image_size_px": list(self.image_size_wh),
+            "R_cam_world": self.R_cam_world.tolist(),
+            "t_cam_world_m": self.t_cam_world_m.tolist(),
+            "position_m": self.position_m.tolist(),
+            "K_px": self.K_px.tolist(),
         }
 
     @classmethod
     def from_dict(cls, d: dict) -> TsaiCamera:
         """Inverse of :meth:`to_dict` (extra keys ignored)."""
-        return cls(f_mm=d["f_mm"], kappa1_per_mm2=d.get("kappa1_per_mm2", 0.0),
-                   principal_point_px=d["principal_point_px"], sx=d.get("sx", 1.0),
-                   pixel_size_mm=d["pixel_size_mm"], image_size_wh=d["image_size_px"],
-                   R_cam_world=d["R_cam_world"], t_cam_world_m=d["t_cam_world_m"])
+        return cls(
+            f_mm=d["f_mm"],
+            kappa1_per_mm2=d.get("kappa1_per_mm2", 0.0),
+            principal_point_px=d["principal_point_px"],
+            sx=d.get("sx", 1.0),
+            pixel_size_mm=d["pixel_size_mm"],
+            image_size_wh=d["image_size_px"],
+            R_cam_world=d["R_cam_world"],
+            t_cam_world_m=d["t_cam_world_m"],
+        )

@@ -31,6 +31,7 @@ Sensor and lens
     (``pixel_size_mm``, frame-grabber scaling dx' = dx Ncx / Nfx included) and (Cx, Cy) the
     principal point in the pixel convention above.
 """
+
 from __future__ import annotations
 
 import numpy as np

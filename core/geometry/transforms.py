@@ -1,4 +1,5 @@
 """Rotations and rigid transforms (numpy only). Rotation vectors are axis * angle in radians."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -61,12 +62,12 @@ def look_at_cv(position_m: np.ndarray, target_m: np.ndarray, roll_deg: float = 0
     if n < 1e-12:
         raise ValueError("look-at target equals the camera position")
     z /= n
-    x = np.cross(z, WORLD_UP)          # right = forward x up  (for y down)
-    if np.linalg.norm(x) < 1e-9:       # looking straight up/down: pick world +Y as image up
+    x = np.cross(z, WORLD_UP)  # right = forward x up  (for y down)
+    if np.linalg.norm(x) < 1e-9:  # looking straight up/down: pick world +Y as image up
         x = np.cross(z, np.array([0.0, 1.0, 0.0]))
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
-    R = np.vstack([x, y, z])           # rows: camera axes in world
+    R = np.vstack([x, y, z])  # rows: camera axes in world
     if roll_deg:
         a = np.radians(roll_deg)
         Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])

@@ -1,4 +1,5 @@
 """Remove Tsai radial distortion from a photo, so it lines up with a distortion-free (Blender) camera."""
+
 from __future__ import annotations
 
 import cv2

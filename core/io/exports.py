@@ -37,6 +37,7 @@ exact) and ``pixel_size_assumed`` (the file gave no pixel size: :data:`ASSUMED_P
 is used; projections do not depend on it). ``TsaiCamera.from_dict`` rebuilds a camera from one;
 :func:`imported_result` wraps a list of them into a result dict.
 """
+
 from __future__ import annotations
 
 import json
@@ -84,8 +85,9 @@ def _as_result(result: Mapping | str | Path) -> tuple[dict, str]:
         raise InputError(f"expected a result dict (domino-result/1) or its path, got {type(result).__name__}")
     fmt = result.get("format")
     if fmt is not None and fmt != RESULT_FORMAT:
-        raise InputError(f"is {fmt!r}, expected {RESULT_FORMAT!r} (is this a calibration result?)",
-                         path="<result>", field="format")
+        raise InputError(
+            f"is {fmt!r}, expected {RESULT_FORMAT!r} (is this a calibration result?)", path="<result>", field="format"
+        )
     if not isinstance(result.get("cameras"), list):
         raise InputError("is missing or not a list: a result lists its cameras", path="<result>", field="cameras")
     return dict(result), "<result>"
@@ -114,28 +116,37 @@ def result_cameras(result: Mapping | str | Path) -> dict[str, TsaiCamera]:
         if not isinstance(name, str) or not name:
             raise InputError("is missing: every camera needs a name", path=shown, field=f"cameras[{i}].name")
         if name in out:
-            raise InputError(f"{name!r} is used twice: camera names must be unique", path=shown,
-                             field=f"cameras[{i}].name")
+            raise InputError(
+                f"{name!r} is used twice: camera names must be unique", path=shown, field=f"cameras[{i}].name"
+            )
         try:
             out[name] = TsaiCamera.from_dict(c)
         except KeyError as exc:
-            raise InputError("is missing (needed to rebuild the camera)", path=shown,
-                             field=f"cameras[{i}].{exc.args[0]}") from None
+            raise InputError(
+                "is missing (needed to rebuild the camera)", path=shown, field=f"cameras[{i}].{exc.args[0]}"
+            ) from None
         except (TypeError, ValueError) as exc:
             raise InputError(f"is not a valid camera: {exc}", path=shown, field=f"cameras[{i}]") from None
     return out
 
 
 def _failed_cameras(data: dict) -> list[tuple[str, str]]:
-    return [(str(c.get("name")), str(c.get("error") or "no reason given"))
-            for c in data["cameras"] if isinstance(c, Mapping) and c.get("status") != "ok"]
+    return [
+        (str(c.get("name")), str(c.get("error") or "no reason given"))
+        for c in data["cameras"]
+        if isinstance(c, Mapping) and c.get("status") != "ok"
+    ]
 
 
 def _need_cameras(cams: dict, data: dict, shown: str) -> None:
     if not cams:
         n = len(data["cameras"])
-        raise InputError(f"has no calibrated camera ({n} listed, none with status 'ok'): nothing to export; "
-                         "fix the failed cameras first", path=shown, field="cameras")
+        raise InputError(
+            f"has no calibrated camera ({n} listed, none with status 'ok'): nothing to export; "
+            "fix the failed cameras first",
+            path=shown,
+            field="cameras",
+        )
 
 
 # ----------------------------------------------------------------------------- OpenCV model
@@ -156,7 +167,7 @@ def opencv_distort_normalized(xy_n: np.ndarray, dist: Sequence[float]) -> np.nda
     dv = np.asarray(dist, dtype=float).ravel()
     if dv.size not in (4, 5, 8):
         raise ValueError(f"OpenCV distortion needs 4, 5 or 8 coefficients, got {dv.size}")
-    d[:dv.size] = dv
+    d[: dv.size] = dv
     k1, k2, p1, p2, k3, k4, k5, k6 = d
     xy = np.asarray(xy_n, dtype=float).reshape(-1, 2)
     x, y = xy[:, 0], xy[:, 1]
@@ -180,8 +191,9 @@ def _tsai_pairs(camera: TsaiCamera, n: int = FIT_SAMPLES) -> tuple[np.ndarray, n
     return xy_u_mm / camera.f_mm, xy_d_mm / camera.f_mm
 
 
-def opencv_fit_error_px(camera: TsaiCamera, dist: Sequence[float], *,
-                        n_samples: int = FIT_SAMPLES) -> tuple[float, float]:
+def opencv_fit_error_px(
+    camera: TsaiCamera, dist: Sequence[float], *, n_samples: int = FIT_SAMPLES
+) -> tuple[float, float]:
     """How far OpenCV's projection with ``camera.K_px`` and ``dist`` is from Tsai's, over the image.
 
     Every pixel of a regular n x n grid over the whole image (edges included) is taken as a Tsai
@@ -238,8 +250,16 @@ def _result_dist(entry: Mapping, camera: TsaiCamera) -> np.ndarray:
     return camera.to_opencv()[1]
 
 
-def tsai_from_opencv(K: np.ndarray, dist: Sequence[float], image_size_wh, R_cam_world, t_cam_world_m, *,
-                     pixel_size_mm=None, n_samples: int = FIT_SAMPLES) -> tuple[TsaiCamera, float]:
+def tsai_from_opencv(
+    K: np.ndarray,
+    dist: Sequence[float],
+    image_size_wh,
+    R_cam_world,
+    t_cam_world_m,
+    *,
+    pixel_size_mm=None,
+    n_samples: int = FIT_SAMPLES,
+) -> tuple[TsaiCamera, float]:
     """The Tsai camera closest to an OpenCV (or COLMAP) camera.
 
     K maps exactly (``f = fy dy``, ``dx' = f / fx``, sx = 1, (Cx, Cy) = (K[0, 2], K[1, 2]) in our
@@ -264,14 +284,23 @@ def tsai_from_opencv(K: np.ndarray, dist: Sequence[float], image_size_wh, R_cam_
     if not (fx > 0 and fy > 0) or not np.all(np.isfinite(K)):
         raise ValueError(f"K must have positive finite focal lengths, got fx={fx}, fy={fy}")
     if abs(K[0, 1]) > 1e-9 * fx or np.any(np.abs(K[2] - [0, 0, 1]) > 1e-12) or abs(K[1, 0]) > 1e-12:
-        raise ValueError("K has skew or is not of the form [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]: "
-                         "Tsai's model has no skew")
+        raise ValueError(
+            "K has skew or is not of the form [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]: Tsai's model has no skew"
+        )
     dy = float(pixel_size_mm[1]) if pixel_size_mm is not None else ASSUMED_PIXEL_SIZE_MM[1]
     f_mm = fy * dy
     dx = f_mm / fx
     R = orthonormalize(np.asarray(R_cam_world, dtype=float).reshape(3, 3))
-    cam = TsaiCamera(f_mm=f_mm, kappa1_per_mm2=0.0, principal_point_px=(cx, cy), sx=1.0, pixel_size_mm=(dx, dy),
-                     image_size_wh=tuple(int(v) for v in image_size_wh), R_cam_world=R, t_cam_world_m=t_cam_world_m)
+    cam = TsaiCamera(
+        f_mm=f_mm,
+        kappa1_per_mm2=0.0,
+        principal_point_px=(cx, cy),
+        sx=1.0,
+        pixel_size_mm=(dx, dy),
+        image_size_wh=tuple(int(v) for v in image_size_wh),
+        R_cam_world=R,
+        t_cam_world_m=t_cam_world_m,
+    )
     dv = np.asarray(dist, dtype=float).ravel()
     if dv.size == 0 or not np.any(dv):
         return cam, 0.0
@@ -285,7 +314,7 @@ def tsai_from_opencv(K: np.ndarray, dist: Sequence[float], image_size_wh, R_cam_
     w, h = cam.image_size_wh
     inside = (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
     xu, xd = xu[inside], xd[inside]
-    Xu, Xd = xu * f_mm, xd * f_mm                      # sensor mm (normalised * f)
+    Xu, Xd = xu * f_mm, xd * f_mm  # sensor mm (normalised * f)
     rd2 = np.sum(Xd**2, axis=1)
     A = (Xd * rd2[:, None]).ravel()
     b = (Xu - Xd).ravel()
@@ -297,12 +326,20 @@ def tsai_from_opencv(K: np.ndarray, dist: Sequence[float], image_size_wh, R_cam_
     return cam, float(np.nanmax(np.hypot(e[:, 0], e[:, 1]))) if len(e) else 0.0
 
 
-def _imported_entry(name: str, cam: TsaiCamera, *, source: str, fit_max_px: float, pixel_size_assumed: bool,
-                    dist: Sequence[float] | None = None) -> dict:
+def _imported_entry(
+    name: str,
+    cam: TsaiCamera,
+    *,
+    source: str,
+    fit_max_px: float,
+    pixel_size_assumed: bool,
+    dist: Sequence[float] | None = None,
+) -> dict:
     d: dict[str, Any] = {"name": name, "status": "ok", "error": None}
     d.update(cam.to_dict())
-    d["opencv_dist"] = (np.asarray(dist, dtype=float).ravel().tolist() if dist is not None
-                        else cam.to_opencv()[1].tolist())
+    d["opencv_dist"] = (
+        np.asarray(dist, dtype=float).ravel().tolist() if dist is not None else cam.to_opencv()[1].tolist()
+    )
     d.update({"source": source, "fit_max_px": float(fit_max_px), "pixel_size_assumed": bool(pixel_size_assumed)})
     return d
 
@@ -322,9 +359,12 @@ def imported_result(cameras: Sequence[Mapping]) -> dict:
         d.setdefault("std", {})
         d["blender_matrix_world"] = blender_matrix_world_from_cv(cam.R_cam_world, cam.t_cam_world_m).tolist()
         cams.append(d)
-    return {"format": RESULT_FORMAT, "cameras": cams, "placements": [],
-            "summary": {"cameras_ok": len(cams), "cameras_failed": 0, "rms_px": None, "time_s": 0.0,
-                        "solver": "imported"}}
+    return {
+        "format": RESULT_FORMAT,
+        "cameras": cams,
+        "placements": [],
+        "summary": {"cameras_ok": len(cams), "cameras_failed": 0, "rms_px": None, "time_s": 0.0, "solver": "imported"},
+    }
 
 
 # ----------------------------------------------------------------------------- OpenCV YAML
@@ -368,17 +408,19 @@ def export_opencv_yaml(result: Mapping | str | Path, path) -> Path:
     entries = {c.get("name"): c for c in data["cameras"] if isinstance(c, Mapping) and c.get("status") == "ok"}
     fs = cv2.FileStorage(".yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
     fs.write("format", OPENCV_YAML_FORMAT)
-    fs.writeComment(" Domino Grid cameras. World: metres, floor z = 0, +Z up. Camera frame: OpenCV "
-                    "(x right, y down, z forward); p_cam = R p_world + t. Pixels: (0,0) = centre of the "
-                    "top-left pixel (cv2.projectPoints' convention). dist = k1 k2 p1 p2 k3, the best fit of "
-                    "Tsai's radial model (exact Tsai in the tsai_* nodes).")
+    fs.writeComment(
+        " Domino Grid cameras. World: metres, floor z = 0, +Z up. Camera frame: OpenCV "
+        "(x right, y down, z forward); p_cam = R p_world + t. Pixels: (0,0) = centre of the "
+        "top-left pixel (cv2.projectPoints' convention). dist = k1 k2 p1 p2 k3, the best fit of "
+        "Tsai's radial model (exact Tsai in the tsai_* nodes)."
+    )
     fs.write("pixel_convention", "(0,0) = centre of the top-left pixel")
     fs.startWriteStruct("cameras", cv2.FileNode_SEQ)
     for name, cam in cams.items():
         entry = entries[name]
         dist = _result_dist(entry, cam)
         dist5 = np.zeros(5)
-        dist5[:min(5, dist.size)] = dist[:5]
+        dist5[: min(5, dist.size)] = dist[:5]
         fs.startWriteStruct("", cv2.FileNode_MAP)
         fs.write("name", name)
         _write_seq(fs, "image_size", [int(v) for v in cam.image_size_wh])
@@ -431,8 +473,11 @@ def _node_mat(node, shown: str, where: str, shape: tuple[int, ...], *, required:
         raise InputError(f"must be an opencv-matrix of shape {'x'.join(map(str, shape))}", path=shown, field=where)
     m = np.asarray(m, dtype=float)
     if m.size != int(np.prod(shape)) or not np.all(np.isfinite(m)):
-        raise InputError(f"must hold {int(np.prod(shape))} finite numbers ({'x'.join(map(str, shape))}), "
-                         f"got shape {m.shape}", path=shown, field=where)
+        raise InputError(
+            f"must hold {int(np.prod(shape))} finite numbers ({'x'.join(map(str, shape))}), got shape {m.shape}",
+            path=shown,
+            field=where,
+        )
     return m.reshape(shape)
 
 
@@ -500,16 +545,21 @@ def import_opencv_yaml(path, *, pixel_size_mm=None) -> list[dict]:
         opened = fs.isOpened()
     except (cv2.error, SystemError) as exc:
         msg = str(exc.__cause__ or exc).strip().splitlines()[-1] if str(exc.__cause__ or exc).strip() else "parse error"
-        raise InputError(f"not a valid OpenCV YAML/XML file ({msg[:160]}): export it again with "
-                         "export_opencv_yaml", path=shown) from None
+        raise InputError(
+            f"not a valid OpenCV YAML/XML file ({msg[:160]}): export it again with export_opencv_yaml", path=shown
+        ) from None
     if not opened:
-        raise InputError("not an OpenCV YAML/XML file (it must start with '%YAML:1.0' or '%YAML 1.2' or <?xml>)",
-                         path=shown)
+        raise InputError(
+            "not an OpenCV YAML/XML file (it must start with '%YAML:1.0' or '%YAML 1.2' or <?xml>)", path=shown
+        )
     try:
         root = fs.getNode("cameras")
         if root.empty() or root.isNone() or not root.isSeq():
-            raise InputError("is missing or not a list: expected a 'cameras' sequence of camera maps "
-                             "(see export_opencv_yaml)", path=shown, field="cameras")
+            raise InputError(
+                "is missing or not a list: expected a 'cameras' sequence of camera maps (see export_opencv_yaml)",
+                path=shown,
+                field="cameras",
+            )
         out = []
         seen: set[str] = set()
         for i in range(root.size()):
@@ -522,24 +572,32 @@ def import_opencv_yaml(path, *, pixel_size_mm=None) -> list[dict]:
             if not name:
                 raise InputError("is missing: every camera needs a name", path=shown, field=f"{where}.name")
             if name in seen:
-                raise InputError(f"{name!r} is used twice: camera names must be unique", path=shown,
-                                 field=f"{where}.name")
+                raise InputError(
+                    f"{name!r} is used twice: camera names must be unique", path=shown, field=f"{where}.name"
+                )
             seen.add(name)
             size = _node_numbers(node.getNode("image_size"), shown, f"{where}.image_size", 2)
             if any(v <= 0 or not float(v).is_integer() for v in size):
-                raise InputError(f"must be whole positive pixel counts [W, H], got {list(size)}", path=shown,
-                                 field=f"{where}.image_size")
+                raise InputError(
+                    f"must be whole positive pixel counts [W, H], got {list(size)}",
+                    path=shown,
+                    field=f"{where}.image_size",
+                )
             size_wh = (int(size[0]), int(size[1]))
             K = _node_mat(node.getNode("K"), shown, f"{where}.K", (3, 3))
             dist_node = node.getNode("dist")
             dist = np.zeros(5)
             if not (dist_node.empty() or dist_node.isNone()):
                 m = dist_node.mat() if dist_node.isMap() else None
-                dv = np.asarray(m if m is not None else [dist_node.at(k).real() for k in range(dist_node.size())],
-                                dtype=float).ravel()
+                dv = np.asarray(
+                    m if m is not None else [dist_node.at(k).real() for k in range(dist_node.size())], dtype=float
+                ).ravel()
                 if dv.size not in (4, 5, 8) or not np.all(np.isfinite(dv)):
-                    raise InputError(f"must hold 4, 5 or 8 finite OpenCV coefficients, got {dv.size}",
-                                     path=shown, field=f"{where}.dist")
+                    raise InputError(
+                        f"must hold 4, 5 or 8 finite OpenCV coefficients, got {dv.size}",
+                        path=shown,
+                        field=f"{where}.dist",
+                    )
                 dist = dv
             R = _node_mat(node.getNode("R"), shown, f"{where}.R", (3, 3), required=False)
             if R is None:
@@ -562,8 +620,16 @@ def _yaml_camera(node, shown, where, name, size_wh, K, dist, R, t, pixel_size_mm
         sx = _node_real(node.getNode("tsai_sx"), shown, f"{where}.tsai_sx") or 1.0
         pix = _node_numbers(node.getNode("tsai_pixel_size_mm"), shown, f"{where}.tsai_pixel_size_mm", 2)
         try:
-            cam = TsaiCamera(f_mm=f_mm, kappa1_per_mm2=k1, principal_point_px=pp, sx=sx, pixel_size_mm=pix,
-                             image_size_wh=size_wh, R_cam_world=R, t_cam_world_m=t)
+            cam = TsaiCamera(
+                f_mm=f_mm,
+                kappa1_per_mm2=k1,
+                principal_point_px=pp,
+                sx=sx,
+                pixel_size_mm=pix,
+                image_size_wh=size_wh,
+                R_cam_world=R,
+                t_cam_world_m=t,
+            )
         except ValueError as exc:
             raise InputError(f"tsai_* nodes do not make a camera: {exc}", path=shown, field=where) from None
         if _agrees(cam.K_px, K):
@@ -573,8 +639,9 @@ def _yaml_camera(node, shown, where, name, size_wh, K, dist, R, t, pixel_size_mm
         cam, err = tsai_from_opencv(K, dist, size_wh, R, t, pixel_size_mm=pixel_size_mm)
     except ValueError as exc:
         raise InputError(str(exc), path=shown, field=f"{where}.K") from None
-    return _imported_entry(name, cam, source="opencv", fit_max_px=err, pixel_size_assumed=pixel_size_mm is None,
-                           dist=dist)
+    return _imported_entry(
+        name, cam, source="opencv", fit_max_px=err, pixel_size_assumed=pixel_size_mm is None, dist=dist
+    )
 
 
 # ----------------------------------------------------------------------------- COLMAP text
@@ -606,9 +673,13 @@ def quaternion_to_rotation(q_wxyz: Sequence[float]) -> np.ndarray:
     if q.size != 4 or not np.isfinite(n) or n < 1e-12:
         raise ValueError(f"not a quaternion: {q_wxyz!r}")
     w, x, y, z = q / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def colmap_image_name(name: str) -> str:
@@ -644,25 +715,32 @@ def export_colmap_text(result: Mapping | str | Path, out_dir, *, model: str = "O
     data, shown = _as_result(result)
     cams = result_cameras(data)
     _need_cameras(cams, data, shown)
-    cam_lines = ["# Camera list with one line of data per camera:",
-                 "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]",
-                 f"# Number of cameras: {len(cams)}",
-                 "# Written by Domino Grid. Principal point in COLMAP's convention ((0,0) = top-left corner "
-                 "of the image) = Domino's + 0.5 px.",
-                 "# Distortion: the pixel least-squares fit of Tsai's radial model; the exact Tsai camera is in "
-                 "the '# domino-tsai' line before each camera."]
-    img_lines = ["# Image list with two lines of data per image:",
-                 "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
-                 "#   POINTS2D[] as (X, Y, POINT3D_ID)",
-                 f"# Number of images: {len(cams)}, mean observations per image: 0"]
+    cam_lines = [
+        "# Camera list with one line of data per camera:",
+        "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]",
+        f"# Number of cameras: {len(cams)}",
+        "# Written by Domino Grid. Principal point in COLMAP's convention ((0,0) = top-left corner "
+        "of the image) = Domino's + 0.5 px.",
+        "# Distortion: the pixel least-squares fit of Tsai's radial model; the exact Tsai camera is in "
+        "the '# domino-tsai' line before each camera.",
+    ]
+    img_lines = [
+        "# Image list with two lines of data per image:",
+        "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
+        "#   POINTS2D[] as (X, Y, POINT3D_ID)",
+        f"# Number of images: {len(cams)}, mean observations per image: 0",
+    ]
     used_names: set[str] = set()
     for cid, (name, cam) in enumerate(cams.items(), start=1):
         fx, fy = cam.fx_px, cam.fy_px
         cx, cy = (v + COLMAP_PIXEL_OFFSET_PX for v in cam.principal_point_px)
         if model == "PINHOLE":
             if cam.kappa1_per_mm2 != 0.0:
-                raise InputError(f"camera {name!r} has kappa1 = {cam.kappa1_per_mm2:g} mm^-2: PINHOLE would drop "
-                                 "its distortion; export with model OPENCV", path=shown)
+                raise InputError(
+                    f"camera {name!r} has kappa1 = {cam.kappa1_per_mm2:g} mm^-2: PINHOLE would drop "
+                    "its distortion; export with model OPENCV",
+                    path=shown,
+                )
             params = [fx, fy, cx, cy]
             dist = np.zeros(5)
         elif model == "OPENCV":
@@ -672,28 +750,43 @@ def export_colmap_text(result: Mapping | str | Path, out_dir, *, model: str = "O
             dist = opencv_radial_fit(cam, 3)
             params = [fx, fy, cx, cy, dist[0], dist[1], 0.0, 0.0, dist[4], 0.0, 0.0, 0.0]
         fit_rms, fit_max = opencv_fit_error_px(cam, dist)
-        tsai = {"camera_id": cid, "name": name, "f_mm": cam.f_mm, "kappa1_per_mm2": cam.kappa1_per_mm2,
-                "principal_point_px": list(cam.principal_point_px), "sx": cam.sx,
-                "pixel_size_mm": list(cam.pixel_size_mm), "fit_max_px": fit_max}
+        tsai = {
+            "camera_id": cid,
+            "name": name,
+            "f_mm": cam.f_mm,
+            "kappa1_per_mm2": cam.kappa1_per_mm2,
+            "principal_point_px": list(cam.principal_point_px),
+            "sx": cam.sx,
+            "pixel_size_mm": list(cam.pixel_size_mm),
+            "fit_max_px": fit_max,
+        }
         cam_lines.append("# domino-tsai " + json.dumps(tsai))
         w, h = cam.image_size_wh
         cam_lines.append(" ".join([str(cid), model, str(w), str(h)] + [_g(v) for v in params]))
         image_name = colmap_image_name(name)
         if image_name in used_names:
-            raise InputError(f"cameras {name!r} and another one give the same COLMAP image name {image_name!r} "
-                             "(white space becomes '_'): rename one", path=shown)
+            raise InputError(
+                f"cameras {name!r} and another one give the same COLMAP image name {image_name!r} "
+                "(white space becomes '_'): rename one",
+                path=shown,
+            )
         used_names.add(image_name)
         q = rotation_to_quaternion(cam.R_cam_world)
-        img_lines.append(" ".join([str(cid)] + [_g(v) for v in q] + [_g(v) for v in cam.t_cam_world_m]
-                                  + [str(cid), image_name]))
+        img_lines.append(
+            " ".join([str(cid)] + [_g(v) for v in q] + [_g(v) for v in cam.t_cam_world_m] + [str(cid), image_name])
+        )
         img_lines.append("")
-    pts_lines = ["# 3D point list with one line of data per point:",
-                 "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)",
-                 "# Number of points: 0, mean track length: 0"]
+    pts_lines = [
+        "# 3D point list with one line of data per point:",
+        "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)",
+        "# Number of points: 0, mean track length: 0",
+    ]
     out = Path(out_dir)
-    return {"cameras": atomic_write_text(out / "cameras.txt", "\n".join(cam_lines) + "\n"),
-            "images": atomic_write_text(out / "images.txt", "\n".join(img_lines) + "\n"),
-            "points3D": atomic_write_text(out / "points3D.txt", "\n".join(pts_lines) + "\n")}
+    return {
+        "cameras": atomic_write_text(out / "cameras.txt", "\n".join(cam_lines) + "\n"),
+        "images": atomic_write_text(out / "images.txt", "\n".join(img_lines) + "\n"),
+        "points3D": atomic_write_text(out / "points3D.txt", "\n".join(pts_lines) + "\n"),
+    }
 
 
 def _read_text(path: Path) -> list[str]:
@@ -702,8 +795,11 @@ def _read_text(path: Path) -> list[str]:
     try:
         return path.read_text(encoding="utf-8").splitlines()
     except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file (is this the binary model? export it as text: "
-                         "colmap model_converter --output_type TXT)", path=str(path)) from None
+        raise InputError(
+            "not a UTF-8 text file (is this the binary model? export it as text: "
+            "colmap model_converter --output_type TXT)",
+            path=str(path),
+        ) from None
 
 
 def _numbers(items: Sequence[str], path: Path, line_no: int, what: str) -> list[float]:
@@ -759,28 +855,34 @@ def import_colmap_text(model_dir, *, pixel_size_mm=None) -> list[dict]:
         line = raw.strip()
         if line.startswith("# domino-tsai "):
             try:
-                note = json.loads(line[len("# domino-tsai "):])
+                note = json.loads(line[len("# domino-tsai ") :])
                 tsai_notes[int(note["camera_id"])] = note
             except (ValueError, KeyError, TypeError):
-                pass                                     # a damaged note only loses exactness
+                pass  # a damaged note only loses exactness
             continue
         if not line or line.startswith("#"):
             continue
         items = line.split()
         if len(items) < 4:
-            raise InputError(f"line {n}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {line!r}",
-                             path=str(cpath))
+            raise InputError(
+                f"line {n}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {line!r}", path=str(cpath)
+            )
         model = items[1]
         if model not in COLMAP_MODELS:
-            raise InputError(f"line {n}: camera model {model!r} is not supported; use one of "
-                             f"{', '.join(COLMAP_MODELS)}", path=str(cpath))
+            raise InputError(
+                f"line {n}: camera model {model!r} is not supported; use one of {', '.join(COLMAP_MODELS)}",
+                path=str(cpath),
+            )
         vals = _numbers([items[0], items[2], items[3]], cpath, n, "CAMERA_ID, WIDTH, HEIGHT")
         if not all(float(v).is_integer() and v > 0 for v in vals):
             raise InputError(f"line {n}: CAMERA_ID, WIDTH and HEIGHT must be positive whole numbers", path=str(cpath))
         params = _numbers(items[4:], cpath, n, "PARAMS")
         if len(params) != len(COLMAP_MODELS[model]):
-            raise InputError(f"line {n}: model {model} has {len(COLMAP_MODELS[model])} parameters "
-                             f"({', '.join(COLMAP_MODELS[model])}), got {len(params)}", path=str(cpath))
+            raise InputError(
+                f"line {n}: model {model} has {len(COLMAP_MODELS[model])} parameters "
+                f"({', '.join(COLMAP_MODELS[model])}), got {len(params)}",
+                path=str(cpath),
+            )
         cid = int(vals[0])
         if cid in intr:
             raise InputError(f"line {n}: CAMERA_ID {cid} is listed twice", path=str(cpath))
@@ -796,10 +898,11 @@ def import_colmap_text(model_dir, *, pixel_size_mm=None) -> list[dict]:
             continue
         n = k
         items = line.split()
-        k += 1                                           # the POINTS2D line that follows (may be empty)
+        k += 1  # the POINTS2D line that follows (may be empty)
         if len(items) < 10:
-            raise InputError(f"line {n}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {line!r}",
-                             path=str(ipath))
+            raise InputError(
+                f"line {n}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {line!r}", path=str(ipath)
+            )
         vals = _numbers(items[1:9], ipath, n, "QW QX QY QZ TX TY TZ CAMERA_ID")
         cid = vals[7]
         if not float(cid).is_integer() or int(cid) not in intr:
@@ -815,31 +918,36 @@ def import_colmap_text(model_dir, *, pixel_size_mm=None) -> list[dict]:
         t = np.array(vals[4:7])
         model, size_wh, params, cline = intr[int(cid)]
         K, dist = _colmap_intrinsics(model, params)
-        out.append(_colmap_camera(name, tsai_notes.get(int(cid)), size_wh, K, dist, R, t, pixel_size_mm,
-                                  cpath, cline))
+        out.append(_colmap_camera(name, tsai_notes.get(int(cid)), size_wh, K, dist, R, t, pixel_size_mm, cpath, cline))
     return out
 
 
 def _colmap_camera(name, note, size_wh, K, dist, R, t, pixel_size_mm, cpath, cline) -> dict:
     if note is not None:
         try:
-            cam = TsaiCamera(f_mm=note["f_mm"], kappa1_per_mm2=note["kappa1_per_mm2"],
-                             principal_point_px=note["principal_point_px"], sx=note["sx"],
-                             pixel_size_mm=note["pixel_size_mm"], image_size_wh=size_wh, R_cam_world=R,
-                             t_cam_world_m=t)
+            cam = TsaiCamera(
+                f_mm=note["f_mm"],
+                kappa1_per_mm2=note["kappa1_per_mm2"],
+                principal_point_px=note["principal_point_px"],
+                sx=note["sx"],
+                pixel_size_mm=note["pixel_size_mm"],
+                image_size_wh=size_wh,
+                R_cam_world=R,
+                t_cam_world_m=t,
+            )
         except (KeyError, TypeError, ValueError):
             cam = None
         note_name = note.get("name")
         if not isinstance(note_name, str) or colmap_image_name(note_name) != name:
-            note_name = name                             # the note belongs to another image of this camera
+            note_name = name  # the note belongs to another image of this camera
         if cam is not None and _agrees(cam.K_px, K):
-            return _imported_entry(note_name, cam, source="tsai", fit_max_px=0.0,
-                                   pixel_size_assumed=False, dist=dist)
+            return _imported_entry(note_name, cam, source="tsai", fit_max_px=0.0, pixel_size_assumed=False, dist=dist)
         if cam is not None:
             pixel_size_mm = pixel_size_mm or cam.pixel_size_mm
     try:
         cam, err = tsai_from_opencv(K, dist, size_wh, R, t, pixel_size_mm=pixel_size_mm)
     except ValueError as exc:
         raise InputError(f"line {cline}: {exc}", path=str(cpath)) from None
-    return _imported_entry(name, cam, source="opencv", fit_max_px=err, pixel_size_assumed=pixel_size_mm is None,
-                           dist=dist)
+    return _imported_entry(
+        name, cam, source="opencv", fit_max_px=err, pixel_size_assumed=pixel_size_mm is None, dist=dist
+    )

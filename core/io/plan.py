@@ -17,6 +17,7 @@ order and outlined in orange, lifted ones dashed red), the camera(s) to photogra
 floor footprint and grid outline, and a side panel listing what to lift, what to lay (kind, corner
 in metres, where the tile comes from) and what to photograph, plus a legend.
 """
+
 from __future__ import annotations
 
 import os
@@ -41,9 +42,15 @@ def plan_to_dict(plan: Plan) -> dict:
     for k, st in enumerate(plan.steps):
         prev = set(plan.steps[k - 1].placements) if k else set()
         lifted = sorted(prev - set(st.placements), key=lambda s: int(s[1:]))
-        steps.append({"step": st.step, "placements": list(st.placements),
-                      "moves": [{"placement": p, "from": f} for p, f in st.moves],
-                      "cameras": list(st.cameras), "lifted": lifted})
+        steps.append(
+            {
+                "step": st.step,
+                "placements": list(st.placements),
+                "moves": [{"placement": p, "from": f} for p, f in st.moves],
+                "cameras": list(st.cameras),
+                "lifted": lifted,
+            }
+        )
     t = plan.target
     return {
         "format": PLAN_FORMAT,
@@ -51,10 +58,22 @@ def plan_to_dict(plan: Plan) -> dict:
         "unplanned": [{"name": n, "reason": r} for n, r in plan.unplanned],
         "moves_total": int(plan.moves_total),
         "carry_m_total": float(plan.carry_m_total),
-        "cameras": [{"name": c.name, "step": c.step, "rows": c.grid.rows, "cols": c.grid.cols, "n_dots": c.n_dots,
-                     "image_spread": round(c.quality, 4)} for c in plan.cameras],
-        "lattice": {"origin_m": _r(plan.lattice.origin_m), "yaw_deg": plan.lattice.yaw_deg,
-                    "pitch_m": [t.pitch_length_m, t.pitch_width_m]},
+        "cameras": [
+            {
+                "name": c.name,
+                "step": c.step,
+                "rows": c.grid.rows,
+                "cols": c.grid.cols,
+                "n_dots": c.n_dots,
+                "image_spread": round(c.quality, 4),
+            }
+            for c in plan.cameras
+        ],
+        "lattice": {
+            "origin_m": _r(plan.lattice.origin_m),
+            "yaw_deg": plan.lattice.yaw_deg,
+            "pitch_m": [t.pitch_length_m, t.pitch_width_m],
+        },
         "warnings": list(plan.warnings),
         "stats": dict(plan.stats),
     }
@@ -66,22 +85,50 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
     cams = []
     for c in plan.cameras:
         sc = site.camera(c.name)
-        d = {"name": c.name, "image_size_px": list(sc.image_size_px), "pixel_size_mm": list(sc.pixel_size_mm),
-             "focal_length_mm": sc.focal_length_mm, "principal_point_px": list(sc.principal_point_or_centre_px),
-             "step": c.step, "grid": {"rows": c.grid.rows, "cols": c.grid.cols, "origin_m": _r(c.grid.origin_m, 6),
-                                      "row_step_m": _r(c.grid.row_step_m, 6),
-                                      "col_step_m": _r(c.grid.col_step_m, 6)},
-             "position_hint_m": _r(c.position_hint_m, 4),
-             "look_at_m": _r(sc.look_at_m, 4), "roll_deg": sc.roll_deg}   # the planned aim, for `predict`
+        d = {
+            "name": c.name,
+            "image_size_px": list(sc.image_size_px),
+            "pixel_size_mm": list(sc.pixel_size_mm),
+            "focal_length_mm": sc.focal_length_mm,
+            "principal_point_px": list(sc.principal_point_or_centre_px),
+            "step": c.step,
+            "grid": {
+                "rows": c.grid.rows,
+                "cols": c.grid.cols,
+                "origin_m": _r(c.grid.origin_m, 6),
+                "row_step_m": _r(c.grid.row_step_m, 6),
+                "col_step_m": _r(c.grid.col_step_m, 6),
+            },
+            "position_hint_m": _r(c.position_hint_m, 4),
+            "look_at_m": _r(sc.look_at_m, 4),
+            "roll_deg": sc.roll_deg,
+        }  # the planned aim, for `predict`
         cams.append(d)
-    pls = [{"id": p.id, "kind": p.kind, "corner_m": _r(p.corner_m, 6), "yaw_deg": p.yaw_deg, "steps": list(p.steps),
-            "adjoins": list(p.adjoins), "surveyed": bool(p.surveyed),
+    pls = [
+        {
+            "id": p.id,
+            "kind": p.kind,
+            "corner_m": _r(p.corner_m, 6),
+            "yaw_deg": p.yaw_deg,
+            "steps": list(p.steps),
+            "adjoins": list(p.adjoins),
+            "surveyed": bool(p.surveyed),
             "sigma_m": 0.0012 if p.sigma_m is None else p.sigma_m,
-            "sigma_yaw_deg": 0.05 if p.sigma_yaw_deg is None else p.sigma_yaw_deg} for p in plan.placements]
-    return {"format": SURVEY_FORMAT,
-            "target": {"tile_length_m": t.tile_length_m, "tile_width_m": t.tile_width_m, "dot_size_m": t.dot_size_m,
-                       "dot_polarity": t.dot_polarity},
-            "cameras": cams, "placements": pls}
+            "sigma_yaw_deg": 0.05 if p.sigma_yaw_deg is None else p.sigma_yaw_deg,
+        }
+        for p in plan.placements
+    ]
+    return {
+        "format": SURVEY_FORMAT,
+        "target": {
+            "tile_length_m": t.tile_length_m,
+            "tile_width_m": t.tile_width_m,
+            "dot_size_m": t.dot_size_m,
+            "dot_polarity": t.dot_polarity,
+        },
+        "cameras": cams,
+        "placements": pls,
+    }
 
 
 def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, int, GridSpec]], list[Placement]]:
@@ -89,15 +136,30 @@ def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, in
     t = d["target"]
     target = DominoTarget(t["tile_length_m"], t["tile_width_m"], t["dot_size_m"], t.get("dot_polarity", "light"))
     cams = [(c["name"], int(c["step"]), GridSpec(**c["grid"])) for c in d["cameras"]]
-    pls = [Placement(id=p["id"], kind=p["kind"], corner_m=p["corner_m"], yaw_deg=p["yaw_deg"], steps=p["steps"],
-                     adjoins=p["adjoins"], surveyed=p["surveyed"], sigma_m=p["sigma_m"],
-                     sigma_yaw_deg=p["sigma_yaw_deg"]) for p in d["placements"]]
+    pls = [
+        Placement(
+            id=p["id"],
+            kind=p["kind"],
+            corner_m=p["corner_m"],
+            yaw_deg=p["yaw_deg"],
+            steps=p["steps"],
+            adjoins=p["adjoins"],
+            surveyed=p["surveyed"],
+            sigma_m=p["sigma_m"],
+            sigma_yaw_deg=p["sigma_yaw_deg"],
+        )
+        for p in d["placements"]
+    ]
     return target, cams, pls
 
 
 # ----------------------------------------------------------------------------- crew sheets
-_KIND_BGR = {"dotted": (40, 40, 40), "blank": (150, 150, 150), "half_length": (120, 170, 200),
-             "half_width": (120, 170, 200)}
+_KIND_BGR = {
+    "dotted": (40, 40, 40),
+    "blank": (150, 150, 150),
+    "half_length": (120, 170, 200),
+    "half_width": (120, 170, 200),
+}
 _NEW_BGR = (0, 140, 255)
 _LIFT_BGR = (40, 40, 230)
 _SURVEY_BGR = (160, 0, 120)
@@ -122,8 +184,7 @@ class _Canvas:
 
     def px(self, xy) -> np.ndarray:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return np.column_stack([(xy[:, 0] - self.lo[0]) * self.ppm,
-                                self.top + (self.hi[1] - xy[:, 1]) * self.ppm])
+        return np.column_stack([(xy[:, 0] - self.lo[0]) * self.ppm, self.top + (self.hi[1] - xy[:, 1]) * self.ppm])
 
     def ipx(self, xy) -> np.ndarray:
         return np.round(self.px(xy)).astype(np.int32)
@@ -141,8 +202,12 @@ def _base_image(site: Site, cv: _Canvas):
             # world -> floorplan px is u = u0 + x ppm_f, v = v0 - y ppm_f; sheet px = (x - lo) ppm, top + (hi - y) ppm
             f = site.floorplan
             s = cv.ppm / f.pixels_per_m
-            M = np.array([[s, 0.0, -s * f.origin_px[0] - cv.lo[0] * cv.ppm],
-                          [0.0, s, cv.top + cv.hi[1] * cv.ppm - s * f.origin_px[1]]])
+            M = np.array(
+                [
+                    [s, 0.0, -s * f.origin_px[0] - cv.lo[0] * cv.ppm],
+                    [0.0, s, cv.top + cv.hi[1] * cv.ppm - s * f.origin_px[1]],
+                ]
+            )
             warped = cv2.warpAffine(fp, M, (cv.W, cv.H), flags=cv2.INTER_LINEAR, borderValue=(255, 255, 255))
             mask = np.zeros((cv.H, cv.W), np.uint8)
             cv2.fillPoly(mask, [cv.ipx(site.floor_m)], 255)
@@ -152,7 +217,7 @@ def _base_image(site: Site, cv: _Canvas):
     for a, b in site.walls_m:
         p = cv.ipx([a, b])
         cv2.line(img, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), (0, 0, 0), 4, cv2.LINE_AA)
-    img[:, cv.w_plan:] = 255
+    img[:, cv.w_plan :] = 255
     return img
 
 
@@ -186,8 +251,9 @@ def _text(img, s, org, scale=0.5, colour=(0, 0, 0), thick=1):
     cv2.putText(img, s, (int(org[0]), int(org[1])), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thick, cv2.LINE_AA)
 
 
-def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None = None,
-                      min_px_per_m: float = 60.0) -> np.ndarray:
+def render_crew_sheet(
+    site: Site, plan: Plan, step: int, footprints: dict | None = None, min_px_per_m: float = 60.0
+) -> np.ndarray:
     """The crew sheet of one step (BGR uint8; see the module docstring).
 
     Args:
@@ -255,8 +321,14 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
         h = target.dot_size_m
         u = cs / np.linalg.norm(cs) * h
         v = rs / np.linalg.norm(rs) * h
-        quad = np.array([o - u - v, o + (g.cols - 1) * cs + u - v, o + (g.cols - 1) * cs + (g.rows - 1) * rs + u + v,
-                         o + (g.rows - 1) * rs - u + v])
+        quad = np.array(
+            [
+                o - u - v,
+                o + (g.cols - 1) * cs + u - v,
+                o + (g.cols - 1) * cs + (g.rows - 1) * rs + u + v,
+                o + (g.rows - 1) * rs - u + v,
+            ]
+        )
         cv2.polylines(img, [cv.ipx(quad)], True, _GRID_BGR, 2, cv2.LINE_AA)
         sc = site.camera(name)
         p = cv.px(np.array(sc.position_m[:2]))[0]
@@ -273,8 +345,9 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
         cv2.circle(img, (int(p[0]), int(p[1])), 3, (150, 150, 150), -1, cv2.LINE_AA)
     # title and panel
     n = len(plan.steps)
-    title = f"Step {step} ({step + 1} of {n}): " + (f"photograph {', '.join(st.cameras)}" if st.cameras else
-                                           "transit (no photo): leapfrog the tiles")
+    title = f"Step {step} ({step + 1} of {n}): " + (
+        f"photograph {', '.join(st.cameras)}" if st.cameras else "transit (no photo): leapfrog the tiles"
+    )
     _text(img, title, (10, 32), 0.75, (0, 0, 0), 2)
     x0, y = cv.w_plan + 15, 70
     lines: list[tuple[str, tuple]] = []
@@ -291,27 +364,42 @@ def render_crew_sheet(site: Site, plan: Plan, step: int, footprints: dict | None
             adj = f", against {','.join(p.adjoins[:2])}" if p.adjoins else ""
             lines.append((f"   {k + 1}. {pid} {p.kind} corner ({c[0]:.3f}, {c[1]:.3f}) m, {frm}{adj}", (0, 0, 0)))
             if p.surveyed:
-                lines.append((f"      SURVEY {pid}: measure its corner from the walls (+-{p.sigma_m * 1000:.0f} mm) "
-                              "into survey.json", _SURVEY_BGR))
+                lines.append(
+                    (
+                        f"      SURVEY {pid}: measure its corner from the walls (+-{p.sigma_m * 1000:.0f} mm) "
+                        "into survey.json",
+                        _SURVEY_BGR,
+                    )
+                )
     if st.cameras:
         lines.append(("Photograph:", _CAM_BGR))
         for name in st.cameras:
             g = planned[name].grid
-            lines.append((f"   {name}: {g.rows} x {g.cols} = {g.n_points} dots, dot (0,0) at "
-                          f"({g.origin_m[0]:.3f}, {g.origin_m[1]:.3f}) m", (0, 0, 0)))
+            lines.append(
+                (
+                    f"   {name}: {g.rows} x {g.cols} = {g.n_points} dots, dot (0,0) at "
+                    f"({g.origin_m[0]:.3f}, {g.origin_m[1]:.3f}) m",
+                    (0, 0, 0),
+                )
+            )
     max_lines = (cv.H - 260 - y) // 19
     if len(lines) > max_lines:
-        lines = lines[:max_lines - 1] + [(f"   ... {len(lines) - max_lines + 1} more lines in plan.json", (0, 0, 0))]
+        lines = lines[: max_lines - 1] + [(f"   ... {len(lines) - max_lines + 1} more lines in plan.json", (0, 0, 0))]
     for s, col in lines:
         _text(img, s, (x0, y), 0.42, col, 1)
         y += 19
     if window is not None:
         _overview(img, site, plan, step, window, (x0, cv.H - 250 - 200), (cv.panel - 30, 190))
     # legend
-    demo = [("dotted tile", _KIND_BGR["dotted"], None), ("blank tile", _KIND_BGR["blank"], None),
-            ("half tile", _KIND_BGR["half_length"], None), ("newly laid (number = order)", (238, 238, 238), _NEW_BGR),
-            ("lifted for this step", (255, 255, 255), _LIFT_BGR), ("camera footprint", (250, 215, 170), None),
-            ("camera grid", (255, 255, 255), _GRID_BGR)]
+    demo = [
+        ("dotted tile", _KIND_BGR["dotted"], None),
+        ("blank tile", _KIND_BGR["blank"], None),
+        ("half tile", _KIND_BGR["half_length"], None),
+        ("newly laid (number = order)", (238, 238, 238), _NEW_BGR),
+        ("lifted for this step", (255, 255, 255), _LIFT_BGR),
+        ("camera footprint", (250, 215, 170), None),
+        ("camera grid", (255, 255, 255), _GRID_BGR),
+    ]
     if any(p.surveyed for p in plan.placements):
         demo.append(("surveyed: measure its corner", (255, 255, 255), _SURVEY_BGR))
     y = cv.H - 230 - 24 * (len(demo) - 7)
@@ -338,8 +426,9 @@ def _overview(img, site: Site, plan: Plan, step: int, window, org, size) -> None
 
     def px(xy):
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return np.column_stack([org[0] + (xy[:, 0] - lo[0]) * s, org[1] + (hi[1] - xy[:, 1]) * s]).round().astype(
-            np.int32)
+        return (
+            np.column_stack([org[0] + (xy[:, 0] - lo[0]) * s, org[1] + (hi[1] - xy[:, 1]) * s]).round().astype(np.int32)
+        )
 
     cv2.fillPoly(img, [px(site.floor_m)], (238, 238, 238))
     for a, b in site.walls_m:
@@ -362,8 +451,9 @@ def _write_png(path: str, img: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def write_plan_outputs(site: Site, plan: Plan, out_dir, *, crew_sheets: bool = True, coverage=None,
-                       coverage_maps: bool = True) -> dict:
+def write_plan_outputs(
+    site: Site, plan: Plan, out_dir, *, crew_sheets: bool = True, coverage=None, coverage_maps: bool = True
+) -> dict:
     """Write plan.json, survey.json, crew sheets and coverage maps into ``out_dir``.
 
     Args:

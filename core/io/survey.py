@@ -4,6 +4,7 @@ Every reader validates the whole structure and raises one :class:`InputError` na
 file, the field (a JSON path such as ``cameras[3].grid.rows``) and what to change. Every
 writer is atomic: a temporary file in the destination folder, then ``os.replace``.
 """
+
 from __future__ import annotations
 
 import json
@@ -37,7 +38,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             os.fsync(f.fileno())
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)          # mkstemp makes 0600; give the usual file mode
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -95,15 +96,15 @@ def read_json(path, *, expected_format: str | None = None) -> dict:
     except UnicodeDecodeError:
         raise InputError("not a UTF-8 text file (expected JSON)", path=str(path)) from None
     except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}",
-                         path=str(path)) from None
+        raise InputError(f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}", path=str(path)) from None
     if not isinstance(data, dict):
         raise InputError("the top level must be a JSON object {...}", path=str(path))
     if expected_format is not None:
         fmt = data.get("format")
         if fmt != expected_format:
-            raise InputError(f"is {fmt!r}, expected {expected_format!r} (is this the right file?)",
-                             path=str(path), field="format")
+            raise InputError(
+                f"is {fmt!r}, expected {expected_format!r} (is this the right file?)", path=str(path), field="format"
+            )
     return data
 
 
@@ -126,8 +127,9 @@ class _Fields:
     def raw(self, key: str, default=None):
         return self.data.get(key, default)
 
-    def number(self, key: str, *, default=None, required: bool = False, positive: bool = False,
-               minimum: float | None = None) -> float | None:
+    def number(
+        self, key: str, *, default=None, required: bool = False, positive: bool = False, minimum: float | None = None
+    ) -> float | None:
         if not self.has(key):
             if required:
                 raise self.err(key, "is missing: give a number")
@@ -179,8 +181,11 @@ class _Fields:
                 raise self.err(key, f"is missing: give a list of {n} numbers")
             return default
         v = self.data[key]
-        if (not isinstance(v, list) or len(v) != n
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)):
+        if (
+            not isinstance(v, list)
+            or len(v) != n
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)
+        ):
             raise self.err(key, f"must be a list of {n} finite numbers, got {v!r}")
         if positive and any(x <= 0 for x in v):
             raise self.err(key, f"must be positive numbers, got {v!r}")
@@ -196,8 +201,11 @@ class _Fields:
         for i, p in enumerate(v):
             if p is None and allow_null:
                 continue
-            if (not isinstance(p, list) or len(p) != dim
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in p)):
+            if (
+                not isinstance(p, list)
+                or len(p) != dim
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in p)
+            ):
                 hint = " (use null for a dot that was not seen)" if allow_null else ""
                 raise self.err(f"{key}[{i}]", f"must be a list of {dim} finite numbers, got {p!r}{hint}")
             out[i] = p
@@ -232,13 +240,18 @@ def read_target(f: _Fields | None) -> DominoTarget:
     d = DominoTarget()
     if f is None:
         return d
-    t = DominoTarget(tile_length_m=f.number("tile_length_m", default=d.tile_length_m, positive=True),
-                     tile_width_m=f.number("tile_width_m", default=d.tile_width_m, positive=True),
-                     dot_size_m=f.number("dot_size_m", default=d.dot_size_m, positive=True),
-                     dot_polarity=f.string("dot_polarity", default=d.dot_polarity, choices=("light", "dark", "auto")))
+    t = DominoTarget(
+        tile_length_m=f.number("tile_length_m", default=d.tile_length_m, positive=True),
+        tile_width_m=f.number("tile_width_m", default=d.tile_width_m, positive=True),
+        dot_size_m=f.number("dot_size_m", default=d.dot_size_m, positive=True),
+        dot_polarity=f.string("dot_polarity", default=d.dot_polarity, choices=("light", "dark", "auto")),
+    )
     if t.dot_size_m >= min(t.pitch_length_m, t.pitch_width_m):
-        raise f.err("dot_size_m", f"{t.dot_size_m} m is not smaller than the dot pitch "
-                                  f"({min(t.pitch_length_m, t.pitch_width_m):.3f} m): dots would touch")
+        raise f.err(
+            "dot_size_m",
+            f"{t.dot_size_m} m is not smaller than the dot pitch "
+            f"({min(t.pitch_length_m, t.pitch_width_m):.3f} m): dots would touch",
+        )
     return t
 
 
@@ -291,10 +304,15 @@ class SurveyCamera:
         from ..geometry.transforms import look_at_cv
 
         R, t = look_at_cv(np.array(self.position_hint_m), np.array(self.look_at_m), self.roll_deg)
-        return TsaiCamera.from_pinhole(f_mm=self.focal_length_mm or 6.0, pixel_size_mm=self.pixel_size_mm,
-                                       image_size_wh=self.image_size_wh, R_cam_world=R, t_cam_world_m=t,
-                                       principal_point_px=self.principal_point_px,
-                                       kappa1_per_mm2=self.kappa1_per_mm2 or 0.0)
+        return TsaiCamera.from_pinhole(
+            f_mm=self.focal_length_mm or 6.0,
+            pixel_size_mm=self.pixel_size_mm,
+            image_size_wh=self.image_size_wh,
+            R_cam_world=R,
+            t_cam_world_m=t,
+            principal_point_px=self.principal_point_px,
+            kappa1_per_mm2=self.kappa1_per_mm2 or 0.0,
+        )
 
     @property
     def physical_camera_id(self) -> str:
@@ -354,9 +372,12 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: 
     if points_px is not None:
         n_world = grid.n_points if grid is not None else len(points_world)
         if len(points_px) != n_world:
-            raise f.err("points_px", f"has {len(points_px)} points but the "
-                                     f"{'grid has ' + str(grid.rows) + 'x' + str(grid.cols) if grid else 'world list has'}"
-                                     f" {n_world}: one point per dot, row-major, null for a dot not seen")
+            raise f.err(
+                "points_px",
+                f"has {len(points_px)} points but the "
+                f"{'grid has ' + str(grid.rows) + 'x' + str(grid.cols) if grid else 'world list has'}"
+                f" {n_world}: one point per dot, row-major, null for a dot not seen",
+            )
     if points_world is not None and image_rel is not None:
         raise f.err("points_world_m", "arbitrary world points need measured 'points_px', not an image")
     focal = f.number("focal_length_mm", positive=True)
@@ -365,23 +386,41 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: 
     hint = f.vector("position_hint_m", 3)
     left = f.vector("leftmost_dot", 2)
     if left is not None:
-        if grid is None or not all(float(x).is_integer() for x in left) or not (
-                0 <= left[0] < grid.rows and 0 <= left[1] < grid.cols):
+        if (
+            grid is None
+            or not all(float(x).is_integer() for x in left)
+            or not (0 <= left[0] < grid.rows and 0 <= left[1] < grid.cols)
+        ):
             raise f.err("leftmost_dot", f"must be a grid index [r, c] inside the grid, got {list(left)}")
         left = (int(left[0]), int(left[1]))
     return SurveyCamera(
-        name=name, image_size_wh=(int(size[0]), int(size[1])), pixel_size_mm=pix, image_path=image_path,
-        image_rel=image_rel, points_px=points_px, points_world_m=points_world, grid=grid, focal_length_mm=focal,
-        principal_point_px=pp, fit_principal_point=f.boolean("fit_principal_point"),
-        kappa1_per_mm2=f.number("kappa1_per_mm2"), step=step, position_hint_m=hint, leftmost_dot_rc=left,
-        camera_id=f.string("camera_id"), dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
-        look_at_m=f.vector("look_at_m", 3), roll_deg=f.number("roll_deg", default=0.0))
+        name=name,
+        image_size_wh=(int(size[0]), int(size[1])),
+        pixel_size_mm=pix,
+        image_path=image_path,
+        image_rel=image_rel,
+        points_px=points_px,
+        points_world_m=points_world,
+        grid=grid,
+        focal_length_mm=focal,
+        principal_point_px=pp,
+        fit_principal_point=f.boolean("fit_principal_point"),
+        kappa1_per_mm2=f.number("kappa1_per_mm2"),
+        step=step,
+        position_hint_m=hint,
+        leftmost_dot_rc=left,
+        camera_id=f.string("camera_id"),
+        dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
+        look_at_m=f.vector("look_at_m", 3),
+        roll_deg=f.number("roll_deg", default=0.0),
+    )
 
 
 def _read_placement(f: _Fields) -> Placement:
     steps_raw = f.raw("steps", [])
-    if not isinstance(steps_raw, list) or any(isinstance(s, bool) or not isinstance(s, int) or s < 0
-                                              for s in steps_raw):
+    if not isinstance(steps_raw, list) or any(
+        isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in steps_raw
+    ):
         raise f.err("steps", f"must be a list of step numbers (0, 1, 2 ...), got {steps_raw!r}")
     adj = f.raw("adjoins", [])
     if isinstance(adj, str):
@@ -391,14 +430,22 @@ def _read_placement(f: _Fields) -> Placement:
     surveyed = f.boolean("surveyed")
     sigma = f.number("sigma_m", positive=True)
     sigma_yaw = f.number("sigma_yaw_deg", positive=True)
-    return Placement(id=f.string("id", required=True), kind=f.string("kind", default="dotted", choices=TILE_KINDS),
-                     corner_m=f.vector("corner_m", 2, required=True), yaw_deg=f.number("yaw_deg", default=0.0),
-                     steps=tuple(steps_raw), adjoins=tuple(adj), surveyed=surveyed, sigma_m=sigma,
-                     sigma_yaw_deg=sigma_yaw)
+    return Placement(
+        id=f.string("id", required=True),
+        kind=f.string("kind", default="dotted", choices=TILE_KINDS),
+        corner_m=f.vector("corner_m", 2, required=True),
+        yaw_deg=f.number("yaw_deg", default=0.0),
+        steps=tuple(steps_raw),
+        adjoins=tuple(adj),
+        surveyed=surveyed,
+        sigma_m=sigma,
+        sigma_yaw_deg=sigma_yaw,
+    )
 
 
-def parse_survey(data: dict, *, path: str | None = None, check_files: bool = True,
-                 require_photos: bool = True) -> Survey:
+def parse_survey(
+    data: dict, *, path: str | None = None, check_files: bool = True, require_photos: bool = True
+) -> Survey:
     """Validate a survey dict (CONTRACT.md) into a :class:`Survey`.
 
     ``require_photos=False`` accepts planned cameras with neither ``image`` nor ``points_px``
@@ -410,8 +457,9 @@ def parse_survey(data: dict, *, path: str | None = None, check_files: bool = Tru
         raise root.err("format", f"is {data.get('format')!r}, expected {SURVEY_FORMAT!r}")
     base_dir = Path(path).resolve().parent if path else Path.cwd()
     target = read_target(root.obj("target"))
-    cams = [_read_camera(c, base_dir, check_files, require_photos)
-            for c in root.list_of_objects("cameras", required=True)]
+    cams = [
+        _read_camera(c, base_dir, check_files, require_photos) for c in root.list_of_objects("cameras", required=True)
+    ]
     if not cams:
         raise root.err("cameras", "is empty: list at least one camera")
     seen: set[str] = set()
@@ -437,15 +485,26 @@ def parse_survey(data: dict, *, path: str | None = None, check_files: bool = Tru
         steps = {s for p in placements for s in p.steps}
         for i, c in enumerate(cams):
             if c.grid is not None and c.step is None:
-                raise root.err(f"cameras[{i}].step", "is missing: with 'placements' every photo of a grid "
-                                                     "needs the leapfrog step it was taken in")
+                raise root.err(
+                    f"cameras[{i}].step",
+                    "is missing: with 'placements' every photo of a grid needs the leapfrog step it was taken in",
+                )
             if c.step is not None and c.grid is not None and c.step not in steps:
-                raise root.err(f"cameras[{i}].step", f"is {c.step}, but no placement lies on the floor in that "
-                                                     f"step (placements' steps: {sorted(steps)})")
+                raise root.err(
+                    f"cameras[{i}].step",
+                    f"is {c.step}, but no placement lies on the floor in that "
+                    f"step (placements' steps: {sorted(steps)})",
+                )
     sigma_px = root.number("sigma_px", positive=True)
     known = {"format", "target", "cameras", "placements", "sigma_px"}
-    return Survey(target=target, cameras=tuple(cams), placements=tuple(placements), path=path, sigma_px=sigma_px,
-                  extra={k: v for k, v in data.items() if k not in known})
+    return Survey(
+        target=target,
+        cameras=tuple(cams),
+        placements=tuple(placements),
+        path=path,
+        sigma_px=sigma_px,
+        extra={k: v for k, v in data.items() if k not in known},
+    )
 
 
 def load_survey(path, *, check_files: bool = True, require_photos: bool = True) -> Survey:
@@ -456,9 +515,15 @@ def load_survey(path, *, check_files: bool = True, require_photos: bool = True) 
 def survey_to_dict(survey: Survey) -> dict:
     """A survey as CONTRACT.md JSON (image paths as given, relative to the survey file)."""
     t = survey.target
-    out: dict[str, Any] = {"format": SURVEY_FORMAT,
-                           "target": {"tile_length_m": t.tile_length_m, "tile_width_m": t.tile_width_m,
-                                      "dot_size_m": t.dot_size_m, "dot_polarity": t.dot_polarity}}
+    out: dict[str, Any] = {
+        "format": SURVEY_FORMAT,
+        "target": {
+            "tile_length_m": t.tile_length_m,
+            "tile_width_m": t.tile_width_m,
+            "dot_size_m": t.dot_size_m,
+            "dot_polarity": t.dot_polarity,
+        },
+    }
     cams = []
     for c in survey.cameras:
         d: dict[str, Any] = {"name": c.name}
@@ -468,11 +533,17 @@ def survey_to_dict(survey: Survey) -> dict:
             d["points_px"] = [None if not np.all(np.isfinite(p)) else [float(p[0]), float(p[1])] for p in c.points_px]
         d["image_size_px"] = list(c.image_size_wh)
         d["pixel_size_mm"] = list(c.pixel_size_mm)
-        for key, val in (("focal_length_mm", c.focal_length_mm), ("principal_point_px", c.principal_point_px),
-                         ("kappa1_per_mm2", c.kappa1_per_mm2), ("step", c.step),
-                         ("position_hint_m", c.position_hint_m), ("leftmost_dot", c.leftmost_dot_rc),
-                         ("camera_id", c.camera_id), ("dot_polarity", c.dot_polarity),
-                         ("look_at_m", c.look_at_m)):
+        for key, val in (
+            ("focal_length_mm", c.focal_length_mm),
+            ("principal_point_px", c.principal_point_px),
+            ("kappa1_per_mm2", c.kappa1_per_mm2),
+            ("step", c.step),
+            ("position_hint_m", c.position_hint_m),
+            ("leftmost_dot", c.leftmost_dot_rc),
+            ("camera_id", c.camera_id),
+            ("dot_polarity", c.dot_polarity),
+            ("look_at_m", c.look_at_m),
+        ):
             if val is not None:
                 d[key] = list(val) if isinstance(val, tuple) else val
         if c.fit_principal_point:
@@ -494,8 +565,15 @@ def survey_to_dict(survey: Survey) -> dict:
 
 
 def placement_to_dict(p: Placement) -> dict:
-    d = {"id": p.id, "kind": p.kind, "corner_m": list(p.corner_m), "yaw_deg": p.yaw_deg, "steps": list(p.steps),
-         "adjoins": list(p.adjoins), "surveyed": p.surveyed}
+    d = {
+        "id": p.id,
+        "kind": p.kind,
+        "corner_m": list(p.corner_m),
+        "yaw_deg": p.yaw_deg,
+        "steps": list(p.steps),
+        "adjoins": list(p.adjoins),
+        "surveyed": p.surveyed,
+    }
     if p.sigma_m is not None:
         d["sigma_m"] = p.sigma_m
     if p.sigma_yaw_deg is not None:
@@ -520,7 +598,7 @@ def load_result(path) -> dict:
             c.vector("image_size_px", 2, required=True, positive=True)
             c.vector("principal_point_px", 2, required=True)
             R = c.raw("R_cam_world")
-            if (not isinstance(R, list) or len(R) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in R)):
+            if not isinstance(R, list) or len(R) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in R):
                 raise c.err("R_cam_world", "must be a 3x3 list of lists")
             c.vector("t_cam_world_m", 3, required=True)
     return data

@@ -27,6 +27,7 @@ largest y, "north up"), vectorised with numpy:
   grazing views (axis within ``grazing_warn_deg`` of the horizon) and views where the dots would
   image too small to find.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -41,11 +42,23 @@ from .layout import points_in_polygon
 #: (lower bound px/m, name) of the EN 62676-4 bands, ascending. Band index k >= 1 means
 #: density >= BAND_THRESHOLDS_PX_PER_M[k - 1]; 0 is below monitoring; -1 not seen.
 BAND_THRESHOLDS_PX_PER_M: tuple[float, ...] = (12.5, 25.0, 62.5, 125.0, 250.0)
-BAND_NAMES: tuple[str, ...] = ("below monitoring", "monitoring", "detection", "observation", "recognition",
-                               "identification")
+BAND_NAMES: tuple[str, ...] = (
+    "below monitoring",
+    "monitoring",
+    "detection",
+    "observation",
+    "recognition",
+    "identification",
+)
 #: RGB colour of each band index 0..5, then "not seen" (index -1) and "outside the floor".
-BAND_RGB: tuple[tuple[int, int, int], ...] = ((120, 120, 120), (70, 110, 220), (60, 190, 220), (90, 200, 90),
-                                              (250, 200, 40), (230, 60, 40))
+BAND_RGB: tuple[tuple[int, int, int], ...] = (
+    (120, 120, 120),
+    (70, 110, 220),
+    (60, 190, 220),
+    (90, 200, 90),
+    (250, 200, 40),
+    (230, 60, 40),
+)
 UNSEEN_RGB = (45, 45, 45)
 OUTSIDE_RGB = (255, 255, 255)
 
@@ -98,14 +111,16 @@ class FloorRaster:
     def world_to_rc(self, xy_m: np.ndarray) -> np.ndarray:
         """World XY (N, 2) -> fractional (col, row) (N, 2) in raster pixels (centre of cell (0,0) = (0, 0))."""
         xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
-        return np.column_stack([(xy[:, 0] - self.x0_m) / self.resolution_m - 0.5,
-                                (self.y1_m - xy[:, 1]) / self.resolution_m - 0.5])
+        return np.column_stack(
+            [(xy[:, 0] - self.x0_m) / self.resolution_m - 0.5, (self.y1_m - xy[:, 1]) / self.resolution_m - 0.5]
+        )
 
     def rc_to_world(self, colrow: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`world_to_rc`."""
         cr = np.asarray(colrow, dtype=float).reshape(-1, 2)
-        return np.column_stack([self.x0_m + (cr[:, 0] + 0.5) * self.resolution_m,
-                                self.y1_m - (cr[:, 1] + 0.5) * self.resolution_m])
+        return np.column_stack(
+            [self.x0_m + (cr[:, 0] + 0.5) * self.resolution_m, self.y1_m - (cr[:, 1] + 0.5) * self.resolution_m]
+        )
 
     @property
     def cell_area_m2(self) -> float:
@@ -113,8 +128,9 @@ class FloorRaster:
 
 
 # ----------------------------------------------------------------------------- geometry
-def occluded_by_walls(centre_m: np.ndarray, points_m: np.ndarray, walls_m: np.ndarray, wall_height_m: float,
-                      eps: float = 1e-9) -> np.ndarray:
+def occluded_by_walls(
+    centre_m: np.ndarray, points_m: np.ndarray, walls_m: np.ndarray, wall_height_m: float, eps: float = 1e-9
+) -> np.ndarray:
     """Which points are hidden from a camera centre by walls.
 
     A wall is the vertical rectangle over its segment AB from z = 0 to ``wall_height_m``. The
@@ -166,8 +182,11 @@ def _occluded_tiled(c, p, walls, wall_height_m, eps, tile_m: float = 2.0) -> np.
         hi = np.maximum(q[:, :2].max(axis=0), c[:2])
         keep = np.all((whi >= lo - 1e-9) & (wlo <= hi + 1e-9), axis=1)
         if keep.any():
-            hidden[g] = occluded_by_walls(c, q, walls[keep], wall_height_m, eps) if keep.sum() <= 8 or len(q) <= 64 \
+            hidden[g] = (
+                occluded_by_walls(c, q, walls[keep], wall_height_m, eps)
+                if keep.sum() <= 8 or len(q) <= 64
                 else _occluded_loop(c, q, walls[keep], wall_height_m, eps)
+            )
     return hidden
 
 
@@ -182,8 +201,7 @@ def _occluded_loop(c, p, walls, wall_height_m, eps) -> np.ndarray:
             t = (wx * ey - wy * ex) / den
             s = (wx * dy - wy * dx) / den
         z = c[2] + t * (p[:, 2] - c[2])
-        hidden |= (np.abs(den) > 1e-15) & (t > eps) & (t < 1.0 - 1e-7) & (s >= 0.0) & (s <= 1.0) \
-            & (z <= wall_height_m)
+        hidden |= (np.abs(den) > 1e-15) & (t > eps) & (t < 1.0 - 1e-7) & (s >= 0.0) & (s <= 1.0) & (z <= wall_height_m)
     return hidden
 
 
@@ -195,8 +213,12 @@ def in_image(camera: TsaiCamera, uv_px: np.ndarray, margin_px: float = 0.0) -> n
     uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
     w, h = camera.image_size_wh
     with np.errstate(invalid="ignore"):
-        return ((uv[:, 0] >= -0.5 + margin_px) & (uv[:, 0] <= w - 0.5 - margin_px)
-                & (uv[:, 1] >= -0.5 + margin_px) & (uv[:, 1] <= h - 0.5 - margin_px))
+        return (
+            (uv[:, 0] >= -0.5 + margin_px)
+            & (uv[:, 0] <= w - 0.5 - margin_px)
+            & (uv[:, 1] >= -0.5 + margin_px)
+            & (uv[:, 1] <= h - 0.5 - margin_px)
+        )
 
 
 def image_border_on_floor_m(camera: TsaiCamera, n_per_side: int = 32, max_range_m: float = 100.0) -> np.ndarray:
@@ -212,11 +234,14 @@ def image_border_on_floor_m(camera: TsaiCamera, n_per_side: int = 32, max_range_
     w, h = camera.image_size_wh
     t = np.linspace(0.0, 1.0, n_per_side, endpoint=False)
     u0, u1, v0, v1 = -0.5, w - 0.5, -0.5, h - 0.5
-    border = np.concatenate([
-        np.column_stack([u0 + t * (u1 - u0), np.full_like(t, v0)]),
-        np.column_stack([np.full_like(t, u1), v0 + t * (v1 - v0)]),
-        np.column_stack([u1 - t * (u1 - u0), np.full_like(t, v1)]),
-        np.column_stack([np.full_like(t, u0), v1 - t * (v1 - v0)])])
+    border = np.concatenate(
+        [
+            np.column_stack([u0 + t * (u1 - u0), np.full_like(t, v0)]),
+            np.column_stack([np.full_like(t, u1), v0 + t * (v1 - v0)]),
+            np.column_stack([u1 - t * (u1 - u0), np.full_like(t, v1)]),
+            np.column_stack([np.full_like(t, u0), v1 - t * (v1 - v0)]),
+        ]
+    )
     c = camera.position_m
     d = camera.pixel_rays_world(border)
     hit = camera.backproject_to_plane(border, 0.0)[:, :2]
@@ -233,7 +258,7 @@ def _horizontal_perp(camera: TsaiCamera, points_m: np.ndarray) -> np.ndarray:
     r = points_m - c
     e = np.column_stack([-r[:, 1], r[:, 0], np.zeros(len(r))])
     n = np.linalg.norm(e, axis=1)
-    xa = camera.R_cam_world[0].copy()        # camera x axis in the world, for points right below it
+    xa = camera.R_cam_world[0].copy()  # camera x axis in the world, for points right below it
     xa[2] = 0.0
     xa = xa / max(np.linalg.norm(xa), 1e-12)
     small = n < 1e-9
@@ -242,8 +267,9 @@ def _horizontal_perp(camera: TsaiCamera, points_m: np.ndarray) -> np.ndarray:
     return e / n[:, None]
 
 
-def pixel_density_px_per_m(camera: TsaiCamera, points_m: np.ndarray, definition: str = "en62676",
-                           delta_m: float = 1e-3) -> np.ndarray:
+def pixel_density_px_per_m(
+    camera: TsaiCamera, points_m: np.ndarray, definition: str = "en62676", delta_m: float = 1e-3
+) -> np.ndarray:
     """Pixel density (N,) at world points (N, 3) (see the module docstring for the definitions).
 
     Central differences of :meth:`TsaiCamera.project` with step ``delta_m``; NaN where a sample
@@ -294,7 +320,7 @@ class BlindSpot:
 
     area_m2: float
     centroid_m: tuple[float, float]
-    bbox_m: tuple[float, float, float, float]   # xmin, ymin, xmax, ymax
+    bbox_m: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax
 
 
 @dataclass(frozen=True, eq=False)
@@ -367,13 +393,23 @@ class CoverageResult:
         floor_area = float(self.raster.inside.sum()) * self.raster.cell_area_m2
         seen = float(np.sum((self.overlap_count > 0) & self.raster.inside)) * self.raster.cell_area_m2
         return {
-            "definition": self.definition, "resolution_m": self.raster.resolution_m,
-            "floor_area_m2": round(floor_area, 3), "seen_area_m2": round(seen, 3),
+            "definition": self.definition,
+            "resolution_m": self.raster.resolution_m,
+            "floor_area_m2": round(floor_area, 3),
+            "seen_area_m2": round(seen, 3),
             "band_area_m2": {k: round(v, 3) for k, v in self.band_area_m2().items()},
-            "cameras": [{"name": c.name, "area_m2": round(c.area_m2, 3),
-                         "nadir_angle_deg": round(c.nadir_angle_deg, 2)} for c in self.cameras],
-            "blind_spots": [{"area_m2": round(b.area_m2, 3), "centroid_m": [round(x, 3) for x in b.centroid_m],
-                             "bbox_m": [round(x, 3) for x in b.bbox_m]} for b in self.blind_spots],
+            "cameras": [
+                {"name": c.name, "area_m2": round(c.area_m2, 3), "nadir_angle_deg": round(c.nadir_angle_deg, 2)}
+                for c in self.cameras
+            ],
+            "blind_spots": [
+                {
+                    "area_m2": round(b.area_m2, 3),
+                    "centroid_m": [round(x, 3) for x in b.centroid_m],
+                    "bbox_m": [round(x, 3) for x in b.bbox_m],
+                }
+                for b in self.blind_spots
+            ],
             "warnings": [{"camera": w.camera, "kind": w.kind, "message": w.message} for w in self.warnings],
         }
 
@@ -397,9 +433,17 @@ def _contours_world(mask: np.ndarray, raster: FloorRaster, r0: int, c0: int, min
     return tuple(out)
 
 
-def camera_coverage(name: str, camera: TsaiCamera, raster: FloorRaster, walls_m: np.ndarray,
-                    wall_height_m: float, *, definition: str = "en62676", target_height_m: float = 0.0,
-                    margin_px: float = 0.0) -> CameraCoverage:
+def camera_coverage(
+    name: str,
+    camera: TsaiCamera,
+    raster: FloorRaster,
+    walls_m: np.ndarray,
+    wall_height_m: float,
+    *,
+    definition: str = "en62676",
+    target_height_m: float = 0.0,
+    margin_px: float = 0.0,
+) -> CameraCoverage:
     """Visibility and density of one camera on the raster (see the module docstring)."""
     diag = float(np.hypot(raster.shape[0], raster.shape[1]) * raster.resolution_m)
     c = camera.position_m
@@ -429,13 +473,29 @@ def camera_coverage(name: str, camera: TsaiCamera, raster: FloorRaster, walls_m:
         q[:, 2] = target_height_m
         dens.ravel()[idx] = pixel_density_px_per_m(camera, q, definition)
     area = float(vis.sum()) * raster.cell_area_m2
-    return CameraCoverage(name=name, rows=rows, cols=cols, visible=vis, density_px_per_m=dens, area_m2=area,
-                          footprints_m=_contours_world(vis, raster, r_lo, c_lo), nadir_angle_deg=nadir_angle_deg(camera))
+    return CameraCoverage(
+        name=name,
+        rows=rows,
+        cols=cols,
+        visible=vis,
+        density_px_per_m=dens,
+        area_m2=area,
+        footprints_m=_contours_world(vis, raster, r_lo, c_lo),
+        nadir_angle_deg=nadir_angle_deg(camera),
+    )
 
 
-def camera_warnings(name: str, camera: TsaiCamera, cov: CameraCoverage | None = None,
-                    raster: FloorRaster | None = None, *, dot_size_m: float = 0.216, nadir_warn_deg: float = 30.0,
-                    grazing_warn_deg: float = 15.0, min_dot_px: float = 5.0) -> list[CoverageWarning]:
+def camera_warnings(
+    name: str,
+    camera: TsaiCamera,
+    cov: CameraCoverage | None = None,
+    raster: FloorRaster | None = None,
+    *,
+    dot_size_m: float = 0.216,
+    nadir_warn_deg: float = 30.0,
+    grazing_warn_deg: float = 15.0,
+    min_dot_px: float = 5.0,
+) -> list[CoverageWarning]:
     """Warnings for views that make Tsai's coplanar calibration ill-conditioned or the dots unfindable.
 
     Tsai's coplanar method degenerates as the calibration plane becomes parallel to the image plane
@@ -446,22 +506,42 @@ def camera_warnings(name: str, camera: TsaiCamera, cov: CameraCoverage | None = 
     out = []
     nad = nadir_angle_deg(camera)
     if nad < nadir_warn_deg:
-        out.append(CoverageWarning(name, "near_nadir",
-                                   f"optical axis {nad:.0f} deg from straight down: the floor is nearly parallel "
-                                   f"to the image plane, which makes Tsai's coplanar solution ill-conditioned; tilt "
-                                   f"the camera to at least {nadir_warn_deg:.0f} deg from the vertical"))
+        out.append(
+            CoverageWarning(
+                name,
+                "near_nadir",
+                f"optical axis {nad:.0f} deg from straight down: the floor is nearly parallel "
+                f"to the image plane, which makes Tsai's coplanar solution ill-conditioned; tilt "
+                f"the camera to at least {nadir_warn_deg:.0f} deg from the vertical",
+            )
+        )
     if nad >= 90.0:
-        out.append(CoverageWarning(name, "axis_misses_floor",
-                                   f"the optical axis points {nad - 90:.0f} deg above the horizon and never meets "
-                                   "the floor; aim the camera down at the floor"))
+        out.append(
+            CoverageWarning(
+                name,
+                "axis_misses_floor",
+                f"the optical axis points {nad - 90:.0f} deg above the horizon and never meets "
+                "the floor; aim the camera down at the floor",
+            )
+        )
     elif nad > 90.0 - grazing_warn_deg:
-        out.append(CoverageWarning(name, "grazing",
-                                   f"grazing view: optical axis only {90 - nad:.0f} deg below the horizon; dots are "
-                                   "strongly foreshortened; aim the camera further down"))
+        out.append(
+            CoverageWarning(
+                name,
+                "grazing",
+                f"grazing view: optical axis only {90 - nad:.0f} deg below the horizon; dots are "
+                "strongly foreshortened; aim the camera further down",
+            )
+        )
     if cov is not None:
         if not cov.visible.any():
-            out.append(CoverageWarning(name, "no_floor", "sees no floor (walls or the floor outline hide its whole "
-                                                         "view); move or re-aim the camera"))
+            out.append(
+                CoverageWarning(
+                    name,
+                    "no_floor",
+                    "sees no floor (walls or the floor outline hide its whole view); move or re-aim the camera",
+                )
+            )
         elif raster is not None:
             ys, xs = np.nonzero(cov.visible)
             sel = np.linspace(0, len(ys) - 1, min(len(ys), 4000)).astype(int)
@@ -470,18 +550,34 @@ def camera_warnings(name: str, camera: TsaiCamera, cov: CameraCoverage | None = 
             side_px = pixel_density_px_per_m(camera, pts, "floor") * dot_size_m
             frac_small = float(np.mean(~(side_px >= min_dot_px)))
             if frac_small > 0.5:
-                out.append(CoverageWarning(name, "tiny_dots",
-                                           f"{100 * frac_small:.0f}% of its view images a {1000 * dot_size_m:.0f} mm "
-                                           f"dot smaller than {min_dot_px:.0f} px; use a longer lens, move the camera "
-                                           "closer or use bigger dots"))
+                out.append(
+                    CoverageWarning(
+                        name,
+                        "tiny_dots",
+                        f"{100 * frac_small:.0f}% of its view images a {1000 * dot_size_m:.0f} mm "
+                        f"dot smaller than {min_dot_px:.0f} px; use a longer lens, move the camera "
+                        "closer or use bigger dots",
+                    )
+                )
     return out
 
 
-def compute_coverage(cameras: Mapping[str, TsaiCamera] | Sequence[tuple[str, TsaiCamera]], floor_m: np.ndarray,
-                     walls_m: np.ndarray | None = None, wall_height_m: float = 2.5, *, resolution_m: float = 0.05,
-                     definition: str = "en62676", target_height_m: float = 0.0, margin_px: float = 0.0,
-                     max_cells: int = 2_000_000, dot_size_m: float = 0.216, min_blind_spot_m2: float = 0.05,
-                     nadir_warn_deg: float = 30.0, progress: ProgressFn | None = None) -> CoverageResult:
+def compute_coverage(
+    cameras: Mapping[str, TsaiCamera] | Sequence[tuple[str, TsaiCamera]],
+    floor_m: np.ndarray,
+    walls_m: np.ndarray | None = None,
+    wall_height_m: float = 2.5,
+    *,
+    resolution_m: float = 0.05,
+    definition: str = "en62676",
+    target_height_m: float = 0.0,
+    margin_px: float = 0.0,
+    max_cells: int = 2_000_000,
+    dot_size_m: float = 0.216,
+    min_blind_spot_m2: float = 0.05,
+    nadir_warn_deg: float = 30.0,
+    progress: ProgressFn | None = None,
+) -> CoverageResult:
     """Coverage of a set of cameras on a floor polygon with walls.
 
     Args:
@@ -511,8 +607,16 @@ def compute_coverage(cameras: Mapping[str, TsaiCamera] | Sequence[tuple[str, Tsa
     covs, warns = [], []
     for k, (name, cam) in enumerate(items):
         call(progress, k, len(items), f"coverage {name}")
-        cov = camera_coverage(name, cam, raster, walls, wall_height_m, definition=definition,
-                              target_height_m=target_height_m, margin_px=margin_px)
+        cov = camera_coverage(
+            name,
+            cam,
+            raster,
+            walls,
+            wall_height_m,
+            definition=definition,
+            target_height_m=target_height_m,
+            margin_px=margin_px,
+        )
         covs.append(cov)
         overlap[cov.rows, cov.cols] += cov.visible
         win = best[cov.rows, cov.cols]
@@ -529,23 +633,36 @@ def compute_coverage(cameras: Mapping[str, TsaiCamera] | Sequence[tuple[str, Tsa
             area = float(stats[q, cv2.CC_STAT_AREA]) * raster.cell_area_m2
             if area < min_blind_spot_m2:
                 continue
-            x, y, w, h = (int(stats[q, s]) for s in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
-                                                      cv2.CC_STAT_HEIGHT))
+            x, y, w, h = (
+                int(stats[q, s]) for s in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT)
+            )
             cxy = raster.rc_to_world(cents[q][None])[0]
             lo = raster.rc_to_world(np.array([[x - 0.5, y + h - 0.5]]))[0]
             hi = raster.rc_to_world(np.array([[x + w - 0.5, y - 0.5]]))[0]
-            spots.append(BlindSpot(area, (float(cxy[0]), float(cxy[1])),
-                                   (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))))
+            spots.append(
+                BlindSpot(
+                    area, (float(cxy[0]), float(cxy[1])), (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+                )
+            )
     spots.sort(key=lambda b: -b.area_m2)
-    return CoverageResult(raster=raster, definition=definition, cameras=tuple(covs), overlap_count=overlap,
-                          best_density_px_per_m=best, band=band, blind_spots=tuple(spots), warnings=tuple(warns))
+    return CoverageResult(
+        raster=raster,
+        definition=definition,
+        cameras=tuple(covs),
+        overlap_count=overlap,
+        best_density_px_per_m=best,
+        band=band,
+        blind_spots=tuple(spots),
+        warnings=tuple(warns),
+    )
 
 
 def coverage_for_site(site, **kw) -> CoverageResult:
     """:func:`compute_coverage` for every camera of a :class:`core.plan.site.Site`."""
     kw.setdefault("dot_size_m", site.target.dot_size_m)
-    return compute_coverage([(c.name, c.to_camera()) for c in site.cameras], site.floor_m, site.walls_m,
-                            site.wall_height_m, **kw)
+    return compute_coverage(
+        [(c.name, c.to_camera()) for c in site.cameras], site.floor_m, site.walls_m, site.wall_height_m, **kw
+    )
 
 
 # ----------------------------------------------------------------------------- rendering
@@ -570,9 +687,15 @@ def overlap_rgb(result: CoverageResult, max_count: int = 6) -> np.ndarray:
     return img
 
 
-def coverage_figure(result: CoverageResult, kind: str = "density", *, walls_m: np.ndarray | None = None,
-                    cameras: Mapping[str, TsaiCamera] | None = None, title: str | None = None,
-                    px_per_m: float = 50.0) -> np.ndarray:
+def coverage_figure(
+    result: CoverageResult,
+    kind: str = "density",
+    *,
+    walls_m: np.ndarray | None = None,
+    cameras: Mapping[str, TsaiCamera] | None = None,
+    title: str | None = None,
+    px_per_m: float = 50.0,
+) -> np.ndarray:
     """A labelled BGR figure (for cv2.imwrite): density bands or overlap, walls, cameras, legend."""
     import cv2
 
@@ -583,7 +706,7 @@ def coverage_figure(result: CoverageResult, kind: str = "density", *, walls_m: n
     body = cv2.resize(np.ascontiguousarray(rgb[:, :, ::-1]), (W, H), interpolation=cv2.INTER_NEAREST)
     pad_top, legend_w = 40, 260
     img = np.full((H + pad_top + 20, W + legend_w + 20, 3), 255, np.uint8)
-    img[pad_top:pad_top + H, 10:10 + W] = body
+    img[pad_top : pad_top + H, 10 : 10 + W] = body
 
     def to_px(xy):
         cr = result.raster.world_to_rc(xy)
@@ -600,11 +723,13 @@ def coverage_figure(result: CoverageResult, kind: str = "density", *, walls_m: n
             ax = cam.R_cam_world[2, :2]
             ax = ax / max(np.linalg.norm(ax), 1e-9)
             q = to_px((c[:2] + 0.6 * ax)[None])[0]
-            cv2.arrowedLine(img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), (0, 0, 0), 2, cv2.LINE_AA,
-                            tipLength=0.35)
+            cv2.arrowedLine(
+                img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), (0, 0, 0), 2, cv2.LINE_AA, tipLength=0.35
+            )
             cv2.circle(img, (int(p[0]), int(p[1])), 5, (0, 0, 255), -1, cv2.LINE_AA)
-            cv2.putText(img, name, (int(p[0]) + 6, int(p[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
-                        cv2.LINE_AA)
+            cv2.putText(
+                img, name, (int(p[0]) + 6, int(p[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA
+            )
     ttl = title or ("Pixel density (EN 62676-4 bands)" if kind == "density" else "Camera overlap count")
     if kind == "density":
         ttl += f" [{result.definition}]"
@@ -619,8 +744,12 @@ def coverage_figure(result: CoverageResult, kind: str = "density", *, walls_m: n
         entries = [((150, 30, 30), "0 (blind)")]
         for n in range(1, 7):
             t = (n - 1) / 5
-            entries.append(((int(220 - 180 * t), int(235 - 150 * t), int(255 - 90 * t)),
-                            f"{n}{'+' if n == 6 else ''} camera{'s' if n > 1 else ''}"))
+            entries.append(
+                (
+                    (int(220 - 180 * t), int(235 - 150 * t), int(255 - 90 * t)),
+                    f"{n}{'+' if n == 6 else ''} camera{'s' if n > 1 else ''}",
+                )
+            )
     for rgb_c, label in entries:
         cv2.rectangle(img, (x0, y), (x0 + 22, y + 16), tuple(int(v) for v in rgb_c[::-1]), -1)
         cv2.rectangle(img, (x0, y), (x0 + 22, y + 16), (0, 0, 0), 1)

@@ -19,6 +19,7 @@ This module is pure geometry: point-in-polygon, segment/box tests, which cells a
 are usable on a floor with walls (:class:`LatticeMap`), tile adjacency, step membership helpers,
 filling a region with tiles and the printable dot template.
 """
+
 from __future__ import annotations
 
 import struct
@@ -33,8 +34,12 @@ from ..target import DominoTarget, Placement
 SHAPES: dict[str, tuple[int, int]] = {"full": (2, 2), "half_length": (1, 2), "half_width": (2, 1)}
 SHAPE_NAMES: tuple[str, ...] = ("full", "half_length", "half_width")
 #: The shape of each tile kind.
-KIND_SHAPE: dict[str, str] = {"dotted": "full", "blank": "full", "half_length": "half_length",
-                              "half_width": "half_width"}
+KIND_SHAPE: dict[str, str] = {
+    "dotted": "full",
+    "blank": "full",
+    "half_length": "half_length",
+    "half_width": "half_width",
+}
 #: Geometric tolerance in lattice units (pitches), about 0.4 mm.
 EPS_CELLS = 1e-3
 
@@ -159,8 +164,12 @@ class Lattice:
     def axes_m(self) -> np.ndarray:
         """(2, 2) matrix whose columns are the world steps a (one pitch along u) and b (along v)."""
         c, s = np.cos(np.radians(self.yaw_deg)), np.sin(np.radians(self.yaw_deg))
-        return np.array([[c * self.target.pitch_length_m, -s * self.target.pitch_width_m],
-                         [s * self.target.pitch_length_m, c * self.target.pitch_width_m]])
+        return np.array(
+            [
+                [c * self.target.pitch_length_m, -s * self.target.pitch_width_m],
+                [s * self.target.pitch_length_m, c * self.target.pitch_width_m],
+            ]
+        )
 
     def to_world(self, uv: np.ndarray) -> np.ndarray:
         """Lattice (N, 2) (u, v) in pitches -> world XY (N, 2) metres."""
@@ -217,8 +226,10 @@ def snap_placement(lattice: Lattice, placement: Placement) -> Placement:
     d = (placement.yaw_deg - lattice.yaw_deg) % 360.0
     n = int(np.rint(d / 90.0)) % 4
     if n in (1, 3):
-        raise ValueError(f"placement {placement.id} is turned {d:.0f} deg from the lattice: its dots "
-                         "would not continue the lattice; turn it by 0 or 180 deg")
+        raise ValueError(
+            f"placement {placement.id} is turned {d:.0f} deg from the lattice: its dots "
+            "would not continue the lattice; turn it by 0 or 180 deg"
+        )
     L, W = lattice.target.tile_size_m(placement.kind)
     corner = np.asarray(placement.corner_m, dtype=float)
     if n == 2:
@@ -227,9 +238,17 @@ def snap_placement(lattice: Lattice, placement: Placement) -> Placement:
         corner = corner + L * ex + W * ey
     uv = lattice.to_lattice(corner[None])[0] + 0.5
     ij = np.rint(uv)
-    return Placement(id=placement.id, kind=placement.kind, corner_m=lattice.tile_corner_m(int(ij[0]), int(ij[1])),
-                     yaw_deg=lattice.yaw_deg, steps=placement.steps, adjoins=placement.adjoins,
-                     surveyed=placement.surveyed, sigma_m=placement.sigma_m, sigma_yaw_deg=placement.sigma_yaw_deg)
+    return Placement(
+        id=placement.id,
+        kind=placement.kind,
+        corner_m=lattice.tile_corner_m(int(ij[0]), int(ij[1])),
+        yaw_deg=lattice.yaw_deg,
+        steps=placement.steps,
+        adjoins=placement.adjoins,
+        surveyed=placement.surveyed,
+        sigma_m=placement.sigma_m,
+        sigma_yaw_deg=placement.sigma_yaw_deg,
+    )
 
 
 def tile_cells(shape: str, i: int, j: int) -> list[tuple[int, int]]:
@@ -394,25 +413,36 @@ def build_lattice_map(floor_m: np.ndarray, walls_m: np.ndarray, lattice: Lattice
         if core.size:
             for a in range(w):
                 for b in range(h):
-                    core &= cell_ok[a:ni - w + 1 + a, b:nj - h + 1 + b]
+                    core &= cell_ok[a : ni - w + 1 + a, b : nj - h + 1 + b]
                     if a < w - 1:
-                        core &= open_u[a:ni - w + 1 + a, b:nj - h + 1 + b]
+                        core &= open_u[a : ni - w + 1 + a, b : nj - h + 1 + b]
                     if b < h - 1:
-                        core &= open_v[a:ni - w + 1 + a, b:nj - h + 1 + b]
-            t[:ni - w + 1, :nj - h + 1] = core
+                        core &= open_v[a : ni - w + 1 + a, b : nj - h + 1 + b]
+            t[: ni - w + 1, : nj - h + 1] = core
         tile_ok[shape] = t
-    return LatticeMap(lattice=lattice, i0=int(lo[0]), j0=int(lo[1]), cell_ok=cell_ok, open_u=open_u,
-                      open_v=open_v, tile_ok=tile_ok, walls_uv=walls_uv)
+    return LatticeMap(
+        lattice=lattice,
+        i0=int(lo[0]),
+        j0=int(lo[1]),
+        cell_ok=cell_ok,
+        open_u=open_u,
+        open_v=open_v,
+        tile_ok=tile_ok,
+        walls_uv=walls_uv,
+    )
 
 
-def tile_crosses_wall(placement: Placement, target: DominoTarget, walls_m: np.ndarray,
-                      tol_m: float = 5e-4) -> bool:
+def tile_crosses_wall(placement: Placement, target: DominoTarget, walls_m: np.ndarray, tol_m: float = 5e-4) -> bool:
     """True when a wall segment passes through the tile's interior (shrunk by ``tol_m``)."""
     walls = np.asarray(walls_m, dtype=float).reshape(-1, 2, 2)
     if not len(walls):
         return False
-    R = np.array([[np.cos(np.radians(placement.yaw_deg)), -np.sin(np.radians(placement.yaw_deg))],
-                  [np.sin(np.radians(placement.yaw_deg)), np.cos(np.radians(placement.yaw_deg))]])
+    R = np.array(
+        [
+            [np.cos(np.radians(placement.yaw_deg)), -np.sin(np.radians(placement.yaw_deg))],
+            [np.sin(np.radians(placement.yaw_deg)), np.cos(np.radians(placement.yaw_deg))],
+        ]
+    )
     local = (walls.reshape(-1, 2) - np.asarray(placement.corner_m)) @ R
     L, W = target.tile_size_m(placement.kind)
     box = np.array([[tol_m, tol_m, L - tol_m, W - tol_m]])
@@ -455,8 +485,14 @@ def step_dots_world_m(placements, target: DominoTarget, step: int) -> np.ndarray
     return np.concatenate(pts) if pts else np.zeros((0, 2))
 
 
-def fill_region(lattice_map: LatticeMap, region_m: np.ndarray | None = None, *, kind: str = "dotted",
-                fill_edges: bool = True, id_prefix: str = "t") -> list[Placement]:
+def fill_region(
+    lattice_map: LatticeMap,
+    region_m: np.ndarray | None = None,
+    *,
+    kind: str = "dotted",
+    fill_edges: bool = True,
+    id_prefix: str = "t",
+) -> list[Placement]:
     """Tile a polygonal floor region: full tiles on a 2 x 2 cell pattern, halves in the leftovers.
 
     Full tiles go on the anchors (i, j) with i - i_first and j - j_first even that fit the floor,
@@ -487,11 +523,11 @@ def fill_region(lattice_map: LatticeMap, region_m: np.ndarray | None = None, *, 
 
     def region_ok(shape: str, a: int, b: int) -> bool:
         w, h = SHAPES[shape]
-        return bool(lm.tile_ok[shape][a, b]) and a + w <= ni and b + h <= nj and bool(free[a:a + w, b:b + h].all())
+        return bool(lm.tile_ok[shape][a, b]) and a + w <= ni and b + h <= nj and bool(free[a : a + w, b : b + h].all())
 
     def lay(kind_: str, a: int, b: int) -> None:
         w, h = SHAPES[KIND_SHAPE[kind_]]
-        free[a:a + w, b:b + h] = False
+        free[a : a + w, b : b + h] = False
         out.append(lm.lattice.placement(f"{id_prefix}{len(out):02d}", kind_, lm.i0 + a, lm.j0 + b))
 
     rows = np.flatnonzero(usable.any(axis=1))
@@ -512,8 +548,9 @@ def fill_region(lattice_map: LatticeMap, region_m: np.ndarray | None = None, *, 
 
 
 # ----------------------------------------------------------------------------- printable template
-def dot_template_image(target: DominoTarget | None = None, *, kind: str = "dotted", dpi: float = 50.0,
-                       margin_mm: float = 40.0) -> np.ndarray:
+def dot_template_image(
+    target: DominoTarget | None = None, *, kind: str = "dotted", dpi: float = 50.0, margin_mm: float = 40.0
+) -> np.ndarray:
     """A true-scale drawing of one tile for printing or cutting dots (BGR uint8 image).
 
     The tile outline, its dots (filled in the dot colour on the tile colour, as ``dot_polarity``
@@ -564,20 +601,47 @@ def dot_template_image(target: DominoTarget | None = None, *, kind: str = "dotte
     scale = max(0.4, 0.12 * px_per_mm * 4)
     thick = max(1, int(round(scale * 1.5)))
     txt = (0, 0, 0)
-    cv2.putText(img, f"{L_mm:.0f} mm", to_px(L_mm / 2 - 40, -margin_mm * 0.6), cv2.FONT_HERSHEY_SIMPLEX,
-                scale, txt, thick, cv2.LINE_AA)
-    cv2.putText(img, f"{W_mm:.0f} mm", to_px(-margin_mm * 0.95, W_mm / 2), cv2.FONT_HERSHEY_SIMPLEX,
-                scale * 0.8, txt, thick, cv2.LINE_AA)
+    cv2.putText(
+        img,
+        f"{L_mm:.0f} mm",
+        to_px(L_mm / 2 - 40, -margin_mm * 0.6),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        scale,
+        txt,
+        thick,
+        cv2.LINE_AA,
+    )
+    cv2.putText(
+        img,
+        f"{W_mm:.0f} mm",
+        to_px(-margin_mm * 0.95, W_mm / 2),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        scale * 0.8,
+        txt,
+        thick,
+        cv2.LINE_AA,
+    )
     label_col = (200, 200, 200) if light else (60, 60, 60)
     centres = target.dot_centres_local_m(kind) * 1000.0
     d_mm = target.dot_size_m * 1000.0
     for x, y in centres:
-        cv2.putText(img, f"({x:.0f}, {y:.0f})", to_px(x - d_mm / 2, y - d_mm / 2 - 25), cv2.FONT_HERSHEY_SIMPLEX,
-                    scale * 0.6, label_col, thick, cv2.LINE_AA)
-    head = (f"Domino tile '{kind}' {L_mm:.0f} x {W_mm:.0f} mm, dots {d_mm:.0f} mm square, "
-            f"centres from the corner in mm; print at {dpi:g} dpi (100%)")
-    cv2.putText(img, head, to_px(0, W_mm + margin_mm * 0.35), cv2.FONT_HERSHEY_SIMPLEX, scale * 0.6,
-                txt, thick, cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"({x:.0f}, {y:.0f})",
+            to_px(x - d_mm / 2, y - d_mm / 2 - 25),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale * 0.6,
+            label_col,
+            thick,
+            cv2.LINE_AA,
+        )
+    head = (
+        f"Domino tile '{kind}' {L_mm:.0f} x {W_mm:.0f} mm, dots {d_mm:.0f} mm square, "
+        f"centres from the corner in mm; print at {dpi:g} dpi (100%)"
+    )
+    cv2.putText(
+        img, head, to_px(0, W_mm + margin_mm * 0.35), cv2.FONT_HERSHEY_SIMPLEX, scale * 0.6, txt, thick, cv2.LINE_AA
+    )
     return img
 
 
@@ -592,12 +656,11 @@ def png_bytes_with_dpi(image: np.ndarray, dpi: float) -> bytes:
     ppm = int(round(dpi / 0.0254))
     body = b"pHYs" + struct.pack(">IIB", ppm, ppm, 1)
     chunk = struct.pack(">I", 9) + body + struct.pack(">I", zlib.crc32(body) & 0xFFFFFFFF)
-    ihdr_end = 8 + 8 + 13 + 4   # signature, IHDR length+type, IHDR data, CRC
+    ihdr_end = 8 + 8 + 13 + 4  # signature, IHDR length+type, IHDR data, CRC
     return data[:ihdr_end] + chunk + data[ihdr_end:]
 
 
-def write_dot_template(path, target: DominoTarget | None = None, *, kind: str = "dotted",
-                       dpi: float = 50.0) -> str:
+def write_dot_template(path, target: DominoTarget | None = None, *, kind: str = "dotted", dpi: float = 50.0) -> str:
     """Write :func:`dot_template_image` as a PNG that records ``dpi``; returns the path."""
     import os
 

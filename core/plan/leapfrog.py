@@ -38,6 +38,7 @@ Model (all on the cell grid of :mod:`core.plan.layout`):
 :func:`plan_site` returns a :class:`Plan`; :func:`validate_plan` checks every rule above from the
 placements alone (used by the tests); :mod:`core.io.plan` writes plan.json and the survey skeleton.
 """
+
 from __future__ import annotations
 
 import time
@@ -129,9 +130,19 @@ class PlanOptions:
 
 
 # ----------------------------------------------------------------------------- dot visibility
-def classify_dots(camera: TsaiCamera, dots_xy_m: np.ndarray, *, yaw_deg: float, dot_size_m: float,
-                  walls_m: np.ndarray, wall_height_m: float, margin_px: float = 8.0, stray_margin_px: float = 2.0,
-                  min_dot_px: float = 5.0, samples_per_dot: int = 5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def classify_dots(
+    camera: TsaiCamera,
+    dots_xy_m: np.ndarray,
+    *,
+    yaw_deg: float,
+    dot_size_m: float,
+    walls_m: np.ndarray,
+    wall_height_m: float,
+    margin_px: float = 8.0,
+    stray_margin_px: float = 2.0,
+    min_dot_px: float = 5.0,
+    samples_per_dot: int = 5,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """How a camera sees square dots on the floor.
 
     Each dot square (side ``dot_size_m``, turned by ``yaw_deg``) is sampled on an s x s grid
@@ -188,8 +199,9 @@ def classify_dots(camera: TsaiCamera, dots_xy_m: np.ndarray, *, yaw_deg: float, 
     suv = camera.project(p3)
     inside = in_image(camera, suv, margin_px).reshape(len(cand), S)
     q = uv[cand]
-    area = 0.5 * np.abs(np.sum(q[:, :, 0] * np.roll(q[:, :, 1], -1, axis=1)
-                               - np.roll(q[:, :, 0], -1, axis=1) * q[:, :, 1], axis=1))
+    area = 0.5 * np.abs(
+        np.sum(q[:, :, 0] * np.roll(q[:, :, 1], -1, axis=1) - np.roll(q[:, :, 0], -1, axis=1) * q[:, :, 1], axis=1)
+    )
     sz = np.sqrt(np.nan_to_num(area, nan=0.0))
     size[cand] = sz
     seen[cand] = ~hidden.all(axis=1)
@@ -219,8 +231,14 @@ class CameraView:
     stats: dict
 
 
-def analyse_view(name: str, camera: TsaiCamera, lmap: LatticeMap, walls_m: np.ndarray, wall_height_m: float,
-                 options: PlanOptions = PlanOptions()) -> CameraView:
+def analyse_view(
+    name: str,
+    camera: TsaiCamera,
+    lmap: LatticeMap,
+    walls_m: np.ndarray,
+    wall_height_m: float,
+    options: PlanOptions = PlanOptions(),
+) -> CameraView:
     """Classify every usable lattice dot of the map for one camera (:func:`classify_dots`)."""
     from .coverage import image_border_on_floor_m
 
@@ -243,10 +261,18 @@ def analyse_view(name: str, camera: TsaiCamera, lmap: LatticeMap, walls_m: np.nd
     win[a_lo:a_hi, b_lo:b_hi] = True
     idx = np.flatnonzero((lmap.cell_ok & win).ravel())
     xy = cc.reshape(-1, 2)[idx]
-    f, s, size = classify_dots(camera, xy, yaw_deg=lmap.lattice.yaw_deg, dot_size_m=lmap.lattice.target.dot_size_m,
-                               walls_m=walls_m, wall_height_m=wall_height_m, margin_px=options.margin_px,
-                               stray_margin_px=options.stray_margin_px, min_dot_px=options.min_dot_px,
-                               samples_per_dot=options.samples_per_dot)
+    f, s, size = classify_dots(
+        camera,
+        xy,
+        yaw_deg=lmap.lattice.yaw_deg,
+        dot_size_m=lmap.lattice.target.dot_size_m,
+        walls_m=walls_m,
+        wall_height_m=wall_height_m,
+        margin_px=options.margin_px,
+        stray_margin_px=options.stray_margin_px,
+        min_dot_px=options.min_dot_px,
+        samples_per_dot=options.samples_per_dot,
+    )
     full.ravel()[idx] = f
     seen.ravel()[idx] = s
     cuv = camera.project(np.column_stack([xy, np.zeros(len(xy))]))
@@ -254,11 +280,15 @@ def analyse_view(name: str, camera: TsaiCamera, lmap: LatticeMap, walls_m: np.nd
     centre_in = in_image(camera, cuv, options.margin_px)
     occl = np.zeros(len(xy), bool)
     if centre_in.any():
-        occl[centre_in] = occluded_by_walls(camera.position_m, np.column_stack([xy[centre_in],
-                                                                                np.zeros(centre_in.sum())]),
-                                            walls_m, wall_height_m)
-    stats = {"in_image": int(centre_in.sum()), "occluded": int((centre_in & occl).sum()),
-             "small": int((centre_in & ~occl & (size < options.min_dot_px)).sum()), "full": int(f.sum())}
+        occl[centre_in] = occluded_by_walls(
+            camera.position_m, np.column_stack([xy[centre_in], np.zeros(centre_in.sum())]), walls_m, wall_height_m
+        )
+    stats = {
+        "in_image": int(centre_in.sum()),
+        "occluded": int((centre_in & occl).sum()),
+        "small": int((centre_in & ~occl & (size < options.min_dot_px)).sum()),
+        "full": int(f.sum()),
+    }
     for a in (full, seen):
         a.setflags(write=False)
     return CameraView(name, camera, full, seen, uv, stats)
@@ -298,8 +328,13 @@ def _rect_sum(P: np.ndarray, a: np.ndarray, b: np.ndarray, w: int, h: int) -> np
     return P[a + w, b + h] - P[a, b + h] - P[a + w, b] + P[a, b]
 
 
-def grid_candidates(view: CameraView, lmap: LatticeMap, max_tiles: int, options: PlanOptions = PlanOptions(),
-                    graph: TileGraph | None = None) -> list[GridCandidate]:
+def grid_candidates(
+    view: CameraView,
+    lmap: LatticeMap,
+    max_tiles: int,
+    options: PlanOptions = PlanOptions(),
+    graph: TileGraph | None = None,
+) -> list[GridCandidate]:
     """Rectilinear grids this camera can be shown, best first (see the module docstring).
 
     For each rectangle of full dots, up to four tilings by full dotted tiles are tried (tile rows
@@ -332,11 +367,11 @@ def grid_candidates(view: CameraView, lmap: LatticeMap, max_tiles: int, options:
                 break
             if na - w + 1 <= 0 or nb - h + 1 <= 0:
                 continue
-            A, B = AA[:na - w + 1, :nb - h + 1], BB[:na - w + 1, :nb - h + 1]
+            A, B = AA[: na - w + 1, : nb - h + 1], BB[: na - w + 1, : nb - h + 1]
             okr = _rect_sum(PF, A, B, w, h) == w * h
             if not okr.any():
                 if h > options.min_rows:
-                    break          # taller rectangles of this width cannot fit either
+                    break  # taller rectangles of this width cannot fit either
                 continue
             A, B = A[okr], B[okr]
             for sa in (0, 1):
@@ -363,12 +398,28 @@ def grid_candidates(view: CameraView, lmap: LatticeMap, max_tiles: int, options:
                     c11 = uv[A2 + w - 1, B2 + h - 1]
                     c01 = uv[A2, B2 + h - 1]
                     quad = np.stack([c00, c10, c11, c01], axis=1)
-                    area = 0.5 * np.abs(np.sum(quad[:, :, 0] * np.roll(quad[:, :, 1], -1, axis=1)
-                                               - np.roll(quad[:, :, 0], -1, axis=1) * quad[:, :, 1], axis=1))
+                    area = 0.5 * np.abs(
+                        np.sum(
+                            quad[:, :, 0] * np.roll(quad[:, :, 1], -1, axis=1)
+                            - np.roll(quad[:, :, 0], -1, axis=1) * quad[:, :, 1],
+                            axis=1,
+                        )
+                    )
                     qual = area / (W * H)
                     for k in range(len(A2)):
-                        out.append((float(qual[k]), w * h, int(A2[k]), int(B2[k]), w, h, int(ta2[k]), int(tb2[k]),
-                                    ku * 100 + kv))
+                        out.append(
+                            (
+                                float(qual[k]),
+                                w * h,
+                                int(A2[k]),
+                                int(B2[k]),
+                                w,
+                                h,
+                                int(ta2[k]),
+                                int(tb2[k]),
+                                ku * 100 + kv,
+                            )
+                        )
     if not out:
         return []
     out.sort(key=lambda t: (-t[0], -t[1], t[8] // 100 * (t[8] % 100)))
@@ -400,7 +451,7 @@ def _shifted(arr: np.ndarray, di: int, dj: int) -> np.ndarray:
     a0, a1 = max(0, -di), min(ni, ni - di)
     b0, b1 = max(0, -dj), min(nj, nj - dj)
     if a0 < a1 and b0 < b1:
-        out[a0:a1, b0:b1] = arr[a0 + di:a1 + di, b0 + dj:b1 + dj]
+        out[a0:a1, b0:b1] = arr[a0 + di : a1 + di, b0 + dj : b1 + dj]
     return out
 
 
@@ -415,8 +466,9 @@ class TileGraph:
     def __init__(self, lmap: LatticeMap, shapes_available: tuple[str, ...] = SHAPE_NAMES):
         self.lmap = lmap
         ni, nj = lmap.shape
-        tile_ok = {s: (lmap.tile_ok[s] if s in shapes_available else np.zeros_like(lmap.tile_ok[s]))
-                   for s in SHAPE_NAMES}
+        tile_ok = {
+            s: (lmap.tile_ok[s] if s in shapes_available else np.zeros_like(lmap.tile_ok[s])) for s in SHAPE_NAMES
+        }
         self.ni, self.nj = ni, nj
         self.n_per = ni * nj
         self.N = 3 * self.n_per
@@ -465,7 +517,7 @@ class TileGraph:
         return [(a + x, b + y) for x in range(w) for y in range(h)]
 
     def neighbours(self, n: int) -> np.ndarray:
-        return self._indices[self._indptr[n]:self._indptr[n + 1]]
+        return self._indices[self._indptr[n] : self._indptr[n + 1]]
 
     def adjoin(self, n: int, m: int) -> bool:
         nb = self.neighbours(n)
@@ -537,8 +589,9 @@ class TileGraph:
         sub = self.csr[ids][:, ids]
         data = node_cost[ids][sub.indices]
         G = sp.csr_matrix((data, sub.indices, sub.indptr), shape=sub.shape)
-        d, p, _ = csgraph.dijkstra(G, directed=True, indices=np.asarray(src, dtype=np.int32), min_only=True,
-                                   return_predecessors=True)
+        d, p, _ = csgraph.dijkstra(
+            G, directed=True, indices=np.asarray(src, dtype=np.int32), min_only=True, return_predecessors=True
+        )
         dist[ids] = d
         ok = p >= 0
         pg = np.full(len(ids), -9999, np.int64)
@@ -552,8 +605,14 @@ class TileGraph:
         Distances beyond ``limit`` are not computed (inf)."""
         data = node_cost[self._indices]
         G = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.N, self.N))
-        d, pred, _ = csgraph.dijkstra(G, directed=True, indices=np.asarray(sources, dtype=np.int32),
-                                      min_only=True, return_predecessors=True, limit=limit)
+        d, pred, _ = csgraph.dijkstra(
+            G,
+            directed=True,
+            indices=np.asarray(sources, dtype=np.int32),
+            min_only=True,
+            return_predecessors=True,
+            limit=limit,
+        )
         return d, pred
 
 
@@ -632,10 +691,10 @@ class _Tile:
 
 @dataclass
 class _Step:
-    tiles: dict            # pid -> _Tile, the floor state
-    new: list              # pids laid for this step, in laying order
-    cameras: list          # names
-    grids: dict            # name -> (a0, b0, cols, rows, quality)
+    tiles: dict  # pid -> _Tile, the floor state
+    new: list  # pids laid for this step, in laying order
+    cameras: list  # names
+    grids: dict  # name -> (a0, b0, cols, rows, quality)
 
 
 class _Planner:
@@ -749,9 +808,12 @@ class _Planner:
         ban: set = set()
         for _ in range(6):
             cost = self.node_costs(view, cluster_nodes, present, reuse, ban)
-            sources = [t.node for t in present.values()
-                       if (t.node in cluster_nodes and t.kind == "dotted")
-                       or (t.node not in cluster_nodes and cost[t.node] < _BIG / 2)]
+            sources = [
+                t.node
+                for t in present.values()
+                if (t.node in cluster_nodes and t.kind == "dotted")
+                or (t.node not in cluster_nodes and cost[t.node] < _BIG / 2)
+            ]
             if not sources:
                 return "no_source"
             cl = np.array(sorted(cluster_nodes))
@@ -818,8 +880,9 @@ class _Planner:
                 keep_nodes = [path[0]]
             else:
                 keep_nodes = [n for n in path if n in by_node and (n not in cluster_set or by_node[n].kind == "dotted")]
-            new_nodes = [n for n in path if n not in keep_nodes] + [n for n in cluster if n not in path
-                                                                    and n not in keep_nodes]
+            new_nodes = [n for n in path if n not in keep_nodes] + [
+                n for n in cluster if n not in path and n not in keep_nodes
+            ]
             kept = [by_node[n] for n in keep_nodes]
             n_need = len(new_nodes) + len(kept)
             if n_need <= n_total:
@@ -828,7 +891,7 @@ class _Planner:
                     return out + res, ids
                 failed_finals += 1
                 if failed_finals > 2 or all(n in cluster_set for n in new_nodes):
-                    return None     # leaping on would not change what the photo lacks
+                    return None  # leaping on would not change what the photo lacks
             # leap: keep the frontier, lay route nodes ahead of it as the stock allows
             first_new = next((k for k, n in enumerate(path) if n not in keep_nodes), None)
             if first_new is None or first_new == 0:
@@ -936,8 +999,9 @@ class _Planner:
         in_view = []
         other = []
         for n in rest:
-            if int(g.node_shape[n]) == 0 and any(view.seen[a, b] and (a, b) not in grid_cells
-                                                 for a, b in g.node_cells(n)):
+            if int(g.node_shape[n]) == 0 and any(
+                view.seen[a, b] and (a, b) not in grid_cells for a, b in g.node_cells(n)
+            ):
                 in_view.append(n)
             else:
                 other.append(n)
@@ -974,7 +1038,7 @@ class _Planner:
                 if any(c in used_cells for c in cells):
                     continue
                 if t.kind == "dotted" and any(view.seen[a, b] for a, b in cells):
-                    continue        # would be a stray dot (or lifted right away)
+                    continue  # would be a stray dot (or lifted right away)
                 tiles[t.pid] = t
                 used_cells.update(cells)
                 stock[t.kind] -= 1
@@ -1093,8 +1157,9 @@ def _tsp_paths(D: np.ndarray, starts: int = 8) -> list[list[int]]:
         return [list(range(n))]
     Df = np.where(np.isfinite(D), D, 1e6)
     found = {}
-    cand_starts = list(dict.fromkeys([int(np.argmax(Df.sum(axis=1)))] + list(np.linspace(0, n - 1, min(starts, n))
-                                                                            .astype(int))))
+    cand_starts = list(
+        dict.fromkeys([int(np.argmax(Df.sum(axis=1)))] + list(np.linspace(0, n - 1, min(starts, n)).astype(int)))
+    )
     for s0 in cand_starts:
         path = [s0]
         left = np.ones(n, bool)
@@ -1118,15 +1183,15 @@ def _two_opt(D: np.ndarray, path: list[int], max_pass: int = 30) -> list[int]:
         improved = False
         for i in range(0, n - 2):
             a, b = p[i], p[i + 1]
-            c = p[i + 2:]
-            d = np.append(p[i + 3:], -1)
+            c = p[i + 2 :]
+            d = np.append(p[i + 3 :], -1)
             d_cd = np.where(d >= 0, D[c, np.maximum(d, 0)], 0.0)
             d_bd = np.where(d >= 0, D[b, np.maximum(d, 0)], 0.0)
             gain = D[a, b] + d_cd - D[a, c] - d_bd
             k = int(np.argmax(gain))
             if gain[k] > 1e-9:
                 j = i + 2 + k
-                p[i + 1:j + 1] = p[i + 1:j + 1][::-1].copy()
+                p[i + 1 : j + 1] = p[i + 1 : j + 1][::-1].copy()
                 improved = True
         # also try reversing a prefix (open path: the start may move)
         if not improved:
@@ -1185,8 +1250,13 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
         main = int(np.argmax(counts))
         for n in list(cands):
             if comp_of[n] != main:
-                unplanned.append((n, "no chain of tiles can reach its view from the other cameras' grids (walls "
-                                     "or doorways too narrow for the tiles; add half tiles or check the walls)"))
+                unplanned.append(
+                    (
+                        n,
+                        "no chain of tiles can reach its view from the other cameras' grids (walls "
+                        "or doorways too narrow for the tiles; add half tiles or check the walls)",
+                    )
+                )
                 del cands[n]
     names = [c.name for c in site.cameras if c.name in cands]
     orders = []
@@ -1214,7 +1284,7 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
         for k, name in enumerate(order):
             done = n_cam + (oi * len(order) + k) * n_cam // max(len(orders) * len(order), 1)
             call(progress, done, 2 * n_cam, f"planning {name} ({label} order)")
-            if not _visit(pl, name, cands[name], order[k + 1:], best_q, est, cands):
+            if not _visit(pl, name, cands[name], order[k + 1 :], best_q, est, cands):
                 failed.append(name)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
@@ -1222,18 +1292,21 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
         if best is None or key < best[0]:
             best = (key, plan)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
-    if best is None:           # nothing plannable: an empty plan whose ``unplanned`` says why
-        plan = _to_plan(site, lattice, lmap, graph, _Planner(lmap, graph, views, inv, options), unplanned, "none",
-                        0.0, t_analyse)
+    if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
+        plan = _to_plan(
+            site, lattice, lmap, graph, _Planner(lmap, graph, views, inv, options), unplanned, "none", 0.0, t_analyse
+        )
     else:
         plan = best[1]
     stats = dict(plan.stats, time_s=round(time.perf_counter() - t0, 3), orders_tried=len(orders))
     return replace(plan, stats=stats)
 
 
-_REASON_NO_CHAIN = ("no chain of tiles can reach its grid with this inventory (a passage needs more half tiles in "
-                    "a row than there are, or the view's surroundings need more blank tiles); add tiles or re-aim "
-                    "the camera")
+_REASON_NO_CHAIN = (
+    "no chain of tiles can reach its grid with this inventory (a passage needs more half tiles in "
+    "a row than there are, or the view's surroundings need more blank tiles); add tiles or re-aim "
+    "the camera"
+)
 
 
 def joint_view(views: list[CameraView]) -> CameraView:
@@ -1244,12 +1317,20 @@ def joint_view(views: list[CameraView]) -> CameraView:
     """
     full = np.logical_and.reduce([v.full for v in views])
     seen = np.logical_or.reduce([v.seen for v in views])
-    return CameraView("+".join(v.name for v in views), views[0].camera, full, seen, views[0].uv_px,
-                      dict(views[0].stats))
+    return CameraView(
+        "+".join(v.name for v in views), views[0].camera, full, seen, views[0].uv_px, dict(views[0].stats)
+    )
 
 
-def _visit(pl: _Planner, name: str, cands: list[GridCandidate], upcoming: list[str] = (),
-           best_quality: dict | None = None, est_moves: dict | None = None, all_cands: dict | None = None) -> bool:
+def _visit(
+    pl: _Planner,
+    name: str,
+    cands: list[GridCandidate],
+    upcoming: list[str] = (),
+    best_quality: dict | None = None,
+    est_moves: dict | None = None,
+    all_cands: dict | None = None,
+) -> bool:
     """Plan the photo of one camera from the current floor state (greedy step of :func:`plan_site`)."""
     view = pl.views[name]
     opt = pl.opt
@@ -1265,23 +1346,25 @@ def _visit(pl: _Planner, name: str, cands: list[GridCandidate], upcoming: list[s
     options: list[tuple[GridCandidate, float]] = [(c, 0.0) for c in cands]
     if opt.lookahead and opt.merge and opt.reuse and upcoming and best_quality is not None:
         group = [view]
-        for nxt in upcoming[:opt.lookahead]:
+        for nxt in upcoming[: opt.lookahead]:
             group.append(pl.views[nxt])
             jv = joint_view(group)
             if not jv.full.any():
                 break
-            js = grid_candidates(jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9,
-                                                                          max_candidates=30), pl.g)
+            js = grid_candidates(
+                jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
+            )
             ok = []
             for c in js:
-                if all(_grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
-                       for v in group):
+                if all(
+                    _grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
+                    for v in group
+                ):
                     ok.append(c)
             if not ok:
                 break
             bonus = float(sum(est_moves.get(v.name, 4.0) for v in group[1:]))
-            options += [(replace(c, quality=_grid_quality(view, (c.a0, c.b0, c.cols, c.rows))), bonus)
-                        for c in ok[:6]]
+            options += [(replace(c, quality=_grid_quality(view, (c.a0, c.b0, c.cols, c.rows))), bonus) for c in ok[:6]]
     # rank by an approximate cost from one Dijkstra, simulate the best few exactly
     present = pl.present
     if present:
@@ -1293,12 +1376,12 @@ def _visit(pl: _Planner, name: str, cands: list[GridCandidate], upcoming: list[s
         for ci, (c, bonus) in enumerate(options):
             nodes = [pl.g.nid("full", a, b) for a, b in c.tiles]
             own = np.array([0.0 if (n in pres_dotted and opt.reuse) else 1.0 for n in nodes])
-            bridge = float(np.min(d[nodes] - cost[nodes]))     # to the cheapest entry tile
+            bridge = float(np.min(d[nodes] - cost[nodes]))  # to the cheapest entry tile
             approx = bridge + float(own.sum())
             if np.isfinite(approx) and approx < _BIG / 2:
                 scored.append((approx - bonus, -c.quality, ci))
         scored.sort()
-        pick = [options[ci] for _, _, ci in scored[:opt.n_exact]]
+        pick = [options[ci] for _, _, ci in scored[: opt.n_exact]]
         # always simulate the best shared grid too
         shared = [x for x in scored if options[x[2]][1] > 0]
         if shared and options[shared[0][2]] not in pick:
@@ -1374,7 +1457,7 @@ def _last_laid_stays(pl: _Planner) -> int:
             rest = [st.tiles[q].node for q in st.new if q != pid]
             if kept:
                 order = pl.connected_from(kept, rest)
-            else:   # first step: the first tile is free, each next one touches an earlier one
+            else:  # first step: the first tile is free, each next one touches an earlier one
                 order = pl.connected_from(rest[:1], rest[1:]) if rest else []
                 order = None if order is None else rest[:1] + order
             if order is None:
@@ -1390,8 +1473,17 @@ def _last_laid_stays(pl: _Planner) -> int:
     return n_ok
 
 
-def _to_plan(site, lattice: Lattice, lmap: LatticeMap, graph: TileGraph, pl: _Planner, unplanned, label: str,
-             elapsed: float, t_analyse: float) -> Plan:
+def _to_plan(
+    site,
+    lattice: Lattice,
+    lmap: LatticeMap,
+    graph: TileGraph,
+    pl: _Planner,
+    unplanned,
+    label: str,
+    elapsed: float,
+    t_analyse: float,
+) -> Plan:
     target = site.target
     last_kept = _last_laid_stays(pl)
     steps = pl.steps
@@ -1414,8 +1506,17 @@ def _to_plan(site, lattice: Lattice, lmap: LatticeMap, graph: TileGraph, pl: _Pl
         d = info[pid]
         t = d["tile"]
         shape, a, b = graph.node_tile(t.node)
-        p = lattice.placement(pid, t.kind, lmap.i0 + a, lmap.j0 + b, steps=tuple(d["steps"]),
-                              adjoins=tuple(d["adjoins"]), surveyed=False, sigma_m=0.0012, sigma_yaw_deg=0.05)
+        p = lattice.placement(
+            pid,
+            t.kind,
+            lmap.i0 + a,
+            lmap.j0 + b,
+            steps=tuple(d["steps"]),
+            adjoins=tuple(d["adjoins"]),
+            surveyed=False,
+            sigma_m=0.0012,
+            sigma_yaw_deg=0.05,
+        )
         placements.append(p)
         centre[pid] = p.outline_world_m(target).mean(axis=0)
     kinds = {p.id: p.kind for p in placements}
@@ -1436,8 +1537,9 @@ def _to_plan(site, lattice: Lattice, lmap: LatticeMap, graph: TileGraph, pl: _Pl
                 carry += dist[j]
                 removed.remove(src)
             moves.append((pid, src))
-        plan_steps.append(PlanStep(k, tuple(sorted(st.tiles, key=lambda s: int(s[1:]))), tuple(moves),
-                                   tuple(st.cameras)))
+        plan_steps.append(
+            PlanStep(k, tuple(sorted(st.tiles, key=lambda s: int(s[1:]))), tuple(moves), tuple(st.cameras))
+        )
     cams = []
     for k, st in enumerate(steps):
         for name in st.cameras:
@@ -1445,27 +1547,45 @@ def _to_plan(site, lattice: Lattice, lmap: LatticeMap, graph: TileGraph, pl: _Pl
             i0, j0 = lmap.i0 + a0, lmap.j0 + b0
             origin = lattice.dot_world_m(i0, j0)[0]
             ax = lattice.axes_m
-            grid = GridSpec(rows=h, cols=w, origin_m=tuple(origin), row_step_m=tuple(ax[:, 1]),
-                            col_step_m=tuple(ax[:, 0]))
+            grid = GridSpec(
+                rows=h, cols=w, origin_m=tuple(origin), row_step_m=tuple(ax[:, 1]), col_step_m=tuple(ax[:, 0])
+            )
             cams.append(PlannedCamera(name, k, grid, float(q), tuple(site.camera(name).position_m)))
     warnings = []
     from .coverage import nadir_angle_deg
+
     for c in cams:
         nad = nadir_angle_deg(site.camera(c.name).to_camera())
         if nad < 30.0:
-            warnings.append(f"{c.name}: optical axis {nad:.0f} deg from straight down; Tsai's coplanar solution "
-                            "is ill-conditioned when the floor is nearly parallel to the image plane; tilt it to "
-                            ">= 30 deg from the vertical")
+            warnings.append(
+                f"{c.name}: optical axis {nad:.0f} deg from straight down; Tsai's coplanar solution "
+                "is ill-conditioned when the floor is nearly parallel to the image plane; tilt it to "
+                ">= 30 deg from the vertical"
+            )
     moves_total = sum(len(s.moves) for s in plan_steps)
     order_of = {c.name: k for k, c in enumerate(site.cameras)}
     unplanned = sorted(unplanned, key=lambda u: order_of.get(u[0], 0))
-    stats = {"order": label, "time_s": round(elapsed, 3), "analyse_s": round(t_analyse, 3),
-             "steps": len(plan_steps), "photo_steps": sum(1 for s in plan_steps if s.cameras),
-             "placements": len(placements),
-             "last_laid_kept": f"{last_kept}/{sum(1 for s in steps[:-1] if s.new)}"}
-    return Plan(target=target, lattice=lattice, placements=tuple(placements), steps=tuple(plan_steps),
-                cameras=tuple(cams), unplanned=tuple(unplanned), moves_total=moves_total,
-                carry_m_total=round(carry, 3), warnings=tuple(warnings), stats=stats)
+    stats = {
+        "order": label,
+        "time_s": round(elapsed, 3),
+        "analyse_s": round(t_analyse, 3),
+        "steps": len(plan_steps),
+        "photo_steps": sum(1 for s in plan_steps if s.cameras),
+        "placements": len(placements),
+        "last_laid_kept": f"{last_kept}/{sum(1 for s in steps[:-1] if s.new)}",
+    }
+    return Plan(
+        target=target,
+        lattice=lattice,
+        placements=tuple(placements),
+        steps=tuple(plan_steps),
+        cameras=tuple(cams),
+        unplanned=tuple(unplanned),
+        moves_total=moves_total,
+        carry_m_total=round(carry, 3),
+        warnings=tuple(warnings),
+        stats=stats,
+    )
 
 
 # ----------------------------------------------------------------------------- validation
@@ -1554,10 +1674,18 @@ def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> lis
             cam = site.camera(name).to_camera()
             if dots:
                 dxy = np.array([d[1] for d in dots])
-                full, seen, _ = classify_dots(cam, dxy, yaw_deg=lat.yaw_deg, dot_size_m=target.dot_size_m,
-                                              walls_m=site.walls_m, wall_height_m=site.wall_height_m,
-                                              margin_px=options.margin_px, stray_margin_px=options.stray_margin_px,
-                                              min_dot_px=options.min_dot_px, samples_per_dot=options.samples_per_dot)
+                full, seen, _ = classify_dots(
+                    cam,
+                    dxy,
+                    yaw_deg=lat.yaw_deg,
+                    dot_size_m=target.dot_size_m,
+                    walls_m=site.walls_m,
+                    wall_height_m=site.wall_height_m,
+                    margin_px=options.margin_px,
+                    stray_margin_px=options.stray_margin_px,
+                    min_dot_px=options.min_dot_px,
+                    samples_per_dot=options.samples_per_dot,
+                )
                 in_grid = np.zeros(len(dxy), bool)
                 for xy in gxy:
                     dd = np.linalg.norm(dxy - xy, axis=1)

@@ -11,6 +11,7 @@ Sarti & Tubaro 1999, Eq. 15 for one view and Eq. 10 / A.5 for the network):
   of the point back-projected through the camera, propagated from the single-view covariance
   (``J C J^T`` with J the numeric Jacobian of the floor point w.r.t. the camera parameters).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -33,13 +34,13 @@ class CameraPrediction:
     name: str
     camera: TsaiCamera
     n_dots: int
-    centre_std_m: np.ndarray            # (3,) single view
+    centre_std_m: np.ndarray  # (3,) single view
     f_std_mm: float
     network_centre_std_m: np.ndarray | None = None
-    floor_points_m: np.ndarray | None = None     # (K, 2) sampled floor points it sees
-    floor_std_mm: np.ndarray | None = None       # (K,) back-projection error std there
-    network_world_std_mm: float | None = None    # RMS length of the floor error at its grid dots (network)
-    n_world_dots: int = 0                        # dots behind network_world_std_mm
+    floor_points_m: np.ndarray | None = None  # (K, 2) sampled floor points it sees
+    floor_std_mm: np.ndarray | None = None  # (K,) back-projection error std there
+    network_world_std_mm: float | None = None  # RMS length of the floor error at its grid dots (network)
+    n_world_dots: int = 0  # dots behind network_world_std_mm
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,26 +53,37 @@ class Prediction:
     def world_std_rms_mm(self) -> float | None:
         """Predicted RMS length of the world error over every grid dot of every camera (the joint
         network's covariance; the figure ``calibrate`` / the demo measure against the truth)."""
-        return pooled_rms([(c.network_world_std_mm, c.n_world_dots) for c in self.cameras
-                           if c.network_world_std_mm is not None])
+        return pooled_rms(
+            [(c.network_world_std_mm, c.n_world_dots) for c in self.cameras if c.network_world_std_mm is not None]
+        )
 
     def to_dict(self) -> dict:
         cams = []
         for c in self.cameras:
-            d = {"name": c.name, "n_dots": c.n_dots, "position_m": c.camera.position_m.tolist(),
-                 "std": {"position_m": c.centre_std_m.tolist(), "f_mm": c.f_std_mm},
-                 "centre_std_mm": float(np.linalg.norm(c.centre_std_m) * 1000.0)}
+            d = {
+                "name": c.name,
+                "n_dots": c.n_dots,
+                "position_m": c.camera.position_m.tolist(),
+                "std": {"position_m": c.centre_std_m.tolist(), "f_mm": c.f_std_mm},
+                "centre_std_mm": float(np.linalg.norm(c.centre_std_m) * 1000.0),
+            }
             if c.network_centre_std_m is not None:
                 d["network_std"] = {"position_m": c.network_centre_std_m.tolist()}
                 d["network_centre_std_mm"] = float(np.linalg.norm(c.network_centre_std_m) * 1000.0)
             if c.network_world_std_mm is not None:
                 d["network_world_std_mm"] = c.network_world_std_mm
             if c.floor_std_mm is not None and len(c.floor_std_mm):
-                d["floor_error_std_mm"] = {"median": float(np.median(c.floor_std_mm)),
-                                           "p90": float(np.percentile(c.floor_std_mm, 90))}
+                d["floor_error_std_mm"] = {
+                    "median": float(np.median(c.floor_std_mm)),
+                    "p90": float(np.percentile(c.floor_std_mm, 90)),
+                }
             cams.append(d)
-        out = {"format": "domino-prediction/1", "sigma_px": self.sigma_px, "cameras": cams,
-               "placements": list(self.placements)}
+        out = {
+            "format": "domino-prediction/1",
+            "sigma_px": self.sigma_px,
+            "cameras": cams,
+            "placements": list(self.placements),
+        }
         if self.world_std_rms_mm is not None:
             out["world_std_rms_mm"] = self.world_std_rms_mm
         return out
@@ -99,8 +111,9 @@ def _perturbed(cam: TsaiCamera, k: int, eps: float) -> TsaiCamera:
 _EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3)
 
 
-def floor_error_std_mm(cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.ndarray, *,
-                       per_axis: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def floor_error_std_mm(
+    cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.ndarray, *, per_axis: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """Back-projection error std (mm) of pixels ``uv_px`` given the camera covariance C.
 
     ``per_axis``: the std along x and y (RMS of the two, sqrt(trace / 2): the error maps); False:
@@ -139,8 +152,9 @@ def network_world_std_mm(photos, cov) -> list[tuple[float, int]]:
     return out
 
 
-def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32,
-                   progress=None) -> Prediction:
+def predict_survey(
+    survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32, progress=None
+) -> Prediction:
     """Predicted accuracy of every camera of a planned survey (see the module docstring)."""
     from .. import progress as progress_mod
 
@@ -148,27 +162,40 @@ def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_
     for i, c in enumerate(survey.cameras):
         cam = c.planned_camera()
         if cam is None:
-            raise InputError("predict needs the planned camera: give position_hint_m and look_at_m "
-                             "(the plan command writes both)", path=survey.path, field=f"cameras[{i}].look_at_m")
+            raise InputError(
+                "predict needs the planned camera: give position_hint_m and look_at_m (the plan command writes both)",
+                path=survey.path,
+                field=f"cameras[{i}].look_at_m",
+            )
         if c.grid is None:
-            raise InputError("predict needs the grid the camera will see", path=survey.path,
-                             field=f"cameras[{i}].grid")
+            raise InputError("predict needs the grid the camera will see", path=survey.path, field=f"cameras[{i}].grid")
         planned[c.name] = cam
     net_std, net_world = {}, {}
     placements_out: list[dict] = []
     if survey.placements:
         from ..calib.network_solver import NetworkPhoto, NetworkProblem, predict_network
 
-        photos = tuple(NetworkPhoto(name=c.name, initial_camera=planned[c.name], grid=c.grid, step=c.step,
-                                    camera_id=c.physical_camera_id, focal_length_mm=c.focal_length_mm,
-                                    fit_principal_point=c.fit_principal_point) for c in survey.cameras)
-        cov = predict_network(NetworkProblem(photos=photos, placements=tuple(survey.placements),
-                                             target=survey.target), sigma_px)
+        photos = tuple(
+            NetworkPhoto(
+                name=c.name,
+                initial_camera=planned[c.name],
+                grid=c.grid,
+                step=c.step,
+                camera_id=c.physical_camera_id,
+                focal_length_mm=c.focal_length_mm,
+                fit_principal_point=c.fit_principal_point,
+            )
+            for c in survey.cameras
+        )
+        cov = predict_network(
+            NetworkProblem(photos=photos, placements=tuple(survey.placements), target=survey.target), sigma_px
+        )
         net_std = {n: cov.camera_centre_std_m[j] for j, n in enumerate(cov.photo_names)}
         net_world = dict(zip(cov.photo_names, network_world_std_mm(photos, cov)))
-        placements_out = [{"id": pid, "std_xy_m": cov.placement_std_m[q].tolist(),
-                           "std_yaw_deg": float(cov.placement_std_yaw_deg[q])}
-                          for q, pid in enumerate(cov.placement_ids)]
+        placements_out = [
+            {"id": pid, "std_xy_m": cov.placement_std_m[q].tolist(), "std_yaw_deg": float(cov.placement_std_yaw_deg[q])}
+            for q, pid in enumerate(cov.placement_ids)
+        ]
     out = []
     for i, c in enumerate(survey.cameras):
         progress_mod.call(progress, i, len(survey.cameras), f"{c.name}: predicting")
@@ -179,13 +206,31 @@ def predict_survey(survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_
         uu, vv = np.meshgrid(np.linspace(0, w - 1, floor_samples), np.linspace(0, h - 1, floor_samples))
         floor_xy, floor_std = floor_error_std_mm(cam, C, len(names), np.column_stack([uu.ravel(), vv.ravel()]))
         world, n_world = net_world.get(c.name, (None, 0))
-        out.append(CameraPrediction(c.name, cam, len(P), np.sqrt(np.diag(C_centre)), float(np.sqrt(C[6, 6])),
-                                    net_std.get(c.name), floor_xy, floor_std, world, n_world))
+        out.append(
+            CameraPrediction(
+                c.name,
+                cam,
+                len(P),
+                np.sqrt(np.diag(C_centre)),
+                float(np.sqrt(C[6, 6])),
+                net_std.get(c.name),
+                floor_xy,
+                floor_std,
+                world,
+                n_world,
+            )
+        )
     return Prediction(float(sigma_px), tuple(out), tuple(placements_out))
 
 
-def error_map_image(prediction: Prediction, *, px_per_m: float = 40.0, max_std_mm: float | None = None,
-                    floor_m: np.ndarray | None = None, walls_m: np.ndarray | None = None) -> np.ndarray:
+def error_map_image(
+    prediction: Prediction,
+    *,
+    px_per_m: float = 40.0,
+    max_std_mm: float | None = None,
+    floor_m: np.ndarray | None = None,
+    walls_m: np.ndarray | None = None,
+) -> np.ndarray:
     """BGR floor map of the predicted back-projection error (best camera at each point), with a legend."""
     import cv2
 
@@ -213,9 +258,9 @@ def error_map_image(prediction: Prediction, *, px_per_m: float = 40.0, max_std_m
     finite = np.isfinite(best)
     top = max_std_mm or (float(np.percentile(best[finite], 95)) if finite.any() else 1.0)
     norm = np.clip(np.where(finite, best, 0) / top, 0, 1)
-    img = cv2.applyColorMap((255 * norm).astype(np.uint8), cv2.COLORMAP_TURBO)   # blue = accurate
+    img = cv2.applyColorMap((255 * norm).astype(np.uint8), cv2.COLORMAP_TURBO)  # blue = accurate
     img[~finite] = (40, 40, 40)
-    img = img[::-1].copy()                                  # world +y up
+    img = img[::-1].copy()  # world +y up
     to_px = lambda xy: (int((xy[0] - lo[0]) * px_per_m), int(H - 1 - (xy[1] - lo[1]) * px_per_m))  # noqa: E731
     if floor_m is not None:
         cv2.polylines(img, [np.array([to_px(p) for p in floor_m], np.int32)], True, (255, 255, 255), 1)
@@ -227,9 +272,17 @@ def error_map_image(prediction: Prediction, *, px_per_m: float = 40.0, max_std_m
         cv2.circle(img, p, 5, (0, 0, 0), -1)
         cv2.putText(img, c.name, (p[0] + 6, p[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1)
     bar = np.zeros((40, img.shape[1], 3), np.uint8)
-    ramp = cv2.applyColorMap((255 * np.linspace(0, 1, max(img.shape[1] - 20, 2))).astype(np.uint8)[None],
-                             cv2.COLORMAP_TURBO)
-    bar[5:20, 10:10 + ramp.shape[1]] = ramp
-    cv2.putText(bar, f"predicted floor error std: 0 mm (left) .. {top:.1f} mm (right), sigma {prediction.sigma_px} px",
-                (10, 35), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+    ramp = cv2.applyColorMap(
+        (255 * np.linspace(0, 1, max(img.shape[1] - 20, 2))).astype(np.uint8)[None], cv2.COLORMAP_TURBO
+    )
+    bar[5:20, 10 : 10 + ramp.shape[1]] = ramp
+    cv2.putText(
+        bar,
+        f"predicted floor error std: 0 mm (left) .. {top:.1f} mm (right), sigma {prediction.sigma_px} px",
+        (10, 35),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        (255, 255, 255),
+        1,
+    )
     return np.vstack([img, bar])

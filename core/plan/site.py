@@ -30,6 +30,7 @@ File format ``domino-site/1`` (JSON). Fields (units in the names; world frame of
 :func:`load_site` validates everything and raises ONE :class:`core.errors.InputError` naming
 the file, the JSON path of the bad field (e.g. ``cameras[3].position_m``) and what to change.
 """
+
 from __future__ import annotations
 
 import json
@@ -98,15 +99,27 @@ class SiteCamera:
     def to_camera(self) -> TsaiCamera:
         """The planned :class:`TsaiCamera` (look-at pose via :func:`core.geometry.transforms.look_at_cv`)."""
         R, t = look_at_cv(np.array(self.position_m), np.array(self.look_at_m), self.roll_deg)
-        return TsaiCamera(f_mm=self.focal_length_mm, kappa1_per_mm2=self.kappa1_per_mm2,
-                          principal_point_px=self.principal_point_or_centre_px, sx=1.0,
-                          pixel_size_mm=self.pixel_size_mm, image_size_wh=self.image_size_px,
-                          R_cam_world=R, t_cam_world_m=t)
+        return TsaiCamera(
+            f_mm=self.focal_length_mm,
+            kappa1_per_mm2=self.kappa1_per_mm2,
+            principal_point_px=self.principal_point_or_centre_px,
+            sx=1.0,
+            pixel_size_mm=self.pixel_size_mm,
+            image_size_wh=self.image_size_px,
+            R_cam_world=R,
+            t_cam_world_m=t,
+        )
 
     def to_dict(self) -> dict:
-        d = {"name": self.name, "position_m": list(self.position_m), "look_at_m": list(self.look_at_m),
-             "roll_deg": self.roll_deg, "image_size_px": list(self.image_size_px),
-             "pixel_size_mm": list(self.pixel_size_mm), "focal_length_mm": self.focal_length_mm}
+        d = {
+            "name": self.name,
+            "position_m": list(self.position_m),
+            "look_at_m": list(self.look_at_m),
+            "roll_deg": self.roll_deg,
+            "image_size_px": list(self.image_size_px),
+            "pixel_size_mm": list(self.pixel_size_mm),
+            "focal_length_mm": self.focal_length_mm,
+        }
         if self.principal_point_px is not None:
             d["principal_point_px"] = list(self.principal_point_px)
         if self.kappa1_per_mm2:
@@ -146,8 +159,9 @@ class Floorplan:
 
     def world_to_pixel(self, xy_m: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
-        return np.column_stack([self.origin_px[0] + xy[:, 0] * self.pixels_per_m,
-                                self.origin_px[1] - xy[:, 1] * self.pixels_per_m])
+        return np.column_stack(
+            [self.origin_px[0] + xy[:, 0] * self.pixels_per_m, self.origin_px[1] - xy[:, 1] * self.pixels_per_m]
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,8 +197,7 @@ class Site:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "floor_m", _ro(self.floor_m, (-1, 2)))
-        object.__setattr__(self, "walls_m", _ro(self.walls_m if len(self.walls_m) else np.zeros((0, 2, 2)),
-                                                (-1, 2, 2)))
+        object.__setattr__(self, "walls_m", _ro(self.walls_m if len(self.walls_m) else np.zeros((0, 2, 2)), (-1, 2, 2)))
         object.__setattr__(self, "cameras", tuple(self.cameras))
         object.__setattr__(self, "wall_height_m", float(self.wall_height_m))
 
@@ -252,10 +265,29 @@ class _Check:
             self.fail(f"{where}{extra[0]}", f"unknown field; remove it or use one of {', '.join(sorted(allowed))}")
 
 
-_TOP_FIELDS = {"format", "floor_m", "walls_m", "wall_height_m", "floorplan", "cameras", "inventory", "target",
-               "lattice", "name"}
-_CAM_FIELDS = {"name", "position_m", "look_at_m", "roll_deg", "image_size_px", "pixel_size_mm", "focal_length_mm",
-               "principal_point_px", "kappa1_per_mm2"}
+_TOP_FIELDS = {
+    "format",
+    "floor_m",
+    "walls_m",
+    "wall_height_m",
+    "floorplan",
+    "cameras",
+    "inventory",
+    "target",
+    "lattice",
+    "name",
+}
+_CAM_FIELDS = {
+    "name",
+    "position_m",
+    "look_at_m",
+    "roll_deg",
+    "image_size_px",
+    "pixel_size_mm",
+    "focal_length_mm",
+    "principal_point_px",
+    "kappa1_per_mm2",
+}
 
 
 def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site:
@@ -268,7 +300,7 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
     ck.obj(d, "(top level)")
     ck.unknown(d, _TOP_FIELDS, "")
     if d.get("format") != SITE_FORMAT:
-        ck.fail("format", f"must be \"{SITE_FORMAT}\", got {json.dumps(d.get('format'))}")
+        ck.fail("format", f'must be "{SITE_FORMAT}", got {json.dumps(d.get("format"))}')
     # floor
     if "floor_m" not in d:
         ck.fail("floor_m", "missing: give the floor polygon as [[x, y], ...] in metres (at least 3 vertices)")
@@ -304,10 +336,13 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
         ds = ck.number(t.get("dot_size_m", target.dot_size_m), "target.dot_size_m", positive=True)
         pol = t.get("dot_polarity", "light")
         if pol not in ("light", "dark"):
-            ck.fail("target.dot_polarity", f"must be \"light\" or \"dark\", got {json.dumps(pol)}")
+            ck.fail("target.dot_polarity", f'must be "light" or "dark", got {json.dumps(pol)}')
         if ds >= min(L, W) / 2:
-            ck.fail("target.dot_size_m", f"{ds} m dots do not fit the {L / 2:.3f} x {W / 2:.3f} m dot pitch; "
-                                         "make them smaller than half the tile width")
+            ck.fail(
+                "target.dot_size_m",
+                f"{ds} m dots do not fit the {L / 2:.3f} x {W / 2:.3f} m dot pitch; "
+                "make them smaller than half the tile width",
+            )
         target = DominoTarget(L, W, ds, pol)
     # inventory
     if "inventory" in d:
@@ -368,11 +403,14 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
         if not isinstance(size, list) or len(size) != 2:
             ck.fail(f"{fp}.image_size_px", f"must be [width, height] in pixels, got {json.dumps(size)}")
         size = tuple(ck.integer(v, f"{fp}.image_size_px[{q}]", positive=True) for q, v in enumerate(size))
-        pix = ck.vector(c["pixel_size_mm"], f"{fp}.pixel_size_mm", 2, "[dx, dy] in mm (e.g. [0.0074, 0.0074])",
-                        positive=True)
+        pix = ck.vector(
+            c["pixel_size_mm"], f"{fp}.pixel_size_mm", 2, "[dx, dy] in mm (e.g. [0.0074, 0.0074])", positive=True
+        )
         if max(pix) > 1.0:
-            ck.fail(f"{fp}.pixel_size_mm", f"{list(pix)} mm pixels are implausible; give the pixel pitch in "
-                                           "millimetres (7.4 um = 0.0074)")
+            ck.fail(
+                f"{fp}.pixel_size_mm",
+                f"{list(pix)} mm pixels are implausible; give the pixel pitch in millimetres (7.4 um = 0.0074)",
+            )
         fmm = ck.number(c["focal_length_mm"], f"{fp}.focal_length_mm", positive=True)
         pp = None
         if c.get("principal_point_px") is not None:
@@ -387,9 +425,19 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
     name_txt = d.get("name", "")
     if not isinstance(name_txt, str):
         ck.fail("name", "must be a string")
-    return Site(floor_m=floor, walls_m=np.array(walls, dtype=float).reshape(-1, 2, 2), cameras=tuple(cams),
-                inventory=inventory, target=target, wall_height_m=wall_h, floorplan=floorplan,
-                lattice_origin_m=lat_origin, lattice_yaw_deg=lat_yaw, name=name_txt, base_dir=base_dir)
+    return Site(
+        floor_m=floor,
+        walls_m=np.array(walls, dtype=float).reshape(-1, 2, 2),
+        cameras=tuple(cams),
+        inventory=inventory,
+        target=target,
+        wall_height_m=wall_h,
+        floorplan=floorplan,
+        lattice_origin_m=lat_origin,
+        lattice_yaw_deg=lat_yaw,
+        name=name_txt,
+        base_dir=base_dir,
+    )
 
 
 def load_site(path) -> Site:
@@ -408,8 +456,9 @@ def load_site(path) -> Site:
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}; fix the syntax",
-                         path=path) from None
+        raise InputError(
+            f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}; fix the syntax", path=path
+        ) from None
     return site_from_dict(d, path=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 
@@ -419,18 +468,27 @@ def site_to_dict(site: Site) -> dict:
     d = {"format": SITE_FORMAT}
     if site.name:
         d["name"] = site.name
-    d.update({
-        "floor_m": site.floor_m.tolist(),
-        "walls_m": site.walls_m.tolist(),
-        "wall_height_m": site.wall_height_m,
-    })
+    d.update(
+        {
+            "floor_m": site.floor_m.tolist(),
+            "walls_m": site.walls_m.tolist(),
+            "wall_height_m": site.wall_height_m,
+        }
+    )
     if site.floorplan is not None:
-        d["floorplan"] = {"image": site.floorplan.image, "pixels_per_m": site.floorplan.pixels_per_m,
-                          "origin_px": list(site.floorplan.origin_px)}
+        d["floorplan"] = {
+            "image": site.floorplan.image,
+            "pixels_per_m": site.floorplan.pixels_per_m,
+            "origin_px": list(site.floorplan.origin_px),
+        }
     d["cameras"] = [c.to_dict() for c in site.cameras]
     d["inventory"] = site.inventory.as_dict()
-    d["target"] = {"tile_length_m": t.tile_length_m, "tile_width_m": t.tile_width_m, "dot_size_m": t.dot_size_m,
-                   "dot_polarity": t.dot_polarity}
+    d["target"] = {
+        "tile_length_m": t.tile_length_m,
+        "tile_width_m": t.tile_width_m,
+        "dot_size_m": t.dot_size_m,
+        "dot_polarity": t.dot_polarity,
+    }
     if site.lattice_origin_m is not None or site.lattice_yaw_deg:
         lat = {"yaw_deg": site.lattice_yaw_deg}
         if site.lattice_origin_m is not None:

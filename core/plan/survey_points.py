@@ -16,6 +16,7 @@ Candidates: for every photographed step, the dotted tile under the middle of eac
 (the crew finds it on the crew sheet, and a tile that is photographed ties its survey to the
 cameras directly), thinned evenly to at most ``max_candidates``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -54,14 +55,15 @@ class SurveyRecommendation:
 def mark_surveyed(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tuple[Placement, ...]:
     """``placements`` with those in ``ids`` marked ``surveyed`` with the given survey sigmas."""
     ids = set(ids)
-    return tuple(dataclasses.replace(p, surveyed=True, sigma_m=sigma_m, sigma_yaw_deg=sigma_yaw_deg)
-                 if p.id in ids else p for p in placements)
+    return tuple(
+        dataclasses.replace(p, surveyed=True, sigma_m=sigma_m, sigma_yaw_deg=sigma_yaw_deg) if p.id in ids else p
+        for p in placements
+    )
 
 
 def predicted_world_std_mm(photos, placements, target: DominoTarget, sigma_px: float) -> float:
     """Predicted RMS length of the world error (mm) over every planned dot of every photo."""
-    cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target),
-                          sigma_px)
+    cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target), sigma_px)
     rms = pooled_rms(network_world_std_mm(photos, cov))
     return float("nan") if rms is None else rms
 
@@ -84,10 +86,18 @@ def _candidates(photos, placements, target: DominoTarget, max_candidates: int) -
     return out
 
 
-def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
-                            sigma_px: float = DEFAULT_SIGMA_PX, sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
-                            sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
-                            max_candidates: int | None = None, progress=None) -> SurveyRecommendation:
+def recommend_survey_points(
+    photos,
+    placements,
+    target: DominoTarget,
+    n: int,
+    *,
+    sigma_px: float = DEFAULT_SIGMA_PX,
+    sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
+    sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
+    max_candidates: int | None = None,
+    progress=None,
+) -> SurveyRecommendation:
     """Greedily choose ``n`` placements to survey (see the module docstring).
 
     Args:
@@ -113,13 +123,24 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
         max_candidates = 40 if len(photos) <= 50 else max(10, 2000 // len(photos))
     chosen: list[str] = []
     history = [predicted_world_std_mm(photos, placements, target, sigma_px)]
-    cands = [c for c in _candidates(photos, placements, target, max_candidates)
-             if not next(p for p in placements if p.id == c).surveyed]
+    cands = [
+        c
+        for c in _candidates(photos, placements, target, max_candidates)
+        if not next(p for p in placements if p.id == c).surveyed
+    ]
     rounds = min(n, len(cands))
     for k in range(rounds):
         progress_mod.call(progress, k, rounds, f"choosing survey tile {k + 1} of {rounds}")
-        scores = [(predicted_world_std_mm(photos, mark_surveyed(placements, chosen + [c], sigma_m, sigma_yaw_deg),
-                                          target, sigma_px), c) for c in cands if c not in chosen]
+        scores = [
+            (
+                predicted_world_std_mm(
+                    photos, mark_surveyed(placements, chosen + [c], sigma_m, sigma_yaw_deg), target, sigma_px
+                ),
+                c,
+            )
+            for c in cands
+            if c not in chosen
+        ]
         best_std, best = min(scores)
         chosen.append(best)
         history.append(best_std)
@@ -133,17 +154,25 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
             for c in cands:
                 if c in chosen:
                     continue
-                trial = chosen[:i] + [c] + chosen[i + 1:]
-                v = predicted_world_std_mm(photos, mark_surveyed(placements, trial, sigma_m, sigma_yaw_deg),
-                                           target, sigma_px)
+                trial = chosen[:i] + [c] + chosen[i + 1 :]
+                v = predicted_world_std_mm(
+                    photos, mark_surveyed(placements, trial, sigma_m, sigma_yaw_deg), target, sigma_px
+                )
                 if v < current * (1 - 1e-6):
                     chosen, current, improved = trial, v, True
     if chosen and current < history[-1]:
         # order the final set greedily, so that the first k are the best k of it to measure
         order, rest, curve = [], list(chosen), [history[0]]
         while rest:
-            v, c = min((predicted_world_std_mm(photos, mark_surveyed(placements, order + [c], sigma_m, sigma_yaw_deg),
-                                               target, sigma_px), c) for c in rest)
+            v, c = min(
+                (
+                    predicted_world_std_mm(
+                        photos, mark_surveyed(placements, order + [c], sigma_m, sigma_yaw_deg), target, sigma_px
+                    ),
+                    c,
+                )
+                for c in rest
+            )
             order.append(c)
             rest.remove(c)
             curve.append(v)
@@ -152,13 +181,36 @@ def recommend_survey_points(photos, placements, target: DominoTarget, n: int, *,
     return SurveyRecommendation(tuple(chosen), tuple(history), float(sigma_m), float(sigma_yaw_deg))
 
 
-def plan_with_survey_points(site, plan, n: int, *, sigma_px: float = DEFAULT_SIGMA_PX,
-                            sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
-                            sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG, progress=None):
+def plan_with_survey_points(
+    site,
+    plan,
+    n: int,
+    *,
+    sigma_px: float = DEFAULT_SIGMA_PX,
+    sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
+    sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
+    progress=None,
+):
     """(plan with the recommended placements marked ``surveyed``, :class:`SurveyRecommendation`)."""
-    photos = [NetworkPhoto(name=c.name, initial_camera=site.camera(c.name).to_camera(), grid=c.grid, step=c.step,
-                           focal_length_mm=site.camera(c.name).focal_length_mm) for c in plan.cameras]
-    rec = recommend_survey_points(photos, plan.placements, plan.target, n, sigma_px=sigma_px, sigma_m=sigma_m,
-                                  sigma_yaw_deg=sigma_yaw_deg, progress=progress)
+    photos = [
+        NetworkPhoto(
+            name=c.name,
+            initial_camera=site.camera(c.name).to_camera(),
+            grid=c.grid,
+            step=c.step,
+            focal_length_mm=site.camera(c.name).focal_length_mm,
+        )
+        for c in plan.cameras
+    ]
+    rec = recommend_survey_points(
+        photos,
+        plan.placements,
+        plan.target,
+        n,
+        sigma_px=sigma_px,
+        sigma_m=sigma_m,
+        sigma_yaw_deg=sigma_yaw_deg,
+        progress=progress,
+    )
     marked = mark_surveyed(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
     return dataclasses.replace(plan, placements=marked), rec

@@ -3,6 +3,7 @@ the survey that the photos complete, and the scores against the truth.
 
 The Blender half (rendering the photos with Cycles, the calibrated .blend) is commands/demo.py.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,12 +71,12 @@ def demo_truth(survey0, planned_cameras: dict, seed: int) -> SurveyTruth:
     off by the survey's adjoinment sigmas, cameras mounted within 2 cm and 0.3 deg of the plan
     (the planner keeps dots 8 px inside the frame; a crew aims by the live view), each with its
     real lens: f, kappa1 and principal point off nominal."""
-    return survey_truth(survey0, planned_cameras, np.random.default_rng(seed), position_sigma_m=0.02,
-                        aim_sigma_deg=0.3)
+    return survey_truth(survey0, planned_cameras, np.random.default_rng(seed), position_sigma_m=0.02, aim_sigma_deg=0.3)
 
 
-def survey_with_photos(skeleton: dict, photos_rel: dict, truth: SurveyTruth | None = None, *,
-                       fit_principal_point: bool = True) -> dict:
+def survey_with_photos(
+    skeleton: dict, photos_rel: dict, truth: SurveyTruth | None = None, *, fit_principal_point: bool = True
+) -> dict:
     """The survey the crew hands in: the skeleton with each camera's photo (paths relative to the
     survey file) and, from ``truth``, the measured pose of every surveyed tile.
 
@@ -83,12 +84,21 @@ def survey_with_photos(skeleton: dict, photos_rel: dict, truth: SurveyTruth | No
     as real ones do; fitting it (under the joint solve's prior) keeps the camera-centre std honest
     (bench/sample_site.py: normalised centre errors 1.4 RMS fitted, 5 with it held at the centre)."""
     out = dict(skeleton)
-    out["cameras"] = [dict(c, image=photos_rel[c["name"]], **({"fit_principal_point": True} if fit_principal_point
-                                                             else {})) for c in skeleton["cameras"]]
+    out["cameras"] = [
+        dict(c, image=photos_rel[c["name"]], **({"fit_principal_point": True} if fit_principal_point else {}))
+        for c in skeleton["cameras"]
+    ]
     measured = {p.id: p for p in (truth.surveyed_placements if truth is not None else ()) if p.surveyed}
-    out["placements"] = [dict(p, corner_m=[round(float(v), 6) for v in measured[p["id"]].corner_m],
-                              yaw_deg=round(float(measured[p["id"]].yaw_deg), 5)) if p["id"] in measured else p
-                         for p in skeleton["placements"]]
+    out["placements"] = [
+        dict(
+            p,
+            corner_m=[round(float(v), 6) for v in measured[p["id"]].corner_m],
+            yaw_deg=round(float(measured[p["id"]].yaw_deg), 5),
+        )
+        if p["id"] in measured
+        else p
+        for p in skeleton["placements"]
+    ]
     return out
 
 

@@ -10,6 +10,7 @@ uncut blank tiles, and a floorplan image. Every camera of it can be planned.
 per room) and :func:`compact_site` one room watched by overlapping cameras; both are for the
 planning benchmark. All generators are deterministic (explicit seeds).
 """
+
 from __future__ import annotations
 
 import os
@@ -44,32 +45,58 @@ def sample_walls_m() -> np.ndarray:
     """Wall segments of the sample site (outer walls, hallway wall with two doorways, room wall with one)."""
     W, H, hall, mid = 11.5, 14.5, 3.0, 5.75
     walls = [
-        [[0, 0], [W, 0]], [[W, 0], [W, H]], [[W, H], [0, H]], [[0, H], [0, 0]],
+        [[0, 0], [W, 0]],
+        [[W, 0], [W, H]],
+        [[W, H], [0, H]],
+        [[0, H], [0, 0]],
         # hallway / rooms wall at y = 3 with doorways x in [1.9, 3.2] and [8.3, 9.6]
-        [[0, hall], [1.9, hall]], [[3.2, hall], [8.3, hall]], [[9.6, hall], [W, hall]],
+        [[0, hall], [1.9, hall]],
+        [[3.2, hall], [8.3, hall]],
+        [[9.6, hall], [W, hall]],
         # room A / room B wall at x = 5.75 with a doorway y in [9.0, 10.3]
-        [[mid, hall], [mid, 9.0]], [[mid, 10.3], [mid, H]],
+        [[mid, hall], [mid, 9.0]],
+        [[mid, 10.3], [mid, H]],
     ]
     return np.array(walls, dtype=float)
 
 
 def sample_site(*, with_floorplan: bool = True) -> Site:
     """The sample site as a :class:`Site` (floorplan reference ``floorplan.png`` when asked)."""
-    cams = tuple(SiteCamera(name=n, position_m=p, look_at_m=l, roll_deg=0.0, image_size_px=(640, 480),
-                            pixel_size_mm=(0.0074, 0.0074), focal_length_mm=f) for n, p, l, f in _SAMPLE_CAMERAS)
+    cams = tuple(
+        SiteCamera(
+            name=n,
+            position_m=p,
+            look_at_m=l,
+            roll_deg=0.0,
+            image_size_px=(640, 480),
+            pixel_size_mm=(0.0074, 0.0074),
+            focal_length_mm=f,
+        )
+        for n, p, l, f in _SAMPLE_CAMERAS
+    )
     floor = np.array([[0, 0], [11.5, 0], [11.5, 14.5], [0, 14.5]], dtype=float)
     fp = None
     if with_floorplan:
-        fp = Floorplan("floorplan.png", SAMPLE_PIXELS_PER_M,
-                       (float(SAMPLE_MARGIN_PX), float(SAMPLE_MARGIN_PX + 14.5 * SAMPLE_PIXELS_PER_M)))
-    return Site(floor_m=floor, walls_m=sample_walls_m(), cameras=cams,
-                inventory=Inventory(dotted=8, blank=2, half_length=1, half_width=1), target=DominoTarget(),
-                wall_height_m=3.0, floorplan=fp,
-                name="Olsen & Hoover 2001 Fig. 4 style: two rooms and a hallway, 12 cameras")
+        fp = Floorplan(
+            "floorplan.png",
+            SAMPLE_PIXELS_PER_M,
+            (float(SAMPLE_MARGIN_PX), float(SAMPLE_MARGIN_PX + 14.5 * SAMPLE_PIXELS_PER_M)),
+        )
+    return Site(
+        floor_m=floor,
+        walls_m=sample_walls_m(),
+        cameras=cams,
+        inventory=Inventory(dotted=8, blank=2, half_length=1, half_width=1),
+        target=DominoTarget(),
+        wall_height_m=3.0,
+        floorplan=fp,
+        name="Olsen & Hoover 2001 Fig. 4 style: two rooms and a hallway, 12 cameras",
+    )
 
 
-def draw_floorplan(site: Site, pixels_per_m: float | None = None, margin_px: int | None = None, *,
-                   cameras: bool = False) -> np.ndarray:
+def draw_floorplan(
+    site: Site, pixels_per_m: float | None = None, margin_px: int | None = None, *, cameras: bool = False
+) -> np.ndarray:
     """A floorplan image (BGR uint8) of a site: floor, walls, room labels (and cameras when asked).
 
     With the site's ``floorplan`` info, its scale and origin are used, so world (x, y) lands on
@@ -97,14 +124,19 @@ def draw_floorplan(site: Site, pixels_per_m: float | None = None, margin_px: int
     for a, b in site.walls_m:
         p = px([a, b])
         cv2.line(img, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), (0, 0, 0), 4)
-    for c in (site.cameras if cameras else ()):
+    for c in site.cameras if cameras else ():
         p = px(c.position_m[:2])[0]
-        q = px(np.array(c.position_m[:2]) + 0.7 * (np.array(c.look_at_m[:2]) - np.array(c.position_m[:2]))
-               / max(np.hypot(*(np.subtract(c.look_at_m[:2], c.position_m[:2]))), 1e-9))[0]
+        q = px(
+            np.array(c.position_m[:2])
+            + 0.7
+            * (np.array(c.look_at_m[:2]) - np.array(c.position_m[:2]))
+            / max(np.hypot(*(np.subtract(c.look_at_m[:2], c.position_m[:2]))), 1e-9)
+        )[0]
         cv2.arrowedLine(img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), (40, 40, 200), 2, tipLength=0.3)
         cv2.circle(img, (int(p[0]), int(p[1])), 4, (40, 40, 200), -1)
-        cv2.putText(img, c.name, (int(p[0]) + 5, int(p[1]) + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, c.name, (int(p[0]) + 5, int(p[1]) + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA
+        )
     cv2.putText(img, "1 m", (int(u0), int(h - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.line(img, (int(u0) + 30, h - 8), (int(u0 + 30 + ppm), h - 8), (0, 0, 0), 2)
     return img
@@ -127,12 +159,26 @@ def write_sample_site(out_dir) -> str:
 
 # ----------------------------------------------------------------------------- generated sites
 def _camera_looking(name: str, pos, look, f_mm: float) -> SiteCamera:
-    return SiteCamera(name=name, position_m=tuple(float(x) for x in pos), look_at_m=tuple(float(x) for x in look),
-                      image_size_px=(640, 480), pixel_size_mm=(0.0074, 0.0074), focal_length_mm=f_mm)
+    return SiteCamera(
+        name=name,
+        position_m=tuple(float(x) for x in pos),
+        look_at_m=tuple(float(x) for x in look),
+        image_size_px=(640, 480),
+        pixel_size_mm=(0.0074, 0.0074),
+        focal_length_mm=f_mm,
+    )
 
 
-def grid_site(n_x: int, n_y: int, *, room_m: tuple[float, float] = (6.0, 6.0), cameras_per_room: int = 2,
-              door_m: float = 1.3, seed: int = 0, inventory: Inventory | None = None) -> Site:
+def grid_site(
+    n_x: int,
+    n_y: int,
+    *,
+    room_m: tuple[float, float] = (6.0, 6.0),
+    cameras_per_room: int = 2,
+    door_m: float = 1.3,
+    seed: int = 0,
+    inventory: Inventory | None = None,
+) -> Site:
     """An office floor of ``n_x`` x ``n_y`` rooms with doorways between neighbours and oblique cameras.
 
     Each room gets ``cameras_per_room`` (1-4) cameras in its corners, 2.5-2.9 m high, looking at
@@ -157,8 +203,12 @@ def grid_site(n_x: int, n_y: int, *, room_m: tuple[float, float] = (6.0, 6.0), c
             d = rng.uniform(x0 + 0.6, x1 - 0.6 - door_m)
             walls += [[[x0, y], [d, y]], [[d + door_m, y], [x1, y]]]
     cams = []
-    corners = ((0.3, 0.3), (1, 1)), ((rw - 0.3, rh - 0.3), (-1, -1)), ((rw - 0.3, 0.3), (-1, 1)), \
-        ((0.3, rh - 0.3), (1, -1))
+    corners = (
+        ((0.3, 0.3), (1, 1)),
+        ((rw - 0.3, rh - 0.3), (-1, -1)),
+        ((rw - 0.3, 0.3), (-1, 1)),
+        ((0.3, rh - 0.3), (1, -1)),
+    )
     k = 0
     for iy in range(n_y):
         for ix in range(n_x):
@@ -172,9 +222,14 @@ def grid_site(n_x: int, n_y: int, *, room_m: tuple[float, float] = (6.0, 6.0), c
                 cams.append(_camera_looking(f"cam{k:03d}", pos, look, 6.0))
                 k += 1
     floor = np.array([[0, 0], [W, 0], [W, H], [0, H]], dtype=float)
-    return Site(floor_m=floor, walls_m=np.array(walls, dtype=float), cameras=tuple(cams),
-                inventory=inventory or Inventory(dotted=8, blank=2, half_length=1, half_width=1),
-                wall_height_m=3.0, name=f"generated {n_x}x{n_y} rooms, {len(cams)} cameras (seed {seed})")
+    return Site(
+        floor_m=floor,
+        walls_m=np.array(walls, dtype=float),
+        cameras=tuple(cams),
+        inventory=inventory or Inventory(dotted=8, blank=2, half_length=1, half_width=1),
+        wall_height_m=3.0,
+        name=f"generated {n_x}x{n_y} rooms, {len(cams)} cameras (seed {seed})",
+    )
 
 
 def compact_site(n_cameras: int = 6, *, seed: int = 0, inventory: Inventory | None = None) -> Site:
@@ -195,9 +250,15 @@ def compact_site(n_cameras: int = 6, *, seed: int = 0, inventory: Inventory | No
         t = min((W / 2 - 0.2) / max(abs(d[0]), 1e-9), (H / 2 - 0.2) / max(abs(d[1]), 1e-9))
         pos = centre + t * d
         look = centre + rng.uniform(-0.6, 0.6, 2)
-        cams.append(_camera_looking(f"cam{k:02d}", (pos[0], pos[1], rng.uniform(2.6, 2.9)), (look[0], look[1], 0.0),
-                                    3.5))
+        cams.append(
+            _camera_looking(f"cam{k:02d}", (pos[0], pos[1], rng.uniform(2.6, 2.9)), (look[0], look[1], 0.0), 3.5)
+        )
     walls = [[[0, 0], [W, 0]], [[W, 0], [W, H]], [[W, H], [0, H]], [[0, H], [0, 0]]]
-    return Site(floor_m=np.array([[0, 0], [W, 0], [W, H], [0, H]], dtype=float), walls_m=np.array(walls, float),
-                cameras=tuple(cams), inventory=inventory or Inventory(dotted=8, blank=2, half_length=1, half_width=1),
-                wall_height_m=3.0, name=f"compact room, {n_cameras} overlapping cameras (seed {seed})")
+    return Site(
+        floor_m=np.array([[0, 0], [W, 0], [W, H], [0, H]], dtype=float),
+        walls_m=np.array(walls, float),
+        cameras=tuple(cams),
+        inventory=inventory or Inventory(dotted=8, blank=2, half_length=1, half_width=1),
+        wall_height_m=3.0,
+        name=f"compact room, {n_cameras} overlapping cameras (seed {seed})",
+    )

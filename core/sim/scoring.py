@@ -5,6 +5,7 @@ through the TRUE camera (where the dots really appear in the photo), back-projec
 ESTIMATED camera onto the dots' plane, and compared with the true positions. This is an error
 against truth; Olsen & Hoover's 4.3 mm is a residual against the coordinates used for calibration.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,8 +20,13 @@ def world_errors_mm(est: TsaiCamera, true: TsaiCamera, points_world_m: np.ndarra
     W = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
     uv = true.project(W)
     w, h = true.image_size_wh
-    keep = (np.all(np.isfinite(uv), axis=1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5)
-            & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5))
+    keep = (
+        np.all(np.isfinite(uv), axis=1)
+        & (uv[:, 0] >= -0.5)
+        & (uv[:, 0] <= w - 0.5)
+        & (uv[:, 1] >= -0.5)
+        & (uv[:, 1] <= h - 0.5)
+    )
     uv, W = uv[keep], W[keep]
     if not len(W):
         return np.zeros(0)
@@ -37,16 +43,17 @@ def world_errors_mm(est: TsaiCamera, true: TsaiCamera, points_world_m: np.ndarra
 class CameraScore:
     name: str
     centre_error_mm: float
-    centre_std_mm: float | None        # predicted (a-posteriori) std of the centre, RMS over axes
+    centre_std_mm: float | None  # predicted (a-posteriori) std of the centre, RMS over axes
     world_error_mean_mm: float
     world_error_max_mm: float
     f_error_rel: float
     world_error_rms_mm: float = float("nan")
-    world_std_rms_mm: float | None = None      # predicted (a-posteriori) RMS floor error length, over the dots
+    world_std_rms_mm: float | None = None  # predicted (a-posteriori) RMS floor error length, over the dots
 
 
-def predicted_world_std_mm(est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCamera,
-                           points_world_m: np.ndarray) -> np.ndarray:
+def predicted_world_std_mm(
+    est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCamera, points_world_m: np.ndarray
+) -> np.ndarray:
     """Predicted RMS length (mm) of the floor error at the true dots' image positions (the figure
     :func:`world_errors_mm` measures), propagated from the camera's (10, 10) covariance
     (core.pipeline.CAMERA_COV_NAMES order)."""
@@ -57,8 +64,9 @@ def predicted_world_std_mm(est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCa
     return floor_error_std_mm(est, camera_cov, 10, uv, per_axis=False)[1] if len(uv) else np.zeros(0)
 
 
-def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth_points: dict,
-                  camera_cov_by_name: dict | None = None) -> list[CameraScore]:
+def score_cameras(
+    estimated: dict, std_by_name: dict, truth_cameras: dict, truth_points: dict, camera_cov_by_name: dict | None = None
+) -> list[CameraScore]:
     """Per-camera scores for the cameras present in both ``estimated`` and ``truth_cameras``.
 
     ``std_by_name``: {name: result ``std`` block} (position_m std in m); ``camera_cov_by_name``:
@@ -76,9 +84,16 @@ def score_cameras(estimated: dict, std_by_name: dict, truth_cameras: dict, truth
         if C is not None:
             ps = predicted_world_std_mm(est, C, true, truth_points.get(name, np.zeros((0, 3))))
             wstd = float(np.sqrt(np.mean(ps**2))) if len(ps) else None
-        out.append(CameraScore(name, float(np.linalg.norm(est.position_m - true.position_m) * 1000.0),
-                               float(np.linalg.norm(std) * 1000.0) if std is not None else None,
-                               float(e.mean()) if len(e) else float("nan"), float(e.max()) if len(e) else float("nan"),
-                               est.f_mm / true.f_mm - 1.0,
-                               float(np.sqrt(np.mean(e**2))) if len(e) else float("nan"), wstd))
+        out.append(
+            CameraScore(
+                name,
+                float(np.linalg.norm(est.position_m - true.position_m) * 1000.0),
+                float(np.linalg.norm(std) * 1000.0) if std is not None else None,
+                float(e.mean()) if len(e) else float("nan"),
+                float(e.max()) if len(e) else float("nan"),
+                est.f_mm / true.f_mm - 1.0,
+                float(np.sqrt(np.mean(e**2))) if len(e) else float("nan"),
+                wstd,
+            )
+        )
     return out

@@ -10,6 +10,7 @@ A tile's local frame has its origin at the (min-x, min-y) corner when yaw is 0, 
 length and y along its width; ``yaw_deg`` rotates it counter-clockwise (seen from above) about
 +Z through ``corner_m``. All positions are world XY in metres on the floor (z = 0).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -104,13 +105,21 @@ class GridSpec:
     def points_world_m(self) -> np.ndarray:
         """(rows*cols, 3) world points, row-major over (r, c), z = 0."""
         rc = self.indices_rc().astype(float)
-        xy = (np.asarray(self.origin_m) + rc[:, :1] * np.asarray(self.row_step_m)
-              + rc[:, 1:] * np.asarray(self.col_step_m))
+        xy = (
+            np.asarray(self.origin_m)
+            + rc[:, :1] * np.asarray(self.row_step_m)
+            + rc[:, 1:] * np.asarray(self.col_step_m)
+        )
         return np.column_stack([xy, np.zeros(len(xy))])
 
     def to_dict(self) -> dict:
-        return {"rows": self.rows, "cols": self.cols, "origin_m": list(self.origin_m),
-                "row_step_m": list(self.row_step_m), "col_step_m": list(self.col_step_m)}
+        return {
+            "rows": self.rows,
+            "cols": self.cols,
+            "origin_m": list(self.origin_m),
+            "row_step_m": list(self.row_step_m),
+            "col_step_m": list(self.col_step_m),
+        }
 
 
 @dataclass(frozen=True)
@@ -153,5 +162,6 @@ class Placement:
         R = yaw_matrix(self.yaw_deg)
         local = (np.asarray(xy_m, dtype=float).reshape(-1, 2) - np.asarray(self.corner_m)) @ R
         L, W = target.tile_size_m(self.kind)
-        return ((local[:, 0] >= -tol_m) & (local[:, 0] <= L + tol_m)
-                & (local[:, 1] >= -tol_m) & (local[:, 1] <= W + tol_m))
+        return (
+            (local[:, 0] >= -tol_m) & (local[:, 0] <= L + tol_m) & (local[:, 1] >= -tol_m) & (local[:, 1] <= W + tol_m)
+        )

@@ -10,6 +10,7 @@
   photo gives. It differs from ``cam.project(dot centre)`` by the perspective (and distortion)
   bias of region centroids, also computed here.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -34,8 +35,9 @@ def load_gray_linear(path: str) -> tuple[np.ndarray, np.ndarray]:
     return gray, lin
 
 
-def find_dot_centroids(gray: np.ndarray, lin: np.ndarray, *, min_area_px: float = 30.0,
-                       max_area_px: float = 1e5) -> np.ndarray:
+def find_dot_centroids(
+    gray: np.ndarray, lin: np.ndarray, *, min_area_px: float = 30.0, max_area_px: float = 1e5
+) -> np.ndarray:
     """(n, 2) coverage-weighted centroids (u, v) px of the light compact blobs."""
     _, mask = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
@@ -47,9 +49,9 @@ def find_dot_centroids(gray: np.ndarray, lin: np.ndarray, *, min_area_px: float 
         if not (min_area_px <= area <= max_area_px):
             continue
         if x <= 6 or y <= 6 or x + w >= W - 6 or y + h >= H - 6:
-            continue                                     # cut by the frame
+            continue  # cut by the frame
         if area < 0.4 * w * h:
-            continue                                     # not compact (floor patches, slivers)
+            continue  # not compact (floor patches, slivers)
         x0, y0, x1, y1 = x - 8, y - 8, x + w + 8, y + h + 8
         comp = (labels[y0:y1, x0:x1] == i).astype(np.uint8)
         win = lin[y0:y1, x0:x1]

@@ -3,14 +3,18 @@
 Use the ``addon`` fixture's module (``addon.core``, ``addon.bridge``, ``addon.cli``) rather than
 ``import domino_grid``: one add-on copy per process.
 """
+
 import os
 import pathlib
 
+# isort: off
+import bpy  # bpy first: it puts addon_utils on the path
 import addon_utils
-import bpy  # noqa: I001  (bpy first: it puts addon_utils on the path)
+
+# isort: on
 import pytest
 
-SRC = pathlib.Path(__file__).resolve().parents[2]          # repo root = extension root
+SRC = pathlib.Path(__file__).resolve().parents[2]  # repo root = extension root
 MODULE = "bl_ext.user_default.domino_grid"
 
 
@@ -34,5 +38,5 @@ def addon():
 
 @pytest.fixture(autouse=True)
 def fresh_scene():
-    bpy.ops.wm.read_homefile(use_empty=True)    # NOT read_factory_settings: that disables extensions
+    bpy.ops.wm.read_homefile(use_empty=True)  # NOT read_factory_settings: that disables extensions
     yield

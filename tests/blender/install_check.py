@@ -4,14 +4,20 @@ Run by test_extension_install.py with a *bare* venv's Python (bpy + numpy, no cv
 imports below can only succeed from the wheels the extension bundles. Prints one JSON line.
 Usage: python install_check.py ZIP USER_DIR
 """
+
 import json
 import os
 import sys
 
 zip_path, user_dir = os.path.abspath(sys.argv[1]), sys.argv[2]
-for key, sub in [("HOME", "home"), ("BLENDER_USER_RESOURCES", "res"), ("BLENDER_USER_CONFIG", "res/config"),
-                 ("BLENDER_USER_SCRIPTS", "res/scripts"), ("BLENDER_USER_EXTENSIONS", "res/extensions"),
-                 ("BLENDER_USER_DATAFILES", "res/datafiles")]:
+for key, sub in [
+    ("HOME", "home"),
+    ("BLENDER_USER_RESOURCES", "res"),
+    ("BLENDER_USER_CONFIG", "res/config"),
+    ("BLENDER_USER_SCRIPTS", "res/scripts"),
+    ("BLENDER_USER_EXTENSIONS", "res/extensions"),
+    ("BLENDER_USER_DATAFILES", "res/datafiles"),
+]:
     os.makedirs(os.path.join(user_dir, sub), exist_ok=True)
     os.environ[key] = os.path.join(user_dir, sub)
 
@@ -35,8 +41,9 @@ import scipy.optimize  # noqa: E402
 ext_root = os.environ["BLENDER_USER_EXTENSIONS"]
 out["cv2_version"], out["cv2_file"] = cv2.__version__, cv2.__file__
 out["scipy_version"], out["scipy_file"] = scipy.__version__, scipy.__file__
-out["from_extension"] = all(os.path.realpath(f).startswith(os.path.realpath(ext_root))
-                            for f in (cv2.__file__, scipy.__file__))
+out["from_extension"] = all(
+    os.path.realpath(f).startswith(os.path.realpath(ext_root)) for f in (cv2.__file__, scipy.__file__)
+)
 # the bundled wheels actually work: an OpenCV call and a scipy solve
 import numpy as np  # noqa: E402
 

@@ -1,5 +1,6 @@
 """`calibrate` writes calibrated.blend whose cameras reproduce the solved models in Blender, and the
 Calibrate operators create (never silently overwrite) calibrated cameras."""
+
 import importlib
 import json
 
@@ -21,8 +22,16 @@ def _survey(addon, tmp_path, n=2, k1=0.0):
     for i in range(n):
         v = syn.random_oblique_view(40 + i, rows=4, cols=5, kappa1_range_per_mm2=(k1, k1))
         uv = syn.add_pixel_noise(v.points_px, 0.05, 140 + i)
-        cams.append({"name": f"cam{i:02d}", "points_px": uv.tolist(), "image_size_px": [640, 480],
-                     "pixel_size_mm": [0.0074, 0.0074], "focal_length_mm": 6.0, "grid": v.grid.to_dict()})
+        cams.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": uv.tolist(),
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": v.grid.to_dict(),
+            }
+        )
     p = tmp_path / "survey.json"
     p.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
     return p
@@ -47,7 +56,7 @@ def test_calibrated_blend_cameras_match_result(addon, tmp_path):
         obj = bpy.data.objects[entry["name"]]
         assert obj.type == "CAMERA" and obj.domino.role == "CALIBRATED_CAMERA"
         np.testing.assert_allclose(np.array(obj.matrix_world), entry["blender_matrix_world"], atol=1e-5)
-        cam = Tsai.from_dict(entry).replace(kappa1_per_mm2=0.0)   # Blender shows the undistorted model
+        cam = Tsai.from_dict(entry).replace(kappa1_per_mm2=0.0)  # Blender shows the undistorted model
         _mod(addon, "bridge.cameras").apply_render_settings(scene, obj)
         bpy.context.view_layer.update()
         assert np.abs(_blender_px(scene, obj, pts, cam.image_size_wh) - cam.project(pts)).max() < AGREE_PX

@@ -1,5 +1,6 @@
 """TsaiCamera <-> Blender camera, checked against Blender's own projection
 (bpy_extras.object_utils.world_to_camera_view) and round trips."""
+
 import bpy
 import numpy as np
 import pytest
@@ -17,10 +18,18 @@ def _random_camera(core, rng, *, portrait=False, square=True, k1=0.0):
     pix = (0.0074, 0.0074) if square else (0.0074 * rng.uniform(0.9, 1.1), 0.0074)
     pp = ((w - 1) / 2 + rng.uniform(-0.05, 0.05) * w, (h - 1) / 2 + rng.uniform(-0.05, 0.05) * h)
     return core.sim.synthetic.oblique_camera_looking_at(
-        rng.normal(0, 0.3, 3) * [1, 1, 0], distance_m=rng.uniform(3, 6), elevation_deg=rng.uniform(30, 70),
-        azimuth_deg=rng.uniform(0, 360), f_mm=rng.uniform(3.5, 12), pixel_size_mm=pix, image_size_wh=(w, h),
-        principal_point_px=pp, roll_deg=rng.normal(0, 10), sx=rng.uniform(0.97, 1.03) if not square else 1.0,
-        kappa1_per_mm2=k1)
+        rng.normal(0, 0.3, 3) * [1, 1, 0],
+        distance_m=rng.uniform(3, 6),
+        elevation_deg=rng.uniform(30, 70),
+        azimuth_deg=rng.uniform(0, 360),
+        f_mm=rng.uniform(3.5, 12),
+        pixel_size_mm=pix,
+        image_size_wh=(w, h),
+        principal_point_px=pp,
+        roll_deg=rng.normal(0, 10),
+        sx=rng.uniform(0.97, 1.03) if not square else 1.0,
+        kappa1_per_mm2=k1,
+    )
 
 
 def _blender_pixels(scene, obj, pts, size_wh):
@@ -28,11 +37,14 @@ def _blender_pixels(scene, obj, pts, size_wh):
     return np.column_stack([xy[:, 0] * size_wh[0] - 0.5, (1 - xy[:, 1]) * size_wh[1] - 0.5])
 
 
-@pytest.mark.parametrize("seed,portrait,square", [(0, False, True), (1, True, True), (2, False, False),
-                                                  (3, True, False), (4, False, True), (5, False, False)])
+@pytest.mark.parametrize(
+    "seed,portrait,square",
+    [(0, False, True), (1, True, True), (2, False, False), (3, True, False), (4, False, True), (5, False, False)],
+)
 def test_blender_projection_agrees_with_core(addon, seed, portrait, square):
     core = addon.core
     import importlib
+
     cameras = importlib.import_module(addon.__name__ + ".bridge.cameras")
     importlib.import_module(addon.__name__ + ".core.synthetic")
     rng = np.random.default_rng(seed)
@@ -48,6 +60,7 @@ def test_blender_projection_agrees_with_core(addon, seed, portrait, square):
 
 def test_round_trip_exact_and_from_blender_values(addon):
     import importlib
+
     cameras = importlib.import_module(addon.__name__ + ".bridge.cameras")
     importlib.import_module(addon.__name__ + ".core.synthetic")
     rng = np.random.default_rng(7)
@@ -61,8 +74,10 @@ def test_round_trip_exact_and_from_blender_values(addon):
     del obj[cameras.MODEL_KEY]
     derived = cameras.read_camera(obj, scene, pixel_size_mm=cam.pixel_size_mm)
     pts = np.column_stack([rng.uniform(-1, 1, (20, 2)), np.zeros(20)])
-    assert np.abs(derived.replace(kappa1_per_mm2=0).project(pts)
-                  - cam.replace(kappa1_per_mm2=0).project(pts)).max() < AGREE_PX
+    assert (
+        np.abs(derived.replace(kappa1_per_mm2=0).project(pts) - cam.replace(kappa1_per_mm2=0).project(pts)).max()
+        < AGREE_PX
+    )
     # a user edit of the Blender camera wins over the stored model
     obj[cameras.MODEL_KEY] = __import__("json").dumps(cam.to_dict())
     obj.data.lens = obj.data.lens * 1.1
@@ -72,10 +87,11 @@ def test_round_trip_exact_and_from_blender_values(addon):
 
 def test_scene_unit_scale(addon):
     import importlib
+
     cameras = importlib.import_module(addon.__name__ + ".bridge.cameras")
     importlib.import_module(addon.__name__ + ".core.synthetic")
     scene = bpy.context.scene
-    scene.unit_settings.scale_length = 0.001          # a millimetre scene: 1 BU = 1 mm
+    scene.unit_settings.scale_length = 0.001  # a millimetre scene: 1 BU = 1 mm
     cam = _random_camera(addon.core, np.random.default_rng(8))
     obj = cameras.create_camera(cam, "mm", scene)
     np.testing.assert_allclose(np.array(obj.matrix_world.translation), cam.position_m * 1000, rtol=1e-6)
@@ -84,8 +100,9 @@ def test_scene_unit_scale(addon):
 
 
 def test_add_planned_camera_operator(addon, capsys):
-    r = bpy.ops.domino.add_planned_camera(name="cam05", preset="hd_1080p", position_m=(1, 2, 2.8),
-                                          pan_deg=90, tilt_deg=40)
+    r = bpy.ops.domino.add_planned_camera(
+        name="cam05", preset="hd_1080p", position_m=(1, 2, 2.8), pan_deg=90, tilt_deg=40
+    )
     assert r == {"FINISHED"}
     obj = bpy.data.objects["cam05"]
     assert obj.domino.role == "PLANNED_CAMERA"

@@ -1,5 +1,6 @@
 """The demo pipeline at small size (2 cameras, few samples): rendered photos -> grids -> joint
 calibration recovers the truth within the solver's own predicted uncertainty."""
+
 import json
 
 import bpy
@@ -17,7 +18,7 @@ def test_small_demo_recovers_truth(addon, tmp_path, capsys):
         t = truth["cameras"][c["name"]]
         err = np.array(c["position_m"]) - np.array(t["position_m"])
         std = np.array(c["std"]["position_m"])
-        assert np.all(np.abs(err) < 5 * std + 0.002), (c["name"], err, std)       # within 5 sigma
+        assert np.all(np.abs(err) < 5 * std + 0.002), (c["name"], err, std)  # within 5 sigma
         assert abs(c["f_mm"] / t["f_mm"] - 1) < 5 * c["std"]["f_mm"] / t["f_mm"] + 0.002
         assert c["rms_px"] < 0.5
     assert result["summary"]["truth"]["world_error_mean_mm"] < 20
@@ -36,8 +37,9 @@ def test_small_demo_recovers_truth(addon, tmp_path, capsys):
     tiles = {o for c in solved.children_recursive for o in c.objects}
     assert len(tiles) == len(result["placements"])
     surveyed = [p["id"] for p in result["placements"] if p["surveyed"]]
-    assert surveyed and all(tuple(bpy.data.objects[pid].color)[:3] == pytest.approx((0.63, 0.0, 0.75))
-                            for pid in surveyed)
+    assert surveyed and all(
+        tuple(bpy.data.objects[pid].color)[:3] == pytest.approx((0.63, 0.0, 0.75)) for pid in surveyed
+    )
     assert {"Back-projected dots", "Footprints"} <= {col.name for col in bpy.data.collections}
     assert "Overlap heatmap" in names
     assert "world error" in capsys.readouterr().out

@@ -1,5 +1,6 @@
 """The built linux-x64 zip installs, enables and brings working cv2 / scipy wheels, in a venv
 that has no cv2 or scipy of its own (what a user's Blender install does)."""
+
 import json
 import pathlib
 import subprocess
@@ -44,11 +45,20 @@ def test_linux_zip_installs_and_imports_bundled_wheels(tmp_path):
     if not (BARE / "bin" / "python").exists():
         pytest.fail(f"{BARE.name} is missing: run tools/setup_env.sh")
     zip_path = _linux_zip()
-    proc = subprocess.run([str(BARE / "bin" / "python"), str(ROOT / "tests" / "blender" / "install_check.py"),
-                           str(zip_path), str(tmp_path / "user")], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            str(BARE / "bin" / "python"),
+            str(ROOT / "tests" / "blender" / "install_check.py"),
+            str(zip_path),
+            str(tmp_path / "user"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")), None)
     assert proc.returncode == 0 and line, proc.stdout[-3000:] + proc.stderr[-3000:]
-    out = json.loads(line[len("RESULT "):])
+    out = json.loads(line[len("RESULT ") :])
     assert out["cv2_before_install"] is False and out["scipy_before_install"] is False
     assert out["enabled"], out
     assert out["from_extension"], out

@@ -1,4 +1,5 @@
 """Find Grid and Calibrate Selected Cameras on a camera object with a real (synthetic) photo."""
+
 import importlib
 
 import bpy
@@ -24,7 +25,11 @@ def photo_camera(addon, tmp_path):
     d = obj.domino
     d.photo_path = str(path)
     d.grid_rows, d.grid_cols = shot.grid.rows, shot.grid.cols
-    d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = shot.grid.origin_m, shot.grid.row_step_m, shot.grid.col_step_m
+    d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = (
+        shot.grid.origin_m,
+        shot.grid.row_step_m,
+        shot.grid.col_step_m,
+    )
     d.focal_length_mm = shot.camera.f_mm
     bpy.context.scene.domino.output_dir = str(tmp_path / "out")
     obj.select_set(True)
@@ -44,7 +49,7 @@ def test_find_grid_operator_shows_numbered_preview(addon, photo_camera, tmp_path
 
 def test_find_grid_operator_reports_failure(addon, photo_camera, capsys):
     obj, _ = photo_camera
-    obj.domino.grid_rows = 7                       # the photo shows 4 rows
+    obj.domino.grid_rows = 7  # the photo shows 4 rows
     assert bpy.ops.domino.find_grid() == {"FINISHED"}
     assert obj.domino.grid_status.startswith("not found:")
     assert "grid found in 0/1 photos" in capsys.readouterr().out
@@ -53,13 +58,13 @@ def test_find_grid_operator_reports_failure(addon, photo_camera, capsys):
 def test_calibrate_selected_camera_from_photo(addon, photo_camera, capsys):
     obj, shot = photo_camera
     assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
-    made = bpy.data.objects["cam07.calibrated"]          # the user's camera is kept as it was
+    made = bpy.data.objects["cam07.calibrated"]  # the user's camera is kept as it was
     assert made.domino.role == "CALIBRATED_CAMERA" and obj.domino.role == "NONE"
     cam = _mod(addon, "bridge.cameras").read_camera(made, bpy.context.scene)
     # clean 640x480 render, 20 dots: centre within a few cm, f within 1%
     assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05
     assert abs(cam.f_mm / shot.camera.f_mm - 1) < 0.01
-    assert made.data.background_images[0].image is not None       # undistorted photo behind it
+    assert made.data.background_images[0].image is not None  # undistorted photo behind it
     assert "px RMS" in capsys.readouterr().out
 
 

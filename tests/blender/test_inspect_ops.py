@@ -1,4 +1,5 @@
 """Inspect operators: import a result (JSON, OpenCV YAML, COLMAP) into cameras, export it again."""
+
 import importlib
 import json
 
@@ -15,14 +16,36 @@ def _result(addon, tmp_path):
     cams = []
     for i in range(2):
         v = syn.random_oblique_view(60 + i, rows=4, cols=5, kappa1_range_per_mm2=(0.002, 0.004))
-        cams.append({"name": f"cam{i:02d}", "points_px": syn.add_pixel_noise(v.points_px, 0.05, i).tolist(),
-                     "image_size_px": [640, 480], "pixel_size_mm": [0.0074, 0.0074], "focal_length_mm": 6.0,
-                     "grid": v.grid.to_dict()})
+        cams.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": syn.add_pixel_noise(v.points_px, 0.05, i).tolist(),
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": v.grid.to_dict(),
+            }
+        )
     s = tmp_path / "s.json"
     s.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
-    assert addon.cli.main(["calibrate", str(s), "--out", str(tmp_path / "o"), "--no-blend", "--no-report",
-                           "--quiet", "--export-opencv", str(tmp_path / "cams.yaml"),
-                           "--export-colmap", str(tmp_path / "colmap")]) == 0
+    assert (
+        addon.cli.main(
+            [
+                "calibrate",
+                str(s),
+                "--out",
+                str(tmp_path / "o"),
+                "--no-blend",
+                "--no-report",
+                "--quiet",
+                "--export-opencv",
+                str(tmp_path / "cams.yaml"),
+                "--export-colmap",
+                str(tmp_path / "colmap"),
+            ]
+        )
+        == 0
+    )
     return json.loads((tmp_path / "o" / "result.json").read_text())
 
 
@@ -42,7 +65,7 @@ def test_import_result_json_yaml_colmap(addon, tmp_path, capsys):
     _projection_check(addon, result, 1e-6)
     bpy.ops.wm.read_homefile(use_empty=True)
     assert bpy.ops.domino.import_result(filepath=str(tmp_path / "cams.yaml")) == {"FINISHED"}
-    _projection_check(addon, result, 1e-6)          # the YAML carries the exact Tsai parameters
+    _projection_check(addon, result, 1e-6)  # the YAML carries the exact Tsai parameters
     bpy.ops.wm.read_homefile(use_empty=True)
     assert bpy.ops.domino.import_result(filepath=str(tmp_path / "colmap" / "cameras.txt")) == {"FINISHED"}
     _projection_check(addon, result, 1e-6)
@@ -84,8 +107,8 @@ def test_colour_cameras_by_predicted_world_error(addon, tmp_path, capsys):
     assert bpy.ops.domino.update_visibility() == {"FINISHED"}
     made = {o.get("domino_source"): o for o in bpy.data.objects if o.get("domino_source")}
     assert made["cam00"].domino.calib_world_std_mm == 1.0 and made["cam01"].domino.calib_world_std_mm == 3.0
-    assert tuple(made["cam01"].color)[:2] == (1.0, 0.0)                      # the worst: red
-    assert made["cam00"].color[1] > made["cam00"].color[0]                    # a third of it: green
+    assert tuple(made["cam01"].color)[:2] == (1.0, 0.0)  # the worst: red
+    assert made["cam00"].color[1] > made["cam00"].color[0]  # a third of it: green
     assert "predicted world error (green best, red 3.0 mm)" in capsys.readouterr().out
     # a result without it (per-camera solve) falls back to the reprojection RMS, and says so
     bpy.ops.wm.read_homefile(use_empty=True)

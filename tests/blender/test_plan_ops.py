@@ -1,6 +1,7 @@
 """Planning in Blender: the site read back from the scene, the leapfrog plan as tile objects in step
 collections, steps on the timeline, coverage and prediction overlays, hand-placed tiles, exports, and
 the error paths. Every operator result is compared with the core call on site_from_scene."""
+
 import importlib
 import json
 import pathlib
@@ -73,7 +74,7 @@ def test_site_round_trip_unit_scale(addon):
     site_mod, ss = _mod(addon, "core.plan.site"), _mod(addon, "bridge.scene_site")
     site = _mod(addon, "core.sim.sample_site").sample_site(with_floorplan=False)
     scene = bpy.context.scene
-    scene.unit_settings.scale_length = 0.01                 # 1 Blender unit = 1 cm
+    scene.unit_settings.scale_length = 0.01  # 1 Blender unit = 1 cm
     _mod(addon, "operators.site").import_site_into_scene(scene, site)
     assert abs(ss.floor_object(scene).dimensions.x - 1150.0) < 1e-3
     want, got = site_mod.site_to_dict(site), site_mod.site_to_dict(ss.site_from_scene(scene))
@@ -89,10 +90,21 @@ def test_site_from_user_meshes_and_edited_camera(addon):
     scene.collection.objects.link(floor)
     floor.location = (1.0, 0.5, 0.0)
     floor.domino.role = "FLOOR"
-    wm = bpy.data.meshes.new("w")          # a 2.4 m wall drawn as a thin box from (3, 0.5) to (3, 2.5)
-    wm.from_pydata([(3, 0.5, 0), (3.1, 0.5, 0), (3.1, 2.5, 0), (3, 2.5, 0), (3, 0.5, 2.4), (3.1, 0.5, 2.4),
-                    (3.1, 2.5, 2.4), (3, 2.5, 2.4)], [],
-                   [(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)])
+    wm = bpy.data.meshes.new("w")  # a 2.4 m wall drawn as a thin box from (3, 0.5) to (3, 2.5)
+    wm.from_pydata(
+        [
+            (3, 0.5, 0),
+            (3.1, 0.5, 0),
+            (3.1, 2.5, 0),
+            (3, 2.5, 0),
+            (3, 0.5, 2.4),
+            (3.1, 0.5, 2.4),
+            (3.1, 2.5, 2.4),
+            (3, 2.5, 2.4),
+        ],
+        [],
+        [(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)],
+    )
     wall = bpy.data.objects.new("my wall", wm)
     scene.collection.objects.link(wall)
     wall.domino.role = "WALL"
@@ -101,9 +113,9 @@ def test_site_from_user_meshes_and_edited_camera(addon):
     cam = sc_mod.SiteCamera("c0", (1.5, 1.0, 2.6), (3.5, 2.5, 0.0), roll_deg=25.0)
     obj = _mod(addon, "bridge.cameras").create_camera(cam.to_camera(), "c0", scene)
     obj.domino.role = "PLANNED_CAMERA"
-    obj.data.lens = 6.01                    # edited in Blender: read from the Blender values, not the stored model
+    obj.data.lens = 6.01  # edited in Blender: read from the Blender values, not the stored model
     site = ss.site_from_scene(scene)
-    np.testing.assert_allclose(site.floor_m, [[1, 0.5], [5, 0.5], [5, 3.8], [1, 3.8]], atol=0)   # collinear vertex gone
+    np.testing.assert_allclose(site.floor_m, [[1, 0.5], [5, 0.5], [5, 3.8], [1, 3.8]], atol=0)  # collinear vertex gone
     segs = {tuple(np.round(s.ravel(), 6)) for s in site.walls_m}
     assert (3.0, 0.5, 3.0, 2.5) in segs or (3.0, 2.5, 3.0, 0.5) in segs
     assert len(site.walls_m) == 4 and site.wall_height_m == 2.4
@@ -120,7 +132,7 @@ def test_plan_leapfrog_equals_core_and_steps(addon, sample_path, tmp_path, capsy
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     keep = bpy.data.objects.new("user empty", None)
-    ss.plan_collection(scene).objects.link(keep)             # a user object inside the add-on's collection
+    ss.plan_collection(scene).objects.link(keep)  # a user object inside the add-on's collection
     assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
     out = capsys.readouterr().out
     core = lf.plan_site(ss.site_from_scene(scene))
@@ -129,7 +141,7 @@ def test_plan_leapfrog_equals_core_and_steps(addon, sample_path, tmp_path, capsy
     assert not core.unplanned
     stored = ss.stored_plan()
     want = pio.plan_to_dict(core)
-    stored.pop("stats"), want.pop("stats")                   # timings differ
+    stored.pop("stats"), want.pop("stats")  # timings differ
     _assert_close(want, stored, atol=0, rtol=0)
     assert sorted(sp.step_collections(scene)) == list(range(n))
     assert sp.read_tiles(scene) == sorted(core.placements, key=lambda p: p.id)
@@ -167,13 +179,17 @@ def test_plan_leapfrog_equals_core_and_steps(addon, sample_path, tmp_path, capsy
 
 
 def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
-    ss, site_mod, lf = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.site"), _mod(addon, "core.plan.leapfrog")
+    ss, site_mod, lf = (
+        _mod(addon, "bridge.scene_site"),
+        _mod(addon, "core.plan.site"),
+        _mod(addon, "core.plan.leapfrog"),
+    )
     pred_mod, sio = _mod(addon, "core.plan.prediction"), _mod(addon, "core.io.survey")
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     with pytest.raises(RuntimeError, match="Plan Leapfrog first"):
         bpy.ops.domino.predict_accuracy()
-    scene.domino.property_unset("output_dir")                # "//domino_out/" in an unsaved .blend: no files
+    scene.domino.property_unset("output_dir")  # "//domino_out/" in an unsaved .blend: no files
     assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
     assert "files not written" in capsys.readouterr().out
     scene.domino.sigma_px = 0.2
@@ -201,7 +217,7 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
     from_file = lf.plan_site(again)
     assert from_file.moves_total == plan.moves_total
     pio = _mod(addon, "core.io.plan")
-    want_plan, got_plan = pio.plan_to_dict(from_file), ss.stored_plan()      # the GUI plan
+    want_plan, got_plan = pio.plan_to_dict(from_file), ss.stored_plan()  # the GUI plan
     want_plan.pop("stats"), got_plan.pop("stats")
     _assert_close(want_plan, got_plan, atol=0, rtol=0)
     want = site_mod.site_to_dict(site_mod.load_site(sample_path))
@@ -212,15 +228,20 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- coverage
 def test_update_coverage_nadir_footprint(addon, sample_path, tmp_path, capsys):
-    ss, cov_mod, tr = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.coverage"), _mod(addon, "core.geometry.transforms")
+    ss, cov_mod, tr = (
+        _mod(addon, "bridge.scene_site"),
+        _mod(addon, "core.plan.coverage"),
+        _mod(addon, "core.geometry.transforms"),
+    )
     Tsai = _mod(addon, "core.geometry.camera_model").TsaiCamera
     _import(sample_path, tmp_path)
     scene = bpy.context.scene
     h_m, f_mm, pix_mm, (w, h) = 2.5, 6.0, 0.0074, (640, 480)
     pos = np.array([8.6, 8.0, h_m])
     R, t = tr.look_at_cv(pos, pos - [0, 0, 1.0])
-    nadir = Tsai.from_pinhole(f_mm=f_mm, pixel_size_mm=(pix_mm, pix_mm), image_size_wh=(w, h), R_cam_world=R,
-                              t_cam_world_m=t)
+    nadir = Tsai.from_pinhole(
+        f_mm=f_mm, pixel_size_mm=(pix_mm, pix_mm), image_size_wh=(w, h), R_cam_world=R, t_cam_world_m=t
+    )
     obj = _mod(addon, "bridge.cameras").create_camera(nadir, "nadir", scene)
     obj.domino.role = "PLANNED_CAMERA"
     res = 0.02
@@ -244,7 +265,7 @@ def test_update_coverage_nadir_footprint(addon, sample_path, tmp_path, capsys):
     assert any(n.name == "nadir" and n.kind == "near_nadir" for n in notes)
     assert sum(n.kind == "blind_spot" for n in notes) == len(cov.blind_spots)
     assert len(notes) == len(cov.blind_spots) + len(cov.warnings)
-    assert bpy.ops.domino.update_coverage() == {"FINISHED"}          # again: replaced, not duplicated
+    assert bpy.ops.domino.update_coverage() == {"FINISHED"}  # again: replaced, not duplicated
     assert sum(o.name.startswith("nadir footprint") for o in scene.objects) == 1
 
 
@@ -266,7 +287,7 @@ def test_add_snap_fill_tiles(addon, sample_path, tmp_path):
     tile = bpy.context.view_layer.objects.active
     assert tile.get(sp.PLACEMENT_KEY) is not None and _dots_on_lattice(addon, scene, lattice, tile)
     centre = ss.placement_of(scene, tile).outline_world_m(lattice.target).mean(axis=0)
-    assert np.all(np.abs(centre - [3.1, 5.3]) <= [0.255 + 1e-9, 0.191 + 1e-9])   # within half a pitch
+    assert np.all(np.abs(centre - [3.1, 5.3]) <= [0.255 + 1e-9, 0.191 + 1e-9])  # within half a pitch
     # the user slides and turns it; Snap Tiles puts it back on the lattice (also turned by 180 deg)
     tile.location.x += 0.13
     tile.location.y -= 0.07
@@ -303,9 +324,10 @@ def test_add_snap_fill_tiles(addon, sample_path, tmp_path):
     new = [o for o in sp.tile_objects(scene) if o.name not in before]
     site = ss.site_from_scene(scene)
     lmap = _mod(addon, "core.plan.layout").build_lattice_map(site.floor_m, site.walls_m, lattice)
-    core = _mod(addon, "core.plan.layout").fill_region(lmap, np.array([[6.0, 4.0], [9.0, 4.0], [9.0, 6.5], [6.0, 6.5]]),
-                                                   kind="dotted", fill_edges=False)
-    assert len(new) == len(core) == 9                         # 6 x 7 lattice cells in the rectangle: 3 x 3 tiles
+    core = _mod(addon, "core.plan.layout").fill_region(
+        lmap, np.array([[6.0, 4.0], [9.0, 4.0], [9.0, 6.5], [6.0, 6.5]]), kind="dotted", fill_edges=False
+    )
+    assert len(new) == len(core) == 9  # 6 x 7 lattice cells in the rectangle: 3 x 3 tiles
     assert sorted(ss.placement_of(scene, o).corner_m for o in new) == sorted(p.corner_m for p in core)
     for o in new:
         assert _dots_on_lattice(addon, scene, lattice, o)
@@ -375,9 +397,17 @@ def test_panels_draw(addon, sample_path, tmp_path):
         cls = getattr(bpy.types, name)
         cls.draw(type("P", (), {"layout": _Layout(log)})(), bpy.context)
     ops = {v for k, v in log if k == "op"}
-    assert {"domino.add_tile", "domino.snap_tiles", "domino.fill_region", "domino.plan_leapfrog", "domino.show_step",
-            "domino.export_dot_template", "domino.update_coverage", "domino.predict_accuracy",
-            "domino.export_site"} <= ops
+    assert {
+        "domino.add_tile",
+        "domino.snap_tiles",
+        "domino.fill_region",
+        "domino.plan_leapfrog",
+        "domino.show_step",
+        "domino.export_dot_template",
+        "domino.update_coverage",
+        "domino.predict_accuracy",
+        "domino.export_site",
+    } <= ops
     labels = [v for k, v in log if k == "label"]
     assert any(t.startswith("cam00: step") and "mm" in t for t in labels)
     assert any("cameras planned" in t for t in labels)
@@ -391,8 +421,9 @@ def test_plan_leapfrog_with_survey_tiles_marks_and_colours_them(addon, sample_pa
     scene.domino.survey_tiles = 3
     assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
     assert "survey t" in capsys.readouterr().out
-    _, rec = sv.plan_with_survey_points(ss.site_from_scene(scene), _mod(addon, "core.plan.leapfrog").plan_site(
-        ss.site_from_scene(scene)), 3)
+    _, rec = sv.plan_with_survey_points(
+        ss.site_from_scene(scene), _mod(addon, "core.plan.leapfrog").plan_site(ss.site_from_scene(scene)), 3
+    )
     surveyed = {p.id for p in sp.read_tiles(scene) if p.surveyed}
     assert surveyed == set(rec.ids) and len(surveyed) == 3
     survey = json.loads((tmp_path / "out" / "survey.json").read_text())

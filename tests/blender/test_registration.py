@@ -1,8 +1,12 @@
 """Registration cycles, class naming (CONTRACT.md identity), properties and the CLI handler."""
+
 import re
 
+# isort: off
+import bpy  # bpy first: it puts addon_utils on the path
 import addon_utils
-import bpy  # noqa: I001
+# isort: on
+
 from conftest import MODULE  # tests/blender/conftest.py
 
 
@@ -22,14 +26,18 @@ def test_class_naming(addon):
     from importlib import import_module
 
     reg = import_module(MODULE + ".registration")
-    prefixes = {bpy.types.Operator: "DOMINO_OT_", bpy.types.Panel: "DOMINO_PT_",
-                bpy.types.PropertyGroup: "DOMINO_PG_", bpy.types.UIList: "DOMINO_UL_"}
+    prefixes = {
+        bpy.types.Operator: "DOMINO_OT_",
+        bpy.types.Panel: "DOMINO_PT_",
+        bpy.types.PropertyGroup: "DOMINO_PG_",
+        bpy.types.UIList: "DOMINO_UL_",
+    }
     assert reg._all_classes
     for cls in reg._all_classes:
         base = next(b for b in prefixes if issubclass(cls, b))
         assert cls.__name__.startswith(prefixes[base]), cls.__name__
         if base is bpy.types.Operator:
-            verb_noun = cls.__name__[len("DOMINO_OT_"):]
+            verb_noun = cls.__name__[len("DOMINO_OT_") :]
             assert cls.bl_idname == f"domino.{verb_noun}", cls.bl_idname
             assert re.fullmatch(r"[a-z]+(_[a-z0-9]+)+", verb_noun), verb_noun
             assert cls.__doc__, f"{cls.__name__} needs a docstring (tooltip)"

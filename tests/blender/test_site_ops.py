@@ -1,5 +1,6 @@
 """Site operators: a site file imports into Blender objects; a floorplan imports at scale and the
 two-point measure rescales it."""
+
 import importlib
 
 import bpy
@@ -44,16 +45,16 @@ def test_floorplan_scale_two_points(addon, tmp_path):
     assert bpy.ops.domino.import_floorplan(filepath=str(path), pixels_per_m=50.0, origin_px=(0, 199)) == {"FINISHED"}
     obj = next(o for o in bpy.data.objects if o.get("domino_floorplan") is not None)
     xs = [(obj.matrix_world @ v.co).x for v in obj.data.vertices]
-    assert abs(max(xs) - min(xs) - 300 / 50.0) < 1e-5          # 300 px at 50 px/m = 6 m
+    assert abs(max(xs) - min(xs) - 300 / 50.0) < 1e-5  # 300 px at 50 px/m = 6 m
     bpy.ops.domino.add_measure_points()
     a, b = bpy.data.objects["Measure A"], bpy.data.objects["Measure B"]
-    a.location, b.location = (1.0, 1.0, 0.0), (3.0, 1.0, 0.0)   # 2 m apart on the plan ...
-    assert bpy.ops.domino.scale_floorplan(distance_m=3.0) == {"FINISHED"}   # ... really 3 m
+    a.location, b.location = (1.0, 1.0, 0.0), (3.0, 1.0, 0.0)  # 2 m apart on the plan ...
+    assert bpy.ops.domino.scale_floorplan(distance_m=3.0) == {"FINISHED"}  # ... really 3 m
     xs = [(obj.matrix_world @ v.co).x for v in obj.data.vertices]
     assert abs(max(xs) - min(xs) - 9.0) < 1e-5
     assert abs(obj["domino_floorplan"]["pixels_per_m"] - 50.0 / 1.5) < 1e-9
     # the stored origin still maps to world (0, 0): pixel (u0, v0) -> x = (u - u0) / ppm
     fp = obj["domino_floorplan"]
     u0, v0 = fp["origin_px"]
-    corner_world = min(xs)      # pixel u = -0.5
+    corner_world = min(xs)  # pixel u = -0.5
     assert abs(corner_world - (-0.5 - u0) / fp["pixels_per_m"]) < 1e-6

@@ -1,4 +1,5 @@
 """The embedded sample site in assets/ is what core/sim/sample_site.py generates (so it can be rebuilt)."""
+
 import json
 import pathlib
 
@@ -13,8 +14,9 @@ ASSETS = pathlib.Path(__file__).resolve().parents[2] / "assets" / "sample_site"
 
 def test_sample_site_assets_are_current(tmp_path):
     fresh = pathlib.Path(write_sample_site(tmp_path))
-    assert json.loads((ASSETS / "site.json").read_text()) == json.loads(fresh.read_text()), \
+    assert json.loads((ASSETS / "site.json").read_text()) == json.loads(fresh.read_text()), (
         "assets/sample_site is stale: run .venv/bin/python tools/make_assets.py"
+    )
     a = cv2.imread(str(ASSETS / "floorplan.png"))
     b = cv2.imread(str(tmp_path / "floorplan.png"))
     assert a is not None and a.shape == b.shape and np.abs(a.astype(int) - b).max() <= 1

@@ -1,4 +1,5 @@
 """`calibrate` end to end on measured points (no photos): result.json fields, exit codes, batch."""
+
 import json
 
 import numpy as np
@@ -16,9 +17,17 @@ def _survey(tmp_path, n=3, *, seed=0, break_one=False, name="survey.json"):
         v = random_oblique_view(seed * 10 + i, rows=4, cols=6, kappa1_range_per_mm2=(0.0, 0.004))
         uv = add_pixel_noise(v.points_px, SIGMA_PX, seed * 10 + i + 100)
         if break_one and i == 1:
-            uv[:] = uv[0]                                    # every dot at one pixel: unsolvable
-        cams.append({"name": f"cam{i:02d}", "points_px": uv.tolist(), "image_size_px": [640, 480],
-                     "pixel_size_mm": [0.0074, 0.0074], "focal_length_mm": 6.0, "grid": v.grid.to_dict()})
+            uv[:] = uv[0]  # every dot at one pixel: unsolvable
+        cams.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": uv.tolist(),
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": v.grid.to_dict(),
+            }
+        )
         truth[f"cam{i:02d}"] = v.camera
     p = tmp_path / name
     p.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
@@ -32,15 +41,32 @@ def test_calibrate_writes_contract_result(tmp_path, capsys):
     r = json.loads((out / "result.json").read_text())
     assert r["format"] == "domino-result/1" and r["summary"]["cameras_ok"] == 3
     for c in r["cameras"]:
-        for key in ("name", "status", "image_size_px", "error", "model", "f_mm", "kappa1_per_mm2",
-                    "principal_point_px", "sx", "R_cam_world", "t_cam_world_m", "position_m", "K_px", "rms_px",
-                    "max_px", "n_points", "std", "blender_matrix_world"):
+        for key in (
+            "name",
+            "status",
+            "image_size_px",
+            "error",
+            "model",
+            "f_mm",
+            "kappa1_per_mm2",
+            "principal_point_px",
+            "sx",
+            "R_cam_world",
+            "t_cam_world_m",
+            "position_m",
+            "K_px",
+            "rms_px",
+            "max_px",
+            "n_points",
+            "std",
+            "blender_matrix_world",
+        ):
             assert key in c, key
         t = truth[c["name"]]
         err_m = np.linalg.norm(np.array(c["position_m"]) - t.position_m)
         std_m = np.linalg.norm(c["std"]["position_m"])
-        assert err_m < 5 * std_m + 1e-6                       # within 5 sigma of the predicted std
-        assert 0.5 * SIGMA_PX < c["rms_px"] < 2.0 * SIGMA_PX   # residuals reflect the injected noise
+        assert err_m < 5 * std_m + 1e-6  # within 5 sigma of the predicted std
+        assert 0.5 * SIGMA_PX < c["rms_px"] < 2.0 * SIGMA_PX  # residuals reflect the injected noise
         M = np.array(c["blender_matrix_world"])
         np.testing.assert_allclose(M[:3, 3], c["position_m"], atol=1e-12)
     assert "3/3 cameras calibrated" in capsys.readouterr().out

@@ -1,4 +1,5 @@
 """TsaiCamera: projection, distortion both ways, back-projection, OpenCV conversion, packing."""
+
 import dataclasses
 
 import cv2
@@ -12,9 +13,19 @@ from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_obl
 
 
 def _cam(k1=0.004, pp=None, sx=1.0, size=(640, 480), pix=(0.0074, 0.0074)):
-    return oblique_camera_looking_at([0.2, -0.1, 0], distance_m=4.0, elevation_deg=45, azimuth_deg=30,
-                                     f_mm=6.0, pixel_size_mm=pix, image_size_wh=size, kappa1_per_mm2=k1,
-                                     principal_point_px=pp, roll_deg=7.0, sx=sx)
+    return oblique_camera_looking_at(
+        [0.2, -0.1, 0],
+        distance_m=4.0,
+        elevation_deg=45,
+        azimuth_deg=30,
+        f_mm=6.0,
+        pixel_size_mm=pix,
+        image_size_wh=size,
+        kappa1_per_mm2=k1,
+        principal_point_px=pp,
+        roll_deg=7.0,
+        sx=sx,
+    )
 
 
 @pytest.mark.parametrize("k1", [-0.004, 0.0, 0.003, 0.02])
@@ -75,8 +86,15 @@ def test_behind_camera_is_nan():
 def test_opencv_best_fit(k1):
     """The OpenCV model fitted to Tsai's reproduces it within 0.05 px over nearly the whole image
     (3.5 mm lens, 640x480, kappa1 up to 0.018 mm^-2: beyond the paper's 0.001-0.007)."""
-    v = random_oblique_view(5, rows=6, cols=8, f_mm=3.5, distance_range_m=(4.0, 7.0),
-                            kappa1_range_per_mm2=(k1 * 3, k1 * 3), fill_fraction=0.98)
+    v = random_oblique_view(
+        5,
+        rows=6,
+        cols=8,
+        f_mm=3.5,
+        distance_range_m=(4.0, 7.0),
+        kappa1_range_per_mm2=(k1 * 3, k1 * 3),
+        fill_fraction=0.98,
+    )
     c = v.camera
     K, dist = c.to_opencv()
     ref, _ = cv2.projectPoints(v.points_world_m, cv2.Rodrigues(c.R_cam_world)[0], c.t_cam_world_m, K, dist)
@@ -105,23 +123,28 @@ def test_frozen_and_validated():
 
 def test_image_centre_convention():
     assert image_centre_px((640, 480)) == (319.5, 239.5)
-    cam = TsaiCamera.from_pinhole(f_mm=6, pixel_size_mm=(0.0074, 0.0074), image_size_wh=(640, 480),
-                                  R_cam_world=np.eye(3), t_cam_world_m=[0, 0, 5])
+    cam = TsaiCamera.from_pinhole(
+        f_mm=6, pixel_size_mm=(0.0074, 0.0074), image_size_wh=(640, 480), R_cam_world=np.eye(3), t_cam_world_m=[0, 0, 5]
+    )
     np.testing.assert_allclose(cam.project(np.array([[0.0, 0.0, 0.0]]))[0], [319.5, 239.5])
 
 
 def test_rotvec_round_trip_including_pi():
     rng = np.random.default_rng(4)
-    for w in [*rng.normal(size=(20, 3)), np.array([np.pi, 0, 0]), np.array([0, 1e-10, 0]),
-              np.array([0.0, np.pi - 1e-6, 0.0])]:
+    for w in [
+        *rng.normal(size=(20, 3)),
+        np.array([np.pi, 0, 0]),
+        np.array([0, 1e-10, 0]),
+        np.array([0.0, np.pi - 1e-6, 0.0]),
+    ]:
         R = rotvec_to_matrix(w)
         np.testing.assert_allclose(rotvec_to_matrix(matrix_to_rotvec(R)), R, atol=1e-9)
 
 
 def test_look_at_keeps_horizon_level_and_roll_turns_it():
     R, t = look_at_cv([0, -4, 3], [0, 0, 0])
-    assert abs(R[0] @ [0, 0, 1]) < 1e-12           # image x axis horizontal
-    assert R[1] @ [0, 0, 1] < 0                    # image down points down
+    assert abs(R[0] @ [0, 0, 1]) < 1e-12  # image x axis horizontal
+    assert R[1] @ [0, 0, 1] < 0  # image down points down
     R2, _ = look_at_cv([0, -4, 3], [0, 0, 0], roll_deg=10)
-    np.testing.assert_allclose(R2[2], R[2], atol=1e-12)    # same optical axis
+    np.testing.assert_allclose(R2[2], R[2], atol=1e-12)  # same optical axis
     assert abs(np.degrees(np.arccos(np.clip(R2[0] @ R[0], -1, 1))) - 10) < 1e-9

@@ -1,4 +1,5 @@
 """`find-grid` command (commands/find_grid.py): JSON per CONTRACT.md, exit codes, atomic writes."""
+
 from __future__ import annotations
 
 import json
@@ -59,17 +60,20 @@ def test_json_file_is_written_atomically(photos, tmp_path, capsys):
     assert capsys.readouterr().out == ""
     d = json.loads(target.read_text())
     assert d["found"] and len(d["points_px"]) == 12
-    assert sorted(os.listdir(tmp_path)) == ["grid.json"]          # no temporary file left behind
+    assert sorted(os.listdir(tmp_path)) == ["grid.json"]  # no temporary file left behind
 
 
-@pytest.mark.parametrize("args,fragment", [
-    (["missing.png", "--rows", "4", "--cols", "5"], "missing.png: image file not found"),
-    (["{corrupt}", "--rows", "4", "--cols", "5"], "cannot decode the image"),
-    (["{a}", "--rows", "1", "--cols", "5"], "--rows and --cols must be >= 2"),
-    (["{a}", "--rows", "x", "--cols", "5"], "invalid int value"),
-    (["{a}", "--rows", "4"], "required: --cols"),
-    (["{a}", "--rows", "4", "--cols", "5", "--json", "/nonexistent-dir/x.json"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args,fragment",
+    [
+        (["missing.png", "--rows", "4", "--cols", "5"], "missing.png: image file not found"),
+        (["{corrupt}", "--rows", "4", "--cols", "5"], "cannot decode the image"),
+        (["{a}", "--rows", "1", "--cols", "5"], "--rows and --cols must be >= 2"),
+        (["{a}", "--rows", "x", "--cols", "5"], "invalid int value"),
+        (["{a}", "--rows", "4"], "required: --cols"),
+        (["{a}", "--rows", "4", "--cols", "5", "--json", "/nonexistent-dir/x.json"], "does not exist"),
+    ],
+)
 def test_bad_usage_and_unreadable_images_exit_2_with_one_line(photos, capsys, args, fragment):
     args = [a.format(corrupt=photos["corrupt"][0], a=photos["a"][0]) for a in args]
     assert main(["find-grid", *args]) == 2
@@ -80,8 +84,13 @@ def test_bad_usage_and_unreadable_images_exit_2_with_one_line(photos, capsys, ar
 def test_module_entry_point_runs_in_a_subprocess(photos, tmp_path):
     path = photos["a"][0]
     out = tmp_path / "o.json"
-    proc = subprocess.run([sys.executable, "-m", "domino_grid", "find-grid", path, "--rows", "4", "--cols", "5",
-                           "--json", str(out)], capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
+    proc = subprocess.run(
+        [sys.executable, "-m", "domino_grid", "find-grid", path, "--rows", "4", "--cols", "5", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=str(tmp_path),
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(out.read_text())["found"] is True
 
@@ -93,8 +102,20 @@ def test_tile_size_flags_find_a_grid_of_other_boards(tmp_path, capsys):
     p = grid_photo(4, 4, PHOTO_CONDITIONS["clean"], rng=303, target=target)
     path = str(tmp_path / "square.png")
     cv2.imwrite(path, p.image)
-    args = ["find-grid", path, "--rows", "4", "--cols", "4", "--tile-length-m", "0.6", "--tile-width-m", "0.6",
-            "--dot-size-m", "0.09"]
+    args = [
+        "find-grid",
+        path,
+        "--rows",
+        "4",
+        "--cols",
+        "4",
+        "--tile-length-m",
+        "0.6",
+        "--tile-width-m",
+        "0.6",
+        "--dot-size-m",
+        "0.09",
+    ]
     assert main(args) == 0
     pts = np.array(json.loads(capsys.readouterr().out)["points_px"])
     assert np.max(np.min(np.linalg.norm(pts[:, None] - p.points_px[None], axis=2), axis=1)) < 0.1

@@ -1,4 +1,5 @@
 """`domino plan`: outputs, exit codes, and one clear message for every kind of bad site file."""
+
 import copy
 import json
 import os
@@ -33,8 +34,9 @@ def test_plan_writes_plan_survey_sheets_and_maps(sample_dir, tmp_path, capsys):
     assert plan["unplanned"] == [] and plan["moves_total"] == sum(len(s["moves"]) for s in plan["steps"])
     assert len(survey["cameras"]) == 12
     for c in survey["cameras"]:
-        assert {"name", "step", "grid", "position_hint_m", "image_size_px", "pixel_size_mm",
-                "focal_length_mm"} <= set(c) and "image" not in c
+        assert {"name", "step", "grid", "position_hint_m", "image_size_px", "pixel_size_mm", "focal_length_mm"} <= set(
+            c
+        ) and "image" not in c
     for p in survey["placements"]:
         assert {"id", "kind", "corner_m", "yaw_deg", "steps", "adjoins", "surveyed", "sigma_m"} <= set(p)
     sheets = sorted(os.listdir(out / "crew_sheets"))
@@ -46,8 +48,16 @@ def test_plan_writes_plan_survey_sheets_and_maps(sample_dir, tmp_path, capsys):
 
 def test_plan_exits_1_and_explains_an_unplannable_camera(sample_dir, tmp_path, capsys):
     d = json.loads(open(sample_dir).read())
-    d["cameras"].append({"name": "skycam", "position_m": [2.0, 5.0, 2.7], "look_at_m": [4.0, 5.0, 5.0],
-                         "image_size_px": [640, 480], "pixel_size_mm": [0.0074, 0.0074], "focal_length_mm": 6.0})
+    d["cameras"].append(
+        {
+            "name": "skycam",
+            "position_m": [2.0, 5.0, 2.7],
+            "look_at_m": [4.0, 5.0, 5.0],
+            "image_size_px": [640, 480],
+            "pixel_size_mm": [0.0074, 0.0074],
+            "focal_length_mm": 6.0,
+        }
+    )
     d.pop("floorplan")
     site = _write(tmp_path, d)
     out = tmp_path / "out"
@@ -121,7 +131,7 @@ def test_unreadable_or_invalid_json_exits_2(tmp_path, capsys):
     assert main(["plan", bad, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "not valid JSON" in err and "line 1" in err
-    assert main(["plan", "--out", str(tmp_path / "o")]) == 2          # missing SITE.json
+    assert main(["plan", "--out", str(tmp_path / "o")]) == 2  # missing SITE.json
     assert main(["plan", bad, "--out", str(tmp_path / "o"), "--min-quality", "3"]) == 2
 
 
@@ -135,7 +145,10 @@ def test_site_round_trips_through_json(tmp_path):
     assert np.allclose(c0.R_cam_world, b0.R_cam_world) and np.allclose(c0.position_m, site.cameras[0].position_m)
     assert back.floorplan.pixels_per_m == site.floorplan.pixels_per_m
     # defaults: no walls, default wall height and target, 8 dotted tiles
-    d = {"format": "domino-site/1", "floor_m": [[0, 0], [4, 0], [4, 4], [0, 4]],
-         "cameras": [copy.deepcopy(site_to_dict(site)["cameras"][0])]}
+    d = {
+        "format": "domino-site/1",
+        "floor_m": [[0, 0], [4, 0], [4, 4], [0, 4]],
+        "cameras": [copy.deepcopy(site_to_dict(site)["cameras"][0])],
+    }
     s2 = site_from_dict(d)
     assert s2.walls_m.shape == (0, 2, 2) and s2.wall_height_m == 2.5 and s2.inventory.dotted == 8

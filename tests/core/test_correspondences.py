@@ -1,4 +1,5 @@
 """Grid correspondences: the finder's order vs. the survey's, mirror rejection, 180-degree twins."""
+
 import re
 
 import numpy as np
@@ -15,8 +16,7 @@ SIGMA_PX = 0.2
 
 def _view(seed, rows=6, cols=8):
     rng = np.random.default_rng(seed)
-    v = random_oblique_view(rng, rows=rows, cols=cols, distance_range_m=(3.0, 7.0),
-                            kappa1_range_per_mm2=(0.0, 0.005))
+    v = random_oblique_view(rng, rows=rows, cols=cols, distance_range_m=(3.0, 7.0), kappa1_range_per_mm2=(0.0, 0.005))
     return v, add_pixel_noise(v.points_px, SIGMA_PX, rng)
 
 
@@ -33,7 +33,7 @@ def _resolve(v, finder_uv, **kw):
 def test_symmetry_counts():
     assert len(grid_symmetries(4, 6)) == 4
     assert len(grid_symmetries(4, 4)) == 8
-    for _, rc in grid_symmetries(3, 3):     # each is a permutation of the grid
+    for _, rc in grid_symmetries(3, 3):  # each is a permutation of the grid
         assert len({tuple(x) for x in rc}) == 9
 
 
@@ -41,7 +41,7 @@ def test_symmetry_counts():
 def test_hint_resolves_every_finder_order(rows, cols, sym_idx):
     v, uv = _view(10 + sym_idx, rows, cols)
     name, rc, finder_uv = _as_finder(v, uv, sym_idx)
-    hint = v.camera.position_m + np.array([0.8, -0.6, 0.5])          # metres off is fine
+    hint = v.camera.position_m + np.array([0.8, -0.6, 0.5])  # metres off is fine
     c = _resolve(v, finder_uv, position_hint_m=hint)
     assert c.decided_by in ("position_hint", "unique")
     assert c.ordering == name
@@ -57,7 +57,7 @@ def test_mirrors_rejected_and_twins_named():
         _resolve(v, finder_uv)
     msg = str(e.value)
     positions = [np.array(p.split(", "), dtype=float) for p in re.findall(r"\(([-\d., ]+)\) m", msg)]
-    assert len(positions) == 2                      # the 2 mirrored assignments were rejected
+    assert len(positions) == 2  # the 2 mirrored assignments were rejected
     true = v.camera.position_m
     twin = np.array([-true[0], -true[1], true[2]])  # the grid is centred at the origin
     dist = sorted(min(np.linalg.norm(p - q) for p in positions) for q in (true, twin))
@@ -68,7 +68,7 @@ def test_mirrors_rejected_and_twins_named():
 def test_leftmost_dot_chooses():
     v, uv = _view(4)
     name, rc, finder_uv = _as_finder(v, uv, 3)
-    k = int(np.argmin(uv[:, 0]))                   # the survey dot imaged left-most
+    k = int(np.argmin(uv[:, 0]))  # the survey dot imaged left-most
     leftmost = (k // v.grid.cols, k % v.grid.cols)
     c = _resolve(v, finder_uv, leftmost_dot_rc=leftmost)
     assert c.decided_by == "leftmost_dot" and c.ordering == name
@@ -98,7 +98,7 @@ def test_missing_dots_are_dropped():
     name, rc, finder_uv = _as_finder(v, uv, 1)
     finder_uv = finder_uv.copy()
     finder_uv[[0, 5, 20]] = np.nan
-    c = _resolve(v, finder_uv.reshape(-1, 1, 2), position_hint_m=v.camera.position_m)   # OpenCV 4.x shape
+    c = _resolve(v, finder_uv.reshape(-1, 1, 2), position_hint_m=v.camera.position_m)  # OpenCV 4.x shape
     keep = np.setdiff1d(np.arange(v.grid.n_points), [0, 5, 20])
     assert len(c.points_px) == len(keep)
     np.testing.assert_array_equal(c.finder_idx, keep)
@@ -136,8 +136,9 @@ def test_straight_down_view_needs_leftmost_dot():
     from domino_grid.core.target import GridSpec
 
     grid = GridSpec(4, 6, (-1.275, -0.573), (0.0, 0.382), (0.510, 0.0))
-    cam = oblique_camera_looking_at((0, 0, 0), distance_m=4.5, elevation_deg=90.0, azimuth_deg=20.0,
-                                    kappa1_per_mm2=0.003)
+    cam = oblique_camera_looking_at(
+        (0, 0, 0), distance_m=4.5, elevation_deg=90.0, azimuth_deg=20.0, kappa1_per_mm2=0.003
+    )
     uv = add_pixel_noise(cam.project(grid.points_world_m()), SIGMA_PX, 1)
     kw = dict(image_size_wh=IMG, pixel_size_mm=PIX, f_guess_mm=6.0)
     with pytest.raises(AmbiguityError, match="cannot tell them apart"):

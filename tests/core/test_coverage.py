@@ -1,4 +1,5 @@
 """Coverage: footprints vs the analytic nadir case, pixel density vs the pinhole formula, occlusion."""
+
 import numpy as np
 import pytest
 
@@ -26,8 +27,9 @@ F_MM, PIX_MM, WH = 6.0, 0.0074, (640, 480)
 
 def nadir_camera(x, y, h, f_mm=F_MM) -> TsaiCamera:
     R, t = look_at_cv(np.array([x, y, h]), np.array([x, y, 0.0]))
-    return TsaiCamera.from_pinhole(f_mm=f_mm, pixel_size_mm=(PIX_MM, PIX_MM), image_size_wh=WH, R_cam_world=R,
-                                   t_cam_world_m=t)
+    return TsaiCamera.from_pinhole(
+        f_mm=f_mm, pixel_size_mm=(PIX_MM, PIX_MM), image_size_wh=WH, R_cam_world=R, t_cam_world_m=t
+    )
 
 
 def analytic_footprint_m(h, f_mm=F_MM):
@@ -111,8 +113,14 @@ def test_walls_hide_what_lies_behind_them_up_to_the_sight_line_over_the_top():
     pts = np.column_stack([d, np.zeros_like(d), np.zeros_like(d)])
     assert occluded_by_walls(c, pts, walls, h).tolist() == [False, False, True, True, False, False]
     # a camera lower than the wall sees nothing behind it
-    assert occluded_by_walls(np.array([0.0, 0.0, 2.0]), pts, walls, h).tolist() == [False, False, True, True, True,
-                                                                                     True]
+    assert occluded_by_walls(np.array([0.0, 0.0, 2.0]), pts, walls, h).tolist() == [
+        False,
+        False,
+        True,
+        True,
+        True,
+        True,
+    ]
     # through a doorway
     door = np.array([[[2.0, -5.0], [2.0, -0.5]], [[2.0, 0.5], [2.0, 5.0]]])
     assert not occluded_by_walls(np.array([0.0, 0.0, 2.0]), pts, door, h).any()
@@ -135,18 +143,20 @@ def test_coverage_map_overlap_and_blind_spots():
     floor = np.array([[0, 0], [10, 0], [10, 6], [0, 6]], dtype=float)
     w, h = analytic_footprint_m(3.0)
     res = 0.02
-    apart = compute_coverage({"a": nadir_camera(2.0, 3.0, 3.0), "b": nadir_camera(8.0, 3.0, 3.0)}, floor,
-                             resolution_m=res)
+    apart = compute_coverage(
+        {"a": nadir_camera(2.0, 3.0, 3.0), "b": nadir_camera(8.0, 3.0, 3.0)}, floor, resolution_m=res
+    )
     assert apart.overlap_count.max() == 1
     tol = 2 * (w + h) * res
     assert len(apart.blind_spots) == 1
     spot = apart.blind_spots[0]
     assert abs(spot.area_m2 - (60.0 - 2 * w * h)) <= 2 * tol
     assert spot.centroid_m == pytest.approx((5.0, 3.0), abs=0.05)
-    near = compute_coverage({"a": nadir_camera(4.0, 3.0, 3.0), "b": nadir_camera(5.0, 3.0, 3.0)}, floor,
-                            resolution_m=res)
+    near = compute_coverage(
+        {"a": nadir_camera(4.0, 3.0, 3.0), "b": nadir_camera(5.0, 3.0, 3.0)}, floor, resolution_m=res
+    )
     both = float(np.sum(near.overlap_count == 2)) * res**2
-    lx, ly = max(w, h), min(w, h)        # the long side of a nadir footprint runs along world x here
+    lx, ly = max(w, h), min(w, h)  # the long side of a nadir footprint runs along world x here
     assert np.ptp(image_border_on_floor_m(nadir_camera(0, 0, 3.0))[:, 0]) == pytest.approx(lx)
     assert abs(both - (lx - 1.0) * ly) <= (lx + ly) * res * 2
     img = band_rgb(near)
@@ -165,8 +175,9 @@ def test_warnings_for_views_that_make_tsai_ill_conditioned():
     sky = oblique_camera_looking_at(np.zeros(3), distance_m=4.0, elevation_deg=-10.0, azimuth_deg=0.0)
     assert "axis_misses_floor" in {w.kind for w in camera_warnings("s", sky)}
     # a wide lens looking 40 m away: most of the view images 216 mm dots smaller than 5 px
-    far = oblique_camera_looking_at(np.array([40.0, 0.0, 0.0]), distance_m=40.1, elevation_deg=4.0,
-                                    azimuth_deg=180.0, f_mm=3.5)
+    far = oblique_camera_looking_at(
+        np.array([40.0, 0.0, 0.0]), distance_m=40.1, elevation_deg=4.0, azimuth_deg=180.0, f_mm=3.5
+    )
     floor = np.array([[0, -30], [80, -30], [80, 30], [0, 30]], dtype=float)
     res = compute_coverage({"far": far}, floor, resolution_m=0.25)
     assert {"grazing", "tiny_dots"} <= {w.kind for w in res.warnings}

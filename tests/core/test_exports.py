@@ -4,6 +4,7 @@ Projections are checked against independent implementations: ``cv2.projectPoints
 COLMAP OPENCV projector written here from COLMAP's documentation ((0, 0) at the top-left pixel's
 corner), never against the exporter's own helpers.
 """
+
 import json
 import os
 
@@ -41,10 +42,20 @@ EXACT_PX = 1e-6
 
 
 def _cameras(k1_values, pp=(322.25, 236.75)):
-    return [oblique_camera_looking_at((0.3 * i, 0.2, 0.0), distance_m=3.5 + 0.3 * i, elevation_deg=45 + 5 * i,
-                                      azimuth_deg=-90 + 40 * i, kappa1_per_mm2=k1, principal_point_px=pp,
-                                      roll_deg=2.0 - i, pixel_size_mm=PIX, image_size_wh=IMG)
-            for i, k1 in enumerate(k1_values)]
+    return [
+        oblique_camera_looking_at(
+            (0.3 * i, 0.2, 0.0),
+            distance_m=3.5 + 0.3 * i,
+            elevation_deg=45 + 5 * i,
+            azimuth_deg=-90 + 40 * i,
+            kappa1_per_mm2=k1,
+            principal_point_px=pp,
+            roll_deg=2.0 - i,
+            pixel_size_mm=PIX,
+            image_size_wh=IMG,
+        )
+        for i, k1 in enumerate(k1_values)
+    ]
 
 
 def _result(cams, failed=("broken",)):
@@ -57,10 +68,15 @@ def _result(cams, failed=("broken",)):
         d["rms_px"] = 0.1
         entries.append(d)
     for name in failed:
-        entries.append({"name": name, "status": "failed", "image_size_px": list(IMG),
-                        "error": "grid not found: 14 of 16 dots"})
-    return {"format": "domino-result/1", "cameras": entries, "placements": [],
-            "summary": {"cameras_ok": len(cams), "cameras_failed": len(failed), "rms_px": 0.1, "time_s": 0.1}}
+        entries.append(
+            {"name": name, "status": "failed", "image_size_px": list(IMG), "error": "grid not found: 14 of 16 dots"}
+        )
+    return {
+        "format": "domino-result/1",
+        "cameras": entries,
+        "placements": [],
+        "summary": {"cameras_ok": len(cams), "cameras_failed": len(failed), "rms_px": 0.1, "time_s": 0.1},
+    }
 
 
 def _world_points(cam: TsaiCamera, n=12):
@@ -73,8 +89,13 @@ def _world_points(cam: TsaiCamera, n=12):
 
 def _cv_project(P, K, dist, R, t):
     rvec = cv2.Rodrigues(np.asarray(R, float))[0]
-    uv, _ = cv2.projectPoints(np.asarray(P, float).reshape(-1, 1, 3), rvec, np.asarray(t, float).reshape(3, 1),
-                              np.asarray(K, float), np.asarray(dist, float).ravel())
+    uv, _ = cv2.projectPoints(
+        np.asarray(P, float).reshape(-1, 1, 3),
+        rvec,
+        np.asarray(t, float).reshape(3, 1),
+        np.asarray(K, float),
+        np.asarray(dist, float).ravel(),
+    )
     return uv.reshape(-1, 2)
 
 
@@ -82,9 +103,13 @@ def _colmap_project(P, params, q_wxyz, t):
     """COLMAP's OPENCV model (src/colmap/sensor/models.h), returning COLMAP pixel coordinates."""
     fx, fy, cx, cy, k1, k2, p1, p2 = params
     w, x, y, z = np.asarray(q_wxyz, float) / np.linalg.norm(q_wxyz)
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     pc = P @ R.T + np.asarray(t, float)
     u, v = pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2]
     r2 = u * u + v * v
@@ -107,8 +132,9 @@ def _read_colmap(dirpath):
             k += 1
             continue
         it = lines[k].split()
-        imgs.append((int(it[0]), [float(v) for v in it[1:5]], [float(v) for v in it[5:8]], int(it[8]), it[9],
-                     lines[k + 1]))
+        imgs.append(
+            (int(it[0]), [float(v) for v in it[1:5]], [float(v) for v in it[5:8]], int(it[8]), it[9], lines[k + 1])
+        )
         k += 2
     return cams, imgs
 
@@ -121,8 +147,16 @@ def pipeline_result():
     for i, cam in enumerate(_cameras([0.004, 0.002, -0.001], pp=None)):
         g = GridSpec(4, 5, (0.3 * i - 1.0, 0.2 - 0.573), (0.0, 0.382), (0.510, 0.0))
         uv = add_pixel_noise(cam.project(g.points_world_m()), 0.1, rng)
-        entries.append({"name": f"cam{i:02d}", "points_px": uv.tolist(), "image_size_px": list(IMG),
-                        "pixel_size_mm": list(PIX), "focal_length_mm": 6.0, "grid": g.to_dict()})
+        entries.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": uv.tolist(),
+                "image_size_px": list(IMG),
+                "pixel_size_mm": list(PIX),
+                "focal_length_mm": 6.0,
+                "grid": g.to_dict(),
+            }
+        )
     run = calibrate_survey(parse_survey({"format": "domino-survey/1", "cameras": entries}))
     assert run.result["summary"]["cameras_ok"] == 3
     return run.result
@@ -149,7 +183,7 @@ def test_radial_fit_minimises_pixel_error_and_bounds_projection(k1):
     # linear least squares of the pixel error on the same sample grid: never worse in RMS
     assert rms3 <= rms_factor * (1 + 1e-9)
     rms2, max2 = opencv_fit_error_px(cam, opencv_radial_fit(cam, 2))
-    assert max3 <= max2 and max2 < 0.05         # two terms suffice for this lens (<< 0.1 px noise)
+    assert max3 <= max2 and max2 < 0.05  # two terms suffice for this lens (<< 0.1 px noise)
     # the error bound holds for cv2.projectPoints of points anywhere in the photo
     P = _world_points(cam)
     err = np.hypot(*(_cv_project(P, cam.K_px, d3, cam.R_cam_world, cam.t_cam_world_m) - cam.project(P)).T)
@@ -211,7 +245,7 @@ def test_result_cameras_names_the_bad_field():
 def test_opencv_yaml_exact_round_trip_and_cv2_projection(tmp_path):
     cams = _cameras([0.0, 0.0])
     path = export_opencv_yaml(_result(cams), tmp_path / "cams.yaml")
-    assert sorted(os.listdir(tmp_path)) == ["cams.yaml"]          # atomic: no temporary file left
+    assert sorted(os.listdir(tmp_path)) == ["cams.yaml"]  # atomic: no temporary file left
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     node = fs.getNode("cameras")
     assert node.size() == 2
@@ -219,7 +253,7 @@ def test_opencv_yaml_exact_round_trip_and_cv2_projection(tmp_path):
         n = node.at(i)
         assert n.getNode("name").string() == f"cam {i:02d}"
         K, dist, R, t = (n.getNode(k).mat() for k in ("K", "dist", "R", "t"))
-        np.testing.assert_array_equal(K, cam.K_px)                  # same pixel convention as OpenCV
+        np.testing.assert_array_equal(K, cam.K_px)  # same pixel convention as OpenCV
         P = _world_points(cam)
         uv = _cv_project(P, K, dist, R, t)
         assert np.abs(uv - cam.project(P)).max() < EXACT_PX
@@ -247,7 +281,7 @@ def test_opencv_yaml_distorted_camera_within_best_fit(tmp_path, pipeline_result)
         assert np.abs(uv - cam.project(P)).max() <= tol * 1.05 + 1e-9
         assert n.getNode("tsai_kappa1_per_mm2").real() == cam.kappa1_per_mm2
     fs.release()
-    for b in import_opencv_yaml(path):                               # the Tsai nodes restore it exactly
+    for b in import_opencv_yaml(path):  # the Tsai nodes restore it exactly
         cam = cams[b["name"]]
         P = _world_points(cam)
         assert np.abs(TsaiCamera.from_dict(b).project(P) - cam.project(P)).max() < EXACT_PX
@@ -318,7 +352,7 @@ def test_colmap_pixel_convention_and_pose(tmp_path):
         P = _world_points(cam)
         uv_colmap = _colmap_project(P, params, q, t)
         assert np.abs(uv_colmap - 0.5 - cam.project(P)).max() < EXACT_PX
-    assert open(paths["points3D"]).read().count("\n") == 3            # header only: no points
+    assert open(paths["points3D"]).read().count("\n") == 3  # header only: no points
 
 
 def test_colmap_round_trip_exact_with_notes_and_within_fit_without(tmp_path, pipeline_result):
@@ -339,7 +373,7 @@ def test_colmap_round_trip_exact_with_notes_and_within_fit_without(tmp_path, pip
         cam = cams[b["name"]]
         P = _world_points(cam)
         params = colmap_cams[cid][3]
-        fit = np.abs(_colmap_project(P, params, q, t) - 0.5 - cam.project(P)).max()   # the file's own error
+        fit = np.abs(_colmap_project(P, params, q, t) - 0.5 - cam.project(P)).max()  # the file's own error
         assert 0 < fit < 0.05
         assert b["source"] == "opencv"
         err = np.abs(TsaiCamera.from_dict(b).project(P) - cam.project(P)).max()
@@ -355,7 +389,7 @@ def test_colmap_models_and_names(tmp_path):
     assert _read_colmap(tmp_path / "p")[0][1][0] == "PINHOLE"
     export_colmap_text(res, tmp_path / "f", model="FULL_OPENCV")
     b = import_colmap_text(tmp_path / "f")
-    assert [x["name"] for x in b] == ["cam 00", "cam 01"]          # names with spaces restored from the notes
+    assert [x["name"] for x in b] == ["cam 00", "cam 01"]  # names with spaces restored from the notes
     with pytest.raises(InputError, match="model"):
         export_colmap_text(res, tmp_path / "x", model="FISHEYE")
     res["cameras"][1]["name"] = "cam_00"
@@ -416,6 +450,6 @@ def test_opencv_yaml_from_another_tool_with_rvec_and_four_coefficients(tmp_path)
     (b,) = import_opencv_yaml(tmp_path / "other.yml")
     assert b["name"] == "left" and b["source"] == "opencv" and b["pixel_size_assumed"]
     P = _world_points(cam)
-    ref = _cv_project(P, cam.K_px, dist4, cam.R_cam_world, cam.t_cam_world_m)   # what the file means
+    ref = _cv_project(P, cam.K_px, dist4, cam.R_cam_world, cam.t_cam_world_m)  # what the file means
     assert np.abs(TsaiCamera.from_dict(b).project(P) - ref).max() <= 1.05 * b["fit_max_px"] + 1e-9
     assert b["fit_max_px"] < 0.05

@@ -3,6 +3,7 @@
 All images come from core.sim.synthetic; seeds are explicit. Tolerances are derived in comments
 from the injected noise and the renderer's own accuracy.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -74,7 +75,7 @@ def test_renderer_area_centroid_matches_projected_centre_frontal():
     img = render_floor(cam, scene, rng=1, supersample=8).astype(float)
     truth = cam.project(np.column_stack([dots.mean(axis=1), np.zeros(len(dots))]))
     n, lab = cv2.connectedComponents((img > 0.5).astype(np.uint8))
-    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    yy, xx = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
     for u, v in truth:
         region = cv2.dilate((lab == lab[int(round(v)), int(round(u))]).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
         w = img * region
@@ -109,7 +110,7 @@ def test_finds_clean_grids_sub_pixel(rows, cols, seed):
     assert det.found, det.reason
     assert det.points_px.shape == (rows * cols, 2) and det.quality.shape == (rows * cols,)
     e = _errors(det, p)
-    assert np.sqrt(np.mean(e ** 2)) < 0.03
+    assert np.sqrt(np.mean(e**2)) < 0.03
     assert e.max() < 0.08
     assert np.all((det.quality > 0) & (det.quality <= 1))
     assert det.reason is None and det.diagnostics.time_s > 0
@@ -137,8 +138,10 @@ def test_dark_dots_both_auto_and_forced():
     assert not wrong.found and wrong.reason
 
 
-@pytest.mark.parametrize("name,rows,cols,seed", [("clutter30", 4, 6, 31), ("blur", 5, 6, 32), ("grazing", 4, 5, 33),
-                                                 ("distortion", 6, 7, 34), ("jpeg", 4, 6, 35)])
+@pytest.mark.parametrize(
+    "name,rows,cols,seed",
+    [("clutter30", 4, 6, 31), ("blur", 5, 6, 32), ("grazing", 4, 5, 33), ("distortion", 6, 7, 34), ("jpeg", 4, 6, 35)],
+)
 def test_hard_conditions_found_and_never_wrong(name, rows, cols, seed):
     """Found, and every dot within 1 px of the truth (a wrong grid would be off by a pitch)."""
     p = photo(name, rows, cols, seed)
@@ -162,6 +165,7 @@ def test_low_contrast_far_dots_are_completed_from_the_lattice(monkeypatch):
     assert det.found, det.reason
     assert _errors(det, p).max() < 0.5
     import domino_grid.core.detect.grid_finder as gf
+
     monkeypatch.setattr(gf, "_complete_partial", lambda *a, **k: None)
     assert not find_grid(p.image, 7, 8).found
 
@@ -172,11 +176,11 @@ def test_completion_does_not_invent_a_hidden_dot():
     p = photo("low_contrast", 7, 8, 10018)
     img = p.image.copy()
     T = p.points_px.reshape(7, 8, 2)
-    corner = min(((0, 0), (0, 7), (6, 0), (6, 7)), key=lambda rc: T[rc][1])   # the farthest corner (top)
+    corner = min(((0, 0), (0, 7), (6, 0), (6, 7)), key=lambda rc: T[rc][1])  # the farthest corner (top)
     k = corner[0] * 8 + corner[1]
     quad = p.dot_corners_px[k]
     c = quad.mean(axis=0)
-    big = np.rint(c + 1.8 * (quad - c)).astype(np.int32)           # the dot and its blurred edge
+    big = np.rint(c + 1.8 * (quad - c)).astype(np.int32)  # the dot and its blurred edge
     ring = np.rint(c + 2.6 * (quad - c)).astype(np.int32)
     m_dot = np.zeros(img.shape[:2], np.uint8)
     cv2.fillConvexPoly(m_dot, big, 1)
@@ -210,6 +214,7 @@ def test_refinement_that_has_not_settled_is_iterated_or_refused(monkeypatch):
     the unsettled grid must be refused, never returned.
     """
     import domino_grid.core.detect.grid_finder as gf
+
     p = photo("grazing", 3, 3, 10072)
     det = find_grid(p.image, 3, 3)
     assert det.found, det.reason
@@ -222,7 +227,7 @@ def test_refinement_that_has_not_settled_is_iterated_or_refused(monkeypatch):
 def test_sixteen_bit_and_colour_inputs_give_the_same_grid(tmp_path):
     p = photo("clean", 4, 5, 41)
     base = find_grid(p.image, 4, 5)
-    img16 = (p.image.astype(np.uint16) * 257)
+    img16 = p.image.astype(np.uint16) * 257
     path = str(tmp_path / "g16.png")
     assert cv2.imwrite(path, img16)
     loaded = load_image(path)
@@ -253,7 +258,7 @@ def test_order_is_leftmost_corner_then_the_edge_with_cols_dots():
     det = find_grid(p.image, 3, 5)
     G = det.points_rc_px()
     corners = np.array([G[0, 0], G[0, -1], G[-1, 0], G[-1, -1]])
-    assert np.argmin(corners[:, 0]) == 0          # (0, 0) is the left-most corner
+    assert np.argmin(corners[:, 0]) == 0  # (0, 0) is the left-most corner
     # row 0 is the edge of 5 dots: consecutive row-0 dots are one column step apart
     T = p.points_px.reshape(3, 5, 2)
     assert any(np.allclose(G, t, atol=0.5) for t in _symmetries(T))
@@ -294,7 +299,7 @@ def test_partial_grid_reports_dots_outside_the_photo():
 
 
 def test_larger_lattice_is_ambiguous_not_a_guess():
-    p = grid_photo(3, 4, CONDITIONS["extra_tiles"], rng=81)     # 5 x 4 dots visible, 3 x 4 asked
+    p = grid_photo(3, 4, CONDITIONS["extra_tiles"], rng=81)  # 5 x 4 dots visible, 3 x 4 asked
     det = find_grid(p.image, 3, 4)
     assert not det.found
     assert det.reason.startswith("several 3x4 grids fit: crop or cover the extra tiles")
@@ -307,6 +312,7 @@ def test_larger_lattice_is_ambiguous_not_a_guess():
 def test_dots_of_another_size_are_not_the_target():
     """The found dots must be the target's squares (half-extents 0.21 x 0.28 of a cell here)."""
     from domino_grid.core.target import DominoTarget
+
     p = photo("clean", 4, 5, 84)
     det = find_grid(p.image, 4, 5, options=GridFinderOptions(target=DominoTarget(dot_size_m=0.12)))
     assert not det.found and det.reason.startswith("the regions found are not the target's dots")
@@ -320,16 +326,19 @@ def test_asking_for_more_dots_than_shown():
     assert det.reason.startswith("found 20 of 30 dots")
 
 
-@pytest.mark.parametrize("image,fragment", [
-    (np.zeros((0, 0), np.uint8), "empty"),
-    (np.zeros((480, 640), np.uint8), "constant"),
-    (np.full((480, 640), 7.5, np.float32), "constant"),
-    (np.full((480, 640), np.nan), "no finite pixel"),
-    (np.zeros((5, 4), np.uint8), "too small"),
-    (np.zeros((10, 10, 10, 3), np.uint8), "shape"),
-    (np.array([["a", "b"]]), "data type"),
-    (None, "data type"),
-])
+@pytest.mark.parametrize(
+    "image,fragment",
+    [
+        (np.zeros((0, 0), np.uint8), "empty"),
+        (np.zeros((480, 640), np.uint8), "constant"),
+        (np.full((480, 640), 7.5, np.float32), "constant"),
+        (np.full((480, 640), np.nan), "no finite pixel"),
+        (np.zeros((5, 4), np.uint8), "too small"),
+        (np.zeros((10, 10, 10, 3), np.uint8), "shape"),
+        (np.array([["a", "b"]]), "data type"),
+        (None, "data type"),
+    ],
+)
 def test_degenerate_inputs_answer_with_a_reason(image, fragment):
     det = find_grid(image, 3, 3)
     assert not det.found and fragment in det.reason
@@ -338,7 +347,7 @@ def test_degenerate_inputs_answer_with_a_reason(image, fragment):
 
 def test_no_dot_sized_region():
     yy, xx = np.mgrid[0:480, 0:640]
-    ramp = ((xx + yy) / (480 + 640) * 255).astype(np.uint8)      # smooth: nothing dot-like
+    ramp = ((xx + yy) / (480 + 640) * 255).astype(np.uint8)  # smooth: nothing dot-like
     det = find_grid(ramp, 4, 4)
     assert not det.found and det.reason.startswith("no region of dot size: check polarity")
 
@@ -346,15 +355,20 @@ def test_no_dot_sized_region():
 def test_nan_pixels_are_tolerated():
     p = photo("clean", 4, 5, 91)
     img = p.image.astype(np.float32)
-    img[:20, :20] = np.nan            # a corner far from the grid
+    img[:20, :20] = np.nan  # a corner far from the grid
     det = find_grid(img, 4, 5)
     assert det.found and _errors(det, p).max() < 0.1
 
 
 def test_random_inputs_never_crash():
     rng = np.random.default_rng(123)
-    for shape, dtype in [((480, 640), np.uint8), ((200, 300, 3), np.uint8), ((64, 64), np.uint16),
-                         ((100, 120), np.float64), ((13, 700), np.uint8)]:
+    for shape, dtype in [
+        ((480, 640), np.uint8),
+        ((200, 300, 3), np.uint8),
+        ((64, 64), np.uint16),
+        ((100, 120), np.float64),
+        ((13, 700), np.uint8),
+    ]:
         if np.issubdtype(dtype, np.integer):
             a = rng.integers(0, np.iinfo(dtype).max, size=shape, dtype=dtype)
         else:
@@ -412,10 +426,12 @@ def test_paper_method_on_a_simple_case():
     """Olsen & Hoover's finder: region centroids, so within 1 px (the paper's bound), not 0.03."""
     p = photo("clean", 4, 5, 101)
     cor = p.dot_corners_px
-    area = 0.5 * np.abs(np.sum(cor[:, :, 0] * np.roll(cor[:, :, 1], -1, 1)
-                               - np.roll(cor[:, :, 0], -1, 1) * cor[:, :, 1], axis=1))
-    opts = GridFinderOptions(method="paper", polarity="light",
-                             dot_size_range_px=(np.sqrt(0.5 * area.min()), np.sqrt(2.0 * area.max())))
+    area = 0.5 * np.abs(
+        np.sum(cor[:, :, 0] * np.roll(cor[:, :, 1], -1, 1) - np.roll(cor[:, :, 0], -1, 1) * cor[:, :, 1], axis=1)
+    )
+    opts = GridFinderOptions(
+        method="paper", polarity="light", dot_size_range_px=(np.sqrt(0.5 * area.min()), np.sqrt(2.0 * area.max()))
+    )
     det = find_grid(p.image, 4, 5, options=opts)
     assert det.found, det.reason
     assert det.diagnostics.method == "paper" and len(det.diagnostics.thresholds) == 1
@@ -443,7 +459,7 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
     b = rng.normal(size=(40, 8, 1))
     np.testing.assert_allclose(gf._solve(A, b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
     S = A.copy()
-    S[3] = 0.0                                             # one singular system: raise as numpy does
+    S[3] = 0.0  # one singular system: raise as numpy does
     with pytest.raises(np.linalg.LinAlgError):
         gf._solve(S, b)
     H = rng.normal(size=(30, 3, 3))
@@ -459,11 +475,12 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
         assert np.array_equal(Wu[inv], W) and len(Wu) == max(R - 2, 1) * max(C - 2, 1)
         G = np.stack(np.meshgrid(np.arange(C) * 40.0, np.arange(R) * 31.0), axis=2) + rng.normal(size=(R, C, 2))
         lat = gf._grid_lattice(R, C)
-        np.testing.assert_allclose(gf._local_homographies(G), gf._fit_homographies(lat, G.reshape(-1, 2), W),
-                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            gf._local_homographies(G), gf._fit_homographies(lat, G.reshape(-1, 2), W), rtol=1e-10, atol=1e-12
+        )
     table, stride, coords = gf._grow_tables(21)
     a, b2 = rng.integers(0, 21, size=(2, 50)), rng.integers(0, 21, size=(2, 50))
     d2 = (a[0] - b2[0]) ** 2.0 + (a[1] - b2[1]) ** 2.0
-    want = np.exp(-d2 * (1.0 / (2 * 1.5 ** 2))) * (d2 <= 3.5 ** 2)
+    want = np.exp(-d2 * (1.0 / (2 * 1.5**2))) * (d2 <= 3.5**2)
     assert np.array_equal(table[(a[0] * stride + a[1]) - (b2[0] * stride + b2[1])], want)
     assert np.array_equal(coords[a[0] * stride + a[1]], np.column_stack([a[0], a[1]]) - 10.0)

@@ -1,4 +1,5 @@
 """core/ is a library anyone can use without Blender: every core module imports with bpy blocked."""
+
 import pathlib
 import subprocess
 import sys
@@ -8,8 +9,11 @@ BLOCKED = ("bpy", "bmesh", "mathutils", "gpu", "bpy_extras", "addon_utils")
 
 
 def test_every_core_module_imports_without_blender():
-    modules = sorted("domino_grid.core." + ".".join(p.relative_to(CORE).with_suffix("").parts)
-                     for p in CORE.rglob("*.py") if p.name != "__init__.py")
+    modules = sorted(
+        "domino_grid.core." + ".".join(p.relative_to(CORE).with_suffix("").parts)
+        for p in CORE.rglob("*.py")
+        if p.name != "__init__.py"
+    )
     modules += ["domino_grid.core", "domino_grid.cli", "domino_grid.core.synthetic"]
     code = f"""
 import sys, importlib, importlib.abc

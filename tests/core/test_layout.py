@@ -1,4 +1,5 @@
 """Tile lattice geometry: continuity across adjoining tiles, snapping, floor/wall tests, templates."""
+
 import struct
 
 import numpy as np
@@ -120,7 +121,7 @@ def test_lattice_map_agrees_with_per_tile_floor_and_wall_tests():
 def test_tiles_adjoin_through_a_doorway_but_not_across_a_wall():
     floor = np.array([[0, 0], [6, 0], [6, 4], [0, 4]], dtype=float)
     lat = Lattice((0.255, 0.191), 0.0, TARGET)
-    x_wall = 0.51 * 6        # a wall along a cell boundary (x = 3.06) with a doorway y in [1.5, 2.7]
+    x_wall = 0.51 * 6  # a wall along a cell boundary (x = 3.06) with a doorway y in [1.5, 2.7]
     walls = np.array([[[x_wall, 0.0], [x_wall, 1.5]], [[x_wall, 2.7], [x_wall, 4.0]]])
     lm = build_lattice_map(floor, walls, lat)
     # cells j = 4, 5 (y 1.53-2.29) are inside the doorway, j = 0 is not
@@ -132,17 +133,17 @@ def test_tiles_adjoin_through_a_doorway_but_not_across_a_wall():
 
 
 def test_fill_region_lays_non_overlapping_tiles_on_the_lattice():
-    floor = np.array([[0, 0], [5.1, 0], [5.1, 3.82], [0, 3.82]], dtype=float)    # 10 x 10 cells
+    floor = np.array([[0, 0], [5.1, 0], [5.1, 3.82], [0, 3.82]], dtype=float)  # 10 x 10 cells
     lat = Lattice.for_floor(floor, TARGET)
     lm = build_lattice_map(floor, np.zeros((0, 2, 2)), lat)
     tiles = fill_region(lm)
     kinds = [p.kind for p in tiles]
-    assert kinds.count("dotted") == 25 and len(tiles) == 25        # exactly 5 x 5 full tiles
+    assert kinds.count("dotted") == 25 and len(tiles) == 25  # exactly 5 x 5 full tiles
     dots = np.vstack([p.dot_centres_world_m(TARGET) for p in tiles])
     assert len(dots) == 100 and _lattice_residual(lat, dots) < 1e-9
     assert len({tuple(np.round(d, 6)) for d in dots}) == 100
     # an odd region gets half tiles along its edges
-    region = np.array([[0, 0], [3.06, 0], [3.06, 1.91], [0, 1.91]], dtype=float)   # 6 x 5 cells
+    region = np.array([[0, 0], [3.06, 0], [3.06, 1.91], [0, 1.91]], dtype=float)  # 6 x 5 cells
     tiles = fill_region(lm, region)
     anchors = [(lat.anchor_of(p), p.kind) for p in tiles]
     cells = set()
@@ -173,13 +174,13 @@ def test_dot_template_is_true_scale_and_records_its_dpi():
     assert img.shape[1] == round((1020 + 80) * px_per_mm) and img.shape[0] == round((764 + 80) * px_per_mm)
     # white dot area inside the dark tile: 4 dots of 216 mm squared
     x0, y0 = int(round(40 * px_per_mm)), int(round(40 * px_per_mm))
-    tile = img[img.shape[0] - y0 - int(764 * px_per_mm):img.shape[0] - y0, x0:x0 + int(1020 * px_per_mm)]
+    tile = img[img.shape[0] - y0 - int(764 * px_per_mm) : img.shape[0] - y0, x0 : x0 + int(1020 * px_per_mm)]
     white = np.mean(tile, axis=2) > 200
     expect = 4 * (216 * px_per_mm) ** 2
     assert abs(white.sum() - expect) / expect < 0.08
     data = png_bytes_with_dpi(img, dpi)
     k = data.index(b"pHYs")
-    ppm_x, ppm_y, unit = struct.unpack(">IIB", data[k + 4:k + 13])
+    ppm_x, ppm_y, unit = struct.unpack(">IIB", data[k + 4 : k + 13])
     assert unit == 1 and ppm_x == ppm_y == round(dpi / 0.0254)
     back = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     assert back.shape == img.shape and np.array_equal(back, img)

@@ -1,4 +1,5 @@
 """Leapfrog planning: schedule validity on the sample site, leaps, doorways, reasons, round trips."""
+
 import dataclasses
 import json
 
@@ -75,11 +76,20 @@ def test_planning_is_invariant_to_rotating_the_building_and_its_lattice(sample):
     def rot(xy):
         return np.asarray(xy, dtype=float).reshape(-1, 2) @ R.T + o
 
-    cams = tuple(dataclasses.replace(c, position_m=(*rot(c.position_m[:2])[0], c.position_m[2]),
-                                     look_at_m=(*rot(c.look_at_m[:2])[0], 0.0)) for c in site.cameras)
-    turned = dataclasses.replace(site, floor_m=rot(site.floor_m), walls_m=rot(site.walls_m).reshape(-1, 2, 2),
-                                 cameras=cams, lattice_origin_m=tuple(rot(site.lattice.origin_m)[0]),
-                                 lattice_yaw_deg=30.0)
+    cams = tuple(
+        dataclasses.replace(
+            c, position_m=(*rot(c.position_m[:2])[0], c.position_m[2]), look_at_m=(*rot(c.look_at_m[:2])[0], 0.0)
+        )
+        for c in site.cameras
+    )
+    turned = dataclasses.replace(
+        site,
+        floor_m=rot(site.floor_m),
+        walls_m=rot(site.walls_m).reshape(-1, 2, 2),
+        cameras=cams,
+        lattice_origin_m=tuple(rot(site.lattice.origin_m)[0]),
+        lattice_yaw_deg=30.0,
+    )
     p2 = plan_site(turned)
     assert p2.unplanned == () and validate_plan(turned, p2) == []
     assert p2.moves_total == plan.moves_total and len(p2.steps) == len(plan.steps)
@@ -172,13 +182,13 @@ def test_validator_catches_a_missing_grid_tile_and_a_lost_anchor(sample):
     st = plan.steps[k]
     grid_tile = dot_owners(plan.step_placements(k), site.target, pc.grid.points_world_m()[:, :2])[0][0]
     broken = dataclasses.replace(st, placements=tuple(p for p in st.placements if p != grid_tile))
-    bad = dataclasses.replace(plan, steps=plan.steps[:k] + (broken,) + plan.steps[k + 1:])
+    bad = dataclasses.replace(plan, steps=plan.steps[:k] + (broken,) + plan.steps[k + 1 :])
     assert any("grid dot" in m for m in validate_plan(site, bad))
     k2 = next(k for k in range(1, len(plan.steps)) if plan.steps[k].moves)
     st2 = plan.steps[k2]
     kept = set(st2.placements) & set(plan.steps[k2 - 1].placements)
     cut = dataclasses.replace(st2, placements=tuple(p for p in st2.placements if p not in kept))
-    bad2 = dataclasses.replace(plan, steps=plan.steps[:k2] + (cut,) + plan.steps[k2 + 1:])
+    bad2 = dataclasses.replace(plan, steps=plan.steps[:k2] + (cut,) + plan.steps[k2 + 1 :])
     assert any("keeps no placement" in m for m in validate_plan(site, bad2))
 
 
@@ -201,7 +211,7 @@ def test_long_corridor_is_crossed_by_leapfrog_transit_steps():
 
 def _door_site(inventory):
     floor = np.array([[0, 0], [6, 0], [6, 6], [0, 6]], dtype=float)
-    walls = np.array([[[0, 3], [2.0, 3]], [[2.6, 3], [6, 3]]], dtype=float)   # 0.6 m doorway
+    walls = np.array([[[0, 3], [2.0, 3]], [[2.6, 3], [6, 3]]], dtype=float)  # 0.6 m doorway
     cams = (cam("a", (0.3, 0.3, 2.7), (2.3, 1.8, 0.0)), cam("b", (5.7, 5.7, 2.7), (3.7, 4.2, 0.0)))
     return Site(floor, walls, cams, inventory, wall_height_m=3.0)
 
@@ -219,8 +229,11 @@ def test_a_narrow_doorway_is_bridged_with_a_half_tile():
 def test_unplannable_cameras_get_reasons():
     floor = np.array([[0, 0], [8, 0], [8, 6], [0, 6]], dtype=float)
     walls = np.array([[[3.0, 0.0], [3.0, 6.0]]])
-    cams = (cam("ok", (7.7, 0.3, 2.7), (5.8, 2.8, 0.0)), cam("sky", (1, 5, 2.7), (5, 5, 4.0)),
-            cam("wall", (2.9, 3.0, 2.0), (5, 3, 0)))
+    cams = (
+        cam("ok", (7.7, 0.3, 2.7), (5.8, 2.8, 0.0)),
+        cam("sky", (1, 5, 2.7), (5, 5, 4.0)),
+        cam("wall", (2.9, 3.0, 2.0), (5, 3, 0)),
+    )
     site = Site(floor, walls, cams, Inventory(8, 0, 0, 0), wall_height_m=3.0)
     plan = plan_site(site)
     reasons = dict(plan.unplanned)
@@ -232,8 +245,9 @@ def test_unplannable_cameras_get_reasons():
 
 
 def test_classify_dots_full_seen_and_hidden():
-    camera = oblique_camera_looking_at(np.array([0.0, 0.0, 0.0]), distance_m=4.0, elevation_deg=45.0,
-                                       azimuth_deg=180.0)   # camera on -x looking towards +x... at the origin
+    camera = oblique_camera_looking_at(
+        np.array([0.0, 0.0, 0.0]), distance_m=4.0, elevation_deg=45.0, azimuth_deg=180.0
+    )  # camera on -x looking towards +x... at the origin
     centre = camera.project(np.zeros((1, 3)))[0]
     assert np.allclose(centre, [319.5, 239.5], atol=1e-6)
     # a dot at the origin is full; one far outside is unseen; one behind a wall is unseen
@@ -243,8 +257,9 @@ def test_classify_dots_full_seen_and_hidden():
     assert full.tolist() == [True, False, False] and seen.tolist() == [True, False, False]
     # a dot cut by the image border is seen but not full
     border = camera.backproject_to_plane(np.array([[-0.5, 239.5]]))[0, :2]
-    f2, s2, _ = classify_dots(camera, border[None], yaw_deg=0.0, dot_size_m=0.216, walls_m=np.zeros((0, 2, 2)),
-                              wall_height_m=3.0)
+    f2, s2, _ = classify_dots(
+        camera, border[None], yaw_deg=0.0, dot_size_m=0.216, walls_m=np.zeros((0, 2, 2)), wall_height_m=3.0
+    )
     assert s2.tolist() == [True] and f2.tolist() == [False]
 
 
@@ -275,5 +290,5 @@ def test_crew_sheets_zoom_on_big_sites_and_mark_new_tiles():
     img = render_crew_sheet(site, plan, k)
     orange = np.all(img == np.array(_NEW_BGR, np.uint8), axis=2)
     assert img.ndim == 3 and orange.sum() > 200 * len(plan.steps[k].moves)
-    whole = render_crew_sheet(site, plan, k, min_px_per_m=0.0)          # no zoom: tiles drawn smaller
+    whole = render_crew_sheet(site, plan, k, min_px_per_m=0.0)  # no zoom: tiles drawn smaller
     assert np.all(whole == np.array(_NEW_BGR, np.uint8), axis=2).sum() < orange.sum()

@@ -3,6 +3,7 @@
 Synthetic ground truth from core.sim.synthetic.network only; tolerances come from the injected
 noise (pixel sigma, placement sigmas) or from float precision for noise-free data.
 """
+
 import dataclasses
 
 import numpy as np
@@ -35,15 +36,24 @@ def tsai_init(net, exact=False):
     for j, ph in enumerate(net.photos):
         uv = ph.points_px_true if exact else ph.points_px
         try:
-            r = calibrate_coplanar(net.nominal_world_points(j), uv, image_size_wh=ph.camera_true.image_size_wh,
-                                   pixel_size_mm=ph.camera_true.pixel_size_mm,
-                                   options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False,
-                                                       multistart=False))
+            r = calibrate_coplanar(
+                net.nominal_world_points(j),
+                uv,
+                image_size_wh=ph.camera_true.image_size_wh,
+                pixel_size_mm=ph.camera_true.pixel_size_mm,
+                options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False, multistart=False),
+            )
             cams.append(r.camera)
         except CalibrationError:
-            cams.append(pnp_initial_camera(net.nominal_world_points(j), uv, f_mm=ph.focal_length_mm,
-                                           pixel_size_mm=ph.camera_true.pixel_size_mm,
-                                           image_size_wh=ph.camera_true.image_size_wh))
+            cams.append(
+                pnp_initial_camera(
+                    net.nominal_world_points(j),
+                    uv,
+                    f_mm=ph.focal_length_mm,
+                    pixel_size_mm=ph.camera_true.pixel_size_mm,
+                    image_size_wh=ph.camera_true.image_size_wh,
+                )
+            )
     return cams
 
 
@@ -79,7 +89,7 @@ def test_observations_dot_on_no_placement_names_camera_dot_and_step():
     net = simulated_site(4, seed=1)
     ph = net.photos[1]
     photos = [PhotoPoints(p.name, p.points_px, p.grid, None, p.step) for p in net.photos]
-    photos[1] = PhotoPoints(ph.name, ph.points_px, ph.grid, None, 3)      # wrong step: its tiles are gone
+    photos[1] = PhotoPoints(ph.name, ph.points_px, ph.grid, None, 3)  # wrong step: its tiles are gone
     with pytest.raises(InputError) as e:
         build_observations(photos, net.placements_nominal, net.target)
     msg = str(e.value)
@@ -88,8 +98,9 @@ def test_observations_dot_on_no_placement_names_camera_dot_and_step():
     pls = list(net.placements_nominal)
     pls.append(dataclasses.replace(pls[1], id="dup"))
     with pytest.raises(InputError, match="several placements"):
-        build_observations([PhotoPoints(p.name, p.points_px, p.grid, None, p.step) for p in net.photos],
-                           pls, net.target)
+        build_observations(
+            [PhotoPoints(p.name, p.points_px, p.grid, None, p.step) for p in net.photos], pls, net.target
+        )
 
 
 def test_observations_accept_a_surveyed_tile_measured_off_its_plan_by_the_chain_drift():
@@ -103,8 +114,12 @@ def test_observations_accept_a_surveyed_tile_measured_off_its_plan_by_the_chain_
 
     def moved(dx_m, surveyed):
         out = list(pls)
-        out[i] = dataclasses.replace(pls[i], corner_m=(pls[i].corner_m[0] + dx_m, pls[i].corner_m[1]),
-                                     yaw_deg=pls[i].yaw_deg + 0.3, surveyed=surveyed)
+        out[i] = dataclasses.replace(
+            pls[i],
+            corner_m=(pls[i].corner_m[0] + dx_m, pls[i].corner_m[1]),
+            yaw_deg=pls[i].yaw_deg + 0.3,
+            surveyed=surveyed,
+        )
         return out
 
     obs = build_observations(photos, moved(0.11, True), net.target)
@@ -128,9 +143,9 @@ def test_analytic_jacobian_matches_finite_differences():
     m = _Model(prob, obs, list(prob.placements), opts, SIGMA_PX, anchors)
     rng = np.random.default_rng(0)
     x = m.initial_x()
-    x[m.off_p:m.off_l] += rng.normal(0, 0.05, m.off_l - m.off_p)          # rotations away from 0
-    x[m.off_l:] += rng.normal(0, 2e-3, x.size - m.off_l)
-    x[1:m.off_p:4] = 0.003                                                # kappa1
+    x[m.off_p : m.off_l] += rng.normal(0, 0.05, m.off_l - m.off_p)  # rotations away from 0
+    x[m.off_l :] += rng.normal(0, 2e-3, x.size - m.off_l)
+    x[1 : m.off_p : 4] = 0.003  # kappa1
     J = m.jacobian(x).toarray()
     Jn = np.zeros_like(J)
     for c in range(x.size):
@@ -174,8 +189,9 @@ def test_noisy_recovery_within_predicted_uncertainty():
     assert np.max(np.abs(z_pl)) < 4.5 and np.max(np.abs(z_cam)) < 4.5
     assert 0.3 < np.sqrt(np.mean(z_pl**2)) < 2.0
     # and the joint solve beats the nominal placements
-    nominal_err = np.array([np.subtract(n.corner_m, t.corner_m)
-                            for n, t in zip(net.placements_nominal, net.placements_true)])
+    nominal_err = np.array(
+        [np.subtract(n.corner_m, t.corner_m) for n, t in zip(net.placements_nominal, net.placements_true)]
+    )
     assert np.sqrt(np.mean(placement_errors_m(net, res) ** 2)) < 0.7 * np.sqrt(np.mean(nominal_err**2))
 
 
@@ -193,8 +209,13 @@ def test_knocked_tile_is_flagged_and_split():
     # after the split the data are consistent again
     assert res.rms_px_total < 1.3 * SIGMA_PX * np.sqrt(2)
     moved = res.placement(f"{shared.id}@3")
-    assert np.hypot(moved.corner_m[0] - res.placement(shared.id).corner_m[0] - 0.015,
-                    moved.corner_m[1] - res.placement(shared.id).corner_m[1] + 0.01) < 0.004
+    assert (
+        np.hypot(
+            moved.corner_m[0] - res.placement(shared.id).corner_m[0] - 0.015,
+            moved.corner_m[1] - res.placement(shared.id).corner_m[1] + 0.01,
+        )
+        < 0.004
+    )
 
 
 def test_wrong_step_photo_is_flagged_and_excluded():
@@ -230,13 +251,16 @@ def _moved(net, problem, angle_deg, shift):
     R3 = np.eye(3)
     R3[:2, :2] = R2
     T = np.array([shift[0], shift[1], 0.0])
-    pls = tuple(dataclasses.replace(p, corner_m=tuple(R2 @ p.corner_m + shift), yaw_deg=p.yaw_deg + angle_deg)
-                for p in problem.placements)
+    pls = tuple(
+        dataclasses.replace(p, corner_m=tuple(R2 @ p.corner_m + shift), yaw_deg=p.yaw_deg + angle_deg)
+        for p in problem.placements
+    )
     photos = []
     for ph in problem.photos:
         g = ph.grid
-        grid = GridSpec(g.rows, g.cols, tuple(R2 @ g.origin_m + shift), tuple(R2 @ g.row_step_m),
-                        tuple(R2 @ g.col_step_m))
+        grid = GridSpec(
+            g.rows, g.cols, tuple(R2 @ g.origin_m + shift), tuple(R2 @ g.row_step_m), tuple(R2 @ g.col_step_m)
+        )
         c = ph.initial_camera
         R = c.R_cam_world @ R3.T
         cam = c.replace(R_cam_world=R, t_cam_world_m=c.t_cam_world_m - R @ T)
@@ -269,8 +293,12 @@ def test_gauge_another_anchor_changes_nothing_relative():
 
     def rel(res, i, j):
         pi, pj = res.placements[i], res.placements[j]
-        R = np.array([[np.cos(np.radians(pj.yaw_deg)), np.sin(np.radians(pj.yaw_deg))],
-                      [-np.sin(np.radians(pj.yaw_deg)), np.cos(np.radians(pj.yaw_deg))]])
+        R = np.array(
+            [
+                [np.cos(np.radians(pj.yaw_deg)), np.sin(np.radians(pj.yaw_deg))],
+                [-np.sin(np.radians(pj.yaw_deg)), np.cos(np.radians(pj.yaw_deg))],
+            ]
+        )
         return np.r_[R @ np.subtract(pi.corner_m, pj.corner_m), pi.yaw_deg - pj.yaw_deg]
 
     for i in range(1, len(a.placements)):
@@ -298,7 +326,7 @@ def test_predicted_std_matches_monte_carlo():
         z_pl.append((placement_errors_m(net, res) / np.where(cov.placement_std_m > 0, cov.placement_std_m, 1))[1:])
         true_c = np.array([c.position_m for c in net.true_cameras()])
         z_cam.append((np.array([c.position_m for c in res.cameras]) - true_c) / cov.camera_centre_std_m)
-        if seed < 3:   # prediction from the plan alone (planned = true cameras, nominal tiles)
+        if seed < 3:  # prediction from the plan alone (planned = true cameras, nominal tiles)
             pred = predict_network(net.problem(net.true_cameras(), measured=False), SIGMA_PX)
             ratio.append(pred.camera_centre_std_m / cov.camera_centre_std_m)
             ratio.append(pred.placement_std_m[1:] / cov.placement_std_m[1:])
@@ -312,9 +340,16 @@ def test_predicted_std_matches_monte_carlo():
 
 def test_pnp_initialisation_converges_to_the_same_optimum():
     net = simulated_site(4, seed=11, sigma_px=SIGMA_PX)
-    init_pnp = [pnp_initial_camera(net.nominal_world_points(j), ph.points_px, f_mm=6.0,
-                                   pixel_size_mm=ph.camera_true.pixel_size_mm,
-                                   image_size_wh=ph.camera_true.image_size_wh) for j, ph in enumerate(net.photos)]
+    init_pnp = [
+        pnp_initial_camera(
+            net.nominal_world_points(j),
+            ph.points_px,
+            f_mm=6.0,
+            pixel_size_mm=ph.camera_true.pixel_size_mm,
+            image_size_wh=ph.camera_true.image_size_wh,
+        )
+        for j, ph in enumerate(net.photos)
+    ]
     opts = NetworkOptions(sigma_px=SIGMA_PX)
     a = solve_network(net.problem(tsai_init(net)), opts)
     b = solve_network(net.problem(init_pnp), opts)
@@ -325,13 +360,21 @@ def test_pnp_initialisation_converges_to_the_same_optimum():
 def test_fixed_world_points_without_placements():
     net = simulated_site(2, seed=12, shape="corridor", sigma_px=SIGMA_PX, sigma_adjoin_m=0.0, sigma_adjoin_yaw_deg=0.0)
     init = tsai_init(net)
-    photos = tuple(NetworkPhoto(name=ph.name, initial_camera=c, points_px=ph.points_px,
-                                points_world_m=net.nominal_world_points(j), focal_length_mm=6.0)
-                   for j, (ph, c) in enumerate(zip(net.photos, init)))
+    photos = tuple(
+        NetworkPhoto(
+            name=ph.name,
+            initial_camera=c,
+            points_px=ph.points_px,
+            points_world_m=net.nominal_world_points(j),
+            focal_length_mm=6.0,
+        )
+        for j, (ph, c) in enumerate(zip(net.photos, init))
+    )
     res = solve_network(NetworkProblem(photos=photos), NetworkOptions(sigma_px=SIGMA_PX))
     assert not res.placements and res.rms_px_total < 2 * SIGMA_PX
-    err = np.linalg.norm(np.array([c.position_m for c in res.cameras])
-                         - [c.position_m for c in net.true_cameras()], axis=1)
+    err = np.linalg.norm(
+        np.array([c.position_m for c in res.cameras]) - [c.position_m for c in net.true_cameras()], axis=1
+    )
     assert np.all(err < 5 * np.linalg.norm(res.covariance.camera_centre_std_m, axis=1))
 
 
@@ -377,9 +420,16 @@ def test_full_camera_covariance_matches_centre_covariance():
     from domino_grid.core.sim.synthetic.network import simulated_site
 
     net = simulated_site(6, seed=5)
-    init = [pnp_initial_camera(net.nominal_world_points(j), ph.points_px, f_mm=ph.focal_length_mm,
-                               pixel_size_mm=ph.camera_true.pixel_size_mm, image_size_wh=ph.camera_true.image_size_wh)
-            for j, ph in enumerate(net.photos)]
+    init = [
+        pnp_initial_camera(
+            net.nominal_world_points(j),
+            ph.points_px,
+            f_mm=ph.focal_length_mm,
+            pixel_size_mm=ph.camera_true.pixel_size_mm,
+            image_size_wh=ph.camera_true.image_size_wh,
+        )
+        for j, ph in enumerate(net.photos)
+    ]
     res = solve_network(net.problem(init), NetworkOptions(sigma_px=net.sigma_px))
     cov = res.covariance
     for j, cam in enumerate(res.cameras):
@@ -398,8 +448,10 @@ def test_fitted_principal_point_prior_is_about_the_nominal_not_the_initial_estim
     """A single planar view fixes the principal point poorly: its prior must be centred on the
     survey's nominal value (image centre), not on the per-view Tsai estimate the solve starts from."""
     net = simulated_site(4, seed=8, shape="corridor")
-    init = [c.replace(principal_point_px=(c.principal_point_px[0] + 25.0, c.principal_point_px[1] - 25.0))
-            for c in tsai_init(net)]
+    init = [
+        c.replace(principal_point_px=(c.principal_point_px[0] + 25.0, c.principal_point_px[1] - 25.0))
+        for c in tsai_init(net)
+    ]
     prob = net.problem(init, fit_principal_point=True)
     nominal = [ph.camera_true.principal_point_px for ph in net.photos]
     photos = tuple(dataclasses.replace(ph, principal_point_prior_px=pp) for ph, pp in zip(prob.photos, nominal))

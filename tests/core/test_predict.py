@@ -1,4 +1,5 @@
 """predict: the plan-only covariance matches Monte-Carlo calibration, and the command's outputs."""
+
 import json
 
 import numpy as np
@@ -14,11 +15,22 @@ SIGMA_PX = 0.2
 
 def _planned_survey(view, name="cam00"):
     c = view.camera
-    return {"format": "domino-survey/1", "cameras": [{
-        "name": name, "points_px": view.points_px.tolist(), "image_size_px": list(c.image_size_wh),
-        "pixel_size_mm": list(c.pixel_size_mm), "focal_length_mm": c.f_mm, "grid": view.grid.to_dict(),
-        "position_hint_m": c.position_m.tolist(), "look_at_m": (c.position_m + 4 * c.R_cam_world[2]).tolist(),
-        "roll_deg": 0.0}]}
+    return {
+        "format": "domino-survey/1",
+        "cameras": [
+            {
+                "name": name,
+                "points_px": view.points_px.tolist(),
+                "image_size_px": list(c.image_size_wh),
+                "pixel_size_mm": list(c.pixel_size_mm),
+                "focal_length_mm": c.f_mm,
+                "grid": view.grid.to_dict(),
+                "position_hint_m": c.position_m.tolist(),
+                "look_at_m": (c.position_m + 4 * c.R_cam_world[2]).tolist(),
+                "roll_deg": 0.0,
+            }
+        ],
+    }
 
 
 def test_predicted_centre_std_matches_monte_carlo():
@@ -31,8 +43,13 @@ def test_predicted_centre_std_matches_monte_carlo():
     errs = []
     for seed in range(150):
         uv = add_pixel_noise(truth_px, SIGMA_PX, 1000 + seed)
-        r = calibrate_coplanar(view.points_world_m, uv, image_size_wh=cam.image_size_wh, pixel_size_mm=cam.pixel_size_mm,
-                               options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False))
+        r = calibrate_coplanar(
+            view.points_world_m,
+            uv,
+            image_size_wh=cam.image_size_wh,
+            pixel_size_mm=cam.pixel_size_mm,
+            options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False),
+        )
         errs.append(r.camera.position_m - cam.position_m)
     emp = np.std(np.array(errs), axis=0)
     # 150 trials: the std of a std estimate is ~6%; allow 20%
@@ -44,7 +61,7 @@ def test_predict_command(tmp_path, capsys):
     view = random_oblique_view(6, rows=4, cols=4)
     d = _planned_survey(view)
     del d["cameras"][0]["points_px"]
-    d["cameras"][0]["image"] = "photos/not_taken_yet.png"          # photos need not exist
+    d["cameras"][0]["image"] = "photos/not_taken_yet.png"  # photos need not exist
     p = tmp_path / "survey.json"
     p.write_text(json.dumps(d))
     assert cli.main(["predict", str(p), "--out", str(tmp_path / "o"), "--sigma-px", "0.1"]) == 0

@@ -1,5 +1,6 @@
 """The calibration report: every section present, valid PNG figures, numbers that match the truth,
 failed cameras and missing optional inputs handled, names escaped."""
+
 import re
 from pathlib import Path
 
@@ -28,13 +29,22 @@ def _survey(seed=3, n=3, fail_last=True, names=None):
     for i, name in enumerate(names):
         g = GridSpec(4, 4, (0.255 + 2.04 * i, 0.191), (0.0, 0.382), (0.510, 0.0))
         P = g.points_world_m()
-        cam = oblique_camera_looking_at(P.mean(0), distance_m=3.5, elevation_deg=50, azimuth_deg=-90 + 25 * i,
-                                        kappa1_per_mm2=0.003, roll_deg=2.0)
+        cam = oblique_camera_looking_at(
+            P.mean(0), distance_m=3.5, elevation_deg=50, azimuth_deg=-90 + 25 * i, kappa1_per_mm2=0.003, roll_deg=2.0
+        )
         uv = add_pixel_noise(cam.project(P), SIGMA_PX, rng).tolist()
         if fail_last and i == len(names) - 1:
             uv = [p if k < 4 else None for k, p in enumerate(uv)]
-        entries.append({"name": name, "points_px": uv, "image_size_px": list(IMG), "pixel_size_mm": [0.0074, 0.0074],
-                        "focal_length_mm": 6.0, "grid": g.to_dict()})
+        entries.append(
+            {
+                "name": name,
+                "points_px": uv,
+                "image_size_px": list(IMG),
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": g.to_dict(),
+            }
+        )
         truth[name], points[name] = cam, P
     return parse_survey({"format": "domino-survey/1", "cameras": entries, "sigma_px": SIGMA_PX}), truth, points
 
@@ -54,7 +64,7 @@ def _images(html: str, out: Path) -> dict[str, np.ndarray]:
     srcs = re.findall(r'<img src="([^"]+)"', html)
     imgs = {}
     for s in srcs:
-        assert s.startswith(REPORT_FILES_DIR + "/") and not Path(s).is_absolute()   # relative links
+        assert s.startswith(REPORT_FILES_DIR + "/") and not Path(s).is_absolute()  # relative links
         img = cv2.imread(str(out / s))
         assert img is not None, s
         imgs[s] = img
@@ -63,7 +73,7 @@ def _images(html: str, out: Path) -> dict[str, np.ndarray]:
 
 def _cells(html: str, section: str, row_label: str) -> list[str]:
     """The cells after the first one of the row whose first cell ends with ``row_label``, in a section."""
-    part = html[html.index(f'id="{section}"'):]
+    part = html[html.index(f'id="{section}"') :]
     row = re.search(r"<tr><td>(?:<span[^>]*></span>)?" + re.escape(row_label) + r"</td>(.*?)</tr>", part)
     assert row, row_label
     return re.findall(r"<td[^>]*>(.*?)</td>", row.group(1))
@@ -71,26 +81,54 @@ def _cells(html: str, section: str, row_label: str) -> list[str]:
 
 def test_full_report_has_every_section_and_valid_figures(tmp_path, solved):
     run, truth, points = solved
-    site = site_from_dict({"format": "domino-site/1", "floor_m": [[-1, -3], [7, -3], [7, 3], [-1, 3]],
-                           "walls_m": [[[3.0, -3.0], [3.0, -2.0]]],
-                           "cameras": [{"name": "cam00", "position_m": [1.0, -2.0, 2.7], "look_at_m": [1.0, 1.0, 0.0],
-                                        "image_size_px": list(IMG), "pixel_size_mm": [0.0074, 0.0074],
-                                        "focal_length_mm": 6.0}]})
-    network = {"placements": [{"id": f"t{k}", "kind": "dotted", "corner_m": [1.02 * k, 0.0], "yaw_deg": 0.0,
-                               "correction_mm": [0.4 * k, -0.2 * k], "std_m": 0.0008} for k in range(6)],
-               "loop_closure": {"misfit_mm": [3.1, -1.2], "n_adjoinments": 5}}
-    path = write_report(tmp_path, run.result, run=run, truth={"cameras": truth, "points_world_m": points},
-                        network=network, site=site)
+    site = site_from_dict(
+        {
+            "format": "domino-site/1",
+            "floor_m": [[-1, -3], [7, -3], [7, 3], [-1, 3]],
+            "walls_m": [[[3.0, -3.0], [3.0, -2.0]]],
+            "cameras": [
+                {
+                    "name": "cam00",
+                    "position_m": [1.0, -2.0, 2.7],
+                    "look_at_m": [1.0, 1.0, 0.0],
+                    "image_size_px": list(IMG),
+                    "pixel_size_mm": [0.0074, 0.0074],
+                    "focal_length_mm": 6.0,
+                }
+            ],
+        }
+    )
+    network = {
+        "placements": [
+            {
+                "id": f"t{k}",
+                "kind": "dotted",
+                "corner_m": [1.02 * k, 0.0],
+                "yaw_deg": 0.0,
+                "correction_mm": [0.4 * k, -0.2 * k],
+                "std_m": 0.0008,
+            }
+            for k in range(6)
+        ],
+        "loop_closure": {"misfit_mm": [3.1, -1.2], "n_adjoinments": 5},
+    }
+    path = write_report(
+        tmp_path, run.result, run=run, truth={"cameras": truth, "points_world_m": points}, network=network, site=site
+    )
     html = _html(path)
     for s in SECTIONS:
         assert f'id="{s}"' in html
     imgs = _images(html, tmp_path)
-    assert set(imgs) == {f"{REPORT_FILES_DIR}/residuals_cam00.png", f"{REPORT_FILES_DIR}/residuals_cam01.png",
-                         f"{REPORT_FILES_DIR}/floor_map.png", f"{REPORT_FILES_DIR}/placements.png"}
+    assert set(imgs) == {
+        f"{REPORT_FILES_DIR}/residuals_cam00.png",
+        f"{REPORT_FILES_DIR}/residuals_cam01.png",
+        f"{REPORT_FILES_DIR}/floor_map.png",
+        f"{REPORT_FILES_DIR}/placements.png",
+    }
     for name, img in imgs.items():
         h, w = img.shape[:2]
         assert 400 <= w <= 1200 and 200 <= h <= 1300, (name, img.shape)
-        assert img.std() > 5                                      # something was drawn
+        assert img.std() > 5  # something was drawn
     assert imgs[f"{REPORT_FILES_DIR}/floor_map.png"].shape[1] == MAP_WIDTH_PX
     # the failed camera and its reason
     assert "only 4 points" in html and "cam02" in html
@@ -98,7 +136,7 @@ def test_full_report_has_every_section_and_valid_figures(tmp_path, solved):
     cells = _cells(html, "cameras", "cam00")
     assert cells[0] == '<span class="ok">ok</span>' and "&plusmn;" in cells[1]
     assert "largest correction 2.2 mm" in html and "misfit_mm" in html
-    assert not list(tmp_path.rglob("*.tmp"))                      # atomic writes leave no temporaries
+    assert not list(tmp_path.rglob("*.tmp"))  # atomic writes leave no temporaries
 
 
 def test_world_error_is_zero_against_itself_and_sees_a_shifted_camera(tmp_path, solved):
@@ -110,13 +148,13 @@ def test_world_error_is_zero_against_itself_and_sees_a_shifted_camera(tmp_path, 
     assert "mean 0.00 mm, max 0.00 mm" in html
     shifted = dict(est)
     cam = est["cam01"]
-    c_true = cam.position_m + np.array([0.010, 0.0, 0.0])          # the true camera 10 mm further along +X
+    c_true = cam.position_m + np.array([0.010, 0.0, 0.0])  # the true camera 10 mm further along +X
     shifted["cam01"] = cam.replace(t_cam_world_m=-cam.R_cam_world @ c_true)
     html = _html(write_report(tmp_path / "b", run.result, run=run, truth=shifted))
     cells = _cells(html, "accuracy", "cam01")
     assert cells[0] == "-10.0, +0.0, +0.0" and cells[1] == "10.0"
     world_mean = float(cells[6])
-    assert 0.5 < world_mean < 20.0                                 # a moved camera maps the floor wrongly
+    assert 0.5 < world_mean < 20.0  # a moved camera maps the floor wrongly
 
 
 def test_predicted_without_truth_compares_standard_deviations(tmp_path, solved):
@@ -124,7 +162,7 @@ def test_predicted_without_truth_compares_standard_deviations(tmp_path, solved):
     std = run.result["cameras"][0]["std"]
     predicted = {"cam00": {"position_m": [2 * s for s in std["position_m"]], "f_mm": 2 * std["f_mm"]}}
     html = _html(write_report(tmp_path, run.result, run=run, predicted=predicted))
-    assert _cells(html, "accuracy", "cam00")[2] == "0.50"         # achieved / predicted
+    assert _cells(html, "accuracy", "cam00")[2] == "0.50"  # achieved / predicted
 
 
 def test_result_only_report_explains_what_is_missing(tmp_path, solved):
@@ -135,15 +173,24 @@ def test_result_only_report_explains_what_is_missing(tmp_path, solved):
         assert f'id="{s}"' in html
     assert "pass the pipeline run" in html and "nothing to compare" in html
     imgs = _images(html, tmp_path / "r")
-    assert list(imgs) == [f"{REPORT_FILES_DIR}/floor_map.png"]    # cameras and footprints, no dots
+    assert list(imgs) == [f"{REPORT_FILES_DIR}/floor_map.png"]  # cameras and footprints, no dots
 
 
 def test_zero_calibrated_cameras(tmp_path):
-    result = {"format": "domino-result/1",
-              "cameras": [{"name": "a", "status": "failed", "image_size_px": [640, 480],
-                           "error": "grid not found: 14 of 16 dots; check rows/cols"},
-                          {"name": "b", "status": "failed", "image_size_px": [640, 480], "error": None}],
-              "placements": [], "summary": {"cameras_ok": 0, "cameras_failed": 2, "rms_px": None, "time_s": 0.2}}
+    result = {
+        "format": "domino-result/1",
+        "cameras": [
+            {
+                "name": "a",
+                "status": "failed",
+                "image_size_px": [640, 480],
+                "error": "grid not found: 14 of 16 dots; check rows/cols",
+            },
+            {"name": "b", "status": "failed", "image_size_px": [640, 480], "error": None},
+        ],
+        "placements": [],
+        "summary": {"cameras_ok": 0, "cameras_failed": 2, "rms_px": None, "time_s": 0.2},
+    }
     html = _html(write_report(tmp_path, result))
     for s in SECTIONS:
         assert f'id="{s}"' in html
@@ -191,7 +238,7 @@ def test_residual_vectors_point_along_the_residual_and_are_magnified(tmp_path, s
         assert "after the joint solve" in _html(tmp_path / str(k) / "report.html")
         img = cv2.imread(str(tmp_path / str(k) / REPORT_FILES_DIR / "residuals_cam00.png"))[:-50].astype(float)
         redness = np.clip(img[..., 2] - (img[..., 0] + img[..., 1]) / 2, 0, None)
-        ys, xs = np.mgrid[:img.shape[0], :img.shape[1]]
+        ys, xs = np.mgrid[: img.shape[0], : img.shape[1]]
         centroids.append(np.array([(xs * redness).sum(), (ys * redness).sum()]) / redness.sum())
     d = centroids[0] - centroids[1]
     assert mag / 2 <= d[0] <= 0.7 * mag and mag / 2 <= -d[1] <= 0.7 * mag
@@ -201,22 +248,45 @@ def test_residual_vectors_point_along_the_residual_and_are_magnified(tmp_path, s
 def test_summary_says_the_joint_solve_fields_in_words(tmp_path, solved):
     run_, _, _ = solved
     result = dict(run_.result)
-    result["summary"] = dict(result["summary"], sigma_px=0.043, sigma_estimated=True, faults=[],
-                             loop_closures=[{"placement": "t25", "adjoins": "t22", "n_adjoinments": 4,
-                                             "gap_mm": [2.0, -2.0], "per_adjoinment_mm": 0.7}],
-                             anchors=["t00"], warnings=["t40 is tied to nothing"], joint_iterations=99,
-                             truth={"n_ok": 3, "world_error_rms_mm": 3.0, "world_std_rms_mm": 2.6,
-                                    "world_achieved_over_predicted": 1.15, "centre_error_rms_mm": 20.0,
-                                    "centre_std_rms_mm": 25.0, "achieved_over_predicted": 0.8})
-    placements = [{"id": "t00", "kind": "dotted", "corner_m": [0, 0], "yaw_deg": 0.0, "correction_mm": [0, 0],
-                   "anchor": False, "surveyed": True}]
+    result["summary"] = dict(
+        result["summary"],
+        sigma_px=0.043,
+        sigma_estimated=True,
+        faults=[],
+        loop_closures=[
+            {"placement": "t25", "adjoins": "t22", "n_adjoinments": 4, "gap_mm": [2.0, -2.0], "per_adjoinment_mm": 0.7}
+        ],
+        anchors=["t00"],
+        warnings=["t40 is tied to nothing"],
+        joint_iterations=99,
+        truth={
+            "n_ok": 3,
+            "world_error_rms_mm": 3.0,
+            "world_std_rms_mm": 2.6,
+            "world_achieved_over_predicted": 1.15,
+            "centre_error_rms_mm": 20.0,
+            "centre_std_rms_mm": 25.0,
+            "achieved_over_predicted": 0.8,
+        },
+    )
+    placements = [
+        {
+            "id": "t00",
+            "kind": "dotted",
+            "corner_m": [0, 0],
+            "yaw_deg": 0.0,
+            "correction_mm": [0, 0],
+            "anchor": False,
+            "surveyed": True,
+        }
+    ]
     html = _html(write_report(tmp_path, result, run=run_, network={"placements": placements}))
-    summary = html[html.index('id="summary"'):html.index('id="cameras"')]
+    summary = html[html.index('id="summary"') : html.index('id="cameras"')]
     assert "0.043 px (estimated from the residuals)" in summary and "Faults excluded</td><td>none" in summary
     assert "worst: t25 against t22, 2.8 mm over 4 adjoinments" in summary
     assert "the floor plan, through 1 surveyed tile(s): t00" in summary and "t40 is tied to nothing" in summary
     assert "world error 3.0 mm RMS against a predicted 2.6 mm (ratio 1.15)" in summary
-    assert "{" not in summary.split("<table")[1].split("</table>")[0]          # no raw dicts left
+    assert "{" not in summary.split("<table")[1].split("</table>")[0]  # no raw dicts left
     assert "dotted (surveyed)" in html
 
 
@@ -225,6 +295,6 @@ def test_accuracy_section_sets_world_error_beside_its_prediction(tmp_path, solve
     result = dict(run_.result)
     result["cameras"] = [dict(c, world_std_mm=2.0) if c["status"] == "ok" else c for c in result["cameras"]]
     html = _html(write_report(tmp_path, result, run=run_, truth={"cameras": truth, "points_world_m": points}))
-    acc = html[html.index('id="accuracy"'):]
+    acc = html[html.index('id="accuracy"') :]
     assert "Predicted world error RMS (mm)" in acc and "World error over all dots" in acc
     assert "against a predicted 2.00 mm" in acc

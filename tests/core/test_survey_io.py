@@ -1,5 +1,6 @@
 """Survey / result formats: the documented example loads, round trips, bad files get one message
 naming the file and the field, and writes are atomic."""
+
 import json
 import os
 import pathlib
@@ -52,22 +53,25 @@ def _mutate(tmp_path, fn):
     return msg
 
 
-@pytest.mark.parametrize("mutation,field,hint", [
-    (lambda d: d.update(format="domino-site/1"), "format", "domino-survey/1"),
-    (lambda d: d["cameras"][0]["grid"].update(rows="three"), "cameras[0].grid.rows", "whole number"),
-    (lambda d: d["cameras"][0].update(pixel_size_mm=[7.4, 7.4]), "cameras[0].pixel_size_mm", "millimetres"),
-    (lambda d: d["cameras"][0].pop("image_size_px"), "cameras[0].image_size_px", "missing"),
-    (lambda d: d["cameras"][0]["points_px"].pop(), "cameras[0].points_px", "one point per dot"),
-    (lambda d: d["cameras"][0]["points_px"].__setitem__(2, [1.0]), "cameras[0].points_px[2]", "null"),
-    (lambda d: d["cameras"][0].update(image="photos/missing.png"), "cameras[0]", "exactly one"),
-    (lambda d: d["cameras"][0].update(step=7), "cameras[0].step", "no placement"),
-    (lambda d: d["placements"][1].update(adjoins=["t99"]), "placements[1].adjoins", "t99"),
-    (lambda d: d["placements"][2].update(id="t00"), "placements[2].id", "twice"),
-    (lambda d: d["placements"][0].update(kind="round"), "placements[0].kind", "dotted"),
-    (lambda d: d["cameras"][0]["grid"].update(col_step_m=[0.0, 0.764]), "cameras[0].grid.col_step_m", "parallel"),
-    (lambda d: d["cameras"][0].update(leftmost_dot=[5, 0]), "cameras[0].leftmost_dot", "inside the grid"),
-    (lambda d: d["target"].update(dot_size_m=0.5), "target.dot_size_m", "pitch"),
-])
+@pytest.mark.parametrize(
+    "mutation,field,hint",
+    [
+        (lambda d: d.update(format="domino-site/1"), "format", "domino-survey/1"),
+        (lambda d: d["cameras"][0]["grid"].update(rows="three"), "cameras[0].grid.rows", "whole number"),
+        (lambda d: d["cameras"][0].update(pixel_size_mm=[7.4, 7.4]), "cameras[0].pixel_size_mm", "millimetres"),
+        (lambda d: d["cameras"][0].pop("image_size_px"), "cameras[0].image_size_px", "missing"),
+        (lambda d: d["cameras"][0]["points_px"].pop(), "cameras[0].points_px", "one point per dot"),
+        (lambda d: d["cameras"][0]["points_px"].__setitem__(2, [1.0]), "cameras[0].points_px[2]", "null"),
+        (lambda d: d["cameras"][0].update(image="photos/missing.png"), "cameras[0]", "exactly one"),
+        (lambda d: d["cameras"][0].update(step=7), "cameras[0].step", "no placement"),
+        (lambda d: d["placements"][1].update(adjoins=["t99"]), "placements[1].adjoins", "t99"),
+        (lambda d: d["placements"][2].update(id="t00"), "placements[2].id", "twice"),
+        (lambda d: d["placements"][0].update(kind="round"), "placements[0].kind", "dotted"),
+        (lambda d: d["cameras"][0]["grid"].update(col_step_m=[0.0, 0.764]), "cameras[0].grid.col_step_m", "parallel"),
+        (lambda d: d["cameras"][0].update(leftmost_dot=[5, 0]), "cameras[0].leftmost_dot", "inside the grid"),
+        (lambda d: d["target"].update(dot_size_m=0.5), "target.dot_size_m", "pitch"),
+    ],
+)
 def test_bad_fields_named(tmp_path, mutation, field, hint):
     msg = _mutate(tmp_path, mutation)
     assert f"field '{field}'" in msg and hint in msg
@@ -88,8 +92,10 @@ def test_missing_image_file_named(tmp_path):
     assert s.cameras[0].image_path == str(tmp_path / "photos" / "cam00.png")
 
 
-@pytest.mark.parametrize("content,hint", [(None, "not found"), ("{", "invalid JSON at line 1"),
-                                          ("[1, 2]", "JSON object"), (b"\xff\xfe\x00", "UTF-8")])
+@pytest.mark.parametrize(
+    "content,hint",
+    [(None, "not found"), ("{", "invalid JSON at line 1"), ("[1, 2]", "JSON object"), (b"\xff\xfe\x00", "UTF-8")],
+)
 def test_unreadable_files(tmp_path, content, hint):
     p = tmp_path / "s.json"
     if isinstance(content, bytes):
@@ -106,7 +112,7 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
     with pytest.raises(TypeError):
         survey_io.write_json(p, {"a": object()})
     assert json.loads(p.read_text()) == {"a": 1}
-    assert [f for f in os.listdir(tmp_path)] == ["out.json"]     # no temp file left behind
+    assert [f for f in os.listdir(tmp_path)] == ["out.json"]  # no temp file left behind
 
 
 def test_nan_written_as_null(tmp_path):

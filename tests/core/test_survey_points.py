@@ -1,5 +1,6 @@
 """Survey tiles: the predicted world error (length) matches Monte-Carlo, the recommender picks tiles
 that cut it, the plan command marks them, and the step photos the benchmarks render are found."""
+
 import json
 
 import numpy as np
@@ -31,9 +32,13 @@ def test_predicted_floor_error_length_matches_monte_carlo():
     np.testing.assert_allclose(length, np.sqrt(2.0) * axis, rtol=1e-12)
     sq = []
     for seed in range(150):
-        r = calibrate_coplanar(P, add_pixel_noise(uv, SIGMA_PX, 500 + seed), image_size_wh=cam.image_size_wh,
-                               pixel_size_mm=cam.pixel_size_mm,
-                               options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False))
+        r = calibrate_coplanar(
+            P,
+            add_pixel_noise(uv, SIGMA_PX, 500 + seed),
+            image_size_wh=cam.image_size_wh,
+            pixel_size_mm=cam.pixel_size_mm,
+            options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False),
+        )
         sq.append(np.mean(world_errors_mm(r.camera, cam, P) ** 2))
     # 150 trials of a mean square over 20 correlated dots: ~10 % on the RMS; allow 20 %
     assert np.sqrt(np.mean(sq)) == pytest.approx(np.sqrt(np.mean(length**2)), rel=0.2)
@@ -42,8 +47,12 @@ def test_predicted_floor_error_length_matches_monte_carlo():
 def _planned_photos(net):
     from domino_grid.core.calib.network_solver import NetworkPhoto
 
-    return [NetworkPhoto(name=ph.name, initial_camera=ph.camera_true, grid=ph.grid, step=ph.step,
-                         focal_length_mm=ph.focal_length_mm) for ph in net.photos]
+    return [
+        NetworkPhoto(
+            name=ph.name, initial_camera=ph.camera_true, grid=ph.grid, step=ph.step, focal_length_mm=ph.focal_length_mm
+        )
+        for ph in net.photos
+    ]
 
 
 def test_recommended_survey_tiles_cut_the_predicted_world_error():
@@ -92,17 +101,20 @@ def test_rendered_step_photo_is_found_at_the_projected_dots():
     target = DominoTarget()
     o = view.grid.points_world_m()[0, :2] - [target.tile_length_m / 4, target.tile_width_m / 4]
     L, W = target.tile_length_m, target.tile_width_m
-    tiles = [Placement(f"t{k}", "dotted", (o[0] + i * L, o[1] + j * W)) for k, (i, j) in
-             enumerate([(0, 0), (1, 0), (0, 1), (1, 1)])]
+    tiles = [
+        Placement(f"t{k}", "dotted", (o[0] + i * L, o[1] + j * W))
+        for k, (i, j) in enumerate([(0, 0), (1, 0), (0, 1), (1, 1)])
+    ]
     tiles.append(Placement("b", "blank", (o[0] + 2 * L, o[1])))
     img = render_step_photo(view.camera, tiles, target, rng=7)
     assert img.dtype == np.uint8 and img.shape == (view.camera.image_size_wh[1], view.camera.image_size_wh[0])
-    truth = view.camera.project(np.vstack([np.column_stack([p.dot_centres_world_m(target), np.zeros(4)])
-                                           for p in tiles[:4]]))
+    truth = view.camera.project(
+        np.vstack([np.column_stack([p.dot_centres_world_m(target), np.zeros(4)]) for p in tiles[:4]])
+    )
     det = find_grid(img, 4, 4)
     assert det.found, det.reason
     d = np.linalg.norm(det.points_px[:, None, :] - truth[None], axis=2).min(axis=1)
-    assert d.max() < 0.15     # blur 0.7 px and noise 0.8 %: a few hundredths of a pixel
+    assert d.max() < 0.15  # blur 0.7 px and noise 0.8 %: a few hundredths of a pixel
 
 
 def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near_it():
@@ -123,11 +135,23 @@ def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near
     truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.cameras}, 5)
     rng = np.random.default_rng(55)
     measured = {p.id: p for p in truth.surveyed_placements}
-    data = dict(skeleton, sigma_px=0.05, placements=[
-        dict(p, corner_m=list(measured[p["id"]].corner_m), yaw_deg=measured[p["id"]].yaw_deg)
-        for p in skeleton["placements"]], cameras=[
-        dict(c, points_px=add_pixel_noise(truth.cameras[c["name"]].project(truth.dots_world_m[c["name"]]), 0.05,
-                                          rng).tolist()) for c in skeleton["cameras"]])
+    data = dict(
+        skeleton,
+        sigma_px=0.05,
+        placements=[
+            dict(p, corner_m=list(measured[p["id"]].corner_m), yaw_deg=measured[p["id"]].yaw_deg)
+            for p in skeleton["placements"]
+        ],
+        cameras=[
+            dict(
+                c,
+                points_px=add_pixel_noise(
+                    truth.cameras[c["name"]].project(truth.dots_world_m[c["name"]]), 0.05, rng
+                ).tolist(),
+            )
+            for c in skeleton["cameras"]
+        ],
+    )
     run = calibrate_survey(parse_survey(data))
     s = run.result["summary"]
     assert s["solver"] == "joint" and s["cameras_ok"] == 12

@@ -1,5 +1,6 @@
 """The truth of a planned survey (core.sim.synthetic.survey_truth): tiles laid with the solver's laying
 error along the chain, surveyed tiles measured with their own error."""
+
 import numpy as np
 import pytest
 
@@ -10,9 +11,20 @@ L = 1.02
 
 
 def _chain(n, surveyed=()):
-    return [Placement(f"t{i}", "dotted", (i * L, 0.0), 0.0, (0,), (f"t{i - 1}",) if i else (), f"t{i}" in surveyed,
-                      0.002 if f"t{i}" in surveyed else 0.0012, 0.1 if f"t{i}" in surveyed else 0.05)
-            for i in range(n)]
+    return [
+        Placement(
+            f"t{i}",
+            "dotted",
+            (i * L, 0.0),
+            0.0,
+            (0,),
+            (f"t{i - 1}",) if i else (),
+            f"t{i}" in surveyed,
+            0.002 if f"t{i}" in surveyed else 0.0012,
+            0.1 if f"t{i}" in surveyed else 0.05,
+        )
+        for i in range(n)
+    ]
 
 
 def test_laying_errors_follow_the_adjoinment_prior_and_the_first_tile_is_at_nominal():
@@ -41,5 +53,5 @@ def test_survey_as_measured_moves_only_surveyed_tiles_by_their_survey_error():
             if p.surveyed:
                 err.append(np.subtract(m.corner_m, t.corner_m))
             else:
-                assert m == p                      # the plan's pose, untouched
+                assert m == p  # the plan's pose, untouched
     assert np.std(err, axis=0) == pytest.approx([0.002, 0.002], rel=0.1)

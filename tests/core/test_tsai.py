@@ -1,5 +1,6 @@
 """Tsai coplanar calibration: exact recovery, noise-derived tolerances, Monte-Carlo check of the
 predicted covariance (Pedersini 1999, Table 1 style), global optimum, degenerate inputs."""
+
 import numpy as np
 import pytest
 
@@ -24,16 +25,22 @@ SIGMA_PX = 0.2
 
 
 def _grid(rows, cols, pitch=(0.382, 0.510), z_m=0.0):
-    g = GridSpec(rows, cols, (-(cols - 1) * pitch[1] / 2, -(rows - 1) * pitch[0] / 2), (0.0, pitch[0]),
-                 (pitch[1], 0.0))
+    g = GridSpec(rows, cols, (-(cols - 1) * pitch[1] / 2, -(rows - 1) * pitch[0] / 2), (0.0, pitch[0]), (pitch[1], 0.0))
     P = g.points_world_m()
     P[:, 2] = z_m
     return P
 
 
 def _cam(k1=0.003, pp=None, distance=4.0, elevation=45.0, azimuth=30.0, target=(0.1, 0.05, 0.0)):
-    return oblique_camera_looking_at(target, distance_m=distance, elevation_deg=elevation, azimuth_deg=azimuth,
-                                     kappa1_per_mm2=k1, principal_point_px=pp, roll_deg=3.0)
+    return oblique_camera_looking_at(
+        target,
+        distance_m=distance,
+        elevation_deg=elevation,
+        azimuth_deg=azimuth,
+        kappa1_per_mm2=k1,
+        principal_point_px=pp,
+        roll_deg=3.0,
+    )
 
 
 def _calib(P, uv, **kw):
@@ -49,8 +56,13 @@ def test_jacobian_matches_finite_differences_of_camera_project():
     assert names == PARAM_NAMES + PP_NAMES
 
     def proj(x):
-        c = cam.replace(R_cam_world=rotvec_to_matrix(x[0:3]) @ cam.R_cam_world, t_cam_world_m=x[3:6], f_mm=x[6],
-                        kappa1_per_mm2=x[7], principal_point_px=(x[8], x[9]))
+        c = cam.replace(
+            R_cam_world=rotvec_to_matrix(x[0:3]) @ cam.R_cam_world,
+            t_cam_world_m=x[3:6],
+            f_mm=x[6],
+            kappa1_per_mm2=x[7],
+            principal_point_px=(x[8], x[9]),
+        )
         return c.project(P).ravel()
 
     x0 = np.array([0, 0, 0, *cam.t_cam_world_m, cam.f_mm, cam.kappa1_per_mm2, *cam.principal_point_px])
@@ -130,8 +142,14 @@ def test_target_on_plane_z_const():
 def test_non_coplanar_points(fit_pp):
     rng = np.random.default_rng(0)
     P = np.column_stack([rng.uniform(-1.5, 1.5, 30), rng.uniform(-1.0, 1.0, 30), rng.uniform(0.0, 1.5, 30)])
-    cam = _cam(k1=0.003, pp=(325.0, 236.0) if fit_pp else None, distance=5.0, elevation=35.0, azimuth=70.0,
-               target=(0.0, 0.0, 0.5))
+    cam = _cam(
+        k1=0.003,
+        pp=(325.0, 236.0) if fit_pp else None,
+        distance=5.0,
+        elevation=35.0,
+        azimuth=70.0,
+        target=(0.0, 0.0, 0.5),
+    )
     kw = dict(image_size_wh=IMG, pixel_size_mm=PIX, options=TsaiOptions(fit_principal_point=fit_pp))
     res = calibrate_points(P, cam.project(P), **kw)
     np.testing.assert_allclose(res.camera.position_m, cam.position_m, atol=1e-8)
@@ -191,9 +209,15 @@ def test_monte_carlo_std_matches_prediction():
     P = _grid(4, 5)
     uv = cam.project(P)
     C, names, Cpos = coplanar_cramer_rao(cam, P, SIGMA_PX)
-    pred = np.concatenate([[np.sqrt(C[names.index("f_mm"), names.index("f_mm")]),
-                            np.sqrt(C[names.index("kappa1_per_mm2"), names.index("kappa1_per_mm2")])],
-                           np.sqrt(np.diag(Cpos))])
+    pred = np.concatenate(
+        [
+            [
+                np.sqrt(C[names.index("f_mm"), names.index("f_mm")]),
+                np.sqrt(C[names.index("kappa1_per_mm2"), names.index("kappa1_per_mm2")]),
+            ],
+            np.sqrt(np.diag(Cpos)),
+        ]
+    )
     rng = np.random.default_rng(2024)
     est, pred_each = [], []
     for _ in range(200):
@@ -223,8 +247,9 @@ def test_reaches_global_optimum_with_principal_point():
     assert res.cost <= min(res.start_costs) * (1 + 1e-12)
     p_true = np.array([0, 0, 0, *cam.t_cam_world_m, cam.f_mm, cam.kappa1_per_mm2, *cam.principal_point_px])
     cost_truth = 0.5 * np.sum((cam.project(P) - uv) ** 2)
-    _, _, cost_from_truth = _solve(P, uv, PIX, cam.R_cam_world, p_true, list(range(6)) + [_I_F, _I_K, _I_CX, _I_CX + 1],
-                                   400)
+    _, _, cost_from_truth = _solve(
+        P, uv, PIX, cam.R_cam_world, p_true, list(range(6)) + [_I_F, _I_K, _I_CX, _I_CX + 1], 400
+    )
     assert res.cost <= cost_truth
     assert res.cost <= cost_from_truth * (1 + 1e-9)
 
@@ -299,7 +324,7 @@ def test_mirrored_points_detected_when_required_above():
     cam = _cam()
     P = _grid(4, 5)
     uv = cam.project(P)
-    mirrored = P * np.array([1.0, -1.0, 1.0])       # rows reversed in the world
-    assert _calib(mirrored, uv).camera.position_m[2] < 0      # the mirror image below the floor
+    mirrored = P * np.array([1.0, -1.0, 1.0])  # rows reversed in the world
+    assert _calib(mirrored, uv).camera.position_m[2] < 0  # the mirror image below the floor
     with pytest.raises(CalibrationError, match="mirrored"):
         _calib(mirrored, uv, require_above_plane=True)

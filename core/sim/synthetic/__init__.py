@@ -9,6 +9,7 @@ Submodules, each owning one kind of data; every function takes an explicit
 - :mod:`core.sim.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
   mounted) and its photos.
 """
+
 from .images import CONDITIONS as PHOTO_CONDITIONS
 from .images import (
     FloorScene,
@@ -45,9 +46,30 @@ from .views import (
 )
 
 __all__ = [
-    "PHOTO_CONDITIONS", "FloorScene", "GridPhoto", "PhotoConditions", "degrade_image", "dotted_grid_scene", "grid_photo",
-    "pixels_to_floor_m", "render_floor", "SyntheticNetwork", "SyntheticPhoto", "corridor_blocks", "inject_knocked_tile",
-    "inject_relaid_photo", "loop_blocks", "simulated_site", "SurveyTruth", "render_step_photo", "survey_as_measured",
-    "survey_truth", "true_placements", "SyntheticView", "add_pixel_noise", "oblique_camera_looking_at",
-    "random_oblique_view", "rng_from",
+    "PHOTO_CONDITIONS",
+    "FloorScene",
+    "GridPhoto",
+    "PhotoConditions",
+    "degrade_image",
+    "dotted_grid_scene",
+    "grid_photo",
+    "pixels_to_floor_m",
+    "render_floor",
+    "SyntheticNetwork",
+    "SyntheticPhoto",
+    "corridor_blocks",
+    "inject_knocked_tile",
+    "inject_relaid_photo",
+    "loop_blocks",
+    "simulated_site",
+    "SurveyTruth",
+    "render_step_photo",
+    "survey_as_measured",
+    "survey_truth",
+    "true_placements",
+    "SyntheticView",
+    "add_pixel_noise",
+    "oblique_camera_looking_at",
+    "random_oblique_view",
+    "rng_from",
 ]

@@ -26,6 +26,7 @@ Typical use::
     photo.image        # (H, W) uint8 (or uint16 / BGR per the conditions)
     photo.points_px    # (24, 2) exact dot centres, row-major over photo.grid (GridSpec order)
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -163,8 +164,9 @@ CONDITIONS: dict[str, PhotoConditions] = {
     "grazing": _BASE.replace(elevation_range_deg=(14.0, 22.0), fill_range=(0.7, 0.95)),
     "distortion": _BASE.replace(kappa1_range_per_mm2=(0.012, 0.025), fill_range=(0.75, 0.95)),
     "extra_tiles": _BASE.replace(extra_tile_rows=2),
-    "size_4000x3000": _BASE.replace(image_size_wh=(4000, 3000), noise_sigma=(0.002, 0.006),
-                                    blur_sigma_px=(0.8, 2.0), supersample=6),
+    "size_4000x3000": _BASE.replace(
+        image_size_wh=(4000, 3000), noise_sigma=(0.002, 0.006), blur_sigma_px=(0.8, 2.0), supersample=6
+    ),
 }
 
 
@@ -290,8 +292,9 @@ def _pixel_window(camera: TsaiCamera, poly: np.ndarray, margin_px: int = 3):
     return (x0, y0, x1, y1)
 
 
-def _coverage(camera: TsaiCamera, poly: np.ndarray, X: np.ndarray, Y: np.ndarray, supersample: int,
-              rng: np.random.Generator):
+def _coverage(
+    camera: TsaiCamera, poly: np.ndarray, X: np.ndarray, Y: np.ndarray, supersample: int, rng: np.random.Generator
+):
     """Exact-ish area coverage of one convex floor polygon over the pixels of its image.
 
     Returns (window (x0, y0, x1, y1), alpha float32 (y1-y0, x1-x0)) or None when off-image.
@@ -308,7 +311,7 @@ def _coverage(camera: TsaiCamera, poly: np.ndarray, X: np.ndarray, Y: np.ndarray
         pass
     m = inside.astype(np.uint8)
     kernel = np.ones((3, 3), np.uint8)
-    band = (cv2.dilate(m, kernel) != cv2.erode(m, kernel, borderType=cv2.BORDER_REPLICATE))
+    band = cv2.dilate(m, kernel) != cv2.erode(m, kernel, borderType=cv2.BORDER_REPLICATE)
     alpha = m.astype(np.float32)
     ys, xs = np.nonzero(band)
     if len(ys):
@@ -329,15 +332,15 @@ def _value_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
     g = rng.standard_normal((cells + 3, cells + 3)).astype(np.float32)
     big = cv2.resize(g, (size + 3 * size // cells, size + 3 * size // cells), interpolation=cv2.INTER_CUBIC)
     o = size // cells
-    return big[o:o + size, o:o + size]
+    return big[o : o + size, o : o + size]
 
 
 def _floor_radiance(scene: FloorScene, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     """Floor reflectance at world points (X, Y) (float32 (H, W)): a procedural texture."""
     rng = np.random.default_rng(scene.floor_seed)
     size = 512
-    coarse = (0.6 * _value_noise(rng, size, 8) + 0.4 * _value_noise(rng, size, 32))   # 16 m square
-    fine = _value_noise(rng, size, 64)                                                # 1 m period
+    coarse = 0.6 * _value_noise(rng, size, 8) + 0.4 * _value_noise(rng, size, 32)  # 16 m square
+    fine = _value_noise(rng, size, 64)  # 1 m period
     extent_m = 16.0
     valid = np.isfinite(X)
     Xs = np.where(valid, X, 0.0).astype(np.float32)
@@ -354,15 +357,16 @@ def _floor_radiance(scene: FloorScene, X: np.ndarray, Y: np.ndarray) -> np.ndarr
     ca, sa = np.cos(ang), np.sin(ang)
     a = (Xs * ca + Ys * sa) / period
     b = (-Xs * sa + Ys * ca) / period
-    d = np.minimum(np.abs(a - np.round(a)), np.abs(b - np.round(b))) * period   # m to nearest line
-    grout = 1.0 - float(rng.uniform(0.0, 0.5)) * np.exp(-(d / 0.004) ** 2)
+    d = np.minimum(np.abs(a - np.round(a)), np.abs(b - np.round(b))) * period  # m to nearest line
+    grout = 1.0 - float(rng.uniform(0.0, 0.5)) * np.exp(-((d / 0.004) ** 2))
     rad = scene.floor_level * (1.0 + scene.floor_contrast * np.tanh(tex)) * grout
-    rad = np.where(valid, rad, scene.floor_level * 0.8)   # above the horizon: a wall
+    rad = np.where(valid, rad, scene.floor_level * 0.8)  # above the horizon: a wall
     return np.clip(rad, 0.0, 1.0).astype(np.float32)
 
 
-def render_floor(camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int = 8, colour: bool = False,
-                 illumination=None) -> np.ndarray:
+def render_floor(
+    camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int = 8, colour: bool = False, illumination=None
+) -> np.ndarray:
     """Render the floor scene through the camera: area-averaged reflectance per pixel.
 
     Args:
@@ -391,12 +395,15 @@ def render_floor(camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int
         def smooth_field(fn):
             return cv2.resize(fn(Xl, Yl), (w, h), interpolation=cv2.INTER_LINEAR)
     else:
+
         def smooth_field(fn):
             return fn(X, Y)
+
     floor = smooth_field(lambda a, b: _floor_radiance(scene, a, b))
     nch = 3 if colour else 1
-    img = np.repeat(floor[..., None], nch, axis=2) * (np.asarray(scene.floor_tint_bgr, np.float32)[:nch]
-                                                     if colour else 1.0)
+    img = np.repeat(floor[..., None], nch, axis=2) * (
+        np.asarray(scene.floor_tint_bgr, np.float32)[:nch] if colour else 1.0
+    )
 
     def paint(polys, levels, tint):
         t = np.asarray(tint, np.float32)[:nch] if colour else np.ones(1, np.float32)
@@ -407,7 +414,7 @@ def render_floor(camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int
             (x0, y0, x1, y1), a = res
             sub = img[y0:y1, x0:x1]
             a3 = a[..., None]
-            sub *= (1.0 - a3)
+            sub *= 1.0 - a3
             sub += a3 * (float(lev) * t)
 
     paint(scene.boards_m, [scene.board_level] * len(scene.boards_m), scene.board_tint_bgr)
@@ -421,8 +428,9 @@ def render_floor(camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int
 # --------------------------------------------------------------------------------------------
 # Scenes and cameras
 # --------------------------------------------------------------------------------------------
-def dotted_grid_scene(grid: GridSpec, target: DominoTarget = DominoTarget(), *, seam_m: float = 0.0,
-                      extra_rows: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dotted_grid_scene(
+    grid: GridSpec, target: DominoTarget = DominoTarget(), *, seam_m: float = 0.0, extra_rows: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Boards and square dots for a rows x cols grid laid with domino tiles.
 
     Tiles carry 2 x 2 dots; a grid with an odd number of rows (cols) ends with half tiles, so
@@ -481,9 +489,17 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
         look3 = np.array([look[0], look[1], 0.0])
 
         def cam_at(dist, look3=look3, el=el, az=az, f=f, k1=k1, roll=roll):
-            return oblique_camera_looking_at(look3, distance_m=dist, elevation_deg=el, azimuth_deg=az, f_mm=f,
-                                             pixel_size_mm=(pix, pix), image_size_wh=(w, h),
-                                             kappa1_per_mm2=k1, roll_deg=roll)
+            return oblique_camera_looking_at(
+                look3,
+                distance_m=dist,
+                elevation_deg=el,
+                azimuth_deg=az,
+                f_mm=f,
+                pixel_size_mm=(pix, pix),
+                image_size_wh=(w, h),
+                kappa1_per_mm2=k1,
+                roll_deg=roll,
+            )
 
         def span(cam):
             uv = cam.project(pts)
@@ -503,7 +519,9 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
                 hi = mid
         cam = cam_at(hi)
         uv = cam.project(pts)
-        if np.all(np.isfinite(uv)) and np.all((uv[:, 0] > 2) & (uv[:, 0] < w - 3) & (uv[:, 1] > 2) & (uv[:, 1] < h - 3)):
+        if np.all(np.isfinite(uv)) and np.all(
+            (uv[:, 0] > 2) & (uv[:, 0] < w - 3) & (uv[:, 1] > 2) & (uv[:, 1] < h - 3)
+        ):
             return cam
     raise RuntimeError("could not place a camera that sees the whole grid; widen the condition ranges")
 
@@ -540,12 +558,17 @@ def _random_clutter(rng, camera: TsaiCamera, boards: np.ndarray, n: int, dot_siz
         poly = local @ R.T + p
         rad = np.max(np.linalg.norm(local, axis=1))
         # off the tiles: the polygon's disc must not come within margin of any board
-        if (p[0] > bmin[0] - rad - margin and p[0] < bmax[0] + rad + margin
-                and p[1] > bmin[1] - rad - margin and p[1] < bmax[1] + rad + margin):
+        if (
+            p[0] > bmin[0] - rad - margin
+            and p[0] < bmax[0] + rad + margin
+            and p[1] > bmin[1] - rad - margin
+            and p[1] < bmax[1] + rad + margin
+        ):
             continue
         # and must not overlap other clutter
-        if any(np.linalg.norm(q.mean(axis=0) - p) < rad + np.max(np.linalg.norm(q - q.mean(axis=0), axis=1))
-               for q in polys):
+        if any(
+            np.linalg.norm(q.mean(axis=0) - p) < rad + np.max(np.linalg.norm(q - q.mean(axis=0), axis=1)) for q in polys
+        ):
             continue
         uv = camera.project(np.column_stack([poly, np.zeros(len(poly))]))
         if not np.all(np.isfinite(uv)):
@@ -557,8 +580,16 @@ def _random_clutter(rng, camera: TsaiCamera, boards: np.ndarray, n: int, dot_siz
     return tuple(polys), tuple(levels)
 
 
-def degrade_image(radiance: np.ndarray, *, rng, blur_sigma_px: float = 0.0, noise_sigma: float = 0.0,
-                  exposure: float = 1.0, jpeg_quality: int | None = None, bit_depth: int = 8) -> np.ndarray:
+def degrade_image(
+    radiance: np.ndarray,
+    *,
+    rng,
+    blur_sigma_px: float = 0.0,
+    noise_sigma: float = 0.0,
+    exposure: float = 1.0,
+    jpeg_quality: int | None = None,
+    bit_depth: int = 8,
+) -> np.ndarray:
     """Optical blur, exposure, sensor noise, quantisation and JPEG for a rendered radiance image.
 
     Args:
@@ -617,8 +648,7 @@ def _illumination(rng, camera: TsaiCamera, cond: PhotoConditions, grid_centre_m:
         dxs = (Xs - spot[0]) / 4.0
         dys = (Ys - spot[1]) / 4.0
         a, b = np.cos(theta), np.sin(theta)
-        s = (coeffs[0] * (a * dxs + b * dys) + 0.5 * coeffs[1] * (dxs * dxs + dys * dys)
-             + 0.3 * coeffs[2] * dxs * dys)
+        s = coeffs[0] * (a * dxs + b * dys) + 0.5 * coeffs[1] * (dxs * dxs + dys * dys) + 0.3 * coeffs[2] * dxs * dys
         # relative to the light at the grid centre (s = 0 there): within exp(+-gain / 2)
         L = np.exp(0.5 * gain * np.tanh(s))
         for n, off, soft, depth in shadows:
@@ -629,8 +659,14 @@ def _illumination(rng, camera: TsaiCamera, cond: PhotoConditions, grid_centre_m:
     return field_fn
 
 
-def grid_photo(rows: int, cols: int, conditions: PhotoConditions = CONDITIONS["clean"], *, rng,
-               target: DominoTarget = DominoTarget()) -> GridPhoto:
+def grid_photo(
+    rows: int,
+    cols: int,
+    conditions: PhotoConditions = CONDITIONS["clean"],
+    *,
+    rng,
+    target: DominoTarget = DominoTarget(),
+) -> GridPhoto:
     """A random photo of a rows x cols domino dot grid under ``conditions``, with exact truth.
 
     The grid's rows step along world +Y by ``target.pitch_width_m`` (0.382 m) and its columns
@@ -679,22 +715,47 @@ def grid_photo(rows: int, cols: int, conditions: PhotoConditions = CONDITIONS["c
     def tint(spread):
         return tuple(float(x) for x in np.clip(1.0 + rng.normal(0, spread, 3), 0.5, 1.3))
 
-    scene = FloorScene(dots_m=dots, boards_m=boards, clutter_m=clutter, clutter_level=clutter_levels,
-                       dot_level=dot_level, board_level=board_level, floor_level=floor_level,
-                       floor_contrast=rng.uniform(0.1, 0.5), floor_seed=int(rng.integers(0, 2**31)),
-                       floor_tint_bgr=tint(0.2), board_tint_bgr=tint(0.1), dot_tint_bgr=tint(0.03),
-                       clutter_tint_bgr=tint(0.15))
+    scene = FloorScene(
+        dots_m=dots,
+        boards_m=boards,
+        clutter_m=clutter,
+        clutter_level=clutter_levels,
+        dot_level=dot_level,
+        board_level=board_level,
+        floor_level=floor_level,
+        floor_contrast=rng.uniform(0.1, 0.5),
+        floor_seed=int(rng.integers(0, 2**31)),
+        floor_tint_bgr=tint(0.2),
+        board_tint_bgr=tint(0.1),
+        dot_tint_bgr=tint(0.03),
+        clutter_tint_bgr=tint(0.15),
+    )
     illum = _illumination(rng, camera, cond, centre)
-    radiance = render_floor(camera, scene, rng=rng, supersample=cond.supersample, colour=cond.colour,
-                            illumination=illum)
-    image = degrade_image(radiance, rng=rng, blur_sigma_px=rng.uniform(*cond.blur_sigma_px),
-                          noise_sigma=rng.uniform(*cond.noise_sigma), exposure=rng.uniform(*cond.exposure_range),
-                          jpeg_quality=cond.jpeg_quality, bit_depth=cond.bit_depth)
+    radiance = render_floor(
+        camera, scene, rng=rng, supersample=cond.supersample, colour=cond.colour, illumination=illum
+    )
+    image = degrade_image(
+        radiance,
+        rng=rng,
+        blur_sigma_px=rng.uniform(*cond.blur_sigma_px),
+        noise_sigma=rng.uniform(*cond.noise_sigma),
+        exposure=rng.uniform(*cond.exposure_range),
+        jpeg_quality=cond.jpeg_quality,
+        bit_depth=cond.bit_depth,
+    )
 
     in_grid = dot_rc[:, 0] < rows
     centres = dots.mean(axis=1)
     pts = camera.project(np.column_stack([centres[in_grid], np.zeros(in_grid.sum())]))
     corners = camera.project(np.column_stack([dots[in_grid].reshape(-1, 2), np.zeros(4 * in_grid.sum())]))
     all_pts = camera.project(np.column_stack([centres, np.zeros(len(centres))]))
-    return GridPhoto(image=image, camera=camera, grid=grid, points_px=pts,
-                     dot_corners_px=corners.reshape(-1, 4, 2), all_dots_px=all_pts, scene=scene, conditions=cond)
+    return GridPhoto(
+        image=image,
+        camera=camera,
+        grid=grid,
+        points_px=pts,
+        dot_corners_px=corners.reshape(-1, 4, 2),
+        all_dots_px=all_pts,
+        scene=scene,
+        conditions=cond,
+    )

@@ -25,6 +25,7 @@ of cameras so the joint solver can be scaled:
 
 All randomness comes from the explicit seed.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -123,8 +124,8 @@ class SyntheticNetwork:
         for d, pid in enumerate(self.dot_placements(j)):
             nom, tru = self.placements_nominal[self._index[pid]], self.placements_true[self._index[pid]]
             q = (P[d, :2] - np.asarray(nom.corner_m)) @ yaw_matrix(nom.yaw_deg)
-            dots = self.target.dot_centres_local_m(nom.kind)      # the exact dot (a surveyed
-            q = dots[np.argmin(np.linalg.norm(dots - q, axis=1))]   # corner is off the lattice)
+            dots = self.target.dot_centres_local_m(nom.kind)  # the exact dot (a surveyed
+            q = dots[np.argmin(np.linalg.norm(dots - q, axis=1))]  # corner is off the lattice)
             out[d, :2] = tru.local_to_world_m(q[None])[0]
         return out
 
@@ -135,8 +136,15 @@ class SyntheticNetwork:
     def true_cameras(self) -> list[TsaiCamera]:
         return [ph.camera_true for ph in self.photos]
 
-    def problem(self, initial_cameras: Sequence[TsaiCamera], *, measured: bool = True, anchor_id: str | None = None,
-                fit_principal_point: bool = False, exact: bool = False):
+    def problem(
+        self,
+        initial_cameras: Sequence[TsaiCamera],
+        *,
+        measured: bool = True,
+        anchor_id: str | None = None,
+        fit_principal_point: bool = False,
+        exact: bool = False,
+    ):
         """A ``network_solver.NetworkProblem`` for this site.
 
         Args:
@@ -147,14 +155,25 @@ class SyntheticNetwork:
             exact: use the noise-free pixels instead of the noisy ones.
         """
         from ...calib.network_solver import NetworkPhoto, NetworkProblem  # late: synthetic must not need the solver
+
         photos = []
         for ph, cam in zip(self.photos, initial_cameras):
             pts = (ph.points_px_true if exact else ph.points_px) if measured else None
-            photos.append(NetworkPhoto(name=ph.name, initial_camera=cam, points_px=pts, grid=ph.grid, step=ph.step,
-                                       camera_id=ph.camera_id, focal_length_mm=ph.focal_length_mm,
-                                       fit_principal_point=fit_principal_point))
-        return NetworkProblem(photos=tuple(photos), placements=self.placements_nominal, target=self.target,
-                              anchor_id=anchor_id)
+            photos.append(
+                NetworkPhoto(
+                    name=ph.name,
+                    initial_camera=cam,
+                    points_px=pts,
+                    grid=ph.grid,
+                    step=ph.step,
+                    camera_id=ph.camera_id,
+                    focal_length_mm=ph.focal_length_mm,
+                    fit_principal_point=fit_principal_point,
+                )
+            )
+        return NetworkProblem(
+            photos=tuple(photos), placements=self.placements_nominal, target=self.target, anchor_id=anchor_id
+        )
 
 
 def _placements_by_step(placements) -> dict:
@@ -169,7 +188,7 @@ def _placements_by_step(placements) -> dict:
 def _dot_placements(grid: GridSpec, step: int, by_step: dict, target: DominoTarget) -> list[str]:
     P = grid.points_world_m()[:, :2]
     cand = by_step.get(step, [])
-    hits = np.array([p.contains_xy(target, P) for p in cand])      # (n_cand, N)
+    hits = np.array([p.contains_xy(target, P) for p in cand])  # (n_cand, N)
     return [cand[int(np.argmax(hits[:, d]))].id for d in range(len(P))]
 
 
@@ -182,11 +201,15 @@ def loop_blocks(n_blocks: int, *, spacing_cells: int = 2, aspect: float = 1.0) -
     """
     if n_blocks < 4 or n_blocks % 2:
         raise ValueError(f"a loop needs an even number of blocks >= 4, got {n_blocks}")
-    half = n_blocks // 2 + 2          # nx + ny
+    half = n_blocks // 2 + 2  # nx + ny
     nx = int(np.clip(round(half * aspect / (1 + aspect)), 2, half - 2))
     ny = half - nx
-    pts = [(i, 0) for i in range(nx)] + [(nx - 1, j) for j in range(1, ny)] + \
-          [(i, ny - 1) for i in range(nx - 2, -1, -1)] + [(0, j) for j in range(ny - 2, 0, -1)]
+    pts = (
+        [(i, 0) for i in range(nx)]
+        + [(nx - 1, j) for j in range(1, ny)]
+        + [(i, ny - 1) for i in range(nx - 2, -1, -1)]
+        + [(0, j) for j in range(ny - 2, 0, -1)]
+    )
     return [(i * spacing_cells, j * spacing_cells) for i, j in pts]
 
 
@@ -232,7 +255,7 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
             raise ValueError(f"blocks {k} and {(k + 1) % n} are not aligned along x or y")
         dirs.append(d)
     for _ in range(tries):
-        laid = []          # dicts: cell, step, parent (index into laid or None), kind
+        laid = []  # dicts: cell, step, parent (index into laid or None), kind
         prev_last = None
         ok = True
         for k, b in enumerate(blocks):
@@ -248,8 +271,11 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
             if k == 0 and close_loop:
                 # the first tile must face the last block (it closes the loop)
                 back = (-dirs[n - 1][0], -dirs[n - 1][1])
-                orders = [o for o in _block_orders(b, None, dirs[0], rng)
-                          if (o[0][0] + back[0], o[0][1] + back[1]) not in [(b[0] + a, b[1] + c) for a, c in _BLOCK]]
+                orders = [
+                    o
+                    for o in _block_orders(b, None, dirs[0], rng)
+                    if (o[0][0] + back[0], o[0][1] + back[1]) not in [(b[0] + a, b[1] + c) for a, c in _BLOCK]
+                ]
             else:
                 orders = _block_orders(b, start_nb, dirs[k], rng)
             if k == n - 1 and close_loop:
@@ -286,8 +312,22 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
 
 
 # ------------------------------------------------------------------------------------ cameras
-def _camera_for_block(centre_xy, outward_xy, grid_pts, rng, *, height_range_m, distance_range_m, f_mm,
-                      pixel_size_mm, image_size_wh, kappa1, pp, margin=0.06, tries=400):
+def _camera_for_block(
+    centre_xy,
+    outward_xy,
+    grid_pts,
+    rng,
+    *,
+    height_range_m,
+    distance_range_m,
+    f_mm,
+    pixel_size_mm,
+    image_size_wh,
+    kappa1,
+    pp,
+    margin=0.06,
+    tries=400,
+):
     w, h = image_size_wh
     for _ in range(tries):
         hgt = rng.uniform(*height_range_m)
@@ -296,25 +336,57 @@ def _camera_for_block(centre_xy, outward_xy, grid_pts, rng, *, height_range_m, d
         pos = np.array([centre_xy[0] + dist * np.cos(ang), centre_xy[1] + dist * np.sin(ang), hgt])
         look = np.array([centre_xy[0] + rng.normal(0, 0.08), centre_xy[1] + rng.normal(0, 0.08), 0.0])
         R, t = look_at_cv(pos, look, float(rng.normal(0.0, 3.0)))
-        cam = TsaiCamera(f_mm=f_mm, kappa1_per_mm2=kappa1, principal_point_px=pp, sx=1.0,
-                         pixel_size_mm=pixel_size_mm, image_size_wh=image_size_wh, R_cam_world=R, t_cam_world_m=t)
+        cam = TsaiCamera(
+            f_mm=f_mm,
+            kappa1_per_mm2=kappa1,
+            principal_point_px=pp,
+            sx=1.0,
+            pixel_size_mm=pixel_size_mm,
+            image_size_wh=image_size_wh,
+            R_cam_world=R,
+            t_cam_world_m=t,
+        )
         uv = cam.project(grid_pts)
-        if (np.all(np.isfinite(uv)) and np.all(uv[:, 0] > margin * w) and np.all(uv[:, 0] < (1 - margin) * w)
-                and np.all(uv[:, 1] > margin * h) and np.all(uv[:, 1] < (1 - margin) * h)):
+        if (
+            np.all(np.isfinite(uv))
+            and np.all(uv[:, 0] > margin * w)
+            and np.all(uv[:, 0] < (1 - margin) * w)
+            and np.all(uv[:, 1] > margin * h)
+            and np.all(uv[:, 1] < (1 - margin) * h)
+        ):
             return cam
-    raise ValueError("could not aim a camera at a view block so that its 4x4 dots fill the image; "
-                     "widen distance_range_m")
+    raise ValueError(
+        "could not aim a camera at a view block so that its 4x4 dots fill the image; widen distance_range_m"
+    )
 
 
-def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: int = 2, gap_cells: int = 0,
-                   close_loop: bool = False, n_surveyed: int = 0, sigma_px: float = 0.15,
-                   sigma_adjoin_m: float = 0.0012, sigma_adjoin_yaw_deg: float = 0.05,
-                   sigma_survey_m: float = 0.002, sigma_survey_yaw_deg: float = 0.1,
-                   height_range_m=(2.5, 3.0), distance_range_m=(2.6, 3.6), f_mm: float = 6.0,
-                   f_rel_std: float = 0.02, kappa1_range_per_mm2=(0.0, 0.004), pp_std_px: float = 0.0,
-                   pixel_size_mm=(0.0074, 0.0074), image_size_wh=(640, 480), photos_per_camera: int = 1,
-                   random_grid_order: bool = True, target: DominoTarget = DominoTarget(),
-                   aspect: float = 1.25) -> SyntheticNetwork:
+def simulated_site(
+    n_cameras: int = 12,
+    *,
+    seed,
+    shape: str = "loop",
+    advance: int = 2,
+    gap_cells: int = 0,
+    close_loop: bool = False,
+    n_surveyed: int = 0,
+    sigma_px: float = 0.15,
+    sigma_adjoin_m: float = 0.0012,
+    sigma_adjoin_yaw_deg: float = 0.05,
+    sigma_survey_m: float = 0.002,
+    sigma_survey_yaw_deg: float = 0.1,
+    height_range_m=(2.5, 3.0),
+    distance_range_m=(2.6, 3.6),
+    f_mm: float = 6.0,
+    f_rel_std: float = 0.02,
+    kappa1_range_per_mm2=(0.0, 0.004),
+    pp_std_px: float = 0.0,
+    pixel_size_mm=(0.0074, 0.0074),
+    image_size_wh=(640, 480),
+    photos_per_camera: int = 1,
+    random_grid_order: bool = True,
+    target: DominoTarget = DominoTarget(),
+    aspect: float = 1.25,
+) -> SyntheticNetwork:
     """A simulated leapfrog site (see the module docstring).
 
     Args:
@@ -365,8 +437,11 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
         last = len(laid) - 1
     else:
         spacing = 2 + int(gap_cells)
-        blocks = (loop_blocks(n, spacing_cells=spacing, aspect=aspect) if shape == "loop"
-                  else corridor_blocks(n, spacing_cells=spacing))
+        blocks = (
+            loop_blocks(n, spacing_cells=spacing, aspect=aspect)
+            if shape == "loop"
+            else corridor_blocks(n, spacing_cells=spacing)
+        )
         laid, last = _lay_blocks(blocks, int(gap_cells), close_loop, rng)
 
     # steps during which each tile lies untouched
@@ -380,7 +455,7 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
         else:
             steps = [s0]
             children = [m for m, d in enumerate(laid) if d["parent"] == i and d["step"] > s0]
-            if children:                             # kept for the next step's first tile
+            if children:  # kept for the next step's first tile
                 steps = list(range(s0, max(laid[m]["step"] for m in children) + 1))
         steps_of.append(steps)
     closing = ()
@@ -395,8 +470,9 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
     tru_c = nom_c.copy()
     tru_yaw = nom_yaw.copy()
     # per-adjoinment errors (x, y m; yaw deg), iid; with a closed loop conditioned on closing
-    xi = np.column_stack([rng.normal(0.0, sigma_adjoin_m, (len(laid), 2)),
-                          rng.normal(0.0, sigma_adjoin_yaw_deg, len(laid))])
+    xi = np.column_stack(
+        [rng.normal(0.0, sigma_adjoin_m, (len(laid), 2)), rng.normal(0.0, sigma_adjoin_yaw_deg, len(laid))]
+    )
     if close_loop:
         xi = _condition_on_closure(xi, laid, last, nom_c, sigma_adjoin_m, sigma_adjoin_yaw_deg)
     for i, c in enumerate(laid):
@@ -412,11 +488,15 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
     surveyed = np.zeros(len(laid), dtype=bool)
     dotted_idx = [i for i, c in enumerate(laid) if c["kind"] == "dotted"]
     if n_surveyed:
-        pick = np.linspace(0, len(dotted_idx) - 1, int(n_surveyed) + 1)[:-1] if close_loop else \
-            np.linspace(0, len(dotted_idx) - 1, int(n_surveyed))
+        pick = (
+            np.linspace(0, len(dotted_idx) - 1, int(n_surveyed) + 1)[:-1]
+            if close_loop
+            else np.linspace(0, len(dotted_idx) - 1, int(n_surveyed))
+        )
         # spread evenly; shift off the first tile so the survey is not just the anchor
-        pick = np.unique(np.round(pick + (len(dotted_idx) / (2 * n_surveyed) if close_loop else 0)).astype(int)
-                         % len(dotted_idx))
+        pick = np.unique(
+            np.round(pick + (len(dotted_idx) / (2 * n_surveyed) if close_loop else 0)).astype(int) % len(dotted_idx)
+        )
         surveyed[[dotted_idx[i] for i in pick]] = True
     meas_c = nom_c.copy()
     meas_yaw = nom_yaw.copy()
@@ -432,8 +512,15 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
         has_prior = bool(adj)
         sig_m = sigma_survey_m if surveyed[i] else (sigma_adjoin_m if has_prior else None)
         sig_y = sigma_survey_yaw_deg if surveyed[i] else (sigma_adjoin_yaw_deg if has_prior else None)
-        common = dict(id=ids[i], kind=c["kind"], steps=tuple(steps_of[i]), adjoins=adj, surveyed=bool(surveyed[i]),
-                      sigma_m=sig_m, sigma_yaw_deg=sig_y)
+        common = dict(
+            id=ids[i],
+            kind=c["kind"],
+            steps=tuple(steps_of[i]),
+            adjoins=adj,
+            surveyed=bool(surveyed[i]),
+            sigma_m=sig_m,
+            sigma_yaw_deg=sig_y,
+        )
         nominal.append(Placement(corner_m=tuple(meas_c[i]), yaw_deg=float(meas_yaw[i]), **common))
         true.append(Placement(corner_m=tuple(tru_c[i]), yaw_deg=float(tru_yaw[i]), **common))
 
@@ -448,9 +535,11 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
         cid = f"cam{k // photos_per_camera:02d}" if photos_per_camera > 1 else None
         key = k // photos_per_camera
         if key not in cam_intr:
-            cam_intr[key] = (f_mm * (1.0 + rng.normal(0.0, f_rel_std)) if f_rel_std else f_mm,
-                             float(rng.uniform(*kappa1_range_per_mm2)),
-                             (cx0 + rng.normal(0, pp_std_px), cy0 + rng.normal(0, pp_std_px)) if pp_std_px else (cx0, cy0))
+            cam_intr[key] = (
+                f_mm * (1.0 + rng.normal(0.0, f_rel_std)) if f_rel_std else f_mm,
+                float(rng.uniform(*kappa1_range_per_mm2)),
+                (cx0 + rng.normal(0, pp_std_px), cy0 + rng.normal(0, pp_std_px)) if pp_std_px else (cx0, cy0),
+            )
         f_true, k1, pp = cam_intr[key]
         # 4x4 grid of the block: dots at corner + (L/4 + a L/2, W/4 + b W/2)
         x0, y0 = b[0] * L + L / 4, b[1] * W + W / 4
@@ -482,12 +571,22 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
             placement_caches = {"_by_step": net_tmp._by_step, "_index": net_tmp._index}
         else:
             net_tmp = dataclasses.replace(net_tmp, photos=(ph_tmp,))
-            net_tmp.__dict__.update(placement_caches)      # same placements: keep their caches
+            net_tmp.__dict__.update(placement_caches)  # same placements: keep their caches
         P_true = net_tmp.true_world_points(0)
-        centre = P_true[:, :2].mean(axis=0)          # aimed at where the tiles really lie
-        cam = _camera_for_block(centre, outward, P_true, rng, height_range_m=height_range_m,
-                                distance_range_m=distance_range_m, f_mm=f_true, pixel_size_mm=pixel_size_mm,
-                                image_size_wh=image_size_wh, kappa1=k1, pp=pp)
+        centre = P_true[:, :2].mean(axis=0)  # aimed at where the tiles really lie
+        cam = _camera_for_block(
+            centre,
+            outward,
+            P_true,
+            rng,
+            height_range_m=height_range_m,
+            distance_range_m=distance_range_m,
+            f_mm=f_true,
+            pixel_size_mm=pixel_size_mm,
+            image_size_wh=image_size_wh,
+            kappa1=k1,
+            pp=pp,
+        )
         uv = cam.project(P_true)
         noisy = uv + rng.normal(0.0, sigma_px, uv.shape) if sigma_px > 0 else uv.copy()
         photos.append(SyntheticPhoto(photo_name, cid or photo_name, k, grid, cam, f_mm, uv, noisy, k))
@@ -495,9 +594,8 @@ def simulated_site(n_cameras: int = 12, *, seed, shape: str = "loop", advance: i
     closing_pairs = tuple((ids[a], ids[b]) for a, b in closing)
     n_loop = 0
     if close_loop:
-        n_loop = len(laid)       # the chain t00 -> ... -> last, plus the closing adjoinment
-    return SyntheticNetwork(target, tuple(nominal), tuple(true), tuple(photos), float(sigma_px),
-                            closing_pairs, n_loop)
+        n_loop = len(laid)  # the chain t00 -> ... -> last, plus the closing adjoinment
+    return SyntheticNetwork(target, tuple(nominal), tuple(true), tuple(photos), float(sigma_px), closing_pairs, n_loop)
 
 
 def _condition_on_closure(xi, laid, last, nom_c, s_m, s_yaw_deg):
@@ -512,9 +610,9 @@ def _condition_on_closure(xi, laid, last, nom_c, s_m, s_yaw_deg):
     chain = [last]
     while laid[chain[-1]]["parent"] is not None:
         chain.append(laid[chain[-1]]["parent"])
-    chain = chain[::-1]                       # 0 ... last
+    chain = chain[::-1]  # 0 ... last
     edges = [(chain[k], chain[k + 1]) for k in range(len(chain) - 1)] + [(last, chain[0])]
-    rows = [0 if e == (last, chain[0]) else e[1] for e in edges]   # xi row of each edge
+    rows = [0 if e == (last, chain[0]) else e[1] for e in edges]  # xi row of each edge
     n = len(edges)
     A = np.zeros((3, 3 * n))
     d = np.array([nom_c[b] - nom_c[a] for a, b in edges])
@@ -531,7 +629,7 @@ def _condition_on_closure(xi, laid, last, nom_c, s_m, s_yaw_deg):
     v = v - SA @ np.linalg.solve(A @ SA, A @ v)
     out = xi.copy()
     for k, r in enumerate(rows):
-        out[r] = v[3 * k: 3 * k + 3]
+        out[r] = v[3 * k : 3 * k + 3]
     return out
 
 
@@ -543,16 +641,18 @@ def _reproject(net: SyntheticNetwork, j: int, placements_true: Sequence[Placemen
     return uv, uv + rng.normal(0.0, sigma_px, uv.shape)
 
 
-def inject_knocked_tile(net: SyntheticNetwork, placement_id: str, *, from_step: int, offset_m=(0.02, 0.0),
-                        yaw_deg: float = 0.5, seed=0) -> SyntheticNetwork:
+def inject_knocked_tile(
+    net: SyntheticNetwork, placement_id: str, *, from_step: int, offset_m=(0.02, 0.0), yaw_deg: float = 0.5, seed=0
+) -> SyntheticNetwork:
     """The tile of ``placement_id`` was knocked before the photos of ``from_step``: photos of
     that step and later see it moved by ``offset_m`` / ``yaw_deg`` (the survey is unchanged)."""
     rng = rng_from(seed)
     knocked = []
     for p in net.placements_true:
         if p.id == placement_id:
-            p = dataclasses.replace(p, corner_m=(p.corner_m[0] + offset_m[0], p.corner_m[1] + offset_m[1]),
-                                    yaw_deg=p.yaw_deg + yaw_deg)
+            p = dataclasses.replace(
+                p, corner_m=(p.corner_m[0] + offset_m[0], p.corner_m[1] + offset_m[1]), yaw_deg=p.yaw_deg + yaw_deg
+            )
         knocked.append(p)
     photos = list(net.photos)
     for j, ph in enumerate(photos):
@@ -562,8 +662,9 @@ def inject_knocked_tile(net: SyntheticNetwork, placement_id: str, *, from_step: 
     return dataclasses.replace(net, photos=tuple(photos))
 
 
-def inject_relaid_photo(net: SyntheticNetwork, photo_name: str, *, sigma_m: float = 0.03, sigma_yaw_deg: float = 1.0,
-                        seed=0) -> SyntheticNetwork:
+def inject_relaid_photo(
+    net: SyntheticNetwork, photo_name: str, *, sigma_m: float = 0.03, sigma_yaw_deg: float = 1.0, seed=0
+) -> SyntheticNetwork:
     """A photo of the wrong step: taken at another time, when the tiles in its view lay elsewhere
     (re-laid on the same nominal cells, each with an independent error of ``sigma_m`` /
     ``sigma_yaw_deg``), while the survey files it under its own step."""
@@ -573,8 +674,11 @@ def inject_relaid_photo(net: SyntheticNetwork, photo_name: str, *, sigma_m: floa
     moved = []
     for p in net.placements_true:
         if p.id in mine:
-            p = dataclasses.replace(p, corner_m=tuple(np.asarray(p.corner_m) + rng.normal(0, sigma_m, 2)),
-                                    yaw_deg=p.yaw_deg + rng.normal(0, sigma_yaw_deg))
+            p = dataclasses.replace(
+                p,
+                corner_m=tuple(np.asarray(p.corner_m) + rng.normal(0, sigma_m, 2)),
+                yaw_deg=p.yaw_deg + rng.normal(0, sigma_yaw_deg),
+            )
         moved.append(p)
     uv, noisy = _reproject(net, j, moved, rng, net.sigma_px)
     photos = list(net.photos)

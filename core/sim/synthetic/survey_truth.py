@@ -9,6 +9,7 @@ Used by the demo and the end-to-end tests: from a survey skeleton (``plan`` outp
   degrees, the real lens: focal length, kappa1, principal point off nominal);
 - the TRUE world position of every grid dot of every photo.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -22,8 +23,13 @@ from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .views import rng_from
 
 
-def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *, sigma_m: float | None = None,
-                    sigma_yaw_deg: float | None = None) -> tuple[Placement, ...]:
+def true_placements(
+    placements: tuple[Placement, ...] | list[Placement],
+    rng,
+    *,
+    sigma_m: float | None = None,
+    sigma_yaw_deg: float | None = None,
+) -> tuple[Placement, ...]:
     """The placements as laid on site (same ids, true ``corner_m`` / ``yaw_deg``).
 
     Every ``adjoins`` edge says: the placement's pose relative to the adjoined one is the nominal
@@ -81,13 +87,25 @@ def true_placements(placements: tuple[Placement, ...] | list[Placement], rng, *,
             for k in range(3):
                 add({3 * idx[p.id] + k: 1.0}, 1e-9, noise=False)
     d = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0].reshape(n, 3)
-    return tuple(Placement(p.id, p.kind, tuple(np.asarray(p.corner_m) + d[i, :2]),
-                           float(p.yaw_deg + np.degrees(d[i, 2])), p.steps, p.adjoins, p.surveyed, p.sigma_m,
-                           p.sigma_yaw_deg) for i, p in enumerate(pl))
+    return tuple(
+        Placement(
+            p.id,
+            p.kind,
+            tuple(np.asarray(p.corner_m) + d[i, :2]),
+            float(p.yaw_deg + np.degrees(d[i, 2])),
+            p.steps,
+            p.adjoins,
+            p.surveyed,
+            p.sigma_m,
+            p.sigma_yaw_deg,
+        )
+        for i, p in enumerate(pl)
+    )
 
 
-def survey_as_measured(planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng
-                       ) -> tuple[Placement, ...]:
+def survey_as_measured(
+    planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng
+) -> tuple[Placement, ...]:
     """The placements as the crew writes them into survey.json: the plan's pose for every tile,
     except that a ``surveyed`` one carries its measured pose, the true one off by N(0, sigma_m) in
     x and y and N(0, sigma_yaw_deg) in yaw (its own sigmas; default 2 mm, 0.1 deg)."""
@@ -99,28 +117,39 @@ def survey_as_measured(planned: tuple[Placement, ...] | list[Placement], true: t
             t = true_by_id[p.id]
             corner = np.asarray(t.corner_m) + rng.normal(0.0, p.sigma_m or 0.002, 2)
             yaw = t.yaw_deg + rng.normal(0.0, p.sigma_yaw_deg or 0.1)
-            p = Placement(p.id, p.kind, tuple(corner), float(yaw), p.steps, p.adjoins, True, p.sigma_m,
-                          p.sigma_yaw_deg)
+            p = Placement(p.id, p.kind, tuple(corner), float(yaw), p.steps, p.adjoins, True, p.sigma_m, p.sigma_yaw_deg)
         out.append(p)
     return tuple(out)
 
 
-def true_camera(planned: TsaiCamera, rng, *, position_sigma_m: float = 0.03, aim_sigma_deg: float = 1.0,
-                f_rel_std: float = 0.02, kappa1_range_per_mm2=(0.001, 0.006), pp_std_px: float = 3.0) -> TsaiCamera:
+def true_camera(
+    planned: TsaiCamera,
+    rng,
+    *,
+    position_sigma_m: float = 0.03,
+    aim_sigma_deg: float = 1.0,
+    f_rel_std: float = 0.02,
+    kappa1_range_per_mm2=(0.001, 0.006),
+    pp_std_px: float = 3.0,
+) -> TsaiCamera:
     """The planned camera as really mounted, with its real lens."""
     rng = rng_from(rng)
     dR = rotvec_to_matrix(np.radians(rng.normal(0.0, aim_sigma_deg, 3)))
     R = dR @ planned.R_cam_world
     c = planned.position_m + rng.normal(0.0, position_sigma_m, 3)
     cx, cy = planned.principal_point_px
-    return planned.replace(R_cam_world=R, t_cam_world_m=-R @ c,
-                           f_mm=planned.f_mm * (1.0 + rng.normal(0.0, f_rel_std)),
-                           kappa1_per_mm2=float(rng.uniform(*kappa1_range_per_mm2)),
-                           principal_point_px=(cx + rng.normal(0.0, pp_std_px), cy + rng.normal(0.0, pp_std_px)))
+    return planned.replace(
+        R_cam_world=R,
+        t_cam_world_m=-R @ c,
+        f_mm=planned.f_mm * (1.0 + rng.normal(0.0, f_rel_std)),
+        kappa1_per_mm2=float(rng.uniform(*kappa1_range_per_mm2)),
+        principal_point_px=(cx + rng.normal(0.0, pp_std_px), cy + rng.normal(0.0, pp_std_px)),
+    )
 
 
-def true_grid_points_m(grid: GridSpec, step: int | None, nominal: tuple[Placement, ...],
-                       true: tuple[Placement, ...], target: DominoTarget) -> np.ndarray:
+def true_grid_points_m(
+    grid: GridSpec, step: int | None, nominal: tuple[Placement, ...], true: tuple[Placement, ...], target: DominoTarget
+) -> np.ndarray:
     """(rows*cols, 3) TRUE world positions of a photo's grid dots: each dot moves with its tile."""
     P = grid.points_world_m()
     if step is None or not nominal:
@@ -142,9 +171,9 @@ class SurveyTruth:
     """The truth of a planned survey: placements, cameras and dot positions as they really are."""
 
     placements: tuple[Placement, ...]
-    cameras: dict                  # name -> TsaiCamera
-    dots_world_m: dict             # name -> (rows*cols, 3)
-    surveyed_placements: tuple[Placement, ...] = ()   # survey.json's placements: measured poses of surveyed tiles
+    cameras: dict  # name -> TsaiCamera
+    dots_world_m: dict  # name -> (rows*cols, 3)
+    surveyed_placements: tuple[Placement, ...] = ()  # survey.json's placements: measured poses of surveyed tiles
 
 
 def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth:
@@ -153,14 +182,25 @@ def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth
     placements = true_placements(survey.placements, rng)
     measured = survey_as_measured(survey.placements, placements, rng)
     cams = {c.name: true_camera(planned_cameras[c.name], rng, **camera_kw) for c in survey.cameras}
-    dots = {c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
-            for c in survey.cameras if c.grid is not None}
+    dots = {
+        c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
+        for c in survey.cameras
+        if c.grid is not None
+    }
     return SurveyTruth(placements, cams, dots, measured)
 
 
-def render_step_photo(camera: TsaiCamera, placements_true, target: DominoTarget, *, rng,
-                      noise_sigma: float = 0.008, blur_sigma_px: float = 0.7, floor_seed: int = 0,
-                      supersample: int = 6) -> np.ndarray:
+def render_step_photo(
+    camera: TsaiCamera,
+    placements_true,
+    target: DominoTarget,
+    *,
+    rng,
+    noise_sigma: float = 0.008,
+    blur_sigma_px: float = 0.7,
+    floor_seed: int = 0,
+    supersample: int = 6,
+) -> np.ndarray:
     """A uint8 grey photo of the tiles on the floor during one step, through ``camera``
     (the numpy renderer of :mod:`core.sim.synthetic.images`, a fast stand-in for the Cycles photos
     of the demo: textured floor, dark boards, white square dots, blur, sensor noise and the

@@ -1,4 +1,5 @@
 """Synthetic single views: a camera, a dot grid on the floor and its exact projection."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,14 +27,24 @@ class SyntheticView:
 
     camera: TsaiCamera
     grid: GridSpec
-    points_world_m: np.ndarray   # (N, 3)
-    points_px: np.ndarray        # (N, 2) exact (noise-free) projections
+    points_world_m: np.ndarray  # (N, 3)
+    points_px: np.ndarray  # (N, 2) exact (noise-free) projections
 
 
-def oblique_camera_looking_at(target_m, *, distance_m: float, elevation_deg: float, azimuth_deg: float,
-                              f_mm: float = 6.0, pixel_size_mm=(0.0074, 0.0074), image_size_wh=(640, 480),
-                              kappa1_per_mm2: float = 0.0, principal_point_px=None, roll_deg: float = 0.0,
-                              sx: float = 1.0) -> TsaiCamera:
+def oblique_camera_looking_at(
+    target_m,
+    *,
+    distance_m: float,
+    elevation_deg: float,
+    azimuth_deg: float,
+    f_mm: float = 6.0,
+    pixel_size_mm=(0.0074, 0.0074),
+    image_size_wh=(640, 480),
+    kappa1_per_mm2: float = 0.0,
+    principal_point_px=None,
+    roll_deg: float = 0.0,
+    sx: float = 1.0,
+) -> TsaiCamera:
     """A camera ``distance_m`` from ``target_m``, raised ``elevation_deg`` above the floor plane,
     at compass ``azimuth_deg`` (counter-clockwise from +X), looking at the target."""
     el, az = np.radians(elevation_deg), np.radians(azimuth_deg)
@@ -41,15 +52,34 @@ def oblique_camera_looking_at(target_m, *, distance_m: float, elevation_deg: flo
     pos = tgt + distance_m * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     R, t = look_at_cv(pos, tgt, roll_deg)
     pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
-    return TsaiCamera(f_mm=f_mm, kappa1_per_mm2=kappa1_per_mm2, principal_point_px=pp, sx=sx,
-                      pixel_size_mm=pixel_size_mm, image_size_wh=image_size_wh, R_cam_world=R, t_cam_world_m=t)
+    return TsaiCamera(
+        f_mm=f_mm,
+        kappa1_per_mm2=kappa1_per_mm2,
+        principal_point_px=pp,
+        sx=sx,
+        pixel_size_mm=pixel_size_mm,
+        image_size_wh=image_size_wh,
+        R_cam_world=R,
+        t_cam_world_m=t,
+    )
 
 
-def random_oblique_view(rng, *, rows: int = 6, cols: int = 8, pitch_m=(0.382, 0.510),
-                        distance_range_m=(3.0, 6.0), elevation_range_deg=(35.0, 60.0),
-                        f_mm: float = 6.0, pixel_size_mm=(0.0074, 0.0074), image_size_wh=(640, 480),
-                        kappa1_range_per_mm2=(0.0, 0.0), pp_jitter_px: float = 0.0,
-                        fill_fraction: float = 0.9, max_tries: int = 200) -> SyntheticView:
+def random_oblique_view(
+    rng,
+    *,
+    rows: int = 6,
+    cols: int = 8,
+    pitch_m=(0.382, 0.510),
+    distance_range_m=(3.0, 6.0),
+    elevation_range_deg=(35.0, 60.0),
+    f_mm: float = 6.0,
+    pixel_size_mm=(0.0074, 0.0074),
+    image_size_wh=(640, 480),
+    kappa1_range_per_mm2=(0.0, 0.0),
+    pp_jitter_px: float = 0.0,
+    fill_fraction: float = 0.9,
+    max_tries: int = 200,
+) -> SyntheticView:
     """A random oblique camera whose image contains the whole rows x cols grid.
 
     The grid is centred at the world origin (row steps along +Y by ``pitch_m[0]``, column
@@ -71,14 +101,23 @@ def random_oblique_view(rng, *, rows: int = 6, cols: int = 8, pitch_m=(0.382, 0.
         look = np.array([rng.normal(0, 0.1), rng.normal(0, 0.1), 0.0])
         cx, cy = image_centre_px(tuple(image_size_wh))
         pp = (cx + rng.normal(0, pp_jitter_px), cy + rng.normal(0, pp_jitter_px)) if pp_jitter_px else None
-        cam = oblique_camera_looking_at(look, distance_m=d, elevation_deg=el, azimuth_deg=az, f_mm=f_mm,
-                                        pixel_size_mm=pixel_size_mm, image_size_wh=image_size_wh,
-                                        kappa1_per_mm2=k1, principal_point_px=pp,
-                                        roll_deg=float(rng.normal(0, 5.0)))
+        cam = oblique_camera_looking_at(
+            look,
+            distance_m=d,
+            elevation_deg=el,
+            azimuth_deg=az,
+            f_mm=f_mm,
+            pixel_size_mm=pixel_size_mm,
+            image_size_wh=image_size_wh,
+            kappa1_per_mm2=k1,
+            principal_point_px=pp,
+            roll_deg=float(rng.normal(0, 5.0)),
+        )
         uv = cam.project(pts)
         mx, my = (1 - fill_fraction) / 2 * w, (1 - fill_fraction) / 2 * h
-        if np.all(np.isfinite(uv)) and np.all((uv[:, 0] > mx) & (uv[:, 0] < w - mx)
-                                              & (uv[:, 1] > my) & (uv[:, 1] < h - my)):
+        if np.all(np.isfinite(uv)) and np.all(
+            (uv[:, 0] > mx) & (uv[:, 0] < w - mx) & (uv[:, 1] > my) & (uv[:, 1] < h - my)
+        ):
             return SyntheticView(cam, grid, pts, uv)
     raise RuntimeError("could not place a camera that sees the whole grid; widen the ranges")
 
