@@ -11,6 +11,12 @@ bash tools/setup_env.sh || exit 1
 .venv/bin/python tools/build_extension.py || exit 1
 echo "[test] setup + build: $((SECONDS - t0)) s" >&2
 status=0
+# lint and format (pyproject.toml; core/ruff.toml bans Blender imports in core/)
+if .venv/bin/ruff check --quiet . && .venv/bin/ruff format --check --quiet .; then
+  echo "[test] ruff: clean" >&2
+else
+  echo "[test] ruff: problems above (.venv/bin/ruff check --fix . && .venv/bin/ruff format .)" >&2; status=1
+fi
 for V in .venv .venv-4.2; do
   t1=$SECONDS
   echo "[test] ===== $("$V/bin/python" -c 'import bpy; print("Blender", bpy.app.version_string)') ($V) =====" >&2
