@@ -35,7 +35,6 @@ import sys
 import tempfile
 import time
 
-import cv2
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -47,25 +46,13 @@ from domino_grid.core.io.survey import parse_survey, write_json  # noqa: E402
 from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
 from domino_grid.core.plan.leapfrog import plan_site  # noqa: E402
 from domino_grid.core.plan.survey_points import plan_with_survey_points  # noqa: E402
-from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, survey_with_photos  # noqa: E402
-from domino_grid.core.sim.synthetic import render_step_photo  # noqa: E402
+from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, numpy_photos, survey_with_photos  # noqa: E402
 
 METHODS = ("joint", "joint+pp", "tsai")
 
 
 def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> dict:
-    true_by_id = {p.id: p for p in truth.placements}
-    rel = {}
-    for k, st in enumerate(plan.steps):
-        on_floor = [true_by_id[pid] for pid in st.placements]
-        for name in st.cameras:
-            img = render_step_photo(
-                truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed
-            )
-            rel[name] = f"photos/{name}.png"
-            (folder / "photos").mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(folder / rel[name]), img)
-    return rel
+    return numpy_photos(plan, truth, target, folder, seed)
 
 
 def _normalised_centre_rms(run_, truth) -> float:

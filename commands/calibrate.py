@@ -10,6 +10,7 @@ Exit 0 when every camera of every survey is solved, 1 when any failed, 2 for bad
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ..core import progress as progress_mod
@@ -40,6 +41,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-report", action="store_true", help="do not write report.html")
     parser.add_argument("--export-opencv", metavar="FILE.yaml", help="also write the cameras as OpenCV YAML")
     parser.add_argument("--export-colmap", metavar="DIR", help="also write COLMAP text (cameras.txt, images.txt)")
+    parser.add_argument(
+        "--tolerance-mm",
+        type=float,
+        metavar="MM",
+        help="floor accuracy (RMS, mm) the verdict PASS / CHECK / FAIL is decided against (default: 1.5x the "
+        "plan's predicted_world_error_mm in the survey, else 5 mm); the exit code does not depend on it",
+    )
+    parser.add_argument(
+        "--all-figures",
+        action="store_true",
+        help="draw the per-camera figures of every camera in report.html (default: the flagged and worst few "
+        "when there are many cameras)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -50,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_from_blend(args)
     if not args.surveys:
         raise InputError("give at least one SURVEY.json (or --from-blend FILE.blend)")
+    if args.tolerance_mm is not None and not (math.isfinite(args.tolerance_mm) and args.tolerance_mm > 0):
+        raise InputError(f"must be a positive number of mm, e.g. 4, got {args.tolerance_mm}", field="--tolerance-mm")
     out_root = output_dir(args.out)
     surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
     opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
@@ -58,7 +74,14 @@ def run(args: argparse.Namespace) -> int:
         out = out_root if len(surveys) == 1 else output_dir(str(out_root / Path(path).stem))
         prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
         run_ = calibrate_survey(survey, opts, progress=prog)
-        write_outputs(run_, out, blend=not args.no_blend and have_bpy(), report=not args.no_report)
+        verdict = write_outputs(
+            run_,
+            out,
+            blend=not args.no_blend and have_bpy(),
+            report=not args.no_report,
+            tolerance_mm=args.tolerance_mm,
+            all_figures=args.all_figures,
+        )
         if run_.result["summary"]["cameras_ok"]:
             from ..core.io import exports
 
@@ -71,10 +94,18 @@ def run(args: argparse.Namespace) -> int:
         rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
         if s.get("world_std_rms_mm") is not None:
             rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
+        if verdict.floor_error_mm is not None:
+            rms += f" (tolerance {verdict.tolerance.value_mm:.1f} mm)"
+        if verdict.check_error_mm is not None:
+            rms += f", check tiles {verdict.check_error_mm:.1f} mm RMS"
         print(
-            f"{path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
+            f"{verdict.word} {path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
             f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}"
         )
+        for r in verdict.reasons:
+            stderr(f"  {verdict.word}: {r}")
+        for a in verdict.actions[:8]:
+            stderr(f"  to do: {a}")
         for c in run_.result["cameras"]:
             if c["status"] != "ok":
                 stderr(f"  {c['name']}: failed: {c['error']}")
@@ -92,8 +123,18 @@ def write_outputs(
     site=None,
     planned=None,
     decorate=None,
-) -> None:
-    """result.json, undistorted photos, report.html and (with bpy) calibrated.blend."""
+    tolerance_mm: float | None = None,
+    truth_errors=None,
+    all_figures: bool = False,
+):
+    """result.json (with the verdict in its summary), undistorted photos, report.html and (with bpy)
+    calibrated.blend. The report compares with the result.json already in ``out`` (a re-shoot),
+    read before it is replaced. Returns the :class:`core.report.verdict.Verdict`."""
+    from ..core.report.verdict import verdict_for_run
+
+    previous = _previous_result(out / "result.json")
+    verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors)
+    run_.result["summary"].update(verdict.to_summary())
     photos = write_undistorted_photos(run_, out)
     if blend:
         from ..bridge import result_scene
@@ -107,8 +148,31 @@ def write_outputs(
         from ..core.report import write_report
 
         write_report(
-            out, run_.result, run=run_, network=network_report_inputs(run_), truth=truth, predicted=predicted, site=site
+            out,
+            run_.result,
+            run=run_,
+            network=network_report_inputs(run_),
+            truth=truth,
+            predicted=predicted,
+            site=site,
+            verdict=verdict,
+            previous=previous,
+            all_figures=all_figures,
         )
+    return verdict
+
+
+def _previous_result(path: Path) -> dict | None:
+    """The result.json of an earlier run in the output folder, or None (missing or unreadable)."""
+    if not path.is_file():
+        return None
+    from ..core.errors import DominoError
+    from ..core.io.survey import load_result
+
+    try:
+        return load_result(path)
+    except (DominoError, OSError, ValueError):
+        return None
 
 
 def write_undistorted_photos(run_, out: Path) -> dict:

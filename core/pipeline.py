@@ -230,6 +230,10 @@ def calibrate_survey(
 
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
     result = build_result(outcomes, network, time.perf_counter() - t0)
+    if network is not None:  # check tiles (placements[i].check_only): the independent figure
+        from .calib.joint import check_tile_summary
+
+        result["summary"].update(check_tile_summary(survey, result["placements"]))
     if joint_error:
         result["summary"]["joint_error"] = joint_error
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import DominoError, InputError
 from ..geometry.conventions import image_centre_px
+from ..target import yaw_matrix
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
 
 
@@ -64,7 +65,96 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
             )
         photos.append(ph)
         used.append(i)
-    return NetworkProblem(photos=tuple(photos), placements=tuple(survey.placements), target=survey.target), used
+    placements = held_out_placements(survey.placements, survey.target)
+    return NetworkProblem(photos=tuple(photos), placements=placements, target=survey.target), used
+
+
+def held_out_placements(placements, target) -> tuple:
+    """The placements as the solve sees them: a check tile (``check_only``) is held out.
+
+    Its measured pose must not reach the solve, so it becomes an ordinary laid tile: not
+    surveyed, the solver's default adjoinment sigmas, and its nominal pose snapped back onto
+    the dot lattice of the first tile it adjoins (whole pitches, yaw to 90 degrees: the planned
+    pose the measurement only approximates). A check tile adjoining nothing keeps its measured
+    pose as the starting point only (it then has no prior at all).
+    """
+    by_id = {p.id: p for p in placements}
+    pitch = np.array([target.pitch_length_m, target.pitch_width_m])
+    out = []
+    for p in placements:
+        if not p.check_only:
+            out.append(p)
+            continue
+        q = next((by_id[a] for a in p.adjoins if a in by_id and not by_id[a].check_only), None)
+        corner, yaw = np.asarray(p.corner_m, float), p.yaw_deg
+        if q is not None:
+            rel = yaw_matrix(-q.yaw_deg) @ (corner - np.asarray(q.corner_m, float))
+            corner = np.asarray(q.corner_m, float) + yaw_matrix(q.yaw_deg) @ (np.round(rel / pitch) * pitch)
+            yaw = q.yaw_deg + 90.0 * round((p.yaw_deg - q.yaw_deg) / 90.0)
+        out.append(
+            dataclasses.replace(
+                p, corner_m=tuple(corner), yaw_deg=float(yaw), surveyed=False, sigma_m=None, sigma_yaw_deg=None
+            )
+        )
+    return tuple(out)
+
+
+def check_tile_summary(survey, result_placements, *, default_sigma_m: float = 0.002) -> dict:
+    """The error at the check tiles: solved pose against the measured one (surveyors' check points).
+
+    For every ``check_only`` placement of ``survey`` found in ``result_placements`` (the result's
+    ``placements``, solved poses), the error is measured at the tile's four outline corners
+    (solved minus measured, world x, y): its RMS length is the tile's check error. The expected
+    RMS length is sqrt(2 (sigma_meas^2) + sx^2 + sy^2), from the measurement sigma (the
+    placement's ``sigma_m``, else ``default_sigma_m``) and the solve's std of the tile. The check
+    tiles' entries of ``result_placements`` get ``"check_only": true``.
+
+    Returns:
+        {} without check tiles; else ``{"check_error_rms_mm": pooled RMS length over the check
+        tiles' corners, "check_measurement_rms_mm": the tape's share (RMS length of the
+        measurement error), "check_tiles": [{"id", "error_rms_mm", "dx_mm", "dy_mm" (corner
+        error), "dyaw_deg", "expected_rms_mm", "measurement_rms_mm"}]}``.
+    """
+    solved = {str(p.get("id")): p for p in result_placements or ()}
+    for p in survey.placements:  # the result says which tiles were held out
+        if p.check_only and p.id in solved:
+            solved[p.id]["check_only"] = True
+    tiles, sq, meas_sq = [], [], []
+    for p in survey.placements:
+        if not p.check_only or p.id not in solved or solved[p.id].get("corner_m") is None:
+            continue
+        s = solved[p.id]
+        L, W = survey.target.tile_size_m(p.kind)
+        box = np.array([[0, 0], [L, 0], [L, W], [0, W]], float)
+        est = p.local_to_world_m(box, corner_m=s["corner_m"], yaw_deg=float(s.get("yaw_deg") or 0.0))
+        d_mm = (est - p.local_to_world_m(box)) * 1000.0
+        err = float(np.sqrt(np.mean(np.sum(d_mm**2, axis=1))))
+        sig = p.sigma_m if p.sigma_m is not None else default_sigma_m
+        std = np.asarray(s.get("std_xy_m") or [s.get("std_m") or 0.0] * 2, float)
+        meas = float(np.sqrt(2.0) * sig * 1000.0)
+        expected = float(np.sqrt(meas**2 + np.sum((std * 1000.0) ** 2)))
+        tiles.append(
+            {
+                "id": p.id,
+                "measured_corner_m": list(p.corner_m),
+                "measured_yaw_deg": p.yaw_deg,
+                "error_rms_mm": err,
+                "dx_mm": float(d_mm[0, 0]),
+                "dy_mm": float(d_mm[0, 1]),
+                "dyaw_deg": float(s.get("yaw_deg") or 0.0) - p.yaw_deg,
+                "expected_rms_mm": expected,
+                "measurement_rms_mm": meas,
+            }
+        )
+        sq.append(err**2)
+        meas_sq.append(meas**2)
+    if not tiles:
+        return {}
+    return {
+        "check_error_rms_mm": float(np.sqrt(np.mean(sq))),
+        "check_measurement_rms_mm": float(np.sqrt(np.mean(meas_sq))),
+        "check_tiles": tiles,
+    }
 
 
 def solve_joint(survey, outcomes, options, *, progress=None):
@@ -140,6 +230,10 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
             "anchor": p.id in net.anchor_ids,
             "surveyed": bool(p.surveyed),
         }
+        if p.check_only:  # held out of the solve (see held_out_placements)
+            d["check_only"] = True
+        if p.surveyed and p.sigma_m is not None:
+            d["sigma_m"] = p.sigma_m
         if cov is not None and p.id in ids:
             q = ids.index(p.id)
             sx, sy = cov.placement_std_m[q]
@@ -187,7 +281,7 @@ def network_report_inputs(run_) -> dict | None:
     net = run_.network
     if net is None:
         return None
-    d: dict = {"placements": run_.result.get("placements", []), "residuals_px": {}, "points_px": {}}
+    d: dict = {"placements": run_.result.get("placements", []), "residuals_px": {}, "points_px": {}, "used": {}}
     for j, name in enumerate(net.photo_names):
         res = np.asarray(net.residuals_px[j])
         used = np.asarray(net.used[j], bool)
@@ -198,8 +292,8 @@ def network_report_inputs(run_) -> dict | None:
             pts = o.correspondences.points_px if o.correspondences is not None else None
         if pts is None or len(pts) != len(res):
             continue
-        keep = used & np.all(np.isfinite(pts), axis=1)
-        d["residuals_px"][name], d["points_px"][name] = res[keep], pts[keep]
+        keep = np.all(np.isfinite(pts), axis=1) & np.all(np.isfinite(res), axis=1)  # excluded dots too
+        d["residuals_px"][name], d["points_px"][name], d["used"][name] = res[keep], pts[keep], used[keep]
     if net.loop_closures:
         lc = max(net.loop_closures, key=lambda c: float(np.hypot(*c.gap_mm)))
         d["loop_closure"] = {

@@ -114,6 +114,7 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
             "surveyed": bool(p.surveyed),
             "sigma_m": 0.0012 if p.sigma_m is None else p.sigma_m,
             "sigma_yaw_deg": 0.05 if p.sigma_yaw_deg is None else p.sigma_yaw_deg,
+            **({"check_only": True} if p.check_only else {}),
         }
         for p in plan.placements
     ]

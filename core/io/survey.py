@@ -428,6 +428,11 @@ def _read_placement(f: _Fields) -> Placement:
     if not isinstance(adj, list) or any(not isinstance(a, str) for a in adj):
         raise f.err("adjoins", f"must be a list of placement ids, got {adj!r}")
     surveyed = f.boolean("surveyed")
+    check_only = f.boolean("check_only")
+    if check_only and not surveyed:
+        raise f.err(
+            "check_only", "a check tile must be measured: set 'surveyed': true and its measured corner_m / yaw_deg"
+        )
     sigma = f.number("sigma_m", positive=True)
     sigma_yaw = f.number("sigma_yaw_deg", positive=True)
     return Placement(
@@ -440,6 +445,7 @@ def _read_placement(f: _Fields) -> Placement:
         surveyed=surveyed,
         sigma_m=sigma,
         sigma_yaw_deg=sigma_yaw,
+        check_only=check_only,
     )
 
 
@@ -574,6 +580,8 @@ def placement_to_dict(p: Placement) -> dict:
         "adjoins": list(p.adjoins),
         "surveyed": p.surveyed,
     }
+    if p.check_only:
+        d["check_only"] = True
     if p.sigma_m is not None:
         d["sigma_m"] = p.sigma_m
     if p.sigma_yaw_deg is not None:

@@ -1,26 +1,22 @@
-"""The calibration report: one HTML page with PNG figures, readable without knowing the code.
+"""The calibration report: one self-contained HTML file a site engineer reads first and can mail or print.
 
-:func:`write_report` writes ``OUT/report.html`` and its figures in ``OUT/report_files/`` (relative
-links, so the folder can be moved or zipped). Every file is written atomically. Figures are
-drawn with OpenCV and numpy only. Sections, in order:
+:func:`write_report` writes ``OUT/report.html`` atomically: every figure is embedded (data URIs: PNG,
+JPEG over photos), so the file alone shows everything, offline; a print stylesheet keeps figures with
+their captions and fits the tables on A4 and Letter (print to PDF from the browser: File > Print >
+Save as PDF). Figures are drawn with OpenCV and numpy only (:mod:`core.report.figures`). In order:
 
-1. Summary: cameras solved / failed, overall RMS reprojection error, solver, run time and, when
-   ground truth is given, the world error.
-2. Cameras: per camera f (mm), kappa1 (mm^-2), principal point (px), centre (m) with their
-   a-posteriori standard deviations, RMS and max residual (px), number of dots.
-3. What failed and why: the error sentence of every failed camera (it says what to change).
-4. Residuals: per camera, every dot at its image position with its residual (observed minus
-   predicted) magnified into a vector (Pedersini, Sarti & Tubaro 1999, Fig. 6). Random arrows
-   mean noise; arrows that turn together mean a model error (wrong kappa1, moved tile, ...).
-5. Floor map: all dots back-projected through their camera onto the floor z = 0
-   (:meth:`TsaiCamera.backproject_to_plane`), coloured by camera, with camera centres, viewing
-   directions, image footprints, a metre grid and a scale bar (Olsen & Hoover 2001, Fig. 12);
-   the site's floor and walls when given.
-6. Tile placements: the joint solve's per-placement corrections (mm) and loop closure, when given.
-7. Predicted vs achieved accuracy: with ground truth, each camera's centre error against its
-   predicted standard deviation and the world back-projection error; with only a prediction,
-   predicted against a-posteriori standard deviations.
-8. Conventions used in the numbers.
+1. **Verdict** (:mod:`core.report.verdict`): PASS / CHECK / FAIL against the stated tolerance, the
+   floor accuracy in mm, the check tiles' error, and what to redo; what changed since the previous
+   result in the output folder, when there is one.
+2. **Cameras, worst first**: a traffic light per camera with its findings and actions.
+3. **Check tiles and tile findings**.
+4. **Floor map**: predicted floor-error heatmap, cameras and tiles with 1-sigma ellipses.
+5. **Residuals**: all residuals against the expected noise, then per camera over its photo at one
+   magnification for every camera, with a histogram and residual vs radius (at more than
+   ``FIGURE_LIMIT`` cameras: the flagged ones and the worst few; ``all_figures`` for every one).
+6. **Tile placements**: corrections and ellipses, the placement table, loop closure.
+7. **Accuracy**: predicted against achieved (with ground truth: the demo, benchmarks).
+8. **Appendix**: solver details, camera parameters, what failed, conventions.
 
 Optional inputs are plain data, so other solvers can feed the report (all may be None):
 
@@ -53,23 +49,27 @@ Optional inputs are plain data, so other solvers can feed the report (all may be
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import InputError
 from ..io.survey import RESULT_FORMAT, atomic_write_text, load_result
 from ..target import DominoTarget
-from .drawing import MAP_WIDTH_PX, _save_png
+from .drawing import MAP_WIDTH_PX
 from .figures import (
     RESIDUAL_ARROW_FRACTION,
     RESIDUAL_MAX_WIDTH_PX,
-    _floor_map_figure,
-    _placement_figure,
-    _residual_figure,
+    common_magnification,
+    floor_map_figure,
+    placement_figure,
+    residual_figure,
+    residual_histogram_figure,
 )
-from .gather import _accuracy, _gather_cameras, _gather_placements, _gather_predicted, _gather_truth, _safe_name
+from .front import section_changes, section_checks, section_lights, section_verdict
+from .gather import _accuracy, _gather_cameras, _gather_placements, _gather_predicted, _gather_truth
 from .html import (
     _CSS,
     _e,
@@ -80,16 +80,44 @@ from .html import (
     _section_floor,
     _section_placements,
     _section_residuals,
-    _section_summary,
+    _section_solver,
 )
+from .verdict import Verdict, compare_with_previous, decide, tolerance_for
 
-__all__ = ["MAP_WIDTH_PX", "REPORT_FILES_DIR", "RESIDUAL_ARROW_FRACTION", "RESIDUAL_MAX_WIDTH_PX", "write_report"]
+__all__ = [
+    "FIGURE_LIMIT",
+    "MAP_WIDTH_PX",
+    "REPORT_FILES_DIR",
+    "RESIDUAL_ARROW_FRACTION",
+    "RESIDUAL_MAX_WIDTH_PX",
+    "truth_errors",
+    "write_report",
+]
 
-#: Folder (inside the output folder) holding the report's figures.
+#: Folder of the figures of reports before they became one file (no longer written).
 REPORT_FILES_DIR = "report_files"
+#: Above this many calibrated cameras, per-camera figures are drawn for the flagged cameras and the
+#: ``WORST_FEW`` worst of the rest only (``all_figures=True``: every camera).
+FIGURE_LIMIT = 24
+WORST_FEW = 6
 
 
-# ----------------------------------------------------------------------------- public API
+def truth_errors(cams, acc) -> dict:
+    """{camera name: {"world_rms_mm", "world_std_mm", "centre_err_mm", "centre_std_mm"}} for the verdict's
+    ground-truth flags, from the report's accuracy rows."""
+    entries = {c.name: c.entry for c in cams}
+    out = {}
+    for a in acc:
+        we = a.world_err_mm
+        out[a.name] = {
+            "world_rms_mm": float(np.sqrt(np.mean(we**2))) if we.size else None,
+            "world_std_mm": (entries.get(a.name) or {}).get("world_std_mm"),
+            "centre_err_mm": (a.centre_err_m * 1000.0).tolist() if a.centre_err_m is not None else None,
+            "centre_std_mm": (a.pos_std_m * 1000.0).tolist() if a.pos_std_m is not None else None,
+        }
+    return out
+
+
 def write_report(
     out_dir,
     result: Mapping | str | Path | None = None,
@@ -100,22 +128,30 @@ def write_report(
     network: Mapping | None = None,
     site=None,
     title: str | None = None,
+    verdict: Verdict | None = None,
+    tolerance_mm: float | None = None,
+    previous: Mapping | None = None,
+    all_figures: bool = False,
 ) -> Path:
-    """Write ``out_dir/report.html`` and its PNG figures in ``out_dir/report_files/``.
+    """Write ``out_dir/report.html``, one self-contained file (see the module docstring).
 
     Never fails because a camera failed or an optional input is missing: the sections say what
-    is missing instead. See the module docstring for the sections and the optional inputs.
+    is missing instead.
 
     Args:
         out_dir: output folder (created).
-        result: the result dict (CONTRACT.md ``domino-result/1``) or the path of result.json;
-            None: ``run.result``.
-        run: the :class:`core.pipeline.PipelineRun` (dots and residuals per camera), optional.
+        result: the result dict (``domino-result/1``) or the path of result.json; None: ``run.result``.
+        run: the :class:`core.pipeline.PipelineRun` (dots, residuals, photos, covariances), optional.
         truth: true cameras (and optionally true dot / placement positions), optional.
         predicted: predicted std per camera, optional.
-        network: joint-solve outputs (placement corrections, loop closure, residuals), optional.
+        network: joint-solve outputs (placement corrections, loop closure, residuals, used dots), optional.
         site: :class:`core.plan.site.Site` or a site dict, optional.
         title: page title (default "Domino Grid calibration report").
+        verdict: the verdict (``calibrate`` decides it once for result.json and the report); None:
+            decided here against ``tolerance_mm`` (else the survey's plan prediction, else 5 mm).
+        tolerance_mm: see ``verdict``.
+        previous: the previous run's result dict (a re-shoot): the report says what changed.
+        all_figures: per-camera figures for every camera even above ``FIGURE_LIMIT`` cameras.
 
     Returns:
         The path of report.html.
@@ -137,56 +173,93 @@ def write_report(
     if not isinstance(result.get("cameras", []), list):
         raise InputError("must be a list", path="<result>", field="cameras")
     out = Path(out_dir)
-    files = out / REPORT_FILES_DIR
-    target = run.survey.target if run is not None and getattr(run, "survey", None) is not None else DominoTarget()
+    survey = getattr(run, "survey", None) if run is not None else None
+    target = survey.target if survey is not None else DominoTarget()
 
     cams = _gather_cameras(result, run, network)
     tr = _gather_truth(truth)
     pred = _gather_predicted(predicted)
     placements = _gather_placements(result, network, run)
-
-    used: set[str] = {"floor_map", "placements"}
-    drawn = []
-    for c in cams:
-        if c.camera is not None and c.points_px is not None and c.residuals_px is not None and len(c.points_px):
-            rel = f"{REPORT_FILES_DIR}/residuals_{_safe_name(c.name, used)}.png"
-            _save_png(out / rel, _residual_figure(c))
-            c = dataclasses.replace(c, figure=rel)
-        drawn.append(c)
-    cams = drawn
-    floor_fig = placement_fig = None
-    img = _floor_map_figure(cams, site, placements, target)
-    if img is not None:
-        floor_fig = f"{REPORT_FILES_DIR}/floor_map.png"
-        _save_png(out / floor_fig, img)
-    img = _placement_figure(placements, target)
-    if img is not None:
-        placement_fig = f"{REPORT_FILES_DIR}/placements.png"
-        _save_png(out / placement_fig, img)
-    files.mkdir(parents=True, exist_ok=True)
-
     acc = _accuracy(cams, tr, pred, run)
+    if verdict is None:
+        extra = dict(getattr(survey, "extra", None) or {})
+        pwe = extra.get("predicted_world_error_mm")
+        try:
+            tol = tolerance_for(tolerance_mm, pwe if isinstance(pwe, (int, float)) else None)
+        except ValueError as exc:
+            raise InputError(str(exc), field="tolerance_mm") from None
+        planned = (
+            {c.position_hint_m is not None and c.name: c.position_hint_m for c in survey.cameras} if survey else {}
+        )
+        verdict = decide(result, tol, planned_positions_m=planned, truth_errors=truth_errors(cams, acc) or None)
+    changes = compare_with_previous(result, previous) if isinstance(previous, Mapping) else None
+
+    # figures: per camera in the order of the camera table (worst first)
+    by_name = {c.name: c for c in cams}
+    drawable = [
+        by_name[v.name]
+        for v in verdict.cameras
+        if v.name in by_name
+        and by_name[v.name].camera is not None
+        and by_name[v.name].points_px is not None
+        and by_name[v.name].residuals_px is not None
+        and len(by_name[v.name].points_px)
+    ]
+    chosen, note = drawable, ""
+    if len(drawable) > FIGURE_LIMIT and not all_figures:
+        lights = {v.name: v.light for v in verdict.cameras}
+        flagged = [c for c in drawable if lights.get(c.name) != "green"]
+        rest = sorted(
+            (c for c in drawable if lights.get(c.name) == "green"), key=lambda c: -float(c.entry.get("rms_px") or 0.0)
+        )
+        chosen = (flagged + rest[:WORST_FEW])[:FIGURE_LIMIT]
+        note = (
+            f"Per-camera figures are shown for {len(chosen)} of {len(drawable)} cameras: the flagged ones and the "
+            f"{WORST_FEW} worst of the others by RMS, worst first, at most {FIGURE_LIMIT}; run calibrate with "
+            "--all-figures for every camera."
+        )
+    mag = common_magnification(drawable) if drawable else None
+    res_figs = {c.name: residual_figure(c, mag, sigma_px=c.sigma_px) for c in chosen}
+    sig = next((c.sigma_px for c in cams if c.sigma_px), None)
+    hist = residual_histogram_figure(drawable, sig) if drawable else None
+    pcov = {}
+    net = getattr(run, "network", None) if run is not None else None
+    cov = getattr(net, "covariance", None) if net is not None else None
+    if cov is not None and getattr(cov, "placement_cov", None) is not None:
+        pcov = {pid: np.asarray(cov.placement_cov[k])[:2, :2] for k, pid in enumerate(cov.placement_ids)}
+    floor_fig = floor_map_figure(
+        cams, site, placements, target, placement_cov=pcov, tolerance_mm=verdict.tolerance.value_mm
+    )
+    placement_fig = placement_figure(placements, target, placement_cov=pcov)
+
     title = title or "Domino Grid calibration report"
     stamp = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     body = "".join(
         [
-            f'<h1>{_e(title)}</h1><p class="note">Written {_e(stamp)} by Domino Grid. Sections: '
-            '<a href="#summary">summary</a> &middot; <a href="#cameras">cameras</a> &middot; '
-            '<a href="#failures">what failed</a> &middot; <a href="#residuals">residuals</a> &middot; '
-            '<a href="#floor-map">floor map</a> &middot; <a href="#placements">placements</a> &middot; '
-            '<a href="#accuracy">accuracy</a> &middot; <a href="#conventions">conventions</a></p>',
-            _section_summary(result, cams, acc, placements, network),
-            _section_cameras(cams),
-            _section_failures(cams),
-            _section_residuals(cams),
+            f'<h1>{_e(title)}</h1><p class="note">Written {_e(stamp)} by Domino Grid. '
+            '<span class="toc">Sections: <a href="#lights">cameras</a> &middot; <a href="#floor-map">floor map</a> '
+            '&middot; <a href="#residuals">residuals</a> &middot; <a href="#placements">placements</a> &middot; '
+            '<a href="#accuracy">accuracy</a> &middot; appendix: <a href="#summary">solver</a>, '
+            '<a href="#cameras">camera parameters</a>, <a href="#failures">what failed</a>, '
+            '<a href="#conventions">conventions</a></span></p>',
+            section_verdict(verdict, result, cams),
+            section_lights(verdict, cams),
+            section_checks(verdict, result),
+            section_changes(*changes) if changes is not None else "",
             _section_floor(floor_fig, cams),
+            _section_residuals(cams, res_figs, hist, mag, note),
             _section_placements(placements, placement_fig, network),
             _section_accuracy(cams, acc, pred, tr, placements),
+            '<h2 id="appendix">Appendix</h2>',
+            _section_solver(result, cams, acc, placements, network),
+            _section_cameras(cams),
+            _section_failures(cams),
             _section_conventions(),
         ]
     )
     page = (
-        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{_e(title)}</title>'
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{_e(verdict.word)} - {_e(title)}</title>"
         f'<meta name="viewport" content="width=device-width, initial-scale=1"><style>{_CSS}</style></head>'
         f"<body>\n{body}\n</body></html>\n"
     )

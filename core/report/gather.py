@@ -4,7 +4,6 @@ against the truth."""
 
 from __future__ import annotations
 
-import colorsys
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -31,7 +30,12 @@ class _Cam:
     points_px: np.ndarray | None = None  # (N, 2) observed dots
     residuals_px: np.ndarray | None = None  # (N, 2) observed minus predicted
     residual_source: str = ""
-    figure: str | None = None  # residual PNG, relative to the report
+    figure: str | None = None  # residual figure (data URI)
+    used: np.ndarray | None = None  # (N,) bool: used by the final solve (False: excluded as a fault)
+    image_path: str | None = None  # the photo, when the survey had one
+    camera_cov: np.ndarray | None = None  # (10, 10) in core.calib.tsai order
+    centre_cov_m2: np.ndarray | None = None  # (3, 3) centre covariance, world, m^2
+    sigma_px: float | None = None  # the photo's dot noise (the network's sigma)
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,10 +46,10 @@ class _Truth:
 
 
 def _colour(i: int) -> tuple[int, int, int]:
-    """Distinct, print-friendly BGR colour for camera i (golden-ratio hues)."""
-    h = (0.07 + i * 0.618033988749895) % 1.0
-    r, g, b = colorsys.hsv_to_rgb(h, 0.85, 0.80)
-    return int(b * 255), int(g * 255), int(r * 255)
+    """BGR colour of camera i (Okabe-Ito, colour-blind safe, cycled)."""
+    from .drawing import camera_colour
+
+    return camera_colour(i)
 
 
 def _hex(bgr) -> str:
@@ -89,6 +93,17 @@ def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
     outcomes = {o.name: o for o in (run.cameras if run is not None else ())}
     net_res = dict((network or {}).get("residuals_px") or {})
     net_pts = dict((network or {}).get("points_px") or {})
+    net_used = dict((network or {}).get("used") or {})
+    net = getattr(run, "network", None) if run is not None else None
+    cov = getattr(net, "covariance", None) if net is not None else None
+    centre_cov = {}
+    if cov is not None and getattr(cov, "camera_centre_cov_m2", None) is not None:
+        centre_cov = {n: np.asarray(cov.camera_centre_cov_m2[j]) for j, n in enumerate(cov.photo_names)}
+    sigma = None
+    if net is not None and _finite(getattr(net, "sigma_px", None)):
+        sigma = float(net.sigma_px)
+    elif _finite((result.get("summary") or {}).get("sigma_px")):
+        sigma = float(result["summary"]["sigma_px"])
     cams = []
     for i, c in enumerate(result.get("cameras") or []):
         if not isinstance(c, Mapping):
@@ -124,7 +139,33 @@ def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
             else:
                 res = pts - camera.project(np.asarray(corr.points_world_m, dtype=float))
                 source = "of the final camera against the survey's dot positions"
-        cams.append(_Cam(name, status, c.get("error"), dict(c), _colour(i), camera, pts, res, source))
+        used = None
+        if res is not None and name in net_used:
+            u = np.asarray(net_used[name], bool).ravel()
+            used = u if len(u) == len(res) else None
+        if res is not None and used is None:
+            used = np.ones(len(res), bool)
+        sigma_c = sigma
+        if sigma_c is None and o is not None and o.tsai is not None and _finite(getattr(o.tsai, "sigma_px", None)):
+            sigma_c = float(o.tsai.sigma_px)
+        cams.append(
+            _Cam(
+                name,
+                status,
+                c.get("error"),
+                dict(c),
+                _colour(i),
+                camera,
+                pts,
+                res,
+                source,
+                used=used,
+                image_path=(o.survey_camera.image_path if o is not None else None),
+                camera_cov=(o.camera_cov if o is not None and camera is not None else None),
+                centre_cov_m2=centre_cov.get(name),
+                sigma_px=sigma_c,
+            )
+        )
     return cams
 
 

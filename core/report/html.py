@@ -13,18 +13,65 @@ from .gather import _Accuracy, _Cam, _finite, _hex, _std_pos_m, _std_scalar, _Tr
 
 # ----------------------------------------------------------------------------- HTML helpers
 _CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:2em auto;max-width:1100px;
+*{box-sizing:border-box}
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:1.2em auto;max-width:1100px;
      padding:0 1em;color:#222;line-height:1.45}
-h1{font-size:1.6em;margin-bottom:.2em} h2{margin-top:2em;border-bottom:1px solid #ddd;padding-bottom:.2em}
-table{border-collapse:collapse;margin:.8em 0;font-size:.9em} th,td{border:1px solid #ccc;padding:.25em .5em}
-th{background:#f3f3f3;text-align:left} td.n{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
-.ok{color:#176b1d;font-weight:600} .failed{color:#b00020;font-weight:600}
+h1{font-size:1.15em;margin:.1em 0;color:#444;display:inline-block;margin-right:.6em} h1+p.note{display:inline} h2{margin-top:1.8em;border-bottom:1px solid #ddd;padding-bottom:.2em}
+table{border-collapse:collapse;margin:.8em 0;font-size:.9em;max-width:100%}
+th,td{border:1px solid #ccc;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}
+th{background:#f3f3f3;text-align:left} td.n{text-align:right;font-variant-numeric:tabular-nums}
+table.fit{width:100%;table-layout:fixed}
+.scroll{max-width:100%;overflow-x:auto}
+.ok{color:#00694f;font-weight:600} .failed{color:#a33b00;font-weight:600}
 .sw{display:inline-block;width:.9em;height:.9em;border-radius:50%;vertical-align:-.1em;margin-right:.35em}
-.note{color:#555;font-size:.92em} .figs{display:flex;flex-wrap:wrap;gap:12px}
-.figs figure{margin:0;width:390px} .figs img{width:100%;border:1px solid #ddd}
-figure img{max-width:100%} figcaption{font-size:.85em;color:#555}
-.summary td:first-child{font-weight:600;background:#fafafa}
+.note{color:#555;font-size:.92em}
+figure{margin:1em 0;break-inside:avoid;page-break-inside:avoid}
+figure img{max-width:100%;height:auto;border:1px solid #ddd;display:block}
+figcaption{font-size:.85em;color:#444;max-width:100%}
+.banner{border:3px solid #888;border-radius:8px;padding:.7em 1em;margin:.5em 0 1em}
+.banner .word{font-size:2.2em;font-weight:800;letter-spacing:.04em;margin-right:.4em}
+.banner.PASS{border-color:#009e73;background:#e8f6f1} .banner.PASS .word{color:#00694f}
+.banner.CHECK{border-color:#e69f00;background:#fdf3e0} .banner.CHECK .word{color:#8a5d00}
+.banner.FAIL{border-color:#d55e00;background:#fbeae0} .banner.FAIL .word{color:#a33b00}
+.banner .big{font-size:1.25em;font-weight:600}
+.banner ol,.banner ul{margin:.3em 0 .2em 1.2em;padding:0}
+.light{display:inline-block;min-width:4.6em;padding:0 .35em;border-radius:.6em;font-weight:700;text-align:center}
+.light.green{background:#d6f0e7;color:#00694f} .light.amber{background:#fbe6bf;color:#7a5200}
+.light.red{background:#f6d3bf;color:#a33b00}
+.summary td:first-child{font-weight:600;background:#fafafa;width:32%}
+.toc{font-size:.9em;color:#555}
+@media print{
+  body{max-width:none;margin:0;padding:0;font-size:10pt}
+  h2{break-after:avoid;page-break-after:avoid;margin-top:1.2em}
+  table{font-size:8pt} th,td{padding:.15em .3em}
+  .scroll{overflow:visible}
+  table.wide{table-layout:fixed;width:100%}
+  tr{break-inside:avoid;page-break-inside:avoid}
+  a{color:inherit;text-decoration:none}
+  .toc,.noprint{display:none}
+  .banner{break-inside:avoid}
+}
 """
+
+
+def _figure(fig, alt: str, extra: str = "") -> str:
+    """A <figure> with the image embedded as a data URI (the report is one self-contained file).
+
+    The <img> carries what tests and checkers read: ``data-label-boxes`` (x0,y0,x1,y1 of every
+    placed label, ``;``-separated, image px), ``data-legend`` (legend entry kinds) and ``data-marks``
+    (kinds of mark drawn)."""
+    if fig is None:
+        return ""
+    h, w = fig.image.shape[:2]
+    boxes = ";".join(",".join(str(int(v)) for v in b) for _, b in fig.labels)
+    meta = (
+        f' data-label-boxes="{boxes}" data-legend="{_e(" ".join(fig.legend))}"'
+        f' data-marks="{_e(" ".join(sorted(fig.marks)))}"'
+    )
+    return (
+        f'<figure><img src="{fig.data_uri()}" alt="{_e(alt)}" width="{w}" height="{h}"{meta}>'
+        f"<figcaption>{_e(fig.caption)}{extra}</figcaption></figure>"
+    )
 
 
 def _e(s: Any) -> str:
@@ -65,7 +112,9 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], numeric: Sequen
         + "</tr>"
         for r in rows
     )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+    if len(header) > 6:  # wide tables: scroll on a narrow screen, fixed layout on paper
+        return f'<div class="scroll"><table class="wide"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table></div>'
+    return f'<table class="fit"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def _value_text(v) -> str:
@@ -177,7 +226,7 @@ def _summary_extras(extra: dict, placements) -> list[tuple[str, str]]:
 
 
 # ----------------------------------------------------------------------------- sections
-def _section_summary(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy], placements, network) -> str:
+def _section_solver(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy], placements, network) -> str:
     s = result.get("summary") or {}
     n_ok = sum(c.status == "ok" for c in cams)
     n_fail = len(cams) - n_ok
@@ -244,21 +293,12 @@ def _section_summary(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy
     extra.update(dict((network or {}).get("summary") or {}))
     rows += _summary_extras(extra, placements)
     body = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows)
-    verdict = (
-        "Every camera was calibrated."
-        if cams and not n_fail
-        else 'No camera was calibrated: see <a href="#failures">what failed and why</a>.'
-        if not n_ok
-        else f'{n_fail} camera(s) could not be calibrated: see <a href="#failures">what failed and why</a>.'
-    )
     return (
-        f'<h2 id="summary">Summary</h2><p>{verdict}</p><table class="summary">{body}</table>'
-        '<p class="note">How to read this report: the <b>reprojection error</b> is the distance in the photo '
-        "between where a dot was found and where the calibrated camera says it should be; with good photos it "
-        "is a few tenths of a pixel. The &plusmn; values are one standard deviation of each estimate, from the "
-        "dot measurement noise propagated through the solve. The floor map is the quickest sanity check: every "
-        "camera must sit where it is mounted and look where it points, and dots seen by two cameras must "
-        "land on top of each other.</p>"
+        '<h2 id="summary">Solver details</h2><table class="summary fit">' + body + "</table>"
+        '<p class="note">The <b>reprojection error</b> is the distance in the photo between where a dot was found '
+        "and where the calibrated camera says it should be; with good photos it is a few tenths of a pixel. The "
+        "&plusmn; values are one standard deviation of each estimate, from the dot measurement noise propagated "
+        "through the solve.</p>"
     )
 
 
@@ -315,7 +355,7 @@ def _section_cameras(cams: Sequence[_Cam]) -> str:
         [False, False, True, True, True, True, True, True, True, True, False],
     )
     return (
-        '<h2 id="cameras">Cameras</h2><p class="note">f is the focal length; &kappa;<sub>1</sub> is Tsai\'s radial '
+        '<h2 id="cameras">Camera parameters</h2><p class="note">In survey order. f is the focal length; &kappa;<sub>1</sub> is Tsai\'s radial '
         "distortion (positive = barrel); the principal point is where the optical axis meets the photo, in "
         "pixels from the centre of the top-left pixel; the centre is the camera's position in the world "
         "(metres, floor z = 0). RMS and Max are the reprojection errors of the camera's dots.</p>" + table
@@ -335,14 +375,15 @@ def _section_failures(cams: Sequence[_Cam]) -> str:
     return f'<h2 id="failures">What failed and why</h2>{body}'
 
 
-def _section_residuals(cams: Sequence[_Cam]) -> str:
-    figs = [c for c in cams if c.figure]
+def _section_residuals(cams: Sequence[_Cam], figs: Mapping, hist, mag: float | None, note: str = "") -> str:
     head = (
         '<h2 id="residuals">Residuals in the photos</h2><p class="note">Each circle is a dot where it was found '
-        "in the photo; the red arrow is its residual (found minus predicted by the calibrated camera), "
-        "magnified as the scale bar says. Arrows of random lengths and directions mean measurement noise only. "
-        "Arrows that turn together across the photo (all outwards, all one way) mean the model does not fit: a "
-        "wrong distortion, a tile that moved, a dot matched to the wrong world point.</p>"
+        "in the photo; the arrow is its residual (found minus predicted by the calibrated camera), magnified"
+        + (f" <b>x{mag:g} for every camera</b>" if mag else "")
+        + "; a cross marks a dot the joint solve excluded as a fault. Arrows of random lengths and directions "
+        "mean measurement noise only. Arrows that turn together across the photo (all outwards, all one way) "
+        "mean the model does not fit: a wrong distortion, a tile that moved, a dot matched to the wrong world "
+        "point. Cameras are in the order of the camera table (worst first).</p>"
     )
     if not figs:
         why = (
@@ -351,30 +392,20 @@ def _section_residuals(cams: Sequence[_Cam]) -> str:
             else "the dot positions are not in the result file; pass the pipeline run to draw them"
         )
         return head + f"<p>No residual figure: {why}.</p>"
-    items = "".join(
-        f'<figure><a href="{_e(c.figure)}"><img src="{_e(c.figure)}" alt="residuals of {_e(c.name)}">'
-        f"</a><figcaption>{_e(c.name)}: residuals {_e(c.residual_source)}</figcaption></figure>"
-        for c in figs
-    )
-    return head + f'<div class="figs">{items}</div>'
+    items = "".join(_figure(fig, f"residuals of {name}") for name, fig in figs.items())
+    return head + _figure(hist, "residual histogram") + items + (f'<p class="note">{note}</p>' if note else "")
 
 
-def _section_floor(fig: str | None, cams: Sequence[_Cam]) -> str:
-    head = (
-        '<h2 id="floor-map">Floor map</h2><p class="note">Seen from above, +X to the right, +Y up, metres. '
-        "Each camera is a filled circle at its calibrated centre (height in brackets) with an arrow to where "
-        "its optical axis meets the floor; the thin outline is the part of the floor its photo covers. The "
-        "small dots are the grid dots found in each photo, back-projected onto the floor through that camera: "
-        "they must form the regular tile lattice, and dots seen by two cameras must coincide.</p>"
-    )
+def _section_floor(fig, cams: Sequence[_Cam]) -> str:
+    head = '<h2 id="floor-map">Floor map</h2>'
     if fig is None:
         return head + "<p>Nothing to draw: no camera was calibrated and no site was given.</p>"
     no_dots = any(c.camera is not None for c in cams) and not any(c.points_px is not None for c in cams)
-    extra = '<p class="note">(Dots are not drawn: pass the pipeline run to the report.)</p>' if no_dots else ""
-    return head + f'<figure><a href="{_e(fig)}"><img src="{_e(fig)}" alt="floor map"></a></figure>{extra}'
+    extra = " (Dots are not drawn: pass the pipeline run to the report.)" if no_dots else ""
+    return head + _figure(fig, "floor map", _e(extra))
 
 
-def _section_placements(placements: Sequence[dict], fig: str | None, network) -> str:
+def _section_placements(placements: Sequence[dict], fig, network) -> str:
     head = '<h2 id="placements">Tile placements</h2>'
     if not placements:
         return head + (
@@ -398,7 +429,15 @@ def _section_placements(placements: Sequence[dict], fig: str | None, network) ->
             std_mm = np.asarray(p["std_m"], dtype=float) * 1000.0
         sv = np.asarray(std_mm, dtype=float).ravel() if std_mm is not None else np.zeros(0)
         std_s = ", ".join(f"{v:.2f}" for v in sv) if sv.size and np.all(np.isfinite(sv)) else "&mdash;"
-        role = " (surveyed)" if p.get("surveyed") else " (anchor)" if p.get("anchor") else ""
+        role = (
+            " (check tile)"
+            if p.get("check_only")
+            else " (surveyed)"
+            if p.get("surveyed")
+            else " (anchor)"
+            if p.get("anchor")
+            else ""
+        )
         rows.append(
             [
                 _e(p.get("id")),
@@ -441,10 +480,7 @@ def _section_placements(placements: Sequence[dict], fig: str | None, network) ->
             "one against the other around the loop; this is how far the chain is off when it comes back to "
             "its start.</p>"
         )
-    figure = (
-        f'<figure><a href="{_e(fig)}"><img src="{_e(fig)}" alt="placement corrections"></a></figure>' if fig else ""
-    )
-    return head + text + table + figure
+    return head + text + _figure(fig, "placement corrections") + table
 
 
 def _section_accuracy(

@@ -6,6 +6,7 @@ The Blender half (rendering the photos with Cycles, the calibrated .blend) is co
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,9 @@ DEMO_SEED = 2001
 #: error falls 19.1 -> 9.1 -> 5.0 -> 3.8 -> 2.9 -> 2.75 mm with the 2nd to 6th tile, then by less
 #: than 0.15 mm a tile; six also make the prediction a tight one (bench/sample_site.py).
 DEMO_SURVEY_TILES = 6
+#: Surveyed tiles the demo holds out of the solve as check tiles (``check_only``): the report's
+#: independent figure behind the verdict.
+DEMO_CHECK_TILES = 1
 
 
 def demo_site(max_cameras: int | None = None) -> Site:
@@ -51,19 +55,80 @@ class DemoPlan:
     planned_cameras: dict
 
 
-def plan_demo(site: Site, seed: int = DEMO_SEED, survey_tiles: int = DEMO_SURVEY_TILES) -> DemoPlan:
-    """Plan the site (with ``survey_tiles`` tiles to survey), then make the truth of how the crew
-    really laid it and mounted the cameras."""
+def plan_demo(
+    site: Site, seed: int = DEMO_SEED, survey_tiles: int = DEMO_SURVEY_TILES, check_tiles: int = DEMO_CHECK_TILES
+) -> DemoPlan:
+    """Plan the site (with ``survey_tiles`` tiles to survey and ``check_tiles`` more held out of the
+    solve as check tiles), then make the truth of how the crew really laid it and mounted the cameras."""
     plan = plan_site(site)
+    predicted = None
     if survey_tiles:
-        plan, _ = plan_with_survey_points(site, plan, survey_tiles)
+        plan, rec = plan_with_survey_points(site, plan, survey_tiles)
+        predicted = rec.world_std_mm[-1]
     if plan.unplanned:
         names = ", ".join(f"{n} ({why})" for n, why in plan.unplanned)
         raise PlanningError(f"the sample site could not be fully planned: {names}")
+    if check_tiles:
+        plan = dataclasses.replace(plan, placements=mark_check_tiles(plan, check_tiles))
     skeleton = survey_skeleton(site, plan)
+    if predicted is not None:
+        skeleton.setdefault("predicted_world_error_mm", round(float(predicted), 3))
     survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
     planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
     return DemoPlan(site, plan, skeleton, demo_truth(survey0, planned, seed), planned)
+
+
+def mark_check_tiles(plan, n: int, sigma_m: float = 0.002, sigma_yaw_deg: float = 0.1) -> tuple:
+    """The plan's placements with ``n`` more tiles marked surveyed and ``check_only``: photographed
+    dotted tiles (under a camera's grid) as far as possible from the surveyed ones (farthest-point
+    order), where an independent check says most about the network."""
+    pls = list(plan.placements)
+    grid_pts = [np.asarray(c.grid.origin_m, float) for c in plan.cameras]
+    target = plan.target
+
+    def centre(p):
+        return p.outline_world_m(target).mean(axis=0)
+
+    photographed = {
+        p.id for p in pls if p.kind == "dotted" and any(np.any(p.contains_xy(target, g[None])) for g in grid_pts)
+    }
+    fixed = [centre(p) for p in pls if p.surveyed]
+    chosen: list[str] = []
+    for _ in range(n):
+        cands = [p for p in pls if p.id in photographed and not p.surveyed and p.id not in chosen]
+        if not cands:
+            break
+        ref = fixed + [centre(p) for p in pls if p.id in chosen]
+        best = max(cands, key=lambda p: min((np.linalg.norm(centre(p) - r) for r in ref), default=0.0))
+        chosen.append(best.id)
+    return tuple(
+        dataclasses.replace(p, surveyed=True, check_only=True, sigma_m=sigma_m, sigma_yaw_deg=sigma_yaw_deg)
+        if p.id in chosen
+        else p
+        for p in pls
+    )
+
+
+def numpy_photos(plan, truth: SurveyTruth, target, folder, seed: int) -> dict:
+    """Render every planned photo with the numpy renderer (core.sim.synthetic.render_step_photo: no
+    Blender) into ``folder/photos/``; returns {camera name: path relative to ``folder``}."""
+    import cv2
+
+    from .synthetic import render_step_photo
+
+    folder = Path(folder)
+    true_by_id = {p.id: p for p in truth.placements}
+    rel = {}
+    for k, st in enumerate(plan.steps):
+        on_floor = [true_by_id[pid] for pid in st.placements]
+        for name in st.cameras:
+            img = render_step_photo(
+                truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed
+            )
+            rel[name] = f"photos/{name}.png"
+            (folder / "photos").mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(folder / rel[name]), img)
+    return rel
 
 
 def demo_truth(survey0, planned_cameras: dict, seed: int) -> SurveyTruth:

@@ -135,6 +135,8 @@ class Placement:
     surveyed: bool = False
     sigma_m: float | None = None
     sigma_yaw_deg: float | None = None
+    #: a surveyed tile held out of the solve: its measured pose only checks the result (surveyors' check point)
+    check_only: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "corner_m", tuple(float(x) for x in self.corner_m))

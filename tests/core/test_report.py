@@ -1,6 +1,8 @@
-"""The calibration report: every section present, valid PNG figures, numbers that match the truth,
-failed cameras and missing optional inputs handled, names escaped."""
+"""The calibration report: every section present, one self-contained file whose embedded figures
+decode, numbers that match the truth, failed cameras and missing optional inputs handled, names
+escaped, labels that do not overlap and legends that match the marks drawn."""
 
+import base64
 import re
 from pathlib import Path
 
@@ -17,7 +19,18 @@ from domino_grid.core.sim.synthetic import add_pixel_noise, oblique_camera_looki
 from domino_grid.core.target import GridSpec
 
 IMG = (640, 480)
-SECTIONS = ("summary", "cameras", "failures", "residuals", "floor-map", "placements", "accuracy", "conventions")
+SECTIONS = (
+    "verdict",
+    "lights",
+    "summary",
+    "cameras",
+    "failures",
+    "residuals",
+    "floor-map",
+    "placements",
+    "accuracy",
+    "conventions",
+)
 SIGMA_PX = 0.1
 
 
@@ -60,15 +73,23 @@ def _html(path: Path) -> str:
     return path.read_text(encoding="utf-8")
 
 
-def _images(html: str, out: Path) -> dict[str, np.ndarray]:
-    srcs = re.findall(r'<img src="([^"]+)"', html)
+def _images(html: str, out: Path | None = None) -> dict[str, np.ndarray]:
+    """{alt text: decoded image} of every <img>; every one is embedded (the report is one file)."""
     imgs = {}
-    for s in srcs:
-        assert s.startswith(REPORT_FILES_DIR + "/") and not Path(s).is_absolute()  # relative links
-        img = cv2.imread(str(out / s))
-        assert img is not None, s
-        imgs[s] = img
+    for src, alt in re.findall(r'<img src="([^"]+)" alt="([^"]*)"', html):
+        m = re.match(r"data:image/(png|jpeg);base64,(.+)$", src)
+        assert m, src[:60]  # embedded, never a link to a file
+        img = cv2.imdecode(np.frombuffer(base64.b64decode(m.group(2)), np.uint8), cv2.IMREAD_COLOR)
+        assert img is not None, alt
+        imgs[alt] = img
+    assert len(imgs) == html.count("<img "), "two figures with one alt text"
     return imgs
+
+
+def _first_word(html: str) -> str:
+    """The first word of the page's text (after the title line): the verdict."""
+    body = re.sub(r"<[^>]+>", " ", html.split('id="verdict"', 1)[1].split(">", 1)[1])
+    return body.split()[0]
 
 
 def _cells(html: str, section: str, row_label: str) -> list[str]:
@@ -118,18 +139,20 @@ def test_full_report_has_every_section_and_valid_figures(tmp_path, solved):
     html = _html(path)
     for s in SECTIONS:
         assert f'id="{s}"' in html
-    imgs = _images(html, tmp_path)
+    imgs = _images(html)
     assert set(imgs) == {
-        f"{REPORT_FILES_DIR}/residuals_cam00.png",
-        f"{REPORT_FILES_DIR}/residuals_cam01.png",
-        f"{REPORT_FILES_DIR}/floor_map.png",
-        f"{REPORT_FILES_DIR}/placements.png",
+        "residuals of cam00",
+        "residuals of cam01",
+        "residual histogram",
+        "floor map",
+        "placement corrections",
     }
     for name, img in imgs.items():
         h, w = img.shape[:2]
-        assert 400 <= w <= 1200 and 200 <= h <= 1300, (name, img.shape)
+        assert 400 <= w <= 1200 and 200 <= h <= 1400, (name, img.shape)
         assert img.std() > 5  # something was drawn
-    assert imgs[f"{REPORT_FILES_DIR}/floor_map.png"].shape[1] == MAP_WIDTH_PX
+    assert imgs["floor map"].shape[1] == MAP_WIDTH_PX
+    assert not (tmp_path / REPORT_FILES_DIR).exists() and sorted(p.name for p in tmp_path.iterdir()) == ["report.html"]
     # the failed camera and its reason
     assert "only 4 points" in html and "cam02" in html
     # the achieved accuracy is reported in the same units the truth gives
@@ -172,8 +195,8 @@ def test_result_only_report_explains_what_is_missing(tmp_path, solved):
     for s in SECTIONS:
         assert f'id="{s}"' in html
     assert "pass the pipeline run" in html and "nothing to compare" in html
-    imgs = _images(html, tmp_path / "r")
-    assert list(imgs) == [f"{REPORT_FILES_DIR}/floor_map.png"]  # cameras and footprints, no dots
+    imgs = _images(html)
+    assert list(imgs) == ["floor map"]  # cameras, no dots
 
 
 def test_zero_calibrated_cameras(tmp_path):
@@ -194,11 +217,12 @@ def test_zero_calibrated_cameras(tmp_path):
     html = _html(write_report(tmp_path, result))
     for s in SECTIONS:
         assert f'id="{s}"' in html
-    assert "No camera was calibrated" in html and "grid not found: 14 of 16 dots" in html
+    assert "no camera was calibrated" in html and "grid not found: 14 of 16 dots" in html
     assert "no reason was recorded" in html and not re.findall(r"<img ", html)
+    assert _first_word(html) == "FAIL"
     site = {"floor_m": [[0, 0], [4, 0], [4, 3], [0, 3]]}
     html = _html(write_report(tmp_path / "s", result, site=site, truth={}, predicted={}))
-    assert set(_images(html, tmp_path / "s")) == {f"{REPORT_FILES_DIR}/floor_map.png"}
+    assert set(_images(html)) == {"floor map"}
 
 
 def test_names_are_escaped_and_figure_files_unique(tmp_path):
@@ -207,8 +231,8 @@ def test_names_are_escaped_and_figure_files_unique(tmp_path):
     run = calibrate_survey(survey)
     html = _html(write_report(tmp_path, run=run))
     assert "a&lt;b&gt; &amp; &#x27;c&#x27;" in html and "a<b>" not in html
-    files = sorted(p.name for p in (tmp_path / REPORT_FILES_DIR).glob("residuals_*.png"))
-    assert len(files) == 3 and len(set(f.lower() for f in files)) == 3
+    imgs = _images(html)
+    assert {"residuals of a&lt;b&gt; &amp; &#x27;c&#x27;", "residuals of a_b_ _c_", "residuals of x"} <= set(imgs)
 
 
 def test_bad_inputs(tmp_path, solved):
@@ -222,24 +246,27 @@ def test_bad_inputs(tmp_path, solved):
 
 
 def test_residual_vectors_point_along_the_residual_and_are_magnified(tmp_path, solved):
-    """Given residuals (1, 0) px and then (0, 1) px at every dot, the red arrows point right, then down.
+    """Given residuals (1, 0) px and then (0, 1) px at every dot, the blue arrows point right, then down.
 
-    The magnification is the largest 1-2-5 number <= RESIDUAL_ARROW_FRACTION * image diagonal / max
-    residual (640 x 480 photo drawn at scale 1: 0.07 * 800 = 56 -> x50), so each arrow is 50 px
-    long. The red ink (weighted by redness, linear in anti-aliased coverage) has its centroid
-    between mid-arrow (mag / 2) and the tip, so between the two figures it moves by (+d, -d)."""
+    The magnification (one for every camera) is the largest 1-2-5 number <= RESIDUAL_ARROW_FRACTION *
+    photo diagonal / 99th percentile of the residuals (640 x 480 drawn at scale 1: 0.07 * 800 = 56
+    -> x50), so each arrow is 50 px long. The blue ink (weighted by blueness, linear in anti-aliased
+    coverage) has its centroid between mid-arrow (mag / 2) and the tip, so between the two figures
+    it moves by (+d, -d)."""
     run, _, _ = solved
     n = len(run.cameras[0].correspondences.points_px)
     mag = 50.0
     assert RESIDUAL_ARROW_FRACTION * 800 / 1.0 >= mag > RESIDUAL_ARROW_FRACTION * 800 / 2.5
     centroids = []
     for k, vec in enumerate(([1.0, 0.0], [0.0, 1.0])):
-        write_report(tmp_path / str(k), run.result, run=run, network={"residuals_px": {"cam00": [vec] * n}})
-        assert "after the joint solve" in _html(tmp_path / str(k) / "report.html")
-        img = cv2.imread(str(tmp_path / str(k) / REPORT_FILES_DIR / "residuals_cam00.png"))[:-50].astype(float)
-        redness = np.clip(img[..., 2] - (img[..., 0] + img[..., 1]) / 2, 0, None)
+        html = _html(
+            write_report(tmp_path / str(k), run.result, run=run, network={"residuals_px": {"cam00": [vec] * n}})
+        )
+        assert "after the joint solve" in html and "x50 for every camera" in html
+        img = _images(html)["residuals of cam00"][46 : 46 + 480, 52 : 52 + 640].astype(float)  # the photo panel
+        blueness = np.clip(img[..., 0] - (img[..., 1] + img[..., 2]) / 2, 0, None)
         ys, xs = np.mgrid[: img.shape[0], : img.shape[1]]
-        centroids.append(np.array([(xs * redness).sum(), (ys * redness).sum()]) / redness.sum())
+        centroids.append(np.array([(xs * blueness).sum(), (ys * blueness).sum()]) / blueness.sum())
     d = centroids[0] - centroids[1]
     assert mag / 2 <= d[0] <= 0.7 * mag and mag / 2 <= -d[1] <= 0.7 * mag
     assert abs(d[0] + d[1]) < 0.05 * mag
@@ -281,7 +308,7 @@ def test_summary_says_the_joint_solve_fields_in_words(tmp_path, solved):
         }
     ]
     html = _html(write_report(tmp_path, result, run=run_, network={"placements": placements}))
-    summary = html[html.index('id="summary"') : html.index('id="cameras"')]
+    summary = html[html.index('id="summary"') : html.index('id="cameras"')]  # the appendix's solver details
     assert "0.043 px (estimated from the residuals)" in summary and "Faults excluded</td><td>none" in summary
     assert "worst: t25 against t22, 2.8 mm over 4 adjoinments" in summary
     assert "the floor plan, through 1 surveyed tile(s): t00" in summary and "t40 is tied to nothing" in summary

@@ -136,6 +136,61 @@ class SyntheticNetwork:
     def true_cameras(self) -> list[TsaiCamera]:
         return [ph.camera_true for ph in self.photos]
 
+    def survey_dict(self, *, check_ids: Sequence[str] = (), sigma_check_m: float = 0.002, rng=None) -> dict:
+        """This site as a ``domino-survey/1`` dict with measured ``points_px`` (no photos).
+
+        ``check_ids``: placements held out as check tiles (``surveyed`` + ``check_only``), their
+        ``corner_m`` the TRUE corner plus N(0, sigma_check_m) per axis (``rng``: the generator of
+        that measurement error; default seeded 0), yaw the true yaw.
+        """
+        rng = rng_from(0 if rng is None else rng)
+        cams = []
+        for ph in self.photos:
+            w, h = ph.camera_true.image_size_wh
+            cams.append(
+                {
+                    "name": ph.name,
+                    "points_px": [[float(u), float(v)] for u, v in ph.points_px],
+                    "image_size_px": [int(w), int(h)],
+                    "pixel_size_mm": list(ph.camera_true.pixel_size_mm),
+                    "focal_length_mm": ph.focal_length_mm,
+                    "step": ph.step,
+                    "grid": ph.grid.to_dict(),
+                    "position_hint_m": [float(v) for v in ph.camera_true.position_m],
+                }
+            )
+        pls = []
+        for p in self.placements_nominal:
+            d = {
+                "id": p.id,
+                "kind": p.kind,
+                "corner_m": list(p.corner_m),
+                "yaw_deg": p.yaw_deg,
+                "steps": list(p.steps),
+                "adjoins": list(p.adjoins),
+                "surveyed": bool(p.surveyed),
+            }
+            for k in ("sigma_m", "sigma_yaw_deg"):
+                if getattr(p, k) is not None:
+                    d[k] = getattr(p, k)
+            if p.id in check_ids:
+                t = self.placement(p.id, true=True)
+                d.update(
+                    surveyed=True,
+                    check_only=True,
+                    corner_m=[float(c + rng.normal(0.0, sigma_check_m)) for c in t.corner_m],
+                    yaw_deg=t.yaw_deg,
+                    sigma_m=sigma_check_m,
+                )
+            pls.append(d)
+        t = self.target
+        return {
+            "format": "domino-survey/1",
+            "target": {"tile_length_m": t.tile_length_m, "tile_width_m": t.tile_width_m, "dot_size_m": t.dot_size_m},
+            "cameras": cams,
+            "placements": pls,
+        }
+
     def problem(
         self,
         initial_cameras: Sequence[TsaiCamera],
