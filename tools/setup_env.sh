@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up everything the commands and tests need, from nothing, idempotently:
 #   system libraries that bpy links (Debian), .venv (Blender 5.2 LTS: Python 3.13 + bpy 5.2.3) and
-#   .venv-4.2 (Blender 4.2 LTS: Python 3.11 + bpy 4.2.23), the add-on importable as `domino_grid`.
+#   .venv-4.2 (Blender 4.2 LTS: Python 3.11 + bpy 4.2.23), the add-on importable as `domino_grid`,
+#   and (not with --only-main) Debian's chromium + playwright in .venv for the browser tests.
 # Re-running is cheap: a venv is rebuilt only when requirements/constraints.txt changed.
 # Usage: tools/setup_env.sh [--only-main]
 set -euo pipefail
@@ -20,6 +21,17 @@ if [ -n "$missing" ]; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
   else
     log "missing system libraries:$missing (install them with your package manager)"; exit 1
+  fi
+fi
+
+# --- the browser for the browser tests (tests/browser: Debian's chromium driven by playwright;
+# the test command only, never bundled; playwright never downloads a browser of its own) -------
+if [ "$ONLY_MAIN" != 1 ] && ! dpkg -s chromium >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+    log "installing chromium (browser tests)"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+  else
+    log "chromium is missing (apt-get install chromium): the browser tests will fail"
   fi
 fi
 
@@ -50,7 +62,7 @@ make_venv() {  # $1 = dir, $2 = python version
       "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy pytest
       "$dir/bin/python" -m pip install -q --disable-pip-version-check --no-deps -c requirements/constraints.txt opencv-python-headless
     else
-      "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy opencv-python-headless pytest ruff
+      "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy opencv-python-headless pytest ruff playwright
     fi
     echo "$STAMP_SRC" > "$dir/.domino_stamp"
   fi
@@ -74,7 +86,7 @@ make_bare_venv() {  # $1 = bare dir, $2 = full venv: bpy + numpy + pytest WITHOU
   for entry in "$src"/*; do
     name="$(basename "$entry")"
     case "$name" in
-      cv2|opencv*|scipy|scipy-*|scipy.libs|domino_grid|_distutils_hack|distutils-precedence.pth|pip|pip-*) continue ;;
+      cv2|opencv*|scipy|scipy-*|scipy.libs|domino_grid|_distutils_hack|distutils-precedence.pth|pip|pip-*|playwright|playwright-*) continue ;;
     esac
     ln -sfn "$entry" "$dst/$name"
   done

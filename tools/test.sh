@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Run every test tier in both Blender versions, from nothing: sets up the venvs, fetches the
 # bundled wheels, builds and validates the extension zips (dist/), then runs the whole suite
-# (tests/core + tests/blender) through tests/run_in_blender.py under Blender 5.2 LTS (.venv) and
+# (tests/core + tests/blender + tests/browser) through tests/run_in_blender.py under Blender 5.2 LTS (.venv) and
 # Blender 4.2 LTS (.venv-4.2). Extra arguments go to pytest (e.g. -k camera).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -20,7 +20,9 @@ fi
 for V in .venv .venv-4.2; do
   t1=$SECONDS
   echo "[test] ===== $("$V/bin/python" -c 'import bpy; print("Blender", bpy.app.version_string)') ($V) =====" >&2
-  "$V/bin/python" tests/run_in_blender.py "$@" || status=1
+  # the browser tests (tests/browser) must run in the main venv; elsewhere they skip
+  if [ "$V" = .venv ]; then req=require; else req=""; fi
+  DOMINO_BROWSER_TESTS="$req" "$V/bin/python" tests/run_in_blender.py "$@" || status=1
   echo "[test] $V: $((SECONDS - t1)) s" >&2
 done
 echo "[test] total: $((SECONDS - t0)) s, $([ $status = 0 ] && echo PASSED || echo FAILED)" >&2

@@ -172,7 +172,7 @@ def write_plan_outputs(
         site: the site.
         plan: its plan.
         out_dir: output folder (created).
-        crew_sheets: write ``crew_sheets/step_NNN.png``.
+        crew_sheets: write ``crew_sheets/step_NNN.png`` and ``crew_sheets.html`` (every step one printed page).
         coverage: a :class:`core.plan.coverage.CoverageResult` of the site's cameras (computed when
             None and maps or sheets are asked for).
         coverage_maps: write ``coverage_density.png`` and ``coverage_overlap.png``.
@@ -206,4 +206,10 @@ def write_plan_outputs(
             path = os.path.join(folder, f"step_{k:03d}.png")
             _write_png(path, render_crew_sheet(site, plan, k, fps))
             written[f"crew_sheet_{k}"] = path
+        from ..report.crew_sheets import crew_sheets_html
+        from .survey import atomic_write_text
+
+        written["crew_sheets_html"] = os.fspath(
+            atomic_write_text(os.path.join(out_dir, "crew_sheets.html"), crew_sheets_html(site, plan, fps))
+        )
     return written

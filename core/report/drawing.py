@@ -96,7 +96,7 @@ def boxes_overlap(a, b, pad: float = 0.0) -> bool:
 class Labels:
     """Places labels so that none overlaps another label or a reserved box (see the module docstring)."""
 
-    RADII = (6, 12, 20, 30, 44, 60, 80, 105, 135, 170, 210)
+    RADII = (0, 6, 12, 20, 30, 44, 60, 80, 105, 135, 170, 210)
     DIRS = ((1, -1), (1, 1), (-1, -1), (-1, 1), (1, 0), (-1, 0), (0, -1), (0, 1))
 
     def __init__(self, size_wh: tuple[int, int], reserved=()):
@@ -116,32 +116,44 @@ class Labels:
         )
 
     def place(
-        self, img, s: str, anchor, *, scale: float = 0.42, colour=_BLACK, thickness: int = 1, leader_colour=None
+        self,
+        img,
+        s: str,
+        anchor,
+        *,
+        scale: float = 0.42,
+        colour=_BLACK,
+        thickness: int = 1,
+        leader_colour=None,
+        bg: bool = False,
     ) -> tuple[int, int, int, int] | None:
         """Draw ``s`` near ``anchor`` (canvas px) where it is free; returns its box (None: no room)."""
         cv2 = _cv2()
         w, h, base = text_size(s, scale, thickness)
         ax, ay = float(anchor[0]), float(anchor[1])
-        for r in self.RADII:
-            for dx, dy in self.DIRS:
-                x0 = ax + dx * r if dx > 0 else ax - w - r if dx < 0 else ax - w / 2
-                y1 = ay + dy * r + h if dy > 0 else ay - r if dy < 0 else ay + h / 2
-                box = (int(round(x0)) - 1, int(round(y1 - h)) - 1, int(round(x0 + w)) + 1, int(round(y1 + base)) + 1)
-                if not self.free(box):
-                    continue
-                if r > self.RADII[1]:
-                    near = (min(max(ax, box[0]), box[2]), min(max(ay, box[1]), box[3]))
-                    cv2.line(
-                        img,
-                        (int(ax), int(ay)),
-                        (int(near[0]), int(near[1])),
-                        leader_colour or _GREY,
-                        1,
-                        cv2.LINE_AA,
-                    )
-                _text(img, s, (box[0] + 1, y1), scale=scale, colour=colour, thickness=thickness, halo=True)
-                self.placed.append((s, box))
-                return box
+        cands = [(0, (0, 0))] + [(r, d) for r in self.RADII[1:] for d in self.DIRS]
+        for r, (dx, dy) in cands:
+            x0 = ax + dx * r if dx > 0 else ax - w - r if dx < 0 else ax - w / 2
+            y1 = ay + dy * r + h if dy > 0 else ay - r if dy < 0 else ay + h / 2
+            box = (int(round(x0)) - 1, int(round(y1 - h)) - 1, int(round(x0 + w)) + 1, int(round(y1 + base)) + 1)
+            if not self.free(box):
+                continue
+            if r > self.RADII[2]:
+                near = (min(max(ax, box[0]), box[2]), min(max(ay, box[1]), box[3]))
+                cv2.line(
+                    img,
+                    (int(ax), int(ay)),
+                    (int(near[0]), int(near[1])),
+                    leader_colour or _GREY,
+                    1,
+                    cv2.LINE_AA,
+                )
+            if bg:  # a white label box (over dark tiles)
+                cv2.rectangle(img, (box[0], box[1]), (box[2], box[3]), _WHITE, -1)
+                cv2.rectangle(img, (box[0], box[1]), (box[2], box[3]), _GREY, 1)
+            _text(img, s, (box[0] + 1, y1), scale=scale, colour=colour, thickness=thickness, halo=not bg)
+            self.placed.append((s, box))
+            return box
         self.dropped.append(s)
         return None
 

@@ -46,7 +46,7 @@ def section_verdict(verdict: Verdict, result: Mapping, cams: Sequence[_Cam]) -> 
     )
     cams_s = f"{n_ok} of {len(cams)} cameras calibrated ({_e(s.get('solver', 'per-camera'))} solve)."
     return (
-        f'<div class="banner {verdict.word}" id="verdict"><span class="word">{verdict.word}</span>'
+        f'<div class="banner {verdict.word}" id="verdict"><span class="word">{verdict.word}</span> '
         f'<span class="big">{cams_s}</span><p>{floor}{check}</p>'
         + (f"<p><b>Why {verdict.word}:</b></p><ul>{reasons}</ul>" if reasons else "")
         + (f"<p><b>To do:</b></p><ol>{acts}</ol>{more}" if acts else "<p><b>Nothing to redo.</b></p>")
