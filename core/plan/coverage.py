@@ -695,64 +695,13 @@ def coverage_figure(
     cameras: Mapping[str, TsaiCamera] | None = None,
     title: str | None = None,
     px_per_m: float = 50.0,
+    target_height_m: float = 0.0,
 ) -> np.ndarray:
-    """A labelled BGR figure (for cv2.imwrite): density bands or overlap, walls, cameras, legend."""
-    import cv2
+    """A labelled BGR figure (for cv2.imwrite) of the density bands or the overlap count: drawn by
+    :func:`core.report.maps.coverage_map_figure` (axes, scale bar, evaluation height, placed labels,
+    colour-blind-safe colours). ``px_per_m`` is kept for callers; the map is about 1000 px wide."""
+    from ..report.maps import coverage_map_figure
 
-    rgb = band_rgb(result) if kind == "density" else overlap_rgb(result)
-    rows, cols = result.raster.shape
-    scale = px_per_m * result.raster.resolution_m
-    W, H = max(1, int(round(cols * scale))), max(1, int(round(rows * scale)))
-    body = cv2.resize(np.ascontiguousarray(rgb[:, :, ::-1]), (W, H), interpolation=cv2.INTER_NEAREST)
-    pad_top, legend_w = 40, 260
-    img = np.full((H + pad_top + 20, W + legend_w + 20, 3), 255, np.uint8)
-    img[pad_top : pad_top + H, 10 : 10 + W] = body
-
-    def to_px(xy):
-        cr = result.raster.world_to_rc(xy)
-        return np.column_stack([10 + (cr[:, 0] + 0.5) * scale, pad_top + (cr[:, 1] + 0.5) * scale])
-
-    if walls_m is not None:
-        for a, b in np.asarray(walls_m, dtype=float).reshape(-1, 2, 2):
-            p = to_px(np.array([a, b])).round().astype(int)
-            cv2.line(img, tuple(int(v) for v in p[0]), tuple(int(v) for v in p[1]), (0, 0, 0), 3, cv2.LINE_AA)
-    if cameras:
-        for name, cam in cameras.items():
-            c = cam.position_m
-            p = to_px(c[None, :2])[0]
-            ax = cam.R_cam_world[2, :2]
-            ax = ax / max(np.linalg.norm(ax), 1e-9)
-            q = to_px((c[:2] + 0.6 * ax)[None])[0]
-            cv2.arrowedLine(
-                img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), (0, 0, 0), 2, cv2.LINE_AA, tipLength=0.35
-            )
-            cv2.circle(img, (int(p[0]), int(p[1])), 5, (0, 0, 255), -1, cv2.LINE_AA)
-            cv2.putText(
-                img, name, (int(p[0]) + 6, int(p[1]) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA
-            )
-    ttl = title or ("Pixel density (EN 62676-4 bands)" if kind == "density" else "Camera overlap count")
-    if kind == "density":
-        ttl += f" [{result.definition}]"
-    cv2.putText(img, ttl, (10, 27), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2, cv2.LINE_AA)
-    x0, y = W + 25, pad_top + 10
-    if kind == "density":
-        entries = [(UNSEEN_RGB, "not seen")]
-        lows = (0.0,) + BAND_THRESHOLDS_PX_PER_M
-        for k, name in enumerate(BAND_NAMES):
-            entries.append((BAND_RGB[k], f"{name} >= {lows[k]:g} px/m" if k else f"{name} < 12.5 px/m"))
-    else:
-        entries = [((150, 30, 30), "0 (blind)")]
-        for n in range(1, 7):
-            t = (n - 1) / 5
-            entries.append(
-                (
-                    (int(220 - 180 * t), int(235 - 150 * t), int(255 - 90 * t)),
-                    f"{n}{'+' if n == 6 else ''} camera{'s' if n > 1 else ''}",
-                )
-            )
-    for rgb_c, label in entries:
-        cv2.rectangle(img, (x0, y), (x0 + 22, y + 16), tuple(int(v) for v in rgb_c[::-1]), -1)
-        cv2.rectangle(img, (x0, y), (x0 + 22, y + 16), (0, 0, 0), 1)
-        cv2.putText(img, label, (x0 + 30, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-        y += 24
-    return img
+    return coverage_map_figure(
+        result, kind, walls_m=walls_m, cameras=cameras, title=title, target_height_m=target_height_m
+    ).image

@@ -231,58 +231,10 @@ def error_map_image(
     floor_m: np.ndarray | None = None,
     walls_m: np.ndarray | None = None,
 ) -> np.ndarray:
-    """BGR floor map of the predicted back-projection error (best camera at each point), with a legend."""
-    import cv2
+    """BGR floor map of the predicted back-projection error (best camera at each point): drawn by
+    :func:`core.report.maps.prediction_map_figure` (viridis, mm colour bar, axes, placed labels)."""
+    from ..report.maps import prediction_map_figure
 
-    pts = [c.floor_points_m for c in prediction.cameras if c.floor_points_m is not None and len(c.floor_points_m)]
-    allp = np.vstack(pts + ([np.asarray(floor_m)] if floor_m is not None else [])) if pts else np.zeros((1, 2))
-    lo, hi = allp.min(axis=0) - 0.5, allp.max(axis=0) + 0.5
-    W, H = (np.ceil((hi - lo) * px_per_m).astype(int) + 1).tolist()
-    W, H = min(W, 4000), min(H, 4000)
-    best = np.full((H, W), np.inf)
-    for c in prediction.cameras:
-        if c.floor_points_m is None or not len(c.floor_points_m):
-            continue
-        q = ((c.floor_points_m - lo) * px_per_m).astype(np.float32)
-        hull = cv2.convexHull(q)
-        mask = np.zeros((H, W), np.uint8)
-        cv2.fillConvexPoly(mask, hull.astype(np.int32), 1)
-        ys, xs = np.nonzero(mask)
-        if not len(xs):
-            continue
-        # nearest sampled point's std inside the camera's footprint
-        from scipy.spatial import cKDTree
-
-        _, nn = cKDTree(q).query(np.column_stack([xs, ys]))
-        best[ys, xs] = np.minimum(best[ys, xs], c.floor_std_mm[nn])
-    finite = np.isfinite(best)
-    top = max_std_mm or (float(np.percentile(best[finite], 95)) if finite.any() else 1.0)
-    norm = np.clip(np.where(finite, best, 0) / top, 0, 1)
-    img = cv2.applyColorMap((255 * norm).astype(np.uint8), cv2.COLORMAP_TURBO)  # blue = accurate
-    img[~finite] = (40, 40, 40)
-    img = img[::-1].copy()  # world +y up
-    to_px = lambda xy: (int((xy[0] - lo[0]) * px_per_m), int(H - 1 - (xy[1] - lo[1]) * px_per_m))  # noqa: E731
-    if floor_m is not None:
-        cv2.polylines(img, [np.array([to_px(p) for p in floor_m], np.int32)], True, (255, 255, 255), 1)
-    if walls_m is not None:
-        for a, b in np.asarray(walls_m).reshape(-1, 2, 2):
-            cv2.line(img, to_px(a), to_px(b), (255, 255, 255), 3)
-    for c in prediction.cameras:
-        p = to_px(c.camera.position_m[:2])
-        cv2.circle(img, p, 5, (0, 0, 0), -1)
-        cv2.putText(img, c.name, (p[0] + 6, p[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1)
-    bar = np.zeros((40, img.shape[1], 3), np.uint8)
-    ramp = cv2.applyColorMap(
-        (255 * np.linspace(0, 1, max(img.shape[1] - 20, 2))).astype(np.uint8)[None], cv2.COLORMAP_TURBO
-    )
-    bar[5:20, 10 : 10 + ramp.shape[1]] = ramp
-    cv2.putText(
-        bar,
-        f"predicted floor error std: 0 mm (left) .. {top:.1f} mm (right), sigma {prediction.sigma_px} px",
-        (10, 35),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.4,
-        (255, 255, 255),
-        1,
-    )
-    return np.vstack([img, bar])
+    return prediction_map_figure(
+        prediction, px_per_m=px_per_m, max_std_mm=max_std_mm, floor_m=floor_m, walls_m=walls_m
+    ).image

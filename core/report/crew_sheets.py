@@ -419,6 +419,7 @@ def crew_map(
         cv2.arrowedLine(img, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), _CAM_BGR, 3, cv2.LINE_AA, tipLength=0.3)
         cv2.circle(img, (int(p[0]), int(p[1])), 8, _CAM_BGR, -1, cv2.LINE_AA)
         cam_px[name] = p
+        labels.reserve_line(p, q)
         use("cam", "camera to photograph", lambda im, x, y: cv2.circle(im, (x + 10, y), 7, _CAM_BGR, -1, cv2.LINE_AA))
     # world origin where it is in view
     o = cv.px(np.zeros((1, 2)))[0]

@@ -105,6 +105,14 @@ class Labels:
         self.reserved: list[tuple[int, int, int, int]] = [tuple(int(v) for v in b) for b in reserved]
         self.dropped: list[str] = []
 
+    def reserve_line(self, a, b, half: float = 3.0, step: float = 6.0) -> None:
+        """Keep labels off the segment a-b (canvas px): small boxes along it."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        n = max(2, int(np.hypot(*(b - a)) // step) + 1)
+        for t in np.linspace(0.0, 1.0, n):
+            c = a + t * (b - a)
+            self.reserve((c[0] - half, c[1] - half, c[0] + half, c[1] + half))
+
     def reserve(self, box) -> None:
         self.reserved.append(tuple(int(round(v)) for v in box))
 
@@ -416,11 +424,14 @@ def colour_bar(
     cmap: int | None = None,
     mark: float | None = None,
     mark_label: str = "",
+    reverse: bool = False,
 ) -> tuple:
     """A horizontal viridis colour bar 0..vmax with 1-2-5 ticks (and a marked value); returns its box."""
     cv2 = _cv2()
     cmap = cv2.COLORMAP_VIRIDIS if cmap is None else cmap
     ramp = cv2.applyColorMap(np.linspace(0, 255, max(w, 2)).astype(np.uint8)[None], cmap)
+    if reverse:  # bright at 0 (e.g. an error: small is good)
+        ramp = ramp[:, ::-1]
     img[y0 : y0 + 14, x0 : x0 + w] = np.repeat(ramp, 14, axis=0)
     cv2.rectangle(img, (x0, y0), (x0 + w, y0 + 14), _DARK, 1)
     step = _nice(vmax / 5.0, "round")

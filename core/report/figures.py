@@ -558,6 +558,7 @@ def floor_map_figure(
         n = float(np.linalg.norm(d))
         tip = c.camera.position_m[:2] + (d / n * min(n, 1.2) if n > 1e-9 else d)
         _arrow(img, q, frame.px(tip[None])[0], _BLACK, 2)
+        labels.reserve_line(q, frame.px(tip[None])[0])
         if cam_mag and c.name in cam_cov:
             _polyline(
                 img, frame, ellipse_points(c.camera.position_m[:2], cam_cov[c.name], cam_mag), OI_VERMILLION, 2, True
