@@ -99,11 +99,26 @@ class Labels:
     RADII = (0, 6, 12, 20, 30, 44, 60, 80, 105, 135, 170, 210)
     DIRS = ((1, -1), (1, 1), (-1, -1), (-1, 1), (1, 0), (-1, 0), (0, -1), (0, 1))
 
+    CELL = 48  # px: boxes are bucketed on this grid, so a test touches only its neighbours
+
     def __init__(self, size_wh: tuple[int, int], reserved=()):
         self.W, self.H = int(size_wh[0]), int(size_wh[1])
         self.placed: list[tuple[str, tuple[int, int, int, int]]] = []
-        self.reserved: list[tuple[int, int, int, int]] = [tuple(int(v) for v in b) for b in reserved]
+        self.reserved: list[tuple[int, int, int, int]] = []
         self.dropped: list[str] = []
+        self._grid: dict[tuple[int, int], list[tuple[tuple[int, int, int, int], float]]] = {}
+        for b in reserved:
+            self.reserve(b)
+
+    def _cells(self, box):
+        c = self.CELL
+        for i in range(int(box[0]) // c, int(box[2]) // c + 1):
+            for j in range(int(box[1]) // c, int(box[3]) // c + 1):
+                yield i, j
+
+    def _add(self, box, pad: float) -> None:
+        for k in self._cells(box):
+            self._grid.setdefault(k, []).append((box, pad))
 
     def reserve_line(self, a, b, half: float = 3.0, step: float = 6.0) -> None:
         """Keep labels off the segment a-b (canvas px): small boxes along it."""
@@ -114,14 +129,18 @@ class Labels:
             self.reserve((c[0] - half, c[1] - half, c[0] + half, c[1] + half))
 
     def reserve(self, box) -> None:
-        self.reserved.append(tuple(int(round(v)) for v in box))
+        b = tuple(int(round(v)) for v in box)
+        self.reserved.append(b)
+        self._add(b, 0.0)
 
     def free(self, box) -> bool:
         if box[0] < 1 or box[1] < 1 or box[2] > self.W - 1 or box[3] > self.H - 1:
             return False
-        return not any(boxes_overlap(box, b, 1) for _, b in self.placed) and not any(
-            boxes_overlap(box, b) for b in self.reserved
-        )
+        for k in self._cells(box):
+            for other, pad in self._grid.get(k, ()):
+                if boxes_overlap(box, other, pad):
+                    return False
+        return True
 
     def place(
         self,
@@ -161,6 +180,7 @@ class Labels:
                 cv2.rectangle(img, (box[0], box[1]), (box[2], box[3]), _GREY, 1)
             _text(img, s, (box[0] + 1, y1), scale=scale, colour=colour, thickness=thickness, halo=not bg)
             self.placed.append((s, box))
+            self._add(box, 1.0)
             return box
         self.dropped.append(s)
         return None
@@ -243,7 +263,7 @@ class Figure:
             ok, buf = cv2.imencode(".jpg", self.image, [cv2.IMWRITE_JPEG_QUALITY, 88])
             mime = "image/jpeg"
         else:
-            ok, buf = cv2.imencode(".png", self.image, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+            ok, buf = cv2.imencode(".png", self.image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
             mime = "image/png"
         if not ok:
             raise RuntimeError("OpenCV could not encode a report figure")
@@ -370,6 +390,33 @@ def _polyline(img, frame: MapFrame, xy: np.ndarray, colour, thickness: int = 1, 
                 img, [np.array(run, np.int32).reshape(-1, 1, 2)], False, colour, thickness, cv2.LINE_AA, _SHIFT
             )
         run = []
+
+
+def polylines(img, frame: MapFrame, shapes, colour, thickness: int = 1, closed: bool = True) -> None:
+    """Draw many world polylines (each (N, 2), finite and near the canvas) in one OpenCV call."""
+    cv2 = _cv2()
+    shapes = [np.asarray(xy, dtype=float).reshape(-1, 2) for xy in shapes]
+    shapes = [xy for xy in shapes if len(xy) >= 2]
+    if not shapes:
+        return
+    lens = np.array([len(xy) for xy in shapes])
+    allp = np.vstack(shapes)
+    ok = frame.near(allp, 2.0)
+    px = np.round(frame.px(np.where(ok[:, None], allp, 0.0)) * (1 << _SHIFT)).astype(np.int32)
+    ends = np.cumsum(lens)
+    pts = [px[e - n : e].reshape(-1, 1, 2) for n, e in zip(lens, ends) if ok[e - n : e].all()]
+    if pts:
+        cv2.polylines(img, pts, closed, colour, thickness, cv2.LINE_AA, _SHIFT)
+
+
+def ellipses_points(centres_xy, covs, scale: float, n: int = 36) -> np.ndarray:
+    """(P, n, 2) 1-sigma ellipses of covariances ``covs`` (P, 2, 2) around ``centres_xy`` (P, 2), magnified."""
+    c = np.asarray(covs, dtype=float).reshape(-1, 2, 2)
+    w, v = np.linalg.eigh((c + np.swapaxes(c, 1, 2)) / 2)
+    t = np.linspace(0, 2 * np.pi, n)
+    unit = np.stack([np.cos(t), np.sin(t)], axis=1)  # (n, 2)
+    pts = np.einsum("nk,pk,pjk->pnj", unit, np.sqrt(np.maximum(w, 0.0)), v)
+    return np.asarray(centres_xy, float).reshape(-1, 1, 2) + scale * pts
 
 
 def draw_axes(img, frame: MapFrame, labels: Labels | None = None, grid: bool = True) -> None:

@@ -51,6 +51,8 @@ from .drawing import (
     colour_bar,
     draw_axes,
     ellipse_points,
+    ellipses_points,
+    polylines,
     text_size,
 )
 from .gather import _Cam, _site_parts, _vec
@@ -397,6 +399,8 @@ def floor_error_raster(
     Each camera's covariance is propagated (:func:`core.plan.prediction.floor_error_std_mm`) at a 9 x 7
     grid of its pixels; a cell takes the value of its nearest sample inside that camera's footprint,
     where no wall hides it from the camera."""
+    import cv2
+
     from ..plan.layout import points_in_polygon
     from ..plan.prediction import floor_error_std_mm
 
@@ -428,7 +432,10 @@ def floor_error_raster(
         cand = np.flatnonzero(inside & np.all((world >= lo) & (world <= hi), axis=1))
         if not len(cand):
             continue
-        sel = cand[points_in_polygon(world[cand], fp)]
+        mask = np.zeros((ny, nx), np.uint8)
+        cpx = (frame.px(fp) - np.array([x0, y0])) / cell_px - 0.5
+        cv2.fillPoly(mask, [np.round(cpx * 16).astype(np.int32).reshape(-1, 1, 2)], 1, cv2.LINE_8, 4)
+        sel = cand[mask.ravel()[cand] > 0]
         if walls is not None and len(walls) and len(sel):
             from ..plan.coverage import occluded_by_walls
 
@@ -489,13 +496,13 @@ def floor_map_figure(
     draw_axes(img, frame, labels, grid=vmax is None)
     # tiles
     surveyed, check = [], []
-    for p, o in outlines:
-        _polyline(img, frame, o, (120, 120, 120), 1, closed=True)
+    polylines(img, frame, [o for _, o in outlines], (120, 120, 120), 1)
+    for p, _o in outlines:
         marks.add("tile")
         if p.get("check_only"):
-            check.append((p, o))
+            check.append((p, _o))
         elif p.get("surveyed"):
-            surveyed.append((p, o))
+            surveyed.append((p, _o))
     for group, colour, kind in ((surveyed, OI_PURPLE, "surveyed"), (check, OI_ORANGE, "check")):
         for _p, o in group:
             _polyline(img, frame, o, colour, 3, closed=True)
@@ -532,12 +539,9 @@ def floor_map_figure(
         if big_axis > 0:
             tile_mag = _nice(0.25 / big_axis, "floor")
     if tile_mag:
-        for p, o in outlines:
-            cv_ = pcov.get(str(p.get("id")))
-            if cv_ is None:
-                continue
-            centre = o.mean(axis=0)
-            _polyline(img, frame, ellipse_points(centre, cv_, tile_mag), OI_SKY, 2, closed=True)
+        have = [(o.mean(axis=0), pcov[str(p.get("id"))]) for p, o in outlines if str(p.get("id")) in pcov]
+        if have:
+            polylines(img, frame, ellipses_points([h[0] for h in have], [h[1] for h in have], tile_mag), OI_SKY, 2)
             marks.add("tile_ellipse")
     # cameras: centre, axis arrow, ellipse; label boxes reserved for every camera mark first
     cam_px = {}
@@ -670,19 +674,22 @@ def placement_figure(
     smax = max((math.sqrt(max(np.linalg.eigvalsh(v).max(), 0)) * 1000 for v in pcov.values()), default=0.0)
     ref = max(cmax, smax)
     mag = _nice(0.5 * min(target.tile_length_m, target.tile_width_m) / (ref / 1000.0), "floor") if ref > 0 else 1.0
-    for p, o in outlines:
-        colour = OI_ORANGE if p.get("check_only") else OI_PURPLE if p.get("surveyed") else (130, 130, 130)
-        _polyline(img, frame, o, colour, 3 if colour != (130, 130, 130) else 1, closed=True)
+    polylines(
+        img, frame, [o for p, o in outlines if not p.get("surveyed") and not p.get("check_only")], (130, 130, 130)
+    )
+    polylines(img, frame, [o for p, o in outlines if p.get("surveyed") and not p.get("check_only")], OI_PURPLE, 3)
+    polylines(img, frame, [o for p, o in outlines if p.get("check_only")], OI_ORANGE, 3)
+    for p, _o in outlines:
         marks.add("check" if p.get("check_only") else "surveyed" if p.get("surveyed") else "tile")
     centres = {}
+    have = [(o.mean(axis=0), pcov[str(p["id"])]) for p, o, _ in corr if str(p["id"]) in pcov]
+    if have and ref > 0:
+        polylines(img, frame, ellipses_points([h[0] for h in have], [h[1] for h in have], mag), OI_SKY, 2)
+        marks.add("ellipse")
     for p, o, c in corr:
         centre = o.mean(axis=0)
         a = frame.px(centre[None])[0]
         centres[str(p["id"])] = a
-        cv_ = pcov.get(str(p["id"]))
-        if cv_ is not None and ref > 0:
-            _polyline(img, frame, ellipse_points(centre, cv_, mag), OI_SKY, 2, True)
-            marks.add("ellipse")
         cv2.circle(img, _ip(a), 2 << _SHIFT, _BLACK, -1, cv2.LINE_AA, _SHIFT)
         b = frame.px((centre + c / 1000.0 * mag)[None])[0]
         _arrow(img, a, b, OI_VERMILLION, 2)
@@ -724,12 +731,16 @@ def placement_figure(
         scale=0.55,
     )
     labels.reserve((0, 0, frame.W, 30))
-    for p, _o, _ in sorted(corr, key=lambda t: str(t[0]["id"])):
+    tile_px = min(target.tile_length_m, target.tile_width_m) * frame.ppm
+    label_tiles = tile_px >= 14 and len(corr) <= 400  # else unreadable: the ids are in the table
+    for p, _o, _ in sorted(corr, key=lambda t: str(t[0]["id"])) if label_tiles else ():
         labels.place(img, str(p["id"]), centres[str(p["id"])], scale=0.4, colour=_DARK)
     cap = (
         f"Each tile as solved (grey; surveyed purple; check tiles orange) with its correction from the nominal pose "
         f"(arrow) and its 1-sigma position ellipse, both magnified x{mag:g}; metres, +X right, +Y up."
     )
+    if not label_tiles:
+        cap += " The tiles are too small at this scale to label: their ids are in the table below."
     if labels.dropped:
         cap += " Not labelled for lack of room: " + ", ".join(labels.dropped) + "."
     return Figure(img, cap, tuple(labels.placed), legend.kinds, frozenset(marks), dropped=tuple(labels.dropped))
