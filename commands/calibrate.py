@@ -133,7 +133,11 @@ def write_outputs(
     from ..core.report.verdict import verdict_for_run
 
     previous = _previous_result(out / "result.json")
-    verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors)
+    if truth_errors is None and truth is not None:  # the demo: flags against the truth too
+        from ..core.report import truth_errors_for
+
+        truth_errors = truth_errors_for(run_, truth)
+    verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors or None)
     run_.result["summary"].update(verdict.to_summary())
     photos = write_undistorted_photos(run_, out)
     if blend:

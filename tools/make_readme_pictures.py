@@ -2,7 +2,9 @@
 
 Usage: .venv/bin/python tools/make_readme_pictures.py out/demo
 It writes: a rendered calibration photo, its grid-finder preview, a crew sheet, the report's
-floor map, and an overview of calibrated.blend rendered from above (Cycles, no GPU).
+floor map and the residual figure of its first camera (decoded from report.html, where every figure
+is embedded), the report's first screen in headless Chromium (when playwright and chromium are
+installed: tools/setup_env.sh), and an overview of calibrated.blend rendered from above (Cycles, no GPU).
 """
 
 import pathlib
@@ -24,6 +26,43 @@ def _save(name: str, img, width: int) -> None:
     print(IMG / name)
 
 
+def _report_figures(path: pathlib.Path) -> dict:
+    """{alt text: image} of the figures embedded in report.html."""
+    import base64
+    import re
+
+    import numpy as np
+
+    out = {}
+    for src, alt in re.findall(r'<img src="data:image/[a-z]+;base64,([^"]+)" alt="([^"]*)"', path.read_text()):
+        out[alt] = cv2.imdecode(np.frombuffer(base64.b64decode(src), np.uint8), cv2.IMREAD_COLOR)
+    return out
+
+
+def _report_screen(path: pathlib.Path) -> None:
+    """The report's first screen (1400 x 900) in headless Chromium, as docs/img/report.png."""
+    import tempfile
+
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        print("playwright missing: docs/img/report.png not made (bash tools/setup_env.sh)")
+        return
+    args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"]
+    args += ["--disable-background-networking", "--disable-component-update", "--disable-sync"]
+    shot = pathlib.Path(tempfile.mkdtemp()) / "report.png"
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            tempfile.mkdtemp(), executable_path="/usr/bin/chromium", args=args, headless=True
+        )
+        page = ctx.new_page()
+        page.set_viewport_size({"width": 1400, "height": 900})
+        page.goto(path.resolve().as_uri())
+        page.screenshot(path=str(shot))
+        ctx.close()
+    _save("report.png", cv2.imread(str(shot)), 720)
+
+
 def main(demo_dir: str) -> None:
     d = pathlib.Path(demo_dir)
     from domino_grid.core.detect.grid_finder import find_grid, load_image
@@ -37,7 +76,10 @@ def main(demo_dir: str) -> None:
     _save("grid_found.png", draw_detection(photo, find_grid(photo, cam.grid.rows, cam.grid.cols)), 480)
     sheets = sorted((d / "plan" / "crew_sheets").glob("*.png"))
     _save("crew_sheet.png", cv2.imread(str(sheets[min(3, len(sheets) - 1)])), 720)
-    _save("floor_map.png", cv2.imread(str(d / "report_files" / "floor_map.png")), 720)
+    figs = _report_figures(d / "report.html")
+    _save("floor_map.png", figs["floor map"], 720)
+    _save("residuals.png", next(v for k, v in figs.items() if k.startswith("residuals of ")), 720)
+    _report_screen(d / "report.html")
     import bpy
 
     from domino_grid.bridge import render

@@ -91,6 +91,7 @@ __all__ = [
     "RESIDUAL_ARROW_FRACTION",
     "RESIDUAL_MAX_WIDTH_PX",
     "truth_errors",
+    "truth_errors_for",
     "write_report",
 ]
 
@@ -100,6 +101,12 @@ REPORT_FILES_DIR = "report_files"
 #: ``WORST_FEW`` worst of the rest only (``all_figures=True``: every camera).
 FIGURE_LIMIT = 24
 WORST_FEW = 6
+
+
+def truth_errors_for(run, truth) -> dict:
+    """:func:`truth_errors` of a pipeline run against ``truth`` (see write_report's ``truth``)."""
+    cams = _gather_cameras(run.result, run, None)
+    return truth_errors(cams, _accuracy(cams, _gather_truth(truth), {}, run))
 
 
 def truth_errors(cams, acc) -> dict:

@@ -42,4 +42,25 @@ def test_small_demo_recovers_truth(addon, tmp_path, capsys):
     )
     assert {"Back-projected dots", "Footprints"} <= {col.name for col in bpy.data.collections}
     assert "Overlap heatmap" in names
-    assert "world error" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert "world error" in out_text
+    # the report: one file, the verdict first, every figure embedded, labels never overlapping,
+    # one legend entry per kind of mark (data-* attributes written by core.report.html._figure)
+    import re
+
+    from domino_grid.core.report.drawing import boxes_overlap
+
+    html = (out / "report.html").read_text()
+    word = re.sub(r"<[^>]+>", " ", html.split('id="verdict"', 1)[1].split(">", 1)[1]).split()[0]
+    assert word in ("PASS", "CHECK", "FAIL") and result["summary"]["verdict"] == word
+    figs = re.findall(
+        r'<img src="data:image/[^"]+" alt="([^"]*)"[^>]*data-label-boxes="([^"]*)" '
+        r'data-legend="([^"]*)" data-marks="([^"]*)"',
+        html,
+    )
+    assert len(figs) == html.count("<img ") >= 4
+    for alt, boxes, legend, marks in figs:
+        b = [tuple(int(v) for v in x.split(",")) for x in boxes.split(";") if x]
+        assert set(legend.split()) == set(marks.split()), alt
+        assert not any(boxes_overlap(b[i], b[j]) for i in range(len(b)) for j in range(i + 1, len(b))), alt
+    assert (out / "plan" / "crew_sheets.html").is_file()
