@@ -80,6 +80,39 @@ def _throttled_progress():
     return _p
 
 
+def _write_predicted_world_error(site, plan, survey_path, predicted_mm: float | None) -> None:
+    """Put the plan's predicted world error (RMS length at the dots, mm, sigma 0.1 px) into survey.json
+    as the top-level ``predicted_world_error_mm``: ``calibrate``'s default tolerance is 1.5x it."""
+    import json
+    import math
+
+    from ..core.plan.site import write_json_atomic
+
+    with open(survey_path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    if "predicted_world_error_mm" in data or not plan.cameras:
+        return
+    if predicted_mm is None:
+        from ..core.calib.network_solver import NetworkPhoto
+        from ..core.plan.prediction import DEFAULT_SIGMA_PX
+        from ..core.plan.survey_points import predicted_world_std_mm
+
+        photos = [
+            NetworkPhoto(
+                name=c.name,
+                initial_camera=site.camera(c.name).to_camera(),
+                grid=c.grid,
+                step=c.step,
+                focal_length_mm=site.camera(c.name).focal_length_mm,
+            )
+            for c in plan.cameras
+        ]
+        predicted_mm = predicted_world_std_mm(photos, plan.placements, plan.target, DEFAULT_SIGMA_PX)
+    if predicted_mm is not None and math.isfinite(predicted_mm):
+        data["predicted_world_error_mm"] = round(float(predicted_mm), 3)
+        write_json_atomic(survey_path, data)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import InputError
     from ..core.io.plan import write_plan_outputs
@@ -126,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
     written = write_plan_outputs(
         site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage, coverage_maps=not args.no_coverage
     )
+    _write_predicted_world_error(site, plan, written["survey"], rec.world_std_mm[-1] if args.survey_tiles else None)
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
     sys.stdout.write(

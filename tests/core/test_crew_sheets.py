@@ -79,3 +79,21 @@ def test_survey_tiles_are_measured_from_two_named_walls(planned):
     page = html.split(f'id="step-{k}"', 1)[1].split("</section>", 1)[0]
     assert page.count('<td class="box"></td>') == 3 and dist[0][1] in page and "Measured (m)" in page
     assert not re.findall(r'<img src="(?!data:)', html)  # every image embedded
+
+
+def test_plan_writes_the_crew_sheet_document_and_its_predicted_world_error(tmp_path, capsys):
+    """`plan` writes crew_sheets.html and the survey's predicted_world_error_mm (calibrate's default
+    tolerance is 1.5x it)."""
+    import json
+
+    from domino_grid.cli import main
+    from domino_grid.core.plan.site import save_site
+
+    site_path = save_site(grid_site(2, 1, seed=3), tmp_path / "site.json")
+    assert main(["plan", str(site_path), "--out", str(tmp_path / "out"), "--no-coverage"]) == 0
+    survey = json.loads((tmp_path / "out" / "survey.json").read_text())
+    assert 0.0 < survey["predicted_world_error_mm"] < 100.0
+    html = (tmp_path / "out" / "crew_sheets.html").read_text()
+    assert html.count('<section class="sheet"') == len(
+        json.loads((tmp_path / "out" / "plan.json").read_text())["steps"]
+    )
