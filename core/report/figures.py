@@ -28,9 +28,7 @@ from .drawing import (
     _BLACK,
     _DARK,
     _GREY,
-    _LIGHT,
     _SHIFT,
-    _WHITE,
     MAP_WIDTH_PX,
     OI_BLUE,
     OI_ORANGE,
@@ -157,10 +155,12 @@ def residual_figure(cam: _Cam, mag: float, *, sigma_px: float | None = None, pho
     norms = np.hypot(res[:, 0], res[:, 1])
     P = to_canvas(pts)
     clip = 0.2 * math.hypot(pw, ph)
+    clipped = False
     for k in range(len(P)):
         colour = OI_BLUE if used[k] else OI_VERMILLION
         L = norms[k] * mag * s
         tip = P[k] + res[k] * mag * s * (min(1.0, clip / L) if L > 0 else 1.0)
+        clipped = clipped or L > clip
         if used[k]:
             cv2.circle(img, _ip(P[k]), 3 << _SHIFT, _BLACK, 1, cv2.LINE_AA, _SHIFT)
             marks.add("dot")
@@ -211,6 +211,7 @@ def residual_figure(cam: _Cam, mag: float, *, sigma_px: float | None = None, pho
         f"vectors magnified x{_fmt_num(mag)} (the same for every camera). Right: the residual components "
         "against the expected noise, and the residual length against the distance from the principal point "
         "(a trend with radius means the lens model does not fit)."
+        + (" Arrows longer than a fifth of the photo (excluded dots) are shortened to that." if clipped else "")
     )
     return Figure(img, cap, (), legend.kinds, frozenset(marks), photo=bg is not None)
 
@@ -756,4 +757,3 @@ __all__ = [
     "residual_figure",
     "residual_histogram_figure",
 ]
-_unused = (_LIGHT, _WHITE)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from .gather import _Cam, _finite
+from .gather import _Cam, _finite, _hex
 from .html import _e, _n, _table
 from .verdict import Change, Verdict
 
@@ -148,7 +148,3 @@ def section_checks(verdict: Verdict, result: Mapping) -> str:
     if not parts:
         return ""
     return '<h2 id="checks">Check tiles and tile findings</h2>' + "".join(parts)
-
-
-def _hex(bgr) -> str:
-    return f"#{bgr[2]:02x}{bgr[1]:02x}{bgr[0]:02x}"
