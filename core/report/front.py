@@ -98,7 +98,7 @@ def section_lights(verdict: Verdict, cams: Sequence[_Cam]) -> str:
         ],
         rows,
         [False, False, True, True, True, True, False, False],
-    )
+    ).replace('class="wide"', 'class="wide lights"', 1)
     return (
         '<h2 id="lights">Cameras, worst first</h2><p class="note">Sorted worst first: red (no usable calibration), '
         "amber (usable, out of line with the others or the plan), green; then by the floor error in the camera's "

@@ -21,6 +21,7 @@ table{border-collapse:collapse;margin:.8em 0;font-size:.9em;max-width:100%}
 th,td{border:1px solid #ccc;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}
 th{background:#f3f3f3;text-align:left} td.n{text-align:right;font-variant-numeric:tabular-nums}
 table.fit{width:100%;table-layout:fixed}
+table.lights{width:100%} .lights th:nth-child(n+7){width:24%}
 .scroll{max-width:100%;overflow-x:auto}
 .ok{color:#00694f;font-weight:600} .failed{color:#a33b00;font-weight:600}
 .sw{display:inline-block;width:.9em;height:.9em;border-radius:50%;vertical-align:-.1em;margin-right:.35em}
