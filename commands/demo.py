@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         inspect_scene.add_backprojected_dots(scene_, run_)
         inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.cameras if o.status == "ok"}, dp.site)
 
-    write_outputs(
+    verdict = write_outputs(
         run_, out, blend=not args.no_blend, truth=truth_in, site=dp.site, planned=dp.planned_cameras, decorate=decorate
     )
     prog(stages, stages, "done")
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
             f"{scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std {scores['centre_std_rms_mm']:.1f} mm "
             f"(ratio {scores['achieved_over_predicted']:.2f})"
         )
-    print(f"{line}; {time.perf_counter() - t0:.0f} s -> {out}")
+    print(f"{verdict.word} {line}; {time.perf_counter() - t0:.0f} s -> {out}")
     for c in run_.result["cameras"]:
         if c["status"] != "ok":
             stderr(f"  {c['name']}: failed: {c['error']}")
