@@ -243,13 +243,13 @@ def write_report(
     stamp = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     body = "".join(
         [
+            section_verdict(verdict, result, cams),
             f'<h1>{_e(title)}</h1><p class="note">Written {_e(stamp)} by Domino Grid. '
             '<span class="toc">Sections: <a href="#lights">cameras</a> &middot; <a href="#floor-map">floor map</a> '
             '&middot; <a href="#residuals">residuals</a> &middot; <a href="#placements">placements</a> &middot; '
             '<a href="#accuracy">accuracy</a> &middot; appendix: <a href="#summary">solver</a>, '
             '<a href="#cameras">camera parameters</a>, <a href="#failures">what failed</a>, '
             '<a href="#conventions">conventions</a></span></p>',
-            section_verdict(verdict, result, cams),
             section_lights(verdict, cams),
             section_checks(verdict, result),
             section_changes(*changes) if changes is not None else "",

@@ -88,6 +88,7 @@ def test_verdict_follows_the_tolerance(tmp_path, runs):
     for v in (hi, lo):
         html = write_report(tmp_path / v.word, held.result, run=held, verdict=v).read_text()
         assert _first_word(html) == v.word and f"<title>{v.word} - " in html
+        assert re.sub(r"<[^>]+>", " ", html.split("<body>", 1)[1]).split()[0] == v.word  # the page's first word
     # the default without a plan prediction: 5 mm
     assert verdict_for_run(held).tolerance.value_mm == DEFAULT_TOLERANCE_MM
 
