@@ -510,6 +510,7 @@ def floor_map_figure(
             marks.add(kind)
     for seg in walls:
         _polyline(img, frame, seg, (30, 30, 30), 4)
+        labels.reserve_line(*frame.px(seg))  # labels never hide a wall
         marks.add("wall")
     for c in ok:
         d = _floor_dots(c)
