@@ -26,6 +26,18 @@ def _save(name: str, img, width: int) -> None:
     print(IMG / name)
 
 
+def _telling_step(plan_dir: pathlib.Path, n: int) -> int:
+    """A step that shows most of a crew sheet: tiles laid, a photo to take and a tile to survey."""
+    import json
+
+    plan = json.loads((plan_dir / "plan.json").read_text())
+    surveyed = {p["id"] for p in json.loads((plan_dir / "survey.json").read_text())["placements"] if p["surveyed"]}
+    for st in plan["steps"]:
+        if st["cameras"] and any(m["placement"] in surveyed for m in st["moves"]):
+            return min(st["step"], n - 1)
+    return min(3, n - 1)
+
+
 def _report_figures(path: pathlib.Path) -> dict:
     """{alt text: image} of the figures embedded in report.html."""
     import base64
@@ -75,7 +87,7 @@ def main(demo_dir: str) -> None:
     _save("photo.png", photo, 480)
     _save("grid_found.png", draw_detection(photo, find_grid(photo, cam.grid.rows, cam.grid.cols)), 480)
     sheets = sorted((d / "plan" / "crew_sheets").glob("*.png"))
-    _save("crew_sheet.png", cv2.imread(str(sheets[min(3, len(sheets) - 1)])), 720)
+    _save("crew_sheet.png", cv2.imread(str(sheets[_telling_step(d / "plan", len(sheets))])), 720)
     figs = _report_figures(d / "report.html")
     _save("floor_map.png", figs["floor map"], 720)
     _save("residuals.png", next(v for k, v in figs.items() if k.startswith("residuals of ")), 720)

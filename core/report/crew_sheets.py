@@ -539,7 +539,7 @@ def render_crew_sheet(
     fig = crew_map(site, plan, step, footprints, zoom=zoom)
     m = fig.image
     lines = panel_lines(site, plan, step)
-    panel_w = 520
+    panel_w = max([560] + [text_size(t, 0.45, 2 if b else 1)[0] + 30 for t, _, b in lines])
     ov = overview(site, plan, step, _window(site, plan, step, footprints)) if zoom else None
     need_h = 30 + 20 * len(lines) + (ov.shape[0] + 20 if ov is not None else 0)
     H = max(m.shape[0], need_h)
@@ -583,7 +583,7 @@ def panel_lines(site: Site, plan: Plan, step: int) -> list[tuple[str, tuple, boo
             )
     surveys = [by_id[pid] for pid in st.placements if by_id[pid].surveyed and (pid in dict(st.moves) or step == 0)]
     if surveys:
-        out.append((f"{k}) Measure (tape/laser, write it on the HTML sheet's boxes):", _SURVEY_BGR, True))
+        out.append((f"{k}) Measure from the walls (tape/laser, boxes on crew_sheets.html):", _SURVEY_BGR, True))
         k += 1
         for p in surveys:
             dist = survey_distances(p, target, walls)
@@ -596,7 +596,8 @@ def panel_lines(site: Site, plan: Plan, step: int) -> list[tuple[str, tuple, boo
                     )
                 )
             for what, wname, d in dist:
-                out.append((f"  {p.id} {what} to {wname}: planned {d:.3f} m, measured ______", _SURVEY_BGR, False))
+                short = "ref. corner" if what == "reference corner" else "2nd corner"
+                out.append((f"  {p.id} {short} to {wname}: plan {d:.3f} m, measured ______", _SURVEY_BGR, False))
     if st.cameras:
         planned = {c.name: c for c in plan.cameras}
         out.append((f"{k}) Photograph (blue), the whole green grid in view:", _CAM_BGR, True))

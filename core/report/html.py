@@ -21,7 +21,7 @@ table{border-collapse:collapse;margin:.8em 0;font-size:.9em;max-width:100%}
 th,td{border:1px solid #ccc;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}
 th{background:#f3f3f3;text-align:left} td.n{text-align:right;font-variant-numeric:tabular-nums}
 table.fit{width:100%;table-layout:fixed}
-table.lights{width:100%} .lights th:nth-child(n+7){width:24%}
+table.lights{width:100%} .lights th:nth-child(n+7){width:24%} .lights td:nth-child(-n+2){white-space:nowrap}
 .scroll{max-width:100%;overflow-x:auto}
 .ok{color:#00694f;font-weight:600} .failed{color:#a33b00;font-weight:600}
 .sw{display:inline-block;width:.9em;height:.9em;border-radius:50%;vertical-align:-.1em;margin-right:.35em}
@@ -290,6 +290,9 @@ def _section_solver(result: dict, cams: Sequence[_Cam], acc: Sequence[_Accuracy]
             )
         )
     known = {"cameras_ok", "cameras_failed", "rms_px", "time_s", "solver"}
+    # said at the top of the report (the verdict banner, the camera table, the check tiles)
+    known |= {"verdict", "tolerance_mm", "tolerance_source", "verdict_reasons", "actions", "camera_lights"}
+    known |= {"check_error_rms_mm", "check_measurement_rms_mm", "check_tiles"}
     extra = {k: v for k, v in s.items() if k not in known}
     extra.update(dict((network or {}).get("summary") or {}))
     rows += _summary_extras(extra, placements)
