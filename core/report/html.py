@@ -649,5 +649,7 @@ def _section_conventions() -> str:
         "<li>Pixels: (u, v) with u right and v down; (0, 0) is the centre of the top-left pixel.</li>"
         "<li>Lens: Tsai's model, focal length and pixel size in mm, &kappa;<sub>1</sub> in mm<sup>-2</sup> on "
         "the sensor: X<sub>u</sub> = X<sub>d</sub> (1 + &kappa;<sub>1</sub> r<sub>d</sub><sup>2</sup>).</li>"
-        "<li>Standard deviations are 1 sigma. Residuals are observed minus predicted.</li></ul>"
+        "<li>Standard deviations are 1 sigma. Residuals are observed minus predicted.</li>"
+        "<li>This report is one file: mail it as it is. To print or make a PDF: the browser's File &gt; Print "
+        "(A4 or Letter; Save as PDF).</li></ul>"
     )
