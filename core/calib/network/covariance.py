@@ -1,0 +1,263 @@
+"""A-posteriori covariance of the joint solve (Pedersini Eq. 10 / A.5), computed sparsely, and the
+leave-one-out misclosure of every loop of adjoinments (:mod:`core.calib.network_solver`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from ...errors import CalibrationError
+from .data import LoopClosure, NetworkCovariance
+from .gauge import _adjoin_cycles
+from .lm import _colmap
+from .model import _left_jacobian, _Model, _skew
+
+_DENSE_LIMIT = 1500  # reduced systems up to this size are inverted densely
+
+
+def _block_tridiagonal_selected_inverse(S: sp.spmatrix):
+    """Selected inverse of a sparse SPD matrix: every entry of S^-1 inside S's band after a
+    reverse Cuthill-McKee reordering (a block-tridiagonal recursion, O(n b^2)).
+
+    Returns a function ``get(I, J) -> S^-1[I][:, J]`` valid for index pairs within the band.
+    """
+    n = S.shape[0]
+    if n == 0:
+        return lambda I, J: np.zeros((len(I), len(J)))
+    if n <= _DENSE_LIMIT:
+        Z = np.linalg.inv(S.toarray())
+        Z = 0.5 * (Z + Z.T)
+        return lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]
+    S = S.tocsr()
+    perm = reverse_cuthill_mckee(S, symmetric_mode=True)
+    inv_perm = np.empty(n, dtype=int)
+    inv_perm[perm] = np.arange(n)
+    Sp = S[perm][:, perm].tocoo()
+    bw = int(np.max(np.abs(Sp.row - Sp.col))) if Sp.nnz else 0
+    b = max(bw, 1)
+    nb = -(-n // b)
+    npad = nb * b
+    Dg = np.zeros((nb, b, b))
+    Of = np.zeros((max(nb - 1, 1), b, b))
+    r, c, v = Sp.row, Sp.col, Sp.data
+    br, bc = r // b, c // b
+    m = br == bc
+    np.add.at(Dg, (br[m], r[m] % b, c[m] % b), v[m])
+    m = bc == br + 1
+    np.add.at(Of, (br[m], r[m] % b, c[m] % b), v[m])
+    for k in range(n, npad):  # padding: decoupled unit diagonal
+        Dg[k // b, k % b, k % b] = 1.0
+    Sinv = np.zeros((nb, b, b))
+    for k in range(nb):
+        Sk = Dg[k] if k == 0 else Dg[k] - Of[k - 1].T @ (Sinv[k - 1] @ Of[k - 1])
+        Sinv[k] = np.linalg.inv(0.5 * (Sk + Sk.T))
+    Zd = np.zeros((nb, b, b))
+    Zo = np.zeros((max(nb - 1, 1), b, b))
+    Zd[nb - 1] = Sinv[nb - 1]
+    for k in range(nb - 2, -1, -1):
+        X = Sinv[k] @ Of[k]
+        Zo[k] = -X @ Zd[k + 1]
+        Zd[k] = Sinv[k] + X @ Zd[k + 1] @ X.T
+        Zd[k] = 0.5 * (Zd[k] + Zd[k].T)
+
+    def get(I, J):
+        I = inv_perm[np.asarray(I, dtype=int)]
+        J = inv_perm[np.asarray(J, dtype=int)]
+        II, JJ = np.meshgrid(I, J, indexing="ij")
+        bi, bj = II // b, JJ // b
+        oi, oj = II % b, JJ % b
+        out = np.full(II.shape, np.nan)
+        m0 = bi == bj
+        out[m0] = Zd[bi[m0], oi[m0], oj[m0]]
+        m1 = bj == bi + 1
+        out[m1] = Zo[bi[m1], oi[m1], oj[m1]]
+        m2 = bi == bj + 1
+        out[m2] = Zo[bj[m2], oj[m2], oi[m2]]
+        if np.any(np.isnan(out)):
+            raise CalibrationError("internal: requested covariance entry outside the band")
+        return out
+
+    return get
+
+
+def _centre_jacobian(R: np.ndarray, t: np.ndarray, w: np.ndarray, R0: np.ndarray) -> np.ndarray:
+    """d(camera centre)/d(w, t) (3, 6) for R = exp([w]x) R0, c = -R^T t."""
+    # c = -R0^T exp(-w) t ;  d exp(-w) t / dw = [exp(-w) t]x J_l(-w)
+    e = (R @ R0.T).T @ t  # exp(-w) t
+    dw = -R0.T @ _skew(e[None])[0] @ _left_jacobian(-w[None])[0]
+    return np.hstack([dw, -R.T])
+
+
+def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
+    """Sparse a-posteriori covariance (Pedersini Eq. A.5) from the whitened Jacobian at x.
+
+    Returns (NetworkCovariance, getZ) where getZ(i_placement, j_placement) returns the 6x6
+    (full placement parameter) cross-covariance, zeros where fixed.
+    """
+    cm = _colmap(free)
+    J = model.jacobian(x, cm).tocsc()
+    N = (J.T @ J).tocsc()
+    nfree = N.shape[0]
+    # which free params are camera-side (groups + poses) vs placement-side
+    full_idx = np.flatnonzero(free)
+    is_cam = full_idx < model.off_l
+    cam_f = np.flatnonzero(is_cam)
+    pl_f = np.flatnonzero(~is_cam)
+    # camera blocks: per group, its params and its photos' poses
+    blocks = []
+    for g in range(model.G):
+        cols = [cm[g * 4 + k] for k in range(4) if cm[g * 4 + k] >= 0]
+        for j in np.flatnonzero(model.photo_group == g):
+            cols += [cm[model.off_p + 6 * j + k] for k in range(6) if cm[model.off_p + 6 * j + k] >= 0]
+        blocks.append(np.array(cols, dtype=int))
+    Ncc = N[cam_f][:, cam_f].tocsc()
+    Ncl = N[cam_f][:, pl_f].tocsc()
+    Nll = N[pl_f][:, pl_f].tocsc()
+    pos_in_cam = np.full(nfree, -1, dtype=int)
+    pos_in_cam[cam_f] = np.arange(cam_f.size)
+    Ainv_blocks = []
+    rr, cc, vv = [], [], []
+    for blk in blocks:
+        loc = pos_in_cam[blk]
+        if loc.size == 0:
+            Ainv_blocks.append(np.zeros((0, 0)))
+            continue
+        A = Ncc[loc][:, loc].toarray()
+        try:
+            Ai = np.linalg.inv(A)
+        except np.linalg.LinAlgError:
+            raise CalibrationError(
+                "a camera's parameters are not determined by its dots (too few or degenerate)"
+            ) from None
+        Ainv_blocks.append(Ai)
+        ii, jj = np.meshgrid(loc, loc, indexing="ij")
+        rr.append(ii.ravel()), cc.append(jj.ravel()), vv.append(Ai.ravel())
+    Ainv = (
+        sp.csc_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=(cam_f.size, cam_f.size))
+        if rr
+        else sp.csc_matrix((0, 0))
+    )
+    X = (Ainv @ Ncl).tocsc()  # A^-1 B
+    S = (Nll - Ncl.T @ X).tocsc()
+    S = 0.5 * (S + S.T)
+    getZ = _block_tridiagonal_selected_inverse(S)
+    pos_in_pl = np.full(nfree, -1, dtype=int)
+    pos_in_pl[pl_f] = np.arange(pl_f.size)
+
+    M, P = model.M, model.P
+    pose_cov = np.zeros((M, 6, 6))
+    intr_cov = np.zeros((M, 4, 4))
+    cam_cov = np.zeros((M, 10, 10))
+    cen_cov = np.zeros((M, 3, 3))
+    grp, pose, _ = model._unpack(x)
+    R = model.rotations(x)
+    Xr = X.tocsr()
+    for g, blk in enumerate(blocks):
+        loc = pos_in_cam[blk]
+        if loc.size == 0:
+            continue
+        Xa = Xr[loc]
+        cols = np.unique(Xa.indices)
+        Ca = Ainv_blocks[g].copy()
+        if cols.size:
+            Xd = Xa[:, cols].toarray()
+            Z = getZ(cols, cols)
+            Ca += Xd @ Z @ Xd.T
+        # unpack into intrinsics / poses
+        gi = [k for k in range(4) if cm[g * 4 + k] >= 0]
+        ng = len(gi)
+        ci = np.zeros((4, 4))
+        ci[np.ix_(gi, gi)] = Ca[:ng, :ng]
+        for n_ph, j in enumerate([j for j in np.flatnonzero(model.photo_group == g) if model.photo_seen[j]]):
+            s0 = ng + 6 * n_ph
+            pc6 = Ca[s0 : s0 + 6, s0 : s0 + 6]
+            pose_cov[j] = pc6
+            intr_cov[j] = ci
+            # full camera block [w, t | f, k1, cx, cy] with cross terms, w -> left perturbation
+            sel = np.r_[s0 : s0 + 6, 0:ng]
+            full = np.zeros((10, 10))
+            where = np.r_[0:6, [6 + k for k in gi]]
+            full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
+            T = np.eye(10)
+            T[:3, :3] = _left_jacobian(pose[j, :3][None])[0]
+            cam_cov[j] = T @ full @ T.T
+            A3 = _centre_jacobian(R[j], pose[j, 3:], pose[j, :3], model.R0[j])
+            cen_cov[j] = A3 @ pc6 @ A3.T
+    pl_cov = np.zeros((P, 3, 3))
+
+    def pl_full_idx(i):
+        return np.array([cm[model.off_l + 6 * i + k] for k in range(6)])
+
+    for i in range(P):
+        fi = pl_full_idx(i)[:3]
+        ok = fi >= 0
+        if ok.any():
+            loc = pos_in_pl[fi[ok]]
+            Z = getZ(loc, loc)
+            blk = np.zeros((3, 3))
+            blk[np.ix_(ok, ok)] = Z
+            pl_cov[i] = blk
+
+    def cross(i, j):
+        fi, fj = pl_full_idx(i), pl_full_idx(j)
+        oi, oj = fi >= 0, fj >= 0
+        out = np.zeros((6, 6))
+        if oi.any() and oj.any():
+            out[np.ix_(oi, oj)] = getZ(pos_in_pl[fi[oi]], pos_in_pl[fj[oj]])
+        return out
+
+    cov = NetworkCovariance(
+        photo_names=model.obs.photo_names,
+        placement_ids=tuple(p.id for p in model.placements),
+        sigma_px=model.sigma,
+        camera_centre_cov_m2=cen_cov,
+        camera_centre_std_m=np.sqrt(np.maximum(np.diagonal(cen_cov, axis1=1, axis2=2), 0.0)),
+        pose_cov=pose_cov,
+        intrinsics_cov=intr_cov,
+        f_std_mm=np.sqrt(np.maximum(intr_cov[:, 0, 0], 0.0)),
+        kappa1_std_per_mm2=np.sqrt(np.maximum(intr_cov[:, 1, 1], 0.0)),
+        placement_cov=pl_cov,
+        placement_std_m=np.sqrt(np.maximum(np.diagonal(pl_cov, axis1=1, axis2=2)[:, :2], 0.0)),
+        placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))),
+        camera_cov=cam_cov,
+    )
+    return cov, cross
+
+
+def _loop_closures(model: _Model, x: np.ndarray, cross) -> tuple[LoopClosure, ...]:
+    cyc = _adjoin_cycles(model.placements)
+    if not cyc:
+        return ()
+    r_pr = model._prior_res(x)
+    cm = np.arange(model.n_full)
+    J = model.jacobian(x, cm).tocsr()[2 * model.K :]
+    out = []
+    for e, i, j, length in cyc:
+        r = r_pr[3 * e : 3 * e + 3]
+        Je = J[3 * e : 3 * e + 3].toarray()
+        ci = model.off_l + 6 * i + np.arange(6)
+        cj = model.off_l + 6 * j + np.arange(6)
+        Jij = np.hstack([Je[:, ci], Je[:, cj]])
+        C = np.block([[cross(i, i), cross(i, j)], [cross(j, i), cross(j, j)]])
+        H = Jij @ C @ Jij.T
+        try:
+            Minv = np.linalg.inv(np.eye(3) - H)
+        except np.linalg.LinAlgError:
+            continue
+        loo = Minv @ r
+        sd = np.sqrt(np.maximum(np.diag(Minv), 0.0))
+        s_xy, s_yaw = model.e_sxy[e], model.e_syaw[e]
+        gap = loo[:2] * s_xy * 1000.0
+        out.append(
+            LoopClosure(
+                placement=model.placements[i].id,
+                adjoins=model.placements[j].id,
+                n_adjoinments=int(length),
+                gap_mm=(float(gap[0]), float(gap[1])),
+                gap_yaw_deg=float(np.degrees(loo[2] * s_yaw)),
+                gap_std_mm=(float(sd[0] * s_xy * 1000), float(sd[1] * s_xy * 1000)),
+                per_adjoinment_mm=float(np.hypot(*gap) / length),
+            )
+        )
+    return tuple(out)

@@ -1,0 +1,517 @@
+"""What the joint solve optimises: parameter layout, residuals, priors and the analytic sparse Jacobian.
+
+The model and its parameters are described in :mod:`core.calib.network_solver`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from ...geometry.camera_model import TsaiCamera
+from ...target import Placement, yaw_matrix
+from ..observations import Observations
+from .data import NetworkOptions, NetworkProblem
+
+_GROUP_SIZE = 4  # f_mm, kappa1_per_mm2, cx_px, cy_px
+_POSE_SIZE = 6  # w (3, rad), t (3, m)
+_PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
+_NEWTON_ITERS = 25
+
+
+# ============================================================================ small maths
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 3) cross-product matrices."""
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """(N, 3) rotation vectors -> (N, 3, 3) matrices."""
+    th = np.linalg.norm(w, axis=1)
+    W = _skew(w)
+    W2 = W @ W
+    small = th < 1e-5
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(ths) / ths)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * W2
+
+
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 3) left Jacobians of SO(3): exp(w + d) ~ exp(J_l(w) d) exp(w)."""
+    th = np.linalg.norm(w, axis=1)
+    W = _skew(w)
+    W2 = W @ W
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    c = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) + b[:, None, None] * W + c[:, None, None] * W2
+
+
+def _distort(xu: np.ndarray, yu: np.ndarray, k: np.ndarray):
+    """Tsai's X_u = X_d (1 + k r_d^2) inverted per element (Newton on r_d). NaN past a fold."""
+    ru = np.hypot(xu, yu)
+    rd = ru.copy()
+    for _ in range(_NEWTON_ITERS):
+        f = rd + k * rd**3 - ru
+        df = 1.0 + 3.0 * k * rd**2
+        step = f / df
+        rd = rd - step
+        if np.all(np.abs(step) <= 1e-14 * (1.0 + rd)):
+            break
+    bad = (1.0 + 3.0 * k * rd**2 <= 0) | (rd < 0) | ~np.isfinite(rd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(ru > 0, rd / np.where(ru > 0, ru, 1.0), 1.0)
+    s = np.where(bad, np.nan, s)
+    return xu * s, yu * s, (rd * rd)
+
+
+# ============================================================================ the model
+class _Model:
+    """Parameter layout, residuals and analytic sparse Jacobian of one network problem.
+
+    Full parameter vector: [groups (G x 4: f, kappa1, cx, cy)] [photos (M x 6: w, t)]
+    [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]; ``free`` selects the estimated ones.
+    """
+
+    def __init__(
+        self,
+        problem: NetworkProblem,
+        obs: Observations,
+        placements: Sequence[Placement],
+        options: NetworkOptions,
+        sigma_px: float,
+        anchors: Sequence[int],
+    ):
+        self.problem = problem
+        self.obs = obs
+        self.placements = tuple(placements)
+        self.options = options
+        self.sigma = float(sigma_px)
+        #: per-observation noise scale (1 = the global sigma); set by the per-photo noise stage
+        self.noise_scale = np.ones(len(obs.photo_idx))
+        photos = problem.photos
+        M, P = len(photos), len(self.placements)
+        self.M, self.P = M, P
+        # physical cameras
+        cam_ids = [ph.camera_id or ph.name for ph in photos]
+        self.group_names = list(dict.fromkeys(cam_ids))
+        self.G = len(self.group_names)
+        self.photo_group = np.array([self.group_names.index(c) for c in cam_ids], dtype=int)
+        self.R0 = np.array([ph.initial_camera.R_cam_world for ph in photos]).reshape(M, 3, 3)
+        self.sx = np.array([ph.initial_camera.sx for ph in photos])
+        self.pix = np.array([ph.initial_camera.pixel_size_mm for ph in photos]).reshape(M, 2)
+        self.fit_pp = np.zeros(self.G, dtype=bool)
+        self.f_nom = np.full(self.G, np.nan)
+        for j, ph in enumerate(photos):
+            g = self.photo_group[j]
+            self.fit_pp[g] |= bool(ph.fit_principal_point)
+            if ph.focal_length_mm is not None and np.isnan(self.f_nom[g]):
+                self.f_nom[g] = float(ph.focal_length_mm)
+        self.pp0 = np.zeros((self.G, 2))
+        for g in range(self.G):
+            self.pp0[g] = np.mean(
+                [photos[j].initial_camera.principal_point_px for j in np.flatnonzero(self.photo_group == g)], axis=0
+            )
+        # the prior is about the nominal principal point, not a per-view estimate of it (a single
+        # planar view determines it poorly: centring the prior there would make it no prior)
+        self.pp_prior = self.pp0.copy()
+        for g in range(self.G):
+            nominal = [
+                photos[j].principal_point_prior_px
+                for j in np.flatnonzero(self.photo_group == g)
+                if photos[j].principal_point_prior_px is not None
+            ]
+            if nominal:
+                self.pp_prior[g] = np.mean(np.asarray(nominal, dtype=float), axis=0)
+        self.n_full = self.G * _GROUP_SIZE + M * _POSE_SIZE + P * _PL_SIZE
+        self.off_p = self.G * _GROUP_SIZE
+        self.off_l = self.off_p + M * _POSE_SIZE
+        # observations
+        self.oj = obs.photo_idx
+        self.og = self.photo_group[self.oj]
+        self.oi = obs.placement_idx
+        self.q = obs.local_xyz_m
+        self.uv = obs.uv_px
+        self.K = obs.n
+        self.cnom = np.array([p.corner_m for p in self.placements], dtype=float).reshape(P, 2)
+        self.ynom = np.radians([p.yaw_deg for p in self.placements]).reshape(P)
+        # free mask
+        free = np.zeros(self.n_full, dtype=bool)
+        for g in range(self.G):
+            free[g * _GROUP_SIZE : g * _GROUP_SIZE + 2] = True
+            if self.fit_pp[g]:
+                free[g * _GROUP_SIZE + 2 : g * _GROUP_SIZE + 4] = True
+        free[self.off_p : self.off_l] = True
+        seen = np.bincount(self.oj, minlength=M) > 0 if self.K else np.zeros(M, dtype=bool)
+        for j in np.flatnonzero(~seen):  # an excluded photo: nothing to fit
+            free[self.off_p + 6 * j : self.off_p + 6 * j + 6] = False
+        for g in range(self.G):
+            if not seen[self.photo_group == g].any():
+                free[g * _GROUP_SIZE : (g + 1) * _GROUP_SIZE] = False
+        self.photo_seen = seen
+        self.anchors = sorted(set(int(a) for a in anchors))
+        nh = 6 if options.fit_height_tilt else 3
+        for i in range(P):
+            if i not in self.anchors:
+                free[self.off_l + i * _PL_SIZE : self.off_l + i * _PL_SIZE + nh] = True
+        self.free_self = free
+        self._build_priors()
+
+    # ----------------------------------------------------------------------------- x0
+    def initial_x(self) -> np.ndarray:
+        x = np.zeros(self.n_full)
+        for g in range(self.G):
+            js = np.flatnonzero(self.photo_group == g)
+            cams = [self.problem.photos[j].initial_camera for j in js]
+            x[g * 4 + 0] = np.mean([c.f_mm for c in cams])
+            x[g * 4 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
+            x[g * 4 + 2 : g * 4 + 4] = self.pp0[g]
+        for j, ph in enumerate(self.problem.photos):
+            x[self.off_p + 6 * j + 3 : self.off_p + 6 * j + 6] = ph.initial_camera.t_cam_world_m
+        if self.problem.initial_placements:
+            start = {p.id: p for p in self.problem.initial_placements}
+            for i, p in enumerate(self.placements):
+                q = start.get(p.id)
+                if q is not None and i not in self.anchors:
+                    x[self.off_l + 6 * i : self.off_l + 6 * i + 2] = np.subtract(q.corner_m, self.cnom[i])
+                    x[self.off_l + 6 * i + 2] = np.radians(q.yaw_deg) - self.ynom[i]
+        return x
+
+    # ----------------------------------------------------------------------------- priors
+    def _build_priors(self) -> None:
+        o = self.options
+        pls = self.placements
+        idx = {p.id: i for i, p in enumerate(pls)}
+        pitch = np.array([self.problem.target.pitch_length_m, self.problem.target.pitch_width_m])
+        ep, eq, dn, yc, sxy, syaw = [], [], [], [], [], []
+        for i, p in enumerate(pls):
+            for a in p.adjoins:
+                if a not in idx:
+                    continue
+                j = idx[a]
+                if p.surveyed:
+                    sm, sy = o.default_sigma_adjoin_m, o.default_sigma_adjoin_yaw_deg
+                else:
+                    sm = p.sigma_m if p.sigma_m is not None else o.default_sigma_adjoin_m
+                    sy = p.sigma_yaw_deg if p.sigma_yaw_deg is not None else o.default_sigma_adjoin_yaw_deg
+                d = self.cnom[i] - self.cnom[j]
+                yaw_rel = self.ynom[i] - self.ynom[j]
+                ycst = 0.0
+                if p.surveyed or pls[j].surveyed:
+                    rel = yaw_matrix(-pls[j].yaw_deg) @ d
+                    rel = np.round(rel / pitch) * pitch
+                    d = yaw_matrix(pls[j].yaw_deg) @ rel
+                    snapped = np.round(yaw_rel / (np.pi / 2)) * (np.pi / 2)
+                    ycst = yaw_rel - snapped
+                ep.append(i), eq.append(j), dn.append(d), yc.append(ycst)
+                sxy.append(sm), syaw.append(np.radians(sy))
+        self.e_p = np.array(ep, dtype=int)
+        self.e_q = np.array(eq, dtype=int)
+        self.e_d = np.array(dn, dtype=float).reshape(-1, 2)
+        self.e_yc = np.array(yc, dtype=float)
+        self.e_sxy = np.array(sxy, dtype=float)
+        self.e_syaw = np.array(syaw, dtype=float)
+        si, ss, ssy = [], [], []
+        for i, p in enumerate(pls):
+            if p.surveyed:
+                si.append(i)
+                ss.append(p.sigma_m if p.sigma_m is not None else o.default_sigma_survey_m)
+                ssy.append(
+                    np.radians(p.sigma_yaw_deg if p.sigma_yaw_deg is not None else o.default_sigma_survey_yaw_deg)
+                )
+        self.s_i = np.array(si, dtype=int)
+        self.s_sxy = np.array(ss, dtype=float)
+        self.s_syaw = np.array(ssy, dtype=float)
+        self.lens_g = np.flatnonzero(np.isfinite(self.f_nom)) if o.sigma_focal_rel else np.zeros(0, dtype=int)
+        self.lens_sig = (o.sigma_focal_rel or 1.0) * self.f_nom[self.lens_g]
+        self.pp_g = np.flatnonzero(self.fit_pp)
+        self.h_i = (
+            np.array([i for i in range(self.P) if i not in self.anchors], dtype=int)
+            if o.fit_height_tilt
+            else np.zeros(0, dtype=int)
+        )
+        self.n_prior = 3 * len(self.e_p) + 3 * len(self.s_i) + len(self.lens_g) + 2 * len(self.pp_g) + 3 * len(self.h_i)
+        self.m = 2 * self.K + self.n_prior
+
+    # ----------------------------------------------------------------------------- evaluation
+    def _unpack(self, x):
+        grp = x[: self.off_p].reshape(self.G, 4)
+        pose = x[self.off_p : self.off_l].reshape(self.M, 6)
+        pl = x[self.off_l :].reshape(self.P, 6)
+        return grp, pose, pl
+
+    def world_points(self, x) -> np.ndarray:
+        """(K, 3) world positions of all observed dots at parameters x."""
+        _, _, pl = self._unpack(x)
+        Pw = self.q.copy()
+        has = self.oi >= 0
+        i = self.oi[has]
+        th = self.ynom[i] + pl[i, 2]
+        c, s = np.cos(th), np.sin(th)
+        qx, qy = self.q[has, 0], self.q[has, 1]
+        rx, ry = c * qx - s * qy, s * qx + c * qy
+        Pw[has, 0] = self.cnom[i, 0] + pl[i, 0] + rx
+        Pw[has, 1] = self.cnom[i, 1] + pl[i, 1] + ry
+        Pw[has, 2] = pl[i, 3] + pl[i, 4] * rx + pl[i, 5] * ry
+        return Pw
+
+    def rotations(self, x) -> np.ndarray:
+        _, pose, _ = self._unpack(x)
+        return _rodrigues(pose[:, :3]) @ self.R0
+
+    def predict_px(self, x) -> np.ndarray:
+        """(K, 2) predicted pixels."""
+        return self._eval(x, False)[0]
+
+    def _eval(self, x, want_jac: bool, colmap=None):
+        grp, pose, pl = self._unpack(x)
+        R = _rodrigues(pose[:, :3]) @ self.R0
+        oj, og, oi = self.oj, self.og, self.oi
+        Pw = self.world_points(x)
+        Rk = R[oj]
+        y = np.einsum("kab,kb->ka", Rk, Pw)
+        pc = y + pose[oj, 3:]
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            X, Y = pc[:, 0] / z, pc[:, 1] / z
+        X = np.where(z > 0, X, np.nan)
+        f = grp[og, 0]
+        k = grp[og, 1]
+        xu, yu = f * X, f * Y
+        xd, yd, rd2 = _distort(xu, yu, k)
+        Sx = self.sx[oj] / self.pix[oj, 0]
+        Sy = 1.0 / self.pix[oj, 1]
+        u = Sx * xd + grp[og, 2]
+        v = Sy * yd + grp[og, 3]
+        pred = np.column_stack([u, v])
+        if not want_jac:
+            return pred, None
+        sig = self.sigma * self.noise_scale
+        K = self.K
+        # d(xd, yd)/d(xu, yu) = A^-1, A = a I + 2 k xd xd^T
+        a = 1.0 + k * rd2
+        den = a + 2.0 * k * rd2
+        Ai = np.empty((K, 2, 2))
+        Ai[:, 0, 0] = (1.0 - 2.0 * k * xd * xd / den) / a
+        Ai[:, 1, 1] = (1.0 - 2.0 * k * yd * yd / den) / a
+        Ai[:, 0, 1] = Ai[:, 1, 0] = (-2.0 * k * xd * yd / den) / a
+        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig[:, None, None]  # d(u,v)/d(xu,yu) / sigma
+        # intrinsics
+        d_f = np.einsum("kab,kb->ka", D, np.column_stack([X, Y]))
+        xdv = np.column_stack([xd, yd]) * rd2[:, None]
+        d_k = -np.einsum("kab,kb->ka", D, xdv)
+        # d(xu,yu)/d pc
+        Dp = np.zeros((K, 2, 3))
+        fz = f / z
+        Dp[:, 0, 0] = fz
+        Dp[:, 1, 1] = fz
+        Dp[:, 0, 2] = -fz * X
+        Dp[:, 1, 2] = -fz * Y
+        Dpc = D @ Dp  # (K, 2, 3)
+        Jl = _left_jacobian(pose[:, :3])[oj]
+        d_w = -Dpc @ _skew(y) @ Jl
+        d_t = Dpc
+        # placements
+        has = oi >= 0
+        i = oi[has]
+        th = self.ynom[i] + pl[i, 2]
+        c, s = np.cos(th), np.sin(th)
+        qx, qy = self.q[has, 0], self.q[has, 1]
+        rx, ry = c * qx - s * qy, s * qx + c * qy
+        dP = np.zeros((int(has.sum()), 3, 6))
+        dP[:, 0, 0] = 1.0
+        dP[:, 1, 1] = 1.0
+        dP[:, 0, 2] = -ry
+        dP[:, 1, 2] = rx
+        dP[:, 2, 2] = pl[i, 4] * (-ry) + pl[i, 5] * rx
+        dP[:, 2, 3] = 1.0
+        dP[:, 2, 4] = rx
+        dP[:, 2, 5] = ry
+        d_l = Dpc[has] @ Rk[has] @ dP  # (Kp, 2, 6)
+
+        rows2 = np.arange(2 * K).reshape(K, 2)
+        rr, cc, vv = [], [], []
+
+        def add(rows_k2, cols_kn, vals_k2n):
+            nb = cols_kn.shape[1]
+            rr.append(np.repeat(rows_k2[:, :, None], nb, axis=2).ravel())
+            cc.append(np.repeat(cols_kn[:, None, :], 2, axis=1).ravel())
+            vv.append(vals_k2n.ravel())
+
+        gcol = og[:, None] * 4 + np.arange(4)[None, :]
+        gval = np.zeros((K, 2, 4))
+        gval[:, :, 0] = d_f
+        gval[:, :, 1] = d_k
+        gval[:, 0, 2] = 1.0 / sig
+        gval[:, 1, 3] = 1.0 / sig
+        add(rows2, gcol, gval)
+        pcol = self.off_p + oj[:, None] * 6 + np.arange(6)[None, :]
+        add(rows2, pcol, np.concatenate([d_w, d_t], axis=2))
+        lcol = self.off_l + i[:, None] * 6 + np.arange(6)[None, :]
+        add(rows2[has], lcol, d_l)
+        pr, pcc, pv = self._prior_jac(x)
+        rr.append(pr + 2 * K), cc.append(pcc), vv.append(pv)
+        r = np.concatenate(rr)
+        cidx = np.concatenate(cc)
+        val = np.concatenate(vv)
+        if colmap is None:
+            colmap = np.arange(self.n_full)
+        cm = colmap[cidx]
+        keep = cm >= 0
+        n_cols = int(colmap.max()) + 1 if colmap.size else 0
+        J = sp.csr_matrix((val[keep], (r[keep], cm[keep])), shape=(self.m, n_cols))
+        return pred, J
+
+    def residuals(self, x) -> np.ndarray:
+        pred = self._eval(x, False)[0]
+        rep = ((pred - self.uv) / (self.sigma * self.noise_scale)[:, None]).ravel()
+        return np.concatenate([rep, self._prior_res(x)])
+
+    def jacobian(self, x, colmap=None) -> sp.csr_matrix:
+        return self._eval(x, True, colmap)[1]
+
+    # ----------------------------------------------------------------------------- priors
+    def _prior_res(self, x) -> np.ndarray:
+        grp, _, pl = self._unpack(x)
+        out = []
+        if len(self.e_p):
+            p, q = self.e_p, self.e_q
+            dc = (self.cnom[p] + pl[p, :2]) - (self.cnom[q] + pl[q, :2])
+            a = -pl[q, 2]
+            c, s = np.cos(a), np.sin(a)
+            rxy = np.column_stack([c * dc[:, 0] - s * dc[:, 1], s * dc[:, 0] + c * dc[:, 1]]) - self.e_d
+            ryaw = pl[p, 2] - pl[q, 2] + self.e_yc
+            out.append(np.column_stack([rxy / self.e_sxy[:, None], ryaw / self.e_syaw]).ravel())
+        if len(self.s_i):
+            i = self.s_i
+            out.append(np.column_stack([pl[i, :2] / self.s_sxy[:, None], pl[i, 2] / self.s_syaw]).ravel())
+        if len(self.lens_g):
+            out.append((grp[self.lens_g, 0] - self.f_nom[self.lens_g]) / self.lens_sig)
+        if len(self.pp_g):
+            out.append(
+                ((grp[self.pp_g, 2:4] - self.pp_prior[self.pp_g]) / self.options.sigma_principal_point_px).ravel()
+            )
+        if len(self.h_i):
+            o = self.options
+            sig = np.array([o.sigma_height_m, np.radians(o.sigma_tilt_deg), np.radians(o.sigma_tilt_deg)])
+            out.append((pl[self.h_i, 3:6] / sig).ravel())
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def _prior_jac(self, x):
+        grp, _, pl = self._unpack(x)
+        rr, cc, vv = [], [], []
+        row = 0
+        L = self.off_l
+        if len(self.e_p):
+            p, q = self.e_p, self.e_q
+            E = len(p)
+            dc = (self.cnom[p] + pl[p, :2]) - (self.cnom[q] + pl[q, :2])
+            a = -pl[q, 2]
+            c, s = np.cos(a), np.sin(a)
+            base = row + 3 * np.arange(E)
+            sx, sy = self.e_sxy, self.e_syaw
+            # r_x = (c dx - s dy)/sx ; r_y = (s dx + c dy)/sx ; d/dpl[q,2] = -d/da
+            ents = [
+                (0, p, 0, c / sx),
+                (0, p, 1, -s / sx),
+                (1, p, 0, s / sx),
+                (1, p, 1, c / sx),
+                (0, q, 0, -c / sx),
+                (0, q, 1, s / sx),
+                (1, q, 0, -s / sx),
+                (1, q, 1, -c / sx),
+                (0, q, 2, -(-s * dc[:, 0] - c * dc[:, 1]) / sx),
+                (1, q, 2, -(c * dc[:, 0] - s * dc[:, 1]) / sx),
+                (2, p, 2, 1.0 / sy),
+                (2, q, 2, -1.0 / sy),
+            ]
+            for dr, who, k, val in ents:
+                rr.append(base + dr)
+                cc.append(L + who * 6 + k)
+                vv.append(np.broadcast_to(val, (E,)).astype(float))
+            row += 3 * E
+        if len(self.s_i):
+            i = self.s_i
+            S = len(i)
+            base = row + 3 * np.arange(S)
+            for k, sig in ((0, self.s_sxy), (1, self.s_sxy), (2, self.s_syaw)):
+                rr.append(base + k), cc.append(L + i * 6 + k), vv.append(1.0 / sig)
+            row += 3 * S
+        if len(self.lens_g):
+            g = self.lens_g
+            rr.append(row + np.arange(len(g))), cc.append(g * 4), vv.append(1.0 / self.lens_sig)
+            row += len(g)
+        if len(self.pp_g):
+            g = self.pp_g
+            base = row + 2 * np.arange(len(g))
+            for k in (0, 1):
+                rr.append(base + k), cc.append(g * 4 + 2 + k)
+                vv.append(np.full(len(g), 1.0 / self.options.sigma_principal_point_px))
+            row += 2 * len(g)
+        if len(self.h_i):
+            o = self.options
+            sig = np.array([o.sigma_height_m, np.radians(o.sigma_tilt_deg), np.radians(o.sigma_tilt_deg)])
+            i = self.h_i
+            base = row + 3 * np.arange(len(i))
+            for k in range(3):
+                rr.append(base + k), cc.append(L + i * 6 + 3 + k), vv.append(np.full(len(i), 1.0 / sig[k]))
+            row += 3 * len(i)
+        if not rr:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0)
+        return np.concatenate(rr).astype(int), np.concatenate(cc).astype(int), np.concatenate(vv)
+
+    # ----------------------------------------------------------------------------- outputs
+    def cameras(self, x) -> list[TsaiCamera]:
+        grp, pose, _ = self._unpack(x)
+        R = self.rotations(x)
+        out = []
+        for j, ph in enumerate(self.problem.photos):
+            g = self.photo_group[j]
+            out.append(
+                ph.initial_camera.replace(
+                    f_mm=grp[g, 0],
+                    kappa1_per_mm2=grp[g, 1],
+                    principal_point_px=(grp[g, 2], grp[g, 3]),
+                    R_cam_world=R[j],
+                    t_cam_world_m=pose[j, 3:],
+                )
+            )
+        return out
+
+    def refined_placements(self, x) -> list[Placement]:
+        _, _, pl = self._unpack(x)
+        out = []
+        for i, p in enumerate(self.placements):
+            out.append(
+                Placement(
+                    id=p.id,
+                    kind=p.kind,
+                    corner_m=tuple(self.cnom[i] + pl[i, :2]),
+                    yaw_deg=float(np.degrees(self.ynom[i] + pl[i, 2])),
+                    steps=p.steps,
+                    adjoins=p.adjoins,
+                    surveyed=p.surveyed,
+                    sigma_m=p.sigma_m,
+                    sigma_yaw_deg=p.sigma_yaw_deg,
+                )
+            )
+        return out
+
+
+def _transfer_x(old: _Model, x_old: np.ndarray, new: _Model, x_pl: dict) -> np.ndarray:
+    """Carry parameters over to a rebuilt model (same photos; placements possibly split)."""
+    x = np.zeros(new.n_full)
+    x[: new.off_l] = x_old[: old.off_l]
+    for i in range(new.P):
+        v = x_pl.get(i)
+        if v is not None:
+            x[new.off_l + 6 * i : new.off_l + 6 * i + 6] = v
+    return x
