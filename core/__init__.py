@@ -42,7 +42,6 @@ MOVED_MODULES: dict[str, str] = {
     "network_solver": "calib.network_solver",
     "joint": "calib.joint",
     "uncertainty": "calib.uncertainty",
-    "graph": "calib.graph",
     "site": "plan.site",
     "layout": "plan.layout",
     "coverage": "plan.coverage",

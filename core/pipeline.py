@@ -16,7 +16,7 @@ from . import progress as progress_mod
 from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
 from .errors import DominoError, InputError
-from .geometry.camera_model import TsaiCamera
+from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
 
@@ -164,19 +164,8 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
     )
 
 
-#: core.calib.tsai's full parameter order, the layout of every (10, 10) camera covariance.
-CAMERA_COV_NAMES = (
-    "rot_x_rad",
-    "rot_y_rad",
-    "rot_z_rad",
-    "tx_m",
-    "ty_m",
-    "tz_m",
-    "f_mm",
-    "kappa1_per_mm2",
-    "cx_px",
-    "cy_px",
-)
+#: The camera kernel's parameter order, the layout of every (10, 10) camera covariance.
+CAMERA_COV_NAMES = CAMERA_PARAM_NAMES
 
 
 def tsai_camera_cov(res: TsaiResult) -> np.ndarray:

@@ -15,11 +15,14 @@ Unknowns ``m`` (Pedersini Sec. 4's parameter vector, for a floor of rigid tiles)
   ``(a, b)`` (z = dz + a X + b Y about the corner, tiny-angle tilt), off by default.
 
 Observations (Pedersini Eqs. 6, 12): every measured dot of every photo gives two pixel residuals
-through Tsai's model (:mod:`core.geometry.camera_model`): the dot's world position is its tile-local
-position moved by its placement's pose (:mod:`core.calib.observations`), projected as
-``p_c = R p_w + t``, ``X_u = f x_c / z_c``, ``X_u = X_d (1 + kappa1 r_d^2)`` (distorted
-coordinates found by Newton), ``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``. Residuals are
-whitened by the localisation sigma ``sigma_loc`` (Pedersini Eq. 12, ``C_loc = sigma^2 I``).
+through Tsai's model, projected by the camera kernel (:func:`core.geometry.camera_model.project_points`,
+analytic Jacobian included): the dot's world position is its tile-local position moved by its
+placement's pose (:mod:`core.calib.observations`), projected as ``p_c = R p_w + t``,
+``X_u = f x_c / z_c``, ``X_u = X_d (1 + kappa1 r_d^2)`` (the kernel's inversion),
+``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``. A dot the kernel cannot image (behind the camera,
+past the fold of a kappa1 < 0 lens) has a NaN residual: a step that makes one is rejected, and an
+initial camera that has one is an error naming the dot. Residuals are whitened by the
+localisation sigma ``sigma_loc`` (Pedersini Eq. 12, ``C_loc = sigma^2 I``).
 
 Priors (Pedersini Sec. 3.2's "soft transition between calibration and self-calibration"; the
 ``C_M`` of Eq. A.1), whitened by their sigmas:
@@ -88,7 +91,7 @@ from .network.data import (
 from .network.faults import _apply_splits, _detect_faults, _remap_split
 from .network.gauge import _gauge_anchors
 from .network.lm import _robust_cost, _solve_stage, _sparse_lm
-from .network.model import _Model, _transfer_x
+from .network.model import _PL_SIZE, _Model, _transfer_x
 from .network.noise import _estimate_sigma, _robust_sigma, _update_noise_scale
 from .observations import Observations, build_observations
 
@@ -182,17 +185,14 @@ def solve_network(
                         model,
                         x,
                         base_model,
-                        {k: x[model.off_l + 6 * k : model.off_l + 6 * k + 6] for k in range(model.P)},
+                        model.placement_x(x),
                     )
                     x0, _ = _sparse_lm(base_model, x0, base_model.free_self, o.loss, o, 10)
                     c0 = _robust_cost(base_model, x0, o.loss, o)
                 else:
                     x0 = x
                 for s_change in change_steps:
-                    x_pl = {
-                        k: x0[base_model.off_l + 6 * k : base_model.off_l + 6 * k + 6].copy()
-                        for k in range(base_model.P)
-                    }
+                    x_pl = base_model.placement_x(x0)
                     obs2, pl2 = _apply_splits(base_obs, placements, [(i, s_change)], x_pl)
                     anchors2, _ = _gauge_anchors(problem, obs2, pl2)
                     m2 = _Model(problem, obs2, pl2, o, model.sigma, anchors2)
@@ -210,7 +210,7 @@ def solve_network(
             for f in f_new:
                 if f.kind == "photo":
                     excluded_photos.add(obs.photo_names.index(f.photo))
-            x_pl = {i: x[model.off_l + 6 * i : model.off_l + 6 * i + 6].copy() for i in range(model.P)}
+            x_pl = model.placement_x(x)
             if splits:
                 obs, placements = _apply_splits(obs, placements, splits, x_pl)
                 obs_all = Observations(
@@ -309,7 +309,7 @@ def _make_result(
     full_model = _Model(problem, obs_all, placements, model.options, sigma, anchors)
     xf = np.zeros(full_model.n_full)
     xf[: full_model.off_l] = x[: model.off_l]
-    xf[full_model.off_l :] = x[model.off_l : model.off_l + 6 * len(placements)]
+    xf[full_model.off_l :] = x[model.off_l : model.off_l + _PL_SIZE * len(placements)]
     pred = full_model.predict_px(xf)
     resid = obs_all.uv_px - pred
     used_mask = np.zeros(obs_all.n, dtype=bool)

@@ -3,7 +3,10 @@
 Model: Tsai 1987 / Lenz & Tsai 1988 as written in Olsen & Hoover 2001, eqs. A.1-A.17 (see
 :mod:`core.geometry.camera_model`): ``p_c = R p_w + T`` (A.3), ``X_u = f x_c / z_c`` (A.10-A.11),
 ``X_u = X_d (1 + kappa1 r_d^2)`` (A.12-A.14), ``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``
-(A.15-A.17) with ``sx = 1`` (coplanar data cannot determine sx; Tsai's recommendation).
+(A.15-A.17) with ``sx = 1`` (coplanar data cannot determine sx; Tsai's recommendation). The
+projection, its distortion inversion and its Jacobian are the camera kernel's; a dot the kernel
+cannot image (behind the camera, or past the fold of a kappa1 < 0 lens: its rule) counts as a
+1e6 px residual, so no Levenberg-Marquardt step is accepted there.
 
 Stages (:func:`calibrate_coplanar`):
 
@@ -68,27 +71,26 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, DegenerateViewError
-from ..geometry.camera_model import TsaiCamera
+from ..geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera, project_points, undistort_sensor_mm
 from ..geometry.conventions import image_centre_px
-from ..geometry.transforms import orthonormalize, rotvec_to_matrix
+from ..geometry.transforms import camera_centre_jacobian, orthonormalize, rotvec_to_matrix, so3_left_jacobian
 from .uncertainty import covariance_from_jacobian, estimate_sigma, propagate_covariance, std_from_covariance
 
 #: Names of the fitted parameters, in covariance order (kappa1 dropped when not fitted).
-PARAM_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m", "f_mm", "kappa1_per_mm2")
+PARAM_NAMES = CAMERA_PARAM_NAMES[:8]
 #: Appended to :data:`PARAM_NAMES` when the principal point is fitted.
-PP_NAMES = ("cx_px", "cy_px")
+PP_NAMES = CAMERA_PARAM_NAMES[8:]
 
-# internal full parameter vector: [w(3), t(3), f, kappa1, cx, cy]
-_I_T = (3, 4, 5)
-_I_F, _I_K, _I_CX, _I_CY = 6, 7, 8, 9
-_ALL_NAMES = PARAM_NAMES + PP_NAMES
+# internal full parameter vector: the kernel's camera parameters [w(3), t(3), f, kappa1, cx, cy]
+_ALL_NAMES = CAMERA_PARAM_NAMES
+_I_T = tuple(_ALL_NAMES.index(n) for n in ("tx_m", "ty_m", "tz_m"))
+_I_F, _I_K, _I_CX, _I_CY = (_ALL_NAMES.index(n) for n in ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px"))
 
 _MIN_POINTS = 5
 #: sigma (px) used to weight the f prior until the residuals give an estimate
 _PRIOR_SIGMA_REF_PX = 0.2
 #: LM tolerance of the exploring starts; the best is then polished at 1e-15
 _EXPLORE_TOL = 1e-10
-_NEWTON_MAX = 30
 
 
 @dataclass(frozen=True)
@@ -206,121 +208,26 @@ class TsaiResult:
 
 
 # ---------------------------------------------------------------------------------- model
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) cross-product matrices (or (3,) -> (3, 3))."""
-    v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], -1),
-            np.stack([v[..., 2], z, -v[..., 0]], -1),
-            np.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
-
-
-def _left_jacobian(w: np.ndarray) -> np.ndarray:
-    """SO(3) left Jacobian J_l(w): d/dw exp([w]) v = -[exp([w]) v]x J_l(w)."""
-    th = float(np.linalg.norm(w))
-    K = _skew(w)
-    if th < 1e-6:
-        return np.eye(3) + 0.5 * K + K @ K / 6.0
-    return np.eye(3) + (1 - np.cos(th)) / th**2 * K + (th - np.sin(th)) / th**3 * (K @ K)
-
-
-def _distort(xu: np.ndarray, yu: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Undistorted sensor coords -> distorted (A.12-A.14 inverted) and r_d^2.
-
-    Solves ``k r^3 + r - r_u = 0``. For ``k > 0`` the single real root is Cardano's
-    ``r = 2 / sqrt(3k) sinh(asinh(1.5 r_u sqrt(3k)) / 3)``, polished by one Newton step; for
-    ``k < 0`` Newton from ``r_u / (1 + k r_u^2)``, clamped at the fold of the model
-    (``r = 1 / sqrt(-3k)``, no solution beyond it), which keeps residuals finite (and large) so
-    the optimiser steps back.
-    """
-    ru2 = xu * xu + yu * yu
-    if k == 0.0:
-        return xu, yu, ru2
-    ru = np.sqrt(ru2)
-    if k > 0:
-        s3k = np.sqrt(3.0 * k)
-        r = (2.0 / s3k) * np.sinh(np.arcsinh(1.5 * s3k * ru) / 3.0)
-        r2 = r * r
-        r = r - (k * r2 * r + r - ru) / (3.0 * k * r2 + 1.0)
-    else:
-        # pincushion: r_u <= r_d <= fold; Newton from r_u is monotone on that bracket
-        r_fold = 1.0 / np.sqrt(-3.0 * k)
-        r = np.minimum(ru, r_fold)
-        tol = 1e-15 * (1.0 + float(ru.max(initial=0.0)))
-        for _ in range(_NEWTON_MAX):
-            r2 = r * r
-            step = (k * r2 * r + r - ru) / np.maximum(3.0 * k * r2 + 1.0, 1e-12)
-            r = np.clip(r - step, np.minimum(ru, r_fold), r_fold)
-            if float(np.abs(step).max(initial=0.0)) < tol:
-                break
-    s = np.where(ru > 0, r / np.where(ru > 0, ru, 1.0), 1.0)
-    return s * xu, s * yu, r * r
-
-
 def _predict(
     p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Pixels (N, 2) of world points P (N, 3) and optionally d(u, v)/d(full params) (N, 2, 10).
 
-    Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy]`` with ``R = exp([w]x) R0``.
-    Jacobian by the chain rule: ``d(X_d, Y_d)/d(X_u, Y_u) = A^-1`` with
-    ``A = a I + 2 kappa1 d d^T`` (``a = 1 + kappa1 r_d^2``, ``d = (X_d, Y_d)``) from A.12-A.14,
-    ``d(X_d, Y_d)/d kappa1 = -A^-1 r_d^2 d``, ``d p_c / d w = -[R P]x J_l(w)``.
+    Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy]`` with ``R = exp([w]x) R0``, sx = 1,
+    through the camera kernel (:func:`core.geometry.camera_model.project_points`: NaN where a dot
+    is behind the camera or past the fold); the kernel's left-perturbation rotation columns
+    times the SO(3) left Jacobian ``J_l(w)`` give ``d/dw``.
     """
-    w, t, f, k, cx, cy = p[0:3], p[3:6], p[_I_F], p[_I_K], p[_I_CX], p[_I_CY]
-    R = rotvec_to_matrix(w) @ R0 if np.any(w) else R0
-    q = P @ R.T
-    x, y, z = q[:, 0] + t[0], q[:, 1] + t[1], q[:, 2] + t[2]
-    iz = 1.0 / z
-    xn, yn = x * iz, y * iz
-    xu, yu = f * xn, f * yn
-    xd, yd, rd2 = _distort(xu, yu, k)
-    dx, dy = pix_mm
-    uv = np.empty((len(P), 2))
-    uv[:, 0] = xd / dx + cx
-    uv[:, 1] = yd / dy + cy
+    w = p[0:3]
+    moved = bool(np.any(w))
+    R = rotvec_to_matrix(w) @ R0 if moved else R0
+    proj = project_points(P, R, p[3:6], p[_I_F : _I_CY + 1], pix_mm, 1.0, jacobian=want_jac)
     if not want_jac:
-        return uv, None
-    n = len(P)
-    a = 1.0 + k * rd2
-    ia = 1.0 / a
-    b = 2.0 * k * ia / (a + 2.0 * k * rd2)
-    # A^-1 = I / a - b d d^T, rows scaled by 1/dx, 1/dy
-    bxy = b * xd * yd
-    a00 = (ia - b * xd * xd) / dx
-    a01 = -bxy / dx
-    a10 = -bxy / dy
-    a11 = (ia - b * yd * yd) / dy
-    J = np.empty((n, 2, 10))
-    # d(u, v)/d f and G = d(u, v)/d p_c = A^-1 f [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]
-    fz = f * iz
-    jf0 = a00 * xn + a01 * yn
-    jf1 = a10 * xn + a11 * yn
-    for row, (g0, g1, jf) in enumerate(((a00 * fz, a01 * fz, jf0), (a10 * fz, a11 * fz, jf1))):
-        g2 = -jf * fz
-        J[:, row, 3] = g0
-        J[:, row, 4] = g1
-        J[:, row, 5] = g2
-        J[:, row, _I_F] = jf
-        # d p_c / d w = -[q]x J_l(w); for a row g of G, g (-[q]x) = (q x g)^T
-        J[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
-        J[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
-        J[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
-    if np.any(w):
-        J[:, :, 0:3] = J[:, :, 0:3] @ _left_jacobian(w)
-    c = -rd2 * (ia - b * rd2)
-    J[:, 0, _I_K] = c * xd / dx
-    J[:, 1, _I_K] = c * yd / dy
-    J[:, 0, _I_CX] = 1.0
-    J[:, 0, _I_CY] = 0.0
-    J[:, 1, _I_CX] = 0.0
-    J[:, 1, _I_CY] = 1.0
-    return uv, J
+        return proj.uv_px, None
+    J = proj.d_uv_d_camera
+    if moved:
+        J[:, :, 0:3] = J[:, :, 0:3] @ so3_left_jacobian(w)
+    return proj.uv_px, J
 
 
 class _Problem:
@@ -528,8 +435,7 @@ def _check_image_spread(uv):
 
 
 def _position_cov(R, t, C_pose6):
-    A = np.hstack([-R.T @ _skew(t), -R.T])
-    return propagate_covariance(C_pose6, A)
+    return propagate_covariance(C_pose6, camera_centre_jacobian(R, t))
 
 
 def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -537,8 +443,7 @@ def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[
     dx, dy = pix
     Xd = (uv[:, 0] - cx0) * dx
     Yd = (uv[:, 1] - cy0) * dy
-    fac = 1.0 + k0 * (Xd**2 + Yd**2)
-    Xu, Yu = Xd * fac, Yd * fac
+    Xu, Yu = undistort_sensor_mm(Xd, Yd, k0)
     xy = P[:, :2]
     starts = []
 
@@ -584,8 +489,7 @@ def _dlt_starts(P, uv, pix, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.
     dx, dy = pix
     Xd = (uv[:, 0] - cx0) * dx
     Yd = (uv[:, 1] - cy0) * dy
-    fac = 1.0 + k0 * (Xd**2 + Yd**2)
-    x = np.column_stack([Xd * fac, Yd * fac])
+    x = np.column_stack(undistort_sensor_mm(Xd, Yd, k0))
     c3, c2 = P.mean(0), x.mean(0)
     s3 = np.sqrt(3.0) / np.mean(np.linalg.norm(P - c3, axis=1))
     s2 = np.sqrt(2.0) / np.mean(np.linalg.norm(x - c2, axis=1))
@@ -750,7 +654,8 @@ def _calibrate(
         if hold_pp:  # first the optimum with the principal point held at its initial value
             R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
         R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
-        if np.isfinite(c4) and p4[_I_F] > 0 and np.all((P @ R4.T + p4[3:6])[:, 2] > 0):
+        # every dot imaged: in front of the camera and inside the lens model's fold
+        if np.isfinite(c4) and p4[_I_F] > 0 and np.all(np.isfinite(_predict(p4, R4, P, pix, False)[0])):
             runs.append((label, R4, p4, c4))
 
     single = not (o.multistart and o.full_optimization)

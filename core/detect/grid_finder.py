@@ -93,6 +93,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ..geometry.camera_model import distort_radius_mm
 from ..target import DominoTarget
 
 __all__ = [
@@ -1648,12 +1649,12 @@ def _radial_homography_residuals(
     res, pred_u = model(lam) if lam else (base, base_pred)
     if not return_pred:
         return res, lam
-    # undistorted prediction -> distorted px: r_u = r_d (1 + lam r_d^2 / radius^2), Newton
+    # undistorted prediction -> distorted px: r_u = r_d (1 + lam r_d^2) in radius units, the camera
+    # kernel's inversion; past its fold (no image) the undistorted prediction is the restart point
     du = pred_u - c
     ru = _norm(du, axis=1) / radius_px
-    rd = ru.copy()
-    for _ in range(8):
-        rd = rd - (rd * (1.0 + lam * rd**2) - ru) / (1.0 + 3.0 * lam * rd**2)
+    rd = distort_radius_mm(ru, lam)
+    rd = np.where(np.isfinite(rd), rd, ru)
     with np.errstate(invalid="ignore", divide="ignore"):
         scale = np.where(ru > 1e-12, rd / ru, 1.0)
     return res, lam, c + du * scale[:, None]

@@ -1,6 +1,6 @@
-"""The Tsai camera model (Tsai 1987; Lenz & Tsai 1988; Olsen & Hoover 2001 appendix A.1-A.17).
+"""The camera kernel: Tsai's model, its one projection, distortion inversion and Jacobian.
 
-World point -> pixel::
+Tsai 1987; Lenz & Tsai 1988; Olsen & Hoover 2001 appendix A.1-A.17. World point -> pixel::
 
     p_c = R_cam_world @ p_w + t_cam_world_m                      (A.3)
     X_u = f x_c / z_c,  Y_u = f y_c / z_c          [mm, sensor]  (A.10, A.11)
@@ -10,6 +10,41 @@ World point -> pixel::
 Pixel convention, frames and units: see :mod:`core.geometry.conventions`. ``(dx', dy)`` is the
 effective pixel size ``pixel_size_mm`` (frame-grabber scaling included) and ``(Cx, Cy)`` the
 principal point ``principal_point_px`` with (0, 0) at the centre of the top-left pixel.
+
+Everything in Domino Grid that projects goes through this module: :class:`TsaiCamera`'s methods
+(planning, coverage, prediction, undistortion, exports, the Blender bridge) and the batched
+:func:`project_points` with its analytic Jacobian (Tsai's calibration, the network solver).
+
+Distortion inversion
+    Undistorting is closed form (A.12-A.14). Projecting needs the inverse: the distorted radius
+    r_d with ``r_u = r_d (1 + kappa1 r_d^2)``, a cubic. For kappa1 > 0 (barrel) it has one real
+    root for every r_u, Cardano's ``r_d = 2 / sqrt(3 k) sinh(asinh(1.5 sqrt(3 k) r_u) / 3)``.
+    For kappa1 < 0 (pincushion) ``r_u(r_d)`` rises to ``r_u,max = 2 / (3 sqrt(-3 k))`` at the
+    fold ``r_d,fold = 1 / sqrt(-3 k)`` (where ``d r_u / d r_d = 1 + 3 k r_d^2 = 0``) and falls
+    after it; the root on the branch through 0 is ``r_d = 2 / sqrt(-3 k) sin(asin(1.5 sqrt(-3 k)
+    r_u) / 3)``. Either is polished by one Newton step (damped near the fold).
+
+The rule past the fold (one rule, everywhere)
+    The model is the one-to-one map between ``r_d`` in ``[0, r_d,fold]`` and ``r_u`` in
+    ``[0, r_u,max]``. A ray past the fold (``r_u > r_u,max``) has no image: its pixel is NaN and
+    :attr:`Projection.valid` is False. A pixel past the fold (``r_d > r_d,fold``) has no ray: its
+    undistorted coordinates (and its back-projection) are NaN. A point behind the camera
+    (``z_c <= 0``) likewise has no image. Callers read NaN as "not imaged": coverage and
+    prediction leave the point out, undistortion paints the pixel black, and a solver treats a
+    NaN residual as an infinitely bad step (the network solver's Levenberg-Marquardt rejects the
+    step; Tsai's MINPACK runs see a 1e6 px residual, which does the same) or, at its initial
+    guess, as an error that names the dot. For kappa1 >= 0 there is no fold.
+
+Parameters and Jacobians
+    A camera's parameters in covariance and Jacobian order are :data:`CAMERA_PARAM_NAMES`: the
+    pose (:data:`POSE_PARAM_NAMES`: a small rotation ``d`` of the camera frame, ``R' = exp([d]x)
+    R``, then ``t``) and the intrinsics (:data:`INTRINSIC_NAMES`). :func:`project_points` returns
+    ``d(u, v)`` with respect to the pose, the intrinsics and the world point, by the chain rule
+    through ``d(X_d, Y_d)/d(X_u, Y_u) = A^-1``, ``A = L I + 2 L' d d^T`` (``L = 1 + kappa1 r_d^2``
+    the radial factor, ``L' = dL / d(r_d^2)``, ``d = (X_d, Y_d)``), ``d(X_d, Y_d)/d kappa1 =
+    -A^-1 (dL / d kappa1) d``. A second radial term (``L = 1 + k1 r^2 + k2 r^4``) changes only
+    the radial factor, its two derivatives, the inversion (Newton from the one-term root) and
+    :data:`INTRINSIC_NAMES`.
 """
 
 from __future__ import annotations
@@ -22,7 +57,14 @@ import numpy as np
 from .conventions import image_centre_px
 from .transforms import camera_centre_m, matrix_to_rotvec, rotvec_to_matrix
 
-_NEWTON_ITERATIONS = 30
+#: Pose parameters, in the order of every camera Jacobian and covariance: a small rotation of the
+#: camera frame about its own axes (``R' = exp([d]x) R``, rad), then ``t_cam_world_m`` (m).
+POSE_PARAM_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m")
+#: Intrinsic parameters of the kernel, in the order of every intrinsics block (``sx`` and the
+#: pixel size are constants: coplanar data cannot determine them).
+INTRINSIC_NAMES = ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px")
+#: A camera's parameters: the layout of every (10, 10) camera covariance.
+CAMERA_PARAM_NAMES = POSE_PARAM_NAMES + INTRINSIC_NAMES
 
 
 def _frozen_array(a, shape) -> np.ndarray:
@@ -31,36 +73,222 @@ def _frozen_array(a, shape) -> np.ndarray:
     return arr
 
 
-def distort_radius_mm(r_u_mm: np.ndarray, kappa1_per_mm2: float) -> np.ndarray:
+# ================================================================================ distortion
+def fold_radius_mm(kappa1_per_mm2: float | np.ndarray) -> np.ndarray:
+    """Distorted radius of the model's fold, ``1 / sqrt(-3 kappa1)``, mm; inf for kappa1 >= 0."""
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(k < 0, 1.0 / np.sqrt(np.where(k < 0, -3.0 * k, 1.0)), np.inf)
+
+
+def _barrel_root(r_u: np.ndarray, k) -> np.ndarray:
+    """Root of ``k r^3 + r = r_u`` for k > 0: Cardano, one Newton step."""
+    s3k = np.sqrt(3.0 * k)
+    r = (2.0 / s3k) * np.sinh(np.arcsinh(1.5 * s3k * r_u) / 3.0)
+    r2 = r * r
+    return r - (k * r2 * r + r - r_u) / (3.0 * k * r2 + 1.0)
+
+
+def _pincushion_root(r_u: np.ndarray, k) -> np.ndarray:
+    """Root on the branch through 0 of ``k r^3 + r = r_u`` for k < 0; NaN past the fold."""
+    s3k = np.sqrt(-3.0 * k)
+    with np.errstate(invalid="ignore"):
+        r = (2.0 / s3k) * np.sin(np.arcsin(1.5 * s3k * r_u) / 3.0)  # arcsin(> 1) = NaN: past the fold
+    r2 = r * r
+    # Newton, damped where d r_u / d r_d -> 0 at the fold: never steps past the root
+    return r - (k * r2 * r + r - r_u) / np.maximum(3.0 * k * r2 + 1.0, 0.5)
+
+
+def distort_radius_mm(r_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray) -> np.ndarray:
     """Distorted radius r_d from undistorted r_u: solves ``r_u = r_d (1 + kappa1 r_d^2)``.
 
-    Newton's method, vectorised; for kappa1 > 0 the root is unique and convergence monotone.
-    For kappa1 < 0 radii beyond the model's fold (r_u > 2 / (3 sqrt(-3 kappa1))) have no
-    solution: they return NaN.
+    Closed form (module docstring), NaN past the fold (kappa1 < 0 and r_u > r_u,max).
 
     Args:
-        r_u_mm: undistorted radii (any shape), mm on the sensor.
-        kappa1_per_mm2: Tsai's kappa1, mm^-2.
+        r_u_mm: undistorted radii (any shape), mm on the sensor (any length unit with kappa1 in
+            its inverse square).
+        kappa1_per_mm2: Tsai's kappa1, mm^-2: a scalar or an array broadcasting with ``r_u_mm``.
+
+    Returns:
+        r_d, the broadcast shape, mm.
     """
     r_u = np.asarray(r_u_mm, dtype=float)
-    k = float(kappa1_per_mm2)
-    if k == 0.0:
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    if k.ndim == 0:
+        kk = float(k)
+        if kk > 0:
+            return _barrel_root(r_u, kk)
+        if kk < 0:
+            return _pincushion_root(r_u, kk)
         return r_u.copy()
-    r = r_u.copy() if k > 0 else r_u.copy()
-    for _ in range(_NEWTON_ITERATIONS):
-        f = k * r**3 + r - r_u
-        df = 3.0 * k * r**2 + 1.0
-        step = f / df
-        r = r - step
-        if np.all(np.abs(step) < 1e-15 * (1.0 + np.abs(r))):
-            break
-    if k < 0:
-        r_max = 1.0 / np.sqrt(-3.0 * k)  # d r_u / d r_d = 0 here
-        bad = (r > r_max) | ~np.isfinite(r) | (np.abs(k * r**3 + r - r_u) > 1e-9 * (1 + r_u))
-        r = np.where(bad, np.nan, r)
-    return r
+    r_u, k = np.broadcast_arrays(r_u, k)
+    out = np.array(r_u, dtype=float)
+    pos, neg = k > 0, k < 0
+    if pos.any():
+        out[pos] = _barrel_root(r_u[pos], k[pos])
+    if neg.any():
+        out[neg] = _pincushion_root(r_u[neg], k[neg])
+    return out
 
 
+def distort_sensor_mm(
+    x_u_mm: np.ndarray, y_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Undistorted sensor coordinates -> distorted ones (A.12-A.14 inverted), elementwise.
+
+    Args:
+        x_u_mm, y_u_mm: undistorted sensor coordinates (equal shapes), mm from the principal point.
+        kappa1_per_mm2: scalar or broadcasting array, mm^-2.
+
+    Returns:
+        (X_d, Y_d, r_d^2), mm and mm^2; NaN past the fold.
+    """
+    ru2 = x_u_mm * x_u_mm + y_u_mm * y_u_mm
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    if k.ndim == 0 and float(k) == 0.0:
+        return x_u_mm, y_u_mm, ru2
+    ru = np.sqrt(ru2)
+    r = distort_radius_mm(ru, k)
+    s = np.where(ru > 0, r / np.where(ru > 0, ru, 1.0), 1.0)
+    return s * x_u_mm, s * y_u_mm, r * r
+
+
+def undistort_sensor_mm(
+    x_d_mm: np.ndarray, y_d_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distorted sensor coordinates -> undistorted ones, ``X_u = X_d (1 + kappa1 r_d^2)`` (closed form).
+
+    Args:
+        x_d_mm, y_d_mm: distorted sensor coordinates (equal shapes), mm from the principal point.
+        kappa1_per_mm2: scalar or broadcasting array, mm^-2.
+
+    Returns:
+        (X_u, Y_u), mm; NaN past the fold (kappa1 < 0 and r_d > r_d,fold).
+    """
+    rd2 = x_d_mm * x_d_mm + y_d_mm * y_d_mm
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    s = 1.0 + k * rd2
+    if np.any(k < 0):
+        s = np.where(3.0 * k * rd2 < -1.0, np.nan, s)
+    return x_d_mm * s, y_d_mm * s
+
+
+# ================================================================================ projection
+@dataclass(frozen=True, eq=False)
+class Projection:
+    """World points through the kernel (:func:`project_points`), with the Jacobians when asked.
+
+    Attributes:
+        uv_px: (N, 2) pixels; NaN where the point is not imaged.
+        valid: (N,) bool: in front of the camera and inside the fold.
+        d_uv_d_pose: (N, 2, 6) d(u, v) / d(d, t) in :data:`POSE_PARAM_NAMES` order: a left
+            rotation perturbation ``R' = exp([d]x) R`` (px / rad) and ``t`` (px / m).
+        d_uv_d_intrinsics: (N, 2, 4) d(u, v) / d(intrinsics) in :data:`INTRINSIC_NAMES` order.
+        d_uv_d_point: (N, 2, 3) d(u, v) / d(world point), px / m.
+    """
+
+    uv_px: np.ndarray
+    valid: np.ndarray
+    d_uv_d_pose: np.ndarray | None = None
+    d_uv_d_intrinsics: np.ndarray | None = None
+    d_uv_d_point: np.ndarray | None = None
+
+    @property
+    def d_uv_d_camera(self) -> np.ndarray:
+        """(N, 2, 10) d(u, v) / d(camera parameters) in :data:`CAMERA_PARAM_NAMES` order."""
+        if self.d_uv_d_pose is None:
+            raise ValueError("project_points(..., jacobian=True) computes the Jacobians")
+        return np.concatenate([self.d_uv_d_pose, self.d_uv_d_intrinsics], axis=2)
+
+
+def project_points(
+    points_world_m: np.ndarray,
+    R_cam_world: np.ndarray,
+    t_cam_world_m: np.ndarray,
+    intrinsics: np.ndarray,
+    pixel_size_mm: np.ndarray,
+    sx: float | np.ndarray = 1.0,
+    *,
+    jacobian: bool = False,
+) -> Projection:
+    """Project world points through Tsai's model, batched, optionally with the analytic Jacobian.
+
+    Every argument is either one camera's (broadcast to all points) or per point, so one call
+    projects the dots of many cameras (the network solver passes each dot's camera).
+
+    Args:
+        points_world_m: (N, 3) world points, m.
+        R_cam_world: (3, 3) or (N, 3, 3) rotation world -> OpenCV camera frame.
+        t_cam_world_m: (3,) or (N, 3), m.
+        intrinsics: (4,) or (N, 4) in :data:`INTRINSIC_NAMES` order (f mm, kappa1 mm^-2, Cx px,
+            Cy px).
+        pixel_size_mm: (2,) or (N, 2) effective pixel size (dx', dy), mm.
+        sx: scalar or (N,) horizontal scale factor.
+        jacobian: also compute the Jacobians (:class:`Projection`).
+
+    Returns:
+        :class:`Projection`; its Jacobians are NaN where the point is not imaged.
+    """
+    P = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
+    R = np.asarray(R_cam_world, dtype=float)
+    t = np.asarray(t_cam_world_m, dtype=float)
+    c = np.asarray(intrinsics, dtype=float)
+    pix = np.asarray(pixel_size_mm, dtype=float)
+    q = P @ R.T if R.ndim == 2 else np.einsum("kab,kb->ka", R, P)  # R p_w
+    x, y, z = q[:, 0] + t[..., 0], q[:, 1] + t[..., 1], q[:, 2] + t[..., 2]
+    f, k, cx, cy = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+    dx, dy = pix[..., 0], pix[..., 1]
+    front = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iz = np.where(front, 1.0 / z, np.nan)
+    xn, yn = x * iz, y * iz
+    xd, yd, rd2 = distort_sensor_mm(f * xn, f * yn, k)
+    n = len(P)
+    uv = np.empty((n, 2))
+    uv[:, 0] = sx * xd / dx + cx
+    uv[:, 1] = yd / dy + cy
+    valid = np.isfinite(uv[:, 0]) & np.isfinite(uv[:, 1])
+    if not jacobian:
+        return Projection(uv, valid)
+    a = 1.0 + k * rd2  # the radial factor L
+    ia = 1.0 / a
+    b = 2.0 * k * ia / (a + 2.0 * k * rd2)  # A^-1 = I / a - b d d^T
+    bxy = b * xd * yd
+    a00 = sx * (ia - b * xd * xd) / dx  # rows of A^-1 scaled to pixels
+    a01 = -sx * bxy / dx
+    a10 = -bxy / dy
+    a11 = (ia - b * yd * yd) / dy
+    d_pose = np.empty((n, 2, 6))
+    d_intr = np.empty((n, 2, 4))
+    d_point = np.empty((n, 2, 3))
+    fz = f * iz
+    # G = d(u, v)/d p_c = A^-1 f [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]; d(u, v)/df = A^-1 (x/z, y/z)
+    for row, (m0, m1) in enumerate(((a00, a01), (a10, a11))):
+        jf = m0 * xn + m1 * yn
+        g0, g1, g2 = m0 * fz, m1 * fz, -jf * fz
+        d_pose[:, row, 3] = g0
+        d_pose[:, row, 4] = g1
+        d_pose[:, row, 5] = g2
+        # d p_c / d d = -[R p_w]x; for a row g of G, g (-[q]x) = (q x g)^T
+        d_pose[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
+        d_pose[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
+        d_pose[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
+        d_intr[:, row, 0] = jf
+        if R.ndim == 2:
+            d_point[:, row] = np.column_stack([g0, g1, g2]) @ R
+        else:
+            d_point[:, row] = g0[:, None] * R[:, 0] + g1[:, None] * R[:, 1] + g2[:, None] * R[:, 2]
+    dk = -rd2 * (ia - b * rd2)  # d(X_d, Y_d)/d kappa1 = -A^-1 r_d^2 d = dk d
+    d_intr[:, 0, 1] = sx * dk * xd / dx
+    d_intr[:, 1, 1] = dk * yd / dy
+    d_intr[:, 0, 2] = 1.0
+    d_intr[:, 0, 3] = 0.0
+    d_intr[:, 1, 2] = 0.0
+    d_intr[:, 1, 3] = 1.0
+    return Projection(uv, valid, d_pose, d_intr, d_point)
+
+
+# ================================================================================ the camera
 @dataclass(frozen=True, eq=False)
 class TsaiCamera:
     """A calibrated (or planned) camera in Tsai's model. Immutable.
@@ -154,6 +382,11 @@ class TsaiCamera:
         cx, cy = self.principal_point_px
         return np.array([[self.fx_px, 0.0, cx], [0.0, self.fy_px, cy], [0.0, 0.0, 1.0]])
 
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """(4,) the kernel's intrinsics in :data:`INTRINSIC_NAMES` order."""
+        return np.array([self.f_mm, self.kappa1_per_mm2, *self.principal_point_px])
+
     # ----------------------------------------------------------------- projection
     def world_to_camera(self, points_world_m: np.ndarray) -> np.ndarray:
         """World points (N, 3) -> OpenCV camera frame (N, 3), metres."""
@@ -175,29 +408,31 @@ class TsaiCamera:
         )
 
     def distort_sensor(self, xy_u_mm: np.ndarray) -> np.ndarray:
-        """Undistorted sensor coordinates (N, 2) mm -> distorted (N, 2) mm (NaN past a fold)."""
+        """Undistorted sensor coordinates (N, 2) mm -> distorted (N, 2) mm (NaN past the fold)."""
         xy = np.asarray(xy_u_mm, dtype=float).reshape(-1, 2)
-        if self.kappa1_per_mm2 == 0.0:
-            return xy.copy()
-        r_u = np.hypot(xy[:, 0], xy[:, 1])
-        r_d = distort_radius_mm(r_u, self.kappa1_per_mm2)
-        scale = np.where(r_u > 0, r_d / np.where(r_u > 0, r_u, 1.0), 1.0)
-        return xy * scale[:, None]
+        xd, yd, _ = distort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2)
+        return np.column_stack([xd, yd])
 
     def undistort_sensor(self, xy_d_mm: np.ndarray) -> np.ndarray:
-        """Distorted sensor coordinates (N, 2) mm -> undistorted (N, 2) mm (closed form)."""
+        """Distorted sensor coordinates (N, 2) mm -> undistorted (N, 2) mm (closed form; NaN past the fold)."""
         xy = np.asarray(xy_d_mm, dtype=float).reshape(-1, 2)
-        r2 = np.sum(xy**2, axis=1, keepdims=True)
-        return xy * (1.0 + self.kappa1_per_mm2 * r2)
+        return np.column_stack(undistort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2))
 
     def project(self, points_world_m: np.ndarray) -> np.ndarray:
-        """World points (N, 3) metres -> pixels (N, 2). Points behind the camera give NaN."""
-        pc = self.world_to_camera(points_world_m)
-        z = pc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy_u = self.f_mm * pc[:, :2] / z[:, None]
-        xy_u[z <= 0] = np.nan
-        return self.sensor_distorted_to_pixel(self.distort_sensor(xy_u))
+        """World points (N, 3) metres -> pixels (N, 2). NaN behind the camera or past the fold."""
+        return self.project_with_jacobian(points_world_m, jacobian=False).uv_px
+
+    def project_with_jacobian(self, points_world_m: np.ndarray, *, jacobian: bool = True) -> Projection:
+        """:func:`project_points` for this camera (Jacobians with respect to its parameters)."""
+        return project_points(
+            points_world_m,
+            self.R_cam_world,
+            self.t_cam_world_m,
+            self.intrinsics,
+            self.pixel_size_mm,
+            self.sx,
+            jacobian=jacobian,
+        )
 
     def undistort_pixels(self, uv_px: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) -> the pixels a distortion-free camera (same K) would see, (N, 2)."""
@@ -235,7 +470,8 @@ class TsaiCamera:
         Tsai's model is radial in the *distorted* radius; OpenCV's is a polynomial in the
         *undistorted* normalised radius. There is no exact conversion, so k1, k2, k3 are the
         least-squares fit of OpenCV's radial factor to Tsai's over a grid of points covering
-        the image (p1 = p2 = 0). K is exact. With kappa1 = 0 the result is exact.
+        the image (p1 = p2 = 0; pixels past a fold left out). K is exact. With kappa1 = 0 the
+        result is exact.
         """
         K = self.K_px
         dist = np.zeros(5)
@@ -247,7 +483,7 @@ class TsaiCamera:
         xy_u = self.undistort_sensor(xy_d)
         r_u2 = np.sum((xy_u / self.f_mm) ** 2, axis=1)
         r_d2 = np.sum((xy_d / self.f_mm) ** 2, axis=1)
-        keep = r_u2 > 1e-12
+        keep = r_u2 > 1e-12  # False for NaN (past the fold) too
         factor = np.sqrt(r_d2[keep] / r_u2[keep]) - 1.0  # x_d / x_u - 1
         A = np.column_stack([r_u2[keep], r_u2[keep] ** 2, r_u2[keep] ** 3])
         k1, k2, k3 = np.linalg.lstsq(A, factor, rcond=None)[0]
@@ -255,6 +491,23 @@ class TsaiCamera:
         return K, dist
 
     # ----------------------------------------------------------------- optimiser packing
+    def perturbed(self, delta: np.ndarray) -> TsaiCamera:
+        """This camera moved by ``delta`` (10,) in :data:`CAMERA_PARAM_NAMES` order.
+
+        The rotation part is a left perturbation ``R' = exp([d]x) R`` (the frame of every camera
+        Jacobian and covariance); the other parameters are added.
+        """
+        d = np.asarray(delta, dtype=float).reshape(len(CAMERA_PARAM_NAMES))
+        R = rotvec_to_matrix(d[:3]) @ self.R_cam_world if np.any(d[:3]) else self.R_cam_world
+        f, k1, cx, cy = self.intrinsics + d[6:]
+        return self.replace(
+            R_cam_world=R,
+            t_cam_world_m=self.t_cam_world_m + d[3:6],
+            f_mm=f,
+            kappa1_per_mm2=k1,
+            principal_point_px=(cx, cy),
+        )
+
     def to_params(self) -> np.ndarray:
         """(13,) vector: f_mm, kappa1, Cx, Cy, sx, rotvec (3, rad), t (3, m)."""
         return np.concatenate(

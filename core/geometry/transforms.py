@@ -1,41 +1,76 @@
-"""Rotations and rigid transforms (numpy only). Rotation vectors are axis * angle in radians."""
+"""Rotations and rigid transforms. Rotation vectors are axis * angle in radians.
+
+Conversions between rotation vectors, matrices and quaternions are scipy's
+(:class:`scipy.spatial.transform.Rotation`); this module adds what scipy does not give: the
+cross-product matrix, the SO(3) left Jacobian (for solvers that parametrise a rotation as
+``R = exp([w]x) R0``), the nearest rotation of a noisy matrix, and the look-at camera.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .conventions import WORLD_UP
 
 
 def rotvec_to_matrix(rotvec_rad: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation vector (3,) in radians -> 3x3 rotation matrix."""
-    w = np.asarray(rotvec_rad, dtype=float).reshape(3)
-    theta = float(np.linalg.norm(w))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta < 1e-12:
-        return np.eye(3) + K
-    K /= theta
-    return np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
+    """Rotation vectors (..., 3) in radians -> rotation matrices (..., 3, 3) (Rodrigues; scipy)."""
+    w = np.asarray(rotvec_rad, dtype=float)
+    return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(w.shape[:-1] + (3, 3))
 
 
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
-    """3x3 rotation matrix -> rotation vector (3,) in radians (robust near 0 and pi)."""
-    R = np.asarray(R, dtype=float)
-    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    theta = float(np.arccos(cos_t))
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-8:
-        return 0.5 * v
-    if np.pi - theta < 1e-4:
-        # axis from the symmetric part: R = 2 a a^T - I near pi
-        B = (R + np.eye(3)) / 2.0
-        axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
-        i = int(np.argmax(axis))
-        axis = B[:, i] / np.sqrt(max(B[i, i], 1e-300))
-        if axis @ v < 0:
-            axis = -axis
-        return axis * theta
-    return v * (theta / (2.0 * np.sin(theta)))
+    """Rotation matrices (..., 3, 3) -> rotation vectors (..., 3) in radians, angle in [0, pi] (scipy)."""
+    M = np.asarray(R, dtype=float)
+    return Rotation.from_matrix(M.reshape(-1, 3, 3)).as_rotvec().reshape(M.shape[:-2] + (3,))
+
+
+def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """3x3 rotation -> unit quaternion (w, x, y, z), Hamilton convention, w >= 0 (scipy)."""
+    M = np.asarray(R, dtype=float).reshape(3, 3)
+    return Rotation.from_matrix(M).as_quat(canonical=True, scalar_first=True)
+
+
+def quaternion_to_rotation(q_wxyz: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) (normalised here) -> 3x3 rotation matrix (scipy).
+
+    Raises:
+        ValueError: not 4 finite numbers, or (nearly) zero.
+    """
+    q = np.asarray(q_wxyz, dtype=float).ravel()
+    n = float(np.linalg.norm(q)) if q.size == 4 else 0.0
+    if not np.isfinite(n) or n < 1e-12:
+        raise ValueError(f"not a quaternion: {q_wxyz!r}")
+    return Rotation.from_quat(q / n, scalar_first=True).as_matrix()
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices: (..., 3) -> (..., 3, 3) with ``skew(a) @ b = a x b``."""
+    v = np.asarray(v, dtype=float)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def so3_left_jacobian(rotvec_rad: np.ndarray) -> np.ndarray:
+    """SO(3) left Jacobians (..., 3, 3) of rotation vectors (..., 3): ``exp(w + d) ~ exp([J_l(w) d]x) exp(w)``.
+
+    ``J_l(w) = I + (1 - cos t) / t^2 [w]x + (t - sin t) / t^3 [w]x^2`` with ``t = |w|`` (Taylor
+    terms below 1e-4 rad). A solver with ``R = exp([w]x) R0`` gets ``d/dw`` of anything from its
+    derivative by a left perturbation ``R' = exp([d]x) R`` times ``J_l(w)``.
+    """
+    w = np.asarray(rotvec_rad, dtype=float)
+    th = np.linalg.norm(w, axis=-1)
+    W = skew(w)
+    W2 = W @ W
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    c = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) + b[..., None, None] * W + c[..., None, None] * W2
 
 
 def orthonormalize(R: np.ndarray) -> np.ndarray:
@@ -80,3 +115,13 @@ def look_at_cv(position_m: np.ndarray, target_m: np.ndarray, roll_deg: float = 0
 def camera_centre_m(R_cam_world: np.ndarray, t_cam_world_m: np.ndarray) -> np.ndarray:
     """World position (3,) of the camera centre: -R^T t."""
     return -np.asarray(R_cam_world).T @ np.asarray(t_cam_world_m).reshape(3)
+
+
+def camera_centre_jacobian(R_cam_world: np.ndarray, t_cam_world_m: np.ndarray) -> np.ndarray:
+    """d(camera centre)/d(d, t) (3, 6) of ``c = -R^T t`` for a left perturbation ``R' = exp([d]x) R``.
+
+    ``dc/dd = -R^T [t]x``, ``dc/dt = -R^T`` (the rotation columns in the order of the kernel's
+    pose parameters, :data:`core.geometry.camera_model.POSE_PARAM_NAMES`).
+    """
+    R = np.asarray(R_cam_world, dtype=float).reshape(3, 3)
+    return np.hstack([-R.T @ skew(np.asarray(t_cam_world_m, dtype=float).reshape(3)), -R.T])

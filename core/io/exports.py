@@ -52,7 +52,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import blender_matrix_world_from_cv
-from ..geometry.transforms import matrix_to_rotvec, orthonormalize
+from ..geometry.transforms import matrix_to_rotvec, orthonormalize, quaternion_to_rotation, rotation_to_quaternion
 from .survey import RESULT_FORMAT, atomic_write_text, load_result
 
 #: ``format`` node of the OpenCV YAML export.
@@ -185,10 +185,12 @@ def _image_samples_px(image_size_wh, n: int = FIT_SAMPLES) -> np.ndarray:
 
 
 def _tsai_pairs(camera: TsaiCamera, n: int = FIT_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
-    """(x' undistorted, x'' distorted) normalised coordinates of Tsai's model over the image."""
+    """(x' undistorted, x'' distorted) normalised coordinates of Tsai's model over the image
+    (pixels past the lens model's fold, which image no ray, left out)."""
     xy_d_mm = camera.pixel_to_sensor_distorted(_image_samples_px(camera.image_size_wh, n))
     xy_u_mm = camera.undistort_sensor(xy_d_mm)
-    return xy_u_mm / camera.f_mm, xy_d_mm / camera.f_mm
+    ok = np.all(np.isfinite(xy_u_mm), axis=1)
+    return xy_u_mm[ok] / camera.f_mm, xy_d_mm[ok] / camera.f_mm
 
 
 def opencv_fit_error_px(
@@ -645,43 +647,6 @@ def _yaml_camera(node, shown, where, name, size_wh, K, dist, R, t, pixel_size_mm
 
 
 # ----------------------------------------------------------------------------- COLMAP text
-def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """3x3 rotation -> unit quaternion (w, x, y, z), Hamilton convention, w >= 0 (Shepperd's method)."""
-    R = np.asarray(R, dtype=float).reshape(3, 3)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
-
-
-def quaternion_to_rotation(q_wxyz: Sequence[float]) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) (normalised here) -> 3x3 rotation matrix."""
-    q = np.asarray(q_wxyz, dtype=float).ravel()
-    n = np.linalg.norm(q)
-    if q.size != 4 or not np.isfinite(n) or n < 1e-12:
-        raise ValueError(f"not a quaternion: {q_wxyz!r}")
-    w, x, y, z = q / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def colmap_image_name(name: str) -> str:
     """A camera name as a COLMAP image NAME (white space -> ``_``)."""
     return re.sub(r"\s", "_", name)

@@ -21,7 +21,6 @@ import numpy as np
 from ..calib.tsai import coplanar_cramer_rao
 from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
-from ..geometry.transforms import rotvec_to_matrix
 from ..io.survey import Survey
 
 #: Default dot localisation std (px) for predictions: what our grid finder reaches on real-looking
@@ -89,25 +88,7 @@ class Prediction:
         return out
 
 
-def _perturbed(cam: TsaiCamera, k: int, eps: float) -> TsaiCamera:
-    """``cam`` with parameter k (core.calib.tsai order: rot_x,y,z, tx,ty,tz, f, kappa1, cx, cy) moved by eps."""
-    if k < 3:
-        w = np.zeros(3)
-        w[k] = eps
-        R = rotvec_to_matrix(w) @ cam.R_cam_world
-        return cam.replace(R_cam_world=R)
-    if k < 6:
-        t = cam.t_cam_world_m.copy()
-        t[k - 3] += eps
-        return cam.replace(t_cam_world_m=t)
-    if k == 6:
-        return cam.replace(f_mm=cam.f_mm + eps)
-    if k == 7:
-        return cam.replace(kappa1_per_mm2=cam.kappa1_per_mm2 + eps)
-    cx, cy = cam.principal_point_px
-    return cam.replace(principal_point_px=(cx + eps, cy) if k == 8 else (cx, cy + eps))
-
-
+#: Finite-difference steps of the camera parameters (the kernel's CAMERA_PARAM_NAMES order).
 _EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3)
 
 
@@ -126,7 +107,7 @@ def floor_error_std_mm(
     base, uv = base[ok], uv_px[ok]
     J = np.empty((len(base), 2, n_params))
     for k in range(n_params):
-        J[:, :, k] = (_perturbed(cam, k, _EPS[k]).backproject_to_plane(uv)[:, :2] - base) / _EPS[k]
+        J[:, :, k] = (cam.perturbed(np.eye(len(_EPS))[k] * _EPS[k]).backproject_to_plane(uv)[:, :2] - base) / _EPS[k]
     cov = np.einsum("nik,kl,njl->nij", J, C, J)
     return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
 

@@ -6,9 +6,23 @@ import cv2
 import numpy as np
 import pytest
 
-from domino_grid.core.geometry.camera_model import TsaiCamera, distort_radius_mm
+from domino_grid.core.geometry.camera_model import (
+    TsaiCamera,
+    distort_radius_mm,
+    distort_sensor_mm,
+    fold_radius_mm,
+    project_points,
+    undistort_sensor_mm,
+)
 from domino_grid.core.geometry.conventions import image_centre_px
-from domino_grid.core.geometry.transforms import look_at_cv, matrix_to_rotvec, rotvec_to_matrix
+from domino_grid.core.geometry.transforms import (
+    camera_centre_jacobian,
+    look_at_cv,
+    matrix_to_rotvec,
+    rotvec_to_matrix,
+    skew,
+    so3_left_jacobian,
+)
 from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_oblique_view
 
 
@@ -148,3 +162,145 @@ def test_look_at_keeps_horizon_level_and_roll_turns_it():
     R2, _ = look_at_cv([0, -4, 3], [0, 0, 0], roll_deg=10)
     np.testing.assert_allclose(R2[2], R[2], atol=1e-12)  # same optical axis
     assert abs(np.degrees(np.arccos(np.clip(R2[0] @ R[0], -1, 1))) - 10) < 1e-9
+
+
+# ------------------------------------------------------------------------------------ the kernel
+def _fd(func, x0, steps):
+    """Central differences (mrcal-style check): d func / d x at x0, one column per parameter."""
+    x0 = np.asarray(x0, dtype=float)
+    cols = []
+    for i, h in enumerate(steps):
+        e = np.zeros_like(x0)
+        e[i] = h
+        cols.append((np.asarray(func(x0 + e)) - np.asarray(func(x0 - e))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def _assert_jac(J, Jn, rel=2e-7):
+    """Analytic vs numeric Jacobian: agree to ``rel`` of the largest entry of each column group."""
+    scale = np.max(np.abs(Jn), axis=tuple(range(Jn.ndim - 1)), keepdims=True)
+    assert J.shape == Jn.shape
+    np.testing.assert_array_less(np.abs(J - Jn), np.broadcast_to(rel * scale + 1e-12, J.shape))
+
+
+_STEPS_CAM = [1e-6] * 6 + [1e-6, 1e-7, 1e-4, 1e-4]
+
+
+@pytest.mark.parametrize("k1", [-0.02, 0.0, 0.004, 0.03])
+def test_kernel_camera_jacobian_matches_finite_differences(k1):
+    cam = _cam(k1=k1, pp=(325.0, 233.0), sx=1.02, pix=(0.0074, 0.0071))
+    rng = np.random.default_rng(7)
+    pts = np.column_stack([rng.uniform(-1.5, 1.5, (40, 2)), rng.uniform(-0.3, 0.3, 40)])
+    pts = pts[cam.project_with_jacobian(pts, jacobian=False).valid]  # k1 < 0: some lie past the fold
+    assert len(pts) >= 35
+    proj = cam.project_with_jacobian(pts)
+    Jn = _fd(lambda d: cam.perturbed(d).project(pts), np.zeros(10), _STEPS_CAM)
+    _assert_jac(proj.d_uv_d_camera, Jn)
+    Jp = np.stack([_fd(lambda p, i=i: cam.project(p[None])[0], pts[i], [1e-6] * 3) for i in range(len(pts))])
+    _assert_jac(proj.d_uv_d_point, Jp)
+
+
+def test_kernel_batched_per_point_cameras_match_each_camera():
+    """One call with each point's own camera (as the network solver makes it) == camera by camera."""
+    cams = [
+        _cam(k1=k, pp=pp, sx=sx) for k, pp, sx in ((0.004, None, 1.0), (-0.01, (300.0, 250.0), 1.01), (0.0, None, 1.0))
+    ]
+    rng = np.random.default_rng(8)
+    pts = np.column_stack([rng.uniform(-1, 1, (30, 2)), np.zeros(30)])
+    which = rng.integers(0, 3, 30)
+    proj = project_points(
+        pts,
+        np.array([cams[w].R_cam_world for w in which]),
+        np.array([cams[w].t_cam_world_m for w in which]),
+        np.array([cams[w].intrinsics for w in which]),
+        np.array([cams[w].pixel_size_mm for w in which]),
+        np.array([cams[w].sx for w in which]),
+        jacobian=True,
+    )
+    for c in range(3):
+        m = which == c
+        ref = cams[c].project_with_jacobian(pts[m])
+        np.testing.assert_allclose(proj.uv_px[m], ref.uv_px, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(proj.d_uv_d_camera[m], ref.d_uv_d_camera, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(proj.d_uv_d_point[m], ref.d_uv_d_point, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("k1", [-0.03, 0.005])
+def test_kernel_distortion_jacobian_matches_finite_differences(k1):
+    rng = np.random.default_rng(9)
+    xy_u = rng.uniform(-1.5, 1.5, (50, 2))
+
+    def distort(v):
+        x, y, _ = distort_sensor_mm(v[..., 0], v[..., 1], v[..., 2])
+        return np.stack([x, y], axis=-1)
+
+    for p in xy_u:
+        x0 = np.array([p[0], p[1], k1])
+        J = _fd(distort, x0, [1e-7, 1e-7, 1e-8])
+        xd, yd, rd2 = distort_sensor_mm(p[0], p[1], k1)
+        # implicit differentiation of X_u = X_d (1 + k r_d^2): A d(X_d) = d(X_u) - r_d^2 d dk
+        d = np.array([xd, yd])
+        A = (1 + k1 * rd2) * np.eye(2) + 2 * k1 * np.outer(d, d)
+        np.testing.assert_allclose(J[:, :2], np.linalg.inv(A), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(J[:, 2], -np.linalg.solve(A, rd2 * d), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "w", [np.zeros(3), np.array([3e-5, -2e-5, 1e-5]), np.array([0.4, -1.1, 0.7]), np.array([0.0, 3.0, 0.1])]
+)
+def test_so3_left_jacobian_matches_finite_differences(w):
+    R = rotvec_to_matrix(w)
+    Jn = _fd(lambda v: matrix_to_rotvec(rotvec_to_matrix(v) @ R.T), w, [1e-7] * 3)
+    np.testing.assert_allclose(so3_left_jacobian(w), Jn, atol=2e-8)
+    W = np.stack([w, 2 * w, -w])  # batched
+    np.testing.assert_allclose(so3_left_jacobian(W)[1], so3_left_jacobian(2 * w), atol=0)
+
+
+def test_camera_centre_jacobian_matches_finite_differences():
+    cam = _cam(k1=0.003)
+    Jn = _fd(lambda d: cam.perturbed(np.r_[d, np.zeros(4)]).position_m, np.zeros(6), [1e-7] * 6)
+    np.testing.assert_allclose(camera_centre_jacobian(cam.R_cam_world, cam.t_cam_world_m), Jn, atol=1e-7)
+
+
+def test_distortion_inversion_is_exact_on_both_branches_and_nan_past_the_fold():
+    rng = np.random.default_rng(10)
+    for k in (-0.05, -0.004, 1e-9, 0.003, 0.2):
+        r_fold = float(fold_radius_mm(k))
+        r_d = rng.uniform(0, min(r_fold, 3.0), 400)
+        r_u = r_d * (1 + k * r_d**2)
+        np.testing.assert_allclose(distort_radius_mm(r_u, k), r_d, rtol=1e-9 if k > -0.04 else 1e-6, atol=1e-12)
+        # per-element kappa gives the same roots
+        np.testing.assert_allclose(distort_radius_mm(r_u, np.full_like(r_u, k)), distort_radius_mm(r_u, k), atol=0)
+    k = -0.05
+    r_fold = float(fold_radius_mm(k))
+    r_u_max = r_fold * (1 + k * r_fold**2)
+    assert np.isclose(distort_radius_mm(r_u_max, k), r_fold, rtol=1e-6)  # at the fold: the fold
+    assert np.isnan(distort_radius_mm(r_u_max * (1 + 1e-9), k))  # past it: no image
+    assert np.isinf(fold_radius_mm(0.0)) and np.isinf(fold_radius_mm(0.01))
+    # a pixel past the fold has no ray; one inside undistorts exactly
+    xu, yu = undistort_sensor_mm(np.array([0.99 * r_fold, 1.01 * r_fold]), np.zeros(2), k)
+    assert np.isfinite(xu[0]) and np.isnan(xu[1])
+
+
+def test_projection_past_the_fold_is_not_imaged_and_says_so():
+    cam = _cam(k1=-0.05)  # fold at r_d = 2.58 mm, inside the 2.96 mm half-diagonal
+    pts = np.column_stack([np.linspace(-6, 6, 200), np.linspace(-6, 6, 200) * 0.5, np.zeros(200)])
+    proj = cam.project_with_jacobian(pts)
+    assert (~proj.valid).any() and proj.valid.any()
+    assert np.all(np.isnan(proj.uv_px[~proj.valid]))
+    r_d = np.hypot(*cam.pixel_to_sensor_distorted(proj.uv_px[proj.valid]).T)
+    assert r_d.max() <= float(fold_radius_mm(-0.05)) * (1 + 1e-9)
+    # undistortion and back-projection keep the same rule: pixels past the fold have no ray
+    uv = np.array([[0.0, 0.0], cam.principal_point_px])
+    back = cam.backproject_to_plane(uv)
+    assert np.isnan(back[0]).all() and np.isfinite(back[1]).all()
+
+
+def test_rotation_helpers_are_scipys_and_batch():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    W = rng.normal(size=(5, 3))
+    np.testing.assert_allclose(rotvec_to_matrix(W), Rotation.from_rotvec(W).as_matrix(), atol=0)
+    np.testing.assert_allclose(matrix_to_rotvec(rotvec_to_matrix(W)), Rotation.from_rotvec(W).as_rotvec(), atol=1e-12)
+    np.testing.assert_allclose(skew(W[0]) @ W[1], np.cross(W[0], W[1]), atol=1e-15)

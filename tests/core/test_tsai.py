@@ -121,6 +121,45 @@ def test_exact_recovery_without_noise(fit_pp, k1):
     assert res.covariance.shape == (len(res.param_names),) * 2
 
 
+def test_strong_pincushion_with_dots_near_the_fold():
+    """kappa1 = -0.035 mm^-2: the fold (r_d 3.09 mm) just outside the image, dots out to r_d 2.7 mm.
+    Starts and Levenberg-Marquardt steps that put dots past the fold (no image: the kernel's rule)
+    are rejected, and the optimum is still exact."""
+    cam = _cam(k1=-0.035, distance=3.0)
+    P = _grid(8, 10)
+    uv = cam.project(P)
+    inside = np.all(np.isfinite(uv), axis=1) & np.all((uv >= 0) & (uv <= np.subtract(IMG, 1)), axis=1)
+    res = _calib(P[inside], uv[inside])
+    assert res.rms_px < 1e-9
+    assert res.camera.kappa1_per_mm2 == pytest.approx(-0.035, abs=1e-10)
+    np.testing.assert_allclose(res.camera.position_m, cam.position_m, atol=1e-9)
+    # the f x 1.6 start begins with dots past the fold (r_u beyond 2.06 mm) and still converges
+    assert "f x 1.6" in res.start_labels and max(res.start_costs) < 1e-20
+
+
+def test_no_spurious_optimum_past_the_fold():
+    """Clamping dots at the fold (the rule before the kernel) trapped every start of this view in
+    spurious optima with dots past the fold (cost 175..14000 px^2 against 0.80 at the optimum; the
+    best had f 6.84 mm for a 6 mm lens, reported as a frontal view). With no image past the fold,
+    every start reaches the optimum."""
+    rng = np.random.default_rng([7, 45])
+    cam = oblique_camera_looking_at(
+        rng.uniform(-0.3, 0.3, 3) * [1, 1, 0],
+        distance_m=rng.uniform(2.6, 4.0),
+        elevation_deg=rng.uniform(35, 70),
+        azimuth_deg=rng.uniform(0, 360),
+        kappa1_per_mm2=rng.uniform(-0.045, -0.02),
+        roll_deg=rng.uniform(-10, 10),
+    )
+    P = _grid(8, 10)
+    uv = cam.project(P)
+    inside = np.all(np.isfinite(uv), axis=1) & np.all((uv >= 0) & (uv <= np.subtract(IMG, 1)), axis=1)
+    res = _calib(P[inside], add_pixel_noise(uv[inside], SIGMA_PX, rng), f_guess_mm=6.0)
+    assert abs(res.camera.f_mm - cam.f_mm) < 4 * res.std_of("f_mm")
+    assert abs(res.camera.kappa1_per_mm2 - cam.kappa1_per_mm2) < 4 * res.std_of("kappa1_per_mm2")
+    assert max(res.start_costs) < res.cost * (1 + 1e-6)  # every start at the optimum
+
+
 def test_kappa1_held_when_not_fitted():
     cam = _cam(k1=0.0)
     P = _grid(5, 6)

@@ -8,24 +8,31 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ...errors import CalibrationError
+from ...geometry.camera_model import CAMERA_PARAM_NAMES
+from ...geometry.transforms import camera_centre_jacobian, so3_left_jacobian
 from .data import LoopClosure, NetworkCovariance
 from .gauge import _adjoin_cycles
 from .lm import _colmap
-from .model import _left_jacobian, _Model, _skew
+from .model import _GROUP_SIZE, _PL_SIZE, _POSE_SIZE, _Model
 
 _DENSE_LIMIT = 1500  # reduced systems up to this size are inverted densely
 
 
-def _block_tridiagonal_selected_inverse(S: sp.spmatrix):
+def _block_tridiagonal_selected_inverse(S: sp.spmatrix, dense_limit: int = _DENSE_LIMIT):
     """Selected inverse of a sparse SPD matrix: every entry of S^-1 inside S's band after a
     reverse Cuthill-McKee reordering (a block-tridiagonal recursion, O(n b^2)).
 
+    Matrices up to ``dense_limit`` rows are inverted densely instead (every entry valid).
+
     Returns a function ``get(I, J) -> S^-1[I][:, J]`` valid for index pairs within the band.
+
+    Raises:
+        CalibrationError: (from ``get``) an entry outside the band was asked for.
     """
     n = S.shape[0]
     if n == 0:
         return lambda I, J: np.zeros((len(I), len(J)))
-    if n <= _DENSE_LIMIT:
+    if n <= dense_limit:
         Z = np.linalg.inv(S.toarray())
         Z = 0.5 * (Z + Z.T)
         return lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]
@@ -81,14 +88,6 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix):
     return get
 
 
-def _centre_jacobian(R: np.ndarray, t: np.ndarray, w: np.ndarray, R0: np.ndarray) -> np.ndarray:
-    """d(camera centre)/d(w, t) (3, 6) for R = exp([w]x) R0, c = -R^T t."""
-    # c = -R0^T exp(-w) t ;  d exp(-w) t / dw = [exp(-w) t]x J_l(-w)
-    e = (R @ R0.T).T @ t  # exp(-w) t
-    dw = -R0.T @ _skew(e[None])[0] @ _left_jacobian(-w[None])[0]
-    return np.hstack([dw, -R.T])
-
-
 def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     """Sparse a-posteriori covariance (Pedersini Eq. A.5) from the whitened Jacobian at x.
 
@@ -107,9 +106,10 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     # camera blocks: per group, its params and its photos' poses
     blocks = []
     for g in range(model.G):
-        cols = [cm[g * 4 + k] for k in range(4) if cm[g * 4 + k] >= 0]
+        cols = [cm[g * _GROUP_SIZE + k] for k in range(_GROUP_SIZE) if cm[g * _GROUP_SIZE + k] >= 0]
         for j in np.flatnonzero(model.photo_group == g):
-            cols += [cm[model.off_p + 6 * j + k] for k in range(6) if cm[model.off_p + 6 * j + k] >= 0]
+            pj = model.off_p + _POSE_SIZE * j
+            cols += [cm[pj + k] for k in range(_POSE_SIZE) if cm[pj + k] >= 0]
         blocks.append(np.array(cols, dtype=int))
     Ncc = N[cam_f][:, cam_f].tocsc()
     Ncl = N[cam_f][:, pl_f].tocsc()
@@ -146,11 +146,12 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     pos_in_pl[pl_f] = np.arange(pl_f.size)
 
     M, P = model.M, model.P
-    pose_cov = np.zeros((M, 6, 6))
-    intr_cov = np.zeros((M, 4, 4))
-    cam_cov = np.zeros((M, 10, 10))
+    n_cam = len(CAMERA_PARAM_NAMES)
+    pose_cov = np.zeros((M, _POSE_SIZE, _POSE_SIZE))
+    intr_cov = np.zeros((M, _GROUP_SIZE, _GROUP_SIZE))
+    cam_cov = np.zeros((M, n_cam, n_cam))
     cen_cov = np.zeros((M, 3, 3))
-    grp, pose, _ = model._unpack(x)
+    _, pose, _ = model._unpack(x)
     R = model.rotations(x)
     Xr = X.tocsr()
     for g, blk in enumerate(blocks):
@@ -165,29 +166,28 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
             Z = getZ(cols, cols)
             Ca += Xd @ Z @ Xd.T
         # unpack into intrinsics / poses
-        gi = [k for k in range(4) if cm[g * 4 + k] >= 0]
+        gi = [k for k in range(_GROUP_SIZE) if cm[g * _GROUP_SIZE + k] >= 0]
         ng = len(gi)
-        ci = np.zeros((4, 4))
+        ci = np.zeros((_GROUP_SIZE, _GROUP_SIZE))
         ci[np.ix_(gi, gi)] = Ca[:ng, :ng]
         for n_ph, j in enumerate([j for j in np.flatnonzero(model.photo_group == g) if model.photo_seen[j]]):
-            s0 = ng + 6 * n_ph
-            pc6 = Ca[s0 : s0 + 6, s0 : s0 + 6]
-            pose_cov[j] = pc6
+            s0 = ng + _POSE_SIZE * n_ph
+            pose_cov[j] = Ca[s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
             intr_cov[j] = ci
-            # full camera block [w, t | f, k1, cx, cy] with cross terms, w -> left perturbation
-            sel = np.r_[s0 : s0 + 6, 0:ng]
-            full = np.zeros((10, 10))
-            where = np.r_[0:6, [6 + k for k in gi]]
+            # full camera block [w, t | intrinsics] with cross terms, w -> left perturbation
+            sel = np.r_[s0 : s0 + _POSE_SIZE, 0:ng]
+            full = np.zeros((n_cam, n_cam))
+            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi]]
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
-            T = np.eye(10)
-            T[:3, :3] = _left_jacobian(pose[j, :3][None])[0]
+            T = np.eye(n_cam)
+            T[:3, :3] = so3_left_jacobian(pose[j, :3])
             cam_cov[j] = T @ full @ T.T
-            A3 = _centre_jacobian(R[j], pose[j, 3:], pose[j, :3], model.R0[j])
-            cen_cov[j] = A3 @ pc6 @ A3.T
+            A3 = camera_centre_jacobian(R[j], pose[j, 3:])  # in the left perturbation
+            cen_cov[j] = A3 @ cam_cov[j][:_POSE_SIZE, :_POSE_SIZE] @ A3.T
     pl_cov = np.zeros((P, 3, 3))
 
     def pl_full_idx(i):
-        return np.array([cm[model.off_l + 6 * i + k] for k in range(6)])
+        return np.array([cm[model.off_l + _PL_SIZE * i + k] for k in range(_PL_SIZE)])
 
     for i in range(P):
         fi = pl_full_idx(i)[:3]
@@ -202,7 +202,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     def cross(i, j):
         fi, fj = pl_full_idx(i), pl_full_idx(j)
         oi, oj = fi >= 0, fj >= 0
-        out = np.zeros((6, 6))
+        out = np.zeros((_PL_SIZE, _PL_SIZE))
         if oi.any() and oj.any():
             out[np.ix_(oi, oj)] = getZ(pos_in_pl[fi[oi]], pos_in_pl[fj[oj]])
         return out
@@ -236,8 +236,8 @@ def _loop_closures(model: _Model, x: np.ndarray, cross) -> tuple[LoopClosure, ..
     for e, i, j, length in cyc:
         r = r_pr[3 * e : 3 * e + 3]
         Je = J[3 * e : 3 * e + 3].toarray()
-        ci = model.off_l + 6 * i + np.arange(6)
-        cj = model.off_l + 6 * j + np.arange(6)
+        ci = model.off_l + _PL_SIZE * i + np.arange(_PL_SIZE)
+        cj = model.off_l + _PL_SIZE * j + np.arange(_PL_SIZE)
         Jij = np.hstack([Je[:, ci], Je[:, cj]])
         C = np.block([[cross(i, i), cross(i, j)], [cross(j, i), cross(j, j)]])
         H = Jij @ C @ Jij.T

@@ -7,11 +7,11 @@ from collections.abc import Sequence
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.cluster.hierarchy import DisjointSet
 from scipy.sparse.csgraph import connected_components
 
 from ...errors import InputError
 from ...target import Placement
-from ..graph import DisjointSets
 from ..observations import Observations
 from .data import NetworkProblem
 
@@ -77,7 +77,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
     """
     idx = {p.id: i for i, p in enumerate(placements)}
     n = len(placements)
-    sets = DisjointSets(n)
+    sets = DisjointSet(range(n))
     adj: dict[int, list[int]] = {i: [] for i in range(n)}
     out = []
     k = 0
@@ -86,7 +86,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
             if a not in idx:
                 continue
             j = idx[a]
-            if sets.union(i, j):
+            if sets.merge(i, j):
                 adj[i].append(j), adj[j].append(i)
             else:
                 # loop length: tree path i -> j (BFS) + this edge

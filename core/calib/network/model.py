@@ -10,75 +10,27 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from ...geometry.camera_model import TsaiCamera
+from ...geometry.camera_model import INTRINSIC_NAMES, POSE_PARAM_NAMES, TsaiCamera, project_points
+from ...geometry.transforms import rotvec_to_matrix, so3_left_jacobian
 from ...target import Placement, yaw_matrix
 from ..observations import Observations
 from .data import NetworkOptions, NetworkProblem
 
-_GROUP_SIZE = 4  # f_mm, kappa1_per_mm2, cx_px, cy_px
-_POSE_SIZE = 6  # w (3, rad), t (3, m)
+_GROUP_SIZE = len(INTRINSIC_NAMES)  # f_mm, kappa1_per_mm2, cx_px, cy_px
+_POSE_SIZE = len(POSE_PARAM_NAMES)  # w (3, rad), t (3, m)
 _PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
-_NEWTON_ITERS = 25
-
-
-# ============================================================================ small maths
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) cross-product matrices."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
-
-
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """(N, 3) rotation vectors -> (N, 3, 3) matrices."""
-    th = np.linalg.norm(w, axis=1)
-    W = _skew(w)
-    W2 = W @ W
-    small = th < 1e-5
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(ths) / ths)
-    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * W2
-
-
-def _left_jacobian(w: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) left Jacobians of SO(3): exp(w + d) ~ exp(J_l(w) d) exp(w)."""
-    th = np.linalg.norm(w, axis=1)
-    W = _skew(w)
-    W2 = W @ W
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    c = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
-    return np.eye(3) + b[:, None, None] * W + c[:, None, None] * W2
-
-
-def _distort(xu: np.ndarray, yu: np.ndarray, k: np.ndarray):
-    """Tsai's X_u = X_d (1 + k r_d^2) inverted per element (Newton on r_d). NaN past a fold."""
-    ru = np.hypot(xu, yu)
-    rd = ru.copy()
-    for _ in range(_NEWTON_ITERS):
-        f = rd + k * rd**3 - ru
-        df = 1.0 + 3.0 * k * rd**2
-        step = f / df
-        rd = rd - step
-        if np.all(np.abs(step) <= 1e-14 * (1.0 + rd)):
-            break
-    bad = (1.0 + 3.0 * k * rd**2 <= 0) | (rd < 0) | ~np.isfinite(rd)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(ru > 0, rd / np.where(ru > 0, ru, 1.0), 1.0)
-    s = np.where(bad, np.nan, s)
-    return xu * s, yu * s, (rd * rd)
 
 
 # ============================================================================ the model
 class _Model:
     """Parameter layout, residuals and analytic sparse Jacobian of one network problem.
 
-    Full parameter vector: [groups (G x 4: f, kappa1, cx, cy)] [photos (M x 6: w, t)]
-    [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]; ``free`` selects the estimated ones.
+    Full parameter vector: [groups (G x 4: the kernel's intrinsics, f, kappa1, cx, cy)]
+    [photos (M x 6: w, t)] [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]; ``free``
+    selects the estimated ones. The block sizes are ``_GROUP_SIZE`` (the kernel's
+    ``INTRINSIC_NAMES``: a second radial term lengthens every group), ``_POSE_SIZE`` and
+    ``_PL_SIZE``; ``photo_group`` maps each photo to its intrinsics block (photos sharing a
+    ``camera_id`` share one), and every column index is ``offset + block * size + k``.
     """
 
     def __init__(
@@ -152,7 +104,7 @@ class _Model:
         free[self.off_p : self.off_l] = True
         seen = np.bincount(self.oj, minlength=M) > 0 if self.K else np.zeros(M, dtype=bool)
         for j in np.flatnonzero(~seen):  # an excluded photo: nothing to fit
-            free[self.off_p + 6 * j : self.off_p + 6 * j + 6] = False
+            free[self.off_p + _POSE_SIZE * j : self.off_p + _POSE_SIZE * (j + 1)] = False
         for g in range(self.G):
             if not seen[self.photo_group == g].any():
                 free[g * _GROUP_SIZE : (g + 1) * _GROUP_SIZE] = False
@@ -171,18 +123,19 @@ class _Model:
         for g in range(self.G):
             js = np.flatnonzero(self.photo_group == g)
             cams = [self.problem.photos[j].initial_camera for j in js]
-            x[g * 4 + 0] = np.mean([c.f_mm for c in cams])
-            x[g * 4 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
-            x[g * 4 + 2 : g * 4 + 4] = self.pp0[g]
+            g0 = g * _GROUP_SIZE
+            x[g0 + 0] = np.mean([c.f_mm for c in cams])
+            x[g0 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
+            x[g0 + 2 : g0 + 4] = self.pp0[g]
         for j, ph in enumerate(self.problem.photos):
-            x[self.off_p + 6 * j + 3 : self.off_p + 6 * j + 6] = ph.initial_camera.t_cam_world_m
+            x[self.off_p + _POSE_SIZE * j + 3 : self.off_p + _POSE_SIZE * (j + 1)] = ph.initial_camera.t_cam_world_m
         if self.problem.initial_placements:
             start = {p.id: p for p in self.problem.initial_placements}
             for i, p in enumerate(self.placements):
                 q = start.get(p.id)
                 if q is not None and i not in self.anchors:
-                    x[self.off_l + 6 * i : self.off_l + 6 * i + 2] = np.subtract(q.corner_m, self.cnom[i])
-                    x[self.off_l + 6 * i + 2] = np.radians(q.yaw_deg) - self.ynom[i]
+                    x[self.off_l + _PL_SIZE * i : self.off_l + _PL_SIZE * i + 2] = np.subtract(q.corner_m, self.cnom[i])
+                    x[self.off_l + _PL_SIZE * i + 2] = np.radians(q.yaw_deg) - self.ynom[i]
         return x
 
     # ----------------------------------------------------------------------------- priors
@@ -243,10 +196,14 @@ class _Model:
 
     # ----------------------------------------------------------------------------- evaluation
     def _unpack(self, x):
-        grp = x[: self.off_p].reshape(self.G, 4)
-        pose = x[self.off_p : self.off_l].reshape(self.M, 6)
-        pl = x[self.off_l :].reshape(self.P, 6)
+        grp = x[: self.off_p].reshape(self.G, _GROUP_SIZE)
+        pose = x[self.off_p : self.off_l].reshape(self.M, _POSE_SIZE)
+        pl = x[self.off_l :].reshape(self.P, _PL_SIZE)
         return grp, pose, pl
+
+    def placement_x(self, x) -> dict[int, np.ndarray]:
+        """Each placement's parameter block (copies), by placement index (for :func:`_transfer_x`)."""
+        return {i: x[self.off_l + _PL_SIZE * i : self.off_l + _PL_SIZE * (i + 1)].copy() for i in range(self.P)}
 
     def world_points(self, x) -> np.ndarray:
         """(K, 3) world positions of all observed dots at parameters x."""
@@ -265,60 +222,28 @@ class _Model:
 
     def rotations(self, x) -> np.ndarray:
         _, pose, _ = self._unpack(x)
-        return _rodrigues(pose[:, :3]) @ self.R0
+        return rotvec_to_matrix(pose[:, :3]) @ self.R0
 
     def predict_px(self, x) -> np.ndarray:
         """(K, 2) predicted pixels."""
         return self._eval(x, False)[0]
 
     def _eval(self, x, want_jac: bool, colmap=None):
+        """Predicted pixels (K, 2) through the camera kernel and, with ``want_jac``, the whitened
+        sparse Jacobian of :meth:`residuals` (rows, columns ``colmap`` of the full vector)."""
         grp, pose, pl = self._unpack(x)
-        R = _rodrigues(pose[:, :3]) @ self.R0
+        R = rotvec_to_matrix(pose[:, :3]) @ self.R0
         oj, og, oi = self.oj, self.og, self.oi
         Pw = self.world_points(x)
-        Rk = R[oj]
-        y = np.einsum("kab,kb->ka", Rk, Pw)
-        pc = y + pose[oj, 3:]
-        z = pc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            X, Y = pc[:, 0] / z, pc[:, 1] / z
-        X = np.where(z > 0, X, np.nan)
-        f = grp[og, 0]
-        k = grp[og, 1]
-        xu, yu = f * X, f * Y
-        xd, yd, rd2 = _distort(xu, yu, k)
-        Sx = self.sx[oj] / self.pix[oj, 0]
-        Sy = 1.0 / self.pix[oj, 1]
-        u = Sx * xd + grp[og, 2]
-        v = Sy * yd + grp[og, 3]
-        pred = np.column_stack([u, v])
+        proj = project_points(Pw, R[oj], pose[oj, 3:], grp[og], self.pix[oj], self.sx[oj], jacobian=want_jac)
+        pred = proj.uv_px
         if not want_jac:
             return pred, None
-        sig = self.sigma * self.noise_scale
         K = self.K
-        # d(xd, yd)/d(xu, yu) = A^-1, A = a I + 2 k xd xd^T
-        a = 1.0 + k * rd2
-        den = a + 2.0 * k * rd2
-        Ai = np.empty((K, 2, 2))
-        Ai[:, 0, 0] = (1.0 - 2.0 * k * xd * xd / den) / a
-        Ai[:, 1, 1] = (1.0 - 2.0 * k * yd * yd / den) / a
-        Ai[:, 0, 1] = Ai[:, 1, 0] = (-2.0 * k * xd * yd / den) / a
-        D = Ai * np.stack([Sx, Sy], axis=1)[:, :, None] / sig[:, None, None]  # d(u,v)/d(xu,yu) / sigma
-        # intrinsics
-        d_f = np.einsum("kab,kb->ka", D, np.column_stack([X, Y]))
-        xdv = np.column_stack([xd, yd]) * rd2[:, None]
-        d_k = -np.einsum("kab,kb->ka", D, xdv)
-        # d(xu,yu)/d pc
-        Dp = np.zeros((K, 2, 3))
-        fz = f / z
-        Dp[:, 0, 0] = fz
-        Dp[:, 1, 1] = fz
-        Dp[:, 0, 2] = -fz * X
-        Dp[:, 1, 2] = -fz * Y
-        Dpc = D @ Dp  # (K, 2, 3)
-        Jl = _left_jacobian(pose[:, :3])[oj]
-        d_w = -Dpc @ _skew(y) @ Jl
-        d_t = Dpc
+        isig = (1.0 / (self.sigma * self.noise_scale))[:, None, None]
+        # the kernel's rotation columns are a left perturbation: d/dw = d/d(left) J_l(w)
+        d_w = proj.d_uv_d_pose[:, :, :3] @ so3_left_jacobian(pose[:, :3])[oj]
+        d_pose = np.concatenate([d_w, proj.d_uv_d_pose[:, :, 3:]], axis=2) * isig
         # placements
         has = oi >= 0
         i = oi[has]
@@ -326,7 +251,7 @@ class _Model:
         c, s = np.cos(th), np.sin(th)
         qx, qy = self.q[has, 0], self.q[has, 1]
         rx, ry = c * qx - s * qy, s * qx + c * qy
-        dP = np.zeros((int(has.sum()), 3, 6))
+        dP = np.zeros((int(has.sum()), 3, _PL_SIZE))
         dP[:, 0, 0] = 1.0
         dP[:, 1, 1] = 1.0
         dP[:, 0, 2] = -ry
@@ -335,7 +260,7 @@ class _Model:
         dP[:, 2, 3] = 1.0
         dP[:, 2, 4] = rx
         dP[:, 2, 5] = ry
-        d_l = Dpc[has] @ Rk[has] @ dP  # (Kp, 2, 6)
+        d_l = (proj.d_uv_d_point[has] * isig[has]) @ dP  # (Kp, 2, 6)
 
         rows2 = np.arange(2 * K).reshape(K, 2)
         rr, cc, vv = [], [], []
@@ -346,16 +271,11 @@ class _Model:
             cc.append(np.repeat(cols_kn[:, None, :], 2, axis=1).ravel())
             vv.append(vals_k2n.ravel())
 
-        gcol = og[:, None] * 4 + np.arange(4)[None, :]
-        gval = np.zeros((K, 2, 4))
-        gval[:, :, 0] = d_f
-        gval[:, :, 1] = d_k
-        gval[:, 0, 2] = 1.0 / sig
-        gval[:, 1, 3] = 1.0 / sig
-        add(rows2, gcol, gval)
-        pcol = self.off_p + oj[:, None] * 6 + np.arange(6)[None, :]
-        add(rows2, pcol, np.concatenate([d_w, d_t], axis=2))
-        lcol = self.off_l + i[:, None] * 6 + np.arange(6)[None, :]
+        gcol = og[:, None] * _GROUP_SIZE + np.arange(_GROUP_SIZE)[None, :]
+        add(rows2, gcol, proj.d_uv_d_intrinsics * isig)
+        pcol = self.off_p + oj[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
+        add(rows2, pcol, d_pose)
+        lcol = self.off_l + i[:, None] * _PL_SIZE + np.arange(_PL_SIZE)[None, :]
         add(rows2[has], lcol, d_l)
         pr, pcc, pv = self._prior_jac(x)
         rr.append(pr + 2 * K), cc.append(pcc), vv.append(pv)
@@ -435,7 +355,7 @@ class _Model:
             ]
             for dr, who, k, val in ents:
                 rr.append(base + dr)
-                cc.append(L + who * 6 + k)
+                cc.append(L + who * _PL_SIZE + k)
                 vv.append(np.broadcast_to(val, (E,)).astype(float))
             row += 3 * E
         if len(self.s_i):
@@ -443,17 +363,17 @@ class _Model:
             S = len(i)
             base = row + 3 * np.arange(S)
             for k, sig in ((0, self.s_sxy), (1, self.s_sxy), (2, self.s_syaw)):
-                rr.append(base + k), cc.append(L + i * 6 + k), vv.append(1.0 / sig)
+                rr.append(base + k), cc.append(L + i * _PL_SIZE + k), vv.append(1.0 / sig)
             row += 3 * S
         if len(self.lens_g):
             g = self.lens_g
-            rr.append(row + np.arange(len(g))), cc.append(g * 4), vv.append(1.0 / self.lens_sig)
+            rr.append(row + np.arange(len(g))), cc.append(g * _GROUP_SIZE), vv.append(1.0 / self.lens_sig)
             row += len(g)
         if len(self.pp_g):
             g = self.pp_g
             base = row + 2 * np.arange(len(g))
             for k in (0, 1):
-                rr.append(base + k), cc.append(g * 4 + 2 + k)
+                rr.append(base + k), cc.append(g * _GROUP_SIZE + 2 + k)
                 vv.append(np.full(len(g), 1.0 / self.options.sigma_principal_point_px))
             row += 2 * len(g)
         if len(self.h_i):
@@ -462,7 +382,7 @@ class _Model:
             i = self.h_i
             base = row + 3 * np.arange(len(i))
             for k in range(3):
-                rr.append(base + k), cc.append(L + i * 6 + 3 + k), vv.append(np.full(len(i), 1.0 / sig[k]))
+                rr.append(base + k), cc.append(L + i * _PL_SIZE + 3 + k), vv.append(np.full(len(i), 1.0 / sig[k]))
             row += 3 * len(i)
         if not rr:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0)
@@ -513,5 +433,5 @@ def _transfer_x(old: _Model, x_old: np.ndarray, new: _Model, x_pl: dict) -> np.n
     for i in range(new.P):
         v = x_pl.get(i)
         if v is not None:
-            x[new.off_l + 6 * i : new.off_l + 6 * i + 6] = v
+            x[new.off_l + _PL_SIZE * i : new.off_l + _PL_SIZE * (i + 1)] = v
     return x

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .model import _Model
+from .model import _POSE_SIZE, _Model
 
 
 def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float:
@@ -55,6 +55,6 @@ def _robust_sigma(model: _Model, x: np.ndarray) -> float:
     if e.size == 0:
         return model.sigma
     s = float(np.sqrt(np.median(e**2) / (2 * np.log(2))))
-    n_cam = model.G * 2 + model.M * 6
+    n_cam = model.G * 2 + model.M * _POSE_SIZE  # f, kappa1 per camera; the poses
     dof = max(2 * model.K - n_cam, 1)
     return s * math.sqrt(2 * model.K / dof)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ...geometry.camera_model import TsaiCamera
+from ...geometry.camera_model import TsaiCamera, undistort_sensor_mm
 from ...target import DominoTarget, GridSpec
 from .views import oblique_camera_looking_at, rng_from
 
@@ -210,7 +210,8 @@ def pixels_to_floor_m(camera: TsaiCamera, u_px: np.ndarray, v_px: np.ndarray) ->
     """World XY (metres) where the rays of pixels (u, v) meet the floor z = 0.
 
     The exact, closed-form inverse of :meth:`TsaiCamera.project` (Tsai eq. A.12-A.17 read
-    backwards): no iteration. Rays that miss the floor (above the horizon) give NaN.
+    backwards): no iteration. Rays that miss the floor (above the horizon) and pixels past the lens
+    model's fold give NaN.
 
     Args:
         camera: the camera.
@@ -225,9 +226,7 @@ def pixels_to_floor_m(camera: TsaiCamera, u_px: np.ndarray, v_px: np.ndarray) ->
     dx, dy = camera.pixel_size_mm
     xd = (u - cx) * (dx / camera.sx)
     yd = (v - cy) * dy
-    s = 1.0 + camera.kappa1_per_mm2 * (xd * xd + yd * yd)
-    xu = xd * s
-    yu = yd * s
+    xu, yu = undistort_sensor_mm(xd, yd, camera.kappa1_per_mm2)  # NaN past the fold: no ray
     R = camera.R_cam_world
     f = camera.f_mm
     c = camera.position_m

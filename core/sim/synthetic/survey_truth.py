@@ -15,8 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.cluster.hierarchy import DisjointSet
 
-from ...calib.graph import DisjointSets
 from ...geometry.camera_model import TsaiCamera
 from ...geometry.transforms import rotvec_to_matrix
 from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
@@ -74,14 +74,14 @@ def true_placements(
                 add({3 * c + axis: 1.0, 3 * j + axis: -1.0, 3 * j + 2: -perp[axis]}, s)
             add({3 * c + 2: 1.0, 3 * j + 2: -1.0}, sy)
     # the first placement of every connected group lies at its nominal pose
-    sets = DisjointSets(n)
+    sets = DisjointSet(range(n))
     for p in pl:
         for a in p.adjoins:
             if a in idx:
-                sets.union(idx[p.id], idx[a])
+                sets.merge(idx[p.id], idx[a])
     anchored = set()
     for p in pl:
-        r = sets.find(idx[p.id])
+        r = sets[idx[p.id]]
         if r not in anchored:
             anchored.add(r)
             for k in range(3):
