@@ -88,8 +88,11 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix, dense_limit: int = _DENS
     return get
 
 
-def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
+def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int = _DENSE_LIMIT):
     """Sparse a-posteriori covariance (Pedersini Eq. A.5) from the whitened Jacobian at x.
+
+    The reduced placement system goes through :func:`_block_tridiagonal_selected_inverse` with
+    ``dense_limit`` (0 forces the banded recursion at any size).
 
     Returns (NetworkCovariance, getZ) where getZ(i_placement, j_placement) returns the 6x6
     (full placement parameter) cross-covariance, zeros where fixed.
@@ -141,7 +144,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray):
     X = (Ainv @ Ncl).tocsc()  # A^-1 B
     S = (Nll - Ncl.T @ X).tocsc()
     S = 0.5 * (S + S.T)
-    getZ = _block_tridiagonal_selected_inverse(S)
+    getZ = _block_tridiagonal_selected_inverse(S, dense_limit)
     pos_in_pl = np.full(nfree, -1, dtype=int)
     pos_in_pl[pl_f] = np.arange(pl_f.size)
 
