@@ -70,7 +70,9 @@ from it. :func:`predict_network` evaluates the same formula from the plan alone.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -263,53 +265,48 @@ def solve_network(
                 f"{gap:.1f} mm (std {sd:.1f} mm) from their nominal relative pose: the loop was not "
                 "really closed there, or a tile in the loop moved; check that adjoinment"
             )
-    res = _make_result(
-        problem,
-        model,
-        x,
-        obs_all,
-        keep_idx,
-        placements,
-        faults,
-        excluded_photos,
-        loops,
-        cov,
-        anchors,
-        warnings,
-        sigma,
-        sigma_est,
-        nfev,
-        t0,
+    residuals, used, rms, mx, npts, rms_total = _photo_residuals(problem, model, x, obs_all, keep_idx)
+    refined, nominal, corr, corr_yaw = _placement_corrections(problem, model, x)
+    r = model.residuals(x)
+    res = NetworkResult(
+        photo_names=tuple(ph.name for ph in problem.photos),
+        camera_ids=tuple(ph.camera_id or ph.name for ph in problem.photos),
+        cameras=tuple(model.cameras(x)),
+        photo_status=tuple("excluded" if j in excluded_photos else "ok" for j in range(model.M)),
+        placements=tuple(refined),
+        nominal_placements=tuple(nominal),
+        corrections_mm=corr,
+        corrections_yaw_deg=corr_yaw,
+        residuals_px=tuple(residuals),
+        used=tuple(used),
+        rms_px=rms,
+        max_px=mx,
+        n_points=npts,
+        rms_px_total=rms_total,
+        sigma_px=float(sigma),
+        sigma_estimated=bool(sigma_est),
+        faults=tuple(faults),
+        loop_closures=tuple(loops),
+        covariance=cov,
+        anchor_ids=tuple(placements[a].id for a in anchors),
+        warnings=tuple(warnings),
+        cost=0.5 * float(r @ r),
+        iterations=int(nfev),
+        time_s=time.perf_counter() - t0,
     )
     call(progress, 5, total_steps, "done")
     return res
 
 
-def _make_result(
-    problem,
-    model: _Model,
-    x,
-    obs_all: Observations,
-    keep_idx,
-    placements,
-    faults,
-    excluded_photos,
-    loops,
-    cov,
-    anchors,
-    warnings,
-    sigma,
-    sigma_est,
-    nfev,
-    t0,
-) -> NetworkResult:
+def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_all: Observations, keep_idx):
+    """Per photo: residuals (N_j, 2) of every grid dot (NaN where not measured; excluded dots keep
+    theirs), the used mask, RMS, max and count over the used dots; and the RMS over all used dots."""
     M = model.M
-    cams = model.cameras(x)
     # residuals for every observation (also excluded ones), through a model on all of them
-    full_model = _Model(problem, obs_all, placements, model.options, sigma, anchors)
+    full_model = _Model(problem, obs_all, model.placements, model.options, model.sigma, model.anchors)
     xf = np.zeros(full_model.n_full)
     xf[: full_model.off_l] = x[: model.off_l]
-    xf[full_model.off_l :] = x[model.off_l : model.off_l + _PL_SIZE * len(placements)]
+    xf[full_model.off_l :] = x[model.off_l : model.off_l + _PL_SIZE * model.P]
     pred = full_model.predict_px(xf)
     resid = obs_all.uv_px - pred
     used_mask = np.zeros(obs_all.n, dtype=bool)
@@ -334,42 +331,21 @@ def _make_result(
         rms[j] = float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
         mx[j] = float(np.max(e)) if e.size else float("nan")
     all_e = np.linalg.norm(resid[used_mask], axis=1)
+    total = float(np.sqrt(np.mean(all_e**2))) if all_e.size else float("nan")
+    return res_list, used_list, rms, mx, npts, total
+
+
+def _placement_corrections(problem: NetworkProblem, model: _Model, x: np.ndarray):
+    """(refined placements, their nominal ones, corner corrections (P, 2) mm, yaw corrections (P,) deg)."""
     refined = model.refined_placements(x)
     nominal = []
     orig = {p.id: p for p in problem.placements}
-    for p in placements:
+    for p in model.placements:
         base = orig.get(p.id) or orig.get(p.id.split("@")[0])
         nominal.append(base if base is not None else p)
     corr = np.array([np.subtract(r.corner_m, nm.corner_m) * 1000.0 for r, nm in zip(refined, nominal)]).reshape(-1, 2)
     corr_yaw = np.array([r.yaw_deg - nm.yaw_deg for r, nm in zip(refined, nominal)])
-    r = model.residuals(x)
-    status = tuple("excluded" if j in excluded_photos else "ok" for j in range(M))
-    return NetworkResult(
-        photo_names=tuple(ph.name for ph in problem.photos),
-        camera_ids=tuple(ph.camera_id or ph.name for ph in problem.photos),
-        cameras=tuple(cams),
-        photo_status=status,
-        placements=tuple(refined),
-        nominal_placements=tuple(nominal),
-        corrections_mm=corr,
-        corrections_yaw_deg=corr_yaw,
-        residuals_px=tuple(res_list),
-        used=tuple(used_list),
-        rms_px=rms,
-        max_px=mx,
-        n_points=npts,
-        rms_px_total=float(np.sqrt(np.mean(all_e**2))) if all_e.size else float("nan"),
-        sigma_px=float(sigma),
-        sigma_estimated=bool(sigma_est),
-        faults=tuple(faults),
-        loop_closures=tuple(loops),
-        covariance=cov,
-        anchor_ids=tuple(placements[a].id for a in anchors),
-        warnings=tuple(warnings),
-        cost=0.5 * float(r @ r),
-        iterations=int(nfev),
-        time_s=time.perf_counter() - t0,
-    )
+    return refined, nominal, corr, corr_yaw
 
 
 # ============================================================================ prediction
@@ -406,17 +382,7 @@ def predict_network(
         w, h = ph.initial_camera.image_size_wh
         m = model.oj == j
         inside[m] &= (pred[m, 0] >= -0.5) & (pred[m, 0] <= w - 0.5) & (pred[m, 1] >= -0.5) & (pred[m, 1] <= h - 0.5)
-    obs2 = obs.subset(inside)
-    obs2 = Observations(
-        obs2.photo_idx,
-        obs2.placement_idx,
-        obs2.local_xyz_m,
-        pred[inside],
-        obs2.rc,
-        obs2.photo_names,
-        obs2.placement_ids,
-        obs2.photo_steps,
-    )
+    obs2 = dataclasses.replace(obs.subset(inside), uv_px=pred[inside])
     model = _Model(problem, obs2, placements, options, sigma_px, anchors)
     x = model.initial_x()
     cov, _ = _covariance(model, x, model.free_self)
@@ -429,9 +395,9 @@ def pnp_initial_camera(
     points_px: np.ndarray,
     *,
     f_mm: float,
-    pixel_size_mm,
-    image_size_wh,
-    principal_point_px=None,
+    pixel_size_mm: Sequence[float],
+    image_size_wh: Sequence[int],
+    principal_point_px: Sequence[float] | None = None,
 ) -> TsaiCamera:
     """An initial camera from OpenCV's solvePnP with the nominal K (no distortion, sx = 1).
 

@@ -41,8 +41,8 @@ homography-based start with f from the orthogonality and equal norm of ``K^-1 h1
 fitted, the optimum with it held at its initial value, then released; and, from the best so
 far, f scaled by ``f_start_factors`` with Tz moved along the valley (the linear stages and the
 starts live in :mod:`core.calib.tsai_starts`). Near-duplicate starts are merged; the exploring
-runs stop at a relative tolerance of 1e-10 and the best is polished at 1e-15. ``bench/tsai.py`` checks the kept optimum against LM runs started at the truth and at
-OpenCV's solution.
+runs stop at a relative tolerance of 1e-10 and the best is polished at 1e-15. ``bench/tsai.py``
+checks the kept optimum against LM runs started at the truth and at OpenCV's solution.
 
 Uncertainty (Pedersini, Sarti & Tubaro 1999, Eq. 15): ``C = sigma^2 (J^T J)^-1`` with J the
 Jacobian of the pixel residuals at the optimum. Parameter order (:data:`PARAM_NAMES`, then
@@ -65,6 +65,7 @@ of a planned view (Cramer-Rao bound) from the camera and the dots alone.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -350,8 +351,8 @@ def calibrate_points(
     points_world_m: np.ndarray,
     points_px: np.ndarray,
     *,
-    image_size_wh,
-    pixel_size_mm,
+    image_size_wh: Sequence[int],
+    pixel_size_mm: float | Sequence[float],
     options: TsaiOptions = TsaiOptions(),
 ) -> TsaiResult:
     """Calibrate one camera from any correspondences: coplanar (z = const) or 3-D.
@@ -363,22 +364,15 @@ def calibrate_points(
 
     Args / Returns / Raises: as :func:`calibrate_coplanar` (at least 6 points when 3-D).
     """
-    return _calibrate(
-        points_world_m,
-        points_px,
-        image_size_wh=image_size_wh,
-        pixel_size_mm=pixel_size_mm,
-        options=options,
-        allow_3d=True,
-    )
+    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, allow_3d=True)
 
 
 def calibrate_coplanar(
     points_world_m: np.ndarray,
     points_px: np.ndarray,
     *,
-    image_size_wh,
-    pixel_size_mm,
+    image_size_wh: Sequence[int],
+    pixel_size_mm: float | Sequence[float],
     options: TsaiOptions = TsaiOptions(),
 ) -> TsaiResult:
     """Calibrate one camera from coplanar correspondences (Tsai 1987 / Lenz-Tsai 1988, sx = 1).
@@ -403,18 +397,11 @@ def calibrate_coplanar(
             a principal point that one view cannot determine, or, with ``require_above_plane``,
             a camera below the target plane.
     """
-    return _calibrate(
-        points_world_m,
-        points_px,
-        image_size_wh=image_size_wh,
-        pixel_size_mm=pixel_size_mm,
-        options=options,
-        allow_3d=False,
-    )
+    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, allow_3d=False)
 
 
 def _calibrate(
-    points_world_m, points_px, *, image_size_wh, pixel_size_mm, options: TsaiOptions, allow_3d: bool
+    points_world_m, points_px, image_size_wh, pixel_size_mm, options: TsaiOptions, allow_3d: bool
 ) -> TsaiResult:
     o = options
     P, uv, z0 = _check_inputs(points_world_m, points_px, allow_3d)

@@ -50,6 +50,7 @@ Parameters and Jacobians
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -335,11 +336,11 @@ class TsaiCamera:
         cls,
         *,
         f_mm: float,
-        pixel_size_mm,
-        image_size_wh,
-        R_cam_world,
-        t_cam_world_m,
-        principal_point_px=None,
+        pixel_size_mm: Sequence[float],
+        image_size_wh: Sequence[int],
+        R_cam_world: np.ndarray,
+        t_cam_world_m: np.ndarray,
+        principal_point_px: Sequence[float] | None = None,
         kappa1_per_mm2: float = 0.0,
         sx: float = 1.0,
     ) -> TsaiCamera:

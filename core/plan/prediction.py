@@ -14,7 +14,9 @@ Sarti & Tubaro 1999, Eq. 15 for one view and Eq. 10 / A.5 for the network):
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +24,10 @@ from ..calib.tsai import coplanar_cramer_rao
 from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
 from ..io.survey import Survey
+from ..progress import ProgressFn
+
+if TYPE_CHECKING:
+    from ..calib.network.data import NetworkCovariance, NetworkPhoto
 
 #: Default dot localisation std (px) for predictions: what our grid finder reaches on real-looking
 #: renders (a few hundredths on clean ones) with a margin for focus and motion.
@@ -112,14 +118,14 @@ def floor_error_std_mm(
     return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
 
 
-def pooled_rms(pairs) -> float | None:
+def pooled_rms(pairs: Iterable[tuple[float | None, int]]) -> float | None:
     """RMS over all items of per-group (RMS, count) pairs; None when there are no items."""
     pairs = [(float(v), int(k)) for v, k in pairs if k]
     n = sum(k for _, k in pairs)
     return float(np.sqrt(sum(v**2 * k for v, k in pairs) / n)) if n else None
 
 
-def network_world_std_mm(photos, cov) -> list[tuple[float, int]]:
+def network_world_std_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance) -> list[tuple[float, int]]:
     """Per photo: (predicted RMS length of the floor error over its grid dots, mm; number of dots),
     from the network covariance ``cov`` (``network_solver.NetworkCovariance``, photos in its order),
     at the dots' planned image positions through each photo's ``initial_camera``."""
@@ -134,7 +140,7 @@ def network_world_std_mm(photos, cov) -> list[tuple[float, int]]:
 
 
 def predict_survey(
-    survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32, progress=None
+    survey: Survey, sigma_px: float = DEFAULT_SIGMA_PX, *, floor_samples: int = 32, progress: ProgressFn | None = None
 ) -> Prediction:
     """Predicted accuracy of every camera of a planned survey (see the module docstring)."""
     from .. import progress as progress_mod

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from domino_grid.core.calib.joint import build_problem, grid_order_points, solve_joint
-from domino_grid.core.io.survey import SURVEY_FORMAT, parse_survey
+from domino_grid.core.io.survey import SURVEY_FORMAT, parse_survey, placement_to_dict
 from domino_grid.core.pipeline import PipelineOptions, calibrate_camera
 from domino_grid.core.sim.synthetic import simulated_site
 
@@ -37,20 +37,7 @@ def _survey_dict(net, n_cameras=None):
             }
             for ph in photos
         ],
-        "placements": [
-            {
-                "id": p.id,
-                "kind": p.kind,
-                "corner_m": list(p.corner_m),
-                "yaw_deg": p.yaw_deg,
-                "steps": list(p.steps),
-                "adjoins": list(p.adjoins),
-                "surveyed": p.surveyed,
-                **({"sigma_m": p.sigma_m} if p.sigma_m is not None else {}),
-                **({"sigma_yaw_deg": p.sigma_yaw_deg} if p.sigma_yaw_deg is not None else {}),
-            }
-            for p in net.placements_nominal
-        ],
+        "placements": [placement_to_dict(p) for p in net.placements_nominal],
     }
 
 

@@ -201,11 +201,11 @@ class _Model:
         pl = x[self.off_l :].reshape(self.P, _PL_SIZE)
         return grp, pose, pl
 
-    def placement_x(self, x) -> dict[int, np.ndarray]:
+    def placement_x(self, x: np.ndarray) -> dict[int, np.ndarray]:
         """Each placement's parameter block (copies), by placement index (for :func:`_transfer_x`)."""
         return {i: x[self.off_l + _PL_SIZE * i : self.off_l + _PL_SIZE * (i + 1)].copy() for i in range(self.P)}
 
-    def world_points(self, x) -> np.ndarray:
+    def world_points(self, x: np.ndarray) -> np.ndarray:
         """(K, 3) world positions of all observed dots at parameters x."""
         _, _, pl = self._unpack(x)
         Pw = self.q.copy()
@@ -220,11 +220,11 @@ class _Model:
         Pw[has, 2] = pl[i, 3] + pl[i, 4] * rx + pl[i, 5] * ry
         return Pw
 
-    def rotations(self, x) -> np.ndarray:
+    def rotations(self, x: np.ndarray) -> np.ndarray:
         _, pose, _ = self._unpack(x)
         return rotvec_to_matrix(pose[:, :3]) @ self.R0
 
-    def predict_px(self, x) -> np.ndarray:
+    def predict_px(self, x: np.ndarray) -> np.ndarray:
         """(K, 2) predicted pixels."""
         return self._eval(x, False)[0]
 
@@ -290,12 +290,12 @@ class _Model:
         J = sp.csr_matrix((val[keep], (r[keep], cm[keep])), shape=(self.m, n_cols))
         return pred, J
 
-    def residuals(self, x) -> np.ndarray:
+    def residuals(self, x: np.ndarray) -> np.ndarray:
         pred = self._eval(x, False)[0]
         rep = ((pred - self.uv) / (self.sigma * self.noise_scale)[:, None]).ravel()
         return np.concatenate([rep, self._prior_res(x)])
 
-    def jacobian(self, x, colmap=None) -> sp.csr_matrix:
+    def jacobian(self, x: np.ndarray, colmap: np.ndarray | None = None) -> sp.csr_matrix:
         return self._eval(x, True, colmap)[1]
 
     # ----------------------------------------------------------------------------- priors
@@ -389,7 +389,7 @@ class _Model:
         return np.concatenate(rr).astype(int), np.concatenate(cc).astype(int), np.concatenate(vv)
 
     # ----------------------------------------------------------------------------- outputs
-    def cameras(self, x) -> list[TsaiCamera]:
+    def cameras(self, x: np.ndarray) -> list[TsaiCamera]:
         grp, pose, _ = self._unpack(x)
         R = self.rotations(x)
         out = []
@@ -406,7 +406,7 @@ class _Model:
             )
         return out
 
-    def refined_placements(self, x) -> list[Placement]:
+    def refined_placements(self, x: np.ndarray) -> list[Placement]:
         _, _, pl = self._unpack(x)
         out = []
         for i, p in enumerate(self.placements):

@@ -51,16 +51,15 @@ def oblique_camera_looking_at(
     tgt = np.asarray(target_m, dtype=float).reshape(3)
     pos = tgt + distance_m * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     R, t = look_at_cv(pos, tgt, roll_deg)
-    pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
-    return TsaiCamera(
+    return TsaiCamera.from_pinhole(
         f_mm=f_mm,
-        kappa1_per_mm2=kappa1_per_mm2,
-        principal_point_px=pp,
-        sx=sx,
         pixel_size_mm=pixel_size_mm,
         image_size_wh=image_size_wh,
         R_cam_world=R,
         t_cam_world_m=t,
+        principal_point_px=principal_point_px,
+        kappa1_per_mm2=kappa1_per_mm2,
+        sx=sx,
     )
 
 
