@@ -93,6 +93,8 @@ _MIN_POINTS = 5
 _PRIOR_SIGMA_REF_PX = 0.2
 #: LM tolerance of the exploring starts; the best is then polished at 1e-15
 _EXPLORE_TOL = 1e-10
+#: residual (px) of a dot the camera kernel cannot image (behind the camera, past the fold)
+_NOT_IMAGED_PX = 1e6
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,7 @@ class _Problem:
         r = uv.ravel() - self.obs
         if self.prior is not None:
             r = np.append(r, self.prior[1] * (p[_I_F] - self.prior[0]))
-        return np.where(np.isfinite(r), r, 1e6)
+        return np.where(np.isfinite(r), r, _NOT_IMAGED_PX)
 
     def jac(self, x):
         _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
@@ -453,8 +455,8 @@ def _calibrate(
         if hold_pp:  # first the optimum with the principal point held at its initial value
             R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
         R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
-        # every dot imaged: in front of the camera and inside the lens model's fold
-        if np.isfinite(c4) and p4[_I_F] > 0 and np.all(np.isfinite(_predict(p4, R4, P, pix, False)[0])):
+        # every dot imaged (in front of the camera, inside the lens model's fold): no 1e6 px residual
+        if c4 < 0.5 * _NOT_IMAGED_PX**2 and p4[_I_F] > 0:
             runs.append((label, R4, p4, c4))
 
     single = not (o.multistart and o.full_optimization)

@@ -146,8 +146,10 @@ def distort_sensor_mm(
     """
     ru2 = x_u_mm * x_u_mm + y_u_mm * y_u_mm
     k = np.asarray(kappa1_per_mm2, dtype=float)
-    if k.ndim == 0 and float(k) == 0.0:
-        return x_u_mm, y_u_mm, ru2
+    if k.ndim == 0:
+        k = float(k)
+        if k == 0.0:
+            return x_u_mm, y_u_mm, ru2
     ru = np.sqrt(ru2)
     r = distort_radius_mm(ru, k)
     s = np.where(ru > 0, r / np.where(ru > 0, ru, 1.0), 1.0)
@@ -180,26 +182,46 @@ class Projection:
     """World points through the kernel (:func:`project_points`), with the Jacobians when asked.
 
     Attributes:
-        uv_px: (N, 2) pixels; NaN where the point is not imaged.
-        valid: (N,) bool: in front of the camera and inside the fold.
-        d_uv_d_pose: (N, 2, 6) d(u, v) / d(d, t) in :data:`POSE_PARAM_NAMES` order: a left
-            rotation perturbation ``R' = exp([d]x) R`` (px / rad) and ``t`` (px / m).
-        d_uv_d_intrinsics: (N, 2, 4) d(u, v) / d(intrinsics) in :data:`INTRINSIC_NAMES` order.
-        d_uv_d_point: (N, 2, 3) d(u, v) / d(world point), px / m.
+        uv_px: (N, 2) pixels; NaN where the point is not imaged (:attr:`valid` False).
+        d_uv_d_camera: (N, 2, 10) d(u, v) / d(camera parameters) in :data:`CAMERA_PARAM_NAMES`
+            order (None without ``jacobian``): the pose, a left rotation perturbation
+            ``R' = exp([d]x) R`` (px / rad) and ``t`` (px / m), then the intrinsics.
+        R_cam_world: (3, 3) or (N, 3, 3) the rotation the points went through (for
+            :attr:`d_uv_d_point`).
     """
 
     uv_px: np.ndarray
-    valid: np.ndarray
-    d_uv_d_pose: np.ndarray | None = None
-    d_uv_d_intrinsics: np.ndarray | None = None
-    d_uv_d_point: np.ndarray | None = None
+    d_uv_d_camera: np.ndarray | None = None
+    R_cam_world: np.ndarray | None = None
 
     @property
-    def d_uv_d_camera(self) -> np.ndarray:
-        """(N, 2, 10) d(u, v) / d(camera parameters) in :data:`CAMERA_PARAM_NAMES` order."""
-        if self.d_uv_d_pose is None:
+    def valid(self) -> np.ndarray:
+        """(N,) bool: the point is imaged (in front of the camera and inside the fold)."""
+        return np.isfinite(self.uv_px).all(axis=1)
+
+    def _jac(self) -> np.ndarray:
+        if self.d_uv_d_camera is None:
             raise ValueError("project_points(..., jacobian=True) computes the Jacobians")
-        return np.concatenate([self.d_uv_d_pose, self.d_uv_d_intrinsics], axis=2)
+        return self.d_uv_d_camera
+
+    @property
+    def d_uv_d_pose(self) -> np.ndarray:
+        """(N, 2, 6) d(u, v) / d(d, t) in :data:`POSE_PARAM_NAMES` order (a view)."""
+        return self._jac()[:, :, : len(POSE_PARAM_NAMES)]
+
+    @property
+    def d_uv_d_intrinsics(self) -> np.ndarray:
+        """(N, 2, 4) d(u, v) / d(intrinsics) in :data:`INTRINSIC_NAMES` order (a view)."""
+        return self._jac()[:, :, len(POSE_PARAM_NAMES) :]
+
+    @property
+    def d_uv_d_point(self) -> np.ndarray:
+        """(N, 2, 3) d(u, v) / d(world point), px / m: ``d(u, v)/d t`` times ``R``."""
+        G = self._jac()[:, :, 3:6]
+        R = self.R_cam_world
+        if R.ndim == 2:
+            return G @ R
+        return G[:, :, 0:1] * R[:, None, 0] + G[:, :, 1:2] * R[:, None, 1] + G[:, :, 2:3] * R[:, None, 2]
 
 
 def project_points(
@@ -239,18 +261,15 @@ def project_points(
     x, y, z = q[:, 0] + t[..., 0], q[:, 1] + t[..., 1], q[:, 2] + t[..., 2]
     f, k, cx, cy = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
     dx, dy = pix[..., 0], pix[..., 1]
-    front = z > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iz = np.where(front, 1.0 / z, np.nan)
+    iz = 1.0 / np.where(z > 0, z, np.nan)  # behind the camera: no image
     xn, yn = x * iz, y * iz
     xd, yd, rd2 = distort_sensor_mm(f * xn, f * yn, k)
     n = len(P)
     uv = np.empty((n, 2))
     uv[:, 0] = sx * xd / dx + cx
     uv[:, 1] = yd / dy + cy
-    valid = np.isfinite(uv[:, 0]) & np.isfinite(uv[:, 1])
     if not jacobian:
-        return Projection(uv, valid)
+        return Projection(uv)
     a = 1.0 + k * rd2  # the radial factor L
     ia = 1.0 / a
     b = 2.0 * k * ia / (a + 2.0 * k * rd2)  # A^-1 = I / a - b d d^T
@@ -259,34 +278,28 @@ def project_points(
     a01 = -sx * bxy / dx
     a10 = -bxy / dy
     a11 = (ia - b * yd * yd) / dy
-    d_pose = np.empty((n, 2, 6))
-    d_intr = np.empty((n, 2, 4))
-    d_point = np.empty((n, 2, 3))
+    J = np.empty((n, 2, len(CAMERA_PARAM_NAMES)))  # pose (6), then intrinsics (4)
     fz = f * iz
     # G = d(u, v)/d p_c = A^-1 f [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]; d(u, v)/df = A^-1 (x/z, y/z)
     for row, (m0, m1) in enumerate(((a00, a01), (a10, a11))):
         jf = m0 * xn + m1 * yn
         g0, g1, g2 = m0 * fz, m1 * fz, -jf * fz
-        d_pose[:, row, 3] = g0
-        d_pose[:, row, 4] = g1
-        d_pose[:, row, 5] = g2
+        J[:, row, 3] = g0
+        J[:, row, 4] = g1
+        J[:, row, 5] = g2
         # d p_c / d d = -[R p_w]x; for a row g of G, g (-[q]x) = (q x g)^T
-        d_pose[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
-        d_pose[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
-        d_pose[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
-        d_intr[:, row, 0] = jf
-        if R.ndim == 2:
-            d_point[:, row] = np.column_stack([g0, g1, g2]) @ R
-        else:
-            d_point[:, row] = g0[:, None] * R[:, 0] + g1[:, None] * R[:, 1] + g2[:, None] * R[:, 2]
+        J[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
+        J[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
+        J[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
+        J[:, row, 6] = jf
     dk = -rd2 * (ia - b * rd2)  # d(X_d, Y_d)/d kappa1 = -A^-1 r_d^2 d = dk d
-    d_intr[:, 0, 1] = sx * dk * xd / dx
-    d_intr[:, 1, 1] = dk * yd / dy
-    d_intr[:, 0, 2] = 1.0
-    d_intr[:, 0, 3] = 0.0
-    d_intr[:, 1, 2] = 0.0
-    d_intr[:, 1, 3] = 1.0
-    return Projection(uv, valid, d_pose, d_intr, d_point)
+    J[:, 0, 7] = sx * dk * xd / dx
+    J[:, 1, 7] = dk * yd / dy
+    J[:, 0, 8] = 1.0
+    J[:, 0, 9] = 0.0
+    J[:, 1, 8] = 0.0
+    J[:, 1, 9] = 1.0
+    return Projection(uv, J, R)
 
 
 # ================================================================================ the camera

@@ -8,6 +8,8 @@ cross-product matrix, the SO(3) left Jacobian (for solvers that parametrise a ro
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -63,9 +65,14 @@ def so3_left_jacobian(rotvec_rad: np.ndarray) -> np.ndarray:
     derivative by a left perturbation ``R' = exp([d]x) R`` times ``J_l(w)``.
     """
     w = np.asarray(rotvec_rad, dtype=float)
-    th = np.linalg.norm(w, axis=-1)
     W = skew(w)
     W2 = W @ W
+    if w.ndim == 1:  # one rotation (Tsai's solver, every evaluation): no masking
+        th = math.sqrt(float(w @ w))
+        if th < 1e-4:
+            return np.eye(3) + (0.5 - th**2 / 24.0) * W + (1.0 / 6.0 - th**2 / 120.0) * W2
+        return np.eye(3) + (1.0 - math.cos(th)) / th**2 * W + (th - math.sin(th)) / th**3 * W2
+    th = np.linalg.norm(w, axis=-1)
     small = th < 1e-4
     ths = np.where(small, 1.0, th)
     b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
