@@ -141,7 +141,9 @@ def _render_plan(cam: TsaiCamera, supersample: int) -> _RenderPlan:
     uv_d = np.column_stack([ii.ravel(), jj.ravel()]).astype(np.float64)
     uv_u = cam.undistort_pixels(uv_d)
     if not np.all(np.isfinite(uv_u)):
-        raise ValueError("kappa1 maps some pixels to infinity; use a smaller |kappa1|")
+        raise ValueError(
+            "kappa1 puts part of the image past the lens model's fold (those pixels see no ray); use a smaller |kappa1|"
+        )
     umin, vmin = uv_u.min(axis=0)
     umax, vmax = uv_u.max(axis=0)
     pad_l = max(0, math.ceil(-umin + 0.5) + _MARGIN_PX)

@@ -66,6 +66,7 @@ POSE_PARAM_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m
 INTRINSIC_NAMES = ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px")
 #: A camera's parameters: the layout of every (10, 10) camera covariance.
 CAMERA_PARAM_NAMES = POSE_PARAM_NAMES + INTRINSIC_NAMES
+_J_F, _J_K1, _J_CX, _J_CY = (CAMERA_PARAM_NAMES.index(n) for n in INTRINSIC_NAMES)
 
 
 def _frozen_array(a, shape) -> np.ndarray:
@@ -270,15 +271,18 @@ def project_points(
     uv[:, 1] = yd / dy + cy
     if not jacobian:
         return Projection(uv)
-    a = 1.0 + k * rd2  # the radial factor L
-    ia = 1.0 / a
-    b = 2.0 * k * ia / (a + 2.0 * k * rd2)  # A^-1 = I / a - b d d^T
+    # A = d(X_u, Y_u)/d(X_d, Y_d) = L I + 2 L' d d^T with the radial factor L = 1 + kappa1 r_d^2 and
+    # L' = dL / d(r_d^2); A^-1 = I / L - b d d^T (a second radial term changes L and Lp only)
+    L = 1.0 + k * rd2
+    Lp = k
+    ia = 1.0 / L
+    b = 2.0 * Lp * ia / (L + 2.0 * Lp * rd2)
     bxy = b * xd * yd
     a00 = sx * (ia - b * xd * xd) / dx  # rows of A^-1 scaled to pixels
     a01 = -sx * bxy / dx
     a10 = -bxy / dy
     a11 = (ia - b * yd * yd) / dy
-    J = np.empty((n, 2, len(CAMERA_PARAM_NAMES)))  # pose (6), then intrinsics (4)
+    J = np.empty((n, 2, len(CAMERA_PARAM_NAMES)))  # pose (6), then the intrinsics
     fz = f * iz
     # G = d(u, v)/d p_c = A^-1 f [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]; d(u, v)/df = A^-1 (x/z, y/z)
     for row, (m0, m1) in enumerate(((a00, a01), (a10, a11))):
@@ -291,14 +295,14 @@ def project_points(
         J[:, row, 0] = q[:, 1] * g2 - q[:, 2] * g1
         J[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
         J[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
-        J[:, row, 6] = jf
-    dk = -rd2 * (ia - b * rd2)  # d(X_d, Y_d)/d kappa1 = -A^-1 r_d^2 d = dk d
-    J[:, 0, 7] = sx * dk * xd / dx
-    J[:, 1, 7] = dk * yd / dy
-    J[:, 0, 8] = 1.0
-    J[:, 0, 9] = 0.0
-    J[:, 1, 8] = 0.0
-    J[:, 1, 9] = 1.0
+        J[:, row, _J_F] = jf
+    dk = -rd2 * (ia - b * rd2)  # d(X_d, Y_d)/d kappa1 = -A^-1 (dL / d kappa1) d = dk d, dL / d kappa1 = r_d^2
+    J[:, 0, _J_K1] = sx * dk * xd / dx
+    J[:, 1, _J_K1] = dk * yd / dy
+    J[:, 0, _J_CX] = 1.0
+    J[:, 0, _J_CY] = 0.0
+    J[:, 1, _J_CX] = 0.0
+    J[:, 1, _J_CY] = 1.0
     return Projection(uv, J, R)
 
 
