@@ -7,11 +7,13 @@ stderr naming the file, the field and what to change; never a traceback for bad 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
+import warnings
 
 from .commands import COMMAND_MODULES
-from .core.errors import DominoError
+from .core.errors import DominoError, InputWarning
 
 PROG = "domino"
 
@@ -66,10 +68,31 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args._run(args))
+        with _warnings_on_stderr(args.command):
+            return int(args._run(args))
     except DominoError as exc:
         sys.stderr.write(f"{PROG} {args.command}: error: {exc}\n")
         return exc.exit_code
     except KeyboardInterrupt:
         sys.stderr.write(f"{PROG} {args.command}: interrupted\n")
         return 130
+
+
+@contextlib.contextmanager
+def _warnings_on_stderr(command: str):
+    """Show each InputWarning once, as one line: ``domino COMMAND: warning: ...``."""
+    shown: set[str] = set()
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not issubclass(category, InputWarning):
+            return previous(message, category, filename, lineno, file, line)
+        text = str(message)
+        if text not in shown:
+            shown.add(text)
+            sys.stderr.write(f"{PROG} {command}: warning: {text}\n")
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", InputWarning)
+        warnings.showwarning = show
+        yield

@@ -47,3 +47,16 @@ class AmbiguityError(CalibrationError):
 
 class PlanningError(DominoError):
     """A site cannot be planned as asked (exit 1)."""
+
+
+class OutputError(DominoError):
+    """An output cannot be written (disk full, permissions, a path too long): names the path (exit 1).
+
+    Raised when the work is done and its results cannot be stored; the outputs of the run are
+    then not presented as complete (core.io.outputs)."""
+
+
+class InputWarning(UserWarning):
+    """A questionable input that does not stop the job (a near-miss field name, a survey value the
+    photos contradict). The CLI prints each on one line of stderr ("warning: ..."); operators
+    report them."""

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement
+from .reader import Fields, read_json_file
 
 SURVEY_FORMAT = "domino-survey/1"
 RESULT_FORMAT = "domino-result/1"
@@ -87,155 +88,12 @@ def write_json(path, obj: Any, *, indent: int | None = 1) -> Path:
 
 
 def read_json(path, *, expected_format: str | None = None) -> dict:
-    """Load a JSON object; InputError for a missing/unreadable/invalid file or a wrong ``format``."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError("file not found (check the path)", path=str(path))
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file (expected JSON)", path=str(path)) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}", path=str(path)) from None
-    if not isinstance(data, dict):
-        raise InputError("the top level must be a JSON object {...}", path=str(path))
-    if expected_format is not None:
-        fmt = data.get("format")
-        if fmt != expected_format:
-            raise InputError(
-                f"is {fmt!r}, expected {expected_format!r} (is this the right file?)", path=str(path), field="format"
-            )
-    return data
+    """Load a JSON object (:func:`core.io.reader.read_json_file`: UTF-8 only, depth bounded,
+    duplicate keys refused); InputError naming the file for any problem or a wrong ``format``."""
+    return read_json_file(path, expected_format=expected_format)
 
 
-# ----------------------------------------------------------------------------- field reader
-class _Fields:
-    """Typed access to a JSON object with error messages naming the file and the field path."""
-
-    def __init__(self, data: dict, path: str, where: str = ""):
-        self.data, self.path, self.where = data, path, where
-
-    def _f(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def err(self, key: str | None, message: str) -> InputError:
-        return InputError(message, path=self.path, field=self._f(key) if key else (self.where or None))
-
-    def has(self, key: str) -> bool:
-        return key in self.data and self.data[key] is not None
-
-    def raw(self, key: str, default=None):
-        return self.data.get(key, default)
-
-    def number(
-        self, key: str, *, default=None, required: bool = False, positive: bool = False, minimum: float | None = None
-    ) -> float | None:
-        if not self.has(key):
-            if required:
-                raise self.err(key, "is missing: give a number")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.err(key, f"must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise self.err(key, f"must be positive, got {v!r}")
-        if minimum is not None and v < minimum:
-            raise self.err(key, f"must be at least {minimum}, got {v!r}")
-        return float(v)
-
-    def integer(self, key: str, *, default=None, required: bool = False, minimum: int | None = None) -> int | None:
-        if not self.has(key):
-            if required:
-                raise self.err(key, "is missing: give a whole number")
-            return default
-        v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
-            raise self.err(key, f"must be a whole number, got {v!r}")
-        if minimum is not None and v < minimum:
-            raise self.err(key, f"must be at least {minimum}, got {v!r}")
-        return int(v)
-
-    def boolean(self, key: str, default: bool = False) -> bool:
-        if not self.has(key):
-            return default
-        v = self.data[key]
-        if not isinstance(v, bool):
-            raise self.err(key, f"must be true or false, got {v!r}")
-        return v
-
-    def string(self, key: str, *, default=None, required: bool = False, choices=None) -> str | None:
-        if not self.has(key):
-            if required:
-                raise self.err(key, "is missing: give a text value")
-            return default
-        v = self.data[key]
-        if not isinstance(v, str) or not v.strip():
-            raise self.err(key, f"must be a non-empty text value, got {v!r}")
-        if choices is not None and v not in choices:
-            raise self.err(key, f"is {v!r}; use one of {', '.join(choices)}")
-        return v
-
-    def vector(self, key: str, n: int, *, default=None, required: bool = False, positive: bool = False):
-        if not self.has(key):
-            if required:
-                raise self.err(key, f"is missing: give a list of {n} numbers")
-            return default
-        v = self.data[key]
-        if (
-            not isinstance(v, list)
-            or len(v) != n
-            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in v)
-        ):
-            raise self.err(key, f"must be a list of {n} finite numbers, got {v!r}")
-        if positive and any(x <= 0 for x in v):
-            raise self.err(key, f"must be positive numbers, got {v!r}")
-        return tuple(float(x) for x in v)
-
-    def points(self, key: str, dim: int, *, allow_null: bool = False) -> np.ndarray | None:
-        if not self.has(key):
-            return None
-        v = self.data[key]
-        if not isinstance(v, list) or not v:
-            raise self.err(key, f"must be a non-empty list of [{', '.join('xyz'[:dim] if dim == 3 else 'uv')}] points")
-        out = np.full((len(v), dim), np.nan)
-        for i, p in enumerate(v):
-            if p is None and allow_null:
-                continue
-            if (
-                not isinstance(p, list)
-                or len(p) != dim
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in p)
-            ):
-                hint = " (use null for a dot that was not seen)" if allow_null else ""
-                raise self.err(f"{key}[{i}]", f"must be a list of {dim} finite numbers, got {p!r}{hint}")
-            out[i] = p
-        return out
-
-    def obj(self, key: str) -> _Fields | None:
-        if not self.has(key):
-            return None
-        v = self.data[key]
-        if not isinstance(v, dict):
-            raise self.err(key, "must be a JSON object {...}")
-        return _Fields(v, self.path, self._f(key))
-
-    def list_of_objects(self, key: str, *, required: bool = False) -> list[_Fields]:
-        if not self.has(key):
-            if required:
-                raise self.err(key, "is missing: give a list of objects")
-            return []
-        v = self.data[key]
-        if not isinstance(v, list):
-            raise self.err(key, "must be a list [...]")
-        out = []
-        for i, item in enumerate(v):
-            if not isinstance(item, dict):
-                raise self.err(f"{key}[{i}]", "must be a JSON object {...}")
-            out.append(_Fields(item, self.path, self._f(f"{key}[{i}]")))
-        return out
-
-
-def read_target(f: _Fields | None) -> DominoTarget:
+def read_target(f: Fields | None) -> DominoTarget:
     """The ``target`` object (paper defaults for what it leaves out)."""
     d = DominoTarget()
     if f is None:
@@ -255,9 +113,26 @@ def read_target(f: _Fields | None) -> DominoTarget:
     return t
 
 
-def read_grid(f: _Fields) -> GridSpec:
+#: Range of a dot localisation std (px) a survey or ``--sigma-px`` may give: a thousandth of a
+#: pixel (a perfect synthetic image) to a hundred pixels (no grid finder is that bad).
+SIGMA_PX_MIN, SIGMA_PX_MAX = 1e-3, 100.0
+#: Largest grid side and dot count a survey camera may declare (a photo shows tens of dots a side).
+MAX_GRID_SIDE = 1000
+MAX_GRID_DOTS = 100_000
+#: Largest image side (px) a survey camera may declare (OpenCV's own limit is 2^20).
+MAX_IMAGE_SIDE_PX = 1 << 20
+
+
+def read_grid(f: Fields) -> GridSpec:
+    """The ``grid`` object of a survey camera."""
     rows = f.integer("rows", required=True, minimum=2)
     cols = f.integer("cols", required=True, minimum=2)
+    if max(rows, cols) > MAX_GRID_SIDE or rows * cols > MAX_GRID_DOTS:
+        raise f.err(
+            "rows" if rows >= cols else "cols",
+            f"a {rows} x {cols} grid is far more dots than a photo shows (at most {MAX_GRID_SIDE} a side, "
+            f"{MAX_GRID_DOTS} dots): check rows and cols",
+        )
     origin = f.vector("origin_m", 2, required=True)
     rs = f.vector("row_step_m", 2, required=True)
     cs = f.vector("col_step_m", 2, required=True)
@@ -342,12 +217,12 @@ class Survey:
         raise KeyError(name)
 
 
-def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
+def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
     name = f.string("name", required=True)
-    size = f.vector("image_size_px", 2, required=True, positive=True)
-    if any(not float(x).is_integer() for x in size):
-        raise f.err("image_size_px", f"must be whole pixel counts [width, height], got {list(size)}")
-    pix = f.vector("pixel_size_mm", 2, required=True, positive=True)
+    size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
+    if max(size) > MAX_IMAGE_SIDE_PX:
+        raise f.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_IMAGE_SIDE_PX} a side)")
+    pix = f.vector("pixel_size_mm", 2, required=True, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
     if max(pix) > 1.0:
         raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
     image_rel = f.string("image")
@@ -358,12 +233,14 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: 
         raise f.err(None, "give exactly one of 'image' (a photo) or 'points_px' (measured dots)")
     image_path = None
     if image_rel is not None:
+        if "\x00" in image_rel:
+            raise f.err("image", "contains a NUL character: give the photo's file name")
         p = Path(image_rel)
         image_path = str(p if p.is_absolute() else (base_dir / p))
         if check_files and not Path(image_path).is_file():
             raise f.err("image", f"photo {image_rel!r} not found (paths are relative to the survey file)")
     points_world = f.points("points_world_m", 3)
-    grid_f = f.obj("grid")
+    grid_f = f.obj("grid", "survey.grid")
     grid = read_grid(grid_f) if grid_f is not None else None
     if grid is None and points_world is None:
         raise f.err("grid", "is missing: give the grid the photo shows (or 'points_world_m')")
@@ -416,35 +293,23 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: 
     )
 
 
-def _read_placement(f: _Fields) -> Placement:
-    steps_raw = f.raw("steps", [])
-    if not isinstance(steps_raw, list) or any(
-        isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in steps_raw
-    ):
-        raise f.err("steps", f"must be a list of step numbers (0, 1, 2 ...), got {steps_raw!r}")
-    adj = f.raw("adjoins", [])
-    if isinstance(adj, str):
-        adj = [adj]
-    if not isinstance(adj, list) or any(not isinstance(a, str) for a in adj):
-        raise f.err("adjoins", f"must be a list of placement ids, got {adj!r}")
+def _read_placement(f: Fields) -> Placement:
     surveyed = f.boolean("surveyed")
     check_only = f.boolean("check_only")
     if check_only and not surveyed:
         raise f.err(
             "check_only", "a check tile must be measured: set 'surveyed': true and its measured corner_m / yaw_deg"
         )
-    sigma = f.number("sigma_m", positive=True)
-    sigma_yaw = f.number("sigma_yaw_deg", positive=True)
     return Placement(
         id=f.string("id", required=True),
         kind=f.string("kind", default="dotted", choices=TILE_KINDS),
         corner_m=f.vector("corner_m", 2, required=True),
         yaw_deg=f.number("yaw_deg", default=0.0),
-        steps=tuple(steps_raw),
-        adjoins=tuple(adj),
+        steps=f.int_list("steps", nonneg=True),
+        adjoins=f.text_list("adjoins", allow_single=True),
         surveyed=surveyed,
-        sigma_m=sigma,
-        sigma_yaw_deg=sigma_yaw,
+        sigma_m=f.number("sigma_m", positive=True),
+        sigma_yaw_deg=f.number("sigma_yaw_deg", positive=True),
         check_only=check_only,
     )
 
@@ -458,13 +323,16 @@ def parse_survey(
     (the plan's survey skeleton, for ``predict``).
     """
     shown = str(path) if path else "<survey>"
-    root = _Fields(data, shown)
+    if not isinstance(data, dict):
+        raise InputError("the top level must be a JSON object {...}", path=shown)
     if data.get("format") != SURVEY_FORMAT:
-        raise root.err("format", f"is {data.get('format')!r}, expected {SURVEY_FORMAT!r}")
+        raise InputError(f"is {data.get('format')!r}, expected {SURVEY_FORMAT!r}", path=shown, field="format")
+    root = Fields(data, shown, kind="survey")
     base_dir = Path(path).resolve().parent if path else Path.cwd()
-    target = read_target(root.obj("target"))
+    target = read_target(root.obj("target", "survey.target"))
     cams = [
-        _read_camera(c, base_dir, check_files, require_photos) for c in root.list_of_objects("cameras", required=True)
+        _read_camera(c, base_dir, check_files, require_photos)
+        for c in root.list_of_objects("cameras", "survey.camera", required=True)
     ]
     if not cams:
         raise root.err("cameras", "is empty: list at least one camera")
@@ -473,7 +341,7 @@ def parse_survey(
         if c.name in seen:
             raise root.err(f"cameras[{i}].name", f"{c.name!r} is used twice: camera names must be unique")
         seen.add(c.name)
-    placements = [_read_placement(p) for p in root.list_of_objects("placements")]
+    placements = [_read_placement(p) for p in root.list_of_objects("placements", "survey.placement")]
     ids: dict[str, int] = {}
     for i, p in enumerate(placements):
         if p.id in ids:
@@ -485,8 +353,6 @@ def parse_survey(
                 raise root.err(f"placements[{i}].adjoins", f"names {a!r}, which is not a placement id")
             if a == p.id:
                 raise root.err(f"placements[{i}].adjoins", "a placement cannot adjoin itself")
-        if (p.adjoins or p.surveyed) and p.sigma_m is None:
-            pass  # defaults are applied by the solver and documented there
     if placements:
         steps = {s for p in placements for s in p.steps}
         for i, c in enumerate(cams):
@@ -501,8 +367,9 @@ def parse_survey(
                     f"is {c.step}, but no placement lies on the floor in that "
                     f"step (placements' steps: {sorted(steps)})",
                 )
-    sigma_px = root.number("sigma_px", positive=True)
-    known = {"format", "target", "cameras", "placements", "sigma_px"}
+    sigma_px = root.number("sigma_px", minimum=SIGMA_PX_MIN, maximum=SIGMA_PX_MAX, what="a dot std in px")
+    root.number("predicted_world_error_mm", positive=True)  # checked; kept in extra for the verdict
+    known = {"format", "target", "cameras", "placements", "sigma_px"}  # the fields read into Survey
     return Survey(
         target=target,
         cameras=tuple(cams),
@@ -597,8 +464,8 @@ def save_survey(path, survey: Survey) -> Path:
 def load_result(path) -> dict:
     """Read a result file (CONTRACT.md domino-result/1) and check the fields consumers rely on."""
     data = read_json(path, expected_format=RESULT_FORMAT)
-    root = _Fields(data, str(path))
-    for c in root.list_of_objects("cameras", required=True):
+    root = Fields(data, str(path), kind="result")
+    for c in root.list_of_objects("cameras", "result.camera", required=True):
         c.string("name", required=True)
         status = c.string("status", required=True, choices=("ok", "failed"))
         if status == "ok":

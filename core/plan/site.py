@@ -44,12 +44,18 @@ from ..errors import InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
 from ..geometry.transforms import look_at_cv
+from ..io.fields import KNOWN_FIELDS
+from ..io.reader import Fields, read_json_file
 from ..target import TILE_KINDS, DominoTarget
 from .layout import Lattice, polygon_area_m2, polygon_is_simple
 
 SITE_FORMAT = "domino-site/1"
 DEFAULT_WALL_HEIGHT_M = 2.5
 DEFAULT_INVENTORY = {"dotted": 8, "blank": 0, "half_length": 0, "half_width": 0}
+#: Most floor vertices / wall segments a site may have (a building floor has hundreds at most).
+MAX_POLYGON_VERTICES = 100_000
+#: Largest image side (px) a site camera may have (OpenCV's own limit).
+MAX_IMAGE_SIDE_PX = 1 << 20
 
 
 def _ro(a, shape) -> np.ndarray:
@@ -181,6 +187,7 @@ class Site:
         name: optional description.
         base_dir: folder the site was loaded from ("" if built in code): floorplan paths are
             relative to it.
+        extra: unknown top-level fields of the file, kept and written back as they were.
     """
 
     floor_m: np.ndarray
@@ -194,6 +201,7 @@ class Site:
     lattice_yaw_deg: float = 0.0
     name: str = ""
     base_dir: str = ""
+    extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "floor_m", _ro(self.floor_m, (-1, 2)))
@@ -221,210 +229,135 @@ class Site:
 
 
 # ----------------------------------------------------------------------------- validation
-class _Check:
-    """Raises one InputError naming the file and the JSON path of the first bad field."""
-
-    def __init__(self, path: str):
-        self.path = path
-
-    def fail(self, fieldname: str, message: str):
-        raise InputError(message, path=self.path, field=fieldname)
-
-    def number(self, value, fieldname: str, *, positive=False, nonneg=False, what="a number") -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            self.fail(fieldname, f"must be {what}, got {json.dumps(value)}")
-        if positive and not value > 0:
-            self.fail(fieldname, f"must be > 0, got {value}")
-        if nonneg and value < 0:
-            self.fail(fieldname, f"must be >= 0, got {value}")
-        return float(value)
-
-    def integer(self, value, fieldname: str, *, positive=False, nonneg=False) -> int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
-            self.fail(fieldname, f"must be a whole number, got {json.dumps(value)}")
-        if positive and value <= 0:
-            self.fail(fieldname, f"must be > 0, got {value}")
-        if nonneg and value < 0:
-            self.fail(fieldname, f"must be >= 0, got {value}")
-        return int(value)
-
-    def vector(self, value, fieldname: str, n: int, hint: str, *, positive=False) -> tuple[float, ...]:
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            self.fail(fieldname, f"must be {hint}, got {json.dumps(value)}")
-        return tuple(self.number(v, f"{fieldname}[{k}]", positive=positive) for k, v in enumerate(value))
-
-    def obj(self, value, fieldname: str) -> dict:
-        if not isinstance(value, dict):
-            self.fail(fieldname, f"must be a JSON object {{...}}, got {json.dumps(value)[:60]}")
-        return value
-
-    def unknown(self, d: dict, allowed: set, fieldname: str) -> None:
-        extra = sorted(set(d) - allowed)
-        if extra:
-            where = f"{fieldname}." if fieldname else ""
-            self.fail(f"{where}{extra[0]}", f"unknown field; remove it or use one of {', '.join(sorted(allowed))}")
-
-
-_TOP_FIELDS = {
-    "format",
-    "floor_m",
-    "walls_m",
-    "wall_height_m",
-    "floorplan",
-    "cameras",
-    "inventory",
-    "target",
-    "lattice",
-    "name",
-}
-_CAM_FIELDS = {
-    "name",
-    "position_m",
-    "look_at_m",
-    "roll_deg",
-    "image_size_px",
-    "pixel_size_mm",
-    "focal_length_mm",
-    "principal_point_px",
-    "kappa1_per_mm2",
-}
-
-
 def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site:
     """Validate a parsed site JSON object and build a :class:`Site`.
+
+    Fields are checked with the one field validator (:class:`core.io.reader.Fields`, the known
+    fields of :mod:`core.io.fields`): an unknown field inside a camera, the target, the floorplan,
+    the lattice or the inventory is refused naming the closest known name; unknown top-level
+    fields are kept (``Site.extra``).
 
     Raises:
         InputError: the first problem found, naming ``path``, the field and what to change.
     """
-    ck = _Check(path)
-    ck.obj(d, "(top level)")
-    ck.unknown(d, _TOP_FIELDS, "")
+    if not isinstance(d, dict):
+        raise InputError("the top level must be a JSON object {...}", path=path)
     if d.get("format") != SITE_FORMAT:
-        ck.fail("format", f'must be "{SITE_FORMAT}", got {json.dumps(d.get("format"))}')
+        raise InputError(f'must be "{SITE_FORMAT}", got {json.dumps(d.get("format"))}', path=path, field="format")
+    f = Fields(d, path, kind="site")
     # floor
     if "floor_m" not in d:
-        ck.fail("floor_m", "missing: give the floor polygon as [[x, y], ...] in metres (at least 3 vertices)")
+        raise f.err("floor_m", "missing: give the floor polygon as [[x, y], ...] in metres (at least 3 vertices)")
     fl = d["floor_m"]
     if not isinstance(fl, list) or len(fl) < 3:
-        ck.fail("floor_m", "must be a list of at least 3 [x, y] vertices in metres")
-    floor = np.array([ck.vector(p, f"floor_m[{k}]", 2, "[x, y] in metres") for k, p in enumerate(fl)])
+        raise f.err("floor_m", "must be a list of at least 3 [x, y] vertices in metres")
+    if len(fl) > MAX_POLYGON_VERTICES:
+        raise f.err("floor_m", f"has {len(fl)} vertices (at most {MAX_POLYGON_VERTICES}): simplify the outline")
+    floor = np.array([f.check_vector(p, f"floor_m[{k}]", 2, hint="[x, y] in metres") for k, p in enumerate(fl)])
     if abs(polygon_area_m2(floor)) < 1e-6:
-        ck.fail("floor_m", "the polygon has zero area; list its vertices in order around the floor")
+        raise f.err("floor_m", "the polygon has zero area; list its vertices in order around the floor")
     if not polygon_is_simple(floor):
-        ck.fail("floor_m", "the polygon crosses itself; list its vertices in order around the floor")
+        raise f.err("floor_m", "the polygon crosses itself; list its vertices in order around the floor")
     # walls
     walls = []
     wl = d.get("walls_m", [])
     if not isinstance(wl, list):
-        ck.fail("walls_m", "must be a list of segments [[x0, y0], [x1, y1]] in metres")
+        raise f.err("walls_m", "must be a list of segments [[x0, y0], [x1, y1]] in metres")
+    if len(wl) > MAX_POLYGON_VERTICES:
+        raise f.err("walls_m", f"has {len(wl)} segments (at most {MAX_POLYGON_VERTICES}): simplify the plan")
     for k, w in enumerate(wl):
         if not isinstance(w, list) or len(w) != 2:
-            ck.fail(f"walls_m[{k}]", f"must be a segment [[x0, y0], [x1, y1]] in metres, got {json.dumps(w)}")
-        a = ck.vector(w[0], f"walls_m[{k}][0]", 2, "[x, y] in metres")
-        b = ck.vector(w[1], f"walls_m[{k}][1]", 2, "[x, y] in metres")
+            raise f.err(f"walls_m[{k}]", f"must be a segment [[x0, y0], [x1, y1]] in metres, got {json.dumps(w)[:60]}")
+        a = f.check_vector(w[0], f"walls_m[{k}][0]", 2, hint="[x, y] in metres")
+        b = f.check_vector(w[1], f"walls_m[{k}][1]", 2, hint="[x, y] in metres")
         if math.hypot(a[0] - b[0], a[1] - b[1]) < 1e-6:
-            ck.fail(f"walls_m[{k}]", "the two ends coincide; give two different points or remove the wall")
+            raise f.err(f"walls_m[{k}]", "the two ends coincide; give two different points or remove the wall")
         walls.append([a, b])
-    wall_h = ck.number(d.get("wall_height_m", DEFAULT_WALL_HEIGHT_M), "wall_height_m", positive=True)
+    wall_h = f.number("wall_height_m", default=DEFAULT_WALL_HEIGHT_M, positive=True)
     # target
     target = DominoTarget()
-    if "target" in d:
-        t = ck.obj(d["target"], "target")
-        ck.unknown(t, {"tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity"}, "target")
-        L = ck.number(t.get("tile_length_m", target.tile_length_m), "target.tile_length_m", positive=True)
-        W = ck.number(t.get("tile_width_m", target.tile_width_m), "target.tile_width_m", positive=True)
-        ds = ck.number(t.get("dot_size_m", target.dot_size_m), "target.dot_size_m", positive=True)
-        pol = t.get("dot_polarity", "light")
+    t = f.obj("target", "site.target")
+    if t is not None:
+        L = t.number("tile_length_m", default=target.tile_length_m, positive=True)
+        W = t.number("tile_width_m", default=target.tile_width_m, positive=True)
+        ds = t.number("dot_size_m", default=target.dot_size_m, positive=True)
+        pol = t.raw("dot_polarity", "light")
         if pol not in ("light", "dark"):
-            ck.fail("target.dot_polarity", f'must be "light" or "dark", got {json.dumps(pol)}')
+            raise t.err("dot_polarity", f'must be "light" or "dark", got {json.dumps(pol)}')
         if ds >= min(L, W) / 2:
-            ck.fail(
-                "target.dot_size_m",
+            raise t.err(
+                "dot_size_m",
                 f"{ds} m dots do not fit the {L / 2:.3f} x {W / 2:.3f} m dot pitch; "
                 "make them smaller than half the tile width",
             )
         target = DominoTarget(L, W, ds, pol)
     # inventory
-    if "inventory" in d:
-        inv_d = ck.obj(d["inventory"], "inventory")
-        for k in inv_d:
-            if k not in TILE_KINDS:
-                ck.fail(f"inventory.{k}", f"unknown tile kind; use one of {', '.join(TILE_KINDS)}")
-        counts = {k: ck.integer(inv_d.get(k, 0), f"inventory.{k}", nonneg=True) for k in TILE_KINDS}
+    inv = f.obj("inventory", "site.inventory")
+    if inv is not None:
+        counts = {k: inv.integer(k, default=0, nonneg=True) for k in TILE_KINDS}
         if counts["dotted"] < 1:
-            ck.fail("inventory.dotted", "must be at least 1 (a 3x3 dot grid needs 4 dotted tiles)")
+            raise inv.err("dotted", "must be at least 1 (a 3x3 dot grid needs 4 dotted tiles)")
         inventory = Inventory(**counts)
     else:
         inventory = Inventory(**DEFAULT_INVENTORY)
     # floorplan
     floorplan = None
-    if "floorplan" in d and d["floorplan"] is not None:
-        f = ck.obj(d["floorplan"], "floorplan")
-        ck.unknown(f, {"image", "pixels_per_m", "origin_px"}, "floorplan")
-        if not isinstance(f.get("image"), str) or not f.get("image"):
-            ck.fail("floorplan.image", "must be the image file name, relative to the site file")
-        ppm = ck.number(f.get("pixels_per_m"), "floorplan.pixels_per_m", positive=True, what="pixels per metre (> 0)")
-        org = ck.vector(f.get("origin_px", [0, 0]), "floorplan.origin_px", 2, "[u, v]: the pixel of world (0, 0)")
-        floorplan = Floorplan(f["image"], ppm, org)
+    fp_f = f.obj("floorplan", "site.floorplan")
+    if fp_f is not None:
+        image = fp_f.string("image", required=True)
+        if "\x00" in image:
+            raise fp_f.err("image", "contains a NUL character: give the image file name, relative to the site file")
+        ppm = fp_f.number("pixels_per_m", required=True, positive=True, what="pixels per metre (> 0)")
+        org = fp_f.vector("origin_px", 2, default=(0.0, 0.0), hint="[u, v]: the pixel of world (0, 0)")
+        floorplan = Floorplan(image, ppm, org)
     # lattice
     lat_origin, lat_yaw = None, 0.0
-    if "lattice" in d and d["lattice"] is not None:
-        lt = ck.obj(d["lattice"], "lattice")
-        ck.unknown(lt, {"origin_m", "yaw_deg"}, "lattice")
-        if "origin_m" in lt:
-            lat_origin = ck.vector(lt["origin_m"], "lattice.origin_m", 2, "[x, y]: world XY of dot (0, 0) in metres")
-        lat_yaw = ck.number(lt.get("yaw_deg", 0.0), "lattice.yaw_deg")
+    lt = f.obj("lattice", "site.lattice")
+    if lt is not None:
+        lat_origin = lt.vector("origin_m", 2, hint="[x, y]: world XY of dot (0, 0) in metres")
+        lat_yaw = lt.number("yaw_deg", default=0.0)
     # cameras
     cl = d.get("cameras")
     if not isinstance(cl, list) or not cl:
-        ck.fail("cameras", "must be a non-empty list of cameras to plan")
+        raise f.err("cameras", "must be a non-empty list of cameras to plan")
     cams, names = [], set()
-    for k, c in enumerate(cl):
+    for k, c in enumerate(f.list_of_objects("cameras", "site.camera")):
         fp = f"cameras[{k}]"
-        ck.obj(c, fp)
-        ck.unknown(c, _CAM_FIELDS, fp)
-        name = c.get("name")
-        if not isinstance(name, str) or not name.strip():
-            ck.fail(f"{fp}.name", "must be a non-empty string")
+        name = c.string("name", required=True)
         if name in names:
-            ck.fail(f"{fp}.name", f"camera name {name!r} is used twice; give every camera its own name")
+            raise c.err("name", f"camera name {name!r} is used twice; give every camera its own name")
         names.add(name)
         for req in ("position_m", "look_at_m", "image_size_px", "pixel_size_mm", "focal_length_mm"):
-            if req not in c:
-                ck.fail(f"{fp}.{req}", "missing")
-        pos = ck.vector(c["position_m"], f"{fp}.position_m", 3, "[x, y, z] in metres")
+            if not c.has(req):
+                raise c.err(req, "missing")
+        pos = c.vector("position_m", 3, hint="[x, y, z] in metres")
         if pos[2] <= 0:
-            ck.fail(f"{fp}.position_m", f"the camera is at height z = {pos[2]} m; mount it above the floor (z > 0)")
-        look = ck.vector(c["look_at_m"], f"{fp}.look_at_m", 3, "[x, y, z] in metres")
+            raise c.err("position_m", f"the camera is at height z = {pos[2]} m; mount it above the floor (z > 0)")
+        look = c.vector("look_at_m", 3, hint="[x, y, z] in metres")
         if math.dist(pos, look) < 1e-6:
-            ck.fail(f"{fp}.look_at_m", "equals position_m; give the point the camera looks at")
-        roll = ck.number(c.get("roll_deg", 0.0), f"{fp}.roll_deg")
-        size = c["image_size_px"]
-        if not isinstance(size, list) or len(size) != 2:
-            ck.fail(f"{fp}.image_size_px", f"must be [width, height] in pixels, got {json.dumps(size)}")
-        size = tuple(ck.integer(v, f"{fp}.image_size_px[{q}]", positive=True) for q, v in enumerate(size))
-        pix = ck.vector(
-            c["pixel_size_mm"], f"{fp}.pixel_size_mm", 2, "[dx, dy] in mm (e.g. [0.0074, 0.0074])", positive=True
-        )
+            raise c.err("look_at_m", "equals position_m; give the point the camera looks at")
+        roll = c.number("roll_deg", default=0.0)
+        size = c.vector("image_size_px", 2, integer=True, positive=True, hint="[width, height] in pixels")
+        if max(size) > MAX_IMAGE_SIDE_PX:
+            raise c.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_IMAGE_SIDE_PX})")
+        pix = c.vector("pixel_size_mm", 2, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
         if max(pix) > 1.0:
-            ck.fail(
-                f"{fp}.pixel_size_mm",
+            raise c.err(
+                "pixel_size_mm",
                 f"{list(pix)} mm pixels are implausible; give the pixel pitch in millimetres (7.4 um = 0.0074)",
             )
-        fmm = ck.number(c["focal_length_mm"], f"{fp}.focal_length_mm", positive=True)
-        pp = None
-        if c.get("principal_point_px") is not None:
-            pp = ck.vector(c["principal_point_px"], f"{fp}.principal_point_px", 2, "[Cx, Cy] in pixels")
-        k1 = ck.number(c.get("kappa1_per_mm2", 0.0), f"{fp}.kappa1_per_mm2")
+        fmm = c.number("focal_length_mm", positive=True)
+        pp = c.vector("principal_point_px", 2, hint="[Cx, Cy] in pixels")
+        k1 = c.number("kappa1_per_mm2", default=0.0)
         cam = SiteCamera(name, pos, look, roll, size, pix, fmm, pp, k1)
         try:
             cam.to_camera()
         except ValueError as exc:
-            ck.fail(fp, f"cannot build the camera: {exc}")
+            raise InputError(f"cannot build the camera: {exc}", path=path, field=fp) from None
         cams.append(cam)
     name_txt = d.get("name", "")
     if not isinstance(name_txt, str):
-        ck.fail("name", "must be a string")
+        raise f.err("name", "must be a string")
     return Site(
         floor_m=floor,
         walls_m=np.array(walls, dtype=float).reshape(-1, 2, 2),
@@ -437,28 +370,20 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
         lattice_yaw_deg=lat_yaw,
         name=name_txt,
         base_dir=base_dir,
+        extra={k: v for k, v in d.items() if k not in KNOWN_FIELDS["site"]},
     )
 
 
 def load_site(path) -> Site:
-    """Read and validate a site JSON file.
+    """Read and validate a site JSON file (:func:`core.io.reader.read_json_file`, then
+    :func:`site_from_dict`).
 
     Raises:
-        InputError: unreadable file, invalid JSON or an invalid field (one message naming the
-            file, the JSON path of the field and what to change).
+        InputError: unreadable file, not UTF-8, invalid JSON or an invalid field (one message
+            naming the file, the JSON path of the field and what to change).
     """
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read the site file ({exc.strerror or exc}); check the path", path=path) from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(
-            f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}; fix the syntax", path=path
-        ) from None
+    d = read_json_file(path, what="site file")
     return site_from_dict(d, path=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 
@@ -494,6 +419,7 @@ def site_to_dict(site: Site) -> dict:
         if site.lattice_origin_m is not None:
             lat["origin_m"] = list(site.lattice_origin_m)
         d["lattice"] = lat
+    d.update({k: v for k, v in site.extra.items() if k not in d})
     return d
 
 
