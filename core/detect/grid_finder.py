@@ -83,7 +83,6 @@ Pixels follow :mod:`core.geometry.conventions`: (0, 0) is the centre of the top-
 from __future__ import annotations
 
 import functools
-import os
 import time
 from dataclasses import dataclass, field
 from itertools import combinations
@@ -93,6 +92,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ..io.images import load_image  # noqa: F401  (moved to core.io.images; kept importable here)
 from ..target import DominoTarget
 
 __all__ = [
@@ -309,38 +309,6 @@ class GridDetection:
 # ============================================================================================
 # Image input
 # ============================================================================================
-def load_image(path) -> np.ndarray:
-    """Read an image file as it is stored: 8- or 16-bit, gray, BGR or BGRA.
-
-    Uses ``cv2.IMREAD_UNCHANGED`` (keeps 16-bit depth and ignores EXIF rotation, so pixel
-    coordinates are those of the stored raster) through ``np.fromfile`` + ``cv2.imdecode``,
-    which also handles non-ASCII paths.
-
-    Raises:
-        InputError: the file is missing, is a folder, is empty, or cannot be decoded
-            (``cv2.imread`` would return None: corrupt, truncated or unsupported format).
-    """
-    p = os.fspath(path)
-    if not os.path.exists(p):
-        raise InputError("image file not found; check the path", path=p)
-    if os.path.isdir(p):
-        raise InputError("is a folder, not an image file", path=p)
-    try:
-        data = np.fromfile(p, dtype=np.uint8)
-    except OSError as exc:
-        raise InputError(f"cannot read the file ({exc.strerror or exc}); check its permissions", path=p) from None
-    if data.size == 0:
-        raise InputError("the image file is empty (0 bytes); copy the photo again", path=p)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    if img is None or img.size == 0:
-        raise InputError(
-            "cannot decode the image (cv2.imread returns None): the file is corrupt, truncated "
-            "or not an image format OpenCV reads; re-export it as PNG, TIFF or JPEG",
-            path=p,
-        )
-    return img
-
-
 class _Gray:
     """A gray image kept in its stored depth and normalised on demand to [0, 1]:
     v = clip((raw - lo) / (hi - lo), 0, 1) with (lo, hi) its 0.1 / 99.9 percentiles. Large
