@@ -34,6 +34,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "step",
         "grid",
         "position_hint_m",
+        "position_hint_tolerance_m",
         "leftmost_dot",
         "camera_id",
         "dot_polarity",

@@ -154,13 +154,16 @@ def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, in
 
 
 def _write_png(path: str, img: np.ndarray) -> None:
+    """Encode in memory, then write atomically (a failed write raises OSError naming ``path``;
+    libpng writing the file itself would print its own error line and leave a temporary file)."""
     import cv2
 
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, f".tmp_{os.getpid()}_{os.path.basename(path)}")
-    if not cv2.imwrite(tmp, img):
-        raise OSError(f"could not write {path}")
-    os.replace(tmp, path)
+    from .survey import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise ValueError(f"cannot encode {path} as PNG")
+    atomic_write_bytes(path, buf.tobytes())
 
 
 def write_plan_outputs(

@@ -24,6 +24,7 @@ and applies the unknown-field rule there. The site and survey readers both use i
 from __future__ import annotations
 
 import difflib
+import errno
 import json
 import json.decoder
 import json.scanner
@@ -39,12 +40,7 @@ import numpy as np
 
 from ..errors import InputError, InputWarning
 from .fields import CLOSED, KIND_NAMES, KNOWN_FIELDS, WARN_NEAR_MISS
-
-#: Largest JSON file read (bytes): 100 times the largest survey we know of; anything bigger is
-#: not one of our files.
-MAX_JSON_BYTES = 256 * 1024 * 1024
-#: Deepest nesting of arrays and objects accepted (our formats need 5).
-MAX_JSON_DEPTH = 64
+from .limits import MAX_JSON_BYTES, MAX_JSON_DEPTH  # noqa: F401  (re-exported)
 
 _STRING_RE = re.compile(rb'"(?:[^"\\]|\\.)*"', re.S)
 
@@ -88,20 +84,23 @@ def read_regular_file(path: str, *, max_bytes: int, what: str = "file") -> bytes
     return data
 
 
-def file_status(path: str, *, what: str = "file") -> os.stat_result:
-    """``os.stat`` of a regular file (symlinks followed); InputError naming the path otherwise."""
+def file_status(path: str, *, what: str = "file", error: type[InputError] = InputError) -> os.stat_result:
+    """``os.stat`` of a regular file (symlinks followed); ``error`` (an InputError) naming the path
+    otherwise."""
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise InputError(f"{what} not found; check the path", path=path) from None
+        raise error(f"{what} not found; check the path", path=path) from None
     except OSError as exc:
-        reason = "a symbolic link loop" if exc.errno == 40 else (exc.strerror or str(exc))
-        raise InputError(f"cannot open the {what}: {reason}", path=path) from None
+        reason = "a symbolic link loop" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
+        raise error(f"cannot open the {what}: {reason}", path=path) from None
+    except ValueError:  # an embedded NUL character
+        raise error(f"is not a valid path (it contains a NUL character): give the {what}'s name", path=path) from None
     if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"is a folder, not a {what}", path=path)
+        raise error(f"is a folder, not a {what}", path=path)
     if not stat.S_ISREG(st.st_mode):
         kind = "a pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
-        raise InputError(f"is {kind}, not a regular file: give the {what} itself", path=path)
+        raise error(f"is {kind}, not a regular file: give the {what} itself", path=path)
     return st
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement
+from .limits import MAX_CAMERA_SIDE_PX, MAX_GRID_DOTS, MAX_GRID_SIDE, SIGMA_PX_MAX, SIGMA_PX_MIN
 from .reader import Fields, read_json_file
 
 SURVEY_FORMAT = "domino-survey/1"
@@ -31,23 +32,29 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temp file in the same folder + rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:40]}.", suffix=".tmp", dir=str(path.parent))
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError) and not exc.filename:  # a write on the descriptor names no file
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
         raise
     return path
+
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -113,16 +120,6 @@ def read_target(f: Fields | None) -> DominoTarget:
     return t
 
 
-#: Range of a dot localisation std (px) a survey or ``--sigma-px`` may give: a thousandth of a
-#: pixel (a perfect synthetic image) to a hundred pixels (no grid finder is that bad).
-SIGMA_PX_MIN, SIGMA_PX_MAX = 1e-3, 100.0
-#: Largest grid side and dot count a survey camera may declare (a photo shows tens of dots a side).
-MAX_GRID_SIDE = 1000
-MAX_GRID_DOTS = 100_000
-#: Largest image side (px) a survey camera may declare (OpenCV's own limit is 2^20).
-MAX_IMAGE_SIDE_PX = 1 << 20
-
-
 def read_grid(f: Fields) -> GridSpec:
     """The ``grid`` object of a survey camera."""
     rows = f.integer("rows", required=True, minimum=2)
@@ -165,6 +162,7 @@ class SurveyCamera:
     kappa1_per_mm2: float | None = None
     step: int | None = None
     position_hint_m: tuple[float, float, float] | None = None
+    position_hint_tolerance_m: float | None = None
     leftmost_dot_rc: tuple[int, int] | None = None
     camera_id: str | None = None
     dot_polarity: str | None = None
@@ -220,8 +218,8 @@ class Survey:
 def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
     name = f.string("name", required=True)
     size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
-    if max(size) > MAX_IMAGE_SIDE_PX:
-        raise f.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_IMAGE_SIDE_PX} a side)")
+    if max(size) > MAX_CAMERA_SIDE_PX:
+        raise f.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_CAMERA_SIDE_PX} a side)")
     pix = f.vector("pixel_size_mm", 2, required=True, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
     if max(pix) > 1.0:
         raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
@@ -259,8 +257,15 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
         raise f.err("points_world_m", "arbitrary world points need measured 'points_px', not an image")
     focal = f.number("focal_length_mm", positive=True)
     pp = f.vector("principal_point_px", 2)
+    if pp is not None and not (-0.5 <= pp[0] <= size[0] - 0.5 and -0.5 <= pp[1] <= size[1] - 0.5):
+        raise f.err(
+            "principal_point_px",
+            f"{list(pp)} lies outside the {int(size[0])}x{int(size[1])} image: give it in this image's pixels "
+            "(or leave it out: the image centre)",
+        )
     step = f.integer("step", minimum=0)
     hint = f.vector("position_hint_m", 3)
+    hint_tol = f.number("position_hint_tolerance_m", positive=True)
     left = f.vector("leftmost_dot", 2)
     if left is not None:
         if (
@@ -285,6 +290,7 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
         kappa1_per_mm2=f.number("kappa1_per_mm2"),
         step=step,
         position_hint_m=hint,
+        position_hint_tolerance_m=hint_tol,
         leftmost_dot_rc=left,
         camera_id=f.string("camera_id"),
         dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
@@ -412,6 +418,7 @@ def survey_to_dict(survey: Survey) -> dict:
             ("kappa1_per_mm2", c.kappa1_per_mm2),
             ("step", c.step),
             ("position_hint_m", c.position_hint_m),
+            ("position_hint_tolerance_m", c.position_hint_tolerance_m),
             ("leftmost_dot", c.leftmost_dot_rc),
             ("camera_id", c.camera_id),
             ("dot_polarity", c.dot_polarity),

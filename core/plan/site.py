@@ -45,6 +45,7 @@ from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
 from ..geometry.transforms import look_at_cv
 from ..io.fields import KNOWN_FIELDS
+from ..io.limits import MAX_CAMERA_SIDE_PX, MAX_POLYGON_VERTICES
 from ..io.reader import Fields, read_json_file
 from ..target import TILE_KINDS, DominoTarget
 from .layout import Lattice, polygon_area_m2, polygon_is_simple
@@ -52,10 +53,6 @@ from .layout import Lattice, polygon_area_m2, polygon_is_simple
 SITE_FORMAT = "domino-site/1"
 DEFAULT_WALL_HEIGHT_M = 2.5
 DEFAULT_INVENTORY = {"dotted": 8, "blank": 0, "half_length": 0, "half_width": 0}
-#: Most floor vertices / wall segments a site may have (a building floor has hundreds at most).
-MAX_POLYGON_VERTICES = 100_000
-#: Largest image side (px) a site camera may have (OpenCV's own limit).
-MAX_IMAGE_SIDE_PX = 1 << 20
 
 
 def _ro(a, shape) -> np.ndarray:
@@ -338,8 +335,8 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
             raise c.err("look_at_m", "equals position_m; give the point the camera looks at")
         roll = c.number("roll_deg", default=0.0)
         size = c.vector("image_size_px", 2, integer=True, positive=True, hint="[width, height] in pixels")
-        if max(size) > MAX_IMAGE_SIDE_PX:
-            raise c.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_IMAGE_SIDE_PX})")
+        if max(size) > MAX_CAMERA_SIDE_PX:
+            raise c.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_CAMERA_SIDE_PX})")
         pix = c.vector("pixel_size_mm", 2, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
         if max(pix) > 1.0:
             raise c.err(
