@@ -1,7 +1,10 @@
 """Command-line entry point shared by ``python -m domino_grid`` and ``blender -b -c domino``.
 
-``main(argv) -> int``: 0 success, 1 the job failed, 2 bad usage or bad input (one line on
-stderr naming the file, the field and what to change; never a traceback for bad input).
+``main(argv) -> int`` (docs/promises.md): 0 success, 1 the job failed (or its outputs could not be
+written: one line naming the path), 2 bad usage or bad input (one line on stderr naming the file,
+the field and what to change; never a traceback for bad input), 130 interrupted (Ctrl-C; 143 for
+SIGTERM). Output that cannot be written (a closed pipe) stops being written and the job goes on;
+a file-size limit (``ulimit -f``) is a write error like a full disk, not a killed process.
 """
 
 from __future__ import annotations
@@ -9,10 +12,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import signal
 import sys
+import threading
 import warnings
 
 from .commands import COMMAND_MODULES
+from .commands._common import stderr
 from .core.errors import DominoError, InputWarning
 
 PROG = "domino"
@@ -26,8 +32,16 @@ class _Parser(argparse.ArgumentParser):
 
     def exit(self, status: int = 0, message: str | None = None):
         if message:
-            (sys.stderr if status else sys.stdout).write(message)
+            from .commands._common import _write
+
+            _write(sys.stderr if status else sys.stdout, message)
         raise _Exit(status)
+
+    def _print_message(self, message, file=None):
+        if message:
+            from .commands._common import _write
+
+            _write(file or sys.stdout, message)
 
 
 class _UsageError(Exception):
@@ -38,6 +52,10 @@ class _Exit(Exception):
     def __init__(self, status: int):
         super().__init__(status)
         self.status = status
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C (the run's staged outputs are discarded), exit 143."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,28 +72,82 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns the exit code (CONTRACT.md)."""
+    """Run one command; returns the exit code (module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    command = "?"
     try:
-        args = parser.parse_args(argv)
-    except _UsageError as exc:
-        sys.stderr.write(f"{exc}\n")
-        return 2
-    except _Exit as exc:
-        return exc.status
-    if not getattr(args, "_run", None):
-        parser.print_help(sys.stderr)
-        return 2
-    try:
-        with _warnings_on_stderr(args.command):
-            return int(args._run(args))
-    except DominoError as exc:
-        sys.stderr.write(f"{PROG} {args.command}: error: {exc}\n")
-        return exc.exit_code
+        with _process_signals():
+            parser = build_parser()
+            try:
+                args = parser.parse_args(argv)
+            except _UsageError as exc:
+                stderr(str(exc))
+                return 2
+            except _Exit as exc:
+                return exc.status
+            if not getattr(args, "_run", None):
+                parser.print_help(sys.stderr)
+                return 2
+            command = args.command
+            try:
+                with _warnings_on_stderr(command):
+                    return int(args._run(args))
+            except DominoError as exc:
+                stderr(f"{PROG} {command}: error: {_one_line(exc)}")
+                return exc.exit_code
+            except OSError as exc:  # an output that could not be written outside the run folder
+                where = f"{exc.filename}: " if exc.filename else ""
+                stderr(f"{PROG} {command}: error: {where}{exc.strerror or exc}")
+                return 1
+            except MemoryError:
+                stderr(f"{PROG} {command}: error: out of memory: the inputs are larger than this machine can hold")
+                return 1
+    except _Terminated:
+        stderr(f"{PROG} {command}: terminated (SIGTERM); the outputs of this run were discarded")
+        return 143
     except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG} {args.command}: interrupted\n")
+        stderr(f"{PROG} {command}: interrupted; the outputs of this run were discarded")
         return 130
+    finally:
+        with contextlib.suppress(Exception):
+            from .commands._common import _write
+
+            _write(sys.stdout, "")
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split("\n"))
+
+
+@contextlib.contextmanager
+def _process_signals():
+    """SIGTERM raises like Ctrl-C; SIGXFSZ (a file-size limit) is ignored so the write fails with
+    EFBIG and is reported, instead of killing the process. Restored afterwards (Blender keeps its
+    own handlers outside the command)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+
+    def _term(signum, frame):
+        raise _Terminated()
+
+    for name, handler in (("SIGTERM", _term), ("SIGXFSZ", signal.SIG_IGN)):
+        sig = getattr(signal, name, None)
+        if sig is None:
+            continue
+        try:
+            saved[sig] = signal.signal(sig, handler)
+        except (OSError, ValueError):
+            pass
+    if signal.getsignal(signal.SIGINT) == signal.SIG_DFL:  # (an inherited SIG_IGN is the caller's wish)
+        saved[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            with contextlib.suppress(OSError, ValueError, TypeError):
+                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 @contextlib.contextmanager
@@ -90,7 +162,7 @@ def _warnings_on_stderr(command: str):
         text = str(message)
         if text not in shown:
             shown.add(text)
-            sys.stderr.write(f"{PROG} {command}: warning: {text}\n")
+            stderr(f"{PROG} {command}: warning: {text}")
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", InputWarning)

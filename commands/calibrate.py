@@ -1,26 +1,46 @@
 """`calibrate SURVEY.json... --out DIR`: find the grids, solve every camera, write the results.
 
 Writes ``DIR/result.json`` (CONTRACT.md domino-result/1), ``DIR/undistorted/<camera>.png`` (photos
-with kappa1 removed) and, when bpy is importable, ``DIR/calibrated.blend`` with one calibrated
-camera per solved survey camera, its undistorted photo as background. Several surveys in one
-call go to ``DIR/<survey file stem>/`` each, with a summary line per survey.
-Exit 0 when every camera of every survey is solved, 1 when any failed, 2 for bad input.
+with kappa1 removed; the file name is the camera name made safe, core.io.names, and each result
+camera names its file in ``undistorted_photo``), ``DIR/report.html`` and, when bpy is importable,
+``DIR/calibrated.blend`` with one calibrated camera per solved survey camera, its undistorted photo
+as background. Several surveys in one call go to ``DIR/<survey file stem>/`` each (distinct even
+for equal stems), with a summary line per survey.
+
+Everything that needs no photo is checked first (flags, survey files, output and export paths, no
+output over an input: core.io.outputs); the run holds a lock on DIR, writes into a staging folder
+and puts its whole set in place at the end (an interrupted run leaves the previous set).
+Exit 0 when every camera of every survey is solved, 1 when any failed (or the outputs cannot be
+written), 2 for bad input; 130 when interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from ..core import progress as progress_mod
-from ..core.errors import InputError
-from ..core.io.survey import load_survey, write_json
-from ..core.pipeline import PipelineOptions, calibrate_survey
-from ._common import have_bpy, output_dir, stderr
+from ..core.errors import InputError, OutputError
+from ..core.io.names import FileNames
+from ..core.io.outputs import (
+    MANIFEST,
+    RunOutputs,
+    check_export_dir,
+    check_export_file,
+    check_no_overlap,
+    check_output_dir,
+    command_line,
+    deferred_interrupts,
+)
+from ._common import have_bpy, import_bpy, number_flag, sigma_flag, stderr, stdout
 
 NAME = "calibrate"
 HELP = "find the dot grid in every photo of a survey and calibrate every camera (jointly with placements)"
+
+#: What one survey's calibration writes at the top of its folder.
+CALIBRATE_SET = ("result.json", "calibrated.blend", "report.html", "report.md", "report_files", "undistorted")
+UNDISTORTED_DIR = "undistorted"
+COLMAP_FILES = ("cameras.txt", "images.txt", "points3D.txt")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--polarity", choices=("light", "dark", "auto"), help="dot polarity (default: the survey's)")
-    parser.add_argument("--sigma-px", type=float, help="dot localisation std in px (default: from the residuals)")
+    parser.add_argument(
+        "--sigma-px", type=float, help="dot localisation std in px, 0.001 to 100 (default: from the residuals)"
+    )
     parser.add_argument("--per-camera", action="store_true", help="solve each camera alone (no joint solve)")
     parser.add_argument("--no-blend", action="store_true", help="do not write calibrated.blend")
     parser.add_argument("--no-report", action="store_true", help="do not write report.html")
@@ -57,59 +79,143 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
+def _export_outputs(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
+    """Preflight of the export paths: (description, path, is_folder) of each file they write."""
+    outs = []
+    if args.export_opencv:
+        p = check_export_file(args.export_opencv, flag="--export-opencv")
+        outs.append(("--export-opencv", str(p), False))
+    if args.export_colmap:
+        d = check_export_dir(args.export_colmap, flag="--export-colmap", files=COLMAP_FILES)
+        outs += [("--export-colmap", str(d / f), False) for f in COLMAP_FILES]
+    return outs
+
+
+def _check_exports_apart(exports: list[tuple[str, str, bool]], out_items: list[tuple[str, str, bool]]) -> None:
+    """An export path may not be one of the run's own outputs (or lie in one of its folders)."""
+    check_no_overlap([(f"{what} file", path) for what, path, _ in exports], out_items)
+    seen: dict[str, str] = {}
+    for what, path, _ in exports:
+        key = str(Path(path).resolve())
+        if key in seen:
+            raise InputError(f"{what} and {seen[key]} both write {path}: give them different paths")
+        seen[key] = what
+
+
+def survey_inputs(paths, surveys) -> list[tuple[str, str]]:
+    """(description, path) of every input file of the surveys: the files and their photos."""
+    ins = []
+    for path, s in zip(paths, surveys):
+        ins.append(("survey", str(path)))
+        for c in s.cameras:
+            if c.image_path:
+                ins.append((f"photo of {c.name}", c.image_path))
+    return ins
+
+
 def run(args: argparse.Namespace) -> int:
+    sigma = sigma_flag(args.sigma_px)
+    number_flag(args.tolerance_mm, "--tolerance-mm", positive=True, maximum=1e6, example="4")
     if args.from_blend is not None:
         if args.surveys:
             raise InputError("give survey files or --from-blend, not both")
-        return _run_from_blend(args)
+        return _run_from_blend(args, sigma)
     if not args.surveys:
         raise InputError("give at least one SURVEY.json (or --from-blend FILE.blend)")
-    if args.tolerance_mm is not None and not (math.isfinite(args.tolerance_mm) and args.tolerance_mm > 0):
-        raise InputError(f"must be a positive number of mm, e.g. 4, got {args.tolerance_mm}", field="--tolerance-mm")
-    out_root = output_dir(args.out)
-    surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
-    opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
-    failed_any = False
-    for path, survey in zip(args.surveys, surveys):
-        out = out_root if len(surveys) == 1 else output_dir(str(out_root / Path(path).stem))
-        prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
-        run_ = calibrate_survey(survey, opts, progress=prog)
-        verdict = write_outputs(
-            run_,
-            out,
-            blend=not args.no_blend and have_bpy(),
-            report=not args.no_report,
-            tolerance_mm=args.tolerance_mm,
-            all_figures=args.all_figures,
-        )
-        if run_.result["summary"]["cameras_ok"]:
-            from ..core.io import exports
+    if len(args.surveys) > 1 and (args.export_opencv or args.export_colmap):
+        raise InputError("--export-opencv / --export-colmap take one survey at a time: calibrate them one by one")
+    blend = not args.no_blend and have_bpy()
+    out = check_output_dir(args.out, blend=blend)
+    exports = _export_outputs(args)
+    from ..core.io.survey import load_survey
+    from ..core.pipeline import PipelineOptions, calibrate_survey
 
-            if args.export_opencv:
-                exports.export_opencv_yaml(run_.result, args.export_opencv)
-            if args.export_colmap:
-                exports.export_colmap_text(run_.result, args.export_colmap)
-        s = run_.result["summary"]
-        failed_any |= s["cameras_failed"] > 0
-        rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
-        if s.get("world_std_rms_mm") is not None:
-            rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
-        if verdict.floor_error_mm is not None:
-            rms += f" (tolerance {verdict.tolerance.value_mm:.1f} mm)"
-        if verdict.check_error_mm is not None:
-            rms += f", check tiles {verdict.check_error_mm:.1f} mm RMS"
-        print(
-            f"{verdict.word} {path}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
-            f"({s['solver']}), {rms}, {s['time_s']:.1f} s -> {out / 'result.json'}"
-        )
+    surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
+    if len(surveys) == 1:
+        subdirs = [""]
+        items = list(CALIBRATE_SET)
+    else:  # DIR/<stem>/ each, distinct even when two files share a stem (a/survey.json, b/survey.json)
+        names = FileNames(reserved=CALIBRATE_SET + (MANIFEST,))
+        subdirs = [names.new(Path(p).stem) for p in args.surveys]
+        items = subdirs
+    inputs = survey_inputs(args.surveys, surveys)
+    out_items = [(n, str(out / n), n in ("report_files", UNDISTORTED_DIR) or len(surveys) > 1) for n in items]
+    out_items.append(("manifest", str(out / MANIFEST), False))
+    check_no_overlap(inputs, out_items + exports)
+    _check_exports_apart(exports, out_items)
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera)
+    done = []
+    with RunOutputs(out, kind=NAME, command=command_line(), known=items, inputs=inputs) as ro:
+        for path, survey, sub in zip(args.surveys, surveys, subdirs):
+            prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
+            run_ = calibrate_survey(survey, opts, progress=prog)
+            verdict = write_outputs(
+                run_,
+                ro.staging / sub if sub else ro.staging,
+                blend=blend,
+                report=not args.no_report,
+                tolerance_mm=args.tolerance_mm,
+                all_figures=args.all_figures,
+                previous_dir=out / sub if sub else out,
+            )
+            done.append((path, run_, verdict, Path(args.out) / sub if sub else Path(args.out)))
+        ro.commit(then=lambda: _write_exports(args, done[0][1]) if exports else None)
+    failed_any = False
+    for path, run_, verdict, dest in done:
+        failed_any |= print_summary(path, run_, dest / "result.json", verdict)
+    return 1 if failed_any else 0
+
+
+def print_summary(label, run_, result_path, verdict=None) -> bool:
+    """The summary line (stdout: the verdict first) and the verdict's reasons and actions, the
+    warnings and the failed cameras (stderr); True if any camera failed."""
+    s = run_.result["summary"]
+    rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
+    if s.get("world_std_rms_mm") is not None:
+        rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
+    if verdict is not None and verdict.floor_error_mm is not None:
+        rms += f" (tolerance {verdict.tolerance.value_mm:.1f} mm)"
+    if verdict is not None and verdict.check_error_mm is not None:
+        rms += f", check tiles {verdict.check_error_mm:.1f} mm RMS"
+    solver = s["solver"]
+    if s.get("joint_error"):
+        solver += ", the joint solve was not used: see below"
+    word = f"{verdict.word} " if verdict is not None else ""
+    stdout(
+        f"{word}{label}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "
+        f"({solver}), {rms}, {s['time_s']:.1f} s -> {result_path}"
+    )
+    if verdict is not None:
         for r in verdict.reasons:
             stderr(f"  {verdict.word}: {r}")
         for a in verdict.actions[:8]:
             stderr(f"  to do: {a}")
-        for c in run_.result["cameras"]:
-            if c["status"] != "ok":
-                stderr(f"  {c['name']}: failed: {c['error']}")
-    return 1 if failed_any else 0
+    if s.get("joint_error"):
+        stderr(f"  warning: {s['joint_error']}")
+    for w in s.get("warnings", []):
+        stderr(f"  warning: {w}")
+    for c in run_.result["cameras"]:
+        if c["status"] != "ok":
+            stderr(f"  {c['name']}: failed: {c['error']}")
+    return s["cameras_failed"] > 0
+
+
+def _write_exports(args: argparse.Namespace, run_) -> None:
+    if not run_.result["summary"]["cameras_ok"]:
+        return
+    from ..core.io import exports
+    from ..core.io.outputs import write_error
+
+    for path, fn in (
+        (args.export_opencv, exports.export_opencv_yaml),
+        (args.export_colmap, exports.export_colmap_text),
+    ):
+        if not path:
+            continue
+        try:
+            fn(run_.result, path)
+        except OSError as exc:
+            raise write_error(exc, path) from None
 
 
 def write_outputs(
@@ -126,26 +232,39 @@ def write_outputs(
     tolerance_mm: float | None = None,
     truth_errors=None,
     all_figures: bool = False,
+    previous_dir: Path | None = None,
 ):
     """result.json (with the verdict in its summary), undistorted photos, report.html and (with bpy)
-    calibrated.blend. The report compares with the result.json already in ``out`` (a re-shoot),
-    read before it is replaced. Returns the :class:`core.report.verdict.Verdict`."""
+    calibrated.blend, into ``out`` (the run's staging folder). The report compares with the
+    result.json already in ``previous_dir`` (default ``out``: a re-shoot). Returns the
+    :class:`core.report.verdict.Verdict`."""
+    from ..core.io.survey import write_json
     from ..core.report.verdict import verdict_for_run
 
-    previous = _previous_result(out / "result.json")
+    previous = _previous_result((previous_dir if previous_dir is not None else out) / "result.json")
     if truth_errors is None and truth is not None:  # the demo: flags against the truth too
         from ..core.report import truth_errors_for
 
         truth_errors = truth_errors_for(run_, truth)
     verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors or None)
     run_.result["summary"].update(verdict.to_summary())
+    out.mkdir(parents=True, exist_ok=True)
     photos = write_undistorted_photos(run_, out)
     if blend:
-        from ..bridge import result_scene
+        # Blender runs Python of its own while it loads and saves (start-up scripts, handlers) and
+        # prints and swallows any exception there, a KeyboardInterrupt too: Ctrl-C is held back
+        # for this step and takes effect right after it.
+        with deferred_interrupts():
+            import_bpy()
+            from ..bridge import result_scene
 
-        result_scene.write_calibrated_blend(
-            run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate
-        )
+            try:
+                result_scene.write_calibrated_blend(
+                    run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate
+                )
+            except RuntimeError as exc:  # bpy.ops reports a failed save as RuntimeError
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else "Blender error"
+                raise OutputError(f"Blender could not write {out / 'calibrated.blend'}: {first}") from None
     write_json(out / "result.json", run_.result)
     if report:
         from ..core.calib.joint import network_report_inputs
@@ -180,46 +299,61 @@ def _previous_result(path: Path) -> dict | None:
 
 
 def write_undistorted_photos(run_, out: Path) -> dict:
-    """{camera name: path} of the undistorted photos of the solved cameras that have a photo."""
+    """{camera name: path} of the undistorted photos of the solved cameras that have a photo.
+
+    File names come from :class:`core.io.names.FileNames` (a camera named ``../../x`` or ``CON``
+    is written as ``undistorted/x.png`` / ``undistorted/_CON.png``, never outside ``out``); each
+    result camera gets ``undistorted_photo``, its file relative to ``out``."""
+    import cv2
+
+    from ..core.geometry.undistort import undistort_image
+    from ..core.io.images import ImageError, load_image
+    from ..core.io.survey import atomic_write_bytes
+
+    names = FileNames()
+    entries = {c["name"]: c for c in run_.result["cameras"]}
     photos = {}
     for o in run_.cameras:
         if o.status != "ok" or not o.survey_camera.image_path:
             continue
-        import cv2
-
-        from ..core.detect.grid_finder import load_image
-        from ..core.geometry.undistort import undistort_image
-        from ..core.io.survey import atomic_write_bytes
-
-        img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
-        ok, buf = cv2.imencode(".png", img)
+        rel = f"{UNDISTORTED_DIR}/{names.file(o.name, '.png')}"
+        try:
+            img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
+            ok, buf = cv2.imencode(".png", img)
+        except (ImageError, cv2.error, ValueError) as exc:
+            entries[o.name].setdefault("warnings", []).append(f"no undistorted photo: {exc}")
+            continue
         if ok:
-            photos[o.name] = atomic_write_bytes(out / "undistorted" / f"{o.name}.png", buf.tobytes())
+            photos[o.name] = atomic_write_bytes(out / rel, buf.tobytes())
+            entries[o.name]["undistorted_photo"] = rel
     return photos
 
 
-def _run_from_blend(args: argparse.Namespace) -> int:
+def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     """Calibrate the camera objects of a .blend that have a photo, saving DIR/calibrated.blend beside
     result.json (the opened file with calibrated cameras added; the original file is not touched)."""
     if not have_bpy():
         raise InputError("--from-blend needs Blender (run it with `blender -b -c domino` or the bpy venv)")
-    import bpy
-
-    from ..bridge import result_scene, scene_survey
-
+    out = check_output_dir(args.out, blend=not args.no_blend)
+    exports = _export_outputs(args)
     if args.from_blend:
         path = Path(args.from_blend)
         if not path.is_file():
             raise InputError(f"{args.from_blend}: file not found (check the path)")
-        try:
-            bpy.ops.wm.open_mainfile(filepath=str(path.resolve()))
-        except RuntimeError as exc:
-            raise InputError(f"{args.from_blend}: Blender cannot open it ({exc}); is it a .blend file?") from None
-    elif not bpy.data.filepath:
-        raise InputError(
-            "--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)"
-        )
-    out = output_dir(args.out)
+    with deferred_interrupts():
+        bpy = import_bpy()
+
+        from ..bridge import result_scene, scene_survey
+
+        if args.from_blend:
+            try:
+                bpy.ops.wm.open_mainfile(filepath=str(path.resolve()))
+            except RuntimeError as exc:
+                raise InputError(f"{args.from_blend}: Blender cannot open it ({exc}); is it a .blend file?") from None
+        elif not bpy.data.filepath:
+            raise InputError(
+                "--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)"
+            )
     scene = bpy.context.scene
     objs = [
         o
@@ -234,17 +368,28 @@ def _run_from_blend(args: argparse.Namespace) -> int:
             f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "
             "(set Photo and the grid in the Calibrate panel)"
         )
+    from ..core.io.survey import write_json
+    from ..core.pipeline import PipelineOptions, calibrate_survey
+
     survey = scene_survey.survey_from_objects(objs, scene)
+    inputs = [("open .blend", bpy.data.filepath)] + [
+        (f"photo of {c.name}", c.image_path) for c in survey.cameras if c.image_path
+    ]
+    out_items = [(n, str(out / n), n in ("report_files", UNDISTORTED_DIR)) for n in CALIBRATE_SET]
+    check_no_overlap(inputs, out_items + exports)
+    _check_exports_apart(exports, out_items)
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
-    opts = PipelineOptions(polarity=args.polarity, sigma_px=args.sigma_px, joint=not args.per_camera)
-    run_ = calibrate_survey(survey, opts, progress=prog)
-    result_scene.add_run_cameras(scene, run_, write_undistorted_photos(run_, out))
-    if not args.no_blend:
-        result_scene.save_blend_atomic(out / "calibrated.blend")
-    write_json(out / "result.json", run_.result)
-    s = run_.result["summary"]
-    print(
-        f"{bpy.data.filepath or 'open file'}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras "
-        f"calibrated -> {out / 'result.json'}"
-    )
-    return 1 if s["cameras_failed"] else 0
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera)
+    with RunOutputs(out, kind=NAME, command=command_line(), known=CALIBRATE_SET, inputs=inputs) as ro:
+        run_ = calibrate_survey(survey, opts, progress=prog)
+        photos = write_undistorted_photos(run_, ro.staging)
+        with deferred_interrupts():
+            result_scene.add_run_cameras(scene, run_, photos)
+            if not args.no_blend:
+                try:
+                    result_scene.save_blend_atomic(ro.staging / "calibrated.blend")
+                except RuntimeError as exc:
+                    raise OutputError(f"Blender could not write {out / 'calibrated.blend'}: {exc}") from None
+        write_json(ro.staging / "result.json", run_.result)
+        ro.commit(then=lambda: _write_exports(args, run_) if exports else None)
+    return 1 if print_summary(bpy.data.filepath or "open file", run_, out / "result.json") else 0

@@ -5,17 +5,18 @@ realistic boards and floor, lighting, sensor noise, kappa1 distortion) -> find g
 calibration -> compare with the known truth -> ``DIR/result.json``, ``DIR/calibrated.blend``
 (calibrated cameras named as in result.json, planned ones ``<name>.planned``), ``DIR/report.html``.
 Also ``DIR/plan/`` (plan, crew sheets), ``DIR/photos/``, ``DIR/survey.json``, ``DIR/truth.json``.
-Needs bpy (run it with .venv/bin/python or `blender -b -c domino demo`). Re-runs overwrite.
+Needs bpy (run it with .venv/bin/python or `blender -b -c domino demo`). Re-runs replace the previous set (written into a staging folder, put in place at the end).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 from ..core import progress as progress_mod
 from ..core.errors import InputError
-from ._common import have_bpy, output_dir, stderr
+from ._common import have_bpy, import_bpy, stderr, stdout
 
 NAME = "demo"
 HELP = "run the whole pipeline on the embedded sample site (plan, render, find, calibrate, report)"
@@ -37,6 +38,31 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.cameras is not None and args.cameras < 1:
         raise InputError(f"--cameras must be at least 1, got {args.cameras}")
+    if not 1 <= args.samples <= 4096:
+        raise InputError(f"must be between 1 and 4096 samples per pixel, got {args.samples}", field="--samples")
+    if args.seed is not None and not 0 <= args.seed < 2**31:
+        raise InputError(f"must be between 0 and 2147483647, got {args.seed}", field="--seed")
+    from ..core.io.outputs import RunOutputs, check_output_dir, command_line
+    from .calibrate import CALIBRATE_SET
+
+    out_dir = check_output_dir(args.out, blend=not args.no_blend)
+    with RunOutputs(out_dir, kind=NAME, command=command_line(), known=DEMO_SET + CALIBRATE_SET) as ro:
+        code, report = _run(args, ro.staging)
+        ro.commit()
+    report()  # the summary, once the set is in place
+    return code
+
+
+#: What the demo writes at the top of its folder (besides calibrate's set).
+DEMO_SET = ("plan", "photos", "survey.json", "truth.json")
+
+
+def _run(args: argparse.Namespace, out):
+    """Everything into ``out`` (the staging folder); returns (exit code, a function printing the summary)."""
+    from ..core.io.outputs import deferred_interrupts
+
+    with deferred_interrupts():  # Blender swallows a KeyboardInterrupt raised inside its own Python
+        import_bpy()
     import bpy
 
     from ..bridge import inspect_scene, render, scene_plan
@@ -47,7 +73,6 @@ def run(args: argparse.Namespace) -> int:
     from .calibrate import write_outputs
 
     t0 = time.perf_counter()
-    out = output_dir(args.out)
     seed = DEMO_SEED if args.seed is None else args.seed
     prog = progress_mod.stderr_progress("demo")
     stages = 6
@@ -58,15 +83,16 @@ def run(args: argparse.Namespace) -> int:
     write_plan_outputs(site, dp.plan, out / "plan")
 
     prog(1, stages, f"rendering {len(dp.plan.cameras)} photos with Cycles ({args.samples} spp)")
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene_plan.build_site(
-        scene,
-        floor_polygon_m=dp.site.floor_m,
-        walls_m=dp.site.walls_m.tolist(),
-        wall_height_m=dp.site.wall_height_m,
-        target=dp.site.target,
-    )
+    with deferred_interrupts():
+        bpy.ops.wm.read_homefile(use_empty=True)
+        scene = bpy.context.scene
+        scene_plan.build_site(
+            scene,
+            floor_polygon_m=dp.site.floor_m,
+            walls_m=dp.site.walls_m.tolist(),
+            wall_height_m=dp.site.wall_height_m,
+            target=dp.site.target,
+        )
     true_by_id = {p.id: p for p in dp.truth.placements}
     photos_rel = {}
     n_done = 0
@@ -76,14 +102,15 @@ def run(args: argparse.Namespace) -> int:
         tiles = scene_plan.build_tiles(scene, [true_by_id[pid] for pid in st.placements], dp.site.target)
         for name in st.cameras:
             rel = f"photos/{name}.png"
-            render.render_photo(
-                scene,
-                dp.truth.cameras[name],
-                str(out / rel),
-                samples=args.samples,
-                seed=seed + n_done,
-                lighting_seed=seed,
-            )
+            with deferred_interrupts():  # Ctrl-C takes effect after this photo
+                render.render_photo(
+                    scene,
+                    dp.truth.cameras[name],
+                    str(out / rel),
+                    samples=args.samples,
+                    seed=seed + n_done,
+                    lighting_seed=seed,
+                )
             photos_rel[name] = rel
             n_done += 1
             prog(1, stages, f"  {name} (step {st.step}) rendered, {n_done}/{len(dp.plan.cameras)}")
@@ -120,7 +147,14 @@ def run(args: argparse.Namespace) -> int:
         inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.cameras if o.status == "ok"}, dp.site)
 
     verdict = write_outputs(
-        run_, out, blend=not args.no_blend, truth=truth_in, site=dp.site, planned=dp.planned_cameras, decorate=decorate
+        run_,
+        out,
+        blend=not args.no_blend,
+        truth=truth_in,
+        site=dp.site,
+        planned=dp.planned_cameras,
+        decorate=decorate,
+        previous_dir=Path(args.out),
     )
     prog(stages, stages, "done")
     s = run_.result["summary"]
@@ -138,8 +172,13 @@ def run(args: argparse.Namespace) -> int:
             f"{scores['centre_error_rms_mm']:.1f} mm RMS vs predicted std {scores['centre_std_rms_mm']:.1f} mm "
             f"(ratio {scores['achieved_over_predicted']:.2f})"
         )
-    print(f"{verdict.word} {line}; {time.perf_counter() - t0:.0f} s -> {out}")
-    for c in run_.result["cameras"]:
-        if c["status"] != "ok":
-            stderr(f"  {c['name']}: failed: {c['error']}")
-    return 0 if s["cameras_failed"] == 0 else 1
+
+    def report() -> None:
+        stdout(f"{verdict.word} {line}; {time.perf_counter() - t0:.0f} s -> {args.out}")
+        for w in s.get("warnings", []):
+            stderr(f"  warning: {w}")
+        for c in run_.result["cameras"]:
+            if c["status"] != "ok":
+                stderr(f"  {c['name']}: failed: {c['error']}")
+
+    return (0 if s["cameras_failed"] == 0 else 1), report

@@ -5,8 +5,9 @@
 
 Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
-same folder, then ``os.replace``). Exit codes: 0 every grid found, 1 some grid not found
-(its ``reason`` says why), 2 bad usage or an unreadable image (one line naming the file).
+same folder, then ``os.replace``; never onto one of the images). Exit codes: 0 every grid found, 1
+some grid not found (its ``reason`` says why) or the JSON could not be written, 2 bad usage or an
+unreadable image (one line naming the file; every image's header is checked before any search).
 """
 
 from __future__ import annotations
@@ -14,12 +15,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-from ..core.detect.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
-from ..core.errors import InputError
-from ..core.io.survey import atomic_write_text
-from ..core.target import DominoTarget
+from ..core.errors import DominoError, InputError
+from ._common import number_flag, stdout
+
+#: core.detect.grid_finder's POLARITIES and METHODS (kept here so that the parser, and a refused
+#: flag, need no numpy / OpenCV import; tests/core/test_cli_find_grid.py checks they agree).
+POLARITIES = ("light", "dark", "auto")
+METHODS = ("production", "paper")
+#: The paper's domino tile (core.target.DominoTarget's defaults).
+TILE_LENGTH_M, TILE_WIDTH_M, DOT_SIZE_M = 1.020, 0.764, 0.216
 
 NAME = "find-grid"
 HELP = "find an R x C dot grid in each photo; print or write its grid JSON (domino-grid/1)"
@@ -38,27 +43,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json", dest="json_out", metavar="OUT", help="write the JSON to OUT (atomically) instead of stdout"
     )
-    d = DominoTarget()
     parser.add_argument(
         "--tile-length-m",
         type=float,
-        default=d.tile_length_m,
+        default=TILE_LENGTH_M,
         metavar="M",
-        help=f"tile length, metres (default {d.tile_length_m}; the survey's target when calibrating)",
+        help=f"tile length, metres (default {TILE_LENGTH_M}; the survey's target when calibrating)",
     )
     parser.add_argument(
         "--tile-width-m",
         type=float,
-        default=d.tile_width_m,
+        default=TILE_WIDTH_M,
         metavar="M",
-        help=f"tile width, metres (default {d.tile_width_m})",
+        help=f"tile width, metres (default {TILE_WIDTH_M})",
     )
     parser.add_argument(
         "--dot-size-m",
         type=float,
-        default=d.dot_size_m,
+        default=DOT_SIZE_M,
         metavar="M",
-        help=f"side of a square dot, metres (default {d.dot_size_m})",
+        help=f"side of a square dot, metres (default {DOT_SIZE_M})",
     )
     parser.add_argument(
         "--method",
@@ -68,34 +72,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _write_atomic(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(
-            f"the output folder {folder} does not exist; create it or choose another --json path", path=path
-        )
-    atomic_write_text(path, text)
-
-
 def run(args: argparse.Namespace) -> int:
+    from ..core.io.limits import MAX_GRID_SIDE
+    from ..core.io.outputs import check_export_file, check_no_overlap, write_error
+
     if args.rows < 2 or args.cols < 2:
         raise InputError(f"--rows and --cols must be >= 2, got {args.rows} x {args.cols}")
+    if max(args.rows, args.cols) > MAX_GRID_SIDE:
+        raise InputError(f"--rows and --cols must be at most {MAX_GRID_SIDE}, got {args.rows} x {args.cols}")
     if args.method == "paper" and (args.rows < 3 or args.cols < 3):
         raise InputError("the paper's method needs at least 3 rows and 3 columns (Olsen & Hoover 2001, Sec. 4.2)")
-    # fail fast on a missing file before spending time on the others
-    for path in args.images:
-        if not os.path.isfile(path):
-            raise InputError(
-                "image file not found; check the path" if not os.path.isdir(path) else "is a folder, not an image file",
-                path=path,
-            )
     for flag, v in (
         ("--tile-length-m", args.tile_length_m),
         ("--tile-width-m", args.tile_width_m),
         ("--dot-size-m", args.dot_size_m),
     ):
-        if not v > 0:
-            raise InputError(f"must be a positive length in metres, got {v}", field=flag)
+        number_flag(v, flag, positive=True, maximum=100.0, example="1.02")
+    from ..core.detect.grid_finder import GridFinderOptions, find_grid
+    from ..core.io.images import image_header, load_image
+    from ..core.io.survey import atomic_write_text
+    from ..core.target import DominoTarget
+
     target = DominoTarget(tile_length_m=args.tile_length_m, tile_width_m=args.tile_width_m, dot_size_m=args.dot_size_m)
     if target.dot_size_m >= min(target.pitch_length_m, target.pitch_width_m):
         raise InputError(
@@ -103,17 +100,49 @@ def run(args: argparse.Namespace) -> int:
             f"({min(target.pitch_length_m, target.pitch_width_m):.3f} m, half a tile): check the units",
             field="--dot-size-m",
         )
+    if args.json_out:
+        folder = os.path.dirname(os.path.abspath(args.json_out))
+        if len(folder) < 4000 and not os.path.isdir(folder):
+            raise InputError(
+                f"the output folder {folder} does not exist; create it or choose another --json path",
+                path=args.json_out,
+            )
+        out = check_export_file(args.json_out, flag="--json")
+        check_no_overlap([("image", p) for p in args.images], [("--json", str(out), False)])
+    # fail fast on a missing, special, huge or unknown file before spending time on the others
+    for path in args.images:
+        image_header(path)
     options = GridFinderOptions(polarity=args.polarity, method=args.method, target=target)
     results = []
     for path in args.images:
         image = load_image(path)
-        detection = find_grid(image, args.rows, args.cols, options=options)
-        results.append(detection.to_dict(image=path))
+        try:
+            detection = find_grid(image, args.rows, args.cols, options=options)
+            results.append(detection.to_dict(image=path))
+        except DominoError as exc:
+            results.append(_not_found(path, args, str(exc)))
+        except Exception as exc:  # noqa: BLE001 - one image never loses the others
+            results.append(_not_found(path, args, f"the grid finder failed ({type(exc).__name__}: {exc})"))
     payload = results[0] if len(results) == 1 else results
     text = json.dumps(payload, indent=1) + "\n"
     if args.json_out:
-        _write_atomic(args.json_out, text)
+        try:
+            atomic_write_text(args.json_out, text)
+        except OSError as exc:
+            raise write_error(exc, args.json_out) from None
     else:
-        sys.stdout.write(text)
-        sys.stdout.flush()
+        stdout(text.rstrip("\n"))
     return 0 if all(r["found"] for r in results) else 1
+
+
+def _not_found(path: str, args: argparse.Namespace, reason: str) -> dict:
+    return {
+        "format": "domino-grid/1",
+        "image": path,
+        "rows": args.rows,
+        "cols": args.cols,
+        "found": False,
+        "points_px": [],
+        "time_s": 0.0,
+        "reason": reason,
+    }

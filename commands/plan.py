@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
+
+from ._common import stderr, stdout
 
 NAME = "plan"
 HELP = "tile layout and leapfrog steps for the planned cameras; writes a survey skeleton"
@@ -80,6 +81,19 @@ def _throttled_progress():
     return _p
 
 
+#: What `plan` writes at the top of its output folder (the set replaced by a later plan run).
+PLAN_SET = (
+    "plan.json",
+    "survey.json",
+    "crew_sheets",
+    "crew_sheets.html",
+    "coverage_density.png",
+    "coverage_overlap.png",
+)
+#: Most coverage raster cells (a 0.05 m raster over 250 x 250 m is 25 million).
+MAX_COVERAGE_CELLS = 50_000_000
+
+
 def _write_predicted_world_error(site, plan, survey_path, predicted_mm: float | None) -> None:
     """Put the plan's predicted world error (RMS length at the dots, mm, sigma 0.1 px) into survey.json
     as the top-level ``predicted_world_error_mm``: ``calibrate``'s default tolerance is 1.5x it."""
@@ -115,62 +129,89 @@ def _write_predicted_world_error(site, plan, survey_path, predicted_mm: float | 
 
 def run(args: argparse.Namespace) -> int:
     from ..core.errors import InputError
+    from ..core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir, command_line
     from ..core.io.plan import write_plan_outputs
     from ..core.plan.leapfrog import PlanOptions, plan_site
     from ..core.plan.site import load_site
+    from ._common import number_flag
 
-    site = load_site(args.site)
     kw = {"order": args.order}
+    # every flag first, in one line each, before the site is read
     if args.min_quality is not None:
+        number_flag(args.min_quality, "--min-quality", example="0.5")
         if not 0.0 < args.min_quality <= 1.0:
             raise InputError("must be in (0, 1], e.g. 0.5", field="--min-quality")
         kw["min_quality_ratio"] = args.min_quality
     if args.margin_px is not None:
+        number_flag(args.margin_px, "--margin-px", example="8")
         if not 0.0 <= args.margin_px < 100:
             raise InputError("must be between 0 and 100 pixels, e.g. 8", field="--margin-px")
         kw["margin_px"] = args.margin_px
-    if not args.resolution > 0:
-        raise InputError("must be a positive cell size in metres, e.g. 0.05", field="--resolution")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError("exists and is not a folder; give a folder for the outputs", path=args.out)
+    number_flag(args.resolution, "--resolution", positive=True, minimum=0.001, maximum=10.0, example="0.05")
+    if args.survey_tiles < 0:
+        raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
+    number_flag(args.survey_sigma_mm, "--survey-sigma-mm", positive=True, maximum=100.0, example="2")
+    if not args.survey_sigma_mm < 100.0:
+        raise InputError("must be a positive measuring error in mm below 100, e.g. 2", field="--survey-sigma-mm")
+    out = check_output_dir(args.out)
+    site = load_site(args.site)
+    if not args.no_coverage:
+        import numpy as np
+
+        lo, hi = site.floor_m.min(axis=0), site.floor_m.max(axis=0)
+        cells = float(np.prod((hi - lo) / args.resolution + 1))
+        if cells > MAX_COVERAGE_CELLS:
+            raise InputError(
+                f"{args.resolution} m cells over this {hi[0] - lo[0]:.0f} x {hi[1] - lo[1]:.0f} m floor make "
+                f"{cells:.3g} cells (at most {MAX_COVERAGE_CELLS:.0e}): choose a coarser --resolution",
+                field="--resolution",
+            )
+    inputs = [("site file", args.site)]
+    if site.floorplan_path():
+        inputs.append(("floorplan image", site.floorplan_path()))
+    out_items = [(n, str(out / n), n == "crew_sheets") for n in (*PLAN_SET, MANIFEST)]
+    check_no_overlap(inputs, out_items)
     progress = _throttled_progress() if args.progress else None
     plan = plan_site(site, PlanOptions(**kw), progress=progress)
     if args.survey_tiles:
         from ..core.plan.survey_points import plan_with_survey_points
 
-        if args.survey_tiles < 0:
-            raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")
-        if not 0.0 < args.survey_sigma_mm < 100.0:
-            raise InputError("must be a positive measuring error in mm, e.g. 2", field="--survey-sigma-mm")
         plan, rec = plan_with_survey_points(
             site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0, progress=progress
         )
         curve = " -> ".join(f"{v:.1f}" for v in rec.world_std_mm)
-        print(
+        stderr(
             f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
-            "tile at a time)",
-            file=sys.stderr,
+            "tile at a time)"
         )
     coverage = None
     if not args.no_coverage:
         from ..core.plan.coverage import coverage_for_site
 
         coverage = coverage_for_site(site, resolution_m=args.resolution)
-    written = write_plan_outputs(
-        site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage, coverage_maps=not args.no_coverage
-    )
-    _write_predicted_world_error(site, plan, written["survey"], rec.world_std_mm[-1] if args.survey_tiles else None)
+    with RunOutputs(out, kind=NAME, command=command_line(), known=PLAN_SET, inputs=inputs) as ro:
+        written = write_plan_outputs(
+            site,
+            plan,
+            str(ro.staging),
+            crew_sheets=not args.no_crew_sheets,
+            coverage=coverage,
+            coverage_maps=not args.no_coverage,
+        )
+        _write_predicted_world_error(site, plan, written["survey"], rec.world_std_mm[-1] if args.survey_tiles else None)
+        ro.commit()
+    # the paths where the files now are (they were written into the staging folder)
+    written = {k: os.path.join(args.out, os.path.relpath(str(v), str(ro.staging))) for k, v in written.items()}
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
-    sys.stdout.write(
+    stdout(
         f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
         f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
         + (f", {n_sheets} crew sheets" if n_sheets else "")
         + (", coverage maps" if "coverage_density" in written else "")
-        + "\n"
     )
     for w in plan.warnings:
-        sys.stderr.write(f"domino plan: warning: {w}\n")
+        stderr(f"domino plan: warning: {w}")
     for name, reason in plan.unplanned:
-        sys.stderr.write(f"domino plan: {name} not planned: {reason}\n")
+        stderr(f"domino plan: {name} not planned: {reason}")
     return 0 if not plan.unplanned else 1

@@ -7,12 +7,13 @@ per placement: std) and ``DIR/predicted_error_map.png``. Exit 0, or 2 for bad in
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-import cv2
+from ..core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir, command_line
+from ._common import sigma_flag, stdout
 
-from ..core.io.survey import atomic_write_bytes, load_survey, write_json
-from ..core.plan.prediction import DEFAULT_SIGMA_PX, error_map_image, predict_survey
-from ._common import output_dir
+#: core.plan.prediction.DEFAULT_SIGMA_PX (here so the parser needs no numpy import; a test checks it).
+DEFAULT_SIGMA_PX = 0.1
 
 NAME = "predict"
 HELP = "predicted calibration uncertainty of a planned survey (no photos needed)"
@@ -29,17 +30,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    out = output_dir(args.out)
-    if not args.sigma_px > 0:
-        from ..core.errors import InputError
+#: What `predict` writes at the top of its output folder.
+PREDICT_SET = ("prediction.json", "predicted_error_map.png")
 
-        raise InputError(f"--sigma-px must be positive, got {args.sigma_px}")
+
+def run(args: argparse.Namespace) -> int:
+    sigma_flag(args.sigma_px)
+    out = check_output_dir(args.out)
+    import cv2
+
+    from ..core.io.survey import atomic_write_bytes, load_survey, write_json
+    from ..core.plan.prediction import error_map_image, predict_survey
+
     survey = load_survey(args.survey, check_files=False, require_photos=False)
+    inputs = [("survey", args.survey)]
+    check_no_overlap(inputs, [(n, str(out / n), False) for n in (*PREDICT_SET, MANIFEST)])
     pred = predict_survey(survey, args.sigma_px)
-    write_json(out / "prediction.json", pred.to_dict())
-    ok, buf = cv2.imencode(".png", error_map_image(pred))
-    atomic_write_bytes(out / "predicted_error_map.png", buf.tobytes())
+    with RunOutputs(out, kind=NAME, command=command_line(), known=PREDICT_SET, inputs=inputs) as ro:
+        write_json(ro.staging / "prediction.json", pred.to_dict())
+        ok, buf = cv2.imencode(".png", error_map_image(pred))
+        atomic_write_bytes(ro.staging / "predicted_error_map.png", buf.tobytes())
+        ro.commit()
     worst = max(
         pred.cameras,
         key=lambda c: float(
@@ -48,14 +59,14 @@ def run(args: argparse.Namespace) -> int:
     )
     for c in pred.cameras:
         std = c.network_centre_std_m if c.network_centre_std_m is not None else c.centre_std_m
-        print(f"{c.name}: centre +/- {1000 * max(std):.1f} mm ({c.n_dots} dots)")
+        stdout(f"{c.name}: centre +/- {1000 * max(std):.1f} mm ({c.n_dots} dots)")
     world = (
         f"; world error {pred.world_std_rms_mm:.1f} mm RMS over the grids' dots (joint network)"
         if pred.world_std_rms_mm is not None
         else ""
     )
-    print(
+    stdout(
         f"{args.survey}: predicted for {len(pred.cameras)} cameras at sigma {args.sigma_px} px{world}; "
-        f"least accurate {worst.name} -> {out / 'prediction.json'}"
+        f"least accurate {worst.name} -> {Path(args.out) / 'prediction.json'}"
     )
     return 0
