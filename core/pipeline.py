@@ -1,12 +1,31 @@
 """The calibration pipeline: survey -> dots -> correspondences -> Tsai per camera -> joint solve.
 
 :func:`calibrate_survey` is what the ``calibrate`` command, the Blender operators and the demo
-call. It never raises for one camera's failure: that camera gets ``status = "failed"`` and an
-``error`` sentence, and the rest are solved. It raises :class:`InputError` only for bad input.
+call. It never raises for one camera's failure: ANY exception inside one camera's photo reading,
+detection, correspondences or Tsai solve gives that camera ``status = "failed"`` and an ``error``
+sentence, and the rest are solved. It raises :class:`InputError` only for a survey that is
+inconsistent as a whole (found by the joint solve).
+
+No silently wrong camera (docs/promises.md). Each photo is first solved on its own, and:
+
+- measured dots outside the image frame (by more than :data:`FRAME_MARGIN_PX`) are dropped and
+  named; a camera most of whose dots are outside fails (wrong ``image_size_px``, or points of
+  another image);
+- a fitted principal point outside the image fails the camera;
+- a survey ``focal_length_mm`` more than :data:`F_CHECK_STD` stds and :data:`F_CHECK_REL` from
+  the photo's own estimate is named in a warning, and the joint solve starts from (and centres
+  its lens prior on) the photo's value;
+- the joint solve's result is checked against the photos solved alone (core.calib.joint): when
+  it fails the check the per-camera results are kept and the summary says why;
+- a camera solved farther from its ``position_hint_m`` than ``position_hint_tolerance_m``
+  (default :data:`HINT_TOLERANCE_M`) plus 3 stds of its own centre is named in a warning.
+
+Warnings go to each result camera's ``warnings`` and to ``summary.warnings``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -15,10 +34,22 @@ import numpy as np
 from . import progress as progress_mod
 from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
-from .errors import DominoError, InputError
+from .errors import CalibrationError, DominoError
 from .geometry.camera_model import TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
+
+#: A measured dot this far (px) outside the image frame [-0.5, W - 0.5] x [-0.5, H - 0.5] is dropped.
+FRAME_MARGIN_PX = 2.0
+#: A camera with fewer dots than this inside the frame fails.
+MIN_DOTS = 6
+#: The survey's focal length is contradicted by a photo when it is more than F_CHECK_STD of the
+#: photo's own std AND F_CHECK_REL (relative) from the photo's own Tsai estimate.
+F_CHECK_STD = 3.0
+F_CHECK_REL = 0.2
+#: Distance (m) from ``position_hint_m`` beyond which a solved camera is flagged, when the survey
+#: camera gives no ``position_hint_tolerance_m``.
+HINT_TOLERANCE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -56,6 +87,9 @@ class CameraOutcome:
     rms_px: float | None = None
     max_px: float | None = None
     n_points: int = 0
+    warnings: tuple[str, ...] = ()  # questionable inputs, named (result camera ``warnings``)
+    dropped_dots: tuple[dict, ...] = ()  # measured dots dropped before the solve (outside the frame)
+    focal_start_mm: float | None = None  # the lens value the joint solve starts from, when not the survey's
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,22 +107,85 @@ def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
     if cam.points_px is not None:
         return cam.points_px, None, True
-    from .detect.grid_finder import GridFinderOptions, find_grid, load_image
+    from .detect.grid_finder import GridFinderOptions, find_grid
+    from .io.images import load_image
 
-    image = load_image(cam.image_path)
-    h, w = image.shape[:2]
-    if (w, h) != tuple(cam.image_size_wh):
-        raise InputError(
-            f"the photo is {w}x{h} px but image_size_px says {cam.image_size_wh[0]}x"
-            f"{cam.image_size_wh[1]}: fix image_size_px (or use the full-size photo)",
-            path=survey.path,
-            field=f"cameras[{survey.cameras.index(cam)}].image_size_px",
-        )
+    image = load_image(cam.image_path, expected_size_wh=cam.image_size_wh)
     polarity = opts.polarity or cam.dot_polarity or survey.target.dot_polarity or "auto"
     det = find_grid(
         image, cam.grid.rows, cam.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
     )
     return (det.points_px if det.found else None), det, False
+
+
+def inside_frame(points_px: np.ndarray, image_size_wh, margin_px: float = FRAME_MARGIN_PX) -> np.ndarray:
+    """(N,) True where a point lies inside the image frame (pixel centres 0..W-1, 0..H-1, each
+    pixel half a pixel wide) widened by ``margin_px``; NaN rows are False."""
+    w, h = image_size_wh
+    uv = np.asarray(points_px, dtype=float).reshape(-1, 2)
+    with np.errstate(invalid="ignore"):
+        return (
+            (uv[:, 0] >= -0.5 - margin_px)
+            & (uv[:, 0] <= w - 0.5 + margin_px)
+            & (uv[:, 1] >= -0.5 - margin_px)
+            & (uv[:, 1] <= h - 0.5 + margin_px)
+        )
+
+
+def _drop_outside_frame(cam: SurveyCamera, pts: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+    """Measured points with those outside the frame set to NaN, and the dropped ones named.
+
+    Raises:
+        CalibrationError: fewer than MIN_DOTS measured dots remain in the frame."""
+    pts = np.array(pts, dtype=float)
+    seen = np.all(np.isfinite(pts), axis=1)
+    inside = inside_frame(pts, cam.image_size_wh)
+    out_idx = np.flatnonzero(seen & ~inside)
+    rc = cam.grid.indices_rc() if cam.grid is not None else None
+    dropped = [
+        {
+            "index": int(i),
+            "rc": rc[i].tolist() if rc is not None else None,
+            "uv_px": pts[i].tolist(),
+            "reason": "outside the image frame",
+        }
+        for i in out_idx
+    ]
+    w, h = cam.image_size_wh
+    n_in = int(np.sum(seen & inside))
+    if n_in < MIN_DOTS and (out_idx.size or n_in == 0):  # (too few measured at all: Tsai says so)
+        if out_idx.size:
+            e = dropped[0]
+            where = f"dot ({e['rc'][0]}, {e['rc'][1]})" if e["rc"] is not None else f"point {e['index']}"
+            raise CalibrationError(
+                f"{out_idx.size} of {int(seen.sum())} measured dots lie outside the {w}x{h} image (e.g. {where} at "
+                f"({e['uv_px'][0]:.6g}, {e['uv_px'][1]:.6g}) px): image_size_px is wrong, or the points are in another "
+                "image's pixel coordinates"
+            )
+        raise CalibrationError(
+            f"only {n_in} of {len(pts)} dots are measured (the others are null): a camera needs at least "
+            f"{MIN_DOTS}; measure more dots or give the photo"
+        )
+    pts[out_idx] = np.nan
+    return pts, dropped
+
+
+def _dropped_warning(cam: SurveyCamera, dropped: list[dict]) -> str:
+    w, h = cam.image_size_wh
+    names = ", ".join(
+        (f"dot ({d['rc'][0]}, {d['rc'][1]})" if d["rc"] is not None else f"point {d['index']}")
+        + f" at ({d['uv_px'][0]:.6g}, {d['uv_px'][1]:.6g}) px"
+        for d in dropped[:4]
+    )
+    more = f" and {len(dropped) - 4} more" if len(dropped) > 4 else ""
+    return f"{len(dropped)} measured dot(s) outside the {w}x{h} image dropped: {names}{more}"
+
+
+def principal_point_inside(camera: TsaiCamera) -> bool:
+    """True when the camera's principal point lies inside its image (a fitted one outside is not
+    a lens: OpenCV refuses it too)."""
+    (cx, cy), (w, h) = camera.principal_point_px, camera.image_size_wh
+    return bool(-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5)
 
 
 def _tsai_options(
@@ -109,44 +206,71 @@ def _tsai_options(
 
 
 def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
-    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera."""
-    sigma = opts.sigma_px if opts.sigma_px is not None else survey.sigma_px
+    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera.
+
+    Never raises for this camera's problem (module docstring): any exception becomes a failed
+    outcome with the reason (an unexpected one says so, with its type)."""
     try:
-        pts, det, given_order = _points_for(cam, opts, survey)
-        if pts is None:
-            return CameraOutcome(cam.name, cam, "failed", error=f"grid not found: {det.reason}", detection=det)
-        if cam.points_world_m is not None:
-            corr = direct_correspondences(cam.points_world_m, pts)
-        elif given_order:
-            corr = direct_correspondences(cam.grid.points_world_m(), pts)
-            rc = cam.grid.indices_rc()[corr.finder_idx]
-            corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
-        else:
-            corr = resolve_grid_correspondences(
-                cam.grid,
-                pts,
-                image_size_wh=cam.image_size_wh,
-                pixel_size_mm=cam.pixel_size_mm,
-                f_guess_mm=cam.focal_length_mm,
-                principal_point_px=cam.principal_point_px,
-                position_hint_m=cam.position_hint_m,
-                leftmost_dot_rc=cam.leftmost_dot_rc,
-            )
-        # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
-        topts = _tsai_options(cam, opts, sigma, require_above_plane=given_order and cam.grid is not None)
-        z = corr.points_world_m[:, 2]
-        solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
-        res = solve(
-            corr.points_world_m,
-            corr.points_px,
-            image_size_wh=cam.image_size_wh,
-            pixel_size_mm=cam.pixel_size_mm,
-            options=topts,
-        )
-    except InputError:
-        raise
+        return _calibrate_camera(cam, survey, opts)
     except DominoError as exc:
         return CameraOutcome(cam.name, cam, "failed", error=str(exc))
+    except Exception as exc:  # noqa: BLE001 - one camera never loses the run (cv2.error, LinAlgError, ...)
+        return CameraOutcome(
+            cam.name, cam, "failed", error=f"could not be solved ({type(exc).__name__}: {exc}); please report it"
+        )
+
+
+def _calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions) -> CameraOutcome:
+    sigma = opts.sigma_px if opts.sigma_px is not None else survey.sigma_px
+    pts, det, given_order = _points_for(cam, opts, survey)
+    if pts is None:
+        return CameraOutcome(cam.name, cam, "failed", error=f"grid not found: {det.reason}", detection=det)
+    dropped: list[dict] = []
+    warns: list[str] = []
+    if given_order:
+        pts, dropped = _drop_outside_frame(cam, pts)
+        if dropped:
+            warns.append(_dropped_warning(cam, dropped))
+    if cam.points_world_m is not None:
+        corr = direct_correspondences(cam.points_world_m, pts)
+    elif given_order:
+        corr = direct_correspondences(cam.grid.points_world_m(), pts)
+        rc = cam.grid.indices_rc()[corr.finder_idx]
+        corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
+    else:
+        corr = resolve_grid_correspondences(
+            cam.grid,
+            pts,
+            image_size_wh=cam.image_size_wh,
+            pixel_size_mm=cam.pixel_size_mm,
+            f_guess_mm=cam.focal_length_mm,
+            principal_point_px=cam.principal_point_px,
+            position_hint_m=cam.position_hint_m,
+            leftmost_dot_rc=cam.leftmost_dot_rc,
+        )
+    # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
+    topts = _tsai_options(cam, opts, sigma, require_above_plane=given_order and cam.grid is not None)
+    z = corr.points_world_m[:, 2]
+    solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
+    res = solve(
+        corr.points_world_m,
+        corr.points_px,
+        image_size_wh=cam.image_size_wh,
+        pixel_size_mm=cam.pixel_size_mm,
+        options=topts,
+    )
+    if not principal_point_inside(res.camera):
+        (cx, cy), (w, h) = res.camera.principal_point_px, cam.image_size_wh
+        raise CalibrationError(
+            f"the fitted principal point ({cx:.0f}, {cy:.0f}) px lies outside the {w}x{h} image: the dots are not "
+            "in this image's pixel coordinates (check image_size_px), or this view cannot determine it (set "
+            "fit_principal_point false)"
+        )
+    focal_start = None
+    f_warn = focal_check(cam, res)
+    if f_warn is not None:
+        warns.append(f_warn)
+        focal_start = float(res.camera.f_mm)
     return CameraOutcome(
         cam.name,
         cam,
@@ -161,6 +285,30 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
         rms_px=res.rms_px,
         max_px=res.max_px,
         n_points=res.n_points,
+        warnings=tuple(warns),
+        dropped_dots=tuple(dropped),
+        focal_start_mm=focal_start,
+    )
+
+
+def focal_check(cam: SurveyCamera, res: TsaiResult) -> str | None:
+    """The warning when the survey's ``focal_length_mm`` contradicts the photo's own estimate, else None."""
+    if cam.focal_length_mm is None:
+        return None
+    f_photo = float(res.camera.f_mm)
+    std = res.std_of("f_mm") if "f_mm" in res.param_names else float("nan")
+    diff = abs(cam.focal_length_mm - f_photo)
+    if not (diff > F_CHECK_REL * f_photo and (not np.isfinite(std) or diff > F_CHECK_STD * std)):
+        return None
+    ratio = cam.focal_length_mm / f_photo
+    why = ""
+    if 3.0 < ratio < 16.0:  # crop factors of small sensors (1/2.3" ~5.6, 1/4" ~11)
+        why = ": a 35 mm-equivalent value?"
+    elif 1 / 1.2 > ratio or ratio > 1.2:
+        why = ": another lens, or a zoom setting?"
+    return (
+        f"the photo says f = {f_photo:.3g} mm (std {std:.2g}), the survey says focal_length_mm = "
+        f"{cam.focal_length_mm:.3g}{why} The joint solve starts from the photo's value; fix focal_length_mm"
     )
 
 
@@ -192,6 +340,8 @@ def camera_result_dict(o: CameraOutcome) -> dict:
     c = o.survey_camera
     d: dict = {"name": o.name, "status": o.status, "image_size_px": list(c.image_size_wh), "error": o.error}
     if o.status != "ok":
+        if o.warnings:
+            d["warnings"] = list(o.warnings)
         return d
     cam = o.camera
     d.update(cam.to_dict())
@@ -210,6 +360,10 @@ def camera_result_dict(o: CameraOutcome) -> dict:
     if o.correspondences is not None:
         d["grid_ordering"] = o.correspondences.ordering
         d["ordering_decided_by"] = o.correspondences.decided_by
+    if o.dropped_dots:
+        d["dropped_dots"] = [dict(x) for x in o.dropped_dots]
+    if o.warnings:
+        d["warnings"] = list(o.warnings)
     return d
 
 
@@ -229,6 +383,7 @@ def calibrate_survey(
         from .calib.joint import solve_joint
 
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
+    outcomes = [hint_check(o) for o in outcomes]
     result = build_result(outcomes, network, time.perf_counter() - t0)
     if network is not None:  # check tiles (placements[i].check_only): the independent figure
         from .calib.joint import check_tile_summary
@@ -237,6 +392,30 @@ def calibrate_survey(
     if joint_error:
         result["summary"]["joint_error"] = joint_error
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0)
+
+
+def hint_check(o: CameraOutcome) -> CameraOutcome:
+    """``o`` with a warning when its camera is farther from ``position_hint_m`` than the hint's
+    tolerance (measured points keep their labelling; for photos the hint chose it)."""
+    c = o.survey_camera
+    if o.status != "ok" or c.position_hint_m is None or o.camera is None:
+        return o
+    tol = c.position_hint_tolerance_m if c.position_hint_tolerance_m is not None else HINT_TOLERANCE_M
+    d = float(np.linalg.norm(np.asarray(o.camera.position_m) - np.asarray(c.position_hint_m)))
+    std = np.asarray((o.std or {}).get("position_m") or [0.0], dtype=float)
+    slack = 3.0 * float(np.linalg.norm(std)) if np.all(np.isfinite(std)) else 0.0  # a weak single view
+    if d <= tol + slack:
+        return o
+    why = (
+        " Are points_px in the grid's (r, c) order (not rotated 180 degrees)? Is the grid or the hint wrong?"
+        if c.points_px is not None
+        else " Is the grid (origin_m, steps) or the hint wrong, or the photo of another camera?"
+    )
+    msg = (
+        f"solved {d:.2f} m from its position_hint_m (tolerance {tol:g} m; the camera is at "
+        f"[{', '.join(f'{v:.2f}' for v in o.camera.position_m)}] m).{why}"
+    )
+    return dataclasses.replace(o, warnings=(*o.warnings, msg))
 
 
 def build_result(outcomes, network, time_s: float) -> dict:
@@ -274,6 +453,9 @@ def build_result(outcomes, network, time_s: float) -> dict:
                 per.append(w)
         if pooled_rms(per) is not None:
             result["summary"]["world_std_rms_mm"] = pooled_rms(per)
+    result["summary"]["warnings"] = list(result["summary"].get("warnings", [])) + [
+        f"{o.name}: {w}" for o in outcomes for w in o.warnings
+    ]
     return result
 
 

@@ -4,6 +4,16 @@ The per-camera Tsai solutions on nominal placements are the initial guess (Peder
 1999: SVSC before MVSC/MVMC). Photos whose per-camera solve failed are left out of the joint
 solve (they keep their failure); the joint solve's exclusions (wrong photo, knocked tile, bad
 dots) come back as faults in the result's summary and as failed cameras.
+
+Sanity checks (no silently wrong camera): the lens prior of a photo whose survey focal length
+the photo contradicts is centred on the photo's own estimate (core.pipeline.focal_check), and the
+joint answer is rejected, with the per-camera answers kept and the reason given, when
+
+- its residuals are more than :data:`JOINT_RMS_RATIO_MAX` times (and :data:`JOINT_RMS_EXCESS_PX`
+  more than) those of the same photos solved alone;
+- it puts a camera's principal point outside its image;
+- it moves a camera centre more than :data:`JOINT_MOVE_MAX_M` and 10 single-view stds from the
+  photo's own solution.
 """
 
 from __future__ import annotations
@@ -16,6 +26,13 @@ from ..errors import DominoError, InputError
 from ..geometry.conventions import image_centre_px
 from ..target import yaw_matrix
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
+
+#: The joint solve is rejected when its pooled RMS is more than this many times the per-camera one...
+JOINT_RMS_RATIO_MAX = 3.0
+#: ... and more than this many pixels above it (noise-free data has tiny RMS on both sides).
+JOINT_RMS_EXCESS_PX = 0.5
+#: ... or when it moves a camera centre this far (m) from the photo's own solution (and 10 stds).
+JOINT_MOVE_MAX_M = 1.0
 
 
 def grid_order_points(outcome) -> np.ndarray:
@@ -33,6 +50,13 @@ def _nominal_pp(c) -> tuple[float, float]:
     return tuple(c.principal_point_px) if c.principal_point_px is not None else image_centre_px(c.image_size_wh)
 
 
+def _focal_prior(o) -> float | None:
+    """The lens value the joint solve starts from: the survey's, or the photo's own when the photo
+    contradicts the survey (core.pipeline.focal_check)."""
+    fs = getattr(o, "focal_start_mm", None)
+    return fs if fs is not None else o.survey_camera.focal_length_mm
+
+
 def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
     """The network problem of the solved photos; returns it and their outcome indices."""
     photos, used = [], []
@@ -48,7 +72,7 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
                 grid=c.grid,
                 step=c.step,
                 camera_id=c.physical_camera_id,
-                focal_length_mm=c.focal_length_mm,
+                focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
             )
@@ -59,7 +83,7 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
                 points_px=o.correspondences.points_px,
                 points_world_m=o.correspondences.points_world_m,
                 camera_id=c.physical_camera_id,
-                focal_length_mm=c.focal_length_mm,
+                focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
             )
@@ -170,12 +194,32 @@ def solve_joint(survey, outcomes, options, *, progress=None):
         return outcomes, None, "no photo could be solved on its own, so there is no network to refine"
     sigma = options.sigma_px if options.sigma_px is not None else survey.sigma_px
     net_opts = NetworkOptions(sigma_px=sigma)
-    try:
-        net = solve_network(problem, net_opts, progress=progress)
-    except InputError as exc:
-        raise InputError(str(exc), path=survey.path) from None
-    except DominoError as exc:
-        return outcomes, None, f"joint solve failed, per-camera results kept: {exc}"
+    lens_notes: dict[str, str] = {}
+    for _ in range(2):
+        try:
+            net = solve_network(problem, net_opts, progress=progress)
+        except InputError as exc:
+            raise InputError(str(exc), path=survey.path) from None
+        except DominoError as exc:
+            return outcomes, None, f"joint solve failed, per-camera results kept: {exc}"
+        except Exception as exc:  # noqa: BLE001 - the per-camera answers stand on their own
+            return outcomes, None, f"joint solve failed ({type(exc).__name__}: {exc}), per-camera results kept"
+        contradicted = _lens_priors_contradicted(problem, net, net_opts)
+        if not contradicted or lens_notes:
+            break
+        # the network's data pull some lenses far from the survey's value: solve again without it
+        lens_notes = contradicted
+        drop = {problem.photos[j].camera_id or problem.photos[j].name for j in _photo_idx(problem, contradicted)}
+        problem = dataclasses.replace(
+            problem,
+            photos=tuple(
+                dataclasses.replace(ph, focal_length_mm=None) if (ph.camera_id or ph.name) in drop else ph
+                for ph in problem.photos
+            ),
+        )
+    problem_msg = check_joint(outcomes, used, net)
+    if problem_msg is not None:
+        return outcomes, None, f"the joint solve was rejected, per-camera results kept: {problem_msg}"
     outcomes = list(outcomes)
     faults_by_photo: dict[str, list[str]] = {}
     for f in net.faults:
@@ -199,8 +243,10 @@ def solve_joint(survey, outcomes, options, *, progress=None):
                 }
             )
         cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
+        note = lens_notes.get(name) or _lens_disagreement(o, net.cameras[j], std.get("f_mm"))
         outcomes[i] = dataclasses.replace(
             o,
+            warnings=o.warnings + ((note,) if note and not any("focal_length_mm" in w for w in o.warnings) else ()),
             camera=net.cameras[j],
             std=std,
             camera_cov=cam_cov,
@@ -209,6 +255,86 @@ def solve_joint(survey, outcomes, options, *, progress=None):
             n_points=int(net.n_points[j]),
         )
     return outcomes, net, None
+
+
+#: A photo's lens prior is contradicted when the joint solve puts f more than this many prior stds
+#: from the survey's focal_length_mm: the joint solve is then repeated without that prior.
+LENS_PRIOR_K = 3.0
+
+
+def _photo_idx(problem, names) -> list[int]:
+    return [j for j, ph in enumerate(problem.photos) if ph.name in names]
+
+
+def _lens_priors_contradicted(problem, net, net_opts) -> dict[str, str]:
+    """{photo name: warning} for the photos whose survey focal length the network contradicts
+    (a single view may be too weak to say so on its own: core.pipeline.focal_check)."""
+    rel = net_opts.sigma_focal_rel
+    out: dict[str, str] = {}
+    if rel is None:
+        return out
+    for j, ph in enumerate(problem.photos):
+        f_nom = ph.focal_length_mm
+        if f_nom is None or net.photo_status[j] != "ok":
+            continue
+        f = float(net.cameras[j].f_mm)
+        if abs(f - f_nom) > LENS_PRIOR_K * rel * f_nom:
+            out[ph.name] = (
+                f"the network of photos says f = {f:.3g} mm although the survey's focal_length_mm = {f_nom:.3g} "
+                f"held it back; the joint solve was repeated without that value: fix focal_length_mm"
+            )
+    return out
+
+
+def _lens_disagreement(o, cam, f_std_joint) -> str | None:
+    """A warning when the joint solve's f and the photo's own (single-view) f disagree: more than
+    20 % and 2 combined stds (a weak view the lens prior decided: check focal_length_mm)."""
+    if o.tsai is None or "f_mm" not in o.tsai.param_names:
+        return None
+    f_own, f_joint = float(o.tsai.camera.f_mm), float(cam.f_mm)
+    s_own = float(o.tsai.std_of("f_mm"))
+    s_joint = float(f_std_joint) if f_std_joint is not None and np.isfinite(f_std_joint) else 0.0
+    diff = abs(f_joint - f_own)
+    if diff > 0.2 * f_own and diff > 2.0 * float(np.hypot(s_own, s_joint)):
+        return (
+            f"the joint solve puts f at {f_joint:.3g} mm, the photo alone at {f_own:.3g} mm (std {s_own:.2g}): "
+            "a weak view decided by the survey's focal_length_mm; check it"
+        )
+    return None
+
+
+def check_joint(outcomes, used: list[int], net) -> str | None:
+    """Why the joint answer must not be used (module docstring), or None when it passes."""
+    from ..pipeline import principal_point_inside
+
+    ok = [j for j in range(len(used)) if net.photo_status[j] == "ok"]
+    if not ok:
+        return None  # nothing of it is used: every photo's exclusion is reported as its failure
+    own = [outcomes[used[j]] for j in ok]
+    n_own = sum(o.n_points for o in own)
+    rms_own = float(np.sqrt(sum(o.rms_px**2 * o.n_points for o in own) / max(n_own, 1)))
+    n_j = sum(int(net.n_points[j]) for j in ok)
+    rms_joint = float(np.sqrt(sum(float(net.rms_px[j]) ** 2 * int(net.n_points[j]) for j in ok) / max(n_j, 1)))
+    if rms_joint > JOINT_RMS_RATIO_MAX * rms_own and rms_joint > rms_own + JOINT_RMS_EXCESS_PX:
+        return (
+            f"its residuals ({rms_joint:.2f} px RMS) are {rms_joint / max(rms_own, 1e-12):.0f} times those of the same "
+            f"photos solved alone ({rms_own:.3f} px): the survey's lens values, placements or steps do not fit the "
+            "photos; check focal_length_mm, pixel_size_mm, the placements and each photo's step"
+        )
+    for j in ok:
+        cam = net.cameras[j]
+        if not principal_point_inside(cam):
+            cx, cy = cam.principal_point_px
+            return f"it puts {net.photo_names[j]}'s principal point at ({cx:.0f}, {cy:.0f}) px, outside the image"
+        o = outcomes[used[j]]
+        moved = float(np.linalg.norm(np.asarray(cam.position_m) - np.asarray(o.camera.position_m)))
+        std = float(np.linalg.norm(o.std.get("position_m") or [0.0])) if o.std else 0.0
+        if moved > JOINT_MOVE_MAX_M and moved > 10.0 * std:
+            return (
+                f"it moves {net.photo_names[j]} {moved:.2f} m from where its photo alone puts it (std {std:.3f} m): "
+                "check that photo's grid, step and focal_length_mm"
+            )
+    return None
 
 
 def network_result_parts(net) -> tuple[list[dict], dict]:

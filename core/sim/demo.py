@@ -192,3 +192,62 @@ def demo_scores(run_, truth: SurveyTruth) -> dict:
         "world_error_max_mm": float(np.nanmax([s.world_error_max_mm for s in scores])),
         "cameras": [s.__dict__ for s in scores],
     }
+
+
+def write_photo_survey(
+    out_dir, n_cameras: int = 4, *, seed: int = DEMO_SEED, survey_tiles: int = 2, supersample: int = 3
+) -> dict:
+    """A small version of the demo without Blender: the sample site's first ``n_cameras`` cameras
+    planned, the truth made as in the demo, one photo per camera rendered by the numpy renderer
+    (core.sim.synthetic.render_step_photo), and ``out_dir/survey.json`` naming them
+    (``photos/<camera>.png``). For tests of the whole command line on real photos. Also
+    ``out_dir/truth.json`` (as the demo's) and ``out_dir/survey_points.json``: the same survey with each photo replaced by its dots' true
+    projections (``points_px``, 0.05 px noise), for cases that edit the measured points.
+
+    Returns:
+        {"survey": path, "survey_points": path, "photos": {name: path}, "truth": SurveyTruth,
+        "plan": DemoPlan}.
+    """
+    import cv2
+
+    from ..io.survey import placement_to_dict, write_json
+    from .synthetic.survey_truth import render_step_photo
+
+    out = Path(out_dir)
+    (out / "photos").mkdir(parents=True, exist_ok=True)
+    dp = plan_demo(demo_site(n_cameras), seed, survey_tiles=survey_tiles)
+    true_by_id = {p.id: p for p in dp.truth.placements}
+    photos_rel, photos = {}, {}
+    for k, st in enumerate(dp.plan.steps):
+        for name in st.cameras:
+            img = render_step_photo(
+                dp.truth.cameras[name],
+                [true_by_id[pid] for pid in st.placements],
+                dp.site.target,
+                rng=seed + k,
+                supersample=supersample,
+            )
+            rel = f"photos/{name}.png"
+            cv2.imwrite(str(out / rel), img)
+            photos_rel[name], photos[name] = rel, str(out / rel)
+    full = survey_with_photos(dp.skeleton, photos_rel, dp.truth)
+    survey = write_json(out / "survey.json", full)
+    rng = np.random.default_rng(seed)
+    measured = dict(full)
+    measured["cameras"] = []
+    for c in full["cameras"]:
+        uv = dp.truth.cameras[c["name"]].project(dp.truth.dots_world_m[c["name"]])
+        uv = uv + rng.normal(0.0, 0.05, uv.shape)
+        d = {k: v for k, v in c.items() if k != "image"}
+        d["points_px"] = uv.tolist()
+        measured["cameras"].append(d)
+    points = write_json(out / "survey_points.json", measured)
+    write_json(
+        out / "truth.json",
+        {
+            "format": "domino-truth/1",
+            "cameras": {n: c.to_dict() for n, c in dp.truth.cameras.items()},
+            "placements": [placement_to_dict(p) for p in dp.truth.placements],
+        },
+    )
+    return {"survey": str(survey), "survey_points": str(points), "photos": photos, "truth": dp.truth, "plan": dp}
