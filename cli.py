@@ -103,10 +103,10 @@ def main(argv: list[str] | None = None) -> int:
                 stderr(f"{PROG} {command}: error: out of memory: the inputs are larger than this machine can hold")
                 return 1
     except _Terminated:
-        stderr(f"{PROG} {command}: terminated (SIGTERM); the outputs of this run were discarded")
+        stderr(f"{PROG} {command}: terminated (SIGTERM); --out keeps one complete set of outputs")
         return 143
     except KeyboardInterrupt:
-        stderr(f"{PROG} {command}: interrupted; the outputs of this run were discarded")
+        stderr(f"{PROG} {command}: interrupted; --out keeps one complete set of outputs")
         return 130
     finally:
         with contextlib.suppress(Exception):

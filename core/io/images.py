@@ -17,8 +17,11 @@ ImageError into that camera's failure; ``find-grid`` exits 2.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
+import sys
+import tempfile
 
 import cv2
 import numpy as np
@@ -109,13 +112,16 @@ def load_image(path, *, expected_size_wh: tuple[int, int] | None = None) -> np.n
         data = np.fromfile(p, dtype=np.uint8)
     except (OSError, MemoryError) as exc:
         raise ImageError(f"cannot read the file ({getattr(exc, 'strerror', None) or exc})", path=p) from None
-    try:
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    except cv2.error as exc:
-        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else "OpenCV error"
-        raise ImageError(f"{_UNDECODABLE} (OpenCV: {first[:120]})", path=p) from None
+    with _codec_messages() as said:
+        try:
+            img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        except cv2.error as exc:
+            img, err = None, str(exc).strip().splitlines()[-1] if str(exc).strip() else "OpenCV error"
+        else:
+            err = None
     if img is None or img.size == 0:
-        raise ImageError(_UNDECODABLE, path=p)
+        why = "; ".join(x for x in (said(), err) if x)
+        raise ImageError(_UNDECODABLE + (f" ({why[:160]})" if why else ""), path=p)
     if img.shape[1] != w or img.shape[0] != h:
         raise ImageError(
             f"decodes to {img.shape[1]}x{img.shape[0]} px but its {fmt} header says {w}x{h}: the file is corrupt",
@@ -124,6 +130,31 @@ def load_image(path, *, expected_size_wh: tuple[int, int] | None = None) -> np.n
     if img.dtype not in (np.uint8, np.uint16):
         raise ImageError(f"has {img.dtype} pixels; give an 8- or 16-bit photo", path=p)
     return img
+
+
+@contextlib.contextmanager
+def _codec_messages():
+    """Catch what the image codecs print on the process's stderr while decoding (libpng's "PNG
+    input buffer is incomplete", libjpeg's warnings): it goes into our one error line instead.
+    Yields a function returning the text caught (empty when there was none)."""
+    caught = {"text": ""}
+    try:
+        sys.stderr.flush()
+        fd = sys.stderr.fileno()
+        saved = os.dup(fd)
+    except (AttributeError, OSError, ValueError):  # no real stderr (embedded): nothing to catch
+        yield lambda: ""
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            yield lambda: caught["text"]
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            text = tmp.read(2000).decode("utf-8", "replace")
+            caught["text"] = " ".join(ln.strip() for ln in text.splitlines() if ln.strip())
 
 
 # ----------------------------------------------------------------------------- headers

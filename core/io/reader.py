@@ -125,7 +125,8 @@ def parse_json_bytes(data: bytes, *, path: str, expected_format: str | None = No
         raise InputError(_locate_duplicate(text, dup.key), path=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(
-            f"not valid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}; fix the syntax", path=path
+            f"not valid JSON (invalid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}); fix the syntax",
+            path=path,
         ) from None
     except RecursionError:
         raise InputError(

@@ -81,7 +81,7 @@ def test_duplicate_keys_are_refused_with_their_place(tmp_path):
     [
         ("[1, 2]", "must be a JSON object"),
         ('{"a": ' + "1" * 5000 + "}", "cannot read a value"),
-        ('{"a": 1,}', "not valid JSON at line 1"),
+        ('{"a": 1,}', "not valid JSON (invalid JSON at line 1"),
         ("", "not valid JSON"),
     ],
 )

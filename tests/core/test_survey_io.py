@@ -94,7 +94,7 @@ def test_missing_image_file_named(tmp_path):
 
 @pytest.mark.parametrize(
     "content,hint",
-    [(None, "not found"), ("{", "not valid JSON at line 1"), ("[1, 2]", "JSON object"), (b"\xff\xfe\x00", "UTF-8")],
+    [(None, "not found"), ("{", "invalid JSON at line 1"), ("[1, 2]", "JSON object"), (b"\xff\xfe\x00", "UTF-8")],
 )
 def test_unreadable_files(tmp_path, content, hint):
     p = tmp_path / "s.json"
