@@ -8,7 +8,7 @@ documented there).
 The rule (docs/file_format.md, "Unknown fields"): an object kind listed in :data:`CLOSED` refuses
 a field not in its tuple (exit 2 naming the field and the closest known name: "'survyed' in
 placements[3]: did you mean 'surveyed'?"); the other kinds (the top level of every file, and the
-objects of files Domino Grid writes itself: result, plan) keep unknown fields; at the top level of
+objects of files Domino Grid writes itself, the result) keep unknown fields; at the top level of
 a survey or a site a near miss of a known name is reported as a warning (:data:`WARN_NEAR_MISS`). Reading a field that is not in its kind's
 tuple is a programming error (:class:`core.io.reader.Fields` raises ``KeyError``), so code and
 table cannot drift apart.
@@ -94,8 +94,6 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "R_cam_world",
         "t_cam_world_m",
     ),
-    "plan": ("format", "steps", "unplanned", "moves_total"),
-    "plan.step": ("step", "placements", "moves", "cameras"),
 }
 
 #: Object kinds that refuse unknown fields (the others keep them).
@@ -131,6 +129,4 @@ KIND_NAMES: dict[str, str] = {
     "site.inventory": "an inventory (tile kinds)",
     "result": "a result",
     "result.camera": "a result camera",
-    "plan": "a plan",
-    "plan.step": "a plan step",
 }

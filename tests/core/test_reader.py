@@ -172,7 +172,7 @@ def test_unknown_top_level_fields_are_kept_and_near_misses_warned(tmp_path):
 def test_every_known_field_is_documented():
     text = DOCS.read_text()
     for kind, names in KNOWN_FIELDS.items():
-        if kind.startswith(("result", "plan")):
+        if kind.startswith("result"):
             continue  # written by Domino Grid; documented as prose
         for name in names:
             assert f"`{name}`" in text or f"{name}`" in text or f".{name}" in text, (kind, name)
