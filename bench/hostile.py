@@ -79,9 +79,12 @@ def _points_from_result(d: pathlib.Path) -> None:
 def ctrl_c_sweep(ctx: hc.Ctx, n: int) -> dict:
     d = ctx.fresh("ctrl_c_sweep")
     argv = ["calibrate", d / "survey.json", "--out", d / "C", "--quiet"]
-    t0 = time.time()
-    full = ctx.run(argv)
-    dur = time.time() - t0
+    durs = []
+    for _ in range(3):  # the shortest of three runs: moments past the end would test nothing
+        t0 = time.time()
+        full = ctx.run(argv)
+        durs.append(time.time() - t0)
+    dur = min(durs)
     counts = {"exit 130": 0, "finished first (exit 0)": 0, "crash": 0, "swallowed": 0, "other": 0}
     for k in range(n):
         code, err, sent = hc.run_with_interrupt(ctx, argv, dur * (k + 0.5) / n)

@@ -180,6 +180,9 @@ def print_summary(label, run_, result_path, verdict=None) -> bool:
     solver = s["solver"]
     if s.get("joint_error"):
         solver += ", the joint solve was not used: see below"
+    n_warn = len(s.get("warnings", []))
+    if n_warn:
+        solver += f", {n_warn} warning{'s' if n_warn > 1 else ''} below"
     word = f"{verdict.word} " if verdict is not None else ""
     stdout(
         f"{word}{label}: {s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} cameras calibrated "

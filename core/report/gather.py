@@ -5,7 +5,6 @@ against the truth."""
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -78,15 +77,6 @@ def _pts(v, dim: int) -> np.ndarray | None:
     if a.size % dim:
         raise InputError(f"expected an (N, {dim}) array, got shape {a.shape}")
     return a.reshape(-1, dim)
-
-
-def _safe_name(name: str, used: set[str]) -> str:
-    base = re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:60] or "camera"
-    s, k = base, 2
-    while s.lower() in used:
-        s, k = f"{base}_{k}", k + 1
-    used.add(s.lower())
-    return s
 
 
 def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
