@@ -128,7 +128,6 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out, blend=blend)
     exports = _export_outputs(args)
     from ..core.io.survey import load_survey
-    from ..core.pipeline import PipelineOptions, calibrate_survey
 
     surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
     if len(surveys) == 1:
@@ -143,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     out_items.append(("manifest", str(out / MANIFEST), False))
     check_no_overlap(inputs, out_items + exports)
     _check_exports_apart(exports, out_items)
+    from ..core.pipeline import PipelineOptions, calibrate_survey  # (scipy, OpenCV: after the checks)
+
     opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera)
     done = []
     with RunOutputs(out, kind=NAME, command=command_line(), known=items, inputs=inputs) as ro:
