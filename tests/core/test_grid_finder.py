@@ -164,9 +164,9 @@ def test_low_contrast_far_dots_are_completed_from_the_lattice(monkeypatch):
     det = find_grid(p.image, 7, 8)
     assert det.found, det.reason
     assert _errors(det, p).max() < 0.5
-    import domino_grid.core.detect.grid_finder as gf
+    import domino_grid.core.detect.production as production
 
-    monkeypatch.setattr(gf, "_complete_partial", lambda *a, **k: None)
+    monkeypatch.setattr(production, "_complete_partial", lambda *a, **k: None)
     assert not find_grid(p.image, 7, 8).found
 
 
@@ -213,13 +213,13 @@ def test_refinement_that_has_not_settled_is_iterated_or_refused(monkeypatch):
     0.5 px max leaves margin and is 5x below the 2.6 px of the unsettled grid); without them
     the unsettled grid must be refused, never returned.
     """
-    import domino_grid.core.detect.grid_finder as gf
+    import domino_grid.core.detect.refine as refine
 
     p = photo("grazing", 3, 3, 10072)
     det = find_grid(p.image, 3, 3)
     assert det.found, det.reason
     assert _errors(det, p).max() < 0.5
-    monkeypatch.setattr(gf, "_REFINE_EXTRA_ITERATIONS", 0)
+    monkeypatch.setattr(refine, "_REFINE_EXTRA_ITERATIONS", 0)
     det = find_grid(p.image, 3, 3)
     assert not det.found and "did not settle" in det.reason
 
@@ -452,7 +452,8 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
     application, unique 3 x 3 blocks, growth weight table) give numpy's answers: to float64
     round-off (1e-12 relative; 1e-10 for fits whose matrix products have other shapes) where the
     arithmetic is reordered, exactly where it is not."""
-    from domino_grid.core.detect import grid_finder as gf
+    from domino_grid.core.detect import lattice
+    from domino_grid.core.detect import numerics as gf
 
     rng = np.random.default_rng(7)
     A = rng.normal(size=(40, 8, 8)) + 8.0 * np.eye(8)
@@ -478,7 +479,7 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
         np.testing.assert_allclose(
             gf._local_homographies(G), gf._fit_homographies(lat, G.reshape(-1, 2), W), rtol=1e-10, atol=1e-12
         )
-    table, stride, coords = gf._grow_tables(21)
+    table, stride, coords = lattice._grow_tables(21)
     a, b2 = rng.integers(0, 21, size=(2, 50)), rng.integers(0, 21, size=(2, 50))
     d2 = (a[0] - b2[0]) ** 2.0 + (a[1] - b2[1]) ** 2.0
     want = np.exp(-d2 * (1.0 / (2 * 1.5**2))) * (d2 <= 3.5**2)

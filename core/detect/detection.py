@@ -1,0 +1,237 @@
+"""The grid finder's options, its answer and the grid order (see :mod:`core.detect.grid_finder`)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..target import DominoTarget
+
+POLARITIES = ("light", "dark", "auto")
+METHODS = ("production", "paper")
+THRESHOLD_METHODS = ("auto", "multilevel", "otsu", "fixed")
+
+
+# ============================================================================================
+# Public data
+# ============================================================================================
+@dataclass(frozen=True)
+class GridFinderOptions:
+    """How to look for the grid.
+
+    Attributes:
+        polarity: ``"light"`` dots on a dark board (the paper's), ``"dark"``, or ``"auto"``.
+        dot_size_range_px: (min, max) side of a dot in px at full resolution (square root of
+            its image area); None derives it from the image and grid size (min 3 px at the
+            working scale, max such that rows*cols dots of that size fit the image).
+        threshold_method: ``"auto"`` (production: ``multilevel``; paper: ``fixed`` at 0.90),
+            ``"multilevel"`` (production only), ``"otsu"`` or ``"fixed"`` (one global threshold
+            on the histogram-equalised image, Olsen & Hoover Sec. 4.1).
+        threshold: the level in [0, 1] for ``"fixed"``.
+        method: ``"production"`` or ``"paper"``.
+        target: tile and dot dimensions (sets the expected dot-to-cell area ratio).
+        refine: production only: sub-pixel refinement (False returns lattice centroids).
+        max_work_side_px: candidates are detected on an image downscaled so that its longer
+            side is at most this (full resolution is used for refinement).
+        max_residual_frac, max_residual_px: verification: a dot may be off the grid's model
+            (a homography plus Tsai's radial term) by at most the larger of max_residual_px
+            and max_residual_frac times the local dot spacing.
+        paper_max_candidates: paper only: keep at most this many regions (closest to the
+            median area) so that the O(n^5) search finishes.
+        paper_line_tolerance_frac: paper only: T_close of eq. (3) as a fraction of the median
+            dot side.
+    """
+
+    polarity: str = "auto"
+    dot_size_range_px: tuple | None = None
+    threshold_method: str = "auto"
+    threshold: float | None = None
+    method: str = "production"
+    target: DominoTarget = field(default_factory=DominoTarget)
+    refine: bool = True
+    max_work_side_px: int = 1024
+    max_residual_frac: float = 0.03
+    max_residual_px: float = 1.0
+    paper_max_candidates: int = 40
+    paper_line_tolerance_frac: float = 0.4
+
+    def __post_init__(self) -> None:
+        if self.polarity not in POLARITIES:
+            raise InputError(
+                f"polarity must be one of {', '.join(POLARITIES)}, got {self.polarity!r}", field="polarity"
+            )
+        if self.method not in METHODS:
+            raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}", field="method")
+        if self.threshold_method not in THRESHOLD_METHODS:
+            raise InputError(
+                f"threshold_method must be one of {', '.join(THRESHOLD_METHODS)}, got {self.threshold_method!r}",
+                field="threshold_method",
+            )
+        if self.threshold_method == "fixed":
+            if self.threshold is None or not (0.0 < float(self.threshold) < 1.0):
+                raise InputError("threshold_method 'fixed' needs threshold in (0, 1)", field="threshold")
+        if self.threshold_method == "multilevel" and self.method == "paper":
+            raise InputError(
+                "the paper's method uses a single threshold: use 'otsu' or 'fixed'", field="threshold_method"
+            )
+        if self.dot_size_range_px is not None:
+            lo, hi = (float(x) for x in self.dot_size_range_px)
+            if not (0 < lo < hi):
+                raise InputError("dot_size_range_px must be (min, max) with 0 < min < max", field="dot_size_range_px")
+            object.__setattr__(self, "dot_size_range_px", (lo, hi))
+        if int(self.max_work_side_px) < 64:
+            raise InputError("max_work_side_px must be >= 64", field="max_work_side_px")
+
+
+@dataclass(frozen=True, eq=False)
+class GridDiagnostics:
+    """What the finder saw (for reports and debugging).
+
+    Attributes:
+        method: ``"production"`` or ``"paper"``.
+        polarity: polarity of the answer (or of the best attempt), ``"light"``/``"dark"``.
+        n_candidates: dot-like regions considered (of the answer's polarity).
+        thresholds: levels used (production: of the image divided by its local mean, negative
+            for the 3x smaller window's mean; paper: the single threshold of the equalised
+            image, in [0, 1]).
+        work_scale: full-resolution px per working px for candidate detection.
+        dot_area_range_px: (min, max) dot area accepted, px^2 at full resolution.
+        n_dots_found: dots in the best lattice found (rows*cols when found).
+        residual_rms_px: RMS of the leave-one-out residuals of the answer (production).
+        time_s: wall time of the call.
+        partial_points_px: (K, 2) dots of the best incomplete lattice when not found.
+    """
+
+    method: str = "production"
+    polarity: str | None = None
+    n_candidates: int = 0
+    thresholds: tuple = ()
+    work_scale: float = 1.0
+    dot_area_range_px: tuple = (0.0, 0.0)
+    n_dots_found: int = 0
+    residual_rms_px: float | None = None
+    time_s: float = 0.0
+    partial_points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+
+@dataclass(frozen=True, eq=False)
+class GridDetection:
+    """The finder's answer.
+
+    Attributes:
+        found: True when exactly one rows x cols grid was found and verified.
+        rows, cols: the grid size asked for.
+        points_px: (rows*cols, 2) float64 dot centres (u, v) in px, row-major over (r, c) in the
+            finder's order (module docstring); (0, 2) when not found.
+        quality: (rows*cols,) per-dot quality in [0, 1]: contrast-to-noise (saturating at 20
+            sigmas) times agreement with the grid's model (1 at 0 px, 0.5 at 1 % of the
+            spacing); (0,) when not found.
+        reason: None when found, else one sentence saying what to change.
+        diagnostics: :class:`GridDiagnostics`.
+    """
+
+    found: bool
+    rows: int
+    cols: int
+    points_px: np.ndarray
+    quality: np.ndarray
+    reason: str | None
+    diagnostics: GridDiagnostics
+
+    @property
+    def time_s(self) -> float:
+        return self.diagnostics.time_s
+
+    def points_rc_px(self) -> np.ndarray:
+        """Dot centres as a (rows, cols, 2) array (found grids only)."""
+        if not self.found:
+            raise ValueError("no grid was found: " + str(self.reason))
+        return self.points_px.reshape(self.rows, self.cols, 2)
+
+    def to_dict(self, image: str | None = None) -> dict:
+        """The CONTRACT grid JSON (``domino-grid/1``) as a dict."""
+        return {
+            "format": "domino-grid/1",
+            "image": image,
+            "rows": int(self.rows),
+            "cols": int(self.cols),
+            "found": bool(self.found),
+            "points_px": [[float(u), float(v)] for u, v in self.points_px],
+            "time_s": float(round(self.time_s, 6)),
+            "reason": self.reason,
+        }
+
+
+def canonical_grid_order(G: np.ndarray) -> np.ndarray:
+    """Reorder a (R, C, 2) grid of dot centres into the finder's order (module docstring).
+
+    Args:
+        G: (R, C, 2) px; any of the grid's symmetric orderings (for R == C also transposed).
+
+    Returns:
+        (R, C, 2) px with dot (0, 0) at the left-most corner, row 0 along the edge with C dots
+        (for R == C, the edge closer in direction to image +u; ties: the one pointing up).
+    """
+    G = np.asarray(G, dtype=float)
+    R, C = G.shape[:2]
+    cands = [G, G[::-1], G[:, ::-1], G[::-1, ::-1]]
+    if R == C:
+        cands += [np.transpose(g, (1, 0, 2)) for g in cands]
+
+    def key(g):
+        corner = g[0, 0]
+        edge = g[0, -1] - g[0, 0]
+        ang = float(np.arctan2(edge[1], edge[0]))
+        return (round(float(corner[0]), 9), round(float(corner[1]), 9), round(abs(ang), 12), ang)
+
+    # the left-most corner first, then the row-0 direction rule
+    return min(cands, key=key).copy()
+
+
+def _result(found, rows, cols, pts, quality, reason, t0, **diag) -> GridDetection:
+    if callable(reason):
+        reason = reason()  # a failure's reason worded lazily (:func:`_lattice_decision`)
+    d = GridDiagnostics(time_s=time.perf_counter() - t0, **diag)
+    if not found:
+        pts = np.zeros((0, 2))
+        quality = np.zeros(0)
+    return GridDetection(
+        found=found,
+        rows=rows,
+        cols=cols,
+        points_px=np.asarray(pts, float),
+        quality=np.asarray(quality, float),
+        reason=reason,
+        diagnostics=d,
+    )
+
+
+def _check_size(rows, cols) -> tuple[int, int]:
+    try:
+        r, c = int(rows), int(cols)
+    except (TypeError, ValueError):
+        raise InputError(f"rows and cols must be integers, got {rows!r} x {cols!r}", field="rows") from None
+    if r != rows or c != cols:
+        raise InputError(f"rows and cols must be integers, got {rows!r} x {cols!r}", field="rows")
+    if r < 2 or c < 2:
+        raise InputError(f"a grid needs at least 2 rows and 2 columns of dots, got {r} x {c}", field="rows")
+    if r * c > 10000:
+        raise InputError(f"{r} x {c} dots is more than this finder handles (10000)", field="rows")
+    return r, c
+
+
+def _order_with_perm(G: np.ndarray):
+    """canonical_grid_order plus the permutation of flat indices it applied."""
+    R, C = G.shape[:2]
+    idx = np.arange(R * C).reshape(R, C)
+    cands = [(G, idx), (G[::-1], idx[::-1]), (G[:, ::-1], idx[:, ::-1]), (G[::-1, ::-1], idx[::-1, ::-1])]
+    if R == C:
+        cands += [(np.transpose(g, (1, 0, 2)), i.T) for g, i in cands]
+    ordered = canonical_grid_order(G)
+    for g, i in cands:
+        if np.array_equal(g, ordered):
+            return g.copy(), i.copy()
+    return G.copy(), idx

@@ -1,0 +1,425 @@
+"""The production grid finder's driver: scales, polarities, levels, and the finish.
+
+:func:`_production_find` runs steps 0-3 over working scales and polarities; :func:`_finish`
+refines, verifies and orders a found grid (steps 4-5). See :mod:`core.detect.grid_finder`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .candidates import (
+    _LEVELS,
+    _SECOND_LEVELS,
+    _Candidates,
+    _derive_area_range,
+    _equalised_u8,
+    _expected_ratio_range,
+    _Gray,
+    _Prep,
+)
+from .detection import GridDetection, GridFinderOptions, _order_with_perm, _result
+from .lattice import _complete_partial, _lattice_decision, _seed_score
+from .numerics import _norm
+from .refine import _REFINE_SETTLE_PX, _refine_pyramid
+from .verify import (
+    _cells_consistent,
+    _grid_continues,
+    _model_misfits,
+    _radial_homography_residuals,
+    _replace_outliers,
+    _spacing,
+)
+
+#: ... and, before the threshold levels run out, one holding at least this fraction.
+_COMPLETE_EARLY_FRAC = 0.8
+
+
+def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptions, t0: float):
+    """Coarse to fine over working scales: the first at most ``max_work_side_px`` wide (photos
+    up to 1 MP start at half size: 4x fewer pixels, and box averaging halves the noise), then
+    finer ones while the grid is not found (small dots may vanish when downscaled)."""
+    H, W = gray.shape
+    scale = max(1.0, max(H, W) / float(options.max_work_side_px))
+    if options.dot_size_range_px is not None:
+        scale = max(1.0, min(scale, options.dot_size_range_px[0] / 4.0))
+    elif scale < 2.0 and min(H, W) >= 360:
+        scale = 2.0
+    attempts = [scale]
+    while attempts[-1] > 1.0:
+        attempts.append(max(1.0, attempts[-1] / 2.5 if attempts[-1] > 2.5 else 1.0))
+    best_fail = None
+    for i, s in enumerate(attempts):
+        res = _production_at_scale(gray, rows, cols, options, t0, s, second_chance=(i == len(attempts) - 1))
+        if res.found or (res.reason or "").startswith("several"):
+            return res
+        if best_fail is None or res.diagnostics.n_dots_found > best_fail.diagnostics.n_dots_found:
+            best_fail = res
+    return _result(
+        False,
+        rows,
+        cols,
+        None,
+        None,
+        best_fail.reason,
+        t0,
+        **{
+            k: getattr(best_fail.diagnostics, k)
+            for k in (
+                "method",
+                "polarity",
+                "n_candidates",
+                "thresholds",
+                "work_scale",
+                "dot_area_range_px",
+                "n_dots_found",
+                "residual_rms_px",
+                "partial_points_px",
+            )
+        },
+    )
+
+
+def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bool = True):
+    H, W = gray.shape
+    if scale > 1.0:
+        work = gray.resized((max(1, int(round(W / scale))), max(1, int(round(H / scale)))))
+        sx, sy = W / work.shape[1], H / work.shape[0]
+    else:
+        work, sx, sy = gray.full(), 1.0, 1.0
+    area_range = (
+        _derive_area_range(work.shape, rows, cols, 1.0, options)
+        if options.dot_size_range_px is None
+        else _derive_area_range(work.shape, rows, cols, (sx + sy) / 2, options)
+    )
+    ratio_range = _expected_ratio_range(options.target)
+    diag_common = dict(
+        method="production",
+        work_scale=float((sx + sy) / 2),
+        dot_area_range_px=(float(area_range[0] * sx * sy), float(area_range[1] * sx * sy)),
+    )
+    prep = _Prep(work)
+    tm = options.threshold_method
+    if options.polarity != "auto":
+        order = [options.polarity]
+    else:
+        order = [options.target.dot_polarity if options.target.dot_polarity in ("light", "dark") else "light"]
+        order.append("dark" if order[0] == "light" else "light")
+
+    def start(pol):
+        """Candidates of the first level (or the single threshold) and the remaining levels."""
+        c = _Candidates(prep, pol, area_range)
+        if tm in ("otsu", "fixed"):
+            eq = _equalised_u8(work if pol == "light" else 1.0 - work)
+            if tm == "otsu":
+                thr, b = cv2.threshold(eq, 0, 1, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+                thr = thr / 255.0
+            else:
+                thr = float(options.threshold)
+                b = (eq > thr * 255.0).astype(np.uint8)
+            c.add_level(thr, binary=b)
+            return c, []
+        c.add_level(_LEVELS[0])
+        return c, list(_LEVELS[1:])
+
+    state = {order[0]: start(order[0])}
+    first_outcome = _lattice_decision(state[order[0]][0], rows, cols, ratio_range, work)
+    outcomes = {order[0]: first_outcome}
+    evident = (
+        first_outcome["status"] == "partial"
+        and first_outcome.get("fits", False)
+        and first_outcome["n"] >= 0.5 * rows * cols
+    )
+    if len(order) == 2 and first_outcome["status"] not in ("found", "ambiguous") and not evident:
+        # the target's polarity gave no grid at its first level: probe the other one and go on
+        # with whichever shows more lattice seeds (not when its first level already shows half
+        # the grid's lattice: the other polarity is still searched if this one fails)
+        state[order[1]] = start(order[1])
+        if _seed_score(state[order[1]][0], ratio_range) > _seed_score(state[order[0]][0], ratio_range):
+            order = order[::-1]
+    best = None  # best failure: (n_dots, reason, polarity, n_cand, levels, partial)
+    for pol in order:
+        cands, schedule = state[pol] if pol in state else start(pol)
+        outcome = outcomes.get(pol)
+        best_partial = None
+        early_tries = 0
+        while True:
+            if outcome is None:
+                outcome = _lattice_decision(cands, rows, cols, ratio_range, work)
+            if outcome["status"] in ("found", "ambiguous"):
+                break
+            if outcome["status"] == "partial" and (
+                best_partial is None
+                or (outcome.get("fits", False), outcome["n"]) > (best_partial.get("fits", False), best_partial["n"])
+            ):
+                best_partial = outcome
+            if (
+                schedule
+                and early_tries < 2
+                and outcome["status"] == "partial"
+                and outcome.get("fits", False)
+                and outcome["n"] >= _COMPLETE_EARLY_FRAC * rows * cols
+            ):
+                # a few dots short of the grid: reading the photo at their positions is cheaper
+                # than the next level, and a completion that fails verification costs nothing
+                # but time (the schedule goes on)
+                early_tries += 1
+                comp = _complete_partial(gray, cands, outcome, rows, cols, sx, sy)
+                if comp is not None and comp["status"] == "found":
+                    G = comp["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+                    res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
+                    if res.found or res.reason.startswith("several"):
+                        return res
+            if not schedule:
+                outcome = best_partial or outcome
+                if outcome["status"] == "partial" and outcome.get("fits", False):
+                    outcome = _complete_partial(gray, cands, outcome, rows, cols, sx, sy) or outcome
+                break
+            cands.add_level(schedule.pop(0))
+            outcome = None
+        if outcome["status"] == "found":
+            G = outcome["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+            res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
+            if res.found or res.reason.startswith("several"):
+                return res
+            outcome = {
+                "status": "fail",
+                "n": rows * cols,
+                "reason": res.reason,
+                "partial": res.diagnostics.partial_points_px,
+            }
+        if outcome["status"] == "ambiguous":
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                outcome["reason"],
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=outcome["n"],
+                **diag_common,
+            )
+        partial = outcome.get("partial")
+        if partial is not None and outcome["status"] != "fail":
+            partial = partial * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+        cands.lattice_xy = outcome.get("lattice_xy")
+        cands.lattice_area = outcome.get("lattice_area")
+        cand = (
+            outcome["n"],
+            outcome["reason"],
+            pol,
+            len(cands),
+            tuple(cands.levels),
+            partial,
+            cands if outcome["status"] == "partial" else None,
+        )
+        if best is None or cand[0] > best[0]:
+            best = cand
+    n, reason, pol, ncand, levels, partial, _ = best
+    if second_chance and best[6] is not None and 4 <= n < rows * cols and tm in ("auto", "multilevel"):
+        # a partial lattice: faint, noisy dots. Smooth at the scale of the dots found (a
+        # matched filter) and search that polarity again
+        side = float(np.sqrt(np.median(best[6].lattice_area))) if best[6].lattice_area is not None else 0.0
+        if side >= 6.0:
+            prep2 = _Prep(work, smooth_px=max(prep.smooth_px, side / 5.0))
+            c2 = _Candidates(prep2, pol, area_range)
+            c2.use_opening(int(np.ceil(2.0 * side)))
+            outcome = None
+            for lv in _SECOND_LEVELS:
+                c2.add_level(lv)
+                outcome = _lattice_decision(c2, rows, cols, ratio_range, work)
+                if outcome["status"] in ("found", "ambiguous"):
+                    break
+            if outcome["status"] == "found":
+                G = outcome["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+                res = _finish(gray, G, rows, cols, pol, options, t0, c2, diag_common)
+                if res.found:
+                    return res
+            elif outcome["status"] == "ambiguous":
+                return _result(
+                    False,
+                    rows,
+                    cols,
+                    None,
+                    None,
+                    outcome["reason"],
+                    t0,
+                    polarity=pol,
+                    n_candidates=len(c2),
+                    thresholds=tuple(c2.levels),
+                    n_dots_found=outcome["n"],
+                    **diag_common,
+                )
+    return _result(
+        False,
+        rows,
+        cols,
+        None,
+        None,
+        reason,
+        t0,
+        polarity=pol,
+        n_candidates=ncand,
+        thresholds=levels,
+        n_dots_found=n,
+        partial_points_px=np.zeros((0, 2)) if partial is None else partial,
+        **diag_common,
+    )
+
+
+def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDetection:
+    """Refine, verify and order a found grid (full-resolution px)."""
+    R, C = G.shape[:2]
+    snr = np.full(R * C, 20.0)
+    ok = np.ones(R * C, bool)
+    if options.refine:
+        G = _replace_outliers(G)
+        # refine on the grid's bounding box (1.6 cells of margin) at full resolution
+        H, W = gray.shape
+        cellmax = float(max(_norm(np.diff(G, axis=0), axis=2).max(), _norm(np.diff(G, axis=1), axis=2).max()))
+        x0 = int(max(0, np.floor(G[..., 0].min() - 1.6 * cellmax)))
+        y0 = int(max(0, np.floor(G[..., 1].min() - 1.6 * cellmax)))
+        x1 = int(min(W, np.ceil(G[..., 0].max() + 1.6 * cellmax) + 1))
+        y1 = int(min(H, np.ceil(G[..., 1].max() + 1.6 * cellmax) + 1))
+        off = np.array([x0, y0], float)
+        sigma_full = cands.sigma * diag_common["work_scale"]  # box-averaged noise scales ~1/scale
+        crop = gray.crop(x0, y0, x1, y1)
+        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full)
+        G = G + off
+        # a few dots off the grid's model (refinement lost them: faint, noisy): restart them
+        # from the model fitted to the others and refine again
+        Himg, Wimg = gray.shape
+        centre, radius = ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg)
+        limit0 = np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
+        bad0 = _model_misfits(G, centre, radius, limit0, max(1, R * C // 5))
+        bad0, res_all = bad0 if bad0 is not None else (None, None)
+        if bad0 is not None and bad0.any():
+            _, _, pred = _radial_homography_residuals(G, centre, radius, weights=~bad0, return_pred=True)
+            G2 = G.reshape(-1, 2).copy()
+            G2[bad0] = pred[bad0]
+            G2, snr2, ok2, extents, step = _refine_pyramid(crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full)
+            G, snr, ok = G2 + off, snr2, ok2
+            res_all = None  # G changed: fit again below
+    else:
+        res_all = None
+        step = np.zeros(R * C)
+    if step.max() > _REFINE_SETTLE_PX:
+        # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
+        # that fits the camera model) and is refused
+        k = int(np.argmax(step))
+        r, c = divmod(k, C)
+        return _result(
+            False,
+            rows,
+            cols,
+            None,
+            None,
+            f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
+            "refinement iteration): dots may be partly hidden, torn or in a hard shadow",
+            t0,
+            polarity=pol,
+            n_candidates=len(cands),
+            thresholds=tuple(cands.levels),
+            n_dots_found=R * C,
+            partial_points_px=G.reshape(-1, 2),
+            **diag_common,
+        )
+    # verification: a homography plus the radial distortion term, over the whole grid (the
+    # misfit search already fitted it when it left no dot out)
+    Himg, Wimg = gray.shape
+    if res_all is not None:
+        res = res_all
+    else:
+        res, _ = _radial_homography_residuals(G, ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg))
+    spacing = _spacing(G)
+    frac = res / np.maximum(spacing, 1e-9)
+    limit = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
+    bad = np.nonzero(res > limit)[0]
+    if len(bad) or not _cells_consistent(G):
+        k = int(bad[np.argmax((res / limit)[bad])]) if len(bad) else 0
+        r, c = divmod(k, C)
+        return _result(
+            False,
+            rows,
+            cols,
+            None,
+            None,
+            f"the dots found do not fit one planar grid (dot {r},{c} is {res[k]:.1f} px off): a dot "
+            "may be partly hidden, torn or in a hard shadow, or the tiles are not flat",
+            t0,
+            polarity=pol,
+            n_candidates=len(cands),
+            thresholds=tuple(cands.levels),
+            n_dots_found=R * C,
+            partial_points_px=G.reshape(-1, 2),
+            **diag_common,
+        )
+    if options.refine:
+        # the dots must be the target's squares: half-extents in the rectified frame (lattice
+        # units, along c and r) against dot / 2 over the two pitches (either way round)
+        t = options.target
+        want = np.sort([t.dot_size_m / 2 / t.pitch_length_m, t.dot_size_m / 2 / t.pitch_width_m])
+        got = np.sort(np.asarray(extents, float))
+        if not (np.all(np.isfinite(got)) and np.all(got >= 0.75 * want) and np.all(got <= 1.35 * want)):
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                f"the regions found are not the target's dots (their half-extents are "
+                f"{got[0]:.2f} x {got[1]:.2f} of a cell, the target's {want[0]:.2f} x {want[1]:.2f}): "
+                "check the polarity and the target's dimensions",
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=R * C,
+                partial_points_px=G.reshape(-1, 2),
+                **diag_common,
+            )
+        side_name = _grid_continues(crop, G - off, pol, sigma_full)
+        if side_name:
+            return _result(
+                False,
+                rows,
+                cols,
+                None,
+                None,
+                f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "
+                f"continue the grid beyond its {side_name} edge)",
+                t0,
+                polarity=pol,
+                n_candidates=len(cands),
+                thresholds=tuple(cands.levels),
+                n_dots_found=R * C,
+                partial_points_px=G.reshape(-1, 2),
+                **diag_common,
+            )
+    q_snr = np.clip(snr / 20.0, 0.0, 1.0)
+    q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
+    quality = q_snr * q_fit * np.where(ok, 1.0, 0.5)
+    Gc, perm = _order_with_perm(G)
+    if Gc.shape[:2] != (rows, cols):
+        Gc = np.transpose(Gc, (1, 0, 2))
+        perm = perm.T
+    return _result(
+        True,
+        rows,
+        cols,
+        Gc.reshape(-1, 2),
+        quality[perm.ravel()],
+        None,
+        t0,
+        polarity=pol,
+        n_candidates=len(cands),
+        thresholds=tuple(cands.levels),
+        n_dots_found=R * C,
+        residual_rms_px=float(np.sqrt(np.mean(res**2))),
+        **diag_common,
+    )

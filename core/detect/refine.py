@@ -1,0 +1,472 @@
+"""Grid finder, step 4: sub-pixel refinement in each dot's rectified frame.
+
+See :mod:`core.detect.grid_finder`, step 4. Also the rectified-frame measurement of regions at
+lattice positions (:func:`_rectified_extents`) that verification and completion use.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .numerics import (
+    _EYE3_EPS9,
+    _apply,
+    _grid_lattice,
+    _local_homographies,
+    _median,
+    _noise_sigma,
+    _norm,
+    _ones32,
+    _solve,
+    _true_run,
+)
+
+#: Refinement: half-size of the first centroid window and its background ring, lattice units.
+#: The board ends 0.5 lattice units from an edge dot's centre and the paper's dots reach
+#: 0.283 along the short pitch: window, ring and a margin before the board's edge share the rest.
+_REFINE_WINDOW = 0.36
+_REFINE_RING = (0.36, 0.43)
+#: Later windows: the measured half-extent plus this margin (blur), ring as wide again.
+_REFINE_MARGIN = 0.07
+_REFINE_ITERATIONS = 3
+#: Iterations on the coarse pyramid level before the one on the fine level (see
+#: :func:`_refine_pyramid`).
+_REFINE_COARSE_ITERATIONS = 1
+#: The centres have settled when no dot moved by more than this on the last iteration (px at
+#: full resolution); up to ``_REFINE_EXTRA_ITERATIONS`` more fine iterations run until they do,
+#: and a grid that still moves is refused. The error shrinks by a factor <= 0.5 per iteration,
+#: so a settled dot is within about one last step (< 2 px: never a wrong grid) of its fixed
+#: point. Settled grids move <= 0.2 px on sharp dots and up to ~1 px on blurred ones (the
+#: centroid and edge estimates alternate); an unsettled one 5-15 px.
+_REFINE_SETTLE_PX = 1.5
+_REFINE_EXTRA_ITERATIONS = 3
+#: Refinement runs its first iterations on the pyramid level where dots are at most this
+#: side (px), and its last on the finest level where they are at most the second value and
+#: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
+_REFINE_SIDE_PX = (16.0, 64.0)
+_REFINE_PIXEL_BUDGET = 400_000
+
+
+def _profile_edges(profiles) -> list:
+    """Edges of 1-D dot profiles, for several sets of profiles in one pass.
+
+    Each set is (p (D, n), t (n,)): profiles sampled at offsets t (increasing, around 0). The
+    level is 0 on the board and the plateau P is the median of p within 0.1 of the centre;
+    the 50 % crossings nearest the centre on both sides give the edges (linear interpolation).
+    Returns, per set, (centre (D,), half-width (D,), edge width (D,): the mean 25 %-75 %
+    distance, 1.349 sigma for a Gaussian blur), NaN where not found.
+    """
+    levels = np.array([0.25, 0.5, 0.75])
+    qs, ts, Ps = [], [], []
+    for p, t in profiles:
+        i0 = int(np.argmin(np.abs(t)))
+        core = np.abs(t - t[i0]) <= 0.1
+        P = _median(p[:, core], axis=1)
+        qs += [p[:, i0:], p[:, i0::-1]]  # centre outwards, both sides
+        ts += [t[i0:], t[i0::-1]]
+        Ps += [P, P]
+    nb, D, M = len(qs), qs[0].shape[0], max(len(t) for t in ts)
+    Q = np.full((nb, D, M), np.inf)  # padding: never below a level
+    T = np.zeros((nb, M))
+    for j, (q, t) in enumerate(zip(qs, ts)):
+        Q[j, :, : len(t)] = q
+        T[j, : len(t)] = t
+    P = np.stack(Ps)  # (nb, D)
+    lv = levels[None, None, :] * P[:, :, None]  # (nb, D, 3)
+    below = Q[:, :, None, :] < lv[..., None]  # (nb, D, 3, M)
+    has = below.any(axis=3) & ~below[..., 0]
+    k = np.where(has, np.argmax(below, axis=3), 1)  # (nb, D, 3)
+    q1 = np.take_along_axis(Q, k - 1, axis=2)
+    q2 = np.take_along_axis(Q, k, axis=2)
+    blk = np.arange(nb)[:, None, None]
+    t1, t2 = T[blk, k - 1], T[blk, k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = t1 + (q1 - lv) / (q1 - q2) * (t2 - t1)
+    x = np.where(has & (P[:, :, None] > 0) & (q1 > q2), x, np.nan)
+    out = []
+    for j in range(0, nb, 2):
+        r, l = x[j], x[j + 1]
+        width = 0.5 * ((r[:, 0] - r[:, 2]) + (l[:, 2] - l[:, 0]))
+        out.append((0.5 * (r[:, 1] + l[:, 1]), 0.5 * (r[:, 1] - l[:, 1]), width))
+    return out
+
+
+def _ring_plane(
+    I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float, rounds: int = 3
+) -> np.ndarray:
+    """Plane b = p0 + p1 ox + p2 oy per dot through the BOARD samples of a ring I (D, n).
+
+    The ring is contaminated by the dot's own blurred light (on the dot's side of the board
+    level: brighter for light dots), and beyond an edge dot or along a tile seam by the floor
+    (either side). The fit starts from the median, then keeps, round after round, the samples
+    within 2.5 robust sigmas on the dot's side and 3.5 on the other (sigma: the smaller of the
+    median absolute deviation and the 16th percentile's distance, at least the image noise)
+    and fits them by least squares.
+    Returns (D, 3) coefficients.
+    """
+    I = np.ascontiguousarray(I, dtype=np.float32)
+    D, n = I.shape
+    light = polarity == "light"
+    X = np.empty((3, n), np.float32)  # (3, n): 1, ox, oy
+    X[0] = 1.0
+    X[1] = ox
+    X[2] = oy
+    XX = (X[:, None, :] * X[None, :, :]).reshape(9, n)  # products for A
+    # the order statistics come from an even subsample of the ring (>= 160 samples: the
+    # scale estimate's own error is then < 8 %, far below what moves the 2.5 / 3.5 sigma
+    # cuts); the least-squares fit uses every sample
+    step = max(1, n // 160)
+    m_s = len(range(0, n, step))
+    k16, k50 = int(0.16 * (m_s - 1)), int(0.5 * (m_s - 1))
+    coef = np.zeros((D, 3), np.float32)
+    # order statistics by sorting rows: np.partition with several kth (and, in numpy 1.26, any
+    # kth) is several times slower than a sort on rows of a few hundred samples
+    coef[:, 0] = np.sort(I[:, ::step], axis=1)[:, k50]
+    lo_s = np.float32(2.5)
+    nhi_s = np.float32(-3.5)
+    c_mad = np.float32(1.4826)
+    sig = np.float32(sigma)
+    AB = np.empty((D, 12))  # the normal equations (float64): A (9), b (3)
+    for _ in range(rounds):
+        r = coef @ X
+        if light:
+            np.subtract(I, r, out=r)  # I - b
+        else:
+            np.subtract(r, I, out=r)  # b - I: > 0 on the dot's side
+        rs = r[:, ::step]
+        part = np.sort(rs, axis=1)
+        mad = np.sort(np.abs(rs - part[:, k50 : k50 + 1]), axis=1)[:, k50]
+        sc = np.maximum(np.minimum(c_mad * mad, -part[:, k16]), sig)[:, None]
+        w = r <= lo_s * sc
+        w &= r >= nhi_s * sc
+        w = w.astype(np.float32)
+        AB[:, :9] = w @ XX.T
+        AB[:, 9:] = (w * I) @ X.T
+        A = AB[:, :9].reshape(D, 3, 3) + _EYE3_EPS9
+        coef = _solve(A, AB[:, 9:, None])[..., 0].astype(np.float32)
+    coef = coef.astype(np.float64)
+    return coef
+
+
+def _refine(
+    gray: np.ndarray,
+    G: np.ndarray,
+    polarity: str,
+    iterations: int = _REFINE_ITERATIONS,
+    sigma: float | None = None,
+    half_extent=None,
+    samples_per_px: float = 1.0,
+    final_edges: bool = False,
+    edge_switch_px: float = 0.1,
+):
+    """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
+
+    For each dot, a homography H maps its lattice frame (x = c, y = r) to px; it is fitted to the
+    dot's 3 x 3 block of dots (current centres). The image is resampled (bilinear,
+    ``cv2.remap``) on a regular grid of the lattice frame around the dot's current centre x_c,
+    so the samples are uniform over the floor and the centroid needs no Jacobian:
+
+        x_new = x_c + sum_k m_k o_k / sum_k m_k,   m = (I - b) / b (light) or (b - I) / b (dark),
+
+    over the samples of offset o_k inside the window (half-extent ``h`` per axis), with b a
+    robust plane in o through the ring of samples around the window (:func:`_ring_plane`). The new centre is H(x_new): the
+    projection of the square's world centre, free of the perspective bias of image centroids.
+    H is refitted from the new centres on every iteration (the error shrinks ~6x per
+    iteration). The window starts at ``_REFINE_WINDOW`` lattice units and then follows the
+    dots' measured extent (sqrt(3 var) + ``_REFINE_MARGIN`` per axis, the median over dots), so
+    neighbouring dots never enter it.
+
+    Args:
+        gray: float32 (H, W) image in [0, 1] at the resolution of ``G``.
+        G: (R, C, 2) initial centres, px.
+        polarity: "light" or "dark".
+        iterations: centroid / homography iterations.
+        final_edges: on the last iteration, compare with the edge estimate (midpoints of the
+            50 % crossings of the marginal profiles) and take it where the two disagree by more
+            than ``edge_switch_px``: shadows and lighting steps bend centroids, not edges.
+        sigma: noise std of ``gray`` (estimated when None).
+        half_extent: (hx, hy) window half-extents in lattice units, or None for
+            ``_REFINE_WINDOW``.
+        samples_per_px: sampling density along each axis at the largest dot.
+
+    Returns:
+        (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
+        centroid was computed on every iteration, (hx, hy) measured half-extents).
+    """
+    R, C = G.shape[:2]
+    h, w = gray.shape
+    D = R * C
+    lat_c = _grid_lattice(R, C)
+    G = G.reshape(D, 2).astype(float).copy()
+    if sigma is None:
+        sigma = _noise_sigma(gray)
+    snr = np.zeros(D)
+    ok = np.ones(D, bool)
+    src = np.ascontiguousarray(gray, dtype=np.float32)
+    hxy = np.array([_REFINE_WINDOW, _REFINE_WINDOW] if half_extent is None else half_extent, float)
+    ring_w = _REFINE_RING[1] - _REFINE_RING[0]
+    measured = hxy.copy()
+    step = np.zeros(D)
+    edge_used = np.zeros(D, bool)
+    check_blur = True
+    for it in range(iterations):
+        H = _local_homographies(G.reshape(R, C, 2))
+        det = np.linalg.det(H)
+        if not np.all(np.isfinite(det)) or np.any(np.abs(det) < 1e-300):
+            ok[:] = False
+            break
+        Gh = np.ones((D, 3, 1))
+        Gh[:, :2, 0] = G
+        q = _solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
+        xc = q[:, :2] / q[:, 2:3]  # lattice frame
+        outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
+        # samples per axis from the largest lattice-unit length in px
+        probe = _apply(H, np.stack([xc, xc + [1.0, 0.0], xc + [0.0, 1.0]], axis=1))
+        ex = _norm(probe[:, 1] - probe[:, 0], axis=1)
+        ey = _norm(probe[:, 2] - probe[:, 0], axis=1)
+        if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(ey))):
+            ok[:] = False
+            break
+        nx = int(np.clip(np.ceil(2 * outer[0] * ex.max() * samples_per_px), 8, 400))
+        ny = int(np.clip(np.ceil(2 * outer[1] * ey.max() * samples_per_px), 8, 400))
+        if nx * ny * D > 12_000_000:
+            ok[:] = False
+            break
+        tx = ((np.arange(nx) + 0.5) / nx * 2.0 - 1.0) * outer[0]
+        ty = ((np.arange(ny) + 0.5) / ny * 2.0 - 1.0) * outer[1]
+        OX, OY = np.broadcast_to(tx, (ny, nx)), np.broadcast_to(ty[:, None], (ny, nx))  # lattice offsets
+        inner = (np.abs(ty) <= hxy[1])[:, None] & (np.abs(tx) <= hxy[0])[None, :]
+        ring = ~inner
+        # sample positions in px: H (x_c + (tx_i, ty_j)) for all dots; the numerators and the
+        # denominator are affine in tx and ty, so they are outer sums (float32)
+        Hc = H.astype(np.float64)
+        base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]  # (D, 3)
+        tx32, ty32 = tx.astype(np.float32), ty.astype(np.float32)
+        b32, H32 = base.astype(np.float32), Hc.astype(np.float32)
+
+        def comp(k, b32=b32, H32=H32, tx32=tx32, ty32=ty32):
+            return (
+                b32[:, k, None, None]
+                + H32[:, k, 0, None, None] * tx32[None, None, :]
+                + H32[:, k, 1, None, None] * ty32[None, :, None]
+            )
+
+        den = comp(2)
+        mapx = comp(0) / den
+        mapy = comp(1) / den
+        # every sample inside the image: the window maps to a convex quadrilateral when the
+        # denominator (affine in tx, ty) keeps its sign, so its four corner samples decide
+        cx_, cy_, cd_ = mapx[:, :: ny - 1, :: nx - 1], mapy[:, :: ny - 1, :: nx - 1], den[:, :: ny - 1, :: nx - 1]
+        inside_d = np.all((cx_ >= -0.5) & (cx_ <= w - 0.5) & (cy_ >= -0.5) & (cy_ <= h - 0.5), axis=(1, 2)) & (
+            np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))
+        )
+        I = cv2.remap(
+            src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).reshape(D, ny * nx)
+        coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
+        # (I - b) / b: the dot's reflectance ratio, free of the light's gradient; b is floored
+        # (a black board) without adding a pedestal where I = b. The window is the rectangle
+        # of samples with |tx| <= hx, |ty| <= hy: a slice of the sample grid
+        c32 = coef.astype(np.float32)
+        b_all = (
+            c32[:, 0, None, None]
+            + c32[:, 1, None, None] * tx32[None, None, :]
+            + c32[:, 2, None, None] * ty32[None, :, None]
+        )  # (D, ny, nx)
+        I3 = I.reshape(D, ny, nx)
+        d_all = I3 - b_all if polarity == "light" else b_all - I3
+        m_all = d_all / np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
+        hxy_it = hxy.copy()
+        xs = np.nonzero(np.abs(tx) <= hxy[0])[0]
+        ys = np.nonzero(np.abs(ty) <= hxy[1])[0]
+        xs, ys = slice(xs[0], xs[-1] + 1), slice(ys[0], ys[-1] + 1)
+        m = m_all[:, ys, xs]
+        ox, oy = tx32[xs], ty32[ys]
+        # marginal sums as matrix products (BLAS: several times faster than numpy's reductions
+        # over these strided windows; float32 sums of <= 400 terms, relative error ~1e-6)
+        mx = (_ones32(m.shape[1]) @ m).astype(np.float64)  # (D, nx')
+        my = (m @ _ones32(m.shape[2])).astype(np.float64)  # (D, ny')
+        mass = mx.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.column_stack([mx @ ox, my @ oy]) / mass[:, None]
+            var = np.column_stack([mx @ (ox * ox), my @ (oy * oy)]) / mass[:, None]
+        good = (mass > 0) & np.all(np.isfinite(off), axis=1) & inside_d
+        off = np.where(np.isfinite(off), off, 0.0)
+        # blurred dots: the window truncates their tails, so take the midpoints of the 50 %
+        # crossings of the marginal profiles instead (unbiased under symmetric blur)
+        last = it == iterations - 1
+        off_edge = np.full_like(off, np.nan)
+        if check_blur or (last and final_edges):
+            rows_c = _true_run(np.abs(ty) <= 0.5 * hxy[1])
+            cols_c = _true_run(np.abs(tx) <= 0.5 * hxy[0])
+            pr_r, pr_c = m_all[:, rows_c, :], m_all[:, :, cols_c]
+            profiles = (
+                ((_ones32(pr_r.shape[1]) @ pr_r).astype(np.float64) / pr_r.shape[1], tx),
+                ((pr_c @ _ones32(pr_c.shape[2])).astype(np.float64) / pr_c.shape[2], ty),
+            )
+            for axis, (c50, half50, width) in enumerate(_profile_edges(profiles)):
+                off_edge[:, axis] = c50
+                blurred = np.isfinite(c50) & (half50 + 2.5 * width / 1.349 > hxy[axis])
+                off[blurred, axis] = c50[blurred]
+                edge_used[blurred] = True
+        check_blur = bool(edge_used.any())  # sharp dots: no need to look again
+        if last and final_edges:
+            # where the two estimators disagree (a shadow's edge or a lighting step across the
+            # dot bends the centroid), trust the edges: they use only the levels near each edge
+            fin = np.all(np.isfinite(off_edge), axis=1)
+            if fin.any():
+                pe = _apply(H[fin], xc[fin] + off_edge[fin])
+                pc = _apply(H[fin], xc[fin] + off[fin])
+                dis = _norm(pe - pc, axis=1)
+                swap = np.nonzero(fin)[0][dis > edge_switch_px]
+                off[swap] = off_edge[swap]
+                edge_used[swap] = True
+        newc = _apply(H, xc + off)
+        good &= np.all(np.isfinite(newc), axis=1)
+        # a centre may not move more than a quarter of a cell from the lattice's prediction
+        good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
+        step = np.where(good, _norm(np.where(good[:, None], newc, G) - G, axis=1), 0.0)
+        G[good] = newc[good]
+        ok &= good
+        cx_s, cy_s = np.abs(tx) <= min(0.15, hxy_it[0]), np.abs(ty) <= min(0.15, hxy_it[1])
+        if cx_s.any() and cy_s.any():
+            snr = np.abs(d_all[:, _true_run(cy_s), _true_run(cx_s)].mean(axis=(1, 2))) / sigma
+        # the dots' half-extents (uniform square: var = a^2 / 3), the median over good dots
+        if good.sum() >= 2:
+            v = var[good] - off[good] ** 2
+            a = np.sqrt(np.clip(3.0 * _median(v, axis=0), 0.0, None))
+            measured = a
+            hxy = np.clip(a + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
+    return G.reshape(R, C, 2), snr, ok, measured, step
+
+
+def _downsample2(img: np.ndarray) -> np.ndarray:
+    """Exact 2 x 2 box average (crops an odd last row/column): pixel centres map as
+    u_half = (u + 0.5) / 2 - 0.5."""
+    h, w = img.shape
+    img = img[: h - h % 2, : w - w % 2]
+    return cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
+
+
+def _refine_pyramid(
+    gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None, coarse_iterations: int | None = None
+):
+    """:func:`_refine` coarse to fine, until the centres settle.
+
+    ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
+    the median dot is <= 16 px but the thinnest dot extent still >= 3 px, then one on the
+    finest affordable level (largest cell <= 150 px and the batched samples within budget); two
+    iterations when both are the same level. The refined centre is a fixed point of the
+    estimator: while a dot still moved by more than ``_REFINE_SETTLE_PX`` on the last iteration
+    (a start far inside the window: the error shrinks by a factor per iteration, so a large
+    last step means a large remaining error), up to ``_REFINE_EXTRA_ITERATIONS`` more
+    iterations run on the finest level. The last step is returned for verification
+    (:func:`_finish` refuses a grid that has not settled).
+
+    Returns:
+        (G (R, C, 2) px, snr (R*C,), ok (R*C,) bool, measured half-extents (2,) lattice units,
+        step (R*C,) px at full resolution: how far each dot moved on the last iteration).
+    """
+    R, C = G.shape[:2]
+    e_c = _norm(np.diff(G, axis=1), axis=2)  # spacings along rows (c steps)
+    e_r = _norm(np.diff(G, axis=0), axis=2)  # along columns (r steps)
+    thin = 0.4 * min(e_c.min(), e_r.min())  # thinnest dot extent, px
+    big = max(e_c.max(), e_r.max())  # largest spacing, px
+    side = np.sqrt(0.24 * _median(e_c[:-1, :] * e_r[:, :-1])) if R > 1 and C > 1 else thin
+    coarse = 0
+    while side / 2**coarse > _REFINE_SIDE_PX[0] and thin / 2 ** (coarse + 1) >= 3.0 and coarse < 6:
+        coarse += 1
+    fine = 0
+    while fine < coarse and (big / 2**fine > 150.0 or R * C * (big / 2**fine) ** 2 > _REFINE_PIXEL_BUDGET):
+        fine += 1
+    pyramid = [gray]
+    for _ in range(coarse):
+        if min(pyramid[-1].shape) < 32:
+            break
+        pyramid.append(_downsample2(pyramid[-1]))
+    coarse = min(coarse, len(pyramid) - 1)
+    fine = min(fine, coarse)
+    n_coarse = _REFINE_COARSE_ITERATIONS if coarse_iterations is None else int(coarse_iterations)
+    plan = [(coarse, n_coarse), (fine, 1)] if coarse > fine else [(fine, 2)]
+    plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS  # used only while the dots still move
+    snr = np.zeros(R * C)
+    ok = np.ones(R * C, bool)
+    half = None
+    measured = np.array([_REFINE_WINDOW, _REFINE_WINDOW])
+    step = np.zeros(R * C)
+    sigma0 = _noise_sigma(gray) if sigma is None else float(sigma)
+    n_main = len(plan) - _REFINE_EXTRA_ITERATIONS
+    for k, (level, iters) in enumerate(plan):
+        if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
+            break
+        f = 2.0**level
+        Gs, snr, ok_l, measured, step_l = _refine(
+            pyramid[level],
+            (G + 0.5) / f - 0.5,
+            polarity,
+            iterations=iters,
+            sigma=sigma0 / f,
+            half_extent=half,
+            final_edges=(k >= n_main - 1),
+            edge_switch_px=0.1 / f,
+        )
+        half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
+        G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
+        step = step_l * f
+        ok &= ok_l
+    return G, snr, ok, measured, step
+
+
+def _rectified_extents(
+    g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: str, sigma: float, half: float = 0.43, n: int = 20
+):
+    """Half-extents (K, 2), centroid offsets (K, 2) (lattice units) and marginal kurtoses (K, 2)
+    of the regions around lattice points ``lat`` (K, 2) (x = c, y = r) seen through homographies
+    H (K, 3, 3): the image is resampled on an n x n grid of the rectified frame, the background
+    is the robust ring plane of :func:`_ring_plane`; a uniform square of half-side a has variance
+    a^2 / 3 and, aligned with the axes, marginal kurtosis 1.8 (2.4 turned by 45 degrees)."""
+    K = len(lat)
+    t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
+    OX, OY = np.meshgrid(t, t)
+    # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
+    base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]  # (K, 3)
+    H32, b32, t32 = H.astype(np.float32), base.astype(np.float32), t.astype(np.float32)
+    comp = [
+        (b32[:, k, None] + H32[:, k, 0, None] * t32[None, :])[:, None, :]
+        + (H32[:, k, 1, None] * t32[None, :])[:, :, None]
+        for k in range(3)
+    ]
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        mx, my = comp[0] / comp[2], comp[1] / comp[2]
+    mx = np.where(np.isfinite(mx), mx, np.float32(-10.0)).reshape(K * n, n)
+    my = np.where(np.isfinite(my), my, np.float32(-10.0)).reshape(K * n, n)
+    I = cv2.remap(
+        np.ascontiguousarray(g, dtype=np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    ).reshape(K, n * n)
+    ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
+    coef = _ring_plane(I[:, ring], OX.ravel()[ring], OY.ravel()[ring], polarity, sigma)
+    # the region inside the ring is the rectangle |t| <= 0.36 (a slice of the sample grid): its
+    # moments come from the marginal sums of m along each axis
+    win = np.nonzero(np.abs(t) <= 0.36)[0]
+    sl = slice(win[0], win[-1] + 1)
+    tw = t[sl]
+    b = coef[:, 0, None, None] + coef[:, 1, None, None] * tw[None, None, :] + coef[:, 2, None, None] * tw[None, :, None]
+    Iw = I.reshape(K, n, n)[:, sl, sl]
+    m = (Iw - b) / np.maximum(b, 0.02) if polarity == "light" else (b - Iw) / np.maximum(b, 0.02)
+    mx, my = m.sum(axis=1), m.sum(axis=2)  # (K, n'): along c (x) and r (y)
+    mass = mx.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ox = mx @ tw / mass
+        oy = my @ tw / mass
+        vx = mx @ (tw * tw) / mass - ox**2
+        vy = my @ (tw * tw) / mass - oy**2
+        qx = (tw[None] - ox[:, None]) ** 2
+        qy = (tw[None] - oy[:, None]) ** 2
+        kx = (mx * qx * qx).sum(axis=1) / mass / vx**2
+        ky = (my * qy * qy).sum(axis=1) / mass / vy**2
+    ext = np.sqrt(3.0 * np.clip(np.column_stack([vx, vy]), 0.0, None))
+    ext[~(mass > 0)] = np.nan
+    cs = np.abs(tw) <= 0.12
+    contrast = m[:, cs][:, :, cs].mean(axis=(1, 2))
+    return ext, np.column_stack([ox, oy]), np.column_stack([kx, ky]), contrast
