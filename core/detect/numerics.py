@@ -109,30 +109,6 @@ _EYE3 = np.eye(3)
 _EYE3_EPS9 = 1e-9 * np.eye(3)[None]
 
 
-try:  # the batched LU solve behind np.linalg.solve, without its ~8 us of checks per call
-    from numpy.linalg import _umath_linalg as _ulinalg
-
-    _gu_solve = _ulinalg.solve
-except (ImportError, AttributeError):  # pragma: no cover - other numpy builds
-    _gu_solve = None
-
-
-def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.linalg.solve for float64 stacks (..., n, n) and (..., n, k): the same LAPACK gufunc,
-    called directly; a singular stack (NaN or inf in the result) raises LinAlgError as
-    np.linalg.solve does."""
-    if _gu_solve is None:
-        return np.linalg.solve(A, b)
-    try:
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            x = _gu_solve(A, b)
-    except (TypeError, ValueError):  # a numpy whose private gufunc has another signature
-        return np.linalg.solve(A, b)
-    if not np.isfinite(x).all():
-        return np.linalg.solve(A, b)  # raises LinAlgError for a singular matrix
-    return x
-
-
 def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted DLT homographies (F, 3, 3), lattice -> image, one per row of ``weights`` (F, N).
 
@@ -164,7 +140,7 @@ def _fit_homographies(lat: np.ndarray, img: np.ndarray, weights: np.ndarray) -> 
     M = (np.asarray(weights, np.float64) @ Pm)[:, _DLT_IDX] * _DLT_SGN  # (F, 8, 9)
     M8 = M[:, :, :8] + _EYE8_EPS
     try:
-        h8 = _solve(M8, -M[:, :, 8:9])[..., 0]
+        h8 = np.linalg.solve(M8, -M[:, :, 8:9])[..., 0]
     except np.linalg.LinAlgError:
         h8 = np.stack([np.linalg.lstsq(m, -v[:, 0], rcond=None)[0] for m, v in zip(M8, M[:, :, 8:9])])
     F = len(h8)

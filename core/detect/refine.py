@@ -18,7 +18,6 @@ from .numerics import (
     _noise_sigma,
     _norm,
     _ones32,
-    _solve,
     _true_run,
 )
 
@@ -144,7 +143,7 @@ def _ring_plane(
         AB[:, :9] = w @ XX.T
         AB[:, 9:] = (w * I) @ X.T
         A = AB[:, :9].reshape(D, 3, 3) + _EYE3_EPS9
-        coef = _solve(A, AB[:, 9:, None])[..., 0].astype(np.float32)
+        coef = np.linalg.solve(A, AB[:, 9:, None])[..., 0].astype(np.float32)
     coef = coef.astype(np.float64)
     return coef
 
@@ -218,7 +217,7 @@ def _refine(
             break
         Gh = np.ones((D, 3, 1))
         Gh[:, :2, 0] = G
-        q = _solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
+        q = np.linalg.solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
         xc = q[:, :2] / q[:, 2:3]  # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
         # samples per axis from the largest lattice-unit length in px

@@ -448,21 +448,14 @@ def test_to_dict_follows_the_contract():
 
 
 def test_fast_numerics_match_numpy_and_the_block_fits():
-    """The overhead-free helpers behind the 640 x 480 speed (batched LAPACK solve, homography
-    application, unique 3 x 3 blocks, growth weight table) give numpy's answers: to float64
+    """The overhead-free helpers behind the 640 x 480 speed (homography application, unique
+    3 x 3 blocks, growth weight table) give numpy's answers: to float64
     round-off (1e-12 relative; 1e-10 for fits whose matrix products have other shapes) where the
     arithmetic is reordered, exactly where it is not."""
     from domino_grid.core.detect import lattice
     from domino_grid.core.detect import numerics as gf
 
     rng = np.random.default_rng(7)
-    A = rng.normal(size=(40, 8, 8)) + 8.0 * np.eye(8)
-    b = rng.normal(size=(40, 8, 1))
-    np.testing.assert_allclose(gf._solve(A, b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
-    S = A.copy()
-    S[3] = 0.0  # one singular system: raise as numpy does
-    with pytest.raises(np.linalg.LinAlgError):
-        gf._solve(S, b)
     H = rng.normal(size=(30, 3, 3))
     H[:, 2, :2] *= 1e-3
     H[:, 2, 2] = 1.0
