@@ -43,17 +43,12 @@ def m(addon):
     def mod(sub):
         return importlib.import_module(f"{name}.{sub}")
 
-    try:
-        finder = mod("core.detect.grid_finder")
-    except ImportError:
-        finder = None
     return types.SimpleNamespace(
         scene_plan=mod("bridge.scene_plan"),
         render=mod("bridge.render"),
         target=mod("core.target"),
         synthetic=mod("core.sim.synthetic"),
         camera_model=mod("core.geometry.camera_model"),
-        grid_finder=finder,
     )
 
 
@@ -356,14 +351,15 @@ def test_render_photos_reports_progress_and_sizes(photos):
     assert w > 640 and h > 480
 
 
-def test_grid_finder_on_rendered_photos(m, photos):
-    if m.grid_finder is None or not hasattr(m.grid_finder, "find_grid"):
-        pytest.skip("core.detect.grid_finder.find_grid is not available")
+def test_grid_finder_on_rendered_photos(addon, m, photos):
+    # imported here, not in the fixture: a finder that fails to import fails this test (never a skip)
+    # and leaves the module's other tests alone
+    grid_finder = importlib.import_module(f"{addon.__name__}.core.detect.grid_finder")
     for name in ("k0", "kpos", "kneg"):
         photo = photos.res[name]
         _, centre = _dot_truth(m, photo.camera, photos.placements, photos.target)
         gray, _ = H.load_gray_linear(photo.path)
-        det = m.grid_finder.find_grid(gray, 4, 4)
+        det = grid_finder.find_grid(gray, 4, 4)
         assert det.found, (name, det.reason)
         got = H.match(det.points_px, centre, radius_px=3.0)
         err = np.hypot(*(got - centre).T)
