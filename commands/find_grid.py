@@ -1,7 +1,7 @@
 """`find-grid`: find an R x C dot grid in each photo and print or write its grid JSON.
 
     domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
-                     [--tile-length-m M --tile-width-m M --dot-size-m M]
+                     [--tile-length-m M --tile-width-m M --dot-size-m M --dot-shape square|round]
 
 Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
@@ -19,7 +19,7 @@ import sys
 from ..core.detect.grid_finder import METHODS, POLARITIES, GridFinderOptions, find_grid, load_image
 from ..core.errors import InputError
 from ..core.io.survey import atomic_write_text
-from ..core.target import DominoTarget
+from ..core.target import DOT_SHAPES, DominoTarget
 
 NAME = "find-grid"
 HELP = "find an R x C dot grid in each photo; print or write its grid JSON (domino-grid/1)"
@@ -58,7 +58,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=d.dot_size_m,
         metavar="M",
-        help=f"side of a square dot, metres (default {d.dot_size_m})",
+        help=f"side of a square dot or diameter of a round one, metres (default {d.dot_size_m})",
+    )
+    parser.add_argument(
+        "--dot-shape",
+        choices=DOT_SHAPES,
+        default=d.dot_shape,
+        help="'square' dots (default: the domino tile's) or 'round' ones (printed targets)",
     )
     parser.add_argument(
         "--method",
@@ -96,7 +102,12 @@ def run(args: argparse.Namespace) -> int:
     ):
         if not v > 0:
             raise InputError(f"must be a positive length in metres, got {v}", field=flag)
-    target = DominoTarget(tile_length_m=args.tile_length_m, tile_width_m=args.tile_width_m, dot_size_m=args.dot_size_m)
+    target = DominoTarget(
+        tile_length_m=args.tile_length_m,
+        tile_width_m=args.tile_width_m,
+        dot_size_m=args.dot_size_m,
+        dot_shape=args.dot_shape,
+    )
     if target.dot_size_m >= min(target.pitch_length_m, target.pitch_width_m):
         raise InputError(
             f"a {target.dot_size_m} m dot is not smaller than the dot pitch "

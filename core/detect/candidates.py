@@ -322,7 +322,7 @@ def _derive_area_range(shape_hw, rows, cols, scale, options) -> tuple[float, flo
 def _expected_ratio_range(target: DominoTarget) -> tuple[float, float]:
     """Plausible (dot area / cell area) in the image: the world ratio x [0.45, 2.6] (threshold
     level, blur and perspective change the measured region areas)."""
-    rho = target.dot_size_m**2 / (target.pitch_length_m * target.pitch_width_m)
+    rho = target.dot_area_m2 / (target.pitch_length_m * target.pitch_width_m)
     return 0.45 * rho, min(0.95, 2.6 * rho)
 
 

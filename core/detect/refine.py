@@ -158,6 +158,7 @@ def _refine(
     samples_per_px: float = 1.0,
     final_edges: bool = False,
     edge_switch_px: float = 0.1,
+    dot_shape: str = "square",
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -173,8 +174,8 @@ def _refine(
     projection of the square's world centre, free of the perspective bias of image centroids.
     H is refitted from the new centres on every iteration (the error shrinks ~6x per
     iteration). The window starts at ``_REFINE_WINDOW`` lattice units and then follows the
-    dots' measured extent (sqrt(3 var) + ``_REFINE_MARGIN`` per axis, the median over dots), so
-    neighbouring dots never enter it.
+    dots' measured extent (sqrt(3 var) for squares, sqrt(4 var) for discs, + ``_REFINE_MARGIN``
+    per axis, the median over dots), so neighbouring dots never enter it.
 
     Args:
         gray: float32 (H, W) image in [0, 1] at the resolution of ``G``.
@@ -188,6 +189,8 @@ def _refine(
         half_extent: (hx, hy) window half-extents in lattice units, or None for
             ``_REFINE_WINDOW``.
         samples_per_px: sampling density along each axis at the largest dot.
+        dot_shape: "square" (a uniform square of half-side a has marginal variance a^2 / 3) or
+            "round" (a disc of radius a: a^2 / 4), for the measured half-extents.
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -196,6 +199,7 @@ def _refine(
     R, C = G.shape[:2]
     h, w = gray.shape
     D = R * C
+    extent_k = 4.0 if dot_shape == "round" else 3.0
     lat_c = _grid_lattice(R, C)
     G = G.reshape(D, 2).astype(float).copy()
     if sigma is None:
@@ -334,7 +338,7 @@ def _refine(
         # the dots' half-extents (uniform square: var = a^2 / 3), the median over good dots
         if good.sum() >= 2:
             v = var[good] - off[good] ** 2
-            a = np.sqrt(np.clip(3.0 * _median(v, axis=0), 0.0, None))
+            a = np.sqrt(np.clip(extent_k * _median(v, axis=0), 0.0, None))
             measured = a
             hxy = np.clip(a + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
     return G.reshape(R, C, 2), snr, ok, measured, step
@@ -349,7 +353,12 @@ def _downsample2(img: np.ndarray) -> np.ndarray:
 
 
 def _refine_pyramid(
-    gray: np.ndarray, G: np.ndarray, polarity: str, sigma: float | None = None, coarse_iterations: int | None = None
+    gray: np.ndarray,
+    G: np.ndarray,
+    polarity: str,
+    sigma: float | None = None,
+    coarse_iterations: int | None = None,
+    dot_shape: str = "square",
 ):
     """:func:`_refine` coarse to fine, until the centres settle.
 
@@ -409,6 +418,7 @@ def _refine_pyramid(
             half_extent=half,
             final_edges=(k >= n_main - 1),
             edge_switch_px=0.1 / f,
+            dot_shape=dot_shape,
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement
+from ..target import DOT_SHAPES, TILE_KINDS, DominoTarget, GridSpec, Placement
 
 SURVEY_FORMAT = "domino-survey/1"
 RESULT_FORMAT = "domino-result/1"
@@ -245,6 +245,7 @@ def read_target(f: _Fields | None) -> DominoTarget:
         tile_width_m=f.number("tile_width_m", default=d.tile_width_m, positive=True),
         dot_size_m=f.number("dot_size_m", default=d.dot_size_m, positive=True),
         dot_polarity=f.string("dot_polarity", default=d.dot_polarity, choices=("light", "dark", "auto")),
+        dot_shape=f.string("dot_shape", default=d.dot_shape, choices=DOT_SHAPES),
     )
     if t.dot_size_m >= min(t.pitch_length_m, t.pitch_width_m):
         raise f.err(
@@ -522,6 +523,7 @@ def survey_to_dict(survey: Survey) -> dict:
             "tile_width_m": t.tile_width_m,
             "dot_size_m": t.dot_size_m,
             "dot_polarity": t.dot_polarity,
+            "dot_shape": t.dot_shape,
         },
     }
     cams = []

@@ -9,6 +9,9 @@ adjoining tiles form one lattice of pitch ``tile_length_m / 2`` along the tile's
 A tile's local frame has its origin at the (min-x, min-y) corner when yaw is 0, x along its
 length and y along its width; ``yaw_deg`` rotates it counter-clockwise (seen from above) about
 +Z through ``corner_m``. All positions are world XY in metres on the floor (z = 0).
+
+Dots are squares on the domino tile (``dot_shape = "square"``, side ``dot_size_m``); printed
+targets often have round dots (``dot_shape = "round"``, diameter ``dot_size_m``).
 """
 
 from __future__ import annotations
@@ -17,17 +20,42 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 TILE_KINDS = ("dotted", "blank", "half_length", "half_width")
+DOT_SHAPES = ("square", "round")
 
 
 @dataclass(frozen=True)
 class DominoTarget:
-    """Tile and dot dimensions (metres) and dot polarity (``light`` dots on dark, or ``dark``)."""
+    """Tile and dot dimensions (metres), dot polarity (``light`` dots on dark, or ``dark``) and
+    dot shape (``square``: side ``dot_size_m``, the domino tile's; ``round``: diameter
+    ``dot_size_m``)."""
 
     tile_length_m: float = 1.020
     tile_width_m: float = 0.764
     dot_size_m: float = 0.216
     dot_polarity: str = "light"
+    dot_shape: str = "square"
+
+    def __post_init__(self) -> None:
+        if self.dot_shape not in DOT_SHAPES:
+            raise InputError(
+                f"must be one of {', '.join(DOT_SHAPES)}, got {self.dot_shape!r}", field="target.dot_shape"
+            )
+
+    @property
+    def dot_area_m2(self) -> float:
+        """Area of one dot, m^2 (side^2, or pi d^2 / 4 for round dots)."""
+        s = self.dot_size_m
+        return s * s if self.dot_shape == "square" else 0.25 * np.pi * s * s
+
+    @property
+    def dot_half_extents_lattice(self) -> tuple[float, float]:
+        """The dot's half-size in lattice units along the pitch_length and pitch_width axes
+        (half side or radius over each pitch: 0.212 x 0.283 for the paper's tiles)."""
+        h = self.dot_size_m / 2.0
+        return (h / self.pitch_length_m, h / self.pitch_width_m)
 
     @property
     def pitch_length_m(self) -> float:

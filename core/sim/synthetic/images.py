@@ -43,6 +43,7 @@ __all__ = [
     "CONDITIONS",
     "FloorScene",
     "GridPhoto",
+    "PRINTED_SHEET",
     "PhotoConditions",
     "dotted_grid_scene",
     "degrade_image",
@@ -63,7 +64,8 @@ class FloorScene:
     """What lies on the floor (world XY in metres, z = 0), and its reflectances in [0, 1].
 
     Attributes:
-        dots_m: (N, 4, 2) outline of every square dot, counter-clockwise seen from above.
+        dots_m: (N, K, 2) outline of every dot (K = 4: a square; 64: a disc), counter-clockwise
+            seen from above.
         boards_m: (M, 4, 2) outline of every board (tile), counter-clockwise.
         clutter_m: convex polygons (K_i, 2), counter-clockwise: objects lying on the floor.
         clutter_level: reflectance of each clutter polygon.
@@ -120,6 +122,18 @@ class PhotoConditions:
         extra_tile_rows: extra rows of dotted tiles beyond the grid (planner failure: a larger
             lattice in view; the requested grid is then ambiguous).
         supersample: samples per axis on pixels crossed by an outline (edge anti-aliasing).
+        floor_level_range: floor reflectance range (0.15-0.65; as bright as the dots: a light
+            floor next to dark tiles).
+        floor_contrast_range: relative amplitude range of the floor texture.
+        n_beside: objects of the dots' colour lying on the floor right beside the boards (0-3 cm
+            from an edge, 0.5-3 x 0.5-2 pitches): dark wood or a dark object next to a sheet's
+            edge, where the lattice would continue.
+        dot_shape: None (the target's), "square" or "round".
+        target: None (the target passed to :func:`grid_photo`) or the target of these photos
+            (e.g. a printed sheet: :data:`PRINTED_SHEET`).
+        sheet_margin_range: None (tiles, the board ends half a pitch beyond the outer dots) or
+            one board (a printed sheet) reaching this many pitches beyond the outer dots, drawn
+            per side.
     """
 
     image_size_wh: tuple = (640, 480)
@@ -143,12 +157,22 @@ class PhotoConditions:
     seam_m: tuple = (0.0, 0.004)
     extra_tile_rows: int = 0
     supersample: int = 8
+    floor_level_range: tuple = (0.15, 0.65)
+    floor_contrast_range: tuple = (0.1, 0.5)
+    n_beside: int = 0
+    dot_shape: str | None = None
+    target: DominoTarget | None = None
+    sheet_margin_range: tuple | None = None
 
     def replace(self, **changes) -> PhotoConditions:
         return dataclasses.replace(self, **changes)
 
 
 _BASE = PhotoConditions()
+
+#: A printed calibration sheet like those of tests/data/real_photos: 4 x 3 dark squares of 30 mm
+#: at a 60 mm pitch (square lattice; the "tile" is 2 x 2 pitches).
+PRINTED_SHEET = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot_polarity="dark")
 
 #: Named conditions used by the grid-finder tests and ``bench/grid_finder.py``.
 CONDITIONS: dict[str, PhotoConditions] = {
@@ -164,6 +188,26 @@ CONDITIONS: dict[str, PhotoConditions] = {
     "grazing": _BASE.replace(elevation_range_deg=(14.0, 22.0), fill_range=(0.7, 0.95)),
     "distortion": _BASE.replace(kappa1_range_per_mm2=(0.012, 0.025), fill_range=(0.75, 0.95)),
     "extra_tiles": _BASE.replace(extra_tile_rows=2),
+    # a dark board (light squares, dot = half the pitch) lying on a floor as light as the dots:
+    # one step beyond the grid's edge the lattice position holds the floor's light, not a dot
+    "light_floor": _BASE.replace(
+        target=dataclasses.replace(PRINTED_SHEET, dot_polarity="light"),
+        sheet_margin_range=(0.55, 0.9),
+        floor_level_range=(0.75, 0.95),
+        floor_contrast_range=(0.02, 0.15),
+    ),
+    # a printed sheet (dark squares, dot = half the pitch, 0.55-0.9 pitch of paper beyond the
+    # outer dots) on a dark floor (wood), with dark objects lying right beside its edges, where
+    # the lattice would continue (the Bumblebee2 photos of tests/data/real_photos)
+    "dark_beside": _BASE.replace(
+        polarity="dark",
+        target=PRINTED_SHEET,
+        sheet_margin_range=(0.55, 0.9),
+        floor_level_range=(0.08, 0.3),
+        floor_contrast_range=(0.2, 0.6),
+        n_beside=3,
+    ),
+    "round_dots": _BASE.replace(dot_shape="round", n_clutter=5),
     "size_4000x3000": _BASE.replace(
         image_size_wh=(4000, 3000), noise_sigma=(0.002, 0.006), blur_sigma_px=(0.8, 2.0), supersample=6
     ),
@@ -179,7 +223,8 @@ class GridPhoto:
         camera: the camera that took it.
         grid: the dot grid (world positions of dot (r, c), CONTRACT ``grid`` semantics).
         points_px: (rows*cols, 2) exact projections of the dot centres, row-major over ``grid``.
-        dot_corners_px: (rows*cols, 4, 2) exact projections of each dot's outline corners.
+        dot_corners_px: (rows*cols, K, 2) exact projections of each dot's outline vertices (K = 4
+            corners of a square, 64 vertices of a disc).
         all_dots_px: (N, 2) exact projections of every dot in the scene (extra tiles included).
         scene: the rendered scene.
         conditions: the conditions sampled from.
@@ -429,7 +474,12 @@ def render_floor(
 # Scenes and cameras
 # --------------------------------------------------------------------------------------------
 def dotted_grid_scene(
-    grid: GridSpec, target: DominoTarget = DominoTarget(), *, seam_m: float = 0.0, extra_rows: int = 0
+    grid: GridSpec,
+    target: DominoTarget = DominoTarget(),
+    *,
+    seam_m: float = 0.0,
+    extra_rows: int = 0,
+    sheet_margins: tuple | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Boards and square dots for a rows x cols grid laid with domino tiles.
 
@@ -437,10 +487,14 @@ def dotted_grid_scene(
     the boards cover exactly the grid's cells (half a pitch beyond the outer dots, as the
     paper's tiles do). ``extra_rows`` adds that many more dot rows (a larger lattice in view)
     past row ``rows - 1``. The dots are squares of ``target.dot_size_m`` aligned with the grid
-    steps; ``seam_m`` leaves a gap between adjoining boards.
+    steps, or (``target.dot_shape == "round"``) discs of that diameter as regular 64-gons of the
+    disc's area (their centroid is the disc's centre); ``seam_m`` leaves a gap between adjoining
+    boards. ``sheet_margins`` (before the first column, after the last, before the first row,
+    after the last row; in pitches) makes it one board instead (a printed sheet).
 
     Returns:
-        (boards (M, 4, 2), dots (N, 4, 2), dot_rc (N, 2) integer (r, c) of each dot), world XY m.
+        (boards (M, 4, 2), dots (N, K, 2) (K = 4 corners or 64 vertices, counter-clockwise),
+        dot_rc (N, 2) integer (r, c) of each dot), world XY m.
     """
     o = np.asarray(grid.origin_m)
     er = np.asarray(grid.row_step_m)
@@ -448,13 +502,30 @@ def dotted_grid_scene(
     rows = grid.rows + int(extra_rows)
     ur, uc = er / np.linalg.norm(er), ec / np.linalg.norm(ec)
     h = target.dot_size_m / 2.0
+    if target.dot_shape == "round":
+        k = 64
+        a = 2.0 * np.pi * (np.arange(k) + 0.5) / k
+        rad = h * np.sqrt(2.0 * np.pi / (k * np.sin(2.0 * np.pi / k)))  # the 64-gon has the disc's area
+        # counter-clockwise from above: uc x ur points up for the grid's steps (+X, +Y)
+        outline = rad * (np.cos(a)[:, None] * uc[None, :] + np.sin(a)[:, None] * ur[None, :])
+        if uc[0] * ur[1] - uc[1] * ur[0] < 0:
+            outline = outline[::-1]
+    else:
+        outline = np.array([-h * uc - h * ur, h * uc - h * ur, h * uc + h * ur, -h * uc + h * ur])
     dots, rc = [], []
     for r in range(rows):
         for c in range(grid.cols):
             p = o + r * er + c * ec
-            dots.append([p - h * uc - h * ur, p + h * uc - h * ur, p + h * uc + h * ur, p - h * uc + h * ur])
+            dots.append(p + outline)
             rc.append((r, c))
     boards = []
+    if sheet_margins is not None:
+        m0, m1, m2, m3 = (float(x) for x in sheet_margins)
+        a = o - m0 * ec - m2 * er
+        b = o + (grid.cols - 1 + m1) * ec - m2 * er
+        c = o + (grid.cols - 1 + m1) * ec + (rows - 1 + m3) * er
+        d = o - m0 * ec + (rows - 1 + m3) * er
+        return np.array([[a, b, c, d]], float), np.array(dots, float), np.array(rc, int)
     for r0 in range(0, rows, 2):
         for c0 in range(0, grid.cols, 2):
             nr = min(2, rows - r0)
@@ -478,6 +549,7 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
     w, h = cond.image_size_wh
     pix = _BASE_SENSOR_WIDTH_MM / w
     pts = np.column_stack([corners_m, np.zeros(len(corners_m))])
+    extent_m = float(np.ptp(corners_m, axis=0).max())
     for _ in range(100):
         el = rng.uniform(*cond.elevation_range_deg)
         az = rng.uniform(0.0, 360.0)
@@ -508,7 +580,7 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
             cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
             return max(np.max(np.abs(uv[:, 0] - cx)) / (w / 2.0), np.max(np.abs(uv[:, 1] - cy)) / (h / 2.0))
 
-        lo, hi = 0.5, 200.0
+        lo, hi = min(0.5, 0.5 * extent_m), 200.0
         if span(cam_at(hi)) > fill:
             continue
         for _ in range(50):
@@ -576,6 +648,35 @@ def _random_clutter(rng, camera: TsaiCamera, boards: np.ndarray, n: int, dot_siz
         if np.all((uv[:, 0] < 0) | (uv[:, 0] > w - 1) | (uv[:, 1] < 0) | (uv[:, 1] > h - 1)):
             continue
         polys.append(poly)
+        levels.append(rng.uniform(*level_range))
+    return tuple(polys), tuple(levels)
+
+
+def _objects_beside(rng, boards: np.ndarray, n: int, pitch_m: float, level_range):
+    """``n`` rectangles lying on the floor right beside the boards' outer edges (0-3 cm off, a
+    tilt of up to 10 degrees, 0.5-3 pitches along the edge and 0.5-2 across): where the dot
+    lattice would continue past the grid, so that a finder must tell them from further dots."""
+    lo, hi = boards.reshape(-1, 2).min(axis=0), boards.reshape(-1, 2).max(axis=0)
+    polys, levels = [], []
+    for _ in range(n):
+        side = int(rng.integers(0, 4))  # 0: -x, 1: +x, 2: -y, 3: +y
+        along_axis = 1 if side < 2 else 0
+        length = pitch_m * rng.uniform(0.5, 3.0)
+        depth = pitch_m * rng.uniform(0.5, 2.0)
+        gap = rng.uniform(0.0, 0.03)
+        yaw = np.radians(rng.uniform(-10.0, 10.0))
+        # the rectangle in (along, across) coordinates, across > 0 away from the boards
+        loc = np.array([[-length / 2, 0.0], [length / 2, 0.0], [length / 2, depth], [-length / 2, depth]])
+        c, s = np.cos(yaw), np.sin(yaw)
+        loc = loc @ np.array([[c, s], [-s, c]])
+        loc[:, 1] += gap - loc[:, 1].min()  # its nearest corner ``gap`` off the edge
+        centre_along = rng.uniform(lo[along_axis], hi[along_axis])
+        poly = np.empty((4, 2))
+        poly[:, along_axis] = centre_along + loc[:, 0]
+        outward = -1.0 if side in (0, 2) else 1.0
+        edge = (lo if outward < 0 else hi)[1 - along_axis]
+        poly[:, 1 - along_axis] = edge + outward * loc[:, 1]
+        polys.append(_ccw(poly))
         levels.append(rng.uniform(*level_range))
     return tuple(polys), tuple(levels)
 
@@ -685,12 +786,19 @@ def grid_photo(
     cond = conditions
     if rows < 1 or cols < 1:
         raise ValueError("rows and cols must be >= 1")
+    if cond.target is not None:
+        target = cond.target
+    if cond.dot_shape is not None and cond.dot_shape != target.dot_shape:
+        target = dataclasses.replace(target, dot_shape=cond.dot_shape)
     er = np.array([0.0, target.pitch_width_m])
     ec = np.array([target.pitch_length_m, 0.0])
     origin = -((cols - 1) * ec + (rows - 1) * er) / 2.0
     grid = GridSpec(rows, cols, tuple(origin), tuple(er), tuple(ec))
     seam = rng.uniform(*cond.seam_m)
-    boards, dots, dot_rc = dotted_grid_scene(grid, target, seam_m=seam, extra_rows=cond.extra_tile_rows)
+    margins = None if cond.sheet_margin_range is None else tuple(rng.uniform(*cond.sheet_margin_range, 4))
+    boards, dots, dot_rc = dotted_grid_scene(
+        grid, target, seam_m=seam, extra_rows=cond.extra_tile_rows, sheet_margins=margins
+    )
     centre = origin + ((cols - 1) * ec + (rows - 1 + cond.extra_tile_rows) * er) / 2.0
     camera = _camera_fitting_grid(rng, boards.reshape(-1, 2), cond, centre)
 
@@ -709,8 +817,12 @@ def grid_photo(
         clutter_range = (0.8 * lo, 1.3 * lo)
     else:
         raise ValueError("polarity must be 'light' or 'dark'")
-    floor_level = rng.uniform(0.15, 0.65)
+    floor_level = rng.uniform(*cond.floor_level_range)
     clutter, clutter_levels = _random_clutter(rng, camera, boards, cond.n_clutter, target.dot_size_m, clutter_range)
+    if cond.n_beside:
+        pitch = min(target.pitch_length_m, target.pitch_width_m)
+        more, more_levels = _objects_beside(rng, boards, cond.n_beside, pitch, clutter_range)
+        clutter, clutter_levels = clutter + more, clutter_levels + more_levels
 
     def tint(spread):
         return tuple(float(x) for x in np.clip(1.0 + rng.normal(0, spread, 3), 0.5, 1.3))
@@ -723,7 +835,7 @@ def grid_photo(
         dot_level=dot_level,
         board_level=board_level,
         floor_level=floor_level,
-        floor_contrast=rng.uniform(0.1, 0.5),
+        floor_contrast=rng.uniform(*cond.floor_contrast_range),
         floor_seed=int(rng.integers(0, 2**31)),
         floor_tint_bgr=tint(0.2),
         board_tint_bgr=tint(0.1),
@@ -747,14 +859,15 @@ def grid_photo(
     in_grid = dot_rc[:, 0] < rows
     centres = dots.mean(axis=1)
     pts = camera.project(np.column_stack([centres[in_grid], np.zeros(in_grid.sum())]))
-    corners = camera.project(np.column_stack([dots[in_grid].reshape(-1, 2), np.zeros(4 * in_grid.sum())]))
+    nv = dots.shape[1]
+    corners = camera.project(np.column_stack([dots[in_grid].reshape(-1, 2), np.zeros(nv * in_grid.sum())]))
     all_pts = camera.project(np.column_stack([centres, np.zeros(len(centres))]))
     return GridPhoto(
         image=image,
         camera=camera,
         grid=grid,
         points_px=pts,
-        dot_corners_px=corners.reshape(-1, 4, 2),
+        dot_corners_px=corners.reshape(-1, nv, 2),
         all_dots_px=all_pts,
         scene=scene,
         conditions=cond,
