@@ -7,6 +7,10 @@ Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
 same folder, then ``os.replace``). Exit codes: 0 every grid found, 1 some grid not found
 (its ``reason`` says why), 2 bad usage or an unreadable image (one line naming the file).
+
+A found grid's JSON also gives each dot's estimated localisation std (``sigma_px``) and the dots
+that sit off their neighbours beyond the photo's own noise (``doubtful``, [r, c] each): they are
+passed on, not refused (docs/file_format.md).
 """
 
 from __future__ import annotations

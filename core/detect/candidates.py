@@ -31,7 +31,11 @@ _MIN_DOT_AREA_PX = 9.0
 class _Gray:
     """A gray image kept in its stored depth and normalised on demand to [0, 1]:
     v = clip((raw - lo) / (hi - lo), 0, 1) with (lo, hi) its 0.1 / 99.9 percentiles. Large
-    photos are never converted whole: detection reads a downscaled copy, refinement a crop."""
+    photos are never converted whole: detection reads a downscaled copy, refinement a crop
+    (:meth:`linear_crop`) scaled but neither shifted nor clipped: the refinement's
+    (I - b) / b is free of the light only when zero is black, and the brightest 0.1 % of a
+    photo are often the tops of light dots (subtracting the 0.1 percentile, the dark board's
+    level, moved centroids by 0.03 px under a 20 % light gradient across the photo)."""
 
     def __init__(self, raw: np.ndarray, lo: float, hi: float):
         self.raw = raw
@@ -43,6 +47,13 @@ class _Gray:
             # 8-bit: the normalisation as a look-up table (one pass, cv2.LUT)
             v = (np.arange(256, dtype=np.float32) - np.float32(self.lo)) * np.float32(1.0 / (self.hi - self.lo))
             self._lut = np.clip(v, 0.0, 1.0).astype(np.float32).reshape(1, 256)
+        # the linear scale: raw / (hi - lo0), zero at black (lo0 = 0 unless the data go negative)
+        self.lo0 = min(self.lo, 0.0)
+        self.linear_gain = (self.hi - self.lo) / (self.hi - self.lo0)  # linear = gain * norm + offset
+        self._lut_linear = None
+        if raw.dtype == np.uint8:
+            v = (np.arange(256, dtype=np.float32) - np.float32(self.lo0)) * np.float32(1.0 / (self.hi - self.lo0))
+            self._lut_linear = v.astype(np.float32).reshape(1, 256)
 
     def norm(self, a: np.ndarray) -> np.ndarray:
         if self._lut is not None:
@@ -69,6 +80,14 @@ class _Gray:
         if self._full is not None:
             return self._full[y0:y1, x0:x1]
         return self.norm(self.raw[y0:y1, x0:x1])
+
+    def linear_crop(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+        """float32 crop scaled as raw / (hi - lo0): zero at black, not clipped (the photo's noise
+        std there is ``linear_gain`` times that of the normalised image)."""
+        a = np.ascontiguousarray(self.raw[y0:y1, x0:x1])
+        if self._lut_linear is not None:
+            return cv2.LUT(a, self._lut_linear)
+        return (a.astype(np.float32) - np.float32(self.lo0)) * np.float32(1.0 / (self.hi - self.lo0))
 
 
 def _to_gray(image) -> tuple[_Gray | None, str | None]:

@@ -36,9 +36,15 @@ class GridFinderOptions:
         refine: production only: sub-pixel refinement (False returns lattice centroids).
         max_work_side_px: candidates are detected on an image downscaled so that its longer
             side is at most this (full resolution is used for refinement).
-        max_residual_frac, max_residual_px: verification: a dot may be off the grid's model
-            (a homography plus Tsai's radial term) by at most the larger of max_residual_px
-            and max_residual_frac times the local dot spacing.
+        max_residual_frac, max_residual_px: a dot off its neighbours' prediction (the
+            homography of its 3 x 3 block) by more than the larger of max_residual_px,
+            max_residual_frac times the local dot spacing and 5 times the photo's own noise is
+            DOUBTFUL: restarted once from the prediction and refined again, and, if still off,
+            returned flagged (``GridDetection.doubtful``, a large ``sigma_px``) rather than
+            refusing the photo.
+        topology_tolerance_frac: a dot off its neighbours' prediction by more than this
+            fraction of the spacing puts the grid's identity in doubt (a dot on the wrong
+            lattice position is off by a whole cell): the grid is refused.
         paper_max_candidates: paper only: keep at most this many regions (closest to the
             median area) so that the O(n^5) search finishes.
         paper_line_tolerance_frac: paper only: T_close of eq. (3) as a fraction of the median
@@ -55,6 +61,7 @@ class GridFinderOptions:
     max_work_side_px: int = 1024
     max_residual_frac: float = 0.03
     max_residual_px: float = 1.0
+    topology_tolerance_frac: float = 0.1
     paper_max_candidates: int = 40
     paper_line_tolerance_frac: float = 0.4
 
@@ -82,6 +89,8 @@ class GridFinderOptions:
             if not (0 < lo < hi):
                 raise InputError("dot_size_range_px must be (min, max) with 0 < min < max", field="dot_size_range_px")
             object.__setattr__(self, "dot_size_range_px", (lo, hi))
+        if not (0.0 < float(self.topology_tolerance_frac) < 0.5):
+            raise InputError("topology_tolerance_frac must be in (0, 0.5)", field="topology_tolerance_frac")
         if int(self.max_work_side_px) < 64:
             raise InputError("max_work_side_px must be >= 64", field="max_work_side_px")
 
@@ -100,7 +109,11 @@ class GridDiagnostics:
         work_scale: full-resolution px per working px for candidate detection.
         dot_area_range_px: (min, max) dot area accepted, px^2 at full resolution.
         n_dots_found: dots in the best lattice found (rows*cols when found).
-        residual_rms_px: RMS of the leave-one-out residuals of the answer (production).
+        residual_rms_px: RMS of the dots' residuals against their neighbours' predictions
+            (production; :func:`core.detect.verify._local_fit`).
+        noise_px: the photo's own localisation noise, px per axis, estimated from those
+            residuals (production).
+        n_doubtful: dots flagged doubtful in the answer.
         time_s: wall time of the call.
         partial_points_px: (K, 2) dots of the best incomplete lattice when not found.
     """
@@ -113,6 +126,8 @@ class GridDiagnostics:
     dot_area_range_px: tuple = (0.0, 0.0)
     n_dots_found: int = 0
     residual_rms_px: float | None = None
+    noise_px: float | None = None
+    n_doubtful: int = 0
     time_s: float = 0.0
     partial_points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
@@ -127,10 +142,15 @@ class GridDetection:
         points_px: (rows*cols, 2) float64 dot centres (u, v) in px, row-major over (r, c) in the
             finder's order (module docstring); (0, 2) when not found.
         quality: (rows*cols,) per-dot quality in [0, 1]: contrast-to-noise (saturating at 20
-            sigmas) times agreement with the grid's model (1 at 0 px, 0.5 at 1 % of the
-            spacing); (0,) when not found.
+            sigmas) times agreement with the neighbours' prediction (1 at 0 px, 0.5 at 1 % of
+            the spacing), a quarter of that for a doubtful dot; (0,) when not found.
         reason: None when found, else one sentence saying what to change.
         diagnostics: :class:`GridDiagnostics`.
+        sigma_px: (rows*cols,) estimated localisation std per axis, px: the photo's own
+            noise (``diagnostics.noise_px``), or a doubtful dot's residual; (0,) when not found.
+        doubtful: (rows*cols,) bool: dots off their neighbours beyond the photo's noise, passed
+            on with their large ``sigma_px`` (the solver's outlier test decides); (0,) when not
+            found.
     """
 
     found: bool
@@ -140,6 +160,8 @@ class GridDetection:
     quality: np.ndarray
     reason: str | None
     diagnostics: GridDiagnostics
+    sigma_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    doubtful: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     @property
     def time_s(self) -> float:
@@ -152,8 +174,10 @@ class GridDetection:
         return self.points_px.reshape(self.rows, self.cols, 2)
 
     def to_dict(self, image: str | None = None) -> dict:
-        """The CONTRACT grid JSON (``domino-grid/1``) as a dict."""
-        return {
+        """The grid JSON (``domino-grid/1``, docs/file_format.md) as a dict: the contract's
+        fields, then ``sigma_px`` (per dot) and ``doubtful`` ([r, c] of each flagged dot) when
+        found."""
+        out = {
             "format": "domino-grid/1",
             "image": image,
             "rows": int(self.rows),
@@ -163,6 +187,10 @@ class GridDetection:
             "time_s": float(round(self.time_s, 6)),
             "reason": self.reason,
         }
+        if self.found and len(self.sigma_px) == len(self.points_px):
+            out["sigma_px"] = [float(round(s, 4)) for s in self.sigma_px]
+            out["doubtful"] = [[int(k // self.cols), int(k % self.cols)] for k in np.flatnonzero(self.doubtful)]
+        return out
 
 
 def canonical_grid_order(G: np.ndarray) -> np.ndarray:
@@ -191,13 +219,15 @@ def canonical_grid_order(G: np.ndarray) -> np.ndarray:
     return min(cands, key=key).copy()
 
 
-def _result(found, rows, cols, pts, quality, reason, t0, **diag) -> GridDetection:
+def _result(found, rows, cols, pts, quality, reason, t0, sigma_px=None, doubtful=None, **diag) -> GridDetection:
     if callable(reason):
         reason = reason()  # a failure's reason worded lazily (:func:`_lattice_decision`)
     d = GridDiagnostics(time_s=time.perf_counter() - t0, **diag)
     if not found:
         pts = np.zeros((0, 2))
         quality = np.zeros(0)
+        sigma_px, doubtful = None, None
+    n = 0 if pts is None else len(pts)
     return GridDetection(
         found=found,
         rows=rows,
@@ -206,6 +236,8 @@ def _result(found, rows, cols, pts, quality, reason, t0, **diag) -> GridDetectio
         quality=np.asarray(quality, float),
         reason=reason,
         diagnostics=d,
+        sigma_px=np.zeros(0) if sigma_px is None else np.asarray(sigma_px, float).reshape(n),
+        doubtful=np.zeros(0, bool) if doubtful is None else np.asarray(doubtful, bool).reshape(n),
     )
 
 

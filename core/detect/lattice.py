@@ -423,7 +423,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         G[rc[:, 0], rc[:, 1]] = cands.xy[sel]
         if tr:
             G = np.transpose(G, (1, 0, 2))
-        beyond = _dot_beyond_edges(cands, work, G, cands.xy[sel])
+        beyond = _dot_beyond_edges(cands, G)
         if beyond:
             return {
                 "status": "ambiguous",
@@ -612,7 +612,7 @@ def _complete_partial(
     y1 = int(min(Himg, np.ceil(use[..., 1].max()) + 3))
     T = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
     sel = np.nonzero(inside)[0]
-    ext, off, _, con = _rectified_extents(
+    ext, off, _, con, _ = _rectified_extents(
         gray.crop(x0, y0, x1, y1), T[None] @ Hf[sel], allat[sel], cands.polarity, cands.sigma * 0.5 * (sx + sy)
     )
     nref = int(np.count_nonzero(sel < len(lat)))
@@ -656,7 +656,7 @@ def _complete_partial(
     G[miss[:, 0] - r0, miss[:, 1] - c0] = _apply(Hw[len(lat) + ids], q)
     if tr:
         G = np.transpose(G, (1, 0, 2))
-    beyond = _dot_beyond_edges(cands, cands.prep.g, G, G.reshape(-1, 2))
+    beyond = _dot_beyond_edges(cands, G)
     if beyond:
         return {
             "status": "ambiguous",

@@ -21,13 +21,13 @@ from .candidates import (
 )
 from .detection import GridDetection, GridFinderOptions, _order_with_perm, _result
 from .lattice import _complete_partial, _lattice_decision, _seed_score
-from .numerics import _norm
+from .numerics import _median, _norm
 from .refine import _REFINE_SETTLE_PX, _refine_pyramid
 from .verify import (
     _cells_consistent,
     _grid_continues,
-    _model_misfits,
-    _radial_homography_residuals,
+    _local_fit,
+    _local_misfits,
     _replace_outliers,
     _spacing,
 )
@@ -287,26 +287,25 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         x1 = int(min(W, np.ceil(G[..., 0].max() + 1.6 * cellmax) + 1))
         y1 = int(min(H, np.ceil(G[..., 1].max() + 1.6 * cellmax) + 1))
         off = np.array([x0, y0], float)
-        sigma_full = cands.sigma * diag_common["work_scale"]  # box-averaged noise scales ~1/scale
-        crop = gray.crop(x0, y0, x1, y1)
-        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full)
+        # box-averaged noise scales ~1/scale; the refinement reads the photo on a linear scale
+        sigma_full = cands.sigma * diag_common["work_scale"] * gray.linear_gain
+        crop = gray.linear_crop(x0, y0, x1, y1)
+        shape = options.target.dot_shape
+        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full, dot_shape=shape)
         G = G + off
-        # a few dots off the grid's model (refinement lost them: faint, noisy): restart them
-        # from the model fitted to the others and refine again
-        Himg, Wimg = gray.shape
-        centre, radius = ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg)
+        # a few dots off their neighbours (refinement lost them: faint, noisy): restart them
+        # from their neighbours' prediction and refine again
         limit0 = np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
-        bad0 = _model_misfits(G, centre, radius, limit0, max(1, R * C // 5))
-        bad0, res_all = bad0 if bad0 is not None else (None, None)
-        if bad0 is not None and bad0.any():
-            _, _, pred = _radial_homography_residuals(G, centre, radius, weights=~bad0, return_pred=True)
+        fit0 = _local_misfits(G, limit0, max(1, R * C // 5))
+        if fit0 is not None and fit0[0].any():
+            bad0, pred = fit0[0], fit0[3]
             G2 = G.reshape(-1, 2).copy()
             G2[bad0] = pred[bad0]
-            G2, snr2, ok2, extents, step = _refine_pyramid(crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full)
+            G2, snr2, ok2, extents, step = _refine_pyramid(
+                crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full, dot_shape=shape
+            )
             G, snr, ok = G2 + off, snr2, ok2
-            res_all = None  # G changed: fit again below
     else:
-        res_all = None
         step = np.zeros(R * C)
     if step.max() > _REFINE_SETTLE_PX:
         # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
@@ -329,28 +328,33 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             partial_points_px=G.reshape(-1, 2),
             **diag_common,
         )
-    # verification: a homography plus the radial distortion term, over the whole grid (the
-    # misfit search already fitted it when it left no dot out)
-    Himg, Wimg = gray.shape
-    if res_all is not None:
-        res = res_all
-    else:
-        res, _ = _radial_homography_residuals(G, ((Wimg - 1) / 2.0, (Himg - 1) / 2.0), 0.5 * np.hypot(Wimg, Himg))
-    spacing = _spacing(G)
+    # verification against each dot's neighbours (:func:`_local_fit`): the photo's own noise
+    # from the residuals; a dot off by more than the topology tolerance (a fraction of the
+    # spacing) puts the grid's identity in doubt; one off beyond the noise but within it is
+    # doubtful: flagged and passed on with its large sigma (the solver's outlier test decides)
+    res, spacing, _ = _local_fit(G)
+    noise_px = float(_median(res)) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
+    flag_limit = np.maximum(np.maximum(options.max_residual_px, options.max_residual_frac * spacing), 5.0 * noise_px)
+    max_bad = max(1, R * C // 5)
+    fit = _local_misfits(G, flag_limit, max_bad)
+    if fit is not None:
+        doubtful, res, spacing, _ = fit
     frac = res / np.maximum(spacing, 1e-9)
-    limit = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
-    bad = np.nonzero(res > limit)[0]
-    if len(bad) or not _cells_consistent(G):
-        k = int(bad[np.argmax((res / limit)[bad])]) if len(bad) else 0
+    if fit is None or np.any(frac > options.topology_tolerance_frac) or not _cells_consistent(G):
+        k = int(np.argmax(res / flag_limit if fit is None else frac))
         r, c = divmod(k, C)
+        if fit is None:
+            why = f"more than {max_bad} dots are off their neighbours, dot {r},{c} by {res[k]:.1f} px"
+        else:
+            why = f"dot {r},{c} is {res[k]:.1f} px off its neighbours, {100 * frac[k]:.0f} % of the spacing"
         return _result(
             False,
             rows,
             cols,
             None,
             None,
-            f"the dots found do not fit one planar grid (dot {r},{c} is {res[k]:.1f} px off): a dot "
-            "may be partly hidden, torn or in a hard shadow, or the tiles are not flat",
+            f"the dots found do not fit one planar grid ({why}): a dot may be partly hidden, torn or in a hard "
+            "shadow, or the tiles are not flat",
             t0,
             polarity=pol,
             n_candidates=len(cands),
@@ -359,11 +363,16 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             partial_points_px=G.reshape(-1, 2),
             **diag_common,
         )
+    # the photo's noise from the dots that fit (a residual is the dot's error minus its
+    # prediction's, about as large: sqrt 2)
+    good = ~doubtful
+    noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
+    sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
     if options.refine:
-        # the dots must be the target's squares: half-extents in the rectified frame (lattice
-        # units, along c and r) against dot / 2 over the two pitches (either way round)
-        t = options.target
-        want = np.sort([t.dot_size_m / 2 / t.pitch_length_m, t.dot_size_m / 2 / t.pitch_width_m])
+        # the dots must be the target's: half-extents (half side or radius) in the rectified
+        # frame (lattice units, along c and r) against dot / 2 over the two pitches (either
+        # way round)
+        want = np.sort(options.target.dot_half_extents_lattice)
         got = np.sort(np.asarray(extents, float))
         if not (np.all(np.isfinite(got)) and np.all(got >= 0.75 * want) and np.all(got <= 1.35 * want)):
             return _result(
@@ -403,7 +412,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             )
     q_snr = np.clip(snr / 20.0, 0.0, 1.0)
     q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
-    quality = q_snr * q_fit * np.where(ok, 1.0, 0.5)
+    quality = q_snr * q_fit * np.where(ok, 1.0, 0.5) * np.where(doubtful, 0.25, 1.0)
     Gc, perm = _order_with_perm(G)
     if Gc.shape[:2] != (rows, cols):
         Gc = np.transpose(Gc, (1, 0, 2))
@@ -416,10 +425,14 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         quality[perm.ravel()],
         None,
         t0,
+        sigma_px=sigma_px[perm.ravel()],
+        doubtful=doubtful[perm.ravel()],
         polarity=pol,
         n_candidates=len(cands),
         thresholds=tuple(cands.levels),
         n_dots_found=R * C,
         residual_rms_px=float(np.sqrt(np.mean(res**2))),
+        noise_px=noise_px,
+        n_doubtful=int(np.count_nonzero(doubtful)),
         **diag_common,
     )

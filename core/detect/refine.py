@@ -148,6 +148,40 @@ def _ring_plane(
     return coef
 
 
+def _light_slopes(board: np.ndarray, lat: np.ndarray, floor: float) -> np.ndarray:
+    """The light's relative slope (D, 2) per lattice unit along (c, r) at each dot: the gradient
+    of a smooth fit to the log of the board level at the dots' centres (``board`` (D,), over
+    their lattice positions ``lat`` (D, 2) = (c, r)): a quadratic when the grid has >= 3 rows
+    and columns and >= 12 dots, else a plane; robust (three rounds of Tukey weights at 4.7
+    robust sigmas), so that a few rings lit by the floor beyond the board do not tilt it. The
+    light varies slowly (vignetting, a lamp), a single ring's slope is noisy and pulled by
+    what lies beyond the board."""
+    D = len(board)
+    if D < 4:
+        return np.zeros((D, 2))
+    y = np.log(np.maximum(board, floor))
+    c, r = lat[:, 0], lat[:, 1]
+    quad = D >= 12 and np.ptp(c) >= 2 and np.ptp(r) >= 2
+    cols = [np.ones(D), c, r] + ([c * c, c * r, r * r] if quad else [])
+    A = np.column_stack(cols)
+    w = np.ones(D)
+    beta = np.zeros(A.shape[1])
+    for _ in range(3):
+        sw = np.sqrt(w)
+        beta = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
+        res = y - A @ beta
+        s = 1.4826 * float(_median(np.abs(res - _median(res)))) + 1e-6
+        u = res / (4.685 * s)
+        w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
+        if np.count_nonzero(w) < A.shape[1] + 1:
+            break
+    g = np.column_stack([np.full(D, beta[1]), np.full(D, beta[2])])
+    if quad:
+        g[:, 0] += 2.0 * beta[3] * c + beta[4] * r
+        g[:, 1] += beta[4] * c + 2.0 * beta[5] * r
+    return g
+
+
 def _refine(
     gray: np.ndarray,
     G: np.ndarray,
@@ -268,9 +302,13 @@ def _refine(
             src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         ).reshape(D, ny * nx)
         coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
-        # (I - b) / b: the dot's reflectance ratio, free of the light's gradient; b is floored
-        # (a black board) without adding a pedestal where I = b. The window is the rectangle
-        # of samples with |tx| <= hx, |ty| <= hy: a slice of the sample grid
+        # m = (I - b) / L: the dot's contrast over the board (b: the ring's plane, subtracted)
+        # divided by the LIGHT L across the dot (the board level at its centre times the light's
+        # relative slope from a smooth fit over all dots, :func:`_light_slopes`): free of the
+        # light's gradient (vignetting, a lamp) without dividing by each ring's own noisy,
+        # floor-contaminated slope. L is floored (a black board) without adding a pedestal
+        # where I = b. The window is the rectangle of samples with |tx| <= hx, |ty| <= hy: a
+        # slice of the sample grid
         c32 = coef.astype(np.float32)
         b_all = (
             c32[:, 0, None, None]
@@ -279,7 +317,14 @@ def _refine(
         )  # (D, ny, nx)
         I3 = I.reshape(D, ny, nx)
         d_all = I3 - b_all if polarity == "light" else b_all - I3
-        m_all = d_all / np.maximum(b_all, np.float32(max(3.0 * sigma, 0.02)))
+        floor = np.float32(max(3.0 * sigma, 0.02))
+        slope = _light_slopes(coef[:, 0], lat_c, floor).astype(np.float32)
+        light = np.maximum(
+            c32[:, 0, None, None]
+            * (1.0 + slope[:, 0, None, None] * tx32[None, None, :] + slope[:, 1, None, None] * ty32[None, :, None]),
+            floor,
+        )
+        m_all = d_all / light
         hxy_it = hxy.copy()
         xs = np.nonzero(np.abs(tx) <= hxy[0])[0]
         ys = np.nonzero(np.abs(ty) <= hxy[1])[0]
@@ -434,7 +479,14 @@ def _rectified_extents(
     of the regions around lattice points ``lat`` (K, 2) (x = c, y = r) seen through homographies
     H (K, 3, 3): the image is resampled on an n x n grid of the rectified frame, the background
     is the robust ring plane of :func:`_ring_plane`; a uniform square of half-side a has variance
-    a^2 / 3 and, aligned with the axes, marginal kurtosis 1.8 (2.4 turned by 45 degrees)."""
+    a^2 / 3 and, aligned with the axes, marginal kurtosis 1.8 (2.4 turned by 45 degrees).
+
+    Also returned: the contrast (K,) ((I - b) / b at the centre, polarity-oriented) and the
+    surround (K, 4): the ring's four sides (c < -0.36, c > +0.36, r < -0.36, r > +0.36) each
+    against the centre, as the log of side level / centre level (dark dots; its negative for
+    light ones). A dot with board all around it shows the board / dot reflectance ratio on
+    every side (lighting scales both); a region that runs on past the dot on a side (dark wood
+    beyond a sheet's edge, a light floor beyond a dark tile's) shows ~0 there."""
     K = len(lat)
     t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
     OX, OY = np.meshgrid(t, t)
@@ -478,4 +530,21 @@ def _rectified_extents(
     ext[~(mass > 0)] = np.nan
     cs = np.abs(tw) <= 0.12
     contrast = m[:, cs][:, :, cs].mean(axis=(1, 2))
-    return ext, np.column_stack([ox, oy]), np.column_stack([kx, ky]), contrast
+    # the surround: each side of the ring against the centre (log ratio, lighting-invariant)
+    I2 = I.reshape(K, n, n)
+    lo, hi = t < -0.36, t > 0.36
+    eps = np.float32(max(0.01, 3.0 * sigma))
+    centre = np.maximum(Iw[:, cs][:, :, cs].mean(axis=(1, 2)), 0.0) + eps
+    side_levels = np.stack(
+        [
+            np.median(I2[:, :, lo].reshape(K, -1), axis=1),  # c < -0.36
+            np.median(I2[:, :, hi].reshape(K, -1), axis=1),  # c > +0.36
+            np.median(I2[:, lo, :].reshape(K, -1), axis=1),  # r < -0.36
+            np.median(I2[:, hi, :].reshape(K, -1), axis=1),  # r > +0.36
+        ],
+        axis=1,
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.log((np.maximum(side_levels, 0.0) + eps) / centre[:, None])
+    surround = ratio if polarity == "dark" else -ratio
+    return ext, np.column_stack([ox, oy]), np.column_stack([kx, ky]), contrast, surround

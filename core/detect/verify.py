@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _median, _nanmedian, _norm
+from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _nanmedian, _norm
 from .refine import _rectified_extents
 
 if TYPE_CHECKING:  # annotations only (lattice.py imports this module)
@@ -55,91 +55,58 @@ def _replace_outliers(G: np.ndarray, max_frac: float = 0.1, rounds: int = 4) -> 
     return G
 
 
-def _radial_homography_residuals(
-    G: np.ndarray,
-    centre_px: tuple[float, float],
-    radius_px: float,
-    weights: np.ndarray | None = None,
-    return_pred: bool = False,
-):
-    """Residuals (R*C,) px of a grid against a homography plus Tsai's radial term.
+def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
+    """Each dot against its neighbours: the leave-one-out prediction of the homography fitted
+    to the other dots of its 3 x 3 block (shifted inside the grid at its borders; 2 x 5 for a
+    grid of 2 rows or columns).
 
-    The model of the camera: undistorted u = c + (p - c)(1 + lam |p - c|^2 / radius^2) (Tsai's
-    X_u = X_d (1 + kappa1 r_d^2) in normalised pixels, c = the image centre) is a homography of
-    the lattice. lam is found by golden-section search on the (weighted) DLT residual (skipped
-    when the plain homography already fits to 0.05 px); residuals are mapped back to
-    distorted pixels. ``weights`` (R*C,) leave dots out of the fit (0) without losing their
-    residuals. Returns (residuals (R*C,) px, lam) and, with ``return_pred``, the model's
-    positions (R*C, 2) in distorted px.
+    A small block follows what a single camera model does not: radial distortion beyond
+    kappa1 about an offset centre, tangential distortion, a sheet that is not flat (measured on
+    hand-held photos of a curled sheet through a barrel lens, core.sim.synthetic.raster: <= 3 %
+    of the spacing on every correct dot, where the 5 x 5 block gives 8 % and a homography plus
+    kappa1 over the whole grid 6 px on a 70 px lattice); a dot on the wrong lattice position or
+    a region that is not the dot is off by its whole displacement.
+
+    Args:
+        G: (R, C, 2) dot centres, px.
+        weights: (R*C,) 0 leaves a dot out of its neighbours' fits (its own residual is still
+            measured against them).
+
+    Returns:
+        (residuals (R*C,) px, local spacing (R*C,) px, predictions (R*C, 2) px).
     """
     R, C = G.shape[:2]
     lat = _grid_lattice(R, C)
-    p = G.reshape(-1, 2).astype(float)
-    c = np.asarray(centre_px, float)
-    d = p - c
-    r2 = (d**2).sum(axis=1) / radius_px**2
-    wts = (np.ones(len(p)) if weights is None else np.asarray(weights, float))[None]
-
-    def model(lam):
-        s = 1.0 + lam * r2
-        u = c + d * s[:, None]
-        H = _fit_homographies(lat, u, wts)
-        pred = _apply(np.repeat(H, len(p), axis=0), lat)
-        return _norm(pred - u, axis=1) / np.maximum(np.abs(s), 1e-6), pred
-
-    def cost(lam):
-        r, _ = model(lam)
-        return float(np.sum(wts[0] * r**2))
-
-    base, base_pred = model(0.0)
-    lam = 0.0
-    if len(p) >= 6 and np.max(base * (wts[0] > 0)) >= 0.05:
-        lo, hi = -0.6, 0.6
-        gr = (np.sqrt(5.0) - 1.0) / 2.0
-        a, b = hi - gr * (hi - lo), lo + gr * (hi - lo)
-        fa, fb = cost(a), cost(b)
-        for _ in range(22):
-            if fa < fb:
-                hi, b, fb = b, a, fa
-                a = hi - gr * (hi - lo)
-                fa = cost(a)
-            else:
-                lo, a, fa = a, b, fb
-                b = lo + gr * (hi - lo)
-                fb = cost(b)
-        lam = 0.5 * (lo + hi)
-        if cost(lam) >= cost(0.0):
-            lam = 0.0
-    res, pred_u = model(lam) if lam else (base, base_pred)
-    if not return_pred:
-        return res, lam
-    # undistorted prediction -> distorted px: r_u = r_d (1 + lam r_d^2 / radius^2), Newton
-    du = pred_u - c
-    ru = _norm(du, axis=1) / radius_px
-    rd = ru.copy()
-    for _ in range(8):
-        rd = rd - (rd * (1.0 + lam * rd**2) - ru) / (1.0 + 3.0 * lam * rd**2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.where(ru > 1e-12, rd / ru, 1.0)
-    return res, lam, c + du * scale[:, None]
+    pts = G.reshape(-1, 2)
+    if R * C - 1 < 4:
+        return np.zeros(R * C), _spacing(G), pts.copy()
+    W = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    if weights is not None:
+        W = W * np.asarray(weights, float)[None, :]
+    H = _fit_homographies(lat, pts, W)
+    with np.errstate(invalid="ignore", over="ignore"):
+        pr = _apply(H, np.stack([lat, lat + [1.0, 0.0], lat + [0.0, 1.0]], axis=1))
+    res = _norm(pr[:, 0] - pts, axis=1)
+    spacing = np.minimum(_norm(pr[:, 1] - pr[:, 0], axis=1), _norm(pr[:, 2] - pr[:, 0], axis=1))
+    res = np.where(np.isfinite(res), res, np.inf)
+    spacing = np.where(np.isfinite(spacing), spacing, _spacing(G))
+    return res, spacing, pr[:, 0]
 
 
-def _model_misfits(G: np.ndarray, centre_px, radius_px: float, limit_px: np.ndarray, max_bad: int):
-    """The dots (bool (R*C,)) off the grid's camera model: worst first, each misfit is left out
-    of the fit of :func:`_radial_homography_residuals` (one lost dot bends a fit over all of
-    them past the limit of several good ones) until the others fit to ``limit_px`` (R*C,).
-    Returns None when more than ``max_bad`` dots would have to be left out, else (misfits,
-    the residuals (R*C,) px of the fit over all dots when none was left out, else None)."""
+def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int):
+    """The dots (bool (R*C,)) off their neighbours (:func:`_local_fit`) by more than
+    ``limit_px`` (R*C,): worst first, each misfit is left out of its neighbours' fits (one lost
+    dot bends the predictions of the eight around it) until the others fit. Returns None when
+    more than ``max_bad`` dots would have to be left out, else (misfits, residuals (R*C,) px,
+    spacing (R*C,) px, predictions (R*C, 2) px) of the last fit."""
     n = G.shape[0] * G.shape[1]
     wts = np.ones(n)
     for _ in range(max_bad + 1):
-        res, _ = _radial_homography_residuals(G, centre_px, radius_px, weights=None if wts.all() else wts)
+        res, spacing, pred = _local_fit(G, None if wts.all() else wts)
         ratio = np.where(wts > 0, res / limit_px, 0.0)
         k = int(np.argmax(ratio))
         if not ratio[k] > 1.0:
-            if (wts == 0).any():
-                return (res > limit_px) & (wts == 0), None
-            return np.zeros(n, bool), res
+            return wts == 0, res, spacing, pred
         if np.count_nonzero(wts == 0) >= max_bad:
             return None
         wts[k] = 0.0
@@ -224,10 +191,10 @@ def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np
         Hg_all = _fit_homographies(
             glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2) / (2 * 1.5**2))
         )
-        g_ext, _, g_kurt, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
+        g_ext, _, g_kurt, _, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
         ref_ext, ref_kurt = _nanmedian(g_ext), _nanmedian(g_kurt)
         cand = np.nonzero(strong)[0]
-        e_ext, e_off, e_kurt, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity, cands.sigma)
+        e_ext, e_off, e_kurt, _, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity, cands.sigma)
         with np.errstate(invalid="ignore", divide="ignore"):
             same = (
                 np.all(np.abs(np.log(e_ext / ref_ext)) <= np.log(1.25), axis=1)
@@ -236,84 +203,6 @@ def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np
             )
         strong[cand] = same
     return strong
-
-
-@functools.lru_cache(maxsize=256)
-def _beyond_layout(R: int, C: int) -> np.ndarray:
-    """(R*C + 2 (R + C), 2) lattice positions (c, r) :func:`_dot_beyond_edges` measures: the
-    grid's dots, then one step beyond its first row, last row, first and last column."""
-    ext = np.array(
-        [(c, -1) for c in range(C)]
-        + [(c, R) for c in range(C)]
-        + [(-1, r) for r in range(R)]
-        + [(C, r) for r in range(R)],
-        float,
-    )
-    out = np.concatenate([_grid_lattice(R, C), ext])
-    out.setflags(write=False)
-    return out
-
-
-def _dot_beyond_edges(cands: _Candidates, work: np.ndarray, G: np.ndarray, grid_pts: np.ndarray) -> str | None:
-    """Is there a dot-like bright (polarity-wise) spot on board one step beyond a grid edge?
-
-    Uses the integral image: the mean in a box of ~0.3 cell at the predicted position against
-    a ring of ~0.3 cell around it, compared with the same measure on the grid's own dots.
-    """
-    R, C = G.shape[:2]
-    h, w = cands.shape
-    lat = _grid_lattice(R, C)
-    pts = G.reshape(-1, 2)
-    Wt = np.ones((1, len(lat)))
-    Hg = _fit_homographies(lat, pts, Wt)[0]
-
-    def measure(latpts):
-        latpts = np.asarray(latpts, float)
-        Hr = np.repeat(Hg[None], len(latpts), 0)
-        pr = _apply(Hr, np.stack([latpts, latpts + [1.0, 0.0], latpts + [0.0, 1.0]], axis=1))
-        p, p10, p01 = pr[:, 0], pr[:, 1], pr[:, 2]
-        sp = np.minimum(_norm(p10 - p, axis=1), _norm(p01 - p, axis=1))
-        r_in = np.maximum(1, (0.12 * sp)).astype(np.int64)
-        r_out = np.maximum(r_in + 1, (0.3 * sp)).astype(np.int64)
-        ok = np.all(np.isfinite(p), axis=1)
-        px = np.where(ok, p[:, 0], -1e9)
-        py = np.where(ok, p[:, 1], -1e9)
-        cx, cy = np.rint(px).astype(np.int64), np.rint(py).astype(np.int64)
-        inside = ok & (cx - r_out >= 0) & (cy - r_out >= 0) & (cx + r_out + 1 <= w) & (cy + r_out + 1 <= h)
-        vin = np.full(len(p), np.nan)
-        vout = np.full(len(p), np.nan)
-        if inside.any():
-            i = np.nonzero(inside)[0]
-            a_in = cands._box(cx[i] - r_in[i], cy[i] - r_in[i], cx[i] + r_in[i] + 1, cy[i] + r_in[i] + 1)
-            n_in = (2 * r_in[i] + 1) ** 2
-            a_out = cands._box(cx[i] - r_out[i], cy[i] - r_out[i], cx[i] + r_out[i] + 1, cy[i] + r_out[i] + 1)
-            n_out = (2 * r_out[i] + 1) ** 2 - n_in
-            vin[i] = a_in / n_in
-            vout[i] = (a_out - a_in) / n_out
-        return vin, vout
-
-    sides, _, _, _ = _continuation_layout(R, C)
-    allpts = _beyond_layout(R, C)
-    vin_all, vout_all = measure(allpts)
-    gin, gout = vin_all[: len(lat)], vout_all[: len(lat)]
-    good = np.isfinite(gin)
-    if good.sum() < 3:
-        return None
-    contrast = _median(gin[good] - gout[good])
-    board = _median(gout[good])
-    if not contrast > 0:
-        return None
-    start = len(lat)
-    for name, count in sides:
-        vin, vout = vin_all[start : start + count], vout_all[start : start + count]
-        start += count
-        m = np.isfinite(vin)
-        if not m.any():
-            continue
-        is_dot = ((vin[m] - vout[m]) >= 0.5 * contrast) & (np.abs(vout[m] - board) <= 0.25 * contrast)
-        if is_dot.sum() >= max(1, 0.5 * m.sum()):
-            return name
-    return None
 
 
 @functools.lru_cache(maxsize=256)
@@ -340,15 +229,34 @@ def _continuation_layout(R: int, C: int):
     return sides, allat, int(edge.sum()), Wt
 
 
-def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float) -> str | None:
-    """Does the lattice go on past a side of the grid? (full resolution, refined centres)
+def _continuing_side(
+    img: np.ndarray, G: np.ndarray, polarity: str, sigma: float, min_count: int = 2, min_surround: float = 0.3
+) -> str | None:
+    """Does the lattice go on past a side of the grid? The one test for "a dot beyond the edge".
 
     The grid's homography (Gaussian-weighted to the nearest dots, so distortion is followed) is
     extrapolated one step past each side and the image is read in the rectified frame there
-    (:func:`_rectified_extents`). A side is continued when at least half (and two) of its
-    positions that lie inside the image hold a region like the grid's dots: contrast >= 40 % of
-    theirs, extents within x0.7 .. x1.4, marginal kurtosis within 0.3 and centred to 0.15 of a
-    cell. Returns the side's name or None.
+    (:func:`_rectified_extents`). A position holds a further dot only when it is a dot like the
+    grid's own: contrast >= 40 % of theirs, extents within x0.7 .. x1.4 (dot-sized), marginal
+    kurtosis within 0.3 and centred to 0.15 of a cell (dot-shaped), and board around it: on
+    the side facing the grid and on one of the two sides along the grid's edge (the side
+    facing away may be the board's own edge), the surround's log ratio (board / dot level, of
+    :func:`_rectified_extents`) at least ``min_surround`` (0.3) of the grid dots' median: dark
+    wood or a dark object beyond a sheet's edge, or a light floor beyond a dark tile, run
+    along the edge and continue the level of the region at the lattice position on both sides
+    along it (measured on the photos of tests/data/real_photos: the smallest side <= 0.34
+    there, >= 0.9 on the grid's dots; >= 0.5 on true continuations under 2.5 px blur or 55 %
+    shadows). A side is
+    continued when at least half (and ``min_count``) of its positions that lie inside the image
+    hold a dot. Returns the side's name or None.
+
+    Args:
+        img: float32 (H, W) image in [0, 1] at the resolution of ``G``.
+        G: (R, C, 2) dot centres, px.
+        polarity: "light" or "dark".
+        sigma: noise std of ``img``.
+        min_count: dots a side needs at least.
+        min_surround: the surround test's fraction (0 turns it off).
     """
     R, C = G.shape[:2]
     h, w = img.shape
@@ -365,23 +273,45 @@ def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float)
         & (corners[..., 0].max(axis=1) <= w - 1)
         & (corners[..., 1].max(axis=1) <= h - 1)
     )
-    ext, off, kurt, con = _rectified_extents(img, H, allat, polarity, sigma)
+    ext, off, kurt, con, sur = _rectified_extents(img, H, allat, polarity, sigma)
     g_ext, g_con = _nanmedian(ext[:nref]), _nanmedian(con[:nref])
-    g_kurt = _nanmedian(kurt[:nref])
-    if not (g_con > 0) or not np.all(np.isfinite(g_ext)):
+    g_kurt, g_sur = _nanmedian(kurt[:nref]), _nanmedian(sur[:nref].min(axis=1))
+    if not (g_con > 0) or not np.all(np.isfinite(g_ext)) or not (g_sur > 0):
         return None
+    # per position beyond a side: (the side facing the grid, the two along the edge), in the
+    # order of ``sides`` (first row, last row, first column, last column) and of the surround's
+    # columns (c < 0, c > 0, r < 0, r > 0)
+    facing = np.concatenate([np.full(C, 3), np.full(C, 2), np.full(R, 1), np.full(R, 0)])
+    along = np.concatenate([np.tile([0, 1], (2 * C, 1)), np.tile([2, 3], (2 * R, 1))])
+    k = np.arange(len(facing))
+    beyond = sur[nref:]
+    sur_b = np.minimum(beyond[k, facing], np.maximum(beyond[k, along[:, 0]], beyond[k, along[:, 1]]))
+    surround_ok = np.concatenate([np.ones(nref, bool), sur_b >= min_surround * g_sur])
     with np.errstate(invalid="ignore", divide="ignore"):
         dotlike = (
             (con >= 0.4 * g_con)
             & np.all((ext >= 0.7 * g_ext) & (ext <= 1.4 * g_ext), axis=1)
             & np.all(np.abs(off) <= 0.15, axis=1)
             & np.all(np.abs(kurt - g_kurt) <= 0.3, axis=1)
+            & surround_ok
         )
     start = nref
     for name, count in sides:
         sl = slice(start, start + count)
         start += count
         ins = inside[sl]
-        if dotlike[sl][ins].sum() >= max(2, 0.5 * ins.sum()):
+        if dotlike[sl][ins].sum() >= max(min_count, 0.5 * ins.sum()):
             return name
     return None
+
+
+def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float) -> str | None:
+    """:func:`_continuing_side` on the refined centres at full resolution (two dots at least)."""
+    return _continuing_side(img, G, polarity, sigma, min_count=2)
+
+
+def _dot_beyond_edges(cands: _Candidates, G: np.ndarray) -> str | None:
+    """:func:`_continuing_side` early, on a lattice's centroids G (R, C, 2) at the working scale of
+    ``cands`` (one dot is enough: a further dot there makes the decision ambiguous before any
+    refinement)."""
+    return _continuing_side(cands.prep.g, G, cands.polarity, cands.sigma, min_count=1)

@@ -15,6 +15,7 @@ from domino_grid.cli import main
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo
 
 KEYS = {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
+FOUND_KEYS = KEYS | {"sigma_px", "doubtful"}  # docs/file_format.md: per-dot std and the doubtful dots
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +37,9 @@ def test_one_image_prints_one_object(photos, capsys):
     path, p = photos["a"]
     assert main(["find-grid", path, "--rows", "4", "--cols", "5"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert set(d) == KEYS and d["format"] == "domino-grid/1" and d["image"] == path
+    assert set(d) == FOUND_KEYS and d["format"] == "domino-grid/1" and d["image"] == path
     assert d["found"] is True and d["reason"] is None and len(d["points_px"]) == 20
+    assert len(d["sigma_px"]) == 20 and d["doubtful"] == [] and 0 < max(d["sigma_px"]) < 0.1
     # the points are the truth up to the grid's symmetries (the finder's order)
     pts = np.array(d["points_px"])
     assert np.max(np.min(np.linalg.norm(pts[:, None] - p.points_px[None], axis=2), axis=1)) < 0.1
@@ -50,6 +52,7 @@ def test_several_images_give_a_list_and_exit_1_when_one_fails(photos, capsys):
     assert rc == 1 and isinstance(out, list) and [o["image"] for o in out] == [a, b]
     assert out[0]["found"] and not out[1]["found"]
     assert out[1]["points_px"] == [] and isinstance(out[1]["reason"], str) and out[1]["reason"]
+    assert set(out[1]) == KEYS
 
 
 def test_json_file_is_written_atomically(photos, tmp_path, capsys):

@@ -442,7 +442,18 @@ def test_paper_method_on_a_simple_case():
 def test_to_dict_follows_the_contract():
     p = photo("clean", 3, 4, 111)
     d = find_grid(p.image, 3, 4).to_dict(image="photos/x.png")
-    assert set(d) == {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
+    assert set(d) == {
+        "format",
+        "image",
+        "rows",
+        "cols",
+        "found",
+        "points_px",
+        "time_s",
+        "reason",
+        "sigma_px",
+        "doubtful",
+    }
     assert d["format"] == "domino-grid/1" and d["found"] is True and len(d["points_px"]) == 12
     assert d["reason"] is None
 
@@ -478,3 +489,158 @@ def test_fast_numerics_match_numpy_and_the_block_fits():
     want = np.exp(-d2 * (1.0 / (2 * 1.5**2))) * (d2 <= 3.5**2)
     assert np.array_equal(table[(a[0] * stride + a[1]) - (b2[0] * stride + b2[1])], want)
     assert np.array_equal(coords[a[0] * stride + a[1]], np.column_stack([a[0], a[1]]) - 10.0)
+
+
+# ----------------------------------------------------------------------------------- beyond the edge
+
+
+@pytest.mark.parametrize(
+    "name,rows,cols,seed",
+    [("dark_beside", 3, 5, 1), ("dark_beside", 4, 3, 4), ("dark_beside", 3, 5, 5), ("light_floor", 4, 4, 3)],
+)
+def test_dark_wood_or_a_light_floor_beside_the_board_is_not_a_further_dot(name, rows, cols, seed):
+    """A printed sheet (dots half the pitch) on a dark floor with dark objects at its edges, or a
+    dark board on a floor as light as its dots: one step past the grid's edge the lattice
+    position is dark wood (light floor) as dark (light) as a dot. These photos were refused as
+    "several grids fit" before a further dot had to be a dot like the grid's (dot-sized,
+    dot-shaped, with board beside it): now found, to the renders' accuracy (0.5 px: 10x the
+    conditions' RMS)."""
+    p = photo(name, rows, cols, seed)
+    det = find_grid(p.image, rows, cols)
+    assert det.found, det.reason
+    assert _errors(det, p).max() < 0.5
+
+
+def test_the_surround_shows_board_facing_the_grid_and_wood_along_the_edge():
+    """tests/data/real_photos bumblebee2 left01 (dark wood right beyond the paper on every side):
+    the surround of the rectified read (log of side level / centre level) is the grid dots'
+    ~2.1 on all their sides, and at the positions one step beyond the grid ~1.2 on the side
+    facing the grid (the paper margin) but ~0 on both sides along the edge (the wood)."""
+    import os
+
+    from domino_grid.core.detect import verify
+    from domino_grid.core.detect.candidates import _to_gray
+    from domino_grid.core.detect.numerics import _fit_homographies, _grid_lattice
+    from domino_grid.core.detect.refine import _rectified_extents
+    from domino_grid.core.target import DominoTarget
+
+    path = os.path.join(os.path.dirname(__file__), "..", "data", "real_photos", "bumblebee2_square_stereo")
+    img = load_image(os.path.join(path, "left01.jpg"))
+    sheet = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot_polarity="dark")
+    det = find_grid(img, 4, 3, options=GridFinderOptions(polarity="dark", target=sheet))
+    assert det.found, det.reason
+    _, allat, nref, Wt = verify._continuation_layout(4, 3)
+    H = _fit_homographies(_grid_lattice(4, 3), det.points_px, Wt)
+    *_, sur = _rectified_extents(_to_gray(img)[0].full(), H, allat, "dark", 0.01)
+    assert np.all(sur[:nref] > 1.8)
+    beyond = sur[nref:]
+    facing = beyond[np.arange(14), np.r_[np.full(3, 3), np.full(3, 2), np.full(4, 1), np.full(4, 0)]]
+    along = np.r_[beyond[:6, :2].max(axis=1), beyond[6:, 2:].max(axis=1)]
+    assert np.all(facing > 0.9) and np.all(along < 0.3)
+    assert verify._continuing_side(_to_gray(img)[0].full(), det.points_px.reshape(4, 3, 2), "dark", 0.01) is None
+
+
+def test_extra_tiles_beyond_the_edge_still_continue_the_grid():
+    """The same test on a true continuation (two more rows of tiles past the grid's last row)."""
+    from domino_grid.core.detect.candidates import _to_gray
+    from domino_grid.core.detect.verify import _continuing_side
+
+    q = grid_photo(3, 4, CONDITIONS["extra_tiles"], rng=81)
+    side = _continuing_side(_to_gray(q.image)[0].full(), q.points_px.reshape(3, 4, 2), "light", 0.005)
+    assert side == "last-row"
+
+
+# ----------------------------------------------------------------------------------- round dots
+
+
+@pytest.mark.parametrize("rows,cols,seed", [(4, 5, 1), (6, 7, 2), (3, 3, 3)])
+def test_round_dots_sub_pixel(rows, cols, seed):
+    """Round dots (discs of dot_size_m diameter) told as round: the refinement's rectified
+    centroid is the disc's centre (the projected ellipse's centroid is not: the homography
+    removes that bias). Clean-condition noise as for squares, a little less area: the same
+    0.03 px RMS bound (measured 0.013 px over 30 photos of round_dots, clutter included)."""
+    from domino_grid.core.target import DominoTarget
+
+    p = photo("round_dots", rows, cols, seed)
+    det = find_grid(p.image, rows, cols, options=GridFinderOptions(target=DominoTarget(dot_shape="round")))
+    assert det.found, det.reason
+    e = _errors(det, p)
+    assert np.sqrt(np.mean(e**2)) < 0.03 and e.max() < 0.1
+
+
+def test_dot_shape_is_validated_and_read_from_the_survey(tmp_path):
+    import json
+
+    from domino_grid.core.io.survey import load_survey, survey_to_dict
+    from domino_grid.core.target import DominoTarget
+
+    with pytest.raises(InputError, match="dot_shape"):
+        DominoTarget(dot_shape="oval")
+    assert DominoTarget(dot_shape="round").dot_area_m2 == pytest.approx(np.pi * 0.108**2)
+    survey = {
+        "format": "domino-survey/1",
+        "target": {"dot_size_m": 0.2, "dot_shape": "round"},
+        "cameras": [
+            {
+                "name": "c",
+                "points_px": [[0, 0], [1, 0], [0, 1], [1, 1]],
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "grid": {"rows": 2, "cols": 2, "origin_m": [0, 0], "row_step_m": [0, 0.382], "col_step_m": [0.51, 0]},
+            }
+        ],
+    }
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(survey))
+    s = load_survey(path)
+    assert s.target.dot_shape == "round" and survey_to_dict(s)["target"]["dot_shape"] == "round"
+    survey["target"]["dot_shape"] = "oval"
+    path.write_text(json.dumps(survey))
+    with pytest.raises(InputError, match="dot_shape"):
+        load_survey(path)
+
+
+# ----------------------------------------------------------------------------------- doubtful dots
+
+
+def _cover_part_of_a_dot(p, k: int, frac: float) -> np.ndarray:
+    """The photo with the last ``frac`` of dot k (along its first edge) painted the board's level."""
+    img = p.image.copy()
+    quad = p.dot_corners_px[k]
+    c = quad.mean(axis=0)
+    a, b, c2, d = quad
+    band = np.array([a + (1 - frac) * (b - a), b, c2, d + (1 - frac) * (c2 - d)])
+    band = c + 1.15 * (band - c)
+    ring = np.zeros(img.shape[:2], np.uint8)
+    cv2.fillConvexPoly(ring, np.rint(c + 1.6 * (quad - c)).astype(np.int32), 1)
+    inner = np.zeros_like(ring)
+    cv2.fillConvexPoly(inner, np.rint(c + 1.2 * (quad - c)).astype(np.int32), 1)
+    cv2.fillConvexPoly(img, np.rint(band).astype(np.int32), int(np.median(img[(ring > 0) & (inner == 0)])))
+    return img
+
+
+def test_a_partly_hidden_dot_is_passed_on_flagged_not_refused():
+    """A fifth of one dot hidden: its centre is 1.9 px off (beyond max(1 px, 3 % of the 42 px
+    spacing), where the whole photo was refused before), yet 5 % of the spacing: the grid's
+    identity is not in doubt. It is found, that dot flagged doubtful with a sigma of its own
+    residual (~2 px), the others unflagged with the photo's own noise (~0.01 px)."""
+    p = photo("clean", 4, 5, 41)
+    det = find_grid(_cover_part_of_a_dot(p, 7, 0.2), 4, 5)
+    assert det.found, det.reason
+    e = np.min(np.linalg.norm(det.points_px[:, None] - p.points_px[None], axis=2), axis=1)
+    assert det.doubtful.sum() == 1 and e[det.doubtful][0] > 1.0
+    assert np.all(e[~det.doubtful] < 0.1)
+    assert det.sigma_px[det.doubtful][0] > 1.0 and np.all(det.sigma_px[~det.doubtful] < 0.05)
+    assert 0 < det.diagnostics.noise_px < 0.05 and det.diagnostics.n_doubtful == 1
+    d = det.to_dict()
+    k = int(np.flatnonzero(det.doubtful)[0])
+    assert d["doubtful"] == [[k // 5, k % 5]] and len(d["sigma_px"]) == 20
+
+
+def test_a_dot_off_by_a_tenth_of_the_spacing_puts_the_grid_in_doubt():
+    """Half of the dot hidden: its centre moves ~15 % of the spacing, more than the topology
+    tolerance (10 %): refused, saying which dot and by how much."""
+    p = photo("clean", 4, 5, 41)
+    det = find_grid(_cover_part_of_a_dot(p, 7, 0.5), 4, 5)
+    assert not det.found
+    assert det.reason.startswith("the dots found do not fit one planar grid (dot ") and "% of the spacing" in det.reason
