@@ -5,6 +5,10 @@ Submodules, each owning one kind of data; every function takes an explicit
 
 - :mod:`core.sim.synthetic.views`: cameras looking at dot grids, exact projections, pixel noise.
 - :mod:`core.sim.synthetic.images`: rendered dot-grid photos with exact dot centres (grid finder).
+- :mod:`core.sim.synthetic.raster`: a second, independent renderer of such photos (forward
+  projection through Brown-Conrady distortion, exact-area scan conversion, pillbox optics, shot
+  noise, Bayer, sRGB, JPEG; curled sheets), so that finder accuracy is not measured on one
+  renderer's habits only.
 - :mod:`core.sim.synthetic.network`: whole sites (placements laid with errors, cameras, observations).
 - :mod:`core.sim.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
   mounted) and its photos.
@@ -30,6 +34,7 @@ from .network import (
     loop_blocks,
     simulated_site,
 )
+from .raster import RASTER_CONDITIONS, RasterConditions, RasterPhoto, raster_photo
 from .survey_truth import (
     SurveyTruth,
     render_step_photo,
@@ -55,6 +60,10 @@ __all__ = [
     "grid_photo",
     "pixels_to_floor_m",
     "render_floor",
+    "RASTER_CONDITIONS",
+    "RasterConditions",
+    "RasterPhoto",
+    "raster_photo",
     "SyntheticNetwork",
     "SyntheticPhoto",
     "corridor_blocks",
