@@ -3,11 +3,11 @@
 26 JPEGs of a printed sheet of 4 x 3 dark squares (30 mm, 60 mm pitch) from two cameras: a
 hand-held compact (14 photos) and a Bumblebee2 stereo rig with strong barrel distortion (12), on
 a wooden desk whose dark grain or a dark object lies right beside the paper's edge in several.
-No ground truth exists, so each found centre is compared with an INDEPENDENT estimate written
-here (not the finder's code path): the square's outline from an Otsu threshold, each side
-re-measured by sub-pixel 50 % edge crossings along its normal, straight side lines, their corners
-and the intersection of the diagonals (the projection of the square's centre: the perspective
-correction). On renders with exact truth (core.sim.synthetic.raster, a camera like the
+No ground truth exists, so each found centre is compared with an INDEPENDENT estimate
+(core.sim.photo_reference.square_centres_px, not the finder's code path): the square's outline
+from an Otsu threshold, each side re-measured by sub-pixel 50 % edge crossings along its normal,
+straight side lines, their corners and the intersection of the diagonals (the projection of the
+square's centre: the perspective correction). On renders with exact truth (core.sim.synthetic.raster, a camera like the
 Bumblebee2's) this estimate is within 0.04 px median of the truth and the finder within 0.09 px.
 """
 
@@ -23,6 +23,7 @@ import pytest
 
 from domino_grid.cli import main
 from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid, load_image
+from domino_grid.core.sim.photo_reference import square_centres_px
 from domino_grid.core.target import DominoTarget
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -36,59 +37,6 @@ SHEET = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot
 #: the distortion's curvature of the sides add the rest.
 MEDIAN_TOL_PX = 0.3
 MAX_TOL_PX = 0.75
-
-
-def square_centres(gray: np.ndarray) -> np.ndarray:
-    """Independent centres (K, 2) px of the dark squares of a photo (see the module docstring)."""
-    g = gray.astype(np.float32)
-    _, b = cv2.threshold(cv2.GaussianBlur(gray, (3, 3), 0), 0, 255, cv2.THRESH_BINARY_INV | cv2.THRESH_OTSU)
-    contours, _ = cv2.findContours(b, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-    out = []
-    for c in contours:
-        a = cv2.contourArea(c)
-        if a < 30 or a > 0.05 * gray.size:
-            continue
-        q = cv2.approxPolyDP(c, 0.04 * cv2.arcLength(c, True), True)
-        if len(q) != 4 or not cv2.isContourConvex(q) or a < 0.85 * cv2.contourArea(cv2.convexHull(c)):
-            continue
-        q = q[:, 0, :].astype(float)
-        lines = []
-        for i in range(4):
-            p0, p1 = q[i], q[(i + 1) % 4]
-            d = (p1 - p0) / np.linalg.norm(p1 - p0)
-            n = np.array([d[1], -d[0]])
-            if np.dot((p0 + p1) / 2 - q.mean(axis=0), n) < 0:
-                n = -n  # outward
-            length = np.linalg.norm(p1 - p0)
-            ts = np.linspace(0.2, 0.8, 24) * length
-            ss = np.arange(-5.0, 5.01, 0.25)
-            P = p0 + ts[:, None, None] * d + ss[None, :, None] * n
-            prof = cv2.remap(g, P[..., 0].astype(np.float32), P[..., 1].astype(np.float32), cv2.INTER_LINEAR)
-            edge = []
-            for t, pr in zip(ts, prof):
-                lo, hi = np.median(pr[:8]), np.median(pr[-8:])
-                if hi - lo < 10:
-                    continue
-                lev = 0.5 * (lo + hi)
-                k = np.nonzero((pr[:-1] < lev) & (pr[1:] >= lev))[0]
-                if len(k) == 0:
-                    continue
-                k = k[np.argmin(np.abs(ss[k]))]
-                s = ss[k] + (lev - pr[k]) / (pr[k + 1] - pr[k]) * (ss[k + 1] - ss[k])
-                edge.append(p0 + t * d + s * n)
-            if len(edge) < 8:
-                break
-            edge = np.array(edge)
-            m = edge.mean(axis=0)
-            direction = np.linalg.svd(edge - m)[2][0]
-            lines.append(np.cross([*m, 1.0], [*(m + direction), 1.0]))
-        if len(lines) != 4:
-            continue
-        corners = [np.cross(lines[i], lines[(i + 1) % 4]) for i in range(4)]
-        corners = [c_[:2] / c_[2] for c_ in corners]
-        centre = np.cross(np.cross([*corners[0], 1], [*corners[2], 1]), np.cross([*corners[1], 1], [*corners[3], 1]))
-        out.append(centre[:2] / centre[2])
-    return np.array(out).reshape(-1, 2)
 
 
 def test_the_photos_are_there_with_their_licence():
@@ -106,7 +54,7 @@ def test_every_real_photo_is_found_and_agrees_with_an_independent_estimate(path)
     det = find_grid(img, 4, 3, options=GridFinderOptions(polarity="dark", target=SHEET))
     assert det.found, det.reason
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-    ref = square_centres(gray)
+    ref, _ = square_centres_px(gray)
     assert len(ref) >= 12
     dist = np.linalg.norm(det.points_px[:, None] - ref[None], axis=2)
     e = dist.min(axis=1)

@@ -288,6 +288,7 @@ class RasterPhoto:
         camera: the camera.
         target: the target photographed (its dot_shape as rendered).
         conditions: the conditions sampled from.
+        dot_areas_px: (rows*cols,) area of each dot's image, px^2.
     """
 
     image: np.ndarray
@@ -297,6 +298,7 @@ class RasterPhoto:
     camera: BrownCamera
     target: DominoTarget
     conditions: RasterConditions
+    dot_areas_px: np.ndarray
 
 
 def _sheet_to_world(xy: np.ndarray, radius_m: float, axis: np.ndarray) -> np.ndarray:
@@ -477,7 +479,11 @@ def raster_photo(rows: int, cols: int, conditions: RasterConditions = _R, *, rng
 
     shape = (H, W)
     a_sheet = area_coverage([to_px(sheet)], shape)
-    a_dots = area_coverage([to_px(c + outline) for c in centres], shape)
+    dot_px = [to_px(c + outline) for c in centres]
+    a_dots = area_coverage(dot_px, shape)
+    dot_areas = np.array(
+        [0.5 * abs(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])) for q in dot_px]
+    )
     # objects beside the sheet on the desk (flat, z = 0): rectangles 0-3 % of the sheet off an edge
     objects = []
     lo, hi = sheet.min(axis=0), sheet.max(axis=0)
@@ -562,4 +568,13 @@ def raster_photo(rows: int, cols: int, conditions: RasterConditions = _R, *, rng
             raise RuntimeError("JPEG encoding failed")
         out = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     truth = camera.project(_sheet_to_world(centres, radius, bend_axis))
-    return RasterPhoto(image=out, points_px=truth, rows=rows, cols=cols, camera=camera, target=tgt, conditions=cond)
+    return RasterPhoto(
+        image=out,
+        points_px=truth,
+        rows=rows,
+        cols=cols,
+        camera=camera,
+        target=tgt,
+        conditions=cond,
+        dot_areas_px=dot_areas,
+    )
