@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 from .candidates import _Candidates, _Gray
 from .numerics import _apply, _fit_homographies, _median, _norm
 from .refine import _rectified_extents
-from .verify import _dot_beyond_edges, _strong_extra_mask
+from .verify import _strong_extra_mask
 
 #: A candidate must lie within this fraction of a cell (along each lattice axis) of its
 #: predicted position.
@@ -423,14 +423,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
         G[rc[:, 0], rc[:, 1]] = cands.xy[sel]
         if tr:
             G = np.transpose(G, (1, 0, 2))
-        beyond = _dot_beyond_edges(cands, G)
-        if beyond:
-            return {
-                "status": "ambiguous",
-                "n": n_want,
-                "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
-                f"board continues the grid beyond its {beyond} edge)",
-            }
+        # (dots beyond its edges that are not lattice members: _finish reads them after refinement)
         return {"status": "found", "n": n_want, "grid": G, "reason": None}
     # no full window: the best partial lattice, preferring those that fit in the grid's size
     # (a chain of floor blobs may be longer than a half-hidden grid) and then the larger
@@ -656,12 +649,4 @@ def _complete_partial(
     G[miss[:, 0] - r0, miss[:, 1] - c0] = _apply(Hw[len(lat) + ids], q)
     if tr:
         G = np.transpose(G, (1, 0, 2))
-    beyond = _dot_beyond_edges(cands, G)
-    if beyond:
-        return {
-            "status": "ambiguous",
-            "n": n_want,
-            "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (a dot on the "
-            f"board continues the grid beyond its {beyond} edge)",
-        }
     return {"status": "found", "n": n_want, "grid": G, "reason": None}

@@ -257,7 +257,7 @@ def _nanmedian(a: np.ndarray):
     in the common case of no NaN."""
     a = np.asarray(a, float)
     if not np.isnan(a).any():
-        return np.median(a, axis=0)
+        return _median(a, axis=0)
     if a.ndim == 1:
         f = a[~np.isnan(a)]
         return float(np.median(f)) if len(f) else float("nan")

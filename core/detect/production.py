@@ -277,6 +277,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     R, C = G.shape[:2]
     snr = np.full(R * C, 20.0)
     ok = np.ones(R * C, bool)
+    fit_all = None
     if options.refine:
         G = _replace_outliers(G)
         # refine on the grid's bounding box (1.6 cells of margin) at full resolution
@@ -297,7 +298,9 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         # from their neighbours' prediction and refine again
         limit0 = np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
         fit0 = _local_misfits(G, limit0, max(1, R * C // 5))
-        if fit0 is not None and fit0[0].any():
+        if fit0 is not None and not fit0[0].any():
+            fit_all = fit0[1:3]  # G unchanged: the fit over all dots, reused below
+        elif fit0 is not None:
             bad0, pred = fit0[0], fit0[3]
             G2 = G.reshape(-1, 2).copy()
             G2[bad0] = pred[bad0]
@@ -305,7 +308,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
                 crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full, dot_shape=shape
             )
             G, snr, ok = G2 + off, snr2, ok2
-    else:
+    if not options.refine:
         step = np.zeros(R * C)
     if step.max() > _REFINE_SETTLE_PX:
         # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
@@ -332,11 +335,14 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     # from the residuals; a dot off by more than the topology tolerance (a fraction of the
     # spacing) puts the grid's identity in doubt; one off beyond the noise but within it is
     # doubtful: flagged and passed on with its large sigma (the solver's outlier test decides)
-    res, spacing, _ = _local_fit(G)
+    res, spacing = fit_all if fit_all is not None else _local_fit(G)[:2]
     noise_px = float(_median(res)) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
     flag_limit = np.maximum(np.maximum(options.max_residual_px, options.max_residual_frac * spacing), 5.0 * noise_px)
     max_bad = max(1, R * C // 5)
-    fit = _local_misfits(G, flag_limit, max_bad)
+    if np.all(res <= flag_limit):
+        fit = (np.zeros(R * C, bool), res, spacing, None)  # what _local_misfits would return
+    else:
+        fit = _local_misfits(G, flag_limit, max_bad)
     if fit is not None:
         doubtful, res, spacing, _ = fit
     frac = res / np.maximum(spacing, 1e-9)

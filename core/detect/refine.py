@@ -44,6 +44,9 @@ _REFINE_EXTRA_ITERATIONS = 3
 #: side (px), and its last on the finest level where they are at most the second value and
 #: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
 _REFINE_SIDE_PX = (16.0, 64.0)
+#: Samples per axis of a dot's window, at most (a dot of 40 px and more is sampled at < 1 / px:
+#: its centroid and edges lose nothing measurable, the time per iteration halves).
+_REFINE_MAX_SAMPLES = 400
 _REFINE_PIXEL_BUDGET = 400_000
 
 
@@ -92,7 +95,7 @@ def _profile_edges(profiles) -> list:
 
 
 def _ring_plane(
-    I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float, rounds: int = 3
+    I: np.ndarray, ox: np.ndarray, oy: np.ndarray, polarity: str, sigma: float, rounds: int = 2
 ) -> np.ndarray:
     """Plane b = p0 + p1 ox + p2 oy per dot through the BOARD samples of a ring I (D, n).
 
@@ -152,30 +155,40 @@ def _light_slopes(board: np.ndarray, lat: np.ndarray, floor: float) -> np.ndarra
     """The light's relative slope (D, 2) per lattice unit along (c, r) at each dot: the gradient
     of a smooth fit to the log of the board level at the dots' centres (``board`` (D,), over
     their lattice positions ``lat`` (D, 2) = (c, r)): a quadratic when the grid has >= 3 rows
-    and columns and >= 12 dots, else a plane; robust (three rounds of Tukey weights at 4.7
-    robust sigmas), so that a few rings lit by the floor beyond the board do not tilt it. The
-    light varies slowly (vignetting, a lamp), a single ring's slope is noisy and pulled by
-    what lies beyond the board."""
+    and columns and >= 12 dots, else a plane; robust (two rounds of Tukey weights at 4.7
+    robust sigmas after least squares), so that a few rings lit by the floor beyond the board
+    do not tilt it. The light varies slowly (vignetting, a lamp); a single ring's slope is
+    noisy and pulled by what lies beyond the board."""
     D = len(board)
     if D < 4:
         return np.zeros((D, 2))
     y = np.log(np.maximum(board, floor))
     c, r = lat[:, 0], lat[:, 1]
-    quad = D >= 12 and np.ptp(c) >= 2 and np.ptp(r) >= 2
-    cols = [np.ones(D), c, r] + ([c * c, c * r, r * r] if quad else [])
-    A = np.column_stack(cols)
+    quad = D >= 12 and c.max() - c.min() >= 2 and r.max() - r.min() >= 2
+    A = np.empty((D, 6 if quad else 3))
+    A[:, 0] = 1.0
+    A[:, 1] = c
+    A[:, 2] = r
+    if quad:
+        A[:, 3] = c * c
+        A[:, 4] = c * r
+        A[:, 5] = r * r
+    eps = 1e-9 * np.eye(A.shape[1])
     w = np.ones(D)
-    beta = np.zeros(A.shape[1])
-    for _ in range(3):
-        sw = np.sqrt(w)
-        beta = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)[0]
+    for it in range(3):
+        Aw = A * w[:, None]
+        beta = np.linalg.solve(Aw.T @ A + eps, Aw.T @ y)
+        if it == 2:
+            break
         res = y - A @ beta
         s = 1.4826 * float(_median(np.abs(res - _median(res)))) + 1e-6
-        u = res / (4.685 * s)
+        u = res * (1.0 / (4.685 * s))
         w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
         if np.count_nonzero(w) < A.shape[1] + 1:
             break
-    g = np.column_stack([np.full(D, beta[1]), np.full(D, beta[2])])
+    g = np.empty((D, 2))
+    g[:, 0] = beta[1]
+    g[:, 1] = beta[2]
     if quad:
         g[:, 0] += 2.0 * beta[3] * c + beta[4] * r
         g[:, 1] += beta[4] * c + 2.0 * beta[5] * r
@@ -193,6 +206,7 @@ def _refine(
     final_edges: bool = False,
     edge_switch_px: float = 0.1,
     dot_shape: str = "square",
+    light_model: bool = True,
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -225,6 +239,9 @@ def _refine(
         samples_per_px: sampling density along each axis at the largest dot.
         dot_shape: "square" (a uniform square of half-side a has marginal variance a^2 / 3) or
             "round" (a disc of radius a: a^2 / 4), for the measured half-extents.
+        light_model: divide by the light's smooth model (:func:`_light_slopes`); False: by the
+            board level at each dot's centre (earlier iterations, where the light's gradient
+            moves a centre by hundredths of a px, far below their errors).
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -265,8 +282,8 @@ def _refine(
         if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(ey))):
             ok[:] = False
             break
-        nx = int(np.clip(np.ceil(2 * outer[0] * ex.max() * samples_per_px), 8, 400))
-        ny = int(np.clip(np.ceil(2 * outer[1] * ey.max() * samples_per_px), 8, 400))
+        nx = int(np.clip(np.ceil(2 * outer[0] * ex.max() * samples_per_px), 8, _REFINE_MAX_SAMPLES))
+        ny = int(np.clip(np.ceil(2 * outer[1] * ey.max() * samples_per_px), 8, _REFINE_MAX_SAMPLES))
         if nx * ny * D > 12_000_000:
             ok[:] = False
             break
@@ -318,12 +335,15 @@ def _refine(
         I3 = I.reshape(D, ny, nx)
         d_all = I3 - b_all if polarity == "light" else b_all - I3
         floor = np.float32(max(3.0 * sigma, 0.02))
-        slope = _light_slopes(coef[:, 0], lat_c, floor).astype(np.float32)
-        light = np.maximum(
-            c32[:, 0, None, None]
-            * (1.0 + slope[:, 0, None, None] * tx32[None, None, :] + slope[:, 1, None, None] * ty32[None, :, None]),
-            floor,
-        )
+        if light_model:
+            slope = _light_slopes(coef[:, 0], lat_c, floor).astype(np.float32)
+            light = np.maximum(
+                c32[:, 0, None, None]
+                * (1.0 + slope[:, 0, None, None] * tx32[None, None, :] + slope[:, 1, None, None] * ty32[None, :, None]),
+                floor,
+            )
+        else:
+            light = np.maximum(c32[:, 0], floor)[:, None, None]
         m_all = d_all / light
         hxy_it = hxy.copy()
         xs = np.nonzero(np.abs(tx) <= hxy[0])[0]
@@ -464,6 +484,7 @@ def _refine_pyramid(
             final_edges=(k >= n_main - 1),
             edge_switch_px=0.1 / f,
             dot_shape=dot_shape,
+            light_model=(k >= n_main - 1),
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
@@ -535,15 +556,16 @@ def _rectified_extents(
     lo, hi = t < -0.36, t > 0.36
     eps = np.float32(max(0.01, 3.0 * sigma))
     centre = np.maximum(Iw[:, cs][:, :, cs].mean(axis=(1, 2)), 0.0) + eps
-    side_levels = np.stack(
+    sides = np.concatenate(
         [
-            np.median(I2[:, :, lo].reshape(K, -1), axis=1),  # c < -0.36
-            np.median(I2[:, :, hi].reshape(K, -1), axis=1),  # c > +0.36
-            np.median(I2[:, lo, :].reshape(K, -1), axis=1),  # r < -0.36
-            np.median(I2[:, hi, :].reshape(K, -1), axis=1),  # r > +0.36
+            I2[:, :, lo].reshape(K, 1, -1),  # c < -0.36
+            I2[:, :, hi].reshape(K, 1, -1),  # c > +0.36
+            I2[:, lo, :].reshape(K, 1, -1),  # r < -0.36
+            I2[:, hi, :].reshape(K, 1, -1),  # r > +0.36
         ],
         axis=1,
-    )
+    )  # (K, 4, 2 n): the four sides have as many samples
+    side_levels = _median(sides, axis=2)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.log((np.maximum(side_levels, 0.0) + eps) / centre[:, None])
     surround = ratio if polarity == "dark" else -ratio

@@ -308,10 +308,3 @@ def _continuing_side(
 def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float) -> str | None:
     """:func:`_continuing_side` on the refined centres at full resolution (two dots at least)."""
     return _continuing_side(img, G, polarity, sigma, min_count=2)
-
-
-def _dot_beyond_edges(cands: _Candidates, G: np.ndarray) -> str | None:
-    """:func:`_continuing_side` early, on a lattice's centroids G (R, C, 2) at the working scale of
-    ``cands`` (one dot is enough: a further dot there makes the decision ambiguous before any
-    refinement)."""
-    return _continuing_side(cands.prep.g, G, cands.polarity, cands.sigma, min_count=1)
