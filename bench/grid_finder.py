@@ -5,9 +5,15 @@
     .venv/bin/python bench/grid_finder.py --markdown docs/benchmarks/grid_finder.md
 
 Photos come from core.sim.synthetic.images (seeded): for every condition, rows x cols drawn in
-3..8 x 3..10, a random camera, exact dot centres. Methods:
+3..8 x 3..10, a random camera, exact dot centres; ``raster_*`` conditions from the second,
+independent renderer core.sim.synthetic.raster (3..7 x 3..8; other optics, tone curve, sensor,
+anti-aliasing, lens model); ``real_photos`` are the 26 photos of tests/data/real_photos (4 x 3
+dark squares; no truth: "error" is the distance to core.sim.photo_reference.square_centres_px,
+an independent edge-line estimate within ~0.04 px of the truth on renders). Methods:
 
-* ``production``: ``find_grid`` with default options (auto polarity, no size hint).
+* ``production``: ``find_grid`` with default options (auto polarity, no size hint), told the
+  target's dimensions and dot shape where the photos are not of domino tiles (printed sheets,
+  round dots: what a survey's ``target`` says).
 * ``paper``: ``find_grid(method="paper")`` given the polarity and the TRUE dot size range
   (0.7 x smallest .. 1.4 x largest dot side), as its GUI user would set them.
 * ``cv2``: ``cv2.findCirclesGrid`` (symmetric grid) with a SimpleBlobDetector tuned to the
@@ -25,10 +31,12 @@ so its "wrong" column counts every grid returned.
 from __future__ import annotations
 
 import argparse
+import glob
 import os
 import sys
 import time
 import zlib
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -37,8 +45,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 if __package__ in (None, ""):
     sys.path.insert(0, os.path.dirname(os.path.dirname(HERE)))  # the folder holding domino_grid
 
-from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid  # noqa: E402
-from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo  # noqa: E402
+from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid, load_image  # noqa: E402
+from domino_grid.core.sim.photo_reference import square_centres_px  # noqa: E402
+from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, RASTER_CONDITIONS, grid_photo, raster_photo  # noqa: E402
+from domino_grid.core.target import DominoTarget  # noqa: E402
+
+REAL_PHOTOS = os.path.join(os.path.dirname(HERE), "tests", "data", "real_photos")
+#: the printed sheet of the real photos: 60 mm square lattice, 30 mm dark squares
+SHEET = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot_polarity="dark")
 
 CONDITIONS = [
     "clean",
@@ -54,6 +68,15 @@ CONDITIONS = [
     "noise",
     "size_4000x3000",
     "extra_tiles",
+    "light_floor",
+    "dark_beside",
+    "round_dots",
+    "raster_clean",
+    "raster_clean_round",
+    "raster_tiles",
+    "raster_camera",
+    "raster_camera_round",
+    "real_photos",
 ]
 METHODS = ["production", "paper", "cv2", "cv2+clustering"]
 TARGETS = {
@@ -64,7 +87,65 @@ TARGETS = {
     "jpeg": 0.99,
     "dark_dots": 0.99,
     "clutter30": 0.95,
+    "light_floor": 0.99,
+    "dark_beside": 0.99,
+    "round_dots": 0.99,
+    "raster_clean": 0.99,
+    "raster_tiles": 0.99,
+    "real_photos": 1.0,
 }
+
+
+@dataclass(frozen=True, eq=False)
+class Photo:
+    """What a method needs and what it is scored against, whichever source made the photo."""
+
+    image: np.ndarray
+    rows: int
+    cols: int
+    points_px: np.ndarray  # (rows*cols, 2) truth (or the independent estimate for real photos)
+    polarity: str
+    dot_areas_px: np.ndarray  # (N,) px^2, to tune the baselines as their users would
+    target: DominoTarget | None  # told to production (None: its defaults)
+    ordered: bool = True  # points_px row-major over the grid (else an unordered reference set)
+
+
+def _photo_from_grid_photo(p) -> Photo:
+    cond = p.conditions
+    told = cond.target is not None or cond.dot_shape is not None
+    target = None
+    if told:
+        target = cond.target if cond.target is not None else DominoTarget()
+        if cond.dot_shape is not None:
+            target = DominoTarget(
+                target.tile_length_m, target.tile_width_m, target.dot_size_m, target.dot_polarity, cond.dot_shape
+            )
+    return Photo(p.image, p.rows, p.cols, p.points_px, cond.polarity, _dot_areas(p), target)
+
+
+def _photos(name: str, n: int, rng) -> list:
+    """The photos of a condition, seeded by its name."""
+    if name == "real_photos":
+        out = []
+        for path in sorted(glob.glob(os.path.join(REAL_PHOTOS, "*", "*.jpg"))):
+            img = load_image(path)
+            ref, areas = square_centres_px(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+            out.append(Photo(img, 4, 3, ref, "dark", areas, SHEET, ordered=False))
+        return out[:n] if n < len(out) else out
+    if name.startswith("raster_"):
+        cond = RASTER_CONDITIONS[name[len("raster_") :]]
+        out = []
+        for k in range(n):
+            rows, cols = int(rng.integers(3, 8)), int(rng.integers(3, 9))
+            p = raster_photo(rows, cols, cond, rng=20_000 + k)
+            out.append(Photo(p.image, rows, cols, p.points_px, cond.polarity, p.dot_areas_px, p.target))
+        return out
+    cond = PHOTO_CONDITIONS[name]
+    out = []
+    for k in range(n):
+        rows, cols = int(rng.integers(3, 9)), int(rng.integers(3, 11))
+        out.append(_photo_from_grid_photo(grid_photo(rows, cols, cond, rng=10_000 + k)))
+    return out
 
 
 def _symmetries(T):
@@ -75,9 +156,15 @@ def _symmetries(T):
 
 
 def _errors(points, photo):
-    """(R*C,) errors px of points (R*C, 2) against the truth, best grid symmetry."""
+    """(R*C,) errors px of points (R*C, 2) against the truth, best grid symmetry; for real
+    photos (whose reference is an unordered set of square centres) the nearest reference
+    centre of each point."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    if not photo.ordered:
+        d = np.linalg.norm(P[:, None] - photo.points_px[None], axis=2)
+        return d.min(axis=1) if d.size else np.full(len(P), np.inf)
     T = photo.points_px.reshape(photo.rows, photo.cols, 2)
-    P = np.asarray(points, float).reshape(photo.rows, photo.cols, 2)
+    P = P.reshape(photo.rows, photo.cols, 2)
     best = None
     for t in _symmetries(T):
         e = np.linalg.norm(t - P, axis=2).ravel()
@@ -118,15 +205,19 @@ def run_cv2(image, rows, cols, polarity, areas, clustering):
 
 def run_method(method, photo):
     rows, cols = photo.rows, photo.cols
-    pol = photo.conditions.polarity
-    areas = _dot_areas(photo)
+    pol = photo.polarity
+    areas = photo.dot_areas_px
+    opts = GridFinderOptions() if photo.target is None else GridFinderOptions(target=photo.target)
     t0 = time.perf_counter()
     if method == "production":
-        det = find_grid(photo.image, rows, cols)
+        det = find_grid(photo.image, rows, cols, options=opts)
         pts = det.points_px if det.found else None
     elif method == "paper":
         opts = GridFinderOptions(
-            method="paper", polarity=pol, dot_size_range_px=(0.7 * np.sqrt(areas.min()), 1.4 * np.sqrt(areas.max()))
+            method="paper",
+            polarity=pol,
+            dot_size_range_px=(0.7 * np.sqrt(areas.min()), 1.4 * np.sqrt(areas.max())),
+            target=opts.target,
         )
         det = find_grid(photo.image, rows, cols, options=opts)
         pts = det.points_px if det.found else None
@@ -135,18 +226,20 @@ def run_method(method, photo):
     return pts, time.perf_counter() - t0
 
 
-def bench(n_small: int, n_big: int, conditions, methods, progress=True):
+def bench(n_small: int, n_big: int, conditions, methods, progress=True, repeat: int = 1):
     stats = {}
     for name in conditions:
-        cond = PHOTO_CONDITIONS[name]
-        n = n_big if cond.image_size_wh[0] > 1000 else n_small
+        big = name in PHOTO_CONDITIONS and PHOTO_CONDITIONS[name].image_size_wh[0] > 1000
+        n = n_big if big else n_small
         rng = np.random.default_rng(zlib.crc32(name.encode()))
         rec = {m: {"found": 0, "wrong": 0, "err": [], "time": []} for m in methods}
-        for k in range(n):
-            rows, cols = int(rng.integers(3, 9)), int(rng.integers(3, 11))
-            photo = grid_photo(rows, cols, cond, rng=10_000 + k)
+        photos = _photos(name, n, rng)
+        n = len(photos)
+        for k, photo in enumerate(photos):
             for m in methods:
                 pts, dt = run_method(m, photo)
+                for _ in range(repeat - 1):  # the time is the best of ``repeat`` runs (a loaded machine)
+                    dt = min(dt, run_method(m, photo)[1])
                 r = rec[m]
                 r["time"].append(dt)
                 if pts is None:
@@ -207,7 +300,7 @@ def verdict(stats) -> str:
         out.append(
             f"- centre RMS on clean 640x480: {rms:.4f} px (target <= 0.03): {'MET' if rms <= 0.03 else 'NOT MET'}"
         )
-    for name in ("clean", "size_4000x3000"):
+    for name in ("clean", "noise", "clutter10", "raster_clean", "raster_tiles", "real_photos", "size_4000x3000"):
         if name in stats and "cv2" in stats[name][1]:
             rec = stats[name][1]
             ours = np.median(rec["production"]["time"])
@@ -227,12 +320,13 @@ def main(argv=None) -> int:
     ap.add_argument("--conditions", default=",".join(CONDITIONS))
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--markdown", metavar="FILE", help="also write the table and verdict to FILE")
+    ap.add_argument("--repeat", type=int, default=1, help="time each method this many times per photo, keep the best")
     args = ap.parse_args(argv)
     n_small, n_big = (8, 2) if args.quick else (args.n, args.n_big)
     conditions = [c for c in args.conditions.split(",") if c]
     methods = [m for m in args.methods.split(",") if m]
     t0 = time.time()
-    stats = bench(n_small, n_big, conditions, methods)
+    stats = bench(n_small, n_big, conditions, methods, repeat=max(1, args.repeat))
     text = table(stats, methods)
     ver = verdict(stats) if "production" in methods else ""
     print(text)
