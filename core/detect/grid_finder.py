@@ -36,34 +36,44 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        populated. Lattice members outside it that look like the grid's dots (on the lattice to
        8 % of the spacing, same size, contrast, surround, and the same extents and marginal
        kurtosis in the rectified frame) make the answer ambiguous (reported, never guessed);
-       others are clutter and dropped. Dot-like regions one step beyond a side of the grid (in
-       the rectified frame, at full resolution after refinement) also make it ambiguous.
+       others are clutter and dropped. Dots one step beyond a side of the grid (read in the
+       rectified frame at full resolution after refinement) also make it ambiguous, but only
+       dots like the grid's: dot-sized, dot-shaped, with board facing the grid and along the
+       edge (dark wood beyond a sheet's edge, or a light floor beyond a dark tile, continue the
+       level of the lattice position along the edge: :func:`core.detect.verify._continuing_side`).
        A lattice short of the grid (>= 80 % of its dots at an early level, >= 50 % once the
        levels run out: faint far dots next to a bright floor) is completed by reading the photo
        at full resolution at the missing positions predicted by its homography: each must hold
        a region with the lattice dots' extents and >= half their contrast, centred on the
        prediction; exactly one placement of the grid window must complete (two: ambiguous).
-    4. Sub-pixel refinement, coarse to fine on a pyramid of 2x box averages: each dot's window is
+    4. Sub-pixel refinement, coarse to fine on a pyramid of 2x box averages of the photo on its
+       linear scale (zero at black, not clipped): each dot's window is
        resampled (``cv2.remap``) on a regular grid of its RECTIFIED frame, the homography of its
        3 x 3 block of dots, so the samples are uniform over the floor; the centre is the
-       centroid of ``(I - b) / b`` there (b: a robust plane through the board ring around the
-       dot), mapped back through the homography: the projection of the square's world centre,
-       free of the perspective bias of region centroids (< 1 px per the paper). Iterated,
+       centroid of ``(I - b) / L`` there (b: a robust plane through the board ring around the
+       dot; L: the light across the dot, the board level times a smooth robust fit of the
+       light's gradient over all dots, so that vignetting does not tilt the centroid), mapped
+       back through the homography: the projection of the dot's world centre (a square's or
+       a disc's: the homography removes the bias of region and ellipse centroids, < 1 px per
+       the paper). Iterated,
        refitting the homographies. Where the dots are blurred past the window, and on the last
        iteration wherever the two disagree by > 0.1 px (shadows, lighting steps), the midpoints
        of the 50 % crossings of the rectified marginal profiles replace the centroid. The
        centres must settle (a fixed point: no dot moving > 1.5 px on the last iteration; up to
        three more fine iterations run while one does).
     5. Verification: the refinement must have settled (a grid off as a whole by a smooth
-       error fits the camera model as well as the right one); every dot must fit the grid's
-       camera model (a homography plus Tsai's radial term about the image centre) to the
-       larger of ``max_residual_px`` and ``max_residual_frac`` of the spacing, after one retry
-       of the misfits (found worst first, each left out of the model's fit in turn) from the
-       model's prediction, and all cells must keep one orientation; the dots' half-extents in the
-       rectified frame must be the target's (dot / 2 over each pitch: 0.21 x 0.28 of a cell for
-       the paper's tiles, +-25 %), which rules out the board between dots, a lattice of every
-       other dot and clutter; and the lattice must not go on past a side (step 3). Otherwise no
-       grid is returned.
+       error fits any model as well as the right one); every dot is compared with its
+       neighbours' prediction (the homography of the other dots of its 3 x 3 block: follows
+       distortion beyond kappa1 and sheets that are not flat). A dot off by more than
+       ``topology_tolerance_frac`` (10 %) of the spacing puts the grid's identity in doubt and
+       no grid is returned; the photo's own noise comes from the residuals, and a dot off by
+       more than the larger of ``max_residual_px``, ``max_residual_frac`` of the spacing and
+       5 noise sigmas is restarted from the prediction and refined again, then, if still off,
+       passed on flagged (``doubtful``, its residual as ``sigma_px``). All cells must keep one
+       orientation; the dots' half-extents in the rectified frame must be the target's (half
+       side or radius over each pitch: 0.21 x 0.28 of a cell for the paper's tiles, +-25 %),
+       which rules out the board between dots, a lattice of every other dot and clutter; and
+       the lattice must not go on past a side (step 3). Otherwise no grid is returned.
 
 Grid order (both methods). ``points_px`` is row-major over (r, c), r in [0, rows), c in [0, cols):
 
@@ -85,7 +95,7 @@ Modules (this one is the public face; the others are private to the finder):
 * :mod:`.candidates`: step 1 (the normalised image, dot candidates over threshold levels);
 * :mod:`.lattice`: steps 2-3 (seeds, growth, the decision, lattice completion);
 * :mod:`.refine`: step 4 (sub-pixel refinement in the rectified frame);
-* :mod:`.verify`: step 5 and the extras of step 3 (camera model, dots beyond the edges);
+* :mod:`.verify`: step 5 and the extras of step 3 (neighbour fits, dots beyond the edges);
 * :mod:`.production`: the driver over scales, polarities and levels, and the finish;
 * :mod:`.paper`: Olsen & Hoover's finder;
 * :mod:`.numerics`: robust statistics and batched homographies shared by all of them.

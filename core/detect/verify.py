@@ -1,8 +1,8 @@
 """Grid finder, step 5 and the extras of step 3: is the grid the target's, and alone?
 
-The camera-model fit (a homography plus Tsai's radial term), the cells' orientation, and the
-tests for dots beyond the grid's edges or lattice members outside it that look like the grid's
-own dots. See :mod:`core.detect.grid_finder`, steps 3 and 5.
+Each dot against its neighbours (the leave-one-out homography of its 3 x 3 block), the cells'
+orientation, and the tests for dots beyond the grid's edges or lattice members outside it that
+look like the grid's own dots. See :mod:`core.detect.grid_finder`, steps 3 and 5.
 """
 
 from __future__ import annotations
