@@ -1,13 +1,17 @@
 """`find-grid`: find an R x C dot grid in each photo and print or write its grid JSON.
 
     domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
-                     [--tile-length-m M --tile-width-m M --dot-size-m M]
+                     [--tile-length-m M --tile-width-m M --dot-size-m M --dot-shape square|round]
 
 Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
 same folder, then ``os.replace``; never onto one of the images). Exit codes: 0 every grid found, 1
 some grid not found (its ``reason`` says why) or the JSON could not be written, 2 bad usage or an
 unreadable image (one line naming the file; every image's header is checked before any search).
+
+A found grid's JSON also gives each dot's estimated localisation std (``sigma_px``) and the dots
+that sit off their neighbours beyond the photo's own noise (``doubtful``, [r, c] each): they are
+passed on, not refused (docs/file_format.md).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from ._common import number_flag, stdout
 #: flag, need no numpy / OpenCV import; tests/core/test_cli_find_grid.py checks they agree).
 POLARITIES = ("light", "dark", "auto")
 METHODS = ("production", "paper")
+#: core.target.DOT_SHAPES (checked by the same test).
+DOT_SHAPES = ("square", "round")
 #: The paper's domino tile (core.target.DominoTarget's defaults).
 TILE_LENGTH_M, TILE_WIDTH_M, DOT_SIZE_M = 1.020, 0.764, 0.216
 
@@ -62,7 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=DOT_SIZE_M,
         metavar="M",
-        help=f"side of a square dot, metres (default {DOT_SIZE_M})",
+        help=f"side of a square dot or diameter of a round one, metres (default {DOT_SIZE_M})",
+    )
+    parser.add_argument(
+        "--dot-shape",
+        choices=DOT_SHAPES,
+        default="square",
+        help="'square' dots (default: the domino tile's) or 'round' ones (printed targets)",
     )
     parser.add_argument(
         "--method",
@@ -93,7 +105,12 @@ def run(args: argparse.Namespace) -> int:
     from ..core.io.survey import atomic_write_text
     from ..core.target import DominoTarget
 
-    target = DominoTarget(tile_length_m=args.tile_length_m, tile_width_m=args.tile_width_m, dot_size_m=args.dot_size_m)
+    target = DominoTarget(
+        tile_length_m=args.tile_length_m,
+        tile_width_m=args.tile_width_m,
+        dot_size_m=args.dot_size_m,
+        dot_shape=args.dot_shape,
+    )
     if target.dot_size_m >= min(target.pitch_length_m, target.pitch_width_m):
         raise InputError(
             f"a {target.dot_size_m} m dot is not smaller than the dot pitch "

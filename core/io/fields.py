@@ -19,7 +19,7 @@ from __future__ import annotations
 KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
     # ------------------------------------------------------------------ survey (domino-survey/1)
     "survey": ("format", "target", "cameras", "placements", "sigma_px", "predicted_world_error_mm"),
-    "survey.target": ("tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity"),
+    "survey.target": ("tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity", "dot_shape"),
     "survey.camera": (
         "name",
         "image",

@@ -1,0 +1,310 @@
+"""Grid finder, step 5 and the extras of step 3: is the grid the target's, and alone?
+
+Each dot against its neighbours (the leave-one-out homography of its 3 x 3 block), the cells'
+orientation, and the tests for dots beyond the grid's edges or lattice members outside it that
+look like the grid's own dots. See :mod:`core.detect.grid_finder`, steps 3 and 5.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _nanmedian, _norm
+from .refine import _rectified_extents
+
+if TYPE_CHECKING:  # annotations only (lattice.py imports this module)
+    from .candidates import _Candidates
+    from .lattice import _Lattice
+
+
+def _loo_residuals(G: np.ndarray, return_pred: bool = False):
+    """Leave-one-out residuals (R*C,) px and local spacing (R*C,) px of a grid (R, C, 2): each
+    dot against the homography fitted to the other dots of its 5 x 5 block (and, with
+    ``return_pred``, the predictions (R*C, 2))."""
+    R, C = G.shape[:2]
+    half = 2
+    W = _block_weights(R, C, half, exclude_self=True)
+    lat = _grid_lattice(R, C)
+    pts = G.reshape(-1, 2)
+    if R * C - 1 < 4:
+        out = (np.zeros(R * C), np.ones(R * C))
+        return out + (pts.copy(),) if return_pred else out
+    H = _fit_homographies(lat, pts, W)
+    probe = np.stack([lat, lat + [1.0, 0.0], lat + [0.0, 1.0]], axis=1)
+    pr = _apply(H, probe)
+    res = _norm(pr[:, 0] - pts, axis=1)
+    spacing = np.minimum(_norm(pr[:, 1] - pr[:, 0], axis=1), _norm(pr[:, 2] - pr[:, 0], axis=1))
+    return (res, spacing, pr[:, 0]) if return_pred else (res, spacing)
+
+
+def _replace_outliers(G: np.ndarray, max_frac: float = 0.1, rounds: int = 4) -> np.ndarray:
+    """Coarse lattice dots that disagree with their neighbours (a noise blob accepted instead
+    of a faint dot) are moved, worst first, to the leave-one-out prediction of their block, so
+    that refinement starts inside the dot. Returns a new (R, C, 2) array."""
+    G = G.copy()
+    for _ in range(rounds):
+        res, spacing, pred = _loo_residuals(G, return_pred=True)
+        frac = res / np.maximum(spacing, 1e-9)
+        k = int(np.argmax(frac))
+        if not frac[k] > max_frac or not np.all(np.isfinite(pred[k])):
+            break
+        G.reshape(-1, 2)[k] = pred[k]
+    return G
+
+
+def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
+    """Each dot against its neighbours: the leave-one-out prediction of the homography fitted
+    to the other dots of its 3 x 3 block (shifted inside the grid at its borders; 2 x 5 for a
+    grid of 2 rows or columns).
+
+    A small block follows what a single camera model does not: radial distortion beyond
+    kappa1 about an offset centre, tangential distortion, a sheet that is not flat (measured on
+    hand-held photos of a curled sheet through a barrel lens, core.sim.synthetic.raster: <= 3 %
+    of the spacing on every correct dot, where the 5 x 5 block gives 8 % and a homography plus
+    kappa1 over the whole grid 6 px on a 70 px lattice); a dot on the wrong lattice position or
+    a region that is not the dot is off by its whole displacement.
+
+    Args:
+        G: (R, C, 2) dot centres, px.
+        weights: (R*C,) 0 leaves a dot out of its neighbours' fits (its own residual is still
+            measured against them).
+
+    Returns:
+        (residuals (R*C,) px, local spacing (R*C,) px, predictions (R*C, 2) px).
+    """
+    R, C = G.shape[:2]
+    lat = _grid_lattice(R, C)
+    pts = G.reshape(-1, 2)
+    if R * C - 1 < 4:
+        return np.zeros(R * C), _spacing(G), pts.copy()
+    W = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    if weights is not None:
+        W = W * np.asarray(weights, float)[None, :]
+    H = _fit_homographies(lat, pts, W)
+    with np.errstate(invalid="ignore", over="ignore"):
+        pr = _apply(H, np.stack([lat, lat + [1.0, 0.0], lat + [0.0, 1.0]], axis=1))
+    res = _norm(pr[:, 0] - pts, axis=1)
+    spacing = np.minimum(_norm(pr[:, 1] - pr[:, 0], axis=1), _norm(pr[:, 2] - pr[:, 0], axis=1))
+    res = np.where(np.isfinite(res), res, np.inf)
+    spacing = np.where(np.isfinite(spacing), spacing, _spacing(G))
+    return res, spacing, pr[:, 0]
+
+
+def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int):
+    """The dots (bool (R*C,)) off their neighbours (:func:`_local_fit`) by more than
+    ``limit_px`` (R*C,): worst first, each misfit is left out of its neighbours' fits (one lost
+    dot bends the predictions of the eight around it) until the others fit. Returns None when
+    more than ``max_bad`` dots would have to be left out, else (misfits, residuals (R*C,) px,
+    spacing (R*C,) px, predictions (R*C, 2) px) of the last fit."""
+    n = G.shape[0] * G.shape[1]
+    wts = np.ones(n)
+    for _ in range(max_bad + 1):
+        res, spacing, pred = _local_fit(G, None if wts.all() else wts)
+        ratio = np.where(wts > 0, res / limit_px, 0.0)
+        k = int(np.argmax(ratio))
+        if not ratio[k] > 1.0:
+            return wts == 0, res, spacing, pred
+        if np.count_nonzero(wts == 0) >= max_bad:
+            return None
+        wts[k] = 0.0
+    return None
+
+
+def _spacing(G: np.ndarray) -> np.ndarray:
+    """Local dot spacing (R*C,) px: the shorter of the distances to the next dot along rows and
+    along columns (one-sided at the grid's edges)."""
+    R, C = G.shape[:2]
+    dc = np.sqrt(((G[:, 1:] - G[:, :-1]) ** 2).sum(axis=2))  # (R, C-1)
+    dr = np.sqrt(((G[1:] - G[:-1]) ** 2).sum(axis=2))  # (R-1, C)
+    out = np.full((R, C), np.inf)
+    out[:, :-1] = dc
+    out[:, 1:] = np.minimum(out[:, 1:], dc)
+    out[:-1] = np.minimum(out[:-1], dr)
+    out[1:] = np.minimum(out[1:], dr)
+    return out.ravel()
+
+
+def _cells_consistent(G: np.ndarray) -> bool:
+    """All cells convex with one orientation (no fold or twist in the grid)."""
+    a, b = G[:-1, :-1], G[:-1, 1:]
+    c, d = G[1:, 1:], G[1:, :-1]
+    quad = [a, b, c, d]
+    signs = []
+    for k in range(4):
+        p, q, r = quad[k], quad[(k + 1) % 4], quad[(k + 2) % 4]
+        e1, e2 = q - p, r - q
+        signs.append(np.sign(e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]))
+    s = np.stack(signs)
+    return bool(np.all(s == s.flat[0]) and s.flat[0] != 0)
+
+
+def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np.ndarray:
+    """Which lattice members outside the window look like more dots of the grid (bool, one per
+    extra, in the order of ``np.nonzero(~inwin)``).
+
+    An extra is a dot (not clutter that happens to sit near a lattice position) when all hold:
+    it sits on the lattice (within 8 % of the spacing of the position predicted by the grid's
+    nearby dots), its size matches the grid's dots (area / cell area within x0.7..1.4 of their
+    median), its contrast is at least 60 % of theirs and its surround is the board (as dark, or
+    as light, as the surround of the nearest grid dots, within 4 robust sigmas).
+    """
+    gsel, esel = np.nonzero(inwin)[0], np.nonzero(~inwin)[0]
+    if len(esel) == 0:
+        return np.zeros(0, bool)
+    gidx, eidx = L.idx[gsel], L.idx[esel]
+    glat = L.rc[gsel][:, ::-1].astype(float)  # (c, r)
+    elat = L.rc[esel][:, ::-1].astype(float)
+    gpts = cands.xy[gidx]
+    d2 = ((elat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2)
+    W = np.exp(-d2 / (2 * 1.5**2))
+    H = _fit_homographies(glat, gpts, W)
+    with np.errstate(invalid="ignore", over="ignore"):
+        pr = _apply(H, np.stack([elat, elat + [1.0, 0.0], elat + [0.0, 1.0]], axis=1))
+        e1, e2 = pr[:, 1] - pr[:, 0], pr[:, 2] - pr[:, 0]
+        spacing = np.minimum(_norm(e1, axis=1), _norm(e2, axis=1))
+        cell_e = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        on_lattice = _norm(pr[:, 0] - cands.xy[eidx], axis=1) <= 0.08 * spacing
+    # the grid dots' own area / cell ratio (cells from a homography over the whole window)
+    Hg = _fit_homographies(glat, gpts, np.ones((1, len(glat))))[0]
+    Hg = np.repeat(Hg[None], len(glat), axis=0)
+    pg = _apply(Hg, np.stack([glat, glat + [1.0, 0.0], glat + [0.0, 1.0]], axis=1))
+    f1, f2 = pg[:, 1] - pg[:, 0], pg[:, 2] - pg[:, 0]
+    cell_g = np.abs(f1[:, 0] * f2[:, 1] - f1[:, 1] * f2[:, 0])
+    rho = np.median(cands.area[gidx] / cell_g)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        size_ok = np.abs(np.log(cands.area[eidx] / (rho * cell_e))) <= np.log(1.4)
+    gi, go = cands.inner[gidx], cands.outer[gidx]
+    contrast = np.median(gi - go)
+    bright_ok = (cands.inner[eidx] - cands.outer[eidx]) >= 0.6 * contrast
+    # surround: compared with the 3 nearest grid dots (lighting varies across the photo)
+    near = np.argsort(d2, axis=1)[:, :3]
+    ref = np.median(go[near], axis=1)
+    spread = max(1.4826 * np.median(np.abs(go - np.median(go))), 2.0 * cands.sigma, 0.03 * abs(contrast))
+    board_ok = np.abs(cands.outer[eidx] - ref) <= 4.0 * spread
+    strong = on_lattice & size_ok & bright_ok & board_ok
+    if strong.any():
+        # shape: the extents of the region in the grid's rectified frame must match the dots'
+        # (clutter of about the right size and place is rarely a square of the right size)
+        Hg_all = _fit_homographies(
+            glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2) / (2 * 1.5**2))
+        )
+        g_ext, _, g_kurt, _, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
+        ref_ext, ref_kurt = _nanmedian(g_ext), _nanmedian(g_kurt)
+        cand = np.nonzero(strong)[0]
+        e_ext, e_off, e_kurt, _, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity, cands.sigma)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            same = (
+                np.all(np.abs(np.log(e_ext / ref_ext)) <= np.log(1.25), axis=1)
+                & np.all(np.abs(e_off) <= 0.05, axis=1)
+                & np.all(np.abs(e_kurt - ref_kurt) <= 0.12, axis=1)
+            )
+        strong[cand] = same
+    return strong
+
+
+@functools.lru_cache(maxsize=256)
+def _continuation_layout(R: int, C: int):
+    """The positions :func:`_grid_continues` reads for an R x C grid (they depend on the size
+    only): the sides' names and their positions one step beyond, (c, r) each; all positions
+    (K, 2), the grid's outer dots (the reference) first; their count; and the Gaussian weights
+    (K, R*C) (sigma 1.5 lattice units) of the homography read at each."""
+    lat = _grid_lattice(R, C)
+    sides = (("first-row", C), ("last-row", C), ("first-column", R), ("last-column", R))
+    ext_lat = np.array(
+        [(c, -1) for c in range(C)]
+        + [(c, R) for c in range(C)]
+        + [(-1, r) for r in range(R)]
+        + [(C, r) for r in range(R)],
+        float,
+    )
+    edge = (lat[:, 0] == 0) | (lat[:, 1] == 0) | (lat[:, 0] == C - 1) | (lat[:, 1] == R - 1)
+    allat = np.concatenate([lat[edge], ext_lat])
+    d2 = ((allat[:, None, :] - lat[None, :, :]) ** 2).sum(axis=2)
+    Wt = np.exp(-d2 / (2 * 1.5**2))
+    for a in (allat, Wt):
+        a.setflags(write=False)
+    return sides, allat, int(edge.sum()), Wt
+
+
+def _continuing_side(
+    img: np.ndarray, G: np.ndarray, polarity: str, sigma: float, min_count: int = 2, min_surround: float = 0.3
+) -> str | None:
+    """Does the lattice go on past a side of the grid? The one test for "a dot beyond the edge".
+
+    The grid's homography (Gaussian-weighted to the nearest dots, so distortion is followed) is
+    extrapolated one step past each side and the image is read in the rectified frame there
+    (:func:`_rectified_extents`). A position holds a further dot only when it is a dot like the
+    grid's own: contrast >= 40 % of theirs, extents within x0.7 .. x1.4 (dot-sized), marginal
+    kurtosis within 0.3 and centred to 0.15 of a cell (dot-shaped), and board around it: on
+    the side facing the grid and on one of the two sides along the grid's edge (the side
+    facing away may be the board's own edge), the surround's log ratio (board / dot level, of
+    :func:`_rectified_extents`) at least ``min_surround`` (0.3) of the grid dots' median: dark
+    wood or a dark object beyond a sheet's edge, or a light floor beyond a dark tile, run
+    along the edge and continue the level of the region at the lattice position on both sides
+    along it (measured on the photos of tests/data/real_photos: the smallest side <= 0.34
+    there, >= 0.9 on the grid's dots; >= 0.5 on true continuations under 2.5 px blur or 55 %
+    shadows). A side is
+    continued when at least half (and ``min_count``) of its positions that lie inside the image
+    hold a dot. Returns the side's name or None.
+
+    Args:
+        img: float32 (H, W) image in [0, 1] at the resolution of ``G``.
+        G: (R, C, 2) dot centres, px.
+        polarity: "light" or "dark".
+        sigma: noise std of ``img``.
+        min_count: dots a side needs at least.
+        min_surround: the surround test's fraction (0 turns it off).
+    """
+    R, C = G.shape[:2]
+    h, w = img.shape
+    lat = _grid_lattice(R, C)
+    pts = G.reshape(-1, 2)
+    sides, allat, nref, Wt = _continuation_layout(R, C)
+    H = _fit_homographies(lat, pts, Wt)
+    with np.errstate(invalid="ignore", over="ignore"):
+        corners = _apply(H, allat[:, None, :] + 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)[None])
+    inside = (
+        np.all(np.isfinite(corners), axis=(1, 2))
+        & (corners[..., 0].min(axis=1) >= 0)
+        & (corners[..., 1].min(axis=1) >= 0)
+        & (corners[..., 0].max(axis=1) <= w - 1)
+        & (corners[..., 1].max(axis=1) <= h - 1)
+    )
+    ext, off, kurt, con, sur = _rectified_extents(img, H, allat, polarity, sigma)
+    g_ext, g_con = _nanmedian(ext[:nref]), _nanmedian(con[:nref])
+    g_kurt, g_sur = _nanmedian(kurt[:nref]), _nanmedian(sur[:nref].min(axis=1))
+    if not (g_con > 0) or not np.all(np.isfinite(g_ext)) or not (g_sur > 0):
+        return None
+    # per position beyond a side: (the side facing the grid, the two along the edge), in the
+    # order of ``sides`` (first row, last row, first column, last column) and of the surround's
+    # columns (c < 0, c > 0, r < 0, r > 0)
+    facing = np.concatenate([np.full(C, 3), np.full(C, 2), np.full(R, 1), np.full(R, 0)])
+    along = np.concatenate([np.tile([0, 1], (2 * C, 1)), np.tile([2, 3], (2 * R, 1))])
+    k = np.arange(len(facing))
+    beyond = sur[nref:]
+    sur_b = np.minimum(beyond[k, facing], np.maximum(beyond[k, along[:, 0]], beyond[k, along[:, 1]]))
+    surround_ok = np.concatenate([np.ones(nref, bool), sur_b >= min_surround * g_sur])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dotlike = (
+            (con >= 0.4 * g_con)
+            & np.all((ext >= 0.7 * g_ext) & (ext <= 1.4 * g_ext), axis=1)
+            & np.all(np.abs(off) <= 0.15, axis=1)
+            & np.all(np.abs(kurt - g_kurt) <= 0.3, axis=1)
+            & surround_ok
+        )
+    start = nref
+    for name, count in sides:
+        sl = slice(start, start + count)
+        start += count
+        ins = inside[sl]
+        if dotlike[sl][ins].sum() >= max(min_count, 0.5 * ins.sum()):
+            return name
+    return None
+
+
+def _grid_continues(img: np.ndarray, G: np.ndarray, polarity: str, sigma: float) -> str | None:
+    """:func:`_continuing_side` on the refined centres at full resolution (two dots at least)."""
+    return _continuing_side(img, G, polarity, sigma, min_count=2)
