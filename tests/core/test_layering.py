@@ -55,6 +55,7 @@ def test_modules_moved_out_of_the_flat_core_keep_their_old_names():
     from domino_grid.core.synthetic.images import render_floor
 
     assert find_grid.__module__ == "domino_grid.core.detect.grid_finder"
-    assert plan_site.__module__ == "domino_grid.core.plan.leapfrog"
+    assert plan_site is importlib.import_module("domino_grid.core.plan.leapfrog").plan_site
+    assert plan_site.__module__ == "domino_grid.core.plan.leapfrog.planner"
     assert write_dot_template.__module__ == "domino_grid.core.plan.layout"
     assert render_floor.__module__ == "domino_grid.core.sim.synthetic.images"
