@@ -1,94 +1,264 @@
-"""Leapfrog planning benchmark: tile moves and steps vs a naive plan, and planning time.
+"""Leapfrog planning benchmark: shared tile blocks vs the planners before them, and plan cost on large floors.
 
-Naive baseline (same geometry code, same grid candidates): cameras in the site file's order,
-every camera's tiles laid afresh (only one anchor tile kept from the previous step), one step per
-photo, no shared grids. Domino Grid: travelling-salesman order over the grids (or the site order,
-whichever is better), reuse of tiles already lying where needed, grids shared by overlapping
-cameras, one-step lookahead. Both plans are checked with ``validate_plan``.
+Every site is planned, in one run, by
 
-Run: ``.venv/bin/python bench/leapfrog.py [--quick]``. Deterministic (seeded site generators).
+- **fresh**: issue 15's yardstick, 4 fresh tiles per camera (4 x cameras moves; not a plan);
+- **naive**: a real plan of that idea: the cameras in the site file's order, every camera's tiles laid
+  afresh (one anchor tile kept from the previous step), one step per photo;
+- **greedy**: the simple greedy set-cover planner of issue 15: 2 x 2-tile blocks that the most cameras
+  still unserved see whole, on a shortest tour of their centres, chained from the tiles left in place
+  (``PlanOptions(strategy="greedy")``, the same transitions as ours);
+- **previous**: the planner before shared blocks, one camera after the other along site and
+  travelling-salesman orders (``strategy="cameras"``; it gets this branch's fixes: no lift-and-relay
+  at the same pose, exact visibility of dots crossing a camera's principal plane);
+- **ours**: ``PlanOptions()`` (``strategy="auto"``: block sequences from a beam search over a set cover
+  of the cameras by shared blocks, and the camera orders, the plan moving fewest tiles kept).
+
+Every plan is checked with ``validate_plan`` (grids, strays, walls, inventory, the adjoinment chain).
+Predicted world error: the RMS length of the floor error over every planned dot of the main photos
+(joint network covariance from the plan, 0.1 px dots, no survey tiles; ``plan`` writes the error over
+all photos into survey.json), and "view": the same over every lattice dot each camera sees fully,
+grid or not (what small grids give away). Large floors: ``plan_site`` in a child process, wall and CPU
+seconds and peak memory.
+
+Run: ``.venv/bin/python bench/leapfrog.py [--quick] [--skip-large]``. Deterministic (seeded sites).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import resource
 import sys
 import time
 
-from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
+import numpy as np
+
+from domino_grid.core.calib.network_solver import NetworkProblem, predict_network
+from domino_grid.core.plan.layout import build_lattice_map
+from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site, validate_plan
+from domino_grid.core.plan.leapfrog.extras import network_photos
+from domino_grid.core.plan.prediction import DEFAULT_SIGMA_PX, floor_error_std_mm, network_world_std_mm, pooled_rms
+from domino_grid.core.plan.site import Inventory, Site, SiteCamera
+from domino_grid.core.sim import planning_sites as ps
 from domino_grid.core.sim.sample_site import compact_site, grid_site, sample_site
 
-NAIVE = PlanOptions(order="site", reuse=False, merge=False, lookahead=0, future_weight=0.0)
-OURS = PlanOptions()
+NAIVE = PlanOptions(strategy="cameras", order="site", reuse=False, merge=False, lookahead=0, future_weight=0.0)
+PLANNERS = (
+    ("naive", NAIVE),
+    ("greedy", PlanOptions(strategy="greedy")),
+    ("previous", PlanOptions(strategy="cameras")),
+    ("ours", PlanOptions()),
+)
 
 
-def _run(site, opt, validate=True):
-    t = time.perf_counter()
+def predicted_mm(site, plan) -> tuple[float, float]:
+    """(RMS world error over the main photos' dots, the same over all fully seen lattice dots), mm."""
+    photos = network_photos(site, plan.cameras)
+    if not photos:
+        return float("nan"), float("nan")
+    cov = predict_network(
+        NetworkProblem(photos=tuple(photos), placements=tuple(plan.placements), target=plan.target), DEFAULT_SIGMA_PX
+    )
+    dots = pooled_rms(network_world_std_mm(photos, cov))
+    lmap = build_lattice_map(site.floor_m, site.walls_m, site.lattice)
+    pairs = []
+    for j, ph in enumerate(photos):
+        v = analyse_view(ph.name, ph.initial_camera, lmap, site.walls_m, site.wall_height_m)
+        a, b = np.nonzero(v.full_w)
+        if not len(a):
+            continue
+        xy = lmap.cell_centres_m()[a + v.a0, b + v.b0]
+        if len(xy) > 60:
+            xy = xy[np.linspace(0, len(xy) - 1, 60).astype(int)]
+        uv = ph.initial_camera.project(np.column_stack([xy, np.zeros(len(xy))]))
+        _, std = floor_error_std_mm(ph.initial_camera, cov.camera_cov[j], 10, uv, per_axis=False)
+        pairs.append((float(np.sqrt(np.mean(std**2))), len(std)))
+    return dots, pooled_rms(pairs)
+
+
+def overlap_cases(quick: bool):
+    cases = [
+        ("hall 15 x 11 m, pillar, 9 cams on 4 walls", ps.hall_site(0)),
+        ("L corridor 12 + 10 m, 6 cams, shared doors", ps.l_corridor_site(0)),
+        ("T junction of 3 m corridors, 12 cams", ps.t_junction_site(0)),
+        ("4-wall room 10 x 8 m, 8 cams", ps.room_site(0)),
+    ]
+    if not quick:
+        cases += [
+            ("hall, seed 1", ps.hall_site(1)),
+            ("hall, seed 2", ps.hall_site(2)),
+            ("L corridor, seed 1", ps.l_corridor_site(1)),
+            ("T junction, seed 1", ps.t_junction_site(1)),
+            ("T junction, seed 2", ps.t_junction_site(2)),
+            ("room, seed 1", ps.room_site(1)),
+            ("room, seed 2", ps.room_site(2)),
+            ("compact room 8 x 6 m, 6 cams", compact_site(6, seed=0)),
+            ("compact room 8 x 6 m, 10 cams", compact_site(10, seed=1)),
+        ]
+    return cases
+
+
+def barely_cases(quick: bool):
+    cases = [("sample (Fig. 4 style, 12 cams)", sample_site(with_floorplan=False))]
+    if not quick:
+        cases += [(f"office 3x3 rooms, 18 cams, seed {s}", grid_site(3, 3, seed=s)) for s in range(2)]
+        cases += [("office 4x4 rooms, 32 cams", grid_site(4, 4, cameras_per_room=2, seed=1))]
+    return cases
+
+
+def run_site(label: str, site) -> dict:
+    n = len(site.cameras)
+    row = {"label": label, "n": n, "fresh": 4 * n}
+    for name, opt in PLANNERS:
+        t = time.perf_counter()
+        plan = plan_site(site, opt)
+        dt = time.perf_counter() - t
+        problems = validate_plan(site, plan)
+        dots, view = predicted_mm(site, plan)
+        row[name] = {
+            "moves": plan.moves_total,
+            "steps": len(plan.steps),
+            "carry": plan.carry_m_total,
+            "t": dt,
+            "dots": dots,
+            "view": view,
+            "ok": not problems and not plan.unplanned,
+            "max_cams": max((len(s.cameras) for s in plan.steps), default=0),
+            "extra": len(plan.extra_photos),
+        }
+    return row
+
+
+def _print_rows(rows, kind: str) -> bool:
+    ok_all = True
+    hdr = (
+        f"{'site':44s} {'n':>2s} | {'fresh':>5s} | {'naive':>9s} | {'greedy':>9s} | {'previous':>9s} | "
+        f"{'ours':>9s} {'/fresh':>6s} {'cams/st':>7s} {'xtra':>4s} | {'carried m g/p/o':>17s} | "
+        f"{'t s g/p/o':>14s} | valid"
+    )
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        o, g, p, nv = r["ours"], r["greedy"], r["previous"], r["naive"]
+        valid = all(r[k]["ok"] for k, _ in PLANNERS)
+        if kind == "overlap":
+            target = o["moves"] <= 0.6 * r["fresh"] and o["moves"] < g["moves"]
+        else:
+            target = o["moves"] <= p["moves"]
+        ok_all &= valid and target
+        print(
+            f"{r['label']:44s} {r['n']:2d} | {r['fresh']:5d} | {nv['moves']:4d}/{nv['steps']:<4d} | "
+            f"{g['moves']:4d}/{g['steps']:<4d} | {p['moves']:4d}/{p['steps']:<4d} | {o['moves']:4d}/{o['steps']:<4d} "
+            f"{o['moves'] / r['fresh']:6.2f} {o['max_cams']:7d} {o['extra']:4d} | "
+            f"{g['carry']:5.0f}/{p['carry']:5.0f}/{o['carry']:<5.0f} | {g['t']:4.1f}/{p['t']:4.1f}/{o['t']:<4.1f} | "
+            f"{'yes' if valid else 'NO'}{'' if target else ' (target missed)'}"
+        )
+    print()
+    print(
+        f"{'predicted world error, mm: dots / view':44s}    | {'naive':>11s} | {'greedy':>11s} | {'previous':>11s} | {'ours':>11s}"
+    )
+    for r in rows:
+        cells = " | ".join(f"{r[k]['dots']:5.1f}/{r[k]['view']:<5.1f}" for k, _ in PLANNERS)
+        print(f"{r['label']:44s}    | {cells}")
+    print()
+    return ok_all
+
+
+# ----------------------------------------------------------------------------- large floors
+def _cluster_cams(n: int, centre, seed: int, prefix: str = "cam"):
+    rng = np.random.default_rng(seed)
+    cams = []
+    for k in range(n):
+        a = 2 * np.pi * k / n + rng.uniform(-0.3, 0.3)
+        pos = np.asarray(centre) + rng.uniform(4.0, 5.0) * np.array([np.cos(a), np.sin(a)])
+        look = np.asarray(centre) + rng.uniform(-0.8, 0.8, 2)
+        cams.append(
+            SiteCamera(
+                f"{prefix}{k:03d}", (pos[0], pos[1], 2.8), (look[0], look[1], 0.0), 0.0, (640, 480), (0.0074,) * 2, 6.0
+            )
+        )
+    return tuple(cams)
+
+
+def _square(size_m: float):
+    return np.array([[0, 0], [size_m, 0], [size_m, size_m], [0, size_m]], float)
+
+
+def _child(site, opt, q) -> None:
+    t, c = time.perf_counter(), time.process_time()
     plan = plan_site(site, opt)
-    dt = time.perf_counter() - t
-    problems = validate_plan(site, plan) if validate else []
-    return plan, dt, problems
+    q.put(
+        (
+            time.perf_counter() - t,
+            time.process_time() - c,
+            resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            plan.moves_total,
+            len(plan.cameras),
+            len(plan.unplanned),
+            plan.stats.get("roi_cells"),
+            plan.stats.get("map_cells"),
+        )
+    )
+
+
+def measure(site, opt=PlanOptions(predict=False)):
+    """(wall s, CPU s, peak MB, moves, planned, unplanned, roi cells, map cells) of plan_site in a child."""
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child, args=(site, opt, q))
+    p.start()
+    out = q.get()
+    p.join()
+    return out
+
+
+def large_floors() -> None:
+    inv = Inventory(8, 2, 1, 1)
+    cams5 = _cluster_cams(5, (50.0, 50.0), 0)
+    cases = [
+        ("5 cams, 100 x 100 m floor", Site(_square(100.0), np.zeros((0, 2, 2)), cams5, inv)),
+        ("5 cams (the same), 1 km x 1 km floor", Site(_square(1000.0), np.zeros((0, 2, 2)), cams5, inv)),
+        ("50 cams in 10 groups, 100 x 100 m floor", ps.large_floor_site(50, size_m=100.0)),
+        ("50 cams in 10 groups, 1 km x 1 km floor", ps.large_floor_site(50, size_m=1000.0)),
+    ]
+    print("Large floors (plan_site without prediction, in a child process; CPU = user + system of that process)")
+    print(
+        f"{'site':42s} | {'wall s':>7s} | {'CPU s':>6s} | {'peak MB':>7s} | {'moves':>5s} | planned | map cells / used"
+    )
+    for label, site in cases:
+        wall, cpu, mb, moves, planned, unpl, roi, cells = measure(site)
+        print(
+            f"{label:42s} | {wall:7.1f} | {cpu:6.1f} | {mb:7.0f} | {moves:5d} | {planned:2d}/{planned + unpl:<2d}   | "
+            f"{cells:,} / {roi:,}"
+        )
+    print()
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer sites (about 30 s)")
+    ap.add_argument("--quick", action="store_true", help="the four overlapping sites and the sample site only")
+    ap.add_argument("--skip-large", action="store_true", help="skip the 200-camera and large-floor timings")
     args = ap.parse_args(argv)
-    cases = [
-        ("sample (Fig. 4 style, 12 cams)", "barely", sample_site(with_floorplan=False)),
-        ("compact room, 6 cams", "overlap", compact_site(6, seed=0)),
-        ("compact room, 10 cams", "overlap", compact_site(10, seed=1)),
-    ]
-    if not args.quick:
-        cases += [("compact room, 8 cams", "overlap", compact_site(8, seed=2))]
-        cases += [(f"office 3x3 rooms, 18 cams, seed {s}", "barely", grid_site(3, 3, seed=s)) for s in range(4)]
-        cases += [("office 4x4 rooms, 32 cams", "barely", grid_site(4, 4, cameras_per_room=2, seed=1))]
-    hdr = (
-        f"{'site':36s} {'kind':7s} | {'naive moves':>11s} {'steps':>5s} | {'ours moves':>10s} {'steps':>5s} "
-        f"{'photo':>5s} | {'ratio':>5s} | {'carry m naive/ours':>18s} | {'t ours s':>8s} | valid"
-    )
-    print(hdr)
-    print("-" * len(hdr))
-    ok_all = True
-    rows = []
-    for label, kind, site in cases:
-        pn, tn, prn = _run(site, NAIVE)
-        po, to, pro = _run(site, OURS)
-        ratio = po.moves_total / max(pn.moves_total, 1)
-        valid = not prn and not pro and not pn.unplanned and not po.unplanned
-        target_ok = ratio <= 0.6 if kind == "overlap" else po.moves_total <= pn.moves_total
-        ok_all &= valid and target_ok
-        rows.append((label, kind, pn.moves_total, len(pn.steps), po.moves_total, len(po.steps), ratio))
-        print(
-            f"{label:36s} {kind:7s} | {pn.moves_total:11d} {len(pn.steps):5d} | {po.moves_total:10d} "
-            f"{len(po.steps):5d} {po.stats['photo_steps']:5d} | {ratio:5.2f} | "
-            f"{pn.carry_m_total:8.1f}/{po.carry_m_total:<9.1f} | {to:8.2f} | "
-            f"{'yes' if valid else 'NO'}{'' if target_ok else ' (target missed)'}"
-        )
-    print()
-    print(
-        "Planning time (ours: PlanOptions(), order 'auto' = the site order and travelling-salesman orders are "
-        "planned and the best kept; 200 cameras: 2 orders)"
-    )
-    big = grid_site(10, 10, cameras_per_room=2, seed=0)
-    for label, site in (
-        ("12 cameras (sample site)", sample_site(with_floorplan=False)),
-        ("200 cameras (10x10 rooms, 60 x 60 m)", big),
-    ):
-        plan, dt, _ = _run(site, OURS, validate=False)
-        pn, dtn, _ = _run(site, NAIVE, validate=False)
-        print(
-            f"  {label:36s}: {dt:6.2f} s (analysis {plan.stats['analyse_s']:.2f} s), naive {dtn:5.2f} s; "
-            f"moves {plan.moves_total} vs naive {pn.moves_total} ({plan.moves_total / pn.moves_total:.2f}), "
-            f"steps {len(plan.steps)} vs {len(pn.steps)}, unplanned {len(plan.unplanned)}"
-        )
-        if site is big:
-            ok_all &= dt < 10.0
-    print()
-    print(
-        "targets: moves <= 60% of naive on overlapping sites, <= naive on barely-overlapping ones, "
-        f"200 cameras < 10 s: {'met' if ok_all else 'NOT met'}"
-    )
+    print("Sites whose views overlap (moves/steps; targets: ours <= 0.6 x fresh and fewer than greedy)")
+    ok = _print_rows([run_site(label, site) for label, site in overlap_cases(args.quick)], "overlap")
+    print("Sites whose views barely overlap (target: ours no more moves than previous)")
+    ok &= _print_rows([run_site(label, site) for label, site in barely_cases(args.quick)], "barely")
+    if not args.skip_large:
+        big = grid_site(10, 10, cameras_per_room=2, seed=0)
+        print("Planning time, 200 cameras (10 x 10 rooms, 60 x 60 m, 364 walls), interleaved runs, no prediction")
+        for rep in range(2):
+            for name, opt in (
+                ("previous", PlanOptions(strategy="cameras", predict=False)),
+                ("ours", PlanOptions(predict=False)),
+            ):
+                wall, cpu, mb, moves, planned, unpl, _, _ = measure(big, opt)
+                print(
+                    f"  run {rep + 1} {name:9s}: {wall:6.1f} s wall, {cpu:6.1f} s CPU, {mb:5.0f} MB, {moves} moves, {planned}/200 planned"
+                )
+        print()
+        large_floors()
+    print(f"targets on these sites: {'met' if ok else 'NOT met'}")
     return 0
 
 

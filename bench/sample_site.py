@@ -44,7 +44,7 @@ if str(ROOT.parent) not in sys.path:
 from domino_grid.core.io.plan import survey_skeleton  # noqa: E402
 from domino_grid.core.io.survey import parse_survey, write_json  # noqa: E402
 from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
-from domino_grid.core.plan.leapfrog import plan_site  # noqa: E402
+from domino_grid.core.plan.leapfrog import PlanOptions, plan_site  # noqa: E402
 from domino_grid.core.plan.survey_points import plan_with_survey_points  # noqa: E402
 from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth, numpy_photos, survey_with_photos  # noqa: E402
 
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
 
     t_all = time.perf_counter()
     site = demo_site()
-    plan0 = plan_site(site)
+    plan0 = plan_site(site, PlanOptions(extra_photos=False))  # one photo per camera (the truth's model)
     plan6, rec = plan_with_survey_points(site, plan0, 6)
     plan4, _ = plan_with_survey_points(site, plan0, 4)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))

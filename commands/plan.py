@@ -1,4 +1,4 @@
-"""`plan SITE.json --out DIR`: tile layout and leapfrog steps for the planned cameras (CONTRACT.md).
+"""`plan SITE.json --out DIR`: tile layout and leapfrog steps for the planned cameras (docs/file_format.md).
 
 Writes ``DIR/plan.json`` (``domino-plan/1``), ``DIR/survey.json`` (``domino-survey/1`` skeleton,
 planned cameras only, no images), one crew sheet per step in ``DIR/crew_sheets/`` and the
@@ -9,6 +9,7 @@ camera is planned, 1 when any is not (reasons in plan.json and on stderr), 2 for
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -57,10 +58,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="MM",
         help="how well the crew measures a surveyed tile's corner (default 2 mm)",
     )
+    parser.add_argument(
+        "--strategy",
+        choices=("auto", "blocks", "cameras"),
+        default="auto",
+        help="blocks: cover the cameras with shared tile blocks along a cheap tour; cameras: one camera "
+        "after the other; auto (default): plan both, keep the one moving fewer tiles",
+    )
+    parser.add_argument(
+        "--no-extra-photos",
+        action="store_true",
+        help="one photo per camera: no extra photos <camera>.sNN in the further steps where a fixed camera "
+        "sees a complete grid (by default they are planned where they lower the predicted world error)",
+    )
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
     parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
     parser.add_argument(
-        "--resolution", type=float, default=0.05, metavar="M", help="coverage raster cell size in metres (default 0.05)"
+        "--resolution",
+        type=float,
+        default=None,
+        metavar="M",
+        help="coverage raster cell size in metres (default 0.05, coarser when the cameras' footprints are too big "
+        "for that: the command says so)",
     )
     parser.add_argument("--progress", action="store_true", help="report progress on stderr")
 
@@ -80,37 +99,35 @@ def _throttled_progress():
     return _p
 
 
-def _write_predicted_world_error(site, plan, survey_path, predicted_mm: float | None) -> None:
-    """Put the plan's predicted world error (RMS length at the dots, mm, sigma 0.1 px) into survey.json
-    as the top-level ``predicted_world_error_mm``: ``calibrate``'s default tolerance is 1.5x it."""
-    import json
-    import math
+#: Memory the coverage raster may take (the planning itself stays well under 1 GB on 1 km floors).
+COVERAGE_MAX_BYTES = 1.0e9
+DEFAULT_RESOLUTION_M = 0.05
 
-    from ..core.plan.site import write_json_atomic
 
-    with open(survey_path, encoding="utf-8") as fh:
-        data = json.load(fh)
-    if "predicted_world_error_mm" in data or not plan.cameras:
-        return
-    if predicted_mm is None:
-        from ..core.calib.network_solver import NetworkPhoto
-        from ..core.plan.prediction import DEFAULT_SIGMA_PX
-        from ..core.plan.survey_points import predicted_world_std_mm
+def _coverage_resolution(site, requested_m: float | None):
+    """(resolution, extent) of the coverage raster, decided before anything runs: the requested
+    resolution when it fits :data:`COVERAGE_MAX_BYTES` (else InputError saying what would), the
+    default 0.05 m or the finest that fits when none was asked for (said on stderr)."""
+    from ..core.errors import InputError
+    from ..core.plan.coverage import (
+        COVERAGE_BYTES_PER_CELL,
+        coverage_cells,
+        coverage_extent_m,
+        coverage_resolution_for,
+    )
 
-        photos = [
-            NetworkPhoto(
-                name=c.name,
-                initial_camera=site.camera(c.name).to_camera(),
-                grid=c.grid,
-                step=c.step,
-                focal_length_mm=site.camera(c.name).focal_length_mm,
-            )
-            for c in plan.cameras
-        ]
-        predicted_mm = predicted_world_std_mm(photos, plan.placements, plan.target, DEFAULT_SIGMA_PX)
-    if predicted_mm is not None and math.isfinite(predicted_mm):
-        data["predicted_world_error_mm"] = round(float(predicted_mm), 3)
-        write_json_atomic(survey_path, data)
+    extent = coverage_extent_m([(c.name, c.to_camera()) for c in site.cameras], site.floor_m)
+    span = extent[1] - extent[0]
+    res = DEFAULT_RESOLUTION_M if requested_m is None else requested_m
+    need = coverage_cells(extent, res) * COVERAGE_BYTES_PER_CELL
+    if need <= COVERAGE_MAX_BYTES:
+        return res, extent
+    fit = coverage_resolution_for(extent, COVERAGE_MAX_BYTES)
+    what = f"coverage at {res:g} m over {span[0]:.0f} x {span[1]:.0f} m needs about {need / 1e9:.1f} GB"
+    if requested_m is not None:
+        raise InputError(f"{what}: use --resolution {fit:g} (or --no-coverage)", field="--resolution")
+    sys.stderr.write(f"domino plan: {what}; the coverage maps use {fit:g} m (set --resolution to change)\n")
+    return fit, extent
 
 
 def run(args: argparse.Namespace) -> int:
@@ -120,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from ..core.plan.site import load_site
 
     site = load_site(args.site)
-    kw = {"order": args.order}
+    kw = {"order": args.order, "strategy": args.strategy, "extra_photos": not args.no_extra_photos}
     if args.min_quality is not None:
         if not 0.0 < args.min_quality <= 1.0:
             raise InputError("must be in (0, 1], e.g. 0.5", field="--min-quality")
@@ -129,8 +146,11 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 <= args.margin_px < 100:
             raise InputError("must be between 0 and 100 pixels, e.g. 8", field="--margin-px")
         kw["margin_px"] = args.margin_px
-    if not args.resolution > 0:
-        raise InputError("must be a positive cell size in metres, e.g. 0.05", field="--resolution")
+    if args.resolution is not None and not (math.isfinite(args.resolution) and args.resolution > 0):
+        raise InputError(
+            f"must be a positive cell size in metres, e.g. 0.05 (got {args.resolution})", field="--resolution"
+        )
+    coverage_plan = None if args.no_coverage else _coverage_resolution(site, args.resolution)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("exists and is not a folder; give a folder for the outputs", path=args.out)
     progress = _throttled_progress() if args.progress else None
@@ -152,25 +172,34 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     coverage = None
-    if not args.no_coverage:
+    if coverage_plan is not None:
         from ..core.plan.coverage import coverage_for_site
 
-        coverage = coverage_for_site(site, resolution_m=args.resolution)
+        res, extent = coverage_plan
+        coverage = coverage_for_site(site, resolution_m=res, extent_m=extent, max_cells=2**62)
     written = write_plan_outputs(
         site, plan, args.out, crew_sheets=not args.no_crew_sheets, coverage=coverage, coverage_maps=not args.no_coverage
     )
-    _write_predicted_world_error(site, plan, written["survey"], rec.world_std_mm[-1] if args.survey_tiles else None)
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
+    n_extra = len(plan.extra_photos)
+    pred = plan.predicted_world_error_mm
     sys.stdout.write(
         f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
-        f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
+        f"{plan.carry_m_total:.1f} m carried"
+        + (f", {n_extra} extra photos of fixed cameras" if n_extra else "")
+        + (f", predicted world error {pred:.1f} mm RMS" if pred is not None else "")
+        + f"; wrote {written['plan']}, {written['survey']}"
         + (f", {n_sheets} crew sheets" if n_sheets else "")
         + (", coverage maps" if "coverage_density" in written else "")
         + "\n"
     )
     for w in plan.warnings:
         sys.stderr.write(f"domino plan: warning: {w}\n")
+    if plan.predicted_world_error_mm is None and plan.stats.get("prediction_error"):
+        sys.stderr.write(
+            f"domino plan: warning: no predicted world error in survey.json: {plan.stats['prediction_error']}\n"
+        )
     for name, reason in plan.unplanned:
         sys.stderr.write(f"domino plan: {name} not planned: {reason}\n")
     return 0 if not plan.unplanned else 1

@@ -1,14 +1,17 @@
 """Writing plans: plan.json (``domino-plan/1``), the survey skeleton (``domino-survey/1``), crew sheets.
 
-plan.json follows CONTRACT.md and adds (extensions): ``carry_m_total`` (metres tiles are carried
-from the placement they were lifted from), ``warnings`` (sentences), ``lattice`` (``origin_m`` of
-dot (0, 0), ``yaw_deg``, pitches), per-step ``lifted`` (placements taken up for the step),
-``cameras`` (a summary per planned photo: step, rows, cols, dots, image spread) and ``stats``.
+plan.json follows docs/file_format.md and adds (extensions): ``carry_m_total`` (metres tiles are
+carried from the placement they were lifted from), ``warnings`` (sentences), ``lattice``
+(``origin_m`` of dot (0, 0), ``yaw_deg``, pitches), per-step ``lifted`` (placements taken up for the
+step) and ``photos`` (``{"photo", "camera"}`` of every photo taken in the step: a camera's main
+photo has the camera's name, an extra photo ``<camera>.sNN``), ``cameras`` (a summary per planned
+photo: camera, step, rows, cols, dots, image spread), ``predicted_world_error_mm`` and ``stats``.
 
-The survey skeleton lists the planned cameras (sensor fields from the site, ``step``, ``grid``,
+The survey skeleton lists the planned photos (sensor fields from the site, ``step``, ``grid``,
 ``position_hint_m``, and the planned aim ``look_at_m`` / ``roll_deg`` that ``predict`` uses; no
-``image`` yet) and every placement (``kind``, ``corner_m``, ``yaw_deg``,
-``steps``, ``adjoins``, ``surveyed`` false, ``sigma_m`` 0.0012, ``sigma_yaw_deg`` 0.05).
+``image`` yet; a camera with extra photos gets ``camera_id`` and ``fixed_pose: true`` on each of its
+photos), every placement (``kind``, ``corner_m``, ``yaw_deg``, ``steps``, ``adjoins``, ``surveyed``
+false, ``sigma_m`` 0.0012, ``sigma_yaw_deg`` 0.05) and the top-level ``predicted_world_error_mm``.
 :func:`survey_skeleton_from_dict` reads it back (round trip used by the tests).
 
 Crew sheets are drawn by :mod:`core.report.crew_sheets` (:func:`render_crew_sheet`, re-exported here).
@@ -28,6 +31,8 @@ from ..target import DominoTarget, GridSpec, Placement
 __all__ = ["_NEW_BGR", "render_crew_sheet"]
 
 PLAN_FORMAT = "domino-plan/1"
+#: Longest side of a coverage map, pixels.
+MAP_MAX_PX = 4000
 SURVEY_FORMAT = "domino-survey/1"
 
 
@@ -36,7 +41,7 @@ def _r(x, nd=4):
 
 
 def plan_to_dict(plan: Plan) -> dict:
-    """plan.json content (CONTRACT.md ``domino-plan/1`` plus the extensions listed in the module docstring)."""
+    """plan.json content (docs/file_format.md ``domino-plan/1`` plus the extensions listed in the module docstring)."""
     steps = []
     for k, st in enumerate(plan.steps):
         prev = set(plan.steps[k - 1].placements) if k else set()
@@ -47,11 +52,12 @@ def plan_to_dict(plan: Plan) -> dict:
                 "placements": list(st.placements),
                 "moves": [{"placement": p, "from": f} for p, f in st.moves],
                 "cameras": list(st.cameras),
+                "photos": [{"photo": c.name, "camera": c.camera_name} for c in plan.step_photos(k)],
                 "lifted": lifted,
             }
         )
     t = plan.target
-    return {
+    out = {
         "format": PLAN_FORMAT,
         "steps": steps,
         "unplanned": [{"name": n, "reason": r} for n, r in plan.unplanned],
@@ -60,13 +66,14 @@ def plan_to_dict(plan: Plan) -> dict:
         "cameras": [
             {
                 "name": c.name,
+                "camera": c.camera_name,
                 "step": c.step,
                 "rows": c.grid.rows,
                 "cols": c.grid.cols,
                 "n_dots": c.n_dots,
                 "image_spread": round(c.quality, 4),
             }
-            for c in plan.cameras
+            for c in plan.photos
         ],
         "lattice": {
             "origin_m": _r(plan.lattice.origin_m),
@@ -76,14 +83,24 @@ def plan_to_dict(plan: Plan) -> dict:
         "warnings": list(plan.warnings),
         "stats": dict(plan.stats),
     }
+    if plan.predicted_world_error_mm is not None:
+        out["predicted_world_error_mm"] = round(float(plan.predicted_world_error_mm), 3)
+    return out
 
 
 def survey_skeleton(site: Site, plan: Plan) -> dict:
-    """survey.json content (CONTRACT.md ``domino-survey/1``) for the planned cameras, without images."""
+    """survey.json content (docs/file_format.md ``domino-survey/1``) for the planned photos, without images.
+
+    Every planned photo is one entry: a camera's main photo under its name, its extra photos as
+    ``<camera>.sNN``; the photos of a camera with extra photos all carry ``camera_id`` (the camera's
+    name) and ``fixed_pose: true``. The plan's predicted world error is the top-level
+    ``predicted_world_error_mm`` when it was computed.
+    """
     t = site.target
+    fixed = {c.camera_name for c in plan.extra_photos}
     cams = []
-    for c in plan.cameras:
-        sc = site.camera(c.name)
+    for c in plan.photos:
+        sc = site.camera(c.camera_name)
         d = {
             "name": c.name,
             "image_size_px": list(sc.image_size_px),
@@ -102,6 +119,9 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
             "look_at_m": _r(sc.look_at_m, 4),
             "roll_deg": sc.roll_deg,
         }  # the planned aim, for `predict`
+        if c.camera_name in fixed:
+            d["camera_id"] = c.camera_name
+            d["fixed_pose"] = True
         cams.append(d)
     pls = [
         {
@@ -118,7 +138,7 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         }
         for p in plan.placements
     ]
-    return {
+    out = {
         "format": SURVEY_FORMAT,
         "target": {
             "tile_length_m": t.tile_length_m,
@@ -129,6 +149,9 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         "cameras": cams,
         "placements": pls,
     }
+    if plan.predicted_world_error_mm is not None:
+        out["predicted_world_error_mm"] = round(float(plan.predicted_world_error_mm), 3)
+    return out
 
 
 def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, int, GridSpec]], list[Placement]]:
@@ -194,9 +217,12 @@ def write_plan_outputs(
     written["survey"] = write_json_atomic(os.path.join(out_dir, "survey.json"), survey_skeleton(site, plan))
     if coverage_maps and coverage is not None:
         cams = {c.name: c.to_camera() for c in site.cameras}
+        # at most MAP_MAX_PX on the long side: a 1 km floor at 50 px/m would be a 50,000 px image
+        r = coverage.raster
+        ppm = min(50.0, MAP_MAX_PX / max(r.shape[0] * r.resolution_m, r.shape[1] * r.resolution_m, 1e-9))
         for kind in ("density", "overlap"):
             path = os.path.join(out_dir, f"coverage_{kind}.png")
-            _write_png(path, coverage_figure(coverage, kind, walls_m=site.walls_m, cameras=cams))
+            _write_png(path, coverage_figure(coverage, kind, walls_m=site.walls_m, cameras=cams, px_per_m=ppm))
             written[f"coverage_{kind}"] = path
     if crew_sheets:
         folder = os.path.join(out_dir, "crew_sheets")

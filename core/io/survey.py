@@ -295,6 +295,7 @@ class SurveyCamera:
     dot_polarity: str | None = None
     look_at_m: tuple[float, float, float] | None = None
     roll_deg: float = 0.0
+    fixed_pose: bool = False
 
     def planned_camera(self):
         """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
@@ -413,6 +414,7 @@ def _read_camera(f: _Fields, base_dir: Path, check_files: bool, require_photos: 
         dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
         look_at_m=f.vector("look_at_m", 3),
         roll_deg=f.number("roll_deg", default=0.0),
+        fixed_pose=f.boolean("fixed_pose"),
     )
 
 
@@ -554,6 +556,8 @@ def survey_to_dict(survey: Survey) -> dict:
                 d[key] = list(val) if isinstance(val, tuple) else val
         if c.fit_principal_point:
             d["fit_principal_point"] = True
+        if c.fixed_pose:
+            d["fixed_pose"] = True
         if c.roll_deg:
             d["roll_deg"] = c.roll_deg
         if c.grid is not None:

@@ -66,7 +66,7 @@ OUTSIDE_RGB = (255, 255, 255)
 # ----------------------------------------------------------------------------- raster
 @dataclass(frozen=True, eq=False)
 class FloorRaster:
-    """A north-up raster over the floor's bounding box.
+    """A north-up raster over the floor's bounding box (or the part of it the cameras see).
 
     Cell (r, c) has centre ``(x0 + (c + 0.5) res, y1 - (r + 0.5) res)``.
 
@@ -84,17 +84,27 @@ class FloorRaster:
     inside: np.ndarray
 
     @classmethod
-    def for_floor(cls, floor_m: np.ndarray, resolution_m: float = 0.05, max_cells: int = 2_000_000) -> FloorRaster:
-        """A raster over the floor's bounding box; the resolution is coarsened to stay under ``max_cells``."""
+    def for_floor(
+        cls, floor_m: np.ndarray, resolution_m: float = 0.05, max_cells: int = 2_000_000, extent_m=None
+    ) -> FloorRaster:
+        """A raster over the floor's bounding box (or over ``extent_m`` = (lo (2,), hi (2,)) inside it);
+        the resolution is coarsened to stay under ``max_cells``."""
         floor = np.asarray(floor_m, dtype=float).reshape(-1, 2)
         lo, hi = floor.min(axis=0), floor.max(axis=0)
+        if extent_m is not None:
+            lo = np.maximum(lo, np.asarray(extent_m[0], float))
+            hi = np.maximum(np.minimum(hi, np.asarray(extent_m[1], float)), lo + 1e-6)
         res = float(resolution_m)
         span = hi - lo
         if span[0] * span[1] / res**2 > max_cells:
             res = float(np.sqrt(span[0] * span[1] / max_cells))
         cols, rows = int(np.ceil(span[0] / res)), int(np.ceil(span[1] / res))
         r = cls(float(lo[0]), float(lo[1] + rows * res), res, (rows, cols), np.zeros((rows, cols), bool))
-        inside = points_in_polygon(r.centres_m().reshape(-1, 2), floor).reshape(rows, cols)
+        inside = np.zeros((rows, cols), bool)
+        step = max(1, (1 << 20) // max(cols, 1))  # rows at a time: a few MB of temporaries on any floor
+        for r0 in range(0, rows, step):
+            rr = np.arange(r0, min(r0 + step, rows))
+            inside[rr[0] : rr[-1] + 1] = points_in_polygon(r.centres_m(rr).reshape(-1, 2), floor).reshape(len(rr), cols)
         inside.setflags(write=False)
         object.__setattr__(r, "inside", inside)
         return r
@@ -380,21 +390,36 @@ class CoverageResult:
     band: np.ndarray
     blind_spots: tuple[BlindSpot, ...]
     warnings: tuple[CoverageWarning, ...]
+    floor_area_m2: float | None = None
+
+    @property
+    def raster_floor_area_m2(self) -> float:
+        return float(self.raster.inside.sum()) * self.raster.cell_area_m2
 
     def band_area_m2(self) -> dict[str, float]:
-        """Floor area (m^2) whose best density falls in each band, plus "not seen"."""
+        """Floor area (m^2) whose best density falls in each band, plus "not seen" (the floor outside
+        the raster included when the raster covers only what the cameras see)."""
         a = self.raster.cell_area_m2
         out = {name: float(np.sum((self.band == k) & self.raster.inside)) * a for k, name in enumerate(BAND_NAMES)}
         out["not seen"] = float(np.sum((self.band < 0) & self.raster.inside)) * a
+        if self.floor_area_m2 is not None:
+            out["not seen"] += max(self.floor_area_m2 - self.raster_floor_area_m2, 0.0)
         return out
 
     def summary(self) -> dict:
         """JSON-ready summary (areas, blind spots, warnings)."""
-        floor_area = float(self.raster.inside.sum()) * self.raster.cell_area_m2
+        floor_area = self.raster_floor_area_m2 if self.floor_area_m2 is None else self.floor_area_m2
         seen = float(np.sum((self.overlap_count > 0) & self.raster.inside)) * self.raster.cell_area_m2
+        r = self.raster
         return {
             "definition": self.definition,
             "resolution_m": self.raster.resolution_m,
+            "raster_extent_m": [
+                round(r.x0_m, 3),
+                round(r.y1_m - r.shape[0] * r.resolution_m, 3),
+                round(r.x0_m + r.shape[1] * r.resolution_m, 3),
+                round(r.y1_m, 3),
+            ],
             "floor_area_m2": round(floor_area, 3),
             "seen_area_m2": round(seen, 3),
             "band_area_m2": {k: round(v, 3) for k, v in self.band_area_m2().items()},
@@ -577,6 +602,7 @@ def compute_coverage(
     min_blind_spot_m2: float = 0.05,
     nadir_warn_deg: float = 30.0,
     progress: ProgressFn | None = None,
+    extent_m=None,
 ) -> CoverageResult:
     """Coverage of a set of cameras on a floor polygon with walls.
 
@@ -593,6 +619,9 @@ def compute_coverage(
         min_blind_spot_m2: smaller unseen regions are not listed.
         nadir_warn_deg: near-nadir warning threshold.
         progress: optional progress callback.
+        extent_m: (lo (2,), hi (2,)) world box the raster covers (default the floor's bounding box;
+            :func:`coverage_extent_m` gives the part the cameras see). Floor outside it counts as
+            not seen; blind spots are listed inside it.
 
     Returns:
         :class:`CoverageResult`.
@@ -601,7 +630,7 @@ def compute_coverage(
 
     items = list(cameras.items()) if isinstance(cameras, Mapping) else list(cameras)
     walls = np.zeros((0, 2, 2)) if walls_m is None else np.asarray(walls_m, dtype=float).reshape(-1, 2, 2)
-    raster = FloorRaster.for_floor(floor_m, resolution_m, max_cells)
+    raster = FloorRaster.for_floor(floor_m, resolution_m, max_cells, extent_m)
     overlap = np.zeros(raster.shape, np.int32)
     best = np.full(raster.shape, np.nan)
     covs, warns = [], []
@@ -645,6 +674,8 @@ def compute_coverage(
                 )
             )
     spots.sort(key=lambda b: -b.area_m2)
+    from .layout import polygon_area_m2
+
     return CoverageResult(
         raster=raster,
         definition=definition,
@@ -654,15 +685,60 @@ def compute_coverage(
         band=band,
         blind_spots=tuple(spots),
         warnings=tuple(warns),
+        floor_area_m2=abs(polygon_area_m2(floor_m)) if extent_m is not None else None,
     )
+
+
+#: Bytes a coverage raster cell costs (overlap count, best density, band, floor mask, the figures'
+#: pixels and the per-camera windows' temporaries; measured on the sample site and 1 km floors).
+COVERAGE_BYTES_PER_CELL = 40
+
+
+def coverage_extent_m(cameras, floor_m: np.ndarray, margin_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (2,), hi (2,)): the world box around every camera's footprint on the floor (image border
+    back-projected, :func:`image_border_on_floor_m`), inside the floor's bounding box: the only floor
+    a coverage raster needs to cover."""
+    floor = np.asarray(floor_m, dtype=float).reshape(-1, 2)
+    flo, fhi = floor.min(axis=0), floor.max(axis=0)
+    diag = float(np.linalg.norm(fhi - flo))
+    items = list(cameras.values()) if isinstance(cameras, Mapping) else [c for _, c in cameras]
+    if not items:
+        return flo, fhi
+    pts = []
+    for cam in items:
+        c = cam.position_m
+        far = diag + float(np.linalg.norm(c[:2] - np.clip(c[:2], flo, fhi))) + 1.0
+        pts.append(image_border_on_floor_m(cam, max_range_m=far))
+        pts.append(c[None, :2])
+    p = np.vstack(pts)
+    lo = np.maximum(p.min(axis=0) - margin_m, flo)
+    hi = np.minimum(p.max(axis=0) + margin_m, fhi)
+    return lo, np.maximum(hi, lo)
+
+
+def coverage_cells(extent_m, resolution_m: float) -> int:
+    """Raster cells a coverage over ``extent_m`` at ``resolution_m`` has."""
+    span = np.asarray(extent_m[1], float) - np.asarray(extent_m[0], float)
+    return int(np.ceil(span[0] / resolution_m)) * int(np.ceil(span[1] / resolution_m))
+
+
+def coverage_resolution_for(extent_m, max_bytes: float) -> float:
+    """The finest resolution (m, rounded up to 1-2-5 steps) whose raster over ``extent_m`` fits ``max_bytes``."""
+    span = np.asarray(extent_m[1], float) - np.asarray(extent_m[0], float)
+    res = float(np.sqrt(max(span[0] * span[1], 1e-12) * COVERAGE_BYTES_PER_CELL / max_bytes))
+    for step in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
+        if step >= res and coverage_cells(extent_m, step) * COVERAGE_BYTES_PER_CELL <= max_bytes:
+            return step
+    return float(np.ceil(res))
 
 
 def coverage_for_site(site, **kw) -> CoverageResult:
-    """:func:`compute_coverage` for every camera of a :class:`core.plan.site.Site`."""
+    """:func:`compute_coverage` for every camera of a :class:`core.plan.site.Site`, on the part of the
+    floor the cameras see (:func:`coverage_extent_m`) unless ``extent_m`` is given."""
     kw.setdefault("dot_size_m", site.target.dot_size_m)
-    return compute_coverage(
-        [(c.name, c.to_camera()) for c in site.cameras], site.floor_m, site.walls_m, site.wall_height_m, **kw
-    )
+    cams = [(c.name, c.to_camera()) for c in site.cameras]
+    kw.setdefault("extent_m", coverage_extent_m(cams, site.floor_m))
+    return compute_coverage(cams, site.floor_m, site.walls_m, site.wall_height_m, **kw)
 
 
 # ----------------------------------------------------------------------------- rendering

@@ -1,7 +1,7 @@
 """Tile lattice geometry for domino layouts (Olsen & Hoover 2001, Sec. 1 and 3).
 
 The dots of adjoining tiles form one lattice: pitch ``L/2`` (0.510 m) along the tiles' length and
-``W/2`` (0.382 m) along their width (CONTRACT.md). Tiles adjoin "side by side and end to end" and,
+``W/2`` (0.382 m) along their width (docs/file_format.md). Tiles adjoin "side by side and end to end" and,
 thanks to the midpoint marks of Sec. 3 ("three potential alignments (either side or the
 midpoint)"), may be offset from each other by whole pitches. So every tile lies on a **cell
 grid**: cell (i, j) is the rectangle of one pitch by one pitch centred on lattice dot (i, j).
@@ -355,14 +355,31 @@ class LatticeMap:
                 return any(self.edge_open(k, ia + x, ja + y) for k, x, y in edges)
         return False
 
-    def cell_centres_m(self) -> np.ndarray:
-        """(ni, nj, 2) world XY of every cell's centre (= its lattice dot)."""
+    def cell_centres_m(
+        self, a_lo: int = 0, a_hi: int | None = None, b_lo: int = 0, b_hi: int | None = None
+    ) -> np.ndarray:
+        """(na, nb, 2) world XY of the cells' centres (= their lattice dots) over the local box
+        a_lo <= a < a_hi, b_lo <= b < b_hi (default: the whole map)."""
         ni, nj = self.shape
-        ii, jj = np.meshgrid(np.arange(self.i0, self.i0 + ni), np.arange(self.j0, self.j0 + nj), indexing="ij")
-        return self.lattice.dot_world_m(ii, jj).reshape(ni, nj, 2)
+        a_hi = ni if a_hi is None else a_hi
+        b_hi = nj if b_hi is None else b_hi
+        ii, jj = np.meshgrid(
+            np.arange(self.i0 + a_lo, self.i0 + a_hi), np.arange(self.j0 + b_lo, self.j0 + b_hi), indexing="ij"
+        )
+        return self.lattice.dot_world_m(ii, jj).reshape(ii.shape[0], ii.shape[1], 2)
 
 
-def build_lattice_map(floor_m: np.ndarray, walls_m: np.ndarray, lattice: Lattice) -> LatticeMap:
+def lattice_map_extent(floor_m: np.ndarray, lattice: Lattice) -> tuple[int, int, int, int]:
+    """(i0, j0, ni, nj): the cells of :func:`build_lattice_map`'s arrays (the floor's bounding box)."""
+    floor_uv = lattice.to_lattice(floor_m)
+    lo = np.floor(floor_uv.min(axis=0) + 0.5 - EPS_CELLS).astype(int)
+    hi = np.ceil(floor_uv.max(axis=0) - 0.5 + EPS_CELLS).astype(int)
+    return int(lo[0]), int(lo[1]), int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
+
+
+def build_lattice_map(
+    floor_m: np.ndarray, walls_m: np.ndarray, lattice: Lattice, roi: np.ndarray | None = None
+) -> LatticeMap:
     """Usable cells, edges and tile anchors of a floor polygon with wall segments.
 
     A cell is usable when its (slightly shrunk) rectangle lies inside the floor polygon (its four
@@ -374,33 +391,49 @@ def build_lattice_map(floor_m: np.ndarray, walls_m: np.ndarray, lattice: Lattice
         floor_m: (N, 2) floor polygon, world metres.
         walls_m: (K, 2, 2) wall segments, world metres (K may be 0).
         lattice: the dot lattice.
+        roi: optional (ni, nj) bool over the map's cells (:func:`lattice_map_extent`): only these
+            cells may be usable (the others are left out, and nothing is computed for them), so a
+            huge floor costs what the region of interest does.
     """
+    i0, j0, ni, nj = lattice_map_extent(floor_m, lattice)
     floor_uv = lattice.to_lattice(floor_m)
     walls = np.asarray(walls_m, dtype=float).reshape(-1, 2, 2)
     walls_uv = lattice.to_lattice(walls.reshape(-1, 2)).reshape(-1, 2, 2)
-    lo = np.floor(floor_uv.min(axis=0) + 0.5 - EPS_CELLS).astype(int)
-    hi = np.ceil(floor_uv.max(axis=0) - 0.5 + EPS_CELLS).astype(int)
-    ni, nj = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
-    ii, jj = np.meshgrid(np.arange(lo[0], lo[0] + ni), np.arange(lo[1], lo[1] + nj), indexing="ij")
-    u, v = ii.ravel().astype(float), jj.ravel().astype(float)
-    e = EPS_CELLS
-    boxes = np.column_stack([u - 0.5 + e, v - 0.5 + e, u + 0.5 - e, v + 0.5 - e])
-    corners = np.concatenate([boxes[:, [0, 1]], boxes[:, [2, 1]], boxes[:, [2, 3]], boxes[:, [0, 3]]])
-    inside = points_in_polygon(corners, floor_uv).reshape(4, -1).all(axis=0)
-    floor_edges = np.stack([floor_uv, np.roll(floor_uv, -1, axis=0)], axis=1)
-    ok = inside & ~segments_hit_boxes(floor_edges, boxes)
-    if len(walls_uv):
-        ok &= ~segments_hit_boxes(walls_uv, boxes)
-    cell_ok = ok.reshape(ni, nj)
-    # unit edges as thin boxes (shrunk at the ends so walls merely touching a lattice corner pass)
-    box_u = np.column_stack([u + 0.5 - e, v - 0.5 + e, u + 0.5 + e, v + 0.5 - e])
-    box_v = np.column_stack([u - 0.5 + e, v + 0.5 - e, u + 0.5 - e, v + 0.5 + e])
-    if len(walls_uv):
-        open_u = ~segments_hit_boxes(walls_uv, box_u).reshape(ni, nj)
-        open_v = ~segments_hit_boxes(walls_uv, box_v).reshape(ni, nj)
+    if roi is None:
+        sel = np.arange(ni * nj)
     else:
-        open_u = np.ones((ni, nj), dtype=bool)
-        open_v = np.ones((ni, nj), dtype=bool)
+        if roi.shape != (ni, nj):
+            raise ValueError(f"roi must be a ({ni}, {nj}) mask over the map's cells")
+        sel = np.flatnonzero(roi.ravel())
+    ia, ja = sel // nj, sel % nj
+    u, v = (ia + i0).astype(float), (ja + j0).astype(float)
+    e = EPS_CELLS
+    cell_ok = np.zeros(ni * nj, bool)
+    open_u = np.zeros(ni * nj, bool)
+    open_v = np.zeros(ni * nj, bool)
+    floor_edges = np.stack([floor_uv, np.roll(floor_uv, -1, axis=0)], axis=1)
+    for c0 in range(0, len(sel), 1 << 18):  # chunks keep the temporaries small on big floors
+        c1 = min(c0 + (1 << 18), len(sel))
+        uu, vv = u[c0:c1], v[c0:c1]
+        boxes = np.column_stack([uu - 0.5 + e, vv - 0.5 + e, uu + 0.5 - e, vv + 0.5 - e])
+        corners = np.concatenate([boxes[:, [0, 1]], boxes[:, [2, 1]], boxes[:, [2, 3]], boxes[:, [0, 3]]])
+        inside = points_in_polygon(corners, floor_uv).reshape(4, -1).all(axis=0)
+        ok = inside & ~segments_hit_boxes(floor_edges, boxes)
+        if len(walls_uv):
+            ok &= ~segments_hit_boxes(walls_uv, boxes)
+        cell_ok[sel[c0:c1]] = ok
+        # unit edges as thin boxes (shrunk at the ends so walls merely touching a lattice corner pass)
+        if len(walls_uv):
+            box_u = np.column_stack([uu + 0.5 - e, vv - 0.5 + e, uu + 0.5 + e, vv + 0.5 - e])
+            box_v = np.column_stack([uu - 0.5 + e, vv + 0.5 - e, uu + 0.5 - e, vv + 0.5 + e])
+            open_u[sel[c0:c1]] = ~segments_hit_boxes(walls_uv, box_u)
+            open_v[sel[c0:c1]] = ~segments_hit_boxes(walls_uv, box_v)
+        else:
+            open_u[sel[c0:c1]] = True
+            open_v[sel[c0:c1]] = True
+    cell_ok = cell_ok.reshape(ni, nj)
+    open_u = open_u.reshape(ni, nj)
+    open_v = open_v.reshape(ni, nj)
     # edges to a neighbour outside the map are closed; edges between unusable cells do not matter
     open_u[-1, :] = False
     open_v[:, -1] = False
@@ -422,8 +455,8 @@ def build_lattice_map(floor_m: np.ndarray, walls_m: np.ndarray, lattice: Lattice
         tile_ok[shape] = t
     return LatticeMap(
         lattice=lattice,
-        i0=int(lo[0]),
-        j0=int(lo[1]),
+        i0=i0,
+        j0=j0,
         cell_ok=cell_ok,
         open_u=open_u,
         open_v=open_v,

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..calib.network_solver import NetworkPhoto, NetworkProblem, predict_network
+from ..calib.network_solver import NetworkProblem, predict_network
 from ..errors import PlanningError
 from ..target import DominoTarget, Placement
 from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
@@ -191,17 +191,13 @@ def plan_with_survey_points(
     sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
     progress=None,
 ):
-    """(plan with the recommended placements marked ``surveyed``, :class:`SurveyRecommendation`)."""
-    photos = [
-        NetworkPhoto(
-            name=c.name,
-            initial_camera=site.camera(c.name).to_camera(),
-            grid=c.grid,
-            step=c.step,
-            focal_length_mm=site.camera(c.name).focal_length_mm,
-        )
-        for c in plan.cameras
-    ]
+    """(plan with the recommended placements marked ``surveyed``, :class:`SurveyRecommendation`).
+
+    Every planned photo counts, the fixed cameras' extra photos included (same ``camera_id``); the
+    plan's ``predicted_world_error_mm`` becomes the error with all the recommended tiles surveyed."""
+    from .leapfrog.extras import network_photos
+
+    photos = network_photos(site, plan.photos, {c.camera_name for c in plan.extra_photos})
     rec = recommend_survey_points(
         photos,
         plan.placements,
@@ -213,4 +209,9 @@ def plan_with_survey_points(
         progress=progress,
     )
     marked = mark_surveyed(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
-    return dataclasses.replace(plan, placements=marked), rec
+    err = (
+        rec.world_std_mm[-1]
+        if rec.world_std_mm and np.isfinite(rec.world_std_mm[-1])
+        else plan.predicted_world_error_mm
+    )
+    return dataclasses.replace(plan, placements=marked, predicted_world_error_mm=err), rec

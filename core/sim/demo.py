@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..io.plan import survey_skeleton
 from ..io.survey import parse_survey
-from ..plan.leapfrog import plan_site
+from ..plan.leapfrog import PlanOptions, plan_site
 from ..plan.site import Site, load_site
 from ..plan.survey_points import plan_with_survey_points
 from .sample_site import write_sample_site
@@ -60,7 +60,9 @@ def plan_demo(
 ) -> DemoPlan:
     """Plan the site (with ``survey_tiles`` tiles to survey and ``check_tiles`` more held out of the
     solve as check tiles), then make the truth of how the crew really laid it and mounted the cameras."""
-    plan = plan_site(site)
+    # one photo per camera: the truth below draws one mounted camera per photo, so the fixed
+    # cameras' extra photos (same pose, one camera_id) are not planned here
+    plan = plan_site(site, PlanOptions(extra_photos=False))
     predicted = None
     if survey_tiles:
         plan, rec = plan_with_survey_points(site, plan, survey_tiles)

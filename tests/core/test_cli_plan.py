@@ -32,7 +32,8 @@ def test_plan_writes_plan_survey_sheets_and_maps(sample_dir, tmp_path, capsys):
     survey = json.loads((out / "survey.json").read_text())
     assert plan["format"] == "domino-plan/1" and survey["format"] == "domino-survey/1"
     assert plan["unplanned"] == [] and plan["moves_total"] == sum(len(s["moves"]) for s in plan["steps"])
-    assert len(survey["cameras"]) == 12
+    photos_main = [c for c in survey["cameras"] if c.get("camera_id", c["name"]) == c["name"]]
+    assert len(photos_main) == 12
     for c in survey["cameras"]:
         assert {"name", "step", "grid", "position_hint_m", "image_size_px", "pixel_size_mm", "focal_length_mm"} <= set(
             c
@@ -65,7 +66,8 @@ def test_plan_exits_1_and_explains_an_unplannable_camera(sample_dir, tmp_path, c
     plan = json.loads((out / "plan.json").read_text())
     assert [u["name"] for u in plan["unplanned"]] == ["skycam"] and "floor" in plan["unplanned"][0]["reason"]
     survey = json.loads((out / "survey.json").read_text())
-    assert "skycam" not in {c["name"] for c in survey["cameras"]} and len(survey["cameras"]) == 12
+    assert "skycam" not in {c.get("camera_id", c["name"]) for c in survey["cameras"]}
+    assert len({c.get("camera_id", c["name"]) for c in survey["cameras"]}) == 12
     assert "skycam not planned" in capsys.readouterr().err
 
 

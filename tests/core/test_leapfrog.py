@@ -20,8 +20,9 @@ from domino_grid.core.plan.leapfrog import (
 from domino_grid.core.plan.site import Inventory, Site, SiteCamera
 from domino_grid.core.sim.sample_site import compact_site, sample_site
 from domino_grid.core.sim.synthetic import oblique_camera_looking_at
+from domino_grid.core.target import GridSpec
 
-NAIVE = PlanOptions(order="site", reuse=False, merge=False, lookahead=0)
+NAIVE = PlanOptions(strategy="cameras", order="site", reuse=False, merge=False, lookahead=0, predict=False)
 
 
 def cam(name, pos, look, f_mm=6.0):
@@ -156,7 +157,8 @@ def test_survey_skeleton_round_trips(sample):
     assert d["format"] == "domino-survey/1" and "image" not in d["cameras"][0]
     target, cams, placements = survey_skeleton_from_dict(d)
     assert target == site.target
-    by_name = {c.name: c for c in plan.cameras}
+    by_name = {c.name: c for c in plan.photos}
+    assert sorted(by_name) == sorted(name for name, _, _ in cams)
     for name, step, grid in cams:
         g = by_name[name].grid
         assert step == by_name[name].step and (grid.rows, grid.cols) == (g.rows, g.cols)
@@ -201,11 +203,12 @@ def test_long_corridor_is_crossed_by_leapfrog_transit_steps():
     transit = [s for s in plan.steps if not s.cameras]
     assert len(transit) >= 2
     # every leap keeps the tile laid last in the previous step (the paper's rule) and lays the others
-    # ahead of it: the chain only moves forward, towards camera b
+    # ahead of it: the chain only moves forward, from the first camera photographed to the other
     for k in range(1, len(plan.steps)):
         prev = plan.steps[k - 1]
         assert prev.moves[-1][0] in plan.steps[k].placements
-    xs = [max(plan.placement(p).corner_m[0] for p in s.placements) for s in plan.steps]
+    sign = 1.0 if plan.steps[0].cameras == ("a",) else -1.0
+    xs = [max(sign * plan.placement(p).corner_m[0] for p in s.placements) for s in plan.steps]
     assert all(b >= a for a, b in zip(xs, xs[1:])) and xs[-1] > xs[0] + 15.0
 
 
@@ -292,3 +295,141 @@ def test_crew_sheets_zoom_on_big_sites_and_mark_new_tiles():
     assert img.ndim == 3 and orange.sum() > 200 * len(plan.steps[k].moves)
     whole = render_crew_sheet(site, plan, k, min_px_per_m=0.0)  # no zoom: tiles drawn smaller
     assert np.all(whole == np.array(_NEW_BGR, np.uint8), axis=2).sum() < orange.sum()
+
+
+# ----------------------------------------------------------------------------- shared blocks (issue 15)
+@pytest.fixture(scope="module")
+def room():
+    from domino_grid.core.sim.planning_sites import room_site
+
+    site = room_site(0)
+    return site, plan_site(site)
+
+
+def test_overlapping_cameras_share_blocks_and_move_fewer_tiles_than_fresh_grids_and_the_greedy_cover(room):
+    site, plan = room
+    assert plan.unplanned == () and validate_plan(site, plan) == []
+    n = len(site.cameras)
+    # several cameras photograph one floor state; the plan lays far fewer tiles than 4 per camera
+    assert max(len(s.cameras) for s in plan.steps) >= 3
+    assert plan.moves_total <= 0.6 * 4 * n
+    greedy = plan_site(site, PlanOptions(strategy="greedy", predict=False))
+    assert validate_plan(site, greedy) == [] and greedy.unplanned == ()
+    assert plan.moves_total <= greedy.moves_total
+    cams = plan_site(site, PlanOptions(strategy="cameras", predict=False))
+    assert plan.moves_total < cams.moves_total
+
+
+def test_every_step_lists_every_camera_it_shows_a_complete_grid(room):
+    """Main and extra photos together: a step's cameras are all the (fixed) cameras that see a valid
+    grid in it, and each appears there with a grid the validator accepts."""
+    site, plan = room
+    by_step = {}
+    for c in plan.photos:
+        by_step.setdefault(c.step, set()).add(c.camera_name)
+        if c.is_extra:
+            assert c.name == f"{c.camera}.s{c.step:02d}" and c.camera != c.name
+    for k, st in enumerate(plan.steps):
+        assert set(st.cameras) == by_step.get(k, set())
+    assert plan.extra_photos  # on this site the fixed cameras see the neighbours' blocks
+    assert plan.stats["predicted_with_mm"] < plan.stats["predicted_without_mm"]
+    no_extra = plan_site(site, PlanOptions(extra_photos=False))
+    assert no_extra.extra_photos == () and no_extra.moves_total == plan.moves_total
+    assert no_extra.predicted_world_error_mm is not None
+
+
+def test_the_survey_names_extra_photos_with_camera_id_and_fixed_pose(room):
+    from domino_grid.core.io.survey import parse_survey
+
+    site, plan = room
+    d = json.loads(json.dumps(survey_skeleton(site, plan)))
+    assert d["predicted_world_error_mm"] == pytest.approx(plan.predicted_world_error_mm, abs=1e-3)
+    extra = {c.camera_name for c in plan.extra_photos}
+    for c in d["cameras"]:
+        cam = c["name"].split(".s")[0]
+        if cam in extra:
+            assert c["camera_id"] == cam and c["fixed_pose"] is True
+        else:
+            assert "camera_id" not in c and "fixed_pose" not in c
+    survey = parse_survey(d, check_files=False, require_photos=False)
+    fixed = {c.name: c.fixed_pose for c in survey.cameras}
+    assert sum(fixed.values()) == len(plan.extra_photos) + len(extra)
+    pd = plan_to_dict(plan)
+    for s in pd["steps"]:
+        assert sorted({p["camera"] for p in s["photos"]}) == sorted(s["cameras"])
+
+
+def test_calibrate_accepts_the_extra_photos(room):
+    """Until the solver models one pose per fixed camera, the extra photos are photos sharing the
+    camera's intrinsics: the joint solve takes them (every photo solved)."""
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.pipeline import calibrate_survey
+    from domino_grid.core.sim.synthetic import add_pixel_noise
+
+    site, plan = room
+    d = json.loads(json.dumps(survey_skeleton(site, plan)))
+    rng = np.random.default_rng(3)
+    for c in d["cameras"]:
+        cam = site.camera(c.get("camera_id", c["name"])).to_camera()
+        g = GridSpec(**c["grid"])
+        c["points_px"] = add_pixel_noise(cam.project(g.points_world_m()), 0.05, rng).tolist()
+    run = calibrate_survey(parse_survey(d))
+    s = run.result["summary"]
+    assert s["cameras_ok"] == len(d["cameras"]) and s["cameras_failed"] == 0
+
+
+def test_no_tile_is_lifted_and_relaid_at_the_same_pose(sample):
+    site, plan = sample
+    for k in range(1, len(plan.steps)):
+        lifted = set(plan.steps[k - 1].placements) - set(plan.steps[k].placements)
+        laid = {plan.placement(p).corner_m + (plan.placement(p).kind,) for p, _ in plan.steps[k].moves}
+        assert not {plan.placement(p).corner_m + (plan.placement(p).kind,) for p in lifted} & laid
+    # the validator catches one: lay a copy of a tile that step k lifts, at its pose
+    k = next(k for k in range(1, len(plan.steps)) if set(plan.steps[k - 1].placements) - set(plan.steps[k].placements))
+    q = sorted(set(plan.steps[k - 1].placements) - set(plan.steps[k].placements))[0]
+    copy_ = dataclasses.replace(plan.placement(q), id="t999", steps=(k,), adjoins=())
+    st = plan.steps[k]
+    bad_step = dataclasses.replace(st, placements=st.placements + ("t999",), moves=st.moves + (("t999", q),))
+    bad = dataclasses.replace(
+        plan,
+        placements=plan.placements + (copy_,),
+        steps=plan.steps[:k] + (bad_step,) + plan.steps[k + 1 :],
+        moves_total=plan.moves_total + 1,
+    )
+    assert any("same pose" in m for m in validate_plan(site, bad))
+
+
+# ----------------------------------------------------------------------------- large floors (issue 14, item 8)
+def _cluster(offset=(0.0, 0.0)):
+    ox, oy = offset
+    return tuple(
+        cam(f"c{k}", (ox + x, oy + y, 2.8), (ox + lx, oy + ly, 0.0))
+        for k, (x, y, lx, ly) in enumerate(
+            [(20.0, 20.0, 23.0, 22.0), (28.0, 20.0, 25.0, 22.5), (24.0, 27.0, 24.0, 23.5), (34.0, 24.0, 31.0, 24.0)]
+        )
+    )
+
+
+def test_a_huge_floor_is_planned_on_what_the_cameras_see_like_a_small_one():
+    small = Site(
+        np.array([[0, 0], [60, 0], [60, 60], [0, 60]], float), np.zeros((0, 2, 2)), _cluster(), Inventory(8, 2, 1, 1)
+    )
+    huge = dataclasses.replace(small, floor_m=np.array([[0, 0], [1000, 0], [1000, 1000], [0, 1000]], float))
+    opt = PlanOptions(predict=False)
+    p_small, p_huge = plan_site(small, opt), plan_site(huge, opt)
+    assert p_small.unplanned == () and p_huge.unplanned == ()
+    assert validate_plan(huge, p_huge) == []
+    # the huge floor's map holds 5 M cells; the planner only uses the cameras' windows
+    assert p_huge.stats["map_cells"] > 4_000_000 and p_huge.stats["roi_cells"] < 0.01 * p_huge.stats["map_cells"]
+    assert p_huge.stats["graph_nodes"] < 3 * p_huge.stats["roi_cells"]
+    assert p_huge.moves_total == p_small.moves_total and len(p_huge.steps) == len(p_small.steps)
+
+
+def test_cameras_far_apart_on_a_huge_floor_are_chained_along_a_corridor():
+    cams = _cluster() + tuple(dataclasses.replace(c, name=c.name + "b") for c in _cluster((150.0, 90.0))[:2])
+    site = Site(
+        np.array([[0, 0], [1000, 0], [1000, 1000], [0, 1000]], float), np.zeros((0, 2, 2)), cams, Inventory(8, 2, 1, 1)
+    )
+    plan = plan_site(site, PlanOptions(predict=False, strategy="blocks"))
+    assert plan.unplanned == () and validate_plan(site, plan) == []
+    assert plan.stats["roi_cells"] < 0.02 * plan.stats["map_cells"]

@@ -124,12 +124,12 @@ def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near
     from domino_grid.core.io.plan import survey_skeleton
     from domino_grid.core.io.survey import parse_survey
     from domino_grid.core.pipeline import calibrate_survey
-    from domino_grid.core.plan.leapfrog import plan_site
+    from domino_grid.core.plan.leapfrog import PlanOptions, plan_site
     from domino_grid.core.plan.survey_points import plan_with_survey_points
     from domino_grid.core.sim.demo import demo_scores, demo_site, demo_truth
 
     site = demo_site()
-    plan, _ = plan_with_survey_points(site, plan_site(site), 6)
+    plan, _ = plan_with_survey_points(site, plan_site(site, PlanOptions(extra_photos=False)), 6)
     skeleton = survey_skeleton(site, plan)
     s0 = parse_survey(skeleton, check_files=False, require_photos=False)
     truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.cameras}, 5)

@@ -15,7 +15,7 @@ Model (all on the cell grid of :mod:`core.plan.layout`):
   part of it may image within ``stray_margin_px`` of the image and is not fully hidden by walls)
   or neither. A photo is valid when the dotted tiles on the floor put dots on a rows x cols
   rectangle of full dots (>= 3 x 3) and on no other seen dot: the photo then shows *exactly* its
-  grid (CONTRACT.md). Dots neither full nor seen are free: dotted tiles may lie there.
+  grid (docs/file_format.md). Dots neither full nor seen are free: dotted tiles may lie there.
 - **Grid candidates** (:func:`grid_candidates`): every rectangle of full dots with a covering by
   full dotted tiles whose overhang dots (odd sizes, or a shifted tiling) are not seen, scored by
   the image area its corners span (Tsai's accuracy grows with the spread of the points).

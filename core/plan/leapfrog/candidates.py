@@ -64,18 +64,17 @@ def grid_candidates(
     At most ``max_tiles`` tiles. Quality: the image area of the quadrilateral of the four corner
     dots divided by the image area.
     """
-    full, seen = view.full, view.seen
-    if not full.any():
+    if not view.full_w.any():
         return []
-    ii, jj = np.nonzero(full)
+    ii, jj = np.nonzero(view.full_w)
+    ii, jj = ii + view.a0, jj + view.b0
     lo_a, hi_a = max(ii.min() - 1, 0), min(ii.max() + 3, lmap.shape[0])
     lo_b, hi_b = max(jj.min() - 1, 0), min(jj.max() + 3, lmap.shape[1])
-    F = full[lo_a:hi_a, lo_b:hi_b]
-    S = seen[lo_a:hi_a, lo_b:hi_b]
+    F, S, uv = view.box(lo_a, hi_a, lo_b, hi_b)
     T = lmap.tile_ok["full"][lo_a:hi_a, lo_b:hi_b]
     na, nb = F.shape
     PF, PS = _prefix(F), _prefix(S)
-    uv = view.uv_px[lo_a:hi_a, lo_b:hi_b].astype(float)
+    uv = uv.astype(float)
     W, H = view.camera.image_size_wh
     out: list[tuple[float, int, int, int, int, int, int, int, int]] = []
     max_w = int(min(na, 2 * max_tiles))
@@ -166,7 +165,7 @@ def grid_candidates(
 
 def _grid_quality(view: CameraView, grid) -> float:
     a0, b0, w, h = grid
-    q = view.uv_px[[a0, a0 + w - 1, a0 + w - 1, a0], [b0, b0, b0 + h - 1, b0 + h - 1]].astype(float)
+    q = view.uv_at(np.array([a0, a0 + w - 1, a0 + w - 1, a0]), np.array([b0, b0, b0 + h - 1, b0 + h - 1])).astype(float)
     area = 0.5 * abs(float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])))
     W, H = view.camera.image_size_wh
     return area / (W * H)

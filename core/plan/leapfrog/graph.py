@@ -9,6 +9,10 @@ from scipy.sparse import csgraph
 from ..layout import SHAPE_NAMES, SHAPES, LatticeMap, _adjacency_offsets
 from .options import _BIG
 
+#: Largest dense node lookup (entries: 3 shapes x cells of the map's box).
+_DENSE_INDEX_MAX = 100_000_000
+_SHAPE_INDEX = {s: k for k, s in enumerate(SHAPE_NAMES)}
+
 
 # ----------------------------------------------------------------------------- tile graph
 def _shifted(arr: np.ndarray, di: int, dj: int) -> np.ndarray:
@@ -25,27 +29,39 @@ def _shifted(arr: np.ndarray, di: int, dj: int) -> np.ndarray:
 class TileGraph:
     """Every tile anchor that fits the floor, and which anchors adjoin (touch along an open edge).
 
-    Node id ``s * ni * nj + a * nj + b`` for shape index ``s`` (:data:`core.plan.layout.SHAPE_NAMES`)
-    anchored at local cell (a, b). ``csr`` is the (N, N) adjacency (symmetric, unweighted). Shapes
-    not in ``shapes_available`` (no such tile in the inventory) get no nodes.
+    Nodes are the anchors that fit (compact ids 0..N-1, ordered by shape index ``s``
+    (:data:`core.plan.layout.SHAPE_NAMES`), then local cell (a, b) row-major); ``nid(shape, a, b)``
+    gives a node's id (-1 when that tile does not fit). ``csr`` is the (N, N) adjacency (symmetric,
+    unweighted). Shapes not in ``shapes_available`` (no such tile in the inventory) get no nodes.
+    Memory and time grow with the usable cells (a floor's region of interest), not its bounding box.
     """
 
     def __init__(self, lmap: LatticeMap, shapes_available: tuple[str, ...] = SHAPE_NAMES):
         self.lmap = lmap
         ni, nj = lmap.shape
-        tile_ok = {
+        self._tile_ok = {
             s: (lmap.tile_ok[s] if s in shapes_available else np.zeros_like(lmap.tile_ok[s])) for s in SHAPE_NAMES
         }
         self.ni, self.nj = ni, nj
         self.n_per = ni * nj
-        self.N = 3 * self.n_per
-        self.valid = np.concatenate([tile_ok[s].ravel() for s in SHAPE_NAMES])
-        A, B = np.meshgrid(np.arange(ni), np.arange(nj), indexing="ij")
+        lin = [np.flatnonzero(self._tile_ok[s].ravel()) + k * self.n_per for k, s in enumerate(SHAPE_NAMES)]
+        self._lin = np.concatenate(lin).astype(np.int64)  # global linear id of every node, sorted
+        self.N = len(self._lin)
+        # dense lookup (4 bytes a cell and shape: 61 MB for a 1 km x 1 km floor), else binary search
+        self._index = None
+        if 3 * self.n_per <= _DENSE_INDEX_MAX:
+            self._index = np.full(3 * self.n_per, -1, np.int32)
+            self._index[self._lin] = np.arange(self.N, dtype=np.int32)
+        self.valid = np.ones(self.N, bool)
         src_l, dst_l = [], []
         for sa, shape_a in enumerate(SHAPE_NAMES):
-            okA = tile_ok[shape_a]
+            okA = self._tile_ok[shape_a]
+            if not okA.any():
+                continue
             for sb, shape_b in enumerate(SHAPE_NAMES):
-                okB = tile_ok[shape_b]
+                okB = self._tile_ok[shape_b]
+                if not okB.any():
+                    continue
                 for di, dj, edges in _adjacency_offsets(shape_a, shape_b):
                     anyopen = np.zeros((ni, nj), bool)
                     for kind, x, y in edges:
@@ -53,28 +69,49 @@ class TileGraph:
                     m = okA & _shifted(okB, di, dj) & anyopen
                     if not m.any():
                         continue
-                    a, b = A[m], B[m]
-                    src_l.append(sa * self.n_per + a * nj + b)
-                    dst_l.append(sb * self.n_per + (a + di) * nj + (b + dj))
-        src = np.concatenate(src_l) if src_l else np.zeros(0, int)
-        dst = np.concatenate(dst_l) if dst_l else np.zeros(0, int)
+                    a, b = np.nonzero(m)
+                    src_l.append(self._compact(sa * self.n_per + a * nj + b))
+                    dst_l.append(self._compact(sb * self.n_per + (a + di) * nj + (b + dj)))
+        src = np.concatenate(src_l) if src_l else np.zeros(0, np.int64)
+        dst = np.concatenate(dst_l) if dst_l else np.zeros(0, np.int64)
         self.csr = sp.csr_matrix((np.ones(len(src)), (src, dst)), shape=(self.N, self.N))
         self.csr.sum_duplicates()
         self.csr.sort_indices()
         self._indices = self.csr.indices
         self._indptr = self.csr.indptr
         # per-node geometry
-        s_idx = np.repeat(np.arange(3), self.n_per)
+        s_idx = (self._lin // self.n_per).astype(np.int64)
+        rest = self._lin - s_idx * self.n_per
         self.node_shape = s_idx
-        self.node_a = np.tile(A.ravel(), 3)
-        self.node_b = np.tile(B.ravel(), 3)
+        self.node_a = rest // nj
+        self.node_b = rest % nj
         self.node_w = np.array([SHAPES[s][0] for s in SHAPE_NAMES])[s_idx]
         self.node_h = np.array([SHAPES[s][1] for s in SHAPE_NAMES])[s_idx]
-        # undirected components over valid nodes
+        # undirected components over the nodes
         self.n_comp, self.comp = csgraph.connected_components(self.csr, directed=False)
 
+    def _compact(self, lin: np.ndarray) -> np.ndarray:
+        """Compact ids of global linear ids (-1 where no node)."""
+        lin = np.asarray(lin, dtype=np.int64)
+        if self._index is not None:
+            return self._index[lin].astype(np.int64)
+        k = np.searchsorted(self._lin, lin)
+        k = np.minimum(k, max(self.N - 1, 0))
+        ok = (self.N > 0) & (self._lin[k] == lin) if self.N else np.zeros(lin.shape, bool)
+        return np.where(ok, k, -1)
+
+    def tile_ok(self, shape: str) -> np.ndarray:
+        """(ni, nj) bool: a tile of ``shape`` anchored at the cell is a node."""
+        return self._tile_ok[shape]
+
     def nid(self, shape: str, a: int, b: int) -> int:
-        return SHAPE_NAMES.index(shape) * self.n_per + a * self.nj + b
+        """Node id of the ``shape`` tile anchored at local cell (a, b), or -1 when it does not fit."""
+        if not (0 <= a < self.ni and 0 <= b < self.nj):
+            return -1
+        lin = _SHAPE_INDEX[shape] * self.n_per + a * self.nj + b
+        if self._index is not None:
+            return int(self._index[lin])
+        return int(self._compact(lin))
 
     def node_tile(self, n: int) -> tuple[str, int, int]:
         return SHAPE_NAMES[int(self.node_shape[n])], int(self.node_a[n]), int(self.node_b[n])
@@ -91,34 +128,63 @@ class TileGraph:
         k = np.searchsorted(nb, m)
         return bool(k < len(nb) and nb[k] == m)
 
+    def _box_ids(self, shape_idx: int, aa: np.ndarray, bb: np.ndarray) -> np.ndarray:
+        if not len(aa) or not len(bb):
+            return np.zeros(0, np.int64)
+        ids = self._compact((shape_idx * self.n_per + aa[:, None] * self.nj + bb[None, :]).ravel())
+        return ids[ids >= 0]
+
     def overlapping(self, shape: str, a: int, b: int) -> np.ndarray:
-        """Valid node ids (any shape) sharing a cell with the tile (itself included)."""
+        """Node ids (any shape) sharing a cell with the tile (itself included)."""
         w, h = SHAPES[shape]
         out = []
         for s2, sh2 in enumerate(SHAPE_NAMES):
             w2, h2 = SHAPES[sh2]
             aa = np.arange(max(0, a - w2 + 1), min(self.ni, a + w))
             bb = np.arange(max(0, b - h2 + 1), min(self.nj, b + h))
-            if len(aa) and len(bb):
-                ids = (s2 * self.n_per + aa[:, None] * self.nj + bb[None, :]).ravel()
-                out.append(ids[self.valid[ids]])
-        return np.concatenate(out) if out else np.zeros(0, int)
+            out.append(self._box_ids(s2, aa, bb))
+        return np.concatenate(out) if out else np.zeros(0, np.int64)
 
     def any_cell(self, mask: np.ndarray) -> np.ndarray:
         """(N,) bool: the node's tile covers at least one cell where ``mask`` (ni, nj) is True."""
-        out = []
-        for sh in SHAPE_NAMES:
-            w, h = SHAPES[sh]
-            m = np.zeros_like(mask)
-            for x in range(w):
-                for y in range(h):
-                    m |= _shifted(mask, x, y)
-            out.append(m.ravel())
-        return np.concatenate(out)
+        return self.any_cell_box(mask, 0, 0)
+
+    def any_cell_box(self, mask_w: np.ndarray, a0: int, b0: int) -> np.ndarray:
+        """(N,) bool: the node's tile covers a cell where ``mask_w`` (a window of the map whose first
+        cell is (a0, b0)) is True."""
+        out = np.zeros(self.N, bool)
+        if not mask_w.any():
+            return out
+        wa, wb = mask_w.shape
+        pad = np.zeros((wa + 2, wb + 2), bool)  # one cell of margin before the window
+        pad[1:-1, 1:-1] = mask_w
+        sel = np.flatnonzero(
+            (self.node_a >= a0 - 1) & (self.node_a < a0 + wa) & (self.node_b >= b0 - 1) & (self.node_b < b0 + wb)
+        )
+        if not len(sel):
+            return out
+        la = self.node_a[sel] - a0 + 1
+        lb = self.node_b[sel] - b0 + 1
+        w, h = self.node_w[sel], self.node_h[sel]
+        hit = np.zeros(len(sel), bool)
+        for x in range(2):
+            for y in range(2):
+                inside = (x < w) & (y < h) & (la + x < wa + 2) & (lb + y < wb + 2)
+                ia = np.minimum(la + x, wa + 1)
+                ib = np.minimum(lb + y, wb + 1)
+                hit |= inside & pad[ia, ib]
+        out[sel] = hit
+        return out
+
+    def any_cell_of(self, view) -> np.ndarray:
+        """(N,) bool: the node's tile covers a cell the camera view sees (:class:`CameraView`)."""
+        return self.any_cell_box(view.seen_w, view.a0, view.b0)
 
     def cluster_connected(self, tiles) -> bool:
         """True when the full tiles (local anchors) form one adjoining group."""
         ids = [self.nid("full", a, b) for a, b in tiles]
+        if any(i < 0 for i in ids):
+            return False
         if len(ids) <= 1:
             return True
         todo, done = [ids[0]], {ids[0]}
@@ -134,10 +200,12 @@ class TileGraph:
 
     def window_ids(self, lo, hi) -> np.ndarray:
         """Node ids of every shape anchored in the local cell box lo <= (a, b) < hi."""
-        aa = np.arange(max(int(lo[0]), 0), min(int(hi[0]), self.ni))
-        bb = np.arange(max(int(lo[1]), 0), min(int(hi[1]), self.nj))
-        base = (aa[:, None] * self.nj + bb[None, :]).ravel()
-        return np.concatenate([s * self.n_per + base for s in range(3)])
+        a0, a1 = max(int(lo[0]), 0), min(int(hi[0]), self.ni)
+        b0, b1 = max(int(lo[1]), 0), min(int(hi[1]), self.nj)
+        if a0 <= 0 and b0 <= 0 and a1 >= self.ni and b1 >= self.nj:
+            return np.arange(self.N)
+        sel = (self.node_a >= a0) & (self.node_a < a1) & (self.node_b >= b0) & (self.node_b < b1)
+        return np.flatnonzero(sel)
 
     def dijkstra_window(self, node_cost: np.ndarray, sources, lo, hi):
         """:meth:`dijkstra` restricted to the nodes anchored in a cell box (faster on big sites).

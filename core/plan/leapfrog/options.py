@@ -38,6 +38,22 @@ class PlanOptions:
             (saves no moves in practice and makes the crew walk back for them: off by default).
         half_cost: Dijkstra cost of laying a half tile (full tiles cost 1).
         band_cost: extra cost of a full tile laid where the photographed camera sees it.
+        strategy: "auto" (plan with shared blocks and camera by camera, keep the better),
+            "blocks" (a set cover of the cameras by shared tile blocks along a cheap tour,
+            :mod:`core.plan.leapfrog.cover`), "cameras" (one camera after the other along the
+            orders of ``order``: the planner before shared blocks) or "greedy" (the simple
+            baseline of issue 15: 2 x 2-tile blocks by greedy set cover on a shortest tour).
+        share_quality_ratio: a grid that another camera of the step sees on the same tiles may
+            span down to this fraction of the camera's best grid (shared tiles tie the cameras
+            directly, which the network's accuracy gains more from than from a wider grid).
+        beam_width: partial block sequences kept per depth by the block search.
+        extra_photos: in every further step where a (fixed) camera sees a complete grid, plan an
+            extra photo ``<camera>.sNN`` when they lower the predicted world error.
+        predict: compute the plan's predicted world error (joint network covariance; needed to
+            decide on extra photos).
+        roi_min_cells: floors whose bounding box holds more lattice cells than this (about
+            90 x 90 m) are planned on their region of interest only: the cameras' footprints and
+            corridors joining them (:mod:`core.plan.leapfrog.roi`).
     """
 
     margin_px: float = 8.0
@@ -58,6 +74,12 @@ class PlanOptions:
     keep_extras: bool = False
     half_cost: float = 1.6
     band_cost: float = 0.25
+    strategy: str = "auto"
+    share_quality_ratio: float = 0.1
+    beam_width: int = 32
+    extra_photos: bool = True
+    predict: bool = True
+    roi_min_cells: int = 40_000
 
     def __post_init__(self) -> None:
         if self.order not in ("auto", "tsp", "site"):
@@ -66,3 +88,7 @@ class PlanOptions:
             raise ValueError("grids need at least 2 rows and 2 columns")
         if not 0.0 < self.min_quality_ratio <= 1.0:
             raise ValueError("min_quality_ratio must be in (0, 1]")
+        if self.strategy not in ("auto", "blocks", "cameras", "greedy"):
+            raise ValueError("strategy must be 'auto', 'blocks', 'cameras' or 'greedy'")
+        if not 0.0 < self.share_quality_ratio <= 1.0:
+            raise ValueError("share_quality_ratio must be in (0, 1]")

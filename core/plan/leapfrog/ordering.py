@@ -10,35 +10,40 @@ from ..layout import LatticeMap
 
 
 # ----------------------------------------------------------------------------- ordering
-def _cell_graph(lmap: LatticeMap) -> sp.csr_matrix:
+def _walking_distances(lmap: LatticeMap, anchors: list[tuple[int, int]]) -> np.ndarray:
+    """(n, n) walking distances in metres between cells through open cell edges (inf: no way).
+
+    The graph holds the usable cells only (u edges one length pitch long, v edges one width pitch),
+    so its size is the floor's usable area, not its bounding box."""
     ni, nj = lmap.shape
+    ok = lmap.cell_ok.copy()
+    for a, b in anchors:
+        ok[a, b] = True
+    lin = np.flatnonzero(ok.ravel())
+    index = np.full(ni * nj, -1, np.int64) if ni * nj <= 50_000_000 else None
+    if index is not None:
+        index[lin] = np.arange(len(lin))
+
+    def compact(x):
+        return index[x] if index is not None else np.searchsorted(lin, x)
+
+    pl, pw = lmap.lattice.target.pitch_length_m, lmap.lattice.target.pitch_width_m
     idx = np.arange(ni * nj).reshape(ni, nj)
-    ok = lmap.cell_ok
-    src, dst = [], []
+    src, dst, wt = [], [], []
     m = lmap.open_u[:-1, :] & ok[:-1, :] & ok[1:, :]
     src.append(idx[:-1, :][m])
     dst.append(idx[1:, :][m])
+    wt.append(np.full(int(m.sum()), pl))
     m = lmap.open_v[:, :-1] & ok[:, :-1] & ok[:, 1:]
     src.append(idx[:, :-1][m])
     dst.append(idx[:, 1:][m])
-    s, d = np.concatenate(src), np.concatenate(dst)
-    G = sp.csr_matrix((np.ones(len(s)), (s, d)), shape=(ni * nj, ni * nj))
-    return G + G.T
-
-
-def _walking_distances(lmap: LatticeMap, anchors: list[tuple[int, int]]) -> np.ndarray:
-    """(n, n) walking distances in metres between cells through open cell edges (inf: no way)."""
-    ni, nj = lmap.shape
-    G = _cell_graph(lmap).tocsr()
-    pl, pw = lmap.lattice.target.pitch_length_m, lmap.lattice.target.pitch_width_m
-    # weight edges by their metric length: u edges pl, v edges pw
-    G = G.tocoo()
-    du = np.abs(G.row // nj - G.col // nj)
-    w = np.where(du == 1, pl, pw)
-    Gw = sp.csr_matrix((w, (G.row, G.col)), shape=G.shape)
-    src = [a * nj + b for a, b in anchors]
-    d = csgraph.dijkstra(Gw, directed=False, indices=np.array(src, dtype=np.int32))
-    return d[:, src]
+    wt.append(np.full(int(m.sum()), pw))
+    s, d, w = compact(np.concatenate(src)), compact(np.concatenate(dst)), np.concatenate(wt)
+    n = len(lin)
+    G = sp.csr_matrix((np.concatenate([w, w]), (np.concatenate([s, d]), np.concatenate([d, s]))), shape=(n, n))
+    srcs = compact(np.array([a * nj + b for a, b in anchors], np.int64))
+    dist = csgraph.dijkstra(G, directed=False, indices=srcs.astype(np.int32))
+    return dist[:, srcs]
 
 
 def _tsp_paths(D: np.ndarray, starts: int = 8) -> list[list[int]]:

@@ -9,14 +9,18 @@ import numpy as np
 
 from ...progress import ProgressFn, call
 from ...target import GridSpec
-from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map
+from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map, lattice_map_extent
+from .blocks import Block, block_candidates
 from .candidates import GridCandidate, _grid_quality, grid_candidates
+from .cover import choose_blocks, greedy_cover
+from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
 from .result import Plan, PlannedCamera, PlanStep
-from .transitions import _Planner
-from .visibility import CameraView, analyse_view, joint_view
+from .roi import region_of_interest
+from .transitions import _Planner, _Target
+from .visibility import CameraView, analyse_view, joint_view, union_seen_view
 
 
 # ----------------------------------------------------------------------------- public entry
@@ -33,6 +37,44 @@ def _reason_for(view: CameraView, n_cands: int, dotted: int) -> str:
     return "no 3x3 dot grid fits its view inside the floor (away from walls and doorways, fully in the image)"
 
 
+def _analyse(site, lattice, roi, inv, options, progress):
+    """Lattice map (on ``roi`` when given), tile graph, views and grid candidates of every camera;
+    cameras outside the tile-graph component holding most of them are unplanned. Returns
+    (lmap, graph, views, cands, unplanned, split) where ``split`` says some were cut off."""
+    lmap = build_lattice_map(site.floor_m, site.walls_m, lattice, roi)
+    avail = tuple(s for s in SHAPE_NAMES if sum(n for k, n in inv.items() if KIND_SHAPE[k] == s) > 0)
+    graph = TileGraph(lmap, avail)
+    views, cands, unplanned = {}, {}, []
+    n_cam = len(site.cameras)
+    for k, sc in enumerate(site.cameras):
+        call(progress, k, 2 * n_cam, f"analysing {sc.name}")
+        v = analyse_view(sc.name, sc.to_camera(), lmap, site.walls_m, site.wall_height_m, options)
+        views[sc.name] = v
+        cs = grid_candidates(v, lmap, inv["dotted"], options, graph)
+        if cs:
+            cands[sc.name] = cs
+        else:
+            unplanned.append((sc.name, _reason_for(v, 0, inv["dotted"])))
+    # keep the tile-graph component holding most plannable cameras (others cannot be tied to it)
+    comp_of = {n: int(graph.comp[graph.nid("full", *c[0].tiles[0])]) for n, c in cands.items()}
+    split = False
+    if comp_of:
+        counts = np.bincount(list(comp_of.values()))
+        main = int(np.argmax(counts))
+        for n in list(cands):
+            if comp_of[n] != main:
+                split = True
+                unplanned.append(
+                    (
+                        n,
+                        "no chain of tiles can reach its view from the other cameras' grids (walls "
+                        "or doorways too narrow for the tiles; add half tiles or check the walls)",
+                    )
+                )
+                del cands[n]
+    return lmap, graph, views, cands, unplanned, split
+
+
 def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
@@ -47,37 +89,15 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
     """
     t0 = time.perf_counter()
     lattice = site.lattice
-    lmap = build_lattice_map(site.floor_m, site.walls_m, lattice)
     inv = site.inventory.as_dict()
-    avail = tuple(s for s in SHAPE_NAMES if sum(n for k, n in inv.items() if KIND_SHAPE[k] == s) > 0)
-    graph = TileGraph(lmap, avail)
-    views, cands, unplanned = {}, {}, []
     n_cam = len(site.cameras)
-    for k, sc in enumerate(site.cameras):
-        call(progress, k, 2 * n_cam, f"analysing {sc.name}")
-        v = analyse_view(sc.name, sc.to_camera(), lmap, site.walls_m, site.wall_height_m, options)
-        views[sc.name] = v
-        cs = grid_candidates(v, lmap, inv["dotted"], options, graph)
-        if cs:
-            cands[sc.name] = cs
-        else:
-            unplanned.append((sc.name, _reason_for(v, 0, inv["dotted"])))
+    _, _, ni, nj = lattice_map_extent(site.floor_m, lattice)
+    roi = region_of_interest(site, lattice) if ni * nj > options.roi_min_cells else None
+    lmap, graph, views, cands, unplanned, split = _analyse(site, lattice, roi, inv, options, progress)
+    if roi is not None and split:  # walls cut a corridor: the whole box between the windows, once
+        roi = region_of_interest(site, lattice, hulls=True)
+        lmap, graph, views, cands, unplanned, split = _analyse(site, lattice, roi, inv, options, progress)
     t_analyse = time.perf_counter() - t0
-    # keep the tile-graph component holding most plannable cameras (others cannot be tied to it)
-    comp_of = {n: int(graph.comp[graph.nid("full", *c[0].tiles[0])]) for n, c in cands.items()}
-    if comp_of:
-        counts = np.bincount(list(comp_of.values()))
-        main = int(np.argmax(counts))
-        for n in list(cands):
-            if comp_of[n] != main:
-                unplanned.append(
-                    (
-                        n,
-                        "no chain of tiles can reach its view from the other cameras' grids (walls "
-                        "or doorways too narrow for the tiles; add half tiles or check the walls)",
-                    )
-                )
-                del cands[n]
     names = [c.name for c in site.cameras if c.name in cands]
     orders = []
     if names:
@@ -97,20 +117,28 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
                     orders.append((f"tsp{q}-reversed", [names[k] for k in path[::-1]]))
     best_q = {n: c[0].quality for n, c in cands.items()}
     est = {n: float(min(len(c.tiles) for c in cs)) for n, cs in cands.items()}
+    runs: list[tuple[str, object]] = []
+    if options.strategy in ("auto", "cameras"):
+        runs += [(label, order) for label, order in orders]
+    if options.strategy in ("auto", "blocks", "greedy") and names:
+        runs += _block_runs(lmap, graph, views, inv, options, names, best_q, orders)
     best = None
-    for oi, (label, order) in enumerate(orders):
+    for oi, (label, plan_of) in enumerate(runs):
+        done = n_cam + oi * n_cam // max(len(runs), 1)
+        call(progress, done, 2 * n_cam, f"planning ({label})")
         pl = _Planner(lmap, graph, views, inv, options)
-        failed = []
-        for k, name in enumerate(order):
-            done = n_cam + (oi * len(order) + k) * n_cam // max(len(orders) * len(order), 1)
-            call(progress, done, 2 * n_cam, f"planning {name} ({label} order)")
-            if not _visit(pl, name, cands[name], order[k + 1 :], best_q, est, cands):
-                failed.append(name)
+        if isinstance(plan_of, list):  # a camera order
+            failed = []
+            for k, name in enumerate(plan_of):
+                if not _visit(pl, name, cands[name], plan_of[k + 1 :], best_q, est, cands):
+                    failed.append(name)
+        else:  # a block sequence
+            failed = plan_of(pl, cands, best_q, est)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
         key = (len(failed), plan.moves_total, plan.carry_m_total, len(plan.steps))
         if best is None or key < best[0]:
-            best = (key, plan)
+            best = (key, plan, pl)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(
@@ -118,8 +146,136 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
         )
     else:
         plan = best[1]
-    stats = dict(plan.stats, time_s=round(time.perf_counter() - t0, 3), orders_tried=len(orders))
+    info: dict = {}
+    if best is not None and options.predict:
+        extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
+        plan, info = with_extra_photos(site, plan, extras)
+    stats = dict(
+        plan.stats,
+        time_s=round(time.perf_counter() - t0, 3),
+        orders_tried=len(runs),
+        map_cells=int(ni * nj),
+        roi_cells=int(ni * nj if roi is None else roi.sum()),
+        graph_nodes=int(graph.N),
+        **info,
+    )
     return replace(plan, stats=stats)
+
+
+def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list:
+    """(label, run) pairs for the block strategies: each run lays one block sequence with a planner."""
+    thr_single = {n: options.min_quality_ratio * q for n, q in best_q.items()}
+    if options.strategy == "greedy":
+        blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.0 for n in names}, options)
+        seqs = [("greedy", greedy_cover(blocks, names))]
+        thr_shared = {n: 0.0 for n in names}
+    else:
+        thr_shared = {n: min(options.share_quality_ratio, options.min_quality_ratio) * q for n, q in best_q.items()}
+        blocks = block_candidates(views, lmap, graph, inv["dotted"], thr_shared, options)
+        blocks = _shared_or_single(blocks, thr_single, thr_shared)
+        small = len(names) <= 40
+        found = choose_blocks(
+            blocks,
+            names,
+            beam_width=options.beam_width,
+            lams=(1.0, 2.0, 3.0) if small else (2.0,),
+            n_best=4 if small else 1,
+        )
+        seqs = [(f"blocks{q}" if q else "blocks", seq) for q, seq in enumerate(found)]
+        if small:  # the greedy set cover over the same blocks is one more candidate
+            seqs.append(("blocks-greedy", greedy_cover(blocks, names)))
+    tsp = next((o for label, o in orders if label.startswith("tsp")), names)
+    out = []
+    for label, seq in seqs:
+
+        def run(pl, cands, best_q_, est, seq=seq):
+            return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
+
+        out.append((label, run))
+    return out
+
+
+def _shared_or_single(blocks: list[Block], thr_single: dict, thr_shared: dict) -> list[Block]:
+    """Blocks with the grids they may be used for: a grid below ``thr_single`` only where at least two
+    cameras share the block (each above ``thr_shared``)."""
+    out = []
+    for b in blocks:
+        shared_ok = {c: g for c, g in b.grids.items() if g[4] >= thr_shared.get(c, np.inf)}
+        if len(shared_ok) >= 2:
+            grids = shared_ok
+        else:
+            grids = {c: g for c, g in b.grids.items() if g[4] >= thr_single.get(c, np.inf)}
+        if grids:
+            out.append(replace(b, grids=grids))
+    return out
+
+
+def _photographed(pl: _Planner) -> set:
+    return {c for st in pl.steps for c in st.cameras}
+
+
+def _lay_block(pl: _Planner, block: Block, grids: dict) -> bool:
+    """Lay ``block`` from the present floor so that every camera of ``grids`` is shown its grid."""
+    g = pl.g
+    names = list(grids)
+    view = union_seen_view([pl.views[c] for c in names])
+    target = _Target(tuple(g.nid("full", a, b) for a, b in block.tiles), block.cells, view, dict(grids))
+    res = pl.simulate_target(target)
+    if res is None:
+        return False
+    steps, ids = res
+    if not pl.try_merge(steps):
+        pl.commit(steps, ids)
+    else:
+        pl.n_ids = ids.n
+    return True
+
+
+def _photograph_free(pl: _Planner, names, thr_single: dict, thr_shared: dict) -> None:
+    """Add to the present step every camera not yet photographed that it already shows a valid grid."""
+    if not pl.steps:
+        return
+    cur = pl.steps[-1]
+    done = _photographed(pl)
+    for c in names:
+        if c in done:
+            continue
+        grid = pl.photo_grid(pl.views[c], cur.tiles)
+        if grid is None:
+            continue
+        q = _grid_quality(pl.views[c], grid)
+        if q >= (thr_shared[c] if cur.cameras else thr_single[c]):
+            cur.cameras.append(c)
+            cur.grids[c] = grid + (q,)
+
+
+def _follow_blocks(pl, blocks, seq, order, cands, best_q, est, thr_single, thr_shared) -> list[str]:
+    """Lay the blocks of ``seq`` in turn (cameras they serve that are not photographed yet), then the
+    cameras left one at a time along ``order``; returns the cameras that could not be planned."""
+    failed: list[str] = []
+    for k in seq:
+        b = blocks[k]
+        done = _photographed(pl)
+        todo = {c: gr for c, gr in b.grids.items() if c not in done and c in cands}
+        if not todo:
+            continue
+        if not _lay_block(pl, b, todo):
+            for c in sorted(todo, key=lambda c: -todo[c][4]):
+                if c in _photographed(pl) or c in failed:
+                    continue
+                if todo[c][4] >= thr_single[c] and _lay_block(pl, b, {c: todo[c]}):
+                    continue
+                if not _visit(pl, c, cands[c], [], best_q, est, cands):
+                    failed.append(c)
+        _photograph_free(pl, order, thr_single, thr_shared)
+    left = [c for c in order if c in cands and c not in _photographed(pl) and c not in failed]
+    for k, c in enumerate(left):
+        if c in _photographed(pl):
+            continue
+        if not _visit(pl, c, cands[c], left[k + 1 :], best_q, est, cands):
+            failed.append(c)
+        _photograph_free(pl, order, thr_single, thr_shared)
+    return failed
 
 
 _REASON_NO_CHAIN = (
@@ -156,7 +312,7 @@ def _visit(
         for nxt in upcoming[: opt.lookahead]:
             group.append(pl.views[nxt])
             jv = joint_view(group)
-            if not jv.full.any():
+            if not jv.full_w.any():
                 break
             js = grid_candidates(
                 jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
@@ -225,7 +381,7 @@ def _visit(
     if best is None:
         return False
     _, steps, ids = best
-    if not pl.try_merge(name, steps):
+    if not pl.try_merge(steps):
         pl.commit(steps, ids)
     else:
         pl.n_ids = ids.n
@@ -272,6 +428,37 @@ def _last_laid_stays(pl: _Planner) -> int:
     return n_ok
 
 
+def grid_spec(lattice: Lattice, lmap: LatticeMap, grid) -> GridSpec:
+    """The world :class:`GridSpec` of a grid (a0, b0, cols, rows) in local map indices."""
+    a0, b0, w, h = grid[:4]
+    origin = lattice.dot_world_m(lmap.i0 + a0, lmap.j0 + b0)[0]
+    ax = lattice.axes_m
+    return GridSpec(rows=h, cols=w, origin_m=tuple(origin), row_step_m=tuple(ax[:, 1]), col_step_m=tuple(ax[:, 0]))
+
+
+def _no_relay(pl: _Planner) -> int:
+    """Never lift a tile and lay another of the same kind at the same pose in the same step: such a
+    new tile is the lifted one staying (it keeps its id from there on). Returns the moves saved."""
+    saved = 0
+    for k in range(1, len(pl.steps)):
+        prev, st = pl.steps[k - 1].tiles, pl.steps[k]
+        lifted = {(t.node, t.kind): pid for pid, t in prev.items() if pid not in st.tiles}
+        for pid in list(st.new):
+            t = st.tiles[pid]
+            old = lifted.pop((t.node, t.kind), None)
+            if old is None:
+                continue
+            saved += 1
+            st.new.remove(pid)
+            for later in pl.steps[k:]:
+                if pid in later.tiles:
+                    later.tiles = {
+                        (old if q == pid else q): (prev[old] if q == pid else v) for q, v in later.tiles.items()
+                    }
+                    later.new = [old if q == pid else q for q in later.new]
+    return saved
+
+
 def _to_plan(
     site,
     lattice: Lattice,
@@ -284,6 +471,7 @@ def _to_plan(
     t_analyse: float,
 ) -> Plan:
     target = site.target
+    _no_relay(pl)
     last_kept = _last_laid_stays(pl)
     steps = pl.steps
     # placements: steps they lie in, adjoins at laying time
@@ -343,12 +531,7 @@ def _to_plan(
     for k, st in enumerate(steps):
         for name in st.cameras:
             a0, b0, w, h, q = st.grids[name]
-            i0, j0 = lmap.i0 + a0, lmap.j0 + b0
-            origin = lattice.dot_world_m(i0, j0)[0]
-            ax = lattice.axes_m
-            grid = GridSpec(
-                rows=h, cols=w, origin_m=tuple(origin), row_step_m=tuple(ax[:, 1]), col_step_m=tuple(ax[:, 0])
-            )
+            grid = grid_spec(lattice, lmap, (a0, b0, w, h))
             cams.append(PlannedCamera(name, k, grid, float(q), tuple(site.camera(name).position_m)))
     warnings = []
     from ..coverage import nadir_angle_deg

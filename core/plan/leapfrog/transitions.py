@@ -13,6 +13,9 @@ from .graph import TileGraph, _shortest
 from .options import _BIG, _EPS_COST, PlanOptions
 from .visibility import CameraView
 
+#: A bridge whose rest is longer than this many inventories is followed without a new route search.
+_LONG_BRIDGE_LEAPS = 2
+
 
 # ----------------------------------------------------------------------------- planner internals
 @dataclass
@@ -28,6 +31,24 @@ class _Step:
     new: list  # pids laid for this step, in laying order
     cameras: list  # names
     grids: dict  # name -> (a0, b0, cols, rows, quality)
+
+
+@dataclass(frozen=True, eq=False)
+class _Target:
+    """What a photo step must show: dotted tiles ``cluster`` and, to each camera of ``grids``, its grid.
+
+    Attributes:
+        cluster: full-tile nodes that carry the grids' dots (laid dotted), in laying preference order.
+        cells: cells where dotted tiles are allowed (the grids' dots and the cluster's unseen overhang).
+        view: decides strays and blanks: a dotted tile outside the cluster with a ``view.seen`` cell
+            outside ``cells`` is a stray (for several cameras, the union of what they see).
+        grids: camera -> (a0, b0, cols, rows, quality) it must be shown.
+    """
+
+    cluster: tuple[int, ...]
+    cells: frozenset
+    view: CameraView
+    grids: dict
 
 
 class _Planner:
@@ -60,8 +81,8 @@ class _Planner:
         if not cells:
             return None
         c = np.array(cells)
-        sn = view.seen[c[:, 0], c[:, 1]]
-        fl = view.full[c[:, 0], c[:, 1]]
+        sn = view.seen_at(c[:, 0], c[:, 1])
+        fl = view.full_at(c[:, 0], c[:, 1])
         if np.any(sn & ~fl):
             return None
         c = c[fl]
@@ -78,7 +99,7 @@ class _Planner:
         if tile.kind != "dotted":
             return False
         for a, b in self.g.node_cells(tile.node):
-            if view.seen[a, b] and (a, b) not in allowed:
+            if view.seen_at(a, b) and (a, b) not in allowed:
                 return True
         return False
 
@@ -113,7 +134,7 @@ class _Planner:
     def node_costs(self, view: CameraView, cluster_nodes: set, present: dict, reuse: bool, ban: set = ()) -> np.ndarray:
         g = self.g
         cost = np.where(g.node_shape == 0, 1.0, self.opt.half_cost)
-        seen_any = g.any_cell(view.seen)
+        seen_any = g.any_cell_of(view)
         cost = cost + np.where((g.node_shape == 0) & seen_any, self.opt.band_cost, 0.0)
         cost[~g.valid] = _BIG
         for n in cluster_nodes:
@@ -175,14 +196,30 @@ class _Planner:
         return None
 
     # ---- transitions
+    def shows(self, target: _Target, tiles: dict) -> bool:
+        """True when the floor state shows every camera of the target exactly its grid."""
+        return all(self.photo_grid(self.views[c], tiles) == tuple(gr[:4]) for c, gr in target.grids.items())
+
+    def photo_step(self, target: _Target, tiles: dict, order: list) -> _Step:
+        return _Step(tiles, order, list(target.grids), dict(target.grids))
+
     def simulate(self, name: str, cand: GridCandidate):
         """Steps (list of _Step) taking the floor from the present state to a photo of ``cand``, or None."""
-        view = self.views[name]
+        g = self.g
+        target = _Target(
+            cluster=tuple(g.nid("full", a, b) for a, b in cand.tiles),
+            cells=frozenset((cand.a0 + x, cand.b0 + y) for x in range(cand.cols) for y in range(cand.rows)),
+            view=self.views[name],
+            grids={name: (cand.a0, cand.b0, cand.cols, cand.rows, cand.quality)},
+        )
+        return self.simulate_target(target)
+
+    def simulate_target(self, target: _Target):
+        """Steps (list of _Step) taking the floor from the present state to the photos of ``target``, or None."""
+        view = target.view
         g, opt, inv = self.g, self.opt, self.inv
-        cluster = [g.nid("full", a, b) for a, b in cand.tiles]
+        cluster = list(target.cluster)
         cluster_set = set(cluster)
-        grid_cells = {(cand.a0 + x, cand.b0 + y) for x in range(cand.cols) for y in range(cand.rows)}
-        want = (cand.a0, cand.b0, cand.cols, cand.rows)
         present = dict(self.present)
         out: list[_Step] = []
         n_total = sum(inv.values())
@@ -192,13 +229,15 @@ class _Planner:
             for n in cluster:
                 pid = ids.next()
                 tiles[pid] = _Tile(pid, "dotted", n)
-            st = _Step(tiles, list(tiles), [name], {name: want + (cand.quality,)})
-            if self.photo_grid(view, tiles) != want:
+            st = self.photo_step(target, tiles, list(tiles))
+            if not self.shows(target, tiles):
                 return None
             return [st], ids
         failed_finals = 0
+        ahead: list | None = None  # the rest of a long bridge's route, followed leap after leap
         for _leap in range(400):
-            path = self.route(view, cluster_set, present, opt.reuse)
+            path = ahead if ahead is not None else self.route(view, cluster_set, present, opt.reuse)
+            ahead = None
             if path is None:
                 return None
             if isinstance(path, str):
@@ -213,13 +252,18 @@ class _Planner:
                 keep_nodes = [path[0]]
             else:
                 keep_nodes = [n for n in path if n in by_node and (n not in cluster_set or by_node[n].kind == "dotted")]
+                # dotted tiles already lying where the grid needs them stay (never lift and re-lay a
+                # tile at the same pose)
+                keep_nodes += [
+                    n for n in cluster if n in by_node and by_node[n].kind == "dotted" and n not in keep_nodes
+                ]
             new_nodes = [n for n in path if n not in keep_nodes] + [
                 n for n in cluster if n not in path and n not in keep_nodes
             ]
             kept = [by_node[n] for n in keep_nodes]
             n_need = len(new_nodes) + len(kept)
             if n_need <= n_total:
-                res = self._final(name, view, cand, present, kept, new_nodes, cluster_set, grid_cells, want, ids)
+                res = self._final(target, present, kept, new_nodes, cluster_set, ids)
                 if res is not None:
                     return out + res, ids
                 failed_finals += 1
@@ -257,6 +301,10 @@ class _Planner:
             tiles.update({laid_by_node[n].pid: laid_by_node[n] for n in order})
             out.append(_Step(tiles, [laid_by_node[n].pid for n in order], [], {}))
             present = tiles
+            # a long bridge: the shortest route from the tile just laid is the rest of this one (no
+            # need to search it again for every leap); the last stretch is searched afresh
+            if len(route_new) - len(laid) > _LONG_BRIDGE_LEAPS * n_total:
+                ahead = path[path.index(laid[-1].node) :]
         return None
 
     def _escape(self, view, cluster_set, present, ids):
@@ -290,8 +338,9 @@ class _Planner:
             return other
         return None
 
-    def _final(self, name, view, cand, present, kept, new_nodes, cluster_set, grid_cells, want, ids):
+    def _final(self, target: _Target, present, kept, new_nodes, cluster_set, ids):
         """The last transition: direct (blanks in the view) or via a transit step and a lift."""
+        view, grid_cells = target.view, target.cells
         # ---- option A: one step, tiles the camera sees are blank or half
         strays = [t for t in kept if t.node not in cluster_set and self.is_stray(view, t, grid_cells)]
         kept_a = [t for t in kept if t not in strays]
@@ -299,19 +348,19 @@ class _Planner:
         res = self._build(view, kept_a, new_a, cluster_set, present, grid_cells, strict=True, ids=ids)
         if res is not None:
             tiles, order = res
-            if self.photo_grid(view, tiles) == want:
-                return [_Step(tiles, order, [name], {name: want + (cand.quality,)})]
+            if self.shows(target, tiles):
+                return [self.photo_step(target, tiles, order)]
         # ---- option B: transit step with any kinds, then lift the tiles the camera would see
         res = self._build(view, kept, list(new_nodes), cluster_set, present, grid_cells, strict=False, ids=ids)
         if res is None:
             return None
         tiles, order = res
         photo = {pid: t for pid, t in tiles.items() if t.node in cluster_set or not self.is_stray(view, t, grid_cells)}
-        if self.photo_grid(view, photo) != want:
+        if not self.shows(target, photo):
             return None
         if len(photo) == len(tiles):
-            return [_Step(tiles, order, [name], {name: want + (cand.quality,)})]
-        return [_Step(tiles, order, [], {}), _Step(photo, [], [name], {name: want + (cand.quality,)})]
+            return [self.photo_step(target, tiles, order)]
+        return [_Step(tiles, order, [], {}), self.photo_step(target, photo, [])]
 
     def _build(self, view, kept, new_nodes, cluster_set, present, grid_cells, strict: bool, ids):
         g, inv, opt = self.g, self.inv, self.opt
@@ -333,7 +382,7 @@ class _Planner:
         other = []
         for n in rest:
             if int(g.node_shape[n]) == 0 and any(
-                view.seen[a, b] and (a, b) not in grid_cells for a, b in g.node_cells(n)
+                view.seen_at(a, b) and (a, b) not in grid_cells for a, b in g.node_cells(n)
             ):
                 in_view.append(n)
             else:
@@ -370,7 +419,7 @@ class _Planner:
                 cells = g.node_cells(t.node)
                 if any(c in used_cells for c in cells):
                     continue
-                if t.kind == "dotted" and any(view.seen[a, b] for a, b in cells):
+                if t.kind == "dotted" and any(view.seen_at(a, b) for a, b in cells):
                     continue  # would be a stray dot (or lifted right away)
                 tiles[t.pid] = t
                 used_cells.update(cells)
@@ -383,7 +432,7 @@ class _Planner:
         self.steps.extend(steps)
         self.n_ids = ids.n
 
-    def try_merge(self, name: str, new_steps: list) -> bool:
+    def try_merge(self, new_steps: list) -> bool:
         """Fold a one-step transition into the current step when all its photos stay valid."""
         if not self.opt.merge or len(new_steps) != 1 or len(self.steps) < 1:
             return False
@@ -413,7 +462,7 @@ class _Planner:
             order = [pid for pid in cur.new if pid in st.tiles] + st.new
         cur.tiles = st.tiles
         cur.new = order
-        cur.cameras.append(name)
+        cur.cameras += [c for c in st.cameras if c not in cur.cameras]
         cur.grids.update(st.grids)
         return True
 

@@ -8,6 +8,7 @@ from ...target import TILE_KINDS, Placement
 from ..layout import KIND_SHAPE, build_lattice_map, tile_crosses_wall, tile_inside_floor, tiles_overlap
 from .options import PlanOptions
 from .result import Plan
+from .roi import placements_roi
 from .visibility import classify_dots
 
 
@@ -20,13 +21,15 @@ def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> lis
     after the first keeps a placement of the previous one and every new placement touches a kept
     or earlier-laid one of its step (and its ``adjoins`` touch it); each photo's grid has >= 3 x 3
     dots, every grid dot lies on exactly one dotted placement of its step, every grid dot images
-    fully and no other dot of the step is seen (:func:`classify_dots`).
+    fully and no other dot of the step is seen (:func:`classify_dots`); extra photos
+    (``<camera>.sNN``) obey the same rules and are listed in their step's ``cameras``; no tile is
+    lifted and another of its kind laid at the same pose within one step.
     """
     problems = []
     target = site.target
     lat = plan.lattice
     inv = site.inventory.as_dict()
-    lmap = build_lattice_map(site.floor_m, site.walls_m, lat)
+    lmap = build_lattice_map(site.floor_m, site.walls_m, lat, placements_roi(plan.placements, lat, site.floor_m))
     by_id = {p.id: p for p in plan.placements}
     anchors = {}
     for p in plan.placements:
@@ -72,6 +75,11 @@ def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> lis
         have = [by_id[i] for i in st.placements if i in prev]
         for pid, src in st.moves:
             p = by_id[pid]
+            for q in prev - set(st.placements):
+                o = by_id[q]
+                if o.kind == p.kind and q in anchors and pid in anchors and anchors[q] == anchors[pid]:
+                    problems.append(f"step {k}: {q} is lifted and {pid} laid at the same pose (a pointless move)")
+            p = by_id[pid]
             if (k or have) and not any(touch(p, q) for q in have):
                 problems.append(f"step {k}: {pid} touches no kept or earlier-laid placement")
             for a in p.adjoins:
@@ -82,9 +90,10 @@ def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> lis
             have.append(p)
         # photos
         dots = [(p.id, xy) for p in ps for xy in p.dot_centres_world_m(target)]
+        photos = {c.camera_name: c for c in plan.step_photos(k)}
         for name in st.cameras:
-            pc = next((c for c in plan.cameras if c.name == name), None)
-            if pc is None or pc.step != k:
+            pc = photos.get(name)
+            if pc is None:
                 problems.append(f"camera {name} of step {k} has no planned grid for that step")
                 continue
             if pc.grid.rows < options.min_rows or pc.grid.cols < options.min_cols:
@@ -124,6 +133,16 @@ def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> lis
     planned = [c.name for c in plan.cameras]
     if len(set(planned)) != len(planned):
         problems.append("a camera is planned twice")
+    names = [c.name for c in plan.photos]
+    if len(set(names)) != len(names):
+        problems.append("two planned photos have the same name")
+    for c in plan.photos:
+        if _step_exists(c.step, plan) and c.camera_name not in plan.steps[c.step].cameras:
+            problems.append(f"photo {c.name} is not listed in step {c.step}'s cameras")
     if plan.moves_total != sum(len(s.moves) for s in plan.steps):
         problems.append("moves_total differs from the moves listed")
     return problems
+
+
+def _step_exists(step: int, plan: Plan) -> bool:
+    return 0 <= step < len(plan.steps)
