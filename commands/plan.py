@@ -35,6 +35,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves",
     )
     parser.add_argument(
+        "--share-quality",
+        type=float,
+        default=None,
+        metavar="R",
+        help="a grid that other cameras of the step see on the same tiles may span down to R times the "
+        "camera's best grid (0 < R <= 1, default 0.1): lower, fewer tile moves; higher, wider grids",
+    )
+    parser.add_argument(
         "--margin-px",
         type=float,
         default=None,
@@ -142,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 < args.min_quality <= 1.0:
             raise InputError("must be in (0, 1], e.g. 0.5", field="--min-quality")
         kw["min_quality_ratio"] = args.min_quality
+    if args.share_quality is not None:
+        if not 0.0 < args.share_quality <= 1.0:
+            raise InputError("must be in (0, 1], e.g. 0.1", field="--share-quality")
+        kw["share_quality_ratio"] = args.share_quality
     if args.margin_px is not None:
         if not 0.0 <= args.margin_px < 100:
             raise InputError("must be between 0 and 100 pixels, e.g. 8", field="--margin-px")

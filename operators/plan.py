@@ -381,7 +381,7 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
             by_name = {c.name: c for c in site.cameras}
             cams, missing = [], []
             for c in skeleton["cameras"]:
-                sc = by_name.get(c["name"])
+                sc = by_name.get(c.get("camera_id", c["name"]))  # an extra photo <camera>.sNN: its camera
                 if sc is None:
                     missing.append(c["name"])
                     continue

@@ -200,10 +200,12 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
     plan = lf.plan_site(site)
     sk = _mod(addon, "core.io.plan").survey_skeleton(site, plan)
     for c in sk["cameras"]:
-        sc = site.camera(c["name"])
+        sc = site.camera(c.get("camera_id", c["name"]))  # extra photos <camera>.sNN name their camera
         c.update(look_at_m=list(sc.look_at_m), roll_deg=sc.roll_deg)
     pred = pred_mod.predict_survey(sio.parse_survey(sk, check_files=False, require_photos=False), 0.2)
     for c in pred.cameras:
+        if c.name not in bpy.data.objects:  # an extra photo of a fixed camera: no object of its own
+            continue
         want = np.linalg.norm(c.network_centre_std_m) * 1000.0
         got = bpy.data.objects[c.name].domino.predicted_centre_std_mm
         assert got > 0 and abs(got - want) <= 1e-4 * want, (c.name, got, want)

@@ -154,3 +154,57 @@ def test_site_round_trips_through_json(tmp_path):
     }
     s2 = site_from_dict(d)
     assert s2.walls_m.shape == (0, 2, 2) and s2.wall_height_m == 2.5 and s2.inventory.dotted == 8
+
+
+def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not_to(tmp_path, capsys):
+    from domino_grid.core.sim.planning_sites import room_site
+
+    site = save_site(room_site(0), tmp_path / "room.json")
+    out, out1 = tmp_path / "o", tmp_path / "o1"
+    assert main(["plan", site, "--out", str(out), "--no-crew-sheets", "--no-coverage"]) == 0
+    said = capsys.readouterr().out
+    survey = json.loads((out / "survey.json").read_text())
+    plan = json.loads((out / "plan.json").read_text())
+    assert (
+        survey["predicted_world_error_mm"] > 0
+        and plan["predicted_world_error_mm"] == survey["predicted_world_error_mm"]
+    )
+    assert f"predicted world error {survey['predicted_world_error_mm']:.1f} mm" in said
+    extra = [c for c in survey["cameras"] if c.get("camera_id", c["name"]) != c["name"]]
+    assert extra and "extra photos" in said
+    for c in extra:
+        cam, step = c["name"].rsplit(".s", 1)
+        assert c["camera_id"] == cam and c["fixed_pose"] is True and c["step"] == int(step) and len(step) == 2
+        assert cam in plan["steps"][c["step"]]["cameras"]
+    assert main(["plan", site, "--out", str(out1), "--no-crew-sheets", "--no-coverage", "--no-extra-photos"]) == 0
+    survey1 = json.loads((out1 / "survey.json").read_text())
+    assert [c["name"] for c in survey1["cameras"]] == [c["name"] for c in survey["cameras"] if c not in extra]
+    assert all("camera_id" not in c and "fixed_pose" not in c for c in survey1["cameras"])
+
+
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (["--resolution", "inf"], "--resolution"),
+        (["--resolution", "nan"], "--resolution"),
+        (["--resolution", "-1"], "--resolution"),
+        (["--share-quality", "0"], "--share-quality"),
+        (["--strategy", "magic"], None),
+    ],
+)
+def test_bad_plan_options_are_exit_2_with_one_line(sample_dir, tmp_path, capsys, args, field):
+    assert main(["plan", sample_dir, "--out", str(tmp_path / "o"), *args]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
+    if field:
+        assert err.count("\n") == 1 and f"field '{field}'" in err
+
+
+def test_a_coverage_that_cannot_fit_says_so_before_planning(tmp_path, capsys):
+    from domino_grid.core.sim.planning_sites import large_floor_site
+
+    site = save_site(large_floor_site(50, size_m=1000.0), tmp_path / "km.json")
+    assert main(["plan", site, "--out", str(tmp_path / "o"), "--resolution", "0.05"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs about" in err and "GB: use --resolution 0.2" in err
+    assert not (tmp_path / "o").exists()

@@ -126,17 +126,17 @@ class BlockCosts:
     def next_segment(self, src: np.ndarray, j: int):
         """The bridge (segment in cells) from ``src`` to block ``j``, cut to the tiles the inventory
         leaves next to the block."""
-        tgt = np.array(
-            [np.clip(src[0], self.lo_u[j], self.hi_u[j] - 1), np.clip(src[1], self.lo_v[j], self.hi_v[j] - 1)], float
-        )
-        d = src - tgt
-        L = float(np.abs(d).max())
+        s0, s1 = float(src[0]), float(src[1])
+        t0 = min(max(s0, float(self.lo_u[j])), float(self.hi_u[j] - 1))
+        t1 = min(max(s1, float(self.lo_v[j])), float(self.hi_v[j] - 1))
+        d0, d1 = s0 - t0, s1 - t1
+        L = max(abs(d0), abs(d1))
         if L <= 1.0:
             return None
-        keep = min(L, 2.0 * max(self.max_bridge - self.n[j], 0.0))
+        keep = min(L, 2.0 * max(self.max_bridge - float(self.n[j]), 0.0))
         if keep <= 0:
             return None
-        return (tgt + d * (1.0 / L), tgt + d * (keep / L))
+        return ((t0 + d0 / L, t1 + d1 / L), (t0 + d0 * keep / L, t1 + d1 * keep / L))
 
     def walk_m(self, k: int, idx: np.ndarray) -> np.ndarray:
         return np.linalg.norm(self.centre_m[idx] - self.centre_m[k], axis=1)
@@ -161,6 +161,7 @@ def choose_blocks(
     n_best: int = 3,
     carry_weight: float = 0.02,
     costs: BlockCosts | None = None,
+    near_cameras: int = 40,
 ) -> list[list[int]]:
     """The cheapest block sequences serving every camera of ``names`` that some block serves.
 
@@ -171,6 +172,8 @@ def choose_blocks(
         lams: estimated moves per camera still to serve (one beam search each).
         n_best: sequences returned.
         carry_weight: moves per metre between block centres (a tie-break towards short walks).
+        near_cameras: with more cameras than this, a partial sequence is extended only by the blocks
+            of the ``near_cameras`` cameras still to serve nearest to its last block.
 
     Returns:
         Up to ``n_best`` sequences of block indices, cheapest first by the estimate.
@@ -183,6 +186,14 @@ def choose_blocks(
     qual = np.array([sum(g[4] for g in b.grids.values()) for b in blocks])
     results: dict[tuple[int, ...], float] = {}
     n_all = int(servable.sum())
+    # on big sites only the blocks of the cameras nearest to the last block are candidates
+    near = near_cameras if len(names) > near_cameras else 0
+    if near:
+        Sc = S.tocsc() if hasattr(S, "tocsc") else S
+        cam_blocks = [np.flatnonzero(Sc[:, j]) for j in range(len(names))]
+        cam_centre = np.array(
+            [costs.centre[cb].mean(axis=0) if len(cb) else (np.inf, np.inf) for cb in cam_blocks], float
+        )
     for lam in lams:
         # state: (cost, covered bool array, last block, sequence)
         cov0 = S.sum(axis=1)
@@ -204,8 +215,19 @@ def choose_blocks(
                 if (cov | ~servable).all():
                     results[seq] = min(results.get(seq, np.inf), cost)
                     continue
-                newc = S[:, ~cov & servable].sum(axis=1)
-                idx = np.flatnonzero(newc > 0)
+                todo = ~cov & servable
+                if near:
+                    tj = np.flatnonzero(todo)
+                    dj = np.abs(cam_centre[tj] - costs.centre[last]).max(axis=1)
+                    tj = tj[np.argsort(dj, kind="stable")[:near]]
+                    idx = np.unique(np.concatenate([cam_blocks[j] for j in tj]))
+                    newc_i = S[idx][:, todo].sum(axis=1)
+                    idx = idx[newc_i > 0]
+                    newc = np.zeros(len(blocks), np.int64)
+                    newc[idx] = newc_i[newc_i > 0]
+                else:
+                    newc = S[:, todo].sum(axis=1)
+                    idx = np.flatnonzero(newc > 0)
                 if not len(idx):
                     continue
                 step, src = costs.from_state(last, seg, idx)
@@ -215,19 +237,20 @@ def choose_blocks(
                 order = np.argsort(f, kind="stable")[:beam_width]
                 for o in order:
                     k = int(idx[o])
-                    nseg = costs.next_segment(src[o], k) if step[o] > costs.n[k] else None
-                    nxt.append((float(f[o]), cost + float(step[o]), cov | S[k], k, seq + (k,), nseg))
+                    bridged = step[o] > costs.n[k]
+                    nxt.append((float(f[o]), cost + float(step[o]), cov, k, seq + (k,), src[o] if bridged else None))
             if not nxt:
                 break
             nxt.sort(key=lambda x: x[0])
             beam = []
             keys = set()
-            for _f, cost, cov, last, seq, seg in nxt:
+            for _f, cost, cov, last, seq, src in nxt:
+                cov = cov | S[last]
                 key = (cov.tobytes(), last)
                 if key in keys:
                     continue
                 keys.add(key)
-                beam.append((cost, cov, last, seq, seg))
+                beam.append((cost, cov, last, seq, None if src is None else costs.next_segment(src, last)))
                 if len(beam) >= beam_width:
                     break
         for cost, cov, _last, seq, _seg in beam:

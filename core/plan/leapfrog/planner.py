@@ -101,7 +101,9 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
     names = [c.name for c in site.cameras if c.name in cands]
     orders = []
     if names:
-        if options.order in ("auto", "site"):
+        # (with blocks in the plan too, a big site's file order is not worth a run)
+        big_auto = options.strategy == "auto" and options.order == "auto" and len(names) > 40
+        if options.order in ("auto", "site") and not big_auto:
             orders.append(("site", names))
         if options.order in ("auto", "tsp") and len(names) > 2:
             anchors = []
