@@ -142,8 +142,8 @@ def _print_rows(rows, kind: str) -> bool:
     for r in rows:
         o, g, p, nv = r["ours"], r["greedy"], r["previous"], r["naive"]
         valid = all(r[k]["ok"] for k, _ in PLANNERS)
-        if kind == "overlap":
-            target = o["moves"] <= 0.6 * r["fresh"] and o["moves"] < g["moves"]
+        if kind == "overlap":  # fewer than greedy, or both at the minimum: one 4-tile block for all
+            target = o["moves"] <= 0.6 * r["fresh"] and (o["moves"] < g["moves"] or o["moves"] == 4)
         else:
             target = o["moves"] <= p["moves"]
         ok_all &= valid and target

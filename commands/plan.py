@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="R",
         help="a grid that other cameras of the step see on the same tiles may span down to R times the "
-        "camera's best grid (0 < R <= 1, default 0.1): lower, fewer tile moves; higher, wider grids",
+        "camera's best grid (0 < R <= 1, default 0.05; plans with twice that are tried too and kept when "
+        "they move as few tiles): lower, fewer tile moves; higher, wider grids",
     )
     parser.add_argument(
         "--margin-px",

@@ -392,8 +392,9 @@ def build_lattice_map(
         walls_m: (K, 2, 2) wall segments, world metres (K may be 0).
         lattice: the dot lattice.
         roi: optional (ni, nj) bool over the map's cells (:func:`lattice_map_extent`): only these
-            cells may be usable (the others are left out, and nothing is computed for them), so a
-            huge floor costs what the region of interest does.
+            cells may be usable (the others are left out, and nothing is computed for them) and the
+            map covers their bounding box only, so a huge floor costs what the region of interest
+            does.
     """
     i0, j0, ni, nj = lattice_map_extent(floor_m, lattice)
     floor_uv = lattice.to_lattice(floor_m)
@@ -404,6 +405,12 @@ def build_lattice_map(
     else:
         if roi.shape != (ni, nj):
             raise ValueError(f"roi must be a ({ni}, {nj}) mask over the map's cells")
+        # the map's arrays cover the region's bounding box only (cells outside it are unusable)
+        rows, cols = np.flatnonzero(roi.any(axis=1)), np.flatnonzero(roi.any(axis=0))
+        if len(rows):
+            roi = roi[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+            i0, j0 = i0 + int(rows[0]), j0 + int(cols[0])
+            ni, nj = roi.shape
         sel = np.flatnonzero(roi.ravel())
     ia, ja = sel // nj, sel % nj
     u, v = (ia + i0).astype(float), (ja + j0).astype(float)

@@ -34,6 +34,17 @@ Model (all on the cell grid of :mod:`core.plan.layout`):
   camera that already sees a valid grid is photographed in the same step, and each camera's grid is
   chosen among the near-best candidates (``min_quality_ratio``) to minimise the tiles moved. With
   ``order="auto"`` both the path order and the site's order are planned and the better kept.
+- **Shared blocks** (where views overlap): a step serves every camera it shows a complete grid,
+  and one block of dotted tiles may show several cameras different sub-grids
+  (:mod:`.blocks`). A beam search picks the blocks covering all cameras and their order so that
+  consecutive blocks share tiles or lie close (:mod:`.cover`); the planner lays them with the
+  transitions above. ``strategy="auto"`` plans the block sequences and the camera orders and keeps
+  the plan moving fewest tiles.
+- **Fixed cameras** (:mod:`.extras`): a camera that sees a complete grid in a further step takes an
+  extra photo there (``<camera>.sNN``, one ``camera_id``, ``fixed_pose``), where that lowers the
+  plan's predicted world error.
+- **Big floors** (:mod:`.roi`): maps are built only over the cameras' windows and corridors between
+  them, so cost follows what the cameras see, not the floor's area.
 
 :func:`plan_site` returns a :class:`Plan`; :func:`validate_plan` checks every rule above from the
 placements alone (used by the tests); :mod:`core.io.plan` writes plan.json and the survey skeleton.

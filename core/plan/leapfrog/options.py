@@ -75,7 +75,7 @@ class PlanOptions:
     half_cost: float = 1.6
     band_cost: float = 0.25
     strategy: str = "auto"
-    share_quality_ratio: float = 0.1
+    share_quality_ratio: float = 0.05
     beam_width: int = 32
     extra_photos: bool = True
     predict: bool = True

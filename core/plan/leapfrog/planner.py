@@ -167,33 +167,40 @@ def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn |
 def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list:
     """(label, run) pairs for the block strategies: each run lays one block sequence with a planner."""
     thr_single = {n: options.min_quality_ratio * q for n, q in best_q.items()}
-    if options.strategy == "greedy":
-        blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.0 for n in names}, options)
-        seqs = [("greedy", greedy_cover(blocks, names))]
-        thr_shared = {n: 0.0 for n in names}
-    else:
-        thr_shared = {n: min(options.share_quality_ratio, options.min_quality_ratio) * q for n, q in best_q.items()}
-        blocks = block_candidates(views, lmap, graph, inv["dotted"], thr_shared, options)
-        blocks = _shared_or_single(blocks, thr_single, thr_shared)
-        small = len(names) <= 40
-        found = choose_blocks(
-            blocks,
-            names,
-            beam_width=options.beam_width,
-            lams=(1.0, 2.0, 3.0) if small else (2.0,),
-            n_best=4 if small else 1,
-        )
-        seqs = [(f"blocks{q}" if q else "blocks", seq) for q, seq in enumerate(found)]
-        if small:  # the greedy set cover over the same blocks is one more candidate
-            seqs.append(("blocks-greedy", greedy_cover(blocks, names)))
     tsp = next((o for label, o in orders if label.startswith("tsp")), names)
     out = []
-    for label, seq in seqs:
 
-        def run(pl, cands, best_q_, est, seq=seq):
+    def add(label, blocks, seq, thr_shared):
+        def run(pl, cands, best_q_, est):
             return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
 
         out.append((label, run))
+
+    if options.strategy == "greedy":
+        blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.0 for n in names}, options)
+        add("greedy", blocks, greedy_cover(blocks, names), {n: 0.0 for n in names})
+        return out
+    share = min(options.share_quality_ratio, options.min_quality_ratio)
+    small = len(names) <= 40
+    # small sites: also the blocks whose shared grids span twice the floor (a search over the smaller
+    # set sometimes finds a plan that the bigger one misses; the fewest moves win)
+    levels = [share] + ([2 * share] if small and 2 * share < options.min_quality_ratio else [])
+    every = block_candidates(views, lmap, graph, inv["dotted"], {n: share * q for n, q in best_q.items()}, options)
+    for level in levels[::-1]:
+        thr_shared = {n: level * q for n, q in best_q.items()}
+        blocks = _shared_or_single(every, thr_single, thr_shared)
+        found = choose_blocks(
+            blocks,
+            names,
+            beam_width=options.beam_width if small else max(1, options.beam_width // 4),
+            lams=(1.0, 2.0, 3.0) if small else (2.0,),
+            n_best=4 if small else 1,
+        )
+        tag = "" if level == share else f"@{level:g}"
+        for q, seq in enumerate(found):
+            add(f"blocks{q if q else ''}{tag}", blocks, seq, thr_shared)
+        if small:  # the greedy set cover over the same blocks is one more candidate
+            add(f"blocks-greedy{tag}", blocks, greedy_cover(blocks, names), thr_shared)
     return out
 
 
@@ -239,9 +246,18 @@ def _photograph_free(pl: _Planner, names, thr_single: dict, thr_shared: dict) ->
         return
     cur = pl.steps[-1]
     done = _photographed(pl)
+    dotted = [t.node for t in cur.tiles.values() if t.kind == "dotted"]
+    if not dotted:
+        return
+    g = pl.g
+    a_lo, a_hi = int(g.node_a[dotted].min()), int(g.node_a[dotted].max()) + 2
+    b_lo, b_hi = int(g.node_b[dotted].min()), int(g.node_b[dotted].max()) + 2
     for c in names:
         if c in done:
             continue
+        wa0, wb0, wa1, wb1 = pl.views[c].window
+        if wa0 >= a_hi or wa1 <= a_lo or wb0 >= b_hi or wb1 <= b_lo:
+            continue  # the camera sees none of the tiles
         grid = pl.photo_grid(pl.views[c], cur.tiles)
         if grid is None:
             continue
