@@ -174,6 +174,11 @@ def _step_parts(plan: Plan, step: int):
     return st, lifted
 
 
+def _step_photos(plan: Plan, step: int) -> dict:
+    """Camera name -> the photo it takes in ``step`` (its main photo, or an extra photo <camera>.sNN)."""
+    return {c.camera_name: c for c in plan.step_photos(step)}
+
+
 def _window(site: Site, plan: Plan, step: int, footprints) -> tuple[np.ndarray, np.ndarray]:
     """The working area of a step (m): lifted and new tiles, the cameras to photograph and their grids."""
     st, lifted = _step_parts(plan, step)
@@ -181,7 +186,7 @@ def _window(site: Site, plan: Plan, step: int, footprints) -> tuple[np.ndarray, 
     target = plan.target
     new = [pid for pid, _ in st.moves]
     pts = [by_id[p].outline_world_m(target) for p in new + lifted if p in by_id]
-    planned = {c.name: c for c in plan.cameras}
+    planned = _step_photos(plan, step)
     for name in st.cameras:
         sc = site.camera(name) if any(c.name == name for c in site.cameras) else None
         if sc is not None:
@@ -374,7 +379,7 @@ def crew_map(
             ),
         )
     # cameras
-    planned = {c.name: c for c in plan.cameras}
+    planned = _step_photos(plan, step)
     names_on_site = {c.name for c in site.cameras}
     for sc in site.cameras:
         if sc.name in st.cameras:
@@ -599,12 +604,13 @@ def panel_lines(site: Site, plan: Plan, step: int) -> list[tuple[str, tuple, boo
                 short = "ref. corner" if what == "reference corner" else "2nd corner"
                 out.append((f"  {p.id} {short} to {wname}: plan {d:.3f} m, measured ______", _SURVEY_BGR, False))
     if st.cameras:
-        planned = {c.name: c for c in plan.cameras}
+        planned = _step_photos(plan, step)
         out.append((f"{k}) Photograph (blue), the whole green grid in view:", _CAM_BGR, True))
         for name in st.cameras:
             g = planned[name].grid if name in planned else None
             desc = f" {g.rows} x {g.cols} = {g.n_points} dots" if g is not None else ""
-            out.append((f"  {name}:{desc}", _BLACK, False))
+            photo = f" (photo {planned[name].name})" if name in planned and planned[name].name != name else ""
+            out.append((f"  {name}{photo}:{desc}", _BLACK, False))
     return out
 
 
@@ -695,9 +701,10 @@ def crew_sheets_html(site: Site, plan: Plan, footprints: dict | None = None, tit
                 "length).</p>"
             )
         if st.cameras:
-            planned = {c.name: c for c in plan.cameras}
+            planned = _step_photos(plan, k)
             items = "".join(
                 f"<li><b>{e(n)}</b>"
+                + (f" (photo {e(planned[n].name)})" if n in planned and planned[n].name != n else "")
                 + (f": {planned[n].grid.rows} x {planned[n].grid.cols} dots" if n in planned else "")
                 + "</li>"
                 for n in st.cameras
