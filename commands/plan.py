@@ -1,4 +1,4 @@
-"""`plan SITE.json --out DIR`: tile layout and leapfrog steps for the planned cameras (CONTRACT.md).
+"""`plan SITE.json --out DIR`: tile layout and leapfrog steps for the planned cameras (docs/file_format.md).
 
 Writes ``DIR/plan.json`` (``domino-plan/1``), ``DIR/survey.json`` (``domino-survey/1`` skeleton,
 planned cameras only, no images), one crew sheet per step in ``DIR/crew_sheets/`` and the
@@ -35,6 +35,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(0 < R <= 1, default 0.5); higher: better calibration, more tile moves",
     )
     parser.add_argument(
+        "--share-quality",
+        type=float,
+        default=None,
+        metavar="R",
+        help="a grid that other cameras of the step see on the same tiles may span down to R times the "
+        "camera's best grid (0 < R <= 1, default 0.05; plans with twice that are tried too and kept when "
+        "they move as few tiles): lower, fewer tile moves; higher, wider grids",
+    )
+    parser.add_argument(
         "--margin-px",
         type=float,
         default=None,
@@ -58,10 +67,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="MM",
         help="how well the crew measures a surveyed tile's corner (default 2 mm)",
     )
+    parser.add_argument(
+        "--strategy",
+        choices=("auto", "blocks", "cameras"),
+        default="auto",
+        help="blocks: cover the cameras with shared tile blocks along a cheap tour; cameras: one camera "
+        "after the other; auto (default): plan both, keep the one moving fewer tiles",
+    )
+    parser.add_argument(
+        "--no-extra-photos",
+        action="store_true",
+        help="one photo per camera: no extra photos <camera>.sNN in the further steps where a fixed camera "
+        "sees a complete grid (by default they are planned where they lower the predicted world error)",
+    )
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
     parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
     parser.add_argument(
-        "--resolution", type=float, default=0.05, metavar="M", help="coverage raster cell size in metres (default 0.05)"
+        "--resolution",
+        type=float,
+        default=None,
+        metavar="M",
+        help="coverage raster cell size in metres (default 0.05, coarser when the cameras' footprints are too big "
+        "for that: the command says so)",
     )
     parser.add_argument("--progress", action="store_true", help="report progress on stderr")
 
@@ -90,41 +117,35 @@ PLAN_SET = (
     "coverage_density.png",
     "coverage_overlap.png",
 )
-#: Most coverage raster cells (a 0.05 m raster over 250 x 250 m is 25 million).
-MAX_COVERAGE_CELLS = 50_000_000
+#: Memory the coverage raster may take (the planning itself stays well under 1 GB on 1 km floors).
+COVERAGE_MAX_BYTES = 1.0e9
+DEFAULT_RESOLUTION_M = 0.05
 
 
-def _write_predicted_world_error(site, plan, survey_path, predicted_mm: float | None) -> None:
-    """Put the plan's predicted world error (RMS length at the dots, mm, sigma 0.1 px) into survey.json
-    as the top-level ``predicted_world_error_mm``: ``calibrate``'s default tolerance is 1.5x it."""
-    import json
-    import math
+def _coverage_resolution(site, requested_m: float | None):
+    """(resolution, extent) of the coverage raster, decided before anything runs: the requested
+    resolution when it fits :data:`COVERAGE_MAX_BYTES` (else InputError saying what would), the
+    default 0.05 m or the finest that fits when none was asked for (said on stderr)."""
+    from ..core.errors import InputError
+    from ..core.plan.coverage import (
+        COVERAGE_BYTES_PER_CELL,
+        coverage_cells,
+        coverage_extent_m,
+        coverage_resolution_for,
+    )
 
-    from ..core.plan.site import write_json_atomic
-
-    with open(survey_path, encoding="utf-8") as fh:
-        data = json.load(fh)
-    if "predicted_world_error_mm" in data or not plan.cameras:
-        return
-    if predicted_mm is None:
-        from ..core.calib.network_solver import NetworkPhoto
-        from ..core.plan.prediction import DEFAULT_SIGMA_PX
-        from ..core.plan.survey_points import predicted_world_std_mm
-
-        photos = [
-            NetworkPhoto(
-                name=c.name,
-                initial_camera=site.camera(c.name).to_camera(),
-                grid=c.grid,
-                step=c.step,
-                focal_length_mm=site.camera(c.name).focal_length_mm,
-            )
-            for c in plan.cameras
-        ]
-        predicted_mm = predicted_world_std_mm(photos, plan.placements, plan.target, DEFAULT_SIGMA_PX)
-    if predicted_mm is not None and math.isfinite(predicted_mm):
-        data["predicted_world_error_mm"] = round(float(predicted_mm), 3)
-        write_json_atomic(survey_path, data)
+    extent = coverage_extent_m([(c.name, c.to_camera()) for c in site.cameras], site.floor_m)
+    span = extent[1] - extent[0]
+    res = DEFAULT_RESOLUTION_M if requested_m is None else requested_m
+    need = coverage_cells(extent, res) * COVERAGE_BYTES_PER_CELL
+    if need <= COVERAGE_MAX_BYTES:
+        return res, extent
+    fit = coverage_resolution_for(extent, COVERAGE_MAX_BYTES)
+    what = f"coverage at {res:g} m over {span[0]:.0f} x {span[1]:.0f} m needs about {need / 1e9:.1f} GB"
+    if requested_m is not None:
+        raise InputError(f"{what}: use --resolution {fit:g} (or --no-coverage)", field="--resolution")
+    stderr(f"domino plan: {what}; the coverage maps use {fit:g} m (set --resolution to change)")
+    return fit, extent
 
 
 def run(args: argparse.Namespace) -> int:
@@ -135,13 +156,18 @@ def run(args: argparse.Namespace) -> int:
     from ..core.plan.site import load_site
     from ._common import number_flag
 
-    kw = {"order": args.order}
+    kw = {"order": args.order, "strategy": args.strategy, "extra_photos": not args.no_extra_photos}
     # every flag first, in one line each, before the site is read
     if args.min_quality is not None:
         number_flag(args.min_quality, "--min-quality", example="0.5")
         if not 0.0 < args.min_quality <= 1.0:
             raise InputError("must be in (0, 1], e.g. 0.5", field="--min-quality")
         kw["min_quality_ratio"] = args.min_quality
+    if args.share_quality is not None:
+        number_flag(args.share_quality, "--share-quality", example="0.1")
+        if not 0.0 < args.share_quality <= 1.0:
+            raise InputError("must be in (0, 1], e.g. 0.1", field="--share-quality")
+        kw["share_quality_ratio"] = args.share_quality
     if args.margin_px is not None:
         number_flag(args.margin_px, "--margin-px", example="8")
         if not 0.0 <= args.margin_px < 100:
@@ -155,17 +181,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("must be a positive measuring error in mm below 100, e.g. 2", field="--survey-sigma-mm")
     out = check_output_dir(args.out)
     site = load_site(args.site)
-    if not args.no_coverage:
-        import numpy as np
-
-        lo, hi = site.floor_m.min(axis=0), site.floor_m.max(axis=0)
-        cells = float(np.prod((hi - lo) / args.resolution + 1))
-        if cells > MAX_COVERAGE_CELLS:
-            raise InputError(
-                f"{args.resolution} m cells over this {hi[0] - lo[0]:.0f} x {hi[1] - lo[1]:.0f} m floor make "
-                f"{cells:.3g} cells (at most {MAX_COVERAGE_CELLS:.0e}): choose a coarser --resolution",
-                field="--resolution",
-            )
+    coverage_plan = None if args.no_coverage else _coverage_resolution(site, args.resolution)
     inputs = [("site file", args.site)]
     if site.floorplan_path():
         inputs.append(("floorplan image", site.floorplan_path()))
@@ -185,10 +201,11 @@ def run(args: argparse.Namespace) -> int:
             "tile at a time)"
         )
     coverage = None
-    if not args.no_coverage:
+    if coverage_plan is not None:
         from ..core.plan.coverage import coverage_for_site
 
-        coverage = coverage_for_site(site, resolution_m=args.resolution)
+        res, extent = coverage_plan
+        coverage = coverage_for_site(site, resolution_m=res, extent_m=extent, max_cells=2**62)
     with RunOutputs(out, kind=NAME, command=command_line(), known=PLAN_SET, inputs=inputs) as ro:
         written = write_plan_outputs(
             site,
@@ -198,20 +215,26 @@ def run(args: argparse.Namespace) -> int:
             coverage=coverage,
             coverage_maps=not args.no_coverage,
         )
-        _write_predicted_world_error(site, plan, written["survey"], rec.world_std_mm[-1] if args.survey_tiles else None)
         ro.commit()
     # the paths where the files now are (they were written into the staging folder)
     written = {k: os.path.join(args.out, os.path.relpath(str(v), str(ro.staging))) for k, v in written.items()}
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
+    n_extra = len(plan.extra_photos)
+    pred = plan.predicted_world_error_mm
     stdout(
         f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
-        f"{plan.carry_m_total:.1f} m carried; wrote {written['plan']}, {written['survey']}"
+        f"{plan.carry_m_total:.1f} m carried"
+        + (f", {n_extra} extra photos of fixed cameras" if n_extra else "")
+        + (f", predicted world error {pred:.1f} mm RMS" if pred is not None else "")
+        + f"; wrote {written['plan']}, {written['survey']}"
         + (f", {n_sheets} crew sheets" if n_sheets else "")
         + (", coverage maps" if "coverage_density" in written else "")
     )
     for w in plan.warnings:
         stderr(f"domino plan: warning: {w}")
+    if plan.predicted_world_error_mm is None and plan.stats.get("prediction_error"):
+        stderr(f"domino plan: warning: no predicted world error in survey.json: {plan.stats['prediction_error']}")
     for name, reason in plan.unplanned:
         stderr(f"domino plan: {name} not planned: {reason}")
     return 0 if not plan.unplanned else 1

@@ -40,6 +40,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "dot_polarity",
         "look_at_m",
         "roll_deg",
+        "fixed_pose",
     ),
     "survey.grid": ("rows", "cols", "origin_m", "row_step_m", "col_step_m"),
     "survey.placement": (

@@ -1,0 +1,94 @@
+"""Options of the leapfrog planner (:class:`PlanOptions`) and its cost constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+_BIG = 1e9
+_EPS_COST = 1e-6
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Options of :func:`plan_site`.
+
+    Attributes:
+        margin_px: grid dots must image at least this far inside the image border.
+        stray_margin_px: a dot any part of which images within this distance of the image counts
+            as seen (it would be a stray dot if it is not in the grid).
+        min_dot_px: grid dots must image at least this big (square root of the imaged area).
+        samples_per_dot: s x s sample points per dot square for the visibility tests.
+        min_rows, min_cols: smallest grid (the brief: at least 3 x 3).
+        min_quality_ratio: accept grids whose image spread is at least this fraction of the
+            camera's best grid; among them the planner picks the one costing fewest moves.
+        max_candidates: grid candidates kept per camera.
+        n_exact: candidates whose transition is simulated exactly per camera.
+        lookahead: also try grids that the next 1..lookahead cameras of the order see exactly as
+            well (photographed in the same step at no extra move).
+        future_weight: weight of the estimated bridge from a grid to the next camera's grids when
+            choosing among a camera's grids (0: greedy).
+        order: "auto" (plan the site order and travelling-salesman orders, keep the best), "tsp"
+            or "site".
+        n_orders: travelling-salesman paths (different starts) to plan; 0: 3 for up to 40
+            cameras (each also reversed with "auto"), else 1.
+        reuse: reuse tiles already lying where they are needed (False: every camera's tiles are
+            laid afresh, keeping only one anchor: the naive baseline).
+        merge: photograph several cameras in one step when one floor state suits them all.
+        keep_extras: leave tiles that are in nobody's way on the floor while inventory allows
+            (saves no moves in practice and makes the crew walk back for them: off by default).
+        half_cost: Dijkstra cost of laying a half tile (full tiles cost 1).
+        band_cost: extra cost of a full tile laid where the photographed camera sees it.
+        strategy: "auto" (plan with shared blocks and camera by camera, keep the better),
+            "blocks" (a set cover of the cameras by shared tile blocks along a cheap tour,
+            :mod:`core.plan.leapfrog.cover`), "cameras" (one camera after the other along the
+            orders of ``order``: the planner before shared blocks) or "greedy" (the simple
+            baseline of issue 15: 2 x 2-tile blocks by greedy set cover on a shortest tour).
+        share_quality_ratio: a grid that another camera of the step sees on the same tiles may
+            span down to this fraction of the camera's best grid (shared tiles tie the cameras
+            directly, which the network's accuracy gains more from than from a wider grid).
+        beam_width: partial block sequences kept per depth by the block search.
+        extra_photos: in every further step where a (fixed) camera sees a complete grid, plan an
+            extra photo ``<camera>.sNN`` when they lower the predicted world error.
+        predict: compute the plan's predicted world error (joint network covariance; needed to
+            decide on extra photos).
+        roi_min_cells: floors whose bounding box holds more lattice cells than this (about
+            90 x 90 m) are planned on their region of interest only: the cameras' footprints and
+            corridors joining them (:mod:`core.plan.leapfrog.roi`).
+    """
+
+    margin_px: float = 8.0
+    stray_margin_px: float = 2.0
+    min_dot_px: float = 5.0
+    samples_per_dot: int = 5
+    min_rows: int = 3
+    min_cols: int = 3
+    min_quality_ratio: float = 0.5
+    max_candidates: int = 60
+    n_exact: int = 4
+    lookahead: int = 3
+    future_weight: float = 1.0
+    n_orders: int = 0
+    order: str = "auto"
+    reuse: bool = True
+    merge: bool = True
+    keep_extras: bool = False
+    half_cost: float = 1.6
+    band_cost: float = 0.25
+    strategy: str = "auto"
+    share_quality_ratio: float = 0.05
+    beam_width: int = 32
+    extra_photos: bool = True
+    predict: bool = True
+    roi_min_cells: int = 40_000
+
+    def __post_init__(self) -> None:
+        if self.order not in ("auto", "tsp", "site"):
+            raise ValueError("order must be 'auto', 'tsp' or 'site'")
+        if self.min_rows < 2 or self.min_cols < 2:
+            raise ValueError("grids need at least 2 rows and 2 columns")
+        if not 0.0 < self.min_quality_ratio <= 1.0:
+            raise ValueError("min_quality_ratio must be in (0, 1]")
+        if self.strategy not in ("auto", "blocks", "cameras", "greedy"):
+            raise ValueError("strategy must be 'auto', 'blocks', 'cameras' or 'greedy'")
+        if not 0.0 < self.share_quality_ratio <= 1.0:
+            raise ValueError("share_quality_ratio must be in (0, 1]")
