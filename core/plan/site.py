@@ -453,6 +453,8 @@ def load_site(path) -> Site:
             text = fh.read()
     except OSError as exc:
         raise InputError(f"cannot read the site file ({exc.strerror or exc}); check the path", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file (a site file is JSON): is this the right file?", path=path) from None
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -1,0 +1,197 @@
+"""A calibration run prepared by an editor (the Blender panel): the photos checked one by one, the
+survey written where the run's outputs go, and what changed since the previous run.
+
+The panel builds a ``domino-survey/1`` dict from its scene (bridge/scene_survey.py) with absolute
+photo paths. :func:`assemble_survey` leaves out every photo entry whose photo cannot be used
+(missing, unreadable, of another size than the camera's), each named with the reason, writes the
+rest as ``survey.json`` (photo paths relative to it, so the folder can be moved) and reads that
+file back exactly as ``calibrate SURVEY.json`` does: the run the panel makes and ``calibrate`` on
+the file it wrote solve the same survey. :func:`result_changes` compares two result dicts (a
+re-shoot: which photos changed, which cameras moved and by how much).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.survey import Survey, load_survey, write_json
+
+
+@dataclass(frozen=True)
+class LeftOut:
+    """A photo entry left out of the run: ``kind`` is "missing", "unreadable" or "size"."""
+
+    name: str
+    kind: str
+    reason: str
+
+
+def photo_problem(path: str, image_size_wh) -> LeftOut | None:
+    """Why the photo at ``path`` cannot serve a camera of ``image_size_wh`` (None: it can).
+
+    Args:
+        path: absolute path of the photo.
+        image_size_wh: (width, height) in pixels the camera's survey entry declares.
+    """
+    from ..detect.grid_finder import load_image
+
+    if not os.path.isfile(path):
+        return LeftOut("", "missing", f"photo not found ({path})")
+    try:
+        img = load_image(path)
+    except InputError as exc:
+        return LeftOut("", "unreadable", f"photo unreadable ({exc})")
+    h, w = img.shape[:2]
+    if (w, h) != tuple(int(v) for v in image_size_wh):
+        return LeftOut(
+            "",
+            "size",
+            f"photo is {w}x{h} px but the camera is {image_size_wh[0]}x{image_size_wh[1]} px "
+            f"({os.path.basename(path)})",
+        )
+    return None
+
+
+def assemble_survey(survey_dict: dict, out_path, *, progress=None) -> tuple[Survey, tuple[LeftOut, ...]]:
+    """Leave out the photo entries whose photo cannot be used, write the rest to ``out_path`` and load it.
+
+    Args:
+        survey_dict: a ``domino-survey/1`` dict; ``cameras[i].image`` absolute paths (entries with
+            ``points_px`` are kept as they are).
+        out_path: the survey file to write (atomically); photo paths in it are relative to its folder
+            where they can be (another drive: absolute).
+        progress: optional ``progress(done, total, message)``.
+
+    Returns:
+        (the survey as ``load_survey(out_path)`` reads it, the entries left out with their reasons).
+
+    Raises:
+        InputError: no photo entry is left, or the written file does not validate.
+    """
+    out_path = Path(out_path).resolve()
+    folder = out_path.parent
+    kept, left = [], []
+    cams = list(survey_dict.get("cameras") or [])
+    for i, c in enumerate(cams):
+        if progress is not None:
+            progress(i, len(cams), f"checking the photo of {c.get('name')}")
+        image = c.get("image")
+        if image is not None:
+            problem = photo_problem(str(image), c.get("image_size_px") or (0, 0))
+            if problem is not None:
+                left.append(LeftOut(str(c.get("name")), problem.kind, problem.reason))
+                continue
+            c = dict(c, image=_relative(str(image), folder))
+        kept.append(c)
+    if not kept:
+        why = "; ".join(f"{x.name}: {x.reason}" for x in left) or "the survey lists no camera"
+        raise InputError(f"no photo can be calibrated: {why}")
+    write_json(out_path, dict(survey_dict, cameras=kept))
+    return load_survey(out_path), tuple(left)
+
+
+def _relative(path: str, folder: Path) -> str:
+    try:
+        return Path(os.path.relpath(path, folder)).as_posix()
+    except ValueError:  # another drive (Windows)
+        return path
+
+
+def photo_digest(path: str) -> str:
+    """A digest of a photo file's bytes (a re-shot photo has another one)."""
+    h = hashlib.sha1()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class CameraChange:
+    """How one camera differs from its previous calibration (a re-shoot or a moved tile)."""
+
+    name: str
+    moved_mm: float  # distance between the old and the new camera centre
+    turned_deg: float  # rotation angle between the old and the new orientation
+    rms_before_px: float | None
+    rms_after_px: float | None
+
+
+def result_changes(old_result: dict | None, new_result: dict) -> list[CameraChange]:
+    """The cameras solved ok in both results, with how far each moved, largest move first.
+
+    Args:
+        old_result, new_result: ``domino-result/1`` dicts (old may be None: no changes).
+    """
+    if not old_result:
+        return []
+    old = {c["name"]: c for c in old_result.get("cameras", []) if c.get("status") == "ok"}
+    out = []
+    for c in new_result.get("cameras", []):
+        o = old.get(c["name"])
+        if c.get("status") != "ok" or o is None:
+            continue
+        try:
+            moved = float(np.linalg.norm(np.subtract(c["position_m"], o["position_m"]))) * 1000.0
+            R = np.asarray(c["R_cam_world"], float) @ np.asarray(o["R_cam_world"], float).T
+            turned = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+        except (KeyError, TypeError, ValueError):
+            continue
+        out.append(CameraChange(c["name"], moved, turned, o.get("rms_px"), c.get("rms_px")))
+    return sorted(out, key=lambda x: -x.moved_mm)
+
+
+def centre_std_mm(entry: dict) -> float | None:
+    """The std of a result camera's centre in mm: the length of its x, y, z std (``std.position_m``), the
+    measure Predict Accuracy gives too (so predicted and calibrated values compare); None when unknown."""
+    std = (entry.get("std") or {}).get("position_m")
+    if not std or any(v is None for v in std):
+        return None
+    return float(np.linalg.norm(np.asarray(std, dtype=float))) * 1000.0
+
+
+#: Photo file name endings Assign Photos takes (compared case-insensitively).
+PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+
+
+@dataclass(frozen=True)
+class PhotoMatch:
+    """Photo files matched to photo entry names by their stem (see :func:`match_photos`)."""
+
+    matched: dict  # entry name -> file name
+    ambiguous: dict  # entry name -> [file names] (several files fit: none chosen)
+    unmatched: tuple  # entry names no file fits
+    unused: tuple  # photo files no entry took
+
+
+def match_photos(names, file_names) -> PhotoMatch:
+    """Match photo entry names to photo files whose name without its ending is the entry's name.
+
+    Only files ending in :data:`PHOTO_SUFFIXES` (any case) count. The exact stem wins; otherwise
+    the stem compared case-insensitively. Where several files fit one name (``cam07.png`` and
+    ``cam07.JPG``), none is chosen and the name is reported as ambiguous.
+    """
+    photos = sorted(f for f in file_names if os.path.splitext(f)[1].lower() in PHOTO_SUFFIXES)
+    exact: dict[str, list[str]] = {}
+    folded: dict[str, list[str]] = {}
+    for f in photos:
+        stem = os.path.splitext(f)[0]
+        exact.setdefault(stem, []).append(f)
+        folded.setdefault(stem.casefold(), []).append(f)
+    matched, ambiguous, unmatched = {}, {}, []
+    for n in names:
+        fits = exact.get(n) or folded.get(n.casefold()) or []
+        if len(fits) == 1:
+            matched[n] = fits[0]
+        elif fits:
+            ambiguous[n] = list(fits)
+        else:
+            unmatched.append(n)
+    used = set(matched.values()) | {f for fs in ambiguous.values() for f in fs}
+    return PhotoMatch(matched, ambiguous, tuple(unmatched), tuple(f for f in photos if f not in used))

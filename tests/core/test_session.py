@@ -1,0 +1,85 @@
+"""core.calib.session: the photos of an editor's survey checked one by one, the survey written where the
+run's outputs go and read back as `calibrate` reads it, photo files matched to camera names, re-run changes."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from domino_grid.core.calib.session import (
+    assemble_survey,
+    centre_std_mm,
+    match_photos,
+    photo_problem,
+    result_changes,
+)
+from domino_grid.core.errors import InputError
+from domino_grid.core.io.survey import load_survey
+
+
+def _cam(name, image, size=(64, 48)):
+    return {
+        "name": name,
+        "image": str(image),
+        "image_size_px": list(size),
+        "pixel_size_mm": [0.0074, 0.0074],
+        "grid": {"rows": 3, "cols": 3, "origin_m": [0, 0], "row_step_m": [0, 0.382], "col_step_m": [0.51, 0]},
+    }
+
+
+def test_assemble_survey_leaves_out_each_bad_photo_with_its_reason(tmp_path):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    cv2.imwrite(str(photos / "good.png"), np.zeros((48, 64), np.uint8))
+    cv2.imwrite(str(photos / "small.png"), np.zeros((24, 32), np.uint8))
+    (photos / "bad.png").write_bytes(b"not an image")
+    survey = {
+        "format": "domino-survey/1",
+        "cameras": [
+            _cam("a", photos / "good.png"),
+            _cam("b", photos / "missing.png"),
+            _cam("c", photos / "bad.png"),
+            _cam("d", photos / "small.png"),
+        ],
+        "predicted_world_error_mm": 2.5,  # top-level extras are kept
+    }
+    out = tmp_path / "out" / "survey.json"
+    s, left = assemble_survey(survey, out)
+    assert [c.name for c in s.cameras] == ["a"]
+    assert {x.name: x.kind for x in left} == {"b": "missing", "c": "unreadable", "d": "size"}
+    assert "32x24 px but the camera is 64x48 px" in next(x.reason for x in left if x.name == "d")
+    written = json.loads(out.read_text())
+    assert written["cameras"][0]["image"] == "../photos/good.png"  # relative: the folder can move
+    assert written["predicted_world_error_mm"] == 2.5
+    again = load_survey(out)  # what `calibrate out/survey.json` reads
+    assert again.cameras[0].image_path == s.cameras[0].image_path
+    assert survey["cameras"][0]["image"] == str(photos / "good.png")  # the input dict is not changed
+    with pytest.raises(InputError, match="no photo can be calibrated: b: photo not found"):
+        assemble_survey(dict(survey, cameras=survey["cameras"][1:2]), tmp_path / "x.json")
+    assert photo_problem(str(photos / "good.png"), (64, 48)) is None
+
+
+def test_match_photos_by_stem():
+    m = match_photos(
+        ["cam00", "cam01", "cam02", "cam03", "cam03.s04", "CamX"],
+        ["cam00.PNG", "cam01.jpg", "cam01.png", "cam03.tiff", "cam03.s04.jpeg", "camx.tif", "notes.txt", "x.png"],
+    )
+    assert m.matched == {"cam00": "cam00.PNG", "cam03": "cam03.tiff", "cam03.s04": "cam03.s04.jpeg", "CamX": "camx.tif"}
+    assert m.ambiguous == {"cam01": ["cam01.jpg", "cam01.png"]}
+    assert m.unmatched == ("cam02",) and m.unused == ("x.png",)
+
+
+def test_result_changes_and_centre_std():
+    R = np.eye(3).tolist()
+
+    def cam(name, x, rms):
+        return {"name": name, "status": "ok", "position_m": [x, 0, 2], "R_cam_world": R, "rms_px": rms}
+
+    old = {"cameras": [cam("a", 0.0, 0.1), cam("b", 1.0, 0.1), {"name": "c", "status": "failed"}]}
+    new = {"cameras": [cam("a", 0.0005, 0.1), cam("b", 1.012, 0.2), cam("c", 3.0, 0.1)]}
+    ch = result_changes(old, new)
+    assert [c.name for c in ch] == ["b", "a"] and abs(ch[0].moved_mm - 12.0) < 1e-9 and ch[0].turned_deg == 0
+    assert result_changes(None, new) == []
+    assert abs(centre_std_mm({"std": {"position_m": [0.003, 0.004, 0.0]}}) - 5.0) < 1e-12  # the length, as predicted
+    assert centre_std_mm({"std": {}}) is None
