@@ -608,7 +608,7 @@ def read_tiles(scene) -> list[Placement]:
     out = []
     for obj in tile_objects(scene):
         d = json.loads(obj[PLACEMENT_KEY])
-        M = units.matrix_world_bu_to_m(scene, np.array(obj.matrix_world))
+        M = units.matrix_world_bu_to_m(scene, units.world_matrix_bu(obj))
         xy = M[:2, 3]
         yaw = math.degrees(math.atan2(M[1, 0], M[0, 0]))
         corner0 = np.asarray(d["corner_m"], dtype=float)

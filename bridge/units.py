@@ -36,3 +36,19 @@ def matrix_world_bu_to_m(scene, M_bu) -> np.ndarray:
     M = np.array(M_bu, dtype=float)
     M[:3, 3] = M[:3, 3] * metres_per_bu(scene)
     return M
+
+
+def world_matrix_bu(obj) -> np.ndarray:
+    """``obj``'s 4x4 world matrix (Blender units) from its own transform and its parents'.
+
+    ``matrix_world`` is only valid after the depsgraph evaluated the object, which it never does for
+    objects in hidden collections (the tiles of other leapfrog steps) after a file is opened; the
+    transform channels always are. Objects with constraints or a non-object parent use
+    ``matrix_world`` (the evaluated pose is the only one there).
+    """
+    if len(obj.constraints) or (obj.parent is not None and obj.parent_type != "OBJECT"):
+        return np.array(obj.matrix_world, dtype=float)
+    M = np.array(obj.matrix_basis, dtype=float)
+    if obj.parent is not None:
+        M = world_matrix_bu(obj.parent) @ np.array(obj.matrix_parent_inverse, dtype=float) @ M
+    return M
