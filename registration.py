@@ -1,15 +1,17 @@
-"""Register / unregister every class, the Scene/Object properties and the ``domino`` CLI command.
+"""Register / unregister every class, the Scene/Object properties, menus, handlers and the ``domino`` CLI command.
 
-Classes register in dependency order (pointed-to PropertyGroups first, parent panels before
-children) and unregister in mirror order; side effects (properties, CLI command) are added after
-the classes and removed first. Operator modules may define ``register()`` / ``unregister()``
-hooks (e.g. app handlers): called after the properties in OPERATOR_MODULES order, and before
-them in reverse order on unregister. Registration errors are never swallowed.
+Classes register in dependency order (pointed-to PropertyGroups first, UILists and parent panels
+before child panels) and unregister in mirror order; side effects (properties, File menu entries,
+the load handler, the CLI command) are added after the classes and removed first. Operator
+modules may define ``register()`` / ``unregister()`` hooks (e.g. app handlers): called after the
+properties in OPERATOR_MODULES order, and before them in reverse order on unregister.
+Registration errors are never swallowed.
 """
 
 from __future__ import annotations
 
 import bpy
+from bpy.app.handlers import persistent
 
 from . import cli, properties
 from .operators import OPERATOR_MODULES
@@ -24,6 +26,15 @@ def _cli_command(argv) -> int:
     return cli.main(list(argv))
 
 
+@persistent
+def _domino_load_post(*_args) -> None:
+    """An opened file: calibrated cameras written without the add-on's properties get them (and files from
+    before ownership by reference their registry; bridge.result_scene.adopt_file)."""
+    from .bridge import result_scene
+
+    result_scene.adopt_file()
+
+
 def register() -> None:
     global _cli_handle
     _register_classes()
@@ -32,6 +43,9 @@ def register() -> None:
         hook = getattr(module, "register", None)
         if hook is not None:
             hook()
+    panels_main.register_menus()
+    if _domino_load_post not in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.append(_domino_load_post)
     _cli_handle = bpy.utils.register_cli_command("domino", _cli_command)
 
 
@@ -40,6 +54,10 @@ def unregister() -> None:
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
+    for h in list(bpy.app.handlers.load_post):
+        if getattr(h, "__name__", "") == _domino_load_post.__name__:
+            bpy.app.handlers.load_post.remove(h)
+    panels_main.unregister_menus()
     for module in reversed(OPERATOR_MODULES):
         hook = getattr(module, "unregister", None)
         if hook is not None:

@@ -69,8 +69,9 @@ def apply_render_settings(scene, obj) -> None:
     r.pixel_aspect_x, r.pixel_aspect_y = float(ax), float(ay)
 
 
-def write_camera(cam: TsaiCamera, obj, scene) -> None:
-    """Write ``cam`` into an existing Blender camera object (data, pose, stored model, render size)."""
+def write_camera(cam: TsaiCamera, obj, scene, *, render_settings: bool = True) -> None:
+    """Write ``cam`` into an existing Blender camera object (data, pose, stored model; with
+    ``render_settings`` also the scene's render size, which operators leave alone)."""
     vals = blender_camera_values(cam)
     data = obj.data
     data.type = "PERSP"
@@ -91,17 +92,19 @@ def write_camera(cam: TsaiCamera, obj, scene) -> None:
         props.image_width_px, props.image_height_px = vals["resolution_x"], vals["resolution_y"]
         props.pixel_size_mm = cam.pixel_size_mm
         props.kappa1_per_mm2 = cam.kappa1_per_mm2
-    apply_render_settings(scene, obj)
+    if render_settings:
+        apply_render_settings(scene, obj)
 
 
-def create_camera(cam: TsaiCamera, name: str, scene, collection=None):
-    """A new Blender camera object showing ``cam`` (linked to ``collection`` or the scene's)."""
+def create_camera(cam: TsaiCamera, name: str, scene, collection=None, *, render_settings: bool = True):
+    """A new Blender camera object showing ``cam`` (linked to ``collection`` or the scene's); see
+    :func:`write_camera` for ``render_settings``."""
     import bpy
 
     data = bpy.data.cameras.new(name)
     obj = bpy.data.objects.new(name, data)
     (collection or scene.collection).objects.link(obj)
-    write_camera(cam, obj, scene)
+    write_camera(cam, obj, scene, render_settings=render_settings)
     return obj
 
 
@@ -129,7 +132,7 @@ def read_camera(obj, scene, *, image_size_wh=None, pixel_size_mm=None) -> TsaiCa
     """
     stored = _stored_model(obj)
     data = obj.data
-    M_m = units.matrix_world_bu_to_m(scene, np.array(obj.matrix_world))
+    M_m = units.matrix_world_bu_to_m(scene, units.world_matrix_bu(obj))
     if stored is not None:
         vals = blender_camera_values(stored)
         M_stored = blender_matrix_world_from_cv(stored.R_cam_world, stored.t_cam_world_m)

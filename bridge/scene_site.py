@@ -70,7 +70,14 @@ MOVED_RGBA = (1.0, 0.55, 0.0, 1.0)
 PLAIN_RGBA = (1.0, 1.0, 1.0, 1.0)
 SURVEYED_RGBA = inspect_scene.SURVEYED_RGBA  # the crew sheets' purple: measure this tile
 
-_ROLE_FROM_KEY = {"floor": "FLOOR", "walls": "WALL", "wall": "WALL", "tile": "TILE"}
+_ROLE_FROM_KEY = {
+    "floor": "FLOOR",
+    "walls": "WALL",
+    "wall": "WALL",
+    "tile": "TILE",
+    "calibrated_camera": "CALIBRATED_CAMERA",
+    "planned_camera": "PLANNED_CAMERA",
+}
 _WALL_BOTTOM_TOL_M = 1e-4
 _IDENTITY_TOL = 1e-9
 
@@ -94,6 +101,13 @@ def role(obj) -> str:
     return r
 
 
+def set_planned_role(obj) -> None:
+    """Make ``obj`` a planned camera (``obj.domino.role`` and the ``domino_role`` custom property)."""
+    obj[scene_plan.ROLE_KEY] = "planned_camera"
+    if getattr(obj, "domino", None) is not None:
+        obj.domino.role = "PLANNED_CAMERA"
+
+
 def _objects_in_link_order(scene) -> list:
     """Every object of the scene, child collections first (depth first, in link order), then the master's."""
     out, seen = [], set()
@@ -111,7 +125,7 @@ def _objects_in_link_order(scene) -> list:
 
 
 def _matrix_m(scene, obj) -> np.ndarray:
-    return units.matrix_world_bu_to_m(scene, np.array(obj.matrix_world))
+    return units.matrix_world_bu_to_m(scene, units.world_matrix_bu(obj))
 
 
 def _is_identity(M: np.ndarray) -> bool:
@@ -122,7 +136,7 @@ def _world_vertices_m(scene, obj) -> np.ndarray:
     me = obj.data
     co = np.empty(len(me.vertices) * 3, dtype=np.float32)
     me.vertices.foreach_get("co", co)
-    M = np.array(obj.matrix_world, dtype=float)
+    M = units.world_matrix_bu(obj)
     world_bu = co.reshape(-1, 3).astype(float) @ M[:3, :3].T + M[:3, 3]
     return world_bu * units.metres_per_bu(scene)
 
@@ -655,27 +669,13 @@ def build_plan_tiles(scene, plan) -> list:
     return objs
 
 
-def apply_plan_to_cameras(scene, plan) -> list:
+def apply_plan_to_cameras(scene, plan, skeleton: dict | None = None) -> list:
     """Step and grid of every planned photo on its camera's Object.domino (the Calibrate panel's fields);
-    unplanned cameras get step -1. Returns the cameras updated."""
-    by_name = {o.name: o for o in planned_camera_objects(scene)}
-    done = []
-    for pc in plan.cameras:
-        obj = by_name.get(pc.name)
-        if obj is None:
-            continue
-        d = obj.domino
-        g = pc.grid
-        d.step = pc.step
-        d.grid_rows, d.grid_cols = g.rows, g.cols
-        d.grid_origin_m = g.origin_m
-        d.grid_row_step_m = g.row_step_m
-        d.grid_col_step_m = g.col_step_m
-        done.append(obj)
-    for name, _reason in plan.unplanned:
-        if name in by_name:
-            by_name[name].domino.step = -1
-    return done
+    unplanned cameras get step -1; further photos of fixed cameras become photo entries
+    (:func:`bridge.scene_survey.apply_plan_entries`). Returns the cameras updated."""
+    from .scene_survey import apply_plan_entries
+
+    return apply_plan_entries(scene, plan.cameras, skeleton)
 
 
 def store_plan(plan_dict: dict, survey_dict: dict) -> None:
@@ -779,11 +779,13 @@ def store_coverage_notes(scene, cov) -> str:
         n.area_m2 = b.area_m2
         n.location_m = b.centroid_m
     floor, seen = s["floor_area_m2"], s["seen_area_m2"]
+    pct = 100 * seen / max(floor, 1e-9)
     line = (
-        f"{len(cov.cameras)} cameras see {seen:.1f} of {floor:.1f} m² ({100 * seen / max(floor, 1e-9):.0f}%), "
+        f"{len(cov.cameras)} cameras see {seen:.1f} of {floor:.1f} m² ({pct:.0f}%), "
         f"{len(cov.blind_spots)} blind spots, {len(cov.warnings)} warnings"
     )
-    scene.domino.coverage_summary = line
+    scene.domino.coverage_summary = f"{pct:.0f}% seen, {len(cov.blind_spots)} blind spots, {len(cov.warnings)} warnings"
+    scene.domino.coverage_detail = line
     return line
 
 

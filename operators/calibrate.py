@@ -1,98 +1,248 @@
-"""Calibration operators: find the grid in a camera's photo, calibrate selected cameras or a survey file."""
+"""Calibration operators: photos from a folder, calibrate the scene's cameras, calibrate a survey file.
+
+One calibration path (bridge/scene_survey.py builds the survey, core/calib/session.py checks the
+photos and writes it, core.pipeline.calibrate_survey solves it): *Calibrate* solves the survey the
+scene describes (jointly with the planned tile placements whenever the scene has them, with every
+camera that has a photo) and creates or updates the calibrated cameras of the selected cameras (or
+of all); *Calibrate Survey File* solves a survey file, the photos it does not name taken from the
+scene. Both write the survey they solved, result.json and the undistorted photos into the Output
+Folder's ``calibration`` subfolder, so ``calibrate calibration/survey.json`` gives the same cameras.
+A camera that cannot be calibrated is named with the reason and left out; the others are solved.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import bpy
+from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
-from ..core.errors import DominoError
-from ..core.io.survey import load_survey
+from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest, result_changes
+from ..core.errors import DominoError, InputError
+from ..core.io.survey import write_json
 from ..core.pipeline import PipelineOptions, calibrate_survey
+from ._support import (
+    CALIBRATION_SUBFOLDER,
+    JobOperator,
+    OutputFolderMixin,
+    blend_path,
+    fail,
+    output_folder,
+    report_lines,
+    sub_progress,
+    user_path,
+)
+
+_HINTS = {
+    "missing": "set its Photo (or run Assign Photos)",
+    "unreadable": "replace the photo (PNG, JPEG or TIFF)",
+    "size": "use the full-size photo, or fix Width and Height (Cameras panel)",
+}
 
 
-def _progress(context):
-    """(callback, end) mapping core progress to the window manager progress bar."""
-    wm = context.window_manager
-    state = {"begun": False}
-
-    def cb(done: int, total: int, message: str) -> None:
-        if not state["begun"]:
-            wm.progress_begin(0, max(total, 1))
-            state["begun"] = True
-        wm.progress_update(done)
-
-    def end() -> None:
-        if state["begun"]:
-            wm.progress_end()
-
-    return cb, end
+def camera_line(entry: dict, solver: str) -> str:
+    """One calibrated camera in a short line: RMS, centre std (length of its x, y, z std), floor std."""
+    c = centre_std_mm(entry)
+    line = f"{entry['name']}: {entry['rms_px']:.2f} px RMS"
+    if c is not None:
+        line += f", centre ± {c:.0f} mm" + (" (relative to its grid)" if solver == "per-camera" else "")
+    if entry.get("world_std_mm"):
+        line += f", floor ± {entry['world_std_mm']:.1f} mm"
+    return line
 
 
-def _selected_cameras(context):
-    return [o for o in context.selected_objects if o.type == "CAMERA"]
+def _failure_line(entry: dict) -> str:
+    err = entry.get("error") or "not solved"
+    hint = ""
+    if err.startswith("grid not found"):
+        hint = ": check Rows and Columns (Calibrate panel), then Find Grid shows what the finder sees"
+    return f"{entry['name']}: {err}{hint}"
 
 
-def _output_dir(context) -> Path:
-    return Path(bpy.path.abspath(context.scene.domino.output_dir or "//domino_out/"))
+def _collides(survey: dict, out: Path) -> str | None:
+    """A photo that the run would overwrite (the outputs are survey.json, result.json, undistorted/*)."""
+    outs = {str(out / "survey.json"), str(out / "result.json")}
+    for c in survey.get("cameras", []):
+        img = c.get("image")
+        if not img:
+            continue
+        p = os.path.realpath(img)
+        if p in outs or os.path.dirname(p) == os.path.realpath(out / "undistorted"):
+            return (
+                f"{c['name']}: its photo {img} lies among the calibration's outputs: move it, or change the "
+                "Output Folder"
+            )
+    return None
 
 
-def _summary_line(entry: dict) -> str:
-    if entry["status"] != "ok":
-        return f"{entry['name']}: failed: {entry['error']}"
-    std_mm = max(entry["std"]["position_m"]) * 1000.0
-    return f"{entry['name']}: {entry['rms_px']:.2f} px RMS, centre +/- {std_mm:.0f} mm"
+class _CalibrateJob(OutputFolderMixin, JobOperator):
+    """The shared steps of the two calibration operators (a mixin, not an operator)."""
+
+    def invoke(self, context, event):
+        return self.ask_output_folder(context) or self.start_job(context)
+
+    def execute(self, context):
+        if self.take_output_folder(context):
+            return self.reinvoke()
+        return JobOperator.execute(self, context)
+
+    def _make_inputs(self, context, ss, out: Path, update) -> dict | set:
+        bad = _collides(ss.survey, out)
+        if bad:
+            return fail(self, InputError(bad))
+        in_survey = {c.get("name") for c in ss.survey.get("cameras", [])}
+        if not in_survey or not in_survey & set(ss.scope):
+            for name, why in ss.left_out:
+                if name in set(ss.scope):
+                    self.report({"WARNING"}, why)
+            what = "selected camera" if update is not None else "camera"
+            return fail(self, InputError(f"no {what} can be calibrated: see the messages above", path="scene"))
+        scene = context.scene
+        prev_digests = {}
+        for name in ss.scope:
+            own = result_scene.own_calibrated_camera(scene, name)
+            if own is not None and own.get(result_scene.DIGEST_KEY):
+                prev_digests[name] = own[result_scene.DIGEST_KEY]
+        return {
+            "survey": ss.survey,
+            "ss": ss,
+            "out": out,
+            "update": update,
+            "previous": result_scene.stored_result(),
+            "prev_digests": prev_digests,
+        }
+
+    def work(self, inputs, progress):
+        out: Path = inputs["out"]
+        survey, left = assemble_survey(inputs["survey"], out / "survey.json", progress=sub_progress(progress, 0, 0.05))
+        digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
+        run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.9))
+        progress(920, 1000, "writing result.json and the undistorted photos")
+        from ..commands.calibrate import write_undistorted_photos
+
+        photos = write_undistorted_photos(run_, out)
+        write_json(out / "result.json", run_.result)
+        progress(1000, 1000, "done")
+        return {"run": run_, "left": left, "photos": photos, "digests": digests}
+
+    def finish(self, context, inputs, value):
+        scene = context.scene
+        ss, run_, out = inputs["ss"], value["run"], inputs["out"]
+        result = run_.result
+        solver = result["summary"].get("solver", "")
+        scope = set(ss.scope)
+        update = inputs["update"]
+        ok = {c["name"]: c for c in result["cameras"] if c["status"] == "ok"}
+        names = [n for n in ok if update is None or n in update]
+        result_scene.add_run_cameras(
+            scene, run_, value["photos"], names=None if update is None else names, digests=value["digests"]
+        )
+        failures = [(n, why) for n, why in ss.left_out if n in scope]
+        failures += [(x.name, f"{x.name}: {x.reason}: {_HINTS.get(x.kind, '')}") for x in value["left"]]
+        failures += [(c["name"], _failure_line(c)) for c in result["cameras"] if c["status"] != "ok"]
+        failures = [(n, why) for n, why in failures if n in scope]
+        aside = [why for n, why in ss.left_out if n not in scope]  # left out of the joint solve, not asked for
+        aside += [f"{x.name}: {x.reason}: left out of the solve" for x in value["left"] if x.name not in scope]
+        report_lines(self, [camera_line(ok[n], solver) for n in names if n in scope])
+        report_lines(self, [why for _, why in failures], "WARNING")
+        report_lines(self, ss.notes + aside)
+        if result["summary"].get("joint_error"):
+            self.report({"WARNING"}, f"joint solve: {result['summary']['joint_error']}")
+        changes = self._changes(inputs, value, names)
+        if changes:
+            self.report({"INFO"}, changes)
+        n_ok = sum(1 for n in names if n in scope)
+        what = "selected cameras" if update is not None else "cameras"
+        head = f"{n_ok} of {len(scope)} {what} calibrated ({solver}"
+        if result["summary"].get("rms_px") is not None:
+            head += f", {result['summary']['rms_px']:.2f} px RMS"
+        if result["summary"].get("world_std_rms_mm") is not None:
+            head += f", floor ± {result['summary']['world_std_rms_mm']:.1f} mm"
+        head += ")"
+        line = head + (f"; {failures[0][1]}" if failures else "")
+        if len(failures) > 1:
+            line += f" (+{len(failures) - 1} more above)"
+        p = scene.domino
+        p.calibration_summary = f"{n_ok}/{len(scope)} calibrated ({solver})"
+        p.calibration_detail = f"{line}; wrote {out}"
+        self.report({"WARNING"} if failures else {"INFO"}, line)
+        return {"FINISHED"}
+
+    def _changes(self, inputs, value, names) -> str:
+        """What a re-run changed: new photos, and the cameras that moved (largest first)."""
+        prev = inputs["previous"]
+        if not prev:
+            return ""
+        new_photos = [
+            n for n in names if n in inputs["prev_digests"] and value["digests"].get(n) != inputs["prev_digests"][n]
+        ]
+        moves = [c for c in result_changes(prev, value["run"].result) if c.name in set(names)]
+        if not new_photos and not moves:
+            return ""
+        parts = []
+        if new_photos:
+            parts.append(f"new photo for {', '.join(new_photos)}")
+        big = [c for c in moves if c.moved_mm >= 0.5]
+        for c in big[:3]:
+            parts.append(f"{c.name} moved {c.moved_mm:.1f} mm, turned {c.turned_deg:.2f}°")
+        rest = [c for c in moves if c not in big[:3]]
+        if rest:
+            parts.append(f"the other {len(rest)} moved at most {max(c.moved_mm for c in rest):.1f} mm")
+        return "re-solved: " + "; ".join(parts)
 
 
-def _calibrate(self, context, make_survey, options: PipelineOptions) -> set:
-    """Run the pipeline on ``make_survey()`` with progress, then add the calibrated cameras."""
-    cb, end = _progress(context)
-    try:
-        run_ = calibrate_survey(make_survey(), options, progress=cb)
-    except DominoError as exc:
-        self.report({"ERROR"}, str(exc))
-        return {"CANCELLED"}
-    finally:
-        end()
-    return _apply_run(self, context, run_)
-
-
-def _apply_run(self, context, run_) -> set:
-    from ..commands.calibrate import write_undistorted_photos
-
-    result_scene.add_run_cameras(context.scene, run_, write_undistorted_photos(run_, _output_dir(context)))
-    lines = [_summary_line(c) for c in run_.result["cameras"]]
-    for line in lines[:-1]:
-        self.report({"INFO"}, line)
-    s = run_.result["summary"]
-    level = {"WARNING"} if s["cameras_failed"] else {"INFO"}
-    self.report(level, f"{s['cameras_ok']}/{s['cameras_ok'] + s['cameras_failed']} calibrated; " + lines[-1])
-    return {"FINISHED"}
-
-
-class DOMINO_OT_calibrate_cameras(bpy.types.Operator):
-    """Find the grid in each selected camera's photo and calibrate it (creates or updates a calibrated camera)"""
+class DOMINO_OT_calibrate_cameras(_CalibrateJob, bpy.types.Operator):
+    """Calibrate from the scene: the joint solve with the planned tiles and every camera that has a photo,
+    creating or updating the calibrated cameras of the selected cameras (or of all). Writes the survey it
+    solved and result.json into the Output Folder's calibration subfolder. Esc cancels"""
 
     bl_idname = "domino.calibrate_cameras"
     bl_label = "Calibrate Selected Cameras"
     bl_options = {"REGISTER", "UNDO"}
 
+    scope: EnumProperty(
+        name="Cameras",
+        default="SELECTED",
+        description="Which calibrated cameras to create or update (every camera with a photo is solved)",
+        items=(
+            ("SELECTED", "Selected", "The selected cameras (a selected calibrated camera stands for its photo)"),
+            ("ALL", "All", "Every camera with a photo"),
+        ),
+    )
+
     @classmethod
     def poll(cls, context):
-        return any(o.type == "CAMERA" for o in context.selected_objects)
+        if cls.job_running():
+            cls.poll_message_set("a calibration is running")
+            return False
+        return any(o.type == "CAMERA" for o in context.scene.objects)
 
-    def execute(self, context):
-        return _calibrate(
-            self,
-            context,
-            lambda: scene_survey.survey_from_objects(_selected_cameras(context), context.scene),
-            PipelineOptions(polarity=context.scene.domino.dot_polarity),
-        )
+    def prepare(self, context):
+        scene = context.scene
+        try:
+            out = output_folder(scene, CALIBRATION_SUBFOLDER)
+            update, notes = None, []
+            if self.scope == "SELECTED":
+                update, notes = scene_survey.selected_entry_names(context)
+                for n in notes:
+                    self.report({"INFO"}, n)
+                if not update:
+                    raise InputError(
+                        "select the cameras to calibrate (a planned camera, or a camera with a Photo), "
+                        "or use Calibrate All Cameras",
+                        path="scene",
+                    )
+            ss = scene_survey.scene_survey(scene, scope=update)
+        except DominoError as exc:
+            return fail(self, exc)
+        return self._make_inputs(context, ss, out, None if update is None else set(update))
 
 
-class DOMINO_OT_calibrate_survey(bpy.types.Operator):
-    """Calibrate every camera of the survey file (jointly with its tile placements) into this scene"""
+class DOMINO_OT_calibrate_survey(_CalibrateJob, bpy.types.Operator):
+    """Calibrate every camera of the Survey File (e.g. the plan's survey.json; jointly with its tile
+    placements); photos it does not name come from the scene's cameras. Esc cancels"""
 
     bl_idname = "domino.calibrate_survey"
     bl_label = "Calibrate Survey File"
@@ -100,12 +250,93 @@ class DOMINO_OT_calibrate_survey(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
+        if cls.job_running():
+            cls.poll_message_set("a calibration is running")
+            return False
         return bool(context.scene.domino.survey_path)
 
+    def prepare(self, context):
+        scene = context.scene
+        try:
+            path = str(user_path(scene.domino.survey_path))
+            ss = scene_survey.file_survey(scene, path)
+            out = output_folder(scene, CALIBRATION_SUBFOLDER)
+            if os.path.realpath(path) == os.path.realpath(out / "survey.json"):
+                raise InputError(
+                    "is the calibration's own output: choose the plan's survey.json, or another Output Folder",
+                    path=path,
+                )
+        except DominoError as exc:
+            return fail(self, exc)
+        return self._make_inputs(context, ss, out, None)
+
+
+class DOMINO_OT_assign_photos(bpy.types.Operator):
+    """Set each camera's Photo to the file in a folder whose name is the camera's (cam07.png for cam07;
+    png, jpg, jpeg, tif, tiff, any case); further photos of a fixed camera match their own names (cam07.s05)"""
+
+    bl_idname = "domino.assign_photos"
+    bl_label = "Assign Photos"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(
+        name="Folder", subtype="DIR_PATH", default="", description="The folder holding one photo per camera"
+    )
+    filter_folder: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+    filter_image: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+    replace: BoolProperty(
+        name="Replace Photos Set",
+        default=True,
+        description="Also replace a Photo already set when the folder has a file of that name",
+    )
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
     def execute(self, context):
-        return _calibrate(
-            self, context, lambda: load_survey(bpy.path.abspath(context.scene.domino.survey_path)), PipelineOptions()
+        folder = os.path.abspath(bpy.path.abspath(self.directory)) if self.directory else ""
+        if not folder or not os.path.isdir(folder):
+            return fail(self, InputError(f"'{self.directory}' is not a folder: choose the folder of the photos"))
+        entries = {}
+        holders = {}
+        for obj in scene_survey.photo_cameras(context.scene):
+            holders[obj.name] = obj.domino
+            for e in obj.domino.photo_entries:
+                holders[e.name] = e
+            entries.update({e.name: e for e in scene_survey.photo_entries(obj)})
+        if not entries:
+            return fail(self, InputError("no planned camera in the scene: import a site first", path="scene"))
+        m = match_photos(list(entries), os.listdir(folder))
+        kept = []
+        for name, fname in m.matched.items():
+            h = holders[name]
+            new = blend_path(os.path.join(folder, fname))
+            if h.photo_path and not self.replace and os.path.abspath(bpy.path.abspath(h.photo_path)) != new:
+                kept.append(name)
+                continue
+            if bpy.path.abspath(h.photo_path) != bpy.path.abspath(new):
+                h.photo_path = new
+                if hasattr(h, "grid_status"):
+                    h.grid_status = ""
+        for name, files in m.ambiguous.items():
+            self.report({"WARNING"}, f"{name}: {len(files)} files fit ({', '.join(files)}): remove one or set Photo")
+        if m.unmatched:
+            self.report({"WARNING"}, f"no photo for {', '.join(m.unmatched)} in {folder}")
+        if m.unused:
+            self.report(
+                {"INFO"}, f"files no camera took: {', '.join(m.unused[:20])}{' ...' if len(m.unused) > 20 else ''}"
+            )
+        if kept:
+            self.report({"INFO"}, f"kept the Photo already set for {', '.join(kept)} (Replace Photos Set is off)")
+        n = len(m.matched) - len(kept)
+        level = {"WARNING"} if m.unmatched or m.ambiguous else {"INFO"}
+        self.report(
+            level,
+            f"{n} of {len(entries)} cameras got a photo from {Path(folder).name}/; "
+            f"{len(m.unmatched) + len(m.ambiguous)} without, {len(m.unused)} files unused",
         )
+        return {"FINISHED"}
 
 
-classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey)
+classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey, DOMINO_OT_assign_photos)

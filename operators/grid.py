@@ -6,11 +6,12 @@ from pathlib import Path
 
 import bpy
 
-from ..bridge import result_scene, scene_survey
+from ..bridge import result_scene, scene_site, scene_survey
 from ..core.detect.grid_finder import GridFinderOptions, find_grid, load_image
 from ..core.detect.grid_preview import draw_detection
 from ..core.errors import DominoError
 from ..core.io.survey import atomic_write_bytes
+from ._support import OutputFolderMixin, fail, output_folder
 
 
 def grid_preview_for_object(obj, scene, out_dir: Path):
@@ -21,19 +22,21 @@ def grid_preview_for_object(obj, scene, out_dir: Path):
     if not d.photo_path:
         raise DominoError(f"{obj.name} has no photo: set Photo in the Calibrate panel")
     image = load_image(bpy.path.abspath(d.photo_path))
+    pol = scene_survey.target_dict(scene, scene_site.read_text_json(scene_site.SURVEY_TEXT))["dot_polarity"]
     det = find_grid(
         image,
         d.grid_rows,
         d.grid_cols,
-        options=GridFinderOptions(polarity=scene.domino.dot_polarity, target=scene_survey.target_from_scene(scene)),
+        options=GridFinderOptions(polarity=pol, target=scene_site.target_from_scene(scene)),
     )
     ok, buf = cv2.imencode(".png", draw_detection(image, det))
     path = atomic_write_bytes(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", buf.tobytes())
     return det, path
 
 
-class DOMINO_OT_find_grid(bpy.types.Operator):
-    """Find the dot grid in each selected camera's photo and show the numbered dots behind the camera"""
+class DOMINO_OT_find_grid(OutputFolderMixin, bpy.types.Operator):
+    """Find the dot grid in each selected camera's photo and show the numbered dots behind the camera
+    (previews go to the Output Folder's grid_previews)"""
 
     bl_idname = "domino.find_grid"
     bl_label = "Find Grid"
@@ -43,9 +46,16 @@ class DOMINO_OT_find_grid(bpy.types.Operator):
     def poll(cls, context):
         return any(o.type == "CAMERA" and o.domino.photo_path for o in context.selected_objects)
 
+    def invoke(self, context, event):
+        return self.ask_output_folder(context) or self.execute(context)
+
     def execute(self, context):
+        self.take_output_folder(context)
+        try:
+            out_dir = output_folder(context.scene)
+        except DominoError as exc:
+            return fail(self, exc)
         objs = [o for o in context.selected_objects if o.type == "CAMERA" and o.domino.photo_path]
-        out_dir = Path(bpy.path.abspath(context.scene.domino.output_dir or "//domino_out/"))
         wm = context.window_manager
         wm.progress_begin(0, len(objs))
         found = 0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import bpy
@@ -10,39 +9,25 @@ from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..bridge import cameras as bridge_cameras
-from ..bridge import result_scene
+from ..bridge import result_scene, scene_site
 from ..core.errors import DominoError
-from ..core.geometry.camera_model import TsaiCamera
 from ..core.io import exports
 from ..core.io.survey import load_result, write_json
+from ._support import fail
+
+#: File name ending of each export kind (COLMAP writes cameras.txt and images.txt into the folder).
+_EXPORT_EXT = {"JSON": ".json", "OPENCV": ".yaml", "COLMAP": ".txt"}
 
 
-def _stored_result() -> dict | None:
-    txt = bpy.data.texts.get(result_scene.RESULT_TEXT)
-    if txt is None:
-        return None
-    try:
-        return json.loads(txt.as_string())
-    except ValueError:
-        return None
-
-
-def import_result_into_scene(scene, result: dict) -> list:
+def import_result_into_scene(scene, result: dict, source: str = "the file") -> list:
     """Calibrated cameras for every ok camera of a result dict (returns the objects)."""
-    objs = []
-    for entry in result["cameras"]:
-        if entry.get("status") != "ok":
-            continue
-        if "pixel_size_mm" not in entry:
-            K = entry["K_px"]
-            entry = dict(entry, pixel_size_mm=[entry["f_mm"] / K[0][0], entry["f_mm"] / K[1][1]])
-        objs.append(result_scene.add_calibrated_camera(scene, entry["name"], TsaiCamera.from_dict(entry), entry))
-    result_scene.store_result_text(result)
+    objs, _notes = result_scene.import_result(scene, result, source)
     return objs
 
 
 class DOMINO_OT_import_result(bpy.types.Operator, ImportHelper):
-    """Import calibrated cameras from a result JSON, an OpenCV YAML file or a COLMAP text folder's cameras.txt"""
+    """Import calibrated cameras from a result JSON, an OpenCV YAML file or a COLMAP text folder's cameras.txt
+    (updates the calibrated cameras of the same names this add-on made; never a camera of yours)"""
 
     bl_idname = "domino.import_result"
     bl_label = "Import Calibration"
@@ -60,9 +45,10 @@ class DOMINO_OT_import_result(bpy.types.Operator, ImportHelper):
             else:
                 result = exports.imported_result(exports.import_colmap_text(path.parent))
         except DominoError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        objs = import_result_into_scene(context.scene, result)
+            return fail(self, exc)
+        objs, notes = result_scene.import_result(context.scene, result, path.name)
+        for n in notes:
+            self.report({"INFO"}, n)
         self.report({"INFO"}, f"{path.name}: {len(objs)} calibrated cameras")
         return {"FINISHED"}
 
@@ -74,45 +60,59 @@ class DOMINO_OT_export_result(bpy.types.Operator, ExportHelper):
     bl_label = "Export Calibration"
 
     filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json;*.yaml;*.txt", options={"HIDDEN"})
     kind: EnumProperty(
         name="Format",
         items=(
             ("JSON", "Result JSON", "domino-result/1"),
             ("OPENCV", "OpenCV YAML", "K, dist, R, t per camera"),
-            ("COLMAP", "COLMAP text", "cameras.txt, images.txt next to the file"),
+            ("COLMAP", "COLMAP Text", "cameras.txt and images.txt in the chosen file's folder"),
         ),
         default="JSON",
+        description="File format to write",
     )
 
     @classmethod
     def poll(cls, context):
         return result_scene.RESULT_TEXT in bpy.data.texts
 
+    def check(self, context):
+        """The file name follows the chosen format (ExportHelper's hook)."""
+        ext = _EXPORT_EXT[self.kind]
+        self.filename_ext = ext
+        if self.filepath and Path(self.filepath).suffix.lower() != ext:
+            self.filepath = str(Path(self.filepath).with_suffix(ext))
+            return True
+        return False
+
     def execute(self, context):
-        result = _stored_result()
+        result = result_scene.stored_result()
         if result is None:
             self.report({"ERROR"}, "no calibration in this file: calibrate or import one first")
             return {"CANCELLED"}
         path = Path(bpy.path.abspath(self.filepath))
         try:
             if self.kind == "JSON":
-                write_json(path, result)
+                written = write_json(path.with_suffix(".json"), result)
             elif self.kind == "OPENCV":
-                exports.export_opencv_yaml(result, path.with_suffix(".yaml"))
+                written = exports.export_opencv_yaml(result, path.with_suffix(".yaml"))
             else:
                 exports.export_colmap_text(result, path.parent)
-        except DominoError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        self.report({"INFO"}, f"exported {self.kind} to {path.parent if self.kind == 'COLMAP' else path}")
+                written = path.parent / "cameras.txt"
+        except (DominoError, OSError) as exc:
+            return fail(self, exc)
+        what = f"{written.parent} (cameras.txt, images.txt)" if self.kind == "COLMAP" else str(written)
+        self.report({"INFO"}, f"exported {self.kind} to {what}")
         return {"FINISHED"}
 
 
 class DOMINO_OT_view_through_camera(bpy.types.Operator):
-    """Look through the active camera with its photo behind the scene (sets the render size to the camera's)"""
+    """Look through the active camera with its photo behind the scene (sets the scene camera and render size
+    to the camera's; Undo restores them)"""
 
     bl_idname = "domino.view_through_camera"
     bl_label = "View Through Camera"
+    bl_options = {"REGISTER", "UNDO"}
 
     @classmethod
     def poll(cls, context):
@@ -140,14 +140,12 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
     def execute(self, context):
         p = context.scene.domino
         by_world = p.colour_by == "WORLD"
+        calibrated = result_scene.calibrated_cameras(context.scene)
 
         def metric(o) -> float:
             return o.domino.calib_world_std_mm if by_world else o.domino.calib_rms_px
 
-        worst = max(
-            [metric(o) for o in context.scene.objects if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"]
-            or [0.0]
-        )
+        worst = max([metric(o) for o in calibrated] or [0.0])
         if by_world and worst <= 0:
             self.report(
                 {"WARNING"},
@@ -155,33 +153,64 @@ class DOMINO_OT_update_visibility(bpy.types.Operator):
                 "colouring by reprojection RMS",
             )
             by_world = False
-            worst = max(
-                [
-                    metric(o)
-                    for o in context.scene.objects
-                    if o.type == "CAMERA" and o.domino.role == "CALIBRATED_CAMERA"
-                ]
-                or [0.0]
-            )
-        n = 0
+            worst = max([metric(o) for o in calibrated] or [0.0])
+        vl = context.view_layer
         for o in context.scene.objects:
-            if o.type != "CAMERA":
+            if o.type != "CAMERA" or (vl is not None and o.name not in vl.objects):
                 continue
-            if o.domino.role == "PLANNED_CAMERA":
+            r = scene_site.role(o)
+            if r == "PLANNED_CAMERA":
                 o.hide_set(not p.show_planned)
                 o.hide_render = True
-            elif o.domino.role == "CALIBRATED_CAMERA":
+            elif r == "CALIBRATED_CAMERA":
                 o.hide_set(not p.show_calibrated)
                 t = metric(o) / worst if worst > 0 else 0.0
                 o.color = (min(1.0, 2 * t), min(1.0, 2 * (1 - t)), 0.1, 1.0)  # green = best, red = worst
-                n += 1
         what = (
             f"predicted world error (green best, red {worst:.1f} mm)"
             if by_world
             else f"RMS (green best, red {worst:.2f} px)"
         )
-        self.report({"INFO"}, f"{n} calibrated cameras coloured by {what}")
+        self.report({"INFO"}, f"{len(calibrated)} calibrated cameras coloured by {what}")
         return {"FINISHED"}
 
 
-classes = (DOMINO_OT_import_result, DOMINO_OT_export_result, DOMINO_OT_view_through_camera, DOMINO_OT_update_visibility)
+_DETAILS = ("plan_detail", "coverage_detail", "prediction_detail", "calibration_detail")
+
+
+class DOMINO_OT_show_details(bpy.types.Operator):
+    """The full line of a status (its tooltip); click to put it in the Info editor"""
+
+    bl_idname = "domino.show_details"
+    bl_label = "Show Details"
+
+    which: StringProperty(
+        name="Which",
+        default="",
+        options={"HIDDEN", "SKIP_SAVE"},
+        description="The Scene.domino property holding the full line",
+    )
+
+    @classmethod
+    def description(cls, context, properties):
+        if properties.which in _DETAILS and context is not None and context.scene is not None:
+            text = getattr(context.scene.domino, properties.which, "")
+            if text:
+                return text
+        return cls.__doc__
+
+    def execute(self, context):
+        if self.which not in _DETAILS:
+            self.report({"ERROR"}, f"no status named {self.which!r}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, getattr(context.scene.domino, self.which) or "nothing yet")
+        return {"FINISHED"}
+
+
+classes = (
+    DOMINO_OT_import_result,
+    DOMINO_OT_export_result,
+    DOMINO_OT_view_through_camera,
+    DOMINO_OT_update_visibility,
+    DOMINO_OT_show_details,
+)

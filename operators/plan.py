@@ -28,25 +28,30 @@ from ..core.plan.layout import (
 )
 from ..core.plan.site import Floorplan, save_site
 from ..core.target import TILE_KINDS, Placement, yaw_matrix
+from ._support import (
+    JobOperator,
+    OutputFolderError,
+    OutputFolderMixin,
+    fail,
+    output_folder,
+    sub_progress,
+    user_path,
+)
 
-_KIND_ITEMS = tuple((k, k.replace("_", " ").capitalize(), f"{k.replace('_', ' ')} tile") for k in TILE_KINDS)
+_KIND_ITEMS = tuple((k, k.replace("_", " ").title(), f"A {k.replace('_', ' ')} tile") for k in TILE_KINDS)
 _FULL_KIND_ITEMS = _KIND_ITEMS[:2]
 
 
 def _output_dir(scene) -> Path | None:
-    """The Output folder as an absolute path, or None when it is relative to an unsaved .blend."""
-    raw = scene.domino.output_dir or "//domino_out/"
-    if raw.startswith("//") and not bpy.data.filepath:
+    """The Output Folder as an absolute path, or None when it is relative to an unsaved .blend."""
+    try:
+        return output_folder(scene)
+    except OutputFolderError:
         return None
-    return Path(bpy.path.abspath(raw))
 
 
-_NO_OUTPUT = "the Output folder is relative to the .blend file: save the .blend or set an absolute Output folder"
-
-
-def _fail(op, exc) -> set:
-    op.report({"ERROR"}, str(exc))
-    return {"CANCELLED"}
+_NO_OUTPUT = "the Output Folder is relative to the .blend file: save the .blend or set an absolute Output Folder"
+_fail = fail
 
 
 def _view_layer(context):
@@ -61,7 +66,7 @@ class DOMINO_OT_add_tile(bpy.types.Operator):
     bl_label = "Add Tile"
     bl_options = {"REGISTER", "UNDO"}
 
-    kind: EnumProperty(name="Kind", items=_KIND_ITEMS, default="dotted")
+    kind: EnumProperty(name="Kind", items=_KIND_ITEMS, default="dotted", description="Kind of the tile to add")
 
     def execute(self, context):
         scene = context.scene
@@ -160,7 +165,9 @@ class DOMINO_OT_fill_region(bpy.types.Operator):
         default="dotted",
         description="Kind of the full tiles (leftovers get half tiles)",
     )
-    fill_edges: BoolProperty(name="Half tiles at the edges", default=True)
+    fill_edges: BoolProperty(
+        name="Half Tiles at the Edges", default=True, description="Fill the leftovers at the edges with half tiles"
+    )
 
     def execute(self, context):
         scene = context.scene
@@ -204,58 +211,95 @@ class DOMINO_OT_fill_region(bpy.types.Operator):
 
 
 # ----------------------------------------------------------------------------- the leapfrog plan
-class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
+class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator):
     """Plan the tile layout and leapfrog steps for the planned cameras: tiles of every step, each camera's
-    grid and step, plan.json, the survey skeleton and crew sheets in the Output folder"""
+    grid and step, plan.json, the survey skeleton and crew sheets in the Output Folder. Esc cancels"""
 
     bl_idname = "domino.plan_leapfrog"
     bl_label = "Plan Leapfrog"
     bl_options = {"REGISTER", "UNDO"}
 
     order: EnumProperty(
-        name="Camera order",
+        name="Camera Order",
         default="auto",
+        description="The order the plan visits the cameras in",
         items=(
             ("auto", "Auto", "The better of the site order and the shortest walking paths"),
-            ("tsp", "Shortest path", "Shortest walking path over the cameras' grids"),
-            ("site", "Site order", "The cameras in their listed order"),
+            ("tsp", "Shortest Path", "Shortest walking path over the cameras' grids"),
+            ("site", "Site Order", "The cameras in their listed order"),
         ),
     )
-    crew_sheets: BoolProperty(name="Crew sheets", default=True, description="Write one PNG per step")
+    crew_sheets: BoolProperty(name="Crew Sheets", default=True, description="Write one PNG per step")
+
+    @classmethod
+    def poll(cls, context):
+        if cls.job_running():
+            cls.poll_message_set("a plan is being made")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        return self.ask_output_folder(context) or self.start_job(context)
 
     def execute(self, context):
+        if self.take_output_folder(context):
+            return self.reinvoke()
+        return JobOperator.execute(self, context)
+
+    def prepare(self, context):
+        scene = context.scene
+        try:
+            site = scene_site.site_from_scene(scene)
+        except DominoError as exc:
+            return _fail(self, exc)
+        return {
+            "site": site,
+            "out": _output_dir(scene),
+            "survey_tiles": scene.domino.survey_tiles,
+            "resolution_m": scene.domino.coverage_resolution_m,
+            "order": self.order,
+            "crew_sheets": self.crew_sheets,
+        }
+
+    def work(self, inputs, progress):
         from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
         from ..core.plan.coverage import coverage_for_site
         from ..core.plan.leapfrog import PlanOptions, plan_site
 
-        scene = context.scene
-        try:
-            site = scene_site.site_from_scene(scene)
-            plan = plan_site(site, PlanOptions(order=self.order))
-            survey_line = ""
-            if scene.domino.survey_tiles:
-                from ..core.plan.survey_points import plan_with_survey_points
+        site, out, n_survey = inputs["site"], inputs["out"], inputs["survey_tiles"]
+        split = (0.25, 0.85) if n_survey else (0.8, 0.8)
+        plan = plan_site(site, PlanOptions(order=inputs["order"]), progress=sub_progress(progress, 0.0, split[0]))
+        rec = None
+        if n_survey:
+            from ..core.plan.survey_points import plan_with_survey_points
 
-                plan, rec = plan_with_survey_points(site, plan, scene.domino.survey_tiles)
-                survey_line = (
-                    f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
-                    f"{rec.world_std_mm[-1]:.1f} mm)"
-                )
-        except DominoError as exc:
-            return _fail(self, exc)
+            plan, rec = plan_with_survey_points(
+                site, plan, n_survey, progress=sub_progress(progress, split[0], split[1])
+            )
+        skeleton = survey_skeleton(site, plan)
+        written = None
+        if out is not None:
+            progress(int(1000 * split[1]), 1000, "writing plan.json, survey.json and the crew sheets")
+            try:
+                cov = coverage_for_site(site, resolution_m=inputs["resolution_m"])
+                written = write_plan_outputs(site, plan, out, crew_sheets=inputs["crew_sheets"], coverage=cov)
+            except OSError as exc:
+                raise DominoError(f"cannot write the plan files into {out}: {exc.strerror or exc}") from None
+        progress(1000, 1000, "plan done")
+        return {"plan": plan, "rec": rec, "plan_dict": plan_to_dict(plan), "skeleton": skeleton, "written": written}
+
+    def finish(self, context, inputs, value):
+        scene = context.scene
+        site, out = inputs["site"], inputs["out"]
+        plan, rec = value["plan"], value["rec"]
         scene_site.build_plan_tiles(scene, plan)
-        scene_site.apply_plan_to_cameras(scene, plan)
-        scene_site.store_plan(plan_to_dict(plan), survey_skeleton(site, plan))
-        out = _output_dir(scene)
+        scene_site.apply_plan_to_cameras(scene, plan, value["skeleton"])
+        scene_site.store_plan(value["plan_dict"], value["skeleton"])
         wrote = ""
         if out is None:
             self.report({"WARNING"}, f"files not written: {_NO_OUTPUT}")
         else:
-            try:
-                cov = coverage_for_site(site, resolution_m=scene.domino.coverage_resolution_m)
-                written = write_plan_outputs(site, plan, out, crew_sheets=self.crew_sheets, coverage=cov)
-            except (DominoError, OSError) as exc:
-                return _fail(self, exc)
+            written = value["written"] or {}
             n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
             wrote = f"; wrote plan.json, survey.json{f', {n_sheets} crew sheets' if n_sheets else ''} to {out}"
         p = scene.domino
@@ -270,12 +314,19 @@ class DOMINO_OT_plan_leapfrog(bpy.types.Operator):
             self.report({"WARNING"}, w)
         for name, reason in plan.unplanned:
             self.report({"WARNING"}, f"{name} not planned: {reason}")
+        survey_line = ""
+        if rec is not None:
+            survey_line = (
+                f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
+                f"{rec.world_std_mm[-1]:.1f} mm)"
+            )
         line = (
             f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
             f"{plan.carry_m_total:.1f} m carried{survey_line}"
         )
-        p.plan_summary = line
-        self.report({"INFO"}, line + wrote)
+        p.plan_summary = f"{len(plan.cameras)}/{len(site.cameras)} planned, {n} steps, {plan.moves_total} moves"
+        p.plan_detail = line + wrote
+        self.report({"WARNING"} if plan.unplanned else {"INFO"}, line + wrote)
         return {"FINISHED"}
 
 
@@ -288,7 +339,7 @@ class DOMINO_OT_show_step(bpy.types.Operator):
 
     step: IntProperty(name="Step", default=-1, min=-1, description="-1: the Tiles panel's step")
     delta: IntProperty(name="Offset", default=0, description="Show this many steps after (or before) the current")
-    show_all: BoolProperty(name="All steps", default=False, description="Show the tiles of every step")
+    show_all: BoolProperty(name="All Steps", default=False, description="Show the tiles of every step")
 
     def execute(self, context):
         scene = context.scene
@@ -434,37 +485,46 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
             f"{scene.domino.sigma_px:g} px) for {len(stds)} cameras; least accurate {worst}; "
             f"floor map 0-{top:.1f} mm"
         )
-        scene.domino.prediction_summary = line
+        scene.domino.prediction_summary = (
+            f"centre ± {min(stds.values()):.1f}-{stds[worst]:.1f} mm ({'network' if pred.placements else 'single'})"
+        )
+        scene.domino.prediction_detail = line
         self.report({"INFO"}, line)
         return {"FINISHED"}
 
 
 # ----------------------------------------------------------------------------- exports
-class DOMINO_OT_export_dot_template(bpy.types.Operator):
+class DOMINO_OT_export_dot_template(OutputFolderMixin, bpy.types.Operator):
     """Write a printable true-scale drawing of a tile and its dots (PNG that records its dpi)"""
 
     bl_idname = "domino.export_dot_template"
     bl_label = "Export Dot Template"
+    bl_options = {"REGISTER", "UNDO"}  # a folder chosen for an unsaved .blend becomes the scene's Output Folder
 
-    kind: EnumProperty(name="Kind", items=_KIND_ITEMS, default="dotted")
+    kind: EnumProperty(name="Kind", items=_KIND_ITEMS, default="dotted", description="Tile kind to draw")
     dpi: FloatProperty(name="DPI", default=50.0, min=5.0, max=600.0, description="Print resolution (100% scale)")
     filepath: StringProperty(
         name="File",
         subtype="FILE_PATH",
         default="",
-        description="PNG to write (default: dot_template_<kind>.png in the Output folder)",
+        description="PNG to write (default: dot_template_<kind>.png in the Output Folder)",
     )
+
+    def invoke(self, context, event):
+        if self.filepath:
+            return self.execute(context)
+        return self.ask_output_folder(context) or self.execute(context)
 
     def execute(self, context):
         scene = context.scene
-        if self.filepath:
-            path = Path(bpy.path.abspath(self.filepath))
-        else:
-            out = _output_dir(scene)
-            if out is None:
-                self.report({"ERROR"}, _NO_OUTPUT)
-                return {"CANCELLED"}
-            path = out / f"dot_template_{self.kind}.png"
+        self.take_output_folder(context)
+        try:
+            if self.filepath:
+                path = user_path(self.filepath)
+            else:
+                path = output_folder(scene) / f"dot_template_{self.kind}.png"
+        except DominoError as exc:
+            return _fail(self, exc)
         try:
             target = scene_site.target_from_scene(scene)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -493,8 +553,8 @@ class DOMINO_OT_export_site(bpy.types.Operator, ExportHelper):
         if not self.filepath:
             self.report({"ERROR"}, "choose the site file to write")
             return {"CANCELLED"}
-        path = os.path.abspath(bpy.path.abspath(self.filepath))
         try:
+            path = str(user_path(self.filepath))
             site = scene_site.site_from_scene(context.scene)
             folder = os.path.dirname(path)
             if site.floorplan is not None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from bpy.props import FloatProperty, FloatVectorProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, FloatVectorProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from ..bridge import cameras as bridge_cameras
@@ -52,11 +52,11 @@ def import_site_into_scene(scene, site) -> dict:
         cam = sc.to_camera()
         obj = bpy.data.objects.get(sc.name)
         if obj is not None and obj.type == "CAMERA" and obj.domino.role == "PLANNED_CAMERA":
-            bridge_cameras.write_camera(cam, obj, scene)
+            bridge_cameras.write_camera(cam, obj, scene, render_settings=False)
         else:
             name = sc.name if obj is None else f"{sc.name}.planned"
-            obj = bridge_cameras.create_camera(cam, name, scene, collection=cams_coll)
-        obj.domino.role = "PLANNED_CAMERA"
+            obj = bridge_cameras.create_camera(cam, name, scene, collection=cams_coll, render_settings=False)
+        scene_site.set_planned_role(obj)
         obj.domino.focal_length_mm = sc.focal_length_mm
         built["cameras"].append(obj)
     p = scene.domino
@@ -78,7 +78,10 @@ class DOMINO_OT_import_site(bpy.types.Operator):
     bl_label = "Import Site"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(name="Site file", subtype="FILE_PATH", default="")
+    filepath: StringProperty(
+        name="Site File", subtype="FILE_PATH", default="", description="The site JSON (domino-site/1) to import"
+    )
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
 
     def execute(self, context):
         path = bpy.path.abspath(self.filepath or context.scene.domino.site_path)
@@ -113,7 +116,7 @@ class DOMINO_OT_import_floorplan(bpy.types.Operator, ImportHelper):
 
     filter_glob: StringProperty(default="*.png;*.jpg;*.jpeg", options={"HIDDEN"})
     pixels_per_m: FloatProperty(
-        name="Pixels per metre",
+        name="Pixels per Metre",
         default=40.0,
         min=0.001,
         description="Image scale; refine it later with Scale Floorplan",
@@ -121,20 +124,45 @@ class DOMINO_OT_import_floorplan(bpy.types.Operator, ImportHelper):
     origin_px: FloatVectorProperty(
         name="Origin (px)", size=2, default=(0.0, 0.0), description="The image pixel at world (0, 0)"
     )
+    replace: BoolProperty(
+        name="Replace Floorplan",
+        default=False,
+        description="Replace the scene's floorplan (without it, importing a second floorplan stops with a message)",
+    )
+
+    def invoke(self, context, event):
+        if _floorplans(context.scene):
+            self.replace = True  # shown ticked in the file browser: the user sees what happens
+        return ImportHelper.invoke(self, context, event)
 
     def execute(self, context):
+        existing = _floorplans(context.scene)
+        if existing and not self.replace:
+            self.report(
+                {"ERROR"},
+                f"the scene has a floorplan ('{existing[0].name}'): tick Replace Floorplan, or delete it first",
+            )
+            return {"CANCELLED"}
+        old = existing[0]["domino_floorplan"]["image"] if existing else None
         try:
             obj = bridge_floorplan.import_floorplan(
                 context.scene,
                 bpy.path.abspath(self.filepath),
                 pixels_per_m=self.pixels_per_m,
                 origin_px=tuple(self.origin_px),
+                name=existing[0].name if existing else "Floorplan",
             )
         except (RuntimeError, ValueError) as exc:  # bpy.data.images.load raises RuntimeError
             self.report({"ERROR"}, f"{self.filepath}: cannot read the image ({exc}); use a PNG or JPG")
             return {"CANCELLED"}
+        if old is not None:
+            self.report({"INFO"}, f"replaced the floorplan {Path(str(old)).name} (Undo brings it back)")
         self.report({"INFO"}, f"{obj.name}: {self.pixels_per_m:g} px/m; now Add Measure Points and Scale")
         return {"FINISHED"}
+
+
+def _floorplans(scene) -> list:
+    return [o for o in scene.objects if o.get("domino_floorplan") is not None]
 
 
 class DOMINO_OT_add_measure_points(bpy.types.Operator):
@@ -171,7 +199,7 @@ class DOMINO_OT_scale_floorplan(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     distance_m: FloatProperty(
-        name="Real distance (m)", default=0.0, min=0.0, description="0: use the Tiles panel's Real distance"
+        name="Real Distance (m)", default=0.0, min=0.0, description="0: use the Site panel's Real Distance"
     )
 
     @classmethod

@@ -77,7 +77,7 @@ def test_calibrate_survey_operator_never_overwrites_user_camera(addon, tmp_path,
     assert made.domino.role == "CALIBRATED_CAMERA"
     assert bpy.data.objects["cam01"].domino.role == "CALIBRATED_CAMERA"
     out = capsys.readouterr().out
-    assert "px RMS, centre +/-" in out and "2/2 calibrated" in out
+    assert "px RMS, centre ±" in out and "2 of 2 cameras calibrated (per-camera" in out
     # a second run updates the cameras it made instead of adding more
     n_before = len(bpy.data.objects)
     assert bpy.ops.domino.calibrate_survey() == {"FINISHED"}

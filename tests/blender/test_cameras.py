@@ -100,13 +100,15 @@ def test_scene_unit_scale(addon):
 
 
 def test_add_planned_camera_operator(addon, capsys):
+    bpy.context.scene.render.resolution_x = 1234
     r = bpy.ops.domino.add_planned_camera(
         name="cam05", preset="hd_1080p", position_m=(1, 2, 2.8), pan_deg=90, tilt_deg=40
     )
     assert r == {"FINISHED"}
     obj = bpy.data.objects["cam05"]
     assert obj.domino.role == "PLANNED_CAMERA"
-    assert (bpy.context.scene.render.resolution_x, bpy.context.scene.render.resolution_y) == (1920, 1080)
+    assert bpy.context.scene.render.resolution_x == 1234  # the scene's render settings are left alone
+    assert (obj.domino.image_width_px, obj.domino.image_height_px) == (1920, 1080)
     fwd = obj.matrix_world.to_3x3() @ Vector((0, 0, -1))
     assert abs(np.degrees(np.arcsin(-fwd.z)) - 40) < 1e-3 and fwd.y > 0.7
     assert "cam05" in capsys.readouterr().out

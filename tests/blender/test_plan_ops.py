@@ -361,42 +361,16 @@ def test_frame_handler_registered_once(addon):
     assert names.count(plan_ops._domino_frame_change.__name__) == 1
 
 
-class _Layout:
-    """Records what a panel draws; checks every property it draws exists."""
-
-    use_property_split = use_property_decorate = False
-
-    def __init__(self, log):
-        self.log = log
-
-    def prop(self, data, name, **_kw):
-        assert name in data.bl_rna.properties, name
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **_kw):
-        self.log.append(("op", idname))
-        return type("OpProps", (), {})()
-
-    def label(self, **kw):
-        self.log.append(("label", kw.get("text", "")))
-
-    def column(self, **_kw):
-        return self
-
-    row = box = column
-
-
 def test_panels_draw(addon, sample_path, tmp_path):
+    from _ui import draw_panels
+
     _import(sample_path, tmp_path)
     assert bpy.ops.domino.plan_leapfrog(crew_sheets=False) == {"FINISHED"}
     assert bpy.ops.domino.update_coverage() == {"FINISHED"}
     assert bpy.ops.domino.predict_accuracy() == {"FINISHED"}
     bpy.context.view_layer.objects.active = bpy.data.objects["cam00"]
-    log = []
-    for name in ("DOMINO_PT_site", "DOMINO_PT_tiles", "DOMINO_PT_cameras"):
-        cls = getattr(bpy.types, name)
-        cls.draw(type("P", (), {"layout": _Layout(log)})(), bpy.context)
-    ops = {v for k, v in log if k == "op"}
+    log = draw_panels(bpy.context, ["DOMINO_PT_main", "DOMINO_PT_site", "DOMINO_PT_tiles", "DOMINO_PT_cameras"])
+    ops = {v for k, v, _ in log if k == "op"}
     assert {
         "domino.add_tile",
         "domino.snap_tiles",
@@ -408,26 +382,8 @@ def test_panels_draw(addon, sample_path, tmp_path):
         "domino.predict_accuracy",
         "domino.export_site",
     } <= ops
-    labels = [v for k, v in log if k == "label"]
-    assert any(t.startswith("cam00: step") and "mm" in t for t in labels)
-    assert any("cameras planned" in t for t in labels)
-
-
-def test_plan_leapfrog_with_survey_tiles_marks_and_colours_them(addon, sample_path, tmp_path, capsys):
-    ss, sp = _mod(addon, "bridge.scene_site"), _mod(addon, "bridge.scene_plan")
-    sv = _mod(addon, "core.plan.survey_points")
-    _import(sample_path, tmp_path)
-    scene = bpy.context.scene
-    scene.domino.survey_tiles = 3
-    assert bpy.ops.domino.plan_leapfrog() == {"FINISHED"}
-    assert "survey t" in capsys.readouterr().out
-    _, rec = sv.plan_with_survey_points(
-        ss.site_from_scene(scene), _mod(addon, "core.plan.leapfrog").plan_site(ss.site_from_scene(scene)), 3
-    )
-    surveyed = {p.id for p in sp.read_tiles(scene) if p.surveyed}
-    assert surveyed == set(rec.ids) and len(surveyed) == 3
-    survey = json.loads((tmp_path / "out" / "survey.json").read_text())
-    assert {p["id"] for p in survey["placements"] if p["surveyed"]} == surveyed
-    for o in ss.plan_tile_objects(scene):
-        pid = json.loads(o[sp.PLACEMENT_KEY])["id"]
-        assert np.allclose(o.color, ss.SURVEYED_RGBA) == (pid in surveyed), pid
+    assert ("list", "DOMINO_UL_cameras", 12) in log
+    labels = [v for k, v, _ in log if k == "label"]
+    assert any(t.startswith("Predicted Centre ± ") and t.endswith("mm") for t in labels)
+    statuses = [t for k, v, t in log if k == "op" and v == "domino.show_details"]
+    assert any("12/12 planned" in t for t in statuses) and all(len(t) <= 40 for t in statuses)

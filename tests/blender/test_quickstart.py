@@ -1,0 +1,269 @@
+"""The README's Quickstart walked as its buttons do: Import Site, Plan Leapfrog with 6 survey tiles,
+Assign Photos (the demo's truth photographed by the numpy renderer), the surveyed tiles moved to their
+measured poses, Calibrate All Cameras; the cameras equal `calibrate` on the survey the panel wrote.
+Then the partial failures, Calibrate Selected Cameras and a re-shoot, on the same planned scene."""
+
+import importlib
+import json
+import shutil
+import types
+
+import bpy
+import numpy as np
+import pytest
+from _ui import draw_panels, op
+
+SEED = 2001
+
+
+def _mod(addon, name):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+@pytest.fixture(scope="module")
+def planned(addon, tmp_path_factory):
+    """The sample site imported and planned (6 survey tiles) in a saved .blend, and one photo per planned
+    camera of the truth as the crew laid and mounted it (numpy renderer: fast, the same as bench/)."""
+    cv2 = importlib.import_module("cv2")
+    root = tmp_path_factory.mktemp("quickstart")
+    site_path = _mod(addon, "core.sim.sample_site").write_sample_site(root / "site")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    blend = root / "site.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))  # saved: the Output Folder //domino_out/ is next to it
+    assert op("import_site", filepath=str(site_path)) == {"FINISHED"}
+    bpy.context.scene.domino.survey_tiles = 6
+    assert op("plan_leapfrog") == {"FINISHED"}
+    skeleton = json.loads((root / "domino_out" / "survey.json").read_text())
+    plan = _mod(addon, "bridge.scene_site").stored_plan()
+    site = _mod(addon, "core.plan.site").load_site(site_path)
+    survey0 = _mod(addon, "core.io.survey").parse_survey(skeleton, check_files=False, require_photos=False)
+    cams = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
+    truth = _mod(addon, "core.sim.demo").demo_truth(survey0, cams, SEED)
+    true_by_id = {p.id: p for p in truth.placements}
+    render = _mod(addon, "core.sim.synthetic").render_step_photo
+    photos = root / "photos"
+    photos.mkdir()
+    for k, st in enumerate(plan["steps"]):
+        on_floor = [true_by_id[pid] for pid in st["placements"]]
+        for i, name in enumerate(st["cameras"]):
+            img = render(
+                truth.cameras[name], on_floor, site.target, rng=np.random.default_rng([SEED, k, i]), floor_seed=SEED
+            )
+            cv2.imwrite(str(photos / f"{name}.png"), img)
+    bpy.ops.wm.save_mainfile()
+    return types.SimpleNamespace(
+        root=root, blend=blend, photos=photos, truth=truth, skeleton=skeleton, plan=plan, site=site, on_floor=true_by_id
+    )
+
+
+def _open(planned, tmp_path, photos=None):
+    bpy.ops.wm.open_mainfile(filepath=str(planned.blend))
+    scene = bpy.context.scene
+    scene.domino.output_dir = str(tmp_path / "out")
+    assert op("assign_photos", directory=str(photos or planned.photos)) == {"FINISHED"}
+    return scene
+
+
+def _measure_survey_tiles(addon, scene, planned):
+    """The crew measured the survey tiles: move each tile object to its measured pose (as a user would)."""
+    ss = _mod(addon, "bridge.scene_site")
+    measured = {p.id: p for p in planned.truth.surveyed_placements if p.surveyed}
+    moved = 0
+    for o in ss.plan_tile_objects(scene):
+        p = measured.get(ss.placement_of(scene, o).id)
+        if p is None:
+            continue
+        o.location.x, o.location.y = p.corner_m
+        o.rotation_euler.z = np.radians(p.yaw_deg)
+        moved += 1
+    bpy.context.view_layer.update()
+    assert moved == 6
+    return measured
+
+
+def _camera_params(entry):
+    return np.concatenate(
+        [
+            [entry["f_mm"], entry["kappa1_per_mm2"], *entry["principal_point_px"]],
+            np.ravel(entry["R_cam_world"]),
+            entry["t_cam_world_m"],
+        ]
+    )
+
+
+def test_quickstart_panel_equals_command_line(addon, planned, tmp_path, capsys):
+    rs = _mod(addon, "bridge.result_scene")
+    scene = _open(planned, tmp_path)
+    out = capsys.readouterr().out
+    assert "12 of 12 cameras got a photo from photos/" in out
+    measured = _measure_survey_tiles(addon, scene, planned)
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "12 of 12 cameras calibrated (joint" in out, out
+    calib = tmp_path / "out" / "calibration"
+    panel = json.loads((calib / "result.json").read_text())
+    assert panel["summary"]["solver"] == "joint" and panel["summary"]["cameras_ok"] == 12
+    # the survey the panel wrote is the plan's survey.json, with the photos, the principal point fitted
+    # (Auto: joint) and the survey tiles where the crew measured them
+    written = json.loads((calib / "survey.json").read_text())
+    want = {c["name"]: c for c in planned.skeleton["cameras"]}
+    assert sorted(c["name"] for c in written["cameras"]) == sorted(want)
+    for c in written["cameras"]:
+        w = want[c["name"]]
+        for key in ("step", "grid", "image_size_px", "pixel_size_mm", "focal_length_mm", "principal_point_px"):
+            assert c[key] == w[key], (c["name"], key, c[key], w[key])
+        np.testing.assert_allclose(c["position_hint_m"], w["position_hint_m"], atol=1e-4)
+        assert c["fit_principal_point"] is True and not c["image"].startswith("/")  # relative: the folder moves
+        assert (calib / c["image"]).resolve() == (planned.photos / f"{c['name']}.png").resolve()
+    plan_pls = {p["id"]: p for p in planned.skeleton["placements"]}
+    assert len(written["placements"]) == len(plan_pls)
+    for p in written["placements"]:
+        q = plan_pls[p["id"]]
+        for key in ("kind", "steps", "adjoins", "surveyed", "sigma_m", "sigma_yaw_deg"):
+            assert p[key] == q[key], (p["id"], key)
+        if p["id"] in measured:
+            np.testing.assert_allclose(p["corner_m"], measured[p["id"]].corner_m, atol=2e-6)  # float32 location
+            assert abs(p["yaw_deg"] - measured[p["id"]].yaw_deg) < 1e-4
+        else:  # the plan's own values (survey.json rounds them to 1e-6 m)
+            np.testing.assert_allclose(p["corner_m"], q["corner_m"], atol=1e-6)
+            assert abs(p["yaw_deg"] - q["yaw_deg"]) < 1e-9
+    # `calibrate` on that file gives the same cameras (to 1e-6)
+    cli_out = tmp_path / "cli"
+    assert (
+        addon.cli.main(
+            ["calibrate", str(calib / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
+        )
+        == 0
+    )
+    cli = {c["name"]: c for c in json.loads((cli_out / "result.json").read_text())["cameras"]}
+    for c in panel["cameras"]:
+        np.testing.assert_allclose(_camera_params(c), _camera_params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
+    # the calibrated Blender cameras are result.json's (the planned ones keep their names: <name>.calibrated)
+    Tsai = _mod(addon, "core.geometry.camera_model").TsaiCamera
+    bc = _mod(addon, "bridge.cameras")
+    for c in panel["cameras"]:
+        obj = rs.own_calibrated_camera(scene, c["name"])
+        assert obj is not None and obj.name == f"{c['name']}.calibrated" and obj.domino.calib_solver == "joint"
+        np.testing.assert_allclose(bc.read_camera(obj, scene).to_params(), Tsai.from_dict(c).to_params(), rtol=1e-12)
+        assert abs(obj.domino.calib_centre_std_mm - 1000 * np.linalg.norm(c["std"]["position_m"])) < 1e-3
+        assert obj.domino.calib_world_std_mm > 0
+    # and they are right: each centre within 5 sigma (+ 2 mm) of the truth, the floor error a few mm
+    for c in panel["cameras"]:
+        err = np.asarray(c["position_m"]) - planned.truth.cameras[c["name"]].position_m
+        assert np.all(np.abs(err) < 5 * np.asarray(c["std"]["position_m"]) + 0.002), (c["name"], err)
+    assert panel["summary"]["world_std_rms_mm"] < 6.0
+    # the panels show it: short status lines, every panel draws
+    p = scene.domino
+    assert p.calibration_summary == "12/12 calibrated (joint)"
+    assert len(p.plan_summary) <= 40 and "12/12 planned" in p.plan_summary
+    bpy.context.view_layer.objects.active = bpy.data.objects["cam03"]
+    log = draw_panels(bpy.context)
+    assert ("list", "DOMINO_UL_cameras", 12) in log
+    assert any(k == "label" and t.startswith("cam03.calibrated: ") and "px RMS (joint)" in t for k, t, _ in log)
+    # a re-shoot: cam03's photo replaced; calibrating again re-solves in place and says what changed
+    cv2 = importlib.import_module("cv2")
+    st = next(k for k, s in enumerate(planned.plan["steps"]) if "cam03" in s["cameras"])
+    on_floor = [planned.on_floor[pid] for pid in planned.plan["steps"][st]["placements"]]
+    render = _mod(addon, "core.sim.synthetic").render_step_photo
+    photos = tmp_path / "photos"
+    shutil.copytree(planned.photos, photos)
+    img = render(
+        planned.truth.cameras["cam03"], on_floor, planned.site.target, rng=np.random.default_rng(7), floor_seed=SEED
+    )
+    cv2.imwrite(str(photos / "cam03.png"), img)
+    assert op("assign_photos", directory=str(photos)) == {"FINISHED"}
+    n_objects = len(bpy.data.objects)
+    capsys.readouterr()
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "re-solved: new photo for cam03" in out and "12 of 12 cameras calibrated" in out, out
+    assert len(bpy.data.objects) == n_objects
+
+
+def test_surveyed_tiles_marked_and_coloured(addon, planned, tmp_path):
+    """Plan Leapfrog with Survey Tiles: the recommended tiles are surveyed in survey.json and purple."""
+    ss, sp = _mod(addon, "bridge.scene_site"), _mod(addon, "bridge.scene_plan")
+    bpy.ops.wm.open_mainfile(filepath=str(planned.blend))
+    scene = bpy.context.scene
+    surveyed = {p.id for p in sp.read_tiles(scene) if p.surveyed}
+    assert len(surveyed) == 6
+    assert {p["id"] for p in planned.skeleton["placements"] if p["surveyed"]} == surveyed
+    for o in ss.plan_tile_objects(scene):
+        pid = json.loads(o[sp.PLACEMENT_KEY])["id"]
+        assert np.allclose(o.color, ss.SURVEYED_RGBA) == (pid in surveyed), pid
+
+
+def test_partial_failures_name_the_camera_and_keep_the_rest(addon, planned, tmp_path, capsys):
+    cv2 = importlib.import_module("cv2")
+    rs = _mod(addon, "bridge.result_scene")
+    photos = tmp_path / "photos"
+    shutil.copytree(planned.photos, photos)
+    (photos / "cam05.png").write_bytes(b"not a photo")  # corrupt
+    small = cv2.imread(str(photos / "cam02.png"), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(photos / "cam02.png"), small[::2, ::2])  # wrong size
+    scene = _open(planned, tmp_path, photos)
+    (photos / "cam07.png").unlink()  # removed after it was assigned: photo not found
+    bpy.data.objects["cam09"].domino.step = -1  # no step while the scene has planned tiles
+    bpy.data.objects["cam04"].domino.grid_rows = 7  # the photo shows another grid: not found
+    bpy.data.objects["cam11"].domino.photo_path = ""  # no photo at all
+    capsys.readouterr()
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "6 of 12 cameras calibrated (joint" in out, out
+    lines = {ln.split(": ", 2)[1]: ln for ln in out.splitlines() if ln.startswith("Warning: cam")}
+    assert "photo not found" in lines["cam07"] and "Assign Photos" in lines["cam07"]
+    assert "photo unreadable" in lines["cam05"]
+    assert "photo is 320x240 px but the camera is 640x480 px" in lines["cam02"]
+    assert "Step is -1" in lines["cam09"] and "made-up grid" in lines["cam09"]
+    assert "grid not found" in lines["cam04"] and "Rows and Columns" in lines["cam04"]
+    assert "no Photo set" in lines["cam11"]
+    result = json.loads((tmp_path / "out" / "calibration" / "result.json").read_text())
+    ok = {c["name"] for c in result["cameras"] if c["status"] == "ok"}
+    assert result["summary"]["solver"] == "joint" and len(ok) == 6
+    assert {c["name"] for c in result["cameras"]} == ok | {"cam04"}  # the others never reached the solve
+    for name in [f"cam{i:02d}" for i in range(12)]:
+        assert (rs.own_calibrated_camera(scene, name) is not None) == (name in ok), name
+
+
+def test_calibrate_selected_solves_with_every_photo(addon, planned, tmp_path, capsys):
+    rs = _mod(addon, "bridge.result_scene")
+    scene = _open(planned, tmp_path)
+    for o in bpy.context.selected_objects:
+        o.select_set(False)
+    for name in ("cam03", "cam05"):
+        bpy.data.objects[name].select_set(True)
+    capsys.readouterr()
+    assert op("calibrate_cameras") == {"FINISHED"}
+    assert "2 of 2 selected cameras calibrated (joint" in capsys.readouterr().out
+    made = {n: rs.own_calibrated_camera(scene, n) for n in (f"cam{i:02d}" for i in range(12))}
+    assert {n for n, o in made.items() if o is not None} == {"cam03", "cam05"}
+    result = json.loads((tmp_path / "out" / "calibration" / "result.json").read_text())
+    assert result["summary"]["cameras_ok"] == 12  # every photo tied the placements together
+    # select all (calibrated cameras, a camera of the user's without a photo): nothing fails
+    user = bpy.data.objects.new("my camera", bpy.data.cameras.new("my camera"))
+    scene.collection.objects.link(user)
+    first = made["cam03"]
+    for o in bpy.context.view_layer.objects:
+        try:
+            o.select_set(True)
+        except RuntimeError:  # hidden tiles of other steps
+            pass
+    capsys.readouterr()
+    assert op("calibrate_cameras") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "12 of 12 selected cameras calibrated" in out and "my camera: not a planned camera" in out, out
+    assert rs.own_calibrated_camera(scene, "cam03") is first  # updated in place
+
+
+def test_calibrate_survey_file_takes_the_plans_survey_and_the_scenes_photos(addon, planned, tmp_path, capsys):
+    scene = _open(planned, tmp_path)
+    scene.domino.survey_path = str(planned.root / "domino_out" / "survey.json")  # no "image" in it
+    capsys.readouterr()
+    assert op("calibrate_survey") == {"FINISHED"}
+    assert "12 of 12 cameras calibrated (joint" in capsys.readouterr().out
+    calib = tmp_path / "out" / "calibration"
+    written = json.loads((calib / "survey.json").read_text())
+    for c in written["cameras"]:
+        assert (calib / c["image"]).resolve() == (planned.photos / f"{c['name']}.png").resolve()
+    assert written["placements"] == planned.skeleton["placements"]  # the file's placements, as they are
+    assert json.loads((planned.root / "domino_out" / "survey.json").read_text()) == planned.skeleton  # untouched
