@@ -71,6 +71,7 @@ class SceneSurvey:
         left_out: [(photo entry name, sentence naming the camera, the panel field and what to do)].
         notes: sentences for the report (not failures).
         scope: photo entry names the operator reports on (the denominator of "11 of 12").
+        no_photo: entries in scope left out because no Photo is set.
     """
 
     survey: dict
@@ -78,6 +79,7 @@ class SceneSurvey:
     left_out: list[tuple[str, str]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     scope: list[str] = field(default_factory=list)
+    no_photo: list[str] = field(default_factory=list)
 
     @property
     def has_placements(self) -> bool:
@@ -309,6 +311,7 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
         if e.photo is None:
             if name in in_scope:
                 out.left_out.append((name, f"{name}: no Photo set (set its Photo, or run Assign Photos)"))
+                out.no_photo.append(name)
             continue
         if placements and e.step < 0:
             out.left_out.append(
@@ -378,6 +381,7 @@ def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSu
                 out.left_out.append(
                     (name, f"{name}: no photo ({Path(path).name} names none and {where}): set its Photo")
                 )
+                out.no_photo.append(name)
                 continue
             c["image"] = e.photo
             out.entries[name] = e

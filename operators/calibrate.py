@@ -39,6 +39,7 @@ _HINTS = {
     "missing": "set its Photo (or run Assign Photos)",
     "unreadable": "replace the photo (PNG, JPEG or TIFF)",
     "size": "use the full-size photo, or fix Width and Height (Cameras panel)",
+    "grid": "fix its Step and grid (Calibrate panel), or the tile objects of that step",
 }
 
 
@@ -93,7 +94,7 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
         if bad:
             return fail(self, InputError(bad))
         in_survey = {c.get("name") for c in ss.survey.get("cameras", [])}
-        if not in_survey or not in_survey & set(ss.scope):
+        if not in_survey or not in_survey & (set(ss.scope) - set(ss.no_photo if update is not None else ())):
             for name, why in ss.left_out:
                 if name in set(ss.scope):
                     self.report({"WARNING"}, why)
@@ -132,8 +133,13 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
         ss, run_, out = inputs["ss"], value["run"], inputs["out"]
         result = run_.result
         solver = result["summary"].get("solver", "")
-        scope = set(ss.scope)
         update = inputs["update"]
+        asked = set(ss.scope)
+        scope = set(asked)
+        skipped = []
+        if update is not None:  # a selected camera without a photo is skipped with a note, not a failure
+            skipped = [why for n, why in ss.left_out if n in ss.no_photo and n in scope]
+            scope -= set(ss.no_photo)
         ok = {c["name"]: c for c in result["cameras"] if c["status"] == "ok"}
         names = [n for n in ok if update is None or n in update]
         result_scene.add_run_cameras(
@@ -143,11 +149,11 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
         failures += [(x.name, f"{x.name}: {x.reason}: {_HINTS.get(x.kind, '')}") for x in value["left"]]
         failures += [(c["name"], _failure_line(c)) for c in result["cameras"] if c["status"] != "ok"]
         failures = [(n, why) for n, why in failures if n in scope]
-        aside = [why for n, why in ss.left_out if n not in scope]  # left out of the joint solve, not asked for
-        aside += [f"{x.name}: {x.reason}: left out of the solve" for x in value["left"] if x.name not in scope]
+        aside = [why for n, why in ss.left_out if n not in asked]  # left out of the joint solve, not asked for
+        aside += [f"{x.name}: {x.reason}: left out of the solve" for x in value["left"] if x.name not in asked]
         report_lines(self, [camera_line(ok[n], solver) for n in names if n in scope])
         report_lines(self, [why for _, why in failures], "WARNING")
-        report_lines(self, ss.notes + aside)
+        report_lines(self, [f"{w}: skipped" for w in skipped] + ss.notes + aside)
         if result["summary"].get("joint_error"):
             self.report({"WARNING"}, f"joint solve: {result['summary']['joint_error']}")
         changes = self._changes(inputs, value, names)

@@ -89,11 +89,44 @@ def assemble_survey(survey_dict: dict, out_path, *, progress=None) -> tuple[Surv
                 continue
             c = dict(c, image=_relative(str(image), folder))
         kept.append(c)
+    if kept and survey_dict.get("placements"):
+        bad = grid_problems(dict(survey_dict, cameras=kept))
+        left += bad
+        kept = [c for c in kept if c.get("name") not in {x.name for x in bad}]
     if not kept:
         why = "; ".join(f"{x.name}: {x.reason}" for x in left) or "the survey lists no camera"
         raise InputError(f"no photo can be calibrated: {why}")
     write_json(out_path, dict(survey_dict, cameras=kept))
     return load_survey(out_path), tuple(left)
+
+
+def grid_problems(survey_dict: dict) -> list[LeftOut]:
+    """The photo entries whose grid does not lie on the dotted tiles of their step (kind "grid"): a dot on
+    no tile, on a blank tile, or off the tile's dots (core.calib.observations). Problems of the
+    placements themselves (overlapping tiles, a measured tile far from its dots) stay an InputError:
+    they concern every photo.
+
+    Raises:
+        InputError: the survey is invalid, or its placements are.
+    """
+    from ..io.survey import parse_survey
+    from .observations import build_observations
+
+    survey = parse_survey(survey_dict, check_files=False, require_photos=False)
+    out = []
+    for c in survey.cameras:
+        if c.grid is None or c.step is None:
+            continue
+        try:
+            build_observations([c], survey.placements, survey.target, require_points=False)
+        except InputError as exc:
+            if not (exc.field or "").startswith("cameras["):
+                raise
+            msg = str(exc)
+            prefix = f"field '{exc.field}': "
+            msg = msg[msg.index(prefix) + len(prefix) :] if prefix in msg else msg
+            out.append(LeftOut(c.name, "grid", msg))
+    return out
 
 
 def _relative(path: str, folder: Path) -> str:

@@ -204,12 +204,14 @@ def test_partial_failures_name_the_camera_and_keep_the_rest(addon, planned, tmp_
     scene = _open(planned, tmp_path, photos)
     (photos / "cam07.png").unlink()  # removed after it was assigned: photo not found
     bpy.data.objects["cam09"].domino.step = -1  # no step while the scene has planned tiles
-    bpy.data.objects["cam04"].domino.grid_rows = 7  # the photo shows another grid: not found
+    cv2.imwrite(str(photos / "cam04.png"), np.full((480, 640), 90, np.uint8))  # no dots in it: grid not found
     bpy.data.objects["cam11"].domino.photo_path = ""  # no photo at all
+    o8 = bpy.data.objects["cam08"].domino
+    o8.grid_origin_m = (o8.grid_origin_m[0] + 20.0, o8.grid_origin_m[1] + 20.0)  # a grid where no tile lies
     capsys.readouterr()
     assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
     out = capsys.readouterr().out
-    assert "6 of 12 cameras calibrated (joint" in out, out
+    assert "5 of 12 cameras calibrated (joint" in out, out
     lines = {ln.split(": ", 2)[1]: ln for ln in out.splitlines() if ln.startswith("Warning: cam")}
     assert "photo not found" in lines["cam07"] and "Assign Photos" in lines["cam07"]
     assert "photo unreadable" in lines["cam05"]
@@ -217,9 +219,10 @@ def test_partial_failures_name_the_camera_and_keep_the_rest(addon, planned, tmp_
     assert "Step is -1" in lines["cam09"] and "made-up grid" in lines["cam09"]
     assert "grid not found" in lines["cam04"] and "Rows and Columns" in lines["cam04"]
     assert "no Photo set" in lines["cam11"]
+    assert "lies on no placement of step" in lines["cam08"] and "Step and grid (Calibrate panel)" in lines["cam08"]
     result = json.loads((tmp_path / "out" / "calibration" / "result.json").read_text())
     ok = {c["name"] for c in result["cameras"] if c["status"] == "ok"}
-    assert result["summary"]["solver"] == "joint" and len(ok) == 6
+    assert result["summary"]["solver"] == "joint" and len(ok) == 5
     assert {c["name"] for c in result["cameras"]} == ok | {"cam04"}  # the others never reached the solve
     for name in [f"cam{i:02d}" for i in range(12)]:
         assert (rs.own_calibrated_camera(scene, name) is not None) == (name in ok), name
@@ -239,6 +242,13 @@ def test_calibrate_selected_solves_with_every_photo(addon, planned, tmp_path, ca
     assert {n for n, o in made.items() if o is not None} == {"cam03", "cam05"}
     result = json.loads((tmp_path / "out" / "calibration" / "result.json").read_text())
     assert result["summary"]["cameras_ok"] == 12  # every photo tied the placements together
+    # a selected camera without a photo is skipped with a note
+    bpy.data.objects["cam06"].domino.photo_path = ""
+    bpy.data.objects["cam06"].select_set(True)
+    capsys.readouterr()
+    assert op("calibrate_cameras") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "2 of 2 selected cameras calibrated" in out and "cam06: no Photo set" in out and "skipped" in out, out
     # select all (calibrated cameras, a camera of the user's without a photo): nothing fails
     user = bpy.data.objects.new("my camera", bpy.data.cameras.new("my camera"))
     scene.collection.objects.link(user)
@@ -251,7 +261,7 @@ def test_calibrate_selected_solves_with_every_photo(addon, planned, tmp_path, ca
     capsys.readouterr()
     assert op("calibrate_cameras") == {"FINISHED"}
     out = capsys.readouterr().out
-    assert "12 of 12 selected cameras calibrated" in out and "my camera: not a planned camera" in out, out
+    assert "11 of 11 selected cameras calibrated" in out and "my camera: not a planned camera" in out, out
     assert rs.own_calibrated_camera(scene, "cam03") is first  # updated in place
 
 

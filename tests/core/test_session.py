@@ -60,6 +60,24 @@ def test_assemble_survey_leaves_out_each_bad_photo_with_its_reason(tmp_path):
     assert photo_problem(str(photos / "good.png"), (64, 48)) is None
 
 
+def test_assemble_survey_leaves_out_a_grid_off_the_tiles_of_its_step(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((48, 64), np.uint8))
+    on = _cam("on", tmp_path / "a.png")
+    on["step"] = 0
+    off = dict(on, name="off", grid=dict(on["grid"], origin_m=[5.0, 5.0]))
+    tile = {"id": "t0", "kind": "dotted", "corner_m": [-0.255, -0.191], "yaw_deg": 0.0, "steps": [0]}
+    tile2 = dict(tile, id="t1", corner_m=[0.765, -0.191])
+    tile3 = dict(tile, id="t2", corner_m=[-0.255, 0.573])
+    tile4 = dict(tile, id="t3", corner_m=[0.765, 0.573])
+    survey = {"format": "domino-survey/1", "cameras": [on, off], "placements": [tile, tile2, tile3, tile4]}
+    s, left = assemble_survey(survey, tmp_path / "s.json")
+    assert [c.name for c in s.cameras] == ["on"]
+    assert [(x.name, x.kind) for x in left] == [("off", "grid")]
+    assert left[0].reason.startswith(
+        "dot (0, 0) of camera 'off' at world (5.000, 5.000) m lies on no placement of step 0"
+    )
+
+
 def test_match_photos_by_stem():
     m = match_photos(
         ["cam00", "cam01", "cam02", "cam03", "cam03.s04", "CamX"],
