@@ -273,9 +273,10 @@ def _same_model(cam, entry: dict) -> bool:
 
 def adopt_file() -> int:
     """After a file is opened: the calibrated cameras written without the add-on's properties get them
-    (role, residuals, std from their result entry), and files from before ownership by reference get
-    their registry (a camera made for a name is registered when it is the only one). Returns how many
-    cameras were adopted."""
+    (role, residuals, std from their result entry; every calibrated camera's fields are refreshed from
+    it, so an older file's values take today's meaning), and files from before ownership by reference
+    get their registry (a camera made for a name is registered when it is the only one). Returns how
+    many cameras were adopted."""
     n = 0
     for scene in bpy.data.scenes:
         reg = _registry(scene)
@@ -287,9 +288,9 @@ def adopt_file() -> int:
             if e is None:
                 continue
             d = getattr(o, "domino", None)
-            if d is not None and d.role == "NONE":
+            if d is not None:  # also files from before "centre ±" was the length of the x, y, z std
+                n += d.role == "NONE"
                 apply_entry(o, e)
-                n += 1
             by_source.setdefault(o.get(SOURCE_KEY) or e.get("name", o.name), []).append(o)
         if scene.get(REGISTRY_KEY) is None:
             for name, objs in by_source.items():

@@ -150,6 +150,13 @@ def test_calibrated_blend_written_without_the_addon_is_adopted_on_load(addon, tm
     for name in ("cam00", "cam01"):
         obj = rs.own_calibrated_camera(scene, name)
         assert obj is not None and obj.domino.role == "CALIBRATED_CAMERA" and obj.domino.calib_rms_px > 0
+    # a file from before "centre ±" meant the length of the x, y, z std: the value is converted on load
+    obj = rs.own_calibrated_camera(scene, "cam00")
+    want = obj.domino.calib_centre_std_mm
+    obj.domino.calib_centre_std_mm = 1.0  # the old value (the largest axis)
+    bpy.ops.wm.save_mainfile()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert abs(rs.own_calibrated_camera(bpy.context.scene, "cam00").domino.calib_centre_std_mm - want) < 1e-3
 
 
 # ----------------------------------------------------------------------------- buttons that change the scene
@@ -304,6 +311,15 @@ def test_every_property_and_operator_has_a_tooltip_and_a_title_case_label(addon)
                     if not item.description or not title_case(item.name):
                         bad.append(f"{cls.__name__}.{p.identifier}[{item.identifier}]: {item.name!r}")
     assert not bad, "\n".join(bad)
+
+
+def test_every_operator_that_changes_the_scene_has_undo(addon):
+    """Operators that only write files or report need no undo step; every other one must have one."""
+    reg = importlib.import_module(addon.__name__ + ".registration")
+    no_change = {"DOMINO_OT_export_site", "DOMINO_OT_export_result", "DOMINO_OT_show_details"}
+    for cls in reg._all_classes:
+        if issubclass(cls, bpy.types.Operator) and cls.__name__ not in no_change:
+            assert "UNDO" in getattr(cls, "bl_options", set()), cls.__name__
 
 
 def test_file_menu_entries(addon):
