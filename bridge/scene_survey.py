@@ -11,7 +11,8 @@ named ``<camera>.sNN`` as in survey.json).
 planned position as ``position_hint_m`` and the aim), the Nominal Lens (else the Blender lens), the
 entry's step and grid, ``fit_principal_point`` from the Calibrate panel (Auto: in the joint solve).
 Fields the plan's survey skeleton gave the entry and the scene does not hold (``camera_id``,
-``fixed_pose``, ...) are kept.
+``fixed_pose``, ...) are kept; the photos of a camera with further photos get its name as
+``camera_id`` where the skeleton gives none.
 
 **Placements.** The planned tile objects of the step collections (tagged ``domino_plan_tile`` by
 Plan Leapfrog; never the solved tiles a calibration or an imported result creates): id, kind, steps,
@@ -336,7 +337,10 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 f"{name}: its grid is the default one (dot (0, 0) at the world origin): check Rows, Columns "
                 "and Dot (0, 0) in the Calibrate panel"
             )
-        cams.append(_camera_dict(scene, obj, e, base_cams.get(name), fit_principal_point(scene, bool(placements))))
+        d = _camera_dict(scene, obj, e, base_cams.get(name), fit_principal_point(scene, bool(placements)))
+        if len(obj.domino.photo_entries) and "camera_id" not in d:
+            d["camera_id"] = obj.name  # the photos of one camera share its intrinsics
+        cams.append(d)
     if scene_site.stored_plan() is not None and not placements:
         out.notes.append(
             "the plan's tile objects are not in the scene: each camera is solved on its own grid (per-camera); "

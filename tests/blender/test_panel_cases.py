@@ -6,6 +6,7 @@ import importlib
 import json
 import os
 import time
+import types
 
 import bpy
 import numpy as np
@@ -242,6 +243,31 @@ def test_assign_photos_matches_stems(addon, tmp_path, capsys):
     assert "no photo for cam06, cam07, cam08, cam09, cam10, cam11" in out
     assert "files no camera took: extra.png" in out
     assert "6 of 13 cameras got a photo from shoot/; 7 without, 1 files unused" in out
+
+
+def test_further_photos_of_a_fixed_camera_from_the_plan_into_the_survey(addon, tmp_path):
+    ssv = _mod(addon, "bridge.scene_survey")
+    GridSpec = _mod(addon, "core.target").GridSpec
+    site = _mod(addon, "core.sim.sample_site").write_sample_site(tmp_path / "site")
+    assert op("import_site", filepath=str(site)) == {"FINISHED"}
+    scene = bpy.context.scene
+    g = GridSpec(3, 4, (1.2751, 2.0001), (0.0, 0.382), (0.51, 0.0))
+    planned = [
+        types.SimpleNamespace(name="cam05", step=2, grid=g),
+        types.SimpleNamespace(name="cam05.s07", step=7, grid=g),
+    ]
+    ssv.apply_plan_entries(scene, planned)
+    d = bpy.data.objects["cam05"].domino
+    assert d.step == 2 and [(e.name, e.step) for e in d.photo_entries] == [("cam05.s07", 7)]
+    assert bpy.data.objects["cam04"].domino.step == -1  # not in the plan
+    d.photo_path = str(tmp_path / "a.png")
+    d.photo_entries[0].photo_path = str(tmp_path / "b.png")
+    survey = ssv.scene_survey(scene).survey
+    cams = {c["name"]: c for c in survey["cameras"]}
+    assert set(cams) == {"cam05", "cam05.s07"}
+    assert cams["cam05.s07"]["step"] == 7 and cams["cam05.s07"]["grid"]["origin_m"] == [1.2751, 2.0001]  # exact
+    assert cams["cam05"]["camera_id"] == cams["cam05.s07"]["camera_id"] == "cam05"
+    assert cams["cam05.s07"]["image"] == str(tmp_path / "b.png")
 
 
 # ----------------------------------------------------------------------------- panels, tooltips, labels
