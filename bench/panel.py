@@ -1,6 +1,7 @@
 """Benchmark: the Blender panel as a user drives it, against the command line and against the panel of before.
 
-Run: ``.venv/bin/python bench/panel.py [--seed S] [--md FILE]`` (bpy venv; about 2-3 minutes on 2 cores)
+Run: ``.venv/bin/python bench/panel.py [--seed S] [--md FILE] [--demo out/demo]`` (bpy venv; about 3 minutes
+on 2 cores; ``--demo DIR`` also calibrates a demo run's Cycles photos from the panel)
 
 1. **Calibrate from the panel.** The README's Quickstart on the embedded sample site, by the operators:
    Import Site, Plan Leapfrog with 6 survey tiles, the photos of the demo's truth (numpy renderer,
@@ -154,6 +155,67 @@ def calibrate_bench(work: pathlib.Path, seed: int) -> list[str]:
     return out
 
 
+def demo_bench(work: pathlib.Path, demo: pathlib.Path) -> list[str]:
+    """The panel on the demo's own Cycles photos (``demo --out DIR``): the demo's site planned by the
+    button, the demo's photos assigned, its survey tiles moved to the poses in its survey.json."""
+    import json
+
+    from domino_grid.bridge import scene_site
+    from domino_grid.core.sim.demo import ASSETS_SITE
+
+    demo_survey = json.loads((demo / "survey.json").read_text())
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(work / "demo_panel.blend"))
+    assert _press("import_site", filepath=str(ASSETS_SITE)) == {"FINISHED"}
+    bpy.context.scene.domino.survey_tiles = sum(1 for p in demo_survey["placements"] if p["surveyed"])
+    assert _press("plan_leapfrog", crew_sheets=False) == {"FINISHED"}
+    skeleton = json.loads((work / "domino_out" / "survey.json").read_text())
+    same_plan = [(p["id"], p["steps"], p["surveyed"]) for p in skeleton["placements"]] == [
+        (p["id"], p["steps"], p["surveyed"]) for p in demo_survey["placements"]
+    ] and [c["grid"] for c in skeleton["cameras"]] == [c["grid"] for c in demo_survey["cameras"]]
+    assert _press("assign_photos", directory=str(demo / "photos")) == {"FINISHED"}
+    measured = {p["id"]: p for p in demo_survey["placements"] if p["surveyed"]}
+    scene = bpy.context.scene
+    for o in scene_site.plan_tile_objects(scene):
+        p = measured.get(scene_site.placement_of(scene, o).id)
+        if p is not None:
+            o.location.x, o.location.y = p["corner_m"]
+            o.rotation_euler.z = np.radians(p["yaw_deg"])
+    bpy.context.view_layer.update()
+    t0 = time.perf_counter()
+    assert _press("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    t_cal = time.perf_counter() - t0
+    calib = work / "domino_out" / "calibration"
+    panel = json.loads((calib / "result.json").read_text())
+    cli = calibrate_survey(load_survey(calib / "survey.json"), PipelineOptions()).result
+    own = json.loads((demo / "result.json").read_text())
+    truth = json.loads((demo / "truth.json").read_text())["cameras"]
+
+    def rel_diff(a, b):
+        by = {c["name"]: c for c in b["cameras"]}
+        return max(
+            float(np.max(np.abs(_params(c) - _params(by[c["name"]])) / np.maximum(1.0, np.abs(_params(c)))))
+            for c in a["cameras"]
+            if c["status"] == "ok" and by.get(c["name"], {}).get("status") == "ok"
+        )
+
+    def centre_rms(res):
+        e = [
+            np.subtract(c["position_m"], truth[c["name"]]["position_m"]) for c in res["cameras"] if c["status"] == "ok"
+        ]
+        return 1000 * float(np.sqrt(np.mean(np.sum(np.square(e), axis=1))))
+
+    return [
+        f"The demo's Cycles photos ({demo}): the panel's plan is the demo's: {same_plan}; panel calibration "
+        f"{t_cal:.1f} s, {panel['summary']['cameras_ok']}/{len(panel['cameras'])} cameras ({panel['summary']['solver']})",
+        "",
+        "| comparison | largest relative difference of a camera parameter | centre error RMS vs truth (mm) |",
+        "|---|---|---|",
+        f"| panel vs `calibrate` on the panel's survey | {rel_diff(panel, cli):.1e} | {centre_rms(panel):.1f} / {centre_rms(cli):.1f} |",
+        f"| panel vs the demo's own result.json | {rel_diff(panel, own):.1e} | {centre_rms(panel):.1f} / {centre_rms(own):.1f} |",
+    ]  # fmt: skip
+
+
 def job_bench(work: pathlib.Path) -> list[str]:
     from domino_grid.bridge import scene_site
     from domino_grid.operators import _support
@@ -210,11 +272,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=2001)
     ap.add_argument("--md", help="also write the tables to this markdown file")
+    ap.add_argument(
+        "--demo", metavar="DIR", help="also calibrate the photos of a demo run (demo --out DIR) from the panel"
+    )
     args = ap.parse_args(argv)
     domino_grid.register()
     work = pathlib.Path(tempfile.mkdtemp(prefix="bench_panel_work_"))
     try:
         lines = calibrate_bench(work, args.seed) + [""] + job_bench(work)
+        if args.demo:
+            lines += [""] + demo_bench(work, pathlib.Path(args.demo).resolve())
     finally:
         shutil.rmtree(work, ignore_errors=True)
         shutil.rmtree(_TMP, ignore_errors=True)
