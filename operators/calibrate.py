@@ -19,9 +19,8 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
-from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest, result_changes
+from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest
 from ..core.errors import DominoError, InputError
-from ..core.io.survey import write_json
 from ..core.pipeline import PipelineOptions, calibrate_survey
 from ._support import (
     CALIBRATION_SUBFOLDER,
@@ -119,14 +118,22 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
         out: Path = inputs["out"]
         survey, left = assemble_survey(inputs["survey"], out / "survey.json", progress=sub_progress(progress, 0, 0.05))
         digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
-        run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.9))
-        progress(920, 1000, "writing result.json and the undistorted photos")
-        from ..commands.calibrate import write_undistorted_photos
+        run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
+        progress(860, 1000, "writing result.json, the undistorted photos and report.html")
+        from ..commands.calibrate import write_outputs
 
-        photos = write_undistorted_photos(run_, out)
-        write_json(out / "result.json", run_.result)
+        # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the scene is it
+        verdict = write_outputs(run_, out, blend=False, report=True)
+        photos = {
+            c["name"]: out / c["undistorted_photo"]
+            if c.get("undistorted_photo")
+            else out / "undistorted" / f"{c['name']}.png"
+            for c in run_.result["cameras"]
+            if c["status"] == "ok"
+        }
+        photos = {n: p for n, p in photos.items() if p.is_file()}
         progress(1000, 1000, "done")
-        return {"run": run_, "left": left, "photos": photos, "digests": digests}
+        return {"run": run_, "left": left, "photos": photos, "digests": digests, "verdict": verdict}
 
     def finish(self, context, inputs, value):
         scene = context.scene
@@ -161,41 +168,44 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
             self.report({"INFO"}, changes)
         n_ok = sum(1 for n in names if n in scope)
         what = "selected cameras" if update is not None else "cameras"
-        head = f"{n_ok} of {len(scope)} {what} calibrated ({solver}"
+        verdict = value["verdict"]
+        head = f"{verdict.word}: {n_ok} of {len(scope)} {what} calibrated ({solver}"
         if result["summary"].get("rms_px") is not None:
             head += f", {result['summary']['rms_px']:.2f} px RMS"
-        if result["summary"].get("world_std_rms_mm") is not None:
-            head += f", floor ± {result['summary']['world_std_rms_mm']:.1f} mm"
+        if verdict.floor_error_mm is not None:
+            head += f", floor ± {verdict.floor_error_mm:.1f} mm, tolerance {verdict.tolerance.value_mm:.1f} mm"
         head += ")"
         line = head + (f"; {failures[0][1]}" if failures else "")
         if len(failures) > 1:
             line += f" (+{len(failures) - 1} more above)"
+        report_lines(self, [f"{verdict.word}: {r}" for r in verdict.reasons], "WARNING", limit=8)
         p = scene.domino
-        p.calibration_summary = f"{n_ok}/{len(scope)} calibrated ({solver})"
-        p.calibration_detail = f"{line}; wrote {out}"
-        self.report({"WARNING"} if failures else {"INFO"}, line)
+        p.calibration_summary = f"{verdict.word} {n_ok}/{len(scope)} calibrated ({solver})"
+        p.calibration_detail = f"{line}; wrote {out} (report.html)"
+        self.report({"WARNING"} if failures or verdict.word != "PASS" else {"INFO"}, line)
         return {"FINISHED"}
 
     def _changes(self, inputs, value, names) -> str:
-        """What a re-run changed: new photos, and the cameras that moved (largest first)."""
+        """What a re-run changed: new photos, and the cameras whose centre, RMS or floor error moved beyond
+        their noise (core.report.verdict.compare_with_previous)."""
+        from ..core.report.verdict import compare_with_previous
+
         prev = inputs["previous"]
         if not prev:
             return ""
         new_photos = [
             n for n in names if n in inputs["prev_digests"] and value["digests"].get(n) != inputs["prev_digests"][n]
         ]
-        moves = [c for c in result_changes(prev, value["run"].result) if c.name in set(names)]
-        if not new_photos and not moves:
+        _overall, changes = compare_with_previous(value["run"].result, prev)
+        moved = [c for c in changes if c.name in set(names) and c.what not in ("new in this run", "not in this run")]
+        if not new_photos and not moved:
             return ""
-        parts = []
-        if new_photos:
-            parts.append(f"new photo for {', '.join(new_photos)}")
-        big = [c for c in moves if c.moved_mm >= 0.5]
-        for c in big[:3]:
-            parts.append(f"{c.name} moved {c.moved_mm:.1f} mm, turned {c.turned_deg:.2f}°")
-        rest = [c for c in moves if c not in big[:3]]
-        if rest:
-            parts.append(f"the other {len(rest)} moved at most {max(c.moved_mm for c in rest):.1f} mm")
+        parts = [f"new photo for {', '.join(new_photos)}"] if new_photos else []
+        parts += [f"{c.name}: {c.what}" for c in moved[:4]]
+        if len(moved) > 4:
+            parts.append(f"{len(moved) - 4} more cameras changed")
+        if not moved:
+            parts.append("no camera changed beyond its noise")
         return "re-solved: " + "; ".join(parts)
 
 

@@ -263,6 +263,7 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
 
     def work(self, inputs, progress):
         from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
+        from ..core.io.survey import write_json
         from ..core.plan.coverage import coverage_for_site
         from ..core.plan.leapfrog import PlanOptions, plan_site
 
@@ -277,12 +278,16 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
                 site, plan, n_survey, progress=sub_progress(progress, split[0], split[1])
             )
         skeleton = survey_skeleton(site, plan)
+        if rec is not None and np.isfinite(rec.world_std_mm[-1]):  # calibrate's verdict tolerance is 1.5x it
+            skeleton["predicted_world_error_mm"] = round(float(rec.world_std_mm[-1]), 3)
         written = None
         if out is not None:
             progress(int(1000 * split[1]), 1000, "writing plan.json, survey.json and the crew sheets")
             try:
                 cov = coverage_for_site(site, resolution_m=inputs["resolution_m"])
                 written = write_plan_outputs(site, plan, out, crew_sheets=inputs["crew_sheets"], coverage=cov)
+                if "predicted_world_error_mm" in skeleton:  # as `plan` writes it
+                    write_json(written["survey"], skeleton)
             except OSError as exc:
                 raise DominoError(f"cannot write the plan files into {out}: {exc.strerror or exc}") from None
         progress(1000, 1000, "plan done")

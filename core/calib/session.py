@@ -6,8 +6,8 @@ photo paths. :func:`assemble_survey` leaves out every photo entry whose photo ca
 (missing, unreadable, of another size than the camera's), each named with the reason, writes the
 rest as ``survey.json`` (photo paths relative to it, so the folder can be moved) and reads that
 file back exactly as ``calibrate SURVEY.json`` does: the run the panel makes and ``calibrate`` on
-the file it wrote solve the same survey. :func:`result_changes` compares two result dicts (a
-re-shoot: which photos changed, which cameras moved and by how much).
+the file it wrote solve the same survey. :func:`photo_digest` tells a re-shot photo (what changed in
+the cameras is core.report.verdict.compare_with_previous).
 """
 
 from __future__ import annotations
@@ -143,41 +143,6 @@ def photo_digest(path: str) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-@dataclass(frozen=True)
-class CameraChange:
-    """How one camera differs from its previous calibration (a re-shoot or a moved tile)."""
-
-    name: str
-    moved_mm: float  # distance between the old and the new camera centre
-    turned_deg: float  # rotation angle between the old and the new orientation
-    rms_before_px: float | None
-    rms_after_px: float | None
-
-
-def result_changes(old_result: dict | None, new_result: dict) -> list[CameraChange]:
-    """The cameras solved ok in both results, with how far each moved, largest move first.
-
-    Args:
-        old_result, new_result: ``domino-result/1`` dicts (old may be None: no changes).
-    """
-    if not old_result:
-        return []
-    old = {c["name"]: c for c in old_result.get("cameras", []) if c.get("status") == "ok"}
-    out = []
-    for c in new_result.get("cameras", []):
-        o = old.get(c["name"])
-        if c.get("status") != "ok" or o is None:
-            continue
-        try:
-            moved = float(np.linalg.norm(np.subtract(c["position_m"], o["position_m"]))) * 1000.0
-            R = np.asarray(c["R_cam_world"], float) @ np.asarray(o["R_cam_world"], float).T
-            turned = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
-        except (KeyError, TypeError, ValueError):
-            continue
-        out.append(CameraChange(c["name"], moved, turned, o.get("rms_px"), c.get("rms_px")))
-    return sorted(out, key=lambda x: -x.moved_mm)
 
 
 def centre_std_mm(entry: dict) -> float | None:

@@ -154,7 +154,9 @@ def test_quickstart_panel_equals_command_line(addon, planned, tmp_path, capsys):
     assert panel["summary"]["world_std_rms_mm"] < 6.0
     # the panels show it: short status lines, every panel draws
     p = scene.domino
-    assert p.calibration_summary == "12/12 calibrated (joint)"
+    assert p.calibration_summary in (f"{w} 12/12 calibrated (joint)" for w in ("PASS", "CHECK"))
+    assert panel["summary"]["verdict"] in ("PASS", "CHECK") and (calib / "report.html").is_file()
+    assert planned.skeleton["predicted_world_error_mm"] > 0  # the verdict's tolerance, as `plan` writes it
     assert len(p.plan_summary) <= 40 and "12/12 planned" in p.plan_summary
     bpy.context.view_layer.objects.active = bpy.data.objects["cam03"]
     log = draw_panels(bpy.context)

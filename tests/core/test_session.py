@@ -12,7 +12,6 @@ from domino_grid.core.calib.session import (
     centre_std_mm,
     match_photos,
     photo_problem,
-    result_changes,
 )
 from domino_grid.core.errors import InputError
 from domino_grid.core.io.survey import load_survey
@@ -88,16 +87,6 @@ def test_match_photos_by_stem():
     assert m.unmatched == ("cam02",) and m.unused == ("x.png",)
 
 
-def test_result_changes_and_centre_std():
-    R = np.eye(3).tolist()
-
-    def cam(name, x, rms):
-        return {"name": name, "status": "ok", "position_m": [x, 0, 2], "R_cam_world": R, "rms_px": rms}
-
-    old = {"cameras": [cam("a", 0.0, 0.1), cam("b", 1.0, 0.1), {"name": "c", "status": "failed"}]}
-    new = {"cameras": [cam("a", 0.0005, 0.1), cam("b", 1.012, 0.2), cam("c", 3.0, 0.1)]}
-    ch = result_changes(old, new)
-    assert [c.name for c in ch] == ["b", "a"] and abs(ch[0].moved_mm - 12.0) < 1e-9 and ch[0].turned_deg == 0
-    assert result_changes(None, new) == []
-    assert abs(centre_std_mm({"std": {"position_m": [0.003, 0.004, 0.0]}}) - 5.0) < 1e-12  # the length, as predicted
+def test_centre_std_is_the_length_of_the_axis_stds():
+    assert abs(centre_std_mm({"std": {"position_m": [0.003, 0.004, 0.0]}}) - 5.0) < 1e-12  # as predicted
     assert centre_std_mm({"std": {}}) is None
