@@ -233,6 +233,12 @@ class DOMINO_PG_object(bpy.types.PropertyGroup):
         description="Tile kind",
     )
     placement_id: StringProperty(name="Placement", default="", description="Id of the tile's placement")
+    check_tile: BoolProperty(
+        name="Check Tile",
+        default=False,
+        description="The crew measured this tile to check the calibration (move its object to the measured pose): "
+        "held out of the solve, the result's error at it is the independent figure (check_only in survey.json)",
+    )
     # planned camera: predicted accuracy (Predict Accuracy; read-only in the UI)
     predicted_centre_std_mm: FloatProperty(
         name="Predicted Centre Std (mm)",

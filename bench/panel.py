@@ -167,11 +167,13 @@ def demo_bench(work: pathlib.Path, demo: pathlib.Path) -> list[str]:
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.wm.save_as_mainfile(filepath=str(work / "demo_panel.blend"))
     assert _press("import_site", filepath=str(ASSETS_SITE)) == {"FINISHED"}
-    bpy.context.scene.domino.survey_tiles = sum(1 for p in demo_survey["placements"] if p["surveyed"])
+    bpy.context.scene.domino.survey_tiles = sum(
+        1 for p in demo_survey["placements"] if p["surveyed"] and not p.get("check_only")
+    )
     assert _press("plan_leapfrog", crew_sheets=False) == {"FINISHED"}
     skeleton = json.loads((work / "domino_out" / "survey.json").read_text())
     same_plan = [(p["id"], p["steps"], p["surveyed"]) for p in skeleton["placements"]] == [
-        (p["id"], p["steps"], p["surveyed"]) for p in demo_survey["placements"]
+        (p["id"], p["steps"], p["surveyed"] and not p.get("check_only")) for p in demo_survey["placements"]
     ] and [c["grid"] for c in skeleton["cameras"]] == [c["grid"] for c in demo_survey["cameras"]]
     assert _press("assign_photos", directory=str(demo / "photos")) == {"FINISHED"}
     measured = {p["id"]: p for p in demo_survey["placements"] if p["surveyed"]}
@@ -181,6 +183,7 @@ def demo_bench(work: pathlib.Path, demo: pathlib.Path) -> list[str]:
         if p is not None:
             o.location.x, o.location.y = p["corner_m"]
             o.rotation_euler.z = np.radians(p["yaw_deg"])
+            o.domino.check_tile = bool(p.get("check_only"))  # the demo's check tile, marked in the Tiles panel
     bpy.context.view_layer.update()
     t0 = time.perf_counter()
     assert _press("calibrate_cameras", scope="ALL") == {"FINISHED"}

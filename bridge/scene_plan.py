@@ -446,6 +446,7 @@ def _placement_json(placement: Placement, target: DominoTarget) -> str:
             "steps": list(placement.steps),
             "adjoins": list(placement.adjoins),
             "surveyed": placement.surveyed,
+            "check_only": placement.check_only,
             "sigma_m": placement.sigma_m,
             "sigma_yaw_deg": placement.sigma_yaw_deg,
             "target": {
@@ -625,6 +626,7 @@ def read_tiles(scene) -> list[Placement]:
                 steps=tuple(d.get("steps", ())),
                 adjoins=tuple(d.get("adjoins", ())),
                 surveyed=bool(d.get("surveyed", False)),
+                check_only=bool(d.get("check_only", False)),
                 sigma_m=d.get("sigma_m"),
                 sigma_yaw_deg=d.get("sigma_yaw_deg"),
             )

@@ -511,6 +511,7 @@ def placement_of(scene, obj) -> Placement:
         steps=tuple(d.get("steps", ())),
         adjoins=tuple(d.get("adjoins", ())),
         surveyed=bool(d.get("surveyed", False)),
+        check_only=bool(d.get("check_only", False)),
         sigma_m=d.get("sigma_m"),
         sigma_yaw_deg=d.get("sigma_yaw_deg"),
     )
@@ -562,6 +563,7 @@ def snap_tile(scene, obj, lattice: Lattice, new_id: str | None = None) -> tuple[
             steps=s.steps,
             adjoins=s.adjoins,
             surveyed=s.surveyed,
+            check_only=s.check_only,
             sigma_m=s.sigma_m,
             sigma_yaw_deg=s.sigma_yaw_deg,
         )

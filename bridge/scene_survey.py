@@ -17,7 +17,8 @@ Fields the plan's survey skeleton gave the entry and the scene does not hold (``
 **Placements.** The planned tile objects of the step collections (tagged ``domino_plan_tile`` by
 Plan Leapfrog; never the solved tiles a calibration or an imported result creates): id, kind, steps,
 adjoins, surveyed and sigmas from the tile's stored placement, ``corner_m`` / ``yaw_deg`` from its
-``matrix_world`` (a crew member who measured a survey tile moves its object to the measured pose).
+transform (a crew member who measured a survey tile moves its object to the measured pose); a tile
+marked *Check Tile* (Tiles panel) is a measured tile held out of the solve (``check_only``).
 
 **Refusals, per photo entry** (never a made-up grid): where the scene has placements, an entry with
 no step (Step -1) or a step in which no tile lies is left out with a message naming the camera and
@@ -211,7 +212,10 @@ def scene_placements(scene) -> list[dict]:
                 path="scene",
             )
         by_id[p.id] = o
-        out.append(placement_to_dict(p))
+        d = placement_to_dict(p)
+        if getattr(o, "domino", None) is not None and o.domino.check_tile:  # measured to check the result
+            d.update(surveyed=True, check_only=True)
+        out.append(d)
     return sorted(out, key=lambda d: d["id"])
 
 

@@ -12,7 +12,7 @@ import os
 
 import bpy
 
-from ..bridge import result_scene, scene_site
+from ..bridge import result_scene, scene_plan, scene_site
 
 
 class _DominoPanel:
@@ -43,6 +43,16 @@ def _status(layout, props, short: str, detail: str, icon: str = "INFO") -> None:
         layout.operator("domino.show_details", text=text, icon=icon, emboss=False).which = detail
     else:
         layout.label(text=text, icon=icon)
+
+
+def _steps(steps) -> str:
+    if not steps:
+        return "None"
+    return (
+        f"{steps[0]}-{steps[-1]}"
+        if len(steps) > 1 and list(steps) == list(range(steps[0], steps[-1] + 1))
+        else ", ".join(map(str, steps))
+    )
 
 
 def _photo_icon(path: str) -> str:
@@ -155,6 +165,14 @@ class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
         else:
             row.prop(props, "active_step")
         layout.prop(props, "step_timeline")
+        obj = context.active_object
+        if obj is not None and obj.get(scene_plan.PLACEMENT_KEY) is not None:
+            p = scene_site.placement_of(context.scene, obj)
+            box = layout.box()
+            box.label(text=f"{p.id}: {p.kind}, Steps {_steps(p.steps)}", icon="MESH_PLANE")
+            if p.surveyed:
+                box.label(text="Survey Tile: Measure It, Move It There", icon="PINNED")
+            box.prop(obj.domino, "check_tile")
         _draw_ops(layout, ("domino.export_dot_template",))
 
 

@@ -193,6 +193,17 @@ def test_surveyed_tiles_marked_and_coloured(addon, planned, tmp_path):
     for o in ss.plan_tile_objects(scene):
         pid = json.loads(o[sp.PLACEMENT_KEY])["id"]
         assert np.allclose(o.color, ss.SURVEYED_RGBA) == (pid in surveyed), pid
+    # the crew measured one more tile to check the result: Check Tile holds it out of the solve
+    tile = next(o for o in ss.plan_tile_objects(scene) if json.loads(o[sp.PLACEMENT_KEY])["id"] not in surveyed)
+    tile.domino.check_tile = True
+    bpy.context.view_layer.objects.active = tile
+    log = draw_panels(bpy.context, ["DOMINO_PT_tiles"])
+    assert ("prop", "check_tile", None) in log
+    pls = _mod(addon, "bridge.scene_survey").scene_placements(scene)
+    p = next(p for p in pls if p["id"] == json.loads(tile[sp.PLACEMENT_KEY])["id"])
+    assert p["surveyed"] is True and p["check_only"] is True
+    survey = dict(planned.skeleton, placements=pls)
+    assert _mod(addon, "core.io.survey").parse_survey(survey, check_files=False, require_photos=False)
 
 
 def test_partial_failures_name_the_camera_and_keep_the_rest(addon, planned, tmp_path, capsys):
