@@ -1,4 +1,4 @@
-"""Headless commands (CONTRACT.md). One module per command, each exposing::
+"""Headless commands (docs/file_format.md). One module per command, each exposing::
 
     NAME: str                                   # the sub-command, e.g. "find-grid"
     HELP: str                                   # one line for ``--help``

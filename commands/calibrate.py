@@ -1,6 +1,6 @@
 """`calibrate SURVEY.json... --out DIR`: find the grids, solve every camera, write the results.
 
-Writes ``DIR/result.json`` (CONTRACT.md domino-result/1), ``DIR/undistorted/<camera>.png`` (photos
+Writes ``DIR/result.json`` (docs/file_format.md domino-result/1), ``DIR/undistorted/<camera>.png`` (photos
 with kappa1 removed; the file name is the camera name made safe, core.io.names, and each result
 camera names its file in ``undistorted_photo``), ``DIR/report.html`` and, when bpy is importable,
 ``DIR/calibrated.blend`` with one calibrated camera per solved survey camera, its undistorted photo

@@ -3,7 +3,7 @@
     domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
                      [--tile-length-m M --tile-width-m M --dot-size-m M --dot-shape square|round]
 
-Output (CONTRACT.md, ``domino-grid/1``): one object per image, or a list of them when several
+Output (docs/file_format.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
 same folder, then ``os.replace``; never onto one of the images). Exit codes: 0 every grid found, 1
 some grid not found (its ``reason`` says why) or the JSON could not be written, 2 bad usage or an

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 
 class DominoError(Exception):
-    """Base class. ``exit_code`` is the CLI exit code (CONTRACT.md)."""
+    """Base class. ``exit_code`` is the CLI exit code (docs/promises.md)."""
 
     exit_code = 1
 

@@ -325,7 +325,7 @@ def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
 
 
 def camera_result_dict(o: CameraOutcome) -> dict:
-    """One ``cameras[i]`` entry of the result JSON (CONTRACT.md)."""
+    """One ``cameras[i]`` entry of the result JSON (docs/file_format.md)."""
     c = o.survey_camera
     d: dict = {"name": o.name, "status": o.status, "image_size_px": list(c.image_size_wh), "error": o.error}
     if o.status != "ok":
@@ -408,7 +408,7 @@ def hint_check(o: CameraOutcome) -> CameraOutcome:
 
 
 def build_result(outcomes, network, time_s: float) -> dict:
-    """The result JSON (CONTRACT.md domino-result/1)."""
+    """The result JSON (docs/file_format.md domino-result/1)."""
     cams = [camera_result_dict(o) for o in outcomes]
     ok = [o for o in outcomes if o.status == "ok"]
     n_pts = sum(o.n_points for o in ok)

@@ -1,6 +1,6 @@
 """Dot observations of a domino network: which physical tile placement each measured dot lies on.
 
-CONTRACT.md (survey ``placements``): every photo is taken in one leapfrog ``step``; each dot of
+docs/file_format.md (survey ``placements``): every photo is taken in one leapfrog ``step``; each dot of
 its grid belongs to the placement of that step that contains it. The joint solver
 (:mod:`core.calib.network_solver`) refines placement poses, so a dot is stored in the *local frame
 of its tile* (metres, the tile's own x along its length, y along its width, z = 0 on the
@@ -51,7 +51,7 @@ class PhotoPoints:
         name: photo (camera) name, used in messages.
         points_px: (N, 2) measured pixels in the grid's (r, c) row-major order, NaN where a
             dot was not measured; None when there are no measurements (planning).
-        grid: the camera's dot grid (CONTRACT.md ``grid``), or None with ``points_world_m``.
+        grid: the camera's dot grid (docs/file_format.md ``grid``), or None with ``points_world_m``.
         points_world_m: (N, 3) fixed world points replacing ``grid`` (arbitrary correspondences).
         step: leapfrog step in which the photo was taken, or None (fixed nominal points).
     """
@@ -172,7 +172,7 @@ def build_observations(
     *,
     require_points: bool = True,
 ) -> Observations:
-    """Assign every measured dot of every photo to its placement (CONTRACT.md ``placements``).
+    """Assign every measured dot of every photo to its placement (docs/file_format.md ``placements``).
 
     A photo with a ``step`` and a ``grid`` (and a survey with placements) has each of its dots
     matched to the *dotted* placement of that step whose outline contains the dot's nominal

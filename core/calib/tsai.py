@@ -200,7 +200,7 @@ class TsaiResult:
         raise KeyError(f"unknown parameter {name!r}; use one of {', '.join(_ALL_NAMES)}")
 
     def std_dict(self) -> dict:
-        """The result JSON's ``std`` block (CONTRACT.md), plus the principal point when fitted."""
+        """The result JSON's ``std`` block (docs/file_format.md), plus the principal point when fitted."""
         d = {
             "position_m": self.position_std_m.tolist(),
             "f_mm": self.std_of("f_mm"),

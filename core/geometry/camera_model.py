@@ -549,7 +549,7 @@ class TsaiCamera:
         )
 
     def to_dict(self) -> dict:
-        """JSON-ready dict of the model fields (CONTRACT.md result names)."""
+        """JSON-ready dict of the model fields (docs/file_format.md result names)."""
         return {
             "model": "tsai",
             "f_mm": self.f_mm,

@@ -1,6 +1,6 @@
 """Export calibrated cameras to OpenCV (YAML) and COLMAP (text model), and import them back.
 
-Both exports read a result (CONTRACT.md ``domino-result/1``, a dict or the path of result.json)
+Both exports read a result (docs/file_format.md ``domino-result/1``, a dict or the path of result.json)
 and write only the cameras whose ``status`` is ``ok``. Frames and units are those of
 :mod:`core.geometry.conventions`; what changes between the formats is written down here once:
 

@@ -1,4 +1,4 @@
-"""Read and write the survey and result formats (CONTRACT.md; docs/file_format.md).
+"""Read and write the survey and result formats (docs/file_format.md).
 
 Every reader validates the whole structure and raises one :class:`InputError` naming the
 file, the field (a JSON path such as ``cameras[3].grid.rows``) and what to change. Every
@@ -142,7 +142,7 @@ def read_grid(f: Fields) -> GridSpec:
 # ----------------------------------------------------------------------------- survey
 @dataclass(frozen=True, eq=False)
 class SurveyCamera:
-    """One photo of the survey (CONTRACT.md ``cameras[i]``). Lengths in metres, pixels (0,0)-centred.
+    """One photo of the survey (docs/file_format.md ``cameras[i]``). Lengths in metres, pixels (0,0)-centred.
 
     Exactly one source of image points: ``image_path`` (the grid finder runs on it) or
     ``points_px`` (already measured, row-major over the grid, NaN rows for dots not seen).
@@ -326,7 +326,7 @@ def _read_placement(f: Fields) -> Placement:
 def parse_survey(
     data: dict, *, path: str | None = None, check_files: bool = True, require_photos: bool = True
 ) -> Survey:
-    """Validate a survey dict (CONTRACT.md) into a :class:`Survey`.
+    """Validate a survey dict (docs/file_format.md) into a :class:`Survey`.
 
     ``require_photos=False`` accepts planned cameras with neither ``image`` nor ``points_px``
     (the plan's survey skeleton, for ``predict``).
@@ -395,7 +395,7 @@ def load_survey(path, *, check_files: bool = True, require_photos: bool = True) 
 
 
 def survey_to_dict(survey: Survey) -> dict:
-    """A survey as CONTRACT.md JSON (image paths as given, relative to the survey file)."""
+    """A survey as docs/file_format.md JSON (image paths as given, relative to the survey file)."""
     t = survey.target
     out: dict[str, Any] = {
         "format": SURVEY_FORMAT,
@@ -475,7 +475,7 @@ def save_survey(path, survey: Survey) -> Path:
 
 # ----------------------------------------------------------------------------- result
 def load_result(path) -> dict:
-    """Read a result file (CONTRACT.md domino-result/1) and check the fields consumers rely on."""
+    """Read a result file (docs/file_format.md domino-result/1) and check the fields consumers rely on."""
     data = read_json(path, expected_format=RESULT_FORMAT)
     root = Fields(data, str(path), kind="result")
     for c in root.list_of_objects("cameras", "result.camera", required=True):

@@ -1,4 +1,4 @@
-"""The site: floor, walls, planned cameras and tile inventory (CONTRACT.md "Site JSON").
+"""The site: floor, walls, planned cameras and tile inventory (docs/file_format.md "Site JSON").
 
 File format ``domino-site/1`` (JSON). Fields (units in the names; world frame of
 :mod:`core.geometry.conventions`: metres, floor z = 0, +Z up):
@@ -132,7 +132,7 @@ class SiteCamera:
 
 @dataclass(frozen=True)
 class Inventory:
-    """Tiles available, by kind (CONTRACT.md tile kinds)."""
+    """Tiles available, by kind (docs/file_format.md tile kinds)."""
 
     dotted: int = 8
     blank: int = 0
@@ -169,7 +169,7 @@ class Floorplan:
 
 @dataclass(frozen=True, eq=False)
 class Site:
-    """A site to plan (CONTRACT.md "Site JSON"). Arrays are read-only.
+    """A site to plan (docs/file_format.md "Site JSON"). Arrays are read-only.
 
     Attributes:
         floor_m: (N, 2) floor polygon, world metres.

@@ -104,7 +104,7 @@ def yaw_matrix(yaw_deg: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class GridSpec:
-    """A rectilinear dot grid as a camera sees it (CONTRACT.md ``grid``).
+    """A rectilinear dot grid as a camera sees it (docs/file_format.md ``grid``).
 
     World XY of dot (r, c) = origin_m + r * row_step_m + c * col_step_m, z = 0.
     """
@@ -152,7 +152,7 @@ class GridSpec:
 
 @dataclass(frozen=True)
 class Placement:
-    """One physical tile placement (CONTRACT.md ``placements``)."""
+    """One physical tile placement (docs/file_format.md ``placements``)."""
 
     id: str
     kind: str

@@ -1,4 +1,5 @@
-"""Registration cycles, class naming (CONTRACT.md identity), properties and the CLI handler."""
+"""Registration cycles, class naming, the documented operator names (docs/blender.md), properties and the CLI
+handler."""
 
 import re
 
@@ -68,3 +69,17 @@ def test_cli_command_registered(addon):
     reg = import_module(MODULE + ".registration")
     assert reg._cli_handle is not None
     assert reg._cli_command(["--help"]) == 0
+
+
+def test_every_operator_is_documented_with_its_button(addon):
+    """docs/blender.md lists every registered operator by idname with its button label (the names
+    scripts rely on), and lists nothing that is not registered."""
+    from importlib import import_module
+    from pathlib import Path
+
+    reg = import_module(MODULE + ".registration")
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "blender.md").read_text(encoding="utf-8")
+    rows = dict(re.findall(r"^\| `(domino\.\w+)` \| ([^|]+?) \|", doc, flags=re.M))
+    ops = {c.bl_idname: c.bl_label for c in reg._all_classes if issubclass(c, bpy.types.Operator)}
+    assert ops
+    assert rows == ops

@@ -1,4 +1,4 @@
-"""`find-grid` command (commands/find_grid.py): JSON per CONTRACT.md, exit codes, atomic writes."""
+"""`find-grid` command (commands/find_grid.py): JSON per docs/file_format.md, exit codes, atomic writes."""
 
 from __future__ import annotations
 

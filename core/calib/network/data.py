@@ -12,7 +12,7 @@ from ...target import DominoTarget, GridSpec, Placement
 
 @dataclass(frozen=True, eq=False)
 class NetworkPhoto:
-    """One calibration photo (CONTRACT.md survey ``cameras[]`` entry) with its initial camera.
+    """One calibration photo (docs/file_format.md survey ``cameras[]`` entry) with its initial camera.
 
     Attributes:
         name: photo name (the survey camera's ``name``).
@@ -45,7 +45,7 @@ class NetworkPhoto:
 
 @dataclass(frozen=True, eq=False)
 class NetworkProblem:
-    """Inputs of :func:`solve_network`: photos, placements (CONTRACT.md), tile geometry, anchor.
+    """Inputs of :func:`solve_network`: photos, placements (docs/file_format.md), tile geometry, anchor.
 
     ``initial_placements`` (same ids, optional) only changes where the placement poses start
     (the priors stay on ``placements``); the benchmark uses it to start from the truth.

@@ -9,7 +9,7 @@ sampling the world through the camera's exact inverse projection:
     -> ray (X_u, Y_u, f) in the camera frame -> world ray -> intersection with z = 0,
 
 the closed-form inverse of :meth:`TsaiCamera.project` (no iteration, no resampling). Pixels
-follow the CONTRACT convention ((0, 0) = centre of the top-left pixel, pixel (i, j) covers
+follow core.geometry.conventions ((0, 0) = centre of the top-left pixel, pixel (i, j) covers
 [i - 0.5, i + 0.5] x [j - 0.5, j + 0.5]). Every pixel value is the AREA AVERAGE of the scene over
 the pixel (a box-filtered sensor): interior pixels of a shape take one sample, pixels that a
 shape's outline crosses take ``supersample**2`` jittered stratified samples, so edges are
@@ -221,7 +221,7 @@ class GridPhoto:
     Attributes:
         image: (H, W) gray or (H, W, 3) BGR, uint8 or uint16.
         camera: the camera that took it.
-        grid: the dot grid (world positions of dot (r, c), CONTRACT ``grid`` semantics).
+        grid: the dot grid (world positions of dot (r, c), docs/file_format.md ``grid``).
         points_px: (rows*cols, 2) exact projections of the dot centres, row-major over ``grid``.
         dot_corners_px: (rows*cols, K, 2) exact projections of each dot's outline vertices (K = 4
             corners of a square, 64 vertices of a disc).
@@ -260,7 +260,7 @@ def pixels_to_floor_m(camera: TsaiCamera, u_px: np.ndarray, v_px: np.ndarray) ->
 
     Args:
         camera: the camera.
-        u_px, v_px: pixel coordinates (any equal shapes), CONTRACT convention.
+        u_px, v_px: pixel coordinates (any equal shapes), core.geometry.conventions.
 
     Returns:
         (X_m, Y_m) arrays of the same shape, float64.

@@ -57,7 +57,7 @@ def true_placements(
 
     for p in pl:
         c = idx[p.id]
-        # CONTRACT.md: a surveyed placement's sigmas are its survey error; it is laid with the default
+        # docs/file_format.md: a surveyed placement's sigmas are its survey error; it is laid with the default
         own_m = None if p.surveyed else p.sigma_m
         own_yaw = None if p.surveyed else p.sigma_yaw_deg
         s = sigma_m if sigma_m is not None else (own_m or 0.0012)
