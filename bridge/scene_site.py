@@ -677,7 +677,7 @@ def apply_plan_to_cameras(scene, plan, skeleton: dict | None = None) -> list:
     (:func:`bridge.scene_survey.apply_plan_entries`). Returns the cameras updated."""
     from .scene_survey import apply_plan_entries
 
-    return apply_plan_entries(scene, plan.cameras, skeleton)
+    return apply_plan_entries(scene, plan.photos, skeleton)
 
 
 def store_plan(plan_dict: dict, survey_dict: dict) -> None:

@@ -167,7 +167,9 @@ class _CalibrateJob(OutputFolderMixin, JobOperator):
         if changes:
             self.report({"INFO"}, changes)
         n_ok = sum(1 for n in names if n in scope)
-        what = "selected cameras" if update is not None else "cameras"
+        # a fixed camera's further photos (<camera>.sNN) are photos, not cameras: count what was solved
+        further = any(not e.main for n, e in ss.entries.items() if n in scope)
+        what = ("selected " if update is not None else "") + ("photos" if further else "cameras")
         verdict = value["verdict"]
         head = f"{verdict.word}: {n_ok} of {len(scope)} {what} calibrated ({solver}"
         if result["summary"].get("rms_px") is not None:
@@ -347,9 +349,10 @@ class DOMINO_OT_assign_photos(bpy.types.Operator):
             self.report({"INFO"}, f"kept the Photo already set for {', '.join(kept)} (Replace Photos Set is off)")
         n = len(m.matched) - len(kept)
         level = {"WARNING"} if m.unmatched or m.ambiguous else {"INFO"}
+        word = "cameras" if all(e.main for e in entries.values()) else "photo entries"  # with further photos
         self.report(
             level,
-            f"{n} of {len(entries)} cameras got a photo from {Path(folder).name}/; "
+            f"{n} of {len(entries)} {word} got a photo from {Path(folder).name}/; "
             f"{len(m.unmatched) + len(m.ambiguous)} without, {len(m.unused)} files unused",
         )
         return {"FINISHED"}

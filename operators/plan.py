@@ -229,6 +229,22 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
             ("site", "Site Order", "The cameras in their listed order"),
         ),
     )
+    strategy: EnumProperty(
+        name="Strategy",
+        default="auto",
+        description="How the plan covers the cameras with grids (plan --strategy)",
+        items=(
+            ("auto", "Auto", "Plan with shared tile blocks and camera by camera; keep the plan moving fewer tiles"),
+            ("blocks", "Shared Blocks", "Cover the cameras with shared tile blocks along a cheap tour"),
+            ("cameras", "Camera by Camera", "One camera after the other"),
+        ),
+    )
+    extra_photos: BoolProperty(
+        name="Extra Photos",
+        default=True,
+        description="A fixed camera that sees a complete grid in a further step photographs it too (<camera>.sNN, "
+        "where it lowers the predicted world error); off: one photo per camera (plan --no-extra-photos)",
+    )
     crew_sheets: BoolProperty(name="Crew Sheets", default=True, description="Write one PNG per step")
 
     @classmethod
@@ -257,19 +273,18 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
             "out": _output_dir(scene),
             "survey_tiles": scene.domino.survey_tiles,
             "resolution_m": scene.domino.coverage_resolution_m,
-            "order": self.order,
+            "options": {"order": self.order, "strategy": self.strategy, "extra_photos": self.extra_photos},
             "crew_sheets": self.crew_sheets,
         }
 
     def work(self, inputs, progress):
         from ..core.io.plan import plan_to_dict, survey_skeleton, write_plan_outputs
-        from ..core.io.survey import write_json
         from ..core.plan.coverage import coverage_for_site
         from ..core.plan.leapfrog import PlanOptions, plan_site
 
         site, out, n_survey = inputs["site"], inputs["out"], inputs["survey_tiles"]
         split = (0.25, 0.85) if n_survey else (0.8, 0.8)
-        plan = plan_site(site, PlanOptions(order=inputs["order"]), progress=sub_progress(progress, 0.0, split[0]))
+        plan = plan_site(site, PlanOptions(**inputs["options"]), progress=sub_progress(progress, 0.0, split[0]))
         rec = None
         if n_survey:
             from ..core.plan.survey_points import plan_with_survey_points
@@ -277,17 +292,13 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
             plan, rec = plan_with_survey_points(
                 site, plan, n_survey, progress=sub_progress(progress, split[0], split[1])
             )
-        skeleton = survey_skeleton(site, plan)
-        if rec is not None and np.isfinite(rec.world_std_mm[-1]):  # calibrate's verdict tolerance is 1.5x it
-            skeleton["predicted_world_error_mm"] = round(float(rec.world_std_mm[-1]), 3)
+        skeleton = survey_skeleton(site, plan)  # with the plan's predicted_world_error_mm, as `plan` writes it
         written = None
         if out is not None:
             progress(int(1000 * split[1]), 1000, "writing plan.json, survey.json and the crew sheets")
             try:
                 cov = coverage_for_site(site, resolution_m=inputs["resolution_m"])
                 written = write_plan_outputs(site, plan, out, crew_sheets=inputs["crew_sheets"], coverage=cov)
-                if "predicted_world_error_mm" in skeleton:  # as `plan` writes it
-                    write_json(written["survey"], skeleton)
             except OSError as exc:
                 raise DominoError(f"cannot write the plan files into {out}: {exc.strerror or exc}") from None
         progress(1000, 1000, "plan done")

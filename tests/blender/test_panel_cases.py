@@ -73,6 +73,9 @@ def test_unsaved_blend_writes_nothing_into_the_working_directory(addon, tmp_path
     (tmp_path / "saved").mkdir()
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "saved" / "site.blend"))
     bpy.context.scene.domino.output_dir = "//domino_out/"
+    for o in bpy.context.selected_objects:  # Plan Leapfrog selected its first step's cameras
+        o.select_set(False)
+    cam.select_set(True)
     assert op("find_grid") == {"FINISHED"}
     assert (tmp_path / "saved" / "domino_out" / "grid_previews" / "cam00.png").is_file()
     assert list(cwd.iterdir()) == []
@@ -242,7 +245,7 @@ def test_assign_photos_matches_stems(addon, tmp_path, capsys):
     assert "cam04: 2 files fit (cam04.jpg, cam04.png)" in out
     assert "no photo for cam06, cam07, cam08, cam09, cam10, cam11" in out
     assert "files no camera took: extra.png" in out
-    assert "6 of 13 cameras got a photo from shoot/; 7 without, 1 files unused" in out
+    assert "6 of 13 photo entries got a photo from shoot/; 7 without, 1 files unused" in out
 
 
 def test_further_photos_of_a_fixed_camera_from_the_plan_into_the_survey(addon, tmp_path):

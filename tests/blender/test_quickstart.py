@@ -20,24 +20,24 @@ def _mod(addon, name):
     return importlib.import_module(f"{addon.__name__}.{name}")
 
 
-@pytest.fixture(scope="module")
-def planned(addon, tmp_path_factory):
-    """The sample site imported and planned (6 survey tiles) in a saved .blend, and one photo per planned
-    camera of the truth as the crew laid and mounted it (numpy renderer: fast, the same as bench/)."""
+def _plan_and_shoot(addon, root, *, survey_tiles: int, extra_photos: bool):
+    """The sample site imported and planned in a saved .blend, and one photo per planned photo entry of
+    the truth as the crew laid and mounted it (numpy renderer: fast, the same as bench/): a fixed
+    camera's further photos (<camera>.sNN) are taken by its one mounting."""
     cv2 = importlib.import_module("cv2")
-    root = tmp_path_factory.mktemp("quickstart")
     site_path = _mod(addon, "core.sim.sample_site").write_sample_site(root / "site")
     bpy.ops.wm.read_homefile(use_empty=True)
     blend = root / "site.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))  # saved: the Output Folder //domino_out/ is next to it
     assert op("import_site", filepath=str(site_path)) == {"FINISHED"}
-    bpy.context.scene.domino.survey_tiles = 6
-    assert op("plan_leapfrog") == {"FINISHED"}
+    bpy.context.scene.domino.survey_tiles = survey_tiles
+    assert op("plan_leapfrog", extra_photos=extra_photos) == {"FINISHED"}
     skeleton = json.loads((root / "domino_out" / "survey.json").read_text())
     plan = _mod(addon, "bridge.scene_site").stored_plan()
     site = _mod(addon, "core.plan.site").load_site(site_path)
     survey0 = _mod(addon, "core.io.survey").parse_survey(skeleton, check_files=False, require_photos=False)
-    cams = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
+    # a fixed camera's further photos (<camera>.sNN) are of the camera named by their camera_id
+    cams = {c.name: site.camera(c.camera_id or c.name).to_camera() for c in survey0.cameras}
     truth = _mod(addon, "core.sim.demo").demo_truth(survey0, cams, SEED)
     true_by_id = {p.id: p for p in truth.placements}
     render = _mod(addon, "core.sim.synthetic").render_step_photo
@@ -45,7 +45,8 @@ def planned(addon, tmp_path_factory):
     photos.mkdir()
     for k, st in enumerate(plan["steps"]):
         on_floor = [true_by_id[pid] for pid in st["placements"]]
-        for i, name in enumerate(st["cameras"]):
+        names = [p["photo"] for p in st["photos"]] if "photos" in st else st["cameras"]
+        for i, name in enumerate(names):
             img = render(
                 truth.cameras[name], on_floor, site.target, rng=np.random.default_rng([SEED, k, i]), floor_seed=SEED
             )
@@ -54,6 +55,49 @@ def planned(addon, tmp_path_factory):
     return types.SimpleNamespace(
         root=root, blend=blend, photos=photos, truth=truth, skeleton=skeleton, plan=plan, site=site, on_floor=true_by_id
     )
+
+
+@pytest.fixture(scope="module")
+def planned(addon, tmp_path_factory):
+    """The Quickstart's plan (6 survey tiles) with one photo per camera (Extra Photos off, as the demo plans)."""
+    return _plan_and_shoot(addon, tmp_path_factory.mktemp("quickstart"), survey_tiles=6, extra_photos=False)
+
+
+def test_extra_photos_of_fixed_cameras_through_the_panel(addon, tmp_path_factory, tmp_path, capsys):
+    """Plan Leapfrog's default plans further photos of fixed cameras where they help: they become photo
+    entries of their camera, Assign Photos fills them by name, and Calibrate solves every photo, the same
+    as `calibrate` on the survey the panel wrote."""
+    shot = _plan_and_shoot(addon, tmp_path_factory.mktemp("extra"), survey_tiles=0, extra_photos=True)
+    extra = [c for c in shot.skeleton["cameras"] if c["name"] != c.get("camera_id", c["name"])]
+    assert extra, "the sample site's default plan has further photos of fixed cameras"
+    assert all(c["fixed_pose"] and c["name"].startswith(c["camera_id"] + ".s") for c in extra)
+    _open(shot, tmp_path)
+    n = len(shot.skeleton["cameras"])
+    out = capsys.readouterr().out
+    assert f"{n} of {n} photo entries got a photo from photos/" in out, out
+    for c in extra:  # the further photo is an entry of its camera, not a camera of its own
+        assert c["name"] not in bpy.data.objects
+        entries = [e.name for e in bpy.data.objects[c["camera_id"]].domino.photo_entries]
+        assert c["name"] in entries
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    calib = tmp_path / "out" / "calibration"
+    panel = json.loads((calib / "result.json").read_text())
+    ok = {c["name"] for c in panel["cameras"] if c["status"] == "ok"}
+    # a truth camera is mounted up to 2 cm / 0.3 deg off its plan: a dot near the frame may leave it
+    assert f"{len(ok)} of {n} photos calibrated (joint" in out and len(ok) >= n - 1, out
+    assert {c["name"] for c in extra} <= ok
+    written = {c["name"]: c for c in json.loads((calib / "survey.json").read_text())["cameras"]}
+    for c in extra:
+        assert written[c["name"]]["camera_id"] == c["camera_id"] and written[c["name"]]["fixed_pose"] is True
+        assert written[c["camera_id"]]["camera_id"] == c["camera_id"]
+    cli_out = tmp_path / "cli"
+    args = ["calibrate", str(calib / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
+    assert addon.cli.main(args) == (0 if len(ok) == n else 1)  # 1: a camera failed, as in the panel
+    cli = {c["name"]: c for c in json.loads((cli_out / "result.json").read_text())["cameras"]}
+    assert {c["name"] for c in cli.values() if c["status"] == "ok"} == ok
+    for c in (c for c in panel["cameras"] if c["name"] in ok):
+        np.testing.assert_allclose(_camera_params(c), _camera_params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
 
 
 def _open(planned, tmp_path, photos=None):

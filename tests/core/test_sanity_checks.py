@@ -114,9 +114,11 @@ def test_camera_far_from_its_hint_is_named(small):
     w = [x for x in run_.result["summary"]["warnings"] if x.startswith(c["name"])]
     assert w and "from its position_hint_m" in w[0] and "180 degrees" in w[0]
     d2 = copy.deepcopy(small["points"])
-    d2["cameras"][0]["position_hint_m"] = (np.array(c["position_hint_m"]) + [0.6, 0, 0]).tolist()
+    # 0.8 m off: within the default 1 m tolerance, beyond 0.1 m plus the slack of 3 stated std of the
+    # joint solve's camera position (0.1-0.4 m for the cameras of this 4-camera survey)
+    d2["cameras"][0]["position_hint_m"] = (np.array(c["position_hint_m"]) + [0.8, 0, 0]).tolist()
     assert not [x for x in _run(d2).result["summary"]["warnings"] if "position_hint_m" in x]
-    d2["cameras"][0]["position_hint_tolerance_m"] = 0.3
+    d2["cameras"][0]["position_hint_tolerance_m"] = 0.1
     assert [x for x in _run(d2).result["summary"]["warnings"] if "position_hint_m" in x]
 
 

@@ -177,11 +177,24 @@ class SurveyTruth:
 
 
 def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth:
-    """Truth for ``survey`` (core.io.survey.Survey) whose planned cameras are ``planned_cameras``."""
+    """Truth for ``survey`` (core.io.survey.Survey) whose planned cameras are ``planned_cameras``
+    (by photo name; a fixed camera's further photo may be found by its ``camera_id``). The photos of
+    one ``camera_id`` with ``fixed_pose`` share one true camera (one mounting, one lens); a survey
+    without them draws exactly as before."""
     rng = rng_from(rng)
     placements = true_placements(survey.placements, rng)
     measured = survey_as_measured(survey.placements, placements, rng)
-    cams = {c.name: true_camera(planned_cameras[c.name], rng, **camera_kw) for c in survey.cameras}
+    cams = {}
+    mounted = {}  # camera_id -> the true camera of a fixed camera (its photos share one mounting)
+    for c in survey.cameras:
+        key = c.camera_id if c.fixed_pose and c.camera_id else None
+        if key is not None and key in mounted:
+            cams[c.name] = mounted[key]
+            continue
+        planned = planned_cameras[c.name] if c.name in planned_cameras else planned_cameras[c.camera_id]
+        cams[c.name] = true_camera(planned, rng, **camera_kw)
+        if key is not None:
+            mounted[key] = cams[c.name]
     dots = {
         c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
         for c in survey.cameras
