@@ -311,7 +311,7 @@ def write_undistorted_photos(run_, out: Path) -> dict:
     import cv2
 
     from ..core.geometry.undistort import undistort_image
-    from ..core.io.images import ImageError, load_image
+    from ..core.io.images import ImageError, encode_png, load_image
     from ..core.io.survey import atomic_write_bytes
 
     names = FileNames()
@@ -322,14 +322,12 @@ def write_undistorted_photos(run_, out: Path) -> dict:
             continue
         rel = f"{UNDISTORTED_DIR}/{names.file(o.name, '.png')}"
         try:
-            img = undistort_image(load_image(o.survey_camera.image_path), o.camera)
-            ok, buf = cv2.imencode(".png", img)
+            data = encode_png(undistort_image(load_image(o.survey_camera.image_path), o.camera), what=rel)
         except (ImageError, cv2.error, ValueError) as exc:
             entries[o.name].setdefault("warnings", []).append(f"no undistorted photo: {exc}")
             continue
-        if ok:
-            photos[o.name] = atomic_write_bytes(out / rel, buf.tobytes())
-            entries[o.name]["undistorted_photo"] = rel
+        photos[o.name] = atomic_write_bytes(out / rel, data)
+        entries[o.name]["undistorted_photo"] = rel
     return photos
 
 

@@ -37,9 +37,9 @@ PREDICT_SET = ("prediction.json", "predicted_error_map.png")
 def run(args: argparse.Namespace) -> int:
     sigma_flag(args.sigma_px)
     out = check_output_dir(args.out)
-    import cv2
 
-    from ..core.io.survey import atomic_write_bytes, load_survey, write_json
+    from ..core.io.images import write_png
+    from ..core.io.survey import load_survey, write_json
     from ..core.plan.prediction import error_map_image, predict_survey
 
     survey = load_survey(args.survey, check_files=False, require_photos=False)
@@ -48,8 +48,7 @@ def run(args: argparse.Namespace) -> int:
     pred = predict_survey(survey, args.sigma_px)
     with RunOutputs(out, kind=NAME, command=command_line(), known=PREDICT_SET, inputs=inputs) as ro:
         write_json(ro.staging / "prediction.json", pred.to_dict())
-        ok, buf = cv2.imencode(".png", error_map_image(pred))
-        atomic_write_bytes(ro.staging / "predicted_error_map.png", buf.tobytes())
+        write_png(ro.staging / "predicted_error_map.png", error_map_image(pred))
         ro.commit()
     worst = max(
         pred.cameras,

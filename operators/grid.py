@@ -10,13 +10,12 @@ from ..bridge import result_scene, scene_site, scene_survey
 from ..core.detect.grid_finder import GridFinderOptions, find_grid, load_image
 from ..core.detect.grid_preview import draw_detection
 from ..core.errors import DominoError
-from ..core.io.survey import atomic_write_bytes
+from ..core.io.images import write_png
 from ._support import OutputFolderMixin, fail, output_folder
 
 
 def grid_preview_for_object(obj, scene, out_dir: Path):
     """Run the finder on ``obj``'s photo; write and return (detection, preview path)."""
-    import cv2
 
     d = obj.domino
     if not d.photo_path:
@@ -29,8 +28,7 @@ def grid_preview_for_object(obj, scene, out_dir: Path):
         d.grid_cols,
         options=GridFinderOptions(polarity=pol, target=scene_site.target_from_scene(scene)),
     )
-    ok, buf = cv2.imencode(".png", draw_detection(image, det))
-    path = atomic_write_bytes(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", buf.tobytes())
+    path = write_png(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", draw_detection(image, det))
     return det, path
 
 

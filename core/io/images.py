@@ -1,4 +1,6 @@
-"""Reading photos: the declared size is checked from the file header before anything is decoded.
+"""Reading photos (the declared size is checked from the file header before anything is decoded) and
+writing PNGs (:func:`encode_png`, :func:`write_png`: the one PNG writer, encoded in memory with
+OpenCV's ``ok`` flag checked, then written atomically).
 
 :func:`load_image` refuses, naming the file, before decoding:
 
@@ -266,3 +268,24 @@ def _webp_size(head: bytes) -> tuple[int, int]:
         w, h = struct.unpack("<HH", head[26:30])
         return w & 0x3FFF, h & 0x3FFF
     raise ValueError("unknown WebP chunk")
+
+
+def encode_png(img: np.ndarray, *, what: str = "an image") -> bytes:
+    """PNG bytes of ``img`` (H x W gray or BGR, 8 or 16 bit). Raises ValueError when OpenCV cannot
+    encode it (its ``ok`` flag is always checked: never an empty or partial file)."""
+    try:
+        ok, buf = cv2.imencode(".png", img)
+    except cv2.error as exc:
+        raise ValueError(f"cannot encode {what} as PNG ({str(exc).strip().splitlines()[-1]})") from None
+    if not ok:
+        raise ValueError(f"cannot encode {what} as PNG")
+    return buf.tobytes()
+
+
+def write_png(path, img: np.ndarray):
+    """Encode ``img`` as PNG in memory, then write it atomically (a temporary file in the same folder,
+    then a rename: a failed write raises OSError naming ``path`` and leaves no partial file; libpng
+    writing the file itself would print its own error line). Returns the path written."""
+    from .survey import atomic_write_bytes
+
+    return atomic_write_bytes(path, encode_png(img, what=os.fspath(path)))

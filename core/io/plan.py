@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
 from ..plan.leapfrog import Plan
 from ..plan.site import Site, write_json_atomic
 from ..report.crew_sheets import _NEW_BGR, render_crew_sheet
@@ -176,19 +174,6 @@ def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, in
     return target, cams, pls
 
 
-def _write_png(path: str, img: np.ndarray) -> None:
-    """Encode in memory, then write atomically (a failed write raises OSError naming ``path``;
-    libpng writing the file itself would print its own error line and leave a temporary file)."""
-    import cv2
-
-    from .survey import atomic_write_bytes
-
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise ValueError(f"cannot encode {path} as PNG")
-    atomic_write_bytes(path, buf.tobytes())
-
-
 def write_plan_outputs(
     site: Site, plan: Plan, out_dir, *, crew_sheets: bool = True, coverage=None, coverage_maps: bool = True
 ) -> dict:
@@ -207,6 +192,7 @@ def write_plan_outputs(
         Name -> path of every file written.
     """
     from ..plan.coverage import coverage_figure, coverage_for_site
+    from .images import write_png
 
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
@@ -225,7 +211,7 @@ def write_plan_outputs(
         ppm = min(50.0, MAP_MAX_PX / max(r.shape[0] * r.resolution_m, r.shape[1] * r.resolution_m, 1e-9))
         for kind in ("density", "overlap"):
             path = os.path.join(out_dir, f"coverage_{kind}.png")
-            _write_png(path, coverage_figure(coverage, kind, walls_m=site.walls_m, cameras=cams, px_per_m=ppm))
+            write_png(path, coverage_figure(coverage, kind, walls_m=site.walls_m, cameras=cams, px_per_m=ppm))
             written[f"coverage_{kind}"] = path
     if crew_sheets:
         folder = os.path.join(out_dir, "crew_sheets")
@@ -233,7 +219,7 @@ def write_plan_outputs(
         fps = {c.name: list(c.footprints_m) for c in coverage.cameras} if coverage is not None else {}
         for k in range(len(plan.steps)):
             path = os.path.join(folder, f"step_{k:03d}.png")
-            _write_png(path, render_crew_sheet(site, plan, k, fps))
+            write_png(path, render_crew_sheet(site, plan, k, fps))
             written[f"crew_sheet_{k}"] = path
         from ..report.crew_sheets import crew_sheets_html
         from .survey import atomic_write_text

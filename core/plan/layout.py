@@ -687,12 +687,9 @@ def dot_template_image(
 
 def png_bytes_with_dpi(image: np.ndarray, dpi: float) -> bytes:
     """Encode an image as PNG with a pHYs chunk stating ``dpi`` (so printers keep the true scale)."""
-    import cv2
+    from ..io.images import encode_png
 
-    ok, buf = cv2.imencode(".png", image)
-    if not ok:
-        raise ValueError("could not encode the image as PNG")
-    data = buf.tobytes()
+    data = encode_png(image, what="the dot template")
     ppm = int(round(dpi / 0.0254))
     body = b"pHYs" + struct.pack(">IIB", ppm, ppm, 1)
     chunk = struct.pack(">I", 9) + body + struct.pack(">I", zlib.crc32(body) & 0xFFFFFFFF)

@@ -634,12 +634,9 @@ td.box{height:2em;background:#fff}
 
 
 def _uri(img: np.ndarray) -> str:
-    import cv2
+    from ..io.images import encode_png
 
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise RuntimeError("OpenCV could not encode a crew-sheet map")
-    return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
+    return "data:image/png;base64," + base64.b64encode(encode_png(img, what="a crew-sheet map")).decode("ascii")
 
 
 def crew_sheets_html(site: Site, plan: Plan, footprints: dict | None = None, title: str = "Crew sheets") -> str:

@@ -502,13 +502,3 @@ def _arrow(img, a, b, colour, thickness=2) -> None:
     if L < 1.0:
         return
     cv2.arrowedLine(img, _ip(a), _ip(b), colour, thickness, cv2.LINE_AA, _SHIFT, min(0.4, 10.0 / L))
-
-
-def save_png(path, img: np.ndarray):
-    """Encode ``img`` as PNG and write it atomically; returns the path."""
-    from ..io.survey import atomic_write_bytes
-
-    ok, buf = _cv2().imencode(".png", img)
-    if not ok:
-        raise RuntimeError(f"OpenCV could not encode {path}")
-    return atomic_write_bytes(path, buf.tobytes())

@@ -114,8 +114,7 @@ def mark_check_tiles(plan, n: int, sigma_m: float = 0.002, sigma_yaw_deg: float 
 def numpy_photos(plan, truth: SurveyTruth, target, folder, seed: int) -> dict:
     """Render every planned photo with the numpy renderer (core.sim.synthetic.render_step_photo: no
     Blender) into ``folder/photos/``; returns {camera name: path relative to ``folder``}."""
-    import cv2
-
+    from ..io.images import write_png
     from .synthetic import render_step_photo
 
     folder = Path(folder)
@@ -128,8 +127,7 @@ def numpy_photos(plan, truth: SurveyTruth, target, folder, seed: int) -> dict:
                 truth.cameras[name], on_floor, target, rng=np.random.default_rng([seed, k, len(rel)]), floor_seed=seed
             )
             rel[name] = f"photos/{name}.png"
-            (folder / "photos").mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(folder / rel[name]), img)
+            write_png(folder / rel[name], img)
     return rel
 
 
@@ -210,8 +208,7 @@ def write_photo_survey(
         {"survey": path, "survey_points": path, "photos": {name: path}, "truth": SurveyTruth,
         "plan": DemoPlan}.
     """
-    import cv2
-
+    from ..io.images import write_png
     from ..io.survey import placement_to_dict, write_json
     from .synthetic.survey_truth import render_step_photo
 
@@ -230,7 +227,7 @@ def write_photo_survey(
                 supersample=supersample,
             )
             rel = f"photos/{name}.png"
-            cv2.imwrite(str(out / rel), img)
+            write_png(out / rel, img)
             photos_rel[name], photos[name] = rel, str(out / rel)
     full = survey_with_photos(dp.skeleton, photos_rel, dp.truth)
     survey = write_json(out / "survey.json", full)

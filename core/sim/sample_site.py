@@ -144,16 +144,13 @@ def draw_floorplan(
 
 def write_sample_site(out_dir) -> str:
     """Write the sample site (``site.json`` and ``floorplan.png``) into ``out_dir``; returns site.json's path."""
-    import cv2
+    from ..io.images import write_png
 
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     site = sample_site()
     img = draw_floorplan(site)
-    tmp = os.path.join(out_dir, ".floorplan.tmp.png")
-    if not cv2.imwrite(tmp, img):
-        raise OSError(f"could not write {tmp}")
-    os.replace(tmp, os.path.join(out_dir, "floorplan.png"))
+    write_png(os.path.join(out_dir, "floorplan.png"), img)
     return save_site(site, os.path.join(out_dir, "site.json"))
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from domino_grid.core.errors import InputError
 from domino_grid.core.io import outputs
-from domino_grid.core.io.images import ImageError, image_header, load_image
+from domino_grid.core.io.images import ImageError, encode_png, image_header, load_image, write_png
 from domino_grid.core.io.names import FileNames, safe_file_stem
 from domino_grid.core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir
 
@@ -226,3 +226,13 @@ def test_special_files_and_unknown_formats(tmp_path):
     trunc.write_bytes(buf.tobytes()[:200])
     with pytest.raises(ImageError, match="cannot decode"):
         load_image(trunc)
+
+
+def test_the_one_png_writer_round_trips_and_never_leaves_a_partial_file(tmp_path):
+    img = (np.arange(48 * 64, dtype=np.uint32).reshape(48, 64) % 65536).astype(np.uint16)  # 16 bit kept
+    path = write_png(tmp_path / "sub" / "a.png", img)
+    assert np.array_equal(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), img)
+    with pytest.raises(ValueError, match="cannot encode .*b.png as PNG"):
+        write_png(tmp_path / "b.png", np.zeros((4, 4, 7), np.uint8))  # 7 channels: OpenCV refuses
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sub"]  # nothing half-written
+    assert encode_png(np.zeros((2, 2), np.uint8))[:8] == b"\x89PNG\r\n\x1a\n"
