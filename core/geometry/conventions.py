@@ -1,36 +1,8 @@
-"""The one module that owns Domino Grid's coordinate conventions (mirrored in docs/conventions.md).
-
-World frame
-    Blender's: right-handed, metres, the floor is z = 0, +Z up.
-
-Camera frame (files, core)
-    OpenCV's: x right, y down, z forward (out of the lens). ``R_cam_world`` (3x3) and
-    ``t_cam_world_m`` (3,) map a world point p to the camera frame: ``p_cam = R @ p + t``.
-    Transforms read right to left: ``T_a_c = T_a_b @ T_b_c``.
-
-Blender camera frame
-    x right, y up, z backward (the camera looks down -Z). ``p_blcam = CV_TO_BLENDER_CAM @ p_cam``
-    with ``CV_TO_BLENDER_CAM = diag(1, -1, -1)`` (its own inverse). No other module hard-codes
-    this flip.
-
-Pixels
-    (u, v): u to the right, v down; (0, 0) is the CENTRE of the top-left pixel, so pixel
-    (i, j) covers [i - 0.5, i + 0.5] x [j - 0.5, j + 0.5] and the image centre of a W x H image
-    is ((W - 1) / 2, (H - 1) / 2). This is OpenCV's convention for ``projectPoints`` and
-    COLMAP's minus 0.5 (COLMAP puts (0, 0) at the top-left pixel's corner).
-    Blender's normalised camera view (``world_to_camera_view``) runs x in [0, 1] left to right
-    and y in [0, 1] bottom to top over the whole frame: ``u = x * W - 0.5``,
-    ``v = (1 - y) * H - 0.5``. Blender image buffers (``Image.pixels``) store row 0 at the
-    BOTTOM of the image.
-
-Sensor and lens
-    Millimetres. Tsai's model (Tsai 1987; Olsen & Hoover 2001 eq. A.10-A.17): undistorted
-    sensor coordinates ``X_u = f x_c / z_c``; radial distortion ``X_u = X_d (1 + kappa1 r_d^2)``
-    with ``r_d^2 = X_d^2 + Y_d^2`` in mm^2 (kappa1 in mm^-2); digitisation
-    ``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``, where (dx', dy) is the effective pixel size
-    (``pixel_size_mm``, frame-grabber scaling dx' = dx Ncx / Nfx included) and (Cx, Cy) the
-    principal point in the pixel convention above.
-"""
+"""The one module that owns Domino Grid's coordinate conventions: world, camera and Blender camera
+frames, pixels (0, 0 at the centre of the top-left pixel), sensor and lens. They are written once, in
+docs/conventions.md; this module implements them (:data:`CV_TO_BLENDER_CAM`, the pixel <-> Blender
+view maps, Blender ``matrix_world`` <-> ``R_cam_world`` / ``t_cam_world_m``), and no other module
+hard-codes an axis flip or a pixel offset."""
 
 from __future__ import annotations
 
