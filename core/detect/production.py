@@ -310,19 +310,16 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             G, snr, ok = G2 + off, snr2, ok2
     if not options.refine:
         step = np.zeros(R * C)
-    if step.max() > _REFINE_SETTLE_PX:
-        # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
-        # that fits the camera model) and is refused
-        k = int(np.argmax(step))
-        r, c = divmod(k, C)
+
+    def refuse(reason: str):
+        """The located grid refused with a sentence why; its dots (the current ``G``) are passed on."""
         return _result(
             False,
             rows,
             cols,
             None,
             None,
-            f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
-            "refinement iteration): dots may be partly hidden, torn or in a hard shadow",
+            reason,
             t0,
             polarity=pol,
             n_candidates=len(cands),
@@ -330,6 +327,16 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             n_dots_found=R * C,
             partial_points_px=G.reshape(-1, 2),
             **diag_common,
+        )
+
+    if step.max() > _REFINE_SETTLE_PX:
+        # not a fixed point of the estimator: the grid may be off as a whole (a smooth error
+        # that fits the camera model) and is refused
+        k = int(np.argmax(step))
+        r, c = divmod(k, C)
+        return refuse(
+            f"the dot centres did not settle (dot {r},{c} still moved {step[k]:.1f} px on the last "
+            "refinement iteration): dots may be partly hidden, torn or in a hard shadow",
         )
     # verification against each dot's neighbours (:func:`_local_fit`): the photo's own noise
     # from the residuals; a dot off by more than the topology tolerance (a fraction of the
@@ -353,21 +360,9 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             why = f"more than {max_bad} dots are off their neighbours, dot {r},{c} by {res[k]:.1f} px"
         else:
             why = f"dot {r},{c} is {res[k]:.1f} px off its neighbours, {100 * frac[k]:.0f} % of the spacing"
-        return _result(
-            False,
-            rows,
-            cols,
-            None,
-            None,
+        return refuse(
             f"the dots found do not fit one planar grid ({why}): a dot may be partly hidden, torn or in a hard "
             "shadow, or the tiles are not flat",
-            t0,
-            polarity=pol,
-            n_candidates=len(cands),
-            thresholds=tuple(cands.levels),
-            n_dots_found=R * C,
-            partial_points_px=G.reshape(-1, 2),
-            **diag_common,
         )
     # the photo's noise from the dots that fit (a residual is the dot's error minus its
     # prediction's, about as large: sqrt 2)
@@ -381,40 +376,16 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         want = np.sort(options.target.dot_half_extents_lattice)
         got = np.sort(np.asarray(extents, float))
         if not (np.all(np.isfinite(got)) and np.all(got >= 0.75 * want) and np.all(got <= 1.35 * want)):
-            return _result(
-                False,
-                rows,
-                cols,
-                None,
-                None,
+            return refuse(
                 f"the regions found are not the target's dots (their half-extents are "
                 f"{got[0]:.2f} x {got[1]:.2f} of a cell, the target's {want[0]:.2f} x {want[1]:.2f}): "
                 "check the polarity and the target's dimensions",
-                t0,
-                polarity=pol,
-                n_candidates=len(cands),
-                thresholds=tuple(cands.levels),
-                n_dots_found=R * C,
-                partial_points_px=G.reshape(-1, 2),
-                **diag_common,
             )
         side_name = _grid_continues(crop, G - off, pol, sigma_full)
         if side_name:
-            return _result(
-                False,
-                rows,
-                cols,
-                None,
-                None,
+            return refuse(
                 f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "
                 f"continue the grid beyond its {side_name} edge)",
-                t0,
-                polarity=pol,
-                n_candidates=len(cands),
-                thresholds=tuple(cands.levels),
-                n_dots_found=R * C,
-                partial_points_px=G.reshape(-1, 2),
-                **diag_common,
             )
     q_snr = np.clip(snr / 20.0, 0.0, 1.0)
     q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
