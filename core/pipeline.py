@@ -319,7 +319,7 @@ CAMERA_COV_NAMES = CAMERA_PARAM_NAMES
 def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
     """A single-view solve's covariance as (10, 10) in CAMERA_COV_NAMES order (zeros where held fixed)."""
     idx = [CAMERA_COV_NAMES.index(n) for n in res.param_names]
-    C = np.zeros((10, 10))
+    C = np.zeros((len(CAMERA_COV_NAMES), len(CAMERA_COV_NAMES)))
     C[np.ix_(idx, idx)] = res.covariance
     return C
 
@@ -458,5 +458,7 @@ def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None
     from .plan.prediction import floor_error_std_mm
 
     uv = np.asarray(o.correspondences.points_px, dtype=float)
-    _, std = floor_error_std_mm(o.camera, o.camera_cov, 10, uv[np.all(np.isfinite(uv), axis=1)], per_axis=False)
+    _, std = floor_error_std_mm(
+        o.camera, o.camera_cov, len(o.camera_cov), uv[np.all(np.isfinite(uv), axis=1)], per_axis=False
+    )
     return (float(np.sqrt(np.mean(std**2))), len(std)) if len(std) else None

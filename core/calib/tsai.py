@@ -54,6 +54,11 @@ Jacobian of the pixel residuals at the optimum. Parameter order (:data:`PARAM_NA
     f_mm                              focal length, mm
     kappa1_per_mm2                    (only when fit_kappa1), mm^-2
     cx_px, cy_px                      (only when fit_principal_point), px
+    kappa2_per_mm4                    (only when fit_kappa2: lens model kappa1_kappa2), mm^-4
+
+The second radial term (``fit_kappa2``, Pedersini et al. 1999 Eq. 3's ``k5``) is fitted in the
+full optimisation only (stage 4), from ``kappa2_guess_per_mm4``: the linear stages and stage 3
+keep it at its guess.
 
 The camera centre ``c = -R^T t`` has covariance ``A C A^T`` with ``dc/dw = -R^T [t]x``,
 ``dc/dt = -R^T``.
@@ -72,7 +77,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import CalibrationError, DegenerateViewError
-from ..geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera, project_points
+from ..geometry.camera_model import CAMERA_PARAM_NAMES, N_CAMERA_PARAMS, TsaiCamera, project_points
 from ..geometry.conventions import image_centre_px
 from ..geometry.transforms import camera_centre_jacobian, orthonormalize, rotvec_to_matrix, so3_left_jacobian
 from .tsai_starts import _dlt_starts, _initial_starts
@@ -81,12 +86,16 @@ from .uncertainty import covariance_from_jacobian, estimate_sigma, propagate_cov
 #: Names of the fitted parameters, in covariance order (kappa1 dropped when not fitted).
 PARAM_NAMES = CAMERA_PARAM_NAMES[:8]
 #: Appended to :data:`PARAM_NAMES` when the principal point is fitted.
-PP_NAMES = CAMERA_PARAM_NAMES[8:]
+PP_NAMES = CAMERA_PARAM_NAMES[8:10]
+#: Appended last when the second radial term is fitted.
+K2_NAMES = CAMERA_PARAM_NAMES[10:11]
 
-# internal full parameter vector: the kernel's camera parameters [w(3), t(3), f, kappa1, cx, cy]
+# internal full parameter vector: the kernel's camera parameters [w(3), t(3), f, kappa1, cx, cy, kappa2]
 _ALL_NAMES = CAMERA_PARAM_NAMES
 _I_T = tuple(_ALL_NAMES.index(n) for n in ("tx_m", "ty_m", "tz_m"))
-_I_F, _I_K, _I_CX, _I_CY = (_ALL_NAMES.index(n) for n in ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px"))
+_I_F, _I_K, _I_CX, _I_CY, _I_K2 = (
+    _ALL_NAMES.index(n) for n in ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px", "kappa2_per_mm4")
+)
 
 _MIN_POINTS = 5
 #: sigma (px) used to weight the f prior until the residuals give an estimate
@@ -112,6 +121,8 @@ class TsaiOptions:
         fit_principal_point: also estimate (Cx, Cy) in the full optimisation.
         fit_kappa1: estimate kappa1 (else it stays at ``kappa1_guess_per_mm2``).
         kappa1_guess_per_mm2: initial (or fixed) kappa1, mm^-2.
+        fit_kappa2: also estimate the second radial term (lens model ``kappa1_kappa2``).
+        kappa2_guess_per_mm4: initial (or fixed) kappa2, mm^-4.
         sigma_px: per-coordinate dot localisation std (px) for the covariance. None: estimated
             from the residuals, ``sqrt(SSR / (2N - n_params))``.
         multistart: run the full optimisation from several starts and keep the best.
@@ -136,6 +147,8 @@ class TsaiOptions:
     fit_principal_point: bool = False
     fit_kappa1: bool = True
     kappa1_guess_per_mm2: float = 0.0
+    fit_kappa2: bool = False
+    kappa2_guess_per_mm4: float = 0.0
     sigma_px: float | None = None
     multistart: bool = True
     f_start_factors: tuple[float, ...] = (0.6, 1.6)
@@ -208,6 +221,8 @@ class TsaiResult:
         }
         if "cx_px" in self.param_names:
             d["principal_point_px"] = [self.std_of("cx_px"), self.std_of("cy_px")]
+        if "kappa2_per_mm4" in self.param_names:
+            d["kappa2_per_mm4"] = self.std_of("kappa2_per_mm4")
         return d
 
 
@@ -215,9 +230,9 @@ class TsaiResult:
 def _predict(
     p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Pixels (N, 2) of world points P (N, 3) and optionally d(u, v)/d(full params) (N, 2, 10).
+    """Pixels (N, 2) of world points P (N, 3) and optionally d(u, v)/d(full params) (N, 2, 11).
 
-    Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy]`` with ``R = exp([w]x) R0``, sx = 1,
+    Full parameter vector ``[w (3), t (3), f, kappa1, cx, cy, kappa2]`` with ``R = exp([w]x) R0``, sx = 1,
     through the camera kernel (:func:`core.geometry.camera_model.project_points`: NaN where a dot
     is behind the camera or past the fold); the kernel's left-perturbation rotation columns
     times the SO(3) left Jacobian ``J_l(w)`` give ``d/dw``.
@@ -225,7 +240,7 @@ def _predict(
     w = p[0:3]
     moved = bool(np.any(w))
     R = rotvec_to_matrix(w) @ R0 if moved else R0
-    proj = project_points(P, R, p[3:6], p[_I_F : _I_CY + 1], pix_mm, 1.0, jacobian=want_jac)
+    proj = project_points(P, R, p[3:6], p[_I_F : _I_K2 + 1], pix_mm, 1.0, jacobian=want_jac)
     if not want_jac:
         return proj.uv_px, None
     J = proj.d_uv_d_camera
@@ -263,7 +278,7 @@ class _Problem:
 
     def jac(self, x):
         _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
-        J = J.reshape(-1, 10)[:, self.free]
+        J = J.reshape(-1, N_CAMERA_PARAMS)[:, self.free]
         if self.prior is not None:
             row = np.zeros((1, len(self.free)))
             row[0, self._f_col] = self.prior[1]
@@ -415,7 +430,11 @@ def _calibrate(
     cx0, cy0 = image_centre_px(image_size_wh) if o.principal_point_px is None else o.principal_point_px
     k0 = float(o.kappa1_guess_per_mm2)
     free = (
-        list(range(6)) + [_I_F] + ([_I_K] if o.fit_kappa1 else []) + ([_I_CX, _I_CY] if o.fit_principal_point else [])
+        list(range(6))
+        + [_I_F]
+        + ([_I_K] if o.fit_kappa1 else [])
+        + ([_I_CX, _I_CY] if o.fit_principal_point else [])
+        + ([_I_K2] if o.fit_kappa2 else [])
     )
     if 2 * n <= len(free):
         raise DegenerateViewError(
@@ -430,6 +449,8 @@ def _calibrate(
         return (float(o.f_guess_mm), sig / float(o.f_prior_std_mm)) if use_prior else None
 
     starts = _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar else _dlt_starts(P, uv, pix, cx0, cy0, k0, o)
+    k20 = float(o.kappa2_guess_per_mm4)
+    starts = [(label, R, np.append(p, k20)) if len(p) < N_CAMERA_PARAMS else (label, R, p) for label, R, p in starts]
     if not starts:
         raise DegenerateViewError(
             "f and Tz cannot be separated: the grid is (nearly) parallel to the image plane; tilt the "
@@ -511,6 +532,7 @@ def _calibrate(
         f_mm=p[_I_F],
         kappa1_per_mm2=p[_I_K],
         principal_point_px=(p[_I_CX], p[_I_CY]),
+        kappa2_per_mm4=p[_I_K2],
         sx=1.0,
         pixel_size_mm=pix,
         image_size_wh=image_size_wh,
@@ -541,6 +563,7 @@ def _calibrate(
                 f_mm=p[_I_F],
                 kappa1_per_mm2=p[_I_K],
                 principal_point_px=(p[_I_CX], p[_I_CY]),
+                kappa2_per_mm4=p[_I_K2],
                 R_cam_world=R,
                 t_cam_world_m=p[3:6],
             )
@@ -548,7 +571,7 @@ def _calibrate(
 
     # -- covariance (Pedersini Eq. 15), with the f prior as one more (whitened) equation
     names = tuple(_ALL_NAMES[i] for i in free)
-    Jf = J.reshape(-1, 10)[:, free]
+    Jf = J.reshape(-1, N_CAMERA_PARAMS)[:, free]
     i_f = names.index("f_mm")
     sig_test = max(sigma, o.sigma_floor_px)
 
@@ -623,7 +646,12 @@ def _calibrate(
 
 
 def tsai_jacobian(
-    camera: TsaiCamera, points_world_m: np.ndarray, *, fit_principal_point: bool = False, fit_kappa1: bool = True
+    camera: TsaiCamera,
+    points_world_m: np.ndarray,
+    *,
+    fit_principal_point: bool = False,
+    fit_kappa1: bool = True,
+    fit_kappa2: bool = False,
 ) -> tuple[np.ndarray, tuple[str, ...]]:
     """Jacobian (2N, n) of the predicted pixels (u0, v0, u1, ...) w.r.t. the fitted parameters.
 
@@ -632,15 +660,19 @@ def tsai_jacobian(
     Cramer-Rao bound of a single-view coplanar calibration.
     """
     P = np.asarray(points_world_m, dtype=float).reshape(-1, 3)
-    free = list(range(6)) + [_I_F] + ([_I_K] if fit_kappa1 else []) + ([_I_CX, _I_CY] if fit_principal_point else [])
-    p = np.array(
-        [0, 0, 0, *camera.t_cam_world_m, camera.f_mm, camera.kappa1_per_mm2, *camera.principal_point_px], dtype=float
+    free = (
+        list(range(6))
+        + [_I_F]
+        + ([_I_K] if fit_kappa1 else [])
+        + ([_I_CX, _I_CY] if fit_principal_point else [])
+        + ([_I_K2] if fit_kappa2 else [])
     )
+    p = np.array([0, 0, 0, *camera.t_cam_world_m, *camera.intrinsics], dtype=float)
     pix = tuple(float(v) for v in camera.pixel_size_mm)
     if camera.sx != 1.0:
         raise ValueError("tsai_jacobian models sx = 1 (coplanar calibration)")
     _, J = _predict(p, camera.R_cam_world, P, pix, True)
-    return J.reshape(-1, 10)[:, free], tuple(_ALL_NAMES[i] for i in free)
+    return J.reshape(-1, N_CAMERA_PARAMS)[:, free], tuple(_ALL_NAMES[i] for i in free)
 
 
 def coplanar_cramer_rao(

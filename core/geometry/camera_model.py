@@ -4,7 +4,7 @@ Tsai 1987; Lenz & Tsai 1988; Olsen & Hoover 2001 appendix A.1-A.17. World point 
 
     p_c = R_cam_world @ p_w + t_cam_world_m                      (A.3)
     X_u = f x_c / z_c,  Y_u = f y_c / z_c          [mm, sensor]  (A.10, A.11)
-    X_u = X_d (1 + kappa1 r_d^2),  r_d^2 = X_d^2 + Y_d^2          (A.12-A.14)
+    X_u = X_d L(r_d^2),  L = 1 + kappa1 r_d^2 (+ kappa2 r_d^4)    (A.12-A.14; Pedersini Eq. 3)
     u = sx X_d / dx' + Cx,  v = Y_d / dy + Cy         [px]        (A.15-A.17)
 
 Pixel convention, frames and units: see :mod:`core.geometry.conventions`. ``(dx', dy)`` is the
@@ -24,6 +24,15 @@ Distortion inversion
     after it; the root on the branch through 0 is ``r_d = 2 / sqrt(-3 k) sin(asin(1.5 sqrt(-3 k)
     r_u) / 3)``. Either is polished by one Newton step (damped near the fold).
 
+A second radial term (lens model ``kappa1_kappa2``, Pedersini et al. 1999 Eq. 3's ``k5``)
+    ``L = 1 + kappa1 r_d^2 + kappa2 r_d^4``, so ``r_u = r_d L(r_d^2)``, a quintic. Its fold is the
+    smallest positive root s of ``d r_u / d r_d = 1 + 3 kappa1 s + 5 kappa2 s^2`` (s = r_d^2),
+    ``s_fold = 2 / (-3 kappa1 + sqrt(9 kappa1^2 - 20 kappa2))`` where that denominator is real and
+    positive; otherwise there is none. The root on the branch through 0 is found by Newton's
+    method inside a bracket ``[0, min(r_d,fold, r_u / L_min)]`` (bisection whenever a step leaves
+    it), started from the one-term root. With kappa2 = 0 every function takes the one-term path
+    above, bit for bit.
+
 The rule past the fold (one rule, everywhere)
     The model is the one-to-one map between ``r_d`` in ``[0, r_d,fold]`` and ``r_u`` in
     ``[0, r_u,max]``. A ray past the fold (``r_u > r_u,max``) has no image: its pixel is NaN and
@@ -42,9 +51,10 @@ Parameters and Jacobians
     ``d(u, v)`` with respect to the pose, the intrinsics and the world point, by the chain rule
     through ``d(X_d, Y_d)/d(X_u, Y_u) = A^-1``, ``A = L I + 2 L' d d^T`` (``L = 1 + kappa1 r_d^2``
     the radial factor, ``L' = dL / d(r_d^2)``, ``d = (X_d, Y_d)``), ``d(X_d, Y_d)/d kappa1 =
-    -A^-1 (dL / d kappa1) d``. A second radial term (``L = 1 + k1 r^2 + k2 r^4``) changes only
-    the radial factor, its two derivatives, the inversion (Newton from the one-term root) and
-    :data:`INTRINSIC_NAMES`.
+    -A^-1 (dL / d kappa1) d``; the second radial term changes only the radial factor ``L``, ``L'
+    = kappa1 + 2 kappa2 r_d^2``, adds ``d(X_d, Y_d)/d kappa2 = -A^-1 r_d^4 d`` and the inversion.
+    ``kappa2_per_mm4`` is the LAST intrinsic (index 4 of the intrinsics, 10 of the camera), so
+    the one-term layout of the first ten parameters is unchanged.
 """
 
 from __future__ import annotations
@@ -62,11 +72,16 @@ from .transforms import camera_centre_m, matrix_to_rotvec, rotvec_to_matrix
 #: camera frame about its own axes (``R' = exp([d]x) R``, rad), then ``t_cam_world_m`` (m).
 POSE_PARAM_NAMES = ("rot_x_rad", "rot_y_rad", "rot_z_rad", "tx_m", "ty_m", "tz_m")
 #: Intrinsic parameters of the kernel, in the order of every intrinsics block (``sx`` and the
-#: pixel size are constants: coplanar data cannot determine them).
-INTRINSIC_NAMES = ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px")
-#: A camera's parameters: the layout of every (10, 10) camera covariance.
+#: pixel size are constants: coplanar data cannot determine them). ``kappa2_per_mm4`` (the second
+#: radial term, lens model ``kappa1_kappa2``) is last: held at 0 with the one-term lens model.
+INTRINSIC_NAMES = ("f_mm", "kappa1_per_mm2", "cx_px", "cy_px", "kappa2_per_mm4")
+#: A camera's parameters: the layout of every (11, 11) camera covariance.
 CAMERA_PARAM_NAMES = POSE_PARAM_NAMES + INTRINSIC_NAMES
-_J_F, _J_K1, _J_CX, _J_CY = (CAMERA_PARAM_NAMES.index(n) for n in INTRINSIC_NAMES)
+#: Number of camera parameters (:data:`CAMERA_PARAM_NAMES`).
+N_CAMERA_PARAMS = len(CAMERA_PARAM_NAMES)
+_J_F, _J_K1, _J_CX, _J_CY, _J_K2 = (CAMERA_PARAM_NAMES.index(n) for n in INTRINSIC_NAMES)
+#: The lens models of the survey's ``cameras[i].lens_model`` and the intrinsics each one fits.
+LENS_MODELS = ("kappa1", "kappa1_kappa2")
 
 
 def _frozen_array(a, shape) -> np.ndarray:
@@ -76,11 +91,37 @@ def _frozen_array(a, shape) -> np.ndarray:
 
 
 # ================================================================================ distortion
-def fold_radius_mm(kappa1_per_mm2: float | np.ndarray) -> np.ndarray:
-    """Distorted radius of the model's fold, ``1 / sqrt(-3 kappa1)``, mm; inf for kappa1 >= 0."""
-    k = np.asarray(kappa1_per_mm2, dtype=float)
+def _is_zero(k) -> bool:
+    """True when a distortion coefficient (scalar or array) is zero everywhere."""
+    k = np.asarray(k)
+    return bool(k.ndim == 0 and float(k) == 0.0) or (k.ndim > 0 and not np.any(k))
+
+
+def fold_s_mm2(kappa1_per_mm2: float | np.ndarray, kappa2_per_mm4: float | np.ndarray = 0.0) -> np.ndarray:
+    """Squared distorted radius of the model's fold, ``s_fold`` mm^2 (module docstring); inf: none.
+
+    The smallest positive root of ``1 + 3 kappa1 s + 5 kappa2 s^2``: ``2 / (-3 kappa1 +
+    sqrt(9 kappa1^2 - 20 kappa2))`` where the root is real and the denominator positive.
+    """
+    k1 = np.asarray(kappa1_per_mm2, dtype=float)
+    k2 = np.asarray(kappa2_per_mm4, dtype=float)
+    disc = 9.0 * k1 * k1 - 20.0 * k2
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(k < 0, 1.0 / np.sqrt(np.where(k < 0, -3.0 * k, 1.0)), np.inf)
+        den = -3.0 * k1 + np.sqrt(np.where(disc >= 0, disc, 0.0))
+        return np.where((disc >= 0) & (den > 0), 2.0 / np.where(den > 0, den, 1.0), np.inf)
+
+
+def fold_radius_mm(kappa1_per_mm2: float | np.ndarray, kappa2_per_mm4: float | np.ndarray = 0.0) -> np.ndarray:
+    """Distorted radius of the model's fold, mm; inf where there is none.
+
+    One term: ``1 / sqrt(-3 kappa1)`` for kappa1 < 0. Two terms: ``sqrt(s_fold)``
+    (:func:`fold_s_mm2`).
+    """
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    if _is_zero(kappa2_per_mm4):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(k < 0, 1.0 / np.sqrt(np.where(k < 0, -3.0 * k, 1.0)), np.inf)
+    return np.sqrt(fold_s_mm2(k, kappa2_per_mm4))
 
 
 def _barrel_root(r_u: np.ndarray, k) -> np.ndarray:
@@ -101,21 +142,8 @@ def _pincushion_root(r_u: np.ndarray, k) -> np.ndarray:
     return r - (k * r2 * r + r - r_u) / np.maximum(3.0 * k * r2 + 1.0, 0.5)
 
 
-def distort_radius_mm(r_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray) -> np.ndarray:
-    """Distorted radius r_d from undistorted r_u: solves ``r_u = r_d (1 + kappa1 r_d^2)``.
-
-    Closed form (module docstring), NaN past the fold (kappa1 < 0 and r_u > r_u,max).
-
-    Args:
-        r_u_mm: undistorted radii (any shape), mm on the sensor (any length unit with kappa1 in
-            its inverse square).
-        kappa1_per_mm2: Tsai's kappa1, mm^-2: a scalar or an array broadcasting with ``r_u_mm``.
-
-    Returns:
-        r_d, the broadcast shape, mm.
-    """
-    r_u = np.asarray(r_u_mm, dtype=float)
-    k = np.asarray(kappa1_per_mm2, dtype=float)
+def _one_term_radius(r_u: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """:func:`distort_radius_mm` with one radial term (Cardano), elementwise over broadcast arrays."""
     if k.ndim == 0:
         kk = float(k)
         if kk > 0:
@@ -133,47 +161,131 @@ def distort_radius_mm(r_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray) ->
     return out
 
 
+_NEWTON_ITERATIONS = 60
+
+
+def _two_term_radius(r_u: np.ndarray, k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """Root on the branch through 0 of ``r (1 + k1 r^2 + k2 r^4) = r_u``; NaN past the fold.
+
+    Bracketed Newton (module docstring): the bracket is ``[0, hi]`` with ``hi`` the fold radius or,
+    without a fold, ``r_u / L_min`` (``L_min`` = the least radial factor over s >= 0), started from
+    the one-term root clipped into it; a step that leaves the bracket is replaced by bisection.
+    """
+    r_u, k1, k2 = (np.array(a, dtype=float) for a in np.broadcast_arrays(r_u, k1, k2))
+    shape = r_u.shape
+    r_u, k1, k2 = r_u.ravel(), k1.ravel(), k2.ravel()
+    s_fold = fold_s_mm2(k1, k2)
+    r_fold = np.sqrt(s_fold)
+    with np.errstate(invalid="ignore", over="ignore"):
+        ru_max = np.where(np.isfinite(s_fold), r_fold * (1.0 + k1 * s_fold + k2 * s_fold * s_fold), np.inf)
+        # no fold: L(s) >= L_min > 0 for s >= 0 (k2 > 0: its minimum 1 - k1^2 / (4 k2) when k1 < 0)
+        l_min = np.where((k2 > 0) & (k1 < 0), 1.0 - k1 * k1 / (4.0 * np.where(k2 > 0, k2, 1.0)), 1.0)
+        l_min = np.where(k2 < 0, 1.0, np.minimum(l_min, 1.0))
+        hi = np.where(np.isfinite(r_fold), r_fold, r_u / np.maximum(l_min, 1e-12))
+    past = ~(r_u <= ru_max)  # NaN too
+    lo = np.zeros_like(r_u)
+    r = np.clip(np.nan_to_num(_one_term_radius(r_u, k1), nan=0.0, posinf=0.0), lo, hi)
+    r = np.where(r > 0, r, 0.5 * hi)
+    todo = ~past & (r_u > 0)
+    out = np.where(r_u > 0, r, 0.0)
+    idx = np.flatnonzero(todo)
+    rr, ru_, a, b, lo_, hi_ = r[idx], r_u[idx], k1[idx], k2[idx], lo[idx], hi[idx]
+    for _ in range(_NEWTON_ITERATIONS):
+        s = rr * rr
+        g = rr * (1.0 + a * s + b * s * s) - ru_
+        gp = 1.0 + 3.0 * a * s + 5.0 * b * s * s
+        lo_ = np.where(g < 0, rr, lo_)
+        hi_ = np.where(g > 0, rr, hi_)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rn = rr - g / gp
+        bad = ~((rn > lo_) & (rn < hi_)) | ~(gp > 0)
+        rn = np.where(bad, 0.5 * (lo_ + hi_), rn)
+        done = np.abs(rn - rr) <= 1e-15 * np.maximum(rr, 1e-300) + 1e-300
+        rr = rn
+        if done.all():
+            break
+    out[idx] = rr
+    out[past] = np.nan
+    return out.reshape(shape)
+
+
+def distort_radius_mm(
+    r_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray, kappa2_per_mm4: float | np.ndarray = 0.0
+) -> np.ndarray:
+    """Distorted radius r_d from undistorted r_u: solves ``r_u = r_d (1 + kappa1 r_d^2 + kappa2 r_d^4)``.
+
+    One term: closed form; two terms: bracketed Newton (module docstring). NaN past the fold.
+
+    Args:
+        r_u_mm: undistorted radii (any shape), mm on the sensor (any length unit with kappa1 in
+            its inverse square).
+        kappa1_per_mm2: Tsai's kappa1, mm^-2: a scalar or an array broadcasting with ``r_u_mm``.
+        kappa2_per_mm4: the second radial term, mm^-4 (0: Tsai's one-term model).
+
+    Returns:
+        r_d, the broadcast shape, mm.
+    """
+    r_u = np.asarray(r_u_mm, dtype=float)
+    k = np.asarray(kappa1_per_mm2, dtype=float)
+    if _is_zero(kappa2_per_mm4):
+        return _one_term_radius(r_u, k)
+    return _two_term_radius(r_u, k, np.asarray(kappa2_per_mm4, dtype=float))
+
+
 def distort_sensor_mm(
-    x_u_mm: np.ndarray, y_u_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray
+    x_u_mm: np.ndarray,
+    y_u_mm: np.ndarray,
+    kappa1_per_mm2: float | np.ndarray,
+    kappa2_per_mm4: float | np.ndarray = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Undistorted sensor coordinates -> distorted ones (A.12-A.14 inverted), elementwise.
 
     Args:
         x_u_mm, y_u_mm: undistorted sensor coordinates (equal shapes), mm from the principal point.
         kappa1_per_mm2: scalar or broadcasting array, mm^-2.
+        kappa2_per_mm4: scalar or broadcasting array, mm^-4 (0: one term).
 
     Returns:
         (X_d, Y_d, r_d^2), mm and mm^2; NaN past the fold.
     """
     ru2 = x_u_mm * x_u_mm + y_u_mm * y_u_mm
     k = np.asarray(kappa1_per_mm2, dtype=float)
-    if k.ndim == 0:
+    if k.ndim == 0 and _is_zero(kappa2_per_mm4):
         k = float(k)
         if k == 0.0:
             return x_u_mm, y_u_mm, ru2
     ru = np.sqrt(ru2)
-    r = distort_radius_mm(ru, k)
+    r = distort_radius_mm(ru, k, kappa2_per_mm4)
     s = np.where(ru > 0, r / np.where(ru > 0, ru, 1.0), 1.0)
     return s * x_u_mm, s * y_u_mm, r * r
 
 
 def undistort_sensor_mm(
-    x_d_mm: np.ndarray, y_d_mm: np.ndarray, kappa1_per_mm2: float | np.ndarray
+    x_d_mm: np.ndarray,
+    y_d_mm: np.ndarray,
+    kappa1_per_mm2: float | np.ndarray,
+    kappa2_per_mm4: float | np.ndarray = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Distorted sensor coordinates -> undistorted ones, ``X_u = X_d (1 + kappa1 r_d^2)`` (closed form).
+    """Distorted sensor coordinates -> undistorted ones, ``X_u = X_d L(r_d^2)`` (closed form).
 
     Args:
         x_d_mm, y_d_mm: distorted sensor coordinates (equal shapes), mm from the principal point.
         kappa1_per_mm2: scalar or broadcasting array, mm^-2.
+        kappa2_per_mm4: scalar or broadcasting array, mm^-4 (0: one term).
 
     Returns:
-        (X_u, Y_u), mm; NaN past the fold (kappa1 < 0 and r_d > r_d,fold).
+        (X_u, Y_u), mm; NaN past the fold (``r_d > r_d,fold``).
     """
     rd2 = x_d_mm * x_d_mm + y_d_mm * y_d_mm
     k = np.asarray(kappa1_per_mm2, dtype=float)
-    s = 1.0 + k * rd2
-    if np.any(k < 0):
-        s = np.where(3.0 * k * rd2 < -1.0, np.nan, s)
+    if _is_zero(kappa2_per_mm4):
+        s = 1.0 + k * rd2
+        if np.any(k < 0):
+            s = np.where(3.0 * k * rd2 < -1.0, np.nan, s)
+        return x_d_mm * s, y_d_mm * s
+    k2 = np.asarray(kappa2_per_mm4, dtype=float)
+    s = 1.0 + k * rd2 + k2 * rd2 * rd2
+    s = np.where(rd2 > fold_s_mm2(k, k2), np.nan, s)
     return x_d_mm * s, y_d_mm * s
 
 
@@ -184,7 +296,7 @@ class Projection:
 
     Attributes:
         uv_px: (N, 2) pixels; NaN where the point is not imaged (:attr:`valid` False).
-        d_uv_d_camera: (N, 2, 10) d(u, v) / d(camera parameters) in :data:`CAMERA_PARAM_NAMES`
+        d_uv_d_camera: (N, 2, 11) d(u, v) / d(camera parameters) in :data:`CAMERA_PARAM_NAMES`
             order (None without ``jacobian``): the pose, a left rotation perturbation
             ``R' = exp([d]x) R`` (px / rad) and ``t`` (px / m), then the intrinsics.
         R_cam_world: (3, 3) or (N, 3, 3) the rotation the points went through (for
@@ -212,7 +324,7 @@ class Projection:
 
     @property
     def d_uv_d_intrinsics(self) -> np.ndarray:
-        """(N, 2, 4) d(u, v) / d(intrinsics) in :data:`INTRINSIC_NAMES` order (a view)."""
+        """(N, 2, 5) d(u, v) / d(intrinsics) in :data:`INTRINSIC_NAMES` order (a view)."""
         return self._jac()[:, :, len(POSE_PARAM_NAMES) :]
 
     @property
@@ -244,8 +356,8 @@ def project_points(
         points_world_m: (N, 3) world points, m.
         R_cam_world: (3, 3) or (N, 3, 3) rotation world -> OpenCV camera frame.
         t_cam_world_m: (3,) or (N, 3), m.
-        intrinsics: (4,) or (N, 4) in :data:`INTRINSIC_NAMES` order (f mm, kappa1 mm^-2, Cx px,
-            Cy px).
+        intrinsics: (5,) or (N, 5) in :data:`INTRINSIC_NAMES` order (f mm, kappa1 mm^-2, Cx px,
+            Cy px, kappa2 mm^-4); (4,) or (N, 4) without kappa2 (then 0).
         pixel_size_mm: (2,) or (N, 2) effective pixel size (dx', dy), mm.
         sx: scalar or (N,) horizontal scale factor.
         jacobian: also compute the Jacobians (:class:`Projection`).
@@ -261,20 +373,26 @@ def project_points(
     q = P @ R.T if R.ndim == 2 else np.einsum("kab,kb->ka", R, P)  # R p_w
     x, y, z = q[:, 0] + t[..., 0], q[:, 1] + t[..., 1], q[:, 2] + t[..., 2]
     f, k, cx, cy = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+    k2 = c[..., 4] if c.shape[-1] > 4 else 0.0
+    two_terms = not _is_zero(k2)
     dx, dy = pix[..., 0], pix[..., 1]
     iz = 1.0 / np.where(z > 0, z, np.nan)  # behind the camera: no image
     xn, yn = x * iz, y * iz
-    xd, yd, rd2 = distort_sensor_mm(f * xn, f * yn, k)
+    xd, yd, rd2 = distort_sensor_mm(f * xn, f * yn, k, k2 if two_terms else 0.0)
     n = len(P)
     uv = np.empty((n, 2))
     uv[:, 0] = sx * xd / dx + cx
     uv[:, 1] = yd / dy + cy
     if not jacobian:
         return Projection(uv)
-    # A = d(X_u, Y_u)/d(X_d, Y_d) = L I + 2 L' d d^T with the radial factor L = 1 + kappa1 r_d^2 and
-    # L' = dL / d(r_d^2); A^-1 = I / L - b d d^T (a second radial term changes L and Lp only)
-    L = 1.0 + k * rd2
-    Lp = k
+    # A = d(X_u, Y_u)/d(X_d, Y_d) = L I + 2 L' d d^T with the radial factor L = 1 + kappa1 r_d^2
+    # (+ kappa2 r_d^4) and L' = dL / d(r_d^2); A^-1 = I / L - b d d^T
+    if two_terms:
+        L = 1.0 + k * rd2 + k2 * rd2 * rd2
+        Lp = k + 2.0 * k2 * rd2
+    else:
+        L = 1.0 + k * rd2
+        Lp = k
     ia = 1.0 / L
     b = 2.0 * Lp * ia / (L + 2.0 * Lp * rd2)
     bxy = b * xd * yd
@@ -296,9 +414,13 @@ def project_points(
         J[:, row, 1] = q[:, 2] * g0 - q[:, 0] * g2
         J[:, row, 2] = q[:, 0] * g1 - q[:, 1] * g0
         J[:, row, _J_F] = jf
-    dk = -rd2 * (ia - b * rd2)  # d(X_d, Y_d)/d kappa1 = -A^-1 (dL / d kappa1) d = dk d, dL / d kappa1 = r_d^2
+    a_d = ia - b * rd2  # A^-1 d = a_d d
+    dk = -rd2 * a_d  # d(X_d, Y_d)/d kappa1 = -A^-1 (dL / d kappa1) d = dk d, dL / d kappa1 = r_d^2
     J[:, 0, _J_K1] = sx * dk * xd / dx
     J[:, 1, _J_K1] = dk * yd / dy
+    dk2 = dk * rd2  # dL / d kappa2 = r_d^4
+    J[:, 0, _J_K2] = sx * dk2 * xd / dx
+    J[:, 1, _J_K2] = dk2 * yd / dy
     J[:, 0, _J_CX] = 1.0
     J[:, 0, _J_CY] = 0.0
     J[:, 1, _J_CX] = 0.0
@@ -320,6 +442,8 @@ class TsaiCamera:
         image_size_wh: (W, H) in px.
         R_cam_world: (3, 3) rotation world -> OpenCV camera frame.
         t_cam_world_m: (3,) translation, metres: p_cam = R p_world + t.
+        kappa2_per_mm4: second radial term, mm^-4 (lens model ``kappa1_kappa2``; 0: Tsai's one
+            term), ``X_u = X_d (1 + kappa1 r_d^2 + kappa2 r_d^4)``.
     """
 
     f_mm: float
@@ -330,10 +454,12 @@ class TsaiCamera:
     image_size_wh: tuple[int, int]
     R_cam_world: np.ndarray = field(default_factory=lambda: np.eye(3))
     t_cam_world_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    kappa2_per_mm4: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "f_mm", float(self.f_mm))
         object.__setattr__(self, "kappa1_per_mm2", float(self.kappa1_per_mm2))
+        object.__setattr__(self, "kappa2_per_mm4", float(self.kappa2_per_mm4))
         object.__setattr__(self, "sx", float(self.sx))
         object.__setattr__(self, "principal_point_px", tuple(float(x) for x in self.principal_point_px))
         object.__setattr__(self, "pixel_size_mm", tuple(float(x) for x in self.pixel_size_mm))
@@ -360,6 +486,7 @@ class TsaiCamera:
         principal_point_px: Sequence[float] | None = None,
         kappa1_per_mm2: float = 0.0,
         sx: float = 1.0,
+        kappa2_per_mm4: float = 0.0,
     ) -> TsaiCamera:
         """A camera with the principal point at the image centre unless given."""
         pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
@@ -372,6 +499,7 @@ class TsaiCamera:
             image_size_wh=image_size_wh,
             R_cam_world=R_cam_world,
             t_cam_world_m=t_cam_world_m,
+            kappa2_per_mm4=kappa2_per_mm4,
         )
 
     def replace(self, **changes) -> TsaiCamera:
@@ -402,8 +530,18 @@ class TsaiCamera:
 
     @property
     def intrinsics(self) -> np.ndarray:
-        """(4,) the kernel's intrinsics in :data:`INTRINSIC_NAMES` order."""
-        return np.array([self.f_mm, self.kappa1_per_mm2, *self.principal_point_px])
+        """(5,) the kernel's intrinsics in :data:`INTRINSIC_NAMES` order."""
+        return np.array([self.f_mm, self.kappa1_per_mm2, *self.principal_point_px, self.kappa2_per_mm4])
+
+    @property
+    def is_distorted(self) -> bool:
+        """True when the lens has radial distortion (kappa1 or kappa2 nonzero)."""
+        return self.kappa1_per_mm2 != 0.0 or self.kappa2_per_mm4 != 0.0
+
+    @property
+    def fold_radius_mm(self) -> float:
+        """Distorted radius of the lens model's fold (inf: none), mm."""
+        return float(fold_radius_mm(self.kappa1_per_mm2, self.kappa2_per_mm4))
 
     # ----------------------------------------------------------------- projection
     def world_to_camera(self, points_world_m: np.ndarray) -> np.ndarray:
@@ -428,13 +566,13 @@ class TsaiCamera:
     def distort_sensor(self, xy_u_mm: np.ndarray) -> np.ndarray:
         """Undistorted sensor coordinates (N, 2) mm -> distorted (N, 2) mm (NaN past the fold)."""
         xy = np.asarray(xy_u_mm, dtype=float).reshape(-1, 2)
-        xd, yd, _ = distort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2)
+        xd, yd, _ = distort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2, self.kappa2_per_mm4)
         return np.column_stack([xd, yd])
 
     def undistort_sensor(self, xy_d_mm: np.ndarray) -> np.ndarray:
         """Distorted sensor coordinates (N, 2) mm -> undistorted (N, 2) mm (closed form; NaN past the fold)."""
         xy = np.asarray(xy_d_mm, dtype=float).reshape(-1, 2)
-        return np.column_stack(undistort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2))
+        return np.column_stack(undistort_sensor_mm(xy[:, 0], xy[:, 1], self.kappa1_per_mm2, self.kappa2_per_mm4))
 
     def project(self, points_world_m: np.ndarray) -> np.ndarray:
         """World points (N, 3) metres -> pixels (N, 2). NaN behind the camera or past the fold."""
@@ -487,13 +625,13 @@ class TsaiCamera:
 
         Tsai's model is radial in the *distorted* radius; OpenCV's is a polynomial in the
         *undistorted* normalised radius. There is no exact conversion, so k1, k2, k3 are the
-        least-squares fit of OpenCV's radial factor to Tsai's over a grid of points covering
-        the image (p1 = p2 = 0; pixels past a fold left out). K is exact. With kappa1 = 0 the
-        result is exact.
+        least-squares fit of OpenCV's radial factor to Tsai's (one or two terms) over a grid of
+        points covering the image (p1 = p2 = 0; pixels past a fold left out). K is exact. Without
+        distortion the result is exact.
         """
         K = self.K_px
         dist = np.zeros(5)
-        if self.kappa1_per_mm2 == 0.0:
+        if not self.is_distorted:
             return K, dist
         w, h = self.image_size_wh
         uu, vv = np.meshgrid(np.linspace(-0.5, w - 0.5, n_samples), np.linspace(-0.5, h - 0.5, n_samples))
@@ -510,29 +648,34 @@ class TsaiCamera:
 
     # ----------------------------------------------------------------- optimiser packing
     def perturbed(self, delta: np.ndarray) -> TsaiCamera:
-        """This camera moved by ``delta`` (10,) in :data:`CAMERA_PARAM_NAMES` order.
+        """This camera moved by ``delta`` (11,) in :data:`CAMERA_PARAM_NAMES` order ((10,): kappa2 kept).
 
         The rotation part is a left perturbation ``R' = exp([d]x) R`` (the frame of every camera
         Jacobian and covariance); the other parameters are added.
         """
-        d = np.asarray(delta, dtype=float).reshape(len(CAMERA_PARAM_NAMES))
+        d = np.asarray(delta, dtype=float).ravel()
+        if d.size == N_CAMERA_PARAMS - 1:
+            d = np.append(d, 0.0)
+        d = d.reshape(N_CAMERA_PARAMS)
         R = rotvec_to_matrix(d[:3]) @ self.R_cam_world if np.any(d[:3]) else self.R_cam_world
-        f, k1, cx, cy = self.intrinsics + d[6:]
+        f, k1, cx, cy, k2 = self.intrinsics + d[6:]
         return self.replace(
             R_cam_world=R,
             t_cam_world_m=self.t_cam_world_m + d[3:6],
             f_mm=f,
             kappa1_per_mm2=k1,
             principal_point_px=(cx, cy),
+            kappa2_per_mm4=k2,
         )
 
     def to_params(self) -> np.ndarray:
-        """(13,) vector: f_mm, kappa1, Cx, Cy, sx, rotvec (3, rad), t (3, m)."""
+        """(12,) vector: f_mm, kappa1, Cx, Cy, sx, rotvec (3, rad), t (3, m), kappa2."""
         return np.concatenate(
             [
                 [self.f_mm, self.kappa1_per_mm2, *self.principal_point_px, self.sx],
                 matrix_to_rotvec(self.R_cam_world),
                 self.t_cam_world_m,
+                [self.kappa2_per_mm4],
             ]
         )
 
@@ -546,11 +689,13 @@ class TsaiCamera:
             sx=p[4],
             R_cam_world=rotvec_to_matrix(p[5:8]),
             t_cam_world_m=p[8:11],
+            kappa2_per_mm4=p[11] if p.size > 11 else self.kappa2_per_mm4,
         )
 
     def to_dict(self) -> dict:
-        """JSON-ready dict of the model fields (docs/file_format.md result names)."""
-        return {
+        """JSON-ready dict of the model fields (docs/file_format.md result names; ``kappa2_per_mm4``
+        only for a two-term lens)."""
+        d = {
             "model": "tsai",
             "f_mm": self.f_mm,
             "kappa1_per_mm2": self.kappa1_per_mm2,
@@ -562,7 +707,11 @@ class TsaiCamera:
             "t_cam_world_m": self.t_cam_world_m.tolist(),
             "position_m": self.position_m.tolist(),
             "K_px": self.K_px.tolist(),
+            "f_px": self.fx_px,
         }
+        if self.kappa2_per_mm4 != 0.0:
+            d["kappa2_per_mm4"] = self.kappa2_per_mm4
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> TsaiCamera:
@@ -576,4 +725,5 @@ class TsaiCamera:
             image_size_wh=d["image_size_px"],
             R_cam_world=d["R_cam_world"],
             t_cam_world_m=d["t_cam_world_m"],
+            kappa2_per_mm4=d.get("kappa2_per_mm4") or 0.0,
         )

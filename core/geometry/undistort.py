@@ -1,4 +1,4 @@
-"""Remove Tsai radial distortion from a photo, so it lines up with a distortion-free (Blender) camera."""
+"""Remove Tsai radial distortion (one or two terms) from a photo, so it lines up with a distortion-free (Blender) camera."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from .camera_model import TsaiCamera
 def undistortion_maps(camera: TsaiCamera, *, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """cv2.remap maps (float32 (H, W) each) from the undistorted image to the photo.
 
-    Output pixel (u, v) of the undistorted image (same K as ``camera``, kappa1 = 0) samples the
+    Output pixel (u, v) of the undistorted image (same K as ``camera``, no distortion) samples the
     photo at ``camera.distort_pixels((u, v))``; both in the contract pixel convention, which is
     also cv2.remap's (integer coordinates at pixel centres).
     """
@@ -32,7 +32,7 @@ def undistort_image(image: np.ndarray, camera: TsaiCamera) -> np.ndarray:
     Returns:
         Array of the same shape and dtype; pixels that fall outside the photo are black.
     """
-    if camera.kappa1_per_mm2 == 0.0:
+    if not camera.is_distorted:
         return image.copy()
     mx, my = undistortion_maps(camera)
     return cv2.remap(image, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)

@@ -95,7 +95,7 @@ class Prediction:
 
 
 #: Finite-difference steps of the camera parameters (the kernel's CAMERA_PARAM_NAMES order).
-_EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3)
+_EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3, 1e-9)
 
 
 def floor_error_std_mm(
@@ -134,7 +134,7 @@ def network_world_std_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance)
         cam = ph.initial_camera
         uv = cam.project(ph.grid.points_world_m())
         uv = uv[np.all(np.isfinite(uv), axis=1)]
-        _, std = floor_error_std_mm(cam, cov.camera_cov[j], 10, uv, per_axis=False)
+        _, std = floor_error_std_mm(cam, cov.camera_cov[j], len(cov.camera_cov[j]), uv, per_axis=False)
         out.append((float(np.sqrt(np.mean(std**2))) if len(std) else float("nan"), len(std)))
     return out
 

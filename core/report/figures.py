@@ -418,7 +418,7 @@ def floor_error_raster(
         uu, vv = np.meshgrid(np.linspace(0, w - 1, 9), np.linspace(0, h - 1, 7))
         uv = np.column_stack([uu.ravel(), vv.ravel()])
         try:
-            xy, std = floor_error_std_mm(c.camera, np.asarray(c.camera_cov), 10, uv, per_axis=True)
+            xy, std = floor_error_std_mm(c.camera, np.asarray(c.camera_cov), len(c.camera_cov), uv, per_axis=True)
         except (ValueError, np.linalg.LinAlgError):
             continue
         fp = _footprint_xy(c.camera)

@@ -61,7 +61,7 @@ def predicted_world_std_mm(
 
     uv = true.project(np.asarray(points_world_m, dtype=float).reshape(-1, 3))
     uv = uv[np.all(np.isfinite(uv), axis=1)]
-    return floor_error_std_mm(est, camera_cov, 10, uv, per_axis=False)[1] if len(uv) else np.zeros(0)
+    return floor_error_std_mm(est, camera_cov, len(camera_cov), uv, per_axis=False)[1] if len(uv) else np.zeros(0)
 
 
 def score_cameras(

@@ -26,7 +26,11 @@ from domino_grid.core.geometry.transforms import (
 from domino_grid.core.sim.synthetic import oblique_camera_looking_at, random_oblique_view
 
 
-def _cam(k1=0.004, pp=None, sx=1.0, size=(640, 480), pix=(0.0074, 0.0074)):
+def _cam(k1=0.004, pp=None, sx=1.0, size=(640, 480), pix=(0.0074, 0.0074), k2=0.0):
+    return _oblique(k1, pp, sx, size, pix).replace(kappa2_per_mm4=k2)
+
+
+def _oblique(k1, pp, sx, size, pix):
     return oblique_camera_looking_at(
         [0.2, -0.1, 0],
         distance_m=4.0,
@@ -183,18 +187,20 @@ def _assert_jac(J, Jn, rel=2e-7):
     np.testing.assert_array_less(np.abs(J - Jn), np.broadcast_to(rel * scale + 1e-12, J.shape))
 
 
-_STEPS_CAM = [1e-6] * 6 + [1e-6, 1e-7, 1e-4, 1e-4]
+_STEPS_CAM = [1e-6] * 6 + [1e-6, 1e-7, 1e-4, 1e-4, 1e-8]
 
 
-@pytest.mark.parametrize("k1", [-0.02, 0.0, 0.004, 0.03])
-def test_kernel_camera_jacobian_matches_finite_differences(k1):
-    cam = _cam(k1=k1, pp=(325.0, 233.0), sx=1.02, pix=(0.0074, 0.0071))
+@pytest.mark.parametrize(
+    "k1, k2", [(-0.02, 0.0), (0.0, 0.0), (0.004, 0.0), (0.03, 0.0), (0.02, -0.002), (-0.01, 0.003), (0.0, 0.001)]
+)
+def test_kernel_camera_jacobian_matches_finite_differences(k1, k2):
+    cam = _cam(k1=k1, pp=(325.0, 233.0), sx=1.02, pix=(0.0074, 0.0071), k2=k2)
     rng = np.random.default_rng(7)
     pts = np.column_stack([rng.uniform(-1.5, 1.5, (40, 2)), rng.uniform(-0.3, 0.3, 40)])
     pts = pts[cam.project_with_jacobian(pts, jacobian=False).valid]  # k1 < 0: some lie past the fold
     assert len(pts) >= 35
     proj = cam.project_with_jacobian(pts)
-    Jn = _fd(lambda d: cam.perturbed(d).project(pts), np.zeros(10), _STEPS_CAM)
+    Jn = _fd(lambda d: cam.perturbed(d).project(pts), np.zeros(11), _STEPS_CAM)
     _assert_jac(proj.d_uv_d_camera, Jn)
     Jp = np.stack([_fd(lambda p, i=i: cam.project(p[None])[0], pts[i], [1e-6] * 3) for i in range(len(pts))])
     _assert_jac(proj.d_uv_d_point, Jp)
@@ -304,3 +310,66 @@ def test_rotation_helpers_are_scipys_and_batch():
     np.testing.assert_allclose(rotvec_to_matrix(W), Rotation.from_rotvec(W).as_matrix(), atol=0)
     np.testing.assert_allclose(matrix_to_rotvec(rotvec_to_matrix(W)), Rotation.from_rotvec(W).as_rotvec(), atol=1e-12)
     np.testing.assert_allclose(skew(W[0]) @ W[1], np.cross(W[0], W[1]), atol=1e-15)
+
+
+# ------------------------------------------------------------------------------ the second radial term
+@pytest.mark.parametrize("k1, k2", [(0.004, 0.0), (0.02, -0.002), (0.05, 0.01), (-0.01, 0.003), (-0.02, -0.001)])
+def test_two_term_distortion_round_trip(k1, k2):
+    """distort(undistort(uv)) == uv over the image inside the fold, for every sign combination."""
+    cam = _cam(k1, k2=k2)
+    rng = np.random.default_rng(11)
+    uv = rng.uniform([0, 0], [639, 479], size=(800, 2))
+    und = cam.undistort_pixels(uv)
+    inside = np.all(np.isfinite(und), axis=1)
+    rd = np.linalg.norm(cam.pixel_to_sensor_distorted(uv), axis=1)
+    np.testing.assert_array_equal(inside, rd <= cam.fold_radius_mm)
+    np.testing.assert_allclose(cam.distort_pixels(und[inside]), uv[inside], atol=1e-9)
+    r_d = rng.uniform(0, min(2.9, 0.999 * cam.fold_radius_mm), 300)
+    r_u = r_d * (1 + k1 * r_d**2 + k2 * r_d**4)
+    np.testing.assert_allclose(distort_radius_mm(r_u, k1, k2), r_d, atol=1e-12)
+
+
+@pytest.mark.parametrize("k1, k2", [(0.02, -0.002), (-0.01, 0.00004), (-0.02, -0.001)])
+def test_two_term_fold_is_where_r_u_stops_growing(k1, k2):
+    """The fold (1 + 3 k1 s + 5 k2 s^2 = 0): r_u peaks there; a larger r_u has no image (NaN)."""
+    r_f = float(fold_radius_mm(k1, k2))
+    assert np.isfinite(r_f)
+    s = r_f**2
+    assert abs(1 + 3 * k1 * s + 5 * k2 * s * s) < 1e-9
+    r = np.linspace(0, 1.5 * r_f, 3001)
+    r_u = r * (1 + k1 * r**2 + k2 * r**4)
+    assert abs(r[np.argmax(r_u)] - r_f) < 1e-3 * r_f
+    r_u_max = r_f * (1 + k1 * s + k2 * s * s)
+    out = distort_radius_mm(np.array([0.5 * r_u_max, 0.999999 * r_u_max, 1.001 * r_u_max]), k1, k2)
+    assert np.all(np.isfinite(out[:2])) and np.isnan(out[2])
+    assert out[1] <= r_f * (1 + 1e-9)
+
+
+def test_no_fold_where_the_quadratic_has_no_positive_root():
+    assert np.isinf(fold_radius_mm(0.01, 0.001))  # both positive
+    assert np.isinf(fold_radius_mm(-0.01, 0.01))  # 9 k1^2 < 20 k2: dr_u/dr_d > 0 everywhere
+    assert np.isfinite(fold_radius_mm(0.01, -1e-6))  # k2 < 0: always a fold
+
+
+def test_kappa2_zero_is_the_one_term_model_bit_for_bit():
+    cam = _cam(0.004, pp=(325.0, 233.0))
+    rng = np.random.default_rng(12)
+    pts = np.column_stack([rng.uniform(-1.5, 1.5, (40, 2)), np.zeros(40)])
+    a = cam.project_with_jacobian(pts)
+    b = project_points(pts, cam.R_cam_world, cam.t_cam_world_m, cam.intrinsics[:4], cam.pixel_size_mm, jacobian=True)
+    np.testing.assert_array_equal(a.uv_px, b.uv_px)
+    np.testing.assert_array_equal(a.d_uv_d_camera, b.d_uv_d_camera)
+
+
+def test_two_term_camera_round_trips_through_dict_and_opencv():
+    cam = _cam(0.02, k2=-0.001)
+    back = TsaiCamera.from_dict(cam.to_dict())
+    assert back.kappa2_per_mm4 == cam.kappa2_per_mm4 and cam.to_dict()["kappa2_per_mm4"] == -0.001
+    assert "kappa2_per_mm4" not in _cam(0.02).to_dict()
+    np.testing.assert_allclose(cam.to_dict()["f_px"], cam.fx_px)
+    K, dist = cam.to_opencv()
+    rng = np.random.default_rng(13)
+    pts = np.column_stack([rng.uniform(-1.0, 1.0, (60, 2)), np.zeros(60)])
+    uv = cam.project(pts)
+    ref, _ = cv2.projectPoints(pts, cv2.Rodrigues(cam.R_cam_world)[0], cam.t_cam_world_m, K, dist)
+    assert np.abs(ref.reshape(-1, 2) - uv).max() < 0.1  # an 18 % distortion at the corners

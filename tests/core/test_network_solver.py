@@ -435,7 +435,7 @@ def test_full_camera_covariance_matches_centre_covariance():
     for j, cam in enumerate(res.cameras):
         R, t = cam.R_cam_world, cam.t_cam_world_m
         eps = 1e-7
-        A = np.zeros((3, 10))
+        A = np.zeros((3, 11))
         for k in range(6):
             d = np.zeros(6)
             d[k] = eps

@@ -16,7 +16,7 @@ from ...target import Placement, yaw_matrix
 from ..observations import Observations
 from .data import NetworkOptions, NetworkProblem
 
-_GROUP_SIZE = len(INTRINSIC_NAMES)  # f_mm, kappa1_per_mm2, cx_px, cy_px
+_GROUP_SIZE = len(INTRINSIC_NAMES)  # f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4
 _POSE_SIZE = len(POSE_PARAM_NAMES)  # w (3, rad), t (3, m)
 _PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
 
@@ -127,6 +127,7 @@ class _Model:
             x[g0 + 0] = np.mean([c.f_mm for c in cams])
             x[g0 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
             x[g0 + 2 : g0 + 4] = self.pp0[g]
+            x[g0 + 4] = np.mean([c.kappa2_per_mm4 for c in cams])
         for j, ph in enumerate(self.problem.photos):
             x[self.off_p + _POSE_SIZE * j + 3 : self.off_p + _POSE_SIZE * (j + 1)] = ph.initial_camera.t_cam_world_m
         if self.problem.initial_placements:
@@ -400,6 +401,7 @@ class _Model:
                     f_mm=grp[g, 0],
                     kappa1_per_mm2=grp[g, 1],
                     principal_point_px=(grp[g, 2], grp[g, 3]),
+                    kappa2_per_mm4=grp[g, 4],
                     R_cam_world=R[j],
                     t_cam_world_m=pose[j, 3:],
                 )
