@@ -82,6 +82,7 @@ from ..geometry.conventions import image_centre_px
 from ..progress import ProgressFn, call
 from .network.covariance import _covariance, _loop_closures
 from .network.data import (
+    BoardPose,
     Fault,
     LoopClosure,
     NetworkCovariance,
@@ -98,6 +99,7 @@ from .network.noise import _estimate_sigma, _robust_sigma, _update_noise_scale
 from .observations import Observations, build_observations
 
 __all__ = [
+    "BoardPose",
     "Fault",
     "LoopClosure",
     "NetworkCovariance",
@@ -152,11 +154,12 @@ def solve_network(
     obs = obs_all
     anchors, warnings = _gauge_anchors(problem, obs, placements)
     model = _Model(problem, obs, placements, o, sigma, anchors)
+    warnings += [w for w in model.rig.warnings if w not in warnings]
     x = model.initial_x()
     nfev = 0
     # MVSC: placements at nominal
     free_cam = model.free_self.copy()
-    free_cam[model.off_l :] = False
+    free_cam[model.off_l : model.off_b] = False
     call(progress, 1, total_steps, "cameras on nominal placements (MVSC)")
     x, n = _solve_stage(model, x, free_cam, o.loss, o)
     nfev += n
@@ -215,15 +218,8 @@ def solve_network(
             x_pl = model.placement_x(x)
             if splits:
                 obs, placements = _apply_splits(obs, placements, splits, x_pl)
-                obs_all = Observations(
-                    obs_all.photo_idx,
-                    _remap_split(obs_all, obs, keep_idx),
-                    obs_all.local_xyz_m,
-                    obs_all.uv_px,
-                    obs_all.rc,
-                    obs_all.photo_names,
-                    obs.placement_ids,
-                    obs_all.photo_steps,
+                obs_all = dataclasses.replace(
+                    obs_all, placement_idx=_remap_split(obs_all, obs, keep_idx), placement_ids=obs.placement_ids
                 )
             dropped[keep_idx[drop]] = True
             keep_idx = keep_idx[~drop]
@@ -293,6 +289,8 @@ def solve_network(
         cost=0.5 * float(r @ r),
         iterations=int(nfev),
         time_s=time.perf_counter() - t0,
+        board_poses=tuple(BoardPose(bid, R, t) for bid, (R, t) in zip(model.rig.board_ids, model.board_poses(x))),
+        gauge_boards=tuple(model.rig.board_ids[b] for b in model.rig.gauge_boards),
     )
     call(progress, 5, total_steps, "done")
     return res
@@ -306,7 +304,8 @@ def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_
     full_model = _Model(problem, obs_all, model.placements, model.options, model.sigma, model.anchors)
     xf = np.zeros(full_model.n_full)
     xf[: full_model.off_l] = x[: model.off_l]
-    xf[full_model.off_l :] = x[model.off_l : model.off_l + _PL_SIZE * model.P]
+    xf[full_model.off_l : full_model.off_b] = x[model.off_l : model.off_l + _PL_SIZE * model.P]
+    xf[full_model.off_b :] = x[model.off_b :]
     pred = full_model.predict_px(xf)
     resid = obs_all.uv_px - pred
     used_mask = np.zeros(obs_all.n, dtype=bool)

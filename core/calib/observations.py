@@ -11,6 +11,10 @@ floor) and its world position is recomputed from the placement pose at every ite
 Photos with no ``step`` (or with explicit ``points_world_m`` correspondences), or surveys with
 no placements, keep fixed nominal world points (``placement_idx == -1``, ``local_xyz_m`` then
 holds world coordinates).
+
+A photo whose grid lies on a hand-held board (``board_pose``, docs/file_format.md) has its dots in
+the board's own frame (``board_idx >= 0``, ``local_xyz_m`` = (x, y, 0) on the board): the solver
+moves them by the board's pose, ``p_world = R_world_board q + t_world_board_m``.
 """
 
 from __future__ import annotations
@@ -41,6 +45,11 @@ class PhotoPointsLike(Protocol):
     grid: GridSpec | None
     points_world_m: np.ndarray | None
     step: int | None
+
+
+def photo_board(photo) -> str | None:
+    """The board id a photo's grid lies on (``board_pose``), or None (the photo sees the world)."""
+    return getattr(photo, "board_pose", None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +86,9 @@ class Observations:
         photo_names: names of the photos, in input order.
         placement_ids: ids of the placements, in input order.
         photo_steps: the step of each photo (None when it has none).
+        board_idx: (K,) index into ``board_ids`` for a dot on a hand-held board (``local_xyz_m``
+            then in the board's frame), -1 otherwise; None: no board dots.
+        board_ids: ids of the boards, in order of first appearance among the photos.
     """
 
     photo_idx: np.ndarray
@@ -87,6 +99,12 @@ class Observations:
     photo_names: tuple[str, ...]
     placement_ids: tuple[str, ...]
     photo_steps: tuple[int | None, ...]
+    board_idx: np.ndarray | None = None
+    board_ids: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.board_idx is None:
+            object.__setattr__(self, "board_idx", np.full(self.photo_idx.shape, -1, dtype=int))
 
     @property
     def n(self) -> int:
@@ -109,6 +127,8 @@ class Observations:
             self.photo_names,
             self.placement_ids,
             self.photo_steps,
+            self.board_idx[keep],
+            self.board_ids,
         )
 
 
@@ -205,9 +225,10 @@ def build_observations(
     pitch = min(target.pitch_length_m, target.pitch_width_m)
     local_dots = {k: target.dot_centres_local_m(k) for k in TILE_KINDS}
 
-    cols: dict[str, list] = {k: [] for k in ("photo", "pl", "loc", "uv", "rc")}
+    cols: dict[str, list] = {k: [] for k in ("photo", "pl", "loc", "uv", "rc", "board")}
     names = []
     steps: list[int | None] = []
+    board_ids = tuple(dict.fromkeys(b for b in (photo_board(ph) for ph in photos) if b is not None))
     for j, ph in enumerate(photos):
         names.append(str(ph.name))
         steps.append(None if ph.step is None else int(ph.step))
@@ -229,7 +250,8 @@ def build_observations(
                 )
             uv = uv.reshape(n, 2)
             keep = np.all(np.isfinite(uv), axis=1)
-        use_placements = bool(placements) and ph.step is not None and ph.grid is not None
+        board = photo_board(ph)
+        use_placements = bool(placements) and ph.step is not None and ph.grid is not None and board is None
         pl_idx = np.full(n, -1, dtype=int)
         loc = P.copy()
         if use_placements:
@@ -296,6 +318,7 @@ def build_observations(
         cols["loc"].append(loc[sel])
         cols["uv"].append(uv[sel])
         cols["rc"].append(rc[sel])
+        cols["board"].append(np.full(sel.size, -1 if board is None else board_ids.index(board), dtype=int))
 
     def cat(key, shape):
         return np.concatenate(cols[key]) if cols[key] else np.zeros(shape)
@@ -309,4 +332,6 @@ def build_observations(
         photo_names=tuple(names),
         placement_ids=ids,
         photo_steps=tuple(steps),
+        board_idx=cat("board", (0,)).astype(int),
+        board_ids=board_ids,
     )

@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from domino_grid.core.calib.network.model import _GROUP_SIZE
 from domino_grid.core.calib.network_solver import (
     NetworkOptions,
     NetworkPhoto,
@@ -145,7 +146,7 @@ def test_analytic_jacobian_matches_finite_differences():
     x = m.initial_x()
     x[m.off_p : m.off_l] += rng.normal(0, 0.05, m.off_l - m.off_p)  # rotations away from 0
     x[m.off_l :] += rng.normal(0, 2e-3, x.size - m.off_l)
-    x[1 : m.off_p : 4] = 0.003  # kappa1
+    x[1 : m.off_p : _GROUP_SIZE] = 0.003  # kappa1
     J = m.jacobian(x).toarray()
     Jn = np.zeros_like(J)
     for c in range(x.size):

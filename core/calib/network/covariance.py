@@ -106,14 +106,20 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
     is_cam = full_idx < model.off_l
     cam_f = np.flatnonzero(is_cam)
     pl_f = np.flatnonzero(~is_cam)
-    # camera blocks: per group, its params and its photos' poses
+    # camera blocks: per group, its params and its pose nodes' poses (a pose node belongs to one
+    # group); boards go with the placements into the reduced system (they tie groups together)
     blocks = []
+    block_nodes = []
     for g in range(model.G):
         cols = [cm[g * _GROUP_SIZE + k] for k in range(_GROUP_SIZE) if cm[g * _GROUP_SIZE + k] >= 0]
-        for j in np.flatnonzero(model.photo_group == g):
-            pj = model.off_p + _POSE_SIZE * j
-            cols += [cm[pj + k] for k in range(_POSE_SIZE) if cm[pj + k] >= 0]
+        nodes = []
+        for p in np.flatnonzero(model.pose_group == g):
+            pj = model.off_p + _POSE_SIZE * p
+            if cm[pj] >= 0:
+                cols += [cm[pj + k] for k in range(_POSE_SIZE)]
+                nodes.append(int(p))
         blocks.append(np.array(cols, dtype=int))
+        block_nodes.append(nodes)
     Ncc = N[cam_f][:, cam_f].tocsc()
     Ncl = N[cam_f][:, pl_f].tocsc()
     Nll = N[pl_f][:, pl_f].tocsc()
@@ -173,8 +179,12 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         ng = len(gi)
         ci = np.zeros((_GROUP_SIZE, _GROUP_SIZE))
         ci[np.ix_(gi, gi)] = Ca[:ng, :ng]
-        for n_ph, j in enumerate([j for j in np.flatnonzero(model.photo_group == g) if model.photo_seen[j]]):
-            s0 = ng + _POSE_SIZE * n_ph
+        slot = {p: k for k, p in enumerate(block_nodes[g])}
+        for j in np.flatnonzero(model.photo_group == g):
+            p = int(model.photo_pose[j])
+            if p not in slot:
+                continue
+            s0 = ng + _POSE_SIZE * slot[p]
             pose_cov[j] = Ca[s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
             intr_cov[j] = ci
             # full camera block [w, t | intrinsics] with cross terms, w -> left perturbation
@@ -183,9 +193,9 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
             where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi]]
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
             T = np.eye(n_cam)
-            T[:3, :3] = so3_left_jacobian(pose[j, :3])
+            T[:3, :3] = so3_left_jacobian(pose[p, :3])
             cam_cov[j] = T @ full @ T.T
-            A3 = camera_centre_jacobian(R[j], pose[j, 3:])  # in the left perturbation
+            A3 = camera_centre_jacobian(R[p], pose[p, 3:])  # in the left perturbation
             cen_cov[j] = A3 @ cam_cov[j][:_POSE_SIZE, :_POSE_SIZE] @ A3.T
     pl_cov = np.zeros((P, 3, 3))
 
@@ -201,6 +211,16 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
             blk = np.zeros((3, 3))
             blk[np.ix_(ok, ok)] = Z
             pl_cov[i] = blk
+
+    B = model.B
+    board_cov = np.zeros((B, _POSE_SIZE, _POSE_SIZE))
+    wb = model.board_x(x)[:, :3]
+    for b in range(B):
+        fi = np.array([cm[model.off_b + _POSE_SIZE * b + k] for k in range(_POSE_SIZE)])
+        if np.all(fi >= 0):
+            T = np.eye(_POSE_SIZE)
+            T[:3, :3] = so3_left_jacobian(wb[b])  # w -> a small rotation about the world axes
+            board_cov[b] = T @ getZ(pos_in_pl[fi], pos_in_pl[fi]) @ T.T
 
     def cross(i, j):
         fi, fj = pl_full_idx(i), pl_full_idx(j)
@@ -224,6 +244,8 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         placement_std_m=np.sqrt(np.maximum(np.diagonal(pl_cov, axis1=1, axis2=2)[:, :2], 0.0)),
         placement_std_yaw_deg=np.degrees(np.sqrt(np.maximum(pl_cov[:, 2, 2], 0.0))),
         camera_cov=cam_cov,
+        board_ids=model.rig.board_ids,
+        board_cov=board_cov,
     )
     return cov, cross
 

@@ -29,6 +29,14 @@ class NetworkPhoto:
         fit_principal_point: also estimate (Cx, Cy) for this physical camera.
         principal_point_prior_px: centre of the principal point's prior when it is fitted (the
             survey's nominal value, e.g. the image centre); None: the initial camera's.
+        fixed_pose: the photos of this ``camera_id`` share ONE pose (a mounted camera, a rig's
+            camera): the same on every photo of the id.
+        board_pose: the grid lies on a hand-held board with this id: ``grid`` / ``points_world_m``
+            are in the board's own frame (z = 0 on the board) and the board's 6-DoF pose, shared
+            by every photo naming it, is estimated. ``initial_camera`` is then the camera's pose
+            relative to the BOARD (what Tsai's method on the board's points gives).
+        lens_model: ``"kappa1"`` (Tsai) or ``"kappa1_kappa2"`` (a second radial term); the same
+            on every photo of the id.
     """
 
     name: str
@@ -41,6 +49,25 @@ class NetworkPhoto:
     focal_length_mm: float | None = None
     fit_principal_point: bool = False
     principal_point_prior_px: tuple[float, float] | None = None
+    fixed_pose: bool = False
+    board_pose: str | None = None
+    lens_model: str = "kappa1"
+
+
+@dataclass(frozen=True, eq=False)
+class BoardPose:
+    """The pose of a hand-held board (``board_pose``): board points q map to ``R_world_board q +
+    t_world_board_m`` (m).
+
+    Attributes:
+        id: the board id.
+        R_world_board: (3, 3) rotation, board frame -> world frame.
+        t_world_board_m: (3,) the board origin in the world, m.
+    """
+
+    id: str
+    R_world_board: np.ndarray
+    t_world_board_m: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +76,8 @@ class NetworkProblem:
 
     ``initial_placements`` (same ids, optional) only changes where the placement poses start
     (the priors stay on ``placements``); the benchmark uses it to start from the truth.
+    ``initial_board_poses`` (optional, by id) likewise start the boards (and, through them, the
+    cameras that see only boards) from given poses instead of from the photos' own solutions.
     """
 
     photos: tuple[NetworkPhoto, ...]
@@ -56,6 +85,7 @@ class NetworkProblem:
     target: DominoTarget = DominoTarget()
     anchor_id: str | None = None
     initial_placements: tuple[Placement, ...] | None = None
+    initial_board_poses: tuple[BoardPose, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -200,10 +230,15 @@ class NetworkCovariance:
         placement_cov: (P, 3, 3) covariance of (x m, y m, yaw rad) of each placement's pose
             (zeros for an anchor).
         placement_std_m: (P, 2) std of x, y, m.  placement_std_yaw_deg: (P,) std of yaw, deg.
-        camera_cov: (M, 10, 10) full covariance of each photo's camera in core.calib.tsai's parameter
-            order (rot_x, rot_y, rot_z as a small rotation R' = exp([d]x) R, t (m), f (mm), kappa1,
-            cx, cy (px); zeros for parameters held fixed), cross terms included: what propagating
-            a camera's uncertainty to floor points needs (f and distance are strongly correlated).
+        camera_cov: (M, 11, 11) full covariance of each photo's camera in the kernel's parameter
+            order (core.geometry.camera_model.CAMERA_PARAM_NAMES: rot_x, rot_y, rot_z as a small
+            rotation R' = exp([d]x) R, t (m), f (mm), kappa1, cx, cy (px), kappa2; zeros for
+            parameters held fixed), cross terms included: what propagating a camera's uncertainty
+            to floor points needs (f and distance are strongly correlated).
+        board_ids: ids of the boards (``board_pose``), in order of first appearance.
+        board_cov: (B, 6, 6) covariance of each board's pose: a small rotation about the WORLD
+            axes (``R' = exp([w]x) R_world_board``, rad) then ``t_world_board_m`` (m); zeros for
+            a board held fixed (the gauge).
     """
 
     photo_names: tuple[str, ...]
@@ -219,6 +254,8 @@ class NetworkCovariance:
     placement_std_m: np.ndarray
     placement_std_yaw_deg: np.ndarray
     camera_cov: np.ndarray | None = None
+    board_ids: tuple[str, ...] = ()
+    board_cov: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,6 +287,11 @@ class NetworkResult:
         cost: 0.5 * sum of squared whitened residuals (reprojection + priors) at the end.
         iterations: function evaluations over all stages.
         time_s: wall time.
+        board_poses: the refined pose of every board (:class:`BoardPose`), in order of first
+            appearance; boards held fixed for the gauge are listed in ``gauge_boards``.
+        gauge_boards: ids of the boards held at their initial pose (the world frame of a survey of
+            boards only is the first one).
+        lens_checks: per physical camera, the systematic-residual test (``core.calib.lens_check``).
     """
 
     photo_names: tuple[str, ...]
@@ -276,6 +318,9 @@ class NetworkResult:
     cost: float
     iterations: int
     time_s: float
+    board_poses: tuple[BoardPose, ...] = ()
+    gauge_boards: tuple[str, ...] = ()
+    lens_checks: tuple = ()
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ...target import Placement
@@ -134,16 +136,7 @@ def _apply_splits(obs: Observations, placements: list[Placement], splits, x_pl: 
         placements.append(new)
         x_pl[len(placements) - 1] = x_pl.get(i)
         pl_idx[(obs.placement_idx == i) & (steps_arr >= s)] = len(placements) - 1
-    obs2 = Observations(
-        obs.photo_idx,
-        pl_idx,
-        obs.local_xyz_m,
-        obs.uv_px,
-        obs.rc,
-        obs.photo_names,
-        tuple(p.id for p in placements),
-        obs.photo_steps,
-    )
+    obs2 = dataclasses.replace(obs, placement_idx=pl_idx, placement_ids=tuple(p.id for p in placements))
     return obs2, placements
 
 

@@ -40,6 +40,15 @@ def _gauge_anchors(problem: NetworkProblem, obs: Observations, placements: Seque
     has = obs.placement_idx >= 0
     rows += list(obs.placement_idx[has])
     cols += list(P + obs.photo_idx[has])
+    # photos of one fixed camera share its pose: a fixed camera ties the groups of its photos together
+    first_of: dict[str, int] = {}
+    for j, ph in enumerate(problem.photos):
+        if getattr(ph, "fixed_pose", False):
+            cid = ph.camera_id or ph.name
+            if cid in first_of:
+                rows.append(P + first_of[cid]), cols.append(P + j)
+            else:
+                first_of[cid] = j
     n = P + M
     Gm = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     ncomp, lab = connected_components(Gm, directed=False)

@@ -15,6 +15,7 @@ from ...geometry.transforms import rotvec_to_matrix, so3_left_jacobian
 from ...target import Placement, yaw_matrix
 from ..observations import Observations
 from .data import NetworkOptions, NetworkProblem
+from .rig import check_rig_consistency, initial_rig_poses, rig_layout
 
 _GROUP_SIZE = len(INTRINSIC_NAMES)  # f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4
 _POSE_SIZE = len(POSE_PARAM_NAMES)  # w (3, rad), t (3, m)
@@ -25,12 +26,16 @@ _PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
 class _Model:
     """Parameter layout, residuals and analytic sparse Jacobian of one network problem.
 
-    Full parameter vector: [groups (G x 4: the kernel's intrinsics, f, kappa1, cx, cy)]
-    [photos (M x 6: w, t)] [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]; ``free``
-    selects the estimated ones. The block sizes are ``_GROUP_SIZE`` (the kernel's
-    ``INTRINSIC_NAMES``: a second radial term lengthens every group), ``_POSE_SIZE`` and
-    ``_PL_SIZE``; ``photo_group`` maps each photo to its intrinsics block (photos sharing a
-    ``camera_id`` share one), and every column index is ``offset + block * size + k``.
+    Full parameter vector: [groups (G x 5: the kernel's intrinsics, f, kappa1, cx, cy, kappa2)]
+    [pose nodes (NP x 6: w, t)] [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]
+    [boards (B x 6: w, t)]; ``free`` selects the estimated ones. The block sizes are
+    ``_GROUP_SIZE`` (the kernel's ``INTRINSIC_NAMES``), ``_POSE_SIZE`` and ``_PL_SIZE``;
+    ``photo_group`` maps each photo to its intrinsics block (photos sharing a ``camera_id`` share
+    one), ``photo_pose`` to its pose node (photos of a ``fixed_pose`` camera share one,
+    :mod:`core.calib.network.rig`), ``obs.board_idx`` each dot to its board, and every column
+    index is ``offset + block * size + k``. A pose is ``R = exp([w]x) R0`` (w about the camera's
+    own axes), a board ``R_world_board = exp([w]x) R0b`` (w about the world axes) with
+    ``t_world_board_m`` as the translation.
     """
 
     def __init__(
@@ -57,7 +62,19 @@ class _Model:
         self.group_names = list(dict.fromkeys(cam_ids))
         self.G = len(self.group_names)
         self.photo_group = np.array([self.group_names.index(c) for c in cam_ids], dtype=int)
-        self.R0 = np.array([ph.initial_camera.R_cam_world for ph in photos]).reshape(M, 3, 3)
+        # shared poses and boards: the initial values from every photo (the same for every rebuilt
+        # model, so parameters transfer), the gauge from the photos that have dots
+        check_rig_consistency(photos)
+        seen = np.bincount(obs.photo_idx, minlength=M) > 0 if obs.n else np.zeros(M, dtype=bool)
+        self.rig = rig_layout(photos, seen)
+        self.NP, self.B = self.rig.n_poses, self.rig.n_boards
+        self.photo_pose = self.rig.photo_pose
+        self.pose_group = np.array([self.group_names.index(g) for g in self.rig.pose_group], dtype=int)
+        given = {b.id: (b.R_world_board, b.t_world_board_m) for b in problem.initial_board_poses}
+        self.R0, self.t0, self.R0b, self.t0b = initial_rig_poses(rig_layout(photos), photos, given)
+        self.fit_k2 = np.zeros(self.G, dtype=bool)
+        for j, ph in enumerate(photos):
+            self.fit_k2[self.photo_group[j]] |= getattr(ph, "lens_model", "kappa1") == "kappa1_kappa2"
         self.sx = np.array([ph.initial_camera.sx for ph in photos])
         self.pix = np.array([ph.initial_camera.pixel_size_mm for ph in photos]).reshape(M, 2)
         self.fit_pp = np.zeros(self.G, dtype=bool)
@@ -83,13 +100,16 @@ class _Model:
             ]
             if nominal:
                 self.pp_prior[g] = np.mean(np.asarray(nominal, dtype=float), axis=0)
-        self.n_full = self.G * _GROUP_SIZE + M * _POSE_SIZE + P * _PL_SIZE
+        self.n_full = self.G * _GROUP_SIZE + self.NP * _POSE_SIZE + P * _PL_SIZE + self.B * _POSE_SIZE
         self.off_p = self.G * _GROUP_SIZE
-        self.off_l = self.off_p + M * _POSE_SIZE
+        self.off_l = self.off_p + self.NP * _POSE_SIZE
+        self.off_b = self.off_l + P * _PL_SIZE
         # observations
         self.oj = obs.photo_idx
         self.og = self.photo_group[self.oj]
         self.oi = obs.placement_idx
+        self.ob = obs.board_idx
+        self.on = self.photo_pose[self.oj]
         self.q = obs.local_xyz_m
         self.uv = obs.uv_px
         self.K = obs.n
@@ -101,14 +121,20 @@ class _Model:
             free[g * _GROUP_SIZE : g * _GROUP_SIZE + 2] = True
             if self.fit_pp[g]:
                 free[g * _GROUP_SIZE + 2 : g * _GROUP_SIZE + 4] = True
-        free[self.off_p : self.off_l] = True
-        seen = np.bincount(self.oj, minlength=M) > 0 if self.K else np.zeros(M, dtype=bool)
-        for j in np.flatnonzero(~seen):  # an excluded photo: nothing to fit
-            free[self.off_p + _POSE_SIZE * j : self.off_p + _POSE_SIZE * (j + 1)] = False
+            if self.fit_k2[g]:
+                free[g * _GROUP_SIZE + 4] = True
+        pose_seen = np.bincount(self.photo_pose[seen], minlength=self.NP) > 0
+        for p in np.flatnonzero(pose_seen):  # an excluded photo's own pose: nothing to fit
+            free[self.off_p + _POSE_SIZE * p : self.off_p + _POSE_SIZE * (p + 1)] = True
         for g in range(self.G):
             if not seen[self.photo_group == g].any():
                 free[g * _GROUP_SIZE : (g + 1) * _GROUP_SIZE] = False
+        board_seen = np.bincount(self.ob[self.ob >= 0], minlength=self.B) > 0 if self.K else np.zeros(self.B, bool)
+        for b in np.flatnonzero(board_seen):
+            if b not in self.rig.gauge_boards:
+                free[self.off_b + _POSE_SIZE * b : self.off_b + _POSE_SIZE * (b + 1)] = True
         self.photo_seen = seen
+        self.pose_seen = pose_seen
         self.anchors = sorted(set(int(a) for a in anchors))
         nh = 6 if options.fit_height_tilt else 3
         for i in range(P):
@@ -128,8 +154,10 @@ class _Model:
             x[g0 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
             x[g0 + 2 : g0 + 4] = self.pp0[g]
             x[g0 + 4] = np.mean([c.kappa2_per_mm4 for c in cams])
-        for j, ph in enumerate(self.problem.photos):
-            x[self.off_p + _POSE_SIZE * j + 3 : self.off_p + _POSE_SIZE * (j + 1)] = ph.initial_camera.t_cam_world_m
+        for p in range(self.NP):
+            x[self.off_p + _POSE_SIZE * p + 3 : self.off_p + _POSE_SIZE * (p + 1)] = self.t0[p]
+        for b in range(self.B):
+            x[self.off_b + _POSE_SIZE * b + 3 : self.off_b + _POSE_SIZE * (b + 1)] = self.t0b[b]
         if self.problem.initial_placements:
             start = {p.id: p for p in self.problem.initial_placements}
             for i, p in enumerate(self.placements):
@@ -198,9 +226,17 @@ class _Model:
     # ----------------------------------------------------------------------------- evaluation
     def _unpack(self, x):
         grp = x[: self.off_p].reshape(self.G, _GROUP_SIZE)
-        pose = x[self.off_p : self.off_l].reshape(self.M, _POSE_SIZE)
-        pl = x[self.off_l :].reshape(self.P, _PL_SIZE)
+        pose = x[self.off_p : self.off_l].reshape(self.NP, _POSE_SIZE)
+        pl = x[self.off_l : self.off_b].reshape(self.P, _PL_SIZE)
         return grp, pose, pl
+
+    def board_x(self, x: np.ndarray) -> np.ndarray:
+        """(B, 6) the boards' parameter blocks (w about the world axes, rad; t_world_board_m)."""
+        return x[self.off_b :].reshape(self.B, _POSE_SIZE)
+
+    def board_rotations(self, x: np.ndarray) -> np.ndarray:
+        """(B, 3, 3) R_world_board at parameters x."""
+        return rotvec_to_matrix(self.board_x(x)[:, :3]) @ self.R0b if self.B else np.zeros((0, 3, 3))
 
     def placement_x(self, x: np.ndarray) -> dict[int, np.ndarray]:
         """Each placement's parameter block (copies), by placement index (for :func:`_transfer_x`)."""
@@ -219,6 +255,10 @@ class _Model:
         Pw[has, 0] = self.cnom[i, 0] + pl[i, 0] + rx
         Pw[has, 1] = self.cnom[i, 1] + pl[i, 1] + ry
         Pw[has, 2] = pl[i, 3] + pl[i, 4] * rx + pl[i, 5] * ry
+        onb = self.ob >= 0
+        if onb.any():
+            b = self.ob[onb]
+            Pw[onb] = np.einsum("kab,kb->ka", self.board_rotations(x)[b], self.q[onb]) + self.board_x(x)[b, 3:]
         return Pw
 
     def rotations(self, x: np.ndarray) -> np.ndarray:
@@ -234,16 +274,16 @@ class _Model:
         sparse Jacobian of :meth:`residuals` (rows, columns ``colmap`` of the full vector)."""
         grp, pose, pl = self._unpack(x)
         R = rotvec_to_matrix(pose[:, :3]) @ self.R0
-        oj, og, oi = self.oj, self.og, self.oi
+        oj, og, oi, on = self.oj, self.og, self.oi, self.on
         Pw = self.world_points(x)
-        proj = project_points(Pw, R[oj], pose[oj, 3:], grp[og], self.pix[oj], self.sx[oj], jacobian=want_jac)
+        proj = project_points(Pw, R[on], pose[on, 3:], grp[og], self.pix[oj], self.sx[oj], jacobian=want_jac)
         pred = proj.uv_px
         if not want_jac:
             return pred, None
         K = self.K
         isig = (1.0 / (self.sigma * self.noise_scale))[:, None, None]
         # the kernel's rotation columns are a left perturbation: d/dw = d/d(left) J_l(w)
-        d_w = proj.d_uv_d_pose[:, :, :3] @ so3_left_jacobian(pose[:, :3])[oj]
+        d_w = proj.d_uv_d_pose[:, :, :3] @ so3_left_jacobian(pose[:, :3])[on]
         d_pose = np.concatenate([d_w, proj.d_uv_d_pose[:, :, 3:]], axis=2) * isig
         # placements
         has = oi >= 0
@@ -274,10 +314,21 @@ class _Model:
 
         gcol = og[:, None] * _GROUP_SIZE + np.arange(_GROUP_SIZE)[None, :]
         add(rows2, gcol, proj.d_uv_d_intrinsics * isig)
-        pcol = self.off_p + oj[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
+        pcol = self.off_p + on[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
         add(rows2, pcol, d_pose)
         lcol = self.off_l + i[:, None] * _PL_SIZE + np.arange(_PL_SIZE)[None, :]
         add(rows2[has], lcol, d_l)
+        onb = self.ob >= 0
+        if onb.any():  # boards: p_w = R_b q + t_b, d p_w / d w_b = -[R_b q]x J_l(w_b), d p_w / d t_b = I
+            b = self.ob[onb]
+            wb = self.board_x(x)[:, :3]
+            Rq = np.einsum("kab,kb->ka", self.board_rotations(x)[b], self.q[onb])
+            dPb = np.zeros((int(onb.sum()), 3, _POSE_SIZE))
+            dPb[:, :, :3] = -_skew_rows(Rq) @ so3_left_jacobian(wb)[b]
+            dPb[:, 0, 3] = dPb[:, 1, 4] = dPb[:, 2, 5] = 1.0
+            d_b = (proj.d_uv_d_point[onb] * isig[onb]) @ dPb
+            bcol = self.off_b + b[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
+            add(rows2[onb], bcol, d_b)
         pr, pcc, pv = self._prior_jac(x)
         rr.append(pr + 2 * K), cc.append(pcc), vv.append(pv)
         r = np.concatenate(rr)
@@ -391,22 +442,29 @@ class _Model:
 
     # ----------------------------------------------------------------------------- outputs
     def cameras(self, x: np.ndarray) -> list[TsaiCamera]:
+        """The camera of every photo in the WORLD frame (a board photo's too)."""
         grp, pose, _ = self._unpack(x)
         R = self.rotations(x)
         out = []
         for j, ph in enumerate(self.problem.photos):
             g = self.photo_group[j]
+            p = self.photo_pose[j]
             out.append(
                 ph.initial_camera.replace(
                     f_mm=grp[g, 0],
                     kappa1_per_mm2=grp[g, 1],
                     principal_point_px=(grp[g, 2], grp[g, 3]),
                     kappa2_per_mm4=grp[g, 4],
-                    R_cam_world=R[j],
-                    t_cam_world_m=pose[j, 3:],
+                    R_cam_world=R[p],
+                    t_cam_world_m=pose[p, 3:],
                 )
             )
         return out
+
+    def board_poses(self, x: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(R_world_board, t_world_board_m) of every board at parameters x."""
+        Rb = self.board_rotations(x)
+        return [(Rb[b], self.board_x(x)[b, 3:].copy()) for b in range(self.B)]
 
     def refined_placements(self, x: np.ndarray) -> list[Placement]:
         _, _, pl = self._unpack(x)
@@ -436,4 +494,14 @@ def _transfer_x(old: _Model, x_old: np.ndarray, new: _Model, x_pl: dict) -> np.n
         v = x_pl.get(i)
         if v is not None:
             x[new.off_l + _PL_SIZE * i : new.off_l + _PL_SIZE * (i + 1)] = v
+    x[new.off_b :] = x_old[old.off_b :]
     return x
+
+
+def _skew_rows(v: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) cross-product matrices [v_k]x of the rows of v (K, 3)."""
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -v[:, 2], v[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = v[:, 2], -v[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -v[:, 1], v[:, 0]
+    return S

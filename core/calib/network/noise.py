@@ -55,6 +55,6 @@ def _robust_sigma(model: _Model, x: np.ndarray) -> float:
     if e.size == 0:
         return model.sigma
     s = float(np.sqrt(np.median(e**2) / (2 * np.log(2))))
-    n_cam = model.G * 2 + model.M * _POSE_SIZE  # f, kappa1 per camera; the poses
+    n_cam = model.G * 2 + (model.NP + model.B) * _POSE_SIZE  # f, kappa1 per camera; the camera and board poses
     dof = max(2 * model.K - n_cam, 1)
     return s * math.sqrt(2 * model.K / dof)

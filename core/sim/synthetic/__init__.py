@@ -12,6 +12,8 @@ Submodules, each owning one kind of data; every function takes an explicit
 - :mod:`core.sim.synthetic.network`: whole sites (placements laid with errors, cameras, observations).
 - :mod:`core.sim.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
   mounted) and its photos.
+- :mod:`core.sim.synthetic.rigs`: multi-view surveys of a printed sheet: one camera and many photos,
+  stereo rigs and boards moved by hand (Pedersini's MVSC / MVMC), lenses with a second radial term.
 """
 
 from .images import CONDITIONS as PHOTO_CONDITIONS
@@ -35,6 +37,7 @@ from .network import (
     simulated_site,
 )
 from .raster import RASTER_CONDITIONS, RasterConditions, RasterPhoto, raster_photo
+from .rigs import BUMBLEBEE_LIKE, SONY_LIKE, Lens, RigPhoto, RigTruth, hand_held_views, sheet_grid, stereo_rig_views
 from .survey_truth import (
     SurveyTruth,
     render_step_photo,
@@ -71,6 +74,14 @@ __all__ = [
     "inject_relaid_photo",
     "loop_blocks",
     "simulated_site",
+    "BUMBLEBEE_LIKE",
+    "SONY_LIKE",
+    "Lens",
+    "RigPhoto",
+    "RigTruth",
+    "hand_held_views",
+    "sheet_grid",
+    "stereo_rig_views",
     "SurveyTruth",
     "render_step_photo",
     "survey_as_measured",
