@@ -126,6 +126,187 @@ def _fmt(p) -> str:
     return "(" + ", ".join(f"{v:.2f}" for v in p) + ") m"
 
 
+@dataclass(frozen=True, eq=False)
+class GridCandidate:
+    """One proper labelling of a photo's found dots (a symmetry of the grid) and its quick camera.
+
+    Attributes:
+        ordering: the symmetry's name (:func:`grid_symmetries`).
+        grid_rc: (M, 2) survey (r, c) of each found dot.
+        points_world_m: (M, 3) their positions in the grid's frame (the world, or the board's).
+        camera: the quick single-start Tsai camera of this labelling (relative to that frame).
+        rms_px: its fit.
+    """
+
+    ordering: str
+    grid_rc: np.ndarray
+    points_world_m: np.ndarray
+    camera: object
+    rms_px: float
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.camera.position_m
+
+
+@dataclass(frozen=True, eq=False)
+class GridCandidates:
+    """Every proper labelling of one photo's found dots (:func:`grid_candidates`).
+
+    Attributes:
+        points_px: (M, 2) the found dots, in the finder's order.
+        finder_idx: (M,) their indices in the finder's list.
+        candidates: the proper labellings (fitting, camera above the plane), best fit first
+            among equals in :func:`grid_symmetries` order.
+    """
+
+    points_px: np.ndarray
+    finder_idx: np.ndarray
+    candidates: tuple[GridCandidate, ...]
+
+    @property
+    def positions_m(self) -> dict:
+        return {c.ordering: c.position_m for c in self.candidates}
+
+    def correspondences(self, k: int, decided_by: str) -> Correspondences:
+        """The :class:`Correspondences` of candidate ``k``."""
+        c = self.candidates[k]
+        return Correspondences(
+            points_world_m=c.points_world_m,
+            points_px=self.points_px,
+            grid_rc=c.grid_rc,
+            finder_idx=self.finder_idx,
+            ordering=c.ordering,
+            decided_by=decided_by,
+            candidate_positions_m=self.positions_m,
+            camera_position_m=c.position_m,
+        )
+
+
+def grid_candidates(
+    grid: GridSpec,
+    points_px: np.ndarray,
+    *,
+    image_size_wh,
+    pixel_size_mm,
+    f_guess_mm: float | None = None,
+    principal_point_px=None,
+    floor_z_m: float = 0.0,
+) -> GridCandidates:
+    """The proper labellings of the finder's dots (steps 1-2 of the module docstring).
+
+    Args: as :func:`resolve_grid_correspondences`.
+
+    Raises:
+        DegenerateViewError: too few dots found, or no assignment gives a camera above the plane.
+    """
+    uv_all = _as_points(points_px, grid.n_points)
+    found = np.flatnonzero(np.all(np.isfinite(uv_all), axis=1))
+    if len(found) < 5:
+        raise DegenerateViewError(f"only {len(found)} of {grid.n_points} dots were found: need at least a 3x3 grid")
+    uv = uv_all[found]
+    world_rc = grid.points_world_m()
+    world_rc[:, 2] = floor_z_m
+    opts = TsaiOptions(
+        f_guess_mm=f_guess_mm,
+        principal_point_px=principal_point_px,
+        multistart=False,
+        max_nfev=60,
+        sigma_px=1.0,
+        check_outliers=False,
+        max_rms_px=np.inf,
+        max_rel_std_f=np.inf,
+        f_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
+    )
+    solved = []
+    errors = []
+    for name, rc_all in grid_symmetries(grid.rows, grid.cols):
+        rc = rc_all[found]
+        P = world_rc[rc[:, 0] * grid.cols + rc[:, 1]]
+        try:
+            res = calibrate_coplanar(P, uv, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm, options=opts)
+        except CalibrationError as e:
+            errors.append(f"{name}: {e}")
+            continue
+        solved.append(GridCandidate(name, rc, P, res.camera, float(res.rms_px)))
+    if not solved:
+        raise DegenerateViewError("no assignment of the grid could be solved: " + "; ".join(errors[:2]))
+    best_rms = min(s.rms_px for s in solved)
+    limit = max(FIT_RATIO * best_rms, best_rms + FIT_MARGIN_PX)
+    proper = [s for s in solved if s.rms_px <= limit and s.position_m[2] > floor_z_m]
+    if not proper:
+        raise DegenerateViewError(
+            "every assignment of the grid puts the camera below the floor: the survey's grid is mirrored "
+            "relative to the world (check row_step_m / col_step_m) or the image is flipped"
+        )
+    return GridCandidates(uv, found, tuple(proper))
+
+
+def choose_by_hints(
+    cands: GridCandidates, *, position_hint_m=None, leftmost_dot_rc=None, grid: GridSpec | None = None
+) -> tuple[int | None, str | None]:
+    """The candidate the hints pick: (index, ``"unique"`` / ``"position_hint"`` / ``"leftmost_dot"``),
+    or (None, None) when they do not decide.
+
+    Raises:
+        AmbiguityError: the two hints pick different candidates.
+        ValueError: ``leftmost_dot_rc`` outside the grid.
+    """
+    proper = cands.candidates
+    uv = cands.points_px
+    if len(proper) == 1:
+        return 0, "unique"
+    by_hint = by_left = None
+    if position_hint_m is not None:
+        h = np.asarray(position_hint_m, dtype=float).reshape(3)
+        d = np.array([np.linalg.norm(s.position_m - h) for s in proper])
+        order = np.argsort(d)
+        if d[order[0]] < HINT_RATIO * d[order[1]]:
+            by_hint = int(order[0])
+    if leftmost_dot_rc is not None:
+        r0, c0 = (int(v) for v in leftmost_dot_rc)
+        if grid is not None and not (0 <= r0 < grid.rows and 0 <= c0 < grid.cols):
+            raise ValueError(f"leftmost_dot {leftmost_dot_rc} is outside the {grid.rows}x{grid.cols} grid")
+        u_of = []
+        for s in proper:
+            hit = np.flatnonzero((s.grid_rc[:, 0] == r0) & (s.grid_rc[:, 1] == c0))
+            u_of.append(uv[hit[0], 0] if hit.size else np.inf)
+        u_of = np.array(u_of)
+        order = np.argsort(u_of)
+        if np.isfinite(u_of[order[0]]) and u_of[order[1]] - u_of[order[0]] > LEFTMOST_MARGIN_PX:
+            by_left = int(order[0])
+    if by_hint is not None and by_left is not None and by_hint != by_left:
+        a, b = proper[by_hint], proper[by_left]
+        raise AmbiguityError(
+            f"position_hint_m puts the camera at {_fmt(a.position_m)} ({a.ordering}) but leftmost_dot "
+            f"{list(leftmost_dot_rc)} at {_fmt(b.position_m)} ({b.ordering}): fix one of them"
+        )
+    if by_hint is not None:
+        return by_hint, "position_hint"
+    if by_left is not None:
+        return by_left, "leftmost_dot"
+    return None, None
+
+
+def ambiguity_message(cands: GridCandidates, floor_z_m: float = 0.0, *, extra: str = "") -> str:
+    """The sentence for a photo whose labelling nothing decides (names every candidate position)."""
+    proper = cands.candidates
+    listing = " or ".join(f"{_fmt(s.position_m)} ({s.ordering})" for s in proper)
+    pos = np.array([s.position_m for s in proper])
+    span = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1)))
+    height = float(np.min(pos[:, 2]) - floor_z_m)
+    if span < 0.2 * max(height, 1e-9):
+        return (
+            f"the grid's symmetry leaves {len(proper)} solutions with the camera at nearly the same place, "
+            f"turned about the vertical: {listing}{extra}; a position hint cannot tell them apart (the camera "
+            "looks almost straight down): give leftmost_dot [r, c] (the dot left-most in the photo)"
+        )
+    return (
+        f"the grid's symmetry leaves {len(proper)} camera positions: {listing}{extra}; give position_hint_m "
+        "(a rough camera position, metres off is fine) or leftmost_dot [r, c] (the dot left-most in the photo)"
+    )
+
+
 def resolve_grid_correspondences(
     grid: GridSpec,
     points_px: np.ndarray,
@@ -160,105 +341,16 @@ def resolve_grid_correspondences(
         AmbiguityError: several proper candidates and neither hint decides (names them all), or
             the two hints disagree.
     """
-    uv_all = _as_points(points_px, grid.n_points)
-    found = np.flatnonzero(np.all(np.isfinite(uv_all), axis=1))
-    if len(found) < 5:
-        raise DegenerateViewError(f"only {len(found)} of {grid.n_points} dots were found: need at least a 3x3 grid")
-    uv = uv_all[found]
-    world_rc = grid.points_world_m()
-    world_rc[:, 2] = floor_z_m
-    opts = TsaiOptions(
+    cands = grid_candidates(
+        grid,
+        points_px,
+        image_size_wh=image_size_wh,
+        pixel_size_mm=pixel_size_mm,
         f_guess_mm=f_guess_mm,
         principal_point_px=principal_point_px,
-        multistart=False,
-        max_nfev=60,
-        sigma_px=1.0,
-        check_outliers=False,
-        max_rms_px=np.inf,
-        max_rel_std_f=np.inf,
-        f_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
+        floor_z_m=floor_z_m,
     )
-    solved = []  # (name, rc (M, 2), position, rms)
-    errors = []
-    for name, rc_all in grid_symmetries(grid.rows, grid.cols):
-        rc = rc_all[found]
-        P = world_rc[rc[:, 0] * grid.cols + rc[:, 1]]
-        try:
-            res = calibrate_coplanar(P, uv, image_size_wh=image_size_wh, pixel_size_mm=pixel_size_mm, options=opts)
-        except CalibrationError as e:
-            errors.append(f"{name}: {e}")
-            continue
-        solved.append((name, rc, res.camera.position_m, res.rms_px))
-    if not solved:
-        raise DegenerateViewError("no assignment of the grid could be solved: " + "; ".join(errors[:2]))
-    best_rms = min(s[3] for s in solved)
-    limit = max(FIT_RATIO * best_rms, best_rms + FIT_MARGIN_PX)
-    fitting = [s for s in solved if s[3] <= limit]
-    proper = [s for s in fitting if s[2][2] > floor_z_m]
-    if not proper:
-        raise DegenerateViewError(
-            "every assignment of the grid puts the camera below the floor: the survey's grid is mirrored "
-            "relative to the world (check row_step_m / col_step_m) or the image is flipped"
-        )
-    positions = {s[0]: s[2] for s in proper}
-
-    def pick(cands, decided_by):
-        name, rc, pos, _ = cands
-        keep_idx = found
-        P = world_rc[rc[:, 0] * grid.cols + rc[:, 1]]
-        return Correspondences(
-            points_world_m=P,
-            points_px=uv,
-            grid_rc=rc,
-            finder_idx=keep_idx,
-            ordering=name,
-            decided_by=decided_by,
-            candidate_positions_m=positions,
-            camera_position_m=pos,
-        )
-
-    if len(proper) == 1:
-        return pick(proper[0], "unique")
-
-    by_hint = by_left = None
-    if position_hint_m is not None:
-        h = np.asarray(position_hint_m, dtype=float).reshape(3)
-        d = np.array([np.linalg.norm(s[2] - h) for s in proper])
-        order = np.argsort(d)
-        if d[order[0]] < HINT_RATIO * d[order[1]]:
-            by_hint = proper[order[0]]
-    if leftmost_dot_rc is not None:
-        r0, c0 = (int(v) for v in leftmost_dot_rc)
-        if not (0 <= r0 < grid.rows and 0 <= c0 < grid.cols):
-            raise ValueError(f"leftmost_dot {leftmost_dot_rc} is outside the {grid.rows}x{grid.cols} grid")
-        u_of = []
-        for s in proper:
-            hit = np.flatnonzero((s[1][:, 0] == r0) & (s[1][:, 1] == c0))
-            u_of.append(uv[hit[0], 0] if hit.size else np.inf)
-        u_of = np.array(u_of)
-        order = np.argsort(u_of)
-        if np.isfinite(u_of[order[0]]) and u_of[order[1]] - u_of[order[0]] > LEFTMOST_MARGIN_PX:
-            by_left = proper[order[0]]
-    if by_hint is not None and by_left is not None and by_hint[0] != by_left[0]:
-        raise AmbiguityError(
-            f"position_hint_m puts the camera at {_fmt(by_hint[2])} ({by_hint[0]}) but leftmost_dot "
-            f"{list(leftmost_dot_rc)} at {_fmt(by_left[2])} ({by_left[0]}): fix one of them"
-        )
-    if by_hint is not None:
-        return pick(by_hint, "position_hint")
-    if by_left is not None:
-        return pick(by_left, "leftmost_dot")
-    listing = " or ".join(f"{_fmt(s[2])} ({s[0]})" for s in proper)
-    pos = np.array([s[2] for s in proper])
-    span = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1)))
-    height = float(np.min(pos[:, 2]) - floor_z_m)
-    if span < 0.2 * max(height, 1e-9):
-        raise AmbiguityError(
-            f"the grid's symmetry leaves {len(proper)} solutions with the camera at nearly the same place, "
-            f"turned about the vertical: {listing}; a position hint cannot tell them apart (the camera looks "
-            "almost straight down): give leftmost_dot [r, c] (the dot left-most in the photo)"
-        )
-    raise AmbiguityError(
-        f"the grid's symmetry leaves {len(proper)} camera positions: {listing}; give position_hint_m "
-        "(a rough camera position, metres off is fine) or leftmost_dot [r, c] (the dot left-most in the photo)"
-    )
+    k, how = choose_by_hints(cands, position_hint_m=position_hint_m, leftmost_dot_rc=leftmost_dot_rc, grid=grid)
+    if k is not None:
+        return cands.correspondences(k, how)
+    raise AmbiguityError(ambiguity_message(cands, floor_z_m))
