@@ -32,9 +32,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import progress as progress_mod
-from .calib.correspondences import Correspondences, direct_correspondences, resolve_grid_correspondences
+from .calib.correspondences import (
+    Correspondences,
+    GridCandidates,
+    ambiguity_message,
+    direct_correspondences,
+    grid_candidates,
+)
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
-from .errors import CalibrationError, DominoError
+from .errors import AmbiguityError, CalibrationError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
@@ -189,29 +195,55 @@ def principal_point_inside(camera: TsaiCamera) -> bool:
 
 
 def _tsai_options(
-    cam: SurveyCamera, opts: PipelineOptions, sigma_px: float | None, *, require_above_plane: bool
+    cam: SurveyCamera,
+    opts: PipelineOptions,
+    sigma_px: float | None,
+    *,
+    require_above_plane: bool,
+    in_group: bool = False,
+    group_lens: tuple[float, float] | None = None,
 ) -> TsaiOptions:
+    """Tsai's options for one photo. ``in_group``: the photo is one of several of its ``camera_id``
+    and the joint solve follows: its own solve holds the principal point at the nominal one (a
+    single view barely sees it; the joint solve fits it from all the photos) and leaves kappa2 to
+    the joint solve."""
     prior = None
+    f_guess, k1_guess = cam.focal_length_mm, cam.kappa1_per_mm2 or 0.0
     if opts.f_prior_rel_std and cam.focal_length_mm:
         prior = opts.f_prior_rel_std * cam.focal_length_mm
+    if group_lens is not None:  # a view too weak alone: the lens of its camera's other photos starts it
+        f_guess, k1_guess = group_lens
+        prior = GROUP_F_PRIOR_REL * f_guess
     return TsaiOptions(
-        f_guess_mm=cam.focal_length_mm,
+        f_guess_mm=f_guess,
         f_prior_std_mm=prior,
         principal_point_px=cam.principal_point_px,
-        fit_principal_point=cam.fit_principal_point,
-        kappa1_guess_per_mm2=cam.kappa1_per_mm2 or 0.0,
+        fit_principal_point=cam.fit_principal_point and not in_group,
+        kappa1_guess_per_mm2=k1_guess,
+        fit_kappa2=cam.lens_model == "kappa1_kappa2" and not in_group,
         sigma_px=sigma_px,
         require_above_plane=require_above_plane,
+        # its f comes from the joint solve of every photo of its camera, not from this view
+        max_rel_std_f=np.inf if group_lens is not None else TsaiOptions.max_rel_std_f,
     )
 
 
-def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
-    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera.
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """One photo after its dots are known: the given correspondences, or its candidate labellings."""
 
-    Never raises for this camera's problem (module docstring): any exception becomes a failed
-    outcome with the reason (an unexpected one says so, with its type)."""
+    points_px: np.ndarray
+    detection: object | None
+    correspondences: Correspondences | None = None
+    candidates: GridCandidates | None = None
+    warnings: tuple[str, ...] = ()
+    dropped: tuple[dict, ...] = ()
+
+
+def _guarded(cam: SurveyCamera, fn, *args):
+    """``fn(*args)``, with any exception turned into this camera's failed outcome (module docstring)."""
     try:
-        return _calibrate_camera(cam, survey, opts)
+        return fn(*args)
     except DominoError as exc:
         return CameraOutcome(cam.name, cam, "failed", error=str(exc))
     except Exception as exc:  # noqa: BLE001 - one camera never loses the run (cv2.error, LinAlgError, ...)
@@ -220,8 +252,21 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
         )
 
 
-def _calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions) -> CameraOutcome:
-    sigma = opts.sigma_px if opts.sigma_px is not None else survey.sigma_px
+def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
+    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera
+    on its own (its hints decide its labelling).
+
+    Never raises for this camera's problem (module docstring): any exception becomes a failed
+    outcome with the reason (an unexpected one says so, with its type)."""
+    prep = _guarded(cam, _prepare, cam, survey, opts)
+    if isinstance(prep, CameraOutcome):
+        return prep
+    return _guarded(cam, _solve_prepared, cam, survey, opts, prep, None)
+
+
+def _prepare(
+    cam: SurveyCamera, survey: Survey, opts: PipelineOptions, f_guess_mm: float | None = None
+) -> _Prepared | CameraOutcome:
     pts, det, given_order = _points_for(cam, opts, survey)
     if pts is None:
         return CameraOutcome(cam.name, cam, "failed", error=f"grid not found: {det.reason}", detection=det)
@@ -238,18 +283,60 @@ def _calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions) 
         rc = cam.grid.indices_rc()[corr.finder_idx]
         corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
     else:
-        corr = resolve_grid_correspondences(
+        cands = grid_candidates(
             cam.grid,
             pts,
             image_size_wh=cam.image_size_wh,
             pixel_size_mm=cam.pixel_size_mm,
-            f_guess_mm=cam.focal_length_mm,
+            f_guess_mm=f_guess_mm or cam.focal_length_mm,
             principal_point_px=cam.principal_point_px,
-            position_hint_m=cam.position_hint_m,
-            leftmost_dot_rc=cam.leftmost_dot_rc,
         )
+        return _Prepared(pts, det, candidates=cands, warnings=tuple(warns), dropped=tuple(dropped))
+    return _Prepared(pts, det, correspondences=corr, warnings=tuple(warns), dropped=tuple(dropped))
+
+
+def _solve_prepared(
+    cam: SurveyCamera,
+    survey: Survey,
+    opts: PipelineOptions,
+    prep: _Prepared,
+    decision,
+    in_group: bool = False,
+    group_lens: tuple[float, float] | None = None,
+) -> CameraOutcome:
+    """Tsai's solve of one prepared photo. ``decision``: its labelling (core.calib.labelling), or
+    None: the photo's own hints decide."""
+    sigma = opts.sigma_px if opts.sigma_px is not None else survey.sigma_px
+    corr = prep.correspondences
+    if corr is None:
+        cands = prep.candidates
+        if decision is None:
+            from .calib.correspondences import choose_by_hints
+
+            k, how = choose_by_hints(
+                cands,
+                position_hint_m=cam.position_hint_m if cam.board_pose is None else None,
+                leftmost_dot_rc=cam.leftmost_dot_rc,
+                grid=cam.grid,
+            )
+            if k is None:
+                raise AmbiguityError(ambiguity_message(cands))
+        else:
+            if decision.index is None:
+                raise AmbiguityError(decision.error)
+            k, how = decision.index, decision.decided_by
+        corr = cands.correspondences(k, how)
+    given_order = prep.candidates is None and cam.points_world_m is None
     # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
-    topts = _tsai_options(cam, opts, sigma, require_above_plane=given_order and cam.grid is not None)
+    topts = _tsai_options(
+        cam,
+        opts,
+        sigma,
+        require_above_plane=given_order and cam.grid is not None,
+        in_group=in_group,
+        group_lens=group_lens,
+    )
+    warns = list(prep.warnings)
     z = corr.points_world_m[:, 2]
     solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
     res = solve(
@@ -275,8 +362,8 @@ def _calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions) 
         cam.name,
         cam,
         "ok",
-        points_px=pts,
-        detection=det,
+        points_px=prep.points_px,
+        detection=prep.detection,
         correspondences=corr,
         tsai=res,
         camera=res.camera,
@@ -286,9 +373,96 @@ def _calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions) 
         max_px=res.max_px,
         n_points=res.n_points,
         warnings=tuple(warns),
-        dropped_dots=tuple(dropped),
+        dropped_dots=prep.dropped,
         focal_start_mm=focal_start,
     )
+
+
+def _label_items(survey: Survey, preps: list) -> tuple[list[int], list]:
+    """The photos that need a labelling, as core.calib.labelling items (their survey indices too)."""
+    from .calib.labelling import LabelItem
+
+    count: dict[str, int] = {}
+    for c in survey.cameras:
+        if c.camera_id is not None:
+            count[c.camera_id] = count.get(c.camera_id, 0) + 1
+    idx, items = [], []
+    for i, (cam, prep) in enumerate(zip(survey.cameras, preps)):
+        if not isinstance(prep, _Prepared) or prep.candidates is None:
+            continue
+        idx.append(i)
+        items.append(
+            LabelItem(
+                name=cam.name,
+                candidates=prep.candidates,
+                pose_key=cam.camera_id if cam.fixed_pose else cam.name,
+                free_pose=(not cam.fixed_pose) and count.get(cam.camera_id or "", 0) > 1,
+                board=cam.board_pose,
+                grid_key=repr(cam.grid.to_dict()),
+                position_hint_m=cam.position_hint_m,
+                leftmost_dot_rc=cam.leftmost_dot_rc,
+                grid=cam.grid,
+            )
+        )
+    return idx, items
+
+
+#: Relative std of the focal prior that starts a view too weak alone (near frontal) from the lens
+#: of its camera's other photos (the joint solve has no such prior: it fits f from all of them).
+GROUP_F_PRIOR_REL = 0.1
+
+
+def _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve) -> list:
+    """Photos of a ``camera_id`` that failed alone although others of the id were solved (a near
+    frontal view: f and Tz inseparable in one photo, Pedersini's case for MVSC) are solved again
+    from the lens of those others (median f and kappa1, a 10 % prior on f for this initial
+    solve only); the labelling is then decided again with them (photos whose labelling changes
+    are solved again too)."""
+    from .calib.labelling import decide_labelling
+
+    lens: dict[str, tuple[float, float]] = {}
+    for cid in {c.physical_camera_id for c in survey.cameras}:
+        ok = [o for o, c in zip(outcomes, survey.cameras) if c.physical_camera_id == cid and o.status == "ok"]
+        if ok:
+            lens[cid] = (
+                float(np.median([o.camera.f_mm for o in ok])),
+                float(np.median([o.camera.kappa1_per_mm2 for o in ok])),
+            )
+    retry = [
+        i
+        for i, (c, o) in enumerate(zip(survey.cameras, outcomes))
+        if o.status != "ok"
+        and count[c.physical_camera_id] > 1
+        and c.physical_camera_id in lens
+        and not (isinstance(preps[i], CameraOutcome) and (o.error or "").startswith("grid not found"))
+    ]
+    if not retry:
+        return outcomes
+    outcomes = list(outcomes)
+    for i in retry:
+        c = survey.cameras[i]
+        if isinstance(preps[i], CameraOutcome):
+            preps[i] = _guarded(c, _prepare, c, survey, options, lens[c.physical_camera_id][0])
+    idx, items = _label_items(survey, preps)
+    new = dict(zip(idx, decide_labelling(items))) if items else {}
+    for i, c in enumerate(survey.cameras):
+        if isinstance(preps[i], CameraOutcome):
+            outcomes[i] = preps[i]
+            continue
+        changed = i in new and (i not in decisions or new[i].index != decisions[i].index)
+        if i in retry:
+            outcomes[i] = solve(i, new.get(i), lens[c.physical_camera_id])
+        elif changed:
+            outcomes[i] = solve(i, new.get(i))
+    decisions.update(new)
+    return outcomes
+
+
+def is_multiview(survey: Survey) -> bool:
+    """The survey uses Pedersini's multi-view modes: several photos of one ``camera_id``, a fixed
+    camera or a hand-held board (its photos are then always solved together, placements or not)."""
+    ids = [c.camera_id for c in survey.cameras if c.camera_id is not None]
+    return len(ids) != len(set(ids)) or any(c.fixed_pose or c.board_pose is not None for c in survey.cameras)
 
 
 def focal_check(cam: SurveyCamera, res: TsaiResult) -> str | None:
@@ -346,6 +520,8 @@ def camera_result_dict(o: CameraOutcome) -> dict:
             "blender_matrix_world": blender_matrix_world_from_cv(cam.R_cam_world, cam.t_cam_world_m).tolist(),
         }
     )
+    if c.board_pose is not None:
+        d["board_pose"] = c.board_pose
     if o.correspondences is not None:
         d["grid_ordering"] = o.correspondences.ordering
         d["ordering_decided_by"] = o.correspondences.decided_by
@@ -359,22 +535,46 @@ def camera_result_dict(o: CameraOutcome) -> dict:
 def calibrate_survey(
     survey: Survey, options: PipelineOptions = PipelineOptions(), *, progress: progress_mod.ProgressFn | None = None
 ) -> PipelineRun:
-    """Calibrate every camera of ``survey`` (jointly when it has placements and ``options.joint``)."""
+    """Calibrate every camera of ``survey``: each photo alone, then jointly when the survey has
+    placements or uses the multi-view modes (:func:`is_multiview`) and ``options.joint``.
+
+    Photos whose grid labelling the photo alone cannot decide are labelled across the survey
+    first (core.calib.labelling: free poses, free boards, consistency across shared poses)."""
+    from .calib.labelling import decide_labelling
+
     t0 = time.perf_counter()
     n = len(survey.cameras)
-    outcomes = []
+    joint = options.joint and (bool(survey.placements) or is_multiview(survey))
+    preps = []
     for i, cam in enumerate(survey.cameras):
-        progress_mod.call(progress, i, n, f"{cam.name}: finding grid and solving")
-        outcomes.append(calibrate_camera(cam, survey, options))
+        progress_mod.call(progress, i, 2 * n, f"{cam.name}: finding grid")
+        preps.append(_guarded(cam, _prepare, cam, survey, options))
+    count: dict[str, int] = {}
+    for c in survey.cameras:
+        count[c.physical_camera_id] = count.get(c.physical_camera_id, 0) + 1
+
+    def solve(i, decision, group_lens=None):
+        cam = survey.cameras[i]
+        in_group = joint and count[cam.physical_camera_id] > 1
+        return _guarded(cam, _solve_prepared, cam, survey, options, preps[i], decision, in_group, group_lens)
+
+    idx, items = _label_items(survey, preps)
+    decisions = dict(zip(idx, decide_labelling(items))) if items else {}
+    outcomes = []
+    for i, (cam, prep) in enumerate(zip(survey.cameras, preps)):
+        progress_mod.call(progress, n + i, 2 * n, f"{cam.name}: solving")
+        outcomes.append(prep if isinstance(prep, CameraOutcome) else solve(i, decisions.get(i)))
+    if joint:
+        outcomes = _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve)
     progress_mod.call(progress, n, n, "per-camera solves done")
     network, joint_error = None, None
-    if survey.placements and options.joint:
+    if joint:
         from .calib.joint import solve_joint
 
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
     outcomes = [hint_check(o) for o in outcomes]
     result = build_result(outcomes, network, time.perf_counter() - t0)
-    if network is not None:  # check tiles (placements[i].check_only): the independent figure
+    if network is not None and survey.placements:  # check tiles (placements[i].check_only): the independent figure
         from .calib.joint import check_tile_summary
 
         result["summary"].update(check_tile_summary(survey, result["placements"]))
@@ -430,6 +630,10 @@ def build_result(outcomes, network, time_s: float) -> dict:
 
         result["placements"], extra = network_result_parts(network)
         result["summary"].update(extra)
+        if network.board_poses:
+            from .calib.joint import board_poses_result
+
+            result["board_poses"] = board_poses_result(network)
         # the accuracy on the floor the joint covariance promises (no truth needed): what a user of
         # the cameras gets where the dots were
         from .plan.prediction import pooled_rms
@@ -452,6 +656,8 @@ def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None
     """(predicted RMS length of the floor error at the camera's measured dots, mm; number of dots)
     from its (10, 10) covariance; None without one (or when the dots are not on a floor plane)."""
     if o.status != "ok" or o.camera_cov is None or o.correspondences is None:
+        return None
+    if o.survey_camera.board_pose is not None:  # its dots are on a board, not on the floor
         return None
     if np.ptp(o.correspondences.points_world_m[:, 2]) > 1e-9:
         return None

@@ -75,6 +75,9 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
                 focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
+                fixed_pose=c.fixed_pose,
+                board_pose=c.board_pose,
+                lens_model=c.lens_model,
             )
         else:
             ph = NetworkPhoto(
@@ -86,6 +89,8 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
                 focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
+                fixed_pose=c.fixed_pose,
+                lens_model=c.lens_model,
             )
         photos.append(ph)
         used.append(i)
@@ -242,6 +247,13 @@ def solve_joint(survey, outcomes, options, *, progress=None):
                     "kappa1_per_mm2": float(cov.kappa1_std_per_mm2[j]),
                 }
             )
+            ic = np.asarray(cov.intrinsics_cov[j])
+            if ic.shape[0] >= 4 and ic[2, 2] > 0:
+                std["principal_point_px"] = [float(np.sqrt(ic[2, 2])), float(np.sqrt(ic[3, 3]))]
+            if ic.shape[0] >= 5 and ic[4, 4] > 0:
+                std["kappa2_per_mm4"] = float(np.sqrt(ic[4, 4]))
+            px = float(net.cameras[j].pixel_size_mm[1])
+            std["f_px"] = float(cov.f_std_mm[j]) / px
         cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
         note = lens_notes.get(name) or _lens_disagreement(o, net.cameras[j], std.get("f_mm"))
         outcomes[i] = dataclasses.replace(
@@ -327,6 +339,8 @@ def check_joint(outcomes, used: list[int], net) -> str | None:
             cx, cy = cam.principal_point_px
             return f"it puts {net.photo_names[j]}'s principal point at ({cx:.0f}, {cy:.0f}) px, outside the image"
         o = outcomes[used[j]]
+        if o.survey_camera.board_pose is not None:  # its own solution is relative to its board
+            continue
         moved = float(np.linalg.norm(np.asarray(cam.position_m) - np.asarray(o.camera.position_m)))
         std = float(np.linalg.norm(o.std.get("position_m") or [0.0])) if o.std else 0.0
         if moved > JOINT_MOVE_MAX_M and moved > 10.0 * std:
@@ -400,6 +414,31 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
         "joint_iterations": net.iterations,
     }
     return out, extra
+
+
+def board_poses_result(net) -> list[dict]:
+    """The result's ``board_poses``: every hand-held board's solved pose and its std
+    (docs/file_format.md): ``std.rotation_deg`` (small rotations about the world axes) and
+    ``std.t_world_board_m``; ``gauge`` for a board held at its initial pose (the world frame of a
+    survey of boards only)."""
+    cov = net.covariance
+    ids = list(cov.board_ids) if cov is not None and cov.board_cov is not None else []
+    out = []
+    for bp in net.board_poses:
+        d = {
+            "id": bp.id,
+            "R_world_board": np.asarray(bp.R_world_board).tolist(),
+            "t_world_board_m": np.asarray(bp.t_world_board_m).tolist(),
+            "gauge": bp.id in net.gauge_boards,
+        }
+        if bp.id in ids:
+            var = np.clip(np.diag(cov.board_cov[ids.index(bp.id)]), 0.0, None)
+            d["std"] = {
+                "rotation_deg": np.degrees(np.sqrt(var[:3])).tolist(),
+                "t_world_board_m": np.sqrt(var[3:]).tolist(),
+            }
+        out.append(d)
+    return out
 
 
 def network_report_inputs(run_) -> dict | None:

@@ -33,12 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import AmbiguityError
 from ..geometry.transforms import matrix_to_rotvec
 from .correspondences import GridCandidates, ambiguity_message, choose_by_hints
 
 #: Loop closure tolerances of the quick single-view cameras (their twins differ by 90 or 180 degrees).
 LOOP_ROT_DEG = 25.0
-LOOP_POS_FRACTION = 0.35
+LOOP_POS_FRACTION = 1.0
 #: Enumeration limits (assignments kept, search nodes visited) per group.
 MAX_ASSIGNMENTS = 2048
 MAX_VISITS = 200_000
@@ -112,19 +113,23 @@ def decide_labelling(items: Sequence[LabelItem]) -> list[LabelDecision]:
     Returns:
         one :class:`LabelDecision` per item, in order.
 
-    Raises:
-        AmbiguityError: a photo's two hints disagree (from :func:`choose_by_hints`).
+    A photo whose two hints disagree gets that sentence as its ``error``.
     """
     n = len(items)
     out: list[LabelDecision | None] = [None] * n
     fixed: dict[int, int] = {}
     for i, it in enumerate(items):
-        k, how = choose_by_hints(
-            it.candidates,
-            position_hint_m=it.position_hint_m if it.board is None else None,
-            leftmost_dot_rc=it.leftmost_dot_rc,
-            grid=it.grid,
-        )
+        try:
+            k, how = choose_by_hints(
+                it.candidates,
+                position_hint_m=it.position_hint_m if it.board is None else None,
+                leftmost_dot_rc=it.leftmost_dot_rc,
+                grid=it.grid,
+            )
+        except (AmbiguityError, ValueError) as exc:  # the photo's two hints disagree: that photo fails
+            fixed[i] = -1
+            out[i] = LabelDecision(None, None, str(exc))
+            continue
         if k is not None:
             fixed[i] = k
             out[i] = LabelDecision(k, how)
@@ -143,6 +148,9 @@ def decide_labelling(items: Sequence[LabelItem]) -> list[LabelDecision]:
                 out[i] = LabelDecision(0, "free pose" if it.free_pose else "board pose")
     # the rest: groups of photos tied through shared pose nodes and frames
     nodes: dict[tuple, list[int]] = {}
+    for i in range(n):
+        if fixed.get(i) == -1:
+            pendant[i] = True
     for i, it in enumerate(items):
         if pendant[i]:
             continue
@@ -284,7 +292,11 @@ def _decide_group(group, items, fixed, edge_nodes, nodes) -> dict[int, LabelDeci
         if keep:
             classes = keep
     if len(classes) > 1:
-        extra = " (and the photos it shares a camera or a board with, " + names + ", do not decide it)"
+        extra = (
+            ""
+            if len(group) == 1
+            else (" (and the photos it shares a camera or a board with, " + names + ", do not decide it)")
+        )
         return {e: LabelDecision(None, None, ambiguity_message(items[e].candidates, extra=extra)) for e in undecided}
     best = min(classes[0], key=lambda r: results[r][2])
     assign = results[best][0]

@@ -41,6 +41,8 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "look_at_m",
         "roll_deg",
         "fixed_pose",
+        "board_pose",
+        "lens_model",
     ),
     "survey.grid": ("rows", "cols", "origin_m", "row_step_m", "col_step_m"),
     "survey.placement": (
@@ -94,7 +96,11 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "principal_point_px",
         "R_cam_world",
         "t_cam_world_m",
+        "kappa2_per_mm4",
+        "f_px",
+        "board_pose",
     ),
+    "result.board_pose": ("id", "R_world_board", "t_world_board_m", "std", "gauge"),
 }
 
 #: Object kinds that refuse unknown fields (the others keep them).
@@ -130,4 +136,5 @@ KIND_NAMES: dict[str, str] = {
     "site.inventory": "an inventory (tile kinds)",
     "result": "a result",
     "result.camera": "a result camera",
+    "result.board_pose": "a result board pose",
 }

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..geometry.camera_model import LENS_MODELS
 from ..target import DOT_SHAPES, TILE_KINDS, DominoTarget, GridSpec, Placement
 from .limits import MAX_CAMERA_SIDE_PX, MAX_GRID_DOTS, MAX_GRID_SIDE, SIGMA_PX_MAX, SIGMA_PX_MIN
 from .reader import Fields, read_json_file
@@ -25,6 +26,10 @@ from .reader import Fields, read_json_file
 SURVEY_FORMAT = "domino-survey/1"
 RESULT_FORMAT = "domino-result/1"
 GRID_FORMAT = "domino-grid/1"
+#: The pixel size (mm) of a photo whose survey entry gives no ``pixel_size_mm``: the solve then works
+#: in pixel units (docs/file_format.md, "Unknown pixel size"): f_mm / 0.005 is f in px, and
+#: kappa1_per_mm2 / kappa2_per_mm4 are per (0.005 mm)^2 / ^4 of this nominal sensor.
+NOMINAL_PIXEL_SIZE_MM = (0.005, 0.005)
 
 
 # ----------------------------------------------------------------------------- atomic output
@@ -170,6 +175,9 @@ class SurveyCamera:
     look_at_m: tuple[float, float, float] | None = None
     roll_deg: float = 0.0
     fixed_pose: bool = False
+    board_pose: str | None = None
+    lens_model: str = "kappa1"
+    pixel_units: bool = False
 
     def planned_camera(self):
         """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
@@ -222,8 +230,11 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
     size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
     if max(size) > MAX_CAMERA_SIDE_PX:
         raise f.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_CAMERA_SIDE_PX} a side)")
-    pix = f.vector("pixel_size_mm", 2, required=True, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
-    if max(pix) > 1.0:
+    pix = f.vector("pixel_size_mm", 2, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
+    pixel_units = pix is None
+    if pixel_units:
+        pix = NOMINAL_PIXEL_SIZE_MM
+    elif max(pix) > 1.0:
         raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
     image_rel = f.string("image")
     points_px = f.points("points_px", 2, allow_null=True)
@@ -258,6 +269,12 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
     if points_world is not None and image_rel is not None:
         raise f.err("points_world_m", "arbitrary world points need measured 'points_px', not an image")
     focal = f.number("focal_length_mm", positive=True)
+    if focal is not None and pixel_units:
+        raise f.err(
+            "focal_length_mm",
+            "needs the camera's pixel_size_mm (a focal length in mm means nothing in pixel units): give "
+            "pixel_size_mm, or leave focal_length_mm out",
+        )
     pp = f.vector("principal_point_px", 2)
     if pp is not None and not (-0.5 <= pp[0] <= size[0] - 0.5 and -0.5 <= pp[1] <= size[1] - 0.5):
         raise f.err(
@@ -277,6 +294,21 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
         ):
             raise f.err("leftmost_dot", f"must be a grid index [r, c] inside the grid, got {list(left)}")
         left = (int(left[0]), int(left[1]))
+    camera_id = f.string("camera_id")
+    fixed_pose = f.boolean("fixed_pose")
+    if fixed_pose and camera_id is None:
+        raise f.err("fixed_pose", "needs a camera_id: the photos of one fixed camera share its camera_id")
+    board_pose = f.string("board_pose")
+    if board_pose is not None and step is not None:
+        raise f.err(
+            "board_pose",
+            "a photo of a hand-held board has no leapfrog step (its grid is on the board, not on the floor): "
+            "remove 'step' or 'board_pose'",
+        )
+    if board_pose is not None and points_world is not None:
+        raise f.err(
+            "board_pose", "a hand-held board's photo needs its 'grid' (in the board's frame), not points_world_m"
+        )
     return SurveyCamera(
         name=name,
         image_size_wh=(int(size[0]), int(size[1])),
@@ -294,12 +326,46 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
         position_hint_m=hint,
         position_hint_tolerance_m=hint_tol,
         leftmost_dot_rc=left,
-        camera_id=f.string("camera_id"),
+        camera_id=camera_id,
         dot_polarity=f.string("dot_polarity", choices=("light", "dark", "auto")),
         look_at_m=f.vector("look_at_m", 3),
         roll_deg=f.number("roll_deg", default=0.0),
-        fixed_pose=f.boolean("fixed_pose"),
+        fixed_pose=fixed_pose,
+        board_pose=board_pose,
+        lens_model=f.string("lens_model", default="kappa1", choices=LENS_MODELS),
+        pixel_units=pixel_units,
     )
+
+
+def _check_camera_ids(root: Fields, cams: list[SurveyCamera]) -> None:
+    """Every photo of one ``camera_id`` has the same image size, ``fixed_pose``, ``lens_model`` and
+    pixel size (given or not): one physical camera (docs/file_format.md, "One camera, many photos")."""
+    first: dict[str, int] = {}
+    for i, c in enumerate(cams):
+        if c.camera_id is None:
+            continue
+        j = first.setdefault(c.camera_id, i)
+        if j == i:
+            continue
+        a = cams[j]
+        for fld, va, vb in (
+            ("image_size_px", list(a.image_size_wh), list(c.image_size_wh)),
+            ("fixed_pose", a.fixed_pose, c.fixed_pose),
+            ("lens_model", a.lens_model, c.lens_model),
+            (
+                "pixel_size_mm",
+                None if a.pixel_units else list(a.pixel_size_mm),
+                None if c.pixel_units else list(c.pixel_size_mm),
+            ),
+        ):
+            if va != vb:
+                raise root.err(
+                    f"cameras[{i}].{fld}",
+                    f"is {vb if vb is not None else 'not given'} but {a.name!r} (cameras[{j}]) of the same camera_id "
+                    f"{c.camera_id!r} has {va if va is not None else 'none'}: the photos of one camera_id are one "
+                    "physical camera (same image size, fixed_pose, lens_model and pixel_size_mm); fix it or give "
+                    "this photo its own camera_id",
+                )
 
 
 def _read_placement(f: Fields) -> Placement:
@@ -365,7 +431,7 @@ def parse_survey(
     if placements:
         steps = {s for p in placements for s in p.steps}
         for i, c in enumerate(cams):
-            if c.grid is not None and c.step is None:
+            if c.grid is not None and c.step is None and c.board_pose is None:
                 raise root.err(
                     f"cameras[{i}].step",
                     "is missing: with 'placements' every photo of a grid needs the leapfrog step it was taken in",
@@ -376,6 +442,7 @@ def parse_survey(
                     f"is {c.step}, but no placement lies on the floor in that "
                     f"step (placements' steps: {sorted(steps)})",
                 )
+    _check_camera_ids(root, cams)
     sigma_px = root.number("sigma_px", minimum=SIGMA_PX_MIN, maximum=SIGMA_PX_MAX, what="a dot std in px")
     root.number("predicted_world_error_mm", positive=True)  # checked; kept in extra for the verdict
     known = {"format", "target", "cameras", "placements", "sigma_px"}  # the fields read into Survey
@@ -415,7 +482,8 @@ def survey_to_dict(survey: Survey) -> dict:
         if c.points_px is not None:
             d["points_px"] = [None if not np.all(np.isfinite(p)) else [float(p[0]), float(p[1])] for p in c.points_px]
         d["image_size_px"] = list(c.image_size_wh)
-        d["pixel_size_mm"] = list(c.pixel_size_mm)
+        if not c.pixel_units:
+            d["pixel_size_mm"] = list(c.pixel_size_mm)
         for key, val in (
             ("focal_length_mm", c.focal_length_mm),
             ("principal_point_px", c.principal_point_px),
@@ -427,6 +495,7 @@ def survey_to_dict(survey: Survey) -> dict:
             ("camera_id", c.camera_id),
             ("dot_polarity", c.dot_polarity),
             ("look_at_m", c.look_at_m),
+            ("board_pose", c.board_pose),
         ):
             if val is not None:
                 d[key] = list(val) if isinstance(val, tuple) else val
@@ -434,6 +503,8 @@ def survey_to_dict(survey: Survey) -> dict:
             d["fit_principal_point"] = True
         if c.fixed_pose:
             d["fixed_pose"] = True
+        if c.lens_model != "kappa1":
+            d["lens_model"] = c.lens_model
         if c.roll_deg:
             d["roll_deg"] = c.roll_deg
         if c.grid is not None:

@@ -171,6 +171,8 @@ def predict_survey(
                 camera_id=c.physical_camera_id,
                 focal_length_mm=c.focal_length_mm,
                 fit_principal_point=c.fit_principal_point,
+                fixed_pose=c.fixed_pose,  # a fixed camera's photos share its pose, as in the plan
+                lens_model=c.lens_model,
             )
             for c in survey.cameras
         )

@@ -424,7 +424,10 @@ def decide(
             f"the check tiles are {check:.1f} mm RMS off their measured poses, beyond {bound:.1f} mm "
             f"(tolerance {T:.1f} mm with the tape's {meas:.1f} mm)"
         )
-    if floor is None and ok:
+    # a joint solve without a floor figure had no dots on the floor (a sheet on a hand-held board):
+    # there is no floor to judge, the cameras' own flags stand
+    no_floor = summary.get("solver") == "joint" and not summary.get("joint_error")
+    if floor is None and ok and not no_floor:
         why = summary.get("joint_error") or "no joint solve (the survey has no placements or --per-camera)"
         look.append(f"the floor accuracy is unknown: {why}")
     n_amber = sum(v.light == "amber" for v in cam_verdicts)
