@@ -1,0 +1,279 @@
+"""Benchmark: Pedersini's multi-view modes on real photographs, beside OpenCV and BoofCV.
+
+The photos of tests/data/real_photos (BoofCV's example data, CC BY 4.0; README.md there), no
+position hints, no pixel size (pixel units), their surveys in the same folders:
+
+- ``sony``: 14 photos of one hand-held compact (one ``camera_id``, a static sheet);
+- ``sony-boards``: the same photos as a fixed camera and 14 hand-held board poses (must give the
+  same intrinsics);
+- ``bumblebee``: the Bumblebee2 pairs 01-06 as a fixed left/right rig (``fixed_pose``) with a
+  ``board_pose`` per pair.
+
+Side by side, per set: photos found, f (px), principal point (px), the radial terms (ours as
+OpenCV's best-fit k1 k2, ``opencv_dist``; Tsai's own kappa are in the distorted radius), the
+baseline (rig), RMS px and time:
+
+- ours: ``calibrate_survey`` (grid finder, labelling, per-photo Tsai, joint solve; the time
+  includes the finder);
+- OpenCV: ``cv2.calibrateCamera`` per camera on OUR detections and labelling (the same dots in
+  the board's frame), radial k1 k2 (CALIB_ZERO_TANGENT_DIST | CALIB_FIX_K3), fx and fy free as in
+  BoofCV's; then ``cv2.stereoCalibrate`` (CALIB_USE_INTRINSIC_GUESS, the same model) for the rig;
+  the time is the solve alone;
+- BoofCV: the published values (intrinsic.yaml; stereo.yaml from all 13 pairs, ours from 6).
+
+Then the per-photo check of the stated std (``--per-camera``): each photo solved alone, its f
+against the multi-view f in units of its own stated std, for each lens model.
+
+Usage: ``.venv/bin/python bench/real_photos.py [--sets sony,sony-boards,bumblebee] [--no-per-photo]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+
+import cv2
+import numpy as np
+
+from domino_grid.core.io.survey import load_survey
+from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DATA = os.path.join(os.path.dirname(HERE), "tests", "data", "real_photos")
+SETS = {
+    "sony": os.path.join(DATA, "sony_dsc_hx5v_square", "survey.json"),
+    "sony-boards": os.path.join(DATA, "sony_dsc_hx5v_square", "survey_boards.json"),
+    "bumblebee": os.path.join(DATA, "bumblebee2_square_stereo", "survey.json"),
+}
+
+
+def _yaml_numbers(path: str) -> dict:
+    """The numbers of BoofCV's small YAML files, by path ("left/pinhole/fx"; lists under their key)."""
+    out: dict = {}
+    stack: list[tuple[int, str]] = []
+    last = ""
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            if not line.strip() or line.lstrip().startswith("#"):
+                continue
+            indent = len(line) - len(line.lstrip())
+            s = line.strip()
+            if s.startswith("- "):
+                out.setdefault(last, []).append(float(s[2:]))
+                continue
+            k, _, v = s.partition(":")
+            while stack and stack[-1][0] >= indent:
+                stack.pop()
+            last = "/".join([x for _, x in stack] + [k])
+            if v.strip():
+                try:
+                    out[last] = float(v)
+                except ValueError:
+                    out[last] = v.strip()
+            else:
+                stack.append((indent, k))
+    return out
+
+
+def boofcv_reference() -> dict:
+    sony = _yaml_numbers(os.path.join(DATA, "sony_dsc_hx5v_square", "intrinsic.yaml"))
+    st = _yaml_numbers(os.path.join(DATA, "bumblebee2_square_stereo", "stereo.yaml"))
+
+    def cam(d, pre=""):
+        return {
+            "fx": d[pre + "pinhole/fx"],
+            "fy": d[pre + "pinhole/fy"],
+            "pp": (d[pre + "pinhole/cx"], d[pre + "pinhole/cy"]),
+            "k": tuple(d[pre + "radial_tangential/radial"]),
+        }
+
+    base = np.linalg.norm([st["rightToLeft/x"], st["rightToLeft/y"], st["rightToLeft/z"]])
+    return {"sony": cam(sony), "left": cam(st, "left/"), "right": cam(st, "right/"), "baseline_mm": float(base)}
+
+
+def _by_camera(run):
+    groups: dict[str, list] = {}
+    for o in run.cameras:
+        groups.setdefault(o.survey_camera.physical_camera_id, []).append(o)
+    return groups
+
+
+def opencv_on_our_dots(run) -> dict:
+    """cv2.calibrateCamera per camera_id (and stereoCalibrate for a left/right rig) on the dots and
+    labelling of our run (points in the board's / sheet's frame)."""
+    flags = cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
+    out = {}
+    t0 = time.perf_counter()
+    for cid, outs in _by_camera(run).items():
+        ok = [o for o in outs if o.status == "ok" and o.correspondences is not None]
+        obj = [o.correspondences.points_world_m.astype(np.float32) for o in ok]
+        img = [o.correspondences.points_px.astype(np.float32).reshape(-1, 1, 2) for o in ok]
+        size = tuple(int(v) for v in ok[0].survey_camera.image_size_wh)
+        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, size, None, None, flags=flags)
+        out[cid] = {"rms": rms, "K": K, "dist": dist.ravel(), "n": len(ok), "obj": obj, "img": img, "names": ok}
+        # square pixels as ours (fx = fy): what the aspect ratio is worth
+        K0 = K.copy()
+        K0[1, 1] = K0[0, 0]
+        rms_sq, K_sq, _, _, _ = cv2.calibrateCamera(
+            obj, img, size, K0, None, flags=flags | cv2.CALIB_FIX_ASPECT_RATIO | cv2.CALIB_USE_INTRINSIC_GUESS
+        )
+        out[cid]["square"] = {"rms": rms_sq, "K": K_sq}
+    if {"left", "right"} <= set(out):
+        L, R = out["left"], out["right"]
+        by_board = {o.survey_camera.board_pose: k for k, o in enumerate(R["names"])}
+        pairs = [
+            (k, by_board[o.survey_camera.board_pose])
+            for k, o in enumerate(L["names"])
+            if o.survey_camera.board_pose in by_board
+        ]
+        obj = [L["obj"][a] for a, _ in pairs]
+        il = [L["img"][a] for a, _ in pairs]
+        # the right photo's dots in the left photo's order (the same board points)
+        ir = []
+        for a, b in pairs:
+            pl, pr = L["obj"][a], R["obj"][b]
+            idx = [int(np.argmin(np.linalg.norm(pr - p, axis=1))) for p in pl]
+            ir.append(R["img"][b][idx])
+        size = tuple(int(v) for v in L["names"][0].survey_camera.image_size_wh)
+        rms, K1, d1, K2, d2, Rm, T, _, _ = cv2.stereoCalibrate(
+            obj, il, ir, L["K"], L["dist"], R["K"], R["dist"], size,
+            flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS,
+            criteria=(cv2.TERM_CRITERIA_MAX_ITER + cv2.TERM_CRITERIA_EPS, 200, 1e-10),
+        )  # fmt: skip
+        out["stereo"] = {"rms": rms, "K1": K1, "K2": K2, "d1": d1.ravel(), "d2": d2.ravel(), "T_m": T.ravel()}
+    out["time_s"] = time.perf_counter() - t0
+    return out
+
+
+def _ours(run) -> dict:
+    res = run.result
+    cams: dict[str, dict] = {}
+    for c, o in zip(res["cameras"], run.cameras):
+        if c["status"] == "ok":
+            cams.setdefault(o.survey_camera.physical_camera_id, c)
+    n_ok = {cid: sum(o.status == "ok" for o in outs) for cid, outs in _by_camera(run).items()}
+    n_all = {cid: len(outs) for cid, outs in _by_camera(run).items()}
+    return {"cams": cams, "n_ok": n_ok, "n_all": n_all}
+
+
+def _fmt_k(k) -> str:
+    return f"{k[0]:+.3f} {k[1]:+.3f}"
+
+
+def report_set(name: str, path: str, ref: dict) -> dict:
+    survey = load_survey(path)
+    t0 = time.perf_counter()
+    run = calibrate_survey(survey)
+    t_ours = time.perf_counter() - t0
+    ours = _ours(run)
+    cv = opencv_on_our_dots(run)
+    print(f"\n## {name}: {os.path.relpath(path, os.path.dirname(HERE))}")
+    print(
+        "| camera | photos solved | f px (ours / OpenCV fx, fy / BoofCV fx, fy) | principal point px "
+        "(ours / OpenCV / BoofCV) | k1 k2 (ours as OpenCV / OpenCV / BoofCV) | RMS px (ours / OpenCV) |"
+    )
+    print("|---|---|---|---|---|---|")
+    figures = {"time_ours_s": t_ours, "time_opencv_s": cv["time_s"]}
+    for cid, c in ours["cams"].items():
+        r = ref["sony"] if name.startswith("sony") else ref[cid]
+        K, d = cv[cid]["K"], cv[cid]["dist"]
+        pp = c["principal_point_px"]
+        rms_ours = float(
+            np.sqrt(
+                np.mean(
+                    [
+                        x["rms_px"] ** 2
+                        for x, o in zip(run.result["cameras"], run.cameras)
+                        if x["status"] == "ok" and o.survey_camera.physical_camera_id == cid
+                    ]
+                )
+            )
+        )
+        print(
+            f"| {cid} | {ours['n_ok'][cid]}/{ours['n_all'][cid]} | {c['f_px']:.1f} (std {c['std'].get('f_px', float('nan')):.1f})"
+            f" / {K[0, 0]:.1f}, {K[1, 1]:.1f} / {r['fx']:.1f}, {r['fy']:.1f} | ({pp[0]:.1f}, {pp[1]:.1f}) / "
+            f"({K[0, 2]:.1f}, {K[1, 2]:.1f}) / ({r['pp'][0]:.1f}, {r['pp'][1]:.1f}) | {_fmt_k(c['opencv_dist'])} / "
+            f"{_fmt_k(d)} / {_fmt_k(r['k'])} | {rms_ours:.3f} / {cv[cid]['rms']:.3f} |"
+        )
+        sq = cv[cid]["square"]
+        print(
+            f"|   (OpenCV with square pixels, fx = fy) | | {sq['K'][0, 0]:.1f} | ({sq['K'][0, 2]:.1f}, "
+            f"{sq['K'][1, 2]:.1f}) | | {sq['rms']:.3f} |"
+        )
+        figures[cid] = {
+            "f_px": c["f_px"],
+            "f_std_px": c["std"].get("f_px"),
+            "pp": pp,
+            "fx_ref": r["fx"],
+            "pp_ref": r["pp"],
+            "df_rel": c["f_px"] / r["fx"] - 1.0,
+            "dpp_px": float(np.hypot(pp[0] - r["pp"][0], pp[1] - r["pp"][1])),
+            "opencv_fx": float(K[0, 0]),
+        }
+    if "stereo" in cv:
+        L, R = ours["cams"]["left"], ours["cams"]["right"]
+        b = 1000 * float(np.linalg.norm(np.subtract(L["position_m"], R["position_m"])))
+        sl = np.asarray(L["std"]["position_m"])
+        b_cv = 1000 * float(np.linalg.norm(cv["stereo"]["T_m"]))
+        print(
+            f"\nbaseline: ours {b:.2f} mm / OpenCV stereoCalibrate {b_cv:.2f} mm (RMS {cv['stereo']['rms']:.3f} px; "
+            f"fx {cv['stereo']['K1'][0, 0]:.1f}, {cv['stereo']['K2'][0, 0]:.1f}) / BoofCV {ref['baseline_mm']:.2f} mm "
+            f"(13 pairs); our camera centre std (relative to the first board) {1000 * np.linalg.norm(sl):.2f} mm"
+        )
+        figures["baseline_mm"] = b
+        figures["baseline_opencv_mm"] = b_cv
+    print(f"\ntime: ours {t_ours:.2f} s (finder + labelling + solves) / OpenCV {cv['time_s']:.3f} s (solve only)")
+    return figures
+
+
+def per_photo_check(name: str, path: str) -> None:
+    """Each photo alone (--per-camera) against the multi-view f, in its own stated std, per lens model."""
+    base = load_survey(path)
+    print(f"\n### {name}: each photo alone against the multi-view f (|f_photo - f_mvsc| / std_photo)")
+    print(
+        "| lens model | multi-view f px | photos solved alone | within 1 std | within 3 std | worst (photo: f, std, ratio) |"
+    )
+    print("|---|---|---|---|---|---|")
+    for model in ("kappa1", "kappa1_kappa2"):
+        s = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model=model) for c in base.cameras))
+        multi = calibrate_survey(s).result
+        alone = calibrate_survey(s, PipelineOptions(joint=False))
+        fm = {}
+        for c, o in zip(multi["cameras"], s.cameras):
+            if c["status"] == "ok":
+                fm[o.physical_camera_id] = c["f_px"]
+        ratios = []
+        for o in alone.cameras:
+            if o.status != "ok" or o.survey_camera.physical_camera_id not in fm:
+                continue
+            std_px = float(o.tsai.std_of("f_mm")) / float(o.camera.pixel_size_mm[1])
+            f_px = float(o.camera.fx_px)
+            ratios.append((abs(f_px - fm[o.survey_camera.physical_camera_id]) / std_px, o.name, f_px, std_px))
+        r = np.array([x[0] for x in ratios])
+        worst = max(ratios) if ratios else None
+        fm_txt = ", ".join(f"{v:.1f}" for v in fm.values())
+        print(
+            f"| {model} | {fm_txt} | {len(ratios)}/{len(s.cameras)} | {int(np.sum(r <= 1))} | {int(np.sum(r <= 3))} | "
+            + (f"{worst[1]}: {worst[2]:.1f}, {worst[3]:.1f}, {worst[0]:.1f} |" if worst else "- |")
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--no-per-photo", action="store_true")
+    args = ap.parse_args()
+    ref = boofcv_reference()
+    print(f"load: {os.getloadavg()[0]:.1f} (1-min average, {os.cpu_count()} cores)")
+    for name in args.sets.split(","):
+        report_set(name, SETS[name], ref)
+    if not args.no_per_photo:
+        for name in ("sony", "bumblebee"):
+            if name in args.sets.split(","):
+                per_photo_check(name, SETS[name])
+
+
+if __name__ == "__main__":
+    main()
