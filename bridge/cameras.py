@@ -7,8 +7,8 @@ the optical axis to ``cx = (0.5 - shift_x) * W - 0.5`` and ``cy = H / 2 + shift_
 in the contract pixel convention ((0, 0) = centre of the top-left pixel, see core.geometry.conventions).
 
 Tsai -> Blender: ``lens = f``, ``sensor_width = W dx' / sx``, ``pixel aspect x / y = dx' / (sx dy)``
-(Blender wants both >= 1), shifts from (Cx, Cy). kappa1 has no Blender equivalent: the calibrated
-camera shows the undistorted photo instead. Render resolution and pixel aspect belong to the
+(Blender wants both >= 1), shifts from (Cx, Cy). kappa1 (and kappa2, lens model kappa1_kappa2)
+have no Blender equivalent: the calibrated camera shows the undistorted photo instead. Render resolution and pixel aspect belong to the
 scene in Blender, so each camera keeps its own on its ``domino`` properties and
 :func:`apply_render_settings` sets the scene before viewing or rendering through it.
 
@@ -185,9 +185,11 @@ def read_camera(obj, scene, *, image_size_wh=None, pixel_size_mm=None) -> TsaiCa
         sx = fx * dx / f_mm
     R, t = cv_from_blender_matrix_world(M_m)
     k1 = stored.kappa1_per_mm2 if stored is not None else (props.kappa1_per_mm2 if props is not None else 0.0)
+    k2 = stored.kappa2_per_mm4 if stored is not None else 0.0  # a second radial term lives in the stored model only
     return TsaiCamera(
         f_mm=f_mm,
         kappa1_per_mm2=k1,
+        kappa2_per_mm4=k2,
         principal_point_px=(cx, cy),
         sx=sx,
         pixel_size_mm=(dx, dy),

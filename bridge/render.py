@@ -135,7 +135,7 @@ def _render_plan(cam: TsaiCamera, supersample: int) -> _RenderPlan:
     ss = int(supersample)
     if ss < 1:
         raise ValueError(f"supersample must be a positive integer, got {supersample}")
-    if cam.kappa1_per_mm2 == 0.0 and ss == 1:
+    if not cam.is_distorted and ss == 1:
         return _RenderPlan(cam, None)
     jj, ii = np.mgrid[0:h, 0:w]
     uv_d = np.column_stack([ii.ravel(), jj.ravel()]).astype(np.float64)
@@ -481,8 +481,8 @@ class _RenderSession:
         """Render ``render_cam`` (kappa1 must be 0) -> (H, W, 3) float32 scene-linear, row 0 = top."""
         import bpy
 
-        if render_cam.kappa1_per_mm2 != 0.0:
-            raise ValueError("render_linear needs a pinhole camera (kappa1 = 0)")
+        if render_cam.is_distorted:
+            raise ValueError("render_linear needs a pinhole camera (kappa1 = kappa2 = 0)")
         scene = self.scene
         cameras.write_camera(render_cam, self.camera_obj, scene)
         scene.render.resolution_percentage = 100

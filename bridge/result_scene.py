@@ -316,6 +316,51 @@ def save_blend_atomic(path) -> Path:
     return path
 
 
+#: Custom property on a hand-held board's object: its ``board_pose`` id.
+BOARD_KEY = "domino_board_pose"
+
+
+def add_board_poses(scene, run_) -> list:
+    """One object per hand-held board (``board_pose``) where the joint solve put it: a flat sheet
+    covering its grid's dots (half a pitch beyond the outer dots), with ``matrix_world`` the
+    board's pose (board frame -> world; z = 0 on the board), in the "Boards (as solved)" collection.
+    The board object's local axes are the board frame of docs/file_format.md."""
+    import numpy as np
+
+    from . import units
+
+    grids = {}
+    for o in run_.cameras:
+        c = o.survey_camera
+        if c.board_pose is not None and c.grid is not None:
+            grids.setdefault(c.board_pose, c.grid)
+    coll = _collection(scene, "Boards (as solved)")
+    mpb = units.metres_per_bu(scene)
+    objs = []
+    for bp in run_.network.board_poses:
+        grid = grids.get(bp.id)
+        if grid is None:
+            continue
+        P = grid.points_world_m()[:, :2]
+        pitch = min(float(np.hypot(*grid.row_step_m)), float(np.hypot(*grid.col_step_m)))
+        lo, hi = P.min(axis=0) - pitch / 2, P.max(axis=0) + pitch / 2
+        verts = [(lo[0] / mpb, lo[1] / mpb, 0.0), (hi[0] / mpb, lo[1] / mpb, 0.0)]
+        verts += [(hi[0] / mpb, hi[1] / mpb, 0.0), (lo[0] / mpb, hi[1] / mpb, 0.0)]
+        name = f"board {bp.id}"
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(verts, [], [(0, 1, 2, 3)])
+        obj = bpy.data.objects.new(name, mesh)
+        coll.objects.link(obj)
+        M = np.eye(4)
+        M[:3, :3] = np.asarray(bp.R_world_board, float)
+        M[:3, 3] = np.asarray(bp.t_world_board_m, float)
+        obj.matrix_world = bridge_cameras._to_matrix(units.matrix_world_m_to_bu(scene, M))
+        obj[ROLE_KEY] = "board_pose"
+        obj[BOARD_KEY] = bp.id
+        objs.append(obj)
+    return objs
+
+
 def write_calibrated_blend(
     run_, path, *, photos: dict | None = None, planned: dict | None = None, reset: bool = True, decorate=None
 ) -> Path:
@@ -351,6 +396,8 @@ def write_calibrated_blend(
         )
         for t in tiles:
             t[SOLVED_TILE_KEY] = True
+    if run_.network is not None and getattr(run_.network, "board_poses", ()):
+        add_board_poses(scene, run_)
     ok = [o for o in run_.cameras if o.status == "ok"]
     if ok:
         scene.camera = own_calibrated_camera(scene, ok[0].name) or scene.camera

@@ -573,6 +573,7 @@ def calibrate_survey(
 
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
     outcomes = [hint_check(o) for o in outcomes]
+    outcomes = lens_check(outcomes, network, options.sigma_px if options.sigma_px is not None else survey.sigma_px)
     result = build_result(outcomes, network, time.perf_counter() - t0)
     if network is not None and survey.placements:  # check tiles (placements[i].check_only): the independent figure
         from .calib.joint import check_tile_summary
@@ -581,6 +582,55 @@ def calibrate_survey(
     if joint_error:
         result["summary"]["joint_error"] = joint_error
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0)
+
+
+def lens_check(outcomes, network, sigma_px: float | None) -> list:
+    """``outcomes`` with a warning on every photo whose residuals (or its camera's, pooled) show a
+    systematic radial pattern its lens model cannot follow (core.calib.lens_check)."""
+    from .calib.joint import grid_order_points
+    from .calib.lens_check import radial_warnings
+
+    photos = []
+    by_name = {o.name: o for o in outcomes}
+    if network is not None:
+        sigma = float(network.sigma_px)
+        for j, name in enumerate(network.photo_names):
+            o = by_name.get(name)
+            if o is None or o.status != "ok" or network.photo_status[j] != "ok":
+                continue
+            res = np.asarray(network.residuals_px[j], float)
+            pts = grid_order_points(o) if o.survey_camera.grid is not None else o.correspondences.points_px
+            if len(pts) != len(res):
+                continue
+            used = np.asarray(network.used[j], bool)
+            photos.append(_lens_photo(o, network.cameras[j], pts[used], res[used]))
+    else:
+        for o in outcomes:
+            if o.status != "ok" or o.correspondences is None:
+                continue
+            c = o.correspondences
+            res = c.points_px - o.camera.project(c.points_world_m)
+            photos.append(_lens_photo(o, o.camera, c.points_px, res))
+        sigma = sigma_px
+    if not photos:
+        return list(outcomes)
+    if sigma is None:  # per photo: the pooled RMS of the photos solved alone
+        n = sum(len(p["points_px"]) for p in photos)
+        sigma = float(np.sqrt(sum(float(np.nansum(p["residuals_px"] ** 2)) for p in photos) / max(n, 1) / 2.0))
+    notes = radial_warnings(photos, sigma)
+    return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]
+
+
+def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
+    c = o.survey_camera
+    return {
+        "name": o.name,
+        "camera_id": c.physical_camera_id,
+        "lens_model": c.lens_model,
+        "camera": camera,
+        "points_px": np.asarray(pts, float),
+        "residuals_px": np.asarray(res, float),
+    }
 
 
 def hint_check(o: CameraOutcome) -> CameraOutcome:

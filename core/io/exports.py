@@ -230,7 +230,7 @@ def opencv_radial_fit(camera: TsaiCamera, n_radial: int = 3, *, n_samples: int =
     if n_radial not in (1, 2, 3):
         raise ValueError("n_radial must be 1, 2 or 3")
     dist = np.zeros(5)
-    if camera.kappa1_per_mm2 == 0.0:
+    if not camera.is_distorted:
         return dist
     xu, xd = _tsai_pairs(camera, n_samples)
     r2 = np.sum(xu**2, axis=1)
@@ -435,6 +435,8 @@ def export_opencv_yaml(result: Mapping | str | Path, path) -> Path:
         fs.write("dist_fit_max_px", opencv_fit_error_px(cam, dist5)[1])
         fs.write("tsai_f_mm", cam.f_mm)
         fs.write("tsai_kappa1_per_mm2", cam.kappa1_per_mm2)
+        if cam.kappa2_per_mm4 != 0.0:
+            fs.write("tsai_kappa2_per_mm4", cam.kappa2_per_mm4)
         _write_seq(fs, "tsai_principal_point_px", list(cam.principal_point_px))
         fs.write("tsai_sx", cam.sx)
         _write_seq(fs, "tsai_pixel_size_mm", list(cam.pixel_size_mm))
@@ -618,6 +620,7 @@ def _yaml_camera(node, shown, where, name, size_wh, K, dist, R, t, pixel_size_mm
     f_mm = _node_real(node.getNode("tsai_f_mm"), shown, f"{where}.tsai_f_mm")
     if f_mm is not None:
         k1 = _node_real(node.getNode("tsai_kappa1_per_mm2"), shown, f"{where}.tsai_kappa1_per_mm2") or 0.0
+        k2 = _node_real(node.getNode("tsai_kappa2_per_mm4"), shown, f"{where}.tsai_kappa2_per_mm4") or 0.0
         pp = _node_numbers(node.getNode("tsai_principal_point_px"), shown, f"{where}.tsai_principal_point_px", 2)
         sx = _node_real(node.getNode("tsai_sx"), shown, f"{where}.tsai_sx") or 1.0
         pix = _node_numbers(node.getNode("tsai_pixel_size_mm"), shown, f"{where}.tsai_pixel_size_mm", 2)
@@ -631,6 +634,7 @@ def _yaml_camera(node, shown, where, name, size_wh, K, dist, R, t, pixel_size_mm
                 image_size_wh=size_wh,
                 R_cam_world=R,
                 t_cam_world_m=t,
+                kappa2_per_mm4=k2,
             )
         except ValueError as exc:
             raise InputError(f"tsai_* nodes do not make a camera: {exc}", path=shown, field=where) from None
@@ -700,7 +704,7 @@ def export_colmap_text(result: Mapping | str | Path, out_dir, *, model: str = "O
         fx, fy = cam.fx_px, cam.fy_px
         cx, cy = (v + COLMAP_PIXEL_OFFSET_PX for v in cam.principal_point_px)
         if model == "PINHOLE":
-            if cam.kappa1_per_mm2 != 0.0:
+            if cam.is_distorted:
                 raise InputError(
                     f"camera {name!r} has kappa1 = {cam.kappa1_per_mm2:g} mm^-2: PINHOLE would drop "
                     "its distortion; export with model OPENCV",
@@ -725,6 +729,8 @@ def export_colmap_text(result: Mapping | str | Path, out_dir, *, model: str = "O
             "pixel_size_mm": list(cam.pixel_size_mm),
             "fit_max_px": fit_max,
         }
+        if cam.kappa2_per_mm4 != 0.0:
+            tsai["kappa2_per_mm4"] = cam.kappa2_per_mm4
         cam_lines.append("# domino-tsai " + json.dumps(tsai))
         w, h = cam.image_size_wh
         cam_lines.append(" ".join([str(cid), model, str(w), str(h)] + [_g(v) for v in params]))
@@ -893,6 +899,7 @@ def _colmap_camera(name, note, size_wh, K, dist, R, t, pixel_size_mm, cpath, cli
             cam = TsaiCamera(
                 f_mm=note["f_mm"],
                 kappa1_per_mm2=note["kappa1_per_mm2"],
+                kappa2_per_mm4=note.get("kappa2_per_mm4") or 0.0,
                 principal_point_px=note["principal_point_px"],
                 sx=note["sx"],
                 pixel_size_mm=note["pixel_size_mm"],

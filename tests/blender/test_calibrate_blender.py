@@ -104,3 +104,32 @@ def test_calibrate_panel_lines_show_parameters_with_std(addon, tmp_path):
     lines = _mod(addon, "panels.main").calibration_lines(bpy.data.objects["cam00"])
     assert lines[0].startswith("f ") and "±" in lines[0] and "mm" in lines[0]
     assert any(ln.startswith("kappa1") for ln in lines) and any("± (" in ln for ln in lines)
+
+
+def test_rig_and_moved_board_appear_as_cameras_and_boards(addon, tmp_path):
+    """A stereo rig (fixed_pose) photographing a hand-held board (board_pose): calibrated.blend has
+    the rig's cameras where result.json puts them and one board object per board pose, its
+    matrix_world the solved pose and its sheet covering the grid's dots."""
+    syn = _mod(addon, "core.sim.synthetic")
+    truth = syn.stereo_rig_views(5, n_poses=3)
+    p = tmp_path / "survey.json"
+    p.write_text(json.dumps(truth.survey_dict()))
+    out = tmp_path / "out"
+    assert addon.cli.main(["calibrate", str(p), "--out", str(out), "--quiet"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    bpy.ops.wm.open_mainfile(filepath=str(out / "calibrated.blend"))
+    for c in result["cameras"]:
+        obj = bpy.data.objects[c["name"]]
+        assert np.allclose(np.array(obj.matrix_world.translation), c["position_m"], atol=1e-5)
+    boards = [o for o in bpy.data.objects if o.get("domino_role") == "board_pose"]
+    assert sorted(o["domino_board_pose"] for o in boards) == ["pair01", "pair02", "pair03"]
+    for bp in result["board_poses"]:
+        obj = next(o for o in boards if o["domino_board_pose"] == bp["id"])
+        M = np.array(obj.matrix_world)
+        assert np.allclose(M[:3, :3], bp["R_world_board"], atol=1e-5)
+        assert np.allclose(M[:3, 3], bp["t_world_board_m"], atol=1e-5)
+        dots = truth.photos[0].grid.points_world_m()
+        world = dots @ np.array(bp["R_world_board"]).T + bp["t_world_board_m"]
+        verts = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        assert np.all(world >= lo - 1e-6) and np.all(world <= hi + 1e-6)

@@ -453,3 +453,31 @@ def test_opencv_yaml_from_another_tool_with_rvec_and_four_coefficients(tmp_path)
     ref = _cv_project(P, cam.K_px, dist4, cam.R_cam_world, cam.t_cam_world_m)  # what the file means
     assert np.abs(TsaiCamera.from_dict(b).project(P) - ref).max() <= 1.05 * b["fit_max_px"] + 1e-9
     assert b["fit_max_px"] < 0.05
+
+
+def test_second_radial_term_goes_to_opencv_k2_and_comes_back(tmp_path):
+    """lens model kappa1_kappa2: OpenCV's k2 (the best fit of the two-term model, within the file's
+    own stated dist_fit_max_px), the Tsai nodes / COLMAP notes restore kappa2 exactly."""
+    cams = [c.replace(kappa1_per_mm2=-0.004, kappa2_per_mm4=2e-4) for c in _cameras([0.0, 0.0])]
+    res = _result(cams, failed=())
+    path = export_opencv_yaml(res, tmp_path / "cams.yaml")
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    for i, cam in enumerate(cams):
+        n = fs.getNode("cameras").at(i)
+        dist = n.getNode("dist").mat().ravel()
+        assert dist[1] != 0.0 and np.allclose(dist, cam.to_opencv()[1])
+        tol = n.getNode("dist_fit_max_px").real()
+        P = _world_points(cam)
+        uv = _cv_project(P, n.getNode("K").mat(), dist, n.getNode("R").mat(), n.getNode("t").mat())
+        assert np.abs(uv - cam.project(P)).max() <= tol * 1.05 + 1e-9 and tol < 0.5
+        assert n.getNode("tsai_kappa2_per_mm4").real() == cam.kappa2_per_mm4
+    fs.release()
+    for b, cam in zip(import_opencv_yaml(path), cams):
+        assert TsaiCamera.from_dict(b).kappa2_per_mm4 == cam.kappa2_per_mm4
+    export_colmap_text(res, tmp_path / "m")
+    for b, cam in zip(import_colmap_text(tmp_path / "m"), cams):
+        P = _world_points(cam)
+        assert np.abs(TsaiCamera.from_dict(b).project(P) - cam.project(P)).max() < EXACT_PX
+    # a camera with kappa2 only is distorted too: the radial fit is not zero
+    only_k2 = cams[0].replace(kappa1_per_mm2=0.0)
+    assert opencv_radial_fit(only_k2, 2)[1] != 0.0

@@ -59,3 +59,12 @@ def test_bumblebee_pairs_are_a_fixed_rig_with_boofcv_baseline():
     assert [b["id"] for b in res["board_poses"]] == [f"pair{k:02d}" for k in range(1, 7)]
     # the pairs' labellings agree (no hint): each board pose puts its dots in front of both cameras
     assert {c["ordering_decided_by"] for c in res["cameras"]} == {"shared poses"}
+
+
+def test_bumblebee_with_one_radial_term_is_told_to_take_two():
+    import dataclasses
+
+    base = load_survey(os.path.join(BUMBLEBEE, "survey.json"))
+    one = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model="kappa1") for c in base.cameras))
+    w = [x for x in calibrate_survey(one).result["summary"]["warnings"] if "systematic radial pattern" in x]
+    assert w and all("kappa1_kappa2" in x for x in w)
