@@ -396,7 +396,9 @@ def _label_items(survey: Survey, preps: list) -> tuple[list[int], list]:
                 name=cam.name,
                 candidates=prep.candidates,
                 pose_key=cam.camera_id if cam.fixed_pose else cam.name,
-                free_pose=(not cam.fixed_pose) and count.get(cam.camera_id or "", 0) > 1,
+                # a hand-held camera's own pose makes the labelling irrelevant only where the grid's dots
+                # are fixed (no placements: a sheet): a grid over placements ties each dot to its tile
+                free_pose=(not cam.fixed_pose) and count.get(cam.camera_id or "", 0) > 1 and not survey.placements,
                 board=cam.board_pose,
                 grid_key=repr(cam.grid.to_dict()),
                 position_hint_m=cam.position_hint_m,

@@ -7,8 +7,9 @@ user for the left-most dot; ``position_hint_m`` does the same. Across the photos
 labelling is often decided, or does not matter (docs/file_format.md, "Labelling without hints"):
 
 - **a free pose** (``"free pose"``): the photo of a hand-held camera (a ``camera_id`` shared by
-  several photos, without ``fixed_pose``) has a pose of its own that nothing else uses: any proper
-  labelling gives the same intrinsics and the same fit; only that photo's pose turns.
+  several photos, without ``fixed_pose``) of fixed world points (a sheet, no placements: the
+  caller decides, :attr:`LabelItem.free_pose`) has a pose of its own that nothing else uses: any
+  proper labelling gives the same intrinsics and the same fit; only that photo's pose turns.
 - **a free board** (``"board pose"``): a photo whose ``board_pose`` no other photo names: the
   board's unknown pose absorbs the turn, the camera's pose is the same either way.
 - **shared poses decide** (``"shared poses"``): photos tied in a loop (one fixed camera on

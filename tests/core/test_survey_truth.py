@@ -55,3 +55,23 @@ def test_survey_as_measured_moves_only_surveyed_tiles_by_their_survey_error():
             else:
                 assert m == p  # the plan's pose, untouched
     assert np.std(err, axis=0) == pytest.approx([0.002, 0.002], rel=0.1)
+
+
+def test_a_fixed_cameras_photos_share_one_true_camera():
+    """The planner's extra photos <camera>.sNN (camera_id, fixed_pose): the truth has ONE camera for
+    them (it did not move)."""
+    from domino_grid.core.io.plan import survey_skeleton
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.plan.leapfrog import PlanOptions, plan_site
+    from domino_grid.core.sim.demo import demo_site, demo_truth
+
+    site = demo_site()
+    survey = parse_survey(
+        survey_skeleton(site, plan_site(site, PlanOptions())), check_files=False, require_photos=False
+    )
+    extras = [c for c in survey.cameras if c.fixed_pose and c.name != c.camera_id]
+    assert extras
+    planned = {c.name: site.camera(c.camera_id if c.fixed_pose else c.name).to_camera() for c in survey.cameras}
+    truth = demo_truth(survey, planned, 3)
+    for c in extras:
+        assert truth.cameras[c.name] is truth.cameras[c.camera_id]
