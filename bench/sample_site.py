@@ -52,7 +52,24 @@ METHODS = ("joint", "joint+pp", "tsai")
 
 
 def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> dict:
-    return numpy_photos(plan, truth, target, folder, seed)
+    if not any(c.fixed_pose for c in survey0.cameras):
+        return numpy_photos(plan, truth, target, folder, seed)
+    # fixed cameras' extra photos <camera>.sNN: one photo per survey entry, each in its own step
+    import cv2
+
+    from domino_grid.core.sim.synthetic import render_step_photo
+
+    true_by_id = {p.id: p for p in truth.placements}
+    rel = {}
+    for k, c in enumerate(survey0.cameras):
+        on_floor = [true_by_id[pid] for pid in plan.steps[c.step].placements]
+        img = render_step_photo(
+            truth.cameras[c.name], on_floor, target, rng=np.random.default_rng([seed, c.step, k]), floor_seed=seed
+        )
+        rel[c.name] = f"photos/{c.name}.png"
+        (folder / "photos").mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(folder / rel[c.name]), img)
+    return rel
 
 
 def _normalised_centre_rms(run_, truth) -> float:
@@ -76,11 +93,15 @@ def run_seed(site, plan, skeleton, survey0, planned, seed: int) -> dict:
         t_render = time.perf_counter() - t0
         base = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)
         with_pp = survey_with_photos(skeleton, rel, truth, fit_principal_point=True)
-        for method, data, opts in (
+        runs = [
             ("joint", base, PipelineOptions()),
             ("joint+pp", with_pp, PipelineOptions()),
             ("tsai", base, PipelineOptions(joint=False)),
-        ):
+        ]
+        if any(c.get("fixed_pose") for c in base["cameras"]):  # what fixed_pose itself is worth
+            loose = dict(base, cameras=[{k: v for k, v in c.items() if k != "fixed_pose"} for c in base["cameras"]])
+            runs.append(("joint, not fixed", loose, PipelineOptions()))
+        for method, data, opts in runs:
             write_json(folder / "survey.json", data)
             survey = parse_survey(data, path=str(folder / "survey.json"))
             t0 = time.perf_counter()
@@ -106,6 +127,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=12, help="number of truth draws (default 12)")
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--md", default=None, help="write the tables as Markdown to this file")
+    ap.add_argument(
+        "--plans",
+        default="open,4,6",
+        help="variants, comma separated: open (open chain), 4, 6 (surveyed tiles), fixed (the open chain "
+        "with the fixed cameras' extra photos <camera>.sNN the planner adds; default open,4,6)",
+    )
     args = ap.parse_args(argv)
 
     t_all = time.perf_counter()
@@ -126,10 +153,17 @@ def main(argv=None) -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     notes = []
-    for label, plan in (("open chain", plan0), ("4 surveyed", plan4), ("6 surveyed", plan6)):
+    variants = {"open": ("open chain", plan0), "4": ("4 surveyed", plan4), "6": ("6 surveyed", plan6)}
+    if "fixed" in args.plans.split(","):
+        variants["fixed"] = ("open chain + fixed cameras' extra photos", plan_site(site, PlanOptions()))
+    for label, plan in (variants[k] for k in args.plans.split(",")):
         skeleton = survey_skeleton(site, plan)
         survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
-        planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
+        # an extra photo <camera>.sNN of a fixed camera is planned where its camera is
+        planned = {
+            c.name: site.camera(c.camera_id if c.fixed_pose and c.camera_id else c.name).to_camera()
+            for c in survey0.cameras
+        }
         rows = []
         for s in seeds:
             r = run_seed(site, plan, skeleton, survey0, planned, s)
@@ -140,12 +174,13 @@ def main(argv=None) -> int:
                     f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, "
                     f"ratio {r[m]['world_ratio']:.2f}), "
                     f"z {r[m]['centre_z_rms']:.2f}"
-                    for m in METHODS
+                    for m in r
+                    if m != "render_s"
                 )
                 + f"; render {r['render_s']:.1f} s",
                 flush=True,
             )
-        for m in METHODS:
+        for m in [m for m in rows[0] if m != "render_s"]:
             get = lambda k, m=m, rows=rows: np.array([r[m][k] for r in rows], float)
             ratio = get("world_ratio")
             lines.append(
@@ -156,7 +191,7 @@ def main(argv=None) -> int:
                 f"| {np.sqrt(np.mean(get('centre_rms_mm') ** 2)):.1f} | {np.sqrt(np.mean(get('centre_z_rms') ** 2)):.2f} "
                 f"| {np.mean(get('rms_px')):.3f} | {np.median(get('time_s')):.2f} |"
             )
-        rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"] ** 2 for r in rows])) for m in METHODS}
+        rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"] ** 2 for r in rows])) for m in rows[0] if m != "render_s"}
         jt = np.array([r["joint"]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
         notes.append(
             f"- {label}: joint / per-camera Tsai world error {rms['joint'] / rms['tsai']:.2f} (RMS over the "
@@ -164,7 +199,7 @@ def main(argv=None) -> int:
             "achieved / predicted "
             + ", ".join(
                 f"{m} {rms[m] / np.sqrt(np.mean([r[m]['world_std_mm'] ** 2 for r in rows])):.2f}"
-                for m in METHODS
+                for m in rms
                 if m != "tsai"
             )
         )

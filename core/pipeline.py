@@ -1,4 +1,10 @@
-"""The calibration pipeline: survey -> dots -> correspondences -> Tsai per camera -> joint solve.
+"""The calibration pipeline: survey -> dots -> labelling -> Tsai per photo -> joint solve.
+
+Photos sharing a ``camera_id``, fixed cameras (``fixed_pose``) and hand-held boards (``board_pose``)
+are always solved jointly (Pedersini's MVSC / MVMC), placements or not; ``PipelineOptions.joint``
+False (``calibrate --per-camera``) solves every photo alone. A symmetric grid's labelling is chosen
+across the survey (core.calib.labelling) before the photos are solved; a photo too weak alone
+(near frontal) whose camera has other solved photos is started from their lens.
 
 :func:`calibrate_survey` is what the ``calibrate`` command, the Blender operators and the demo
 call. It never raises for one camera's failure: ANY exception inside one camera's photo reading,
