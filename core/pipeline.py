@@ -574,7 +574,7 @@ def calibrate_survey(
         outcomes.append(prep if isinstance(prep, CameraOutcome) else solve(i, decisions.get(i)))
     if joint:
         outcomes = _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve)
-    progress_mod.call(progress, n, n, "per-camera solves done")
+    progress_mod.call(progress, 2 * n, 2 * n, "per-photo solves done")
     network, joint_error = None, None
     if joint:
         from .calib.joint import solve_joint
