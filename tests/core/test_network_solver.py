@@ -465,3 +465,32 @@ def test_fitted_principal_point_prior_is_about_the_nominal_not_the_initial_estim
     res0 = solve_network(prob, tight)
     for cam, c0 in zip(res0.cameras, init):
         np.testing.assert_allclose(cam.principal_point_px, c0.principal_point_px, atol=0.01)
+
+
+def test_leapfrog_chain_site_is_one_open_chain_of_about_five_placements_a_camera():
+    from domino_grid.core.sim.synthetic import leapfrog_chain_site
+
+    net = leapfrog_chain_site(30, seed=3, sigma_px=SIGMA_PX)
+    pls = net.placements_nominal
+    assert len(net.photos) == 30 and 4.5 * 30 < len(pls) < 6.5 * 30
+    assert not net.closing_pairs
+    # the adjoinments form one tree (an open chain with no loop): P - 1 edges, all connected
+    ids = {p.id: i for i, p in enumerate(pls)}
+    edges = [(ids[p.id], ids[a]) for p in pls for a in p.adjoins]
+    assert len(edges) == len(pls) - 1
+    parent = list(range(len(pls)))
+
+    def root(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a, b in edges:
+        ra, rb = root(a), root(b)
+        assert ra != rb  # no cycle
+        parent[ra] = rb
+    # every dot of every photo lies on a dotted tile of its step, and the joint solve beats nominal
+    res = solve_network(net.problem(tsai_init(net)))
+    assert not res.faults
+    nominal_err = np.array([np.subtract(n.corner_m, t.corner_m) for n, t in zip(pls, net.placements_true)])
+    assert np.sqrt(np.mean(placement_errors_m(net, res) ** 2)) < np.sqrt(np.mean(nominal_err**2))

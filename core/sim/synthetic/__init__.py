@@ -33,7 +33,9 @@ from .network import (
     corridor_blocks,
     inject_knocked_tile,
     inject_relaid_photo,
+    leapfrog_chain_site,
     loop_blocks,
+    serpentine_blocks,
     simulated_site,
 )
 from .raster import RASTER_CONDITIONS, RasterConditions, RasterPhoto, raster_photo
@@ -72,7 +74,9 @@ __all__ = [
     "corridor_blocks",
     "inject_knocked_tile",
     "inject_relaid_photo",
+    "leapfrog_chain_site",
     "loop_blocks",
+    "serpentine_blocks",
     "simulated_site",
     "BUMBLEBEE_LIKE",
     "SONY_LIKE",

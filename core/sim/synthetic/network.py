@@ -273,6 +273,30 @@ def corridor_blocks(n_blocks: int, *, spacing_cells: int = 2) -> list[tuple[int,
     return [(k * spacing_cells, 0) for k in range(n_blocks)]
 
 
+def serpentine_blocks(n_blocks: int, gaps: Sequence[int], *, row_blocks: int) -> list[tuple[int, int]]:
+    """Lower-left cells of ``n_blocks`` view blocks on a boustrophedon path: ``row_blocks`` blocks
+    along +x, one step up (+y), the next row back along -x, and so on (a long open chain that
+    covers a floor, as a leapfrog through a building's rooms does).
+
+    ``gaps[k]`` blank cells separate block k from block k + 1 (len >= n_blocks - 1).
+    """
+    if row_blocks < 1:
+        raise ValueError(f"row_blocks must be >= 1, got {row_blocks}")
+    if len(gaps) < n_blocks - 1:
+        raise ValueError(f"need {n_blocks - 1} gaps, got {len(gaps)}")
+    out = [(0, 0)]
+    direction = 1
+    for k in range(1, n_blocks):
+        x, y = out[-1]
+        step = 2 + int(gaps[k - 1])
+        if k % row_blocks == 0:  # turn: one row up, then back the other way
+            out.append((x, y + step))
+            direction = -direction
+        else:
+            out.append((x + direction * step, y))
+    return out
+
+
 def _adjacent(a, b) -> bool:
     return abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1
 
@@ -297,8 +321,12 @@ def _block_orders(block, start_neighbour, exit_dir, rng):
 
 
 def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
-    """Cells in laying order with (cell, step, parent index, kind); advance >= 2 blocks."""
+    """Cells in laying order with (cell, step, parent index, kind); advance >= 2 blocks.
+
+    ``gap_cells``: blank link cells between block k and k + 1 (an int for every link, or one
+    per link: len n - 1, or n with ``close_loop``, the last one closing the loop)."""
     n = len(blocks)
+    gaps = [int(gap_cells)] * n if np.ndim(gap_cells) == 0 else [int(g) for g in gap_cells] + [0]
     dirs = []
     for k in range(n):
         nxt = blocks[(k + 1) % n] if (close_loop or k + 1 < n) else None
@@ -315,10 +343,10 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
         ok = True
         for k, b in enumerate(blocks):
             parent = prev_last
-            if k > 0 and gap_cells:
+            if k > 0 and gaps[k - 1]:
                 d = dirs[k - 1]
                 c = laid[prev_last]["cell"]
-                for _g in range(gap_cells):
+                for _g in range(gaps[k - 1]):
                     c = (c[0] + d[0], c[1] + d[1])
                     laid.append({"cell": c, "step": k, "parent": parent, "kind": "blank"})
                     parent = len(laid) - 1
@@ -339,7 +367,7 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
                 want = []
                 for o in orders:
                     c = o[-1]
-                    for _g in range(gap_cells + 1):
+                    for _g in range(gaps[n - 1] + 1):
                         c = (c[0] + d[0], c[1] + d[1])
                     if c == first:
                         want.append(o)
@@ -353,11 +381,11 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
             prev_last = parent
         if not ok:
             continue
-        if close_loop and gap_cells:
+        if close_loop and gaps[n - 1]:
             d = dirs[n - 1]
             c = laid[prev_last]["cell"]
             parent = prev_last
-            for _g in range(gap_cells):
+            for _g in range(gaps[n - 1]):
                 c = (c[0] + d[0], c[1] + d[1])
                 laid.append({"cell": c, "step": n - 1, "parent": parent, "kind": "blank"})
                 parent = len(laid) - 1
@@ -421,7 +449,7 @@ def simulated_site(
     seed,
     shape: str = "loop",
     advance: int = 2,
-    gap_cells: int = 0,
+    gap_cells: int | Sequence[int] = 0,
     close_loop: bool = False,
     n_surveyed: int = 0,
     sigma_px: float = 0.15,
@@ -441,16 +469,20 @@ def simulated_site(
     random_grid_order: bool = True,
     target: DominoTarget = DominoTarget(),
     aspect: float = 1.25,
+    row_blocks: int | None = None,
 ) -> SyntheticNetwork:
     """A simulated leapfrog site (see the module docstring).
 
     Args:
         n_cameras: number of photos/cameras (one view block each).
         seed: int seed or numpy Generator (required).
-        shape: "loop" (rectangle perimeter; even n_cameras >= 4) or "corridor".
+        shape: "loop" (rectangle perimeter; even n_cameras >= 4), "corridor" (a straight line) or
+            "serpentine" (:func:`serpentine_blocks`: rows of ``row_blocks`` blocks, a long open
+            chain over a floor).
         advance: 2 (blocks touch; the last tile of a step stays) or 1 (corridor only: blocks
             overlap by one cell column, whose two tiles are seen in two steps).
-        gap_cells: blank link tiles between consecutive blocks (advance 2).
+        gap_cells: blank link tiles between consecutive blocks (advance 2): one int for every
+            link, or (corridor, serpentine) one per link (n_cameras - 1 values).
         close_loop: the first tile stays and the last one also adjoins it (loop only).
         n_surveyed: number of surveyed dotted tiles (absolute priors), spread along the path.
         sigma_px: pixel noise std per axis.
@@ -465,10 +497,13 @@ def simulated_site(
         random_grid_order: label each camera's grid from a random corner / axis order.
         target: tile geometry.
         aspect: loop rectangle aspect (x over y, in blocks).
+        row_blocks: blocks per row of a serpentine (default: about sqrt(2 n_cameras)).
     """
     rng = rng_from(seed)
-    if shape not in ("loop", "corridor"):
-        raise ValueError("shape must be 'loop' or 'corridor'")
+    if shape not in ("loop", "corridor", "serpentine"):
+        raise ValueError("shape must be 'loop', 'corridor' or 'serpentine'")
+    if np.ndim(gap_cells) and shape == "loop":
+        raise ValueError("per-link gap_cells need shape='corridor' or 'serpentine'")
     if close_loop and shape != "loop":
         raise ValueError("close_loop needs shape='loop'")
     if advance not in (1, 2):
@@ -491,17 +526,28 @@ def simulated_site(
                 laid.append({"cell": (b[0] + 1, 1), "step": k, "parent": len(laid) - 1, "kind": "dotted"})
         last = len(laid) - 1
     else:
-        spacing = 2 + int(gap_cells)
-        blocks = (
-            loop_blocks(n, spacing_cells=spacing, aspect=aspect)
-            if shape == "loop"
-            else corridor_blocks(n, spacing_cells=spacing)
-        )
-        laid, last = _lay_blocks(blocks, int(gap_cells), close_loop, rng)
+        gaps = [int(gap_cells)] * max(n - 1, 0) if np.ndim(gap_cells) == 0 else [int(g) for g in gap_cells]
+        if len(gaps) != max(n - 1, 0) or min(gaps, default=0) < 0:
+            raise ValueError(f"gap_cells: need one int >= 0 or {n - 1} of them (one per link), got {len(gaps)}")
+        if shape == "loop":
+            blocks = loop_blocks(n, spacing_cells=2 + int(gap_cells), aspect=aspect)
+        elif shape == "serpentine":
+            rb = int(row_blocks) if row_blocks is not None else max(1, round(np.sqrt(2.0 * n)))
+            blocks = serpentine_blocks(n, gaps, row_blocks=rb)
+        else:
+            blocks = [(0, 0)]
+            for g in gaps:
+                blocks.append((blocks[-1][0] + 2 + g, 0))
+        laid, last = _lay_blocks(blocks, int(gap_cells) if shape == "loop" else gaps, close_loop, rng)
 
     # steps during which each tile lies untouched
     n_steps = n
     steps_of = []
+    last_child_step: dict[int, int] = {}  # parent -> latest step of a child laid in a later step
+    for d in laid:
+        p = d["parent"]
+        if p is not None and d["step"] > laid[p]["step"]:
+            last_child_step[p] = max(last_child_step.get(p, -1), d["step"])
     for i, c in enumerate(laid):
         s0 = c["step"]
         if advance == 1:
@@ -509,9 +555,8 @@ def simulated_site(
             steps = [s for s in (col - 1, col) if 0 <= s < n_steps and s >= s0]
         else:
             steps = [s0]
-            children = [m for m, d in enumerate(laid) if d["parent"] == i and d["step"] > s0]
-            if children:  # kept for the next step's first tile
-                steps = list(range(s0, max(laid[m]["step"] for m in children) + 1))
+            if i in last_child_step:  # kept for the next step's first tile
+                steps = list(range(s0, last_child_step[i] + 1))
         steps_of.append(steps)
     closing = ()
     if close_loop:
@@ -651,6 +696,27 @@ def simulated_site(
     if close_loop:
         n_loop = len(laid)  # the chain t00 -> ... -> last, plus the closing adjoinment
     return SyntheticNetwork(target, tuple(nominal), tuple(true), tuple(photos), float(sigma_px), closing_pairs, n_loop)
+
+
+def leapfrog_chain_site(
+    n_cameras: int, *, seed: int, gap_choices: Sequence[int] = (1, 2), gap_p: Sequence[float] = (0.4, 0.6), **kwargs
+) -> SyntheticNetwork:
+    """A large survey laid like a real leapfrog through a building: one long OPEN chain.
+
+    A serpentine (:func:`serpentine_blocks`) of ``n_cameras`` view blocks, each pair of
+    consecutive blocks linked by 1 or 2 blank tiles (drawn with probabilities ``gap_p`` from
+    ``gap_choices``), the last tile of each step kept for the next one: about 5.6 placements a
+    camera (1,121 for 200 cameras, seed 1), a chain of ~5.6 n adjoinments with no loop and no survey,
+    every photo its own 4x4 grid. ``kwargs`` go to :func:`simulated_site` (e.g. ``n_surveyed``).
+
+    Args:
+        n_cameras: cameras (one photo each).
+        seed: int seed; the gaps come from ``default_rng([seed, 1])``, the site from ``seed``.
+    """
+    rng = np.random.default_rng([int(seed), 1])
+    p = np.asarray(gap_p, dtype=float)
+    gaps = rng.choice(np.asarray(gap_choices, dtype=int), size=max(int(n_cameras) - 1, 0), p=p / p.sum())
+    return simulated_site(n_cameras, seed=seed, shape="serpentine", gap_cells=[int(g) for g in gaps], **kwargs)
 
 
 def _condition_on_closure(xi, laid, last, nom_c, s_m, s_yaw_deg):
