@@ -251,12 +251,17 @@ class ExactML:
             x[j * _CAM + 6] = self.fnom[j]
         return x
 
-    def solve(self, *, tol_decrement: float = 1e-9, max_iterations: int = 200) -> dict:
-        """Gauss-Newton to the exact optimum. Returns x, cost, iterations, converged, time_s."""
+    def solve(self, *, tol_decrement: float = 1e-9, stalled_decrement: float = 1e-3, max_iterations: int = 200) -> dict:
+        """Gauss-Newton to the exact optimum. Returns x, cost, iterations, converged, decrement
+        (the last Gauss-Newton decrement, chi^2 units), time_s, cpu_s.
+
+        Converged: a full step with a decrement below ``tol_decrement``, or a step along which the
+        cost cannot decrease at all (float precision of a large cost: the finite-difference
+        Jacobian's round-off) while the decrement is below ``stalled_decrement``."""
         t0, c0 = time.perf_counter(), time.process_time()
         x = self.start()
         cost = self.cost(x)
-        converged, iterations = False, 0
+        converged, iterations, dec = False, 0, float("inf")
         for it in range(1, max_iterations + 1):
             iterations = it
             r = self.residuals(x)
@@ -271,7 +276,8 @@ class ExactML:
                 if c_new <= cost:
                     break
                 a *= 0.5
-            else:
+            else:  # no decrease along the step at all: the cost is at its float precision
+                converged = dec < stalled_decrement
                 break
             x, cost = x + a * dx, c_new
             if a == 1.0 and dec < tol_decrement:
@@ -282,6 +288,7 @@ class ExactML:
             "cost": cost,
             "iterations": iterations,
             "converged": converged,
+            "decrement": dec,
             "time_s": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0,
         }

@@ -189,7 +189,10 @@ def main(argv=None) -> int:
                 "ours": {k: ours[k] for k in ("wall_s", "cpu_s", "exit")} | {"world_mm": w_ours, "missing": miss},
                 "timing": ours.get("timing"),
                 "base": ({k: base[k] for k in ("wall_s", "cpu_s", "exit")} | {"world_mm": w_base}) if base else None,
-                "exact": {k: ex[k] for k in ("time_s", "cpu_s", "iterations", "converged", "world_mm", "dcost_ours")}
+                "exact": {
+                    k: ex[k]
+                    for k in ("time_s", "cpu_s", "iterations", "converged", "decrement", "world_mm", "dcost_ours")
+                }
                 if ex
                 else None,
                 "warn": warn_text(ours),

@@ -17,6 +17,8 @@ written), 2 for bad input; 130 when interrupted.
 from __future__ import annotations
 
 import argparse
+import json
+import time
 from pathlib import Path
 
 from ..core import progress as progress_mod
@@ -77,6 +79,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "when there are many cameras)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    parser.add_argument(
+        "--timing",
+        action="store_true",
+        help="print where the time went on stderr, one line 'timing {json}' per survey (seconds: read, "
+        "per_camera, joint and its phases, result, verdict, photos, blend, result_json, report, total)",
+    )
 
 
 def _export_outputs(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
@@ -129,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
     exports = _export_outputs(args)
     from ..core.io.survey import load_survey
 
+    t_read = time.perf_counter()
     surveys = [load_survey(p) for p in args.surveys]  # all inputs validated before any work
+    t_read = (time.perf_counter() - t_read) / len(surveys)
     if len(surveys) == 1:
         subdirs = [""]
         items = list(CALIBRATE_SET)
@@ -149,7 +159,9 @@ def run(args: argparse.Namespace) -> int:
     with RunOutputs(out, kind=NAME, command=command_line(), known=items, inputs=inputs) as ro:
         for path, survey, sub in zip(args.surveys, surveys, subdirs):
             prog = None if args.quiet else progress_mod.stderr_progress(f"calibrate {Path(path).name}")
+            t_survey = time.perf_counter()
             run_ = calibrate_survey(survey, opts, progress=prog)
+            out_timing: dict[str, float] = {}
             verdict = write_outputs(
                 run_,
                 ro.staging / sub if sub else ro.staging,
@@ -158,13 +170,22 @@ def run(args: argparse.Namespace) -> int:
                 tolerance_mm=args.tolerance_mm,
                 all_figures=args.all_figures,
                 previous_dir=out / sub if sub else out,
+                timing=out_timing,
             )
+            if args.timing:
+                t = {"read": t_read, **run_.timing_s, **out_timing}
+                t["total"] = t_read + time.perf_counter() - t_survey
+                stderr("timing " + json.dumps(_rounded(t)))
             done.append((path, run_, verdict, Path(args.out) / sub if sub else Path(args.out)))
         ro.commit(then=lambda: _write_exports(args, done[0][1]) if exports else None)
     failed_any = False
     for path, run_, verdict, dest in done:
         failed_any |= print_summary(path, run_, dest / "result.json", verdict)
     return 1 if failed_any else 0
+
+
+def _rounded(t: dict) -> dict:
+    return {k: (_rounded(v) if isinstance(v, dict) else round(float(v), 3)) for k, v in t.items()}
 
 
 def print_summary(label, run_, result_path, verdict=None) -> bool:
@@ -237,13 +258,25 @@ def write_outputs(
     truth_errors=None,
     all_figures: bool = False,
     previous_dir: Path | None = None,
+    timing: dict | None = None,
 ):
     """result.json (with the verdict in its summary), undistorted photos, report.html and (with bpy)
     calibrated.blend, into ``out`` (the run's staging folder). The report compares with the
     result.json already in ``previous_dir`` (default ``out``: a re-shoot). Returns the
-    :class:`core.report.verdict.Verdict`."""
+    :class:`core.report.verdict.Verdict`.
+
+    ``timing``: a dict that receives the seconds each output took (``verdict``, ``photos``,
+    ``blend``, ``result_json``, ``report``)."""
     from ..core.io.survey import write_json
     from ..core.report.verdict import verdict_for_run
+
+    timing = {} if timing is None else timing
+    t_lap = [time.perf_counter()]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timing[name] = now - t_lap[0]
+        t_lap[0] = now
 
     previous = _previous_result((previous_dir if previous_dir is not None else out) / "result.json")
     if truth_errors is None and truth is not None:  # the demo: flags against the truth too
@@ -253,7 +286,9 @@ def write_outputs(
     verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors or None)
     run_.result["summary"].update(verdict.to_summary())
     out.mkdir(parents=True, exist_ok=True)
+    lap("verdict")
     photos = write_undistorted_photos(run_, out)
+    lap("photos")
     if blend:
         # Blender runs Python of its own while it loads and saves (start-up scripts, handlers) and
         # prints and swallows any exception there, a KeyboardInterrupt too: Ctrl-C is held back
@@ -269,7 +304,9 @@ def write_outputs(
             except RuntimeError as exc:  # bpy.ops reports a failed save as RuntimeError
                 first = str(exc).strip().splitlines()[0] if str(exc).strip() else "Blender error"
                 raise OutputError(f"Blender could not write {out / 'calibrated.blend'}: {first}") from None
+        lap("blend")
     write_json(out / "result.json", run_.result)
+    lap("result_json")
     if report:
         from ..core.calib.joint import network_report_inputs
         from ..core.report import write_report
@@ -286,6 +323,7 @@ def write_outputs(
             previous=previous,
             all_figures=all_figures,
         )
+        lap("report")
     return verdict
 
 

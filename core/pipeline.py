@@ -113,6 +113,9 @@ class PipelineRun:
     network: object | None
     result: dict
     time_s: float
+    #: wall time of each stage, s: ``per_camera`` (grids and Tsai), ``joint`` (the joint solve) with
+    #: ``joint_phases`` (:attr:`core.calib.network.data.NetworkResult.timing_s`), ``result``.
+    timing_s: dict = field(default_factory=dict)
 
 
 def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
@@ -575,11 +578,17 @@ def calibrate_survey(
     if joint:
         outcomes = _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve)
     progress_mod.call(progress, 2 * n, 2 * n, "per-photo solves done")
+    timing: dict = {"per_camera": time.perf_counter() - t0}
     network, joint_error = None, None
     if joint:
         from .calib.joint import solve_joint
 
+        t1 = time.perf_counter()
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
+        timing["joint"] = time.perf_counter() - t1
+        if network is not None:
+            timing["joint_phases"] = dict(network.timing_s)
+    t1 = time.perf_counter()
     outcomes = [hint_check(o) for o in outcomes]
     outcomes = lens_check(outcomes, network, options.sigma_px if options.sigma_px is not None else survey.sigma_px)
     result = build_result(outcomes, network, time.perf_counter() - t0)
@@ -589,7 +598,8 @@ def calibrate_survey(
         result["summary"].update(check_tile_summary(survey, result["placements"]))
     if joint_error:
         result["summary"]["joint_error"] = joint_error
-    return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0)
+    timing["result"] = time.perf_counter() - t1
+    return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0, timing)
 
 
 def lens_check(outcomes, network, sigma_px: float | None) -> list:

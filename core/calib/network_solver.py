@@ -144,6 +144,14 @@ def solve_network(
             parameters the data cannot determine.
     """
     t0 = time.perf_counter()
+    timing: dict[str, float] = {}
+    t_phase = [t0]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timing[name] = timing.get(name, 0.0) + now - t_phase[0]
+        t_phase[0] = now
+
     _check_problem(problem)
     o = options
     obs_all = build_observations(problem.photos, problem.placements, problem.target, require_points=True)
@@ -163,9 +171,11 @@ def solve_network(
     call(progress, 1, total_steps, "cameras on nominal placements (MVSC)")
     x, n = _solve_stage(model, x, free_cam, o.loss, o)
     nfev += n
+    lap("mvsc")
     call(progress, 2, total_steps, "cameras and placements jointly (MVMC, robust)")
     x, n = _solve_stage(model, x, model.free_self, o.loss, o)
     nfev += n
+    lap("mvmc")
     faults: list[Fault] = []
     dropped = np.zeros(obs_all.n, dtype=bool)  # in obs_all indexing
     keep_idx = np.arange(obs_all.n)
@@ -231,6 +241,7 @@ def solve_network(
             x, n = _solve_stage(model, x, model.free_self, o.loss, o)
             nfev += n
         warnings += [w for w in _gauge_anchors(problem, obs, placements)[1] if w not in warnings]
+    lap("faults")
     call(progress, 3, total_steps, "final least squares on inliers")
     sigma_est = False
     for _it in range(6):
@@ -247,11 +258,14 @@ def solve_network(
             change = max(change, _update_noise_scale(model, x, o.noise_prior_dof))
         if change < 0.02:
             break
+    lap("final")
     call(progress, 4, total_steps, "covariance")
     cov, cross = (None, None)
     if o.compute_covariance:
         cov, cross = _covariance(model, x, model.free_self)
+    lap("covariance")
     loops = _loop_closures(model, x, cross) if cross is not None else ()
+    lap("loop_closures")
     for lc in loops:
         sd = float(np.hypot(*lc.gap_std_mm))
         gap = float(np.hypot(*lc.gap_mm))
@@ -264,6 +278,7 @@ def solve_network(
     residuals, used, rms, mx, npts, rms_total = _photo_residuals(problem, model, x, obs_all, keep_idx)
     refined, nominal, corr, corr_yaw = _placement_corrections(problem, model, x)
     r = model.residuals(x)
+    lap("assembly")
     res = NetworkResult(
         photo_names=tuple(ph.name for ph in problem.photos),
         camera_ids=tuple(ph.camera_id or ph.name for ph in problem.photos),
@@ -291,6 +306,7 @@ def solve_network(
         time_s=time.perf_counter() - t0,
         board_poses=tuple(BoardPose(bid, R, t) for bid, (R, t) in zip(model.rig.board_ids, model.board_poses(x))),
         gauge_boards=tuple(model.rig.board_ids[b] for b in model.rig.gauge_boards),
+        timing_s={k: round(v, 4) for k, v in timing.items()},
     )
     call(progress, 5, total_steps, "done")
     return res

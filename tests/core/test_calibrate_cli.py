@@ -106,3 +106,22 @@ def test_batch_of_surveys(tmp_path, capsys):
 def test_usage_errors(argv, capsys):
     assert cli.main(argv) == 2
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_timing_flag_prints_a_breakdown_of_the_joint_solve_and_outputs(tmp_path, capsys):
+    from domino_grid.core.io.survey import write_json
+    from domino_grid.core.sim.synthetic import simulated_site
+
+    net = simulated_site(6, seed=2, shape="corridor", sigma_px=SIGMA_PX)
+    survey = tmp_path / "survey.json"
+    write_json(survey, net.survey_dict())
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(survey), "--out", str(out), "--no-blend", "--quiet", "--timing"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("timing ")]
+    assert len(lines) == 1
+    t = json.loads(lines[0][len("timing ") :])
+    for key in ("read", "per_camera", "joint", "result", "verdict", "photos", "result_json", "report", "total"):
+        assert t[key] >= 0.0, key
+    assert {"mvsc", "mvmc", "faults", "final", "covariance"} <= set(t["joint_phases"])
+    assert sum(t["joint_phases"].values()) <= t["joint"] + 1e-3
+    assert t["per_camera"] + t["joint"] + t["report"] <= t["total"] + 1e-3

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -292,6 +292,9 @@ class NetworkResult:
         gauge_boards: ids of the boards held at their initial pose (the world frame of a survey of
             boards only is the first one).
         lens_checks: per physical camera, the systematic-residual test (``core.calib.lens_check``).
+        timing_s: wall time of each phase, s: ``mvsc``, ``mvmc`` (robust joint stage),
+            ``faults`` (detection and re-solves), ``final`` (non-robust solve and noise
+            estimation), ``covariance``, ``loop_closures``, ``assembly`` (residuals and result).
     """
 
     photo_names: tuple[str, ...]
@@ -321,6 +324,7 @@ class NetworkResult:
     board_poses: tuple[BoardPose, ...] = ()
     gauge_boards: tuple[str, ...] = ()
     lens_checks: tuple = ()
+    timing_s: dict = field(default_factory=dict)
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""
