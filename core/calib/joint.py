@@ -412,6 +412,7 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
         "anchors": list(net.anchor_ids),
         "warnings": list(net.warnings),
         "joint_iterations": net.iterations,
+        "joint_converged": bool(getattr(net, "converged", True)),
     }
     return out, extra
 

@@ -244,8 +244,9 @@ def solve_network(
     lap("faults")
     call(progress, 3, total_steps, "final least squares on inliers")
     sigma_est = False
+    status: list = []
     for _it in range(6):
-        x, n = _solve_stage(model, x, model.free_self, "linear", o)
+        x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n
         if o.sigma_px is not None:
             break
@@ -259,6 +260,13 @@ def solve_network(
         if change < 0.02:
             break
     lap("final")
+    converged, decrement, n_it = status[-1] if status else (True, 0.0, 0)
+    if not converged:
+        warnings.append(
+            f"the joint solve stopped before converging (after {n_it} iterations its Gauss-Newton decrement is "
+            f"{decrement:.2g}, chi^2 units, above {o.decrement_tol:g}): the cameras and placements may be far "
+            "from the least-squares optimum and their stds do not describe them; please report this survey"
+        )
     call(progress, 4, total_steps, "covariance")
     cov, cross = (None, None)
     if o.compute_covariance:
@@ -307,6 +315,8 @@ def solve_network(
         board_poses=tuple(BoardPose(bid, R, t) for bid, (R, t) in zip(model.rig.board_ids, model.board_poses(x))),
         gauge_boards=tuple(model.rig.board_ids[b] for b in model.rig.gauge_boards),
         timing_s={k: round(v, 4) for k, v in timing.items()},
+        converged=bool(converged),
+        decrement=float(decrement),
     )
     call(progress, 5, total_steps, "done")
     return res

@@ -14,7 +14,8 @@ What a site engineer needs first (docs/file_format.md, ``summary.verdict``):
   sqrt(T^2 + M^2), M the RMS length of the measurement error.
 - **FAIL**: a camera has no calibration (failed, or its photo was excluded), the floor accuracy
   is worse than T, or the check tiles disagree beyond the bound above. **CHECK**: usable, but
-  some camera or tile is out of line (amber) and says what to look at. **PASS**: otherwise.
+  some camera or tile is out of line (amber) and says what to look at, or the joint solve stopped
+  before converging (``summary.joint_converged`` false). **PASS**: otherwise.
   The exit code never depends on the verdict.
 
 A camera is flagged (amber) when, compared with the others or with the plan:
@@ -430,6 +431,8 @@ def decide(
     if floor is None and ok and not no_floor:
         why = summary.get("joint_error") or "no joint solve (the survey has no placements or --per-camera)"
         look.append(f"the floor accuracy is unknown: {why}")
+    if summary.get("joint_converged") is False:
+        look.append("the joint solve stopped before converging: its cameras and floor accuracy are not the optimum's")
     n_amber = sum(v.light == "amber" for v in cam_verdicts)
     if n_amber:
         look.append(f"{n_amber} camera(s) out of line")

@@ -494,3 +494,25 @@ def test_leapfrog_chain_site_is_one_open_chain_of_about_five_placements_a_camera
     assert not res.faults
     nominal_err = np.array([np.subtract(n.corner_m, t.corner_m) for n, t in zip(pls, net.placements_true)])
     assert np.sqrt(np.mean(placement_errors_m(net, res) ** 2)) < np.sqrt(np.mean(nominal_err**2))
+
+
+def test_a_solve_stopped_before_its_optimum_says_so_and_a_converged_one_is_at_it():
+    net = simulated_site(12, seed=5, close_loop=True, sigma_px=SIGMA_PX)
+    init = tsai_init(net)
+    res = solve_network(net.problem(init))
+    assert res.converged and res.decrement < NetworkOptions().decrement_tol
+    assert not any("before converging" in w for w in res.warnings)
+    # the optimum: one more Gauss-Newton solve from the answer moves nothing
+    again = solve_network(net.problem(list(res.cameras)), NetworkOptions(detect_faults=False))
+    assert np.max(np.abs(np.array([c.position_m for c in again.cameras]) - [c.position_m for c in res.cameras])) < 1e-6
+    stopped = solve_network(net.problem(init), NetworkOptions(max_iterations=1))
+    assert not stopped.converged and stopped.decrement > NetworkOptions().decrement_tol
+    assert any("stopped before converging" in w for w in stopped.warnings)
+
+
+def test_a_long_ring_converges_to_the_exact_optimum():
+    """The bending modes of a long ring are far flatter than any LM damping floor: the solve must
+    still reach the optimum (a decrement below tolerance), not stop where the damped steps crawl."""
+    net = simulated_site(120, seed=2, close_loop=True, sigma_px=SIGMA_PX)
+    res = solve_network(net.problem(tsai_init(net)), NetworkOptions(detect_faults=False, compute_covariance=False))
+    assert res.converged and res.decrement < 1e-6

@@ -213,3 +213,13 @@ def test_many_cameras_draw_the_flagged_and_the_worst_few(tmp_path):
     assert 6 <= n <= FIGURE_LIMIT and "--all-figures" in html
     html = write_report(tmp_path / "b", run.result, run=run, all_figures=True).read_text()
     assert len(re.findall(r'alt="residuals of ', html)) == FIGURE_LIMIT + 6
+
+
+def test_a_joint_solve_that_did_not_converge_is_not_a_pass(runs):
+    _, held = runs
+    r = json.loads(json.dumps(held.result))
+    tol = tolerance_for(100.0, None)
+    assert decide(r, tol).word == "PASS"
+    r["summary"]["joint_converged"] = False
+    v = decide(r, tol)
+    assert v.word == "CHECK" and any("before converging" in x for x in v.reasons)

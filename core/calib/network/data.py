@@ -123,7 +123,9 @@ class NetworkOptions:
             Both minimise the same cost; trf's inexact lsmr steps need 100+ iterations on long
             tile chains (200 cameras) where the direct solve needs ~10.
         max_iterations: iteration limit of each sparse_lm stage.
-        lm_tol: relative cost decrease below which sparse_lm stops.
+        decrement_tol: sparse_lm has converged when an undamped step's Gauss-Newton decrement
+            ``g^T N^-1 g`` (chi^2 units: the squared distance to the optimum in standard
+            deviations) is below this.
         max_nfev: evaluation limit of each least_squares stage.
         ftol: ftol = xtol = gtol of each least-squares stage (the Gauss-Newton polish then
             converges to the exact optimum).
@@ -158,7 +160,7 @@ class NetworkOptions:
     sigma_tilt_deg: float = 0.5
     engine: str = "sparse_lm"
     max_iterations: int = 50
-    lm_tol: float = 1e-10
+    decrement_tol: float = 1e-6
     max_nfev: int = 100
     ftol: float = 1e-6
     polish_iterations: int = 10
@@ -295,6 +297,9 @@ class NetworkResult:
         timing_s: wall time of each phase, s: ``mvsc``, ``mvmc`` (robust joint stage),
             ``faults`` (detection and re-solves), ``final`` (non-robust solve and noise
             estimation), ``covariance``, ``loop_closures``, ``assembly`` (residuals and result).
+        converged: the final least squares reached its optimum (the Gauss-Newton decrement
+            below ``NetworkOptions.decrement_tol``); False comes with a warning.
+        decrement: that decrement at the end, chi^2 units.
     """
 
     photo_names: tuple[str, ...]
@@ -325,6 +330,8 @@ class NetworkResult:
     gauge_boards: tuple[str, ...] = ()
     lens_checks: tuple = ()
     timing_s: dict = field(default_factory=dict)
+    converged: bool = True
+    decrement: float = 0.0
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""

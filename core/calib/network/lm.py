@@ -111,13 +111,34 @@ def _robust_rho(kind: str, z: np.ndarray):
     return z, np.ones_like(z)
 
 
-def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, options: NetworkOptions, max_iterations: int):
+def _sparse_lm(
+    model: _Model,
+    x: np.ndarray,
+    free: np.ndarray,
+    loss: str,
+    options: NetworkOptions,
+    max_iterations: int,
+    *,
+    status: list | None = None,
+):
     """Levenberg-Marquardt with a sparse direct solve of the (Jacobi-scaled) normal equations.
 
     Robust losses by iteratively reweighted least squares: the pixel residuals get the weights
     rho'((r / c)^2) (c = ``loss_scale_sigma``, residuals already whitened), the priors weight
     1, and a step is accepted only if the true robust cost decreases. With ``loss='linear'`` it
     is damped Gauss-Newton and converges (quadratically) to the exact least-squares optimum.
+
+    The damping follows the gain ratio (Nielsen 1999: the cost decrease over the decrease the
+    quadratic model predicts) and drops to exactly 0 (plain Gauss-Newton) once the model
+    predicts well: a long tile chain's bending modes have curvatures far below any fixed damping
+    floor (1e-13 of the largest on a 1,000-camera ring), and a damped step crawls along them.
+    Convergence is the Gauss-Newton decrement ``g^T N^-1 g`` (the squared Mahalanobis distance
+    to the quadratic model's minimum, chi^2 units, whatever the size of the problem) below
+    ``options.decrement_tol``, reached by an undamped step.
+
+    Args:
+        status: a list that receives one ``(converged, decrement, iterations)`` tuple.
+
     Returns (x, function evaluations).
     """
     idx = np.flatnonzero(free)
@@ -143,9 +164,11 @@ def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, option
             "the initial camera or past its lens model: the initial camera is wrong (check the "
             "grid's (r, c) order, its position_hint_m or leftmost_dot)"
         )
-    lam = 1e-4
+    lam, nu = 1e-4, 2.0
     n_eval = 1
-    for _ in range(max_iterations):
+    converged, dec, iterations = False, np.inf, 0
+    while iterations < max_iterations:
+        iterations += 1
         J = model.jacobian(x, cm)
         Jw = sp.diags(np.sqrt(w)) @ J
         N = (Jw.T @ Jw).tocsc()
@@ -154,34 +177,63 @@ def _sparse_lm(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, option
         Dinv = sp.diags(1.0 / d)
         Ns = (Dinv @ N @ Dinv).tocsc()
         gs = g / d
+        eye = sp.identity(Ns.shape[0], format="csc")
         improved = False
-        rel = 0.0
-        for _try in range(12):
-            A = (Ns + sp.identity(Ns.shape[0], format="csc") * lam).tocsc()
+        for _try in range(30):
             try:
-                step = -splu(A, permc_spec="COLAMD").solve(gs) / d
-            except RuntimeError:
-                lam *= 10.0
+                fac = splu(
+                    (Ns + eye * lam).tocsc() if lam > 0 else Ns,
+                    permc_spec="MMD_AT_PLUS_A",
+                    diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True},
+                )
+                hs = -fac.solve(gs)
+            except RuntimeError:  # singular (a free parameter nothing determines): damp it
+                lam, nu = max(lam, 1e-9) * nu, 2.0 * nu
                 continue
+            if not np.all(np.isfinite(hs)):
+                lam, nu = max(lam, 1e-9) * nu, 2.0 * nu
+                continue
+            predicted = 0.5 * float(hs @ (lam * hs - gs))  # decrease the damped model predicts
             xn = x.copy()
-            xn[idx] += step
+            xn[idx] += hs / d
             rn = model.residuals(xn)
             n_eval += 1
             cn, wn = cost_w(rn)
-            if cn <= cost:
-                rel = (cost - cn) / max(cost, 1e-300)
+            if lam == 0:
+                dec = float(-gs @ hs)
+                if dec < options.decrement_tol:  # at the optimum (to the cost's float precision)
+                    if cn <= cost:
+                        x, r, cost, w = xn, rn, cn, wn
+                    converged, improved = True, True
+                    break
+            if lam == 0 and not cn <= cost:
+                # the Gauss-Newton direction overshoots along a flat curved valley (a camera's f-Tz
+                # valley): backtrack along it (residuals only, no new factorisation)
+                for _half in range(12):
+                    hs = 0.5 * hs
+                    xn = x.copy()
+                    xn[idx] += hs / d
+                    rn = model.residuals(xn)
+                    n_eval += 1
+                    cn, wn = cost_w(rn)
+                    if cn <= cost:
+                        predicted = 0.5 * float(-hs @ gs)
+                        break
+            if cn <= cost and predicted > 0:
+                gain = (cost - cn) / predicted
                 x, r, cost, w = xn, rn, cn, wn
-                lam = max(lam / 10.0, 1e-12)
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+                nu = 2.0
+                if lam < 1e-10 or gain > 0.75:  # the quadratic model holds: Gauss-Newton
+                    lam = 0.0
                 improved = True
                 break
-            lam *= 10.0
-        if not improved:
+            lam, nu = max(lam, 1e-9) * nu, 2.0 * nu
+        if converged or not improved:
             break
-        # converged: the cost stopped moving and the (scaled) step is tiny
-        if rel < options.lm_tol and np.max(np.abs(step * d)) < 1e-6 * max(1.0, np.sqrt(2 * cost)):
-            break
-        if rel < 1e-15:
-            break
+    if status is not None:
+        status.append((converged, dec, iterations))
     return x, n_eval
 
 
@@ -194,14 +246,17 @@ def _robust_cost(model: _Model, x: np.ndarray, loss: str, options: NetworkOption
     return 0.5 * (c2 * float(rho.sum()) + float(r[n_rob:] @ r[n_rob:]))
 
 
-def _solve_stage(model: _Model, x: np.ndarray, free: np.ndarray, loss: str, options: NetworkOptions):
-    """One stage with the configured engine; 'least_squares' is then polished by Gauss-Newton."""
+def _solve_stage(
+    model: _Model, x: np.ndarray, free: np.ndarray, loss: str, options: NetworkOptions, *, status: list | None = None
+):
+    """One stage with the configured engine; 'least_squares' is then polished by Gauss-Newton.
+    ``status``: see :func:`_sparse_lm` (the sparse LM or the polish)."""
     if options.engine == "least_squares":
         x, n = _least_squares(model, x, free, loss, options)
         if loss == "linear":
-            x, n2 = _sparse_lm(model, x, free, "linear", options, options.polish_iterations)
+            x, n2 = _sparse_lm(model, x, free, "linear", options, options.polish_iterations, status=status)
             n += n2
         return x, n
     if options.engine != "sparse_lm":
         raise InputError(f"unknown engine {options.engine!r}; use 'sparse_lm' or 'least_squares'", field="engine")
-    return _sparse_lm(model, x, free, loss, options, options.max_iterations)
+    return _sparse_lm(model, x, free, loss, options, options.max_iterations, status=status)
