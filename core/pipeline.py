@@ -73,12 +73,18 @@ class PipelineOptions:
         sigma_px: dot localisation std (px) for the covariance; None: the survey's, else estimated.
         joint: solve cameras and placements jointly when the survey has placements.
         f_prior_rel_std: relative std of the weak lens prior from ``focal_length_mm`` (None: no prior).
+        tsai_multistart: each camera's own Tsai solve runs from several starts and keeps the best
+            (:class:`core.calib.tsai.TsaiOptions` ``multistart``). :func:`calibrate_survey` with a
+            joint solve first solves the cameras with given points from one start (the joint
+            solve's starting values) and repeats them with every start when the joint answer is
+            not used (the per-camera answers are then the result).
     """
 
     polarity: str | None = None
     sigma_px: float | None = None
     joint: bool = True
     f_prior_rel_std: float | None = None
+    tsai_multistart: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,6 +240,7 @@ def _tsai_options(
         require_above_plane=require_above_plane,
         # its f comes from the joint solve of every photo of its camera, not from this view
         max_rel_std_f=np.inf if group_lens is not None else TsaiOptions.max_rel_std_f,
+        multistart=opts.tsai_multistart,
     )
 
 
@@ -564,17 +571,29 @@ def calibrate_survey(
     for c in survey.cameras:
         count[c.physical_camera_id] = count.get(c.physical_camera_id, 0) + 1
 
-    def solve(i, decision, group_lens=None):
+    def solve(i, decision, group_lens=None, opts=options):
         cam = survey.cameras[i]
         in_group = joint and count[cam.physical_camera_id] > 1
-        return _guarded(cam, _solve_prepared, cam, survey, options, preps[i], decision, in_group, group_lens)
+        return _guarded(cam, _solve_prepared, cam, survey, opts, preps[i], decision, in_group, group_lens)
 
+    # with a joint solve, one Tsai start per camera with given points (the joint solve's start);
+    # a camera that fails so, or every one when the joint answer is not used, is solved again
+    # from every start (the finder's cameras always are: their grid finding dominates)
+    one_start = dataclasses.replace(options, tsai_multistart=False) if joint and options.tsai_multistart else None
     idx, items = _label_items(survey, preps)
     decisions = dict(zip(idx, decide_labelling(items))) if items else {}
-    outcomes = []
+    outcomes, quick = [], {}
     for i, (cam, prep) in enumerate(zip(survey.cameras, preps)):
         progress_mod.call(progress, n + i, 2 * n, f"{cam.name}: solving")
-        outcomes.append(prep if isinstance(prep, CameraOutcome) else solve(i, decisions.get(i)))
+        if isinstance(prep, CameraOutcome):
+            outcomes.append(prep)
+            continue
+        o = solve(i, decisions.get(i), opts=one_start) if one_start and cam.points_px is not None else None
+        if o is not None and o.status == "ok":
+            quick[i] = o
+        else:
+            o = solve(i, decisions.get(i))
+        outcomes.append(o)
     if joint:
         outcomes = _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve)
     progress_mod.call(progress, 2 * n, 2 * n, "per-photo solves done")
@@ -584,10 +603,18 @@ def calibrate_survey(
         from .calib.joint import solve_joint
 
         t1 = time.perf_counter()
+        per_camera = list(outcomes)
         outcomes, network, joint_error = solve_joint(survey, outcomes, options, progress=progress)
         timing["joint"] = time.perf_counter() - t1
         if network is not None:
             timing["joint_phases"] = dict(network.timing_s)
+        elif quick:  # the per-camera answers are the result: each from every start
+            t1 = time.perf_counter()
+            outcomes = list(per_camera)
+            for i, o in quick.items():
+                if outcomes[i] is o:  # (not a weak view the rescue solved again)
+                    outcomes[i] = solve(i, decisions.get(i))
+            timing["per_camera_again"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     outcomes = [hint_check(o) for o in outcomes]
     outcomes = lens_check(outcomes, network, options.sigma_px if options.sigma_px is not None else survey.sigma_px)

@@ -107,3 +107,34 @@ def test_failed_photos_stay_out_and_a_hopeless_network_keeps_the_per_camera_resu
     none = [dataclasses.replace(o, status="failed", error="x") for o in outcomes]
     same, result, err = solve_joint(survey, none, PipelineOptions())
     assert result is None and "no photo could be solved" in err and same == none
+
+
+def test_one_start_per_camera_gives_the_same_joint_answer_and_a_rejected_joint_every_start(monkeypatch):
+    """calibrate_survey solves cameras with given points from one Tsai start before a joint solve
+    (its starting values): the joint answer is the one of every start, and when the joint answer
+    is not used the per-camera answers come from every start."""
+    from domino_grid.core import pipeline as pl
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.sim.synthetic import simulated_site
+
+    survey = parse_survey(simulated_site(8, seed=3, close_loop=True, sigma_px=0.15).survey_dict())
+    quick = pl.calibrate_survey(survey)
+    assert quick.result["summary"]["solver"] == "joint"
+    assert all(len(o.tsai.start_labels) == 1 for o in quick.cameras)  # one start each
+    # every start for every camera, then the joint solve: the same answer
+    full = [pl.calibrate_camera(c, survey) for c in survey.cameras]
+    assert all(len(o.tsai.start_labels) > 1 for o in full)
+    from domino_grid.core.calib.joint import solve_joint
+
+    outs, net, err = solve_joint(survey, full, pl.PipelineOptions())
+    assert err is None
+    for a, b in zip(quick.cameras, outs):
+        assert np.max(np.abs(np.subtract(a.camera.position_m, b.camera.position_m))) < 1e-7
+        assert abs(a.camera.f_mm - b.camera.f_mm) < 1e-7
+    # a joint answer that is not used: the per-camera answers are every start's
+    monkeypatch.setattr("domino_grid.core.calib.joint.solve_joint", lambda s, o, opts, progress=None: (o, None, "no"))
+    kept = pl.calibrate_survey(survey)
+    assert kept.result["summary"]["solver"] == "per-camera"
+    for a, b in zip(kept.cameras, full):
+        assert len(a.tsai.start_labels) > 1
+        assert np.allclose(a.camera.position_m, b.camera.position_m, atol=1e-9)
