@@ -129,9 +129,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500, 1000])
     ap.add_argument("--constructions", nargs="+", default=["chain", "ring"], choices=["chain", "ring"])
+    ap.add_argument(
+        "--chain-sizes",
+        type=int,
+        nargs="+",
+        default=[200],
+        help="sizes of the open chain (default 200: 1,121 placements; longer open chains with no surveyed "
+        "tile drift by metres and the joint solve is rightly rejected)",
+    )
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--baseline-tree", help="checkout of the commit to compare with (its calibrate, same venv)")
     ap.add_argument("--baseline-sizes", type=int, nargs="*", help="sizes to run the baseline on (default: all)")
+    ap.add_argument("--tree", help="checkout whose calibrate is measured (default: the installed domino_grid)")
     ap.add_argument("--no-exact", action="store_true", help="skip the exact ML reference")
     ap.add_argument("--keep", help="folder to keep the surveys and outputs in (default: a temporary one)")
     ap.add_argument("--md", help="append the table to this markdown file")
@@ -141,14 +150,19 @@ def main(argv=None) -> int:
     env.pop("PYTHONPATH", None)
     work = pathlib.Path(args.keep) if args.keep else pathlib.Path(tempfile.mkdtemp(prefix="domino_scale_"))
     work.mkdir(parents=True, exist_ok=True)
-    base_env = None
-    if args.baseline_tree:
-        shim = work / "baseline_path"
+
+    def tree_env(tree: str, name: str) -> dict:
+        shim = work / name
         shim.mkdir(exist_ok=True)
         link = shim / "domino_grid"
-        if not link.exists():
-            link.symlink_to(pathlib.Path(args.baseline_tree).resolve())
-        base_env = dict(env, PYTHONPATH=str(shim))
+        if link.is_symlink():
+            link.unlink()
+        link.symlink_to(pathlib.Path(tree).resolve())
+        return dict(env, PYTHONPATH=str(shim))
+
+    base_env = tree_env(args.baseline_tree, "baseline_path") if args.baseline_tree else None
+    if args.tree:
+        env = tree_env(args.tree, "tree_path")
     print(f"machine load (1 min) at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     rows = []
     hdr = (
@@ -159,7 +173,7 @@ def main(argv=None) -> int:
     print(hdr)
     print("-" * len(hdr))
     for construction in args.constructions:
-        for n in args.sizes:
+        for n in args.chain_sizes if construction == "chain" else args.sizes:
             net = build(construction, n, args.seed)
             d = work / f"{construction}{n}"
             d.mkdir(exist_ok=True)
@@ -176,9 +190,8 @@ def main(argv=None) -> int:
                 ex = ml.solve()
                 cams = {name: TsaiCamera(sx=1.0, **c) for name, c in zip(ml.names, ml.cameras(ex["x"]))}
                 ex["world_mm"], _ = world_error_mm(net, cams)
-                ex["dcost_ours"] = (
-                    ml.cost(ml.x_from_result(ours["result"])) - ex["cost"] if ours["result"] else float("nan")
-                )
+                joint = ours["result"] and ours["result"]["summary"].get("solver") != "per-camera"
+                ex["dcost_ours"] = ml.cost(ml.x_from_result(ours["result"])) - ex["cost"] if joint else float("nan")
             w_ours, miss = score_result(net, ours["result"])
             w_base = score_result(net, base["result"])[0] if base else float("nan")
             w_ml = ex["world_mm"] if ex else float("nan")
