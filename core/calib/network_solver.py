@@ -94,7 +94,7 @@ from .network.data import (
 from .network.faults import _apply_splits, _detect_faults, _remap_split
 from .network.gauge import _gauge_anchors
 from .network.lm import _robust_cost, _solve_stage, _sparse_lm
-from .network.model import _PL_SIZE, _Model, _transfer_x
+from .network.model import _PL_SIZE, _POSE_SIZE, _Model, _transfer_x
 from .network.noise import _estimate_sigma, _robust_sigma, _update_noise_scale
 from .observations import Observations, build_observations
 
@@ -188,7 +188,14 @@ def solve_network(
             def knock_test(
                 i, change_steps, usable, model=model, x=x, obs=obs, placements=placements, cost_now=cost_now
             ):
-                """2 x robust-cost drop when placement i may move before each step; best one."""
+                """2 x robust-cost drop when placement i may move before each step; best one.
+
+                First a local screen (:func:`_knock_screen`, a lower bound of the drop); only a
+                placement it cannot clear is tested by re-solving the whole network."""
+                if usable.all():
+                    screen, s_screen = _knock_screen(problem, model, x, obs, placements, i, change_steps, o)
+                    if screen < o.knock_screen_fraction * o.knock_chi2:
+                        return screen, s_screen
                 best, s_best = 0.0, None
                 base_obs = obs.subset(usable)
                 base_model = model
@@ -320,6 +327,37 @@ def solve_network(
     )
     call(progress, 5, total_steps, "done")
     return res
+
+
+def _knock_screen(problem, model: _Model, x: np.ndarray, obs, placements, i: int, change_steps, o: NetworkOptions):
+    """A lower bound of the knock test's chi^2 drop (2 x robust cost), cheap at any network size.
+
+    Only the photos that see placement ``i`` are kept (every residual that depends on it or on
+    their poses), and only placement ``i``, its split copy and those photos' poses are free: the
+    rest of the network stays at the answer ``x``. Minimising over fewer parameters lowers the
+    cost less, so a drop below the threshold here is below it for the whole network too.
+    Returns (best drop, its step or None).
+    """
+    photos = np.unique(obs.photo_idx[obs.placement_idx == i])
+    local = obs.subset(np.isin(obs.photo_idx, photos))
+    best, s_best = 0.0, None
+    for s_change in change_steps:
+        x_pl = model.placement_x(x)
+        obs2, pl2 = _apply_splits(local, placements, [(i, s_change)], x_pl)
+        m2 = _Model(problem, obs2, pl2, o, model.sigma, model.anchors)
+        x2 = _transfer_x(model, x, m2, x_pl)
+        free = np.zeros_like(m2.free_self)
+        for k in (i, len(pl2) - 1):
+            free[m2.off_l + _PL_SIZE * k : m2.off_l + _PL_SIZE * (k + 1)] = True
+        for j in photos:
+            free[m2.off_p + _POSE_SIZE * j : m2.off_p + _POSE_SIZE * (j + 1)] = True
+        free &= m2.free_self
+        c0 = _robust_cost(m2, x2, o.loss, o)
+        x2, _ = _sparse_lm(m2, x2, free, o.loss, o, 10)
+        d = 2.0 * (c0 - _robust_cost(m2, x2, o.loss, o))
+        if d > best:
+            best, s_best = d, s_change
+    return best, s_best
 
 
 def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_all: Observations, keep_idx):

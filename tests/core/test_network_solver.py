@@ -516,3 +516,32 @@ def test_a_long_ring_converges_to_the_exact_optimum():
     net = simulated_site(120, seed=2, close_loop=True, sigma_px=SIGMA_PX)
     res = solve_network(net.problem(tsai_init(net)), NetworkOptions(detect_faults=False, compute_covariance=False))
     assert res.converged and res.decrement < 1e-6
+
+
+def test_knock_screen_clears_still_tiles_and_keeps_a_knock():
+    """The local knock screen (the photos of one placement free, the rest held: a lower bound of
+    the whole network's chi^2 drop) passes a real knock by far and clears a still tile far from
+    it; the faults are the same as with every candidate re-solved whole."""
+    from domino_grid.core.calib.network.lm import _solve_stage
+    from domino_grid.core.calib.network_solver import _knock_screen
+
+    net = simulated_site(10, seed=6, shape="corridor", advance=1, sigma_px=SIGMA_PX)
+    shared = next(p for p in net.placements_nominal if p.steps == (4, 5))
+    bad = inject_knocked_tile(net, shared.id, from_step=5, offset_m=(0.015, -0.01), yaw_deg=0.8, seed=1)
+    prob = bad.problem(tsai_init(bad))
+    o = NetworkOptions(sigma_px=SIGMA_PX)
+    obs = build_observations(prob.photos, prob.placements, prob.target, require_points=True)
+    anchors, _ = _gauge_anchors(prob, obs, list(prob.placements))
+    model = _Model(prob, obs, list(prob.placements), o, SIGMA_PX, anchors)
+    x, _ = _solve_stage(model, model.initial_x(), model.free_self, o.loss, o)
+    pls = list(prob.placements)
+    far = next(k for k, p in enumerate(pls) if p.steps == (0, 1) and p.kind == "dotted")
+    knocked = [p.id for p in pls].index(shared.id)
+    drop, step = _knock_screen(prob, model, x, obs, pls, knocked, [5], o)
+    assert drop > o.knock_chi2 and step == 5
+    drop, _ = _knock_screen(prob, model, x, obs, pls, far, [1], o)
+    assert -1e-6 <= drop < o.knock_screen_fraction * o.knock_chi2
+    with_screen = solve_network(prob, o)
+    whole = solve_network(prob, dataclasses.replace(o, knock_screen_fraction=0.0))
+    assert [f.message for f in with_screen.faults] == [f.message for f in whole.faults]
+    assert any(f.kind == "placement" and f.placement == shared.id for f in with_screen.faults)

@@ -107,6 +107,9 @@ class NetworkOptions:
             this (3 extra parameters: chi^2_3 > 50 has probability ~1e-10 for a tile that did
             not move).
         knock_screen_k: placements with a dot beyond this many sigmas are tested for a knock.
+        knock_screen_fraction: a knock candidate is first tested locally (its photos' poses and
+            the placement free, the rest held: a lower bound of the drop); only one whose local
+            drop reaches this fraction of ``knock_chi2`` is re-tested on the whole network.
         detect_faults: look for outliers, wrong photos and knocked tiles.
         max_fault_rounds: rounds of detection and re-solving.
         default_sigma_adjoin_m, default_sigma_adjoin_yaw_deg: relative prior when a placement
@@ -147,6 +150,7 @@ class NetworkOptions:
     photo_outlier_fraction: float = 0.5
     knock_chi2: float = 50.0
     knock_screen_k: float = 3.0
+    knock_screen_fraction: float = 0.25
     detect_faults: bool = True
     max_fault_rounds: int = 3
     default_sigma_adjoin_m: float = 0.0012
