@@ -34,8 +34,8 @@ from scipy.spatial.transform import Rotation
 
 _CAM = 8  # w (3, rad), t (3, m), f (mm), kappa1 (mm^-2)
 _PL = 3  # dx, dy (m), dyaw (rad)
-_H = np.array([1e-7, 1e-7, 1e-7, 1e-7, 1e-7, 1e-7, 1e-7, 1e-6])  # finite-difference steps, camera
-_H_PL = np.array([1e-7, 1e-7, 1e-7])
+_H = np.array([1e-6, 1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-6])  # finite-difference steps, camera (central: O(h^2))
+_H_PL = np.array([1e-5, 1e-5, 1e-6])
 
 
 def _rz(a):

@@ -8,7 +8,8 @@ For every construction and size, one run (all in one process, interleaved):
 - builds the survey with core/sim/synthetic and writes it as survey.json with ``points_px`` given:
   ``chain`` = :func:`leapfrog_chain_site` (a leapfrog through a building: one long OPEN chain of
   placements, 1 or 2 blank link tiles between views, ~5.6 placements a camera: 1,121 for 200
-  cameras, no loop, no survey); ``ring`` = :func:`simulated_site` ``shape="loop", close_loop=True``
+  cameras, no loop, no survey); ``ring`` = :func:`simulated_site` ``shape="loop", close_loop=True``,
+  ``sigma_adjoin_yaw_deg=RING_YAW_DEG``
   (a long chain of tiles closing on itself, 4 placements a camera);
 - times ``python -m domino_grid calibrate survey.json --out DIR --timing`` as a subprocess (wall
   clock and the child's CPU time; every output on: result.json, report.html, calibrated.blend when
@@ -51,13 +52,20 @@ from domino_grid.core.io.survey import write_json  # noqa: E402
 from domino_grid.core.sim.synthetic import leapfrog_chain_site, simulated_site  # noqa: E402
 
 SIGMA_PX = 0.15
+#: Yaw std per adjoinment of the ring (truth and prior). With the default 0.05 deg a 1,000-camera
+#: ring without a surveyed tile drifts by metres (nominal to true up to 6 m), and the joint answer
+#: moves cameras more than 1 m from their per-camera solve on the nominal tiles: calibrate then
+#: rejects it (core.calib.joint.JOINT_MOVE_MAX_M) and keeps the per-camera answer.
+RING_YAW_DEG = 0.005
 
 
 def build(construction: str, n: int, seed: int):
     if construction == "chain":
         return leapfrog_chain_site(n, seed=seed, sigma_px=SIGMA_PX)
-    if construction == "ring":
-        return simulated_site(n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX)
+    if construction == "ring":  # tiles butted with 0.005 deg yaw per adjoinment: ~0.3 m drift at 1,000 cameras
+        return simulated_site(
+            n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX, sigma_adjoin_yaw_deg=RING_YAW_DEG
+        )
     raise ValueError(construction)
 
 
