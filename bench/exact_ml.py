@@ -255,7 +255,7 @@ class ExactML:
         """Gauss-Newton to the exact optimum. Returns x, cost, iterations, converged, decrement
         (the last Gauss-Newton decrement, chi^2 units), time_s, cpu_s.
 
-        Converged: a full step with a decrement below ``tol_decrement``, or a step along which the
+        Converged: a step with a decrement below ``tol_decrement``, or a step along which the
         cost cannot decrease at all (float precision of a large cost: the finite-difference
         Jacobian's round-off) while the decrement is below ``stalled_decrement``."""
         t0, c0 = time.perf_counter(), time.process_time()
@@ -280,7 +280,7 @@ class ExactML:
                 converged = dec < stalled_decrement
                 break
             x, cost = x + a * dx, c_new
-            if a == 1.0 and dec < tol_decrement:
+            if dec < tol_decrement:  # the whole Gauss-Newton step is below 1e-9 chi^2 (sqrt: 3e-5 sigma)
                 converged = True
                 break
         return {

@@ -10,7 +10,8 @@ For every construction and size, one run (all in one process, interleaved):
   placements, 1 or 2 blank link tiles between views, ~5.6 placements a camera: 1,121 for 200
   cameras, no loop, no survey); ``ring`` = :func:`simulated_site` ``shape="loop", close_loop=True``,
   ``sigma_adjoin_yaw_deg=RING_YAW_DEG``
-  (a long chain of tiles closing on itself, 4 placements a camera);
+  (a long chain of tiles closing on itself, 4 placements a camera); ``overlap`` = a corridor of
+  overlapping views (``advance=1``: every tile seen in two steps, so the knocked-tile test runs);
 - times ``python -m domino_grid calibrate survey.json --out DIR --timing`` as a subprocess (wall
   clock and the child's CPU time; every output on: result.json, report.html, calibrated.blend when
   bpy imports), and reads its breakdown (``--timing``) and result.json;
@@ -66,6 +67,8 @@ def build(construction: str, n: int, seed: int):
         return simulated_site(
             n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX, sigma_adjoin_yaw_deg=RING_YAW_DEG
         )
+    if construction == "overlap":  # a corridor whose views overlap: every tile in two steps (knock tests)
+        return simulated_site(n, seed=seed, shape="corridor", advance=1, sigma_px=SIGMA_PX)
     raise ValueError(construction)
 
 
@@ -136,7 +139,9 @@ def fmt_breakdown(t: dict | None) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500, 1000])
-    ap.add_argument("--constructions", nargs="+", default=["chain", "ring"], choices=["chain", "ring"])
+    ap.add_argument(
+        "--constructions", nargs="+", default=["chain", "overlap", "ring"], choices=["chain", "overlap", "ring"]
+    )
     ap.add_argument(
         "--chain-sizes",
         type=int,
@@ -181,7 +186,7 @@ def main(argv=None) -> int:
     print(hdr)
     print("-" * len(hdr))
     for construction in args.constructions:
-        for n in args.chain_sizes if construction == "chain" else args.sizes:
+        for n in args.chain_sizes if construction in ("chain", "overlap") else args.sizes:
             net = build(construction, n, args.seed)
             d = work / f"{construction}{n}"
             d.mkdir(exist_ok=True)
