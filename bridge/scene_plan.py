@@ -470,7 +470,16 @@ def _set_tile_pose(obj, scene, placement: Placement) -> None:
     )
 
 
-def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=None, name: str | None = None):
+def build_tile(
+    scene,
+    placement: Placement,
+    target: DominoTarget,
+    *,
+    collection=None,
+    name: str | None = None,
+    _meshes: dict | None = None,
+    _objects: dict | None = None,
+):
     """A tile object for ``placement`` (dot surface at z = 0; see the module docstring).
 
     An existing tile object with the same name is updated in place (mesh, pose, property)
@@ -481,6 +490,8 @@ def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=
         target: tile and dot sizes.
         collection: collection to link the object to (default: the scene's master collection).
         name: object name (default: the placement id).
+        _meshes, _objects: :func:`build_tiles`' lookups ({kind: mesh}, {name: object}) for many
+            tiles at once (Blender finds a datablock by name in time linear in their number).
 
     Returns:
         The tile object. Location z, rotation about x/y and scale are locked so the user can
@@ -496,8 +507,13 @@ def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=
             f"placement {placement.id}: unknown tile kind {placement.kind!r}; use one of {', '.join(TILE_KINDS)}"
         )
     name = name or placement.id
-    me = _tile_mesh(scene, target, placement.kind)
-    obj = bpy.data.objects.get(name)
+    if _meshes is None:
+        me = _tile_mesh(scene, target, placement.kind)
+    else:
+        me = _meshes.get(placement.kind) or _meshes.setdefault(
+            placement.kind, _tile_mesh(scene, target, placement.kind)
+        )
+    obj = bpy.data.objects.get(name) if _objects is None else _objects.get(name)
     if obj is not None and obj.get(PLACEMENT_KEY) is not None and obj.type == "MESH":
         obj.data = me
     else:
@@ -513,10 +529,12 @@ def build_tile(scene, placement: Placement, target: DominoTarget, *, collection=
     return obj
 
 
-def _step_collection(parent, step: int):
+def _step_collection(parent, step: int, known=None):
+    """The child collection of ``parent`` for leapfrog ``step``, made when missing (``known``: the
+    children to search, default all of them; () when the caller knows it is missing)."""
     import bpy
 
-    for child in parent.children:
+    for child in parent.children if known is None else known:
         if child.get(STEP_KEY) == step:
             return child
     coll = bpy.data.collections.new(f"Step {step:02d}")
@@ -548,18 +566,30 @@ def build_tiles(scene, placements, target: DominoTarget, *, collection=None, ste
     if len(set(ids)) != len(ids):
         dup = sorted({i for i in ids if ids.count(i) > 1})
         raise ValueError(f"duplicate placement ids {dup}: every placement needs its own id")
+    import bpy
+
     parent = collection or scene.collection
     objs = []
+    # one lookup of each kind for all tiles: by name, Blender searches linearly (1,000 cameras and
+    # 4,000 tiles took 24 s in calibrated.blend)
+    meshes: dict = {}
+    objects = {o.name: o for o in bpy.data.objects}
+    steps = {c.get(STEP_KEY): c for c in parent.children} if step_collections else {}
+
+    def step_coll(s: int):
+        if s not in steps:
+            steps[s] = _step_collection(parent, s, known=())
+        return steps[s]
+
     for p in placements:
         if step_collections and p.steps:
-            first = _step_collection(parent, p.steps[0])
-            obj = build_tile(scene, p, target, collection=first)
+            obj = build_tile(scene, p, target, collection=step_coll(p.steps[0]), _meshes=meshes, _objects=objects)
             for s in p.steps[1:]:
-                _link(obj, _step_collection(parent, s), scene)
+                _link(obj, step_coll(s), scene)
             if obj.name in parent.objects:
                 parent.objects.unlink(obj)
         else:
-            obj = build_tile(scene, p, target, collection=parent)
+            obj = build_tile(scene, p, target, collection=parent, _meshes=meshes, _objects=objects)
         objs.append(obj)
     return objs
 
