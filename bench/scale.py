@@ -60,12 +60,12 @@ SIGMA_PX = 0.15
 RING_YAW_DEG = 0.005
 
 
-def build(construction: str, n: int, seed: int):
+def build(construction: str, n: int, seed: int, ring_yaw_deg: float = RING_YAW_DEG):
     if construction == "chain":
         return leapfrog_chain_site(n, seed=seed, sigma_px=SIGMA_PX)
     if construction == "ring":  # tiles butted with 0.005 deg yaw per adjoinment: ~0.3 m drift at 1,000 cameras
         return simulated_site(
-            n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX, sigma_adjoin_yaw_deg=RING_YAW_DEG
+            n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX, sigma_adjoin_yaw_deg=ring_yaw_deg
         )
     if construction == "overlap":  # a corridor whose views overlap: every tile in two steps (knock tests)
         return simulated_site(n, seed=seed, shape="corridor", advance=1, sigma_px=SIGMA_PX)
@@ -86,10 +86,12 @@ def world_error_mm(net, cameras: dict) -> tuple[float, int]:
     return float(np.sqrt(np.mean(e)) * 1000.0), missing
 
 
-def run_calibrate(python: str, survey: pathlib.Path, out: pathlib.Path, env: dict, timing: bool) -> dict:
+def run_calibrate(
+    python: str, survey: pathlib.Path, out: pathlib.Path, env: dict, timing: bool, extra: tuple = ()
+) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    cmd = [python, "-m", "domino_grid", "calibrate", str(survey), "--out", str(out), "--quiet"]
+    cmd = [python, "-m", "domino_grid", "calibrate", str(survey), "--out", str(out), "--quiet", *extra]
     if timing:
         cmd.append("--timing")
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -154,6 +156,13 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-tree", help="checkout of the commit to compare with (its calibrate, same venv)")
     ap.add_argument("--baseline-sizes", type=int, nargs="*", help="sizes to run the baseline on (default: all)")
     ap.add_argument("--tree", help="checkout whose calibrate is measured (default: the installed domino_grid)")
+    ap.add_argument(
+        "--same-cost",
+        action="store_true",
+        help="calibrate with --sigma-px 0.15 instead (no noise estimation, no per-photo weights: the exact "
+        "solve's cost) to compare like with like; no baseline",
+    )
+    ap.add_argument("--ring-yaw-deg", type=float, default=RING_YAW_DEG, help="yaw std per adjoinment of the ring")
     ap.add_argument("--no-exact", action="store_true", help="skip the exact ML reference")
     ap.add_argument("--keep", help="folder to keep the surveys and outputs in (default: a temporary one)")
     ap.add_argument("--md", help="append the table to this markdown file")
@@ -187,7 +196,7 @@ def main(argv=None) -> int:
     print("-" * len(hdr))
     for construction in args.constructions:
         for n in args.chain_sizes if construction in ("chain", "overlap") else args.sizes:
-            net = build(construction, n, args.seed)
+            net = build(construction, n, args.seed, args.ring_yaw_deg)
             d = work / f"{construction}{n}"
             d.mkdir(exist_ok=True)
             survey = net.survey_dict()
@@ -196,7 +205,8 @@ def main(argv=None) -> int:
             base = None
             if base_env is not None and (args.baseline_sizes is None or n in args.baseline_sizes):
                 base = run_calibrate(python, sp_, d / "out_base", base_env, timing=False)
-            ours = run_calibrate(python, sp_, d / "out", env, timing=True)
+            extra = ("--sigma-px", str(SIGMA_PX)) if args.same_cost else ()
+            ours = run_calibrate(python, sp_, d / ("out_same" if args.same_cost else "out"), env, True, extra)
             ex = None
             if not args.no_exact:
                 ml = ExactML(survey, SIGMA_PX)
