@@ -13,7 +13,9 @@ joint answer is rejected, with the per-camera answers kept and the reason given,
   more than) those of the same photos solved alone;
 - it puts a camera's principal point outside its image;
 - it moves a camera centre more than :data:`JOINT_MOVE_MAX_M` and 10 single-view stds from the
-  photo's own solution.
+  photo's own solution carried along by the tiles of its step (the photo alone is solved on the
+  nominal tiles; the joint solve moves those tiles by the chain's drift, metres on a long chain
+  without a surveyed tile, and the camera with them).
 """
 
 from __future__ import annotations
@@ -341,7 +343,8 @@ def check_joint(outcomes, used: list[int], net) -> str | None:
         o = outcomes[used[j]]
         if o.survey_camera.board_pose is not None:  # its own solution is relative to its board
             continue
-        moved = float(np.linalg.norm(np.asarray(cam.position_m) - np.asarray(o.camera.position_m)))
+        own = _carried_by_tiles(net, o.survey_camera.step, np.asarray(o.camera.position_m, dtype=float))
+        moved = float(np.linalg.norm(np.asarray(cam.position_m) - own))
         std = float(np.linalg.norm(o.std.get("position_m") or [0.0])) if o.std else 0.0
         if moved > JOINT_MOVE_MAX_M and moved > 10.0 * std:
             return (
@@ -349,6 +352,21 @@ def check_joint(outcomes, used: list[int], net) -> str | None:
                 "check that photo's grid, step and focal_length_mm"
             )
     return None
+
+
+def _carried_by_tiles(net, step, centre_m: np.ndarray) -> np.ndarray:
+    """A camera centre (3,) solved on the nominal tiles of ``step``, moved as the joint solve moved
+    those tiles (the mean over its dotted tiles of each tile's rigid motion, nominal -> refined)."""
+    moved = []
+    for p, q in zip(getattr(net, "nominal_placements", ()), getattr(net, "placements", ())):
+        if step is None or step not in (p.steps or ()) or p.kind != "dotted" or p.id != q.id:
+            continue
+        d = np.radians(q.yaw_deg - p.yaw_deg)
+        r = np.array([[np.cos(d), -np.sin(d)], [np.sin(d), np.cos(d)]])
+        moved.append(r @ (centre_m[:2] - np.asarray(p.corner_m)) + np.asarray(q.corner_m))
+    if not moved:
+        return centre_m
+    return np.array([*np.mean(moved, axis=0), centre_m[2]])
 
 
 def network_result_parts(net) -> tuple[list[dict], dict]:

@@ -164,3 +164,33 @@ def test_joint_answer_checked_against_the_photos_alone(small):
     assert msg and "times those of the same photos solved alone" in msg
     assert "principal point" in joint.check_joint(outs, used, _fake(outs, own, pp=(-675.0, -741.0)))
     assert "moves" in joint.check_joint(outs, used, _fake(outs, own, pos_shift=5.0))
+
+
+def test_a_camera_carried_along_by_its_tiles_is_not_a_move(small):
+    """A long chain's drift moves the tiles (and the cameras on them) by metres from nominal; the
+    photo alone is solved on the nominal tiles: the joint answer is compared with that answer
+    carried along by the tiles of its step, so a camera that moved WITH its tiles is no reason to
+    reject, one that moved against them still is."""
+    import dataclasses
+
+    from domino_grid.core.target import Placement
+
+    run_ = _run(small["points"], joint=False)
+    outs = [
+        dataclasses.replace(o, survey_camera=dataclasses.replace(o.survey_camera, step=k))
+        for k, o in enumerate(run_.cameras)
+    ]
+    used = list(range(len(outs)))
+    own = float(np.sqrt(np.mean([o.rms_px**2 for o in outs])))
+    fake = _fake(outs, own, pos_shift=5.0)
+    nominal, refined = [], []
+    for k, (o, c) in enumerate(zip(outs, fake.cameras)):
+        d = np.asarray(c.position_m) - np.asarray(o.camera.position_m)
+        assert np.linalg.norm(d) > 4.0
+        p = Placement(id=f"p{k}", kind="dotted", corner_m=tuple(o.camera.position_m[:2] - 1.0), yaw_deg=0.0, steps=(k,))
+        nominal.append(p)
+        refined.append(dataclasses.replace(p, corner_m=tuple(np.asarray(p.corner_m) + d[:2])))
+    fake.nominal_placements, fake.placements = tuple(nominal), tuple(refined)
+    assert joint.check_joint(outs, used, fake) is None  # moved with its tiles
+    fake.placements = tuple(nominal)  # the tiles stayed: the cameras moved alone
+    assert "moves" in joint.check_joint(outs, used, fake)
