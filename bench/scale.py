@@ -53,17 +53,16 @@ from domino_grid.core.io.survey import write_json  # noqa: E402
 from domino_grid.core.sim.synthetic import leapfrog_chain_site, simulated_site  # noqa: E402
 
 SIGMA_PX = 0.15
-#: Yaw std per adjoinment of the ring (truth and prior). With the default 0.05 deg a 1,000-camera
-#: ring without a surveyed tile drifts by metres (nominal to true up to 6 m), and the joint answer
-#: moves cameras more than 1 m from their per-camera solve on the nominal tiles: calibrate then
-#: rejects it (core.calib.joint.JOINT_MOVE_MAX_M) and keeps the per-camera answer.
+#: Yaw std per adjoinment of the ring (truth and prior): 0.4 m of drift at 1,000 cameras. With the
+#: generator's default 0.05 deg (``--ring-yaw-deg 0.05``) a 1,000-camera ring without a surveyed
+#: tile drifts by metres (nominal to true up to 6 m; docs/benchmarks/scale.md has both).
 RING_YAW_DEG = 0.005
 
 
 def build(construction: str, n: int, seed: int, ring_yaw_deg: float = RING_YAW_DEG):
     if construction == "chain":
         return leapfrog_chain_site(n, seed=seed, sigma_px=SIGMA_PX)
-    if construction == "ring":  # tiles butted with 0.005 deg yaw per adjoinment: ~0.3 m drift at 1,000 cameras
+    if construction == "ring":
         return simulated_site(
             n, seed=seed, shape="loop", close_loop=True, sigma_px=SIGMA_PX, sigma_adjoin_yaw_deg=ring_yaw_deg
         )
