@@ -333,7 +333,8 @@ def _knock_screen(problem, model: _Model, x: np.ndarray, obs, placements, i: int
     """A lower bound of the knock test's chi^2 drop (2 x robust cost), cheap at any network size.
 
     Only the photos that see placement ``i`` are kept (every residual that depends on it or on
-    their poses), and only placement ``i``, its split copy and those photos' poses are free: the
+    their poses), and only placement ``i``, its split copy and those photos' pose nodes (a fixed
+    camera's only when all its photos are kept) are free: the
     rest of the network stays at the answer ``x``. Minimising over fewer parameters lowers the
     cost less, so a drop below the threshold here is below it for the whole network too.
     Returns (best drop, its step or None).
@@ -349,8 +350,9 @@ def _knock_screen(problem, model: _Model, x: np.ndarray, obs, placements, i: int
         free = np.zeros_like(m2.free_self)
         for k in (i, len(pl2) - 1):
             free[m2.off_l + _PL_SIZE * k : m2.off_l + _PL_SIZE * (k + 1)] = True
-        for j in photos:
-            free[m2.off_p + _POSE_SIZE * j : m2.off_p + _POSE_SIZE * (j + 1)] = True
+        for node in np.unique(m2.photo_pose[photos]):  # a pose node whose photos are all kept
+            if np.isin(np.flatnonzero(m2.photo_pose == node), photos).all():
+                free[m2.off_p + _POSE_SIZE * node : m2.off_p + _POSE_SIZE * (node + 1)] = True
         free &= m2.free_self
         c0 = _robust_cost(m2, x2, o.loss, o)
         x2, _ = _sparse_lm(m2, x2, free, o.loss, o, 10)
