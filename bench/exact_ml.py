@@ -46,7 +46,7 @@ def _rz(a):
 class ExactML:
     """The survey's ML problem (module docstring). ``solve()`` returns the optimum."""
 
-    def __init__(self, survey: dict, sigma_px: float, sigma_focal_rel: float = 0.1):
+    def __init__(self, survey: dict, sigma_px: float, focal_prior_rel_std: float = 0.1):
         t = survey.get("target", {})
         self.L = float(t.get("tile_length_m", 1.020))
         self.W = float(t.get("tile_width_m", 0.764))
@@ -121,7 +121,7 @@ class ExactML:
         self.qx, self.qy = np.array(qx), np.array(qy)
         self.uv = np.column_stack([uu, vv])
         self.K = len(oj)
-        self.sig_f = sigma_focal_rel * self.fnom
+        self.sig_f = focal_prior_rel_std * self.fnom
         self.m = 2 * self.K + 3 * len(self.ep) + self.M
         self._structure()
 

@@ -72,7 +72,7 @@ class PipelineOptions:
         polarity: grid finder dot polarity override (None: the survey's, else auto).
         sigma_px: dot localisation std (px) for the covariance; None: the survey's, else estimated.
         joint: solve cameras and placements jointly when the survey has placements.
-        f_prior_rel_std: relative std of the weak lens prior from ``focal_length_mm`` (None: no prior).
+        focal_prior_rel_std: relative std of the weak lens prior from ``focal_length_mm`` (None: no prior).
         tsai_multistart: each camera's own Tsai solve runs from several starts and keeps the best
             (:class:`core.calib.tsai.TsaiOptions` ``multistart``). :func:`calibrate_survey` with a
             joint solve first solves the cameras with given points from one start (the joint
@@ -83,7 +83,7 @@ class PipelineOptions:
     polarity: str | None = None
     sigma_px: float | None = None
     joint: bool = True
-    f_prior_rel_std: float | None = None
+    focal_prior_rel_std: float | None = None
     tsai_multistart: bool = True
 
 
@@ -224,14 +224,14 @@ def _tsai_options(
     the joint solve."""
     prior = None
     f_guess, k1_guess = cam.focal_length_mm, cam.kappa1_per_mm2 or 0.0
-    if opts.f_prior_rel_std and cam.focal_length_mm:
-        prior = opts.f_prior_rel_std * cam.focal_length_mm
+    if opts.focal_prior_rel_std and cam.focal_length_mm:
+        prior = opts.focal_prior_rel_std * cam.focal_length_mm
     if group_lens is not None:  # a view too weak alone: the lens of its camera's other photos starts it
         f_guess, k1_guess = group_lens
         prior = GROUP_F_PRIOR_REL * f_guess
     return TsaiOptions(
         f_guess_mm=f_guess,
-        f_prior_std_mm=prior,
+        focal_prior_std_mm=prior,
         principal_point_px=cam.principal_point_px,
         fit_principal_point=cam.fit_principal_point and not in_group,
         kappa1_guess_per_mm2=k1_guess,

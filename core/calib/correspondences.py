@@ -216,7 +216,7 @@ def grid_candidates(
         check_outliers=False,
         max_rms_px=np.inf,
         max_rel_std_f=np.inf,
-        f_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
+        focal_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
     )
     solved = []
     errors = []

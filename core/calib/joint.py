@@ -283,7 +283,7 @@ def _photo_idx(problem, names) -> list[int]:
 def _lens_priors_contradicted(problem, net, net_opts) -> dict[str, str]:
     """{photo name: warning} for the photos whose survey focal length the network contradicts
     (a single view may be too weak to say so on its own: core.pipeline.focal_check)."""
-    rel = net_opts.sigma_focal_rel
+    rel = net_opts.focal_prior_rel_std
     out: dict[str, str] = {}
     if rel is None:
         return out

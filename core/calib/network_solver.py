@@ -34,7 +34,7 @@ Priors (Pedersini Sec. 3.2's "soft transition between calibration and self-calib
   relative pose is snapped to the dot lattice (multiples of the pitch, yaw to 90 degrees).
 - ``surveyed``: ``(dx, dy) / sigma_m`` and ``dyaw / sigma_yaw_deg`` (absolute). A surveyed
   placement's own ``adjoins`` priors use ``NetworkOptions.default_sigma_adjoin_*``.
-- lens: ``(f - focal_length_mm) / (sigma_focal_rel * focal_length_mm)`` (weak); principal
+- lens: ``(f - focal_length_mm) / (focal_prior_rel_std * focal_length_mm)`` (weak); principal
   point, when fitted: ``(C - C0) / sigma_principal_point_px``.
 
 Gauge (fixed explicitly, COLMAP-style): with no surveyed placement, the anchor placement (the

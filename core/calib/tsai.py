@@ -113,9 +113,9 @@ class TsaiOptions:
     Attributes:
         f_guess_mm: nominal focal length (mm), used as an extra start and as the fallback
             when f cannot be estimated linearly. None: starts from the data alone.
-        f_prior_std_mm: when set (with ``f_guess_mm``), a Gaussian prior f ~ N(f_guess_mm,
-            f_prior_std_mm^2) enters the cost and the covariance (one more residual
-            ``sigma_px (f - f_guess) / f_prior_std_mm``); this makes near-frontal views solvable.
+        focal_prior_std_mm: when set (with ``f_guess_mm``), a Gaussian prior f ~ N(f_guess_mm,
+            focal_prior_std_mm^2) enters the cost and the covariance (one more residual
+            ``sigma_px (f - f_guess) / focal_prior_std_mm``); this makes near-frontal views solvable.
         principal_point_px: (Cx, Cy) px: the fixed value, or the initial one when
             ``fit_principal_point``. None: the image centre ((W - 1) / 2, (H - 1) / 2).
         fit_principal_point: also estimate (Cx, Cy) in the full optimisation.
@@ -142,7 +142,7 @@ class TsaiOptions:
     """
 
     f_guess_mm: float | None = None
-    f_prior_std_mm: float | None = None
+    focal_prior_std_mm: float | None = None
     principal_point_px: tuple[float, float] | None = None
     fit_principal_point: bool = False
     fit_kappa1: bool = True
@@ -180,7 +180,7 @@ class TsaiResult:
         position_covariance_m2: (3, 3) covariance of the camera centre, m^2.
         position_std_m: (3,) std of the camera centre along world X, Y, Z, m.
         cost: 0.5 * sum of squared pixel residuals (scipy's cost; plus the f prior's whitened
-            residual when ``f_prior_std_mm`` is set), px^2.
+            residual when ``focal_prior_std_mm`` is set), px^2.
         tilt_deg: angle between the optical axis and the world Z axis, i.e. the normal of a
             target plane z = const (0 = frontal).
         start_labels: the starts of the full optimisation.
@@ -253,7 +253,7 @@ class _Problem:
     """Pixel residuals (pred - obs, flattened) over the free parameter indices.
 
     With ``prior = (f0, weight)`` one more residual ``weight * (f - f0)`` is appended (a
-    Gaussian prior on f: ``weight = sigma_px / f_prior_std_mm``).
+    Gaussian prior on f: ``weight = sigma_px / focal_prior_std_mm``).
     """
 
     def __init__(self, P, obs, pix_mm, R0, p0, free, prior=None):
@@ -440,13 +440,13 @@ def _calibrate(
         raise DegenerateViewError(
             f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid"
         )
-    use_prior = o.f_prior_std_mm is not None
-    if use_prior and (o.f_guess_mm is None or not o.f_prior_std_mm > 0):
-        raise ValueError("f_prior_std_mm needs f_guess_mm and must be positive")
+    use_prior = o.focal_prior_std_mm is not None
+    if use_prior and (o.f_guess_mm is None or not o.focal_prior_std_mm > 0):
+        raise ValueError("focal_prior_std_mm needs f_guess_mm and must be positive")
     sigma_w = float(o.sigma_px) if o.sigma_px is not None else _PRIOR_SIGMA_REF_PX
 
     def prior(sig):
-        return (float(o.f_guess_mm), sig / float(o.f_prior_std_mm)) if use_prior else None
+        return (float(o.f_guess_mm), sig / float(o.focal_prior_std_mm)) if use_prior else None
 
     starts = _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar else _dlt_starts(P, uv, pix, cx0, cy0, k0, o)
     k20 = float(o.kappa2_guess_per_mm4)
@@ -579,7 +579,7 @@ def _calibrate(
         Jc = Jf[:, cols]
         if use_prior:
             row = np.zeros((1, len(cols)))
-            row[0, cols.index(i_f)] = sig / o.f_prior_std_mm
+            row[0, cols.index(i_f)] = sig / o.focal_prior_std_mm
             Jc = np.vstack([Jc, row])
         return covariance_from_jacobian(Jc, 1.0, param_names=[names[c] for c in cols])[0]
 
@@ -607,7 +607,7 @@ def _calibrate(
                 f"the grid shows too little perspective for f and Tz to be separated (tilt {tilt_deg:.0f} "
                 f"degrees, predicted std of f {pct}): use a larger grid or move the camera closer"
             )
-        raise DegenerateViewError(why + ", or give focal_length_mm as a prior (f_prior_std_mm)")
+        raise DegenerateViewError(why + ", or give focal_length_mm as a prior (focal_prior_std_mm)")
     try:
         sig_w = sigma if sigma > 0 else sig_test
         if Cb is not None and len(base) == n_free and (not use_prior or sig_w == sig_test):

@@ -25,13 +25,13 @@ from ..plan.leapfrog import Plan
 from ..plan.site import Site, write_json_atomic
 from ..report.crew_sheets import _NEW_BGR, render_crew_sheet
 from ..target import DominoTarget, GridSpec, Placement
+from .survey import SURVEY_FORMAT
 
 __all__ = ["_NEW_BGR", "render_crew_sheet"]
 
 PLAN_FORMAT = "domino-plan/1"
 #: Longest side of a coverage map, pixels.
 MAP_MAX_PX = 4000
-SURVEY_FORMAT = "domino-survey/1"
 
 
 def _r(x, nd=4):

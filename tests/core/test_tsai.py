@@ -304,7 +304,7 @@ def test_frontal_view_is_degenerate():
 def test_frontal_view_solvable_with_f_prior():
     cam = _cam(k1=0.0, distance=5.0, elevation=89.0)
     P = _grid(6, 8)
-    res = _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), f_guess_mm=6.05, f_prior_std_mm=0.05)
+    res = _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), f_guess_mm=6.05, focal_prior_std_mm=0.05)
     assert abs(res.camera.f_mm - 6.0) < 3 * 0.05
     assert res.std_of("f_mm") < 0.05
     assert np.linalg.norm(res.camera.position_m - cam.position_m) < 5 * np.linalg.norm(res.position_std_m)

@@ -116,7 +116,7 @@ class NetworkOptions:
             with ``adjoins`` gives no sigma (Olsen & Hoover: 1.2 mm per adjoinment).
         default_sigma_survey_m, default_sigma_survey_yaw_deg: absolute prior of a surveyed
             placement that gives no sigma.
-        sigma_focal_rel: weak lens prior std, relative to ``focal_length_mm``; None: no prior.
+        focal_prior_rel_std: weak lens prior std, relative to ``focal_length_mm``; None: no prior.
         sigma_principal_point_px: prior std of a fitted principal point about its initial value.
         fit_height_tilt: also estimate each placement's height and floor slope.
         sigma_height_m, sigma_tilt_deg: priors of those (absolute).
@@ -157,7 +157,7 @@ class NetworkOptions:
     default_sigma_adjoin_yaw_deg: float = 0.05
     default_sigma_survey_m: float = 0.002
     default_sigma_survey_yaw_deg: float = 0.1
-    sigma_focal_rel: float | None = 0.1
+    focal_prior_rel_std: float | None = 0.1
     sigma_principal_point_px: float = 20.0
     fit_height_tilt: bool = False
     sigma_height_m: float = 0.005

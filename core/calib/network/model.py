@@ -212,8 +212,8 @@ class _Model:
         self.s_i = np.array(si, dtype=int)
         self.s_sxy = np.array(ss, dtype=float)
         self.s_syaw = np.array(ssy, dtype=float)
-        self.lens_g = np.flatnonzero(np.isfinite(self.f_nom)) if o.sigma_focal_rel else np.zeros(0, dtype=int)
-        self.lens_sig = (o.sigma_focal_rel or 1.0) * self.f_nom[self.lens_g]
+        self.lens_g = np.flatnonzero(np.isfinite(self.f_nom)) if o.focal_prior_rel_std else np.zeros(0, dtype=int)
+        self.lens_sig = (o.focal_prior_rel_std or 1.0) * self.f_nom[self.lens_g]
         self.pp_g = np.flatnonzero(self.fit_pp)
         self.h_i = (
             np.array([i for i in range(self.P) if i not in self.anchors], dtype=int)
