@@ -96,7 +96,7 @@ def boofcv_reference() -> dict:
 def _by_camera(run):
     groups: dict[str, list] = {}
     for o in run.cameras:
-        groups.setdefault(o.survey_camera.physical_camera_id, []).append(o)
+        groups.setdefault(o.survey_photo.physical_camera_id, []).append(o)
     return groups
 
 
@@ -110,7 +110,7 @@ def opencv_on_our_dots(run) -> dict:
         ok = [o for o in outs if o.status == "ok" and o.correspondences is not None]
         obj = [o.correspondences.points_world_m.astype(np.float32) for o in ok]
         img = [o.correspondences.points_px.astype(np.float32).reshape(-1, 1, 2) for o in ok]
-        size = tuple(int(v) for v in ok[0].survey_camera.image_size_wh)
+        size = tuple(int(v) for v in ok[0].survey_photo.image_size_wh)
         rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, size, None, None, flags=flags)
         out[cid] = {"rms": rms, "K": K, "dist": dist.ravel(), "n": len(ok), "obj": obj, "img": img, "names": ok}
         # square pixels as ours (fx = fy): what the aspect ratio is worth
@@ -122,11 +122,11 @@ def opencv_on_our_dots(run) -> dict:
         out[cid]["square"] = {"rms": rms_sq, "K": K_sq}
     if {"left", "right"} <= set(out):
         L, R = out["left"], out["right"]
-        by_board = {o.survey_camera.board_pose: k for k, o in enumerate(R["names"])}
+        by_board = {o.survey_photo.board_pose: k for k, o in enumerate(R["names"])}
         pairs = [
-            (k, by_board[o.survey_camera.board_pose])
+            (k, by_board[o.survey_photo.board_pose])
             for k, o in enumerate(L["names"])
-            if o.survey_camera.board_pose in by_board
+            if o.survey_photo.board_pose in by_board
         ]
         obj = [L["obj"][a] for a, _ in pairs]
         il = [L["img"][a] for a, _ in pairs]
@@ -136,7 +136,7 @@ def opencv_on_our_dots(run) -> dict:
             pl, pr = L["obj"][a], R["obj"][b]
             idx = [int(np.argmin(np.linalg.norm(pr - p, axis=1))) for p in pl]
             ir.append(R["img"][b][idx])
-        size = tuple(int(v) for v in L["names"][0].survey_camera.image_size_wh)
+        size = tuple(int(v) for v in L["names"][0].survey_photo.image_size_wh)
         rms, K1, d1, K2, d2, Rm, T, _, _ = cv2.stereoCalibrate(
             obj, il, ir, L["K"], L["dist"], R["K"], R["dist"], size,
             flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS,
@@ -152,7 +152,7 @@ def _ours(run) -> dict:
     cams: dict[str, dict] = {}
     for c, o in zip(res["cameras"], run.cameras):
         if c["status"] == "ok":
-            cams.setdefault(o.survey_camera.physical_camera_id, c)
+            cams.setdefault(o.survey_photo.physical_camera_id, c)
     n_ok = {cid: sum(o.status == "ok" for o in outs) for cid, outs in _by_camera(run).items()}
     n_all = {cid: len(outs) for cid, outs in _by_camera(run).items()}
     return {"cams": cams, "n_ok": n_ok, "n_all": n_all}
@@ -186,7 +186,7 @@ def report_set(name: str, path: str, ref: dict) -> dict:
                     [
                         x["rms_px"] ** 2
                         for x, o in zip(run.result["cameras"], run.cameras)
-                        if x["status"] == "ok" and o.survey_camera.physical_camera_id == cid
+                        if x["status"] == "ok" and o.survey_photo.physical_camera_id == cid
                     ]
                 )
             )
@@ -246,11 +246,11 @@ def per_photo_check(name: str, path: str) -> None:
                 fm[o.physical_camera_id] = c["f_px"]
         ratios = []
         for o in alone.cameras:
-            if o.status != "ok" or o.survey_camera.physical_camera_id not in fm:
+            if o.status != "ok" or o.survey_photo.physical_camera_id not in fm:
                 continue
             std_px = float(o.tsai.std_of("f_mm")) / float(o.camera.pixel_size_mm[1])
             f_px = float(o.camera.fx_px)
-            ratios.append((abs(f_px - fm[o.survey_camera.physical_camera_id]) / std_px, o.name, f_px, std_px))
+            ratios.append((abs(f_px - fm[o.survey_photo.physical_camera_id]) / std_px, o.name, f_px, std_px))
         r = np.array([x[0] for x in ratios])
         worst = max(ratios) if ratios else None
         fm_txt = ", ".join(f"{v:.1f}" for v in fm.values())

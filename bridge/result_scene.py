@@ -331,7 +331,7 @@ def add_board_poses(scene, run_) -> list:
 
     grids = {}
     for o in run_.cameras:
-        c = o.survey_camera
+        c = o.survey_photo
         if c.board_pose is not None and c.grid is not None:
             grids.setdefault(c.board_pose, c.grid)
     coll = _collection(scene, "Boards (as solved)")

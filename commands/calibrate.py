@@ -356,11 +356,11 @@ def write_undistorted_photos(run_, out: Path) -> dict:
     entries = {c["name"]: c for c in run_.result["cameras"]}
     photos = {}
     for o in run_.cameras:
-        if o.status != "ok" or not o.survey_camera.image_path:
+        if o.status != "ok" or not o.survey_photo.image_path:
             continue
         rel = f"{UNDISTORTED_DIR}/{names.file(o.name, '.png')}"
         try:
-            data = encode_png(undistort_image(load_image(o.survey_camera.image_path), o.camera), what=rel)
+            data = encode_png(undistort_image(load_image(o.survey_photo.image_path), o.camera), what=rel)
         except (ImageError, cv2.error, ValueError) as exc:
             entries[o.name].setdefault("warnings", []).append(f"no undistorted photo: {exc}")
             continue

@@ -49,7 +49,7 @@ from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_p
 from .errors import AmbiguityError, CalibrationError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
-from .io.survey import RESULT_FORMAT, Survey, SurveyCamera
+from .io.survey import RESULT_FORMAT, Survey, SurveyPhoto
 
 #: A measured dot this far (px) outside the image frame [-0.5, W - 0.5] x [-0.5, H - 0.5] is dropped.
 FRAME_MARGIN_PX = 2.0
@@ -92,7 +92,7 @@ class CameraOutcome:
     """Everything known about one survey camera after the pipeline."""
 
     name: str
-    survey_camera: SurveyCamera
+    survey_photo: SurveyPhoto
     status: str  # "ok" | "failed"
     error: str | None = None
     points_px: np.ndarray | None = None  # (rows*cols, 2) finder / given order, NaN = not seen
@@ -124,7 +124,7 @@ class PipelineRun:
     timing_s: dict = field(default_factory=dict)
 
 
-def _points_for(cam: SurveyCamera, opts: PipelineOptions, survey: Survey):
+def _points_for(cam: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
     if cam.points_px is not None:
         return cam.points_px, None, True
@@ -153,7 +153,7 @@ def inside_frame(points_px: np.ndarray, image_size_wh, margin_px: float = FRAME_
         )
 
 
-def _drop_outside_frame(cam: SurveyCamera, pts: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+def _drop_outside_frame(cam: SurveyPhoto, pts: np.ndarray) -> tuple[np.ndarray, list[dict]]:
     """Measured points with those outside the frame set to NaN, and the dropped ones named.
 
     Raises:
@@ -191,7 +191,7 @@ def _drop_outside_frame(cam: SurveyCamera, pts: np.ndarray) -> tuple[np.ndarray,
     return pts, dropped
 
 
-def _dropped_warning(cam: SurveyCamera, dropped: list[dict]) -> str:
+def _dropped_warning(cam: SurveyPhoto, dropped: list[dict]) -> str:
     w, h = cam.image_size_wh
     names = ", ".join(
         (f"dot ({d['rc'][0]}, {d['rc'][1]})" if d["rc"] is not None else f"point {d['index']}")
@@ -210,7 +210,7 @@ def principal_point_inside(camera: TsaiCamera) -> bool:
 
 
 def _tsai_options(
-    cam: SurveyCamera,
+    cam: SurveyPhoto,
     opts: PipelineOptions,
     sigma_px: float | None,
     *,
@@ -256,7 +256,7 @@ class _Prepared:
     dropped: tuple[dict, ...] = ()
 
 
-def _guarded(cam: SurveyCamera, fn, *args):
+def _guarded(cam: SurveyPhoto, fn, *args):
     """``fn(*args)``, with any exception turned into this camera's failed outcome (module docstring)."""
     try:
         return fn(*args)
@@ -268,7 +268,7 @@ def _guarded(cam: SurveyCamera, fn, *args):
         )
 
 
-def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
+def calibrate_camera(cam: SurveyPhoto, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
     """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera
     on its own (its hints decide its labelling).
 
@@ -281,7 +281,7 @@ def calibrate_camera(cam: SurveyCamera, survey: Survey, opts: PipelineOptions = 
 
 
 def _prepare(
-    cam: SurveyCamera, survey: Survey, opts: PipelineOptions, f_guess_mm: float | None = None
+    cam: SurveyPhoto, survey: Survey, opts: PipelineOptions, f_guess_mm: float | None = None
 ) -> _Prepared | CameraOutcome:
     pts, det, given_order = _points_for(cam, opts, survey)
     if pts is None:
@@ -312,7 +312,7 @@ def _prepare(
 
 
 def _solve_prepared(
-    cam: SurveyCamera,
+    cam: SurveyPhoto,
     survey: Survey,
     opts: PipelineOptions,
     prep: _Prepared,
@@ -483,7 +483,7 @@ def is_multiview(survey: Survey) -> bool:
     return len(ids) != len(set(ids)) or any(c.fixed_pose or c.board_pose is not None for c in survey.cameras)
 
 
-def focal_check(cam: SurveyCamera, res: TsaiResult) -> str | None:
+def focal_check(cam: SurveyPhoto, res: TsaiResult) -> str | None:
     """The warning when the survey's ``focal_length_mm`` contradicts the photo's own estimate, else None."""
     if cam.focal_length_mm is None:
         return None
@@ -518,7 +518,7 @@ def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
 
 def camera_result_dict(o: CameraOutcome) -> dict:
     """One ``cameras[i]`` entry of the result JSON (docs/file_format.md)."""
-    c = o.survey_camera
+    c = o.survey_photo
     d: dict = {"name": o.name, "status": o.status, "image_size_px": list(c.image_size_wh), "error": o.error}
     if o.status != "ok":
         if o.warnings:
@@ -644,7 +644,7 @@ def lens_check(outcomes, network, sigma_px: float | None) -> list:
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
                 continue
             res = np.asarray(network.residuals_px[j], float)
-            pts = grid_order_points(o) if o.survey_camera.grid is not None else o.correspondences.points_px
+            pts = grid_order_points(o) if o.survey_photo.grid is not None else o.correspondences.points_px
             if len(pts) != len(res):
                 continue
             used = np.asarray(network.used[j], bool)
@@ -667,7 +667,7 @@ def lens_check(outcomes, network, sigma_px: float | None) -> list:
 
 
 def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
-    c = o.survey_camera
+    c = o.survey_photo
     return {
         "name": o.name,
         "camera_id": c.physical_camera_id,
@@ -681,7 +681,7 @@ def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
 def hint_check(o: CameraOutcome) -> CameraOutcome:
     """``o`` with a warning when its camera is farther from ``position_hint_m`` than the hint's
     tolerance (measured points keep their labelling; for photos the hint chose it)."""
-    c = o.survey_camera
+    c = o.survey_photo
     if o.status != "ok" or c.position_hint_m is None or o.camera is None:
         return o
     tol = c.position_hint_tolerance_m if c.position_hint_tolerance_m is not None else HINT_TOLERANCE_M
@@ -752,7 +752,7 @@ def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None
     from its (10, 10) covariance; None without one (or when the dots are not on a floor plane)."""
     if o.status != "ok" or o.camera_cov is None or o.correspondences is None:
         return None
-    if o.survey_camera.board_pose is not None:  # its dots are on a board, not on the floor
+    if o.survey_photo.board_pose is not None:  # its dots are on a board, not on the floor
         return None
     if np.ptp(o.correspondences.points_world_m[:, 2]) > 1e-9:
         return None

@@ -39,7 +39,7 @@ JOINT_MOVE_MAX_M = 1.0
 
 def grid_order_points(outcome) -> np.ndarray:
     """(rows*cols, 2) measured pixels in the survey grid's (r, c) row-major order, NaN = not seen."""
-    grid = outcome.survey_camera.grid
+    grid = outcome.survey_photo.grid
     out = np.full((grid.n_points, 2), np.nan)
     corr = outcome.correspondences
     idx = corr.grid_rc[:, 0] * grid.cols + corr.grid_rc[:, 1]
@@ -56,7 +56,7 @@ def _focal_prior(o) -> float | None:
     """The lens value the joint solve starts from: the survey's, or the photo's own when the photo
     contradicts the survey (core.pipeline.focal_check)."""
     fs = getattr(o, "focal_start_mm", None)
-    return fs if fs is not None else o.survey_camera.focal_length_mm
+    return fs if fs is not None else o.survey_photo.focal_length_mm
 
 
 def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
@@ -65,7 +65,7 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
     for i, o in enumerate(outcomes):
         if o.status != "ok":
             continue
-        c = o.survey_camera
+        c = o.survey_photo
         if c.grid is not None:
             ph = NetworkPhoto(
                 name=c.name,
@@ -341,9 +341,9 @@ def check_joint(outcomes, used: list[int], net) -> str | None:
             cx, cy = cam.principal_point_px
             return f"it puts {net.photo_names[j]}'s principal point at ({cx:.0f}, {cy:.0f}) px, outside the image"
         o = outcomes[used[j]]
-        if o.survey_camera.board_pose is not None:  # its own solution is relative to its board
+        if o.survey_photo.board_pose is not None:  # its own solution is relative to its board
             continue
-        own = _carried_by_tiles(net, o.survey_camera.step, np.asarray(o.camera.position_m, dtype=float))
+        own = _carried_by_tiles(net, o.survey_photo.step, np.asarray(o.camera.position_m, dtype=float))
         moved = float(np.linalg.norm(np.asarray(cam.position_m) - own))
         std = float(np.linalg.norm(o.std.get("position_m") or [0.0])) if o.std else 0.0
         if moved > JOINT_MOVE_MAX_M and moved > 10.0 * std:
@@ -470,7 +470,7 @@ def network_report_inputs(run_) -> dict | None:
         res = np.asarray(net.residuals_px[j])
         used = np.asarray(net.used[j], bool)
         o = next(o for o in run_.cameras if o.name == name)
-        if o.survey_camera.grid is not None and o.correspondences is not None:
+        if o.survey_photo.grid is not None and o.correspondences is not None:
             pts = grid_order_points(o)
         else:
             pts = o.correspondences.points_px if o.correspondences is not None else None

@@ -146,7 +146,7 @@ def read_grid(f: Fields) -> GridSpec:
 
 # ----------------------------------------------------------------------------- survey
 @dataclass(frozen=True, eq=False)
-class SurveyCamera:
+class SurveyPhoto:
     """One photo of the survey (docs/file_format.md ``cameras[i]``). Lengths in metres, pixels (0,0)-centred.
 
     Exactly one source of image points: ``image_path`` (the grid finder runs on it) or
@@ -208,7 +208,7 @@ class Survey:
     """A whole survey file: target, photos and (optionally) the physical tile placements."""
 
     target: DominoTarget
-    cameras: tuple[SurveyCamera, ...]
+    cameras: tuple[SurveyPhoto, ...]
     placements: tuple[Placement, ...] = ()
     path: str | None = None
     sigma_px: float | None = None
@@ -218,14 +218,14 @@ class Survey:
     def base_dir(self) -> Path:
         return Path(self.path).resolve().parent if self.path else Path.cwd()
 
-    def camera(self, name: str) -> SurveyCamera:
+    def camera(self, name: str) -> SurveyPhoto:
         for c in self.cameras:
             if c.name == name:
                 return c
         raise KeyError(name)
 
 
-def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyCamera:
+def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyPhoto:
     name = f.string("name", required=True)
     size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
     if max(size) > MAX_CAMERA_SIDE_PX:
@@ -309,7 +309,7 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
         raise f.err(
             "board_pose", "a hand-held board's photo needs its 'grid' (in the board's frame), not points_world_m"
         )
-    return SurveyCamera(
+    return SurveyPhoto(
         name=name,
         image_size_wh=(int(size[0]), int(size[1])),
         pixel_size_mm=pix,
@@ -337,7 +337,7 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
     )
 
 
-def _check_camera_ids(root: Fields, cams: list[SurveyCamera]) -> None:
+def _check_camera_ids(root: Fields, cams: list[SurveyPhoto]) -> None:
     """Every photo of one ``camera_id`` has the same image size, ``fixed_pose``, ``lens_model`` and
     pixel size (given or not): one physical camera (docs/file_format.md, "One camera, many photos")."""
     first: dict[str, int] = {}

@@ -150,7 +150,7 @@ def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
                 res,
                 source,
                 used=used,
-                image_path=(o.survey_camera.image_path if o is not None else None),
+                image_path=(o.survey_photo.image_path if o is not None else None),
                 camera_cov=(o.camera_cov if o is not None and camera is not None else None),
                 centre_cov_m2=centre_cov.get(name),
                 sigma_px=sigma_c,

@@ -177,7 +177,7 @@ def test_a_camera_carried_along_by_its_tiles_is_not_a_move(small):
 
     run_ = _run(small["points"], joint=False)
     outs = [
-        dataclasses.replace(o, survey_camera=dataclasses.replace(o.survey_camera, step=k))
+        dataclasses.replace(o, survey_photo=dataclasses.replace(o.survey_photo, step=k))
         for k, o in enumerate(run_.cameras)
     ]
     used = list(range(len(outs)))
