@@ -320,25 +320,32 @@ def _watch_and_signal(ctx: Ctx, argv, out: Path, sig, files=("result.json", "rep
     return q.wait(timeout=600)
 
 
+def _file_identity(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_ino, st.st_mtime_ns
+
+
 def case_killed_run_keeps_previous_set(ctx: Ctx) -> tuple[bool, str]:
     """A run interrupted (Ctrl-C, SIGTERM) the moment its first output appears in --out, and at
     fixed moments: result.json and report.html stay of one run (both the previous ones, or both new),
-    never a new result beside the previous report."""
+    never a new result beside the previous report. A file of a new run is a new file (moved in from
+    the staging folder, created while the previous one still existed): compared by inode, not by
+    content (two runs a minute apart may write the same report byte for byte)."""
     d = ctx.fresh("killed")
     p0 = ctx.run(["calibrate", d / "survey_points.json", "--out", d / "D", "--quiet", "--no-blend"])
     files = ("result.json", "report.html")
-    before = {f: md5(d / "D" / f) for f in files if (d / "D" / f).exists()}
+    before = {f: _file_identity(d / "D" / f) for f in files if (d / "D" / f).exists()}
     verdicts = []
     argv = ["calibrate", d / "survey.json", "--out", d / "D", "--quiet", "--no-blend"]
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT):
         _watch_and_signal(ctx, argv, d / "D", sig)
-        now = {f: md5(d / "D" / f) for f in files if (d / "D" / f).exists()}
+        now = {f: _file_identity(d / "D" / f) for f in files if (d / "D" / f).exists()}
         changed = {f for f in files if now.get(f) != before.get(f)}
         verdicts.append(not changed or changed == set(files))
         before = now
     for delay in (1.0, 4.0):
         run_with_interrupt(ctx, argv, delay)
-        now = {f: md5(d / "D" / f) for f in files if (d / "D" / f).exists()}
+        now = {f: _file_identity(d / "D" / f) for f in files if (d / "D" / f).exists()}
         changed = {f for f in files if now.get(f) != before.get(f)}
         verdicts.append(not changed or changed == set(files))
         before = now

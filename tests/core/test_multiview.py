@@ -89,8 +89,11 @@ def test_rig_jacobian_with_boards_and_shared_poses_matches_finite_differences():
 def test_stereo_rig_noise_free_is_recovered_exactly(lens_model):
     lens = K1_LENS if lens_model == "kappa1" else BUMBLEBEE_LIKE
     truth = stereo_rig_views(5, n_poses=5, lenses=(lens, lens), sigma_px=0.0)
+    # the smallest dot sigma a survey may state (core.io.limits.SIGMA_PX_MIN): below it the float
+    # round-off of the projection (the two-term distortion inversion) reaches the convergence
+    # test's 1e-6 chi^2 and the solve rightly says it could not tell it had converged
     res = solve_network(
-        NetworkProblem(photos=_photos(truth, exact=True, lens_model=lens_model)), NetworkOptions(sigma_px=1e-5)
+        NetworkProblem(photos=_photos(truth, exact=True, lens_model=lens_model)), NetworkOptions(sigma_px=1e-3)
     )
     assert res.gauge_boards == ("pair01",) and not res.warnings
     for cam, ph in zip(res.cameras, truth.photos):
