@@ -306,7 +306,8 @@ class RunOutputs:
             raise InputError(f"cannot create the output folder {self.out}: {exc.strerror}", field=self.flag) from None
         self._acquire()
         try:
-            recover(self.out)
+            with deferred_interrupts():  # finishing a killed run's commit is a commit too: never half of it
+                recover(self.out)
             self.staging.mkdir()
         except OSError as exc:
             self._release()
@@ -390,8 +391,8 @@ class RunOutputs:
         from .survey import atomic_write_text
 
         atomic_write_text(self.staging / MANIFEST, json.dumps(manifest, indent=1) + "\n")
-        atomic_write_text(self.staging / COMMIT_MARK, json.dumps({"displace": displace, "new": new}) + "\n")
-        with deferred_interrupts():
+        with deferred_interrupts():  # the journal and the moves it describes: all or nothing for Ctrl-C
+            atomic_write_text(self.staging / COMMIT_MARK, json.dumps({"displace": displace, "new": new}) + "\n")
             _roll_forward(self.out, self.staging, displace, new)
             self._committed = True
             if then is not None:
