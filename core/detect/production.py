@@ -99,6 +99,26 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         work_scale=float((sx + sy) / 2),
         dot_area_range_px=(float(area_range[0] * sx * sy), float(area_range[1] * sx * sy)),
     )
+
+    def not_found(reason: str, pol: str, search: tuple, n_dots_found: int, **extra) -> GridDetection:
+        """The photo refused before a grid was located: why, with the search's diagnostics."""
+        n_candidates, thresholds = search  # (candidates found, threshold levels tried)
+        return _result(
+            False,
+            rows,
+            cols,
+            None,
+            None,
+            reason,
+            t0,
+            polarity=pol,
+            n_candidates=n_candidates,
+            thresholds=thresholds,
+            n_dots_found=n_dots_found,
+            **extra,
+            **diag_common,
+        )
+
     prep = _Prep(work)
     tm = options.threshold_method
     if options.polarity != "auto":
@@ -190,20 +210,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 "partial": res.diagnostics.partial_points_px,
             }
         if outcome["status"] == "ambiguous":
-            return _result(
-                False,
-                rows,
-                cols,
-                None,
-                None,
-                outcome["reason"],
-                t0,
-                polarity=pol,
-                n_candidates=len(cands),
-                thresholds=tuple(cands.levels),
-                n_dots_found=outcome["n"],
-                **diag_common,
-            )
+            return not_found(outcome["reason"], pol, (len(cands), tuple(cands.levels)), outcome["n"])
         partial = outcome.get("partial")
         if partial is not None and outcome["status"] != "fail":
             partial = partial * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
@@ -241,34 +248,9 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 if res.found:
                     return res
             elif outcome["status"] == "ambiguous":
-                return _result(
-                    False,
-                    rows,
-                    cols,
-                    None,
-                    None,
-                    outcome["reason"],
-                    t0,
-                    polarity=pol,
-                    n_candidates=len(c2),
-                    thresholds=tuple(c2.levels),
-                    n_dots_found=outcome["n"],
-                    **diag_common,
-                )
-    return _result(
-        False,
-        rows,
-        cols,
-        None,
-        None,
-        reason,
-        t0,
-        polarity=pol,
-        n_candidates=ncand,
-        thresholds=levels,
-        n_dots_found=n,
-        partial_points_px=np.zeros((0, 2)) if partial is None else partial,
-        **diag_common,
+                return not_found(outcome["reason"], pol, (len(c2), tuple(c2.levels)), outcome["n"])
+    return not_found(
+        reason, pol, (ncand, levels), n, partial_points_px=np.zeros((0, 2)) if partial is None else partial
     )
 
 
