@@ -326,6 +326,19 @@ def report_lines(op, lines, level: str = "INFO", *, limit: int = 40) -> None:
         op.report({level}, f"... and {len(lines) - limit} more")
 
 
+class OutputFolderJob(OutputFolderMixin, JobOperator):
+    """Mixin for a long job that writes into the Output Folder: from the UI it asks for a folder when
+    the .blend has none, then runs in a worker thread; from a script it runs in place."""
+
+    def invoke(self, context, event):
+        return self.ask_output_folder(context) or self.start_job(context)
+
+    def execute(self, context):
+        if self.take_output_folder(context):
+            return self.reinvoke()
+        return JobOperator.execute(self, context)
+
+
 def fail(op, exc) -> set:
     """One ERROR report of a DominoError and CANCELLED."""
     op.report({"ERROR"}, str(exc))

@@ -24,8 +24,7 @@ from ..core.errors import DominoError, InputError
 from ..core.pipeline import PipelineOptions, calibrate_survey
 from ._support import (
     CALIBRATION_SUBFOLDER,
-    JobOperator,
-    OutputFolderMixin,
+    OutputFolderJob,
     blend_path,
     fail,
     output_folder,
@@ -77,16 +76,8 @@ def _collides(survey: dict, out: Path) -> str | None:
     return None
 
 
-class _CalibrateJob(OutputFolderMixin, JobOperator):
+class _CalibrateJob(OutputFolderJob):
     """The shared steps of the two calibration operators (a mixin, not an operator)."""
-
-    def invoke(self, context, event):
-        return self.ask_output_folder(context) or self.start_job(context)
-
-    def execute(self, context):
-        if self.take_output_folder(context):
-            return self.reinvoke()
-        return JobOperator.execute(self, context)
 
     def _make_inputs(self, context, ss, out: Path, update) -> dict | set:
         bad = _collides(ss.survey, out)

@@ -29,8 +29,8 @@ from ..core.plan.layout import (
 from ..core.plan.site import Floorplan, save_site
 from ..core.target import TILE_KINDS, Placement, yaw_matrix
 from ._support import (
-    JobOperator,
     OutputFolderError,
+    OutputFolderJob,
     OutputFolderMixin,
     fail,
     output_folder,
@@ -211,7 +211,7 @@ class DOMINO_OT_fill_region(bpy.types.Operator):
 
 
 # ----------------------------------------------------------------------------- the leapfrog plan
-class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator):
+class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
     """Plan the tile layout and leapfrog steps for the planned cameras: tiles of every step, each camera's
     grid and step, plan.json, the survey skeleton and crew sheets in the Output Folder. Esc cancels"""
 
@@ -253,14 +253,6 @@ class DOMINO_OT_plan_leapfrog(OutputFolderMixin, JobOperator, bpy.types.Operator
             cls.poll_message_set("a plan is being made")
             return False
         return True
-
-    def invoke(self, context, event):
-        return self.ask_output_folder(context) or self.start_job(context)
-
-    def execute(self, context):
-        if self.take_output_folder(context):
-            return self.reinvoke()
-        return JobOperator.execute(self, context)
 
     def prepare(self, context):
         scene = context.scene

@@ -36,6 +36,27 @@ from .verify import (
 _COMPLETE_EARLY_FRAC = 0.8
 
 
+def _refused(
+    rows, cols, reason, t0, pol, n_candidates, thresholds, n_dots_found, diag_common, **extra
+) -> GridDetection:
+    """A :class:`GridDetection` that found no grid: the reason and the search's diagnostics."""
+    return _result(
+        False,
+        rows,
+        cols,
+        None,
+        None,
+        reason,
+        t0,
+        polarity=pol,
+        n_candidates=n_candidates,
+        thresholds=thresholds,
+        n_dots_found=n_dots_found,
+        **extra,
+        **diag_common,
+    )
+
+
 def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptions, t0: float):
     """Coarse to fine over working scales: the first at most ``max_work_side_px`` wide (photos
     up to 1 MP start at half size: 4x fewer pixels, and box averaging halves the noise), then
@@ -101,23 +122,9 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
     )
 
     def not_found(reason: str, pol: str, search: tuple, n_dots_found: int, **extra) -> GridDetection:
-        """The photo refused before a grid was located: why, with the search's diagnostics."""
-        n_candidates, thresholds = search  # (candidates found, threshold levels tried)
-        return _result(
-            False,
-            rows,
-            cols,
-            None,
-            None,
-            reason,
-            t0,
-            polarity=pol,
-            n_candidates=n_candidates,
-            thresholds=thresholds,
-            n_dots_found=n_dots_found,
-            **extra,
-            **diag_common,
-        )
+        """The photo refused before a grid was located: why, with the search's diagnostics
+        (``search``: candidates found, threshold levels tried)."""
+        return _refused(rows, cols, reason, t0, pol, *search, n_dots_found, diag_common, **extra)
 
     prep = _Prep(work)
     tm = options.threshold_method
@@ -293,22 +300,19 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     if not options.refine:
         step = np.zeros(R * C)
 
-    def refuse(reason: str):
+    def refuse(reason: str) -> GridDetection:
         """The located grid refused with a sentence why; its dots (the current ``G``) are passed on."""
-        return _result(
-            False,
+        return _refused(
             rows,
             cols,
-            None,
-            None,
             reason,
             t0,
-            polarity=pol,
-            n_candidates=len(cands),
-            thresholds=tuple(cands.levels),
-            n_dots_found=R * C,
+            pol,
+            len(cands),
+            tuple(cands.levels),
+            R * C,
+            diag_common,
             partial_points_px=G.reshape(-1, 2),
-            **diag_common,
         )
 
     if step.max() > _REFINE_SETTLE_PX:
