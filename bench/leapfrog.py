@@ -38,7 +38,12 @@ from domino_grid.core.calib.network_solver import NetworkProblem, predict_networ
 from domino_grid.core.plan.layout import build_lattice_map
 from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site, validate_plan
 from domino_grid.core.plan.leapfrog.extras import network_photos
-from domino_grid.core.plan.prediction import DEFAULT_SIGMA_PX, floor_error_std_mm, network_world_std_mm, pooled_rms
+from domino_grid.core.plan.prediction import (
+    DEFAULT_SIGMA_PX,
+    backprojection_std_mm,
+    joint_dot_std_by_photo_mm,
+    pooled_rms,
+)
 from domino_grid.core.plan.site import Inventory, Site, SiteCamera
 from domino_grid.core.sim import planning_sites as ps
 from domino_grid.core.sim.sample_site import compact_site, grid_site, sample_site
@@ -60,7 +65,7 @@ def predicted_mm(site, plan) -> tuple[float, float]:
     cov = predict_network(
         NetworkProblem(photos=tuple(photos), placements=tuple(plan.placements), target=plan.target), DEFAULT_SIGMA_PX
     )
-    dots = pooled_rms(network_world_std_mm(photos, cov))
+    dots = pooled_rms(joint_dot_std_by_photo_mm(photos, cov))
     lmap = build_lattice_map(site.floor_m, site.walls_m, site.lattice)
     pairs = []
     for j, ph in enumerate(photos):
@@ -72,7 +77,7 @@ def predicted_mm(site, plan) -> tuple[float, float]:
         if len(xy) > 60:
             xy = xy[np.linspace(0, len(xy) - 1, 60).astype(int)]
         uv = ph.initial_camera.project(np.column_stack([xy, np.zeros(len(xy))]))
-        _, std = floor_error_std_mm(ph.initial_camera, cov.camera_cov[j], 10, uv, per_axis=False)
+        _, std = backprojection_std_mm(ph.initial_camera, cov.camera_cov[j], 10, uv, per_axis=False)
         pairs.append((float(np.sqrt(np.mean(std**2))), len(std)))
     return dots, pooled_rms(pairs)
 

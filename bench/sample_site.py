@@ -146,7 +146,7 @@ def main(argv=None) -> int:
         f"{sum(len(p.adjoins) for p in plan0.placements)} adjoinments, {len(plan0.steps)} steps; "
         f"{len(seeds)} truth draws (seeds {seeds[0]}-{seeds[-1]}); photos rendered with the numpy renderer. "
         f"Survey tiles recommended: {', '.join(rec.ids)} (predicted world error "
-        f"{' -> '.join(f'{v:.1f}' for v in rec.world_std_mm)} mm at sigma 0.1 px).",
+        f"{' -> '.join(f'{v:.1f}' for v in rec.joint_dot_std_rms_mm)} mm at sigma 0.1 px).",
         "",
         "| plan | method | cameras ok | world RMS mm | predicted std mm | achieved / predicted: mean | min | max "
         "| within 25 % | centre RMS mm | centre z RMS | RMS px | solve s |",

@@ -818,7 +818,7 @@ def floor_error_raster(prediction, raster: FloorRaster, walls_m=None, wall_heigh
         idx = idx[~occluded_by_walls(c.camera.position_m, centres[idx], walls, wall_height_m)]
         _, nn = cKDTree(c.floor_points_m).query(centres[idx])
         flat = best.ravel()
-        flat[idx] = np.minimum(flat[idx], c.floor_std_mm[nn])
+        flat[idx] = np.minimum(flat[idx], c.single_view_floor_std_mm[nn])
     best[~np.isfinite(best)] = np.nan
     return best
 

@@ -195,7 +195,7 @@ def print_summary(label, run_, result_path, verdict=None) -> bool:
     rms = f"{s['rms_px']:.3f} px RMS" if s["rms_px"] is not None else "no camera solved"
     if s.get("world_std_rms_mm") is not None:
         rms += f", predicted world error {s['world_std_rms_mm']:.1f} mm RMS at the dots"
-    if verdict is not None and verdict.floor_error_mm is not None:
+    if verdict is not None and verdict.joint_dot_std_rms_mm is not None:
         rms += f" (tolerance {verdict.tolerance.value_mm:.1f} mm)"
     if verdict is not None and verdict.check_error_mm is not None:
         rms += f", check tiles {verdict.check_error_mm:.1f} mm RMS"

@@ -195,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
         plan, rec = plan_with_survey_points(
             site, plan, args.survey_tiles, sigma_m=args.survey_sigma_mm / 1000.0, progress=progress
         )
-        curve = " -> ".join(f"{v:.1f}" for v in rec.world_std_mm)
+        curve = " -> ".join(f"{v:.1f}" for v in rec.joint_dot_std_rms_mm)
         stderr(
             f"survey tiles {', '.join(rec.ids)}: predicted world error {curve} mm RMS (none, then one more "
             "tile at a time)"
@@ -221,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
     n_sheets = sum(1 for k in written if k.startswith("crew_sheet_"))
     n_planned, n_all = len(plan.cameras), len(site.cameras)
     n_extra = len(plan.extra_photos)
-    pred = plan.predicted_world_error_mm
+    pred = plan.joint_dot_std_rms_mm
     stdout(
         f"planned {n_planned}/{n_all} cameras: {len(plan.steps)} steps, {plan.moves_total} tile moves, "
         f"{plan.carry_m_total:.1f} m carried"
@@ -233,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for w in plan.warnings:
         stderr(f"domino plan: warning: {w}")
-    if plan.predicted_world_error_mm is None and plan.stats.get("prediction_error"):
+    if plan.joint_dot_std_rms_mm is None and plan.stats.get("prediction_error"):
         stderr(f"domino plan: warning: no predicted world error in survey.json: {plan.stats['prediction_error']}")
     for name, reason in plan.unplanned:
         stderr(f"domino plan: {name} not planned: {reason}")

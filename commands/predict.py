@@ -60,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
         std = c.network_centre_std_m if c.network_centre_std_m is not None else c.centre_std_m
         stdout(f"{c.name}: centre +/- {1000 * max(std):.1f} mm ({c.n_dots} dots)")
     world = (
-        f"; world error {pred.world_std_rms_mm:.1f} mm RMS over the grids' dots (joint network)"
-        if pred.world_std_rms_mm is not None
+        f"; world error {pred.joint_dot_std_rms_mm:.1f} mm RMS over the grids' dots (joint network)"
+        if pred.joint_dot_std_rms_mm is not None
         else ""
     )
     stdout(

@@ -735,7 +735,7 @@ def build_result(outcomes, network, time_s: float) -> dict:
 
         per = []
         for o, d in zip(outcomes, cams):
-            w = predicted_world_std_at_dots_mm(o)
+            w = camera_joint_dot_std_mm(o)
             if w is not None:
                 d["world_std_mm"] = w[0]
                 per.append(w)
@@ -747,7 +747,7 @@ def build_result(outcomes, network, time_s: float) -> dict:
     return result
 
 
-def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None:
+def camera_joint_dot_std_mm(o: CameraOutcome) -> tuple[float, int] | None:
     """(predicted RMS length of the floor error at the camera's measured dots, mm; number of dots)
     from its (10, 10) covariance; None without one (or when the dots are not on a floor plane)."""
     if o.status != "ok" or o.camera_cov is None or o.correspondences is None:
@@ -756,10 +756,10 @@ def predicted_world_std_at_dots_mm(o: CameraOutcome) -> tuple[float, int] | None
         return None
     if np.ptp(o.correspondences.points_world_m[:, 2]) > 1e-9:
         return None
-    from .plan.prediction import floor_error_std_mm
+    from .plan.prediction import backprojection_std_mm
 
     uv = np.asarray(o.correspondences.points_px, dtype=float)
-    _, std = floor_error_std_mm(
+    _, std = backprojection_std_mm(
         o.camera, o.camera_cov, len(o.camera_cov), uv[np.all(np.isfinite(uv), axis=1)], per_axis=False
     )
     return (float(np.sqrt(np.mean(std**2))), len(std)) if len(std) else None

@@ -165,8 +165,8 @@ class _CalibrateJob(OutputFolderJob):
         head = f"{verdict.word}: {n_ok} of {len(scope)} {what} calibrated ({solver}"
         if result["summary"].get("rms_px") is not None:
             head += f", {result['summary']['rms_px']:.2f} px RMS"
-        if verdict.floor_error_mm is not None:
-            head += f", floor ± {verdict.floor_error_mm:.1f} mm, tolerance {verdict.tolerance.value_mm:.1f} mm"
+        if verdict.joint_dot_std_rms_mm is not None:
+            head += f", floor ± {verdict.joint_dot_std_rms_mm:.1f} mm, tolerance {verdict.tolerance.value_mm:.1f} mm"
         head += ")"
         line = head + (f"; {failures[0][1]}" if failures else "")
         if len(failures) > 1:

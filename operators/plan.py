@@ -325,8 +325,8 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
         survey_line = ""
         if rec is not None:
             survey_line = (
-                f", survey {', '.join(rec.ids)} (predicted world error {rec.world_std_mm[0]:.1f} -> "
-                f"{rec.world_std_mm[-1]:.1f} mm)"
+                f", survey {', '.join(rec.ids)} (predicted world error {rec.joint_dot_std_rms_mm[0]:.1f} -> "
+                f"{rec.joint_dot_std_rms_mm[-1]:.1f} mm)"
             )
         line = (
             f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
@@ -480,7 +480,9 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
                 obj.domino.predicted_centre_std_mm = net
                 obj.domino.predicted_single_std_mm = single
                 obj.domino.predicted_floor_error_mm = (
-                    float(np.median(c.floor_std_mm)) if c.floor_std_mm is not None and len(c.floor_std_mm) else 0.0
+                    float(np.median(c.single_view_floor_std_mm))
+                    if c.single_view_floor_std_mm is not None and len(c.single_view_floor_std_mm)
+                    else 0.0
                 )
         scene_site._text(scene_site.PREDICTION_TEXT, pred.to_dict())
         _, _, top = scene_site.show_prediction_map(scene, pred, site, scene.domino.coverage_resolution_m)

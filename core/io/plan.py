@@ -81,8 +81,8 @@ def plan_to_dict(plan: Plan) -> dict:
         "warnings": list(plan.warnings),
         "stats": dict(plan.stats),
     }
-    if plan.predicted_world_error_mm is not None:
-        out["predicted_world_error_mm"] = round(float(plan.predicted_world_error_mm), 3)
+    if plan.joint_dot_std_rms_mm is not None:
+        out["predicted_world_error_mm"] = round(float(plan.joint_dot_std_rms_mm), 3)
     return out
 
 
@@ -147,8 +147,8 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         "cameras": cams,
         "placements": pls,
     }
-    if plan.predicted_world_error_mm is not None:
-        out["predicted_world_error_mm"] = round(float(plan.predicted_world_error_mm), 3)
+    if plan.joint_dot_std_rms_mm is not None:
+        out["predicted_world_error_mm"] = round(float(plan.joint_dot_std_rms_mm), 3)
     return out
 
 

@@ -43,9 +43,9 @@ class CameraPrediction:
     f_std_mm: float
     network_centre_std_m: np.ndarray | None = None
     floor_points_m: np.ndarray | None = None  # (K, 2) sampled floor points it sees
-    floor_std_mm: np.ndarray | None = None  # (K,) back-projection error std there
-    network_world_std_mm: float | None = None  # RMS length of the floor error at its grid dots (network)
-    n_world_dots: int = 0  # dots behind network_world_std_mm
+    single_view_floor_std_mm: np.ndarray | None = None  # (K,) single-view back-projection error std there, per axis
+    joint_dot_std_mm: float | None = None  # RMS length of the floor error at its grid dots (network)
+    n_joint_dots: int = 0  # dots behind joint_dot_std_mm
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,11 +55,11 @@ class Prediction:
     placements: tuple[dict, ...] = ()
 
     @property
-    def world_std_rms_mm(self) -> float | None:
+    def joint_dot_std_rms_mm(self) -> float | None:
         """Predicted RMS length of the world error over every grid dot of every camera (the joint
         network's covariance; the figure ``calibrate`` / the demo measure against the truth)."""
         return pooled_rms(
-            [(c.network_world_std_mm, c.n_world_dots) for c in self.cameras if c.network_world_std_mm is not None]
+            [(c.joint_dot_std_mm, c.n_joint_dots) for c in self.cameras if c.joint_dot_std_mm is not None]
         )
 
     def to_dict(self) -> dict:
@@ -75,12 +75,12 @@ class Prediction:
             if c.network_centre_std_m is not None:
                 d["network_std"] = {"position_m": c.network_centre_std_m.tolist()}
                 d["network_centre_std_mm"] = float(np.linalg.norm(c.network_centre_std_m) * 1000.0)
-            if c.network_world_std_mm is not None:
-                d["network_world_std_mm"] = c.network_world_std_mm
-            if c.floor_std_mm is not None and len(c.floor_std_mm):
+            if c.joint_dot_std_mm is not None:
+                d["network_world_std_mm"] = c.joint_dot_std_mm
+            if c.single_view_floor_std_mm is not None and len(c.single_view_floor_std_mm):
                 d["floor_error_std_mm"] = {
-                    "median": float(np.median(c.floor_std_mm)),
-                    "p90": float(np.percentile(c.floor_std_mm, 90)),
+                    "median": float(np.median(c.single_view_floor_std_mm)),
+                    "p90": float(np.percentile(c.single_view_floor_std_mm, 90)),
                 }
             cams.append(d)
         out = {
@@ -89,8 +89,8 @@ class Prediction:
             "cameras": cams,
             "placements": list(self.placements),
         }
-        if self.world_std_rms_mm is not None:
-            out["world_std_rms_mm"] = self.world_std_rms_mm
+        if self.joint_dot_std_rms_mm is not None:
+            out["world_std_rms_mm"] = self.joint_dot_std_rms_mm
         return out
 
 
@@ -98,7 +98,7 @@ class Prediction:
 _EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3, 1e-9)
 
 
-def floor_error_std_mm(
+def backprojection_std_mm(
     cam: TsaiCamera, C: np.ndarray, n_params: int, uv_px: np.ndarray, *, per_axis: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """Back-projection error std (mm) of pixels ``uv_px`` given the camera covariance C.
@@ -125,7 +125,7 @@ def pooled_rms(pairs: Iterable[tuple[float | None, int]]) -> float | None:
     return float(np.sqrt(sum(v**2 * k for v, k in pairs) / n)) if n else None
 
 
-def network_world_std_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance) -> list[tuple[float, int]]:
+def joint_dot_std_by_photo_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance) -> list[tuple[float, int]]:
     """Per photo: (predicted RMS length of the floor error over its grid dots, mm; number of dots),
     from the network covariance ``cov`` (``network_solver.NetworkCovariance``, photos in its order),
     at the dots' planned image positions through each photo's ``initial_camera``."""
@@ -134,7 +134,7 @@ def network_world_std_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance)
         cam = ph.initial_camera
         uv = cam.project(ph.grid.points_world_m())
         uv = uv[np.all(np.isfinite(uv), axis=1)]
-        _, std = floor_error_std_mm(cam, cov.camera_cov[j], len(cov.camera_cov[j]), uv, per_axis=False)
+        _, std = backprojection_std_mm(cam, cov.camera_cov[j], len(cov.camera_cov[j]), uv, per_axis=False)
         out.append((float(np.sqrt(np.mean(std**2))) if len(std) else float("nan"), len(std)))
     return out
 
@@ -180,7 +180,7 @@ def predict_survey(
             NetworkProblem(photos=photos, placements=tuple(survey.placements), target=survey.target), sigma_px
         )
         net_std = {n: cov.camera_centre_std_m[j] for j, n in enumerate(cov.photo_names)}
-        net_world = dict(zip(cov.photo_names, network_world_std_mm(photos, cov)))
+        net_world = dict(zip(cov.photo_names, joint_dot_std_by_photo_mm(photos, cov)))
         placements_out = [
             {"id": pid, "std_xy_m": cov.placement_std_m[q].tolist(), "std_yaw_deg": float(cov.placement_std_yaw_deg[q])}
             for q, pid in enumerate(cov.placement_ids)
@@ -193,7 +193,7 @@ def predict_survey(
         C, names, C_centre = coplanar_cramer_rao(cam, P, sigma_px, fit_principal_point=c.fit_principal_point)
         w, h = cam.image_size_wh
         uu, vv = np.meshgrid(np.linspace(0, w - 1, floor_samples), np.linspace(0, h - 1, floor_samples))
-        floor_xy, floor_std = floor_error_std_mm(cam, C, len(names), np.column_stack([uu.ravel(), vv.ravel()]))
+        floor_xy, floor_std = backprojection_std_mm(cam, C, len(names), np.column_stack([uu.ravel(), vv.ravel()]))
         world, n_world = net_world.get(c.name, (None, 0))
         out.append(
             CameraPrediction(

@@ -27,7 +27,7 @@ import numpy as np
 from ..calib.network_solver import NetworkProblem, predict_network
 from ..errors import PlanningError
 from ..target import DominoTarget, Placement
-from .prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
+from .prediction import DEFAULT_SIGMA_PX, joint_dot_std_by_photo_mm, pooled_rms
 
 #: Survey error assumed for a recommended tile: a corner measured from two walls with a tape or a
 #: laser distance meter, and the heading from two corners one tile length apart.
@@ -41,13 +41,13 @@ class SurveyRecommendation:
 
     Attributes:
         ids: placement ids to survey (mark ``surveyed`` with the measured ``corner_m`` / ``yaw_deg``).
-        world_std_mm: predicted RMS world error length over all planned dots with none, then the
+        joint_dot_std_rms_mm: predicted RMS world error length over all planned dots with none, then the
             first 1, 2, ..., n of ``ids`` surveyed (len(ids) + 1 values), mm.
         sigma_m, sigma_yaw_deg: the survey error assumed.
     """
 
     ids: tuple[str, ...]
-    world_std_mm: tuple[float, ...]
+    joint_dot_std_rms_mm: tuple[float, ...]
     sigma_m: float
     sigma_yaw_deg: float
 
@@ -61,10 +61,10 @@ def mark_surveyed(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tupl
     )
 
 
-def predicted_world_std_mm(photos, placements, target: DominoTarget, sigma_px: float) -> float:
+def joint_dot_std_rms_mm(photos, placements, target: DominoTarget, sigma_px: float) -> float:
     """Predicted RMS length of the world error (mm) over every planned dot of every photo."""
     cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target), sigma_px)
-    rms = pooled_rms(network_world_std_mm(photos, cov))
+    rms = pooled_rms(joint_dot_std_by_photo_mm(photos, cov))
     return float("nan") if rms is None else rms
 
 
@@ -122,7 +122,7 @@ def recommend_survey_points(
     if max_candidates is None:
         max_candidates = 40 if len(photos) <= 50 else max(10, 2000 // len(photos))
     chosen: list[str] = []
-    history = [predicted_world_std_mm(photos, placements, target, sigma_px)]
+    history = [joint_dot_std_rms_mm(photos, placements, target, sigma_px)]
     cands = [
         c
         for c in _candidates(photos, placements, target, max_candidates)
@@ -133,7 +133,7 @@ def recommend_survey_points(
         progress_mod.call(progress, k, rounds, f"choosing survey tile {k + 1} of {rounds}")
         scores = [
             (
-                predicted_world_std_mm(
+                joint_dot_std_rms_mm(
                     photos, mark_surveyed(placements, chosen + [c], sigma_m, sigma_yaw_deg), target, sigma_px
                 ),
                 c,
@@ -155,7 +155,7 @@ def recommend_survey_points(
                 if c in chosen:
                     continue
                 trial = chosen[:i] + [c] + chosen[i + 1 :]
-                v = predicted_world_std_mm(
+                v = joint_dot_std_rms_mm(
                     photos, mark_surveyed(placements, trial, sigma_m, sigma_yaw_deg), target, sigma_px
                 )
                 if v < current * (1 - 1e-6):
@@ -166,7 +166,7 @@ def recommend_survey_points(
         while rest:
             v, c = min(
                 (
-                    predicted_world_std_mm(
+                    joint_dot_std_rms_mm(
                         photos, mark_surveyed(placements, order + [c], sigma_m, sigma_yaw_deg), target, sigma_px
                     ),
                     c,
@@ -210,8 +210,8 @@ def plan_with_survey_points(
     )
     marked = mark_surveyed(plan.placements, rec.ids, sigma_m, sigma_yaw_deg)
     err = (
-        rec.world_std_mm[-1]
-        if rec.world_std_mm and np.isfinite(rec.world_std_mm[-1])
-        else plan.predicted_world_error_mm
+        rec.joint_dot_std_rms_mm[-1]
+        if rec.joint_dot_std_rms_mm and np.isfinite(rec.joint_dot_std_rms_mm[-1])
+        else plan.joint_dot_std_rms_mm
     )
-    return dataclasses.replace(plan, placements=marked, predicted_world_error_mm=err), rec
+    return dataclasses.replace(plan, placements=marked, joint_dot_std_rms_mm=err), rec

@@ -397,13 +397,13 @@ def floor_error_raster(
     """(rows, cols) predicted floor error std (mm, per axis RMS) of the best camera at each cell of the
     map's plot area (NaN where no calibrated camera with a covariance sees the floor), and cell_px.
 
-    Each camera's covariance is propagated (:func:`core.plan.prediction.floor_error_std_mm`) at a 9 x 7
+    Each camera's covariance is propagated (:func:`core.plan.prediction.backprojection_std_mm`) at a 9 x 7
     grid of its pixels; a cell takes the value of its nearest sample inside that camera's footprint,
     where no wall hides it from the camera."""
     import cv2
 
     from ..plan.layout import points_in_polygon
-    from ..plan.prediction import floor_error_std_mm
+    from ..plan.prediction import backprojection_std_mm
 
     x0, y0, x1, y1 = frame.plot_box
     nx, ny = max(1, (x1 - x0) // cell_px), max(1, (y1 - y0) // cell_px)
@@ -418,7 +418,7 @@ def floor_error_raster(
         uu, vv = np.meshgrid(np.linspace(0, w - 1, 9), np.linspace(0, h - 1, 7))
         uv = np.column_stack([uu.ravel(), vv.ravel()])
         try:
-            xy, std = floor_error_std_mm(c.camera, np.asarray(c.camera_cov), len(c.camera_cov), uv, per_axis=True)
+            xy, std = backprojection_std_mm(c.camera, np.asarray(c.camera_cov), len(c.camera_cov), uv, per_axis=True)
         except (ValueError, np.linalg.LinAlgError):
             continue
         fp = _footprint_xy(c.camera)

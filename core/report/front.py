@@ -16,9 +16,9 @@ def section_verdict(verdict: Verdict, result: Mapping, cams: Sequence[_Cam]) -> 
     T = verdict.tolerance
     n_ok = sum(c.status == "ok" for c in cams)
     floor = (
-        f"Floor accuracy <b>{verdict.floor_error_mm:.1f} mm RMS</b> (predicted by the joint solve at the dots, "
+        f"Floor accuracy <b>{verdict.joint_dot_std_rms_mm:.1f} mm RMS</b> (predicted by the joint solve at the dots, "
         f"1 sigma) against a tolerance of <b>{T.value_mm:.1f} mm</b> ({_e(T.source)})."
-        if verdict.floor_error_mm is not None
+        if verdict.joint_dot_std_rms_mm is not None
         else f"Floor accuracy <b>unknown</b>; tolerance {T.value_mm:.1f} mm ({_e(T.source)})."
     )
     check = ""
@@ -77,7 +77,7 @@ def section_lights(verdict: Verdict, cams: Sequence[_Cam]) -> str:
             [
                 f'<span class="light {v.light}">{_e(v.light)}</span>',
                 sw + _e(v.name),
-                _n(v.world_std_mm, "{:.1f}"),
+                _n(v.joint_dot_std_mm, "{:.1f}"),
                 _n(v.rms_px, "{:.3f}"),
                 _n(v.centre_std_mm, "{:.0f}"),
                 _n(v.plan_distance_m, "{:.2f}"),

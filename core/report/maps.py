@@ -212,7 +212,7 @@ def prediction_map_figure(
         if not inside.any():
             continue
         _, nn = cKDTree(c.floor_points_m).query(world[inside])
-        best[inside] = np.minimum(best[inside], c.floor_std_mm[nn])
+        best[inside] = np.minimum(best[inside], c.single_view_floor_std_mm[nn])
     finite = np.isfinite(best)
     top = max_std_mm or _nice(float(np.percentile(best[finite], 90)) if finite.any() else 1.0, "ceil")
     bgr = viridis_bgr(1.0 - np.clip(np.where(finite, best, 0) / top, 0, 1))  # bright = accurate

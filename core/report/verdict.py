@@ -84,7 +84,7 @@ class Tolerance:
     source: str
 
 
-def tolerance_for(tolerance_mm: float | None, predicted_world_error_mm: float | None) -> Tolerance:
+def tolerance_for(tolerance_mm: float | None, plan_joint_dot_std_rms_mm: float | None) -> Tolerance:
     """The tolerance: given, else 1.5x the plan's prediction, else 5 mm (see the module docstring).
 
     Raises:
@@ -94,7 +94,7 @@ def tolerance_for(tolerance_mm: float | None, predicted_world_error_mm: float | 
         if not (isinstance(tolerance_mm, (int, float)) and math.isfinite(tolerance_mm) and tolerance_mm > 0):
             raise ValueError(f"the tolerance must be a positive number of mm, got {tolerance_mm!r}")
         return Tolerance(float(tolerance_mm), "--tolerance-mm")
-    p = predicted_world_error_mm
+    p = plan_joint_dot_std_rms_mm
     if isinstance(p, (int, float)) and not isinstance(p, bool) and math.isfinite(p) and p > 0:
         return Tolerance(
             TOLERANCE_FACTOR * float(p), f"{TOLERANCE_FACTOR:g} x the plan's predicted world error {float(p):.1f} mm"
@@ -124,7 +124,7 @@ class CameraVerdict:
     name: str
     light: str
     flags: tuple[Flag, ...]
-    world_std_mm: float | None
+    joint_dot_std_mm: float | None
     rms_px: float | None
     centre_std_mm: float | None
     plan_distance_m: float | None
@@ -137,7 +137,7 @@ class Verdict:
     Attributes:
         word: "PASS", "CHECK" or "FAIL".
         tolerance: the tolerance used.
-        floor_error_mm: the floor accuracy (predicted world error RMS at the dots), or None.
+        joint_dot_std_rms_mm: the floor accuracy (predicted world error RMS at the dots), or None.
         check_error_mm: RMS error at the check tiles, or None without check tiles.
         check_bound_mm: the bound the check error is held to, sqrt(T^2 + M^2), or None.
         reasons: why the word is not PASS (sentences), empty for PASS.
@@ -148,7 +148,7 @@ class Verdict:
 
     word: str
     tolerance: Tolerance
-    floor_error_mm: float | None
+    joint_dot_std_rms_mm: float | None
     check_error_mm: float | None
     check_bound_mm: float | None
     reasons: tuple[str, ...]
@@ -159,9 +159,9 @@ class Verdict:
     def headline(self) -> str:
         """One line: the word, the floor accuracy against the tolerance, the first reason."""
         parts = [self.word]
-        if self.floor_error_mm is not None:
+        if self.joint_dot_std_rms_mm is not None:
             parts.append(
-                f"floor accuracy {self.floor_error_mm:.1f} mm RMS (tolerance {self.tolerance.value_mm:.1f} mm)"
+                f"floor accuracy {self.joint_dot_std_rms_mm:.1f} mm RMS (tolerance {self.tolerance.value_mm:.1f} mm)"
             )
         else:
             parts.append(f"floor accuracy unknown (tolerance {self.tolerance.value_mm:.1f} mm)")
@@ -347,7 +347,7 @@ def decide(
             CameraVerdict(name, light, tuple(flags), wstd, rms, centre_std.get(name), plan_dist.get(name))
         )
     order = {"red": 0, "amber": 1, "green": 2}
-    cam_verdicts.sort(key=lambda v: (order[v.light], -(v.world_std_mm or 0.0), v.name))
+    cam_verdicts.sort(key=lambda v: (order[v.light], -(v.joint_dot_std_mm or 0.0), v.name))
 
     # tiles
     tiles: list[tuple[str, Flag]] = []

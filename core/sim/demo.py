@@ -66,7 +66,7 @@ def plan_demo(
     predicted = None
     if survey_tiles:
         plan, rec = plan_with_survey_points(site, plan, survey_tiles)
-        predicted = rec.world_std_mm[-1]
+        predicted = rec.joint_dot_std_rms_mm[-1]
     if plan.unplanned:
         names = ", ".join(f"{n} ({why})" for n, why in plan.unplanned)
         raise PlanningError(f"the sample site could not be fully planned: {names}")
@@ -179,7 +179,7 @@ def demo_scores(run_, truth: SurveyTruth) -> dict:
     pred = np.array([s.centre_std_mm for s in scores], dtype=float)
     world = np.array([s.world_error_mean_mm for s in scores])
     w_rms = np.array([s.world_error_rms_mm for s in scores])
-    w_std = np.array([np.nan if s.world_std_rms_mm is None else s.world_std_rms_mm for s in scores])
+    w_std = np.array([np.nan if s.joint_dot_std_mm is None else s.joint_dot_std_mm for s in scores])
     return {
         "world_error_rms_mm": float(np.sqrt(np.nanmean(w_rms**2))),
         "world_std_rms_mm": float(np.sqrt(np.nanmean(w_std**2))),

@@ -48,20 +48,22 @@ class CameraScore:
     world_error_max_mm: float
     f_error_rel: float
     world_error_rms_mm: float = float("nan")
-    world_std_rms_mm: float | None = None  # predicted (a-posteriori) RMS floor error length, over the dots
+    joint_dot_std_mm: float | None = (
+        None  # predicted RMS floor error length over the dots (the result covariance: joint when solved jointly)
+    )
 
 
-def predicted_world_std_mm(
+def per_dot_joint_std_mm(
     est: TsaiCamera, camera_cov: np.ndarray, true: TsaiCamera, points_world_m: np.ndarray
 ) -> np.ndarray:
     """Predicted RMS length (mm) of the floor error at the true dots' image positions (the figure
     :func:`world_errors_mm` measures), propagated from the camera's (10, 10) covariance
     (core.pipeline.CAMERA_COV_NAMES order)."""
-    from ..plan.prediction import floor_error_std_mm
+    from ..plan.prediction import backprojection_std_mm
 
     uv = true.project(np.asarray(points_world_m, dtype=float).reshape(-1, 3))
     uv = uv[np.all(np.isfinite(uv), axis=1)]
-    return floor_error_std_mm(est, camera_cov, len(camera_cov), uv, per_axis=False)[1] if len(uv) else np.zeros(0)
+    return backprojection_std_mm(est, camera_cov, len(camera_cov), uv, per_axis=False)[1] if len(uv) else np.zeros(0)
 
 
 def score_cameras(
@@ -82,7 +84,7 @@ def score_cameras(
         C = (camera_cov_by_name or {}).get(name)
         wstd = None
         if C is not None:
-            ps = predicted_world_std_mm(est, C, true, truth_points.get(name, np.zeros((0, 3))))
+            ps = per_dot_joint_std_mm(est, C, true, truth_points.get(name, np.zeros((0, 3))))
             wstd = float(np.sqrt(np.mean(ps**2))) if len(ps) else None
         out.append(
             CameraScore(

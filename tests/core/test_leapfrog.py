@@ -335,7 +335,7 @@ def test_every_step_lists_every_camera_it_shows_a_complete_grid(room):
     assert plan.stats["predicted_with_mm"] < plan.stats["predicted_without_mm"]
     no_extra = plan_site(site, PlanOptions(extra_photos=False))
     assert no_extra.extra_photos == () and no_extra.moves_total == plan.moves_total
-    assert no_extra.predicted_world_error_mm is not None
+    assert no_extra.joint_dot_std_rms_mm is not None
 
 
 def test_the_survey_names_extra_photos_with_camera_id_and_fixed_pose(room):
@@ -343,7 +343,7 @@ def test_the_survey_names_extra_photos_with_camera_id_and_fixed_pose(room):
 
     site, plan = room
     d = json.loads(json.dumps(survey_skeleton(site, plan)))
-    assert d["predicted_world_error_mm"] == pytest.approx(plan.predicted_world_error_mm, abs=1e-3)
+    assert d["predicted_world_error_mm"] == pytest.approx(plan.joint_dot_std_rms_mm, abs=1e-3)
     extra = {c.camera_name for c in plan.extra_photos}
     for c in d["cameras"]:
         cam = c["name"].split(".s")[0]

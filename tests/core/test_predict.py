@@ -54,7 +54,7 @@ def test_predicted_centre_std_matches_monte_carlo():
     emp = np.std(np.array(errs), axis=0)
     # 150 trials: the std of a std estimate is ~6%; allow 20%
     np.testing.assert_allclose(emp, pred.cameras[0].centre_std_m, rtol=0.2)
-    assert pred.cameras[0].floor_std_mm.size > 100 and np.all(pred.cameras[0].floor_std_mm > 0)
+    assert pred.cameras[0].single_view_floor_std_mm.size > 100 and np.all(pred.cameras[0].single_view_floor_std_mm > 0)
 
 
 def test_predict_command(tmp_path, capsys):

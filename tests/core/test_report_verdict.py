@@ -84,7 +84,7 @@ def test_verdict_follows_the_tolerance(tmp_path, runs):
     lo = verdict_for_run(held, tolerance_mm=0.5 * floor)
     assert hi.word in ("PASS", "CHECK") and lo.word == "FAIL"
     assert any("worse than the tolerance" in r for r in lo.reasons)
-    assert lo.floor_error_mm == pytest.approx(floor)
+    assert lo.joint_dot_std_rms_mm == pytest.approx(floor)
     for v in (hi, lo):
         html = write_report(tmp_path / v.word, held.result, run=held, verdict=v).read_text()
         assert _first_word(html) == v.word and f"<title>{v.word} - " in html

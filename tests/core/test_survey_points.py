@@ -10,8 +10,8 @@ from domino_grid.cli import main
 from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar, coplanar_cramer_rao
 from domino_grid.core.detect.grid_finder import find_grid
 from domino_grid.core.errors import PlanningError
-from domino_grid.core.plan.prediction import floor_error_std_mm
-from domino_grid.core.plan.survey_points import predicted_world_std_mm, recommend_survey_points
+from domino_grid.core.plan.prediction import backprojection_std_mm
+from domino_grid.core.plan.survey_points import joint_dot_std_rms_mm, recommend_survey_points
 from domino_grid.core.sim.sample_site import write_sample_site
 from domino_grid.core.sim.scoring import world_errors_mm
 from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view, render_step_photo, simulated_site
@@ -27,8 +27,8 @@ def test_predicted_floor_error_length_matches_monte_carlo():
     cam, P = view.camera, view.points_world_m
     C, names, _ = coplanar_cramer_rao(cam, P, SIGMA_PX)
     uv = cam.project(P)
-    _, length = floor_error_std_mm(cam, C, len(names), uv, per_axis=False)
-    _, axis = floor_error_std_mm(cam, C, len(names), uv)
+    _, length = backprojection_std_mm(cam, C, len(names), uv, per_axis=False)
+    _, axis = backprojection_std_mm(cam, C, len(names), uv)
     np.testing.assert_allclose(length, np.sqrt(2.0) * axis, rtol=1e-12)
     sq = []
     for seed in range(150):
@@ -59,17 +59,19 @@ def test_recommended_survey_tiles_cut_the_predicted_world_error():
     net = simulated_site(12, seed=3, shape="corridor")
     photos = _planned_photos(net)
     rec = recommend_survey_points(photos, net.placements_nominal, net.target, 3)
-    assert len(rec.ids) == 3 == len(set(rec.ids)) and len(rec.world_std_mm) == 4
+    assert len(rec.ids) == 3 == len(set(rec.ids)) and len(rec.joint_dot_std_rms_mm) == 4
     kinds = {p.id: p.kind for p in net.placements_nominal}
     assert all(kinds[i] == "dotted" for i in rec.ids)
     # an open corridor drifts; three measured tiles cut the far cameras' error several times
-    assert rec.world_std_mm[-1] < 0.5 * rec.world_std_mm[0]
-    assert rec.world_std_mm[-1] < rec.world_std_mm[-2]
+    assert rec.joint_dot_std_rms_mm[-1] < 0.5 * rec.joint_dot_std_rms_mm[0]
+    assert rec.joint_dot_std_rms_mm[-1] < rec.joint_dot_std_rms_mm[-2]
     # the figure it reports is the one it would get
     from domino_grid.core.plan.survey_points import mark_surveyed
 
     marked = mark_surveyed(net.placements_nominal, rec.ids, rec.sigma_m, rec.sigma_yaw_deg)
-    assert predicted_world_std_mm(photos, marked, net.target, 0.1) == pytest.approx(rec.world_std_mm[-1], rel=1e-9)
+    assert joint_dot_std_rms_mm(photos, marked, net.target, 0.1) == pytest.approx(
+        rec.joint_dot_std_rms_mm[-1], rel=1e-9
+    )
     assert recommend_survey_points(photos, net.placements_nominal, net.target, 0).ids == ()
     with pytest.raises(PlanningError, match="0 or more"):
         recommend_survey_points(photos, net.placements_nominal, net.target, -1)

@@ -80,7 +80,7 @@ def network_photos(site, photos, fixed: set = frozenset()) -> list:
 def predicted_errors_mm(site, plan: Plan, photos, placements=None, sigma_px: float | None = None):
     """(pooled RMS world error over every photo's dots, the same over the main photos only), mm."""
     from ...calib.network_solver import NetworkProblem, predict_network
-    from ..prediction import DEFAULT_SIGMA_PX, network_world_std_mm, pooled_rms
+    from ..prediction import DEFAULT_SIGMA_PX, joint_dot_std_by_photo_mm, pooled_rms
 
     fixed = {c.camera_name for c in photos if c.is_extra}
     nphotos = network_photos(site, photos, fixed)
@@ -90,7 +90,7 @@ def predicted_errors_mm(site, plan: Plan, photos, placements=None, sigma_px: flo
         target=plan.target,
     )
     cov = predict_network(problem, DEFAULT_SIGMA_PX if sigma_px is None else sigma_px)
-    per = network_world_std_mm(nphotos, cov)
+    per = joint_dot_std_by_photo_mm(nphotos, cov)
     main = [p for p, c in zip(per, photos) if not c.is_extra]
     return pooled_rms(per), pooled_rms(main)
 
@@ -124,7 +124,7 @@ def with_extra_photos(site, plan: Plan, extras: list, *, decide: bool = True) ->
         info["predicted_with_mm"] = main_w
         keep = main_w is not None and (not decide or (main_wo is not None and main_w < main_wo * (1 - 1e-6)))
     if not keep:
-        return dataclasses.replace(plan, predicted_world_error_mm=all_wo), info
+        return dataclasses.replace(plan, joint_dot_std_rms_mm=all_wo), info
     by_step: dict[int, list[str]] = {}
     for c in extras:
         by_step.setdefault(c.step, []).append(c.camera_name)
@@ -133,4 +133,4 @@ def with_extra_photos(site, plan: Plan, extras: list, *, decide: bool = True) ->
         for s in plan.steps
     )
     info["extra_photos"] = len(extras)
-    return dataclasses.replace(plan, steps=steps, extra_photos=tuple(extras), predicted_world_error_mm=all_w), info
+    return dataclasses.replace(plan, steps=steps, extra_photos=tuple(extras), joint_dot_std_rms_mm=all_w), info

@@ -75,7 +75,7 @@ class Plan:
         stats: timing and the order used.
         extra_photos: further photos the fixed cameras take in other steps where they see a
             complete grid (``<camera>.sNN``; the same pose as the camera's main photo).
-        predicted_world_error_mm: predicted RMS length of the world error over every planned dot
+        joint_dot_std_rms_mm: predicted RMS length of the world error over every planned dot
             of every photo (joint network covariance from the plan alone), or None when not computed.
     """
 
@@ -90,7 +90,7 @@ class Plan:
     warnings: tuple[str, ...] = ()
     stats: dict = field(default_factory=dict)
     extra_photos: tuple[PlannedCamera, ...] = ()
-    predicted_world_error_mm: float | None = None
+    joint_dot_std_rms_mm: float | None = None
 
     @property
     def photos(self) -> tuple[PlannedCamera, ...]:
