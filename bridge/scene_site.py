@@ -347,7 +347,7 @@ def site_camera_from_object(obj, scene) -> SiteCamera:
         position_m=tuple(c),
         look_at_m=tuple(look),
         roll_deg=roll_deg_of(cam.R_cam_world),
-        image_size_px=tuple(cam.image_size_wh),
+        image_size_wh=tuple(cam.image_size_wh),
         pixel_size_mm=(dx / cam.sx, dy),
         focal_length_mm=float(cam.f_mm),
         principal_point_px=None if np.all(np.abs(pp - centre) < 1e-4) else tuple(pp),

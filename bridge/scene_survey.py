@@ -255,7 +255,7 @@ def _camera_dict(scene, obj, entry: PhotoEntry, base: dict | None, fit_pp: bool)
     d.update(
         name=entry.name,
         image=entry.photo,
-        image_size_px=list(sc.image_size_px),
+        image_size_px=list(sc.image_size_wh),
         pixel_size_mm=list(sc.pixel_size_mm),
         focal_length_mm=scene_site.f32(nominal) if nominal > 0 else float(sc.focal_length_mm),
         principal_point_px=list(sc.principal_point_or_centre_px),

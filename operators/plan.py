@@ -449,7 +449,7 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
                     position_hint_m=list(sc.position_m),
                     look_at_m=list(sc.look_at_m),
                     roll_deg=sc.roll_deg,
-                    image_size_px=list(sc.image_size_px),
+                    image_size_px=list(sc.image_size_wh),
                     pixel_size_mm=list(sc.pixel_size_mm),
                     focal_length_mm=sc.focal_length_mm,
                     principal_point_px=list(sc.principal_point_or_centre_px),

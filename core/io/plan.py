@@ -101,7 +101,7 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         sc = site.camera(c.camera_name)
         d = {
             "name": c.name,
-            "image_size_px": list(sc.image_size_px),
+            "image_size_px": list(sc.image_size_wh),
             "pixel_size_mm": list(sc.pixel_size_mm),
             "focal_length_mm": sc.focal_length_mm,
             "principal_point_px": list(sc.principal_point_or_centre_px),

@@ -70,7 +70,7 @@ class SiteCamera:
         position_m: (x, y, z) world position of the centre of projection, metres.
         look_at_m: (x, y, z) world point on the optical axis, metres.
         roll_deg: turn about the optical axis (right-handed about the OpenCV +z).
-        image_size_px: (W, H).
+        image_size_wh: (W, H) px (the site file's ``image_size_px``).
         pixel_size_mm: effective pixel size (dx', dy), mm.
         focal_length_mm: f, mm.
         principal_point_px: (Cx, Cy) or None for the image centre ((W - 1) / 2, (H - 1) / 2).
@@ -81,7 +81,7 @@ class SiteCamera:
     position_m: tuple[float, float, float]
     look_at_m: tuple[float, float, float]
     roll_deg: float = 0.0
-    image_size_px: tuple[int, int] = (640, 480)
+    image_size_wh: tuple[int, int] = (640, 480)
     pixel_size_mm: tuple[float, float] = (0.0074, 0.0074)
     focal_length_mm: float = 6.0
     principal_point_px: tuple[float, float] | None = None
@@ -90,14 +90,14 @@ class SiteCamera:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", tuple(float(x) for x in self.position_m))
         object.__setattr__(self, "look_at_m", tuple(float(x) for x in self.look_at_m))
-        object.__setattr__(self, "image_size_px", tuple(int(x) for x in self.image_size_px))
+        object.__setattr__(self, "image_size_wh", tuple(int(x) for x in self.image_size_wh))
         object.__setattr__(self, "pixel_size_mm", tuple(float(x) for x in self.pixel_size_mm))
         if self.principal_point_px is not None:
             object.__setattr__(self, "principal_point_px", tuple(float(x) for x in self.principal_point_px))
 
     @property
     def principal_point_or_centre_px(self) -> tuple[float, float]:
-        return self.principal_point_px if self.principal_point_px is not None else image_centre_px(self.image_size_px)
+        return self.principal_point_px if self.principal_point_px is not None else image_centre_px(self.image_size_wh)
 
     def to_camera(self) -> TsaiCamera:
         """The planned :class:`TsaiCamera` (look-at pose via :func:`core.geometry.transforms.look_at_cv`)."""
@@ -108,7 +108,7 @@ class SiteCamera:
             principal_point_px=self.principal_point_or_centre_px,
             sx=1.0,
             pixel_size_mm=self.pixel_size_mm,
-            image_size_wh=self.image_size_px,
+            image_size_wh=self.image_size_wh,
             R_cam_world=R,
             t_cam_world_m=t,
         )
@@ -119,7 +119,7 @@ class SiteCamera:
             "position_m": list(self.position_m),
             "look_at_m": list(self.look_at_m),
             "roll_deg": self.roll_deg,
-            "image_size_px": list(self.image_size_px),
+            "image_size_px": list(self.image_size_wh),
             "pixel_size_mm": list(self.pixel_size_mm),
             "focal_length_mm": self.focal_length_mm,
         }

@@ -31,7 +31,7 @@ def _cam(name: str, pos, look, f_mm: float) -> SiteCamera:
         name=name,
         position_m=tuple(float(x) for x in pos),
         look_at_m=(float(look[0]), float(look[1]), 0.0),
-        image_size_px=(640, 480),
+        image_size_wh=(640, 480),
         pixel_size_mm=(0.0074, 0.0074),
         focal_length_mm=f_mm,
     )

@@ -68,7 +68,7 @@ def sample_site(*, with_floorplan: bool = True) -> Site:
             position_m=p,
             look_at_m=l,
             roll_deg=0.0,
-            image_size_px=(640, 480),
+            image_size_wh=(640, 480),
             pixel_size_mm=(0.0074, 0.0074),
             focal_length_mm=f,
         )
@@ -160,7 +160,7 @@ def _camera_looking(name: str, pos, look, f_mm: float) -> SiteCamera:
         name=name,
         position_m=tuple(float(x) for x in pos),
         look_at_m=tuple(float(x) for x in look),
-        image_size_px=(640, 480),
+        image_size_wh=(640, 480),
         pixel_size_mm=(0.0074, 0.0074),
         focal_length_mm=f_mm,
     )
