@@ -56,7 +56,7 @@ def tsai_cameras(net):
                 ph.points_px,
                 image_size_wh=ph.camera_true.image_size_wh,
                 pixel_size_mm=ph.camera_true.pixel_size_mm,
-                options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False),
+                options=TsaiOptions(focal_length_mm=ph.focal_length_mm, check_outliers=False),
             )
             out.append(r.camera)
         except CalibrationError:

@@ -77,7 +77,9 @@ def run_ours(P, uv, fit_pp=False, multistart=True, full=True):
         uv,
         image_size_wh=IMG,
         pixel_size_mm=PIX,
-        options=TsaiOptions(f_guess_mm=F_MM, fit_principal_point=fit_pp, multistart=multistart, full_optimization=full),
+        options=TsaiOptions(
+            focal_length_mm=F_MM, fit_principal_point=fit_pp, multistart=multistart, full_optimization=full
+        ),
     )
     dt = time.process_time() - t
     c = r.camera
@@ -219,7 +221,11 @@ def global_optimum_section(views, title):
             image_size_wh=IMG,
             pixel_size_mm=PIX,
             options=TsaiOptions(
-                f_guess_mm=F_MM, fit_principal_point=True, multistart=False, check_outliers=False, max_rel_std_f=np.inf
+                focal_length_mm=F_MM,
+                fit_principal_point=True,
+                multistart=False,
+                check_outliers=False,
+                max_rel_std_f=np.inf,
             ),
         )
         n_single_worse += int(single.cost > res.cost * (1 + 1e-6))

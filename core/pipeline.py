@@ -230,7 +230,7 @@ def _tsai_options(
         f_guess, k1_guess = group_lens
         prior = GROUP_F_PRIOR_REL * f_guess
     return TsaiOptions(
-        f_guess_mm=f_guess,
+        focal_length_mm=f_guess,
         focal_prior_std_mm=prior,
         principal_point_px=cam.principal_point_px,
         fit_principal_point=cam.fit_principal_point and not in_group,
@@ -281,7 +281,7 @@ def calibrate_camera(cam: SurveyPhoto, survey: Survey, opts: PipelineOptions = P
 
 
 def _prepare(
-    cam: SurveyPhoto, survey: Survey, opts: PipelineOptions, f_guess_mm: float | None = None
+    cam: SurveyPhoto, survey: Survey, opts: PipelineOptions, focal_length_mm: float | None = None
 ) -> _Prepared | CameraOutcome:
     pts, det, given_order = _points_for(cam, opts, survey)
     if pts is None:
@@ -304,7 +304,7 @@ def _prepare(
             pts,
             image_size_wh=cam.image_size_wh,
             pixel_size_mm=cam.pixel_size_mm,
-            f_guess_mm=f_guess_mm or cam.focal_length_mm,
+            focal_length_mm=focal_length_mm or cam.focal_length_mm,
             principal_point_px=cam.principal_point_px,
         )
         return _Prepared(pts, det, candidates=cands, warnings=tuple(warns), dropped=tuple(dropped))

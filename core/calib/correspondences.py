@@ -189,7 +189,7 @@ def grid_candidates(
     *,
     image_size_wh,
     pixel_size_mm,
-    f_guess_mm: float | None = None,
+    focal_length_mm: float | None = None,
     principal_point_px=None,
     floor_z_m: float = 0.0,
 ) -> GridCandidates:
@@ -208,7 +208,7 @@ def grid_candidates(
     world_rc = grid.points_world_m()
     world_rc[:, 2] = floor_z_m
     opts = TsaiOptions(
-        f_guess_mm=f_guess_mm,
+        focal_length_mm=focal_length_mm,
         principal_point_px=principal_point_px,
         multistart=False,
         max_nfev=60,
@@ -216,7 +216,7 @@ def grid_candidates(
         check_outliers=False,
         max_rms_px=np.inf,
         max_rel_std_f=np.inf,
-        focal_prior_std_mm=None if f_guess_mm is None else 0.5 * f_guess_mm,
+        focal_prior_std_mm=None if focal_length_mm is None else 0.5 * focal_length_mm,
     )
     solved = []
     errors = []
@@ -313,7 +313,7 @@ def resolve_grid_correspondences(
     *,
     image_size_wh,
     pixel_size_mm,
-    f_guess_mm: float | None = None,
+    focal_length_mm: float | None = None,
     principal_point_px=None,
     position_hint_m=None,
     leftmost_dot_rc=None,
@@ -327,7 +327,7 @@ def resolve_grid_correspondences(
             (dots not found) are dropped.
         image_size_wh: (W, H) px.
         pixel_size_mm: (dx', dy) mm.
-        f_guess_mm: nominal focal length (helps the quick solves).
+        focal_length_mm: nominal focal length (helps the quick solves).
         principal_point_px: (Cx, Cy) px; default the image centre.
         position_hint_m: rough camera position (3,) m: the nearest candidate wins.
         leftmost_dot_rc: survey (r, c) of the dot left-most in the image (Olsen & Hoover).
@@ -346,7 +346,7 @@ def resolve_grid_correspondences(
         points_px,
         image_size_wh=image_size_wh,
         pixel_size_mm=pixel_size_mm,
-        f_guess_mm=f_guess_mm,
+        focal_length_mm=focal_length_mm,
         principal_point_px=principal_point_px,
         floor_z_m=floor_z_m,
     )

@@ -37,7 +37,7 @@ Stages (:func:`calibrate_coplanar`):
 The f-Tz valley of a planar target is flat, and published implementations stop early in it.
 We therefore run stage 4 from several starts and keep the lowest cost: the Tsai chain; a
 homography-based start with f from the orthogonality and equal norm of ``K^-1 h1, K^-1 h2``
-(as OpenCV's initialisation does); the lens guess ``f_guess_mm``; when the principal point is
+(as OpenCV's initialisation does); the lens guess ``focal_length_mm``; when the principal point is
 fitted, the optimum with it held at its initial value, then released; and, from the best so
 far, f scaled by ``f_start_factors`` with Tz moved along the valley (the linear stages and the
 starts live in :mod:`core.calib.tsai_starts`). Near-duplicate starts are merged; the exploring
@@ -111,9 +111,9 @@ class TsaiOptions:
     """Options of :func:`calibrate_coplanar` / :func:`calibrate_points`.
 
     Attributes:
-        f_guess_mm: nominal focal length (mm), used as an extra start and as the fallback
+        focal_length_mm: nominal focal length (mm), used as an extra start and as the fallback
             when f cannot be estimated linearly. None: starts from the data alone.
-        focal_prior_std_mm: when set (with ``f_guess_mm``), a Gaussian prior f ~ N(f_guess_mm,
+        focal_prior_std_mm: when set (with ``focal_length_mm``), a Gaussian prior f ~ N(focal_length_mm,
             focal_prior_std_mm^2) enters the cost and the covariance (one more residual
             ``sigma_px (f - f_guess) / focal_prior_std_mm``); this makes near-frontal views solvable.
         principal_point_px: (Cx, Cy) px: the fixed value, or the initial one when
@@ -141,7 +141,7 @@ class TsaiOptions:
             Olsen & Hoover used it; single start, R, Tx, Ty from the linear stage): for comparison.
     """
 
-    f_guess_mm: float | None = None
+    focal_length_mm: float | None = None
     focal_prior_std_mm: float | None = None
     principal_point_px: tuple[float, float] | None = None
     fit_principal_point: bool = False
@@ -441,12 +441,12 @@ def _calibrate(
             f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid"
         )
     use_prior = o.focal_prior_std_mm is not None
-    if use_prior and (o.f_guess_mm is None or not o.focal_prior_std_mm > 0):
-        raise ValueError("focal_prior_std_mm needs f_guess_mm and must be positive")
+    if use_prior and (o.focal_length_mm is None or not o.focal_prior_std_mm > 0):
+        raise ValueError("focal_prior_std_mm needs focal_length_mm and must be positive")
     sigma_w = float(o.sigma_px) if o.sigma_px is not None else _PRIOR_SIGMA_REF_PX
 
     def prior(sig):
-        return (float(o.f_guess_mm), sig / float(o.focal_prior_std_mm)) if use_prior else None
+        return (float(o.focal_length_mm), sig / float(o.focal_prior_std_mm)) if use_prior else None
 
     starts = _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar else _dlt_starts(P, uv, pix, cx0, cy0, k0, o)
     k20 = float(o.kappa2_guess_per_mm4)

@@ -149,7 +149,7 @@ def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[
         # homography: f from the orthogonality of K^-1 h1, K^-1 h2; and the lens guess
         try:
             H = _homography(xy, np.column_stack([Xu, Yu]))
-            for label, fv in (("homography", _f_from_homography(H)), ("f_guess", o.f_guess_mm)):
+            for label, fv in (("homography", _f_from_homography(H)), ("f_guess", o.focal_length_mm)):
                 if fv is not None and np.isfinite(fv) and fv > 0:
                     Rh, th = _pose_from_homography(H, float(fv))
                     if np.all(np.isfinite(th)) and np.all(np.isfinite(Rh)):
@@ -202,9 +202,9 @@ def _dlt_starts(P, uv, pix, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[str, np.
         return []
     R = orthonormalize(R)
     out = [("dlt", R, np.array([0, 0, 0, *t, f, k0, cx0, cy0], dtype=float))]
-    if o.f_guess_mm:
-        a = float(o.f_guess_mm) / f
+    if o.focal_length_mm:
+        a = float(o.focal_length_mm) / f
         depth = float(np.mean((P @ R.T + t)[:, 2]))
         tg = t + np.array([0.0, 0.0, (a - 1.0) * depth])
-        out.append(("f_guess", R, np.array([0, 0, 0, *tg, o.f_guess_mm, k0, cx0, cy0], dtype=float)))
+        out.append(("f_guess", R, np.array([0, 0, 0, *tg, o.focal_length_mm, k0, cx0, cy0], dtype=float)))
     return out

@@ -53,7 +53,7 @@ def test_cycles_photo_recovers_camera(addon, tmp_path):
         det.points_px,
         image_size_wh=cam.image_size_wh,
         pixel_size_mm=cam.pixel_size_mm,
-        f_guess_mm=6.0,
+        focal_length_mm=6.0,
         position_hint_m=cam.position_m + [0.3, -0.2, 0.1],
     )
     res = tsai.calibrate_coplanar(
@@ -61,7 +61,7 @@ def test_cycles_photo_recovers_camera(addon, tmp_path):
         corr.points_px,
         image_size_wh=cam.image_size_wh,
         pixel_size_mm=cam.pixel_size_mm,
-        options=tsai.TsaiOptions(f_guess_mm=6.0, principal_point_px=cam.principal_point_px),
+        options=tsai.TsaiOptions(focal_length_mm=6.0, principal_point_px=cam.principal_point_px),
     )
     err_mm = np.linalg.norm(res.camera.position_m - cam.position_m) * 1000
     # the solve's own predicted std, from the residual sigma (the finder is a few hundredths of a px)

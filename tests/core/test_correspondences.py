@@ -27,7 +27,9 @@ def _as_finder(v, uv, sym_idx):
 
 
 def _resolve(v, finder_uv, **kw):
-    return resolve_grid_correspondences(v.grid, finder_uv, image_size_wh=IMG, pixel_size_mm=PIX, f_guess_mm=6.0, **kw)
+    return resolve_grid_correspondences(
+        v.grid, finder_uv, image_size_wh=IMG, pixel_size_mm=PIX, focal_length_mm=6.0, **kw
+    )
 
 
 def test_symmetry_counts():
@@ -140,7 +142,7 @@ def test_straight_down_view_needs_leftmost_dot():
         (0, 0, 0), distance_m=4.5, elevation_deg=90.0, azimuth_deg=20.0, kappa1_per_mm2=0.003
     )
     uv = add_pixel_noise(cam.project(grid.points_world_m()), SIGMA_PX, 1)
-    kw = dict(image_size_wh=IMG, pixel_size_mm=PIX, f_guess_mm=6.0)
+    kw = dict(image_size_wh=IMG, pixel_size_mm=PIX, focal_length_mm=6.0)
     with pytest.raises(AmbiguityError, match="cannot tell them apart"):
         resolve_grid_correspondences(grid, uv, position_hint_m=cam.position_m + 0.3, **kw)
     k = int(np.argmin(uv[:, 0]))

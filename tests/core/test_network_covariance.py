@@ -68,7 +68,7 @@ def test_network_covariance_is_the_same_through_the_banded_path():
             ph.points_px,
             image_size_wh=ph.camera_true.image_size_wh,
             pixel_size_mm=ph.camera_true.pixel_size_mm,
-            options=TsaiOptions(f_guess_mm=ph.focal_length_mm),
+            options=TsaiOptions(focal_length_mm=ph.focal_length_mm),
         ).camera
         for j, ph in enumerate(net.photos)
     ]

@@ -42,7 +42,7 @@ def tsai_init(net, exact=False):
                 uv,
                 image_size_wh=ph.camera_true.image_size_wh,
                 pixel_size_mm=ph.camera_true.pixel_size_mm,
-                options=TsaiOptions(f_guess_mm=ph.focal_length_mm, check_outliers=False, multistart=False),
+                options=TsaiOptions(focal_length_mm=ph.focal_length_mm, check_outliers=False, multistart=False),
             )
             cams.append(r.camera)
         except CalibrationError:

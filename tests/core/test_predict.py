@@ -48,7 +48,7 @@ def test_predicted_centre_std_matches_monte_carlo():
             uv,
             image_size_wh=cam.image_size_wh,
             pixel_size_mm=cam.pixel_size_mm,
-            options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False),
+            options=TsaiOptions(focal_length_mm=cam.f_mm, multistart=False, check_outliers=False),
         )
         errs.append(r.camera.position_m - cam.position_m)
     emp = np.std(np.array(errs), axis=0)

@@ -37,7 +37,7 @@ def test_predicted_floor_error_length_matches_monte_carlo():
             add_pixel_noise(uv, SIGMA_PX, 500 + seed),
             image_size_wh=cam.image_size_wh,
             pixel_size_mm=cam.pixel_size_mm,
-            options=TsaiOptions(f_guess_mm=cam.f_mm, multistart=False, check_outliers=False),
+            options=TsaiOptions(focal_length_mm=cam.f_mm, multistart=False, check_outliers=False),
         )
         sq.append(np.mean(world_errors_mm(r.camera, cam, P) ** 2))
     # 150 trials of a mean square over 20 correlated dots: ~10 % on the RMS; allow 20 %

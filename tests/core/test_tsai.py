@@ -154,7 +154,7 @@ def test_no_spurious_optimum_past_the_fold():
     P = _grid(8, 10)
     uv = cam.project(P)
     inside = np.all(np.isfinite(uv), axis=1) & np.all((uv >= 0) & (uv <= np.subtract(IMG, 1)), axis=1)
-    res = _calib(P[inside], add_pixel_noise(uv[inside], SIGMA_PX, rng), f_guess_mm=6.0)
+    res = _calib(P[inside], add_pixel_noise(uv[inside], SIGMA_PX, rng), focal_length_mm=6.0)
     assert abs(res.camera.f_mm - cam.f_mm) < 4 * res.std_of("f_mm")
     assert abs(res.camera.kappa1_per_mm2 - cam.kappa1_per_mm2) < 4 * res.std_of("kappa1_per_mm2")
     assert max(res.start_costs) < res.cost * (1 + 1e-6)  # every start at the optimum
@@ -304,7 +304,7 @@ def test_frontal_view_is_degenerate():
 def test_frontal_view_solvable_with_f_prior():
     cam = _cam(k1=0.0, distance=5.0, elevation=89.0)
     P = _grid(6, 8)
-    res = _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), f_guess_mm=6.05, focal_prior_std_mm=0.05)
+    res = _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), focal_length_mm=6.05, focal_prior_std_mm=0.05)
     assert abs(res.camera.f_mm - 6.0) < 3 * 0.05
     assert res.std_of("f_mm") < 0.05
     assert np.linalg.norm(res.camera.position_m - cam.position_m) < 5 * np.linalg.norm(res.position_std_m)
