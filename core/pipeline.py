@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -50,6 +51,11 @@ from .errors import AmbiguityError, CalibrationError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyPhoto
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from .calib.network_solver import NetworkResult
 
 #: A measured dot this far (px) outside the image frame [-0.5, W - 0.5] x [-0.5, H - 0.5] is dropped.
 FRAME_MARGIN_PX = 2.0
@@ -139,7 +145,9 @@ def _points_for(cam: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     return (det.points_px if det.found else None), det, False
 
 
-def inside_frame(points_px: np.ndarray, image_size_wh, margin_px: float = FRAME_MARGIN_PX) -> np.ndarray:
+def inside_frame(
+    points_px: np.ndarray, image_size_wh: tuple[int, int], margin_px: float = FRAME_MARGIN_PX
+) -> np.ndarray:
     """(N,) True where a point lies inside the image frame (pixel centres 0..W-1, 0..H-1, each
     pixel half a pixel wide) widened by ``margin_px``; NaN rows are False."""
     w, h = image_size_wh
@@ -629,7 +637,7 @@ def calibrate_survey(
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0, timing)
 
 
-def lens_check(outcomes, network, sigma_px: float | None) -> list:
+def lens_check(outcomes: list[CameraOutcome], network: NetworkResult | None, sigma_px: float | None) -> list:
     """``outcomes`` with a warning on every photo whose residuals (or its camera's, pooled) show a
     systematic radial pattern its lens model cannot follow (core.calib.lens_check)."""
     from .calib.joint import grid_order_points
@@ -702,7 +710,7 @@ def hint_check(o: CameraOutcome) -> CameraOutcome:
     return dataclasses.replace(o, warnings=(*o.warnings, msg))
 
 
-def build_result(outcomes, network, time_s: float) -> dict:
+def build_result(outcomes: Sequence[CameraOutcome], network: NetworkResult | None, time_s: float) -> dict:
     """The result JSON (docs/file_format.md domino-result/1)."""
     cams = [camera_result_dict(o) for o in outcomes]
     ok = [o for o in outcomes if o.status == "ok"]

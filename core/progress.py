@@ -9,6 +9,10 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from typing import TextIO
 
 ProgressFn = Callable[[int, int, str], None]
 
@@ -41,7 +45,7 @@ def stderr_progress(prefix: str = "domino") -> ProgressFn:
     return _progress
 
 
-def detach_stream(stream) -> None:
+def detach_stream(stream: TextIO) -> None:
     """Stop writing to a stream that cannot be written (a closed pipe): mark it dead and point its
     descriptor at /dev/null, so later writes and the flush at exit do not raise again."""
     try:

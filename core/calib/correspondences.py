@@ -21,12 +21,16 @@ automatically where geometry can:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import AmbiguityError, CalibrationError, DegenerateViewError
 from ..target import GridSpec
 from .tsai import TsaiOptions, calibrate_coplanar
+
+if TYPE_CHECKING:
+    from ..hints import ArrayLike
 
 #: A candidate fitting worse than ``max(FIT_RATIO * best_rms, best_rms + FIT_MARGIN_PX)`` is dropped.
 FIT_RATIO = 3.0
@@ -187,10 +191,10 @@ def grid_candidates(
     grid: GridSpec,
     points_px: np.ndarray,
     *,
-    image_size_wh,
-    pixel_size_mm,
+    image_size_wh: tuple[int, int],
+    pixel_size_mm: tuple[float, float],
     focal_length_mm: float | None = None,
-    principal_point_px=None,
+    principal_point_px: tuple[float, float] | None = None,
     floor_z_m: float = 0.0,
 ) -> GridCandidates:
     """The proper labellings of the finder's dots (steps 1-2 of the module docstring).
@@ -243,7 +247,11 @@ def grid_candidates(
 
 
 def choose_by_hints(
-    cands: GridCandidates, *, position_hint_m=None, leftmost_dot_rc=None, grid: GridSpec | None = None
+    cands: GridCandidates,
+    *,
+    position_hint_m: ArrayLike | None = None,
+    leftmost_dot_rc: tuple[int, int] | None = None,
+    grid: GridSpec | None = None,
 ) -> tuple[int | None, str | None]:
     """The candidate the hints pick: (index, ``"unique"`` / ``"position_hint"`` / ``"leftmost_dot"``),
     or (None, None) when they do not decide.
@@ -311,12 +319,12 @@ def resolve_grid_correspondences(
     grid: GridSpec,
     points_px: np.ndarray,
     *,
-    image_size_wh,
-    pixel_size_mm,
+    image_size_wh: tuple[int, int],
+    pixel_size_mm: tuple[float, float],
     focal_length_mm: float | None = None,
-    principal_point_px=None,
-    position_hint_m=None,
-    leftmost_dot_rc=None,
+    principal_point_px: tuple[float, float] | None = None,
+    position_hint_m: ArrayLike | None = None,
+    leftmost_dot_rc: tuple[int, int] | None = None,
     floor_z_m: float = 0.0,
 ) -> Correspondences:
     """World points for the finder's dots, resolving the grid's symmetric ambiguity.

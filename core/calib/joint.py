@@ -21,6 +21,7 @@ joint answer is rejected, with the per-camera answers kept and the reason given,
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,15 @@ from ..errors import DominoError, InputError
 from ..geometry.conventions import image_centre_px
 from ..target import yaw_matrix
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    from ..calib.network_solver import NetworkResult
+    from ..io.survey import Survey
+    from ..pipeline import CameraOutcome, PipelineOptions, PipelineRun
+    from ..progress import ProgressFn
+    from ..target import DominoTarget, Placement
 
 #: The joint solve is rejected when its pooled RMS is more than this many times the per-camera one...
 JOINT_RMS_RATIO_MAX = 3.0
@@ -37,7 +47,7 @@ JOINT_RMS_EXCESS_PX = 0.5
 JOINT_MOVE_MAX_M = 1.0
 
 
-def grid_order_points(outcome) -> np.ndarray:
+def grid_order_points(outcome: CameraOutcome) -> np.ndarray:
     """(rows*cols, 2) measured pixels in the survey grid's (r, c) row-major order, NaN = not seen."""
     grid = outcome.survey_photo.grid
     out = np.full((grid.n_points, 2), np.nan)
@@ -59,7 +69,7 @@ def _focal_prior(o) -> float | None:
     return fs if fs is not None else o.survey_photo.focal_length_mm
 
 
-def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
+def build_problem(survey: Survey, outcomes: Sequence[CameraOutcome]) -> tuple[NetworkProblem, list[int]]:
     """The network problem of the solved photos; returns it and their outcome indices."""
     photos, used = [], []
     for i, o in enumerate(outcomes):
@@ -100,7 +110,7 @@ def build_problem(survey, outcomes) -> tuple[NetworkProblem, list[int]]:
     return NetworkProblem(photos=tuple(photos), placements=placements, target=survey.target), used
 
 
-def held_out_placements(placements, target) -> tuple:
+def held_out_placements(placements: Sequence[Placement], target: DominoTarget) -> tuple:
     """The placements as the solve sees them: a check tile (``check_only``) is held out.
 
     Its measured pose must not reach the solve, so it becomes an ordinary laid tile: not
@@ -130,7 +140,7 @@ def held_out_placements(placements, target) -> tuple:
     return tuple(out)
 
 
-def check_tile_summary(survey, result_placements, *, default_sigma_m: float = 0.002) -> dict:
+def check_tile_summary(survey: Survey, result_placements: Sequence[Mapping], *, default_sigma_m: float = 0.002) -> dict:
     """The error at the check tiles: solved pose against the measured one (surveyors' check points).
 
     For every ``check_only`` placement of ``survey`` found in ``result_placements`` (the result's
@@ -188,7 +198,9 @@ def check_tile_summary(survey, result_placements, *, default_sigma_m: float = 0.
     }
 
 
-def solve_joint(survey, outcomes, options, *, progress=None):
+def solve_joint(
+    survey: Survey, outcomes: list[CameraOutcome], options: PipelineOptions, *, progress: ProgressFn | None = None
+) -> tuple[list[CameraOutcome], NetworkResult | None, str | None]:
     """Refine the solved cameras and all placements jointly.
 
     Returns:
@@ -317,7 +329,7 @@ def _lens_disagreement(o, cam, f_std_joint) -> str | None:
     return None
 
 
-def check_joint(outcomes, used: list[int], net) -> str | None:
+def check_joint(outcomes: Sequence[CameraOutcome], used: list[int], net: NetworkResult) -> str | None:
     """Why the joint answer must not be used (module docstring), or None when it passes."""
     from ..pipeline import principal_point_inside
 
@@ -369,7 +381,7 @@ def _carried_by_tiles(net, step, centre_m: np.ndarray) -> np.ndarray:
     return np.array([*np.mean(moved, axis=0), centre_m[2]])
 
 
-def network_result_parts(net) -> tuple[list[dict], dict]:
+def network_result_parts(net: NetworkResult) -> tuple[list[dict], dict]:
     """(result ``placements`` list, extra ``summary`` fields) of a NetworkResult."""
     cov = net.covariance
     ids = list(cov.placement_ids) if cov is not None else []
@@ -435,7 +447,7 @@ def network_result_parts(net) -> tuple[list[dict], dict]:
     return out, extra
 
 
-def board_poses_result(net) -> list[dict]:
+def board_poses_result(net: NetworkResult) -> list[dict]:
     """The result's ``board_poses``: every hand-held board's solved pose and its std
     (docs/file_format.md): ``std.rotation_deg`` (small rotations about the world axes) and
     ``std.t_world_board_m``; ``gauge`` for a board held at its initial pose (the world frame of a
@@ -460,7 +472,7 @@ def board_poses_result(net) -> list[dict]:
     return out
 
 
-def network_report_inputs(run_) -> dict | None:
+def network_report_inputs(run_: PipelineRun) -> dict | None:
     """The ``network`` input of core.report.write_report for a pipeline run solved jointly."""
     net = run_.network
     if net is None:

@@ -22,9 +22,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.stats import chi2
+
+if TYPE_CHECKING:
+    from ..hints import ArrayLike
 
 #: Bin edges of the radius, as a fraction of the image's half-diagonal.
 RADIUS_BINS = (0.0, 0.35, 0.6, 0.8, 10.0)
@@ -64,7 +68,11 @@ class RadialPattern:
 
 
 def radial_pattern(
-    principal_point_px, image_size_wh, points_px: np.ndarray, residuals_px: np.ndarray, sigma_px: float
+    principal_point_px: ArrayLike,
+    image_size_wh: tuple[int, int],
+    points_px: np.ndarray,
+    residuals_px: np.ndarray,
+    sigma_px: float,
 ) -> RadialPattern | None:
     """The radial profile of residuals (observed minus predicted, px) at ``points_px`` (N, 2).
 

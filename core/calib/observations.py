@@ -21,12 +21,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..errors import InputError
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement, yaw_matrix
+
+if TYPE_CHECKING:
+    from ..calib.network.data import NetworkPhoto
 
 #: A grid dot must lie within this fraction of the smaller lattice pitch of one of its tile's
 #: dot centres; farther means the grid spec (origin, steps) and the placements disagree.
@@ -47,7 +50,7 @@ class PhotoPointsLike(Protocol):
     step: int | None
 
 
-def photo_board(photo) -> str | None:
+def photo_board(photo: NetworkPhoto) -> str | None:
     """The board id a photo's grid lies on (``board_pose``), or None (the photo sees the world)."""
     return getattr(photo, "board_pose", None)
 

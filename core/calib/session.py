@@ -16,11 +16,18 @@ import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
 from ..io.survey import Survey, load_survey, write_json
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from ..hints import PathLike
+    from ..progress import ProgressFn
 
 
 @dataclass(frozen=True)
@@ -32,7 +39,7 @@ class LeftOut:
     reason: str
 
 
-def photo_problem(path: str, image_size_wh) -> LeftOut | None:
+def photo_problem(path: str, image_size_wh: tuple[int, int]) -> LeftOut | None:
     """Why the photo at ``path`` cannot serve a camera of ``image_size_wh`` (None: it can).
 
     Args:
@@ -58,7 +65,9 @@ def photo_problem(path: str, image_size_wh) -> LeftOut | None:
     return None
 
 
-def assemble_survey(survey_dict: dict, out_path, *, progress=None) -> tuple[Survey, tuple[LeftOut, ...]]:
+def assemble_survey(
+    survey_dict: dict, out_path: PathLike, *, progress: ProgressFn | None = None
+) -> tuple[Survey, tuple[LeftOut, ...]]:
     """Leave out the photo entries whose photo cannot be used, write the rest to ``out_path`` and load it.
 
     Args:
@@ -168,7 +177,7 @@ class PhotoMatch:
     unused: tuple  # photo files no entry took
 
 
-def match_photos(names, file_names) -> PhotoMatch:
+def match_photos(names: Iterable[str], file_names: Iterable[str]) -> PhotoMatch:
     """Match photo entry names to photo files whose name without its ending is the entry's name.
 
     Only files ending in :data:`PHOTO_SUFFIXES` (any case) count. The exact stem wins; otherwise

@@ -104,6 +104,7 @@ Modules (this one is the public face; the others are private to the finder):
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from ..io.images import load_image  # noqa: F401  (moved to core.io.images; kept importable here)
 from .candidates import _to_gray
@@ -121,6 +122,9 @@ from .detection import (
 from .paper import _paper_find
 from .production import _production_find
 
+if TYPE_CHECKING:
+    import numpy as np
+
 __all__ = [
     "METHODS",
     "POLARITIES",
@@ -137,7 +141,9 @@ __all__ = [
 # ============================================================================================
 # find_grid
 # ============================================================================================
-def find_grid(image, rows: int, cols: int, *, options: GridFinderOptions = GridFinderOptions()) -> GridDetection:
+def find_grid(
+    image: np.ndarray, rows: int, cols: int, *, options: GridFinderOptions = GridFinderOptions()
+) -> GridDetection:
     """Find the rows x cols dot grid in a photo.
 
     Args:

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..detect.detection import GridDetection
 
 
 def _to_bgr8(image: np.ndarray) -> np.ndarray:
@@ -20,7 +25,7 @@ def _to_bgr8(image: np.ndarray) -> np.ndarray:
     return img.copy()
 
 
-def draw_detection(image: np.ndarray, detection, *, max_side_px: int = 1600) -> np.ndarray:
+def draw_detection(image: np.ndarray, detection: GridDetection, *, max_side_px: int = 1600) -> np.ndarray:
     """BGR uint8 preview: found dots numbered in the finder's row-major order (0 = grid (0, 0)),
     grid lines along rows and columns, and the diagnostics (or the reason it failed) as a caption.
 

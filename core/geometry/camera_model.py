@@ -62,11 +62,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .conventions import image_centre_px
 from .transforms import camera_centre_m, matrix_to_rotvec, rotvec_to_matrix
+
+if TYPE_CHECKING:
+    from typing import Any
 
 #: Pose parameters, in the order of every camera Jacobian and covariance: a small rotation of the
 #: camera frame about its own axes (``R' = exp([d]x) R``, rad), then ``t_cam_world_m`` (m).
@@ -502,7 +506,7 @@ class TsaiCamera:
             kappa2_per_mm4=kappa2_per_mm4,
         )
 
-    def replace(self, **changes) -> TsaiCamera:
+    def replace(self, **changes: Any) -> TsaiCamera:
         """A copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 

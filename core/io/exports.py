@@ -45,7 +45,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,6 +54,9 @@ from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import blender_matrix_world_from_cv
 from ..geometry.transforms import matrix_to_rotvec, orthonormalize, quaternion_to_rotation, rotation_to_quaternion
 from .survey import RESULT_FORMAT, atomic_write_text, load_result
+
+if TYPE_CHECKING:
+    from ..hints import ArrayLike, PathLike
 
 #: ``format`` node of the OpenCV YAML export.
 OPENCV_YAML_FORMAT = "domino-opencv/1"
@@ -255,11 +258,11 @@ def _result_dist(entry: Mapping, camera: TsaiCamera) -> np.ndarray:
 def tsai_from_opencv(
     K: np.ndarray,
     dist: Sequence[float],
-    image_size_wh,
-    R_cam_world,
-    t_cam_world_m,
+    image_size_wh: tuple[int, int],
+    R_cam_world: ArrayLike,
+    t_cam_world_m: ArrayLike,
     *,
-    pixel_size_mm=None,
+    pixel_size_mm: tuple[float, float] | None = None,
     n_samples: int = FIT_SAMPLES,
 ) -> tuple[TsaiCamera, float]:
     """The Tsai camera closest to an OpenCV (or COLMAP) camera.
@@ -376,7 +379,7 @@ def _cv2():
     return cv2
 
 
-def export_opencv_yaml(result: Mapping | str | Path, path) -> Path:
+def export_opencv_yaml(result: Mapping | str | Path, path: PathLike) -> Path:
     """Write the calibrated cameras as an OpenCV ``FileStorage`` YAML file (atomically).
 
     Layout (see the module docstring for conventions)::
@@ -514,7 +517,7 @@ def _agrees(a, b) -> bool:
     return bool(np.all(np.abs(a - b) <= _TSAI_AGREEMENT_REL * np.maximum(1.0, np.abs(b))))
 
 
-def import_opencv_yaml(path, *, pixel_size_mm=None) -> list[dict]:
+def import_opencv_yaml(path: PathLike, *, pixel_size_mm: tuple[float, float] | None = None) -> list[dict]:
     """Read cameras from an OpenCV YAML/XML file written by :func:`export_opencv_yaml`.
 
     Cameras whose ``tsai_*`` nodes agree with their K are restored exactly (``source = "tsai"``);
@@ -660,7 +663,7 @@ def _g(v: float) -> str:
     return repr(float(v))
 
 
-def export_colmap_text(result: Mapping | str | Path, out_dir, *, model: str = "OPENCV") -> dict[str, Path]:
+def export_colmap_text(result: Mapping | str | Path, out_dir: PathLike, *, model: str = "OPENCV") -> dict[str, Path]:
     """Write the calibrated cameras as a COLMAP text model (cameras.txt, images.txt, points3D.txt).
 
     Conventions (module docstring): ``cx_colmap = Cx + 0.5``, ``cy_colmap = Cy + 0.5``;
@@ -797,7 +800,7 @@ def _colmap_intrinsics(model: str, params: list[float]) -> tuple[np.ndarray, np.
     return K, dist
 
 
-def import_colmap_text(model_dir, *, pixel_size_mm=None) -> list[dict]:
+def import_colmap_text(model_dir: PathLike, *, pixel_size_mm: tuple[float, float] | None = None) -> list[dict]:
     """Read the cameras of a COLMAP text model (cameras.txt + images.txt; points3D.txt is not needed).
 
     Every image becomes one camera named by its NAME. Intrinsics come from the exact

@@ -24,6 +24,7 @@ import os
 import struct
 import sys
 import tempfile
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -31,6 +32,11 @@ import numpy as np
 from ..errors import InputError
 from .limits import MAX_IMAGE_FILE_BYTES, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE_PX
 from .reader import file_status
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from ..hints import PathLike
 
 FORMATS = ("PNG", "JPEG", "TIFF", "BMP", "PNM", "WebP")
 
@@ -84,7 +90,7 @@ def image_header(path: str) -> tuple[str, int, int]:
     return fmt, int(w), int(h)
 
 
-def load_image(path, *, expected_size_wh: tuple[int, int] | None = None) -> np.ndarray:
+def load_image(path: PathLike, *, expected_size_wh: tuple[int, int] | None = None) -> np.ndarray:
     """Read an image file as it is stored: 8- or 16-bit, gray, BGR or BGRA.
 
     Uses ``cv2.IMREAD_UNCHANGED`` (keeps 16-bit depth and ignores EXIF rotation, so pixel
@@ -282,7 +288,7 @@ def encode_png(img: np.ndarray, *, what: str = "an image") -> bytes:
     return buf.tobytes()
 
 
-def write_png(path, img: np.ndarray):
+def write_png(path: PathLike, img: np.ndarray) -> Path:
     """Encode ``img`` as PNG in memory, then write it atomically (a temporary file in the same folder,
     then a rename: a failed write raises OSError naming ``path`` and leaves no partial file; libpng
     writing the file itself would print its own error line). Returns the path written."""

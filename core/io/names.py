@@ -14,8 +14,12 @@ from __future__ import annotations
 import hashlib
 import re
 import unicodedata
+from typing import TYPE_CHECKING
 
 from .limits import MAX_STEM_CHARS
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
 
 #: Windows device names, reserved with any extension and in any case.
 WINDOWS_RESERVED = frozenset(
@@ -53,7 +57,7 @@ class FileNames:
     outputs beside the user-named ones.
     """
 
-    def __init__(self, reserved=()):
+    def __init__(self, reserved: Iterable[str] = ()):
         self._used = {r.casefold() for r in reserved}
         self._given: dict[str, str] = {}
 

@@ -40,10 +40,16 @@ import time
 import uuid
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import InputError, OutputError
 from .limits import BLENDER_PATH_MAX_BYTES, NAME_MAX_BYTES
 from .limits import PATH_MAX_BYTES as _POSIX_PATH_MAX
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator
+
+    from ..hints import PathLike
 
 MANIFEST = "domino-manifest.json"
 MANIFEST_FORMAT = "domino-manifest/1"
@@ -86,7 +92,9 @@ def _check_writable_folder(folder: Path, flag: str, shown: str) -> None:
         raise InputError(f"{shown}: the folder {base} is not writable: choose another path", field=flag)
 
 
-def check_output_dir(path, *, flag: str = "--out", blend: bool = False, reserve_bytes: int = RESERVE_BYTES) -> Path:
+def check_output_dir(
+    path: PathLike, *, flag: str = "--out", blend: bool = False, reserve_bytes: int = RESERVE_BYTES
+) -> Path:
     """Check that ``path`` can be the output folder (it is created later, under the lock).
 
     Args:
@@ -124,7 +132,7 @@ def check_output_dir(path, *, flag: str = "--out", blend: bool = False, reserve_
     return p
 
 
-def check_export_file(path, *, flag: str) -> Path:
+def check_export_file(path: PathLike, *, flag: str) -> Path:
     """Check an export file path (e.g. ``--export-opencv FILE.yaml``): absolute path returned."""
     shown = os.fspath(path)
     if not shown or "\x00" in shown:
@@ -142,7 +150,7 @@ def check_export_file(path, *, flag: str) -> Path:
     return p
 
 
-def check_export_dir(path, *, flag: str, files: Sequence[str] = ()) -> Path:
+def check_export_dir(path: PathLike, *, flag: str, files: Sequence[str] = ()) -> Path:
     """Check an export folder (e.g. ``--export-colmap DIR``) and the ``files`` it will get."""
     shown = os.fspath(path)
     if not shown or "\x00" in shown:
@@ -215,7 +223,7 @@ def check_no_overlap(
 
 # ----------------------------------------------------------------------------- signals
 @contextlib.contextmanager
-def deferred_interrupts():
+def deferred_interrupts() -> Iterator[None]:
     """Hold Ctrl-C (SIGINT) and SIGTERM back for the duration of the block, then raise
     KeyboardInterrupt if one came. Only in the main thread (elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
@@ -261,7 +269,7 @@ class RunOutputs:
 
     def __init__(
         self,
-        out_dir,
+        out_dir: PathLike,
         *,
         kind: str,
         command: str,
@@ -365,7 +373,7 @@ class RunOutputs:
         shutil.rmtree(self.staging, ignore_errors=True)
 
     # -- commit
-    def commit(self, *, then=None) -> list[str]:
+    def commit(self, *, then: Callable[[], object] | None = None) -> list[str]:
         """Put the staged set in place of the previous one (module docstring, step 4).
 
         Args:
@@ -538,7 +546,7 @@ def _os_message(exc: OSError, out: Path) -> str:
     return f"cannot write {where}: {reason}; nothing of this run was kept ({out} holds the previous outputs, if any)"
 
 
-def write_error(exc: OSError, path) -> OutputError:
+def write_error(exc: OSError, path: PathLike) -> OutputError:
     """An OutputError for a failed write to ``path`` outside a run folder (an export, --json)."""
     reason = exc.strerror or str(exc)
     if exc.errno == errno.ENOSPC:

@@ -20,12 +20,17 @@ Crew sheets are drawn by :mod:`core.report.crew_sheets` (:func:`render_crew_shee
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from ..plan.leapfrog import Plan
 from ..plan.site import Site, write_json_atomic
 from ..report.crew_sheets import _NEW_BGR, render_crew_sheet
 from ..target import DominoTarget, GridSpec, Placement
 from .survey import SURVEY_FORMAT
+
+if TYPE_CHECKING:
+    from ..hints import PathLike
+    from ..plan.coverage import CoverageResult
 
 __all__ = ["_NEW_BGR", "render_crew_sheet"]
 
@@ -175,7 +180,13 @@ def survey_skeleton_from_dict(d: dict) -> tuple[DominoTarget, list[tuple[str, in
 
 
 def write_plan_outputs(
-    site: Site, plan: Plan, out_dir, *, crew_sheets: bool = True, coverage=None, coverage_maps: bool = True
+    site: Site,
+    plan: Plan,
+    out_dir: PathLike,
+    *,
+    crew_sheets: bool = True,
+    coverage: CoverageResult | None = None,
+    coverage_maps: bool = True,
 ) -> dict:
     """Write plan.json, survey.json, crew sheets and coverage maps into ``out_dir``.
 

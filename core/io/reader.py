@@ -34,7 +34,7 @@ import re
 import stat
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,11 +42,16 @@ from ..errors import InputError, InputWarning
 from .fields import CLOSED, KIND_NAMES, KNOWN_FIELDS, WARN_NEAR_MISS
 from .limits import MAX_JSON_BYTES, MAX_JSON_DEPTH  # noqa: F401  (re-exported)
 
+if TYPE_CHECKING:
+    from typing import Any
+
+    from ..hints import PathLike
+
 _STRING_RE = re.compile(rb'"(?:[^"\\]|\\.)*"', re.S)
 
 
 # ----------------------------------------------------------------------------- files
-def read_json_file(path, *, expected_format: str | None = None, what: str = "JSON file") -> dict:
+def read_json_file(path: PathLike, *, expected_format: str | None = None, what: str = "JSON file") -> dict:
     """Read a JSON object from ``path`` (every check of the module docstring).
 
     Args:
@@ -306,7 +311,7 @@ class Fields:
         """True when ``key`` is present and not null."""
         return self.data.get(self._key(key)) is not None
 
-    def raw(self, key: str, default=None):
+    def raw(self, key: str, default: Any = None) -> Any:
         """The value as it is in the file (no check)."""
         return self.data.get(self._key(key), default)
 
@@ -314,7 +319,7 @@ class Fields:
         self,
         key: str,
         *,
-        default=None,
+        default: float | None = None,
         required: bool = False,
         positive: bool = False,
         nonneg: bool = False,
@@ -333,7 +338,7 @@ class Fields:
 
     def check_number(
         self,
-        v,
+        v: Any,
         field_path: str,
         *,
         positive: bool = False,
@@ -359,7 +364,7 @@ class Fields:
         self,
         key: str,
         *,
-        default=None,
+        default: int | None = None,
         required: bool = False,
         minimum: int | None = None,
         positive: bool = False,
@@ -373,7 +378,7 @@ class Fields:
         return self.check_integer(self.data[key], key, minimum=minimum, positive=positive, nonneg=nonneg)
 
     def check_integer(
-        self, v, field_path: str, *, minimum: int | None = None, positive: bool = False, nonneg: bool = False
+        self, v: Any, field_path: str, *, minimum: int | None = None, positive: bool = False, nonneg: bool = False
     ) -> int:
         if (
             isinstance(v, bool)
@@ -401,7 +406,7 @@ class Fields:
         return v
 
     def string(
-        self, key: str, *, default=None, required: bool = False, choices: Sequence[str] | None = None
+        self, key: str, *, default: str | None = None, required: bool = False, choices: Sequence[str] | None = None
     ) -> str | None:
         """A non-empty text (one of ``choices`` when given)."""
         if not self.has(key):
@@ -424,7 +429,7 @@ class Fields:
         key: str,
         n: int,
         *,
-        default=None,
+        default: Sequence[float] | None = None,
         required: bool = False,
         positive: bool = False,
         integer: bool = False,
@@ -438,7 +443,7 @@ class Fields:
         return self.check_vector(self.data[key], key, n, positive=positive, integer=integer, hint=hint)
 
     def check_vector(
-        self, v, field_path: str, n: int, *, positive: bool = False, integer: bool = False, hint: str | None = None
+        self, v: Any, field_path: str, n: int, *, positive: bool = False, integer: bool = False, hint: str | None = None
     ) -> tuple:
         if not isinstance(v, list) or len(v) != n:
             raise self.fail_at(field_path, f"must be {hint or f'a list of {n} numbers'}, got {_short(v)}")

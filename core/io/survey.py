@@ -13,7 +13,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,10 @@ from ..geometry.camera_model import LENS_MODELS
 from ..target import DOT_SHAPES, TILE_KINDS, DominoTarget, GridSpec, Placement
 from .limits import MAX_CAMERA_SIDE_PX, MAX_GRID_DOTS, MAX_GRID_SIDE, SIGMA_PX_MAX, SIGMA_PX_MIN
 from .reader import Fields, read_json_file
+
+if TYPE_CHECKING:
+    from ..geometry.camera_model import TsaiCamera
+    from ..hints import PathLike
 
 SURVEY_FORMAT = "domino-survey/1"
 RESULT_FORMAT = "domino-result/1"
@@ -33,7 +37,7 @@ NOMINAL_PIXEL_SIZE_MM = (0.005, 0.005)
 
 
 # ----------------------------------------------------------------------------- atomic output
-def atomic_write_bytes(path, data: bytes) -> Path:
+def atomic_write_bytes(path: PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temp file in the same folder + rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -62,7 +66,7 @@ def _umask() -> int:
     return umask
 
 
-def atomic_write_text(path, text: str) -> Path:
+def atomic_write_text(path: PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return atomic_write_bytes(path, text.encode("utf-8"))
 
@@ -93,13 +97,13 @@ def _nan_to_none(o):
     return o
 
 
-def write_json(path, obj: Any, *, indent: int | None = 1) -> Path:
+def write_json(path: PathLike, obj: Any, *, indent: int | None = 1) -> Path:
     """Write ``obj`` as JSON atomically. Non-finite floats become ``null`` (valid JSON)."""
     text = json.dumps(_nan_to_none(obj), indent=indent, default=_json_default)
     return atomic_write_text(path, text + "\n")
 
 
-def read_json(path, *, expected_format: str | None = None) -> dict:
+def read_json(path: PathLike, *, expected_format: str | None = None) -> dict:
     """Load a JSON object (:func:`core.io.reader.read_json_file`: UTF-8 only, depth bounded,
     duplicate keys refused); InputError naming the file for any problem or a wrong ``format``."""
     return read_json_file(path, expected_format=expected_format)
@@ -179,7 +183,7 @@ class SurveyPhoto:
     lens_model: str = "kappa1"
     pixel_units: bool = False
 
-    def planned_camera(self):
+    def planned_camera(self) -> TsaiCamera | None:
         """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
         if self.position_hint_m is None or self.look_at_m is None:
             return None
@@ -456,7 +460,7 @@ def parse_survey(
     )
 
 
-def load_survey(path, *, check_files: bool = True, require_photos: bool = True) -> Survey:
+def load_survey(path: PathLike, *, check_files: bool = True, require_photos: bool = True) -> Survey:
     """Read and validate a survey file (InputError naming file and field on any problem)."""
     return parse_survey(read_json(path), path=str(path), check_files=check_files, require_photos=require_photos)
 
@@ -540,12 +544,12 @@ def placement_to_dict(p: Placement) -> dict:
     return d
 
 
-def save_survey(path, survey: Survey) -> Path:
+def save_survey(path: PathLike, survey: Survey) -> Path:
     return write_json(path, survey_to_dict(survey))
 
 
 # ----------------------------------------------------------------------------- result
-def load_result(path) -> dict:
+def load_result(path: PathLike) -> dict:
     """Read a result file (docs/file_format.md domino-result/1) and check the fields consumers rely on."""
     data = read_json(path, expected_format=RESULT_FORMAT)
     root = Fields(data, str(path), kind="result")

@@ -32,12 +32,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..geometry.camera_model import TsaiCamera
 from ..progress import ProgressFn, call
 from .layout import points_in_polygon
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from ..hints import ArrayLike
+    from ..plan.site import Site
 
 #: (lower bound px/m, name) of the EN 62676-4 bands, ascending. Band index k >= 1 means
 #: density >= BAND_THRESHOLDS_PX_PER_M[k - 1]; 0 is below monitoring; -1 not seen.
@@ -85,7 +92,11 @@ class FloorRaster:
 
     @classmethod
     def for_floor(
-        cls, floor_m: np.ndarray, resolution_m: float = 0.05, max_cells: int = 2_000_000, extent_m=None
+        cls,
+        floor_m: np.ndarray,
+        resolution_m: float = 0.05,
+        max_cells: int = 2_000_000,
+        extent_m: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> FloorRaster:
         """A raster over the floor's bounding box (or over ``extent_m`` = (lo (2,), hi (2,)) inside it);
         the resolution is coarsened to stay under ``max_cells``."""
@@ -109,7 +120,7 @@ class FloorRaster:
         object.__setattr__(r, "inside", inside)
         return r
 
-    def centres_m(self, rows=None, cols=None) -> np.ndarray:
+    def centres_m(self, rows: slice | None = None, cols: slice | None = None) -> np.ndarray:
         """World XY (R, C, 2) of cell centres (optionally for index ranges ``rows``, ``cols``)."""
         rr = np.arange(self.shape[0]) if rows is None else np.asarray(rows)
         cc = np.arange(self.shape[1]) if cols is None else np.asarray(cols)
@@ -602,7 +613,7 @@ def compute_coverage(
     min_blind_spot_m2: float = 0.05,
     nadir_warn_deg: float = 30.0,
     progress: ProgressFn | None = None,
-    extent_m=None,
+    extent_m: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CoverageResult:
     """Coverage of a set of cameras on a floor polygon with walls.
 
@@ -694,7 +705,9 @@ def compute_coverage(
 COVERAGE_BYTES_PER_CELL = 40
 
 
-def coverage_extent_m(cameras, floor_m: np.ndarray, margin_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def coverage_extent_m(
+    cameras: Mapping[str, TsaiCamera] | Sequence[tuple[str, TsaiCamera]], floor_m: np.ndarray, margin_m: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
     """(lo (2,), hi (2,)): the world box around every camera's footprint on the floor (image border
     back-projected, :func:`image_border_on_floor_m`), inside the floor's bounding box: the only floor
     a coverage raster needs to cover."""
@@ -716,13 +729,13 @@ def coverage_extent_m(cameras, floor_m: np.ndarray, margin_m: float = 0.5) -> tu
     return lo, np.maximum(hi, lo)
 
 
-def coverage_cells(extent_m, resolution_m: float) -> int:
+def coverage_cells(extent_m: tuple[ArrayLike, ArrayLike], resolution_m: float) -> int:
     """Raster cells a coverage over ``extent_m`` at ``resolution_m`` has."""
     span = np.asarray(extent_m[1], float) - np.asarray(extent_m[0], float)
     return int(np.ceil(span[0] / resolution_m)) * int(np.ceil(span[1] / resolution_m))
 
 
-def coverage_resolution_for(extent_m, max_bytes: float) -> float:
+def coverage_resolution_for(extent_m: tuple[ArrayLike, ArrayLike], max_bytes: float) -> float:
     """The finest resolution (m, rounded up to 1-2-5 steps) whose raster over ``extent_m`` fits ``max_bytes``."""
     span = np.asarray(extent_m[1], float) - np.asarray(extent_m[0], float)
     res = float(np.sqrt(max(span[0] * span[1], 1e-12) * COVERAGE_BYTES_PER_CELL / max_bytes))
@@ -732,7 +745,7 @@ def coverage_resolution_for(extent_m, max_bytes: float) -> float:
     return float(np.ceil(res))
 
 
-def coverage_for_site(site, **kw) -> CoverageResult:
+def coverage_for_site(site: Site, **kw: Any) -> CoverageResult:
     """:func:`compute_coverage` for every camera of a :class:`core.plan.site.Site`, on the part of the
     floor the cameras see (:func:`coverage_extent_m`) unless ``extent_m`` is given."""
     kw.setdefault("dot_size_m", site.target.dot_size_m)

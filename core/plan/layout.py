@@ -25,10 +25,17 @@ from __future__ import annotations
 import struct
 import zlib
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..target import DominoTarget, Placement
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+    from typing import Any
+
+    from ..hints import ArrayLike, PathLike
 
 #: Tile shapes in cells (along the length, along the width).
 SHAPES: dict[str, tuple[int, int]] = {"full": (2, 2), "half_length": (1, 2), "half_width": (2, 1)}
@@ -180,7 +187,7 @@ class Lattice:
         d = np.asarray(xy_m, dtype=float).reshape(-1, 2) - np.asarray(self.origin_m)
         return d @ np.linalg.inv(self.axes_m).T
 
-    def dot_world_m(self, i, j) -> np.ndarray:
+    def dot_world_m(self, i: ArrayLike, j: ArrayLike) -> np.ndarray:
         """World XY (N, 2) of lattice dots (i, j) (broadcast arrays or scalars)."""
         i, j = np.broadcast_arrays(np.asarray(i, dtype=float), np.asarray(j, dtype=float))
         return self.to_world(np.column_stack([i.ravel(), j.ravel()]))
@@ -194,7 +201,7 @@ class Lattice:
         c = self.to_world(np.array([[i - 0.5, j - 0.5]]))[0]
         return (float(c[0]), float(c[1]))
 
-    def placement(self, pid: str, kind: str, i: int, j: int, **kw) -> Placement:
+    def placement(self, pid: str, kind: str, i: int, j: int, **kw: Any) -> Placement:
         """A :class:`Placement` of ``kind`` anchored at cell (i, j) with the lattice's yaw."""
         if kind not in KIND_SHAPE:
             raise ValueError(f"unknown tile kind {kind!r}; use one of {', '.join(KIND_SHAPE)}")
@@ -327,7 +334,7 @@ class LatticeMap:
     def shape(self) -> tuple[int, int]:
         return self.cell_ok.shape
 
-    def inside(self, i, j) -> np.ndarray:
+    def inside(self, i: ArrayLike, j: ArrayLike) -> np.ndarray:
         """Bool mask: index (i, j) lies inside the map's arrays."""
         ni, nj = self.shape
         i, j = np.asarray(i), np.asarray(j)
@@ -504,12 +511,12 @@ def tile_inside_floor(placement: Placement, target: DominoTarget, floor_m: np.nd
 
 
 # ----------------------------------------------------------------------------- steps and dots
-def placements_in_step(placements, step: int) -> list[Placement]:
+def placements_in_step(placements: Iterable[Placement], step: int) -> list[Placement]:
     """The placements lying on the floor during ``step``."""
     return [p for p in placements if step in p.steps]
 
 
-def dot_owners(placements, target: DominoTarget, points_xy_m: np.ndarray) -> list[list[str]]:
+def dot_owners(placements: Iterable[Placement], target: DominoTarget, points_xy_m: np.ndarray) -> list[list[str]]:
     """For each world point, the ids of the placements that contain it (normally exactly one)."""
     pts = np.asarray(points_xy_m, dtype=float).reshape(-1, 2)
     owners: list[list[str]] = [[] for _ in range(len(pts))]
@@ -519,7 +526,7 @@ def dot_owners(placements, target: DominoTarget, points_xy_m: np.ndarray) -> lis
     return owners
 
 
-def step_dots_world_m(placements, target: DominoTarget, step: int) -> np.ndarray:
+def step_dots_world_m(placements: Iterable[Placement], target: DominoTarget, step: int) -> np.ndarray:
     """World XY (N, 2) of every dot lying on the floor during ``step``."""
     pts = [p.dot_centres_world_m(target) for p in placements_in_step(placements, step)]
     return np.concatenate(pts) if pts else np.zeros((0, 2))
@@ -697,7 +704,9 @@ def png_bytes_with_dpi(image: np.ndarray, dpi: float) -> bytes:
     return data[:ihdr_end] + chunk + data[ihdr_end:]
 
 
-def write_dot_template(path, target: DominoTarget | None = None, *, kind: str = "dotted", dpi: float = 50.0) -> str:
+def write_dot_template(
+    path: PathLike, target: DominoTarget | None = None, *, kind: str = "dotted", dpi: float = 50.0
+) -> str:
     """Write :func:`dot_template_image` as a PNG that records ``dpi``; returns the path."""
     import os
 

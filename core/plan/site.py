@@ -37,6 +37,7 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,11 @@ from ..io.limits import MAX_CAMERA_SIDE_PX, MAX_POLYGON_VERTICES
 from ..io.reader import Fields, read_json_file
 from ..target import TILE_KINDS, DominoTarget
 from .layout import Lattice, polygon_area_m2, polygon_is_simple
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from ..hints import PathLike
 
 SITE_FORMAT = "domino-site/1"
 DEFAULT_WALL_HEIGHT_M = 2.5
@@ -371,7 +377,7 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
     )
 
 
-def load_site(path) -> Site:
+def load_site(path: PathLike) -> Site:
     """Read and validate a site JSON file (:func:`core.io.reader.read_json_file`, then
     :func:`site_from_dict`).
 
@@ -420,13 +426,13 @@ def site_to_dict(site: Site) -> dict:
     return d
 
 
-def write_json_atomic(path, obj) -> str:
+def write_json_atomic(path: PathLike, obj: Any) -> str:
     """Write JSON atomically (core.io.survey.write_json); returns the path as a string."""
     from ..io.survey import write_json
 
     return str(write_json(path, obj))
 
 
-def save_site(site: Site, path) -> str:
+def save_site(site: Site, path: PathLike) -> str:
     """Write a site JSON atomically (temporary file in the same folder + ``os.replace``)."""
     return write_json_atomic(path, site_to_dict(site))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,14 @@ from ..calib.network_solver import NetworkProblem, predict_network
 from ..errors import PlanningError
 from ..target import DominoTarget, Placement
 from .prediction import DEFAULT_SIGMA_PX, joint_dot_std_by_photo_mm, pooled_rms
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
+
+    from ..calib.network.data import NetworkPhoto
+    from ..plan.leapfrog.result import Plan
+    from ..plan.site import Site
+    from ..progress import ProgressFn
 
 #: Survey error assumed for a recommended tile: a corner measured from two walls with a tape or a
 #: laser distance meter, and the heading from two corners one tile length apart.
@@ -52,7 +61,9 @@ class SurveyRecommendation:
     sigma_yaw_deg: float
 
 
-def mark_surveyed(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tuple[Placement, ...]:
+def mark_surveyed(
+    placements: Iterable[Placement], ids: Iterable[str], sigma_m: float, sigma_yaw_deg: float
+) -> tuple[Placement, ...]:
     """``placements`` with those in ``ids`` marked ``surveyed`` with the given survey sigmas."""
     ids = set(ids)
     return tuple(
@@ -61,7 +72,9 @@ def mark_surveyed(placements, ids, sigma_m: float, sigma_yaw_deg: float) -> tupl
     )
 
 
-def joint_dot_std_rms_mm(photos, placements, target: DominoTarget, sigma_px: float) -> float:
+def joint_dot_std_rms_mm(
+    photos: Sequence[NetworkPhoto], placements: Sequence[Placement], target: DominoTarget, sigma_px: float
+) -> float:
     """Predicted RMS length of the world error (mm) over every planned dot of every photo."""
     cov = predict_network(NetworkProblem(photos=tuple(photos), placements=tuple(placements), target=target), sigma_px)
     rms = pooled_rms(joint_dot_std_by_photo_mm(photos, cov))
@@ -87,8 +100,8 @@ def _candidates(photos, placements, target: DominoTarget, max_candidates: int) -
 
 
 def recommend_survey_points(
-    photos,
-    placements,
+    photos: Sequence[NetworkPhoto],
+    placements: Sequence[Placement],
     target: DominoTarget,
     n: int,
     *,
@@ -96,7 +109,7 @@ def recommend_survey_points(
     sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
     sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
     max_candidates: int | None = None,
-    progress=None,
+    progress: ProgressFn | None = None,
 ) -> SurveyRecommendation:
     """Greedily choose ``n`` placements to survey (see the module docstring).
 
@@ -182,15 +195,15 @@ def recommend_survey_points(
 
 
 def plan_with_survey_points(
-    site,
-    plan,
+    site: Site,
+    plan: Plan,
     n: int,
     *,
     sigma_px: float = DEFAULT_SIGMA_PX,
     sigma_m: float = DEFAULT_SURVEY_SIGMA_M,
     sigma_yaw_deg: float = DEFAULT_SURVEY_SIGMA_YAW_DEG,
-    progress=None,
-):
+    progress: ProgressFn | None = None,
+) -> tuple[Plan, SurveyRecommendation]:
     """(plan with the recommended placements marked ``surveyed``, :class:`SurveyRecommendation`).
 
     Every planned photo counts, the fixed cameras' extra photos included (same ``camera_id``); the

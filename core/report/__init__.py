@@ -52,6 +52,7 @@ from __future__ import annotations
 import datetime
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -84,6 +85,15 @@ from .html import (
 )
 from .verdict import Verdict, compare_with_previous, decide, tolerance_for
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ..hints import PathLike
+    from ..pipeline import PipelineRun
+    from ..plan.site import Site
+    from ..report.gather import _Cam
+    from ..sim.synthetic.survey_truth import SurveyTruth
+
 __all__ = [
     "FIGURE_LIMIT",
     "MAP_WIDTH_PX",
@@ -103,13 +113,13 @@ FIGURE_LIMIT = 24
 WORST_FEW = 6
 
 
-def truth_errors_for(run, truth) -> dict:
+def truth_errors_for(run: PipelineRun, truth: SurveyTruth | Mapping) -> dict:
     """:func:`truth_errors` of a pipeline run against ``truth`` (see write_report's ``truth``)."""
     cams = _gather_cameras(run.result, run, None)
     return truth_errors(cams, _accuracy(cams, _gather_truth(truth), {}, run))
 
 
-def truth_errors(cams, acc) -> dict:
+def truth_errors(cams: Sequence[_Cam], acc: Sequence[Mapping]) -> dict:
     """{camera name: {"world_rms_mm", "world_std_mm", "centre_err_mm", "centre_std_mm"}} for the verdict's
     ground-truth flags, from the report's accuracy rows."""
     entries = {c.name: c.entry for c in cams}
@@ -126,14 +136,14 @@ def truth_errors(cams, acc) -> dict:
 
 
 def write_report(
-    out_dir,
+    out_dir: PathLike,
     result: Mapping | str | Path | None = None,
     *,
-    run=None,
-    truth=None,
-    predicted=None,
+    run: PipelineRun | None = None,
+    truth: SurveyTruth | Mapping | None = None,
+    predicted: Mapping | None = None,
     network: Mapping | None = None,
-    site=None,
+    site: Site | None = None,
     title: str | None = None,
     verdict: Verdict | None = None,
     tolerance_mm: float | None = None,

@@ -30,6 +30,7 @@ import html as _html
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -51,6 +52,9 @@ from .drawing import (
     _text,
     text_size,
 )
+
+if TYPE_CHECKING:
+    from ..hints import ArrayLike
 
 _KIND_BGR = {
     "dotted": (40, 40, 40),
@@ -99,12 +103,12 @@ class WallRef:
     a: np.ndarray
     b: np.ndarray
 
-    def distance_m(self, p) -> float:
+    def distance_m(self, p: ArrayLike) -> float:
         d = self.b - self.a
         n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
         return float(abs(np.dot(np.asarray(p, float) - self.a, n)))
 
-    def foot_on_wall(self, p, tol_m: float = 0.05) -> bool:
+    def foot_on_wall(self, p: ArrayLike, tol_m: float = 0.05) -> bool:
         d = self.b - self.a
         t = float(np.dot(np.asarray(p, float) - self.a, d) / max(float(np.dot(d, d)), 1e-12))
         return -tol_m <= t * float(np.linalg.norm(d)) <= float(np.linalg.norm(d)) + tol_m
@@ -151,7 +155,7 @@ def survey_walls(p: Placement, target: DominoTarget, walls: list[WallRef]) -> tu
     return None
 
 
-def survey_distances(p: Placement, target: DominoTarget, walls: list[WallRef]):
+def survey_distances(p: Placement, target: DominoTarget, walls: list[WallRef]) -> list[tuple[str, str, float]]:
     """[(what, wall name, planned distance m)] for survey tile ``p``: its reference corner from two
     walls and its second corner (along its length) from the first; [] when no two walls fit."""
     pair = survey_walls(p, target, walls)
@@ -497,7 +501,9 @@ def _origin(img, o, L: int, text: bool = True) -> None:
         _text(img, "y", (x - 4, y - L - 5), scale=0.45, colour=_BLACK)
 
 
-def overview(site: Site, plan: Plan, step: int, window, size_px=(300, 220)) -> np.ndarray:
+def overview(
+    site: Site, plan: Plan, step: int, window: tuple[float, float, float, float], size_px: tuple[int, int] = (300, 220)
+) -> np.ndarray:
     """A small whole-site map: the step's tiles, the area the sheet shows (red box), the origin."""
     import cv2
 

@@ -16,8 +16,14 @@ from __future__ import annotations
 import base64
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, Sequence
+
+    from ..hints import ArrayLike
 
 #: Width of the floor-map and placement figures, px.
 MAP_WIDTH_PX = 1000
@@ -48,7 +54,7 @@ def camera_colour(i: int) -> tuple[int, int, int]:
     return OKABE_ITO[i % (len(OKABE_ITO) - 1)]
 
 
-def hex_colour(bgr) -> str:
+def hex_colour(bgr: Sequence[int]) -> str:
     return f"#{bgr[2]:02x}{bgr[1]:02x}{bgr[0]:02x}"
 
 
@@ -89,7 +95,7 @@ def _text(
     return x, y - h, x + w, y + base
 
 
-def boxes_overlap(a, b, pad: float = 0.0) -> bool:
+def boxes_overlap(a: Sequence[float], b: Sequence[float], pad: float = 0.0) -> bool:
     return not (a[2] + pad <= b[0] or b[2] + pad <= a[0] or a[3] + pad <= b[1] or b[3] + pad <= a[1])
 
 
@@ -101,7 +107,7 @@ class Labels:
 
     CELL = 48  # px: boxes are bucketed on this grid, so a test touches only its neighbours
 
-    def __init__(self, size_wh: tuple[int, int], reserved=()):
+    def __init__(self, size_wh: tuple[int, int], reserved: Iterable[Sequence[float]] = ()):
         self.W, self.H = int(size_wh[0]), int(size_wh[1])
         self.placed: list[tuple[str, tuple[int, int, int, int]]] = []
         self.reserved: list[tuple[int, int, int, int]] = []
@@ -120,7 +126,7 @@ class Labels:
         for k in self._cells(box):
             self._grid.setdefault(k, []).append((box, pad))
 
-    def reserve_line(self, a, b, half: float = 3.0, step: float = 6.0) -> None:
+    def reserve_line(self, a: ArrayLike, b: ArrayLike, half: float = 3.0, step: float = 6.0) -> None:
         """Keep labels off the segment a-b (canvas px): small boxes along it."""
         a, b = np.asarray(a, float), np.asarray(b, float)
         n = max(2, int(np.hypot(*(b - a)) // step) + 1)
@@ -128,12 +134,12 @@ class Labels:
             c = a + t * (b - a)
             self.reserve((c[0] - half, c[1] - half, c[0] + half, c[1] + half))
 
-    def reserve(self, box) -> None:
+    def reserve(self, box: Sequence[float]) -> None:
         b = tuple(int(round(v)) for v in box)
         self.reserved.append(b)
         self._add(b, 0.0)
 
-    def free(self, box) -> bool:
+    def free(self, box: Sequence[float]) -> bool:
         if box[0] < 1 or box[1] < 1 or box[2] > self.W - 1 or box[3] > self.H - 1:
             return False
         for k in self._cells(box):
@@ -144,14 +150,14 @@ class Labels:
 
     def place(
         self,
-        img,
+        img: np.ndarray,
         s: str,
-        anchor,
+        anchor: Sequence[float],
         *,
         scale: float = 0.42,
-        colour=_BLACK,
+        colour: tuple[int, int, int] = _BLACK,
         thickness: int = 1,
-        leader_colour=None,
+        leader_colour: tuple[int, int, int] | None = None,
         bg: bool = False,
     ) -> tuple[int, int, int, int] | None:
         """Draw ``s`` near ``anchor`` (canvas px) where it is free; returns its box (None: no room)."""
@@ -192,7 +198,7 @@ class Legend:
 
     entries: dict = field(default_factory=dict)
 
-    def use(self, kind: str, label: str, swatch) -> None:
+    def use(self, kind: str, label: str, swatch: Callable[[np.ndarray, int, int], object]) -> None:
         if kind not in self.entries:
             self.entries[kind] = (label, swatch)
 
@@ -213,7 +219,7 @@ class Legend:
             rows.append(cur)
         return rows
 
-    def draw(self, img, x0: int, y0: int, max_w: int, scale: float = 0.42) -> tuple[int, int, int, int]:
+    def draw(self, img: np.ndarray, x0: int, y0: int, max_w: int, scale: float = 0.42) -> tuple[int, int, int, int]:
         """Draw the entries in rows from (x0, y0) (top left); returns the box used."""
         x, y, xmax = x0, y0, x0
         for label, swatch in self.entries.values():
@@ -301,7 +307,7 @@ def ellipse_axes(cov2: np.ndarray) -> tuple[float, float, float]:
     return float(w[1]), float(w[0]), float(np.degrees(np.arctan2(v[1, 1], v[0, 1])))
 
 
-def ellipse_points(centre_xy, cov2, scale: float, n: int = 48) -> np.ndarray:
+def ellipse_points(centre_xy: ArrayLike, cov2: ArrayLike, scale: float, n: int = 48) -> np.ndarray:
     """(n, 2) points of the 1-sigma ellipse of ``cov2`` around ``centre_xy``, magnified ``scale``."""
     c = np.asarray(cov2, dtype=float).reshape(2, 2)
     w, v = np.linalg.eigh((c + c.T) / 2)
@@ -316,8 +322,8 @@ class MapFrame:
 
     def __init__(
         self,
-        xy_min,
-        xy_max,
+        xy_min: ArrayLike,
+        xy_max: ArrayLike,
         width_px: int = MAP_WIDTH_PX,
         margin_px: int = 56,
         top_px: int = 40,
@@ -346,19 +352,19 @@ class MapFrame:
         self.plot_h = int(math.ceil(span[1] * ppm))
         self.H = self.plot_h + top_px + bottom_px
 
-    def px(self, xy) -> np.ndarray:
+    def px(self, xy: ArrayLike) -> np.ndarray:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         return np.column_stack(
             [self.margin + (xy[:, 0] - self.lo[0]) * self.ppm, self.top + (self.hi[1] - xy[:, 1]) * self.ppm]
         )
 
-    def world(self, px) -> np.ndarray:
+    def world(self, px: ArrayLike) -> np.ndarray:
         p = np.asarray(px, dtype=float).reshape(-1, 2)
         return np.column_stack(
             [self.lo[0] + (p[:, 0] - self.margin) / self.ppm, self.hi[1] - (p[:, 1] - self.top) / self.ppm]
         )
 
-    def near(self, xy, factor: float = 1.0) -> np.ndarray:
+    def near(self, xy: ArrayLike, factor: float = 1.0) -> np.ndarray:
         p = self.px(xy)
         ok = np.all(np.isfinite(p), axis=1)
         lim = factor * max(self.W, self.H)
@@ -392,7 +398,14 @@ def _polyline(img, frame: MapFrame, xy: np.ndarray, colour, thickness: int = 1, 
         run = []
 
 
-def polylines(img, frame: MapFrame, shapes, colour, thickness: int = 1, closed: bool = True) -> None:
+def polylines(
+    img: np.ndarray,
+    frame: MapFrame,
+    shapes: Iterable[np.ndarray],
+    colour: tuple[int, int, int],
+    thickness: int = 1,
+    closed: bool = True,
+) -> None:
     """Draw many world polylines (each (N, 2), finite and near the canvas) in one OpenCV call."""
     cv2 = _cv2()
     shapes = [np.asarray(xy, dtype=float).reshape(-1, 2) for xy in shapes]
@@ -409,7 +422,7 @@ def polylines(img, frame: MapFrame, shapes, colour, thickness: int = 1, closed: 
         cv2.polylines(img, pts, closed, colour, thickness, cv2.LINE_AA, _SHIFT)
 
 
-def ellipses_points(centres_xy, covs, scale: float, n: int = 36) -> np.ndarray:
+def ellipses_points(centres_xy: ArrayLike, covs: ArrayLike, scale: float, n: int = 36) -> np.ndarray:
     """(P, n, 2) 1-sigma ellipses of covariances ``covs`` (P, 2, 2) around ``centres_xy`` (P, 2), magnified."""
     c = np.asarray(covs, dtype=float).reshape(-1, 2, 2)
     w, v = np.linalg.eigh((c + np.swapaxes(c, 1, 2)) / 2)
@@ -419,7 +432,7 @@ def ellipses_points(centres_xy, covs, scale: float, n: int = 36) -> np.ndarray:
     return np.asarray(centres_xy, float).reshape(-1, 1, 2) + scale * pts
 
 
-def draw_axes(img, frame: MapFrame, labels: Labels | None = None, grid: bool = True) -> None:
+def draw_axes(img: np.ndarray, frame: MapFrame, labels: Labels | None = None, grid: bool = True) -> None:
     """Metre grid, tick labels in the margins (x below, y left), axis names and a scale bar."""
     cv2 = _cv2()
     x0, y0, x1, y1 = frame.plot_box
@@ -462,7 +475,7 @@ def draw_axes(img, frame: MapFrame, labels: Labels | None = None, grid: bool = T
 
 
 def colour_bar(
-    img,
+    img: np.ndarray,
     x0: int,
     y0: int,
     w: int,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -54,6 +55,9 @@ from .drawing import (
     text_size,
 )
 from .gather import _Cam, _site_parts, _vec
+
+if TYPE_CHECKING:
+    from ..plan.site import Site
 
 #: Largest width of the photo panel of a residual figure, px (larger photos are drawn scaled down).
 RESIDUAL_MAX_WIDTH_PX = 640
@@ -388,12 +392,12 @@ def _wall_height(site) -> float:
 def floor_error_raster(
     cams: Sequence[_Cam],
     frame: MapFrame,
-    floor,
+    floor: np.ndarray | None,
     cell_px: int = 6,
     max_cameras: int = 400,
-    walls=None,
+    walls: np.ndarray | None = None,
     wall_height_m: float = 2.5,
-):
+) -> tuple[np.ndarray, int]:
     """(rows, cols) predicted floor error std (mm, per axis RMS) of the best camera at each cell of the
     map's plot area (NaN where no calibrated camera with a covariance sees the floor), and cell_px.
 
@@ -452,7 +456,7 @@ def floor_error_raster(
 
 def floor_map_figure(
     cams: Sequence[_Cam],
-    site,
+    site: Site | None,
     placements: Sequence[dict],
     target: DominoTarget,
     *,

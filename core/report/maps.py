@@ -11,6 +11,7 @@ outside the floor.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,10 @@ from .drawing import (
     colour_bar,
     draw_axes,
 )
+
+if TYPE_CHECKING:
+    from ..plan.coverage import CoverageResult
+    from ..plan.prediction import Prediction
 
 #: "not seen" / "no camera" (BGR), the same in every map.
 UNSEEN_BGR = (170, 170, 170)
@@ -105,7 +110,7 @@ def _frame_for(raster, cameras, bottom_px: int) -> MapFrame:
 
 
 def coverage_map_figure(
-    result,
+    result: CoverageResult,
     kind: str = "density",
     *,
     walls_m: np.ndarray | None = None,
@@ -177,7 +182,7 @@ def coverage_map_figure(
 
 
 def prediction_map_figure(
-    prediction,
+    prediction: Prediction,
     *,
     px_per_m: float = 40.0,
     max_std_mm: float | None = None,

@@ -43,8 +43,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from ..pipeline import PipelineRun
 
 #: Tolerance without --tolerance-mm and without a plan prediction, mm (RMS floor error).
 DEFAULT_TOLERANCE_MM = 5.0
@@ -454,7 +460,9 @@ def decide(
     )
 
 
-def verdict_for_run(run_, tolerance_mm: float | None = None, *, truth_errors=None) -> Verdict:
+def verdict_for_run(
+    run_: PipelineRun, tolerance_mm: float | None = None, *, truth_errors: Mapping[str, Mapping] | None = None
+) -> Verdict:
     """:func:`decide` for a :class:`core.pipeline.PipelineRun`: the tolerance from ``tolerance_mm`` or
     the survey's ``predicted_world_error_mm``, the planned positions from its ``position_hint_m``."""
     survey = run_.survey

@@ -14,11 +14,15 @@ planning benchmark. All generators are deterministic (explicit seeds).
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..plan.site import Floorplan, Inventory, Site, SiteCamera, save_site
 from ..target import DominoTarget
+
+if TYPE_CHECKING:
+    from ..hints import PathLike
 
 SAMPLE_PIXELS_PER_M = 40.0
 SAMPLE_MARGIN_PX = 20
@@ -142,7 +146,7 @@ def draw_floorplan(
     return img
 
 
-def write_sample_site(out_dir) -> str:
+def write_sample_site(out_dir: PathLike) -> str:
     """Write the sample site (``site.json`` and ``floorplan.png``) into ``out_dir``; returns site.json's path."""
     from ..io.images import write_png
 

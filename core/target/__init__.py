@@ -17,10 +17,14 @@ targets often have round dots (``dot_shape = "round"``, diameter ``dot_size_m``)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..hints import ArrayLike
 
 TILE_KINDS = ("dotted", "blank", "half_length", "half_width")
 DOT_SHAPES = ("square", "round")
@@ -172,7 +176,9 @@ class Placement:
         object.__setattr__(self, "steps", tuple(int(s) for s in self.steps))
         object.__setattr__(self, "adjoins", tuple(str(a) for a in self.adjoins))
 
-    def local_to_world_m(self, xy_local_m: np.ndarray, *, corner_m=None, yaw_deg=None) -> np.ndarray:
+    def local_to_world_m(
+        self, xy_local_m: np.ndarray, *, corner_m: ArrayLike | None = None, yaw_deg: float | None = None
+    ) -> np.ndarray:
         """Tile-local XY (N, 2) -> world XY (N, 2); optionally with a perturbed pose."""
         c = np.asarray(self.corner_m if corner_m is None else corner_m, dtype=float)
         R = yaw_matrix(self.yaw_deg if yaw_deg is None else yaw_deg)

@@ -195,7 +195,9 @@ def mean_rotation(Rs: Sequence[np.ndarray]) -> np.ndarray:
     return orthonormalize(np.sum(np.asarray(Rs, dtype=float).reshape(-1, 3, 3), axis=0))
 
 
-def initial_rig_poses(layout: RigLayout, photos: Sequence, initial_board_poses: dict | None = None):
+def initial_rig_poses(
+    layout: RigLayout, photos: Sequence, initial_board_poses: dict | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Initial camera poses (per pose node, ``T_cam_world``) and board poses (``T_world_board``).
 
     Args:

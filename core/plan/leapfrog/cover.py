@@ -19,9 +19,14 @@ baseline of issue 15: 2 x 2-tile blocks chosen by greedy set cover, visited alon
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .blocks import Block
+
+if TYPE_CHECKING:
+    from ...hints import Segment
 
 
 def _tiles_between(gu: np.ndarray, gv: np.ndarray) -> np.ndarray:
@@ -90,7 +95,7 @@ class BlockCosts:
         t = np.linspace(0.0, 1.0, n)
         return np.rint(p0[None] + t[:, None] * (p1 - p0)[None]).astype(np.int64)
 
-    def from_state(self, k: int, seg, idx: np.ndarray | None = None):
+    def from_state(self, k: int, seg: Segment | None, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Estimated moves from the state (block ``k``, bridge ``seg``) to each block of ``idx``, and
         the cell (u, v) of the state each bridge would start from ((len(idx), 2))."""
         if idx is None:
@@ -123,7 +128,7 @@ class BlockCosts:
             src = np.where(better[:, None], pts[j].astype(float), src)
         return cost, src
 
-    def next_segment(self, src: np.ndarray, j: int):
+    def next_segment(self, src: np.ndarray, j: int) -> Segment | None:
         """The bridge (segment in cells) from ``src`` to block ``j``, cut to the tiles the inventory
         leaves next to the block."""
         s0, s1 = float(src[0]), float(src[1])

@@ -16,14 +16,24 @@ photo, from the joint network covariance of the plan alone (Pedersini et al. 199
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 from ...errors import DominoError
 from ..layout import Lattice, LatticeMap
 from .candidates import _grid_quality
 from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
 
-def extra_photo_candidates(pl, plan: Plan, views: dict, lattice: Lattice, lmap: LatticeMap, site) -> list:
+    from ...plan.leapfrog.transitions import _Planner
+    from ...plan.site import Site
+    from ...target import Placement
+
+
+def extra_photo_candidates(
+    pl: _Planner, plan: Plan, views: dict, lattice: Lattice, lmap: LatticeMap, site: Site
+) -> list:
     """Every (camera, step) other than its main photo's where the step's floor shows the camera a
     complete grid, as :class:`PlannedCamera` ``<camera>.sNN`` (``pl`` is the planner that made ``plan``)."""
     from .planner import grid_spec
@@ -51,7 +61,7 @@ def extra_photo_candidates(pl, plan: Plan, views: dict, lattice: Lattice, lmap: 
     return out
 
 
-def network_photos(site, photos, fixed: set = frozenset()) -> list:
+def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: set = frozenset()) -> list:
     """:class:`NetworkPhoto` of planned photos (planned camera as the initial camera); photos of the
     cameras in ``fixed`` share one ``camera_id`` (and one pose, where the solver models it)."""
     from ...calib.network_solver import NetworkPhoto
@@ -77,7 +87,13 @@ def network_photos(site, photos, fixed: set = frozenset()) -> list:
     return out
 
 
-def predicted_errors_mm(site, plan: Plan, photos, placements=None, sigma_px: float | None = None):
+def predicted_errors_mm(
+    site: Site,
+    plan: Plan,
+    photos: Iterable[PlannedCamera],
+    placements: Sequence[Placement] | None = None,
+    sigma_px: float | None = None,
+) -> tuple[float | None, float | None]:
     """(pooled RMS world error over every photo's dots, the same over the main photos only), mm."""
     from ...calib.network_solver import NetworkProblem, predict_network
     from ..prediction import DEFAULT_SIGMA_PX, joint_dot_std_by_photo_mm, pooled_rms
@@ -95,7 +111,7 @@ def predicted_errors_mm(site, plan: Plan, photos, placements=None, sigma_px: flo
     return pooled_rms(per), pooled_rms(main)
 
 
-def with_extra_photos(site, plan: Plan, extras: list, *, decide: bool = True) -> tuple[Plan, dict]:
+def with_extra_photos(site: Site, plan: Plan, extras: list, *, decide: bool = True) -> tuple[Plan, dict]:
     """The plan with ``extras`` added (step ``cameras`` list the cameras taking them), where they lower
     the predicted world error of the main photos (``decide``), and its predicted world error.
 

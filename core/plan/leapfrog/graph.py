@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from ..layout import SHAPE_NAMES, SHAPES, LatticeMap, _adjacency_offsets
 from .options import _BIG
+
+if TYPE_CHECKING:
+    from ...hints import ArrayLike
+    from ...plan.leapfrog.visibility import CameraView
 
 #: Largest dense node lookup (entries: 3 shapes x cells of the map's box).
 _DENSE_INDEX_MAX = 100_000_000
@@ -176,11 +182,11 @@ class TileGraph:
         out[sel] = hit
         return out
 
-    def any_cell_of(self, view) -> np.ndarray:
+    def any_cell_of(self, view: CameraView) -> np.ndarray:
         """(N,) bool: the node's tile covers a cell the camera view sees (:class:`CameraView`)."""
         return self.any_cell_box(view.seen_w, view.a0, view.b0)
 
-    def cluster_connected(self, tiles) -> bool:
+    def cluster_connected(self, tiles: ArrayLike) -> bool:
         """True when the full tiles (local anchors) form one adjoining group."""
         ids = [self.nid("full", a, b) for a, b in tiles]
         if any(i < 0 for i in ids):
@@ -198,7 +204,7 @@ class TileGraph:
                     todo.append(m)
         return len(done) == len(ids)
 
-    def window_ids(self, lo, hi) -> np.ndarray:
+    def window_ids(self, lo: tuple[int, int], hi: tuple[int, int]) -> np.ndarray:
         """Node ids of every shape anchored in the local cell box lo <= (a, b) < hi."""
         a0, a1 = max(int(lo[0]), 0), min(int(hi[0]), self.ni)
         b0, b1 = max(int(lo[1]), 0), min(int(hi[1]), self.nj)
@@ -207,7 +213,9 @@ class TileGraph:
         sel = (self.node_a >= a0) & (self.node_a < a1) & (self.node_b >= b0) & (self.node_b < b1)
         return np.flatnonzero(sel)
 
-    def dijkstra_window(self, node_cost: np.ndarray, sources, lo, hi):
+    def dijkstra_window(
+        self, node_cost: np.ndarray, sources: ArrayLike, lo: tuple[int, int], hi: tuple[int, int]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`dijkstra` restricted to the nodes anchored in a cell box (faster on big sites).
 
         Sources outside the box are ignored. Returns full-size (dist, predecessors)."""
@@ -234,7 +242,9 @@ class TileGraph:
         pred[ids] = pg
         return dist, pred
 
-    def dijkstra(self, node_cost: np.ndarray, sources, limit: float = np.inf):
+    def dijkstra(
+        self, node_cost: np.ndarray, sources: ArrayLike, limit: float = np.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Shortest paths where entering node n costs ``node_cost[n]``: (dist (N,), predecessors (N,)).
 
         Distances beyond ``limit`` are not computed (inf)."""

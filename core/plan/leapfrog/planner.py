@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,11 @@ from .result import Plan, PlannedCamera, PlanStep
 from .roi import region_of_interest
 from .transitions import _Planner, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ...plan.site import Site
 
 
 # ----------------------------------------------------------------------------- public entry
@@ -75,7 +81,7 @@ def _analyse(site, lattice, roi, inv, options, progress):
     return lmap, graph, views, cands, unplanned, split
 
 
-def plan_site(site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
+def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
     Args:
@@ -446,7 +452,7 @@ def _last_laid_stays(pl: _Planner) -> int:
     return n_ok
 
 
-def grid_spec(lattice: Lattice, lmap: LatticeMap, grid) -> GridSpec:
+def grid_spec(lattice: Lattice, lmap: LatticeMap, grid: Sequence[int]) -> GridSpec:
     """The world :class:`GridSpec` of a grid (a0, b0, cols, rows) in local map indices."""
     a0, b0, w, h = grid[:4]
     origin = lattice.dot_world_m(lmap.i0 + a0, lmap.j0 + b0)[0]

@@ -16,10 +16,18 @@ components).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.sparse import csgraph, csr_matrix
 
 from ..layout import Lattice, lattice_map_extent
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from ...plan.site import Site
+    from ...target import Placement
 
 #: Cells added around every camera window (about 3-4 m).
 ROI_MARGIN_CELLS = 8
@@ -73,13 +81,13 @@ def _nearest_points(p, q):
     return np.array([pa, pb]), np.array([qa, qb])
 
 
-def camera_windows(site, lattice: Lattice, margin: int = ROI_MARGIN_CELLS) -> list[tuple[int, int, int, int]]:
+def camera_windows(site: Site, lattice: Lattice, margin: int = ROI_MARGIN_CELLS) -> list[tuple[int, int, int, int]]:
     """Every camera's footprint window grown by ``margin`` cells, in the cells of the site's map."""
     extent = lattice_map_extent(site.floor_m, lattice)
     return [_window_cells(sc.to_camera(), lattice, extent, margin) for sc in site.cameras]
 
 
-def region_of_interest(site, lattice: Lattice, *, hulls: bool = False) -> np.ndarray:
+def region_of_interest(site: Site, lattice: Lattice, *, hulls: bool = False) -> np.ndarray:
     """(ni, nj) bool over the site's map cells (:func:`core.plan.layout.lattice_map_extent`): the
     cameras' windows and the corridors joining them (``hulls``: the whole box between two joined
     windows instead of a band)."""
@@ -108,7 +116,9 @@ def region_of_interest(site, lattice: Lattice, *, hulls: bool = False) -> np.nda
     return roi
 
 
-def placements_roi(placements, lattice: Lattice, floor_m: np.ndarray, margin: int = 1) -> np.ndarray:
+def placements_roi(
+    placements: Iterable[Placement], lattice: Lattice, floor_m: np.ndarray, margin: int = 1
+) -> np.ndarray:
     """(ni, nj) bool: the cells under ``placements`` grown by ``margin`` (what checking a plan needs)."""
     i0, j0, ni, nj = lattice_map_extent(floor_m, lattice)
     roi = np.zeros((ni, nj), bool)

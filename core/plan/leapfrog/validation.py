@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ...target import TILE_KINDS, Placement
@@ -11,9 +13,12 @@ from .result import Plan
 from .roi import placements_roi
 from .visibility import classify_dots
 
+if TYPE_CHECKING:
+    from ...plan.site import Site
+
 
 # ----------------------------------------------------------------------------- validation
-def validate_plan(site, plan: Plan, options: PlanOptions = PlanOptions()) -> list[str]:
+def validate_plan(site: Site, plan: Plan, options: PlanOptions = PlanOptions()) -> list[str]:
     """Check a plan against every rule, from its placements alone; returns problems (empty: valid).
 
     Rules: placements on the lattice, inside the floor, crossing no wall, not overlapping within a

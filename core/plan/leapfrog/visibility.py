@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -10,6 +11,9 @@ from ...geometry.camera_model import TsaiCamera
 from ..coverage import in_image, occluded_by_walls
 from ..layout import LatticeMap
 from .options import PlanOptions
+
+if TYPE_CHECKING:
+    from ...hints import ArrayLike
 
 #: Points closer than this to the camera's principal plane (camera-frame z) count as behind it, m.
 _Z_FRONT_M = 1e-3
@@ -165,19 +169,19 @@ class CameraView:
         out[ok] = arr[a[ok], b[ok]]
         return out
 
-    def full_at(self, a, b):
+    def full_at(self, a: ArrayLike, b: ArrayLike) -> np.ndarray:
         """Whether dots (a, b) (local map indices, scalars or arrays) are full."""
         return self._take(self.full_w, a, b, False)
 
-    def seen_at(self, a, b):
+    def seen_at(self, a: ArrayLike, b: ArrayLike) -> np.ndarray:
         """Whether dots (a, b) (local map indices, scalars or arrays) are seen."""
         return self._take(self.seen_w, a, b, False)
 
-    def uv_at(self, a, b) -> np.ndarray:
+    def uv_at(self, a: ArrayLike, b: ArrayLike) -> np.ndarray:
         """(..., 2) image positions of dots (a, b) (NaN outside the window)."""
         return self._take(self.uv_w, a, b, np.float32(np.nan))
 
-    def box(self, lo_a: int, hi_a: int, lo_b: int, hi_b: int):
+    def box(self, lo_a: int, hi_a: int, lo_b: int, hi_b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(full, seen, uv) over the local map box lo <= (a, b) < hi (False / NaN outside the window)."""
         shape = (max(hi_a - lo_a, 0), max(hi_b - lo_b, 0))
         full = np.zeros(shape, bool)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -38,6 +39,12 @@ import numpy as np
 from ...geometry.camera_model import TsaiCamera, undistort_sensor_mm
 from ...target import DominoTarget, GridSpec
 from .views import oblique_camera_looking_at, rng_from
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import Any
+
+    from ...hints import Seed
 
 __all__ = [
     "CONDITIONS",
@@ -164,7 +171,7 @@ class PhotoConditions:
     target: DominoTarget | None = None
     sheet_margin_range: tuple | None = None
 
-    def replace(self, **changes) -> PhotoConditions:
+    def replace(self, **changes: Any) -> PhotoConditions:
         return dataclasses.replace(self, **changes)
 
 
@@ -409,7 +416,13 @@ def _floor_radiance(scene: FloorScene, X: np.ndarray, Y: np.ndarray) -> np.ndarr
 
 
 def render_floor(
-    camera: TsaiCamera, scene: FloorScene, *, rng, supersample: int = 8, colour: bool = False, illumination=None
+    camera: TsaiCamera,
+    scene: FloorScene,
+    *,
+    rng: Seed,
+    supersample: int = 8,
+    colour: bool = False,
+    illumination: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
     """Render the floor scene through the camera: area-averaged reflectance per pixel.
 
@@ -683,7 +696,7 @@ def _objects_beside(rng, boards: np.ndarray, n: int, pitch_m: float, level_range
 def degrade_image(
     radiance: np.ndarray,
     *,
-    rng,
+    rng: Seed,
     blur_sigma_px: float = 0.0,
     noise_sigma: float = 0.0,
     exposure: float = 1.0,
@@ -764,7 +777,7 @@ def grid_photo(
     cols: int,
     conditions: PhotoConditions = CONDITIONS["clean"],
     *,
-    rng,
+    rng: Seed,
     target: DominoTarget = DominoTarget(),
 ) -> GridPhoto:
     """A random photo of a rows x cols domino dot grid under ``conditions``, with exact truth.

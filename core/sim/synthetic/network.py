@@ -33,6 +33,7 @@ import functools
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,12 @@ from ...geometry.conventions import image_centre_px
 from ...geometry.transforms import look_at_cv
 from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .views import rng_from
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from ...calib.network_solver import NetworkProblem
+    from ...hints import ArrayLike, Seed
 
 _BLOCK = ((0, 0), (1, 0), (0, 1), (1, 1))
 
@@ -136,7 +143,9 @@ class SyntheticNetwork:
     def true_cameras(self) -> list[TsaiCamera]:
         return [ph.camera_true for ph in self.photos]
 
-    def survey_dict(self, *, check_ids: Sequence[str] = (), sigma_check_m: float = 0.002, rng=None) -> dict:
+    def survey_dict(
+        self, *, check_ids: Sequence[str] = (), sigma_check_m: float = 0.002, rng: Seed | None = None
+    ) -> dict:
         """This site as a ``domino-survey/1`` dict with measured ``points_px`` (no photos).
 
         ``check_ids``: placements held out as check tiles (``surveyed`` + ``check_only``), their
@@ -199,7 +208,7 @@ class SyntheticNetwork:
         anchor_id: str | None = None,
         fit_principal_point: bool = False,
         exact: bool = False,
-    ):
+    ) -> NetworkProblem:
         """A ``network_solver.NetworkProblem`` for this site.
 
         Args:
@@ -446,7 +455,7 @@ def _camera_for_block(
 def simulated_site(
     n_cameras: int = 12,
     *,
-    seed,
+    seed: Seed,
     shape: str = "loop",
     advance: int = 2,
     gap_cells: int | Sequence[int] = 0,
@@ -457,14 +466,14 @@ def simulated_site(
     sigma_adjoin_yaw_deg: float = 0.05,
     sigma_survey_m: float = 0.002,
     sigma_survey_yaw_deg: float = 0.1,
-    height_range_m=(2.5, 3.0),
-    distance_range_m=(2.6, 3.6),
+    height_range_m: tuple[float, float] = (2.5, 3.0),
+    distance_range_m: tuple[float, float] = (2.6, 3.6),
     f_mm: float = 6.0,
     f_rel_std: float = 0.02,
-    kappa1_range_per_mm2=(0.0, 0.004),
+    kappa1_range_per_mm2: tuple[float, float] = (0.0, 0.004),
     pp_std_px: float = 0.0,
-    pixel_size_mm=(0.0074, 0.0074),
-    image_size_wh=(640, 480),
+    pixel_size_mm: tuple[float, float] = (0.0074, 0.0074),
+    image_size_wh: tuple[int, int] = (640, 480),
     photos_per_camera: int = 1,
     random_grid_order: bool = True,
     target: DominoTarget = DominoTarget(),
@@ -699,7 +708,12 @@ def simulated_site(
 
 
 def leapfrog_chain_site(
-    n_cameras: int, *, seed: int, gap_choices: Sequence[int] = (1, 2), gap_p: Sequence[float] = (0.4, 0.6), **kwargs
+    n_cameras: int,
+    *,
+    seed: int,
+    gap_choices: Sequence[int] = (1, 2),
+    gap_p: Sequence[float] = (0.4, 0.6),
+    **kwargs: Any,
 ) -> SyntheticNetwork:
     """A large survey laid like a real leapfrog through a building: one long OPEN chain.
 
@@ -763,7 +777,13 @@ def _reproject(net: SyntheticNetwork, j: int, placements_true: Sequence[Placemen
 
 
 def inject_knocked_tile(
-    net: SyntheticNetwork, placement_id: str, *, from_step: int, offset_m=(0.02, 0.0), yaw_deg: float = 0.5, seed=0
+    net: SyntheticNetwork,
+    placement_id: str,
+    *,
+    from_step: int,
+    offset_m: ArrayLike = (0.02, 0.0),
+    yaw_deg: float = 0.5,
+    seed: Seed = 0,
 ) -> SyntheticNetwork:
     """The tile of ``placement_id`` was knocked before the photos of ``from_step``: photos of
     that step and later see it moved by ``offset_m`` / ``yaw_deg`` (the survey is unchanged)."""
@@ -784,7 +804,7 @@ def inject_knocked_tile(
 
 
 def inject_relaid_photo(
-    net: SyntheticNetwork, photo_name: str, *, sigma_m: float = 0.03, sigma_yaw_deg: float = 1.0, seed=0
+    net: SyntheticNetwork, photo_name: str, *, sigma_m: float = 0.03, sigma_yaw_deg: float = 1.0, seed: Seed = 0
 ) -> SyntheticNetwork:
     """A photo of the wrong step: taken at another time, when the tiles in its view lay elsewhere
     (re-laid on the same nominal cells, each with an independent error of ``sigma_m`` /

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -40,6 +41,12 @@ import numpy as np
 from ...geometry.transforms import look_at_cv
 from ...target import DominoTarget
 from .views import rng_from
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+    from typing import Any
+
+    from ...hints import Seed
 
 __all__ = [
     "RASTER_CONDITIONS",
@@ -95,7 +102,7 @@ class BrownCamera:
 # --------------------------------------------------------------------------------------------
 # Exact-area scan conversion
 # --------------------------------------------------------------------------------------------
-def area_coverage(polygons_px, shape_hw: tuple[int, int]) -> np.ndarray:
+def area_coverage(polygons_px: Iterable[np.ndarray], shape_hw: tuple[int, int]) -> np.ndarray:
     """Exact area of the union of disjoint simple polygons inside each pixel (a box aperture).
 
     Every edge is split where it crosses a pixel boundary; a piece inside one pixel of signed
@@ -228,7 +235,7 @@ class RasterConditions:
     desk_level: tuple = (0.15, 0.45)
     n_desk_objects: int = 0
 
-    def replace(self, **changes) -> RasterConditions:
+    def replace(self, **changes: Any) -> RasterConditions:
         return dataclasses.replace(self, **changes)
 
 
@@ -423,7 +430,7 @@ def _camera_for(rng, cond: RasterConditions, corners_w: np.ndarray, centre_w: np
     raise RuntimeError("could not place a camera that sees the whole sheet; widen the condition ranges")
 
 
-def raster_photo(rows: int, cols: int, conditions: RasterConditions = _R, *, rng) -> RasterPhoto:
+def raster_photo(rows: int, cols: int, conditions: RasterConditions = _R, *, rng: Seed) -> RasterPhoto:
     """A random photo of a rows x cols dot grid under ``conditions``, with exact truth.
 
     The grid's rows step along the sheet's y by ``target.pitch_width_m`` and its columns along

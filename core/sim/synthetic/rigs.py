@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,11 @@ from ...geometry.camera_model import TsaiCamera
 from ...geometry.transforms import look_at_cv, rotvec_to_matrix
 from ...target import GridSpec
 from .views import add_pixel_noise, rng_from
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from ...hints import Seed
 
 
 @dataclass(frozen=True)
@@ -126,7 +132,7 @@ class RigTruth:
         lens_model: str | None = None,
         fixed_pose: bool = True,
         boards: bool = True,
-        points_px=None,
+        points_px: Mapping[str, np.ndarray] | None = None,
     ) -> dict:
         """A domino-survey/1 dict with the measured dots (``points_px`` in grid order).
 
@@ -195,7 +201,7 @@ def _random_view_of_sheet(rng, lens: Lens, grid: GridSpec, *, distance_m, elevat
 
 
 def hand_held_views(
-    seed,
+    seed: Seed,
     *,
     n_photos: int = 14,
     lens: Lens = SONY_LIKE,
@@ -243,7 +249,7 @@ def hand_held_views(
 
 
 def stereo_rig_views(
-    seed,
+    seed: Seed,
     *,
     n_poses: int = 6,
     lenses: Sequence[Lens] = (BUMBLEBEE_LIKE, BUMBLEBEE_LIKE),

@@ -13,6 +13,7 @@ Used by the demo and the end-to-end tests: from a survey skeleton (``plan`` outp
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.cluster.hierarchy import DisjointSet
@@ -22,10 +23,17 @@ from ...geometry.transforms import rotvec_to_matrix
 from ...target import DominoTarget, GridSpec, Placement, yaw_matrix
 from .views import rng_from
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from typing import Any
+
+    from ...hints import Seed
+    from ...io.survey import Survey
+
 
 def true_placements(
     placements: tuple[Placement, ...] | list[Placement],
-    rng,
+    rng: Seed,
     *,
     sigma_m: float | None = None,
     sigma_yaw_deg: float | None = None,
@@ -104,7 +112,7 @@ def true_placements(
 
 
 def survey_as_measured(
-    planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng
+    planned: tuple[Placement, ...] | list[Placement], true: tuple[Placement, ...], rng: Seed
 ) -> tuple[Placement, ...]:
     """The placements as the crew writes them into survey.json: the plan's pose for every tile,
     except that a ``surveyed`` one carries its measured pose, the true one off by N(0, sigma_m) in
@@ -124,12 +132,12 @@ def survey_as_measured(
 
 def true_camera(
     planned: TsaiCamera,
-    rng,
+    rng: Seed,
     *,
     position_sigma_m: float = 0.03,
     aim_sigma_deg: float = 1.0,
     f_rel_std: float = 0.02,
-    kappa1_range_per_mm2=(0.001, 0.006),
+    kappa1_range_per_mm2: tuple[float, float] = (0.001, 0.006),
     pp_std_px: float = 3.0,
 ) -> TsaiCamera:
     """The planned camera as really mounted, with its real lens."""
@@ -176,7 +184,7 @@ class SurveyTruth:
     surveyed_placements: tuple[Placement, ...] = ()  # survey.json's placements: measured poses of surveyed tiles
 
 
-def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth:
+def survey_truth(survey: Survey, planned_cameras: dict, rng: Seed, **camera_kw: Any) -> SurveyTruth:
     """Truth for ``survey`` (core.io.survey.Survey) whose planned cameras are ``planned_cameras``
     (by photo name; a fixed camera's further photo may be found by its ``camera_id``). The photos of
     one ``camera_id`` with ``fixed_pose`` share one true camera (one mounting, one lens); a survey
@@ -205,10 +213,10 @@ def survey_truth(survey, planned_cameras: dict, rng, **camera_kw) -> SurveyTruth
 
 def render_step_photo(
     camera: TsaiCamera,
-    placements_true,
+    placements_true: Sequence[Placement],
     target: DominoTarget,
     *,
-    rng,
+    rng: Seed,
     noise_sigma: float = 0.008,
     blur_sigma_px: float = 0.7,
     floor_seed: int = 0,

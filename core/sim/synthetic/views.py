@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,8 +12,11 @@ from ...geometry.conventions import image_centre_px
 from ...geometry.transforms import look_at_cv
 from ...target import GridSpec
 
+if TYPE_CHECKING:
+    from ...hints import ArrayLike, Seed
 
-def rng_from(seed_or_rng) -> np.random.Generator:
+
+def rng_from(seed_or_rng: Seed) -> np.random.Generator:
     """A Generator from an int seed or an existing Generator (never from global state)."""
     if isinstance(seed_or_rng, np.random.Generator):
         return seed_or_rng
@@ -32,16 +36,16 @@ class SyntheticView:
 
 
 def oblique_camera_looking_at(
-    target_m,
+    target_m: ArrayLike,
     *,
     distance_m: float,
     elevation_deg: float,
     azimuth_deg: float,
     f_mm: float = 6.0,
-    pixel_size_mm=(0.0074, 0.0074),
-    image_size_wh=(640, 480),
+    pixel_size_mm: tuple[float, float] = (0.0074, 0.0074),
+    image_size_wh: tuple[int, int] = (640, 480),
     kappa1_per_mm2: float = 0.0,
-    principal_point_px=None,
+    principal_point_px: tuple[float, float] | None = None,
     roll_deg: float = 0.0,
     sx: float = 1.0,
 ) -> TsaiCamera:
@@ -64,17 +68,17 @@ def oblique_camera_looking_at(
 
 
 def random_oblique_view(
-    rng,
+    rng: Seed,
     *,
     rows: int = 6,
     cols: int = 8,
-    pitch_m=(0.382, 0.510),
-    distance_range_m=(3.0, 6.0),
-    elevation_range_deg=(35.0, 60.0),
+    pitch_m: tuple[float, float] = (0.382, 0.510),
+    distance_range_m: tuple[float, float] = (3.0, 6.0),
+    elevation_range_deg: tuple[float, float] = (35.0, 60.0),
     f_mm: float = 6.0,
-    pixel_size_mm=(0.0074, 0.0074),
-    image_size_wh=(640, 480),
-    kappa1_range_per_mm2=(0.0, 0.0),
+    pixel_size_mm: tuple[float, float] = (0.0074, 0.0074),
+    image_size_wh: tuple[int, int] = (640, 480),
+    kappa1_range_per_mm2: tuple[float, float] = (0.0, 0.0),
     pp_jitter_px: float = 0.0,
     fill_fraction: float = 0.9,
     max_tries: int = 200,
@@ -121,7 +125,7 @@ def random_oblique_view(
     raise RuntimeError("could not place a camera that sees the whole grid; widen the ranges")
 
 
-def add_pixel_noise(points_px: np.ndarray, sigma_px: float, rng) -> np.ndarray:
+def add_pixel_noise(points_px: np.ndarray, sigma_px: float, rng: Seed) -> np.ndarray:
     """Isotropic Gaussian pixel noise (N, 2) with std ``sigma_px`` per axis."""
     rng = rng_from(rng)
     p = np.asarray(points_px, dtype=float)
