@@ -1,4 +1,8 @@
 """The planning scene <-> core: the site read back from Blender objects, plan tiles, step display,
+
+Size: over 800 lines on purpose: the one module that reads a site out of the scene and draws plan,
+coverage and prediction back into it; both directions share the role lookups and the float32
+round-trip, and operators/plan.py calls one function of it per operator.
 coverage and prediction overlays.
 
 Frames and units as in :mod:`core.geometry.conventions` (world metres, floor z = 0, +Z up) through

@@ -1,5 +1,9 @@
 """Export calibrated cameras to OpenCV (YAML) and COLMAP (text model), and import them back.
 
+Size: over 800 lines on purpose: every conversion between our Tsai model and OpenCV / COLMAP
+(the distortion fits, the pixel-offset and frame rules written once below) lives in one place, and
+the two formats share the result access and the fit code.
+
 Both exports read a result (docs/file_format.md ``domino-result/1``, a dict or the path of result.json)
 and write only the cameras whose ``status`` is ``ok``. Frames and units are those of
 :mod:`core.geometry.conventions`; what changes between the formats is written down here once:

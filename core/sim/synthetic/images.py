@@ -1,5 +1,9 @@
 """Synthetic dot-grid photos with exact ground truth (the grid finder's tests and benchmarks).
 
+Size: over 800 lines on purpose: one renderer (scene, exact inverse projection, area-averaged
+sampling, degradations, the named photo conditions) whose parts share the scene types and are only
+ever used together; split, each piece would import all the others.
+
 A scene is the floor plane z = 0 with dark boards (domino tiles), square dots on them (light on
 dark by default, Olsen & Hoover 2001 Sec. 3), optional clutter off the tiles and a textured floor.
 It is rendered through a :class:`~core.geometry.camera_model.TsaiCamera` (Tsai's model with kappa1) by

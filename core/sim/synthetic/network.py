@@ -1,5 +1,9 @@
 """Synthetic domino networks: tiles leapfrogged along a path, cameras, observations (Olsen & Hoover 2001).
 
+Size: over 800 lines on purpose: the one generator of synthetic networks (core/sim/synthetic is
+the single source of ground truth); the site shapes, the leapfrog laying, the observations and the
+fault injections all build and modify the same SyntheticNetwork.
+
 A site in the spirit of Olsen & Hoover's Fig. 4 (two rooms and a hallway, 12 cameras, 8 dotted
 tiles plus blanks leapfrogged around a loop through the doorways), generalised to any number
 of cameras so the joint solver can be scaled:
