@@ -112,9 +112,9 @@ class FloorRaster:
         cols, rows = int(np.ceil(span[0] / res)), int(np.ceil(span[1] / res))
         r = cls(float(lo[0]), float(lo[1] + rows * res), res, (rows, cols), np.zeros((rows, cols), bool))
         inside = np.zeros((rows, cols), bool)
-        step = max(1, (1 << 20) // max(cols, 1))  # rows at a time: a few MB of temporaries on any floor
-        for r0 in range(0, rows, step):
-            rr = np.arange(r0, min(r0 + step, rows))
+        chunk_rows = max(1, (1 << 20) // max(cols, 1))  # a few MB of temporaries on any floor
+        for r0 in range(0, rows, chunk_rows):
+            rr = np.arange(r0, min(r0 + chunk_rows, rows))
             inside[rr[0] : rr[-1] + 1] = points_in_polygon(r.centres_m(rr).reshape(-1, 2), floor).reshape(len(rr), cols)
         inside.setflags(write=False)
         object.__setattr__(r, "inside", inside)
@@ -739,9 +739,9 @@ def coverage_resolution_for(extent_m: tuple[ArrayLike, ArrayLike], max_bytes: fl
     """The finest resolution (m, rounded up to 1-2-5 steps) whose raster over ``extent_m`` fits ``max_bytes``."""
     span = np.asarray(extent_m[1], float) - np.asarray(extent_m[0], float)
     res = float(np.sqrt(max(span[0] * span[1], 1e-12) * COVERAGE_BYTES_PER_CELL / max_bytes))
-    for step in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
-        if step >= res and coverage_cells(extent_m, step) * COVERAGE_BYTES_PER_CELL <= max_bytes:
-            return step
+    for resolution in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
+        if resolution >= res and coverage_cells(extent_m, resolution) * COVERAGE_BYTES_PER_CELL <= max_bytes:
+            return resolution
     return float(np.ceil(res))
 
 

@@ -264,9 +264,9 @@ def _axes(img, cv: _Canvas) -> None:
 
     x0, y0, x1, y1 = cv.left, cv.top, cv.left + cv.w_plan, cv.top + cv.h_plan
     cv2.rectangle(img, (x0, y0), (x1, y1), _GREY, 1)
-    step = _nice(max(cv.hi - cv.lo) / 8.0, "round")
+    tick = _nice(max(cv.hi - cv.lo) / 8.0, "round")
     for axis in (0, 1):
-        v = math.ceil(cv.lo[axis] / step) * step
+        v = math.ceil(cv.lo[axis] / tick) * tick
         while v <= cv.hi[axis] + 1e-9:
             s = f"{v:g}"
             if axis == 0:
@@ -277,7 +277,7 @@ def _axes(img, cv: _Canvas) -> None:
                 y = int(cv.px([[cv.lo[0], v]])[0, 1])
                 cv2.line(img, (x0 - 5, y), (x0, y), _DARK, 1)
                 _text(img, s, (x0 - 8 - text_size(s, 0.42)[0], y + 5), scale=0.42, colour=_DARK)
-            v += step
+            v += tick
     _text(img, "x (m)", (x1 - 40, y1 + 34), scale=0.45, colour=_DARK)
     _text(img, "y (m)", (4, y0 - 6), scale=0.45, colour=_DARK)
 

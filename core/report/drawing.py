@@ -126,10 +126,10 @@ class Labels:
         for k in self._cells(box):
             self._grid.setdefault(k, []).append((box, pad))
 
-    def reserve_line(self, a: ArrayLike, b: ArrayLike, half: float = 3.0, step: float = 6.0) -> None:
+    def reserve_line(self, a: ArrayLike, b: ArrayLike, half: float = 3.0, spacing: float = 6.0) -> None:
         """Keep labels off the segment a-b (canvas px): small boxes along it."""
         a, b = np.asarray(a, float), np.asarray(b, float)
-        n = max(2, int(np.hypot(*(b - a)) // step) + 1)
+        n = max(2, int(np.hypot(*(b - a)) // spacing) + 1)
         for t in np.linspace(0.0, 1.0, n):
             c = a + t * (b - a)
             self.reserve((c[0] - half, c[1] - half, c[0] + half, c[1] + half))
@@ -437,9 +437,9 @@ def draw_axes(img: np.ndarray, frame: MapFrame, labels: Labels | None = None, gr
     cv2 = _cv2()
     x0, y0, x1, y1 = frame.plot_box
     span = frame.hi - frame.lo
-    step = _nice(span.max() / 8.0, "round")
+    tick = _nice(span.max() / 8.0, "round")
     for axis in (0, 1):
-        v = math.ceil(frame.lo[axis] / step) * step
+        v = math.ceil(frame.lo[axis] / tick) * tick
         while v <= frame.hi[axis] + 1e-9:
             s = f"{v:g}"
             if axis == 0:
@@ -455,7 +455,7 @@ def draw_axes(img: np.ndarray, frame: MapFrame, labels: Labels | None = None, gr
                 cv2.line(img, (x0 - 5, int(a[1])), (x0, int(a[1])), _DARK, 1)
                 w = text_size(s, 0.42)[0]
                 _text(img, s, (x0 - 8 - w, a[1] + 5), scale=0.42, colour=_DARK)
-            v += step
+            v += tick
     cv2.rectangle(img, (x0, y0), (x1, y1), _GREY, 1)
     _text(img, "x (m)", ((x0 + x1) / 2, y1 + 38), scale=0.45, colour=_DARK, centre=True)
     _text(img, "y (m)", (4, y0 - 8), scale=0.45, colour=_DARK)
@@ -494,13 +494,13 @@ def colour_bar(
         ramp = ramp[:, ::-1]
     img[y0 : y0 + 14, x0 : x0 + w] = np.repeat(ramp, 14, axis=0)
     cv2.rectangle(img, (x0, y0), (x0 + w, y0 + 14), _DARK, 1)
-    step = _nice(vmax / 5.0, "round")
+    tick = _nice(vmax / 5.0, "round")
     v = 0.0
     while v <= vmax + 1e-9:
         x = x0 + int(round(v / vmax * w))
         cv2.line(img, (x, y0 + 14), (x, y0 + 19), _DARK, 1)
         _text(img, f"{v:g}", (x, y0 + 33), scale=0.4, colour=_DARK, centre=True)
-        v += step
+        v += tick
     if mark is not None and 0 < mark <= vmax:
         x = x0 + int(round(mark / vmax * w))
         cv2.line(img, (x, y0 - 3), (x, y0 + 17), _BLACK, 3)
