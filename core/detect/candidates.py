@@ -118,8 +118,8 @@ def _to_gray(image) -> tuple[_Gray | None, str | None]:
             a = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY if a.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
     if a.dtype in (np.uint8, np.uint16):
         # robust range from the histogram of (a subsample of) the pixels
-        step = max(1, int(np.sqrt(a.size / 400000.0)))
-        sub = a[::step, ::step]
+        stride = max(1, int(np.sqrt(a.size / 400000.0)))
+        sub = a[::stride, ::stride]
         if a.dtype == np.uint8:
             hist = cv2.calcHist([np.ascontiguousarray(sub)], [0], None, [256], [0, 256]).ravel()
         else:
@@ -138,8 +138,8 @@ def _to_gray(image) -> tuple[_Gray | None, str | None]:
             if not finite.any():
                 return None, "the image has no finite pixel values (all NaN or infinite)"
             g = np.where(finite, g, np.float32(np.median(g[finite])))
-        step = max(1, int(np.sqrt(g.size / 50000.0)))
-        sample = g[::step, ::step]
+        stride = max(1, int(np.sqrt(g.size / 50000.0)))
+        sample = g[::stride, ::stride]
         lo, hi = (float(x) for x in np.percentile(sample, [0.1, 99.9]))
         if not hi > lo:
             lo, hi = float(g.min()), float(g.max())

@@ -39,10 +39,10 @@ def _median(a, axis: int | None = None):
 
 def _noise_sigma(x: np.ndarray) -> float:
     """Robust std of the pixel noise from the median absolute 4-neighbour Laplacian."""
-    step = max(1, int(np.sqrt(x.size / 60000.0)))
-    if step > 1:
+    stride = max(1, int(np.sqrt(x.size / 60000.0)))
+    if stride > 1:
         # Laplacian on a few full-resolution strips (a decimated image would smooth the noise)
-        rows = np.arange(1, x.shape[0] - 1, max(3, 3 * step))
+        rows = np.arange(1, x.shape[0] - 1, max(3, 3 * stride))
         band = np.concatenate([x[r - 1 : r + 2] for r in rows], axis=0) if len(rows) else x
         lap = cv2.Laplacian(band, cv2.CV_32F, ksize=1)
         lap = lap[1::3] if len(rows) else lap

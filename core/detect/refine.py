@@ -118,13 +118,13 @@ def _ring_plane(
     # the order statistics come from an even subsample of the ring (>= 160 samples: the
     # scale estimate's own error is then < 8 %, far below what moves the 2.5 / 3.5 sigma
     # cuts); the least-squares fit uses every sample
-    step = max(1, n // 160)
-    m_s = len(range(0, n, step))
+    stride = max(1, n // 160)
+    m_s = len(range(0, n, stride))
     k16, k50 = int(0.16 * (m_s - 1)), int(0.5 * (m_s - 1))
     coef = np.zeros((D, 3), np.float32)
     # order statistics by sorting rows: np.partition with several kth (and, in numpy 1.26, any
     # kth) is several times slower than a sort on rows of a few hundred samples
-    coef[:, 0] = np.sort(I[:, ::step], axis=1)[:, k50]
+    coef[:, 0] = np.sort(I[:, ::stride], axis=1)[:, k50]
     lo_s = np.float32(2.5)
     nhi_s = np.float32(-3.5)
     c_mad = np.float32(1.4826)
@@ -136,7 +136,7 @@ def _ring_plane(
             np.subtract(I, r, out=r)  # I - b
         else:
             np.subtract(r, I, out=r)  # b - I: > 0 on the dot's side
-        rs = r[:, ::step]
+        rs = r[:, ::stride]
         part = np.sort(rs, axis=1)
         mad = np.sort(np.abs(rs - part[:, k50 : k50 + 1]), axis=1)[:, k50]
         sc = np.maximum(np.minimum(c_mad * mad, -part[:, k16]), sig)[:, None]

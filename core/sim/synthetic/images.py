@@ -444,10 +444,10 @@ def render_floor(
     rng = rng_from(rng)
     X, Y = _world_maps(camera)
     w, h = camera.image_size_wh
-    step = int(np.ceil(max(w, h) / 1024.0))
-    if step > 1:
+    stride = int(np.ceil(max(w, h) / 1024.0))
+    if stride > 1:
         # smooth fields (floor texture, light) at a coarser grid of pixel centres, then upsampled
-        wl, hl = int(np.ceil(w / step)), int(np.ceil(h / step))
+        wl, hl = int(np.ceil(w / stride)), int(np.ceil(h / stride))
         ul = (np.arange(wl) + 0.5) * (w / wl) - 0.5
         vl = (np.arange(hl) + 0.5) * (h / hl) - 0.5
         Xl, Yl = pixels_to_floor_m(camera, *np.meshgrid(ul, vl))

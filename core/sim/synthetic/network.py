@@ -301,12 +301,12 @@ def serpentine_blocks(n_blocks: int, gaps: Sequence[int], *, row_blocks: int) ->
     direction = 1
     for k in range(1, n_blocks):
         x, y = out[-1]
-        step = 2 + int(gaps[k - 1])
+        advance_cells = 2 + int(gaps[k - 1])
         if k % row_blocks == 0:  # turn: one row up, then back the other way
-            out.append((x, y + step))
+            out.append((x, y + advance_cells))
             direction = -direction
         else:
-            out.append((x + direction * step, y))
+            out.append((x + direction * advance_cells, y))
     return out
 
 
