@@ -60,6 +60,17 @@ The second radial term (``fit_kappa2``, Pedersini et al. 1999 Eq. 3's ``k5``) is
 full optimisation only (stage 4), from ``kappa2_guess_per_mm4``: the linear stages and stage 3
 keep it at its guess.
 
+Square pixels are a nominal value, not a measurement: a real camera's pixel aspect differs from
+1 by a few tenths of a percent (fy / fx 1.0024-1.0036 for the cameras of tests/data/real_photos),
+and in a view seen near frontal that moves f by far more than its noise std (the Bumblebee2's
+left01, 10 degrees from frontal: df / dsx = -23 000 px, so 0.4 % of aspect is 90 px of f, five
+times its noise std). The covariance therefore carries that uncertainty ("consider covariance"):
+``C = sigma^2 (J^T J)^-1 + S S^T sx_std^2`` with ``S = (J^T J)^-1 J^T j_sx`` the first-order
+shift of the estimate per unit of sx and ``j_sx = d(u, v)/d sx = (X_d / dx', 0)`` per dot
+(:func:`sx_consider_covariance`; ``sx_std`` = ``TsaiOptions.sx_prior_std``, default
+:data:`SX_PRIOR_STD`). The estimate itself keeps sx = 1; the frontal-view test below uses the
+noise term alone.
+
 The camera centre ``c = -R^T t`` has covariance ``A C A^T`` with ``dc/dw = -R^T [t]x``,
 ``dc/dt = -R^T``.
 
@@ -104,6 +115,11 @@ _PRIOR_SIGMA_REF_PX = 0.2
 _EXPLORE_TOL = 1e-10
 #: residual (px) of a dot the camera kernel cannot image (behind the camera, past the fold)
 _NOT_IMAGED_PX = 1e6
+#: Default std of the square-pixel assumption sx = 1 (consider covariance, module docstring): the
+#: pixel aspect fy / fx of the cameras of tests/data/real_photos, as BoofCV calibrates them from
+#: all their photos, is 1.0024 (Sony), 1.0036 and 1.0026 (Bumblebee2 left, right); 0.2 % keeps an
+#: aspect up to ~0.6 % within 3 stated std where it dominates the error (docs/conventions.md).
+SX_PRIOR_STD = 0.002
 
 
 @dataclass(frozen=True)
@@ -125,6 +141,9 @@ class TsaiOptions:
         kappa2_guess_per_mm4: initial (or fixed) kappa2, mm^-4.
         sigma_px: per-coordinate dot localisation std (px) for the covariance. None: estimated
             from the residuals, ``sqrt(SSR / (2N - n_params))``.
+        sx_prior_std: std of the square-pixel assumption: the solve holds ``sx = 1`` (a nominal
+            value, not a measured one), and the effect of a true ``sx = 1 +- sx_prior_std`` on the
+            estimate enters the covariance (consider covariance, module docstring). 0: sx = 1 exactly.
         multistart: run the full optimisation from several starts and keep the best.
         f_start_factors: extra starts with f scaled by these factors (Tz moved with it).
         max_rel_std_f: frontal-view test: the view is degenerate when the predicted relative std
@@ -150,6 +169,7 @@ class TsaiOptions:
     fit_kappa2: bool = False
     kappa2_guess_per_mm4: float = 0.0
     sigma_px: float | None = None
+    sx_prior_std: float = SX_PRIOR_STD
     multistart: bool = True
     f_start_factors: tuple[float, ...] = (0.6, 1.6)
     max_rel_std_f: float = 0.05
@@ -175,7 +195,8 @@ class TsaiResult:
         sigma_px: per-coordinate noise std used for the covariance (given or estimated), px.
         sigma_estimated: True when sigma_px was estimated from the residuals.
         param_names: names of the fitted parameters, in covariance order (module docstring).
-        covariance: (n, n) a-posteriori covariance sigma^2 (J^T J)^-1 (Pedersini Eq. 15).
+        covariance: (n, n) a-posteriori covariance sigma^2 (J^T J)^-1 (Pedersini Eq. 15) plus the
+            square-pixel assumption's consider term (module docstring).
         std: (n,) standard deviations of the parameters (units as in ``param_names``).
         position_covariance_m2: (3, 3) covariance of the camera centre, m^2.
         position_std_m: (3,) std of the camera centre along world X, Y, Z, m.
@@ -622,7 +643,7 @@ def _calibrate(
                 f"jointly ({e})"
             ) from e
         raise
-    C = sigma**2 * C_unit
+    C = sigma**2 * C_unit + sx_consider_covariance(C_unit, Jf, uv_pred[:, 0] - p[_I_CX], o.sx_prior_std)
     std = std_from_covariance(C)
     Cpos = _position_cov(R, p[3:6], C[:6, :6])
     return TsaiResult(
@@ -643,6 +664,30 @@ def _calibrate(
         start_labels=tuple(r[0] for r in runs),
         start_costs=tuple(float(r[3]) for r in runs),
     )
+
+
+def sx_consider_covariance(C_unit: np.ndarray, jac: np.ndarray, du_px: np.ndarray, sx_std: float) -> np.ndarray:
+    """The covariance a held ``sx = 1`` adds when the true sx is ``1 +- sx_std`` (consider covariance).
+
+    A true ``sx = 1 + d`` moves every observed ``u`` by ``d (u - Cx)`` (``du/dsx = X_d / dx'``);
+    the least-squares estimate, which holds sx = 1, then moves by ``S d`` with
+    ``S = (J^T J)^-1 J^T j_sx`` (Gauss-Newton, first order); its covariance is ``S S^T sx_std^2``.
+
+    Args:
+        C_unit: (n, n) ``(J^T J)^-1`` of the fit (whitened prior rows included), unit sigma.
+        jac: (2N, n) Jacobian of the pixel residuals (u0, v0, u1, ...) at the optimum.
+        du_px: (N,) ``u - Cx`` of the predicted dots, px.
+        sx_std: std of sx about 1 (0: none).
+
+    Returns:
+        (n, n) covariance to add, in the parameters' units.
+    """
+    if not sx_std:
+        return np.zeros_like(C_unit)
+    j_sx = np.zeros(jac.shape[0])
+    j_sx[0 : 2 * len(du_px) : 2] = np.asarray(du_px, dtype=float)
+    S = C_unit @ (jac.T @ j_sx)
+    return float(sx_std) ** 2 * np.outer(S, S)
 
 
 def tsai_jacobian(

@@ -230,10 +230,14 @@ def test_given_sigma_scales_covariance():
     cam = _cam()
     P = _grid(4, 5)
     uv = add_pixel_noise(cam.project(P), SIGMA_PX, 3)
-    a = _calib(P, uv, sigma_px=0.1)
-    b = _calib(P, uv, sigma_px=0.3)
+    a = _calib(P, uv, sigma_px=0.1, sx_prior_std=0.0)
+    b = _calib(P, uv, sigma_px=0.3, sx_prior_std=0.0)
     assert not a.sigma_estimated and a.sigma_px == 0.1
     np.testing.assert_allclose(b.covariance, 9.0 * a.covariance, rtol=1e-9)
+    # the square-pixel assumption's consider term does not scale with sigma
+    a2, b2 = _calib(P, uv, sigma_px=0.1), _calib(P, uv, sigma_px=0.3)
+    np.testing.assert_allclose(a2.covariance - a.covariance, b2.covariance - b.covariance, rtol=1e-6, atol=1e-18)
+    assert a2.std_of("f_mm") > a.std_of("f_mm")
     d = a.std_dict()
     assert set(d) == {"position_m", "f_mm", "kappa1_per_mm2"} and len(d["position_m"]) == 3
 
@@ -260,7 +264,7 @@ def test_monte_carlo_std_matches_prediction():
     rng = np.random.default_rng(2024)
     est, pred_each = [], []
     for _ in range(200):
-        res = _calib(P, add_pixel_noise(uv, SIGMA_PX, rng), sigma_px=SIGMA_PX)
+        res = _calib(P, add_pixel_noise(uv, SIGMA_PX, rng), sigma_px=SIGMA_PX, sx_prior_std=0.0)
         c = res.camera
         est.append([c.f_mm, c.kappa1_per_mm2, *c.position_m])
         pred_each.append([res.std_of("f_mm"), res.std_of("kappa1_per_mm2"), *res.position_std_m])
@@ -304,7 +308,9 @@ def test_frontal_view_is_degenerate():
 def test_frontal_view_solvable_with_f_prior():
     cam = _cam(k1=0.0, distance=5.0, elevation=89.0)
     P = _grid(6, 8)
-    res = _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), f_guess_mm=6.05, focal_prior_std_mm=0.05)
+    res = _calib(
+        P, add_pixel_noise(cam.project(P), SIGMA_PX, 1), f_guess_mm=6.05, focal_prior_std_mm=0.05, sx_prior_std=0.0
+    )
     assert abs(res.camera.f_mm - 6.0) < 3 * 0.05
     assert res.std_of("f_mm") < 0.05
     assert np.linalg.norm(res.camera.position_m - cam.position_m) < 5 * np.linalg.norm(res.position_std_m)
@@ -367,3 +373,48 @@ def test_mirrored_points_detected_when_required_above():
     assert _calib(mirrored, uv).camera.position_m[2] < 0  # the mirror image below the floor
     with pytest.raises(CalibrationError, match="mirrored"):
         _calib(mirrored, uv, require_above_plane=True)
+
+
+# ------------------------------------------------------------------------------------ non-square pixels
+def _aspect_draws(sx, n_draws, seed0=500):
+    """|f - f_true| / stated std of 12-dot (4 x 3) views 10-35 degrees from frontal, principal point and
+    two radial terms fitted (the Bumblebee2 photos' geometry), for a camera of pixel aspect ``sx``:
+    (with the square-pixel consider term SX_PRIOR_STD, without it, the std's inflation factor)."""
+    z, z0, infl = [], [], []
+    for seed in range(n_draws):
+        rng = np.random.default_rng(seed0 + seed)
+        v = random_oblique_view(
+            rng, rows=3, cols=4, pitch_m=(0.06, 0.06), distance_range_m=(0.25, 0.45), elevation_range_deg=(55.0, 80.0),
+            f_mm=3.8, pixel_size_mm=(0.0074, 0.0074), kappa1_range_per_mm2=(0.01, 0.03), sx=sx, fill_fraction=0.8,
+        )  # fmt: skip
+        uv = add_pixel_noise(v.points_px, 0.1, rng)
+        kw = dict(fit_principal_point=True, fit_kappa2=True)
+        try:
+            res, res0 = _calib(v.points_world_m, uv, **kw), _calib(v.points_world_m, uv, sx_prior_std=0.0, **kw)
+        except DegenerateViewError:
+            continue
+        assert res.camera.f_mm == res0.camera.f_mm  # the estimate keeps sx = 1: only its std changes
+        z.append(abs(res.camera.f_mm - v.camera.f_mm) / res.std_of("f_mm"))
+        z0.append(abs(res0.camera.f_mm - v.camera.f_mm) / res0.std_of("f_mm"))
+        infl.append(res.std_of("f_mm") / res0.std_of("f_mm"))
+    return np.array(z), np.array(z0), np.array(infl)
+
+
+def test_non_square_pixels_are_covered_by_the_stated_std():
+    """A camera with fy / fx = 1.004 (sx = 1 / 1.004, as the Bumblebee2's left camera): holding sx = 1
+    without its uncertainty leaves f more than 3 stated std off in ~17 % of these views (the
+    near-frontal ones); the consider term (SX_PRIOR_STD) keeps every draw within 3 std (3 std is the
+    99.7 % bound of a right model; measured over 59 draws: 100 %, against 83 % without)."""
+    z, z0, _ = _aspect_draws(1 / 1.004, 40)
+    assert len(z) >= 35
+    assert np.mean(z0 > 3) > 0.05  # the optimistic std this term corrects
+    assert np.mean(z <= 3) >= 0.97
+
+
+def test_square_pixels_std_inflation_is_bounded():
+    """On square pixels the consider term only widens the std, by a median factor of ~1.35 on these
+    views (max ~2.8: the near-frontal ones): the price of not knowing the aspect."""
+    z, z0, infl = _aspect_draws(1.0, 30, seed0=900)
+    assert np.all(infl >= 1.0 - 1e-9)
+    assert np.median(infl) < 1.6
+    assert np.mean(z <= 3) >= np.mean(z0 <= 3) >= 0.9

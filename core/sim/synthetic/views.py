@@ -78,12 +78,14 @@ def random_oblique_view(
     pp_jitter_px: float = 0.0,
     fill_fraction: float = 0.9,
     max_tries: int = 200,
+    sx: float = 1.0,
 ) -> SyntheticView:
     """A random oblique camera whose image contains the whole rows x cols grid.
 
     The grid is centred at the world origin (row steps along +Y by ``pitch_m[0]``, column
     steps along +X by ``pitch_m[1]``); the camera looks at a point jittered around the grid
-    centre. Retries until every dot lies inside ``fill_fraction`` of the image.
+    centre. Retries until every dot lies inside ``fill_fraction`` of the image. ``sx``: the
+    camera's pixel aspect (Tsai's horizontal scale factor; 1 = square pixels).
     """
     rng = rng_from(rng)
     row_step = (0.0, float(pitch_m[0]))
@@ -111,6 +113,7 @@ def random_oblique_view(
             kappa1_per_mm2=k1,
             principal_point_px=pp,
             roll_deg=float(rng.normal(0, 5.0)),
+            sx=sx,
         )
         uv = cam.project(pts)
         mx, my = (1 - fill_fraction) / 2 * w, (1 - fill_fraction) / 2 * h
