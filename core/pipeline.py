@@ -631,11 +631,12 @@ def calibrate_survey(
 
 def lens_check(outcomes, network, sigma_px: float | None) -> list:
     """``outcomes`` with a warning on every photo whose residuals (or its camera's, pooled) show a
-    systematic radial pattern its lens model cannot follow (core.calib.lens_check)."""
+    systematic radial, aspect-ratio or decentering pattern its lens model cannot follow
+    (core.calib.lens_check)."""
     from .calib.joint import grid_order_points
-    from .calib.lens_check import radial_warnings
+    from .calib.lens_check import lens_warnings
 
-    photos = []
+    photos, sigma_dof = [], None
     by_name = {o.name: o for o in outcomes}
     if network is not None:
         sigma = float(network.sigma_px)
@@ -650,19 +651,21 @@ def lens_check(outcomes, network, sigma_px: float | None) -> list:
             used = np.asarray(network.used[j], bool)
             photos.append(_lens_photo(o, network.cameras[j], pts[used], res[used]))
     else:
+        dof = 0
         for o in outcomes:
             if o.status != "ok" or o.correspondences is None:
                 continue
             c = o.correspondences
             res = c.points_px - o.camera.project(c.points_world_m)
             photos.append(_lens_photo(o, o.camera, c.points_px, res))
+            dof += 2 * len(res) - (len(o.tsai.param_names) if o.tsai is not None else 0)
         sigma = sigma_px
     if not photos:
         return list(outcomes)
-    if sigma is None:  # per photo: the pooled RMS of the photos solved alone
-        n = sum(len(p["points_px"]) for p in photos)
-        sigma = float(np.sqrt(sum(float(np.nansum(p["residuals_px"] ** 2)) for p in photos) / max(n, 1) / 2.0))
-    notes = radial_warnings(photos, sigma)
+    if sigma is None:  # per photo: the pooled sigma of the photos solved alone (SSR over its dof)
+        ssr = sum(float(np.nansum(p["residuals_px"] ** 2)) for p in photos)
+        sigma, sigma_dof = (float(np.sqrt(ssr / dof)), dof) if dof > 0 else (None, None)
+    notes = lens_warnings(photos, sigma, sigma_dof)
     return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]
 
 
@@ -672,6 +675,7 @@ def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
         "name": o.name,
         "camera_id": c.physical_camera_id,
         "lens_model": c.lens_model,
+        "fit_principal_point": c.fit_principal_point,
         "camera": camera,
         "points_px": np.asarray(pts, float),
         "residuals_px": np.asarray(res, float),

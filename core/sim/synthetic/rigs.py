@@ -31,11 +31,13 @@ from .views import add_pixel_noise, rng_from
 
 @dataclass(frozen=True)
 class Lens:
-    """A camera's intrinsics (Tsai's model, sx = 1).
+    """A camera's intrinsics (Tsai's model).
 
     Attributes:
         f_mm: focal length, mm.  kappa1_per_mm2, kappa2_per_mm4: radial terms.
         principal_point_px: (Cx, Cy), px.  pixel_size_mm: (dx', dy), mm.  image_size_wh: (W, H), px.
+        sx: pixel aspect (Tsai's horizontal scale factor, fx / fy; 1 = square pixels, which our
+            solvers assume).
     """
 
     f_mm: float
@@ -44,6 +46,7 @@ class Lens:
     principal_point_px: tuple[float, float]
     pixel_size_mm: tuple[float, float] = (0.0074, 0.0074)
     image_size_wh: tuple[int, int] = (640, 480)
+    sx: float = 1.0
 
     def camera(self, R_cam_world: np.ndarray, t_cam_world_m: np.ndarray) -> TsaiCamera:
         return TsaiCamera(
@@ -51,7 +54,7 @@ class Lens:
             kappa1_per_mm2=self.kappa1_per_mm2,
             kappa2_per_mm4=self.kappa2_per_mm4,
             principal_point_px=self.principal_point_px,
-            sx=1.0,
+            sx=self.sx,
             pixel_size_mm=self.pixel_size_mm,
             image_size_wh=self.image_size_wh,
             R_cam_world=R_cam_world,
