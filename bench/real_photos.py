@@ -229,35 +229,62 @@ def report_set(name: str, path: str, ref: dict) -> dict:
 
 
 def per_photo_check(name: str, path: str) -> None:
-    """Each photo alone (--per-camera) against the multi-view f, in its own stated std, per lens model."""
+    """Each photo alone (--per-camera) against the multi-view f, in its own stated std, per lens model:
+    the std with the square-pixel assumption's uncertainty (core.calib.tsai SX_PRIOR_STD, "after") and
+    without it (the noise term alone, "before"); and the worst photo's f moved to the camera's
+    aspect as OpenCV fits it (fx and fy free), to first order (``TsaiResult.sx_sensitivity``)."""
+    from domino_grid.core.calib.tsai import SX_PRIOR_STD
+
     base = load_survey(path)
     print(f"\n### {name}: each photo alone against the multi-view f (|f_photo - f_mvsc| / std_photo)")
     print(
-        "| lens model | multi-view f px | photos solved alone | within 1 std | within 3 std | worst (photo: f, std, ratio) |"
+        "| lens model | multi-view f px | photos solved alone | within 1 std: before / after | within 3 std: before / "
+        "after | worst before (photo: f, std, ratio) | worst after | std inflation median (max) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
+    notes = []
     for model in ("kappa1", "kappa1_kappa2"):
         s = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model=model) for c in base.cameras))
-        multi = calibrate_survey(s).result
+        multi_run = calibrate_survey(s)
+        multi = multi_run.result
+        cv = opencv_on_our_dots(multi_run)
         alone = calibrate_survey(s, PipelineOptions(joint=False))
         fm = {}
         for c, o in zip(multi["cameras"], s.cameras):
             if c["status"] == "ok":
                 fm[o.physical_camera_id] = c["f_px"]
-        ratios = []
+        rows = []
         for o in alone.cameras:
-            if o.status != "ok" or o.survey_photo.physical_camera_id not in fm:
+            cid = o.survey_photo.physical_camera_id
+            if o.status != "ok" or cid not in fm:
                 continue
-            std_px = float(o.tsai.std_of("f_mm")) / float(o.camera.pixel_size_mm[1])
+            dy = float(o.camera.pixel_size_mm[1])
+            after = float(o.tsai.std_of("f_mm")) / dy
+            s_f = float(o.tsai.sx_sensitivity[o.tsai.param_names.index("f_mm")]) / dy
+            before = float(np.sqrt(max(after**2 - (SX_PRIOR_STD * s_f) ** 2, 0.0)))
             f_px = float(o.camera.fx_px)
-            ratios.append((abs(f_px - fm[o.survey_photo.physical_camera_id]) / std_px, o.name, f_px, std_px))
-        r = np.array([x[0] for x in ratios])
-        worst = max(ratios) if ratios else None
+            K = cv[cid]["K"]
+            sx_cv = float(K[0, 0] / K[1, 1])  # OpenCV's fx / fy: Tsai's sx
+            d = abs(f_px - fm[cid])
+            rows.append((o.name, f_px, before, after, d / before, d / after, s_f, f_px - s_f * (sx_cv - 1.0), sx_cv))
+        if not rows:
+            continue
+        rb, ra = np.array([r[4] for r in rows]), np.array([r[5] for r in rows])
+        wb, wa = max(rows, key=lambda r: r[4]), max(rows, key=lambda r: r[5])
+        infl = np.array([r[3] / r[2] for r in rows])
         fm_txt = ", ".join(f"{v:.1f}" for v in fm.values())
         print(
-            f"| {model} | {fm_txt} | {len(ratios)}/{len(s.cameras)} | {int(np.sum(r <= 1))} | {int(np.sum(r <= 3))} | "
-            + (f"{worst[1]}: {worst[2]:.1f}, {worst[3]:.1f}, {worst[0]:.1f} |" if worst else "- |")
+            f"| {model} | {fm_txt} | {len(rows)}/{len(s.cameras)} | {int(np.sum(rb <= 1))} / {int(np.sum(ra <= 1))} | "
+            f"{int(np.sum(rb <= 3))} / {int(np.sum(ra <= 3))} | {wb[0]}: {wb[1]:.1f}, {wb[2]:.1f}, {wb[4]:.1f} | "
+            f"{wa[0]}: {wa[1]:.1f}, {wa[3]:.1f}, {wa[5]:.1f} | x{np.median(infl):.2f} (x{infl.max():.2f}) |"
         )
+        cid_w = next(o.survey_photo.physical_camera_id for o in alone.cameras if o.name == wb[0])
+        notes.append(
+            f"{model}: worst photo {wb[0]}: df/dsx {wb[6]:.0f} px; at OpenCV's aspect of camera {cid_w!r} (sx = fx / fy "
+            f"= {wb[8]:.4f}) its f would be {wb[7]:.1f} px (first order), its camera's multi-view f {fm[cid_w]:.1f} px"
+        )
+    for n in notes:
+        print(f"- {n}")
 
 
 def main() -> None:

@@ -67,7 +67,7 @@ left01, 10 degrees from frontal: df / dsx = -23 000 px, so 0.4 % of aspect is 90
 times its noise std). The covariance therefore carries that uncertainty ("consider covariance"):
 ``C = sigma^2 (J^T J)^-1 + S S^T sx_std^2`` with ``S = (J^T J)^-1 J^T j_sx`` the first-order
 shift of the estimate per unit of sx and ``j_sx = d(u, v)/d sx = (X_d / dx', 0)`` per dot
-(:func:`sx_consider_covariance`; ``sx_std`` = ``TsaiOptions.sx_prior_std``, default
+(:func:`sx_sensitivity`, ``TsaiResult.sx_sensitivity``; ``sx_std`` = ``TsaiOptions.sx_prior_std``, default
 :data:`SX_PRIOR_STD`). The estimate itself keeps sx = 1; the frontal-view test below uses the
 noise term alone.
 
@@ -206,6 +206,10 @@ class TsaiResult:
             target plane z = const (0 = frontal).
         start_labels: the starts of the full optimisation.
         start_costs: the cost each start converged to (the best is ``cost``).
+        sx_sensitivity: (n,) first-order shift of the estimate per unit of a true sx - 1 (the solve
+            holds sx = 1), parameters' units; ``covariance`` holds ``sx_prior_std^2`` times its outer
+            product (module docstring). A camera of known aspect ``sx`` is estimated
+            as ``p_true + sx_sensitivity (sx - 1)`` to first order.
     """
 
     camera: TsaiCamera
@@ -224,6 +228,7 @@ class TsaiResult:
     tilt_deg: float
     start_labels: tuple[str, ...]
     start_costs: tuple[float, ...]
+    sx_sensitivity: np.ndarray | None = None
 
     def std_of(self, name: str) -> float:
         """Std of one parameter by name (see ``param_names``); 0.0 for a parameter held fixed."""
@@ -643,7 +648,8 @@ def _calibrate(
                 f"jointly ({e})"
             ) from e
         raise
-    C = sigma**2 * C_unit + sx_consider_covariance(C_unit, Jf, uv_pred[:, 0] - p[_I_CX], o.sx_prior_std)
+    S_sx = sx_sensitivity(C_unit, Jf, uv_pred[:, 0] - p[_I_CX])
+    C = sigma**2 * C_unit + float(o.sx_prior_std) ** 2 * np.outer(S_sx, S_sx)
     std = std_from_covariance(C)
     Cpos = _position_cov(R, p[3:6], C[:6, :6])
     return TsaiResult(
@@ -663,31 +669,29 @@ def _calibrate(
         tilt_deg=tilt_deg,
         start_labels=tuple(r[0] for r in runs),
         start_costs=tuple(float(r[3]) for r in runs),
+        sx_sensitivity=S_sx,
     )
 
 
-def sx_consider_covariance(C_unit: np.ndarray, jac: np.ndarray, du_px: np.ndarray, sx_std: float) -> np.ndarray:
-    """The covariance a held ``sx = 1`` adds when the true sx is ``1 +- sx_std`` (consider covariance).
+def sx_sensitivity(C_unit: np.ndarray, jac: np.ndarray, du_px: np.ndarray) -> np.ndarray:
+    """First-order shift of a fit that holds ``sx = 1`` per unit of the true ``sx - 1``.
 
     A true ``sx = 1 + d`` moves every observed ``u`` by ``d (u - Cx)`` (``du/dsx = X_d / dx'``);
-    the least-squares estimate, which holds sx = 1, then moves by ``S d`` with
-    ``S = (J^T J)^-1 J^T j_sx`` (Gauss-Newton, first order); its covariance is ``S S^T sx_std^2``.
+    the least-squares estimate then moves by ``S d`` with ``S = (J^T J)^-1 J^T j_sx`` (Gauss-Newton,
+    first order). The consider covariance of the assumption ``sx = 1 +- sx_std`` is
+    ``sx_std^2 S S^T``.
 
     Args:
         C_unit: (n, n) ``(J^T J)^-1`` of the fit (whitened prior rows included), unit sigma.
         jac: (2N, n) Jacobian of the pixel residuals (u0, v0, u1, ...) at the optimum.
         du_px: (N,) ``u - Cx`` of the predicted dots, px.
-        sx_std: std of sx about 1 (0: none).
 
     Returns:
-        (n, n) covariance to add, in the parameters' units.
+        (n,) S, in the parameters' units per unit of sx.
     """
-    if not sx_std:
-        return np.zeros_like(C_unit)
     j_sx = np.zeros(jac.shape[0])
     j_sx[0 : 2 * len(du_px) : 2] = np.asarray(du_px, dtype=float)
-    S = C_unit @ (jac.T @ j_sx)
-    return float(sx_std) ** 2 * np.outer(S, S)
+    return C_unit @ (jac.T @ j_sx)
 
 
 def tsai_jacobian(
