@@ -68,3 +68,24 @@ def test_bumblebee_with_one_radial_term_is_told_to_take_two():
     one = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model="kappa1") for c in base.cameras))
     w = [x for x in calibrate_survey(one).result["summary"]["warnings"] if "systematic radial pattern" in x]
     assert w and all("kappa1_kappa2" in x for x in w)
+
+
+def test_bumblebee_each_photo_alone_is_within_3_stated_std_of_its_camera():
+    """Issue 11's target: every photo solved alone (--per-camera) has its f within 3 of its own stated std
+    of its camera's multi-view f (left01, 10 degrees from frontal, was 6.8 std off while its std left out
+    the square-pixel assumption); the left camera's pooled residuals name its non-square pixels."""
+    from domino_grid.core.pipeline import PipelineOptions
+
+    survey = load_survey(os.path.join(BUMBLEBEE, "survey.json"))
+    multi = calibrate_survey(survey).result
+    f_multi = {c["name"][:-2]: c["f_px"] for c in multi["cameras"] if c["status"] == "ok"}
+    w = [x for x in multi["summary"]["warnings"] if "aspect-ratio pattern" in x]
+    assert w and w[0].startswith("left01: camera 'left'") and "fy / fx = 1.00" in w[0]
+    alone = calibrate_survey(survey, PipelineOptions(joint=False))
+    ratios = {}
+    for o in alone.cameras:
+        if o.status == "ok":
+            std_px = o.tsai.std_of("f_mm") / o.camera.pixel_size_mm[1]
+            ratios[o.name] = abs(o.camera.fx_px - f_multi[o.name[:-2]]) / std_px
+    assert len(ratios) >= 8 and "left01" in ratios
+    assert max(ratios.values()) <= 3.0, ratios
