@@ -117,3 +117,20 @@ def test_non_square_pixels_are_named_on_the_camera_and_square_ones_are_not():
             assert "fy / fx = 1.00" in w[0] and "resample" in w[0]
         else:
             assert not w, w
+
+
+def test_a_decentred_lens_is_named_with_what_to_do():
+    """14 hand-held photos through a lens with Brown decentering (p1, p2 = 1.0, -0.6 px at the
+    half-diagonal, rendered by core.sim.synthetic's Lens): with the principal point fitted the camera
+    is named as decentred (no tangential model here); with it held, the held point is suspected first.
+    (A fitted principal point absorbs most of such a field: it moves 8 px here, and half this
+    amplitude goes unnamed.)"""
+    lens = dataclasses.replace(
+        SONY_LIKE, kappa2_per_mm4=0.0, principal_point_px=(319.5, 239.5), decentering_px=(1.0, -0.6)
+    )
+    truth = hand_held_views(7, n_photos=14, lens=lens, sigma_px=0.1)
+    for fit_pp, say in ((True, "no lens model here has tangential terms"), (False, "set fit_principal_point")):
+        res = calibrate_survey(parse_survey(truth.survey_dict(lens_model="kappa1", fit_principal_point=fit_pp))).result
+        w = [x for x in res["summary"]["warnings"] if "decentering pattern" in x]
+        assert w and w[0].startswith("frame01: camera 'cam'") and say in w[0], res["summary"]["warnings"]
+        assert not [x for x in res["summary"]["warnings"] if "aspect-ratio pattern" in x]

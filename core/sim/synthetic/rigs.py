@@ -38,6 +38,9 @@ class Lens:
         principal_point_px: (Cx, Cy), px.  pixel_size_mm: (dx', dy), mm.  image_size_wh: (W, H), px.
         sx: pixel aspect (Tsai's horizontal scale factor, fx / fy; 1 = square pixels, which our
             solvers assume).
+        decentering_px: (p1, p2) of Brown's decentering (tangential) field on the offset from the
+            principal point normalised by the half-diagonal, px at the half-diagonal, added to the
+            projected dots (:meth:`observe`); no lens model of ours has it.
     """
 
     f_mm: float
@@ -47,6 +50,18 @@ class Lens:
     pixel_size_mm: tuple[float, float] = (0.0074, 0.0074)
     image_size_wh: tuple[int, int] = (640, 480)
     sx: float = 1.0
+    decentering_px: tuple[float, float] = (0.0, 0.0)
+
+    def observe(self, camera: TsaiCamera, points_world_m: np.ndarray) -> np.ndarray:
+        """(N, 2) pixels of world points through ``camera`` (this lens), with the decentering field."""
+        uv = camera.project(points_world_m)
+        p1, p2 = self.decentering_px
+        if p1 or p2:
+            R = 0.5 * float(np.hypot(*self.image_size_wh))
+            x, y = ((uv - np.asarray(self.principal_point_px, float)) / R).T
+            r2 = x * x + y * y
+            uv = uv + np.column_stack([2 * p1 * x * y + p2 * (r2 + 2 * x * x), p1 * (r2 + 2 * y * y) + 2 * p2 * x * y])
+        return uv
 
     def camera(self, R_cam_world: np.ndarray, t_cam_world_m: np.ndarray) -> TsaiCamera:
         return TsaiCamera(
@@ -130,6 +145,7 @@ class RigTruth:
         fixed_pose: bool = True,
         boards: bool = True,
         points_px=None,
+        fit_principal_point: bool = False,
     ) -> dict:
         """A domino-survey/1 dict with the measured dots (``points_px`` in grid order).
 
@@ -139,6 +155,7 @@ class RigTruth:
             fixed_pose: write ``fixed_pose`` where the truth has it.
             boards: write ``board_pose`` where the truth has it.
             points_px: {photo name: (N, 2)} instead of the noisy measurements (e.g. permuted).
+            fit_principal_point: write ``fit_principal_point: true`` on every photo.
         """
         sheet = self.photos[0].grid
         pitch = float(np.hypot(*sheet.row_step_m))
@@ -157,6 +174,8 @@ class RigTruth:
                 d["pixel_size_mm"] = list(lens.pixel_size_mm)
             if lens_model is not None:
                 d["lens_model"] = lens_model
+            if fit_principal_point:
+                d["fit_principal_point"] = True
             if fixed_pose and ph.fixed_pose:
                 d["fixed_pose"] = True
             if boards and ph.board_pose is not None:
@@ -226,7 +245,7 @@ def hand_held_views(
             rng, lens, grid, distance_m=distance_m, elevation_deg=elevation_deg, margin_px=margin_px
         )
         in_frame = lens.camera(R, t)
-        uv = in_frame.project(grid.points_world_m())
+        uv = lens.observe(in_frame, grid.points_world_m())
         name = f"frame{k + 1:02d}"
         board = f"board{k + 1:02d}" if boards else None
         if boards:
@@ -307,7 +326,7 @@ def stereo_rig_views(
         world = lens.camera(Ri @ T0[0], Ri @ T0[1] + ti)  # T_i_world = T_i0 T_0_world (world = board 0)
         for k, (bid, views) in enumerate(photos_by_pose):
             in_frame = lens.camera(*views[i])
-            uv = in_frame.project(pts)
+            uv = lens.observe(in_frame, pts)
             photos.append(
                 RigPhoto(
                     f"{cid}{k + 1:02d}", cid, True, bid, grid, world, in_frame, uv, add_pixel_noise(uv, sigma_px, rng)
