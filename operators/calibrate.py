@@ -5,9 +5,13 @@ photos and writes it, core.pipeline.calibrate_survey solves it): *Calibrate* sol
 scene describes (jointly with the planned tile placements whenever the scene has them, with every
 camera that has a photo) and creates or updates the calibrated cameras of the selected cameras (or
 of all); *Calibrate Survey File* solves a survey file, the photos it does not name taken from the
-scene. Both write the survey they solved, result.json and the undistorted photos into the Output
-Folder's ``calibration`` subfolder, so ``calibrate calibration/survey.json`` gives the same cameras.
-A camera that cannot be calibrated is named with the reason and left out; the others are solved.
+scene. Both write the survey they solved, result.json, report.html and the undistorted photos into
+the Output Folder's ``calibration`` subfolder, so ``calibrate calibration/survey.json`` gives the same
+cameras. They write it as ``calibrate --out`` does (core.io.outputs.RunOutputs, docs/promises.md):
+checked before any photo is read, locked for the run (a second run, from this Blender or another,
+is refused naming the first), staged and put in place at the end, so a failed, cancelled or
+killed run leaves the previous set whole. A camera that cannot be calibrated is named with the
+reason and left out; the others are solved.
 """
 
 from __future__ import annotations
@@ -19,8 +23,11 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
+from ..commands.calibrate import CALIBRATE_SET, UNDISTORTED_DIR, write_outputs
+from ..commands.calibrate import NAME as CALIBRATE_KIND
 from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest
 from ..core.errors import DominoError, InputError
+from ..core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir
 from ..core.pipeline import PipelineOptions, calibrate_survey
 from ._support import (
     CALIBRATION_SUBFOLDER,
@@ -32,6 +39,10 @@ from ._support import (
     sub_progress,
     user_path,
 )
+
+SURVEY_FILE = "survey.json"
+#: How the messages of the run's outputs name the folder.
+OUTPUT_FLAG = "Output Folder"
 
 _HINTS = {
     "missing": "set its Photo (or run Assign Photos)",
@@ -60,29 +71,41 @@ def _failure_line(entry: dict) -> str:
     return f"{entry['name']}: {err}{hint}"
 
 
-def _collides(survey: dict, out: Path) -> str | None:
-    """A photo that the run would overwrite (the outputs are survey.json, result.json, undistorted/*)."""
-    outs = {str(out / "survey.json"), str(out / "result.json")}
-    for c in survey.get("cameras", []):
-        img = c.get("image")
-        if not img:
-            continue
-        p = os.path.realpath(img)
-        if p in outs or os.path.dirname(p) == os.path.realpath(out / "undistorted"):
-            return (
-                f"{c['name']}: its photo {img} lies among the calibration's outputs: move it, or change the "
-                "Output Folder"
-            )
-    return None
+#: What a panel calibration writes at the top of the calibration subfolder: `calibrate`'s set and the
+#: survey it solved (the manifest's kind is `calibrate`'s too: a run of either replaces the other's set).
+PANEL_SET = (*CALIBRATE_SET, SURVEY_FILE)
+
+
+def run_inputs(survey: dict, survey_file: str | None = None) -> list[tuple[str, str]]:
+    """(description, path) of a panel calibration's input files: the survey file it was given, every photo."""
+    ins = [("survey file", survey_file)] if survey_file else []
+    ins += [(f"photo of {c['name']}", str(c["image"])) for c in survey.get("cameras", []) if c.get("image")]
+    return ins
+
+
+def check_outputs(out: Path, inputs: list[tuple[str, str]]) -> None:
+    """Preflight of the calibration subfolder (core.io.outputs): writable, short enough, and no input among
+    the files the run replaces (InputError naming the input and what to change)."""
+    check_output_dir(out, flag=OUTPUT_FLAG)
+    items = [(n, str(out / n), n in ("report_files", UNDISTORTED_DIR)) for n in PANEL_SET]
+    items.append(("manifest", str(out / MANIFEST), False))
+    try:
+        check_no_overlap(inputs, items)
+    except InputError as exc:  # the panel has no output path to choose: the input moves, or the Output Folder
+        raise InputError(
+            str(exc).replace("choose another output path", "move it, or change the Output Folder")
+        ) from None
 
 
 class _CalibrateJob(OutputFolderJob):
     """The shared steps of the two calibration operators (a mixin, not an operator)."""
 
-    def _make_inputs(self, context, ss, out: Path, update) -> dict | set:
-        bad = _collides(ss.survey, out)
-        if bad:
-            return fail(self, InputError(bad))
+    def _make_inputs(self, context, ss, out: Path, update, survey_file: str | None = None) -> dict | set:
+        inputs = run_inputs(ss.survey, survey_file)
+        try:
+            check_outputs(out, inputs)
+        except DominoError as exc:
+            return fail(self, exc)
         in_survey = {c.get("name") for c in ss.survey.get("cameras", [])}
         if not in_survey or not in_survey & (set(ss.scope) - set(ss.no_photo if update is not None else ())):
             for name, why in ss.left_out:
@@ -103,27 +126,43 @@ class _CalibrateJob(OutputFolderJob):
             "update": update,
             "previous": result_scene.stored_result(),
             "prev_digests": prev_digests,
+            "inputs": inputs,
+            "command": f"Blender {bpy.data.filepath or '(unsaved .blend)'}: {self.bl_label}"[:300],
         }
 
     def work(self, inputs, progress):
+        """The run, through core.io.outputs.RunOutputs as `calibrate`'s (no bpy; ``self`` unused): the
+        subfolder's lock held, a killed run's leftovers recovered, every file written into a staging
+        folder, the set put in place at the end (an error on the way leaves the previous set)."""
         out: Path = inputs["out"]
-        survey, left = assemble_survey(inputs["survey"], out / "survey.json", progress=sub_progress(progress, 0, 0.05))
-        digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
-        run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
-        progress(860, 1000, "writing result.json, the undistorted photos and report.html")
-        from ..commands.calibrate import write_outputs
-
-        # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the scene is it
-        verdict = write_outputs(run_, out, blend=False, report=True)
+        command = inputs.get("command", "Blender: calibrate")
+        with RunOutputs(
+            out,
+            kind=CALIBRATE_KIND,
+            command=command,
+            known=PANEL_SET,
+            inputs=inputs.get("inputs", ()),
+            flag=OUTPUT_FLAG,
+        ) as ro:
+            survey, left = assemble_survey(
+                inputs["survey"], ro.staging / SURVEY_FILE, final_folder=out, progress=sub_progress(progress, 0, 0.05)
+            )
+            digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
+            run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
+            progress(860, 1000, "writing result.json, the undistorted photos and report.html")
+            # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the
+            # scene is it; the report compares with the previous result.json still in place
+            verdict = write_outputs(run_, ro.staging, blend=False, report=True, previous_dir=out)
+            progress(1000, 1000, f"putting the outputs in place in {out}")  # Esc's last chance: no call after
+            ro.commit()
         photos = {
             c["name"]: out / c["undistorted_photo"]
             if c.get("undistorted_photo")
-            else out / "undistorted" / f"{c['name']}.png"
+            else out / UNDISTORTED_DIR / f"{c['name']}.png"
             for c in run_.result["cameras"]
             if c["status"] == "ok"
         }
         photos = {n: p for n, p in photos.items() if p.is_file()}
-        progress(1000, 1000, "done")
         return {"run": run_, "left": left, "photos": photos, "digests": digests, "verdict": verdict}
 
     def finish(self, context, inputs, value):
@@ -277,7 +316,7 @@ class DOMINO_OT_calibrate_survey(_CalibrateJob, bpy.types.Operator):
                 )
         except DominoError as exc:
             return fail(self, exc)
-        return self._make_inputs(context, ss, out, None)
+        return self._make_inputs(context, ss, out, None, survey_file=path)
 
 
 class DOMINO_OT_assign_photos(bpy.types.Operator):

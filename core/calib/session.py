@@ -4,9 +4,11 @@ survey written where the run's outputs go, and what changed since the previous r
 The panel builds a ``domino-survey/1`` dict from its scene (bridge/scene_survey.py) with absolute
 photo paths. :func:`assemble_survey` leaves out every photo entry whose photo cannot be used
 (missing, unreadable, of another size than the camera's), each named with the reason, writes the
-rest as ``survey.json`` (photo paths relative to it, so the folder can be moved) and reads that
-file back exactly as ``calibrate SURVEY.json`` does: the run the panel makes and ``calibrate`` on
-the file it wrote solve the same survey. :func:`photo_digest` tells a re-shot photo (what changed in
+rest as ``survey.json`` (photo paths relative to the folder it ends up in, so the folder can be
+moved) and reads that file back exactly as ``calibrate SURVEY.json`` does: the run the panel makes
+and ``calibrate`` on the file it wrote solve the same survey. The file may be written into a
+staging folder (core.io.outputs.RunOutputs) and moved into its folder later: its photo paths are
+relative to the final folder, never to the staging one. :func:`photo_digest` tells a re-shot photo (what changed in
 the cameras is core.report.verdict.compare_with_previous).
 """
 
@@ -21,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from ..io.survey import Survey, load_survey, write_json
+from ..io.survey import Survey, parse_survey, read_json, write_json
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -66,25 +68,32 @@ def photo_problem(path: str, image_size_wh: tuple[int, int]) -> LeftOut | None:
 
 
 def assemble_survey(
-    survey_dict: dict, out_path: PathLike, *, progress: ProgressFn | None = None
+    survey_dict: dict,
+    out_path: PathLike,
+    *,
+    final_folder: PathLike | None = None,
+    progress: ProgressFn | None = None,
 ) -> tuple[Survey, tuple[LeftOut, ...]]:
     """Leave out the photo entries whose photo cannot be used, write the rest to ``out_path`` and load it.
 
     Args:
         survey_dict: a ``domino-survey/1`` dict; ``cameras[i].image`` absolute paths (entries with
             ``points_px`` are kept as they are).
-        out_path: the survey file to write (atomically); photo paths in it are relative to its folder
-            where they can be (another drive: absolute).
+        out_path: the survey file to write (atomically).
+        final_folder: the folder the file is moved into once the run's outputs are committed (default:
+            its own folder). Photo paths in it are relative to that folder where they can be (another
+            drive: absolute), and it is read back as the file there would be.
         progress: optional ``progress(done, total, message)``.
 
     Returns:
-        (the survey as ``load_survey(out_path)`` reads it, the entries left out with their reasons).
+        (the survey as ``load_survey(final_folder / out_path.name)`` reads it, the entries left out with
+        their reasons).
 
     Raises:
         InputError: no photo entry is left, or the written file does not validate.
     """
     out_path = Path(out_path).resolve()
-    folder = out_path.parent
+    folder = out_path.parent if final_folder is None else Path(final_folder).resolve()
     kept, left = [], []
     cams = list(survey_dict.get("cameras") or [])
     for i, c in enumerate(cams):
@@ -106,7 +115,8 @@ def assemble_survey(
         why = "; ".join(f"{x.name}: {x.reason}" for x in left) or "the survey lists no camera"
         raise InputError(f"no photo can be calibrated: {why}")
     write_json(out_path, dict(survey_dict, cameras=kept))
-    return load_survey(out_path), tuple(left)
+    # read back from the bytes written, as the file in its final folder (its photo paths' base) reads
+    return parse_survey(read_json(out_path), path=str(folder / out_path.name)), tuple(left)
 
 
 def grid_problems(survey_dict: dict) -> list[LeftOut]:

@@ -2,6 +2,7 @@
 run's outputs go and read back as `calibrate` reads it, photo files matched to camera names, re-run changes."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -90,3 +91,22 @@ def test_match_photos_by_stem():
 def test_centre_std_is_the_length_of_the_axis_stds():
     assert abs(centre_std_mm({"std": {"position_m": [0.003, 0.004, 0.0]}}) - 5.0) < 1e-12  # as predicted
     assert centre_std_mm({"std": {}}) is None
+
+
+def test_assemble_survey_into_a_staging_folder_keeps_paths_relative_to_the_final_folder(tmp_path):
+    """Written into DIR/.domino-staging-x/ and moved into DIR later: the photo paths are relative to DIR
+    (one level up from the staging folder), and the survey read back is the one DIR/survey.json gives."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    cv2.imwrite(str(photos / "good.png"), np.zeros((48, 64), np.uint8))
+    survey = {"format": "domino-survey/1", "cameras": [_cam("a", photos / "good.png")]}
+    final = tmp_path / "out" / "calibration"
+    staging = final / ".domino-staging-x"
+    staging.mkdir(parents=True)
+    s, left = assemble_survey(survey, staging / "survey.json", final_folder=final)
+    assert not left
+    assert json.loads((staging / "survey.json").read_text())["cameras"][0]["image"] == "../../photos/good.png"
+    assert s.path == str(final.resolve() / "survey.json")
+    assert Path(s.cameras[0].image_path).resolve() == (photos / "good.png").resolve()
+    (staging / "survey.json").rename(final / "survey.json")  # the commit
+    assert load_survey(final / "survey.json").cameras[0].image_path == s.cameras[0].image_path
