@@ -123,6 +123,13 @@ class DOMINO_PG_photo_entry(bpy.types.PropertyGroup):
         unit="LENGTH",
         description="World XY from dot (r, c) to (r, c+1)",
     )
+    board_pose: StringProperty(
+        name="Board Pose",
+        default="",
+        description="Hand-held board: the id of where the board lay for this photo (the same id on every photo "
+        "taken while it lay there, e.g. pair01); the grid is then in the board's own plane and needs no Step. "
+        "Empty: the grid lies on the floor",
+    )
 
 
 class DOMINO_PG_object(bpy.types.PropertyGroup):
@@ -189,7 +196,30 @@ class DOMINO_PG_object(bpy.types.PropertyGroup):
     photo_entries: CollectionProperty(
         type=DOMINO_PG_photo_entry,
         name="Further Photos",
-        description="Further photos of this fixed camera, one per step (plan entries <camera>.sNN)",
+        description="Further photos of this camera: a fixed camera's in further steps (plan entries <camera>.sNN), or photos of a hand-held board (Add Photos)",
+    )
+    board_pose: StringProperty(
+        name="Board Pose",
+        default="",
+        description="Hand-held board: the id of where the board lay for this photo (the same id on every photo "
+        "taken while it lay there, e.g. pair01); the grid is then in the board's own plane and needs no Step. "
+        "Empty: the grid lies on the floor",
+    )
+    fixed_mount: BoolProperty(
+        name="Fixed Mount",
+        default=False,
+        description="The camera did not move between its photos (on a wall, one camera of a stereo rig): they "
+        "share one pose. Off: photos of one camera moved by hand share its lens only. A plan's fixed camera "
+        "stays fixed",
+    )
+    lens_model: EnumProperty(
+        name="Lens Model",
+        default="KAPPA1",
+        description="The lens distortion the calibration fits (the same on every photo of the camera)",
+        items=(
+            ("KAPPA1", "One Radial Term", "Tsai's kappa1: most lenses"),
+            ("KAPPA1_KAPPA2", "Two Radial Terms", "kappa1 and kappa2, for a lens one term cannot follow"),
+        ),
     )
     # grid finder diagnostics (read-only in the UI)
     grid_status: StringProperty(name="Grid", default="", description="What the grid finder found in the photo")

@@ -321,42 +321,93 @@ BOARD_KEY = "domino_board_pose"
 
 
 def add_board_poses(scene, run_) -> list:
-    """One object per hand-held board (``board_pose``) where the joint solve put it: a flat sheet
-    covering its grid's dots (half a pitch beyond the outer dots), with ``matrix_world`` the
-    board's pose (board frame -> world; z = 0 on the board), in the "Boards (as solved)" collection.
-    The board object's local axes are the board frame of docs/file_format.md."""
-    import numpy as np
-
-    from . import units
-
+    """One object per hand-held board (``board_pose``) of a pipeline run where the joint solve put it
+    (:func:`add_board_objects`, each sheet the size of the grid its photos saw)."""
     grids = {}
     for o in run_.cameras:
         c = o.survey_photo
         if c.board_pose is not None and c.grid is not None:
             grids.setdefault(c.board_pose, c.grid)
+    poses = [
+        {"id": bp.id, "R_world_board": bp.R_world_board, "t_world_board_m": bp.t_world_board_m}
+        for bp in getattr(run_.network, "board_poses", ()) or ()
+    ]
+    return add_board_objects(scene, poses, grids)
+
+
+def board_grids_of_survey(path) -> dict:
+    """{board pose id: GridSpec} of a survey file's photos of hand-held boards ({} when it cannot be read):
+    the size of each board's sheet when a result is imported beside the survey it solved."""
+    from ..core.errors import DominoError
+    from ..core.io.survey import load_survey
+
+    try:
+        survey = load_survey(path, check_files=False, require_photos=False)
+    except (DominoError, OSError, ValueError):
+        return {}
+    grids = {}
+    for c in survey.cameras:
+        if c.board_pose is not None and c.grid is not None:
+            grids.setdefault(c.board_pose, c.grid)
+    return grids
+
+
+def board_objects(scene) -> dict:
+    """{board pose id: object} of the hand-held boards a calibration or an import put in the scene."""
+    return {o[BOARD_KEY]: o for o in scene.objects if o.get(ROLE_KEY) == "board_pose" and o.get(BOARD_KEY)}
+
+
+def add_board_objects(scene, board_poses, grids: dict) -> list:
+    """An object per hand-held board pose, in the "Boards (as solved)" collection, with ``matrix_world``
+    the board's pose (board frame -> world; z = 0 on the board; its local axes are the board frame of
+    docs/file_format.md): a flat sheet covering its grid's dots (half a pitch beyond the outer dots) when
+    ``grids`` has the pose's grid, else an Empty showing the board's axes. A board object already made
+    for the id is updated (a re-run moves it, never adds a second one).
+
+    Args:
+        board_poses: result ``board_poses`` entries (``id``, ``R_world_board``, ``t_world_board_m``).
+        grids: {board pose id: core GridSpec in the board's plane}.
+    """
+    import numpy as np
+
+    from . import units
+
     coll = _collection(scene, "Boards (as solved)")
     mpb = units.metres_per_bu(scene)
+    have = board_objects(scene)
     objs = []
-    for bp in run_.network.board_poses:
-        grid = grids.get(bp.id)
-        if grid is None:
-            continue
-        P = grid.points_world_m()[:, :2]
-        pitch = min(float(np.hypot(*grid.row_step_m)), float(np.hypot(*grid.col_step_m)))
-        lo, hi = P.min(axis=0) - pitch / 2, P.max(axis=0) + pitch / 2
-        verts = [(lo[0] / mpb, lo[1] / mpb, 0.0), (hi[0] / mpb, lo[1] / mpb, 0.0)]
-        verts += [(hi[0] / mpb, hi[1] / mpb, 0.0), (lo[0] / mpb, hi[1] / mpb, 0.0)]
-        name = f"board {bp.id}"
-        mesh = bpy.data.meshes.new(name)
-        mesh.from_pydata(verts, [], [(0, 1, 2, 3)])
-        obj = bpy.data.objects.new(name, mesh)
-        coll.objects.link(obj)
+    for bp in board_poses:
+        grid = grids.get(bp["id"])
+        name = f"board {bp['id']}"
+        mesh = None
+        if grid is not None:
+            P = grid.points_world_m()[:, :2]
+            pitch = min(float(np.hypot(*grid.row_step_m)), float(np.hypot(*grid.col_step_m)))
+            lo, hi = P.min(axis=0) - pitch / 2, P.max(axis=0) + pitch / 2
+            verts = [(lo[0] / mpb, lo[1] / mpb, 0.0), (hi[0] / mpb, lo[1] / mpb, 0.0)]
+            verts += [(hi[0] / mpb, hi[1] / mpb, 0.0), (lo[0] / mpb, hi[1] / mpb, 0.0)]
+            mesh = bpy.data.meshes.new(name)
+            mesh.from_pydata(verts, [], [(0, 1, 2, 3)])
+        obj = have.get(bp["id"])
+        if obj is not None and (obj.type == "MESH") != (mesh is not None):
+            bpy.data.objects.remove(obj)  # a sheet now known (or no longer): made anew
+            obj = None
+        if obj is None:
+            obj = bpy.data.objects.new(name, mesh)
+            if mesh is None:
+                obj.empty_display_type = "ARROWS"
+                obj.empty_display_size = 0.1 / mpb
+            coll.objects.link(obj)
+        elif mesh is not None:
+            old, obj.data = obj.data, mesh
+            if old.users == 0:
+                bpy.data.meshes.remove(old)
         M = np.eye(4)
-        M[:3, :3] = np.asarray(bp.R_world_board, float)
-        M[:3, 3] = np.asarray(bp.t_world_board_m, float)
+        M[:3, :3] = np.asarray(bp["R_world_board"], float)
+        M[:3, 3] = np.asarray(bp["t_world_board_m"], float)
         obj.matrix_world = bridge_cameras._to_matrix(units.matrix_world_m_to_bu(scene, M))
         obj[ROLE_KEY] = "board_pose"
-        obj[BOARD_KEY] = bp.id
+        obj[BOARD_KEY] = bp["id"]
         objs.append(obj)
     return objs
 

@@ -12,7 +12,18 @@ planned position as ``position_hint_m`` and the aim), the Nominal Lens (else the
 entry's step and grid, ``fit_principal_point`` from the Calibrate panel (Auto: in the joint solve).
 Fields the plan's survey skeleton gave the entry and the scene does not hold (``camera_id``,
 ``fixed_pose``, ...) are kept; the photos of a camera with further photos get its name as
-``camera_id`` where the skeleton gives none.
+``camera_id`` where the skeleton gives none, and ``fixed_pose`` when its *Fixed Mount* is on (a
+stereo rig's camera; off: a camera moved by hand, its photos share the lens only, and only its own
+photo gets the Blender camera's place as a hint). Its *Lens Model* gives ``lens_model``.
+
+**Hand-held boards and lab cameras.** A photo entry with a *Board Pose* id is a photo of a board held
+somewhere unknown (``board_pose``: the photos of one id share the board's pose): its grid is in the
+board's own plane, it needs no step, and it gets no ``position_hint_m`` / ``look_at_m`` /
+``roll_deg`` (the Blender camera's place says nothing of where the camera is relative to the
+board). A camera of the user's (not planned) with further photos or a board photo is a lab camera
+(:func:`lab_camera`: a stereo rig's, one moved by hand around a sheet): none of its photos gets a
+hint, and without a *Pixel Size* it is solved in pixel units (no ``pixel_size_mm``, no
+``focal_length_mm``: its Blender sensor is a stand-in).
 
 **Placements.** The planned tile objects of the step collections (tagged ``domino_plan_tile`` by
 Plan Leapfrog; never the solved tiles a calibration or an imported result creates): id, kind, steps,
@@ -60,6 +71,7 @@ class PhotoEntry:
     grid: dict  # rows, cols, origin_m, row_step_m, col_step_m
     photo: str | None  # absolute path, None when no Photo is set
     main: bool  # the object's own entry (not a further photo)
+    board_pose: str | None = None  # the hand-held board's pose id (None: the grid lies on the floor)
 
 
 @dataclass
@@ -158,11 +170,15 @@ def photo_entries(obj) -> list[PhotoEntry]:
     """The photo entries of a camera object: its own first, then its further photos (by step)."""
     d = obj.domino
     step, grid = _grid_of(d, obj.get(GRID_KEY))
-    out = [PhotoEntry(obj.name, obj.name, step, grid, _abs_photo(d.photo_path), True)]
+    out = [PhotoEntry(obj.name, obj.name, step, grid, _abs_photo(d.photo_path), True, _board(d))]
     for e in sorted(d.photo_entries, key=lambda e: (e.step, e.name)):
         s, g = _grid_of(e, e.get(GRID_KEY))
-        out.append(PhotoEntry(e.name, obj.name, s, g, _abs_photo(e.photo_path), False))
+        out.append(PhotoEntry(e.name, obj.name, s, g, _abs_photo(e.photo_path), False, _board(e)))
     return out
+
+
+def _board(holder) -> str | None:
+    return holder.board_pose.strip() or None
 
 
 def all_photo_entries(scene) -> dict[str, PhotoEntry]:
@@ -246,6 +262,26 @@ def fit_principal_point(scene, has_placements: bool) -> bool:
     return mode == "FIT" or (mode == "AUTO" and has_placements)
 
 
+#: The survey fields a Blender camera's place and aim give (as hints, never as truth).
+_HINT_FIELDS = ("position_hint_m", "position_hint_tolerance_m", "look_at_m", "roll_deg")
+
+
+def lab_camera(obj) -> bool:
+    """A camera of the user's (not a planned one) with further photos or a photo of a hand-held board (a
+    Board Pose on one of its photo entries): a stereo rig's camera, a camera moved by hand around a sheet.
+    Its Blender object stands for it: neither its place nor (without a Pixel Size) its sensor is measured."""
+    if scene_site.role(obj) == "PLANNED_CAMERA":
+        return False
+    return len(obj.domino.photo_entries) > 0 or any(e.board_pose for e in photo_entries(obj))
+
+
+def pixel_units(obj) -> bool:
+    """The camera's survey entries leave ``pixel_size_mm`` out (docs/file_format.md, "Unknown pixel size"):
+    a :func:`lab_camera` whose Pixel Size is not set (its Blender sensor width is made up: it must not
+    scale the solve)."""
+    return lab_camera(obj) and not all(v > 0 for v in obj.domino.pixel_size_mm)
+
+
 def _camera_dict(scene, obj, entry: PhotoEntry, base: dict | None, fit_pp: bool) -> dict:
     sc = scene_site.site_camera_from_object(obj, scene)
     d = dict(base or {})
@@ -264,10 +300,23 @@ def _camera_dict(scene, obj, entry: PhotoEntry, base: dict | None, fit_pp: bool)
         roll_deg=float(sc.roll_deg),
         grid=dict(entry.grid),
     )
-    if entry.step >= 0:
+    if pixel_units(obj):  # no pixel size: no focal length in mm either (file_format.md)
+        d.pop("pixel_size_mm", None)
+        d.pop("focal_length_mm", None)
+    if entry.board_pose is not None or lab_camera(obj):
+        # a board's grid is in the board's plane and the board lies anywhere; a lab camera's object is a
+        # stand-in: the Blender camera's place and aim say nothing of where the camera is
+        for k in _HINT_FIELDS:
+            d.pop(k, None)
+    if entry.board_pose is not None:
+        d["board_pose"] = entry.board_pose  # ... and needs no step
+        d.pop("step", None)
+    elif entry.step >= 0:
         d["step"] = entry.step
     else:
         d.pop("step", None)
+    if obj.domino.lens_model == "KAPPA1_KAPPA2":
+        d["lens_model"] = "kappa1_kappa2"
     if fit_pp:
         d["fit_principal_point"] = True
     else:
@@ -310,6 +359,7 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
         scope = [n for n, e in entries.items() if e.photo or scene_site.role(objs[e.object_name]) == "PLANNED_CAMERA"]
     out = SceneSurvey(survey={}, entries=entries, scope=list(scope))
     cams = []
+    noted: set[str] = set()
     in_scope = set(scope)
     for name, e in entries.items():
         obj = objs[e.object_name]
@@ -318,7 +368,7 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 out.left_out.append((name, f"{name}: no Photo set (set its Photo, or run Assign Photos)"))
                 out.no_photo.append(name)
             continue
-        if placements and e.step < 0:
+        if placements and e.step < 0 and e.board_pose is None:
             out.left_out.append(
                 (
                     name,
@@ -327,7 +377,7 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 )
             )
             continue
-        if placements and e.step not in steps:
+        if placements and e.board_pose is None and e.step not in steps:
             out.left_out.append(
                 (
                     name,
@@ -342,9 +392,20 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 "and Dot (0, 0) in the Calibrate panel"
             )
         d = _camera_dict(scene, obj, e, base_cams.get(name), fit_principal_point(scene, bool(placements)))
-        if len(obj.domino.photo_entries) and "camera_id" not in d:
+        if (len(obj.domino.photo_entries) or obj.domino.fixed_mount) and "camera_id" not in d:
             d["camera_id"] = obj.name  # the photos of one camera share its intrinsics
+        if obj.domino.fixed_mount:
+            d["fixed_pose"] = True  # ... and, on a fixed mount, its pose
+        if not e.main and not d.get("fixed_pose"):  # a camera moved by hand took it elsewhere: no hint
+            for k in _HINT_FIELDS:
+                d.pop(k, None)
         cams.append(d)
+        if pixel_units(obj) and obj.domino.focal_length_mm > 0 and obj.name not in noted:
+            noted.add(obj.name)
+            out.notes.append(
+                f"{obj.name}: its Nominal Lens is not used without a Pixel Size (Cameras panel): set the pixel "
+                "size to give the lens in mm"
+            )
     if scene_site.stored_plan() is not None and not placements:
         out.notes.append(
             "the plan's tile objects are not in the scene: each camera is solved on its own grid (per-camera); "
@@ -463,6 +524,8 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
             e.name = pc.name
             store_grid(e, pc.step, grid_of(pc))
             e.photo_path = kept.get(pc.name, "")
+        if any((sk.get(pc.name) or {}).get("fixed_pose") for pc in extras.get(name, [])):
+            obj.domino.fixed_mount = True  # the plan's fixed camera: the panel shows it so
         if name in extras and obj not in done:
             done.append(obj)
     return done

@@ -20,12 +20,12 @@ import os
 from pathlib import Path
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
 from ..commands.calibrate import CALIBRATE_SET, UNDISTORTED_DIR, write_outputs
 from ..commands.calibrate import NAME as CALIBRATE_KIND
-from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest
+from ..core.calib.session import PHOTO_SUFFIXES, assemble_survey, centre_std_mm, match_photos, photo_digest
 from ..core.errors import DominoError, InputError
 from ..core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir
 from ..core.pipeline import PipelineOptions, calibrate_survey
@@ -182,6 +182,7 @@ class _CalibrateJob(OutputFolderJob):
         result_scene.add_run_cameras(
             scene, run_, value["photos"], names=None if update is None else names, digests=value["digests"]
         )
+        boards = result_scene.add_board_poses(scene, run_) if run_.network is not None else []
         failures = [(n, why) for n, why in ss.left_out if n in scope]
         failures += [(x.name, f"{x.name}: {x.reason}: {_HINTS.get(x.kind, '')}") for x in value["left"]]
         failures += [(c["name"], _failure_line(c)) for c in result["cameras"] if c["status"] != "ok"]
@@ -191,6 +192,8 @@ class _CalibrateJob(OutputFolderJob):
         report_lines(self, [camera_line(ok[n], solver) for n in names if n in scope])
         report_lines(self, [why for _, why in failures], "WARNING")
         report_lines(self, [f"{w}: skipped" for w in skipped] + ss.notes + aside)
+        if boards:
+            self.report({"INFO"}, f"{len(boards)} hand-held board poses where the solve put them (Boards (as solved))")
         if result["summary"].get("joint_error"):
             self.report({"WARNING"}, f"joint solve: {result['summary']['joint_error']}")
         changes = self._changes(inputs, value, names)
@@ -388,4 +391,120 @@ class DOMINO_OT_assign_photos(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey, DOMINO_OT_assign_photos)
+def _photo_camera(context):
+    """The active camera whose photos calibrate it (raises InputError naming what to select)."""
+    obj = context.active_object
+    if obj is None or obj.type != "CAMERA" or scene_survey.is_calibrated_camera(obj):
+        raise InputError(
+            "select the camera that took the photos (not a calibrated camera): Add Photos adds them to it",
+            path="scene",
+        )
+    return obj
+
+
+class DOMINO_OT_add_photos(bpy.types.Operator):
+    """Add photos to the active camera, one photo entry each, named after its file (left02.jpg: left02), with
+    the camera's grid: a stereo rig's or a hand-held camera's photos of a board (set each one's Board Pose).
+    A file named as the camera is its own Photo"""
+
+    bl_idname = "domino.add_photos"
+    bl_label = "Add Photos"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH", default="", description="The photos' folder")
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
+    filter_folder: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+    filter_image: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "CAMERA" and not scene_survey.is_calibrated_camera(obj)
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        try:
+            obj = _photo_camera(context)
+        except InputError as exc:
+            return fail(self, exc)
+        folder = os.path.abspath(bpy.path.abspath(self.directory)) if self.directory else ""
+        names = sorted(f.name for f in self.files if f.name)
+        if not folder or not os.path.isdir(folder) or not names:
+            return fail(self, InputError("choose one or more photo files (png, jpg, jpeg, tif, tiff)"))
+        d = obj.domino
+        own = {e.name: e for e in d.photo_entries}
+        taken = {n: e.object_name for n, e in scene_survey.all_photo_entries(context.scene).items()}
+        taken.update({o.name: o.name for o in context.scene.objects if o.type == "CAMERA" and o is not obj})
+        added, updated, refused = [], [], []
+        for fname in names:
+            stem, ext = os.path.splitext(fname)
+            path = os.path.join(folder, fname)
+            if ext.lower() not in PHOTO_SUFFIXES or not os.path.isfile(path):
+                refused.append(f"{fname}: not a photo file (png, jpg, jpeg, tif, tiff)")
+                continue
+            if stem == obj.name:
+                d.photo_path = blend_path(path)
+                updated.append(stem)
+                continue
+            if stem in own:
+                own[stem].photo_path = blend_path(path)
+                updated.append(stem)
+                continue
+            if stem in taken:
+                refused.append(f"{fname}: '{stem}' is already a photo of {taken[stem]}: rename the file")
+                continue
+            e = d.photo_entries.add()
+            e.name = stem
+            e.photo_path = blend_path(path)
+            e.step = d.step
+            e.grid_rows, e.grid_cols = d.grid_rows, d.grid_cols
+            e.grid_origin_m = tuple(d.grid_origin_m)
+            e.grid_row_step_m = tuple(d.grid_row_step_m)
+            e.grid_col_step_m = tuple(d.grid_col_step_m)
+            if obj.get(scene_survey.GRID_KEY):  # the exact grid values the camera keeps (its float32 fields')
+                e[scene_survey.GRID_KEY] = obj[scene_survey.GRID_KEY]
+            own[stem] = e
+            added.append(stem)
+        report_lines(self, refused, "WARNING")
+        if not added and not updated:
+            return fail(self, InputError(f"no photo added to {obj.name}: see the messages above"))
+        line = f"{obj.name}: {len(added)} photos added" + (f" ({', '.join(added)})" if added else "")
+        if updated:
+            line += f", the photo of {', '.join(updated)} replaced"
+        self.report({"WARNING"} if refused else {"INFO"}, line)
+        return {"FINISHED"}
+
+
+class DOMINO_OT_remove_photo(bpy.types.Operator):
+    """Remove a further photo entry from the active camera (its photo file stays)"""
+
+    bl_idname = "domino.remove_photo"
+    bl_label = "Remove Photo"
+    bl_options = {"REGISTER", "UNDO"}
+
+    entry: StringProperty(name="Photo Entry", default="", description="Name of the photo entry to remove")
+
+    def execute(self, context):
+        try:
+            obj = _photo_camera(context)
+        except InputError as exc:
+            return fail(self, exc)
+        coll = obj.domino.photo_entries
+        i = coll.find(self.entry)
+        if i < 0:
+            return fail(self, InputError(f"{obj.name} has no further photo '{self.entry}'", path="scene"))
+        coll.remove(i)
+        self.report({"INFO"}, f"{obj.name}: photo entry {self.entry} removed")
+        return {"FINISHED"}
+
+
+classes = (
+    DOMINO_OT_calibrate_cameras,
+    DOMINO_OT_calibrate_survey,
+    DOMINO_OT_assign_photos,
+    DOMINO_OT_add_photos,
+    DOMINO_OT_remove_photo,
+)

@@ -47,9 +47,14 @@ class DOMINO_OT_import_result(bpy.types.Operator, ImportHelper):
         except DominoError as exc:
             return fail(self, exc)
         objs, notes = result_scene.import_result(context.scene, result, path.name)
+        boards = []
+        if result.get("board_poses"):  # hand-held boards: sized by the survey solved beside it, if any
+            grids = result_scene.board_grids_of_survey(path.parent / "survey.json")
+            boards = result_scene.add_board_objects(context.scene, result["board_poses"], grids)
         for n in notes:
             self.report({"INFO"}, n)
-        self.report({"INFO"}, f"{path.name}: {len(objs)} calibrated cameras")
+        more = f", {len(boards)} hand-held board poses" if boards else ""
+        self.report({"INFO"}, f"{path.name}: {len(objs)} calibrated cameras{more}")
         return {"FINISHED"}
 
 

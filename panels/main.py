@@ -304,13 +304,20 @@ def _draw_photo(layout, obj) -> None:
             text=d.grid_status if found else "Grid Not Found (see the Info editor)",
             icon="CHECKMARK" if found else "ERROR",
         )
-    if len(d.photo_entries):
-        box = layout.box()
-        box.label(text=f"Further Photos ({len(d.photo_entries)})", icon="IMAGE")
-        for e in d.photo_entries:
-            row = box.row(align=True)
-            row.label(text=f"{e.name} (Step {e.step})", icon=_photo_icon(e.photo_path))
-            row.prop(e, "photo_path", text="")
+    layout.prop(d, "board_pose")
+    layout.prop(d, "fixed_mount")
+    layout.prop(d, "lens_model")
+    box = layout.box()
+    box.label(text=f"Further Photos ({len(d.photo_entries)})", icon="IMAGE")
+    for e in d.photo_entries:
+        row = box.row(align=True)
+        where = f"Board {e.board_pose}" if e.board_pose else f"Step {e.step}"
+        row.label(text=f"{e.name} ({where})", icon=_photo_icon(e.photo_path))
+        row.prop(e, "photo_path", text="")
+        row.prop(e, "board_pose", text="")
+        if _registered("domino.remove_photo"):
+            row.operator("domino.remove_photo", text="", icon="X").entry = e.name
+    _draw_ops(box, ("domino.add_photos",))
     own = result_scene.own_calibrated_camera(bpy.context.scene, obj.name)
     if own is not None:
         _draw_result(layout, own)

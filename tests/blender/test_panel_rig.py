@@ -1,0 +1,188 @@
+"""A stereo rig photographing a hand-held board, calibrated through the panel's buttons (issue 11): the
+Bumblebee2 pairs of tests/data/real_photos (two cameras on one rig, each photographing a 4x3 sheet of
+square dots held in 6 positions). Two cameras, Add Photos, a Board Pose per photo, Fixed Mount, Two
+Radial Terms, Calibrate All Cameras: the same cameras as `calibrate` on the data set's own survey.json,
+the boards where the solve put them; Import Calibration of that result shows them too."""
+
+import importlib
+import json
+import pathlib
+
+import bpy
+import numpy as np
+import pytest
+from _ui import draw_panels, op, view3d
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data" / "real_photos" / "bumblebee2_square_stereo"
+SIDES = ("left", "right")
+
+
+def _mod(addon, name):
+    return importlib.import_module(f"{addon.__name__}.{name}")
+
+
+def _params(entry):
+    """Everything that makes the camera: lens, distortion, principal point, pose."""
+    return np.concatenate(
+        [
+            [entry["f_px"], entry["f_mm"], entry["kappa1_per_mm2"], entry["kappa2_per_mm4"]],
+            entry["principal_point_px"],
+            np.ravel(entry["R_cam_world"]),
+            entry["t_cam_world_m"],
+        ]
+    )
+
+
+def _set_up_rig(tmp_path):
+    """What a user does in the panel: the target's sizes, two cameras, their photos and board poses."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    p = bpy.context.scene.domino
+    p.tile_length_m, p.tile_width_m, p.dot_size_m = 0.12, 0.12, 0.03  # a printed sheet of 30 mm squares
+    p.dot_polarity = "dark"
+    p.principal_point = "FIT"
+    p.output_dir = str(tmp_path / "out")
+    for i, side in enumerate(SIDES):
+        obj = bpy.data.objects.new(f"{side}01", bpy.data.cameras.new(f"{side}01"))
+        bpy.context.scene.collection.objects.link(obj)
+        obj.location = (0.12 * i, 0.0, 1.0)  # anywhere: the board, not the scene, fixes where it is
+        d = obj.domino
+        d.image_width_px, d.image_height_px = 640, 480
+        d.grid_rows, d.grid_cols = 4, 3
+        d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = (0.0, 0.0), (0.0, 0.06), (0.06, 0.0)
+        d.board_pose = "pair01"
+        d.fixed_mount = True
+        d.lens_model = "KAPPA1_KAPPA2"
+        bpy.context.view_layer.objects.active = obj
+        files = [{"name": f"{side}{k:02d}.jpg"} for k in range(1, 7)]
+        assert op("add_photos", directory=str(DATA), files=files) == {"FINISHED"}
+        assert bpy.path.abspath(d.photo_path) == str(DATA / f"{side}01.jpg")  # the camera's own photo
+        assert [e.name for e in d.photo_entries] == [f"{side}{k:02d}" for k in range(2, 7)]
+        for e in d.photo_entries:
+            assert (e.grid_rows, e.grid_cols, tuple(e.grid_row_step_m)) == (4, 3, d.grid_row_step_m[:])
+            e.board_pose = "pair" + e.name[-2:]
+    return bpy.context.scene
+
+
+def test_stereo_rig_and_hand_held_board_through_the_panel(addon, tmp_path, capsys):
+    rs = _mod(addon, "bridge.result_scene")
+    scene = _set_up_rig(tmp_path)
+    with view3d():
+        log = draw_panels(bpy.context, ["DOMINO_PT_calibrate"])
+    assert ("prop", "fixed_mount", None) in log and ("prop", "board_pose", None) in log
+    assert ("op", "domino.add_photos", None) in log and ("op", "domino.remove_photo", "") in log
+    capsys.readouterr()
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "12 of 12 photos calibrated (joint" in out and "6 hand-held board poses" in out, out
+    calib = tmp_path / "out" / "calibration"
+    panel = json.loads((calib / "result.json").read_text())
+    written = {c["name"]: c for c in json.loads((calib / "survey.json").read_text())["cameras"]}
+    for name, c in written.items():  # the data set's survey, field for field, but for the camera_id's name
+        assert c["camera_id"] == name[:-2] + "01" and c["fixed_pose"] is True and c["lens_model"] == "kappa1_kappa2"
+        assert c["board_pose"] == "pair" + name[-2:] and "step" not in c and "position_hint_m" not in c
+        assert "pixel_size_mm" not in c and "focal_length_mm" not in c  # a camera of unknown sensor: pixel units
+        assert (calib / c["image"]).resolve() == (DATA / f"{name}.jpg").resolve()
+    # the same cameras as `calibrate` on the data set's own survey.json, to 1e-6
+    cli_out = tmp_path / "cli"
+    args = ["calibrate", str(DATA / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
+    assert addon.cli.main(args) == 0
+    cli = json.loads((cli_out / "result.json").read_text())
+    by_name = {c["name"]: c for c in cli["cameras"]}
+    assert sorted(by_name) == sorted(c["name"] for c in panel["cameras"])
+    for c in panel["cameras"]:
+        assert c["status"] == "ok" and c["board_pose"] == by_name[c["name"]]["board_pose"]
+        np.testing.assert_allclose(_params(c), _params(by_name[c["name"]]), rtol=1e-6, atol=1e-9)
+    cli_boards = {b["id"]: b for b in cli["board_poses"]}
+    assert sorted(cli_boards) == [f"pair{k:02d}" for k in range(1, 7)]
+    # the rig's cameras appear as calibrated cameras, the boards as board objects where the solve put them
+    for c in panel["cameras"]:
+        obj = rs.own_calibrated_camera(scene, c["name"])
+        assert obj is not None and obj.domino.role == "CALIBRATED_CAMERA"
+        np.testing.assert_allclose(np.array(obj.matrix_world), c["blender_matrix_world"], atol=1e-5)
+    _assert_boards(rs, scene, cli_boards, sheets=True)
+    # a re-run moves the same board objects (never a second set)
+    n_objects = len(bpy.data.objects)
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    assert len(bpy.data.objects) == n_objects
+    _assert_boards(rs, scene, cli_boards, sheets=True)
+    # Import Calibration: the panel's result (its survey.json beside it sizes the sheets) ...
+    bpy.ops.wm.read_homefile(use_empty=True)
+    capsys.readouterr()
+    assert op("import_result", filepath=str(calib / "result.json")) == {"FINISHED"}
+    assert "12 calibrated cameras, 6 hand-held board poses" in capsys.readouterr().out
+    _assert_boards(rs, bpy.context.scene, cli_boards, sheets=True)
+    # ... and `calibrate`'s (no survey beside it: each board is shown by its axes)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert op("import_result", filepath=str(cli_out / "result.json")) == {"FINISHED"}
+    _assert_boards(rs, bpy.context.scene, cli_boards, sheets=False)
+
+
+def _assert_boards(rs, scene, boards, *, sheets):
+    objs = rs.board_objects(scene)
+    assert sorted(objs) == sorted(boards)
+    for bid, bp in boards.items():
+        obj = objs[bid]
+        assert obj.type == ("MESH" if sheets else "EMPTY")
+        M = np.array(obj.matrix_world)
+        np.testing.assert_allclose(M[:3, :3], bp["R_world_board"], atol=1e-5)
+        np.testing.assert_allclose(M[:3, 3], bp["t_world_board_m"], atol=1e-5)
+        if sheets:  # the sheet covers the 4x3 dots, 60 mm apart, half a pitch beyond
+            verts = np.array([tuple(v.co) for v in obj.data.vertices])
+            np.testing.assert_allclose(verts.min(axis=0), [-0.03, -0.03, 0.0], atol=1e-6)
+            np.testing.assert_allclose(verts.max(axis=0), [0.15, 0.21, 0.0], atol=1e-6)
+
+
+def test_add_and_remove_photos_name_clashes(addon, tmp_path, capsys):
+    scene = _set_up_rig(tmp_path)
+    left = bpy.data.objects["left01"]
+    bpy.context.view_layer.objects.active = left
+    (tmp_path / "right02.jpg").write_bytes((DATA / "right02.jpg").read_bytes())
+    (tmp_path / "notes.txt").write_text("not a photo")
+    capsys.readouterr()
+    with pytest.raises(RuntimeError) as err:
+        op("add_photos", directory=str(tmp_path), files=[{"name": "right02.jpg"}, {"name": "notes.txt"}])
+    assert "no photo added to left01" in str(err.value)
+    out = capsys.readouterr().out
+    assert "'right02' is already a photo of right01: rename the file" in out, out
+    assert "notes.txt: not a photo file" in out
+    assert len(left.domino.photo_entries) == 5
+    assert op("remove_photo", entry="left04") == {"FINISHED"}
+    assert [e.name for e in left.domino.photo_entries] == ["left02", "left03", "left05", "left06"]
+    ss = _mod(addon, "bridge.scene_survey").scene_survey(scene)
+    assert "left04" not in {c["name"] for c in ss.survey["cameras"]} and len(ss.survey["cameras"]) == 11
+
+
+def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
+    """One camera moved by hand around a sheet lying still (the Sony DSC-HX5V set: 14 photos, no board
+    poses, no Fixed Mount): one camera, Add Photos, Calibrate All Cameras; the same photos' cameras as
+    `calibrate` on the data set's survey.json, to 1e-6."""
+    sony = DATA.parent / "sony_dsc_hx5v_square"
+    bpy.ops.wm.read_homefile(use_empty=True)
+    p = bpy.context.scene.domino
+    p.tile_length_m, p.tile_width_m, p.dot_size_m = 0.12, 0.12, 0.03
+    p.dot_polarity, p.principal_point, p.output_dir = "dark", "FIT", str(tmp_path / "out")
+    obj = bpy.data.objects.new("frame01", bpy.data.cameras.new("frame01"))
+    bpy.context.scene.collection.objects.link(obj)
+    d = obj.domino
+    d.image_width_px, d.image_height_px = 640, 480
+    d.grid_rows, d.grid_cols = 4, 3
+    d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = (0.0, 0.0), (0.0, 0.06), (0.06, 0.0)
+    d.lens_model = "KAPPA1_KAPPA2"
+    bpy.context.view_layer.objects.active = obj
+    files = [{"name": f"frame{k:02d}.jpg"} for k in range(1, 15)]
+    assert op("add_photos", directory=str(sony), files=files) == {"FINISHED"}
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "14 of 14 photos calibrated (joint" in out, out
+    calib = tmp_path / "out" / "calibration"
+    written = json.loads((calib / "survey.json").read_text())["cameras"]
+    assert all(c["camera_id"] == "frame01" and "fixed_pose" not in c and "position_hint_m" not in c for c in written)
+    panel = json.loads((calib / "result.json").read_text())
+    cli_out = tmp_path / "cli"
+    args = ["calibrate", str(sony / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
+    assert addon.cli.main(args) == 0
+    cli = {c["name"]: c for c in json.loads((cli_out / "result.json").read_text())["cameras"]}
+    assert sorted(cli) == sorted(c["name"] for c in panel["cameras"])
+    for c in panel["cameras"]:
+        np.testing.assert_allclose(_params(c), _params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
+    assert not _mod(addon, "bridge.result_scene").board_objects(bpy.context.scene)
