@@ -147,3 +147,30 @@ def test_a_photo_among_the_outputs_is_refused_before_the_run(addon, tmp_path):
     msg = str(err.value)
     assert "photo of cam09" in msg and "move it, or change the Output Folder" in msg, msg
     assert _snapshot(calib) == before
+
+
+def test_esc_while_writing_leaves_the_previous_calibration_whole(addon, tmp_path):
+    """Esc stops the job at its next progress call: the last one comes once every file is staged, before
+    the commit; Esc there discards the staged set (the worker thread of a button press, as in the UI)."""
+    support = _mod(addon, "operators._support")
+    scene, calib = _first_run(addon, tmp_path)
+    before = _snapshot(calib)
+    _points_survey(addon, tmp_path / "points.json", n=3, seed=80)
+    ss = _mod(addon, "bridge.scene_survey").file_survey(scene, scene.domino.survey_path)
+    cls = bpy.types.DOMINO_OT_calibrate_survey
+    inputs = {"survey": ss.survey, "out": calib}
+    job = None
+
+    def work(progress):
+        def cb(done, total, message):
+            if message.startswith("putting the outputs in place"):  # every file staged
+                job.cancel()  # Esc pressed now
+            progress(done, total, message)
+
+        return cls.work(None, inputs, cb)
+
+    job = support.Job(work, "calibrate")
+    job.start()
+    job._thread.join(120)
+    assert job.finished and job.cancelled and job.error is None, job.error
+    assert _snapshot(calib) == before
