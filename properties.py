@@ -322,7 +322,20 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
         name="Tile Width", default=0.764, min=0.01, unit="LENGTH", description="Width of a full tile"
     )
     dot_size_m: FloatProperty(
-        name="Dot Size", default=0.216, min=0.001, unit="LENGTH", description="Side of a square dot"
+        name="Dot Size",
+        default=0.216,
+        min=0.001,
+        unit="LENGTH",
+        description="Side of a square dot (diameter of a round one)",
+    )
+    dot_shape: EnumProperty(
+        name="Dot Shape",
+        default="square",
+        description="The dots' shape, the grid finder's dot model",
+        items=(
+            ("square", "Square", "Square dots, the domino tile's: Dot Size is their side"),
+            ("round", "Round", "Round dots (a printed sheet of discs): Dot Size is their diameter"),
+        ),
     )
     dot_polarity: EnumProperty(
         name="Dots", items=POLARITIES, default="auto", description="Dot colour the grid finder looks for"

@@ -377,12 +377,13 @@ def floorplan_from_scene(scene) -> tuple[Floorplan | None, str]:
 
 
 def target_from_scene(scene) -> DominoTarget:
-    """Tile and dot sizes from Scene.domino; the polarity from the Calibrate panel, else the site text, else light."""
+    """Tile and dot sizes and the dot shape from Scene.domino; the polarity from the Calibrate panel, else the
+    site text, else light."""
     p = scene.domino
     pol = p.dot_polarity
     if pol not in ("light", "dark"):
         pol = ((read_text_json(SITE_TEXT) or {}).get("target") or {}).get("dot_polarity", "light")
-    return DominoTarget(f32(p.tile_length_m), f32(p.tile_width_m), f32(p.dot_size_m), pol)
+    return DominoTarget(f32(p.tile_length_m), f32(p.tile_width_m), f32(p.dot_size_m), pol, p.dot_shape)
 
 
 def _lattice_fields(scene) -> tuple[tuple[float, float] | None, float]:

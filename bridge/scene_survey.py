@@ -240,7 +240,7 @@ def _stored_skeleton() -> dict | None:
 
 
 def target_dict(scene, base: dict | None) -> dict:
-    """The survey's ``target``: sizes from the Tiles panel; the dot colour from the Calibrate panel, or
+    """The survey's ``target``: sizes and dot shape from the Tiles panel; the dot colour from the Calibrate panel, or
     (Auto) what the plan's survey, else the site, says, else detected."""
     t: DominoTarget = scene_site.target_from_scene(scene)
     pol = scene.domino.dot_polarity
@@ -248,12 +248,15 @@ def target_dict(scene, base: dict | None) -> dict:
         given = ((base or {}).get("target") or {}).get("dot_polarity")
         site = ((scene_site.read_text_json(scene_site.SITE_TEXT) or {}).get("target") or {}).get("dot_polarity")
         pol = given or site or "auto"
-    return {
+    d = {
         "tile_length_m": t.tile_length_m,
         "tile_width_m": t.tile_width_m,
         "dot_size_m": t.dot_size_m,
         "dot_polarity": pol,
     }
+    if t.dot_shape != "square":  # the default: written only when it is not
+        d["dot_shape"] = t.dot_shape
+    return d
 
 
 def fit_principal_point(scene, has_placements: bool) -> bool:

@@ -68,6 +68,7 @@ def import_site_into_scene(scene, site) -> dict:
         site.target.tile_width_m,
         site.target.dot_size_m,
     )
+    p.dot_shape = site.target.dot_shape
     return built
 
 

@@ -131,6 +131,7 @@ class DOMINO_PT_tiles(_SubPanel, bpy.types.Panel):
         col.prop(props, "tile_length_m")
         col.prop(props, "tile_width_m")
         col.prop(props, "dot_size_m")
+        col.prop(props, "dot_shape")
         col = layout.column(heading="Inventory", align=True)
         col.prop(props, "inventory_dotted")
         col.prop(props, "inventory_blank")

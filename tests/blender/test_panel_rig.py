@@ -148,8 +148,12 @@ def test_add_and_remove_photos_name_clashes(addon, tmp_path, capsys):
     assert len(left.domino.photo_entries) == 5
     assert op("remove_photo", entry="left04") == {"FINISHED"}
     assert [e.name for e in left.domino.photo_entries] == ["left02", "left03", "left05", "left06"]
-    ss = _mod(addon, "bridge.scene_survey").scene_survey(scene)
+    survey = _mod(addon, "bridge.scene_survey")
+    ss = survey.scene_survey(scene)
     assert "left04" not in {c["name"] for c in ss.survey["cameras"]} and len(ss.survey["cameras"]) == 11
+    assert "dot_shape" not in ss.survey["target"]  # square, the default
+    scene.domino.dot_shape = "round"  # a printed sheet of discs (Tiles panel)
+    assert survey.scene_survey(scene).survey["target"]["dot_shape"] == "round"
 
 
 def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
