@@ -5,9 +5,13 @@ photos and writes it, core.pipeline.calibrate_survey solves it): *Calibrate* sol
 scene describes (jointly with the planned tile placements whenever the scene has them, with every
 camera that has a photo) and creates or updates the calibrated cameras of the selected cameras (or
 of all); *Calibrate Survey File* solves a survey file, the photos it does not name taken from the
-scene. Both write the survey they solved, result.json and the undistorted photos into the Output
-Folder's ``calibration`` subfolder, so ``calibrate calibration/survey.json`` gives the same cameras.
-A camera that cannot be calibrated is named with the reason and left out; the others are solved.
+scene. Both write the survey they solved, result.json, report.html and the undistorted photos into
+the Output Folder's ``calibration`` subfolder, so ``calibrate calibration/survey.json`` gives the same
+cameras. They write it as ``calibrate --out`` does (core.io.outputs.RunOutputs, docs/promises.md):
+checked before any photo is read, locked for the run (a second run, from this Blender or another,
+is refused naming the first), staged and put in place at the end, so a failed, cancelled or
+killed run leaves the previous set whole. A camera that cannot be calibrated is named with the
+reason and left out; the others are solved.
 """
 
 from __future__ import annotations
@@ -16,11 +20,14 @@ import os
 from pathlib import Path
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
-from ..core.calib.session import assemble_survey, centre_std_mm, match_photos, photo_digest
+from ..commands.calibrate import CALIBRATE_SET, UNDISTORTED_DIR, write_outputs
+from ..commands.calibrate import NAME as CALIBRATE_KIND
+from ..core.calib.session import PHOTO_SUFFIXES, assemble_survey, centre_std_mm, match_photos, photo_digest
 from ..core.errors import DominoError, InputError
+from ..core.io.outputs import MANIFEST, RunOutputs, check_no_overlap, check_output_dir
 from ..core.pipeline import PipelineOptions, calibrate_survey
 from ._support import (
     CALIBRATION_SUBFOLDER,
@@ -32,6 +39,10 @@ from ._support import (
     sub_progress,
     user_path,
 )
+
+SURVEY_FILE = "survey.json"
+#: How the messages of the run's outputs name the folder.
+OUTPUT_FLAG = "Output Folder"
 
 _HINTS = {
     "missing": "set its Photo (or run Assign Photos)",
@@ -60,29 +71,41 @@ def _failure_line(entry: dict) -> str:
     return f"{entry['name']}: {err}{hint}"
 
 
-def _collides(survey: dict, out: Path) -> str | None:
-    """A photo that the run would overwrite (the outputs are survey.json, result.json, undistorted/*)."""
-    outs = {str(out / "survey.json"), str(out / "result.json")}
-    for c in survey.get("cameras", []):
-        img = c.get("image")
-        if not img:
-            continue
-        p = os.path.realpath(img)
-        if p in outs or os.path.dirname(p) == os.path.realpath(out / "undistorted"):
-            return (
-                f"{c['name']}: its photo {img} lies among the calibration's outputs: move it, or change the "
-                "Output Folder"
-            )
-    return None
+#: What a panel calibration writes at the top of the calibration subfolder: `calibrate`'s set and the
+#: survey it solved (the manifest's kind is `calibrate`'s too: a run of either replaces the other's set).
+PANEL_SET = (*CALIBRATE_SET, SURVEY_FILE)
+
+
+def run_inputs(survey: dict, survey_file: str | None = None) -> list[tuple[str, str]]:
+    """(description, path) of a panel calibration's input files: the survey file it was given, every photo."""
+    ins = [("survey file", survey_file)] if survey_file else []
+    ins += [(f"photo of {c['name']}", str(c["image"])) for c in survey.get("cameras", []) if c.get("image")]
+    return ins
+
+
+def check_outputs(out: Path, inputs: list[tuple[str, str]]) -> None:
+    """Preflight of the calibration subfolder (core.io.outputs): writable, short enough, and no input among
+    the files the run replaces (InputError naming the input and what to change)."""
+    check_output_dir(out, flag=OUTPUT_FLAG)
+    items = [(n, str(out / n), n in ("report_files", UNDISTORTED_DIR)) for n in PANEL_SET]
+    items.append(("manifest", str(out / MANIFEST), False))
+    try:
+        check_no_overlap(inputs, items)
+    except InputError as exc:  # the panel has no output path to choose: the input moves, or the Output Folder
+        raise InputError(
+            str(exc).replace("choose another output path", "move it, or change the Output Folder")
+        ) from None
 
 
 class _CalibrateJob(OutputFolderJob):
     """The shared steps of the two calibration operators (a mixin, not an operator)."""
 
-    def _make_inputs(self, context, ss, out: Path, update) -> dict | set:
-        bad = _collides(ss.survey, out)
-        if bad:
-            return fail(self, InputError(bad))
+    def _make_inputs(self, context, ss, out: Path, update, survey_file: str | None = None) -> dict | set:
+        inputs = run_inputs(ss.survey, survey_file)
+        try:
+            check_outputs(out, inputs)
+        except DominoError as exc:
+            return fail(self, exc)
         in_survey = {c.get("name") for c in ss.survey.get("cameras", [])}
         if not in_survey or not in_survey & (set(ss.scope) - set(ss.no_photo if update is not None else ())):
             for name, why in ss.left_out:
@@ -103,27 +126,43 @@ class _CalibrateJob(OutputFolderJob):
             "update": update,
             "previous": result_scene.stored_result(),
             "prev_digests": prev_digests,
+            "inputs": inputs,
+            "command": f"Blender {bpy.data.filepath or '(unsaved .blend)'}: {self.bl_label}"[:300],
         }
 
     def work(self, inputs, progress):
+        """The run, through core.io.outputs.RunOutputs as `calibrate`'s (no bpy; ``self`` unused): the
+        subfolder's lock held, a killed run's leftovers recovered, every file written into a staging
+        folder, the set put in place at the end (an error on the way leaves the previous set)."""
         out: Path = inputs["out"]
-        survey, left = assemble_survey(inputs["survey"], out / "survey.json", progress=sub_progress(progress, 0, 0.05))
-        digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
-        run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
-        progress(860, 1000, "writing result.json, the undistorted photos and report.html")
-        from ..commands.calibrate import write_outputs
-
-        # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the scene is it
-        verdict = write_outputs(run_, out, blend=False, report=True)
+        command = inputs.get("command", "Blender: calibrate")
+        with RunOutputs(
+            out,
+            kind=CALIBRATE_KIND,
+            command=command,
+            known=PANEL_SET,
+            inputs=inputs.get("inputs", ()),
+            flag=OUTPUT_FLAG,
+        ) as ro:
+            survey, left = assemble_survey(
+                inputs["survey"], ro.staging / SURVEY_FILE, final_folder=out, progress=sub_progress(progress, 0, 0.05)
+            )
+            digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
+            run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
+            progress(860, 1000, "writing result.json, the undistorted photos and report.html")
+            # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the
+            # scene is it; the report compares with the previous result.json still in place
+            verdict = write_outputs(run_, ro.staging, blend=False, report=True, previous_dir=out)
+            progress(1000, 1000, f"putting the outputs in place in {out}")  # Esc's last chance: no call after
+            ro.commit()
         photos = {
             c["name"]: out / c["undistorted_photo"]
             if c.get("undistorted_photo")
-            else out / "undistorted" / f"{c['name']}.png"
+            else out / UNDISTORTED_DIR / f"{c['name']}.png"
             for c in run_.result["cameras"]
             if c["status"] == "ok"
         }
         photos = {n: p for n, p in photos.items() if p.is_file()}
-        progress(1000, 1000, "done")
         return {"run": run_, "left": left, "photos": photos, "digests": digests, "verdict": verdict}
 
     def finish(self, context, inputs, value):
@@ -143,6 +182,7 @@ class _CalibrateJob(OutputFolderJob):
         result_scene.add_run_cameras(
             scene, run_, value["photos"], names=None if update is None else names, digests=value["digests"]
         )
+        boards = result_scene.add_board_poses(scene, run_) if run_.network is not None else []
         failures = [(n, why) for n, why in ss.left_out if n in scope]
         failures += [(x.name, f"{x.name}: {x.reason}: {_HINTS.get(x.kind, '')}") for x in value["left"]]
         failures += [(c["name"], _failure_line(c)) for c in result["cameras"] if c["status"] != "ok"]
@@ -152,6 +192,8 @@ class _CalibrateJob(OutputFolderJob):
         report_lines(self, [camera_line(ok[n], solver) for n in names if n in scope])
         report_lines(self, [why for _, why in failures], "WARNING")
         report_lines(self, [f"{w}: skipped" for w in skipped] + ss.notes + aside)
+        if boards:
+            self.report({"INFO"}, f"{len(boards)} hand-held board poses where the solve put them (Boards (as solved))")
         if result["summary"].get("joint_error"):
             self.report({"WARNING"}, f"joint solve: {result['summary']['joint_error']}")
         changes = self._changes(inputs, value, names)
@@ -277,7 +319,7 @@ class DOMINO_OT_calibrate_survey(_CalibrateJob, bpy.types.Operator):
                 )
         except DominoError as exc:
             return fail(self, exc)
-        return self._make_inputs(context, ss, out, None)
+        return self._make_inputs(context, ss, out, None, survey_file=path)
 
 
 class DOMINO_OT_assign_photos(bpy.types.Operator):
@@ -349,4 +391,120 @@ class DOMINO_OT_assign_photos(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (DOMINO_OT_calibrate_cameras, DOMINO_OT_calibrate_survey, DOMINO_OT_assign_photos)
+def _photo_camera(context):
+    """The active camera whose photos calibrate it (raises InputError naming what to select)."""
+    obj = context.active_object
+    if obj is None or obj.type != "CAMERA" or scene_survey.is_calibrated_camera(obj):
+        raise InputError(
+            "select the camera that took the photos (not a calibrated camera): Add Photos adds them to it",
+            path="scene",
+        )
+    return obj
+
+
+class DOMINO_OT_add_photos(bpy.types.Operator):
+    """Add photos to the active camera, one photo entry each, named after its file (left02.jpg: left02), with
+    the camera's grid: a stereo rig's or a hand-held camera's photos of a board (set each one's Board Pose).
+    A file named as the camera is its own Photo"""
+
+    bl_idname = "domino.add_photos"
+    bl_label = "Add Photos"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH", default="", description="The photos' folder")
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
+    filter_folder: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+    filter_image: BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "CAMERA" and not scene_survey.is_calibrated_camera(obj)
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        try:
+            obj = _photo_camera(context)
+        except InputError as exc:
+            return fail(self, exc)
+        folder = os.path.abspath(bpy.path.abspath(self.directory)) if self.directory else ""
+        names = sorted(f.name for f in self.files if f.name)
+        if not folder or not os.path.isdir(folder) or not names:
+            return fail(self, InputError("choose one or more photo files (png, jpg, jpeg, tif, tiff)"))
+        d = obj.domino
+        own = {e.name: e for e in d.photo_entries}
+        taken = {n: e.object_name for n, e in scene_survey.all_photo_entries(context.scene).items()}
+        taken.update({o.name: o.name for o in context.scene.objects if o.type == "CAMERA" and o is not obj})
+        added, updated, refused = [], [], []
+        for fname in names:
+            stem, ext = os.path.splitext(fname)
+            path = os.path.join(folder, fname)
+            if ext.lower() not in PHOTO_SUFFIXES or not os.path.isfile(path):
+                refused.append(f"{fname}: not a photo file (png, jpg, jpeg, tif, tiff)")
+                continue
+            if stem == obj.name:
+                d.photo_path = blend_path(path)
+                updated.append(stem)
+                continue
+            if stem in own:
+                own[stem].photo_path = blend_path(path)
+                updated.append(stem)
+                continue
+            if stem in taken:
+                refused.append(f"{fname}: '{stem}' is already a photo of {taken[stem]}: rename the file")
+                continue
+            e = d.photo_entries.add()
+            e.name = stem
+            e.photo_path = blend_path(path)
+            e.step = d.step
+            e.grid_rows, e.grid_cols = d.grid_rows, d.grid_cols
+            e.grid_origin_m = tuple(d.grid_origin_m)
+            e.grid_row_step_m = tuple(d.grid_row_step_m)
+            e.grid_col_step_m = tuple(d.grid_col_step_m)
+            if obj.get(scene_survey.GRID_KEY):  # the exact grid values the camera keeps (its float32 fields')
+                e[scene_survey.GRID_KEY] = obj[scene_survey.GRID_KEY]
+            own[stem] = e
+            added.append(stem)
+        report_lines(self, refused, "WARNING")
+        if not added and not updated:
+            return fail(self, InputError(f"no photo added to {obj.name}: see the messages above"))
+        line = f"{obj.name}: {len(added)} photos added" + (f" ({', '.join(added)})" if added else "")
+        if updated:
+            line += f", the photo of {', '.join(updated)} replaced"
+        self.report({"WARNING"} if refused else {"INFO"}, line)
+        return {"FINISHED"}
+
+
+class DOMINO_OT_remove_photo(bpy.types.Operator):
+    """Remove a further photo entry from the active camera (its photo file stays)"""
+
+    bl_idname = "domino.remove_photo"
+    bl_label = "Remove Photo"
+    bl_options = {"REGISTER", "UNDO"}
+
+    entry: StringProperty(name="Photo Entry", default="", description="Name of the photo entry to remove")
+
+    def execute(self, context):
+        try:
+            obj = _photo_camera(context)
+        except InputError as exc:
+            return fail(self, exc)
+        coll = obj.domino.photo_entries
+        i = coll.find(self.entry)
+        if i < 0:
+            return fail(self, InputError(f"{obj.name} has no further photo '{self.entry}'", path="scene"))
+        coll.remove(i)
+        self.report({"INFO"}, f"{obj.name}: photo entry {self.entry} removed")
+        return {"FINISHED"}
+
+
+classes = (
+    DOMINO_OT_calibrate_cameras,
+    DOMINO_OT_calibrate_survey,
+    DOMINO_OT_assign_photos,
+    DOMINO_OT_add_photos,
+    DOMINO_OT_remove_photo,
+)
