@@ -80,6 +80,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="one photo per camera: no extra photos <camera>.sNN in the further steps where a fixed camera "
         "sees a complete grid (by default they are planned where they lower the predicted world error)",
     )
+    parser.add_argument(
+        "--all-extra-photos",
+        action="store_true",
+        help="every camera fixed: an extra photo <camera>.sNN in EVERY further step where it sees a complete grid, "
+        "whether or not it lowers the predicted world error (the command lists the possible ones either way)",
+    )
+    parser.add_argument(
+        "--close-loop",
+        action="store_true",
+        help="end the chain where it began: after the last camera, lay the tiles on into the view of a first-step "
+        "camera (fixed) and photograph them again (<camera>.sNN); costs a few moves, cuts the open chain's drift "
+        "where the route returns near its start",
+    )
     parser.add_argument("--no-crew-sheets", action="store_true", help="do not draw the per-step crew sheets")
     parser.add_argument("--no-coverage", action="store_true", help="do not compute or draw the coverage maps")
     parser.add_argument(
@@ -156,7 +169,16 @@ def run(args: argparse.Namespace) -> int:
     from ..core.plan.site import load_site
     from ._common import number_flag
 
-    kw = {"order": args.order, "strategy": args.strategy, "extra_photos": not args.no_extra_photos}
+    kw = {
+        "order": args.order,
+        "strategy": args.strategy,
+        "extra_photos": not args.no_extra_photos,
+        "all_extra_photos": args.all_extra_photos,
+        "close_loop": args.close_loop,
+    }
+    for flag, on in (("--all-extra-photos", args.all_extra_photos), ("--close-loop", args.close_loop)):
+        if on and args.no_extra_photos:
+            raise InputError("needs extra photos, which --no-extra-photos turns off: drop one of the two", field=flag)
     # every flag first, in one line each, before the site is read
     if args.min_quality is not None:
         number_flag(args.min_quality, "--min-quality", example="0.5")
@@ -231,6 +253,13 @@ def run(args: argparse.Namespace) -> int:
         + (f", {n_sheets} crew sheets" if n_sheets else "")
         + (", coverage maps" if "coverage_density" in written else "")
     )
+    possible = plan.stats.get("extra_candidate_names") or []
+    if possible:
+        stdout(
+            f"extra photos possible (a fixed camera sees a complete grid in a further step): {', '.join(possible)}; "
+            f"planned {n_extra}"
+            + ("" if n_extra == len(possible) else " (they do not lower the predicted error; --all-extra-photos)")
+        )
     for w in plan.warnings:
         stderr(f"domino plan: warning: {w}")
     if plan.joint_dot_std_rms_mm is None and plan.stats.get("prediction_error"):

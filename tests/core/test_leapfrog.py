@@ -433,3 +433,50 @@ def test_cameras_far_apart_on_a_huge_floor_are_chained_along_a_corridor():
     plan = plan_site(site, PlanOptions(predict=False, strategy="blocks"))
     assert plan.unplanned == () and validate_plan(site, plan) == []
     assert plan.stats["roi_cells"] < 0.02 * plan.stats["map_cells"]
+
+
+# ----------------------------------------------------------------------------- fixed cameras (issue 11)
+def test_all_extra_photos_plans_every_candidate_and_lists_them(room):
+    site, plan = room
+    every = plan_site(site, PlanOptions(all_extra_photos=True))
+    assert validate_plan(site, every) == [] and every.moves_total == plan.moves_total
+    names = [c.name for c in every.extra_photos]
+    assert names and names == every.stats["extra_candidate_names"] == plan.stats["extra_candidate_names"]
+    assert {c.name for c in plan.extra_photos} <= set(names)
+    for c in every.extra_photos:  # each one a complete grid of at least 3 x 3 dots of its step
+        assert c.is_extra and c.grid.rows >= 3 and c.grid.cols >= 3 and c.camera_name in every.steps[c.step].cameras
+
+
+def test_close_loop_photographs_the_chain_end_from_a_first_step_camera_and_cuts_the_predicted_drift():
+    """The sample site's route ends near where it began: a first-step camera revisited at the end ties the
+    chain's ends (plan's predicted world error 15.9 -> 6.6 mm for 7 more moves, bench/fixed_links.py)."""
+    from domino_grid.core.sim.demo import demo_site
+
+    site = demo_site()
+    plain = plan_site(site, PlanOptions(extra_photos=False))
+    loop = plan_site(site, PlanOptions(close_loop=True))
+    assert validate_plan(site, loop) == [] and loop.unplanned == ()
+    last = len(loop.steps) - 1
+    closing = [c for c in loop.extra_photos if c.step == last]
+    assert len(closing) == 1 and closing[0].camera_name in loop.steps[0].cameras
+    assert closing[0].name == f"{closing[0].camera_name}.s{last:02d}"
+    assert sorted(c.name for c in loop.cameras) == sorted(c.name for c in plain.cameras)  # one main photo each
+    assert plain.moves_total < loop.moves_total <= plain.moves_total + 12
+    # a deterministic prediction of the plan (no noise): the closing photo more than halves it
+    assert loop.stats["predicted_with_mm"] < 0.6 * loop.stats["predicted_without_mm"]
+    d = json.loads(json.dumps(survey_skeleton(site, loop)))
+    cam = closing[0].camera_name
+    fixed = [c for c in d["cameras"] if c.get("camera_id") == cam]
+    assert {c["name"] for c in fixed} >= {cam, closing[0].name} and all(c["fixed_pose"] for c in fixed)
+
+
+def test_revisit_photographs_the_camera_again_in_the_last_step_with_one_main_photo_each(room):
+    """Even a camera that the plain plan photographs last: the planner prefers a run that revisits it."""
+    site, plan = room
+    name = next(c.name for c in plan.cameras if c.step == len(plan.steps) - 1)
+    again = plan_site(site, PlanOptions(revisit=(name,)))
+    assert validate_plan(site, again) == []
+    assert sorted(c.name for c in again.cameras) == sorted(c.name for c in plan.cameras)
+    last = len(again.steps) - 1
+    assert f"{name}.s{last:02d}" in {c.name for c in again.extra_photos}
+    assert next(c.step for c in again.cameras if c.name == name) < last

@@ -117,10 +117,14 @@ def with_extra_photos(site: Site, plan: Plan, extras: list, *, decide: bool = Tr
 
     Returns:
         (plan, info): ``info`` has ``predicted_without_mm`` (main photos only), ``predicted_with_mm``
-        (main photos' dots with the extra photos in the network) and ``extra_photos`` (how many were
-        kept).
+        (main photos' dots with the extra photos in the network), ``extra_photos`` (how many were
+        kept), ``extra_candidates`` and ``extra_candidate_names`` (every possible extra photo).
     """
-    info: dict = {"extra_photos": 0, "extra_candidates": len(extras)}
+    info: dict = {
+        "extra_photos": 0,
+        "extra_candidates": len(extras),
+        "extra_candidate_names": [c.name for c in extras],
+    }
     if not plan.cameras:
         return plan, info
     try:
@@ -145,7 +149,12 @@ def with_extra_photos(site: Site, plan: Plan, extras: list, *, decide: bool = Tr
     for c in extras:
         by_step.setdefault(c.step, []).append(c.camera_name)
     steps = tuple(
-        PlanStep(s.step, s.placements, s.moves, tuple(s.cameras) + tuple(sorted(by_step.get(s.step, ()))))
+        PlanStep(
+            s.step,
+            s.placements,
+            s.moves,
+            tuple(s.cameras) + tuple(n for n in sorted(by_step.get(s.step, ())) if n not in s.cameras),
+        )
         for s in plan.steps
     )
     info["extra_photos"] = len(extras)

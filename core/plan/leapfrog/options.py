@@ -49,6 +49,16 @@ class PlanOptions:
         beam_width: partial block sequences kept per depth by the block search.
         extra_photos: in every further step where a (fixed) camera sees a complete grid, plan an
             extra photo ``<camera>.sNN`` when they lower the predicted world error.
+        all_extra_photos: plan an extra photo in EVERY further step where a camera sees a complete
+            grid, whether or not it lowers the predicted world error (every camera fixed; the
+            experiment of issue 11). The candidates are listed in ``stats["extra_candidate_names"]``
+            either way.
+        revisit: cameras (fixed) to photograph once more at the end: after every other camera the
+            chain is laid on into their view again and they take an extra photo ``<camera>.sNN``
+            of it, which ties the chain's end to its start when they saw it early (a loop
+            closure: bench/fixed_links.py); the plan keeps every extra photo then.
+        close_loop: revisit (as ``revisit``) the camera of the first step whose grid lies nearest the
+            chain's end: the chain then ends where it began, seen by one fixed camera at both ends.
         predict: compute the plan's predicted world error (joint network covariance; needed to
             decide on extra photos).
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
@@ -78,6 +88,9 @@ class PlanOptions:
     share_quality_ratio: float = 0.05
     beam_width: int = 32
     extra_photos: bool = True
+    all_extra_photos: bool = False
+    revisit: tuple[str, ...] = ()
+    close_loop: bool = False
     predict: bool = True
     roi_min_cells: int = 40_000
 

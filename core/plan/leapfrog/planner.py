@@ -18,7 +18,7 @@ from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
-from .result import Plan, PlannedCamera, PlanStep
+from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
 from .roi import region_of_interest
 from .transitions import _Planner, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
@@ -142,9 +142,13 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
                     failed.append(name)
         else:  # a block sequence
             failed = plan_of(pl, cands, best_q, est)
+        to_revisit = [n for n in options.revisit if n in cands and n not in failed]
+        if options.close_loop and len(pl.steps) > 1:
+            to_revisit += [n for n in _loop_closer(pl, cands) if n not in to_revisit]
+        missed = len(to_revisit) - _revisit(pl, to_revisit, cands, best_q, est)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
-        key = (len(failed), plan.moves_total, plan.carry_m_total, len(plan.steps))
+        key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
         if best is None or key < best[0]:
             best = (key, plan, pl)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
@@ -155,9 +159,12 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     else:
         plan = best[1]
     info: dict = {}
-    if best is not None and options.predict:
+    plan, revisits = _split_revisits(plan)
+    if best is not None and (options.predict or revisits):  # (a revisit's photo needs its moves' photo)
         extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
-        plan, info = with_extra_photos(site, plan, extras)
+        names = {c.name for c in extras}
+        extras += [c for c in revisits if c.name not in names]
+        plan, info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
     stats = dict(
         plan.stats,
         time_s=round(time.perf_counter() - t0, 3),
@@ -168,6 +175,51 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         **info,
     )
     return replace(plan, stats=stats)
+
+
+def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> None:
+    """Lay the chain on, after every other camera, into the view of each camera of ``names`` once
+    more and photograph it there (``PlanOptions.revisit``: a fixed camera seeing the chain's end
+    closes the loop of a chain that ends near where it began). A camera photographed in the last
+    step already is not revisited. Returns how many were revisited."""
+    done = 0
+    for name in names:
+        if pl.steps and name in pl.steps[-1].cameras:
+            continue
+        done += bool(_visit(pl, name, cands[name], [], best_q, est, cands))
+    return done
+
+
+def _loop_closer(pl: _Planner, cands: dict) -> list:
+    """The camera of the first step whose best grid lies nearest the chain's end (``PlanOptions.close_loop``)."""
+    first = [n for n in pl.steps[0].cameras if n in cands]
+    cells = pl.dotted_cells(pl.present)
+    if not first or not cells:
+        return []
+    end = np.mean(np.array(cells, float), axis=0)
+
+    def dist(n: str) -> float:
+        c = cands[n][0]
+        return float(np.hypot(c.a0 + c.cols / 2 - end[0], c.b0 + c.rows / 2 - end[1]))
+
+    return [min(first, key=dist)]
+
+
+def _split_revisits(plan: Plan) -> tuple[Plan, list]:
+    """A camera's later photos (``PlanOptions.revisit``) become its extra photos ``<camera>.sNN``."""
+    seen: set = set()
+    main, later = [], []
+    for c in plan.cameras:
+        if c.name in seen:
+            later.append(
+                PlannedCamera(extra_photo_name(c.name, c.step), c.step, c.grid, c.quality, c.position_hint_m, c.name)
+            )
+        else:
+            seen.add(c.name)
+            main.append(c)
+    if not later:
+        return plan, []
+    return replace(plan, cameras=tuple(main)), later
 
 
 def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list:
