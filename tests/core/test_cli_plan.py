@@ -172,6 +172,8 @@ def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not
     assert f"predicted world error {survey['predicted_world_error_mm']:.1f} mm" in said
     extra = [c for c in survey["cameras"] if c.get("camera_id", c["name"]) != c["name"]]
     assert extra and "extra photos" in said
+    possible = said.split("extra photos possible")[1].splitlines()[0]
+    assert all(c["name"] in possible for c in extra)  # every planned one is among the possible ones
     for c in extra:
         cam, step = c["name"].rsplit(".s", 1)
         assert c["camera_id"] == cam and c["fixed_pose"] is True and c["step"] == int(step) and len(step) == 2
@@ -190,6 +192,8 @@ def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not
         (["--resolution", "-1"], "--resolution"),
         (["--share-quality", "0"], "--share-quality"),
         (["--strategy", "magic"], None),
+        (["--all-extra-photos", "--no-extra-photos"], "--all-extra-photos"),
+        (["--close-loop", "--no-extra-photos"], "--close-loop"),
     ],
 )
 def test_bad_plan_options_are_exit_2_with_one_line(sample_dir, tmp_path, capsys, args, field):
