@@ -18,8 +18,10 @@ f_nominal)``, and the first placement held at its nominal pose (the gauge). The 
 and independent too: OpenCV ``solvePnP`` with the nominal lens on the nominal dot positions,
 kappa1 = 0, placements at nominal.
 
-Only what the benchmark's surveys use is implemented (grids with ``points_px``, one photo per
-camera, principal point held, no surveyed tile adjoining a laid one): anything else raises.
+Photos with ``fixed_pose: true`` and one ``camera_id`` are one camera (one block of 8 unknowns:
+the camera did not move between them, docs/file_format.md); every other photo is its own camera.
+Only what the benchmarks' surveys use is implemented (grids with ``points_px``, principal point
+held, no surveyed tile, no ``camera_id`` without ``fixed_pose``): anything else raises.
 """
 
 from __future__ import annotations
@@ -57,16 +59,25 @@ class ExactML:
         self.P = len(pls)
         self.cnom = np.array([p["corner_m"] for p in pls], float)
         self.ynom = np.radians([float(p.get("yaw_deg", 0.0)) for p in pls])
-        if any(p.get("kind", "dotted") not in ("dotted", "blank") for p in pls):
-            raise ValueError("exact_ml: only dotted and blank tiles")
+        if any(p.get("kind", "dotted") not in ("dotted", "blank", "half_length", "half_width") for p in pls):
+            raise ValueError("exact_ml: only dotted, blank and half tiles")  # (only dotted ones carry dots)
         # gauge: the first placement is held (no surveyed tiles in the benchmark's surveys)
         if any(p.get("surveyed") for p in pls):
             raise ValueError("exact_ml: surveyed tiles are not implemented")
         self.free_pl = np.arange(1, self.P)
         self.pl_col = np.full(self.P, -1)
         cams = survey["cameras"]
-        self.names = [c["name"] for c in cams]
-        self.M = len(cams)
+        # camera blocks: the photos of one fixed camera share one (camera_id); any other photo is its own
+        self.photo_names = [c["name"] for c in cams]
+        self.names, self.photo_block = [], []
+        for c in cams:
+            if c.get("camera_id") and not c.get("fixed_pose"):
+                raise ValueError(f"exact_ml: camera {c['name']}: camera_id without fixed_pose is not implemented")
+            key = c["camera_id"] if c.get("fixed_pose") and c.get("camera_id") else c["name"]
+            if key not in self.names:
+                self.names.append(key)
+            self.photo_block.append(self.names.index(key))
+        self.M = len(self.names)
         self.pl_col[self.free_pl] = self.M * _CAM + _PL * np.arange(self.free_pl.size)
         self.n = self.M * _CAM + _PL * self.free_pl.size
         # adjoin edges
@@ -90,13 +101,17 @@ class ExactML:
         self.pix = np.zeros((self.M, 2))
         self.pp = np.zeros((self.M, 2))
         self.fnom = np.zeros(self.M)
-        self.size = []
-        for j, c in enumerate(cams):
-            if "points_px" not in c or "grid" not in c or c.get("camera_id") or c.get("fit_principal_point"):
-                raise ValueError(f"exact_ml: camera {c['name']}: only grids with points_px, one photo per camera")
+        self.size = [None] * self.M
+        for jp, c in enumerate(cams):
+            if "points_px" not in c or "grid" not in c or c.get("fit_principal_point"):
+                raise ValueError(f"exact_ml: camera {c['name']}: only grids with points_px, principal point held")
+            j = self.photo_block[jp]
             g = c["grid"]
             w, h = c["image_size_px"]
-            self.size.append((int(w), int(h)))
+            lens = ((int(w), int(h)), tuple(c["pixel_size_mm"]), float(c["focal_length_mm"]))
+            if self.size[j] is not None and lens != (self.size[j], tuple(self.pix[j]), self.fnom[j]):
+                raise ValueError(f"exact_ml: camera {c['name']}: a fixed camera's photos differ in lens or size")
+            self.size[j] = (int(w), int(h))
             self.pix[j] = c["pixel_size_mm"]
             self.pp[j] = c.get("principal_point_px") or ((w - 1) / 2.0, (h - 1) / 2.0)
             self.fnom[j] = float(c["focal_length_mm"])
@@ -311,12 +326,20 @@ class ExactML:
             for j in range(self.M)
         ]
 
+    def photo_cameras(self, x) -> dict:
+        """{photo name: its camera (as :meth:`cameras`)}: the photos of a fixed camera share one."""
+        cams = self.cameras(x)
+        return {name: cams[j] for name, j in zip(self.photo_names, self.photo_block)}
+
     def x_from_result(self, result: dict) -> np.ndarray:
         """This problem's parameter vector at a result.json's answer (to price it with this cost)."""
         x = np.zeros(self.n)
         by_name = {c["name"]: c for c in result["cameras"]}
-        for j, name in enumerate(self.names):
-            c = by_name[name]
+        first_photo = {}
+        for name, j in zip(self.photo_names, self.photo_block):
+            first_photo.setdefault(j, name)
+        for j in range(self.M):
+            c = by_name[first_photo[j]]
             R = np.asarray(c["R_cam_world"], float)
             x[j * _CAM : j * _CAM + 3] = Rotation.from_matrix(R @ self.R0[j].T).as_rotvec()
             x[j * _CAM + 3 : j * _CAM + 6] = c["t_cam_world_m"]
