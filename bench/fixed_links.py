@@ -213,8 +213,8 @@ def main(argv=None) -> int:
         "Predicted world error (mm RMS over the main photos' dots, sigma 0.1 px) as extra photos of fixed cameras "
         "are added (largest single gain first):",
         "",
-        "| extra photos | n | predicted mm: none -> each one more | last added |",
-        "|---|---|---|---|",
+        "| extra photos | n | predicted mm: none -> each one more | first added | last added |",
+        "|---|---|---|---|---|",
     ]
     summary = {}
     for label, ex in (
@@ -228,12 +228,33 @@ def main(argv=None) -> int:
         shown = cv if len(cv) <= 12 else cv[:6] + cv[-3:]
         lines.append(
             f"| {label} | {len(ex)} | {' -> '.join(f'{w:.2f}' for _, w, _ in shown)}"
-            f"{' (...)' if len(cv) > 12 else ''} | {cv[-1][2]} |"
+            f"{' (...)' if len(cv) > 12 else ''} | {cv[1][2] if len(cv) > 1 else ''} | {cv[-1][2]} |"
         )
         print(label, len(ex), f"{cv[0][1]:.2f} -> {cv[-1][1]:.2f} mm", flush=True)
     lines += [""] + [
         f"- {label}: {n} photos, {a:.2f} -> {b:.2f} mm ({b / a:.2f}x)" for label, (n, a, b) in summary.items()
     ]
+    # what the planner can do: close the loop (a first-step camera photographs the chain's end)
+    lines += [
+        "",
+        "Planner options (every possible extra photo kept), moves against the plan's predicted world error:",
+        "",
+        "| plan | moves | steps | extra photos | predicted mm, main photos only | with the extra photos |",
+        "|---|---|---|---|---|---|",
+    ]
+    variants = [("as planned (`plan --all-extra-photos`)", PlanOptions(all_extra_photos=True))]
+    variants.append(("`plan --close-loop`", PlanOptions(all_extra_photos=True, close_loop=True)))
+    variants += [
+        (f"revisit {n} at the end", PlanOptions(all_extra_photos=True, revisit=(n,))) for n in plan.steps[0].cameras
+    ]
+    for label, opt in variants:
+        p = plan_site(site, opt)
+        lines.append(
+            f"| {label} | {p.moves_total} | {len(p.steps)} | {', '.join(c.name for c in p.extra_photos) or '-'} "
+            f"| {p.stats.get('predicted_without_mm', float('nan')):.2f} "
+            f"| {p.stats.get('predicted_with_mm', float('nan')):.2f} |"
+        )
+        print(lines[-1], flush=True)
     lines.append(f"- run time {time.perf_counter() - t0:.0f} s, load (1 min) {os.getloadavg()[0]:.1f}")
     text = "\n".join(lines)
     print(text)

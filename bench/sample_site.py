@@ -141,10 +141,19 @@ def _ml_scores(data: dict, run_, truth_main) -> dict:
         "rms_px": np.nan,
         "time_s": time.perf_counter() - t0,
         "converged": bool(ex["converged"]),
+        "dcost": _dcost(ml, ex, run_.result),
     }
 
 
-def run_seed(site, plan, skeleton, survey0, planned, seed: int, *, ml: bool = False, quick: bool = False) -> dict:
+def _dcost(ml, ex, result) -> float:
+    """The pipeline's answer priced with the exact ML cost, minus the optimum (chi^2 units; nan: not priced)."""
+    try:
+        return float(ml.cost(ml.x_from_result(result)) - ex["cost"])
+    except (KeyError, ValueError, TypeError):
+        return float("nan")
+
+
+def run_seed(site, plan, skeleton, survey0, planned, seed: int, *, ml: bool = False, methods=None) -> dict:
     """Draw the truth, render, calibrate with every method; figures per method (main photos' dots)."""
     import dataclasses
 
@@ -163,16 +172,20 @@ def run_seed(site, plan, skeleton, survey0, planned, seed: int, *, ml: bool = Fa
         t_render = time.perf_counter() - t0
         base = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)
         with_pp = survey_with_photos(skeleton, rel, truth, fit_principal_point=True)
-        runs = [("joint", base, PipelineOptions())]
-        if not quick:
-            runs.append(("joint+pp", with_pp, PipelineOptions()))
-        runs.append(("tsai", base, PipelineOptions(joint=False)))
-        has_extra = any(_is_extra(c) for c in base["cameras"])
-        if has_extra:  # the same draw and photos without the extra photos; and what fixed_pose itself is worth
-            runs.append(("joint, main photos only", _main_only(base), PipelineOptions()))
+        runs = [
+            ("joint", base, PipelineOptions()),
+            ("joint+pp", with_pp, PipelineOptions()),
+            ("tsai", base, PipelineOptions(joint=False)),
+        ]
+        if any(_is_extra(c) for c in base["cameras"]):
+            # the same draw and photos without the extra photos; and what fixed_pose itself is worth
             loose = dict(base, cameras=[{k: v for k, v in c.items() if k != "fixed_pose"} for c in base["cameras"]])
-            if not quick:
-                runs.append(("joint, not fixed", loose, PipelineOptions()))
+            runs += [
+                ("joint, main photos only", _main_only(base), PipelineOptions()),
+                ("joint+pp, main photos only", _main_only(with_pp), PipelineOptions()),
+                ("joint, not fixed", loose, PipelineOptions()),
+            ]
+        runs = [r for r in runs if methods is None or r[0] in methods]
         for method, data, opts in runs:
             write_json(folder / "survey.json", data)
             survey = parse_survey(data, path=str(folder / "survey.json"))
@@ -214,11 +227,13 @@ def main(argv=None) -> int:
         "--ml", action="store_true", help="also the exact ML optimum (bench/exact_ml.py) of the open-chain variants"
     )
     ap.add_argument(
-        "--quick",
-        action="store_true",
-        help="skip joint+pp and 'joint, not fixed' (the machine is loaded: half the time)",
+        "--methods",
+        default=None,
+        help="methods to run, separated by ';' (default all: joint, joint+pp, tsai and, with extra photos, "
+        "'joint, main photos only', 'joint+pp, main photos only', 'joint, not fixed'); tsai is always run",
     )
     args = ap.parse_args(argv)
+    methods = None if args.methods is None else {m.strip() for m in args.methods.split(";")} | {"tsai"}
 
     t_all = time.perf_counter()
     site = demo_site()
@@ -271,14 +286,14 @@ def main(argv=None) -> int:
         }
         rows = []
         for s in seeds:
-            r = run_seed(site, plan, skeleton, survey0, planned, s, ml=args.ml, quick=args.quick)
+            r = run_seed(site, plan, skeleton, survey0, planned, s, ml=args.ml, methods=methods)
             rows.append(r)
             print(
                 f"{label} seed {s}: "
                 + "; ".join(
                     f"{m} {r[m]['world_rms_mm']:.1f} mm (pred {r[m]['world_std_mm']:.1f}, "
                     f"ratio {r[m]['world_ratio']:.2f}), "
-                    f"z {r[m]['centre_z_rms']:.2f}"
+                    f"z {r[m]['centre_z_rms']:.2f}" + (f", dcost {r[m]['dcost']:.1f}" if "dcost" in r[m] else "")
                     for m in r
                     if m != "render_s"
                 )
