@@ -312,13 +312,15 @@ def main(argv=None) -> int:
                 f"| {np.mean(get('rms_px')):.3f} | {np.median(get('time_s')):.2f} |"
             )
         rms = {m: np.sqrt(np.mean([r[m]["world_rms_mm"] ** 2 for r in rows])) for m in rows[0] if m != "render_s"}
-        jt = np.array([r["joint"]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
-        for m in [m for m in rms if m not in ("joint", "tsai")]:
+        for m in [m for m in rms if m not in ("joint", "tsai") or ("joint" not in rms and m != "tsai")]:
             q = np.array([r[m]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
             notes.append(
                 f"- {label}: {m} / per-camera Tsai world error {rms[m] / rms['tsai']:.2f} (per draw median "
                 f"{np.median(q):.2f}, range {q.min():.2f}-{q.max():.2f})"
             )
+        if "joint" not in rms:
+            continue
+        jt = np.array([r["joint"]["world_rms_mm"] / r["tsai"]["world_rms_mm"] for r in rows])
         notes.append(
             f"- {label}: joint / per-camera Tsai world error {rms['joint'] / rms['tsai']:.2f} (RMS over the "
             f"draws; per draw median {np.median(jt):.2f}, range {jt.min():.2f}-{jt.max():.2f}); pooled "
