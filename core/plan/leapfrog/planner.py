@@ -160,7 +160,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         plan = best[1]
     info: dict = {}
     plan, revisits = _split_revisits(plan)
-    if best is not None and (options.predict or revisits):  # (a revisit's photo needs its moves' photo)
+    if best is not None and (options.predict or revisits):  # (a revisit's moves are there for its photo)
         extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
         names = {c.name for c in extras}
         extras += [c for c in revisits if c.name not in names]
@@ -177,7 +177,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     return replace(plan, stats=stats)
 
 
-def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> None:
+def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> int:
     """Lay the chain on, after every other camera, into the view of each camera of ``names`` once
     more and photograph it there (``PlanOptions.revisit``: a fixed camera seeing the chain's end
     closes the loop of a chain that ends near where it began). A camera photographed in the last
