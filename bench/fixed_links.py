@@ -25,6 +25,8 @@ with extra photos added one at a time (largest single gain first) for the ``stri
 ``window`` candidates, beside two hypotheticals that the site's geometry forbids: every camera
 photographing a 3 x 3 grid of every ADJACENT step (k - 1, k + 1: the step's 3 x 3 window of dots
 nearest the camera's aim, in front of it but not necessarily in its image), and of EVERY step.
+``--exact-dots 2,5``: the open chain against the loop closed (``plan --close-loop``) on exact dots,
+solved by bench/exact_ml.py with the principal point true or held at the image centre.
 """
 
 from __future__ import annotations
@@ -177,10 +179,75 @@ def curve(site, plan, extras, progress=None) -> list:
     return out
 
 
+def exact_dots(site, seeds, noise_px: float = 0.05) -> list[str]:
+    """The open chain against the loop closed (``close_loop``) on EXACT dots (the true dots through the
+    true cameras + ``noise_px``, no finder), solved by bench/exact_ml.py with the principal point
+    true or held at the image centre (the lenses have it ~3 px off): what the closing link needs."""
+    from exact_ml import ExactML
+
+    from domino_grid.core.geometry.camera_model import TsaiCamera
+    from domino_grid.core.io.plan import survey_skeleton
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.sim.demo import demo_truth
+    from domino_grid.core.sim.scoring import score_cameras
+
+    plans = {
+        "open chain": plan_site(site, PlanOptions(extra_photos=False)),
+        "loop closed": plan_site(site, PlanOptions(all_extra_photos=True, close_loop=True)),
+    }
+    out = []
+    for seed in seeds:
+        for label, plan in plans.items():
+            sk = survey_skeleton(site, plan)
+            s0 = parse_survey(sk, check_files=False, require_photos=False)
+            planned = {
+                c.name: site.camera(c.camera_id if c.fixed_pose and c.camera_id else c.name).to_camera()
+                for c in s0.cameras
+            }
+            truth = demo_truth(s0, planned, seed)
+            main_names = {c["name"] for c in sk["cameras"] if not (c.get("camera_id") and c["camera_id"] != c["name"])}
+            for pp_true in (True, False):
+                rng = np.random.default_rng(seed)
+                cams = []
+                for c in sk["cameras"]:
+                    tc = truth.cameras[c["name"]]
+                    dots = truth.dots_world_m[c["name"]]
+                    uv = tc.project(dots) + rng.normal(0.0, noise_px, (len(dots), 2))
+                    d = dict(c, points_px=uv.tolist())
+                    if pp_true:
+                        d["principal_point_px"] = list(tc.principal_point_px)
+                    cams.append(d)
+                ml = ExactML(dict(sk, cameras=cams), noise_px)
+                ex = ml.solve()
+                est = {n: TsaiCamera(sx=1.0, **c) for n, c in ml.photo_cameras(ex["x"]).items() if n in main_names}
+                tr = {k: v for k, v in truth.cameras.items() if k in main_names}
+                sc = score_cameras(est, {}, tr, truth.dots_world_m)
+                w = float(np.sqrt(np.mean([x.world_error_rms_mm**2 for x in sc])))
+                pp = "true principal point" if pp_true else "principal point held at the centre"
+                out.append(
+                    f"- seed {seed}, {label}, {pp}: exact ML world error {w:.2f} mm (converged {ex['converged']})"
+                )
+                print(out[-1], flush=True)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--md", default=None, help="write the tables as Markdown to this file")
+    ap.add_argument(
+        "--exact-dots",
+        default=None,
+        metavar="SEEDS",
+        help="instead: the open chain vs the loop closed on exact dots, principal point true or held, "
+        "seeds comma separated (e.g. 2,5)",
+    )
     args = ap.parse_args(argv)
+    if args.exact_dots:
+        sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+        text = "\n".join(exact_dots(demo_site(), [int(v) for v in args.exact_dots.split(",")]))
+        if args.md:
+            pathlib.Path(args.md).write_text(text + "\n")
+        return 0
     t0 = time.perf_counter()
     site = demo_site()
     plan = plan_site(site, PlanOptions(extra_photos=False))
