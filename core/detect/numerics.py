@@ -8,9 +8,39 @@ few dozen points, where numpy's per-call overhead dominates.
 from __future__ import annotations
 
 import functools
+import math
+import threading
 
 import cv2
 import numpy as np
+
+#: per-thread scratch buffers of :func:`_scratch`, by slot name
+_SCRATCH = threading.local()
+#: a buffer larger than this (bytes) is allocated afresh instead of kept (4000 x 3000 photos)
+_SCRATCH_MAX_BYTES = 4 << 20
+
+
+def _scratch(slot: str, shape: tuple, dtype=np.float32) -> np.ndarray:
+    """An uninitialised array of ``shape`` backed by a buffer kept per thread for ``slot``.
+
+    The finder's large temporaries (the refinement's sample grids, a few hundred kB at
+    640 x 480) are allocated and freed several times per photo; glibc returns such blocks to
+    the system and takes them back on the next photo, ~500 page faults per photo (measured:
+    ~2 ms of system time per photo on a loaded machine). Reused buffers avoid that. Arrays
+    from one slot alias each other: a caller takes a slot for an array only while no earlier
+    array of that slot is still in use, and never returns one (results are copies).
+    """
+    dt = np.dtype(dtype)
+    nbytes = math.prod(shape) * dt.itemsize
+    if nbytes > _SCRATCH_MAX_BYTES:
+        return np.empty(shape, dt)
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    b = bufs.get(slot)
+    if b is None or b.nbytes < nbytes:
+        b = bufs[slot] = np.empty(max(nbytes, 64 << 10), np.uint8)
+    return b[:nbytes].view(dt).reshape(shape)
 
 
 def _norm(x: np.ndarray, axis: int) -> np.ndarray:

@@ -6,6 +6,9 @@ lattice positions (:func:`_rectified_extents`) that verification and completion 
 
 from __future__ import annotations
 
+import functools
+import math
+
 import cv2
 import numpy as np
 
@@ -18,6 +21,7 @@ from .numerics import (
     _noise_sigma,
     _norm,
     _ones32,
+    _scratch,
     _true_run,
 )
 
@@ -48,6 +52,10 @@ _REFINE_SIDE_PX = (16.0, 64.0)
 #: its centroid and edges lose nothing measurable, the time per iteration halves).
 _REFINE_MAX_SAMPLES = 400
 _REFINE_PIXEL_BUDGET = 400_000
+
+
+#: rows (0, e1, e2) selecting no column and the first two columns of H (as rows of H^T)
+_STEP_SEL = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def _profile_edges(profiles) -> list:
@@ -151,18 +159,13 @@ def _ring_plane(
     return coef
 
 
-def _light_slopes(board: np.ndarray, lat: np.ndarray, floor: float) -> np.ndarray:
-    """The light's relative slope (D, 2) per lattice unit along (c, r) at each dot: the gradient
-    of a smooth fit to the log of the board level at the dots' centres (``board`` (D,), over
-    their lattice positions ``lat`` (D, 2) = (c, r)): a quadratic when the grid has >= 3 rows
-    and columns and >= 12 dots, else a plane; robust (two rounds of Tukey weights at 4.7
-    robust sigmas after least squares), so that a few rings lit by the floor beyond the board
-    do not tilt it. The light varies slowly (vignetting, a lamp); a single ring's slope is
-    noisy and pulled by what lies beyond the board."""
-    D = len(board)
-    if D < 4:
-        return np.zeros((D, 2))
-    y = np.log(np.maximum(board, floor))
+@functools.lru_cache(maxsize=256)
+def _light_design(R: int, C: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The design of :func:`_light_slopes` for an R x C grid (read-only): the columns (D, 3 or
+    6) 1, c, r (and c^2, c r, r^2 for a quadratic), the ridge (k, k), the lattice (D, 2) and
+    whether the fit is quadratic (>= 3 rows and columns and >= 12 dots)."""
+    lat = _grid_lattice(R, C)
+    D = len(lat)
     c, r = lat[:, 0], lat[:, 1]
     quad = D >= 12 and c.max() - c.min() >= 2 and r.max() - r.min() >= 2
     A = np.empty((D, 6 if quad else 3))
@@ -174,9 +177,29 @@ def _light_slopes(board: np.ndarray, lat: np.ndarray, floor: float) -> np.ndarra
         A[:, 4] = c * r
         A[:, 5] = r * r
     eps = 1e-9 * np.eye(A.shape[1])
-    w = np.ones(D)
+    for a in (A, eps):
+        a.setflags(write=False)
+    return A, eps, lat, quad
+
+
+def _light_slopes(board: np.ndarray, R: int, C: int, floor: float) -> np.ndarray:
+    """The light's relative slope (D, 2) per lattice unit along (c, r) at each dot: the gradient
+    of a smooth fit to the log of the board level at the dots' centres (``board`` (D,), row-major
+    over the R x C grid's lattice positions (c, r)): a quadratic when the grid has >= 3 rows
+    and columns and >= 12 dots, else a plane; robust (two rounds of Tukey weights at 4.7
+    robust sigmas after least squares), so that a few rings lit by the floor beyond the board
+    do not tilt it. The light varies slowly (vignetting, a lamp); a single ring's slope is
+    noisy and pulled by what lies beyond the board."""
+    D = len(board)
+    if D < 4:
+        return np.zeros((D, 2))
+    y = np.log(np.maximum(board, floor))
+    A, eps, lat, quad = _light_design(R, C)
+    c, r = lat[:, 0], lat[:, 1]
+    k = A.shape[1]
+    w = None
     for it in range(3):
-        Aw = A * w[:, None]
+        Aw = A if w is None else A * w[:, None]
         beta = np.linalg.solve(Aw.T @ A + eps, Aw.T @ y)
         if it == 2:
             break
@@ -184,7 +207,7 @@ def _light_slopes(board: np.ndarray, lat: np.ndarray, floor: float) -> np.ndarra
         s = 1.4826 * float(_median(np.abs(res - _median(res)))) + 1e-6
         u = res * (1.0 / (4.685 * s))
         w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
-        if np.count_nonzero(w) < A.shape[1] + 1:
+        if np.count_nonzero(w) < k + 1:
             break
     g = np.empty((D, 2))
     g[:, 0] = beta[1]
@@ -275,15 +298,20 @@ def _refine(
         q = np.linalg.solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
         xc = q[:, :2] / q[:, 2:3]  # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
-        # samples per axis from the largest lattice-unit length in px
-        probe = _apply(H, np.stack([xc, xc + [1.0, 0.0], xc + [0.0, 1.0]], axis=1))
-        ex = _norm(probe[:, 1] - probe[:, 0], axis=1)
-        ey = _norm(probe[:, 2] - probe[:, 0], axis=1)
-        if not (np.all(np.isfinite(ex)) and np.all(np.isfinite(ey))):
+        # samples per axis from the largest lattice-unit length in px: H (x_c, 1) and one step
+        # along each lattice axis, H (x_c + e_k, 1) = H (x_c, 1) + H e_k
+        Hc = H
+        base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]  # (D, 3)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            p3 = base[:, None, :] + _STEP_SEL @ Hc.transpose(0, 2, 1)  # (D, 3, 3): x_c, + e1, + e2
+            p2 = p3[:, :, :2] / p3[:, :, 2:3]
+            ex_max = float(_norm(p2[:, 1] - p2[:, 0], axis=1).max())
+            ey_max = float(_norm(p2[:, 2] - p2[:, 0], axis=1).max())
+        if not (math.isfinite(ex_max) and math.isfinite(ey_max)):  # a NaN or inf length: max is too
             ok[:] = False
             break
-        nx = int(np.clip(np.ceil(2 * outer[0] * ex.max() * samples_per_px), 8, _REFINE_MAX_SAMPLES))
-        ny = int(np.clip(np.ceil(2 * outer[1] * ey.max() * samples_per_px), 8, _REFINE_MAX_SAMPLES))
+        nx = min(max(math.ceil(2 * float(outer[0]) * ex_max * samples_per_px), 8), _REFINE_MAX_SAMPLES)
+        ny = min(max(math.ceil(2 * float(outer[1]) * ey_max * samples_per_px), 8), _REFINE_MAX_SAMPLES)
         if nx * ny * D > 12_000_000:
             ok[:] = False
             break
@@ -294,21 +322,19 @@ def _refine(
         ring = ~inner
         # sample positions in px: H (x_c + (tx_i, ty_j)) for all dots; the numerators and the
         # denominator are affine in tx and ty, so they are outer sums (float32)
-        Hc = H.astype(np.float64)
-        base = Hc[:, :, 0] * xc[:, 0:1] + Hc[:, :, 1] * xc[:, 1:2] + Hc[:, :, 2]  # (D, 3)
         tx32, ty32 = tx.astype(np.float32), ty.astype(np.float32)
         b32, H32 = base.astype(np.float32), Hc.astype(np.float32)
 
-        def comp(k, b32=b32, H32=H32, tx32=tx32, ty32=ty32):
-            return (
-                b32[:, k, None, None]
-                + H32[:, k, 0, None, None] * tx32[None, None, :]
-                + H32[:, k, 1, None, None] * ty32[None, :, None]
+        def comp(k, slot, b32=b32, H32=H32, tx32=tx32, ty32=ty32, shape=(D, ny, nx)):
+            return np.add(
+                b32[:, k, None, None] + H32[:, k, 0, None, None] * tx32[None, None, :],
+                H32[:, k, 1, None, None] * ty32[None, :, None],
+                out=_scratch(slot, shape),
             )
 
-        den = comp(2)
-        mapx = comp(0) / den
-        mapy = comp(1) / den
+        den = comp(2, "refine.den")
+        mapx = np.divide(comp(0, "refine.mapx"), den, out=_scratch("refine.mapx", (D, ny, nx)))
+        mapy = np.divide(comp(1, "refine.mapy"), den, out=_scratch("refine.mapy", (D, ny, nx)))
         # every sample inside the image: the window maps to a convex quadrilateral when the
         # denominator (affine in tx, ty) keeps its sign, so its four corner samples decide
         cx_, cy_, cd_ = mapx[:, :: ny - 1, :: nx - 1], mapy[:, :: ny - 1, :: nx - 1], den[:, :: ny - 1, :: nx - 1]
@@ -316,9 +342,17 @@ def _refine(
             np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))
         )
         I = cv2.remap(
-            src, mapx.reshape(D * ny, nx), mapy.reshape(D * ny, nx), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            src,
+            mapx.reshape(D * ny, nx),
+            mapy.reshape(D * ny, nx),
+            cv2.INTER_LINEAR,
+            dst=_scratch("refine.I", (D * ny, nx)),
+            borderMode=cv2.BORDER_REPLICATE,
         ).reshape(D, ny * nx)
-        coef = _ring_plane(I[:, ring.ravel()], OX[ring], OY[ring], polarity, sigma)
+        ring_f = ring.ravel()
+        n_ring = int(np.count_nonzero(ring_f))
+        I_ring = np.compress(ring_f, I, axis=1, out=_scratch("refine.ring", (D, n_ring)))
+        coef = _ring_plane(I_ring, OX[ring], OY[ring], polarity, sigma)
         # m = (I - b) / L: the dot's contrast over the board (b: the ring's plane, subtracted)
         # divided by the LIGHT L across the dot (the board level at its centre times the light's
         # relative slope from a smooth fit over all dots, :func:`_light_slopes`): free of the
@@ -327,24 +361,28 @@ def _refine(
         # where I = b. The window is the rectangle of samples with |tx| <= hx, |ty| <= hy: a
         # slice of the sample grid
         c32 = coef.astype(np.float32)
-        b_all = (
-            c32[:, 0, None, None]
-            + c32[:, 1, None, None] * tx32[None, None, :]
-            + c32[:, 2, None, None] * ty32[None, :, None]
+        b_all = np.add(
+            c32[:, 0, None, None] + c32[:, 1, None, None] * tx32[None, None, :],
+            c32[:, 2, None, None] * ty32[None, :, None],
+            out=_scratch("refine.den", (D, ny, nx)),  # den is no longer needed
         )  # (D, ny, nx)
         I3 = I.reshape(D, ny, nx)
-        d_all = I3 - b_all if polarity == "light" else b_all - I3
+        # d = I - b (light dots) or b - I (dark), in b's buffer
+        d_all = np.subtract(I3, b_all, out=b_all) if polarity == "light" else np.subtract(b_all, I3, out=b_all)
         floor = np.float32(max(3.0 * sigma, 0.02))
+        m_all = _scratch("refine.mapx", (D, ny, nx))  # the maps are no longer needed
         if light_model:
-            slope = _light_slopes(coef[:, 0], lat_c, floor).astype(np.float32)
-            light = np.maximum(
-                c32[:, 0, None, None]
-                * (1.0 + slope[:, 0, None, None] * tx32[None, None, :] + slope[:, 1, None, None] * ty32[None, :, None]),
-                floor,
+            slope = _light_slopes(coef[:, 0], R, C, floor).astype(np.float32)
+            light = np.add(
+                1.0 + slope[:, 0, None, None] * tx32[None, None, :],
+                slope[:, 1, None, None] * ty32[None, :, None],
+                out=_scratch("refine.mapy", (D, ny, nx)),
             )
+            np.multiply(c32[:, 0, None, None], light, out=light)
+            np.maximum(light, floor, out=light)
         else:
             light = np.maximum(c32[:, 0], floor)[:, None, None]
-        m_all = d_all / light
+        np.divide(d_all, light, out=m_all)
         hxy_it = hxy.copy()
         xs = np.nonzero(np.abs(tx) <= hxy[0])[0]
         ys = np.nonzero(np.abs(ty) <= hxy[1])[0]
