@@ -26,12 +26,19 @@ under the grid's symmetries), WRONG grids (found but some dot > 2 px off: a wron
 returned as found), RMS of the centre errors px over correct detections, median time per
 photo. ``extra_tiles`` shows a larger lattice than asked: there the right answer is to refuse,
 so its "wrong" column counts every grid returned.
+
+``--baseline DIR`` adds the method ``baseline``: the production finder of another source tree
+(e.g. ``git archive main | tar -x -C /tmp/base``), imported under another package name and
+timed in the same run, interleaved with the others photo by photo (before / after figures of a
+change on the same photos at the same load).
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
+import importlib
+import importlib.util
 import os
 import sys
 import time
@@ -203,13 +210,46 @@ def run_cv2(image, rows, cols, polarity, areas, clustering):
     return np.asarray(centres, float).reshape(-1, 2)  # (N, 1, 2) in OpenCV 4, (N, 2) in 5
 
 
+#: find_grid of the ``--baseline`` tree (set by :func:`load_baseline`)
+BASELINE = {}
+
+
+def load_baseline(tree: str) -> None:
+    """Import the grid finder of the source tree ``tree`` (a folder holding core/) as the
+    package ``dg_baseline`` (core/ imports only relatively) for the method ``baseline``."""
+    init = os.path.join(tree, "__init__.py")
+    if not os.path.isfile(os.path.join(tree, "core", "detect", "grid_finder.py")):
+        raise SystemExit(f"--baseline {tree}: no core/detect/grid_finder.py there; give the folder holding core/")
+    spec = importlib.util.spec_from_file_location("dg_baseline", init, submodule_search_locations=[tree])
+    pkg = importlib.util.module_from_spec(spec)
+    sys.modules["dg_baseline"] = pkg
+    spec.loader.exec_module(pkg)
+    gf = importlib.import_module("dg_baseline.core.detect.grid_finder")
+    tg = importlib.import_module("dg_baseline.core.target")
+    BASELINE.update(find_grid=gf.find_grid, options=gf.GridFinderOptions, target=tg.DominoTarget)
+
+
+def _baseline_options(target):
+    """The baseline tree's options for a target of this tree (its own DominoTarget type)."""
+    if target is None:
+        return BASELINE["options"]()
+    t = BASELINE["target"](
+        target.tile_length_m, target.tile_width_m, target.dot_size_m, target.dot_polarity, target.dot_shape
+    )
+    return BASELINE["options"](target=t)
+
+
 def run_method(method, photo):
     rows, cols = photo.rows, photo.cols
     pol = photo.polarity
     areas = photo.dot_areas_px
     opts = GridFinderOptions() if photo.target is None else GridFinderOptions(target=photo.target)
+    bopts = _baseline_options(photo.target) if method == "baseline" else None
     t0 = time.perf_counter()
-    if method == "production":
+    if method == "baseline":
+        det = BASELINE["find_grid"](photo.image, rows, cols, options=bopts)
+        pts = det.points_px if det.found else None
+    elif method == "production":
         det = find_grid(photo.image, rows, cols, options=opts)
         pts = det.points_px if det.found else None
     elif method == "paper":
@@ -300,15 +340,19 @@ def verdict(stats) -> str:
         out.append(
             f"- centre RMS on clean 640x480: {rms:.4f} px (target <= 0.03): {'MET' if rms <= 0.03 else 'NOT MET'}"
         )
-    for name in ("clean", "noise", "clutter10", "raster_clean", "raster_tiles", "real_photos", "size_4000x3000"):
-        if name in stats and "cv2" in stats[name][1]:
-            rec = stats[name][1]
-            ours = np.median(rec["production"]["time"])
-            theirs = min(np.median(rec[m]["time"]) for m in ("cv2", "cv2+clustering") if m in rec)
-            out.append(
-                f"- time {name}: production {1e3 * ours:.1f} ms vs cv2.findCirclesGrid (faster variant) "
-                f"{1e3 * theirs:.1f} ms: {'MET' if ours <= theirs else 'NOT MET'}"
-            )
+    for name in stats:  # every condition, the 4000 x 3000 one included
+        rec = stats[name][1]
+        if "production" not in rec or not any(m in rec for m in ("cv2", "cv2+clustering")):
+            continue
+        ours = np.median(rec["production"]["time"])
+        theirs = min(np.median(rec[m]["time"]) for m in ("cv2", "cv2+clustering") if m in rec)
+        line = (
+            f"- time {name}: production {1e3 * ours:.1f} ms vs cv2.findCirclesGrid (faster variant) "
+            f"{1e3 * theirs:.1f} ms: {'MET' if ours <= theirs else 'NOT MET'} ({ours / theirs:.2f}x)"
+        )
+        if "baseline" in rec:
+            line += f"; baseline tree {1e3 * np.median(rec['baseline']['time']):.1f} ms"
+        out.append(line)
     return "\n".join(out)
 
 
@@ -321,10 +365,15 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--markdown", metavar="FILE", help="also write the table and verdict to FILE")
     ap.add_argument("--repeat", type=int, default=1, help="time each method this many times per photo, keep the best")
+    ap.add_argument("--baseline", metavar="DIR", help="also time the production finder of this source tree")
     args = ap.parse_args(argv)
+    if args.baseline:
+        load_baseline(os.path.abspath(args.baseline))
     n_small, n_big = (8, 2) if args.quick else (args.n, args.n_big)
     conditions = [c for c in args.conditions.split(",") if c]
     methods = [m for m in args.methods.split(",") if m]
+    if args.baseline and "baseline" not in methods:
+        methods.insert(methods.index("production") + 1 if "production" in methods else 0, "baseline")
     t0 = time.time()
     stats = bench(n_small, n_big, conditions, methods, repeat=max(1, args.repeat))
     text = table(stats, methods)
