@@ -69,7 +69,7 @@ class _Gray:
 
     def resized(self, size_wh: tuple[int, int]) -> np.ndarray:
         """Box-averaged (INTER_AREA) copy of size (W, H), normalised."""
-        src = self.raw if self.raw.dtype != np.uint8 else self.raw.astype(np.uint16) * np.uint16(256)
+        src = self.raw if self.raw.dtype != np.uint8 else np.multiply(self.raw, np.uint16(256), dtype=np.uint16)
         lo, hi = (self.lo, self.hi) if self.raw.dtype != np.uint8 else (self.lo * 256.0, self.hi * 256.0)
         small = cv2.resize(src, size_wh, interpolation=cv2.INTER_AREA)
         g = (small.astype(np.float32) - np.float32(lo)) * np.float32(1.0 / (hi - lo))
