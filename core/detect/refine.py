@@ -531,6 +531,26 @@ def _refine_pyramid(
     return G, snr, ok, measured, step
 
 
+@functools.lru_cache(maxsize=16)
+def _extents_layout(n: int, half: float):
+    """The sample grid of :func:`_rectified_extents` (it depends on n and half only, read-only):
+    offsets t (n,) float64 and float32, the ring's offsets (x, y) and mask over the n x n
+    samples (|t| > 0.36 along either axis), and as slices of t: the window (|t| <= 0.36), the
+    centre within it (|t| <= 0.12, relative to the window) and the ring's two sides (t < -0.36,
+    t > 0.36)."""
+    t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
+    OX, OY = np.meshgrid(t, t)
+    ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
+    ox_ring, oy_ring = OX.ravel()[ring], OY.ravel()[ring]
+    sl = _true_run(np.abs(t) <= 0.36)
+    cs = _true_run(np.abs(t[sl]) <= 0.12)
+    lo, hi = _true_run(t < -0.36), _true_run(t > 0.36)
+    t32 = t.astype(np.float32)
+    for a in (t, t32, ox_ring, oy_ring, ring):
+        a.setflags(write=False)
+    return t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi
+
+
 def _rectified_extents(
     g: np.ndarray, H: np.ndarray, lat: np.ndarray, polarity: str, sigma: float, half: float = 0.43, n: int = 20
 ):
@@ -547,11 +567,10 @@ def _rectified_extents(
     every side (lighting scales both); a region that runs on past the dot on a side (dark wood
     beyond a sheet's edge, a light floor beyond a dark tile's) shows ~0 there."""
     K = len(lat)
-    t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
-    OX, OY = np.meshgrid(t, t)
+    t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi = _extents_layout(n, half)
     # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
     base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]  # (K, 3)
-    H32, b32, t32 = H.astype(np.float32), base.astype(np.float32), t.astype(np.float32)
+    H32, b32 = H.astype(np.float32), base.astype(np.float32)
     comp = [
         (b32[:, k, None] + H32[:, k, 0, None] * t32[None, :])[:, None, :]
         + (H32[:, k, 1, None] * t32[None, :])[:, :, None]
@@ -564,15 +583,13 @@ def _rectified_extents(
     I = cv2.remap(
         np.ascontiguousarray(g, dtype=np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     ).reshape(K, n * n)
-    ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
-    coef = _ring_plane(I[:, ring], OX.ravel()[ring], OY.ravel()[ring], polarity, sigma)
+    coef = _ring_plane(I[:, ring], ox_ring, oy_ring, polarity, sigma)
     # the region inside the ring is the rectangle |t| <= 0.36 (a slice of the sample grid): its
     # moments come from the marginal sums of m along each axis
-    win = np.nonzero(np.abs(t) <= 0.36)[0]
-    sl = slice(win[0], win[-1] + 1)
     tw = t[sl]
     b = coef[:, 0, None, None] + coef[:, 1, None, None] * tw[None, None, :] + coef[:, 2, None, None] * tw[None, :, None]
-    Iw = I.reshape(K, n, n)[:, sl, sl]
+    I2 = I.reshape(K, n, n)
+    Iw = I2[:, sl, sl]
     m = (Iw - b) / np.maximum(b, 0.02) if polarity == "light" else (b - Iw) / np.maximum(b, 0.02)
     mx, my = m.sum(axis=1), m.sum(axis=2)  # (K, n'): along c (x) and r (y)
     mass = mx.sum(axis=1)
@@ -587,13 +604,10 @@ def _rectified_extents(
         ky = (my * qy * qy).sum(axis=1) / mass / vy**2
     ext = np.sqrt(3.0 * np.clip(np.column_stack([vx, vy]), 0.0, None))
     ext[~(mass > 0)] = np.nan
-    cs = np.abs(tw) <= 0.12
-    contrast = m[:, cs][:, :, cs].mean(axis=(1, 2))
+    contrast = m[:, cs, cs].mean(axis=(1, 2))
     # the surround: each side of the ring against the centre (log ratio, lighting-invariant)
-    I2 = I.reshape(K, n, n)
-    lo, hi = t < -0.36, t > 0.36
     eps = np.float32(max(0.01, 3.0 * sigma))
-    centre = np.maximum(Iw[:, cs][:, :, cs].mean(axis=(1, 2)), 0.0) + eps
+    centre = np.maximum(Iw[:, cs, cs].mean(axis=(1, 2)), 0.0) + eps
     sides = np.concatenate(
         [
             I2[:, :, lo].reshape(K, 1, -1),  # c < -0.36
