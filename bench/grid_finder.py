@@ -27,6 +27,8 @@ returned as found), RMS of the centre errors px over correct detections, median 
 photo. ``extra_tiles`` shows a larger lattice than asked: there the right answer is to refuse,
 so its "wrong" column counts every grid returned.
 
+``--clock cpu`` times by the process's CPU time (user + system) instead of the wall clock: on a
+loaded machine the wall clock also counts the waits for a core, longer for longer calls.
 ``--baseline DIR`` adds the method ``baseline``: the production finder of another source tree
 (e.g. ``git archive main | tar -x -C /tmp/base``), imported under another package name and
 timed in the same run, interleaved with the others photo by photo (before / after figures of a
@@ -210,6 +212,10 @@ def run_cv2(image, rows, cols, polarity, areas, clustering):
     return np.asarray(centres, float).reshape(-1, 2)  # (N, 1, 2) in OpenCV 4, (N, 2) in 5
 
 
+#: the clock of :func:`run_method` (``--clock``)
+CLOCK = {"now": time.perf_counter}
+
+
 #: find_grid of the ``--baseline`` tree (set by :func:`load_baseline`)
 BASELINE = {}
 
@@ -245,7 +251,8 @@ def run_method(method, photo):
     areas = photo.dot_areas_px
     opts = GridFinderOptions() if photo.target is None else GridFinderOptions(target=photo.target)
     bopts = _baseline_options(photo.target) if method == "baseline" else None
-    t0 = time.perf_counter()
+    now = CLOCK["now"]
+    t0 = now()
     if method == "baseline":
         det = BASELINE["find_grid"](photo.image, rows, cols, options=bopts)
         pts = det.points_px if det.found else None
@@ -263,7 +270,7 @@ def run_method(method, photo):
         pts = det.points_px if det.found else None
     else:
         pts = run_cv2(photo.image, rows, cols, pol, areas, clustering=(method == "cv2+clustering"))
-    return pts, time.perf_counter() - t0
+    return pts, now() - t0
 
 
 def bench(n_small: int, n_big: int, conditions, methods, progress=True, repeat: int = 1):
@@ -366,7 +373,12 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", metavar="FILE", help="also write the table and verdict to FILE")
     ap.add_argument("--repeat", type=int, default=1, help="time each method this many times per photo, keep the best")
     ap.add_argument("--baseline", metavar="DIR", help="also time the production finder of this source tree")
+    ap.add_argument(
+        "--clock", choices=("wall", "cpu"), default="wall", help="time by wall clock or by the process's CPU time"
+    )
     args = ap.parse_args(argv)
+    # process_time: user + system CPU time of the process
+    CLOCK["now"] = time.process_time if args.clock == "cpu" else time.perf_counter
     if args.baseline:
         load_baseline(os.path.abspath(args.baseline))
     n_small, n_big = (8, 2) if args.quick else (args.n, args.n_big)
