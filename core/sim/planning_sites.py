@@ -8,6 +8,8 @@ overlap; these are the other common case, where several cameras watch the same f
   pairs at the same doorways, from both sides.
 - :func:`t_junction_site`: a T junction of 3 m corridors with doorways along them, two cameras per
   doorway and two on the junction.
+- :func:`l_corridor_even_site`, :func:`t_junction_even_site`: the same corridors with their cameras
+  spread evenly along them, as a new user would mount them (issue 15's held-out sites).
 - :func:`room_site`: a 4-wall room, two cameras on each wall looking into the room.
 - :func:`large_floor_site`: a big empty floor (e.g. 1 km x 1 km) with a few clusters of cameras: what
   a plan costs should depend on what the cameras see, not on the floor's area.
@@ -176,6 +178,76 @@ def t_junction_site(seed: int = 0, *, inventory: Inventory | None = None) -> Sit
         inventory=inventory or DEFAULT_PLANNING_INVENTORY,
         wall_height_m=3.0,
         name=f"T junction of 3 m corridors, 5 doorways, 12 cameras (seed {seed})",
+    )
+
+
+def _along_path(path, s_m: float):
+    """(point, unit direction) at arc length ``s_m`` along the polyline ``path`` (clamped to its ends)."""
+    P = np.asarray(path, float)
+    seg = np.diff(P, axis=0)
+    L = np.linalg.norm(seg, axis=1)
+    s = float(np.clip(s_m, 0.0, L.sum()))
+    for k in range(len(L)):
+        if s <= L[k] or k == len(L) - 1:
+            d = seg[k] / L[k]
+            return P[k] + min(s, L[k]) * d, d
+        s -= L[k]
+    raise AssertionError("unreachable")
+
+
+def _cameras_along(paths, n_per_path, rng, *, ahead_m=(2.5, 3.5), side_m=1.2, f_mm=3.5, first=0) -> list:
+    """Cameras spread evenly along corridor centre lines, as a new user would mount them: on
+    alternating side walls (``side_m`` off the centre line), 2.8-3.0 m high, each looking at the
+    centre line ``ahead_m`` further on (the last of a path looks back)."""
+    cams = []
+    for path, n in zip(paths, n_per_path):
+        total = float(np.sum(np.linalg.norm(np.diff(np.asarray(path, float), axis=0), axis=1)))
+        for q in range(n):
+            s = (q + 0.5) * total / n + rng.uniform(-0.3, 0.3)
+            p, d = _along_path(path, s)
+            side = np.array([-d[1], d[0]]) * (side_m if (len(cams) % 2) == 0 else -side_m)
+            ahead = rng.uniform(*ahead_m) * (1.0 if s + ahead_m[1] <= total else -1.0)
+            look, _ = _along_path(path, s + ahead)
+            look = look + rng.uniform(-0.3, 0.3, 2)
+            pos = (p[0] + side[0], p[1] + side[1], rng.uniform(2.8, 3.0))
+            cams.append(_cam(f"cam{first + len(cams):02d}", pos, look, f_mm))
+    return cams
+
+
+def l_corridor_even_site(seed: int = 0, *, inventory: Inventory | None = None) -> Site:
+    """The L corridor of :func:`l_corridor_site` (12 m and 10 m legs, 3 m wide, two doorways) with
+    its 6 cameras spread evenly along it as a new user would mount them (issue 15's held-out
+    site): every 3.2 m or so on alternating side walls, each looking 2.5-3.5 m ahead along the
+    corridor (3.5 mm lenses), so consecutive views overlap along the corridor."""
+    rng = np.random.default_rng(seed)
+    base = l_corridor_site(seed, inventory=inventory)
+    cams = _cameras_along([[(0.0, 1.5), (10.5, 1.5), (10.5, 10.0)]], [6], rng)
+    return Site(
+        floor_m=base.floor_m,
+        walls_m=base.walls_m,
+        cameras=tuple(cams),
+        inventory=base.inventory,
+        wall_height_m=base.wall_height_m,
+        name=f"L-shaped corridor, 12 m and 10 m legs, 6 cameras spread along it (seed {seed})",
+    )
+
+
+def t_junction_even_site(seed: int = 0, *, inventory: Inventory | None = None) -> Site:
+    """The T junction of :func:`t_junction_site` (3 m corridors, 21 m across, a 9 m stem, five
+    doorways) with 12 cameras spread evenly along the corridors as a new user would mount them
+    (issue 15's held-out site): 4 along each arm of the cross corridor and 4 along the stem, on
+    alternating side walls, each looking 2.5-3.5 m ahead (3.5 mm lenses)."""
+    rng = np.random.default_rng(seed)
+    base = t_junction_site(seed, inventory=inventory)
+    paths = [[(0.0, 10.5), (10.5, 10.5)], [(21.0, 10.5), (10.5, 10.5)], [(10.5, 0.0), (10.5, 10.5)]]
+    cams = _cameras_along(paths, [4, 4, 4], rng)
+    return Site(
+        floor_m=base.floor_m,
+        walls_m=base.walls_m,
+        cameras=tuple(cams),
+        inventory=base.inventory,
+        wall_height_m=base.wall_height_m,
+        name=f"T junction of 3 m corridors, 5 doorways, 12 cameras spread along them (seed {seed})",
     )
 
 
