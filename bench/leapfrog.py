@@ -11,8 +11,14 @@ Every site is planned, in one run, by
 - **previous**: the planner before shared blocks, one camera after the other along site and
   travelling-salesman orders (``strategy="cameras"``; it gets this branch's fixes: no lift-and-relay
   at the same pose, exact visibility of dots crossing a camera's principal plane);
+- **main**: ``PlanOptions(beam_width=32)``: the planner before the wider block search (before/after);
 - **ours**: ``PlanOptions()`` (``strategy="auto"``: block sequences from a beam search over a set cover
   of the cameras by shared blocks, and the camera orders, the plan moving fewest tiles kept).
+
+On the corridor and junction sites a **lower bound** on the moves of any valid plan is printed
+beside them (:mod:`core.plan.leapfrog.bound`: the fewest tile placements a connected chain of grids
+can use, an integer programme solved for ``--bound-s`` seconds; '+' marks HiGHS's bound at the time
+limit, below the true minimum): where it exceeds 0.6 x fresh, no plan can meet that target.
 
 Every plan is checked with ``validate_plan`` (grids, strays, walls, inventory, the adjoinment chain).
 Predicted world error: the RMS length of the floor error over every planned dot of the main photos
@@ -21,7 +27,7 @@ all photos into survey.json), and "view": the same over every lattice dot each c
 grid or not (what small grids give away). Large floors: ``plan_site`` in a child process, wall and CPU
 seconds and peak memory.
 
-Run: ``.venv/bin/python bench/leapfrog.py [--quick] [--skip-large]``. Deterministic (seeded sites).
+Run: ``.venv/bin/python bench/leapfrog.py [--quick] [--skip-large] [--bound-s 90]``. Deterministic (seeded sites).
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ import numpy as np
 from domino_grid.core.calib.network_solver import NetworkProblem, predict_network
 from domino_grid.core.plan.layout import build_lattice_map
 from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site, validate_plan
+from domino_grid.core.plan.leapfrog.bound import moves_lower_bound
 from domino_grid.core.plan.leapfrog.extras import network_photos
 from domino_grid.core.plan.prediction import (
     DEFAULT_SIGMA_PX,
@@ -53,6 +60,7 @@ PLANNERS = (
     ("naive", NAIVE),
     ("greedy", PlanOptions(strategy="greedy")),
     ("previous", PlanOptions(strategy="cameras")),
+    ("main", PlanOptions(beam_width=32)),  # the planner before this change's wider block search
     ("ours", PlanOptions()),
 )
 
@@ -77,9 +85,13 @@ def predicted_mm(site, plan) -> tuple[float, float]:
         if len(xy) > 60:
             xy = xy[np.linspace(0, len(xy) - 1, 60).astype(int)]
         uv = ph.initial_camera.project(np.column_stack([xy, np.zeros(len(xy))]))
-        _, std = backprojection_std_mm(ph.initial_camera, cov.camera_cov[j], 10, uv, per_axis=False)
+        _, std = backprojection_std_mm(ph.initial_camera, cov.camera_cov[j], len(cov.camera_cov[j]), uv, per_axis=False)
         pairs.append((float(np.sqrt(np.mean(std**2))), len(std)))
     return dots, pooled_rms(pairs)
+
+
+#: sites whose lower bound on moves is computed (corridors and junctions: where 0.6 x fresh is in doubt)
+BOUND_SITES = ("L corridor", "T junction")
 
 
 def overlap_cases(quick: bool):
@@ -87,6 +99,8 @@ def overlap_cases(quick: bool):
         ("hall 15 x 11 m, pillar, 9 cams on 4 walls", ps.hall_site(0)),
         ("L corridor 12 + 10 m, 6 cams, shared doors", ps.l_corridor_site(0)),
         ("T junction of 3 m corridors, 12 cams", ps.t_junction_site(0)),
+        ("L corridor, 6 cams spread along it", ps.l_corridor_even_site(0)),
+        ("T junction, 12 cams spread along it", ps.t_junction_even_site(0)),
         ("4-wall room 10 x 8 m, 8 cams", ps.room_site(0)),
     ]
     if not quick:
@@ -96,6 +110,8 @@ def overlap_cases(quick: bool):
             ("L corridor, seed 1", ps.l_corridor_site(1)),
             ("T junction, seed 1", ps.t_junction_site(1)),
             ("T junction, seed 2", ps.t_junction_site(2)),
+            ("L corridor, spread along it, seed 1", ps.l_corridor_even_site(1)),
+            ("T junction, spread along them, seed 1", ps.t_junction_even_site(1)),
             ("room, seed 1", ps.room_site(1)),
             ("room, seed 2", ps.room_site(2)),
             ("compact room 8 x 6 m, 6 cams", compact_site(6, seed=0)),
@@ -112,9 +128,11 @@ def barely_cases(quick: bool):
     return cases
 
 
-def run_site(label: str, site) -> dict:
+def run_site(label: str, site, bound_s: float = 0.0) -> dict:
     n = len(site.cameras)
-    row = {"label": label, "n": n, "fresh": 4 * n}
+    row = {"label": label, "n": n, "fresh": 4 * n, "bound": None}
+    if bound_s > 0 and label.startswith(BOUND_SITES):
+        row["bound"] = moves_lower_bound(site, time_limit_s=bound_s)
     for name, opt in PLANNERS:
         t = time.perf_counter()
         plan = plan_site(site, opt)
@@ -138,31 +156,34 @@ def run_site(label: str, site) -> dict:
 def _print_rows(rows, kind: str) -> bool:
     ok_all = True
     hdr = (
-        f"{'site':44s} {'n':>2s} | {'fresh':>5s} | {'naive':>9s} | {'greedy':>9s} | {'previous':>9s} | "
-        f"{'ours':>9s} {'/fresh':>6s} {'cams/st':>7s} {'xtra':>4s} | {'carried m g/p/o':>17s} | "
-        f"{'t s g/p/o':>14s} | valid"
+        f"{'site':44s} {'n':>2s} | {'fresh':>5s} | {'naive':>9s} | {'greedy':>9s} | {'previous':>9s} | {'main':>9s} | "
+        f"{'ours':>9s} {'/fresh':>6s} {'cams/st':>7s} {'xtra':>4s} | {'bound':>5s} {'/fresh':>6s} | "
+        f"{'carried m g/p/o':>17s} | {'t s g/p/o':>14s} | valid"
     )
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        o, g, p, nv = r["ours"], r["greedy"], r["previous"], r["naive"]
+        o, g, p, nv, m = r["ours"], r["greedy"], r["previous"], r["naive"], r["main"]
         valid = all(r[k]["ok"] for k, _ in PLANNERS)
         if kind == "overlap":  # fewer than greedy, or both at the minimum: one 4-tile block for all
             target = o["moves"] <= 0.6 * r["fresh"] and (o["moves"] < g["moves"] or o["moves"] == 4)
         else:
             target = o["moves"] <= p["moves"]
         ok_all &= valid and target
+        b = r["bound"]
+        bound = f"{b.moves:4d}{'' if b.exact else '+'} {b.moves / r['fresh']:6.2f}" if b else f"{'-':>5s} {'':6s}"
+        out_of_reach = b is not None and b.moves > 0.6 * r["fresh"]
         print(
             f"{r['label']:44s} {r['n']:2d} | {r['fresh']:5d} | {nv['moves']:4d}/{nv['steps']:<4d} | "
-            f"{g['moves']:4d}/{g['steps']:<4d} | {p['moves']:4d}/{p['steps']:<4d} | {o['moves']:4d}/{o['steps']:<4d} "
-            f"{o['moves'] / r['fresh']:6.2f} {o['max_cams']:7d} {o['extra']:4d} | "
+            f"{g['moves']:4d}/{g['steps']:<4d} | {p['moves']:4d}/{p['steps']:<4d} | {m['moves']:4d}/{m['steps']:<4d} | "
+            f"{o['moves']:4d}/{o['steps']:<4d} "
+            f"{o['moves'] / r['fresh']:6.2f} {o['max_cams']:7d} {o['extra']:4d} | {bound} | "
             f"{g['carry']:5.0f}/{p['carry']:5.0f}/{o['carry']:<5.0f} | {g['t']:4.1f}/{p['t']:4.1f}/{o['t']:<4.1f} | "
             f"{'yes' if valid else 'NO'}{'' if target else ' (target missed)'}"
+            f"{' (0.6 x fresh out of reach: bound)' if out_of_reach else ''}"
         )
     print()
-    print(
-        f"{'predicted world error, mm: dots / view':44s}    | {'naive':>11s} | {'greedy':>11s} | {'previous':>11s} | {'ours':>11s}"
-    )
+    print(f"{'predicted world error, mm: dots / view':44s}    | " + " | ".join(f"{k:>11s}" for k, _ in PLANNERS))
     for r in rows:
         cells = " | ".join(f"{r[k]['dots']:5.1f}/{r[k]['view']:<5.1f}" for k, _ in PLANNERS)
         print(f"{r['label']:44s}    | {cells}")
@@ -244,9 +265,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the four overlapping sites and the sample site only")
     ap.add_argument("--skip-large", action="store_true", help="skip the 200-camera and large-floor timings")
+    ap.add_argument(
+        "--bound-s", type=float, default=90.0, help="seconds for each corridor site's lower bound (0: skip bounds)"
+    )
     args = ap.parse_args(argv)
     print("Sites whose views overlap (moves/steps; targets: ours <= 0.6 x fresh and fewer than greedy)")
-    ok = _print_rows([run_site(label, site) for label, site in overlap_cases(args.quick)], "overlap")
+    print("bound: no valid plan moves fewer tiles (core.plan.leapfrog.bound; '+': HiGHS's bound at the time limit)")
+    ok = _print_rows([run_site(label, site, args.bound_s) for label, site in overlap_cases(args.quick)], "overlap")
     print("Sites whose views barely overlap (target: ours no more moves than previous)")
     ok &= _print_rows([run_site(label, site) for label, site in barely_cases(args.quick)], "barely")
     if not args.skip_large:
@@ -255,6 +280,7 @@ def main(argv=None) -> int:
         for rep in range(2):
             for name, opt in (
                 ("previous", PlanOptions(strategy="cameras", predict=False)),
+                ("main", PlanOptions(beam_width=32, predict=False)),
                 ("ours", PlanOptions(predict=False)),
             ):
                 wall, cpu, mb, moves, planned, unpl, _, _ = measure(big, opt)

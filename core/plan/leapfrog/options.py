@@ -46,7 +46,9 @@ class PlanOptions:
         share_quality_ratio: a grid that another camera of the step sees on the same tiles may
             span down to this fraction of the camera's best grid (shared tiles tie the cameras
             directly, which the network's accuracy gains more from than from a wider grid).
-        beam_width: partial block sequences kept per depth by the block search.
+        beam_width: partial block sequences kept per depth by the block search on sites of up to
+            40 cameras (96: on the T junctions 4-7 moves fewer than 32, twice the search time).
+        beam_width_large: the same on bigger sites (keeps 200 cameras' planning time).
         extra_photos: in every further step where a (fixed) camera sees a complete grid, plan an
             extra photo ``<camera>.sNN`` when they lower the predicted world error.
         all_extra_photos: plan an extra photo in EVERY further step where a camera sees a complete
@@ -86,7 +88,8 @@ class PlanOptions:
     band_cost: float = 0.25
     strategy: str = "auto"
     share_quality_ratio: float = 0.05
-    beam_width: int = 32
+    beam_width: int = 96
+    beam_width_large: int = 8
     extra_photos: bool = True
     all_extra_photos: bool = False
     revisit: tuple[str, ...] = ()

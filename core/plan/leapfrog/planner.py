@@ -250,7 +250,7 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
         found = choose_blocks(
             blocks,
             names,
-            beam_width=options.beam_width if small else max(1, options.beam_width // 4),
+            beam_width=options.beam_width if small else options.beam_width_large,
             lams=(1.0, 2.0, 3.0) if small else (2.0,),
             n_best=4 if small else 1,
         )
