@@ -46,6 +46,9 @@ Model (all on the cell grid of :mod:`core.plan.layout`):
 - **Big floors** (:mod:`.roi`): maps are built only over the cameras' windows and corridors between
   them, so cost follows what the cameras see, not the floor's area.
 
+- **How good a plan can be** (:mod:`.bound`): a lower bound on the tile moves of any valid plan
+  (the fewest placements a connected chain of grids can use), for the benchmark.
+
 :func:`plan_site` returns a :class:`Plan`; :func:`validate_plan` checks every rule above from the
 placements alone (used by the tests); :mod:`core.io.plan` writes plan.json and the survey skeleton.
 """
