@@ -320,6 +320,20 @@ def test_overlapping_cameras_share_blocks_and_move_fewer_tiles_than_fresh_grids_
     assert plan.moves_total < cams.moves_total
 
 
+def test_a_junction_with_cameras_spread_along_it_takes_under_0_6_of_fresh_tiles_and_fewer_than_greedy():
+    """Issue 15's T junction as a new user sets it up (12 cameras along 3 m corridors): planned in at
+    most 0.6 x 4 tiles per camera (0.6 x 48 = 28.8; 23 moves with the block search's beam of 96, 27
+    with 32) and in fewer moves than the greedy set cover (31)."""
+    from domino_grid.core.sim.planning_sites import t_junction_even_site
+
+    site = t_junction_even_site(0)
+    plan = plan_site(site, PlanOptions(predict=False))
+    assert plan.unplanned == () and validate_plan(site, plan) == []
+    assert plan.moves_total <= 0.6 * 4 * len(site.cameras)
+    greedy = plan_site(site, PlanOptions(strategy="greedy", predict=False))
+    assert validate_plan(site, greedy) == [] and plan.moves_total < greedy.moves_total
+
+
 def test_every_step_lists_every_camera_it_shows_a_complete_grid(room):
     """Main and extra photos together: a step's cameras are all the (fixed) cameras that see a valid
     grid in it, and each appears there with a grid the validator accepts."""
