@@ -47,8 +47,11 @@ class PlanOptions:
             span down to this fraction of the camera's best grid (shared tiles tie the cameras
             directly, which the network's accuracy gains more from than from a wider grid).
         beam_width: partial block sequences kept per depth by the block search on sites of up to
-            40 cameras (96: on the T junctions 4-7 moves fewer than 32, twice the search time).
-        beam_width_large: the same on bigger sites (keeps 200 cameras' planning time).
+            40 cameras; the search also runs with ``beam_width_small`` and the sequences of both
+            are planned (the wide beam finds 4-6 moves fewer on the T junctions, the narrow one a
+            move fewer on a hall: neither finds every best plan).
+        beam_width_small: the narrow beam of small sites.
+        beam_width_large: the beam on sites of more than 40 cameras (keeps 200 cameras' planning time).
         extra_photos: in every further step where a (fixed) camera sees a complete grid, plan an
             extra photo ``<camera>.sNN`` when they lower the predicted world error.
         all_extra_photos: plan an extra photo in EVERY further step where a camera sees a complete
@@ -89,6 +92,7 @@ class PlanOptions:
     strategy: str = "auto"
     share_quality_ratio: float = 0.05
     beam_width: int = 96
+    beam_width_small: int = 32
     beam_width_large: int = 8
     extra_photos: bool = True
     all_extra_photos: bool = False

@@ -247,13 +247,19 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
     for level in levels[::-1]:
         thr_shared = {n: level * q for n, q in best_q.items()}
         blocks = _shared_or_single(every, thr_single, thr_shared)
-        found = choose_blocks(
-            blocks,
-            names,
-            beam_width=options.beam_width if small else options.beam_width_large,
-            lams=(1.0, 2.0, 3.0) if small else (2.0,),
-            n_best=4 if small else 1,
-        )
+        # small sites: the narrow beam's sequences and the wide one's (neither finds all the best plans)
+        widths = sorted({options.beam_width_small, options.beam_width}) if small else [options.beam_width_large]
+        found = []
+        for width in widths:
+            for seq in choose_blocks(
+                blocks,
+                names,
+                beam_width=width,
+                lams=(1.0, 2.0, 3.0) if small else (2.0,),
+                n_best=4 if small else 1,
+            ):
+                if seq not in found:
+                    found.append(seq)
         tag = "" if level == share else f"@{level:g}"
         for q, seq in enumerate(found):
             add(f"blocks{q if q else ''}{tag}", blocks, seq, thr_shared)
