@@ -41,6 +41,7 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import csgraph
 
 from ..layout import KIND_SHAPE, SHAPE_NAMES, build_lattice_map
+from ..site import Site
 from .graph import TileGraph
 from .options import PlanOptions
 from .visibility import analyse_view
@@ -205,7 +206,7 @@ def _connected_ilp(cams, local, A: sp.csr_matrix, time_limit_s: float, max_round
     return best, exact, rounds
 
 
-def moves_lower_bound(site, options: PlanOptions = PlanOptions(), *, time_limit_s: float = 120.0) -> MovesBound:
+def moves_lower_bound(site: Site, options: PlanOptions = PlanOptions(), *, time_limit_s: float = 120.0) -> MovesBound:
     """A lower bound on the tile moves of any valid plan of ``site`` (see the module docstring).
 
     Args:
