@@ -20,6 +20,8 @@ Every generator is deterministic (explicit seed); cameras are 640 x 480 with 7.4
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..plan.site import Inventory, Site, SiteCamera
@@ -222,12 +224,9 @@ def l_corridor_even_site(seed: int = 0, *, inventory: Inventory | None = None) -
     rng = np.random.default_rng(seed)
     base = l_corridor_site(seed, inventory=inventory)
     cams = _cameras_along([[(0.0, 1.5), (10.5, 1.5), (10.5, 10.0)]], [6], rng)
-    return Site(
-        floor_m=base.floor_m,
-        walls_m=base.walls_m,
+    return dataclasses.replace(
+        base,
         cameras=tuple(cams),
-        inventory=base.inventory,
-        wall_height_m=base.wall_height_m,
         name=f"L-shaped corridor, 12 m and 10 m legs, 6 cameras spread along it (seed {seed})",
     )
 
@@ -241,12 +240,9 @@ def t_junction_even_site(seed: int = 0, *, inventory: Inventory | None = None) -
     base = t_junction_site(seed, inventory=inventory)
     paths = [[(0.0, 10.5), (10.5, 10.5)], [(21.0, 10.5), (10.5, 10.5)], [(10.5, 0.0), (10.5, 10.5)]]
     cams = _cameras_along(paths, [4, 4, 4], rng)
-    return Site(
-        floor_m=base.floor_m,
-        walls_m=base.walls_m,
+    return dataclasses.replace(
+        base,
         cameras=tuple(cams),
-        inventory=base.inventory,
-        wall_height_m=base.wall_height_m,
         name=f"T junction of 3 m corridors, 5 doorways, 12 cameras spread along them (seed {seed})",
     )
 

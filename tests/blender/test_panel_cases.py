@@ -21,21 +21,9 @@ def _mod(addon, name):
 def _points_survey(addon, tmp_path, n=2):
     """A survey of measured dots (no photos): two cameras, solved per camera in a second."""
     syn = _mod(addon, "core.sim.synthetic")
-    cams = []
-    for i in range(n):
-        v = syn.random_oblique_view(60 + i, rows=4, cols=5, kappa1_range_per_mm2=(0.002, 0.004))
-        cams.append(
-            {
-                "name": f"cam{i:02d}",
-                "points_px": syn.add_pixel_noise(v.points_px, 0.05, i).tolist(),
-                "image_size_px": [640, 480],
-                "pixel_size_mm": [0.0074, 0.0074],
-                "focal_length_mm": 6.0,
-                "grid": v.grid.to_dict(),
-            }
-        )
+    survey = syn.points_survey_dict(n, 60)
     p = tmp_path / "points.json"
-    p.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
+    p.write_text(json.dumps(survey))
     return p
 
 

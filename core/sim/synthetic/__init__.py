@@ -51,6 +51,7 @@ from .views import (
     SyntheticView,
     add_pixel_noise,
     oblique_camera_looking_at,
+    points_survey_dict,
     random_oblique_view,
     rng_from,
 )
@@ -94,6 +95,7 @@ __all__ = [
     "SyntheticView",
     "add_pixel_noise",
     "oblique_camera_looking_at",
+    "points_survey_dict",
     "random_oblique_view",
     "rng_from",
 ]

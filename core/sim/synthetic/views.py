@@ -133,3 +133,24 @@ def add_pixel_noise(points_px: np.ndarray, sigma_px: float, rng: Seed) -> np.nda
     rng = rng_from(rng)
     p = np.asarray(points_px, dtype=float)
     return p + rng.normal(0.0, sigma_px, size=p.shape)
+
+
+def points_survey_dict(n: int = 2, seed: int = 60, *, sigma_px: float = 0.05) -> dict:
+    """A ``domino-survey/1`` dict of measured dots and no photos: ``n`` cameras ``cam00`` ...,
+    each a :func:`random_oblique_view` (4 x 5 dots, seed ``seed + i``) with ``sigma_px`` of pixel
+    noise (seed ``i``), 640 x 480 px, 7.4 um pixels, 6 mm lens; each solves per camera in about a
+    second (the panel's and the command line's quick cases)."""
+    cams = []
+    for i in range(n):
+        v = random_oblique_view(seed + i, rows=4, cols=5, kappa1_range_per_mm2=(0.002, 0.004))
+        cams.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": add_pixel_noise(v.points_px, sigma_px, i).tolist(),
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": v.grid.to_dict(),
+            }
+        )
+    return {"format": "domino-survey/1", "cameras": cams}
