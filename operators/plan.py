@@ -245,6 +245,19 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
         description="A fixed camera that sees a complete grid in a further step photographs it too (<camera>.sNN, "
         "where it lowers the predicted world error); off: one photo per camera (plan --no-extra-photos)",
     )
+    all_extra_photos: BoolProperty(
+        name="All Extra Photos",
+        default=False,
+        description="Every camera fixed: an extra photo in every further step where it sees a complete grid, whether "
+        "or not it lowers the predicted world error (plan --all-extra-photos; needs Extra Photos)",
+    )
+    close_loop: BoolProperty(
+        name="Close Loop",
+        default=False,
+        description="After the last camera, lay the tiles on into the view of a first-step camera (fixed), which "
+        "photographs them again: a few more moves, far less drift where the route returns near its start "
+        "(plan --close-loop; needs Extra Photos)",
+    )
     crew_sheets: BoolProperty(name="Crew Sheets", default=True, description="Write one PNG per step")
 
     @classmethod
@@ -260,12 +273,21 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
             site = scene_site.site_from_scene(scene)
         except DominoError as exc:
             return _fail(self, exc)
+        if not self.extra_photos and (self.all_extra_photos or self.close_loop):
+            self.report({"ERROR"}, "All Extra Photos and Close Loop need Extra Photos: tick it, or untick them")
+            return {"CANCELLED"}
         return {
             "site": site,
             "out": _output_dir(scene),
             "survey_tiles": scene.domino.survey_tiles,
             "resolution_m": scene.domino.coverage_resolution_m,
-            "options": {"order": self.order, "strategy": self.strategy, "extra_photos": self.extra_photos},
+            "options": {
+                "order": self.order,
+                "strategy": self.strategy,
+                "extra_photos": self.extra_photos,
+                "all_extra_photos": self.all_extra_photos,
+                "close_loop": self.close_loop,
+            },
             "crew_sheets": self.crew_sheets,
         }
 

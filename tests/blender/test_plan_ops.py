@@ -389,3 +389,24 @@ def test_panels_draw(addon, sample_path, tmp_path):
     assert any(t.startswith("Predicted Centre ± ") and t.endswith("mm") for t in labels)
     statuses = [t for k, v, t in log if k == "op" and v == "domino.show_details"]
     assert any("12/12 planned" in t for t in statuses) and all(len(t) <= 40 for t in statuses)
+
+
+def test_plan_leapfrog_close_loop_and_all_extra_photos_equal_plan_command(addon, sample_path, tmp_path):
+    """Close Loop and All Extra Photos are `plan --close-loop / --all-extra-photos`: the same plan as the core
+    with those options; without Extra Photos they are refused with one line, nothing planned."""
+    ss, lf, pio = _mod(addon, "bridge.scene_site"), _mod(addon, "core.plan.leapfrog"), _mod(addon, "core.io.plan")
+    _import(sample_path, tmp_path)
+    scene = bpy.context.scene
+    before = ss.stored_plan()
+    with pytest.raises(RuntimeError, match="need Extra Photos"):
+        bpy.ops.domino.plan_leapfrog(extra_photos=False, close_loop=True)
+    assert ss.stored_plan() == before  # nothing planned
+    assert bpy.ops.domino.plan_leapfrog(close_loop=True, all_extra_photos=True, crew_sheets=False) == {"FINISHED"}
+    core = lf.plan_site(ss.site_from_scene(scene), lf.PlanOptions(close_loop=True, all_extra_photos=True))
+    last = len(core.steps) - 1
+    assert any(c.step == last and c.camera_name in core.steps[0].cameras for c in core.extra_photos)  # the loop
+    stored, want = ss.stored_plan(), pio.plan_to_dict(core)
+    stored.pop("stats"), want.pop("stats")  # timings differ
+    _assert_close(want, stored, atol=0, rtol=0)
+    skeleton = json.loads((tmp_path / "out" / "survey.json").read_text())
+    assert {c["name"] for c in skeleton["cameras"]} == {c.name for c in core.photos}
