@@ -32,6 +32,13 @@ SHEET = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot
 #: centres must agree with the pins to this, px (JPEG decoding and float order aside, a
 #: speed-up that changes nothing answers within ~1e-5 px)
 CENTRE_TOL_PX = 1e-3
+#: the second renderer's photos themselves differ with numpy's version (float rounding: under
+#: Blender 4.2's numpy 1.26 the pixels of raster_clean_5x6 differ from numpy 2.5's, and the
+#: centres by up to 0.012 px); under another numpy than the pins' the raster cases are held to
+#: this instead (below the 0.03 px the finder must reach on that renderer)
+RASTER_OTHER_NUMPY_TOL_PX = 0.03
+#: the key of the pins file naming the library versions the pins were written with
+WRITTEN_WITH = "_written_with"
 
 #: (name, source, condition, rows, cols, seed); source "real" takes a photo path under
 #: tests/data/real_photos and no seed
@@ -87,8 +94,14 @@ def _pins() -> dict:
         return json.load(fh)
 
 
+def _versions() -> dict:
+    import cv2
+
+    return {"numpy": np.__version__, "opencv": cv2.__version__}
+
+
 def test_every_case_is_pinned():
-    assert sorted(_pins()) == sorted(c[0] for c in CASES)
+    assert sorted(k for k in _pins() if k != WRITTEN_WITH) == sorted(c[0] for c in CASES)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
@@ -100,13 +113,15 @@ def test_the_finder_gives_the_pinned_answer(case):
         assert got["reason_start"] == want["reason_start"]
         return
     err = np.abs(np.asarray(got["points_px"]) - np.asarray(want["points_px"])).max()
-    assert err <= CENTRE_TOL_PX, f"centres moved by up to {err:.2e} px"
+    same_numpy = _pins().get(WRITTEN_WITH, {}).get("numpy") == np.__version__
+    tol = CENTRE_TOL_PX if same_numpy or case[1] != "raster" else RASTER_OTHER_NUMPY_TOL_PX
+    assert err <= tol, f"centres moved by up to {err:.2e} px"
     assert got["doubtful"] == want["doubtful"]
 
 
 if __name__ == "__main__" and "--write" in sys.argv:
-    out = {case[0]: _answer(case) for case in CASES}
+    out = {WRITTEN_WITH: _versions(), **{case[0]: _answer(case) for case in CASES}}
     with open(PINS, "w", encoding="utf-8") as fh:
         json.dump(out, fh, indent=1)
         fh.write("\n")
-    print(f"wrote {len(out)} pins to {PINS}: {sum(v['found'] for v in out.values())} found")
+    print(f"wrote {len(out)} pins to {PINS}: {sum(v['found'] for k, v in out.items() if k != WRITTEN_WITH)} found")
