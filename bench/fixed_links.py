@@ -202,7 +202,7 @@ def exact_dots(site, seeds, noise_px: float = 0.05) -> list[str]:
             s0 = parse_survey(sk, check_files=False, require_photos=False)
             planned = {
                 c.name: site.camera(c.camera_id if c.fixed_pose and c.camera_id else c.name).to_camera()
-                for c in s0.cameras
+                for c in s0.photos
             }
             truth = demo_truth(s0, planned, seed)
             main_names = {c["name"] for c in sk["cameras"] if not (c.get("camera_id") and c["camera_id"] != c["name"])}

@@ -90,7 +90,7 @@ def calibrate_bench(work: pathlib.Path, seed: int) -> list[str]:
     plan = scene_site.stored_plan()
     site = load_site(site_path)
     s0 = parse_survey(skeleton, check_files=False, require_photos=False)
-    truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.cameras}, seed)
+    truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.photos}, seed)
     by_id = {p.id: p for p in truth.placements}
     photos = work / "photos"
     photos.mkdir()

@@ -95,7 +95,7 @@ def boofcv_reference() -> dict:
 
 def _by_camera(run):
     groups: dict[str, list] = {}
-    for o in run.cameras:
+    for o in run.photos:
         groups.setdefault(o.survey_photo.physical_camera_id, []).append(o)
     return groups
 
@@ -150,7 +150,7 @@ def opencv_on_our_dots(run) -> dict:
 def _ours(run) -> dict:
     res = run.result
     cams: dict[str, dict] = {}
-    for c, o in zip(res["cameras"], run.cameras):
+    for c, o in zip(res["cameras"], run.photos):
         if c["status"] == "ok":
             cams.setdefault(o.survey_photo.physical_camera_id, c)
     n_ok = {cid: sum(o.status == "ok" for o in outs) for cid, outs in _by_camera(run).items()}
@@ -185,7 +185,7 @@ def report_set(name: str, path: str, ref: dict) -> dict:
                 np.mean(
                     [
                         x["rms_px"] ** 2
-                        for x, o in zip(run.result["cameras"], run.cameras)
+                        for x, o in zip(run.result["cameras"], run.photos)
                         if x["status"] == "ok" and o.survey_photo.physical_camera_id == cid
                     ]
                 )
@@ -244,17 +244,17 @@ def per_photo_check(name: str, path: str) -> None:
     print("|---|---|---|---|---|---|---|---|")
     notes = []
     for model in ("kappa1", "kappa1_kappa2"):
-        s = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model=model) for c in base.cameras))
+        s = dataclasses.replace(base, photos=tuple(dataclasses.replace(c, lens_model=model) for c in base.photos))
         multi_run = calibrate_survey(s)
         multi = multi_run.result
         cv = opencv_on_our_dots(multi_run)
         alone = calibrate_survey(s, PipelineOptions(joint=False))
         fm = {}
-        for c, o in zip(multi["cameras"], s.cameras):
+        for c, o in zip(multi["cameras"], s.photos):
             if c["status"] == "ok":
                 fm[o.physical_camera_id] = c["f_px"]
         rows = []
-        for o in alone.cameras:
+        for o in alone.photos:
             cid = o.survey_photo.physical_camera_id
             if o.status != "ok" or cid not in fm:
                 continue
@@ -274,11 +274,11 @@ def per_photo_check(name: str, path: str) -> None:
         infl = np.array([r[3] / r[2] for r in rows])
         fm_txt = ", ".join(f"{v:.1f}" for v in fm.values())
         print(
-            f"| {model} | {fm_txt} | {len(rows)}/{len(s.cameras)} | {int(np.sum(rb <= 1))} / {int(np.sum(ra <= 1))} | "
+            f"| {model} | {fm_txt} | {len(rows)}/{len(s.photos)} | {int(np.sum(rb <= 1))} / {int(np.sum(ra <= 1))} | "
             f"{int(np.sum(rb <= 3))} / {int(np.sum(ra <= 3))} | {wb[0]}: {wb[1]:.1f}, {wb[2]:.1f}, {wb[4]:.1f} | "
             f"{wa[0]}: {wa[1]:.1f}, {wa[3]:.1f}, {wa[5]:.1f} | x{np.median(infl):.2f} (x{infl.max():.2f}) |"
         )
-        cid_w = next(o.survey_photo.physical_camera_id for o in alone.cameras if o.name == wb[0])
+        cid_w = next(o.survey_photo.physical_camera_id for o in alone.photos if o.name == wb[0])
         notes.append(
             f"{model}: worst photo {wb[0]}: df/dsx {wb[6]:.0f} px; at OpenCV's aspect of camera {cid_w!r} (sx = fx / fy "
             f"= {wb[8]:.4f}) its f would be {wb[7]:.1f} px (first order), its camera's multi-view f {fm[cid_w]:.1f} px"

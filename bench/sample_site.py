@@ -69,7 +69,7 @@ METHODS = ("joint", "joint+pp", "tsai")
 
 
 def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> dict:
-    if not any(c.fixed_pose for c in survey0.cameras):
+    if not any(c.fixed_pose for c in survey0.photos):
         return numpy_photos(plan, truth, target, folder, seed)
     # fixed cameras' extra photos <camera>.sNN: one photo per survey entry, each in its own step
     import cv2
@@ -78,7 +78,7 @@ def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> di
 
     true_by_id = {p.id: p for p in truth.placements}
     rel = {}
-    for k, c in enumerate(survey0.cameras):
+    for k, c in enumerate(survey0.photos):
         on_floor = [true_by_id[pid] for pid in plan.steps[c.step].placements]
         img = render_step_photo(
             truth.cameras[c.name], on_floor, target, rng=np.random.default_rng([seed, c.step, k]), floor_seed=seed
@@ -91,7 +91,7 @@ def _photos(plan, survey0, truth, target, folder: pathlib.Path, seed: int) -> di
 
 def _normalised_centre_rms(run_, truth) -> float:
     z = []
-    for o in run_.cameras:
+    for o in run_.photos:
         if o.status != "ok" or "position_m" not in o.std or o.name not in truth.cameras:
             continue
         e = o.camera.position_m - truth.cameras[o.name].position_m
@@ -111,7 +111,7 @@ def _main_only(data: dict) -> dict:
 
 def _ml_scores(data: dict, run_, truth_main) -> dict:
     """The exact ML optimum (bench/exact_ml.py) on the dots ``run_`` detected, scored like ``demo_scores``."""
-    corr = {o.name: o.correspondences for o in run_.cameras if o.status == "ok" and o.correspondences is not None}
+    corr = {o.name: o.correspondences for o in run_.photos if o.status == "ok" and o.correspondences is not None}
     cams = []
     for c in data["cameras"]:
         k = corr.get(c["name"])
@@ -282,7 +282,7 @@ def main(argv=None) -> int:
         # an extra photo <camera>.sNN of a fixed camera is planned where its camera is
         planned = {
             c.name: site.camera(c.camera_id if c.fixed_pose and c.camera_id else c.name).to_camera()
-            for c in survey0.cameras
+            for c in survey0.photos
         }
         rows = []
         for s in seeds:

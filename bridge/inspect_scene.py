@@ -64,7 +64,7 @@ def add_backprojected_dots(scene, run_) -> list:
     """For every solved camera, its measured dots back-projected onto z = 0 as small squares in the
     camera's colour (Olsen & Hoover Fig. 12): where the cameras agree, the squares coincide."""
     coll = _collection(scene, "Back-projected dots", _collection(scene, INSPECT_COLLECTION))
-    ok = [o for o in run_.cameras if o.status == "ok" and o.correspondences is not None]
+    ok = [o for o in run_.photos if o.status == "ok" and o.correspondences is not None]
     objs = []
     h = DOT_MARK_M / 2
     for i, o in enumerate(ok):

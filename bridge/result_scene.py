@@ -184,7 +184,7 @@ def add_run_cameras(scene, run_, photos: dict | None = None, *, names=None, dige
             solver=solver,
             digest=digests.get(o.name),
         )
-        for o in run_.cameras
+        for o in run_.photos
         if o.status == "ok" and (keep is None or o.name in keep)
     ]
     store_result_text(run_.result, only=keep)
@@ -324,7 +324,7 @@ def add_board_poses(scene, run_) -> list:
     """One object per hand-held board (``board_pose``) of a pipeline run where the joint solve put it
     (:func:`add_board_objects`, each sheet the size of the grid its photos saw)."""
     grids = {}
-    for o in run_.cameras:
+    for o in run_.photos:
         c = o.survey_photo
         if c.board_pose is not None and c.grid is not None:
             grids.setdefault(c.board_pose, c.grid)
@@ -346,7 +346,7 @@ def board_grids_of_survey(path) -> dict:
     except (DominoError, OSError, ValueError):
         return {}
     grids = {}
-    for c in survey.cameras:
+    for c in survey.photos:
         if c.board_pose is not None and c.grid is not None:
             grids.setdefault(c.board_pose, c.grid)
     return grids
@@ -449,7 +449,7 @@ def write_calibrated_blend(
             t[SOLVED_TILE_KEY] = True
     if run_.network is not None and getattr(run_.network, "board_poses", ()):
         add_board_poses(scene, run_)
-    ok = [o for o in run_.cameras if o.status == "ok"]
+    ok = [o for o in run_.photos if o.status == "ok"]
     if ok:
         scene.camera = own_calibrated_camera(scene, ok[0].name) or scene.camera
         bridge_cameras.apply_render_settings(scene, scene.camera)

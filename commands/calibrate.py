@@ -115,7 +115,7 @@ def survey_inputs(paths, surveys) -> list[tuple[str, str]]:
     ins = []
     for path, s in zip(paths, surveys):
         ins.append(("survey", str(path)))
-        for c in s.cameras:
+        for c in s.photos:
             if c.image_path:
                 ins.append((f"photo of {c.name}", c.image_path))
     return ins
@@ -355,7 +355,7 @@ def write_undistorted_photos(run_, out: Path) -> dict:
     names = FileNames()
     entries = {c["name"]: c for c in run_.result["cameras"]}
     photos = {}
-    for o in run_.cameras:
+    for o in run_.photos:
         if o.status != "ok" or not o.survey_photo.image_path:
             continue
         rel = f"{UNDISTORTED_DIR}/{names.file(o.name, '.png')}"
@@ -413,7 +413,7 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
 
     survey = scene_survey.survey_from_objects(objs, scene)
     inputs = [("open .blend", bpy.data.filepath)] + [
-        (f"photo of {c.name}", c.image_path) for c in survey.cameras if c.image_path
+        (f"photo of {c.name}", c.image_path) for c in survey.photos if c.image_path
     ]
     out_items = [(n, str(out / n), n in ("report_files", UNDISTORTED_DIR)) for n in CALIBRATE_SET]
     check_no_overlap(inputs, out_items + exports)

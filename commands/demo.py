@@ -144,7 +144,7 @@ def _run(args: argparse.Namespace, out):
     def decorate(scene_):
         inspect_scene.add_site(scene_, dp.site)
         inspect_scene.add_backprojected_dots(scene_, run_)
-        inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.cameras if o.status == "ok"}, dp.site)
+        inspect_scene.add_footprints(scene_, {o.name: o.camera for o in run_.photos if o.status == "ok"}, dp.site)
 
     verdict = write_outputs(
         run_,

@@ -94,8 +94,9 @@ class PipelineOptions:
 
 
 @dataclass(frozen=True, eq=False)
-class CameraOutcome:
-    """Everything known about one survey camera after the pipeline."""
+class PhotoOutcome:
+    """Everything known about one photo of the survey after the pipeline (``survey_photo``; its
+    ``camera`` is the camera solved from it)."""
 
     name: str
     survey_photo: SurveyPhoto
@@ -118,10 +119,11 @@ class CameraOutcome:
 
 @dataclass(frozen=True, eq=False)
 class PipelineRun:
-    """The outcome of :func:`calibrate_survey`: per-camera outcomes, the joint solve, the result JSON."""
+    """The outcome of :func:`calibrate_survey`: per-photo outcomes (in the survey's photo order), the joint
+    solve, the result JSON."""
 
     survey: Survey
-    cameras: tuple[CameraOutcome, ...]
+    photos: tuple[PhotoOutcome, ...]
     network: object | None
     result: dict
     time_s: float
@@ -130,17 +132,17 @@ class PipelineRun:
     timing_s: dict = field(default_factory=dict)
 
 
-def _points_for(cam: SurveyPhoto, opts: PipelineOptions, survey: Survey):
+def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
-    if cam.points_px is not None:
-        return cam.points_px, None, True
+    if photo.points_px is not None:
+        return photo.points_px, None, True
     from .detect.grid_finder import GridFinderOptions, find_grid
     from .io.images import load_image
 
-    image = load_image(cam.image_path, expected_size_wh=cam.image_size_wh)
-    polarity = opts.polarity or cam.dot_polarity or survey.target.dot_polarity or "auto"
+    image = load_image(photo.image_path, expected_size_wh=photo.image_size_wh)
+    polarity = opts.polarity or photo.dot_polarity or survey.target.dot_polarity or "auto"
     det = find_grid(
-        image, cam.grid.rows, cam.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
+        image, photo.grid.rows, photo.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
     )
     return (det.points_px if det.found else None), det, False
 
@@ -161,16 +163,16 @@ def inside_frame(
         )
 
 
-def _drop_outside_frame(cam: SurveyPhoto, pts: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+def _drop_outside_frame(photo: SurveyPhoto, pts: np.ndarray) -> tuple[np.ndarray, list[dict]]:
     """Measured points with those outside the frame set to NaN, and the dropped ones named.
 
     Raises:
         CalibrationError: fewer than MIN_DOTS measured dots remain in the frame."""
     pts = np.array(pts, dtype=float)
     seen = np.all(np.isfinite(pts), axis=1)
-    inside = inside_frame(pts, cam.image_size_wh)
+    inside = inside_frame(pts, photo.image_size_wh)
     out_idx = np.flatnonzero(seen & ~inside)
-    rc = cam.grid.indices_rc() if cam.grid is not None else None
+    rc = photo.grid.indices_rc() if photo.grid is not None else None
     dropped = [
         {
             "index": int(i),
@@ -180,7 +182,7 @@ def _drop_outside_frame(cam: SurveyPhoto, pts: np.ndarray) -> tuple[np.ndarray, 
         }
         for i in out_idx
     ]
-    w, h = cam.image_size_wh
+    w, h = photo.image_size_wh
     n_in = int(np.sum(seen & inside))
     if n_in < MIN_DOTS and (out_idx.size or n_in == 0):  # (too few measured at all: Tsai says so)
         if out_idx.size:
@@ -199,8 +201,8 @@ def _drop_outside_frame(cam: SurveyPhoto, pts: np.ndarray) -> tuple[np.ndarray, 
     return pts, dropped
 
 
-def _dropped_warning(cam: SurveyPhoto, dropped: list[dict]) -> str:
-    w, h = cam.image_size_wh
+def _dropped_warning(photo: SurveyPhoto, dropped: list[dict]) -> str:
+    w, h = photo.image_size_wh
     names = ", ".join(
         (f"dot ({d['rc'][0]}, {d['rc'][1]})" if d["rc"] is not None else f"point {d['index']}")
         + f" at ({d['uv_px'][0]:.6g}, {d['uv_px'][1]:.6g}) px"
@@ -218,7 +220,7 @@ def principal_point_inside(camera: TsaiCamera) -> bool:
 
 
 def _tsai_options(
-    cam: SurveyPhoto,
+    photo: SurveyPhoto,
     opts: PipelineOptions,
     sigma_px: float | None,
     *,
@@ -231,19 +233,19 @@ def _tsai_options(
     single view barely sees it; the joint solve fits it from all the photos) and leaves kappa2 to
     the joint solve."""
     prior = None
-    f_guess, k1_guess = cam.focal_length_mm, cam.kappa1_per_mm2 or 0.0
-    if opts.focal_prior_rel_std and cam.focal_length_mm:
-        prior = opts.focal_prior_rel_std * cam.focal_length_mm
+    f_guess, k1_guess = photo.focal_length_mm, photo.kappa1_per_mm2 or 0.0
+    if opts.focal_prior_rel_std and photo.focal_length_mm:
+        prior = opts.focal_prior_rel_std * photo.focal_length_mm
     if group_lens is not None:  # a view too weak alone: the lens of its camera's other photos starts it
         f_guess, k1_guess = group_lens
         prior = GROUP_F_PRIOR_REL * f_guess
     return TsaiOptions(
         focal_length_mm=f_guess,
         focal_prior_std_mm=prior,
-        principal_point_px=cam.principal_point_px,
-        fit_principal_point=cam.fit_principal_point and not in_group,
+        principal_point_px=photo.principal_point_px,
+        fit_principal_point=photo.fit_principal_point and not in_group,
         kappa1_guess_per_mm2=k1_guess,
-        fit_kappa2=cam.lens_model == "kappa1_kappa2" and not in_group,
+        fit_kappa2=photo.lens_model == "kappa1_kappa2" and not in_group,
         sigma_px=sigma_px,
         require_above_plane=require_above_plane,
         # its f comes from the joint solve of every photo of its camera, not from this view
@@ -264,70 +266,70 @@ class _Prepared:
     dropped: tuple[dict, ...] = ()
 
 
-def _guarded(cam: SurveyPhoto, fn, *args):
+def _guarded(photo: SurveyPhoto, fn, *args):
     """``fn(*args)``, with any exception turned into this camera's failed outcome (module docstring)."""
     try:
         return fn(*args)
     except DominoError as exc:
-        return CameraOutcome(cam.name, cam, "failed", error=str(exc))
+        return PhotoOutcome(photo.name, photo, "failed", error=str(exc))
     except Exception as exc:  # noqa: BLE001 - one camera never loses the run (cv2.error, LinAlgError, ...)
-        return CameraOutcome(
-            cam.name, cam, "failed", error=f"could not be solved ({type(exc).__name__}: {exc}); please report it"
+        return PhotoOutcome(
+            photo.name, photo, "failed", error=f"could not be solved ({type(exc).__name__}: {exc}); please report it"
         )
 
 
-def calibrate_camera(cam: SurveyPhoto, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> CameraOutcome:
-    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one camera
+def calibrate_photo(photo: SurveyPhoto, survey: Survey, opts: PipelineOptions = PipelineOptions()) -> PhotoOutcome:
+    """Find the grid (or take the given points), resolve correspondences and solve Tsai for one photo
     on its own (its hints decide its labelling).
 
-    Never raises for this camera's problem (module docstring): any exception becomes a failed
+    Never raises for this photo's problem (module docstring): any exception becomes a failed
     outcome with the reason (an unexpected one says so, with its type)."""
-    prep = _guarded(cam, _prepare, cam, survey, opts)
-    if isinstance(prep, CameraOutcome):
+    prep = _guarded(photo, _prepare, photo, survey, opts)
+    if isinstance(prep, PhotoOutcome):
         return prep
-    return _guarded(cam, _solve_prepared, cam, survey, opts, prep, None)
+    return _guarded(photo, _solve_prepared, photo, survey, opts, prep, None)
 
 
 def _prepare(
-    cam: SurveyPhoto, survey: Survey, opts: PipelineOptions, focal_length_mm: float | None = None
-) -> _Prepared | CameraOutcome:
-    pts, det, given_order = _points_for(cam, opts, survey)
+    photo: SurveyPhoto, survey: Survey, opts: PipelineOptions, focal_length_mm: float | None = None
+) -> _Prepared | PhotoOutcome:
+    pts, det, given_order = _points_for(photo, opts, survey)
     if pts is None:
-        return CameraOutcome(cam.name, cam, "failed", error=f"grid not found: {det.reason}", detection=det)
+        return PhotoOutcome(photo.name, photo, "failed", error=f"grid not found: {det.reason}", detection=det)
     dropped: list[dict] = []
     warns: list[str] = []
     if given_order:
-        pts, dropped = _drop_outside_frame(cam, pts)
+        pts, dropped = _drop_outside_frame(photo, pts)
         if dropped:
-            warns.append(_dropped_warning(cam, dropped))
-    if cam.points_world_m is not None:
-        corr = direct_correspondences(cam.points_world_m, pts)
+            warns.append(_dropped_warning(photo, dropped))
+    if photo.points_world_m is not None:
+        corr = direct_correspondences(photo.points_world_m, pts)
     elif given_order:
-        corr = direct_correspondences(cam.grid.points_world_m(), pts)
-        rc = cam.grid.indices_rc()[corr.finder_idx]
+        corr = direct_correspondences(photo.grid.points_world_m(), pts)
+        rc = photo.grid.indices_rc()[corr.finder_idx]
         corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
     else:
         cands = grid_candidates(
-            cam.grid,
+            photo.grid,
             pts,
-            image_size_wh=cam.image_size_wh,
-            pixel_size_mm=cam.pixel_size_mm,
-            focal_length_mm=focal_length_mm or cam.focal_length_mm,
-            principal_point_px=cam.principal_point_px,
+            image_size_wh=photo.image_size_wh,
+            pixel_size_mm=photo.pixel_size_mm,
+            focal_length_mm=focal_length_mm or photo.focal_length_mm,
+            principal_point_px=photo.principal_point_px,
         )
         return _Prepared(pts, det, candidates=cands, warnings=tuple(warns), dropped=tuple(dropped))
     return _Prepared(pts, det, correspondences=corr, warnings=tuple(warns), dropped=tuple(dropped))
 
 
 def _solve_prepared(
-    cam: SurveyPhoto,
+    photo: SurveyPhoto,
     survey: Survey,
     opts: PipelineOptions,
     prep: _Prepared,
     decision,
     in_group: bool = False,
     group_lens: tuple[float, float] | None = None,
-) -> CameraOutcome:
+) -> PhotoOutcome:
     """Tsai's solve of one prepared photo. ``decision``: its labelling (core.calib.labelling), or
     None: the photo's own hints decide."""
     sigma = opts.sigma_px if opts.sigma_px is not None else survey.sigma_px
@@ -339,9 +341,9 @@ def _solve_prepared(
 
             k, how = choose_by_hints(
                 cands,
-                position_hint_m=cam.position_hint_m if cam.board_pose is None else None,
-                leftmost_dot_rc=cam.leftmost_dot_rc,
-                grid=cam.grid,
+                position_hint_m=photo.position_hint_m if photo.board_pose is None else None,
+                leftmost_dot_rc=photo.leftmost_dot_rc,
+                grid=photo.grid,
             )
             if k is None:
                 raise AmbiguityError(ambiguity_message(cands))
@@ -350,13 +352,13 @@ def _solve_prepared(
                 raise AmbiguityError(decision.error)
             k, how = decision.index, decision.decided_by
         corr = cands.correspondences(k, how)
-    given_order = prep.candidates is None and cam.points_world_m is None
+    given_order = prep.candidates is None and photo.points_world_m is None
     # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
     topts = _tsai_options(
-        cam,
+        photo,
         opts,
         sigma,
-        require_above_plane=given_order and cam.grid is not None,
+        require_above_plane=given_order and photo.grid is not None,
         in_group=in_group,
         group_lens=group_lens,
     )
@@ -366,25 +368,25 @@ def _solve_prepared(
     res = solve(
         corr.points_world_m,
         corr.points_px,
-        image_size_wh=cam.image_size_wh,
-        pixel_size_mm=cam.pixel_size_mm,
+        image_size_wh=photo.image_size_wh,
+        pixel_size_mm=photo.pixel_size_mm,
         options=topts,
     )
     if not principal_point_inside(res.camera):
-        (cx, cy), (w, h) = res.camera.principal_point_px, cam.image_size_wh
+        (cx, cy), (w, h) = res.camera.principal_point_px, photo.image_size_wh
         raise CalibrationError(
             f"the fitted principal point ({cx:.0f}, {cy:.0f}) px lies outside the {w}x{h} image: the dots are not "
             "in this image's pixel coordinates (check image_size_px), or this view cannot determine it (set "
             "fit_principal_point false)"
         )
     focal_start = None
-    f_warn = focal_check(cam, res)
+    f_warn = focal_check(photo, res)
     if f_warn is not None:
         warns.append(f_warn)
         focal_start = float(res.camera.f_mm)
-    return CameraOutcome(
-        cam.name,
-        cam,
+    return PhotoOutcome(
+        photo.name,
+        photo,
         "ok",
         points_px=prep.points_px,
         detection=prep.detection,
@@ -407,27 +409,27 @@ def _label_items(survey: Survey, preps: list) -> tuple[list[int], list]:
     from .calib.labelling import LabelItem
 
     count: dict[str, int] = {}
-    for c in survey.cameras:
+    for c in survey.photos:
         if c.camera_id is not None:
             count[c.camera_id] = count.get(c.camera_id, 0) + 1
     idx, items = [], []
-    for i, (cam, prep) in enumerate(zip(survey.cameras, preps)):
+    for i, (photo, prep) in enumerate(zip(survey.photos, preps)):
         if not isinstance(prep, _Prepared) or prep.candidates is None:
             continue
         idx.append(i)
         items.append(
             LabelItem(
-                name=cam.name,
+                name=photo.name,
                 candidates=prep.candidates,
-                pose_key=cam.camera_id if cam.fixed_pose else cam.name,
+                pose_key=photo.camera_id if photo.fixed_pose else photo.name,
                 # a hand-held camera's own pose makes the labelling irrelevant only where the grid's dots
                 # are fixed (no placements: a sheet): a grid over placements ties each dot to its tile
-                free_pose=(not cam.fixed_pose) and count.get(cam.camera_id or "", 0) > 1 and not survey.placements,
-                board=cam.board_pose,
-                grid_key=repr(cam.grid.to_dict()),
-                position_hint_m=cam.position_hint_m,
-                leftmost_dot_rc=cam.leftmost_dot_rc,
-                grid=cam.grid,
+                free_pose=(not photo.fixed_pose) and count.get(photo.camera_id or "", 0) > 1 and not survey.placements,
+                board=photo.board_pose,
+                grid_key=repr(photo.grid.to_dict()),
+                position_hint_m=photo.position_hint_m,
+                leftmost_dot_rc=photo.leftmost_dot_rc,
+                grid=photo.grid,
             )
         )
     return idx, items
@@ -447,8 +449,8 @@ def _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve
     from .calib.labelling import decide_labelling
 
     lens: dict[str, tuple[float, float]] = {}
-    for cid in {c.physical_camera_id for c in survey.cameras}:
-        ok = [o for o, c in zip(outcomes, survey.cameras) if c.physical_camera_id == cid and o.status == "ok"]
+    for cid in {c.physical_camera_id for c in survey.photos}:
+        ok = [o for o, c in zip(outcomes, survey.photos) if c.physical_camera_id == cid and o.status == "ok"]
         if ok:
             lens[cid] = (
                 float(np.median([o.camera.f_mm for o in ok])),
@@ -456,23 +458,23 @@ def _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve
             )
     retry = [
         i
-        for i, (c, o) in enumerate(zip(survey.cameras, outcomes))
+        for i, (c, o) in enumerate(zip(survey.photos, outcomes))
         if o.status != "ok"
         and count[c.physical_camera_id] > 1
         and c.physical_camera_id in lens
-        and not (isinstance(preps[i], CameraOutcome) and (o.error or "").startswith("grid not found"))
+        and not (isinstance(preps[i], PhotoOutcome) and (o.error or "").startswith("grid not found"))
     ]
     if not retry:
         return outcomes
     outcomes = list(outcomes)
     for i in retry:
-        c = survey.cameras[i]
-        if isinstance(preps[i], CameraOutcome):
+        c = survey.photos[i]
+        if isinstance(preps[i], PhotoOutcome):
             preps[i] = _guarded(c, _prepare, c, survey, options, lens[c.physical_camera_id][0])
     idx, items = _label_items(survey, preps)
     new = dict(zip(idx, decide_labelling(items))) if items else {}
-    for i, c in enumerate(survey.cameras):
-        if isinstance(preps[i], CameraOutcome):
+    for i, c in enumerate(survey.photos):
+        if isinstance(preps[i], PhotoOutcome):
             outcomes[i] = preps[i]
             continue
         changed = i in new and (i not in decisions or new[i].index != decisions[i].index)
@@ -487,20 +489,20 @@ def _rescue_weak_views(survey, options, preps, outcomes, decisions, count, solve
 def is_multiview(survey: Survey) -> bool:
     """The survey uses Pedersini's multi-view modes: several photos of one ``camera_id``, a fixed
     camera or a hand-held board (its photos are then always solved together, placements or not)."""
-    ids = [c.camera_id for c in survey.cameras if c.camera_id is not None]
-    return len(ids) != len(set(ids)) or any(c.fixed_pose or c.board_pose is not None for c in survey.cameras)
+    ids = [c.camera_id for c in survey.photos if c.camera_id is not None]
+    return len(ids) != len(set(ids)) or any(c.fixed_pose or c.board_pose is not None for c in survey.photos)
 
 
-def focal_check(cam: SurveyPhoto, res: TsaiResult) -> str | None:
+def focal_check(photo: SurveyPhoto, res: TsaiResult) -> str | None:
     """The warning when the survey's ``focal_length_mm`` contradicts the photo's own estimate, else None."""
-    if cam.focal_length_mm is None:
+    if photo.focal_length_mm is None:
         return None
     f_photo = float(res.camera.f_mm)
     std = res.std_of("f_mm") if "f_mm" in res.param_names else float("nan")
-    diff = abs(cam.focal_length_mm - f_photo)
+    diff = abs(photo.focal_length_mm - f_photo)
     if not (diff > F_CHECK_REL * f_photo and (not np.isfinite(std) or diff > F_CHECK_STD * std)):
         return None
-    ratio = cam.focal_length_mm / f_photo
+    ratio = photo.focal_length_mm / f_photo
     why = ""
     if 3.0 < ratio < 16.0:  # crop factors of small sensors (1/2.3" ~5.6, 1/4" ~11)
         why = ": a 35 mm-equivalent value?"
@@ -508,7 +510,7 @@ def focal_check(cam: SurveyPhoto, res: TsaiResult) -> str | None:
         why = ": another lens, or a zoom setting?"
     return (
         f"the photo says f = {f_photo:.3g} mm (std {std:.2g}), the survey says focal_length_mm = "
-        f"{cam.focal_length_mm:.3g}{why} The joint solve starts from the photo's value; fix focal_length_mm"
+        f"{photo.focal_length_mm:.3g}{why} The joint solve starts from the photo's value; fix focal_length_mm"
     )
 
 
@@ -524,7 +526,7 @@ def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
     return C
 
 
-def camera_result_dict(o: CameraOutcome) -> dict:
+def camera_result_dict(o: PhotoOutcome) -> dict:
     """One ``cameras[i]`` entry of the result JSON (docs/file_format.md)."""
     c = o.survey_photo
     d: dict = {"name": o.name, "status": o.status, "image_size_px": list(c.image_size_wh), "error": o.error}
@@ -569,20 +571,20 @@ def calibrate_survey(
     from .calib.labelling import decide_labelling
 
     t0 = time.perf_counter()
-    n = len(survey.cameras)
+    n = len(survey.photos)
     joint = options.joint and (bool(survey.placements) or is_multiview(survey))
     preps = []
-    for i, cam in enumerate(survey.cameras):
-        progress_mod.call(progress, i, 2 * n, f"{cam.name}: finding grid")
-        preps.append(_guarded(cam, _prepare, cam, survey, options))
+    for i, photo in enumerate(survey.photos):
+        progress_mod.call(progress, i, 2 * n, f"{photo.name}: finding grid")
+        preps.append(_guarded(photo, _prepare, photo, survey, options))
     count: dict[str, int] = {}
-    for c in survey.cameras:
+    for c in survey.photos:
         count[c.physical_camera_id] = count.get(c.physical_camera_id, 0) + 1
 
     def solve(i, decision, group_lens=None, opts=options):
-        cam = survey.cameras[i]
-        in_group = joint and count[cam.physical_camera_id] > 1
-        return _guarded(cam, _solve_prepared, cam, survey, opts, preps[i], decision, in_group, group_lens)
+        photo = survey.photos[i]
+        in_group = joint and count[photo.physical_camera_id] > 1
+        return _guarded(photo, _solve_prepared, photo, survey, opts, preps[i], decision, in_group, group_lens)
 
     # with a joint solve, one Tsai start per camera with given points (the joint solve's start);
     # a camera that fails so, or every one when the joint answer is not used, is solved again
@@ -591,12 +593,12 @@ def calibrate_survey(
     idx, items = _label_items(survey, preps)
     decisions = dict(zip(idx, decide_labelling(items))) if items else {}
     outcomes, quick = [], {}
-    for i, (cam, prep) in enumerate(zip(survey.cameras, preps)):
-        progress_mod.call(progress, n + i, 2 * n, f"{cam.name}: solving")
-        if isinstance(prep, CameraOutcome):
+    for i, (photo, prep) in enumerate(zip(survey.photos, preps)):
+        progress_mod.call(progress, n + i, 2 * n, f"{photo.name}: solving")
+        if isinstance(prep, PhotoOutcome):
             outcomes.append(prep)
             continue
-        o = solve(i, decisions.get(i), opts=one_start) if one_start and cam.points_px is not None else None
+        o = solve(i, decisions.get(i), opts=one_start) if one_start and photo.points_px is not None else None
         if o is not None and o.status == "ok":
             quick[i] = o
         else:
@@ -637,7 +639,7 @@ def calibrate_survey(
     return PipelineRun(survey, tuple(outcomes), network, result, time.perf_counter() - t0, timing)
 
 
-def lens_check(outcomes: list[CameraOutcome], network: NetworkResult | None, sigma_px: float | None) -> list:
+def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigma_px: float | None) -> list:
     """``outcomes`` with a warning on every photo whose residuals (or its camera's, pooled) show a
     systematic radial, aspect-ratio or decentering pattern its lens model cannot follow
     (core.calib.lens_check)."""
@@ -677,7 +679,7 @@ def lens_check(outcomes: list[CameraOutcome], network: NetworkResult | None, sig
     return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]
 
 
-def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
+def _lens_photo(o: PhotoOutcome, camera, pts, res) -> dict:
     c = o.survey_photo
     return {
         "name": o.name,
@@ -690,7 +692,7 @@ def _lens_photo(o: CameraOutcome, camera, pts, res) -> dict:
     }
 
 
-def hint_check(o: CameraOutcome) -> CameraOutcome:
+def hint_check(o: PhotoOutcome) -> PhotoOutcome:
     """``o`` with a warning when its camera is farther from ``position_hint_m`` than the hint's
     tolerance (measured points keep their labelling; for photos the hint chose it)."""
     c = o.survey_photo
@@ -714,7 +716,7 @@ def hint_check(o: CameraOutcome) -> CameraOutcome:
     return dataclasses.replace(o, warnings=(*o.warnings, msg))
 
 
-def build_result(outcomes: Sequence[CameraOutcome], network: NetworkResult | None, time_s: float) -> dict:
+def build_result(outcomes: Sequence[PhotoOutcome], network: NetworkResult | None, time_s: float) -> dict:
     """The result JSON (docs/file_format.md domino-result/1)."""
     cams = [camera_result_dict(o) for o in outcomes]
     ok = [o for o in outcomes if o.status == "ok"]
@@ -759,7 +761,7 @@ def build_result(outcomes: Sequence[CameraOutcome], network: NetworkResult | Non
     return result
 
 
-def camera_joint_dot_std_mm(o: CameraOutcome) -> tuple[float, int] | None:
+def camera_joint_dot_std_mm(o: PhotoOutcome) -> tuple[float, int] | None:
     """(predicted RMS length of the floor error at the camera's measured dots, mm; number of dots)
     from its (10, 10) covariance; None without one (or when the dots are not on a floor plane)."""
     if o.status != "ok" or o.camera_cov is None or o.correspondences is None:

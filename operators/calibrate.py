@@ -147,7 +147,7 @@ class _CalibrateJob(OutputFolderJob):
             survey, left = assemble_survey(
                 inputs["survey"], ro.staging / SURVEY_FILE, final_folder=out, progress=sub_progress(progress, 0, 0.05)
             )
-            digests = {c.name: photo_digest(c.image_path) for c in survey.cameras if c.image_path}
+            digests = {c.name: photo_digest(c.image_path) for c in survey.photos if c.image_path}
             run_ = calibrate_survey(survey, PipelineOptions(), progress=sub_progress(progress, 0.05, 0.85))
             progress(860, 1000, "writing result.json, the undistorted photos and report.html")
             # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the

@@ -82,10 +82,10 @@ def main(demo_dir: str) -> None:
     from domino_grid.core.io.survey import load_survey
 
     survey = load_survey(d / "survey.json")
-    cam = survey.cameras[len(survey.cameras) // 2]
-    photo = load_image(cam.image_path)
+    shown = survey.photos[len(survey.photos) // 2]
+    photo = load_image(shown.image_path)
     _save("photo.png", photo, 480)
-    _save("grid_found.png", draw_detection(photo, find_grid(photo, cam.grid.rows, cam.grid.cols)), 480)
+    _save("grid_found.png", draw_detection(photo, find_grid(photo, shown.grid.rows, shown.grid.cols)), 480)
     sheets = sorted((d / "plan" / "crew_sheets").glob("*.png"))
     _save("crew_sheet.png", cv2.imread(str(sheets[_telling_step(d / "plan", len(sheets))])), 720)
     figs = _report_figures(d / "report.html")

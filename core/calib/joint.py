@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
     from ..calib.network_solver import NetworkResult
     from ..io.survey import Survey
-    from ..pipeline import CameraOutcome, PipelineOptions, PipelineRun
+    from ..pipeline import PhotoOutcome, PipelineOptions, PipelineRun
     from ..progress import ProgressFn
     from ..target import DominoTarget, Placement
 
@@ -47,7 +47,7 @@ JOINT_RMS_EXCESS_PX = 0.5
 JOINT_MOVE_MAX_M = 1.0
 
 
-def grid_order_points(outcome: CameraOutcome) -> np.ndarray:
+def grid_order_points(outcome: PhotoOutcome) -> np.ndarray:
     """(rows*cols, 2) measured pixels in the survey grid's (r, c) row-major order, NaN = not seen."""
     grid = outcome.survey_photo.grid
     out = np.full((grid.n_points, 2), np.nan)
@@ -69,7 +69,7 @@ def _focal_prior(o) -> float | None:
     return fs if fs is not None else o.survey_photo.focal_length_mm
 
 
-def build_problem(survey: Survey, outcomes: Sequence[CameraOutcome]) -> tuple[NetworkProblem, list[int]]:
+def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[NetworkProblem, list[int]]:
     """The network problem of the solved photos; returns it and their outcome indices."""
     photos, used = [], []
     for i, o in enumerate(outcomes):
@@ -199,8 +199,8 @@ def check_tile_summary(survey: Survey, result_placements: Sequence[Mapping], *, 
 
 
 def solve_joint(
-    survey: Survey, outcomes: list[CameraOutcome], options: PipelineOptions, *, progress: ProgressFn | None = None
-) -> tuple[list[CameraOutcome], NetworkResult | None, str | None]:
+    survey: Survey, outcomes: list[PhotoOutcome], options: PipelineOptions, *, progress: ProgressFn | None = None
+) -> tuple[list[PhotoOutcome], NetworkResult | None, str | None]:
     """Refine the solved cameras and all placements jointly.
 
     Returns:
@@ -329,7 +329,7 @@ def _lens_disagreement(o, cam, f_std_joint) -> str | None:
     return None
 
 
-def check_joint(outcomes: Sequence[CameraOutcome], used: list[int], net: NetworkResult) -> str | None:
+def check_joint(outcomes: Sequence[PhotoOutcome], used: list[int], net: NetworkResult) -> str | None:
     """Why the joint answer must not be used (module docstring), or None when it passes."""
     from ..pipeline import principal_point_inside
 
@@ -481,7 +481,7 @@ def network_report_inputs(run_: PipelineRun) -> dict | None:
     for j, name in enumerate(net.photo_names):
         res = np.asarray(net.residuals_px[j])
         used = np.asarray(net.used[j], bool)
-        o = next(o for o in run_.cameras if o.name == name)
+        o = next(o for o in run_.photos if o.name == name)
         if o.survey_photo.grid is not None and o.correspondences is not None:
             pts = grid_order_points(o)
         else:

@@ -133,7 +133,7 @@ def grid_problems(survey_dict: dict) -> list[LeftOut]:
 
     survey = parse_survey(survey_dict, check_files=False, require_photos=False)
     out = []
-    for c in survey.cameras:
+    for c in survey.photos:
         if c.grid is None or c.step is None:
             continue
         try:

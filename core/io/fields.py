@@ -1,7 +1,7 @@
 """The known fields of every JSON object kind Domino Grid reads: the one table the readers check.
 
 ADDING A FIELD is one line here: put its name in the tuple of its object kind (then read it where
-it is used, e.g. ``f.string("lens_model", choices=...)`` in :func:`core.io.survey._read_camera`,
+it is used, e.g. ``f.string("lens_model", choices=...)`` in :func:`core.io.survey._read_photo`,
 and document it in docs/file_format.md; tests/core/test_reader.py checks that every name here is
 documented there).
 

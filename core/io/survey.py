@@ -212,7 +212,7 @@ class Survey:
     """A whole survey file: target, photos and (optionally) the physical tile placements."""
 
     target: DominoTarget
-    cameras: tuple[SurveyPhoto, ...]
+    photos: tuple[SurveyPhoto, ...]
     placements: tuple[Placement, ...] = ()
     path: str | None = None
     sigma_px: float | None = None
@@ -222,14 +222,15 @@ class Survey:
     def base_dir(self) -> Path:
         return Path(self.path).resolve().parent if self.path else Path.cwd()
 
-    def camera(self, name: str) -> SurveyPhoto:
-        for c in self.cameras:
-            if c.name == name:
-                return c
+    def photo(self, name: str) -> SurveyPhoto:
+        """The photo called ``name`` (KeyError when none is)."""
+        for photo in self.photos:
+            if photo.name == name:
+                return photo
         raise KeyError(name)
 
 
-def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyPhoto:
+def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyPhoto:
     name = f.string("name", required=True)
     size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
     if max(size) > MAX_CAMERA_SIDE_PX:
@@ -341,17 +342,17 @@ def _read_camera(f: Fields, base_dir: Path, check_files: bool, require_photos: b
     )
 
 
-def _check_camera_ids(root: Fields, cams: list[SurveyPhoto]) -> None:
+def _check_camera_ids(root: Fields, photos: list[SurveyPhoto]) -> None:
     """Every photo of one ``camera_id`` has the same image size, ``fixed_pose``, ``lens_model`` and
     pixel size (given or not): one physical camera (docs/file_format.md, "One camera, many photos")."""
     first: dict[str, int] = {}
-    for i, c in enumerate(cams):
+    for i, c in enumerate(photos):
         if c.camera_id is None:
             continue
         j = first.setdefault(c.camera_id, i)
         if j == i:
             continue
-        a = cams[j]
+        a = photos[j]
         for fld, va, vb in (
             ("image_size_px", list(a.image_size_wh), list(c.image_size_wh)),
             ("fixed_pose", a.fixed_pose, c.fixed_pose),
@@ -409,14 +410,14 @@ def parse_survey(
     root = Fields(data, shown, kind="survey")
     base_dir = Path(path).resolve().parent if path else Path.cwd()
     target = read_target(root.obj("target", "survey.target"))
-    cams = [
-        _read_camera(c, base_dir, check_files, require_photos)
+    photos = [
+        _read_photo(c, base_dir, check_files, require_photos)
         for c in root.list_of_objects("cameras", "survey.camera", required=True)
     ]
-    if not cams:
+    if not photos:
         raise root.err("cameras", "is empty: list at least one camera")
     seen: set[str] = set()
-    for i, c in enumerate(cams):
+    for i, c in enumerate(photos):
         if c.name in seen:
             raise root.err(f"cameras[{i}].name", f"{c.name!r} is used twice: camera names must be unique")
         seen.add(c.name)
@@ -434,7 +435,7 @@ def parse_survey(
                 raise root.err(f"placements[{i}].adjoins", "a placement cannot adjoin itself")
     if placements:
         steps = {s for p in placements for s in p.steps}
-        for i, c in enumerate(cams):
+        for i, c in enumerate(photos):
             if c.grid is not None and c.step is None and c.board_pose is None:
                 raise root.err(
                     f"cameras[{i}].step",
@@ -446,13 +447,13 @@ def parse_survey(
                     f"is {c.step}, but no placement lies on the floor in that "
                     f"step (placements' steps: {sorted(steps)})",
                 )
-    _check_camera_ids(root, cams)
+    _check_camera_ids(root, photos)
     sigma_px = root.number("sigma_px", minimum=SIGMA_PX_MIN, maximum=SIGMA_PX_MAX, what="a dot std in px")
     root.number("predicted_world_error_mm", positive=True)  # checked; kept in extra for the verdict
     known = {"format", "target", "cameras", "placements", "sigma_px"}  # the fields read into Survey
     return Survey(
         target=target,
-        cameras=tuple(cams),
+        photos=tuple(photos),
         placements=tuple(placements),
         path=path,
         sigma_px=sigma_px,
@@ -478,8 +479,8 @@ def survey_to_dict(survey: Survey) -> dict:
             "dot_shape": t.dot_shape,
         },
     }
-    cams = []
-    for c in survey.cameras:
+    photo_dicts = []
+    for c in survey.photos:
         d: dict[str, Any] = {"name": c.name}
         if c.image_rel is not None:
             d["image"] = c.image_rel
@@ -515,8 +516,8 @@ def survey_to_dict(survey: Survey) -> dict:
             d["grid"] = c.grid.to_dict()
         if c.points_world_m is not None:
             d["points_world_m"] = c.points_world_m.tolist()
-        cams.append(d)
-    out["cameras"] = cams
+        photo_dicts.append(d)
+    out["cameras"] = photo_dicts
     if survey.placements:
         out["placements"] = [placement_to_dict(p) for p in survey.placements]
     if survey.sigma_px is not None:

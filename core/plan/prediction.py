@@ -146,7 +146,7 @@ def predict_survey(
     from .. import progress as progress_mod
 
     planned: dict[str, TsaiCamera] = {}
-    for i, c in enumerate(survey.cameras):
+    for i, c in enumerate(survey.photos):
         cam = c.planned_camera()
         if cam is None:
             raise InputError(
@@ -174,7 +174,7 @@ def predict_survey(
                 fixed_pose=c.fixed_pose,  # a fixed camera's photos share its pose, as in the plan
                 lens_model=c.lens_model,
             )
-            for c in survey.cameras
+            for c in survey.photos
         )
         cov = predict_network(
             NetworkProblem(photos=photos, placements=tuple(survey.placements), target=survey.target), sigma_px
@@ -186,8 +186,8 @@ def predict_survey(
             for q, pid in enumerate(cov.placement_ids)
         ]
     out = []
-    for i, c in enumerate(survey.cameras):
-        progress_mod.call(progress, i, len(survey.cameras), f"{c.name}: predicting")
+    for i, c in enumerate(survey.photos):
+        progress_mod.call(progress, i, len(survey.photos), f"{c.name}: predicting")
         cam = planned[c.name]
         P = c.grid.points_world_m()
         C, names, C_centre = coplanar_cramer_rao(cam, P, sigma_px, fit_principal_point=c.fit_principal_point)

@@ -205,9 +205,7 @@ def write_report(
             tol = tolerance_for(tolerance_mm, pwe if isinstance(pwe, (int, float)) else None)
         except ValueError as exc:
             raise InputError(str(exc), field="tolerance_mm") from None
-        planned = (
-            {c.position_hint_m is not None and c.name: c.position_hint_m for c in survey.cameras} if survey else {}
-        )
+        planned = {c.position_hint_m is not None and c.name: c.position_hint_m for c in survey.photos} if survey else {}
         verdict = decide(result, tol, planned_positions_m=planned, truth_errors=truth_errors(cams, acc) or None)
     changes = compare_with_previous(result, previous) if isinstance(previous, Mapping) else None
 

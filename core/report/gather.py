@@ -80,7 +80,7 @@ def _pts(v, dim: int) -> np.ndarray | None:
 
 
 def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
-    outcomes = {o.name: o for o in (run.cameras if run is not None else ())}
+    outcomes = {o.name: o for o in (run.photos if run is not None else ())}
     net_res = dict((network or {}).get("residuals_px") or {})
     net_pts = dict((network or {}).get("points_px") or {})
     net_used = dict((network or {}).get("used") or {})
@@ -245,7 +245,7 @@ def _truth_points(c: _Cam, truth: _Truth, run) -> tuple[np.ndarray | None, str]:
     if c.name in truth.points_world_m and truth.points_world_m[c.name] is not None:
         return truth.points_world_m[c.name], "true dot positions"
     if run is not None:
-        for o in run.cameras:
+        for o in run.photos:
             if o.name == c.name and o.correspondences is not None:
                 return np.asarray(o.correspondences.points_world_m, float).reshape(-1, 3), "survey dot positions"
     true = truth.cameras.get(c.name)

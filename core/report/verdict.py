@@ -468,7 +468,7 @@ def verdict_for_run(
     survey = run_.survey
     extra = dict(getattr(survey, "extra", None) or {})
     tol = tolerance_for(tolerance_mm, _num(extra.get("predicted_world_error_mm")))
-    planned = {c.name: c.position_hint_m for c in survey.cameras if c.position_hint_m is not None}
+    planned = {c.name: c.position_hint_m for c in survey.photos if c.position_hint_m is not None}
     return decide(run_.result, tol, planned_positions_m=planned, truth_errors=truth_errors)
 
 

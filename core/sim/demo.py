@@ -84,7 +84,7 @@ def plan_demo(
     if predicted is not None:
         skeleton.setdefault("predicted_world_error_mm", round(float(predicted), 3))
     survey0 = parse_survey(skeleton, check_files=False, require_photos=False)
-    planned = {c.name: site.camera(c.name).to_camera() for c in survey0.cameras}
+    planned = {c.name: site.camera(c.name).to_camera() for c in survey0.photos}
     return DemoPlan(site, plan, skeleton, demo_truth(survey0, planned, seed), planned)
 
 
@@ -177,9 +177,9 @@ def survey_with_photos(
 
 def demo_scores(run_: PipelineRun, truth: SurveyTruth) -> dict:
     """World error against the truth beside the solver's predicted std (for the summary and the report)."""
-    est = {o.name: o.camera for o in run_.cameras if o.status == "ok"}
-    std = {o.name: o.std for o in run_.cameras if o.status == "ok"}
-    cov = {o.name: o.camera_cov for o in run_.cameras if o.status == "ok" and o.camera_cov is not None}
+    est = {o.name: o.camera for o in run_.photos if o.status == "ok"}
+    std = {o.name: o.std for o in run_.photos if o.status == "ok"}
+    cov = {o.name: o.camera_cov for o in run_.photos if o.status == "ok" and o.camera_cov is not None}
     scores = score_cameras(est, std, truth.cameras, truth.dots_world_m, cov)
     if not scores:
         return {"cameras": [], "n_ok": 0}

@@ -37,7 +37,7 @@ def _plan_and_shoot(addon, root, *, survey_tiles: int, extra_photos: bool):
     site = _mod(addon, "core.plan.site").load_site(site_path)
     survey0 = _mod(addon, "core.io.survey").parse_survey(skeleton, check_files=False, require_photos=False)
     # a fixed camera's further photos (<camera>.sNN) are of the camera named by their camera_id
-    cams = {c.name: site.camera(c.camera_id or c.name).to_camera() for c in survey0.cameras}
+    cams = {c.name: site.camera(c.camera_id or c.name).to_camera() for c in survey0.photos}
     truth = _mod(addon, "core.sim.demo").demo_truth(survey0, cams, SEED)
     true_by_id = {p.id: p for p in truth.placements}
     render = _mod(addon, "core.sim.synthetic").render_step_photo

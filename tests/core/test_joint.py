@@ -9,7 +9,7 @@ import pytest
 
 from domino_grid.core.calib.joint import build_problem, grid_order_points, solve_joint
 from domino_grid.core.io.survey import SURVEY_FORMAT, parse_survey, placement_to_dict
-from domino_grid.core.pipeline import PipelineOptions, calibrate_camera
+from domino_grid.core.pipeline import PipelineOptions, calibrate_photo
 from domino_grid.core.sim.synthetic import simulated_site
 
 SIGMA_PX = 0.15
@@ -45,7 +45,7 @@ def _survey_dict(net, n_cameras=None):
 def site():
     net = simulated_site(8, seed=21, n_surveyed=3, close_loop=True, sigma_px=SIGMA_PX)
     survey = parse_survey(_survey_dict(net), check_files=False)
-    outcomes = [calibrate_camera(c, survey, PipelineOptions(sigma_px=SIGMA_PX)) for c in survey.cameras]
+    outcomes = [calibrate_photo(c, survey, PipelineOptions(sigma_px=SIGMA_PX)) for c in survey.photos]
     return net, survey, outcomes
 
 
@@ -120,21 +120,21 @@ def test_one_start_per_camera_gives_the_same_joint_answer_and_a_rejected_joint_e
     survey = parse_survey(simulated_site(8, seed=3, close_loop=True, sigma_px=0.15).survey_dict())
     quick = pl.calibrate_survey(survey)
     assert quick.result["summary"]["solver"] == "joint"
-    assert all(len(o.tsai.start_labels) == 1 for o in quick.cameras)  # one start each
+    assert all(len(o.tsai.start_labels) == 1 for o in quick.photos)  # one start each
     # every start for every camera, then the joint solve: the same answer
-    full = [pl.calibrate_camera(c, survey) for c in survey.cameras]
+    full = [pl.calibrate_photo(c, survey) for c in survey.photos]
     assert all(len(o.tsai.start_labels) > 1 for o in full)
     from domino_grid.core.calib.joint import solve_joint
 
     outs, net, err = solve_joint(survey, full, pl.PipelineOptions())
     assert err is None
-    for a, b in zip(quick.cameras, outs):
+    for a, b in zip(quick.photos, outs):
         assert np.max(np.abs(np.subtract(a.camera.position_m, b.camera.position_m))) < 1e-7
         assert abs(a.camera.f_mm - b.camera.f_mm) < 1e-7
     # a joint answer that is not used: the per-camera answers are every start's
     monkeypatch.setattr("domino_grid.core.calib.joint.solve_joint", lambda s, o, opts, progress=None: (o, None, "no"))
     kept = pl.calibrate_survey(survey)
     assert kept.result["summary"]["solver"] == "per-camera"
-    for a, b in zip(kept.cameras, full):
+    for a, b in zip(kept.photos, full):
         assert len(a.tsai.start_labels) > 1
         assert np.allclose(a.camera.position_m, b.camera.position_m, atol=1e-9)

@@ -366,7 +366,7 @@ def test_the_survey_names_extra_photos_with_camera_id_and_fixed_pose(room):
         else:
             assert "camera_id" not in c and "fixed_pose" not in c
     survey = parse_survey(d, check_files=False, require_photos=False)
-    fixed = {c.name: c.fixed_pose for c in survey.cameras}
+    fixed = {c.name: c.fixed_pose for c in survey.photos}
     assert sum(fixed.values()) == len(plan.extra_photos) + len(extra)
     pd = plan_to_dict(plan)
     for s in pd["steps"]:

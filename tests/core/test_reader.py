@@ -194,6 +194,6 @@ def test_non_finite_and_wrong_types_name_the_field(tmp_path, bad):
     p = tmp_path / "s.json"
     p.write_text(json.dumps(d))
     if bad is None:
-        assert survey_io.load_survey(p).cameras[0].focal_length_mm is None  # null: not given
+        assert survey_io.load_survey(p).photos[0].focal_length_mm is None  # null: not given
         return
     assert "field 'cameras[0].focal_length_mm'" in _refused(p, survey_io.load_survey)

@@ -65,7 +65,7 @@ def test_bumblebee_with_one_radial_term_is_told_to_take_two():
     import dataclasses
 
     base = load_survey(os.path.join(BUMBLEBEE, "survey.json"))
-    one = dataclasses.replace(base, cameras=tuple(dataclasses.replace(c, lens_model="kappa1") for c in base.cameras))
+    one = dataclasses.replace(base, photos=tuple(dataclasses.replace(c, lens_model="kappa1") for c in base.photos))
     w = [x for x in calibrate_survey(one).result["summary"]["warnings"] if "systematic radial pattern" in x]
     assert w and all("kappa1_kappa2" in x for x in w)
 
@@ -83,7 +83,7 @@ def test_bumblebee_each_photo_alone_is_within_3_stated_std_of_its_camera():
     assert w and w[0].startswith("left01: camera 'left'") and "fy / fx = 1.00" in w[0]
     alone = calibrate_survey(survey, PipelineOptions(joint=False))
     ratios = {}
-    for o in alone.cameras:
+    for o in alone.photos:
         if o.status == "ok":
             std_px = o.tsai.std_of("f_mm") / o.camera.pixel_size_mm[1]
             ratios[o.name] = abs(o.camera.fx_px - f_multi[o.name[:-2]]) / std_px

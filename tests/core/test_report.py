@@ -254,7 +254,7 @@ def test_residual_vectors_point_along_the_residual_and_are_magnified(tmp_path, s
     coverage) has its centroid between mid-arrow (mag / 2) and the tip, so between the two figures
     it moves by (+d, -d)."""
     run, _, _ = solved
-    n = len(run.cameras[0].correspondences.points_px)
+    n = len(run.photos[0].correspondences.points_px)
     mag = 50.0
     assert RESIDUAL_ARROW_FRACTION * 800 / 1.0 >= mag > RESIDUAL_ARROW_FRACTION * 800 / 2.5
     centroids = []

@@ -156,7 +156,7 @@ def _fake(outcomes, rms_joint, pos_shift=0.0, pp=None):
 
 def test_joint_answer_checked_against_the_photos_alone(small):
     run_ = _run(small["points"], joint=False)
-    outs = list(run_.cameras)
+    outs = list(run_.photos)
     used = list(range(len(outs)))
     own = float(np.sqrt(np.mean([o.rms_px**2 for o in outs])))
     assert joint.check_joint(outs, used, _fake(outs, own * 1.2)) is None
@@ -178,7 +178,7 @@ def test_a_camera_carried_along_by_its_tiles_is_not_a_move(small):
     run_ = _run(small["points"], joint=False)
     outs = [
         dataclasses.replace(o, survey_photo=dataclasses.replace(o.survey_photo, step=k))
-        for k, o in enumerate(run_.cameras)
+        for k, o in enumerate(run_.photos)
     ]
     used = list(range(len(outs)))
     own = float(np.sqrt(np.mean([o.rms_px**2 for o in outs])))

@@ -46,14 +46,14 @@ def test_assemble_survey_leaves_out_each_bad_photo_with_its_reason(tmp_path):
     }
     out = tmp_path / "out" / "survey.json"
     s, left = assemble_survey(survey, out)
-    assert [c.name for c in s.cameras] == ["a"]
+    assert [c.name for c in s.photos] == ["a"]
     assert {x.name: x.kind for x in left} == {"b": "missing", "c": "unreadable", "d": "size"}
     assert "32x24 px but the camera is 64x48 px" in next(x.reason for x in left if x.name == "d")
     written = json.loads(out.read_text())
     assert written["cameras"][0]["image"] == "../photos/good.png"  # relative: the folder can move
     assert written["predicted_world_error_mm"] == 2.5
     again = load_survey(out)  # what `calibrate out/survey.json` reads
-    assert again.cameras[0].image_path == s.cameras[0].image_path
+    assert again.photos[0].image_path == s.photos[0].image_path
     assert survey["cameras"][0]["image"] == str(photos / "good.png")  # the input dict is not changed
     with pytest.raises(InputError, match="no photo can be calibrated: b: photo not found"):
         assemble_survey(dict(survey, cameras=survey["cameras"][1:2]), tmp_path / "x.json")
@@ -71,7 +71,7 @@ def test_assemble_survey_leaves_out_a_grid_off_the_tiles_of_its_step(tmp_path):
     tile4 = dict(tile, id="t3", corner_m=[0.765, 0.573])
     survey = {"format": "domino-survey/1", "cameras": [on, off], "placements": [tile, tile2, tile3, tile4]}
     s, left = assemble_survey(survey, tmp_path / "s.json")
-    assert [c.name for c in s.cameras] == ["on"]
+    assert [c.name for c in s.photos] == ["on"]
     assert [(x.name, x.kind) for x in left] == [("off", "grid")]
     assert left[0].reason.startswith(
         "dot (0, 0) of camera 'off' at world (5.000, 5.000) m lies on no placement of step 0"
@@ -107,6 +107,6 @@ def test_assemble_survey_into_a_staging_folder_keeps_paths_relative_to_the_final
     assert not left
     assert json.loads((staging / "survey.json").read_text())["cameras"][0]["image"] == "../../photos/good.png"
     assert s.path == str(final.resolve() / "survey.json")
-    assert Path(s.cameras[0].image_path).resolve() == (photos / "good.png").resolve()
+    assert Path(s.photos[0].image_path).resolve() == (photos / "good.png").resolve()
     (staging / "survey.json").rename(final / "survey.json")  # the commit
-    assert load_survey(final / "survey.json").cameras[0].image_path == s.cameras[0].image_path
+    assert load_survey(final / "survey.json").photos[0].image_path == s.photos[0].image_path

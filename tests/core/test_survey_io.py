@@ -25,9 +25,9 @@ def test_documented_example_loads(tmp_path):
     p = tmp_path / "survey.json"
     p.write_text(json.dumps(_doc_example()))
     s = survey_io.load_survey(p)
-    cam = s.cameras[0]
-    assert cam.grid.rows == 3 and cam.points_px.shape == (9, 2) and np.isnan(cam.points_px[7]).all()
-    np.testing.assert_allclose(cam.grid.points_world_m()[4], [0.765, 0.573, 0.0])
+    photo = s.photos[0]
+    assert photo.grid.rows == 3 and photo.points_px.shape == (9, 2) and np.isnan(photo.points_px[7]).all()
+    np.testing.assert_allclose(photo.grid.points_world_m()[4], [0.765, 0.573, 0.0])
     assert [p.id for p in s.placements] == ["t00", "t01", "t02"] and s.placements[0].surveyed
 
 
@@ -89,7 +89,7 @@ def test_missing_image_file_named(tmp_path):
     (tmp_path / "photos").mkdir()
     (tmp_path / "photos" / "cam00.png").write_bytes(b"x")
     s = survey_io.load_survey(p)
-    assert s.cameras[0].image_path == str(tmp_path / "photos" / "cam00.png")
+    assert s.photos[0].image_path == str(tmp_path / "photos" / "cam00.png")
 
 
 @pytest.mark.parametrize(

@@ -134,7 +134,7 @@ def test_joint_result_reports_the_predicted_world_error_and_the_truth_lands_near
     plan, _ = plan_with_survey_points(site, plan_site(site, PlanOptions(extra_photos=False)), 6)
     skeleton = survey_skeleton(site, plan)
     s0 = parse_survey(skeleton, check_files=False, require_photos=False)
-    truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.cameras}, 5)
+    truth = demo_truth(s0, {c.name: site.camera(c.name).to_camera() for c in s0.photos}, 5)
     rng = np.random.default_rng(55)
     measured = {p.id: p for p in truth.surveyed_placements}
     data = dict(

@@ -69,9 +69,9 @@ def test_a_fixed_cameras_photos_share_one_true_camera():
     survey = parse_survey(
         survey_skeleton(site, plan_site(site, PlanOptions())), check_files=False, require_photos=False
     )
-    extras = [c for c in survey.cameras if c.fixed_pose and c.name != c.camera_id]
+    extras = [c for c in survey.photos if c.fixed_pose and c.name != c.camera_id]
     assert extras
-    planned = {c.name: site.camera(c.camera_id if c.fixed_pose else c.name).to_camera() for c in survey.cameras}
+    planned = {c.name: site.camera(c.camera_id if c.fixed_pose else c.name).to_camera() for c in survey.photos}
     truth = demo_truth(survey, planned, 3)
     for c in extras:
         assert truth.cameras[c.name] is truth.cameras[c.camera_id]

@@ -194,7 +194,7 @@ def survey_truth(survey: Survey, planned_cameras: dict, rng: Seed, **camera_kw: 
     measured = survey_as_measured(survey.placements, placements, rng)
     cams = {}
     mounted = {}  # camera_id -> the true camera of a fixed camera (its photos share one mounting)
-    for c in survey.cameras:
+    for c in survey.photos:
         key = c.camera_id if c.fixed_pose and c.camera_id else None
         if key is not None and key in mounted:
             cams[c.name] = mounted[key]
@@ -205,7 +205,7 @@ def survey_truth(survey: Survey, planned_cameras: dict, rng: Seed, **camera_kw: 
             mounted[key] = cams[c.name]
     dots = {
         c.name: true_grid_points_m(c.grid, c.step, survey.placements, placements, survey.target)
-        for c in survey.cameras
+        for c in survey.photos
         if c.grid is not None
     }
     return SurveyTruth(placements, cams, dots, measured)
