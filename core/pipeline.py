@@ -131,6 +131,15 @@ class PipelineRun:
     #: ``joint_phases`` (:attr:`core.calib.network.data.NetworkResult.timing_s`), ``result``.
     timing_s: dict = field(default_factory=dict)
 
+    @property
+    def cameras(self) -> tuple[PhotoOutcome, ...]:
+        """Deprecated alias of :attr:`photos` (the same tuple; read-only), kept for old scripts."""
+        return self.photos
+
+
+#: Deprecated alias of :class:`PhotoOutcome` (one photo's outcome, not one camera's), kept for old scripts.
+CameraOutcome = PhotoOutcome
+
 
 def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
@@ -288,6 +297,10 @@ def calibrate_photo(photo: SurveyPhoto, survey: Survey, opts: PipelineOptions = 
     if isinstance(prep, PhotoOutcome):
         return prep
     return _guarded(photo, _solve_prepared, photo, survey, opts, prep, None)
+
+
+#: Deprecated alias of :func:`calibrate_photo`, kept for old scripts.
+calibrate_camera = calibrate_photo
 
 
 def _prepare(

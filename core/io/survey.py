@@ -229,6 +229,15 @@ class Survey:
                 return photo
         raise KeyError(name)
 
+    @property
+    def cameras(self) -> tuple[SurveyPhoto, ...]:
+        """Deprecated alias of :attr:`photos` (the same tuple; read-only), kept for old scripts."""
+        return self.photos
+
+    def camera(self, name: str) -> SurveyPhoto:
+        """Deprecated alias of :meth:`photo`, kept for old scripts."""
+        return self.photo(name)
+
 
 def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyPhoto:
     name = f.string("name", required=True)
