@@ -230,6 +230,8 @@ def _refine(
     edge_switch_px: float = 0.1,
     dot_shape: str = "square",
     light_model: bool = True,
+    blur_check: bool = True,
+    ring_rounds: int = 2,
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -265,6 +267,12 @@ def _refine(
         light_model: divide by the light's smooth model (:func:`_light_slopes`); False: by the
             board level at each dot's centre (earlier iterations, where the light's gradient
             moves a centre by hundredths of a px, far below their errors).
+        blur_check: on the first iteration, look for blurred dots (the edge estimate of their
+            marginal profiles, which costs as much as the centroid) and take their edge
+            midpoints; False: centroids only unless ``final_edges`` (a first, coarse estimate
+            that a later call refines: the two differ by hundredths of a px there).
+        ring_rounds: rounds of the ring plane's robust fit (:func:`_ring_plane`); 1 for a
+            first, coarse estimate.
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -286,7 +294,7 @@ def _refine(
     measured = hxy.copy()
     step = np.zeros(D)
     edge_used = np.zeros(D, bool)
-    check_blur = True
+    check_blur = blur_check or final_edges
     for it in range(iterations):
         H = _local_homographies(G.reshape(R, C, 2))
         det = np.linalg.det(H)
@@ -352,7 +360,7 @@ def _refine(
         ring_f = ring.ravel()
         n_ring = int(np.count_nonzero(ring_f))
         I_ring = np.compress(ring_f, I, axis=1, out=_scratch("refine.ring", (D, n_ring)))
-        coef = _ring_plane(I_ring, OX[ring], OY[ring], polarity, sigma)
+        coef = _ring_plane(I_ring, OX[ring], OY[ring], polarity, sigma, rounds=ring_rounds)
         # m = (I - b) / L: the dot's contrast over the board (b: the ring's plane, subtracted)
         # divided by the LIGHT L across the dot (the board level at its centre times the light's
         # relative slope from a smooth fit over all dots, :func:`_light_slopes`): free of the
@@ -523,6 +531,10 @@ def _refine_pyramid(
             edge_switch_px=0.1 / f,
             dot_shape=dot_shape,
             light_model=(k >= n_main - 1),
+            # the coarse call only brings the start within the fine level's reach: one robust
+            # round of the ring plane, no blur test (the fine call has both)
+            blur_check=(k >= n_main - 1),
+            ring_rounds=2 if k >= n_main - 1 else 1,
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
