@@ -474,9 +474,12 @@ def _refine_pyramid(
     """:func:`_refine` coarse to fine, until the centres settle.
 
     ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
-    the median dot is <= 16 px but the thinnest dot extent still >= 3 px, then one on the
-    finest affordable level (largest cell <= 150 px and the batched samples within budget); two
-    iterations when both are the same level. The refined centre is a fixed point of the
+    the median dot is <= 16 px but the thinnest dot extent still >= 3 px (a first estimate
+    only: one robust round of the ring plane, no blur test, no light model; -27 % CPU for that
+    call against a full one, the final centres' RMS error within 0.0006 px of theirs, see
+    docs/benchmarks/grid_finder.md), then one on the finest affordable level (largest cell
+    <= 150 px and the batched samples within budget); two iterations when both are the same
+    level. The refined centre is a fixed point of the
     estimator: while a dot still moved by more than ``_REFINE_SETTLE_PX`` on the last iteration
     (a start far inside the window: the error shrinks by a factor per iteration, so a large
     last step means a large remaining error), up to ``_REFINE_EXTRA_ITERATIONS`` more
