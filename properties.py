@@ -130,6 +130,17 @@ class DOMINO_PG_photo_entry(bpy.types.PropertyGroup):
         "taken while it lay there, e.g. pair01); the grid is then in the board's own plane and needs no Step. "
         "Empty: the grid lies on the floor",
     )
+    planned: BoolProperty(
+        name="Planned",
+        default=False,
+        description="A photo Plan Leapfrog planned (replaced when the plan is made again); off: added by hand "
+        "(Add Photos), kept when the plan is made again",
+    )
+    # grid finder diagnostics (read-only in the UI)
+    grid_status: StringProperty(name="Grid", default="", description="What the grid finder found in this photo")
+    grid_candidates: IntProperty(
+        name="Candidates", default=0, description="Dot candidates the grid finder saw in this photo"
+    )
 
 
 class DOMINO_PG_object(bpy.types.PropertyGroup):

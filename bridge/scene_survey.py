@@ -422,6 +422,26 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
     return out
 
 
+def grid_survey(scene, names: list[str]) -> tuple[dict, list[str]]:
+    """The photo entries ``names`` as the survey gives them to the grid finder (*Find Grid*): each one's
+    camera entry (image, size, rows and columns, as :func:`scene_survey` writes it) and the scene's
+    target, whatever its Step (the finder needs none). Returns (survey dict, the names without a Photo).
+    """
+    base = _stored_skeleton() or {}
+    base_cams = {c.get("name"): c for c in base.get("cameras", []) if isinstance(c, dict)}
+    entries = all_photo_entries(scene)
+    cams, no_photo = [], []
+    for name in names:
+        e = entries.get(name)
+        if e is None:
+            continue
+        if e.photo is None:
+            no_photo.append(name)
+            continue
+        cams.append(_camera_dict(scene, bpy.data.objects[e.object_name], e, base_cams.get(name), False))
+    return {"format": SURVEY_FORMAT, "target": target_dict(scene, base), "cameras": cams}, no_photo
+
+
 def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSurvey:
     """A survey file (e.g. the plan's survey.json) with the photos it does not name taken from the scene.
 

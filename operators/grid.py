@@ -1,40 +1,44 @@
-"""Find the dot grid in the photos of the selected cameras and show what was found."""
+"""Find the dot grid in every photo of the selected cameras and show what was found.
+
+A camera's photos are its own Photo and its further photos (a fixed camera's ``<camera>.sNN``, the
+photos Add Photos gave it): the finder runs on each as ``calibrate`` runs it on the panel's survey
+(core.calib.session.find_photo_grids), in a worker thread (progress per photo, Esc cancels). Each
+photo's outcome is kept on the photo entry Calibrate reads the photo from (the camera's Grid line, or
+the further photo's row in the Calibrate panel); the numbered dots of each photo go to the Output
+Folder's ``grid_previews/<entry>.png`` (and ``<entry>.json``, as ``find-grid --json`` writes it), the
+camera's own photo's (else its first further photo's) shown behind the camera.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import bpy
 
-from ..bridge import result_scene, scene_site, scene_survey
-from ..core.detect.grid_finder import GridFinderOptions, find_grid, load_image
-from ..core.detect.grid_preview import draw_detection
-from ..core.errors import DominoError
-from ..core.io.images import write_png
-from ._support import OutputFolderMixin, fail, output_folder
+from ..bridge import result_scene, scene_survey
+from ..core.calib.session import find_photo_grids
+from ..core.errors import DominoError, InputError
+from ._support import OutputFolderJob, fail, output_folder, report_lines
+
+PREVIEW_SUBFOLDER = "grid_previews"
 
 
-def grid_preview_for_object(obj, scene, out_dir: Path):
-    """Run the finder on ``obj``'s photo; write and return (detection, preview path)."""
-
+def _has_photo(obj) -> bool:
     d = obj.domino
-    if not d.photo_path:
-        raise DominoError(f"{obj.name} has no photo: set Photo in the Calibrate panel")
-    image = load_image(bpy.path.abspath(d.photo_path))
-    pol = scene_survey.target_dict(scene, scene_site.read_text_json(scene_site.SURVEY_TEXT))["dot_polarity"]
-    det = find_grid(
-        image,
-        d.grid_rows,
-        d.grid_cols,
-        options=GridFinderOptions(polarity=pol, target=scene_site.target_from_scene(scene)),
-    )
-    path = write_png(out_dir / "grid_previews" / f"{bpy.path.clean_name(obj.name)}.png", draw_detection(image, det))
-    return det, path
+    return bool(d.photo_path) or any(e.photo_path for e in d.photo_entries)
 
 
-class DOMINO_OT_find_grid(OutputFolderMixin, bpy.types.Operator):
-    """Find the dot grid in each selected camera's photo and show the numbered dots behind the camera
-    (previews go to the Output Folder's grid_previews)"""
+def photo_holders(scene) -> dict:
+    """{photo entry name: the property group holding its Photo and grid status} over the scene's photo cameras."""
+    out = {}
+    for obj in scene_survey.photo_cameras(scene):
+        out[obj.name] = obj.domino
+        for e in obj.domino.photo_entries:
+            out[e.name] = e
+    return out
+
+
+class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
+    """Find the dot grid in every photo of the selected cameras (their own and their further photos) and show
+    the numbered dots behind the camera (previews go to the Output Folder's grid_previews). Esc cancels"""
 
     bl_idname = "domino.find_grid"
     bl_label = "Find Grid"
@@ -42,43 +46,56 @@ class DOMINO_OT_find_grid(OutputFolderMixin, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return any(o.type == "CAMERA" and o.domino.photo_path for o in context.selected_objects)
+        return any(o.type == "CAMERA" and _has_photo(o) for o in context.selected_objects)
 
-    def invoke(self, context, event):
-        return self.ask_output_folder(context) or self.execute(context)
-
-    def execute(self, context):
-        self.take_output_folder(context)
+    def prepare(self, context):
+        scene = context.scene
         try:
-            out_dir = output_folder(context.scene)
+            out_dir = output_folder(scene, PREVIEW_SUBFOLDER)
         except DominoError as exc:
             return fail(self, exc)
-        objs = [o for o in context.selected_objects if o.type == "CAMERA" and o.domino.photo_path]
-        wm = context.window_manager
-        wm.progress_begin(0, len(objs))
-        found = 0
-        try:
-            for i, obj in enumerate(objs):
-                try:
-                    det, preview = grid_preview_for_object(obj, context.scene, out_dir)
-                except DominoError as exc:
-                    obj.domino.grid_status = str(exc)
-                    self.report({"WARNING"}, f"{obj.name}: {exc}")
-                    continue
-                finally:
-                    wm.progress_update(i + 1)
-                obj.domino.grid_candidates = det.diagnostics.n_candidates
-                if det.found:
-                    found += 1
-                    obj.domino.grid_status = f"found {det.rows}x{det.cols} ({det.diagnostics.polarity} dots)"
-                else:
-                    obj.domino.grid_status = f"not found: {det.reason}"
-                result_scene.set_background_photo(obj, str(preview), alpha=1.0)
-                level = {"INFO"} if det.found else {"WARNING"}
-                self.report(level, f"{obj.name}: {obj.domino.grid_status}")
-        finally:
-            wm.progress_end()
-        self.report({"INFO"} if found == len(objs) else {"WARNING"}, f"grid found in {found}/{len(objs)} photos")
+        names, notes = scene_survey.selected_entry_names(context)
+        survey, no_photo = scene_survey.grid_survey(scene, names)
+        report_lines(self, notes)
+        if not survey["cameras"]:
+            return fail(self, InputError("no selected camera has a photo: set its Photo (Calibrate panel)"))
+        for h in (photo_holders(scene).get(n) for n in no_photo):
+            if h is not None:
+                h.grid_status = ""
+        return {"survey": survey, "out": out_dir, "no_photo": no_photo}
+
+    def work(self, inputs, progress):
+        return find_photo_grids(inputs["survey"], inputs["out"], progress=progress)
+
+    def finish(self, context, inputs, value):
+        scene = context.scene
+        holders = photo_holders(scene)
+        entries = scene_survey.all_photo_entries(scene)
+        previews: dict[str, list] = {}  # camera object -> [(not its own photo, order, preview path)]
+        missed = []
+        for i, g in enumerate(value):
+            h = holders.get(g.name)
+            if h is None:  # the camera was deleted while the job ran
+                continue
+            h.grid_status = g.message
+            h.grid_candidates = g.n_candidates
+            if not g.found:
+                missed.append(f"{g.name}: {g.message}")
+            e = entries.get(g.name)
+            if g.preview is not None and e is not None:
+                previews.setdefault(e.object_name, []).append((not e.main, i, str(g.preview)))
+        for obj_name, shots in previews.items():  # its own photo's, else its first further photo's
+            obj = bpy.data.objects.get(obj_name)
+            if obj is not None:
+                result_scene.set_background_photo(obj, min(shots)[2], alpha=1.0)
+        report_lines(self, missed, "WARNING")
+        if inputs["no_photo"]:
+            self.report({"INFO"}, f"no Photo set, skipped: {', '.join(inputs['no_photo'])}")
+        found = sum(1 for g in value if g.found)
+        self.report(
+            {"INFO"} if found == len(value) else {"WARNING"},
+            f"grid found in {found}/{len(value)} photos (previews in {inputs['out']})",
+        )
         return {"FINISHED"}
 
 

@@ -318,6 +318,12 @@ def _draw_photo(layout, obj) -> None:
         row.prop(e, "board_pose", text="")
         if _registered("domino.remove_photo"):
             row.operator("domino.remove_photo", text="", icon="X").entry = e.name
+        if e.grid_status:  # Find Grid's outcome on this photo
+            found = e.grid_status.startswith("found")
+            box.label(
+                text=f"{e.name}: {e.grid_status}" if found else f"{e.name}: Grid Not Found (see the Info editor)",
+                icon="CHECKMARK" if found else "ERROR",
+            )
     _draw_ops(box, ("domino.add_photos",))
     own = result_scene.own_calibrated_camera(bpy.context.scene, obj.name)
     if own is not None:

@@ -9,21 +9,23 @@ moved) and reads that file back exactly as ``calibrate SURVEY.json`` does: the r
 and ``calibrate`` on the file it wrote solve the same survey. The file may be written into a
 staging folder (core.io.outputs.RunOutputs) and moved into its folder later: its photo paths are
 relative to the final folder, never to the staging one. :func:`photo_digest` tells a re-shot photo (what changed in
-the cameras is core.report.verdict.compare_with_previous).
+the cameras is core.report.verdict.compare_with_previous). :func:`find_photo_grids` is the panel's *Find Grid*:
+the grid finder on each photo entry's photo exactly as ``calibrate`` runs it on the survey.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import InputError
-from ..io.survey import Survey, parse_survey, read_json, write_json
+from ..errors import DominoError, InputError
+from ..io.survey import SURVEY_FORMAT, Survey, parse_survey, read_json, write_json
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -212,3 +214,101 @@ def match_photos(names: Iterable[str], file_names: Iterable[str]) -> PhotoMatch:
             unmatched.append(n)
     used = set(matched.values()) | {f for fs in ambiguous.values() for f in fs}
     return PhotoMatch(matched, ambiguous, tuple(unmatched), tuple(f for f in photos if f not in used))
+
+
+@dataclass(frozen=True)
+class PhotoGrid:
+    """What the grid finder found in one photo entry's photo (:func:`find_photo_grids`).
+
+    Attributes:
+        name: the photo entry's name (survey ``cameras[i].name``).
+        found: True when the whole grid was found.
+        message: "found 4x5 (light dots)", "not found: <the finder's reason>", or why the photo could not be
+            searched (missing, unreadable, another size than the camera's).
+        n_candidates: dot-like regions the finder considered (0 when it did not run).
+        points_px: (rows*cols, 2) the dots found in the survey grid's order (None: not found).
+        preview: the numbered-dots picture written (None: the finder did not run).
+        grid_json: the ``domino-grid/1`` file written, as ``find-grid --json`` writes it (None: not run).
+    """
+
+    name: str
+    found: bool
+    message: str
+    n_candidates: int = 0
+    points_px: np.ndarray | None = None
+    preview: Path | None = None
+    grid_json: Path | None = None
+
+
+#: The fields of a survey photo entry the grid finder reads (the rest, e.g. step or pose, does not matter to it).
+_FINDER_FIELDS = ("name", "image", "image_size_px", "grid", "dot_polarity")
+
+
+def preview_stem(name: str) -> str:
+    """A photo entry's name as a file name (``cam03.s05`` stays; a path separator or odd character: ``_``)."""
+    return re.sub(r"[^\w.-]", "_", name).strip(".") or "photo"
+
+
+def find_photo_grids(
+    survey_dict: dict, out_dir: PathLike, *, progress: ProgressFn | None = None
+) -> tuple[PhotoGrid, ...]:
+    """Find the grid in every photo entry's photo as ``calibrate`` does on the survey, and write what was found.
+
+    The finder runs exactly as core.pipeline runs it on that survey (the entry's rows and columns, its dot
+    polarity or the target's, the target's tile and dot sizes, the photo checked against ``image_size_px``).
+    For each entry it writes ``<entry>.png`` (the numbered dots over the photo) and ``<entry>.json``
+    (``domino-grid/1``, as ``find-grid --json``) into ``out_dir``, atomically. One photo's problem never
+    loses the others: it is that photo's ``message``.
+
+    Args:
+        survey_dict: a ``domino-survey/1`` dict: ``target`` and ``cameras`` with absolute ``image`` paths
+            (entries without an image are skipped).
+        out_dir: the folder for the previews (created).
+        progress: optional ``progress(done, total, message)``, once per photo.
+
+    Returns:
+        One :class:`PhotoGrid` per entry with an image, in the survey's order.
+
+    Raises:
+        OutputError: a preview cannot be written (names the file).
+    """
+    from ..detect.grid_preview import draw_detection
+    from ..io.images import load_image, write_png
+    from ..io.outputs import write_error
+    from ..pipeline import PipelineOptions, _points_for
+
+    out_dir = Path(out_dir)
+    cams = [c for c in survey_dict.get("cameras") or [] if c.get("image")]
+    out = []
+    for i, c in enumerate(cams):
+        name = str(c.get("name"))
+        if progress is not None:
+            progress(i, len(cams), f"finding the grid in the photo of {name}")
+        one = {"format": SURVEY_FORMAT, "cameras": [{k: c[k] for k in _FINDER_FIELDS if k in c}]}
+        if survey_dict.get("target") is not None:
+            one["target"] = survey_dict["target"]
+        try:
+            survey = parse_survey(one, path=None, check_files=False)
+            photo = survey.cameras[0]
+            points, det, _ = _points_for(photo, PipelineOptions(), survey)
+        except DominoError as exc:
+            out.append(PhotoGrid(name, False, str(exc)))
+            continue
+        stem = preview_stem(name)
+        preview, grid_json = out_dir / f"{stem}.png", out_dir / f"{stem}.json"
+        try:
+            write_png(preview, draw_detection(load_image(photo.image_path), det))
+            write_json(grid_json, det.to_dict(image=photo.image_path))
+        except OSError as exc:
+            raise write_error(exc, preview) from None
+        message = (
+            f"found {det.rows}x{det.cols} ({det.diagnostics.polarity} dots)"
+            if det.found
+            else f"not found: {det.reason}"
+        )
+        out.append(
+            PhotoGrid(name, bool(det.found), message, int(det.diagnostics.n_candidates), points, preview, grid_json)
+        )
+    if progress is not None:
+        progress(len(cams), len(cams), "grids searched")
+    return tuple(out)
