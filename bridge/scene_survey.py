@@ -506,8 +506,10 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
 
     An entry named like a camera object is that camera's own photo; an entry whose ``camera_id`` (in the
     survey skeleton) or name (``<camera>.sNN``) names another camera object becomes one of that camera's
-    further photos (``photo_entries``; the Photo already assigned to it is kept). Cameras the plan leaves
-    out get Step -1. Returns the camera objects updated.
+    further photos (``photo_entries``, marked ``planned``; the Photo already assigned to it is kept). The
+    previous plan's further photos are replaced; those the user added by hand (Add Photos) are kept, with
+    their own step and grid (:func:`is_planned_entry`), unless the new plan names a photo as one of them.
+    Cameras the plan leaves out get Step -1. Returns the camera objects updated.
 
     Args:
         plan_cameras: the plan's planned photos (core.plan.leapfrog.PlannedCamera: name, step, grid).
@@ -541,10 +543,14 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
             obj.domino.step = -1
         coll = obj.domino.photo_entries
         kept = {e.name: e.photo_path for e in coll}
-        coll.clear()
+        new = {pc.name for pc in extras.get(name, [])}
+        for i in reversed(range(len(coll))):  # the previous plan's photos go; those added by hand stay
+            if is_planned_entry(obj, coll[i]) or coll[i].name in new:
+                coll.remove(i)
         for pc in sorted(extras.get(name, []), key=lambda p: p.step):
             e = coll.add()
             e.name = pc.name
+            e.planned = True
             store_grid(e, pc.step, grid_of(pc))
             e.photo_path = kept.get(pc.name, "")
         if any((sk.get(pc.name) or {}).get("fixed_pose") for pc in extras.get(name, [])):
@@ -552,6 +558,25 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
         if name in extras and obj not in done:
             done.append(obj)
     return done
+
+
+def is_planned_entry(obj, entry) -> bool:
+    """A further photo Plan Leapfrog made (a new plan replaces it), not one added by hand (Add Photos: kept).
+    An entry of a .blend older than the mark (never set) is planned when named ``<camera>.sNN``."""
+    if entry.is_property_set("planned"):
+        return bool(entry.planned)
+    m = EXTRA_ENTRY_RE.match(entry.name)
+    return m is not None and m.group("camera") == obj.name
+
+
+def hand_added_entries(scene) -> list[str]:
+    """The further photos added by hand (Add Photos) to the scene's planned cameras (a re-plan keeps them)."""
+    return [
+        e.name
+        for o in scene_site.planned_camera_objects(scene)
+        for e in o.domino.photo_entries
+        if not is_planned_entry(o, e)
+    ]
 
 
 def survey_from_objects(objs, scene):

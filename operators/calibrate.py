@@ -458,6 +458,7 @@ class DOMINO_OT_add_photos(bpy.types.Operator):
                 continue
             e = d.photo_entries.add()
             e.name = stem
+            e.planned = False  # added by hand: a new Plan Leapfrog keeps it (set, not left at its default)
             e.photo_path = blend_path(path)
             e.step = d.step
             e.grid_rows, e.grid_cols = d.grid_rows, d.grid_cols

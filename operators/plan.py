@@ -17,7 +17,7 @@ from bpy.app.handlers import persistent
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..bridge import scene_plan, scene_site, units
+from ..bridge import scene_plan, scene_site, scene_survey, units
 from ..core.errors import DominoError, InputError
 from ..core.plan.layout import (
     build_lattice_map,
@@ -354,6 +354,9 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
             f"{len(plan.cameras)}/{len(site.cameras)} cameras planned, {n} steps, {plan.moves_total} tile moves, "
             f"{plan.carry_m_total:.1f} m carried{survey_line}"
         )
+        hand = scene_survey.hand_added_entries(scene)
+        if hand:  # Add Photos' photos outlive a new plan (its own further photos are replaced)
+            line += f", kept {len(hand)} photos added by hand ({', '.join(hand[:6])}{' ...' if len(hand) > 6 else ''})"
         p.plan_summary = f"{len(plan.cameras)}/{len(site.cameras)} planned, {n} steps, {plan.moves_total} moves"
         p.plan_detail = line + wrote
         self.report({"WARNING"} if plan.unplanned else {"INFO"}, line + wrote)

@@ -410,3 +410,39 @@ def test_plan_leapfrog_close_loop_and_all_extra_photos_equal_plan_command(addon,
     _assert_close(want, stored, atol=0, rtol=0)
     skeleton = json.loads((tmp_path / "out" / "survey.json").read_text())
     assert {c["name"] for c in skeleton["cameras"]} == {c.name for c in core.photos}
+
+
+def test_replanning_keeps_photos_added_by_hand(addon, sample_path, tmp_path, capsys):
+    """Plan Leapfrog again replaces the previous plan's further photos and keeps those added with Add Photos
+    (their own step, grid and photo), saying how many it kept; an entry of an older .blend (never marked)
+    named <camera>.sNN counts as planned."""
+    _import(sample_path, tmp_path)
+    scene = bpy.context.scene
+    assert bpy.ops.domino.plan_leapfrog(all_extra_photos=True, crew_sheets=False) == {"FINISHED"}
+    fixed = {o.name: o for o in bpy.data.objects if o.type == "CAMERA" and len(o.domino.photo_entries)}
+    assert fixed, "the sample site's plan has further photos with All Extra Photos"
+    cam = next(iter(fixed.values()))
+    planned = sorted((e.name, e.step) for e in cam.domino.photo_entries)
+    assert all(e.planned for e in cam.domino.photo_entries)
+    (tmp_path / "hand01.png").write_bytes(b"not read by Add Photos")
+    bpy.context.view_layer.objects.active = cam
+    assert bpy.ops.domino.add_photos(directory=str(tmp_path), files=[{"name": "hand01.png"}]) == {"FINISHED"}
+    hand = cam.domino.photo_entries["hand01"]
+    assert not hand.planned
+    hand.step, hand.board_pose = 3, "sheet01"
+    old = cam.domino.photo_entries.add()  # as an older .blend kept a planned photo: no mark
+    old.name, old.step = f"{cam.name}.s99", 99
+    capsys.readouterr()
+    assert bpy.ops.domino.plan_leapfrog(all_extra_photos=True, crew_sheets=False) == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "kept 1 photos added by hand (hand01)" in out, out
+    entries = {e.name: e for e in cam.domino.photo_entries}
+    assert sorted((n, e.step) for n, e in entries.items() if e.planned) == planned  # replaced by the new plan's
+    assert f"{cam.name}.s99" not in entries
+    kept = entries["hand01"]
+    assert (kept.step, kept.board_pose, bpy.path.abspath(kept.photo_path)) == (
+        3,
+        "sheet01",
+        str(tmp_path / "hand01.png"),
+    )
+    assert _mod(addon, "bridge.scene_survey").hand_added_entries(scene) == ["hand01"]
