@@ -43,12 +43,13 @@ import json
 import math
 import os
 import re
+from dataclasses import dataclass
 
 import bpy
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.plan.coverage import FloorRaster, band_rgb, occluded_by_walls, overlap_rgb
+from ..core.plan.coverage import FloorRaster, band_rgb, overlap_rgb
 from ..core.plan.layout import KIND_SHAPE, Lattice, fill_region, polygon_area_m2, snap_placement, tile_cells
 from ..core.plan.site import Floorplan, Inventory, Site, SiteCamera, site_from_dict, site_to_dict
 from ..core.target import DominoTarget, Placement
@@ -796,36 +797,43 @@ def store_coverage_notes(scene, cov) -> str:
     return line
 
 
-def floor_error_raster(prediction, raster: FloorRaster, walls_m=None, wall_height_m: float = 2.5) -> np.ndarray:
-    """(rows, cols) predicted back-projection error std in mm of the best camera at each floor cell
-    (NaN where no camera sees it).
+@dataclass(frozen=True)
+class RasterFrame:
+    """A FloorRaster as the map frame core.report.figures.floor_error_raster draws on: one pixel a cell
+    (cell_px 1), pixel (c + 0.5, r + 0.5) the centre of cell (r, c)."""
 
-    Each camera covers the convex hull of its sampled floor points (core.plan.prediction), minus the cells
-    walls hide from it; a covered cell takes the std of the camera's nearest sample.
-    """
-    import cv2
-    from scipy.spatial import cKDTree
+    raster: FloorRaster
 
-    rows, cols = raster.shape
-    best = np.full((rows, cols), np.inf)
-    centres = raster.centres_m().reshape(-1, 2)
-    walls = np.zeros((0, 2, 2)) if walls_m is None else np.asarray(walls_m, dtype=float).reshape(-1, 2, 2)
-    for c in prediction.cameras:
-        if c.floor_points_m is None or len(c.floor_points_m) < 3:
-            continue
-        cr = raster.world_to_rc(c.floor_points_m).astype(np.float32)
-        hull = cv2.convexHull(cr)
-        mask = np.zeros((rows, cols), np.uint8)
-        cv2.fillConvexPoly(mask, np.round(hull).astype(np.int32), 1)
-        idx = np.flatnonzero((mask.astype(bool) & raster.inside).ravel())
-        if not len(idx):
-            continue
-        idx = idx[~occluded_by_walls(c.camera.position_m, centres[idx], walls, wall_height_m)]
-        _, nn = cKDTree(c.floor_points_m).query(centres[idx])
-        flat = best.ravel()
-        flat[idx] = np.minimum(flat[idx], c.single_view_floor_std_mm[nn])
-    best[~np.isfinite(best)] = np.nan
-    return best
+    @property
+    def plot_box(self) -> tuple[int, int, int, int]:
+        rows, cols = self.raster.shape
+        return 0, 0, cols, rows
+
+    def px(self, xy) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        r = self.raster
+        return np.column_stack([(xy[:, 0] - r.x0_m) / r.resolution_m, (r.y1_m - xy[:, 1]) / r.resolution_m])
+
+    def world(self, px) -> np.ndarray:
+        px = np.asarray(px, dtype=float).reshape(-1, 2)
+        r = self.raster
+        return np.column_stack([r.x0_m + px[:, 0] * r.resolution_m, r.y1_m - px[:, 1] * r.resolution_m])
+
+
+def floor_error_raster(prediction, raster: FloorRaster, site: Site) -> np.ndarray:
+    """(rows, cols) predicted back-projection error std in mm (per axis) of the best camera at each floor
+    cell of ``raster`` (NaN where no camera sees it): core.report.figures.floor_error_raster (the report's
+    floor map) on the cells, each camera's single-view covariance propagated, walls hiding cells."""
+    from types import SimpleNamespace
+
+    from ..core.report.figures import floor_error_raster as core_raster
+
+    cams = [SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in prediction.cameras]
+    walls = None if site.walls_m is None else np.asarray(site.walls_m, dtype=float).reshape(-1, 2, 2)
+    err, _ = core_raster(
+        cams, RasterFrame(raster), site.floor_m, cell_px=1, walls=walls, wall_height_m=site.wall_height_m
+    )
+    return err
 
 
 def error_rgb(std_mm: np.ndarray, top_mm: float | None = None) -> tuple[np.ndarray, float]:
@@ -849,7 +857,7 @@ def show_prediction_map(scene, prediction, site: Site, resolution_m: float = 0.0
     """
     inspect_scene.remove_overlays(scene, PREDICTION_TAG)
     raster = FloorRaster.for_floor(site.floor_m, resolution_m)
-    err = floor_error_raster(prediction, raster, site.walls_m, site.wall_height_m)
+    err = floor_error_raster(prediction, raster, site)
     rgb, top = error_rgb(err)
     coll = _collection(scene, COVERAGE_COLLECTION)
     plane = inspect_scene.add_image_plane(

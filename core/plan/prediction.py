@@ -46,6 +46,7 @@ class CameraPrediction:
     single_view_floor_std_mm: np.ndarray | None = None  # (K,) single-view back-projection error std there, per axis
     joint_dot_std_mm: float | None = None  # RMS length of the floor error at its grid dots (network)
     n_joint_dots: int = 0  # dots behind joint_dot_std_mm
+    single_view_cov: np.ndarray | None = None  # (P, P) single-view covariance of its Tsai parameters (tsai order)
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,6 +208,7 @@ def predict_survey(
                 floor_std,
                 world,
                 n_world,
+                single_view_cov=C,
             )
         )
     return Prediction(float(sigma_px), tuple(out), tuple(placements_out))

@@ -5,6 +5,7 @@ the error paths. Every operator result is compared with the core call on site_fr
 import importlib
 import json
 import pathlib
+import types
 
 import bpy
 import numpy as np
@@ -211,6 +212,25 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
         assert got > 0 and abs(got - want) <= 1e-4 * want, (c.name, got, want)
     plane = next(o for o in scene.objects if o.get("domino_overlay") == ss.PREDICTION_TAG)
     assert plane.data.materials[0].node_tree.nodes[0].image is not None
+    # one floor-error raster: the map's pixels are core.report.figures.floor_error_raster's on the floor cells
+    figures, cov = _mod(addon, "core.report.figures"), _mod(addon, "core.plan.coverage")
+    res = scene.domino.coverage_resolution_m
+    plane, err, top = ss.show_prediction_map(scene, pred, site, res)  # (the operator's call, on this prediction)
+    raster = cov.FloorRaster.for_floor(site.floor_m, res)
+    cams = [types.SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in pred.cameras]
+    walls = np.asarray(site.walls_m, float).reshape(-1, 2, 2)
+    want, _ = figures.floor_error_raster(
+        cams, ss.RasterFrame(raster), site.floor_m, cell_px=1, walls=walls, wall_height_m=site.wall_height_m
+    )
+    np.testing.assert_array_equal(err, want)
+    assert np.isfinite(want).sum() > 0.5 * raster.inside.sum()  # most of the floor is seen
+    rgb, want_top = ss.error_rgb(want)
+    assert top == want_top and plane["domino_error_top_mm"] == top
+    rows, cols = raster.shape
+    pixels = np.empty(rows * cols * 4, np.float32)
+    plane.data.materials[0].node_tree.nodes[0].image.pixels.foreach_get(pixels)
+    shown = np.round(pixels.reshape(rows, cols, 4)[::-1, :, :3] * 255).astype(np.uint8)
+    np.testing.assert_array_equal(shown, rgb)
     # the exported site plans like the scene
     path = tmp_path / "exported" / "site.json"
     assert bpy.ops.domino.export_site(filepath=str(path)) == {"FINISHED"}
