@@ -15,10 +15,12 @@ noise, the true kappa1); the photos go through the whole pipeline (grid finder, 
 Tsai, joint solve) as ``calibrate`` runs it, side by side in one run:
 
 - ``joint``: ``calibrate_survey`` (per-camera Tsai as the initial guess, then the joint solve),
-  principal point fixed at the image centre as the survey says;
+  principal point held at the image centre on every camera;
 - ``joint+pp``: the same with ``fit_principal_point`` on every camera (the solver's 20 px prior; what
   the demo does);
-- ``tsai``: per-camera Tsai on the NOMINAL placements (Olsen & Hoover's method; ``joint=False``).
+- ``tsai``: per-camera Tsai on the NOMINAL placements (Olsen & Hoover's method; ``joint=False``);
+- ``joint as planned``, where the plan's survey skeleton fits some
+  camera's principal point itself (``plan --close-loop``: the loop cameras'): the survey as planned.
 
 With ``--plans fixed`` (issue 11's experiment): every camera is fixed and photographs EVERY further
 step in which it sees a complete grid (``PlanOptions(all_extra_photos=True)``, ``plan
@@ -170,13 +172,19 @@ def run_seed(site, plan, skeleton, survey0, planned, seed: int, *, ml: bool = Fa
         t0 = time.perf_counter()
         rel = _photos(plan, survey0, truth_all, site.target, folder, seed)
         t_render = time.perf_counter() - t0
-        base = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)
+        planned_ = survey_with_photos(skeleton, rel, truth, fit_principal_point=False)  # as the plan says
+        # principal point held on every camera (a loop plan's skeleton fits its loop camera's: `joint` then)
+        base = dict(
+            planned_, cameras=[{k: v for k, v in c.items() if k != "fit_principal_point"} for c in planned_["cameras"]]
+        )
         with_pp = survey_with_photos(skeleton, rel, truth, fit_principal_point=True)
         runs = [
             ("joint", base, PipelineOptions()),
             ("joint+pp", with_pp, PipelineOptions()),
             ("tsai", base, PipelineOptions(joint=False)),
         ]
+        if planned_ != base:
+            runs.append(("joint as planned", planned_, PipelineOptions()))
         if any(_is_extra(c) for c in base["cameras"]):
             # the same draw and photos without the extra photos; and what fixed_pose itself is worth
             loose = dict(base, cameras=[{k: v for k, v in c.items() if k != "fixed_pose"} for c in base["cameras"]])

@@ -10,7 +10,7 @@ photo: camera, step, rows, cols, dots, image spread), ``predicted_world_error_mm
 The survey skeleton lists the planned photos (sensor fields from the site, ``step``, ``grid``,
 ``position_hint_m``, and the planned aim ``look_at_m`` / ``roll_deg`` that ``predict`` uses; no
 ``image`` yet; a camera with extra photos gets ``camera_id`` and ``fixed_pose: true`` on each of its
-photos), every placement (``kind``, ``corner_m``, ``yaw_deg``, ``steps``, ``adjoins``, ``surveyed``
+photos, a camera closing a loop (plan stats ``loop_cameras``) ``fit_principal_point: true``), every placement (``kind``, ``corner_m``, ``yaw_deg``, ``steps``, ``adjoins``, ``surveyed``
 false, ``sigma_m`` 0.0012, ``sigma_yaw_deg`` 0.05) and the top-level ``predicted_world_error_mm``.
 :func:`survey_skeleton_from_dict` reads it back (round trip used by the tests).
 
@@ -96,11 +96,14 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
 
     Every planned photo is one entry: a camera's main photo under its name, its extra photos as
     ``<camera>.sNN``; the photos of a camera with extra photos all carry ``camera_id`` (the camera's
-    name) and ``fixed_pose: true``. The plan's predicted world error is the top-level
+    name) and ``fixed_pose: true``; those of a camera whose revisit photo closes a loop (the plan's
+    ``stats["loop_cameras"]``) ``fit_principal_point: true`` (the loop pays only with it fitted,
+    docs/benchmarks/sample_site.md). The plan's predicted world error is the top-level
     ``predicted_world_error_mm`` when it was computed.
     """
     t = site.target
     fixed = {c.camera_name for c in plan.extra_photos}
+    loop = set(plan.stats.get("loop_cameras") or ())
     cams = []
     for c in plan.photos:
         sc = site.camera(c.camera_name)
@@ -125,6 +128,8 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         if c.camera_name in fixed:
             d["camera_id"] = c.camera_name
             d["fixed_pose"] = True
+        if c.camera_name in loop:  # a loop closed by one camera's photos pays only with its principal point fitted
+            d["fit_principal_point"] = True
         cams.append(d)
     pls = [
         {

@@ -430,6 +430,12 @@ def test_plan_leapfrog_close_loop_and_all_extra_photos_equal_plan_command(addon,
     _assert_close(want, stored, atol=0, rtol=0)
     skeleton = json.loads((tmp_path / "out" / "survey.json").read_text())
     assert {c["name"] for c in skeleton["cameras"]} == {c.name for c in core.photos}
+    # the survey `plan --close-loop` writes: the loop camera's photos fit their principal point
+    assert skeleton == json.loads(json.dumps(pio.survey_skeleton(ss.site_from_scene(scene), core)))
+    loop = {c.camera_name for c in core.extra_photos if c.step == last and c.camera_name in core.steps[0].cameras}
+    fit = {c["name"] for c in skeleton["cameras"] if c.get("fit_principal_point")}
+    assert fit and fit == {c["name"] for c in skeleton["cameras"] if c.get("camera_id", c["name"]) in loop}
+    assert ss.read_text_json(ss.SURVEY_TEXT) == skeleton  # what Calibrate builds its survey on
 
 
 def test_replanning_keeps_photos_added_by_hand(addon, sample_path, tmp_path, capsys):

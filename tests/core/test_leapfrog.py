@@ -482,6 +482,9 @@ def test_close_loop_photographs_the_chain_end_from_a_first_step_camera_and_cuts_
     cam = closing[0].camera_name
     fixed = [c for c in d["cameras"] if c.get("camera_id") == cam]
     assert {c["name"] for c in fixed} >= {cam, closing[0].name} and all(c["fixed_pose"] for c in fixed)
+    # the loop pays only with the closing camera's principal point fitted (docs/benchmarks/sample_site.md)
+    assert loop.stats["loop_cameras"] == [cam] and "loop_cameras" not in plain.stats
+    assert {c["name"] for c in d["cameras"] if c.get("fit_principal_point")} == {c["name"] for c in fixed}
 
 
 def test_revisit_photographs_the_camera_again_in_the_last_step_with_one_main_photo_each(room):

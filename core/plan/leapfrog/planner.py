@@ -165,6 +165,10 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         names = {c.name for c in extras}
         extras += [c for c in revisits if c.name not in names]
         plan, info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        kept = {c.name for c in plan.extra_photos}
+        loop = sorted({c.camera_name for c in revisits if c.name in kept})
+        if loop:  # the fixed cameras whose revisit photo closes a loop (survey_skeleton fits their principal point)
+            info["loop_cameras"] = loop
     stats = dict(
         plan.stats,
         time_s=round(time.perf_counter() - t0, 3),
