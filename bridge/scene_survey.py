@@ -109,14 +109,21 @@ def is_calibrated_camera(obj) -> bool:
 
 
 def photo_cameras(scene) -> list:
-    """Camera objects whose photos calibrate them: planned cameras, and the user's cameras with a Photo."""
+    """Camera objects whose photos calibrate them: planned cameras, and the user's cameras with a Photo (their
+    own, or one of their further photos')."""
     out = []
     for o in scene_site._objects_in_link_order(scene):
         if o.type != "CAMERA" or is_calibrated_camera(o):
             continue
-        if scene_site.role(o) == "PLANNED_CAMERA" or (getattr(o, "domino", None) is not None and o.domino.photo_path):
+        if scene_site.role(o) == "PLANNED_CAMERA" or has_photo(o):
             out.append(o)
     return out
+
+
+def has_photo(obj) -> bool:
+    """The camera object has a Photo set: its own, or one of its further photos'."""
+    d = getattr(obj, "domino", None)
+    return d is not None and (bool(d.photo_path) or any(e.photo_path for e in d.photo_entries))
 
 
 def _f32_vec(v) -> list[float]:

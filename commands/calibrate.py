@@ -395,14 +395,8 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
                 "--from-blend without FILE needs a .blend open in Blender (blender -b FILE.blend -c domino ...)"
             )
     scene = bpy.context.scene
-    objs = [
-        o
-        for o in scene.objects
-        if o.type == "CAMERA"
-        and getattr(o, "domino", None) is not None
-        and o.domino.photo_path
-        and o.domino.role != "CALIBRATED_CAMERA"
-    ]
+    # the cameras the panel's Calibrate takes photos of: a Photo of their own or on a further photo
+    objs = [o for o in scene_survey.photo_cameras(scene) if scene_survey.has_photo(o)]
     if not objs:
         raise InputError(
             f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "

@@ -21,11 +21,6 @@ from ._support import OutputFolderJob, fail, output_folder, report_lines
 PREVIEW_SUBFOLDER = "grid_previews"
 
 
-def _has_photo(obj) -> bool:
-    d = obj.domino
-    return bool(d.photo_path) or any(e.photo_path for e in d.photo_entries)
-
-
 def photo_holders(scene) -> dict:
     """{photo entry name: the property group holding its Photo and grid status} over the scene's photo cameras."""
     out = {}
@@ -46,7 +41,7 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return any(o.type == "CAMERA" and _has_photo(o) for o in context.selected_objects)
+        return any(o.type == "CAMERA" and scene_survey.has_photo(o) for o in context.selected_objects)
 
     def prepare(self, context):
         scene = context.scene

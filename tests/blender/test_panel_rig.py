@@ -2,7 +2,9 @@
 Bumblebee2 pairs of tests/data/real_photos (two cameras on one rig, each photographing a 4x3 sheet of
 square dots held in 6 positions). Two cameras, Add Photos, a Board Pose per photo, Fixed Mount, Two
 Radial Terms, Calibrate All Cameras: the same cameras as `calibrate` on the data set's own survey.json,
-the boards where the solve put them; Import Calibration of that result shows them too."""
+the boards where the solve put them; Import Calibration of that result shows them too. Find Grid looks at
+every photo a camera holds (its own and its further photos), with the same dots as `find-grid` and as
+`calibrate` on the panel's survey."""
 
 import importlib
 import json
@@ -15,6 +17,7 @@ from _ui import draw_panels, op, view3d
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data" / "real_photos" / "bumblebee2_square_stereo"
 SIDES = ("left", "right")
+SONY = DATA.parent / "sony_dsc_hx5v_square"
 
 
 def _mod(addon, name):
@@ -156,25 +159,32 @@ def test_add_and_remove_photos_name_clashes(addon, tmp_path, capsys):
     assert survey.scene_survey(scene).survey["target"]["dot_shape"] == "round"
 
 
-def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
-    """One camera moved by hand around a sheet lying still (the Sony DSC-HX5V set: 14 photos, no board
-    poses, no Fixed Mount): one camera, Add Photos, Calibrate All Cameras; the same photos' cameras as
-    `calibrate` on the data set's survey.json, to 1e-6."""
-    sony = DATA.parent / "sony_dsc_hx5v_square"
+def _hand_held_camera(tmp_path, n_photos: int):
+    """One camera moved by hand around a printed 4x3 sheet (the Sony set), its photos added with Add Photos."""
     bpy.ops.wm.read_homefile(use_empty=True)
     p = bpy.context.scene.domino
     p.tile_length_m, p.tile_width_m, p.dot_size_m = 0.12, 0.12, 0.03
-    p.dot_polarity, p.principal_point, p.output_dir = "dark", "FIT", str(tmp_path / "out")
+    p.dot_polarity, p.output_dir = "dark", str(tmp_path / "out")
     obj = bpy.data.objects.new("frame01", bpy.data.cameras.new("frame01"))
     bpy.context.scene.collection.objects.link(obj)
     d = obj.domino
     d.image_width_px, d.image_height_px = 640, 480
     d.grid_rows, d.grid_cols = 4, 3
     d.grid_origin_m, d.grid_row_step_m, d.grid_col_step_m = (0.0, 0.0), (0.0, 0.06), (0.06, 0.0)
-    d.lens_model = "KAPPA1_KAPPA2"
     bpy.context.view_layer.objects.active = obj
-    files = [{"name": f"frame{k:02d}.jpg"} for k in range(1, 15)]
-    assert op("add_photos", directory=str(sony), files=files) == {"FINISHED"}
+    obj.select_set(True)
+    files = [{"name": f"frame{k:02d}.jpg"} for k in range(1, n_photos + 1)]
+    assert op("add_photos", directory=str(SONY), files=files) == {"FINISHED"}
+    return obj
+
+
+def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
+    """One camera moved by hand around a sheet lying still (the Sony DSC-HX5V set: 14 photos, no board
+    poses, no Fixed Mount): one camera, Add Photos, Calibrate All Cameras; the same photos' cameras as
+    `calibrate` on the data set's survey.json, to 1e-6."""
+    obj = _hand_held_camera(tmp_path, 14)
+    bpy.context.scene.domino.principal_point = "FIT"
+    obj.domino.lens_model = "KAPPA1_KAPPA2"
     assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
     out = capsys.readouterr().out
     assert "14 of 14 photos calibrated (joint" in out, out
@@ -183,10 +193,86 @@ def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
     assert all(c["camera_id"] == "frame01" and "fixed_pose" not in c and "position_hint_m" not in c for c in written)
     panel = json.loads((calib / "result.json").read_text())
     cli_out = tmp_path / "cli"
-    args = ["calibrate", str(sony / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
+    args = ["calibrate", str(SONY / "survey.json"), "--out", str(cli_out), "--no-blend", "--no-report", "--quiet"]
     assert addon.cli.main(args) == 0
     cli = {c["name"]: c for c in json.loads((cli_out / "result.json").read_text())["cameras"]}
     assert sorted(cli) == sorted(c["name"] for c in panel["cameras"])
     for c in panel["cameras"]:
         np.testing.assert_allclose(_params(c), _params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
     assert not _mod(addon, "bridge.result_scene").board_objects(bpy.context.scene)
+
+
+# ----------------------------------------------------------------------------- Find Grid on every photo
+def test_find_grid_on_every_photo_of_a_camera(addon, tmp_path, capsys):
+    obj = _hand_held_camera(tmp_path, 4)
+    d = obj.domino
+    assert [e.name for e in d.photo_entries] == ["frame02", "frame03", "frame04"]
+    d.photo_entries["frame03"].grid_rows = 5  # this photo shows 4 rows: not found, the others kept
+    capsys.readouterr()
+    assert op("find_grid") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "grid found in 3/4 photos" in out, out
+    missed = [line for line in out.splitlines() if "frame03: not found" in line]
+    assert len(missed) == 1, out  # the photo named in one line
+    assert d.grid_status.startswith("found 4x3 (dark dots)")
+    assert d.photo_entries["frame02"].grid_status.startswith("found 4x3")
+    assert d.photo_entries["frame04"].grid_status.startswith("found 4x3")
+    assert d.photo_entries["frame03"].grid_status.startswith("not found:")
+    assert all(e.grid_candidates > 0 for e in d.photo_entries)
+    previews = tmp_path / "out" / "grid_previews"
+    assert all((previews / f"frame{k:02d}.png").is_file() for k in range(1, 5))
+    bg = obj.data.background_images[0]
+    assert pathlib.Path(bg.image.filepath).name == "frame01.png"  # the camera's own photo's dots behind it
+    with view3d():  # the panel shows each further photo's outcome
+        log = draw_panels(bpy.context, ["DOMINO_PT_calibrate"])
+    labels = [x[1] for x in log if x[0] == "label"]
+    assert any("frame02: found 4x3" in t for t in labels) and any("frame03: Grid Not Found" in t for t in labels)
+
+    # the same dots as `find-grid` on each photo, and as `calibrate` finds them on the panel's survey
+    cli_json = tmp_path / "cli.json"
+    args = ["find-grid", *(str(SONY / f"frame{k:02d}.jpg") for k in (1, 2, 4)), "--rows", "4", "--cols", "3"]
+    args += ["--polarity", "dark", "--tile-length-m", "0.12", "--tile-width-m", "0.12", "--dot-size-m", "0.03"]
+    assert addon.cli.main([*args, "--json", str(cli_json)]) == 0
+    cli = {pathlib.Path(g["image"]).stem: g for g in json.loads(cli_json.read_text())}
+    ss = _mod(addon, "bridge.scene_survey").scene_survey(bpy.context.scene)
+    survey = _mod(addon, "core.io.survey").parse_survey(ss.survey, path=None)
+    run_ = _mod(addon, "core.pipeline").calibrate_survey(survey)
+    calib = {o.name: o for o in run_.cameras}
+    for name in ("frame01", "frame02", "frame04"):
+        panel = json.loads((previews / f"{name}.json").read_text())
+        assert panel["found"] and panel["format"] == "domino-grid/1"
+        np.testing.assert_array_equal(panel["points_px"], cli[name]["points_px"])
+        np.testing.assert_array_equal(np.array(panel["points_px"]), calib[name].detection.points_px)
+    assert calib["frame03"].status == "failed" and "grid not found" in calib["frame03"].error
+
+
+def test_find_grid_names_a_missing_photo_and_keeps_the_others(addon, tmp_path, capsys):
+    obj = _hand_held_camera(tmp_path, 3)
+    obj.domino.photo_entries["frame02"].photo_path = str(tmp_path / "gone.jpg")
+    capsys.readouterr()
+    assert op("find_grid") == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "grid found in 2/3 photos" in out and "frame02: " in out and "gone.jpg" in out, out
+    assert obj.domino.photo_entries["frame03"].grid_status.startswith("found 4x3")
+    assert not (tmp_path / "out" / "grid_previews" / "frame02.png").exists()
+
+
+def test_calibrate_from_blend_on_a_rig_gives_the_panel_cameras(addon, tmp_path, capsys):
+    """`calibrate --from-blend` on the saved rig (two Fixed Mount cameras, each with further photos; one of them
+    without its own Photo): the same photos and cameras as the panel's Calibrate All Cameras, to 1e-6."""
+    _set_up_rig(tmp_path)
+    right = bpy.data.objects["right01"].domino
+    right.photo_path = ""  # its further photos still calibrate it (the panel takes them)
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    assert "11 of 11 photos calibrated (joint" in capsys.readouterr().out
+    panel = json.loads((tmp_path / "out" / "calibration" / "result.json").read_text())
+    blend = tmp_path / "rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    out = tmp_path / "batch"
+    assert addon.cli.main(["calibrate", "--from-blend", str(blend), "--out", str(out), "--no-report", "--quiet"]) == 0
+    batch = {c["name"]: c for c in json.loads((out / "result.json").read_text())["cameras"]}
+    assert sorted(batch) == sorted(c["name"] for c in panel["cameras"])
+    for c in panel["cameras"]:
+        assert c["status"] == batch[c["name"]]["status"] == "ok"
+        np.testing.assert_allclose(_params(c), _params(batch[c["name"]]), rtol=1e-6, atol=1e-9)
+    assert (out / "calibrated.blend").is_file()
