@@ -289,7 +289,7 @@ def find_photo_grids(
             one["target"] = survey_dict["target"]
         try:
             survey = parse_survey(one, path=None, check_files=False)
-            photo = survey.cameras[0]
+            photo = survey.photos[0]
             points, det, _ = _points_for(photo, PipelineOptions(), survey)
         except DominoError as exc:
             out.append(PhotoGrid(name, False, str(exc)))

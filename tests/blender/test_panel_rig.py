@@ -237,7 +237,7 @@ def test_find_grid_on_every_photo_of_a_camera(addon, tmp_path, capsys):
     ss = _mod(addon, "bridge.scene_survey").scene_survey(bpy.context.scene)
     survey = _mod(addon, "core.io.survey").parse_survey(ss.survey, path=None)
     run_ = _mod(addon, "core.pipeline").calibrate_survey(survey)
-    calib = {o.name: o for o in run_.cameras}
+    calib = {o.name: o for o in run_.photos}
     for name in ("frame01", "frame02", "frame04"):
         panel = json.loads((previews / f"{name}.json").read_text())
         assert panel["found"] and panel["format"] == "domino-grid/1"
