@@ -109,14 +109,21 @@ def is_calibrated_camera(obj) -> bool:
 
 
 def photo_cameras(scene) -> list:
-    """Camera objects whose photos calibrate them: planned cameras, and the user's cameras with a Photo."""
+    """Camera objects whose photos calibrate them: planned cameras, and the user's cameras with a Photo (their
+    own, or one of their further photos')."""
     out = []
     for o in scene_site._objects_in_link_order(scene):
         if o.type != "CAMERA" or is_calibrated_camera(o):
             continue
-        if scene_site.role(o) == "PLANNED_CAMERA" or (getattr(o, "domino", None) is not None and o.domino.photo_path):
+        if scene_site.role(o) == "PLANNED_CAMERA" or has_photo(o):
             out.append(o)
     return out
+
+
+def has_photo(obj) -> bool:
+    """The camera object has a Photo set: its own, or one of its further photos'."""
+    d = getattr(obj, "domino", None)
+    return d is not None and (bool(d.photo_path) or any(e.photo_path for e in d.photo_entries))
 
 
 def _f32_vec(v) -> list[float]:
@@ -422,6 +429,26 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
     return out
 
 
+def grid_survey(scene, names: list[str]) -> tuple[dict, list[str]]:
+    """The photo entries ``names`` as the survey gives them to the grid finder (*Find Grid*): each one's
+    camera entry (image, size, rows and columns, as :func:`scene_survey` writes it) and the scene's
+    target, whatever its Step (the finder needs none). Returns (survey dict, the names without a Photo).
+    """
+    base = _stored_skeleton() or {}
+    base_cams = {c.get("name"): c for c in base.get("cameras", []) if isinstance(c, dict)}
+    entries = all_photo_entries(scene)
+    cams, no_photo = [], []
+    for name in names:
+        e = entries.get(name)
+        if e is None:
+            continue
+        if e.photo is None:
+            no_photo.append(name)
+            continue
+        cams.append(_camera_dict(scene, bpy.data.objects[e.object_name], e, base_cams.get(name), False))
+    return {"format": SURVEY_FORMAT, "target": target_dict(scene, base), "cameras": cams}, no_photo
+
+
 def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSurvey:
     """A survey file (e.g. the plan's survey.json) with the photos it does not name taken from the scene.
 
@@ -486,8 +513,10 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
 
     An entry named like a camera object is that camera's own photo; an entry whose ``camera_id`` (in the
     survey skeleton) or name (``<camera>.sNN``) names another camera object becomes one of that camera's
-    further photos (``photo_entries``; the Photo already assigned to it is kept). Cameras the plan leaves
-    out get Step -1. Returns the camera objects updated.
+    further photos (``photo_entries``, marked ``planned``; the Photo already assigned to it is kept). The
+    previous plan's further photos are replaced; those the user added by hand (Add Photos) are kept, with
+    their own step and grid (:func:`is_planned_entry`), unless the new plan names a photo as one of them.
+    Cameras the plan leaves out get Step -1. Returns the camera objects updated.
 
     Args:
         plan_cameras: the plan's planned photos (core.plan.leapfrog.PlannedCamera: name, step, grid).
@@ -521,10 +550,14 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
             obj.domino.step = -1
         coll = obj.domino.photo_entries
         kept = {e.name: e.photo_path for e in coll}
-        coll.clear()
+        new = {pc.name for pc in extras.get(name, [])}
+        for i in reversed(range(len(coll))):  # the previous plan's photos go; those added by hand stay
+            if is_planned_entry(obj, coll[i]) or coll[i].name in new:
+                coll.remove(i)
         for pc in sorted(extras.get(name, []), key=lambda p: p.step):
             e = coll.add()
             e.name = pc.name
+            e.planned = True
             store_grid(e, pc.step, grid_of(pc))
             e.photo_path = kept.get(pc.name, "")
         if any((sk.get(pc.name) or {}).get("fixed_pose") for pc in extras.get(name, [])):
@@ -532,6 +565,25 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
         if name in extras and obj not in done:
             done.append(obj)
     return done
+
+
+def is_planned_entry(obj, entry) -> bool:
+    """A further photo Plan Leapfrog made (a new plan replaces it), not one added by hand (Add Photos: kept).
+    An entry of a .blend older than the mark (never set) is planned when named ``<camera>.sNN``."""
+    if entry.is_property_set("planned"):
+        return bool(entry.planned)
+    m = EXTRA_ENTRY_RE.match(entry.name)
+    return m is not None and m.group("camera") == obj.name
+
+
+def hand_added_entries(scene) -> list[str]:
+    """The further photos added by hand (Add Photos) to the scene's planned cameras (a re-plan keeps them)."""
+    return [
+        e.name
+        for o in scene_site.planned_camera_objects(scene)
+        for e in o.domino.photo_entries
+        if not is_planned_entry(o, e)
+    ]
 
 
 def survey_from_objects(objs, scene):

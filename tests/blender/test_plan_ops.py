@@ -5,6 +5,7 @@ the error paths. Every operator result is compared with the core call on site_fr
 import importlib
 import json
 import pathlib
+import types
 
 import bpy
 import numpy as np
@@ -211,6 +212,25 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
         assert got > 0 and abs(got - want) <= 1e-4 * want, (c.name, got, want)
     plane = next(o for o in scene.objects if o.get("domino_overlay") == ss.PREDICTION_TAG)
     assert plane.data.materials[0].node_tree.nodes[0].image is not None
+    # one floor-error raster: the map's pixels are core.report.figures.floor_error_raster's on the floor cells
+    figures, cov = _mod(addon, "core.report.figures"), _mod(addon, "core.plan.coverage")
+    res = scene.domino.coverage_resolution_m
+    plane, err, top = ss.show_prediction_map(scene, pred, site, res)  # (the operator's call, on this prediction)
+    raster = cov.FloorRaster.for_floor(site.floor_m, res)
+    cams = [types.SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in pred.cameras]
+    walls = np.asarray(site.walls_m, float).reshape(-1, 2, 2)
+    want, _ = figures.floor_error_raster(
+        cams, ss.RasterFrame(raster), site.floor_m, cell_px=1, walls=walls, wall_height_m=site.wall_height_m
+    )
+    np.testing.assert_array_equal(err, want)
+    assert np.isfinite(want).sum() > 0.5 * raster.inside.sum()  # most of the floor is seen
+    rgb, want_top = ss.error_rgb(want)
+    assert top == want_top and plane["domino_error_top_mm"] == top
+    rows, cols = raster.shape
+    pixels = np.empty(rows * cols * 4, np.float32)
+    plane.data.materials[0].node_tree.nodes[0].image.pixels.foreach_get(pixels)
+    shown = np.round(pixels.reshape(rows, cols, 4)[::-1, :, :3] * 255).astype(np.uint8)
+    np.testing.assert_array_equal(shown, rgb)
     # the exported site plans like the scene
     path = tmp_path / "exported" / "site.json"
     assert bpy.ops.domino.export_site(filepath=str(path)) == {"FINISHED"}
@@ -410,3 +430,45 @@ def test_plan_leapfrog_close_loop_and_all_extra_photos_equal_plan_command(addon,
     _assert_close(want, stored, atol=0, rtol=0)
     skeleton = json.loads((tmp_path / "out" / "survey.json").read_text())
     assert {c["name"] for c in skeleton["cameras"]} == {c.name for c in core.photos}
+    # the survey `plan --close-loop` writes: the loop camera's photos fit their principal point
+    assert skeleton == json.loads(json.dumps(pio.survey_skeleton(ss.site_from_scene(scene), core)))
+    loop = {c.camera_name for c in core.extra_photos if c.step == last and c.camera_name in core.steps[0].cameras}
+    fit = {c["name"] for c in skeleton["cameras"] if c.get("fit_principal_point")}
+    assert fit and fit == {c["name"] for c in skeleton["cameras"] if c.get("camera_id", c["name"]) in loop}
+    assert ss.read_text_json(ss.SURVEY_TEXT) == skeleton  # what Calibrate builds its survey on
+
+
+def test_replanning_keeps_photos_added_by_hand(addon, sample_path, tmp_path, capsys):
+    """Plan Leapfrog again replaces the previous plan's further photos and keeps those added with Add Photos
+    (their own step, grid and photo), saying how many it kept; an entry of an older .blend (never marked)
+    named <camera>.sNN counts as planned."""
+    _import(sample_path, tmp_path)
+    scene = bpy.context.scene
+    assert bpy.ops.domino.plan_leapfrog(all_extra_photos=True, crew_sheets=False) == {"FINISHED"}
+    fixed = {o.name: o for o in bpy.data.objects if o.type == "CAMERA" and len(o.domino.photo_entries)}
+    assert fixed, "the sample site's plan has further photos with All Extra Photos"
+    cam = next(iter(fixed.values()))
+    planned = sorted((e.name, e.step) for e in cam.domino.photo_entries)
+    assert all(e.planned for e in cam.domino.photo_entries)
+    (tmp_path / "hand01.png").write_bytes(b"not read by Add Photos")
+    bpy.context.view_layer.objects.active = cam
+    assert bpy.ops.domino.add_photos(directory=str(tmp_path), files=[{"name": "hand01.png"}]) == {"FINISHED"}
+    hand = cam.domino.photo_entries["hand01"]
+    assert not hand.planned
+    hand.step, hand.board_pose = 3, "sheet01"
+    old = cam.domino.photo_entries.add()  # as an older .blend kept a planned photo: no mark
+    old.name, old.step = f"{cam.name}.s99", 99
+    capsys.readouterr()
+    assert bpy.ops.domino.plan_leapfrog(all_extra_photos=True, crew_sheets=False) == {"FINISHED"}
+    out = capsys.readouterr().out
+    assert "kept 1 photos added by hand (hand01)" in out, out
+    entries = {e.name: e for e in cam.domino.photo_entries}
+    assert sorted((n, e.step) for n, e in entries.items() if e.planned) == planned  # replaced by the new plan's
+    assert f"{cam.name}.s99" not in entries
+    kept = entries["hand01"]
+    assert (kept.step, kept.board_pose, bpy.path.abspath(kept.photo_path)) == (
+        3,
+        "sheet01",
+        str(tmp_path / "hand01.png"),
+    )
+    assert _mod(addon, "bridge.scene_survey").hand_added_entries(scene) == ["hand01"]
