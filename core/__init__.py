@@ -81,7 +81,9 @@ class _MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         return importlib.util.spec_from_loader(fullname, self)
 
     def create_module(self, spec):
-        module = importlib.import_module(self._target(spec.name))
+        target = self._target(spec.name)
+        assert target is not None  # find_spec only hands us names it resolved
+        module = importlib.import_module(target)
         self._real_specs[spec.name] = module.__spec__
         return module
 

@@ -56,6 +56,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from .calib.network_solver import NetworkResult
+    from .detect.detection import GridDetection
 
 #: A measured dot this far (px) outside the image frame [-0.5, W - 0.5] x [-0.5, H - 0.5] is dropped.
 FRAME_MARGIN_PX = 2.0
@@ -103,7 +104,7 @@ class PhotoOutcome:
     status: str  # "ok" | "failed"
     error: str | None = None
     points_px: np.ndarray | None = None  # (rows*cols, 2) finder / given order, NaN = not seen
-    detection: object | None = None  # GridDetection when the finder ran
+    detection: GridDetection | None = None  # when the finder ran
     correspondences: Correspondences | None = None
     tsai: TsaiResult | None = None  # per-camera solve
     camera: TsaiCamera | None = None  # final camera (joint when solved jointly)
@@ -124,7 +125,7 @@ class PipelineRun:
 
     survey: Survey
     photos: tuple[PhotoOutcome, ...]
-    network: object | None
+    network: NetworkResult | None
     result: dict
     time_s: float
     #: wall time of each stage, s: ``per_camera`` (grids and Tsai), ``joint`` (the joint solve) with

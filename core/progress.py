@@ -49,7 +49,7 @@ def detach_stream(stream: TextIO) -> None:
     """Stop writing to a stream that cannot be written (a closed pipe): mark it dead and point its
     descriptor at /dev/null, so later writes and the flush at exit do not raise again."""
     try:
-        stream._domino_dead = True
+        stream._domino_dead = True  # type: ignore[attr-defined]  # a marker attribute on the stream object
     except AttributeError:
         pass
     try:

@@ -30,6 +30,7 @@ from ..target import GridSpec
 from .tsai import TsaiOptions, calibrate_coplanar
 
 if TYPE_CHECKING:
+    from ..geometry.camera_model import TsaiCamera
     from ..hints import ArrayLike
 
 #: A candidate fitting worse than ``max(FIT_RATIO * best_rms, best_rms + FIT_MARGIN_PX)`` is dropped.
@@ -145,7 +146,7 @@ class GridCandidate:
     ordering: str
     grid_rc: np.ndarray
     points_world_m: np.ndarray
-    camera: object
+    camera: TsaiCamera
     rms_px: float
 
     @property
@@ -287,7 +288,7 @@ def choose_by_hints(
         a, b = proper[by_hint], proper[by_left]
         raise AmbiguityError(
             f"position_hint_m puts the camera at {_fmt(a.position_m)} ({a.ordering}) but leftmost_dot "
-            f"{list(leftmost_dot_rc)} at {_fmt(b.position_m)} ({b.ordering}): fix one of them"
+            f"{list(leftmost_dot_rc)} at {_fmt(b.position_m)} ({b.ordering}): fix one of them"  # type: ignore[arg-type]  # by_left is set only from leftmost_dot_rc
         )
     if by_hint is not None:
         return by_hint, "position_hint"
@@ -360,5 +361,5 @@ def resolve_grid_correspondences(
     )
     k, how = choose_by_hints(cands, position_hint_m=position_hint_m, leftmost_dot_rc=leftmost_dot_rc, grid=grid)
     if k is not None:
-        return cands.correspondences(k, how)
+        return cands.correspondences(k, how)  # type: ignore[arg-type]  # how is set whenever k is
     raise AmbiguityError(ambiguity_message(cands, floor_z_m))

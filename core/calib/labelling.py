@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import AmbiguityError
 from ..geometry.transforms import matrix_to_rotvec
+from ..target import GridSpec
 from .correspondences import GridCandidates, ambiguity_message, choose_by_hints
 
 #: Loop closure tolerances of the quick single-view cameras (their twins differ by 90 or 180 degrees).
@@ -71,7 +72,7 @@ class LabelItem:
     grid_key: object = None
     position_hint_m: tuple | None = None
     leftmost_dot_rc: tuple | None = None
-    grid: object = None
+    grid: GridSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -203,7 +204,7 @@ def _decide_group(group, items, fixed, edge_nodes, nodes) -> dict[int, LabelDeci
             reached.update(edge_nodes[e])
         remaining = [e for e in remaining if e not in nxt]
     # a board whose photos all show one grid absorbs the turn of the first photo reaching it
-    same_grid = {}
+    same_grid: dict[str, set[object]] = {}
     for e in group:
         b = edge_nodes[e][1]
         if b != _WORLD:

@@ -487,10 +487,10 @@ def pnp_initial_camera(
     return TsaiCamera(
         f_mm=f_mm,
         kappa1_per_mm2=0.0,
-        principal_point_px=pp,
+        principal_point_px=(pp[0], pp[1]),
         sx=1.0,
-        pixel_size_mm=pixel_size_mm,
-        image_size_wh=image_size_wh,
+        pixel_size_mm=(pixel_size_mm[0], pixel_size_mm[1]),
+        image_size_wh=(image_size_wh[0], image_size_wh[1]),
         R_cam_world=R,
         t_cam_world_m=np.asarray(tvec).reshape(3),
     )

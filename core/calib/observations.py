@@ -29,7 +29,7 @@ from ..errors import InputError
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement, yaw_matrix
 
 if TYPE_CHECKING:
-    from ..calib.network.data import NetworkPhoto
+    pass
 
 #: A grid dot must lie within this fraction of the smaller lattice pitch of one of its tile's
 #: dot centres; farther means the grid spec (origin, steps) and the placements disagree.
@@ -43,14 +43,20 @@ SURVEYED_DOT_MATCH_FRACTION = 0.45
 class PhotoPointsLike(Protocol):
     """What :func:`build_observations` reads from a photo (``NetworkPhoto`` has all of it)."""
 
-    name: str
-    points_px: np.ndarray | None
-    grid: GridSpec | None
-    points_world_m: np.ndarray | None
-    step: int | None
+    # read-only members: frozen dataclasses (NetworkPhoto, SurveyPhoto, PhotoPoints) satisfy them
+    @property
+    def name(self) -> str: ...
+    @property
+    def points_px(self) -> np.ndarray | None: ...
+    @property
+    def grid(self) -> GridSpec | None: ...
+    @property
+    def points_world_m(self) -> np.ndarray | None: ...
+    @property
+    def step(self) -> int | None: ...
 
 
-def photo_board(photo: NetworkPhoto) -> str | None:
+def photo_board(photo: PhotoPointsLike) -> str | None:
     """The board id a photo's grid lies on (``board_pose``), or None (the photo sees the world)."""
     return getattr(photo, "board_pose", None)
 
@@ -130,7 +136,7 @@ class Observations:
             self.photo_names,
             self.placement_ids,
             self.photo_steps,
-            self.board_idx[keep],
+            self.board_idx[keep],  # type: ignore[index]  # filled in __post_init__
             self.board_ids,
         )
 
@@ -258,7 +264,7 @@ def build_observations(
         pl_idx = np.full(n, -1, dtype=int)
         loc = P.copy()
         if use_placements:
-            step = int(ph.step)
+            step = int(ph.step)  # type: ignore[arg-type]  # use_placements: step is set
             cand = by_step.get(step, [])
             if not cand:
                 raise InputError(

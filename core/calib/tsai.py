@@ -83,6 +83,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -253,6 +254,16 @@ class TsaiResult:
 
 
 # ---------------------------------------------------------------------------------- model
+@overload
+def _predict(
+    p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: Literal[True]
+) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def _predict(
+    p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: bool
+) -> tuple[np.ndarray, np.ndarray | None]: ...
+
+
 def _predict(
     p: np.ndarray, R0: np.ndarray, P: np.ndarray, pix_mm: tuple[float, float], want_jac: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -270,6 +281,7 @@ def _predict(
     if not want_jac:
         return proj.uv_px, None
     J = proj.d_uv_d_camera
+    assert J is not None  # asked for (jacobian=True)
     if moved:
         J[:, :, 0:3] = J[:, :, 0:3] @ so3_left_jacobian(w)
     return proj.uv_px, J
@@ -467,12 +479,13 @@ def _calibrate(
             f"{n} points give {2 * n} equations for {len(free)} parameters: need at least a 3x3 grid"
         )
     use_prior = o.focal_prior_std_mm is not None
-    if use_prior and (o.focal_length_mm is None or not o.focal_prior_std_mm > 0):
+    if o.focal_prior_std_mm is not None and (o.focal_length_mm is None or not o.focal_prior_std_mm > 0):
         raise ValueError("focal_prior_std_mm needs focal_length_mm and must be positive")
     sigma_w = float(o.sigma_px) if o.sigma_px is not None else _PRIOR_SIGMA_REF_PX
 
     def prior(sig):
-        return (float(o.focal_length_mm), sig / float(o.focal_prior_std_mm)) if use_prior else None
+        # use_prior: both are set (checked above)
+        return (float(o.focal_length_mm), sig / float(o.focal_prior_std_mm)) if use_prior else None  # type: ignore[arg-type]
 
     starts = _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o) if coplanar else _dlt_starts(P, uv, pix, cx0, cy0, k0, o)
     k20 = float(o.kappa2_guess_per_mm4)
@@ -717,7 +730,7 @@ def tsai_jacobian(
         + ([_I_K2] if fit_kappa2 else [])
     )
     p = np.array([0, 0, 0, *camera.t_cam_world_m, *camera.intrinsics], dtype=float)
-    pix = tuple(float(v) for v in camera.pixel_size_mm)
+    pix = (float(camera.pixel_size_mm[0]), float(camera.pixel_size_mm[1]))
     if camera.sx != 1.0:
         raise ValueError("tsai_jacobian models sx = 1 (coplanar calibration)")
     _, J = _predict(p, camera.R_cam_world, P, pix, True)

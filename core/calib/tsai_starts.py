@@ -121,7 +121,7 @@ def _initial_starts(P, uv, pix, z0, cx0, cy0, k0, o: TsaiOptions) -> list[tuple[
     Yd = (uv[:, 1] - cy0) * dy
     Xu, Yu = undistort_sensor_mm(Xd, Yd, k0)
     xy = P[:, :2]
-    starts = []
+    starts: list[tuple[str, np.ndarray, np.ndarray]] = []
 
     def add(label, R, t_plane, f):
         t = np.asarray(t_plane, dtype=float) - z0 * R[:, 2]  # plane z = z0 -> world frame

@@ -60,9 +60,9 @@ Parameters and Jacobians
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -336,6 +336,7 @@ class Projection:
         """(N, 2, 3) d(u, v) / d(world point), px / m: ``d(u, v)/d t`` times ``R``."""
         G = self._jac()[:, :, 3:6]
         R = self.R_cam_world
+        assert R is not None  # set whenever the Jacobians are
         if R.ndim == 2:
             return G @ R
         return G[:, :, 0:1] * R[:, None, 0] + G[:, :, 1:2] * R[:, None, 1] + G[:, :, 2:3] * R[:, None, 2]
@@ -493,14 +494,14 @@ class TsaiCamera:
         kappa2_per_mm4: float = 0.0,
     ) -> TsaiCamera:
         """A camera with the principal point at the image centre unless given."""
-        pp = image_centre_px(tuple(image_size_wh)) if principal_point_px is None else principal_point_px
+        pp = image_centre_px(image_size_wh) if principal_point_px is None else principal_point_px
         return cls(
             f_mm=f_mm,
             kappa1_per_mm2=kappa1_per_mm2,
-            principal_point_px=pp,
+            principal_point_px=(pp[0], pp[1]),
             sx=sx,
-            pixel_size_mm=pixel_size_mm,
-            image_size_wh=image_size_wh,
+            pixel_size_mm=(pixel_size_mm[0], pixel_size_mm[1]),
+            image_size_wh=(image_size_wh[0], image_size_wh[1]),
             R_cam_world=R_cam_world,
             t_cam_world_m=t_cam_world_m,
             kappa2_per_mm4=kappa2_per_mm4,
@@ -718,7 +719,7 @@ class TsaiCamera:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> TsaiCamera:
+    def from_dict(cls, d: Mapping[str, Any]) -> TsaiCamera:
         """Inverse of :meth:`to_dict` (extra keys ignored)."""
         return cls(
             f_mm=d["f_mm"],

@@ -6,6 +6,8 @@ hard-codes an axis flip or a pixel offset."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 #: OpenCV camera frame -> Blender camera frame (and back: the matrix is its own inverse).
@@ -15,7 +17,7 @@ CV_TO_BLENDER_CAM = np.diag([1.0, -1.0, -1.0])
 WORLD_UP = np.array([0.0, 0.0, 1.0])
 
 
-def image_centre_px(image_size_wh: tuple[int, int]) -> tuple[float, float]:
+def image_centre_px(image_size_wh: Sequence[int]) -> tuple[float, float]:
     """Centre of a W x H image in the pixel convention: ((W - 1) / 2, (H - 1) / 2)."""
     w, h = image_size_wh
     return ((w - 1) / 2.0, (h - 1) / 2.0)

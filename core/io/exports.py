@@ -306,7 +306,7 @@ def tsai_from_opencv(
         principal_point_px=(cx, cy),
         sx=1.0,
         pixel_size_mm=(dx, dy),
-        image_size_wh=tuple(int(v) for v in image_size_wh),
+        image_size_wh=(int(image_size_wh[0]), int(image_size_wh[1])),
         R_cam_world=R,
         t_cam_world_m=t_cam_world_m,
     )

@@ -422,7 +422,7 @@ def _try_lock(fd: int) -> bool:
         import msvcrt
 
         try:
-            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)  # type: ignore[attr-defined]  # Windows only: the stubs know it there
         except OSError:
             return False
         return True
@@ -508,7 +508,7 @@ def recover(out: Path) -> list[str]:
 
     A staging folder with a commit journal is rolled forward (the killed run had finished its
     work); one without is removed; leftover "old" folders are removed. Returns what was done."""
-    done = []
+    done: list[str] = []
     try:
         entries = os.listdir(out)
     except OSError:

@@ -20,7 +20,7 @@ Crew sheets are drawn by :mod:`core.report.crew_sheets` (:func:`render_crew_shee
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..plan.leapfrog import Plan
 from ..plan.site import Site, write_json_atomic
@@ -146,7 +146,7 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
         }
         for p in plan.placements
     ]
-    out = {
+    out: dict[str, Any] = {
         "format": SURVEY_FORMAT,
         "target": {
             "tile_length_m": t.tile_length_m,

@@ -34,7 +34,7 @@ import re
 import stat
 import warnings
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
@@ -211,10 +211,11 @@ def _locate_duplicate(text: str, key: str) -> str:
                 where.append(start - 1)
                 raise
 
-        return json.decoder.JSONObject(s_and_end, strict, scan_once, None, hook, memo)
+        # JSONObject and py_make_scanner are the json module's pure-Python internals (not in its stubs)
+        return json.decoder.JSONObject(s_and_end, strict, scan_once, None, hook, memo)  # type: ignore[attr-defined]
 
-    decoder.parse_object = parse_object
-    decoder.scan_once = json.scanner.py_make_scanner(decoder)
+    decoder.parse_object = parse_object  # type: ignore[attr-defined]
+    decoder.scan_once = json.scanner.py_make_scanner(decoder)  # type: ignore[attr-defined]
     try:
         decoder.decode(text)
     except (_DuplicateKey, ValueError, RecursionError):
@@ -279,11 +280,12 @@ class Fields:
         return InputError(message, path=self.path, field=self._f(field_path) if field_path else self.where or None)
 
     def _check_unknown(self) -> None:
-        known = self._known
+        known, kind = self._known, self.kind
+        assert known is not None and kind is not None  # called only for an object with a kind
         extra = [k for k in self.data if k not in known]
         if not extra:
             return
-        what = KIND_NAMES.get(self.kind, self.kind)
+        what = KIND_NAMES.get(kind, kind)
         if self.kind in CLOSED:
             k = extra[0]
             guess = closest(k, known)
@@ -314,6 +316,47 @@ class Fields:
     def raw(self, key: str, default: Any = None) -> Any:
         """The value as it is in the file (no check)."""
         return self.data.get(self._key(key), default)
+
+    # The overloads tell a type checker what the call guarantees: a default or required=True never gives None.
+    @overload
+    def number(
+        self,
+        key: str,
+        *,
+        default: float,
+        required: bool = ...,
+        positive: bool = ...,
+        nonneg: bool = ...,
+        minimum: float | None = ...,
+        maximum: float | None = ...,
+        what: str = ...,
+    ) -> float: ...
+    @overload
+    def number(
+        self,
+        key: str,
+        *,
+        default: None = ...,
+        required: Literal[True],
+        positive: bool = ...,
+        nonneg: bool = ...,
+        minimum: float | None = ...,
+        maximum: float | None = ...,
+        what: str = ...,
+    ) -> float: ...
+    @overload
+    def number(
+        self,
+        key: str,
+        *,
+        default: float | None = ...,
+        required: bool = ...,
+        positive: bool = ...,
+        nonneg: bool = ...,
+        minimum: float | None = ...,
+        maximum: float | None = ...,
+        what: str = ...,
+    ) -> float | None: ...
 
     def number(
         self,
@@ -360,6 +403,40 @@ class Fields:
             raise self.fail_at(field_path, f"must be at most {maximum}, got {v!r}")
         return float(v)
 
+    @overload
+    def integer(
+        self,
+        key: str,
+        *,
+        default: int,
+        required: bool = ...,
+        minimum: int | None = ...,
+        positive: bool = ...,
+        nonneg: bool = ...,
+    ) -> int: ...
+    @overload
+    def integer(
+        self,
+        key: str,
+        *,
+        default: None = ...,
+        required: Literal[True],
+        minimum: int | None = ...,
+        positive: bool = ...,
+        nonneg: bool = ...,
+    ) -> int: ...
+    @overload
+    def integer(
+        self,
+        key: str,
+        *,
+        default: int | None = ...,
+        required: bool = ...,
+        minimum: int | None = ...,
+        positive: bool = ...,
+        nonneg: bool = ...,
+    ) -> int | None: ...
+
     def integer(
         self,
         key: str,
@@ -405,6 +482,17 @@ class Fields:
             raise self.err(key, f"must be true or false, got {_short(v)}")
         return v
 
+    @overload
+    def string(self, key: str, *, default: str, required: bool = ..., choices: Sequence[str] | None = ...) -> str: ...
+    @overload
+    def string(
+        self, key: str, *, default: None = ..., required: Literal[True], choices: Sequence[str] | None = ...
+    ) -> str: ...
+    @overload
+    def string(
+        self, key: str, *, default: str | None = ..., required: bool = ..., choices: Sequence[str] | None = ...
+    ) -> str | None: ...
+
     def string(
         self, key: str, *, default: str | None = None, required: bool = False, choices: Sequence[str] | None = None
     ) -> str | None:
@@ -424,6 +512,43 @@ class Fields:
             )
         return v
 
+    @overload
+    def vector(
+        self,
+        key: str,
+        n: int,
+        *,
+        default: Sequence[float],
+        required: bool = ...,
+        positive: bool = ...,
+        integer: bool = ...,
+        hint: str | None = ...,
+    ) -> tuple[Any, ...]: ...
+    @overload
+    def vector(
+        self,
+        key: str,
+        n: int,
+        *,
+        default: None = ...,
+        required: Literal[True],
+        positive: bool = ...,
+        integer: bool = ...,
+        hint: str | None = ...,
+    ) -> tuple[Any, ...]: ...
+    @overload
+    def vector(
+        self,
+        key: str,
+        n: int,
+        *,
+        default: Sequence[float] | None = ...,
+        required: bool = ...,
+        positive: bool = ...,
+        integer: bool = ...,
+        hint: str | None = ...,
+    ) -> tuple[Any, ...] | None: ...
+
     def vector(
         self,
         key: str,
@@ -434,12 +559,12 @@ class Fields:
         positive: bool = False,
         integer: bool = False,
         hint: str | None = None,
-    ) -> tuple | None:
+    ) -> tuple[Any, ...] | None:
         """A list of ``n`` finite numbers (an element's problem names the element: ``key[1]``)."""
         if not self.has(key):
             if required:
                 raise self.err(key, f"is missing: give {hint or f'a list of {n} numbers'}")
-            return default
+            return None if default is None else tuple(default)
         return self.check_vector(self.data[key], key, n, positive=positive, integer=integer, hint=hint)
 
     def check_vector(

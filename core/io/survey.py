@@ -246,7 +246,7 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
         raise f.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_CAMERA_SIDE_PX} a side)")
     pix = f.vector("pixel_size_mm", 2, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
     pixel_units = pix is None
-    if pixel_units:
+    if pix is None:
         pix = NOMINAL_PIXEL_SIZE_MM
     elif max(pix) > 1.0:
         raise f.err("pixel_size_mm", f"{list(pix)} looks like micrometres: give millimetres (e.g. 0.0074)")
@@ -272,7 +272,7 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
     if grid is not None and points_world is not None:
         raise f.err("points_world_m", "give either 'grid' or 'points_world_m', not both")
     if points_px is not None:
-        n_world = grid.n_points if grid is not None else len(points_world)
+        n_world = grid.n_points if grid is not None else len(points_world)  # type: ignore[arg-type]  # one of the two is set (checked above)
         if len(points_px) != n_world:
             raise f.err(
                 "points_px",

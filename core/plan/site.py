@@ -37,7 +37,7 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -333,23 +333,25 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
         for req in ("position_m", "look_at_m", "image_size_px", "pixel_size_mm", "focal_length_mm"):
             if not c.has(req):
                 raise c.err(req, "missing")
-        pos = c.vector("position_m", 3, hint="[x, y, z] in metres")
+        pos = c.vector("position_m", 3, required=True, hint="[x, y, z] in metres")
         if pos[2] <= 0:
             raise c.err("position_m", f"the camera is at height z = {pos[2]} m; mount it above the floor (z > 0)")
-        look = c.vector("look_at_m", 3, hint="[x, y, z] in metres")
+        look = c.vector("look_at_m", 3, required=True, hint="[x, y, z] in metres")
         if math.dist(pos, look) < 1e-6:
             raise c.err("look_at_m", "equals position_m; give the point the camera looks at")
         roll = c.number("roll_deg", default=0.0)
-        size = c.vector("image_size_px", 2, integer=True, positive=True, hint="[width, height] in pixels")
+        size = c.vector(
+            "image_size_px", 2, required=True, integer=True, positive=True, hint="[width, height] in pixels"
+        )
         if max(size) > MAX_CAMERA_SIDE_PX:
             raise c.err("image_size_px", f"{list(size)} px is larger than any camera (at most {MAX_CAMERA_SIDE_PX})")
-        pix = c.vector("pixel_size_mm", 2, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
+        pix = c.vector("pixel_size_mm", 2, required=True, positive=True, hint="[dx, dy] in mm (e.g. [0.0074, 0.0074])")
         if max(pix) > 1.0:
             raise c.err(
                 "pixel_size_mm",
                 f"{list(pix)} mm pixels are implausible; give the pixel pitch in millimetres (7.4 um = 0.0074)",
             )
-        fmm = c.number("focal_length_mm", positive=True)
+        fmm = c.number("focal_length_mm", required=True, positive=True)
         pp = c.vector("principal_point_px", 2, hint="[Cx, Cy] in pixels")
         k1 = c.number("kappa1_per_mm2", default=0.0)
         cam = SiteCamera(name, pos, look, roll, size, pix, fmm, pp, k1)
@@ -393,7 +395,7 @@ def load_site(path: PathLike) -> Site:
 def site_to_dict(site: Site) -> dict:
     """JSON-ready dict of a site (inverse of :func:`site_from_dict`)."""
     t = site.target
-    d = {"format": SITE_FORMAT}
+    d: dict[str, Any] = {"format": SITE_FORMAT}
     if site.name:
         d["name"] = site.name
     d.update(
@@ -418,7 +420,7 @@ def site_to_dict(site: Site) -> dict:
         "dot_polarity": t.dot_polarity,
     }
     if site.lattice_origin_m is not None or site.lattice_yaw_deg:
-        lat = {"yaw_deg": site.lattice_yaw_deg}
+        lat: dict[str, Any] = {"yaw_deg": site.lattice_yaw_deg}
         if site.lattice_origin_m is not None:
             lat["origin_m"] = list(site.lattice_origin_m)
         d["lattice"] = lat

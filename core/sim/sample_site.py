@@ -162,8 +162,8 @@ def write_sample_site(out_dir: PathLike) -> str:
 def _camera_looking(name: str, pos, look, f_mm: float) -> SiteCamera:
     return SiteCamera(
         name=name,
-        position_m=tuple(float(x) for x in pos),
-        look_at_m=tuple(float(x) for x in look),
+        position_m=(float(pos[0]), float(pos[1]), float(pos[2])),
+        look_at_m=(float(look[0]), float(look[1]), float(look[2])),
         image_size_wh=(640, 480),
         pixel_size_mm=(0.0074, 0.0074),
         focal_length_mm=f_mm,
