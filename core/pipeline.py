@@ -34,7 +34,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -149,6 +149,7 @@ def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     from .detect.grid_finder import GridFinderOptions, find_grid
     from .io.images import load_image
 
+    assert photo.image_path is not None and photo.grid is not None  # a photo without points_px has both (read_survey)
     image = load_image(photo.image_path, expected_size_wh=photo.image_size_wh)
     polarity = opts.polarity or photo.dot_polarity or survey.target.dot_polarity or "auto"
     det = find_grid(
@@ -269,7 +270,7 @@ class _Prepared:
     """One photo after its dots are known: the given correspondences, or its candidate labellings."""
 
     points_px: np.ndarray
-    detection: object | None
+    detection: GridDetection | None
     correspondences: Correspondences | None = None
     candidates: GridCandidates | None = None
     warnings: tuple[str, ...] = ()
@@ -319,10 +320,12 @@ def _prepare(
     if photo.points_world_m is not None:
         corr = direct_correspondences(photo.points_world_m, pts)
     elif given_order:
+        assert photo.grid is not None  # no points_world_m: the photo has a grid (read_survey)
         corr = direct_correspondences(photo.grid.points_world_m(), pts)
         rc = photo.grid.indices_rc()[corr.finder_idx]
         corr = Correspondences(corr.points_world_m, corr.points_px, rc, corr.finder_idx, "given", "given", {}, None)
     else:
+        assert photo.grid is not None  # no points_world_m: the photo has a grid (read_survey)
         cands = grid_candidates(
             photo.grid,
             pts,
@@ -350,6 +353,7 @@ def _solve_prepared(
     corr = prep.correspondences
     if corr is None:
         cands = prep.candidates
+        assert cands is not None  # _Prepared holds correspondences or candidates
         if decision is None:
             from .calib.correspondences import choose_by_hints
 
@@ -365,7 +369,7 @@ def _solve_prepared(
             if decision.index is None:
                 raise AmbiguityError(decision.error)
             k, how = decision.index, decision.decided_by
-        corr = cands.correspondences(k, how)
+        corr = cands.correspondences(k, how)  # type: ignore[arg-type]  # how is set whenever k is
     given_order = prep.candidates is None and photo.points_world_m is None
     # given (r, c) order: a mirrored grid spec must be reported, not solved below the floor
     topts = _tsai_options(
@@ -435,12 +439,12 @@ def _label_items(survey: Survey, preps: list) -> tuple[list[int], list]:
             LabelItem(
                 name=photo.name,
                 candidates=prep.candidates,
-                pose_key=photo.camera_id if photo.fixed_pose else photo.name,
+                pose_key=photo.camera_id if photo.fixed_pose else photo.name,  # type: ignore[arg-type]  # fixed_pose needs a camera_id (read_survey)
                 # a hand-held camera's own pose makes the labelling irrelevant only where the grid's dots
                 # are fixed (no placements: a sheet): a grid over placements ties each dot to its tile
                 free_pose=(not photo.fixed_pose) and count.get(photo.camera_id or "", 0) > 1 and not survey.placements,
                 board=photo.board_pose,
-                grid_key=repr(photo.grid.to_dict()),
+                grid_key=repr(photo.grid.to_dict()),  # type: ignore[union-attr]  # candidates come from a grid
                 position_hint_m=photo.position_hint_m,
                 leftmost_dot_rc=photo.leftmost_dot_rc,
                 grid=photo.grid,
@@ -549,6 +553,7 @@ def camera_result_dict(o: PhotoOutcome) -> dict:
             d["warnings"] = list(o.warnings)
         return d
     cam = o.camera
+    assert cam is not None  # status ok
     d.update(cam.to_dict())
     d["error"] = None
     K, dist = cam.to_opencv()
@@ -669,7 +674,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
                 continue
             res = np.asarray(network.residuals_px[j], float)
-            pts = grid_order_points(o) if o.survey_photo.grid is not None else o.correspondences.points_px
+            pts = grid_order_points(o) if o.survey_photo.grid is not None else o.correspondences.points_px  # type: ignore[union-attr]  # status ok
             if len(pts) != len(res):
                 continue
             used = np.asarray(network.used[j], bool)
@@ -680,7 +685,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
             if o.status != "ok" or o.correspondences is None:
                 continue
             c = o.correspondences
-            res = c.points_px - o.camera.project(c.points_world_m)
+            res = c.points_px - o.camera.project(c.points_world_m)  # type: ignore[union-attr]  # status ok
             photos.append(_lens_photo(o, o.camera, c.points_px, res))
             dof += 2 * len(res) - (len(o.tsai.param_names) if o.tsai is not None else 0)
         sigma = sigma_px
@@ -689,7 +694,8 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     if sigma is None:  # per photo: the pooled sigma of the photos solved alone (SSR over its dof)
         ssr = sum(float(np.nansum(p["residuals_px"] ** 2)) for p in photos)
         sigma, sigma_dof = (float(np.sqrt(ssr / dof)), dof) if dof > 0 else (None, None)
-    notes = lens_warnings(photos, sigma, sigma_dof)
+    # sigma None: no residual degrees of freedom, no dot std to test the patterns against
+    notes = lens_warnings(photos, sigma, sigma_dof) if sigma is not None else {}
     return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]
 
 
@@ -735,8 +741,8 @@ def build_result(outcomes: Sequence[PhotoOutcome], network: NetworkResult | None
     cams = [camera_result_dict(o) for o in outcomes]
     ok = [o for o in outcomes if o.status == "ok"]
     n_pts = sum(o.n_points for o in ok)
-    rms = float(np.sqrt(sum(o.rms_px**2 * o.n_points for o in ok) / n_pts)) if n_pts else None
-    result = {
+    rms = float(np.sqrt(sum((o.rms_px or 0.0) ** 2 * o.n_points for o in ok) / n_pts)) if n_pts else None
+    result: dict[str, Any] = {
         "format": RESULT_FORMAT,
         "cameras": cams,
         "placements": [],
@@ -787,6 +793,7 @@ def camera_joint_dot_std_mm(o: PhotoOutcome) -> tuple[float, int] | None:
     from .plan.prediction import backprojection_std_mm
 
     uv = np.asarray(o.correspondences.points_px, dtype=float)
+    assert o.camera is not None  # status ok
     _, std = backprojection_std_mm(
         o.camera, o.camera_cov, len(o.camera_cov), uv[np.all(np.isfinite(uv), axis=1)], per_axis=False
     )

@@ -31,7 +31,7 @@ from ..target import yaw_matrix
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping, Sequence
+    from collections.abc import Sequence
 
     from ..calib.network_solver import NetworkResult
     from ..io.survey import Survey
@@ -50,8 +50,9 @@ JOINT_MOVE_MAX_M = 1.0
 def grid_order_points(outcome: PhotoOutcome) -> np.ndarray:
     """(rows*cols, 2) measured pixels in the survey grid's (r, c) row-major order, NaN = not seen."""
     grid = outcome.survey_photo.grid
-    out = np.full((grid.n_points, 2), np.nan)
     corr = outcome.correspondences
+    assert grid is not None and corr is not None  # a photo with a grid, solved
+    out = np.full((grid.n_points, 2), np.nan)
     idx = corr.grid_rc[:, 0] * grid.cols + corr.grid_rc[:, 1]
     out[idx] = corr.points_px
     return out
@@ -76,6 +77,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
         if o.status != "ok":
             continue
         c = o.survey_photo
+        assert o.camera is not None and o.correspondences is not None  # status ok
         if c.grid is not None:
             ph = NetworkPhoto(
                 name=c.name,
@@ -140,7 +142,7 @@ def held_out_placements(placements: Sequence[Placement], target: DominoTarget) -
     return tuple(out)
 
 
-def check_tile_summary(survey: Survey, result_placements: Sequence[Mapping], *, default_sigma_m: float = 0.002) -> dict:
+def check_tile_summary(survey: Survey, result_placements: Sequence[dict], *, default_sigma_m: float = 0.002) -> dict:
     """The error at the check tiles: solved pose against the measured one (surveyors' check points).
 
     For every ``check_only`` placement of ``survey`` found in ``result_placements`` (the result's
@@ -338,7 +340,7 @@ def check_joint(outcomes: Sequence[PhotoOutcome], used: list[int], net: NetworkR
         return None  # nothing of it is used: every photo's exclusion is reported as its failure
     own = [outcomes[used[j]] for j in ok]
     n_own = sum(o.n_points for o in own)
-    rms_own = float(np.sqrt(sum(o.rms_px**2 * o.n_points for o in own) / max(n_own, 1)))
+    rms_own = float(np.sqrt(sum((o.rms_px or 0.0) ** 2 * o.n_points for o in own) / max(n_own, 1)))
     n_j = sum(int(net.n_points[j]) for j in ok)
     rms_joint = float(np.sqrt(sum(float(net.rms_px[j]) ** 2 * int(net.n_points[j]) for j in ok) / max(n_j, 1)))
     if rms_joint > JOINT_RMS_RATIO_MAX * rms_own and rms_joint > rms_own + JOINT_RMS_EXCESS_PX:
@@ -355,7 +357,7 @@ def check_joint(outcomes: Sequence[PhotoOutcome], used: list[int], net: NetworkR
         o = outcomes[used[j]]
         if o.survey_photo.board_pose is not None:  # its own solution is relative to its board
             continue
-        own = _carried_by_tiles(net, o.survey_photo.step, np.asarray(o.camera.position_m, dtype=float))
+        own = _carried_by_tiles(net, o.survey_photo.step, np.asarray(o.camera.position_m, dtype=float))  # type: ignore[union-attr]  # status ok
         moved = float(np.linalg.norm(np.asarray(cam.position_m) - own))
         std = float(np.linalg.norm(o.std.get("position_m") or [0.0])) if o.std else 0.0
         if moved > JOINT_MOVE_MAX_M and moved > 10.0 * std:
@@ -463,7 +465,7 @@ def board_poses_result(net: NetworkResult) -> list[dict]:
             "gauge": bp.id in net.gauge_boards,
         }
         if bp.id in ids:
-            var = np.clip(np.diag(cov.board_cov[ids.index(bp.id)]), 0.0, None)
+            var = np.clip(np.diag(cov.board_cov[ids.index(bp.id)]), 0.0, None)  # type: ignore[union-attr,index]  # ids is empty without them
             d["std"] = {
                 "rotation_deg": np.degrees(np.sqrt(var[:3])).tolist(),
                 "t_world_board_m": np.sqrt(var[3:]).tolist(),

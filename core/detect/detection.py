@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -177,7 +178,7 @@ class GridDetection:
         """The grid JSON (``domino-grid/1``, docs/file_format.md) as a dict: the contract's
         fields, then ``sigma_px`` (per dot) and ``doubtful`` ([r, c] of each flagged dot) when
         found."""
-        out = {
+        out: dict[str, Any] = {
             "format": "domino-grid/1",
             "image": image,
             "rows": int(self.rows),

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from itertools import combinations
+from typing import Any
 
 import cv2
 import numpy as np
@@ -67,7 +68,7 @@ class _LatticeSearch:
         self.n = len(self.P)
         self.ratio_range = ratio_range
         self.h, self.w = image_shape
-        self.tree = cKDTree(self.P) if self.n else None
+        self.tree: Any = cKDTree(self.P) if self.n else None  # None only without dots (never queried then)
 
     def seeds(self, check_cells: bool = True) -> np.ndarray:
         """Parallelogram seeds (S, 4) of candidate indices (i, j1, j2, q), best first.

@@ -83,10 +83,10 @@ def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptio
         cols,
         None,
         None,
-        best_fail.reason,
+        best_fail.reason,  # type: ignore[union-attr]  # attempts is never empty
         t0,
         **{
-            k: getattr(best_fail.diagnostics, k)
+            k: getattr(best_fail.diagnostics, k)  # type: ignore[union-attr]  # attempts is never empty
             for k in (
                 "method",
                 "polarity",
@@ -121,7 +121,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         dot_area_range_px=(float(area_range[0] * sx * sy), float(area_range[1] * sx * sy)),
     )
 
-    def not_found(reason: str, pol: str, search: tuple, n_dots_found: int, **extra) -> GridDetection:
+    def not_found(reason: str, pol: str, search: tuple[int, tuple], n_dots_found: int, **extra) -> GridDetection:
         """The photo refused before a grid was located: why, with the search's diagnostics
         (``search``: candidates found, threshold levels tried)."""
         return _refused(rows, cols, reason, t0, pol, *search, n_dots_found, diag_common, **extra)
@@ -196,7 +196,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 if comp is not None and comp["status"] == "found":
                     G = comp["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
                     res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
-                    if res.found or res.reason.startswith("several"):
+                    if res.found or (res.reason or "").startswith("several"):
                         return res
             if not schedule:
                 outcome = best_partial or outcome
@@ -208,7 +208,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         if outcome["status"] == "found":
             G = outcome["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
             res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
-            if res.found or res.reason.startswith("several"):
+            if res.found or (res.reason or "").startswith("several"):
                 return res
             outcome = {
                 "status": "fail",
@@ -234,6 +234,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
         )
         if best is None or cand[0] > best[0]:
             best = cand
+    assert best is not None  # the polarity loop runs at least once
     n, reason, pol, ncand, levels, partial, _ = best
     if second_chance and best[6] is not None and 4 <= n < rows * cols and tm in ("auto", "multilevel"):
         # a partial lattice: faint, noisy dots. Smooth at the scale of the dots found (a
@@ -249,6 +250,7 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 outcome = _lattice_decision(c2, rows, cols, ratio_range, work)
                 if outcome["status"] in ("found", "ambiguous"):
                     break
+            assert outcome is not None  # _SECOND_LEVELS is not empty
             if outcome["status"] == "found":
                 G = outcome["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
                 res = _finish(gray, G, rows, cols, pol, options, t0, c2, diag_common)

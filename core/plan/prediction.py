@@ -121,18 +121,20 @@ def backprojection_std_mm(
 
 def pooled_rms(pairs: Iterable[tuple[float | None, int]]) -> float | None:
     """RMS over all items of per-group (RMS, count) pairs; None when there are no items."""
-    pairs = [(float(v), int(k)) for v, k in pairs if k]
-    n = sum(k for _, k in pairs)
-    return float(np.sqrt(sum(v**2 * k for v, k in pairs) / n)) if n else None
+    kept = [(float(v), int(k)) for v, k in pairs if k]  # type: ignore[arg-type]  # a group with items has an RMS
+    n = sum(k for _, k in kept)
+    return float(np.sqrt(sum(v**2 * k for v, k in kept) / n)) if n else None
 
 
 def joint_dot_std_by_photo_mm(photos: Sequence[NetworkPhoto], cov: NetworkCovariance) -> list[tuple[float, int]]:
     """Per photo: (predicted RMS length of the floor error over its grid dots, mm; number of dots),
     from the network covariance ``cov`` (``network_solver.NetworkCovariance``, photos in its order),
     at the dots' planned image positions through each photo's ``initial_camera``."""
+    assert cov.camera_cov is not None  # a network covariance holds the cameras' blocks
     out = []
     for j, ph in enumerate(photos):
         cam = ph.initial_camera
+        assert ph.grid is not None  # planned photos see a grid
         uv = cam.project(ph.grid.points_world_m())
         uv = uv[np.all(np.isfinite(uv), axis=1)]
         _, std = backprojection_std_mm(cam, cov.camera_cov[j], len(cov.camera_cov[j]), uv, per_axis=False)
@@ -190,6 +192,7 @@ def predict_survey(
     for i, c in enumerate(survey.photos):
         progress_mod.call(progress, i, len(survey.photos), f"{c.name}: predicting")
         cam = planned[c.name]
+        assert c.grid is not None  # a planned survey's photos see grids
         P = c.grid.points_world_m()
         C, names, C_centre = coplanar_cramer_rao(cam, P, sigma_px, fit_principal_point=c.fit_principal_point)
         w, h = cam.image_size_wh

@@ -171,11 +171,12 @@ def recommend_survey_points(
                 v = joint_dot_std_rms_mm(
                     photos, mark_surveyed(placements, trial, sigma_m, sigma_yaw_deg), target, sigma_px
                 )
-                if v < current * (1 - 1e-6):
+                if v < current * (1 - 1e-6):  # type: ignore[operator]  # set: the loop runs only with a choice
                     chosen, current, improved = trial, v, True
-    if chosen and current < history[-1]:
+    if chosen and current < history[-1]:  # type: ignore[operator]  # chosen: current is set
         # order the final set greedily, so that the first k are the best k of it to measure
-        order, rest, curve = [], list(chosen), [history[0]]
+        order: list = []
+        rest, curve = list(chosen), [history[0]]
         while rest:
             v, c = min(
                 (

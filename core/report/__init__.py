@@ -70,7 +70,7 @@ from .figures import (
     residual_histogram_figure,
 )
 from .front import section_changes, section_checks, section_lights, section_verdict
-from .gather import _accuracy, _gather_cameras, _gather_placements, _gather_predicted, _gather_truth
+from .gather import _Accuracy, _accuracy, _gather_cameras, _gather_placements, _gather_predicted, _gather_truth
 from .html import (
     _CSS,
     _e,
@@ -119,7 +119,7 @@ def truth_errors_for(run: PipelineRun, truth: SurveyTruth | Mapping) -> dict:
     return truth_errors(cams, _accuracy(cams, _gather_truth(truth), {}, run))
 
 
-def truth_errors(cams: Sequence[_Cam], acc: Sequence[Mapping]) -> dict:
+def truth_errors(cams: Sequence[_Cam], acc: Sequence[_Accuracy]) -> dict:
     """{camera name: {"world_rms_mm", "world_std_mm", "centre_err_mm", "centre_std_mm"}} for the verdict's
     ground-truth flags, from the report's accuracy rows."""
     entries = {c.name: c.entry for c in cams}
@@ -205,7 +205,7 @@ def write_report(
             tol = tolerance_for(tolerance_mm, pwe if isinstance(pwe, (int, float)) else None)
         except ValueError as exc:
             raise InputError(str(exc), field="tolerance_mm") from None
-        planned = {c.position_hint_m is not None and c.name: c.position_hint_m for c in survey.photos} if survey else {}
+        planned = {c.name: c.position_hint_m for c in survey.photos if c.position_hint_m is not None} if survey else {}
         verdict = decide(result, tol, planned_positions_m=planned, truth_errors=truth_errors(cams, acc) or None)
     changes = compare_with_previous(result, previous) if isinstance(previous, Mapping) else None
 
@@ -218,7 +218,7 @@ def write_report(
         and by_name[v.name].camera is not None
         and by_name[v.name].points_px is not None
         and by_name[v.name].residuals_px is not None
-        and len(by_name[v.name].points_px)
+        and len(by_name[v.name].points_px)  # type: ignore[arg-type]  # checked on the line above
     ]
     chosen, note = drawable, ""
     if len(drawable) > FIGURE_LIMIT and not all_figures:
@@ -234,7 +234,7 @@ def write_report(
             "--all-figures for every camera."
         )
     mag = common_magnification(drawable) if drawable else None
-    res_figs = {c.name: residual_figure(c, mag, sigma_px=c.sigma_px) for c in chosen}
+    res_figs = {c.name: residual_figure(c, mag, sigma_px=c.sigma_px) for c in chosen}  # type: ignore[arg-type]  # chosen: mag is set
     sig = next((c.sigma_px for c in cams if c.sigma_px), None)
     hist = residual_histogram_figure(drawable, sig) if drawable else None
     pcov = {}

@@ -233,6 +233,7 @@ def _base(site: Site, cv: _Canvas) -> np.ndarray:
         fp = cv2.imread(path, cv2.IMREAD_COLOR)
         if fp is not None:
             f = site.floorplan
+            assert f is not None  # floorplan_path() gave a path
             s = cv.ppm / f.pixels_per_m
             M = np.array(
                 [
@@ -502,7 +503,7 @@ def _origin(img, o, L: int, text: bool = True) -> None:
 
 
 def overview(
-    site: Site, plan: Plan, step: int, window: tuple[float, float, float, float], size_px: tuple[int, int] = (300, 220)
+    site: Site, plan: Plan, step: int, window: tuple[np.ndarray, np.ndarray], size_px: tuple[int, int] = (300, 220)
 ) -> np.ndarray:
     """A small whole-site map: the step's tiles, the area the sheet shows (red box), the origin."""
     import cv2
@@ -682,22 +683,22 @@ def crew_sheets_html(site: Site, plan: Plan, footprints: dict | None = None, tit
         parts.append(f'<img src="{_uri(ov)}" alt="step {k} site inset">')
         surveys = [by_id[pid] for pid in st.placements if by_id[pid].surveyed and (pid in dict(st.moves) or k == 0)]
         if surveys:
-            rows = []
+            lines = []
             for p in surveys:
                 dist = survey_distances(p, target, walls)
                 for what, wname, d in dist:
-                    rows.append(
+                    lines.append(
                         f"<tr><td><b>{e(p.id)}</b> {e(what)}</td><td>{e(wname)}</td><td>{d:.3f}</td>"
                         '<td class="box"></td></tr>'
                     )
                 if not dist:
-                    rows.append(
+                    lines.append(
                         f"<tr><td><b>{e(p.id)}</b> reference corner</td><td>x, y</td>"
                         f'<td>{p.corner_m[0]:.3f}, {p.corner_m[1]:.3f}</td><td class="box"></td></tr>'
                     )
             parts.append(
                 "<h2>3. Measure (survey tiles)</h2><table><tr><th>What</th><th>From wall</th><th>Planned (m)</th>"
-                "<th>Measured (m)</th></tr>" + "".join(rows) + "</table>"
+                "<th>Measured (m)</th></tr>" + "".join(lines) + "</table>"
                 '<p class="note">Distances are perpendicular to the wall. The corner_m of the survey entry is the '
                 "planned corner moved by the measured minus planned distances along each wall's normal; yaw_deg "
                 "changes by atan((second - reference corner distance difference, measured minus planned) / tile "

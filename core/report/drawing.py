@@ -135,7 +135,7 @@ class Labels:
             self.reserve((c[0] - half, c[1] - half, c[0] + half, c[1] + half))
 
     def reserve(self, box: Sequence[float]) -> None:
-        b = tuple(int(round(v)) for v in box)
+        b = (int(round(box[0])), int(round(box[1])), int(round(box[2])), int(round(box[3])))
         self.reserved.append(b)
         self._add(b, 0.0)
 
@@ -207,7 +207,9 @@ class Legend:
         return (max((sum(w for w in r) for r in rows), default=0), 20 * len(rows) + 4)
 
     def _rows(self, scale, max_w):
-        rows, cur, x = [], [], 0
+        rows: list[list] = []
+        cur: list = []
+        x = 0
         for label, _ in self.entries.values():
             w = 30 + text_size(label, scale)[0] + 16
             if cur and x + w > max_w:

@@ -115,6 +115,7 @@ def residual_figure(cam: _Cam, mag: float, *, sigma_px: float | None = None, pho
     """One camera's residual figure (see the module docstring). ``mag``: vector magnification
     (the same for every camera); ``sigma_px``: the expected dot noise per axis."""
     cv2 = _cv2()
+    assert cam.camera is not None and cam.points_px is not None and cam.residuals_px is not None  # drawable
     w, h = cam.camera.image_size_wh
     s = _photo_scale(w)
     left, top, bottom = 52, 46, 70
@@ -418,6 +419,7 @@ def floor_error_raster(
     best = np.full(len(world), np.inf)
     inside = points_in_polygon(world, floor) if floor is not None else np.ones(len(world), bool)
     for c in [c for c in cams if c.camera is not None and c.camera_cov is not None][:max_cameras]:
+        assert c.camera is not None and c.camera_cov is not None  # filtered above
         w, h = c.camera.image_size_wh
         uu, vv = np.meshgrid(np.linspace(0, w - 1, 9), np.linspace(0, h - 1, 7))
         uv = np.column_stack([uu.ravel(), vv.ravel()])
@@ -552,6 +554,7 @@ def floor_map_figure(
     # cameras: centre, axis arrow, ellipse; label boxes reserved for every camera mark first
     cam_px = {}
     for c in ok:
+        assert c.camera is not None  # ok: solved
         q = frame.px(c.camera.position_m[None, :2])[0]
         cam_px[c.name] = q
         labels.reserve((q[0] - 7, q[1] - 7, q[0] + 7, q[1] + 7))
@@ -560,6 +563,7 @@ def floor_map_figure(
         cv2.rectangle(img, _ip(q - 5), _ip(q + 5), _DARK, 1, cv2.LINE_AA, _SHIFT)
         marks.add("planned")
     for c in ok:
+        assert c.camera is not None  # ok: solved
         q = cam_px[c.name]
         look = _look_at_xy(c.camera)
         if look is None:
@@ -675,8 +679,8 @@ def placement_figure(
     cmax = max(float(np.hypot(*c)) for _, _, c in corr)
     pcov = dict(placement_cov or {})
     for p, _ in outlines:
-        if str(p.get("id")) not in pcov and _vec(p.get("std_xy_m"), 2) is not None:
-            pcov[str(p.get("id"))] = np.diag(_vec(p.get("std_xy_m"), 2) ** 2)
+        if str(p.get("id")) not in pcov and (std_xy := _vec(p.get("std_xy_m"), 2)) is not None:
+            pcov[str(p.get("id"))] = np.diag(std_xy**2)
     smax = max((math.sqrt(max(np.linalg.eigvalsh(v).max(), 0)) * 1000 for v in pcov.values()), default=0.0)
     ref = max(cmax, smax)
     mag = _nice(0.5 * min(target.tile_length_m, target.tile_width_m) / (ref / 1000.0), "floor") if ref > 0 else 1.0

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeGuard
 
 import numpy as np
 
@@ -55,7 +56,7 @@ def _hex(bgr) -> str:
     return f"#{bgr[2]:02x}{bgr[1]:02x}{bgr[0]:02x}"
 
 
-def _finite(v) -> bool:
+def _finite(v: object) -> TypeGuard[float]:
     return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -117,7 +118,7 @@ def _gather_cameras(result: dict, run, network: Mapping | None) -> list[_Cam]:
             if pts is None and o is not None and o.correspondences is not None:
                 pts = np.asarray(o.correspondences.points_px, dtype=float).reshape(-1, 2)
             source = "after the joint solve"
-            if pts is None or len(pts) != len(res):
+            if pts is None or len(pts) != len(res):  # type: ignore[arg-type]  # res: net_res holds the name
                 pts = res = None
         elif camera is not None and o is not None and o.correspondences is not None:
             corr = o.correspondences
@@ -193,7 +194,8 @@ def _gather_predicted(predicted) -> dict[str, dict]:
     out = {}
     for k, v in predicted.items():
         if isinstance(v, Mapping):
-            out[str(k)] = dict(v.get("std")) if isinstance(v.get("std"), Mapping) else dict(v)
+            std = v.get("std")
+            out[str(k)] = dict(std) if isinstance(std, Mapping) else dict(v)
     return out
 
 
@@ -269,11 +271,11 @@ def _std_scalar(std: Mapping | None, key: str) -> float | None:
 @dataclass(frozen=True)
 class _Accuracy:
     name: str
-    centre_err_m: np.ndarray | None
+    centre_err_m: np.ndarray
     pos_std_m: np.ndarray | None
-    f_err_mm: float | None
+    f_err_mm: float
     f_std_mm: float | None
-    k_err: float | None
+    k_err: float
     k_std: float | None
     world_err_mm: np.ndarray
     world_source: str

@@ -175,7 +175,7 @@ def _summary_extras(extra: dict, placements) -> list[tuple[str, str]]:
     if loops:
         worst = max(
             loops,
-            key=lambda c: np.hypot(*(_vec(c.get("gap_mm"), 2) if _vec(c.get("gap_mm"), 2) is not None else (0.0, 0.0))),
+            key=lambda c: np.hypot(*(_vec(c.get("gap_mm"), 2) if _vec(c.get("gap_mm"), 2) is not None else (0.0, 0.0))),  # type: ignore[misc]  # not None: checked
         )
         rows.append(
             (

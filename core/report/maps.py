@@ -143,7 +143,7 @@ def coverage_map_figure(
     draw_axes(img, frame, labels, grid=False)
     if kind == "density":
         lows = (0.0,) + tuple(BAND_THRESHOLDS_PX_PER_M)
-        entries = [("unseen", "not seen", UNSEEN_BGR)]
+        entries: list[tuple[str, str, tuple[int, ...]]] = [("unseen", "not seen", UNSEEN_BGR)]
         for k, name in enumerate(BAND_NAMES):
             lab = f"{name} (>= {lows[k]:g} px/m)" if k else f"{name} (< {BAND_THRESHOLDS_PX_PER_M[0]:g} px/m)"
             entries.append((f"band{k}", lab, tuple(int(v) for v in viridis_bgr(k / (n_levels - 1)))))
@@ -166,7 +166,8 @@ def coverage_map_figure(
     for key, lab, col in entries:
         if key in present:
             marks.add(key)
-            legend.use(key, lab, lambda im, x, y, c=col: cv2.rectangle(im, (x, y - 7), (x + 20, y + 7), c, -1))
+            # the default argument binds this entry's colour; mypy cannot infer a lambda with one
+            legend.use(key, lab, lambda im, x, y, c=col: cv2.rectangle(im, (x, y - 7), (x + 20, y + 7), c, -1))  # type: ignore[misc]
     _cameras_and_walls(img, frame, labels, legend, marks, walls_m, cameras)
     x0, _, x1, y1 = frame.plot_box
     labels.reserve(legend.draw(img, x0, y1 + 48, x1 - x0))
@@ -217,7 +218,7 @@ def prediction_map_figure(
         if not inside.any():
             continue
         _, nn = cKDTree(c.floor_points_m).query(world[inside])
-        best[inside] = np.minimum(best[inside], c.single_view_floor_std_mm[nn])
+        best[inside] = np.minimum(best[inside], c.single_view_floor_std_mm[nn])  # type: ignore[index]  # set with floor_points_m
     finite = np.isfinite(best)
     top = max_std_mm or _nice(float(np.percentile(best[finite], 90)) if finite.any() else 1.0, "ceil")
     bgr = viridis_bgr(1.0 - np.clip(np.where(finite, best, 0) / top, 0, 1))  # bright = accurate

@@ -209,7 +209,7 @@ def _chi2_sf(x: float, dof: int) -> float:
     return float(gammaincc(dof / 2.0, x / 2.0))
 
 
-def _median_of_others(values: Mapping[str, float], name: str) -> float | None:
+def _median_of_others(values: Mapping[str, float | None], name: str) -> float | None:
     others = [v for k, v in values.items() if k != name and v is not None]
     return float(np.median(others)) if others else None
 

@@ -57,7 +57,7 @@ def demo_site(max_cameras: int | None = None) -> Site:
 @dataclass(frozen=True, eq=False)
 class DemoPlan:
     site: Site
-    plan: object
+    plan: Plan
     skeleton: dict
     truth: SurveyTruth
     planned_cameras: dict
@@ -127,7 +127,7 @@ def numpy_photos(plan: Plan, truth: SurveyTruth, target: DominoTarget, folder: P
 
     folder = Path(folder)
     true_by_id = {p.id: p for p in truth.placements}
-    rel = {}
+    rel: dict[str, str] = {}
     for k, st in enumerate(plan.steps):
         on_floor = [true_by_id[pid] for pid in st.placements]
         for name in st.cameras:

@@ -33,7 +33,7 @@ DEFAULT_PLANNING_INVENTORY = Inventory(dotted=8, blank=2, half_length=1, half_wi
 def _cam(name: str, pos, look, f_mm: float) -> SiteCamera:
     return SiteCamera(
         name=name,
-        position_m=tuple(float(x) for x in pos),
+        position_m=(float(pos[0]), float(pos[1]), float(pos[2])),
         look_at_m=(float(look[0]), float(look[1]), 0.0),
         image_size_wh=(640, 480),
         pixel_size_mm=(0.0074, 0.0074),
@@ -201,7 +201,7 @@ def _cameras_along(paths, n_per_path, rng, *, ahead_m=(2.5, 3.5), side_m=1.2, f_
     """Cameras spread evenly along corridor centre lines, as a new user would mount them: on
     alternating side walls (``side_m`` off the centre line), 2.8-3.0 m high, each looking at the
     centre line ``ahead_m`` further on (the last of a path looks back)."""
-    cams = []
+    cams: list[SiteCamera] = []
     for path, n in zip(paths, n_per_path):
         total = float(np.sum(np.linalg.norm(np.diff(np.asarray(path, float), axis=0), axis=1)))
         for q in range(n):
@@ -298,7 +298,7 @@ def large_floor_site(
     n_cl = max(1, int(np.ceil(n_cameras / cameras_per_cluster)))
     side = int(np.ceil(np.sqrt(n_cl)))
     cell = size_m / side
-    cams = []
+    cams: list[SiteCamera] = []
     for q in range(n_cl):
         gx, gy = q % side, q // side
         c = np.array([(gx + 0.5) * cell, (gy + 0.5) * cell]) + rng.uniform(-0.2, 0.2, 2) * cell

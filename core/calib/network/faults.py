@@ -97,7 +97,7 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
                 f"{e[k]:.2f} px ({e[k] / sigma_px:.1f} sigma): excluded (occluded, mis-detected "
                 "or a stray blob?)",
                 photo=obs.photo_names[j],
-                rc=tuple(int(v) for v in obs.rc[k]),
+                rc=(int(obs.rc[k][0]), int(obs.rc[k][1])),
                 placement=ids[i] if i >= 0 else None,
                 residual_px=float(e[k]),
             )

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,7 +29,7 @@ def _gauge_anchors(problem: NetworkProblem, obs: Observations, placements: Seque
     surveyed = [i for i, p in enumerate(placements) if p.surveyed]
     if not anchors and not surveyed and P:
         anchors.append(0)
-    warnings = []
+    warnings: list[str] = []
     if P == 0:
         return anchors, warnings
     # graph: nodes 0..P-1 placements, P..P+M-1 photos
@@ -99,7 +100,7 @@ def _adjoin_cycles(placements: Sequence[Placement]):
                 adj[i].append(j), adj[j].append(i)
             else:
                 # loop length: tree path i -> j (BFS) + this edge
-                prev = {i: None}
+                prev: dict[int, Any] = {i: None}
                 queue = [i]
                 while queue and j not in prev:
                     u = queue.pop(0)

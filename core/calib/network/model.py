@@ -108,6 +108,7 @@ class _Model:
         self.oj = obs.photo_idx
         self.og = self.photo_group[self.oj]
         self.oi = obs.placement_idx
+        assert obs.board_idx is not None  # filled in Observations.__post_init__
         self.ob = obs.board_idx
         self.on = self.photo_pose[self.oj]
         self.q = obs.local_xyz_m

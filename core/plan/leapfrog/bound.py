@@ -128,7 +128,10 @@ def _connected_ilp(cams, local, A: sp.csr_matrix, time_limit_s: float, max_round
     n_x = A.shape[0]
     n_z = sum(len(c[0]) for c in cams)
     n_var = n_x + n_z
-    rows, cols, vals, lo = [], [], [], []
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    lo: list[float] = []
 
     def add(idx, coef, lb):
         r = len(lo)

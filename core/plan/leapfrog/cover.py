@@ -19,7 +19,7 @@ baseline of issue 15: 2 x 2-tile blocks chosen by greedy set cover, visited alon
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -204,7 +204,7 @@ def choose_blocks(
         cov0 = S.sum(axis=1)
         f0 = costs.n + lam * (n_all - cov0) - 1e-3 * qual
         start = np.argsort(f0, kind="stable")[: beam_width * 2]
-        beam = []
+        beam: list[tuple[float, Any, int, tuple[int, ...], Any]] = []  # (cost, coverage, last, sequence, segment)
         seen_keys = set()
         for k in start:
             key = (S[k].tobytes(), int(k))

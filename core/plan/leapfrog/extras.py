@@ -16,7 +16,7 @@ photo, from the joint network covariance of the plan alone (Pedersini et al. 199
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ...errors import DominoError
 from ..layout import Lattice, LatticeMap
@@ -24,7 +24,7 @@ from .candidates import _grid_quality
 from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Sequence
+    from collections.abc import Collection, Iterable, Sequence
 
     from ...plan.leapfrog.transitions import _Planner
     from ...plan.site import Site
@@ -61,7 +61,7 @@ def extra_photo_candidates(
     return out
 
 
-def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: set = frozenset()) -> list:
+def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: Collection[str] = frozenset()) -> list:
     """:class:`NetworkPhoto` of planned photos (planned camera as the initial camera); photos of the
     cameras in ``fixed`` share one ``camera_id`` (and one pose, where the solver models it)."""
     from ...calib.network_solver import NetworkPhoto
@@ -70,7 +70,7 @@ def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: set = fro
     out = []
     for c in photos:
         sc = site.camera(c.camera_name)
-        kw = {}
+        kw: dict[str, Any] = {}
         if has_fixed and c.camera_name in fixed:
             kw["fixed_pose"] = True
         out.append(

@@ -52,7 +52,7 @@ def _tsp_paths(D: np.ndarray, starts: int = 8) -> list[list[int]]:
     if n <= 2:
         return [list(range(n))]
     Df = np.where(np.isfinite(D), D, 1e6)
-    found = {}
+    found: dict[tuple[int, ...], float] = {}
     cand_starts = list(
         dict.fromkeys([int(np.argmax(Df.sum(axis=1)))] + list(np.linspace(0, n - 1, min(starts, n)).astype(int)))
     )

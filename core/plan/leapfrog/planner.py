@@ -24,7 +24,7 @@ from .transitions import _Planner, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from ...plan.site import Site
 
@@ -125,7 +125,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
                     orders.append((f"tsp{q}-reversed", [names[k] for k in path[::-1]]))
     best_q = {n: c[0].quality for n, c in cands.items()}
     est = {n: float(min(len(c.tiles) for c in cs)) for n, cs in cands.items()}
-    runs: list[tuple[str, object]] = []
+    runs: list[tuple[str, list[str] | Callable[..., list[str]]]] = []  # a camera order or a block sequence
     if options.strategy in ("auto", "cameras"):
         runs += [(label, order) for label, order in orders]
     if options.strategy in ("auto", "blocks", "greedy") and names:
@@ -375,7 +375,7 @@ def _visit(
     pl: _Planner,
     name: str,
     cands: list[GridCandidate],
-    upcoming: list[str] = (),
+    upcoming: Sequence[str] = (),
     best_quality: dict | None = None,
     est_moves: dict | None = None,
     all_cands: dict | None = None,
@@ -412,7 +412,7 @@ def _visit(
                     ok.append(c)
             if not ok:
                 break
-            bonus = float(sum(est_moves.get(v.name, 4.0) for v in group[1:]))
+            bonus = float(sum(est_moves.get(v.name, 4.0) for v in group[1:]))  # type: ignore[union-attr]  # given with best_quality
             options += [(replace(c, quality=_grid_quality(view, (c.a0, c.b0, c.cols, c.rows))), bonus) for c in ok[:6]]
     # rank by an approximate cost from one Dijkstra, simulate the best few exactly
     present = pl.present

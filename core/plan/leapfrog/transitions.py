@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,7 +97,7 @@ class _Planner:
             return None
         return int(a0), int(b0), cols, rows
 
-    def is_stray(self, view: CameraView, tile: _Tile, allowed: set) -> bool:
+    def is_stray(self, view: CameraView, tile: _Tile, allowed: AbstractSet) -> bool:
         if tile.kind != "dotted":
             return False
         for a, b in self.g.node_cells(tile.node):
@@ -131,7 +133,9 @@ class _Planner:
         return order if not todo else None
 
     # ---- Dijkstra costs
-    def node_costs(self, view: CameraView, cluster_nodes: set, present: dict, reuse: bool, ban: set = ()) -> np.ndarray:
+    def node_costs(
+        self, view: CameraView, cluster_nodes: set, present: dict, reuse: bool, ban: Collection = ()
+    ) -> np.ndarray:
         g = self.g
         cost = np.where(g.node_shape == 0, 1.0, self.opt.half_cost)
         seen_any = g.any_cell_of(view)

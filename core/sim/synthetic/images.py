@@ -616,7 +616,8 @@ def _camera_fitting_grid(rng, corners_m: np.ndarray, cond: PhotoConditions, cent
 
 def _random_clutter(rng, camera: TsaiCamera, boards: np.ndarray, n: int, dot_size_m: float, level_range):
     """``n`` convex floor objects off the boards: rectangles and ellipses about dot-sized."""
-    polys, levels = [], []
+    polys: list[np.ndarray] = []
+    levels: list[float] = []
     w, h = camera.image_size_wh
     bmin = boards.reshape(-1, 2).min(axis=0)
     bmax = boards.reshape(-1, 2).max(axis=0)

@@ -37,7 +37,7 @@ import functools
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -156,7 +156,7 @@ class SyntheticNetwork:
         ``corner_m`` the TRUE corner plus N(0, sigma_check_m) per axis (``rng``: the generator of
         that measurement error; default seeded 0), yaw the true yaw.
         """
-        rng = rng_from(0 if rng is None else rng)
+        gen = rng_from(0 if rng is None else rng)
         cams = []
         for ph in self.photos:
             w, h = ph.camera_true.image_size_wh
@@ -191,7 +191,7 @@ class SyntheticNetwork:
                 d.update(
                     surveyed=True,
                     check_only=True,
-                    corner_m=[float(c + rng.normal(0.0, sigma_check_m)) for c in t.corner_m],
+                    corner_m=[float(c + gen.normal(0.0, sigma_check_m)) for c in t.corner_m],
                     yaw_deg=t.yaw_deg,
                     sigma_m=sigma_check_m,
                 )
@@ -340,7 +340,7 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
     per link: len n - 1, or n with ``close_loop``, the last one closing the loop)."""
     n = len(blocks)
     gaps = [int(gap_cells)] * n if np.ndim(gap_cells) == 0 else [int(g) for g in gap_cells] + [0]
-    dirs = []
+    dirs: list[Any] = []  # (dx, dy) per link; None: no link after the last block
     for k in range(n):
         nxt = blocks[(k + 1) % n] if (close_loop or k + 1 < n) else None
         if nxt is None:
@@ -351,8 +351,8 @@ def _lay_blocks(blocks, gap_cells, close_loop, rng, tries: int = 200):
             raise ValueError(f"blocks {k} and {(k + 1) % n} are not aligned along x or y")
         dirs.append(d)
     for _ in range(tries):
-        laid = []  # dicts: cell, step, parent (index into laid or None), kind
-        prev_last = None
+        laid: list[dict[str, Any]] = []  # dicts: cell, step, parent (index into laid or None), kind
+        prev_last: Any = None  # the index of the last cell laid (set by the first block)
         ok = True
         for k, b in enumerate(blocks):
             parent = prev_last
@@ -527,7 +527,7 @@ def simulated_site(
     n = int(n_cameras)
     if advance == 1:
         blocks = corridor_blocks(n, spacing_cells=1)
-        laid = []
+        laid: list[dict[str, Any]] = []
         for k in range(n):
             b = blocks[k]
             if k == 0:
@@ -539,11 +539,12 @@ def simulated_site(
                 laid.append({"cell": (b[0] + 1, 1), "step": k, "parent": len(laid) - 1, "kind": "dotted"})
         last = len(laid) - 1
     else:
-        gaps = [int(gap_cells)] * max(n - 1, 0) if np.ndim(gap_cells) == 0 else [int(g) for g in gap_cells]
+        gap_n: Any = gap_cells  # an int or one per link (np.ndim tells)
+        gaps = [int(gap_n)] * max(n - 1, 0) if np.ndim(gap_n) == 0 else [int(g) for g in gap_n]
         if len(gaps) != max(n - 1, 0) or min(gaps, default=0) < 0:
             raise ValueError(f"gap_cells: need one int >= 0 or {n - 1} of them (one per link), got {len(gaps)}")
         if shape == "loop":
-            blocks = loop_blocks(n, spacing_cells=2 + int(gap_cells), aspect=aspect)
+            blocks = loop_blocks(n, spacing_cells=2 + int(gap_n), aspect=aspect)
         elif shape == "serpentine":
             rb = int(row_blocks) if row_blocks is not None else max(1, round(np.sqrt(2.0 * n)))
             blocks = serpentine_blocks(n, gaps, row_blocks=rb)
@@ -551,7 +552,7 @@ def simulated_site(
             blocks = [(0, 0)]
             for g in gaps:
                 blocks.append((blocks[-1][0] + 2 + g, 0))
-        laid, last = _lay_blocks(blocks, int(gap_cells) if shape == "loop" else gaps, close_loop, rng)
+        laid, last = _lay_blocks(blocks, int(gap_n) if shape == "loop" else gaps, close_loop, rng)
 
     # steps during which each tile lies untouched
     n_steps = n
@@ -571,7 +572,7 @@ def simulated_site(
             if i in last_child_step:  # kept for the next step's first tile
                 steps = list(range(s0, last_child_step[i] + 1))
         steps_of.append(steps)
-    closing = ()
+    closing: tuple[tuple[int, int], ...] = ()
     if close_loop:
         steps_of[0] = list(range(n_steps))
         closing = ((last, 0),)
@@ -625,7 +626,7 @@ def simulated_site(
         has_prior = bool(adj)
         sig_m = sigma_survey_m if surveyed[i] else (sigma_adjoin_m if has_prior else None)
         sig_y = sigma_survey_yaw_deg if surveyed[i] else (sigma_adjoin_yaw_deg if has_prior else None)
-        common = dict(
+        common: dict[str, Any] = dict(
             id=ids[i],
             kind=c["kind"],
             steps=tuple(steps_of[i]),

@@ -329,6 +329,7 @@ def stereo_rig_views(
     photos = []
     for i, (cid, lens) in enumerate(zip(camera_ids, lenses)):
         Ri, ti = rig[i]
+        assert T0 is not None  # set by the first board pose
         world = lens.camera(Ri @ T0[0], Ri @ T0[1] + ti)  # T_i_world = T_i0 T_0_world (world = board 0)
         for k, (bid, views) in enumerate(photos_by_pose):
             in_frame = lens.camera(*views[i])

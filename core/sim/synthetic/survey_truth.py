@@ -193,7 +193,8 @@ def survey_truth(survey: Survey, planned_cameras: dict, rng: Seed, **camera_kw: 
     placements = true_placements(survey.placements, rng)
     measured = survey_as_measured(survey.placements, placements, rng)
     cams = {}
-    mounted = {}  # camera_id -> the true camera of a fixed camera (its photos share one mounting)
+    # camera_id -> the true camera of a fixed camera (its photos share one mounting)
+    mounted: dict[str, TsaiCamera] = {}
     for c in survey.photos:
         key = c.camera_id if c.fixed_pose and c.camera_id else None
         if key is not None and key in mounted:
