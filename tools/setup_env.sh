@@ -62,7 +62,7 @@ make_venv() {  # $1 = dir, $2 = python version
       "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy pytest
       "$dir/bin/python" -m pip install -q --disable-pip-version-check --no-deps -c requirements/constraints.txt opencv-python-headless
     else
-      "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy opencv-python-headless pytest ruff playwright
+      "$dir/bin/python" -m pip install -q --disable-pip-version-check -c requirements/constraints.txt bpy numpy scipy opencv-python-headless pytest ruff mypy playwright
     fi
     echo "$STAMP_SRC" > "$dir/.domino_stamp"
   fi

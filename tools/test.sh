@@ -17,6 +17,13 @@ if .venv/bin/ruff check --quiet . && .venv/bin/ruff format --check --quiet .; th
 else
   echo "[test] ruff: problems above (.venv/bin/ruff check --fix . && .venv/bin/ruff format .)" >&2; status=1
 fi
+# type check of core/ (pyproject.toml [tool.mypy]; about 8 s CPU from a cold cache)
+t1=$SECONDS
+if .venv/bin/python -m mypy; then
+  echo "[test] mypy: clean ($((SECONDS - t1)) s)" >&2
+else
+  echo "[test] mypy: problems above (run it locally: .venv/bin/python -m mypy; settings in pyproject.toml)" >&2; status=1
+fi
 for V in .venv .venv-4.2; do
   t1=$SECONDS
   echo "[test] ===== $("$V/bin/python" -c 'import bpy; print("Blender", bpy.app.version_string)') ($V) =====" >&2
