@@ -297,7 +297,7 @@ def find_photo_grids(
         stem = preview_stem(name)
         preview, grid_json = out_dir / f"{stem}.png", out_dir / f"{stem}.json"
         try:
-            write_png(preview, draw_detection(load_image(photo.image_path), det))
+            write_png(preview, draw_detection(load_image(photo.image_path), det))  # type: ignore[arg-type]  # _points_for read it
             write_json(grid_json, det.to_dict(image=photo.image_path))
         except OSError as exc:
             raise write_error(exc, preview) from None
