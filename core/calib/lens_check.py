@@ -44,8 +44,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.stats import chi2
-from scipy.stats import f as f_dist
+from scipy.special import fdtri, gammaincinv  # what scipy.stats' f.ppf / chi2.ppf call; scipy.stats: 0.9 s to import
 
 from .tsai import SX_PRIOR_STD
 
@@ -93,8 +92,8 @@ def _limit(df: int, sigma_dof: float | None) -> float:
     """The statistic's threshold: chi-square(df) at FALSE_ALARM, or df F(df, sigma_dof) when sigma was
     estimated from ``sigma_dof`` degrees of freedom (a single photo: its tail is heavier)."""
     if sigma_dof is not None and np.isfinite(sigma_dof) and sigma_dof < 1e4:
-        return float(df * f_dist.ppf(1.0 - FALSE_ALARM, df, max(float(sigma_dof), 1.0)))
-    return float(chi2.ppf(1.0 - FALSE_ALARM, df))
+        return float(df * fdtri(df, max(float(sigma_dof), 1.0), 1.0 - FALSE_ALARM))  # F(df, sigma_dof).ppf
+    return float(2.0 * gammaincinv(df / 2.0, 1.0 - FALSE_ALARM))  # chi2(df).ppf
 
 
 def radial_pattern(

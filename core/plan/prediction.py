@@ -9,7 +9,7 @@ Sarti & Tubaro 1999, Eq. 15 for one view and Eq. 10 / A.5 for the network):
   predict_network), which adds the uncertainty of the tile placements;
 - a floor map of the predicted back-projection error: for floor points a camera sees, the std
   of the point back-projected through the camera, propagated from the single-view covariance
-  (``J C J^T`` with J the numeric Jacobian of the floor point w.r.t. the camera parameters).
+  (``J C J^T`` with J the analytic Jacobian of the floor point w.r.t. the camera parameters).
 """
 
 from __future__ import annotations
@@ -95,8 +95,32 @@ class Prediction:
         return out
 
 
-#: Finite-difference steps of the camera parameters (the kernel's CAMERA_PARAM_NAMES order).
-_EPS = (1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3, 1e-9)
+def floor_point_jacobian(cam: TsaiCamera, uv_px: np.ndarray, n_params: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels back-projected onto the floor (z = 0) and their analytic Jacobian w.r.t. the camera.
+
+    The floor point ``X(p)`` of a pixel ``uv`` solves ``project(X, p) = uv``; differentiating,
+    ``dX/dp = -(d uv / d X)^-1 d uv / d p`` with both Jacobians from the camera kernel's batched
+    projection (:func:`core.geometry.camera_model.project_points`) at the back-projected point: the
+    parameters in :data:`core.geometry.camera_model.CAMERA_PARAM_NAMES` order, the rotation a left
+    perturbation (the frame of every camera covariance), the first ``n_params`` of them.
+
+    Args:
+        cam: the camera.
+        uv_px: (N, 2) pixels.
+        n_params: how many camera parameters (10: kappa2 left out; 11).
+
+    Returns:
+        (floor XY (K, 2) m, d XY / d parameters (K, 2, n_params) m per unit) for the K pixels that
+        reach the floor (in front of the camera, inside the lens's fold), in their order.
+    """
+    X = cam.backproject_to_plane(uv_px)
+    X = X[np.all(np.isfinite(X), axis=1)]
+    proj = cam.project_with_jacobian(X)
+    A = proj.d_uv_d_point[:, :, :2]  # (K, 2, 2) d uv / d (x, y) on the floor
+    with np.errstate(invalid="ignore"):
+        J = -np.linalg.solve(A, proj.d_uv_d_camera[:, :, :n_params])
+    keep = np.all(np.isfinite(J), axis=(1, 2))
+    return X[keep, :2], J[keep]
 
 
 def backprojection_std_mm(
@@ -104,19 +128,23 @@ def backprojection_std_mm(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Back-projection error std (mm) of pixels ``uv_px`` given the camera covariance C.
 
-    ``per_axis``: the std along x and y (RMS of the two, sqrt(trace / 2): the error maps); False:
-    the RMS of the error's length, sqrt(trace), what a measured |error| on the floor is compared with.
+    ``J C J^T`` with J the analytic Jacobian of the floor point w.r.t. the camera parameters
+    (:func:`floor_point_jacobian`). ``per_axis``: the std along x and y (RMS of the two,
+    sqrt(trace / 2): the error maps); False: the RMS of the error's length, sqrt(trace), what a
+    measured |error| on the floor is compared with.
 
-    Returns (floor XY (K, 2) m, std (K,) mm) for the pixels that reach the floor.
+    Args:
+        cam: the camera.
+        C: (n_params, n_params) its covariance, :data:`CAMERA_PARAM_NAMES` order (left rotation).
+        n_params: the parameters C covers (its first ones).
+        uv_px: (N, 2) pixels.
+
+    Returns:
+        (floor XY (K, 2) m, std (K,) mm) for the pixels that reach the floor.
     """
-    base = cam.backproject_to_plane(uv_px)[:, :2]
-    ok = np.all(np.isfinite(base), axis=1)
-    base, uv = base[ok], uv_px[ok]
-    J = np.empty((len(base), 2, n_params))
-    for k in range(n_params):
-        J[:, :, k] = (cam.perturbed(np.eye(len(_EPS))[k] * _EPS[k]).backproject_to_plane(uv)[:, :2] - base) / _EPS[k]
-    cov = np.einsum("nik,kl,njl->nij", J, C, J)
-    return base, np.sqrt(np.maximum(np.trace(cov, axis1=1, axis2=2) / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
+    base, J = floor_point_jacobian(cam, np.asarray(uv_px, dtype=float).reshape(-1, 2), n_params)
+    trace = np.einsum("nik,nik->n", J @ np.asarray(C, dtype=float)[:n_params, :n_params], J)
+    return base, np.sqrt(np.maximum(trace / (2.0 if per_axis else 1.0), 0.0)) * 1000.0
 
 
 def pooled_rms(pairs: Iterable[tuple[float | None, int]]) -> float | None:

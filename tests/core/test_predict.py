@@ -80,3 +80,41 @@ def test_predict_needs_planned_aim(tmp_path, capsys):
     assert cli.main(["predict", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "cameras[0].look_at_m" in err and "Traceback" not in err
+
+
+def test_floor_point_jacobian_matches_central_differences():
+    """The analytic d(floor point)/d(camera parameters) (implicit function through the kernel's
+    projection Jacobian) against central differences of backproject_to_plane on perturbed cameras,
+    one-term and two-term lenses, sx != 1, a decentred principal point. Central differences with
+    step h are off by ~h^2 |X'''| / 6 (relative ~h^2: < 1e-10 for the steps below) plus rounding
+    ~1e-16 |X| / h (< 1e-8 of a column): held to 1e-6 of each column's largest entry."""
+    from domino_grid.core.plan.prediction import backprojection_std_mm, floor_point_jacobian
+
+    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-3, 1e-3, 1e-9])
+    for seed, k1, k2 in ((4, 0.004, 0.0), (5, -0.003, 2e-4)):
+        view = random_oblique_view(seed, kappa1_range_per_mm2=(k1, k1), pp_jitter_px=8.0, sx=1.01)
+        cam = view.camera.replace(kappa2_per_mm4=k2)
+        w, h = cam.image_size_wh
+        uu, vv = np.meshgrid(np.linspace(0, w - 1, 9), np.linspace(0, h - 1, 7))
+        uv = np.column_stack([uu.ravel(), vv.ravel()])
+        xy, J = floor_point_jacobian(cam, uv, 11)
+        base = cam.backproject_to_plane(uv)
+        ok = np.all(np.isfinite(base), axis=1)
+        assert ok.sum() == len(xy) > 50
+        np.testing.assert_allclose(xy, base[ok, :2], rtol=0, atol=1e-12)
+        fd = np.empty_like(J)
+        for k, hk in enumerate(steps):
+            d = np.zeros(11)
+            d[k] = hk
+            fwd = cam.perturbed(d).backproject_to_plane(uv[ok])[:, :2]
+            bwd = cam.perturbed(-d).backproject_to_plane(uv[ok])[:, :2]
+            fd[:, :, k] = (fwd - bwd) / (2 * hk)
+        scale = np.abs(fd).max(axis=(0, 1))
+        assert np.all(scale > 0)
+        np.testing.assert_array_less(np.abs(J - fd).max(axis=(0, 1)), 1e-6 * scale)
+        # the propagated std is J C J^T's trace, over the first n_params parameters
+        A = np.random.default_rng(seed).normal(size=(10, 10))
+        C = A @ A.T * 1e-8
+        _, std = backprojection_std_mm(cam, C, 10, uv, per_axis=False)
+        ref = np.sqrt(np.einsum("nik,kl,nil->n", fd[:, :, :10], C, fd[:, :, :10])) * 1000.0
+        np.testing.assert_allclose(std, ref, rtol=1e-6)
