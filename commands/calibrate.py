@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
 from ..core import progress as progress_mod
-from ..core.errors import InputError, OutputError
+from ..core.errors import DominoError, InputError, OutputError
 from ..core.io.names import FileNames
 from ..core.io.outputs import (
     MANIFEST,
@@ -43,6 +45,10 @@ HELP = "find the dot grid in every photo of a survey and calibrate every camera 
 CALIBRATE_SET = ("result.json", "calibrated.blend", "report.html", "report.md", "report_files", "undistorted")
 UNDISTORTED_DIR = "undistorted"
 COLMAP_FILES = ("cameras.txt", "images.txt", "points3D.txt")
+#: Write calibrated.blend in a forked child process while this one writes result.json and the report
+#: (Linux, when bpy is not loaded yet: ``import bpy`` and the scene take ~2 s of one core, the report
+#: as long; on 2 cores the .blend then costs no wall time). False: in this process, one after the other.
+BLEND_IN_CHILD = True
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--timing",
         action="store_true",
         help="print where the time went on stderr, one line 'timing {json}' per survey (seconds: read, "
-        "per_camera, joint and its phases, result, verdict, photos, blend, result_json, report, total)",
+        "per_camera, joint and its phases, result, verdict, photos, blend, result_json, report, blend_wait, total)",
     )
 
 
@@ -266,7 +272,9 @@ def write_outputs(
     :class:`core.report.verdict.Verdict`.
 
     ``timing``: a dict that receives the seconds each output took (``verdict``, ``photos``,
-    ``blend``, ``result_json``, ``report``)."""
+    ``blend``, ``result_json``, ``report``; with the .blend written by a child process
+    (:data:`BLEND_IN_CHILD`) ``blend`` is the child's time, beside the report, and ``blend_wait``
+    the time this process waited for it after the report)."""
     from ..core.io.survey import write_json
     from ..core.report.verdict import verdict_for_run
 
@@ -289,42 +297,137 @@ def write_outputs(
     lap("verdict")
     photos = write_undistorted_photos(run_, out)
     lap("photos")
+    child = None
     if blend:
-        # Blender runs Python of its own while it loads and saves (start-up scripts, handlers) and
-        # prints and swallows any exception there, a KeyboardInterrupt too: Ctrl-C is held back
-        # for this step and takes effect right after it.
-        with deferred_interrupts():
-            import_bpy()
-            from ..bridge import result_scene
 
-            try:
-                result_scene.write_calibrated_blend(
-                    run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate
-                )
-            except RuntimeError as exc:  # bpy.ops reports a failed save as RuntimeError
-                first = str(exc).strip().splitlines()[0] if str(exc).strip() else "Blender error"
-                raise OutputError(f"Blender could not write {out / 'calibrated.blend'}: {first}") from None
-        lap("blend")
-    write_json(out / "result.json", run_.result)
-    lap("result_json")
-    if report:
-        from ..core.calib.joint import network_report_inputs
-        from ..core.report import write_report
+        def write_blend() -> None:
+            _write_blend(run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate)
 
-        write_report(
-            out,
-            run_.result,
-            run=run_,
-            network=network_report_inputs(run_),
-            truth=truth,
-            predicted=predicted,
-            site=site,
-            verdict=verdict,
-            previous=previous,
-            all_figures=all_figures,
-        )
-        lap("report")
+        if _blend_in_child():
+            child = _BlendChild(write_blend)
+        else:
+            write_blend()
+            lap("blend")
+    try:
+        write_json(out / "result.json", run_.result)
+        lap("result_json")
+        if report:
+            from ..core.calib.joint import network_report_inputs
+            from ..core.report import write_report
+
+            write_report(
+                out,
+                run_.result,
+                run=run_,
+                network=network_report_inputs(run_),
+                truth=truth,
+                predicted=predicted,
+                site=site,
+                verdict=verdict,
+                previous=previous,
+                all_figures=all_figures,
+            )
+            lap("report")
+        if child is not None:
+            timing["blend"] = child.wait()
+            lap("blend_wait")
+    finally:
+        if child is not None:
+            child.kill()
     return verdict
+
+
+def _write_blend(run_, path: Path, *, photos: dict, planned, decorate) -> None:
+    """calibrated.blend of a pipeline run (bridge.result_scene), Blender's failure as OutputError."""
+    # Blender runs Python of its own while it loads and saves (start-up scripts, handlers) and
+    # prints and swallows any exception there, a KeyboardInterrupt too: Ctrl-C is held back
+    # for this step and takes effect right after it.
+    with deferred_interrupts():
+        import_bpy()
+        from ..bridge import result_scene
+
+        try:
+            result_scene.write_calibrated_blend(run_, path, photos=photos, planned=planned, decorate=decorate)
+        except RuntimeError as exc:  # bpy.ops reports a failed save as RuntimeError
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else "Blender error"
+            raise OutputError(f"Blender could not write {path}: {first}") from None
+
+
+def _blend_in_child() -> bool:
+    return BLEND_IN_CHILD and sys.platform.startswith("linux") and hasattr(os, "fork") and "bpy" not in sys.modules
+
+
+class _BlendChild:
+    """``fn()`` (the .blend writing) in a forked child process; :meth:`wait` returns its seconds or
+    raises what it raised (an :class:`OutputError` with Blender's message; KeyboardInterrupt), and
+    :meth:`kill` ends a child not waited for (the run failed meanwhile: its staging folder goes)."""
+
+    def __init__(self, fn) -> None:
+        import warnings
+
+        r, w = os.pipe()
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()  # else the child's exit would write the parent's buffered output again
+        with warnings.catch_warnings():
+            # Python warns that fork() in a process with threads may deadlock the child: the threads
+            # are numpy's BLAS workers, idle here (OpenBLAS re-initialises in a forked child)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+        if pid == 0:  # the child: never returns
+            os.close(r)
+            code, msg, t0 = 1, {}, time.perf_counter()
+            try:
+                fn()
+                code, msg = 0, {"seconds": time.perf_counter() - t0}
+            except KeyboardInterrupt:
+                code, msg = 130, {"interrupted": True}
+            except DominoError as exc:
+                msg = {"error": str(exc)}
+            except BaseException as exc:  # a bug: its traceback goes to the parent
+                import traceback
+
+                msg = {"bug": "".join(traceback.format_exception(exc))}
+            finally:
+                try:
+                    for stream in (sys.stdout, sys.stderr):
+                        stream.flush()
+                    os.write(w, json.dumps(msg).encode())
+                finally:
+                    os._exit(code)
+        os.close(w)
+        self.pid, self._fd = pid, r
+
+    def wait(self) -> float:
+        chunks = []
+        while chunk := os.read(self._fd, 65536):
+            chunks.append(chunk)
+        os.close(self._fd)
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        msg = json.loads(b"".join(chunks) or b"{}")
+        if "seconds" in msg and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+            return float(msg["seconds"])
+        if msg.get("interrupted"):
+            raise KeyboardInterrupt
+        if "error" in msg:
+            raise OutputError(msg["error"])
+        if "bug" in msg:
+            raise RuntimeError("writing calibrated.blend failed:\n" + msg["bug"])
+        how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else f"exit {os.WEXITSTATUS(status)}"
+        raise OutputError(f"Blender stopped ({how}) while writing calibrated.blend: run again, or add --no-blend")
+
+    def kill(self) -> None:
+        if self.pid is None:
+            return
+        import signal
+
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+        except OSError:
+            pass
+        os.close(self._fd)
+        self.pid = None
 
 
 def _previous_result(path: Path) -> dict | None:

@@ -1,0 +1,125 @@
+"""`calibrate` writes calibrated.blend in a forked child beside the report (commands.calibrate
+BLEND_IN_CHILD): the file arrives, the parent never loads bpy, and the child's failures (Blender's
+error, a crash, a bug) end the run with exit 1 and a sentence, nothing committed."""
+
+import importlib.util
+import json
+import os
+import signal
+import sys
+
+import pytest
+
+from domino_grid import cli
+from domino_grid.commands import calibrate as calibrate_cmd
+from domino_grid.core.errors import OutputError
+from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
+
+pytestmark = pytest.mark.skipif(not calibrate_cmd._blend_in_child(), reason="needs fork (Linux) and bpy not loaded")
+
+
+def _survey(tmp_path, n=2):
+    cams = []
+    for i in range(n):
+        v = random_oblique_view(i, rows=4, cols=6)
+        cams.append(
+            {
+                "name": f"cam{i:02d}",
+                "points_px": add_pixel_noise(v.points_px, 0.1, 100 + i).tolist(),
+                "image_size_px": [640, 480],
+                "pixel_size_mm": [0.0074, 0.0074],
+                "focal_length_mm": 6.0,
+                "grid": v.grid.to_dict(),
+            }
+        )
+    p = tmp_path / "survey.json"
+    p.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
+    return p, None
+
+
+def _fake_blend(monkeypatch, write):
+    monkeypatch.setattr(calibrate_cmd, "have_bpy", lambda: True)
+    monkeypatch.setattr(calibrate_cmd, "_write_blend", lambda run_, path, **kw: write(path))
+
+
+def test_child_writes_the_blend_and_the_run_commits_it(tmp_path, monkeypatch, capsys):
+    survey, _ = _survey(tmp_path)
+    parent = os.getpid()
+
+    def write(path):
+        assert os.getpid() != parent  # in the child
+        path.write_bytes(b"BLENDER-fake")
+
+    _fake_blend(monkeypatch, write)
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet", "--timing"]) == 0
+    assert (out / "calibrated.blend").read_bytes() == b"BLENDER-fake"
+    assert (out / "result.json").is_file() and (out / "report.html").is_file()
+    timing = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("timing ")]
+    assert '"blend":' in timing[0] and '"blend_wait":' in timing[0]
+
+
+def test_in_process_when_the_child_is_off(tmp_path, monkeypatch):
+    survey, _ = _survey(tmp_path)
+    parent = os.getpid()
+    seen = []
+
+    def write(path):
+        seen.append(os.getpid())
+        path.write_bytes(b"BLENDER-fake")
+
+    _fake_blend(monkeypatch, write)
+    monkeypatch.setattr(calibrate_cmd, "BLEND_IN_CHILD", False)
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
+    assert seen == [parent] and (out / "calibrated.blend").is_file()
+
+
+def _raise_output_error(path):
+    raise OutputError(f"Blender could not write {path}: No space left on device")
+
+
+def _crash(path):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _bug(path):
+    raise ZeroDivisionError("a bug in the scene code")
+
+
+@pytest.mark.parametrize(
+    "write, words",
+    [
+        (_raise_output_error, "No space left on device"),
+        (_crash, "Blender stopped (signal 9) while writing calibrated.blend"),
+    ],
+)
+def test_a_failed_child_fails_the_run_and_commits_nothing(tmp_path, monkeypatch, capsys, write, words):
+    survey, _ = _survey(tmp_path)
+    _fake_blend(monkeypatch, write)
+    out = tmp_path / "out"
+    code = cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"])
+    assert code == 1
+    assert words in capsys.readouterr().err
+    assert not (out / "result.json").exists() and not (out / "calibrated.blend").exists()
+
+
+def test_a_bug_in_the_child_surfaces_with_its_traceback(tmp_path, monkeypatch):
+    """As a bug in the same process would: an internal error with the child's traceback."""
+    survey, _ = _survey(tmp_path)
+    _fake_blend(monkeypatch, _bug)
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match="(?s)writing calibrated.blend failed.*ZeroDivisionError: a bug"):
+        cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"])
+    assert not (out / "result.json").exists()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs the bpy module")
+def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
+    survey, _ = _survey(tmp_path)
+    out = tmp_path / "out"
+    assert "bpy" not in sys.modules
+    assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
+    assert "bpy" not in sys.modules
+    head = (out / "calibrated.blend").read_bytes()[:7]
+    assert head == b"BLENDER" or head[:4] == b"\x28\xb5\x2f\xfd"  # plain or zstd-compressed
