@@ -300,6 +300,7 @@ class _Problem:
         self.free = np.asarray(free, dtype=int)
         self.prior = prior if (prior is not None and _I_F in free) else None
         self._f_col = int(np.flatnonzero(self.free == _I_F)[0]) if self.prior is not None else -1
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x, d uv / d p) of the last fun(x)
 
     def full(self, x):
         p = self.p0.copy()
@@ -307,15 +308,21 @@ class _Problem:
         return p
 
     def fun(self, x):
+        # with the Jacobian: MINPACK asks for it at the point it just evaluated ~5 times in 6 (an
+        # accepted step), and the kernel's pixels are the same either way
         p = self.full(x)
-        uv, _ = _predict(p, self.R0, self.P, self.pix_mm, False)
+        uv, J = _predict(p, self.R0, self.P, self.pix_mm, True)
+        self._last = (np.array(x, dtype=float), J)
         r = uv.ravel() - self.obs
         if self.prior is not None:
             r = np.append(r, self.prior[1] * (p[_I_F] - self.prior[0]))
         return np.where(np.isfinite(r), r, _NOT_IMAGED_PX)
 
     def jac(self, x):
-        _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
+        if self._last is not None and np.array_equal(self._last[0], x):
+            J = self._last[1]
+        else:
+            _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
         J = J.reshape(-1, N_CAMERA_PARAMS)[:, self.free]
         if self.prior is not None:
             row = np.zeros((1, len(self.free)))
