@@ -303,9 +303,11 @@ def write_outputs(
         def write_blend() -> None:
             _write_blend(run_, out / "calibrated.blend", photos=photos, planned=planned, decorate=decorate)
 
-        if _blend_in_child():
-            child = _BlendChild(write_blend)
-        else:
+        try:
+            child = _BlendChild(write_blend) if _blend_in_child() else None
+        except OSError:  # no fork (process limit, memory): in this process
+            child = None
+        if child is None:
             write_blend()
             lap("blend")
     try:
@@ -368,11 +370,16 @@ class _BlendChild:
         r, w = os.pipe()
         for stream in (sys.stdout, sys.stderr):
             stream.flush()  # else the child's exit would write the parent's buffered output again
-        with warnings.catch_warnings():
-            # Python warns that fork() in a process with threads may deadlock the child: the threads
-            # are numpy's BLAS workers, idle here (OpenBLAS re-initialises in a forked child)
-            warnings.simplefilter("ignore", DeprecationWarning)
-            pid = os.fork()
+        try:
+            with warnings.catch_warnings():
+                # Python warns that fork() in a process with threads may deadlock the child: the
+                # threads are numpy's BLAS workers, idle here (OpenBLAS re-initialises in a child)
+                warnings.simplefilter("ignore", DeprecationWarning)
+                pid = os.fork()
+        except OSError:
+            os.close(r)
+            os.close(w)
+            raise
         if pid == 0:  # the child: never returns
             os.close(r)
             code, msg, t0 = 1, {}, time.perf_counter()

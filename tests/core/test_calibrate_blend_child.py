@@ -123,3 +123,21 @@ def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
     assert "bpy" not in sys.modules
     head = (out / "calibrated.blend").read_bytes()[:7]
     assert head == b"BLENDER" or head[:4] == b"\x28\xb5\x2f\xfd"  # plain or zstd-compressed
+
+
+def test_no_fork_falls_back_to_this_process(tmp_path, monkeypatch):
+    survey, _ = _survey(tmp_path)
+    seen = []
+
+    def no_fork():
+        raise OSError("Resource temporarily unavailable")
+
+    def write(path):
+        seen.append(os.getpid())
+        path.write_bytes(b"BLENDER-fake")
+
+    _fake_blend(monkeypatch, write)
+    monkeypatch.setattr(os, "fork", no_fork)
+    out = tmp_path / "out"
+    assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
+    assert seen == [os.getpid()] and (out / "calibrated.blend").is_file()
