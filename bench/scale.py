@@ -128,7 +128,8 @@ def fmt_breakdown(t: dict | None) -> str:
         ("joint", "joint"),
         ("result_json", "json"),
         ("report", "report"),
-        ("blend", "blend"),
+        ("blend", "blend"),  # with the .blend in a child process: the child's seconds, beside the report
+        ("blend_wait", "blend wait"),  # the parent's wait for that child after the report
     ]
     out = [f"{lab} {t[k]:.2f}" for k, lab in keys if k in t]
     j = t.get("joint_phases") or {}
