@@ -116,6 +116,7 @@ def floor_point_jacobian(cam: TsaiCamera, uv_px: np.ndarray, n_params: int) -> t
     X = cam.backproject_to_plane(uv_px)
     X = X[np.all(np.isfinite(X), axis=1)]
     proj = cam.project_with_jacobian(X)
+    assert proj.d_uv_d_camera is not None  # project_with_jacobian computes it
     A = proj.d_uv_d_point[:, :, :2]  # (K, 2, 2) d uv / d (x, y) on the floor
     with np.errstate(invalid="ignore"):
         J = -np.linalg.solve(A, proj.d_uv_d_camera[:, :, :n_params])
