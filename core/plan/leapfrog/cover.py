@@ -55,10 +55,17 @@ class BlockCosts:
 
     A floor state is the last block laid and the bridge that led to it (a segment in cell units,
     or None): the bridge tiles stay on the floor after the photo, and the next block may start from
-    them.
+    them. With up to ``cache_blocks`` blocks, the estimates from each state to every block are kept
+    (the beam searches of several widths and ``lam`` values meet the same states again and again).
     """
 
-    def __init__(self, blocks: list[Block], pitch_m: tuple[float, float] = (0.51, 0.382), max_bridge: int = 8):
+    def __init__(
+        self,
+        blocks: list[Block],
+        pitch_m: tuple[float, float] = (0.51, 0.382),
+        max_bridge: int = 8,
+        cache_blocks: int = 2000,
+    ):
         self.blocks = blocks
         n = len(blocks)
         self.lo_u = np.array([b.a for b in blocks], np.int64)
@@ -77,6 +84,8 @@ class BlockCosts:
             for t in b.tiles:
                 self.by_tile.setdefault(t, []).append(k)
         self.by_tile_arr = {t: np.array(v, np.int64) for t, v in self.by_tile.items()}
+        self._cache: dict | None = {} if n <= cache_blocks else None
+        self._all = np.arange(n)
 
     def shared(self, k: int) -> np.ndarray:
         """(n,) number of tiles every block shares (same anchor) with block ``k``."""
@@ -98,8 +107,15 @@ class BlockCosts:
     def from_state(self, k: int, seg: Segment | None, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Estimated moves from the state (block ``k``, bridge ``seg``) to each block of ``idx``, and
         the cell (u, v) of the state each bridge would start from ((len(idx), 2))."""
-        if idx is None:
-            idx = np.arange(len(self.blocks))
+        if self._cache is not None:
+            key = (k, seg)
+            hit = self._cache.get(key)
+            if hit is None:
+                hit = self._cache[key] = self._from_state(k, seg, self._all)
+            return (hit[0], hit[1]) if idx is None else (hit[0][idx], hit[1][idx])
+        return self._from_state(k, seg, np.arange(len(self.blocks)) if idx is None else idx)
+
+    def _from_state(self, k: int, seg: Segment | None, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sh = self.shared(k)[idx]
         gu, gv, ov_u, ov_v = _box_gaps(
             self.lo_u[idx], self.hi_u[idx], self.lo_v[idx], self.hi_v[idx],
@@ -144,6 +160,12 @@ class BlockCosts:
         return ((t0 + d0 / L, t1 + d1 / L), (t0 + d0 * keep / L, t1 + d1 * keep / L))
 
     def walk_m(self, k: int, idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) metres between the centre of block ``k`` and those of ``idx``."""
+        if self._cache is not None:
+            hit = self._cache.get(("walk", k))
+            if hit is None:
+                hit = self._cache[("walk", k)] = np.linalg.norm(self.centre_m - self.centre_m[k], axis=1)
+            return hit[idx]
         return np.linalg.norm(self.centre_m[idx] - self.centre_m[k], axis=1)
 
 
@@ -215,8 +237,10 @@ def choose_blocks(
             if len(beam) >= beam_width:
                 break
         for _depth in range(n_all + 1):
-            nxt = []
-            for cost, cov, last, seq, seg in beam:
+            # every state's best extensions, concatenated state by state (the order a stable sort of
+            # one list of them would see); only those that enter the next beam become tuples
+            ext_f, ext_state, ext_k, ext_step, ext_src = [], [], [], [], []
+            for si, (cost, cov, last, seq, seg) in enumerate(beam):
                 if (cov | ~servable).all():
                     results[seq] = min(results.get(seq, np.inf), cost)
                     continue
@@ -237,27 +261,35 @@ def choose_blocks(
                     continue
                 step, src = costs.from_state(last, seg, idx)
                 step = step + carry_weight * costs.walk_m(last, idx)
-                left = int((~cov & servable).sum())
+                left = int(todo.sum())
                 f = cost + step + lam * (left - newc[idx]) - 1e-3 * qual[idx]
                 order = np.argsort(f, kind="stable")[:beam_width]
-                for o in order:
-                    k = int(idx[o])
-                    bridged = step[o] > costs.n[k]
-                    nxt.append((float(f[o]), cost + float(step[o]), cov, k, seq + (k,), src[o] if bridged else None))
-            if not nxt:
+                ext_f.append(f[order])
+                ext_state.append(np.full(len(order), si))
+                ext_k.append(idx[order])
+                ext_step.append(step[order])
+                ext_src.append(src[order])
+            if not ext_f:
                 break
-            nxt.sort(key=lambda x: x[0])
-            beam = []
+            all_f = np.concatenate(ext_f)
+            all_state, all_k = np.concatenate(ext_state), np.concatenate(ext_k)
+            all_step, all_src = np.concatenate(ext_step), np.concatenate(ext_src)
+            nxt_beam = []
             keys = set()
-            for _f, cost, cov, last, seq, src in nxt:
-                cov = cov | S[last]
-                key = (cov.tobytes(), last)
+            for o in np.argsort(all_f, kind="stable"):
+                cost, cov, _last, seq, _seg = beam[int(all_state[o])]
+                k = int(all_k[o])
+                cov = cov | S[k]
+                key = (cov.tobytes(), k)
                 if key in keys:
                     continue
                 keys.add(key)
-                beam.append((cost, cov, last, seq, None if src is None else costs.next_segment(src, last)))
-                if len(beam) >= beam_width:
+                step_k = float(all_step[o])
+                seg = costs.next_segment(all_src[o], k) if step_k > costs.n[k] else None
+                nxt_beam.append((cost + step_k, cov, k, seq + (k,), seg))
+                if len(nxt_beam) >= beam_width:
                     break
+            beam = nxt_beam
         for cost, cov, _last, seq, _seg in beam:
             if (cov | ~servable).all():
                 results[seq] = min(results.get(seq, np.inf), cost)

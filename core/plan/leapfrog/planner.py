@@ -13,7 +13,7 @@ from ...target import GridSpec
 from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map, lattice_map_extent
 from .blocks import Block, block_candidates
 from .candidates import GridCandidate, _grid_quality, grid_candidates
-from .cover import choose_blocks, greedy_cover
+from .cover import BlockCosts, choose_blocks, greedy_cover
 from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
 from .options import _BIG, PlanOptions
@@ -131,10 +131,12 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     if options.strategy in ("auto", "blocks", "greedy") and names:
         runs += _block_runs(lmap, graph, views, inv, options, names, best_q, orders)
     best = None
+    shared_cache: dict = {}
     for oi, (label, plan_of) in enumerate(runs):
         done = n_cam + oi * n_cam // max(len(runs), 1)
         call(progress, done, 2 * n_cam, f"planning ({label})")
         pl = _Planner(lmap, graph, views, inv, options)
+        pl.cache = shared_cache
         if isinstance(plan_of, list):  # a camera order
             failed = []
             for k, name in enumerate(plan_of):
@@ -254,6 +256,7 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
         # small sites: the narrow beam's sequences and the wide one's (neither finds all the best plans)
         widths = sorted({options.beam_width_small, options.beam_width}) if small else [options.beam_width_large]
         found = []
+        costs = BlockCosts(blocks)  # (shared by the searches: its estimates are cached)
         for width in widths:
             for seq in choose_blocks(
                 blocks,
@@ -261,6 +264,7 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
                 beam_width=width,
                 lams=(1.0, 2.0, 3.0) if small else (2.0,),
                 n_best=4 if small else 1,
+                costs=costs,
             ):
                 if seq not in found:
                     found.append(seq)
@@ -397,19 +401,7 @@ def _visit(
         group = [view]
         for nxt in upcoming[: opt.lookahead]:
             group.append(pl.views[nxt])
-            jv = joint_view(group)
-            if not jv.full_w.any():
-                break
-            js = grid_candidates(
-                jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
-            )
-            ok = []
-            for c in js:
-                if all(
-                    _grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
-                    for v in group
-                ):
-                    ok.append(c)
+            ok = _shared_grids(pl, group, best_quality)
             if not ok:
                 break
             bonus = float(sum(est_moves.get(v.name, 4.0) for v in group[1:]))
@@ -472,6 +464,31 @@ def _visit(
     else:
         pl.n_ids = ids.n
     return True
+
+
+def _shared_grids(pl: _Planner, group: list[CameraView], best_quality: dict) -> list[GridCandidate]:
+    """Grids every camera of ``group`` sees well enough (``min_quality_ratio`` of its best), from
+    their joint view; cached on ``pl.cache`` (the orders and block runs of one site meet the same
+    groups again)."""
+    key = ("shared", tuple(v.name for v in group))
+    hit = pl.cache.get(key)
+    if hit is not None:
+        return hit
+    opt = pl.opt
+    jv = joint_view(group)
+    ok: list[GridCandidate] = []
+    if jv.full_w.any():
+        js = grid_candidates(
+            jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
+        )
+        for c in js:
+            if all(
+                _grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
+                for v in group
+            ):
+                ok.append(c)
+    pl.cache[key] = ok
+    return ok
 
 
 def _last_laid_stays(pl: _Planner) -> int:

@@ -57,6 +57,8 @@ class _Planner:
         self.steps: list[_Step] = []
         self.n_ids = 0
         self.adjoins: dict[str, list[str]] = {}
+        #: results that depend on the views only, shared by the planners of one plan_site call
+        self.cache: dict = {}
 
     # ---- state helpers
     @property
