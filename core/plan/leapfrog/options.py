@@ -66,6 +66,10 @@ class PlanOptions:
             chain's end: the chain then ends where it began, seen by one fixed camera at both ends.
         predict: compute the plan's predicted world error (joint network covariance; needed to
             decide on extra photos).
+        tie_break: on sites of up to 40 cameras, among the runs' different plans moving as few
+            tiles (and planning as many cameras) as the best, predict the world error of up to
+            this many (least carrying first) and keep the most accurate (needs ``predict``; 0 or
+            1: the least carrying, as before).
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
             corridors joining them (:mod:`core.plan.leapfrog.roi`).
@@ -99,6 +103,7 @@ class PlanOptions:
     revisit: tuple[str, ...] = ()
     close_loop: bool = False
     predict: bool = True
+    tie_break: int = 6
     roi_min_cells: int = 40_000
 
     def __post_init__(self) -> None:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...errors import DominoError
 from ...progress import ProgressFn, call
 from ...target import GridSpec
 from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map, lattice_map_extent
@@ -131,6 +132,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     if options.strategy in ("auto", "blocks", "greedy") and names:
         runs += _block_runs(lmap, graph, views, inv, options, names, best_q, orders)
     best = None
+    tied: list = []  # (key, run index, plan, planner) of every run
     shared_cache: dict = {}
     for oi, (label, plan_of) in enumerate(runs):
         done = n_cam + oi * n_cam // max(len(runs), 1)
@@ -151,8 +153,12 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
         key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
+        tied.append((key, oi, plan, pl))
         if best is None or key < best[0]:
             best = (key, plan, pl)
+    info: dict = {}
+    if best is not None and options.predict and options.tie_break > 1 and len(names) <= 40:
+        best, info = _most_accurate(site, best, tied, options.tie_break)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(
@@ -160,13 +166,13 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         )
     else:
         plan = best[1]
-    info: dict = {}
     plan, revisits = _split_revisits(plan)
     if best is not None and (options.predict or revisits):  # (a revisit's moves are there for its photo)
         extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
         names = {c.name for c in extras}
         extras += [c for c in revisits if c.name not in names]
-        plan, info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        plan, extra_info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        info.update(extra_info)
         kept = {c.name for c in plan.extra_photos}
         loop = sorted({c.camera_name for c in revisits if c.name in kept})
         if loop:  # the fixed cameras whose revisit photo closes a loop (survey_skeleton fits their principal point)
@@ -181,6 +187,65 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         **info,
     )
     return replace(plan, stats=stats)
+
+
+def _plan_signature(plan: Plan) -> tuple:
+    """What two runs' plans must share to be the same plan (tiles per step and every photo's grid)."""
+    return (
+        tuple((p.kind, p.corner_m, p.yaw_deg, p.steps) for p in plan.placements),
+        tuple((c.name, c.step, c.grid.origin_m, c.grid.cols, c.grid.rows) for c in plan.cameras),
+    )
+
+
+def _last_laid_lapses(plan: Plan) -> int:
+    """Transitions of ``plan`` where the tile laid last does not stay into the next step."""
+    kept, total = (int(x) for x in str(plan.stats.get("last_laid_kept", "0/0")).split("/"))
+    return total - kept
+
+
+def _most_accurate(site: Site, best: tuple, runs: list, limit: int) -> tuple[tuple, dict]:
+    """Among the runs' plans with as few failures and moves as ``best``'s, the one whose main photos
+    have the lowest predicted world error (:func:`core.plan.leapfrog.extras.predicted_errors_mm`).
+
+    Up to ``limit`` different plans are predicted, least carrying first; ties keep the least carrying.
+    Plans where the tile laid last stays into the next step less often than in the least carrying
+    one are not considered (Olsen & Hoover's leap, Sec. 5).
+    Returns (best, info) with ``info["tie_break"]``: plans compared and the errors before / after.
+    """
+    from .extras import predicted_errors_mm
+
+    same = sorted((r for r in runs if r[0][:3] == best[0][:3]), key=lambda r: (r[0], r[1]))
+    distinct, sigs = [], set()
+    for r in same:
+        sig = _plan_signature(r[2])
+        if sig not in sigs:
+            sigs.add(sig)
+            distinct.append(r)
+    # the paper's leap (the tile laid last stays into the next step): never given up for accuracy
+    lapses = [_last_laid_lapses(r[2]) for r in distinct]
+    distinct = [r for r, n in zip(distinct, lapses) if n <= lapses[0]]
+    if len(distinct) < 2:
+        return best, {}
+    scored = []
+    for rank, (key, _oi, plan, pl) in enumerate(distinct[:limit]):
+        main_plan, _ = _split_revisits(plan)
+        try:
+            err = predicted_errors_mm(site, main_plan, list(main_plan.cameras))[1]
+        except DominoError:
+            err = None
+        scored.append((np.inf if err is None else float(err), rank, key, plan, pl))
+    err0 = scored[0][0]
+    pick = min(scored, key=lambda x: (x[0], x[1]))
+    info = {
+        "tie_break": {
+            "plans": len(scored),
+            "moves": int(best[0][2]),
+            "least_carrying_mm": round(err0, 2) if np.isfinite(err0) else None,
+            "chosen_mm": round(pick[0], 2) if np.isfinite(pick[0]) else None,
+            "order": pick[3].stats.get("order"),
+        }
+    }
+    return (pick[2], pick[3], pick[4]), info
 
 
 def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> int:
