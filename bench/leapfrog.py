@@ -33,9 +33,13 @@ Run: ``.venv/bin/python bench/leapfrog.py [--quick] [--skip-large] [--bound-s 90
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
+import os
 import resource
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -60,9 +64,15 @@ PLANNERS = (
     ("naive", NAIVE),
     ("greedy", PlanOptions(strategy="greedy")),
     ("previous", PlanOptions(strategy="cameras")),
-    ("main", PlanOptions(beam_width=32)),  # the planner before this change's wider block search
+    ("main", None),  # main's planner: PlanOptions() of the --main-tree checkout, in a child process
     ("ours", PlanOptions()),
 )
+
+
+def main_here() -> PlanOptions:
+    """Main's plans when no --main-tree is given: this tree without the accuracy tie-break (the same
+    plans as main's planner; only the time differs). A function: main's PlanOptions has no tie_break."""
+    return PlanOptions(tie_break=0)
 
 
 def predicted_mm(site, plan) -> tuple[float, float]:
@@ -91,65 +101,121 @@ def predicted_mm(site, plan) -> tuple[float, float]:
 
 
 #: sites whose lower bound on moves is computed (corridors and junctions: where 0.6 x fresh is in doubt)
-BOUND_SITES = ("L corridor", "T junction")
+BOUND_SITES = ("L corridor", "T junction", "hall, seed 1")
 
 
 def overlap_cases(quick: bool):
+    """(label, site expression) of the sites whose views overlap (expressions: a child process of
+    another checkout builds the same site)."""
     cases = [
-        ("hall 15 x 11 m, pillar, 9 cams on 4 walls", ps.hall_site(0)),
-        ("L corridor 12 + 10 m, 6 cams, shared doors", ps.l_corridor_site(0)),
-        ("T junction of 3 m corridors, 12 cams", ps.t_junction_site(0)),
-        ("L corridor, 6 cams spread along it", ps.l_corridor_even_site(0)),
-        ("T junction, 12 cams spread along it", ps.t_junction_even_site(0)),
-        ("4-wall room 10 x 8 m, 8 cams", ps.room_site(0)),
+        ("hall 15 x 11 m, pillar, 9 cams on 4 walls", "ps.hall_site(0)"),
+        ("L corridor 12 + 10 m, 6 cams, shared doors", "ps.l_corridor_site(0)"),
+        ("T junction of 3 m corridors, 12 cams", "ps.t_junction_site(0)"),
+        ("L corridor, 6 cams spread along it", "ps.l_corridor_even_site(0)"),
+        ("T junction, 12 cams spread along it", "ps.t_junction_even_site(0)"),
+        ("4-wall room 10 x 8 m, 8 cams", "ps.room_site(0)"),
     ]
     if not quick:
         cases += [
-            ("hall, seed 1", ps.hall_site(1)),
-            ("hall, seed 2", ps.hall_site(2)),
-            ("L corridor, seed 1", ps.l_corridor_site(1)),
-            ("T junction, seed 1", ps.t_junction_site(1)),
-            ("T junction, seed 2", ps.t_junction_site(2)),
-            ("L corridor, spread along it, seed 1", ps.l_corridor_even_site(1)),
-            ("T junction, spread along them, seed 1", ps.t_junction_even_site(1)),
-            ("room, seed 1", ps.room_site(1)),
-            ("room, seed 2", ps.room_site(2)),
-            ("compact room 8 x 6 m, 6 cams", compact_site(6, seed=0)),
-            ("compact room 8 x 6 m, 10 cams", compact_site(10, seed=1)),
+            ("hall, seed 1", "ps.hall_site(1)"),
+            ("hall, seed 2", "ps.hall_site(2)"),
+            ("L corridor, seed 1", "ps.l_corridor_site(1)"),
+            ("T junction, seed 1", "ps.t_junction_site(1)"),
+            ("T junction, seed 2", "ps.t_junction_site(2)"),
+            ("L corridor, spread along it, seed 1", "ps.l_corridor_even_site(1)"),
+            ("T junction, spread along them, seed 1", "ps.t_junction_even_site(1)"),
+            ("room, seed 1", "ps.room_site(1)"),
+            ("room, seed 2", "ps.room_site(2)"),
+            ("compact room 8 x 6 m, 6 cams", "compact_site(6, seed=0)"),
+            ("compact room 8 x 6 m, 10 cams", "compact_site(10, seed=1)"),
         ]
     return cases
 
 
 def barely_cases(quick: bool):
-    cases = [("sample (Fig. 4 style, 12 cams)", sample_site(with_floorplan=False))]
+    cases = [("sample (Fig. 4 style, 12 cams)", "sample_site(with_floorplan=False)")]
     if not quick:
-        cases += [(f"office 3x3 rooms, 18 cams, seed {s}", grid_site(3, 3, seed=s)) for s in range(2)]
-        cases += [("office 4x4 rooms, 32 cams", grid_site(4, 4, cameras_per_room=2, seed=1))]
+        cases += [(f"office 3x3 rooms, 18 cams, seed {s}", f"grid_site(3, 3, seed={s})") for s in range(2)]
+        cases += [("office 4x4 rooms, 32 cams", "grid_site(4, 4, cameras_per_room=2, seed=1)")]
     return cases
 
 
-def run_site(label: str, site, bound_s: float = 0.0) -> dict:
+def make_site(expr: str):
+    """The site of a case's expression (the planning_sites / sample_site generators only)."""
+    return eval(expr, {"ps": ps, "compact_site": compact_site, "grid_site": grid_site, "sample_site": sample_site})
+
+
+def planner_row(site, opt) -> dict:
+    """Plan ``site`` with ``opt`` and measure the plan (CPU and wall seconds of ``plan_site`` alone)."""
+    t, c = time.perf_counter(), time.process_time()
+    plan = plan_site(site, opt)
+    dt, dc = time.perf_counter() - t, time.process_time() - c
+    problems = validate_plan(site, plan)
+    dots, view = predicted_mm(site, plan)
+    return {
+        "moves": plan.moves_total,
+        "steps": len(plan.steps),
+        "carry": plan.carry_m_total,
+        "t": dt,
+        "cpu": dc,
+        "dots": dots,
+        "view": view,
+        "ok": not problems and not plan.unplanned,
+        "max_cams": max((len(s.cameras) for s in plan.steps), default=0),
+        "extra": len(plan.extra_photos),
+    }
+
+
+def _child_row(expr: str) -> None:
+    """(--child-row) the row of PlanOptions() on the site of ``expr``, as JSON on stdout."""
+    import domino_grid.core.calib.network_solver  # noqa: F401  (imported before the clock starts)
+
+    site = make_site(expr)
+    plan_site(site, PlanOptions(predict=False))  # warm-up: module-level caches, as in the parent
+    print(json.dumps(planner_row(site, PlanOptions())))
+
+
+def _child_big() -> None:
+    """(--child-big) plan_site(PlanOptions(predict=False)) of the 200-camera office: wall s, CPU s,
+    peak MB, moves, cameras planned, as JSON on stdout."""
+    site = grid_site(10, 10, cameras_per_room=2, seed=0)
+    t, c = time.perf_counter(), time.process_time()
+    plan = plan_site(site, PlanOptions(predict=False))
+    mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps([time.perf_counter() - t, time.process_time() - c, mb, plan.moves_total, len(plan.cameras)]))
+
+
+def tree_big(tree: str) -> list:
+    """The 200-camera timing (:func:`_child_big`) of the planner of the checkout ``tree``."""
+    return _in_tree(tree, ["--child-big"])
+
+
+def _in_tree(tree: str, args: list[str]):
+    with tempfile.TemporaryDirectory() as d:
+        os.symlink(os.path.abspath(tree), os.path.join(d, "domino_grid"))
+        env = dict(os.environ, PYTHONPATH=d)
+        out = subprocess.run(
+            [sys.executable, os.path.abspath(__file__), *args], env=env, capture_output=True, text=True, check=True
+        ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main_row(tree: str, expr: str) -> dict:
+    """The row of main's planner: this script's --child-row run against the checkout ``tree``."""
+    return _in_tree(tree, ["--child-row", expr])
+
+
+def run_site(label: str, expr: str, bound_s: float = 0.0, main_tree: str | None = None) -> dict:
+    site = make_site(expr)
     n = len(site.cameras)
     row = {"label": label, "n": n, "fresh": 4 * n, "bound": None}
     if bound_s > 0 and label.startswith(BOUND_SITES):
         row["bound"] = moves_lower_bound(site, time_limit_s=bound_s)
     for name, opt in PLANNERS:
-        t = time.perf_counter()
-        plan = plan_site(site, opt)
-        dt = time.perf_counter() - t
-        problems = validate_plan(site, plan)
-        dots, view = predicted_mm(site, plan)
-        row[name] = {
-            "moves": plan.moves_total,
-            "steps": len(plan.steps),
-            "carry": plan.carry_m_total,
-            "t": dt,
-            "dots": dots,
-            "view": view,
-            "ok": not problems and not plan.unplanned,
-            "max_cams": max((len(s.cameras) for s in plan.steps), default=0),
-            "extra": len(plan.extra_photos),
-        }
+        if name == "main":
+            row[name] = main_row(main_tree, expr) if main_tree else planner_row(site, main_here())
+        else:
+            row[name] = planner_row(site, opt)
     return row
 
 
@@ -158,7 +224,7 @@ def _print_rows(rows, kind: str) -> bool:
     hdr = (
         f"{'site':44s} {'n':>2s} | {'fresh':>5s} | {'naive':>9s} | {'greedy':>9s} | {'previous':>9s} | {'main':>9s} | "
         f"{'ours':>9s} {'/fresh':>6s} {'cams/st':>7s} {'xtra':>4s} | {'bound':>5s} {'/fresh':>6s} | "
-        f"{'carried m g/p/o':>17s} | {'t s g/p/o':>14s} | valid"
+        f"{'carried m g/p/o':>17s} | {'CPU s main/ours':>15s} | valid"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -178,7 +244,7 @@ def _print_rows(rows, kind: str) -> bool:
             f"{g['moves']:4d}/{g['steps']:<4d} | {p['moves']:4d}/{p['steps']:<4d} | {m['moves']:4d}/{m['steps']:<4d} | "
             f"{o['moves']:4d}/{o['steps']:<4d} "
             f"{o['moves'] / r['fresh']:6.2f} {o['max_cams']:7d} {o['extra']:4d} | {bound} | "
-            f"{g['carry']:5.0f}/{p['carry']:5.0f}/{o['carry']:<5.0f} | {g['t']:4.1f}/{p['t']:4.1f}/{o['t']:<4.1f} | "
+            f"{g['carry']:5.0f}/{p['carry']:5.0f}/{o['carry']:<5.0f} | {m['cpu']:7.1f}/{o['cpu']:<7.1f} | "
             f"{'yes' if valid else 'NO'}{'' if target else ' (target missed)'}"
             f"{' (0.6 x fresh out of reach: bound)' if out_of_reach else ''}"
         )
@@ -268,22 +334,42 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--bound-s", type=float, default=90.0, help="seconds for each corridor site's lower bound (0: skip bounds)"
     )
+    ap.add_argument(
+        "--main-tree",
+        default=None,
+        help="checkout of main whose planner fills the 'main' column (timed in a child process, interleaved); "
+        "without it the column is this tree with PlanOptions(tie_break=0)",
+    )
+    ap.add_argument("--child-row", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--child-big", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child_row:
+        _child_row(args.child_row)
+        return 0
+    if args.child_big:
+        _child_big()
+        return 0
+    print(f"main column: {args.main_tree or 'this tree, PlanOptions(tie_break=0)'}")
     print("Sites whose views overlap (moves/steps; targets: ours <= 0.6 x fresh and fewer than greedy)")
     print("bound: no valid plan moves fewer tiles (core.plan.leapfrog.bound; '+': HiGHS's bound at the time limit)")
-    ok = _print_rows([run_site(label, site, args.bound_s) for label, site in overlap_cases(args.quick)], "overlap")
+    rows = [run_site(label, expr, args.bound_s, args.main_tree) for label, expr in overlap_cases(args.quick)]
+    ok = _print_rows(rows, "overlap")
     print("Sites whose views barely overlap (target: ours no more moves than previous)")
-    ok &= _print_rows([run_site(label, site) for label, site in barely_cases(args.quick)], "barely")
+    ok &= _print_rows(
+        [run_site(label, expr, 0.0, args.main_tree) for label, expr in barely_cases(args.quick)], "barely"
+    )
     if not args.skip_large:
         big = grid_site(10, 10, cameras_per_room=2, seed=0)
         print("Planning time, 200 cameras (10 x 10 rooms, 60 x 60 m, 364 walls), interleaved runs, no prediction")
+        here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         for rep in range(2):
-            for name, opt in (
-                ("previous", PlanOptions(strategy="cameras", predict=False)),
-                ("main", PlanOptions(beam_width=32, predict=False)),
-                ("ours", PlanOptions(predict=False)),
-            ):
-                wall, cpu, mb, moves, planned, unpl, _, _ = measure(big, opt)
+            for name, tree in (("previous", None), ("main", args.main_tree or here), ("ours", here)):
+                if tree is None:
+                    wall, cpu, mb, moves, planned, unpl, _, _ = measure(
+                        big, PlanOptions(strategy="cameras", predict=False)
+                    )
+                else:
+                    wall, cpu, mb, moves, planned = tree_big(tree)
                 print(
                     f"  run {rep + 1} {name:9s}: {wall:6.1f} s wall, {cpu:6.1f} s CPU, {mb:5.0f} MB, {moves} moves, {planned}/200 planned"
                 )
