@@ -70,6 +70,10 @@ class PlanOptions:
             tiles (and planning as many cameras) as the best, predict the world error of up to
             this many (least carrying first) and keep the most accurate (needs ``predict``; 0 or
             1: the least carrying, as before).
+        improve: on sites of up to 40 cameras, improve this many of the best block sequences by
+            exact local search (drop a block, swap two, replace one:
+            :mod:`core.plan.leapfrog.improve`; 0: off).
+        improve_alternatives: replacement blocks tried per position of a sequence.
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
             corridors joining them (:mod:`core.plan.leapfrog.roi`).
@@ -104,6 +108,8 @@ class PlanOptions:
     close_loop: bool = False
     predict: bool = True
     tie_break: int = 6
+    improve: int = 3
+    improve_alternatives: int = 3
     roi_min_cells: int = 40_000
 
     def __post_init__(self) -> None:

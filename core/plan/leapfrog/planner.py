@@ -17,6 +17,7 @@ from .candidates import GridCandidate, _grid_quality, grid_candidates
 from .cover import BlockCosts, choose_blocks, greedy_cover
 from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
+from .improve import improve_block_runs
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
 from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
@@ -134,9 +135,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     best = None
     tied: list = []  # (key, run index, plan, planner) of every run
     shared_cache: dict = {}
-    for oi, (label, plan_of) in enumerate(runs):
-        done = n_cam + oi * n_cam // max(len(runs), 1)
-        call(progress, done, 2 * n_cam, f"planning ({label})")
+
+    def run_one(label, plan_of):
         pl = _Planner(lmap, graph, views, inv, options)
         pl.cache = shared_cache
         if isinstance(plan_of, list):  # a camera order
@@ -153,9 +153,22 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
         key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
+        return key, plan, pl
+
+    block_keys = []
+    for oi, (label, plan_of) in enumerate(runs):
+        done = n_cam + oi * n_cam // max(len(runs), 1)
+        call(progress, done, 2 * n_cam, f"planning ({label})")
+        key, plan, pl = run_one(label, plan_of)
         tied.append((key, oi, plan, pl))
+        if getattr(plan_of, "sequence", None) is not None:
+            block_keys.append((key, oi, plan_of))
         if best is None or key < best[0]:
             best = (key, plan, pl)
+    # local improvement of the best block sequences (drop, swap, replace a block)
+    if options.improve and block_keys and len(names) <= 40 and options.strategy in ("auto", "blocks"):
+        call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
+        best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
     info: dict = {}
     if best is not None and options.predict and options.tie_break > 1 and len(names) <= 40:
         best, info = _most_accurate(site, best, tied, options.tie_break)
@@ -299,11 +312,23 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
     tsp = next((o for label, o in orders if label.startswith("tsp")), names)
     out = []
 
-    def add(label, blocks, seq, thr_shared):
+    costs_cache: dict = {}
+
+    def costs_of(blocks):
+        if id(blocks) not in costs_cache:
+            costs_cache[id(blocks)] = (blocks, BlockCosts(blocks))
+        return costs_cache[id(blocks)][1]
+
+    def make(label, blocks, seq, thr_shared):
         def run(pl, cands, best_q_, est):
             return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
 
-        out.append((label, run))
+        run.sequence, run.label, run.blocks, run.costs = tuple(seq), label, blocks, costs_of(blocks)
+        run.with_sequence = lambda s: make(label, blocks, s, thr_shared)
+        return run
+
+    def add(label, blocks, seq, thr_shared):
+        out.append((label, make(label, blocks, seq, thr_shared)))
 
     if options.strategy == "greedy":
         blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.0 for n in names}, options)

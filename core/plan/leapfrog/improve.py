@@ -1,0 +1,103 @@
+"""Local improvement of the planner's best block sequences (:func:`improve_block_runs`).
+
+The beam search of :mod:`core.plan.leapfrog.cover` ranks block sequences by an estimate of their
+moves (walls, doorways, blanks and the inventory are only estimated there), and the planner then
+simulates the best few exactly. The exact plan of a sequence often gains from a small change the
+estimate did not see: a block whose cameras the neighbouring blocks already photograph
+(``_photograph_free``), two blocks laid in the other order, or a block replaced by another one
+serving the same cameras nearer to its neighbours. :func:`improve_block_runs` tries every such
+neighbour of the ``rounds`` best block sequences exactly (first improvement, repeated while the
+plan moves fewer tiles), and keeps a neighbour only when its simulated plan is better.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .blocks import Block
+from .cover import BlockCosts
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+
+def replacements(blocks: list[Block], seq: list[int], costs: BlockCosts, per_position: int) -> list[list[int]]:
+    """Sequences with one block of ``seq`` replaced by another that serves every camera only it
+    serves in ``seq``: per position the ``per_position`` cheapest by the estimated moves from the
+    previous block and on to the next one (:class:`BlockCosts`)."""
+    out = []
+    served = [set(blocks[k].grids) for k in seq]
+    for i in range(len(seq)):
+        others = set().union(*(served[j] for j in range(len(seq)) if j != i))
+        uniq = served[i] - others
+        if not uniq:
+            continue  # dropping the block is the neighbour to try
+        alt = np.array([k for k, bk in enumerate(blocks) if k not in seq and uniq <= set(bk.grids)], np.int64)
+        if not len(alt):
+            continue
+        est = costs.from_block(seq[i - 1], alt) if i > 0 else costs.n[alt].copy()
+        if i + 1 < len(seq):
+            est = est + np.array([costs.from_block(int(k), np.array([seq[i + 1]]))[0] for k in alt])
+        for k in alt[np.argsort(est, kind="stable")[:per_position]]:
+            out.append(seq[:i] + [int(k)] + seq[i + 1 :])
+    return out
+
+
+def neighbours(blocks: list[Block], seq: list[int], costs: BlockCosts, per_position: int) -> list[list[int]]:
+    """Every sequence one change away from ``seq``: one block dropped, two neighbours swapped, one
+    block replaced (:func:`replacements`)."""
+    out = [seq[:i] + seq[i + 1 :] for i in range(len(seq))]
+    out += [seq[:i] + [seq[i + 1], seq[i]] + seq[i + 2 :] for i in range(len(seq) - 1)]
+    out += replacements(blocks, seq, costs, per_position)
+    return [s for s in out if s]
+
+
+def improve_block_runs(
+    run_one: Callable,
+    block_runs: list,
+    best: tuple,
+    tried_plans: list,
+    n_runs: int = 3,
+    per_position: int = 3,
+    max_rounds: int = 6,
+) -> tuple:
+    """Improve the ``n_runs`` best block sequences of ``block_runs`` by exact local search.
+
+    Args:
+        run_one: ``run_one(label, run) -> (key, plan, planner)``: plans one run exactly (keys
+            compare as in :func:`plan_site`: failures, missed revisits, moves, carrying, steps).
+        block_runs: (key, run index, run) of the block runs planned; each run carries
+            ``sequence``, ``label``, ``blocks``, ``costs`` and ``with_sequence(seq)`` (a new run).
+        best: (key, plan, planner) of the best plan so far.
+        tried_plans: (key, index, plan, planner) of every plan made; the new ones are appended (the
+            accuracy tie-break chooses among them).
+        n_runs: block sequences improved, best first.
+        per_position: replacement blocks tried per position of a sequence.
+        max_rounds: improvements accepted per sequence.
+
+    Returns:
+        The best (key, plan, planner), ``best`` when no neighbour is better.
+    """
+    seen: set = set()
+    for key0, _oi, run0 in sorted(block_runs, key=lambda r: (r[0], r[1]))[:n_runs]:
+        seq, cur = list(run0.sequence), key0
+        seen.add(tuple(seq))
+        for _round in range(max_rounds):
+            better = None
+            for nseq in neighbours(run0.blocks, seq, run0.costs, per_position):
+                if tuple(nseq) in seen:
+                    continue
+                seen.add(tuple(nseq))
+                key, plan, pl = run_one(f"{run0.label}+local", run0.with_sequence(nseq))
+                tried_plans.append((key, len(tried_plans), plan, pl))
+                if key < best[0]:
+                    best = (key, plan, pl)
+                if key[:3] < cur[:3]:  # fewer failures or moves: take it and look around it
+                    better = (key, nseq)
+                    break
+            if better is None:
+                break
+            cur, seq = better
+    return best
