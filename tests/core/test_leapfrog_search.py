@@ -1,5 +1,6 @@
-"""The planner's search (issue 15): cached block-cost estimates change nothing, and among plans moving
-as few tiles the planner keeps the one with the lowest predicted world error."""
+"""The planner's search (issue 15): cached block-cost estimates change nothing, the local search around
+the best block sequences finds plans moving fewer tiles, and among plans moving as few tiles the
+planner keeps the one with the lowest predicted world error."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
 from domino_grid.core.plan.leapfrog.blocks import block_candidates
 from domino_grid.core.plan.leapfrog.cover import BlockCosts, choose_blocks
 from domino_grid.core.plan.leapfrog.extras import predicted_errors_mm
+from domino_grid.core.plan.leapfrog.improve import neighbours, replacements
 from domino_grid.core.plan.leapfrog.planner import _analyse
 from domino_grid.core.sim.planning_sites import room_site
 
@@ -43,8 +45,8 @@ def test_cached_block_costs_give_the_same_sequences_as_fresh_estimates(room):
 def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     """The room's runs give several different plans of 9 moves; the least carrying one predicts
     2.2 mm over its photos' dots, another 2.1 mm: the planner keeps the lower."""
-    plain = plan_site(room, PlanOptions(tie_break=0))
-    plan = plan_site(room, PlanOptions())
+    plain = plan_site(room, PlanOptions(tie_break=0, improve=0))
+    plan = plan_site(room, PlanOptions(improve=0))  # (the local search finds a 1.7 mm plan of 9 moves)
     for p in (plain, plan):
         assert validate_plan(room, p) == [] and p.unplanned == ()
     assert plan.moves_total == plain.moves_total
@@ -56,3 +58,38 @@ def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     assert tb["chosen_mm"] == pytest.approx(err, abs=0.01)
     assert err < err_plain - 0.05
     assert "tie_break" not in plain.stats
+
+
+def test_neighbours_drop_swap_and_replace_a_block(room):
+    opt = PlanOptions()
+    inv = room.inventory.as_dict()
+    lmap, graph, views, cands, _, _ = _analyse(room, room.lattice, None, inv, opt, None)
+    names = sorted(cands)
+    blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.1 * c[0].quality for n, c in cands.items()}, opt)
+    costs = BlockCosts(blocks)
+    seq = choose_blocks(blocks, names, beam_width=8, costs=costs)[0]
+    assert len(seq) >= 2
+    nb = neighbours(blocks, seq, costs, 2)
+    drops = [s for s in nb if len(s) == len(seq) - 1]
+    assert sorted(map(tuple, drops)) == sorted(tuple(seq[:i] + seq[i + 1 :]) for i in range(len(seq)))
+    assert [seq[1], seq[0]] + seq[2:] in nb
+    served = set().union(*(set(blocks[k].grids) for k in seq))
+    for s in replacements(blocks, seq, costs, 2):
+        assert len(s) == len(seq) and sum(a != b for a, b in zip(s, seq)) == 1
+        assert set().union(*(set(blocks[k].grids) for k in s)) >= served  # still serves every camera
+
+
+def test_local_search_finds_a_plan_moving_fewer_tiles_on_the_doorway_junction():
+    """The doorway T junction (12 cameras): the best block sequence of the beam search plans 30
+    moves; a neighbour of it (one block replaced) plans 29, valid, every camera photographed."""
+    from domino_grid.core.sim.planning_sites import t_junction_site
+
+    site = t_junction_site(0)
+    plain = plan_site(site, PlanOptions(improve=0, predict=False))
+    plan = plan_site(site, PlanOptions(predict=False))
+    for p in (plain, plan):
+        assert validate_plan(site, p) == [] and p.unplanned == ()
+    assert plan.moves_total < plain.moves_total
+    assert plan.stats["order"].endswith("+local")
+    greedy = plan_site(site, PlanOptions(strategy="greedy", predict=False))
+    assert "+local" not in greedy.stats["order"]  # the baseline is not improved

@@ -346,7 +346,9 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
         # small sites: the narrow beam's sequences and the wide one's (neither finds all the best plans)
         widths = sorted({options.beam_width_small, options.beam_width}) if small else [options.beam_width_large]
         found = []
-        costs = BlockCosts(blocks)  # (shared by the searches: its estimates are cached)
+        # small sites: one BlockCosts for both widths, its estimates cached (big ones search once,
+        # near the last block only: full rows of estimates would cost more than they save)
+        costs = BlockCosts(blocks) if small else BlockCosts(blocks, cache_blocks=0)
         for width in widths:
             for seq in choose_blocks(
                 blocks,
