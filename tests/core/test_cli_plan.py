@@ -159,7 +159,7 @@ def test_site_round_trips_through_json(tmp_path):
 def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not_to(tmp_path, capsys):
     from domino_grid.core.sim.planning_sites import room_site
 
-    site = save_site(room_site(0), tmp_path / "room.json")
+    site = save_site(room_site(1), tmp_path / "room.json")  # (a room whose plan gains from extra photos)
     out, out1 = tmp_path / "o", tmp_path / "o1"
     assert main(["plan", site, "--out", str(out), "--no-crew-sheets", "--no-coverage"]) == 0
     said = capsys.readouterr().out

@@ -302,7 +302,7 @@ def test_crew_sheets_zoom_on_big_sites_and_mark_new_tiles():
 def room():
     from domino_grid.core.sim.planning_sites import room_site
 
-    site = room_site(0)
+    site = room_site(1)  # (its plan gains from extra photos: the tests below use them)
     return site, plan_site(site)
 
 
