@@ -11,7 +11,8 @@ Every site is planned, in one run, by
 - **previous**: the planner before shared blocks, one camera after the other along site and
   travelling-salesman orders (``strategy="cameras"``; it gets this branch's fixes: no lift-and-relay
   at the same pose, exact visibility of dots crossing a camera's principal plane);
-- **main**: ``PlanOptions(beam_width=32)``: the planner before the wider block search (before/after);
+- **main**: main's planner, ``PlanOptions()`` of the checkout given with ``--main-tree`` (in a child
+  process, right before ours; without it: this tree with ``tie_break=0``, main's plans);
 - **ours**: ``PlanOptions()`` (``strategy="auto"``: block sequences from a beam search over a set cover
   of the cameras by shared blocks, and the camera orders, the plan moving fewest tiles kept).
 

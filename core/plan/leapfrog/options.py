@@ -66,11 +66,11 @@ class PlanOptions:
             chain's end: the chain then ends where it began, seen by one fixed camera at both ends.
         predict: compute the plan's predicted world error (joint network covariance; needed to
             decide on extra photos).
-        tie_break: on sites of up to 40 cameras, among the runs' different plans moving as few
+        tie_break: on sites of up to 16 cameras, among the runs' different plans moving as few
             tiles (and planning as many cameras) as the best, predict the world error of up to
             this many (least carrying first) and keep the most accurate (needs ``predict``; 0 or
             1: the least carrying, as before).
-        improve: on sites of up to 40 cameras, improve this many of the best block sequences by
+        improve: on sites of up to 16 cameras, improve this many of the best block sequences by
             exact local search (drop a block, swap two, replace one:
             :mod:`core.plan.leapfrog.improve`; 0: off).
         improve_alternatives: replacement blocks tried per position of a sequence.

@@ -83,6 +83,12 @@ def _analyse(site, lattice, roi, inv, options, progress):
     return lmap, graph, views, cands, unplanned, split
 
 
+#: the local search and the accuracy tie-break run on sites of up to this many cameras (a user
+#: re-planning a room or a corridor; on the 18- and 32-camera offices they doubled to quadrupled the
+#: planning time for 1-4 moves: docs/benchmarks/leapfrog.md)
+_SMALL_SITE = 16
+
+
 def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
@@ -166,11 +172,11 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         if best is None or key < best[0]:
             best = (key, plan, pl)
     # local improvement of the best block sequences (drop, swap, replace a block)
-    if options.improve and block_keys and len(names) <= 40 and options.strategy in ("auto", "blocks"):
+    if options.improve and block_keys and len(names) <= _SMALL_SITE and options.strategy in ("auto", "blocks"):
         call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
         best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
     info: dict = {}
-    if best is not None and options.predict and options.tie_break > 1 and len(names) <= 40:
+    if best is not None and options.predict and options.tie_break > 1 and len(names) <= _SMALL_SITE:
         best, info = _most_accurate(site, best, tied, options.tie_break)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
