@@ -8,14 +8,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ...errors import DominoError
 from ...progress import ProgressFn, call
 from ...target import GridSpec
 from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map, lattice_map_extent
 from .blocks import Block, block_candidates
 from .candidates import GridCandidate, _grid_quality, grid_candidates
-from .cover import choose_blocks, greedy_cover
+from .cover import BlockCosts, choose_blocks, greedy_cover
 from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
+from .improve import improve_block_runs
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
 from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
@@ -81,6 +83,12 @@ def _analyse(site, lattice, roi, inv, options, progress):
     return lmap, graph, views, cands, unplanned, split
 
 
+#: the local search and the accuracy tie-break run on sites of up to this many cameras (a user
+#: re-planning a room or a corridor; on the 18- and 32-camera offices they doubled to quadrupled the
+#: planning time for 1-4 moves: docs/benchmarks/leapfrog.md)
+_SMALL_SITE = 16
+
+
 def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
@@ -131,10 +139,12 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     if options.strategy in ("auto", "blocks", "greedy") and names:
         runs += _block_runs(lmap, graph, views, inv, options, names, best_q, orders)
     best = None
-    for oi, (label, plan_of) in enumerate(runs):
-        done = n_cam + oi * n_cam // max(len(runs), 1)
-        call(progress, done, 2 * n_cam, f"planning ({label})")
+    tied: list = []  # (key, run index, plan, planner) of every run
+    shared_cache: dict = {}
+
+    def run_one(label, plan_of):
         pl = _Planner(lmap, graph, views, inv, options)
+        pl.cache = shared_cache
         if isinstance(plan_of, list):  # a camera order
             failed = []
             for k, name in enumerate(plan_of):
@@ -149,8 +159,25 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
         key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
+        return key, plan, pl
+
+    block_keys = []
+    for oi, (label, plan_of) in enumerate(runs):
+        done = n_cam + oi * n_cam // max(len(runs), 1)
+        call(progress, done, 2 * n_cam, f"planning ({label})")
+        key, plan, pl = run_one(label, plan_of)
+        tied.append((key, oi, plan, pl))
+        if getattr(plan_of, "sequence", None) is not None:
+            block_keys.append((key, oi, plan_of))
         if best is None or key < best[0]:
             best = (key, plan, pl)
+    # local improvement of the best block sequences (drop, swap, replace a block)
+    if options.improve and block_keys and len(names) <= _SMALL_SITE and options.strategy in ("auto", "blocks"):
+        call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
+        best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
+    info: dict = {}
+    if best is not None and options.predict and options.tie_break > 1 and len(names) <= _SMALL_SITE:
+        best, info = _most_accurate(site, best, tied, options.tie_break)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(
@@ -158,13 +185,13 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         )
     else:
         plan = best[1]
-    info: dict = {}
     plan, revisits = _split_revisits(plan)
     if best is not None and (options.predict or revisits):  # (a revisit's moves are there for its photo)
         extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
         names = {c.name for c in extras}
         extras += [c for c in revisits if c.name not in names]
-        plan, info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        plan, extra_info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        info.update(extra_info)
         kept = {c.name for c in plan.extra_photos}
         loop = sorted({c.camera_name for c in revisits if c.name in kept})
         if loop:  # the fixed cameras whose revisit photo closes a loop (survey_skeleton fits their principal point)
@@ -179,6 +206,65 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         **info,
     )
     return replace(plan, stats=stats)
+
+
+def _plan_signature(plan: Plan) -> tuple:
+    """What two runs' plans must share to be the same plan (tiles per step and every photo's grid)."""
+    return (
+        tuple((p.kind, p.corner_m, p.yaw_deg, p.steps) for p in plan.placements),
+        tuple((c.name, c.step, c.grid.origin_m, c.grid.cols, c.grid.rows) for c in plan.cameras),
+    )
+
+
+def _last_laid_lapses(plan: Plan) -> int:
+    """Transitions of ``plan`` where the tile laid last does not stay into the next step."""
+    kept, total = (int(x) for x in str(plan.stats.get("last_laid_kept", "0/0")).split("/"))
+    return total - kept
+
+
+def _most_accurate(site: Site, best: tuple, runs: list, limit: int) -> tuple[tuple, dict]:
+    """Among the runs' plans with as few failures and moves as ``best``'s, the one whose main photos
+    have the lowest predicted world error (:func:`core.plan.leapfrog.extras.predicted_errors_mm`).
+
+    Up to ``limit`` different plans are predicted, least carrying first; ties keep the least carrying.
+    Plans where the tile laid last stays into the next step less often than in the least carrying
+    one are not considered (Olsen & Hoover's leap, Sec. 5).
+    Returns (best, info) with ``info["tie_break"]``: plans compared and the errors before / after.
+    """
+    from .extras import predicted_errors_mm
+
+    same = sorted((r for r in runs if r[0][:3] == best[0][:3]), key=lambda r: (r[0], r[1]))
+    distinct, sigs = [], set()
+    for r in same:
+        sig = _plan_signature(r[2])
+        if sig not in sigs:
+            sigs.add(sig)
+            distinct.append(r)
+    # the paper's leap (the tile laid last stays into the next step): never given up for accuracy
+    lapses = [_last_laid_lapses(r[2]) for r in distinct]
+    distinct = [r for r, n in zip(distinct, lapses) if n <= lapses[0]]
+    if len(distinct) < 2:
+        return best, {}
+    scored = []
+    for rank, (key, _oi, plan, pl) in enumerate(distinct[:limit]):
+        main_plan, _ = _split_revisits(plan)
+        try:
+            err = predicted_errors_mm(site, main_plan, list(main_plan.cameras))[1]
+        except DominoError:
+            err = None
+        scored.append((np.inf if err is None else float(err), rank, key, plan, pl))
+    err0 = scored[0][0]
+    pick = min(scored, key=lambda x: (x[0], x[1]))
+    info = {
+        "tie_break": {
+            "plans": len(scored),
+            "moves": int(best[0][2]),
+            "least_carrying_mm": round(err0, 2) if np.isfinite(err0) else None,
+            "chosen_mm": round(pick[0], 2) if np.isfinite(pick[0]) else None,
+            "order": pick[3].stats.get("order"),
+        }
+    }
+    return (pick[2], pick[3], pick[4]), info
 
 
 def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> int:
@@ -232,11 +318,23 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
     tsp = next((o for label, o in orders if label.startswith("tsp")), names)
     out = []
 
-    def add(label, blocks, seq, thr_shared):
+    costs_cache: dict = {}
+
+    def costs_of(blocks):
+        if id(blocks) not in costs_cache:
+            costs_cache[id(blocks)] = (blocks, BlockCosts(blocks))
+        return costs_cache[id(blocks)][1]
+
+    def make(label, blocks, seq, thr_shared):
         def run(pl, cands, best_q_, est):
             return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
 
-        out.append((label, run))
+        run.sequence, run.label, run.blocks, run.costs = tuple(seq), label, blocks, costs_of(blocks)
+        run.with_sequence = lambda s: make(label, blocks, s, thr_shared)
+        return run
+
+    def add(label, blocks, seq, thr_shared):
+        out.append((label, make(label, blocks, seq, thr_shared)))
 
     if options.strategy == "greedy":
         blocks = block_candidates(views, lmap, graph, inv["dotted"], {n: 0.0 for n in names}, options)
@@ -254,6 +352,9 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
         # small sites: the narrow beam's sequences and the wide one's (neither finds all the best plans)
         widths = sorted({options.beam_width_small, options.beam_width}) if small else [options.beam_width_large]
         found = []
+        # small sites: one BlockCosts for both widths, its estimates cached (big ones search once,
+        # near the last block only: full rows of estimates would cost more than they save)
+        costs = BlockCosts(blocks) if small else BlockCosts(blocks, cache_blocks=0)
         for width in widths:
             for seq in choose_blocks(
                 blocks,
@@ -261,6 +362,7 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
                 beam_width=width,
                 lams=(1.0, 2.0, 3.0) if small else (2.0,),
                 n_best=4 if small else 1,
+                costs=costs,
             ):
                 if seq not in found:
                     found.append(seq)
@@ -397,19 +499,7 @@ def _visit(
         group = [view]
         for nxt in upcoming[: opt.lookahead]:
             group.append(pl.views[nxt])
-            jv = joint_view(group)
-            if not jv.full_w.any():
-                break
-            js = grid_candidates(
-                jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
-            )
-            ok = []
-            for c in js:
-                if all(
-                    _grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
-                    for v in group
-                ):
-                    ok.append(c)
+            ok = _shared_grids(pl, group, best_quality)
             if not ok:
                 break
             bonus = float(sum(est_moves.get(v.name, 4.0) for v in group[1:]))  # type: ignore[union-attr]  # given with best_quality
@@ -472,6 +562,31 @@ def _visit(
     else:
         pl.n_ids = ids.n
     return True
+
+
+def _shared_grids(pl: _Planner, group: list[CameraView], best_quality: dict) -> list[GridCandidate]:
+    """Grids every camera of ``group`` sees well enough (``min_quality_ratio`` of its best), from
+    their joint view; cached on ``pl.cache`` (the orders and block runs of one site meet the same
+    groups again)."""
+    key = ("shared", tuple(v.name for v in group))
+    hit = pl.cache.get(key)
+    if hit is not None:
+        return hit
+    opt = pl.opt
+    jv = joint_view(group)
+    ok: list[GridCandidate] = []
+    if jv.full_w.any():
+        js = grid_candidates(
+            jv, pl.lmap, pl.inv["dotted"], replace(opt, min_quality_ratio=1e-9, max_candidates=30), pl.g
+        )
+        for c in js:
+            if all(
+                _grid_quality(v, (c.a0, c.b0, c.cols, c.rows)) >= opt.min_quality_ratio * best_quality[v.name]
+                for v in group
+            ):
+                ok.append(c)
+    pl.cache[key] = ok
+    return ok
 
 
 def _last_laid_stays(pl: _Planner) -> int:
