@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -172,7 +172,13 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         if best is None or key < best[0]:
             best = (key, plan, pl)
     # local improvement of the best block sequences (drop, swap, replace a block)
-    if options.improve and block_keys and len(names) <= _SMALL_SITE and options.strategy in ("auto", "blocks"):
+    if (
+        options.improve
+        and best is not None
+        and block_keys
+        and len(names) <= _SMALL_SITE
+        and options.strategy in ("auto", "blocks")
+    ):
         call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
         best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
     info: dict = {}
@@ -312,6 +318,29 @@ def _split_revisits(plan: Plan) -> tuple[Plan, list]:
     return replace(plan, cameras=tuple(main)), later
 
 
+@dataclass(frozen=True, eq=False)
+class _BlockRun:
+    """A planner run laying one block sequence: ``run(planner, cands, best_q, est)``.
+
+    The local search (:func:`.improve.improve_block_runs`) reads ``sequence``, ``label``, ``blocks``
+    and ``costs`` and makes a neighbouring run with :meth:`with_sequence`.
+    """
+
+    label: str
+    blocks: list
+    sequence: tuple
+    costs: BlockCosts
+    thr_shared: dict
+    follow: Callable
+
+    def __call__(self, pl, cands, best_q, est):
+        return self.follow(pl, self.blocks, self.sequence, cands, best_q, est, self.thr_shared)
+
+    def with_sequence(self, seq) -> _BlockRun:
+        """The same run laying the block sequence ``seq`` instead."""
+        return replace(self, sequence=tuple(seq))
+
+
 def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list:
     """(label, run) pairs for the block strategies: each run lays one block sequence with a planner."""
     thr_single = {n: options.min_quality_ratio * q for n, q in best_q.items()}
@@ -325,13 +354,11 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
             costs_cache[id(blocks)] = (blocks, BlockCosts(blocks))
         return costs_cache[id(blocks)][1]
 
-    def make(label, blocks, seq, thr_shared):
-        def run(pl, cands, best_q_, est):
-            return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
+    def follow(pl, blocks, seq, cands, best_q_, est, thr_shared):
+        return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
 
-        run.sequence, run.label, run.blocks, run.costs = tuple(seq), label, blocks, costs_of(blocks)
-        run.with_sequence = lambda s: make(label, blocks, s, thr_shared)
-        return run
+    def make(label, blocks, seq, thr_shared):
+        return _BlockRun(label, blocks, tuple(seq), costs_of(blocks), thr_shared, follow)
 
     def add(label, blocks, seq, thr_shared):
         out.append((label, make(label, blocks, seq, thr_shared)))
