@@ -13,28 +13,15 @@ import pytest
 from domino_grid import cli
 from domino_grid.commands import calibrate as calibrate_cmd
 from domino_grid.core.errors import OutputError
-from domino_grid.core.sim.synthetic import add_pixel_noise, random_oblique_view
+from domino_grid.core.sim.synthetic import points_survey_dict
 
 pytestmark = pytest.mark.skipif(not calibrate_cmd._blend_in_child(), reason="needs fork (Linux) and bpy not loaded")
 
 
-def _survey(tmp_path, n=2):
-    cams = []
-    for i in range(n):
-        v = random_oblique_view(i, rows=4, cols=6)
-        cams.append(
-            {
-                "name": f"cam{i:02d}",
-                "points_px": add_pixel_noise(v.points_px, 0.1, 100 + i).tolist(),
-                "image_size_px": [640, 480],
-                "pixel_size_mm": [0.0074, 0.0074],
-                "focal_length_mm": 6.0,
-                "grid": v.grid.to_dict(),
-            }
-        )
+def _survey(tmp_path):
     p = tmp_path / "survey.json"
-    p.write_text(json.dumps({"format": "domino-survey/1", "cameras": cams}))
-    return p, None
+    p.write_text(json.dumps(points_survey_dict(2, seed=0, sigma_px=0.1)))
+    return p
 
 
 def _fake_blend(monkeypatch, write):
@@ -43,7 +30,7 @@ def _fake_blend(monkeypatch, write):
 
 
 def test_child_writes_the_blend_and_the_run_commits_it(tmp_path, monkeypatch, capsys):
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     parent = os.getpid()
 
     def write(path):
@@ -60,7 +47,7 @@ def test_child_writes_the_blend_and_the_run_commits_it(tmp_path, monkeypatch, ca
 
 
 def test_in_process_when_the_child_is_off(tmp_path, monkeypatch):
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     parent = os.getpid()
     seen = []
 
@@ -95,7 +82,7 @@ def _bug(path):
     ],
 )
 def test_a_failed_child_fails_the_run_and_commits_nothing(tmp_path, monkeypatch, capsys, write, words):
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     _fake_blend(monkeypatch, write)
     out = tmp_path / "out"
     code = cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"])
@@ -106,7 +93,7 @@ def test_a_failed_child_fails_the_run_and_commits_nothing(tmp_path, monkeypatch,
 
 def test_a_bug_in_the_child_surfaces_with_its_traceback(tmp_path, monkeypatch):
     """As a bug in the same process would: an internal error with the child's traceback."""
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     _fake_blend(monkeypatch, _bug)
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="(?s)writing calibrated.blend failed.*ZeroDivisionError: a bug"):
@@ -116,7 +103,7 @@ def test_a_bug_in_the_child_surfaces_with_its_traceback(tmp_path, monkeypatch):
 
 @pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs the bpy module")
 def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     out = tmp_path / "out"
     assert "bpy" not in sys.modules
     assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
@@ -126,7 +113,7 @@ def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
 
 
 def test_no_fork_falls_back_to_this_process(tmp_path, monkeypatch):
-    survey, _ = _survey(tmp_path)
+    survey = _survey(tmp_path)
     seen = []
 
     def no_fork():
