@@ -15,7 +15,8 @@ from domino_grid.commands import calibrate as calibrate_cmd
 from domino_grid.core.errors import OutputError
 from domino_grid.core.sim.synthetic import points_survey_dict
 
-pytestmark = pytest.mark.skipif(not calibrate_cmd._blend_in_child(), reason="needs fork (Linux) and bpy not loaded")
+_CHILD = calibrate_cmd._blend_in_child()
+needs_child = pytest.mark.skipif(not _CHILD, reason="needs fork (Linux) and bpy not loaded")
 
 
 def _survey(tmp_path):
@@ -29,6 +30,7 @@ def _fake_blend(monkeypatch, write):
     monkeypatch.setattr(calibrate_cmd, "_write_blend", lambda run_, path, **kw: write(path))
 
 
+@needs_child
 def test_child_writes_the_blend_and_the_run_commits_it(tmp_path, monkeypatch, capsys):
     survey = _survey(tmp_path)
     parent = os.getpid()
@@ -46,6 +48,7 @@ def test_child_writes_the_blend_and_the_run_commits_it(tmp_path, monkeypatch, ca
     assert '"blend":' in timing[0] and '"blend_wait":' in timing[0]
 
 
+@needs_child
 def test_in_process_when_the_child_is_off(tmp_path, monkeypatch):
     survey = _survey(tmp_path)
     parent = os.getpid()
@@ -74,6 +77,7 @@ def _bug(path):
     raise ZeroDivisionError("a bug in the scene code")
 
 
+@needs_child
 @pytest.mark.parametrize(
     "write, words",
     [
@@ -81,6 +85,7 @@ def _bug(path):
         (_crash, "Blender stopped (signal 9) while writing calibrated.blend"),
     ],
 )
+@needs_child
 def test_a_failed_child_fails_the_run_and_commits_nothing(tmp_path, monkeypatch, capsys, write, words):
     survey = _survey(tmp_path)
     _fake_blend(monkeypatch, write)
@@ -91,6 +96,7 @@ def test_a_failed_child_fails_the_run_and_commits_nothing(tmp_path, monkeypatch,
     assert not (out / "result.json").exists() and not (out / "calibrated.blend").exists()
 
 
+@needs_child
 def test_a_bug_in_the_child_surfaces_with_its_traceback(tmp_path, monkeypatch):
     """As a bug in the same process would: an internal error with the child's traceback."""
     survey = _survey(tmp_path)
@@ -101,6 +107,7 @@ def test_a_bug_in_the_child_surfaces_with_its_traceback(tmp_path, monkeypatch):
     assert not (out / "result.json").exists()
 
 
+@needs_child
 @pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs the bpy module")
 def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
     survey = _survey(tmp_path)
@@ -112,6 +119,7 @@ def test_real_blend_from_the_child_parent_never_loads_bpy(tmp_path):
     assert head == b"BLENDER" or head[:4] == b"\x28\xb5\x2f\xfd"  # plain or zstd-compressed
 
 
+@needs_child
 def test_no_fork_falls_back_to_this_process(tmp_path, monkeypatch):
     survey = _survey(tmp_path)
     seen = []
@@ -128,3 +136,30 @@ def test_no_fork_falls_back_to_this_process(tmp_path, monkeypatch):
     out = tmp_path / "out"
     assert cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
     assert seen == [os.getpid()] and (out / "calibrated.blend").is_file()
+
+
+@pytest.mark.skipif(
+    _CHILD or "bpy" not in sys.modules or not sys.platform.startswith("linux"),
+    reason="the tests above run directly here",
+)
+def test_the_tests_above_in_a_fresh_interpreter():
+    """Under tests/run_in_blender.py (how CI runs the suite) bpy is loaded in this process, so
+    calibrate writes the .blend in place and the tests above skip: run them in a fresh interpreter
+    of the same Python, where calibrate forks its child as it does for a user's command."""
+    import pathlib
+    import subprocess
+
+    import domino_grid
+
+    env = dict(os.environ, PYTHONPATH=str(pathlib.Path(domino_grid.__file__).resolve().parents[1]))
+    r = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k", "not fresh_interpreter"],
+        cwd=pathlib.Path(__file__).resolve().parents[2],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0 and " passed" in r.stdout and "skipped" not in r.stdout, (
+        r.stdout[-4000:] + r.stderr[-2000:]
+    )
