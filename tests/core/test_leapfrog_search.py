@@ -46,7 +46,7 @@ def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     """The room's runs give several different plans of 9 moves; the least carrying one predicts
     2.2 mm over its photos' dots, another 2.1 mm: the planner keeps the lower."""
     plain = plan_site(room, PlanOptions(tie_break=0, improve=0))
-    plan = plan_site(room, PlanOptions(improve=0))  # (the local search finds a 1.7 mm plan of 9 moves)
+    plan = plan_site(room, PlanOptions(tie_break=6, improve=0))  # (the local search finds a 1.7 mm plan of 9 moves)
     for p in (plain, plan):
         assert validate_plan(room, p) == [] and p.unplanned == ()
     assert plan.moves_total == plain.moves_total

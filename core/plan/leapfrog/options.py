@@ -69,7 +69,10 @@ class PlanOptions:
         tie_break: on sites of up to 16 cameras, among the runs' different plans moving as few
             tiles (and planning as many cameras) as the best, predict the world error of up to
             this many (least carrying first) and keep the most accurate (needs ``predict``; 0 or
-            1: the least carrying, as before).
+            1, the default: the least carrying). Off by default: the joint prediction it ranks by
+            does not ask whether each camera's own view separates f from the distance (per-camera
+            Tsai starts the joint solve), and on the sample site's first two cameras it picked a
+            plan whose second camera's small, distant grid Tsai then refused.
         improve: on sites of up to 16 cameras, improve this many of the best block sequences by
             exact local search (drop a block, swap two, replace one:
             :mod:`core.plan.leapfrog.improve`; 0: off).
@@ -107,7 +110,7 @@ class PlanOptions:
     revisit: tuple[str, ...] = ()
     close_loop: bool = False
     predict: bool = True
-    tie_break: int = 6
+    tie_break: int = 0
     improve: int = 3
     improve_alternatives: int = 3
     roi_min_cells: int = 40_000
