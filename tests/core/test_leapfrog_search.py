@@ -86,7 +86,7 @@ def test_local_search_finds_a_plan_moving_fewer_tiles_on_the_doorway_junction():
 
     site = t_junction_site(0)
     plain = plan_site(site, PlanOptions(improve=0, predict=False))
-    plan = plan_site(site, PlanOptions(predict=False))
+    plan = plan_site(site, PlanOptions(improve=3, predict=False))
     for p in (plain, plan):
         assert validate_plan(site, p) == [] and p.unplanned == ()
     assert plan.moves_total < plain.moves_total

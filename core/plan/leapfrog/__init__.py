@@ -39,9 +39,10 @@ Model (all on the cell grid of :mod:`core.plan.layout`):
   (:mod:`.blocks`). A beam search picks the blocks covering all cameras and their order so that
   consecutive blocks share tiles or lie close (:mod:`.cover`); the planner lays them with the
   transitions above. ``strategy="auto"`` plans the block sequences and the camera orders and keeps
-  the plan moving fewest tiles, then carrying least; optionally, among different plans moving as
-  few, the one whose predicted world error is lowest (``PlanOptions.tie_break``, off by default,
-  :mod:`.extras`).
+  the plan moving fewest tiles, then carrying least; optionally an exact local search around the
+  best block sequences (``PlanOptions.improve``, :mod:`.improve`) and, among different plans moving
+  as few, the one whose predicted world error is lowest (``PlanOptions.tie_break``, :mod:`.extras`):
+  both off by default.
 - **Fixed cameras** (:mod:`.extras`): a camera that sees a complete grid in a further step takes an
   extra photo there (``<camera>.sNN``, one ``camera_id``, ``fixed_pose``), where that lowers the
   plan's predicted world error.

@@ -75,7 +75,11 @@ class PlanOptions:
             plan whose second camera's small, distant grid Tsai then refused.
         improve: on sites of up to 16 cameras, improve this many of the best block sequences by
             exact local search (drop a block, swap two, replace one:
-            :mod:`core.plan.leapfrog.improve`; 0: off).
+            :mod:`core.plan.leapfrog.improve`; 0, the default: off). Off by default: with the
+            tie-break off it keeps, among plans moving as few tiles, the least carrying, and on
+            the sample site that plan predicts 16.3 mm against 15.9 mm for the beam search's
+            (both 38 moves); turn both on for fewer moves on overlapping sites
+            (docs/benchmarks/leapfrog.md).
         improve_alternatives: replacement blocks tried per position of a sequence.
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
@@ -111,7 +115,7 @@ class PlanOptions:
     close_loop: bool = False
     predict: bool = True
     tie_break: int = 0
-    improve: int = 3
+    improve: int = 0
     improve_alternatives: int = 3
     roi_min_cells: int = 40_000
 
