@@ -13,8 +13,10 @@ Every site is planned, in one run, by
   at the same pose, exact visibility of dots crossing a camera's principal plane);
 - **main**: main's planner, ``PlanOptions()`` of the checkout given with ``--main-tree`` (in a child
   process, right before ours; without it: this tree with ``tie_break=0``, main's plans);
-- **ours**: ``PlanOptions()`` (``strategy="auto"``: block sequences from a beam search over a set cover
-  of the cameras by shared blocks, and the camera orders, the plan moving fewest tiles kept).
+- **ours**: ``PlanOptions(improve=3, tie_break=6)`` (``strategy="auto"``: block sequences from a beam
+  search over a set cover of the cameras by shared blocks, and the camera orders, the plan moving
+  fewest tiles kept; then the exact local search and the accuracy tie-break, both off in the default
+  ``PlanOptions()``: see its docstring).
 
 On the corridor and junction sites a **lower bound** on the moves of any valid plan is printed
 beside them (:mod:`core.plan.leapfrog.bound`: the fewest tile placements a connected chain of grids
@@ -66,7 +68,7 @@ PLANNERS = (
     ("greedy", PlanOptions(strategy="greedy")),
     ("previous", PlanOptions(strategy="cameras")),
     ("main", None),  # main's planner: PlanOptions() of the --main-tree checkout, in a child process
-    ("ours", PlanOptions()),
+    ("ours", PlanOptions(improve=3, tie_break=6)),  # the local search and tie-break (off by default)
 )
 
 
