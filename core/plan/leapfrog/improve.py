@@ -6,7 +6,7 @@ simulates the best few exactly. The exact plan of a sequence often gains from a 
 estimate did not see: a block whose cameras the neighbouring blocks already photograph
 (``_photograph_free``), two blocks laid in the other order, or a block replaced by another one
 serving the same cameras nearer to its neighbours. :func:`improve_block_runs` tries every such
-neighbour of the ``rounds`` best block sequences exactly (first improvement, repeated while the
+neighbour of the ``n_runs`` best block sequences exactly (first improvement, repeated while the
 plan moves fewer tiles), and keeps a neighbour only when its simulated plan is better.
 """
 
