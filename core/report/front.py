@@ -27,9 +27,9 @@ def section_verdict(verdict: Verdict, result: Mapping, cams: Sequence[_Cam]) -> 
         meas = s.get("check_measurement_rms_mm")
         check = (
             f"<br>Independent check: <b>{verdict.check_error_mm:.1f} mm RMS</b> at {n} check tile(s) held out of the "
-            f"solve (of which the tape's own error is about {float(meas):.1f} mm; bound "
-            f"{verdict.check_bound_mm:.1f} mm)."
-            if _finite(meas)
+            f"solve (of which the tape's own error is about {float(meas):.1f} mm; a floor within the tolerance gives "
+            f"{verdict.check_bound_mm:.1f} mm, and beyond {verdict.check_fail_mm:.1f} mm the check shows it worse)."
+            if _finite(meas) and verdict.check_bound_mm is not None and verdict.check_fail_mm is not None
             else ""
         )
     else:

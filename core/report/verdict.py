@@ -10,11 +10,19 @@ What a site engineer needs first (docs/file_format.md, ``summary.verdict``):
   its covariance, scaled by the noise the photos actually show, propagated to the floor).
 - **Check tiles** (``placements[i].check_only``): surveyed tiles held out of the solve; their
   measured pose against the solved one is the independent figure (surveyors' check points). The
-  tape's own error adds in quadrature, so the check passes while its RMS error C stays within
-  sqrt(T^2 + M^2), M the RMS length of the measurement error.
+  tape's own error adds in quadrature: with the floor just within T, a check tile's error has an
+  RMS length of sqrt(T^2 + M^2) = B, M the RMS length of the measurement error. T is an RMS over
+  the floor, so one tile's error beyond B is no proof: a 2-D error of RMS length B exceeds B in
+  37 % of draws (and, tape aside, a floor as good as the plan's prediction T / 1.5 in 11 %). So the check
+  tiles' RMS error C over n tiles is tested: ``2 n C^2 / B^2`` is chi-square with 2n degrees of
+  freedom for a floor at T (each tile's error one isotropic 2-D draw), and C beyond the
+  ``CHECK_TILE_CONFIDENCE`` (95 %) quantile, B sqrt(chi2_0.95(2n) / 2n) (1.73 B for one tile,
+  1.39 B for four), shows the floor worse than T: FAIL. C between B and that is CHECK (more check
+  tiles, or re-measure them, tell).
 - **FAIL**: a camera has no calibration (failed, or its photo was excluded), the floor accuracy
-  is worse than T, or the check tiles disagree beyond the bound above. **CHECK**: usable, but
-  some camera or tile is out of line (amber) and says what to look at, or the joint solve stopped
+  is worse than T, or the check tiles show it worse than T (above). **CHECK**: usable, but
+  some camera or tile is out of line (amber) and says what to look at, the check tiles are above
+  B without proving the floor worse, or the joint solve stopped
   before converging (``summary.joint_converged`` false). **PASS**: otherwise.
   The exit code never depends on the verdict.
 
@@ -56,6 +64,9 @@ if TYPE_CHECKING:
 DEFAULT_TOLERANCE_MM = 5.0
 #: Default tolerance as a multiple of the plan's predicted world error.
 TOLERANCE_FACTOR = 1.5
+#: Confidence at which check tiles must show the floor worse than the tolerance to FAIL it (one-sided):
+#: a floor at the tolerance FAILs on its check tiles in 5 % of surveys, one as good as its plan in ~0.1 %.
+CHECK_TILE_CONFIDENCE = 0.95
 #: A camera's residual RMS over the network sigma below which it is never flagged.
 RESIDUAL_RATIO_MIN = 1.3
 #: ... and the RMS below which it is never flagged, px: the dot noise plans assume
@@ -145,7 +156,10 @@ class Verdict:
         tolerance: the tolerance used.
         joint_dot_std_rms_mm: the floor accuracy (predicted world error RMS at the dots), or None.
         check_error_mm: RMS error at the check tiles, or None without check tiles.
-        check_bound_mm: the bound the check error is held to, sqrt(T^2 + M^2), or None.
+        check_bound_mm: sqrt(T^2 + M^2), the check error's RMS for a floor just within T (above it:
+            CHECK), or None.
+        check_fail_mm: the check error beyond which the check tiles show the floor worse than T at
+            ``CHECK_TILE_CONFIDENCE`` (FAIL), or None.
         reasons: why the word is not PASS (sentences), empty for PASS.
         actions: what to redo, most important first.
         cameras: every camera, worst first (red, amber, green; then by floor error).
@@ -161,6 +175,7 @@ class Verdict:
     actions: tuple[str, ...]
     cameras: tuple[CameraVerdict, ...]
     tiles: tuple[tuple[str, Flag], ...]
+    check_fail_mm: float | None = None
 
     def headline(self) -> str:
         """One line: the word, the floor accuracy against the tolerance, the first reason."""
@@ -201,6 +216,17 @@ def _norm3(v) -> float | None:
     except (TypeError, ValueError):
         return None
     return float(np.linalg.norm(a)) if a.size == 3 and np.all(np.isfinite(a)) else None
+
+
+def check_fail_factor(n_tiles: int, confidence: float | None = None) -> float:
+    """How far above sqrt(T^2 + M^2) the check tiles' RMS error must be to show, at ``confidence``
+    (default ``CHECK_TILE_CONFIDENCE``), a floor worse than T: sqrt(chi2_q(2n) / 2n) for ``n_tiles``
+    tiles (1.73 for one, 1.39 for four, -> 1 for many)."""
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 P^-1(k / 2, q); scipy.stats takes 2 s to import
+
+    q = CHECK_TILE_CONFIDENCE if confidence is None else confidence
+    dof = 2 * max(1, int(n_tiles))
+    return math.sqrt(2.0 * float(gammaincinv(dof / 2.0, q)) / dof)
 
 
 def _chi2_sf(x: float, dof: int) -> float:
@@ -418,6 +444,8 @@ def decide(
     check = _num(summary.get("check_error_rms_mm"))
     meas = _num(summary.get("check_measurement_rms_mm")) or 0.0
     bound = math.sqrt(T**2 + meas**2) if check is not None else None
+    n_checks = max(1, len(checks))
+    fail_at = bound * check_fail_factor(n_checks) if bound is not None else None
     fail, look = [], []
     n_red = sum(v.light == "red" for v in cam_verdicts)
     if not ok:
@@ -426,11 +454,19 @@ def decide(
         fail.append(f"{n_red} of {len(cams)} camera(s) have no calibration")
     if floor is not None and floor > T:
         fail.append(f"floor accuracy {floor:.1f} mm RMS is worse than the tolerance {T:.1f} mm")
-    if check is not None and bound is not None and check > bound:
-        fail.append(
-            f"the check tiles are {check:.1f} mm RMS off their measured poses, beyond {bound:.1f} mm "
-            f"(tolerance {T:.1f} mm with the tape's {meas:.1f} mm)"
-        )
+    if check is not None and bound is not None and fail_at is not None and check > bound:
+        tiles_said = f"{n_checks} check tile{'s are' if n_checks > 1 else ' is'} {check:.1f} mm RMS off"
+        if check > fail_at:
+            fail.append(
+                f"the {tiles_said} their measured poses, beyond {fail_at:.1f} mm: the floor is worse than the "
+                f"tolerance {T:.1f} mm ({CHECK_TILE_CONFIDENCE:.0%} confidence, with the tape's {meas:.1f} mm)"
+            )
+        else:
+            look.append(
+                f"the {tiles_said} their measured poses, above the {bound:.1f} mm a floor within the tolerance "
+                f"{T:.1f} mm gives (with the tape's {meas:.1f} mm) but within what {n_checks} tile(s) can tell "
+                f"({fail_at:.1f} mm): re-measure the check tiles or add more"
+            )
     # a joint solve without a floor figure had no dots on the floor (a sheet on a hand-held board):
     # there is no floor to judge, the cameras' own flags stand
     no_floor = summary.get("solver") == "joint" and not summary.get("joint_error")
@@ -456,7 +492,16 @@ def decide(
             seen.add(a)
             uniq.append(a)
     return Verdict(
-        word, tolerance, floor, check, bound, tuple(fail + look), tuple(uniq), tuple(cam_verdicts), tuple(tiles)
+        word,
+        tolerance,
+        floor,
+        check,
+        bound,
+        tuple(fail + look),
+        tuple(uniq),
+        tuple(cam_verdicts),
+        tuple(tiles),
+        check_fail_mm=fail_at,
     )
 
 

@@ -13,7 +13,14 @@ from domino_grid.core.io.survey import parse_survey, write_json
 from domino_grid.core.pipeline import calibrate_survey
 from domino_grid.core.report import FIGURE_LIMIT, write_report
 from domino_grid.core.report.drawing import boxes_overlap
-from domino_grid.core.report.verdict import DEFAULT_TOLERANCE_MM, decide, tolerance_for, verdict_for_run
+from domino_grid.core.report.verdict import (
+    CHECK_TILE_CONFIDENCE,
+    DEFAULT_TOLERANCE_MM,
+    check_fail_factor,
+    decide,
+    tolerance_for,
+    verdict_for_run,
+)
 from domino_grid.core.sim.synthetic import simulated_site
 
 SIGMA_PX = 0.15
@@ -223,3 +230,50 @@ def test_a_joint_solve_that_did_not_converge_is_not_a_pass(runs):
     r["summary"]["joint_converged"] = False
     v = decide(r, tol)
     assert v.word == "CHECK" and any("before converging" in x for x in v.reasons)
+
+
+def _with_checks(result: dict, errors_mm: list[float], tape_mm: float) -> dict:
+    r = json.loads(json.dumps(result))
+    s = r["summary"]
+    s["check_tiles"] = [
+        {"id": f"chk{i}", "error_rms_mm": e, "expected_rms_mm": tape_mm, "measurement_rms_mm": tape_mm}
+        for i, e in enumerate(errors_mm)
+    ]
+    s["check_error_rms_mm"] = float(np.sqrt(np.mean(np.square(errors_mm))))
+    s["check_measurement_rms_mm"] = tape_mm
+    return r
+
+
+def test_check_tiles_fail_only_when_they_show_the_floor_worse(runs):
+    """One check tile a little above sqrt(T^2 + M^2) is CHECK (a 2-D error of that RMS exceeds it in
+    37 % of draws); beyond the 95 % quantile for its count it is FAIL; four tiles tell more."""
+    _, held = runs
+    T, M = 4.0, 2.8
+    tol = tolerance_for(T, None)
+    B = float(np.hypot(T, M))
+    assert check_fail_factor(1) == pytest.approx(np.sqrt(5.991 / 2), rel=1e-3)  # chi2_0.95(2) = 5.991
+    assert check_fail_factor(4) == pytest.approx(np.sqrt(15.507 / 8), rel=1e-3)  # chi2_0.95(8) = 15.507
+    floor = held.result["summary"]["world_std_rms_mm"]
+    assert floor < T  # the floor itself passes: only the check tiles decide below
+    near = decide(_with_checks(held.result, [1.1 * B], M), tol)
+    assert near.word == "CHECK" and near.check_bound_mm == pytest.approx(B)
+    assert any("re-measure the check tiles or add more" in r for r in near.reasons)
+    assert near.check_fail_mm == pytest.approx(B * check_fail_factor(1))
+    far = decide(_with_checks(held.result, [1.8 * B], M), tol)
+    assert far.word == "FAIL" and any("the floor is worse than the tolerance" in r for r in far.reasons)
+    four = decide(_with_checks(held.result, [1.5 * B] * 4, M), tol)  # 1.5 B on four tiles: beyond 1.39 B
+    assert four.word == "FAIL"
+    assert decide(_with_checks(held.result, [0.9 * B], M), tol).check_fail_mm is not None
+
+
+@pytest.mark.parametrize("n_tiles", [1, 3])
+def test_check_tiles_fail_a_floor_at_the_tolerance_at_the_stated_rate(n_tiles):
+    """Draw check-tile errors for a floor exactly at the tolerance (isotropic 2-D, RMS length
+    sqrt(T^2 + M^2)): the FAIL rate is 1 - CHECK_TILE_CONFIDENCE within the binomial spread."""
+    rng = np.random.default_rng(20261221 + n_tiles)
+    B, draws = 5.0, 20000
+    e = rng.normal(0.0, B / np.sqrt(2.0), size=(draws, n_tiles, 2))
+    C = np.sqrt(np.mean(np.sum(e**2, axis=2), axis=1))
+    rate = float(np.mean(C > B * check_fail_factor(n_tiles)))
+    p = 1.0 - CHECK_TILE_CONFIDENCE
+    assert abs(rate - p) < 4.0 * np.sqrt(p * (1 - p) / draws)
