@@ -466,17 +466,28 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
     principal_point: EnumProperty(
         name="Principal Point",
         default="AUTO",
-        description="Whether the calibration estimates each lens's principal point (a survey file that says so "
-        "itself keeps its own)",
+        description="Whether the calibration estimates each lens's principal point (Auto keeps a survey's own "
+        "per-camera choice, e.g. the plan's loop camera's; Fit and Fixed override it and say so)",
         items=(
             (
                 "AUTO",
                 "Auto",
-                "Fit it in the joint solve, under its prior at the nominal value (real lenses sit a few pixels off "
-                "centre: fitting keeps the centre std honest); hold it when each camera is solved alone",
+                "As the survey says for a camera whose entry says so (the plan fits it on a camera closing a loop); "
+                "else fit it in the joint solve, under its prior at the nominal value (real lenses sit a few pixels "
+                "off centre: fitting keeps the centre std honest), and hold it when each camera is solved alone",
             ),
-            ("FIT", "Fit", "Always estimate it (a camera solved alone has no prior: needs strongly tilted views)"),
-            ("FIXED", "Fixed", "Hold it at the nominal value (the image centre, or the Blender lens shift)"),
+            (
+                "FIT",
+                "Fit",
+                "Always estimate it, for every camera (a camera solved alone has no prior: needs strongly tilted "
+                "views)",
+            ),
+            (
+                "FIXED",
+                "Fixed",
+                "Hold it at the nominal value (the image centre, or the Blender lens shift) for every camera, the "
+                "plan's loop camera too",
+            ),
         ),
     )
     calibration_summary: StringProperty(

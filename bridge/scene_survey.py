@@ -9,7 +9,10 @@ named ``<camera>.sNN`` as in survey.json).
 **Cameras of the survey.** One per photo entry with a Photo: the sensor of the Blender camera
 (:func:`bridge.scene_site.site_camera_from_object`: image size, pixel size, principal point, the
 planned position as ``position_hint_m`` and the aim), the Nominal Lens (else the Blender lens), the
-entry's step and grid, ``fit_principal_point`` from the Calibrate panel (Auto: in the joint solve).
+entry's step and grid, ``fit_principal_point`` from the Calibrate panel's Principal Point
+(:func:`fit_principal_point`: Fit / Fixed for every photo, a note naming the photos whose own flag in the
+plan's survey skeleton it overrides; Auto keeps the skeleton's flag, e.g. the plan's loop camera's, and
+fits the others in the joint solve).
 Fields the plan's survey skeleton gave the entry and the scene does not hold (``camera_id``,
 ``fixed_pose``, ...) are kept; the photos of a camera with further photos get its name as
 ``camera_id`` where the skeleton gives none, and ``fixed_pose`` when its *Fixed Mount* is on (a
@@ -43,6 +46,7 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -266,10 +270,71 @@ def target_dict(scene, base: dict | None) -> dict:
     return d
 
 
-def fit_principal_point(scene, has_placements: bool) -> bool:
-    """The Calibrate panel's Principal Point option for a survey with or without placements."""
+def fit_principal_point(scene, has_placements: bool, given: bool | None = None) -> bool:
+    """The Calibrate panel's Principal Point option for one photo of a survey with or without placements.
+
+    Fit and Fixed apply to every photo. Auto keeps the survey's own ``fit_principal_point`` where it gives one
+    (``given``: the plan's survey skeleton fits it on a camera closing a loop, a survey file may say either),
+    else fits it in the joint solve (the survey has placements) and holds it for a camera solved alone.
+    """
     mode = scene.domino.principal_point
-    return mode == "FIT" or (mode == "AUTO" and has_placements)
+    if mode == "FIT":
+        return True
+    if mode == "FIXED":
+        return False
+    return bool(given) if given is not None else has_placements
+
+
+def _given_fit(cam: dict | None) -> bool | None:
+    """A survey camera entry's own ``fit_principal_point`` (None: it says nothing)."""
+    v = (cam or {}).get("fit_principal_point")
+    return v if isinstance(v, bool) else None
+
+
+def principal_point_overrides(scene, cams) -> list[tuple[str, bool]]:
+    """The cameras of a survey (entry dicts) whose own ``fit_principal_point`` the Calibrate panel's explicit
+    Fit or Fixed overrides: [(name, the survey's value)], in the survey's order (Auto overrides none)."""
+    mode = scene.domino.principal_point
+    if mode == "AUTO":
+        return []
+    fit = mode == "FIT"
+    return [(c["name"], g) for c in cams if isinstance(c, dict) and (g := _given_fit(c)) is not None and g != fit]
+
+
+def override_note(scene, overrides: list[tuple[str, bool]], whose: str = "the plan's survey") -> str | None:
+    """One sentence naming the photos whose survey flag the Principal Point option overrides (None: none)."""
+    if not overrides:
+        return None
+    mode = "Fit" if scene.domino.principal_point == "FIT" else "Fixed"
+    names = [n for n, _ in overrides]
+    shown = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "")
+    value = "true" if overrides[0][1] else "false"
+    return (
+        f"Principal Point {mode} overrides fit_principal_point: {value} of {whose} on {shown}"
+        + (" (a camera closing the plan's loop)" if value == "true" and whose == "the plan's survey" else "")
+        + ": set Principal Point to Auto (Calibrate panel) to keep the survey's own choice"
+    )
+
+
+def principal_point_row(scene) -> tuple[str, bool] | None:
+    """The Calibrate panel's line under Principal Point about the plan's per-camera flags (the stored survey
+    skeleton): (text, True when the option overrides them) or None when the plan sets none. Fit / Fixed name
+    the photos whose flag they override; Auto names the photos the plan fits it on."""
+    base = _stored_skeleton()
+    cams = [c for c in (base or {}).get("cameras", []) if isinstance(c, dict) and isinstance(c.get("name"), str)]
+    over = principal_point_overrides(scene, cams)
+    if over:
+        mode = "Fit" if scene.domino.principal_point == "FIT" else "Fixed"
+        return f"{mode} overrides the plan's choice on {_names(n for n, _ in over)} (Auto keeps it)", True
+    if scene.domino.principal_point != "AUTO":
+        return None
+    fitted = [c["name"] for c in cams if _given_fit(c) is True]
+    return (f"Fitted on {_names(fitted)} as the plan says (its loop)", False) if fitted else None
+
+
+def _names(names, limit: int = 4) -> str:
+    names = list(names)
+    return ", ".join(names[:limit]) + (f" +{len(names) - limit} more" if len(names) > limit else "")
 
 
 #: The survey fields a Blender camera's place and aim give (as hints, never as truth).
@@ -401,7 +466,9 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 f"{name}: its grid is the default one (dot (0, 0) at the world origin): check Rows, Columns "
                 "and Dot (0, 0) in the Calibrate panel"
             )
-        d = _camera_dict(scene, obj, e, base_cams.get(name), fit_principal_point(scene, bool(placements)))
+        base_cam = base_cams.get(name)
+        fit_pp = fit_principal_point(scene, bool(placements), _given_fit(base_cam))
+        d = _camera_dict(scene, obj, e, base_cam, fit_pp)
         if (len(obj.domino.photo_entries) or obj.domino.fixed_mount) and "camera_id" not in d:
             d["camera_id"] = obj.name  # the photos of one camera share its intrinsics
         if obj.domino.fixed_mount:
@@ -416,6 +483,11 @@ def scene_survey(scene, *, scope: list[str] | None = None) -> SceneSurvey:
                 f"{obj.name}: its Nominal Lens is not used without a Pixel Size (Cameras panel): set the pixel "
                 "size to give the lens in mm"
             )
+    note = override_note(
+        scene, principal_point_overrides(scene, [base_cams[c["name"]] for c in cams if c["name"] in base_cams])
+    )
+    if note:
+        out.notes.append(note)
     if scene_site.stored_plan() is not None and not placements:
         out.notes.append(
             "the plan's tile objects are not in the scene: each camera is solved on its own grid (per-camera); "
@@ -453,8 +525,9 @@ def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSu
     """A survey file (e.g. the plan's survey.json) with the photos it does not name taken from the scene.
 
     Every camera of the file keeps its ``image`` (made absolute) or ``points_px``; a camera with
-    neither gets the Photo of the scene's photo entry of that name; ``fit_principal_point`` left out
-    by the file comes from the Calibrate panel's Principal Point. Placements are the file's.
+    neither gets the Photo of the scene's photo entry of that name; ``fit_principal_point`` comes from
+    the Calibrate panel's Principal Point (:func:`fit_principal_point`: Auto keeps the file's own flag,
+    Fit / Fixed override it with a note naming the photos). Placements are the file's.
 
     Raises:
         InputError: the file is unreadable or invalid (names the file and the field).
@@ -465,7 +538,7 @@ def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSu
     base_dir = Path(path).parent
     entries = all_photo_entries(scene)
     out = SceneSurvey(survey={}, entries={})
-    cams = []
+    cams, overrides = [], []
     for c in data["cameras"]:
         c = dict(c)
         name = c["name"]
@@ -484,9 +557,15 @@ def file_survey(scene, path, *, scope_names: list[str] | None = None) -> SceneSu
                 continue
             c["image"] = e.photo
             out.entries[name] = e
-        if "fit_principal_point" not in c and fit_principal_point(scene, bool(data.get("placements"))):
+        overrides.extend(principal_point_overrides(scene, [c]))
+        if fit_principal_point(scene, bool(data.get("placements")), _given_fit(c)):
             c["fit_principal_point"] = True
+        else:
+            c.pop("fit_principal_point", None)
         cams.append(c)
+    note = override_note(scene, overrides, Path(path).name)
+    if note:
+        out.notes.append(note)
     if scope_names is not None:
         out.scope = [n for n in out.scope if n in set(scope_names)]
     out.survey = dict(data, cameras=cams)
@@ -586,9 +665,13 @@ def hand_added_entries(scene) -> list[str]:
     ]
 
 
-def survey_from_objects(objs, scene):
+def survey_from_objects(objs, scene, on_note: Callable[[str], None] | None = None):
     """The scene's survey (:func:`scene_survey`) with the photo entries of ``objs`` only, as a core Survey
     (``calibrate --from-blend``: the same survey the panel solves).
+
+    Args:
+        on_note: called with each of the survey's notes, the panel's report lines (e.g. the photos whose own
+            ``fit_principal_point`` the Principal Point option overrides).
 
     Raises:
         InputError: none of ``objs`` has a usable photo entry (the reasons named), or the survey is invalid.
@@ -599,4 +682,7 @@ def survey_from_objects(objs, scene):
     if not cams:
         why = "; ".join(w for n, w in ss.left_out if n in names) or "select at least one camera with a photo and a grid"
         raise InputError(why, path="scene")
-    return parse_survey(dict(ss.survey, cameras=cams), path=None, check_files=True)
+    survey = parse_survey(dict(ss.survey, cameras=cams), path=None, check_files=True)
+    for note in ss.notes if on_note is not None else ():
+        on_note(note)
+    return survey

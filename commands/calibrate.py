@@ -515,7 +515,8 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     from ..core.io.survey import write_json
     from ..core.pipeline import PipelineOptions, calibrate_survey
 
-    survey = scene_survey.survey_from_objects(objs, scene)
+    # the panel's report lines on its survey (e.g. a Principal Point option overriding a camera's own choice)
+    survey = scene_survey.survey_from_objects(objs, scene, on_note=lambda n: stderr(f"note: {n}"))
     inputs = [("open .blend", bpy.data.filepath)] + [
         (f"photo of {c.name}", c.image_path) for c in survey.photos if c.image_path
     ]

@@ -12,7 +12,7 @@ import os
 
 import bpy
 
-from ..bridge import result_scene, scene_plan, scene_site
+from ..bridge import result_scene, scene_plan, scene_site, scene_survey
 
 
 class _DominoPanel:
@@ -270,6 +270,9 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
         props = context.scene.domino
         layout.prop(props, "dot_polarity")
         layout.prop(props, "principal_point")
+        row = scene_survey.principal_point_row(context.scene)
+        if row is not None:  # the plan's per-camera choice: kept (Auto) or overridden, never silently
+            layout.label(text=row[0], icon="ERROR" if row[1] else "INFO")
         _draw_ops(layout, ("domino.assign_photos",))
         obj = context.active_object
         if obj is not None and obj.type == "CAMERA":

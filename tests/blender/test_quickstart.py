@@ -11,7 +11,7 @@ import types
 import bpy
 import numpy as np
 import pytest
-from _ui import draw_panels, op
+from _ui import draw_panels, op, view3d
 
 SEED = 2001
 
@@ -20,7 +20,7 @@ def _mod(addon, name):
     return importlib.import_module(f"{addon.__name__}.{name}")
 
 
-def _plan_and_shoot(addon, root, *, survey_tiles: int, extra_photos: bool):
+def _plan_and_shoot(addon, root, *, survey_tiles: int, extra_photos: bool, close_loop: bool = False):
     """The sample site imported and planned in a saved .blend, and one photo per planned photo entry of
     the truth as the crew laid and mounted it (numpy renderer: fast, the same as bench/): a fixed
     camera's further photos (<camera>.sNN) are taken by its one mounting."""
@@ -31,7 +31,7 @@ def _plan_and_shoot(addon, root, *, survey_tiles: int, extra_photos: bool):
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))  # saved: the Output Folder //domino_out/ is next to it
     assert op("import_site", filepath=str(site_path)) == {"FINISHED"}
     bpy.context.scene.domino.survey_tiles = survey_tiles
-    assert op("plan_leapfrog", extra_photos=extra_photos) == {"FINISHED"}
+    assert op("plan_leapfrog", extra_photos=extra_photos, close_loop=close_loop) == {"FINISHED"}
     skeleton = json.loads((root / "domino_out" / "survey.json").read_text())
     plan = _mod(addon, "bridge.scene_site").stored_plan()
     site = _mod(addon, "core.plan.site").load_site(site_path)
@@ -334,3 +334,95 @@ def test_calibrate_survey_file_takes_the_plans_survey_and_the_scenes_photos(addo
         assert (calib / c["image"]).resolve() == (planned.photos / f"{c['name']}.png").resolve()
     assert written["placements"] == planned.skeleton["placements"]  # the file's placements, as they are
     assert json.loads((planned.root / "domino_out" / "survey.json").read_text()) == planned.skeleton  # untouched
+
+
+# ----------------------------------------------------------------------------- the plan's loop camera
+@pytest.fixture(scope="module")
+def looped(addon, tmp_path_factory):
+    """The sample site planned with Close Loop (its loop camera's photos fit their principal point) and shot."""
+    return _plan_and_shoot(addon, tmp_path_factory.mktemp("loop"), survey_tiles=0, extra_photos=True, close_loop=True)
+
+
+def _calibrate_both_ways(addon, looped, tmp_path, mode, capsys):
+    """Calibrate All Cameras with Principal Point ``mode``, then `calibrate --from-blend` on the .blend saved
+    so: (panel report, panel result, CLI stderr, CLI result)."""
+    scene = _open(looped, tmp_path / mode)
+    scene.domino.principal_point = mode
+    capsys.readouterr()
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    said = capsys.readouterr().out
+    panel = json.loads((tmp_path / mode / "out" / "calibration" / "result.json").read_text())
+    blend = looped.root / f"loop_{mode}.blend"  # beside the plan's: its photos are relative to it (//photos)
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    out = tmp_path / mode / "batch"
+    args = ["calibrate", "--from-blend", str(blend), "--out", str(out), "--no-blend", "--no-report", "--quiet"]
+    assert addon.cli.main(args) in (0, 1)
+    err = capsys.readouterr().err
+    cli = {c["name"]: c for c in json.loads((out / "result.json").read_text())["cameras"]}
+    assert sorted(cli) == sorted(c["name"] for c in panel["cameras"])
+    for c in panel["cameras"]:  # the same cameras as the panel's, to 1e-6
+        assert c["status"] == cli[c["name"]]["status"]
+        if c["status"] == "ok":
+            np.testing.assert_allclose(_camera_params(c), _camera_params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
+    return said, panel, err
+
+
+def test_principal_point_option_keeps_or_overrides_the_plans_loop_camera_and_says_so(addon, looped, tmp_path, capsys):
+    """`plan --close-loop` fits the principal point of the photos of its loop camera (survey.json's
+    fit_principal_point: true). Auto keeps that choice (also when each camera is solved alone, the tiles
+    gone); Fit and Fixed apply to every photo, and Fixed, overriding the plan's choice, says so naming the
+    photos: a report line, a row in the Calibrate panel and the same line from `calibrate --from-blend`, which
+    solves the same survey to the same cameras as the panel in each mode."""
+    sv = _mod(addon, "bridge.scene_survey")
+    cams = looped.skeleton["cameras"]
+    loop = sorted(c["name"] for c in cams if c.get("fit_principal_point"))
+    assert loop and len(loop) < len(cams), "the sample site's Close Loop plan has a loop camera"
+    scene = _open(looped, tmp_path / "survey")
+    names = sorted(c["name"] for c in cams)
+    for mode, fitted, note in (("AUTO", names, False), ("FIT", names, False), ("FIXED", [], True)):
+        scene.domino.principal_point = mode
+        ss = sv.scene_survey(scene)
+        assert sorted(c["name"] for c in ss.survey["cameras"] if c.get("fit_principal_point")) == fitted, mode
+        overriding = [n for n in ss.notes if n.startswith("Principal Point ")]
+        assert bool(overriding) == note, (mode, ss.notes)
+        if note:  # one line naming every loop photo and what to do
+            (line,) = overriding
+            assert "fit_principal_point: true" in line and "set Principal Point to Auto" in line, line
+            assert all(n in line for n in loop), line
+        with view3d():
+            log = draw_panels(bpy.context, ["DOMINO_PT_calibrate"])
+        rows = [t for k, t, _ in log if k == "label" and ("the plan" in t)]
+        if mode == "FIXED":
+            assert rows == [f"Fixed overrides the plan's choice on {', '.join(loop)} (Auto keeps it)"], rows
+        elif mode == "AUTO":
+            assert rows == [f"Fitted on {', '.join(loop)} as the plan says (its loop)"], rows
+        else:
+            assert rows == [], rows
+        objs = [o for o in sv.photo_cameras(scene) if sv.has_photo(o)]
+        got = []
+        survey = sv.survey_from_objects(objs, scene, on_note=got.append)  # what --from-blend solves
+        assert sorted(p.name for p in survey.photos if p.fit_principal_point) == fitted, mode
+        assert got == ss.notes
+    # each camera solved alone (the plan's tiles gone): Auto fits the loop camera's only, as the plan says
+    scene.domino.principal_point = "AUTO"
+    for o in list(_mod(addon, "bridge.scene_site").plan_tile_objects(scene)):
+        bpy.data.objects.remove(o)
+    ss = sv.scene_survey(scene)
+    assert "placements" not in ss.survey
+    assert sorted(c["name"] for c in ss.survey["cameras"] if c.get("fit_principal_point")) == loop
+
+    # the solves: Fixed holds every principal point at the plan's, the loop photos too, and says so
+    nominal = {c["name"]: c["principal_point_px"] for c in cams}
+    said, panel, err = _calibrate_both_ways(addon, looped, tmp_path, "FIXED", capsys)
+    ok = [c for c in panel["cameras"] if c["status"] == "ok"]
+    assert len(ok) >= len(cams) - 1 and panel["summary"]["solver"] == "joint"
+    for c in ok:
+        np.testing.assert_allclose(c["principal_point_px"], nominal[c["name"]], atol=1e-9)
+    for text in (said, err):
+        lines = [x for x in text.splitlines() if "Principal Point Fixed overrides fit_principal_point: true" in x]
+        assert len(lines) == 1 and all(n in lines[0] for n in loop), text
+    # Auto fits them (every photo in the joint solve) and says nothing of an override
+    said, panel, err = _calibrate_both_ways(addon, looped, tmp_path, "AUTO", capsys)
+    assert "overrides fit_principal_point" not in said + err
+    moved = [c for c in panel["cameras"] if c["status"] == "ok" and c["principal_point_px"] != nominal[c["name"]]]
+    assert {c["name"] for c in moved} >= {n for n in loop if n in {c["name"] for c in ok}}
