@@ -7,18 +7,32 @@ photo's outcome is kept on the photo entry Calibrate reads the photo from (the c
 the further photo's row in the Calibrate panel); the numbered dots of each photo go to the Output
 Folder's ``grid_previews/<entry>.png`` (and ``<entry>.json``, as ``find-grid --json`` writes it), the
 camera's own photo's (else its first further photo's) shown behind the camera.
+
+**Esc.** The job writes the previews into a staging folder (``grid_previews/.find_grid_staging``); only
+the finished run moves them into place, with the outcomes onto the photo entries, at once in the main
+thread. A cancelled run (Esc, or an error) leaves the scene and ``grid_previews`` as they were: no
+photo gets an outcome or a preview of a run that did not end (a staging folder an Esc pressed after the
+last photo left behind goes at the next run).
 """
 
 from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from pathlib import Path
 
 import bpy
 
 from ..bridge import result_scene, scene_survey
 from ..core.calib.session import find_photo_grids
 from ..core.errors import DominoError, InputError
+from ..core.io.outputs import write_error
 from ._support import OutputFolderJob, fail, output_folder, report_lines
 
 PREVIEW_SUBFOLDER = "grid_previews"
+#: Where a running Find Grid writes its previews (inside grid_previews: the same file system, os.replace).
+STAGING = ".find_grid_staging"
 
 
 def photo_holders(scene) -> dict:
@@ -60,9 +74,20 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
         return {"survey": survey, "out": out_dir, "no_photo": no_photo}
 
     def work(self, inputs, progress):
-        return find_photo_grids(inputs["survey"], inputs["out"], progress=progress)
+        """The finder on every photo, its previews into the staging folder (no bpy; ``self`` unused)."""
+        staging = Path(inputs["out"]) / STAGING
+        shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, cancelled after its last photo
+        try:
+            return find_photo_grids(inputs["survey"], staging, progress=progress)
+        except BaseException:  # Esc (JobCancelled) or an error: nothing of this run stays
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
 
     def finish(self, context, inputs, value):
+        try:
+            value = _put_in_place(value, Path(inputs["out"]))
+        except DominoError as exc:
+            return fail(self, exc)
         scene = context.scene
         holders = photo_holders(scene)
         entries = scene_survey.all_photo_entries(scene)
@@ -92,6 +117,32 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
             f"grid found in {found}/{len(value)} photos (previews in {inputs['out']})",
         )
         return {"FINISHED"}
+
+
+def _put_in_place(grids, out: Path) -> list:
+    """Move the staged previews of a finished run into ``out`` (replacing a previous run's), the staging folder
+    removed; the outcomes with their final paths.
+
+    Raises:
+        OutputError: a preview cannot be moved (names the file).
+    """
+    staging = out / STAGING
+    placed = []
+    for g in grids:
+        moved = {}
+        for key in ("preview", "grid_json"):
+            src = getattr(g, key)
+            if src is None:
+                continue
+            dst = out / Path(src).name
+            try:
+                os.replace(src, dst)
+            except OSError as exc:
+                raise write_error(exc, dst) from None
+            moved[key] = dst
+        placed.append(dataclasses.replace(g, **moved))
+    shutil.rmtree(staging, ignore_errors=True)
+    return placed
 
 
 classes = (DOMINO_OT_find_grid,)

@@ -119,3 +119,52 @@ def title_case(label: str) -> bool:
         if w[0].islower():
             return False
     return True
+
+
+# ----------------------------------------------------------------------------- a modal job driven by hand
+class FakeWindowManager:
+    """The window manager calls of a modal job (operators/_support.JobOperator), recorded: no event loop runs
+    headless, so a test sends the TIMER and ESC events itself."""
+
+    def __init__(self):
+        self.updates = []
+
+    def progress_begin(self, *_a):
+        pass
+
+    def progress_update(self, v):
+        self.updates.append(v)
+
+    def progress_end(self):
+        pass
+
+    def event_timer_add(self, *_a, **_k):
+        return object()
+
+    def event_timer_remove(self, _t):
+        pass
+
+    def modal_handler_add(self, _op):
+        pass
+
+
+class FakeWorkspace:
+    def __init__(self):
+        self.texts = []
+
+    def status_text_set(self, t):
+        self.texts.append(t)
+
+
+class ModalContext:
+    """bpy.context with a recording window manager and workspace (the status bar's text)."""
+
+    def __init__(self):
+        self.window_manager, self.workspace, self.window = FakeWindowManager(), FakeWorkspace(), None
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+TIMER = type("Event", (), {"type": "TIMER", "value": "NOTHING"})()
+ESC = type("Event", (), {"type": "ESC", "value": "PRESS"})()

@@ -11,7 +11,7 @@ import types
 import bpy
 import numpy as np
 import pytest
-from _ui import draw_panels, op, undo, view3d
+from _ui import ESC, TIMER, FakeWindowManager, FakeWorkspace, draw_panels, op, undo, view3d
 
 
 def _mod(addon, name):
@@ -346,37 +346,6 @@ def test_file_menu_entries(addon):
 
 
 # ----------------------------------------------------------------------------- long jobs
-class _Wm:
-    def __init__(self):
-        self.updates = []
-
-    def progress_begin(self, *_a):
-        pass
-
-    def progress_update(self, v):
-        self.updates.append(v)
-
-    def progress_end(self):
-        pass
-
-    def event_timer_add(self, *_a, **_k):
-        return object()
-
-    def event_timer_remove(self, _t):
-        pass
-
-    def modal_handler_add(self, _op):
-        pass
-
-
-class _Ws:
-    def __init__(self):
-        self.texts = []
-
-    def status_text_set(self, t):
-        self.texts.append(t)
-
-
 def _fake_job_operator(addon, steps, delay):
     support = _mod(addon, "operators._support")
 
@@ -407,9 +376,8 @@ def _fake_job_operator(addon, steps, delay):
 
 
 def test_job_operator_runs_in_a_thread_reports_progress_and_esc_cancels(addon):
-    ctx = type("C", (), {"window_manager": _Wm(), "workspace": _Ws(), "window": None})()
-    timer = type("E", (), {"type": "TIMER", "value": "NOTHING"})()
-    esc = type("E", (), {"type": "ESC", "value": "PRESS"})()
+    ctx = type("C", (), {"window_manager": FakeWindowManager(), "workspace": FakeWorkspace(), "window": None})()
+    timer, esc = TIMER, ESC
     FakeOp = _fake_job_operator(addon, 20, 0.01)
     opr = FakeOp()
     assert opr.start_job(ctx) == {"RUNNING_MODAL"}

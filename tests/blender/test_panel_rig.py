@@ -9,11 +9,12 @@ every photo a camera holds (its own and its further photos), with the same dots 
 import importlib
 import json
 import pathlib
+import threading
 
 import bpy
 import numpy as np
 import pytest
-from _ui import draw_panels, op, view3d
+from _ui import ESC, TIMER, ModalContext, draw_panels, op, view3d
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data" / "real_photos" / "bumblebee2_square_stereo"
 SIDES = ("left", "right")
@@ -255,6 +256,109 @@ def test_find_grid_names_a_missing_photo_and_keeps_the_others(addon, tmp_path, c
     assert "grid found in 2/3 photos" in out and "frame02: " in out and "gone.jpg" in out, out
     assert obj.domino.photo_entries["frame03"].grid_status.startswith("found 4x3")
     assert not (tmp_path / "out" / "grid_previews" / "frame02.png").exists()
+
+
+def _find_grid_driver(stop_at: int, reached: threading.Event, go: threading.Event):
+    """Find Grid's own prepare / work / finish and the modal job of operators/_support, driven by hand (headless
+    Blender runs no event loop): its work holds before the photo ``stop_at`` (0-based) until ``go``, having
+    set ``reached``."""
+    op_cls = bpy.types.DOMINO_OT_find_grid
+
+    class Driver:
+        bl_idname, bl_label = op_cls.bl_idname, op_cls.bl_label
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, level, msg):
+            self.reports.append((next(iter(level)), msg))
+
+        def work(self, inputs, progress):
+            def held(done, total, message):
+                if done == stop_at:
+                    reached.set()
+                    assert go.wait(60)
+                progress(done, total, message)
+
+            return op_cls.work(self, inputs, held)
+
+    for name in ("prepare", "finish", "start_job", "modal", "_end_ui", "_conclude", "_busy"):
+        setattr(Driver, name, getattr(op_cls, name))
+    return Driver()
+
+
+def _run_until_held(opr, ctx, reached):
+    assert opr.start_job(ctx) == {"RUNNING_MODAL"}
+    for _ in range(6000):
+        assert opr.modal(ctx, TIMER) == {"PASS_THROUGH"}
+        if reached.wait(0.01):
+            return
+    raise AssertionError("the job never reached the photo to stop at")
+
+
+def _cancel(opr, ctx, go):
+    assert opr.modal(ctx, ESC) == {"CANCELLED"}
+    go.set()
+    opr._job._thread.join(60)
+    assert opr._job.finished and opr._job.cancelled, opr._job.error
+    assert not bpy.types.DOMINO_OT_find_grid.job_running()
+
+
+def _grid_state(obj):
+    d = obj.domino
+    own = [("frame01", d.grid_status, d.grid_candidates)]
+    return own + [(e.name, e.grid_status, e.grid_candidates) for e in d.photo_entries]
+
+
+def test_find_grid_esc_changes_nothing_and_a_second_run_works(addon, tmp_path, capsys):
+    """Esc during Find Grid on 5 photos, after 2 of them: no photo gets an outcome, no preview is written (the
+    two looked at stay in the staging folder, which goes), nothing is shown behind the camera, one report line
+    says so. Then Find Grid works; a run cancelled after it (one photo's Rows changed and looked at) leaves
+    every outcome and preview of the run before, byte for byte."""
+    obj = _hand_held_camera(tmp_path, 5)
+    previews = tmp_path / "out" / "grid_previews"
+    staging = previews / _mod(addon, "operators.grid").STAGING
+    before = _grid_state(obj)
+    assert [s for _, s, _ in before] == [""] * 5
+    reached, go = threading.Event(), threading.Event()
+    opr, ctx = _find_grid_driver(2, reached, go), ModalContext()
+    _run_until_held(opr, ctx, reached)
+    # the job runs in its thread: progress per photo in the status bar, two photos' previews staged only
+    assert any(
+        t and "finding the grid in the photo of frame02" in t and "Esc cancels" in t for t in ctx.workspace.texts
+    )
+    assert sorted(p.name for p in staging.iterdir()) == ["frame01.json", "frame01.png", "frame02.json", "frame02.png"]
+    assert not list(previews.glob("*.png"))
+    _cancel(opr, ctx, go)
+    assert opr.reports == [("WARNING", "Find Grid cancelled: nothing was changed")]
+    assert _grid_state(obj) == before and not obj.data.background_images
+    assert sorted(p.name for p in previews.iterdir()) == []  # the staged previews gone with the run
+    assert ctx.workspace.texts[-1] is None  # the status bar cleared
+
+    # a second run works (an Esc after the last photo left its staging folder: the next run clears it)
+    staging.mkdir()
+    (staging / "frame09.png").write_bytes(b"left by a run cancelled after its last photo")
+    capsys.readouterr()
+    assert op("find_grid") == {"FINISHED"}
+    assert "grid found in 5/5 photos" in capsys.readouterr().out
+    done = _grid_state(obj)
+    assert all(s.startswith("found 4x3") and n > 0 for _, s, n in done)
+    assert not staging.exists() and sorted(p.stem for p in previews.glob("*.png")) == [
+        f"frame{k:02d}" for k in range(1, 6)
+    ]
+    files = {p.name: p.read_bytes() for p in previews.iterdir()}
+    assert pathlib.Path(obj.data.background_images[0].image.filepath).name == "frame01.png"
+
+    # cancelled after frame03 was looked at with 5 rows (not found, were it kept): the first run's state stays
+    obj.domino.photo_entries["frame03"].grid_rows = 5
+    reached, go = threading.Event(), threading.Event()
+    opr = _find_grid_driver(3, reached, go)
+    _run_until_held(opr, ctx, reached)
+    assert (staging / "frame03.png").is_file()
+    _cancel(opr, ctx, go)
+    assert _grid_state(obj) == done
+    assert {p.name: p.read_bytes() for p in previews.iterdir()} == files
+    assert opr.reports == [("WARNING", "Find Grid cancelled: nothing was changed")]
 
 
 def test_calibrate_from_blend_on_a_rig_gives_the_panel_cameras(addon, tmp_path, capsys):
