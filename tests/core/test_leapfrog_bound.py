@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
 from domino_grid.core.plan.leapfrog.bound import moves_lower_bound
 from domino_grid.core.plan.site import Inventory, Site, SiteCamera
-
-pytest.importorskip("scipy.optimize", minversion=None)
 
 
 def _cam(name, pos, look, f_mm=6.0):
