@@ -403,6 +403,14 @@ def test_principal_point_option_keeps_or_overrides_the_plans_loop_camera_and_say
         survey = sv.survey_from_objects(objs, scene, on_note=got.append)  # what --from-blend solves
         assert sorted(p.name for p in survey.photos if p.fit_principal_point) == fitted, mode
         assert got == ss.notes
+    # Calibrate Survey File on the plan's survey.json: the same rule, the file named
+    skeleton_file = looped.root / "domino_out" / "survey.json"
+    for mode, fitted in (("AUTO", names), ("FIXED", [])):
+        scene.domino.principal_point = mode
+        fs = sv.file_survey(scene, skeleton_file)
+        assert sorted(c["name"] for c in fs.survey["cameras"] if c.get("fit_principal_point")) == fitted, mode
+        lines = [n for n in fs.notes if "overrides fit_principal_point: true of survey.json on" in n]
+        assert len(lines) == (mode == "FIXED") and all(n in line for line in lines for n in loop), fs.notes
     # each camera solved alone (the plan's tiles gone): Auto fits the loop camera's only, as the plan says
     scene.domino.principal_point = "AUTO"
     for o in list(_mod(addon, "bridge.scene_site").plan_tile_objects(scene)):
