@@ -329,7 +329,7 @@ def principal_point_row(scene) -> tuple[str, bool] | None:
     if scene.domino.principal_point != "AUTO":
         return None
     fitted = [c["name"] for c in cams if _given_fit(c) is True]
-    return (f"Fitted on {_names(fitted)} as the plan says (its loop)", False) if fitted else None
+    return (f"Kept as the plan says on {_names(fitted)} (its loop)", False) if fitted else None
 
 
 def _names(names, limit: int = 4) -> str:

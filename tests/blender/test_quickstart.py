@@ -395,7 +395,7 @@ def test_principal_point_option_keeps_or_overrides_the_plans_loop_camera_and_say
         if mode == "FIXED":
             assert rows == [f"Fixed overrides the plan's choice on {', '.join(loop)} (Auto keeps it)"], rows
         elif mode == "AUTO":
-            assert rows == [f"Fitted on {', '.join(loop)} as the plan says (its loop)"], rows
+            assert rows == [f"Kept as the plan says on {', '.join(loop)} (its loop)"], rows
         else:
             assert rows == [], rows
         objs = [o for o in sv.photo_cameras(scene) if sv.has_photo(o)]
