@@ -8,7 +8,7 @@ the further photo's row in the Calibrate panel); the numbered dots of each photo
 Folder's ``grid_previews/<entry>.png`` (and ``<entry>.json``, as ``find-grid --json`` writes it), the
 camera's own photo's (else its first further photo's) shown behind the camera.
 
-**Esc.** The job writes the previews into a staging folder (``grid_previews/.find_grid_staging``); only
+**Esc.** The job writes the previews into a staging folder (``grid_previews/.find_grid_staging-<pid>``); only
 the finished run moves them into place, with the outcomes onto the photo entries, at once in the main
 thread. A cancelled run (Esc, or an error) leaves the scene and ``grid_previews`` as they were: no
 photo gets an outcome or a preview of a run that did not end (a staging folder an Esc pressed after the
@@ -33,6 +33,12 @@ from ._support import OutputFolderJob, fail, output_folder, report_lines
 PREVIEW_SUBFOLDER = "grid_previews"
 #: Where a running Find Grid writes its previews (inside grid_previews: the same file system, os.replace).
 STAGING = ".find_grid_staging"
+
+
+def staging_dir(out) -> Path:
+    """This Blender's staging folder in ``out`` (one per process: another Blender's run into the same
+    folder keeps its own)."""
+    return Path(out) / f"{STAGING}-{os.getpid()}"
 
 
 def photo_holders(scene) -> dict:
@@ -75,7 +81,7 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
 
     def work(self, inputs, progress):
         """The finder on every photo, its previews into the staging folder (no bpy; ``self`` unused)."""
-        staging = Path(inputs["out"]) / STAGING
+        staging = staging_dir(inputs["out"])
         shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, cancelled after its last photo
         try:
             return find_photo_grids(inputs["survey"], staging, progress=progress)
@@ -126,7 +132,7 @@ def _put_in_place(grids, out: Path) -> list:
     Raises:
         OutputError: a preview cannot be moved (names the file).
     """
-    staging = out / STAGING
+    staging = staging_dir(out)
     placed = []
     for g in grids:
         moved = {}

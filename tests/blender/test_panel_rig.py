@@ -317,7 +317,7 @@ def test_find_grid_esc_changes_nothing_and_a_second_run_works(addon, tmp_path, c
     every outcome and preview of the run before, byte for byte."""
     obj = _hand_held_camera(tmp_path, 5)
     previews = tmp_path / "out" / "grid_previews"
-    staging = previews / _mod(addon, "operators.grid").STAGING
+    staging = _mod(addon, "operators.grid").staging_dir(previews)
     before = _grid_state(obj)
     assert [s for _, s, _ in before] == [""] * 5
     reached, go = threading.Event(), threading.Event()
