@@ -10,7 +10,9 @@ relative to the .blend (``//``).
 **Long jobs.** :class:`JobOperator` runs the core call of an operator (``work``, no bpy in it) in a
 worker thread when the operator is invoked from the UI: the window manager's progress cursor and
 the status bar follow the core progress callback, the UI stays responsive, and Esc cancels (the
-job stops at its next progress call; its result is thrown away). Executed (scripts, headless
+job stops at its next progress call and its result is thrown away; the operator waits for that,
+saying "stopping", and reports "nothing was changed" only then: an Esc that comes after the job's
+last progress call, when it may be putting its outputs in place, finishes as usual and says so). Executed (scripts, headless
 Blender, where no event loop runs) the same three steps run in place:
 ``prepare`` (main thread: read the scene) -> ``work`` (core) -> ``finish`` (main thread: write the
 scene, report). A core ``DominoError`` becomes one ERROR report and CANCELLED; anything else is a
@@ -290,18 +292,25 @@ class JobOperator:
     def modal(self, context, event):
         job = self._job
         if event.type == "ESC" and event.value == "PRESS":
+            # the worker stops at its next progress call: until it has, nobody can say nothing changed
+            # (past its last call it may be putting its outputs in place), so wait for it and say what it did
             job.cancel()
-            self._end_ui(context)
-            self.report({"WARNING"}, f"{self.bl_label} cancelled: nothing was changed")
-            return {"CANCELLED"}
-        if event.type != "TIMER":
+            _status(context, f"{self.bl_label}: stopping (Esc pressed)")
+            if not job.finished:
+                return {"RUNNING_MODAL"}
+        elif event.type != "TIMER":
             return {"PASS_THROUGH"}
-        done, total, message = job.state()
-        context.window_manager.progress_update(int(1000 * done / max(total, 1)))
-        _status(context, f"{self.bl_label}: {100 * done // max(total, 1)}% {message} (Esc cancels)")
         if not job.finished:
+            if not job.cancel_requested:
+                done, total, message = job.state()
+                context.window_manager.progress_update(int(1000 * done / max(total, 1)))
+                _status(context, f"{self.bl_label}: {100 * done // max(total, 1)}% {message} (Esc cancels)")
             return {"PASS_THROUGH"}
         self._end_ui(context)
+        if job.cancel_requested and not job.cancelled and job.error is None:
+            self.report(
+                {"WARNING"}, f"{self.bl_label}: Esc came after the work was done; its results are kept and shown"
+            )
         return self._conclude(context, self._job_inputs, job)
 
     def _conclude(self, context, inputs, job: Job) -> set:

@@ -82,7 +82,7 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
     def work(self, inputs, progress):
         """The finder on every photo, its previews into the staging folder (no bpy; ``self`` unused)."""
         staging = staging_dir(inputs["out"])
-        shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, cancelled after its last photo
+        shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, left by a Blender that quit mid-run
         try:
             return find_photo_grids(inputs["survey"], staging, progress=progress)
         except BaseException:  # Esc (JobCancelled) or an error: nothing of this run stays

@@ -390,17 +390,29 @@ def test_job_operator_runs_in_a_thread_reports_progress_and_esc_cancels(addon):
     assert r == {"FINISHED"} and opr.finished == "value" and not FakeOp.job_running()
     assert any(t and t.startswith("Fake Job: ") and "Esc cancels" in t for t in ctx.workspace.texts)
     assert ctx.workspace.texts[-1] is None and ctx.window_manager.updates  # status cleared, progress shown
-    # Esc: the operator ends at once, the job stops at its next progress call and changes nothing
+    # Esc: the job stops at its next progress call and changes nothing; the operator waits for it
+    # ("stopping") and only then says nothing was changed
     FakeOp2 = _fake_job_operator(addon, 1000, 0.01)
     opr = FakeOp2()
     assert opr.start_job(ctx) == {"RUNNING_MODAL"}
-    assert opr.modal(ctx, esc) == {"CANCELLED"}
+    assert opr.modal(ctx, esc) == {"RUNNING_MODAL"} and "stopping" in ctx.workspace.texts[-1]
+    assert not opr.reports
     for _ in range(200):
-        if opr._job.finished:
+        r = opr.modal(ctx, timer)
+        if r != {"PASS_THROUGH"}:
             break
         time.sleep(0.01)
-    assert opr._job.cancelled and opr.finished is None
-    assert ("WARNING", "Fake Job cancelled: nothing was changed") in opr.reports
+    assert r == {"CANCELLED"} and opr._job.cancelled and opr.finished is None
+    assert opr.reports == [("WARNING", "Fake Job cancelled: nothing was changed")]
+    assert ctx.workspace.texts[-1] is None and not FakeOp2.job_running()
+    # an Esc after the job's last progress call (it may be putting its outputs in place): the job's
+    # work stands, so the operator finishes and says the Esc came too late, never "nothing was changed"
+    FakeOp4 = _fake_job_operator(addon, 1, 0)
+    opr = FakeOp4()
+    assert opr.start_job(ctx) == {"RUNNING_MODAL"}
+    opr._job._thread.join(10)
+    assert opr.modal(ctx, esc) == {"FINISHED"} and opr.finished == "value"
+    assert opr.reports == [("WARNING", "Fake Job: Esc came after the work was done; its results are kept and shown")]
     # a core error in the job is one ERROR report; a bug keeps its traceback
     FakeOp3 = _fake_job_operator(addon, 1, 0)
     errors = importlib.import_module(addon.__name__ + ".core.errors")

@@ -297,9 +297,11 @@ def _run_until_held(opr, ctx, reached):
 
 
 def _cancel(opr, ctx, go):
-    assert opr.modal(ctx, ESC) == {"CANCELLED"}
+    assert opr.modal(ctx, ESC) == {"RUNNING_MODAL"}  # stopping: the worker has not stopped yet
+    assert not opr.reports
     go.set()
     opr._job._thread.join(60)
+    assert opr.modal(ctx, TIMER) == {"CANCELLED"}
     assert opr._job.finished and opr._job.cancelled, opr._job.error
     assert not bpy.types.DOMINO_OT_find_grid.job_running()
 
@@ -335,9 +337,9 @@ def test_find_grid_esc_changes_nothing_and_a_second_run_works(addon, tmp_path, c
     assert sorted(p.name for p in previews.iterdir()) == []  # the staged previews gone with the run
     assert ctx.workspace.texts[-1] is None  # the status bar cleared
 
-    # a second run works (an Esc after the last photo left its staging folder: the next run clears it)
+    # a second run works (a staging folder left by a Blender that quit mid-run: the next run clears it)
     staging.mkdir()
-    (staging / "frame09.png").write_bytes(b"left by a run cancelled after its last photo")
+    (staging / "frame09.png").write_bytes(b"left by a Blender that quit mid-run")
     capsys.readouterr()
     assert op("find_grid") == {"FINISHED"}
     assert "grid found in 5/5 photos" in capsys.readouterr().out
