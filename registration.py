@@ -2,7 +2,7 @@
 
 Classes register in dependency order (pointed-to PropertyGroups first, UILists and parent panels
 before child panels) and unregister in mirror order; side effects (properties, File menu entries,
-the load handler, the CLI command) are added after the classes and removed first. Operator
+the load and save handlers, the CLI command) are added after the classes and removed first. Operator
 modules may define ``register()`` / ``unregister()`` hooks (e.g. app handlers): called after the
 properties in OPERATOR_MODULES order, and before them in reverse order on unregister.
 Registration errors are never swallowed.
@@ -14,6 +14,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import cli, properties
+from .bridge import blend_paths
 from .operators import OPERATOR_MODULES
 from .panels import main as panels_main
 
@@ -46,6 +47,7 @@ def register() -> None:
     panels_main.register_menus()
     if _domino_load_post not in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.append(_domino_load_post)
+    blend_paths.register()  # relative paths follow the .blend on Save As
     _cli_handle = bpy.utils.register_cli_command("domino", _cli_command)
 
 
@@ -57,6 +59,7 @@ def unregister() -> None:
     for h in list(bpy.app.handlers.load_post):
         if getattr(h, "__name__", "") == _domino_load_post.__name__:
             bpy.app.handlers.load_post.remove(h)
+    blend_paths.unregister()
     panels_main.unregister_menus()
     for module in reversed(OPERATOR_MODULES):
         hook = getattr(module, "unregister", None)
