@@ -89,6 +89,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
+                principal_point_std_px=c.principal_point_std_px,
                 fixed_pose=c.fixed_pose,
                 board_pose=c.board_pose,
                 lens_model=c.lens_model,
@@ -103,6 +104,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 focal_length_mm=_focal_prior(o),
                 fit_principal_point=c.fit_principal_point,
                 principal_point_prior_px=_nominal_pp(c),
+                principal_point_std_px=c.principal_point_std_px,
                 fixed_pose=c.fixed_pose,
                 lens_model=c.lens_model,
             )
@@ -264,7 +266,12 @@ def solve_joint(
                 }
             )
             ic = np.asarray(cov.intrinsics_cov[j])
-            if ic.shape[0] >= 4 and ic[2, 2] > 0:
+            held_pp = float(cov.held_principal_point_std_px[j]) if cov.held_principal_point_std_px is not None else 0.0
+            if held_pp > 0:  # held, its assumed std counted in the others (docs/file_format.md)
+                std["principal_point_held_px"] = [held_pp, held_pp]
+                assert cov.camera_centre_cov_held_m2 is not None  # filled with the held std
+                std["position_held_m"] = np.sqrt(np.diag(cov.camera_centre_cov_held_m2[j])).tolist()
+            elif ic.shape[0] >= 4 and ic[2, 2] > 0:
                 std["principal_point_px"] = [float(np.sqrt(ic[2, 2])), float(np.sqrt(ic[3, 3]))]
             if ic.shape[0] >= 5 and ic[4, 4] > 0:
                 std["kappa2_per_mm4"] = float(np.sqrt(ic[4, 4]))

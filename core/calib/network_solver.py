@@ -65,7 +65,11 @@ whitened Gauss-Newton normal matrix including the prior rows, computed sparsely:
 blocks are eliminated (Schur complement onto the placements), the reduced matrix is reordered
 (reverse Cuthill-McKee) into a block-tridiagonal band and selectively inverted (diagonal and
 first off-diagonal blocks only), and every camera block's marginal covariance is recovered
-from it. :func:`predict_network` evaluates the same formula from the plan alone.
+from it. Parameters the solve holds are not exact: a held principal point (``fit_principal_point``
+false) has an assumed std (``principal_point_std_px``, default 1 % of the image width), and the
+error it makes in every camera and placement is added (Schmidt's consider covariance,
+``C + S P_c S^T``, :mod:`core.calib.network.consider`, through the same elimination and the reduced
+matrix's factorisation). :func:`predict_network` evaluates the same formula from the plan alone.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "focal_length_mm",
         "principal_point_px",
         "fit_principal_point",
+        "principal_point_std_px",
         "kappa1_per_mm2",
         "step",
         "grid",

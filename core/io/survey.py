@@ -169,6 +169,7 @@ class SurveyPhoto:
     focal_length_mm: float | None = None
     principal_point_px: tuple[float, float] | None = None
     fit_principal_point: bool = False
+    principal_point_std_px: float | None = None
     kappa1_per_mm2: float | None = None
     step: int | None = None
     position_hint_m: tuple[float, float, float] | None = None
@@ -335,6 +336,7 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
         focal_length_mm=focal,
         principal_point_px=pp,
         fit_principal_point=f.boolean("fit_principal_point"),
+        principal_point_std_px=f.number("principal_point_std_px", nonneg=True),
         kappa1_per_mm2=f.number("kappa1_per_mm2"),
         step=step,
         position_hint_m=hint,
@@ -505,6 +507,7 @@ def survey_to_dict(survey: Survey) -> dict:
             ("step", c.step),
             ("position_hint_m", c.position_hint_m),
             ("position_hint_tolerance_m", c.position_hint_tolerance_m),
+            ("principal_point_std_px", c.principal_point_std_px),
             ("leftmost_dot", c.leftmost_dot_rc),
             ("camera_id", c.camera_id),
             ("dot_polarity", c.dot_polarity),

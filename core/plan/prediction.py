@@ -203,6 +203,7 @@ def predict_survey(
                 camera_id=c.physical_camera_id,
                 focal_length_mm=c.focal_length_mm,
                 fit_principal_point=c.fit_principal_point,
+                principal_point_std_px=c.principal_point_std_px,
                 fixed_pose=c.fixed_pose,  # a fixed camera's photos share its pose, as in the plan
                 lens_model=c.lens_model,
             )

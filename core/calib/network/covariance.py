@@ -10,6 +10,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 from ...errors import CalibrationError
 from ...geometry.camera_model import CAMERA_PARAM_NAMES
 from ...geometry.transforms import camera_centre_jacobian, so3_left_jacobian
+from .consider import consider_sensitivities, held_columns, held_columns_none
 from .data import LoopClosure, NetworkCovariance
 from .gauge import _adjoin_cycles
 from .lm import _colmap
@@ -29,13 +30,20 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix, dense_limit: int = _DENS
     Raises:
         CalibrationError: (from ``get``) an entry outside the band was asked for.
     """
+    return _block_tridiagonal_factor(S, dense_limit)[0]
+
+
+def _block_tridiagonal_factor(S: sp.spmatrix, dense_limit: int = _DENSE_LIMIT):
+    """:func:`_block_tridiagonal_selected_inverse`'s ``get`` and, from the same factorisation, a
+    ``solve(b) -> S^-1 b`` for (n, k) right-hand sides (block forward and back substitution
+    through the recursion's Schur complements, O(n b k))."""
     n = S.shape[0]
     if n == 0:
-        return lambda I, J: np.zeros((len(I), len(J)))
+        return (lambda I, J: np.zeros((len(I), len(J)))), (lambda b: np.zeros_like(b))
     if n <= dense_limit:
         Z = np.linalg.inv(S.toarray())
         Z = 0.5 * (Z + Z.T)
-        return lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]
+        return (lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]), (lambda b: Z @ b)
     S = S.tocsr()
     perm = reverse_cuthill_mckee(S, symmetric_mode=True)
     inv_perm = np.empty(n, dtype=int)
@@ -85,7 +93,87 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix, dense_limit: int = _DENS
             raise CalibrationError("internal: requested covariance entry outside the band")
         return out
 
-    return get
+    def solve(rhs):
+        k = rhs.shape[1]
+        c = np.zeros((npad, k))
+        c[:n] = rhs[perm]
+        c = c.reshape(nb, b, k)
+        for i in range(1, nb):  # forward: c_i -= O_{i-1}^T S_{i-1}^-1 c_{i-1}
+            c[i] -= Of[i - 1].T @ (Sinv[i - 1] @ c[i - 1])
+        y = np.zeros_like(c)
+        y[nb - 1] = Sinv[nb - 1] @ c[nb - 1]
+        for i in range(nb - 2, -1, -1):  # back: y_i = S_i^-1 (c_i - O_i y_{i+1})
+            y[i] = Sinv[i] @ (c[i] - Of[i] @ y[i + 1])
+        return y.reshape(npad, k)[inv_perm]
+
+    return get, solve
+
+
+class _ConsiderBlocks:
+    """Accumulates the consider covariance's blocks (:mod:`core.calib.network.consider`) that the
+    result states, chunk by chunk of held columns: each camera block (its free parameters, in the
+    order of ``blocks``) with its cross terms to its own held parameters, and each block of
+    ``extra`` (rows of free indices, -1 padded: the placements' and boards' poses)."""
+
+    def __init__(self, model: _Model, blocks: list, held, extra: np.ndarray, nfree: int):
+        self.held = held
+        self.blocks = blocks
+        self.nfree = nfree
+        self.any = False
+        self.d_cam = [np.zeros((len(b), len(b))) for b in blocks]
+        self.own = [np.flatnonzero(held.group == g) for g in range(model.G)]
+        self.cross = [np.zeros((len(b), len(o))) for b, o in zip(blocks, self.own)]
+        self.extra = np.where(extra >= 0, extra, nfree)
+        self.d_extra = np.zeros((extra.shape[0], extra.shape[1], extra.shape[1]))
+
+    def add(self, cols: np.ndarray, Y: np.ndarray) -> None:
+        self.any = True
+        var = self.held.var[cols]
+        W = Y * np.sqrt(var)[None, :]
+        for g, blk in enumerate(self.blocks):
+            if len(blk) == 0:
+                continue
+            Wb = W[blk]
+            self.d_cam[g] += Wb @ Wb.T
+            own = self.own[g]  # its held columns (sorted); cols is a contiguous range
+            if own.size:
+                mine = (own >= cols[0]) & (own <= cols[-1])
+                if mine.any():
+                    local = own[mine] - cols[0]
+                    self.cross[g][:, mine] -= Y[blk][:, local] * var[local][None, :]
+        if self.extra.size:
+            We = np.vstack([W, np.zeros((1, W.shape[1]))])[self.extra]  # (n_extra, width, chunk)
+            self.d_extra += np.einsum("eik,ejk->eij", We, We)
+
+    def pp_std_by_photo(self, model: _Model) -> np.ndarray:
+        """(M,) the std per axis of each photo's held principal point that was considered, px (0: fitted or
+        not considered)."""
+        out = np.zeros(model.M)
+        for g in range(model.G):
+            own = self.own[g]
+            if own.size:
+                out[model.photo_group == g] = float(np.sqrt(self.held.var[own[0]]))
+        return out
+
+    def extra_block(self, e: int, keep: np.ndarray) -> np.ndarray:
+        """The consider part of extra block ``e``'s covariance, its entries ``keep``."""
+        return self.d_extra[e][np.ix_(keep, keep)]
+
+    def camera_block(self, g: int, Ca: np.ndarray) -> tuple[np.ndarray, list]:
+        """Group g's camera block with the consider part added and its held intrinsics appended
+        (their variance and cross terms); returns (block, the held intrinsics' indices)."""
+        own = self.own[g]
+        if not self.any:
+            return Ca, []
+        n = Ca.shape[0]
+        h = own.size
+        out = np.zeros((n + h, n + h))
+        out[:n, :n] = Ca + self.d_cam[g]
+        if h:
+            out[:n, n:] = self.cross[g]
+            out[n:, :n] = self.cross[g].T
+            out[n:, n:] = np.diag(self.held.var[own])
+        return out, [int(k) for k in self.held.intr_idx[own]]
 
 
 def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int = _DENSE_LIMIT):
@@ -150,9 +238,20 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
     X = (Ainv @ Ncl).tocsc()  # A^-1 B
     S = (Nll - Ncl.T @ X).tocsc()
     S = 0.5 * (S + S.T)
-    getZ = _block_tridiagonal_selected_inverse(S, dense_limit)
+    getZ, solveS = _block_tridiagonal_factor(S, dense_limit)
     pos_in_pl = np.full(nfree, -1, dtype=int)
     pos_in_pl[pl_f] = np.arange(pl_f.size)
+    held = held_columns(model, free) if model.options.consider_held else held_columns_none()
+    P, B = model.P, model.B
+    extra = np.full((P + B, _POSE_SIZE), -1, dtype=int)  # placements (x, y, yaw), then boards
+    for i in range(P):
+        extra[i, :3] = cm[model.off_l + _PL_SIZE * i + np.arange(3)]
+    for b in range(B):
+        extra[P + b] = cm[model.off_b + _POSE_SIZE * b + np.arange(_POSE_SIZE)]
+    consider = _ConsiderBlocks(model, blocks, held, extra, nfree)
+    if held.full_idx.size:
+        for cols, Y in consider_sensitivities(model, x, J, cm, held, cam_f, pl_f, Ainv, X, solveS):
+            consider.add(cols, Y)
 
     M, P = model.M, model.P
     n_cam = len(CAMERA_PARAM_NAMES)
@@ -160,6 +259,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
     intr_cov = np.zeros((M, _GROUP_SIZE, _GROUP_SIZE))
     cam_cov = np.zeros((M, n_cam, n_cam))
     cen_cov = np.zeros((M, 3, 3))
+    cen_held = np.zeros((M, 3, 3))  # the held parameters' share of cen_cov
     _, pose, _ = model._unpack(x)
     R = model.rotations(x)
     Xr = X.tocsr()
@@ -174,11 +274,16 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
             Xd = Xa[:, cols].toarray()
             Z = getZ(cols, cols)
             Ca += Xd @ Z @ Xd.T
-        # unpack into intrinsics / poses
+        # the held parameters' share (consider covariance), then the held ones themselves
+        Ca, held_intr = consider.camera_block(g, Ca)
+        # unpack into intrinsics / poses: Ca is [free intrinsics gi | poses | held intrinsics]
         gi = [k for k in range(_GROUP_SIZE) if cm[g * _GROUP_SIZE + k] >= 0]
         ng = len(gi)
+        n_pose = _POSE_SIZE * len(block_nodes[g])
+        intr_at = list(range(ng)) + [ng + n_pose + t for t in range(len(held_intr))]
+        gi_all = gi + held_intr
         ci = np.zeros((_GROUP_SIZE, _GROUP_SIZE))
-        ci[np.ix_(gi, gi)] = Ca[:ng, :ng]
+        ci[np.ix_(gi_all, gi_all)] = Ca[np.ix_(intr_at, intr_at)]
         slot = {p: k for k, p in enumerate(block_nodes[g])}
         for j in np.flatnonzero(model.photo_group == g):
             p = int(model.photo_pose[j])
@@ -188,15 +293,19 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
             pose_cov[j] = Ca[s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
             intr_cov[j] = ci
             # full camera block [w, t | intrinsics] with cross terms, w -> left perturbation
-            sel = np.r_[s0 : s0 + _POSE_SIZE, 0:ng]
+            sel = np.r_[s0 : s0 + _POSE_SIZE, intr_at].astype(int)
             full = np.zeros((n_cam, n_cam))
-            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi]]
+            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi_all]].astype(int)
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
             T = np.eye(n_cam)
             T[:3, :3] = so3_left_jacobian(pose[p, :3])
             cam_cov[j] = T @ full @ T.T
             A3 = camera_centre_jacobian(R[p], pose[p, 3:])  # in the left perturbation
             cen_cov[j] = A3 @ cam_cov[j][:_POSE_SIZE, :_POSE_SIZE] @ A3.T
+            if consider.any:
+                T6 = T[:_POSE_SIZE, :_POSE_SIZE]
+                d_pose = consider.d_cam[g][s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
+                cen_held[j] = A3 @ T6 @ d_pose @ T6.T @ A3.T
     pl_cov = np.zeros((P, 3, 3))
 
     def pl_full_idx(i):
@@ -207,7 +316,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         ok = fi >= 0
         if ok.any():
             loc = pos_in_pl[fi[ok]]
-            Z = getZ(loc, loc)
+            Z = getZ(loc, loc) + consider.extra_block(i, np.flatnonzero(ok))
             blk = np.zeros((3, 3))
             blk[np.ix_(ok, ok)] = Z
             pl_cov[i] = blk
@@ -220,7 +329,8 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         if np.all(fi >= 0):
             T = np.eye(_POSE_SIZE)
             T[:3, :3] = so3_left_jacobian(wb[b])  # w -> a small rotation about the world axes
-            board_cov[b] = T @ getZ(pos_in_pl[fi], pos_in_pl[fi]) @ T.T
+            Zb = getZ(pos_in_pl[fi], pos_in_pl[fi]) + consider.extra_block(P + b, np.arange(_POSE_SIZE))
+            board_cov[b] = T @ Zb @ T.T
 
     def cross(i, j):
         fi, fj = pl_full_idx(i), pl_full_idx(j)
@@ -246,6 +356,8 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         camera_cov=cam_cov,
         board_ids=model.rig.board_ids,
         board_cov=board_cov,
+        camera_centre_cov_held_m2=cen_held,
+        held_principal_point_std_px=consider.pp_std_by_photo(model),
     )
     return cov, cross
 

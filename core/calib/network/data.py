@@ -9,6 +9,11 @@ import numpy as np
 from ...geometry.camera_model import TsaiCamera
 from ...target import DominoTarget, GridSpec, Placement
 
+#: A held principal point's default std per axis, as a fraction of the image width (640 px: 6.4 px):
+#: the offset from the image centre of ordinary lenses is a few px at VGA (core.sim's demo lenses
+#: draw 3 px, its rendered cameras 6 px); a survey states its own with ``principal_point_std_px``.
+HELD_PRINCIPAL_POINT_STD_FRACTION = 0.01
+
 
 @dataclass(frozen=True, eq=False)
 class NetworkPhoto:
@@ -29,6 +34,9 @@ class NetworkPhoto:
         fit_principal_point: also estimate (Cx, Cy) for this physical camera.
         principal_point_prior_px: centre of the principal point's prior when it is fitted (the
             survey's nominal value, e.g. the image centre); None: the initial camera's.
+        principal_point_std_px: when the principal point is held (not fitted): how well its held
+            value is known, std per axis, px (the stated stds include its effect:
+            ``NetworkOptions.consider_held``); None: ``NetworkOptions.held_principal_point_std_px``.
         fixed_pose: the photos of this ``camera_id`` share ONE pose (a mounted camera, a rig's
             camera): the same on every photo of the id.
         board_pose: the grid lies on a hand-held board with this id: ``grid`` / ``points_world_m``
@@ -49,6 +57,7 @@ class NetworkPhoto:
     focal_length_mm: float | None = None
     fit_principal_point: bool = False
     principal_point_prior_px: tuple[float, float] | None = None
+    principal_point_std_px: float | None = None
     fixed_pose: bool = False
     board_pose: str | None = None
     lens_model: str = "kappa1"
@@ -118,6 +127,13 @@ class NetworkOptions:
             placement that gives no sigma.
         focal_prior_rel_std: weak lens prior std, relative to ``focal_length_mm``; None: no prior.
         sigma_principal_point_px: prior std of a fitted principal point about its initial value.
+        consider_held: the stated covariance also carries the uncertainty of the parameters held
+            fixed (a consider covariance, :mod:`core.calib.network.consider`): a principal point
+            not fitted is known only to ``held_principal_point_std_px``, and the error it makes in
+            the estimated cameras and placements is added. False: held parameters count as exact.
+        held_principal_point_std_px: std per axis of a held principal point about its assumed
+            value, px; None: :data:`HELD_PRINCIPAL_POINT_STD_FRACTION` of the image width (a
+            photo's own ``principal_point_std_px`` overrides both).
         fit_height_tilt: also estimate each placement's height and floor slope.
         sigma_height_m, sigma_tilt_deg: priors of those (absolute).
         engine: 'sparse_lm' (default: Levenberg-Marquardt on the analytic sparse Jacobian with
@@ -159,6 +175,8 @@ class NetworkOptions:
     default_sigma_survey_yaw_deg: float = 0.1
     focal_prior_rel_std: float | None = 0.1
     sigma_principal_point_px: float = 20.0
+    consider_held: bool = True
+    held_principal_point_std_px: float | None = None
     fit_height_tilt: bool = False
     sigma_height_m: float = 0.005
     sigma_tilt_deg: float = 0.5
@@ -230,8 +248,9 @@ class NetworkCovariance:
         camera_centre_cov_m2: (M, 3, 3) camera centre covariance, world frame, m^2.
         camera_centre_std_m: (M, 3) std of the camera centres along world X, Y, Z, m.
         pose_cov: (M, 6, 6) covariance of (w rad, t m) of each photo's pose.
-        intrinsics_cov: (M, 4, 4) covariance of (f_mm, kappa1_per_mm2, cx_px, cy_px) of each
-            photo's camera (zeros for parameters held fixed).
+        intrinsics_cov: (M, 5, 5) covariance of (f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4)
+            of each photo's camera (zeros for parameters held fixed, but a considered held
+            principal point: its assumed variance).
         f_std_mm, kappa1_std_per_mm2: (M,) stds.
         placement_cov: (P, 3, 3) covariance of (x m, y m, yaw rad) of each placement's pose
             (zeros for an anchor).
@@ -245,6 +264,15 @@ class NetworkCovariance:
         board_cov: (B, 6, 6) covariance of each board's pose: a small rotation about the WORLD
             axes (``R' = exp([w]x) R_world_board``, rad) then ``t_world_board_m`` (m); zeros for
             a board held fixed (the gauge).
+        camera_centre_cov_held_m2: (M, 3, 3) the part of ``camera_centre_cov_m2`` due to the
+            parameters held fixed (the consider covariance, :mod:`core.calib.network.consider`;
+            zeros when none is considered): the rest is the dot noise's and the priors'.
+        held_principal_point_std_px: (M,) the std per axis assumed for each photo's held
+            principal point, px (0 where it is fitted or nothing is considered).
+
+    Every covariance here includes the held parameters' share: ``intrinsics_cov`` and
+    ``camera_cov`` then carry a held principal point's variance and its cross terms (what the
+    back-projection of a pixel needs), the pose, centre, placement and board blocks its effect.
     """
 
     photo_names: tuple[str, ...]
@@ -262,6 +290,8 @@ class NetworkCovariance:
     camera_cov: np.ndarray | None = None
     board_ids: tuple[str, ...] = ()
     board_cov: np.ndarray | None = None
+    camera_centre_cov_held_m2: np.ndarray | None = None
+    held_principal_point_std_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
