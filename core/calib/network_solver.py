@@ -418,8 +418,12 @@ def _placement_corrections(problem: NetworkProblem, model: _Model, x: np.ndarray
 
 
 # ============================================================================ prediction
+#: :func:`predict_network`'s default options: the solver's, the held parameters taken as exact.
+PREDICT_OPTIONS = NetworkOptions(consider_held=False)
+
+
 def predict_network(
-    problem: NetworkProblem, sigma_px: float, options: NetworkOptions = NetworkOptions()
+    problem: NetworkProblem, sigma_px: float, options: NetworkOptions = PREDICT_OPTIONS
 ) -> NetworkCovariance:
     """Predicted a-posteriori covariance from the plan alone (Pedersini Eq. 10 / A.5).
 
@@ -428,6 +432,12 @@ def predict_network(
     is evaluated at that exact, noise-free solution with localisation std ``sigma_px`` and the
     same priors and gauge as :func:`solve_network`. Dots projecting outside their image are
     left out.
+
+    By default (:data:`PREDICT_OPTIONS`) the held parameters count as exact (no consider
+    covariance): the planner compares plans with it, and a plan that closes a loop through a
+    camera with a held principal point would be predicted worse than without the loop (the
+    held point bends both ends; the survey skeleton fits the loop cameras' points, the planner's
+    prediction does not model that yet). Pass ``NetworkOptions()`` for what ``calibrate`` states.
 
     Args:
         problem: the planned network (``points_px`` may be None).

@@ -33,7 +33,7 @@ placements' height and tilt when ``fit_height_tilt`` is off (a flat floor).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,7 +122,7 @@ def consider_sensitivities(
     Ainv: sp.spmatrix,
     X: sp.spmatrix,
     solve_reduced: Callable[[np.ndarray], np.ndarray],
-):
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Yields ``(cols, Y)`` chunks: the held columns ``cols`` (indices into ``held``) and
     ``Y = N^-1 J_x^T J_c[:, cols]`` (free parameters x len(cols), the free-parameter order of ``cm``).
 
