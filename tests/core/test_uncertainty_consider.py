@@ -150,3 +150,36 @@ def test_principal_point_std_px_in_the_survey_scales_the_held_share():
     d["cameras"][0]["principal_point_std_px"] = -1.0
     with pytest.raises(InputError, match="principal_point_std_px"):
         parse_survey(d, check_files=False)
+
+
+def test_the_result_std_names_the_held_principal_point_and_its_share():
+    """Through the pipeline (per-camera Tsai, then the joint solve): a held camera's ``std`` has
+    ``principal_point_held_px`` (its assumed std: the survey's ``principal_point_std_px``, else 1 % of
+    the width) and ``position_held_m`` (its centre's held share, at most the whole std), not
+    ``principal_point_px``; its (11, 11) covariance carries the held point's variance; a fitted
+    camera has its fitted ``principal_point_px`` std and no held share."""
+    from domino_grid.core.calib.joint import solve_joint
+    from domino_grid.core.geometry.camera_model import CAMERA_PARAM_NAMES
+    from domino_grid.core.pipeline import PipelineOptions, calibrate_photo
+
+    net = simulated_site(6, seed=7, pp_std_px=PP_STD_PX, close_loop=True, sigma_px=0.15)
+    d = net.survey_dict()
+    d["cameras"][0]["fit_principal_point"] = True
+    d["cameras"][1]["principal_point_std_px"] = 2.0
+    survey = parse_survey(d, check_files=False)
+    opts = PipelineOptions(sigma_px=0.15)
+    outcomes = [calibrate_photo(c, survey, opts) for c in survey.photos]
+    joint, result, err = solve_joint(survey, outcomes, opts)
+    assert err is None and result is not None
+    cx = CAMERA_PARAM_NAMES.index("cx_px")
+    fitted, own, default = joint[0].std, joint[1].std, joint[2].std
+    assert "principal_point_px" in fitted and "principal_point_held_px" not in fitted
+    assert "position_held_m" not in fitted
+    assert own["principal_point_held_px"] == [2.0, 2.0] and default["principal_point_held_px"] == [6.4, 6.4]
+    for j in range(1, len(joint)):
+        s = joint[j].std
+        assert "principal_point_px" not in s
+        assert np.all(np.array(s["position_held_m"]) > 0)
+        assert np.all(np.array(s["position_held_m"]) <= np.array(s["position_m"]) + 1e-12)
+    assert joint[1].camera_cov[cx, cx] == pytest.approx(4.0)
+    assert joint[2].camera_cov[cx, cx] == pytest.approx(PP_STD_PX**2)
