@@ -34,6 +34,15 @@ from .verify import (
 
 #: ... and, before the threshold levels run out, one holding at least this fraction.
 _COMPLETE_EARLY_FRAC = 0.8
+#: After refinement, a dot is restarted from its neighbours' prediction (and the grid refined
+#: again) when it is off that prediction by more than this many times the misfit limit
+#: (``max_residual_px``, ``max_residual_frac`` of the spacing): through a wide lens the 3 x 3
+#: block's own prediction error reaches the limit on correct dots (5 of the 26 real photos of
+#: tests/data/real_photos, 2.2-2.8 px at 2.4-2.6 px, where the second refinement moved no dot
+#: by more than 0.05 px and cost a fifth of those photos' time); a dot the refinement lost is
+#: off by a tenth of the spacing and more (5.4 px at 1.2 px on the low-contrast photos).
+#: Dots between the two are left to verification (flagged doubtful beyond the limit).
+_RESTART_LIMIT_FACTOR = 2.0
 
 
 def _refused(
@@ -285,9 +294,9 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         shape = options.target.dot_shape
         G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full, dot_shape=shape)
         G = G + off
-        # a few dots off their neighbours (refinement lost them: faint, noisy): restart them
-        # from their neighbours' prediction and refine again
-        limit0 = np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
+        # a few dots far off their neighbours (refinement lost them: faint, noisy): restart
+        # them from their neighbours' prediction and refine again
+        limit0 = _RESTART_LIMIT_FACTOR * np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
         fit0 = _local_misfits(G, limit0, max(1, R * C // 5))
         if fit0 is not None and not fit0[0].any():
             fit_all = fit0[1:3]  # G unchanged: the fit over all dots, reused below
