@@ -40,9 +40,10 @@ class GridFinderOptions:
         max_residual_frac, max_residual_px: a dot off its neighbours' prediction (the
             homography of its 3 x 3 block) by more than the larger of max_residual_px,
             max_residual_frac times the local dot spacing and 5 times the photo's own noise is
-            DOUBTFUL: restarted once from the prediction and refined again, and, if still off,
-            returned flagged (``GridDetection.doubtful``, a large ``sigma_px``) rather than
-            refusing the photo.
+            DOUBTFUL: returned flagged (``GridDetection.doubtful``, a large ``sigma_px``)
+            rather than refusing the photo; one off by more than twice the larger of the first
+            two is first restarted from the prediction and refined again (a dot the refinement
+            lost; below that the prediction's own error through a wide lens).
         topology_tolerance_frac: a dot off its neighbours' prediction by more than this
             fraction of the spacing puts the grid's identity in doubt (a dot on the wrong
             lattice position is off by a whole cell): the grid is refused.

@@ -67,9 +67,10 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        distortion beyond kappa1 and sheets that are not flat). A dot off by more than
        ``topology_tolerance_frac`` (10 %) of the spacing puts the grid's identity in doubt and
        no grid is returned; the photo's own noise comes from the residuals, and a dot off by
-       more than the larger of ``max_residual_px``, ``max_residual_frac`` of the spacing and
-       5 noise sigmas is restarted from the prediction and refined again, then, if still off,
-       passed on flagged (``doubtful``, its residual as ``sigma_px``). All cells must keep one
+       more than twice the larger of ``max_residual_px`` and ``max_residual_frac`` of the
+       spacing is restarted from the prediction and refined again (the refinement lost it); a
+       dot off by more than the larger of those two and 5 noise sigmas is passed on flagged
+       (``doubtful``, its residual as ``sigma_px``). All cells must keep one
        orientation; the dots' half-extents in the rectified frame must be the target's (half
        side or radius over each pitch: 0.21 x 0.28 of a cell for the paper's tiles, +-25 %),
        which rules out the board between dots, a lattice of every other dot and clutter; and
