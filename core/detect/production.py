@@ -40,7 +40,8 @@ _COMPLETE_EARLY_FRAC = 0.8
 #: block's own prediction error reaches the limit on correct dots (5 of the 26 real photos of
 #: tests/data/real_photos, 2.2-2.8 px at 2.4-2.6 px, where the second refinement moved no dot
 #: by more than 0.05 px and cost a fifth of those photos' time); a dot the refinement lost is
-#: off by a tenth of the spacing and more (5.4 px at 1.2 px on the low-contrast photos).
+#: off by several times the limit (the one restart on the benchmark's synthetic photos, on
+#: low_contrast: 5.3 and 4.3 px at a limit of 1.0 px).
 #: Dots between the two are left to verification (flagged doubtful beyond the limit).
 _RESTART_LIMIT_FACTOR = 2.0
 
