@@ -618,24 +618,14 @@ def _calibrate(
     # -- covariance (Pedersini Eq. 15), with the f prior as one more (whitened) equation
     names = tuple(_ALL_NAMES[i] for i in free)
     Jf = J.reshape(-1, N_CAMERA_PARAMS)[:, free]
-    i_f = names.index("f_mm")
     sig_test = max(sigma, o.sigma_floor_px)
 
     def unit_cov(cols, sig):
-        Jc = Jf[:, cols]
-        if use_prior:
-            row = np.zeros((1, len(cols)))
-            row[0, cols.index(i_f)] = sig / o.focal_prior_std_mm
-            Jc = np.vstack([Jc, row])
-        return covariance_from_jacobian(Jc, 1.0, param_names=[names[c] for c in cols])[0]
+        return _unit_covariance(Jf, names, cols, sig, o.focal_prior_std_mm)
 
     # frontal / weak-perspective test on the model with the principal point held (f vs Tz)
     base = [i for i, nm in enumerate(names) if nm not in PP_NAMES]
-    try:
-        Cb = unit_cov(base, sig_test)
-    except CalibrationError:
-        Cb = None
-    rel_std_f = np.inf if Cb is None else np.sqrt(Cb[base.index(i_f), base.index(i_f)]) * sig_test / p[_I_F]
+    Cb, rel_std_f = _frontal_test(Jf, names, float(p[_I_F]), sig_test, o.focal_prior_std_mm)
     if rel_std_f > o.max_rel_std_f:
         pct = "unbounded" if not np.isfinite(rel_std_f) else f"{100 * rel_std_f:.0f}% of f"
         if not coplanar:
@@ -691,6 +681,84 @@ def _calibrate(
         start_costs=tuple(float(r[3]) for r in runs),
         sx_sensitivity=S_sx,
     )
+
+
+def _unit_covariance(
+    jac: np.ndarray, names: Sequence[str], cols: list[int], sigma_px: float, focal_prior_std_mm: float | None
+) -> np.ndarray:
+    """``(J^T J)^-1`` (unit sigma) over the columns ``cols`` of ``jac``, with the f prior as one more
+    whitened equation ``sigma_px (f - f0) / focal_prior_std_mm`` when it is given."""
+    Jc = jac[:, cols]
+    if focal_prior_std_mm is not None:
+        row = np.zeros((1, len(cols)))
+        row[0, cols.index(list(names).index("f_mm"))] = sigma_px / focal_prior_std_mm
+        Jc = np.vstack([Jc, row])
+    return covariance_from_jacobian(Jc, 1.0, param_names=[names[c] for c in cols])[0]
+
+
+def _frontal_test(
+    jac: np.ndarray, names: Sequence[str], f_mm: float, sigma_px: float, focal_prior_std_mm: float | None
+) -> tuple[np.ndarray | None, float]:
+    """(unit covariance over every parameter but the principal point or None when singular, the
+    predicted relative std of f at ``sigma_px``): :func:`frontal_rel_std_f`."""
+    base = [i for i, nm in enumerate(names) if nm not in PP_NAMES]
+    try:
+        Cb = _unit_covariance(jac, names, base, sigma_px, focal_prior_std_mm)
+    except CalibrationError:
+        return None, float("inf")
+    k = base.index(list(names).index("f_mm"))
+    return Cb, float(np.sqrt(max(Cb[k, k], 0.0)) * sigma_px / f_mm)
+
+
+def frontal_rel_std_f(
+    jac: np.ndarray,
+    names: Sequence[str],
+    f_mm: float,
+    sigma_px: float,
+    focal_prior_std_mm: float | None = None,
+) -> float:
+    """Predicted relative std of f from one view of a plane: the quantity Tsai's frontal-view test
+    compares with ``TsaiOptions.max_rel_std_f`` (above it, f and Tz are not separable and
+    :func:`calibrate_coplanar` refuses the view).
+
+    The covariance of every fitted parameter but the principal point (held: a single view barely
+    sees it), ``sigma_px^2 (J^T J)^-1`` (Pedersini et al. 1999, Eq. 15), with the optional Gaussian
+    prior on f as one more whitened equation. The same function serves the calibration (``jac``
+    at the fitted camera, ``sigma_px = max(sigma, sigma_floor_px)``) and the planner's guard
+    (``jac`` at the planned camera and the planned grid's dots, :func:`planned_rel_std_f`), so
+    the two cannot disagree.
+
+    Args:
+        jac: (2N, n) Jacobian of the pixels (u0, v0, u1, ...) w.r.t. the fitted parameters
+            (:func:`tsai_jacobian`'s order).
+        names: the n parameter names (:data:`PARAM_NAMES` order, then :data:`PP_NAMES`, kappa2).
+        f_mm: the focal length, mm.
+        sigma_px: per-coordinate dot localisation std, px.
+        focal_prior_std_mm: std of a Gaussian prior on f (None: no prior).
+
+    Returns:
+        std(f) / f (dimensionless); ``inf`` when f is not determined at all (singular).
+    """
+    return _frontal_test(np.asarray(jac, dtype=float), names, float(f_mm), float(sigma_px), focal_prior_std_mm)[1]
+
+
+def planned_rel_std_f(
+    camera: TsaiCamera,
+    points_world_m: np.ndarray,
+    sigma_px: float,
+    *,
+    fit_kappa1: bool = True,
+    fit_kappa2: bool = False,
+    focal_prior_std_mm: float | None = None,
+) -> float:
+    """:func:`frontal_rel_std_f` of a view that is not taken yet: the (planned) ``camera`` seeing the
+    world points ``points_world_m`` (N, 3) (a planned grid's dots), dots localised to ``sigma_px``.
+    Tsai would refuse the photo when this exceeds ``TsaiOptions.max_rel_std_f`` (``sigma_px`` at
+    least ``TsaiOptions.sigma_floor_px``, as its test uses). ``inf`` when a dot does not image."""
+    J, names = tsai_jacobian(camera, points_world_m, fit_kappa1=fit_kappa1, fit_kappa2=fit_kappa2)
+    if not np.all(np.isfinite(J)):
+        return float("inf")
+    return frontal_rel_std_f(J, names, camera.f_mm, sigma_px, focal_prior_std_mm)
 
 
 def sx_sensitivity(C_unit: np.ndarray, jac: np.ndarray, du_px: np.ndarray) -> np.ndarray:

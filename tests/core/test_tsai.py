@@ -11,6 +11,8 @@ from domino_grid.core.calib.tsai import (
     calibrate_coplanar,
     calibrate_points,
     coplanar_cramer_rao,
+    frontal_rel_std_f,
+    planned_rel_std_f,
     tsai_jacobian,
 )
 from domino_grid.core.calib.uncertainty import covariance_from_jacobian, numeric_jacobian, propagate_through
@@ -303,6 +305,34 @@ def test_frontal_view_is_degenerate():
     P = _grid(6, 8)
     with pytest.raises(DegenerateViewError, match="30 degrees from frontal"):
         _calib(P, add_pixel_noise(cam.project(P), SIGMA_PX, 1))
+
+
+@pytest.mark.parametrize("elevation", [40.0, 60.0, 75.0])
+def test_the_frontal_test_is_frontal_rel_std_f_and_the_planner_predicts_it(elevation):
+    """Tsai refuses a view exactly when frontal_rel_std_f (at the fit, at max(sigma, floor)) exceeds
+    max_rel_std_f, and planned_rel_std_f (the planner's guard: the true camera, no photo) predicts that
+    value within the noise's effect on the fitted camera."""
+    cam = _cam(k1=0.003, distance=6.0, elevation=elevation)
+    P = _grid(4, 4)
+    uv = add_pixel_noise(cam.project(P), SIGMA_PX, 7)
+    res = _calib(P, uv, max_rel_std_f=np.inf)
+    J, names = tsai_jacobian(res.camera, P)
+    rel = frontal_rel_std_f(J, names, res.camera.f_mm, max(res.sigma_px, TsaiOptions.sigma_floor_px))
+    assert 0.0 < rel < np.inf
+    _calib(P, uv, max_rel_std_f=rel * (1 + 1e-6))  # just above: solved
+    with pytest.raises(DegenerateViewError, match="not separable|too little perspective"):
+        _calib(P, uv, max_rel_std_f=rel * (1 - 1e-6))  # just below: refused
+    planned = planned_rel_std_f(cam, P, max(res.sigma_px, TsaiOptions.sigma_floor_px))
+    # the fitted camera differs from the true one by its own std (f to a few %): the figure by a few tens of %
+    assert planned == pytest.approx(rel, rel=0.3)
+
+
+def test_planned_rel_std_f_grows_as_the_grid_shrinks_and_is_inf_when_a_dot_does_not_image():
+    cam = _cam(k1=0.0, distance=6.0, elevation=60.0)
+    sizes = [planned_rel_std_f(cam, _grid(4, 4, pitch=(p * 0.382, p * 0.51)), 0.1) for p in (1.0, 0.5, 0.25)]
+    assert sizes[0] < sizes[1] < sizes[2]
+    behind = _grid(4, 4) + cam.position_m - 3.0 * cam.R_cam_world[2]  # 3 m behind the camera
+    assert planned_rel_std_f(cam, behind, 0.1) == np.inf
 
 
 def test_frontal_view_solvable_with_f_prior():
