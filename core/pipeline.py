@@ -47,7 +47,7 @@ from .calib.correspondences import (
     grid_candidates,
 )
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
-from .errors import AmbiguityError, CalibrationError, DominoError
+from .errors import AmbiguityError, CalibrationError, DegenerateViewError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyPhoto
@@ -383,13 +383,30 @@ def _solve_prepared(
     warns = list(prep.warnings)
     z = corr.points_world_m[:, 2]
     solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
-    res = solve(
-        corr.points_world_m,
-        corr.points_px,
-        image_size_wh=photo.image_size_wh,
-        pixel_size_mm=photo.pixel_size_mm,
-        options=topts,
-    )
+    try:
+        res = solve(
+            corr.points_world_m,
+            corr.points_px,
+            image_size_wh=photo.image_size_wh,
+            pixel_size_mm=photo.pixel_size_mm,
+            options=topts,
+        )
+    except (DegenerateViewError, CalibrationError) as exc:
+        if not topts.fit_principal_point:
+            raise
+        # one view of a plane barely sees the principal point: freed, a weak view can run off to a
+        # degenerate optimum (f -> 0) that the frontal test then refuses; held, it may solve
+        res = solve(
+            corr.points_world_m,
+            corr.points_px,
+            image_size_wh=photo.image_size_wh,
+            pixel_size_mm=photo.pixel_size_mm,
+            options=dataclasses.replace(topts, fit_principal_point=False),
+        )
+        warns.append(
+            f"its view alone does not determine the principal point (with it fitted: {exc}); solved with it held "
+            "at the nominal one (photograph a larger or nearer grid, or set fit_principal_point false)"
+        )
     if not principal_point_inside(res.camera):
         (cx, cy), (w, h) = res.camera.principal_point_px, photo.image_size_wh
         raise CalibrationError(

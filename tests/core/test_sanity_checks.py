@@ -194,3 +194,40 @@ def test_a_camera_carried_along_by_its_tiles_is_not_a_move(small):
     assert joint.check_joint(outs, used, fake) is None  # moved with its tiles
     fake.placements = tuple(nominal)  # the tiles stayed: the cameras moved alone
     assert "moves" in joint.check_joint(outs, used, fake)
+
+
+def test_a_weak_view_whose_fitted_principal_point_runs_off_is_solved_with_it_held(small):
+    """The sample site's cam01 seeing a small distant 4 x 4 grid (1 % of the image; predicted std of
+    f 2 % of f with the principal point held): with it fitted, Tsai runs off to f -> 0 for about a
+    third of the noise draws (seed 0 is one) and refuses the view; the pipeline then solves it with
+    the principal point held and says so."""
+    from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar
+    from domino_grid.core.errors import DegenerateViewError
+    from domino_grid.core.sim.demo import demo_site
+    from domino_grid.core.target import GridSpec
+
+    true = demo_site(2).camera("cam01").to_camera().replace(kappa1_per_mm2=0.0058, principal_point_px=(322.9, 234.2))
+    P = GridSpec(4, 4, (2.295, 9.741), (0.0, 0.382), (0.51, 0.0)).points_world_m()
+    uv = true.project(P) + np.random.default_rng(0).normal(0.0, 0.1, (len(P), 2))
+    kw = dict(image_size_wh=true.image_size_wh, pixel_size_mm=true.pixel_size_mm)
+    with pytest.raises(DegenerateViewError, match="not separable"):
+        calibrate_coplanar(P, uv, **kw, options=TsaiOptions(focal_length_mm=3.5, fit_principal_point=True))
+    d = copy.deepcopy(small["points"])
+    c = {
+        "name": "weak",
+        "image_size_px": list(true.image_size_wh),
+        "pixel_size_mm": list(true.pixel_size_mm),
+        "focal_length_mm": 3.5,
+        "principal_point_px": [319.5, 239.5],
+        "fit_principal_point": True,
+        "points_world_m": P.tolist(),
+        "points_px": uv.tolist(),
+    }
+    d["cameras"] = d["cameras"][:1] + [c]
+    weak = _cams(_run(d, joint=False))["weak"]
+    assert weak["status"] == "ok"
+    assert any("does not determine the principal point" in w for w in weak["warnings"])
+    assert np.linalg.norm(np.array(weak["position_m"]) - true.position_m) < 5 * np.linalg.norm(
+        weak["std"]["position_m"]
+    )
+    assert abs(weak["f_mm"] - true.f_mm) < 5 * weak["std"]["f_mm"]
