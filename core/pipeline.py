@@ -17,7 +17,8 @@ No silently wrong camera (docs/promises.md). Each photo is first solved on its o
 - measured dots outside the image frame (by more than :data:`FRAME_MARGIN_PX`) are dropped and
   named; a camera most of whose dots are outside fails (wrong ``image_size_px``, or points of
   another image);
-- a fitted principal point outside the image fails the camera;
+- a fitted principal point outside the image fails the camera; a weak view whose fitted principal
+  point runs its solve off to a degenerate optimum (refused) is solved with it held, and warned;
 - a survey ``focal_length_mm`` more than :data:`F_CHECK_STD` stds and :data:`F_CHECK_REL` from
   the photo's own estimate is named in a warning, and the joint solve starts from (and centres
   its lens prior on) the photo's value;
@@ -27,6 +28,10 @@ No silently wrong camera (docs/promises.md). Each photo is first solved on its o
   (default :data:`HINT_TOLERANCE_M`) plus 3 stds of its own centre is named in a warning.
 
 Warnings go to each result camera's ``warnings`` and to ``summary.warnings``.
+
+Size: over 800 lines on purpose: one photo's checks and the survey-wide steps (labelling, weak views
+started from their camera's lens, the joint solve and its check) read the same per-photo outcomes;
+splitting them would pass those internals between modules.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """Tsai's coplanar camera calibration, solved to the true least-squares optimum, with uncertainty.
 
+Size: over 800 lines on purpose: the solve, its frontal-view test, its covariance and the model's
+Jacobian share the private parameter layout; the linear starts already live in
+:mod:`core.calib.tsai_starts`.
+
 Model: Tsai 1987 / Lenz & Tsai 1988 as written in Olsen & Hoover 2001, eqs. A.1-A.17 (see
 :mod:`core.geometry.camera_model`): ``p_c = R p_w + T`` (A.3), ``X_u = f x_c / z_c`` (A.10-A.11),
 ``X_u = X_d (1 + kappa1 r_d^2)`` (A.12-A.14), ``u = sx X_d / dx' + Cx``, ``v = Y_d / dy + Cy``
