@@ -12,6 +12,7 @@ from domino_grid.core.plan.leapfrog.cover import BlockCosts, choose_blocks
 from domino_grid.core.plan.leapfrog.extras import predicted_errors_mm
 from domino_grid.core.plan.leapfrog.improve import neighbours, replacements
 from domino_grid.core.plan.leapfrog.planner import _analyse
+from domino_grid.core.plan.leapfrog.solvability import SolvabilityGuard
 from domino_grid.core.sim.planning_sites import room_site
 
 
@@ -44,9 +45,13 @@ def test_cached_block_costs_give_the_same_sequences_as_fresh_estimates(room):
 
 def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     """The room's runs give several different plans of 9 moves; the least carrying one predicts
-    2.2 mm over its photos' dots, another 2.1 mm: the planner keeps the lower."""
-    plain = plan_site(room, PlanOptions(tie_break=0, improve=0))
-    plan = plan_site(room, PlanOptions(tie_break=6, improve=0))  # (the local search finds a 1.7 mm plan of 9 moves)
+    2.2 mm over its photos' dots, another 2.06 mm: without the solvability guard the tie-break keeps
+    the lower; that plan gives cam03 a grid whose own Tsai solve is weak (predicted std of f 2.7 %
+    of f, above the guard's 2.5 %), so with the guard (the default) it is passed over and the plan
+    kept is no less accurate than the least carrying and has no weak photo."""
+    unguarded = PlanOptions(tie_break=6, improve=0, weak_fraction=float("inf"))
+    plain = plan_site(room, PlanOptions(tie_break=0, improve=0, weak_fraction=float("inf")))
+    plan = plan_site(room, unguarded)
     for p in (plain, plan):
         assert validate_plan(room, p) == [] and p.unplanned == ()
     assert plan.moves_total == plain.moves_total
@@ -58,6 +63,12 @@ def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     assert tb["chosen_mm"] == pytest.approx(err, abs=0.01)
     assert err < err_plain - 0.05
     assert "tie_break" not in plain.stats
+    guard = SolvabilityGuard(room)
+    assert [n for n, _ in guard.weak_photos(plan)] == ["cam03"]
+    guarded = plan_site(room, PlanOptions(tie_break=6, improve=0))
+    assert validate_plan(room, guarded) == [] and guarded.unplanned == ()
+    assert guarded.moves_total == plain.moves_total and guard.weak_photos(guarded) == ()
+    assert predicted_errors_mm(room, guarded, list(guarded.cameras))[1] <= err_plain + 1e-9
 
 
 def test_neighbours_drop_swap_and_replace_a_block(room):

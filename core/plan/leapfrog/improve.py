@@ -7,12 +7,16 @@ estimate did not see: a block whose cameras the neighbouring blocks already phot
 (``_photograph_free``), two blocks laid in the other order, or a block replaced by another one
 serving the same cameras nearer to its neighbours. :func:`improve_block_runs` tries every such
 neighbour of the ``n_runs`` best block sequences exactly (first improvement, repeated while the
-plan moves fewer tiles), and keeps a neighbour only when its simulated plan is better.
+plan moves fewer tiles), and keeps a neighbour only when its simulated plan is better: it plans as
+many cameras with as few weak photos (:mod:`core.plan.leapfrog.solvability`) in fewer moves (or,
+as the best so far, less carrying) and passes ``keep`` (the planner's: its predicted world error is
+no worse than that of the plan the search started from, and the tile laid last stays into the next
+step as often: fewer tiles are never bought with accuracy or with Olsen & Hoover's leap).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -62,6 +66,7 @@ def improve_block_runs(
     n_runs: int = 3,
     per_position: int = 3,
     max_rounds: int = 6,
+    keep: Callable[[Any], bool] | None = None,
 ) -> tuple:
     """Improve the ``n_runs`` best block sequences of ``block_runs`` by exact local search.
 
@@ -76,11 +81,13 @@ def improve_block_runs(
         n_runs: block sequences improved, best first.
         per_position: replacement blocks tried per position of a sequence.
         max_rounds: improvements accepted per sequence.
+        keep: ``keep(plan)``: whether a better neighbour's plan may be kept (None: any).
 
     Returns:
         The best (key, plan, planner), ``best`` when no neighbour is better.
     """
     seen: set = set()
+
     for key0, _oi, run0 in sorted(block_runs, key=lambda r: (r[0], r[1]))[:n_runs]:
         seq, cur = list(run0.sequence), key0
         seen.add(tuple(seq))
@@ -92,9 +99,13 @@ def improve_block_runs(
                 seen.add(tuple(nseq))
                 key, plan, pl = run_one(f"{run0.label}+local", run0.with_sequence(nseq))
                 tried_plans.append((key, len(tried_plans), plan, pl))
+                if key >= best[0] and key[:4] >= cur[:4]:
+                    continue
+                if keep is not None and not keep(plan):
+                    continue
                 if key < best[0]:
                     best = (key, plan, pl)
-                if key[:3] < cur[:3]:  # fewer failures or moves: take it and look around it
+                if key[:4] < cur[:4]:  # fewer failures, weak photos or moves: take it and look around it
                     better = (key, nseq)
                     break
             if better is None:

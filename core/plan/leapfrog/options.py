@@ -66,21 +66,21 @@ class PlanOptions:
             chain's end: the chain then ends where it began, seen by one fixed camera at both ends.
         predict: compute the plan's predicted world error (joint network covariance; needed to
             decide on extra photos).
-        tie_break: on sites of up to 16 cameras, among the runs' different plans moving as few
-            tiles (and planning as many cameras) as the best, predict the world error of up to
-            this many (least carrying first) and keep the most accurate (needs ``predict``; 0 or
-            1, the default: the least carrying). Off by default: the joint prediction it ranks by
-            does not ask whether each camera's own view separates f from the distance (per-camera
-            Tsai starts the joint solve), and on the sample site's first two cameras it picked a
-            plan whose second camera's small, distant grid Tsai then refused.
+        tie_break: on sites of up to 16 cameras, among the runs' different plans planning as
+            many cameras with as few weak photos (:mod:`core.plan.leapfrog.solvability`: a grid
+            the camera's own Tsai would refuse) in as few moves as the best, predict the world
+            error of up to this many (the best first, then least carrying) and keep the most
+            accurate (needs ``predict``; 0 or 1: the least carrying).
         improve: on sites of up to 16 cameras, improve this many of the best block sequences by
             exact local search (drop a block, swap two, replace one:
-            :mod:`core.plan.leapfrog.improve`; 0, the default: off). Off by default: with the
-            tie-break off it keeps, among plans moving as few tiles, the least carrying, and on
-            the sample site that plan predicts 16.3 mm against 15.9 mm for the beam search's
-            (both 38 moves); turn both on for fewer moves on overlapping sites
-            (docs/benchmarks/leapfrog.md).
+            :mod:`core.plan.leapfrog.improve`; 0: off). With ``predict`` it keeps a change only
+            when the plan's predicted world error stays no worse than the beam search's plan
+            (fewer moves never cost accuracy; docs/benchmarks/leapfrog.md).
         improve_alternatives: replacement blocks tried per position of a sequence.
+        weak_fraction: a planned photo is weak when the predicted relative std of f of its single
+            view exceeds this fraction of Tsai's refusal threshold (``TsaiOptions.max_rel_std_f``;
+            :mod:`core.plan.leapfrog.solvability`); plans with fewer weak photos always rank
+            first. ``inf``: no guard.
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
             corridors joining them (:mod:`core.plan.leapfrog.roi`).
@@ -117,6 +117,7 @@ class PlanOptions:
     tie_break: int = 0
     improve: int = 0
     improve_alternatives: int = 3
+    weak_fraction: float = 0.5
     roi_min_cells: int = 40_000
 
     def __post_init__(self) -> None:
@@ -128,5 +129,7 @@ class PlanOptions:
             raise ValueError("min_quality_ratio must be in (0, 1]")
         if self.strategy not in ("auto", "blocks", "cameras", "greedy"):
             raise ValueError("strategy must be 'auto', 'blocks', 'cameras' or 'greedy'")
+        if not self.weak_fraction > 0.0:
+            raise ValueError("weak_fraction must be positive (inf: no guard)")
         if not 0.0 < self.share_quality_ratio <= 1.0:
             raise ValueError("share_quality_ratio must be in (0, 1]")

@@ -19,9 +19,10 @@ from .graph import TileGraph, _shortest
 from .improve import improve_block_runs
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
-from .ranking import _most_accurate, _split_revisits
+from .ranking import PlanErrors, _most_accurate, _split_revisits, no_worse_than
 from .result import Plan, PlannedCamera, PlanStep
 from .roi import region_of_interest
+from .solvability import SolvabilityGuard, guard_limit
 from .transitions import _Planner, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
 
@@ -141,6 +142,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     best = None
     tied: list = []  # (key, run index, plan, planner) of every run
     shared_cache: dict = {}
+    guard = SolvabilityGuard(site, limit=guard_limit(options.weak_fraction))
+    errors = PlanErrors(site) if options.predict else None
 
     def run_one(label, plan_of):
         pl = _Planner(lmap, graph, views, inv, options)
@@ -158,7 +161,9 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         missed = len(to_revisit) - _revisit(pl, to_revisit, cands, best_q, est)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
-        key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
+        # photos whose own Tsai would refuse their grid rank right after the cameras not planned
+        weak = guard.weak_photos(plan)
+        key = (len(failed), missed, len(weak), plan.moves_total, plan.carry_m_total, len(plan.steps))
         return key, plan, pl
 
     block_keys = []
@@ -180,10 +185,13 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         and options.strategy in ("auto", "blocks")
     ):
         call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
-        best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
+        keep = no_worse_than(best[1], errors)
+        best = improve_block_runs(
+            run_one, block_keys, best, tied, options.improve, options.improve_alternatives, keep=keep
+        )
     info: dict = {}
-    if best is not None and options.predict and options.tie_break > 1 and len(names) <= _SMALL_SITE:
-        best, info = _most_accurate(site, best, tied, options.tie_break)
+    if best is not None and errors is not None and options.tie_break > 1 and len(names) <= _SMALL_SITE:
+        best, info = _most_accurate(best, tied, options.tie_break, errors)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(
@@ -202,6 +210,9 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         loop = sorted({c.camera_name for c in revisits if c.name in kept})
         if loop:  # the fixed cameras whose revisit photo closes a loop (survey_skeleton fits their principal point)
             info["loop_cameras"] = loop
+    weak = guard.weak_photos(plan)
+    if weak:
+        plan = replace(plan, warnings=plan.warnings + tuple(guard.warning(n, r) for n, r in weak))
     stats = dict(
         plan.stats,
         time_s=round(time.perf_counter() - t0, 3),

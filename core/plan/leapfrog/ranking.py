@@ -12,6 +12,8 @@ from ...errors import DominoError
 from .result import Plan, PlannedCamera, extra_photo_name
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ..site import Site
 
 
@@ -29,18 +31,57 @@ def _last_laid_lapses(plan: Plan) -> int:
     return total - kept
 
 
-def _most_accurate(site: Site, best: tuple, runs: list, limit: int) -> tuple[tuple, dict]:
-    """Among the runs' plans with as few failures and moves as ``best``'s, the one whose main photos
-    have the lowest predicted world error (:func:`core.plan.leapfrog.extras.predicted_errors_mm`).
+class PlanErrors:
+    """Predicted world error (mm) of a plan's main photos (:func:`core.plan.leapfrog.extras.
+    predicted_errors_mm`, revisit photos left out), cached per plan; inf where it cannot be predicted."""
 
-    Up to ``limit`` different plans are predicted, least carrying first; ties keep the least carrying.
-    Plans where the tile laid last stays into the next step less often than in the least carrying
-    one are not considered (Olsen & Hoover's leap, Sec. 5).
+    def __init__(self, site: Site) -> None:
+        self.site = site
+        self._cache: dict[tuple, float] = {}
+
+    def __call__(self, plan: Plan) -> float:
+        """The predicted world error of ``plan``'s main photos, mm (inf: not predictable)."""
+        from .extras import predicted_errors_mm
+
+        sig = _plan_signature(plan)
+        hit = self._cache.get(sig)
+        if hit is None:
+            main_plan, _ = _split_revisits(plan)
+            try:
+                err = predicted_errors_mm(self.site, main_plan, list(main_plan.cameras))[1]
+            except DominoError:
+                err = None
+            hit = self._cache[sig] = np.inf if err is None else float(err)
+        return hit
+
+
+def no_worse_than(reference: Plan, error_of: Callable[[Plan], float] | None) -> Callable[[Plan], bool]:
+    """``keep(plan)``: the local search's test (:func:`.improve.improve_block_runs`) that a plan is no
+    worse than ``reference`` beyond its moves: the tile laid last stays into the next step at least as
+    often (Olsen & Hoover's leap, Sec. 5) and, given ``error_of``, its predicted world error is no
+    higher."""
+    lapses = _last_laid_lapses(reference)
+    err = None if error_of is None else error_of(reference)
+
+    def keep(plan: Plan) -> bool:
+        if _last_laid_lapses(plan) > lapses:
+            return False
+        return error_of is None or err is None or error_of(plan) <= err
+
+    return keep
+
+
+def _most_accurate(best: tuple, runs: list, limit: int, error_of: Callable[[Plan], float]) -> tuple[tuple, dict]:
+    """Among the runs' plans with as few failures, weak photos and moves as ``best``'s, the one whose
+    main photos have the lowest predicted world error (``error_of``: :class:`PlanErrors`).
+
+    Up to ``limit`` different plans are predicted, ``best`` first, then least carrying; ties keep
+    ``best``, so the plan kept is never less accurate than ``best``. Plans where the tile laid last
+    stays into the next step less often than in ``best`` are not considered (Olsen & Hoover's leap,
+    Sec. 5). Runs are (key, index, plan, planner) with keys as in :func:`.planner.plan_site`.
     Returns (best, info) with ``info["tie_break"]``: plans compared and the errors before / after.
     """
-    from .extras import predicted_errors_mm
-
-    same = sorted((r for r in runs if r[0][:3] == best[0][:3]), key=lambda r: (r[0], r[1]))
+    same = sorted((r for r in runs if r[0][:4] == best[0][:4]), key=lambda r: (r[2] is not best[1], r[0], r[1]))
     distinct, sigs = [], set()
     for r in same:
         sig = _plan_signature(r[2])
@@ -52,20 +93,13 @@ def _most_accurate(site: Site, best: tuple, runs: list, limit: int) -> tuple[tup
     distinct = [r for r, n in zip(distinct, lapses) if n <= lapses[0]]
     if len(distinct) < 2:
         return best, {}
-    scored = []
-    for rank, (key, _oi, plan, pl) in enumerate(distinct[:limit]):
-        main_plan, _ = _split_revisits(plan)
-        try:
-            err = predicted_errors_mm(site, main_plan, list(main_plan.cameras))[1]
-        except DominoError:
-            err = None
-        scored.append((np.inf if err is None else float(err), rank, key, plan, pl))
+    scored = [(error_of(plan), rank, key, plan, pl) for rank, (key, _oi, plan, pl) in enumerate(distinct[:limit])]
     err0 = scored[0][0]
     pick = min(scored, key=lambda x: (x[0], x[1]))
     info = {
         "tie_break": {
             "plans": len(scored),
-            "moves": int(best[0][2]),
+            "moves": int(best[0][3]),
             "least_carrying_mm": round(err0, 2) if np.isfinite(err0) else None,
             "chosen_mm": round(pick[0], 2) if np.isfinite(pick[0]) else None,
             "order": pick[3].stats.get("order"),
