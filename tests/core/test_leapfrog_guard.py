@@ -1,6 +1,6 @@
 """The planner's solvability guard (core.plan.leapfrog.solvability): a planned photo whose single view
-its own Tsai would refuse is weak, by the very function Tsai's refusal uses; plans with weak photos
-rank after every other; the plan returned names the weak photos it could not avoid."""
+its own Tsai would refuse is weak, by the very function Tsai's refusal uses; the search never trades
+a photo for a weaker one; the plan returned names its weak photos."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from domino_grid.core.calib.tsai import TsaiOptions, calibrate_coplanar, planned_rel_std_f
 from domino_grid.core.errors import DegenerateViewError
 from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
-from domino_grid.core.plan.leapfrog.solvability import GUARD_SIGMA_PX, SolvabilityGuard, guard_limit
+from domino_grid.core.plan.leapfrog.solvability import GUARD_SIGMA_PX, SolvabilityGuard
 from domino_grid.core.sim.planning_sites import room_site
 from domino_grid.core.target import GridSpec
 
@@ -56,26 +56,26 @@ def test_a_planned_view_tsai_would_refuse_is_weak_and_one_it_solves_is_not(room)
                 calibrate_coplanar(P, uv, **kw, options=TsaiOptions(sigma_px=GUARD_SIGMA_PX))
 
 
-def test_plans_with_weak_photos_rank_last_and_the_one_kept_names_them(room):
-    """With a guard just below the worst photo of the room's plan, the planner finds a plan without
-    that weak photo when one exists; with a guard no plan can meet, it plans every camera anyway
-    and its warnings name each weak photo with the figure and what to change."""
-    plain = plan_site(room, PlanOptions(weak_fraction=float("inf"), predict=False))
+def test_the_search_never_trades_a_photo_for_a_weaker_one_and_the_plan_names_its_weak_photos(room):
+    """The local search and the tie-break start from the beam search's plan and keep only plans whose
+    worst photo is not weak or no worse than that plan's: with a guard no plan can meet, the beam
+    search plan's worst photo is the bar, every camera is planned, and the
+    warnings name each weak photo with its figure and what to change. A plan a photo of which Tsai
+    would refuse outright ranks after every plan without one (the key, ``refused``)."""
     guard = SolvabilityGuard(room)
-    figs = {c.name: guard.rel_std_f(c.camera_name, c.grid) for c in plain.cameras}
-    worst = max(figs, key=figs.get)
-    frac = 0.999 * figs[worst] / TsaiOptions.max_rel_std_f
-    plan = plan_site(room, PlanOptions(weak_fraction=frac, predict=False))
-    assert validate_plan(room, plan) == [] and plan.unplanned == ()
-    strict = SolvabilityGuard(room, limit=guard_limit(frac))
-    assert strict.weak_photos(plain) and not strict.weak_photos(plan)
-    assert not any("perspective" in w for w in plan.warnings)
-    # nothing can meet a guard of 0.01 % of f: every camera planned, every photo named
-    hopeless = plan_site(room, PlanOptions(weak_fraction=0.002, predict=False))
-    assert hopeless.unplanned == () and len(hopeless.cameras) == len(room.cameras)
+    beam = plan_site(room, PlanOptions(improve=0, tie_break=0))
+    searched = plan_site(room, PlanOptions())
+    hopeless = plan_site(room, PlanOptions(weak_fraction=0.002))
+    for p in (beam, searched, hopeless):
+        assert validate_plan(room, p) == [] and p.unplanned == ()
+    assert guard.worst(searched) <= max(guard.limit, guard.worst(beam))
+    assert searched.moves_total <= beam.moves_total
+    # nothing meets 0.01 % of f: the beam search's worst photo is the bar; every photo named
+    assert guard.worst(hopeless) <= guard.worst(beam) and hopeless.moves_total <= beam.moves_total
     named = [w for w in hopeless.warnings if "too little perspective for its own Tsai" in w]
     assert len(named) == len(hopeless.cameras)
     assert all("predicted std of f" in w and "longer lens" in w for w in named)
+    assert guard.refused(beam) == 0 and guard.refused(hopeless) == 0
 
 
 def test_weak_fraction_must_be_positive():

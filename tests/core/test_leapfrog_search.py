@@ -47,8 +47,9 @@ def test_among_plans_moving_as_few_tiles_the_most_accurate_is_kept(room):
     """The room's runs give several different plans of 9 moves; the least carrying one predicts
     2.2 mm over its photos' dots, another 2.06 mm: without the solvability guard the tie-break keeps
     the lower; that plan gives cam03 a grid whose own Tsai solve is weak (predicted std of f 2.7 %
-    of f, above the guard's 2.5 %), so with the guard (the default) it is passed over and the plan
-    kept is no less accurate than the least carrying and has no weak photo."""
+    of f, above the guard's 2.5 % and the beam search plan's worst photo, 2.3 %), so with the guard
+    (the default) it is passed over and the plan kept is no less accurate than the least carrying
+    and has no weak photo."""
     unguarded = PlanOptions(tie_break=6, improve=0, weak_fraction=float("inf"))
     plain = plan_site(room, PlanOptions(tie_break=0, improve=0, weak_fraction=float("inf")))
     plan = plan_site(room, unguarded)

@@ -79,8 +79,10 @@ class PlanOptions:
         improve_alternatives: replacement blocks tried per position of a sequence.
         weak_fraction: a planned photo is weak when the predicted relative std of f of its single
             view exceeds this fraction of Tsai's refusal threshold (``TsaiOptions.max_rel_std_f``;
-            :mod:`core.plan.leapfrog.solvability`); plans with fewer weak photos always rank
-            first. ``inf``: no guard.
+            :mod:`core.plan.leapfrog.solvability`): the local search and the tie-break never keep
+            a plan whose worst photo is weak and worse than the beam search plan's, and the plan's
+            warnings name its weak photos. ``inf``: no such test (photos Tsai would refuse outright
+            still rank every plan with them last).
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
             corridors joining them (:mod:`core.plan.leapfrog.roi`).

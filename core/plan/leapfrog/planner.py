@@ -162,8 +162,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
         # photos whose own Tsai would refuse their grid rank right after the cameras not planned
-        weak = guard.weak_photos(plan)
-        key = (len(failed), missed, len(weak), plan.moves_total, plan.carry_m_total, len(plan.steps))
+        key = (len(failed), missed, guard.refused(plan), plan.moves_total, plan.carry_m_total, len(plan.steps))
         return key, plan, pl
 
     block_keys = []
@@ -176,6 +175,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
             block_keys.append((key, oi, plan_of))
         if best is None or key < best[0]:
             best = (key, plan, pl)
+    # the local search and the tie-break keep only plans no worse than the beam search's beyond moves
+    keep = no_worse_than(best[1], errors, guard) if best is not None else None
     # local improvement of the best block sequences (drop, swap, replace a block)
     if (
         options.improve
@@ -185,13 +186,18 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         and options.strategy in ("auto", "blocks")
     ):
         call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
-        keep = no_worse_than(best[1], errors)
         best = improve_block_runs(
             run_one, block_keys, best, tied, options.improve, options.improve_alternatives, keep=keep
         )
     info: dict = {}
-    if best is not None and errors is not None and options.tie_break > 1 and len(names) <= _SMALL_SITE:
-        best, info = _most_accurate(best, tied, options.tie_break, errors)
+    if (
+        best is not None
+        and keep is not None
+        and errors is not None
+        and options.tie_break > 1
+        and len(names) <= _SMALL_SITE
+    ):
+        best, info = _most_accurate(best, tied, options.tie_break, errors, keep)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(

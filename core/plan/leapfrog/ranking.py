@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from ..site import Site
+    from .solvability import SolvabilityGuard
 
 
 def _plan_signature(plan: Plan) -> tuple:
@@ -55,25 +56,32 @@ class PlanErrors:
         return hit
 
 
-def no_worse_than(reference: Plan, error_of: Callable[[Plan], float] | None) -> Callable[[Plan], bool]:
-    """``keep(plan)``: the local search's test (:func:`.improve.improve_block_runs`) that a plan is no
-    worse than ``reference`` beyond its moves: the tile laid last stays into the next step at least as
-    often (Olsen & Hoover's leap, Sec. 5) and, given ``error_of``, its predicted world error is no
-    higher."""
+def no_worse_than(
+    reference: Plan, error_of: Callable[[Plan], float] | None, guard: SolvabilityGuard
+) -> Callable[[Plan], bool]:
+    """``keep(plan)``: the test of the local search (:func:`.improve.improve_block_runs`) and the
+    accuracy tie-break that a plan is no worse than ``reference`` (the beam search's plan) beyond its
+    moves: its worst photo is not weak (:mod:`.solvability`) or no worse than ``reference``'s, the
+    tile laid last stays into the next step at least as often (Olsen & Hoover's leap, Sec. 5) and,
+    given ``error_of``, its predicted world error is no higher."""
     lapses = _last_laid_lapses(reference)
-    err = None if error_of is None else error_of(reference)
+    worst = max(guard.limit, guard.worst(reference))
 
     def keep(plan: Plan) -> bool:
-        if _last_laid_lapses(plan) > lapses:
+        if guard.worst(plan) > worst or _last_laid_lapses(plan) > lapses:
             return False
-        return error_of is None or err is None or error_of(plan) <= err
+        # (error_of caches its predictions: the reference's is computed once, when first needed)
+        return error_of is None or error_of(plan) <= error_of(reference)
 
     return keep
 
 
-def _most_accurate(best: tuple, runs: list, limit: int, error_of: Callable[[Plan], float]) -> tuple[tuple, dict]:
-    """Among the runs' plans with as few failures, weak photos and moves as ``best``'s, the one whose
-    main photos have the lowest predicted world error (``error_of``: :class:`PlanErrors`).
+def _most_accurate(
+    best: tuple, runs: list, limit: int, error_of: Callable[[Plan], float], keep: Callable[[Plan], bool]
+) -> tuple[tuple, dict]:
+    """Among the runs' plans with as few failures, refused photos and moves as ``best``'s that pass
+    ``keep`` (:func:`no_worse_than`), the one whose main photos have the lowest predicted world error
+    (``error_of``: :class:`PlanErrors`).
 
     Up to ``limit`` different plans are predicted, ``best`` first, then least carrying; ties keep
     ``best``, so the plan kept is never less accurate than ``best``. Plans where the tile laid last
@@ -81,7 +89,10 @@ def _most_accurate(best: tuple, runs: list, limit: int, error_of: Callable[[Plan
     Sec. 5). Runs are (key, index, plan, planner) with keys as in :func:`.planner.plan_site`.
     Returns (best, info) with ``info["tie_break"]``: plans compared and the errors before / after.
     """
-    same = sorted((r for r in runs if r[0][:4] == best[0][:4]), key=lambda r: (r[2] is not best[1], r[0], r[1]))
+    same = sorted(
+        (r for r in runs if r[0][:4] == best[0][:4] and (r[2] is best[1] or keep(r[2]))),
+        key=lambda r: (r[2] is not best[1], r[0], r[1]),
+    )
     distinct, sigs = [], set()
     for r in same:
         sig = _plan_signature(r[2])

@@ -6,10 +6,16 @@ separable: a small, distant or nearly frontal grid). The joint network predictio
 accuracy tie-break ranks plans by does not ask that question, so the guard asks it of every planned
 photo with the same function as Tsai's refusal (:func:`core.calib.tsai.planned_rel_std_f`, the
 planned camera and the planned grid's dots, no photo), at the prediction's dot sigma (never below
-Tsai's own ``sigma_floor_px``) and with a margin: a photo is **weak** when that std exceeds
-:data:`GUARD_FRACTION` of Tsai's threshold. :func:`core.plan.leapfrog.plan_site` ranks plans by
-their number of weak photos right after the cameras they fail to plan (a plan with a weak photo is
-kept only when every run has one) and lists the weak photos of the plan it returns in its warnings.
+Tsai's own ``sigma_floor_px``):
+
+- a photo is **refused** when that std exceeds Tsai's threshold: :func:`core.plan.leapfrog.plan_site`
+  ranks plans by their refused photos right after the cameras they fail to plan (such a plan is kept
+  only when every run has one);
+- a photo is **weak** when it exceeds :data:`GUARD_FRACTION` of the threshold (a margin of 2: the
+  real photo's dot noise, pose and lens differ from the plan's): the local search and the accuracy
+  tie-break never choose a plan whose worst photo is weak and worse than the worst photo of the
+  beam search's plan they start from (:func:`core.plan.leapfrog.ranking.no_worse_than`), and the
+  plan returned names its weak photos in its warnings.
 """
 
 from __future__ import annotations
@@ -69,14 +75,24 @@ class SolvabilityGuard:
             hit = self._cache[key] = planned_rel_std_f(cam, grid.points_world_m(), self.sigma_px)
         return hit
 
-    def weak_photos(self, plan: Plan) -> tuple[tuple[str, float], ...]:
-        """(photo name, predicted relative std of f) of every photo of ``plan`` above the limit."""
+    def weak_photos(self, plan: Plan, limit: float | None = None) -> tuple[tuple[str, float], ...]:
+        """(photo name, predicted relative std of f) of every photo of ``plan`` above ``limit``
+        (default: the guard's)."""
+        lim = self.limit if limit is None else float(limit)
         out = []
         for c in plan.cameras:
             r = self.rel_std_f(c.camera_name, c.grid)
-            if r > self.limit:
+            if r > lim:
                 out.append((c.name, r))
         return tuple(out)
+
+    def refused(self, plan: Plan) -> int:
+        """Photos of ``plan`` whose single view Tsai would refuse (above ``TsaiOptions.max_rel_std_f``)."""
+        return len(self.weak_photos(plan, TsaiOptions.max_rel_std_f))
+
+    def worst(self, plan: Plan) -> float:
+        """The largest predicted relative std of f of ``plan``'s photos (0 without photos)."""
+        return max((self.rel_std_f(c.camera_name, c.grid) for c in plan.cameras), default=0.0)
 
     def warning(self, name: str, rel_std_f: float) -> str:
         """The plan warning of a weak photo: what Tsai will say and what to change."""
