@@ -12,11 +12,14 @@ Every site is planned, in one run, by
   travelling-salesman orders (``strategy="cameras"``; it gets this branch's fixes: no lift-and-relay
   at the same pose, exact visibility of dots crossing a camera's principal plane);
 - **main**: main's planner, ``PlanOptions()`` of the checkout given with ``--main-tree`` (in a child
-  process, right before ours; without it: this tree with ``tie_break=0``, main's plans);
-- **ours**: ``PlanOptions(improve=3, tie_break=6)`` (``strategy="auto"``: block sequences from a beam
-  search over a set cover of the cameras by shared blocks, and the camera orders, the plan moving
-  fewest tiles kept; then the exact local search and the accuracy tie-break, both off in the default
-  ``PlanOptions()``: see its docstring).
+  process, right before ours; without it: this tree with ``improve=0, tie_break=0``: the beam
+  search's plans, as main's before the local search was on by default);
+- **ours**: ``PlanOptions()`` (``strategy="auto"``: block sequences from a beam search over a set
+  cover of the cameras by shared blocks, and the camera orders, the plan moving fewest tiles kept;
+  then the exact local search, keeping changes no less accurate than the beam search's plan, and
+  the accuracy tie-break; photos their own Tsai would refuse rank after every other plan).
+
+The baselines (naive, greedy, previous) run without the local search and the tie-break.
 
 On the corridor and junction sites a **lower bound** on the moves of any valid plan is printed
 beside them (:mod:`core.plan.leapfrog.bound`: the fewest tile placements a connected chain of grids
@@ -62,20 +65,23 @@ from domino_grid.core.plan.site import Inventory, Site, SiteCamera
 from domino_grid.core.sim import planning_sites as ps
 from domino_grid.core.sim.sample_site import compact_site, grid_site, sample_site
 
-NAIVE = PlanOptions(strategy="cameras", order="site", reuse=False, merge=False, lookahead=0, future_weight=0.0)
+_PLAIN = dict(improve=0, tie_break=0)  # the baselines: no local search, no accuracy tie-break
+NAIVE = PlanOptions(
+    strategy="cameras", order="site", reuse=False, merge=False, lookahead=0, future_weight=0.0, **_PLAIN
+)
 PLANNERS = (
     ("naive", NAIVE),
-    ("greedy", PlanOptions(strategy="greedy")),
-    ("previous", PlanOptions(strategy="cameras")),
+    ("greedy", PlanOptions(strategy="greedy", **_PLAIN)),
+    ("previous", PlanOptions(strategy="cameras", **_PLAIN)),
     ("main", None),  # main's planner: PlanOptions() of the --main-tree checkout, in a child process
-    ("ours", PlanOptions(improve=3, tie_break=6)),  # the local search and tie-break (off by default)
+    ("ours", PlanOptions()),  # the local search and the tie-break, guarded (on by default)
 )
 
 
 def main_here() -> PlanOptions:
-    """Main's plans when no --main-tree is given: this tree without the accuracy tie-break (the same
-    plans as main's planner; only the time differs). A function: main's PlanOptions has no tie_break."""
-    return PlanOptions(tie_break=0)
+    """Main's plans when no --main-tree is given: this tree without the local search and the accuracy
+    tie-break (the beam search's plans). A function: an older main's PlanOptions has neither."""
+    return PlanOptions(**_PLAIN)
 
 
 def predicted_mm(site, plan) -> tuple[float, float]:
@@ -341,7 +347,7 @@ def main(argv=None) -> int:
         "--main-tree",
         default=None,
         help="checkout of main whose planner fills the 'main' column (timed in a child process, interleaved); "
-        "without it the column is this tree with PlanOptions(tie_break=0)",
+        "without it the column is this tree with PlanOptions(improve=0, tie_break=0)",
     )
     ap.add_argument("--child-row", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--child-big", action="store_true", help=argparse.SUPPRESS)
@@ -352,7 +358,7 @@ def main(argv=None) -> int:
     if args.child_big:
         _child_big()
         return 0
-    print(f"main column: {args.main_tree or 'this tree, PlanOptions(tie_break=0)'}")
+    print(f"main column: {args.main_tree or 'this tree, PlanOptions(improve=0, tie_break=0)'}")
     print("Sites whose views overlap (moves/steps; targets: ours <= 0.6 x fresh and fewer than greedy)")
     print("bound: no valid plan moves fewer tiles (core.plan.leapfrog.bound; '+': HiGHS's bound at the time limit)")
     rows = [run_site(label, expr, args.bound_s, args.main_tree) for label, expr in overlap_cases(args.quick)]

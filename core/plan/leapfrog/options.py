@@ -116,8 +116,8 @@ class PlanOptions:
     revisit: tuple[str, ...] = ()
     close_loop: bool = False
     predict: bool = True
-    tie_break: int = 0
-    improve: int = 0
+    tie_break: int = 6
+    improve: int = 3
     improve_alternatives: int = 3
     weak_fraction: float = 0.5
     roi_min_cells: int = 40_000
