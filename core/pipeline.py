@@ -17,7 +17,8 @@ No silently wrong camera (docs/promises.md). Each photo is first solved on its o
 - measured dots outside the image frame (by more than :data:`FRAME_MARGIN_PX`) are dropped and
   named; a camera most of whose dots are outside fails (wrong ``image_size_px``, or points of
   another image);
-- a fitted principal point outside the image fails the camera;
+- a fitted principal point outside the image fails the camera; a weak view whose fitted principal
+  point runs its solve off to a degenerate optimum (refused) is solved with it held, and warned;
 - a survey ``focal_length_mm`` more than :data:`F_CHECK_STD` stds and :data:`F_CHECK_REL` from
   the photo's own estimate is named in a warning, and the joint solve starts from (and centres
   its lens prior on) the photo's value;
@@ -27,6 +28,10 @@ No silently wrong camera (docs/promises.md). Each photo is first solved on its o
   (default :data:`HINT_TOLERANCE_M`) plus 3 stds of its own centre is named in a warning.
 
 Warnings go to each result camera's ``warnings`` and to ``summary.warnings``.
+
+Size: over 800 lines on purpose: one photo's checks and the survey-wide steps (labelling, weak views
+started from their camera's lens, the joint solve and its check) read the same per-photo outcomes;
+splitting them would pass those internals between modules.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from .calib.correspondences import (
     grid_candidates,
 )
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
-from .errors import AmbiguityError, CalibrationError, DominoError
+from .errors import AmbiguityError, CalibrationError, DegenerateViewError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
 from .io.survey import RESULT_FORMAT, Survey, SurveyPhoto
@@ -383,13 +388,30 @@ def _solve_prepared(
     warns = list(prep.warnings)
     z = corr.points_world_m[:, 2]
     solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
-    res = solve(
-        corr.points_world_m,
-        corr.points_px,
-        image_size_wh=photo.image_size_wh,
-        pixel_size_mm=photo.pixel_size_mm,
-        options=topts,
-    )
+    try:
+        res = solve(
+            corr.points_world_m,
+            corr.points_px,
+            image_size_wh=photo.image_size_wh,
+            pixel_size_mm=photo.pixel_size_mm,
+            options=topts,
+        )
+    except (DegenerateViewError, CalibrationError) as exc:
+        if not topts.fit_principal_point:
+            raise
+        # one view of a plane barely sees the principal point: freed, a weak view can run off to a
+        # degenerate optimum (f -> 0) that the frontal test then refuses; held, it may solve
+        res = solve(
+            corr.points_world_m,
+            corr.points_px,
+            image_size_wh=photo.image_size_wh,
+            pixel_size_mm=photo.pixel_size_mm,
+            options=dataclasses.replace(topts, fit_principal_point=False),
+        )
+        warns.append(
+            f"its view alone does not determine the principal point (with it fitted: {exc}); solved with it held "
+            "at the nominal one (photograph a larger or nearer grid, or set fit_principal_point false)"
+        )
     if not principal_point_inside(res.camera):
         (cx, cy), (w, h) = res.camera.principal_point_px, photo.image_size_wh
         raise CalibrationError(

@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...errors import DominoError
 from ...progress import ProgressFn, call
 from ...target import GridSpec
 from ..layout import KIND_SHAPE, SHAPE_NAMES, Lattice, LatticeMap, build_lattice_map, lattice_map_extent
@@ -20,8 +19,10 @@ from .graph import TileGraph, _shortest
 from .improve import improve_block_runs
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
-from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
+from .ranking import PlanErrors, _most_accurate, _split_revisits, no_worse_than
+from .result import Plan, PlannedCamera, PlanStep
 from .roi import region_of_interest
+from .solvability import SolvabilityGuard, guard_limit
 from .transitions import _Planner, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
 
@@ -141,6 +142,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     best = None
     tied: list = []  # (key, run index, plan, planner) of every run
     shared_cache: dict = {}
+    guard = SolvabilityGuard(site, limit=guard_limit(options.weak_fraction))
+    errors = PlanErrors(site) if options.predict else None
 
     def run_one(label, plan_of):
         pl = _Planner(lmap, graph, views, inv, options)
@@ -158,7 +161,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         missed = len(to_revisit) - _revisit(pl, to_revisit, cands, best_q, est)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
-        key = (len(failed), missed, plan.moves_total, plan.carry_m_total, len(plan.steps))
+        # photos whose own Tsai would refuse their grid rank right after the cameras not planned
+        key = (len(failed), missed, guard.refused(plan), plan.moves_total, plan.carry_m_total, len(plan.steps))
         return key, plan, pl
 
     block_keys = []
@@ -171,6 +175,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
             block_keys.append((key, oi, plan_of))
         if best is None or key < best[0]:
             best = (key, plan, pl)
+    # the local search and the tie-break keep only plans no worse than the beam search's beyond moves
+    keep = no_worse_than(best[1], errors, guard) if best is not None else None
     # local improvement of the best block sequences (drop, swap, replace a block)
     if (
         options.improve
@@ -180,10 +186,18 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         and options.strategy in ("auto", "blocks")
     ):
         call(progress, 2 * n_cam - 1, 2 * n_cam, "improving the best block sequences")
-        best = improve_block_runs(run_one, block_keys, best, tied, options.improve, options.improve_alternatives)
+        best = improve_block_runs(
+            run_one, block_keys, best, tied, options.improve, options.improve_alternatives, keep=keep
+        )
     info: dict = {}
-    if best is not None and options.predict and options.tie_break > 1 and len(names) <= _SMALL_SITE:
-        best, info = _most_accurate(site, best, tied, options.tie_break)
+    if (
+        best is not None
+        and keep is not None
+        and errors is not None
+        and options.tie_break > 1
+        and len(names) <= _SMALL_SITE
+    ):
+        best, info = _most_accurate(best, tied, options.tie_break, errors, keep)
     call(progress, 2 * n_cam, 2 * n_cam, "plan done")
     if best is None:  # nothing plannable: an empty plan whose ``unplanned`` says why
         plan = _to_plan(
@@ -202,6 +216,9 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         loop = sorted({c.camera_name for c in revisits if c.name in kept})
         if loop:  # the fixed cameras whose revisit photo closes a loop (survey_skeleton fits their principal point)
             info["loop_cameras"] = loop
+    weak = guard.weak_photos(plan)
+    if weak:
+        plan = replace(plan, warnings=plan.warnings + tuple(guard.warning(n, r) for n, r in weak))
     stats = dict(
         plan.stats,
         time_s=round(time.perf_counter() - t0, 3),
@@ -212,65 +229,6 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         **info,
     )
     return replace(plan, stats=stats)
-
-
-def _plan_signature(plan: Plan) -> tuple:
-    """What two runs' plans must share to be the same plan (tiles per step and every photo's grid)."""
-    return (
-        tuple((p.kind, p.corner_m, p.yaw_deg, p.steps) for p in plan.placements),
-        tuple((c.name, c.step, c.grid.origin_m, c.grid.cols, c.grid.rows) for c in plan.cameras),
-    )
-
-
-def _last_laid_lapses(plan: Plan) -> int:
-    """Transitions of ``plan`` where the tile laid last does not stay into the next step."""
-    kept, total = (int(x) for x in str(plan.stats.get("last_laid_kept", "0/0")).split("/"))
-    return total - kept
-
-
-def _most_accurate(site: Site, best: tuple, runs: list, limit: int) -> tuple[tuple, dict]:
-    """Among the runs' plans with as few failures and moves as ``best``'s, the one whose main photos
-    have the lowest predicted world error (:func:`core.plan.leapfrog.extras.predicted_errors_mm`).
-
-    Up to ``limit`` different plans are predicted, least carrying first; ties keep the least carrying.
-    Plans where the tile laid last stays into the next step less often than in the least carrying
-    one are not considered (Olsen & Hoover's leap, Sec. 5).
-    Returns (best, info) with ``info["tie_break"]``: plans compared and the errors before / after.
-    """
-    from .extras import predicted_errors_mm
-
-    same = sorted((r for r in runs if r[0][:3] == best[0][:3]), key=lambda r: (r[0], r[1]))
-    distinct, sigs = [], set()
-    for r in same:
-        sig = _plan_signature(r[2])
-        if sig not in sigs:
-            sigs.add(sig)
-            distinct.append(r)
-    # the paper's leap (the tile laid last stays into the next step): never given up for accuracy
-    lapses = [_last_laid_lapses(r[2]) for r in distinct]
-    distinct = [r for r, n in zip(distinct, lapses) if n <= lapses[0]]
-    if len(distinct) < 2:
-        return best, {}
-    scored = []
-    for rank, (key, _oi, plan, pl) in enumerate(distinct[:limit]):
-        main_plan, _ = _split_revisits(plan)
-        try:
-            err = predicted_errors_mm(site, main_plan, list(main_plan.cameras))[1]
-        except DominoError:
-            err = None
-        scored.append((np.inf if err is None else float(err), rank, key, plan, pl))
-    err0 = scored[0][0]
-    pick = min(scored, key=lambda x: (x[0], x[1]))
-    info = {
-        "tie_break": {
-            "plans": len(scored),
-            "moves": int(best[0][2]),
-            "least_carrying_mm": round(err0, 2) if np.isfinite(err0) else None,
-            "chosen_mm": round(pick[0], 2) if np.isfinite(pick[0]) else None,
-            "order": pick[3].stats.get("order"),
-        }
-    }
-    return (pick[2], pick[3], pick[4]), info
 
 
 def _revisit(pl: _Planner, names: list, cands: dict, best_q: dict, est: dict) -> int:
@@ -299,23 +257,6 @@ def _loop_closer(pl: _Planner, cands: dict) -> list:
         return float(np.hypot(c.a0 + c.cols / 2 - end[0], c.b0 + c.rows / 2 - end[1]))
 
     return [min(first, key=dist)]
-
-
-def _split_revisits(plan: Plan) -> tuple[Plan, list]:
-    """A camera's later photos (``PlanOptions.revisit``) become its extra photos ``<camera>.sNN``."""
-    seen: set = set()
-    main, later = [], []
-    for c in plan.cameras:
-        if c.name in seen:
-            later.append(
-                PlannedCamera(extra_photo_name(c.name, c.step), c.step, c.grid, c.quality, c.position_hint_m, c.name)
-            )
-        else:
-            seen.add(c.name)
-            main.append(c)
-    if not later:
-        return plan, []
-    return replace(plan, cameras=tuple(main)), later
 
 
 @dataclass(frozen=True, eq=False)
