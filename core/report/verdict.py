@@ -455,16 +455,20 @@ def decide(
     if floor is not None and floor > T:
         fail.append(f"floor accuracy {floor:.1f} mm RMS is worse than the tolerance {T:.1f} mm")
     if check is not None and bound is not None and fail_at is not None and check > bound:
-        tiles_said = f"{n_checks} check tile{'s are' if n_checks > 1 else ' is'} {check:.1f} mm RMS off"
+        tiles_said = (
+            f"{n_checks} check tiles are {check:.1f} mm RMS off their measured poses"
+            if n_checks > 1
+            else f"check tile is {check:.1f} mm RMS off its measured pose"
+        )
         if check > fail_at:
             fail.append(
-                f"the {tiles_said} their measured poses, beyond {fail_at:.1f} mm: the floor is worse than the "
+                f"the {tiles_said}, beyond {fail_at:.1f} mm: the floor is worse than the "
                 f"tolerance {T:.1f} mm ({CHECK_TILE_CONFIDENCE:.0%} confidence, with the tape's {meas:.1f} mm)"
             )
         else:
             look.append(
-                f"the {tiles_said} their measured poses, above the {bound:.1f} mm a floor within the tolerance "
-                f"{T:.1f} mm gives (with the tape's {meas:.1f} mm) but within what {n_checks} tile(s) can tell "
+                f"the {tiles_said}, above the {bound:.1f} mm a floor within the tolerance "
+                f"{T:.1f} mm gives (with the tape's {meas:.1f} mm) but within what {'one tile' if n_checks == 1 else f'{n_checks} tiles'} can tell "
                 f"({fail_at:.1f} mm): re-measure the check tiles or add more"
             )
     # a joint solve without a floor figure had no dots on the floor (a sheet on a hand-held board):
