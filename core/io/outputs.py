@@ -471,7 +471,8 @@ def _plain_name(f) -> bool:
 
 
 def _roll_forward(out: Path, staging: Path, displace: Sequence[str], new: Sequence[str]) -> None:
-    """Idempotent: move the previous set aside, the staged set in, the manifest last, clean up.
+    """Idempotent: replace each file in one step, move a previous folder aside and the staged one
+    in, the manifest last, clean up.
 
     ``displace``: names of the previous set (and the new one) at the top of ``out``; ``new``: the
     staged names. A name of ``new`` no longer in staging was already moved in (a resumed commit)."""
@@ -482,6 +483,9 @@ def _roll_forward(out: Path, staging: Path, displace: Sequence[str], new: Sequen
         cur, aside, staged = out / name, old / name, staging / name
         if name in new_set and not os.path.lexists(staged):
             continue  # moved in before the interruption
+        if name in new_set and os.path.lexists(cur) and not _real_dir(cur) and not _real_dir(staged):
+            os.replace(staged, cur)  # a file: replaced in one step, so a reader never finds it missing
+            continue
         if os.path.lexists(cur):
             if os.path.lexists(aside):
                 _remove(aside)
@@ -496,8 +500,12 @@ def _roll_forward(out: Path, staging: Path, displace: Sequence[str], new: Sequen
     shutil.rmtree(old, ignore_errors=True)
 
 
+def _real_dir(p: Path) -> bool:
+    return p.is_dir() and not p.is_symlink()
+
+
 def _remove(p: Path) -> None:
-    if p.is_dir() and not p.is_symlink():
+    if _real_dir(p):
         shutil.rmtree(p)
     else:
         os.unlink(p)

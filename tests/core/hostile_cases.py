@@ -301,9 +301,17 @@ def case_concurrent_runs(ctx: Ctx) -> tuple[bool, str]:
     return ok, f"first exit {a.returncode}; second " + note(b, why)
 
 
+def _mtime_ns(path: Path) -> int | None:
+    """The file's modification time, or None when it is not there (also when it goes between two calls)."""
+    try:
+        return path.stat().st_mtime_ns
+    except FileNotFoundError:
+        return None
+
+
 def _watch_and_signal(ctx: Ctx, argv, out: Path, sig, files=("result.json", "report.html")) -> int:
     """Run ``argv``; the moment any of ``files`` in ``out`` changes, send ``sig``. Returns the exit code."""
-    stamp = {f: (out / f).stat().st_mtime_ns if (out / f).exists() else None for f in files}
+    stamp = {f: _mtime_ns(out / f) for f in files}
     q = subprocess.Popen(
         [ctx.python, "-m", "domino_grid", *map(str, argv)],
         env=ctx.env(),
@@ -312,7 +320,7 @@ def _watch_and_signal(ctx: Ctx, argv, out: Path, sig, files=("result.json", "rep
         start_new_session=True,
     )
     while q.poll() is None:
-        now = {f: (out / f).stat().st_mtime_ns if (out / f).exists() else None for f in files}
+        now = {f: _mtime_ns(out / f) for f in files}
         if now != stamp:
             os.killpg(q.pid, sig)
             break
