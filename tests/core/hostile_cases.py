@@ -7,6 +7,9 @@ cases against another checkout, e.g. main, side by side). A case is ``fn(ctx) ->
 The data folder (``ctx.data``) holds ``survey.json`` (photos in ``photos/``), ``survey_points.json``
 (the same cameras with measured ``points_px``) and ``truth.json`` (core.sim.demo.write_photo_survey,
 or the demo's output plus a points survey). Every case works on a fresh copy (``ctx.fresh()``).
+
+Size: a catalogue of independent cases, one function each, sharing a few helpers; split by
+topic it would scatter the helpers without a seam between the cases.
 """
 
 from __future__ import annotations
