@@ -47,7 +47,7 @@ from domino_grid.core.plan.layout import build_lattice_map, dot_owners, step_dot
 from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site  # noqa: E402
 from domino_grid.core.plan.leapfrog.extras import predicted_errors_mm  # noqa: E402
 from domino_grid.core.plan.leapfrog.planner import grid_spec  # noqa: E402
-from domino_grid.core.plan.leapfrog.result import PlannedCamera, extra_photo_name  # noqa: E402
+from domino_grid.core.plan.leapfrog.result import PlannedPhoto, extra_photo_name  # noqa: E402
 from domino_grid.core.sim.demo import demo_site  # noqa: E402
 
 MIN = 3  # the smallest grid: 3 x 3 dots
@@ -85,9 +85,9 @@ def _windows(cells: set, min_rows: int = MIN, min_cols: int = MIN):
     return out
 
 
-def _photo(name: str, step: int, lattice, lmap, grid, site) -> PlannedCamera:
+def _photo(name: str, step: int, lattice, lmap, grid, site) -> PlannedPhoto:
     sc = site.camera(name)
-    return PlannedCamera(
+    return PlannedPhoto(
         extra_photo_name(name, step), step, grid_spec(lattice, lmap, grid), 0.0, tuple(sc.position_m), camera=name
     )
 

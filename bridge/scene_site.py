@@ -828,7 +828,7 @@ def floor_error_raster(prediction, raster: FloorRaster, site: Site) -> np.ndarra
 
     from ..core.report.figures import floor_error_raster as core_raster
 
-    cams = [SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in prediction.cameras]
+    cams = [SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in prediction.photos]
     walls = None if site.walls_m is None else np.asarray(site.walls_m, dtype=float).reshape(-1, 2, 2)
     err, _ = core_raster(
         cams, RasterFrame(raster), site.floor_m, cell_px=1, walls=walls, wall_height_m=site.wall_height_m

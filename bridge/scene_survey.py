@@ -598,7 +598,7 @@ def apply_plan_entries(scene, plan_cameras, skeleton: dict | None = None) -> lis
     Cameras the plan leaves out get Step -1. Returns the camera objects updated.
 
     Args:
-        plan_cameras: the plan's planned photos (core.plan.leapfrog.PlannedCamera: name, step, grid).
+        plan_cameras: the plan's planned photos (core.plan.leapfrog.PlannedPhoto: name, step, grid).
         skeleton: the survey skeleton (for ``camera_id``).
     """
     objs = {o.name: o for o in scene_site.planned_camera_objects(scene)}

@@ -51,12 +51,12 @@ def run(args: argparse.Namespace) -> int:
         write_png(ro.staging / "predicted_error_map.png", error_map_image(pred))
         ro.commit()
     worst = max(
-        pred.cameras,
+        pred.photos,
         key=lambda c: float(
             (c.network_centre_std_m if c.network_centre_std_m is not None else c.centre_std_m) @ [1, 1, 1]
         ),
     )
-    for c in pred.cameras:
+    for c in pred.photos:
         std = c.network_centre_std_m if c.network_centre_std_m is not None else c.centre_std_m
         stdout(f"{c.name}: centre +/- {1000 * max(std):.1f} mm ({c.n_dots} dots)")
     world = (
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         else ""
     )
     stdout(
-        f"{args.survey}: predicted for {len(pred.cameras)} cameras at sigma {args.sigma_px} px{world}; "
+        f"{args.survey}: predicted for {len(pred.photos)} cameras at sigma {args.sigma_px} px{world}; "
         f"least accurate {worst.name} -> {Path(args.out) / 'prediction.json'}"
     )
     return 0

@@ -494,7 +494,7 @@ class DOMINO_OT_predict_accuracy(bpy.types.Operator):
             o.domino.predicted_centre_std_mm = o.domino.predicted_single_std_mm = 0.0
             o.domino.predicted_floor_error_mm = 0.0
         stds = {}
-        for c in pred.cameras:
+        for c in pred.photos:
             obj = bpy.data.objects.get(c.name)
             single = float(np.linalg.norm(c.centre_std_m) * 1000.0)
             net = (

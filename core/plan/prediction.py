@@ -35,7 +35,7 @@ DEFAULT_SIGMA_PX = 0.1
 
 
 @dataclass(frozen=True, eq=False)
-class CameraPrediction:
+class PhotoPrediction:
     name: str
     camera: TsaiCamera
     n_dots: int
@@ -49,23 +49,30 @@ class CameraPrediction:
     single_view_cov: np.ndarray | None = None  # (P, P) single-view covariance of its Tsai parameters (tsai order)
 
 
+#: Deprecated alias of :class:`PhotoPrediction` (one planned photo's prediction), kept for old scripts.
+CameraPrediction = PhotoPrediction
+
+
 @dataclass(frozen=True, eq=False)
 class Prediction:
     sigma_px: float
-    cameras: tuple[CameraPrediction, ...]
+    photos: tuple[PhotoPrediction, ...]
     placements: tuple[dict, ...] = ()
+
+    @property
+    def cameras(self) -> tuple[PhotoPrediction, ...]:
+        """Deprecated alias of :attr:`photos` (the same tuple; read-only), kept for old scripts."""
+        return self.photos
 
     @property
     def joint_dot_std_rms_mm(self) -> float | None:
         """Predicted RMS length of the world error over every grid dot of every camera (the joint
         network's covariance; the figure ``calibrate`` / the demo measure against the truth)."""
-        return pooled_rms(
-            [(c.joint_dot_std_mm, c.n_joint_dots) for c in self.cameras if c.joint_dot_std_mm is not None]
-        )
+        return pooled_rms([(c.joint_dot_std_mm, c.n_joint_dots) for c in self.photos if c.joint_dot_std_mm is not None])
 
     def to_dict(self) -> dict:
         cams = []
-        for c in self.cameras:
+        for c in self.photos:
             d = {
                 "name": c.name,
                 "n_dots": c.n_dots,
@@ -230,7 +237,7 @@ def predict_survey(
         floor_xy, floor_std = backprojection_std_mm(cam, C, len(names), np.column_stack([uu.ravel(), vv.ravel()]))
         world, n_world = net_world.get(c.name, (None, 0))
         out.append(
-            CameraPrediction(
+            PhotoPrediction(
                 c.name,
                 cam,
                 len(P),

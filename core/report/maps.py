@@ -197,9 +197,9 @@ def prediction_map_figure(
 
     from ..plan.layout import points_in_polygon
 
-    pts = [c.floor_points_m for c in prediction.cameras if c.floor_points_m is not None and len(c.floor_points_m)]
+    pts = [c.floor_points_m for c in prediction.photos if c.floor_points_m is not None and len(c.floor_points_m)]
     allp = np.vstack(pts + ([np.asarray(floor_m, float)] if floor_m is not None else [])) if pts else np.zeros((1, 2))
-    allp = np.vstack([allp] + [c.camera.position_m[None, :2] for c in prediction.cameras])
+    allp = np.vstack([allp] + [c.camera.position_m[None, :2] for c in prediction.photos])
     width = int(np.clip((allp.max(axis=0) - allp.min(axis=0))[0] * px_per_m + 80, 500, 1400))
     frame = MapFrame(allp.min(axis=0), allp.max(axis=0), width_px=width, bottom_px=110, pad_m=0.4)
     img = frame.canvas()
@@ -207,7 +207,7 @@ def prediction_map_figure(
     gx, gy = np.meshgrid(np.arange(x0, x1, 3) + 1.5, np.arange(y0, y1, 3) + 1.5)
     world = frame.world(np.column_stack([gx.ravel(), gy.ravel()]))
     best = np.full(len(world), np.inf)
-    for c in prediction.cameras:
+    for c in prediction.photos:
         if c.floor_points_m is None or len(c.floor_points_m) < 3:
             continue
         hull = cv2.convexHull(c.floor_points_m.astype(np.float32)).reshape(-1, 2).astype(float)
@@ -240,7 +240,7 @@ def prediction_map_figure(
             "seen by no camera",
             lambda im, x, y: cv2.rectangle(im, (x, y - 7), (x + 20, y + 7), UNSEEN_BGR, -1),
         )
-    cams = {c.name: c.camera for c in prediction.cameras}
+    cams = {c.name: c.camera for c in prediction.photos}
     _cameras_and_walls(img, frame, labels, legend, marks, walls_m, cams)
     marks.add("heat")
     legend.use(

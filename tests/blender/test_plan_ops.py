@@ -204,7 +204,7 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
         sc = site.camera(c.get("camera_id", c["name"]))  # extra photos <camera>.sNN name their camera
         c.update(look_at_m=list(sc.look_at_m), roll_deg=sc.roll_deg)
     pred = pred_mod.predict_survey(sio.parse_survey(sk, check_files=False, require_photos=False), 0.2)
-    for c in pred.cameras:
+    for c in pred.photos:
         if c.name not in bpy.data.objects:  # an extra photo of a fixed camera: no object of its own
             continue
         want = np.linalg.norm(c.network_centre_std_m) * 1000.0
@@ -217,7 +217,7 @@ def test_predict_accuracy_and_export_site(addon, sample_path, tmp_path, capsys):
     res = scene.domino.coverage_resolution_m
     plane, err, top = ss.show_prediction_map(scene, pred, site, res)  # (the operator's call, on this prediction)
     raster = cov.FloorRaster.for_floor(site.floor_m, res)
-    cams = [types.SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in pred.cameras]
+    cams = [types.SimpleNamespace(camera=c.camera, camera_cov=c.single_view_cov) for c in pred.photos]
     walls = np.asarray(site.walls_m, float).reshape(-1, 2, 2)
     want, _ = figures.floor_error_raster(
         cams, ss.RasterFrame(raster), site.floor_m, cell_px=1, walls=walls, wall_height_m=site.wall_height_m

@@ -1,6 +1,7 @@
 """Old code names keep old scripts working (docs/conventions.md, "Names in code"): a survey's photo
 list was ``Survey.cameras``, the pipeline's per-photo outcomes ``PipelineRun.cameras`` of
-``CameraOutcome``. The old names are read-only aliases that give the very same objects."""
+``CameraOutcome``, a prediction's ``Prediction.cameras`` of ``CameraPrediction``, a plan's photos
+``PlannedCamera``. The old names are read-only aliases that give the very same objects."""
 
 import dataclasses
 import json
@@ -53,3 +54,15 @@ def test_old_outcome_names_are_the_new_ones(tmp_path):
     s = _survey(tmp_path)
     o = pipeline.calibrate_photo(s.photos[0], s)
     assert isinstance(o, pipeline.CameraOutcome) and o.survey_photo is s.photos[0]
+
+
+def test_prediction_cameras_is_photos(tmp_path):
+    from domino_grid.core.plan import leapfrog, prediction
+
+    assert prediction.CameraPrediction is prediction.PhotoPrediction
+    assert leapfrog.PlannedCamera is leapfrog.PlannedPhoto
+    pred = prediction.Prediction(0.1, ())
+    assert pred.cameras is pred.photos
+    with pytest.raises(AttributeError):  # read-only
+        pred.cameras = ()
+    assert "cameras" not in {f.name for f in dataclasses.fields(pred)}

@@ -38,7 +38,7 @@ def test_predicted_centre_std_matches_monte_carlo():
     d = _planned_survey(view)
     # the look-at pose reproduces the view's camera up to roll: use the camera itself for the truth
     pred = predict_survey(parse_survey(d), SIGMA_PX)
-    cam = pred.cameras[0].camera
+    cam = pred.photos[0].camera
     truth_px = cam.project(view.points_world_m)
     errs = []
     for seed in range(150):
@@ -53,8 +53,8 @@ def test_predicted_centre_std_matches_monte_carlo():
         errs.append(r.camera.position_m - cam.position_m)
     emp = np.std(np.array(errs), axis=0)
     # 150 trials: the std of a std estimate is ~6%; allow 20%
-    np.testing.assert_allclose(emp, pred.cameras[0].centre_std_m, rtol=0.2)
-    assert pred.cameras[0].single_view_floor_std_mm.size > 100 and np.all(pred.cameras[0].single_view_floor_std_mm > 0)
+    np.testing.assert_allclose(emp, pred.photos[0].centre_std_m, rtol=0.2)
+    assert pred.photos[0].single_view_floor_std_mm.size > 100 and np.all(pred.photos[0].single_view_floor_std_mm > 0)
 
 
 def test_predict_command(tmp_path, capsys):

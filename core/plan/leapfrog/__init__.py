@@ -60,7 +60,7 @@ from .candidates import GridCandidate, grid_candidates
 from .graph import TileGraph
 from .options import PlanOptions
 from .planner import plan_site
-from .result import Plan, PlannedCamera, PlanStep
+from .result import Plan, PlannedCamera, PlannedPhoto, PlanStep
 from .validation import validate_plan
 from .visibility import CameraView, analyse_view, classify_dots, joint_view
 
@@ -71,6 +71,7 @@ __all__ = [
     "PlanOptions",
     "PlanStep",
     "PlannedCamera",
+    "PlannedPhoto",
     "TileGraph",
     "analyse_view",
     "classify_dots",

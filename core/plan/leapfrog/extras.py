@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 from ...errors import DominoError
 from ..layout import Lattice, LatticeMap
 from .candidates import _grid_quality
-from .result import Plan, PlannedCamera, PlanStep, extra_photo_name
+from .result import Plan, PlannedPhoto, PlanStep, extra_photo_name
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterable, Sequence
@@ -35,7 +35,7 @@ def extra_photo_candidates(
     pl: _Planner, plan: Plan, views: dict, lattice: Lattice, lmap: LatticeMap, site: Site
 ) -> list:
     """Every (camera, step) other than its main photo's where the step's floor shows the camera a
-    complete grid, as :class:`PlannedCamera` ``<camera>.sNN`` (``pl`` is the planner that made ``plan``)."""
+    complete grid, as :class:`PlannedPhoto` ``<camera>.sNN`` (``pl`` is the planner that made ``plan``)."""
     from .planner import grid_spec
 
     main = {c.name: c for c in plan.cameras}
@@ -49,7 +49,7 @@ def extra_photo_candidates(
                 continue
             q = _grid_quality(views[name], grid)
             out.append(
-                PlannedCamera(
+                PlannedPhoto(
                     extra_photo_name(name, k),
                     k,
                     grid_spec(lattice, lmap, grid),
@@ -61,7 +61,7 @@ def extra_photo_candidates(
     return out
 
 
-def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: Collection[str] = frozenset()) -> list:
+def network_photos(site: Site, photos: Iterable[PlannedPhoto], fixed: Collection[str] = frozenset()) -> list:
     """:class:`NetworkPhoto` of planned photos (planned camera as the initial camera); photos of the
     cameras in ``fixed`` share one ``camera_id`` (and one pose, where the solver models it)."""
     from ...calib.network_solver import NetworkPhoto
@@ -90,7 +90,7 @@ def network_photos(site: Site, photos: Iterable[PlannedCamera], fixed: Collectio
 def predicted_errors_mm(
     site: Site,
     plan: Plan,
-    photos: Iterable[PlannedCamera],
+    photos: Iterable[PlannedPhoto],
     placements: Sequence[Placement] | None = None,
     sigma_px: float | None = None,
 ) -> tuple[float | None, float | None]:

@@ -20,7 +20,7 @@ from .improve import improve_block_runs
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
 from .ranking import PlanErrors, _most_accurate, _split_revisits, no_worse_than
-from .result import Plan, PlannedCamera, PlanStep
+from .result import Plan, PlannedPhoto, PlanStep
 from .roi import region_of_interest
 from .solvability import SolvabilityGuard, guard_limit
 from .transitions import _Planner, _Target
@@ -701,7 +701,7 @@ def _to_plan(
         for name in st.cameras:
             a0, b0, w, h, q = st.grids[name]
             grid = grid_spec(lattice, lmap, (a0, b0, w, h))
-            cams.append(PlannedCamera(name, k, grid, float(q), tuple(site.camera(name).position_m)))
+            cams.append(PlannedPhoto(name, k, grid, float(q), tuple(site.camera(name).position_m)))
     warnings = []
     from ..coverage import nadir_angle_deg
 

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...errors import DominoError
-from .result import Plan, PlannedCamera, extra_photo_name
+from .result import Plan, PlannedPhoto, extra_photo_name
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -126,7 +126,7 @@ def _split_revisits(plan: Plan) -> tuple[Plan, list]:
     for c in plan.cameras:
         if c.name in seen:
             later.append(
-                PlannedCamera(extra_photo_name(c.name, c.step), c.step, c.grid, c.quality, c.position_hint_m, c.name)
+                PlannedPhoto(extra_photo_name(c.name, c.step), c.step, c.grid, c.quality, c.position_hint_m, c.name)
             )
         else:
             seen.add(c.name)

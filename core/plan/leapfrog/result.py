@@ -20,7 +20,7 @@ class PlanStep:
 
 
 @dataclass(frozen=True, eq=False)
-class PlannedCamera:
+class PlannedPhoto:
     """A planned photo: the camera, its step and the grid it will see.
 
     Attributes:
@@ -53,6 +53,10 @@ class PlannedCamera:
         return self.camera is not None and self.camera != self.name
 
 
+#: Deprecated alias of :class:`PlannedPhoto` (a planned photo, not a camera), kept for old scripts.
+PlannedCamera = PlannedPhoto
+
+
 def extra_photo_name(camera: str, step: int) -> str:
     """Name of the extra photo a fixed camera takes in ``step``: ``<camera>.sNN``."""
     return f"{camera}.s{step:02d}"
@@ -83,21 +87,21 @@ class Plan:
     lattice: Lattice
     placements: tuple[Placement, ...]
     steps: tuple[PlanStep, ...]
-    cameras: tuple[PlannedCamera, ...]
+    cameras: tuple[PlannedPhoto, ...]
     unplanned: tuple[tuple[str, str], ...]
     moves_total: int
     carry_m_total: float
     warnings: tuple[str, ...] = ()
     stats: dict = field(default_factory=dict)
-    extra_photos: tuple[PlannedCamera, ...] = ()
+    extra_photos: tuple[PlannedPhoto, ...] = ()
     joint_dot_std_rms_mm: float | None = None
 
     @property
-    def photos(self) -> tuple[PlannedCamera, ...]:
+    def photos(self) -> tuple[PlannedPhoto, ...]:
         """Every planned photo: the cameras' main photos, then the extra photos, in step order."""
         return tuple(sorted(self.cameras + self.extra_photos, key=lambda c: (c.step, c.is_extra)))
 
-    def step_photos(self, step: int) -> list[PlannedCamera]:
+    def step_photos(self, step: int) -> list[PlannedPhoto]:
         """The photos taken in ``step`` (main and extra)."""
         return [c for c in self.photos if c.step == step]
 
