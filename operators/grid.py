@@ -12,11 +12,13 @@ camera's own photo's (else its first further photo's) shown behind the camera.
 the finished run moves them into place, with the outcomes onto the photo entries, at once in the main
 thread. A cancelled run (Esc, or an error) leaves the scene and ``grid_previews`` as they were: no
 photo gets an outcome or a preview of a run that did not end (a staging folder an Esc pressed after the
-last photo left behind goes at the next run).
+last photo left behind goes at the next run). A preview that cannot be moved into place puts back every
+file the run had moved: ``grid_previews`` never mixes two runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import shutil
@@ -127,26 +129,45 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
 
 def _put_in_place(grids, out: Path) -> list:
     """Move the staged previews of a finished run into ``out`` (replacing a previous run's), the staging folder
-    removed; the outcomes with their final paths.
+    removed; the outcomes with their final paths. All or nothing: the previous run's files are moved aside
+    into the staging folder first, and a move that fails puts every file back where it was.
 
     Raises:
-        OutputError: a preview cannot be moved (names the file).
+        OutputError: a preview cannot be moved (names the file); ``out`` is as it was.
     """
     staging = staging_dir(out)
+    aside = staging / "previous"
+    done: list[tuple[Path, Path, Path | None]] = []  # (staged, placed, the previous file moved aside)
     placed = []
-    for g in grids:
-        moved = {}
-        for key in ("preview", "grid_json"):
-            src = getattr(g, key)
-            if src is None:
-                continue
-            dst = out / Path(src).name
-            try:
-                os.replace(src, dst)
-            except OSError as exc:
-                raise write_error(exc, dst) from None
-            moved[key] = dst
-        placed.append(dataclasses.replace(g, **moved))
+    try:
+        for g in grids:
+            moved = {}
+            for key in ("preview", "grid_json"):
+                src = getattr(g, key)
+                if src is None:
+                    continue
+                src, dst = Path(src), out / Path(src).name
+                old = None
+                try:
+                    if dst.is_file():
+                        aside.mkdir(exist_ok=True)
+                        old = aside / dst.name
+                        os.replace(dst, old)
+                    os.replace(src, dst)
+                except OSError as exc:
+                    if old is not None and not dst.exists():
+                        os.replace(old, dst)
+                    raise write_error(exc, dst) from None
+                done.append((src, dst, old))
+                moved[key] = dst
+            placed.append(dataclasses.replace(g, **moved))
+    except BaseException:
+        for src, dst, old in reversed(done):  # back as it was: the run's files to staging, the previous ones in
+            with contextlib.suppress(OSError):
+                os.replace(dst, src)
+                if old is not None:
+                    os.replace(old, dst)
+        raise
     shutil.rmtree(staging, ignore_errors=True)
     return placed
 

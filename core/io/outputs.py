@@ -555,13 +555,14 @@ def _os_message(exc: OSError, out: Path) -> str:
 
 
 def write_error(exc: OSError, path: PathLike) -> OutputError:
-    """An OutputError for a failed write to ``path`` outside a run folder (an export, --json)."""
+    """An OutputError for a failed write to ``path`` outside a run folder (an export, --json); for a failed
+    rename it names the destination."""
     reason = exc.strerror or str(exc)
     if exc.errno == errno.ENOSPC:
         reason = "the disk is full"
     elif exc.errno == errno.EFBIG:
         reason = "the file size limit was reached"
-    return OutputError(f"cannot write {exc.filename or path}: {reason}")
+    return OutputError(f"cannot write {exc.filename2 or exc.filename or path}: {reason}")
 
 
 def command_line(argv: Sequence[str] | None = None) -> str:

@@ -55,6 +55,29 @@ def test_find_grid_operator_reports_failure(addon, photo_camera, capsys):
     assert "grid found in 0/1 photos" in capsys.readouterr().out
 
 
+def test_find_grid_that_cannot_put_a_preview_in_place_changes_nothing(addon, photo_camera, tmp_path):
+    """A run whose second file cannot be moved into grid_previews (here: a folder where its JSON goes)
+    puts back the first one: the previous run's preview stays, the same file, and the photo keeps its
+    outcome; the error names the file."""
+    obj, _ = photo_camera
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    previews = tmp_path / "out" / "grid_previews"
+    png, js = previews / "cam07.png", previews / "cam07.json"
+    assert png.is_file() and js.is_file()
+    before = (png.stat().st_ino, png.stat().st_mtime_ns)
+    js.unlink()
+    js.mkdir()  # the JSON of the next run cannot replace a folder
+    obj.domino.grid_status = "kept"
+    with pytest.raises(RuntimeError, match="cannot write .*grid_previews/cam07.json"):  # the ERROR report
+        bpy.ops.domino.find_grid()
+    assert (png.stat().st_ino, png.stat().st_mtime_ns) == before
+    assert obj.domino.grid_status == "kept"
+    assert sorted(p.name for p in previews.iterdir() if not p.name.startswith(".")) == ["cam07.json", "cam07.png"]
+    js.rmdir()
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}  # the next run clears what the failed one left
+    assert js.is_file() and [p.name for p in previews.iterdir() if p.name.startswith(".")] == []
+
+
 def test_calibrate_selected_camera_from_photo(addon, photo_camera, capsys):
     obj, shot = photo_camera
     assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
