@@ -31,17 +31,42 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import os
+import sys
 import time
 
 import cv2
 import numpy as np
 
-from domino_grid.core.io.survey import load_survey
-from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
-
 HERE = os.path.dirname(os.path.abspath(__file__))
-DATA = os.path.join(os.path.dirname(HERE), "tests", "data", "real_photos")
+TREE = os.path.dirname(HERE)  # the source tree this script belongs to (a worktree, a git archive)
+
+
+def _bind_own_tree() -> None:
+    """Import ``domino_grid`` from this script's own tree: a copy (``git archive`` into /tmp)
+    would otherwise import whichever tree the environment installed (the worktree's code,
+    silently)."""
+    mod = sys.modules.get("domino_grid")
+    if mod is not None:
+        if os.path.dirname(os.path.realpath(mod.__file__ or "")) != os.path.realpath(TREE):
+            raise SystemExit(f"domino_grid is already imported from {mod.__file__}, not from {TREE}")
+        return
+    spec = importlib.util.spec_from_file_location(
+        "domino_grid", os.path.join(TREE, "__init__.py"), submodule_search_locations=[TREE]
+    )
+    pkg = importlib.util.module_from_spec(spec)
+    sys.modules["domino_grid"] = pkg
+    spec.loader.exec_module(pkg)
+
+
+if __name__ == "__main__":
+    _bind_own_tree()
+
+from domino_grid.core.io.survey import load_survey  # noqa: E402
+from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
+
+DATA = os.path.join(TREE, "tests", "data", "real_photos")
 SETS = {
     "sony": os.path.join(DATA, "sony_dsc_hx5v_square", "survey.json"),
     "sony-boards": os.path.join(DATA, "sony_dsc_hx5v_square", "survey_boards.json"),
