@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from .candidates import _Candidates, _Gray
 from .numerics import _apply, _fit_homographies, _median, _norm
 from .refine import _rectified_extents
-from .verify import _strong_extra_mask
+from .verify import _strong_extra_masks
 
 #: A candidate must lie within this fraction of a cell (along each lattice axis) of its
 #: predicted position.
@@ -389,13 +389,6 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
     full = []  # (lattice, r0, c0, transposed)
     for L in lattices:
         full += [(L,) + w for w in _full_windows(L, rows, cols)]
-    # a window is clean when no dot of its lattice outside it looks like a grid dot
-    clean = []
-    for L, r0, c0, wr, wc, _tr in full:
-        inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
-        extras = np.nonzero(~inwin)[0]
-        n_strong = int(_strong_extra_mask(cands, L, inwin).sum()) if len(extras) else 0
-        clean.append(n_strong == 0)
     n_lattices = len({id(f[0]) for f in full})
     if n_lattices > 1:
         return {
@@ -404,6 +397,14 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (found {n_lattices} "
             "separate grids)",
         }
+    # a window is clean when no dot of its lattice outside it looks like a grid dot (all windows
+    # tested in one pass: their image reads share one call)
+    inwins = [
+        (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
+        for L, r0, c0, wr, wc, _tr in full
+    ]
+    masks = _strong_extra_masks(cands, [(f[0], inwin) for f, inwin in zip(full, inwins)])
+    clean = [not m.any() for m in masks]
     if len(full) >= 1 and sum(clean) != 1:
         L = full[0][0]
         return {
@@ -417,7 +418,6 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
     if len(full) == 1:
         L, r0, c0, wr, wc, tr = full[0]
         inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
-        extras = np.nonzero(~inwin)[0]
         G = np.zeros((wr, wc, 2))
         sel = L.idx[inwin]
         rc = L.rc[inwin] - [r0, c0]

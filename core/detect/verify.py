@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _nanmedian, _norm
+from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _median, _nanmedian, _norm
 from .refine import _rectified_extents
 
 if TYPE_CHECKING:  # annotations only (lattice.py imports this module)
@@ -143,24 +143,77 @@ def _cells_consistent(G: np.ndarray) -> bool:
 
 def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np.ndarray:
     """Which lattice members outside the window look like more dots of the grid (bool, one per
-    extra, in the order of ``np.nonzero(~inwin)``).
+    extra, in the order of ``np.nonzero(~inwin)``): :func:`_strong_extra_masks` for one window."""
+    return _strong_extra_masks(cands, [(L, inwin)])[0]
+
+
+def _strong_extra_masks(cands: _Candidates, windows: list) -> list:
+    """:func:`_strong_extra_mask` for several windows ``[(lattice, inwin), ...]`` at once: one
+    bool array per window (one per extra, in the order of ``np.nonzero(~inwin)``).
 
     An extra is a dot (not clutter that happens to sit near a lattice position) when all hold:
     it sits on the lattice (within 8 % of the spacing of the position predicted by the grid's
     nearby dots), its size matches the grid's dots (area / cell area within x0.7..1.4 of their
     median), its contrast is at least 60 % of theirs and its surround is the board (as dark, or
-    as light, as the surround of the nearest grid dots, within 4 robust sigmas).
+    as light, as the surround of the nearest grid dots, within 4 robust sigmas); and, for the
+    extras passing those, its extents in the grid's rectified frame match the grid dots'
+    (:func:`_rectified_extents`). The rectified reads of every window (its grid dots, the
+    reference, and its candidate extras) go through one call: each read is its own row there,
+    so a window's answer is the one it would get alone, and a photo with a larger lattice than
+    the grid (several full windows, each tested) pays one call's overhead instead of two per
+    window.
     """
+    out: list = []
+    reads = []  # (window index, strong, cand, homographies (K, 3, 3), lattice points (K, 2), n_ref)
+    for w, (L, inwin) in enumerate(windows):
+        strong, shape_read = _strong_extra_cheap(cands, L, inwin)
+        out.append(strong)
+        if shape_read is not None:
+            reads.append((w,) + shape_read)
+    if not reads:
+        return out
+    H_all = np.concatenate([np.concatenate([r[2], r[3]]) for r in reads])
+    lat_all = np.concatenate([np.concatenate([r[4], r[5]]) for r in reads])
+    ext, off, kurt, _, _ = _rectified_extents(cands.prep.g, H_all, lat_all, cands.polarity, cands.sigma)
+    start = 0
+    for w, cand, _Hg, _He, glat, _elat in reads:
+        n_ref, n_c = len(glat), len(cand)
+        g = slice(start, start + n_ref)
+        e = slice(start + n_ref, start + n_ref + n_c)
+        start += n_ref + n_c
+        ref_ext, ref_kurt = _nanmedian(ext[g]), _nanmedian(kurt[g])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            same = (
+                np.all(np.abs(np.log(ext[e] / ref_ext)) <= np.log(1.25), axis=1)
+                & np.all(np.abs(off[e]) <= 0.05, axis=1)
+                & np.all(np.abs(kurt[e] - ref_kurt) <= 0.12, axis=1)
+            )
+        out[w][cand] = same
+    return out
+
+
+def _strong_extra_cheap(cands: _Candidates, L: _Lattice, inwin: np.ndarray):
+    """The tests of :func:`_strong_extra_masks` that need no image read, for one window:
+    (strong (E,) bool, the shape test's read or None). The read is (indices of the extras still
+    strong, the grid dots' Gaussian-weighted homographies (G, 3, 3), the extras' (K, 3, 3), the
+    grid dots' lattice points (G, 2), the extras' (K, 2)); None when no extra passes."""
     gsel, esel = np.nonzero(inwin)[0], np.nonzero(~inwin)[0]
     if len(esel) == 0:
-        return np.zeros(0, bool)
+        return np.zeros(0, bool), None
     gidx, eidx = L.idx[gsel], L.idx[esel]
     glat = L.rc[gsel][:, ::-1].astype(float)  # (c, r)
     elat = L.rc[esel][:, ::-1].astype(float)
     gpts = cands.xy[gidx]
     d2 = ((elat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2)
-    W = np.exp(-d2 / (2 * 1.5**2))
-    H = _fit_homographies(glat, gpts, W)
+    # one batched fit (each row its own solve) of the three sets of weights over the grid dots:
+    # Gaussian around each extra, uniform (the whole window), Gaussian around each grid dot
+    nE, nG = len(elat), len(glat)
+    Wall = np.empty((nE + 1 + nG, nG))
+    Wall[:nE] = np.exp(-d2 / (2 * 1.5**2))
+    Wall[nE] = 1.0
+    Wall[nE + 1 :] = np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2) / (2 * 1.5**2))
+    Hall = _fit_homographies(glat, gpts, Wall)
+    H, Hg_all = Hall[:nE], Hall[nE + 1 :]
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.stack([elat, elat + [1.0, 0.0], elat + [0.0, 1.0]], axis=1))
         e1, e2 = pr[:, 1] - pr[:, 0], pr[:, 2] - pr[:, 0]
@@ -168,41 +221,28 @@ def _strong_extra_mask(cands: _Candidates, L: _Lattice, inwin: np.ndarray) -> np
         cell_e = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         on_lattice = _norm(pr[:, 0] - cands.xy[eidx], axis=1) <= 0.08 * spacing
     # the grid dots' own area / cell ratio (cells from a homography over the whole window)
-    Hg = _fit_homographies(glat, gpts, np.ones((1, len(glat))))[0]
-    Hg = np.repeat(Hg[None], len(glat), axis=0)
+    Hg = np.repeat(Hall[nE : nE + 1], nG, axis=0)
     pg = _apply(Hg, np.stack([glat, glat + [1.0, 0.0], glat + [0.0, 1.0]], axis=1))
     f1, f2 = pg[:, 1] - pg[:, 0], pg[:, 2] - pg[:, 0]
     cell_g = np.abs(f1[:, 0] * f2[:, 1] - f1[:, 1] * f2[:, 0])
-    rho = np.median(cands.area[gidx] / cell_g)
+    rho = _median(cands.area[gidx] / cell_g)
     with np.errstate(divide="ignore", invalid="ignore"):
         size_ok = np.abs(np.log(cands.area[eidx] / (rho * cell_e))) <= np.log(1.4)
     gi, go = cands.inner[gidx], cands.outer[gidx]
-    contrast = np.median(gi - go)
+    contrast = _median(gi - go)
     bright_ok = (cands.inner[eidx] - cands.outer[eidx]) >= 0.6 * contrast
     # surround: compared with the 3 nearest grid dots (lighting varies across the photo)
     near = np.argsort(d2, axis=1)[:, :3]
-    ref = np.median(go[near], axis=1)
-    spread = max(1.4826 * np.median(np.abs(go - np.median(go))), 2.0 * cands.sigma, 0.03 * abs(contrast))
+    ref = _median(go[near], axis=1)
+    spread = max(1.4826 * _median(np.abs(go - _median(go))), 2.0 * cands.sigma, 0.03 * abs(contrast))
     board_ok = np.abs(cands.outer[eidx] - ref) <= 4.0 * spread
     strong = on_lattice & size_ok & bright_ok & board_ok
-    if strong.any():
-        # shape: the extents of the region in the grid's rectified frame must match the dots'
-        # (clutter of about the right size and place is rarely a square of the right size)
-        Hg_all = _fit_homographies(
-            glat, gpts, np.exp(-((glat[:, None, :] - glat[None, :, :]) ** 2).sum(axis=2) / (2 * 1.5**2))
-        )
-        g_ext, _, g_kurt, _, _ = _rectified_extents(cands.prep.g, Hg_all, glat, cands.polarity, cands.sigma)
-        ref_ext, ref_kurt = _nanmedian(g_ext), _nanmedian(g_kurt)
-        cand = np.nonzero(strong)[0]
-        e_ext, e_off, e_kurt, _, _ = _rectified_extents(cands.prep.g, H[cand], elat[cand], cands.polarity, cands.sigma)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            same = (
-                np.all(np.abs(np.log(e_ext / ref_ext)) <= np.log(1.25), axis=1)
-                & np.all(np.abs(e_off) <= 0.05, axis=1)
-                & np.all(np.abs(e_kurt - ref_kurt) <= 0.12, axis=1)
-            )
-        strong[cand] = same
-    return strong
+    if not strong.any():
+        return strong, None
+    # shape: the extents of the region in the grid's rectified frame must match the dots'
+    # (clutter of about the right size and place is rarely a square of the right size)
+    cand = np.nonzero(strong)[0]
+    return strong, (cand, Hg_all, H[cand], glat, elat[cand])
 
 
 @functools.lru_cache(maxsize=256)
