@@ -572,7 +572,14 @@ def _complete_partial(
                 placements.append((wr, wc, tr, r0, c0, np.column_stack([rr[~known], cc[~known]])))
     if not placements:
         return None
-    allmiss, inv = np.unique(np.concatenate([p[5] for p in placements]), axis=0, return_inverse=True)
+    # the distinct missing positions (sorted by r, then c: np.unique over rows, on integer keys)
+    miss_all = np.concatenate([p[5] for p in placements]).astype(np.int64)
+    if len(miss_all) == 0:
+        return None  # (cannot happen: the lattice holds fewer dots than the grid)
+    lo = miss_all.min(axis=0)
+    span = int(miss_all[:, 1].max() - lo[1]) + 1
+    keys, inv = np.unique((miss_all[:, 0] - lo[0]) * span + (miss_all[:, 1] - lo[1]), return_inverse=True)
+    allmiss = np.column_stack([keys // span + lo[0], keys % span + lo[1]])
     inv = np.asarray(inv).ravel()
     if len(allmiss) > 4 * n_want:
         return None
@@ -614,7 +621,7 @@ def _complete_partial(
         return None
     if not np.all(np.isfinite(ext[:nref])) or not np.all(np.isfinite(con[:nref])):
         return None  # a lattice dot without a measurable extent: not a grid to complete
-    g_ext, g_con = np.median(ext[:nref], axis=0), np.median(con[:nref])
+    g_ext, g_con = _median(ext[:nref], axis=0), _median(con[:nref])  # finite (tested above)
     if not (g_con > 0):
         return None
     with np.errstate(invalid="ignore", divide="ignore"):
