@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 from .candidates import _Candidates, _Gray
 from .numerics import _apply, _fit_homographies, _median, _norm
 from .refine import _rectified_extents
-from .verify import _strong_extra_mask
+from .verify import _strong_extra_masks
 
 #: A candidate must lie within this fraction of a cell (along each lattice axis) of its
 #: predicted position.
@@ -389,13 +389,6 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
     full = []  # (lattice, r0, c0, transposed)
     for L in lattices:
         full += [(L,) + w for w in _full_windows(L, rows, cols)]
-    # a window is clean when no dot of its lattice outside it looks like a grid dot
-    clean = []
-    for L, r0, c0, wr, wc, _tr in full:
-        inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
-        extras = np.nonzero(~inwin)[0]
-        n_strong = int(_strong_extra_mask(cands, L, inwin).sum()) if len(extras) else 0
-        clean.append(n_strong == 0)
     n_lattices = len({id(f[0]) for f in full})
     if n_lattices > 1:
         return {
@@ -404,6 +397,14 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             "reason": f"several {rows}x{cols} grids fit: crop or cover the extra tiles (found {n_lattices} "
             "separate grids)",
         }
+    # a window is clean when no dot of its lattice outside it looks like a grid dot (all windows
+    # tested in one pass: their image reads share one call)
+    inwins = [
+        (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
+        for L, r0, c0, wr, wc, _tr in full
+    ]
+    masks = _strong_extra_masks(cands, [(f[0], inwin) for f, inwin in zip(full, inwins)])
+    clean = [not m.any() for m in masks]
     if len(full) >= 1 and sum(clean) != 1:
         L = full[0][0]
         return {
@@ -417,7 +418,6 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
     if len(full) == 1:
         L, r0, c0, wr, wc, tr = full[0]
         inwin = (L.rc[:, 0] >= r0) & (L.rc[:, 0] < r0 + wr) & (L.rc[:, 1] >= c0) & (L.rc[:, 1] < c0 + wc)
-        extras = np.nonzero(~inwin)[0]
         G = np.zeros((wr, wc, 2))
         sel = L.idx[inwin]
         rc = L.rc[inwin] - [r0, c0]
@@ -572,7 +572,14 @@ def _complete_partial(
                 placements.append((wr, wc, tr, r0, c0, np.column_stack([rr[~known], cc[~known]])))
     if not placements:
         return None
-    allmiss, inv = np.unique(np.concatenate([p[5] for p in placements]), axis=0, return_inverse=True)
+    # the distinct missing positions (sorted by r, then c: np.unique over rows, on integer keys)
+    miss_all = np.concatenate([p[5] for p in placements]).astype(np.int64)
+    if len(miss_all) == 0:
+        return None  # (cannot happen: the lattice holds fewer dots than the grid)
+    lo = miss_all.min(axis=0)
+    span = int(miss_all[:, 1].max() - lo[1]) + 1
+    keys, inv = np.unique((miss_all[:, 0] - lo[0]) * span + (miss_all[:, 1] - lo[1]), return_inverse=True)
+    allmiss = np.column_stack([keys // span + lo[0], keys % span + lo[1]])
     inv = np.asarray(inv).ravel()
     if len(allmiss) > 4 * n_want:
         return None
@@ -614,7 +621,7 @@ def _complete_partial(
         return None
     if not np.all(np.isfinite(ext[:nref])) or not np.all(np.isfinite(con[:nref])):
         return None  # a lattice dot without a measurable extent: not a grid to complete
-    g_ext, g_con = np.median(ext[:nref], axis=0), np.median(con[:nref])
+    g_ext, g_con = _median(ext[:nref], axis=0), _median(con[:nref])  # finite (tested above)
     if not (g_con > 0):
         return None
     with np.errstate(invalid="ignore", divide="ignore"):
