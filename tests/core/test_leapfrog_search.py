@@ -4,6 +4,8 @@ planner keeps the one with the lowest predicted world error."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from domino_grid.core.plan.leapfrog import PlanOptions, plan_site, validate_plan
@@ -105,3 +107,90 @@ def test_local_search_finds_a_plan_moving_fewer_tiles_on_the_doorway_junction():
     assert plan.stats["order"].endswith("+local")
     greedy = plan_site(site, PlanOptions(strategy="greedy", predict=False))
     assert "+local" not in greedy.stats["order"]  # the baseline is not improved
+
+
+def _steps_of(pl):
+    """A planner's steps as plain values (tiles by id with node and kind, laying order, photos)."""
+    return [
+        (
+            sorted((pid, t.node, t.kind) for pid, t in st.tiles.items()),
+            list(st.new),
+            list(st.cameras),
+            dict(st.grids),
+        )
+        for st in pl.steps
+    ]
+
+
+def test_block_runs_planned_on_from_a_shared_prefix_and_stopped_past_a_cap_plan_as_laid_afresh():
+    """The local search plans many sequences sharing a prefix: a run started from the floor state
+    recorded after that prefix (``prefixes``) gives exactly the steps of laying every block afresh,
+    and a run capped at fewer moves than its plan stops (None) while one capped at its moves does not."""
+    from domino_grid.core.plan.leapfrog.planner import _block_runs, _moves_so_far, _no_relay
+    from domino_grid.core.plan.leapfrog.transitions import _Planner
+    from domino_grid.core.sim.sample_site import sample_site
+
+    room = sample_site(with_floorplan=False)  # 12 cameras, block sequences of 10 or more
+    opt = PlanOptions()
+    inv = room.inventory.as_dict()
+    lmap, graph, views, cands, _, _ = _analyse(room, room.lattice, None, inv, opt, None)
+    names = [c.name for c in room.cameras if c.name in cands]
+    best_q = {n: c[0].quality for n, c in cands.items()}
+    est = {n: float(min(len(c.tiles) for c in cs)) for n, cs in cands.items()}
+    runs = [r for _, r in _block_runs(lmap, graph, views, inv, opt, names, best_q, [("site", names)])]
+    run = max(runs, key=lambda r: len(r.sequence))
+    assert run.prefixes is not None and len(run.sequence) >= 3
+    seq = list(run.sequence)
+    other = run.with_sequence(seq[:2] + seq[3:] + seq[2:3])  # shares the first two blocks
+
+    def plan(r, cap=None, memo=True):
+        pl = _Planner(lmap, graph, views, inv, opt)
+        r = r if memo else replace(r, prefixes=None)
+        return r(pl, cands, best_q, est, cap), pl
+
+    fresh = {id(r): plan(r, memo=False) for r in (run, other)}
+    run.prefixes.clear()
+    plan(run)  # records the states after each prefix of ``run``
+    assert tuple(seq[:2]) in run.prefixes
+    for r in (other, run):  # ``other`` starts from ``seq[:2]``, ``run`` from its whole sequence
+        failed, pl = plan(r)
+        assert failed == fresh[id(r)][0] and _steps_of(pl) == _steps_of(fresh[id(r)][1])
+    # the moves as the plan counts them (relays dropped), and the cap
+    failed, pl = plan(run)
+    moves = _moves_so_far(pl.steps)
+    _no_relay(pl)
+    assert moves == sum(len(st.new) for st in pl.steps)
+    assert plan(run, cap=moves - 1)[0] is None
+    assert plan(run, cap=moves)[0] == failed
+
+
+def test_dijkstra_windows_are_the_graphs_adjacency_restricted_to_them(room):
+    """The cached window adjacency is ``csr[ids][:, ids]`` entry for entry (Dijkstra's ties break
+    the same way), and windowed shortest paths agree with the whole graph's where they stay inside."""
+    import numpy as np
+
+    from domino_grid.core.plan.layout import build_lattice_map
+    from domino_grid.core.plan.leapfrog.graph import TileGraph
+
+    g = TileGraph(build_lattice_map(room.floor_m, room.walls_m, room.lattice))
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        lo = (int(rng.integers(-2, g.ni)), int(rng.integers(-2, g.nj)))
+        hi = (lo[0] + int(rng.integers(3, 40)), lo[1] + int(rng.integers(3, 40)))
+        ids, indices, indptr = g._window(lo, hi)
+        assert (ids == g.window_ids(lo, hi)).all()
+        if len(ids) >= g.N:
+            continue
+        sub = g.csr[ids][:, ids]
+        assert (indices == sub.indices).all() and (indptr == sub.indptr).all()
+        assert g._window(lo, hi)[1] is indices  # cached
+    n = int(g.N // 2)
+    nb = set(g.neighbours(n).tolist())
+    assert nb and all(g.adjoin(n, m) == (m in nb) for m in range(g.N))
+    cost = np.ones(g.N)
+    src = [n]
+    d_all, _ = g.dijkstra(cost, src)
+    a, b = int(g.node_a[n]), int(g.node_b[n])
+    d_win, _ = g.dijkstra_window(cost, src, (a - 30, b - 30), (a + 30, b + 30))
+    near = np.flatnonzero(d_all <= 3)
+    assert np.allclose(d_win[near], d_all[near])

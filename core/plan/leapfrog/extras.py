@@ -111,9 +111,14 @@ def predicted_errors_mm(
     return pooled_rms(per), pooled_rms(main)
 
 
-def with_extra_photos(site: Site, plan: Plan, extras: list, *, decide: bool = True) -> tuple[Plan, dict]:
+def with_extra_photos(
+    site: Site, plan: Plan, extras: list, *, decide: bool = True, predicted_without_mm: float | None = None
+) -> tuple[Plan, dict]:
     """The plan with ``extras`` added (step ``cameras`` list the cameras taking them), where they lower
     the predicted world error of the main photos (``decide``), and its predicted world error.
+
+    ``predicted_without_mm``: the predicted world error of ``plan``'s photos (mm, every one a main
+    photo), when the caller predicted it already (the planner's ranking did); None: predicted here.
 
     Returns:
         (plan, info): ``info`` has ``predicted_without_mm`` (main photos only), ``predicted_with_mm``
@@ -127,11 +132,14 @@ def with_extra_photos(site: Site, plan: Plan, extras: list, *, decide: bool = Tr
     }
     if not plan.cameras:
         return plan, info
-    try:
-        all_wo, main_wo = predicted_errors_mm(site, plan, list(plan.cameras))
-    except DominoError as exc:  # a prediction failure must not lose the plan
-        info["prediction_error"] = str(exc)
-        return plan, info
+    if predicted_without_mm is not None and not any(c.is_extra for c in plan.cameras):
+        all_wo = main_wo = float(predicted_without_mm)
+    else:
+        try:
+            all_wo, main_wo = predicted_errors_mm(site, plan, list(plan.cameras))
+        except DominoError as exc:  # a prediction failure must not lose the plan
+            info["prediction_error"] = str(exc)
+            return plan, info
     info["predicted_without_mm"] = main_wo
     keep = False
     if extras:

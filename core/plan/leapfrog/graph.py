@@ -18,6 +18,8 @@ if TYPE_CHECKING:
 #: Largest dense node lookup (entries: 3 shapes x cells of the map's box).
 _DENSE_INDEX_MAX = 100_000_000
 _SHAPE_INDEX = {s: k for k, s in enumerate(SHAPE_NAMES)}
+#: Dijkstra windows whose adjacency a :class:`TileGraph` keeps (about 0.1-1 MB each)
+_WINDOWS_KEPT = 64
 
 
 # ----------------------------------------------------------------------------- tile graph
@@ -95,6 +97,9 @@ class TileGraph:
         self.node_h = np.array([SHAPES[s][1] for s in SHAPE_NAMES])[s_idx]
         # undirected components over the nodes
         self.n_comp, self.comp = csgraph.connected_components(self.csr, directed=False)
+        # caches: each node's neighbours as a set (adjoin), the adjacency of recent Dijkstra windows
+        self._nb_sets: dict[int, frozenset] = {}
+        self._windows: dict[tuple[int, int, int, int], tuple] = {}
 
     def _compact(self, lin: np.ndarray) -> np.ndarray:
         """Compact ids of global linear ids (-1 where no node)."""
@@ -130,9 +135,11 @@ class TileGraph:
         return self._indices[self._indptr[n] : self._indptr[n + 1]]
 
     def adjoin(self, n: int, m: int) -> bool:
-        nb = self.neighbours(n)
-        k = np.searchsorted(nb, m)
-        return bool(k < len(nb) and nb[k] == m)
+        """Whether the tiles of nodes ``n`` and ``m`` adjoin (touch along an open edge)."""
+        nb = self._nb_sets.get(n)
+        if nb is None:
+            nb = self._nb_sets[n] = frozenset(self.neighbours(n).tolist())
+        return m in nb
 
     def _box_ids(self, shape_idx: int, aa: np.ndarray, bb: np.ndarray) -> np.ndarray:
         if not len(aa) or not len(bb):
@@ -213,25 +220,51 @@ class TileGraph:
         sel = (self.node_a >= a0) & (self.node_a < a1) & (self.node_b >= b0) & (self.node_b < b1)
         return np.flatnonzero(sel)
 
+    def _window(self, lo: tuple[int, int], hi: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ids, indices, indptr): the nodes anchored in the cell box (:meth:`window_ids`) and their
+        adjacency among themselves (CSR, rows and columns in ``ids`` order: ``csr[ids][:, ids]``),
+        the last :data:`_WINDOWS_KEPT` boxes cached (planner runs of one site search the same boxes)."""
+        key = (max(int(lo[0]), 0), min(int(hi[0]), self.ni), max(int(lo[1]), 0), min(int(hi[1]), self.nj))
+        hit = self._windows.get(key)
+        if hit is not None:
+            return hit
+        ids = self.window_ids(lo, hi)
+        if len(ids) >= self.N:  # the whole graph (:meth:`dijkstra`)
+            return ids, self._indices, self._indptr
+        pos = np.full(self.N, -1, np.int64)
+        pos[ids] = np.arange(len(ids))
+        starts = self._indptr[ids]
+        lens = self._indptr[ids + 1] - starts
+        flat = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(starts, lens)
+        cols = pos[self._indices[flat]]
+        keep = cols >= 0
+        indptr = np.zeros(len(ids) + 1, np.int32)
+        np.cumsum(np.bincount(np.repeat(np.arange(len(ids)), lens)[keep], minlength=len(ids)), out=indptr[1:])
+        hit = (ids, cols[keep].astype(np.int32), indptr)
+        if len(self._windows) >= _WINDOWS_KEPT:
+            del self._windows[next(iter(self._windows))]
+        self._windows[key] = hit
+        return hit
+
     def dijkstra_window(
         self, node_cost: np.ndarray, sources: ArrayLike, lo: tuple[int, int], hi: tuple[int, int]
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`dijkstra` restricted to the nodes anchored in a cell box (faster on big sites).
 
         Sources outside the box are ignored. Returns full-size (dist, predecessors)."""
-        ids = self.window_ids(lo, hi)
+        ids, indices, indptr = self._window(lo, hi)
         if len(ids) >= self.N:
             return self.dijkstra(node_cost, sources)
-        pos = np.full(self.N, -1, np.int64)
-        pos[ids] = np.arange(len(ids))
-        src = [int(pos[n]) for n in sources if pos[n] >= 0]
+        src_nodes = np.asarray(list(sources), np.int64)
+        k = np.searchsorted(ids, src_nodes)
+        inside = (k < len(ids)) & (ids[np.minimum(k, len(ids) - 1)] == src_nodes) if len(ids) else k < 0
+        src = [int(x) for x in k[inside]]
         dist = np.full(self.N, np.inf)
         pred = np.full(self.N, -9999, np.int64)
         if not src:
             return dist, pred
-        sub = self.csr[ids][:, ids]
-        data = node_cost[ids][sub.indices]
-        G = sp.csr_matrix((data, sub.indices, sub.indptr), shape=sub.shape)
+        data = node_cost[ids][indices]
+        G = sp.csr_matrix((data, indices, indptr), shape=(len(ids), len(ids)))
         d, p, _ = csgraph.dijkstra(
             G, directed=True, indices=np.asarray(src, dtype=np.int32), min_only=True, return_predecessors=True
         )

@@ -71,8 +71,9 @@ def improve_block_runs(
     """Improve the ``n_runs`` best block sequences of ``block_runs`` by exact local search.
 
     Args:
-        run_one: ``run_one(label, run) -> (key, plan, planner)``: plans one run exactly (keys
-            compare as in :func:`plan_site`: failures, missed revisits, moves, carrying, steps).
+        run_one: ``run_one(label, run, moves_cap) -> (key, plan, planner)``: plans one run exactly
+            (keys compare as in :func:`plan_site`: failures, missed revisits, refused photos, moves,
+            carrying, steps), or None once it moves more than ``moves_cap`` tiles (None: no cap).
         block_runs: (key, run index, run) of the block runs planned; each run carries
             ``sequence``, ``label``, ``blocks``, ``costs`` and ``with_sequence(seq)`` (a new run).
         best: (key, plan, planner) of the best plan so far.
@@ -97,7 +98,13 @@ def improve_block_runs(
                 if tuple(nseq) in seen:
                     continue
                 seen.add(tuple(nseq))
-                key, plan, pl = run_one(f"{run0.label}+local", run0.with_sequence(nseq))
+                # with every camera planned, no refused photo and no missed revisit in ``cur``, only
+                # fewer moves than ``cur``'s or as few as ``best``'s can count (here and in the tie-break)
+                cap = max(cur[3] - 1, best[0][3]) if tuple(cur[:3]) == (0, 0, 0) else None
+                res = run_one(f"{run0.label}+local", run0.with_sequence(nseq), cap)
+                if res is None:  # stopped once it moved more than ``cap`` tiles
+                    continue
+                key, plan, pl = res
                 tried_plans.append((key, len(tried_plans), plan, pl))
                 if key >= best[0] and key[:4] >= cur[:4]:
                     continue

@@ -23,7 +23,7 @@ from .ranking import PlanErrors, _most_accurate, _split_revisits, no_worse_than
 from .result import Plan, PlannedPhoto, PlanStep
 from .roi import region_of_interest
 from .solvability import SolvabilityGuard, guard_limit
-from .transitions import _Planner, _Target
+from .transitions import _Planner, _Step, _Target
 from .visibility import CameraView, analyse_view, joint_view, union_seen_view
 
 if TYPE_CHECKING:
@@ -143,9 +143,11 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     tied: list = []  # (key, run index, plan, planner) of every run
     shared_cache: dict = {}
     guard = SolvabilityGuard(site, limit=guard_limit(options.weak_fraction))
+    nadir_deg = _nadir_angles_deg(site)
     errors = PlanErrors(site) if options.predict else None
 
-    def run_one(label, plan_of):
+    def run_one(label, plan_of, moves_cap=None):
+        """(key, plan, planner) of one run; None when a block run's moves exceed ``moves_cap``."""
         pl = _Planner(lmap, graph, views, inv, options)
         pl.cache = shared_cache
         if isinstance(plan_of, list):  # a camera order
@@ -154,13 +156,15 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
                 if not _visit(pl, name, cands[name], plan_of[k + 1 :], best_q, est, cands):
                     failed.append(name)
         else:  # a block sequence
-            failed = plan_of(pl, cands, best_q, est)
+            failed = plan_of(pl, cands, best_q, est, moves_cap)
+            if failed is None:
+                return None
         to_revisit = [n for n in options.revisit if n in cands and n not in failed]
         if options.close_loop and len(pl.steps) > 1:
             to_revisit += [n for n in _loop_closer(pl, cands) if n not in to_revisit]
         missed = len(to_revisit) - _revisit(pl, to_revisit, cands, best_q, est)
         extra = [(n, _REASON_NO_CHAIN) for n in failed]
-        plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse)
+        plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse, nadir_deg)
         # photos whose own Tsai would refuse their grid rank right after the cameras not planned
         key = (len(failed), missed, guard.refused(plan), plan.moves_total, plan.carry_m_total, len(plan.steps))
         return key, plan, pl
@@ -210,7 +214,11 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         extras = extra_photo_candidates(best[2], plan, views, lattice, lmap, site) if options.extra_photos else []
         names = {c.name for c in extras}
         extras += [c for c in revisits if c.name not in names]
-        plan, extra_info = with_extra_photos(site, plan, extras, decide=not (options.all_extra_photos or revisits))
+        # (the ranking's prediction of this plan, when it made one: the same network, the same photos)
+        known = errors.known(plan) if errors is not None and not revisits else None
+        plan, extra_info = with_extra_photos(
+            site, plan, extras, decide=not (options.all_extra_photos or revisits), predicted_without_mm=known
+        )
         info.update(extra_info)
         kept = {c.name for c in plan.extra_photos}
         loop = sorted({c.camera_name for c in revisits if c.name in kept})
@@ -264,7 +272,9 @@ class _BlockRun:
     """A planner run laying one block sequence: ``run(planner, cands, best_q, est)``.
 
     The local search (:func:`.improve.improve_block_runs`) reads ``sequence``, ``label``, ``blocks``
-    and ``costs`` and makes a neighbouring run with :meth:`with_sequence`.
+    and ``costs`` and makes a neighbouring run with :meth:`with_sequence`. Runs over the same blocks
+    share ``prefixes`` (None: not kept): the floor states after each block sequence's prefix laid,
+    so a neighbouring sequence is planned on from the longest prefix it shares (:func:`_follow_blocks`).
     """
 
     label: str
@@ -273,9 +283,12 @@ class _BlockRun:
     costs: BlockCosts
     thr_shared: dict
     follow: Callable
+    prefixes: dict | None = None
 
-    def __call__(self, pl, cands, best_q, est):
-        return self.follow(pl, self.blocks, self.sequence, cands, best_q, est, self.thr_shared)
+    def __call__(self, pl, cands, best_q, est, moves_cap=None):
+        return self.follow(
+            pl, self.blocks, self.sequence, cands, best_q, est, self.thr_shared, self.prefixes, moves_cap
+        )
 
     def with_sequence(self, seq) -> _BlockRun:
         """The same run laying the block sequence ``seq`` instead."""
@@ -289,17 +302,21 @@ def _block_runs(lmap, graph, views, inv, options, names, best_q, orders) -> list
     out = []
 
     costs_cache: dict = {}
+    # (small sites, where the local search plans many neighbouring sequences: the floor states after
+    # every prefix; a big site plans one or two sequences and would only pay for the copies)
+    keep_prefixes = len(names) <= _SMALL_SITE and options.improve > 0
 
     def costs_of(blocks):
         if id(blocks) not in costs_cache:
-            costs_cache[id(blocks)] = (blocks, BlockCosts(blocks))
-        return costs_cache[id(blocks)][1]
+            costs_cache[id(blocks)] = (blocks, BlockCosts(blocks), {} if keep_prefixes else None)
+        return costs_cache[id(blocks)][1:]
 
-    def follow(pl, blocks, seq, cands, best_q_, est, thr_shared):
-        return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared)
+    def follow(pl, blocks, seq, cands, best_q_, est, thr_shared, prefixes, moves_cap):
+        return _follow_blocks(pl, blocks, seq, tsp, cands, best_q_, est, thr_single, thr_shared, prefixes, moves_cap)
 
     def make(label, blocks, seq, thr_shared):
-        return _BlockRun(label, blocks, tuple(seq), costs_of(blocks), thr_shared, follow)
+        costs, prefixes = costs_of(blocks)
+        return _BlockRun(label, blocks, tuple(seq), costs, thr_shared, follow, prefixes)
 
     def add(label, blocks, seq, thr_shared):
         out.append((label, make(label, blocks, seq, thr_shared)))
@@ -405,12 +422,72 @@ def _photograph_free(pl: _Planner, names, thr_single: dict, thr_shared: dict) ->
             cur.grids[c] = grid + (q,)
 
 
-def _follow_blocks(pl, blocks, seq, order, cands, best_q, est, thr_single, thr_shared) -> list[str]:
+def _floor_states(steps: list[_Step]) -> list[_Step]:
+    """A copy of a planner's steps that later laying cannot change (the tiles are never changed;
+    containers shared by two steps stay shared)."""
+    memo: dict[int, object] = {}
+
+    def cp(x):
+        if id(x) not in memo:
+            memo[id(x)] = type(x)(x)
+        return memo[id(x)]
+
+    return [_Step(cp(st.tiles), cp(st.new), cp(st.cameras), cp(st.grids)) for st in steps]
+
+
+def _moves_so_far(steps: list[_Step]) -> int:
+    """The tile moves of a planner's steps as :func:`_to_plan` counts them (new tiles, less those
+    :func:`_no_relay` finds staying): laying on only adds moves, so no plan continuing these steps
+    moves fewer tiles."""
+    moves = 0
+    for k, st in enumerate(steps):
+        moves += len(st.new)
+        if k:
+            prev = steps[k - 1].tiles
+            lifted = {(t.node, t.kind) for pid, t in prev.items() if pid not in st.tiles}
+            if lifted:
+                moves -= sum((st.tiles[pid].node, st.tiles[pid].kind) in lifted for pid in st.new)
+    return moves
+
+
+def _follow_blocks(
+    pl,
+    blocks,
+    seq,
+    order,
+    cands,
+    best_q,
+    est,
+    thr_single,
+    thr_shared,
+    prefixes: dict | None = None,
+    moves_cap: int | None = None,
+) -> list[str] | None:
     """Lay the blocks of ``seq`` in turn (cameras they serve that are not photographed yet), then the
-    cameras left one at a time along ``order``; returns the cameras that could not be planned."""
+    cameras left one at a time along ``order``; returns the cameras that could not be planned, or
+    None as soon as the plan moves more than ``moves_cap`` tiles (the local search's neighbours that
+    cannot win: :func:`.improve.improve_block_runs`).
+
+    With ``prefixes`` (shared by the runs over the same ``blocks``), the planner starts from the
+    state after the longest prefix of ``seq`` laid before (its steps, tile ids and failures: laying
+    is deterministic, so the plan is the one laying every block would give) and records the states
+    after each further prefix.
+    """
     failed: list[str] = []
-    for k in seq:
-        b = blocks[k]
+    start = 0
+    if prefixes is not None and pl.steps == [] and pl.n_ids == 0:
+        for i in range(len(seq), 0, -1):
+            hit = prefixes.get(tuple(seq[:i]))
+            if hit is not None:
+                steps, pl.n_ids, done_failed = hit
+                pl.steps, failed, start = _floor_states(steps), list(done_failed), i
+                break
+    else:
+        prefixes = None
+    for i in range(start, len(seq)):
+        if prefixes is not None and i > start:
+            prefixes.setdefault(tuple(seq[:i]), (_floor_states(pl.steps), pl.n_ids, tuple(failed)))
+        b = blocks[seq[i]]
         done = _photographed(pl)
         todo = {c: gr for c, gr in b.grids.items() if c not in done and c in cands}
         if not todo:
@@ -424,6 +501,12 @@ def _follow_blocks(pl, blocks, seq, order, cands, best_q, est, thr_single, thr_s
                 if not _visit(pl, c, cands[c], [], best_q, est, cands):
                     failed.append(c)
         _photograph_free(pl, order, thr_single, thr_shared)
+        if moves_cap is not None and _moves_so_far(pl.steps) > moves_cap:
+            return None
+    if prefixes is not None and len(seq) > start:
+        prefixes.setdefault(tuple(seq), (_floor_states(pl.steps), pl.n_ids, tuple(failed)))
+    if moves_cap is not None and _moves_so_far(pl.steps) > moves_cap:
+        return None
     left = [c for c in order if c in cands and c not in _photographed(pl) and c not in failed]
     for k, c in enumerate(left):
         if c in _photographed(pl):
@@ -431,6 +514,8 @@ def _follow_blocks(pl, blocks, seq, order, cands, best_q, est, thr_single, thr_s
         if not _visit(pl, c, cands[c], left[k + 1 :], best_q, est, cands):
             failed.append(c)
         _photograph_free(pl, order, thr_single, thr_shared)
+        if moves_cap is not None and _moves_so_far(pl.steps) > moves_cap:
+            return None
     return failed
 
 
@@ -628,6 +713,13 @@ def _no_relay(pl: _Planner) -> int:
     return saved
 
 
+def _nadir_angles_deg(site) -> dict[str, float]:
+    """Each site camera's optical axis angle from straight down, degrees (the plan's tilt warnings)."""
+    from ..coverage import nadir_angle_deg
+
+    return {sc.name: float(nadir_angle_deg(sc.to_camera())) for sc in site.cameras}
+
+
 def _to_plan(
     site,
     lattice: Lattice,
@@ -638,6 +730,7 @@ def _to_plan(
     label: str,
     elapsed: float,
     t_analyse: float,
+    nadir_deg: dict[str, float] | None = None,
 ) -> Plan:
     target = site.target
     _no_relay(pl)
@@ -703,10 +796,10 @@ def _to_plan(
             grid = grid_spec(lattice, lmap, (a0, b0, w, h))
             cams.append(PlannedPhoto(name, k, grid, float(q), tuple(site.camera(name).position_m)))
     warnings = []
-    from ..coverage import nadir_angle_deg
-
+    if nadir_deg is None:
+        nadir_deg = _nadir_angles_deg(site)
     for c in cams:
-        nad = nadir_angle_deg(site.camera(c.name).to_camera())
+        nad = nadir_deg[c.name]
         if nad < 30.0:
             warnings.append(
                 f"{c.name}: optical axis {nad:.0f} deg from straight down; Tsai's coplanar solution "

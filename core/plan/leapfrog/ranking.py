@@ -55,6 +55,12 @@ class PlanErrors:
             hit = self._cache[sig] = np.inf if err is None else float(err)
         return hit
 
+    def known(self, plan: Plan) -> float | None:
+        """The predicted world error of ``plan``'s main photos if it was predicted already (mm; None:
+        not predicted, or not predictable)."""
+        hit = self._cache.get(_plan_signature(plan))
+        return None if hit is None or not np.isfinite(hit) else hit
+
 
 def no_worse_than(
     reference: Plan, error_of: Callable[[Plan], float] | None, guard: SolvabilityGuard
