@@ -194,3 +194,30 @@ def test_dijkstra_windows_are_the_graphs_adjacency_restricted_to_them(room):
     d_win, _ = g.dijkstra_window(cost, src, (a - 30, b - 30), (a + 30, b + 30))
     near = np.flatnonzero(d_all <= 3)
     assert np.allclose(d_win[near], d_all[near])
+
+
+def test_extra_photos_decided_from_the_rankings_prediction_as_from_their_own(room):
+    """``with_extra_photos`` given the ranking's prediction of the plan (``predicted_without_mm``)
+    states and decides exactly what it does predicting the plan itself, with and without extra
+    photo candidates (the plan's photos taken once more in their own step stand in for them)."""
+    from dataclasses import replace as dc_replace
+
+    from domino_grid.core.plan.leapfrog.extras import with_extra_photos
+    from domino_grid.core.plan.leapfrog.ranking import PlanErrors
+    from domino_grid.core.plan.leapfrog.result import extra_photo_name
+
+    plan = plan_site(room, PlanOptions(predict=False, extra_photos=False))
+    assert plan.cameras and not plan.extra_photos
+    errors = PlanErrors(room)
+    assert errors.known(plan) is None
+    err = errors(plan)
+    assert errors.known(plan) == err
+    extras = [dc_replace(c, name=extra_photo_name(c.name, c.step), camera=c.name) for c in plan.cameras[:2]]
+    for cands in ([], extras):
+        own = with_extra_photos(room, plan, cands)
+        given = with_extra_photos(room, plan, cands, predicted_without_mm=err)
+        assert own[1] == given[1]
+        assert own[0].joint_dot_std_rms_mm == given[0].joint_dot_std_rms_mm
+        assert [c.name for c in own[0].extra_photos] == [c.name for c in given[0].extra_photos]
+        assert own[0].steps == given[0].steps
+        assert own[1]["predicted_without_mm"] == pytest.approx(err, rel=1e-12)
