@@ -1,4 +1,10 @@
-"""The leapfrog planner: :func:`plan_site` (see the package docstring for the model)."""
+"""The leapfrog planner: :func:`plan_site` (see the package docstring for the model).
+
+Size: over 800 lines because the two ways of laying a site (a camera order through :func:`_visit`,
+a block sequence through :func:`_follow_blocks`, which falls back on :func:`_visit`) and the plan
+they make (:func:`_to_plan`) share one planner state and its helpers; the seams that exist are
+split off already (transitions, cover, improve, ranking, solvability, extras).
+"""
 
 from __future__ import annotations
 
