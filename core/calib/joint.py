@@ -427,6 +427,7 @@ def network_result_parts(net: NetworkResult) -> tuple[list[dict], dict]:
     extra = {
         "sigma_px": net.sigma_px,
         "sigma_estimated": net.sigma_estimated,
+        "dof_effective": net.dof_effective,
         "faults": [
             {
                 "kind": f.kind,

@@ -84,7 +84,7 @@ from ..errors import CalibrationError, InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
 from ..progress import ProgressFn, call
-from .network.covariance import _covariance, _loop_closures
+from .network.covariance import _covariance, _factor, _loop_closures, _prior_hat_rows, _prior_hat_trace
 from .network.data import (
     BoardPose,
     Fault,
@@ -99,8 +99,10 @@ from .network.faults import _apply_splits, _detect_faults, _remap_split
 from .network.gauge import _gauge_anchors
 from .network.lm import _robust_cost, _solve_stage, _sparse_lm
 from .network.model import _PL_SIZE, _POSE_SIZE, _Model, _transfer_x
-from .network.noise import _estimate_sigma, _robust_sigma, _update_noise_scale
+from .network.noise import _estimate_sigma, _noise_scale_update, _robust_sigma, _sigma_fixed_point
 from .observations import Observations, build_observations
+
+_SIGMA_TOL_EFFECTIVE = 0.005  # the noise loop stops when its next update would move sigma (or a weight) less
 
 __all__ = [
     "BoardPose",
@@ -158,6 +160,8 @@ def solve_network(
 
     _check_problem(problem)
     o = options
+    if o.sigma_dof not in ("effective", "prior_chi2"):
+        raise InputError(f"sigma_dof must be 'effective' or 'prior_chi2', got {o.sigma_dof!r}", field="sigma_dof")
     obs_all = build_observations(problem.photos, problem.placements, problem.target, require_points=True)
     placements = list(problem.placements)
     sigma = float(o.sigma_px if o.sigma_px is not None else o.sigma_px_guess)
@@ -256,19 +260,42 @@ def solve_network(
     call(progress, 3, total_steps, "final least squares on inliers")
     sigma_est = False
     status: list = []
-    for _it in range(6):
+    fac = None
+    prior_trace = None
+    effective = o.sigma_dof == "effective"
+    for _it in range(8):
         x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n
+        fac = None
         if o.sigma_px is not None:
             break
-        s_new = max(_estimate_sigma(model, x, model.free_self), 1e-6)
+        # the first pass solved at the starting sigma: its chi^2 estimate is only a start; then the
+        # effective degrees of freedom from the factored normal matrix (reused by the covariance)
+        use_trace = effective and _it > 0
+        if use_trace:
+            fac = _factor(model, x, model.free_self)
+            rows = _prior_hat_rows(model, fac)
+            prior_trace = float(rows.sum())
+            s_new, _t = _sigma_fixed_point(model, x, model.free_self, rows)
+        else:
+            s_new = _estimate_sigma(model, x, model.free_self)
+        s_new = max(s_new, 1e-6)
         sigma_est = True
-        change = abs(s_new - model.sigma) / model.sigma
+        sig_change = abs(s_new - model.sigma) / model.sigma
+        scale = (
+            _noise_scale_update(model, x, o.noise_prior_dof, s_new, pooled=effective)
+            if o.per_photo_noise
+            else model.noise_scale
+        )
+        w_change = float(np.max(np.abs(scale / model.noise_scale - 1.0)))
+        change = max(sig_change, w_change)
+        if use_trace and sig_change < _SIGMA_TOL_EFFECTIVE and w_change < 0.02:
+            break  # the next update moves sigma < 0.5 %: keep x, the weights and the factor consistent
         model.sigma = s_new
         sigma = s_new
-        if o.per_photo_noise:
-            change = max(change, _update_noise_scale(model, x, o.noise_prior_dof))
-        if change < 0.02:
+        model.noise_scale = scale
+        fac = None
+        if not effective and change < 0.02:
             break
     lap("final")
     converged, decrement, n_it = status[-1] if status else (True, 0.0, 0)
@@ -281,7 +308,10 @@ def solve_network(
     call(progress, 4, total_steps, "covariance")
     cov, cross = (None, None)
     if o.compute_covariance:
-        cov, cross = _covariance(model, x, model.free_self)
+        cov, cross, prior_trace = _covariance(model, x, model.free_self, factor=fac, prior_trace=prior_trace)
+    elif fac is None and o.sigma_px is None and effective:
+        prior_trace = _prior_hat_trace(model, _factor(model, x, model.free_self))
+    dof_effective = float(2 * model.K - (int(model.free_self.sum()) - prior_trace)) if prior_trace is not None else None
     lap("covariance")
     loops = _loop_closures(model, x, cross) if cross is not None else ()
     lap("loop_closures")
@@ -315,6 +345,7 @@ def solve_network(
         rms_px_total=rms_total,
         sigma_px=float(sigma),
         sigma_estimated=bool(sigma_est),
+        dof_effective=dof_effective,
         faults=tuple(faults),
         loop_closures=tuple(loops),
         covariance=cov,
@@ -464,7 +495,7 @@ def predict_network(
     obs2 = dataclasses.replace(obs.subset(inside), uv_px=pred[inside])
     model = _Model(problem, obs2, placements, options, sigma_px, anchors)
     x = model.initial_x()
-    cov, _ = _covariance(model, x, model.free_self)
+    cov, _, _ = _covariance(model, x, model.free_self)
     return cov
 
 

@@ -27,26 +27,58 @@ from ..errors import CalibrationError
 RANK_RCOND = 1e-10
 
 
-def estimate_sigma(residuals: np.ndarray, n_params: int) -> float:
-    """Unbiased per-coordinate noise std from least-squares residuals.
+def effective_sigma(rss: float, n_data: int, hat_trace: float, *, what: str = "the fit") -> tuple[float, float]:
+    """Per-residual noise std of a least-squares fit from its data residuals and their effective
+    degrees of freedom (the one estimator of every sigma the calibration states)::
 
-    ``sigma^2 = SSR / (m - n)`` with ``m`` scalar residuals and ``n`` fitted parameters.
+        sigma^2 = RSS_data / (n_data - tr(H_d)),   H_d = J_d N^-1 J_d^T,   N = J_d^T J_d + J_p^T J_p
+
+    ``J_d`` the data rows (whitened), ``J_p`` the priors' rows (whitened by their own stds), so
+    ``tr(H_d) = tr(N^-1 J_d^T J_d)`` = the free parameters minus the priors' share
+    ``tr(N^-1 J_p^T J_p)``: a parameter the data determine costs one degree of freedom, one a prior
+    pins costs none. Without priors ``tr(H_d)`` is the parameter count (``SSR / (m - n)``). The
+    priors' own residuals are not data about the noise (their scale is each prior's stated std, not
+    the measurement's): counting them (``(RSS_data + chi2_priors) / (rows - n)``, or ``rows - n -
+    chi2_priors`` degrees of freedom) is right only when every prior's width matches the truth's
+    spread, and a prior wider than the truth (the usual, conservative choice) then reads the
+    noise low (docs/benchmarks/sigma.md).
+
+    Args:
+        rss: sum of the squared data residuals (residual units^2, unit weight).
+        n_data: number of scalar data residuals.
+        hat_trace: ``tr(H_d)``, the parameters the data pay for (float).
+        what: names the fit in the error message.
+
+    Returns:
+        (sigma in residual units, degrees of freedom ``n_data - tr(H_d)``).
+
+    Raises:
+        CalibrationError: when no degrees of freedom are left (n_data <= tr(H_d)).
+    """
+    dof = float(n_data) - float(hat_trace)
+    if not dof > 0.5:
+        raise CalibrationError(
+            f"cannot estimate the measurement noise of {what}: {n_data} residuals for {hat_trace:.1f} "
+            "parameters; add points (a larger grid) or pass sigma_px explicitly"
+        )
+    return float(np.sqrt(max(float(rss), 0.0) / dof)), dof
+
+
+def estimate_sigma(residuals: np.ndarray, n_params: float) -> float:
+    """Unbiased per-coordinate noise std from least-squares residuals (:func:`effective_sigma`).
+
+    ``sigma^2 = SSR / (m - n)`` with ``m`` scalar residuals and ``n`` fitted parameters, or with a
+    prior ``n = tr(H_d)`` (float), the parameters the data pay for.
 
     Args:
         residuals: residuals of any shape (all scalar entries count), e.g. (N, 2) px.
-        n_params: number of fitted parameters.
+        n_params: number of fitted parameters (or the data's hat-matrix trace).
 
     Raises:
         CalibrationError: when there are no degrees of freedom left (m <= n).
     """
     r = np.asarray(residuals, dtype=float).ravel()
-    dof = r.size - int(n_params)
-    if dof <= 0:
-        raise CalibrationError(
-            f"cannot estimate the measurement noise: {r.size} residuals for {n_params} parameters; "
-            "add points (a larger grid) or pass sigma_px explicitly"
-        )
-    return float(np.sqrt(np.sum(r**2) / dof))
+    return effective_sigma(float(np.sum(r**2)), r.size, float(n_params))[0]
 
 
 def covariance_from_jacobian(

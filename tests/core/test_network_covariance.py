@@ -79,8 +79,8 @@ def test_network_covariance_is_the_same_through_the_banded_path():
     model = _Model(prob, obs, placements, NetworkOptions(sigma_px=0.15), 0.15, anchors)
     x = model.initial_x()  # the covariance formula at the per-camera Tsai start (any point will do)
     assert int(model.free_self[model.off_l :].sum()) > 60  # a real reduced placement system
-    dense, cross_d = _covariance(model, x, model.free_self)
-    banded, cross_b = _covariance(model, x, model.free_self, dense_limit=0)
+    dense, cross_d, _ = _covariance(model, x, model.free_self)
+    banded, cross_b, _ = _covariance(model, x, model.free_self, dense_limit=0)
     for name in ("camera_cov", "pose_cov", "intrinsics_cov", "camera_centre_cov_m2", "placement_cov"):
         a, b = getattr(dense, name), getattr(banded, name)
         np.testing.assert_allclose(b, a, rtol=1e-8, atol=1e-12 * np.abs(a).max(), err_msg=name)

@@ -77,7 +77,7 @@ def test_consider_covariance_matches_the_dense_formula(dense_limit):
     prob = dataclasses.replace(prob, photos=tuple(photos))
     m = _model(prob, NetworkOptions(sigma_px=0.15))
     x = m.initial_x()
-    cov, _ = _covariance(m, x, m.free_self, dense_limit=dense_limit)
+    cov, _, _ = _covariance(m, x, m.free_self, dense_limit=dense_limit)
     free = m.free_self
     held = held_columns(m, free)
     assert sorted(set(held.group.tolist())) == list(range(1, m.G))  # all but the fitted camera
@@ -120,7 +120,7 @@ def test_consider_covariance_matches_the_dense_formula(dense_limit):
             refl = F[np.ix_(li, li)]
             np.testing.assert_allclose(cov.placement_cov[i], refl, rtol=1e-6, atol=1e-9 * np.abs(refl).max())
     # the held share alone (the fitted camera's own point is not held: only the others' reach it)
-    plain, _ = _covariance(_model(prob, NetworkOptions(sigma_px=0.15, consider_held=False)), x, free)
+    plain, _, _ = _covariance(_model(prob, NetworkOptions(sigma_px=0.15, consider_held=False)), x, free)
     np.testing.assert_allclose(
         cov.camera_centre_cov_m2 - plain.camera_centre_cov_m2, cov.camera_centre_cov_held_m2, atol=1e-12
     )
@@ -138,7 +138,7 @@ def test_principal_point_std_px_in_the_survey_scales_the_held_share():
     for s in (0.0, 1.0, 3.0):
         photos = tuple(dataclasses.replace(p, principal_point_std_px=s) for p in prob.photos)
         m = _model(dataclasses.replace(prob, photos=photos), o)
-        cov, _ = _covariance(m, m.initial_x(), m.free_self)
+        cov, _, _ = _covariance(m, m.initial_x(), m.free_self)
         shares.append(cov.camera_centre_cov_held_m2)
     assert np.all(shares[0] == 0)
     np.testing.assert_allclose(shares[2], 9.0 * shares[1], rtol=1e-9, atol=1e-15)

@@ -3,6 +3,9 @@ leave-one-out misclosure of every loop of adjoinments (:mod:`core.calib.network_
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
@@ -34,16 +37,25 @@ def _block_tridiagonal_selected_inverse(S: sp.spmatrix, dense_limit: int = _DENS
 
 
 def _block_tridiagonal_factor(S: sp.spmatrix, dense_limit: int = _DENSE_LIMIT):
-    """:func:`_block_tridiagonal_selected_inverse`'s ``get`` and, from the same factorisation, a
+    """:func:`_block_tridiagonal_selected_inverse`'s ``get``, from the same factorisation a
     ``solve(b) -> S^-1 b`` for (n, k) right-hand sides (block forward and back substitution
-    through the recursion's Schur complements, O(n b k))."""
+    through the recursion's Schur complements, O(n b k)), and ``pairs(I, J) -> S^-1[I_k, J_k]``
+    (element by element, (k,) arrays, pairs within the band)."""
     n = S.shape[0]
     if n == 0:
-        return (lambda I, J: np.zeros((len(I), len(J)))), (lambda b: np.zeros_like(b))
+        return (
+            (lambda I, J: np.zeros((len(I), len(J)))),
+            (lambda b: np.zeros_like(b)),
+            (lambda I, J: np.zeros(len(I))),
+        )
     if n <= dense_limit:
         Z = np.linalg.inv(S.toarray())
         Z = 0.5 * (Z + Z.T)
-        return (lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]), (lambda b: Z @ b)
+        return (
+            (lambda I, J: Z[np.ix_(np.asarray(I, dtype=int), np.asarray(J, dtype=int))]),
+            (lambda b: Z @ b),
+            (lambda I, J: Z[np.asarray(I, dtype=int), np.asarray(J, dtype=int)]),
+        )
     S = S.tocsr()
     perm = reverse_cuthill_mckee(S, symmetric_mode=True)
     inv_perm = np.empty(n, dtype=int)
@@ -77,9 +89,12 @@ def _block_tridiagonal_factor(S: sp.spmatrix, dense_limit: int = _DENSE_LIMIT):
         Zd[k] = 0.5 * (Zd[k] + Zd[k].T)
 
     def get(I, J):
-        I = inv_perm[np.asarray(I, dtype=int)]
-        J = inv_perm[np.asarray(J, dtype=int)]
-        II, JJ = np.meshgrid(I, J, indexing="ij")
+        II, JJ = np.meshgrid(np.asarray(I, dtype=int), np.asarray(J, dtype=int), indexing="ij")
+        return pairs(II, JJ)
+
+    def pairs(I, J):
+        II = inv_perm[np.asarray(I, dtype=int)]
+        JJ = inv_perm[np.asarray(J, dtype=int)]
         bi, bj = II // b, JJ // b
         oi, oj = II % b, JJ % b
         out = np.full(II.shape, np.nan)
@@ -106,7 +121,7 @@ def _block_tridiagonal_factor(S: sp.spmatrix, dense_limit: int = _DENSE_LIMIT):
             y[i] = Sinv[i] @ (c[i] - Of[i] @ y[i + 1])
         return y.reshape(npad, k)[inv_perm]
 
-    return get, solve
+    return get, solve, pairs
 
 
 class _ConsiderBlocks:
@@ -176,14 +191,38 @@ class _ConsiderBlocks:
         return out, [int(k) for k in self.held.intr_idx[own]]
 
 
-def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int = _DENSE_LIMIT):
-    """Sparse a-posteriori covariance (Pedersini Eq. A.5) from the whitened Jacobian at x.
+@dataclass(frozen=True)
+class _Factor:
+    """The solver's normal matrix at x, factored for selected inverses (:func:`_factor`): the camera
+    blocks' inverses, the Schur complement S of the placements and boards and its banded selected
+    inverse; everything :func:`_covariance` and :func:`_prior_hat_rows` read. Indices are free
+    columns (``cm``: full index -> free column or -1)."""
 
-    The reduced placement system goes through :func:`_block_tridiagonal_selected_inverse` with
-    ``dense_limit`` (0 forces the banded recursion at any size).
+    cm: np.ndarray
+    J: sp.csc_matrix  # whitened Jacobian over the free columns (dots, then priors)
+    nfree: int
+    cam_f: np.ndarray  # free columns of the cameras (groups, poses)
+    pl_f: np.ndarray  # free columns of the placements and boards
+    blocks: list  # per group its free columns
+    block_nodes: list  # per group its pose nodes
+    pos_in_cam: np.ndarray  # free column -> position in cam_f (-1)
+    pos_in_pl: np.ndarray  # free column -> position in pl_f (-1)
+    Ainv_blocks: list  # per group the inverse of its block of N
+    Ainv: sp.csc_matrix
+    X: sp.csc_matrix  # A^-1 B
+    Xr: sp.csr_matrix
+    getZ: Callable  # S^-1 blocks
+    solveS: Callable
+    get_pairs: Callable
 
-    Returns (NetworkCovariance, getZ) where getZ(i_placement, j_placement) returns the 6x6
-    (full placement parameter) cross-covariance, zeros where fixed.
+
+def _factor(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int = _DENSE_LIMIT) -> _Factor:
+    """Factor the whitened normal matrix N = J^T J at x (free columns ``free``) by the solver's
+    Schur elimination: per camera group A_g^-1, X = A^-1 B, S = N_ll - B^T X and S's selected
+    inverse (:func:`_block_tridiagonal_factor` with ``dense_limit``).
+
+    Raises:
+        CalibrationError: a camera's parameters are not determined by its dots.
     """
     cm = _colmap(free)
     J = model.jacobian(x, cm).tocsc()
@@ -238,9 +277,95 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
     X = (Ainv @ Ncl).tocsc()  # A^-1 B
     S = (Nll - Ncl.T @ X).tocsc()
     S = 0.5 * (S + S.T)
-    getZ, solveS = _block_tridiagonal_factor(S, dense_limit)
+    getZ, solveS, get_pairs = _block_tridiagonal_factor(S, dense_limit)
     pos_in_pl = np.full(nfree, -1, dtype=int)
     pos_in_pl[pl_f] = np.arange(pl_f.size)
+    return _Factor(
+        cm=cm,
+        J=J,
+        nfree=nfree,
+        cam_f=cam_f,
+        pl_f=pl_f,
+        blocks=blocks,
+        block_nodes=block_nodes,
+        pos_in_cam=pos_in_cam,
+        pos_in_pl=pos_in_pl,
+        Ainv_blocks=Ainv_blocks,
+        Ainv=Ainv,
+        X=X,
+        Xr=X.tocsr(),
+        getZ=getZ,
+        solveS=solveS,
+        get_pairs=get_pairs,
+    )
+
+
+def _prior_hat_rows(model: _Model, fac: _Factor) -> np.ndarray:
+    """The priors' share of the hat matrix's trace, ``tr(N^-1 J_p^T J_p)`` (Pedersini's normal
+    matrix N with the priors' rows J_p, whitened), row by row (n_prior,), from the selected inverse
+    of :func:`_factor` (:func:`_prior_hat_trace` is their sum).
+
+    Each prior row u (its whitened Jacobian row over the free columns: camera part u_c, placement
+    and board part u_l) adds ``u^T N^-1 u = u_c^T A^-1 u_c + y^T Z y`` with ``y = X^T u_c - u_l``
+    (N^-1 by blocks: ``[[A^-1 + X Z X^T, -X Z], [-Z X^T, Z]]``, Z = S^-1): 1 when the prior alone
+    fixes what it constrains, 0 when the dots do. The free parameters minus this sum is the trace of
+    the dots' hat matrix ``tr(N^-1 J_d^T J_d)``, the parameters the dots pay for
+    (:func:`core.calib.uncertainty.effective_sigma`). y's entries lie on placements a prior couples
+    or that one camera sees together, so all their pairs are inside the selected inverse's band.
+    """
+    Jp = fac.J[2 * model.K :].tocsr()
+    out = np.zeros(Jp.shape[0])
+    if Jp.nnz == 0:
+        return out
+    Uc = Jp[:, fac.cam_f]
+    Ul = Jp[:, fac.pl_f]
+    if fac.cam_f.size:
+        out += np.asarray((Uc @ fac.Ainv).multiply(Uc).sum(axis=1)).ravel()
+    Y = (Uc @ fac.X - Ul).tocsr() if fac.cam_f.size else Ul.tocsr()
+    Y.eliminate_zeros()
+    counts = np.diff(Y.indptr)
+    for k in np.unique(counts[counts > 0]):  # rows with k entries together
+        rows = np.flatnonzero(counts == k)
+        at = Y.indptr[rows][:, None] + np.arange(k)[None, :]
+        c, v = Y.indices[at], Y.data[at]
+        ia = np.repeat(c, k, axis=1).ravel()
+        ib = np.tile(c, (1, k)).ravel()
+        w = (np.repeat(v, k, axis=1) * np.tile(v, (1, k))).ravel()
+        out[rows] += (w * fac.get_pairs(ia, ib)).reshape(len(rows), k * k).sum(axis=1)
+    return out
+
+
+def _prior_hat_trace(model: _Model, fac: _Factor) -> float:
+    """``tr(N^-1 J_p^T J_p)``, the priors' share of the hat matrix (:func:`_prior_hat_rows`)."""
+    return float(np.sum(_prior_hat_rows(model, fac)))
+
+
+def _covariance(
+    model: _Model,
+    x: np.ndarray,
+    free: np.ndarray,
+    dense_limit: int = _DENSE_LIMIT,
+    factor: _Factor | None = None,
+    prior_trace: float | None = None,
+):
+    """Sparse a-posteriori covariance (Pedersini Eq. A.5) from the whitened Jacobian at x.
+
+    The reduced placement system goes through :func:`_block_tridiagonal_selected_inverse` with
+    ``dense_limit`` (0 forces the banded recursion at any size). ``factor``: a :func:`_factor` of
+    the same model, x and weights (the noise loop's last one), reused instead of factoring again,
+    with its ``prior_trace`` when known.
+
+    Returns (NetworkCovariance, getZ, prior_trace) where getZ(i_placement, j_placement) returns the
+    6x6 (full placement parameter) cross-covariance, zeros where fixed, and prior_trace is
+    :func:`_prior_hat_trace`.
+    """
+    fac = factor if factor is not None else _factor(model, x, free, dense_limit)
+    if prior_trace is None or factor is None:
+        prior_trace = _prior_hat_trace(model, fac)
+    cm, J, nfree = fac.cm, fac.J, fac.nfree
+    cam_f, pl_f, blocks, block_nodes = fac.cam_f, fac.pl_f, fac.blocks, fac.block_nodes
+    pos_in_cam, pos_in_pl = fac.pos_in_cam, fac.pos_in_pl
+    Ainv_blocks, Ainv, X, getZ, solveS = fac.Ainv_blocks, fac.Ainv, fac.X, fac.getZ, fac.solveS
     held = held_columns(model, free) if model.options.consider_held else held_columns_none()
     P, B = model.P, model.B
     extra = np.full((P + B, _POSE_SIZE), -1, dtype=int)  # placements (x, y, yaw), then boards
@@ -262,7 +387,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
     cen_held = np.zeros((M, 3, 3))  # the held parameters' share of cen_cov
     _, pose, _ = model._unpack(x)
     R = model.rotations(x)
-    Xr = X.tocsr()
+    Xr = fac.Xr
     for g, blk in enumerate(blocks):
         loc = pos_in_cam[blk]
         if loc.size == 0:
@@ -359,7 +484,7 @@ def _covariance(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int
         camera_centre_cov_held_m2=cen_held,
         held_principal_point_std_px=consider.pp_std_by_photo(model),
     )
-    return cov, cross
+    return cov, cross, prior_trace
 
 
 def _loop_closures(model: _Model, x: np.ndarray, cross) -> tuple[LoopClosure, ...]:

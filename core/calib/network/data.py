@@ -155,6 +155,11 @@ class NetworkOptions:
             sigma with ``noise_prior_dof`` pseudo-degrees of freedom); weights and covariance
             then follow each photo's localisation quality.
         noise_prior_dof: strength of that shrinkage.
+        sigma_dof: how an estimated sigma counts its degrees of freedom: ``"effective"`` (the
+            dots' residuals over ``2K - tr(H_d)``, the parameters the dots pay for, from the
+            factored normal matrix: :func:`core.calib.uncertainty.effective_sigma`) or
+            ``"prior_chi2"`` (the estimate before: ``rows - parameters - chi^2 of the priors``,
+            low when a prior is wider than the truth's spread; kept as the benchmarks' baseline).
     """
 
     sigma_px: float | None = None
@@ -189,6 +194,7 @@ class NetworkOptions:
     compute_covariance: bool = True
     per_photo_noise: bool = True
     noise_prior_dof: float = 8.0
+    sigma_dof: str = "effective"
 
 
 @dataclass(frozen=True)
@@ -315,6 +321,9 @@ class NetworkResult:
         rms_px_total: over all used dots.
         sigma_px: localisation sigma used for the final weights and the covariance.
         sigma_estimated: True when estimated from the residuals.
+        dof_effective: the dots' effective degrees of freedom, ``2K - tr(H_d)`` (K dots used; the
+            free parameters minus the priors' share of the hat matrix), what an estimated sigma
+            divides by; None when not computed (``sigma_dof="prior_chi2"`` without a covariance).
         faults: what was found and excluded (:class:`Fault`).
         loop_closures: misclosure of every loop of adjoinments (:class:`LoopClosure`).
         covariance: :class:`NetworkCovariance` (None when not computed).
@@ -366,6 +375,7 @@ class NetworkResult:
     timing_s: dict = field(default_factory=dict)
     converged: bool = True
     decrement: float = 0.0
+    dof_effective: float | None = None
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""

@@ -7,11 +7,20 @@ import math
 
 import numpy as np
 
+from ..uncertainty import effective_sigma
 from .model import _POSE_SIZE, _Model
 
 
-def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float:
-    """Per-photo dot noise (heteroscedastic weighting); returns the largest relative change.
+def _noise_scale_update(
+    model: _Model, x: np.ndarray, prior_dof: float, sigma_px: float, pooled: bool = True
+) -> np.ndarray:
+    """Per-photo dot noise (heteroscedastic weighting) under the global ``sigma_px``: the new
+    ``noise_scale`` (K,), the model unchanged.
+
+    ``pooled``: the scales' mean square over the dots is 1, so the global sigma is the dots'
+    pooled std (what :func:`_estimate_sigma` estimates from the raw residuals); False: their
+    geometric mean is 1 (before; its sigma, the weighted residuals' std, reads low by the scales'
+    own noise: a photo whose residuals happen to be small gets a small scale and up-weights them).
 
     Photos differ in how well their dots are located (size of the dots in the image, focus,
     lighting), and one global sigma over- or under-weights them and mis-states their covariance.
@@ -22,7 +31,7 @@ def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float
     e2 = np.sum((model.predict_px(x) - model.uv) ** 2, axis=1)
     pj = model.obs.photo_idx
     new = model.noise_scale.copy()
-    glob2 = model.sigma**2
+    glob2 = sigma_px**2
     for j in np.unique(pj):
         m = (pj == j) & np.isfinite(e2)
         if not m.any():
@@ -31,20 +40,70 @@ def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float) -> float
         v = float(np.sum(e2[m]) / glob2)  # residual SS in units of the global sigma^2
         s2 = (v + prior_dof) / (dof + prior_dof)
         new[pj == j] = np.sqrt(s2)
-    new /= np.exp(np.mean(np.log(new)))  # keep the global sigma meaningful
+    if pooled:
+        return new / np.sqrt(np.mean(new**2))  # the dots' mean variance is the global sigma^2
+    return new / np.exp(np.mean(np.log(new)))  # before (sigma_dof "prior_chi2"): their geometric mean
+
+
+def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float, pooled: bool = True) -> float:
+    """:func:`_noise_scale_update` at the model's sigma, applied; returns the largest relative change."""
+    new = _noise_scale_update(model, x, prior_dof, model.sigma, pooled)
     change = float(np.max(np.abs(new / model.noise_scale - 1.0)))
     model.noise_scale = new
     return change
 
 
-def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray) -> float:
-    """Localisation sigma from the residuals: RSS_px / (rows - params - chi2_priors)."""
-    r = model.residuals(x)
-    rep = r[: 2 * model.K] * model.sigma  # residuals / noise_scale: unit-weight px
-    pri = r[2 * model.K :]
-    dof = r.size - int(free.sum()) - float(pri @ pri)
-    dof = max(dof, 1.0)
-    return float(np.sqrt(float(rep @ rep) / dof))
+def _data_rss_px2(model: _Model, x: np.ndarray, pooled: bool = True) -> float:
+    """Sum of the squared dot residuals, px^2: raw (``pooled``: the global sigma^2 is then the dots'
+    pooled variance, what the per-photo scales average to) or with each photo's scale divided out."""
+    e = (model.predict_px(x) - model.uv).ravel()
+    if not pooled:
+        e = e / np.repeat(model.noise_scale, 2)
+    return float(e @ e)
+
+
+def _sigma_fixed_point(model: _Model, x: np.ndarray, free: np.ndarray, prior_rows: np.ndarray) -> tuple[float, float]:
+    """The effective-dof sigma where it agrees with its own weights: (sigma px, prior trace there).
+
+    ``prior_rows`` are the priors' hat-matrix entries at the model's sigma s_k
+    (``covariance._prior_hat_rows``). Each row's share moves with sigma as a scalar prior against
+    scalar data would, ``h(s) = s^2 / (s^2 + s_k^2 (1/h_k - 1))``, and ``sigma^2 = RSS / (2K - free +
+    sum h(sigma))`` is solved for sigma (the residuals held): the noise loop then converges in one
+    or two factorisations instead of creeping towards the fixed point (each pass moves a prior's
+    weight against the dots, so the priors' share, and sigma's estimate with it).
+    """
+    n_free = int(free.sum())
+    rss = _data_rss_px2(model, x)
+    sk2 = model.sigma**2
+    h = np.clip(np.asarray(prior_rows, dtype=float), 1e-12, 1.0 - 1e-12)
+    q = sk2 * (1.0 / h - 1.0)
+    s2 = sk2
+    for _ in range(30):
+        t = float(np.sum(s2 / (s2 + q)))
+        s2_new = effective_sigma(rss, 2 * model.K, n_free - t, what="the joint solve")[0] ** 2
+        if abs(s2_new - s2) <= 1e-10 * s2:
+            break
+        s2 = s2_new
+    t = float(np.sum(s2 / (s2 + q)))
+    return effective_sigma(rss, 2 * model.K, n_free - t, what="the joint solve")[0], t
+
+
+def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray, prior_trace: float | None = None) -> float:
+    """Localisation sigma from the dot residuals (:func:`core.calib.uncertainty.effective_sigma`).
+
+    ``prior_trace``: the priors' share of the hat matrix (``covariance._prior_hat_trace``); the
+    dots then pay for ``free - prior_trace`` parameters. None: the estimate before that existed,
+    ``RSS_px / (rows - params - chi2_priors)`` (rows counting the priors'; ``NetworkOptions.sigma_dof``
+    ``"prior_chi2"``, kept as the benchmarks' baseline), which reads the noise low when a prior is
+    wider than the truth's spread.
+    """
+    n_free = int(free.sum())
+    rss = _data_rss_px2(model, x, pooled=prior_trace is not None)
+    if prior_trace is not None:
+        return effective_sigma(rss, 2 * model.K, n_free - prior_trace, what="the joint solve")[0]
+    pri = model.residuals(x)[2 * model.K :]
+    dof = max(2 * model.K + pri.size - n_free - float(pri @ pri), 1.0)
+    return float(np.sqrt(rss / dof))
 
 
 def _robust_sigma(model: _Model, x: np.ndarray) -> float:
