@@ -99,7 +99,14 @@ from .network.faults import _apply_splits, _detect_faults, _remap_split
 from .network.gauge import _gauge_anchors
 from .network.lm import _robust_cost, _solve_stage, _sparse_lm
 from .network.model import _PL_SIZE, _POSE_SIZE, _Model, _transfer_x
-from .network.noise import _estimate_sigma, _noise_scale_update, _robust_sigma, _sigma_fixed_point
+from .network.noise import (
+    _data_rss_px2,
+    _estimate_sigma,
+    _noise_scale_update,
+    _robust_sigma,
+    _sigma_fixed_point,
+    _update_noise_scale,
+)
 from .observations import Observations, build_observations
 
 _SIGMA_TOL_EFFECTIVE = 0.005  # the noise loop stops when its next update would move sigma (or a weight) less
@@ -263,40 +270,53 @@ def solve_network(
     fac = None
     prior_trace = None
     effective = o.sigma_dof == "effective"
+    n_free = int(model.free_self.sum())
+    ref = None  # (sigma, prior hat rows) of the last factorisation
+    last = None  # (sigma, RSS) of the previous pass
     for _it in range(8):
         x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n
         fac = None
         if o.sigma_px is not None:
             break
-        # the first pass solved at the starting sigma: its chi^2 estimate is only a start; then the
-        # effective degrees of freedom from the factored normal matrix (reused by the covariance)
-        use_trace = effective and _it > 0
-        if use_trace:
-            fac = _factor(model, x, model.free_self)
-            rows = _prior_hat_rows(model, fac)
-            prior_trace = float(rows.sum())
-            s_new, _t = _sigma_fixed_point(model, x, model.free_self, rows)
-        else:
-            s_new = _estimate_sigma(model, x, model.free_self)
-        s_new = max(s_new, 1e-6)
         sigma_est = True
+        if not effective:  # the estimate before (the benchmarks' baseline), as it was
+            s_new = max(_estimate_sigma(model, x, model.free_self), 1e-6)
+            change = abs(s_new - model.sigma) / model.sigma
+            model.sigma = s_new
+            sigma = s_new
+            if o.per_photo_noise:
+                change = max(change, _update_noise_scale(model, x, o.noise_prior_dof, pooled=False))
+            if change < 0.02:
+                break
+            continue
+        # effective degrees of freedom: the first pass solved at the starting sigma, its chi^2
+        # estimate only starts the loop; then the priors' hat rows from one factorisation (reused by
+        # the covariance when the loop stops right there) and the fixed point extrapolated from them
+        rss = _data_rss_px2(model, x)
+        if _it == 0:
+            s_new = _estimate_sigma(model, x, model.free_self)
+        else:
+            if ref is None:
+                fac = _factor(model, x, model.free_self)
+                ref = (model.sigma, _prior_hat_rows(model, fac))
+            slope = 0.0
+            if last is not None and abs(model.sigma**2 - last[0] ** 2) > 1e-6 * model.sigma**2:
+                slope = max((rss - last[1]) / (model.sigma**2 - last[0] ** 2), 0.0)
+            s_new, _t = _sigma_fixed_point(rss, model.sigma, slope, 2 * model.K, n_free, ref[1], ref[0])
+        s_new = max(s_new, 1e-6)
         sig_change = abs(s_new - model.sigma) / model.sigma
-        scale = (
-            _noise_scale_update(model, x, o.noise_prior_dof, s_new, pooled=effective)
-            if o.per_photo_noise
-            else model.noise_scale
-        )
+        scale = _noise_scale_update(model, x, o.noise_prior_dof, s_new) if o.per_photo_noise else model.noise_scale
         w_change = float(np.max(np.abs(scale / model.noise_scale - 1.0)))
-        change = max(sig_change, w_change)
-        if use_trace and sig_change < _SIGMA_TOL_EFFECTIVE and w_change < 0.02:
-            break  # the next update moves sigma < 0.5 %: keep x, the weights and the factor consistent
+        if _it > 0 and sig_change < _SIGMA_TOL_EFFECTIVE and w_change < 0.02:
+            break  # the next update moves sigma < 0.5 %: x, the weights (and fac) stay consistent
+        last = (model.sigma, rss)
         model.sigma = s_new
         sigma = s_new
         model.noise_scale = scale
         fac = None
-        if not effective and change < 0.02:
-            break
+        if sig_change > 0.1:
+            ref = None  # far from where the hat rows were computed: factor again
     lap("final")
     converged, decrement, n_it = status[-1] if status else (True, 0.0, 0)
     if not converged:

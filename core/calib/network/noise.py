@@ -62,30 +62,50 @@ def _data_rss_px2(model: _Model, x: np.ndarray, pooled: bool = True) -> float:
     return float(e @ e)
 
 
-def _sigma_fixed_point(model: _Model, x: np.ndarray, free: np.ndarray, prior_rows: np.ndarray) -> tuple[float, float]:
-    """The effective-dof sigma where it agrees with its own weights: (sigma px, prior trace there).
+def _sigma_fixed_point(
+    rss_px2: float,
+    sigma_px: float,
+    rss_slope: float,
+    n_data: int,
+    n_free: int,
+    prior_rows: np.ndarray,
+    rows_sigma_px: float,
+) -> tuple[float, float]:
+    """The effective-dof sigma where it agrees with the weights it sets: (sigma px, prior trace there).
 
-    ``prior_rows`` are the priors' hat-matrix entries at the model's sigma s_k
-    (``covariance._prior_hat_rows``). Each row's share moves with sigma as a scalar prior against
-    scalar data would, ``h(s) = s^2 / (s^2 + s_k^2 (1/h_k - 1))``, and ``sigma^2 = RSS / (2K - free +
-    sum h(sigma))`` is solved for sigma (the residuals held): the noise loop then converges in one
-    or two factorisations instead of creeping towards the fixed point (each pass moves a prior's
-    weight against the dots, so the priors' share, and sigma's estimate with it).
+    A re-solve at another sigma moves every prior's weight against the dots, hence the priors'
+    share of the hat matrix and the dots' residuals, and with them sigma's estimate: iterating
+    solve -> estimate creeps towards the fixed point (a few % a pass). This extrapolates both to
+    the fixed point instead: each prior row's share as a scalar prior against scalar data would
+    move, ``h(s) = s^2 / (s^2 + s_r^2 (1/h_r - 1))`` from its value ``h_r`` at ``rows_sigma_px``
+    (``covariance._prior_hat_rows``), and the residuals linearly in sigma^2 (``rss_slope``, px^2 per
+    px^2, from the last two passes), then solves ``sigma^2 = RSS(sigma) / (n_data - n_free + sum
+    h(sigma))`` (:func:`core.calib.uncertainty.effective_sigma`).
+
+    Args:
+        rss_px2: the dots' squared residuals at the solve with ``sigma_px``, px^2.
+        sigma_px: the sigma that solve weighted with.
+        rss_slope: d RSS / d sigma^2 (>= 0), 0 when unknown.
+        n_data: scalar dot residuals (2K).
+        n_free: free parameters.
+        prior_rows: (n_prior,) the priors' hat-matrix entries, at ``rows_sigma_px``.
+        rows_sigma_px: the sigma those entries were computed at.
     """
-    n_free = int(free.sum())
-    rss = _data_rss_px2(model, x)
-    sk2 = model.sigma**2
+    r2 = rows_sigma_px**2
     h = np.clip(np.asarray(prior_rows, dtype=float), 1e-12, 1.0 - 1e-12)
-    q = sk2 * (1.0 / h - 1.0)
+    q = r2 * (1.0 / h - 1.0)
+    sk2 = sigma_px**2
     s2 = sk2
-    for _ in range(30):
+    for _ in range(50):
         t = float(np.sum(s2 / (s2 + q)))
-        s2_new = effective_sigma(rss, 2 * model.K, n_free - t, what="the joint solve")[0] ** 2
+        rss = max(rss_px2 + rss_slope * (s2 - sk2), 0.5 * rss_px2)
+        s2_new = effective_sigma(rss, n_data, n_free - t, what="the joint solve")[0] ** 2
         if abs(s2_new - s2) <= 1e-10 * s2:
             break
         s2 = s2_new
     t = float(np.sum(s2 / (s2 + q)))
-    return effective_sigma(rss, 2 * model.K, n_free - t, what="the joint solve")[0], t
+    rss = max(rss_px2 + rss_slope * (s2 - sk2), 0.5 * rss_px2)
+    return effective_sigma(rss, n_data, n_free - t, what="the joint solve")[0], t
 
 
 def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray, prior_trace: float | None = None) -> float:
