@@ -597,18 +597,25 @@ def _calibrate(
 
     # -- noise level; refit with the prior re-weighted by the estimated sigma
     n_free = len(free)
-    dof_extra = 1 if use_prior else 0
+
+    def data_params(sig: float) -> float:
+        # tr(H_d): the free parameters minus the f prior's share of the hat matrix at sigma sig
+        if not use_prior:
+            return float(n_free)
+        return n_free - _prior_hat(J.reshape(-1, N_CAMERA_PARAMS)[:, free], free.index(_I_F), sig, o.focal_prior_std_mm)
+
     if o.sigma_px is not None:
         sigma, estimated = float(o.sigma_px), False
     else:
-        sigma, estimated = estimate_sigma(resid, n_free - dof_extra), True
+        sigma, estimated = estimate_sigma(resid, data_params(sigma_w)), True
+        sigma = estimate_sigma(resid, data_params(sigma)) if use_prior and sigma > 0 else sigma
         if use_prior and abs(sigma - sigma_w) > 0.05 * sigma_w and sigma > 0:
             R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma))
             uv_pred, J = _predict(p, R, P, pix, True)
             resid = uv - uv_pred
             norms = np.linalg.norm(resid, axis=1)
             rms = float(np.sqrt(np.mean(norms**2)))
-            sigma = estimate_sigma(resid, n_free - dof_extra)
+            sigma = estimate_sigma(resid, data_params(sigma))
             cam = cam.replace(
                 f_mm=p[_I_F],
                 kappa1_per_mm2=p[_I_K],
@@ -685,6 +692,21 @@ def _calibrate(
         start_costs=tuple(float(r[3]) for r in runs),
         sx_sensitivity=S_sx,
     )
+
+
+def _prior_hat(jac: np.ndarray, k_f: int, sigma_px: float, focal_prior_std_mm: float | None) -> float:
+    """The f prior's share of the hat matrix, ``w^2 [(J^T J + w^2 e_f e_f^T)^-1]_ff`` with
+    ``w = sigma_px / focal_prior_std_mm`` (its whitened row): 1 when the prior alone fixes f, 0 when
+    the dots do (:func:`core.calib.uncertainty.effective_sigma`). ``jac``: (m, n) px per parameter."""
+    if focal_prior_std_mm is None:
+        return 0.0
+    w2 = (sigma_px / focal_prior_std_mm) ** 2
+    N = jac.T @ jac
+    N[k_f, k_f] += w2
+    try:
+        return float(np.clip(w2 * np.linalg.inv(N)[k_f, k_f], 0.0, 1.0))
+    except np.linalg.LinAlgError:
+        return 1.0
 
 
 def _unit_covariance(
