@@ -84,7 +84,7 @@ from ..errors import CalibrationError, InputError
 from ..geometry.camera_model import TsaiCamera
 from ..geometry.conventions import image_centre_px
 from ..progress import ProgressFn, call
-from .network.covariance import _covariance, _factor, _loop_closures, _prior_hat_rows, _prior_hat_trace
+from .network.covariance import _covariance, _factor, _loop_closures, _prior_hat_rows, _prior_hat_trace, _prior_pull
 from .network.data import (
     BoardPose,
     Fault,
@@ -271,8 +271,11 @@ def solve_network(
     prior_trace = None
     effective = o.sigma_dof == "effective"
     n_free = int(model.free_self.sum())
-    ref = None  # (sigma, prior hat rows) of the last factorisation
-    last = None  # (sigma, RSS) of the previous pass
+    ref = None  # (sigma, prior hat rows, prior pull) of the last factorisation
+    if effective and o.sigma_px is None:
+        # start at the residuals' robust sigma (not the guess): the first pass is then near enough
+        # for the fixed point to be extrapolated from it, and the loop needs 2 solves
+        model.sigma = sigma = max(_robust_sigma(model, x), 1e-6)
     for _it in range(8):
         x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n
@@ -290,27 +293,19 @@ def solve_network(
             if change < 0.02:
                 break
             continue
-        # effective degrees of freedom: the first pass solved at the starting sigma, its chi^2
-        # estimate only starts the loop; then the priors' hat rows from one factorisation (reused by
-        # the covariance when the loop stops right there) and the fixed point extrapolated from them
+        # effective degrees of freedom: the priors' hat rows from one factorisation (reused by the
+        # covariance when the loop stops right there), the fixed point extrapolated from them
         rss = _data_rss_px2(model, x)
-        if _it == 0:
-            s_new = _estimate_sigma(model, x, model.free_self)
-        else:
-            if ref is None:
-                fac = _factor(model, x, model.free_self)
-                ref = (model.sigma, _prior_hat_rows(model, fac))
-            slope = 0.0
-            if last is not None and abs(model.sigma**2 - last[0] ** 2) > 1e-6 * model.sigma**2:
-                slope = max((rss - last[1]) / (model.sigma**2 - last[0] ** 2), 0.0)
-            s_new, _t = _sigma_fixed_point(rss, model.sigma, slope, 2 * model.K, n_free, ref[1], ref[0])
+        if ref is None:
+            fac = _factor(model, x, model.free_self)
+            ref = (model.sigma, _prior_hat_rows(model, fac), _prior_pull(model, x, fac))
+        s_new, _t = _sigma_fixed_point(rss, model.sigma, ref[2], 2 * model.K, n_free, ref[1], ref[0])
         s_new = max(s_new, 1e-6)
         sig_change = abs(s_new - model.sigma) / model.sigma
         scale = _noise_scale_update(model, x, o.noise_prior_dof, s_new) if o.per_photo_noise else model.noise_scale
         w_change = float(np.max(np.abs(scale / model.noise_scale - 1.0)))
-        if _it > 0 and sig_change < _SIGMA_TOL_EFFECTIVE and w_change < 0.02:
+        if sig_change < _SIGMA_TOL_EFFECTIVE and w_change < 0.02:
             break  # the next update moves sigma < 0.5 %: x, the weights (and fac) stay consistent
-        last = (model.sigma, rss)
         model.sigma = s_new
         sigma = s_new
         model.noise_scale = scale

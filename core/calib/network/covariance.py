@@ -335,6 +335,25 @@ def _prior_hat_rows(model: _Model, fac: _Factor) -> np.ndarray:
     return out
 
 
+def _prior_pull(model: _Model, x: np.ndarray, fac: _Factor) -> float:
+    """``g^T N^-1 g`` with ``g = J_p^T r_p`` the priors' (whitened) gradient at x, by block
+    elimination through :func:`_factor` (``u_l = S^-1 (g_l - X^T g_c)``, ``u_c = A^-1 g_c - X u_l``).
+
+    At the optimum the dots pull against the priors with the same gradient, and weighting the dots
+    by a factor a (sigma_k^2 / sigma^2) moves their squared residuals by ``d RSS / d a = -2 sigma_k^2
+    g^T N^-1 g`` (the envelope of ``a |r_d|^2 + |r_p|^2``): the noise loop extrapolates the
+    residuals to another sigma with it (``noise._sigma_fixed_point``).
+    """
+    r_p = model.residuals(x)[2 * model.K :]
+    if r_p.size == 0:
+        return 0.0
+    g = np.asarray(fac.J[2 * model.K :].T @ r_p).ravel()
+    g_c, g_l = g[fac.cam_f], g[fac.pl_f]
+    u_l = fac.solveS((g_l - fac.X.T @ g_c)[:, None])[:, 0] if fac.pl_f.size else np.zeros(0)
+    u_c = fac.Ainv @ g_c - (fac.X @ u_l if fac.pl_f.size else 0.0) if fac.cam_f.size else np.zeros(0)
+    return float(g_c @ u_c + g_l @ u_l)
+
+
 def _prior_hat_trace(model: _Model, fac: _Factor) -> float:
     """``tr(N^-1 J_p^T J_p)``, the priors' share of the hat matrix (:func:`_prior_hat_rows`)."""
     return float(np.sum(_prior_hat_rows(model, fac)))

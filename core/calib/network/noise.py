@@ -65,7 +65,7 @@ def _data_rss_px2(model: _Model, x: np.ndarray, pooled: bool = True) -> float:
 def _sigma_fixed_point(
     rss_px2: float,
     sigma_px: float,
-    rss_slope: float,
+    pull: float,
     n_data: int,
     n_free: int,
     prior_rows: np.ndarray,
@@ -78,14 +78,15 @@ def _sigma_fixed_point(
     solve -> estimate creeps towards the fixed point (a few % a pass). This extrapolates both to
     the fixed point instead: each prior row's share as a scalar prior against scalar data would
     move, ``h(s) = s^2 / (s^2 + s_r^2 (1/h_r - 1))`` from its value ``h_r`` at ``rows_sigma_px``
-    (``covariance._prior_hat_rows``), and the residuals linearly in sigma^2 (``rss_slope``, px^2 per
-    px^2, from the last two passes), then solves ``sigma^2 = RSS(sigma) / (n_data - n_free + sum
-    h(sigma))`` (:func:`core.calib.uncertainty.effective_sigma`).
+    (``covariance._prior_hat_rows``), and the residuals to first order in the dots' weight,
+    ``RSS(s) = RSS + 2 s_k^2 pull (1 - s_k^2 / s^2)`` (``covariance._prior_pull``), then solves
+    ``sigma^2 = RSS(sigma) / (n_data - n_free + sum h(sigma))``
+    (:func:`core.calib.uncertainty.effective_sigma`).
 
     Args:
         rss_px2: the dots' squared residuals at the solve with ``sigma_px``, px^2.
-        sigma_px: the sigma that solve weighted with.
-        rss_slope: d RSS / d sigma^2 (>= 0), 0 when unknown.
+        sigma_px: the sigma that solve weighted with (s_k).
+        pull: ``g^T N^-1 g`` of the priors' gradient (``covariance._prior_pull``), >= 0.
         n_data: scalar dot residuals (2K).
         n_free: free parameters.
         prior_rows: (n_prior,) the priors' hat-matrix entries, at ``rows_sigma_px``.
@@ -95,17 +96,19 @@ def _sigma_fixed_point(
     h = np.clip(np.asarray(prior_rows, dtype=float), 1e-12, 1.0 - 1e-12)
     q = r2 * (1.0 / h - 1.0)
     sk2 = sigma_px**2
+
+    def rss_at(s2: float) -> float:
+        return max(rss_px2 + 2.0 * sk2 * max(pull, 0.0) * (1.0 - sk2 / s2), 0.5 * rss_px2)
+
     s2 = sk2
     for _ in range(50):
         t = float(np.sum(s2 / (s2 + q)))
-        rss = max(rss_px2 + rss_slope * (s2 - sk2), 0.5 * rss_px2)
-        s2_new = effective_sigma(rss, n_data, n_free - t, what="the joint solve")[0] ** 2
+        s2_new = effective_sigma(rss_at(s2), n_data, n_free - t, what="the joint solve")[0] ** 2
         if abs(s2_new - s2) <= 1e-10 * s2:
             break
         s2 = s2_new
     t = float(np.sum(s2 / (s2 + q)))
-    rss = max(rss_px2 + rss_slope * (s2 - sk2), 0.5 * rss_px2)
-    return effective_sigma(rss, n_data, n_free - t, what="the joint solve")[0], t
+    return effective_sigma(rss_at(s2), n_data, n_free - t, what="the joint solve")[0], t
 
 
 def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray, prior_trace: float | None = None) -> float:
