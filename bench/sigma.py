@@ -152,21 +152,24 @@ def main(argv=None) -> int:
         print(f"seed {seed} done ({time.time() - t0:.0f} s)", file=sys.stderr, flush=True)
     head = (
         "| case | sigma dof | cameras | sigma / true | its std per seed (expected) | centre per axis within 1/2/3 "
-        "std % | RMS z centre | dots 2-D within 1/2/3 % | RMS z dots |"
+        "std % | RMS z centre | dots per axis within 1/2/3 std % | dots 2-D within 1/2/3 % | RMS z dots |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 10]
     lines.append(
-        f"| expected | | | 1.000 | 1/sqrt(2 dof) | {uc.fmt3(uc.EXPECT_AXIS)} | 1.00 | {uc.fmt3(uc.EXPECT_2D)} | 1.00 |"
+        f"| expected | | | 1.000 | 1/sqrt(2 dof) | {uc.fmt3(uc.EXPECT_AXIS)} | 1.00 | {uc.fmt3(uc.EXPECT_AXIS)} | "
+        f"{uc.fmt3(uc.EXPECT_2D)} | 1.00 |"
     )
     for case in cases:
         exp_sd = float(np.mean(1.0 / np.sqrt(2.0 * np.array(dofs[case])))) if dofs[case] else float("nan")
         for mode in MODES:
             s = uc.summarise(rows[(case, mode)])
             sig = np.array([r["sigma_ratio"] for r in rows[(case, mode)]])
+            zd = np.concatenate([r["z_dot"] for r in rows[(case, mode)]])
             lines.append(
                 f"| {case} | {mode} | {s['n_cam']} | {s['sigma_ratio'][0]:.3f} +- {s['sigma_ratio'][1]:.3f} | "
                 f"{np.std(sig, ddof=1) if sig.size > 1 else float('nan'):.3f} ({exp_sd:.3f}) | {uc.fmt3(s['axis'])} | "
-                f"{s['z_rms_c']:.2f} | {uc.fmt3(s['dot'])} | {s['z_rms_d']:.2f} |"
+                f"{s['z_rms_c']:.2f} | {uc.fmt3(uc.within(np.abs(zd).ravel()))} | {uc.fmt3(s['dot'])} | "
+                f"{s['z_rms_d']:.2f} |"
             )
     n_solves = len(cases) * a.seeds
     lines.append("")
