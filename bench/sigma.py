@@ -94,7 +94,7 @@ def draw(seed: int, case: str, n_cameras: int):
 def cost(sizes, reps: int) -> str:
     """Markdown table: joint-solve CPU per size and estimator (interleaved), sigma / true."""
     lines = [
-        "| cameras | placements | sigma dof | solve CPU s (median) | final + covariance CPU s | sigma / true | dof |",
+        "| cameras | placements | sigma estimator | solve CPU s (median) | final + covariance CPU s | sigma / true | dof |",
         "|---|---|---|---|---|---|---|",
     ]
     for n in sizes:
@@ -104,7 +104,7 @@ def cost(sizes, reps: int) -> str:
         for _ in range(reps):
             for mode in MODES:
                 c0 = _cpu()
-                res = solve_network(prob, NetworkOptions(sigma_dof=mode))
+                res = solve_network(prob, NetworkOptions(sigma_estimator=mode))
                 got[mode].append((_cpu() - c0, res))
             print(f"{n} cameras: rep done", file=sys.stderr, flush=True)
         for mode in MODES:
@@ -144,14 +144,14 @@ def main(argv=None) -> int:
             net, prob, opts = draw(seed, case, a.cameras)
             for mode in MODES:  # interleaved: the same draw, one after the other
                 c0 = _cpu()
-                res = solve_network(prob, dataclasses.replace(opts, sigma_dof=mode))
+                res = solve_network(prob, dataclasses.replace(opts, sigma_estimator=mode))
                 cpu[mode] += _cpu() - c0
                 rows[(case, mode)].append(uc.score(net, res))
                 if mode == "effective" and res.dof_effective is not None:
                     dofs[case].append(res.dof_effective)
         print(f"seed {seed} done ({time.time() - t0:.0f} s)", file=sys.stderr, flush=True)
     head = (
-        "| case | sigma dof | cameras | sigma / true | its std per seed (expected) | centre per axis within 1/2/3 "
+        "| case | sigma estimator | cameras | sigma / true | its std per seed (expected) | centre per axis within 1/2/3 "
         "std % | RMS z centre | dots per axis within 1/2/3 std % | dots 2-D within 1/2/3 % | RMS z dots |"
     )
     lines = [head, "|" + "---|" * 10]

@@ -52,6 +52,7 @@ from .calib.correspondences import (
     grid_candidates,
 )
 from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
+from .calib.uncertainty import effective_sigma
 from .errors import AmbiguityError, CalibrationError, DegenerateViewError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
 from .geometry.conventions import blender_matrix_world_from_cv
@@ -691,6 +692,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     by_name = {o.name: o for o in outcomes}
     if network is not None:
         sigma = float(network.sigma_px)
+        sigma_dof = network.dof_effective if network.sigma_estimated else None
         for j, name in enumerate(network.photo_names):
             o = by_name.get(name)
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
@@ -715,7 +717,11 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
         return list(outcomes)
     if sigma is None:  # per photo: the pooled sigma of the photos solved alone (SSR over its dof)
         ssr = sum(float(np.nansum(p["residuals_px"] ** 2)) for p in photos)
-        sigma, sigma_dof = (float(np.sqrt(ssr / dof)), dof) if dof > 0 else (None, None)
+        n_res = sum(int(np.isfinite(p["residuals_px"]).sum()) for p in photos)
+        if dof > 0:  # the one estimator (its n_data - parameters: what dof counted)
+            sigma, sigma_dof = effective_sigma(ssr, n_res, n_res - dof, what="the photos solved alone")
+        else:
+            sigma, sigma_dof = None, None
     # sigma None: no residual degrees of freedom, no dot std to test the patterns against
     notes = lens_warnings(photos, sigma, sigma_dof) if sigma is not None else {}
     return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]

@@ -167,8 +167,10 @@ def solve_network(
 
     _check_problem(problem)
     o = options
-    if o.sigma_dof not in ("effective", "prior_chi2"):
-        raise InputError(f"sigma_dof must be 'effective' or 'prior_chi2', got {o.sigma_dof!r}", field="sigma_dof")
+    if o.sigma_estimator not in ("effective", "prior_chi2"):
+        raise InputError(
+            f"sigma_estimator must be 'effective' or 'prior_chi2', got {o.sigma_estimator!r}", field="sigma_estimator"
+        )
     obs_all = build_observations(problem.photos, problem.placements, problem.target, require_points=True)
     placements = list(problem.placements)
     sigma = float(o.sigma_px if o.sigma_px is not None else o.sigma_px_guess)
@@ -269,7 +271,7 @@ def solve_network(
     status: list = []
     fac = None
     prior_trace = None
-    effective = o.sigma_dof == "effective"
+    effective = o.sigma_estimator == "effective"
     n_free = int(model.free_self.sum())
     ref = None  # (sigma, prior hat rows, prior pull) of the last factorisation
     if effective and o.sigma_px is None:

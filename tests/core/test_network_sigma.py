@@ -80,7 +80,7 @@ def test_estimated_sigma_is_unbiased_when_priors_are_wider_than_the_truth():
         res = solve_network(prob)
         ratios.append(res.sigma_px / SIGMA_PX)
         dofs.append(res.dof_effective)
-        before.append(solve_network(prob, NetworkOptions(sigma_dof="prior_chi2")).sigma_px / SIGMA_PX)
+        before.append(solve_network(prob, NetworkOptions(sigma_estimator="prior_chi2")).sigma_px / SIGMA_PX)
     sem = float(np.mean(1.0 / np.sqrt(2.0 * np.array(dofs)))) / np.sqrt(len(ratios))
     assert abs(np.mean(ratios) - 1.0) < 3.0 * sem, (np.mean(ratios), sem)
     assert np.mean(before) < 1.0 - 3.0 * sem  # the test tells the two apart
@@ -102,7 +102,7 @@ def test_dof_effective_counts_the_parameters_the_dots_pay_for():
     assert fixed.sigma_px == 0.2 and not fixed.sigma_estimated and fixed.dof_effective is not None
 
 
-def test_sigma_dof_option_is_checked():
+def test_sigma_estimator_option_is_checked():
     prob = _draw(1, False)
-    with pytest.raises(InputError, match="sigma_dof must be 'effective' or 'prior_chi2'"):
-        solve_network(prob, dataclasses.replace(NetworkOptions(), sigma_dof="rows"))
+    with pytest.raises(InputError, match="sigma_estimator must be 'effective' or 'prior_chi2'"):
+        solve_network(prob, dataclasses.replace(NetworkOptions(), sigma_estimator="rows"))

@@ -155,7 +155,7 @@ class NetworkOptions:
             sigma with ``noise_prior_dof`` pseudo-degrees of freedom); weights and covariance
             then follow each photo's localisation quality.
         noise_prior_dof: strength of that shrinkage.
-        sigma_dof: how an estimated sigma counts its degrees of freedom: ``"effective"`` (the
+        sigma_estimator: how an estimated sigma counts its degrees of freedom: ``"effective"`` (the
             dots' residuals over ``2K - tr(H_d)``, the parameters the dots pay for, from the
             factored normal matrix: :func:`core.calib.uncertainty.effective_sigma`) or
             ``"prior_chi2"`` (the estimate before: ``rows - parameters - chi^2 of the priors``,
@@ -194,7 +194,7 @@ class NetworkOptions:
     compute_covariance: bool = True
     per_photo_noise: bool = True
     noise_prior_dof: float = 8.0
-    sigma_dof: str = "effective"
+    sigma_estimator: str = "effective"
 
 
 @dataclass(frozen=True)
@@ -323,7 +323,7 @@ class NetworkResult:
         sigma_estimated: True when estimated from the residuals.
         dof_effective: the dots' effective degrees of freedom, ``2K - tr(H_d)`` (K dots used; the
             free parameters minus the priors' share of the hat matrix), what an estimated sigma
-            divides by; None when not computed (``sigma_dof="prior_chi2"`` without a covariance).
+            divides by; None when not computed (``sigma_estimator="prior_chi2"`` without a covariance).
         faults: what was found and excluded (:class:`Fault`).
         loop_closures: misclosure of every loop of adjoinments (:class:`LoopClosure`).
         covariance: :class:`NetworkCovariance` (None when not computed).

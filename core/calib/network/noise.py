@@ -42,7 +42,7 @@ def _noise_scale_update(
         new[pj == j] = np.sqrt(s2)
     if pooled:
         return new / np.sqrt(np.mean(new**2))  # the dots' mean variance is the global sigma^2
-    return new / np.exp(np.mean(np.log(new)))  # before (sigma_dof "prior_chi2"): their geometric mean
+    return new / np.exp(np.mean(np.log(new)))  # before (sigma_estimator "prior_chi2"): their geometric mean
 
 
 def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float, pooled: bool = True) -> float:
@@ -116,7 +116,7 @@ def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray, prior_trace:
 
     ``prior_trace``: the priors' share of the hat matrix (``covariance._prior_hat_trace``); the
     dots then pay for ``free - prior_trace`` parameters. None: the estimate before that existed,
-    ``RSS_px / (rows - params - chi2_priors)`` (rows counting the priors'; ``NetworkOptions.sigma_dof``
+    ``RSS_px / (rows - params - chi2_priors)`` (rows counting the priors'; ``NetworkOptions.sigma_estimator``
     ``"prior_chi2"``, kept as the benchmarks' baseline), which reads the noise low when a prior is
     wider than the truth's spread.
     """
