@@ -153,14 +153,14 @@ def _summary_extras(extra: dict, placements) -> list[tuple[str, str]]:
         rows.append(("Predicted world error (joint covariance, at the dots)", f"{float(wstd):.1f} mm RMS"))
     sig = extra.pop("sigma_px", None)
     est = extra.pop("sigma_estimated", None)
+    dof = extra.pop("dof_effective", None)
     if _finite(sig):
-        rows.append(
-            (
-                "Dot localisation sigma",
-                f"{float(sig):.3f} px"
-                + (" (estimated from the residuals)" if est else " (given)" if est is not None else ""),
+        how = " (given)" if est is not None else ""
+        if est:
+            how = " (estimated from the residuals" + (
+                f", {float(dof):.0f} effective degrees of freedom)" if _finite(dof) else ")"
             )
-        )
+        rows.append(("Dot localisation sigma", f"{float(sig):.3f} px" + how))
     faults = extra.pop("faults", None)
     if faults is not None:
         rows.append(
