@@ -247,32 +247,39 @@ def _factor(model: _Model, x: np.ndarray, free: np.ndarray, dense_limit: int = _
                 nodes.append(int(p))
         blocks.append(np.array(cols, dtype=int))
         block_nodes.append(nodes)
-    Ncc = N[cam_f][:, cam_f].tocsc()
+    Ncc = N[cam_f][:, cam_f].tocoo()
     Ncl = N[cam_f][:, pl_f].tocsc()
     Nll = N[pl_f][:, pl_f].tocsc()
     pos_in_cam = np.full(nfree, -1, dtype=int)
     pos_in_cam[cam_f] = np.arange(cam_f.size)
-    Ainv_blocks = []
-    rr, cc, vv = [], [], []
-    for blk in blocks:
-        loc = pos_in_cam[blk]
-        if loc.size == 0:
-            Ainv_blocks.append(np.zeros((0, 0)))
-            continue
-        A = Ncc[loc][:, loc].toarray()
-        try:
-            Ai = np.linalg.inv(A)
-        except np.linalg.LinAlgError:
-            raise CalibrationError(
-                "a camera's parameters are not determined by its dots (too few or degenerate)"
-            ) from None
-        Ainv_blocks.append(Ai)
-        ii, jj = np.meshgrid(loc, loc, indexing="ij")
-        rr.append(ii.ravel()), cc.append(jj.ravel()), vv.append(Ai.ravel())
+    # N_cc is block diagonal by group (a dot or a lens prior touches one group's intrinsics and
+    # poses): every block at once, padded with the identity to the largest, inverted in one call
+    locs = [pos_in_cam[blk] for blk in blocks]
+    sizes = np.array([loc.size for loc in locs], dtype=int)
+    bmax = int(sizes.max()) if sizes.size else 0
+    grp = np.full(cam_f.size, -1, dtype=int)
+    slot = np.full(cam_f.size, -1, dtype=int)
+    for g, loc in enumerate(locs):
+        grp[loc] = g
+        slot[loc] = np.arange(loc.size)
+    if np.any(grp[Ncc.row] != grp[Ncc.col]):
+        raise CalibrationError("internal: the cameras' normal matrix couples two camera groups")
+    Ab = np.zeros((len(blocks), bmax, bmax))
+    pad = np.arange(bmax)[None, :] >= sizes[:, None]
+    Ab[:, np.arange(bmax), np.arange(bmax)] = pad.astype(float)
+    np.add.at(Ab, (grp[Ncc.row], slot[Ncc.row], slot[Ncc.col]), Ncc.data)
+    try:
+        Abinv = np.linalg.inv(Ab) if bmax else Ab
+    except np.linalg.LinAlgError:
+        raise CalibrationError("a camera's parameters are not determined by its dots (too few or degenerate)") from None
+    Ainv_blocks = [Abinv[g, : sizes[g], : sizes[g]] for g in range(len(blocks))]
+    rr = [np.repeat(loc, loc.size) for loc in locs]
+    cc = [np.tile(loc, loc.size) for loc in locs]
+    vv = [Ainv_blocks[g].ravel() for g in range(len(blocks))]
     Ainv = (
         sp.csc_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))), shape=(cam_f.size, cam_f.size))
-        if rr
-        else sp.csc_matrix((0, 0))
+        if len(blocks) and sizes.sum()
+        else sp.csc_matrix((cam_f.size, cam_f.size))
     )
     X = (Ainv @ Ncl).tocsc()  # A^-1 B
     S = (Nll - Ncl.T @ X).tocsc()
