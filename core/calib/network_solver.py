@@ -276,8 +276,9 @@ def solve_network(
     ref = None  # (sigma, prior hat rows, prior pull) of the last factorisation
     if effective and o.sigma_px is None:
         # start at the residuals' robust sigma (not the guess): the first pass is then near enough
-        # for the fixed point to be extrapolated from it, and the loop needs 2 solves
-        model.sigma = sigma = max(_robust_sigma(model, x), 1e-6)
+        # for the fixed point to be extrapolated from it, and the loop needs 2 solves (over the free
+        # parameters: two parametrisations of one problem start, and so end, at the same sigma)
+        model.sigma = sigma = max(_robust_sigma(model, x, n_free), 1e-6)
     for _it in range(8):
         x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n

@@ -129,14 +129,15 @@ def _estimate_sigma(model: _Model, x: np.ndarray, free: np.ndarray, prior_trace:
     return float(np.sqrt(rss / dof))
 
 
-def _robust_sigma(model: _Model, x: np.ndarray) -> float:
+def _robust_sigma(model: _Model, x: np.ndarray, n_params: int | None = None) -> float:
     """sigma per axis from the median residual norm (2-D Gaussian: median |e|^2 = 2 ln 2 sigma^2),
-    inflated for the degrees of freedom the fit took."""
+    inflated for the degrees of freedom the fit took (``n_params``; None: f, kappa1 per camera and
+    every camera and board pose)."""
     e = np.linalg.norm(model.predict_px(x) - model.uv, axis=1)
     e = e[np.isfinite(e)]
     if e.size == 0:
         return model.sigma
     s = float(np.sqrt(np.median(e**2) / (2 * np.log(2))))
-    n_cam = model.G * 2 + (model.NP + model.B) * _POSE_SIZE  # f, kappa1 per camera; the camera and board poses
+    n_cam = model.G * 2 + (model.NP + model.B) * _POSE_SIZE if n_params is None else int(n_params)
     dof = max(2 * model.K - n_cam, 1)
     return s * math.sqrt(2 * model.K / dof)
