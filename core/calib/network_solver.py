@@ -277,8 +277,10 @@ def solve_network(
     if effective and o.sigma_px is None:
         # start at the residuals' robust sigma (not the guess): the first pass is then near enough
         # for the fixed point to be extrapolated from it, and the loop needs 2 solves (over the free
-        # parameters: two parametrisations of one problem start, and so end, at the same sigma)
-        model.sigma = sigma = max(_robust_sigma(model, x, n_free), 1e-6)
+        # camera and board parameters, the placements' being mostly their priors': two
+        # parametrisations of one problem start, and so end, at the same sigma)
+        n_start = int(model.free_self[: model.off_l].sum() + model.free_self[model.off_b :].sum())
+        model.sigma = sigma = max(_robust_sigma(model, x, n_start), 1e-6)
     for _it in range(8):
         x, n = _solve_stage(model, x, model.free_self, "linear", o, status=status)
         nfev += n
