@@ -692,7 +692,6 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     by_name = {o.name: o for o in outcomes}
     if network is not None:
         sigma = float(network.sigma_px)
-        sigma_dof = network.dof_effective if network.sigma_estimated else None
         for j, name in enumerate(network.photo_names):
             o = by_name.get(name)
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
