@@ -51,6 +51,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep grid dots this many pixels inside the image border (default 8)",
     )
     parser.add_argument(
+        "--aim-tolerance-deg",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="cameras may point up to DEG degrees off their planned aim (already mounted, aim estimated): "
+        "every grid stays complete and no stray dot comes into view for any such aim; more tile moves "
+        "(sample site: 38 at 0, 51 at 1 deg). Default 0: cameras aimed to the plan by their live view",
+    )
+    parser.add_argument(
         "--survey-tiles",
         type=int,
         default=0,
@@ -195,6 +204,11 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 <= args.margin_px < 100:
             raise InputError("must be between 0 and 100 pixels, e.g. 8", field="--margin-px")
         kw["margin_px"] = args.margin_px
+    if args.aim_tolerance_deg is not None:
+        number_flag(args.aim_tolerance_deg, "--aim-tolerance-deg", example="1")
+        if not 0.0 <= args.aim_tolerance_deg <= 10.0:
+            raise InputError("must be between 0 and 10 degrees, e.g. 1", field="--aim-tolerance-deg")
+        kw["aim_tolerance_deg"] = args.aim_tolerance_deg
     number_flag(args.resolution, "--resolution", positive=True, minimum=0.001, maximum=10.0, example="0.05")
     if args.survey_tiles < 0:
         raise InputError("must be 0 or more, e.g. 4", field="--survey-tiles")

@@ -259,6 +259,45 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
         "(plan --close-loop; needs Extra Photos)",
     )
     crew_sheets: BoolProperty(name="Crew Sheets", default=True, description="Write one PNG per step")
+    min_quality: FloatProperty(
+        name="Min Quality",
+        default=0.5,
+        min=0.01,
+        max=1.0,
+        description="A camera's own grid spans at least this fraction of its best grid's image area; higher: "
+        "better calibration, more tile moves (plan --min-quality)",
+    )
+    share_quality: FloatProperty(
+        name="Share Quality",
+        default=0.05,
+        min=0.01,
+        max=1.0,
+        description="A grid that other cameras of the step see on the same tiles may span down to this fraction "
+        "of the camera's best grid; lower: fewer tile moves (plan --share-quality)",
+    )
+    margin_px: FloatProperty(
+        name="Margin (px)",
+        default=8.0,
+        min=0.0,
+        max=99.0,
+        description="Keep grid dots this many pixels inside the image border (plan --margin-px)",
+    )
+    aim_tolerance_deg: FloatProperty(
+        name="Aim Tolerance (deg)",
+        default=0.0,
+        min=0.0,
+        max=10.0,
+        description="Cameras may point up to this far off their planned aim (already mounted, aim estimated): "
+        "every grid stays complete, no stray dot comes into view; more tile moves. 0: cameras aimed to the "
+        "plan by their live view (plan --aim-tolerance-deg)",
+    )
+    survey_sigma_mm: FloatProperty(
+        name="Survey Error (mm)",
+        default=2.0,
+        min=0.01,
+        max=99.0,
+        description="How well the crew measures a surveyed tile's corner (plan --survey-sigma-mm)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -287,7 +326,12 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
                 "extra_photos": self.extra_photos,
                 "all_extra_photos": self.all_extra_photos,
                 "close_loop": self.close_loop,
+                "min_quality_ratio": self.min_quality,
+                "share_quality_ratio": self.share_quality,
+                "margin_px": self.margin_px,
+                "aim_tolerance_deg": self.aim_tolerance_deg,
             },
+            "survey_sigma_m": self.survey_sigma_mm / 1000.0,
             "crew_sheets": self.crew_sheets,
         }
 
@@ -304,7 +348,11 @@ class DOMINO_OT_plan_leapfrog(OutputFolderJob, bpy.types.Operator):
             from ..core.plan.survey_points import plan_with_survey_points
 
             plan, rec = plan_with_survey_points(
-                site, plan, n_survey, progress=sub_progress(progress, split[0], split[1])
+                site,
+                plan,
+                n_survey,
+                sigma_m=inputs["survey_sigma_m"],
+                progress=sub_progress(progress, split[0], split[1]),
             )
         skeleton = survey_skeleton(site, plan)  # with the plan's predicted_world_error_mm, as `plan` writes it
         written = None

@@ -438,6 +438,31 @@ def test_plan_leapfrog_close_loop_and_all_extra_photos_equal_plan_command(addon,
     assert ss.read_text_json(ss.SURVEY_TEXT) == skeleton  # what Calibrate builds its survey on
 
 
+def test_plan_leapfrog_advanced_options_equal_plan_command(addon, sample_path, tmp_path):
+    """The operator's Min Quality, Share Quality, Margin, Aim Tolerance and Survey Error are `plan
+    --min-quality --share-quality --margin-px --aim-tolerance-deg --survey-sigma-mm`: the same plan and
+    survey as the command writes."""
+    ss, cli = _mod(addon, "bridge.scene_site"), _mod(addon, "cli")
+    _import(sample_path, tmp_path)
+    scene = bpy.context.scene
+    scene.domino.survey_tiles = 2
+    kw = dict(min_quality=0.4, share_quality=0.1, margin_px=10.0, aim_tolerance_deg=0.5, survey_sigma_mm=3.0)
+    assert bpy.ops.domino.plan_leapfrog(crew_sheets=False, **kw) == {"FINISHED"}
+    site_file = tmp_path / "from_scene.json"
+    _mod(addon, "core.plan.site").save_site(ss.site_from_scene(scene), site_file)
+    flags = ["--min-quality", "0.4", "--share-quality", "0.1", "--margin-px", "10", "--aim-tolerance-deg", "0.5"]
+    flags += ["--survey-tiles", "2", "--survey-sigma-mm", "3", "--no-crew-sheets", "--no-coverage"]
+    assert cli.main(["plan", str(site_file), "--out", str(tmp_path / "cli"), *flags]) == 0
+    want = json.loads((tmp_path / "cli" / "plan.json").read_text())
+    stored = ss.stored_plan()
+    stored.pop("stats"), want.pop("stats")  # timings differ
+    _assert_close(want, stored, atol=0, rtol=0)
+    skeleton = json.loads((tmp_path / "out" / "survey.json").read_text())
+    assert skeleton == json.loads((tmp_path / "cli" / "survey.json").read_text())
+    assert {p["sigma_m"] for p in skeleton["placements"] if p.get("surveyed")} == {0.003}
+    scene.domino.survey_tiles = 0
+
+
 def test_replanning_keeps_photos_added_by_hand(addon, sample_path, tmp_path, capsys):
     """Plan Leapfrog again replaces the previous plan's further photos and keeps those added with Add Photos
     (their own step, grid and photo), saying how many it kept; an entry of an older .blend (never marked)

@@ -191,6 +191,8 @@ def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not
         (["--resolution", "nan"], "--resolution"),
         (["--resolution", "-1"], "--resolution"),
         (["--share-quality", "0"], "--share-quality"),
+        (["--aim-tolerance-deg", "20"], "--aim-tolerance-deg"),
+        (["--aim-tolerance-deg", "nan"], "--aim-tolerance-deg"),
         (["--strategy", "magic"], None),
         (["--all-extra-photos", "--no-extra-photos"], "--all-extra-photos"),
         (["--close-loop", "--no-extra-photos"], "--close-loop"),

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ...geometry.camera_model import TsaiCamera
 
 _BIG = 1e9
 _EPS_COST = 1e-6
@@ -16,6 +21,10 @@ class PlanOptions:
         margin_px: grid dots must image at least this far inside the image border.
         stray_margin_px: a dot any part of which images within this distance of the image counts
             as seen (it would be a stray dot if it is not in the grid).
+        aim_tolerance_deg: how far (deg, about any axis) a camera may really point off its
+            planned aim: both margins grow by the farthest any pixel of that camera's image then
+            moves (:meth:`margins_px`), so every grid stays complete and no stray dot comes into
+            view. 0: cameras aimed to the plan by their live view (docs/file_format.md, plan options).
         min_dot_px: grid dots must image at least this big (square root of the imaged area).
         samples_per_dot: s x s sample points per dot square for the visibility tests.
         min_rows, min_cols: smallest grid (the brief: at least 3 x 3).
@@ -90,6 +99,7 @@ class PlanOptions:
 
     margin_px: float = 8.0
     stray_margin_px: float = 2.0
+    aim_tolerance_deg: float = 0.0
     min_dot_px: float = 5.0
     samples_per_dot: int = 5
     min_rows: int = 3
@@ -135,3 +145,27 @@ class PlanOptions:
             raise ValueError("weak_fraction must be positive (inf: no guard)")
         if not 0.0 < self.share_quality_ratio <= 1.0:
             raise ValueError("share_quality_ratio must be in (0, 1]")
+        if not 0.0 <= self.aim_tolerance_deg <= 10.0:
+            raise ValueError("aim_tolerance_deg must be between 0 and 10")
+
+    def margins_px(self, camera: TsaiCamera) -> tuple[float, float]:
+        """(grid dot margin, stray dot margin) in px for ``camera``: ``margin_px`` and
+        ``stray_margin_px``, each grown by :func:`aim_shift_px` of ``aim_tolerance_deg``."""
+        shift = aim_shift_px(camera, self.aim_tolerance_deg)
+        return self.margin_px + shift, self.stray_margin_px + shift
+
+
+def aim_shift_px(camera: TsaiCamera, tolerance_deg: float) -> float:
+    """The farthest any pixel of ``camera``'s image moves (px) when the camera turns by up to
+    ``tolerance_deg`` about any axis through its centre. A ray at angle theta off the axis moves
+    fastest radially (f / cos^2 theta per radian; tangentially, which covers roll, f / cos theta),
+    and the image corner has the largest theta: the bound is f (tan(theta_c + a) - tan theta_c), a
+    the tolerance, theta_c = atan(r / f), r the corner's distance from the principal point, f in px
+    (a pinhole; barrel distortion only moves the edges less)."""
+    if tolerance_deg <= 0.0:
+        return 0.0
+    (w, h), (cx, cy) = camera.image_size_wh, camera.principal_point_px
+    r = max(math.hypot(u - cx, v - cy) for u in (-0.5, w - 0.5) for v in (-0.5, h - 0.5))
+    f = camera.fy_px
+    theta_c = math.atan2(r, f)
+    return f * (math.tan(min(theta_c + math.radians(tolerance_deg), math.radians(89.0))) - r / f)

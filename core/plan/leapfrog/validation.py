@@ -111,6 +111,7 @@ def validate_plan(site: Site, plan: Plan, options: PlanOptions = PlanOptions()) 
             cam = site.camera(name).to_camera()
             if dots:
                 dxy = np.array([d[1] for d in dots])
+                margin_px, stray_margin_px = options.margins_px(cam)
                 full, seen, _ = classify_dots(
                     cam,
                     dxy,
@@ -118,8 +119,8 @@ def validate_plan(site: Site, plan: Plan, options: PlanOptions = PlanOptions()) 
                     dot_size_m=target.dot_size_m,
                     walls_m=site.walls_m,
                     wall_height_m=site.wall_height_m,
-                    margin_px=options.margin_px,
-                    stray_margin_px=options.stray_margin_px,
+                    margin_px=margin_px,
+                    stray_margin_px=stray_margin_px,
                     min_dot_px=options.min_dot_px,
                     samples_per_dot=options.samples_per_dot,
                 )

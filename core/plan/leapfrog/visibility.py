@@ -253,6 +253,7 @@ def analyse_view(
     idx = np.flatnonzero(ok.ravel())
     cc = lmap.cell_centres_m(a_lo, a_hi, b_lo, b_hi)
     xy = cc.reshape(-1, 2)[idx]
+    margin_px, stray_margin_px = options.margins_px(camera)
     f, s, size = classify_dots(
         camera,
         xy,
@@ -260,8 +261,8 @@ def analyse_view(
         dot_size_m=lmap.lattice.target.dot_size_m,
         walls_m=walls_m,
         wall_height_m=wall_height_m,
-        margin_px=options.margin_px,
-        stray_margin_px=options.stray_margin_px,
+        margin_px=margin_px,
+        stray_margin_px=stray_margin_px,
         min_dot_px=options.min_dot_px,
         samples_per_dot=options.samples_per_dot,
     )
@@ -269,7 +270,7 @@ def analyse_view(
     seen.ravel()[idx] = s
     cuv = camera.project(np.column_stack([xy, np.zeros(len(xy))]))
     uv.reshape(-1, 2)[idx] = cuv
-    centre_in = in_image(camera, cuv, options.margin_px)
+    centre_in = in_image(camera, cuv, margin_px)
     occl = np.zeros(len(xy), bool)
     if centre_in.any():
         occl[centre_in] = occluded_by_walls(
