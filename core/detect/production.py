@@ -44,6 +44,9 @@ _COMPLETE_EARLY_FRAC = 0.8
 #: low_contrast: 5.3 and 4.3 px at a limit of 1.0 px).
 #: Dots between the two are left to verification (flagged doubtful beyond the limit).
 _RESTART_LIMIT_FACTOR = 2.0
+#: The std (a fraction of the local dot spacing) of a dot the refinement could not read whole:
+#: its coarse centre, 2-5 px off on a 95 px spacing in the cut rows measured (bench/aim_tolerance.py).
+_UNREAD_SIGMA_FRAC = 0.05
 
 
 def _refused(
@@ -385,6 +388,12 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
                 f"several {rows}x{cols} grids fit: crop or cover the extra tiles (dots on the board "
                 f"continue the grid beyond its {side_name} edge)",
             )
+    # a dot the refinement could not read whole (its window or ring leaves the photo: a row cut by
+    # the border) keeps its coarse centre, px off, which its neighbours cannot show when the whole
+    # row is cut alike: doubtful, with the std such a centre can have
+    unread = ~ok
+    doubtful = doubtful | unread
+    sigma_px = np.where(unread, np.maximum(sigma_px, _UNREAD_SIGMA_FRAC * spacing), sigma_px)
     q_snr = np.clip(snr / 20.0, 0.0, 1.0)
     q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
     quality = q_snr * q_fit * np.where(ok, 1.0, 0.5) * np.where(doubtful, 0.25, 1.0)

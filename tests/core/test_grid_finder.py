@@ -644,3 +644,22 @@ def test_a_dot_off_by_a_tenth_of_the_spacing_puts_the_grid_in_doubt():
     det = find_grid(_cover_part_of_a_dot(p, 7, 0.5), 4, 5)
     assert not det.found
     assert det.reason.startswith("the dots found do not fit one planar grid (dot ") and "% of the spacing" in det.reason
+
+
+def test_a_dot_the_border_cuts_the_reading_of_is_doubtful_with_a_std_that_covers_it():
+    """Photos cut 3 px below the lowest dot: the dots whose refinement window or ring leaves the
+    photo keep their coarse centre (0.5-2.7 px off on these); each such dot is flagged doubtful with
+    a sigma_px that covers its error (before: 17 of 22 passed on at the photo's noise)."""
+    big = 0
+    for seed in range(16):
+        shot = grid_photo(4, 5, CONDITIONS["clean"], rng=seed)
+        h = int(np.ceil(shot.dot_corners_px[..., 1].max() + 3))
+        if h >= shot.image.shape[0]:
+            continue
+        g = find_grid(shot.image[:h], 4, 5)
+        assert g.found, (seed, g.reason)
+        off = np.min(np.linalg.norm(g.points_px[:, None] - shot.points_px[None], axis=2), axis=1)
+        wide = off > 0.5
+        big += int(wide.sum())
+        assert np.all(g.doubtful[wide]) and np.all(off[wide] <= 3.0 * g.sigma_px[wide]), seed
+    assert big >= 5  # the case occurs
