@@ -24,14 +24,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
 import sys
 import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+if __package__ in (None, ""):
+    from own_tree import bind_own_tree
+
+    bind_own_tree()
 
 from domino_grid.core.detect.grid_finder import find_grid  # noqa: E402
 from domino_grid.core.io.plan import survey_skeleton  # noqa: E402

@@ -51,28 +51,12 @@ import cv2
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TREE = os.path.dirname(HERE)  # the source tree this script belongs to (a worktree, a git archive)
-
-
-def _bind_own_tree() -> None:
-    """Import ``domino_grid`` from this script's own tree: a copy (``git archive`` into /tmp)
-    would otherwise import whichever tree the environment installed (the worktree's code,
-    silently)."""
-    mod = sys.modules.get("domino_grid")
-    if mod is not None:
-        if os.path.dirname(os.path.realpath(mod.__file__ or "")) != os.path.realpath(TREE):
-            raise SystemExit(f"domino_grid is already imported from {mod.__file__}, not from {TREE}")
-        return
-    spec = importlib.util.spec_from_file_location(
-        "domino_grid", os.path.join(TREE, "__init__.py"), submodule_search_locations=[TREE]
-    )
-    pkg = importlib.util.module_from_spec(spec)
-    sys.modules["domino_grid"] = pkg
-    spec.loader.exec_module(pkg)
 
 
 if __package__ in (None, ""):
-    _bind_own_tree()
+    from own_tree import bind_own_tree
+
+    bind_own_tree()
 
 from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid, load_image  # noqa: E402
 from domino_grid.core.sim.photo_reference import square_centres_px  # noqa: E402

@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import os
-import sys
 import time
 
 import cv2
@@ -43,25 +41,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TREE = os.path.dirname(HERE)  # the source tree this script belongs to (a worktree, a git archive)
 
 
-def _bind_own_tree() -> None:
-    """Import ``domino_grid`` from this script's own tree: a copy (``git archive`` into /tmp)
-    would otherwise import whichever tree the environment installed (the worktree's code,
-    silently)."""
-    mod = sys.modules.get("domino_grid")
-    if mod is not None:
-        if os.path.dirname(os.path.realpath(mod.__file__ or "")) != os.path.realpath(TREE):
-            raise SystemExit(f"domino_grid is already imported from {mod.__file__}, not from {TREE}")
-        return
-    spec = importlib.util.spec_from_file_location(
-        "domino_grid", os.path.join(TREE, "__init__.py"), submodule_search_locations=[TREE]
-    )
-    pkg = importlib.util.module_from_spec(spec)
-    sys.modules["domino_grid"] = pkg
-    spec.loader.exec_module(pkg)
-
-
 if __name__ == "__main__":
-    _bind_own_tree()
+    from own_tree import bind_own_tree
+
+    bind_own_tree()
 
 from domino_grid.core.io.survey import load_survey  # noqa: E402
 from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
