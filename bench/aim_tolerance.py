@@ -14,7 +14,7 @@ then met by cameras mounted off their planned aim, side by side in one run:
   share its mounting), every planned photo (extra photos included)
   rendered with the numpy renderer, the grid finder run for the planned rows x cols; photos whose
   grid is found (every dot within 2 px of its true image, or within 3 of its stated sigma_px: a dot
-  the finder flags doubtful, which the solver weighs by it), refused, or wrong.
+  the finder flags doubtful and states a large sigma_px for), refused, or wrong.
 
 Also the plan's tile moves, steps, predicted world error (mm, 0.1 px) and planning CPU time.
 """
