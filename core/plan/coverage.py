@@ -242,8 +242,11 @@ def in_image(camera: TsaiCamera, uv_px: np.ndarray, margin_px: float = 0.0) -> n
         )
 
 
-def image_border_on_floor_m(camera: TsaiCamera, n_per_side: int = 32, max_range_m: float = 100.0) -> np.ndarray:
-    """The image border back-projected to z = 0: the footprint over an unbounded empty floor.
+def image_border_on_floor_m(
+    camera: TsaiCamera, n_per_side: int = 32, max_range_m: float = 100.0, grow_px: float = 0.0
+) -> np.ndarray:
+    """The image border (grown by ``grow_px`` on every side) back-projected to z = 0: the
+    footprint over an unbounded empty floor.
 
     Border pixels whose rays miss the floor (at or above the horizon) are replaced by the point
     ``max_range_m`` from the camera's foot along the ray's horizontal direction, and hits farther
@@ -254,7 +257,7 @@ def image_border_on_floor_m(camera: TsaiCamera, n_per_side: int = 32, max_range_
     """
     w, h = camera.image_size_wh
     t = np.linspace(0.0, 1.0, n_per_side, endpoint=False)
-    u0, u1, v0, v1 = -0.5, w - 0.5, -0.5, h - 0.5
+    u0, u1, v0, v1 = -0.5 - grow_px, w - 0.5 + grow_px, -0.5 - grow_px, h - 0.5 + grow_px
     border = np.concatenate(
         [
             np.column_stack([u0 + t * (u1 - u0), np.full_like(t, v0)]),

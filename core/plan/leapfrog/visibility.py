@@ -214,9 +214,12 @@ class CameraView:
         return self.box(0, self.map_shape[0], 0, self.map_shape[1])[2]
 
 
-def view_window(camera: TsaiCamera, lmap: LatticeMap, margin: int = 2) -> tuple[int, int, int, int]:
+def view_window(
+    camera: TsaiCamera, lmap: LatticeMap, margin: int = 2, grow_px: float = 0.0
+) -> tuple[int, int, int, int]:
     """(a0, b0, a1, b1): the local map cells around the camera's footprint on the floor (the only
-    dots it can see), from the image border back-projected to the floor, clipped to the map."""
+    dots it can see), from the image border (grown by ``grow_px``: an aim tolerance's stray
+    margin) back-projected to the floor, clipped to the map."""
     from ..coverage import image_border_on_floor_m
 
     ni, nj = lmap.shape
@@ -224,7 +227,9 @@ def view_window(camera: TsaiCamera, lmap: LatticeMap, margin: int = 2) -> tuple[
     ext = lat.to_world(np.array([[lmap.i0, lmap.j0], [lmap.i0 + ni - 1, lmap.j0 + nj - 1]], float))
     span = float(np.linalg.norm(ext[1] - ext[0])) + 1.0
     pos = camera.position_m
-    border = image_border_on_floor_m(camera, n_per_side=24, max_range_m=span + float(np.hypot(*pos[:2])))
+    border = image_border_on_floor_m(
+        camera, n_per_side=24, max_range_m=span + float(np.hypot(*pos[:2])), grow_px=grow_px
+    )
     border = np.vstack([border, pos[None, :2]])
     buv = lat.to_lattice(border)
     a_lo = int(np.clip(np.floor(buv[:, 0].min()) - margin - lmap.i0, 0, ni))
@@ -244,7 +249,8 @@ def analyse_view(
 ) -> CameraView:
     """Classify every usable lattice dot of the map for one camera (:func:`classify_dots`), on the
     window of the map around its footprint (:func:`view_window`)."""
-    a_lo, b_lo, a_hi, b_hi = view_window(camera, lmap)
+    margin_px, stray_margin_px = options.margins_px(camera)
+    a_lo, b_lo, a_hi, b_hi = view_window(camera, lmap, grow_px=stray_margin_px - options.stray_margin_px)
     wa, wb = max(a_hi - a_lo, 0), max(b_hi - b_lo, 0)
     full = np.zeros((wa, wb), bool)
     seen = np.zeros((wa, wb), bool)
@@ -253,7 +259,6 @@ def analyse_view(
     idx = np.flatnonzero(ok.ravel())
     cc = lmap.cell_centres_m(a_lo, a_hi, b_lo, b_hi)
     xy = cc.reshape(-1, 2)[idx]
-    margin_px, stray_margin_px = options.margins_px(camera)
     f, s, size = classify_dots(
         camera,
         xy,
