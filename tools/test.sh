@@ -2,7 +2,7 @@
 # Run every test tier in both Blender versions, from nothing: sets up the venvs, fetches the
 # bundled wheels, builds and validates the extension zips (dist/), then runs the whole suite
 # (tests/core + tests/blender + tests/browser) through tests/run_in_blender.py under Blender 5.2 LTS (.venv) and
-# Blender 4.2 LTS (.venv-4.2). Extra arguments go to pytest (e.g. -k camera).
+# Blender 4.2 LTS (.venv-4.2), both at once. Extra arguments go to pytest (e.g. -k camera).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -24,13 +24,34 @@ if .venv/bin/python -m mypy; then
 else
   echo "[test] mypy: problems above (run it locally: .venv/bin/python -m mypy; settings in pyproject.toml)" >&2; status=1
 fi
-for V in .venv .venv-4.2; do
-  t1=$SECONDS
+# The two Blender halves run at the same time (each is one pytest process, mostly on one core; CI
+# has two): Blender 5.2's prints live, Blender 4.2's goes to a log printed when it ends.
+# DOMINO_TEST_SERIAL=1 runs them one after the other, both live. Each half has its own pytest
+# temporary folder, so neither clears the other's.
+work="$(mktemp -d)"
+# (on any exit: the Blender 4.2 half and its pytest stop too, the temporary folders go)
+trap 'if [ -n "${pid42:-}" ]; then pkill -P "$pid42"; kill "$pid42"; fi 2>/dev/null; rm -rf "$work"' EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+half() {  # half VENV: the whole suite in that venv's Blender
+  local V="$1" req="" t1=$SECONDS rc=0
+  shift
   echo "[test] ===== $("$V/bin/python" -c 'import bpy; print("Blender", bpy.app.version_string)') ($V) =====" >&2
   # the browser tests (tests/browser) must run in the main venv; elsewhere they skip
-  if [ "$V" = .venv ]; then req=require; else req=""; fi
-  DOMINO_BROWSER_TESTS="$req" "$V/bin/python" tests/run_in_blender.py "$@" || status=1
+  if [ "$V" = .venv ]; then req=require; fi
+  DOMINO_BROWSER_TESTS="$req" "$V/bin/python" tests/run_in_blender.py --basetemp "$work/pytest${V#.venv}" "$@" || rc=1
   echo "[test] $V: $((SECONDS - t1)) s" >&2
-done
+  return $rc
+}
+if [ "${DOMINO_TEST_SERIAL:-0}" = 1 ]; then
+  half .venv "$@" || status=1
+  half .venv-4.2 "$@" || status=1
+else
+  half .venv-4.2 "$@" > "$work/4.2.log" 2>&1 &
+  pid42=$!
+  half .venv "$@" || status=1
+  wait "$pid42" || status=1
+  cat "$work/4.2.log" >&2
+fi
 echo "[test] total: $((SECONDS - t0)) s, $([ $status = 0 ] && echo PASSED || echo FAILED)" >&2
 exit $status
