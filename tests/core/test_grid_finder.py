@@ -140,7 +140,16 @@ def test_dark_dots_both_auto_and_forced():
 
 @pytest.mark.parametrize(
     "name,rows,cols,seed",
-    [("clutter30", 4, 6, 31), ("blur", 5, 6, 32), ("grazing", 4, 5, 33), ("distortion", 6, 7, 34), ("jpeg", 4, 6, 35)],
+    [
+        ("clutter30", 4, 6, 31),
+        ("blur", 5, 6, 32),
+        ("grazing", 4, 5, 33),
+        ("distortion", 6, 7, 34),
+        ("jpeg", 4, 6, 35),
+        ("textured_floor", 4, 6, 36),
+        ("textured_floor", 6, 8, 37),
+        ("textured_floor", 3, 5, 38),
+    ],
 )
 def test_hard_conditions_found_and_never_wrong(name, rows, cols, seed):
     """Found, and every dot within 1 px of the truth (a wrong grid would be off by a pitch)."""
@@ -148,6 +157,35 @@ def test_hard_conditions_found_and_never_wrong(name, rows, cols, seed):
     det = find_grid(p.image, rows, cols)
     assert det.found, det.reason
     assert _errors(det, p).max() < 1.0
+
+
+def test_the_wood_floor_has_planks_grain_and_joints():
+    """The ``textured_floor`` condition's floor (``floor_pattern="wood"``): read on a 1 mm world
+    grid, its texture runs along one direction (planks and grain: the structure tensor's
+    eigenvalues differ > 5x; the concrete floor's cloudy speckle is isotropic, < 2x), varies by
+    about its contrast (relative std 0.2-0.6 of ``floor_contrast``: half plank level, half
+    grain, each uniform-ish in [-1, 1]) and has dark joints (1.5 mm wide, 60 % deep: > 0.5 % of
+    the points below 0.6 of the mean level); an unknown pattern is refused."""
+    from domino_grid.core.sim.synthetic import images
+
+    Y, X = np.mgrid[0:1000, 0:1000].astype(np.float32) * 1e-3
+    ratios = {}
+    for pattern in ("wood", "concrete"):
+        scene = FloorScene(
+            np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), floor_contrast=0.6, floor_seed=5, floor_pattern=pattern
+        )
+        rad = images._floor_radiance(scene, X, Y)
+        gy, gx = np.gradient(cv2.GaussianBlur(rad, (0, 0), 2.0))
+        T = np.array([[np.mean(gx * gx), np.mean(gx * gy)], [np.mean(gx * gy), np.mean(gy * gy)]])
+        ev = np.linalg.eigvalsh(T)
+        ratios[pattern] = ev[1] / ev[0]
+        if pattern == "wood":
+            rel = rad.std() / rad.mean()
+            assert 0.2 * 0.6 < rel < 0.6 * 0.6, rel
+            assert np.mean(rad < 0.6 * rad.mean()) > 0.005
+    assert ratios["wood"] > 5.0 and ratios["concrete"] < 2.0, ratios
+    with pytest.raises(ValueError, match="floor_pattern"):
+        images._floor_radiance(FloorScene(np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), floor_pattern="carpet"), X, Y)
 
 
 def test_low_contrast_far_dots_are_completed_from_the_lattice(monkeypatch):

@@ -85,6 +85,8 @@ class FloorScene:
         floor_level: mean floor reflectance.
         floor_contrast: relative amplitude of the floor texture (0 = uniform).
         floor_seed: seed of the procedural floor texture.
+        floor_pattern: "concrete" (cloudy speckle with the grout lines of floor tiles) or
+            "wood" (planks: a level per plank, grain along it, dark joints between planks).
         floor_tint_bgr, board_tint_bgr, dot_tint_bgr, clutter_tint_bgr: colour multipliers
             (used when rendering colour).
     """
@@ -98,6 +100,7 @@ class FloorScene:
     floor_level: float = 0.45
     floor_contrast: float = 0.3
     floor_seed: int = 0
+    floor_pattern: str = "concrete"
     floor_tint_bgr: tuple = (1.0, 1.0, 1.0)
     board_tint_bgr: tuple = (1.0, 1.0, 1.0)
     dot_tint_bgr: tuple = (1.0, 1.0, 1.0)
@@ -136,6 +139,7 @@ class PhotoConditions:
         floor_level_range: floor reflectance range (0.15-0.65; as bright as the dots: a light
             floor next to dark tiles).
         floor_contrast_range: relative amplitude range of the floor texture.
+        floor_pattern: the floor's texture, :class:`FloorScene`'s ``floor_pattern``.
         n_beside: objects of the dots' colour lying on the floor right beside the boards (0-3 cm
             from an edge, 0.5-3 x 0.5-2 pitches): dark wood or a dark object next to a sheet's
             edge, where the lattice would continue.
@@ -170,6 +174,7 @@ class PhotoConditions:
     supersample: int = 8
     floor_level_range: tuple = (0.15, 0.65)
     floor_contrast_range: tuple = (0.1, 0.5)
+    floor_pattern: str = "concrete"
     n_beside: int = 0
     dot_shape: str | None = None
     target: DominoTarget | None = None
@@ -219,6 +224,9 @@ CONDITIONS: dict[str, PhotoConditions] = {
         n_beside=3,
     ),
     "round_dots": _BASE.replace(dot_shape="round", n_clutter=5),
+    # domino tiles on a plank floor: wood grain at the pixel's scale, a level per plank (+-50 %
+    # at the largest contrast) and dark joints running between and under the boards' edges
+    "textured_floor": _BASE.replace(floor_pattern="wood", floor_contrast_range=(0.4, 0.8), n_clutter=5),
     "size_4000x3000": _BASE.replace(
         image_size_wh=(4000, 3000), noise_sigma=(0.002, 0.006), blur_sigma_px=(0.8, 2.0), supersample=6
     ),
@@ -390,9 +398,48 @@ def _value_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
     return big[o : o + size, o : o + size]
 
 
+def _wood_radiance(scene: FloorScene, rng: np.random.Generator, Xs: np.ndarray, Ys: np.ndarray) -> np.ndarray:
+    """A plank floor's reflectance at world points (Xs, Ys) (float32, metres): planks 9-20 cm
+    wide and 0.8-2 m long in staggered rows at a random angle, a level per plank, grain along
+    the planks (value noise stretched 64 : 1: 25 cm along, 4 mm across) and dark joints 1.5 mm
+    wide between planks, relative amplitude ``scene.floor_contrast``."""
+    size = 512
+    grain_tex = _value_noise(rng, size, 64)
+    plank_w = float(rng.uniform(0.09, 0.2))
+    plank_l = float(rng.uniform(0.8, 2.0))
+    ang = float(rng.uniform(0.0, np.pi))
+    levels = rng.uniform(-1.0, 1.0, 4096).astype(np.float32)
+    ca, sa = np.float32(np.cos(ang)), np.float32(np.sin(ang))
+    a = Xs * ca + Ys * sa  # along the planks
+    b = -Xs * sa + Ys * ca  # across
+    row = np.floor(b / plank_w)
+    shift = np.mod(row * 0.618, 1.0) * plank_l  # staggered plank ends
+    col = np.floor((a + shift) / plank_l)
+    key = np.mod(row.astype(np.int64) * 131 + col.astype(np.int64) * 7919, 4096)
+    plank = levels[key]
+    fx = (np.mod(a / 16.0, 1.0) * size).astype(np.float32)
+    fy = (np.mod(b / 0.25, 1.0) * size).astype(np.float32)
+    grain = cv2.remap(grain_tex, fx, fy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    d_side = np.abs(b / plank_w - np.round(b / plank_w)) * plank_w
+    u = (a + shift) / plank_l
+    d_end = np.abs(u - np.round(u)) * plank_l
+    joint = 1.0 - 0.6 * np.exp(-((np.minimum(d_side, d_end) / 0.0015) ** 2))
+    tex = 0.5 * plank + 0.5 * np.tanh(grain)
+    return (scene.floor_level * (1.0 + scene.floor_contrast * tex) * joint).astype(np.float32)
+
+
 def _floor_radiance(scene: FloorScene, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Floor reflectance at world points (X, Y) (float32 (H, W)): a procedural texture."""
+    """Floor reflectance at world points (X, Y) (float32 (H, W)): a procedural texture
+    (``scene.floor_pattern``)."""
     rng = np.random.default_rng(scene.floor_seed)
+    if scene.floor_pattern not in ("concrete", "wood"):
+        raise ValueError(f"FloorScene.floor_pattern {scene.floor_pattern!r}: use 'concrete' or 'wood'")
+    if scene.floor_pattern == "wood":
+        valid = np.isfinite(X)
+        Xs = np.where(valid, X, 0.0).astype(np.float32)
+        Ys = np.where(valid, Y, 0.0).astype(np.float32)
+        rad = np.where(valid, _wood_radiance(scene, rng, Xs, Ys), scene.floor_level * 0.8)
+        return np.clip(rad, 0.0, 1.0).astype(np.float32)
     size = 512
     coarse = 0.6 * _value_noise(rng, size, 8) + 0.4 * _value_noise(rng, size, 32)  # 16 m square
     fine = _value_noise(rng, size, 64)  # 1 m period
@@ -854,6 +901,7 @@ def grid_photo(
         floor_level=floor_level,
         floor_contrast=rng.uniform(*cond.floor_contrast_range),
         floor_seed=int(rng.integers(0, 2**31)),
+        floor_pattern=cond.floor_pattern,
         floor_tint_bgr=tint(0.2),
         board_tint_bgr=tint(0.1),
         dot_tint_bgr=tint(0.03),
