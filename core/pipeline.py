@@ -91,6 +91,10 @@ class PipelineOptions:
             joint solve first solves the cameras with given points from one start (the joint
             solve's starting values) and repeats them with every start when the joint answer is
             not used (the per-camera answers are then the result).
+        dot_weights: each dot weighs by its own std (the grid finder's ``sigma_px``, the survey's
+            ``points_sigma_px``: a doubtful dot above the photo's noise is down-weighted and
+            judged by the outlier test against its own std, docs/file_format.md). False: every
+            dot of a photo alike (before; the benchmark's baseline, bench/dot_weights.py).
     """
 
     polarity: str | None = None
@@ -98,6 +102,7 @@ class PipelineOptions:
     joint: bool = True
     focal_prior_rel_std: float | None = None
     tsai_multistart: bool = True
+    dot_weights: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +115,9 @@ class PhotoOutcome:
     status: str  # "ok" | "failed"
     error: str | None = None
     points_px: np.ndarray | None = None  # (rows*cols, 2) finder / given order, NaN = not seen
+    #: (rows*cols,) each dot's own std per axis, px, in the order of ``points_px`` (the finder's
+    #: ``sigma_px`` or the survey's ``points_sigma_px``); None: all at the photo's noise
+    points_sigma_px: np.ndarray | None = None
     detection: GridDetection | None = None  # when the finder ran
     correspondences: Correspondences | None = None
     tsai: TsaiResult | None = None  # per-camera solve
@@ -117,6 +125,9 @@ class PhotoOutcome:
     std: dict = field(default_factory=dict)
     camera_cov: np.ndarray | None = None  # (10, 10) in core.calib.tsai order (see tsai_camera_cov)
     rms_px: float | None = None
+    #: RMS with each dot's residual divided by its own scale (a doubtful dot's at its std), px;
+    #: None when no dot has a std of its own (then ``rms_px``)
+    rms_weighted_px: float | None = None
     max_px: float | None = None
     n_points: int = 0
     warnings: tuple[str, ...] = ()  # questionable inputs, named (result camera ``warnings``)
@@ -162,6 +173,17 @@ def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
         image, photo.grid.rows, photo.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
     )
     return (det.points_px if det.found else None), det, False
+
+
+def dot_sigmas(photo: SurveyPhoto, det: GridDetection | None, n_points: int) -> np.ndarray | None:
+    """(n_points,) each dot's own localisation std, px, in the order of the photo's points: the
+    survey's ``points_sigma_px`` for given dots, the grid finder's ``sigma_px`` for found ones
+    (docs/file_format.md); None when neither states one."""
+    if det is None:
+        s = photo.points_sigma_px
+    else:
+        s = det.sigma_px if len(det.sigma_px) == n_points else None
+    return None if s is None else np.asarray(s, dtype=float).reshape(n_points)
 
 
 def inside_frame(
@@ -278,6 +300,7 @@ class _Prepared:
     points_px: np.ndarray
     detection: GridDetection | None
     correspondences: Correspondences | None = None
+    points_sigma_px: np.ndarray | None = None  # (len(points_px),) per-dot std, px, or None
     candidates: GridCandidates | None = None
     warnings: tuple[str, ...] = ()
     dropped: tuple[dict, ...] = ()
@@ -319,6 +342,7 @@ def _prepare(
         return PhotoOutcome(photo.name, photo, "failed", error=f"grid not found: {det.reason}", detection=det)
     dropped: list[dict] = []
     warns: list[str] = []
+    sig = dot_sigmas(photo, det, len(pts)) if opts.dot_weights else None
     if given_order:
         pts, dropped = _drop_outside_frame(photo, pts)
         if dropped:
@@ -340,8 +364,8 @@ def _prepare(
             focal_length_mm=focal_length_mm or photo.focal_length_mm,
             principal_point_px=photo.principal_point_px,
         )
-        return _Prepared(pts, det, candidates=cands, warnings=tuple(warns), dropped=tuple(dropped))
-    return _Prepared(pts, det, correspondences=corr, warnings=tuple(warns), dropped=tuple(dropped))
+        return _Prepared(pts, det, candidates=cands, warnings=tuple(warns), dropped=tuple(dropped), points_sigma_px=sig)
+    return _Prepared(pts, det, correspondences=corr, warnings=tuple(warns), dropped=tuple(dropped), points_sigma_px=sig)
 
 
 def _solve_prepared(
@@ -389,6 +413,7 @@ def _solve_prepared(
     warns = list(prep.warnings)
     z = corr.points_world_m[:, 2]
     solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
+    corr_sigma = None if prep.points_sigma_px is None else prep.points_sigma_px[corr.finder_idx]
     try:
         res = solve(
             corr.points_world_m,
@@ -396,6 +421,7 @@ def _solve_prepared(
             image_size_wh=photo.image_size_wh,
             pixel_size_mm=photo.pixel_size_mm,
             options=topts,
+            points_sigma_px=corr_sigma,
         )
     except (DegenerateViewError, CalibrationError) as exc:
         if not topts.fit_principal_point:
@@ -408,6 +434,7 @@ def _solve_prepared(
             image_size_wh=photo.image_size_wh,
             pixel_size_mm=photo.pixel_size_mm,
             options=dataclasses.replace(topts, fit_principal_point=False),
+            points_sigma_px=corr_sigma,
         )
         warns.append(
             f"its view alone does not determine the principal point (with it fitted: {exc}); solved with it held "
@@ -430,6 +457,7 @@ def _solve_prepared(
         photo,
         "ok",
         points_px=prep.points_px,
+        points_sigma_px=prep.points_sigma_px,
         detection=prep.detection,
         correspondences=corr,
         tsai=res,
@@ -437,6 +465,7 @@ def _solve_prepared(
         std=res.std_dict(),
         camera_cov=tsai_camera_cov(res),
         rms_px=res.rms_px,
+        rms_weighted_px=res.rms_weighted_px,
         max_px=res.max_px,
         n_points=res.n_points,
         warnings=tuple(warns),
@@ -584,6 +613,7 @@ def camera_result_dict(o: PhotoOutcome) -> dict:
     d.update(
         {
             "rms_px": o.rms_px,
+            **({"rms_weighted_px": o.rms_weighted_px} if o.rms_weighted_px is not None else {}),
             "max_px": o.max_px,
             "n_points": o.n_points,
             "std": o.std,

@@ -29,6 +29,7 @@ from ..errors import DominoError, InputError
 from ..geometry.conventions import image_centre_px
 from ..target import yaw_matrix
 from .network_solver import NetworkOptions, NetworkPhoto, NetworkProblem, solve_network
+from .uncertainty import relative_dot_scale
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -58,6 +59,18 @@ def grid_order_points(outcome: PhotoOutcome) -> np.ndarray:
     return out
 
 
+def grid_order_sigmas(outcome: PhotoOutcome) -> np.ndarray | None:
+    """(rows*cols,) each used dot's own std, px, in the survey grid's (r, c) order (NaN = not used),
+    from the outcome's ``points_sigma_px``; None when it has none."""
+    grid = outcome.survey_photo.grid
+    corr = outcome.correspondences
+    if outcome.points_sigma_px is None or grid is None or corr is None:
+        return None
+    out = np.full(grid.n_points, np.nan)
+    out[corr.grid_rc[:, 0] * grid.cols + corr.grid_rc[:, 1]] = outcome.points_sigma_px[corr.finder_idx]
+    return out
+
+
 def _nominal_pp(c) -> tuple[float, float]:
     """The survey camera's nominal principal point (its ``principal_point_px``, else the image centre)."""
     return tuple(c.principal_point_px) if c.principal_point_px is not None else image_centre_px(c.image_size_wh)
@@ -83,6 +96,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 name=c.name,
                 initial_camera=o.camera,
                 points_px=grid_order_points(o),
+                points_sigma_px=grid_order_sigmas(o),
                 grid=c.grid,
                 step=c.step,
                 camera_id=c.physical_camera_id,
@@ -99,6 +113,9 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 name=c.name,
                 initial_camera=o.camera,
                 points_px=o.correspondences.points_px,
+                points_sigma_px=(
+                    None if o.points_sigma_px is None else o.points_sigma_px[o.correspondences.finder_idx]
+                ),
                 points_world_m=o.correspondences.points_world_m,
                 camera_id=c.physical_camera_id,
                 focal_length_mm=_focal_prior(o),
@@ -286,6 +303,11 @@ def solve_joint(
             std=std,
             camera_cov=cam_cov,
             rms_px=float(net.rms_px[j]),
+            rms_weighted_px=(
+                float(net.rms_weighted_px[j])
+                if net.rms_weighted_px is not None and relative_dot_scale(problem.photos[j].points_sigma_px) is not None
+                else None
+            ),
             max_px=float(net.max_px[j]),
             n_points=int(net.n_points[j]),
         )

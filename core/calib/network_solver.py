@@ -344,7 +344,7 @@ def solve_network(
                 f"{gap:.1f} mm (std {sd:.1f} mm) from their nominal relative pose: the loop was not "
                 "really closed there, or a tile in the loop moved; check that adjoinment"
             )
-    residuals, used, rms, mx, npts, rms_total = _photo_residuals(problem, model, x, obs_all, keep_idx)
+    residuals, used, rms, mx, npts, rms_total, rms_w = _photo_residuals(problem, model, x, obs_all, keep_idx)
     refined, nominal, corr, corr_yaw = _placement_corrections(problem, model, x)
     r = model.residuals(x)
     lap("assembly")
@@ -360,6 +360,7 @@ def solve_network(
         residuals_px=tuple(residuals),
         used=tuple(used),
         rms_px=rms,
+        rms_weighted_px=rms_w,
         max_px=mx,
         n_points=npts,
         rms_px_total=rms_total,
@@ -419,7 +420,8 @@ def _knock_screen(problem, model: _Model, x: np.ndarray, obs, placements, i: int
 
 def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_all: Observations, keep_idx):
     """Per photo: residuals (N_j, 2) of every grid dot (NaN where not measured; excluded dots keep
-    theirs), the used mask, RMS, max and count over the used dots; and the RMS over all used dots."""
+    theirs), the used mask, RMS, max and count over the used dots; the RMS over all used dots; and
+    each photo's RMS with every dot's residual divided by its own scale (``dot_scale``)."""
     M = model.M
     # residuals for every observation (also excluded ones), through a model on all of them
     full_model = _Model(problem, obs_all, model.placements, model.options, model.sigma, model.anchors)
@@ -432,6 +434,8 @@ def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_
     used_mask = np.zeros(obs_all.n, dtype=bool)
     used_mask[keep_idx] = True
     res_list, used_list, rms, mx, npts = [], [], np.zeros(M), np.zeros(M), np.zeros(M, dtype=int)
+    rms_w = np.zeros(M)
+    e_w = np.linalg.norm(resid, axis=1) / obs_all.dot_scale
     for j, ph in enumerate(problem.photos):
         n = ph.grid.n_points if ph.grid is not None else len(np.asarray(ph.points_world_m).reshape(-1, 3))
         rr = np.full((n, 2), np.nan)
@@ -450,9 +454,11 @@ def _photo_residuals(problem: NetworkProblem, model: _Model, x: np.ndarray, obs_
         npts[j] = int(uu.sum())
         rms[j] = float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
         mx[j] = float(np.max(e)) if e.size else float("nan")
+        ew = e_w[mine][used_mask[mine]]
+        rms_w[j] = float(np.sqrt(np.mean(ew**2))) if ew.size else float("nan")
     all_e = np.linalg.norm(resid[used_mask], axis=1)
     total = float(np.sqrt(np.mean(all_e**2))) if all_e.size else float("nan")
-    return res_list, used_list, rms, mx, npts, total
+    return res_list, used_list, rms, mx, npts, total, rms_w
 
 
 def _placement_corrections(problem: NetworkProblem, model: _Model, x: np.ndarray):

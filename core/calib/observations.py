@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..target import TILE_KINDS, DominoTarget, GridSpec, Placement, yaw_matrix
+from .uncertainty import relative_dot_scale
 
 if TYPE_CHECKING:
     pass
@@ -98,6 +99,9 @@ class Observations:
         board_idx: (K,) index into ``board_ids`` for a dot on a hand-held board (``local_xyz_m``
             then in the board's frame), -1 otherwise; None: no board dots.
         board_ids: ids of the boards, in order of first appearance among the photos.
+        dot_scale: (K,) each dot's own localisation std relative to its photo's, >= 1 (the
+            finder's ``sigma_px`` of a doubtful or unread dot over the photo's noise, or the
+            survey's ``points_sigma_px``: :func:`core.calib.uncertainty.relative_dot_scale`); None: all 1.
     """
 
     photo_idx: np.ndarray
@@ -110,10 +114,13 @@ class Observations:
     photo_steps: tuple[int | None, ...]
     board_idx: np.ndarray | None = None
     board_ids: tuple[str, ...] = ()
+    dot_scale: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.board_idx is None:
             object.__setattr__(self, "board_idx", np.full(self.photo_idx.shape, -1, dtype=int))
+        if self.dot_scale is None:
+            object.__setattr__(self, "dot_scale", np.ones(self.photo_idx.shape))
 
     @property
     def n(self) -> int:
@@ -138,6 +145,7 @@ class Observations:
             self.photo_steps,
             self.board_idx[keep],  # type: ignore[index]  # filled in __post_init__
             self.board_ids,
+            self.dot_scale[keep],  # type: ignore[index]  # filled in __post_init__
         )
 
 
@@ -234,7 +242,7 @@ def build_observations(
     pitch = min(target.pitch_length_m, target.pitch_width_m)
     local_dots = {k: target.dot_centres_local_m(k) for k in TILE_KINDS}
 
-    cols: dict[str, list] = {k: [] for k in ("photo", "pl", "loc", "uv", "rc", "board")}
+    cols: dict[str, list] = {k: [] for k in ("photo", "pl", "loc", "uv", "rc", "board", "scale")}
     names = []
     steps: list[int | None] = []
     board_ids = tuple(dict.fromkeys(b for b in (photo_board(ph) for ph in photos) if b is not None))
@@ -328,6 +336,14 @@ def build_observations(
         cols["uv"].append(uv[sel])
         cols["rc"].append(rc[sel])
         cols["board"].append(np.full(sel.size, -1 if board is None else board_ids.index(board), dtype=int))
+        scale = relative_dot_scale(getattr(ph, "points_sigma_px", None))
+        if scale is not None and scale.size != n:
+            raise InputError(
+                f"camera {ph.name!r}: {scale.size} points_sigma_px for a grid of {n} dots: give one std per "
+                "dot in the points' order (null for a missing dot)",
+                field=f"cameras[{j}].points_sigma_px",
+            )
+        cols["scale"].append(np.ones(sel.size) if scale is None else scale[sel])
 
     def cat(key, shape):
         return np.concatenate(cols[key]) if cols[key] else np.zeros(shape)
@@ -343,4 +359,5 @@ def build_observations(
         photo_steps=tuple(steps),
         board_idx=cat("board", (0,)).astype(int),
         board_ids=board_ids,
+        dot_scale=cat("scale", (0,)).astype(float),
     )

@@ -97,7 +97,13 @@ from ..geometry.camera_model import CAMERA_PARAM_NAMES, N_CAMERA_PARAMS, TsaiCam
 from ..geometry.conventions import image_centre_px
 from ..geometry.transforms import camera_centre_jacobian, orthonormalize, rotvec_to_matrix, so3_left_jacobian
 from .tsai_starts import _dlt_starts, _initial_starts
-from .uncertainty import covariance_from_jacobian, estimate_sigma, propagate_covariance, std_from_covariance
+from .uncertainty import (
+    covariance_from_jacobian,
+    estimate_sigma,
+    propagate_covariance,
+    relative_dot_scale,
+    std_from_covariance,
+)
 
 #: Names of the fitted parameters, in covariance order (kappa1 dropped when not fitted).
 PARAM_NAMES = CAMERA_PARAM_NAMES[:8]
@@ -215,6 +221,9 @@ class TsaiResult:
             holds sx = 1), parameters' units; ``covariance`` holds ``sx_prior_std^2`` times its outer
             product (module docstring). A camera of known aspect ``sx`` is estimated
             as ``p_true + sx_sensitivity (sx - 1)`` to first order.
+        rms_weighted_px: the RMS of the residuals each divided by its dot's own scale
+            (``points_sigma_px``, :func:`core.calib.uncertainty.relative_dot_scale`), px; None
+            when every dot is at the photo's noise (then ``rms_px``).
     """
 
     camera: TsaiCamera
@@ -234,6 +243,7 @@ class TsaiResult:
     start_labels: tuple[str, ...]
     start_costs: tuple[float, ...]
     sx_sensitivity: np.ndarray | None = None
+    rms_weighted_px: float | None = None
 
     def std_of(self, name: str) -> float:
         """Std of one parameter by name (see ``param_names``); 0.0 for a parameter held fixed."""
@@ -298,8 +308,10 @@ class _Problem:
     Gaussian prior on f: ``weight = sigma_px / focal_prior_std_mm``).
     """
 
-    def __init__(self, P, obs, pix_mm, R0, p0, free, prior=None):
+    def __init__(self, P, obs, pix_mm, R0, p0, free, prior=None, row_w=None):
         self.P, self.obs, self.pix_mm, self.R0 = P, obs.ravel(), pix_mm, R0
+        #: (2N,) each pixel row's weight (1 / the dot's scale), None: all 1
+        self.row_w = row_w
         self.p0 = np.array(p0, dtype=float)
         self.free = np.asarray(free, dtype=int)
         self.prior = prior if (prior is not None and _I_F in free) else None
@@ -318,6 +330,8 @@ class _Problem:
         uv, J = _predict(p, self.R0, self.P, self.pix_mm, True)
         self._last = (np.array(x, dtype=float), J)
         r = uv.ravel() - self.obs
+        if self.row_w is not None:
+            r = r * self.row_w
         if self.prior is not None:
             r = np.append(r, self.prior[1] * (p[_I_F] - self.prior[0]))
         return np.where(np.isfinite(r), r, _NOT_IMAGED_PX)
@@ -328,6 +342,8 @@ class _Problem:
         else:
             _, J = _predict(self.full(x), self.R0, self.P, self.pix_mm, True)
         J = J.reshape(-1, N_CAMERA_PARAMS)[:, self.free]
+        if self.row_w is not None:
+            J = J * self.row_w[:, None]
         if self.prior is not None:
             row = np.zeros((1, len(self.free)))
             row[0, self._f_col] = self.prior[1]
@@ -335,14 +351,17 @@ class _Problem:
         return np.where(np.isfinite(J), J, 0.0)
 
 
-def _solve(P, obs, pix_mm, R0, p0, free, max_nfev, prior=None, tol=1e-15) -> tuple[np.ndarray, np.ndarray, float]:
+def _solve(
+    P, obs, pix_mm, R0, p0, free, max_nfev, prior=None, tol=1e-15, row_w=None
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Levenberg-Marquardt over ``free`` (MINPACK, Jacobian scaling, tolerances at machine
-    precision so it does not stop early in the flat f-Tz valley).
+    precision so it does not stop early in the flat f-Tz valley); ``row_w`` (2N,) weighs each
+    pixel row (1 / its dot's scale; None: all 1).
 
     Returns:
         (R, full parameter vector with the rotation folded into R (w = 0), cost 0.5 |r|^2).
     """
-    prob = _Problem(P, obs, pix_mm, R0, p0, free, prior)
+    prob = _Problem(P, obs, pix_mm, R0, p0, free, prior, row_w)
     x0 = prob.p0[prob.free]
     res = least_squares(
         prob.fun, x0, jac=prob.jac, method="lm", x_scale="jac", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev
@@ -420,6 +439,7 @@ def calibrate_points(
     image_size_wh: Sequence[int],
     pixel_size_mm: float | Sequence[float],
     options: TsaiOptions = TsaiOptions(),
+    points_sigma_px: np.ndarray | None = None,
 ) -> TsaiResult:
     """Calibrate one camera from any correspondences: coplanar (z = const) or 3-D.
 
@@ -430,7 +450,7 @@ def calibrate_points(
 
     Args / Returns / Raises: as :func:`calibrate_coplanar` (at least 6 points when 3-D).
     """
-    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, allow_3d=True)
+    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, True, points_sigma_px)
 
 
 def calibrate_coplanar(
@@ -440,6 +460,7 @@ def calibrate_coplanar(
     image_size_wh: Sequence[int],
     pixel_size_mm: float | Sequence[float],
     options: TsaiOptions = TsaiOptions(),
+    points_sigma_px: np.ndarray | None = None,
 ) -> TsaiResult:
     """Calibrate one camera from coplanar correspondences (Tsai 1987 / Lenz-Tsai 1988, sx = 1).
 
@@ -452,6 +473,11 @@ def calibrate_coplanar(
         image_size_wh: (W, H) px.
         pixel_size_mm: (dx', dy) effective pixel size, mm (Tsai's A.17).
         options: :class:`TsaiOptions`.
+        points_sigma_px: (N,) each dot's own localisation std per axis, px (the grid finder's
+            ``sigma_px``, the survey's ``points_sigma_px``); None: all at the photo's noise. A dot
+            above the photo's own noise (their median) weighs ``1 / scale^2``
+            (:func:`core.calib.uncertainty.relative_dot_scale`) in the fit, the sigma estimate, the
+            outlier and RMS checks and the covariance; ``residuals_px``, ``rms_px`` stay raw px.
 
     Returns:
         :class:`TsaiResult` (camera, residuals, covariance in the order of ``param_names``).
@@ -463,16 +489,27 @@ def calibrate_coplanar(
             a principal point that one view cannot determine, or, with ``require_above_plane``,
             a camera below the target plane.
     """
-    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, allow_3d=False)
+    return _calibrate(points_world_m, points_px, image_size_wh, pixel_size_mm, options, False, points_sigma_px)
 
 
 def _calibrate(
-    points_world_m, points_px, image_size_wh, pixel_size_mm, options: TsaiOptions, allow_3d: bool
+    points_world_m,
+    points_px,
+    image_size_wh,
+    pixel_size_mm,
+    options: TsaiOptions,
+    allow_3d: bool,
+    points_sigma_px: np.ndarray | None = None,
 ) -> TsaiResult:
     o = options
     P, uv, z0 = _check_inputs(points_world_m, points_px, allow_3d)
     coplanar = z0 is not None
     n = len(P)
+    if points_sigma_px is not None and np.size(points_sigma_px) != n:
+        raise ValueError(f"points_sigma_px must have one std per point ({n}), got {np.size(points_sigma_px)}")
+    scale = relative_dot_scale(points_sigma_px)
+    dot_w = None if scale is None else 1.0 / scale  # (N,) each dot's weight on its residual
+    row_w = None if dot_w is None else np.repeat(dot_w, 2)
     dx, dy = (float(v) for v in np.broadcast_to(np.asarray(pixel_size_mm, dtype=float), (2,)))
     pix = (dx, dy)
     image_size_wh = tuple(int(v) for v in image_size_wh)
@@ -516,7 +553,16 @@ def _calibrate(
     def run_from(label, R, p, staged, hold_pp=False):
         if staged:
             R3, p3, c3 = _solve(
-                P, uv, pix, R, p, stage3, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL if o.full_optimization else 1e-15
+                P,
+                uv,
+                pix,
+                R,
+                p,
+                stage3,
+                o.max_nfev,
+                prior(sigma_w),
+                tol=_EXPLORE_TOL if o.full_optimization else 1e-15,
+                row_w=row_w,
             )
             if p3[_I_F] > 0 and np.all(np.isfinite(p3)):
                 R, p = R3, p3
@@ -524,8 +570,8 @@ def _calibrate(
                 runs.append((label, R, p, c3))
                 return
         if hold_pp:  # first the optimum with the principal point held at its initial value
-            R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
-        R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL)
+            R, p, _ = _solve(P, uv, pix, R, p, no_pp, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL, row_w=row_w)
+        R4, p4, c4 = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), tol=_EXPLORE_TOL, row_w=row_w)
         # every dot imaged (in front of the camera, inside the lens model's fold): no 1e6 px residual
         if c4 < 0.5 * _NOT_IMAGED_PX**2 and p4[_I_F] > 0:
             runs.append((label, R4, p4, c4))
@@ -554,26 +600,29 @@ def _calibrate(
         )
     label, R, p, cost = min(runs, key=lambda r: r[3])
     if o.full_optimization:  # polish the best start at machine precision (flat f-Tz valley)
-        R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w))
+        R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma_w), row_w=row_w)
 
     # -- residual checks
     uv_pred, J = _predict(p, R, P, pix, True)
     resid = uv - uv_pred
     norms = np.linalg.norm(resid, axis=1)
     rms = float(np.sqrt(np.mean(norms**2)))
+    # the checks judge each dot against its own std (a doubtful dot's residual at its scale)
+    norms_w = norms if dot_w is None else norms * dot_w
     if o.check_outliers:
-        sig_rob = float(np.median(norms)) / 1.1774  # median of a 2-D Rayleigh = 1.1774 sigma
+        sig_rob = float(np.median(norms_w)) / 1.1774  # median of a 2-D Rayleigh = 1.1774 sigma
         thr = o.outlier_threshold_px if o.outlier_threshold_px is not None else max(5.0, 10.0 * sig_rob)
-        bad = np.flatnonzero(norms > thr)
+        bad = np.flatnonzero(norms_w > thr)
         if bad.size and bad.size <= max(1, n // 3):
-            worst = bad[np.argsort(-norms[bad])]
+            worst = bad[np.argsort(-norms_w[bad])]
             lst = ", ".join(f"{i} ({norms[i]:.1f} px)" for i in worst[:8])
             raise CalibrationError(
                 f"{bad.size} of {n} points do not fit (residual > {thr:.1f} px): point {lst}; median residual "
                 f"{np.median(norms):.2f} px. These dots are misdetected or their world coordinates are wrong: "
                 "check the photo, rows/cols and the grid's origin/steps, or drop those points"
             )
-    if rms > o.max_rms_px:
+    rms_w = rms if dot_w is None else float(np.sqrt(np.mean(norms_w**2)))
+    if rms_w > o.max_rms_px:
         raise CalibrationError(
             f"the fit is poor (RMS {rms:.1f} px over {n} points, max {norms.max():.1f} px): the correspondences "
             "are probably wrong (grid rows/cols swapped or steps wrong) or the lens is not Tsai-like"
@@ -598,24 +647,35 @@ def _calibrate(
     # -- noise level; refit with the prior re-weighted by the estimated sigma
     n_free = len(free)
 
+    def weighted(J, resid):
+        # the whitening by each dot's own scale: (N, 2, 11) Jacobian and (N, 2) residuals
+        if dot_w is None:
+            return J, resid
+        return J * dot_w[:, None, None], resid * dot_w[:, None]
+
+    Jw, resid_w = weighted(J, resid)
+
     def data_params(sig: float) -> float:
         # tr(H_d): the free parameters minus the f prior's share of the hat matrix at sigma sig
         if not use_prior:
             return float(n_free)
-        return n_free - _prior_hat(J.reshape(-1, N_CAMERA_PARAMS)[:, free], free.index(_I_F), sig, o.focal_prior_std_mm)
+        return n_free - _prior_hat(
+            Jw.reshape(-1, N_CAMERA_PARAMS)[:, free], free.index(_I_F), sig, o.focal_prior_std_mm
+        )
 
     if o.sigma_px is not None:
         sigma, estimated = float(o.sigma_px), False
     else:
-        sigma, estimated = estimate_sigma(resid, data_params(sigma_w)), True
-        sigma = estimate_sigma(resid, data_params(sigma)) if use_prior and sigma > 0 else sigma
+        sigma, estimated = estimate_sigma(resid_w, data_params(sigma_w)), True
+        sigma = estimate_sigma(resid_w, data_params(sigma)) if use_prior and sigma > 0 else sigma
         if use_prior and abs(sigma - sigma_w) > 0.05 * sigma_w and sigma > 0:
-            R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma))
+            R, p, cost = _solve(P, uv, pix, R, p, free, o.max_nfev, prior(sigma), row_w=row_w)
             uv_pred, J = _predict(p, R, P, pix, True)
             resid = uv - uv_pred
             norms = np.linalg.norm(resid, axis=1)
             rms = float(np.sqrt(np.mean(norms**2)))
-            sigma = estimate_sigma(resid, data_params(sigma))
+            Jw, resid_w = weighted(J, resid)
+            sigma = estimate_sigma(resid_w, data_params(sigma))
             cam = cam.replace(
                 f_mm=p[_I_F],
                 kappa1_per_mm2=p[_I_K],
@@ -628,7 +688,7 @@ def _calibrate(
 
     # -- covariance (Pedersini Eq. 15), with the f prior as one more (whitened) equation
     names = tuple(_ALL_NAMES[i] for i in free)
-    Jf = J.reshape(-1, N_CAMERA_PARAMS)[:, free]
+    Jf = Jw.reshape(-1, N_CAMERA_PARAMS)[:, free]
     sig_test = max(sigma, o.sigma_floor_px)
 
     def unit_cov(cols, sig):
@@ -669,7 +729,8 @@ def _calibrate(
                 f"jointly ({e})"
             ) from e
         raise
-    S_sx = sx_sensitivity(C_unit, Jf, uv_pred[:, 0] - p[_I_CX])
+    du_px = uv_pred[:, 0] - p[_I_CX]
+    S_sx = sx_sensitivity(C_unit, Jf, du_px if dot_w is None else du_px * dot_w)
     C = sigma**2 * C_unit + float(o.sx_prior_std) ** 2 * np.outer(S_sx, S_sx)
     std = std_from_covariance(C)
     Cpos = _position_cov(R, p[3:6], C[:6, :6])
@@ -691,6 +752,7 @@ def _calibrate(
         start_labels=tuple(r[0] for r in runs),
         start_costs=tuple(float(r[3]) for r in runs),
         sx_sensitivity=S_sx,
+        rms_weighted_px=None if dot_w is None else float(np.sqrt(np.mean((norms * dot_w) ** 2))),
     )
 
 

@@ -64,6 +64,31 @@ def effective_sigma(rss: float, n_data: int, hat_trace: float, *, what: str = "t
     return float(np.sqrt(max(float(rss), 0.0) / dof)), dof
 
 
+def relative_dot_scale(points_sigma_px: np.ndarray | None) -> np.ndarray | None:
+    """Each dot's own localisation std relative to its photo's noise, ``max(1, s_i / median(s))``.
+
+    The photo's own noise is the median of its dots' stated stds (the grid finder gives every
+    ordinary dot the photo's noise, ``GridDetection.sigma_px``, and a doubtful or unread dot its
+    larger own one); only a dot stated worse than that is down-weighted (weight ``1 / scale^2``),
+    every other keeps weight 1, so a photo with no such dot is solved exactly as without stds.
+
+    Args:
+        points_sigma_px: (N,) per-dot std per axis, px (NaN for a dot not measured), or None.
+
+    Returns:
+        (N,) scale >= 1 (1 where NaN), or None when no dot is above the photo's noise.
+    """
+    if points_sigma_px is None:
+        return None
+    s = np.asarray(points_sigma_px, dtype=float).reshape(-1)
+    ok = np.isfinite(s) & (s > 0)
+    if not ok.any():
+        return None
+    scale = np.ones(s.shape)
+    scale[ok] = np.maximum(1.0, s[ok] / float(np.median(s[ok])))
+    return scale if np.any(scale > 1.0) else None
+
+
 def estimate_sigma(residuals: np.ndarray, n_params: float) -> float:
     """Unbiased per-coordinate noise std from least-squares residuals (:func:`effective_sigma`).
 

@@ -24,6 +24,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "name",
         "image",
         "points_px",
+        "points_sigma_px",
         "points_world_m",
         "image_size_px",
         "pixel_size_mm",
@@ -100,6 +101,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "kappa2_per_mm4",
         "f_px",
         "board_pose",
+        "rms_weighted_px",
     ),
     "result.board_pose": ("id", "R_world_board", "t_world_board_m", "std", "gauge"),
 }

@@ -166,6 +166,9 @@ class SurveyPhoto:
     points_px: np.ndarray | None = None
     points_world_m: np.ndarray | None = None
     grid: GridSpec | None = None
+    #: (N,) each dot's own localisation std per axis, px, in the order of ``points_px`` (NaN for
+    #: a dot not seen); None: every dot at the photo's noise (docs/file_format.md)
+    points_sigma_px: np.ndarray | None = None
     focal_length_mm: float | None = None
     principal_point_px: tuple[float, float] | None = None
     fit_principal_point: bool = False
@@ -240,6 +243,34 @@ class Survey:
         return self.photo(name)
 
 
+def _read_points_sigma(f: Fields, name: str, points_px: np.ndarray | None) -> np.ndarray | None:
+    """``points_sigma_px``: one std per axis (px, >= 0, null for a dot not seen) per ``points_px`` entry."""
+    if not f.has("points_sigma_px") or f.raw("points_sigma_px") is None:
+        return None
+    key = "points_sigma_px"
+    v = f.raw(key)
+    if points_px is None:
+        raise f.err(key, f"photo {name!r}: points_sigma_px needs 'points_px' (the stds of the dots given there)")
+    if not isinstance(v, list):
+        raise f.err(key, f"photo {name!r}: must be a list of {len(points_px)} numbers (px, null for a dot not seen)")
+    if len(v) != len(points_px):
+        raise f.err(
+            key,
+            f"photo {name!r}: has {len(v)} entries for {len(points_px)} points_px: give one std per dot, in the "
+            "order of points_px (null for a dot not seen)",
+        )
+    out = np.full(len(v), np.nan)
+    for i, s in enumerate(v):
+        if s is None:
+            continue
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not np.isfinite(s):
+            raise f.err(f"{key}[{i}]", f"photo {name!r}: must be a number of px (or null), got {s!r}")
+        if s < 0:
+            raise f.err(f"{key}[{i}]", f"photo {name!r}: is negative ({s}): a std is >= 0 px")
+        out[i] = float(s)
+    return out
+
+
 def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bool = True) -> SurveyPhoto:
     name = f.string("name", required=True)
     size = f.vector("image_size_px", 2, required=True, positive=True, integer=True, hint="[width, height] in pixels")
@@ -283,6 +314,7 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
             )
     if points_world is not None and image_rel is not None:
         raise f.err("points_world_m", "arbitrary world points need measured 'points_px', not an image")
+    points_sigma = _read_points_sigma(f, name, points_px)
     focal = f.number("focal_length_mm", positive=True)
     if focal is not None and pixel_units:
         raise f.err(
@@ -333,6 +365,7 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
         points_px=points_px,
         points_world_m=points_world,
         grid=grid,
+        points_sigma_px=points_sigma,
         focal_length_mm=focal,
         principal_point_px=pp,
         fit_principal_point=f.boolean("fit_principal_point"),
@@ -497,6 +530,8 @@ def survey_to_dict(survey: Survey) -> dict:
             d["image"] = c.image_rel
         if c.points_px is not None:
             d["points_px"] = [None if not np.all(np.isfinite(p)) else [float(p[0]), float(p[1])] for p in c.points_px]
+        if c.points_sigma_px is not None:
+            d["points_sigma_px"] = [float(s) if np.isfinite(s) else None for s in c.points_sigma_px]
         d["image_size_px"] = list(c.image_size_wh)
         if not c.pixel_units:
             d["pixel_size_mm"] = list(c.pixel_size_mm)

@@ -288,18 +288,20 @@ def decide(
         flags: list[Flag] = []
         wstd = _num(c.get("world_std_mm"))
         med_w = _median_of_others(wstds, name)
+        # each dot at its own std (a doubtful dot kept at its larger std), when the photo states them
         rms = _num(c.get("rms_px"))
+        rms_test = _num(c.get("rms_weighted_px", c.get("rms_px")))
         if c.get("status") != "ok":
             err = str(c.get("error") or "no reason was recorded")
             flags.append(Flag("red", f"not calibrated: {err}", f"re-shoot or fix {name}, then re-run: {err}"))
         else:
             n = int(c.get("n_points") or 0)
-            if rms is not None and sigma and n >= 4:
+            if rms_test is not None and sigma and n >= 4:
                 # rms_px is the RMS residual LENGTH; sigma is per axis: sum of the 2n squared
                 # components / sigma^2 = n rms^2 / sigma^2 ~ chi^2 with 2n - 6 dof (its pose)
-                per_axis = rms / math.sqrt(2.0)
+                per_axis = rms_test / math.sqrt(2.0)
                 ratio = per_axis / sigma
-                p = _chi2_sf(n * rms**2 / sigma**2, max(2 * n - 6, 1))
+                p = _chi2_sf(n * rms_test**2 / sigma**2, max(2 * n - 6, 1))
                 if ratio >= RESIDUAL_RATIO_MIN and per_axis > RESIDUAL_MIN_PX and p < RESIDUAL_P:
                     flags.append(
                         Flag(

@@ -45,6 +45,12 @@ class NetworkPhoto:
             relative to the BOARD (what Tsai's method on the board's points gives).
         lens_model: ``"kappa1"`` (Tsai) or ``"kappa1_kappa2"`` (a second radial term); the same
             on every photo of the id.
+        points_sigma_px: (rows*cols,) each dot's own localisation std per axis, px, in the order of
+            ``points_px`` (the grid finder's ``sigma_px``, or the survey's ``points_sigma_px``);
+            None: every dot at the photo's noise. Only the ratio to the photo's own noise counts
+            (:func:`core.calib.observations.relative_dot_scale`): a dot above it is down-weighted
+            and judged by the outlier test against its own std; the scale of the photo's noise
+            is still estimated (per-photo noise).
     """
 
     name: str
@@ -61,6 +67,7 @@ class NetworkPhoto:
     fixed_pose: bool = False
     board_pose: str | None = None
     lens_model: str = "kappa1"
+    points_sigma_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,6 +325,9 @@ class NetworkResult:
             (NaN where not measured); excluded dots still show their residual.
         used: per photo (N_j,) bool, the dot was used in the final solve.
         rms_px, max_px, n_points: per photo over used dots (rms = sqrt(mean |r|^2)).
+        rms_weighted_px: per photo, the RMS of the used dots' residuals each divided by its own
+            scale (``points_sigma_px`` over the photo's noise; = ``rms_px`` where no dot has one):
+            what the photo's residuals say about its noise, px.
         rms_px_total: over all used dots.
         sigma_px: localisation sigma used for the final weights and the covariance.
         sigma_estimated: True when estimated from the residuals.
@@ -376,6 +386,7 @@ class NetworkResult:
     converged: bool = True
     decrement: float = 0.0
     dof_effective: float | None = None
+    rms_weighted_px: np.ndarray | None = None
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""

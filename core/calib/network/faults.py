@@ -20,7 +20,9 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
     e = np.linalg.norm(pred - model.uv, axis=1)
     e = np.where(np.isfinite(e), e, np.inf)
     thr = max(options.outlier_k * sigma_px, options.outlier_floor_px)
-    out = e > thr
+    # each dot is judged against its own std (a doubtful dot within k of its stated std is kept)
+    thr_k = np.maximum(options.outlier_k * sigma_px * model.dot_scale, options.outlier_floor_px)
+    out = e > thr_k
     faults: list[Fault] = []
     drop = np.zeros(obs.n, dtype=bool)
     ids = [p.id for p in placements]
@@ -53,7 +55,7 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
     steps_arr = np.array([obs.photo_steps[j] if obs.photo_steps[j] is not None else -1 for j in model.oj])
     usable = ~drop
     explained = np.zeros(obs.n, dtype=bool)
-    suspicious = usable & (e > options.knock_screen_k * sigma_px)
+    suspicious = usable & (e > options.knock_screen_k * sigma_px * model.dot_scale)
     for i in np.unique(model.oi[suspicious]):
         if i < 0:
             continue
@@ -94,8 +96,9 @@ def _detect_faults(model: _Model, x: np.ndarray, sigma_px: float, options: Netwo
             Fault(
                 "dot",
                 f"photo {obs.photo_names[j]!r}: dot {obs.dot_label(k)}{pl} is off by "
-                f"{e[k]:.2f} px ({e[k] / sigma_px:.1f} sigma): excluded (occluded, mis-detected "
-                "or a stray blob?)",
+                f"{e[k]:.2f} px ({e[k] / (sigma_px * model.dot_scale[k]):.1f} sigma"
+                + (f" of its own std {sigma_px * model.dot_scale[k]:.2f} px" if model.dot_scale[k] > 1.0 else "")
+                + "): excluded (occluded, mis-detected or a stray blob?)",
                 photo=obs.photo_names[j],
                 rc=(int(obs.rc[k][0]), int(obs.rc[k][1])),
                 placement=ids[i] if i >= 0 else None,

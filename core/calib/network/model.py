@@ -54,6 +54,8 @@ class _Model:
         self.sigma = float(sigma_px)
         #: per-observation noise scale (1 = the global sigma); set by the per-photo noise stage
         self.noise_scale = np.ones(len(obs.photo_idx))
+        #: per-observation fixed std relative to its photo's noise (>= 1: a doubtful dot's own std)
+        self.dot_scale = np.asarray(obs.dot_scale, dtype=float)
         photos = problem.photos
         M, P = len(photos), len(self.placements)
         self.M, self.P = M, P
@@ -282,7 +284,7 @@ class _Model:
         if not want_jac:
             return pred, None
         K = self.K
-        isig = (1.0 / (self.sigma * self.noise_scale))[:, None, None]
+        isig = (1.0 / self.obs_sigma_px())[:, None, None]
         # the kernel's rotation columns are a left perturbation: d/dw = d/d(left) J_l(w)
         d_w = proj.d_uv_d_pose[:, :, :3] @ so3_left_jacobian(pose[:, :3])[on]
         d_pose = np.concatenate([d_w, proj.d_uv_d_pose[:, :, 3:]], axis=2) * isig
@@ -343,9 +345,19 @@ class _Model:
         J = sp.csr_matrix((val[keep], (r[keep], cm[keep])), shape=(self.m, n_cols))
         return pred, J
 
+    def obs_sigma_px(self) -> np.ndarray:
+        """(K,) each observation's std per axis, px: the global sigma times its photo's noise scale
+        times its own dot scale (1 for an ordinary dot)."""
+        return self.sigma * self.noise_scale * self.dot_scale
+
+    def weighted_errors_px(self, x: np.ndarray) -> np.ndarray:
+        """(K, 2) predicted minus measured pixels divided by each dot's own scale (px at the photo's
+        noise: a doubtful dot's residual counts as much as its stated std allows)."""
+        return (self.predict_px(x) - self.uv) / self.dot_scale[:, None]
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
         pred = self._eval(x, False)[0]
-        rep = ((pred - self.uv) / (self.sigma * self.noise_scale)[:, None]).ravel()
+        rep = ((pred - self.uv) / self.obs_sigma_px()[:, None]).ravel()
         return np.concatenate([rep, self._prior_res(x)])
 
     def jacobian(self, x: np.ndarray, colmap: np.ndarray | None = None) -> sp.csr_matrix:

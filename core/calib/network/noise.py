@@ -28,7 +28,7 @@ def _noise_scale_update(
     f, kappa1), shrunk towards the global sigma with ``prior_dof`` pseudo-degrees of freedom
     (a conjugate prior: a photo with few dots keeps close to the global value).
     """
-    e2 = np.sum((model.predict_px(x) - model.uv) ** 2, axis=1)
+    e2 = np.sum(model.weighted_errors_px(x) ** 2, axis=1)  # a doubtful dot's at its own std
     pj = model.obs.photo_idx
     new = model.noise_scale.copy()
     glob2 = sigma_px**2
@@ -55,8 +55,10 @@ def _update_noise_scale(model: _Model, x: np.ndarray, prior_dof: float, pooled: 
 
 def _data_rss_px2(model: _Model, x: np.ndarray, pooled: bool = True) -> float:
     """Sum of the squared dot residuals, px^2: raw (``pooled``: the global sigma^2 is then the dots'
-    pooled variance, what the per-photo scales average to) or with each photo's scale divided out."""
-    e = (model.predict_px(x) - model.uv).ravel()
+    pooled variance, what the per-photo scales average to) or with each photo's scale divided out.
+    Each dot's own scale (``dot_scale``, >= 1 for a doubtful dot) is divided out in both: a doubtful
+    dot's large residual does not inflate the photo's noise."""
+    e = model.weighted_errors_px(x).ravel()
     if not pooled:
         e = e / np.repeat(model.noise_scale, 2)
     return float(e @ e)
@@ -133,7 +135,7 @@ def _robust_sigma(model: _Model, x: np.ndarray, n_params: int | None = None) -> 
     """sigma per axis from the median residual norm (2-D Gaussian: median |e|^2 = 2 ln 2 sigma^2),
     inflated for the degrees of freedom the fit took (``n_params``; None: f, kappa1 per camera and
     every camera and board pose)."""
-    e = np.linalg.norm(model.predict_px(x) - model.uv, axis=1)
+    e = np.linalg.norm(model.weighted_errors_px(x), axis=1)
     e = e[np.isfinite(e)]
     if e.size == 0:
         return model.sigma
