@@ -360,7 +360,7 @@ def pixel_units(obj) -> bool:
 def _camera_dict(scene, obj, entry: PhotoEntry, base: dict | None, fit_pp: bool) -> dict:
     sc = scene_site.site_camera_from_object(obj, scene)
     d = dict(base or {})
-    for k in ("points_px", "points_world_m", "image"):
+    for k in ("points_px", "points_sigma_px", "points_world_m", "image"):
         d.pop(k, None)
     nominal = obj.domino.focal_length_mm
     d.update(
