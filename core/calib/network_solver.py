@@ -197,6 +197,7 @@ def solve_network(
     dropped = np.zeros(obs_all.n, dtype=bool)  # in obs_all indexing
     keep_idx = np.arange(obs_all.n)
     excluded_photos: set[int] = set()
+    dot_dropped = np.zeros(obs_all.n, dtype=bool)  # obs_all indexing: excluded as single-dot faults
     if o.detect_faults:
         for _round in range(o.max_fault_rounds):
             sig_det = sigma if o.sigma_px is not None else _robust_sigma(model, x)
@@ -256,6 +257,11 @@ def solve_network(
                     obs_all, placement_idx=_remap_split(obs_all, obs, keep_idx), placement_ids=obs.placement_ids
                 )
             dropped[keep_idx[drop]] = True
+            for f in f_new:
+                if f.kind == "dot":
+                    k = _obs_index(obs_all, f.photo, f.rc)
+                    if k is not None:
+                        dot_dropped[k] = True
             keep_idx = keep_idx[~drop]
             obs = obs.subset(~drop)
             x_old, model_old = x, model
@@ -264,6 +270,24 @@ def solve_network(
             x = _transfer_x(model_old, x_old, model, x_pl)
             x, n = _solve_stage(model, x, model.free_self, o.loss, o)
             nfev += n
+        if o.readmit_dots and dot_dropped.any():
+            back = _readmissible(problem, model, x, obs_all, dot_dropped, sigma if o.sigma_px is not None else None, o)
+            if back.any():
+                back_names = {
+                    (obs_all.photo_names[obs_all.photo_idx[k]], tuple(int(v) for v in obs_all.rc[k]))
+                    for k in np.flatnonzero(back)
+                }
+                faults = [f for f in faults if not (f.kind == "dot" and (f.photo, f.rc) in back_names)]
+                dropped &= ~back
+                keep_idx = np.union1d(keep_idx, np.flatnonzero(back))
+                obs = obs_all.subset(keep_idx)
+                x_pl = model.placement_x(x)
+                x_old, model_old = x, model
+                anchors, _ = _gauge_anchors(problem, obs, placements)
+                model = _Model(problem, obs, placements, o, sigma, anchors)
+                x = _transfer_x(model_old, x_old, model, x_pl)
+                x, n = _solve_stage(model, x, model.free_self, o.loss, o)
+                nfev += n
         warnings += [w for w in _gauge_anchors(problem, obs, placements)[1] if w not in warnings]
     lap("faults")
     call(progress, 3, total_steps, "final least squares on inliers")
@@ -383,6 +407,39 @@ def solve_network(
     )
     call(progress, 5, total_steps, "done")
     return res
+
+
+def _obs_index(obs: Observations, photo: str | None, rc: tuple[int, int] | None) -> int | None:
+    """The index in ``obs`` of photo ``photo``'s dot ``rc`` (None when it has none)."""
+    if photo is None or rc is None or photo not in obs.photo_names:
+        return None
+    j = obs.photo_names.index(photo)
+    hit = np.flatnonzero((obs.photo_idx == j) & (obs.rc[:, 0] == rc[0]) & (obs.rc[:, 1] == rc[1]))
+    return int(hit[0]) if hit.size else None
+
+
+def _readmissible(
+    problem: NetworkProblem,
+    model: _Model,
+    x: np.ndarray,
+    obs_all: Observations,
+    dot_dropped: np.ndarray,
+    sigma_px: float | None,
+    o: NetworkOptions,
+) -> np.ndarray:
+    """(K_all,) the dots excluded as single-dot faults that the solution without them predicts
+    within the outlier test's threshold (``outlier_k`` x the robust sigma x their own dot scale):
+    a dot the round that excluded it judged at a solution still pulled by a real outlier (its
+    neighbours' residuals are then several sigma too), innocent once the outlier is out."""
+    full = _Model(problem, obs_all, model.placements, model.options, model.sigma, model.anchors)
+    xf = np.zeros(full.n_full)
+    xf[: full.off_l] = x[: model.off_l]
+    xf[full.off_l : full.off_b] = x[model.off_l : model.off_l + _PL_SIZE * model.P]
+    xf[full.off_b :] = x[model.off_b :]
+    e = np.linalg.norm(full.predict_px(xf) - obs_all.uv_px, axis=1)
+    sig = sigma_px if sigma_px is not None else _robust_sigma(model, x)
+    thr = np.maximum(o.outlier_k * sig * full.dot_scale, o.outlier_floor_px)
+    return dot_dropped & np.isfinite(e) & (e <= thr)
 
 
 def _knock_screen(problem, model: _Model, x: np.ndarray, obs, placements, i: int, change_steps, o: NetworkOptions):

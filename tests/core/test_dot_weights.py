@@ -224,3 +224,32 @@ def test_points_sigma_px_needs_points_px():
     d["cameras"][0]["image"] = "cam0.png"
     with pytest.raises(InputError, match="needs 'points_px'"):
         parse_survey(d, check_files=False)
+
+
+# --------------------------------------------------------------------------- re-admission
+def test_dots_excluded_while_an_outlier_pulled_their_camera_are_taken_back():
+    """Two dots of one photo ~3.5 px off (70 sigma): the round that excludes them also excludes
+    three of their neighbours (5-8 sigma at the solution the outliers still pull); the solution
+    without them predicts those within the threshold, so they are taken back and only the two
+    outliers stay excluded (before: five)."""
+    net = simulated_site(6, seed=3, sigma_px=0.05, shape="corridor")
+    prob = net.problem(net.true_cameras())
+    j = 2
+    ph = prob.photos[j]
+    pts = np.array(ph.points_px, dtype=float)
+    pts[0] += (3.0, 2.0)
+    pts[3] += (2.5, -2.0)
+    photos = list(prob.photos)
+    photos[j] = dataclasses.replace(ph, points_px=pts)
+    p = dataclasses.replace(prob, photos=tuple(photos))
+    before = solve_network(p, NetworkOptions(readmit_dots=False))
+    after = solve_network(p)
+    assert {f.rc for f in before.faults if f.kind == "dot"} > {(0, 0), (0, 3)}
+    assert [f.rc for f in after.faults if f.kind == "dot"] == [(0, 0), (0, 3)]
+    assert after.used[j].sum() == 14 and not after.used[j][[0, 3]].any()
+    # the cameras: the taken-back dots are good ones, the answer is the one without the outliers only
+    pts_clean = pts.copy()
+    pts_clean[[0, 3]] = np.nan
+    photos[j] = dataclasses.replace(ph, points_px=pts_clean)
+    ref = solve_network(dataclasses.replace(prob, photos=tuple(photos)))
+    np.testing.assert_allclose(after.cameras[j].position_m, ref.cameras[j].position_m, atol=1e-6)

@@ -127,6 +127,9 @@ class NetworkOptions:
             the placement free, the rest held: a lower bound of the drop); only one whose local
             drop reaches this fraction of ``knock_chi2`` is re-tested on the whole network.
         detect_faults: look for outliers, wrong photos and knocked tiles.
+        readmit_dots: after the fault rounds, dots excluded as single-dot faults whose residual
+            at the solution without them is within the outlier threshold are taken back (a dot
+            judged while a real outlier still pulled its camera); False: excluded for good (before).
         max_fault_rounds: rounds of detection and re-solving.
         default_sigma_adjoin_m, default_sigma_adjoin_yaw_deg: relative prior when a placement
             with ``adjoins`` gives no sigma (Olsen & Hoover: 1.2 mm per adjoinment).
@@ -180,6 +183,7 @@ class NetworkOptions:
     knock_screen_k: float = 3.0
     knock_screen_fraction: float = 0.25
     detect_faults: bool = True
+    readmit_dots: bool = True
     max_fault_rounds: int = 3
     default_sigma_adjoin_m: float = 0.0012
     default_sigma_adjoin_yaw_deg: float = 0.05
