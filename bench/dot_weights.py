@@ -51,26 +51,27 @@ from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa:
 from domino_grid.core.report.verdict import verdict_for_run  # noqa: E402
 from domino_grid.core.sim.demo import write_photo_survey  # noqa: E402
 from domino_grid.core.sim.scoring import world_errors_mm  # noqa: E402
-from domino_grid.core.sim.synthetic.occlusion import cover_part_of_dot, dot_corners_px  # noqa: E402
+from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots  # noqa: E402
 
 
 def damage(made: dict, photo: str, n_dots: int, seed: int) -> list[int]:
-    """Partly hide ``n_dots`` dots of ``photo`` (in place); returns their indices (grid order)."""
+    """Partly hide ``n_dots`` dots of ``photo`` (its file rewritten); returns their indices (grid order)."""
     truth, dp = made["truth"], made["plan"]
-    rng = np.random.default_rng([seed, 7])
     step = next(k for k, st in enumerate(dp.plan.steps) if photo in st.cameras)
     true_by_id = {p.id: p for p in truth.placements}
     on_floor = [true_by_id[pid] for pid in dp.plan.steps[step].placements]
-    cam = truth.cameras[photo]
-    dots = truth.dots_world_m[photo]
     path = made["photos"][photo]
-    img = load_image(path)
-    picks = rng.choice(len(dots), size=n_dots, replace=False)
-    for k in picks:
-        quad = dot_corners_px(cam, on_floor, dp.site.target, dots[k])
-        img = cover_part_of_dot(img, quad, float(rng.uniform(0.15, 0.25)), edge=int(rng.integers(4)))
+    img, picks = partly_hide_dots(
+        load_image(path),
+        truth.cameras[photo],
+        on_floor,
+        dp.site.target,
+        truth.dots_world_m[photo],
+        n_dots,
+        np.random.default_rng([seed, 7]),
+    )
     write_png(path, img)
-    return sorted(int(k) for k in picks)
+    return [int(k) for k in picks]
 
 
 def score(run_, truth, photo: str) -> dict:

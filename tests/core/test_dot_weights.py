@@ -253,3 +253,51 @@ def test_dots_excluded_while_an_outlier_pulled_their_camera_are_taken_back():
     photos[j] = dataclasses.replace(ph, points_px=pts_clean)
     ref = solve_network(dataclasses.replace(prob, photos=tuple(photos)))
     np.testing.assert_allclose(after.cameras[j].position_m, ref.cameras[j].position_m, atol=1e-6)
+
+
+# --------------------------------------------------------------------------- end to end, from photos
+def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(tmp_path):
+    """The small rendered photo survey (core.sim.demo.write_photo_survey, seed 0), 3 dots of cam00
+    partly hidden: the finder flags 2 doubtful. Every dot alike, their residuals inflate the photo's
+    sigma until Tsai's frontal test refuses the view (bench/dot_weights.py, seed 0); weighted, cam00
+    is calibrated, its doubtful dots kept at their own std, its floor within 3 of its stated std of
+    the truth, and its result states the RMS at each dot's own std."""
+    from domino_grid.core.io.images import load_image, write_png
+    from domino_grid.core.io.survey import load_survey
+    from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
+    from domino_grid.core.sim.demo import write_photo_survey
+    from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots
+
+    made = write_photo_survey(tmp_path, 4, seed=0)
+    truth, dp = made["truth"], made["plan"]
+    step = next(k for k, st in enumerate(dp.plan.steps) if "cam00" in st.cameras)
+    by_id = {p.id: p for p in truth.placements}
+    img, _ = partly_hide_dots(
+        load_image(made["photos"]["cam00"]),
+        truth.cameras["cam00"],
+        [by_id[i] for i in dp.plan.steps[step].placements],
+        dp.site.target,
+        truth.dots_world_m["cam00"],
+        3,
+        np.random.default_rng([0, 7]),
+    )
+    write_png(made["photos"]["cam00"], img)
+    survey = load_survey(made["survey"])
+    alike = calibrate_survey(survey, PipelineOptions(dot_weights=False))
+    run_ = calibrate_survey(survey)
+    assert next(o for o in alike.photos if o.name == "cam00").status == "failed"
+    o = next(o for o in run_.photos if o.name == "cam00")
+    assert o.status == "ok", o.error
+    det = o.detection
+    assert det is not None and det.doubtful.sum() == 2
+    net = run_.network
+    j = net.photo_names.index("cam00")
+    grid = o.survey_photo.grid
+    lin = o.correspondences.grid_rc[:, 0] * grid.cols + o.correspondences.grid_rc[:, 1]
+    doubtful_lin = lin[det.doubtful[o.correspondences.finder_idx]]
+    assert net.used[j][doubtful_lin].all()
+    e = world_errors_mm(o.camera, truth.cameras["cam00"], truth.dots_world_m["cam00"])
+    cam = next(c for c in run_.result["cameras"] if c["name"] == "cam00")
+    assert float(np.sqrt(np.mean(e**2))) < 3.0 * cam["world_std_mm"]
+    assert cam["rms_weighted_px"] < cam["rms_px"]
+    assert all("rms_weighted_px" not in c for c in run_.result["cameras"] if c["name"] != "cam00")

@@ -57,3 +57,31 @@ def cover_part_of_dot(image: np.ndarray, corners_px: np.ndarray, frac: float, ed
     cv2.fillConvexPoly(mask, np.rint(band).astype(np.int32), 1)
     img[mask > 0] = level.astype(img.dtype) if np.issubdtype(img.dtype, np.integer) else level
     return img
+
+
+def partly_hide_dots(
+    image: np.ndarray,
+    camera: TsaiCamera,
+    placements: Sequence[Placement],
+    target: DominoTarget,
+    dots_world_m: np.ndarray,
+    n_dots: int,
+    rng: np.random.Generator,
+    frac_range: tuple[float, float] = (0.15, 0.25),
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n_dots`` of a photo's grid dots (``dots_world_m`` (N, 3), true positions) partly hidden.
+
+    Each picked dot loses a band of ``frac_range`` of its side (uniform), from a random edge
+    (:func:`cover_part_of_dot`); its centre moves by about half that: 1-3 px on the sample site's
+    photos, where the grid finder flags some (doubtful, their own ``sigma_px``) and leaves the
+    others, those within its flag limit, as ordinary dots.
+
+    Returns:
+        (the photo, (n_dots,) the indices of the hidden dots in ``dots_world_m``'s order, sorted).
+    """
+    picks = rng.choice(len(dots_world_m), size=n_dots, replace=False)
+    img = image
+    for k in picks:
+        quad = dot_corners_px(camera, placements, target, dots_world_m[k])
+        img = cover_part_of_dot(img, quad, float(rng.uniform(*frac_range)), edge=int(rng.integers(4)))
+    return img, np.sort(picks)
