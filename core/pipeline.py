@@ -714,9 +714,15 @@ def calibrate_survey(
 def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigma_px: float | None) -> list:
     """``outcomes`` with a warning on every photo whose residuals (or its camera's, pooled) show a
     systematic radial, aspect-ratio or decentering pattern its lens model cannot follow
-    (core.calib.lens_check)."""
-    from .calib.joint import grid_order_points
+    (core.calib.lens_check). Each dot's residual is divided by its dot scale (a doubtful dot's at
+    its own std, core.calib.uncertainty.relative_dot_scale): one partly hidden dot is no pattern."""
+    from .calib.joint import grid_order_points, grid_order_sigmas
     from .calib.lens_check import lens_warnings
+    from .calib.uncertainty import relative_dot_scale
+
+    def at_own_std(res: np.ndarray, sigmas: np.ndarray | None) -> np.ndarray:
+        scale = relative_dot_scale(sigmas)
+        return res if scale is None else res / scale[:, None]
 
     photos, sigma_dof = [], None
     by_name = {o.name: o for o in outcomes}
@@ -727,9 +733,16 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
                 continue
             res = np.asarray(network.residuals_px[j], float)
-            pts = grid_order_points(o) if o.survey_photo.grid is not None else o.correspondences.points_px  # type: ignore[union-attr]  # status ok
+            if o.survey_photo.grid is not None:
+                pts, sig = grid_order_points(o), grid_order_sigmas(o)
+            else:
+                c = o.correspondences
+                assert c is not None  # status ok
+                pts = c.points_px
+                sig = None if o.points_sigma_px is None else o.points_sigma_px[c.finder_idx]
             if len(pts) != len(res):
                 continue
+            res = at_own_std(res, sig)
             used = np.asarray(network.used[j], bool)
             photos.append(_lens_photo(o, network.cameras[j], pts[used], res[used]))
     else:
@@ -739,6 +752,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
                 continue
             c = o.correspondences
             res = c.points_px - o.camera.project(c.points_world_m)  # type: ignore[union-attr]  # status ok
+            res = at_own_std(res, None if o.points_sigma_px is None else o.points_sigma_px[c.finder_idx])
             photos.append(_lens_photo(o, o.camera, c.points_px, res))
             dof += 2 * len(res) - (len(o.tsai.param_names) if o.tsai is not None else 0)
         sigma = sigma_px

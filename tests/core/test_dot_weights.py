@@ -256,7 +256,42 @@ def test_dots_excluded_while_an_outlier_pulled_their_camera_are_taken_back():
 
 
 # --------------------------------------------------------------------------- end to end, from photos
-def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(tmp_path):
+@pytest.fixture(scope="module")
+def photo_survey(tmp_path_factory):
+    from domino_grid.core.sim.demo import write_photo_survey
+
+    return write_photo_survey(tmp_path_factory.mktemp("weights"), 4, seed=0)
+
+
+def test_a_dot_stated_at_its_own_std_in_the_survey_is_kept_and_no_lens_pattern(photo_survey):
+    """survey points_px (the true dots + 0.05 px noise) with one dot of cam01 moved 2 px and stated
+    at 2 px in points_sigma_px: kept (2 px is 1 of its stds), down-weighted; no lens warning from it
+    (the lens check reads each residual at its own std); the result states rms_weighted_px. Without
+    points_sigma_px the same dot is excluded as off."""
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.pipeline import calibrate_survey
+
+    with open(photo_survey["survey_points"]) as f:
+        d = json.load(f)
+    cam = next(c for c in d["cameras"] if c["name"] == "cam01")
+    k = 5
+    cam["points_px"][k] = [cam["points_px"][k][0] + 1.2, cam["points_px"][k][1] + 1.6]
+    plain = calibrate_survey(parse_survey(d, path=photo_survey["survey_points"]))
+    cam["points_sigma_px"] = [0.05] * len(cam["points_px"])
+    cam["points_sigma_px"][k] = 2.0
+    run_ = calibrate_survey(parse_survey(d, path=photo_survey["survey_points"]))
+    rc = (k // 4, k % 4)
+    assert [(f.photo, f.rc) for f in plain.network.faults if f.kind == "dot"] == [("cam01", rc)]
+    assert not [f for f in run_.network.faults if f.kind == "dot"]
+    j = run_.network.photo_names.index("cam01")
+    assert run_.network.used[j][k]
+    o = next(o for o in run_.photos if o.name == "cam01")
+    assert not [w for w in o.warnings if "systematic" in w], o.warnings
+    c = next(c for c in run_.result["cameras"] if c["name"] == "cam01")
+    assert c["rms_weighted_px"] < 0.1 < c["rms_px"]
+
+
+def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(photo_survey):
     """The small rendered photo survey (core.sim.demo.write_photo_survey, seed 0), 3 dots of cam00
     partly hidden: the finder flags 2 doubtful. Every dot alike, their residuals inflate the photo's
     sigma until Tsai's frontal test refuses the view (bench/dot_weights.py, seed 0); weighted, cam00
@@ -265,10 +300,9 @@ def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(tmp_path)
     from domino_grid.core.io.images import load_image, write_png
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
-    from domino_grid.core.sim.demo import write_photo_survey
     from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots
 
-    made = write_photo_survey(tmp_path, 4, seed=0)
+    made = photo_survey
     truth, dp = made["truth"], made["plan"]
     step = next(k for k, st in enumerate(dp.plan.steps) if "cam00" in st.cameras)
     by_id = {p.id: p for p in truth.placements}
