@@ -270,6 +270,8 @@ def solve_network(
             x = _transfer_x(model_old, x_old, model, x_pl)
             x, n = _solve_stage(model, x, model.free_self, o.loss, o)
             nfev += n
+        # a dot of a photo excluded whole stays out with it
+        dot_dropped &= ~np.isin(obs_all.photo_idx, sorted(excluded_photos))
         if o.readmit_dots and dot_dropped.any():
             back = _readmissible(problem, model, x, obs_all, dot_dropped, sigma if o.sigma_px is not None else None, o)
             if back.any():
