@@ -45,6 +45,12 @@ class NetworkPhoto:
             relative to the BOARD (what Tsai's method on the board's points gives).
         lens_model: ``"kappa1"`` (Tsai) or ``"kappa1_kappa2"`` (a second radial term); the same
             on every photo of the id.
+        points_sigma_px: (rows*cols,) each dot's own localisation std per axis, px, in the order of
+            ``points_px`` (the grid finder's ``sigma_px``, or the survey's ``points_sigma_px``);
+            None: every dot at the photo's noise. Only the ratio to the photo's own noise counts
+            (:func:`core.calib.observations.relative_dot_scale`): a dot above it is down-weighted
+            and judged by the outlier test against its own std; the scale of the photo's noise
+            is still estimated (per-photo noise).
     """
 
     name: str
@@ -61,6 +67,7 @@ class NetworkPhoto:
     fixed_pose: bool = False
     board_pose: str | None = None
     lens_model: str = "kappa1"
+    points_sigma_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +127,9 @@ class NetworkOptions:
             the placement free, the rest held: a lower bound of the drop); only one whose local
             drop reaches this fraction of ``knock_chi2`` is re-tested on the whole network.
         detect_faults: look for outliers, wrong photos and knocked tiles.
+        readmit_dots: after the fault rounds, dots excluded as single-dot faults whose residual
+            at the solution without them is within the outlier threshold are taken back (a dot
+            judged while a real outlier still pulled its camera); False: excluded for good (before).
         max_fault_rounds: rounds of detection and re-solving.
         default_sigma_adjoin_m, default_sigma_adjoin_yaw_deg: relative prior when a placement
             with ``adjoins`` gives no sigma (Olsen & Hoover: 1.2 mm per adjoinment).
@@ -173,6 +183,7 @@ class NetworkOptions:
     knock_screen_k: float = 3.0
     knock_screen_fraction: float = 0.25
     detect_faults: bool = True
+    readmit_dots: bool = True
     max_fault_rounds: int = 3
     default_sigma_adjoin_m: float = 0.0012
     default_sigma_adjoin_yaw_deg: float = 0.05
@@ -318,6 +329,9 @@ class NetworkResult:
             (NaN where not measured); excluded dots still show their residual.
         used: per photo (N_j,) bool, the dot was used in the final solve.
         rms_px, max_px, n_points: per photo over used dots (rms = sqrt(mean |r|^2)).
+        rms_weighted_px: per photo, the RMS of the used dots' residuals each divided by its own
+            scale (``points_sigma_px`` over the photo's noise; = ``rms_px`` where no dot has one):
+            what the photo's residuals say about its noise, px.
         rms_px_total: over all used dots.
         sigma_px: localisation sigma used for the final weights and the covariance.
         sigma_estimated: True when estimated from the residuals.
@@ -376,6 +390,7 @@ class NetworkResult:
     converged: bool = True
     decrement: float = 0.0
     dof_effective: float | None = None
+    rms_weighted_px: np.ndarray | None = None
 
     def camera(self, name: str) -> TsaiCamera:
         """The refined camera of photo ``name``."""
