@@ -49,6 +49,9 @@ COLMAP_FILES = ("cameras.txt", "images.txt", "points3D.txt")
 #: (Linux, when bpy is not loaded yet: ``import bpy`` and the scene take ~2 s of one core, the report
 #: as long; on 2 cores the .blend then costs no wall time). False: in this process, one after the other.
 BLEND_IN_CHILD = True
+#: ``--max-missing``'s default and limit (core.pipeline.PipelineOptions.max_missing, the grid finder's
+#: GridFinderOptions.max_missing; kept here so that the parser needs no numpy import).
+MAX_MISSING, MAX_MISSING_LIMIT = 2, 4
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,6 +68,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--polarity", choices=("light", "dark", "auto"), help="dot polarity (default: the survey's)")
     parser.add_argument(
         "--sigma-px", type=float, help="dot localisation std in px, 0.001 to 100 (default: from the residuals)"
+    )
+    parser.add_argument(
+        "--max-missing",
+        type=int,
+        default=MAX_MISSING,
+        metavar="N",
+        help=f"a photo's grid may lack up to N dots, 0 to {MAX_MISSING_LIMIT} (cut by the photo's border or "
+        f"hidden; the camera is solved from the others and says so in its warnings; default {MAX_MISSING}, "
+        "0: such a photo is refused)",
     )
     parser.add_argument("--per-camera", action="store_true", help="solve each camera alone (no joint solve)")
     parser.add_argument("--no-blend", action="store_true", help="do not write calibrated.blend")
@@ -129,6 +141,10 @@ def survey_inputs(paths, surveys) -> list[tuple[str, str]]:
 
 def run(args: argparse.Namespace) -> int:
     sigma = sigma_flag(args.sigma_px)
+    if not (0 <= args.max_missing <= MAX_MISSING_LIMIT):
+        raise InputError(
+            f"--max-missing must be 0 to {MAX_MISSING_LIMIT} (dots a photo's grid may lack), got {args.max_missing}"
+        )
     number_flag(args.tolerance_mm, "--tolerance-mm", positive=True, maximum=1e6, example="4")
     if args.from_blend is not None:
         if args.surveys:
@@ -160,7 +176,9 @@ def run(args: argparse.Namespace) -> int:
     _check_exports_apart(exports, out_items)
     from ..core.pipeline import PipelineOptions, calibrate_survey  # (scipy, OpenCV: after the checks)
 
-    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera)
+    opts = PipelineOptions(
+        polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=args.max_missing
+    )
     done = []
     with RunOutputs(out, kind=NAME, command=command_line(), known=items, inputs=inputs) as ro:
         for path, survey, sub in zip(args.surveys, surveys, subdirs):
@@ -524,7 +542,9 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     check_no_overlap(inputs, out_items + exports)
     _check_exports_apart(exports, out_items)
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
-    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera)
+    opts = PipelineOptions(
+        polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=args.max_missing
+    )
     with RunOutputs(out, kind=NAME, command=command_line(), known=CALIBRATE_SET, inputs=inputs) as ro:
         run_ = calibrate_survey(survey, opts, progress=prog)
         photos = write_undistorted_photos(run_, ro.staging)

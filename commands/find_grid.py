@@ -2,6 +2,7 @@
 
     domino find-grid IMAGE... --rows R --cols C [--polarity light|dark|auto] [--json OUT]
                      [--tile-length-m M --tile-width-m M --dot-size-m M --dot-shape square|round]
+                     [--max-missing N]
 
 Output (docs/file_format.md, ``domino-grid/1``): one object per image, or a list of them when several
 images are given, on stdout unless ``--json OUT`` (written atomically: a temporary file in the
@@ -11,7 +12,9 @@ unreadable image (one line naming the file; every image's header is checked befo
 
 A found grid's JSON also gives each dot's estimated localisation std (``sigma_px``) and the dots
 that sit off their neighbours beyond the photo's own noise (``doubtful``, [r, c] each): they are
-passed on, not refused (docs/file_format.md).
+passed on, not refused (docs/file_format.md). ``--max-missing N`` (default 0: today's output, every
+found grid has rows*cols numeric points) also accepts a grid lacking up to N dots (cut by the photo's
+border or hidden): its ``points_px`` then has null at those dots and ``missing`` lists them ([r, c]).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ POLARITIES = ("light", "dark", "auto")
 METHODS = ("production", "paper")
 #: core.target.DOT_SHAPES (checked by the same test).
 DOT_SHAPES = ("square", "round")
+#: core.detect.detection.GridFinderOptions.max_missing's limit (the same test checks it).
+MAX_MISSING_LIMIT = 4
 #: The paper's domino tile (core.target.DominoTarget's defaults).
 TILE_LENGTH_M, TILE_WIDTH_M, DOT_SIZE_M = 1.020, 0.764, 0.216
 
@@ -77,6 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="'square' dots (default: the domino tile's) or 'round' ones (printed targets)",
     )
     parser.add_argument(
+        "--max-missing",
+        type=int,
+        default=0,
+        metavar="N",
+        help=f"accept a grid lacking up to N dots, 0 to {MAX_MISSING_LIMIT} (cut by the border or hidden): "
+        "null in points_px there and their [r, c] in 'missing' (default 0: such a photo is not found)",
+    )
+    parser.add_argument(
         "--method",
         choices=METHODS,
         default="production",
@@ -92,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--rows and --cols must be >= 2, got {args.rows} x {args.cols}")
     if max(args.rows, args.cols) > MAX_GRID_SIDE:
         raise InputError(f"--rows and --cols must be at most {MAX_GRID_SIDE}, got {args.rows} x {args.cols}")
+    if not (0 <= args.max_missing <= MAX_MISSING_LIMIT):
+        raise InputError(f"--max-missing must be 0 to {MAX_MISSING_LIMIT}, got {args.max_missing}")
+    if args.max_missing and args.method == "paper":
+        raise InputError("--max-missing needs the production method (the paper's finds whole grids only)")
     if args.method == "paper" and (args.rows < 3 or args.cols < 3):
         raise InputError("the paper's method needs at least 3 rows and 3 columns (Olsen & Hoover 2001, Sec. 4.2)")
     for flag, v in (
@@ -129,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     # fail fast on a missing, special, huge or unknown file before spending time on the others
     for path in args.images:
         image_header(path)
-    options = GridFinderOptions(polarity=args.polarity, method=args.method, target=target)
+    options = GridFinderOptions(polarity=args.polarity, method=args.method, target=target, max_missing=args.max_missing)
     results = []
     for path in args.images:
         image = load_image(path)

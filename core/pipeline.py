@@ -95,6 +95,9 @@ class PipelineOptions:
             ``points_sigma_px``: a doubtful dot above the photo's noise is down-weighted and
             judged by the outlier test against its own std, docs/file_format.md). False: every
             dot of a photo alike (before; the benchmark's baseline, bench/dot_weights.py).
+        max_missing: a photo's grid found with up to this many dots missing (cut by the border or
+            hidden: :class:`core.detect.detection.GridFinderOptions` ``max_missing``) is solved from
+            the others, and its camera's warnings name the missing dots; 0 refuses such a photo.
     """
 
     polarity: str | None = None
@@ -103,6 +106,7 @@ class PipelineOptions:
     focal_prior_rel_std: float | None = None
     tsai_multistart: bool = True
     dot_weights: bool = True
+    max_missing: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,9 +173,8 @@ def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     assert photo.image_path is not None and photo.grid is not None  # a photo without points_px has both (read_survey)
     image = load_image(photo.image_path, expected_size_wh=photo.image_size_wh)
     polarity = opts.polarity or photo.dot_polarity or survey.target.dot_polarity or "auto"
-    det = find_grid(
-        image, photo.grid.rows, photo.grid.cols, options=GridFinderOptions(polarity=polarity, target=survey.target)
-    )
+    options = GridFinderOptions(polarity=polarity, target=survey.target, max_missing=opts.max_missing)
+    det = find_grid(image, photo.grid.rows, photo.grid.cols, options=options)
     return (det.points_px if det.found else None), det, False
 
 
@@ -343,6 +346,9 @@ def _prepare(
     dropped: list[dict] = []
     warns: list[str] = []
     sig = dot_sigmas(photo, det, len(pts)) if opts.dot_weights else None
+    if det is not None and det.missing.any():
+        n_all = len(det.missing)
+        warns.append(f"{det.diagnostics.missing_note}: solved from {n_all - int(det.missing.sum())} of {n_all}")
     if given_order:
         pts, dropped = _drop_outside_frame(photo, pts)
         if dropped:

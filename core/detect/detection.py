@@ -14,6 +14,8 @@ from ..target import DominoTarget
 POLARITIES = ("light", "dark", "auto")
 METHODS = ("production", "paper")
 THRESHOLD_METHODS = ("auto", "multilevel", "otsu", "fixed")
+#: The most dots ``GridFinderOptions.max_missing`` lets a grid lack.
+MAX_MISSING_LIMIT = 4
 
 
 # ============================================================================================
@@ -51,6 +53,11 @@ class GridFinderOptions:
             median area) so that the O(n^5) search finishes.
         paper_line_tolerance_frac: paper only: T_close of eq. (3) as a fraction of the median
             dot side.
+        max_missing: production only: a lattice of the grid's exact extent with at most this many
+            dots missing (cut by the photo's border, or hidden: read and not a dot) is the grid,
+            its missing dots NaN rows of ``points_px`` (``GridDetection.missing``); tried only
+            when no whole grid is found (:func:`core.detect.lattice._holed_grid`). 0 (the
+            default): such a photo is refused.
     """
 
     polarity: str = "auto"
@@ -66,6 +73,7 @@ class GridFinderOptions:
     topology_tolerance_frac: float = 0.1
     paper_max_candidates: int = 40
     paper_line_tolerance_frac: float = 0.4
+    max_missing: int = 0
 
     def __post_init__(self) -> None:
         if self.polarity not in POLARITIES:
@@ -93,6 +101,13 @@ class GridFinderOptions:
             object.__setattr__(self, "dot_size_range_px", (lo, hi))
         if not (0.0 < float(self.topology_tolerance_frac) < 0.5):
             raise InputError("topology_tolerance_frac must be in (0, 0.5)", field="topology_tolerance_frac")
+        if isinstance(self.max_missing, bool) or not isinstance(self.max_missing, (int, np.integer)):
+            raise InputError(f"max_missing must be a whole number, got {self.max_missing!r}", field="max_missing")
+        if not (0 <= int(self.max_missing) <= MAX_MISSING_LIMIT):
+            raise InputError(
+                f"max_missing must be 0 to {MAX_MISSING_LIMIT} (dots a grid may lack), got {self.max_missing}",
+                field="max_missing",
+            )
         if int(self.max_work_side_px) < 64:
             raise InputError("max_work_side_px must be >= 64", field="max_work_side_px")
 
@@ -118,6 +133,8 @@ class GridDiagnostics:
         n_doubtful: dots flagged doubtful in the answer.
         time_s: wall time of the call.
         partial_points_px: (K, 2) dots of the best incomplete lattice when not found.
+        missing_note: a found grid with missing dots: which and why ("dots (0, 3), (1, 3) not
+            found (outside the photo)"); None otherwise.
     """
 
     method: str = "production"
@@ -132,6 +149,7 @@ class GridDiagnostics:
     n_doubtful: int = 0
     time_s: float = 0.0
     partial_points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    missing_note: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +171,9 @@ class GridDetection:
         doubtful: (rows*cols,) bool: dots off their neighbours beyond the photo's noise, passed
             on with their large ``sigma_px`` (the solver's outlier test decides); (0,) when not
             found.
+        missing: (rows*cols,) bool: dots not found in a grid accepted with holes
+            (``GridFinderOptions.max_missing``): NaN rows in ``points_px`` and ``sigma_px``,
+            quality 0; all False for a whole grid; (0,) when not found.
     """
 
     found: bool
@@ -164,6 +185,7 @@ class GridDetection:
     diagnostics: GridDiagnostics
     sigma_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
     doubtful: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    missing: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     @property
     def time_s(self) -> float:
@@ -178,20 +200,25 @@ class GridDetection:
     def to_dict(self, image: str | None = None) -> dict:
         """The grid JSON (``domino-grid/1``, docs/file_format.md) as a dict: the contract's
         fields, then ``sigma_px`` (per dot) and ``doubtful`` ([r, c] of each flagged dot) when
-        found."""
+        found; with missing dots (a grid with holes), null at those in ``points_px`` and
+        ``sigma_px`` and ``missing`` ([r, c] of each)."""
         out: dict[str, Any] = {
             "format": "domino-grid/1",
             "image": image,
             "rows": int(self.rows),
             "cols": int(self.cols),
             "found": bool(self.found),
-            "points_px": [[float(u), float(v)] for u, v in self.points_px],
+            "points_px": [
+                [float(u), float(v)] if np.isfinite(u) and np.isfinite(v) else None for u, v in self.points_px
+            ],
             "time_s": float(round(self.time_s, 6)),
             "reason": self.reason,
         }
         if self.found and len(self.sigma_px) == len(self.points_px):
-            out["sigma_px"] = [float(round(s, 4)) for s in self.sigma_px]
+            out["sigma_px"] = [float(round(s, 4)) if np.isfinite(s) else None for s in self.sigma_px]
             out["doubtful"] = [[int(k // self.cols), int(k % self.cols)] for k in np.flatnonzero(self.doubtful)]
+        if self.found and self.missing.any():
+            out["missing"] = [[int(k // self.cols), int(k % self.cols)] for k in np.flatnonzero(self.missing)]
         return out
 
 
@@ -221,14 +248,16 @@ def canonical_grid_order(G: np.ndarray) -> np.ndarray:
     return min(cands, key=key).copy()
 
 
-def _result(found, rows, cols, pts, quality, reason, t0, sigma_px=None, doubtful=None, **diag) -> GridDetection:
+def _result(
+    found, rows, cols, pts, quality, reason, t0, sigma_px=None, doubtful=None, missing=None, **diag
+) -> GridDetection:
     if callable(reason):
         reason = reason()  # a failure's reason worded lazily (:func:`_lattice_decision`)
     d = GridDiagnostics(time_s=time.perf_counter() - t0, **diag)
     if not found:
         pts = np.zeros((0, 2))
         quality = np.zeros(0)
-        sigma_px, doubtful = None, None
+        sigma_px, doubtful, missing = None, None, None
     n = 0 if pts is None else len(pts)
     return GridDetection(
         found=found,
@@ -240,6 +269,7 @@ def _result(found, rows, cols, pts, quality, reason, t0, sigma_px=None, doubtful
         diagnostics=d,
         sigma_px=np.zeros(0) if sigma_px is None else np.asarray(sigma_px, float).reshape(n),
         doubtful=np.zeros(0, bool) if doubtful is None else np.asarray(doubtful, bool).reshape(n),
+        missing=np.zeros(n, bool) if missing is None else np.asarray(missing, bool).reshape(n),
     )
 
 

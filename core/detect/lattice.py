@@ -468,6 +468,7 @@ def _lattice_decision(cands: _Candidates, rows: int, cols: int, ratio_range, wor
             "lattice_area": cands.area[L.idx].copy(),
             "fits": True,
             "lattice_rc": L.rc.copy(),
+            "other_sizes": tuple(len(L2.idx) for L2 in lattices if L2 is not L),
         }
     return {
         "status": "partial",
@@ -529,27 +530,21 @@ def _count_outside(L: _Lattice, cands: _Candidates, rows: int, cols: int, shape)
     return best
 
 
-def _complete_partial(
+def _missing_reads(
     gray: _Gray, cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float, sy: float
 ) -> dict | None:
-    """Complete a partial lattice by reading the photo where its missing dots should be.
-
-    Faint far dots next to a bright floor may pass no threshold level. For every placement of a
-    rows x cols (or cols x rows) window covering the partial lattice, the missing positions are
-    predicted by the homography of the nearby lattice dots (Gaussian weights, sigma 1.5
-    lattice units, as in growth) and read at full resolution in their rectified frame
-    (:func:`_rectified_extents`, the test of :func:`_grid_continues`): a position holds a dot
-    when its contrast is >= 50 % of the lattice dots' median, its half-extents within x0.75 ..
-    x1.33 of theirs and its centroid within 0.12 of a cell of the prediction (not the marginal
-    kurtosis: the board's corner lets floor light into the windows of corner dots). Only a
-    placement whose missing positions all hold dots (and lie in the photo) completes the grid;
-    two such placements are ambiguous. The completed grid then goes through the same
-    refinement and verification as any other (:func:`_finish`), so a wrong completion is
-    refused there, never returned.
+    """The reads of :func:`_complete_partial` (its steps up to the decision): every placement of a
+    rows x cols (or cols x rows) window covering the partial lattice, and at each distinct
+    missing position the prediction and the test "a dot is there".
 
     Returns:
-        None (no completion), {"status": "found", "grid": (R, C, 2) working px, ...} or
-        {"status": "ambiguous", ...}.
+        None (nothing to read), else a dict: ``placements`` [(wr, wc, transposed, r0, c0,
+        missing (K, 2) rc)], ``inv`` (the distinct position of each placement's missing entry),
+        ``qlat`` (M, 2) lattice (c, r) of the distinct missing positions, ``Hw`` / ``Hf`` (N+M, 3, 3)
+        lattice -> working / full-resolution px (the lattice dots first), ``inside`` (N+M,) the
+        cell lies in the photo, ``miss_dot`` (M,) the position holds a dot, ``miss_off`` (M, 2) its
+        offset (lattice units), ``g_ext`` (2,) the lattice dots' median half-extents (lattice units;
+        None when no missing position lies in the photo: nothing was read).
     """
     rc, xy = outcome.get("lattice_rc"), outcome.get("lattice_xy")
     n_want = rows * cols
@@ -605,8 +600,11 @@ def _complete_partial(
         & (cf[..., 0].max(axis=1) <= Wimg - 1)
         & (cf[..., 1].max(axis=1) <= Himg - 1)
     )
+    result = {"placements": placements, "inv": inv, "qlat": qlat, "n_lat": len(lat), "Hw": Hw, "Hf": Hf}
+    result["inside"] = inside
     if not inside[len(lat) :].any():
-        return None
+        # nothing to read: no missing position lies in the photo (none holds a dot)
+        return result | {"miss_dot": np.zeros(len(qlat), bool), "miss_off": np.zeros((len(qlat), 2)), "g_ext": None}
     use = cf[inside]
     x0, y0 = (int(max(0, np.floor(use[..., k].min()) - 2)) for k in (0, 1))
     x1 = int(min(Wimg, np.ceil(use[..., 0].max()) + 3))
@@ -634,7 +632,38 @@ def _complete_partial(
     is_dot[sel] = dot
     offs = np.zeros((len(allat), 2))
     offs[sel] = np.where(np.isfinite(off), off, 0.0)
-    miss_dot, miss_off = is_dot[len(lat) :], offs[len(lat) :]
+    return result | {"miss_dot": is_dot[len(lat) :], "miss_off": offs[len(lat) :], "g_ext": g_ext}
+
+
+def _complete_partial(
+    gray: _Gray, cands: _Candidates, outcome: dict, rows: int, cols: int, sx: float, sy: float
+) -> dict | None:
+    """Complete a partial lattice by reading the photo where its missing dots should be.
+
+    Faint far dots next to a bright floor may pass no threshold level. For every placement of a
+    rows x cols (or cols x rows) window covering the partial lattice, the missing positions are
+    predicted by the homography of the nearby lattice dots (Gaussian weights, sigma 1.5
+    lattice units, as in growth) and read at full resolution in their rectified frame
+    (:func:`_rectified_extents`, the test of :func:`_grid_continues`): a position holds a dot
+    when its contrast is >= 50 % of the lattice dots' median, its half-extents within x0.75 ..
+    x1.33 of theirs and its centroid within 0.12 of a cell of the prediction (not the marginal
+    kurtosis: the board's corner lets floor light into the windows of corner dots). Only a
+    placement whose missing positions all hold dots (and lie in the photo) completes the grid;
+    two such placements are ambiguous. The completed grid then goes through the same
+    refinement and verification as any other (:func:`_finish`), so a wrong completion is
+    refused there, never returned.
+
+    Returns:
+        None (no completion), {"status": "found", "grid": (R, C, 2) working px, ...} or
+        {"status": "ambiguous", ...}.
+    """
+    reads = _missing_reads(gray, cands, outcome, rows, cols, sx, sy)
+    if reads is None:
+        return None
+    rc, xy = outcome["lattice_rc"], outcome["lattice_xy"]
+    n_want = rows * cols
+    placements, inv, qlat, Hw = reads["placements"], reads["inv"], reads["qlat"], reads["Hw"]
+    miss_dot, miss_off, n_lat = reads["miss_dot"], reads["miss_off"], reads["n_lat"]
     done, start = [], 0
     for pl in placements:
         ids = inv[start : start + len(pl[5])]
@@ -654,7 +683,105 @@ def _complete_partial(
     G = np.zeros((wr, wc, 2))
     G[rc[:, 0] - r0, rc[:, 1] - c0] = xy
     q = qlat[ids] + miss_off[ids]
-    G[miss[:, 0] - r0, miss[:, 1] - c0] = _apply(Hw[len(lat) + ids], q)
+    G[miss[:, 0] - r0, miss[:, 1] - c0] = _apply(Hw[n_lat + ids], q)
     if tr:
         G = np.transpose(G, (1, 0, 2))
     return {"status": "found", "n": n_want, "grid": G, "reason": None}
+
+
+def _holed_grid(
+    gray: _Gray,
+    cands: _Candidates,
+    outcome: dict,
+    rows: int,
+    cols: int,
+    sx: float,
+    sy: float,
+    max_missing: int,
+    dot_half_lattice: float,
+) -> dict | None:
+    """A partial lattice taken as the grid with at most ``max_missing`` dots missing, or None.
+
+    Tried only after every threshold level and the completion (:func:`_complete_partial`) found no
+    whole grid. The lattice's occupied extent must be exactly rows x cols (or cols x rows): which
+    window is the grid is established by dots, not guessed, and no lattice member lies outside it
+    (so the window is clean in the sense of :func:`core.detect.verify._strong_extra_masks`
+    without a read). No other lattice of the candidates may hold as many dots (a second grid).
+    Every row and column keeps two dots at least (a missing corner is bounded by its row and its
+    column). Each empty position is read as the completion reads it (:func:`_missing_reads`):
+    one that holds a dot is taken (the completion's rule), one whose predicted centre lies
+    outside the photo or within one dot size of its border is missing as cut, one inside the photo
+    that does not read as a dot is missing as hidden (an occluder, a shadow); a position inside
+    whose cell was not read (it crosses the border farther than a dot size) refuses the lattice.
+    The grid then goes through the same refinement, verification and ordering as any other
+    (:func:`core.detect.production._finish`, which skips the missing dots).
+
+    Args:
+        gray, cands, outcome, rows, cols, sx, sy: as :func:`_complete_partial`.
+        max_missing: the most dots the grid may lack (>= 1).
+        dot_half_lattice: the target dot's larger half-extent, lattice units.
+
+    Returns:
+        None, or {"status": "found", "grid": (R, C, 2) working px (a missing dot at its
+        prediction), "missing": (R, C) bool, "cut": (R, C) bool (missing as outside the photo)}.
+    """
+    rc, xy = outcome.get("lattice_rc"), outcome.get("lattice_xy")
+    n_want = rows * cols
+    if rc is None or xy is None or not outcome.get("fits", False):
+        return None
+    n_missing = n_want - len(rc)
+    if not (1 <= n_missing <= max_missing):
+        return None
+    h, w = (int(x) for x in rc.max(axis=0) + 1)
+    if (h, w) not in ((rows, cols), (cols, rows)):
+        return None
+    if any(n >= n_want - max_missing for n in outcome.get("other_sizes", ())):
+        return None
+    have = np.zeros((h, w), bool)
+    have[rc[:, 0], rc[:, 1]] = True
+    if have.sum(axis=0).min() < 2 or have.sum(axis=1).min() < 2:
+        return None
+    reads = _missing_reads(gray, cands, outcome, rows, cols, sx, sy)
+    if reads is None:
+        return None
+    tr = (h, w) != (rows, cols)
+    ids = None
+    start = 0
+    for pl in reads["placements"]:
+        n_pl = len(pl[5])
+        if (pl[0], pl[1], pl[3], pl[4]) == (h, w, 0, 0):
+            ids, miss = reads["inv"][start : start + n_pl], pl[5]
+        start += n_pl
+    if ids is None or len(ids) != n_missing:
+        return None
+    n_lat, qlat, Hw, Hf = reads["n_lat"], reads["qlat"], reads["Hw"], reads["Hf"]
+    q = qlat[ids]
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        pf = _apply(Hf[n_lat + ids], q)  # full-resolution centres
+        step = np.minimum(
+            _norm(_apply(Hf[n_lat + ids], q + [1.0, 0.0]) - pf, axis=1),
+            _norm(_apply(Hf[n_lat + ids], q + [0.0, 1.0]) - pf, axis=1),
+        )
+    if not np.all(np.isfinite(pf)) or not np.all(np.isfinite(step)):
+        return None
+    Himg, Wimg = gray.shape
+    border = np.minimum.reduce([pf[:, 0] + 0.5, pf[:, 1] + 0.5, Wimg - 0.5 - pf[:, 0], Himg - 0.5 - pf[:, 1]])
+    cut = border < 2.0 * dot_half_lattice * step
+    dot = reads["miss_dot"][ids]
+    read = reads["inside"][n_lat + ids]
+    if np.any(~cut & ~read & ~dot):
+        return None  # a position in the photo that could not be read: no evidence either way
+    missing_k = ~dot
+    if not missing_k.any():
+        return None  # every position holds a dot: the completion's case (it found them)
+    G = np.zeros((h, w, 2))
+    G[rc[:, 0], rc[:, 1]] = xy
+    off = np.where(dot[:, None], reads["miss_off"][ids], 0.0)
+    G[miss[:, 0], miss[:, 1]] = _apply(Hw[n_lat + ids], q + off)
+    M = np.zeros((h, w), bool)
+    K = np.zeros((h, w), bool)
+    M[miss[:, 0], miss[:, 1]] = missing_k
+    K[miss[:, 0], miss[:, 1]] = missing_k & cut
+    if tr:
+        G, M, K = np.transpose(G, (1, 0, 2)), M.T, K.T
+    return {"status": "found", "n": n_want, "grid": G, "missing": M, "cut": K, "reason": None}

@@ -20,7 +20,7 @@ from .candidates import (
     _Prep,
 )
 from .detection import GridDetection, GridFinderOptions, _order_with_perm, _result
-from .lattice import _complete_partial, _lattice_decision, _seed_score
+from .lattice import _complete_partial, _holed_grid, _lattice_decision, _seed_score
 from .numerics import _median, _norm
 from .refine import _REFINE_SETTLE_PX, _refine_pyramid
 from .verify import (
@@ -84,12 +84,20 @@ def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptio
     while attempts[-1] > 1.0:
         attempts.append(max(1.0, attempts[-1] / 2.5 if attempts[-1] > 2.5 else 1.0))
     best_fail = None
+    holes: list[dict] | None = [] if options.max_missing > 0 else None
     for i, s in enumerate(attempts):
-        res = _production_at_scale(gray, rows, cols, options, t0, s, second_chance=(i == len(attempts) - 1))
+        res = _production_at_scale(
+            gray, rows, cols, options, t0, s, second_chance=(i == len(attempts) - 1), holes=holes
+        )
         if res.found or (res.reason or "").startswith("several"):
             return res
         if best_fail is None or res.diagnostics.n_dots_found > best_fail.diagnostics.n_dots_found:
             best_fail = res
+    if holes:
+        # no whole grid at any scale: a lattice of the grid's extent with a few dots missing
+        res = _finish_with_holes(gray, rows, cols, options, t0, holes)
+        if res is not None:
+            return res
     return _result(
         False,
         rows,
@@ -115,7 +123,30 @@ def _production_find(gray: _Gray, rows: int, cols: int, options: GridFinderOptio
     )
 
 
-def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bool = True):
+def _finish_with_holes(gray, rows, cols, options, t0, holes: list[dict]) -> GridDetection | None:
+    """The first of the partial lattices ``holes`` (most dots first, coarser scale first) that
+    :func:`core.detect.lattice._holed_grid` takes as the grid and :func:`_finish` verifies, or
+    None (the photo keeps its refusal)."""
+    dot_half = float(np.max(options.target.dot_half_extents_lattice))
+    for h in sorted(holes, key=lambda h: -h["n"]):
+        sx, sy = h["sx"], h["sy"]
+        comp = _holed_grid(gray, h["cands"], h["outcome"], rows, cols, sx, sy, options.max_missing, dot_half)
+        if comp is None:
+            continue
+        G = comp["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
+        res = _finish(
+            gray, G, rows, cols, h["pol"], options, t0, h["cands"], h["diag"], missing=comp["missing"], cut=comp["cut"]
+        )
+        if res.found:
+            return res
+    return None
+
+
+def _production_at_scale(
+    gray, rows, cols, options, t0, scale, second_chance: bool = True, holes: list[dict] | None = None
+):
+    """One working scale of :func:`_production_find`; ``holes`` (when not None) collects the
+    partial lattices that fit the grid's size, for :func:`_finish_with_holes`."""
     H, W = gray.shape
     if scale > 1.0:
         work = gray.resized((max(1, int(round(W / scale))), max(1, int(round(H / scale)))))
@@ -218,6 +249,8 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                 break
             cands.add_level(schedule.pop(0))
             outcome = None
+        if holes is not None and outcome["status"] == "partial" and outcome.get("fits", False):
+            holes.append(dict(n=outcome["n"], pol=pol, cands=cands, outcome=outcome, sx=sx, sy=sy, diag=diag_common))
         if outcome["status"] == "found":
             G = outcome["grid"] * np.array([sx, sy]) + 0.5 * np.array([sx - 1.0, sy - 1.0])
             res = _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common)
@@ -271,14 +304,24 @@ def _production_at_scale(gray, rows, cols, options, t0, scale, second_chance: bo
                     return res
             elif outcome["status"] == "ambiguous":
                 return not_found(outcome["reason"], pol, (len(c2), tuple(c2.levels)), outcome["n"])
+            elif holes is not None and outcome["status"] == "partial" and outcome.get("fits", False):
+                holes.append(dict(n=outcome["n"], pol=pol, cands=c2, outcome=outcome, sx=sx, sy=sy, diag=diag_common))
     return not_found(
         reason, pol, (ncand, levels), n, partial_points_px=np.zeros((0, 2)) if partial is None else partial
     )
 
 
-def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDetection:
-    """Refine, verify and order a found grid (full-resolution px)."""
+def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=None, cut=None) -> GridDetection:
+    """Refine, verify and order a found grid (full-resolution px).
+
+    ``missing`` (R, C) bool: dots not seen (a grid with holes, :func:`core.detect.lattice._holed_grid`;
+    ``cut``: those of them outside the photo), held at their neighbours' prediction: refined with
+    the others but then re-predicted from them, left out of every neighbour fit and test, and
+    returned as NaN rows (``GridDetection.missing``)."""
     R, C = G.shape[:2]
+    gone = np.zeros(R * C, bool) if missing is None else np.asarray(missing, bool).reshape(R * C)
+    holes = bool(gone.any())
+    absent = gone if holes else None
     snr = np.full(R * C, 20.0)
     ok = np.ones(R * C, bool)
     fit_all = None
@@ -298,10 +341,12 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         shape = options.target.dot_shape
         G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full, dot_shape=shape)
         G = G + off
+        if holes:
+            G = _repredict(G, gone)
         # a few dots far off their neighbours (refinement lost them: faint, noisy): restart
         # them from their neighbours' prediction and refine again
         limit0 = _RESTART_LIMIT_FACTOR * np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
-        fit0 = _local_misfits(G, limit0, max(1, R * C // 5))
+        fit0 = _local_misfits(G, limit0, max(1, R * C // 5), absent)
         if fit0 is not None and not fit0[0].any():
             fit_all = fit0[1:3]  # G unchanged: the fit over all dots, reused below
         elif fit0 is not None:
@@ -312,8 +357,24 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
                 crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full, dot_shape=shape
             )
             G, snr, ok = G2 + off, snr2, ok2
+            if holes:
+                G = _repredict(G, gone)
     if not options.refine:
         step = np.zeros(R * C)
+    if holes:
+        step = np.where(gone, 0.0, step)
+        if not np.all(np.isfinite(G)):
+            return _refused(
+                rows,
+                cols,
+                "the missing dots could not be predicted from their neighbours",
+                t0,
+                pol,
+                len(cands),
+                tuple(cands.levels),
+                R * C - int(gone.sum()),
+                diag_common,
+            )
 
     def refuse(reason: str) -> GridDetection:
         """The located grid refused with a sentence why; its dots (the current ``G``) are passed on."""
@@ -325,9 +386,9 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
             pol,
             len(cands),
             tuple(cands.levels),
-            R * C,
+            R * C - int(gone.sum()),
             diag_common,
-            partial_points_px=G.reshape(-1, 2),
+            partial_points_px=G.reshape(-1, 2)[~gone],
         )
 
     if step.max() > _REFINE_SETTLE_PX:
@@ -343,14 +404,20 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     # from the residuals; a dot off by more than the topology tolerance (a fraction of the
     # spacing) puts the grid's identity in doubt; one off beyond the noise but within it is
     # doubtful: flagged and passed on with its large sigma (the solver's outlier test decides)
-    res, spacing = fit_all if fit_all is not None else _local_fit(G)[:2]
-    noise_px = float(_median(res)) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
+    if fit_all is not None:
+        res, spacing = fit_all
+    elif holes:
+        res, spacing = _local_fit(G, (~gone).astype(float))[:2]
+        res = np.where(gone, 0.0, res)
+    else:
+        res, spacing = _local_fit(G)[:2]
+    noise_px = float(_median(res[~gone])) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
     flag_limit = np.maximum(np.maximum(options.max_residual_px, options.max_residual_frac * spacing), 5.0 * noise_px)
     max_bad = max(1, R * C // 5)
     if np.all(res <= flag_limit):
         fit = (np.zeros(R * C, bool), res, spacing, None)  # what _local_misfits would return
     else:
-        fit = _local_misfits(G, flag_limit, max_bad)
+        fit = _local_misfits(G, flag_limit, max_bad, absent)
     if fit is not None:
         doubtful, res, spacing, _ = fit
     frac = res / np.maximum(spacing, 1e-9)
@@ -367,7 +434,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         )
     # the photo's noise from the dots that fit (a residual is the dot's error minus its
     # prediction's, about as large: sqrt 2)
-    good = ~doubtful
+    good = ~doubtful & ~gone
     noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
     sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
     if options.refine:
@@ -391,21 +458,33 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
     # a dot the refinement could not read whole (its window or ring leaves the photo: a row cut by
     # the border) keeps its coarse centre, px off, which its neighbours cannot show when the whole
     # row is cut alike: doubtful, with the std such a centre can have
-    unread = ~ok
+    unread = ~ok & ~gone
     doubtful = doubtful | unread
     sigma_px = np.where(unread, np.maximum(sigma_px, _UNREAD_SIGMA_FRAC * spacing), sigma_px)
     q_snr = np.clip(snr / 20.0, 0.0, 1.0)
     q_fit = 1.0 / (1.0 + (frac / 0.01) ** 2)
     quality = q_snr * q_fit * np.where(ok, 1.0, 0.5) * np.where(doubtful, 0.25, 1.0)
+    # the order from every position (a missing dot at its prediction: a missing left-most dot
+    # keeps dot (0, 0) where the grid's corner is)
     Gc, perm = _order_with_perm(G)
     if Gc.shape[:2] != (rows, cols):
         Gc = np.transpose(Gc, (1, 0, 2))
         perm = perm.T
+    pts = Gc.reshape(-1, 2)
+    extra = {}
+    if holes:
+        gone_o = gone[perm.ravel()]
+        cut_o = np.zeros(R * C, bool) if cut is None else np.asarray(cut, bool).reshape(R * C)[perm.ravel()]
+        pts = np.where(gone_o[:, None], np.nan, pts)
+        quality = np.where(gone, 0.0, quality)
+        sigma_px = np.where(gone, np.nan, sigma_px)
+        doubtful = doubtful & ~gone
+        extra = dict(missing=gone_o, missing_note=missing_sentence(gone_o, cut_o, rows, cols))
     return _result(
         True,
         rows,
         cols,
-        Gc.reshape(-1, 2),
+        pts,
         quality[perm.ravel()],
         None,
         t0,
@@ -414,9 +493,40 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common) -> GridDe
         polarity=pol,
         n_candidates=len(cands),
         thresholds=tuple(cands.levels),
-        n_dots_found=R * C,
-        residual_rms_px=float(np.sqrt(np.mean(res**2))),
+        n_dots_found=R * C - int(gone.sum()),
+        residual_rms_px=float(np.sqrt(np.mean(res[~gone] ** 2))),
         noise_px=noise_px,
         n_doubtful=int(np.count_nonzero(doubtful)),
+        **extra,
         **diag_common,
     )
+
+
+def _repredict(G: np.ndarray, gone: np.ndarray) -> np.ndarray:
+    """(R, C, 2) px: the dots ``gone`` (R*C,) bool moved to the prediction of the dots around
+    them (:func:`core.detect.verify._local_fit`, the missing ones left out of it)."""
+    pred = _local_fit(G, (~gone).astype(float))[2]
+    out = G.reshape(-1, 2).copy()
+    out[gone] = pred[gone]
+    return out.reshape(G.shape)
+
+
+def missing_sentence(missing: np.ndarray, cut: np.ndarray, rows: int, cols: int) -> str:
+    """ "dots (0, 3), (1, 3) not found (outside the photo)": the missing dots (finder order) and why.
+
+    Args:
+        missing, cut: (rows*cols,) bool: the dots not found, and those of them outside the photo
+            (or within a dot size of its border; the others are hidden).
+    """
+
+    def names(mask):
+        return ", ".join(f"({k // cols}, {k % cols})" for k in np.flatnonzero(mask))
+
+    n = int(np.count_nonzero(missing))
+    head = f"dot{'s' if n > 1 else ''} {names(missing)} not found"
+    out, hid = cut & missing, missing & ~cut
+    if not hid.any():
+        return f"{head} (outside the photo)"
+    if not out.any():
+        return f"{head} (hidden)"
+    return f"{head} ({names(out)} outside the photo, {names(hid)} hidden)"

@@ -93,21 +93,25 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
     return res, spacing, pr[:, 0]
 
 
-def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int):
+def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np.ndarray | None = None):
     """The dots (bool (R*C,)) off their neighbours (:func:`_local_fit`) by more than
     ``limit_px`` (R*C,): worst first, each misfit is left out of its neighbours' fits (one lost
     dot bends the predictions of the eight around it) until the others fit. Returns None when
     more than ``max_bad`` dots would have to be left out, else (misfits, residuals (R*C,) px,
-    spacing (R*C,) px, predictions (R*C, 2) px) of the last fit."""
+    spacing (R*C,) px, predictions (R*C, 2) px) of the last fit. ``absent`` (R*C,) bool: dots
+    not seen (a grid with holes): out of every fit, never a misfit, residual 0."""
     n = G.shape[0] * G.shape[1]
-    wts = np.ones(n)
+    gone = np.zeros(n, bool) if absent is None else np.asarray(absent, bool).reshape(n)
+    wts = np.where(gone, 0.0, 1.0)
     for _ in range(max_bad + 1):
         res, spacing, pred = _local_fit(G, None if wts.all() else wts)
+        if gone.any():
+            res = np.where(gone, 0.0, res)
         ratio = np.where(wts > 0, res / limit_px, 0.0)
         k = int(np.argmax(ratio))
         if not ratio[k] > 1.0:
-            return wts == 0, res, spacing, pred
-        if np.count_nonzero(wts == 0) >= max_bad:
+            return (wts == 0) & ~gone, res, spacing, pred
+        if np.count_nonzero((wts == 0) & ~gone) >= max_bad:
             return None
         wts[k] = 0.0
     return None

@@ -12,10 +12,12 @@ Submodules, each owning one kind of data; every function takes an explicit
 - :mod:`core.sim.synthetic.network`: whole sites (placements laid with errors, cameras, observations).
 - :mod:`core.sim.synthetic.survey_truth`: the truth of a planned survey (placements as laid, cameras as
   mounted) and its photos.
+- :mod:`core.sim.synthetic.holes`: such photos with dots missing (cut by the border, hidden by an occluder).
 - :mod:`core.sim.synthetic.rigs`: multi-view surveys of a printed sheet: one camera and many photos,
   stereo rigs and boards moved by hand (Pedersini's MVSC / MVMC), lenses with a second radial term.
 """
 
+from .holes import HoledPhoto, cut_dot_photo, occluded_photo
 from .images import CONDITIONS as PHOTO_CONDITIONS
 from .images import (
     FloorScene,
@@ -70,6 +72,9 @@ __all__ = [
     "RasterConditions",
     "RasterPhoto",
     "raster_photo",
+    "HoledPhoto",
+    "cut_dot_photo",
+    "occluded_photo",
     "SyntheticNetwork",
     "SyntheticPhoto",
     "corridor_blocks",
