@@ -315,9 +315,10 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     """Refine, verify and order a found grid (full-resolution px).
 
     ``missing`` (R, C) bool: dots not seen (a grid with holes, :func:`core.detect.lattice._holed_grid`;
-    ``cut``: those of them outside the photo), held at their neighbours' prediction: refined with
-    the others but then re-predicted from them, left out of every neighbour fit and test, and
-    returned as NaN rows (``GridDetection.missing``)."""
+    ``cut``: those of them outside the photo), held at their lattice prediction while the others
+    are refined (``fixed``: a drifting read of an occluder would bend its neighbours' frames, 0.37 px
+    measured), then re-predicted from the refined dots, left out of every neighbour fit and test,
+    and returned as NaN rows (``GridDetection.missing``)."""
     R, C = G.shape[:2]
     gone = np.zeros(R * C, bool) if missing is None else np.asarray(missing, bool).reshape(R * C)
     holes = bool(gone.any())
@@ -339,7 +340,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         sigma_full = cands.sigma * diag_common["work_scale"] * gray.linear_gain
         crop = gray.linear_crop(x0, y0, x1, y1)
         shape = options.target.dot_shape
-        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full, dot_shape=shape)
+        G, snr, ok, extents, step = _refine_pyramid(crop, G - off, pol, sigma=sigma_full, dot_shape=shape, fixed=absent)
         G = G + off
         if holes:
             G = _repredict(G, gone)
@@ -354,7 +355,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
             G2 = G.reshape(-1, 2).copy()
             G2[bad0] = pred[bad0]
             G2, snr2, ok2, extents, step = _refine_pyramid(
-                crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full, dot_shape=shape
+                crop, G2.reshape(R, C, 2) - off, pol, sigma=sigma_full, dot_shape=shape, fixed=absent
             )
             G, snr, ok = G2 + off, snr2, ok2
             if holes:

@@ -232,6 +232,7 @@ def _refine(
     light_model: bool = True,
     blur_check: bool = True,
     ring_rounds: int = 2,
+    fixed: np.ndarray | None = None,
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -273,6 +274,8 @@ def _refine(
             that a later call refines: the two differ by hundredths of a px there).
         ring_rounds: rounds of the ring plane's robust fit (:func:`_ring_plane`); 1 for a
             first, coarse estimate.
+        fixed: (R*C,) bool: dots held where they are (a grid's missing dots, at their
+            prediction): never moved, ``ok`` False, out of the measured extents.
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -440,6 +443,8 @@ def _refine(
         good &= np.all(np.isfinite(newc), axis=1)
         # a centre may not move more than a quarter of a cell from the lattice's prediction
         good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
+        if fixed is not None:
+            good &= ~fixed
         step = np.where(good, _norm(np.where(good[:, None], newc, G) - G, axis=1), 0.0)
         G[good] = newc[good]
         ok &= good
@@ -470,6 +475,7 @@ def _refine_pyramid(
     sigma: float | None = None,
     coarse_iterations: int | None = None,
     dot_shape: str = "square",
+    fixed: np.ndarray | None = None,
 ):
     """:func:`_refine` coarse to fine, until the centres settle.
 
@@ -484,7 +490,8 @@ def _refine_pyramid(
     (a start far inside the window: the error shrinks by a factor per iteration, so a large
     last step means a large remaining error), up to ``_REFINE_EXTRA_ITERATIONS`` more
     iterations run on the finest level. The last step is returned for verification
-    (:func:`_finish` refuses a grid that has not settled).
+    (:func:`_finish` refuses a grid that has not settled). ``fixed`` (R*C,) bool: dots held
+    where they are (:func:`_refine`).
 
     Returns:
         (G (R, C, 2) px, snr (R*C,), ok (R*C,) bool, measured half-extents (2,) lattice units,
@@ -538,6 +545,7 @@ def _refine_pyramid(
             # round of the ring plane, no blur test (the fine call has both)
             blur_check=(k >= n_main - 1),
             ring_rounds=2 if k >= n_main - 1 else 1,
+            fixed=fixed,
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)

@@ -14,10 +14,10 @@ from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, cut_dot_photo, grid
 
 HOLES = GridFinderOptions(max_missing=2)
 #: The present dots' error against the truth on the clean condition: the whole photo's finder error
-#: there is <= 0.02 px (its noise and blur); a cut dot's neighbours lose part of their ring (measured
-#: <= 0.03 px, bench/grid_holes.py), an occluder's up to 0.3 px where it reaches into their rings.
+#: there is <= 0.02 px (its noise and blur, max over a photo); a cut dot's neighbours lose part of
+#: their ring, an occluder's may reach into it (measured <= 0.03 px, bench/grid_holes.py): 3x that.
 CUT_TOL_PX = 0.06
-OCCLUDED_TOL_PX = 0.5
+OCCLUDED_TOL_PX = 0.06
 
 
 def _photo(seed, rows=4, cols=5, condition="clean"):
