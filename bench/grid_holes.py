@@ -1,0 +1,300 @@
+"""Grid finder benchmark: a grid with dots missing (``GridFinderOptions.max_missing``), one run.
+
+    .venv/bin/python bench/grid_holes.py                       # all parts
+    .venv/bin/python bench/grid_holes.py --parts conditions --n 40
+    .venv/bin/python bench/grid_holes.py --quick
+
+Parts, each printing max_missing = 0 (today's finder) beside max_missing = 2 on the same photos:
+
+* ``conditions``: every condition of bench/grid_finder.py (its seeded photos, real_photos
+  included): photos found by both with bit-identical points (must be all that 0 finds), photos
+  whose answer changed, WRONG grids (a found grid with a present dot > 2 px from the truth under
+  the grid's symmetries; on ``extra_tiles`` every grid returned is wrong), and refused photos that
+  become found.
+* ``holes``: clean photos (core.sim.synthetic.grid_photo, seeded) with one dot cut by a border
+  (core.sim.synthetic.cut_dot_photo, each side) or hidden by an occluder
+  (core.sim.synthetic.occluded_photo: of the board's level or grey, one or two dots): found
+  (every present dot within 2 px, the missing one the truth's), wrong, the present dots' centre RMS
+  beside the same dots' RMS on the whole photo, and the camera solved by ``calibrate_survey`` from
+  the holed photo against the one from the whole photo (position error against the truth, mm;
+  the truth's principal point and a position hint given, f and the pose solved).
+* ``aimed``: the sample site's plan met by cameras mounted 1 and 2 degrees off their aim
+  (bench/aim_tolerance.py's truth and renderer): photos found / refused / wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import zlib
+
+import cv2
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+if __package__ in (None, ""):
+    from own_tree import bind_own_tree
+
+    bind_own_tree()
+
+from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid  # noqa: E402
+from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, cut_dot_photo, grid_photo, occluded_photo  # noqa: E402
+
+sys.path.insert(0, HERE)
+import grid_finder as gf_bench  # noqa: E402
+
+
+def _opts(target, k):
+    return GridFinderOptions(max_missing=k) if target is None else GridFinderOptions(target=target, max_missing=k)
+
+
+def _present_errors(points, photo):
+    """(R*C,) errors px (NaN at missing dots) against the truth, best symmetry (bench/grid_finder.py's rule)."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    if not photo.ordered:
+        ok = np.all(np.isfinite(P), axis=1)
+        e = np.full(len(P), np.nan)
+        d = np.linalg.norm(P[ok][:, None] - photo.points_px[None], axis=2)
+        e[ok] = d.min(axis=1) if d.size else np.inf
+        return e
+    T = photo.points_px.reshape(photo.rows, photo.cols, 2)
+    P = P.reshape(photo.rows, photo.cols, 2)
+    best = None
+    for t in gf_bench._symmetries(T):
+        if t.shape != P.shape:
+            continue
+        e = np.linalg.norm(t - P, axis=2).ravel()
+        if best is None or np.nanmax(e) < np.nanmax(best):
+            best = e
+    return best
+
+
+def part_conditions(n: int, n_big: int) -> str:
+    lines = [
+        "| condition | n | found (0) | found (2) | same points | changed | wrong (0) | wrong (2) | refused -> found |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in gf_bench.CONDITIONS:
+        big = name in PHOTO_CONDITIONS and PHOTO_CONDITIONS[name].image_size_wh[0] > 1000
+        rng = np.random.default_rng(zlib.crc32(name.encode()))
+        photos = gf_bench._photos(name, n_big if big else n, rng)
+        c = dict(f0=0, f2=0, same=0, changed=0, w0=0, w2=0, gained=0)
+        for photo in photos:
+            d0 = find_grid(photo.image, photo.rows, photo.cols, options=_opts(photo.target, 0))
+            d2 = find_grid(photo.image, photo.rows, photo.cols, options=_opts(photo.target, 2))
+            for d, fk, wk in ((d0, "f0", "w0"), (d2, "f2", "w2")):
+                if not d.found:
+                    continue
+                if name == "extra_tiles" or np.nanmax(_present_errors(d.points_px, photo)) > 2.0:
+                    c[wk] += 1
+                else:
+                    c[fk] += 1
+            if d0.found:
+                same = d2.found and np.array_equal(d0.points_px, d2.points_px, equal_nan=True)
+                c["same" if same else "changed"] += 1
+            elif d2.found:
+                c["gained"] += 1
+            sys.stderr.write(f"\r{name}      ")
+        lines.append(
+            f"| {name} | {len(photos)} | {c['f0']} | {c['f2']} | {c['same']} | {c['changed']} | {c['w0']} | "
+            f"{c['w2']} | {c['gained']} |"
+        )
+        sys.stderr.write("\n")
+        print(lines[-1], flush=True)
+    return "\n".join(lines)
+
+
+def _survey(h, image_path, whole: bool):
+    cam, g = h.source.camera, h.source.grid
+    off = (0, 0) if whole else h.offset_px
+    img = h.source.image if whole else h.image
+    cx, cy = cam.principal_point_px
+    return {
+        "format": "domino-survey/1",
+        "cameras": [
+            {
+                "name": "cam",
+                "image": str(image_path),
+                "image_size_px": [img.shape[1], img.shape[0]],
+                "pixel_size_mm": list(cam.pixel_size_mm),
+                "focal_length_mm": float(cam.f_mm),
+                "principal_point_px": [cx - off[0], cy - off[1]],
+                "position_hint_m": [round(float(x)) for x in cam.position_m],
+                "grid": {
+                    "rows": g.rows,
+                    "cols": g.cols,
+                    "origin_m": list(g.origin_m),
+                    "row_step_m": list(g.row_step_m),
+                    "col_step_m": list(g.col_step_m),
+                },
+            }
+        ],
+    }
+
+
+def _calibrated_error_mm(h, whole: bool, folder: str) -> float:
+    from domino_grid.core.io.survey import load_survey
+    from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
+
+    img_path = os.path.join(folder, "whole.png" if whole else "holed.png")
+    cv2.imwrite(img_path, h.source.image if whole else h.image)
+    path = os.path.join(folder, "survey.json")
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(_survey(h, img_path, whole), fh)
+    (o,) = calibrate_survey(load_survey(path), PipelineOptions(max_missing=2)).photos
+    if o.status != "ok":
+        return float("nan")
+    return 1e3 * float(np.linalg.norm(o.camera.position_m - h.source.camera.position_m))
+
+
+def part_holes(n: int) -> str:
+    kinds = ["cut-left", "cut-right", "cut-top", "cut-bottom", "occluded board", "occluded grey", "two occluded"]
+    rec = {k: dict(n=0, f0=0, f2=0, wrong=0, err=[], base=[], cal=[], cal_base=[]) for k in kinds}
+    with tempfile.TemporaryDirectory() as folder:
+        for seed in range(n):
+            rng = np.random.default_rng([77, seed])
+            rows, cols = int(rng.integers(3, 7)), int(rng.integers(3, 8))
+            p = grid_photo(rows, cols, PHOTO_CONDITIONS["clean"], rng=10_000 + seed)
+            whole = find_grid(p.image, rows, cols)
+            cases = []
+            for side in ("left", "right", "top", "bottom"):
+                h = cut_dot_photo(p, side)
+                if h is not None:
+                    cases.append(("cut-" + side, h))
+            k1, k2 = rng.choice(rows * cols, 2, replace=False)
+            cases.append(("occluded board", occluded_photo(p, [k1], rng=seed)))
+            cases.append(("occluded grey", occluded_photo(p, [k1], rng=seed, level="grey")))
+            cases.append(("two occluded", occluded_photo(p, [k1, k2], rng=seed)))
+            for kind, h in cases:
+                r = rec[kind]
+                r["n"] += 1
+                d0 = find_grid(h.image, rows, cols)
+                d2 = find_grid(h.image, rows, cols, options=GridFinderOptions(max_missing=2))
+                r["f0"] += int(d0.found)
+                if not d2.found:
+                    continue
+                gp = gf_bench.Photo(h.image, rows, cols, h.points_px, "light", np.ones(1), None)
+                e = _present_errors(d2.points_px, gp)
+                if np.nanmax(e) > 2.0:
+                    r["wrong"] += 1
+                    continue
+                r["f2"] += 1
+                if not d2.missing.any() or not whole.found:
+                    continue  # found whole (the occluder read as the dot): no hole to compare
+                eb = _present_errors(whole.points_px - np.array(h.offset_px, float), gp)
+                ok = np.isfinite(e)
+                r["err"].append(e[ok])
+                r["base"].append(eb[ok])
+                r["cal"].append(_calibrated_error_mm(h, False, folder))
+                r["cal_base"].append(_calibrated_error_mm(h, True, folder))
+            sys.stderr.write(f"\rholes: {seed + 1}/{n}   ")
+    sys.stderr.write("\n")
+    lines = [
+        "| photos | n | found (0) | found (2) | wrong (2) | with holes | present dots' RMS px (whole photo's) | "
+        "camera position error mm, median (whole photo's) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def rms(a):
+        return float(np.sqrt(np.mean(np.concatenate(a) ** 2))) if a else float("nan")
+
+    for k, r in rec.items():
+        lines.append(
+            f"| {k} | {r['n']} | {r['f0']} | {r['f2']} | {r['wrong']} | {len(r['err'])} | "
+            f"{rms(r['err']):.3f} ({rms(r['base']):.3f}) | "
+            f"{np.nanmedian(r['cal']) if r['cal'] else float('nan'):.1f} "
+            f"({np.nanmedian(r['cal_base']) if r['cal_base'] else float('nan'):.1f}) |"
+        )
+    return "\n".join(lines)
+
+
+def part_aimed(errors_deg, trials: int, seed: int = 7) -> str:
+    from domino_grid.core.io.plan import survey_skeleton
+    from domino_grid.core.io.survey import parse_survey
+    from domino_grid.core.plan.leapfrog import PlanOptions, plan_site
+    from domino_grid.core.sim.sample_site import sample_site
+    from domino_grid.core.sim.synthetic.survey_truth import render_step_photo, survey_truth
+
+    site = sample_site()
+    plan = plan_site(site, PlanOptions())
+    survey0 = parse_survey(survey_skeleton(site, plan), check_files=False, require_photos=False)
+    planned = {c.name: site.camera(c.physical_camera_id).to_camera() for c in survey0.photos}
+    lines = [
+        "| aim error | photos | found (0) / refused / wrong | found (2) / refused / wrong | found with holes |",
+        "|---|---|---|---|---|",
+    ]
+    for err in errors_deg:
+        c = {0: [0, 0, 0], 2: [0, 0, 0]}
+        holes = 0
+        n = 0
+        for t in range(trials):
+            truth = survey_truth(
+                survey0, planned, np.random.default_rng([seed, t]), position_sigma_m=0.02, aim_sigma_deg=err
+            )
+            by_id = {p.id: p for p in truth.placements}
+            for ph in survey0.photos:
+                on_floor = [by_id[i] for i in plan.steps[ph.step].placements]
+                img = render_step_photo(
+                    truth.cameras[ph.name],
+                    on_floor,
+                    site.target,
+                    rng=np.random.default_rng([seed, t, ph.step]),
+                    supersample=2,
+                )
+                n += 1
+                uv = truth.cameras[ph.name].project(truth.dots_world_m[ph.name])
+                for k in (0, 2):
+                    g = find_grid(img, ph.grid.rows, ph.grid.cols, options=GridFinderOptions(max_missing=k))
+                    if not g.found:
+                        c[k][1] += 1
+                        continue
+                    ok_pts = np.all(np.isfinite(g.points_px), axis=1)
+                    off = np.min(np.linalg.norm(g.points_px[ok_pts][:, None] - uv[None], axis=2), axis=1)
+                    good = bool(np.all(off < np.maximum(2.0, 3.0 * g.sigma_px[ok_pts])))
+                    c[k][0 if good else 2] += 1
+                    holes += int(k == 2 and g.missing.any())
+                sys.stderr.write(f"\raimed {err:g} deg: {n}   ")
+        sys.stderr.write("\n")
+        lines.append(f"| {err:g} deg | {n} | {' / '.join(map(str, c[0]))} | {' / '.join(map(str, c[2]))} | {holes} |")
+        print(lines[-1], flush=True)
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--parts", nargs="+", default=["holes", "aimed", "conditions"], choices=["conditions", "holes", "aimed"]
+    )
+    ap.add_argument("--n", type=int, default=40, help="photos per condition (conditions) and grids (holes)")
+    ap.add_argument("--n-big", type=int, default=8, help="photos of the 4000 x 3000 condition")
+    ap.add_argument("--aim-errors", type=float, nargs="+", default=[1.0, 2.0])
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--markdown", metavar="FILE", help="also write the tables to FILE")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.n, args.n_big, args.trials = 6, 2, 1
+    out = []
+    t0 = time.process_time()
+    for part in args.parts:
+        if part == "conditions":
+            out.append(part_conditions(args.n, args.n_big))
+        elif part == "holes":
+            out.append(part_holes(args.n))
+        else:
+            out.append(part_aimed(args.aim_errors, args.trials))
+        print("\n" + out[-1] + "\n", flush=True)
+    text = "\n\n".join(out) + f"\n\n(CPU {time.process_time() - t0:.0f} s)\n"
+    if args.markdown:
+        with open(args.markdown, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
