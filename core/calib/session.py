@@ -222,7 +222,8 @@ class PhotoGrid:
 
     Attributes:
         name: the photo entry's name (survey ``cameras[i].name``).
-        found: True when the whole grid was found.
+        found: True when the grid was found (a dot or two may be missing, as calibrate accepts them:
+            NaN rows in points_px, named in message).
         message: "found 4x5 (light dots)", "not found: <the finder's reason>", or why the photo could not be
             searched (missing, unreadable, another size than the camera's).
         n_candidates: dot-like regions the finder considered (0 when it did not run).
@@ -306,6 +307,8 @@ def find_photo_grids(
             if det.found
             else f"not found: {det.reason}"
         )
+        if det.found and det.diagnostics.missing_note:
+            message += f"; {det.diagnostics.missing_note}"  # solved from the others, as calibrate does
         out.append(
             PhotoGrid(name, bool(det.found), message, int(det.diagnostics.n_candidates), points, preview, grid_json)
         )

@@ -75,6 +75,14 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
        side or radius over each pitch: 0.21 x 0.28 of a cell for the paper's tiles, +-25 %),
        which rules out the board between dots, a lattice of every other dot and clutter; and
        the lattice must not go on past a side (step 3). Otherwise no grid is returned.
+    6. A grid with holes (``max_missing`` > 0, off by default; the pipeline's default is 2):
+       only once every scale and polarity found no whole grid, a partial lattice whose occupied
+       extent is exactly rows x cols with at most ``max_missing`` positions empty is the grid
+       when each empty position is cut (predicted within a dot size of the border or outside)
+       or read as not a dot (hidden), every row and column keeps 2 dots and no second lattice
+       as large is in view (:func:`core.detect.lattice._holed_grid`). It goes through steps 4-5
+       with its missing dots held at the prediction and left out of every fit and test; the
+       order uses their predicted positions; they come back as NaN rows (``missing``).
 
 Grid order (both methods). ``points_px`` is row-major over (r, c), r in [0, rows), c in [0, cols):
 

@@ -28,6 +28,8 @@ def _to_bgr8(image: np.ndarray) -> np.ndarray:
 def draw_detection(image: np.ndarray, detection: GridDetection, *, max_side_px: int = 1600) -> np.ndarray:
     """BGR uint8 preview: found dots numbered in the finder's row-major order (0 = grid (0, 0)),
     grid lines along rows and columns, and the diagnostics (or the reason it failed) as a caption.
+    A grid found with missing dots (NaN rows): the lines break there, the missing dots are named in
+    the caption.
 
     Args:
         image: the photo, (H, W) or (H, W, C), any dtype.
@@ -48,11 +50,26 @@ def draw_detection(image: np.ndarray, detection: GridDetection, *, max_side_px: 
     d = detection.diagnostics
     if detection.found:
         pts = detection.points_px.reshape(detection.rows, detection.cols, 2)
+        seen = np.all(np.isfinite(pts), axis=2)
+
+        def lines(row, ok, colour):
+            # one polyline per run of seen dots (a missing dot breaks the line)
+            run: list = []
+            for q, o in zip(list(row) + [None], list(ok) + [False]):
+                if o:
+                    run.append(p(q))
+                    continue
+                if len(run) > 1:
+                    cv2.polylines(img, [np.array(run, np.int32)], False, colour, thick)
+                run = []
+
         for r in range(detection.rows):
-            cv2.polylines(img, [np.array([p(q) for q in pts[r]], np.int32)], False, (255, 160, 0), thick)
+            lines(pts[r], seen[r], (255, 160, 0))
         for c in range(detection.cols):
-            cv2.polylines(img, [np.array([p(q) for q in pts[:, c]], np.int32)], False, (0, 160, 255), thick)
+            lines(pts[:, c], seen[:, c], (0, 160, 255))
         for k, uv in enumerate(detection.points_px):
+            if not np.all(np.isfinite(uv)):
+                continue
             q = p(uv)
             cv2.circle(img, q, max(3, int(6 * scale_txt)), (0, 255, 0), thick)
             cv2.putText(img, str(k), (q[0] + 5, q[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, scale_txt, (0, 0, 0), thick + 2)
@@ -62,6 +79,8 @@ def draw_detection(image: np.ndarray, detection: GridDetection, *, max_side_px: 
             f"found {detection.rows}x{detection.cols} ({d.polarity} dots{rms}), "
             f"{d.n_candidates} candidates, {d.time_s * 1000:.0f} ms"
         )
+        if d.missing_note:
+            caption += f"; {d.missing_note}"
         colour = (0, 200, 0)
     else:
         for uv in np.asarray(d.partial_points_px).reshape(-1, 2):

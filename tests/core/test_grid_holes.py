@@ -202,3 +202,20 @@ def test_the_limits_agree():
 
     assert command.MAX_MISSING_LIMIT == calibrate.MAX_MISSING_LIMIT == detection.MAX_MISSING_LIMIT
     assert calibrate.MAX_MISSING == PipelineOptions().max_missing
+
+
+def test_the_panels_find_grid_previews_a_grid_with_a_cut_dot(tmp_path):
+    """Find Grid (core.calib.session.find_photo_grids, as calibrate finds it): found, the missing dot
+    named in the row's message, the preview drawn around it, the grid JSON with null + missing."""
+    from domino_grid.core.calib.session import find_photo_grids
+
+    h = cut_dot_photo(_photo(2), "bottom")
+    img = tmp_path / "cam01.png"
+    cv2.imwrite(str(img), h.image)
+    (g,) = find_photo_grids(_survey_dict(h, img), tmp_path / "previews")
+    assert g.found and g.message.endswith("not found (outside the photo)"), g.message
+    assert np.isnan(g.points_px).any(axis=1).sum() == 1
+    d = json.loads(g.grid_json.read_text())
+    assert len(d["missing"]) == 1 and d["points_px"].count(None) == 1
+    preview = cv2.imread(str(g.preview))
+    assert preview is not None and preview.shape[:2] == h.image.shape[:2]
