@@ -171,6 +171,13 @@ def test_calibrate_solves_a_photo_with_a_cut_dot_and_names_it(tmp_path):
     # the camera where the truth has it: a few mm at 19 dots of this small photo
     err_mm = 1e3 * np.linalg.norm(o.camera.position_m - h.source.camera.position_m)
     assert err_mm < 50.0
+    assert any(w in x for x in run.result["summary"]["warnings"])  # "cam01: dot ... solved from 19 of 20"
+    (cam,) = run.result["cameras"]
+    assert w in cam["warnings"]
+    from domino_grid.core.report import write_report
+
+    html = write_report(tmp_path / "report", run=run).read_text()
+    assert "solved from 19 of 20" in html  # the report lists the camera's warning
     refused = calibrate_survey(load_survey(path), PipelineOptions(max_missing=0))
     assert refused.photos[0].status == "failed" and "found 19 of 20 dots" in refused.photos[0].error
 
