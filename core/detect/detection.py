@@ -108,6 +108,10 @@ class GridFinderOptions:
                 f"max_missing must be 0 to {MAX_MISSING_LIMIT} (dots a grid may lack), got {self.max_missing}",
                 field="max_missing",
             )
+        if self.max_missing and self.method == "paper":
+            raise InputError(
+                "max_missing needs the production method (the paper's finds whole grids only)", field="max_missing"
+            )
         if int(self.max_work_side_px) < 64:
             raise InputError("max_work_side_px must be >= 64", field="max_work_side_px")
 

@@ -115,6 +115,8 @@ def test_max_missing_0_is_todays_refusal_and_the_option_is_checked():
         GridFinderOptions(max_missing=5)
     with pytest.raises(InputError, match="whole number"):
         GridFinderOptions(max_missing=1.5)
+    with pytest.raises(InputError, match="production method"):
+        GridFinderOptions(max_missing=1, method="paper")
 
 
 def test_a_whole_grid_is_unchanged_by_max_missing():
