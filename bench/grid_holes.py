@@ -154,7 +154,8 @@ def _calibrated_error_mm(h, whole: bool, folder: str) -> float:
 
 def part_holes(n: int) -> str:
     kinds = ["cut-left", "cut-right", "cut-top", "cut-bottom", "occluded board", "occluded grey", "two occluded"]
-    rec = {k: dict(n=0, f0=0, f2=0, wrong=0, err=[], base=[], cal=[], cal_base=[]) for k in kinds}
+    kinds += ["large occluder", "two large occluders"]
+    rec = {k: dict(n=0, f0=0, f2=0, wrong=0, wrong_s=0, err=[], base=[], cal=[], cal_base=[]) for k in kinds}
     with tempfile.TemporaryDirectory() as folder:
         for seed in range(n):
             rng = np.random.default_rng([77, seed])
@@ -170,6 +171,9 @@ def part_holes(n: int) -> str:
             cases.append(("occluded board", occluded_photo(p, [k1], rng=seed)))
             cases.append(("occluded grey", occluded_photo(p, [k1], rng=seed, level="grey")))
             cases.append(("two occluded", occluded_photo(p, [k1, k2], rng=seed)))
+            big = dict(scale=1.6, turn=True)
+            cases.append(("large occluder", occluded_photo(p, [k1], rng=seed, **big)))
+            cases.append(("two large occluders", occluded_photo(p, [k1, k2], rng=seed, **big)))
             for kind, h in cases:
                 r = rec[kind]
                 r["n"] += 1
@@ -180,6 +184,8 @@ def part_holes(n: int) -> str:
                     continue
                 gp = gf_bench.Photo(h.image, rows, cols, h.points_px, "light", np.ones(1), None)
                 e = _present_errors(d2.points_px, gp)
+                # wrong beyond its stated sigma too (a doubtful dot carries its own: bench/aim_tolerance.py)
+                r["wrong_s"] += int(bool(np.any(e > np.maximum(2.0, 3.0 * np.nan_to_num(d2.sigma_px)))))
                 if np.nanmax(e) > 2.0:
                     r["wrong"] += 1
                     continue
@@ -195,8 +201,8 @@ def part_holes(n: int) -> str:
             sys.stderr.write(f"\rholes: {seed + 1}/{n}   ")
     sys.stderr.write("\n")
     lines = [
-        "| photos | n | found (0) | found (2) | wrong (2) | with holes | present dots' RMS px (whole photo's) | "
-        "camera position error mm, median (whole photo's) |",
+        "| photos | n | found (0) | found (2) | wrong (2): > 2 px / beyond 3 sigma_px | with holes | "
+        "present dots' RMS px (whole photo's) | camera position error mm, median (whole photo's) |",
         "|---|---|---|---|---|---|---|---|",
     ]
 
@@ -205,7 +211,7 @@ def part_holes(n: int) -> str:
 
     for k, r in rec.items():
         lines.append(
-            f"| {k} | {r['n']} | {r['f0']} | {r['f2']} | {r['wrong']} | {len(r['err'])} | "
+            f"| {k} | {r['n']} | {r['f0']} | {r['f2']} | {r['wrong']} / {r['wrong_s']} | {len(r['err'])} | "
             f"{rms(r['err']):.3f} ({rms(r['base']):.3f}) | "
             f"{np.nanmedian(r['cal']) if r['cal'] else float('nan'):.1f} "
             f"({np.nanmedian(r['cal_base']) if r['cal_base'] else float('nan'):.1f}) |"

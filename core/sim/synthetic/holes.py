@@ -103,12 +103,19 @@ def cut_dot_photo(photo: GridPhoto, side: str = "left", min_gap_sides: float = 1
 
 
 def occluded_photo(
-    photo: GridPhoto, indices: Sequence[int], *, rng: Seed, scale: float = 1.6, level: str = "board"
+    photo: GridPhoto,
+    indices: Sequence[int],
+    *,
+    rng: Seed,
+    scale: float = 1.3,
+    level: str = "board",
+    turn: bool = False,
 ) -> HoledPhoto:
     """The photo with an occluder painted over each dot of ``indices`` (row-major over the grid).
 
-    The occluder is the dot's outline grown ``scale`` times about its centre and turned by a
-    random angle, filled with the level around the dot (``"board"``: the median of a ring just
+    The occluder is the dot's outline grown ``scale`` times about its centre (1.3: the dot and a
+    margin, inside its cell; 1.6 and ``turn``: it also cuts into the neighbouring dots of a
+    foreshortened grid), with ``turn`` turned by a random angle, filled with the level around the dot (``"board"``: the median of a ring just
     outside the dot, so the dot is simply gone) or a mid grey (``"grey"``: halfway between that
     level and the dot's, a foot that is neither board nor dot), with the photo's noise.
 
@@ -118,6 +125,7 @@ def occluded_photo(
         rng: seed or Generator (angle, noise).
         scale: occluder size over the dot's.
         level: ``"board"`` or ``"grey"``.
+        turn: turn each occluder by a random angle in [0, 90) degrees.
     """
     if level not in ("board", "grey"):
         raise ValueError(f"level must be 'board' or 'grey', got {level!r}")
@@ -131,7 +139,7 @@ def occluded_photo(
         k = int(k)
         c = P[k]
         corners = photo.dot_corners_px[k] - c
-        ang = rng.uniform(0.0, np.pi / 2)
+        ang = rng.uniform(0.0, np.pi / 2) if turn else 0.0
         rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
         poly = c + scale * corners @ rot.T
         side = float(_dot_side_px(photo)[k]) + 1.0
