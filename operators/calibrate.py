@@ -190,6 +190,9 @@ class _CalibrateJob(OutputFolderJob):
         aside = [why for n, why in ss.left_out if n not in asked]  # left out of the joint solve, not asked for
         aside += [f"{x.name}: {x.reason}: left out of the solve" for x in value["left"] if x.name not in asked]
         report_lines(self, [camera_line(ok[n], solver) for n in names if n in scope])
+        # a photo whose grid lacked a dot or two (core.pipeline: "... not found (...): solved from 19 of 20")
+        holed = [f"{n}: {w}" for n in names if n in scope for w in ok[n].get("warnings", ()) if "solved from" in w]
+        report_lines(self, holed, "WARNING")
         report_lines(self, [why for _, why in failures], "WARNING")
         report_lines(self, [f"{w}: skipped" for w in skipped] + ss.notes + aside)
         if boards:

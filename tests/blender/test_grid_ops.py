@@ -103,3 +103,23 @@ def test_calibrate_from_blend_headless(addon, photo_camera, tmp_path, capsys):
     assert (out / "calibrated.blend").is_file()
     assert addon.cli.main(["calibrate", "--from-blend", str(tmp_path / "missing.blend"), "--out", str(out)]) == 2
     assert "missing.blend" in capsys.readouterr().err
+
+
+def test_find_grid_and_calibrate_a_photo_with_a_hidden_dot(addon, photo_camera, capsys):
+    """A foot over one dot (core.sim.synthetic.occluded_photo): the panel's Find Grid finds the grid as
+    calibrate does, naming the dot on the photo's row; Calibrate Selected Cameras solves the camera from
+    the other 19 dots and says so."""
+    cv2 = importlib.import_module("cv2")
+    holes = _mod(addon, "core.sim.synthetic.holes")
+    obj, shot = photo_camera
+    h = holes.occluded_photo(shot, [1 * 5 + 2], rng=11)
+    cv2.imwrite(obj.domino.photo_path, h.image)
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    status = obj.domino.grid_status
+    assert status.startswith("found 4x5") and status.endswith("not found (hidden)"), status
+    assert "grid found in 1/1 photos" in capsys.readouterr().out
+    assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
+    cam = _mod(addon, "bridge.cameras").read_camera(bpy.data.objects["cam07.calibrated"], bpy.context.scene)
+    assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05  # as with 20 dots (above)
+    out = capsys.readouterr().out
+    assert "solved from 19 of 20" in out, out
