@@ -438,6 +438,11 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     good = ~doubtful & ~gone
     noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
     sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
+    if holes and doubtful.any() and int(np.count_nonzero(gone | doubtful)) <= options.max_missing:
+        # in a grid with holes a dot off its neighbours is most likely partly hidden too (the
+        # occluder's edge over it; bench/grid_holes.py: 5.5 px off beside a hidden one): missing as
+        # well while max_missing allows, rather than passed on flagged
+        gone, doubtful = gone | doubtful, np.zeros_like(doubtful)
     if options.refine:
         # the dots must be the target's: half-extents (half side or radius) in the rectified
         # frame (lattice units, along c and r) against dot / 2 over the two pitches (either
