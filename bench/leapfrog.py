@@ -55,6 +55,7 @@ from domino_grid.core.plan.layout import build_lattice_map
 from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site, validate_plan
 from domino_grid.core.plan.leapfrog.bound import moves_lower_bound
 from domino_grid.core.plan.leapfrog.extras import network_photos
+from domino_grid.core.plan.leapfrog.roles import step_roles
 from domino_grid.core.plan.prediction import (
     DEFAULT_SIGMA_PX,
     backprojection_std_mm,
@@ -172,6 +173,8 @@ def planner_row(site, opt) -> dict:
         "ok": not problems and not plan.unplanned,
         "max_cams": max((len(s.cameras) for s in plan.steps), default=0),
         "extra": len(plan.extra_photos),
+        # per step: grid / relay / blank tiles laid (core.plan.leapfrog.roles), '*' marks a transit step
+        "roles": [[r.grid, r.relay, r.blank, bool(r.photos)] for r in step_roles(plan)],
     }
 
 
@@ -263,6 +266,20 @@ def _print_rows(rows, kind: str) -> bool:
         cells = " | ".join(f"{r[k]['dots']:5.1f}/{r[k]['view']:<5.1f}" for k, _ in PLANNERS)
         print(f"{r['label']:44s}    | {cells}")
     print()
+    missed = [r for r in rows if kind == "overlap" and r["ours"]["moves"] > 0.6 * r["fresh"]]
+    if missed:
+        print("Where ours' moves go on the sites above 0.6 x fresh (core.plan.leapfrog.roles): tiles laid per step")
+        print(
+            "as grid+relay+blank (grid: dots on a photo's grid; relay: dotted, on no grid; blank: no dots); * transit"
+        )
+        for r in missed:
+            roles = r["ours"]["roles"]
+            tot = [sum(x[k] for x in roles) for k in range(3)]
+            steps = " ".join(f"{g}+{rl}+{b}{'' if ph else '*'}" for g, rl, b, ph in roles)
+            print(
+                f"{r['label']:44s} {r['ours']['moves']:3d} = {tot[0]:2d} grid + {tot[1]:2d} relay + {tot[2]:2d} blank | {steps}"
+            )
+        print()
     return ok_all
 
 
