@@ -92,6 +92,15 @@ class PlanOptions:
             a plan whose worst photo is weak and worse than the beam search plan's, and the plan's
             warnings name its weak photos. ``inf``: no such test (photos Tsai would refuse outright
             still rank every plan with them last).
+        lattice_shifts: where the site file fixes no lattice, on sites of up to 16 cameras, also
+            plan on the lattice origins shifted by k / n of a pitch along each axis (n = this; the
+            n x n - 1 shifts screened by the block search alone) and keep a plan moving fewer tiles
+            that is no worse otherwise, its predicted world error included (:mod:`core.plan.
+            leapfrog.lattices`: a bridge spans whole lattice cells, so the origin decides its
+            tiles). 0 or 1: the floor's lattice only.
+        lattice_shift_above: shifted lattices are tried only for plans moving more than this
+            fraction of 4 tiles per camera (issue 15's yardstick of fresh tiles; 0: always): the
+            screens cost about half a plan each, spent where the chain, not the grids, dominates.
         roi_min_cells: floors whose bounding box holds more lattice cells than this (about
             90 x 90 m) are planned on their region of interest only: the cameras' footprints and
             corridors joining them (:mod:`core.plan.leapfrog.roi`).
@@ -131,6 +140,8 @@ class PlanOptions:
     improve_alternatives: int = 3
     weak_fraction: float = 0.5
     roi_min_cells: int = 40_000
+    lattice_shifts: int = 2
+    lattice_shift_above: float = 0.6
 
     def __post_init__(self) -> None:
         if self.order not in ("auto", "tsp", "site"):
@@ -145,6 +156,8 @@ class PlanOptions:
             raise ValueError("weak_fraction must be positive (inf: no guard)")
         if not 0.0 < self.share_quality_ratio <= 1.0:
             raise ValueError("share_quality_ratio must be in (0, 1]")
+        if self.lattice_shifts < 0 or self.lattice_shift_above < 0.0:
+            raise ValueError("lattice_shifts and lattice_shift_above must not be negative")
         if not 0.0 <= self.aim_tolerance_deg <= 10.0:
             raise ValueError("aim_tolerance_deg must be between 0 and 10")
 

@@ -23,6 +23,7 @@ from .cover import BlockCosts, choose_blocks, greedy_cover
 from .extras import extra_photo_candidates, with_extra_photos
 from .graph import TileGraph, _shortest
 from .improve import improve_block_runs
+from .lattices import on_shifted_lattices
 from .options import _BIG, PlanOptions
 from .ordering import _tsp_paths, _walking_distances
 from .ranking import PlanErrors, _most_accurate, _split_revisits, no_worse_than
@@ -99,6 +100,10 @@ _SMALL_SITE = 16
 def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
+    Where the site file fixes no lattice, a small site's plan that moves more than
+    ``options.lattice_shift_above`` x 4 tiles per camera is also planned on lattices shifted by a
+    fraction of a pitch, and the better plan kept (:mod:`.lattices`; its ``lattice`` says which).
+
     Args:
         site: the site (cameras, floor, walls, inventory, target, lattice).
         options: planning options.
@@ -108,6 +113,24 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         A :class:`Plan`; cameras that cannot be planned are listed in ``unplanned`` with a reason
         (when none can be planned, the plan has no steps).
     """
+    t0 = time.perf_counter()
+    plan = _plan_on_lattice(site, options, progress)
+    if (
+        options.lattice_shifts > 1
+        and site.lattice_origin_m is None
+        and options.strategy in ("auto", "blocks")
+        and plan.cameras
+        and len(site.cameras) <= _SMALL_SITE
+        and plan.moves_total > options.lattice_shift_above * 4 * len(site.cameras)
+    ):
+        call(progress, 0, 1, "planning on shifted lattices")
+        plan = on_shifted_lattices(site, plan, options, _plan_on_lattice)
+        plan = replace(plan, stats=dict(plan.stats, time_s=round(time.perf_counter() - t0, 3)))
+    return plan
+
+
+def _plan_on_lattice(site: Site, options: PlanOptions, progress: ProgressFn | None = None) -> Plan:
+    """:func:`plan_site` on the site's own lattice."""
     t0 = time.perf_counter()
     lattice = site.lattice
     inv = site.inventory.as_dict()

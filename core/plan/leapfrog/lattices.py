@@ -1,0 +1,126 @@
+"""The lattice's origin as a planning choice (:func:`on_shifted_lattices`).
+
+Where the site file fixes no lattice (docs/file_format.md ``site.lattice``), every tile snaps to a
+lattice whose tile corners line up with the floor's bounding-box corner
+(:meth:`core.plan.layout.Lattice.for_floor`). That origin is arbitrary, and it decides a plan's
+chain: a bridge between two grids spans a whole number of lattice cells (half a tile), so a gap of
+an odd number of cells costs half a tile more than it spans, and which dots a camera sees fully, or
+sees at all, at the edge of its view moves with the origin. Issue 15's L corridor with six cameras
+spread along it (docs/benchmarks/leapfrog.md) needs 15 moves on the floor's lattice (its bend is
+crossed by a 9-cell bridge: five tiles) and 14 on the lattice half a pitch over (four tiles).
+
+:func:`on_shifted_lattices` plans the site again on the lattice origins shifted by ``k / n`` of a
+pitch along each axis (``PlanOptions.lattice_shifts = n``), first with the block search alone (a
+screen: one beam, no local search, no tie-break, no prediction), and in full only where that
+screen moves fewer tiles than the plan so far. A shifted plan is kept only when it moves fewer tiles and is no
+worse otherwise: as many cameras planned, no photo refused by its own Tsai, its worst photo no
+weaker (:mod:`.solvability`), the tile laid last staying into the next step as often, and its
+predicted world error (``Plan.joint_dot_std_rms_mm``, when predicted) no higher than the floor
+lattice's plan: fewer tiles are never bought with accuracy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .options import PlanOptions
+from .ranking import _last_laid_lapses
+from .solvability import SolvabilityGuard, guard_limit
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from ..site import Site
+    from .result import Plan
+
+
+def shifted_origins(site: Site, n: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The lattice origins ``on_shifted_lattices`` tries: ((du, dv) in pitches, world origin_m) for
+    du, dv in {0, 1/n, ..., (n-1)/n}, the site's own origin (0, 0) left out."""
+    lat = site.lattice
+    out = []
+    for iu in range(n):
+        for iv in range(n):
+            if iu == iv == 0:
+                continue
+            du, dv = iu / n, iv / n
+            o = lat.to_world(np.array([[du, dv]]))[0]
+            out.append(((du, dv), (float(o[0]), float(o[1]))))
+    return out
+
+
+def _screen_options(options: PlanOptions) -> PlanOptions:
+    """The screen: the block search with one (the narrow) beam, no local search, no tie-break, no
+    prediction (about a fifth of a full plan's CPU on the sample site)."""
+    return replace(
+        options,
+        strategy="blocks",
+        beam_width=options.beam_width_small,
+        improve=0,
+        tie_break=0,
+        predict=False,
+        extra_photos=False,
+        lattice_shifts=0,
+    )
+
+
+def better_on_shifted(candidate: Plan, reference: Plan, best: Plan, guard: SolvabilityGuard) -> bool:
+    """Whether ``candidate`` (a plan on a shifted lattice) replaces ``best``: fewer moves than
+    ``best`` and no worse than ``reference`` (the floor lattice's plan) in anything else (module
+    docstring)."""
+    if len(candidate.unplanned) > len(reference.unplanned) or candidate.moves_total >= best.moves_total:
+        return False
+    if guard.refused(candidate) > guard.refused(reference):
+        return False
+    if guard.worst(candidate) > max(guard.limit, guard.worst(reference)):
+        return False
+    if _last_laid_lapses(candidate) > _last_laid_lapses(reference):
+        return False
+    e_new, e_ref = candidate.joint_dot_std_rms_mm, reference.joint_dot_std_rms_mm
+    if e_ref is not None and (e_new is None or e_new > e_ref):
+        return False
+    return True
+
+
+def on_shifted_lattices(
+    site: Site, plan: Plan, options: PlanOptions, plan_fn: Callable[[Site, PlanOptions], Plan]
+) -> Plan:
+    """The best of ``plan`` (planned on the site's lattice) and the site's plans on shifted lattices.
+
+    Args:
+        site: the site; its file fixes no lattice (``site.lattice_origin_m`` is None).
+        plan: the site's plan on its own lattice with ``options``.
+        options: the planning options (``lattice_shifts``: n, the shifts tried, k / n of a pitch).
+        plan_fn: ``plan_fn(site, options) -> Plan``: plans a site on its lattice (no further shifts).
+
+    Returns:
+        ``plan``, or the plan on a shifted lattice that :func:`better_on_shifted` prefers (its
+        ``lattice`` is the shifted one); either way ``stats["lattice_shift"]`` says what was tried:
+        ``tried`` (shifts screened), ``planned`` (of them planned in full), ``shift_pitch`` ((du, dv)
+        of the plan kept, pitches), ``moves_on_floor_lattice`` and ``cpu_s``.
+    """
+    c0 = time.process_time()
+    guard = SolvabilityGuard(site, limit=guard_limit(options.weak_fraction))
+    best, shift, planned = plan, (0.0, 0.0), 0
+    origins = shifted_origins(site, options.lattice_shifts)
+    for frac, origin in origins:
+        shifted = replace(site, lattice_origin_m=origin)
+        screen = plan_fn(shifted, _screen_options(options))
+        if len(screen.unplanned) > len(plan.unplanned) or screen.moves_total >= best.moves_total:
+            continue
+        planned += 1
+        full = plan_fn(shifted, replace(options, lattice_shifts=0))
+        if better_on_shifted(full, plan, best, guard):
+            best, shift = full, frac
+    info = {
+        "tried": len(origins),
+        "planned": planned,
+        "shift_pitch": [round(shift[0], 4), round(shift[1], 4)],
+        "moves_on_floor_lattice": plan.moves_total,
+        "cpu_s": round(time.process_time() - c0, 3),
+    }
+    return replace(best, stats=dict(best.stats, lattice_shift=info))
