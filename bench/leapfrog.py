@@ -55,7 +55,6 @@ from domino_grid.core.plan.layout import build_lattice_map
 from domino_grid.core.plan.leapfrog import PlanOptions, analyse_view, plan_site, validate_plan
 from domino_grid.core.plan.leapfrog.bound import moves_lower_bound
 from domino_grid.core.plan.leapfrog.extras import network_photos
-from domino_grid.core.plan.leapfrog.roles import step_roles
 from domino_grid.core.plan.prediction import (
     DEFAULT_SIGMA_PX,
     backprojection_std_mm,
@@ -173,9 +172,17 @@ def planner_row(site, opt) -> dict:
         "ok": not problems and not plan.unplanned,
         "max_cams": max((len(s.cameras) for s in plan.steps), default=0),
         "extra": len(plan.extra_photos),
-        # per step: grid / relay / blank tiles laid (core.plan.leapfrog.roles), '*' marks a transit step
-        "roles": [[r.grid, r.relay, r.blank, bool(r.photos)] for r in step_roles(plan)],
+        # per step: grid / relay / blank tiles laid and whether a photo is taken (None: a tree without roles)
+        "roles": _roles(plan),
     }
+
+
+def _roles(plan) -> list | None:
+    try:  # (main's checkout in a child process may predate core.plan.leapfrog.roles)
+        from domino_grid.core.plan.leapfrog.roles import step_roles
+    except ImportError:
+        return None
+    return [[r.grid, r.relay, r.blank, bool(r.photos)] for r in step_roles(plan)]
 
 
 def _child_row(expr: str) -> None:

@@ -20,13 +20,13 @@ from domino_grid.core.sim.planning_sites import l_corridor_even_site
 def spread():
     """The L corridor with 6 cameras spread along it, planned on the floor's lattice and with shifts."""
     site = l_corridor_even_site(0)
-    return site, plan_site(site, PlanOptions(lattice_shifts=0)), plan_site(site, PlanOptions())
+    return site, plan_site(site, PlanOptions(lattice_shifts=())), plan_site(site, PlanOptions())
 
 
 def test_shifted_origins_are_fractions_of_a_pitch_without_the_sites_own():
     site = l_corridor_even_site(0)
-    got = shifted_origins(site, 2)
-    assert [f for f, _ in got] == [(0.0, 0.5), (0.5, 0.0), (0.5, 0.5)]
+    got = shifted_origins(site, ((0.0, 0.0), (0.0, 0.5), (0.5, 0.0), (0.5, 0.5), (0.25, 0.75)))
+    assert [f for f, _ in got] == [(0.0, 0.5), (0.5, 0.0), (0.5, 0.5), (0.25, 0.75)]
     t = site.target
     o0 = np.array(site.lattice.origin_m)
     for (du, dv), o in got:

@@ -16,7 +16,7 @@ def spread():
     """The L corridor with 6 cameras spread along it: its plan on the floor's lattice bridges the bend
     with a transit step (docs/benchmarks/leapfrog.md's diagnosis)."""
     site = l_corridor_even_site(0)
-    plan = plan_site(site, PlanOptions(predict=False, lattice_shifts=0))
+    plan = plan_site(site, PlanOptions(predict=False, lattice_shifts=()))
     assert validate_plan(site, plan) == [] and plan.unplanned == ()
     return site, plan
 

@@ -8,9 +8,10 @@ an odd number of cells costs half a tile more than it spans, and which dots a ca
 sees at all, at the edge of its view moves with the origin. Issue 15's L corridor with six cameras
 spread along it (docs/benchmarks/leapfrog.md) needs 15 moves on the floor's lattice (its bend is
 crossed by a 9-cell bridge: five tiles) and 14 on the lattice half a pitch over (four tiles).
+(docs/benchmarks/leapfrog.md has the 16 quarter-pitch shifts of two sites.)
 
-:func:`on_shifted_lattices` plans the site again on the lattice origins shifted by ``k / n`` of a
-pitch along each axis (``PlanOptions.lattice_shifts = n``), first with the block search alone (a
+:func:`on_shifted_lattices` plans the site again on the lattice origins shifted by fractions of a
+pitch (``PlanOptions.lattice_shifts``; by default half a pitch along both axes), first with the block search alone (a
 screen: one beam, no local search, no tie-break, no prediction), and in full only where that
 screen moves fewer tiles than the plan so far. A shifted plan is kept only when it moves fewer tiles and is no
 worse otherwise: as many cameras planned, no photo refused by its own Tsai, its worst photo no
@@ -38,18 +39,19 @@ if TYPE_CHECKING:
     from .result import Plan
 
 
-def shifted_origins(site: Site, n: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """The lattice origins ``on_shifted_lattices`` tries: ((du, dv) in pitches, world origin_m) for
-    du, dv in {0, 1/n, ..., (n-1)/n}, the site's own origin (0, 0) left out."""
+def shifted_origins(
+    site: Site, shifts: tuple[tuple[float, float], ...]
+) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The lattice origins :func:`on_shifted_lattices` tries: ((du, dv) in pitches, world origin_m)
+    for each shift of ``shifts`` (fractions of a pitch along the lattice's u and v), the site's own
+    origin (0, 0) left out."""
     lat = site.lattice
     out = []
-    for iu in range(n):
-        for iv in range(n):
-            if iu == iv == 0:
-                continue
-            du, dv = iu / n, iv / n
-            o = lat.to_world(np.array([[du, dv]]))[0]
-            out.append(((du, dv), (float(o[0]), float(o[1]))))
+    for du, dv in shifts:
+        if du == dv == 0:
+            continue
+        o = lat.to_world(np.array([[du, dv]]))[0]
+        out.append(((float(du), float(dv)), (float(o[0]), float(o[1]))))
     return out
 
 
@@ -64,7 +66,7 @@ def _screen_options(options: PlanOptions) -> PlanOptions:
         tie_break=0,
         predict=False,
         extra_photos=False,
-        lattice_shifts=0,
+        lattice_shifts=(),
     )
 
 
@@ -94,7 +96,7 @@ def on_shifted_lattices(
     Args:
         site: the site; its file fixes no lattice (``site.lattice_origin_m`` is None).
         plan: the site's plan on its own lattice with ``options``.
-        options: the planning options (``lattice_shifts``: n, the shifts tried, k / n of a pitch).
+        options: the planning options (``lattice_shifts``: the (du, dv) shifts tried, pitches).
         plan_fn: ``plan_fn(site, options) -> Plan``: plans a site on its lattice (no further shifts).
 
     Returns:
@@ -113,7 +115,7 @@ def on_shifted_lattices(
         if len(screen.unplanned) > len(plan.unplanned) or screen.moves_total >= best.moves_total:
             continue
         planned += 1
-        full = plan_fn(shifted, replace(options, lattice_shifts=0))
+        full = plan_fn(shifted, replace(options, lattice_shifts=()))
         if better_on_shifted(full, plan, best, guard):
             best, shift = full, frac
     info = {

@@ -93,11 +93,13 @@ class PlanOptions:
             warnings name its weak photos. ``inf``: no such test (photos Tsai would refuse outright
             still rank every plan with them last).
         lattice_shifts: where the site file fixes no lattice, on sites of up to 16 cameras, also
-            plan on the lattice origins shifted by k / n of a pitch along each axis (n = this; the
-            n x n - 1 shifts screened by the block search alone) and keep a plan moving fewer tiles
-            that is no worse otherwise, its predicted world error included (:mod:`core.plan.
-            leapfrog.lattices`: a bridge spans whole lattice cells, so the origin decides its
-            tiles). 0 or 1: the floor's lattice only.
+            plan on the lattice origins shifted by these (du, dv) fractions of a pitch (screened
+            by the block search alone first) and keep a plan moving fewer tiles that is no worse
+            otherwise, its predicted world error included (:mod:`core.plan.leapfrog.lattices`: a
+            bridge spans whole lattice cells, so the origin decides its tiles). Default: half a
+            pitch along both axes (on the benchmark the one shift that pays: the other two
+            half-pitch shifts found nothing more and cost a refused full plan on the sample site).
+            (): the floor's lattice only.
         lattice_shift_above: shifted lattices are tried only for plans moving more than this
             fraction of 4 tiles per camera (issue 15's yardstick of fresh tiles; 0: always): the
             screens cost about half a plan each, spent where the chain, not the grids, dominates.
@@ -140,7 +142,7 @@ class PlanOptions:
     improve_alternatives: int = 3
     weak_fraction: float = 0.5
     roi_min_cells: int = 40_000
-    lattice_shifts: int = 2
+    lattice_shifts: tuple[tuple[float, float], ...] = ((0.5, 0.5),)
     lattice_shift_above: float = 0.6
 
     def __post_init__(self) -> None:
@@ -156,8 +158,8 @@ class PlanOptions:
             raise ValueError("weak_fraction must be positive (inf: no guard)")
         if not 0.0 < self.share_quality_ratio <= 1.0:
             raise ValueError("share_quality_ratio must be in (0, 1]")
-        if self.lattice_shifts < 0 or self.lattice_shift_above < 0.0:
-            raise ValueError("lattice_shifts and lattice_shift_above must not be negative")
+        if self.lattice_shift_above < 0.0 or any(not (0.0 <= x < 1.0) for sh in self.lattice_shifts for x in sh):
+            raise ValueError("lattice_shifts are (du, dv) pitch fractions in [0, 1); lattice_shift_above >= 0")
         if not 0.0 <= self.aim_tolerance_deg <= 10.0:
             raise ValueError("aim_tolerance_deg must be between 0 and 10")
 

@@ -116,7 +116,7 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
     t0 = time.perf_counter()
     plan = _plan_on_lattice(site, options, progress)
     if (
-        options.lattice_shifts > 1
+        options.lattice_shifts
         and site.lattice_origin_m is None
         and options.strategy in ("auto", "blocks")
         and plan.cameras
