@@ -351,6 +351,16 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
     dot_polarity: EnumProperty(
         name="Dots", items=POLARITIES, default="auto", description="Dot colour the grid finder looks for"
     )
+    # commands/calibrate.py MAX_MISSING / MAX_MISSING_LIMIT (tests/blender/test_grid_ops.py checks they agree)
+    max_missing_dots: IntProperty(
+        name="Missing Dots",
+        default=2,
+        min=0,
+        max=4,
+        description="A photo's grid may lack up to this many dots (cut by the frame, hidden by a foot): Find Grid "
+        "and Calibrate solve its camera from the others and name the missing dots; 0 refuses such a photo "
+        "(calibrate --max-missing)",
+    )
     inventory_dotted: IntProperty(name="Dotted", default=8, min=0, description="Dotted tiles the crew has")
     inventory_blank: IntProperty(name="Blank", default=2, min=0, description="Blank (dotless) tiles the crew has")
     inventory_half_length: IntProperty(

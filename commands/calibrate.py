@@ -72,11 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-missing",
         type=int,
-        default=MAX_MISSING,
         metavar="N",
         help=f"a photo's grid may lack up to N dots, 0 to {MAX_MISSING_LIMIT} (cut by the photo's border or "
         f"hidden; the camera is solved from the others and says so in its warnings; default {MAX_MISSING}, "
-        "0: such a photo is refused)",
+        "with --from-blend the .blend's Missing Dots; 0: such a photo is refused)",
     )
     parser.add_argument("--per-camera", action="store_true", help="solve each camera alone (no joint solve)")
     parser.add_argument("--no-blend", action="store_true", help="do not write calibrated.blend")
@@ -141,7 +140,7 @@ def survey_inputs(paths, surveys) -> list[tuple[str, str]]:
 
 def run(args: argparse.Namespace) -> int:
     sigma = sigma_flag(args.sigma_px)
-    if not (0 <= args.max_missing <= MAX_MISSING_LIMIT):
+    if args.max_missing is not None and not (0 <= args.max_missing <= MAX_MISSING_LIMIT):
         raise InputError(
             f"--max-missing must be 0 to {MAX_MISSING_LIMIT} (dots a photo's grid may lack), got {args.max_missing}"
         )
@@ -176,9 +175,8 @@ def run(args: argparse.Namespace) -> int:
     _check_exports_apart(exports, out_items)
     from ..core.pipeline import PipelineOptions, calibrate_survey  # (scipy, OpenCV: after the checks)
 
-    opts = PipelineOptions(
-        polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=args.max_missing
-    )
+    max_missing = MAX_MISSING if args.max_missing is None else args.max_missing
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=max_missing)
     done = []
     with RunOutputs(out, kind=NAME, command=command_line(), known=items, inputs=inputs) as ro:
         for path, survey, sub in zip(args.surveys, surveys, subdirs):
@@ -542,9 +540,9 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     check_no_overlap(inputs, out_items + exports)
     _check_exports_apart(exports, out_items)
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
-    opts = PipelineOptions(
-        polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=args.max_missing
-    )
+    # the panel's Missing Dots unless the command line gives --max-missing (as the panel solves it)
+    max_missing = scene.domino.max_missing_dots if args.max_missing is None else args.max_missing
+    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=max_missing)
     with RunOutputs(out, kind=NAME, command=command_line(), known=CALIBRATE_SET, inputs=inputs) as ro:
         run_ = calibrate_survey(survey, opts, progress=prog)
         photos = write_undistorted_photos(run_, ro.staging)

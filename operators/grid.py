@@ -79,14 +79,14 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
         for h in (photo_holders(scene).get(n) for n in no_photo):
             if h is not None:
                 h.grid_status = ""
-        return {"survey": survey, "out": out_dir, "no_photo": no_photo}
+        return {"survey": survey, "out": out_dir, "no_photo": no_photo, "max_missing": scene.domino.max_missing_dots}
 
     def work(self, inputs, progress):
         """The finder on every photo, its previews into the staging folder (no bpy; ``self`` unused)."""
         staging = staging_dir(inputs["out"])
         shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, left by a Blender that quit mid-run
         try:
-            return find_photo_grids(inputs["survey"], staging, progress=progress)
+            return find_photo_grids(inputs["survey"], staging, max_missing=inputs["max_missing"], progress=progress)
         except BaseException:  # Esc (JobCancelled) or an error: nothing of this run stays
             shutil.rmtree(staging, ignore_errors=True)
             raise

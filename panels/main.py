@@ -269,6 +269,7 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
         layout.use_property_decorate = False
         props = context.scene.domino
         layout.prop(props, "dot_polarity")
+        layout.prop(props, "max_missing_dots")
         layout.prop(props, "principal_point")
         row = scene_survey.principal_point_row(context.scene)
         if row is not None:  # the plan's per-camera choice: kept (Auto) or overridden, never silently

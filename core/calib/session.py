@@ -251,7 +251,7 @@ def preview_stem(name: str) -> str:
 
 
 def find_photo_grids(
-    survey_dict: dict, out_dir: PathLike, *, progress: ProgressFn | None = None
+    survey_dict: dict, out_dir: PathLike, *, max_missing: int = 2, progress: ProgressFn | None = None
 ) -> tuple[PhotoGrid, ...]:
     """Find the grid in every photo entry's photo as ``calibrate`` does on the survey, and write what was found.
 
@@ -265,6 +265,8 @@ def find_photo_grids(
         survey_dict: a ``domino-survey/1`` dict: ``target`` and ``cameras`` with absolute ``image`` paths
             (entries without an image are skipped).
         out_dir: the folder for the previews (created).
+        max_missing: a grid lacking up to this many dots is found (``PipelineOptions.max_missing``, as
+            ``calibrate --max-missing``; the panel's Missing Dots).
         progress: optional ``progress(done, total, message)``, once per photo.
 
     Returns:
@@ -291,7 +293,7 @@ def find_photo_grids(
         try:
             survey = parse_survey(one, path=None, check_files=False)
             photo = survey.photos[0]
-            points, det, _ = _points_for(photo, PipelineOptions(), survey)
+            points, det, _ = _points_for(photo, PipelineOptions(max_missing=max_missing), survey)
         except DominoError as exc:
             out.append(PhotoGrid(name, False, str(exc)))
             continue

@@ -123,3 +123,34 @@ def test_find_grid_and_calibrate_a_photo_with_a_hidden_dot(addon, photo_camera, 
     assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05  # as with 20 dots (above)
     out = capsys.readouterr().out
     assert "solved from 19 of 20" in out, out
+
+
+def test_missing_dots_option_refuses_a_photo_with_a_hidden_dot_in_the_panel_and_from_blend(
+    addon, photo_camera, tmp_path, capsys
+):
+    """The Calibrate panel's Missing Dots is calibrate's --max-missing: at 0 Find Grid and Calibrate refuse
+    the photo with a hidden dot; `calibrate --from-blend` takes the .blend's value unless --max-missing
+    is given; its default and limit are the command line's."""
+    cv2 = importlib.import_module("cv2")
+    holes = _mod(addon, "core.sim.synthetic.holes")
+    calibrate = _mod(addon, "commands.calibrate")
+    rna = bpy.context.scene.domino.bl_rna.properties["max_missing_dots"]
+    assert (rna.default, rna.hard_min, rna.hard_max) == (calibrate.MAX_MISSING, 0, calibrate.MAX_MISSING_LIMIT)
+    obj, shot = photo_camera
+    cv2.imwrite(obj.domino.photo_path, holes.occluded_photo(shot, [1 * 5 + 2], rng=11).image)
+    bpy.context.scene.domino.max_missing_dots = 0
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    assert obj.domino.grid_status.startswith("not found:"), obj.domino.grid_status
+    assert "grid found in 0/1 photos" in capsys.readouterr().out
+    with pytest.raises(RuntimeError, match="cam07"):  # the one camera cannot be solved: an ERROR line naming it
+        bpy.ops.domino.calibrate_cameras()
+    assert "cam07.calibrated" not in bpy.data.objects
+    src = tmp_path / "site.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(src))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert addon.cli.main(["calibrate", "--from-blend", str(src), "--out", str(tmp_path / "b0"), "--quiet"]) == 1
+    capsys.readouterr()
+    out = tmp_path / "b2"
+    args = ["calibrate", "--from-blend", str(src), "--out", str(out), "--quiet", "--max-missing", "2"]
+    assert addon.cli.main(args) == 0
+    assert "solved from 19 of 20" in (out / "result.json").read_text()
