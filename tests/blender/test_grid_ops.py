@@ -142,8 +142,8 @@ def test_missing_dots_option_refuses_a_photo_with_a_hidden_dot_in_the_panel_and_
     assert bpy.ops.domino.find_grid() == {"FINISHED"}
     assert obj.domino.grid_status.startswith("not found:"), obj.domino.grid_status
     assert "grid found in 0/1 photos" in capsys.readouterr().out
-    with pytest.raises(RuntimeError, match="cam07"):  # the one camera cannot be solved: an ERROR line naming it
-        bpy.ops.domino.calibrate_cameras()
+    assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
+    assert "cam07: grid not found: found 19 of 20 dots" in capsys.readouterr().out
     assert "cam07.calibrated" not in bpy.data.objects
     src = tmp_path / "site.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(src))
