@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         ("--dot-size-m", args.dot_size_m),
     ):
         number_flag(v, flag, positive=True, maximum=100.0, example="1.02")
-    from ..core.detect.grid_finder import GridFinderOptions, find_grid
+    from ..core.detect.grid_finder import GridFinderOptions, find_grid, with_missing_hint
     from ..core.io.images import image_header, load_image
     from ..core.io.survey import atomic_write_text
     from ..core.target import DominoTarget
@@ -151,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
     for path in args.images:
         image = load_image(path)
         try:
-            detection = find_grid(image, args.rows, args.cols, options=options)
+            detection = with_missing_hint(
+                image, find_grid(image, args.rows, args.cols, options=options), options, "--max-missing {n}"
+            )
             results.append(detection.to_dict(image=path))
         except DominoError as exc:
             results.append(_not_found(path, args, str(exc)))

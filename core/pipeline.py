@@ -167,7 +167,7 @@ def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     """(points_px in the survey's or the finder's order, detection or None, given_order: bool)."""
     if photo.points_px is not None:
         return photo.points_px, None, True
-    from .detect.grid_finder import GridFinderOptions, find_grid
+    from .detect.grid_finder import GridFinderOptions, find_grid, with_missing_hint
     from .io.images import load_image
 
     assert photo.image_path is not None and photo.grid is not None  # a photo without points_px has both (read_survey)
@@ -175,6 +175,7 @@ def _points_for(photo: SurveyPhoto, opts: PipelineOptions, survey: Survey):
     polarity = opts.polarity or photo.dot_polarity or survey.target.dot_polarity or "auto"
     options = GridFinderOptions(polarity=polarity, target=survey.target, max_missing=opts.max_missing)
     det = find_grid(image, photo.grid.rows, photo.grid.cols, options=options)
+    det = with_missing_hint(image, det, options, "--max-missing {n} (the Calibrate panel's Missing Dots)")
     return (det.points_px if det.found else None), det, False
 
 

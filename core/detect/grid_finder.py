@@ -113,11 +113,13 @@ Modules (this one is the public face; the others are private to the finder):
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from ..io.images import load_image  # noqa: F401  (moved to core.io.images; kept importable here)
 from .candidates import _to_gray
 from .detection import (
+    MAX_MISSING_LIMIT,
     METHODS,
     POLARITIES,
     THRESHOLD_METHODS,
@@ -144,6 +146,7 @@ __all__ = [
     "canonical_grid_order",
     "find_grid",
     "load_image",
+    "with_missing_hint",
 ]
 
 
@@ -176,3 +179,25 @@ def find_grid(
     if options.method == "paper":
         return _paper_find(gray.full(), rows, cols, options, t0)
     return _production_find(gray, rows, cols, options, t0)
+
+
+def with_missing_hint(image: np.ndarray, det: GridDetection, options: GridFinderOptions, allow: str) -> GridDetection:
+    """``det`` (refused by :func:`find_grid` with ``options``), its reason saying how to take the grid
+    when it lacks only a few dots that ``options.max_missing`` did not allow.
+
+    The finder runs again allowing exactly the dots it lacked (at most ``MAX_MISSING_LIMIT``); only
+    when that finds the grid does the reason grow, naming the dots and what to change (``allow``,
+    e.g. ``"--max-missing {n}"``: ``{n}`` becomes the count). Any other answer is returned as it is
+    (one more finder run on a photo refused with a few dots short, none otherwise).
+    """
+    if det.found or options.method != "production":
+        return det
+    need = det.rows * det.cols - det.diagnostics.n_dots_found
+    if not (options.max_missing < need <= MAX_MISSING_LIMIT):
+        return det
+    again = find_grid(image, det.rows, det.cols, options=replace(options, max_missing=need))
+    if not again.found:
+        return det
+    what = "dot" if need == 1 else "dots"
+    hint = f"{again.diagnostics.missing_note}; to solve from the others allow {need} missing {what}: "
+    return replace(det, reason=f"{det.reason}; {hint}{allow.format(n=need)}")

@@ -141,6 +141,7 @@ def test_missing_dots_option_refuses_a_photo_with_a_hidden_dot_in_the_panel_and_
     bpy.context.scene.domino.max_missing_dots = 0
     assert bpy.ops.domino.find_grid() == {"FINISHED"}
     assert obj.domino.grid_status.startswith("not found:"), obj.domino.grid_status
+    assert "allow 1 missing dot: --max-missing 1 (the Calibrate panel's Missing Dots)" in obj.domino.grid_status
     assert "grid found in 0/1 photos" in capsys.readouterr().out
     assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
     assert "cam07: grid not found: found 19 of 20 dots" in capsys.readouterr().out

@@ -182,6 +182,11 @@ def test_calibrate_solves_a_photo_with_a_cut_dot_and_names_it(tmp_path):
     assert "solved from 19 of 20" in html  # the report lists the camera's warning
     refused = calibrate_survey(load_survey(path), PipelineOptions(max_missing=0))
     assert refused.photos[0].status == "failed" and "found 19 of 20 dots" in refused.photos[0].error
+    # and says what to change: the dot it lacks and the option that takes it
+    assert refused.photos[0].error.endswith(
+        "not found (outside the photo); to solve from the others allow 1 missing dot: "
+        "--max-missing 1 (the Calibrate panel's Missing Dots)"
+    ), refused.photos[0].error
 
 
 def test_find_grid_max_missing_writes_null_and_missing(tmp_path, capsys):
@@ -194,6 +199,7 @@ def test_find_grid_max_missing_writes_null_and_missing(tmp_path, capsys):
     assert main(["find-grid", str(img), "--rows", "4", "--cols", "5", "--json", str(out)]) == 1
     today = json.loads(out.read_text())
     assert today["found"] is False and "missing" not in today
+    assert today["reason"].endswith("allow 1 missing dot: --max-missing 1"), today["reason"]  # what to change
     assert main(["find-grid", str(img), "--rows", "4", "--cols", "5", "--max-missing", "2", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["found"] is True and d["missing"] == [[0, 0]]
