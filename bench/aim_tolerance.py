@@ -64,10 +64,11 @@ def rule_breaks(site, plan, error_deg: float, trials: int, seed: int) -> int:
     return n
 
 
-def finder_outcomes(site, plan, error_deg: float, trials: int, seed: int) -> tuple[int, int, int]:
+def aimed_photos(site, plan, error_deg: float, trials: int, seed: int):
+    """Every planned photo of ``plan`` met by a truth drawn as the demo draws it (module docstring),
+    ``trials`` times: yields (the survey's photo entry, the rendered image, the dots' true images px)."""
     survey0 = parse_survey(survey_skeleton(site, plan), check_files=False, require_photos=False)
     planned = {c.name: site.camera(c.physical_camera_id).to_camera() for c in survey0.photos}
-    found = refused = wrong = 0
     for t in range(trials):
         truth = survey_truth(
             survey0, planned, np.random.default_rng([seed, t]), position_sigma_m=0.02, aim_sigma_deg=error_deg
@@ -82,14 +83,19 @@ def finder_outcomes(site, plan, error_deg: float, trials: int, seed: int) -> tup
                 rng=np.random.default_rng([seed, t, ph.step]),
                 supersample=2,
             )
-            g = find_grid(img, ph.grid.rows, ph.grid.cols)
-            if not g.found:
-                refused += 1
-                continue
-            uv = truth.cameras[ph.name].project(truth.dots_world_m[ph.name])
-            off = np.min(np.linalg.norm(g.points_px[:, None] - uv[None], axis=2), axis=1)
-            ok = bool(np.all(off < np.maximum(2.0, 3.0 * g.sigma_px)))  # a doubtful dot carries its own sigma
-            found, wrong = (found + 1, wrong) if ok else (found, wrong + 1)
+            yield ph, img, truth.cameras[ph.name].project(truth.dots_world_m[ph.name])
+
+
+def finder_outcomes(site, plan, error_deg: float, trials: int, seed: int) -> tuple[int, int, int]:
+    found = refused = wrong = 0
+    for ph, img, uv in aimed_photos(site, plan, error_deg, trials, seed):
+        g = find_grid(img, ph.grid.rows, ph.grid.cols)
+        if not g.found:
+            refused += 1
+            continue
+        off = np.min(np.linalg.norm(g.points_px[:, None] - uv[None], axis=2), axis=1)
+        ok = bool(np.all(off < np.maximum(2.0, 3.0 * g.sigma_px)))  # a doubtful dot carries its own sigma
+        found, wrong = (found + 1, wrong) if ok else (found, wrong + 1)
     return found, refused, wrong
 
 

@@ -220,16 +220,13 @@ def part_holes(n: int) -> str:
 
 
 def part_aimed(errors_deg, trials: int, seed: int = 7) -> str:
-    from domino_grid.core.io.plan import survey_skeleton
-    from domino_grid.core.io.survey import parse_survey
+    from aim_tolerance import aimed_photos  # (bench/: the same truth and renderer)
+
     from domino_grid.core.plan.leapfrog import PlanOptions, plan_site
     from domino_grid.core.sim.sample_site import sample_site
-    from domino_grid.core.sim.synthetic.survey_truth import render_step_photo, survey_truth
 
     site = sample_site()
     plan = plan_site(site, PlanOptions())
-    survey0 = parse_survey(survey_skeleton(site, plan), check_files=False, require_photos=False)
-    planned = {c.name: site.camera(c.physical_camera_id).to_camera() for c in survey0.photos}
     lines = [
         "| aim error | photos | found (0) / refused / wrong | found (2) / refused / wrong | found with holes |",
         "|---|---|---|---|---|",
@@ -238,33 +235,19 @@ def part_aimed(errors_deg, trials: int, seed: int = 7) -> str:
         c = {0: [0, 0, 0], 2: [0, 0, 0]}
         holes = 0
         n = 0
-        for t in range(trials):
-            truth = survey_truth(
-                survey0, planned, np.random.default_rng([seed, t]), position_sigma_m=0.02, aim_sigma_deg=err
-            )
-            by_id = {p.id: p for p in truth.placements}
-            for ph in survey0.photos:
-                on_floor = [by_id[i] for i in plan.steps[ph.step].placements]
-                img = render_step_photo(
-                    truth.cameras[ph.name],
-                    on_floor,
-                    site.target,
-                    rng=np.random.default_rng([seed, t, ph.step]),
-                    supersample=2,
-                )
-                n += 1
-                uv = truth.cameras[ph.name].project(truth.dots_world_m[ph.name])
-                for k in (0, 2):
-                    g = find_grid(img, ph.grid.rows, ph.grid.cols, options=GridFinderOptions(max_missing=k))
-                    if not g.found:
-                        c[k][1] += 1
-                        continue
-                    ok_pts = np.all(np.isfinite(g.points_px), axis=1)
-                    off = np.min(np.linalg.norm(g.points_px[ok_pts][:, None] - uv[None], axis=2), axis=1)
-                    good = bool(np.all(off < np.maximum(2.0, 3.0 * g.sigma_px[ok_pts])))
-                    c[k][0 if good else 2] += 1
-                    holes += int(k == 2 and g.missing.any())
-                sys.stderr.write(f"\raimed {err:g} deg: {n}   ")
+        for ph, img, uv in aimed_photos(site, plan, err, trials, seed):
+            n += 1
+            for k in (0, 2):
+                g = find_grid(img, ph.grid.rows, ph.grid.cols, options=GridFinderOptions(max_missing=k))
+                if not g.found:
+                    c[k][1] += 1
+                    continue
+                ok_pts = np.all(np.isfinite(g.points_px), axis=1)
+                off = np.min(np.linalg.norm(g.points_px[ok_pts][:, None] - uv[None], axis=2), axis=1)
+                good = bool(np.all(off < np.maximum(2.0, 3.0 * g.sigma_px[ok_pts])))
+                c[k][0 if good else 2] += 1
+                holes += int(k == 2 and g.missing.any())
+            sys.stderr.write(f"\raimed {err:g} deg: {n}   ")
         sys.stderr.write("\n")
         lines.append(f"| {err:g} deg | {n} | {' / '.join(map(str, c[0]))} | {' / '.join(map(str, c[2]))} | {holes} |")
         print(lines[-1], flush=True)
