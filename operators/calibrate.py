@@ -127,7 +127,7 @@ class _CalibrateJob(OutputFolderJob):
             "previous": result_scene.stored_result(),
             "prev_digests": prev_digests,
             "inputs": inputs,
-            "max_missing": scene.domino.max_missing_dots,
+            "options": PipelineOptions(max_missing=scene.domino.max_missing_dots),  # the panel's Missing Dots
             "command": f"Blender {bpy.data.filepath or '(unsaved .blend)'}: {self.bl_label}"[:300],
         }
 
@@ -149,7 +149,7 @@ class _CalibrateJob(OutputFolderJob):
                 inputs["survey"], ro.staging / SURVEY_FILE, final_folder=out, progress=sub_progress(progress, 0, 0.05)
             )
             digests = {c.name: photo_digest(c.image_path) for c in survey.photos if c.image_path}
-            opts = PipelineOptions(max_missing=inputs["max_missing"])  # the panel's Missing Dots
+            opts = inputs.get("options") or PipelineOptions()
             run_ = calibrate_survey(survey, opts, progress=sub_progress(progress, 0.05, 0.85))
             progress(860, 1000, "writing result.json, the undistorted photos and report.html")
             # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the

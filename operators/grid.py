@@ -27,6 +27,7 @@ from pathlib import Path
 import bpy
 
 from ..bridge import result_scene, scene_survey
+from ..commands.calibrate import MAX_MISSING
 from ..core.calib.session import find_photo_grids
 from ..core.errors import DominoError, InputError
 from ..core.io.outputs import write_error
@@ -86,7 +87,8 @@ class DOMINO_OT_find_grid(OutputFolderJob, bpy.types.Operator):
         staging = staging_dir(inputs["out"])
         shutil.rmtree(staging, ignore_errors=True)  # an earlier run's, left by a Blender that quit mid-run
         try:
-            return find_photo_grids(inputs["survey"], staging, max_missing=inputs["max_missing"], progress=progress)
+            max_missing = inputs.get("max_missing", MAX_MISSING)  # the panel's Missing Dots
+            return find_photo_grids(inputs["survey"], staging, max_missing=max_missing, progress=progress)
         except BaseException:  # Esc (JobCancelled) or an error: nothing of this run stays
             shutil.rmtree(staging, ignore_errors=True)
             raise
