@@ -53,6 +53,26 @@ from domino_grid.core.sim.demo import write_photo_survey  # noqa: E402
 from domino_grid.core.sim.scoring import world_errors_mm  # noqa: E402
 from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots  # noqa: E402
 
+#: The methods compared, (pipeline options, NetworkOptions.readmit_dots): "alike" is main before the change.
+METHODS = {
+    "alike": (PipelineOptions(dot_weights=False), False),
+    "alike+readmit": (PipelineOptions(dot_weights=False), True),
+    "weighted": (PipelineOptions(), False),
+    "weighted+readmit": (PipelineOptions(), True),
+}
+
+
+def calibrate_by(survey, method: str):
+    """``calibrate_survey`` by one of :data:`METHODS`: (the run, its CPU s)."""
+    opts, readmit = METHODS[method]
+    joint_mod.NetworkOptions = functools.partial(NetworkOptions, readmit_dots=readmit)  # type: ignore[misc]
+    t0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime
+    try:
+        run_ = calibrate_survey(survey, opts)
+    finally:
+        joint_mod.NetworkOptions = NetworkOptions  # type: ignore[misc]
+    return run_, resource.getrusage(resource.RUSAGE_SELF).ru_utime - t0
+
 
 def damage(made: dict, photo: str, n_dots: int, seed: int) -> list[int]:
     """Partly hide ``n_dots`` dots of ``photo`` (its file rewritten); returns their indices (grid order)."""
@@ -114,25 +134,15 @@ def main() -> None:
         "dots excluded | light | flags | cpu s |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    methods = {
-        "alike": (PipelineOptions(dot_weights=False), False),
-        "alike+readmit": (PipelineOptions(dot_weights=False), True),
-        "weighted": (PipelineOptions(), False),
-        "weighted+readmit": (PipelineOptions(), True),
-    }
-    agg: dict[str, dict[str, list]] = {m: {} for m in methods}
+    agg: dict[str, dict[str, list]] = {m: {} for m in METHODS}
     for seed in range(a.first_seed, a.first_seed + a.seeds):
         with tempfile.TemporaryDirectory() as tmp:
             made = write_photo_survey(tmp, a.cameras, seed=seed)
             survey = load_survey(made["survey"])
             photo = survey.photos[seed % len(survey.photos)].name
             damage(made, photo, a.dots, seed)
-            for label, (opts, readmit) in methods.items():
-                joint_mod.NetworkOptions = functools.partial(NetworkOptions, readmit_dots=readmit)  # type: ignore[misc]
-                t0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime
-                run_ = calibrate_survey(survey, opts)
-                joint_mod.NetworkOptions = NetworkOptions  # type: ignore[misc]
-                cpu = resource.getrusage(resource.RUSAGE_SELF).ru_utime - t0
+            for label in METHODS:
+                run_, cpu = calibrate_by(survey, label)
                 s = score(run_, made["truth"], photo)
                 o = next(o for o in run_.photos if o.name == photo)
                 nd = int(o.detection.doubtful.sum()) if o.detection is not None and o.detection.found else None

@@ -10,10 +10,8 @@ estimated one, RMS over all cameras, mm), and per camera with doubtful dots: how
 
 from __future__ import annotations
 
-import functools
 import json
 import os
-import resource
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -22,12 +20,10 @@ from own_tree import bind_own_tree  # noqa: E402
 bind_own_tree()
 
 import numpy as np  # noqa: E402
+from dot_weights import METHODS, calibrate_by  # noqa: E402
 
-import domino_grid.core.calib.joint as joint_mod  # noqa: E402
-from domino_grid.core.calib.network_solver import NetworkOptions  # noqa: E402
 from domino_grid.core.geometry.camera_model import TsaiCamera  # noqa: E402
 from domino_grid.core.io.survey import load_survey  # noqa: E402
-from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
 from domino_grid.core.report.verdict import verdict_for_run  # noqa: E402
 from domino_grid.core.sim.scoring import world_errors_mm  # noqa: E402
 
@@ -37,18 +33,8 @@ def main() -> None:
     survey = load_survey(os.path.join(folder, "survey.json"))
     with open(os.path.join(folder, "truth.json")) as f:
         truth = {n: TsaiCamera.from_dict(d) for n, d in json.load(f)["cameras"].items()}
-    methods = {  # as bench/dot_weights.py: alike = main before the change
-        "alike": (PipelineOptions(dot_weights=False), False),
-        "alike+readmit": (PipelineOptions(dot_weights=False), True),
-        "weighted": (PipelineOptions(), False),
-        "weighted+readmit": (PipelineOptions(), True),
-    }
-    for label, (opts, readmit) in methods.items():
-        joint_mod.NetworkOptions = functools.partial(NetworkOptions, readmit_dots=readmit)  # type: ignore[misc]
-        t0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime
-        run_ = calibrate_survey(survey, opts)
-        joint_mod.NetworkOptions = NetworkOptions  # type: ignore[misc]
-        cpu = resource.getrusage(resource.RUSAGE_SELF).ru_utime - t0
+    for label in METHODS:  # bench/dot_weights.py's
+        run_, cpu = calibrate_by(survey, label)
         v = verdict_for_run(run_)
         errs, per = [], {}
         for o in run_.photos:

@@ -109,34 +109,6 @@ def part_conditions(n: int, n_big: int) -> str:
     return "\n".join(lines)
 
 
-def _survey(h, image_path, whole: bool):
-    cam, g = h.source.camera, h.source.grid
-    off = (0, 0) if whole else h.offset_px
-    img = h.source.image if whole else h.image
-    cx, cy = cam.principal_point_px
-    return {
-        "format": "domino-survey/1",
-        "cameras": [
-            {
-                "name": "cam",
-                "image": str(image_path),
-                "image_size_px": [img.shape[1], img.shape[0]],
-                "pixel_size_mm": list(cam.pixel_size_mm),
-                "focal_length_mm": float(cam.f_mm),
-                "principal_point_px": [cx - off[0], cy - off[1]],
-                "position_hint_m": [round(float(x)) for x in cam.position_m],
-                "grid": {
-                    "rows": g.rows,
-                    "cols": g.cols,
-                    "origin_m": list(g.origin_m),
-                    "row_step_m": list(g.row_step_m),
-                    "col_step_m": list(g.col_step_m),
-                },
-            }
-        ],
-    }
-
-
 def _calibrated_error_mm(h, whole: bool, folder: str) -> float:
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
@@ -145,7 +117,7 @@ def _calibrated_error_mm(h, whole: bool, folder: str) -> float:
     cv2.imwrite(img_path, h.source.image if whole else h.image)
     path = os.path.join(folder, "survey.json")
     with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_survey(h, img_path, whole), fh)
+        json.dump(h.survey_dict(img_path, name="cam", whole=whole), fh)
     (o,) = calibrate_survey(load_survey(path), PipelineOptions(max_missing=2)).photos
     if o.status != "ok":
         return float("nan")

@@ -264,11 +264,7 @@ def solve_network(
                         dot_dropped[k] = True
             keep_idx = keep_idx[~drop]
             obs = obs.subset(~drop)
-            x_old, model_old = x, model
-            anchors, w2 = _gauge_anchors(problem, obs, placements)
-            model = _Model(problem, obs, placements, o, sigma, anchors)
-            x = _transfer_x(model_old, x_old, model, x_pl)
-            x, n = _solve_stage(model, x, model.free_self, o.loss, o)
+            model, x, n = _resolved(problem, obs, placements, o, sigma, model, x, x_pl)
             nfev += n
         # a dot of a photo excluded whole stays out with it
         dot_dropped &= ~np.isin(obs_all.photo_idx, sorted(excluded_photos))
@@ -283,12 +279,7 @@ def solve_network(
                 dropped &= ~back
                 keep_idx = np.union1d(keep_idx, np.flatnonzero(back))
                 obs = obs_all.subset(keep_idx)
-                x_pl = model.placement_x(x)
-                x_old, model_old = x, model
-                anchors, _ = _gauge_anchors(problem, obs, placements)
-                model = _Model(problem, obs, placements, o, sigma, anchors)
-                x = _transfer_x(model_old, x_old, model, x_pl)
-                x, n = _solve_stage(model, x, model.free_self, o.loss, o)
+                model, x, n = _resolved(problem, obs, placements, o, sigma, model, x, model.placement_x(x))
                 nfev += n
         warnings += [w for w in _gauge_anchors(problem, obs, placements)[1] if w not in warnings]
     lap("faults")
@@ -409,6 +400,17 @@ def solve_network(
     )
     call(progress, 5, total_steps, "done")
     return res
+
+
+def _resolved(problem, obs, placements, o: NetworkOptions, sigma, model: _Model, x: np.ndarray, x_pl: np.ndarray):
+    """The solve on a changed set of observations (dots or photos left out, dots taken back): the model
+    rebuilt on ``obs`` with its gauge, started from ``x`` (placements at ``x_pl``) carried over, and
+    solved; returns (model, x, function evaluations)."""
+    anchors, _ = _gauge_anchors(problem, obs, placements)
+    new = _Model(problem, obs, placements, o, sigma, anchors)
+    x_new = _transfer_x(model, x, new, x_pl)
+    x_new, n = _solve_stage(new, x_new, new.free_self, o.loss, o)
+    return new, x_new, n
 
 
 def _obs_index(obs: Observations, photo: str | None, rc: tuple[int, int] | None) -> int | None:

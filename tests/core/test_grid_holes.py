@@ -127,34 +127,6 @@ def test_a_whole_grid_is_unchanged_by_max_missing():
     assert "missing" not in b.to_dict() and a.to_dict()["points_px"] == b.to_dict()["points_px"]
 
 
-def _survey_dict(h, image_path):
-    cam = h.source.camera
-    g = h.source.grid
-    cx, cy = cam.principal_point_px
-    W, H = h.image.shape[1], h.image.shape[0]
-    return {
-        "format": "domino-survey/1",
-        "cameras": [
-            {
-                "name": "cam01",
-                "image": str(image_path),
-                "image_size_px": [W, H],
-                "pixel_size_mm": list(cam.pixel_size_mm),
-                "focal_length_mm": float(cam.f_mm),
-                "principal_point_px": [cx - h.offset_px[0], cy - h.offset_px[1]],
-                "position_hint_m": [round(float(x)) for x in cam.position_m],  # a rough position (symmetry)
-                "grid": {
-                    "rows": g.rows,
-                    "cols": g.cols,
-                    "origin_m": list(g.origin_m),
-                    "row_step_m": list(g.row_step_m),
-                    "col_step_m": list(g.col_step_m),
-                },
-            }
-        ],
-    }
-
-
 def test_calibrate_solves_a_photo_with_a_cut_dot_and_names_it(tmp_path):
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
@@ -163,7 +135,7 @@ def test_calibrate_solves_a_photo_with_a_cut_dot_and_names_it(tmp_path):
     img = tmp_path / "cam01.png"
     cv2.imwrite(str(img), h.image)
     path = tmp_path / "survey.json"
-    path.write_text(json.dumps(_survey_dict(h, img)))
+    path.write_text(json.dumps(h.survey_dict(img)))
     run = calibrate_survey(load_survey(path), PipelineOptions())
     (o,) = run.photos
     assert o.status == "ok", o.error
@@ -227,7 +199,7 @@ def test_the_panels_find_grid_previews_a_grid_with_a_cut_dot(tmp_path):
     h = cut_dot_photo(_photo(2), "bottom")
     img = tmp_path / "cam01.png"
     cv2.imwrite(str(img), h.image)
-    (g,) = find_photo_grids(_survey_dict(h, img), tmp_path / "previews")
+    (g,) = find_photo_grids(h.survey_dict(img), tmp_path / "previews")
     assert g.found and g.message.endswith("not found (outside the photo)"), g.message
     assert np.isnan(g.points_px).any(axis=1).sum() == 1
     d = json.loads(g.grid_json.read_text())

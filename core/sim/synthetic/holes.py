@@ -42,6 +42,33 @@ class HoledPhoto:
     offset_px: tuple[int, int]
     source: GridPhoto
 
+    def survey_dict(self, image_path: str, *, name: str = "cam01", whole: bool = False) -> dict:
+        """A ``domino-survey/1`` dict of one photo entry for this photo saved at ``image_path`` (or,
+        ``whole``, the source photo): the truth's sensor, focal length and principal point (in that
+        image's px), its grid, and a rough position hint (the truth rounded to metres: picks the
+        grid's symmetry, no more)."""
+        cam, g = self.source.camera, self.source.grid
+        off = (0, 0) if whole else self.offset_px
+        img = self.source.image if whole else self.image
+        cx, cy = cam.principal_point_px
+        entry = {
+            "name": name,
+            "image": str(image_path),
+            "image_size_px": [img.shape[1], img.shape[0]],
+            "pixel_size_mm": list(cam.pixel_size_mm),
+            "focal_length_mm": float(cam.f_mm),
+            "principal_point_px": [cx - off[0], cy - off[1]],
+            "position_hint_m": [round(float(x)) for x in cam.position_m],
+            "grid": {
+                "rows": g.rows,
+                "cols": g.cols,
+                "origin_m": list(g.origin_m),
+                "row_step_m": list(g.row_step_m),
+                "col_step_m": list(g.col_step_m),
+            },
+        }
+        return {"format": "domino-survey/1", "cameras": [entry]}
+
 
 def _dot_side_px(photo: GridPhoto) -> np.ndarray:
     """(rows*cols,) px: each dot's image size (square root of its outline's area)."""
