@@ -362,23 +362,11 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
                 G = _repredict(G, gone)
     if not options.refine:
         step = np.zeros(R * C)
-    if holes:
-        step = np.where(gone, 0.0, step)
-        if not np.all(np.isfinite(G)):
-            return _refused(
-                rows,
-                cols,
-                "the missing dots could not be predicted from their neighbours",
-                t0,
-                pol,
-                len(cands),
-                tuple(cands.levels),
-                R * C - int(gone.sum()),
-                diag_common,
-            )
 
-    def refuse(reason: str) -> GridDetection:
-        """The located grid refused with a sentence why; its dots (the current ``G``) are passed on."""
+    def refuse(reason: str, with_dots: bool = True) -> GridDetection:
+        """The located grid refused with a sentence why; its dots (the current ``G``) are passed
+        on unless ``with_dots`` is False."""
+        extra = {"partial_points_px": G.reshape(-1, 2)[~gone]} if with_dots else {}
         return _refused(
             rows,
             cols,
@@ -389,8 +377,13 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
             tuple(cands.levels),
             R * C - int(gone.sum()),
             diag_common,
-            partial_points_px=G.reshape(-1, 2)[~gone],
+            **extra,
         )
+
+    if holes:
+        step = np.where(gone, 0.0, step)
+        if not np.all(np.isfinite(G)):
+            return refuse("the missing dots could not be predicted from their neighbours", with_dots=False)
 
     if step.max() > _REFINE_SETTLE_PX:
         # not a fixed point of the estimator: the grid may be off as a whole (a smooth error

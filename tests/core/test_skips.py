@@ -18,6 +18,8 @@ ALLOWED = {
     "core/test_calibrate_blend_child.py": 3,
     # Windows (no POSIX signals / rlimits) or a real Blender binary (sys.executable cannot run -m domino_grid)
     "core/test_hostile.py": 1,
+    # a real Blender binary (sys.executable cannot run pytest); CI runs it in the bpy venv
+    "core/test_core_share.py": 1,
     # playwright and chromium are in the main venv only: tools/test.sh sets DOMINO_BROWSER_TESTS=require
     # there (a missing browser fails), the Blender 4.2 venv skips them
     "browser/conftest.py": 1,
