@@ -361,6 +361,33 @@ class DOMINO_PG_scene(bpy.types.PropertyGroup):
         "and Calibrate solve its camera from the others and name the missing dots; 0 refuses such a photo "
         "(calibrate --max-missing)",
     )
+    # the calibration's solve (calibrate --per-camera, --sigma-px, --tolerance-mm; calibrate --from-blend
+    # takes them from the .blend unless the command line gives them)
+    joint_solve: BoolProperty(
+        name="Joint Solve",
+        default=True,
+        description="Solve the cameras and the tile placements together in one world frame (off: each camera "
+        "alone, relative to its own grid, calibrate --per-camera)",
+    )
+    calib_sigma_px: FloatProperty(
+        name="Dot Std (px)",
+        default=0.0,
+        min=0.0,
+        max=100.0,
+        precision=3,
+        step=1,
+        description="The dots' localisation std the calibration's uncertainties are computed from; 0: estimated "
+        "from the residuals (calibrate --sigma-px)",
+    )
+    tolerance_mm: FloatProperty(
+        name="Tolerance (mm)",
+        default=0.0,
+        min=0.0,
+        max=1e6,
+        precision=1,
+        description="Floor accuracy (RMS, mm) the verdict PASS / CHECK / FAIL is decided against; 0: 1.5x the "
+        "plan's predicted world error, else 5 mm (calibrate --tolerance-mm)",
+    )
     inventory_dotted: IntProperty(name="Dotted", default=8, min=0, description="Dotted tiles the crew has")
     inventory_blank: IntProperty(name="Blank", default=2, min=0, description="Blank (dotless) tiles the crew has")
     inventory_half_length: IntProperty(

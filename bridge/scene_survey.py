@@ -275,14 +275,15 @@ def fit_principal_point(scene, has_placements: bool, given: bool | None = None) 
 
     Fit and Fixed apply to every photo. Auto keeps the survey's own ``fit_principal_point`` where it gives one
     (``given``: the plan's survey skeleton fits it on a camera closing a loop, a survey file may say either),
-    else fits it in the joint solve (the survey has placements) and holds it for a camera solved alone.
+    else fits it in the joint solve (the survey has placements and *Joint Solve* is on) and holds it for a
+    camera solved alone.
     """
     mode = scene.domino.principal_point
     if mode == "FIT":
         return True
     if mode == "FIXED":
         return False
-    return bool(given) if given is not None else has_placements
+    return bool(given) if given is not None else has_placements and scene.domino.joint_solve
 
 
 def _given_fit(cam: dict | None) -> bool | None:
@@ -686,3 +687,20 @@ def survey_from_objects(objs, scene, on_note: Callable[[str], None] | None = Non
     for note in ss.notes if on_note is not None else ():
         on_note(note)
     return survey
+
+
+def calibration_options(scene, *, polarity=None, sigma_px=None, per_camera=False, max_missing=None, tolerance_mm=None):
+    """The Calibrate panel's solve options: (:class:`core.pipeline.PipelineOptions`, the verdict's
+    tolerance in mm or None for its default). A value given here (``calibrate --from-blend``'s command
+    line) wins over the panel's: *Missing Dots*, *Joint Solve* (``per_camera`` True turns it off),
+    *Dot Std* (0: estimated from the residuals) and *Tolerance* (0: the default)."""
+    from ..core.pipeline import PipelineOptions
+
+    p = scene.domino
+    opts = PipelineOptions(
+        polarity=polarity,
+        sigma_px=sigma_px if sigma_px is not None else (p.calib_sigma_px or None),
+        joint=p.joint_solve and not per_camera,
+        max_missing=p.max_missing_dots if max_missing is None else max_missing,
+    )
+    return opts, tolerance_mm if tolerance_mm is not None else (p.tolerance_mm or None)

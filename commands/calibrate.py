@@ -466,6 +466,12 @@ def _previous_result(path: Path) -> dict | None:
         return None
 
 
+def undistorted_photos(result: dict, folder: Path) -> dict:
+    """{camera name: path in ``folder``} of the undistorted photos a result names (and ``folder`` holds)."""
+    photos = {c["name"]: folder / c["undistorted_photo"] for c in result["cameras"] if c.get("undistorted_photo")}
+    return {n: p for n, p in photos.items() if p.is_file()}
+
+
 def write_undistorted_photos(run_, out: Path) -> dict:
     """{camera name: path} of the undistorted photos of the solved cameras that have a photo.
 
@@ -528,9 +534,10 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
             f"{bpy.data.filepath or 'the open file'}: no camera has a photo set "
             "(set Photo and the grid in the Calibrate panel)"
         )
-    from ..core.io.survey import write_json
-    from ..core.pipeline import PipelineOptions, calibrate_survey
+    from ..core.pipeline import calibrate_survey
 
+    if args.per_camera:  # as the panel with Joint Solve off (Principal Point Auto holds it; calibrated.blend says so)
+        scene.domino.joint_solve = False
     # the panel's report lines on its survey (e.g. a Principal Point option overriding a camera's own choice)
     survey = scene_survey.survey_from_objects(objs, scene, on_note=lambda n: stderr(f"note: {n}"))
     inputs = [("open .blend", bpy.data.filepath)] + [
@@ -540,19 +547,35 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     check_no_overlap(inputs, out_items + exports)
     _check_exports_apart(exports, out_items)
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
-    # the panel's Missing Dots unless the command line gives --max-missing (as the panel solves it)
-    max_missing = scene.domino.max_missing_dots if args.max_missing is None else args.max_missing
-    opts = PipelineOptions(polarity=args.polarity, sigma_px=sigma, joint=not args.per_camera, max_missing=max_missing)
+    # as the panel solves it: its Missing Dots, Joint Solve, Dot Std and Tolerance, unless the command
+    # line gives --max-missing, --per-camera, --sigma-px or --tolerance-mm
+    opts, tolerance_mm = scene_survey.calibration_options(
+        scene,
+        polarity=args.polarity,
+        sigma_px=sigma,
+        per_camera=args.per_camera,
+        max_missing=args.max_missing,
+        tolerance_mm=args.tolerance_mm,
+    )
     with RunOutputs(out, kind=NAME, command=command_line(), known=CALIBRATE_SET, inputs=inputs) as ro:
         run_ = calibrate_survey(survey, opts, progress=prog)
-        photos = write_undistorted_photos(run_, ro.staging)
+        # what the panel's Calibrate writes (result.json with the verdict, the undistorted photos,
+        # report.html), then the opened scene with the calibrated cameras as calibrated.blend
+        verdict = write_outputs(
+            run_,
+            ro.staging,
+            blend=False,
+            report=not args.no_report,
+            tolerance_mm=tolerance_mm,
+            all_figures=args.all_figures,
+            previous_dir=out,
+        )
         with deferred_interrupts():
-            result_scene.add_run_cameras(scene, run_, photos)
+            result_scene.add_run_cameras(scene, run_, undistorted_photos(run_.result, ro.staging))
             if not args.no_blend:
                 try:
                     result_scene.save_blend_atomic(ro.staging / "calibrated.blend")
                 except RuntimeError as exc:
                     raise OutputError(f"Blender could not write {out / 'calibrated.blend'}: {exc}") from None
-        write_json(ro.staging / "result.json", run_.result)
         ro.commit(then=lambda: _write_exports(args, run_) if exports else None)
-    return 1 if print_summary(bpy.data.filepath or "open file", run_, out / "result.json") else 0
+    return 1 if print_summary(bpy.data.filepath or "open file", run_, out / "result.json", verdict) else 0

@@ -23,7 +23,7 @@ import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
 from ..bridge import result_scene, scene_survey
-from ..commands.calibrate import CALIBRATE_SET, UNDISTORTED_DIR, write_outputs
+from ..commands.calibrate import CALIBRATE_SET, UNDISTORTED_DIR, undistorted_photos, write_outputs
 from ..commands.calibrate import NAME as CALIBRATE_KIND
 from ..core.calib.session import PHOTO_SUFFIXES, assemble_survey, centre_std_mm, match_photos, photo_digest
 from ..core.errors import DominoError, InputError
@@ -119,6 +119,8 @@ class _CalibrateJob(OutputFolderJob):
             own = result_scene.own_calibrated_camera(scene, name)
             if own is not None and own.get(result_scene.DIGEST_KEY):
                 prev_digests[name] = own[result_scene.DIGEST_KEY]
+        # the panel's Missing Dots, Joint Solve, Dot Std and Tolerance
+        opts, tolerance_mm = scene_survey.calibration_options(scene)
         return {
             "survey": ss.survey,
             "ss": ss,
@@ -127,7 +129,8 @@ class _CalibrateJob(OutputFolderJob):
             "previous": result_scene.stored_result(),
             "prev_digests": prev_digests,
             "inputs": inputs,
-            "options": PipelineOptions(max_missing=scene.domino.max_missing_dots),  # the panel's Missing Dots
+            "options": opts,
+            "tolerance_mm": tolerance_mm,
             "command": f"Blender {bpy.data.filepath or '(unsaved .blend)'}: {self.bl_label}"[:300],
         }
 
@@ -154,17 +157,12 @@ class _CalibrateJob(OutputFolderJob):
             progress(860, 1000, "writing result.json, the undistorted photos and report.html")
             # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the
             # scene is it; the report compares with the previous result.json still in place
-            verdict = write_outputs(run_, ro.staging, blend=False, report=True, previous_dir=out)
+            verdict = write_outputs(
+                run_, ro.staging, blend=False, report=True, previous_dir=out, tolerance_mm=inputs.get("tolerance_mm")
+            )
             progress(1000, 1000, f"putting the outputs in place in {out}")  # Esc's last chance: no call after
             ro.commit()
-        photos = {
-            c["name"]: out / c["undistorted_photo"]
-            if c.get("undistorted_photo")
-            else out / UNDISTORTED_DIR / f"{c['name']}.png"
-            for c in run_.result["cameras"]
-            if c["status"] == "ok"
-        }
-        photos = {n: p for n, p in photos.items() if p.is_file()}
+        photos = undistorted_photos(run_.result, out)
         return {"run": run_, "left": left, "photos": photos, "digests": digests, "verdict": verdict}
 
     def finish(self, context, inputs, value):

@@ -274,6 +274,10 @@ class DOMINO_PT_calibrate(_SubPanel, bpy.types.Panel):
         row = scene_survey.principal_point_row(context.scene)
         if row is not None:  # the plan's per-camera choice: kept (Auto) or overridden, never silently
             layout.label(text=row[0], icon="ERROR" if row[1] else "INFO")
+        col = layout.column(heading="Solve")
+        col.prop(props, "joint_solve")
+        col.prop(props, "calib_sigma_px")
+        col.prop(props, "tolerance_mm")
         _draw_ops(layout, ("domino.assign_photos",))
         obj = context.active_object
         if obj is not None and obj.type == "CAMERA":

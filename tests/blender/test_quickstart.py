@@ -434,3 +434,58 @@ def test_principal_point_option_keeps_or_overrides_the_plans_loop_camera_and_say
     assert "overrides fit_principal_point" not in said + err
     moved = [c for c in panel["cameras"] if c["status"] == "ok" and c["principal_point_px"] != nominal[c["name"]]]
     assert {c["name"] for c in moved} >= {n for n in loop if n in {c["name"] for c in ok}}
+
+
+def test_solve_options_in_the_panel_are_calibrates_and_from_blend_takes_them(addon, planned, tmp_path, capsys):
+    """The Calibrate panel's Solve options are calibrate's --per-camera, --sigma-px and --tolerance-mm: Joint
+    Solve off solves each camera alone (Principal Point Auto then holds it), Dot Std is the dots' std the
+    uncertainties are computed from, Tolerance decides the verdict. `calibrate --from-blend` on the .blend
+    saved so gives the same cameras, verdict and report.html; its own flags win over the .blend's."""
+    scene = _open(planned, tmp_path)
+    p = scene.domino
+    assert (p.joint_solve, p.calib_sigma_px, p.tolerance_mm) == (True, 0.0, 0.0)  # the command line's defaults
+    p.joint_solve, p.calib_sigma_px, p.tolerance_mm = False, 0.12, 40.0
+    log = draw_panels(bpy.context)
+    assert [x[1] for x in log if x[1] in ("joint_solve", "calib_sigma_px", "tolerance_mm")] == [
+        "joint_solve",
+        "calib_sigma_px",
+        "tolerance_mm",
+    ]
+    capsys.readouterr()
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    said = capsys.readouterr().out
+    assert "12 of 12 cameras calibrated (per-camera" in said, said
+    calib = tmp_path / "out" / "calibration"
+    panel = json.loads((calib / "result.json").read_text())
+    assert panel["summary"]["solver"] == "per-camera" and panel["summary"]["tolerance_mm"] == 40.0
+    assert panel["summary"]["tolerance_source"] == "--tolerance-mm"  # given, not the plan's prediction
+    written = json.loads((calib / "survey.json").read_text())
+    assert written["placements"] and not any(c.get("fit_principal_point") for c in written["cameras"])
+    blend = planned.root / "solve_options.blend"  # beside the plan's: its photos are relative to it
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+
+    def from_blend(out, *flags):
+        capsys.readouterr()
+        args = ["calibrate", "--from-blend", str(blend), "--out", str(out), "--no-blend", "--quiet", *flags]
+        assert addon.cli.main(args) in (0, 1)
+        return json.loads((out / "result.json").read_text())
+
+    cli = from_blend(tmp_path / "batch")
+    assert (tmp_path / "batch" / "report.html").is_file()
+    for key in ("solver", "tolerance_mm", "tolerance_source", "verdict"):
+        assert cli["summary"][key] == panel["summary"][key], key
+    by_name = {c["name"]: c for c in cli["cameras"]}
+    for c in panel["cameras"]:
+        assert c["status"] == by_name[c["name"]]["status"] == "ok"
+        np.testing.assert_allclose(_camera_params(c), _camera_params(by_name[c["name"]]), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(c["std"]["position_m"], by_name[c["name"]]["std"]["position_m"], rtol=1e-6)
+    # the command line wins: half the dot std halves the dots' share of every camera's std (the held principal
+    # point's share does not scale with it: a ratio from 0.5 up); its tolerance; no report
+    other = from_blend(tmp_path / "flags", "--sigma-px", "0.06", "--tolerance-mm", "3", "--no-report")
+    assert other["summary"]["tolerance_mm"] == 3.0 and not (tmp_path / "flags" / "report.html").exists()
+    ratios = []
+    for c, o in zip(cli["cameras"], other["cameras"]):
+        assert o["status"] == "ok"
+        ratios.append(np.asarray(o["std"]["position_m"]) / c["std"]["position_m"])
+        assert np.all((ratios[-1] > 0.5 - 1e-6) & (ratios[-1] < 0.999)), (c["name"], ratios[-1])
+    assert np.median(ratios) < 0.7, ratios
