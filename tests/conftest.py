@@ -44,6 +44,7 @@ def core_share(nodeid: str, n: int) -> int:
     return zlib.crc32(nodeid.encode("utf-8")) % n + 1
 
 
+@pytest.hookimpl(trylast=True)  # after -k / -m have chosen: a share of what they leave
 def pytest_collection_modifyitems(config, items):
     share = os.environ.get(CORE_SHARE_VAR, "")
     if not share:

@@ -152,6 +152,7 @@ def test_the_tests_above_in_a_fresh_interpreter():
     import domino_grid
 
     env = dict(os.environ, PYTHONPATH=str(pathlib.Path(domino_grid.__file__).resolve().parents[1]))
+    env.pop("DOMINO_CORE_SHARE", None)  # every test above, whichever half of tools/test.sh runs this one
     r = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k", "not fresh_interpreter"],
         cwd=pathlib.Path(__file__).resolve().parents[2],
@@ -160,6 +161,9 @@ def test_the_tests_above_in_a_fresh_interpreter():
         text=True,
         timeout=600,
     )
-    assert r.returncode == 0 and " passed" in r.stdout and "skipped" not in r.stdout, (
+    import re
+
+    left_out = re.findall(r"(\d+) deselected", r.stdout)  # this test only (-k), never a share of the others
+    assert r.returncode == 0 and " passed" in r.stdout and "skipped" not in r.stdout and left_out == ["1"], (
         r.stdout[-4000:] + r.stderr[-2000:]
     )
