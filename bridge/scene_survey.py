@@ -689,11 +689,15 @@ def survey_from_objects(objs, scene, on_note: Callable[[str], None] | None = Non
     return survey
 
 
+#: How a verdict names the tolerance the Calibrate panel's *Tolerance* gave (result.json ``tolerance_source``).
+TOLERANCE_OPTION = "the Calibrate panel's Tolerance"
+
+
 def calibration_options(scene, *, polarity=None, sigma_px=None, per_camera=False, max_missing=None, tolerance_mm=None):
     """The Calibrate panel's solve options: (:class:`core.pipeline.PipelineOptions`, the verdict's
-    tolerance in mm or None for its default). A value given here (``calibrate --from-blend``'s command
-    line) wins over the panel's: *Missing Dots*, *Joint Solve* (``per_camera`` True turns it off),
-    *Dot Std* (0: estimated from the residuals) and *Tolerance* (0: the default)."""
+    tolerance in mm or None for its default, what gave it in words). A value given here (``calibrate
+    --from-blend``'s command line) wins over the panel's: *Missing Dots*, *Joint Solve* (``per_camera``
+    True turns it off), *Dot Std* (0: estimated from the residuals) and *Tolerance* (0: the default)."""
     from ..core.pipeline import PipelineOptions
 
     p = scene.domino
@@ -703,4 +707,6 @@ def calibration_options(scene, *, polarity=None, sigma_px=None, per_camera=False
         joint=p.joint_solve and not per_camera,
         max_missing=p.max_missing_dots if max_missing is None else max_missing,
     )
-    return opts, tolerance_mm if tolerance_mm is not None else (p.tolerance_mm or None)
+    if tolerance_mm is not None:
+        return opts, tolerance_mm, "--tolerance-mm"
+    return opts, p.tolerance_mm or None, TOLERANCE_OPTION

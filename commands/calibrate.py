@@ -277,6 +277,7 @@ def write_outputs(
     planned=None,
     decorate=None,
     tolerance_mm: float | None = None,
+    tolerance_given_by: str = "--tolerance-mm",
     truth_errors=None,
     all_figures: bool = False,
     previous_dir: Path | None = None,
@@ -307,7 +308,9 @@ def write_outputs(
         from ..core.report import truth_errors_for
 
         truth_errors = truth_errors_for(run_, truth)
-    verdict = verdict_for_run(run_, tolerance_mm, truth_errors=truth_errors or None)
+    verdict = verdict_for_run(
+        run_, tolerance_mm, truth_errors=truth_errors or None, tolerance_given_by=tolerance_given_by
+    )
     run_.result["summary"].update(verdict.to_summary())
     out.mkdir(parents=True, exist_ok=True)
     lap("verdict")
@@ -549,7 +552,7 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
     prog = None if args.quiet else progress_mod.stderr_progress("calibrate")
     # as the panel solves it: its Missing Dots, Joint Solve, Dot Std and Tolerance, unless the command
     # line gives --max-missing, --per-camera, --sigma-px or --tolerance-mm
-    opts, tolerance_mm = scene_survey.calibration_options(
+    opts, tolerance_mm, tolerance_by = scene_survey.calibration_options(
         scene,
         polarity=args.polarity,
         sigma_px=sigma,
@@ -567,6 +570,7 @@ def _run_from_blend(args: argparse.Namespace, sigma: float | None) -> int:
             blend=False,
             report=not args.no_report,
             tolerance_mm=tolerance_mm,
+            tolerance_given_by=tolerance_by,
             all_figures=args.all_figures,
             previous_dir=out,
         )

@@ -120,7 +120,7 @@ class _CalibrateJob(OutputFolderJob):
             if own is not None and own.get(result_scene.DIGEST_KEY):
                 prev_digests[name] = own[result_scene.DIGEST_KEY]
         # the panel's Missing Dots, Joint Solve, Dot Std and Tolerance
-        opts, tolerance_mm = scene_survey.calibration_options(scene)
+        opts, tolerance_mm, tolerance_by = scene_survey.calibration_options(scene)
         return {
             "survey": ss.survey,
             "ss": ss,
@@ -131,6 +131,7 @@ class _CalibrateJob(OutputFolderJob):
             "inputs": inputs,
             "options": opts,
             "tolerance_mm": tolerance_mm,
+            "tolerance_given_by": tolerance_by,
             "command": f"Blender {bpy.data.filepath or '(unsaved .blend)'}: {self.bl_label}"[:300],
         }
 
@@ -158,7 +159,13 @@ class _CalibrateJob(OutputFolderJob):
             # what `calibrate` writes (the verdict in result.json's summary, report.html), no .blend: the
             # scene is it; the report compares with the previous result.json still in place
             verdict = write_outputs(
-                run_, ro.staging, blend=False, report=True, previous_dir=out, tolerance_mm=inputs.get("tolerance_mm")
+                run_,
+                ro.staging,
+                blend=False,
+                report=True,
+                previous_dir=out,
+                tolerance_mm=inputs.get("tolerance_mm"),
+                tolerance_given_by=inputs.get("tolerance_given_by", "--tolerance-mm"),
             )
             progress(1000, 1000, f"putting the outputs in place in {out}")  # Esc's last chance: no call after
             ro.commit()

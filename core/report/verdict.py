@@ -101,8 +101,11 @@ class Tolerance:
     source: str
 
 
-def tolerance_for(tolerance_mm: float | None, plan_joint_dot_std_rms_mm: float | None) -> Tolerance:
-    """The tolerance: given, else 1.5x the plan's prediction, else 5 mm (see the module docstring).
+def tolerance_for(
+    tolerance_mm: float | None, plan_joint_dot_std_rms_mm: float | None, given_by: str = "--tolerance-mm"
+) -> Tolerance:
+    """The tolerance: given (by ``given_by``, in words: the flag or the panel's option), else 1.5x the
+    plan's prediction, else 5 mm (see the module docstring).
 
     Raises:
         ValueError: a given tolerance that is not a positive finite number.
@@ -110,7 +113,7 @@ def tolerance_for(tolerance_mm: float | None, plan_joint_dot_std_rms_mm: float |
     if tolerance_mm is not None:
         if not (isinstance(tolerance_mm, (int, float)) and math.isfinite(tolerance_mm) and tolerance_mm > 0):
             raise ValueError(f"the tolerance must be a positive number of mm, got {tolerance_mm!r}")
-        return Tolerance(float(tolerance_mm), "--tolerance-mm")
+        return Tolerance(float(tolerance_mm), given_by)
     p = plan_joint_dot_std_rms_mm
     if isinstance(p, (int, float)) and not isinstance(p, bool) and math.isfinite(p) and p > 0:
         return Tolerance(
@@ -512,13 +515,18 @@ def decide(
 
 
 def verdict_for_run(
-    run_: PipelineRun, tolerance_mm: float | None = None, *, truth_errors: Mapping[str, Mapping] | None = None
+    run_: PipelineRun,
+    tolerance_mm: float | None = None,
+    *,
+    truth_errors: Mapping[str, Mapping] | None = None,
+    tolerance_given_by: str = "--tolerance-mm",
 ) -> Verdict:
-    """:func:`decide` for a :class:`core.pipeline.PipelineRun`: the tolerance from ``tolerance_mm`` or
-    the survey's ``predicted_world_error_mm``, the planned positions from its ``position_hint_m``."""
+    """:func:`decide` for a :class:`core.pipeline.PipelineRun`: the tolerance from ``tolerance_mm``
+    (given by ``tolerance_given_by``) or the survey's ``predicted_world_error_mm``, the planned
+    positions from its ``position_hint_m``."""
     survey = run_.survey
     extra = dict(getattr(survey, "extra", None) or {})
-    tol = tolerance_for(tolerance_mm, _num(extra.get("predicted_world_error_mm")))
+    tol = tolerance_for(tolerance_mm, _num(extra.get("predicted_world_error_mm")), tolerance_given_by)
     planned = {c.name: c.position_hint_m for c in survey.photos if c.position_hint_m is not None}
     return decide(run_.result, tol, planned_positions_m=planned, truth_errors=truth_errors)
 

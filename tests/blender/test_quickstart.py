@@ -458,7 +458,7 @@ def test_solve_options_in_the_panel_are_calibrates_and_from_blend_takes_them(add
     calib = tmp_path / "out" / "calibration"
     panel = json.loads((calib / "result.json").read_text())
     assert panel["summary"]["solver"] == "per-camera" and panel["summary"]["tolerance_mm"] == 40.0
-    assert panel["summary"]["tolerance_source"] == "--tolerance-mm"  # given, not the plan's prediction
+    assert panel["summary"]["tolerance_source"] == "the Calibrate panel's Tolerance"  # not the plan's prediction
     written = json.loads((calib / "survey.json").read_text())
     assert written["placements"] and not any(c.get("fit_principal_point") for c in written["cameras"])
     blend = planned.root / "solve_options.blend"  # beside the plan's: its photos are relative to it
@@ -482,7 +482,8 @@ def test_solve_options_in_the_panel_are_calibrates_and_from_blend_takes_them(add
     # the command line wins: half the dot std halves the dots' share of every camera's std (the held principal
     # point's share does not scale with it: a ratio from 0.5 up); its tolerance; no report
     other = from_blend(tmp_path / "flags", "--sigma-px", "0.06", "--tolerance-mm", "3", "--no-report")
-    assert other["summary"]["tolerance_mm"] == 3.0 and not (tmp_path / "flags" / "report.html").exists()
+    assert (other["summary"]["tolerance_mm"], other["summary"]["tolerance_source"]) == (3.0, "--tolerance-mm")
+    assert not (tmp_path / "flags" / "report.html").exists()
     ratios = []
     for c, o in zip(cli["cameras"], other["cameras"]):
         assert o["status"] == "ok"
