@@ -45,7 +45,11 @@ class GridFinderOptions:
             DOUBTFUL: returned flagged (``GridDetection.doubtful``, a large ``sigma_px``)
             rather than refusing the photo; one off by more than twice the larger of the first
             two is first restarted from the prediction and refined again (a dot the refinement
-            lost; below that the prediction's own error through a wide lens).
+            lost; below that the prediction's own error through a wide lens). A dot off by more
+            than the larger of max_residual_px and 5 times the noise, and 5 times as far as its
+            neighbours are off theirs, is doubtful too (an isolated misfit, e.g. an occluder read
+            as the dot: the share of the spacing is there for a lens or a curled sheet, which
+            move a region of dots alike; core.detect.verify._isolated_misfits).
         topology_tolerance_frac: a dot off its neighbours' prediction by more than this
             fraction of the spacing puts the grid's identity in doubt (a dot on the wrong
             lattice position is off by a whole cell): the grid is refused.

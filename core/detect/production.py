@@ -26,6 +26,7 @@ from .refine import _REFINE_SETTLE_PX, _refine_pyramid
 from .verify import (
     _cells_consistent,
     _grid_continues,
+    _isolated_misfits,
     _local_fit,
     _local_misfits,
     _replace_outliers,
@@ -431,6 +432,16 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     good = ~doubtful & ~gone
     noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
     sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
+    # a dot off its neighbours by less than the limit (whose share of the spacing is there for a
+    # lens or a curled sheet, which bend a region of dots alike) but far more than they are: an
+    # isolated misfit (an occluder read as the dot, bench/grid_holes.py: 2.0 px off, its neighbours
+    # 0.01 px), doubtful too with its residual as its std
+    lone, res_lone = _isolated_misfits(
+        G, res, doubtful | gone, max(options.max_residual_px, 5.0 * noise_px), 1.1774 * np.sqrt(2.0) * noise_px
+    )
+    if lone.any():
+        doubtful = doubtful | lone
+        sigma_px = np.where(lone, np.maximum(res_lone, noise_px), sigma_px)
     if holes and doubtful.any() and int(np.count_nonzero(gone | doubtful)) <= options.max_missing:
         # in a grid with holes a dot off its neighbours is most likely partly hidden too (the
         # occluder's edge over it; bench/grid_holes.py: 5.5 px off beside a hidden one): missing as

@@ -117,6 +117,38 @@ def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np
     return None
 
 
+#: An isolated misfit is off its neighbours this many times more than they are off theirs.
+ISOLATED_RATIO = 5.0
+
+
+def _isolated_misfits(G: np.ndarray, res: np.ndarray, out: np.ndarray, floor_px: float, typical_px: float):
+    """The dots (bool (R*C,)) off their neighbours by more than ``floor_px`` and :data:`ISOLATED_RATIO`
+    times more than those neighbours are, each measured with every such dot left out of the fits
+    (a smooth deviation, a lens or a curled sheet, moves a region of dots alike and is none; an
+    occluder read as the dot moves that dot alone), and every dot's residual (R*C,) px from those
+    fits. ``res``: the residuals of :func:`_local_fit`; ``out`` (R*C,) bool: dots already flagged
+    or not seen, out of every fit and never a misfit; ``typical_px``: the residual of a dot off by
+    the photo's noise alone (the least a neighbour's residual is taken to be)."""
+    n = G.shape[0] * G.shape[1]
+    cand = (res > floor_px) & ~out
+    if not cand.any():
+        return cand, res
+    res2 = _local_fit(G, (~(cand | out)).astype(float))[0]
+    R, C = G.shape[:2]
+    lone = np.zeros(n, bool)
+    for k in np.flatnonzero(cand):
+        r, c = divmod(int(k), C)
+        nb = [
+            (r + i) * C + c + j
+            for i in (-1, 0, 1)
+            for j in (-1, 0, 1)
+            if (i or j) and 0 <= r + i < R and 0 <= c + j < C and not (out | cand)[(r + i) * C + c + j]
+        ]
+        if len(nb) >= 2:  # among neighbours that fit: a dot most of whose neighbours misfit too is not alone
+            lone[k] = res2[k] > ISOLATED_RATIO * max(float(np.median(res2[nb])), typical_px)
+    return lone, res2
+
+
 def _spacing(G: np.ndarray) -> np.ndarray:
     """Local dot spacing (R*C,) px: the shorter of the distances to the next dot along rows and
     along columns (one-sided at the grid's edges)."""

@@ -91,6 +91,24 @@ def test_an_occluded_interior_dot_is_found_missing():
     assert det.diagnostics.missing_note.endswith("not found (hidden)")
 
 
+def test_an_occluder_read_as_the_dot_is_doubtful_with_a_std_that_covers_it():
+    """A large turned occluder over corner dot (0, 0) (bench/grid_holes.py's "large occluder", seed 22) is
+    read as the dot, 2 px off: under the limit a lens or a curled sheet needs (3 % of the spacing), but
+    its neighbours are off by the noise alone. It is flagged doubtful with its residual as its std, in
+    both modes; no other dot is."""
+    p = _photo(10_022, rows=6, cols=4)
+    h = occluded_photo(p, [0], rng=22, scale=1.6, turn=True)
+    for options in (GridFinderOptions(), HOLES):
+        det = find_grid(h.image, 6, 4, options=options)
+        assert det.found and not det.missing.any(), det.reason
+        err, truth_idx = _match(det, h.points_px, 6, 4)
+        k = int(np.argmax(err))
+        assert truth_idx[k] == 0 and err[k] > 1.0  # the occluded dot, read off
+        assert det.doubtful[k] and det.sigma_px[k] > err[k] / 3, (k, np.flatnonzero(det.doubtful), err[k])
+        others = np.arange(24) != k
+        assert not det.doubtful[others].any() and np.max(err[others]) < OCCLUDED_TOL_PX
+
+
 def test_three_missing_dots_keep_todays_refusal():
     h = occluded_photo(_photo(3), [6, 8, 12], rng=3)
     today = find_grid(h.image, 4, 5)
