@@ -293,7 +293,8 @@ def test_a_dot_stated_at_its_own_std_in_the_survey_is_kept_and_no_lens_pattern(p
 
 def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(photo_survey):
     """The small rendered photo survey (core.sim.demo.write_photo_survey, seed 0), 3 dots of cam00
-    partly hidden: the finder flags 2 doubtful. Every dot alike, their residuals inflate the photo's
+    partly hidden: the finder flags the 3 doubtful (1.5-2.5 px off; the one 1.5 px off, under the flag
+    limit of 3 % of the spacing, as an isolated misfit). Every dot alike, their residuals inflate the photo's
     sigma until Tsai's frontal test refuses the view (bench/dot_weights.py, seed 0); weighted, cam00
     is calibrated, its doubtful dots kept at their own std, its floor within 3 of its stated std of
     the truth, and its result states the RMS at each dot's own std."""
@@ -323,7 +324,7 @@ def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(photo_sur
     o = next(o for o in run_.photos if o.name == "cam00")
     assert o.status == "ok", o.error
     det = o.detection
-    assert det is not None and det.doubtful.sum() == 2
+    assert det is not None and det.doubtful.sum() == 3, np.flatnonzero(det.doubtful)
     net = run_.network
     j = net.photo_names.index("cam00")
     grid = o.survey_photo.grid

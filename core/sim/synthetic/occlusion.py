@@ -73,8 +73,8 @@ def partly_hide_dots(
 
     Each picked dot loses a band of ``frac_range`` of its side (uniform), from a random edge
     (:func:`cover_part_of_dot`); its centre moves by about half that: 1-3 px on the sample site's
-    photos, where the grid finder flags some (doubtful, their own ``sigma_px``) and leaves the
-    others, those within its flag limit, as ordinary dots.
+    photos, where the grid finder flags those off beyond its flag limit or far more than their
+    neighbours (doubtful, their own ``sigma_px``) and may leave the others as ordinary dots.
 
     Returns:
         (the photo, (n_dots,) the indices of the hidden dots in ``dots_world_m``'s order, sorted).
