@@ -129,22 +129,22 @@ def _isolated_misfits(G: np.ndarray, res: np.ndarray, out: np.ndarray, floor_px:
     fits. ``res``: the residuals of :func:`_local_fit`; ``out`` (R*C,) bool: dots already flagged
     or not seen, out of every fit and never a misfit; ``typical_px``: the residual of a dot off by
     the photo's noise alone (the least a neighbour's residual is taken to be)."""
-    n = G.shape[0] * G.shape[1]
     cand = (res > floor_px) & ~out
     if not cand.any():
         return cand, res
-    res2 = _local_fit(G, (~(cand | out)).astype(float))[0]
+    fitting = ~(cand | out)
+    res2 = _local_fit(G, fitting.astype(float))[0]
     R, C = G.shape[:2]
-    lone = np.zeros(n, bool)
+    lone = np.zeros(R * C, bool)
     for k in np.flatnonzero(cand):
         r, c = divmod(int(k), C)
         nb = [
             (r + i) * C + c + j
             for i in (-1, 0, 1)
             for j in (-1, 0, 1)
-            if (i or j) and 0 <= r + i < R and 0 <= c + j < C and not (out | cand)[(r + i) * C + c + j]
+            if (i or j) and 0 <= r + i < R and 0 <= c + j < C and fitting[(r + i) * C + c + j]
         ]
-        if len(nb) >= 2:  # among neighbours that fit: a dot most of whose neighbours misfit too is not alone
+        if len(nb) >= 2:  # fewer than 2 neighbours that fit: its region misfits alike, it is not alone
             lone[k] = res2[k] > ISOLATED_RATIO * max(float(np.median(res2[nb])), typical_px)
     return lone, res2
 
