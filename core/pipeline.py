@@ -421,38 +421,43 @@ def _solve_prepared(
     z = corr.points_world_m[:, 2]
     solve = calibrate_coplanar if np.ptp(z) < 1e-9 else calibrate_points
     corr_sigma = None if prep.points_sigma_px is None else prep.points_sigma_px[corr.finder_idx]
-    try:
-        res = solve(
+
+    def solve_with(fit_pp: bool):
+        return solve(
             corr.points_world_m,
             corr.points_px,
             image_size_wh=photo.image_size_wh,
             pixel_size_mm=photo.pixel_size_mm,
-            options=topts,
+            options=topts
+            if fit_pp == topts.fit_principal_point
+            else dataclasses.replace(topts, fit_principal_point=fit_pp),
             points_sigma_px=corr_sigma,
         )
+
+    def outside(res) -> str:
+        (cx, cy), (w, h) = res.camera.principal_point_px, photo.image_size_wh
+        return f"the fitted principal point ({cx:.0f}, {cy:.0f}) px lies outside the {w}x{h} image"
+
+    try:
+        res = solve_with(topts.fit_principal_point)
+        why_held = None if principal_point_inside(res.camera) or not topts.fit_principal_point else outside(res)
     except (DegenerateViewError, CalibrationError) as exc:
         if not topts.fit_principal_point:
             raise
+        why_held = str(exc)
+    if why_held is not None:
         # one view of a plane barely sees the principal point: freed, a weak view can run off to a
-        # degenerate optimum (f -> 0) that the frontal test then refuses; held, it may solve
-        res = solve(
-            corr.points_world_m,
-            corr.points_px,
-            image_size_wh=photo.image_size_wh,
-            pixel_size_mm=photo.pixel_size_mm,
-            options=dataclasses.replace(topts, fit_principal_point=False),
-            points_sigma_px=corr_sigma,
-        )
+        # degenerate optimum (f -> 0) that the frontal test then refuses, or out of the image
+        # (a few doubtful dots weighed down, bench/dot_weights.py); held, it may solve
+        res = solve_with(False)
         warns.append(
-            f"its view alone does not determine the principal point (with it fitted: {exc}); solved with it held "
-            "at the nominal one (photograph a larger or nearer grid, or set fit_principal_point false)"
+            f"its view alone does not determine the principal point (with it fitted: {why_held}); solved with it "
+            "held at the nominal one (photograph a larger or nearer grid, or set fit_principal_point false)"
         )
     if not principal_point_inside(res.camera):
-        (cx, cy), (w, h) = res.camera.principal_point_px, photo.image_size_wh
         raise CalibrationError(
-            f"the fitted principal point ({cx:.0f}, {cy:.0f}) px lies outside the {w}x{h} image: the dots are not "
-            "in this image's pixel coordinates (check image_size_px), or this view cannot determine it (set "
-            "fit_principal_point false)"
+            f"{outside(res)}: the dots are not in this image's pixel coordinates (check image_size_px), or this "
+            "view cannot determine it (set fit_principal_point false)"
         )
     focal_start = None
     f_warn = focal_check(photo, res)

@@ -52,7 +52,10 @@ class GridFinderOptions:
             move a region of dots alike; core.detect.verify._isolated_misfits).
         topology_tolerance_frac: a dot off its neighbours' prediction by more than this
             fraction of the spacing puts the grid's identity in doubt (a dot on the wrong
-            lattice position is off by a whole cell): the grid is refused.
+            lattice position is off by a whole cell): the grid is refused, unless such dots are
+            at most one in eight of the grid, each left out of its neighbours' fits while they
+            fit and off by less than a third of the spacing (a dot partly hidden): those are
+            doubtful (core.detect.production, ``LONE_MISFIT_MAX_FRAC``).
         paper_max_candidates: paper only: keep at most this many regions (closest to the
             median area) so that the O(n^5) search finishes.
         paper_line_tolerance_frac: paper only: T_close of eq. (3) as a fraction of the median

@@ -64,9 +64,19 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
     5. Verification: the refinement must have settled (a grid off as a whole by a smooth
        error fits any model as well as the right one); every dot is compared with its
        neighbours' prediction (the homography of the other dots of its 3 x 3 block: follows
-       distortion beyond kappa1 and sheets that are not flat). A dot off by more than
-       ``topology_tolerance_frac`` (10 %) of the spacing puts the grid's identity in doubt and
-       no grid is returned; the photo's own noise comes from the residuals, and a dot off by
+       distortion beyond kappa1 and sheets that are not flat). The misfits are sought first at
+       the limit's floor (``max_residual_px``, ``max_residual_frac`` of the spacing), each time
+       leaving out the dot whose leaving out lets the others fit best (a misfit bends its eight
+       neighbours' predictions, so the largest residual can be a good corner's), else the
+       smallest set of at most 3 that does, a dot taken back once it fits; the photo's own noise
+       then comes from the dots that fit (from every residual where more than a fifth miss the
+       floor: a noisy photo). A dot off by more than ``topology_tolerance_frac`` (10 %) of the
+       spacing puts the grid's identity in doubt and no grid is returned, unless it is one of at
+       most one in eight such dots, each left out while its neighbours fit and closer to its
+       lattice position than a third of the spacing (half a dot hidden): doubtful, its
+       residual its std. Once dots are doubtful or missing, the others are refined again with
+       those held at their neighbours' prediction (a dot read off bends its neighbours' sample
+       grids). A dot off by
        more than twice the larger of ``max_residual_px`` and ``max_residual_frac`` of the
        spacing is restarted from the prediction and refined again (the refinement lost it); a
        dot off by more than the larger of those two and 5 noise sigmas is passed on flagged

@@ -45,6 +45,11 @@ _COMPLETE_EARLY_FRAC = 0.8
 #: low_contrast: 5.3 and 4.3 px at a limit of 1.0 px).
 #: Dots between the two are left to verification (flagged doubtful beyond the limit).
 _RESTART_LIMIT_FACTOR = 2.0
+#: A dot off its neighbours by more than the topology tolerance but less than this fraction of the
+#: spacing, left out of their fits while they fit, is a lone misfit (a dot partly hidden) ...
+LONE_MISFIT_MAX_FRAC = 1.0 / 3.0
+#: ... while the grid has at most one such dot in this many (and at least one): doubtful, not refused.
+LONE_MISFIT_SHARE = 8
 #: The std (a fraction of the local dot spacing) of a dot the refinement could not read whole:
 #: its coarse centre, 2-5 px off on a 95 px spacing in the cut rows measured (bench/aim_tolerance.py).
 _UNREAD_SIGMA_FRAC = 0.05
@@ -406,23 +411,49 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         res = np.where(gone, 0.0, res)
     else:
         res, spacing = _local_fit(G)[:2]
-    noise_px = float(_median(res[~gone])) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
-    flag_limit = np.maximum(np.maximum(options.max_residual_px, options.max_residual_frac * spacing), 5.0 * noise_px)
+    floor_px = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
     max_bad = max(1, R * C // 5)
-    if np.all(res <= flag_limit):
+    fit = None
+    noise_px = float(_median(res[~gone])) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
+    flag_limit = np.maximum(floor_px, 5.0 * noise_px)
+    if np.any(flag_limit > floor_px) and np.any(res > floor_px):
+        # the noise (and the limit on it) from the dots that fit the floor's limit: a misfit inflates
+        # the residuals of the eight around it, and with them a noise taken from every dot (three
+        # dots partly hidden in a 4 x 4 grid, bench/dot_weights.py: 0.41 px against 0.05, a limit of
+        # 2.5 px that passed dots 1.3-1.9 px off); where more than max_bad dots miss the floor the
+        # photo is noisy and every dot's residual gives its noise
+        fit_floor = _local_misfits(G, floor_px, max_bad, absent)
+        if fit_floor is not None:
+            noise_px = float(_median(fit_floor[1][~fit_floor[0] & ~gone])) / 1.1774
+            flag_limit = np.maximum(floor_px, 5.0 * noise_px)
+            fit = fit_floor if np.all(flag_limit <= floor_px) else _local_misfits(G, flag_limit, max_bad, absent)
+            fit = fit_floor if fit is None else fit
+    if fit is None and np.all(res <= flag_limit):
         fit = (np.zeros(R * C, bool), res, spacing, None)  # what _local_misfits would return
-    else:
+    elif fit is None:
         fit = _local_misfits(G, flag_limit, max_bad, absent)
     if fit is not None:
         doubtful, res, spacing, _ = fit
     frac = res / np.maximum(spacing, 1e-9)
-    if fit is None or np.any(frac > options.topology_tolerance_frac) or not _cells_consistent(G):
-        k = int(np.argmax(res / flag_limit if fit is None else frac))
+    # a dot off beyond the topology tolerance puts the grid's identity in doubt, unless it is a
+    # lone misfit: left out of its neighbours' fits while they fit, closer to its own lattice
+    # position than a third of the spacing (a dot on the wrong position is off by a whole cell)
+    # and one of few (a foot or a cable over part of a dot: bench/dot_weights.py, 3.3 px off on a
+    # 30 px spacing); it is passed on doubtful with its residual as its std
+    over = frac > options.topology_tolerance_frac
+    if fit is not None and over.any():
+        lone_over = over & doubtful & (frac < LONE_MISFIT_MAX_FRAC)
+        if np.array_equal(lone_over, over) and int(over.sum()) <= max(1, R * C // LONE_MISFIT_SHARE):
+            over = np.zeros_like(over)
+    if fit is None or over.any() or not _cells_consistent(G):
+        k = int(np.argmax(res / flag_limit if fit is None else np.where(over, frac, 0.0)))
         r, c = divmod(k, C)
         if fit is None:
             why = f"more than {max_bad} dots are off their neighbours, dot {r},{c} by {res[k]:.1f} px"
-        else:
+        elif over.any():
             why = f"dot {r},{c} is {res[k]:.1f} px off its neighbours, {100 * frac[k]:.0f} % of the spacing"
+        else:
+            why = "a cell of the grid is folded or twisted"
         return refuse(
             f"the dots found do not fit one planar grid ({why}): a dot may be partly hidden, torn or in a hard "
             "shadow, or the tiles are not flat",
@@ -447,6 +478,23 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         # occluder's edge over it; bench/grid_holes.py: 5.5 px off beside a hidden one): missing as
         # well while max_missing allows, rather than passed on flagged
         gone, doubtful = gone | doubtful, np.zeros_like(doubtful)
+    held = doubtful | gone
+    if options.refine and (held if absent is None else held & ~absent).any():
+        # a dot read off (partly hidden, an occluder read as it) bends the sample grids of the
+        # eight around it (a fifth of a dot hidden: they are read 0.03 px off at 0.01 px noise,
+        # half of it 0.07 px): the others refined again with the doubtful and missing dots held
+        # at their neighbours' prediction, then measured again against each other
+        G2, snr2, ok2, extents2, step2 = _refine_pyramid(
+            crop, _repredict(G, held) - off, pol, sigma=sigma_full, dot_shape=shape, fixed=held
+        )
+        if not step2.max() > _REFINE_SETTLE_PX:
+            G = np.where(held.reshape(R, C, 1), G, G2 + off)
+            snr, ok, extents = np.where(held, snr, snr2), np.where(held, ok, ok2), extents2
+            res = np.where(gone, 0.0, _local_fit(G, (~held).astype(float))[0])
+            frac = res / np.maximum(spacing, 1e-9)
+            good = ~held
+            noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
+            sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
     if options.refine:
         # the dots must be the target's: half-extents (half side or radius) in the rectified
         # frame (lattice units, along c and r) against dot / 2 over the two pitches (either

@@ -8,6 +8,7 @@ look like the grid's own dots. See :mod:`core.detect.grid_finder`, steps 3 and 5
 from __future__ import annotations
 
 import functools
+import itertools
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -95,25 +96,99 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
 
 def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np.ndarray | None = None):
     """The dots (bool (R*C,)) off their neighbours (:func:`_local_fit`) by more than
-    ``limit_px`` (R*C,): worst first, each misfit is left out of its neighbours' fits (one lost
-    dot bends the predictions of the eight around it) until the others fit. Returns None when
-    more than ``max_bad`` dots would have to be left out, else (misfits, residuals (R*C,) px,
-    spacing (R*C,) px, predictions (R*C, 2) px) of the last fit. ``absent`` (R*C,) bool: dots
-    not seen (a grid with holes): out of every fit, never a misfit, residual 0."""
+    ``limit_px`` (R*C,): one at a time, each misfit is left out of its neighbours' fits (one lost
+    dot bends the predictions of the eight around it) until the others fit; of several off, the
+    one whose leaving out lets the others fit best (:func:`_most_telling`); a dot left out that
+    fits once later ones are out is taken back; where that needs more than ``max_bad``, the
+    smallest set that lets the others fit (:func:`_misfit_subset`). Returns None when none of at
+    most ``max_bad`` does, else (misfits, residuals (R*C,) px, spacing (R*C,) px, predictions
+    (R*C, 2) px) of the last fit. ``absent`` (R*C,) bool: dots not seen (a grid with holes): out
+    of every fit, never a misfit, residual 0."""
     n = G.shape[0] * G.shape[1]
     gone = np.zeros(n, bool) if absent is None else np.asarray(absent, bool).reshape(n)
     wts = np.where(gone, 0.0, 1.0)
-    for _ in range(max_bad + 1):
+    seen = np.zeros(n, bool)
+    for _ in range(2 * max_bad + 2):
         res, spacing, pred = _local_fit(G, None if wts.all() else wts)
         if gone.any():
             res = np.where(gone, 0.0, res)
+        out = (wts == 0) & ~gone
+        back = out & (res <= limit_px)
+        if back.any():
+            # a dot left out (the worst residual then: a corner predicted from misfits) that fits
+            # once the later misfits are left out too is taken back (its own residual never
+            # counts its own position, so it stays back)
+            wts[back] = 1.0
+            continue
         ratio = np.where(wts > 0, res / limit_px, 0.0)
-        k = int(np.argmax(ratio))
-        if not ratio[k] > 1.0:
-            return (wts == 0) & ~gone, res, spacing, pred
-        if np.count_nonzero((wts == 0) & ~gone) >= max_bad:
-            return None
-        wts[k] = 0.0
+        cand = np.flatnonzero(ratio > 1.0)
+        if not len(cand):
+            return out, res, spacing, pred
+        seen[cand] = True
+        if not out.any():
+            # a misfit's own residual can be under the limit while it bends its neighbours' over
+            seen |= ratio > 0.5
+        if np.count_nonzero(out) >= max_bad:
+            break
+        wts[cand[0] if len(cand) == 1 else _most_telling(G, wts, cand, limit_px)] = 0.0
+    return _misfit_subset(G, gone, seen, limit_px, max_bad)
+
+
+def _most_telling(G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np.ndarray) -> int:
+    """Of the dots ``cand`` off their neighbours beyond ``limit_px``, the one whose leaving out
+    lets the others fit best (the least sum of their squared residuals over the limit, each
+    capped at 3): a misfit bends the predictions of the eight around it, so the largest residual
+    can be a good dot predicted from misfits (a grid corner: three dots partly hidden in a 4 x 4
+    grid, bench/dot_weights.py, the good corner 3.1 px off, the hidden dots 1.0-1.9 px)."""
+    best, best_score = int(cand[0]), np.inf
+    limit_px = np.broadcast_to(np.asarray(limit_px, float), wts.shape)
+    for k in cand:
+        w = wts.copy()
+        w[k] = 0.0
+        res = _local_fit(G, w)[0]
+        score = float(np.sum(np.minimum(res[w > 0] / limit_px[w > 0], 3.0) ** 2))
+        if score < best_score:
+            best, best_score = int(k), score
+    return best
+
+
+#: One at a time can take the wrong dots out (several misfits bend each other's predictions):
+#: then every set of at most this many of the dots seen off is tried, among at most ...
+_SUBSET_MAX_SIZE = 3
+#: ... this many dots seen off.
+_SUBSET_MAX_SEEN = 12
+
+
+def _misfit_subset(G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, max_bad: int):
+    """The smallest set of the dots ``seen`` (bool (R*C,)) off their neighbours whose leaving out
+    lets every other dot fit within ``limit_px`` (of the sets of that size, the one they fit best),
+    as :func:`_local_misfits` returns it; None when no set of at most ``max_bad`` and
+    :data:`_SUBSET_MAX_SIZE` does, or more than :data:`_SUBSET_MAX_SEEN` dots were seen off.
+    Every set of one size is tried in one batched fit."""
+    idx = np.flatnonzero(seen)
+    n = len(gone)
+    if not len(idx) or len(idx) > _SUBSET_MAX_SEEN or n < 6:
+        return None
+    limit_px = np.broadcast_to(np.asarray(limit_px, float), gone.shape)
+    R, C = G.shape[:2]
+    lat = _grid_lattice(R, C)
+    pts = G.reshape(-1, 2)
+    blocks = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    for size in range(1, min(max_bad, _SUBSET_MAX_SIZE) + 1):
+        subsets = np.array(list(itertools.combinations(idx, size)))
+        w = np.repeat(np.where(gone, 0.0, 1.0)[None], len(subsets), axis=0)
+        w[np.arange(len(subsets))[:, None], subsets] = 0.0
+        H = _fit_homographies(lat, pts, (blocks[None] * w[:, None, :]).reshape(-1, n))
+        with np.errstate(invalid="ignore", over="ignore"):
+            pr = _apply(H, np.tile(lat, (len(subsets), 1)))
+        res = _norm(pr - np.tile(pts, (len(subsets), 1)), axis=1).reshape(len(subsets), n)
+        ratio = np.where(w > 0, np.where(np.isfinite(res), res, np.inf) / limit_px, 0.0)
+        fits = np.all(ratio <= 1.0, axis=1)
+        if fits.any():
+            best = int(np.argmin(np.where(fits, np.sum(ratio**2, axis=1), np.inf)))
+            out = w[best] == 0
+            res1, spacing, pred = _local_fit(G, (~out).astype(float))
+            return out & ~gone, np.where(gone, 0.0, res1), spacing, pred
     return None
 
 

@@ -336,3 +336,40 @@ def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(photo_sur
     assert float(np.sqrt(np.mean(e**2))) < 3.0 * cam["world_std_mm"]
     assert cam["rms_weighted_px"] < cam["rms_px"]
     assert all("rms_weighted_px" not in c for c in run_.result["cameras"] if c["name"] != "cam00")
+
+
+def test_bench_seed_6_three_hidden_dots_found_and_the_weak_view_solved_with_the_principal_point_held(tmp_path):
+    """bench/dot_weights.py seed 6: three dots of cam01 partly hidden. The grid finder refused the
+    photo ("dot 0,3 is 3.3 px off its neighbours", over the topology tolerance of 10 % of the
+    spacing): a lone misfit of few, left out of its neighbours' fits while they fit, is now
+    doubtful. Weighted, the two doubtful dots leave the single view of a 6 x 4 grid too weak to
+    place the principal point (fitted, it left the image); the photo is solved with it held,
+    saying so, calibrated like every other photo, its floor within 3 of its stated std."""
+    from domino_grid.core.io.images import load_image, write_png
+    from domino_grid.core.io.survey import load_survey
+    from domino_grid.core.pipeline import calibrate_survey
+    from domino_grid.core.sim.demo import write_photo_survey
+    from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots
+
+    made = write_photo_survey(tmp_path, 4, seed=6)
+    truth, dp = made["truth"], made["plan"]
+    step = next(k for k, st in enumerate(dp.plan.steps) if "cam01" in st.cameras)
+    by_id = {p.id: p for p in truth.placements}
+    img, _ = partly_hide_dots(
+        load_image(made["photos"]["cam01"]),
+        truth.cameras["cam01"],
+        [by_id[i] for i in dp.plan.steps[step].placements],
+        dp.site.target,
+        truth.dots_world_m["cam01"],
+        3,
+        np.random.default_rng([6, 7]),
+    )
+    write_png(made["photos"]["cam01"], img)
+    run_ = calibrate_survey(load_survey(made["survey"]))
+    assert all(o.status == "ok" for o in run_.photos), [(o.name, o.error) for o in run_.photos]
+    o = next(o for o in run_.photos if o.name == "cam01")
+    assert o.detection.doubtful.sum() >= 2
+    assert any("lies outside the 640x480 image" in w and "held" in w for w in o.warnings), o.warnings
+    e = world_errors_mm(o.camera, truth.cameras["cam01"], truth.dots_world_m["cam01"])
+    cam = next(c for c in run_.result["cameras"] if c["name"] == "cam01")
+    assert float(np.sqrt(np.mean(e**2))) < 3.0 * cam["world_std_mm"]

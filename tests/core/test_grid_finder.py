@@ -20,6 +20,7 @@ from domino_grid.core.detect.grid_finder import (
 from domino_grid.core.errors import InputError
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS as CONDITIONS
 from domino_grid.core.sim.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
+from domino_grid.core.sim.synthetic.occlusion import cover_part_of_dot
 from domino_grid.core.sim.synthetic.views import oblique_camera_looking_at
 from domino_grid.core.target import GridSpec
 
@@ -643,18 +644,7 @@ def test_dot_shape_is_validated_and_read_from_the_survey(tmp_path):
 
 def _cover_part_of_a_dot(p, k: int, frac: float) -> np.ndarray:
     """The photo with the last ``frac`` of dot k (along its first edge) painted the board's level."""
-    img = p.image.copy()
-    quad = p.dot_corners_px[k]
-    c = quad.mean(axis=0)
-    a, b, c2, d = quad
-    band = np.array([a + (1 - frac) * (b - a), b, c2, d + (1 - frac) * (c2 - d)])
-    band = c + 1.15 * (band - c)
-    ring = np.zeros(img.shape[:2], np.uint8)
-    cv2.fillConvexPoly(ring, np.rint(c + 1.6 * (quad - c)).astype(np.int32), 1)
-    inner = np.zeros_like(ring)
-    cv2.fillConvexPoly(inner, np.rint(c + 1.2 * (quad - c)).astype(np.int32), 1)
-    cv2.fillConvexPoly(img, np.rint(band).astype(np.int32), int(np.median(img[(ring > 0) & (inner == 0)])))
-    return img
+    return cover_part_of_dot(p.image, p.dot_corners_px[k], frac)
 
 
 def test_a_partly_hidden_dot_is_passed_on_flagged_not_refused():
@@ -675,13 +665,72 @@ def test_a_partly_hidden_dot_is_passed_on_flagged_not_refused():
     assert d["doubtful"] == [[k // 5, k % 5]] and len(d["sigma_px"]) == 20
 
 
-def test_a_dot_off_by_a_tenth_of_the_spacing_puts_the_grid_in_doubt():
-    """Half of the dot hidden: its centre moves ~15 % of the spacing, more than the topology
-    tolerance (10 %): refused, saying which dot and by how much."""
+@pytest.mark.parametrize("hidden", [(7,), (6, 13)])
+def test_half_hidden_dots_are_doubtful_and_their_neighbours_read_as_on_the_whole_photo(hidden):
+    """Half of a dot hidden moves its centre ~15 % of the spacing, past the topology tolerance
+    (10 %; the whole photo was refused before): a lone misfit, its neighbours fitting, closer to
+    its lattice position than a third of the spacing. It is passed on doubtful with a std that
+    covers its error, and the others are refined again with it held at their prediction: read as
+    well as on the whole photo (before, 0.06-0.07 px RMS against 0.009: the hidden dot bent their
+    sample grids). With two such dots the noise behind the doubtful limit is measured again from
+    the dots that fit (they inflated it to 1.3 px, so the second was neither flagged nor passed)."""
     p = photo("clean", 4, 5, 41)
-    det = find_grid(_cover_part_of_a_dot(p, 7, 0.5), 4, 5)
+    whole = find_grid(p.image, 4, 5)
+    img = p.image
+    for k in hidden:
+        img = cover_part_of_dot(img, p.dot_corners_px[k], 0.5)
+    det = find_grid(img, 4, 5)
+    assert det.found, det.reason
+
+    def errors(d):
+        return np.min(np.linalg.norm(d.points_px[:, None] - p.points_px[None], axis=2), axis=1)
+
+    e, e0 = errors(det), errors(whole)
+    spacing = np.min(np.linalg.norm(np.diff(p.points_px.reshape(4, 5, 2), axis=1), axis=2))
+    assert int(det.doubtful.sum()) == len(hidden)
+    assert np.all(e[det.doubtful] > 0.1 * spacing)
+    assert np.all(e[det.doubtful] <= 1.05 * det.sigma_px[det.doubtful])
+    rms, rms0 = np.sqrt(np.mean(e[~det.doubtful] ** 2)), np.sqrt(np.mean(e0**2))
+    assert rms < 1.5 * rms0, (rms, rms0)
+    assert np.all(det.sigma_px[~det.doubtful] < 2.0 * np.max(whole.sigma_px))
+
+
+def test_more_dots_far_off_than_one_in_eight_put_the_grid_in_doubt():
+    """Three half-hidden dots of 20 (one in eight of the grid may be a lone misfit): refused,
+    saying which dot and by how much."""
+    p = photo("clean", 4, 5, 41)
+    img = p.image
+    for k in (1, 8, 17):
+        img = cover_part_of_dot(img, p.dot_corners_px[k], 0.5)
+    det = find_grid(img, 4, 5)
     assert not det.found
     assert det.reason.startswith("the dots found do not fit one planar grid (dot ") and "% of the spacing" in det.reason
+
+
+@pytest.mark.parametrize("seed", [1, 5, 9, 10])
+def test_three_partly_hidden_dots_of_sixteen_are_each_flagged_with_a_std_that_covers_it(seed):
+    """Three of a 4 x 4 grid's dots partly hidden (15-25 % of each, as bench/dot_weights.py
+    hides them): nearly every dot's 3 x 3 block holds one, so the neighbours' predictions are
+    bent, a good corner can have the largest residual, and a noise taken from every residual
+    (0.5-0.8 px here) set a doubtful limit that passed the hidden dots unflagged at that std.
+    The misfits are sought at the limit's floor first (the one that does not rest on the noise),
+    each time leaving out the dot that lets the others fit best, or, where one at a time fails,
+    the smallest set that does (seed 10); the noise then comes from the dots that fit. Each
+    hidden dot is flagged, its std covering its error; no other dot is, and they keep the photo's
+    noise (< 0.05 px)."""
+    p = grid_photo(4, 4, CONDITIONS["clean"], rng=seed)
+    rng = np.random.default_rng(seed)
+    hidden = rng.choice(16, 3, replace=False)
+    img = p.image
+    for k in hidden:
+        img = cover_part_of_dot(img, p.dot_corners_px[k], float(rng.uniform(0.15, 0.25)), edge=int(rng.integers(4)))
+    det = find_grid(img, 4, 4)
+    assert det.found, det.reason
+    d = np.linalg.norm(det.points_px[:, None] - p.points_px[None], axis=2)
+    e, is_hidden = d.min(axis=1), np.isin(d.argmin(axis=1), hidden)
+    assert np.array_equal(det.doubtful, is_hidden)
+    assert np.all(e[is_hidden] <= 1.05 * det.sigma_px[is_hidden]), (e[is_hidden], det.sigma_px[is_hidden])
+    assert 0 < det.diagnostics.noise_px < 0.05 and np.all(det.sigma_px[~is_hidden] < 0.05)
 
 
 def test_a_dot_the_border_cuts_the_reading_of_is_doubtful_with_a_std_that_covers_it():
