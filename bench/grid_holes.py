@@ -18,6 +18,9 @@ Parts, each printing max_missing = 0 (today's finder) beside max_missing = 2 on 
   beside the same dots' RMS on the whole photo, and the camera solved by ``calibrate_survey`` from
   the holed photo against the one from the whole photo (position error against the truth, mm;
   the truth's principal point and a position hint given, f and the pose solved).
+* ``partly``: dots partly hidden (1-3 of a 4 x 4 or 4 x 5 grid, 15-25 % or half of each), not
+  missing: each hidden dot flagged doubtful with a std that covers its error, no good dot flagged,
+  the others read as on the whole photo (core.detect.verify, core.detect.production).
 * ``aimed``: the sample site's plan met by cameras mounted 1 and 2 degrees off their aim
   (bench/aim_tolerance.py's truth and renderer): photos found / refused / wrong.
 """
@@ -191,6 +194,57 @@ def part_holes(n: int) -> str:
     return "\n".join(lines)
 
 
+def part_partly(n: int) -> str:
+    """Dots partly hidden (core.sim.synthetic.occlusion.cover_part_of_dot: 15-25 % of each dot,
+    from a random edge, as bench/dot_weights.py hides them; 50 % for "half"), 1-3 of a 4 x 4 or
+    4 x 5 grid, seeded, on four conditions: found, every hidden dot flagged doubtful, hidden dots
+    beyond 3 of their stated std, good dots flagged, and the other dots' RMS against the whole
+    photo's (the grid finder's default options)."""
+    from domino_grid.core.sim.synthetic.occlusion import cover_part_of_dot
+
+    lines = [
+        "| condition | grids | hidden per grid | found | hidden dots flagged | hidden dots beyond 3 sigma_px "
+        "| good dots flagged | good dots' RMS px (whole photo's) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for cond in ("clean", "noise", "blur", "distortion"):
+        for n_hidden, frac in ((1, None), (2, None), (3, None), (1, 0.5), (2, 0.5)):
+            found = flagged = beyond = false = total = 0
+            err, base = [], []
+            for seed in range(n):
+                rng = np.random.default_rng([91, seed, n_hidden])
+                rows, cols = 4, int(rng.integers(4, 6))
+                p = grid_photo(rows, cols, PHOTO_CONDITIONS[cond], rng=20_000 + seed)
+                hidden = rng.choice(rows * cols, n_hidden, replace=False)
+                img = p.image
+                for k in hidden:
+                    f = float(rng.uniform(0.15, 0.25)) if frac is None else frac
+                    img = cover_part_of_dot(img, p.dot_corners_px[k], f, edge=int(rng.integers(4)))
+                total += n_hidden
+                d = find_grid(img, rows, cols)
+                whole = find_grid(p.image, rows, cols)
+                if not d.found:
+                    continue
+                found += 1
+                D = np.linalg.norm(d.points_px[:, None] - p.points_px[None], axis=2)
+                e, is_hidden = D.min(axis=1), np.isin(D.argmin(axis=1), hidden)
+                flagged += int(np.sum(is_hidden & d.doubtful))
+                beyond += int(np.sum(is_hidden & (e > 3.0 * d.sigma_px)))
+                false += int(np.sum(~is_hidden & d.doubtful))
+                if whole.found:
+                    e0 = np.linalg.norm(whole.points_px[:, None] - p.points_px[None], axis=2).min(axis=1)
+                    err.append(e[~is_hidden])
+                    base.append(e0[~is_hidden])
+            rms = float(np.sqrt(np.mean(np.concatenate(err) ** 2))) if err else float("nan")
+            rms0 = float(np.sqrt(np.mean(np.concatenate(base) ** 2))) if base else float("nan")
+            label = f"{n_hidden}" + (" half" if frac else "")
+            lines.append(
+                f"| {cond} | {n} | {label} | {found} | {flagged} / {total} | {beyond} | {false} | {rms:.3f} ({rms0:.3f}) |"
+            )
+            print(lines[-1], flush=True)
+    return "\n".join(lines)
+
+
 def part_aimed(errors_deg, trials: int, seed: int = 7) -> str:
     from aim_tolerance import aimed_photos  # (bench/: the same truth and renderer)
 
@@ -229,7 +283,10 @@ def part_aimed(errors_deg, trials: int, seed: int = 7) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
-        "--parts", nargs="+", default=["holes", "aimed", "conditions"], choices=["conditions", "holes", "aimed"]
+        "--parts",
+        nargs="+",
+        default=["holes", "partly", "aimed", "conditions"],
+        choices=["conditions", "holes", "partly", "aimed"],
     )
     ap.add_argument("--n", type=int, default=40, help="photos per condition (conditions) and grids (holes)")
     ap.add_argument("--n-big", type=int, default=8, help="photos of the 4000 x 3000 condition")
@@ -247,6 +304,8 @@ def main(argv=None) -> int:
             out.append(part_conditions(args.n, args.n_big))
         elif part == "holes":
             out.append(part_holes(args.n))
+        elif part == "partly":
+            out.append(part_partly(args.n))
         else:
             out.append(part_aimed(args.aim_errors, args.trials))
         print("\n" + out[-1] + "\n", flush=True)

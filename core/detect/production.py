@@ -441,6 +441,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     # and one of few (a foot or a cable over part of a dot: bench/dot_weights.py, 3.3 px off on a
     # 30 px spacing); it is passed on doubtful with its residual as its std
     over = frac > options.topology_tolerance_frac
+    lone_over = np.zeros_like(over)
     if fit is not None and over.any():
         lone_over = over & doubtful & (frac < LONE_MISFIT_MAX_FRAC)
         if np.array_equal(lone_over, over) and int(over.sum()) <= max(1, R * C // LONE_MISFIT_SHARE):
@@ -473,6 +474,11 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     if lone.any():
         doubtful = doubtful | lone
         sigma_px = np.where(lone, np.maximum(res_lone, noise_px), sigma_px)
+    if not holes and lone_over.any() and int(np.count_nonzero(lone_over)) <= options.max_missing:
+        # where dots may be missing, a dot read that far off is no measurement of it (an occluder
+        # over the whole dot, its edge read as the dot: bench/grid_holes.py, 9.9 px off): missing
+        gone, doubtful, holes = lone_over.copy(), doubtful & ~lone_over, True
+        sigma_px = np.where(gone, noise_px, sigma_px)
     if holes and doubtful.any() and int(np.count_nonzero(gone | doubtful)) <= options.max_missing:
         # in a grid with holes a dot off its neighbours is most likely partly hidden too (the
         # occluder's edge over it; bench/grid_holes.py: 5.5 px off beside a hidden one): missing as
@@ -495,6 +501,8 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
             good = ~held
             noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
             sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
+        if holes:
+            G = _repredict(G, gone)  # a dot made missing here: at its prediction, as the others are
     if options.refine:
         # the dots must be the target's: half-extents (half side or radius) in the rectified
         # frame (lattice units, along c and r) against dot / 2 over the two pitches (either

@@ -342,9 +342,10 @@ def test_bench_seed_6_three_hidden_dots_found_and_the_weak_view_solved_with_the_
     """bench/dot_weights.py seed 6: three dots of cam01 partly hidden. The grid finder refused the
     photo ("dot 0,3 is 3.3 px off its neighbours", over the topology tolerance of 10 % of the
     spacing): a lone misfit of few, left out of its neighbours' fits while they fit, is now
-    doubtful. Weighted, the two doubtful dots leave the single view of a 6 x 4 grid too weak to
-    place the principal point (fitted, it left the image); the photo is solved with it held,
-    saying so, calibrated like every other photo, its floor within 3 of its stated std."""
+    doubtful, and missing where the pipeline allows missing dots (2 here). Without those two dots
+    the single view of a 6 x 4 grid is too weak to place the principal point (fitted, it left the
+    image); the photo is solved with it held, saying so, calibrated like every other photo, its
+    floor within 3 of its stated std."""
     from domino_grid.core.io.images import load_image, write_png
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import calibrate_survey
@@ -368,7 +369,7 @@ def test_bench_seed_6_three_hidden_dots_found_and_the_weak_view_solved_with_the_
     run_ = calibrate_survey(load_survey(made["survey"]))
     assert all(o.status == "ok" for o in run_.photos), [(o.name, o.error) for o in run_.photos]
     o = next(o for o in run_.photos if o.name == "cam01")
-    assert o.detection.doubtful.sum() >= 2
+    assert o.detection.missing.sum() == 2 and o.detection.doubtful.sum() == 0
     assert any("lies outside the 640x480 image" in w and "held" in w for w in o.warnings), o.warnings
     e = world_errors_mm(o.camera, truth.cameras["cam01"], truth.dots_world_m["cam01"])
     cam = next(c for c in run_.result["cameras"] if c["name"] == "cam01")

@@ -670,7 +670,7 @@ def test_half_hidden_dots_are_doubtful_and_their_neighbours_read_as_on_the_whole
     """Half of a dot hidden moves its centre ~15 % of the spacing, past the topology tolerance
     (10 %; the whole photo was refused before): a lone misfit, its neighbours fitting, closer to
     its lattice position than a third of the spacing. It is passed on doubtful with a std that
-    covers its error, and the others are refined again with it held at their prediction: read as
+    covers its error (missing where ``max_missing`` allows), and the others are refined again with it held at their prediction: read as
     well as on the whole photo (before, 0.06-0.07 px RMS against 0.009: the hidden dot bent their
     sample grids). With two such dots the noise behind the doubtful limit is measured again from
     the dots that fit (they inflated it to 1.3 px, so the second was neither flagged nor passed)."""
@@ -693,6 +693,10 @@ def test_half_hidden_dots_are_doubtful_and_their_neighbours_read_as_on_the_whole
     rms, rms0 = np.sqrt(np.mean(e[~det.doubtful] ** 2)), np.sqrt(np.mean(e0**2))
     assert rms < 1.5 * rms0, (rms, rms0)
     assert np.all(det.sigma_px[~det.doubtful] < 2.0 * np.max(whole.sigma_px))
+    # where dots may be missing (the pipeline's default), a dot read that far off is missing
+    holed = find_grid(img, 4, 5, options=GridFinderOptions(max_missing=2))
+    assert holed.found and np.array_equal(holed.missing, det.doubtful) and not holed.doubtful.any()
+    assert np.allclose(holed.points_px[~holed.missing], det.points_px[~det.doubtful], atol=0.02)
 
 
 def test_more_dots_far_off_than_one_in_eight_put_the_grid_in_doubt():
