@@ -275,6 +275,7 @@ def find_photo_grids(
     Raises:
         OutputError: a preview cannot be written (names the file).
     """
+    from ..detect.detection import doubtful_sentence
     from ..detect.grid_preview import draw_detection
     from ..io.images import load_image, write_png
     from ..io.outputs import write_error
@@ -311,6 +312,8 @@ def find_photo_grids(
         )
         if det.found and det.diagnostics.missing_note:
             message += f"; {det.diagnostics.missing_note}"  # solved from the others, as calibrate does
+        if det.found and det.doubtful.any():
+            message += f"; {doubtful_sentence(det)}"
         out.append(
             PhotoGrid(name, bool(det.found), message, int(det.diagnostics.n_candidates), points, preview, grid_json)
         )

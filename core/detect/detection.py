@@ -310,3 +310,17 @@ def _order_with_perm(G: np.ndarray):
         if np.array_equal(g, ordered):
             return g.copy(), i.copy()
     return G.copy(), idx
+
+
+def doubtful_sentence(det: GridDetection) -> str:
+    """ "dot (1, 2) doubtful (std 3.1 px: partly hidden, or cut by the border?), weighed by its own
+    std": a found grid's doubtful dots (finder order) for a status line."""
+    k = np.flatnonzero(det.doubtful)
+    one = len(k) == 1
+    names = ", ".join(f"({i // det.cols}, {i % det.cols})" for i in k)
+    std = det.sigma_px[k]
+    how = f"{std[0]:.1f} px" if one else f"{std.min():.1f}-{std.max():.1f} px"
+    return (
+        f"dot{'' if one else 's'} {names} doubtful (std {how}: partly hidden, or cut by the border?), "
+        f"weighed by {'its' if one else 'their'} own std"
+    )

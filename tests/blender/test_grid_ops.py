@@ -125,6 +125,36 @@ def test_find_grid_and_calibrate_a_photo_with_a_hidden_dot(addon, photo_camera, 
     assert "solved from 19 of 20" in out, out
 
 
+def test_find_grid_and_calibrate_a_photo_with_half_a_dot_hidden(addon, photo_camera, capsys):
+    """Half of one dot hidden (core.sim.synthetic.occlusion.cover_part_of_dot): its centre is read ~15 %
+    of the spacing off, past the topology tolerance, where Find Grid refused the photo. With the panel's
+    Missing Dots (2) the dot is missing, named on the photo's Grid line, and Calibrate Selected Cameras
+    solves the camera from the other 19; with Missing Dots 0 it is kept, doubtful, said so on the Grid
+    line, and weighed by its own std: the camera lands where the whole photo's does."""
+    cv2 = importlib.import_module("cv2")
+    occlusion = _mod(addon, "core.sim.synthetic.occlusion")
+    bc = _mod(addon, "bridge.cameras")
+    obj, shot = photo_camera
+    cv2.imwrite(obj.domino.photo_path, occlusion.cover_part_of_dot(shot.image, shot.dot_corners_px[7], 0.5))
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    status = obj.domino.grid_status
+    assert status.startswith("found 4x5") and status.endswith("not found (hidden)"), status
+    assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
+    assert "solved from 19 of 20" in capsys.readouterr().out
+    cam = bc.read_camera(bpy.data.objects["cam07.calibrated"], bpy.context.scene)
+    assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05  # as with 20 dots (above)
+    bpy.context.scene.domino.max_missing_dots = 0
+    assert bpy.ops.domino.find_grid() == {"FINISHED"}
+    status = obj.domino.grid_status
+    assert status.startswith("found 4x5") and "doubtful (std " in status and "own std" in status, status
+    assert "not found" not in status
+    for o in [o for o in bpy.data.objects if o.name.startswith("cam07.calibrated")]:
+        bpy.data.objects.remove(o)
+    assert bpy.ops.domino.calibrate_cameras() == {"FINISHED"}
+    cam = bc.read_camera(bpy.data.objects["cam07.calibrated"], bpy.context.scene)
+    assert np.linalg.norm(cam.position_m - shot.camera.position_m) < 0.05
+
+
 def test_missing_dots_option_refuses_a_photo_with_a_hidden_dot_in_the_panel_and_from_blend(
     addon, photo_camera, tmp_path, capsys
 ):
