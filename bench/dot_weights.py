@@ -45,13 +45,11 @@ import numpy as np  # noqa: E402
 
 import domino_grid.core.calib.joint as joint_mod  # noqa: E402
 from domino_grid.core.calib.network_solver import NetworkOptions  # noqa: E402
-from domino_grid.core.io.images import load_image, write_png  # noqa: E402
 from domino_grid.core.io.survey import load_survey  # noqa: E402
 from domino_grid.core.pipeline import PipelineOptions, calibrate_survey  # noqa: E402
 from domino_grid.core.report.verdict import verdict_for_run  # noqa: E402
-from domino_grid.core.sim.demo import write_photo_survey  # noqa: E402
+from domino_grid.core.sim.demo import partly_hide_photo_dots, write_photo_survey  # noqa: E402
 from domino_grid.core.sim.scoring import world_errors_mm  # noqa: E402
-from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots  # noqa: E402
 
 #: The methods compared, (pipeline options, NetworkOptions.readmit_dots): "alike" is main before the change.
 METHODS = {
@@ -76,22 +74,7 @@ def calibrate_by(survey, method: str):
 
 def damage(made: dict, photo: str, n_dots: int, seed: int) -> list[int]:
     """Partly hide ``n_dots`` dots of ``photo`` (its file rewritten); returns their indices (grid order)."""
-    truth, dp = made["truth"], made["plan"]
-    step = next(k for k, st in enumerate(dp.plan.steps) if photo in st.cameras)
-    true_by_id = {p.id: p for p in truth.placements}
-    on_floor = [true_by_id[pid] for pid in dp.plan.steps[step].placements]
-    path = made["photos"][photo]
-    img, picks = partly_hide_dots(
-        load_image(path),
-        truth.cameras[photo],
-        on_floor,
-        dp.site.target,
-        truth.dots_world_m[photo],
-        n_dots,
-        np.random.default_rng([seed, 7]),
-    )
-    write_png(path, img)
-    return [int(k) for k in picks]
+    return partly_hide_photo_dots(made, photo, n_dots, np.random.default_rng([seed, 7]))
 
 
 def score(run_, truth, photo: str) -> dict:

@@ -258,3 +258,28 @@ def write_photo_survey(
         },
     )
     return {"survey": str(survey), "survey_points": str(points), "photos": photos, "truth": dp.truth, "plan": dp}
+
+
+def partly_hide_photo_dots(made: dict, photo: str, n_dots: int, rng: np.random.Generator) -> list[int]:
+    """In a :func:`write_photo_survey` folder, partly hide ``n_dots`` dots of ``photo``
+    (core.sim.synthetic.occlusion.partly_hide_dots: 15-25 % of each, at the board's level), its
+    file rewritten; returns the hidden dots' indices (in ``made["truth"].dots_world_m[photo]``'s order).
+    """
+    from ..io.images import load_image, write_png
+    from .synthetic.occlusion import partly_hide_dots
+
+    truth, dp = made["truth"], made["plan"]
+    step = next(k for k, st in enumerate(dp.plan.steps) if photo in st.cameras)
+    by_id = {p.id: p for p in truth.placements}
+    path = made["photos"][photo]
+    img, picks = partly_hide_dots(
+        load_image(path),
+        truth.cameras[photo],
+        [by_id[i] for i in dp.plan.steps[step].placements],
+        dp.site.target,
+        truth.dots_world_m[photo],
+        n_dots,
+        rng,
+    )
+    write_png(path, img)
+    return [int(k) for k in picks]

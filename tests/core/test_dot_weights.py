@@ -256,6 +256,13 @@ def test_dots_excluded_while_an_outlier_pulled_their_camera_are_taken_back():
 
 
 # --------------------------------------------------------------------------- end to end, from photos
+def _hide_three_dots(made: dict, photo: str, seed: int) -> None:
+    """Partly hide 3 dots of ``photo`` in a ``write_photo_survey`` folder, as bench/dot_weights.py does for that seed."""
+    from domino_grid.core.sim.demo import partly_hide_photo_dots
+
+    partly_hide_photo_dots(made, photo, 3, np.random.default_rng([seed, 7]))
+
+
 @pytest.fixture(scope="module")
 def photo_survey(tmp_path_factory):
     from domino_grid.core.sim.demo import write_photo_survey
@@ -298,25 +305,12 @@ def test_a_photo_with_partly_hidden_dots_is_calibrated_from_the_images(photo_sur
     sigma until Tsai's frontal test refuses the view (bench/dot_weights.py, seed 0); weighted, cam00
     is calibrated, its doubtful dots kept at their own std, its floor within 3 of its stated std of
     the truth, and its result states the RMS at each dot's own std."""
-    from domino_grid.core.io.images import load_image, write_png
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
-    from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots
 
     made = photo_survey
-    truth, dp = made["truth"], made["plan"]
-    step = next(k for k, st in enumerate(dp.plan.steps) if "cam00" in st.cameras)
-    by_id = {p.id: p for p in truth.placements}
-    img, _ = partly_hide_dots(
-        load_image(made["photos"]["cam00"]),
-        truth.cameras["cam00"],
-        [by_id[i] for i in dp.plan.steps[step].placements],
-        dp.site.target,
-        truth.dots_world_m["cam00"],
-        3,
-        np.random.default_rng([0, 7]),
-    )
-    write_png(made["photos"]["cam00"], img)
+    truth = made["truth"]
+    _hide_three_dots(made, "cam00", seed=0)
     survey = load_survey(made["survey"])
     alike = calibrate_survey(survey, PipelineOptions(dot_weights=False))
     run_ = calibrate_survey(survey)
@@ -346,26 +340,13 @@ def test_bench_seed_6_three_hidden_dots_found_and_the_weak_view_solved_with_the_
     the single view of a 6 x 4 grid is too weak to place the principal point (fitted, it left the
     image); the photo is solved with it held, saying so, calibrated like every other photo, its
     floor within 3 of its stated std."""
-    from domino_grid.core.io.images import load_image, write_png
     from domino_grid.core.io.survey import load_survey
     from domino_grid.core.pipeline import calibrate_survey
     from domino_grid.core.sim.demo import write_photo_survey
-    from domino_grid.core.sim.synthetic.occlusion import partly_hide_dots
 
     made = write_photo_survey(tmp_path, 4, seed=6)
-    truth, dp = made["truth"], made["plan"]
-    step = next(k for k, st in enumerate(dp.plan.steps) if "cam01" in st.cameras)
-    by_id = {p.id: p for p in truth.placements}
-    img, _ = partly_hide_dots(
-        load_image(made["photos"]["cam01"]),
-        truth.cameras["cam01"],
-        [by_id[i] for i in dp.plan.steps[step].placements],
-        dp.site.target,
-        truth.dots_world_m["cam01"],
-        3,
-        np.random.default_rng([6, 7]),
-    )
-    write_png(made["photos"]["cam01"], img)
+    truth = made["truth"]
+    _hide_three_dots(made, "cam01", seed=6)
     run_ = calibrate_survey(load_survey(made["survey"]))
     assert all(o.status == "ok" for o in run_.photos), [(o.name, o.error) for o in run_.photos]
     o = next(o for o in run_.photos if o.name == "cam01")
