@@ -130,7 +130,10 @@ def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np
             seen |= ratio > 0.5
         if np.count_nonzero(out) >= max_bad:
             break
-        wts[cand[0] if len(cand) == 1 else _most_telling(G, wts, cand, limit_px)] = 0.0
+        if len(cand) == 1 or len(cand) > _TELLING_MAX_CANDIDATES:  # many off: a noisy photo, worst first
+            wts[cand[0] if len(cand) == 1 else int(np.argmax(ratio))] = 0.0
+        else:
+            wts[_most_telling(G, wts, cand, limit_px)] = 0.0
     return _misfit_subset(G, gone, seen, limit_px, max_bad)
 
 
@@ -152,6 +155,9 @@ def _most_telling(G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np
     return best
 
 
+#: More dots off than this at once (a noisy photo, not a few misfits): the worst is left out first
+#: (each candidate's trial fit would cost a whole fit).
+_TELLING_MAX_CANDIDATES = 8
 #: One at a time can take the wrong dots out (several misfits bend each other's predictions):
 #: then every set of at most this many of the dots seen off is tried, among at most ...
 _SUBSET_MAX_SIZE = 3
