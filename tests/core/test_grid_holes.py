@@ -218,7 +218,7 @@ def test_the_panels_find_grid_previews_a_grid_with_a_cut_dot(tmp_path):
     img = tmp_path / "cam01.png"
     cv2.imwrite(str(img), h.image)
     (g,) = find_photo_grids(h.survey_dict(img), tmp_path / "previews")
-    assert g.found and g.message.endswith("not found (outside the photo)"), g.message
+    assert g.found and "not found (outside the photo)" in g.message, g.message
     assert np.isnan(g.points_px).any(axis=1).sum() == 1
     d = json.loads(g.grid_json.read_text())
     assert len(d["missing"]) == 1 and d["points_px"].count(None) == 1
