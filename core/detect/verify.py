@@ -142,17 +142,32 @@ def _most_telling(G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np
     lets the others fit best (the least sum of their squared residuals over the limit, each
     capped at 3): a misfit bends the predictions of the eight around it, so the largest residual
     can be a good dot predicted from misfits (a grid corner: three dots partly hidden in a 4 x 4
-    grid, bench/dot_weights.py, the good corner 3.1 px off, the hidden dots 1.0-1.9 px)."""
-    best, best_score = int(cand[0]), np.inf
+    grid, bench/dot_weights.py, the good corner 3.1 px off, the hidden dots 1.0-1.9 px). Every
+    candidate is tried in one batched fit."""
     limit_px = np.broadcast_to(np.asarray(limit_px, float), wts.shape)
-    for k in cand:
-        w = wts.copy()
-        w[k] = 0.0
-        res = _local_fit(G, w)[0]
-        score = float(np.sum(np.minimum(res[w > 0] / limit_px[w > 0], 3.0) ** 2))
-        if score < best_score:
-            best, best_score = int(k), score
-    return best
+    w = np.repeat(np.asarray(wts, float)[None], len(cand), axis=0)
+    w[np.arange(len(cand)), cand] = 0.0
+    res = _residuals_left_out(G, w)
+    score = np.sum(np.where(w > 0, np.minimum(res / limit_px, 3.0) ** 2, 0.0), axis=1)
+    return int(cand[int(np.argmin(score))])
+
+
+def _residuals_left_out(G: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(S, R*C) px: every dot's residual against its neighbours (:func:`_local_fit`) for each row
+    of ``weights`` (S, R*C) (0 leaves a dot out of its neighbours' fits), all in one batched fit;
+    inf where a fit fails."""
+    R, C = G.shape[:2]
+    n, S = R * C, len(weights)
+    if n - 1 < 4:
+        return np.stack([_local_fit(G, w)[0] for w in weights])
+    lat = _grid_lattice(R, C)
+    pts = G.reshape(-1, 2)
+    blocks = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    H = _fit_homographies(lat, pts, (blocks[None] * weights[:, None, :]).reshape(-1, n))
+    with np.errstate(invalid="ignore", over="ignore"):
+        pr = _apply(H, np.tile(lat, (S, 1)))
+    res = _norm(pr - np.tile(pts, (S, 1)), axis=1).reshape(S, n)
+    return np.where(np.isfinite(res), res, np.inf)
 
 
 #: More dots off than this at once (a noisy photo, not a few misfits): the worst is left out first
@@ -176,19 +191,11 @@ def _misfit_subset(G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, 
     if not len(idx) or len(idx) > _SUBSET_MAX_SEEN or n < 6:
         return None
     limit_px = np.broadcast_to(np.asarray(limit_px, float), gone.shape)
-    R, C = G.shape[:2]
-    lat = _grid_lattice(R, C)
-    pts = G.reshape(-1, 2)
-    blocks = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
     for size in range(1, min(max_bad, _SUBSET_MAX_SIZE) + 1):
         subsets = np.array(list(itertools.combinations(idx, size)))
         w = np.repeat(np.where(gone, 0.0, 1.0)[None], len(subsets), axis=0)
         w[np.arange(len(subsets))[:, None], subsets] = 0.0
-        H = _fit_homographies(lat, pts, (blocks[None] * w[:, None, :]).reshape(-1, n))
-        with np.errstate(invalid="ignore", over="ignore"):
-            pr = _apply(H, np.tile(lat, (len(subsets), 1)))
-        res = _norm(pr - np.tile(pts, (len(subsets), 1)), axis=1).reshape(len(subsets), n)
-        ratio = np.where(w > 0, np.where(np.isfinite(res), res, np.inf) / limit_px, 0.0)
+        ratio = np.where(w > 0, _residuals_left_out(G, w) / limit_px, 0.0)
         fits = np.all(ratio <= 1.0, axis=1)
         if fits.any():
             best = int(np.argmin(np.where(fits, np.sum(ratio**2, axis=1), np.inf)))
