@@ -461,8 +461,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         )
     # the photo's noise from the dots that fit (a residual is the dot's error minus its
     # prediction's, about as large: sqrt 2)
-    good = ~doubtful & ~gone
-    noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
+    noise_px = _dot_noise(res, ~doubtful & ~gone, noise_px)
     sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
     # a dot off its neighbours by less than the limit (whose share of the spacing is there for a
     # lens or a curled sheet, which bend a region of dots alike) but far more than they are: an
@@ -498,8 +497,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
             snr, ok, extents = np.where(held, snr, snr2), np.where(held, ok, ok2), extents2
             res = np.where(gone, 0.0, _local_fit(G, (~held).astype(float))[0])
             frac = res / np.maximum(spacing, 1e-9)
-            good = ~held
-            noise_px = float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else noise_px
+            noise_px = _dot_noise(res, ~held, noise_px)
             sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
         if holes:
             G = _repredict(G, gone)  # a dot made missing here: at its prediction, as the others are
@@ -566,6 +564,13 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         **extra,
         **diag_common,
     )
+
+
+def _dot_noise(res: np.ndarray, good: np.ndarray, fallback: float) -> float:
+    """A dot's noise std per axis, px, from the residuals (R*C,) of the dots ``good`` against their
+    neighbours: the median length of a 2-D Gaussian residual is 1.1774 s, and a residual is the
+    dot's error minus its prediction's, about as large (sqrt 2); ``fallback`` when none is good."""
+    return float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else fallback
 
 
 def _repredict(G: np.ndarray, gone: np.ndarray) -> np.ndarray:

@@ -56,6 +56,12 @@ def _replace_outliers(G: np.ndarray, max_frac: float = 0.1, rounds: int = 4) -> 
     return G
 
 
+def _neighbour_blocks(R: int, C: int) -> np.ndarray:
+    """(R*C, R*C) weights: each dot's neighbours in :func:`_local_fit` (its 3 x 3 block, 2 x 5 for a
+    grid of 2 rows or columns; itself left out)."""
+    return _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+
+
 def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
     """Each dot against its neighbours: the leave-one-out prediction of the homography fitted
     to the other dots of its 3 x 3 block (shifted inside the grid at its borders; 2 x 5 for a
@@ -81,7 +87,7 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
     pts = G.reshape(-1, 2)
     if R * C - 1 < 4:
         return np.zeros(R * C), _spacing(G), pts.copy()
-    W = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    W = _neighbour_blocks(R, C)
     if weights is not None:
         W = W * np.asarray(weights, float)[None, :]
     H = _fit_homographies(lat, pts, W)
@@ -162,7 +168,7 @@ def _residuals_left_out(G: np.ndarray, weights: np.ndarray) -> np.ndarray:
         return np.stack([_local_fit(G, w)[0] for w in weights])
     lat = _grid_lattice(R, C)
     pts = G.reshape(-1, 2)
-    blocks = _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
+    blocks = _neighbour_blocks(R, C)
     H = _fit_homographies(lat, pts, (blocks[None] * weights[:, None, :]).reshape(-1, n))
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.tile(lat, (S, 1)))
