@@ -25,7 +25,9 @@ Per condition and method: detection rate (found AND every dot within 2 px of its
 under the grid's symmetries), WRONG grids (found but some dot > 2 px off: a wrong grid
 returned as found), RMS of the centre errors px over correct detections, median time per
 photo. ``extra_tiles`` shows a larger lattice than asked: there the right answer is to refuse,
-so its "wrong" column counts every grid returned.
+so its "wrong" column counts every grid returned. A second table puts the finder's stated noise
+(``diagnostics.noise_px``, production and baseline) beside the dots' error per axis (RMS over
+sqrt 2), medians over the photos found.
 
 ``--clock cpu`` times by the process's CPU time (user + system) instead of the wall clock: on a
 loaded machine the wall clock also counts the waits for a core, longer for longer calls.
@@ -259,6 +261,7 @@ def run_method(method, photo):
     bopts = _baseline_options(photo.target) if method == "baseline" else None
     now = CLOCK["now"]
     t0 = now()
+    det = None
     if method == "baseline":
         det = BASELINE["find_grid"](photo.image, rows, cols, options=bopts)
         pts = det.points_px if det.found else None
@@ -276,7 +279,9 @@ def run_method(method, photo):
         pts = det.points_px if det.found else None
     else:
         pts = run_cv2(photo.image, rows, cols, pol, areas, clustering=(method == "cv2+clustering"))
-    return pts, now() - t0
+    dt = now() - t0
+    noise = None if det is None or not det.found else det.diagnostics.noise_px
+    return pts, dt, noise
 
 
 def bench(n_small: int, n_big: int, conditions, methods, progress=True, repeat: int = 1):
@@ -285,12 +290,12 @@ def bench(n_small: int, n_big: int, conditions, methods, progress=True, repeat: 
         big = name in PHOTO_CONDITIONS and PHOTO_CONDITIONS[name].image_size_wh[0] > 1000
         n = n_big if big else n_small
         rng = np.random.default_rng(zlib.crc32(name.encode()))
-        rec = {m: {"found": 0, "wrong": 0, "err": [], "time": []} for m in methods}
+        rec = {m: {"found": 0, "wrong": 0, "err": [], "time": [], "noise": []} for m in methods}
         photos = _photos(name, n, rng)
         n = len(photos)
         for k, photo in enumerate(photos):
             for m in methods:
-                pts, dt = run_method(m, photo)
+                pts, dt, noise = run_method(m, photo)
                 for _ in range(repeat - 1):  # the time is the best of ``repeat`` runs (a loaded machine)
                     dt = min(dt, run_method(m, photo)[1])
                 r = rec[m]
@@ -306,6 +311,8 @@ def bench(n_small: int, n_big: int, conditions, methods, progress=True, repeat: 
                 else:
                     r["found"] += 1
                     r["err"].append(e)
+                    if noise is not None:  # the finder's stated noise against the error per axis
+                        r["noise"].append((noise, float(np.sqrt(np.mean(e**2) / 2.0))))
             if progress:
                 sys.stderr.write(f"\r{name}: {k + 1}/{n}   ")
                 sys.stderr.flush()
@@ -330,6 +337,30 @@ def table(stats, methods) -> str:
                 str(r["wrong"]),
                 "—" if not r["err"] else f"{rms:.3f}",
                 f"{1e3 * np.median(r['time']):.1f}",
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def noise_table(stats, methods) -> str:
+    """The finder's stated noise (``diagnostics.noise_px``) against the dots' error per axis (RMS
+    over sqrt 2; for real photos against the independent estimate), medians over the found photos."""
+    ours = [m for m in methods if m in ("production", "baseline")]
+    head = (
+        "| condition | "
+        + " | ".join(f"{m} stated noise px | error per axis px | {m} stated / error" for m in ours)
+        + " |"
+    )
+    lines = [head, "|" + "---|" * (1 + 3 * len(ours))]
+    for name, (_n, rec) in stats.items():
+        cells = [name]
+        for m in ours:
+            v = np.array(rec[m]["noise"]).reshape(-1, 2)
+            ok = len(v) > 0
+            cells += [
+                f"{np.median(v[:, 0]):.3f}" if ok else "—",
+                f"{np.median(v[:, 1]):.3f}" if ok else "—",
+                f"{np.median(v[:, 0] / np.maximum(v[:, 1], 1e-12)):.2f}" if ok else "—",
             ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -395,6 +426,8 @@ def main(argv=None) -> int:
     t0 = time.time()
     stats = bench(n_small, n_big, conditions, methods, repeat=max(1, args.repeat))
     text = table(stats, methods)
+    if "production" in methods or "baseline" in methods:
+        text += "\n\nStated noise against the error (medians over the photos found):\n\n" + noise_table(stats, methods)
     ver = verdict(stats) if "production" in methods else ""
     print(text)
     print()

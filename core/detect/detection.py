@@ -141,6 +141,11 @@ class GridDiagnostics:
             (production; :func:`core.detect.verify._local_fit`).
         noise_px: the photo's own localisation noise, px per axis, estimated from those
             residuals (production).
+        lens_kappa1: the radial lens the neighbour fits went through (production, where the
+            block homographies alone leave the residuals bent: a wide lens): Tsai's kappa1 about
+            the image centre, per half-diagonal^2 (> 0: barrel); None when none
+            (:func:`core.detect.verify._fit_lens`). For the verification only: the dots are
+            measured in the photo's own px either way.
         n_doubtful: dots flagged doubtful in the answer.
         time_s: wall time of the call.
         partial_points_px: (K, 2) dots of the best incomplete lattice when not found.
@@ -157,6 +162,7 @@ class GridDiagnostics:
     n_dots_found: int = 0
     residual_rms_px: float | None = None
     noise_px: float | None = None
+    lens_kappa1: float | None = None
     n_doubtful: int = 0
     time_s: float = 0.0
     partial_points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))

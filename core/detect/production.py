@@ -24,9 +24,12 @@ from .lattice import _complete_partial, _holed_grid, _lattice_decision, _seed_sc
 from .numerics import _median, _norm
 from .refine import _REFINE_SETTLE_PX, _refine_pyramid
 from .verify import (
+    LENS_NOISE_PX,
     _cells_consistent,
+    _fit_lens,
     _grid_continues,
     _isolated_misfits,
+    _lens_behind_misfits,
     _local_fit,
     _local_misfits,
     _replace_outliers,
@@ -355,7 +358,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         limit0 = _RESTART_LIMIT_FACTOR * np.maximum(options.max_residual_px, options.max_residual_frac * _spacing(G))
         fit0 = _local_misfits(G, limit0, max(1, R * C // 5), absent)
         if fit0 is not None and not fit0[0].any():
-            fit_all = fit0[1:3]  # G unchanged: the fit over all dots, reused below
+            fit_all = fit0[1:4]  # G unchanged: the fit over all dots, reused below
         elif fit0 is not None:
             bad0, pred = fit0[0], fit0[3]
             G2 = G.reshape(-1, 2).copy()
@@ -405,33 +408,52 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     # spacing) puts the grid's identity in doubt; one off beyond the noise but within it is
     # doubtful: flagged and passed on with its large sigma (the solver's outlier test decides)
     if fit_all is not None:
-        res, spacing = fit_all
+        res, spacing, pred = fit_all
     elif holes:
-        res, spacing = _local_fit(G, (~gone).astype(float))[:2]
+        res, spacing, pred = _local_fit(G, (~gone).astype(float))
         res = np.where(gone, 0.0, res)
     else:
-        res, spacing = _local_fit(G)[:2]
+        res, spacing, pred = _local_fit(G)
+    noise_px = float(_median(res[~gone])) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
+    lens = trial_lens = None
+    image_wh = (gray.shape[1], gray.shape[0])
+    if noise_px > LENS_NOISE_PX:
+        # a wide lens bends a 3 x 3 block beyond its homography (0.3-1.5 px): the blocks fitted
+        # through the photo's radial lens as the dots show it, where one lowers the residuals
+        with_lens = _fit_lens(G, image_wh, res, pred, None if not holes else ~gone)
+        if with_lens is not None and with_lens[3]:
+            lens, res, spacing = with_lens[:3]
+            res = np.where(gone, 0.0, res)
+            noise_px = float(_median(res[~gone])) / 1.1774
+        elif with_lens is not None:
+            trial_lens = with_lens[0]
     floor_px = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
     max_bad = max(1, R * C // 5)
     fit = None
-    noise_px = float(_median(res[~gone])) / 1.1774  # the median length of a 2-D Gaussian residual: 1.1774 s
     flag_limit = np.maximum(floor_px, 5.0 * noise_px)
-    if np.any(flag_limit > floor_px) and np.any(res > floor_px):
+    if np.any(flag_limit > floor_px) and (np.any(res > floor_px) or trial_lens is not None):
         # the noise (and the limit on it) from the dots that fit the floor's limit: a misfit inflates
         # the residuals of the eight around it, and with them a noise taken from every dot (three
         # dots partly hidden in a 4 x 4 grid, bench/dot_weights.py: 0.41 px against 0.05, a limit of
         # 2.5 px that passed dots 1.3-1.9 px off); where more than max_bad dots miss the floor the
         # photo is noisy and every dot's residual gives its noise
-        fit_floor = _local_misfits(G, floor_px, max_bad, absent)
+        behind = (
+            None if trial_lens is None else _lens_behind_misfits(G, image_wh, floor_px, max_bad, absent, trial_lens)
+        )
+        if behind is not None:
+            lens, fit_floor = behind
+            floor_px = np.maximum(options.max_residual_px, options.max_residual_frac * fit_floor[2])
+        else:
+            fit_floor = _local_misfits(G, floor_px, max_bad, absent, lens) if np.any(res > floor_px) else None
         if fit_floor is not None:
             noise_px = float(_median(fit_floor[1][~fit_floor[0] & ~gone])) / 1.1774
             flag_limit = np.maximum(floor_px, 5.0 * noise_px)
-            fit = fit_floor if np.all(flag_limit <= floor_px) else _local_misfits(G, flag_limit, max_bad, absent)
+            fit = fit_floor if np.all(flag_limit <= floor_px) else _local_misfits(G, flag_limit, max_bad, absent, lens)
             fit = fit_floor if fit is None else fit
     if fit is None and np.all(res <= flag_limit):
         fit = (np.zeros(R * C, bool), res, spacing, None)  # what _local_misfits would return
     elif fit is None:
-        fit = _local_misfits(G, flag_limit, max_bad, absent)
+        fit = _local_misfits(G, flag_limit, max_bad, absent, lens)
     if fit is not None:
         doubtful, res, spacing, _ = fit
     frac = res / np.maximum(spacing, 1e-9)
@@ -468,7 +490,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
     # isolated misfit (an occluder read as the dot, bench/grid_holes.py: 2.0 px off, its neighbours
     # 0.01 px), doubtful too with its residual as its std
     lone, res_lone = _isolated_misfits(
-        G, res, doubtful | gone, max(options.max_residual_px, 5.0 * noise_px), 1.1774 * np.sqrt(2.0) * noise_px
+        G, res, doubtful | gone, max(options.max_residual_px, 5.0 * noise_px), 1.1774 * np.sqrt(2.0) * noise_px, lens
     )
     if lone.any():
         doubtful = doubtful | lone
@@ -490,17 +512,17 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         # half of it 0.07 px): the others refined again with the doubtful and missing dots held
         # at their neighbours' prediction, then measured again against each other
         G2, snr2, ok2, extents2, step2 = _refine_pyramid(
-            crop, _repredict(G, held) - off, pol, sigma=sigma_full, dot_shape=shape, fixed=held
+            crop, _repredict(G, held, lens) - off, pol, sigma=sigma_full, dot_shape=shape, fixed=held
         )
         if not step2.max() > _REFINE_SETTLE_PX:
             G = np.where(held.reshape(R, C, 1), G, G2 + off)
             snr, ok, extents = np.where(held, snr, snr2), np.where(held, ok, ok2), extents2
-            res = np.where(gone, 0.0, _local_fit(G, (~held).astype(float))[0])
+            res = np.where(gone, 0.0, _local_fit(G, (~held).astype(float), lens)[0])
             frac = res / np.maximum(spacing, 1e-9)
             noise_px = _dot_noise(res, ~held, noise_px)
             sigma_px = np.where(doubtful, np.maximum(res, noise_px), noise_px)
         if holes:
-            G = _repredict(G, gone)  # a dot made missing here: at its prediction, as the others are
+            G = _repredict(G, gone, lens)  # a dot made missing here: at its prediction, as the others are
     if options.refine:
         # the dots must be the target's: half-extents (half side or radius) in the rectified
         # frame (lattice units, along c and r) against dot / 2 over the two pitches (either
@@ -560,6 +582,7 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         n_dots_found=R * C - int(gone.sum()),
         residual_rms_px=float(np.sqrt(np.mean(res[~gone] ** 2))),
         noise_px=noise_px,
+        lens_kappa1=None if lens is None else lens.kappa1,
         n_doubtful=int(np.count_nonzero(doubtful)),
         **extra,
         **diag_common,
@@ -573,10 +596,11 @@ def _dot_noise(res: np.ndarray, good: np.ndarray, fallback: float) -> float:
     return float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else fallback
 
 
-def _repredict(G: np.ndarray, gone: np.ndarray) -> np.ndarray:
+def _repredict(G: np.ndarray, gone: np.ndarray, lens=None) -> np.ndarray:
     """(R, C, 2) px: the dots ``gone`` (R*C,) bool moved to the prediction of the dots around
-    them (:func:`core.detect.verify._local_fit`, the missing ones left out of it)."""
-    pred = _local_fit(G, (~gone).astype(float))[2]
+    them (:func:`core.detect.verify._local_fit`, the missing ones left out of it; through the
+    photo's ``lens`` when given)."""
+    pred = _local_fit(G, (~gone).astype(float), lens)[2]
     out = G.reshape(-1, 2).copy()
     out[gone] = pred[gone]
     return out.reshape(G.shape)

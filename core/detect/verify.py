@@ -1,6 +1,7 @@
 """Grid finder, step 5 and the extras of step 3: is the grid the target's, and alone?
 
-Each dot against its neighbours (the leave-one-out homography of its 3 x 3 block), the cells'
+Each dot against its neighbours (the leave-one-out homography of its 3 x 3 block, through the
+photo's radial lens where one bends the blocks: :class:`_Lens`, :func:`_fit_lens`), the cells'
 orientation, and the tests for dots beyond the grid's edges or lattice members outside it that
 look like the grid's own dots. See :mod:`core.detect.grid_finder`, steps 3 and 5.
 """
@@ -9,10 +10,12 @@ from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..geometry.camera_model import distort_sensor_mm, undistort_sensor_mm
 from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _median, _nanmedian, _norm
 from .refine import _rectified_extents
 
@@ -62,10 +65,38 @@ def _neighbour_blocks(R: int, C: int) -> np.ndarray:
     return _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
 
 
-def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
+@dataclass(frozen=True)
+class _Lens:
+    """A radial lens over the photo, for the verification's neighbour fits: the kernel's one-term
+    Tsai distortion (:mod:`core.geometry.camera_model`, ``X_u = X_d (1 + kappa1 r_d^2)``) about the
+    image centre, lengths in half-diagonals of the photo (``kappa1`` > 0: barrel). Dots are
+    undistorted, each block's homography is fitted there, and its predictions are distorted back:
+    a 3 x 3 block's homography cannot follow a wide lens's curvature (0.3-1.5 px off on true
+    centres through core.sim.synthetic's ``distortion`` condition, 0.01-0.07 undistorted)."""
+
+    kappa1: float
+    centre_px: tuple[float, float]
+    scale_px: float
+
+    def undistort(self, P: np.ndarray) -> np.ndarray:
+        """(..., 2) distorted px -> undistorted px (NaN past a pincushion's fold)."""
+        c, s = np.asarray(self.centre_px), self.scale_px
+        Q = (np.asarray(P, float) - c) / s
+        xu, yu = undistort_sensor_mm(Q[..., 0], Q[..., 1], self.kappa1)
+        return np.stack([xu, yu], axis=-1) * s + c
+
+    def distort(self, P: np.ndarray) -> np.ndarray:
+        """(..., 2) undistorted px -> distorted px (NaN past a pincushion's fold)."""
+        c, s = np.asarray(self.centre_px), self.scale_px
+        Q = (np.asarray(P, float) - c) / s
+        xd, yd, _ = distort_sensor_mm(Q[..., 0], Q[..., 1], self.kappa1)
+        return np.stack([xd, yd], axis=-1) * s + c
+
+
+def _local_fit(G: np.ndarray, weights: np.ndarray | None = None, lens: _Lens | None = None):
     """Each dot against its neighbours: the leave-one-out prediction of the homography fitted
     to the other dots of its 3 x 3 block (shifted inside the grid at its borders; 2 x 5 for a
-    grid of 2 rows or columns).
+    grid of 2 rows or columns), through ``lens`` when given (:class:`_Lens`, :func:`_fit_lens`).
 
     A small block follows what a single camera model does not: radial distortion beyond
     kappa1 about an offset centre, tangential distortion, a sheet that is not flat (measured on
@@ -78,6 +109,7 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
         G: (R, C, 2) dot centres, px.
         weights: (R*C,) 0 leaves a dot out of its neighbours' fits (its own residual is still
             measured against them).
+        lens: the photo's lens, or None (the blocks fitted on the px as they are).
 
     Returns:
         (residuals (R*C,) px, local spacing (R*C,) px, predictions (R*C, 2) px).
@@ -90,9 +122,11 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
     W = _neighbour_blocks(R, C)
     if weights is not None:
         W = W * np.asarray(weights, float)[None, :]
-    H = _fit_homographies(lat, pts, W)
+    H = _fit_homographies(lat, pts if lens is None else lens.undistort(pts), W)
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.stack([lat, lat + [1.0, 0.0], lat + [0.0, 1.0]], axis=1))
+        if lens is not None:
+            pr = lens.distort(pr)
     res = _norm(pr[:, 0] - pts, axis=1)
     spacing = np.minimum(_norm(pr[:, 1] - pr[:, 0], axis=1), _norm(pr[:, 2] - pr[:, 0], axis=1))
     res = np.where(np.isfinite(res), res, np.inf)
@@ -100,7 +134,112 @@ def _local_fit(G: np.ndarray, weights: np.ndarray | None = None):
     return res, spacing, pr[:, 0]
 
 
-def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np.ndarray | None = None):
+#: The lens is sought (:func:`_fit_lens`) only where the dots' noise against their neighbours'
+#: homographies is above this, px: below it no lens bends a 3 x 3 block enough to matter against
+#: the verification's 1 px floor.
+LENS_NOISE_PX = 0.02
+#: A lens is kept only where it lowers the median residual, and the median of the dots' own
+#: residual ratios, to this share of the blocks' own or less (core.sim.synthetic's ``distortion``
+#: photos: 0.04-0.24; the real photos: 0.07-0.43; noisy photos without a lens: 0.75-1.2).
+LENS_KEEP_RATIO = 0.5
+#: The kappa1 the lens is probed with, per half-diagonal^2, and the range sought (a pincushion's
+#: fold stays beyond the photo's corners).
+_LENS_PROBE = 0.1
+_LENS_RANGE = (-0.3, 0.8)
+#: ... and the lens found on the line through the probe is fitted only where that line lowers most
+#: dots' residuals to this share or less (the noisy photos' lines: 0.85-1.0).
+_LENS_TRY_RATIO = 0.75
+
+
+def _fit_lens(G: np.ndarray, image_wh: tuple[int, int], res: np.ndarray, pred: np.ndarray, weights=None):
+    """The photo's radial lens as the neighbour fits see it (:class:`_Lens`): (lens, residuals
+    (R*C,) px, spacing (R*C,) px through it (:func:`_local_fit`), kept), kept False where it does
+    not lower the residuals of most dots alike to :data:`LENS_KEEP_RATIO` of ``res`` (the fit
+    without a lens, ``pred`` its predictions), and residuals and spacing None where the lens is a
+    trial only (not fitted: the line through the probe already sees none); None where no fit
+    through a lens is finite. ``weights`` (R*C,): 0 leaves a dot out of the fits and of the
+    comparison.
+
+    Each dot's error against its neighbours, ``e(k) = prediction - dot``, is near linear in the
+    lens's kappa1 k: one probe fit gives its slope, the k that minimises the median length of
+    ``e(k) + dk de/dk`` over a fine grid (the median: a misfit does not pull it) is fitted, and
+    refined by a secant step while it moves (by half the grid's step or more). One fit (no lens seen),
+    else two, rarely three."""
+    w = None if weights is None else np.asarray(weights, float)
+    good = np.ones(len(res), bool) if w is None else w > 0
+    W, H = image_wh
+    centre, scale = ((W - 1) / 2.0, (H - 1) / 2.0), float(np.hypot(W, H) / 2.0)
+    pts = G.reshape(-1, 2)
+    ks = np.linspace(*_LENS_RANGE, 111)
+    k_prev, e_prev, k, best = 0.0, pred - pts, _LENS_PROBE, None
+    for it in range(3):
+        lens = _Lens(k, centre, scale)
+        r, s, p = _local_fit(G, w, lens)
+        if np.all(np.isfinite(r[good])) and (best is None or _median(r[good]) < _median(best[1][good])):
+            best = (lens, r, s)
+        e = p - pts
+        slope = (e - e_prev) / (k - k_prev)
+        if not np.all(np.isfinite(slope[good])):
+            break
+        lin = _norm(e[good][None] + (ks - k)[:, None, None] * slope[good][None], axis=2)
+        i = int(np.argmin(_median(lin, axis=1)))
+        k_new = float(ks[i])
+        if it == 0 and not _lowers_most(lin[i], res[good], _LENS_TRY_RATIO):
+            # the line through the probe sees no lens (a noisy photo, a misfit): k_new a trial only
+            return _Lens(k_new, centre, scale), None, None, False
+        if abs(k_new - k) < 0.5 * (ks[1] - ks[0]):
+            break
+        k_prev, e_prev, k = k, e, k_new
+    if best is None:
+        return None
+    # kept where it lowers most dots' residuals alike (a lens bends every block; a noisy photo's or
+    # a misfit's residuals fall by chance at a few dots, the median by up to a quarter)
+    return best + (_lowers_most(best[1][good], res[good], LENS_KEEP_RATIO),)
+
+
+def _lowers_most(r1: np.ndarray, r0: np.ndarray, ratio: float) -> bool:
+    """Residuals ``r1`` lower ``r0`` (each (K,) px) to ``ratio`` or less at the median and for the
+    median dot (:func:`_fit_lens`)."""
+    return bool(_median(r1) <= ratio * _median(r0) and _median(r1 / np.maximum(r0, 1e-9)) <= ratio)
+
+
+def _lens_behind_misfits(G: np.ndarray, image_wh, limit_px, max_bad: int, absent, trial: _Lens):
+    """Misfits bend the blocks around them, which can hide a lens (:func:`_fit_lens` keeps none:
+    three dots partly hidden in a 4 x 4 grid through a wide lens). Alternately, the misfits are
+    sought (:func:`_local_misfits`, ``limit_px``) through the lens the dots suggest, ``trial`` first
+    (else without one), and the lens again with them left out, twice at most. Returns (lens,
+    :func:`_local_misfits`' answer through it) once a lens is kept, else None."""
+    n = G.shape[0] * G.shape[1]
+    gone = np.zeros(n, bool) if absent is None else np.asarray(absent, bool).reshape(n)
+    lens: _Lens | None = trial
+    out = None
+    for _ in range(2):
+        fit = _local_misfits(G, limit_px, max_bad, absent, lens, out)
+        if (fit is None or not fit[0].any()) and lens is not None and out is None:
+            fit = _local_misfits(G, limit_px, max_bad, absent)
+        if fit is None or not fit[0].any():
+            return None
+        out = fit[0]
+        keep = ~out & ~gone
+        r0, _, p0 = _local_fit(G, keep.astype(float))
+        with_lens = _fit_lens(G, image_wh, r0, p0, keep)
+        if with_lens is None:
+            return None
+        lens = with_lens[0]
+        if with_lens[3]:
+            fit = _local_misfits(G, limit_px, max_bad, absent, lens, out)
+            return None if fit is None else (lens, fit)
+    return None
+
+
+def _local_misfits(
+    G: np.ndarray,
+    limit_px: np.ndarray,
+    max_bad: int,
+    absent: np.ndarray | None = None,
+    lens: _Lens | None = None,
+    start: np.ndarray | None = None,
+):
     """The dots (bool (R*C,)) off their neighbours (:func:`_local_fit`) by more than
     ``limit_px`` (R*C,): one at a time, each misfit is left out of its neighbours' fits (one lost
     dot bends the predictions of the eight around it) until the others fit; of several off, the
@@ -109,13 +248,16 @@ def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np
     smallest set that lets the others fit (:func:`_misfit_subset`). Returns None when none of at
     most ``max_bad`` does, else (misfits, residuals (R*C,) px, spacing (R*C,) px, predictions
     (R*C, 2) px) of the last fit. ``absent`` (R*C,) bool: dots not seen (a grid with holes): out
-    of every fit, never a misfit, residual 0."""
+    of every fit, never a misfit, residual 0. ``lens``: the photo's (:func:`_fit_lens`) or None.
+    ``start`` (R*C,) bool: dots left out from the start (taken back as any other once they fit)."""
     n = G.shape[0] * G.shape[1]
     gone = np.zeros(n, bool) if absent is None else np.asarray(absent, bool).reshape(n)
     wts = np.where(gone, 0.0, 1.0)
+    if start is not None:
+        wts[np.asarray(start, bool).reshape(n)] = 0.0
     seen = np.zeros(n, bool)
     for _ in range(2 * max_bad + 2):
-        res, spacing, pred = _local_fit(G, None if wts.all() else wts)
+        res, spacing, pred = _local_fit(G, None if wts.all() else wts, lens)
         if gone.any():
             res = np.where(gone, 0.0, res)
         out = (wts == 0) & ~gone
@@ -139,11 +281,13 @@ def _local_misfits(G: np.ndarray, limit_px: np.ndarray, max_bad: int, absent: np
         if len(cand) == 1 or len(cand) > _TELLING_MAX_CANDIDATES:  # many off: a noisy photo, worst first
             wts[cand[0] if len(cand) == 1 else int(np.argmax(ratio))] = 0.0
         else:
-            wts[_most_telling(G, wts, cand, limit_px)] = 0.0
-    return _misfit_subset(G, gone, seen, limit_px, max_bad)
+            wts[_most_telling(G, wts, cand, limit_px, lens)] = 0.0
+    return _misfit_subset(G, gone, seen, limit_px, max_bad, lens)
 
 
-def _most_telling(G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np.ndarray) -> int:
+def _most_telling(
+    G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np.ndarray, lens: _Lens | None = None
+) -> int:
     """Of the dots ``cand`` off their neighbours beyond ``limit_px``, the one whose leaving out
     lets the others fit best (the least sum of their squared residuals over the limit, each
     capped at 3): a misfit bends the predictions of the eight around it, so the largest residual
@@ -153,25 +297,29 @@ def _most_telling(G: np.ndarray, wts: np.ndarray, cand: np.ndarray, limit_px: np
     limit_px = np.broadcast_to(np.asarray(limit_px, float), wts.shape)
     w = np.repeat(np.asarray(wts, float)[None], len(cand), axis=0)
     w[np.arange(len(cand)), cand] = 0.0
-    res = _residuals_left_out(G, w)
+    res = _residuals_left_out(G, w, lens)
     score = np.sum(np.where(w > 0, np.minimum(res / limit_px, 3.0) ** 2, 0.0), axis=1)
     return int(cand[int(np.argmin(score))])
 
 
-def _residuals_left_out(G: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def _residuals_left_out(G: np.ndarray, weights: np.ndarray, lens: _Lens | None = None) -> np.ndarray:
     """(S, R*C) px: every dot's residual against its neighbours (:func:`_local_fit`) for each row
     of ``weights`` (S, R*C) (0 leaves a dot out of its neighbours' fits), all in one batched fit;
-    inf where a fit fails."""
+    inf where a fit fails; through ``lens`` when given."""
     R, C = G.shape[:2]
     n, S = R * C, len(weights)
     if n - 1 < 4:
-        return np.stack([_local_fit(G, w)[0] for w in weights])
+        return np.stack([_local_fit(G, w, lens)[0] for w in weights])
     lat = _grid_lattice(R, C)
     pts = G.reshape(-1, 2)
     blocks = _neighbour_blocks(R, C)
-    H = _fit_homographies(lat, pts, (blocks[None] * weights[:, None, :]).reshape(-1, n))
+    H = _fit_homographies(
+        lat, pts if lens is None else lens.undistort(pts), (blocks[None] * weights[:, None, :]).reshape(-1, n)
+    )
     with np.errstate(invalid="ignore", over="ignore"):
         pr = _apply(H, np.tile(lat, (S, 1)))
+        if lens is not None:
+            pr = lens.distort(pr)
     res = _norm(pr - np.tile(pts, (S, 1)), axis=1).reshape(S, n)
     return np.where(np.isfinite(res), res, np.inf)
 
@@ -186,7 +334,9 @@ _SUBSET_MAX_SIZE = 3
 _SUBSET_MAX_SEEN = 12
 
 
-def _misfit_subset(G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, max_bad: int):
+def _misfit_subset(
+    G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, max_bad: int, lens: _Lens | None = None
+):
     """The smallest set of the dots ``seen`` (bool (R*C,)) off their neighbours whose leaving out
     lets every other dot fit within ``limit_px`` (of the sets of that size, the one they fit best),
     as :func:`_local_misfits` returns it; None when no set of at most ``max_bad`` and
@@ -201,12 +351,12 @@ def _misfit_subset(G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, 
         subsets = np.array(list(itertools.combinations(idx, size)))
         w = np.repeat(np.where(gone, 0.0, 1.0)[None], len(subsets), axis=0)
         w[np.arange(len(subsets))[:, None], subsets] = 0.0
-        ratio = np.where(w > 0, _residuals_left_out(G, w) / limit_px, 0.0)
+        ratio = np.where(w > 0, _residuals_left_out(G, w, lens) / limit_px, 0.0)
         fits = np.all(ratio <= 1.0, axis=1)
         if fits.any():
             best = int(np.argmin(np.where(fits, np.sum(ratio**2, axis=1), np.inf)))
             out = w[best] == 0
-            res1, spacing, pred = _local_fit(G, (~out).astype(float))
+            res1, spacing, pred = _local_fit(G, (~out).astype(float), lens)
             return out & ~gone, np.where(gone, 0.0, res1), spacing, pred
     return None
 
@@ -215,19 +365,22 @@ def _misfit_subset(G: np.ndarray, gone: np.ndarray, seen: np.ndarray, limit_px, 
 ISOLATED_RATIO = 5.0
 
 
-def _isolated_misfits(G: np.ndarray, res: np.ndarray, out: np.ndarray, floor_px: float, typical_px: float):
+def _isolated_misfits(
+    G: np.ndarray, res: np.ndarray, out: np.ndarray, floor_px: float, typical_px: float, lens: _Lens | None = None
+):
     """The dots (bool (R*C,)) off their neighbours by more than ``floor_px`` and :data:`ISOLATED_RATIO`
     times more than those neighbours are, each measured with every such dot left out of the fits
     (a smooth deviation, a lens or a curled sheet, moves a region of dots alike and is none; an
     occluder read as the dot moves that dot alone), and every dot's residual (R*C,) px from those
     fits. ``res``: the residuals of :func:`_local_fit`; ``out`` (R*C,) bool: dots already flagged
     or not seen, out of every fit and never a misfit; ``typical_px``: the residual of a dot off by
-    the photo's noise alone (the least a neighbour's residual is taken to be)."""
+    the photo's noise alone (the least a neighbour's residual is taken to be); ``lens``: the
+    photo's (:func:`_fit_lens`) or None."""
     cand = (res > floor_px) & ~out
     if not cand.any():
         return cand, res
     fitting = ~(cand | out)
-    res2 = _local_fit(G, fitting.astype(float))[0]
+    res2 = _local_fit(G, fitting.astype(float), lens)[0]
     R, C = G.shape[:2]
     lone = np.zeros(R * C, bool)
     for k in np.flatnonzero(cand):

@@ -62,6 +62,15 @@ def test_every_real_photo_is_found_and_agrees_with_an_independent_estimate(path)
     assert np.median(e) < MEDIAN_TOL_PX and e.max() < MAX_TOL_PX, (np.median(e), e.max())
     # every dot passed on unflagged, with a finite std
     assert not det.doubtful.any() and np.all(np.isfinite(det.sigma_px))
+    # the stated noise is the dots' own, not the lens's bend of their 3 x 3 blocks (before the
+    # neighbour fits went through a lens: 4-10 x the error against the independent estimate on
+    # the Bumblebee's wide lens; now 0.6-1.8 x, 0.6-2.7 x on the Sony's)
+    err_axis_px = float(np.sqrt(np.mean(e**2) / 2.0))
+    assert det.diagnostics.noise_px < 3.0 * err_axis_px, (det.diagnostics.noise_px, err_axis_px)
+    if "bumblebee" in path:
+        # the lens the neighbour fits see: BoofCV's calibration of this camera (k1 -0.37, k2 +0.19
+        # over fx 529 px) bends the half-diagonal by 0.21-0.25 of its length squared
+        assert det.diagnostics.lens_kappa1 is not None and 0.15 < det.diagnostics.lens_kappa1 < 0.35
 
 
 @pytest.mark.parametrize("path", PHOTOS[::5], ids=[os.path.basename(p) for p in PHOTOS[::5]])
