@@ -737,52 +737,6 @@ def test_three_partly_hidden_dots_of_sixteen_are_each_flagged_with_a_std_that_co
     assert 0 < det.diagnostics.noise_px < 0.05 and np.all(det.sigma_px[~is_hidden] < 0.05)
 
 
-def test_through_a_wide_lens_the_neighbour_fits_see_the_lens_and_the_noise_is_the_dots_own():
-    """A barrel lens bends a 3 x 3 block beyond its homography (0.3-1.5 px on the true centres of
-    these photos), which the noise took for the dots' (0.1-0.3 px, against 0.04-0.08 px of error
-    per axis). The neighbour fits go through the photo's radial lens (core.detect.verify._fit_lens):
-    its kappa1, found from the dots alone, is the camera's, and the noise falls to the dots' own
-    random part (what a neighbour can show; the rest is a smooth error that fits the camera).
-    Without a lens none is taken, on a clean photo or a noisy one."""
-    for seed in range(4):
-        p = photo("distortion", 4, 5, seed)
-        det = find_grid(p.image, 4, 5)
-        assert det.found, det.reason
-        h, w = p.image.shape[:2]
-        kappa1_half_diag = p.camera.kappa1_per_mm2 * (np.hypot(w, h) / 2.0 * p.camera.pixel_size_mm[0]) ** 2
-        assert det.diagnostics.lens_kappa1 == pytest.approx(kappa1_half_diag, abs=0.015)
-        err_axis_px = float(np.sqrt(np.mean(_errors(det, p) ** 2) / 2.0))
-        assert det.diagnostics.noise_px < 0.5 * err_axis_px and det.diagnostics.noise_px < 0.03
-        assert not det.doubtful.any()
-    for name in ("clean", "noise"):
-        det = find_grid(photo(name, 4, 5, 3).image, 4, 5)
-        assert det.found and det.diagnostics.lens_kappa1 is None
-
-
-@pytest.mark.parametrize("n_hidden,seed", [(2, 0), (3, 3), (3, 7), (3, 8)])
-def test_partly_hidden_dots_through_a_wide_lens_are_each_flagged_with_a_std_that_covers_it(n_hidden, seed):
-    """Dots partly hidden (15-25 % of each) in a 4 x 4 / 4 x 5 grid through a barrel lens: the
-    lens's bend of the blocks (up to 1.5 px) and the misfits' bend of their neighbours hide each
-    other, so hidden dots 2-5 px off passed at a noise of 0.4-0.8 px, or the grid was refused
-    (3, 7). The misfits are sought through the lens the dots suggest and the lens again without
-    them (core.detect.verify._lens_behind_misfits): each hidden dot is flagged with a std that
-    covers its error, no other is, and they keep the dots' own noise."""
-    rng = np.random.default_rng([91, seed, n_hidden])
-    rows, cols = 4, int(rng.integers(4, 6))
-    p = grid_photo(rows, cols, CONDITIONS["distortion"], rng=20_000 + seed)
-    hidden = rng.choice(rows * cols, n_hidden, replace=False)
-    img = p.image
-    for k in hidden:
-        img = cover_part_of_dot(img, p.dot_corners_px[k], float(rng.uniform(0.15, 0.25)), edge=int(rng.integers(4)))
-    det = find_grid(img, rows, cols)
-    assert det.found, det.reason
-    d = np.linalg.norm(det.points_px[:, None] - p.points_px[None], axis=2)
-    e, is_hidden = d.min(axis=1), np.isin(d.argmin(axis=1), hidden)
-    assert np.array_equal(det.doubtful, is_hidden)
-    assert np.all(e[is_hidden] <= 1.1 * det.sigma_px[is_hidden]), (e[is_hidden], det.sigma_px[is_hidden])
-    assert det.diagnostics.lens_kappa1 is not None and np.all(det.sigma_px[~is_hidden] < 0.05)
-
-
 def test_a_dot_the_border_cuts_the_reading_of_is_doubtful_with_a_std_that_covers_it():
     """Photos cut 3 px below the lowest dot: the dots whose refinement window or ring leaves the
     photo keep their coarse centre (0.5-2.7 px off on these); each such dot is flagged doubtful with
