@@ -217,8 +217,9 @@ class GridDetection:
     def to_dict(self, image: str | None = None) -> dict:
         """The grid JSON (``domino-grid/1``, docs/file_format.md) as a dict: the contract's
         fields, then ``sigma_px`` (per dot) and ``doubtful`` ([r, c] of each flagged dot) when
-        found; with missing dots (a grid with holes), null at those in ``points_px`` and
-        ``sigma_px`` and ``missing`` ([r, c] of each)."""
+        found, and the production finder's ``noise_px`` and ``lens_kappa1`` (null: no lens taken;
+        :class:`GridDiagnostics`); with missing dots (a grid with holes), null at those in
+        ``points_px`` and ``sigma_px`` and ``missing`` ([r, c] of each)."""
         out: dict[str, Any] = {
             "format": "domino-grid/1",
             "image": image,
@@ -234,6 +235,10 @@ class GridDetection:
         if self.found and len(self.sigma_px) == len(self.points_px):
             out["sigma_px"] = [float(round(s, 4)) if np.isfinite(s) else None for s in self.sigma_px]
             out["doubtful"] = [[int(k // self.cols), int(k % self.cols)] for k in np.flatnonzero(self.doubtful)]
+        if self.found and self.diagnostics.noise_px is not None:
+            out["noise_px"] = float(round(self.diagnostics.noise_px, 4))
+            k = self.diagnostics.lens_kappa1
+            out["lens_kappa1"] = None if k is None else float(round(k, 4))
         if self.found and self.missing.any():
             out["missing"] = [[int(k // self.cols), int(k % self.cols)] for k in np.flatnonzero(self.missing)]
         return out

@@ -243,6 +243,9 @@ def test_find_grid_on_every_photo_of_a_camera(addon, tmp_path, capsys):
         panel = json.loads((previews / f"{name}.json").read_text())
         assert panel["found"] and panel["format"] == "domino-grid/1"
         np.testing.assert_array_equal(panel["points_px"], cli[name]["points_px"])
+        # the same noise and the same lens read from the dots (the Sony's: 0.08-0.11, docs/file_format.md)
+        assert (panel["noise_px"], panel["lens_kappa1"]) == (cli[name]["noise_px"], cli[name]["lens_kappa1"])
+        assert panel["lens_kappa1"] is not None and 0.05 < panel["lens_kappa1"] < 0.15
         np.testing.assert_array_equal(np.array(panel["points_px"]), calib[name].detection.points_px)
     assert calib["frame03"].status == "failed" and "grid not found" in calib["frame03"].error
 

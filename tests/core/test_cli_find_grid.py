@@ -15,7 +15,8 @@ from domino_grid.cli import main
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS, grid_photo
 
 KEYS = {"format", "image", "rows", "cols", "found", "points_px", "time_s", "reason"}
-FOUND_KEYS = KEYS | {"sigma_px", "doubtful"}  # docs/file_format.md: per-dot std and the doubtful dots
+# docs/file_format.md: per-dot std, the doubtful dots, the photo's noise and the lens the finder took
+FOUND_KEYS = KEYS | {"sigma_px", "doubtful", "noise_px", "lens_kappa1"}
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +41,7 @@ def test_one_image_prints_one_object(photos, capsys):
     assert set(d) == FOUND_KEYS and d["format"] == "domino-grid/1" and d["image"] == path
     assert d["found"] is True and d["reason"] is None and len(d["points_px"]) == 20
     assert len(d["sigma_px"]) == 20 and d["doubtful"] == [] and 0 < max(d["sigma_px"]) < 0.1
+    assert d["noise_px"] == pytest.approx(np.median(d["sigma_px"]), abs=1e-4) and d["lens_kappa1"] is None
     # the points are the truth up to the grid's symmetries (the finder's order)
     pts = np.array(d["points_px"])
     assert np.max(np.min(np.linalg.norm(pts[:, None] - p.points_px[None], axis=2), axis=1)) < 0.1
@@ -145,3 +147,17 @@ def test_the_parsers_choices_are_the_finders():
         d.tile_width_m,
         d.dot_size_m,
     )
+
+
+def test_a_wide_lens_is_read_from_the_dots(tmp_path, capsys):
+    """Through a barrel lens the grid JSON says which lens the finder's neighbour fits took (Tsai's
+    kappa1 per half-diagonal squared, docs/file_format.md), within 0.015 of the camera's."""
+    p = grid_photo(4, 5, PHOTO_CONDITIONS["distortion"], rng=1)
+    path = str(tmp_path / "wide.png")
+    cv2.imwrite(path, p.image)
+    assert main(["find-grid", path, "--rows", "4", "--cols", "5"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    h, w = p.image.shape[:2]
+    want = p.camera.kappa1_per_mm2 * (np.hypot(w, h) / 2.0 * p.camera.pixel_size_mm[0]) ** 2
+    assert set(d) == FOUND_KEYS and d["lens_kappa1"] == pytest.approx(want, abs=0.015)
+    assert 0 < d["noise_px"] < 0.05

@@ -492,6 +492,8 @@ def test_to_dict_follows_the_contract():
         "reason",
         "sigma_px",
         "doubtful",
+        "noise_px",
+        "lens_kappa1",
     }
     assert d["format"] == "domino-grid/1" and d["found"] is True and len(d["points_px"]) == 12
     assert d["reason"] is None
