@@ -64,8 +64,8 @@ Two methods share one interface, :func:`find_grid` (grid size in, ordered dot ce
     5. Verification: the refinement must have settled (a grid off as a whole by a smooth
        error fits any model as well as the right one); every dot is compared with its
        neighbours' prediction (the homography of the other dots of its 3 x 3 block: follows
-       distortion beyond kappa1 and sheets that are not flat). Where those residuals are above
-       0.02 px, the blocks are fitted through the photo's radial lens (one kappa1 about the image
+       distortion beyond kappa1 and sheets that are not flat). Where the noise those residuals show
+       is above 0.02 px, the blocks are fitted through the photo's radial lens (one kappa1 about the image
        centre, found from the dots: a wide lens bends a block by up to 1.5 px, which the noise
        took for the dots'), kept where it lowers most dots' residuals to half or less; where
        misfits hide it, the misfits are sought through the lens the dots suggest and the lens
