@@ -29,6 +29,7 @@ from .verify import (
     _fit_lens,
     _grid_continues,
     _isolated_misfits,
+    _Lens,
     _lens_behind_misfits,
     _local_fit,
     _local_misfits,
@@ -421,12 +422,13 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         # a wide lens bends a 3 x 3 block beyond its homography (0.3-1.5 px): the blocks fitted
         # through the photo's radial lens as the dots show it, where one lowers the residuals
         with_lens = _fit_lens(G, image_wh, res, pred, None if not holes else ~gone)
-        if with_lens is not None and with_lens[3]:
-            lens, res, spacing = with_lens[:3]
-            res = np.where(gone, 0.0, res)
+        if with_lens is not None and with_lens.kept:
+            assert with_lens.res_px is not None and with_lens.spacing_px is not None  # a kept lens was fitted
+            lens, spacing = with_lens.lens, with_lens.spacing_px
+            res = np.where(gone, 0.0, with_lens.res_px)
             noise_px = float(_median(res[~gone])) / 1.1774
         elif with_lens is not None:
-            trial_lens = with_lens[0]
+            trial_lens = with_lens.lens
     floor_px = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
     max_bad = max(1, R * C // 5)
     fit = None
@@ -596,7 +598,7 @@ def _dot_noise(res: np.ndarray, good: np.ndarray, fallback: float) -> float:
     return float(_median(res[good])) / 1.1774 / np.sqrt(2.0) if good.any() else fallback
 
 
-def _repredict(G: np.ndarray, gone: np.ndarray, lens=None) -> np.ndarray:
+def _repredict(G: np.ndarray, gone: np.ndarray, lens: _Lens | None = None) -> np.ndarray:
     """(R, C, 2) px: the dots ``gone`` (R*C,) bool moved to the prediction of the dots around
     them (:func:`core.detect.verify._local_fit`, the missing ones left out of it; through the
     photo's ``lens`` when given)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import itertools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -151,13 +151,23 @@ _LENS_RANGE = (-0.3, 0.8)
 _LENS_TRY_RATIO = 0.75
 
 
-def _fit_lens(G: np.ndarray, image_wh: tuple[int, int], res: np.ndarray, pred: np.ndarray, weights=None):
-    """The photo's radial lens as the neighbour fits see it (:class:`_Lens`): (lens, residuals
-    (R*C,) px, spacing (R*C,) px through it (:func:`_local_fit`), kept), kept False where it does
-    not lower the residuals of most dots alike to :data:`LENS_KEEP_RATIO` of ``res`` (the fit
-    without a lens, ``pred`` its predictions), and residuals and spacing None where the lens is a
-    trial only (not fitted: the line through the probe already sees none); None where no fit
-    through a lens is finite. ``weights`` (R*C,): 0 leaves a dot out of the fits and of the
+class _LensFit(NamedTuple):
+    """:func:`_fit_lens`'s answer: the lens, the residuals (R*C,) px and spacing (R*C,) px through
+    it (:func:`_local_fit`; None where the lens is a trial only, not fitted), and whether it is kept."""
+
+    lens: _Lens
+    res_px: np.ndarray | None
+    spacing_px: np.ndarray | None
+    kept: bool
+
+
+def _fit_lens(
+    G: np.ndarray, image_wh: tuple[int, int], res: np.ndarray, pred: np.ndarray, weights=None
+) -> _LensFit | None:
+    """The photo's radial lens as the neighbour fits see it (:class:`_Lens`, :class:`_LensFit`):
+    not kept where it does not lower the residuals of most dots alike to :data:`LENS_KEEP_RATIO` of
+    ``res`` (the fit without a lens, ``pred`` its predictions), a trial only (not fitted) where the
+    line through the probe already sees none; None where no fit through a lens is finite. ``weights`` (R*C,): 0 leaves a dot out of the fits and of the
     comparison.
 
     Each dot's error against its neighbours, ``e(k) = prediction - dot``, is near linear in the
@@ -186,7 +196,7 @@ def _fit_lens(G: np.ndarray, image_wh: tuple[int, int], res: np.ndarray, pred: n
         k_new = float(ks[i])
         if it == 0 and not _lowers_most(lin[i], res[good], _LENS_TRY_RATIO):
             # the line through the probe sees no lens (a noisy photo, a misfit): k_new a trial only
-            return _Lens(k_new, centre, scale), None, None, False
+            return _LensFit(_Lens(k_new, centre, scale), None, None, False)
         if abs(k_new - k) < 0.5 * (ks[1] - ks[0]):
             break
         k_prev, e_prev, k = k, e, k_new
@@ -194,7 +204,7 @@ def _fit_lens(G: np.ndarray, image_wh: tuple[int, int], res: np.ndarray, pred: n
         return None
     # kept where it lowers most dots' residuals alike (a lens bends every block; a noisy photo's or
     # a misfit's residuals fall by chance at a few dots, the median by up to a quarter)
-    return best + (_lowers_most(best[1][good], res[good], LENS_KEEP_RATIO),)
+    return _LensFit(*best, _lowers_most(best[1][good], res[good], LENS_KEEP_RATIO))
 
 
 def _lowers_most(r1: np.ndarray, r0: np.ndarray, ratio: float) -> bool:
@@ -225,8 +235,8 @@ def _lens_behind_misfits(G: np.ndarray, image_wh, limit_px, max_bad: int, absent
         with_lens = _fit_lens(G, image_wh, r0, p0, keep)
         if with_lens is None:
             return None
-        lens = with_lens[0]
-        if with_lens[3]:
+        lens = with_lens.lens
+        if with_lens.kept:
             fit = _local_misfits(G, limit_px, max_bad, absent, lens, out)
             return None if fit is None else (lens, fit)
     return None
