@@ -232,6 +232,16 @@ class DOMINO_PG_object(bpy.types.PropertyGroup):
             ("KAPPA1_KAPPA2", "Two Radial Terms", "kappa1 and kappa2, for a lens one term cannot follow"),
         ),
     )
+    pixel_aspect: EnumProperty(
+        name="Pixel Aspect",
+        default="AUTO",
+        description="Whether the calibration fits the pixels' aspect (Tsai's sx = fx / fy; the survey's fit_sx)",
+        items=(
+            ("AUTO", "Auto", "Fitted where the camera's photos see the target from two or more poses, else square"),
+            ("FIT", "Fit", "Always fitted (needs photos of the camera from two or more poses)"),
+            ("SQUARE", "Square", "Held square (sx = 1)"),
+        ),
+    )
     # grid finder diagnostics (read-only in the UI)
     grid_status: StringProperty(name="Grid", default="", description="What the grid finder found in the photo")
     grid_candidates: IntProperty(

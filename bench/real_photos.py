@@ -9,7 +9,8 @@ position hints, no pixel size (pixel units), their surveys in the same folders:
 - ``bumblebee``: the Bumblebee2 pairs 01-06 as a fixed left/right rig (``fixed_pose``) with a
   ``board_pose`` per pair.
 
-Side by side, per set: photos found, f (px), principal point (px), the radial terms (ours as
+Side by side, per set: photos found, fx and fy (px; ours fits the pixel aspect sx = fx / fy, the
+survey's ``fit_sx`` by default, and a row gives ours with it held at 1), principal point (px), the radial terms (ours as
 OpenCV's best-fit k1 k2, ``opencv_dist``; Tsai's own kappa are in the distorted radius), the
 baseline (rig), RMS px and time:
 
@@ -166,6 +167,16 @@ def _ours(run) -> dict:
     return {"cams": cams, "n_ok": n_ok, "n_all": n_all}
 
 
+def _camera_rms(run, cid: str) -> float:
+    """RMS px over the solved photos of one physical camera."""
+    sq = [
+        x["rms_px"] ** 2
+        for x, o in zip(run.result["cameras"], run.photos)
+        if x["status"] == "ok" and o.survey_photo.physical_camera_id == cid
+    ]
+    return float(np.sqrt(np.mean(sq)))
+
+
 def _fmt_k(k) -> str:
     return f"{k[0]:+.3f} {k[1]:+.3f}"
 
@@ -176,10 +187,14 @@ def report_set(name: str, path: str, ref: dict) -> dict:
     run = calibrate_survey(survey)
     t_ours = time.perf_counter() - t0
     ours = _ours(run)
+    held_run = calibrate_survey(
+        dataclasses.replace(survey, photos=tuple(dataclasses.replace(c, fit_sx=False) for c in survey.photos))
+    )
+    held = _ours(held_run)
     cv = opencv_on_our_dots(run)
     print(f"\n## {name}: {os.path.relpath(path, os.path.dirname(HERE))}")
     print(
-        "| camera | photos solved | f px (ours / OpenCV fx, fy / BoofCV fx, fy) | principal point px "
+        "| camera | photos solved | fx, fy px (ours / OpenCV / BoofCV) | principal point px "
         "(ours / OpenCV / BoofCV) | k1 k2 (ours as OpenCV / OpenCV / BoofCV) | RMS px (ours / OpenCV) |"
     )
     print("|---|---|---|---|---|---|")
@@ -188,22 +203,19 @@ def report_set(name: str, path: str, ref: dict) -> dict:
         r = ref["sony"] if name.startswith("sony") else ref[cid]
         K, d = cv[cid]["K"], cv[cid]["dist"]
         pp = c["principal_point_px"]
-        rms_ours = float(
-            np.sqrt(
-                np.mean(
-                    [
-                        x["rms_px"] ** 2
-                        for x, o in zip(run.result["cameras"], run.photos)
-                        if x["status"] == "ok" and o.survey_photo.physical_camera_id == cid
-                    ]
-                )
-            )
-        )
+        rms_ours = _camera_rms(run, cid)
         print(
-            f"| {cid} | {ours['n_ok'][cid]}/{ours['n_all'][cid]} | {c['f_px']:.1f} (std {c['std'].get('f_px', float('nan')):.1f})"
-            f" / {K[0, 0]:.1f}, {K[1, 1]:.1f} / {r['fx']:.1f}, {r['fy']:.1f} | ({pp[0]:.1f}, {pp[1]:.1f}) / "
-            f"({K[0, 2]:.1f}, {K[1, 2]:.1f}) / ({r['pp'][0]:.1f}, {r['pp'][1]:.1f}) | {_fmt_k(c['opencv_dist'])} / "
-            f"{_fmt_k(d)} / {_fmt_k(r['k'])} | {rms_ours:.3f} / {cv[cid]['rms']:.3f} |"
+            f"| {cid} | {ours['n_ok'][cid]}/{ours['n_all'][cid]} | {c['K_px'][0][0]:.1f}, {c['K_px'][1][1]:.1f} (std "
+            f"{c['std'].get('f_px', float('nan')):.1f}) / {K[0, 0]:.1f}, {K[1, 1]:.1f} / {r['fx']:.1f}, {r['fy']:.1f} | "
+            f"({pp[0]:.1f}, {pp[1]:.1f}) / ({K[0, 2]:.1f}, {K[1, 2]:.1f}) / ({r['pp'][0]:.1f}, {r['pp'][1]:.1f}) | "
+            f"{_fmt_k(c['opencv_dist'])} / {_fmt_k(d)} / {_fmt_k(r['k'])} | {rms_ours:.3f} / {cv[cid]['rms']:.3f} |"
+        )
+        h = held["cams"][cid]
+        hpp = h["principal_point_px"]
+        print(
+            f"|   (ours with sx held at 1, fit_sx false; fitted: sx {c['sx']:.5f} std {c['std'].get('sx', 0.0):.5f}, "
+            f"OpenCV fx / fy {K[0, 0] / K[1, 1]:.5f}) | | {h['f_px']:.1f} | ({hpp[0]:.1f}, {hpp[1]:.1f}) | | "
+            f"{_camera_rms(held_run, cid):.3f} |"
         )
         sq = cv[cid]["square"]
         print(
@@ -211,6 +223,8 @@ def report_set(name: str, path: str, ref: dict) -> dict:
             f"{sq['K'][1, 2]:.1f}) | | {sq['rms']:.3f} |"
         )
         figures[cid] = {
+            "sx": c["sx"],
+            "sx_std": c["std"].get("sx"),
             "f_px": c["f_px"],
             "f_std_px": c["std"].get("f_px"),
             "pp": pp,
@@ -230,6 +244,10 @@ def report_set(name: str, path: str, ref: dict) -> dict:
             f"fx {cv['stereo']['K1'][0, 0]:.1f}, {cv['stereo']['K2'][0, 0]:.1f}) / BoofCV {ref['baseline_mm']:.2f} mm "
             f"(13 pairs); our camera centre std (relative to the first board) {1000 * np.linalg.norm(sl):.2f} mm"
         )
+        hb = 1000 * float(
+            np.linalg.norm(np.subtract(held["cams"]["left"]["position_m"], held["cams"]["right"]["position_m"]))
+        )
+        print(f"baseline with sx held at 1 (fit_sx false): {hb:.2f} mm")
         figures["baseline_mm"] = b
         figures["baseline_opencv_mm"] = b_cv
     print(f"\ntime: ours {t_ours:.2f} s (finder + labelling + solves) / OpenCV {cv['time_s']:.3f} s (solve only)")

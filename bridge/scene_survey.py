@@ -17,7 +17,8 @@ Fields the plan's survey skeleton gave the entry and the scene does not hold (``
 ``fixed_pose``, ...) are kept; the photos of a camera with further photos get its name as
 ``camera_id`` where the skeleton gives none, and ``fixed_pose`` when its *Fixed Mount* is on (a
 stereo rig's camera; off: a camera moved by hand, its photos share the lens only, and only its own
-photo gets the Blender camera's place as a hint). Its *Lens Model* gives ``lens_model``.
+photo gets the Blender camera's place as a hint). Its *Lens Model* gives ``lens_model``, its
+*Pixel Aspect* ``fit_sx`` (Auto: left out).
 
 **Hand-held boards and lab cameras.** A photo entry with a *Board Pose* id is a photo of a board held
 somewhere unknown (``board_pose``: the photos of one id share the board's pose): its grid is in the
@@ -393,6 +394,11 @@ def _camera_dict(scene, obj, entry: PhotoEntry, base: dict | None, fit_pp: bool)
         d.pop("step", None)
     if obj.domino.lens_model == "KAPPA1_KAPPA2":
         d["lens_model"] = "kappa1_kappa2"
+    aspect = {"FIT": True, "SQUARE": False}.get(obj.domino.pixel_aspect)
+    if aspect is not None:
+        d["fit_sx"] = aspect
+    else:
+        d.pop("fit_sx", None)
     if fit_pp:
         d["fit_principal_point"] = True
     else:

@@ -728,7 +728,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     systematic radial, aspect-ratio or decentering pattern its lens model cannot follow
     (core.calib.lens_check). Each dot's residual is divided by its dot scale (a doubtful dot's at
     its own std, core.calib.uncertainty.relative_dot_scale): one partly hidden dot is no pattern."""
-    from .calib.joint import grid_order_points, grid_order_sigmas
+    from .calib.joint import fitted_sx, grid_order_points, grid_order_sigmas
     from .calib.lens_check import lens_warnings
     from .calib.uncertainty import relative_dot_scale
 
@@ -740,6 +740,7 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     by_name = {o.name: o for o in outcomes}
     if network is not None:
         sigma = float(network.sigma_px)
+        sx_fitted = fitted_sx(outcomes)
         for j, name in enumerate(network.photo_names):
             o = by_name.get(name)
             if o is None or o.status != "ok" or network.photo_status[j] != "ok":
@@ -756,7 +757,9 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
                 continue
             res = at_own_std(res, sig)
             used = np.asarray(network.used[j], bool)
-            photos.append(_lens_photo(o, network.cameras[j], pts[used], res[used]))
+            photos.append(
+                _lens_photo(o, network.cameras[j], pts[used], res[used], sx_fitted[o.survey_photo.physical_camera_id])
+            )
     else:
         dof = 0
         for o in outcomes:
@@ -782,12 +785,13 @@ def lens_check(outcomes: list[PhotoOutcome], network: NetworkResult | None, sigm
     return [dataclasses.replace(o, warnings=(*o.warnings, notes[o.name])) if o.name in notes else o for o in outcomes]
 
 
-def _lens_photo(o: PhotoOutcome, camera, pts, res) -> dict:
+def _lens_photo(o: PhotoOutcome, camera, pts, res, sx_fitted: bool = False) -> dict:
     c = o.survey_photo
     return {
         "name": o.name,
         "camera_id": c.physical_camera_id,
         "lens_model": c.lens_model,
+        "sx_fitted": sx_fitted,
         "fit_principal_point": c.fit_principal_point,
         "camera": camera,
         "points_px": np.asarray(pts, float),

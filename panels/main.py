@@ -316,6 +316,7 @@ def _draw_photo(layout, obj) -> None:
     layout.prop(d, "board_pose")
     layout.prop(d, "fixed_mount")
     layout.prop(d, "lens_model")
+    layout.prop(d, "pixel_aspect")
     box = layout.box()
     box.label(text=f"Further Photos ({len(d.photo_entries)})", icon="IMAGE")
     for e in d.photo_entries:

@@ -83,9 +83,27 @@ def _focal_prior(o) -> float | None:
     return fs if fs is not None else o.survey_photo.focal_length_mm
 
 
+def fitted_sx(outcomes: Sequence[PhotoOutcome]) -> dict[str, bool]:
+    """Whether the joint solve fits each physical camera's ``sx`` (the survey's ``fit_sx``,
+    docs/file_format.md): as given when given; absent, where its solved photos see the target from
+    two or more poses (photos of a camera that moves, or a fixed camera's distinct ``board_pose``
+    ids), which determine the aspect. By ``physical_camera_id``."""
+    poses: dict[str, set] = {}
+    given: dict[str, bool] = {}
+    for o in outcomes:
+        c = o.survey_photo
+        cid = c.physical_camera_id
+        if c.fit_sx is not None:
+            given[cid] = c.fit_sx
+        if o.status == "ok":
+            poses.setdefault(cid, set()).add(c.board_pose if c.fixed_pose else c.name)
+    return {cid: given.get(cid, len(views) >= 2) for cid, views in poses.items()}
+
+
 def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[NetworkProblem, list[int]]:
     """The network problem of the solved photos; returns it and their outcome indices."""
     photos, used = [], []
+    fit_sx = fitted_sx(outcomes)
     for i, o in enumerate(outcomes):
         if o.status != "ok":
             continue
@@ -107,6 +125,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 fixed_pose=c.fixed_pose,
                 board_pose=c.board_pose,
                 lens_model=c.lens_model,
+                fit_sx=fit_sx[c.physical_camera_id],
             )
         else:
             ph = NetworkPhoto(
@@ -124,6 +143,7 @@ def build_problem(survey: Survey, outcomes: Sequence[PhotoOutcome]) -> tuple[Net
                 principal_point_std_px=c.principal_point_std_px,
                 fixed_pose=c.fixed_pose,
                 lens_model=c.lens_model,
+                fit_sx=fit_sx[c.physical_camera_id],
             )
         photos.append(ph)
         used.append(i)
@@ -292,8 +312,11 @@ def solve_joint(
                 std["principal_point_px"] = [float(np.sqrt(ic[2, 2])), float(np.sqrt(ic[3, 3]))]
             if ic.shape[0] >= 5 and ic[4, 4] > 0:
                 std["kappa2_per_mm4"] = float(np.sqrt(ic[4, 4]))
-            px = float(net.cameras[j].pixel_size_mm[1])
-            std["f_px"] = float(cov.f_std_mm[j]) / px
+            if ic[5, 5] > 0:  # fit_sx
+                std["sx"] = float(np.sqrt(ic[5, 5]))
+            cam = net.cameras[j]  # f_px = f sx / dx' (OpenCV's fx): sx's share where it is fitted
+            g = np.array([cam.sx, 0.0, 0.0, 0.0, 0.0, cam.f_mm]) / float(cam.pixel_size_mm[0])
+            std["f_px"] = float(np.sqrt(max(g @ ic @ g, 0.0)))
         cam_cov = cov.camera_cov[j] if cov is not None and cov.camera_cov is not None else o.camera_cov
         note = lens_notes.get(name) or _lens_disagreement(o, net.cameras[j], std.get("f_mm"))
         outcomes[i] = dataclasses.replace(

@@ -19,7 +19,8 @@ A warning names the photo (or the camera) and offers the richer model (``lens_mo
 
 Two patterns beyond radial (:func:`field_patterns`), the same way per photo and pooled per camera:
 
-- **aspect ratio** (non-square pixels; the solvers hold Tsai's ``sx = 1``): a true ``sx = 1 + d``
+- **aspect ratio** (non-square pixels, where the solve holds Tsai's ``sx = 1``: a photo solved
+  alone, a camera seen from one pose, or ``fit_sx`` false; not checked where it fits sx): a true ``sx = 1 + d``
   leaves, once f has taken up the mean scale, ``(d / 2) (x, -y)`` (x, y = pixel offset from the
   principal point): stretched along one image axis, squeezed along the other;
 - **decentering** (tangential distortion, Brown 1966): ``(2 p1 x y + p2 (r^2 + 2 x^2),
@@ -33,8 +34,9 @@ the noise projected off the fitted parameters' span, so under pure noise this st
 stochastically below chi-square(k): the test errs on the side of silence (a pattern the fit partly
 absorbed shows weaker than it is). It is systematic when the statistic exceeds the chi-square
 quantile of :data:`FALSE_ALARM` AND the pattern reaches :data:`MIN_RADIAL_PX` at the half-diagonal.
-No lens model here fits sx or decentering: the warning says so and what to do; the stated std of
-a per-photo solve already carry sx = 1 +- :data:`core.calib.tsai.SX_PRIOR_STD` (core.calib.tsai).
+No lens model here fits decentering, and a single view cannot fit sx: the warning says so and
+what to do (``fit_sx`` where the camera has photos from several poses); the stated std of a
+per-photo solve already carry sx = 1 +- :data:`core.calib.tsai.SX_PRIOR_STD` (core.calib.tsai).
 """
 
 from __future__ import annotations
@@ -245,7 +247,8 @@ def lens_warnings(photos: Sequence[dict], sigma_px: float, sigma_dof: float | No
 
     Args:
         photos: dicts with ``name``, ``camera_id`` (physical camera), ``lens_model``, ``camera``
-            (the solved TsaiCamera), ``points_px`` (N, 2) and ``residuals_px`` (N, 2) of the used dots.
+            (the solved TsaiCamera), ``points_px`` (N, 2) and ``residuals_px`` (N, 2) of the used
+            dots; ``sx_fitted`` (optional, False): the solve fitted the camera's sx.
         sigma_px: the dot std of the solve.
         sigma_dof: the degrees of freedom it was estimated from (None: many, a joint solve).
     """
@@ -281,7 +284,7 @@ def _check(ph: dict, pts, res, sigma_px: float, sigma_dof: float | None, whose: 
         msgs.append(_message(pat, ph["lens_model"], whose))
     fps = field_patterns(cam.principal_point_px, cam.image_size_wh, pts, res, sigma_px, sigma_dof)
     aspect, dec = fps.get("aspect"), fps.get("decentering")
-    if aspect is not None and aspect.systematic:
+    if aspect is not None and aspect.systematic and not ph.get("sx_fitted", False):
         msg = _field_message(aspect, whose, True)
         if dec is not None and dec.systematic:  # the fit moves the principal point to follow an aspect
             msg += (
@@ -300,10 +303,11 @@ def _field_message(fp: FieldPattern, whose: str, pp_fitted: bool) -> str:
     if fp.kind == "aspect":
         ratio, _ = fp.aspect
         return (
-            f"{head}: the pixels are not square and no lens model here fits the aspect (sx = 1 is held; the "
-            f"figure is what the fit left of it, a lower bound); a photo's stated std carry sx = 1 +- "
-            f"{SX_PRIOR_STD:g}, an aspect beyond ~{300 * SX_PRIOR_STD:.1g} % makes them optimistic: then resample "
-            f"the photos' width by fy / fx (square pixels) and calibrate again"
+            f"{head}: the pixels are not square and this solve holds sx = 1 (the figure is what the fit left "
+            f"of it, a lower bound); a photo's stated std carry sx = 1 +- {SX_PRIOR_STD:g}, an aspect beyond "
+            f"~{300 * SX_PRIOR_STD:.1g} % makes them optimistic: give two or more photos of this camera from "
+            "different poses one camera_id (the joint solve then fits sx; fit_sx: false holds it), or resample "
+            "the photos' width by fy / fx (square pixels) and calibrate again"
         )
     if not pp_fitted:  # a principal point held off the lens axis leaves the same field (radial lens)
         return (

@@ -45,6 +45,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "fixed_pose",
         "board_pose",
         "lens_model",
+        "fit_sx",
     ),
     "survey.grid": ("rows", "cols", "origin_m", "row_step_m", "col_step_m"),
     "survey.placement": (

@@ -186,6 +186,7 @@ class SurveyPhoto:
     board_pose: str | None = None
     lens_model: str = "kappa1"
     pixel_units: bool = False
+    fit_sx: bool | None = None
 
     def planned_camera(self) -> TsaiCamera | None:
         """The planned TsaiCamera (pose from ``position_hint_m``, ``look_at_m``, ``roll_deg``), or None."""
@@ -383,12 +384,14 @@ def _read_photo(f: Fields, base_dir: Path, check_files: bool, require_photos: bo
         board_pose=board_pose,
         lens_model=f.string("lens_model", default="kappa1", choices=LENS_MODELS),
         pixel_units=pixel_units,
+        fit_sx=f.boolean("fit_sx") if f.has("fit_sx") else None,
     )
 
 
 def _check_camera_ids(root: Fields, photos: list[SurveyPhoto]) -> None:
-    """Every photo of one ``camera_id`` has the same image size, ``fixed_pose``, ``lens_model`` and
-    pixel size (given or not): one physical camera (docs/file_format.md, "One camera, many photos")."""
+    """Every photo of one ``camera_id`` has the same image size, ``fixed_pose``, ``lens_model``,
+    ``fit_sx`` and pixel size (given or not): one physical camera (docs/file_format.md, "One camera,
+    many photos")."""
     first: dict[str, int] = {}
     for i, c in enumerate(photos):
         if c.camera_id is None:
@@ -401,6 +404,7 @@ def _check_camera_ids(root: Fields, photos: list[SurveyPhoto]) -> None:
             ("image_size_px", list(a.image_size_wh), list(c.image_size_wh)),
             ("fixed_pose", a.fixed_pose, c.fixed_pose),
             ("lens_model", a.lens_model, c.lens_model),
+            ("fit_sx", a.fit_sx, c.fit_sx),
             (
                 "pixel_size_mm",
                 None if a.pixel_units else list(a.pixel_size_mm),
@@ -412,9 +416,37 @@ def _check_camera_ids(root: Fields, photos: list[SurveyPhoto]) -> None:
                     f"cameras[{i}].{fld}",
                     f"is {vb if vb is not None else 'not given'} but {a.name!r} (cameras[{j}]) of the same camera_id "
                     f"{c.camera_id!r} has {va if va is not None else 'none'}: the photos of one camera_id are one "
-                    "physical camera (same image size, fixed_pose, lens_model and pixel_size_mm); fix it or give "
-                    "this photo its own camera_id",
+                    "physical camera (same image size, fixed_pose, lens_model, fit_sx and pixel_size_mm); fix it or "
+                    "give this photo its own camera_id",
                 )
+
+
+def _check_fit_sx(root: Fields, photos: list[SurveyPhoto]) -> None:
+    """``fit_sx`` needs the camera's views of the target from two or more poses: several photos of
+    one ``camera_id`` that moves, or a fixed camera (``fixed_pose``) seeing a hand-held board in two
+    or more ``board_pose`` ids. One view of a plane leaves the aspect tied to the tilt
+    (docs/conventions.md, "Square pixels")."""
+    for i, c in enumerate(photos):
+        if not c.fit_sx:
+            continue
+        mates = [p for p in photos if c.camera_id is not None and p.camera_id == c.camera_id]
+        if c.fixed_pose:
+            boards = {p.board_pose for p in mates if p.board_pose is not None}
+            if len(boards) < 2:
+                raise root.err(
+                    f"cameras[{i}].fit_sx",
+                    f"is true but camera {c.camera_id!r} is fixed (fixed_pose) and sees the target from one pose "
+                    f"only ({len(boards)} board_pose id(s)): its pixel aspect cannot be told from a tilt; photograph "
+                    "a hand-held board in two or more poses (board_pose), or remove fit_sx",
+                )
+        elif len(mates) < 2:
+            raise root.err(
+                f"cameras[{i}].fit_sx",
+                f"is true but {c.name!r} is the only photo of its camera"
+                + ("" if c.camera_id is not None else " (no camera_id)")
+                + ": one view of a plane cannot tell the pixel aspect from a tilt; give two or more photos of the "
+                "camera from different poses one camera_id, or remove fit_sx",
+            )
 
 
 def _read_placement(f: Fields) -> Placement:
@@ -492,6 +524,7 @@ def parse_survey(
                     f"step (placements' steps: {sorted(steps)})",
                 )
     _check_camera_ids(root, photos)
+    _check_fit_sx(root, photos)
     sigma_px = root.number("sigma_px", minimum=SIGMA_PX_MIN, maximum=SIGMA_PX_MAX, what="a dot std in px")
     root.number("predicted_world_error_mm", positive=True)  # checked; kept in extra for the verdict
     known = {"format", "target", "cameras", "placements", "sigma_px"}  # the fields read into Survey
@@ -557,6 +590,8 @@ def survey_to_dict(survey: Survey) -> dict:
             d["fixed_pose"] = True
         if c.lens_model != "kappa1":
             d["lens_model"] = c.lens_model
+        if c.fit_sx is not None:
+            d["fit_sx"] = c.fit_sx
         if c.roll_deg:
             d["roll_deg"] = c.roll_deg
         if c.grid is not None:

@@ -330,7 +330,8 @@ def _section_cameras(cams: Sequence[_Cam]) -> str:
             [
                 name,
                 status,
-                _pm(cam.f_mm, _std_scalar(std, "f_mm"), "{:.4f}"),
+                _pm(cam.f_mm, _std_scalar(std, "f_mm"), "{:.4f}")
+                + (f"<br>sx {_pm(cam.sx, _std_scalar(std, 'sx'), '{:.5f}')}" if cam.sx != 1.0 else ""),
                 _pm(cam.kappa1_per_mm2, _std_scalar(std, "kappa1_per_mm2"), "{:.3e}", "{:.1e}"),
                 pp,
                 pos_s,

@@ -29,7 +29,7 @@ def _params(entry):
     """Everything that makes the camera: lens, distortion, principal point, pose."""
     return np.concatenate(
         [
-            [entry["f_px"], entry["f_mm"], entry["kappa1_per_mm2"], entry["kappa2_per_mm4"]],
+            [entry["f_px"], entry["f_mm"], entry["kappa1_per_mm2"], entry["kappa2_per_mm4"], entry["sx"]],
             entry["principal_point_px"],
             np.ravel(entry["R_cam_world"]),
             entry["t_cam_world_m"],
@@ -182,7 +182,8 @@ def _hand_held_camera(tmp_path, n_photos: int):
 def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
     """One camera moved by hand around a sheet lying still (the Sony DSC-HX5V set: 14 photos, no board
     poses, no Fixed Mount): one camera, Add Photos, Calibrate All Cameras; the same photos' cameras as
-    `calibrate` on the data set's survey.json, to 1e-6."""
+    `calibrate` on the data set's survey.json, to 1e-6, its pixel aspect fitted (Pixel Aspect Auto) and
+    shown by the Blender camera; Pixel Aspect Square holds it."""
     obj = _hand_held_camera(tmp_path, 14)
     bpy.context.scene.domino.principal_point = "FIT"
     obj.domino.lens_model = "KAPPA1_KAPPA2"
@@ -200,7 +201,29 @@ def test_one_camera_many_photos_through_the_panel(addon, tmp_path, capsys):
     assert sorted(cli) == sorted(c["name"] for c in panel["cameras"])
     for c in panel["cameras"]:
         np.testing.assert_allclose(_params(c), _params(cli[c["name"]]), rtol=1e-6, atol=1e-9)
-    assert not _mod(addon, "bridge.result_scene").board_objects(bpy.context.scene)
+    rs = _mod(addon, "bridge.result_scene")
+    assert not rs.board_objects(bpy.context.scene)
+    # Pixel Aspect Auto: photos from many poses fit the aspect (fit_sx left out), and the calibrated Blender
+    # camera shows it: its lens, sensor and the pixel aspect it sets on the scene give the result's fx, fy
+    assert all("fit_sx" not in c for c in written)
+    first = panel["cameras"][0]
+    assert first["sx"] != 1.0 and abs(1 / first["sx"] - 1.0039) < 3 * first["std"]["sx"]  # OpenCV's fy / fx
+    cam_obj = rs.own_calibrated_camera(bpy.context.scene, first["name"])
+    _mod(addon, "bridge.cameras").apply_render_settings(bpy.context.scene, cam_obj)
+    r, data = bpy.context.scene.render, cam_obj.data
+    fx = data.lens * r.resolution_x / data.sensor_width
+    fy = fx * r.pixel_aspect_x / r.pixel_aspect_y
+    np.testing.assert_allclose([fx, fy], np.diag(first["K_px"])[:2], rtol=1e-5)
+    # Pixel Aspect Square: held at 1 (fit_sx false in the survey the panel writes), a worse fit
+    obj.domino.pixel_aspect = "SQUARE"
+    bpy.context.view_layer.objects.active = obj
+    with view3d():
+        assert ("prop", "pixel_aspect", None) in draw_panels(bpy.context, ["DOMINO_PT_calibrate"])
+    assert op("calibrate_cameras", scope="ALL") == {"FINISHED"}
+    assert all(c["fit_sx"] is False for c in json.loads((calib / "survey.json").read_text())["cameras"])
+    square = json.loads((calib / "result.json").read_text())
+    assert all(c["sx"] == 1.0 and "sx" not in c["std"] for c in square["cameras"])
+    assert square["summary"]["rms_px"] > panel["summary"]["rms_px"]
 
 
 # ----------------------------------------------------------------------------- Find Grid on every photo

@@ -103,18 +103,21 @@ def test_fitted_kappa1_photos_raise_no_aspect_or_decentering_alarm():
 
 
 def test_non_square_pixels_are_named_on_the_camera_and_square_ones_are_not():
-    """14 hand-held photos of a camera with fy / fx = 1.004: the pooled residuals of the joint solve
-    show the aspect pattern (named on the camera, with the aspect); the same views with square pixels
-    raise nothing."""
+    """14 hand-held photos of a camera with fy / fx = 1.004, sx held (``fit_sx: false``; fitted by
+    default, tests/core/test_fit_sx.py): the pooled residuals of the joint solve show the aspect
+    pattern (named on the camera, with the aspect); the same views with square pixels raise nothing."""
     for sx, expect in ((1 / 1.004, True), (1.0, False)):
         # the principal point at the nominal one (held): one held elsewhere leaves a decentering-like field
         lens = dataclasses.replace(SONY_LIKE, kappa2_per_mm4=0.0, principal_point_px=(319.5, 239.5), sx=sx)
         truth = hand_held_views(7, n_photos=14, lens=lens, sigma_px=0.1)
-        res = calibrate_survey(parse_survey(truth.survey_dict(lens_model="kappa1"))).result
+        d = truth.survey_dict(lens_model="kappa1")
+        for c in d["cameras"]:
+            c["fit_sx"] = False
+        res = calibrate_survey(parse_survey(d)).result
         w = [x for x in res["summary"]["warnings"] if "pattern" in x]
         if expect:
             assert len(w) == 1 and "camera 'cam'" in w[0] and "aspect-ratio pattern" in w[0], w
-            assert "fy / fx = 1.00" in w[0] and "resample" in w[0]
+            assert "fy / fx = 1.00" in w[0] and "fit_sx" in w[0] and "resample" in w[0]
         else:
             assert not w, w
 

@@ -53,7 +53,12 @@ def test_bumblebee_pairs_are_a_fixed_rig_with_boofcv_baseline():
     by = {c["name"]: c for c in res["cameras"]}
     left, right = by["left01"], by["right01"]
     baseline_mm = 1000 * np.linalg.norm(np.subtract(left["position_m"], right["position_m"]))
-    assert abs(baseline_mm - 119.5) < 1.5
+    # BoofCV's 119.52 mm is from 13 pairs, ours from 6: within 2 of our stated std of the rig's camera
+    # centres (0.98 mm; OpenCV's stereoCalibrate on the same dots, fx and fy free as ours now, gives
+    # 121.02 mm against our 121.01: docs/benchmarks/real_photos.md)
+    std_mm = 1000 * np.hypot(np.linalg.norm(left["std"]["position_m"]), np.linalg.norm(right["std"]["position_m"]))
+    assert abs(baseline_mm - 119.52) < 2.0 * std_mm, (baseline_mm, std_mm)
+    assert std_mm < 1.5
     assert abs(left["f_px"] - 528.88) < 0.015 * 528.88
     assert abs(right["f_px"] - 530.92) < 0.015 * 530.92
     assert [b["id"] for b in res["board_poses"]] == [f"pair{k:02d}" for k in range(1, 7)]
@@ -73,14 +78,18 @@ def test_bumblebee_with_one_radial_term_is_told_to_take_two():
 def test_bumblebee_each_photo_alone_is_within_3_stated_std_of_its_camera():
     """Issue 11's target: every photo solved alone (--per-camera) has its f within 3 of its own stated std
     of its camera's multi-view f (left01, 10 degrees from frontal, was 6.8 std off while its std left out
-    the square-pixel assumption); the left camera's pooled residuals name its non-square pixels."""
+    the square-pixel assumption). The multi-view solve fits each camera's pixel aspect (fy / fx 1.0044 and
+    1.0023, as OpenCV's): no aspect pattern is left in its residuals, and its fit reaches OpenCV's RMS."""
     from domino_grid.core.pipeline import PipelineOptions
 
     survey = load_survey(os.path.join(BUMBLEBEE, "survey.json"))
     multi = calibrate_survey(survey).result
     f_multi = {c["name"][:-2]: c["f_px"] for c in multi["cameras"] if c["status"] == "ok"}
-    w = [x for x in multi["summary"]["warnings"] if "aspect-ratio pattern" in x]
-    assert w and w[0].startswith("left01: camera 'left'") and "fy / fx = 1.00" in w[0]
+    assert not [x for x in multi["summary"]["warnings"] if "aspect-ratio pattern" in x]
+    sx = {c["name"][:-2]: (c["sx"], c["std"]["sx"]) for c in multi["cameras"] if c["status"] == "ok"}
+    assert abs(1 / sx["left"][0] - 1.0044) < 3 * sx["left"][1] + 1e-4  # OpenCV's fy / fx on the same dots
+    assert abs(1 / sx["right"][0] - 1.0024) < 3 * sx["right"][1] + 1e-4
+    assert multi["summary"]["rms_px"] < 0.14  # OpenCV on the same dots: 0.111 / 0.125 px (left / right)
     alone = calibrate_survey(survey, PipelineOptions(joint=False))
     ratios = {}
     for o in alone.photos:

@@ -25,9 +25,9 @@ camera's parameters, each placement's and board's pose). Memory is (free paramet
 Held parameters considered: the principal point of every physical camera that does not fit it
 (std: the photo's ``principal_point_std_px``, else ``NetworkOptions.held_principal_point_std_px``,
 else :data:`core.calib.network.data.HELD_PRINCIPAL_POINT_STD_FRACTION` of the image width). Not
-considered (treated as exact, as before): ``sx`` (1; a square-pixel sensor's sx is 1 within
-1e-4, 0.03 px at the edge of a 640 px image, a fifth of the dot noise: the kernel has no sx
-column to carry it), the pixel size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
+considered (treated as exact, as before): a held ``sx`` (a camera seen from one pose, or
+``fit_sx`` false; where several poses determine it the joint solve fits it, ``NetworkPhoto.fit_sx``),
+the pixel size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
 placements' height and tilt when ``fit_height_tilt`` is off (a flat floor).
 """
 

@@ -17,7 +17,7 @@ from .consider import consider_sensitivities, held_columns, held_columns_none
 from .data import LoopClosure, NetworkCovariance
 from .gauge import _adjoin_cycles
 from .lm import _colmap
-from .model import _GROUP_SIZE, _PL_SIZE, _POSE_SIZE, _Model
+from .model import _GROUP_SIZE, _PL_SIZE, _POSE_SIZE, _SX, _Model
 
 _DENSE_LIMIT = 1500  # reduced systems up to this size are inverted densely
 
@@ -444,9 +444,11 @@ def _covariance(
             pose_cov[j] = Ca[s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
             intr_cov[j] = ci
             # full camera block [w, t | intrinsics] with cross terms, w -> left perturbation
-            sel = np.r_[s0 : s0 + _POSE_SIZE, intr_at].astype(int)
+            # (the kernel's parameters: a fitted sx is marginalised out of this block)
+            kern = [t for t, k in enumerate(gi_all) if k != _SX]
+            sel = np.r_[s0 : s0 + _POSE_SIZE, [intr_at[t] for t in kern]].astype(int)
             full = np.zeros((n_cam, n_cam))
-            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi_all]].astype(int)
+            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + gi_all[t] for t in kern]].astype(int)
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
             T = np.eye(n_cam)
             T[:3, :3] = so3_left_jacobian(pose[p, :3])

@@ -22,8 +22,8 @@ class NetworkPhoto:
     Attributes:
         name: photo name (the survey camera's ``name``).
         initial_camera: initial camera (Tsai's coplanar solution on nominal positions, or a
-            planned camera for :func:`predict_network`); its ``sx``, ``pixel_size_mm`` and
-            ``image_size_wh`` are kept fixed.
+            planned camera for :func:`predict_network`); its ``pixel_size_mm`` and
+            ``image_size_wh`` are kept fixed, its ``sx`` too unless ``fit_sx``.
         points_px: (rows*cols, 2) measured pixels in the grid's (r, c) row-major order, NaN for
             a missing dot; None for a plan (prediction).
         grid: the grid spec, or None when ``points_world_m`` is given.
@@ -45,6 +45,9 @@ class NetworkPhoto:
             relative to the BOARD (what Tsai's method on the board's points gives).
         lens_model: ``"kappa1"`` (Tsai) or ``"kappa1_kappa2"`` (a second radial term); the same
             on every photo of the id.
+        fit_sx: also estimate Tsai's horizontal scale factor ``sx`` (the pixel aspect, fx / fy)
+            of this physical camera; held at ``initial_camera.sx`` otherwise. Only views of the
+            target from several poses determine it (docs/conventions.md "Square pixels").
         points_sigma_px: (rows*cols,) each dot's own localisation std per axis, px, in the order of
             ``points_px`` (the grid finder's ``sigma_px``, or the survey's ``points_sigma_px``);
             None: every dot at the photo's noise. Only the ratio to the photo's own noise counts
@@ -68,6 +71,7 @@ class NetworkPhoto:
     board_pose: str | None = None
     lens_model: str = "kappa1"
     points_sigma_px: np.ndarray | None = None
+    fit_sx: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +141,9 @@ class NetworkOptions:
             placement that gives no sigma.
         focal_prior_rel_std: weak lens prior std, relative to ``focal_length_mm``; None: no prior.
         sigma_principal_point_px: prior std of a fitted principal point about its initial value.
+        sigma_sx: prior std of a fitted ``sx`` (``fit_sx``) about 1: a guard against a set of views
+            that barely determines the aspect (sensors are square within a few tenths of a percent),
+            loose enough not to pull a determined one (its own std is 0.0002-0.001 on real photos).
         consider_held: the stated covariance also carries the uncertainty of the parameters held
             fixed (a consider covariance, :mod:`core.calib.network.consider`): a principal point
             not fitted is known only to ``held_principal_point_std_px``, and the error it makes in
@@ -191,6 +198,7 @@ class NetworkOptions:
     default_sigma_survey_yaw_deg: float = 0.1
     focal_prior_rel_std: float | None = 0.1
     sigma_principal_point_px: float = 20.0
+    sigma_sx: float = 0.01
     consider_held: bool = True
     held_principal_point_std_px: float | None = None
     fit_height_tilt: bool = False
@@ -265,8 +273,8 @@ class NetworkCovariance:
         camera_centre_cov_m2: (M, 3, 3) camera centre covariance, world frame, m^2.
         camera_centre_std_m: (M, 3) std of the camera centres along world X, Y, Z, m.
         pose_cov: (M, 6, 6) covariance of (w rad, t m) of each photo's pose.
-        intrinsics_cov: (M, 5, 5) covariance of (f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4)
-            of each photo's camera (zeros for parameters held fixed, but a considered held
+        intrinsics_cov: (M, 6, 6) covariance of (f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4,
+            sx) of each photo's camera (``core.calib.network.model.GROUP_PARAM_NAMES``) (zeros for parameters held fixed, but a considered held
             principal point: its assumed variance).
         f_std_mm, kappa1_std_per_mm2: (M,) stds.
         placement_cov: (P, 3, 3) covariance of (x m, y m, yaw rad) of each placement's pose

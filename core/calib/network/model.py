@@ -17,7 +17,13 @@ from ..observations import Observations
 from .data import NetworkOptions, NetworkProblem
 from .rig import check_rig_consistency, initial_rig_poses, rig_layout
 
-_GROUP_SIZE = len(INTRINSIC_NAMES)  # f_mm, kappa1_per_mm2, cx_px, cy_px, kappa2_per_mm4
+#: Each camera's intrinsics block: the kernel's (f_mm, kappa1_per_mm2, cx_px, cy_px,
+#: kappa2_per_mm4), then Tsai's horizontal scale factor ``sx`` (fitted with ``fit_sx``, else held
+#: at the initial camera's: the kernel takes it as a constant, its column is ``(u - cx) / sx``).
+GROUP_PARAM_NAMES = INTRINSIC_NAMES + ("sx",)
+_GROUP_SIZE = len(GROUP_PARAM_NAMES)
+_N_KERNEL = len(INTRINSIC_NAMES)
+_SX = GROUP_PARAM_NAMES.index("sx")
 _POSE_SIZE = len(POSE_PARAM_NAMES)  # w (3, rad), t (3, m)
 _PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
 
@@ -26,7 +32,7 @@ _PL_SIZE = 6  # dx_m, dy_m, dyaw_rad, dz_m, slope_x, slope_y
 class _Model:
     """Parameter layout, residuals and analytic sparse Jacobian of one network problem.
 
-    Full parameter vector: [groups (G x 5: the kernel's intrinsics, f, kappa1, cx, cy, kappa2)]
+    Full parameter vector: [groups (G x 6: the kernel's intrinsics, f, kappa1, cx, cy, kappa2, then sx)]
     [pose nodes (NP x 6: w, t)] [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]
     [boards (B x 6: w, t)]; ``free`` selects the estimated ones. The block sizes are
     ``_GROUP_SIZE`` (the kernel's ``INTRINSIC_NAMES``), ``_POSE_SIZE`` and ``_PL_SIZE``;
@@ -75,9 +81,10 @@ class _Model:
         given = {b.id: (b.R_world_board, b.t_world_board_m) for b in problem.initial_board_poses}
         self.R0, self.t0, self.R0b, self.t0b = initial_rig_poses(rig_layout(photos), photos, given)
         self.fit_k2 = np.zeros(self.G, dtype=bool)
+        self.fit_sx = np.zeros(self.G, dtype=bool)
         for j, ph in enumerate(photos):
             self.fit_k2[self.photo_group[j]] |= getattr(ph, "lens_model", "kappa1") == "kappa1_kappa2"
-        self.sx = np.array([ph.initial_camera.sx for ph in photos])
+            self.fit_sx[self.photo_group[j]] |= bool(getattr(ph, "fit_sx", False))
         self.pix = np.array([ph.initial_camera.pixel_size_mm for ph in photos]).reshape(M, 2)
         self.fit_pp = np.zeros(self.G, dtype=bool)
         self.f_nom = np.full(self.G, np.nan)
@@ -126,6 +133,8 @@ class _Model:
                 free[g * _GROUP_SIZE + 2 : g * _GROUP_SIZE + 4] = True
             if self.fit_k2[g]:
                 free[g * _GROUP_SIZE + 4] = True
+            if self.fit_sx[g]:
+                free[g * _GROUP_SIZE + _SX] = True
         pose_seen = np.bincount(self.photo_pose[seen], minlength=self.NP) > 0
         for p in np.flatnonzero(pose_seen):  # an excluded photo's own pose: nothing to fit
             free[self.off_p + _POSE_SIZE * p : self.off_p + _POSE_SIZE * (p + 1)] = True
@@ -157,6 +166,7 @@ class _Model:
             x[g0 + 1] = np.mean([c.kappa1_per_mm2 for c in cams])
             x[g0 + 2 : g0 + 4] = self.pp0[g]
             x[g0 + 4] = np.mean([c.kappa2_per_mm4 for c in cams])
+            x[g0 + _SX] = np.mean([c.sx for c in cams])
         for p in range(self.NP):
             x[self.off_p + _POSE_SIZE * p + 3 : self.off_p + _POSE_SIZE * (p + 1)] = self.t0[p]
         for b in range(self.B):
@@ -218,12 +228,20 @@ class _Model:
         self.lens_g = np.flatnonzero(np.isfinite(self.f_nom)) if o.focal_prior_rel_std else np.zeros(0, dtype=int)
         self.lens_sig = (o.focal_prior_rel_std or 1.0) * self.f_nom[self.lens_g]
         self.pp_g = np.flatnonzero(self.fit_pp)
+        self.sx_g = np.flatnonzero(self.free_self[np.arange(self.G) * _GROUP_SIZE + _SX])
         self.h_i = (
             np.array([i for i in range(self.P) if i not in self.anchors], dtype=int)
             if o.fit_height_tilt
             else np.zeros(0, dtype=int)
         )
-        self.n_prior = 3 * len(self.e_p) + 3 * len(self.s_i) + len(self.lens_g) + 2 * len(self.pp_g) + 3 * len(self.h_i)
+        self.n_prior = (
+            3 * len(self.e_p)
+            + 3 * len(self.s_i)
+            + len(self.lens_g)
+            + 2 * len(self.pp_g)
+            + 3 * len(self.h_i)
+            + len(self.sx_g)
+        )
         self.m = 2 * self.K + self.n_prior
 
     # ----------------------------------------------------------------------------- evaluation
@@ -279,7 +297,8 @@ class _Model:
         R = rotvec_to_matrix(pose[:, :3]) @ self.R0
         oj, og, oi, on = self.oj, self.og, self.oi, self.on
         Pw = self.world_points(x)
-        proj = project_points(Pw, R[on], pose[on, 3:], grp[og], self.pix[oj], self.sx[oj], jacobian=want_jac)
+        gk = grp[og]
+        proj = project_points(Pw, R[on], pose[on, 3:], gk[:, :_N_KERNEL], self.pix[oj], gk[:, _SX], jacobian=want_jac)
         pred = proj.uv_px
         if not want_jac:
             return pred, None
@@ -316,7 +335,9 @@ class _Model:
             vv.append(vals_k2n.ravel())
 
         gcol = og[:, None] * _GROUP_SIZE + np.arange(_GROUP_SIZE)[None, :]
-        add(rows2, gcol, proj.d_uv_d_intrinsics * isig)
+        d_sx = np.zeros((K, 2, 1))
+        d_sx[:, 0, 0] = (pred[:, 0] - gk[:, 2]) / gk[:, _SX]  # u = sx x_d / dx' + cx
+        add(rows2, gcol, np.concatenate([proj.d_uv_d_intrinsics, d_sx], axis=2) * isig)
         pcol = self.off_p + on[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
         add(rows2, pcol, d_pose)
         lcol = self.off_l + i[:, None] * _PL_SIZE + np.arange(_PL_SIZE)[None, :]
@@ -388,6 +409,8 @@ class _Model:
             o = self.options
             sig = np.array([o.sigma_height_m, np.radians(o.sigma_tilt_deg), np.radians(o.sigma_tilt_deg)])
             out.append((pl[self.h_i, 3:6] / sig).ravel())
+        if len(self.sx_g):
+            out.append((grp[self.sx_g, _SX] - 1.0) / self.options.sigma_sx)
         return np.concatenate(out) if out else np.zeros(0)
 
     def _prior_jac(self, x):
@@ -449,6 +472,11 @@ class _Model:
             for k in range(3):
                 rr.append(base + k), cc.append(L + i * _PL_SIZE + 3 + k), vv.append(np.full(len(i), 1.0 / sig[k]))
             row += 3 * len(i)
+        if len(self.sx_g):
+            g = self.sx_g
+            rr.append(row + np.arange(len(g))), cc.append(g * _GROUP_SIZE + _SX)
+            vv.append(np.full(len(g), 1.0 / self.options.sigma_sx))
+            row += len(g)
         if not rr:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0)
         return np.concatenate(rr).astype(int), np.concatenate(cc).astype(int), np.concatenate(vv)
@@ -468,6 +496,7 @@ class _Model:
                     kappa1_per_mm2=grp[g, 1],
                     principal_point_px=(grp[g, 2], grp[g, 3]),
                     kappa2_per_mm4=grp[g, 4],
+                    sx=grp[g, _SX],
                     R_cam_world=R[p],
                     t_cam_world_m=pose[p, 3:],
                 )

@@ -78,7 +78,7 @@ def _camera_id(ph) -> str:
 
 
 def check_rig_consistency(photos: Sequence) -> None:
-    """``fixed_pose`` and ``lens_model`` must be the same on every photo of one ``camera_id``.
+    """``fixed_pose``, ``lens_model`` and ``fit_sx`` must be the same on every photo of one ``camera_id``.
 
     Raises:
         InputError: naming the camera id and the two photos that disagree.
@@ -90,7 +90,7 @@ def check_rig_consistency(photos: Sequence) -> None:
             first[cid] = j
             continue
         a = photos[first[cid]]
-        for name in ("fixed_pose", "lens_model"):
+        for name in ("fixed_pose", "lens_model", "fit_sx"):
             va, vb = getattr(a, name, None), getattr(ph, name, None)
             if va != vb:
                 raise InputError(
