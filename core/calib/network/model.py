@@ -334,10 +334,14 @@ class _Model:
             cc.append(np.repeat(cols_kn[:, None, :], 2, axis=1).ravel())
             vv.append(vals_k2n.ravel())
 
-        gcol = og[:, None] * _GROUP_SIZE + np.arange(_GROUP_SIZE)[None, :]
-        d_sx = np.zeros((K, 2, 1))
-        d_sx[:, 0, 0] = (pred[:, 0] - gk[:, 2]) / gk[:, _SX]  # u = sx x_d / dx' + cx
-        add(rows2, gcol, np.concatenate([proj.d_uv_d_intrinsics, d_sx], axis=2) * isig)
+        d_intr = proj.d_uv_d_intrinsics
+        sx_cols = np.arange(self.G) * _GROUP_SIZE + _SX
+        if colmap is None or np.any(colmap[sx_cols] >= 0):  # the sx column (u = sx x_d / dx' + cx), if wanted
+            d_sx = np.zeros((K, 2, 1))
+            d_sx[:, 0, 0] = (pred[:, 0] - gk[:, 2]) / gk[:, _SX]
+            d_intr = np.concatenate([d_intr, d_sx], axis=2)
+        gcol = og[:, None] * _GROUP_SIZE + np.arange(d_intr.shape[2])[None, :]
+        add(rows2, gcol, d_intr * isig)
         pcol = self.off_p + on[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
         add(rows2, pcol, d_pose)
         lcol = self.off_l + i[:, None] * _PL_SIZE + np.arange(_PL_SIZE)[None, :]
