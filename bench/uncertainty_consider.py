@@ -1,6 +1,10 @@
 """Benchmark: do the joint solve's stated stds hold when the principal point is held? (consider covariance)
 
-Run: ``.venv/bin/python bench/uncertainty_consider.py [--seeds N] [--first-seed S] [--cameras N] [--md FILE]``
+Run: ``.venv/bin/python bench/uncertainty_consider.py [--seeds N] [--first-seed S] [--cameras N] [--sx-std S] [--md FILE]``
+
+With ``--sx-std S`` the true pixel aspects are drawn about 1 with std S (square pixels are held,
+as for every camera seen from one pose) and a third covariance is printed: ``pp only`` (the held
+principal point considered, sx exact: the covariance before sx was considered).
 
 Every seed draws a new truth from the one generator (``core.sim.synthetic.simulated_site``: a loop
 of 12 view blocks, 0.15 px dot noise, tiles laid off by 1.2 mm / 0.05 deg per adjoinment, real
@@ -61,10 +65,12 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def draw(seed: int, case: str, n_cameras: int):
-    """(network, problem) of one seed and case."""
-    net = simulated_site(n_cameras, seed=seed, pp_std_px=PP_STD_PX, close_loop=case == "loop", sigma_px=SIGMA_PX)
-    init = [c.replace(principal_point_px=image_centre_px(c.image_size_wh)) for c in net.true_cameras()]
+def draw(seed: int, case: str, n_cameras: int, sx_std: float = 0.0):
+    """(network, problem) of one seed and case (``sx_std``: the true pixel aspects' spread about 1)."""
+    net = simulated_site(
+        n_cameras, seed=seed, pp_std_px=PP_STD_PX, sx_std=sx_std, close_loop=case == "loop", sigma_px=SIGMA_PX
+    )
+    init = [c.replace(principal_point_px=image_centre_px(c.image_size_wh), sx=1.0) for c in net.true_cameras()]
     prob = net.problem(init, fit_principal_point=case == "fitted")
     if case == "loop":
         photos = list(prob.photos)
@@ -146,17 +152,30 @@ def main(argv=None) -> int:
     ap.add_argument("--cameras", type=int, default=12)
     ap.add_argument("--cases", default="held,fitted,loop")
     ap.add_argument("--md", type=pathlib.Path, default=None, help="also write the table as markdown")
+    ap.add_argument(
+        "--sx-std",
+        type=float,
+        default=0.0,
+        help="true pixel aspects drawn about 1 with this std (held at 1 by the solve); adds the row "
+        "'pp only' (the principal point considered, sx exact: the covariance before sx was considered)",
+    )
     a = ap.parse_args(argv)
     cases = a.cases.split(",")
-    rows: dict = {(c, m): [] for c in cases for m in ("before", "consider")}
-    cpu = {m: 0.0 for m in ("before", "consider")}
+    modes = ("before", "pp only", "consider") if a.sx_std else ("before", "consider")
+    options = {
+        "before": NetworkOptions(consider_held=False),
+        "pp only": NetworkOptions(held_sx_std=0.0),
+        "consider": NetworkOptions(),
+    }
+    rows: dict = {(c, m): [] for c in cases for m in modes}
+    cpu = {m: 0.0 for m in modes}
     t0 = time.time()
     for seed in range(a.first_seed, a.first_seed + a.seeds):
         for case in cases:
-            net, prob = draw(seed, case, a.cameras)
-            for mode in ("before", "consider"):  # interleaved: the same draw, one after the other
+            net, prob = draw(seed, case, a.cameras, a.sx_std)
+            for mode in modes:  # interleaved: the same draw, one after the other
                 c0 = _cpu()
-                res = solve_network(prob, NetworkOptions(consider_held=mode == "consider"))
+                res = solve_network(prob, options[mode])
                 cpu[mode] += _cpu() - c0
                 rows[(case, mode)].append(score(net, res))
         print(f"seed {seed} done ({time.time() - t0:.0f} s)", file=sys.stderr, flush=True)
@@ -169,7 +188,7 @@ def main(argv=None) -> int:
         f"| expected | | | {fmt3(EXPECT_AXIS)} | {fmt3(EXPECT_3D)} | {fmt3(EXPECT_2D)} | 1.00 | 1.00 | | | 1.000 |"
     )
     for case in cases:
-        for mode in ("before", "consider"):
+        for mode in modes:
             s = summarise(rows[(case, mode)])
             lines.append(
                 f"| {case} | {mode} | {s['n_cam']} | {fmt3(s['axis'])} | {fmt3(s['c3d'])} | {fmt3(s['dot'])} | "
@@ -179,8 +198,8 @@ def main(argv=None) -> int:
     n_solves = len(cases) * a.seeds
     lines.append("")
     lines.append(
-        f"seeds {a.first_seed}..{a.first_seed + a.seeds - 1}, {a.cameras} cameras; solve CPU: before "
-        f"{cpu['before'] / n_solves:.3f} s, consider {cpu['consider'] / n_solves:.3f} s per solve (interleaved)"
+        f"seeds {a.first_seed}..{a.first_seed + a.seeds - 1}, {a.cameras} cameras, true sx std {a.sx_std:g}; solve "
+        "CPU per solve (interleaved): " + ", ".join(f"{m} {cpu[m] / n_solves:.3f} s" for m in modes)
     )
     text = "\n".join(lines)
     print(text)

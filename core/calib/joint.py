@@ -304,16 +304,19 @@ def solve_joint(
             )
             ic = np.asarray(cov.intrinsics_cov[j])
             held_pp = float(cov.held_principal_point_std_px[j]) if cov.held_principal_point_std_px is not None else 0.0
-            if held_pp > 0:  # held, its assumed std counted in the others (docs/file_format.md)
+            sx_fitted = problem.photos[j].fit_sx
+            # held parameters: their assumed std counted in the others (docs/file_format.md)
+            if held_pp > 0:
                 std["principal_point_held_px"] = [held_pp, held_pp]
+            elif ic[2, 2] > 0:
+                std["principal_point_px"] = [float(np.sqrt(ic[2, 2])), float(np.sqrt(ic[3, 3]))]
+            if ic[5, 5] > 0:  # fitted (fit_sx), or held and considered
+                std["sx" if sx_fitted else "sx_held"] = float(np.sqrt(ic[5, 5]))
+            if held_pp > 0 or (ic[5, 5] > 0 and not sx_fitted):
                 assert cov.camera_centre_cov_held_m2 is not None  # filled with the held std
                 std["position_held_m"] = np.sqrt(np.diag(cov.camera_centre_cov_held_m2[j])).tolist()
-            elif ic.shape[0] >= 4 and ic[2, 2] > 0:
-                std["principal_point_px"] = [float(np.sqrt(ic[2, 2])), float(np.sqrt(ic[3, 3]))]
-            if ic.shape[0] >= 5 and ic[4, 4] > 0:
+            if ic[4, 4] > 0:
                 std["kappa2_per_mm4"] = float(np.sqrt(ic[4, 4]))
-            if ic[5, 5] > 0:  # fit_sx
-                std["sx"] = float(np.sqrt(ic[5, 5]))
             cam = net.cameras[j]  # f_px = f sx / dx' (OpenCV's fx): sx's share where it is fitted
             g = np.array([cam.sx, 0.0, 0.0, 0.0, 0.0, cam.f_mm]) / float(cam.pixel_size_mm[0])
             std["f_px"] = float(np.sqrt(max(g @ ic @ g, 0.0)))

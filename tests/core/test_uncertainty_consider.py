@@ -13,9 +13,10 @@ from domino_grid.core.calib.network.consider import held_columns
 from domino_grid.core.calib.network.covariance import _covariance
 from domino_grid.core.calib.network.gauge import _gauge_anchors
 from domino_grid.core.calib.network.lm import _colmap
-from domino_grid.core.calib.network.model import _GROUP_SIZE, _PL_SIZE, _POSE_SIZE, _Model
+from domino_grid.core.calib.network.model import _GROUP_SIZE, _PL_SIZE, _POSE_SIZE, _SX, _Model
 from domino_grid.core.calib.network_solver import NetworkOptions, solve_network
 from domino_grid.core.calib.observations import build_observations
+from domino_grid.core.calib.tsai import SX_PRIOR_STD
 from domino_grid.core.errors import InputError
 from domino_grid.core.geometry.conventions import image_centre_px
 from domino_grid.core.io.survey import parse_survey, survey_to_dict
@@ -25,10 +26,11 @@ PP_STD_PX = 6.4  # the default held std at 640 px wide: 1 % of the width
 
 
 def _held_site(seed: int, n_cameras: int = 8):
-    """A loop site whose true principal points are off the centre by N(0, 6.4 px) per axis; the
-    photos' initial cameras are the true ones with the principal point at the centre (held there)."""
-    net = simulated_site(n_cameras, seed=seed, pp_std_px=PP_STD_PX)
-    init = [c.replace(principal_point_px=image_centre_px(c.image_size_wh)) for c in net.true_cameras()]
+    """A loop site whose true principal points are off the centre by N(0, 6.4 px) per axis and whose
+    pixel aspects are off 1 by N(0, 0.002) (the held stds' defaults); the photos' initial cameras are
+    the true ones with the principal point at the centre and square pixels (held there)."""
+    net = simulated_site(n_cameras, seed=seed, pp_std_px=PP_STD_PX, sx_std=SX_PRIOR_STD)
+    init = [c.replace(principal_point_px=image_centre_px(c.image_size_wh), sx=1.0) for c in net.true_cameras()]
     return net, net.problem(init)
 
 
@@ -69,7 +71,7 @@ def _model(prob, options):
 def test_consider_covariance_matches_the_dense_formula(dense_limit):
     """C = N^-1 + S P S^T with S = N^-1 J_x^T J_c (and the held block P, the cross terms -S P) from
     dense matrices, against the sparse blocks, dense and banded reduced solve; one camera fits its
-    principal point (nothing to consider there)."""
+    principal point (nothing to consider there but its held sx)."""
     net, prob = _held_site(3)
     photos = list(prob.photos)
     photos[0] = dataclasses.replace(photos[0], fit_principal_point=True)
@@ -80,9 +82,12 @@ def test_consider_covariance_matches_the_dense_formula(dense_limit):
     cov, _, _ = _covariance(m, x, m.free_self, dense_limit=dense_limit)
     free = m.free_self
     held = held_columns(m, free)
-    assert sorted(set(held.group.tolist())) == list(range(1, m.G))  # all but the fitted camera
-    assert held.var[held.group == 1] == pytest.approx(4.0)
-    assert held.var[held.group == 2] == pytest.approx(PP_STD_PX**2)
+    pp = held.intr_idx != _SX
+    assert sorted(set(held.group[pp].tolist())) == list(range(1, m.G))  # all but the fitted camera
+    assert held.var[pp & (held.group == 1)] == pytest.approx(4.0)
+    assert held.var[pp & (held.group == 2)] == pytest.approx(PP_STD_PX**2)
+    # every camera holds its pixel aspect (one view each): sx = 1 +- 0.002, as a photo solved alone
+    assert sorted(held.group[~pp].tolist()) == list(range(m.G)) and held.var[~pp] == pytest.approx(SX_PRIOR_STD**2)
     J = m.jacobian(x, _colmap(free)).toarray()
     cmc = np.full(m.n_full, -1)
     cmc[held.full_idx] = np.arange(held.full_idx.size)
@@ -131,9 +136,10 @@ def test_consider_covariance_matches_the_dense_formula(dense_limit):
 
 def test_principal_point_std_px_in_the_survey_scales_the_held_share():
     """A photo's principal_point_std_px (survey field) is its held point's std: the held share of the
-    centre covariance scales with its square; 0 considers nothing; negative is refused."""
+    centre covariance scales with its square; 0 considers nothing; negative is refused (the held sx
+    not considered here, ``held_sx_std`` 0, so that the share is the principal point's alone)."""
     net, prob = _held_site(5, n_cameras=4)
-    o = NetworkOptions(sigma_px=0.15)
+    o = NetworkOptions(sigma_px=0.15, held_sx_std=0.0)
     shares = []
     for s in (0.0, 1.0, 3.0):
         photos = tuple(dataclasses.replace(p, principal_point_std_px=s) for p in prob.photos)
@@ -157,7 +163,8 @@ def test_the_result_std_names_the_held_principal_point_and_its_share():
     ``principal_point_held_px`` (its assumed std: the survey's ``principal_point_std_px``, else 1 % of
     the width) and ``position_held_m`` (its centre's held share, at most the whole std), not
     ``principal_point_px``; its (11, 11) covariance carries the held point's variance; a fitted
-    camera has its fitted ``principal_point_px`` std and no held share."""
+    camera has its fitted ``principal_point_px`` std, and a held share from its held sx only
+    (``sx_held``, 0.002: every camera here sees one view)."""
     from domino_grid.core.calib.joint import solve_joint
     from domino_grid.core.geometry.camera_model import CAMERA_PARAM_NAMES
     from domino_grid.core.pipeline import PipelineOptions, calibrate_photo
@@ -174,7 +181,8 @@ def test_the_result_std_names_the_held_principal_point_and_its_share():
     cx = CAMERA_PARAM_NAMES.index("cx_px")
     fitted, own, default = joint[0].std, joint[1].std, joint[2].std
     assert "principal_point_px" in fitted and "principal_point_held_px" not in fitted
-    assert "position_held_m" not in fitted
+    assert all(joint[j].std["sx_held"] == SX_PRIOR_STD and "sx" not in joint[j].std for j in range(len(joint)))
+    assert np.all(np.array(fitted["position_held_m"]) > 0)  # its held sx, and the others' held points
     assert own["principal_point_held_px"] == [2.0, 2.0] and default["principal_point_held_px"] == [6.4, 6.4]
     for j in range(1, len(joint)):
         s = joint[j].std

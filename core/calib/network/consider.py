@@ -24,10 +24,12 @@ camera's parameters, each placement's and board's pose). Memory is (free paramet
 
 Held parameters considered: the principal point of every physical camera that does not fit it
 (std: the photo's ``principal_point_std_px``, else ``NetworkOptions.held_principal_point_std_px``,
-else :data:`core.calib.network.data.HELD_PRINCIPAL_POINT_STD_FRACTION` of the image width). Not
-considered (treated as exact, as before): a held ``sx`` (a camera seen from one pose, or
-``fit_sx`` false; where several poses determine it the joint solve fits it, ``NetworkPhoto.fit_sx``),
-the pixel size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
+else :data:`core.calib.network.data.HELD_PRINCIPAL_POINT_STD_FRACTION` of the image width), and
+the pixel aspect ``sx`` of every camera that holds it at 1 (a camera seen from one pose, or
+``fit_sx`` false; where several poses determine it the joint solve fits it,
+``NetworkPhoto.fit_sx``), std ``NetworkOptions.held_sx_std`` (by default a photo solved alone's,
+core.calib.tsai ``SX_PRIOR_STD``; docs/conventions.md "Square pixels"). Not considered (treated as exact, as before): the pixel
+size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
 placements' height and tilt when ``fit_height_tilt`` is off (a flat floor).
 """
 
@@ -40,7 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .data import HELD_PRINCIPAL_POINT_STD_FRACTION
-from .model import _GROUP_SIZE, _Model
+from .model import _GROUP_SIZE, _SX, _Model
 
 _CHUNK = 256  # held columns solved at once
 _PP = (2, 3)  # cx, cy in the group's intrinsics block (the kernel's INTRINSIC_NAMES)
@@ -53,8 +55,8 @@ class HeldColumns:
     Attributes:
         full_idx: (nc,) index of each in the model's full parameter vector.
         group: (nc,) its physical camera (intrinsics group).
-        intr_idx: (nc,) its index in the group's intrinsics block (2: cx, 3: cy).
-        var: (nc,) its prior variance (px^2).
+        intr_idx: (nc,) its index in the group's intrinsics block (2: cx, 3: cy, 5: sx).
+        var: (nc,) its prior variance (px^2; sx: unitless).
     """
 
     full_idx: np.ndarray
@@ -93,19 +95,20 @@ def held_principal_point_std_px(model: _Model) -> np.ndarray:
 
 def held_columns(model: _Model, free: np.ndarray) -> HeldColumns:
     """The held parameters to consider: the principal points of the cameras that have free
-    intrinsics (they see dots) but do not fit them, with a positive std."""
+    intrinsics (they see dots) but do not fit them, with a positive std, and their held sx."""
     std = held_principal_point_std_px(model)
     full, grp, intr, var = [], [], [], []
     for g in range(model.G):
-        if not free[g * _GROUP_SIZE] or not np.isfinite(std[g]) or std[g] <= 0:
+        if not free[g * _GROUP_SIZE]:
             continue
-        for k in _PP:
-            if free[g * _GROUP_SIZE + k]:
-                continue
+        held = [(k, std[g] ** 2) for k in _PP if np.isfinite(std[g]) and std[g] > 0 and not free[g * _GROUP_SIZE + k]]
+        if not free[g * _GROUP_SIZE + _SX] and model.options.held_sx_std > 0:
+            held.append((_SX, model.options.held_sx_std**2))
+        for k, v in held:
             full.append(g * _GROUP_SIZE + k)
             grp.append(g)
             intr.append(k)
-            var.append(std[g] ** 2)
+            var.append(v)
     return HeldColumns(
         np.array(full, dtype=int), np.array(grp, dtype=int), np.array(intr, dtype=int), np.array(var, dtype=float)
     )

@@ -165,7 +165,7 @@ class _ConsiderBlocks:
         not considered)."""
         out = np.zeros(model.M)
         for g in range(model.G):
-            own = self.own[g]
+            own = self.own[g][self.held.intr_idx[self.own[g]] != _SX]
             if own.size:
                 out[model.photo_group == g] = float(np.sqrt(self.held.var[own[0]]))
         return out

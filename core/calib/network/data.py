@@ -8,6 +8,7 @@ import numpy as np
 
 from ...geometry.camera_model import TsaiCamera
 from ...target import DominoTarget, GridSpec, Placement
+from ..tsai import SX_PRIOR_STD
 
 #: A held principal point's default std per axis, as a fraction of the image width (640 px: 6.4 px):
 #: the offset from the image centre of ordinary lenses is a few px at VGA (core.sim's demo lenses
@@ -151,6 +152,9 @@ class NetworkOptions:
         held_principal_point_std_px: std per axis of a held principal point about its assumed
             value, px; None: :data:`HELD_PRINCIPAL_POINT_STD_FRACTION` of the image width (a
             photo's own ``principal_point_std_px`` overrides both).
+        held_sx_std: std of a held ``sx`` about its held value (1), considered like a held
+            principal point; by default a photo solved alone's (core.calib.tsai ``SX_PRIOR_STD``,
+            docs/conventions.md "Square pixels"); 0: a held sx counts as exact.
         fit_height_tilt: also estimate each placement's height and floor slope.
         sigma_height_m, sigma_tilt_deg: priors of those (absolute).
         engine: 'sparse_lm' (default: Levenberg-Marquardt on the analytic sparse Jacobian with
@@ -201,6 +205,7 @@ class NetworkOptions:
     sigma_sx: float = 0.01
     consider_held: bool = True
     held_principal_point_std_px: float | None = None
+    held_sx_std: float = SX_PRIOR_STD
     fit_height_tilt: bool = False
     sigma_height_m: float = 0.005
     sigma_tilt_deg: float = 0.5

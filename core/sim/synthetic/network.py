@@ -421,6 +421,7 @@ def _camera_for_block(
     image_size_wh,
     kappa1,
     pp,
+    sx=1.0,
     margin=0.06,
     tries=400,
 ):
@@ -436,7 +437,7 @@ def _camera_for_block(
             f_mm=f_mm,
             kappa1_per_mm2=kappa1,
             principal_point_px=pp,
-            sx=1.0,
+            sx=sx,
             pixel_size_mm=pixel_size_mm,
             image_size_wh=image_size_wh,
             R_cam_world=R,
@@ -476,6 +477,7 @@ def simulated_site(
     f_rel_std: float = 0.02,
     kappa1_range_per_mm2: tuple[float, float] = (0.0, 0.004),
     pp_std_px: float = 0.0,
+    sx_std: float = 0.0,
     pixel_size_mm: tuple[float, float] = (0.0074, 0.0074),
     image_size_wh: tuple[int, int] = (640, 480),
     photos_per_camera: int = 1,
@@ -505,6 +507,8 @@ def simulated_site(
         f_mm, f_rel_std: nominal lens and the relative std of the true focal length.
         kappa1_range_per_mm2: uniform range of the true kappa1 (mm^-2).
         pp_std_px: std of the true principal point about the image centre (px).
+        sx_std: std of the true pixel aspect (Tsai's sx) about 1 (0: square pixels; drawn after
+            the other intrinsics, so the other draws of a seed do not change).
         pixel_size_mm, image_size_wh: sensor.
         photos_per_camera: consecutive photos taken by one physical camera (shared intrinsics).
         random_grid_order: label each camera's grid from a random corner / axis order.
@@ -653,8 +657,9 @@ def simulated_site(
                 f_mm * (1.0 + rng.normal(0.0, f_rel_std)) if f_rel_std else f_mm,
                 float(rng.uniform(*kappa1_range_per_mm2)),
                 (cx0 + rng.normal(0, pp_std_px), cy0 + rng.normal(0, pp_std_px)) if pp_std_px else (cx0, cy0),
+                1.0 + rng.normal(0.0, sx_std) if sx_std else 1.0,
             )
-        f_true, k1, pp = cam_intr[key]
+        f_true, k1, pp, sx_true = cam_intr[key]
         # 4x4 grid of the block: dots at corner + (L/4 + a L/2, W/4 + b W/2)
         x0, y0 = b[0] * L + L / 4, b[1] * W + W / 4
         corners = [(0, 0), (3, 0), (0, 3), (3, 3)]
@@ -700,6 +705,7 @@ def simulated_site(
             image_size_wh=image_size_wh,
             kappa1=k1,
             pp=pp,
+            sx=sx_true,
         )
         uv = cam.project(P_true)
         noisy = uv + rng.normal(0.0, sigma_px, uv.shape) if sigma_px > 0 else uv.copy()
