@@ -322,8 +322,9 @@ def test_predicted_std_matches_monte_carlo():
     for seed in range(24):
         net = simulated_site(4, seed=100 + seed, sigma_px=SIGMA_PX, close_loop=True)
         init = tsai_init(net)
-        # the true principal point is the image centre, where the solve holds it: exact (no consider share)
-        opts = NetworkOptions(sigma_px=SIGMA_PX, detect_faults=False, held_principal_point_std_px=0.0)
+        # the true principal point is the image centre and the true sx 1, where the solve holds them: exact
+        # (no consider share; the prediction's default)
+        opts = NetworkOptions(sigma_px=SIGMA_PX, detect_faults=False, held_principal_point_std_px=0.0, held_sx_std=0.0)
         res = solve_network(net.problem(init), opts)
         cov = res.covariance
         z_pl.append((placement_errors_m(net, res) / np.where(cov.placement_std_m > 0, cov.placement_std_m, 1))[1:])
