@@ -127,7 +127,9 @@ class PhotoOutcome:
     tsai: TsaiResult | None = None  # per-camera solve
     camera: TsaiCamera | None = None  # final camera (joint when solved jointly)
     std: dict = field(default_factory=dict)
-    camera_cov: np.ndarray | None = None  # (10, 10) in core.calib.tsai order (see tsai_camera_cov)
+    #: the camera's covariance in CAMERA_PARAM_NAMES order: a photo alone's (10, 10) or (11, 11) (see
+    #: tsai_camera_cov), the joint solve's (12, 12) with sx last (NetworkCovariance.camera_cov)
+    camera_cov: np.ndarray | None = None
     rms_px: float | None = None
     #: RMS with each dot's residual divided by its own scale (a doubtful dot's at its std), px;
     #: None when no dot has a std of its own (then ``rms_px``)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..calib.tsai import coplanar_cramer_rao
 from ..errors import InputError
-from ..geometry.camera_model import TsaiCamera
+from ..geometry.camera_model import N_CAMERA_PARAMS, TsaiCamera
 from ..io.survey import Survey
 from ..progress import ProgressFn
 
@@ -114,7 +114,9 @@ def floor_point_jacobian(cam: TsaiCamera, uv_px: np.ndarray, n_params: int) -> t
     Args:
         cam: the camera.
         uv_px: (N, 2) pixels.
-        n_params: how many camera parameters (10: kappa2 left out; 11).
+        n_params: how many camera parameters (10: kappa2 left out; 11; 12: then Tsai's sx, the
+            joint solve's camera covariance, whose column ``d u / d sx = (u - Cx) / sx`` the kernel
+            does not hold as a parameter).
 
     Returns:
         (floor XY (K, 2) m, d XY / d parameters (K, 2, n_params) m per unit) for the K pixels that
@@ -125,8 +127,13 @@ def floor_point_jacobian(cam: TsaiCamera, uv_px: np.ndarray, n_params: int) -> t
     proj = cam.project_with_jacobian(X)
     assert proj.d_uv_d_camera is not None  # project_with_jacobian computes it
     A = proj.d_uv_d_point[:, :, :2]  # (K, 2, 2) d uv / d (x, y) on the floor
+    d_cam = proj.d_uv_d_camera[:, :, : min(n_params, N_CAMERA_PARAMS)]
+    if n_params > N_CAMERA_PARAMS:  # sx: u = sx x_d / dx' + Cx
+        d_sx = np.zeros((len(X), 2, 1))
+        d_sx[:, 0, 0] = (proj.uv_px[:, 0] - cam.principal_point_px[0]) / cam.sx
+        d_cam = np.concatenate([d_cam, d_sx], axis=2)
     with np.errstate(invalid="ignore"):
-        J = -np.linalg.solve(A, proj.d_uv_d_camera[:, :, :n_params])
+        J = -np.linalg.solve(A, d_cam)
     keep = np.all(np.isfinite(J), axis=(1, 2))
     return X[keep, :2], J[keep]
 

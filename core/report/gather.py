@@ -33,7 +33,7 @@ class _Cam:
     figure: str | None = None  # residual figure (data URI)
     used: np.ndarray | None = None  # (N,) bool: used by the final solve (False: excluded as a fault)
     image_path: str | None = None  # the photo, when the survey had one
-    camera_cov: np.ndarray | None = None  # (10, 10) in core.calib.tsai order
+    camera_cov: np.ndarray | None = None  # PhotoOutcome.camera_cov: (10, 10) to (12, 12)
     centre_cov_m2: np.ndarray | None = None  # (3, 3) centre covariance, world, m^2
     sigma_px: float | None = None  # the photo's dot noise (the network's sigma)
 

@@ -77,7 +77,7 @@ def test_joint_recovers_the_cameras_within_their_predicted_uncertainty(site):
     for j, o in enumerate(joint):
         assert o.camera is result.cameras[j]
         assert o.std["f_mm"] == pytest.approx(float(result.covariance.f_std_mm[j]))
-        assert o.camera_cov.shape == (11, 11) and np.allclose(o.camera_cov, result.covariance.camera_cov[j])
+        assert o.camera_cov.shape == (12, 12) and np.allclose(o.camera_cov, result.covariance.camera_cov[j])
         assert o.rms_px == pytest.approx(float(result.rms_px[j]))
     # with sigma left to the solver, its estimate (residuals over their degrees of freedom) finds
     # the injected noise: 0.83-1.00 of it over 8 draws of this site (seeds 21-28)

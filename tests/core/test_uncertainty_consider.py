@@ -162,7 +162,7 @@ def test_the_result_std_names_the_held_principal_point_and_its_share():
     """Through the pipeline (per-camera Tsai, then the joint solve): a held camera's ``std`` has
     ``principal_point_held_px`` (its assumed std: the survey's ``principal_point_std_px``, else 1 % of
     the width) and ``position_held_m`` (its centre's held share, at most the whole std), not
-    ``principal_point_px``; its (11, 11) covariance carries the held point's variance; a fitted
+    ``principal_point_px``; its (12, 12) covariance carries the held point's variance; a fitted
     camera has its fitted ``principal_point_px`` std, and a held share from its held sx only
     (``sx_held``, 0.002: every camera here sees one view)."""
     from domino_grid.core.calib.joint import solve_joint

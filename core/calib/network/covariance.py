@@ -405,7 +405,7 @@ def _covariance(
             consider.add(cols, Y)
 
     M, P = model.M, model.P
-    n_cam = len(CAMERA_PARAM_NAMES)
+    n_cam = len(CAMERA_PARAM_NAMES) + 1  # the kernel's parameters, then sx (held or fitted)
     pose_cov = np.zeros((M, _POSE_SIZE, _POSE_SIZE))
     intr_cov = np.zeros((M, _GROUP_SIZE, _GROUP_SIZE))
     cam_cov = np.zeros((M, n_cam, n_cam))
@@ -444,11 +444,10 @@ def _covariance(
             pose_cov[j] = Ca[s0 : s0 + _POSE_SIZE, s0 : s0 + _POSE_SIZE]
             intr_cov[j] = ci
             # full camera block [w, t | intrinsics] with cross terms, w -> left perturbation
-            # (the kernel's parameters: a fitted sx is marginalised out of this block)
-            kern = [t for t, k in enumerate(gi_all) if k != _SX]
-            sel = np.r_[s0 : s0 + _POSE_SIZE, [intr_at[t] for t in kern]].astype(int)
+            # (the kernel's parameters, then sx: CAMERA_PARAM_NAMES + ("sx",))
+            sel = np.r_[s0 : s0 + _POSE_SIZE, intr_at].astype(int)
             full = np.zeros((n_cam, n_cam))
-            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + gi_all[t] for t in kern]].astype(int)
+            where = np.r_[0:_POSE_SIZE, [_POSE_SIZE + k for k in gi_all]].astype(int)
             full[np.ix_(where, where)] = Ca[np.ix_(sel, sel)]
             T = np.eye(n_cam)
             T[:3, :3] = so3_left_jacobian(pose[p, :3])

@@ -285,11 +285,13 @@ class NetworkCovariance:
         placement_cov: (P, 3, 3) covariance of (x m, y m, yaw rad) of each placement's pose
             (zeros for an anchor).
         placement_std_m: (P, 2) std of x, y, m.  placement_std_yaw_deg: (P,) std of yaw, deg.
-        camera_cov: (M, 11, 11) full covariance of each photo's camera in the kernel's parameter
-            order (core.geometry.camera_model.CAMERA_PARAM_NAMES: rot_x, rot_y, rot_z as a small
-            rotation R' = exp([d]x) R, t (m), f (mm), kappa1, cx, cy (px), kappa2; zeros for
-            parameters held fixed), cross terms included: what propagating a camera's uncertainty
-            to floor points needs (f and distance are strongly correlated).
+        camera_cov: (M, 12, 12) full covariance of each photo's camera in the kernel's parameter
+            order, then sx (core.geometry.camera_model.CAMERA_PARAM_NAMES: rot_x, rot_y, rot_z as a
+            small rotation R' = exp([d]x) R, t (m), f (mm), kappa1, cx, cy (px), kappa2; then sx;
+            zeros for parameters held fixed, but a considered held one: its assumed variance),
+            cross terms included: what propagating a camera's uncertainty to floor points needs (f
+            and distance are strongly correlated; a held sx and the pose it tilts too:
+            :func:`core.plan.prediction.floor_point_jacobian` takes all 12).
         board_ids: ids of the boards (``board_pose``), in order of first appearance.
         board_cov: (B, 6, 6) covariance of each board's pose: a small rotation about the WORLD
             axes (``R' = exp([w]x) R_world_board``, rad) then ``t_world_board_m`` (m); zeros for
