@@ -35,7 +35,7 @@ class _Model:
     Full parameter vector: [groups (G x 6: the kernel's intrinsics, f, kappa1, cx, cy, kappa2, then sx)]
     [pose nodes (NP x 6: w, t)] [placements (P x 6: dx, dy, dyaw, dz, slope_x, slope_y)]
     [boards (B x 6: w, t)]; ``free`` selects the estimated ones. The block sizes are
-    ``_GROUP_SIZE`` (the kernel's ``INTRINSIC_NAMES``), ``_POSE_SIZE`` and ``_PL_SIZE``;
+    ``_GROUP_SIZE`` (:data:`GROUP_PARAM_NAMES`), ``_POSE_SIZE`` and ``_PL_SIZE``;
     ``photo_group`` maps each photo to its intrinsics block (photos sharing a ``camera_id`` share
     one), ``photo_pose`` to its pose node (photos of a ``fixed_pose`` camera share one,
     :mod:`core.calib.network.rig`), ``obs.board_idx`` each dot to its board, and every column
