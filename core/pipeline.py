@@ -603,10 +603,19 @@ CAMERA_COV_NAMES = CAMERA_PARAM_NAMES
 
 
 def tsai_camera_cov(res: TsaiResult) -> np.ndarray:
-    """A single-view solve's covariance as (10, 10) in CAMERA_COV_NAMES order (zeros where held fixed)."""
+    """A single-view solve's covariance as (12, 12): CAMERA_COV_NAMES order, then the held sx (zeros
+    where held fixed), as the joint solve's camera covariance. The held sx = 1 +- ``sx_prior_std``
+    is in it with its cross terms (``-sx_sensitivity sx_prior_std^2``): the consider term moves the
+    pose and f along with sx, which leaves the floor points at the dots where they were (what
+    :func:`core.plan.prediction.floor_point_jacobian` with sx's column shows)."""
     idx = [CAMERA_COV_NAMES.index(n) for n in res.param_names]
-    C = np.zeros((len(CAMERA_COV_NAMES), len(CAMERA_COV_NAMES)))
+    n = len(CAMERA_COV_NAMES)
+    C = np.zeros((n + 1, n + 1))
     C[np.ix_(idx, idx)] = res.covariance
+    if res.sx_sensitivity is not None and res.sx_prior_std > 0:
+        var = res.sx_prior_std**2
+        C[idx, n] = C[n, idx] = -np.asarray(res.sx_sensitivity) * var
+        C[n, n] = var
     return C
 
 

@@ -224,6 +224,9 @@ class TsaiResult:
         rms_weighted_px: the RMS of the residuals each divided by its dot's own scale
             (``points_sigma_px``, :func:`core.calib.uncertainty.relative_dot_scale`), px; None
             when every dot is at the photo's noise (then ``rms_px``).
+        sx_prior_std: the std of the held sx the covariance's consider term used
+            (``TsaiOptions.sx_prior_std``): the held sx's own variance, its cross terms with the
+            estimate ``-sx_sensitivity sx_prior_std^2`` (core.pipeline.tsai_camera_cov).
     """
 
     camera: TsaiCamera
@@ -244,6 +247,7 @@ class TsaiResult:
     start_costs: tuple[float, ...]
     sx_sensitivity: np.ndarray | None = None
     rms_weighted_px: float | None = None
+    sx_prior_std: float = 0.0
 
     def std_of(self, name: str) -> float:
         """Std of one parameter by name (see ``param_names``); 0.0 for a parameter held fixed."""
@@ -753,6 +757,7 @@ def _calibrate(
         start_costs=tuple(float(r[3]) for r in runs),
         sx_sensitivity=S_sx,
         rms_weighted_px=None if dot_w is None else float(np.sqrt(np.mean((norms * dot_w) ** 2))),
+        sx_prior_std=float(o.sx_prior_std),
     )
 
 

@@ -439,7 +439,7 @@ def test_full_camera_covariance_matches_centre_covariance():
     for j, cam in enumerate(res.cameras):
         R, t = cam.R_cam_world, cam.t_cam_world_m
         eps = 1e-7
-        A = np.zeros((3, 11))
+        A = np.zeros((3, cov.camera_cov.shape[1]))  # the pose's columns: the centre does not move with f or sx
         for k in range(6):
             d = np.zeros(6)
             d[k] = eps
