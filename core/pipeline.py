@@ -722,6 +722,8 @@ def calibrate_survey(
             timing["per_camera_again"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     outcomes = [hint_check(o) for o in outcomes]
+    if network is None:  # no joint solve: a fit_sx asked for is held, say so
+        outcomes = [_sx_held_note(o) for o in outcomes]
     outcomes = lens_check(outcomes, network, options.sigma_px if options.sigma_px is not None else survey.sigma_px)
     result = build_result(outcomes, network, time.perf_counter() - t0)
     if network is not None and survey.placements:  # check tiles (placements[i].check_only): the independent figure
@@ -808,6 +810,18 @@ def _lens_photo(o: PhotoOutcome, camera, pts, res, sx_fitted: bool = False) -> d
         "points_px": np.asarray(pts, float),
         "residuals_px": np.asarray(res, float),
     }
+
+
+def _sx_held_note(o: PhotoOutcome) -> PhotoOutcome:
+    """``o`` with a warning when the survey asks to fit its sx (``fit_sx: true``) but it was solved
+    alone (``--per-camera``, or the joint answer was not used): one view holds sx = 1."""
+    if o.status != "ok" or o.survey_photo.fit_sx is not True:
+        return o
+    note = (
+        "fit_sx is true but this photo was solved alone (no joint solve), and one view of a plane cannot "
+        "tell the pixel aspect from a tilt: sx = 1 is held (its std carry sx = 1 +- 0.002)"
+    )
+    return dataclasses.replace(o, warnings=o.warnings + (note,))
 
 
 def hint_check(o: PhotoOutcome) -> PhotoOutcome:

@@ -14,7 +14,7 @@ import pytest
 
 from domino_grid.core.errors import InputError
 from domino_grid.core.io.survey import parse_survey
-from domino_grid.core.pipeline import calibrate_survey
+from domino_grid.core.pipeline import PipelineOptions, calibrate_survey
 from domino_grid.core.sim.synthetic import SONY_LIKE, hand_held_views
 
 TRUE_SX = 1 / 1.004  # fy / fx = 1.004, about the real cameras' (1.0024-1.0044, docs/benchmarks/real_photos.md)
@@ -93,3 +93,13 @@ def test_fit_sx_where_it_cannot_be_told_is_refused_naming_the_field(edit, field,
     with pytest.raises(InputError) as e:
         parse_survey(d)
     assert e.value.field == field and words in str(e.value), str(e.value)
+
+
+def test_fit_sx_with_every_photo_solved_alone_is_held_and_said():
+    """--per-camera (PipelineOptions(joint=False)): each photo alone holds sx = 1, and a photo whose
+    survey asks for fit_sx says so in its warnings."""
+    res = calibrate_survey(parse_survey(_survey(2, TRUE_SX, fit_sx=True, n_photos=3)), PipelineOptions(joint=False))
+    assert res.result["summary"]["solver"] == "per-camera"
+    for c in res.result["cameras"]:
+        assert c["status"] == "ok" and c["sx"] == 1.0
+        assert any("fit_sx is true" in w and "sx = 1 is held" in w for w in c["warnings"]), c.get("warnings")
