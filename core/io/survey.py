@@ -435,7 +435,7 @@ def _check_fit_sx(root: Fields, photos: list[SurveyPhoto]) -> None:
             if len(boards) < 2:
                 raise root.err(
                     f"cameras[{i}].fit_sx",
-                    f"is true but camera {c.camera_id!r} is fixed (fixed_pose) and sees the target from one pose "
+                    f"is true but camera {c.physical_camera_id!r} is fixed (fixed_pose) and sees the target from one pose "
                     f"only ({len(boards)} board_pose id(s)): its pixel aspect cannot be told from a tilt; photograph "
                     "a hand-held board in two or more poses (board_pose), or remove fit_sx",
                 )

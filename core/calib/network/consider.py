@@ -28,8 +28,8 @@ else :data:`core.calib.network.data.HELD_PRINCIPAL_POINT_STD_FRACTION` of the im
 the pixel aspect ``sx`` of every camera that holds it at 1 (a camera seen from one pose, or
 ``fit_sx`` false; where several poses determine it the joint solve fits it,
 ``NetworkPhoto.fit_sx``), std ``NetworkOptions.held_sx_std`` (by default a photo solved alone's,
-core.calib.tsai ``SX_PRIOR_STD``; docs/conventions.md "Square pixels"). Not considered (treated as exact, as before): the pixel
-size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
+core.calib.tsai ``SX_PRIOR_STD``; docs/conventions.md "Square pixels"). Not considered (treated
+as exact, as before): the pixel size (a scale of f), kappa2 of a ``kappa1`` lens model, and the
 placements' height and tilt when ``fit_height_tilt`` is off (a flat floor).
 """
 
