@@ -51,7 +51,7 @@ from .calib.correspondences import (
     direct_correspondences,
     grid_candidates,
 )
-from .calib.tsai import TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
+from .calib.tsai import SX_PRIOR_STD, TsaiOptions, TsaiResult, calibrate_coplanar, calibrate_points
 from .calib.uncertainty import effective_sigma
 from .errors import AmbiguityError, CalibrationError, DegenerateViewError, DominoError
 from .geometry.camera_model import CAMERA_PARAM_NAMES, TsaiCamera
@@ -819,7 +819,7 @@ def _sx_held_note(o: PhotoOutcome) -> PhotoOutcome:
         return o
     note = (
         "fit_sx is true but this photo was solved alone (no joint solve), and one view of a plane cannot "
-        "tell the pixel aspect from a tilt: sx = 1 is held (its std carry sx = 1 +- 0.002)"
+        f"tell the pixel aspect from a tilt: sx = 1 is held (its std carry sx = 1 +- {SX_PRIOR_STD:g})"
     )
     return dataclasses.replace(o, warnings=o.warnings + (note,))
 

@@ -342,6 +342,16 @@ class Projection:
         return G[:, :, 0:1] * R[:, None, 0] + G[:, :, 1:2] * R[:, None, 1] + G[:, :, 2:3] * R[:, None, 2]
 
 
+def d_uv_d_sx(uv_px: np.ndarray, cx_px: float | np.ndarray, sx: float | np.ndarray) -> np.ndarray:
+    """(N, 2, 1) d(u, v) / d sx at projected pixels ``uv_px`` (N, 2): ``u = sx x_d / dx' + Cx``
+    gives ``(u - Cx) / sx``, v does not move. The kernel holds sx as a constant; the joint solve
+    (a fitted or considered sx) and the floor propagation append this column."""
+    uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
+    out = np.zeros((len(uv), 2, 1))
+    out[:, 0, 0] = (uv[:, 0] - cx_px) / sx
+    return out
+
+
 def project_points(
     points_world_m: np.ndarray,
     R_cam_world: np.ndarray,

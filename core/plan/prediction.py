@@ -22,7 +22,7 @@ import numpy as np
 
 from ..calib.tsai import coplanar_cramer_rao
 from ..errors import InputError
-from ..geometry.camera_model import N_CAMERA_PARAMS, TsaiCamera
+from ..geometry.camera_model import N_CAMERA_PARAMS, TsaiCamera, d_uv_d_sx
 from ..io.survey import Survey
 from ..progress import ProgressFn
 
@@ -129,9 +129,7 @@ def floor_point_jacobian(cam: TsaiCamera, uv_px: np.ndarray, n_params: int) -> t
     A = proj.d_uv_d_point[:, :, :2]  # (K, 2, 2) d uv / d (x, y) on the floor
     d_cam = proj.d_uv_d_camera[:, :, : min(n_params, N_CAMERA_PARAMS)]
     if n_params > N_CAMERA_PARAMS:  # sx: u = sx x_d / dx' + Cx
-        d_sx = np.zeros((len(X), 2, 1))
-        d_sx[:, 0, 0] = (proj.uv_px[:, 0] - cam.principal_point_px[0]) / cam.sx
-        d_cam = np.concatenate([d_cam, d_sx], axis=2)
+        d_cam = np.concatenate([d_cam, d_uv_d_sx(proj.uv_px, cam.principal_point_px[0], cam.sx)], axis=2)
     with np.errstate(invalid="ignore"):
         J = -np.linalg.solve(A, d_cam)
     keep = np.all(np.isfinite(J), axis=(1, 2))

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from ...geometry.camera_model import INTRINSIC_NAMES, POSE_PARAM_NAMES, TsaiCamera, project_points
+from ...geometry.camera_model import INTRINSIC_NAMES, POSE_PARAM_NAMES, TsaiCamera, d_uv_d_sx, project_points
 from ...geometry.transforms import rotvec_to_matrix, so3_left_jacobian
 from ...target import Placement, yaw_matrix
 from ..observations import Observations
@@ -337,9 +337,7 @@ class _Model:
         d_intr = proj.d_uv_d_intrinsics
         sx_cols = np.arange(self.G) * _GROUP_SIZE + _SX
         if colmap is None or np.any(colmap[sx_cols] >= 0):  # the sx column (u = sx x_d / dx' + cx), if wanted
-            d_sx = np.zeros((K, 2, 1))
-            d_sx[:, 0, 0] = (pred[:, 0] - gk[:, 2]) / gk[:, _SX]
-            d_intr = np.concatenate([d_intr, d_sx], axis=2)
+            d_intr = np.concatenate([d_intr, d_uv_d_sx(pred, gk[:, 2], gk[:, _SX])], axis=2)
         gcol = og[:, None] * _GROUP_SIZE + np.arange(d_intr.shape[2])[None, :]
         add(rows2, gcol, d_intr * isig)
         pcol = self.off_p + on[:, None] * _POSE_SIZE + np.arange(_POSE_SIZE)[None, :]
