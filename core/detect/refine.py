@@ -346,9 +346,19 @@ def _refine(
         den = comp(2, "refine.den")
         mapx = np.divide(comp(0, "refine.mapx"), den, out=_scratch("refine.mapx", (D, ny, nx)))
         mapy = np.divide(comp(1, "refine.mapy"), den, out=_scratch("refine.mapy", (D, ny, nx)))
-        # every sample inside the image: the window maps to a convex quadrilateral when the
-        # denominator (affine in tx, ty) keeps its sign, so its four corner samples decide
-        cx_, cy_, cd_ = mapx[:, :: ny - 1, :: nx - 1], mapy[:, :: ny - 1, :: nx - 1], den[:, :: ny - 1, :: nx - 1]
+        # the dot inside the image (the window less half its margin: the dot and a rim of board):
+        # the sample grid maps to a convex quadrilateral when the denominator (affine in tx, ty)
+        # keeps its sign, so corner samples decide. The rest of the window and the ring around it
+        # may leave the image (a whole dot a few px from the photo's edge): their samples there
+        # repeat the edge's pixels (BORDER_REPLICATE), the board beside the dot (no mass in the
+        # window; the ring plane's robust fit sets aside any that are not board)
+        box = hxy - 0.5 * _REFINE_MARGIN
+        ix, iy = np.flatnonzero(np.abs(tx) <= box[0]), np.flatnonzero(np.abs(ty) <= box[1])
+        ix = ix if len(ix) else np.array([nx // 2])
+        iy = iy if len(iy) else np.array([ny // 2])
+        win_x, win_y = [int(ix[0]), int(ix[-1])], [int(iy[0]), int(iy[-1])]
+        cx_, cy_ = mapx[:, win_y][:, :, win_x], mapy[:, win_y][:, :, win_x]
+        cd_ = den[:, :: ny - 1, :: nx - 1]
         inside_d = np.all((cx_ >= -0.5) & (cx_ <= w - 0.5) & (cy_ >= -0.5) & (cy_ <= h - 0.5), axis=(1, 2)) & (
             np.all(cd_ > 0, axis=(1, 2)) | np.all(cd_ < 0, axis=(1, 2))
         )
@@ -550,7 +560,9 @@ def _refine_pyramid(
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
         step = step_l * f
-        ok &= ok_l
+        # the coarse call only brings the start within the fine level's reach: a dot it could not
+        # read (its first, wider window over the photo's edge) counts as read once the fine call reads it
+        ok = ok_l.copy() if k == n_main - 1 else ok & ok_l
     return G, snr, ok, measured, step
 
 
@@ -559,8 +571,8 @@ def _extents_layout(n: int, half: float):
     """The sample grid of :func:`_rectified_extents` (it depends on n and half only, read-only):
     offsets t (n,) float64 and float32, the ring's offsets (x, y) and mask over the n x n
     samples (|t| > 0.36 along either axis), and as slices of t: the window (|t| <= 0.36), the
-    centre within it (|t| <= 0.12, relative to the window) and the ring's two sides (t < -0.36,
-    t > 0.36)."""
+    centre within it (|t| <= 0.12, relative to the window), the ring's two sides (t < -0.36,
+    t > 0.36) and the middle of each side (|t| <= 0.24: beside the dot, not its corners)."""
     t = ((np.arange(n) + 0.5) / n * 2.0 - 1.0) * half
     OX, OY = np.meshgrid(t, t)
     ring = ((np.abs(OX) > 0.36) | (np.abs(OY) > 0.36)).ravel()
@@ -568,10 +580,11 @@ def _extents_layout(n: int, half: float):
     sl = _true_run(np.abs(t) <= 0.36)
     cs = _true_run(np.abs(t[sl]) <= 0.12)
     lo, hi = _true_run(t < -0.36), _true_run(t > 0.36)
+    mid = _true_run(np.abs(t) <= 0.24)
     t32 = t.astype(np.float32)
     for a in (t, t32, ox_ring, oy_ring, ring):
         a.setflags(write=False)
-    return t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi
+    return t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi, mid
 
 
 def _rectified_extents(
@@ -584,13 +597,13 @@ def _rectified_extents(
     a^2 / 3 and, aligned with the axes, marginal kurtosis 1.8 (2.4 turned by 45 degrees).
 
     Also returned: the contrast (K,) ((I - b) / b at the centre, polarity-oriented) and the
-    surround (K, 4): the ring's four sides (c < -0.36, c > +0.36, r < -0.36, r > +0.36) each
-    against the centre, as the log of side level / centre level (dark dots; its negative for
-    light ones). A dot with board all around it shows the board / dot reflectance ratio on
+    surround (K, 4): the ring's four sides (c < -0.36, c > +0.36, r < -0.36, r > +0.36; the
+    middle of each, |t| <= 0.24, beside the dot) each against the centre, as the log of side
+    level / centre level (dark dots; its negative for light ones). A dot with board all around it shows the board / dot reflectance ratio on
     every side (lighting scales both); a region that runs on past the dot on a side (dark wood
     beyond a sheet's edge, a light floor beyond a dark tile's) shows ~0 there."""
     K = len(lat)
-    t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi = _extents_layout(n, half)
+    t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi, mid = _extents_layout(n, half)
     # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
     base = H[:, :, 0] * lat[:, 0:1] + H[:, :, 1] * lat[:, 1:2] + H[:, :, 2]  # (K, 3)
     H32, b32 = H.astype(np.float32), base.astype(np.float32)
@@ -633,13 +646,14 @@ def _rectified_extents(
     centre = np.maximum(Iw[:, cs, cs].mean(axis=(1, 2)), 0.0) + eps
     sides = np.concatenate(
         [
-            I2[:, :, lo].reshape(K, 1, -1),  # c < -0.36
-            I2[:, :, hi].reshape(K, 1, -1),  # c > +0.36
-            I2[:, lo, :].reshape(K, 1, -1),  # r < -0.36
-            I2[:, hi, :].reshape(K, 1, -1),  # r > +0.36
+            I2[:, mid, lo].reshape(K, 1, -1),  # c < -0.36
+            I2[:, mid, hi].reshape(K, 1, -1),  # c > +0.36
+            I2[:, lo, mid].reshape(K, 1, -1),  # r < -0.36
+            I2[:, hi, mid].reshape(K, 1, -1),  # r > +0.36
         ],
         axis=1,
-    )  # (K, 4, 2 n): the four sides have as many samples
+    )  # (K, 4, 2 m): the four sides' middles (beside the dot: a dark strip across the window, the
+    # edge of a photo or of a sheet, shows there, not along the whole side), as many samples each
     side_levels = _median(sides, axis=2)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.log((np.maximum(side_levels, 0.0) + eps) / centre[:, None])

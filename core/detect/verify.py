@@ -357,8 +357,8 @@ def _misfit_subset(
     if not len(idx) or len(idx) > _SUBSET_MAX_SEEN or n < 6:
         return None
     limit_px = np.broadcast_to(np.asarray(limit_px, float), gone.shape)
-    for size in range(1, min(max_bad, _SUBSET_MAX_SIZE) + 1):
-        subsets = np.array(list(itertools.combinations(idx, size)))
+    for size in range(1, min(max_bad, _SUBSET_MAX_SIZE, len(idx)) + 1):
+        subsets = np.array(list(itertools.combinations(idx, size)), dtype=np.intp)
         w = np.repeat(np.where(gone, 0.0, 1.0)[None], len(subsets), axis=0)
         w[np.arange(len(subsets))[:, None], subsets] = 0.0
         ratio = np.where(w > 0, _residuals_left_out(G, w, lens) / limit_px, 0.0)

@@ -92,3 +92,81 @@ def test_find_grid_command_on_real_photos(tmp_path):
     assert main(args) == 0
     grids = json.loads(out.read_text())
     assert len(grids) == 12 and all(g["found"] and len(g["points_px"]) == 12 for g in grids)
+
+
+def _real_photo(name: str) -> np.ndarray:
+    return load_image(next(p for p in PHOTOS if p.endswith(name)))
+
+
+def _nearest_px(points: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Each of ``points``' distance to the nearest of ``ref`` (px)."""
+    return np.linalg.norm(points[:, None] - ref[None], axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize(
+    "name, cut",
+    [("left01.jpg", np.s_[:, :475]), ("right04.jpg", np.s_[:, :395]), ("left05.jpg", np.s_[:, 259:])],
+)
+def test_a_crop_through_a_column_of_dots_is_an_answer_not_an_exception(name, cut):
+    """The photo cropped through the grid's outer column (its dots cut by the new edge): an answer,
+    never an exception (the misfit search once indexed with an empty float array when fewer dots
+    were off their neighbours than the sets it tried). Found, the dots the edge cuts are flagged
+    doubtful and the others are passed on as in the whole photo."""
+    img = _real_photo(name)
+    whole = find_grid(img, 4, 3, options=GridFinderOptions(target=SHEET))
+    det = find_grid(np.ascontiguousarray(img[cut]), 4, 3, options=GridFinderOptions(target=SHEET))
+    if not det.found:
+        assert det.reason
+        return
+    x0, x1 = cut[1].start or 0, cut[1].stop or img.shape[1]
+    pts = det.points_px + [x0, 0]
+    # the dots the crop cuts: their whole photo's centres within a dot's half-diagonal of the edge
+    to_edge_px = np.minimum(whole.points_px[:, 0] - x0, x1 - 1 - whole.points_px[:, 0])
+    G = whole.points_px.reshape(4, 3, 2)
+    pitch_px = np.median(np.linalg.norm(np.diff(G, axis=1), axis=2))
+    cut_whole = to_edge_px < 0.25 * np.sqrt(2.0) * pitch_px
+    assert 2 <= cut_whole.sum() <= 4  # of the outer column
+    nearest = np.linalg.norm(pts[:, None] - whole.points_px[None], axis=2).argmin(axis=1)
+    is_cut = cut_whole[nearest]
+    # the dots really cut are doubtful (a dot near the edge but whole is read as in the whole photo)
+    assert det.doubtful.any() and not det.doubtful[~is_cut].any()
+    assert _nearest_px(pts[~det.doubtful], whole.points_px).max() < 0.15
+
+
+@pytest.mark.parametrize("name, side", [("frame11.jpg", "left"), ("frame13.jpg", "left"), ("frame10.jpg", "bottom")])
+def test_a_whole_dot_near_the_photos_edge_is_refined_like_the_others(name, side):
+    """The photo cropped so that its outer dots lie whole 7-17 px from the new edge (their centres
+    0.6 of a pitch in): every dot where the whole photo has it (the ring around a dot may leave
+    the photo; before, such a dot kept its first, pixel-level centre, 0.65-2.1 px off, and was
+    flagged doubtful with a 3-4 px std)."""
+    img = _real_photo(name)
+    whole = find_grid(img, 4, 3, options=GridFinderOptions(target=SHEET))
+    P = whole.points_px
+    G = P.reshape(4, 3, 2)
+    pitch = np.median(
+        np.r_[np.linalg.norm(np.diff(G, axis=0), axis=2).ravel(), np.linalg.norm(np.diff(G, axis=1), axis=2).ravel()]
+    )
+    if side == "left":
+        x0 = int(np.floor(P[:, 0].min() - 0.6 * pitch))
+        crop, off = img[:, x0:], np.array([x0, 0])
+    else:
+        crop, off = img[: int(np.ceil(P[:, 1].max() + 0.6 * pitch)) + 1], np.zeros(2)
+    det = find_grid(np.ascontiguousarray(crop), 4, 3, options=GridFinderOptions(target=SHEET))
+    assert det.found, det.reason
+    assert not det.doubtful.any()
+    assert _nearest_px(det.points_px + off, P).max() < 0.1
+
+
+@pytest.mark.parametrize("name", ["left01.jpg", "left02.jpg", "left04.jpg", "right03.jpg"])
+def test_a_light_surround_beyond_the_desk_is_no_further_dot(name):
+    """The photo inside a wide light grey border (a photo of a photo, a light floor beyond the
+    desk): the desk's dark strip between the sheet and the border is not a row of further dots
+    (a dark band across a lattice position's window has board above and below it but not beside
+    the dot, where the surround test reads the ring's sides), so the lone grid is found, where the
+    whole photo has it."""
+    img = _real_photo(name)
+    whole = find_grid(img, 4, 3, options=GridFinderOptions(target=SHEET))
+    padded = cv2.copyMakeBorder(img, 200, 200, 200, 200, cv2.BORDER_CONSTANT, value=[200] * 3)
+    det = find_grid(padded, 4, 3, options=GridFinderOptions(target=SHEET))
+    assert det.found, det.reason
+    assert _nearest_px(det.points_px - 200.0, whole.points_px).max() < 0.2
