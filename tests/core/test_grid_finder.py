@@ -739,20 +739,27 @@ def test_three_partly_hidden_dots_of_sixteen_are_each_flagged_with_a_std_that_co
     assert 0 < det.diagnostics.noise_px < 0.05 and np.all(det.sigma_px[~is_hidden] < 0.05)
 
 
-def test_a_dot_the_border_cuts_the_reading_of_is_doubtful_with_a_std_that_covers_it():
-    """Photos cut 3 px below the lowest dot: the dots whose refinement window or ring leaves the
-    photo keep their coarse centre (0.5-2.7 px off on these); each such dot is flagged doubtful with
-    a sigma_px that covers its error (before: 17 of 22 passed on at the photo's noise)."""
+@pytest.mark.parametrize("gap_px", [1, 5])
+def test_a_dot_the_border_cuts_the_reading_of_is_doubtful_with_a_std_that_covers_it(gap_px):
+    """Photos cut ``gap_px`` below the lowest dot. 1 px: the dots whose window (the dot and a rim of
+    board) leaves the photo keep their coarse centre (0.1-3.5 px off on these); each such dot is
+    flagged doubtful with a sigma_px that covers its error (before: 17 of 22 passed on at the
+    photo's noise). 5 px: every dot is read whole and passed on, as in the whole photo (before,
+    while the ring around the window also had to be inside, 38 of 40 photos kept a dot up to 3.7 px
+    off, flagged, and even at 8 px 34 did)."""
     big = 0
     for seed in range(16):
         shot = grid_photo(4, 5, CONDITIONS["clean"], rng=seed)
-        h = int(np.ceil(shot.dot_corners_px[..., 1].max() + 3))
+        h = int(np.ceil(shot.dot_corners_px[..., 1].max() + gap_px))
         if h >= shot.image.shape[0]:
             continue
         g = find_grid(shot.image[:h], 4, 5)
         assert g.found, (seed, g.reason)
         off = np.min(np.linalg.norm(g.points_px[:, None] - shot.points_px[None], axis=2), axis=1)
-        wide = off > 0.5
+        wide = off > 0.1
         big += int(wide.sum())
         assert np.all(g.doubtful[wide]) and np.all(off[wide] <= 3.0 * g.sigma_px[wide]), seed
-    assert big >= 5  # the case occurs
+    if gap_px == 1:
+        assert big >= 5  # the case occurs
+    else:
+        assert big == 0
