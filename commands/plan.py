@@ -276,6 +276,12 @@ def run(args: argparse.Namespace) -> int:
         )
     for w in plan.warnings:
         stderr(f"domino plan: warning: {w}")
+    fp = site.floorplan_path()
+    if fp and not os.path.isfile(fp):
+        stderr(
+            f"domino plan: warning: {args.site}: floorplan.image {fp} not found: "
+            "the crew sheets are drawn without it (fix the path, relative to the site file)"
+        )
     if plan.joint_dot_std_rms_mm is None and plan.stats.get("prediction_error"):
         stderr(f"domino plan: warning: no predicted world error in survey.json: {plan.stats['prediction_error']}")
     for name, reason in plan.unplanned:

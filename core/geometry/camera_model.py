@@ -558,6 +558,22 @@ class TsaiCamera:
         """Distorted radius of the lens model's fold (inf: none), mm."""
         return float(fold_radius_mm(self.kappa1_per_mm2, self.kappa2_per_mm4))
 
+    def pixels_within_fold(self, uv_px: np.ndarray, frac: float = 0.999) -> np.ndarray:
+        """Pixels (N, 2) with those past the lens's fold (no ray: module docstring) moved toward
+        the principal point onto ``frac`` of the fold's radius: the image border so treated
+        bounds the part of the image that sees (the image rectangle within the fold's circle)."""
+        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
+        r_fold = self.fold_radius_mm
+        if not np.isfinite(r_fold):
+            return uv.copy()
+        xy = self.pixel_to_sensor_distorted(uv)
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        past = r > frac * r_fold
+        if not past.any():
+            return uv.copy()
+        xy[past] *= (frac * r_fold / r[past])[:, None]
+        return self.sensor_distorted_to_pixel(xy)
+
     # ----------------------------------------------------------------- projection
     def world_to_camera(self, points_world_m: np.ndarray) -> np.ndarray:
         """World points (N, 3) -> OpenCV camera frame (N, 3), metres."""

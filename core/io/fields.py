@@ -84,7 +84,7 @@ KNOWN_FIELDS: dict[str, tuple[str, ...]] = {
         "principal_point_px",
         "kappa1_per_mm2",
     ),
-    "site.target": ("tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity"),
+    "site.target": ("tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity", "dot_shape"),
     "site.floorplan": ("image", "pixels_per_m", "origin_px"),
     "site.lattice": ("origin_m", "yaw_deg"),
     "site.inventory": ("dotted", "blank", "half_length", "half_width"),

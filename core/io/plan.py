@@ -125,6 +125,8 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
             "look_at_m": _r(sc.look_at_m, 4),
             "roll_deg": sc.roll_deg,
         }  # the planned aim, for `predict`
+        if sc.kappa1_per_mm2:  # the site's lens: the solve's start and `predict`'s model
+            d["kappa1_per_mm2"] = sc.kappa1_per_mm2
         if c.camera_name in fixed:
             d["camera_id"] = c.camera_name
             d["fixed_pose"] = True
@@ -153,6 +155,7 @@ def survey_skeleton(site: Site, plan: Plan) -> dict:
             "tile_width_m": t.tile_width_m,
             "dot_size_m": t.dot_size_m,
             "dot_polarity": t.dot_polarity,
+            **({"dot_shape": t.dot_shape} if t.dot_shape != "square" else {}),
         },
         "cameras": cams,
         "placements": pls,

@@ -248,9 +248,9 @@ def image_border_on_floor_m(
     """The image border (grown by ``grow_px`` on every side) back-projected to z = 0: the
     footprint over an unbounded empty floor.
 
-    Border pixels whose rays miss the floor (at or above the horizon) are replaced by the point
-    ``max_range_m`` from the camera's foot along the ray's horizontal direction, and hits farther
-    than that are pulled in to it, so the polygon stays finite.
+    Border pixels past a lens's fold (no ray) are moved in onto it (``pixels_within_fold``); those
+    whose rays miss the floor (at or above the horizon) are replaced by the point ``max_range_m``
+    from the camera's foot along the ray's heading, and farther hits are pulled in to it: finite.
 
     Returns:
         (4 n_per_side, 2) world XY polygon, in image-border order (clockwise in the image).
@@ -266,6 +266,7 @@ def image_border_on_floor_m(
             np.column_stack([np.full_like(t, u0), v1 - t * (v1 - v0)]),
         ]
     )
+    border = camera.pixels_within_fold(border)
     c = camera.position_m
     d = camera.pixel_rays_world(border)
     hit = camera.backproject_to_plane(border, 0.0)[:, :2]

@@ -21,7 +21,7 @@ File format ``domino-site/1`` (JSON). Fields (units in the names; world frame of
   (:func:`core.geometry.transforms.look_at_cv`).
 - ``inventory``: {"dotted": 8, "blank": 2, "half_length": 1, "half_width": 1}: tiles available
   (missing kinds are 0; ``dotted`` defaults to 8 when the whole field is missing).
-- ``target``: optional {"tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity"}.
+- ``target``: optional {"tile_length_m", "tile_width_m", "dot_size_m", "dot_polarity", "dot_shape"}.
 - ``lattice`` (extension): optional {"origin_m": [x, y], "yaw_deg": 0.0}: world XY of dot (0, 0)
   and the direction of the tiles' length. Default: yaw 0 and tile corners on the floor's
   bounding-box corner (:meth:`core.plan.layout.Lattice.for_floor`).
@@ -48,7 +48,7 @@ from ..geometry.transforms import look_at_cv
 from ..io.fields import KNOWN_FIELDS
 from ..io.limits import MAX_CAMERA_SIDE_PX, MAX_POLYGON_VERTICES
 from ..io.reader import Fields, read_json_file
-from ..target import TILE_KINDS, DominoTarget
+from ..target import DOT_SHAPES, TILE_KINDS, DominoTarget
 from .layout import Lattice, polygon_area_m2, polygon_is_simple
 
 if TYPE_CHECKING:
@@ -293,7 +293,8 @@ def site_from_dict(d: dict, *, path: str = "<site>", base_dir: str = "") -> Site
                 f"{ds} m dots do not fit the {L / 2:.3f} x {W / 2:.3f} m dot pitch; "
                 "make them smaller than half the tile width",
             )
-        target = DominoTarget(L, W, ds, pol)
+        shape = t.string("dot_shape", default=target.dot_shape, choices=DOT_SHAPES)
+        target = DominoTarget(L, W, ds, pol, shape)
     # inventory
     inv = f.obj("inventory", "site.inventory")
     if inv is not None:
@@ -419,6 +420,8 @@ def site_to_dict(site: Site) -> dict:
         "dot_size_m": t.dot_size_m,
         "dot_polarity": t.dot_polarity,
     }
+    if t.dot_shape != "square":  # the default: written only when it is not
+        d["target"]["dot_shape"] = t.dot_shape
     if site.lattice_origin_m is not None or site.lattice_yaw_deg:
         lat: dict[str, Any] = {"yaw_deg": site.lattice_yaw_deg}
         if site.lattice_origin_m is not None:

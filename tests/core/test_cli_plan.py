@@ -156,6 +156,39 @@ def test_site_round_trips_through_json(tmp_path):
     assert s2.walls_m.shape == (0, 2, 2) and s2.wall_height_m == 2.5 and s2.inventory.dotted == 8
 
 
+def test_a_round_dot_target_and_a_lens_go_from_the_site_to_the_survey(tmp_path, capsys):
+    """A site's ``target.dot_shape`` is read (as in the survey; it was refused as an unknown field)
+    and kept through the site file and into the survey skeleton, with each camera's kappa1 (the
+    solve's start and `predict`'s lens). A camera whose pincushion lens folds inside the image is
+    planned or refused with a reason, never a traceback (its footprint was NaN). A floorplan image
+    that is not there is said in a warning (it was ignored without a word)."""
+    site = sample_site()
+    d = site_to_dict(site)
+    d["floorplan"] = {"image": "no_such_plan.png", "pixels_per_m": 50.0, "origin_px": [0, 0]}
+    d["target"]["dot_shape"] = "round"
+    d["cameras"][0]["kappa1_per_mm2"] = -0.01
+    d["cameras"][1]["kappa1_per_mm2"] = -0.2  # fold at 1.3 mm, inside the 640 x 480 image (2.96 mm)
+    back = site_from_dict(d)
+    assert back.target.dot_shape == "round" and site_to_dict(back)["target"]["dot_shape"] == "round"
+    assert "dot_shape" not in site_to_dict(site)["target"]  # square, the default: not written
+    out = tmp_path / "out"
+    rc = main(["plan", _write(tmp_path, d), "--out", str(out), "--no-coverage"])
+    assert rc in (0, 1)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "floorplan.image" in err and "no_such_plan.png not found" in err
+    survey = json.loads((out / "survey.json").read_text())
+    assert survey["target"]["dot_shape"] == "round"
+    by = {c["name"]: c for c in survey["cameras"]}
+    first = d["cameras"][0]["name"]
+    assert by[first]["kappa1_per_mm2"] == -0.01
+    assert all(
+        "kappa1_per_mm2" not in c for n, c in by.items() if n.split(".")[0] not in (first, d["cameras"][1]["name"])
+    )
+    plan = json.loads((out / "plan.json").read_text())
+    assert d["cameras"][1]["name"] in by or d["cameras"][1]["name"] in {u["name"] for u in plan["unplanned"]}
+
+
 def test_plan_writes_the_predicted_world_error_and_extra_photos_unless_asked_not_to(tmp_path, capsys):
     from domino_grid.core.sim.planning_sites import room_site
 

@@ -46,6 +46,28 @@ def test_image_border_of_a_nadir_camera_is_the_scaled_image_rectangle():
     assert poly.mean(axis=0) == pytest.approx([1.0, 2.0], abs=1e-9)
 
 
+def test_the_footprint_of_a_lens_whose_fold_lies_inside_the_image_is_the_part_that_sees():
+    """A pincushion lens strong enough that its fold (r_d = 1 / sqrt(-3 kappa1)) cuts the image's
+    corners: the pixels there have no ray (docs/conventions.md), so the border is moved in onto
+    the fold; the footprint is finite (before: NaN, and `plan` raised on it)."""
+    R, t = look_at_cv(np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.0, 0.0]))
+    k1 = -0.05  # fold at 2.58 mm; the image's half-diagonal is 2.96 mm
+    cam = TsaiCamera.from_pinhole(
+        f_mm=F_MM, pixel_size_mm=(PIX_MM, PIX_MM), image_size_wh=WH, R_cam_world=R, t_cam_world_m=t, kappa1_per_mm2=k1
+    )
+    assert cam.fold_radius_mm < 0.5 * np.hypot(*WH) * PIX_MM
+    poly = image_border_on_floor_m(cam)
+    assert np.all(np.isfinite(poly))
+    uv = np.array([[-0.5, -0.5], [639.5, 479.5], [639.5, 240.0]])
+    moved = cam.pixels_within_fold(uv)
+    r_mm = np.hypot(*cam.pixel_to_sensor_distorted(moved).T)
+    assert r_mm[:2] == pytest.approx(0.999 * cam.fold_radius_mm)  # the corners moved in onto the fold
+    assert np.allclose(moved[2], uv[2])  # a side's middle (2.37 mm) is inside the fold: kept
+    # every border point's ray is the camera's own: it reprojects to the pixel it came from
+    back = cam.project(np.column_stack([poly, np.zeros(len(poly))]))
+    assert np.all(np.isfinite(back))
+
+
 @pytest.mark.parametrize("res", [0.02, 0.05])
 def test_raster_footprint_area_matches_the_analytic_nadir_case(res):
     cam = nadir_camera(5.0, 5.0, 3.0)

@@ -13,11 +13,13 @@ crossed by a 9-cell bridge: five tiles) and 14 on the lattice half a pitch over 
 :func:`on_shifted_lattices` plans the site again on the lattice origins shifted by fractions of a
 pitch (``PlanOptions.lattice_shifts``; by default half a pitch along both axes), first with the block search alone (a
 screen: one beam, no local search, no tie-break, no prediction), and in full only where that
-screen moves fewer tiles than the plan so far. A shifted plan is kept only when it moves fewer tiles and is no
-worse otherwise: as many cameras planned, no photo refused by its own Tsai, its worst photo no
-weaker (:mod:`.solvability`), the tile laid last staying into the next step as often, and its
-predicted world error (``Plan.joint_dot_std_rms_mm``, when predicted) no higher than the floor
-lattice's plan: fewer tiles are never bought with accuracy.
+screen plans more cameras or as many moving fewer tiles than the plan so far. A shifted plan is
+kept only when it plans more cameras (a camera whose view holds no whole grid on the floor's
+lattice may on another), or as many moving fewer tiles, and is no worse otherwise: no photo
+refused by its own Tsai, its worst photo no weaker (:mod:`.solvability`), the tile laid last
+staying into the next step as often, and, where it plans as many cameras, its predicted world
+error (``Plan.joint_dot_std_rms_mm``, when predicted) no higher than the floor lattice's plan:
+fewer tiles are never bought with accuracy.
 """
 
 from __future__ import annotations
@@ -70,11 +72,17 @@ def _screen_options(options: PlanOptions) -> PlanOptions:
     )
 
 
+def _rank(plan: Plan) -> tuple[int, int]:
+    """Plans compared on a shifted lattice: the fewest cameras left unplanned, then the fewest moves."""
+    return len(plan.unplanned), plan.moves_total
+
+
 def better_on_shifted(candidate: Plan, reference: Plan, best: Plan, guard: SolvabilityGuard) -> bool:
-    """Whether ``candidate`` (a plan on a shifted lattice) replaces ``best``: fewer moves than
-    ``best`` and no worse than ``reference`` (the floor lattice's plan) in anything else (module
-    docstring)."""
-    if len(candidate.unplanned) > len(reference.unplanned) or candidate.moves_total >= best.moves_total:
+    """Whether ``candidate`` (a plan on a shifted lattice) replaces ``best``: it plans more cameras
+    than ``best``, or as many moving fewer tiles, and is no worse than ``reference`` (the floor
+    lattice's plan) in anything else (module docstring; the predicted world error is compared
+    between plans of as many cameras only)."""
+    if _rank(candidate) >= _rank(best):
         return False
     if guard.refused(candidate) > guard.refused(reference):
         return False
@@ -83,7 +91,7 @@ def better_on_shifted(candidate: Plan, reference: Plan, best: Plan, guard: Solva
     if _last_laid_lapses(candidate) > _last_laid_lapses(reference):
         return False
     e_new, e_ref = candidate.joint_dot_std_rms_mm, reference.joint_dot_std_rms_mm
-    if e_ref is not None and (e_new is None or e_new > e_ref):
+    if len(candidate.unplanned) == len(reference.unplanned) and e_ref is not None and (e_new is None or e_new > e_ref):
         return False
     return True
 
@@ -112,7 +120,7 @@ def on_shifted_lattices(
     for frac, origin in origins:
         shifted = replace(site, lattice_origin_m=origin)
         screen = plan_fn(shifted, _screen_options(options))
-        if len(screen.unplanned) > len(plan.unplanned) or screen.moves_total >= best.moves_total:
+        if _rank(screen) >= _rank(best):
             continue
         planned += 1
         full = plan_fn(shifted, replace(options, lattice_shifts=()))

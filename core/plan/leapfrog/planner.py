@@ -100,9 +100,10 @@ _SMALL_SITE = 16
 def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: ProgressFn | None = None) -> Plan:
     """Plan the leapfrog deployment of a :class:`core.plan.site.Site` (see the module docstring).
 
-    Where the site file fixes no lattice, a small site's plan that moves more than
-    ``options.lattice_shift_above`` x 4 tiles per camera is also planned on lattices shifted by a
-    fraction of a pitch, and the better plan kept (:mod:`.lattices`; its ``lattice`` says which).
+    Where the site file fixes no lattice, a small site's plan that leaves a camera unplanned or
+    moves more than ``options.lattice_shift_above`` x 4 tiles per camera is also planned on
+    lattices shifted by a fraction of a pitch, and the better plan kept (:mod:`.lattices`; its
+    ``lattice`` says which).
 
     Args:
         site: the site (cameras, floor, walls, inventory, target, lattice).
@@ -119,9 +120,8 @@ def plan_site(site: Site, options: PlanOptions = PlanOptions(), progress: Progre
         options.lattice_shifts
         and site.lattice_origin_m is None
         and options.strategy in ("auto", "blocks")
-        and plan.cameras
         and len(site.cameras) <= _SMALL_SITE
-        and plan.moves_total > options.lattice_shift_above * 4 * len(site.cameras)
+        and (plan.unplanned or plan.moves_total > options.lattice_shift_above * 4 * len(site.cameras))
     ):
         call(progress, 0, 1, "planning on shifted lattices")
         plan = on_shifted_lattices(site, plan, options, _plan_on_lattice)
