@@ -287,7 +287,11 @@ class _Planner:
                 stock[t.kind] -= 1
             route_new = [n for n in path[first_new:] if n not in keep_nodes]
             reserve = max(0, n_total - len(cluster) - 1)
-            budget = max(1, len(route_new) - reserve)
+            # stop where the photo step can lay the rest: by count (the old rule), and by kind where
+            # the count alone leaves more than the stock left beside the grid's dotted tiles can
+            # lay (a grid taking every dotted tile leaves only blanks and halves for the last
+            # stretch: the frontier must come that close, however many leaps that takes)
+            budget = max(1, len(route_new) - reserve, self._final_start(route_new, cluster_set, len(cluster)) + 1)
             laid: list[_Tile] = []
             for n in route_new:
                 if len(laid) >= budget:
@@ -299,6 +303,7 @@ class _Planner:
                 laid.append(_Tile(ids.next(), kind, n))
             if not laid:
                 return None
+            self._spare_the_dots(laid, stock, cluster_set, len(cluster))
             order = self.connected_from([t.node for t in kept], [t.node for t in laid])
             if order is None:
                 return None
@@ -312,6 +317,45 @@ class _Planner:
             if len(route_new) - len(laid) > _LONG_BRIDGE_LEAPS * n_total:
                 ahead = path[path.index(laid[-1].node) :]
         return None
+
+    def _final_start(self, route_new: list, cluster_set: AbstractSet, n_cluster: int) -> int:
+        """Index into ``route_new`` (a leap's route, ending in the grid's tiles) of the farthest
+        frontier from which the photo step can lay the rest of the route by kind: the frontier
+        and every route tile after it out of the stock left once the grid has its ``n_cluster``
+        dotted tiles (full tiles dotted or blank, half tiles of their own kind)."""
+        g = self.g
+        left = {k: self.inv[k] for k in TILE_KINDS}
+        left["dotted"] -= n_cluster
+        start = len(route_new)
+        for k in range(len(route_new) - 1, -1, -1):
+            n = route_new[k]
+            if n in cluster_set:
+                continue
+            kind = self._kind_for_shape(int(g.node_shape[n]), left, prefer="blank")
+            if kind is None:
+                break
+            left[kind] -= 1
+            start = k
+        return start
+
+    def _spare_the_dots(self, laid: list, stock: dict, cluster_set: AbstractSet, n_cluster: int) -> None:
+        """Make a leap's last tile (its frontier, the one kept into the next step) blank when the
+        grid needs every dotted tile: a dotted frontier would leave the grid one short. Takes a
+        blank from the stock or swaps kinds with a blank laid earlier in the leap (same count)."""
+        last = laid[-1]
+        if last.kind != "dotted" or last.node in cluster_set or self.inv["dotted"] - n_cluster >= 1:
+            return
+        if int(self.g.node_shape[last.node]) != 0:
+            return
+        if stock["blank"] > 0:
+            stock["blank"] -= 1
+            stock["dotted"] += 1
+            last.kind = "blank"
+            return
+        for t in laid[:-1]:
+            if t.kind == "blank":
+                t.kind, last.kind = "dotted", "blank"
+                return
 
     def _escape(self, view, cluster_set, present, ids):
         """Transit step when every present tile lies where the new grid goes: keep one of them,
