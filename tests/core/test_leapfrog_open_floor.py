@@ -41,3 +41,36 @@ def test_a_chain_longer_than_the_inventory_is_walked_over_open_floor(w1_x_m):
     # the gap (about 28-38 tile lengths) is more than one step's 20 tiles: at least one transit step
     assert any(not s.cameras for s in plan.steps)
     assert all(len(s.placements) <= INVENTORY.total for s in plan.steps)
+
+
+def _passage_site(half_length: int) -> Site:
+    """Two rooms joined by a 0.6 m x 2 m passage: only half-length tiles fit in it, four in a row."""
+    floor = np.array([[0, 0], [6, 0], [6, 8], [0, 8]], dtype=float)
+    walls = np.array(
+        [
+            [[0, 3], [2.0, 3]],
+            [[2.6, 3], [6, 3]],
+            [[0, 5], [2.0, 5]],
+            [[2.6, 5], [6, 5]],
+            [[2.0, 3], [2.0, 5]],
+            [[2.6, 3], [2.6, 5]],
+        ],
+        dtype=float,
+    )
+    cams = (
+        SiteCamera("a", (0.3, 0.3, 2.7), (2.3, 1.8, 0.0), 0.0, (640, 480), (0.0074, 0.0074), 6.0),
+        SiteCamera("b", (5.7, 7.7, 2.7), (3.7, 6.2, 0.0), 0.0, (640, 480), (0.0074, 0.0074), 6.0),
+    )
+    return Site(floor, walls, cams, Inventory(8, 0, half_length, 0), wall_height_m=3.0)
+
+
+def test_the_reason_names_a_passage_only_where_the_route_crosses_one():
+    # one half tile cannot walk a passage four half tiles long: the reason says so, with the counts
+    plan = plan_site(_passage_site(1))
+    assert [n for n, _ in plan.unplanned] == ["b"]
+    reason = plan.unplanned[0][1]
+    assert "no chain of tiles" in reason and "passage of 4 half_length tiles" in reason and "has 1" in reason
+    # two are enough: a leap keeps the last half tile and lays the other ahead of it
+    site = _passage_site(2)
+    plan = plan_site(site)
+    assert plan.unplanned == () and validate_plan(site, plan) == []

@@ -192,7 +192,7 @@ def _plan_on_lattice(site: Site, options: PlanOptions, progress: ProgressFn | No
         if options.close_loop and len(pl.steps) > 1:
             to_revisit += [n for n in _loop_closer(pl, cands) if n not in to_revisit]
         missed = len(to_revisit) - _revisit(pl, to_revisit, cands, best_q, est)
-        extra = [(n, _REASON_NO_CHAIN) for n in failed]
+        extra = [(n, pl.no_chain_reason(pl.views[n], cands[n])) for n in failed]
         plan = _to_plan(site, lattice, lmap, graph, pl, unplanned + extra, label, 0.0, t_analyse, nadir_deg)
         # photos whose own Tsai would refuse their grid rank right after the cameras not planned
         key = (len(failed), missed, guard.refused(plan), plan.moves_total, plan.carry_m_total, len(plan.steps))
@@ -546,13 +546,6 @@ def _follow_blocks(
         if moves_cap is not None and _moves_so_far(pl.steps) > moves_cap:
             return None
     return failed
-
-
-_REASON_NO_CHAIN = (
-    "no chain of tiles can reach its grid with this inventory (a passage needs more half tiles in "
-    "a row than there are, or the view's surroundings need more blank tiles); add tiles or re-aim "
-    "the camera"
-)
 
 
 def _visit(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
@@ -356,6 +356,40 @@ class _Planner:
             if t.kind == "blank":
                 t.kind, last.kind = "dotted", "blank"
                 return
+
+    def no_chain_reason(self, view: CameraView, cands: Sequence[GridCandidate]) -> str:
+        """Why no chain of tiles was laid to any grid of ``cands`` (the camera of ``view``), judged
+        from the present floor and the camera's smallest grid: the reason names what is short
+        (a passage's half tiles, the tiles left beside its grid) only where
+        the route into the grid shows it, else the counts it had to work with."""
+        g, inv = self.g, self.inv
+        cand = min(cands, key=lambda c: (len(c.tiles), -c.quality))
+        n_grid = len(cand.tiles)
+        left = {k: inv[k] for k in TILE_KINDS}
+        left["dotted"] -= n_grid
+        head = f"no chain of tiles could be laid to its grid (it takes {n_grid} of the {inv['dotted']} dotted tiles)"
+        if sum(left.values()) == 0:
+            return f"{head}: no tile is left to tie it to the chain; add blank tiles or re-aim the camera"
+        cluster = {g.nid("full", a, b) for a, b in cand.tiles}
+        path = self.route(view, cluster, self.present, self.opt.reuse) if self.present else None
+        if not isinstance(path, list):
+            return f"{head}: no route of tiles reaches it from the tiles laid before; check the walls and doorways"
+        for shape_idx, kind in ((1, "half_length"), (2, "half_width")):
+            run = best = 0
+            for n in path:
+                run = run + 1 if int(g.node_shape[n]) == shape_idx else 0
+                best = max(best, run)
+            # a leap keeps its last half tile and lays the next ahead of it: a passage is walked with
+            # two half tiles of its kind however long it is, and stops a single one after its first tile
+            if best > inv[kind] and inv[kind] < 2:
+                return (
+                    f"{head}: its route crosses a passage of {best} {kind} tiles in a row, which a leap walks "
+                    f"only with two of them, and the inventory has {inv[kind]}; add half tiles or re-aim the camera"
+                )
+        return (
+            f"{head} with the tiles left beside it ({left['dotted']} dotted, {left['blank']} blank, "
+            f"{left['half_length']} half-length, {left['half_width']} half-width); add tiles or re-aim the camera"
+        )
 
     def _escape(self, view, cluster_set, present, ids):
         """Transit step when every present tile lies where the new grid goes: keep one of them,
