@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
@@ -287,7 +287,11 @@ class _Planner:
                 stock[t.kind] -= 1
             route_new = [n for n in path[first_new:] if n not in keep_nodes]
             reserve = max(0, n_total - len(cluster) - 1)
-            budget = max(1, len(route_new) - reserve)
+            # stop where the photo step can lay the rest: by count (the old rule), and by kind where
+            # the count alone leaves more than the stock left beside the grid's dotted tiles can
+            # lay (a grid taking every dotted tile leaves only blanks and halves for the last
+            # stretch: the frontier must come that close, however many leaps that takes)
+            budget = max(1, len(route_new) - reserve, self._final_start(route_new, cluster_set, len(cluster)) + 1)
             laid: list[_Tile] = []
             for n in route_new:
                 if len(laid) >= budget:
@@ -299,6 +303,7 @@ class _Planner:
                 laid.append(_Tile(ids.next(), kind, n))
             if not laid:
                 return None
+            self._spare_the_dots(laid, stock, cluster_set, len(cluster))
             order = self.connected_from([t.node for t in kept], [t.node for t in laid])
             if order is None:
                 return None
@@ -312,6 +317,79 @@ class _Planner:
             if len(route_new) - len(laid) > _LONG_BRIDGE_LEAPS * n_total:
                 ahead = path[path.index(laid[-1].node) :]
         return None
+
+    def _final_start(self, route_new: list, cluster_set: AbstractSet, n_cluster: int) -> int:
+        """Index into ``route_new`` (a leap's route, ending in the grid's tiles) of the farthest
+        frontier from which the photo step can lay the rest of the route by kind: the frontier
+        and every route tile after it out of the stock left once the grid has its ``n_cluster``
+        dotted tiles (full tiles dotted or blank, half tiles of their own kind)."""
+        g = self.g
+        left = {k: self.inv[k] for k in TILE_KINDS}
+        left["dotted"] -= n_cluster
+        start = len(route_new)
+        for k in range(len(route_new) - 1, -1, -1):
+            n = route_new[k]
+            if n in cluster_set:
+                continue
+            kind = self._kind_for_shape(int(g.node_shape[n]), left, prefer="blank")
+            if kind is None:
+                break
+            left[kind] -= 1
+            start = k
+        return start
+
+    def _spare_the_dots(self, laid: list, stock: dict, cluster_set: AbstractSet, n_cluster: int) -> None:
+        """Make a leap's last tile (its frontier, the one kept into the next step) blank when the
+        grid needs every dotted tile: a dotted frontier would leave the grid one short. Takes a
+        blank from the stock or swaps kinds with a blank laid earlier in the leap (same count)."""
+        last = laid[-1]
+        if last.kind != "dotted" or last.node in cluster_set or self.inv["dotted"] - n_cluster >= 1:
+            return
+        if int(self.g.node_shape[last.node]) != 0:
+            return
+        if stock["blank"] > 0:
+            stock["blank"] -= 1
+            stock["dotted"] += 1
+            last.kind = "blank"
+            return
+        for t in laid[:-1]:
+            if t.kind == "blank":
+                t.kind, last.kind = "dotted", "blank"
+                return
+
+    def no_chain_reason(self, view: CameraView, cands: Sequence[GridCandidate]) -> str:
+        """Why no chain of tiles was laid to any grid of ``cands`` (the camera of ``view``), judged
+        from the present floor and the camera's smallest grid: the reason names what is short
+        (a passage's half tiles, the tiles left beside its grid) only where
+        the route into the grid shows it, else the counts it had to work with."""
+        g, inv = self.g, self.inv
+        cand = min(cands, key=lambda c: (len(c.tiles), -c.quality))
+        n_grid = len(cand.tiles)
+        left = {k: inv[k] for k in TILE_KINDS}
+        left["dotted"] -= n_grid
+        head = f"no chain of tiles could be laid to its grid (it takes {n_grid} of the {inv['dotted']} dotted tiles)"
+        if sum(left.values()) == 0:
+            return f"{head}: no tile is left to tie it to the chain; add blank tiles or re-aim the camera"
+        cluster = {g.nid("full", a, b) for a, b in cand.tiles}
+        path = self.route(view, cluster, self.present, self.opt.reuse) if self.present else None
+        if not isinstance(path, list):
+            return f"{head}: no route of tiles reaches it from the tiles laid before; check the walls and doorways"
+        for shape_idx, kind in ((1, "half_length"), (2, "half_width")):
+            run = best = 0
+            for n in path:
+                run = run + 1 if int(g.node_shape[n]) == shape_idx else 0
+                best = max(best, run)
+            # a leap keeps its last half tile and lays the next ahead of it: a passage is walked with
+            # two half tiles of its kind however long it is, and stops a single one after its first tile
+            if best > inv[kind] and inv[kind] < 2:
+                return (
+                    f"{head}: its route crosses a passage of {best} {kind} tiles in a row, which a leap walks "
+                    f"only with two of them, and the inventory has {inv[kind]}; add half tiles or re-aim the camera"
+                )
+        return (
+            f"{head} with the tiles left beside it ({left['dotted']} dotted, {left['blank']} blank, "
+            f"{left['half_length']} half-length, {left['half_width']} half-width); add tiles or re-aim the camera"
+        )
 
     def _escape(self, view, cluster_set, present, ids):
         """Transit step when every present tile lies where the new grid goes: keep one of them,
