@@ -201,6 +201,23 @@ def test_export_calibration_names_the_file_it_writes(addon, tmp_path, capsys):
     assert (tmp_path / "calib.yaml").is_file() and not (tmp_path / "calib.json").exists()
 
 
+def test_a_round_dot_site_imports_and_exports_with_its_dot_shape(addon, tmp_path):
+    """A site file whose target has round dots (docs/file_format.md: the site's target is as in the
+    survey): *Import Site* sets the Tiles panel's Dot Shape, *Export Site* writes it back (the site
+    reader refused the field before)."""
+    path = str(_mod(addon, "core.sim.sample_site").write_sample_site(tmp_path / "site"))
+    with open(path, encoding="utf-8") as fh:
+        d = json.load(fh)
+    d["target"]["dot_shape"] = "round"
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(d, fh)
+    assert op("import_site", filepath=path) == {"FINISHED"}
+    assert bpy.context.scene.domino.dot_shape == "round"
+    out = tmp_path / "exported.json"
+    assert op("export_site", filepath=str(out)) == {"FINISHED"}
+    assert json.loads(out.read_text())["target"]["dot_shape"] == "round"
+
+
 def test_import_site_binary_file_is_one_line(addon, tmp_path):
     p = tmp_path / "site.json"
     p.write_bytes(bytes(range(256)) * 4)
