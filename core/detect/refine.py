@@ -599,9 +599,10 @@ def _rectified_extents(
     Also returned: the contrast (K,) ((I - b) / b at the centre, polarity-oriented) and the
     surround (K, 4): the ring's four sides (c < -0.36, c > +0.36, r < -0.36, r > +0.36; the
     middle of each, |t| <= 0.24, beside the dot) each against the centre, as the log of side
-    level / centre level (dark dots; its negative for light ones). A dot with board all around it shows the board / dot reflectance ratio on
-    every side (lighting scales both); a region that runs on past the dot on a side (dark wood
-    beyond a sheet's edge, a light floor beyond a dark tile's) shows ~0 there."""
+    level / centre level (dark dots; its negative for light ones). A dot with board all around
+    it shows the board / dot reflectance ratio on every side (lighting scales both); a region
+    that runs on past the dot on a side (dark wood beyond a sheet's edge, a light floor beyond a
+    dark tile's, a dark strip across the window) shows ~0 there."""
     K = len(lat)
     t, t32, ox_ring, oy_ring, ring, sl, cs, lo, hi, mid = _extents_layout(n, half)
     # H (lat + (t_i, t_j)): numerators and denominator are affine in t (outer sums), float32
