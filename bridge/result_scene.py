@@ -15,9 +15,12 @@ calibrate``) is recognised when it is opened: :func:`adopt_file` (a load handler
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import bpy
@@ -300,6 +303,27 @@ def adopt_file() -> int:
 
 
 # ----------------------------------------------------------------------------- the calibrated .blend
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """The process's standard output (its descriptor: Blender prints from C) to /dev/null meanwhile:
+    saving prints "Info: Saved copy as <the temporary file>" there, where the command line's summary
+    line comes first (docs/promises.md)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no descriptor 1 (a closed stdout)
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 def save_blend_atomic(path) -> Path:
     """Save the current file to ``path`` via a temporary file in the same folder, then rename."""
     path = Path(path).resolve()
@@ -307,7 +331,8 @@ def save_blend_atomic(path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".blend", dir=str(path.parent))
     os.close(fd)
     try:
-        bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, relative_remap=True, compress=True)
+        with _quiet_stdout():
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, relative_remap=True, compress=True)
         os.replace(tmp, path)
     finally:
         for leftover in (tmp, tmp + "1"):

@@ -42,10 +42,14 @@ def _blender_px(scene, obj, pts, wh):
     return np.column_stack([xy[:, 0] * wh[0] - 0.5, (1 - xy[:, 1]) * wh[1] - 0.5])
 
 
-def test_calibrated_blend_cameras_match_result(addon, tmp_path):
+def test_calibrated_blend_cameras_match_result(addon, tmp_path, capfd):
     survey = _survey(addon, tmp_path)
     out = tmp_path / "out"
+    capfd.readouterr()
     assert addon.cli.main(["calibrate", str(survey), "--out", str(out), "--quiet"]) == 0
+    # Blender's "Info: Saved copy as <temporary file>" stays off the summary's stdout (docs/promises.md)
+    printed = capfd.readouterr().out
+    assert "Saved" not in printed and ".calibrated." not in printed, printed
     result = json.loads((out / "result.json").read_text())
     bpy.ops.wm.open_mainfile(filepath=str(out / "calibrated.blend"))
     scene = bpy.context.scene
