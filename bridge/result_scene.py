@@ -16,6 +16,7 @@ calibrate``) is recognised when it is opened: :func:`adopt_file` (a load handler
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import os
 import sys
@@ -319,9 +320,18 @@ def _quiet_stdout() -> Iterator[None]:
         os.dup2(devnull, 1)
         yield
     finally:
+        _flush_c_stdout()  # the C library's buffer, while it still goes to /dev/null
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+def _flush_c_stdout() -> None:
+    """fflush(NULL) of the C library Blender prints with (POSIX; elsewhere nothing)."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):
+        pass
 
 
 def save_blend_atomic(path) -> Path:
