@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import io
 import json
 import os
 import sys
@@ -306,19 +307,21 @@ def adopt_file() -> int:
 # ----------------------------------------------------------------------------- the calibrated .blend
 @contextlib.contextmanager
 def _quiet_stdout() -> Iterator[None]:
-    """The process's standard output (its descriptor: Blender prints from C) to /dev/null meanwhile:
-    saving prints "Info: Saved copy as <the temporary file>" there, where the command line's summary
-    line comes first (docs/promises.md)."""
+    """The process's standard output to /dev/null meanwhile, Python's and its descriptor's (Blender
+    prints from C): saving prints "Info: Saved copy as <the temporary file>" there, where the
+    command line's summary line comes first (docs/promises.md)."""
     try:
         sys.stdout.flush()
         saved = os.dup(1)
     except (OSError, ValueError, AttributeError):  # no descriptor 1 (a closed stdout)
-        yield
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
         return
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
-        yield
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
     finally:
         _flush_c_stdout()  # the C library's buffer, while it still goes to /dev/null
         os.dup2(saved, 1)
