@@ -15,9 +15,14 @@ calibrate``) is recognised when it is opened: :func:`adopt_file` (a load handler
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import io
 import json
 import os
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import bpy
@@ -300,6 +305,38 @@ def adopt_file() -> int:
 
 
 # ----------------------------------------------------------------------------- the calibrated .blend
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """The process's standard output to /dev/null meanwhile, Python's and its descriptor's (Blender
+    prints from C): saving prints "Info: Saved copy as <the temporary file>" there, where the
+    command line's summary line comes first (docs/promises.md)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no descriptor 1 (a closed stdout)
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        _flush_c_stdout()  # the C library's buffer, while it still goes to /dev/null
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _flush_c_stdout() -> None:
+    """fflush(NULL) of the C library Blender prints with (POSIX; elsewhere nothing)."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):
+        pass
+
+
 def save_blend_atomic(path) -> Path:
     """Save the current file to ``path`` via a temporary file in the same folder, then rename."""
     path = Path(path).resolve()
@@ -307,7 +344,8 @@ def save_blend_atomic(path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".blend", dir=str(path.parent))
     os.close(fd)
     try:
-        bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, relative_remap=True, compress=True)
+        with _quiet_stdout():
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, relative_remap=True, compress=True)
         os.replace(tmp, path)
     finally:
         for leftover in (tmp, tmp + "1"):
