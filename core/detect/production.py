@@ -427,6 +427,21 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
             lens, spacing = with_lens.lens, with_lens.spacing_px
             res = np.where(gone, 0.0, with_lens.res_px)
             noise_px = float(_median(res[~gone])) / 1.1774
+            if options.refine:
+                # the dots read again through the lens: a dot through a wide lens is not its block's
+                # homography image (:func:`core.detect.refine._refine`; 190 px squares through a
+                # barrel lens: 0.2-1.3 px towards the image centre)
+                G_l, snr_l, ok_l, extents_l, step_l = _refine_pyramid(
+                    crop, G - off, pol, sigma=sigma_full, dot_shape=shape, fixed=absent, lens=lens.shifted(off)
+                )
+                if not step_l.max() > _REFINE_SETTLE_PX and np.all(np.isfinite(G_l)):
+                    G = G_l + off
+                    if holes:
+                        G = _repredict(G, gone, lens)
+                    snr, ok, extents = snr_l, ok_l, extents_l
+                    res_l, spacing, _ = _local_fit(G, None if not holes else (~gone).astype(float), lens)
+                    res = np.where(gone, 0.0, res_l)
+                    noise_px = float(_median(res[~gone])) / 1.1774
         elif with_lens is not None:
             trial_lens = with_lens.lens
     floor_px = np.maximum(options.max_residual_px, options.max_residual_frac * spacing)
@@ -514,7 +529,13 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
         # half of it 0.07 px): the others refined again with the doubtful and missing dots held
         # at their neighbours' prediction, then measured again against each other
         G2, snr2, ok2, extents2, step2 = _refine_pyramid(
-            crop, _repredict(G, held, lens) - off, pol, sigma=sigma_full, dot_shape=shape, fixed=held
+            crop,
+            _repredict(G, held, lens) - off,
+            pol,
+            sigma=sigma_full,
+            dot_shape=shape,
+            fixed=held,
+            lens=None if lens is None else lens.shifted(off),
         )
         if not step2.max() > _REFINE_SETTLE_PX:
             G = np.where(held.reshape(R, C, 1), G, G2 + off)

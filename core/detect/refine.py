@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -24,6 +25,9 @@ from .numerics import (
     _scratch,
     _true_run,
 )
+
+if TYPE_CHECKING:
+    from .verify import _Lens
 
 #: Refinement: half-size of the first centroid window and its background ring, lattice units.
 #: The board ends 0.5 lattice units from an edge dot's centre and the paper's dots reach
@@ -233,6 +237,7 @@ def _refine(
     blur_check: bool = True,
     ring_rounds: int = 2,
     fixed: np.ndarray | None = None,
+    lens: _Lens | None = None,
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -276,6 +281,12 @@ def _refine(
             first, coarse estimate.
         fixed: (R*C,) bool: dots held where they are (a grid's missing dots, at their
             prediction): never moved, ``ok`` False, out of the measured extents.
+        lens: the photo's radial lens (:class:`core.detect.verify._Lens`, in this image's px)
+            or None. Through a wide lens a dot's image is not its block's homography image of
+            the dot (a large dot through a barrel lens: its rectified centroid lies towards the
+            image centre, 0.2-1.3 px on 190 px squares): with a lens, the homographies are
+            fitted to the undistorted centres and the samples are distorted through the lens, so
+            the rectified frame is the board's own.
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -299,13 +310,14 @@ def _refine(
     edge_used = np.zeros(D, bool)
     check_blur = blur_check or final_edges
     for it in range(iterations):
-        H = _local_homographies(G.reshape(R, C, 2))
+        Gu = G if lens is None else lens.undistort(G)
+        H = _local_homographies(Gu.reshape(R, C, 2))
         det = np.linalg.det(H)
         if not np.all(np.isfinite(det)) or np.any(np.abs(det) < 1e-300):
             ok[:] = False
             break
         Gh = np.ones((D, 3, 1))
-        Gh[:, :2, 0] = G
+        Gh[:, :2, 0] = Gu
         q = np.linalg.solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
         xc = q[:, :2] / q[:, 2:3]  # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
@@ -346,6 +358,11 @@ def _refine(
         den = comp(2, "refine.den")
         mapx = np.divide(comp(0, "refine.mapx"), den, out=_scratch("refine.mapx", (D, ny, nx)))
         mapy = np.divide(comp(1, "refine.mapy"), den, out=_scratch("refine.mapy", (D, ny, nx)))
+        if lens is not None:  # the samples through the lens (NaN past a fold: outside, not read)
+            with np.errstate(invalid="ignore", over="ignore"):
+                dist = lens.distort(np.stack([mapx, mapy], axis=-1))
+            mapx[...] = np.where(np.isfinite(dist[..., 0]), dist[..., 0], -1e6)
+            mapy[...] = np.where(np.isfinite(dist[..., 1]), dist[..., 1], -1e6)
         # the dot inside the image (the window less half its margin: the dot and a rim of board):
         # the sample grid maps to a convex quadrilateral when the denominator (affine in tx, ty)
         # keeps its sign, so corner samples decide. The rest of the window and the ring around it
@@ -450,6 +467,9 @@ def _refine(
                 off[swap] = off_edge[swap]
                 edge_used[swap] = True
         newc = _apply(H, xc + off)
+        if lens is not None:
+            with np.errstate(invalid="ignore", over="ignore"):
+                newc = lens.distort(newc)
         good &= np.all(np.isfinite(newc), axis=1)
         # a centre may not move more than a quarter of a cell from the lattice's prediction
         good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
@@ -486,8 +506,10 @@ def _refine_pyramid(
     coarse_iterations: int | None = None,
     dot_shape: str = "square",
     fixed: np.ndarray | None = None,
+    lens: _Lens | None = None,
 ):
-    """:func:`_refine` coarse to fine, until the centres settle.
+    """:func:`_refine` coarse to fine, until the centres settle (through ``lens``, in ``gray``'s px,
+    when given: :func:`_refine`).
 
     ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
     the median dot is <= 16 px but the thinnest dot extent still >= 3 px (a first estimate
@@ -540,6 +562,7 @@ def _refine_pyramid(
         if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
             break
         f = 2.0**level
+        lens_l = None if lens is None else lens.scaled(f)
         Gs, snr, ok_l, measured, step_l = _refine(
             pyramid[level],
             (G + 0.5) / f - 0.5,
@@ -556,6 +579,7 @@ def _refine_pyramid(
             blur_check=(k >= n_main - 1),
             ring_rounds=2 if k >= n_main - 1 else 1,
             fixed=fixed,
+            lens=lens_l,
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)

@@ -92,6 +92,17 @@ class _Lens:
         xd, yd, _ = distort_sensor_mm(Q[..., 0], Q[..., 1], self.kappa1)
         return np.stack([xd, yd], axis=-1) * s + c
 
+    def shifted(self, offset_px: np.ndarray) -> _Lens:
+        """The same lens in the px of a crop whose corner is at ``offset_px`` (x, y)."""
+        cx, cy = self.centre_px
+        return _Lens(self.kappa1, (cx - float(offset_px[0]), cy - float(offset_px[1])), self.scale_px)
+
+    def scaled(self, f: float) -> _Lens:
+        """The same lens in the px of the image reduced by ``f`` (pixel centres map as
+        u / f = (u + 0.5) / f - 0.5, the refinement's pyramid)."""
+        cx, cy = self.centre_px
+        return _Lens(self.kappa1, ((cx + 0.5) / f - 0.5, (cy + 0.5) / f - 0.5), self.scale_px / f)
+
 
 def _local_fit(G: np.ndarray, weights: np.ndarray | None = None, lens: _Lens | None = None):
     """Each dot against its neighbours: the leave-one-out prediction of the homography fitted
