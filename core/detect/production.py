@@ -432,7 +432,14 @@ def _finish(gray, G, rows, cols, pol, options, t0, cands, diag_common, missing=N
                 # homography image (:func:`core.detect.refine._refine`; 190 px squares through a
                 # barrel lens: 0.2-1.3 px towards the image centre)
                 G_l, snr_l, ok_l, extents_l, step_l = _refine_pyramid(
-                    crop, G - off, pol, sigma=sigma_full, dot_shape=shape, fixed=absent, lens=lens.shifted(off)
+                    crop,
+                    G - off,
+                    pol,
+                    sigma=sigma_full,
+                    dot_shape=shape,
+                    fixed=absent,
+                    lens=lens.shifted(off),
+                    again=extents,
                 )
                 if not step_l.max() > _REFINE_SETTLE_PX and np.all(np.isfinite(G_l)):
                     G = G_l + off

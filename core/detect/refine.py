@@ -48,6 +48,10 @@ _REFINE_COARSE_ITERATIONS = 1
 #: centroid and edge estimates alternate); an unsettled one 5-15 px.
 _REFINE_SETTLE_PX = 1.5
 _REFINE_EXTRA_ITERATIONS = 3
+#: A refinement started from refined centres (``_refine_pyramid(again=...)``: through the photo's
+#: lens) iterates again while a dot still moves by more than this, px (an iteration leaves ~1/6
+#: of the error: 0.2 px moved, ~0.03 px left).
+_REFINE_AGAIN_SETTLE_PX = 0.2
 #: Refinement runs its first iterations on the pyramid level where dots are at most this
 #: side (px), and its last on the finest level where they are at most the second value and
 #: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
@@ -360,9 +364,9 @@ def _refine(
         mapy = np.divide(comp(1, "refine.mapy"), den, out=_scratch("refine.mapy", (D, ny, nx)))
         if lens is not None:  # the samples through the lens (NaN past a fold: outside, not read)
             with np.errstate(invalid="ignore", over="ignore"):
-                dist = lens.distort(np.stack([mapx, mapy], axis=-1))
-            mapx[...] = np.where(np.isfinite(dist[..., 0]), dist[..., 0], -1e6)
-            mapy[...] = np.where(np.isfinite(dist[..., 1]), dist[..., 1], -1e6)
+                dx, dy = lens.distort_samples(mapx, mapy)
+            np.copyto(mapx, np.where(np.isfinite(dx), dx, -1e6))
+            np.copyto(mapy, np.where(np.isfinite(dy), dy, -1e6))
         # the dot inside the image (the window less half its margin: the dot and a rim of board):
         # the sample grid maps to a convex quadrilateral when the denominator (affine in tx, ty)
         # keeps its sign, so corner samples decide. The rest of the window and the ring around it
@@ -507,9 +511,12 @@ def _refine_pyramid(
     dot_shape: str = "square",
     fixed: np.ndarray | None = None,
     lens: _Lens | None = None,
+    again: np.ndarray | None = None,
 ):
     """:func:`_refine` coarse to fine, until the centres settle (through ``lens``, in ``gray``'s px,
-    when given: :func:`_refine`).
+    when given: :func:`_refine`). ``again``: the half-extents a previous call measured on these
+    dots, whose centres are then already close: one iteration on the fine level with that window
+    only, and more while a dot still moves by more than :data:`_REFINE_AGAIN_SETTLE_PX`.
 
     ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
     the median dot is <= 16 px but the thinnest dot extent still >= 3 px (a first estimate
@@ -550,16 +557,19 @@ def _refine_pyramid(
     fine = min(fine, coarse)
     n_coarse = _REFINE_COARSE_ITERATIONS if coarse_iterations is None else int(coarse_iterations)
     plan = [(coarse, n_coarse), (fine, 1)] if coarse > fine else [(fine, 2)]
+    if again is not None:
+        plan = [(fine, 1)]
     plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS  # used only while the dots still move
     snr = np.zeros(R * C)
     ok = np.ones(R * C, bool)
-    half = None
+    half = None if again is None else np.clip(np.asarray(again, float) + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
     measured = np.array([_REFINE_WINDOW, _REFINE_WINDOW])
     step = np.zeros(R * C)
     sigma0 = _noise_sigma(gray) if sigma is None else float(sigma)
     n_main = len(plan) - _REFINE_EXTRA_ITERATIONS
+    settle_px = _REFINE_SETTLE_PX if again is None else _REFINE_AGAIN_SETTLE_PX
     for k, (level, iters) in enumerate(plan):
-        if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
+        if k >= n_main and not step.max() > settle_px:
             break
         f = 2.0**level
         lens_l = None if lens is None else lens.scaled(f)

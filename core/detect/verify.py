@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..geometry.camera_model import distort_sensor_mm, undistort_sensor_mm
+from ..geometry.camera_model import distort_radius_mm, distort_sensor_mm, undistort_sensor_mm
 from .numerics import _apply, _block_weights, _fit_homographies, _grid_lattice, _median, _nanmedian, _norm
 from .refine import _rectified_extents
 
@@ -65,6 +65,26 @@ def _neighbour_blocks(R: int, C: int) -> np.ndarray:
     return _block_weights(R, C, 1 if min(R, C) >= 3 else 2, exclude_self=True)
 
 
+#: :meth:`_Lens.distort_samples` interpolates the kernel's radial factor r_d / r_u over r_u^2 in
+#: [0, _LENS_TABLE_S_MAX] (half-diagonals squared) tabulated at _LENS_TABLE_N points.
+_LENS_TABLE_N = 4097
+_LENS_TABLE_S_MAX = 4.0
+
+
+@functools.lru_cache(maxsize=64)
+def _radial_factor_table(kappa1: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(r_u^2 grid, r_d / r_u on it, the r_u^2 up to which it is used) of the one-term lens
+    ``kappa1`` (lengths in half-diagonals), read-only. A pincushion's factor has a square-root
+    edge at its fold (r_u^2 = -4 / (27 kappa1)): the table serves up to 0.8 of that."""
+    s = np.linspace(0.0, _LENS_TABLE_S_MAX, _LENS_TABLE_N)
+    r = np.sqrt(s)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(r > 0, distort_radius_mm(r, kappa1) / np.where(r > 0, r, 1.0), 1.0)
+    for a in (s, f):
+        a.setflags(write=False)
+    return s, f, (_LENS_TABLE_S_MAX if kappa1 >= 0 else min(_LENS_TABLE_S_MAX, 0.8 * -4.0 / (27.0 * kappa1)))
+
+
 @dataclass(frozen=True)
 class _Lens:
     """A radial lens over the photo, for the verification's neighbour fits: the kernel's one-term
@@ -91,6 +111,24 @@ class _Lens:
         Q = (np.asarray(P, float) - c) / s
         xd, yd, _ = distort_sensor_mm(Q[..., 0], Q[..., 1], self.kappa1)
         return np.stack([xd, yd], axis=-1) * s + c
+
+    def distort_samples(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`distort` of many points given as coordinate arrays (the refinement's sample
+        grids, any shape): the kernel's radial factor tabulated over r_u^2 and interpolated (a few
+        calls on the arrays instead of the closed form's dozens; within 1e-5 px of :meth:`distort`
+        through a barrel lens, 3e-4 px near a strong pincushion's fold, the kernel's own beyond)."""
+        cx, cy = self.centre_px
+        s = self.scale_px
+        qx, qy = (X - cx) / s, (Y - cy) / s
+        grid, fac, s_max = _radial_factor_table(float(self.kappa1))
+        ss = qx * qx + qy * qy
+        f = np.interp(ss.ravel(), grid, fac).reshape(np.shape(qx))
+        xd, yd = qx * f * s + cx, qy * f * s + cy
+        far = ss > s_max
+        if far.any():  # beyond the table, or near a fold: the kernel's own
+            exact = self.distort(np.stack([X[far], Y[far]], axis=-1))
+            xd[far], yd[far] = exact[:, 0], exact[:, 1]
+        return xd, yd
 
     def shifted(self, offset_px: np.ndarray) -> _Lens:
         """The same lens in the px of a crop whose corner is at ``offset_px`` (x, y)."""
