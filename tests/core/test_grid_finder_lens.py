@@ -20,8 +20,9 @@ def test_through_a_wide_lens_the_neighbour_fits_see_the_lens_and_the_noise_is_th
     """A barrel lens bends a 3 x 3 block beyond its homography (0.3-1.5 px on the true centres of
     these photos; the last one a pincushion), which the noise took for the dots' (0.1-0.3 px, against 0.04-0.08 px of error
     per axis). The neighbour fits go through the photo's radial lens (core.detect.verify._fit_lens):
-    its kappa1, found from the dots alone, is the camera's, and the noise falls to the dots' own
-    random part (what a neighbour can show; the rest is a smooth error that fits the camera).
+    its kappa1, found from the dots alone, is the camera's, and the noise falls to the dots' own;
+    the dots are then read again through that lens (core.detect.refine._refine), so their error
+    is that noise too.
     Without a lens none is taken, on a clean photo or a noisy one."""
     pincushion = CONDITIONS["distortion"].replace(kappa1_range_per_mm2=(-0.012, -0.006))
     for seed in range(5):
@@ -33,7 +34,11 @@ def test_through_a_wide_lens_the_neighbour_fits_see_the_lens_and_the_noise_is_th
         assert det.diagnostics.lens_kappa1 == pytest.approx(kappa1_half_diag, abs=0.015)
         e = np.linalg.norm(det.points_px[:, None] - p.points_px[None], axis=2).min(axis=1)
         err_axis_px = float(np.sqrt(np.mean(e**2) / 2.0))
-        assert det.diagnostics.noise_px < 0.5 * err_axis_px and det.diagnostics.noise_px < 0.03
+        # read through that lens, the dots' error is their noise's: 0.005-0.022 px per axis (read
+        # through their blocks' homographies alone: 0.037-0.077 px, a smooth error no neighbour
+        # shows, and the stated noise 0.22-0.29 x it)
+        assert err_axis_px < 0.03 and 0.4 * err_axis_px < det.diagnostics.noise_px < 2.5 * err_axis_px
+        assert det.diagnostics.noise_px < 0.03
         assert not det.doubtful.any()
     for name in ("clean", "noise"):
         det = find_grid(grid_photo(4, 5, CONDITIONS[name], rng=3).image, 4, 5)

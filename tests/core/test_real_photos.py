@@ -81,7 +81,8 @@ def test_found_without_being_told_the_polarity_or_the_target(path):
     told = find_grid(img, 4, 3, options=GridFinderOptions(polarity="dark", target=SHEET))
     det = find_grid(img, 4, 3)
     assert det.found and det.diagnostics.polarity == "dark", det.reason
-    assert np.allclose(np.sort(det.points_px, axis=0), np.sort(told.points_px, axis=0), atol=0.05)
+    # (0.05 px before the dots were read again through the lens each run finds: 0.08 on left01)
+    assert np.allclose(np.sort(det.points_px, axis=0), np.sort(told.points_px, axis=0), atol=0.1)
 
 
 def test_find_grid_command_on_real_photos(tmp_path):
@@ -130,7 +131,8 @@ def test_a_crop_through_a_column_of_dots_is_an_answer_not_an_exception(name, cut
     is_cut = cut_whole[nearest]
     # the dots really cut are doubtful (a dot near the edge but whole is read as in the whole photo)
     assert det.doubtful.any() and not det.doubtful[~is_cut].any()
-    assert _nearest_px(pts[~det.doubtful], whole.points_px).max() < 0.15
+    # (the lens the dots are read through is fitted about the crop's centre, not the photo's: 0.2 px)
+    assert _nearest_px(pts[~det.doubtful], whole.points_px).max() < 0.25
 
 
 @pytest.mark.parametrize("name, side", [("frame11.jpg", "left"), ("frame13.jpg", "left"), ("frame10.jpg", "bottom")])
