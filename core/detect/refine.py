@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -24,6 +25,9 @@ from .numerics import (
     _scratch,
     _true_run,
 )
+
+if TYPE_CHECKING:
+    from .verify import _Lens
 
 #: Refinement: half-size of the first centroid window and its background ring, lattice units.
 #: The board ends 0.5 lattice units from an edge dot's centre and the paper's dots reach
@@ -44,6 +48,10 @@ _REFINE_COARSE_ITERATIONS = 1
 #: centroid and edge estimates alternate); an unsettled one 5-15 px.
 _REFINE_SETTLE_PX = 1.5
 _REFINE_EXTRA_ITERATIONS = 3
+#: A refinement started from refined centres (``_refine_pyramid(again=...)``: through the photo's
+#: lens) iterates again while a dot still moves by more than this, px (an iteration leaves ~1/6
+#: of the error: 0.2 px moved, ~0.03 px left).
+_REFINE_AGAIN_SETTLE_PX = 0.2
 #: Refinement runs its first iterations on the pyramid level where dots are at most this
 #: side (px), and its last on the finest level where they are at most the second value and
 #: the dots' windows hold at most ``_REFINE_PIXEL_BUDGET`` pixels.
@@ -233,6 +241,7 @@ def _refine(
     blur_check: bool = True,
     ring_rounds: int = 2,
     fixed: np.ndarray | None = None,
+    lens: _Lens | None = None,
 ):
     """Sub-pixel dot centres by intensity centroids in each dot's RECTIFIED frame (step 4).
 
@@ -276,6 +285,12 @@ def _refine(
             first, coarse estimate.
         fixed: (R*C,) bool: dots held where they are (a grid's missing dots, at their
             prediction): never moved, ``ok`` False, out of the measured extents.
+        lens: the photo's radial lens (:class:`core.detect.verify._Lens`, in this image's px)
+            or None. Through a wide lens a dot's image is not its block's homography image of
+            the dot (a large dot through a barrel lens: its rectified centroid lies towards the
+            image centre, 0.2-1.3 px on 190 px squares): with a lens, the homographies are
+            fitted to the undistorted centres and the samples are distorted through the lens, so
+            the rectified frame is the board's own.
 
     Returns:
         (G_refined (R, C, 2), snr (R*C,) contrast-to-noise of each dot, ok (R*C,) bool: the
@@ -299,13 +314,14 @@ def _refine(
     edge_used = np.zeros(D, bool)
     check_blur = blur_check or final_edges
     for it in range(iterations):
-        H = _local_homographies(G.reshape(R, C, 2))
+        Gu = G if lens is None else lens.undistort(G)
+        H = _local_homographies(Gu.reshape(R, C, 2))
         det = np.linalg.det(H)
         if not np.all(np.isfinite(det)) or np.any(np.abs(det) < 1e-300):
             ok[:] = False
             break
         Gh = np.ones((D, 3, 1))
-        Gh[:, :2, 0] = G
+        Gh[:, :2, 0] = Gu
         q = np.linalg.solve(H, Gh)[:, :, 0]  # H^-1 (G, 1): centres in each dot's
         xc = q[:, :2] / q[:, 2:3]  # lattice frame
         outer = np.minimum(hxy + ring_w, _REFINE_RING[1])
@@ -346,6 +362,11 @@ def _refine(
         den = comp(2, "refine.den")
         mapx = np.divide(comp(0, "refine.mapx"), den, out=_scratch("refine.mapx", (D, ny, nx)))
         mapy = np.divide(comp(1, "refine.mapy"), den, out=_scratch("refine.mapy", (D, ny, nx)))
+        if lens is not None:  # the samples through the lens (NaN past a fold: outside, not read)
+            with np.errstate(invalid="ignore", over="ignore"):
+                dx, dy = lens.distort_samples(mapx, mapy)
+            np.copyto(mapx, np.where(np.isfinite(dx), dx, -1e6))
+            np.copyto(mapy, np.where(np.isfinite(dy), dy, -1e6))
         # the dot inside the image (the window less half its margin: the dot and a rim of board):
         # the sample grid maps to a convex quadrilateral when the denominator (affine in tx, ty)
         # keeps its sign, so corner samples decide. The rest of the window and the ring around it
@@ -450,6 +471,9 @@ def _refine(
                 off[swap] = off_edge[swap]
                 edge_used[swap] = True
         newc = _apply(H, xc + off)
+        if lens is not None:
+            with np.errstate(invalid="ignore", over="ignore"):
+                newc = lens.distort(newc)
         good &= np.all(np.isfinite(newc), axis=1)
         # a centre may not move more than a quarter of a cell from the lattice's prediction
         good &= np.max(np.abs(xc + off - lat_c), axis=1) < 0.25
@@ -486,8 +510,13 @@ def _refine_pyramid(
     coarse_iterations: int | None = None,
     dot_shape: str = "square",
     fixed: np.ndarray | None = None,
+    lens: _Lens | None = None,
+    again: np.ndarray | None = None,
 ):
-    """:func:`_refine` coarse to fine, until the centres settle.
+    """:func:`_refine` coarse to fine, until the centres settle (through ``lens``, in ``gray``'s px,
+    when given: :func:`_refine`). ``again``: the half-extents a previous call measured on these
+    dots, whose centres are then already close: one iteration on the fine level with that window
+    only, and more while a dot still moves by more than :data:`_REFINE_AGAIN_SETTLE_PX`.
 
     ``_REFINE_COARSE_ITERATIONS`` iterations on a coarse pyramid level (2x box averages) where
     the median dot is <= 16 px but the thinnest dot extent still >= 3 px (a first estimate
@@ -528,18 +557,22 @@ def _refine_pyramid(
     fine = min(fine, coarse)
     n_coarse = _REFINE_COARSE_ITERATIONS if coarse_iterations is None else int(coarse_iterations)
     plan = [(coarse, n_coarse), (fine, 1)] if coarse > fine else [(fine, 2)]
+    if again is not None:
+        plan = [(fine, 1)]
     plan += [(fine, 1)] * _REFINE_EXTRA_ITERATIONS  # used only while the dots still move
     snr = np.zeros(R * C)
     ok = np.ones(R * C, bool)
-    half = None
+    half = None if again is None else np.clip(np.asarray(again, float) + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
     measured = np.array([_REFINE_WINDOW, _REFINE_WINDOW])
     step = np.zeros(R * C)
     sigma0 = _noise_sigma(gray) if sigma is None else float(sigma)
     n_main = len(plan) - _REFINE_EXTRA_ITERATIONS
+    settle_px = _REFINE_SETTLE_PX if again is None else _REFINE_AGAIN_SETTLE_PX
     for k, (level, iters) in enumerate(plan):
-        if k >= n_main and not step.max() > _REFINE_SETTLE_PX:
+        if k >= n_main and not step.max() > settle_px:
             break
         f = 2.0**level
+        lens_l = None if lens is None else lens.scaled(f)
         Gs, snr, ok_l, measured, step_l = _refine(
             pyramid[level],
             (G + 0.5) / f - 0.5,
@@ -556,6 +589,7 @@ def _refine_pyramid(
             blur_check=(k >= n_main - 1),
             ring_rounds=2 if k >= n_main - 1 else 1,
             fixed=fixed,
+            lens=lens_l,
         )
         half = np.clip(measured + _REFINE_MARGIN, 0.12, _REFINE_WINDOW)
         G = np.where(ok_l.reshape(R, C, 1), (Gs + 0.5) * f - 0.5, G)
