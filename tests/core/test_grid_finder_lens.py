@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from domino_grid.core.detect.grid_finder import find_grid
+from domino_grid.core.detect.grid_finder import GridFinderOptions, find_grid
 from domino_grid.core.sim.synthetic import PHOTO_CONDITIONS as CONDITIONS
-from domino_grid.core.sim.synthetic import grid_photo
+from domino_grid.core.sim.synthetic import FloorScene, dotted_grid_scene, grid_photo, render_floor
 from domino_grid.core.sim.synthetic.occlusion import cover_part_of_dot
 
 
@@ -67,3 +67,41 @@ def test_partly_hidden_dots_through_a_wide_lens_are_each_flagged_with_a_std_that
     assert np.array_equal(det.doubtful, is_hidden)
     assert np.all(e[is_hidden] <= 1.1 * det.sigma_px[is_hidden]), (e[is_hidden], det.sigma_px[is_hidden])
     assert det.diagnostics.lens_kappa1 is not None and np.all(det.sigma_px[~is_hidden] < 0.05)
+
+
+def test_large_dots_through_a_wide_lens_are_read_through_it():
+    """Dots 90 px wide through a barrel lens that bends the half-diagonal by a quarter (a hand-held
+    close-up: 960 x 540, f 700 px, principal point off-centre): a dot's image is not its block's
+    homography image of the dot, so its rectified centroid lay 0.3-0.6 px towards the image centre
+    (RMS 0.32-0.35 px, while the photo's noise moves a centre by ~0.02 px) and a solve from such
+    dots put the camera several stated stds too far. The finder reads the dots again through the
+    lens it finds (``diagnostics.lens_kappa1``): within 0.1 px of the truth."""
+    from domino_grid.core.sim.synthetic.images import degrade_image
+    from domino_grid.core.sim.synthetic.rigs import Lens, hand_held_views, sheet_grid
+    from domino_grid.core.target import DominoTarget
+
+    W, H = 960, 540
+    lens = Lens(
+        f_mm=700 * 0.005,
+        kappa1_per_mm2=0.032,
+        kappa2_per_mm4=0.0,
+        principal_point_px=((W - 1) / 2 + 22.5, (H - 1) / 2 - 20),
+        pixel_size_mm=(0.005, 0.005),
+        image_size_wh=(W, H),
+    )
+    views = hand_held_views(
+        7, n_photos=3, lens=lens, sigma_px=0.0, distance_m=(0.22, 0.4), elevation_deg=(40, 75), margin_px=15
+    )
+    target = DominoTarget(tile_length_m=0.12, tile_width_m=0.12, dot_size_m=0.03, dot_polarity="dark")
+    boards, dots, _ = dotted_grid_scene(sheet_grid(), target, sheet_margins=(0.9, 0.9, 0.9, 0.9))
+    scene = FloorScene(
+        dots_m=dots, boards_m=boards, dot_level=0.05, board_level=0.85, floor_level=0.3, floor_contrast=0.3
+    )
+    for k, view in enumerate(views.photos):
+        img = render_floor(view.camera_in_frame, scene, rng=k, supersample=4)
+        img = degrade_image(img, rng=100 + k, blur_sigma_px=0.8, noise_sigma=0.01)
+        g = find_grid(img, 4, 3, options=GridFinderOptions(target=target))
+        assert g.found, (k, g.reason)
+        assert g.diagnostics.lens_kappa1 is not None and 0.2 < g.diagnostics.lens_kappa1 < 0.3
+        err = np.min(np.linalg.norm(g.points_px[:, None] - view.points_px_true[None], axis=2), axis=1)
+        assert np.sqrt(np.mean(err**2)) < 0.06 and err.max() < 0.1, (k, err)
