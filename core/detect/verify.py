@@ -87,7 +87,8 @@ def _radial_factor_table(kappa1: float) -> tuple[np.ndarray, np.ndarray, float]:
 
 @dataclass(frozen=True)
 class _Lens:
-    """A radial lens over the photo, for the verification's neighbour fits: the kernel's one-term
+    """A radial lens over the photo, for the verification's neighbour fits and the refinement's
+    second reading (:func:`core.detect.refine._refine`): the kernel's one-term
     Tsai distortion (:mod:`core.geometry.camera_model`, ``X_u = X_d (1 + kappa1 r_d^2)``) about the
     image centre, lengths in half-diagonals of the photo (``kappa1`` > 0: barrel). Dots are
     undistorted, each block's homography is fitted there, and its predictions are distorted back:
